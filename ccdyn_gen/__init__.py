@@ -1,0 +1,18 @@
+"""ccdyn_gen: the thin runtime of ccdyn (no SymPy; the kernels are generated ahead of time).
+
+    from ccdyn_gen import Robot, Segment
+    robot = Robot.paper(backend="c")
+    robot.inverse_dynamics(q, qd, qdd)
+"""
+from .robot import Robot, Segment, SingularityWarning, curvature
+from .latex import latex, latex_names
+
+__all__ = ["Robot", "Segment", "SingularityWarning", "curvature", "latex", "latex_names",
+           "paper_case", "Trajectory"]
+
+
+def __getattr__(name):  # simulation pulls in SciPy: load it only when asked for
+    if name in ("paper_case", "Trajectory", "PAPER_CASES"):
+        from . import simulate
+        return getattr(simulate, name)
+    raise AttributeError(f"module 'ccdyn_gen' has no attribute {name!r}")

@@ -1,0 +1,243 @@
+"""Backends: the generated NumPy module, and the generated C library loaded through cffi.
+
+The C library is compiled on first use (or ahead of time with ``ccdyn build``) into a cache
+directory, keyed by a hash of the C source, header and compiler flags; later imports load
+the cached extension without compiling. A missing or failing compiler gives a warning (with
+the compiler's stderr) and the NumPy backend instead; it never crashes.
+"""
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import re
+import shutil
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import ccdyn_kernels
+from ccdyn_kernels import kernels as numpy_kernels
+
+COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
+ERRORS = {-1: "bad size argument", -2: "state outside the valid region or non-finite",
+          -3: "mass matrix not positive definite", -4: "actuator Jacobian singular"}
+
+
+class BackendUnavailable(RuntimeError):
+    """The C backend could not be built (no compiler, or the compiler failed)."""
+
+
+class NumpyBackend:
+    """Calls the generated NumPy kernels (batch axes native)."""
+    name = "numpy"
+
+    def __init__(self, n_segments):
+        self.n_segments = n_segments
+
+    def generalized_forces(self, q, qd, qdd, p):
+        return numpy_kernels.generalized_forces(q, qd, qdd, p)
+
+    def load_terms(self, q, qd, qdd, p):
+        return numpy_kernels.load_terms(q, qd, qdd, p)
+
+    def mass_matrix(self, q, p):
+        return numpy_kernels.mass_matrix(q, p)
+
+    def actuator_jacobian(self, q, p):
+        return numpy_kernels.actuator_jacobian(q, p)
+
+    def inverse_dynamics(self, q, qd, qdd, p):
+        return numpy_kernels.inverse_dynamics(q, qd, qdd, p)
+
+    def forward_dynamics(self, q, qd, tau, p, method):
+        try:
+            return numpy_kernels.forward_dynamics(q, qd, tau, p, method=method)
+        except np.linalg.LinAlgError as exc:
+            raise np.linalg.LinAlgError(f"forward dynamics: {exc} (mass matrix not positive "
+                                        "definite to working precision)") from None
+
+    def energy(self, q, qd, p):
+        return numpy_kernels.energy(q, qd, p)
+
+
+def cache_dir():
+    root = os.environ.get("CCDYN_CACHE_DIR")
+    if root:
+        return Path(root)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ccdyn"
+
+
+def _cdef_from_header(text):
+    """The header's declarations for cffi: drop comments and preprocessor lines."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("#"))
+
+
+def source_hash():
+    h = hashlib.sha256()
+    for path in (ccdyn_kernels.C_HEADER, ccdyn_kernels.C_SOURCE):
+        h.update(path.read_bytes())
+    h.update(" ".join(COMPILE_ARGS).encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()[:16]
+
+
+def _find_extension(directory, module_name):
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        candidate = directory / (module_name + suffix)
+        if candidate.exists():
+            return candidate
+    return None
+
+
+def build_c_extension(verbose=False):
+    """Compile (if not cached) and return the path of the cffi extension module."""
+    module_name = f"_ccdyn_c_{source_hash()}"
+    target = cache_dir() / module_name
+    found = _find_extension(target, module_name)
+    if found:
+        return module_name, found
+    try:
+        import cffi
+    except ImportError as exc:
+        raise BackendUnavailable(f"cffi is not installed ({exc})") from None
+    if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
+        raise BackendUnavailable("no C compiler found (set CC or install gcc)")
+    ffi = cffi.FFI()
+    ffi.cdef(_cdef_from_header(ccdyn_kernels.C_HEADER.read_text()))
+    ffi.set_source(module_name, '#include "ccdyn.h"', sources=[str(ccdyn_kernels.C_SOURCE)],
+                   include_dirs=[str(ccdyn_kernels.HERE)], extra_compile_args=COMPILE_ARGS,
+                   libraries=["m"])
+    target.parent.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=target.parent))
+    try:
+        import io
+        import contextlib
+        log = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(log):
+                built = Path(ffi.compile(tmpdir=str(build), verbose=verbose))
+        except Exception as exc:  # distutils CompileError, LinkError, ...
+            raise BackendUnavailable(f"compiling the C kernels failed: {exc}\n{log.getvalue()}"
+                                     ) from None
+        staging = build / "final"
+        staging.mkdir()
+        shutil.copy2(built, staging / built.name)
+        try:
+            os.rename(staging, target)
+        except OSError:  # another process won the race: use its build
+            pass
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    found = _find_extension(target, module_name)
+    if not found:
+        raise BackendUnavailable(f"the compiled extension is missing from {target}")
+    return module_name, found
+
+
+_LOADED = {}
+
+
+def load_c_library():
+    """(ffi, lib) of the compiled kernels, compiling on first use; cached per process."""
+    module_name, path = build_c_extension()
+    if module_name not in _LOADED:
+        spec = importlib.util.spec_from_file_location(module_name, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        _LOADED[module_name] = (module.ffi, module.lib)
+    return _LOADED[module_name]
+
+
+class CBackend:
+    """Calls the generated C library; loops over the batch in C."""
+    name = "c"
+
+    def __init__(self, n_segments):
+        self.ffi, self.lib = load_c_library()
+        self.n_segments = n_segments
+        self.n = self.lib.ccdyn_n_dof(n_segments)
+        work = self.lib.ccdyn_work_size(n_segments)
+        if self.n != 3 * n_segments or work <= 0:
+            raise BackendUnavailable("the C library reports unexpected sizes")
+        self.param_size = self.lib.ccdyn_param_size(n_segments)
+        self.work_size = work
+
+    @property
+    def _work_ptr(self):
+        # fresh scratch per call: the C code releases the GIL, so calls may run concurrently
+        return self.ffi.from_buffer("double[]", np.empty(self.work_size))
+
+    def _ptr(self, a):
+        return self.ffi.from_buffer("double[]", a)
+
+    def _check(self, status, what):
+        if status != 0:
+            raise ValueError(f"{what}: {ERRORS.get(status, status)}")
+
+    def _call(self, func, batch, out_tail, *arrays, what, method=None):
+        count = int(np.prod(batch)) if batch else 1
+        out = np.empty(tuple(batch) + out_tail)
+        head = (self.n_segments, count) if method is None else (self.n_segments, count, method)
+        status = func(*head, *[self._ptr(a) for a in arrays], self._work_ptr, self._ptr(out))
+        self._check(status, what)
+        return out
+
+    def generalized_forces(self, q, qd, qdd, p):
+        return self._call(self.lib.ccdyn_generalized_forces, q.shape[:-1], (self.n,), q, qd, qdd,
+                          p, what="generalized forces")
+
+    def load_terms(self, q, qd, qdd, p):
+        return self._call(self.lib.ccdyn_load_terms, q.shape[:-1], (5, self.n), q, qd, qdd, p,
+                          what="load terms")
+
+    def mass_matrix(self, q, p):
+        return self._call(self.lib.ccdyn_mass_matrix, q.shape[:-1], (self.n, self.n), q, p,
+                          what="mass matrix")
+
+    def actuator_jacobian(self, q, p):
+        batch = q.shape[:-1]
+        out = np.empty(tuple(batch) + (self.n, self.n))
+        count = int(np.prod(batch)) if batch else 1
+        status = self.lib.ccdyn_actuator_jacobian(self.n_segments, count, self._ptr(q),
+                                                  self._ptr(p), self._ptr(out))
+        self._check(status, "actuator Jacobian")
+        return out
+
+    def inverse_dynamics(self, q, qd, qdd, p):
+        return self._call(self.lib.ccdyn_inverse_dynamics, q.shape[:-1], (self.n,), q, qd, qdd,
+                          p, what="inverse dynamics")
+
+    def forward_dynamics(self, q, qd, tau, p, method):
+        code = {"direct": 0, "paper": 1}[method]
+        batch = q.shape[:-1]
+        count = int(np.prod(batch)) if batch else 1
+        out = np.empty(tuple(batch) + (self.n,))
+        status = self.lib.ccdyn_forward_dynamics(self.n_segments, count, code, self._ptr(q),
+                                                 self._ptr(qd), self._ptr(tau), self._ptr(p),
+                                                 self._work_ptr, self._ptr(out))
+        if status == -3:
+            raise np.linalg.LinAlgError("forward dynamics: mass matrix not positive definite to "
+                                        "working precision")
+        self._check(status, "forward dynamics")
+        return out
+
+    def energy(self, q, qd, p):
+        return self._call(self.lib.ccdyn_energy, q.shape[:-1], (2,), q, qd, p, what="energy")
+
+
+def make_backend(name, n_segments):
+    if name == "numpy":
+        return NumpyBackend(n_segments)
+    if name == "c":
+        try:
+            return CBackend(n_segments)
+        except BackendUnavailable as exc:
+            warnings.warn(f"ccdyn: C backend unavailable, using the NumPy backend instead: {exc}",
+                          RuntimeWarning, stacklevel=3)
+            return NumpyBackend(n_segments)
+    raise ValueError(f"backend must be 'c' or 'numpy', got {name!r}")

@@ -1,0 +1,215 @@
+"""Robot and Segment: the public API of ccdyn (see README)."""
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import backends, validation
+
+MASS_MODELS = {"consistent": 0.0, "paper": 1.0}
+PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
+                     bending_stiffness=0.25, mass=0.255, damping=0.05)
+PAPER_GRAVITY = (0.0, -9.8067, 0.0)
+ACTUATOR_CONDITION_WARNING = 1e10
+
+
+class SingularityWarning(RuntimeWarning):
+    """The actuator Jacobian is (nearly) singular: tau_act is ill-determined (theta -> 0)."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One constant-curvature segment (Table 1 of the paper gives the defaults' magnitudes).
+
+    radius: R, actuator circle and cross-section radius (m); rest_length: L_0 (m);
+    youngs_modulus: E (Pa); bending_stiffness: K (N m^2); mass: M (kg);
+    damping: c (N m s/rad^2, >= 0).
+    """
+    radius: float
+    rest_length: float
+    youngs_modulus: float
+    bending_stiffness: float
+    mass: float
+    damping: float = 0.0
+
+    def __post_init__(self):
+        for name in ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass"):
+            object.__setattr__(self, name,
+                               validation.positive_parameter("Segment", name, getattr(self, name)))
+        object.__setattr__(self, "damping", validation.positive_parameter(
+            "Segment", "damping", self.damping, allow_zero=True))
+
+    @classmethod
+    def paper(cls, **overrides):
+        """A segment with Table 1's parameters."""
+        return cls(**{**PAPER_SEGMENT, **overrides})
+
+    def as_vector(self):
+        return [self.radius, self.rest_length, self.youngs_modulus, self.bending_stiffness,
+                self.mass, self.damping]
+
+
+class Robot:
+    """An N-segment constant-curvature continuum robot.
+
+    Coordinates q = [theta_1, r_1, phi_1, ..., theta_N, r_N, phi_N] (MODEL.md). Every method
+    takes arrays with optional leading batch axes, shape (..., 3N), on both backends.
+    """
+
+    def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
+                 mass_model="consistent", backend="c"):
+        segments = list(segments) if not isinstance(segments, Segment) else [segments]
+        if not segments:
+            raise ValueError("segments must contain at least one Segment")
+        for k, seg in enumerate(segments):
+            if not isinstance(seg, Segment):
+                raise TypeError(f"segments[{k}] must be a Segment, got {type(seg).__name__}")
+        if mass_model not in MASS_MODELS:
+            raise ValueError(f"mass_model must be one of {sorted(MASS_MODELS)}, got {mass_model!r}")
+        if backend not in ("c", "numpy"):
+            raise ValueError(f"backend must be 'c' or 'numpy', got {backend!r}")
+        self.segments = tuple(segments)
+        self.gravity = validation.vector3("gravity", gravity)
+        self.base_rotation = (np.eye(3) if base_rotation is None
+                              else validation.rotation_matrix("base_rotation", base_rotation))
+        self.base_position = (np.zeros(3) if base_position is None
+                              else validation.vector3("base_position", base_position))
+        self.mass_model = mass_model
+        self.n_segments = len(segments)
+        self.n_dof = 3 * self.n_segments
+        self.params = np.ascontiguousarray(np.concatenate(
+            [self.gravity, self.base_rotation.ravel(), self.base_position,
+             [MASS_MODELS[mass_model]]] + [seg.as_vector() for seg in segments]))
+        self._backend = backends.make_backend(backend, self.n_segments)
+        self.backend = self._backend.name
+
+    @classmethod
+    def paper(cls, n_segments=2, **options):
+        """The paper's robot (Table 1): two identical segments unless n_segments says otherwise."""
+        return cls([Segment.paper()] * n_segments, **options)
+
+    def __repr__(self):
+        return (f"Robot(n_segments={self.n_segments}, mass_model={self.mass_model!r}, "
+                f"backend={self.backend!r})")
+
+    def with_options(self, **options):
+        """A copy of this robot with some constructor options changed."""
+        current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
+                       base_position=self.base_position, mass_model=self.mass_model,
+                       backend=self.backend)
+        segments = options.pop("segments", self.segments)
+        return Robot(segments, **{**current, **options})
+
+    # ---- checked inputs -------------------------------------------------------------------
+    def _states(self, **arrays):
+        return validation.states(self.n_dof, self.n_segments, **arrays)
+
+    # ---- dynamics -------------------------------------------------------------------------
+    def generalized_forces(self, q, qd, qdd):
+        """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N)."""
+        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
+        return self._backend.generalized_forces(q, qd, qdd, self.params)
+
+    def load_terms(self, q, qd, qdd):
+        """Each load term: dict inertia, gravity, extension, bending, damping -> (..., 3N)."""
+        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
+        terms = self._backend.load_terms(q, qd, qdd, self.params)
+        names = ("inertia", "gravity", "extension", "bending", "damping")
+        return {name: terms[..., k, :] for k, name in enumerate(names)}
+
+    def mass_matrix(self, q):
+        """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
+        (q,), _ = self._states(q=q)
+        return self._backend.mass_matrix(q, self.params)
+
+    def actuator_jacobian(self, q):
+        """J_act = dl/dq (Eqs. 31-35), block diagonal, shape (..., 3N, 3N)."""
+        (q,), _ = self._states(q=q)
+        return self._backend.actuator_jacobian(q, self.params)
+
+    def actuator_condition(self, q):
+        """2-norm condition number of each segment's 3x3 actuator Jacobian, shape (..., N)."""
+        J = self.actuator_jacobian(q)
+        blocks = np.stack([J[..., 3 * i:3 * i + 3, 3 * i:3 * i + 3]
+                           for i in range(self.n_segments)], axis=-3)
+        return np.linalg.cond(blocks)
+
+    def inverse_dynamics(self, q, qd, qdd):
+        """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3N).
+
+        J_act is singular at theta = 0; when a segment's actuator Jacobian has a condition
+        number above 1e10 a :class:`SingularityWarning` is issued (see actuator_condition).
+        """
+        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
+        if q[..., 0::3].min() < 1e-3:
+            cond = self.actuator_condition(q)
+            if not np.all(cond < ACTUATOR_CONDITION_WARNING):
+                warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
+                              f"{np.max(cond):.3g}; theta -> 0): tau_act is ill-determined",
+                              SingularityWarning, stacklevel=2)
+        return self._backend.inverse_dynamics(q, qd, qdd, self.params)
+
+    def forward_dynamics(self, q, qd, tau_act, method="direct"):
+        """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
+
+        method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
+        column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
+        """
+        if method not in ("direct", "paper"):
+            raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
+        (q, qd, tau), _ = self._states(q=q, qd=qd, tau_act=tau_act)
+        return self._backend.forward_dynamics(q, qd, tau, self.params, method)
+
+    def energy(self, q, qd):
+        """(kinetic, potential): T and V = V_gvt + V_ext + V_bnd, each of shape (...)."""
+        (q, qd), _ = self._states(q=q, qd=qd)
+        e = self._backend.energy(q, qd, self.params)
+        return e[..., 0], e[..., 1]
+
+    def mass_matrix_condition(self, q):
+        """Condition number of the Jacobi-scaled H (D^-1/2 H D^-1/2), shape (...).
+
+        The coordinates (theta, r, phi) are singular at zero curvature, so H itself becomes
+        ill-conditioned near straight; this is the number that governs the solve's accuracy.
+        """
+        H = self.mass_matrix(q)
+        d = 1.0 / np.sqrt(np.einsum("...ii->...i", H))
+        return np.linalg.cond(H * d[..., :, None] * d[..., None, :])
+
+    # ---- geometry -------------------------------------------------------------------------
+    def backbone(self, q, n_points=21):
+        """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
+        from ccdyn_kernels import kernels
+        (q,), _ = self._states(q=q)
+        return kernels.backbone(q, self.params, int(n_points))
+
+    def tip_position(self, q):
+        return self.backbone(q, 2)[..., -1, -1, :]
+
+    def rest_lengths(self):
+        return np.array([seg.rest_length for seg in self.segments])
+
+    def state_from_curvature(self, kappa, phi, length=None):
+        """q from curvatures kappa_i, plane angles phi_i and arc lengths (default: rest lengths)."""
+        kappa = np.broadcast_to(np.asarray(kappa, float), (self.n_segments,))
+        phi = np.broadcast_to(np.asarray(phi, float), (self.n_segments,))
+        length = self.rest_lengths() if length is None else np.broadcast_to(
+            np.asarray(length, float), (self.n_segments,))
+        q = np.empty(self.n_dof)
+        q[0::3], q[1::3], q[2::3] = kappa * length, 1.0 / kappa, phi
+        return q
+
+    def simulate(self, q0, qd0, duration, actuation=None, t_eval=None, **solver_options):
+        """Integrate the forward dynamics; see :func:`ccdyn_gen.simulate.simulate`."""
+        from .simulate import simulate
+        return simulate(self, q0, qd0, duration, actuation=actuation, t_eval=t_eval,
+                        **solver_options)
+
+
+def curvature(q):
+    """kappa_i = 1 / r_i, shape (..., N)."""
+    return 1.0 / np.asarray(q)[..., 1::3]
+
+
+__all__ = ["Robot", "Segment", "SingularityWarning", "curvature", "math"]

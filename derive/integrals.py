@@ -1,0 +1,99 @@
+"""The slice integrals, evaluated analytically by separating the integral variable (Sec. 3.1).
+
+    Q_v(theta)  = int_0^1 f_v(x) f_a(x)^T dx     5x9   (Eq. 18)
+    G(theta)    = int_0^1 f_v(x) dx              5     (Eq. 29) = first column of Q_v
+    Q_vv(theta) = int_0^1 f_v(x) f_v(x)^T dx     5x5   (mass matrix; not in the paper)
+
+Two bases are kept:
+
+* ``"paper"``: f_v = [1, s_x, x c_x, -c_x, x s_x] (Eq. 14) and f_a (Eq. 17), paired with
+  [c, a, a J_theta, b, b J_theta]; this is what the Appendix prints and what the LaTeX shows.
+* ``"regularized"``: -c_x paired with b becomes 1 - c_x, and c = p + b becomes p, so nothing
+  of size r = L/theta cancels when the segment is nearly straight. The kernels use this one.
+
+Every entry has removable singularities at theta = 0 (divisions by theta^k whose numerators
+cancel). The kernels evaluate the closed form for theta >= SERIES_SWITCH and the Taylor
+series (exact rational coefficients, up to theta^SERIES_ORDER) below it.
+"""
+from functools import lru_cache
+
+import sympy as sp
+
+from .symbols import theta, x
+
+SERIES_SWITCH = 1.0   # theta below which the Taylor series is used
+SERIES_ORDER = 30     # highest power of theta kept in the series
+
+s_x, c_x = sp.sin(theta * x), sp.cos(theta * x)
+
+
+def f_v(form="regularized"):
+    """f_v(x) (Eq. 14): J_{i,x,v}^T = J_{i,v}^T o f_v(x)."""
+    fourth = -c_x if form == "paper" else 1 - c_x
+    return [sp.S.One, s_x, x * c_x, fourth, x * s_x]
+
+
+def f_a(form="regularized"):
+    """f_a(x) (Eq. 17): slice acceleration = f_a o h_v."""
+    sixth = -c_x if form == "paper" else 1 - c_x
+    return [sp.S.One, s_x, 2 * x * c_x, x * c_x, -x ** 2 * s_x, sixth, 2 * x * s_x, x * s_x,
+            x ** 2 * c_x]
+
+
+def _integrate(expr):
+    """int_0^1 expr dx in closed form."""
+    result = sp.integrate(sp.expand(expr), (x, 0, 1), conds="none")
+    return sp.collect(sp.expand(result), theta)
+
+
+def _taylor(expr, order):
+    """Taylor polynomial of expr in theta, up to theta^order (expr: polynomial in x, s_x, c_x)."""
+    k = sp.Symbol("k_")
+    sin_poly = sum(((-1) ** n * (k * x) ** (2 * n + 1) / sp.factorial(2 * n + 1)
+                    for n in range(order // 2 + 1)), sp.S.Zero)
+    cos_poly = sum(((-1) ** n * (k * x) ** (2 * n) / sp.factorial(2 * n)
+                    for n in range(order // 2 + 1)), sp.S.Zero)
+    poly = sp.Poly(sp.expand(expr.subs({s_x: sin_poly, c_x: cos_poly}).subs(k, theta)), theta, x)
+    out = sp.S.Zero
+    for (p_theta, p_x), coeff in poly.terms():
+        if p_theta <= order:
+            out += coeff * theta ** p_theta / (p_x + 1)
+    return out
+
+
+def _entries(form, columns):
+    fv = f_v(form)
+    return [[fv[i] * fa for fa in columns] for i in range(5)]
+
+
+@lru_cache(maxsize=None)
+def q_v(form="regularized"):
+    """Q_v(theta), closed form, 5x9."""
+    return sp.Matrix([[_integrate(e) for e in row] for row in _entries(form, f_a(form))])
+
+
+@lru_cache(maxsize=None)
+def q_v_series(form="regularized", order=SERIES_ORDER):
+    """Q_v(theta) as a Taylor polynomial, 5x9 (exact near theta = 0)."""
+    return sp.Matrix([[_taylor(e, order) for e in row] for row in _entries(form, f_a(form))])
+
+
+def g_vector(form="regularized"):
+    """G(theta) = int f_v dx (Eq. 29); it is the first column of Q_v since f_a[0] = 1."""
+    return sp.Matrix([_integrate(e) for e in f_v(form)])
+
+
+# f_v is a sub-vector of f_a: f_v = f_a[VV_COLUMNS], so Q_vv = Q_v[:, VV_COLUMNS]
+VV_COLUMNS = (0, 1, 3, 5, 7)
+
+
+@lru_cache(maxsize=None)
+def q_vv(form="regularized"):
+    """Q_vv(theta) = int f_v f_v^T dx, closed form, 5x5 (symmetric)."""
+    fv = f_v(form)
+    return sp.Matrix([[_integrate(fv[i] * fv[j]) for j in range(5)] for i in range(5)])
+
+
+def q_v_symbols(name="Q"):
+    """A 5x9 matrix of placeholder symbols Q_{k,l} (0-based) that kernels take as input."""
+    return sp.Matrix(5, 9, lambda k, l: sp.Symbol(f"{name}_{k}_{l}", real=True))
