@@ -40,10 +40,34 @@ def f_a(form="regularized"):
             x ** 2 * c_x]
 
 
+_E = sp.Symbol("E_")   # stands for exp(i theta x) while integrating
+
+
 def _integrate(expr):
-    """int_0^1 expr dx in closed form."""
-    result = sp.integrate(sp.expand(expr), (x, 0, 1), conds="none")
-    return sp.collect(sp.expand(result), theta)
+    """int_0^1 expr dx in closed form, for expr a polynomial in x, s_x and c_x.
+
+    Deterministic by construction (SymPy's general ``integrate`` is not, run to run): write
+    s_x, c_x with E = exp(i theta x), expand into terms x^n E^k and use
+    int_0^1 x^n e^{a x} dx = e^a sum_j (-1)^j n!/(n-j)! a^-(j+1) - (-1)^n n! a^-(n+1), a = i k theta.
+    """
+    I = sp.I
+    body = sp.expand(expr.subs({s_x: (_E - 1 / _E) / (2 * I), c_x: (_E + 1 / _E) / 2}))
+    shift = 8
+    poly = sp.Poly(sp.expand(body * _E ** shift), x, _E)
+    total = sp.S.Zero
+    for (n, k), coeff in poly.terms():
+        k -= shift
+        if k == 0:
+            total += coeff / (n + 1)
+            continue
+        a = I * k * theta
+        e_a = sp.cos(k * theta) + I * sp.sin(k * theta)
+        part = e_a * sum((-1) ** j * sp.factorial(n) / sp.factorial(n - j) / a ** (j + 1)
+                         for j in range(n + 1))
+        total += coeff * (part - (-1) ** n * sp.factorial(n) / a ** (n + 1))
+    total = sp.expand(total)
+    real = sp.expand((total + total.xreplace({I: -I})) / 2)
+    return sp.collect(real, theta)
 
 
 def _taylor(expr, order):

@@ -1,0 +1,96 @@
+"""The `ccdyn` command (also `python -m ccdyn_gen`)."""
+import argparse
+import sys
+
+
+def _simulate(args):
+    from .simulate import run_case
+    return run_case(args.case, backend=args.backend, duration=args.duration, out=args.out,
+                    mass_model=args.mass_model, figures=not args.no_figures,
+                    animation=args.animation)
+
+
+def _latex(args):
+    from .latex import latex, latex_names
+    if args.list or not args.name:
+        print("\n".join(latex_names()))
+        return 0
+    try:
+        term = latex(args.name)
+    except KeyError as exc:
+        print(f"ccdyn latex: {exc.args[0]}", file=sys.stderr)
+        return 2
+    if args.verbose:
+        print(f"% {term.name}: {term.description} ({term.equation})")
+    print(term)
+    return 0
+
+
+def _check_appendix(args, rest):
+    try:
+        from ccdyn_derive import appendix
+    except ImportError as exc:
+        print(f"ccdyn check-appendix needs SymPy (pip install 'ccdyn[derive]'): {exc}",
+              file=sys.stderr)
+        return 2
+    return appendix.main(rest)
+
+
+def _bench(args):
+    from .bench import main as bench_main
+    return bench_main(segments=args.segments, repeat=args.repeat, quick=args.quick)
+
+
+def _build(args):
+    from .backends import build_c_extension
+    name, path = build_c_extension(verbose=args.verbose)
+    print(f"C kernels: {path}")
+    return 0
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="ccdyn", description=(
+        "Dynamics of constant-curvature continuum robots (Liu & Ben-Tzvi), derived with SymPy "
+        "and generated as C and NumPy kernels."))
+    sub = p.add_subparsers(dest="command")
+    s = sub.add_parser("simulate", help="simulate one of the paper's cases (default: free-fall)")
+    s.add_argument("case", nargs="?", default="free-fall",
+                   choices=["free-fall", "in-plane", "out-of-plane"])
+    s.add_argument("--backend", default="c", choices=["c", "numpy"])
+    s.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
+    s.add_argument("--out", default="out", help="output directory (default ./out)")
+    s.add_argument("--mass-model", default="consistent", choices=["consistent", "paper"])
+    s.add_argument("--no-figures", action="store_true", help="write the trajectory only")
+    s.add_argument("--animation", action="store_true", help="also write an animation (GIF)")
+    s.set_defaults(func=_simulate)
+    la = sub.add_parser("latex", help="print the LaTeX of a derived term")
+    la.add_argument("name", nargs="?", help='e.g. Q_v, "Q_v[4,2]", G, Q_vv, h_v, tau_ext, J_act')
+    la.add_argument("--list", action="store_true", help="list the names")
+    la.add_argument("-v", "--verbose", action="store_true", help="also print what it is")
+    la.set_defaults(func=_latex)
+    sub.add_parser("check-appendix", add_help=False,
+                   help="compare the paper's Appendix with the derived Q_v [--json] [--strict]")
+    b = sub.add_parser("bench", help="benchmarks (C from C, C via Python, NumPy, quadrature)")
+    b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8])
+    b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
+    b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
+    b.set_defaults(func=_bench)
+    bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
+    bu.add_argument("-v", "--verbose", action="store_true")
+    bu.set_defaults(func=_build)
+    return p
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "check-appendix":
+        return _check_appendix(None, argv[1:])
+    args = parser().parse_args(argv)
+    if not getattr(args, "func", None):
+        parser().print_help()
+        return 0
+    return args.func(args) or 0
+
+
+def entry_point():
+    sys.exit(main())

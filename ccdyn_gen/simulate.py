@@ -1,0 +1,481 @@
+"""Time integration of the forward dynamics, the paper's three simulation cases, trajectories.
+
+    from ccdyn_gen import paper_case
+    from ccdyn_gen.simulate import simulate
+    robot, q0, qd0, tau = paper_case("out-of-plane")
+    traj = simulate(robot, q0, qd0, 2.0, actuation=tau)
+    traj.save("out.npz")
+
+The state y = [q, qd] is integrated with ``qdd = robot.forward_dynamics(q, qd, tau_act)``
+by SciPy's ODE solvers (the ``scipy.integrate.OdeSolver`` classes that ``solve_ivp`` uses:
+RK45, DOP853, Radau, BDF, LSODA, ...). The step loop, terminal events and dense output
+follow ``solve_ivp``; it is written out here so that a failure of the dynamics (a stage
+outside the valid region, a non-positive-definite mass matrix) still returns the valid part
+of the trajectory, and so that long runs can show a progress line.
+
+Default solver (chosen by measurement, docs/simulation.md): see :data:`DEFAULT_SOLVER`.
+"""
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import integrate, optimize
+
+from .robot import Robot
+
+# ---- the paper's cases (MODEL.md, "The paper's three simulation cases") ---------------------
+PAPER_KAPPA = 0.13
+PAPER_DURATION = 2.0
+PAPER_CASES = {
+    "free-fall": dict(phi=-math.pi / 2, tau=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                      frame_interval=0.05,
+                      description="zero actuation, released at rest (paper Figs. 4, 5)"),
+    "in-plane": dict(phi=math.pi / 2, tau=[-180.0, 0.0, 0.0, -60.0, 0.0, 0.0],
+                     frame_interval=0.067,
+                     description="in-plane bending, tau_act,ip of Eq. 42 (paper Fig. 6)"),
+    "out-of-plane": dict(phi=-math.pi / 2, tau=[0.0, -60.0, 60.0, 0.0, 60.0, -60.0],
+                         frame_interval=0.067,
+                         description="out-of-plane bending, tau_act,op of Eq. 43 "
+                                     "(paper Figs. 6, 7)"),
+}
+
+
+def paper_case(name, **robot_options):
+    """(robot, q0, qd0, tau_act) of one of the paper's cases: "free-fall", "in-plane",
+    "out-of-plane" (MODEL.md's table). Both segments start at rest with kappa = 0.13 1/m at
+    their rest length (theta_i = 0.13 L0, r_i = 1/0.13). robot_options go to Robot.paper
+    (backend, mass_model, gravity, ...)."""
+    if name not in PAPER_CASES:
+        raise ValueError(f"unknown case {name!r}; choose one of {sorted(PAPER_CASES)}")
+    case = PAPER_CASES[name]
+    robot = Robot.paper(**robot_options)
+    if robot.n_segments != 2:
+        raise ValueError("the paper's cases are for two segments")
+    q0 = robot.state_from_curvature([PAPER_KAPPA] * 2, [case["phi"]] * 2)
+    return robot, q0, np.zeros(robot.n_dof), np.array(case["tau"], dtype=float)
+
+
+# ---- solver defaults ---------------------------------------------------------------------
+#: Chosen by measurement (docs/simulation.md, "Choosing the solver"): the cheapest setting
+#: that keeps all three paper cases, on both mass models, within 1e-4 of a DOP853 rtol=1e-12
+#: reference, in the metric of :func:`relative_error`.
+DEFAULT_SOLVER = dict(method="DOP853", rtol=1e-7, atol=1e-9)
+#: The edge of the valid region: stop when theta_i or r_i falls to these values.
+THETA_MIN = 1e-6
+R_MIN = 1e-6
+DEFAULT_OUTPUT_STEP = 1e-3
+
+
+class SimulationStopped(RuntimeWarning):
+    """The simulation stopped before the requested duration (see Trajectory.message)."""
+
+
+def relative_error(t, q, t_ref, q_ref):
+    """Error of a trajectory q(t) against a reference, as used to choose the solver:
+
+        max over coordinates k of  max_t |q_k(t) - q_ref,k(t)| / max_t |q_ref,k(t)|
+
+    (q_ref interpolated linearly onto t when the grids differ; both are normally on the
+    same output grid). Coordinates only (theta, r, phi), not velocities.
+    """
+    q, q_ref = np.asarray(q), np.asarray(q_ref)
+    if len(t) != len(t_ref) or not np.allclose(t, t_ref, rtol=0, atol=1e-12):
+        q_ref = np.stack([np.interp(t, t_ref, q_ref[:, k]) for k in range(q_ref.shape[1])],
+                         axis=1)
+    scale = np.max(np.abs(q_ref), axis=0)
+    return float(np.max(np.max(np.abs(q - q_ref), axis=0) / scale))
+
+
+# ---- trajectories --------------------------------------------------------------------------
+def robot_description(robot):
+    """A JSON-able description of a Robot (what Trajectory.robot holds)."""
+    return dict(n_segments=robot.n_segments, backend=robot.backend,
+                mass_model=robot.mass_model, gravity=[float(g) for g in robot.gravity],
+                base_rotation=robot.base_rotation.tolist(),
+                base_position=[float(p) for p in robot.base_position],
+                segments=[dataclasses.asdict(seg) for seg in robot.segments])
+
+
+def robot_from_description(desc, **overrides):
+    """Rebuild the Robot that a Trajectory was computed with (backend etc. may be changed)."""
+    from .robot import Segment
+    options = dict(gravity=desc["gravity"], base_rotation=desc["base_rotation"],
+                   base_position=desc["base_position"], mass_model=desc["mass_model"],
+                   backend=desc.get("backend", "c"))
+    options.update(overrides)
+    return Robot([Segment(**s) for s in desc["segments"]], **options)
+
+
+def column_names(n_segments):
+    """The CSV columns: t, theta_1, r_1, phi_1, ..., thetadot_1, ..., tau_1, ..., energy."""
+    coords = [f"{c}_{i}" for i in range(1, n_segments + 1) for c in ("theta", "r", "phi")]
+    rates = [f"{c}dot_{i}" for i in range(1, n_segments + 1) for c in ("theta", "r", "phi")]
+    taus = [f"tau_{k}" for k in range(1, 3 * n_segments + 1)]
+    return ["t"] + coords + rates + taus + ["energy"]
+
+
+_META_FIELDS = ("case", "robot", "n_rhs", "n_steps", "wall_time", "status", "message",
+                "solver", "duration")
+
+
+@dataclass
+class Trajectory:
+    """A simulated trajectory sampled at K times.
+
+    t (K,); q, qd, tau (K, 3N): coordinates, rates and actuator forces tau_act(t, q, qd);
+    energy (K,): total energy T + V (kinetic, potential separately in .kinetic, .potential).
+    Metadata: case (name or None), robot (robot_description dict), n_rhs (number of states
+    at which the forward dynamics was evaluated), n_steps (accepted solver steps), wall_time
+    (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
+    solver or the dynamics failed), message, solver (method and options), duration
+    (requested, s).
+    """
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    energy: np.ndarray
+    kinetic: np.ndarray = None
+    potential: np.ndarray = None
+    case: str = None
+    robot: dict = field(default_factory=dict)
+    n_rhs: int = 0
+    n_steps: int = 0
+    wall_time: float = 0.0
+    status: int = 0
+    message: str = ""
+    solver: dict = field(default_factory=dict)
+    duration: float = None
+
+    @property
+    def success(self):
+        return self.status == 0
+
+    @property
+    def n_segments(self):
+        return self.q.shape[1] // 3
+
+    @property
+    def kappa(self):
+        """Curvatures kappa_i = 1 / r_i, shape (K, N)."""
+        return 1.0 / self.q[:, 1::3]
+
+    @property
+    def real_time_factor(self):
+        """Simulated time per wall-clock second (> 1: faster than real time)."""
+        span = float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
+        return span / self.wall_time if self.wall_time > 0 else math.inf
+
+    def save(self, path):
+        """Write .npz (exact, with metadata) or .csv (header row + %.17g floats) by suffix."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".npz":
+            meta = {name: getattr(self, name) for name in _META_FIELDS}
+            arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, energy=self.energy)
+            for name in ("kinetic", "potential"):
+                if getattr(self, name) is not None:
+                    arrays[name] = getattr(self, name)
+            np.savez(path, metadata=np.array(json.dumps(meta, default=_json_default)), **arrays)
+        elif suffix == ".csv":
+            data = np.column_stack([self.t, self.q, self.qd, self.tau, self.energy])
+            header = ",".join(column_names(self.n_segments))
+            np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
+        else:
+            raise ValueError(f"unknown trajectory format {path.suffix!r}: use .npz or .csv")
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a trajectory written by :meth:`save` (.npz or .csv)."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["metadata"]))
+                arrays = {k: data[k] for k in data.files if k != "metadata"}
+            return cls(**arrays, **{k: v for k, v in meta.items() if k in _META_FIELDS})
+        if suffix == ".csv":
+            with open(path) as fh:
+                header = fh.readline().strip().split(",")
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            n = (len(header) - 2) // 3
+            if len(header) != 3 * n + 2 or n % 3 or header != column_names(n // 3):
+                raise ValueError(f"{path}: not a ccdyn trajectory CSV (header {header[:4]}...)")
+            return cls(t=data[:, 0], q=data[:, 1:1 + n], qd=data[:, 1 + n:1 + 2 * n],
+                       tau=data[:, 1 + 2 * n:1 + 3 * n], energy=data[:, -1])
+        raise ValueError(f"unknown trajectory format {path.suffix!r}: use .npz or .csv")
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, type):
+        return obj.__name__
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+# ---- the integrator ------------------------------------------------------------------------
+class _Progress:
+    """A cheap one-line progress display on stderr (redrawn at most every 0.25 s)."""
+
+    def __init__(self, enabled, duration, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.duration = duration
+        self.start = time.perf_counter()
+        self.last = -math.inf
+        self.shown = False
+
+    def update(self, t, n_rhs, force=False):
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self.last < 0.25:
+            return
+        self.last = now
+        frac = min(max(t / self.duration, 0.0), 1.0) if self.duration > 0 else 1.0
+        bar = "#" * int(20 * frac)
+        self.stream.write(f"\r[ccdyn] [{bar:<20}] t = {t:.3f}/{self.duration:g} s "
+                          f"({100 * frac:5.1f}%), {n_rhs} rhs calls, {now - self.start:.1f} s")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self, t, n_rhs):
+        if self.enabled:
+            self.update(t, n_rhs, force=True)
+            if self.shown:
+                self.stream.write("\n")
+                self.stream.flush()
+
+
+class _DynamicsError(Exception):
+    pass
+
+
+def _actuation_function(actuation, n_dof):
+    """Normalise actuation to f(t, q, qd) -> tau (n_dof,); also return a description."""
+    if actuation is None:
+        zero = np.zeros(n_dof)
+        return (lambda t, q, qd: zero), True
+    if callable(actuation):
+        def f(t, q, qd):
+            tau = np.asarray(actuation(t, q, qd), dtype=float)
+            if tau.shape != (n_dof,):
+                raise ValueError(f"actuation(t, q, qd) must return shape ({n_dof},), "
+                                 f"got {tau.shape}")
+            return tau
+        return f, False
+    tau = np.array(actuation, dtype=float)
+    if tau.shape != (n_dof,):
+        raise ValueError(f"actuation must be None, a callable or a vector of length {n_dof}; "
+                         f"got shape {tau.shape}")
+    if not np.isfinite(tau).all():
+        raise ValueError("actuation must be finite")
+    return (lambda t, q, qd: tau), True
+
+
+def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
+             method=None, rtol=None, atol=None, dynamics_method="direct",
+             theta_min=THETA_MIN, r_min=R_MIN, case=None, **solver_options):
+    """Integrate qdd = robot.forward_dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
+
+    actuation: None (zero), a constant vector tau_act (length 3N), or a callable
+      f(t, q, qd) -> tau_act.
+    t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
+      run stops early). The solver's own steps are independent of it (dense output).
+    progress: show a progress line on stderr (default: when stderr is a terminal).
+    method, rtol, atol: the SciPy solver ("RK45", "DOP853", "Radau", "BDF", "LSODA" or an
+      OdeSolver subclass) and its tolerances; defaults DEFAULT_SOLVER = DOP853, rtol 1e-7,
+      atol 1e-9. Chosen by measurement (docs/simulation.md) against a DOP853 rtol=1e-12
+      reference, error = max over coordinates k of max_t |q_k - q_ref,k| / max_t |q_ref,k|
+      (relative_error), all three paper cases, both mass models, 2 s:
+
+        method  rtol/atol        rhs calls (free-fall/in-plane/out-of-plane)  error (max)
+        DOP853  1e-7/1e-9        ~ 25k-30k                                     < 2e-6
+        RK45    1e-6/1e-8        ~ 35k-40k                                     ...
+        Radau, BDF, LSODA (finite-difference Jacobian): more rhs evaluations, or larger
+        errors; see docs/simulation.md for the full table with wall times.
+
+      The extension mode (E A / L0 ~ 2e5 N/m) is only mildly stiff at this size, so an
+      explicit high-order method wins. Other keywords go to the OdeSolver (max_step,
+      first_step, ...).
+    dynamics_method: forward_dynamics method, "direct" (default) or "paper" (Eq. 40).
+    theta_min, r_min: the edge of the valid region. Terminal events stop the run when any
+      theta_i or r_i falls to these values; the trajectory then ends at the event, status 1,
+      with a message and a SimulationStopped warning. A ValueError or LinAlgError raised
+      by the dynamics also stops the run (status -1) and returns the part computed so far.
+    case: a name stored in the trajectory's metadata.
+
+    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata).
+    """
+    solver_defaults = dict(DEFAULT_SOLVER)
+    method = method or solver_defaults["method"]
+    if rtol is None:
+        rtol = solver_defaults["rtol"] if method == solver_defaults["method"] else 1e-6
+    if atol is None:
+        atol = solver_defaults["atol"] if method == solver_defaults["method"] else 1e-8
+    duration = float(duration)
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be a positive finite number of seconds, got {duration}")
+    n = robot.n_dof
+    q0 = np.array(q0, dtype=float)
+    qd0 = np.array(qd0, dtype=float) if qd0 is not None else np.zeros(n)
+    if q0.shape != (n,) or qd0.shape != (n,):
+        raise ValueError(f"q0 and qd0 must have shape ({n},); got {q0.shape}, {qd0.shape}")
+    robot.forward_dynamics(q0, qd0, np.zeros(n))  # validates q0 (theta, r > 0, finite)
+    if np.min(q0[0::3]) <= theta_min or np.min(q0[1::3]) <= r_min:
+        raise ValueError(f"q0 is at or beyond the edge of the valid region "
+                         f"(theta_i <= {theta_min} or r_i <= {r_min})")
+    tau_fn, tau_constant = _actuation_function(actuation, n)
+    if t_eval is None:
+        steps = max(int(round(duration / DEFAULT_OUTPUT_STEP)), 1)
+        t_eval = np.linspace(0.0, duration, steps + 1)
+    else:
+        t_eval = np.asarray(t_eval, dtype=float)
+        if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 \
+                or t_eval[-1] > duration * (1 + 1e-12):
+            raise ValueError("t_eval must be increasing times within [0, duration]")
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+    counter = [0]
+
+    def rhs(t, y):
+        if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
+            q, qd = y[:n].T, y[n:].T
+            if tau_constant:
+                tau = np.broadcast_to(tau_fn(t, q[0], qd[0]), q.shape)
+            else:
+                tau = np.stack([tau_fn(t, q[k], qd[k]) for k in range(q.shape[0])])
+            counter[0] += q.shape[0]
+            try:
+                qdd = robot.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
+                                             np.ascontiguousarray(tau), method=dynamics_method)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise _DynamicsError(t, exc) from None
+            return np.concatenate([qd.T, qdd.T])
+        q, qd = y[:n], y[n:]
+        counter[0] += 1
+        try:
+            qdd = robot.forward_dynamics(q, qd, tau_fn(t, q, qd), method=dynamics_method)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise _DynamicsError(t, exc) from None
+        return np.concatenate([qd, qdd])
+
+    def edge(y):
+        """Event functions: theta_i - theta_min, r_i - r_min (positive inside)."""
+        return np.concatenate([y[0:n:3] - theta_min, y[1:n:3] - r_min])
+
+    def event_name(k):
+        N = robot.n_segments
+        return (f"theta_{k + 1} reached {theta_min:g}" if k < N
+                else f"r_{k - N + 1} reached {r_min:g}")
+
+    solver_cls = integrate._ivp.ivp.METHODS.get(method, method) if isinstance(method, str) \
+        else method
+    if isinstance(solver_cls, str):
+        raise ValueError(f"unknown method {method!r}")
+    implicit = solver_cls in (integrate.Radau, integrate.BDF)
+    options = dict(solver_options)
+    if implicit:
+        options.setdefault("vectorized", True)
+    y0 = np.concatenate([q0, qd0])
+
+    wall0 = time.perf_counter()
+    bar = _Progress(progress, duration)
+    status, message = 0, "reached the end of the requested duration"
+    ts, ys = [t_eval[:1]], [y0[None, :]]  # t_eval[0] == 0 is the initial state
+    if t_eval[0] > 0:
+        ts, ys = [], []
+    next_out = 1 if t_eval[0] == 0 else 0
+    n_steps = 0
+    try:
+        solver = solver_cls(rhs, 0.0, y0, duration, rtol=rtol, atol=atol, **options)
+        g_old = edge(y0)
+        while True:
+            if solver.status != "running":
+                break
+            msg = solver.step()
+            if solver.status == "failed":
+                status, message = -1, f"solver failed at t = {solver.t:.6g} s: {msg}"
+                break
+            n_steps += 1
+            t_old, t_new = solver.t_old, solver.t
+            sol = None
+            g_new = edge(solver.y)
+            t_stop = None
+            crossed = np.flatnonzero((g_old > 0) & (g_new <= 0))
+            if crossed.size:
+                sol = solver.dense_output()
+                roots = []
+                for k in crossed:
+                    root = optimize.brentq(lambda tt: edge(sol(tt))[k], t_old, t_new,
+                                           xtol=4 * np.finfo(float).eps * max(1.0, abs(t_new)))
+                    roots.append((root, k))
+                t_stop, k_stop = min(roots)
+            g_old = g_new
+            t_lim = t_new if t_stop is None else t_stop
+            j = np.searchsorted(t_eval, t_lim, side="right")
+            if j > next_out:
+                sol = sol or solver.dense_output()
+                tt = t_eval[next_out:j]
+                ts.append(tt)
+                ys.append(np.atleast_2d(sol(tt).T))
+                next_out = j
+            if t_stop is not None:
+                y_stop = sol(t_stop)
+                if not ts or ts[-1][-1] < t_stop:
+                    ts.append(np.array([t_stop]))
+                    ys.append(y_stop[None, :])
+                status = 1
+                message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
+                           f"{event_name(k_stop)}")
+                break
+            bar.update(t_new, counter[0])
+            if solver.status == "finished":
+                break
+    except _DynamicsError as exc:
+        t_fail, err = exc.args
+        status = -1
+        message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
+                   f"returning the trajectory up to the last accepted step")
+    wall = time.perf_counter() - wall0
+    t_last = ts[-1][-1] if ts else 0.0
+    bar.close(t_last, counter[0])
+
+    t = np.concatenate(ts) if ts else np.empty(0)
+    y = np.concatenate(ys) if ys else np.empty((0, 2 * n))
+    # keep only valid, finite states (interpolants may not be trusted past a failure)
+    good = np.isfinite(y).all(axis=1) & (y[:, 0:n:3] > 0).all(axis=1) \
+        & (y[:, 1:n:3] > 0).all(axis=1)
+    if not good.all():
+        first_bad = int(np.argmin(good))
+        t, y = t[:first_bad], y[:first_bad]
+        if status == 0:
+            status, message = -1, "non-finite or invalid interpolated state; truncated"
+    q, qd = y[:, :n], y[:, n:]
+    tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
+    if len(t):
+        kinetic, potential = robot.energy(q, qd)
+    else:
+        kinetic = potential = np.empty(0)
+    if status != 0:
+        warnings.warn(message, SimulationStopped, stacklevel=2)
+    solver_info = dict(method=getattr(solver_cls, "__name__", str(solver_cls)), rtol=rtol,
+                       atol=atol, dynamics_method=dynamics_method,
+                       **{k: v for k, v in options.items()
+                          if isinstance(v, (int, float, str, bool))})
+    return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential, kinetic=kinetic,
+                      potential=potential, case=case, robot=robot_description(robot),
+                      n_rhs=counter[0], n_steps=n_steps, wall_time=wall, status=status,
+                      message=message, solver=solver_info, duration=duration)

@@ -1,0 +1,129 @@
+"""The symbolic derivation: proofs, and that generated/ is what the derivation produces."""
+import difflib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import sympy as sp
+
+from ccdyn_derive import codegen, integrals, proofs
+from ccdyn_derive.symbols import theta
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def proof_results():
+    return proofs.run_all(verbose=False)
+
+
+def test_every_proof_has_zero_residual(proof_results):
+    failing = {k: v for k, v in proof_results.items() if v}
+    assert not failing, f"non-zero residuals: {failing}"
+    assert len(proof_results) == 10
+
+
+def test_zero_test_detects_a_nonzero_trig_identity():
+    x = sp.Symbol("x")
+    assert proofs.is_zero(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x))
+    assert not proofs.is_zero(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x) + sp.Rational(1, 10**12))
+
+
+def test_lagrange_integrated_forms_agree_and_the_check_can_fail():
+    assert proofs.check_lagrange_integrated() < 1e-25
+    corrupted = integrals.q_v("regularized").copy()
+    corrupted[1, 3] = corrupted[1, 3] * (1 + sp.Rational(1, 10**6))  # one Q_vv entry off
+    assert proofs.check_lagrange_integrated(q_vv_source=corrupted) > 1e-9
+
+
+@pytest.mark.parametrize("form", ["paper", "regularized"])
+def test_series_matches_closed_form_and_high_precision(form):
+    """Series below the switch and closed form above agree with 40-digit evaluation."""
+    import mpmath
+    closed, series = integrals.q_v(form), integrals.q_v_series(form)
+    for value in (0.05, 0.5, 0.999):
+        exact = closed.subs(theta, sp.Rational(value).limit_denominator(10**6)).evalf(40)
+        approx = series.subs(theta, sp.Rational(value).limit_denominator(10**6)).evalf(40)
+        for a, b in zip(exact, approx):
+            assert abs(a - b) <= 1e-17 * max(abs(a), mpmath.mpf("1e-30")) + 1e-30
+
+
+def _derive_into(path):
+    return subprocess.Popen([sys.executable, "-m", "ccdyn_derive", "--out", str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture(scope="module")
+def fresh_derivations(tmp_path_factory):
+    """Two independent runs of the derivation (in parallel), with different hash seeds."""
+    a, b = tmp_path_factory.mktemp("derive_a") / "g", tmp_path_factory.mktemp("derive_b") / "g"
+    procs = [_derive_into(a), _derive_into(b)]
+    for p in procs:
+        out, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+    return a, b
+
+
+def _diff(path_a, path_b):
+    return "".join(difflib.unified_diff(path_a.read_text().splitlines(True),
+                                        path_b.read_text().splitlines(True),
+                                        str(path_a), str(path_b), n=2))[:20000]
+
+
+def test_make_derive_twice_gives_identical_bytes(fresh_derivations):
+    a, b = fresh_derivations
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    for name in names:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), _diff(a / name, b / name)
+
+
+def test_committed_generated_is_up_to_date(fresh_derivations):
+    """Fails with a diff when generated/ differs from a fresh derivation: run `make derive`."""
+    fresh, _ = fresh_derivations
+    committed = ROOT / "generated"
+    for name in sorted(p.name for p in fresh.iterdir()):
+        assert (committed / name).exists(), f"generated/{name} missing: run `make derive`"
+        assert (committed / name).read_bytes() == (fresh / name).read_bytes(), (
+            "generated/ is out of date; run `make derive`\n" + _diff(committed / name,
+                                                                     fresh / name))
+
+
+def test_manifest_records_the_input_hash():
+    manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
+    assert manifest["inputs_sha256"] == codegen.input_hash()
+
+
+def test_generated_files_have_banner_and_no_dates():
+    import re
+    for name in ("ccdyn.c", "ccdyn.h", "kernels.py", "__init__.py"):
+        text = (ROOT / "generated" / name).read_text()
+        head = text[:400]
+        assert "do not edit" in head and "templates/" in head, name
+        assert not re.search(r"20\d\d-\d\d-\d\d", text), name
+        assert sp.__version__ not in head
+
+
+def test_interrupted_write_never_leaves_half_written_directory(tmp_path, monkeypatch):
+    target = tmp_path / "generated"
+    codegen.write_generated({"a.txt": "old\n", "b.txt": "old\n"}, target)
+    calls = []
+    real_rename = os.rename
+
+    def failing_rename(src, dst):
+        calls.append((src, dst))
+        if Path(dst) == target:
+            raise KeyboardInterrupt  # interrupted between the two renames
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(os, "rename", failing_rename)
+    with pytest.raises(KeyboardInterrupt):
+        codegen.write_generated({"a.txt": "new\n", "b.txt": "new\n"}, target)
+    monkeypatch.setattr(os, "rename", real_rename)
+    # the next run restores and completes; contents are never a mix
+    codegen.write_generated({"a.txt": "new\n", "b.txt": "new\n"}, target)
+    assert {p.read_text() for p in target.iterdir()} == {"new\n"}
+    assert not list(tmp_path.glob(".generated-*"))
