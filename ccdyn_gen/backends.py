@@ -8,11 +8,13 @@ the compiler's stderr) and the NumPy backend instead; it never crashes.
 import hashlib
 import importlib.machinery
 import importlib.util
+import math
 import os
 import re
 import shutil
 import sys
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -161,73 +163,82 @@ class CBackend:
         self.ffi, self.lib = load_c_library()
         self.n_segments = n_segments
         self.n = self.lib.ccdyn_n_dof(n_segments)
-        work = self.lib.ccdyn_work_size(n_segments)
-        if self.n != 3 * n_segments or work <= 0:
-            raise BackendUnavailable("the C library reports unexpected sizes")
+        self.work_size = self.lib.ccdyn_work_size(n_segments)
         self.param_size = self.lib.ccdyn_param_size(n_segments)
-        self.work_size = work
+        if self.n != 3 * n_segments or self.work_size <= 0:
+            raise BackendUnavailable("the C library reports unexpected sizes")
+        # scratch per thread: the C calls release the GIL, so threads may call concurrently
+        self._local = threading.local()
 
-    @property
-    def _work_ptr(self):
-        # fresh scratch per call: the C code releases the GIL, so calls may run concurrently
-        return self.ffi.from_buffer("double[]", np.empty(self.work_size))
+    def _work(self):
+        try:
+            return self._local.work
+        except AttributeError:
+            buffer = np.empty(self.work_size)
+            self._local.work = (buffer, self.ffi.from_buffer("double[]", buffer))
+            return self._local.work
 
-    def _ptr(self, a):
-        return self.ffi.from_buffer("double[]", a)
-
-    def _check(self, status, what):
+    def _run(self, func, what, out, *head_and_arrays):
+        ptr = self.ffi.from_buffer
+        args = [a if type(a) is int else ptr("double[]", a) for a in head_and_arrays]
+        status = func(*args, self._work()[1], ptr("double[]", out))
         if status != 0:
+            if status == -3:
+                raise np.linalg.LinAlgError(f"{what}: mass matrix not positive definite to "
+                                            "working precision")
             raise ValueError(f"{what}: {ERRORS.get(status, status)}")
-
-    def _call(self, func, batch, out_tail, *arrays, what, method=None):
-        count = int(np.prod(batch)) if batch else 1
-        out = np.empty(tuple(batch) + out_tail)
-        head = (self.n_segments, count) if method is None else (self.n_segments, count, method)
-        status = func(*head, *[self._ptr(a) for a in arrays], self._work_ptr, self._ptr(out))
-        self._check(status, what)
         return out
 
+    def _count(self, q):
+        return math.prod(q.shape[:-1])
+
     def generalized_forces(self, q, qd, qdd, p):
-        return self._call(self.lib.ccdyn_generalized_forces, q.shape[:-1], (self.n,), q, qd, qdd,
-                          p, what="generalized forces")
+        out = np.empty(q.shape)
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_generalized_forces(
+            self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q), ptr("double[]", qd),
+            ptr("double[]", qdd), ptr("double[]", p), self._work()[1], ptr("double[]", out))
+        if status != 0:
+            raise ValueError(f"generalized forces: {ERRORS.get(status, status)}")
+        return out
 
     def load_terms(self, q, qd, qdd, p):
-        return self._call(self.lib.ccdyn_load_terms, q.shape[:-1], (5, self.n), q, qd, qdd, p,
-                          what="load terms")
+        out = np.empty(q.shape[:-1] + (5, self.n))
+        return self._run(self.lib.ccdyn_load_terms, "load terms", out, self.n_segments,
+                         self._count(q), q, qd, qdd, p)
 
     def mass_matrix(self, q, p):
-        return self._call(self.lib.ccdyn_mass_matrix, q.shape[:-1], (self.n, self.n), q, p,
-                          what="mass matrix")
+        out = np.empty(q.shape + (self.n,))
+        return self._run(self.lib.ccdyn_mass_matrix, "mass matrix", out, self.n_segments,
+                         self._count(q), q, p)
 
     def actuator_jacobian(self, q, p):
-        batch = q.shape[:-1]
-        out = np.empty(tuple(batch) + (self.n, self.n))
-        count = int(np.prod(batch)) if batch else 1
-        status = self.lib.ccdyn_actuator_jacobian(self.n_segments, count, self._ptr(q),
-                                                  self._ptr(p), self._ptr(out))
-        self._check(status, "actuator Jacobian")
+        out = np.empty(q.shape + (self.n,))
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_actuator_jacobian(self.n_segments, self._count(q),
+                                                  ptr("double[]", q), ptr("double[]", p),
+                                                  ptr("double[]", out))
+        if status != 0:
+            raise ValueError(f"actuator Jacobian: {ERRORS.get(status, status)}")
         return out
 
     def inverse_dynamics(self, q, qd, qdd, p):
-        return self._call(self.lib.ccdyn_inverse_dynamics, q.shape[:-1], (self.n,), q, qd, qdd,
-                          p, what="inverse dynamics")
+        out = np.empty(q.shape)
+        return self._run(self.lib.ccdyn_inverse_dynamics, "inverse dynamics", out,
+                         self.n_segments, self._count(q), q, qd, qdd, p)
 
     def forward_dynamics(self, q, qd, tau, p, method):
-        code = {"direct": 0, "paper": 1}[method]
-        batch = q.shape[:-1]
-        count = int(np.prod(batch)) if batch else 1
-        out = np.empty(tuple(batch) + (self.n,))
-        status = self.lib.ccdyn_forward_dynamics(self.n_segments, count, code, self._ptr(q),
-                                                 self._ptr(qd), self._ptr(tau), self._ptr(p),
-                                                 self._work_ptr, self._ptr(out))
-        if status == -3:
-            raise np.linalg.LinAlgError("forward dynamics: mass matrix not positive definite to "
-                                        "working precision")
-        self._check(status, "forward dynamics")
-        return out
+        out = np.empty(q.shape)
+        return self._run(self.lib.ccdyn_forward_dynamics, "forward dynamics", out,
+                         self.n_segments, self._count(q), FD_METHODS[method], q, qd, tau, p)
 
     def energy(self, q, qd, p):
-        return self._call(self.lib.ccdyn_energy, q.shape[:-1], (2,), q, qd, p, what="energy")
+        out = np.empty(q.shape[:-1] + (2,))
+        return self._run(self.lib.ccdyn_energy, "energy", out, self.n_segments, self._count(q),
+                         q, qd, p)
+
+
+FD_METHODS = {"direct": 0, "paper": 1}
 
 
 def make_backend(name, n_segments):

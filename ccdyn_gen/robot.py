@@ -6,12 +6,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import backends, validation
+from .validation import check_result
 
 MASS_MODELS = {"consistent": 0.0, "paper": 1.0}
 PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
                      bending_stiffness=0.25, mass=0.255, damping=0.05)
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 ACTUATOR_CONDITION_WARNING = 1e10
+_Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q", "qd", "tau_act")
 
 
 class SingularityWarning(RuntimeWarning):
@@ -102,30 +104,31 @@ class Robot:
         return Robot(segments, **{**current, **options})
 
     # ---- checked inputs -------------------------------------------------------------------
-    def _states(self, **arrays):
-        return validation.states(self.n_dof, self.n_segments, **arrays)
+    def _states(self, names, *values):
+        return validation.states(self.n_dof, self.n_segments, names, values)
 
     # ---- dynamics -------------------------------------------------------------------------
     def generalized_forces(self, q, qd, qdd):
         """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N)."""
-        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
-        return self._backend.generalized_forces(q, qd, qdd, self.params)
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        return check_result("generalized forces",
+                            self._backend.generalized_forces(q, qd, qdd, self.params))
 
     def load_terms(self, q, qd, qdd):
         """Each load term: dict inertia, gravity, extension, bending, damping -> (..., 3N)."""
-        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
-        terms = self._backend.load_terms(q, qd, qdd, self.params)
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        terms = check_result("load terms", self._backend.load_terms(q, qd, qdd, self.params))
         names = ("inertia", "gravity", "extension", "bending", "damping")
         return {name: terms[..., k, :] for k, name in enumerate(names)}
 
     def mass_matrix(self, q):
         """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
-        (q,), _ = self._states(q=q)
-        return self._backend.mass_matrix(q, self.params)
+        (q,) = self._states(_Q, q)
+        return check_result("mass matrix", self._backend.mass_matrix(q, self.params))
 
     def actuator_jacobian(self, q):
         """J_act = dl/dq (Eqs. 31-35), block diagonal, shape (..., 3N, 3N)."""
-        (q,), _ = self._states(q=q)
+        (q,) = self._states(_Q, q)
         return self._backend.actuator_jacobian(q, self.params)
 
     def actuator_condition(self, q):
@@ -141,14 +144,15 @@ class Robot:
         J_act is singular at theta = 0; when a segment's actuator Jacobian has a condition
         number above 1e10 a :class:`SingularityWarning` is issued (see actuator_condition).
         """
-        (q, qd, qdd), _ = self._states(q=q, qd=qd, qdd=qdd)
-        if q[..., 0::3].min() < 1e-3:
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        if (min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3:
             cond = self.actuator_condition(q)
             if not np.all(cond < ACTUATOR_CONDITION_WARNING):
                 warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
                               f"{np.max(cond):.3g}; theta -> 0): tau_act is ill-determined",
                               SingularityWarning, stacklevel=2)
-        return self._backend.inverse_dynamics(q, qd, qdd, self.params)
+        return check_result("inverse dynamics",
+                            self._backend.inverse_dynamics(q, qd, qdd, self.params))
 
     def forward_dynamics(self, q, qd, tau_act, method="direct"):
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
@@ -158,13 +162,14 @@ class Robot:
         """
         if method not in ("direct", "paper"):
             raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
-        (q, qd, tau), _ = self._states(q=q, qd=qd, tau_act=tau_act)
-        return self._backend.forward_dynamics(q, qd, tau, self.params, method)
+        q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
+        return check_result("forward dynamics",
+                            self._backend.forward_dynamics(q, qd, tau, self.params, method))
 
     def energy(self, q, qd):
         """(kinetic, potential): T and V = V_gvt + V_ext + V_bnd, each of shape (...)."""
-        (q, qd), _ = self._states(q=q, qd=qd)
-        e = self._backend.energy(q, qd, self.params)
+        q, qd = self._states(_Q_QD, q, qd)
+        e = check_result("energy", self._backend.energy(q, qd, self.params))
         return e[..., 0], e[..., 1]
 
     def mass_matrix_condition(self, q):
@@ -181,7 +186,7 @@ class Robot:
     def backbone(self, q, n_points=21):
         """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
         from ccdyn_kernels import kernels
-        (q,), _ = self._states(q=q)
+        (q,) = self._states(_Q, q)
         return kernels.backbone(q, self.params, int(n_points))
 
     def tip_position(self, q):

@@ -121,7 +121,7 @@ def column_names(n_segments):
     return ["t"] + coords + rates + taus + ["energy"]
 
 
-_META_FIELDS = ("case", "robot", "n_rhs", "n_steps", "wall_time", "status", "message",
+_META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "status", "message",
                 "solver", "duration")
 
 
@@ -132,7 +132,9 @@ class Trajectory:
     t (K,); q, qd, tau (K, 3N): coordinates, rates and actuator forces tau_act(t, q, qd);
     energy (K,): total energy T + V (kinetic, potential separately in .kinetic, .potential).
     Metadata: case (name or None), robot (robot_description dict), n_rhs (number of states
-    at which the forward dynamics was evaluated), n_steps (accepted solver steps), wall_time
+    at which the forward dynamics was evaluated), n_calls (number of calls of the right-hand
+    side; smaller than n_rhs when an implicit method evaluates its finite-difference Jacobian
+    in one batched call), n_steps (accepted solver steps), wall_time
     (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
     solver or the dynamics failed), message, solver (method and options), duration
     (requested, s).
@@ -147,6 +149,7 @@ class Trajectory:
     case: str = None
     robot: dict = field(default_factory=dict)
     n_rhs: int = 0
+    n_calls: int = 0
     n_steps: int = 0
     wall_time: float = 0.0
     status: int = 0
@@ -348,9 +351,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
 
-    counter = [0]
+    counter = [0, 0]  # states evaluated, function calls
 
     def rhs(t, y):
+        counter[1] += 1
         if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
             q, qd = y[:n].T, y[n:].T
             if tau_constant:
@@ -477,5 +481,5 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                           if isinstance(v, (int, float, str, bool))})
     return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential, kinetic=kinetic,
                       potential=potential, case=case, robot=robot_description(robot),
-                      n_rhs=counter[0], n_steps=n_steps, wall_time=wall, status=status,
+                      n_rhs=counter[0], n_calls=counter[1], n_steps=n_steps, wall_time=wall, status=status,
                       message=message, solver=solver_info, duration=duration)

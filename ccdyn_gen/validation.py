@@ -8,11 +8,12 @@ import numbers
 import numpy as np
 
 COORDINATE_NAMES = ("theta", "r", "phi")
+_FLOAT64 = np.dtype(np.float64)
 
 
 def as_float_array(name, value):
     """Convert to a float64 ndarray, rejecting what cannot become finite real float64 numbers."""
-    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
         return value
     if isinstance(value, (str, bytes)):
         raise TypeError(f"{name} must be an array of real numbers, got a {type(value).__name__}")
@@ -48,38 +49,65 @@ def check_coordinates(name, q):
                              f"(got {value!r}); {label} <= 0 is outside the model's valid region")
 
 
-def states(n_dof, n_segments, **arrays):
+def _quick_ok(arrays):
+    """True if every value is finite and every theta_i, r_i > 0 (cheap; False may be spurious,
+    e.g. when a sum of huge finite values overflows; the caller then checks value by value)."""
+    q = arrays[0]
+    if q.size <= 96 and all(a.ndim == 1 for a in arrays):  # one state: Python floats win
+        values = q.tolist()
+        total = sum(values)
+        for a in arrays[1:]:
+            total += sum(a.tolist())
+        return math.isfinite(total) and min(values[0::3]) > 0 and min(values[1::3]) > 0
+    total = sum(float(np.add.reduce(a, axis=None)) for a in arrays)
+    return (math.isfinite(total) and bool(q[..., 0::3].min() > 0)
+            and bool(q[..., 1::3].min() > 0))
+
+
+def states(n_dof, n_segments, names, values):
     """Validate and broadcast state arrays of shape (..., n_dof).
 
-    Returns (list of C-contiguous float64 arrays with a common shape, batch shape).
-    The first keyword must be ``q`` when coordinates are checked.
+    ``names``/``values``: the arguments, ``q`` first (its theta_i and r_i must be > 0).
+    Returns a list of C-contiguous float64 arrays of one common shape.
     """
     out = []
-    for name, value in arrays.items():
-        arr = as_float_array(name, value)
-        if arr.ndim == 0 or arr.shape[-1] != n_dof:
+    for name, value in zip(names, values):
+        if type(value) is not np.ndarray or value.dtype is not _FLOAT64:
+            value = as_float_array(name, value)
+        shape = value.shape
+        if not shape or shape[-1] != n_dof:
             raise ValueError(f"{name} must have shape (..., {n_dof}) (3 coordinates for each of "
-                             f"{n_segments} segment(s)); got shape {arr.shape}")
-        out.append(arr)
-    # fast path: everything finite and q in range; otherwise find the culprit and say so
-    total = math.fsum(float(a.sum()) for a in out) if len(out) > 1 else float(out[0].sum())
-    q = out[0]
-    qv = q.reshape(-1, 3)[:, :2]
-    if not (math.isfinite(total) and qv.size and qv.min() > 0):
-        for name, arr in zip(arrays, out):
+                             f"{n_segments} segment(s)); got shape {shape}")
+        if not value.flags.c_contiguous:
+            value = np.ascontiguousarray(value)
+        out.append(value)
+    if not _quick_ok(out):  # find the culprit and say so (or it was only an overflow)
+        for name, arr in zip(names, out):
             if name == "q":
                 check_coordinates(name, arr)
             else:
                 check_finite(name, arr)
-    shapes = [a.shape for a in out]
-    if any(s != shapes[0] for s in shapes):
-        try:
-            out = np.broadcast_arrays(*out)
-        except ValueError:
-            raise ValueError("batch shapes cannot broadcast together: " + ", ".join(
-                f"{name} {shape}" for name, shape in zip(arrays, shapes))) from None
-    out = [np.ascontiguousarray(a) for a in out]
-    return out, out[0].shape[:-1]
+    shape = out[0].shape
+    for a in out:
+        if a.shape != shape:
+            try:
+                return [np.ascontiguousarray(b) for b in np.broadcast_arrays(*out)]
+            except ValueError:
+                raise ValueError("batch shapes cannot broadcast together: " + ", ".join(
+                    f"{name} {b.shape}" for name, b in zip(names, out))) from None
+    return out
+
+
+def check_result(what, out):
+    """Finite input can still overflow (e.g. |qd| ~ 1e200): never hand back silent NaN/inf."""
+    if out.ndim == 1 and out.size <= 96:
+        ok = math.isfinite(sum(out.tolist()))
+    else:
+        ok = math.isfinite(float(np.add.reduce(out, axis=None)))
+    if not ok and not np.isfinite(out).all():
+        raise FloatingPointError(f"{what}: the result is not finite (overflow: the inputs are "
+                                 "finite but too large for float64 arithmetic)")
+    return out
 
 
 def positive_parameter(owner, name, value, allow_zero=False):

@@ -1159,7 +1159,7 @@ def _rotate(R, v, transpose=False):
     return numpy.einsum("...ba,...b->...a" if transpose else "...ab,...b->...a", R, v)
 
 
-def _inertial_forces(q, qd, qdd, p, with_gravity):
+def _inertial_forces(q, qd, qdd, p, with_gravity, integrals_fn=None):
     N = q.shape[-1] // 3
     shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1])
     base = numpy.zeros(shape + (9,))
@@ -1169,7 +1169,7 @@ def _inertial_forces(q, qd, qdd, p, with_gravity):
     for i in range(N):
         s = slice(3 * i, 3 * i + 3)
         qi, qdi, qddi = q[..., s], qd[..., s], qdd[..., s]
-        (force,) = segment_inertia(qi, qdi, qddi, base, integrals(qi[..., 0]),
+        (force,) = segment_inertia(qi, qdi, qddi, base, (integrals_fn or integrals)(qi[..., 0]),
                                    _slice_mass(p, i, qi))
         segments.append((force,) + segment_frame(qi))
         (base,) = segment_tip_motion(qi, qdi, qddi, base)
@@ -1203,10 +1203,15 @@ def _as_arrays(*arrays):
     return [numpy.asarray(a, dtype=float) for a in arrays]
 
 
-def generalized_forces(q, qd, qdd, p):
-    """tau_load = ID(q, qd, qdd) (Eq. 3 right-hand side), shape (..., n)."""
+def generalized_forces(q, qd, qdd, p, integrals_fn=None):
+    """tau_load = ID(q, qd, qdd) (Eq. 3 right-hand side), shape (..., n).
+
+    integrals_fn: optional replacement for :func:`integrals` (theta (...,) -> Q_v (..., 45)),
+    e.g. a numerical quadrature for comparisons; the default is the derived closed form.
+    """
     q, qd, qdd, p = _as_arrays(q, qd, qdd, p)
-    return _inertial_forces(q, qd, qdd, p, True) + _elastic(q, qd, p).sum(axis=-2)
+    return (_inertial_forces(q, qd, qdd, p, True, integrals_fn)
+            + _elastic(q, qd, p).sum(axis=-2))
 
 
 def load_terms(q, qd, qdd, p):
@@ -1223,8 +1228,11 @@ def load_terms(q, qd, qdd, p):
                              axis=-2)
 
 
-def mass_matrix(q, p):
-    """H(q) = sum_i E_i^T K_i E_i (J_v^T o Q_vv o J_v per segment), shape (..., n, n)."""
+def mass_matrix(q, p, integrals_fn=None):
+    """H(q) = sum_i E_i^T K_i E_i (J_v^T o Q_vv o J_v per segment), shape (..., n, n).
+
+    integrals_fn: as for :func:`generalized_forces`.
+    """
     q, p = _as_arrays(q, p)
     N, n = q.shape[-1] // 3, q.shape[-1]
     shape = q.shape[:-1]
@@ -1233,7 +1241,7 @@ def mass_matrix(q, p):
     for i in range(N):
         s = slice(3 * i, 3 * i + 3)
         qi = q[..., s]
-        (K,) = segment_mass(qi, integrals(qi[..., 0]), _slice_mass(p, i, qi))
+        (K,) = segment_mass(qi, (integrals_fn or integrals)(qi[..., 0]), _slice_mass(p, i, qi))
         K = K.reshape(shape + (9, 9))
         E = numpy.concatenate([B, numpy.zeros(shape + (3, n))], axis=-2)
         E[..., 6:9, s] = numpy.eye(3)
@@ -1277,21 +1285,24 @@ def _cholesky_solve(H, rhs):
     return numpy.linalg.solve(numpy.swapaxes(L, -1, -2), y)[..., 0]
 
 
-def forward_dynamics(q, qd, tau, p, method="direct"):
+def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None):
     """qdd from H qdd = J_act^T tau - ID(q, qd, 0) (Eq. 41).
 
     method "direct": H from Q_vv; "paper": H column by column from Eq. 40.
+    integrals_fn: as for :func:`generalized_forces`.
     """
     q, qd, tau, p = _as_arrays(q, qd, tau, p)
     n = q.shape[-1]
     zero = numpy.zeros(n)
     J = actuator_jacobian(q, p)
-    rhs = numpy.einsum("...ka,...k->...a", J, tau) - generalized_forces(q, qd, zero, p)
+    rhs = numpy.einsum("...ka,...k->...a", J, tau) - generalized_forces(q, qd, zero, p,
+                                                                        integrals_fn)
     if method == "direct":
-        H = mass_matrix(q, p)
+        H = mass_matrix(q, p, integrals_fn)
     elif method == "paper":
-        bias = _inertial_forces(q, qd, zero, p, True)
-        cols = [_inertial_forces(q, qd, numpy.eye(n)[a], p, True) - bias for a in range(n)]
+        bias = _inertial_forces(q, qd, zero, p, True, integrals_fn)
+        cols = [_inertial_forces(q, qd, numpy.eye(n)[a], p, True, integrals_fn) - bias
+                for a in range(n)]
         H = numpy.stack(cols, axis=-1)
         H = 0.5 * (H + numpy.swapaxes(H, -1, -2))
     else:

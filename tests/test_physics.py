@@ -155,28 +155,34 @@ def settled_free_fall_state():
     k0 = 0.13
     q0 = np.array([k0 * 0.24, 1 / k0, -math.pi / 2] * 2)
     y0 = np.concatenate([q0, np.zeros(6)])
-    sol = solve_ivp(_rhs(robot, np.zeros(6)), (0.0, 1.5), y0, method="Radau", rtol=1e-7,
+    # (LSODA: ~1 s; the extension mode makes this stiff for explicit methods)
+    sol = solve_ivp(_rhs(robot, np.zeros(6)), (0.0, 1.5), y0, method="LSODA", rtol=1e-7,
                     atol=1e-9)
     assert sol.success, sol.message
     y = sol.y[:, -1]
-    assert (y[0:6:3] > 0.05).all()        # both segments still bent
+    # settled: theta_1 ~ 0.160, theta_2 ~ 0.0227 (segment 2 almost straight), nearly at rest
+    assert (y[0:6:3] > 0.01).all()
+    assert np.abs(y[6:]).max() < 0.1
     return y
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state, backend):
+@pytest.mark.parametrize("backend,t_end", [("c", 0.3), ("numpy", 0.04)])
+def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state, backend, t_end):
+    """Consistent mass, c = 0, tau_act = 0, started near the settled free-fall equilibrium
+    (perturbed, small velocity), DOP853 with rtol 1e-10 / atol 1e-12.  Measured drift:
+    1.2e-8 of max T over 0.3 s (C backend); the threshold 2e-7 leaves ~15x headroom.
+    The NumPy backend is ~1 ms per call, hence its shorter run."""
     rng = np.random.default_rng(42)
     seg0 = Segment(**{**TABLE1, "damping": 0.0})
     robot = Robot([seg0, seg0], mass_model="consistent", backend=backend)
     y0 = settled_free_fall_state.copy()
     n = 6
     y0[:n] *= 1 + 1e-3 * rng.uniform(-1, 1, n)   # small perturbation of the settled shape
-    y0[n:] = 0.05 * rng.uniform(-1, 1, n)         # and a small velocity
-    y0[n + 1::3] *= y0[1:n:3]                     # rdot ~ 0.05 r
-    t_end = 0.3
+    # and a small velocity: relative rates of theta and r up to 0.5 /s, phi rates 0.5 rad/s
+    y0[n:] = 0.5 * rng.uniform(-1, 1, n) * np.where(np.arange(n) % 3 == 2, 1.0, np.abs(y0[:n]))
     sol = solve_ivp(_rhs(robot, np.zeros(n)), (0.0, t_end), y0, method="DOP853", rtol=1e-10,
-                    atol=1e-12, t_eval=np.linspace(0.0, t_end, 301))
+                    atol=1e-12, t_eval=np.linspace(0.0, t_end, 101))
     assert sol.success, sol.message
     T, V = _total_energy(robot, sol.y)
     E = T + V
@@ -185,7 +191,7 @@ def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state,
     print(f"\n[{backend}] energy drift / max T = {drift:.3e} (max T {scale:.3e}, "
           f"V range {np.ptp(V):.3e}, nfev {sol.nfev})")
     assert np.ptp(V) > 0.1 * scale           # the motion really moves energy around
-    assert drift < 1e-6
+    assert drift < 2e-7
     # with damping back on, the same motion must lose energy (the check can fail)
     seg1 = Segment(**{**TABLE1, "damping": 0.5})
     robot_d = Robot([seg1, seg1], mass_model="consistent", backend=backend)
@@ -195,12 +201,19 @@ def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state,
     assert (Td + Vd)[-1] < (Td + Vd)[0] - 1e3 * drift * scale
 
 
-def _energy_rate_fd(robot, q, qd, qdd, h):
-    """dE/dt at s = 0 along q + qd s + qdd s^2/2, qd + qdd s, 4th-order central difference."""
+def _energy_rate_fd(robot, q, qd, qdd, rel_step=2e-3):
+    """dE/dt at s = 0 along q + qd s + qdd s^2/2, qd + qdd s (5-point central difference).
+
+    The step is chosen per state as rel_step times the time scale on which the path moves
+    by its own size (random states far from rest have |qdd| up to ~1e6)."""
+    scale = np.where(np.arange(q.shape[-1]) % 3 == 2, 1.0, np.abs(q))
+    rate = np.maximum(np.abs(qd) / scale, np.sqrt(np.abs(qdd) / scale)).max(axis=-1)
+    h = (rel_step / np.maximum(rate, 1.0))[..., None]
+
     def E(s):
         T, V = robot.energy(q + qd * s + qdd * s * s / 2, qd + qdd * s)
         return np.asarray(T) + np.asarray(V)
-    return (8 * (E(h) - E(-h)) - (E(2 * h) - E(-2 * h))) / (12 * h)
+    return (8 * (E(h) - E(-h)) - (E(2 * h) - E(-2 * h))) / (12 * h[..., 0]), h[..., 0]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -223,10 +236,11 @@ def test_power_balance(N, backend):
                 for k in ("inertia", "gravity", "extension", "bending", "damping"))
     flows = flows + np.abs(np.einsum("...i,...i->...", qd, JT_tau))
     T, V = robot.energy(q, qd)
-    rate = _energy_rate_fd(robot, q, qd, qdd, 1e-4)
+    rate, h = _energy_rate_fd(robot, q, qd, qdd)
     err = np.abs(rate - power)
-    # finite-difference error ~ eps |E| / h plus h^4 terms
-    tol = 1e-7 * flows + 1e-11 * (np.abs(T) + np.abs(V))
+    # finite-difference error: ~ (rel_step)^4 of the flows plus round-off ~ eps |E| / h;
+    # measured max |dE/dt - P| / flows ~ 1e-8 (N = 1..4) with rel_step 2e-3
+    tol = 1e-7 * flows + 1e-14 * (np.abs(T) + np.abs(V)) / h
     print(f"\n[N={N} {backend}] max |dE/dt - P| / flows = {(err / flows).max():.3e}")
     assert (err < tol).all(), (err / flows)
 
@@ -246,5 +260,5 @@ def test_power_balance_detects_a_non_lagrangian_model(backend):
     power = np.einsum("...i,...i->...", qd, JT_tau - np.asarray(terms["damping"]))
     flows = sum(np.abs(np.einsum("...i,...i->...", qd, np.asarray(terms[k])))
                 for k in ("inertia", "gravity", "extension", "bending", "damping"))
-    rate = _energy_rate_fd(robot, q, qd, qdd, 1e-4)
+    rate, _ = _energy_rate_fd(robot, q, qd, qdd)
     assert (np.abs(rate - power) > 1e-5 * flows).mean() > 0.5

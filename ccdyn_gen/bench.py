@@ -1,0 +1,148 @@
+"""`ccdyn bench` / `make bench`: microseconds per call, median of many, side by side.
+
+Columns, for generalized forces (inverse dynamics in generalized coordinates), the mass
+matrix and forward dynamics, at each N:
+  c_from_c    the generated C called from C in a loop (bench_harness.c)
+  c_python    the same C through the Python API (Robot(backend="c")), one state per call
+  numpy       the NumPy backend, one state per call
+  numpy_batch the NumPy backend on a batch of 1000 states, per state
+  quadrature  the baseline without symbolic derivation: NumPy, Gauss-Legendre quadrature of
+              the same integrals at every call, one state per call
+  speedup     quadrature / c_python
+"""
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import ccdyn_kernels
+
+from .backends import COMPILE_ARGS
+from .baseline import QuadratureBaseline
+from .robot import Robot
+
+FUNCTIONS = ("generalized_forces", "mass_matrix", "forward_dynamics")
+
+
+def _median_us(fn, calls, repeats=15):
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        times.append((time.perf_counter() - t0) / calls * 1e6)
+    return float(np.median(times))
+
+
+def c_from_c(segments, calls, repeats=15):
+    """{N: {function: us}} from the C harness, or None if no compiler."""
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    cc = cc.split()[0]
+    if shutil.which(cc) is None:
+        print(f"(no C compiler {cc!r}: skipping the C-from-C column)", file=sys.stderr)
+        return None
+    harness = Path(__file__).with_name("bench_harness.c")
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "bench_harness"
+        cmd = [cc, *COMPILE_ARGS, "-I", str(ccdyn_kernels.HERE), str(harness),
+               str(ccdyn_kernels.C_SOURCE), "-lm", "-o", str(exe)]
+        build = subprocess.run(cmd, capture_output=True, text=True)
+        if build.returncode != 0:
+            print(f"compiling the C benchmark failed:\n{build.stderr}", file=sys.stderr)
+            return None
+        out = {}
+        for N in segments:
+            run = subprocess.run([str(exe), str(N), str(calls * 5), str(repeats)],
+                                 capture_output=True, text=True, check=True)
+            out[N] = {name: float(us) for name, us in
+                      (line.split() for line in run.stdout.splitlines())}
+        return out
+
+
+def state(robot):
+    q = robot.state_from_curvature(0.13, -np.pi / 2) + 0.01
+    rng = np.random.default_rng(0)
+    return q, 0.1 * rng.normal(size=robot.n_dof), 0.1 * rng.normal(size=robot.n_dof)
+
+
+def measure(segments=(1, 2, 4, 8), repeat=2000):
+    rows = []
+    harness = c_from_c(segments, repeat)
+    for N in segments:
+        rc = Robot.paper(N, backend="c")
+        rn = Robot.paper(N, backend="numpy")
+        base = QuadratureBaseline(rn)
+        q, qd, qdd = state(rn)
+        B = 1000
+        qb, qdb, qddb = (np.broadcast_to(a, (B, a.size)).copy() for a in (q, qd, qdd))
+        calls = {
+            "generalized_forces": lambda r: (lambda: r.generalized_forces(q, qd, qdd)),
+            "mass_matrix": lambda r: (lambda: r.mass_matrix(q)),
+            "forward_dynamics": lambda r: (lambda: r.forward_dynamics(q, qd, qdd)),
+        }
+        batch = {
+            "generalized_forces": lambda: rn.generalized_forces(qb, qdb, qddb),
+            "mass_matrix": lambda: rn.mass_matrix(qb),
+            "forward_dynamics": lambda: rn.forward_dynamics(qb, qdb, qddb),
+        }
+        slow = max(20, repeat // (20 * N))
+        for name in FUNCTIONS:
+            row = {"N": N, "function": name}
+            row["c_from_c"] = harness[N][name] if harness else float("nan")
+            row["c_python"] = _median_us(calls[name](rc), repeat) if rc.backend == "c" else float(
+                "nan")
+            row["numpy"] = _median_us(calls[name](rn), slow)
+            row["numpy_batch"] = _median_us(batch[name], 3, repeats=5) / B
+            row["quadrature"] = _median_us(calls[name](base), slow)
+            row["speedup"] = row["quadrature"] / row["c_python"]
+            rows.append(row)
+        if harness:
+            rows.append({"N": N, "function": "inverse_dynamics", "c_from_c":
+                         harness[N]["inverse_dynamics"], "c_python": _median_us(
+                             lambda: rc.inverse_dynamics(q, qd, qdd), repeat),
+                         "numpy": float("nan"), "numpy_batch": float("nan"),
+                         "quadrature": float("nan"), "speedup": float("nan")})
+    return rows
+
+
+def table(rows):
+    cols = ["N", "function", "c_from_c", "c_python", "numpy", "numpy_batch", "quadrature",
+            "speedup"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = [str(r["N"]), r["function"]] + [
+            "-" if np.isnan(r[c]) else (f"{r[c]:.0f}x" if c == "speedup" else f"{r[c]:.3g}")
+            for c in cols[2:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def growth(rows):
+    """Fitted exponent a of cost ~ N^a per function and column (log-log least squares)."""
+    out = []
+    for name in FUNCTIONS + ("inverse_dynamics",):
+        for col in ("c_from_c", "c_python", "numpy"):
+            pts = [(r["N"], r[col]) for r in rows if r["function"] == name and
+                   not np.isnan(r[col])]
+            if len(pts) >= 2:
+                n, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+                out.append(f"{name} {col}: ~N^{np.polyfit(n, t, 1)[0]:.2f}")
+    return out
+
+
+def main(segments=(1, 2, 4, 8), repeat=2000, quick=False):
+    if quick:
+        repeat = 50
+    print("microseconds per call (median of 15 runs); numpy_batch is per state of a batch of "
+          "1000; speedup = quadrature / c_python")
+    rows = measure(segments, repeat)
+    print(table(rows))
+    print("cost growth with N:", "; ".join(growth(rows)))
+    return 0

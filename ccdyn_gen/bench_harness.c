@@ -1,0 +1,66 @@
+/* Times the generated C kernels called from C in a loop (used by `ccdyn bench`).
+ * usage: bench_harness N_SEGMENTS CALLS REPEATS
+ * prints: <function> <median microseconds per call>  for each timed function */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "ccdyn.h"
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static volatile double sink;
+
+int main(int argc, char **argv)
+{
+    if (argc != 4) return 2;
+    int N = atoi(argv[1]), calls = atoi(argv[2]), repeats = atoi(argv[3]);
+    int n = ccdyn_n_dof(N), np_ = ccdyn_param_size(N), nw = ccdyn_work_size(N);
+    if (n < 0 || calls < 1 || repeats < 1) return 2;
+    double *q = malloc(sizeof(double) * n), *qd = malloc(sizeof(double) * n);
+    double *qdd = malloc(sizeof(double) * n), *out = malloc(sizeof(double) * n * n);
+    double *p = calloc(np_, sizeof(double)), *work = malloc(sizeof(double) * nw);
+    double *t = malloc(sizeof(double) * repeats);
+    double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
+    p[1] = -9.8067;
+    p[3] = p[7] = p[11] = 1.0;
+    for (int i = 0; i < N; ++i) {
+        memcpy(p + 16 + 6 * i, seg, sizeof seg);
+        q[3 * i] = 0.0312 + 0.01 * i;
+        q[3 * i + 1] = 1.0 / 0.13;
+        q[3 * i + 2] = -1.5707963 + 0.1 * i;
+    }
+    for (int k = 0; k < n; ++k) { qd[k] = 0.1 * (k % 3); qdd[k] = 0.2 * ((k + 1) % 3); }
+    const char *names[4] = {"generalized_forces", "inverse_dynamics", "mass_matrix",
+                            "forward_dynamics"};
+    for (int f = 0; f < 4; ++f) {
+        for (int r = 0; r < repeats; ++r) {
+            double t0 = now();
+            for (int c = 0; c < calls; ++c) {
+                int s = 0;
+                if (f == 0) s = ccdyn_generalized_forces(N, 1, q, qd, qdd, p, work, out);
+                if (f == 1) s = ccdyn_inverse_dynamics(N, 1, q, qd, qdd, p, work, out);
+                if (f == 2) s = ccdyn_mass_matrix(N, 1, q, p, work, out);
+                if (f == 3) s = ccdyn_forward_dynamics(N, 1, 0, q, qd, qdd, p, work, out);
+                if (s != 0) { fprintf(stderr, "%s failed: %d\n", names[f], s); return 1; }
+                sink = out[0];
+            }
+            t[r] = (now() - t0) / calls * 1e6;
+        }
+        qsort(t, repeats, sizeof(double), cmp);
+        printf("%s %.6f\n", names[f], t[repeats / 2]);
+    }
+    return 0;
+}
