@@ -32,12 +32,22 @@ class BackendUnavailable(RuntimeError):
     """The C backend could not be built (no compiler, or the compiler failed)."""
 
 
+def _quiet(method):
+    """Overflow shows up as a FloatingPointError from the runtime's result check instead."""
+    def wrapper(*args, **kwargs):
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return method(*args, **kwargs)
+    wrapper.__name__, wrapper.__doc__ = method.__name__, method.__doc__
+    return wrapper
+
+
 class NumpyBackend:
     """Calls the generated NumPy kernels (batch axes native)."""
     name = "numpy"
 
     def __init__(self, n_segments):
         self.n_segments = n_segments
+
 
     def generalized_forces(self, q, qd, qdd, p):
         return numpy_kernels.generalized_forces(q, qd, qdd, p)
@@ -63,6 +73,11 @@ class NumpyBackend:
 
     def energy(self, q, qd, p):
         return numpy_kernels.energy(q, qd, p)
+
+
+for _name in ("generalized_forces", "load_terms", "mass_matrix", "actuator_jacobian",
+              "inverse_dynamics", "forward_dynamics", "energy"):
+    setattr(NumpyBackend, _name, _quiet(getattr(NumpyBackend, _name)))
 
 
 def cache_dir():

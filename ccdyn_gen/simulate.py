@@ -483,3 +483,91 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                       potential=potential, case=case, robot=robot_description(robot),
                       n_rhs=counter[0], n_calls=counter[1], n_steps=n_steps, wall_time=wall, status=status,
                       message=message, solver=solver_info, duration=duration)
+
+
+# ---- energy bookkeeping --------------------------------------------------------------------
+def actuator_lengths(robot, q):
+    """l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (MODEL.md), shape (..., 3N)."""
+    q = np.asarray(q, dtype=float)
+    R = np.array([seg.radius for seg in robot.segments])
+    theta, r, phi = q[..., 0::3], q[..., 1::3], q[..., 2::3]
+    j = np.arange(1, 4)
+    lengths = theta[..., None] * (r[..., None] - R[:, None] * np.cos(
+        2 * np.pi * j / 3 - phi[..., None] - np.pi / 6))
+    return lengths.reshape(q.shape)
+
+
+def energy_drift(robot, traj, tau_act=None):
+    """max_t |E'(t) - E'(0)| with E' = T + V - tau_act . l(q): conserved when the damping is
+    zero and tau_act is constant (J_act^T tau_act is then the gradient of tau_act . l)."""
+    e = np.asarray(traj.energy, dtype=float)
+    if tau_act is not None:
+        e = e - actuator_lengths(robot, traj.q) @ np.asarray(tau_act, dtype=float)
+    return float(np.max(np.abs(e - e[0]))) if len(e) else 0.0
+
+
+# ---- the command `ccdyn simulate` ----------------------------------------------------------
+def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
+             figures=True, animation=False, damping=None, quiet=False):
+    """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
+    trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
+    energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
+    at the edge of the valid region is reported in the summary, not as an error). damping: override c of every segment (0 turns damping off; the summary
+    then reports the energy drift)."""
+    from .robot import Segment
+    robot, q0, qd0, tau = paper_case(case, backend=backend, mass_model=mass_model)
+    if damping is not None:
+        robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
+                                                        "damping": float(damping)})
+                                             for s in robot.segments])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
+        traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case)
+    directory = Path(out) / case
+    directory.mkdir(parents=True, exist_ok=True)
+    written = [traj.save(directory / "trajectory.npz"), traj.save(directory / "trajectory.csv")]
+    if figures:
+        from . import plots
+        written += plots.case_figures(traj, robot, directory, animate=animation)
+    if not quiet:
+        print(summary(traj, robot, tau, written))
+    return 0
+
+
+def summary(traj, robot, tau_act, written=()):
+    """The text `ccdyn simulate` prints."""
+    n = robot.n_segments
+    t_end = float(traj.t[-1]) if len(traj.t) else 0.0
+    lines = [f"case:          {traj.case}  ({PAPER_CASES.get(traj.case, {}).get('description', '')})",
+             f"backend:       {robot.backend}",
+             f"mass model:    {robot.mass_model}",
+             f"solver:        {traj.solver.get('method')} rtol={traj.solver.get('rtol'):g} "
+             f"atol={traj.solver.get('atol'):g}",
+             f"simulated:     {t_end:.4g} s of {traj.duration:g} s requested; "
+             f"status {traj.status}: {traj.message}",
+             f"wall time:     {traj.wall_time:.3f} s  ({traj.n_rhs} rhs evaluations, "
+             f"{traj.n_steps} steps)",
+             f"real time:     {traj.real_time_factor:.3g} x real time"
+             + ("  (faster than real time)" if traj.real_time_factor > 1
+                else "  (slower than real time)")]
+    if len(traj.t):
+        qf = traj.q[-1]
+        for i in range(n):
+            lines.append(f"final seg {i + 1}:   theta = {qf[3 * i]:.6g} rad, r = {qf[3 * i + 1]:.6g} m"
+                         f" (kappa = {1 / qf[3 * i + 1]:.6g} 1/m), phi = {qf[3 * i + 2]:.6g} rad,"
+                         f" length = {qf[3 * i] * qf[3 * i + 1]:.6g} m")
+        lines.append(f"final speed:   |qdot| = {np.linalg.norm(traj.qd[-1]):.3g}")
+        lines.append(f"energy T+V:    start {traj.energy[0]:.6g} J, end {traj.energy[-1]:.6g} J"
+                     f" (change {traj.energy[-1] - traj.energy[0]:+.4g} J)")
+        if all(seg.damping == 0 for seg in robot.segments):
+            drift = energy_drift(robot, traj, tau_act)
+            scale = max(float(np.max(np.abs(traj.kinetic))), 1e-300) \
+                if traj.kinetic is not None else 1.0
+            what = "T + V" if not np.any(tau_act) else "T + V - tau_act . l(q)"
+            lines.append(f"energy error:  damping off: max |E - E(0)| = {drift:.3g} J "
+                         f"({drift / scale:.3g} of max T), E = {what}")
+        else:
+            lines.append("energy:        damped (c > 0): T + V is not conserved")
+    if written:
+        lines.append("wrote:         " + "\n               ".join(str(p) for p in written))
+    return "\n".join(lines)

@@ -162,5 +162,27 @@ def load_specs():
     ]
 
 
+def paper_form_specs():
+    """The paper's own form (c + s_x a - c_x b, closed-form Q_v without series), NumPy only:
+    kept to show how much accuracy it loses near straight (README, tests)."""
+    Qp = _flat(integrals.q_v("paper"))
+    F = loads.inertia_extended_force(Q_SYMBOLS, "paper")
+    K = loads.extended_mass_matrix(Q_SYMBOLS, "paper")
+    qv_paper = ArrayArg("Qv", _flat(Q_SYMBOLS), _matrix_meanings("Q_v (paper basis)", 5, 9))
+    return [
+        KernelSpec("paper_integrals", "Q_v(theta) in the paper's basis, closed form only "
+                   "(Appendix), row-major 5x9.", [ARG_THETA],
+                   [ArrayArg("Qv", Qp, qv_paper.meanings)], "Eq. 18, Appendix", ["paper-form"]),
+        KernelSpec("paper_inertia", "segment_inertia in the paper's form (basis "
+                   "[c, a, a J_theta, b, b J_theta]).",
+                   [ARG_Q, ARG_QD, ARG_QDD, ARG_BASE, qv_paper, ARG_MASS],
+                   [ArrayArg("force", list(F), EXT_MEANINGS)], "Eq. 18", ["paper-form"]),
+        KernelSpec("paper_mass", "segment_mass in the paper's form.", [ARG_Q, qv_paper, ARG_MASS],
+                   [ArrayArg("mass", _flat(K), [f"K[{XI[i // 9]}][{XI[i % 9]}]"
+                                                for i in range(81)])],
+                   "J_v^T o Q_vv o J_v", ["paper-form"]),
+    ]
+
+
 def all_specs():
-    return integrals_specs() + kinematics_specs() + load_specs()
+    return integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()

@@ -1347,6 +1347,19 @@ static int cholesky_solve(int n, double *H, const double *b, double *x)
     return CCDYN_OK;
 }
 
+/* every state of the batch is checked before anything is computed */
+static int batch_ok(int n_segments, int n_batch, const double *q, const double *a,
+                    const double *b)
+{
+    const int n = 3 * n_segments;
+    for (int k = 0; k < n_batch; ++k) {
+        if (!state_ok(n_segments, q + n * k)) return 0;
+        if (a && !finite_ok(n, a + n * k)) return 0;
+        if (b && !finite_ok(n, b + n * k)) return 0;
+    }
+    return 1;
+}
+
 #define CHECK_SIZES()                                                   \
     if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;           \
     const int n = 3 * n_segments;                                       \
@@ -1357,10 +1370,9 @@ int ccdyn_generalized_forces(int n_segments, int n_batch, const double *q, const
                              const double *qdd, const double *p, double *work, double *out)
 {
     CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
-        if (!state_ok(n_segments, qb) || !finite_ok(n, qdb) || !finite_ok(n, qddb))
-            return CCDYN_ERR_STATE;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, work, out + n * b);
     }
     return CCDYN_OK;
@@ -1371,12 +1383,11 @@ int ccdyn_load_terms(int n_segments, int n_batch, const double *q, const double 
 {
     CHECK_SIZES();
     double *zero = work + SEG_WORK * n_segments;
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd)) return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + 5 * n * b;
-        if (!state_ok(n_segments, qb) || !finite_ok(n, qdb) || !finite_ok(n, qddb))
-            return CCDYN_ERR_STATE;
         inertial_forces(n_segments, qb, qdb, qddb, p, 0, work, o);
         inertial_forces(n_segments, qb, zero, zero, p, 1, work, o + n);
         elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
@@ -1388,8 +1399,8 @@ int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double
                       double *work, double *out)
 {
     CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
-        if (!state_ok(n_segments, q + n * b)) return CCDYN_ERR_STATE;
         mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b);
     }
     return CCDYN_OK;
@@ -1399,8 +1410,8 @@ int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const 
                             double *out)
 {
     CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
-        if (!state_ok(n_segments, q + n * b)) return CCDYN_ERR_STATE;
         actuator_jacobian_one(n_segments, q + n * b, p, out + n * n * b);
     }
     return CCDYN_OK;
@@ -1411,11 +1422,10 @@ int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const d
 {
     CHECK_SIZES();
     double block[9], load[3];
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + n * b;
-        if (!state_ok(n_segments, qb) || !finite_ok(n, qdb) || !finite_ok(n, qddb))
-            return CCDYN_ERR_STATE;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, work, o);
         for (int i = 0; i < n_segments; ++i) {
             ccdyn_segment_actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
@@ -1436,11 +1446,10 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
     double *zero = base, *H = base + 22 * n, *rhs = H + n * n, *bias = rhs + n,
            *col = bias + n, *unit = col + n;
     double block[9];
+    if (!batch_ok(n_segments, n_batch, q, qd, tau)) return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
-        if (!state_ok(n_segments, qb) || !finite_ok(n, qdb) || !finite_ok(n, taub))
-            return CCDYN_ERR_STATE;
         generalized_forces_one(n_segments, qb, qdb, zero, p, work, bias);
         /* rhs = J_act^T tau - ID(q, qd, 0) */
         for (int i = 0; i < n_segments; ++i) {
@@ -1478,9 +1487,9 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
 {
     CHECK_SIZES();
     (void)work;
+    if (!batch_ok(n_segments, n_batch, q, qd, NULL)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b;
-        if (!state_ok(n_segments, qb) || !finite_ok(n, qdb)) return CCDYN_ERR_STATE;
         double v[3] = {0.0}, w[3] = {0.0}, P[3], Rw[9], kinetic = 0.0, potential = 0.0;
         memcpy(P, p + 12, sizeof P);
         memcpy(Rw, p + 3, sizeof Rw);

@@ -5,7 +5,8 @@
 /*
  * ccdyn: dynamics of N-segment constant-curvature continuum robots (C99, libm only).
  * No allocation, no global state: thread-safe and re-entrant. Every function works on
- * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error.
+ * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error;
+ * all states are checked first, so on CCDYN_ERR_STATE nothing has been written to out.
  *
  * Array layouts (n = 3 * n_segments):
  *   q, qd, qdd, tau : n_batch x n, per segment [theta_i, r_i, phi_i] (rad, m, rad)

@@ -38,6 +38,9 @@ __all__ = ["param_size", "integrals", "generalized_forces", "load_terms", "mass_
            "segment_actuation",
            "segment_potential",
            "segment_slice",
+           "paper_integrals",
+           "paper_inertia",
+           "paper_mass",
            ]
 
 # ---- per-segment kernels (one per KernelSpec) ------------------------------------------------
@@ -1126,6 +1129,571 @@ def segment_slice(q, x):
     offset[..., 1] = t1*numpy.sin(q[..., 2])
     offset[..., 2] = q[..., 1]*numpy.sin(t0)
     return (offset,)
+
+
+def paper_integrals(q):
+    """Q_v(theta) in the paper's basis, closed form only (Appendix), row-major 5x9.
+
+    (Eq. 18, Appendix). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``Qv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      Qv[0]: Q_v (paper basis)[0][0]
+      Qv[1]: Q_v (paper basis)[0][1]
+      Qv[2]: Q_v (paper basis)[0][2]
+      Qv[3]: Q_v (paper basis)[0][3]
+      Qv[4]: Q_v (paper basis)[0][4]
+      Qv[5]: Q_v (paper basis)[0][5]
+      Qv[6]: Q_v (paper basis)[0][6]
+      Qv[7]: Q_v (paper basis)[0][7]
+      Qv[8]: Q_v (paper basis)[0][8]
+      Qv[9]: Q_v (paper basis)[1][0]
+      Qv[10]: Q_v (paper basis)[1][1]
+      Qv[11]: Q_v (paper basis)[1][2]
+      Qv[12]: Q_v (paper basis)[1][3]
+      Qv[13]: Q_v (paper basis)[1][4]
+      Qv[14]: Q_v (paper basis)[1][5]
+      Qv[15]: Q_v (paper basis)[1][6]
+      Qv[16]: Q_v (paper basis)[1][7]
+      Qv[17]: Q_v (paper basis)[1][8]
+      Qv[18]: Q_v (paper basis)[2][0]
+      Qv[19]: Q_v (paper basis)[2][1]
+      Qv[20]: Q_v (paper basis)[2][2]
+      Qv[21]: Q_v (paper basis)[2][3]
+      Qv[22]: Q_v (paper basis)[2][4]
+      Qv[23]: Q_v (paper basis)[2][5]
+      Qv[24]: Q_v (paper basis)[2][6]
+      Qv[25]: Q_v (paper basis)[2][7]
+      Qv[26]: Q_v (paper basis)[2][8]
+      Qv[27]: Q_v (paper basis)[3][0]
+      Qv[28]: Q_v (paper basis)[3][1]
+      Qv[29]: Q_v (paper basis)[3][2]
+      Qv[30]: Q_v (paper basis)[3][3]
+      Qv[31]: Q_v (paper basis)[3][4]
+      Qv[32]: Q_v (paper basis)[3][5]
+      Qv[33]: Q_v (paper basis)[3][6]
+      Qv[34]: Q_v (paper basis)[3][7]
+      Qv[35]: Q_v (paper basis)[3][8]
+      Qv[36]: Q_v (paper basis)[4][0]
+      Qv[37]: Q_v (paper basis)[4][1]
+      Qv[38]: Q_v (paper basis)[4][2]
+      Qv[39]: Q_v (paper basis)[4][3]
+      Qv[40]: Q_v (paper basis)[4][4]
+      Qv[41]: Q_v (paper basis)[4][5]
+      Qv[42]: Q_v (paper basis)[4][6]
+      Qv[43]: Q_v (paper basis)[4][7]
+      Qv[44]: Q_v (paper basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = (1.0/q[..., 0])
+    t1 = numpy.cos(q[..., 0])
+    t2 = t1 - 1
+    t3 = -t0*t2
+    t4 = numpy.sin(q[..., 0])
+    t5 = t0*t4
+    t6 = (1.0/(q[..., 0]*q[..., 0]))
+    t7 = 2*t1
+    t8 = t7 - 2
+    t9 = t2*t6 + t5
+    t10 = t0*t1
+    t11 = -2*t4*t6
+    t12 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]))
+    t13 = -t5
+    t14 = -t10 + t4*t6
+    t15 = 2*q[..., 0]
+    t16 = numpy.sin(t15)
+    t17 = (1/4)*t16
+    t18 = t0*t17
+    t19 = -t18
+    t20 = numpy.cos(t15)
+    t21 = (1/2)*t0
+    t22 = t20*t21
+    t23 = -1/4*t16*t6 + t22
+    t24 = (1/4)*t20
+    t25 = t0*t24
+    t26 = -1/8*t16*t6 + t25
+    t27 = -t26
+    t28 = (1/8)*t12*t16
+    t29 = t24*t6
+    t30 = t19 + t28 - t29 + 1/6
+    t31 = t24 - 1/4
+    t32 = t0*t31
+    t33 = t16*t21
+    t34 = -t33
+    t35 = -t31
+    t36 = (1/8)*t20 - 1/8
+    t37 = -t36
+    t38 = t19 + t37*t6 + 1/4
+    t39 = t12*t36 + t17*t6 - t25
+    t40 = t12*t17
+    t41 = (1/2)*t6
+    t42 = t20*t41
+    t43 = t18 - t28 + t29 + 1/6
+    t44 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0]))
+    t45 = (3/8)*t12
+    t46 = (3/8)*t6
+    t47 = (3/16)*t16*t44 - t16*t46 - t20*t45 + t25
+    t48 = -t18 + t37*t6 - 1/4
+    t49 = t12*t31 + t16*t41 - t22
+    t50 = -t16*t45 + t18 + t20*t46 + t44*(3/16 - 3/16*t20)
+    Qv = numpy.zeros(shape + (45,))
+    Qv[..., 0] = 1
+    Qv[..., 1] = t3
+    Qv[..., 2] = 2*t5 + t6*t8
+    Qv[..., 3] = t9
+    Qv[..., 4] = t10 + t11 - t12*t8
+    Qv[..., 5] = t13
+    Qv[..., 6] = -t0*t7 - t11
+    Qv[..., 7] = t14
+    Qv[..., 8] = -2*t12*t4 + t5 + t6*t7
+    Qv[..., 9] = t3
+    Qv[..., 10] = t19 + 1/2
+    Qv[..., 11] = -t23
+    Qv[..., 12] = t27
+    Qv[..., 13] = -t30
+    Qv[..., 14] = t32
+    Qv[..., 15] = t34 + t35*t6 + 1/2
+    Qv[..., 16] = t38
+    Qv[..., 17] = t39
+    Qv[..., 18] = t9
+    Qv[..., 19] = t27
+    Qv[..., 20] = t33 - t40 + t42 + 1/3
+    Qv[..., 21] = t43
+    Qv[..., 22] = t47
+    Qv[..., 23] = t48
+    Qv[..., 24] = t49
+    Qv[..., 25] = t39
+    Qv[..., 26] = t50 + 1/8
+    Qv[..., 27] = t13
+    Qv[..., 28] = t32
+    Qv[..., 29] = -t33 + t35*t6 - 1/2
+    Qv[..., 30] = t48
+    Qv[..., 31] = t39
+    Qv[..., 32] = t18 + 1/2
+    Qv[..., 33] = t23
+    Qv[..., 34] = t26
+    Qv[..., 35] = -t43
+    Qv[..., 36] = t14
+    Qv[..., 37] = t38
+    Qv[..., 38] = t49
+    Qv[..., 39] = t39
+    Qv[..., 40] = t50 - 1/8
+    Qv[..., 41] = t26
+    Qv[..., 42] = t34 + t40 - t42 + 1/3
+    Qv[..., 43] = t30
+    Qv[..., 44] = -t47
+    return (Qv,)
+
+
+def paper_inertia(q, qd, qdd, base, Qv, m):
+    """segment_inertia in the paper's form (basis [c, a, a J_theta, b, b J_theta]).
+
+    (Eq. 18). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``force`` (..., 9),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      qd[0]: theta rate
+      qd[1]: r rate
+      qd[2]: phi rate
+      qdd[0]: theta acceleration
+      qdd[1]: r acceleration
+      qdd[2]: phi acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v (paper basis)[0][0]
+      Qv[1]: Q_v (paper basis)[0][1]
+      Qv[2]: Q_v (paper basis)[0][2]
+      Qv[3]: Q_v (paper basis)[0][3]
+      Qv[4]: Q_v (paper basis)[0][4]
+      Qv[5]: Q_v (paper basis)[0][5]
+      Qv[6]: Q_v (paper basis)[0][6]
+      Qv[7]: Q_v (paper basis)[0][7]
+      Qv[8]: Q_v (paper basis)[0][8]
+      Qv[9]: Q_v (paper basis)[1][0]
+      Qv[10]: Q_v (paper basis)[1][1]
+      Qv[11]: Q_v (paper basis)[1][2]
+      Qv[12]: Q_v (paper basis)[1][3]
+      Qv[13]: Q_v (paper basis)[1][4]
+      Qv[14]: Q_v (paper basis)[1][5]
+      Qv[15]: Q_v (paper basis)[1][6]
+      Qv[16]: Q_v (paper basis)[1][7]
+      Qv[17]: Q_v (paper basis)[1][8]
+      Qv[18]: Q_v (paper basis)[2][0]
+      Qv[19]: Q_v (paper basis)[2][1]
+      Qv[20]: Q_v (paper basis)[2][2]
+      Qv[21]: Q_v (paper basis)[2][3]
+      Qv[22]: Q_v (paper basis)[2][4]
+      Qv[23]: Q_v (paper basis)[2][5]
+      Qv[24]: Q_v (paper basis)[2][6]
+      Qv[25]: Q_v (paper basis)[2][7]
+      Qv[26]: Q_v (paper basis)[2][8]
+      Qv[27]: Q_v (paper basis)[3][0]
+      Qv[28]: Q_v (paper basis)[3][1]
+      Qv[29]: Q_v (paper basis)[3][2]
+      Qv[30]: Q_v (paper basis)[3][3]
+      Qv[31]: Q_v (paper basis)[3][4]
+      Qv[32]: Q_v (paper basis)[3][5]
+      Qv[33]: Q_v (paper basis)[3][6]
+      Qv[34]: Q_v (paper basis)[3][7]
+      Qv[35]: Q_v (paper basis)[3][8]
+      Qv[36]: Q_v (paper basis)[4][0]
+      Qv[37]: Q_v (paper basis)[4][1]
+      Qv[38]: Q_v (paper basis)[4][2]
+      Qv[39]: Q_v (paper basis)[4][3]
+      Qv[40]: Q_v (paper basis)[4][4]
+      Qv[41]: Q_v (paper basis)[4][5]
+      Qv[42]: Q_v (paper basis)[4][6]
+      Qv[43]: Q_v (paper basis)[4][7]
+      Qv[44]: Q_v (paper basis)[4][8]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      force[0]: force on the base point x
+      force[1]: force on the base point y
+      force[2]: force on the base point z
+      force[3]: moment about the base point x
+      force[4]: moment about the base point y
+      force[5]: moment about the base point z
+      force[6]: own generalized force theta
+      force[7]: own generalized force r
+      force[8]: own generalized force phi
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], m.shape[:-1])
+    t0 = q[..., 1]*qd[..., 0]
+    t1 = Qv[..., 2]*t0
+    t2 = numpy.cos(q[..., 2])
+    t3 = q[..., 1]*t2
+    t4 = Qv[..., 7]*qdd[..., 0]
+    t5 = (qd[..., 0]*qd[..., 0])
+    t6 = Qv[..., 8]*t5
+    t7 = base[..., 4]*q[..., 1]
+    t8 = 2*qd[..., 1]
+    t9 = base[..., 0]*base[..., 2]*q[..., 1] + base[..., 1]*t8 + t7
+    t10 = numpy.sin(q[..., 2])
+    t11 = base[..., 2]*t10
+    t12 = qd[..., 2]*t10
+    t13 = -q[..., 1]*t11 - q[..., 1]*t12 + qd[..., 1]*t2
+    t14 = Qv[..., 6]*qd[..., 0]
+    t15 = q[..., 1]*t10
+    t16 = base[..., 0]*t10
+    t17 = base[..., 1]*t2
+    t18 = q[..., 1]*t16 - q[..., 1]*t17
+    t19 = base[..., 2]*t2
+    t20 = qd[..., 2]*t2
+    t21 = q[..., 1]*t19 + q[..., 1]*t20 + qd[..., 1]*t10
+    t22 = -base[..., 5]*t15 + base[..., 1]*t18 - base[..., 2]*t21 - qdd[..., 2]*t15 - qd[..., 2]*t21 + qdd[..., 1]*t2 + qd[..., 1]*(-t11 - t12)
+    t23 = base[..., 6] + t22
+    t24 = Qv[..., 0]*t23 + Qv[..., 1]*t9 + Qv[..., 5]*t22 + base[..., 1]*t1 + t13*t14 + t3*t4 + t3*t6
+    t25 = base[..., 3]*q[..., 1]
+    t26 = -base[..., 0]*t8 + base[..., 1]*base[..., 2]*q[..., 1] - t25
+    t27 = base[..., 5]*t3 - base[..., 0]*t18 + base[..., 2]*t13 + qdd[..., 2]*t3 + qd[..., 2]*t13 + qdd[..., 1]*t10 + qd[..., 1]*(t19 + t20)
+    t28 = base[..., 7] + t27
+    t29 = Qv[..., 0]*t28 + Qv[..., 1]*t26 + Qv[..., 5]*t27 - base[..., 0]*t1 + t14*t21 + t15*t4 + t15*t6
+    t30 = qd[..., 1]*qd[..., 0]
+    t31 = q[..., 1]*qdd[..., 0]
+    t32 = q[..., 1]*t5
+    t33 = -(base[..., 0]*base[..., 0])*q[..., 1] - (base[..., 1]*base[..., 1])*q[..., 1] + qdd[..., 1]
+    t34 = base[..., 0]*t21 - base[..., 1]*t13 + qd[..., 2]*(base[..., 0]*t3 + base[..., 1]*t15) + qd[..., 1]*(t16 - t17) + t10*t25 - t2*t7
+    t35 = base[..., 8] + t34
+    t36 = Qv[..., 0]*t35 + Qv[..., 1]*t33 + Qv[..., 2]*t30 + Qv[..., 3]*t31 + Qv[..., 4]*t32 + Qv[..., 5]*t34 + t14*t18
+    t37 = Qv[..., 33]*qd[..., 0]
+    t38 = Qv[..., 27]*t35 + Qv[..., 28]*t33 + Qv[..., 29]*t30 + Qv[..., 30]*t31 + Qv[..., 31]*t32 + Qv[..., 32]*t34 + t18*t37
+    t39 = Qv[..., 11]*t0
+    t40 = Qv[..., 16]*qdd[..., 0]
+    t41 = Qv[..., 17]*t5
+    t42 = Qv[..., 15]*qd[..., 0]
+    t43 = Qv[..., 29]*t0
+    t44 = Qv[..., 34]*qdd[..., 0]
+    t45 = Qv[..., 35]*t5
+    t46 = Qv[..., 27]*t28 + Qv[..., 28]*t26 + Qv[..., 32]*t27 - base[..., 0]*t43 + t15*t44 + t15*t45 + t21*t37
+    t47 = Qv[..., 27]*t23 + Qv[..., 28]*t9 + Qv[..., 32]*t22 + base[..., 1]*t43 + t13*t37 + t3*t44 + t3*t45
+    t48 = m[..., 0]*(q[..., 1]*t2*t29 + q[..., 1]*t2*t46 - t15*t24 - t15*t47)
+    t49 = Qv[..., 38]*t0
+    t50 = Qv[..., 43]*qdd[..., 0]
+    t51 = Qv[..., 44]*t5
+    t52 = Qv[..., 42]*qd[..., 0]
+    force = numpy.zeros(shape + (9,))
+    force[..., 0] = m[..., 0]*t24
+    force[..., 1] = m[..., 0]*t29
+    force[..., 2] = m[..., 0]*t36
+    force[..., 3] = m[..., 0]*(-q[..., 1]*(Qv[..., 9]*t28 + Qv[..., 10]*t26 + Qv[..., 14]*t27 - base[..., 0]*t39 + t15*t40 + t15*t41 + t21*t42) + t15*t36 + t15*t38)
+    force[..., 4] = m[..., 0]*(q[..., 1]*(Qv[..., 9]*t23 + Qv[..., 10]*t9 + Qv[..., 14]*t22 + base[..., 1]*t39 + t13*t42 + t3*t40 + t3*t41) - t3*t36 - t3*t38)
+    force[..., 5] = t48
+    force[..., 6] = m[..., 0]*(q[..., 1]*(Qv[..., 18]*t35 + Qv[..., 19]*t33 + Qv[..., 20]*t30 + Qv[..., 21]*t31 + Qv[..., 22]*t32 + Qv[..., 23]*t34 + Qv[..., 24]*t18*qd[..., 0]) + t15*(Qv[..., 36]*t28 + Qv[..., 37]*t26 + Qv[..., 41]*t27 - base[..., 0]*t49 + t15*t50 + t15*t51 + t21*t52) + t3*(Qv[..., 36]*t23 + Qv[..., 37]*t9 + Qv[..., 41]*t22 + base[..., 1]*t49 + t13*t52 + t3*t50 + t3*t51))
+    force[..., 7] = m[..., 0]*(Qv[..., 9]*t35 + Qv[..., 10]*t33 + Qv[..., 11]*t30 + Qv[..., 12]*t31 + Qv[..., 13]*t32 + Qv[..., 14]*t34 + t10*t29 + t10*t46 + t18*t42 + t2*t24 + t2*t47)
+    force[..., 8] = t48
+    return (force,)
+
+
+def paper_mass(q, Qv, m):
+    """segment_mass in the paper's form.
+
+    (J_v^T o Q_vv o J_v). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``mass`` (..., 81),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      Qv[0]: Q_v (paper basis)[0][0]
+      Qv[1]: Q_v (paper basis)[0][1]
+      Qv[2]: Q_v (paper basis)[0][2]
+      Qv[3]: Q_v (paper basis)[0][3]
+      Qv[4]: Q_v (paper basis)[0][4]
+      Qv[5]: Q_v (paper basis)[0][5]
+      Qv[6]: Q_v (paper basis)[0][6]
+      Qv[7]: Q_v (paper basis)[0][7]
+      Qv[8]: Q_v (paper basis)[0][8]
+      Qv[9]: Q_v (paper basis)[1][0]
+      Qv[10]: Q_v (paper basis)[1][1]
+      Qv[11]: Q_v (paper basis)[1][2]
+      Qv[12]: Q_v (paper basis)[1][3]
+      Qv[13]: Q_v (paper basis)[1][4]
+      Qv[14]: Q_v (paper basis)[1][5]
+      Qv[15]: Q_v (paper basis)[1][6]
+      Qv[16]: Q_v (paper basis)[1][7]
+      Qv[17]: Q_v (paper basis)[1][8]
+      Qv[18]: Q_v (paper basis)[2][0]
+      Qv[19]: Q_v (paper basis)[2][1]
+      Qv[20]: Q_v (paper basis)[2][2]
+      Qv[21]: Q_v (paper basis)[2][3]
+      Qv[22]: Q_v (paper basis)[2][4]
+      Qv[23]: Q_v (paper basis)[2][5]
+      Qv[24]: Q_v (paper basis)[2][6]
+      Qv[25]: Q_v (paper basis)[2][7]
+      Qv[26]: Q_v (paper basis)[2][8]
+      Qv[27]: Q_v (paper basis)[3][0]
+      Qv[28]: Q_v (paper basis)[3][1]
+      Qv[29]: Q_v (paper basis)[3][2]
+      Qv[30]: Q_v (paper basis)[3][3]
+      Qv[31]: Q_v (paper basis)[3][4]
+      Qv[32]: Q_v (paper basis)[3][5]
+      Qv[33]: Q_v (paper basis)[3][6]
+      Qv[34]: Q_v (paper basis)[3][7]
+      Qv[35]: Q_v (paper basis)[3][8]
+      Qv[36]: Q_v (paper basis)[4][0]
+      Qv[37]: Q_v (paper basis)[4][1]
+      Qv[38]: Q_v (paper basis)[4][2]
+      Qv[39]: Q_v (paper basis)[4][3]
+      Qv[40]: Q_v (paper basis)[4][4]
+      Qv[41]: Q_v (paper basis)[4][5]
+      Qv[42]: Q_v (paper basis)[4][6]
+      Qv[43]: Q_v (paper basis)[4][7]
+      Qv[44]: Q_v (paper basis)[4][8]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      mass[0]: K[base velocity x][base velocity x]
+      mass[1]: K[base velocity x][base velocity y]
+      mass[2]: K[base velocity x][base velocity z]
+      mass[3]: K[base velocity x][base angular velocity x]
+      mass[4]: K[base velocity x][base angular velocity y]
+      mass[5]: K[base velocity x][base angular velocity z]
+      mass[6]: K[base velocity x][theta rate]
+      mass[7]: K[base velocity x][r rate]
+      mass[8]: K[base velocity x][phi rate]
+      mass[9]: K[base velocity y][base velocity x]
+      mass[10]: K[base velocity y][base velocity y]
+      mass[11]: K[base velocity y][base velocity z]
+      mass[12]: K[base velocity y][base angular velocity x]
+      mass[13]: K[base velocity y][base angular velocity y]
+      mass[14]: K[base velocity y][base angular velocity z]
+      mass[15]: K[base velocity y][theta rate]
+      mass[16]: K[base velocity y][r rate]
+      mass[17]: K[base velocity y][phi rate]
+      mass[18]: K[base velocity z][base velocity x]
+      mass[19]: K[base velocity z][base velocity y]
+      mass[20]: K[base velocity z][base velocity z]
+      mass[21]: K[base velocity z][base angular velocity x]
+      mass[22]: K[base velocity z][base angular velocity y]
+      mass[23]: K[base velocity z][base angular velocity z]
+      mass[24]: K[base velocity z][theta rate]
+      mass[25]: K[base velocity z][r rate]
+      mass[26]: K[base velocity z][phi rate]
+      mass[27]: K[base angular velocity x][base velocity x]
+      mass[28]: K[base angular velocity x][base velocity y]
+      mass[29]: K[base angular velocity x][base velocity z]
+      mass[30]: K[base angular velocity x][base angular velocity x]
+      mass[31]: K[base angular velocity x][base angular velocity y]
+      mass[32]: K[base angular velocity x][base angular velocity z]
+      mass[33]: K[base angular velocity x][theta rate]
+      mass[34]: K[base angular velocity x][r rate]
+      mass[35]: K[base angular velocity x][phi rate]
+      mass[36]: K[base angular velocity y][base velocity x]
+      mass[37]: K[base angular velocity y][base velocity y]
+      mass[38]: K[base angular velocity y][base velocity z]
+      mass[39]: K[base angular velocity y][base angular velocity x]
+      mass[40]: K[base angular velocity y][base angular velocity y]
+      mass[41]: K[base angular velocity y][base angular velocity z]
+      mass[42]: K[base angular velocity y][theta rate]
+      mass[43]: K[base angular velocity y][r rate]
+      mass[44]: K[base angular velocity y][phi rate]
+      mass[45]: K[base angular velocity z][base velocity x]
+      mass[46]: K[base angular velocity z][base velocity y]
+      mass[47]: K[base angular velocity z][base velocity z]
+      mass[48]: K[base angular velocity z][base angular velocity x]
+      mass[49]: K[base angular velocity z][base angular velocity y]
+      mass[50]: K[base angular velocity z][base angular velocity z]
+      mass[51]: K[base angular velocity z][theta rate]
+      mass[52]: K[base angular velocity z][r rate]
+      mass[53]: K[base angular velocity z][phi rate]
+      mass[54]: K[theta rate][base velocity x]
+      mass[55]: K[theta rate][base velocity y]
+      mass[56]: K[theta rate][base velocity z]
+      mass[57]: K[theta rate][base angular velocity x]
+      mass[58]: K[theta rate][base angular velocity y]
+      mass[59]: K[theta rate][base angular velocity z]
+      mass[60]: K[theta rate][theta rate]
+      mass[61]: K[theta rate][r rate]
+      mass[62]: K[theta rate][phi rate]
+      mass[63]: K[r rate][base velocity x]
+      mass[64]: K[r rate][base velocity y]
+      mass[65]: K[r rate][base velocity z]
+      mass[66]: K[r rate][base angular velocity x]
+      mass[67]: K[r rate][base angular velocity y]
+      mass[68]: K[r rate][base angular velocity z]
+      mass[69]: K[r rate][theta rate]
+      mass[70]: K[r rate][r rate]
+      mass[71]: K[r rate][phi rate]
+      mass[72]: K[phi rate][base velocity x]
+      mass[73]: K[phi rate][base velocity y]
+      mass[74]: K[phi rate][base velocity z]
+      mass[75]: K[phi rate][base angular velocity x]
+      mass[76]: K[phi rate][base angular velocity y]
+      mass[77]: K[phi rate][base angular velocity z]
+      mass[78]: K[phi rate][theta rate]
+      mass[79]: K[phi rate][r rate]
+      mass[80]: K[phi rate][phi rate]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], Qv.shape[:-1], m.shape[:-1])
+    t0 = Qv[..., 0]*m[..., 0]
+    t1 = Qv[..., 1]*m[..., 0]
+    t2 = q[..., 1]*t1
+    t3 = numpy.sin(q[..., 2])
+    t4 = Qv[..., 0]*t3
+    t5 = q[..., 1]*t4
+    t6 = Qv[..., 5]*t3
+    t7 = q[..., 1]*t6 + t5
+    t8 = -m[..., 0]*t7
+    t9 = numpy.cos(q[..., 2])
+    t10 = m[..., 0]*q[..., 1]
+    t11 = Qv[..., 7]*t10
+    t12 = Qv[..., 0]*t9
+    t13 = Qv[..., 5]*t9
+    t14 = q[..., 1]*t12
+    t15 = q[..., 1]*t13 + t14
+    t16 = m[..., 0]*t15
+    t17 = Qv[..., 9]*m[..., 0]
+    t18 = q[..., 1]*t17
+    t19 = Qv[..., 27]*t3
+    t20 = q[..., 1]*t19 + t5
+    t21 = (q[..., 1]*q[..., 1])
+    t22 = Qv[..., 10]*t21
+    t23 = (t3*t3)
+    t24 = Qv[..., 0]*t23
+    t25 = Qv[..., 5]*t23
+    t26 = Qv[..., 27]*t23
+    t27 = Qv[..., 32]*t23
+    t28 = t21*t24 + t21*t25 + t21*t26 + t21*t27
+    t29 = t21*t3
+    t30 = Qv[..., 27]*t9
+    t31 = t21*t9
+    t32 = m[..., 0]*(-Qv[..., 32]*t3*t31 - t12*t29 - t13*t29 - t29*t30)
+    t33 = m[..., 0]*(-Qv[..., 9]*t31 - Qv[..., 14]*t31)
+    t34 = q[..., 1]*t3
+    t35 = Qv[..., 1]*t34 - Qv[..., 9]*t34 - Qv[..., 14]*t34 + Qv[..., 28]*t34
+    t36 = q[..., 1]*t30 + t14
+    t37 = (t9*t9)
+    t38 = Qv[..., 0]*t37
+    t39 = Qv[..., 5]*t37
+    t40 = Qv[..., 27]*t37
+    t41 = Qv[..., 32]*t37
+    t42 = t21*t38 + t21*t39 + t21*t40 + t21*t41
+    t43 = m[..., 0]*(-Qv[..., 9]*t29 - Qv[..., 14]*t29)
+    t44 = q[..., 1]*t9
+    t45 = Qv[..., 1]*t44 - Qv[..., 9]*q[..., 1]*t9 - Qv[..., 14]*q[..., 1]*t9 + Qv[..., 28]*t44
+    t46 = -m[..., 0]*t20
+    t47 = m[..., 0]*t36
+    t48 = m[..., 0]*(-Qv[..., 1]*t31 - Qv[..., 28]*t31)
+    t49 = m[..., 0]*(-Qv[..., 1]*t29 - Qv[..., 28]*t29)
+    t50 = m[..., 0]*(t28 + t42)
+    t51 = Qv[..., 36]*t10
+    t52 = Qv[..., 43]*t21
+    t53 = Qv[..., 36]*q[..., 1]
+    t54 = Qv[..., 41]*q[..., 1]
+    t55 = Qv[..., 7]*q[..., 1]
+    t56 = Qv[..., 34]*q[..., 1]
+    mass = numpy.zeros(shape + (81,))
+    mass[..., 0] = t0
+    mass[..., 4] = t2
+    mass[..., 5] = t8
+    mass[..., 6] = t11*t9
+    mass[..., 7] = m[..., 0]*(t12 + t13)
+    mass[..., 8] = t8
+    mass[..., 10] = t0
+    mass[..., 12] = -t2
+    mass[..., 14] = t16
+    mass[..., 15] = t11*t3
+    mass[..., 16] = m[..., 0]*(t4 + t6)
+    mass[..., 17] = t16
+    mass[..., 20] = t0
+    mass[..., 21] = m[..., 0]*t7
+    mass[..., 22] = -m[..., 0]*t15
+    mass[..., 24] = Qv[..., 3]*t10
+    mass[..., 25] = t1
+    mass[..., 28] = -t18
+    mass[..., 29] = m[..., 0]*t20
+    mass[..., 30] = m[..., 0]*(t22 + t28)
+    mass[..., 31] = t32
+    mass[..., 32] = t33
+    mass[..., 33] = m[..., 0]*(Qv[..., 3]*t29 - Qv[..., 16]*t29 + Qv[..., 30]*t29)
+    mass[..., 34] = m[..., 0]*t35
+    mass[..., 35] = t33
+    mass[..., 36] = t18
+    mass[..., 38] = -m[..., 0]*t36
+    mass[..., 39] = t32
+    mass[..., 40] = m[..., 0]*(t22 + t42)
+    mass[..., 41] = t43
+    mass[..., 42] = m[..., 0]*(-Qv[..., 3]*t31 + Qv[..., 16]*t21*t9 - Qv[..., 30]*t31)
+    mass[..., 43] = -m[..., 0]*t45
+    mass[..., 44] = t43
+    mass[..., 45] = t46
+    mass[..., 46] = t47
+    mass[..., 48] = t48
+    mass[..., 49] = t49
+    mass[..., 50] = t50
+    mass[..., 53] = t50
+    mass[..., 54] = t51*t9
+    mass[..., 55] = t3*t51
+    mass[..., 56] = Qv[..., 18]*t10
+    mass[..., 57] = m[..., 0]*(Qv[..., 18]*t29 + Qv[..., 23]*t29 - Qv[..., 37]*t29)
+    mass[..., 58] = m[..., 0]*(-Qv[..., 18]*t31 - Qv[..., 23]*t31 + Qv[..., 37]*t21*t9)
+    mass[..., 60] = m[..., 0]*(Qv[..., 21]*t21 + t23*t52 + t37*t52)
+    mass[..., 61] = m[..., 0]*(Qv[..., 19]*q[..., 1] + t23*t53 + t23*t54 + t37*t53 + t37*t54)
+    mass[..., 63] = m[..., 0]*(t12 + t30)
+    mass[..., 64] = m[..., 0]*(t19 + t4)
+    mass[..., 65] = t17
+    mass[..., 66] = -m[..., 0]*t35
+    mass[..., 67] = m[..., 0]*t45
+    mass[..., 69] = m[..., 0]*(Qv[..., 12]*q[..., 1] + t23*t55 + t23*t56 + t37*t55 + t37*t56)
+    mass[..., 70] = m[..., 0]*(Qv[..., 10] + t24 + t25 + t26 + t27 + t38 + t39 + t40 + t41)
+    mass[..., 72] = t46
+    mass[..., 73] = t47
+    mass[..., 75] = t48
+    mass[..., 76] = t49
+    mass[..., 77] = t50
+    mass[..., 80] = t50
+    return (mass,)
 
 
 # ---- recursion (Algorithm 1) -----------------------------------------------------------------

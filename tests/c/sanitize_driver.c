@@ -1,0 +1,61 @@
+/* Drives every exported function of the generated C library over random valid and invalid
+ * inputs; built with -fsanitize=address,undefined by tests/test_validation.py.
+ * Arrays are allocated at exactly the documented sizes so that any out-of-bounds access
+ * is caught by AddressSanitizer. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "ccdyn.h"
+
+static double uniform(double lo, double hi) { return lo + (hi - lo) * (rand() / (double)RAND_MAX); }
+
+int main(void)
+{
+    srand(7);
+    long calls = 0, errors = 0;
+    for (int trial = 0; trial < 300; ++trial) {
+        int N = 1 + trial % 6, B = 1 + (trial / 6) % 3, n = 3 * N;
+        double *q = malloc(sizeof(double) * n * B), *qd = malloc(sizeof(double) * n * B);
+        double *qdd = malloc(sizeof(double) * n * B), *p = malloc(sizeof(double) * ccdyn_param_size(N));
+        double *work = malloc(sizeof(double) * ccdyn_work_size(N));
+        double *out = malloc(sizeof(double) * 5 * n * n * B);
+        memset(p, 0, sizeof(double) * ccdyn_param_size(N));
+        p[1] = -9.8067; p[3] = p[7] = p[11] = 1.0; p[15] = trial % 2;
+        for (int i = 0; i < N; ++i) {
+            double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
+            memcpy(p + 16 + 6 * i, seg, sizeof seg);
+        }
+        for (int k = 0; k < n * B; ++k) {
+            int c = k % 3;
+            q[k] = c == 0 ? pow(10.0, uniform(-8, 0.5)) : c == 1 ? uniform(0.05, 50.0) : uniform(-4, 4);
+            qd[k] = uniform(-2, 2);
+            qdd[k] = uniform(-2, 2);
+        }
+        if (trial % 10 == 3) q[n * (B - 1) + 3 * (N - 1)] = -0.1;       /* invalid theta */
+        if (trial % 10 == 5) qd[n * B - 1] = NAN;                          /* invalid rate */
+        if (trial % 10 == 7) q[1] = 0.0;                                   /* invalid r */
+        int s[8];
+        s[0] = ccdyn_generalized_forces(N, B, q, qd, qdd, p, work, out);
+        s[1] = ccdyn_load_terms(N, B, q, qd, qdd, p, work, out);
+        s[2] = ccdyn_mass_matrix(N, B, q, p, work, out);
+        s[3] = ccdyn_actuator_jacobian(N, B, q, p, out);
+        s[4] = ccdyn_inverse_dynamics(N, B, q, qd, qdd, p, work, out);
+        s[5] = ccdyn_forward_dynamics(N, B, trial % 2, q, qd, qdd, p, work, out);
+        s[6] = ccdyn_energy(N, B, q, qd, p, work, out);
+        s[7] = ccdyn_generalized_forces(0, B, q, qd, qdd, p, work, out);  /* bad size */
+        if (s[7] != CCDYN_ERR_SIZE) { fprintf(stderr, "n_segments = 0 accepted\n"); return 1; }
+        for (int k = 0; k < 7; ++k) {
+            calls++;
+            if (s[k] != 0) errors++;
+            if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7) && s[k] != CCDYN_ERR_STATE
+                && !(trial % 10 == 5 && (k == 2 || k == 3))) {  /* those take no qd */
+                fprintf(stderr, "invalid input accepted by function %d (status %d)\n", k, s[k]);
+                return 1;
+            }
+        }
+        free(q); free(qd); free(qdd); free(p); free(work); free(out);
+    }
+    printf("calls %ld errors %ld\n", calls, errors);
+    return 0;
+}
