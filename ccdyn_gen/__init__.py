@@ -4,10 +4,10 @@
     robot = Robot.paper(backend="c")
     robot.inverse_dynamics(q, qd, qdd)
 """
-from .robot import Robot, Segment, SingularityWarning, curvature
+from .robot import IllConditionedWarning, Robot, Segment, SingularityWarning, curvature
 from .latex import latex, latex_names
 
-__all__ = ["Robot", "Segment", "SingularityWarning", "curvature", "latex", "latex_names",
+__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature", "latex", "latex_names",
            "paper_case", "Trajectory"]
 
 

@@ -1,5 +1,4 @@
 """Robot and Segment: the public API of ccdyn (see README)."""
-import math
 import warnings
 from dataclasses import dataclass
 
@@ -13,7 +12,12 @@ PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
                      bending_stiffness=0.25, mass=0.255, damping=0.05)
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 ACTUATOR_CONDITION_WARNING = 1e10
+MASS_CONDITION_WARNING = 1e10
 _Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q", "qd", "tau_act")
+
+
+class IllConditionedWarning(RuntimeWarning):
+    """The mass matrix is ill-conditioned (near-straight segment): qdd loses accuracy."""
 
 
 class SingularityWarning(RuntimeWarning):
@@ -163,8 +167,24 @@ class Robot:
         if method not in ("direct", "paper"):
             raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
-        return check_result("forward dynamics",
-                            self._backend.forward_dynamics(q, qd, tau, self.params, method))
+        near_straight = (min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3
+        if near_straight:
+            cond = np.max(self.mass_matrix_condition(q))
+            if cond > MASS_CONDITION_WARNING:
+                warnings.warn(f"mass matrix ill-conditioned near straight (scaled condition "
+                              f"number {cond:.3g}): qdd is accurate only to about "
+                              f"{cond * 2.2e-16:.1g} relative", IllConditionedWarning,
+                              stacklevel=2)
+        try:
+            result = self._backend.forward_dynamics(q, qd, tau, self.params, method)
+        except np.linalg.LinAlgError:
+            cond = np.max(self.mass_matrix_condition(q))
+            raise np.linalg.LinAlgError(
+                f"forward dynamics: the mass matrix is not positive definite to working "
+                f"precision (scaled condition number {cond:.3g}); the coordinates (theta, r, "
+                f"phi) are singular at zero curvature, so a state this close to straight cannot "
+                f"be solved in them") from None
+        return check_result("forward dynamics", result)
 
     def energy(self, q, qd):
         """(kinetic, potential): T and V = V_gvt + V_ext + V_bnd, each of shape (...)."""
@@ -180,7 +200,9 @@ class Robot:
         """
         H = self.mass_matrix(q)
         d = 1.0 / np.sqrt(np.einsum("...ii->...i", H))
-        return np.linalg.cond(H * d[..., :, None] * d[..., None, :])
+        eig = np.linalg.eigvalsh(H * d[..., :, None] * d[..., None, :])
+        with np.errstate(divide="ignore"):
+            return np.where(eig[..., 0] > 0, eig[..., -1] / eig[..., 0], np.inf)
 
     # ---- geometry -------------------------------------------------------------------------
     def backbone(self, q, n_points=21):
@@ -217,4 +239,4 @@ def curvature(q):
     return 1.0 / np.asarray(q)[..., 1::3]
 
 
-__all__ = ["Robot", "Segment", "SingularityWarning", "curvature", "math"]
+__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature"]

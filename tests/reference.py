@@ -523,7 +523,6 @@ def reference_lagrange_inertia(model, q, qd, qdd, dps=DEFAULT_DPS, nodes=None):
     """d/dt dT/dqd - dT/dq along q(t) = q + qd t + qdd t^2/2, qd(t) = qd + qdd t, by nested
     numerical differentiation of T (consistent mass model: the Lagrangian inertia term)."""
     ctx = _Ctx(dps, nodes)
-    h = None
     with mp.workdps(ctx.wp):
         h = ctx.h
         q = _to_mp(q)

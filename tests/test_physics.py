@@ -45,8 +45,7 @@ def random_states(rng, segs, batch):
     q = np.empty((batch, 3 * N))
     for i in range(N):
         th = rng.uniform(0.2, 2.5, batch)
-        L = rng.uniform(0.6, 1.6, batch) * segs[i].rest_length if hasattr(segs[i], "rest_length") \
-            else rng.uniform(0.6, 1.6, batch) * 0.24
+        L = rng.uniform(0.6, 1.6, batch) * segs[i].rest_length
         q[:, 3 * i] = th
         q[:, 3 * i + 1] = L / th
         q[:, 3 * i + 2] = rng.uniform(-math.pi, math.pi, batch)
@@ -119,11 +118,12 @@ def test_forward_inverse_round_trip(N, mass_model, backend):
         back = np.asarray(robot.forward_dynamics(q, qd, tau, method=method))
         assert back.shape == qdd.shape
         err = np.linalg.norm(back - qdd, axis=-1)
-        tol = 1e-8 * nq + 100 * sens
+        # measured: err <= 0.44 sens (the float64 sensitivity of the cancelling rhs)
+        tol = 1e-8 * nq + 5 * sens
         assert (err < tol).all(), (method, err / nq, sens / nq)
         res[method] = back
     err = np.linalg.norm(res["direct"] - res["paper"], axis=-1)
-    assert (err < 1e-8 * nq + 100 * sens).all(), err / nq
+    assert (err < 1e-8 * nq + 5 * sens).all(), err / nq
     # tau_act really is J_act^{-T} tau_load
     Ja = np.asarray(robot.actuator_jacobian(q))
     tl = np.asarray(robot.generalized_forces(q, qd, qdd))

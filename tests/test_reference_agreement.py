@@ -3,7 +3,12 @@
 Error measure (used everywhere in this file): NORM-WISE relative error,
     rel = ||got - want|| / ||want||
 with the Euclidean norm for vectors and the Frobenius norm for matrices, taken per
-vector / matrix (per state).  The reference is accurate to ~1e-40 relative before being
+vector / matrix (per state).  Because the coordinates have very different scales (theta in
+rad, r up to ~1e8 m near straight), the loads and H are ALSO compared in the
+coordinate-scale-invariant metric of the mass matrix, D = diag(H_ref)^(1/2):
+    srel(tau) = ||D^-1 (got - want)|| / ||D^-1 want||,
+    srel(H)   = max_kl |got - want|_kl / (D_k D_l),
+which a plain norm would let small-but-meaningful entries hide in.  The reference is accurate to ~1e-40 relative before being
 rounded to float64 (see test_reference_self.py), so rel < 1e-9 is a statement about the
 runtime alone.
 
@@ -18,7 +23,7 @@ import functools
 import numpy as np
 import pytest
 
-import reference as ref
+from . import reference as ref
 
 ccdyn_gen = pytest.importorskip("ccdyn_gen")
 if not hasattr(ccdyn_gen, "Robot"):  # package skeleton present but runtime not written yet
@@ -42,6 +47,19 @@ def rel(got, want):
     nw = np.linalg.norm(want)
     assert nw > 0
     return float(np.linalg.norm(got - want) / nw)
+
+
+def srel(got, want, d):
+    """Norm-wise relative error in the metric D = diag(d) (d = sqrt(diag(H_ref)))."""
+    got = np.asarray(got, dtype=float)
+    assert got.shape == want.shape
+    return float(np.linalg.norm((got - want) / d) / np.linalg.norm(want / d))
+
+
+def srel_matrix(got, want, d):
+    got = np.asarray(got, dtype=float)
+    assert got.shape == want.shape
+    return float(np.abs((got - want) / np.outer(d, d)).max())
 
 
 def _describe(case):
@@ -103,10 +121,13 @@ def test_generalized_forces_and_load_terms(N, mass_model, j, backend):
                      f" want={R['tau_load'].tolist()}\n{_describe(c)}"
     terms = robot.load_terms(c["q"], c["qd"], c["qdd"])
     assert set(LOAD_KEYS) <= set(terms)
+    d = np.sqrt(np.diag(R["H"]))
     for k in LOAD_KEYS:
         e = rel(terms[k], R[k])
-        assert e < RTOL, f"{k} rel err {e:.3g}\n got={np.asarray(terms[k]).tolist()}\n" \
-                         f" want={R[k].tolist()}\n{_describe(c)}"
+        e2 = srel(terms[k], R[k], d)
+        assert max(e, e2) < RTOL, f"{k} rel err {e:.3g} (H-metric {e2:.3g})\n" \
+            f" got={np.asarray(terms[k]).tolist()}\n want={R[k].tolist()}\n{_describe(c)}"
+    assert srel(tau, R["tau_load"], d) < RTOL
     # the terms add up to the generalized forces (in float64, up to rounding of the big terms)
     total = sum(np.asarray(terms[k]) for k in LOAD_KEYS)
     assert rel(total, R["tau_load"]) < RTOL
@@ -119,8 +140,9 @@ def test_mass_matrix_actuator_jacobian_inverse_dynamics(N, mass_model, j, backen
     R = c["ref"]
     H = robot.mass_matrix(c["q"])
     e = rel(H, R["H"])
-    assert e < RTOL, f"H rel err {e:.3g}\n got={np.asarray(H).tolist()}\n" \
-                     f" want={R['H'].tolist()}\n{_describe(c)}"
+    e2 = srel_matrix(H, R["H"], np.sqrt(np.diag(R["H"])))
+    assert max(e, e2) < RTOL, f"H rel err {e:.3g} (H-metric {e2:.3g})\n" \
+        f" got={np.asarray(H).tolist()}\n want={R['H'].tolist()}\n{_describe(c)}"
     Ja = robot.actuator_jacobian(c["q"])
     e = rel(Ja, R["J_act"])
     assert e < RTOL, f"J_act rel err {e:.3g}\n{_describe(c)}"
@@ -151,7 +173,7 @@ def test_forward_dynamics(N, mass_model, j, backend, method):
 
     The right-hand side is a difference of large elastic terms; float64 input rounding alone
     moves the answer by ~eps * ||H^{-1}|| * ||J_act^T tau - ID(q,qd,0)|| terms, so the
-    tolerance is 1e-9 relative plus 1e3 times that (computed) float64 sensitivity bound."""
+    tolerance is 1e-9 relative plus 10 times that (computed) float64 sensitivity bound."""
     c = case_data(N, mass_model, j)
     robot = robot_for(N, mass_model, j, backend)
     R = c["ref"]
@@ -162,7 +184,7 @@ def test_forward_dynamics(N, mass_model, j, backend, method):
            + np.abs(R["bending"]) + np.abs(R["damping"]) + np.abs(R["inertia"] - R["H"] @ c["qdd"]))
     bound = 2.2e-16 * np.linalg.norm(np.abs(Hinv) @ big)
     err = np.linalg.norm(np.asarray(got) - want)
-    tol = RTOL * np.linalg.norm(want) + 1e3 * bound
+    tol = RTOL * np.linalg.norm(want) + 10 * bound
     assert err < tol, f"qdd err {err:.3g} (tol {tol:.3g}, bound {bound:.3g})\n got={np.asarray(got).tolist()}\n" \
                       f" want={want.tolist()}\n tau_act={c['tau_fd'].tolist()}\n{_describe(c)}"
 
@@ -172,8 +194,7 @@ def test_batched_calls_broadcast(mass_model, backend):
     """Batch axes: q (2, 2, n), qd (2, 1, n), qdd (n,) broadcast to (2, 2, n)."""
     N = 2
     n = 3 * N
-    cs = [case_data(N, mass_model, j) for j in range(1, 2)]
-    model = cs[0]["model"]
+    model = case_data(N, mass_model, 1)["model"]
     robot = robot_for(N, mass_model, 1, backend)
     rng = np.random.default_rng(77)
     Q = np.empty((2, 2, n))
@@ -240,6 +261,7 @@ NEAR_STRAIGHT = [
     (1, [1e-6]),
     (2, [1e-4, 1.2]),
     (3, [0.8, 1e-5, 1e-2]),
+    (2, [1e-9, 0.7]),
 ]
 
 
@@ -264,12 +286,16 @@ def test_near_straight_states(N, thetas, mass_model, backend):
     tau = robot.generalized_forces(q, qd, qdd)
     assert rel(tau, R["tau_load"]) < RTOL, _describe(case)
     terms = robot.load_terms(q, qd, qdd)
+    d = np.sqrt(np.diag(R["H"]))
     for k in LOAD_KEYS:
         e = rel(terms[k], R[k])
-        assert e < RTOL, f"{k}: rel err {e:.3g}\n got={np.asarray(terms[k]).tolist()}\n" \
-                         f" want={R[k].tolist()}\n{_describe(case)}"
-    e = rel(robot.mass_matrix(q), R["H"])
-    assert e < RTOL, f"H rel err {e:.3g}\n{_describe(case)}"
+        e2 = srel(terms[k], R[k], d)
+        assert max(e, e2) < RTOL, f"{k}: rel err {e:.3g} (H-metric {e2:.3g})\n" \
+            f" got={np.asarray(terms[k]).tolist()}\n want={R[k].tolist()}\n{_describe(case)}"
+    H = robot.mass_matrix(q)
+    e = rel(H, R["H"])
+    e2 = srel_matrix(H, R["H"], d)
+    assert max(e, e2) < RTOL, f"H rel err {e:.3g} (H-metric {e2:.3g})\n{_describe(case)}"
     assert rel(robot.actuator_jacobian(q), R["J_act"]) < RTOL
     T, V = robot.energy(q, qd)
     assert abs(float(T) - R["kinetic"]) < RTOL * R["kinetic"], (float(T), R["kinetic"])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mpmath import mp, mpf
 
-import reference as ref
+from . import reference as ref
 
 
 def _rel(got, want):
