@@ -224,8 +224,13 @@ class CBackend:
 
     def mass_matrix(self, q, p):
         out = np.empty(q.shape + (self.n,))
-        return self._run(self.lib.ccdyn_mass_matrix, "mass matrix", out, self.n_segments,
-                         self._count(q), q, p)
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_mass_matrix(self.n_segments, math.prod(q.shape[:-1]),
+                                            ptr("double[]", q), ptr("double[]", p),
+                                            self._work()[1], ptr("double[]", out))
+        if status != 0:
+            raise ValueError(f"mass matrix: {ERRORS.get(status, status)}")
+        return out
 
     def actuator_jacobian(self, q, p):
         out = np.empty(q.shape + (self.n,))
@@ -244,8 +249,17 @@ class CBackend:
 
     def forward_dynamics(self, q, qd, tau, p, method):
         out = np.empty(q.shape)
-        return self._run(self.lib.ccdyn_forward_dynamics, "forward dynamics", out,
-                         self.n_segments, self._count(q), FD_METHODS[method], q, qd, tau, p)
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_forward_dynamics(
+            self.n_segments, math.prod(q.shape[:-1]), FD_METHODS[method], ptr("double[]", q),
+            ptr("double[]", qd), ptr("double[]", tau), ptr("double[]", p), self._work()[1],
+            ptr("double[]", out))
+        if status != 0:
+            if status == -3:
+                raise np.linalg.LinAlgError("forward dynamics: mass matrix not positive "
+                                            "definite to working precision")
+            raise ValueError(f"forward dynamics: {ERRORS.get(status, status)}")
+        return out
 
     def energy(self, q, qd, p):
         out = np.empty(q.shape[:-1] + (2,))

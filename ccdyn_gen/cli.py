@@ -93,4 +93,8 @@ def main(argv=None):
 
 
 def entry_point():
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except BrokenPipeError:  # e.g. `ccdyn latex --list | head`
+        sys.stderr.close()
+        sys.exit(0)

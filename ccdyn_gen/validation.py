@@ -100,8 +100,8 @@ def states(n_dof, n_segments, names, values):
 
 def check_result(what, out):
     """Finite input can still overflow (e.g. |qd| ~ 1e200): never hand back silent NaN/inf."""
-    if out.ndim == 1 and out.size <= 96:
-        ok = math.isfinite(sum(out.tolist()))
+    if out.size <= 256:
+        ok = math.isfinite(sum(out.ravel().tolist()))
     else:
         ok = math.isfinite(float(np.add.reduce(out, axis=None)))
     if not ok and not np.isfinite(out).all():

@@ -1,0 +1,62 @@
+"""The LaTeX of derived terms (without SymPy) and the CLI around it."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+import ccdyn_gen
+import ccdyn_kernels
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "ccdyn_gen", *args], capture_output=True,
+                          text=True)
+
+
+def test_latex_of_q_v_and_its_entries_without_sympy():
+    code = ("import sys; sys.modules['sympy'] = None\n"
+            "import ccdyn_gen\n"
+            "t = ccdyn_gen.latex('Q_v[4,2]')\n"
+            "print(t._repr_latex_())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    # derived, not the printed misprint (s_2theta - 1)/(4 theta)
+    assert "\\cos{\\left(2 \\theta \\right)} - 1" in out.stdout
+    assert out.stdout.startswith("$\\displaystyle")
+
+
+def test_every_required_term_is_available():
+    names = set(ccdyn_gen.latex_names())
+    required = {"Q_v", "G", "Q_vv", "h_v", "J_v", "tau_inr", "tau_ext", "tau_bnd", "tau_dmp",
+                "tau_gvt", "J_act"}
+    assert required <= names
+    assert {f"Q_v[{i},{j}]" for i in range(1, 6) for j in range(1, 10)} <= names
+    assert ccdyn_gen.latex("Q_v(1,1)") == "1"
+    with pytest.raises(KeyError, match="unknown term"):
+        ccdyn_gen.latex("Q_w")
+
+
+def test_cli_latex_and_list():
+    out = run("latex", "Q_v[2,1]")
+    assert out.returncode == 0 and "\\cos" in out.stdout
+    listing = run("latex", "--list")
+    assert "Q_v[5,9]" in listing.stdout.split()
+    bad = run("latex", "nope")
+    assert bad.returncode == 2 and "unknown term" in bad.stderr
+
+
+def test_latex_json_matches_the_derivation():
+    """G in latex.json is the first column of the derived Q_v (same strings)."""
+    terms = json.loads(ccdyn_kernels.LATEX.read_text())
+    for i in range(1, 6):
+        assert terms[f"Q_v[{i},1]"]["latex"] in terms["G"]["latex"]
+
+
+def test_cli_check_appendix_json_and_strict_exit_status():
+    out = run("check-appendix", "--json")
+    assert out.returncode == 0
+    rows = json.loads(out.stdout)
+    assert len(rows) == 45
+    assert {tuple(r["entry"]) for r in rows if r["status"] == "mismatch"} == {(4, 2), (2, 6)}
+    assert run("check-appendix", "--strict").returncode != 0
