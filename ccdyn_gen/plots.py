@@ -9,7 +9,6 @@
 
 ``python -m ccdyn_gen.plots DIR`` regenerates the figures that docs/simulation.md shows.
 """
-import math
 from pathlib import Path
 
 import matplotlib

@@ -13,12 +13,11 @@ follow ``solve_ivp``; it is written out here so that a failure of the dynamics (
 outside the valid region, a non-positive-definite mass matrix) still returns the valid part
 of the trajectory, and so that long runs can show a progress line.
 
-Default solver (chosen by measurement, docs/simulation.md): see :data:`DEFAULT_SOLVER`.
+Default solvers (chosen by measurement, docs/simulation.md): see :data:`DEFAULT_SOLVERS`.
 """
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 import warnings
@@ -28,7 +27,13 @@ from pathlib import Path
 import numpy as np
 from scipy import integrate, optimize
 
-from .robot import Robot
+from .robot import Robot, SingularityWarning
+
+try:
+    from .robot import IllConditionedWarning
+except ImportError:  # older runtime
+    class IllConditionedWarning(RuntimeWarning):
+        pass
 
 # ---- the paper's cases (MODEL.md, "The paper's three simulation cases") ---------------------
 PAPER_KAPPA = 0.13
@@ -63,12 +68,21 @@ def paper_case(name, **robot_options):
 
 
 # ---- solver defaults ---------------------------------------------------------------------
-#: Chosen by measurement (docs/simulation.md, "Choosing the solver"): the cheapest setting
-#: that keeps all three paper cases, on both mass models, within 1e-4 of a DOP853 rtol=1e-12
-#: reference, in the metric of :func:`relative_error`.
-DEFAULT_SOLVER = dict(method="DOP853", rtol=1e-7, atol=1e-9)
-#: The edge of the valid region: stop when theta_i or r_i falls to these values.
-THETA_MIN = 1e-6
+#: Chosen by measurement (docs/simulation.md, "Choosing the solver"): per backend, the
+#: cheapest setting (wall time) that keeps all three paper cases, with both mass models,
+#: within 1e-5 (the required 1e-4 with a safety factor of 10) of a DOP853 rtol=1e-12
+#: reference, in the metric of :func:`relative_error`. On the C backend the solver's own
+#: overhead per step dominates, so LSODA (Adams, few rhs calls per step) wins; on the NumPy
+#: backend each rhs call costs ~1 ms, so Radau wins with the fewest calls (its
+#: finite-difference Jacobian is one batched call).
+DEFAULT_SOLVERS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
+                   "numpy": dict(method="Radau", rtol=1e-4, atol=1e-6)}
+DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
+#: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
+#: 0 at a finite length drives r_i = L_i / theta_i and rdot_i ~ 1 / theta_i^2 to infinity;
+#: below theta ~ 1e-5 the step size collapses (DOP853 needs ~1e6 rhs calls to go from
+#: theta = 1e-5 to 1e-6), so the default stops at 1e-4 (kappa L ~ 1e-4: straight).
+THETA_MIN = 1e-4
 R_MIN = 1e-6
 DEFAULT_OUTPUT_STEP = 1e-3
 
@@ -122,7 +136,7 @@ def column_names(n_segments):
 
 
 _META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "status", "message",
-                "solver", "duration")
+                "solver", "duration", "notes")
 
 
 @dataclass
@@ -137,7 +151,8 @@ class Trajectory:
     in one batched call), n_steps (accepted solver steps), wall_time
     (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
     solver or the dynamics failed), message, solver (method and options), duration
-    (requested, s).
+    (requested, s), notes (summaries of the warnings the dynamics issued, e.g. an
+    ill-conditioned mass matrix near straight).
     """
     t: np.ndarray
     q: np.ndarray
@@ -156,6 +171,7 @@ class Trajectory:
     message: str = ""
     solver: dict = field(default_factory=dict)
     duration: float = None
+    notes: list = field(default_factory=list)
 
     @property
     def success(self):
@@ -287,6 +303,28 @@ def _actuation_function(actuation, n_dof):
     return (lambda t, q, qd: tau), True
 
 
+def _summarize_warnings(caught):
+    """Re-issue the warnings recorded during the integration, except that the (possibly
+    thousands of) per-call ill-conditioning warnings become one note each per category."""
+    notes, groups = [], {}
+    for w in caught:
+        if issubclass(w.category, (IllConditionedWarning, SingularityWarning)):
+            groups.setdefault(w.category, []).append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for category, messages in groups.items():
+        notes.append(f"{len(messages)} right-hand-side evaluation(s) warned "
+                     f"{category.__name__}; the last: {messages[-1]}")
+    return notes
+
+
+def _append_last(ts, ys, solver):
+    """After a failure: keep the solver's last accepted state if it is past the outputs."""
+    if solver.t > (ts[-1][-1] if ts else -math.inf) and np.isfinite(solver.y).all():
+        ts.append(np.array([solver.t]))
+        ys.append(np.array(solver.y, dtype=float)[None, :])
+
+
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
              method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, **solver_options):
@@ -298,35 +336,49 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       run stops early). The solver's own steps are independent of it (dense output).
     progress: show a progress line on stderr (default: when stderr is a terminal).
     method, rtol, atol: the SciPy solver ("RK45", "DOP853", "Radau", "BDF", "LSODA" or an
-      OdeSolver subclass) and its tolerances; defaults DEFAULT_SOLVER = DOP853, rtol 1e-7,
-      atol 1e-9. Chosen by measurement (docs/simulation.md) against a DOP853 rtol=1e-12
-      reference, error = max over coordinates k of max_t |q_k - q_ref,k| / max_t |q_ref,k|
-      (relative_error), all three paper cases, both mass models, 2 s:
+      OdeSolver subclass) and its tolerances. Defaults (DEFAULT_SOLVERS), chosen by
+      measurement: C backend LSODA rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4
+      atol 1e-6 (finite-difference Jacobian, one batched call per Jacobian). Error metric
+      (relative_error): max over coordinates k of max_t |q_k - q_ref,k| / max_t |q_ref,k|
+      on the 1 ms output grid, against DOP853 rtol 1e-12 atol 1e-14 (which agrees with
+      Radau rtol 1e-11 to 3e-13). Requirement: <= 1e-4 for all three paper cases with both
+      mass models over 2 s; chosen with a 10x margin (<= 1e-5). Totals over the six runs
+      (C backend, 2-CPU machine; docs/simulation.md has every case):
 
-        method  rtol/atol        rhs calls (free-fall/in-plane/out-of-plane)  error (max)
-        DOP853  1e-7/1e-9        ~ 25k-30k                                     < 2e-6
-        RK45    1e-6/1e-8        ~ 35k-40k                                     ...
-        Radau, BDF, LSODA (finite-difference Jacobian): more rhs evaluations, or larger
-        errors; see docs/simulation.md for the full table with wall times.
+        method  rtol   atol   max error  rhs evals  wall (C)
+        LSODA   1e-6   1e-8   5.0e-6     115k       2.2 s    <- default, C
+        LSODA   1e-5   1e-7   3.2e-5     110k       2.0 s
+        Radau   1e-4   1e-6   8.3e-6      72k       3.2 s    <- default, NumPy (fewest calls)
+        Radau   3e-4   3e-6   3.3e-5      49k       3.1 s
+        DOP853  1e-5   1e-7   5.1e-6     144k       3.0 s
+        DOP853  1e-4   1e-6   6.4e-5     117k       2.3 s
+        RK45    1e-5   1e-7   1.2e-5     143k       3.0 s
+        RK23    1e-5   1e-7   1.2e-4     108k       2.8 s    (fails)
+        BDF     1e-6   1e-8   8.7e-6     170k      12.6 s
 
-      The extension mode (E A / L0 ~ 2e5 N/m) is only mildly stiff at this size, so an
-      explicit high-order method wins. Other keywords go to the OdeSolver (max_step,
-      first_step, ...).
+      Explicit methods are held near their stability limit by the extension mode
+      (E A / L0 ~ 2e5 N/m), so loosening their tolerances buys little; the NumPy backend's
+      ~1 ms per call makes the number of calls what counts there. Other keywords go to the
+      OdeSolver (max_step, first_step, vectorized, ...).
     dynamics_method: forward_dynamics method, "direct" (default) or "paper" (Eq. 40).
-    theta_min, r_min: the edge of the valid region. Terminal events stop the run when any
-      theta_i or r_i falls to these values; the trajectory then ends at the event, status 1,
+    theta_min, r_min: the edge of the valid region (defaults THETA_MIN = 1e-4, R_MIN = 1e-6).
+      Terminal events stop the run when any theta_i or r_i falls to these values (theta ->
+      0 at finite length sends r and rdot ~ 1/theta^2 to infinity: from theta = 1e-5 to
+      1e-6 DOP853 needs ~1e6 rhs calls, hence 1e-4); the trajectory then ends at the event, status 1,
       with a message and a SimulationStopped warning. A ValueError or LinAlgError raised
       by the dynamics also stops the run (status -1) and returns the part computed so far.
     case: a name stored in the trajectory's metadata.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata).
     """
-    solver_defaults = dict(DEFAULT_SOLVER)
-    method = method or solver_defaults["method"]
+    defaults = DEFAULT_SOLVERS.get(robot.backend, DEFAULT_SOLVER)
+    if method is None:
+        method = defaults["method"]
+    same = method == defaults["method"]
     if rtol is None:
-        rtol = solver_defaults["rtol"] if method == solver_defaults["method"] else 1e-6
+        rtol = defaults["rtol"] if same else 1e-6
     if atol is None:
-        atol = solver_defaults["atol"] if method == solver_defaults["method"] else 1e-8
+        atol = defaults["atol"] if same else 1e-8
     duration = float(duration)
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration must be a positive finite number of seconds, got {duration}")
@@ -354,7 +406,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     counter = [0, 0]  # states evaluated, function calls
 
     def rhs(t, y):
-        counter[1] += 1
+        if y.ndim == 1 or y.shape[1] > 1:
+            counter[1] += 1
+        if y.ndim == 2 and y.shape[1] == 1:  # vectorized solver, one state: the 1-D path
+            return rhs(t, y[:, 0])[:, None]
         if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
             q, qd = y[:n].T, y[n:].T
             if tau_constant:
@@ -370,8 +425,9 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
             return np.concatenate([qd.T, qdd.T])
         q, qd = y[:n], y[n:]
         counter[0] += 1
+        tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
         try:
-            qdd = robot.forward_dynamics(q, qd, tau_fn(t, q, qd), method=dynamics_method)
+            qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method)
         except (ValueError, np.linalg.LinAlgError) as exc:
             raise _DynamicsError(t, exc) from None
         return np.concatenate([qd, qdd])
@@ -403,57 +459,64 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         ts, ys = [], []
     next_out = 1 if t_eval[0] == 0 else 0
     n_steps = 0
-    try:
-        solver = solver_cls(rhs, 0.0, y0, duration, rtol=rtol, atol=atol, **options)
-        g_old = edge(y0)
-        while True:
-            if solver.status != "running":
-                break
-            msg = solver.step()
-            if solver.status == "failed":
-                status, message = -1, f"solver failed at t = {solver.t:.6g} s: {msg}"
-                break
-            n_steps += 1
-            t_old, t_new = solver.t_old, solver.t
-            sol = None
-            g_new = edge(solver.y)
-            t_stop = None
-            crossed = np.flatnonzero((g_old > 0) & (g_new <= 0))
-            if crossed.size:
-                sol = solver.dense_output()
-                roots = []
-                for k in crossed:
-                    root = optimize.brentq(lambda tt: edge(sol(tt))[k], t_old, t_new,
-                                           xtol=4 * np.finfo(float).eps * max(1.0, abs(t_new)))
-                    roots.append((root, k))
-                t_stop, k_stop = min(roots)
-            g_old = g_new
-            t_lim = t_new if t_stop is None else t_stop
-            j = np.searchsorted(t_eval, t_lim, side="right")
-            if j > next_out:
-                sol = sol or solver.dense_output()
-                tt = t_eval[next_out:j]
-                ts.append(tt)
-                ys.append(np.atleast_2d(sol(tt).T))
-                next_out = j
-            if t_stop is not None:
-                y_stop = sol(t_stop)
-                if not ts or ts[-1][-1] < t_stop:
-                    ts.append(np.array([t_stop]))
-                    ys.append(y_stop[None, :])
-                status = 1
-                message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
-                           f"{event_name(k_stop)}")
-                break
-            bar.update(t_new, counter[0])
-            if solver.status == "finished":
-                break
-    except _DynamicsError as exc:
-        t_fail, err = exc.args
-        status = -1
-        message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
-                   f"returning the trajectory up to the last accepted step")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        warnings.simplefilter("always", SingularityWarning)
+        try:
+            solver = solver_cls(rhs, 0.0, y0, duration, rtol=rtol, atol=atol, **options)
+            g_old = edge(y0)
+            while True:
+                if solver.status != "running":
+                    break
+                msg = solver.step()
+                if solver.status == "failed":
+                    status, message = -1, f"solver failed at t = {solver.t:.6g} s: {msg}"
+                    _append_last(ts, ys, solver)
+                    break
+                n_steps += 1
+                t_old, t_new = solver.t_old, solver.t
+                sol = None
+                g_new = edge(solver.y)
+                t_stop = None
+                crossed = np.flatnonzero((g_old > 0) & (g_new <= 0))
+                if crossed.size:
+                    sol = solver.dense_output()
+                    roots = []
+                    for k in crossed:
+                        root = optimize.brentq(lambda tt: edge(sol(tt))[k], t_old, t_new,
+                                               xtol=4 * np.finfo(float).eps * max(1.0, abs(t_new)))
+                        roots.append((root, k))
+                    t_stop, k_stop = min(roots)
+                g_old = g_new
+                t_lim = t_new if t_stop is None else t_stop
+                j = np.searchsorted(t_eval, t_lim, side="right")
+                if j > next_out:
+                    sol = sol or solver.dense_output()
+                    tt = t_eval[next_out:j]
+                    ts.append(tt)
+                    ys.append(np.atleast_2d(sol(tt).T))
+                    next_out = j
+                if t_stop is not None:
+                    y_stop = sol(t_stop)
+                    if not ts or ts[-1][-1] < t_stop:
+                        ts.append(np.array([t_stop]))
+                        ys.append(y_stop[None, :])
+                    status = 1
+                    message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
+                               f"{event_name(k_stop)}")
+                    break
+                bar.update(t_new, counter[0])
+                if solver.status == "finished":
+                    break
+        except _DynamicsError as exc:
+            t_fail, err = exc.args
+            status = -1
+            message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
+                       f"returning the trajectory up to the last accepted step")
+            if "solver" in locals():
+                _append_last(ts, ys, solver)
     wall = time.perf_counter() - wall0
+    notes = _summarize_warnings(caught)
     t_last = ts[-1][-1] if ts else 0.0
     bar.close(t_last, counter[0])
 
@@ -475,6 +538,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         kinetic = potential = np.empty(0)
     if status != 0:
         warnings.warn(message, SimulationStopped, stacklevel=2)
+    for note in notes:
+        warnings.warn(note, IllConditionedWarning, stacklevel=2)
     solver_info = dict(method=getattr(solver_cls, "__name__", str(solver_cls)), rtol=rtol,
                        atol=atol, dynamics_method=dynamics_method,
                        **{k: v for k, v in options.items()
@@ -482,7 +547,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential, kinetic=kinetic,
                       potential=potential, case=case, robot=robot_description(robot),
                       n_rhs=counter[0], n_calls=counter[1], n_steps=n_steps, wall_time=wall, status=status,
-                      message=message, solver=solver_info, duration=duration)
+                      message=message, solver=solver_info, duration=duration, notes=notes)
 
 
 # ---- energy bookkeeping --------------------------------------------------------------------
@@ -559,6 +624,10 @@ def summary(traj, robot, tau_act, written=()):
         lines.append(f"final speed:   |qdot| = {np.linalg.norm(traj.qd[-1]):.3g}")
         lines.append(f"energy T+V:    start {traj.energy[0]:.6g} J, end {traj.energy[-1]:.6g} J"
                      f" (change {traj.energy[-1] - traj.energy[0]:+.4g} J)")
+        if np.any(tau_act):
+            work = float((actuator_lengths(robot, traj.q[-1]) - actuator_lengths(robot, traj.q[0]))
+                         @ np.asarray(tau_act, dtype=float))
+            lines.append(f"actuator work: tau_act . (l(end) - l(0)) = {work:.6g} J")
         if all(seg.damping == 0 for seg in robot.segments):
             drift = energy_drift(robot, traj, tau_act)
             scale = max(float(np.max(np.abs(traj.kinetic))), 1e-300) \
@@ -568,6 +637,8 @@ def summary(traj, robot, tau_act, written=()):
                          f"({drift / scale:.3g} of max T), E = {what}")
         else:
             lines.append("energy:        damped (c > 0): T + V is not conserved")
+    for note in traj.notes or ():
+        lines.append(f"note:          {note}")
     if written:
         lines.append("wrote:         " + "\n               ".join(str(p) for p in written))
     return "\n".join(lines)
