@@ -23,9 +23,23 @@ import numpy as np
 import ccdyn_kernels
 from ccdyn_kernels import kernels as numpy_kernels
 
+from .validation import check_result
+
 COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
 ERRORS = {-1: "bad size argument", -2: "state outside the valid region or non-finite",
-          -3: "mass matrix not positive definite", -4: "actuator Jacobian singular"}
+          -3: "mass matrix not positive definite", -4: "actuator Jacobian singular",
+          -5: "the result is not finite (overflow)"}
+OVERFLOW_MESSAGE = ("the result is not finite (overflow: the inputs are finite but too large "
+                    "for float64 arithmetic)")
+
+
+def _raise_for(status, what):
+    if status == -3:
+        raise np.linalg.LinAlgError(f"{what}: mass matrix not positive definite to working "
+                                    "precision")
+    if status == -5:
+        raise FloatingPointError(f"{what}: {OVERFLOW_MESSAGE}")
+    raise ValueError(f"{what}: {ERRORS.get(status, status)}")
 
 
 class BackendUnavailable(RuntimeError):
@@ -33,10 +47,11 @@ class BackendUnavailable(RuntimeError):
 
 
 def _quiet(method):
-    """Overflow shows up as a FloatingPointError from the runtime's result check instead."""
+    """NumPy's overflow warnings become one FloatingPointError, as on the C backend."""
     def wrapper(*args, **kwargs):
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return method(*args, **kwargs)
+            result = method(*args, **kwargs)
+        return check_result(method.__name__.replace("_", " "), result)
     wrapper.__name__, wrapper.__doc__ = method.__name__, method.__doc__
     return wrapper
 
@@ -198,10 +213,7 @@ class CBackend:
         args = [a if type(a) is int else ptr("double[]", a) for a in head_and_arrays]
         status = func(*args, self._work()[1], ptr("double[]", out))
         if status != 0:
-            if status == -3:
-                raise np.linalg.LinAlgError(f"{what}: mass matrix not positive definite to "
-                                            "working precision")
-            raise ValueError(f"{what}: {ERRORS.get(status, status)}")
+            _raise_for(status, what)
         return out
 
     def _count(self, q):
@@ -214,7 +226,7 @@ class CBackend:
             self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q), ptr("double[]", qd),
             ptr("double[]", qdd), ptr("double[]", p), self._work()[1], ptr("double[]", out))
         if status != 0:
-            raise ValueError(f"generalized forces: {ERRORS.get(status, status)}")
+            _raise_for(status, "generalized forces")
         return out
 
     def load_terms(self, q, qd, qdd, p):
@@ -229,7 +241,7 @@ class CBackend:
                                             ptr("double[]", q), ptr("double[]", p),
                                             self._work()[1], ptr("double[]", out))
         if status != 0:
-            raise ValueError(f"mass matrix: {ERRORS.get(status, status)}")
+            _raise_for(status, "mass matrix")
         return out
 
     def actuator_jacobian(self, q, p):
@@ -239,7 +251,7 @@ class CBackend:
                                                   ptr("double[]", q), ptr("double[]", p),
                                                   ptr("double[]", out))
         if status != 0:
-            raise ValueError(f"actuator Jacobian: {ERRORS.get(status, status)}")
+            _raise_for(status, "actuator Jacobian")
         return out
 
     def inverse_dynamics(self, q, qd, qdd, p):
@@ -255,10 +267,7 @@ class CBackend:
             ptr("double[]", qd), ptr("double[]", tau), ptr("double[]", p), self._work()[1],
             ptr("double[]", out))
         if status != 0:
-            if status == -3:
-                raise np.linalg.LinAlgError("forward dynamics: mass matrix not positive "
-                                            "definite to working precision")
-            raise ValueError(f"forward dynamics: {ERRORS.get(status, status)}")
+            _raise_for(status, "forward dynamics")
         return out
 
     def energy(self, q, qd, p):

@@ -26,7 +26,7 @@ def _latex(args):
     return 0
 
 
-def _check_appendix(args, rest):
+def _check_appendix(rest):
     try:
         from ccdyn_derive import appendix
     except ImportError as exc:
@@ -84,7 +84,7 @@ def parser():
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "check-appendix":
-        return _check_appendix(None, argv[1:])
+        return _check_appendix(argv[1:])
     args = parser().parse_args(argv)
     if not getattr(args, "func", None):
         parser().print_help()

@@ -5,7 +5,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import backends, validation
-from .validation import check_result
 
 MASS_MODELS = {"consistent": 0.0, "paper": 1.0}
 PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
@@ -115,20 +114,19 @@ class Robot:
     def generalized_forces(self, q, qd, qdd):
         """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N)."""
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        return check_result("generalized forces",
-                            self._backend.generalized_forces(q, qd, qdd, self.params))
+        return self._backend.generalized_forces(q, qd, qdd, self.params)
 
     def load_terms(self, q, qd, qdd):
         """Each load term: dict inertia, gravity, extension, bending, damping -> (..., 3N)."""
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        terms = check_result("load terms", self._backend.load_terms(q, qd, qdd, self.params))
+        terms = self._backend.load_terms(q, qd, qdd, self.params)
         names = ("inertia", "gravity", "extension", "bending", "damping")
         return {name: terms[..., k, :] for k, name in enumerate(names)}
 
     def mass_matrix(self, q):
         """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
         (q,) = self._states(_Q, q)
-        return check_result("mass matrix", self._backend.mass_matrix(q, self.params))
+        return self._backend.mass_matrix(q, self.params)
 
     def actuator_jacobian(self, q):
         """J_act = dl/dq (Eqs. 31-35), block diagonal, shape (..., 3N, 3N)."""
@@ -155,8 +153,7 @@ class Robot:
                 warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
                               f"{np.max(cond):.3g}; theta -> 0): tau_act is ill-determined",
                               SingularityWarning, stacklevel=2)
-        return check_result("inverse dynamics",
-                            self._backend.inverse_dynamics(q, qd, qdd, self.params))
+        return self._backend.inverse_dynamics(q, qd, qdd, self.params)
 
     def forward_dynamics(self, q, qd, tau_act, method="direct"):
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
@@ -184,12 +181,12 @@ class Robot:
                 f"precision (scaled condition number {cond:.3g}); the coordinates (theta, r, "
                 f"phi) are singular at zero curvature, so a state this close to straight cannot "
                 f"be solved in them") from None
-        return check_result("forward dynamics", result)
+        return result
 
     def energy(self, q, qd):
         """(kinetic, potential): T and V = V_gvt + V_ext + V_bnd, each of shape (...)."""
         q, qd = self._states(_Q_QD, q, qd)
-        e = check_result("energy", self._backend.energy(q, qd, self.params))
+        e = self._backend.energy(q, qd, self.params)
         return e[..., 0], e[..., 1]
 
     def mass_matrix_condition(self, q):

@@ -15,7 +15,7 @@ import numpy as np
 import sympy as sp
 
 from . import integrals, loads
-from .specs import ARG_BASE, Q_SYMBOLS
+from .specs import ARG_BASE
 from .symbols import m, q, qd, qdd
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -7,7 +7,6 @@ the loads ``tau_inr``, ``tau_ext``, ``tau_bnd``, ``tau_dmp``, ``tau_gvt``, ``J_a
 import sympy as sp
 
 from . import integrals, kinematics, loads
-from .symbols import theta
 
 _SETTINGS = dict(mat_delim="(", mat_str="matrix")
 
@@ -18,67 +17,67 @@ def tex(expr):
 
 def _tidy(expr):
     """A readable equivalent form (for display only; the kernels print the derived form)."""
-    tidy = sp.trigsimp(sp.together(sp.expand_trig(expr) if False else expr))
+    tidy = sp.trigsimp(sp.together(expr))
     return min([expr, tidy], key=sp.count_ops)
 
 
-def _entry(name, expr, equation, description):
+def _entry(expr, equation, description):
     return {"latex": tex(expr), "equation": equation, "description": description}
 
 
 def latex_terms():
     terms = {}
     Qp = integrals.q_v("paper").applyfunc(_tidy)
-    terms["Q_v"] = _entry("Q_v", Qp, "Eq. 18, Appendix",
+    terms["Q_v"] = _entry(Qp, "Eq. 18, Appendix",
                           "Q_v(theta) = int_0^1 f_v f_a^T dx, paper basis (5x9)")
     for i in range(5):
         for j in range(9):
-            terms[f"Q_v[{i + 1},{j + 1}]"] = _entry(
-                "", Qp[i, j], "Appendix", f"entry ({i + 1},{j + 1}) of Q_v, derived")
-    terms["G"] = _entry("G", Qp[:, 0], "Eq. 29", "G(theta) = int_0^1 f_v dx = Q_v(:,1)")
-    terms["Q_vv"] = _entry("Q_vv", integrals.q_vv("paper").applyfunc(_tidy), "H = J^T o Q_vv o J",
+            terms[f"Q_v[{i + 1},{j + 1}]"] = _entry(Qp[i, j], "Appendix",
+                                                   f"entry ({i + 1},{j + 1}) of Q_v, derived")
+    terms["G"] = _entry(Qp[:, 0], "Eq. 29", "G(theta) = int_0^1 f_v dx = Q_v(:,1)")
+    terms["Q_vv"] = _entry(integrals.q_vv("paper").applyfunc(_tidy), "H = J^T o Q_vv o J",
                            "Q_vv(theta) = int_0^1 f_v f_v^T dx, paper basis (5x5)")
-    terms["Q_v^reg"] = _entry("", integrals.q_v("regularized").applyfunc(_tidy), "kernels",
+    terms["Q_v^reg"] = _entry(integrals.q_v("regularized").applyfunc(_tidy), "kernels",
                               "Q_v in the regularized basis f_v = [1, s_x, x c_x, 1 - c_x, x s_x]")
-    terms["f_v"] = _entry("", sp.Matrix(integrals.f_v("paper")), "Eq. 14", "f_v(x)")
-    terms["f_a"] = _entry("", sp.Matrix(integrals.f_a("paper")).T, "Eq. 17", "f_a(x)")
+    terms["f_v"] = _entry(sp.Matrix(integrals.f_v("paper")), "Eq. 14", "f_v(x)")
+    terms["f_a"] = _entry(sp.Matrix(integrals.f_a("paper")).T, "Eq. 17", "f_a(x)")
     names = ["J_c", "J_a", "a J_theta", "J_b", "b J_theta"]
     blocks = kinematics.jacobian_blocks("paper")
     for name, block in zip(names, blocks):
-        terms[f"J_v:{name}"] = _entry("", block, "Eq. 13",
+        terms[f"J_v:{name}"] = _entry(block, "Eq. 13",
                                       f"{name}: 3x9 block over [dp_i, dpsi_i, dtheta, dr, dphi]")
-    terms["J_v"] = _entry("", sp.Matrix.hstack(*blocks), "Eq. 13",
+    terms["J_v"] = _entry(sp.Matrix.hstack(*blocks), "Eq. 13",
                           "J_v = [J_c, J_a, a J_theta, J_b, b J_theta] (each 3x9, base frame)")
     h = kinematics.h_v("paper")
     hn = ["c''", "a''", "a' theta'", "a theta''", "a theta'^2", "b''", "b' theta'",
           "b theta''", "b theta'^2"]
     for k, (name, vec) in enumerate(zip(hn, h)):
-        terms[f"h_v[{k + 1}]"] = _entry("", vec, "Eq. 16 (block 6 corrected to b'')",
+        terms[f"h_v[{k + 1}]"] = _entry(vec, "Eq. 16 (block 6 corrected to b'')",
                                         f"h_v block {k + 1}: {name}, base-frame components")
-    terms["h_v"] = _entry("", sp.Matrix.vstack(*h), "Eq. 16 (corrected)", "h_v, 27 entries")
+    terms["h_v"] = _entry(sp.Matrix.vstack(*h), "Eq. 16 (corrected)", "h_v, 27 entries")
     Q = integrals.q_v_symbols("Q")
     terms["tau_inr"] = {"latex": r"\tau_{i,inr} = m_i\, \mathbf{J}_{i,v}^T \circ \mathbf{Q}_{i,v}"
                         r" \circ \mathbf{h}_{i,v} = m_i \sum_{k=1}^{5}\sum_{l=1}^{9} Q_{kl}\,"
                         r" \mathbf{J}_k^T \mathbf{h}_l",
                         "equation": "Eq. 18",
                         "description": "inertia load; m_i = M_i (consistent) or M_i/(theta r)"}
-    terms["tau_inr:own"] = _entry("", loads.inertia_extended_force(Q, "paper")[6:, 0],
+    terms["tau_inr:own"] = _entry(loads.inertia_extended_force(Q, "paper")[6:, 0],
                                   "Eq. 18", "own-coordinate part of tau_inr, Q_kl symbolic")
-    terms["tau_ext"] = _entry("", loads.extension_load(), "Eq. 24", "extension load")
-    terms["tau_bnd"] = _entry("", loads.bending_load(), "Eq. 28", "bending load")
-    terms["tau_dmp"] = _entry("", loads.damping_load(), "Eq. 30", "damping load")
+    terms["tau_ext"] = _entry(loads.extension_load(), "Eq. 24", "extension load")
+    terms["tau_bnd"] = _entry(loads.bending_load(), "Eq. 28", "bending load")
+    terms["tau_dmp"] = _entry(loads.damping_load(), "Eq. 30", "damping load")
     G = sp.Matrix(5, 1, lambda k, _: sp.Symbol(f"G_{k + 1}"))
     tau_g = -sum((G[k] * blocks[k][:, 6:].T for k in range(5)), sp.zeros(3, 3)) * sp.Matrix(
         sp.symbols("g_x g_y g_z"))
-    terms["tau_gvt"] = _entry("", sp.Symbol("m") * tau_g, "Eq. 29",
+    terms["tau_gvt"] = _entry(sp.Symbol("m") * tau_g, "Eq. 29",
                               "gravity load of a fixed-base segment, -m (J^T o G) g")
-    terms["J_act"] = _entry("", loads.actuator_jacobian(), "Eqs. 34-35", "actuator Jacobian")
-    terms["l_act"] = _entry("", loads.actuator_lengths(), "Eqs. 31-32", "actuator lengths")
-    terms["R_tip"] = _entry("", kinematics.tip_rotation(), "Eq. 36", "R_i^T R_{i+1}")
-    terms["p_tip"] = _entry("", kinematics.tip_offset(), "Eq. 37", "p_{i+1} - p_i (base frame)")
-    terms["omega_rel"] = _entry("", kinematics.relative_angular_velocity(), "Eq. 38",
+    terms["J_act"] = _entry(loads.actuator_jacobian(), "Eqs. 34-35", "actuator Jacobian")
+    terms["l_act"] = _entry(loads.actuator_lengths(), "Eqs. 31-32", "actuator lengths")
+    terms["R_tip"] = _entry(kinematics.tip_rotation(), "Eq. 36", "R_i^T R_{i+1}")
+    terms["p_tip"] = _entry(kinematics.tip_offset(), "Eq. 37", "p_{i+1} - p_i (base frame)")
+    terms["omega_rel"] = _entry(kinematics.relative_angular_velocity(), "Eq. 38",
                                 "omega_{i+1} - omega_i (base frame)")
-    terms["p_slice"] = _entry("", kinematics.slice_offset("paper"), "Eq. 6",
+    terms["p_slice"] = _entry(kinematics.slice_offset("paper"), "Eq. 6",
                               "p_i(x) - p_i (base frame)")
-    terms["V_elastic"] = _entry("", loads.elastic_energy(), "MODEL.md", "V_ext + V_bnd")
+    terms["V_elastic"] = _entry(loads.elastic_energy(), "MODEL.md", "V_ext + V_bnd")
     return terms

@@ -3,7 +3,6 @@
 Symbols are mapped to array slots (``q[0]`` in C, ``q[..., 0]`` in NumPy) inside the printer,
 from the :class:`~.specs.KernelSpec` inputs; nothing is string-replaced afterwards.
 """
-import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import precedence
@@ -71,7 +70,3 @@ def printer_for(spec, target):
         return KernelNumPyPrinter(slot_map(spec, "numpy"))
     raise ValueError(f"unknown target {target!r}")
 
-
-def latex(expr):
-    """LaTeX of a derived term (a fixed set of settings, so the output is stable)."""
-    return sp.latex(expr, mul_symbol="dot" if False else None)

@@ -18,7 +18,7 @@ import sympy as sp
 
 from . import integrals, kinematics, loads
 from .symbols import accel, alpha, ddphi, ddr, ddtheta, dphi, dr, dtheta, m, omega, phi, q, qd, r
-from .symbols import theta, x
+from .symbols import theta
 
 FIXED_BASE = {s: 0 for s in list(omega) + list(alpha) + list(accel)}
 

@@ -1375,7 +1375,7 @@ int ccdyn_generalized_forces(int n_segments, int n_batch, const double *q, const
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, work, out + n * b);
     }
-    return CCDYN_OK;
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_load_terms(int n_segments, int n_batch, const double *q, const double *qd,
@@ -1392,7 +1392,7 @@ int ccdyn_load_terms(int n_segments, int n_batch, const double *q, const double 
         inertial_forces(n_segments, qb, zero, zero, p, 1, work, o + n);
         elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
     }
-    return CCDYN_OK;
+    return finite_ok(5 * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double *p,
@@ -1403,7 +1403,7 @@ int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double
     for (int b = 0; b < n_batch; ++b) {
         mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b);
     }
-    return CCDYN_OK;
+    return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const double *p,
@@ -1414,7 +1414,7 @@ int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const 
     for (int b = 0; b < n_batch; ++b) {
         actuator_jacobian_one(n_segments, q + n * b, p, out + n * n * b);
     }
-    return CCDYN_OK;
+    return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const double *qd,
@@ -1433,7 +1433,7 @@ int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const d
             if (solve3_transposed(block, load, o + 3 * i) != CCDYN_OK) return CCDYN_ERR_SINGULAR;
         }
     }
-    return CCDYN_OK;
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,
@@ -1479,7 +1479,7 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
         int status = cholesky_solve(n, H, rhs, out + n * b);
         if (status != CCDYN_OK) return status;
     }
-    return CCDYN_OK;
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
@@ -1534,5 +1534,5 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
         out[2 * b] = kinetic;
         out[2 * b + 1] = potential;
     }
-    return CCDYN_OK;
+    return finite_ok(2 * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }

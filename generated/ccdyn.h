@@ -32,6 +32,7 @@
 #define CCDYN_ERR_STATE (-2)     /* theta <= 0, r <= 0 or a non-finite input */
 #define CCDYN_ERR_NOT_PD (-3)    /* mass matrix not numerically positive definite */
 #define CCDYN_ERR_SINGULAR (-4)  /* actuator Jacobian singular (theta = 0) */
+#define CCDYN_ERR_RANGE (-5)     /* finite input, non-finite result (float64 overflow) */
 
 #define CCDYN_FD_DIRECT 0        /* H from Q_vv, Cholesky solve */
 #define CCDYN_FD_PAPER 1         /* H by Eq. 40 (n + 1 inverse-dynamics calls), Eq. 41 */

@@ -2,14 +2,13 @@
 import os
 import subprocess
 import sys
-import warnings
 
 import mpmath
 import numpy as np
 import pytest
 import sympy as sp
 
-from ccdyn_derive import integrals, kinematics, loads, specs
+from ccdyn_derive import integrals, loads, specs
 from ccdyn_derive.symbols import accel, omega, alpha
 from ccdyn_gen import Robot, Segment
 from ccdyn_kernels import kernels as nk

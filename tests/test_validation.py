@@ -3,7 +3,6 @@ nothing segfaults, reads out of bounds or returns silent NaN."""
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
