@@ -7,11 +7,13 @@
     traj.save("out.npz")
 
 The state y = [q, qd] is integrated with ``qdd = robot.forward_dynamics(q, qd, tau_act)``
-by SciPy's ODE solvers (the ``scipy.integrate.OdeSolver`` classes that ``solve_ivp`` uses:
-RK45, DOP853, Radau, BDF, LSODA, ...). The step loop, terminal events and dense output
-follow ``solve_ivp``; it is written out here so that a failure of the dynamics (a stage
-outside the valid region, a non-positive-definite mass matrix) still returns the valid part
-of the trajectory, and so that long runs can show a progress line.
+by ``scipy.integrate.solve_ivp`` (RK45, DOP853, Radau, BDF, LSODA, ...), sampled on
+``t_eval``. Terminal ``solve_ivp`` events stop the run at the edge of the valid region
+(theta_i -> 0, r_i -> 0). A failure of the dynamics (a stage outside the valid region, a
+non-positive-definite mass matrix) does not raise out of ``solve_ivp``: the right-hand side
+records it and returns NaN (a finite value for Radau/BDF), and a terminal event ends the
+run, so that the valid part of the trajectory is still returned. The right-hand side also
+drives the progress line of long runs.
 
 Default solvers (chosen by measurement, docs/simulation.md): see :data:`DEFAULT_SOLVERS`.
 """
@@ -25,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import integrate, optimize
+from scipy import integrate
 
 from .robot import Robot, SingularityWarning
 
@@ -148,7 +150,8 @@ class Trajectory:
     Metadata: case (name or None), robot (robot_description dict), n_rhs (number of states
     at which the forward dynamics was evaluated), n_calls (number of calls of the right-hand
     side; smaller than n_rhs when an implicit method evaluates its finite-difference Jacobian
-    in one batched call), n_steps (accepted solver steps), wall_time
+    in one batched call), n_steps (accepted solver steps, counted by an event function,
+    which solve_ivp evaluates once per accepted step), wall_time
     (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
     solver or the dynamics failed), message, solver (method and options), duration
     (requested, s), notes (summaries of the warnings the dynamics issued, e.g. an
@@ -245,7 +248,7 @@ def _json_default(obj):
 
 # ---- the integrator ------------------------------------------------------------------------
 class _Progress:
-    """A cheap one-line progress display on stderr (redrawn at most every 0.25 s)."""
+    """A cheap one-line progress display on stderr (redrawn at most every 0.2 s)."""
 
     def __init__(self, enabled, duration, stream=None):
         self.stream = stream or sys.stderr
@@ -259,7 +262,7 @@ class _Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if not force and now - self.last < 0.25:
+        if not force and now - self.last < 0.2:
             return
         self.last = now
         frac = min(max(t / self.duration, 0.0), 1.0) if self.duration > 0 else 1.0
@@ -277,8 +280,7 @@ class _Progress:
                 self.stream.flush()
 
 
-class _DynamicsError(Exception):
-    pass
+_FAILURES = (ValueError, np.linalg.LinAlgError, FloatingPointError)
 
 
 def _actuation_function(actuation, n_dof):
@@ -318,13 +320,6 @@ def _summarize_warnings(caught):
     return notes
 
 
-def _append_last(ts, ys, solver):
-    """After a failure: keep the solver's last accepted state if it is past the outputs."""
-    if solver.t > (ts[-1][-1] if ts else -math.inf) and np.isfinite(solver.y).all():
-        ts.append(np.array([solver.t]))
-        ys.append(np.array(solver.y, dtype=float)[None, :])
-
-
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
              method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, **solver_options):
@@ -333,7 +328,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     actuation: None (zero), a constant vector tau_act (length 3N), or a callable
       f(t, q, qd) -> tau_act.
     t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
-      run stops early). The solver's own steps are independent of it (dense output).
+      run stops early), passed to solve_ivp; the solver's own steps are independent of it
+      (solve_ivp interpolates each step's dense output onto it).
     progress: show a progress line on stderr (default: when stderr is a terminal).
     method, rtol, atol: the SciPy solver ("RK45", "DOP853", "Radau", "BDF", "LSODA" or an
       OdeSolver subclass) and its tolerances. Defaults (DEFAULT_SOLVERS), chosen by
@@ -358,15 +354,19 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
 
       Explicit methods are held near their stability limit by the extension mode
       (E A / L0 ~ 2e5 N/m), so loosening their tolerances buys little; the NumPy backend's
-      ~1 ms per call makes the number of calls what counts there. Other keywords go to the
-      OdeSolver (max_step, first_step, vectorized, ...).
+      ~1 ms per call makes the number of calls what counts there. Other keywords go to
+      solve_ivp and the solver (max_step, first_step, vectorized, ...; Radau and BDF default
+      to vectorized=True: one batched call per finite-difference Jacobian).
     dynamics_method: forward_dynamics method, "direct" (default) or "paper" (Eq. 40).
     theta_min, r_min: the edge of the valid region (defaults THETA_MIN = 1e-4, R_MIN = 1e-6).
       Terminal events stop the run when any theta_i or r_i falls to these values (theta ->
       0 at finite length sends r and rdot ~ 1/theta^2 to infinity: from theta = 1e-5 to
       1e-6 DOP853 needs ~1e6 rhs calls, hence 1e-4); the trajectory then ends at the event, status 1,
-      with a message and a SimulationStopped warning. A ValueError or LinAlgError raised
-      by the dynamics also stops the run (status -1) and returns the part computed so far.
+      with a message and a SimulationStopped warning (solve_ivp events: one per theta_i and
+      r_i, terminal, direction -1). A ValueError, LinAlgError or FloatingPointError raised
+      by the dynamics also stops the run (status -1, the first failure's time and error in
+      the message, a SimulationStopped warning) and returns the part computed up to the last
+      accepted step before it.
     case: a name stored in the trajectory's metadata.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata).
@@ -403,11 +403,40 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
 
+    solver_cls = integrate._ivp.ivp.METHODS.get(method, method) if isinstance(method, str) \
+        else method
+    if isinstance(solver_cls, str):
+        raise ValueError(f"unknown method {method!r}")
+    implicit = isinstance(solver_cls, type) and issubclass(solver_cls,
+                                                           (integrate.Radau, integrate.BDF))
     counter = [0, 0]  # states evaluated, function calls
+    failure = []  # [(t, exception)]: the FIRST failure of the dynamics
+    ok = [0.0, None]  # the last accepted step that no failure precedes: t, y (None: y0)
+    stepping = [0.0, 0]  # largest accepted step time seen by the step event, accepted steps
+    bar = _Progress(progress, duration)
+
+    def failed(t, exc):
+        if not failure:
+            failure.append((t, exc))
+
+    def failure_value(qd):
+        """What rhs returns where the dynamics failed. NaN: the explicit methods then reject
+        the step (NaN error estimate) and shrink it until solve_ivp gives up (status -1).
+        Radau and BDF, however, put the derivative at the current point into their
+        finite-difference Jacobian, and scipy.linalg.lu_factor raises on NaN, which would
+        lose the part already computed; for them a finite value (qd, qdd = 0). Whatever
+        the solver does with it, the failure event below ends the run at the end of the
+        step, and everything after the last accepted step before the failure is dropped,
+        so no value computed from it is returned."""
+        if implicit:
+            return np.concatenate([qd, np.zeros_like(qd)])
+        return np.full((2 * n,) + qd.shape[1:], np.nan)
 
     def rhs(t, y):
         if y.ndim == 1 or y.shape[1] > 1:
             counter[1] += 1
+            if bar.enabled:
+                bar.update(t, counter[0])
         if y.ndim == 2 and y.shape[1] == 1:  # vectorized solver, one state: the 1-D path
             return rhs(t, y[:, 0])[:, None]
         if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
@@ -420,108 +449,105 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
             try:
                 qdd = robot.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
                                              np.ascontiguousarray(tau), method=dynamics_method)
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                raise _DynamicsError(t, exc) from None
+            except _FAILURES as exc:
+                failed(t, exc)
+                return failure_value(qd.T)
             return np.concatenate([qd.T, qdd.T])
         q, qd = y[:n], y[n:]
         counter[0] += 1
         tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
         try:
             qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            raise _DynamicsError(t, exc) from None
+        except _FAILURES as exc:
+            failed(t, exc)
+            return failure_value(qd)
         return np.concatenate([qd, qdd])
 
-    def edge(y):
-        """Event functions: theta_i - theta_min, r_i - r_min (positive inside)."""
-        return np.concatenate([y[0:n:3] - theta_min, y[1:n:3] - r_min])
+    # Terminal events (solve_ivp): the edge of the valid region, one function per theta_i
+    # and r_i, positive inside, fired when falling through zero.
+    def edge_event(k, threshold):
+        def event(t, y):
+            return y[k] - threshold
+        event.terminal, event.direction = True, -1
+        return event
 
-    def event_name(k):
-        N = robot.n_segments
-        return (f"theta_{k + 1} reached {theta_min:g}" if k < N
-                else f"r_{k - N + 1} reached {r_min:g}")
+    N = robot.n_segments
+    edge_events = [edge_event(3 * i, theta_min) for i in range(N)] \
+        + [edge_event(3 * i + 1, r_min) for i in range(N)]
+    edge_names = [f"theta_{i + 1} reached {theta_min:g}" for i in range(N)] \
+        + [f"r_{i + 1} reached {r_min:g}" for i in range(N)]
 
-    solver_cls = integrate._ivp.ivp.METHODS.get(method, method) if isinstance(method, str) \
-        else method
-    if isinstance(solver_cls, str):
-        raise ValueError(f"unknown method {method!r}")
-    implicit = solver_cls in (integrate.Radau, integrate.BDF)
+    def failure_event(t, y):
+        """+1 while the dynamics has not failed, then -1 after the last good step.
+
+        solve_ivp evaluates the events once at t0 and once after every accepted step (and,
+        in the step where an event changes sign, at interpolated times inside that step to
+        locate it). A failure of the dynamics (recorded by rhs) makes explicit methods
+        reject the step (NaN error estimate) until the step size underflows (status -1),
+        but an implicit method or LSODA may accept a step whose error estimate or end
+        derivative is NaN, or that its Jacobian evaluation saw failing. This event stops
+        solve_ivp at the end of the first accepted step after a failure: it returns +1 up
+        to the last accepted step that no failure precedes (ok[0]) and -1 after it, so the
+        root bracket [t_old, t] of that step has a sign change and brentq returns ~ok[0].
+        It also counts the accepted steps (calls at a new, later time)."""
+        if t > stepping[0]:
+            stepping[0] = t
+            stepping[1] += 1
+            if not failure:
+                ok[0], ok[1] = t, np.array(y, dtype=float)
+        return 1.0 if not failure or t <= ok[0] else -1.0
+
+    failure_event.terminal, failure_event.direction = True, -1
+
     options = dict(solver_options)
     if implicit:
         options.setdefault("vectorized", True)
+    vectorized = bool(options.get("vectorized", False))
     y0 = np.concatenate([q0, qd0])
 
     wall0 = time.perf_counter()
-    bar = _Progress(progress, duration)
     status, message = 0, "reached the end of the requested duration"
-    ts, ys = [t_eval[:1]], [y0[None, :]]  # t_eval[0] == 0 is the initial state
-    if t_eval[0] > 0:
-        ts, ys = [], []
-    next_out = 1 if t_eval[0] == 0 else 0
-    n_steps = 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IllConditionedWarning)
         warnings.simplefilter("always", SingularityWarning)
-        try:
-            solver = solver_cls(rhs, 0.0, y0, duration, rtol=rtol, atol=atol, **options)
-            g_old = edge(y0)
-            while True:
-                if solver.status != "running":
-                    break
-                msg = solver.step()
-                if solver.status == "failed":
-                    status, message = -1, f"solver failed at t = {solver.t:.6g} s: {msg}"
-                    _append_last(ts, ys, solver)
-                    break
-                n_steps += 1
-                t_old, t_new = solver.t_old, solver.t
-                sol = None
-                g_new = edge(solver.y)
-                t_stop = None
-                crossed = np.flatnonzero((g_old > 0) & (g_new <= 0))
-                if crossed.size:
-                    sol = solver.dense_output()
-                    roots = []
-                    for k in crossed:
-                        root = optimize.brentq(lambda tt: edge(sol(tt))[k], t_old, t_new,
-                                               xtol=4 * np.finfo(float).eps * max(1.0, abs(t_new)))
-                        roots.append((root, k))
-                    t_stop, k_stop = min(roots)
-                g_old = g_new
-                t_lim = t_new if t_stop is None else t_stop
-                j = np.searchsorted(t_eval, t_lim, side="right")
-                if j > next_out:
-                    sol = sol or solver.dense_output()
-                    tt = t_eval[next_out:j]
-                    ts.append(tt)
-                    ys.append(np.atleast_2d(sol(tt).T))
-                    next_out = j
-                if t_stop is not None:
-                    y_stop = sol(t_stop)
-                    if not ts or ts[-1][-1] < t_stop:
-                        ts.append(np.array([t_stop]))
-                        ys.append(y_stop[None, :])
-                    status = 1
-                    message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
-                               f"{event_name(k_stop)}")
-                    break
-                bar.update(t_new, counter[0])
-                if solver.status == "finished":
-                    break
-        except _DynamicsError as exc:
-            t_fail, err = exc.args
-            status = -1
-            message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
-                       f"returning the trajectory up to the last accepted step")
-            if "solver" in locals():
-                _append_last(ts, ys, solver)
+        sol = integrate.solve_ivp(rhs, (0.0, max(duration, float(t_eval[-1]))), y0,
+                                  method=solver_cls, t_eval=t_eval, dense_output=False,
+                                  events=[failure_event] + edge_events,
+                                  vectorized=vectorized, rtol=rtol, atol=atol,
+                                  **{k: v for k, v in options.items() if k != "vectorized"})
     wall = time.perf_counter() - wall0
     notes = _summarize_warnings(caught)
-    t_last = ts[-1][-1] if ts else 0.0
+
+    t = np.asarray(sol.t, dtype=float)
+    y = np.asarray(sol.y, dtype=float).T.reshape(-1, 2 * n)
+    if len(t) and t[0] == 0.0:
+        y[0] = y0  # the initial state exactly (LSODA's interpolant is not exact at t0)
+    if failure:
+        # status -1 from the solver (steps rejected down to the minimal step) or the
+        # failure event: keep the outputs up to the last accepted step before the failure,
+        # and that step's state
+        t_fail, err = failure[0]
+        status = -1
+        message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
+                   f"returning the trajectory up to the last accepted step")
+        keep = t <= ok[0]
+        t, y = t[keep], y[keep]
+        if ok[1] is not None and (not len(t) or t[-1] < ok[0]):
+            t, y = np.append(t, ok[0]), np.vstack([y, ok[1]])
+    elif sol.status == 1:
+        hits = [(float(te[0]), k) for k, te in enumerate(sol.t_events[1:]) if len(te)]
+        t_stop, k_stop = min(hits)
+        if not len(t) or t[-1] < t_stop:
+            t, y = np.append(t, t_stop), np.vstack([y, sol.y_events[k_stop + 1][0]])
+        status = 1
+        message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
+                   f"{edge_names[k_stop]}")
+    elif sol.status != 0:
+        status = -1
+        message = f"solver failed at t = {(t[-1] if len(t) else 0.0):.6g} s: {sol.message}"
+    t_last = t[-1] if len(t) else 0.0
     bar.close(t_last, counter[0])
 
-    t = np.concatenate(ts) if ts else np.empty(0)
-    y = np.concatenate(ys) if ys else np.empty((0, 2 * n))
     # keep only valid, finite states (interpolants may not be trusted past a failure)
     good = np.isfinite(y).all(axis=1) & (y[:, 0:n:3] > 0).all(axis=1) \
         & (y[:, 1:n:3] > 0).all(axis=1)
@@ -530,6 +556,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         t, y = t[:first_bad], y[:first_bad]
         if status == 0:
             status, message = -1, "non-finite or invalid interpolated state; truncated"
+    n_steps = stepping[1]
     q, qd = y[:, :n], y[:, n:]
     tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
     if len(t):
