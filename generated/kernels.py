@@ -1813,7 +1813,7 @@ def mass_matrix(q, p, integrals_fn=None):
         K = K.reshape(shape + (9, 9))
         E = numpy.concatenate([B, numpy.zeros(shape + (3, n))], axis=-2)
         E[..., 6:9, s] = numpy.eye(3)
-        H += numpy.einsum("...ka,...kl,...lb->...ab", E, K, E)
+        H += numpy.swapaxes(E, -1, -2) @ (K @ E)
         rotation, offset, jac = segment_frame(qi)
         jac = jac.reshape(shape + (6, 3))
         dp = B[..., 0:3, :] + numpy.cross(B[..., 3:6, :], offset[..., :, None], axis=-2)
