@@ -88,6 +88,11 @@ class Robot:
              [MASS_MODELS[mass_model]]] + [seg.as_vector() for seg in segments]))
         self._backend = backends.make_backend(backend, self.n_segments)
         self.backend = self._backend.name
+        expected = getattr(self._backend, "param_size", self.params.size)
+        if expected != self.params.size:
+            raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
+                               f"{self.n_segments} segment(s), the runtime built "
+                               f"{self.params.size}: rebuild them (`ccdyn build`)")
 
     @classmethod
     def paper(cls, n_segments=2, **options):
