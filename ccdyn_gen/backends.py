@@ -63,22 +63,27 @@ class NumpyBackend:
     def __init__(self, n_segments):
         self.n_segments = n_segments
 
-
+    @_quiet
     def generalized_forces(self, q, qd, qdd, p):
         return numpy_kernels.generalized_forces(q, qd, qdd, p)
 
+    @_quiet
     def load_terms(self, q, qd, qdd, p):
         return numpy_kernels.load_terms(q, qd, qdd, p)
 
+    @_quiet
     def mass_matrix(self, q, p):
         return numpy_kernels.mass_matrix(q, p)
 
+    @_quiet
     def actuator_jacobian(self, q, p):
         return numpy_kernels.actuator_jacobian(q, p)
 
+    @_quiet
     def inverse_dynamics(self, q, qd, qdd, p):
         return numpy_kernels.inverse_dynamics(q, qd, qdd, p)
 
+    @_quiet
     def forward_dynamics(self, q, qd, tau, p, method):
         try:
             return numpy_kernels.forward_dynamics(q, qd, tau, p, method=method)
@@ -86,13 +91,9 @@ class NumpyBackend:
             raise np.linalg.LinAlgError(f"forward dynamics: {exc} (mass matrix not positive "
                                         "definite to working precision)") from None
 
+    @_quiet
     def energy(self, q, qd, p):
         return numpy_kernels.energy(q, qd, p)
-
-
-for _name in ("generalized_forces", "load_terms", "mass_matrix", "actuator_jacobian",
-              "inverse_dynamics", "forward_dynamics", "energy"):
-    setattr(NumpyBackend, _name, _quiet(getattr(NumpyBackend, _name)))
 
 
 def cache_dir():

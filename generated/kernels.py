@@ -1706,9 +1706,14 @@ def param_size(n_segments):
 def integrals(theta):
     """Regularized Q_v (..., 45): Taylor series below SERIES_SWITCH, closed form above."""
     theta = numpy.asarray(theta, dtype=float)[..., None]
+    small = theta < SERIES_SWITCH
+    if small.all():
+        return segment_integrals_series(theta)[0]
+    if not small.any():
+        return segment_integrals_closed(theta)[0]
     (series,) = segment_integrals_series(numpy.minimum(theta, SERIES_SWITCH))
     (closed,) = segment_integrals_closed(numpy.maximum(theta, SERIES_SWITCH))
-    return numpy.where(theta < SERIES_SWITCH, series, closed)
+    return numpy.where(small, series, closed)
 
 
 def _segment(p, i):
