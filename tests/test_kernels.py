@@ -191,3 +191,27 @@ def test_generated_numpy_module_is_standalone_and_documented():
     assert out.stdout.strip() == "(4, 3, 3)"
     doc = nk.segment_inertia.__doc__
     assert "q[0]: theta" in doc and "force[8]" in doc
+
+
+def test_concurrent_calls_from_threads_agree_with_serial_calls():
+    """The C calls release the GIL; each thread has its own scratch space."""
+    from concurrent.futures import ThreadPoolExecutor
+    robot = Robot.paper(3, backend="c")
+    rng = np.random.default_rng(11)
+    states = [_random_state(3, rng) for _ in range(64)]
+    serial = [robot.generalized_forces(*s) for s in states]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        for _ in range(5):
+            threaded = list(pool.map(lambda s: robot.generalized_forces(*s), states))
+            assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+
+
+def test_bench_smoke_prints_every_column():
+    out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "bench", "--quick", "--segments",
+                          "1", "2"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    header = out.stdout.splitlines()[1]
+    for column in ("c_from_c", "c_python", "numpy", "numpy_batch", "quadrature", "speedup"):
+        assert column in header
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| 2 | forward")]
+    assert rows and "-" not in rows[0].split("|")[3]  # the C-from-C figure was measured
