@@ -116,6 +116,11 @@ def source_hash():
         h.update(path.read_bytes())
     h.update(" ".join(COMPILE_ARGS).encode())
     h.update(sys.version.encode())
+    try:
+        from importlib.metadata import version
+        h.update(version("cffi").encode())
+    except Exception:  # cffi missing: the build will say so
+        pass
     return h.hexdigest()[:16]
 
 

@@ -81,11 +81,12 @@ class Robot:
         self.base_position = (np.zeros(3) if base_position is None
                               else validation.vector3("base_position", base_position))
         self.mass_model = mass_model
-        self.n_segments = len(segments)
-        self.n_dof = 3 * self.n_segments
-        self.params = np.ascontiguousarray(np.concatenate(
+        self._n_segments = len(segments)
+        params = np.ascontiguousarray(np.concatenate(
             [self.gravity, self.base_rotation.ravel(), self.base_position,
              [MASS_MODELS[mass_model]]] + [seg.as_vector() for seg in segments]))
+        params.flags.writeable = False   # the C kernels rely on its size and contents
+        self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
         self.backend = self._backend.name
         expected = getattr(self._backend, "param_size", self.params.size)
@@ -93,6 +94,19 @@ class Robot:
             raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
                                f"{self.n_segments} segment(s), the runtime built "
                                f"{self.params.size}: rebuild them (`ccdyn build`)")
+
+    @property
+    def n_segments(self):
+        return self._n_segments
+
+    @property
+    def n_dof(self):
+        return 3 * self._n_segments
+
+    @property
+    def params(self):
+        """The flat parameter vector the kernels take (read-only; layout in ccdyn.h)."""
+        return self._params
 
     @classmethod
     def paper(cls, n_segments=2, **options):

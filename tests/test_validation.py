@@ -202,3 +202,13 @@ def test_c_library_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     assert "runtime error" not in run.stderr and "AddressSanitizer" not in run.stderr
     assert run.stdout.startswith("calls ")
+
+
+def test_robot_sizes_and_parameters_cannot_be_changed_under_the_kernels(robot):
+    with pytest.raises(AttributeError):
+        robot.n_dof = 3
+    with pytest.raises(AttributeError):
+        robot.params = np.zeros(3)
+    with pytest.raises(ValueError):
+        robot.params[0] = 1.0
+    assert robot.mass_matrix(GOOD_Q).shape == (6, 6)
