@@ -13,7 +13,9 @@ from ccdyn_derive.symbols import theta, x
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ERRATA = ROOT / "docs" / "errata.md"
-PAPER = pathlib.Path("/work/shared/paper/liu-bentzvi-constant-curvature-dynamics.md")
+# MODEL.md and the paper live in shared/, beside the repository
+PAPER = (pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper"
+         / "liu-bentzvi-constant-curvature-dynamics.md")
 
 # mirrors the "## Appendix (Q_v) misprints" section of docs/errata.md (1-based)
 EXPECTED_MISMATCHES = {(4, 2), (2, 6)}
