@@ -16,3 +16,28 @@ def test_readme_python_example_runs(tmp_path):
                          cwd=tmp_path, timeout=300)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "run.npz").exists()
+
+
+def test_readme_c_example_compiles_and_runs(tmp_path):
+    import shutil
+
+    import pytest
+
+    import ccdyn_kernels
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    (block,) = re.findall(r"```c\n(.*?)```", README.read_text(), flags=re.S)
+    source = tmp_path / "example.c"
+    source.write_text(block)
+    exe = tmp_path / "example"
+    build = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-I",
+                            str(ccdyn_kernels.HERE), str(source), str(ccdyn_kernels.C_SOURCE),
+                            "-lm", "-o", str(exe)], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.startswith("status 0, thetaddot_1 = ")
+    from ccdyn_gen import Robot
+    q = [0.0312, 7.6923, -1.5708] * 2
+    want = Robot.paper(backend="numpy").forward_dynamics(q, [0] * 6, [0] * 6)[0]
+    got = float(run.stdout.split("=")[1])
+    assert abs(got - want) <= 1e-5 * abs(want)
