@@ -15,7 +15,7 @@ the segments before it. Gravity enters as a base acceleration of -g, exactly lik
 import sympy as sp
 
 from . import integrals, kinematics
-from .symbols import (bending_stiffness, damping, dr, gvec, m, phi, q, qd, r, radius,
+from .symbols import (bending_stiffness, damping, dr, gvec, m, phi, q, r, radius,
                       rest_length, theta, youngs_modulus)
 
 
@@ -112,4 +112,5 @@ def dissipation():
 
 __all__ = ["inertia_extended_force", "extended_mass_matrix", "centroid_offset",
            "extension_load", "bending_load", "damping_load", "gravity_load_fixed_base",
-           "actuator_jacobian", "actuator_lengths", "elastic_energy", "dissipation", "phi", "qd"]
+           "actuator_jacobian", "actuator_lengths", "elastic_energy", "bending_stiffness_energy",
+           "dissipation"]

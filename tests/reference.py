@@ -567,7 +567,7 @@ def random_rotation(rng):
 
 def random_state(rng, model, theta_range=(0.2, 2.5), length_range=(0.6, 1.6), vel_scale=1.0):
     """q, qd, qdd in the non-singular range of MODEL.md / the brief."""
-    qs, qds, qdds = [], [], []
+    qs = []
     for seg in model["segments"]:
         th = rng.uniform(*theta_range)
         L = rng.uniform(*length_range) * seg["rest_length"]
