@@ -7,7 +7,7 @@ def _simulate(args):
     from .simulate import run_case
     return run_case(args.case, backend=args.backend, duration=args.duration, out=args.out,
                     mass_model=args.mass_model, figures=not args.no_figures,
-                    animation=args.animation)
+                    animation=args.animation, damping=args.damping)
 
 
 def _latex(args):
@@ -62,6 +62,9 @@ def parser():
     s.add_argument("--mass-model", default="consistent", choices=["consistent", "paper"])
     s.add_argument("--no-figures", action="store_true", help="write the trajectory only")
     s.add_argument("--animation", action="store_true", help="also write an animation (GIF)")
+    s.add_argument("--damping", type=float, default=None, metavar="C",
+                   help="override every segment's damping c (0: undamped; the summary then "
+                        "prints the energy error)")
     s.set_defaults(func=_simulate)
     la = sub.add_parser("latex", help="print the LaTeX of a derived term")
     la.add_argument("name", nargs="?", help='e.g. Q_v, "Q_v[4,2]", G, Q_vv, h_v, tau_ext, J_act')

@@ -604,8 +604,9 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent"
     """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
-    at the edge of the valid region is reported in the summary, not as an error). damping: override c of every segment (0 turns damping off; the summary
-    then reports the energy drift)."""
+    at the edge of the valid region is reported in the summary, not as an error).
+    damping: override c of every segment (0 turns damping off; the summary then reports the
+    energy drift)."""
     from .robot import Segment
     robot, q0, qd0, tau = paper_case(case, backend=backend, mass_model=mass_model)
     if damping is not None:

@@ -60,3 +60,11 @@ def test_cli_check_appendix_json_and_strict_exit_status():
     assert len(rows) == 45
     assert {tuple(r["entry"]) for r in rows if r["status"] == "mismatch"} == {(4, 2), (2, 6)}
     assert run("check-appendix", "--strict").returncode != 0
+
+
+def test_cli_simulate_undamped_prints_the_energy_error(tmp_path):
+    out = run("simulate", "free-fall", "--damping", "0", "--duration", "0.005", "--no-figures",
+              "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert "energy error:" in out.stdout and "damping off" in out.stdout
+    assert (tmp_path / "free-fall" / "trajectory.npz").exists()
