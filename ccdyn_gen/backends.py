@@ -262,8 +262,13 @@ class CBackend:
 
     def inverse_dynamics(self, q, qd, qdd, p):
         out = np.empty(q.shape)
-        return self._run(self.lib.ccdyn_inverse_dynamics, "inverse dynamics", out,
-                         self.n_segments, self._count(q), q, qd, qdd, p)
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_inverse_dynamics(
+            self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q), ptr("double[]", qd),
+            ptr("double[]", qdd), ptr("double[]", p), self._work()[1], ptr("double[]", out))
+        if status != 0:
+            _raise_for(status, "inverse dynamics")
+        return out
 
     def forward_dynamics(self, q, qd, tau, p, method):
         out = np.empty(q.shape)

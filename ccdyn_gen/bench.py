@@ -8,7 +8,8 @@ matrix and forward dynamics, at each N:
   numpy_batch the NumPy backend on a batch of 1000 states, per state
   quadrature  the baseline without symbolic derivation: NumPy, Gauss-Legendre quadrature of
               the same integrals at every call, one state per call
-  speedup     quadrature / c_python
+  speedup     quadrature / c_python, the median of per-round ratios (the columns are timed
+              in alternating rounds, so a drift of the machine's speed cancels)
 """
 import os
 import shutil
@@ -72,9 +73,25 @@ def state(robot):
     return q, 0.1 * rng.normal(size=robot.n_dof), 0.1 * rng.normal(size=robot.n_dof)
 
 
+def _interleaved(fns, calls, rounds=15):
+    """Median microseconds per call of each fn, measured in alternating rounds (so that a
+    drift of the machine's speed hits every column alike), and the per-round ratios."""
+    for fn, _ in zip(fns, calls):
+        fn()
+    samples = [[] for _ in fns]
+    for _ in range(rounds):
+        for k, (fn, n) in enumerate(zip(fns, calls)):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            samples[k].append((time.perf_counter() - t0) / n * 1e6)
+    return [np.array(s) for s in samples]
+
+
 def measure(segments=(1, 2, 4, 8), repeat=2000):
     rows = []
     harness = c_from_c(segments, repeat)
+    nan = float("nan")
     for N in segments:
         rc = Robot.paper(N, backend="c")
         rn = Robot.paper(N, backend="numpy")
@@ -92,23 +109,27 @@ def measure(segments=(1, 2, 4, 8), repeat=2000):
             "mass_matrix": lambda: rn.mass_matrix(qb),
             "forward_dynamics": lambda: rn.forward_dynamics(qb, qdb, qddb),
         }
-        slow = max(20, repeat // (20 * N))
+        slow = max(5, repeat // (100 * N))
+        have_c = rc.backend == "c"
         for name in FUNCTIONS:
-            row = {"N": N, "function": name}
-            row["c_from_c"] = harness[N][name] if harness else float("nan")
-            row["c_python"] = _median_us(calls[name](rc), repeat) if rc.backend == "c" else float(
-                "nan")
-            row["numpy"] = _median_us(calls[name](rn), slow)
-            row["numpy_batch"] = _median_us(batch[name], 3, repeats=5) / B
-            row["quadrature"] = _median_us(calls[name](base), slow)
-            row["speedup"] = row["quadrature"] / row["c_python"]
+            fns = [calls[name](rn), batch[name], calls[name](base)]
+            counts = [slow, 1, slow]
+            if have_c:
+                fns.append(calls[name](rc))
+                counts.append(repeat)
+            t = _interleaved(fns, counts)
+            row = {"N": N, "function": name,
+                   "c_from_c": harness[N][name] if harness else nan,
+                   "numpy": float(np.median(t[0])), "numpy_batch": float(np.median(t[1])) / B,
+                   "quadrature": float(np.median(t[2])),
+                   "c_python": float(np.median(t[3])) if have_c else nan,
+                   "speedup": float(np.median(t[2] / t[3])) if have_c else nan}
             rows.append(row)
-        if harness:
+        if harness and have_c:
             rows.append({"N": N, "function": "inverse_dynamics", "c_from_c":
                          harness[N]["inverse_dynamics"], "c_python": _median_us(
                              lambda: rc.inverse_dynamics(q, qd, qdd), repeat),
-                         "numpy": float("nan"), "numpy_batch": float("nan"),
-                         "quadrature": float("nan"), "speedup": float("nan")})
+                         "numpy": nan, "numpy_batch": nan, "quadrature": nan, "speedup": nan})
     return rows
 
 
@@ -140,8 +161,8 @@ def growth(rows):
 def main(segments=(1, 2, 4, 8), repeat=2000, quick=False):
     if quick:
         repeat = 50
-    print("microseconds per call (median of 15 runs); numpy_batch is per state of a batch of "
-          "1000; speedup = quadrature / c_python")
+    print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
+          "of 1000; speedup = median of per-round quadrature / c_python")
     rows = measure(segments, repeat)
     print(table(rows))
     print("cost growth with N:", "; ".join(growth(rows)))
