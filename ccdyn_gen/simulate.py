@@ -29,13 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy import integrate
 
-from .robot import Robot, SingularityWarning
-
-try:
-    from .robot import IllConditionedWarning
-except ImportError:  # older runtime
-    class IllConditionedWarning(RuntimeWarning):
-        pass
+from .robot import IllConditionedWarning, Robot, SingularityWarning
 
 # ---- the paper's cases (MODEL.md, "The paper's three simulation cases") ---------------------
 PAPER_KAPPA = 0.13
