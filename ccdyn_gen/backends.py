@@ -222,23 +222,25 @@ class CBackend:
             _raise_for(status, what)
         return out
 
-    def _count(self, q):
-        return math.prod(q.shape[:-1])
-
-    def generalized_forces(self, q, qd, qdd, p):
+    def _states_call(self, func, what, q, qd, qdd, p):
+        """(q, qd, qdd) -> (..., n): the shape of the generalized-force functions."""
         out = np.empty(q.shape)
         ptr = self.ffi.from_buffer
-        status = self.lib.ccdyn_generalized_forces(
-            self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q), ptr("double[]", qd),
-            ptr("double[]", qdd), ptr("double[]", p), self._work()[1], ptr("double[]", out))
+        status = func(self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
+                      ptr("double[]", qd), ptr("double[]", qdd), ptr("double[]", p),
+                      self._work()[1], ptr("double[]", out))
         if status != 0:
-            _raise_for(status, "generalized forces")
+            _raise_for(status, what)
         return out
+
+    def generalized_forces(self, q, qd, qdd, p):
+        return self._states_call(self.lib.ccdyn_generalized_forces, "generalized forces",
+                                 q, qd, qdd, p)
 
     def load_terms(self, q, qd, qdd, p):
         out = np.empty(q.shape[:-1] + (5, self.n))
         return self._run(self.lib.ccdyn_load_terms, "load terms", out, self.n_segments,
-                         self._count(q), q, qd, qdd, p)
+                         math.prod(q.shape[:-1]), q, qd, qdd, p)
 
     def mass_matrix(self, q, p):
         out = np.empty(q.shape + (self.n,))
@@ -253,7 +255,7 @@ class CBackend:
     def actuator_jacobian(self, q, p):
         out = np.empty(q.shape + (self.n,))
         ptr = self.ffi.from_buffer
-        status = self.lib.ccdyn_actuator_jacobian(self.n_segments, self._count(q),
+        status = self.lib.ccdyn_actuator_jacobian(self.n_segments, math.prod(q.shape[:-1]),
                                                   ptr("double[]", q), ptr("double[]", p),
                                                   ptr("double[]", out))
         if status != 0:
@@ -261,14 +263,8 @@ class CBackend:
         return out
 
     def inverse_dynamics(self, q, qd, qdd, p):
-        out = np.empty(q.shape)
-        ptr = self.ffi.from_buffer
-        status = self.lib.ccdyn_inverse_dynamics(
-            self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q), ptr("double[]", qd),
-            ptr("double[]", qdd), ptr("double[]", p), self._work()[1], ptr("double[]", out))
-        if status != 0:
-            _raise_for(status, "inverse dynamics")
-        return out
+        return self._states_call(self.lib.ccdyn_inverse_dynamics, "inverse dynamics",
+                                 q, qd, qdd, p)
 
     def forward_dynamics(self, q, qd, tau, p, method):
         out = np.empty(q.shape)
@@ -283,7 +279,7 @@ class CBackend:
 
     def energy(self, q, qd, p):
         out = np.empty(q.shape[:-1] + (2,))
-        return self._run(self.lib.ccdyn_energy, "energy", out, self.n_segments, self._count(q),
+        return self._run(self.lib.ccdyn_energy, "energy", out, self.n_segments, math.prod(q.shape[:-1]),
                          q, qd, p)
 
 
