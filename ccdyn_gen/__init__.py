@@ -5,10 +5,11 @@
     robot.inverse_dynamics(q, qd, qdd)
 """
 from .robot import IllConditionedWarning, Robot, Segment, SingularityWarning, curvature
+from .charts import to_bending, to_paper
 from .latex import latex, latex_names
 
-__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature", "latex", "latex_names",
-           "paper_case", "Trajectory"]
+__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature",
+           "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory"]
 
 
 def __getattr__(name):  # simulation pulls in SciPy: load it only when asked for

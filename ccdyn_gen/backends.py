@@ -21,14 +21,14 @@ from pathlib import Path
 import numpy as np
 
 import ccdyn_kernels
-from ccdyn_kernels import kernels as numpy_kernels
 
+from . import recursion as numpy_kernels
 from .validation import check_result
 
 COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
 ERRORS = {-1: "bad size argument", -2: "state outside the valid region or non-finite",
           -3: "mass matrix not positive definite", -4: "actuator Jacobian singular",
-          -5: "the result is not finite (overflow)"}
+          -5: "the result is not finite (overflow)", -6: "invalid model flag in the parameters"}
 OVERFLOW_MESSAGE = ("the result is not finite (overflow: the inputs are finite but too large "
                     "for float64 arithmetic)")
 
@@ -57,7 +57,7 @@ def _quiet(method):
 
 
 class NumpyBackend:
-    """Calls the generated NumPy kernels (batch axes native)."""
+    """Calls the NumPy recursion over the generated NumPy kernels (batch axes native)."""
     name = "numpy"
 
     def __init__(self, n_segments):
@@ -96,6 +96,25 @@ class NumpyBackend:
         return numpy_kernels.energy(q, qd, p)
 
 
+CSRC = Path(__file__).resolve().parent / "csrc"
+
+
+def c_sources():
+    """The C files that make up the ccdyn library: the hand-written recursion and solvers
+    (ccdyn_gen/csrc/ccdyn.c) and the generated per-segment kernels."""
+    return [CSRC / "ccdyn.c", ccdyn_kernels.C_SOURCE]
+
+
+def c_include_dirs():
+    """Directories holding the headers those sources (and users of ccdyn.h) include."""
+    return [CSRC, ccdyn_kernels.HERE]
+
+
+def c_headers():
+    """The headers of the library, the public API ccdyn.h first (hashed into the cache key)."""
+    return [CSRC / "ccdyn.h", ccdyn_kernels.C_HEADER]
+
+
 def cache_dir():
     root = os.environ.get("CCDYN_CACHE_DIR")
     if root:
@@ -112,7 +131,7 @@ def _cdef_from_header(text):
 
 def source_hash():
     h = hashlib.sha256()
-    for path in (ccdyn_kernels.C_HEADER, ccdyn_kernels.C_SOURCE):
+    for path in c_headers() + c_sources():
         h.update(path.read_bytes())
     h.update(" ".join(COMPILE_ARGS).encode())
     h.update(sys.version.encode())
@@ -146,9 +165,9 @@ def build_c_extension(verbose=False):
     if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
         raise BackendUnavailable("no C compiler found (set CC or install gcc)")
     ffi = cffi.FFI()
-    ffi.cdef(_cdef_from_header(ccdyn_kernels.C_HEADER.read_text()))
-    ffi.set_source(module_name, '#include "ccdyn.h"', sources=[str(ccdyn_kernels.C_SOURCE)],
-                   include_dirs=[str(ccdyn_kernels.HERE)], extra_compile_args=COMPILE_ARGS,
+    ffi.cdef(_cdef_from_header(c_headers()[0].read_text()))
+    ffi.set_source(module_name, '#include "ccdyn.h"', sources=[str(s) for s in c_sources()],
+                   include_dirs=[str(d) for d in c_include_dirs()], extra_compile_args=COMPILE_ARGS,
                    libraries=["m"])
     target.parent.mkdir(parents=True, exist_ok=True)
     build = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=target.parent))

@@ -24,7 +24,7 @@ import numpy as np
 
 import ccdyn_kernels
 
-from .backends import COMPILE_ARGS
+from .backends import COMPILE_ARGS, c_include_dirs, c_sources
 from .baseline import QuadratureBaseline
 from .robot import Robot
 
@@ -52,8 +52,8 @@ def c_from_c(segments, calls, repeats=15):
     harness = Path(__file__).with_name("bench_harness.c")
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "bench_harness"
-        cmd = [cc, *COMPILE_ARGS, "-I", str(ccdyn_kernels.HERE), str(harness),
-               str(ccdyn_kernels.C_SOURCE), "-lm", "-o", str(exe)]
+        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in c_include_dirs()], str(harness),
+               *map(str, c_sources()), "-lm", "-o", str(exe)]
         build = subprocess.run(cmd, capture_output=True, text=True)
         if build.returncode != 0:
             print(f"compiling the C benchmark failed:\n{build.stderr}", file=sys.stderr)

@@ -1,7 +1,8 @@
 /* Times the generated C kernels called from C in a loop (used by `ccdyn bench`).
- * usage: bench_harness N_SEGMENTS CALLS REPEATS
+ * usage: bench_harness N_SEGMENTS CALLS REPEATS [CHART]  (CHART 0 paper, 1 bending)
  * prints: <function> <median microseconds per call>  for each timed function */
 #define _POSIX_C_SOURCE 199309L
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -25,8 +26,9 @@ static volatile double sink;
 
 int main(int argc, char **argv)
 {
-    if (argc != 4) return 2;
+    if (argc != 4 && argc != 5) return 2;
     int N = atoi(argv[1]), calls = atoi(argv[2]), repeats = atoi(argv[3]);
+    int chart = argc == 5 ? atoi(argv[4]) : CCDYN_CHART_PAPER;
     int n = ccdyn_n_dof(N), np_ = ccdyn_param_size(N), nw = ccdyn_work_size(N);
     if (n < 0 || calls < 1 || repeats < 1) return 2;
     double *q = malloc(sizeof(double) * n), *qd = malloc(sizeof(double) * n);
@@ -36,11 +38,13 @@ int main(int argc, char **argv)
     double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
     p[1] = -9.8067;
     p[3] = p[7] = p[11] = 1.0;
+    p[CCDYN_P_CHART] = chart;
     for (int i = 0; i < N; ++i) {
-        memcpy(p + 16 + 6 * i, seg, sizeof seg);
-        q[3 * i] = 0.0312 + 0.01 * i;
-        q[3 * i + 1] = 1.0 / 0.13;
-        q[3 * i + 2] = -1.5707963 + 0.1 * i;
+        memcpy(p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i, seg, sizeof seg);
+        double theta = 0.0312 + 0.01 * i, r = 1.0 / 0.13, phi = -1.5707963 + 0.1 * i;
+        q[3 * i] = chart ? theta * cos(phi) : theta;
+        q[3 * i + 1] = chart ? theta * sin(phi) : r;
+        q[3 * i + 2] = chart ? theta * r : phi;
     }
     for (int k = 0; k < n; ++k) { qd[k] = 0.1 * (k % 3); qdd[k] = 0.2 * ((k + 1) % 3); }
     const char *names[4] = {"generalized_forces", "inverse_dynamics", "mass_matrix",

@@ -7,6 +7,8 @@ import numpy as np
 from . import backends, validation
 
 MASS_MODELS = {"consistent": 0.0, "paper": 1.0}
+COORDINATES = {"paper": 0.0, "bending": 1.0}
+DAMPING_MODELS = {"paper": 0.0, "isotropic": 1.0}
 PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
                      bending_stiffness=0.25, mass=0.255, damping=0.05)
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
@@ -58,12 +60,18 @@ class Segment:
 class Robot:
     """An N-segment constant-curvature continuum robot.
 
-    Coordinates q = [theta_1, r_1, phi_1, ..., theta_N, r_N, phi_N] (MODEL.md). Every method
-    takes arrays with optional leading batch axes, shape (..., 3N), on both backends.
+    Coordinates (MODEL.md), three per segment, in the chart ``coordinates`` names:
+    "paper": q = [theta_1, r_1, phi_1, ..., theta_N, r_N, phi_N] (theta, r > 0);
+    "bending": u = [tx_1, ty_1, L_1, ...], tx = theta cos phi, ty = theta sin phi, L = theta r
+    (L > 0; straight, tx = ty = 0, is an ordinary state). ``damping_model``: "paper" (Eq. 30,
+    damps the size of the curvature) or "isotropic" (damps the curvature vector's rate; smooth
+    through straight). Every method takes arrays with optional leading batch axes, shape
+    (..., 3N), on both backends.
     """
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
-                 mass_model="consistent", backend="c"):
+                 mass_model="consistent", backend="c", coordinates="paper",
+                 damping_model="paper"):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -72,6 +80,12 @@ class Robot:
                 raise TypeError(f"segments[{k}] must be a Segment, got {type(seg).__name__}")
         if mass_model not in MASS_MODELS:
             raise ValueError(f"mass_model must be one of {sorted(MASS_MODELS)}, got {mass_model!r}")
+        if coordinates not in COORDINATES:
+            raise ValueError(f"coordinates must be one of {sorted(COORDINATES)}, got "
+                             f"{coordinates!r}")
+        if damping_model not in DAMPING_MODELS:
+            raise ValueError(f"damping_model must be one of {sorted(DAMPING_MODELS)}, got "
+                             f"{damping_model!r}")
         if backend not in ("c", "numpy"):
             raise ValueError(f"backend must be 'c' or 'numpy', got {backend!r}")
         self.segments = tuple(segments)
@@ -81,10 +95,13 @@ class Robot:
         self.base_position = (np.zeros(3) if base_position is None
                               else validation.vector3("base_position", base_position))
         self.mass_model = mass_model
+        self.coordinates = coordinates
+        self.damping_model = damping_model
         self._n_segments = len(segments)
         params = np.ascontiguousarray(np.concatenate(
             [self.gravity, self.base_rotation.ravel(), self.base_position,
-             [MASS_MODELS[mass_model]]] + [seg.as_vector() for seg in segments]))
+             [MASS_MODELS[mass_model], COORDINATES[coordinates], DAMPING_MODELS[damping_model]]]
+            + [seg.as_vector() for seg in segments]))
         params.flags.writeable = False   # the C kernels rely on its size and contents
         self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
@@ -114,20 +131,22 @@ class Robot:
         return cls([Segment.paper()] * n_segments, **options)
 
     def __repr__(self):
-        return (f"Robot(n_segments={self.n_segments}, mass_model={self.mass_model!r}, "
+        return (f"Robot(n_segments={self.n_segments}, coordinates={self.coordinates!r}, "
+                f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}, "
                 f"backend={self.backend!r})")
 
     def with_options(self, **options):
         """A copy of this robot with some constructor options changed."""
         current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
                        base_position=self.base_position, mass_model=self.mass_model,
-                       backend=self.backend)
+                       backend=self.backend, coordinates=self.coordinates,
+                       damping_model=self.damping_model)
         segments = options.pop("segments", self.segments)
         return Robot(segments, **{**current, **options})
 
     # ---- checked inputs -------------------------------------------------------------------
     def _states(self, names, *values):
-        return validation.states(self.n_dof, self.n_segments, names, values)
+        return validation.states(self.n_dof, self.n_segments, names, values, self.coordinates)
 
     # ---- dynamics -------------------------------------------------------------------------
     def generalized_forces(self, q, qd, qdd):
@@ -166,7 +185,8 @@ class Robot:
         number above 1e10 a :class:`SingularityWarning` is issued (see actuator_condition).
         """
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        if (min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3:
+        if self.coordinates == "paper" and (
+                min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3:
             cond = self.actuator_condition(q)
             if not np.all(cond < ACTUATOR_CONDITION_WARNING):
                 warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
@@ -183,7 +203,8 @@ class Robot:
         if method not in ("direct", "paper"):
             raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
-        near_straight = (min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3
+        near_straight = self.coordinates == "paper" and (
+            min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3
         if near_straight:
             cond = np.max(self.mass_matrix_condition(q))
             if cond > MASS_CONDITION_WARNING:
@@ -195,11 +216,12 @@ class Robot:
             result = self._backend.forward_dynamics(q, qd, tau, self.params, method)
         except np.linalg.LinAlgError:
             cond = np.max(self.mass_matrix_condition(q))
+            hint = ("; the coordinates (theta, r, phi) are singular at zero curvature, so a state "
+                    "this close to straight cannot be solved in them (use coordinates='bending')"
+                    if self.coordinates == "paper" else "")
             raise np.linalg.LinAlgError(
                 f"forward dynamics: the mass matrix is not positive definite to working "
-                f"precision (scaled condition number {cond:.3g}); the coordinates (theta, r, "
-                f"phi) are singular at zero curvature, so a state this close to straight cannot "
-                f"be solved in them") from None
+                f"precision (scaled condition number {cond:.3g}){hint}") from None
         return result
 
     def energy(self, q, qd):
@@ -223,9 +245,9 @@ class Robot:
     # ---- geometry -------------------------------------------------------------------------
     def backbone(self, q, n_points=21):
         """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
-        from ccdyn_kernels import kernels
+        from . import recursion
         (q,) = self._states(_Q, q)
-        return kernels.backbone(q, self.params, int(n_points))
+        return recursion.backbone(q, self.params, int(n_points))
 
     def tip_position(self, q):
         return self.backbone(q, 2)[..., -1, -1, :]
@@ -234,12 +256,21 @@ class Robot:
         return np.array([seg.rest_length for seg in self.segments])
 
     def state_from_curvature(self, kappa, phi, length=None):
-        """q from curvatures kappa_i, plane angles phi_i and arc lengths (default: rest lengths)."""
+        """The state, in this robot's chart, of curvatures kappa_i, plane angles phi_i and arc
+        lengths (default: rest lengths). kappa = 0 (straight) needs coordinates="bending"."""
         kappa = np.broadcast_to(np.asarray(kappa, float), (self.n_segments,))
         phi = np.broadcast_to(np.asarray(phi, float), (self.n_segments,))
         length = self.rest_lengths() if length is None else np.broadcast_to(
             np.asarray(length, float), (self.n_segments,))
         q = np.empty(self.n_dof)
+        if self.coordinates == "bending":
+            theta = kappa * length
+            q[0::3], q[1::3], q[2::3] = theta * np.cos(phi), theta * np.sin(phi), length
+            return q
+        if not np.all(kappa > 0):
+            raise ValueError("kappa must be > 0 in the paper chart (theta, r, phi), which cannot "
+                             f"represent a straight segment (got {kappa.tolist()}); use a robot "
+                             "with coordinates='bending'")
         q[0::3], q[1::3], q[2::3] = kappa * length, 1.0 / kappa, phi
         return q
 

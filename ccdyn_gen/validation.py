@@ -36,10 +36,14 @@ def check_finite(name, arr):
                          f"{arr[tuple(bad)]!r}")
 
 
-def check_coordinates(name, q):
-    """theta_i > 0 and r_i > 0 for every segment (and finiteness)."""
+POSITIVE_COORDINATES = {"paper": ((0, "theta"), (1, "r")), "bending": ((2, "L"),)}
+CHART_NAMES = {"paper": "(theta, r, phi)", "bending": "(tx, ty, L)"}
+
+
+def check_coordinates(name, q, chart="paper"):
+    """The chart's valid region: theta_i > 0 and r_i > 0 (paper), L_i > 0 (bending)."""
     check_finite(name, q)
-    for k, label in ((0, "theta"), (1, "r")):
+    for k, label in POSITIVE_COORDINATES[chart]:
         col = q[..., k::3]
         if not (col > 0).all():
             idx = np.argwhere(~(col > 0))[0]
@@ -49,25 +53,27 @@ def check_coordinates(name, q):
                              f"(got {value!r}); {label} <= 0 is outside the model's valid region")
 
 
-def _quick_ok(arrays):
-    """True if every value is finite and every theta_i, r_i > 0 (cheap; False may be spurious,
-    e.g. when a sum of huge finite values overflows; the caller then checks value by value)."""
+def _quick_ok(arrays, chart):
+    """True if every value is finite and the chart's positive coordinates are > 0 (cheap; False
+    may be spurious, e.g. when a sum of huge finite values overflows; the caller then checks
+    value by value)."""
     q = arrays[0]
+    positive = POSITIVE_COORDINATES[chart]
     if q.size <= 96 and all(a.ndim == 1 for a in arrays):  # one state: Python floats win
         values = q.tolist()
         total = sum(values)
         for a in arrays[1:]:
             total += sum(a.tolist())
-        return math.isfinite(total) and min(values[0::3]) > 0 and min(values[1::3]) > 0
+        return math.isfinite(total) and all(min(values[k::3]) > 0 for k, _ in positive)
     total = sum(float(np.add.reduce(a, axis=None)) for a in arrays)
-    return (math.isfinite(total) and bool(q[..., 0::3].min() > 0)
-            and bool(q[..., 1::3].min() > 0))
+    return math.isfinite(total) and all(bool(q[..., k::3].min() > 0) for k, _ in positive)
 
 
-def states(n_dof, n_segments, names, values):
+def states(n_dof, n_segments, names, values, chart="paper"):
     """Validate and broadcast state arrays of shape (..., n_dof).
 
-    ``names``/``values``: the arguments, ``q`` first (its theta_i and r_i must be > 0).
+    ``names``/``values``: the arguments, ``q`` first (in the paper chart its theta_i and r_i
+    must be > 0, in the bending chart its L_i).
     Returns a list of C-contiguous float64 arrays of one common shape.
     """
     out = []
@@ -76,15 +82,16 @@ def states(n_dof, n_segments, names, values):
             value = as_float_array(name, value)
         shape = value.shape
         if not shape or shape[-1] != n_dof:
-            raise ValueError(f"{name} must have shape (..., {n_dof}) (3 coordinates for each of "
-                             f"{n_segments} segment(s)); got shape {shape}")
+            raise ValueError(f"{name} must have shape (..., {n_dof}) (3 coordinates "
+                             f"{CHART_NAMES[chart]} for each of {n_segments} segment(s)); got "
+                             f"shape {shape}")
         if not value.flags.c_contiguous:
             value = np.ascontiguousarray(value)
         out.append(value)
-    if not _quick_ok(out):  # find the culprit and say so (or it was only an overflow)
+    if not _quick_ok(out, chart):  # find the culprit and say so (or it was only an overflow)
         for name, arr in zip(names, out):
             if name == "q":
-                check_coordinates(name, arr)
+                check_coordinates(name, arr, chart)
             else:
                 check_finite(name, arr)
     shape = out[0].shape

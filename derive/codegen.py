@@ -17,15 +17,17 @@ from typing import List, Tuple
 import jinja2
 import sympy as sp
 
-from . import integrals, printing, specs
+from . import charts, integrals, printing, specs
+
+C_EXCLUDED_TAGS = {"shape", "paper-form"}   # NumPy-only kernels (drawing, the paper's own form)
 
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
 GENERATED = ROOT / "generated"
 
 OUTPUT_FILES = {  # generated file -> template
-    "ccdyn.h": "c/kernels.h.jinja",
-    "ccdyn.c": "c/kernels.c.jinja",
+    "ccdyn_kernels.h": "c/kernels.h.jinja",
+    "ccdyn_kernels.c": "c/kernels.c.jinja",
     "kernels.py": "numpy/kernels.py.jinja",
     "__init__.py": "python/init.py.jinja",
 }
@@ -61,11 +63,19 @@ def environment():
 
 def render_all(kernel_specs, latex_terms):
     env = environment()
+    by_name = {s.name: s for s in kernel_specs}
     context = {
-        "c_kernels": [print_kernel(s, "c") for s in kernel_specs],
+        "c_kernels": [print_kernel(s, "c") for s in kernel_specs
+                      if not C_EXCLUDED_TAGS & set(s.tags)],
         "numpy_kernels": [print_kernel(s, "numpy") for s in kernel_specs],
-        "series_switch": repr(float(integrals.SERIES_SWITCH)),
-        "series_order": integrals.SERIES_ORDER,
+        "charts": [
+            {"name": "paper", "prefix": "", "switch_variable": "theta",
+             "series_switch": repr(float(integrals.SERIES_SWITCH)),
+             "integrals": by_name["segment_integrals_series"].outputs[0].size},
+            {"name": "bending", "prefix": "bending_", "switch_variable": "theta",
+             "series_switch": repr(float(charts.SERIES_SWITCH)),
+             "integrals": by_name["bending_segment_integrals_series"].outputs[0].size},
+        ],
         "segment_parameters": specs.SEGMENT_PARAMETER_NAMES,
     }
     files = {}

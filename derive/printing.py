@@ -45,6 +45,10 @@ class KernelCPrinter(_SlotMixin, C99CodePrinter):
     """C99 with array slots, no M_PI (not ISO C), and products for small powers."""
     _one = "1.0"
 
+    def _print_UnitDirection(self, expr):
+        t, s = (self._print(a) for a in expr.args)
+        return f"(({s}) > 0.0 ? ({t})/sqrt({s}) : 0.0)"
+
     def _print_Pi(self, expr):
         return PI_LITERAL
 
@@ -58,6 +62,11 @@ class KernelNumPyPrinter(_SlotMixin, NumPyPrinter):
 
     def __init__(self, slots, settings=None):
         super().__init__(slots, {"fully_qualified_modules": True, **(settings or {})})
+
+    def _print_UnitDirection(self, expr):
+        t, s = (self._print(a) for a in expr.args)
+        return (f"numpy.where(({s}) > 0.0, ({t})/numpy.sqrt(numpy.where(({s}) > 0.0, {s}, 1.0)),"
+                " 0.0)")
 
     def _print_Pi(self, expr):
         return PI_LITERAL

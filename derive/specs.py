@@ -8,9 +8,10 @@ from typing import List
 
 import sympy as sp
 
-from . import integrals, kinematics, loads
+from . import charts, integrals, kinematics, loads
+from . import symbols as S
 from .symbols import (accel, alpha, gvec, m, omega, q, qd, qdd, segment_parameters,
-                      SEGMENT_PARAMETER_NAMES, theta, x)
+                      SEGMENT_PARAMETER_NAMES, sigma, theta, x)
 
 
 @dataclass(frozen=True)
@@ -86,80 +87,150 @@ def integrals_specs():
 
 
 def kinematics_specs():
-    Rrel = kinematics.tip_rotation()
-    w_tip, alpha_tip, acc_tip = kinematics.tip_motion()
+    return chart_kinematics_specs(charts.CHARTS["paper"], ARG_QV)
+
+
+def chart_kinematics_specs(chart, arg_qv):
+    """Tip frame and its motion, derived from the chart's tip rotation and offset."""
+    q, qd, qdd = chart_args(chart)
+    Rrel = chart.tip_rotation
+    w_tip, alpha_tip, acc_tip = charts.tip_motion(chart)
     motion = [Rrel.T * v for v in (w_tip, alpha_tip, acc_tip)]
     return [
         KernelSpec(
-            "segment_frame",
+            chart.prefix + "segment_frame",
             "Tip frame of a segment: rotation R_i^T R_{i+1} (row-major), offset p_{i+1} - p_i and "
             "the 6x3 tip Jacobian [d offset/dq; d omega_rel/dqd], all in the base frame.",
-            [ARG_Q],
+            [q, arg_qv],
             [ArrayArg("rotation", _flat(Rrel), _matrix_meanings("R_rel", 3, 3)),
-             ArrayArg("offset", list(kinematics.tip_offset()),
-                      [f"p_tip - p_base {c}" for c in VEC]),
-             ArrayArg("jacobian", _flat(kinematics.tip_jacobian()),
+             ArrayArg("offset", list(chart.tip_offset), [f"p_tip - p_base {c}" for c in VEC]),
+             ArrayArg("jacobian", _flat(charts.tip_jacobian(chart)),
                       _matrix_meanings("J_tip", 6, 3))],
             "Eqs. 36-37", ["chain"]),
         KernelSpec(
-            "segment_tip_motion",
+            chart.prefix + "segment_tip_motion",
             "Motion (omega, alpha, a) of the tip frame i+1 in tip-frame components, from the "
             "base frame's motion and the segment's own rates (derived by differentiation).",
-            [ARG_Q, ARG_QD, ARG_QDD, ARG_BASE],
+            [q, qd, qdd, ARG_BASE, arg_qv],
             [ArrayArg("motion", [e for v in motion for e in v],
                       [f"tip {s}" for s in ARG_BASE.meanings])],
             "Eqs. 36-38 differentiated", ["chain"]),
     ]
 
 
-def load_specs():
-    F = loads.inertia_extended_force(Q_SYMBOLS)
-    K = loads.extended_mass_matrix(Q_SYMBOLS)
-    elastic = list(loads.extension_load()) + list(loads.bending_load()) + list(
-        loads.damping_load())
-    centroid = loads.centroid_offset(Q_SYMBOLS)
+def chart_args(chart):
+    """The q, qd, qdd arrays of one segment in a chart."""
+    names = chart.coordinate_names
+    return (ArrayArg("q", list(chart.q), list(chart.coordinate_meanings)),
+            ArrayArg("qd", list(chart.qd), [f"{c} rate" for c in names]),
+            ArrayArg("qdd", list(chart.qdd), [f"{c} acceleration" for c in names]))
+
+
+ELASTIC_TERMS = ("extension", "bending", "damping (paper model)", "damping (isotropic model)")
+
+
+def chart_load_specs(chart, arg_qv, F, K, centroid):
+    """Inertia, mass, elastic, actuation and potential kernels of one chart.
+
+    F, K, centroid: the chart's extended inertia force, extended mass matrix and centroid
+    offset, written with the integral symbols of arg_qv (the separated form, Eq. 18).
+    """
+    q, qd, qdd = chart_args(chart)
+    elastic = [e for term in charts.elastic_loads(chart) for e in term]
+    coords = chart.coordinate_names
+    xi = XI[:6] + [f"{c} rate" for c in coords]
+    ext = EXT_MEANINGS[:6] + [f"own generalized force {c}" for c in coords]
     return [
-        KernelSpec("segment_inertia",
+        KernelSpec(chart.prefix + "segment_inertia",
                    "Extended inertia(+gravity) force m J_v^T o Q_v o h_v of one segment: force and "
                    "moment about the base point (base frame) and the own generalized force.",
-                   [ARG_Q, ARG_QD, ARG_QDD, ARG_BASE, ARG_QV, ARG_MASS],
-                   [ArrayArg("force", list(F), EXT_MEANINGS)], "Eq. 18 (with Eq. 16 corrected)",
+                   [q, qd, qdd, ARG_BASE, arg_qv, ARG_MASS],
+                   [ArrayArg("force", list(F), ext)], "Eq. 18 (with Eq. 16 corrected)",
                    ["inertia"]),
-        KernelSpec("segment_mass",
+        KernelSpec(chart.prefix + "segment_mass",
                    "Extended mass matrix K = m sum Q_vv[k,l] A_k^T A_l (row-major 9x9) over "
                    "xi = [v_base, omega_base, qd]: T_i = 1/2 xi^T K xi.",
-                   [ARG_Q, ARG_QV, ARG_MASS],
-                   [ArrayArg("mass", _flat(K), [f"K[{XI[i // 9]}][{XI[i % 9]}]" for i in range(81)])],
+                   [q, arg_qv, ARG_MASS],
+                   [ArrayArg("mass", _flat(K), [f"K[{xi[i // 9]}][{xi[i % 9]}]" for i in range(81)])],
                    "J_v^T o Q_vv o J_v", ["mass"]),
-        KernelSpec("segment_elastic",
-                   "Extension, bending and damping loads of one segment (own coordinates).",
-                   [ARG_Q, ARG_QD, ARG_PARAMS],
-                   [ArrayArg("load", elastic, [f"{n} {c}" for n in ("extension", "bending",
-                                                                    "damping")
-                                               for c in ("theta", "r", "phi")])],
-                   "Eqs. 24, 28, 30", ["elastic"]),
-        KernelSpec("segment_actuation",
+        KernelSpec(chart.prefix + "segment_elastic",
+                   "Extension, bending and damping loads of one segment (own coordinates): "
+                   "gradients of V_ext, V_bnd and of the dissipation D of each damping model.",
+                   [q, qd, ARG_PARAMS],
+                   [ArrayArg("load", elastic, [f"{n} {c}" for n in ELASTIC_TERMS for c in coords])],
+                   "Eqs. 24, 28, 30 (MODEL.md damping models)", ["elastic"]),
+        KernelSpec(chart.prefix + "segment_actuation",
                    "Actuator Jacobian J_act,i = d l_i / d q_i (row j: actuator j), row-major 3x3.",
-                   [ARG_Q, ARG_PARAMS],
-                   [ArrayArg("jacobian", _flat(loads.actuator_jacobian()),
+                   [q, ARG_PARAMS],
+                   [ArrayArg("jacobian", _flat(charts.actuator_jacobian(chart)),
                              _matrix_meanings("J_act (actuator, coordinate)", 3, 3))],
                    "Eqs. 31-35", ["actuation"]),
-        KernelSpec("segment_potential",
+        KernelSpec(chart.prefix + "segment_potential",
                    "Potential energy of one segment: gravity relative to the base point "
                    "(-g . int (p(x) - p_i) dm), extension and bending.",
-                   [ARG_Q, ARG_QV, ARG_MASS, ARG_GRAVITY, ARG_PARAMS],
-                   [ArrayArg("energy", [-(gvec.T * centroid)[0] * m,
-                                        loads.elastic_energy() - loads.bending_stiffness_energy(),
-                                        loads.bending_stiffness_energy()],
+                   [q, arg_qv, ARG_MASS, ARG_GRAVITY, ARG_PARAMS],
+                   [ArrayArg("energy", [-(gvec.T * centroid)[0] * m, chart.extension_energy,
+                                        chart.bending_energy],
                              ["gravity potential relative to the base point",
                               "extension energy", "bending energy"])],
                    "MODEL.md energies", ["energy"]),
-        KernelSpec("segment_slice",
-                   "Slice position p_i(x) - p_i in the base frame (regularized form).",
-                   [ARG_Q, ARG_X],
-                   [ArrayArg("offset", list(kinematics.slice_offset("regularized")),
-                             [f"offset {c}" for c in VEC])], "Eq. 6", ["shape"]),
     ]
+
+
+def load_specs():
+    chart = charts.CHARTS["paper"]
+    specs = chart_load_specs(chart, ARG_QV, loads.inertia_extended_force(Q_SYMBOLS),
+                             loads.extended_mass_matrix(Q_SYMBOLS),
+                             loads.centroid_offset(Q_SYMBOLS))
+    specs.append(KernelSpec("segment_slice",
+                            "Slice position p_i(x) - p_i in the base frame (regularized form).",
+                            [chart_args(chart)[0], ARG_X],
+                            [ArrayArg("offset", list(kinematics.slice_offset("regularized")),
+                                      [f"offset {c}" for c in VEC])], "Eq. 6", ["shape"]))
+    return specs
+
+
+def bending_specs():
+    """Every kernel of the bending-vector chart (MODEL.md), same roles and signatures."""
+    chart = charts.CHARTS["bending"]
+    sep = charts.separation("bending")
+    Q = charts.q_v_symbols("bending")
+    names = lambda basis: ["1" if b == 1 else str(b) for b in basis]
+    fv, fa = names(sep.f_v), names(sep.f_a)
+    arg_qv = ArrayArg("Qv", charts.integral_inputs("bending"),
+                      [f"Q_v[{i}][{j}] = int {fv[i]} * {fa[j]} dx" for i in range(len(fv))
+                       for j in range(len(fa))]
+                      + [f"{v} (d^k/dsigma^k of S1 or C1 at sigma = theta^2)"
+                         for v in charts.END_VALUES])
+    series_in = ArrayArg("q", [sigma], ["sigma = theta^2 = tx^2 + ty^2"])
+    closed_in = ArrayArg("q", [theta], ["theta = sqrt(tx^2 + ty^2)"])
+    closed = charts.integrals_closed("bending")
+    series = [sp.horner(e, wrt=sigma) if e.has(sigma) else e
+              for e in charts.integrals_series("bending")]
+    doc = (f"Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [{', '.join(fv)}], "
+           f"f_a = [{', '.join(fa)}] (A_k, B_k: d^k/dsigma^k of sin(theta x)/theta and "
+           "(1 - cos(theta x))/theta^2), row-major, then the tip values S_k, C_k.")
+    theta_of_u = sp.sqrt(chart.q[0] ** 2 + chart.q[1] ** 2)
+    A0 = S.x * sp.sinc(theta_of_u * S.x)
+    B0 = S.x ** 2 * sp.sinc(theta_of_u * S.x / 2) ** 2 / 2
+    offset = chart.slice_offset.subs({charts.A_FUNCTIONS[0]: A0, charts.B_FUNCTIONS[0]: B0})
+    return ([
+        KernelSpec("bending_segment_integrals_closed", doc + " Closed form: use for theta >= "
+                   f"{charts.SERIES_SWITCH}.", [closed_in], [ArrayArg("Qv", closed, arg_qv.meanings)],
+                   "Eq. 18 in the bending chart", ["integrals"]),
+        KernelSpec("bending_segment_integrals_series", doc + " Taylor series to sigma^"
+                   f"{charts.SERIES_ORDER}: use for theta < {charts.SERIES_SWITCH}.", [series_in],
+                   [ArrayArg("Qv", series, arg_qv.meanings)], "Eq. 18 in the bending chart",
+                   ["integrals"]),
+    ] + chart_kinematics_specs(chart, arg_qv)
+      + chart_load_specs(chart, arg_qv, charts.inertia_extended_force("bending", Q),
+                         charts.extended_mass_matrix("bending", Q),
+                         charts.centroid_offset("bending", Q))
+      + [KernelSpec("bending_segment_slice",
+                    "Slice position p_i(x) - p_i in the base frame (bending chart, entire "
+                    "functions written with sinc).", [chart_args(chart)[0], ARG_X],
+                    [ArrayArg("offset", list(offset), [f"offset {c}" for c in VEC])],
+                    "MODEL.md bending chart", ["shape"])])
 
 
 def paper_form_specs():
@@ -185,4 +256,5 @@ def paper_form_specs():
 
 
 def all_specs():
-    return integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()
+    return (integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()
+            + bending_specs())

@@ -46,3 +46,19 @@ SEGMENT_PARAMETER_NAMES = ["radius", "rest_length", "youngs_modulus",
 TIME_RATES = {theta: dtheta, r: dr, phi: dphi,
               dtheta: ddtheta, dr: ddr, dphi: ddphi,
               **{omega[k]: alpha[k] for k in range(3)}}
+
+# ---- bending-vector chart (MODEL.md "Bending-vector coordinates") ---------------------------
+# u_i = (tx_i, ty_i, L_i) = (theta cos phi, theta sin phi, theta r)
+bend_x = tx = sp.Symbol("t_x", real=True)                       # tx_i
+bend_y = ty = sp.Symbol("t_y", real=True)                       # ty_i
+arc_length = L = sp.Symbol("L", positive=True)                 # L_i = theta_i r_i
+u = sp.Matrix([tx, ty, L])
+dtx, dty, dL = sp.symbols("t_xdot t_ydot Ldot", real=True)
+ddtx, ddty, ddL = sp.symbols("t_xddot t_yddot Lddot", real=True)
+ud = sp.Matrix([dtx, dty, dL])
+udd = sp.Matrix([ddtx, ddty, ddL])
+# the argument of the entire basis functions: sigma = theta^2 = tx^2 + ty^2
+bend_angle_squared = sigma = sp.Symbol("sigma", nonnegative=True)
+
+BENDING_TIME_RATES = {tx: dtx, ty: dty, L: dL, dtx: ddtx, dty: ddty, dL: ddL,
+                      **{omega[k]: alpha[k] for k in range(3)}}

@@ -2,14 +2,16 @@
 # Regenerate with `make derive`. Conventions: MODEL.md; equations: Liu & Ben-Tzvi.
 """ccdyn_kernels: the generated kernels of ccdyn, usable without the ccdyn_gen runtime.
 
-* ``ccdyn_kernels.kernels``: the NumPy kernels (import it directly; needs only NumPy).
-* ``ccdyn.c`` / ``ccdyn.h``: the same kernels in C99 (libm only), next to this file.
+* ``ccdyn_kernels.kernels``: the NumPy per-segment kernels (import it directly; needs only
+  NumPy); ``ccdyn_gen.recursion`` combines them over N segments.
+* ``ccdyn_kernels.c`` / ``ccdyn_kernels.h``: the same kernels in C99 (libm only), next to this
+  file; ``ccdyn_gen/csrc/ccdyn.c`` combines them into the public C API ``ccdyn.h``.
 * ``latex.json``: the LaTeX of every derived term; ``manifest.json``: hashes.
 """
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-C_SOURCE = HERE / "ccdyn.c"
-C_HEADER = HERE / "ccdyn.h"
+C_SOURCE = HERE / "ccdyn_kernels.c"
+C_HEADER = HERE / "ccdyn_kernels.h"
 LATEX = HERE / "latex.json"
 MANIFEST = HERE / "manifest.json"

@@ -15,6 +15,21 @@ with mpmath:
   (the integrands are polynomials in x times trigonometric functions of theta_i x, so
   ~0.8*dps + 4 nodes integrate them to ~dps digits for theta_i <= 3).
 
+Two charts (model key ``coordinates``):
+
+* "paper" (default): q = [theta_i, r_i, phi_i], positions as above, extension / bending /
+  damping loads from MODEL.md's closed forms (Eqs. 24, 28, 30);
+* "bending": u = [tx_i, ty_i, L_i] (tx = theta cos phi, ty = theta sin phi, L = theta r),
+  positions from MODEL.md's entire-function formulas with S1(s) = sin(sqrt s)/sqrt s and
+  C1(s) = (1 - cos sqrt s)/s evaluated by their Taylor series for small s (exact at
+  theta = 0); extension, bending and damping loads are numerical derivatives dV/du and
+  dD/du-dot of the energies and the dissipation function.
+
+Two damping models (model key ``damping_model``): "paper" (D = 1/2 c kappadot^2, default)
+and "isotropic" (D = 1/2 c |d/dt (curvature vector)|^2); in the paper chart the paper model
+keeps the closed form c rdot / r^4, otherwise the load is a numerical dD/dqd.
+to_bending / to_paper / reference_chart_jacobian convert states between the charts.
+
 Results are returned as numpy float64 arrays (the high-precision values are rounded once at
 the end), so a comparison at 1e-9 relative is dominated entirely by the code under test.
 """
@@ -46,9 +61,21 @@ PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 # model description
 # --------------------------------------------------------------------------------------
 
+COORDINATES = ("paper", "bending")
+DAMPING_MODELS = ("paper", "isotropic")
+MODEL_KEYS = ("gravity", "base_rotation", "base_position", "mass_model", "coordinates",
+              "damping_model", "segments")
+
+
 def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
-               mass_model="consistent"):
-    """A plain dict describing the robot (all numbers are kept as Python floats)."""
+               mass_model="consistent", coordinates="paper", damping_model="paper"):
+    """A plain dict describing the robot (all numbers are kept as Python floats).
+
+    coordinates: "paper" (q = [theta, r, phi] per segment) or "bending"
+    (u = [tx, ty, L] per segment, MODEL.md "Bending-vector coordinates"); every reference
+    function takes and returns states, forces, H, J_act ... in the model's chart.
+    damping_model: "paper" (D = 1/2 c kappadot^2) or "isotropic"
+    (D = 1/2 c |d/dt (curvature vector)|^2)."""
     segs = []
     for s in segments:
         missing = set(SEGMENT_KEYS) - set(s)
@@ -61,12 +88,18 @@ def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_positio
         base_position = np.zeros(3)
     if mass_model not in ("consistent", "paper"):
         raise ValueError(f"unknown mass model {mass_model!r}")
+    if coordinates not in COORDINATES:
+        raise ValueError(f"unknown coordinates {coordinates!r}")
+    if damping_model not in DAMPING_MODELS:
+        raise ValueError(f"unknown damping model {damping_model!r}")
     return dict(
         segments=segs,
         gravity=np.asarray(gravity, dtype=float).reshape(3).copy(),
         base_rotation=np.asarray(base_rotation, dtype=float).reshape(3, 3).copy(),
         base_position=np.asarray(base_position, dtype=float).reshape(3).copy(),
         mass_model=mass_model,
+        coordinates=coordinates,
+        damping_model=damping_model,
     )
 
 
@@ -74,18 +107,27 @@ def paper_model(n_segments=2, **overrides):
     """Table 1 of the paper (identity base, zero base position, consistent mass by default).
 
     Overrides may be segment keys (applied to every segment) or model keys
-    (gravity, base_rotation, base_position, mass_model, segments)."""
+    (gravity, base_rotation, base_position, mass_model, coordinates, damping_model,
+    segments)."""
     seg = dict(PAPER_SEGMENT)
     model_kw = {}
     for k, v in overrides.items():
         if k in SEGMENT_KEYS:
             seg[k] = v
-        elif k in ("gravity", "base_rotation", "base_position", "mass_model", "segments"):
+        elif k in MODEL_KEYS:
             model_kw[k] = v
         else:
             raise TypeError(f"unknown override {k!r}")
     segments = model_kw.pop("segments", [dict(seg) for _ in range(n_segments)])
     return make_model(segments, **model_kw)
+
+
+def _chart(model):
+    return model.get("coordinates", "paper")
+
+
+def _damping_model(model):
+    return model.get("damping_model", "paper")
 
 
 def n_dof(model):
@@ -182,8 +224,70 @@ def default_nodes(dps):
 def _chain(model, q, xs):
     """Positions of the slices xs (list of mpf in [0, 1]) of every segment.
 
-    q: sequence of mpf, length 3N.  Returns (pts, frames) with pts[i][m] the world position
-    of slice xs[m] of segment i, frames[i] = (x_i, y_i, z_i, p_i)."""
+    q: sequence of mpf, length 3N, in the model's chart.  Returns (pts, frames) with
+    pts[i][m] the world position of slice xs[m] of segment i, frames[i] = (x_i, y_i, z_i, p_i)."""
+    if _chart(model) == "bending":
+        return _chain_bending(model, q, xs)
+    return _chain_paper(model, q, xs)
+
+
+def _S1C1(s):
+    """(S1(s), C1(s)) = (sin(sqrt s)/sqrt s, (1 - cos sqrt s)/s) for s >= 0, both entire in s,
+    at the current mp precision: Taylor series in s for s < 1/4 (exact at s = 0), otherwise
+    sin(t)/t and 2 sin^2(t/2)/t^2 (no cancellation), t = sqrt(s)."""
+    if s < mpf(1) / 4:
+        eps = mpf(2) ** (-mp.prec - 8)
+        S = C = mpf(0)
+        ts, tc = mpf(1), mpf(1) / 2          # (-s)^k/(2k+1)!, (-s)^k/(2k+2)! at k = 0
+        k = 0
+        while True:
+            S += ts
+            C += tc
+            if abs(ts) < eps and abs(tc) < eps:
+                break
+            ts *= -s / ((2 * k + 2) * (2 * k + 3))
+            tc *= -s / ((2 * k + 3) * (2 * k + 4))
+            k += 1
+        return S, C
+    t = mp.sqrt(s)
+    h = mp.sin(t / 2)
+    return mp.sin(t) / t, 2 * h * h / s
+
+
+def _chain_bending(model, u, xs):
+    """MODEL.md "Bending-vector coordinates": u = [tx, ty, L] per segment,
+    p_i(x) = p_i + L_i [x S1(theta^2 x^2) z_i + x^2 C1(theta^2 x^2) (tx_i x_i + ty_i y_i)],
+    R_{i+1} = Rot(w_i) R_i, w_i = tx_i y_i - ty_i x_i, Rot(w) = I + S1 skew(w) + C1 skew(w)^2."""
+    Rb = np.asarray(model["base_rotation"], dtype=float)
+    cx = _mpvec(Rb[:, 0])
+    cy = _mpvec(Rb[:, 1])
+    cz = _mpvec(Rb[:, 2])
+    p = _mpvec(model["base_position"])
+    pts, frames = [], []
+    for i in range(len(model["segments"])):
+        tx, ty, L = u[3 * i], u[3 * i + 1], u[3 * i + 2]
+        frames.append((cx, cy, cz, p))
+        th2 = tx * tx + ty * ty
+        bv = _add(_scale(tx, cx), _scale(ty, cy))          # theta * bhat_i
+        seg_pts = []
+        for x in xs:
+            S, C = _S1C1(th2 * x * x)
+            seg_pts.append(_add(p, _scale(L * x * S, cz), _scale(L * x * x * C, bv)))
+        pts.append(seg_pts)
+        w = _sub(_scale(tx, cy), _scale(ty, cx))           # theta * s_i
+        S, C = _S1C1(th2)
+
+        def rot(v):
+            wv = _cross(w, v)
+            return _add(v, _scale(S, wv), _scale(C, _cross(w, wv)))
+
+        cx, cy, cz = rot(cx), rot(cy), rot(cz)
+        p = _add(p, _scale(L * S, frames[-1][2]), _scale(L * C, bv))
+    frames.append((cx, cy, cz, p))   # tip frame of the last segment
+    return pts, frames
+
+
+def _chain_paper(model, q, xs):
     Rb = np.asarray(model["base_rotation"], dtype=float)
     cx = _mpvec(Rb[:, 0])
     cy = _mpvec(Rb[:, 1])
@@ -253,16 +357,25 @@ class _Ctx:
 def _dm_weights(model, q):
     """Per segment, the factor f_i with dm_i = f_i dx."""
     out = []
+    bending = _chart(model) == "bending"
     for i, seg in enumerate(model["segments"]):
         M = mpf(seg["mass"])
         if model["mass_model"] == "consistent":
             out.append(M)
+        elif bending:  # "paper": dm = M / L dx
+            out.append(M / q[3 * i + 2])
         else:  # "paper": dm = M / (theta r) dx
             out.append(M / (q[3 * i] * q[3 * i + 1]))
     return out
 
 
 def _to_mp(v):
+    """A list of mpf.  Floats (and numpy arrays) are taken exactly; mpf entries (e.g. from the
+    raw=True conversions) are kept as they are."""
+    if isinstance(v, mp.matrix):
+        v = [v[k] for k in range(v.rows * v.cols)]
+    if isinstance(v, (list, tuple)) and any(isinstance(c, mpf) for c in v):
+        return [c if isinstance(c, mpf) else mpf(float(c)) for c in v]
     return [mpf(float(c)) for c in np.asarray(v, dtype=float).reshape(-1)]
 
 
@@ -305,6 +418,12 @@ def _kinematic_data(model, q, qd, qdd, ctx, need_acc=True):
 
 
 def _closed_form_loads(model, q, qd):
+    """Paper chart only: MODEL.md's closed forms (Eqs. 24, 28, 30) of the extension, bending
+    and damping loads.  With the "isotropic" damping model the damping entry is the gradient
+    of D = 1/2 c (rdot^2/r^4 + phidot^2/r^2) (used by the self-tests only)."""
+    if _chart(model) != "paper":
+        raise ValueError("closed-form loads exist in the paper chart only")
+    iso = _damping_model(model) == "isotropic"
     n = len(q)
     ext = [mpf(0)] * n
     bnd = [mpf(0)] * n
@@ -323,14 +442,115 @@ def _closed_form_loads(model, q, qd):
         ext[3 * i + 1] = f * th
         bnd[3 * i + 1] = -K / r ** 3
         dmp[3 * i + 1] = c * rd / r ** 4
+        if iso:
+            dmp[3 * i + 2] = c * qd[3 * i + 2] / r ** 2
     return ext, bnd, dmp
+
+
+def _seg_potentials(chart, seg, qi):
+    """(V_ext, V_bnd) of one segment from its three coordinates in the given chart."""
+    Rr = mpf(seg["radius"])
+    L0 = mpf(seg["rest_length"])
+    E = mpf(seg["youngs_modulus"])
+    K = mpf(seg["bending_stiffness"])
+    if chart == "bending":
+        tx, ty, L = qi
+        vbnd = K * (tx * tx + ty * ty) / (2 * L * L)
+    else:
+        th, r, _ph = qi
+        L = th * r
+        vbnd = K / (2 * r * r)
+    vext = E * mp.pi * Rr * Rr * (L - L0) ** 2 / (2 * L0)
+    return vext, vbnd
+
+
+def _seg_curvature(chart, qi):
+    """(kappa, (kx, ky)): curvature and curvature vector (in the x_i-y_i plane) of a segment.
+    paper chart: (1/r, (cos phi, sin phi)/r);  bending chart: (theta/L, (tx, ty)/L)."""
+    if chart == "bending":
+        tx, ty, L = qi
+        return mp.sqrt(tx * tx + ty * ty) / L, (tx / L, ty / L)
+    _th, r, ph = qi
+    return 1 / r, (mp.cos(ph) / r, mp.sin(ph) / r)
+
+
+def _seg_dissipation_fd(chart, damping_model, c, qi, qdi, ht):
+    """D_i(q_i, qd_i) with the rate of the curvature (vector) a central difference in time
+    along q_i + qd_i t, step ht."""
+    qp = [qi[k] + qdi[k] * ht for k in range(3)]
+    qm = [qi[k] - qdi[k] * ht for k in range(3)]
+    kp, vp = _seg_curvature(chart, qp)
+    km, vm = _seg_curvature(chart, qm)
+    if damping_model == "paper":
+        rate = (kp - km) / (2 * ht)
+        return c * rate * rate / 2
+    rx = (vp[0] - vm[0]) / (2 * ht)
+    ry = (vp[1] - vm[1]) / (2 * ht)
+    return c * (rx * rx + ry * ry) / 2
+
+
+def _numeric_loads(model, q, qd, ctx):
+    """(ext, bnd, dmp, D) in the model's chart by numerical differentiation:
+    ext_k = dV_ext/dq_k, bnd_k = dV_bnd/dq_k (central differences, step h max(1, |q_k|)),
+    dmp_k = dD/dqd_k (D itself from a central difference in time, then a central difference
+    in qd_k; D is quadratic in qd, so the latter is exact up to O(ht^2) terms and round-off).
+
+    Paper damping in the bending chart: kappa = theta / L is not differentiable at
+    theta = 0, where MODEL.md takes the force (and here D) as 0; near 0 the time step is
+    scaled by theta so the difference never straddles the cone point."""
+    chart = _chart(model)
+    dmodel = _damping_model(model)
+    h = ctx.h
+    n = len(q)
+    ext = [mpf(0)] * n
+    bnd = [mpf(0)] * n
+    dmp = [mpf(0)] * n
+    D = mpf(0)
+    for i, seg in enumerate(model["segments"]):
+        qi = list(q[3 * i: 3 * i + 3])
+        qdi = list(qd[3 * i: 3 * i + 3])
+        for k in range(3):
+            st = h * max(1, abs(qi[k]))
+            qp = list(qi)
+            qm = list(qi)
+            qp[k] += st
+            qm[k] -= st
+            ep, bp = _seg_potentials(chart, seg, qp)
+            em, bm = _seg_potentials(chart, seg, qm)
+            ext[3 * i + k] = (ep - em) / (2 * st)
+            bnd[3 * i + k] = (bp - bm) / (2 * st)
+        c = mpf(seg["damping"])
+        vscale = max(1, max(abs(v) for v in qdi))
+        ht = h / vscale
+        if chart == "bending" and dmodel == "paper":
+            th = mp.sqrt(qi[0] ** 2 + qi[1] ** 2)
+            if th == 0:
+                continue            # force (and D) taken as 0 at exactly straight
+            ht *= min(1, th)
+        eta = vscale / 1000
+        D += _seg_dissipation_fd(chart, dmodel, c, qi, qdi, ht)
+        for k in range(3):
+            vp = list(qdi)
+            vm = list(qdi)
+            vp[k] += eta
+            vm[k] -= eta
+            dmp[3 * i + k] = (_seg_dissipation_fd(chart, dmodel, c, qi, vp, ht)
+                              - _seg_dissipation_fd(chart, dmodel, c, qi, vm, ht)) / (2 * eta)
+    return ext, bnd, dmp, D
 
 
 def _actuator_lengths(model, q):
     out = []
+    bending = _chart(model) == "bending"
     for i, seg in enumerate(model["segments"]):
-        th, r, ph = q[3 * i], q[3 * i + 1], q[3 * i + 2]
         Rr = mpf(seg["radius"])
+        if bending:
+            tx, ty, L = q[3 * i], q[3 * i + 1], q[3 * i + 2]
+            for j in (1, 2, 3):
+                b = 2 * mp.pi * j / 3 - mp.pi / 6
+                out.append(L - Rr * (tx * mp.cos(b) + ty * mp.sin(b)))
+            continue
+        th, r, ph = q[3 * i], q[3 * i + 1], q[3 * i + 2]
         for j in (1, 2, 3):
             out.append(th * (r - Rr * mp.cos(2 * mp.pi * j / 3 - ph - mp.pi / 6)))
     return out
@@ -364,11 +584,15 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
     """Everything at one state, in one pass (numpy float arrays):
 
     inertia, gravity, extension, bending, damping, tau_load, H, J_act, tau_act
-    (= J_act^{-T} tau_load), kinetic, potential, and, if tau_act is given,
-    qdd_fd = H^{-1} (J_act^T tau_act - ID(q, qd, 0)).
+    (= J_act^{-T} tau_load), kinetic, potential (and its parts potential_gravity,
+    potential_extension, potential_bending), dissipation (the Rayleigh function D), and, if
+    tau_act is given, qdd_fd = H^{-1} (J_act^T tau_act - ID(q, qd, 0)).
 
-    raw=True returns the unrounded mpmath values of inertia, gravity, tau_load, H, tau_act,
-    kinetic and potential instead (for checking the reference's own accuracy)."""
+    q, qd, qdd are in the model's chart (model["coordinates"]), and so is every result.
+
+    raw=True returns the unrounded mpmath values of inertia, gravity, extension, bending,
+    damping, tau_load, H, J_act, tau_act, kinetic, potential and dissipation instead (for
+    checking the reference's own accuracy); q, qd, qdd may then also be lists of mpf."""
     ctx = _Ctx(dps, nodes)
     with mp.workdps(ctx.wp):
         q = _to_mp(q)
@@ -377,6 +601,8 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
         n = len(q)
         if n != n_dof(model):
             raise ValueError("q has the wrong length")
+        if _chart(model) == "bending" and any(q[3 * i + 2] <= 0 for i in range(n // 3)):
+            raise ValueError("the bending chart needs L_i > 0")
         N = n // 3
         P, J, V, A = _kinematic_data(model, q, qd, qdd, ctx)
         dmw = _dm_weights(model, q)
@@ -401,30 +627,37 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
         for k in range(n):
             for l in range(k):
                 H[k, l] = H[l, k]
-        ext, bnd, dmp = _closed_form_loads(model, q, qd)
+        chart = _chart(model)
+        ext, bnd, dmp, diss = _numeric_loads(model, q, qd, ctx)
+        if chart == "paper":
+            # MODEL.md's closed forms (Eqs. 24, 28; Eq. 30 with the paper damping model)
+            ext_c, bnd_c, dmp_c = _closed_form_loads(model, q, qd)
+            ext, bnd = ext_c, bnd_c
+            if _damping_model(model) == "paper":
+                dmp = dmp_c
+                diss = sum(mpf(s["damping"]) * (qd[3 * i + 1] / q[3 * i + 1] ** 2) ** 2 / 2
+                           for i, s in enumerate(model["segments"]))
         vext = mpf(0)
         vbnd = mpf(0)
         for i, seg in enumerate(model["segments"]):
-            th, r = q[3 * i], q[3 * i + 1]
-            Rr = mpf(seg["radius"])
-            L0 = mpf(seg["rest_length"])
-            E = mpf(seg["youngs_modulus"])
-            K = mpf(seg["bending_stiffness"])
-            vext += E * mp.pi * Rr * Rr * (th * r - L0) ** 2 / (2 * L0)
-            vbnd += K / (2 * r * r)
+            ve, vb = _seg_potentials(chart, seg, q[3 * i: 3 * i + 3])
+            vext += ve
+            vbnd += vb
         load = [inr[k] + gvt[k] + ext[k] + bnd[k] + dmp[k] for k in range(n)]
         Jact = _actuator_jacobian_mp(model, q, ctx)
         tact = mp.lu_solve(Jact.T, mp.matrix(load))
         if raw:
             return dict(inertia=mp.matrix(inr), gravity=mp.matrix(gvt), tau_load=mp.matrix(load),
-                        H=H, tau_act=tact, kinetic=kin, potential=vg + vext + vbnd)
+                        H=H, tau_act=tact, kinetic=kin, potential=vg + vext + vbnd,
+                        extension=mp.matrix(ext), bending=mp.matrix(bnd),
+                        damping=mp.matrix(dmp), dissipation=diss, J_act=Jact)
         out = dict(
             inertia=_vec_to_np(inr), gravity=_vec_to_np(gvt), extension=_vec_to_np(ext),
             bending=_vec_to_np(bnd), damping=_vec_to_np(dmp), tau_load=_vec_to_np(load),
             H=_mat_to_np(H), J_act=_mat_to_np(Jact), tau_act=_vec_to_np(tact),
             kinetic=float(kin), potential=float(vg + vext + vbnd),
             potential_gravity=float(vg), potential_extension=float(vext),
-            potential_bending=float(vbnd),
+            potential_bending=float(vbnd), dissipation=float(diss),
         )
         if tau_act is not None:
             # ID(q, qd, 0) = load - inertia(qdd) + inertia(0); inertia is affine in qdd:
@@ -565,25 +798,55 @@ def random_rotation(rng):
     return Q
 
 
-def random_state(rng, model, theta_range=(0.2, 2.5), length_range=(0.6, 1.6), vel_scale=1.0):
-    """q, qd, qdd in the non-singular range of MODEL.md / the brief."""
+def random_state(rng, model, theta_range=(0.2, 2.5), length_range=(0.6, 1.6), vel_scale=1.0,
+                 thetas=None, straight=()):
+    """q, qd, qdd in the non-singular range of MODEL.md / the brief, in the model's chart.
+
+    Per segment theta ~ U(theta_range), L = theta r ~ U(length_range) * L0, phi ~ U(-pi, pi);
+    in the bending chart the state is u = (theta cos phi, theta sin phi, L).
+    thetas: optional sequence (one entry per segment, None = random) of exact bending angles,
+    e.g. 0, 1e-12, 1e-8, 1e-4, 0.1, 1, 3; straight: indices of segments made exactly straight
+    (tx = ty = 0).  theta = 0 is only possible in the bending chart.
+    The random draws do not depend on thetas / straight (same rng sequence as without)."""
+    N = len(model["segments"])
+    fixed = [None] * N if thetas is None else list(thetas)
+    if len(fixed) != N:
+        raise ValueError("thetas needs one entry per segment")
+    for i in straight:
+        fixed[i] = 0.0
+    bending = _chart(model) == "bending"
     qs = []
-    for seg in model["segments"]:
+    for i, seg in enumerate(model["segments"]):
         th = rng.uniform(*theta_range)
         L = rng.uniform(*length_range) * seg["rest_length"]
-        qs += [th, L / th, rng.uniform(-math.pi, math.pi)]
+        ph = rng.uniform(-math.pi, math.pi)
+        if fixed[i] is not None:
+            th = float(fixed[i])
+        if bending:
+            qs += [th * math.cos(ph), th * math.sin(ph), L]
+        else:
+            if th <= 0:
+                raise ValueError("theta = 0 has no paper-chart coordinates")
+            qs += [th, L / th, ph]
     n = len(qs)
     q = np.array(qs)
     qd = vel_scale * rng.uniform(-1, 1, n)
     qdd = vel_scale * rng.uniform(-1, 1, n)
-    # r-rates of order 1 in relative terms: scale rdot / rddot by r (so kappadot ~ 1/r * O(1))
     for i in range(n // 3):
-        qd[3 * i + 1] *= q[3 * i + 1] * 0.5
-        qdd[3 * i + 1] *= q[3 * i + 1] * 0.5
+        if bending:
+            # length rates of order 1 in relative terms
+            qd[3 * i + 2] *= q[3 * i + 2] * 0.5
+            qdd[3 * i + 2] *= q[3 * i + 2] * 0.5
+        else:
+            # r-rates of order 1 in relative terms: scale rdot / rddot by r
+            # (so kappadot ~ 1/r * O(1))
+            qd[3 * i + 1] *= q[3 * i + 1] * 0.5
+            qdd[3 * i + 1] *= q[3 * i + 1] * 0.5
     return q, qd, qdd
 
 
-def random_model(rng, n_segments, mass_model="consistent", random_base=False, scale=(0.5, 2.0)):
+def random_model(rng, n_segments, mass_model="consistent", random_base=False, scale=(0.5, 2.0),
+                 coordinates="paper", damping_model="paper"):
     segs = []
     for _ in range(n_segments):
         segs.append({k: v * rng.uniform(*scale) for k, v in PAPER_SEGMENT.items()})
@@ -593,10 +856,129 @@ def random_model(rng, n_segments, mass_model="consistent", random_base=False, sc
         kw["base_position"] = rng.normal(scale=0.3, size=3)
         gdir = rng.normal(size=3)
         kw["gravity"] = 9.8067 * gdir / np.linalg.norm(gdir)
-    return make_model(segs, mass_model=mass_model, **kw)
+    return make_model(segs, mass_model=mass_model, coordinates=coordinates,
+                      damping_model=damping_model, **kw)
 
 
 def copy_model(model, **changes):
     m = copy.deepcopy(model)
     m.update(changes)
     return m
+
+
+# --------------------------------------------------------------------------------------
+# chart conversions (MODEL.md "Bending-vector coordinates")
+# --------------------------------------------------------------------------------------
+
+def _seg_to_bending(qi):
+    th, r, ph = qi
+    return [th * mp.cos(ph), th * mp.sin(ph), th * r]
+
+
+def _seg_to_paper(ui):
+    tx, ty, L = ui
+    th = mp.sqrt(tx * tx + ty * ty)
+    if th == 0:
+        raise ValueError("a straight segment (tx = ty = 0) has no paper-chart coordinates")
+    return [th, L / th, mp.atan2(ty, tx)]
+
+
+def _unwrap(val, near, periodic):
+    """Shift the periodic entries of val by multiples of 2 pi to lie near `near`."""
+    out = list(val)
+    for k in periodic:
+        out[k] += 2 * mp.pi * mp.nint((near[k] - out[k]) / (2 * mp.pi))
+    return out
+
+
+def _conversion_precision(dps):
+    """(working digits, step) of the chart conversions: step 10^-(dps+10), so the truncation
+    error (~step^2 relative to each term) is ~10^-(2 dps + 20) and survives the cancellations
+    of the paper chart near straight (e.g. Ldot = thetadot r + theta rdot with
+    rdot ~ L thetadot / theta^2); 5 dps + 40 digits keep the round-off of the second
+    difference (~10^-wp / step^2) as small.  These are cheap, so precision is free here."""
+    with mp.workdps(5 * dps + 40):
+        return 5 * dps + 40, mpf(10) ** (-(dps + 10))
+
+
+def _convert(seg_map, periodic, scale_of, x, xd, xdd, dps, raw):
+    """Map a state (x, xd, xdd) segment by segment: y = F(x), yd = F'(x) xd,
+    ydd = F'(x) xdd + F''(x)[xd, xd], the derivatives as first / second central differences
+    in t of F(x + xd t + xdd t^2 / 2) (see _conversion_precision)."""
+    wpc, hc = _conversion_precision(dps)
+    with mp.workdps(wpc):
+        x = _to_mp(x)
+        n = len(x)
+        if n % 3:
+            raise ValueError("state length must be a multiple of 3")
+        xd_ = _to_mp(xd) if xd is not None else None
+        xdd_ = _to_mp(xdd) if xdd is not None else [mpf(0)] * n
+        y, yd, ydd = [], [], []
+        for i in range(n // 3):
+            xi = x[3 * i: 3 * i + 3]
+            y0 = seg_map(xi)
+            y += y0
+            if xd_ is None:
+                continue
+            vi = xd_[3 * i: 3 * i + 3]
+            ai = xdd_[3 * i: 3 * i + 3]
+            hs = hc * scale_of(xi) / max(1, max(abs(c) for c in vi + ai))
+            yp = _unwrap(seg_map([xi[k] + vi[k] * hs + ai[k] * hs * hs / 2 for k in range(3)]),
+                         y0, periodic)
+            ym = _unwrap(seg_map([xi[k] - vi[k] * hs + ai[k] * hs * hs / 2 for k in range(3)]),
+                         y0, periodic)
+            yd += [(yp[k] - ym[k]) / (2 * hs) for k in range(3)]
+            ydd += [(yp[k] - 2 * y0[k] + ym[k]) / (hs * hs) for k in range(3)]
+        out = [y]
+        if xd is not None:
+            out.append(yd)
+            if xdd is not None:
+                out.append(ydd)
+        if not raw:
+            out = [_vec_to_np(v) for v in out]
+        return out[0] if len(out) == 1 else tuple(out)
+
+
+def _theta_scale(ui):
+    return min(1, mp.sqrt(ui[0] ** 2 + ui[1] ** 2))
+
+
+def to_bending(q, qd=None, qdd=None, dps=DEFAULT_DPS, raw=False):
+    """Paper chart -> bending chart: u = (theta cos phi, theta sin phi, theta r) per segment.
+
+    Returns u, or (u, ud) if qd is given, or (u, ud, udd) if qd and qdd are given, with
+    ud = (du/dq) qd and udd = (du/dq) qdd + d2u/dq2 [qd, qd] (float arrays; lists of mpf at
+    working precision with raw=True)."""
+    return _convert(_seg_to_bending, (), lambda qi: 1, q, qd, qdd, dps, raw)
+
+
+def to_paper(u, ud=None, udd=None, dps=DEFAULT_DPS, raw=False):
+    """Bending chart -> paper chart: theta = |(tx, ty)|, r = L / theta, phi = atan2(ty, tx)
+    (needs theta_i > 0).  Returns q, (q, qd) or (q, qd, qdd) as to_bending does, with
+    qd = J ud and qdd = J udd + Jdot ud, J = dq/du."""
+    return _convert(_seg_to_paper, (2,), _theta_scale, u, ud, udd, dps, raw)
+
+
+def reference_chart_jacobian(u, dps=DEFAULT_DPS, raw=False):
+    """J = dq/du (n x n, block diagonal) at a bending-chart state u with every theta_i > 0,
+    by central differences at high precision (step scaled by min(1, theta_i)).
+    Its inverse is du/dq at q = to_paper(u)."""
+    wpc, hc = _conversion_precision(dps)
+    with mp.workdps(wpc):
+        u = _to_mp(u)
+        n = len(u)
+        J = mp.matrix(n, n)
+        for i in range(n // 3):
+            ui = u[3 * i: 3 * i + 3]
+            y0 = _seg_to_paper(ui)
+            st = hc * _theta_scale(ui)
+            for k in range(3):
+                up = list(ui)
+                um = list(ui)
+                up[k] += st
+                um[k] -= st
+                yp = _unwrap(_seg_to_paper(up), y0, (2,))
+                ym = _unwrap(_seg_to_paper(um), y0, (2,))
+                for l in range(3):
+                    J[3 * i + l, 3 * i + k] = (yp[l] - ym[l]) / (2 * st)
+        return J if raw else _mat_to_np(J)

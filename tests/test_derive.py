@@ -99,7 +99,7 @@ def test_manifest_records_the_input_hash():
 
 def test_generated_files_have_banner_and_no_dates():
     import re
-    for name in ("ccdyn.c", "ccdyn.h", "kernels.py", "__init__.py"):
+    for name in ("ccdyn_kernels.c", "ccdyn_kernels.h", "kernels.py", "__init__.py"):
         text = (ROOT / "generated" / name).read_text()
         head = text[:400]
         assert "do not edit" in head and "templates/" in head, name

@@ -22,10 +22,16 @@ def _random_inputs(spec, rng):
     for arg in spec.inputs:
         if arg.name == "q":
             v = [rng.uniform(0.3, 2.5), rng.uniform(0.1, 0.6), rng.uniform(-3, 3)][:arg.size]
+            if spec.name.startswith("bending_"):
+                v = [rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(0.1, 0.6)]
             if spec.name == "segment_integrals_series":
                 v = [rng.uniform(0.01, 0.99)]
             if spec.name == "segment_integrals_closed":
                 v = [rng.uniform(1.0, 6.0)]
+            if spec.name == "bending_segment_integrals_series":
+                v = [rng.uniform(0.0, 3.99)]      # sigma = theta^2 below the switch
+            if spec.name == "bending_segment_integrals_closed":
+                v = [rng.uniform(2.0, 6.0)]       # theta above the switch
         elif arg.name == "p":
             v = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05] * rng.uniform(0.5, 1.5, 6)
         elif arg.name in ("m",):
@@ -43,7 +49,8 @@ def test_numpy_kernel_matches_sympy_evaluation(name):
     spec = SPECS[name]
     symbols = [s for arg in spec.inputs for s in arg.entries]
     exprs = [e for out in spec.outputs for e in out.entries]
-    f = sp.lambdify(symbols, exprs, modules="mpmath")
+    unit = {"UnitDirection": lambda t, s: t / mpmath.sqrt(s) if s > 0 else mpmath.mpf(0)}
+    f = sp.lambdify(symbols, exprs, modules=[unit, "mpmath"])
     kernel = getattr(nk, name)
     mpmath.mp.dps = 30
     for trial in range(3):
@@ -180,15 +187,20 @@ def test_missing_compiler_warns_and_falls_back_to_numpy(tmp_path):
 
 
 def test_generated_numpy_module_is_standalone_and_documented():
-    code = ("import sys; sys.modules['ccdyn_gen'] = None; sys.modules['sympy'] = None\n"
+    """The generated kernels need only NumPy, and so does the NumPy recursion (no SymPy, no
+    cffi)."""
+    code = ("import sys; sys.modules['sympy'] = None; sys.modules['cffi'] = None\n"
             "from ccdyn_kernels import kernels as k\n"
+            "from ccdyn_gen import recursion as rec\n"
             "import numpy as np\n"
-            "p = np.zeros(k.param_size(1)); p[3:12] = np.eye(3).ravel()\n"
-            "p[16:22] = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05]\n"
-            "print(k.mass_matrix(np.array([[0.5, 0.5, 0.1]] * 4), p).shape)\n")
+            "p = np.zeros(rec.param_size(1)); p[3:12] = np.eye(3).ravel()\n"
+            "p[rec.GLOBAL_PARAMS:] = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05]\n"
+            "print(rec.mass_matrix(np.array([[0.5, 0.5, 0.1]] * 4), p).shape)\n"
+            "p[rec.P_CHART] = 1\n"
+            "print(rec.mass_matrix(np.array([[0.0, 0.0, 0.24]] * 4), p).shape)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "(4, 3, 3)"
+    assert out.stdout.splitlines() == ["(4, 3, 3)", "(4, 3, 3)"]
     doc = nk.segment_inertia.__doc__
     assert "q[0]: theta" in doc and "force[8]" in doc
 

@@ -30,14 +30,17 @@ def test_readme_c_example_compiles_and_runs(tmp_path):
     source = tmp_path / "example.c"
     source.write_text(block)
     exe = tmp_path / "example"
-    build = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-I",
-                            str(ccdyn_kernels.HERE), str(source), str(ccdyn_kernels.C_SOURCE),
-                            "-lm", "-o", str(exe)], capture_output=True, text=True)
+    from ccdyn_gen.backends import c_include_dirs, c_sources
+    build = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
+                            *[f"-I{d}" for d in c_include_dirs()], str(source),
+                            *map(str, c_sources()), "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert run.returncode == 0 and run.stdout.startswith("status 0, thetaddot_1 = ")
+    assert run.returncode == 0 and run.stdout.startswith("status 0, tyddot_1 = ")
     from ccdyn_gen import Robot
-    q = [0.0312, 7.6923, -1.5708] * 2
-    want = Robot.paper(backend="numpy").forward_dynamics(q, [0] * 6, [0] * 6)[0]
+    u = [0.0, 0.0, 0.24] * 2
+    want = Robot.paper(backend="numpy", coordinates="bending").forward_dynamics(
+        u, [0] * 6, [0] * 6)[1]
     got = float(run.stdout.split("=")[1])
     assert abs(got - want) <= 1e-5 * abs(want)

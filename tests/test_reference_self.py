@@ -342,3 +342,316 @@ def test_one_segment_mass_matrix_near_straight(th):
                 assert abs(H[k, l]) < 1e-25 * np.abs(want).max()
             else:
                 assert abs(H[k, l] - want[k, l]) < 1e-14 * abs(want[k, l]), (k, l)
+
+
+# ============================================================================ bending chart,
+# damping models, chart conversions (MODEL.md "Bending-vector coordinates")
+
+BDPS = 20        # modest precision for the new tests (still ~1e-28 relative, see below)
+
+
+def _mrel(a, b):
+    """Relative difference of two mpmath matrices (1-norm) or scalars."""
+    with mp.workdps(120):
+        if isinstance(b, mp.matrix):
+            nb = mp.mnorm(b, 1)
+            return mp.mnorm(a - b, 1) / nb if nb else mp.mnorm(a - b, 1)
+        return abs(a - b) / abs(b) if b else abs(a - b)
+
+
+def _bending_pair(seed, n_segments=2, **kw):
+    """A random model in both charts and a generic bending-chart state."""
+    rng = np.random.default_rng(seed)
+    mq = ref.random_model(rng, n_segments, random_base=True, **kw)
+    mu = ref.copy_model(mq, coordinates="bending")
+    return rng, mq, mu
+
+
+def test_S1_C1_are_accurate_everywhere_and_exact_at_zero():
+    with mp.workdps(60):
+        assert ref._S1C1(mpf(0)) == (1, mpf(1) / 2)
+        for s in ("1e-40", "1e-24", "1e-8", "0.01", "0.2499999", "0.25", "0.2500001", "1", "9"):
+            s = mpf(s)
+            S, C = ref._S1C1(s)
+            with mp.workdps(150):
+                t = mp.sqrt(s)
+                S_want = mp.sin(t) / t
+                C_want = (1 - mp.cos(t)) / s
+            assert abs(S - S_want) < mpf(10) ** -58 and abs(C - C_want) < mpf(10) ** -58, s
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_bending_chart_positions_and_frames_equal_the_paper_chart(seed):
+    rng, mq, mu = _bending_pair(600 + seed, 3)
+    u, _, _ = ref.random_state(rng, mu)
+    q = ref.to_paper(u)
+    for i in range(3):
+        for x in (0.0, 0.25, 0.9, 1.0):
+            pu = ref.slice_position(u, i, x, mu)
+            pq = ref.slice_position(q, i, x, mq)
+            assert np.allclose(pu, pq, rtol=0, atol=1e-15)
+    for (Ru, pu), (Rq, pq) in zip(ref.frames(mu, u), ref.frames(mq, q)):
+        assert np.allclose(Ru, Rq, rtol=0, atol=1e-15) and np.allclose(pu, pq, rtol=0, atol=1e-15)
+
+
+def test_bending_chart_straight_segment_is_a_straight_line():
+    model = ref.paper_model(2, coordinates="bending", base_rotation=ref.random_rotation(
+        np.random.default_rng(1)))
+    u = [0.0, 0.0, 0.3, 0.0, 0.0, 0.2]
+    R0 = model["base_rotation"]
+    for i, off in ((0, 0.0), (1, 0.3)):
+        for x in (0.0, 0.4, 1.0):
+            want = (off + x * u[3 * i + 2]) * R0[:, 2]
+            assert np.allclose(ref.slice_position(u, i, x, model), want, rtol=0, atol=1e-16)
+    for R, _p in ref.frames(model, u):
+        assert np.array_equal(R, R0)
+
+
+def test_chart_conversions_round_trip_and_jacobian_closed_form():
+    rng = np.random.default_rng(610)
+    mu = ref.paper_model(3, coordinates="bending")
+    u, ud, udd = ref.random_state(rng, mu, thetas=[1e-6, None, 3.0])
+    # round trip at the mp level (in floats, the paper chart's rdot ~ L thetadot / theta^2
+    # cancels against theta rdot in Ldot near straight: floats lose ~1e-10 at theta = 1e-6)
+    qm = ref.to_paper(u, ud, udd, dps=BDPS, raw=True)
+    um = ref.to_bending(*qm, dps=BDPS, raw=True)
+    with mp.workdps(3 * BDPS + 20):
+        for got, want in zip(um, (u, ud, udd)):
+            assert _mrel(mp.matrix(got), mp.matrix(ref._to_mp(want))) < mpf(10) ** -26
+    q, qd, qdd = ref.to_paper(u, ud, udd, dps=BDPS)
+    assert all(_rel(a, [float(c) for c in b]) == 0 for a, b in zip((q, qd, qdd), qm))
+    u2, ud2, udd2 = ref.to_bending(q[3:], qd[3:], qdd[3:], dps=BDPS)
+    assert _rel(u2, u[3:]) < 1e-15 and _rel(ud2, ud[3:]) < 1e-15 and _rel(udd2, udd[3:]) < 1e-15
+    assert _rel(ref.to_paper(u), q) == 0 and _rel(ref.to_bending(q[3:]), u2) == 0
+    # q as MODEL.md writes it
+    for i in range(3):
+        tx, ty, L = u[3 * i: 3 * i + 3]
+        th = math.hypot(tx, ty)
+        assert _rel(q[3 * i: 3 * i + 3], [th, L / th, math.atan2(ty, tx)]) < 1e-15
+    # dq/du by central differences against its closed form, and qd = J ud
+    J = ref.reference_chart_jacobian(u, dps=BDPS)
+    want = np.zeros((9, 9))
+    for i in range(3):
+        tx, ty, L = u[3 * i: 3 * i + 3]
+        t2 = tx * tx + ty * ty
+        th = math.sqrt(t2)
+        want[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = [
+            [tx / th, ty / th, 0],
+            [-L * tx / th ** 3, -L * ty / th ** 3, 1 / th],
+            [-ty / t2, tx / t2, 0]]
+    for i in range(3):
+        blk = np.s_[3 * i: 3 * i + 3, 3 * i: 3 * i + 3]
+        assert _rel(J[blk], want[blk]) < 1e-15
+    assert np.array_equal(J != 0, want != 0)
+    assert _rel(qd, J @ ud) < 1e-14
+    # the phi path across the branch cut of atan2 (tx < 0, ty ~ 0) is unwrapped
+    qq, qqd = ref.to_paper([-0.5, 0.0, 0.3], [0.0, 1.0, 0.0])
+    assert abs(qq[2] - math.pi) < 1e-15 and abs(qqd[2] - (-2.0)) < 1e-14
+    with pytest.raises(ValueError):
+        ref.to_paper([0.0, 0.0, 0.3])
+
+
+def test_random_state_options():
+    rng = np.random.default_rng(620)
+    mu = ref.paper_model(4, coordinates="bending")
+    u, ud, udd = ref.random_state(rng, mu, thetas=[1e-12, None, 3.0, None], straight=[3])
+    th = np.hypot(u[0::3], u[1::3])
+    assert abs(th[0] - 1e-12) < 1e-27 and abs(th[2] - 3.0) < 1e-15 and 0.2 < th[1] < 2.5
+    assert u[9] == 0 and u[10] == 0 and u[11] > 0
+    # the same rng draws with and without the options
+    a = ref.random_state(np.random.default_rng(5), mu)
+    b = ref.random_state(np.random.default_rng(5), mu, straight=[0])
+    assert np.array_equal(a[0][3:], b[0][3:]) and np.array_equal(a[1], b[1])
+    # the paper chart: same angles, no straight segments
+    mq = ref.paper_model(4)
+    q = ref.random_state(np.random.default_rng(5), mq)[0]
+    assert _rel(ref.to_bending(q), a[0]) < 1e-15
+    with pytest.raises(ValueError):
+        ref.random_state(rng, mq, straight=[0])
+    assert ref.paper_model(1)["coordinates"] == "paper"
+    assert ref.paper_model(1)["damping_model"] == "paper"
+    with pytest.raises(ValueError):
+        ref.paper_model(1, coordinates="polar")
+    with pytest.raises(ValueError):
+        ref.paper_model(1, damping_model="viscous")
+
+
+@pytest.mark.parametrize("damping_model,mass_model,seed", [
+    ("paper", "consistent", 0), ("isotropic", "paper", 1)])
+def test_covariance_between_the_charts(damping_model, mass_model, seed):
+    """H_u = J^T H_q J, tau_u = J^T tau_q (every load term), J_act,u = J_act,q J, and the
+    chart-free quantities (tau_act, T, V, D) equal, at the unrounded mp level."""
+    rng, mq, mu = _bending_pair(630 + seed, damping_model=damping_model, mass_model=mass_model)
+    u, ud, udd = ref.random_state(rng, mu)
+    q, qd, qdd = ref.to_paper(u, ud, udd, dps=BDPS, raw=True)
+    J = ref.reference_chart_jacobian(u, dps=BDPS, raw=True)
+    a = ref.reference_all(mu, u, ud, udd, dps=BDPS, raw=True)
+    b = ref.reference_all(mq, q, qd, qdd, dps=BDPS, raw=True)
+    with mp.workdps(3 * BDPS + 20):
+        for k in ("inertia", "gravity", "extension", "bending", "damping", "tau_load"):
+            assert _mrel(a[k], J.T * b[k]) < mpf(10) ** -24, k
+        assert _mrel(a["H"], J.T * b["H"] * J) < mpf(10) ** -24
+        assert _mrel(a["J_act"], b["J_act"] * J) < mpf(10) ** -24
+        for k in ("tau_act", "kinetic", "potential", "dissipation"):
+            assert _mrel(a[k], b[k]) < mpf(10) ** -24, k
+    # the float API gives the same (H at float rounding); forward dynamics with the exact
+    # tau_act returns udd; the damping power is 2 D
+    fa = ref.reference_all(mu, u, ud, udd, tau_act=a["tau_act"], dps=BDPS)
+    assert _rel(fa["qdd_fd"], udd) < 1e-15
+    assert abs(ud @ fa["damping"] - 2 * fa["dissipation"]) < 1e-14 * fa["dissipation"]
+    Jf = ref.reference_chart_jacobian(u)
+    Hq = ref.reference_mass_matrix(mq, ref.to_paper(u), dps=BDPS)
+    assert _rel(fa["H"], Jf.T @ Hq @ Jf) < 1e-14
+    # T = 1/2 ud^T H ud in the bending chart too
+    assert abs(fa["kinetic"] - 0.5 * ud @ fa["H"] @ ud) < 1e-14 * fa["kinetic"]
+
+
+@pytest.mark.parametrize("mass_model,random_base", [("consistent", False), ("paper", True)])
+def test_straight_one_segment_mass_matrix(mass_model, random_base):
+    """MODEL.md: at tx = ty = 0, dp/dtx = L x^2/2 x_1, dp/dty = L x^2/2 y_1, dp/dL = x z_1, so
+    H = M diag(L^2/20, L^2/20, 1/3) (consistent) or (M/L) diag(...) (paper mass model)."""
+    M, L = 0.37, 0.29
+    R0 = ref.random_rotation(np.random.default_rng(2)) if random_base else np.eye(3)
+    model = ref.paper_model(1, mass=M, mass_model=mass_model, coordinates="bending",
+                            base_rotation=R0)
+    H = ref.reference_all(model, [0.0, 0.0, L], np.zeros(3), np.zeros(3), dps=BDPS,
+                          raw=True)["H"]
+    f = M if mass_model == "consistent" else M / L
+    want = [f * L * L / 20, f * L * L / 20, f / 3]
+    with mp.workdps(3 * BDPS + 20):
+        for k in range(3):
+            assert abs(H[k, k] - mpf(want[k])) < 1e-15 * want[k]
+            for l in range(3):
+                if l != k:   # exactly 0 but for a float base rotation's x.z ~ 1e-16
+                    assert abs(H[k, l]) < (1e-15 * f * L if random_base else mpf(10) ** -40)
+    # and the slice Jacobian itself, by mpmath.diff (independent of the central differences)
+    for x in (0.3, 1.0):
+        Js = ref.reference_slice_jacobian(model, [0.0, 0.0, L], 0, x, dps=BDPS)
+        want_J = np.column_stack([L * x * x / 2 * R0[:, 0], L * x * x / 2 * R0[:, 1], x * R0[:, 2]])
+        assert np.allclose(Js, want_J, rtol=0, atol=1e-16)
+
+
+def test_bending_chart_lagrange_route_equals_virtual_work_inertia_through_straight():
+    rng = np.random.default_rng(640)
+    model = ref.random_model(rng, 2, random_base=True, coordinates="bending")
+    u, ud, udd = ref.random_state(rng, model, straight=[0])
+    out = ref.reference_all(model, u, ud, udd, dps=BDPS)
+    lg = ref.reference_lagrange_inertia(model, u, ud, udd, dps=BDPS)
+    assert _rel(lg, out["inertia"]) < 1e-14
+    # paper damping (the default) at exactly straight: taken as 0
+    assert model["damping_model"] == "paper" and not out["damping"][:3].any()
+    assert out["damping"][3:].any()
+
+
+def test_bending_chart_actuator_jacobian_is_constant_closed_form():
+    rng = np.random.default_rng(650)
+    model = ref.random_model(rng, 2, coordinates="bending")
+    want = np.zeros((6, 6))
+    for i, s in enumerate(model["segments"]):
+        for j in (1, 2, 3):
+            b = 2 * math.pi * j / 3 - math.pi / 6
+            want[3 * i + j - 1, 3 * i: 3 * i + 3] = [-s["radius"] * math.cos(b),
+                                                      -s["radius"] * math.sin(b), 1.0]
+    for kw in (dict(), dict(straight=[0, 1]), dict(thetas=[1e-12, 3.0])):
+        u, _, _ = ref.random_state(rng, model, **kw)
+        J = ref.reference_actuator_jacobian(model, u, dps=BDPS)
+        assert np.allclose(J, want, rtol=0, atol=1e-16)
+        assert np.linalg.cond(J) < 100
+
+
+def _local_loads(model, q, qd, dps=BDPS):
+    """The reference's numerically differentiated ext, bnd, dmp and D (floats)."""
+    ctx = ref._Ctx(dps)
+    with mp.workdps(ctx.wp):
+        ext, bnd, dmp, D = ref._numeric_loads(model, ref._to_mp(q), ref._to_mp(qd), ctx)
+        return (np.array([float(v) for v in ext]), np.array([float(v) for v in bnd]),
+                np.array([float(v) for v in dmp]), float(D))
+
+
+@pytest.mark.parametrize("damping_model", ["paper", "isotropic"])
+def test_paper_chart_numeric_loads_equal_the_closed_forms(damping_model):
+    """The numerically differentiated V_ext, V_bnd and D reproduce Eqs. 24, 28, 30 (and
+    c phidot / r^2 for the isotropic model) in the paper chart."""
+    rng = np.random.default_rng(660)
+    model = ref.random_model(rng, 3, damping_model=damping_model)
+    for kw in (dict(), dict(thetas=[1e-6, 1e-3, 3.0])):
+        q, qd, _ = ref.random_state(rng, model, **kw)
+        ext, bnd, dmp, D = _local_loads(model, q, qd)
+        with mp.workdps(40):
+            ce, cb, cd = ref._closed_form_loads(model, ref._to_mp(q), ref._to_mp(qd))
+        assert _rel(ext, [float(v) for v in ce]) < 1e-15
+        assert _rel(bnd, [float(v) for v in cb]) < 1e-15
+        assert _rel(dmp, [float(v) for v in cd]) < 1e-15
+        iso = damping_model == "isotropic"
+        D_want = sum(0.5 * s["damping"] * ((qd[3 * i + 1] / q[3 * i + 1] ** 2) ** 2
+                                           + iso * (qd[3 * i + 2] / q[3 * i + 1]) ** 2)
+                     for i, s in enumerate(model["segments"]))
+        assert abs(D - D_want) < 1e-14 * D_want
+        assert abs(qd @ dmp - 2 * D) < 1e-14 * D          # Rayleigh: qd . dD/dqd = 2 D
+    # reference_all keeps the closed form for (paper chart, paper damping) exactly
+    if damping_model == "paper":
+        out = ref.reference_all(model, q, qd, np.zeros(9), dps=BDPS)
+        r, rd = q[1::3], qd[1::3]
+        c = np.array([s["damping"] for s in model["segments"]])
+        with mp.workdps(100):
+            want = [float(mpf(ci) * mpf(rdi) / mpf(ri) ** 4) for ci, rdi, ri in zip(c, rd, r)]
+        assert np.array_equal(out["damping"][1::3], np.array(want))
+        assert not out["damping"][0::3].any() and not out["damping"][2::3].any()
+
+
+@pytest.mark.parametrize("theta", [0.0, 1e-12, 1e-8, 1e-4, 0.1, 1.0, 3.0])
+def test_bending_chart_loads_closed_forms(theta):
+    """Checks of the numerically differentiated bending-chart loads against the gradients
+    worked out by hand:  V_ext -> E A (L - L0)/L0 e_L;  V_bnd -> K (tx, ty, -theta^2/L) / L^2;
+    paper damping, kappa = theta/L:  c kappadot (tx/theta, ty/theta, -theta/L) / L (0 at
+    theta = 0, bounded by c |kappadot| / L near it);  isotropic, k = (tx, ty)/L:
+    c (kd_x, kd_y, -(kd . (tx, ty))/L) / L with kd = (txd, tyd)/L - (tx, ty) Ld/L^2.
+    Damping power: ud . tau_dmp = 2 D for both models."""
+    rng = np.random.default_rng(670)
+    for dm in ("paper", "isotropic"):
+        model = ref.random_model(rng, 1, coordinates="bending", damping_model=dm)
+        s = model["segments"][0]
+        u, ud, _ = ref.random_state(rng, model, thetas=[theta])
+        ext, bnd, dmp, D = _local_loads(model, u, ud)
+        tx, ty, L = u
+        txd, tyd, Ld = ud
+        EA = s["youngs_modulus"] * math.pi * s["radius"] ** 2
+        assert _rel(ext, [0, 0, EA * (L - s["rest_length"]) / s["rest_length"]]) < 1e-15
+        K, c = s["bending_stiffness"], s["damping"]
+        bnd_want = np.array([K * tx / L ** 2, K * ty / L ** 2, -K * (tx * tx + ty * ty) / L ** 3])
+        assert np.allclose(bnd, bnd_want, rtol=1e-15, atol=1e-16 * K / L ** 2)
+        th = math.hypot(tx, ty)
+        if dm == "paper":
+            if theta == 0:
+                assert np.array_equal(dmp, np.zeros(3)) and D == 0
+                continue
+            kd = (tx * txd + ty * tyd) / (th * L) - th * Ld / L ** 2
+            want = c * kd / L * np.array([tx / th, ty / th, -th / L])
+            # bounded as theta -> 0 (by a bound that does not depend on the direction)
+            bound = c / L * (math.hypot(txd, tyd) / L + th * abs(Ld) / L ** 2) * math.hypot(
+                1, th / L)
+            assert np.linalg.norm(dmp) <= bound * (1 + 1e-14)
+            D_want = c * kd * kd / 2
+        else:
+            kx = txd / L - tx * Ld / L ** 2
+            ky = tyd / L - ty * Ld / L ** 2
+            want = c / L * np.array([kx, ky, -(kx * tx + ky * ty) / L])
+            D_want = c * (kx * kx + ky * ky) / 2
+        assert np.allclose(dmp, want, rtol=1e-14, atol=1e-15 * np.abs(want).max())
+        assert abs(D - D_want) < 1e-14 * D_want
+        assert abs(ud @ dmp - 2 * D) < 1e-14 * D
+
+
+def test_bending_chart_reference_accuracy_near_straight():
+    """Unrounded dps 20 against dps 30: ~1e-28 relative (and the gravity / inertia integrals
+    ~1e-31), also with one segment exactly straight and one at theta = 1e-12."""
+    rng = np.random.default_rng(680)
+    model = ref.random_model(rng, 2, random_base=True, coordinates="bending",
+                             damping_model="isotropic")
+    u, ud, udd = ref.random_state(rng, model, thetas=[0.0, 1e-12])
+    a = ref.reference_all(model, u, ud, udd, dps=BDPS, raw=True)
+    b = ref.reference_all(model, u, ud, udd, dps=30, raw=True)
+    with mp.workdps(60):
+        for k in ("inertia", "gravity", "extension", "bending", "damping", "tau_load", "H",
+                  "tau_act", "J_act", "kinetic", "potential", "dissipation"):
+            assert _mrel(a[k], b[k]) < mpf(10) ** -26, k

@@ -21,21 +21,26 @@ int main(void)
         double *work = malloc(sizeof(double) * ccdyn_work_size(N));
         double *out = malloc(sizeof(double) * 5 * n * n * B);
         memset(p, 0, sizeof(double) * ccdyn_param_size(N));
-        p[1] = -9.8067; p[3] = p[7] = p[11] = 1.0; p[15] = trial % 2;
+        const int bending = (trial / 2) % 2;
+        p[1] = -9.8067; p[3] = p[7] = p[11] = 1.0; p[CCDYN_P_MASS_MODEL] = trial % 2;
+        p[CCDYN_P_CHART] = bending; p[CCDYN_P_DAMPING_MODEL] = (trial / 4) % 2;
         for (int i = 0; i < N; ++i) {
             double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
-            memcpy(p + 16 + 6 * i, seg, sizeof seg);
+            memcpy(p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i, seg, sizeof seg);
         }
         for (int k = 0; k < n * B; ++k) {
             int c = k % 3;
-            q[k] = c == 0 ? pow(10.0, uniform(-8, 0.5)) : c == 1 ? uniform(0.05, 50.0) : uniform(-4, 4);
+            if (bending)   /* tx, ty (some exactly straight), L */
+                q[k] = c == 2 ? uniform(0.05, 2.0) : (k / 3) % 3 == 0 ? 0.0 : uniform(-3, 3);
+            else
+                q[k] = c == 0 ? pow(10.0, uniform(-8, 0.5)) : c == 1 ? uniform(0.05, 50.0) : uniform(-4, 4);
             qd[k] = uniform(-2, 2);
             qdd[k] = uniform(-2, 2);
         }
-        if (trial % 10 == 3) q[n * (B - 1) + 3 * (N - 1)] = -0.1;       /* invalid theta */
+        if (trial % 10 == 3) q[n * (B - 1) + 3 * (N - 1) + 2 * bending] = -0.1; /* theta or L */
         if (trial % 10 == 5) qd[n * B - 1] = NAN;                          /* invalid rate */
-        if (trial % 10 == 7) q[1] = 0.0;                                   /* invalid r */
-        int s[8];
+        if (trial % 10 == 7) q[1 + bending] = 0.0;                         /* invalid r or L */
+        int s[9];
         s[0] = ccdyn_generalized_forces(N, B, q, qd, qdd, p, work, out);
         s[1] = ccdyn_load_terms(N, B, q, qd, qdd, p, work, out);
         s[2] = ccdyn_mass_matrix(N, B, q, p, work, out);
@@ -45,6 +50,10 @@ int main(void)
         s[6] = ccdyn_energy(N, B, q, qd, p, work, out);
         s[7] = ccdyn_generalized_forces(0, B, q, qd, qdd, p, work, out);  /* bad size */
         if (s[7] != CCDYN_ERR_SIZE) { fprintf(stderr, "n_segments = 0 accepted\n"); return 1; }
+        p[CCDYN_P_CHART] = 2.0;                                            /* bad flag */
+        s[8] = ccdyn_mass_matrix(N, B, q, p, work, out);
+        p[CCDYN_P_CHART] = bending;
+        if (s[8] != CCDYN_ERR_PARAM) { fprintf(stderr, "chart flag 2 accepted\n"); return 1; }
         for (int k = 0; k < 7; ++k) {
             calls++;
             if (s[k] != 0) errors++;

@@ -1,0 +1,539 @@
+/*
+ * ccdyn: the recursion of Algorithm 1 over any number of segments, the mass matrix, the
+ * solvers and the public entry points of ccdyn.h. Hand-written; it calls the per-segment
+ * kernels generated from the derivation (ccdyn_kernels.h) through one table per coordinate
+ * chart, so every chart shares this code: a new chart is new kernels and one table row.
+ */
+#include <math.h>
+#include <string.h>
+#include "ccdyn.h"
+#include "ccdyn_kernels.h"
+
+#define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
+#define SEGMENT_PARAMS CCDYN_SEGMENT_PARAMS
+/* per-segment scratch: extended force (9), R_rel (9), tip offset (3), tip Jacobian (18) */
+#define SEG_WORK 39
+#define MAX_INTEGRALS 64
+
+/* ---- coordinate charts ------------------------------------------------------------------ */
+
+typedef struct {
+    int (*state_ok)(const double *qi);
+    double (*arc_length)(const double *qi);
+    void (*integrals)(const double *qi, double *Qv);
+    void (*inertia)(const double *q, const double *qd, const double *qdd, const double *base,
+                    const double *Qv, const double *m, double *force);
+    void (*mass)(const double *q, const double *Qv, const double *m, double *K);
+    void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
+                  double *jacobian);
+    void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
+                       const double *Qv, double *motion);
+    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
+    void (*actuation)(const double *q, const double *p, double *jacobian);
+    void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
+                      const double *p, double *energy);
+} chart_t;
+
+/* paper chart (theta, r, phi): theta > 0, r > 0 */
+static int paper_state_ok(const double *qi)
+{
+    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[0] > 0.0 && qi[1] > 0.0;
+}
+
+static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
+
+static void paper_integrals(const double *qi, double *Qv)
+{
+    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
+        ccdyn_segment_integrals_series(qi, Qv);
+    else
+        ccdyn_segment_integrals_closed(qi, Qv);
+}
+
+/* bending chart (tx, ty, L): L > 0; straight (tx = ty = 0) is an ordinary state */
+static int bending_state_ok(const double *qi)
+{
+    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[2] > 0.0;
+}
+
+static double bending_arc_length(const double *qi) { return qi[2]; }
+
+static void bending_integrals(const double *qi, double *Qv)
+{
+    double sigma = qi[0] * qi[0] + qi[1] * qi[1];
+    if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
+        ccdyn_bending_segment_integrals_series(&sigma, Qv);
+    } else {
+        double theta = sqrt(sigma);
+        ccdyn_bending_segment_integrals_closed(&theta, Qv);
+    }
+}
+
+static const chart_t CHARTS[2] = {
+    {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_inertia,
+     ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_tip_motion, ccdyn_segment_elastic,
+     ccdyn_segment_actuation, ccdyn_segment_potential},
+    {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_inertia,
+     ccdyn_bending_segment_mass, ccdyn_bending_segment_frame, ccdyn_bending_segment_tip_motion,
+     ccdyn_bending_segment_elastic, ccdyn_bending_segment_actuation,
+     ccdyn_bending_segment_potential},
+};
+
+static const chart_t *chart_of(const double *p) { return &CHARTS[p[CCDYN_P_CHART] != 0.0]; }
+
+/* ---- recursion (Algorithm 1) ------------------------------------------------------------ */
+
+int ccdyn_n_dof(int n_segments) { return n_segments < 1 ? CCDYN_ERR_SIZE : 3 * n_segments; }
+
+int ccdyn_param_size(int n_segments)
+{
+    return n_segments < 1 ? CCDYN_ERR_SIZE : GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments;
+}
+
+int ccdyn_work_size(int n_segments)
+{
+    int n = 3 * n_segments;
+    return n_segments < 1 ? CCDYN_ERR_SIZE : SEG_WORK * n_segments + 27 * n + n * n;
+}
+
+static int state_ok(const chart_t *chart, int n_segments, const double *q)
+{
+    for (int i = 0; i < n_segments; ++i)
+        if (!chart->state_ok(q + 3 * i)) return 0;
+    return 1;
+}
+
+static int finite_ok(int n, const double *v)
+{
+    for (int k = 0; k < n; ++k)
+        if (!isfinite(v[k])) return 0;
+    return 1;
+}
+
+static double slice_mass(const chart_t *chart, const double *p, const double *ps,
+                         const double *qi)
+{
+    return p[CCDYN_P_MASS_MODEL] != 0.0 ? ps[4] / chart->arc_length(qi) : ps[4];
+}
+
+/* out = R^T v (transpose = 1) or R v (transpose = 0), R row-major 3x3 */
+static void rotate(const double *R, const double *v, int transpose, double *out)
+{
+    for (int a = 0; a < 3; ++a)
+        out[a] = transpose ? R[a] * v[0] + R[3 + a] * v[1] + R[6 + a] * v[2]
+                           : R[3 * a] * v[0] + R[3 * a + 1] * v[1] + R[3 * a + 2] * v[2];
+}
+
+static void cross(const double *u, const double *v, double *out)
+{
+    out[0] = u[1] * v[2] - u[2] * v[1];
+    out[1] = u[2] * v[0] - u[0] * v[2];
+    out[2] = u[0] * v[1] - u[1] * v[0];
+}
+
+/* Inertia (+ gravity if with_gravity) generalized forces of one state, written to tau. */
+static void inertial_forces(int N, const double *q, const double *qd, const double *qdd,
+                            const double *p, int with_gravity, double *work, double *tau)
+{
+    const chart_t *chart = chart_of(p);
+    double base[9] = {0.0}, motion[9], Qv[MAX_INTEGRALS];
+    if (with_gravity) {
+        double minus_g[3] = {-p[0], -p[1], -p[2]};
+        rotate(p + 3, minus_g, 1, base + 6);
+    }
+    for (int i = 0; i < N; ++i) {
+        double *seg = work + SEG_WORK * i;
+        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+        double mass = slice_mass(chart, p, ps, qi);
+        chart->integrals(qi, Qv);
+        chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg);
+        chart->frame(qi, Qv, seg + 9, seg + 18, seg + 21);
+        chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, Qv, motion);
+        memcpy(base, motion, sizeof motion);
+    }
+    /* backward pass: wrench (f, n about the tip point) of everything beyond segment i */
+    double f[3] = {0.0}, n[3] = {0.0};
+    for (int i = N - 1; i >= 0; --i) {
+        const double *seg = work + SEG_WORK * i, *R = seg + 9, *d = seg + 18, *J = seg + 21;
+        double fi[3], ni[3], dxf[3];
+        rotate(R, f, 0, fi);
+        rotate(R, n, 0, ni);
+        for (int j = 0; j < 3; ++j)
+            tau[3 * i + j] = seg[6 + j]
+                + J[j] * fi[0] + J[3 + j] * fi[1] + J[6 + j] * fi[2]
+                + J[9 + j] * ni[0] + J[12 + j] * ni[1] + J[15 + j] * ni[2];
+        cross(d, fi, dxf);
+        for (int a = 0; a < 3; ++a) {
+            n[a] = ni[a] + dxf[a] + seg[3 + a];
+            f[a] = fi[a] + seg[a];
+        }
+    }
+}
+
+/* elastic load of segment i: [extension, bending, damping (paper), damping (isotropic)] */
+static void segment_elastic(const double *q, const double *qd, const double *p, int i,
+                            double *load)
+{
+    chart_of(p)->elastic(q + 3 * i, qd + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, load);
+}
+
+static int damping_offset(const double *p) { return p[CCDYN_P_DAMPING_MODEL] != 0.0 ? 9 : 6; }
+
+static void elastic_loads(int N, const double *q, const double *qd, const double *p,
+                          double *ext, double *bnd, double *dmp)
+{
+    double load[12];
+    const int d = damping_offset(p);
+    for (int i = 0; i < N; ++i) {
+        segment_elastic(q, qd, p, i, load);
+        for (int j = 0; j < 3; ++j) {
+            ext[3 * i + j] = load[j];
+            bnd[3 * i + j] = load[3 + j];
+            dmp[3 * i + j] = load[d + j];
+        }
+    }
+}
+
+static void generalized_forces_one(int N, const double *q, const double *qd, const double *qdd,
+                                   const double *p, double *work, double *out)
+{
+    double load[12];
+    const int d = damping_offset(p);
+    inertial_forces(N, q, qd, qdd, p, 1, work, out);
+    for (int i = 0; i < N; ++i) {
+        segment_elastic(q, qd, p, i, load);
+        for (int j = 0; j < 3; ++j) out[3 * i + j] += load[j] + load[3 + j] + load[d + j];
+    }
+}
+
+/* H = sum_i E_i^T K_i E_i, E_i = [B_i; S_i]: B_i (6 x n) maps qd to the base twist of segment i */
+static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H)
+{
+    const int n = 3 * N;
+    double *B = work + SEG_WORK * N + n, *Bn = B + 6 * n, *KE = Bn + 6 * n;
+    const chart_t *chart = chart_of(p);
+    double K[81], Qv[MAX_INTEGRALS], rotation[9], offset[3], jac[18];
+    memset(H, 0, sizeof(double) * n * n);
+    memset(B, 0, sizeof(double) * 6 * n);
+    for (int i = 0; i < N; ++i) {
+        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+        const int cols = 3 * i + 3, own = 3 * i;
+        double mass = slice_mass(chart, p, ps, qi);
+        chart->integrals(qi, Qv);
+        chart->mass(qi, Qv, &mass, K);
+        /* KE = K E (9 x cols) */
+        for (int r = 0; r < 9; ++r)
+            for (int c = 0; c < cols; ++c) {
+                double s = c >= own ? K[9 * r + 6 + (c - own)] : 0.0;
+                for (int k = 0; k < 6; ++k) s += K[9 * r + k] * B[k * n + c];
+                KE[r * n + c] = s;
+            }
+        /* H += E^T KE */
+        for (int a = 0; a < cols; ++a)
+            for (int c = 0; c < cols; ++c) {
+                double s = a >= own ? KE[(6 + a - own) * n + c] : 0.0;
+                for (int k = 0; k < 6; ++k) s += B[k * n + a] * KE[k * n + c];
+                H[a * n + c] += s;
+            }
+        if (i == N - 1) break;
+        /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
+        chart->frame(qi, Qv, rotation, offset, jac);
+        memset(Bn, 0, sizeof(double) * 6 * n);
+        for (int c = 0; c < cols; ++c) {
+            double dp[3], dpsi[3], pxd[3];
+            for (int a = 0; a < 3; ++a) {
+                dp[a] = B[a * n + c];
+                dpsi[a] = B[(3 + a) * n + c];
+            }
+            cross(dpsi, offset, pxd);
+            for (int a = 0; a < 3; ++a) {
+                dp[a] += pxd[a];
+                if (c >= own) {
+                    dp[a] += jac[3 * a + (c - own)];
+                    dpsi[a] += jac[3 * (3 + a) + (c - own)];
+                }
+            }
+            double rp[3], rpsi[3];
+            rotate(rotation, dp, 1, rp);
+            rotate(rotation, dpsi, 1, rpsi);
+            for (int a = 0; a < 3; ++a) {
+                Bn[a * n + c] = rp[a];
+                Bn[(3 + a) * n + c] = rpsi[a];
+            }
+        }
+        memcpy(B, Bn, sizeof(double) * 6 * n);
+    }
+}
+
+static void actuator_jacobian_one(int N, const double *q, const double *p, double *J)
+{
+    const int n = 3 * N;
+    double block[9];
+    memset(J, 0, sizeof(double) * n * n);
+    for (int i = 0; i < N; ++i) {
+        chart_of(p)->actuation(q + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+        for (int a = 0; a < 3; ++a)
+            for (int c = 0; c < 3; ++c) J[(3 * i + a) * n + 3 * i + c] = block[3 * a + c];
+    }
+}
+
+/* solve the 3x3 system A^T x = b (A row-major) by Gaussian elimination with partial pivoting */
+static int solve3_transposed(const double *A, const double *b, double *x)
+{
+    double M[3][4];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) M[r][c] = A[3 * c + r];
+        M[r][3] = b[r];
+    }
+    for (int c = 0; c < 3; ++c) {
+        int piv = c;
+        for (int r = c + 1; r < 3; ++r)
+            if (fabs(M[r][c]) > fabs(M[piv][c])) piv = r;
+        if (M[piv][c] == 0.0) return CCDYN_ERR_SINGULAR;
+        for (int k = 0; k < 4; ++k) {
+            double t = M[c][k];
+            M[c][k] = M[piv][k];
+            M[piv][k] = t;
+        }
+        for (int r = c + 1; r < 3; ++r) {
+            double f = M[r][c] / M[c][c];
+            for (int k = c; k < 4; ++k) M[r][k] -= f * M[c][k];
+        }
+    }
+    for (int r = 2; r >= 0; --r) {
+        double s = M[r][3];
+        for (int k = r + 1; k < 3; ++k) s -= M[r][k] * x[k];
+        x[r] = s / M[r][r];
+    }
+    return CCDYN_OK;
+}
+
+/* in-place Cholesky H = L L^T (lower triangle), then solve H x = b; x may alias b */
+static int cholesky_solve(int n, double *H, const double *b, double *x)
+{
+    for (int j = 0; j < n; ++j) {
+        double d = H[j * n + j];
+        for (int k = 0; k < j; ++k) d -= H[j * n + k] * H[j * n + k];
+        if (!(d > 0.0)) return CCDYN_ERR_NOT_PD;
+        d = sqrt(d);
+        H[j * n + j] = d;
+        for (int i = j + 1; i < n; ++i) {
+            double s = H[i * n + j];
+            for (int k = 0; k < j; ++k) s -= H[i * n + k] * H[j * n + k];
+            H[i * n + j] = s / d;
+        }
+    }
+    for (int i = 0; i < n; ++i) {
+        double s = b[i];
+        for (int k = 0; k < i; ++k) s -= H[i * n + k] * x[k];
+        x[i] = s / H[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double s = x[i];
+        for (int k = i + 1; k < n; ++k) s -= H[k * n + i] * x[k];
+        x[i] = s / H[i * n + i];
+    }
+    return CCDYN_OK;
+}
+
+static int is_flag(double v) { return v == 0.0 || v == 1.0; }
+
+static int flags_ok(const double *p)
+{
+    return is_flag(p[CCDYN_P_MASS_MODEL]) && is_flag(p[CCDYN_P_CHART])
+           && is_flag(p[CCDYN_P_DAMPING_MODEL]);
+}
+
+/* every state of the batch is checked before anything is computed */
+static int batch_ok(int n_segments, int n_batch, const double *q, const double *a,
+                    const double *b, const double *p)
+{
+    const int n = 3 * n_segments;
+    const chart_t *chart = chart_of(p);
+    for (int k = 0; k < n_batch; ++k) {
+        if (!state_ok(chart, n_segments, q + n * k)) return 0;
+        if (a && !finite_ok(n, a + n * k)) return 0;
+        if (b && !finite_ok(n, b + n * k)) return 0;
+    }
+    return 1;
+}
+
+#define CHECK_SIZES()                                                   \
+    if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;           \
+    const int n = 3 * n_segments;                                       \
+    (void)n;                                                            \
+    if (!finite_ok(GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments, p)) return CCDYN_ERR_STATE; \
+    if (!flags_ok(p)) return CCDYN_ERR_PARAM;
+
+int ccdyn_generalized_forces(int n_segments, int n_batch, const double *q, const double *qd,
+                             const double *qdd, const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
+        generalized_forces_one(n_segments, qb, qdb, qddb, p, work, out + n * b);
+    }
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_load_terms(int n_segments, int n_batch, const double *q, const double *qd,
+                     const double *qdd, const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    double *zero = work + SEG_WORK * n_segments;
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    memset(zero, 0, sizeof(double) * n);
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
+        double *o = out + 5 * n * b;
+        inertial_forces(n_segments, qb, qdb, qddb, p, 0, work, o);
+        inertial_forces(n_segments, qb, zero, zero, p, 1, work, o + n);
+        elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
+    }
+    return finite_ok(5 * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double *p,
+                      double *work, double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, p)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b);
+    }
+    return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const double *p,
+                            double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, p)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        actuator_jacobian_one(n_segments, q + n * b, p, out + n * n * b);
+    }
+    return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const double *qd,
+                           const double *qdd, const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    double block[9], load[3];
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
+        double *o = out + n * b;
+        generalized_forces_one(n_segments, qb, qdb, qddb, p, work, o);
+        for (int i = 0; i < n_segments; ++i) {
+            chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+            memcpy(load, o + 3 * i, sizeof load);
+            if (solve3_transposed(block, load, o + 3 * i) != CCDYN_OK) return CCDYN_ERR_SINGULAR;
+        }
+    }
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,
+                           const double *qd, const double *tau, const double *p, double *work,
+                           double *out)
+{
+    CHECK_SIZES();
+    if (method != CCDYN_FD_DIRECT && method != CCDYN_FD_PAPER) return CCDYN_ERR_SIZE;
+    double *base = work + SEG_WORK * n_segments;
+    double *zero = base, *H = base + 22 * n, *rhs = H + n * n, *bias = rhs + n,
+           *col = bias + n, *unit = col + n;
+    double block[9];
+    if (!batch_ok(n_segments, n_batch, q, qd, tau, p)) return CCDYN_ERR_STATE;
+    memset(zero, 0, sizeof(double) * n);
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
+        generalized_forces_one(n_segments, qb, qdb, zero, p, work, bias);
+        /* rhs = J_act^T tau - ID(q, qd, 0) */
+        for (int i = 0; i < n_segments; ++i) {
+            chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+            for (int c = 0; c < 3; ++c)
+                rhs[3 * i + c] = block[c] * taub[3 * i] + block[3 + c] * taub[3 * i + 1]
+                                 + block[6 + c] * taub[3 * i + 2] - bias[3 * i + c];
+        }
+        if (method == CCDYN_FD_DIRECT) {
+            mass_matrix_one(n_segments, qb, p, work, H);
+        } else {
+            /* Eq. 40: h_alpha = ID(q, qd, delta_alpha) - ID(q, qd, 0), then symmetrize */
+            memset(unit, 0, sizeof(double) * n);
+            inertial_forces(n_segments, qb, qdb, zero, p, 1, work, bias);
+            for (int a = 0; a < n; ++a) {
+                unit[a] = 1.0;
+                inertial_forces(n_segments, qb, qdb, unit, p, 1, work, col);
+                unit[a] = 0.0;
+                for (int r = 0; r < n; ++r) H[r * n + a] = col[r] - bias[r];
+            }
+            for (int r = 0; r < n; ++r)
+                for (int c = 0; c < r; ++c) {
+                    double s = 0.5 * (H[r * n + c] + H[c * n + r]);
+                    H[r * n + c] = H[c * n + r] = s;
+                }
+        }
+        int status = cholesky_solve(n, H, rhs, out + n * b);
+        if (status != CCDYN_OK) return status;
+    }
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
+                 const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    (void)work;
+    const chart_t *chart = chart_of(p);
+    if (!batch_ok(n_segments, n_batch, q, qd, NULL, p)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b;
+        double v[3] = {0.0}, w[3] = {0.0}, P[3], Rw[9], kinetic = 0.0, potential = 0.0;
+        memcpy(P, p + 12, sizeof P);
+        memcpy(Rw, p + 3, sizeof Rw);
+        for (int i = 0; i < n_segments; ++i) {
+            const double *qi = qb + 3 * i, *qdi = qdb + 3 * i;
+            const double *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+            double mass = slice_mass(chart, p, ps, qi), Qv[MAX_INTEGRALS], K[81], xi[9];
+            double g_loc[3], pot[3];
+            double rotation[9], offset[3], jac[18];
+            chart->integrals(qi, Qv);
+            chart->mass(qi, Qv, &mass, K);
+            memcpy(xi, v, sizeof v);
+            memcpy(xi + 3, w, sizeof w);
+            memcpy(xi + 6, qdi, 3 * sizeof(double));
+            for (int r = 0; r < 9; ++r)
+                for (int c = 0; c < 9; ++c) kinetic += 0.5 * xi[r] * K[9 * r + c] * xi[c];
+            rotate(Rw, p, 1, g_loc);
+            chart->potential(qi, Qv, &mass, g_loc, ps, pot);
+            potential += pot[0] + pot[1] + pot[2]
+                         - mass * (p[0] * P[0] + p[1] * P[1] + p[2] * P[2]);
+            chart->frame(qi, Qv, rotation, offset, jac);
+            double vt[3], wt[3], wxd[3], dP[3], Rn[9];
+            cross(w, offset, wxd);
+            for (int a = 0; a < 3; ++a) {
+                vt[a] = v[a] + wxd[a];
+                wt[a] = w[a];
+                for (int c = 0; c < 3; ++c) {
+                    vt[a] += jac[3 * a + c] * qdi[c];
+                    wt[a] += jac[3 * (3 + a) + c] * qdi[c];
+                }
+            }
+            rotate(rotation, vt, 1, v);
+            rotate(rotation, wt, 1, w);
+            rotate(Rw, offset, 0, dP);
+            for (int a = 0; a < 3; ++a) {
+                P[a] += dP[a];
+                for (int c = 0; c < 3; ++c)
+                    Rn[3 * a + c] = Rw[3 * a] * rotation[c] + Rw[3 * a + 1] * rotation[3 + c]
+                                    + Rw[3 * a + 2] * rotation[6 + c];
+            }
+            memcpy(Rw, Rn, sizeof Rn);
+        }
+        out[2 * b] = kinetic;
+        out[2 * b + 1] = potential;
+    }
+    return finite_ok(2 * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
