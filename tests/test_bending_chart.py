@@ -1,0 +1,270 @@
+"""The bending-vector chart (MODEL.md): exact at and around straight, against the reference.
+
+Every kernel (load terms, generalized forces, H, J_act, tau_act, energy, forward dynamics) is
+compared entry by entry with the independent 30-digit reference (tests/reference.py, built
+from slice positions only) at bending angles theta = 0 exactly, 1e-12, 1e-8, 1e-4, 0.1, 1, 3,
+N = 1..4, both mass models, both damping models, both backends:
+|x - x_ref| <= 1e-9 * (sum of |terms| that make up that entry), the terms of an integral
+entry being the integrand's products |J_kj a_j|, |J_kj g_j|, |J_kj J_lj|, ...
+Then covariance with the paper chart, and the physics at straight.
+"""
+import functools
+
+import numpy as np
+import pytest
+from mpmath import mp, mpf
+
+from ccdyn_gen import Robot, Segment, to_bending, to_paper
+
+from . import reference as ref
+
+TOL = 1e-9
+THETAS = [0.0, 1e-12, 1e-8, 1e-4, 0.1, 1.0, 3.0]
+MASS_MODELS = ("consistent", "paper")
+DAMPING_MODELS = ("paper", "isotropic")
+BACKENDS = ("c", "numpy")
+LOAD_KEYS = ("inertia", "gravity", "extension", "bending", "damping")
+
+
+def make_robot(model, backend):
+    return Robot([Segment(**s) for s in model["segments"]],
+                 gravity=tuple(float(c) for c in model["gravity"]),
+                 base_rotation=np.array(model["base_rotation"]),
+                 base_position=np.array(model["base_position"]),
+                 mass_model=model["mass_model"], backend=backend,
+                 coordinates=model.get("coordinates", "paper"),
+                 damping_model=model.get("damping_model", "paper"))
+
+
+def _magnitudes(model, q, qd, qdd, dps=30):
+    """Per entry, the sum of the sizes of the integrand's terms, |J_k(x)| |a(x)| dm and the
+    like (norms: the size of a dot product's terms in any frame), for inertia, gravity, H,
+    T and V_gvt."""
+    ctx = ref._Ctx(dps)
+    n = len(q)
+    with mp.workdps(ctx.wp):
+        qm, qdm, qddm = ref._to_mp(q), ref._to_mp(qd), ref._to_mp(qdd)
+        P, J, V, A = ref._kinematic_data(model, qm, qdm, qddm, ctx)
+        dmw = ref._dm_weights(model, qm)
+        g = ref._mpvec(model["gravity"])
+        inr, gvt = [mpf(0)] * n, [mpf(0)] * n
+        H = mp.matrix(n, n)
+        T = Vg = mpf(0)
+        for i in range(n // 3):
+            for m_, w in enumerate(ctx.ws):
+                wd = w * dmw[i]
+                Jm, a = J[i][m_], A[i][m_]
+                norm = lambda v: mp.sqrt(ref._dot(v, v))  # noqa: E731
+                Jn = [norm(Jm[k]) for k in range(n)]
+                for k in range(n):
+                    inr[k] += wd * Jn[k] * norm(a)
+                    gvt[k] += wd * Jn[k] * norm(g)
+                    for l in range(n):
+                        H[k, l] += wd * Jn[k] * Jn[l]
+                T += wd * ref._dot(V[i][m_], V[i][m_]) / 2
+                Vg += wd * norm(g) * norm(P[i][m_])
+        f = lambda v: np.array([float(x) for x in v])  # noqa: E731
+        return dict(inertia=f(inr), gravity=f(gvt),
+                    H=np.array([[float(H[a, b]) for b in range(n)] for a in range(n)]),
+                    kinetic=float(T), potential_gravity=float(Vg))
+
+
+def _elastic_magnitudes(model, R):
+    """Extension: E A (|L| + L0) / L0 on the length entry (a difference of L and L0); the
+    others are products, whose size is their value (with a floor of 1e-20 of the term's
+    largest entry, for entries that vanish exactly, like the paper damping's L entry at
+    straight, where the reference's finite differences leave ~1e-42)."""
+    ext = np.abs(R["extension"]).copy()
+    for i, s in enumerate(model["segments"]):
+        EA_L0 = s["youngs_modulus"] * np.pi * s["radius"] ** 2 / s["rest_length"]
+        ext[3 * i + 2] += EA_L0 * 2 * s["rest_length"]
+    floor = lambda v: np.abs(v) + 1e-20 * np.abs(v).max()  # noqa: E731
+    return dict(extension=ext, bending=floor(R["bending"]), damping=floor(R["damping"]))
+
+
+CASES = [(N, j) for N in (1, 2, 3, 4) for j in range(len(THETAS))]
+
+
+@functools.lru_cache(maxsize=None)
+def case_data(N, j):
+    """Segment i sits at theta = THETAS[(j + i) % 7]: every angle of the grid on every
+    segment position; the mass and damping models alternate over the cases."""
+    rng = np.random.default_rng([N, j, 808])
+    model = ref.random_model(rng, N, mass_model=MASS_MODELS[(N + j) % 2], random_base=j % 2 == 1)
+    model = ref.copy_model(model, coordinates="bending",
+                           damping_model=DAMPING_MODELS[(N + j // 2) % 2])
+    thetas = [THETAS[(j + i) % len(THETAS)] for i in range(N)]
+    q, qd, qdd = ref.random_state(rng, model, thetas=thetas)
+    tau = rng.uniform(-20, 20, 3 * N)
+    R = ref.reference_all(model, q, qd, qdd, tau_act=tau)
+    mags = {**_magnitudes(model, q, qd, qdd), **_elastic_magnitudes(model, R)}
+    return model, q, qd, qdd, tau, R, mags
+
+
+def _check(name, got, want, terms):
+    got, want, terms = np.asarray(got), np.asarray(want), np.asarray(terms)
+    assert got.shape == want.shape, (name, got.shape, want.shape)
+    excess = np.abs(got - want) - TOL * terms
+    worst = np.unravel_index(np.argmax(excess), excess.shape) if excess.ndim else ()
+    assert np.all(excess <= 0) and np.all(np.isfinite(got)), (
+        f"{name}{list(worst)}: got {got[worst]!r}, reference {want[worst]!r}, terms "
+        f"{terms[worst]!r}, error/terms {abs(got[worst] - want[worst]) / terms[worst]:.3g}")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("N,j", CASES, ids=[f"N{N}-theta{THETAS[j]:g}" for N, j in CASES])
+def test_every_kernel_against_the_reference(N, j, backend):
+    model, q, qd, qdd, tau, R, mags = case_data(N, j)
+    robot = make_robot(model, backend)
+    terms = robot.load_terms(q, qd, qdd)
+    for k in LOAD_KEYS:
+        _check(k, terms[k], R[k], mags[k])
+    total = sum(mags[k] for k in LOAD_KEYS)
+    _check("tau_load", robot.generalized_forces(q, qd, qdd), R["tau_load"], total)
+    _check("H", robot.mass_matrix(q), R["H"], mags["H"])
+    _check("J_act", robot.actuator_jacobian(q), R["J_act"], np.abs(R["J_act"]) + 1e-300)
+    Jinv_t = np.abs(np.linalg.inv(R["J_act"].T))
+    _check("tau_act", robot.inverse_dynamics(q, qd, qdd), R["tau_act"], Jinv_t @ total)
+    T, V = robot.energy(q, qd)
+    _check("kinetic", T, R["kinetic"], mags["kinetic"])
+    vscale = mags["potential_gravity"] + R["potential_extension"] + R["potential_bending"]
+    _check("potential", V, R["potential"], vscale)
+    # forward dynamics: 1e-9 of the size of the answer plus the float64 sensitivity of the solve
+    got = robot.forward_dynamics(q, qd, tau)
+    want = R["qdd_fd"]
+    big = np.abs(R["J_act"].T @ tau) + total
+    bound = 2.2e-16 * np.linalg.norm(np.abs(np.linalg.inv(R["H"])) @ big)
+    assert np.linalg.norm(got - want) <= TOL * np.linalg.norm(want) + 10 * bound
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_batches_mix_straight_and_bent_states(backend):
+    """Series and closed-form branches in one batch, broadcast against qd and qdd."""
+    model, q, qd, qdd, tau, R, mags = case_data(2, 3)
+    robot = make_robot(model, backend)
+    other = case_data(2, 0)
+    Q = np.stack([q, other[1]])
+    got = robot.generalized_forces(Q, qd, qdd)
+    _check("batch tau_load 0", got[0], R["tau_load"], sum(mags[k] for k in LOAD_KEYS))
+    assert np.array_equal(got[1], robot.generalized_forces(other[1], qd, qdd))
+    H = robot.mass_matrix(Q)
+    assert np.array_equal(H[0], robot.mass_matrix(q))
+
+
+# ------------------------------------------------------------------ covariance with the paper chart
+
+def _chart_jacobian(u):
+    """J = dq/du and dJ/dt-free pieces from the reference (mpmath-accurate)."""
+    return ref.reference_chart_jacobian(u)
+
+
+@pytest.mark.parametrize("damping_model", DAMPING_MODELS)
+@pytest.mark.parametrize("mass_model", MASS_MODELS)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_covariance_with_the_paper_chart(backend, mass_model, damping_model):
+    """H_u = J^T H_q J and tau_u(u, ud, udd) = J^T tau_q(q, qd, qdd), J = dq/du, at generic
+    states (qd = J ud, qdd = J udd + Jdot ud), kernel against kernel."""
+    rng = np.random.default_rng([7, MASS_MODELS.index(mass_model),
+                                 DAMPING_MODELS.index(damping_model)])
+    model = ref.random_model(rng, 3, mass_model=mass_model, random_base=True)
+    model = ref.copy_model(model, damping_model=damping_model)
+    paper = make_robot(model, backend)
+    bending = paper.with_options(coordinates="bending")
+    q, qd, qdd = ref.random_state(rng, model)
+    u, ud, udd = ref.to_bending(q, qd, qdd)
+    J = _chart_jacobian(u)
+    Hq, Hu = paper.mass_matrix(q), bending.mass_matrix(u)
+    assert np.abs(J.T @ Hq @ J - Hu).max() <= 1e-12 * np.abs(Hu).max()
+    tq = paper.generalized_forces(q, qd, qdd)
+    tu = bending.generalized_forces(u, ud, udd)
+    assert np.abs(J.T @ tq - tu).max() <= 1e-11 * np.abs(J.T) @ np.abs(tq) @ np.ones(9) / 9 + 1e-12
+    for name in LOAD_KEYS:
+        a = J.T @ paper.load_terms(q, qd, qdd)[name]
+        b = bending.load_terms(u, ud, udd)[name]
+        assert np.abs(a - b).max() <= 1e-10 * (np.abs(a).max() + 1e-12), name
+    for x, y in zip(paper.energy(q, qd), bending.energy(u, ud)):
+        assert abs(x - y) <= 1e-12 * (abs(x) + 1.0)
+
+
+def test_conversions_round_trip_and_reject_straight():
+    rng = np.random.default_rng(3)
+    model = ref.paper_model(3)
+    q, qd, _ = ref.random_state(rng, model)
+    u, ud = to_bending(q, qd)
+    q2, qd2 = to_paper(u, ud)
+    assert np.allclose(q2, q, rtol=1e-14, atol=1e-14) and np.allclose(qd2, qd, rtol=1e-12)
+    want_u, want_ud = ref.to_bending(q, qd)
+    assert np.allclose(u, want_u, rtol=1e-14) and np.allclose(ud, want_ud, rtol=1e-13, atol=1e-15)
+    batch = to_bending(np.stack([q, q]))
+    assert batch.shape == (2, 9) and np.array_equal(batch[1], u)
+    u[3:5] = 0.0
+    with pytest.raises(ValueError, match="segment 2 is straight"):
+        to_paper(u)
+    with pytest.raises(ValueError, match="L_1"):
+        to_paper(np.array([0.1, 0.2, -1.0]))
+    with pytest.raises(ValueError, match="theta_1"):
+        to_bending(np.array([-0.1, 0.2, 1.0]))
+
+
+# ------------------------------------------------------------------ straight: the done-when checks
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_straight_paper_robot(backend):
+    """At exactly straight: H finite, SPD, scaled condition number < 100; J_act constant and
+    equal to its closed form; inverse dynamics finite with no warning; FD(ID) round trip."""
+    import warnings
+    robot = Robot.paper(backend=backend, coordinates="bending")
+    u = robot.state_from_curvature(0.0, 0.0)
+    assert np.array_equal(u, [0, 0, 0.24, 0, 0, 0.24])
+    H = robot.mass_matrix(u)
+    assert np.all(np.isfinite(H)) and np.array_equal(H, H.T)
+    assert np.linalg.eigvalsh(H).min() > 0
+    assert robot.mass_matrix_condition(u) < 100
+    one = Robot.paper(1, backend=backend, coordinates="bending")
+    M, L = 0.255, 0.24
+    assert np.allclose(one.mass_matrix(u[:3]), np.diag([M * L * L / 20, M * L * L / 20, M / 3]),
+                       rtol=1e-14, atol=1e-18)
+    R = 0.0325
+    b = 2 * np.pi * np.arange(1, 4) / 3 - np.pi / 6
+    block = np.column_stack([-R * np.cos(b), -R * np.sin(b), np.ones(3)])
+    rng = np.random.default_rng(1)
+    for state in (u, u + rng.normal(scale=0.3, size=6) * np.tile([1, 1, 0.1], 2)):
+        Ja = robot.actuator_jacobian(state)
+        assert np.allclose(Ja[:3, :3], block, rtol=1e-15) and np.allclose(Ja[3:, 3:], block)
+        assert np.all(Ja[:3, 3:] == 0) and np.all(Ja[3:, :3] == 0)
+    qd, qdd = rng.normal(size=6), rng.normal(size=6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tau = robot.inverse_dynamics(u, qd, qdd)
+        assert np.all(np.isfinite(tau))
+        back = robot.forward_dynamics(u, qd, tau)
+    assert np.allclose(back, qdd, rtol=1e-9, atol=1e-9)
+
+
+def test_paper_chart_condition_grows_bending_chart_does_not():
+    paper = Robot.paper(backend="numpy")
+    bending = paper.with_options(coordinates="bending")
+    """Jacobi-scaled condition numbers: paper chart ~ 2.3e2 / theta^2, bending chart ~ 15."""
+    for theta in (0.1, 1e-3):
+        q = paper.state_from_curvature(theta / 0.24, 0.3)
+        assert paper.mass_matrix_condition(q) > 1e2 / theta ** 2
+        assert bending.mass_matrix_condition(to_bending(q)) < 100
+    assert bending.mass_matrix_condition(bending.state_from_curvature(0.0, 0.0)) < 100
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_bending_chart_validation(backend):
+    robot = Robot.paper(backend=backend, coordinates="bending")
+    with pytest.raises(ValueError, match=r"L_2 = q\[\.\.\., 5\] must be > 0"):
+        robot.mass_matrix([0.1, 0.0, 0.24, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="must be finite"):
+        robot.generalized_forces([np.nan, 0, 0.24] * 2, [0] * 6, [0] * 6)
+    with pytest.raises(ValueError, match=r"\(tx, ty, L\)"):
+        robot.mass_matrix([0.0, 0.0, 0.24])
+    with pytest.raises(ValueError, match="coordinates must be one of"):
+        Robot.paper(coordinates="curvature")
+    with pytest.raises(ValueError, match="damping_model must be one of"):
+        Robot.paper(damping_model="viscous")
+    with pytest.raises(ValueError, match="coordinates='bending'"):
+        Robot.paper().state_from_curvature(0.0, 0.0)
+    assert robot.with_options(damping_model="isotropic").coordinates == "bending"
