@@ -268,3 +268,82 @@ def test_bending_chart_validation(backend):
     with pytest.raises(ValueError, match="coordinates='bending'"):
         Robot.paper().state_from_curvature(0.0, 0.0)
     assert robot.with_options(damping_model="isotropic").coordinates == "bending"
+
+
+# ------------------------------------------------------------------ physics through straight
+
+def _energy(robot, y):
+    n = robot.n_dof
+    T, V = robot.energy(y[:n].T, y[n:].T)
+    return np.asarray(T) + np.asarray(V), np.asarray(T)
+
+
+@pytest.mark.slow
+def test_energy_is_conserved_through_repeated_straight_crossings():
+    """Undamped, unactuated paper robot released from the paper's free-fall state: the
+    second segment passes through exactly straight (the motion is planar, tx = 0, so ty
+    crosses 0) again and again; T + V stays constant to the solver tolerance."""
+    from scipy.integrate import solve_ivp
+    seg = Segment.paper(damping=0.0)
+    robot = Robot([seg, seg], backend="c", coordinates="bending")
+    u0 = robot.state_from_curvature(0.13, -np.pi / 2)
+    n = robot.n_dof
+    zero = np.zeros(n)
+
+    def rhs(t, y):
+        return np.concatenate([y[n:], robot.forward_dynamics(y[:n], y[n:], zero)])
+    t_end = 0.2
+    sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([u0, zero]), method="DOP853", rtol=1e-10,
+                    atol=1e-12, t_eval=np.linspace(0.0, t_end, 2001))
+    assert sol.success, sol.message
+    ty2 = sol.y[4]
+    crossings = int(np.sum(np.sign(ty2[1:]) != np.sign(ty2[:-1])))
+    assert crossings >= 4, crossings
+    assert np.abs(sol.y[0]).max() < 1e-12 and np.abs(sol.y[3]).max() < 1e-12   # planar
+    E, T = _energy(robot, sol.y)
+    drift = np.abs(E - E[0]).max() / T.max()
+    print(f"\nstraight crossings {crossings}, energy drift / max T = {drift:.2e}")
+    assert drift < 1e-6
+
+
+def _energy_rate(robot, q, qd, qdd, rel_step=2e-3):
+    """dE/dt along q + qd s + qdd s^2/2 (5-point central difference, step per state)."""
+    scale = np.where(np.arange(q.shape[-1]) % 3 == 2, np.abs(q), 1.0)
+    rate = np.maximum(np.abs(qd) / scale, np.sqrt(np.abs(qdd) / scale)).max(axis=-1)
+    h = (rel_step / np.maximum(rate, 1.0))[..., None]
+
+    def E(s):
+        T, V = robot.energy(q + qd * s + qdd * s * s / 2, qd + qdd * s)
+        return np.asarray(T) + np.asarray(V)
+    return (8 * (E(h) - E(-h)) - (E(2 * h) - E(-2 * h))) / (12 * h[..., 0]), h[..., 0]
+
+
+@pytest.mark.parametrize("damping_model", DAMPING_MODELS)
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("N", [1, 2, 3])
+def test_power_balance_at_and_near_straight(N, backend, damping_model):
+    """dE/dt = qd . (J_act^T tau_act - tau_dmp), consistent mass, at states whose segments sit
+    at theta in {0, 1e-8, 1e-4, 0.1, 1} (the paper damping force is 0 at exactly straight,
+    and its dissipation is then 0 too, so the balance holds there as well)."""
+    rng = np.random.default_rng([N, 4, DAMPING_MODELS.index(damping_model)])
+    model = ref.copy_model(ref.random_model(rng, N, random_base=True), coordinates="bending",
+                           damping_model=damping_model)
+    robot = make_robot(model, backend)
+    grid = [0.0, 1e-8, 1e-4, 0.1, 1.0]
+    states = [ref.random_state(rng, model, thetas=[grid[(k + i) % 5] for i in range(N)])
+              for k in range(10)]
+    q = np.array([s[0] for s in states])
+    qd = np.array([s[1] for s in states])
+    tau = rng.uniform(-30, 30, q.shape)
+    qdd = robot.forward_dynamics(q, qd, tau)
+    terms = robot.load_terms(q, qd, qdd)
+    JT_tau = np.einsum("...ji,...j->...i", robot.actuator_jacobian(q), tau)
+    power = np.einsum("...i,...i->...", qd, JT_tau - terms["damping"])
+    flows = sum(np.abs(np.einsum("...i,...i->...", qd, terms[k])) for k in LOAD_KEYS)
+    flows = flows + np.abs(np.einsum("...i,...i->...", qd, JT_tau))
+    T, V = robot.energy(q, qd)
+    rate, h = _energy_rate(robot, q, qd, qdd)
+    err = np.abs(rate - power)
+    assert (err < 1e-7 * flows + 1e-14 * (np.abs(T) + np.abs(V)) / h).all(), err / flows
+    # the dissipated power is 2 D >= 0 for both models (D is quadratic in the rates)
+    assert (np.einsum("...i,...i->...", qd, terms["damping"]) >= -1e-12 * flows).all()
