@@ -47,6 +47,9 @@ class UnitDirection(sp.Function):
     def fdiff(self, argindex=1):   # only ever differentiated w.r.t. rates, never coordinates
         raise NotImplementedError("UnitDirection is not differentiated by the derivation")
 
+    def _latex(self, printer):
+        return r"\frac{%s}{\theta}" % printer._print(self.args[0])
+
 
 def _entire_symbols(letter):
     return [sp.Symbol(f"{letter}_{k}", real=True) for k in range(ENTIRE_ORDERS)]

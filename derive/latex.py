@@ -80,4 +80,64 @@ def latex_terms():
     terms["p_slice"] = _entry(kinematics.slice_offset("paper"), "Eq. 6",
                               "p_i(x) - p_i (base frame)")
     terms["V_elastic"] = _entry(loads.elastic_energy(), "MODEL.md", "V_ext + V_bnd")
+    terms.update(bending_latex_terms())
+    return terms
+
+
+def bending_latex_terms():
+    """The bending-vector chart's terms (MODEL.md), named "bending:<name>"."""
+    from . import charts
+    chart, sep = charts.CHARTS["bending"], charts.separation("bending")
+    closed_forms = charts.entire_closed_forms()
+    rows, cols = len(sep.f_v), len(sep.f_a)
+    closed = charts.integrals_closed("bending")
+    series = charts.integrals_series("bending", order=2)
+    Qs = sp.Matrix(rows, cols, series[:rows * cols])
+    ext, bnd, dmp, dmp_iso = charts.elastic_loads(chart)
+    terms = {
+        "bending:u": _entry(chart.q, "MODEL.md", "u_i = (tx, ty, L) = (theta cos phi, theta "
+                            "sin phi, theta r)"),
+        "bending:to_paper": _entry(chart.to_paper, "MODEL.md", "(theta, r, phi) from u"),
+        "bending:p_slice": _entry(chart.slice_offset, "MODEL.md",
+                                  "p_i(x) - p_i = L (A z + B (tx x + ty y)), base frame"),
+        "bending:A_B": _entry(sp.Matrix([closed_forms[charts.A_FUNCTIONS[0]],
+                                         closed_forms[charts.B_FUNCTIONS[0]]]), "MODEL.md",
+                              "A = sin(theta x)/theta = x S1(sigma x^2), B = (1 - cos theta x)"
+                              "/theta^2 = x^2 C1(sigma x^2): entire in sigma = theta^2"),
+        "bending:f_v": _entry(sp.Matrix(sep.f_v), "Eq. 14 (bending chart)",
+                              "f_v: basis of the slice Jacobian (A_k = d^k A/d sigma^k)"),
+        "bending:f_a": _entry(sp.Matrix(sep.f_a).T, "Eq. 17 (bending chart)",
+                              "f_a: basis of the slice acceleration"),
+        "bending:Q_v": _entry(Qs, "Eq. 18 (bending chart)",
+                              "Q_v(sigma) = int f_v f_a^T dx, Taylor series to sigma^2 (the "
+                              "kernels use sigma^15 below theta = 2 and the closed form above)"),
+        "bending:R_tip": _entry(chart.tip_rotation, "Eq. 36 (bending chart)",
+                                "R_i^T R_{i+1} = I + S1 skew(w) + C1 skew(w)^2, w = (-ty, tx, 0)"),
+        "bending:p_tip": _entry(chart.tip_offset, "Eq. 37 (bending chart)",
+                                "p_{i+1} - p_i = L (S1 z + C1 (tx, ty, 0))"),
+        "bending:tau_ext": _entry(ext, "Eq. 24 (bending chart)", "extension load dV_ext/du"),
+        "bending:tau_bnd": _entry(bnd, "Eq. 28 (bending chart)", "bending load dV_bnd/du"),
+        "bending:tau_dmp": _entry(dmp, "Eq. 30 (bending chart)",
+                                  "paper damping dD/du-dot; UnitDirection(t, sigma) = "
+                                  "t/theta (0 at straight)"),
+        "bending:tau_dmp_iso": _entry(dmp_iso, "MODEL.md", "isotropic damping dD/du-dot"),
+        "bending:D": _entry(sp.Matrix([chart.dissipation["paper"],
+                                       chart.dissipation["isotropic"]]), "MODEL.md",
+                            "Rayleigh dissipation: paper model, isotropic model"),
+        "bending:V_elastic": _entry(chart.extension_energy + chart.bending_energy, "MODEL.md",
+                                    "V_ext + V_bnd"),
+        "bending:l_act": _entry(chart.actuator_lengths, "Eqs. 31-32 (bending chart)",
+                                "actuator lengths: linear in u"),
+        "bending:J_act": _entry(charts.actuator_jacobian(chart), "Eqs. 34-35 (bending chart)",
+                                "actuator Jacobian: constant"),
+    }
+    for i in range(rows):
+        for j in range(cols):
+            terms[f"bending:Q_v[{i + 1},{j + 1}]"] = _entry(
+                closed[i * cols + j], "Eq. 18 (bending chart)",
+                f"entry ({i + 1},{j + 1}) of Q_v = int {sep.f_v[i]} {sep.f_a[j]} dx, closed "
+                "form in theta")
+    paper = charts.CHARTS["paper"]
+    terms["tau_dmp_iso"] = _entry(charts.elastic_loads(paper)[3], "MODEL.md",
+                                  "isotropic damping load (paper chart)")
     return terms

@@ -5,6 +5,11 @@
 * the slice Jacobian equals J_v^T o f_v (Eqs. 11-14), in both bases;
 * G is the first column of Q_v and Q_vv = Q_v[:, (0, 1, 3, 5, 7)];
 * the relative angular velocity of the tip frame satisfies skew(w) = dR/dt R^T;
+* the bending chart (MODEL.md): its positions and tip frame equal the paper chart's, the
+  series of its entire basis functions are their Taylor series, dR/dt R^T is antisymmetric,
+  its separated integrand equals the Lagrange integrand, and (30 digits, random states) its
+  H and inertia force are covariant with the paper chart's, H_u = J^T H_q J, tau_u = J^T tau_q;
+* the paper chart's Eqs. 24, 28, 30 are the gradients of MODEL.md's V_ext, V_bnd and D;
 * separation of variables vs Lagrange: for one segment with a fixed base, the virtual-work
   integrand J(x)^T d2p/dt2 written as sum_kl f_v,k f_a,l J_k^T h_l equals the Lagrange
   integrand d/dt d(1/2|v(x)|^2)/dqd - d(1/2|v(x)|^2)/dq at every x, so after integrating,
@@ -126,8 +131,139 @@ def run_all(verbose=True):
         "Eq. 18 integrand = Lagrange integrand (paper basis)": check_lagrange_pointwise("paper"),
         "Eq. 18 integrand = Lagrange integrand (regularized)":
             check_lagrange_pointwise("regularized"),
+        "Eqs. 24, 28, 30 = gradients of V_ext, V_bnd, D": check_paper_loads_are_gradients(),
+        "bending chart: positions and tip frame = the paper chart's": check_bending_positions(),
+        "bending chart: series of the basis functions = their closed forms":
+            check_bending_series(),
+        "bending chart: dR/dt R^T antisymmetric (omega_rel)": check_bending_rotation_rate(),
+        "bending chart: separated integrand = Lagrange integrand":
+            check_bending_lagrange_pointwise(),
     }
     if verbose:
         for name, residual in results.items():
             print(f"{'ok ' if not residual else 'FAIL'}  {name}")
     return results
+
+
+# ---- the bending-vector chart ----------------------------------------------------------------
+
+def _bending_closed(expr):
+    """Substitute the closed forms of the basis functions (functions of theta, x)."""
+    from .charts import entire_closed_forms
+    return expr.subs(entire_closed_forms())
+
+
+def _paper_to_bending_subs():
+    """u(q): tx = theta cos phi, ty = theta sin phi, L = theta r (and sqrt(tx^2+ty^2) = theta)."""
+    from .symbols import L, tx, ty
+    return {tx: theta * sp.cos(phi), ty: theta * sp.sin(phi), L: theta * r}
+
+
+def _in_paper_coordinates(expr):
+    from .symbols import sigma
+    out = expr.subs(_paper_to_bending_subs())
+    return _bending_closed(out).subs(sigma, theta ** 2)
+
+
+def check_bending_positions():
+    """The bending chart's slice position, tip offset and tip rotation are the paper chart's
+    (MODEL.md), once u = u(q) and the basis functions' closed forms are substituted."""
+    from . import charts
+    paper, bending = charts.CHARTS["paper"], charts.CHARTS["bending"]
+    res = list(_in_paper_coordinates(bending.slice_offset) - paper.slice_offset)
+    res += list(_in_paper_coordinates(bending.tip_offset) - paper.tip_offset)
+    res += list(_in_paper_coordinates(bending.tip_rotation) - paper.tip_rotation)
+    return _nonzero(res)
+
+
+def check_bending_series():
+    """The Taylor series of the basis functions are those of their closed forms (to sigma^4)."""
+    from . import charts
+    from .symbols import sigma, x
+    closed = charts.entire_closed_forms()
+    res = []
+    for family in charts.ENTIRE_FAMILIES:
+        for sym in family[:3]:
+            series = charts.entire_series(sym, 4)
+            taylor = sp.series(closed[sym].subs(theta, sp.sqrt(sigma)), sigma, 0, 5).removeO()
+            res.append(sp.expand(series - taylor))
+    return [e for e in res if e != 0]
+
+
+def check_bending_rotation_rate():
+    """dR/dt R^T is antisymmetric with the closed-form S_k, C_k, so its vee is omega_rel."""
+    from . import charts
+    chart = charts.CHARTS["bending"]
+    R = chart.tip_rotation
+    W = R.applyfunc(lambda e: charts.rate(chart, e)) * R.T
+    sym = _in_paper_coordinates(W + W.T)
+    return _nonzero(list(sym))
+
+
+def check_bending_lagrange_pointwise():
+    """Bending chart, fixed base: the separated virtual-work integrand sum_kl f_v,k f_a,l
+    J_k^T h_l equals the Lagrange integrand d/dt d(1/2|v|^2)/dud - d(1/2|v|^2)/du at every
+    x, as an identity in the basis functions (chain rule through sigma)."""
+    from . import charts
+    chart, sep = charts.CHARTS["bending"], charts.separation("bending")
+    separated = sp.zeros(3, 1)
+    for k, fv in enumerate(sep.f_v):
+        for l, fa in enumerate(sep.f_a):
+            separated += fv * fa * sep.blocks[k][:, 6:].T * sep.h[l]
+    separated = separated.subs(FIXED_BASE)
+    velocity = charts.jacobian(chart, chart.slice_offset) * chart.qd
+    kinetic = (velocity.T * velocity)[0] / 2
+    lagrange = sp.Matrix([charts.rate(chart, sp.diff(kinetic, v)) - charts.diff(chart, kinetic, c)
+                          for c, v in zip(chart.q, chart.qd)]).subs(FIXED_BASE)
+    return [e for e in (sp.expand(e) for e in lagrange - separated) if e != 0]
+
+
+def check_paper_loads_are_gradients():
+    """Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (MODEL.md) that the kernels use."""
+    from . import charts
+    ext, bnd, dmp, _ = charts.elastic_loads(charts.CHARTS["paper"])
+    return [e for e in sp.expand(sp.Matrix.vstack(ext - loads.extension_load(),
+                                                   bnd - loads.bending_load(),
+                                                   dmp - loads.damping_load())) if e != 0]
+
+
+def check_bending_covariance(samples=2, digits=30, seed=3):
+    """H_u = J^T H_q J and tau_u = J^T tau_q (one segment, fixed base, consistent mass), with
+    J = dq/du, qd = J ud, qdd = J udd + Jdot ud, at random generic states; max residual,
+    relative. Both sides from the closed-form integrals of their own chart (Q_v, 30 digits)."""
+    from . import charts
+    from .symbols import L, dL, ddL, dtx, dty, ddtx, ddty, tx, ty
+    bending = charts.CHARTS["bending"]
+    Qq = integrals.q_v("regularized")
+    Hq = loads.extended_mass_matrix(Qq)[6:, 6:]
+    tq = loads.inertia_extended_force(Qq)[6:, 0].subs(FIXED_BASE)
+    Qb = charts.q_v_symbols("bending")
+    Hu = charts.extended_mass_matrix("bending", Qb)[6:, 6:]
+    tu = charts.inertia_extended_force("bending", Qb)[6:, 0].subs(FIXED_BASE)
+    inputs = charts.integral_inputs("bending")
+    closed = charts.integrals_closed("bending")
+    qmap = bending.to_paper                         # q(u)
+    J = qmap.jacobian(bending.q)
+    qd_u = J * bending.qd
+    qdd_u = J * bending.qdd + J.applyfunc(lambda e: charts.rate(bending, e)) * bending.qd
+    rng = random.Random(seed)
+    worst = 0.0
+    for _ in range(samples):
+        point = {tx: rng.uniform(-2, 2), ty: rng.uniform(-2, 2), L: rng.uniform(0.1, 1.0),
+                 dtx: rng.uniform(-2, 2), dty: rng.uniform(-2, 2), dL: rng.uniform(-1, 1),
+                 ddtx: rng.uniform(-2, 2), ddty: rng.uniform(-2, 2), ddL: rng.uniform(-1, 1),
+                 m: 1}
+        point = {k: sp.Rational(v).limit_denominator(10 ** 6) for k, v in point.items()}
+        th = sp.sqrt(point[tx] ** 2 + point[ty] ** 2)
+        values = {s: e.subs(theta, th) for s, e in zip(inputs, closed)}
+        qpoint = dict(zip([theta, r, phi], [e.subs(point) for e in qmap]))
+        qpoint.update(zip(qd, [e.subs(point) for e in qd_u]))
+        qpoint.update(zip([ddtheta, ddr, ddphi], [e.subs(point) for e in qdd_u]))
+        qpoint[m] = 1
+        Jn = J.subs(point).evalf(digits)
+        H1, H2 = Hu.subs(values).subs(point).evalf(digits), Jn.T * Hq.subs(qpoint).evalf(digits) * Jn
+        t1, t2 = tu.subs(values).subs(point).evalf(digits), Jn.T * tq.subs(qpoint).evalf(digits)
+        for a, b in ((H1, H2), (t1, t2)):
+            scale = max(abs(v) for v in b) + 1
+            worst = max(worst, float(max(abs(u - v) for u, v in zip(a, b)) / scale))
+    return worst

@@ -53,8 +53,8 @@ bend_x = tx = sp.Symbol("t_x", real=True)                       # tx_i
 bend_y = ty = sp.Symbol("t_y", real=True)                       # ty_i
 arc_length = L = sp.Symbol("L", positive=True)                 # L_i = theta_i r_i
 u = sp.Matrix([tx, ty, L])
-dtx, dty, dL = sp.symbols("t_xdot t_ydot Ldot", real=True)
-ddtx, ddty, ddL = sp.symbols("t_xddot t_yddot Lddot", real=True)
+dtx, dty, dL = sp.symbols("tdot_x tdot_y Ldot", real=True)
+ddtx, ddty, ddL = sp.symbols("tddot_x tddot_y Lddot", real=True)
 ud = sp.Matrix([dtx, dty, dL])
 udd = sp.Matrix([ddtx, ddty, ddL])
 # the argument of the entire basis functions: sigma = theta^2 = tx^2 + ty^2

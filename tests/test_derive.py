@@ -23,7 +23,7 @@ def proof_results():
 def test_every_proof_has_zero_residual(proof_results):
     failing = {k: v for k, v in proof_results.items() if v}
     assert not failing, f"non-zero residuals: {failing}"
-    assert len(proof_results) == 10
+    assert len(proof_results) == 15
 
 
 def test_zero_test_detects_a_nonzero_trig_identity():
@@ -37,6 +37,35 @@ def test_lagrange_integrated_forms_agree_and_the_check_can_fail():
     corrupted = integrals.q_v("regularized").copy()
     corrupted[1, 3] = corrupted[1, 3] * (1 + sp.Rational(1, 10**6))  # one Q_vv entry off
     assert proofs.check_lagrange_integrated(q_vv_source=corrupted) > 1e-9
+
+
+def test_bending_chart_is_covariant_with_the_paper_chart():
+    """H_u = J^T H_q J and tau_u = J^T tau_q at random states, 30 digits (charts' own Q_v)."""
+    assert proofs.check_bending_covariance() < 1e-25
+
+
+def test_bending_series_matches_closed_form_in_float64():
+    """The generated bending-chart integrals: series below theta = 2, closed form above,
+    against a 40-digit evaluation of the closed forms, relative to the entry's size."""
+    import mpmath
+    from ccdyn_derive import charts
+    from ccdyn_kernels import kernels as k
+    import numpy as np
+    closed = charts.integrals_closed("bending")
+    f = sp.lambdify(theta, closed, modules="mpmath")
+    mpmath.mp.dps = 40
+    worst = 0.0
+    for th in [1e-9, 1e-3, 0.3, 1.0, 1.7, 1.999, 2.0, 2.5, 3.0, 4.5, 6.0]:
+        want = [mpmath.mpf(v) for v in f(mpmath.mpf(th))] if th > 0.2 else None
+        if want is None:   # below 0.2 the 40-digit closed form itself cancels; use the series
+            series = charts.integrals_series("bending")
+            want = [mpmath.mpf(sp.N(e.subs(charts.S.sigma, sp.Float(th, 60) ** 2), 40))
+                    for e in series]
+        got = (k.bending_segment_integrals_series(np.array([th * th]))[0] if th < 2.0
+               else k.bending_segment_integrals_closed(np.array([th]))[0])
+        for g, w in zip(got, want):
+            worst = max(worst, float(abs(g - w) / (abs(w) + 1e-300)))
+    assert worst < 1e-12, worst
 
 
 @pytest.mark.parametrize("form", ["paper", "regularized"])
