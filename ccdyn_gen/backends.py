@@ -196,6 +196,74 @@ def build_c_extension(verbose=False):
     return module_name, found
 
 
+FAST_SOURCE = CSRC / "ccdyn_python.c"
+
+
+def build_fast_extension():
+    """Compile (if not cached) the thin CPython entry _ccdyn_fast; return its path.
+
+    It is an ordinary extension module (Python's C API, vectorcall) built with the C compiler
+    against this interpreter's headers, cached like the cffi module by a hash of the sources,
+    the flags and the Python version. Raises BackendUnavailable (with the compiler's stderr)
+    when it cannot be built; the cffi path then serves every call.
+    """
+    import subprocess
+    import sysconfig
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    h = hashlib.sha256(source_hash().encode())
+    h.update(FAST_SOURCE.read_bytes())
+    target = cache_dir() / f"_ccdyn_fast_{h.hexdigest()[:16]}"
+    path = target / ("_ccdyn_fast" + suffix)
+    if path.exists():
+        return path
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    cc = cc.split()[0]
+    if shutil.which(cc) is None:
+        raise BackendUnavailable(f"no C compiler {cc!r} for the fast entry")
+    include = sysconfig.get_paths()["include"]
+    if not (Path(include) / "Python.h").exists():
+        raise BackendUnavailable(f"Python.h not found in {include} (install the Python headers)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix=target.name + "-", dir=target.parent))
+    try:
+        out = build / path.name
+        cmd = [cc, *COMPILE_ARGS, "-fPIC", "-shared", f"-I{include}",
+               *[f"-I{d}" for d in c_include_dirs()], str(FAST_SOURCE),
+               *map(str, c_sources()), "-lm", "-o", str(out)]
+        run = subprocess.run(cmd, capture_output=True, text=True)
+        if run.returncode != 0:
+            raise BackendUnavailable(f"compiling the fast entry failed:\n{run.stderr}")
+        staging = build / "final"
+        staging.mkdir()
+        os.rename(out, staging / path.name)
+        try:
+            os.rename(staging, target)
+        except OSError:  # another process won the race
+            pass
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    return path
+
+
+def load_fast_extension():
+    """The _ccdyn_fast module, or None (with a warning) if it cannot be built or loaded."""
+    if "fast" in _LOADED:
+        return _LOADED["fast"]
+    module = None
+    try:
+        path = build_fast_extension()
+        spec = importlib.util.spec_from_file_location("_ccdyn_fast", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        module.bind(np.empty)
+    except (BackendUnavailable, ImportError, OSError) as exc:
+        warnings.warn(f"ccdyn: thin C entry unavailable, calls go through cffi: {exc}",
+                      RuntimeWarning, stacklevel=3)
+        module = None
+    _LOADED["fast"] = module
+    return module
+
+
 _LOADED = {}
 
 

@@ -106,6 +106,8 @@ class Robot:
         self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
         self.backend = self._backend.name
+        # the thin C entry for single calls on good input (None: every call is validated)
+        self._fast = backends.load_fast_extension() if self.backend == "c" else None
         expected = getattr(self._backend, "param_size", self.params.size)
         if expected != self.params.size:
             raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
@@ -151,6 +153,10 @@ class Robot:
     # ---- dynamics -------------------------------------------------------------------------
     def generalized_forces(self, q, qd, qdd):
         """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N)."""
+        if self._fast is not None:   # good input: C checks it; anything else: full path
+            out = self._fast.generalized_forces(self._n_segments, self._params, q, qd, qdd)
+            if type(out) is np.ndarray:
+                return out
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         return self._backend.generalized_forces(q, qd, qdd, self.params)
 
@@ -163,6 +169,10 @@ class Robot:
 
     def mass_matrix(self, q):
         """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
+        if self._fast is not None:
+            out = self._fast.mass_matrix(self._n_segments, self._params, q)
+            if type(out) is np.ndarray:
+                return out
         (q,) = self._states(_Q, q)
         return self._backend.mass_matrix(q, self.params)
 
@@ -184,6 +194,10 @@ class Robot:
         J_act is singular at theta = 0; when a segment's actuator Jacobian has a condition
         number above 1e10 a :class:`SingularityWarning` is issued (see actuator_condition).
         """
+        if self._fast is not None:   # (the C entry declines near-straight paper-chart states)
+            out = self._fast.inverse_dynamics(self._n_segments, self._params, q, qd, qdd)
+            if type(out) is np.ndarray:
+                return out
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         if self.coordinates == "paper" and (
                 min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3:
@@ -200,6 +214,11 @@ class Robot:
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
         column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
         """
+        if self._fast is not None and (method == "direct" or method == "paper"):
+            out = self._fast.forward_dynamics(self._n_segments, self._params,
+                                              0 if method == "direct" else 1, q, qd, tau_act)
+            if type(out) is np.ndarray:
+                return out
         if method not in ("direct", "paper"):
             raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
