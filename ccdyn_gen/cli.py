@@ -42,9 +42,10 @@ def _bench(args):
 
 
 def _build(args):
-    from .backends import build_c_extension
+    from .backends import build_c_extension, build_fast_extension
     name, path = build_c_extension(verbose=args.verbose)
     print(f"C kernels: {path}")
+    print(f"thin Python entry: {build_fast_extension()}")
     return 0
 
 
