@@ -11,9 +11,10 @@
 
 #define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
 #define SEGMENT_PARAMS CCDYN_SEGMENT_PARAMS
-/* per-segment scratch: extended force (9), R_rel (9), tip offset (3), tip Jacobian (18) */
-#define SEG_WORK 39
 #define MAX_INTEGRALS 64
+/* per-segment scratch: extended force (9), R_rel (9), tip offset (3), tip Jacobian (18),
+   integrals (MAX_INTEGRALS): what the forward pass leaves for the mass matrix to reuse */
+#define SEG_WORK (39 + MAX_INTEGRALS)
 
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
@@ -136,7 +137,7 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
                             const double *p, int with_gravity, double *work, double *tau)
 {
     const chart_t *chart = chart_of(p);
-    double base[9] = {0.0}, motion[9], Qv[MAX_INTEGRALS];
+    double base[9] = {0.0}, motion[9];
     if (with_gravity) {
         double minus_g[3] = {-p[0], -p[1], -p[2]};
         rotate(p + 3, minus_g, 1, base + 6);
@@ -144,7 +145,7 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
     for (int i = 0; i < N; ++i) {
         double *seg = work + SEG_WORK * i;
         const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
-        double mass = slice_mass(chart, p, ps, qi);
+        double mass = slice_mass(chart, p, ps, qi), *Qv = seg + 39;
         chart->integrals(qi, Qv);
         chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg);
         chart->frame(qi, Qv, seg + 9, seg + 18, seg + 21);
@@ -206,20 +207,24 @@ static void generalized_forces_one(int N, const double *q, const double *qd, con
     }
 }
 
-/* H = sum_i E_i^T K_i E_i, E_i = [B_i; S_i]: B_i (6 x n) maps qd to the base twist of segment i */
-static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H)
+/* H = sum_i E_i^T K_i E_i, E_i = [B_i; S_i]: B_i (6 x n) maps qd to the base twist of segment i.
+   reuse: the integrals and tip frames are those inertial_forces left in work for this q. */
+static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
+                            int reuse)
 {
     const int n = 3 * N;
     double *B = work + SEG_WORK * N + n, *Bn = B + 6 * n, *KE = Bn + 6 * n;
     const chart_t *chart = chart_of(p);
-    double K[81], Qv[MAX_INTEGRALS], rotation[9], offset[3], jac[18];
+    double K[81], own_Qv[MAX_INTEGRALS], own_frame[30];
     memset(H, 0, sizeof(double) * n * n);
     memset(B, 0, sizeof(double) * 6 * n);
     for (int i = 0; i < N; ++i) {
         const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
         const int cols = 3 * i + 3, own = 3 * i;
         double mass = slice_mass(chart, p, ps, qi);
-        chart->integrals(qi, Qv);
+        double *seg = work + SEG_WORK * i, *Qv = reuse ? seg + 39 : own_Qv;
+        double *rotation = reuse ? seg + 9 : own_frame, *offset = rotation + 9, *jac = offset + 3;
+        if (!reuse) chart->integrals(qi, Qv);
         chart->mass(qi, Qv, &mass, K);
         /* KE = K E (9 x cols) */
         for (int r = 0; r < 9; ++r)
@@ -237,7 +242,7 @@ static void mass_matrix_one(int N, const double *q, const double *p, double *wor
             }
         if (i == N - 1) break;
         /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
-        chart->frame(qi, Qv, rotation, offset, jac);
+        if (!reuse) chart->frame(qi, Qv, rotation, offset, jac);
         memset(Bn, 0, sizeof(double) * 6 * n);
         for (int c = 0; c < cols; ++c) {
             double dp[3], dpsi[3], pxd[3];
@@ -400,7 +405,7 @@ int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double
     CHECK_SIZES();
     if (!batch_ok(n_segments, n_batch, q, NULL, NULL, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
-        mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b);
+        mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b, 0);
     }
     return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
@@ -458,7 +463,7 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
                                  + block[6 + c] * taub[3 * i + 2] - bias[3 * i + c];
         }
         if (method == CCDYN_FD_DIRECT) {
-            mass_matrix_one(n_segments, qb, p, work, H);
+            mass_matrix_one(n_segments, qb, p, work, H, 1);   /* after the bias forces */
         } else {
             /* Eq. 40: h_alpha = ID(q, qd, delta_alpha) - ID(q, qd, 0), then symmetrize */
             memset(unit, 0, sizeof(double) * n);
