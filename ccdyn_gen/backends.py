@@ -202,16 +202,16 @@ FAST_SOURCE = CSRC / "ccdyn_python.c"
 def build_fast_extension():
     """Compile (if not cached) the thin CPython entry _ccdyn_fast; return its path.
 
-    It is an ordinary extension module (Python's C API, vectorcall) built with the C compiler
-    against this interpreter's headers, cached like the cffi module by a hash of the sources,
-    the flags and the Python version. Raises BackendUnavailable (with the compiler's stderr)
+    It is an ordinary extension module (Python's and NumPy's C API, vectorcall) built with the
+    C compiler against this interpreter's and NumPy's headers, cached like the cffi module by a
+    hash of the sources, the flags and the Python and NumPy versions. Raises BackendUnavailable (with the compiler's stderr)
     when it cannot be built; the cffi path then serves every call.
     """
     import subprocess
     import sysconfig
     suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
     h = hashlib.sha256(source_hash().encode())
-    h.update(FAST_SOURCE.read_bytes())
+    h.update(FAST_SOURCE.read_bytes() + np.__version__.encode())
     target = cache_dir() / f"_ccdyn_fast_{h.hexdigest()[:16]}"
     path = target / ("_ccdyn_fast" + suffix)
     if path.exists():
@@ -227,7 +227,7 @@ def build_fast_extension():
     build = Path(tempfile.mkdtemp(prefix=target.name + "-", dir=target.parent))
     try:
         out = build / path.name
-        cmd = [cc, *COMPILE_ARGS, "-fPIC", "-shared", f"-I{include}",
+        cmd = [cc, *COMPILE_ARGS, "-fPIC", "-shared", f"-I{include}", f"-I{np.get_include()}",
                *[f"-I{d}" for d in c_include_dirs()], str(FAST_SOURCE),
                *map(str, c_sources()), "-lm", "-o", str(out)]
         run = subprocess.run(cmd, capture_output=True, text=True)
@@ -255,7 +255,6 @@ def load_fast_extension():
         spec = importlib.util.spec_from_file_location("_ccdyn_fast", path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
-        module.bind(np.empty)
     except (BackendUnavailable, ImportError, OSError) as exc:
         warnings.warn(f"ccdyn: thin C entry unavailable, calls go through cffi: {exc}",
                       RuntimeWarning, stacklevel=3)

@@ -4,12 +4,18 @@ Columns, for generalized forces (inverse dynamics in generalized coordinates), t
 matrix and forward dynamics, at each N:
   c_from_c    the generated C called from C in a loop (bench_harness.c)
   c_python    the same C through the Python API (Robot(backend="c")), one state per call
+              (input checks included: the thin C entry checks good input in C)
+  overhead    c_python - c_from_c: what the Python call adds
   numpy       the NumPy backend, one state per call
   numpy_batch the NumPy backend on a batch of 1000 states, per state
-  quadrature  the baseline without symbolic derivation: NumPy, Gauss-Legendre quadrature of
-              the same integrals at every call, one state per call
+  quadrature  the baseline a competent user would write without the symbolic derivation
+              (ccdyn_gen/baseline.py): a hand-written O(N) recursion (RNEA-style, local
+              frames) with 16-node Gauss-Legendre quadrature over the slices vectorized in
+              NumPy, composite mass matrix, LAPACK Cholesky; one state per call
   speedup     quadrature / c_python, the median of per-round ratios (the columns are timed
               in alternating rounds, so a drift of the machine's speed cancels)
+The bending-chart table gives c_from_c and c_python of the same functions in the
+bending-vector chart (tx, ty, L) at a nearly straight state.
 """
 import os
 import shutil
@@ -26,6 +32,7 @@ import ccdyn_kernels
 
 from .backends import COMPILE_ARGS, c_include_dirs, c_sources
 from .baseline import QuadratureBaseline
+from .charts import to_bending
 from .robot import Robot
 
 FUNCTIONS = ("generalized_forces", "mass_matrix", "forward_dynamics")
@@ -43,7 +50,8 @@ def _median_us(fn, calls, repeats=15):
 
 
 def c_from_c(segments, calls, repeats=15):
-    """{N: {function: us}} from the C harness, or None if no compiler."""
+    """{N: {function: us}} (paper chart) and {(N, chart): {function: us}} from the C harness,
+    or None if no compiler."""
     cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
     cc = cc.split()[0]
     if shutil.which(cc) is None:
@@ -60,10 +68,13 @@ def c_from_c(segments, calls, repeats=15):
             return None
         out = {}
         for N in segments:
-            run = subprocess.run([str(exe), str(N), str(calls * 5), str(repeats)],
-                                 capture_output=True, text=True, check=True)
-            out[N] = {name: float(us) for name, us in
-                      (line.split() for line in run.stdout.splitlines())}
+            for chart in (0, 1):
+                run = subprocess.run([str(exe), str(N), str(calls * 5), str(repeats), str(chart)],
+                                     capture_output=True, text=True, check=True)
+                out[(N, chart)] = {name: float(us) for name, us in
+                                   (line.split() for line in run.stdout.splitlines())}
+                if chart == 0:
+                    out[N] = out[(N, 0)]
         return out
 
 
@@ -88,9 +99,9 @@ def _interleaved(fns, calls, rounds=15):
     return [np.array(s) for s in samples]
 
 
-def measure(segments=(1, 2, 4, 8), repeat=2000):
+def measure(segments=(1, 2, 4, 8), repeat=2000, harness=None):
     rows = []
-    harness = c_from_c(segments, repeat)
+    harness = harness or c_from_c(segments, repeat)
     nan = float("nan")
     for N in segments:
         rc = Robot.paper(N, backend="c")
@@ -130,12 +141,38 @@ def measure(segments=(1, 2, 4, 8), repeat=2000):
                          harness[N]["inverse_dynamics"], "c_python": _median_us(
                              lambda: rc.inverse_dynamics(q, qd, qdd), repeat),
                          "numpy": nan, "numpy_batch": nan, "quadrature": nan, "speedup": nan})
+        for row in rows:
+            if row["N"] == N:
+                row["overhead"] = row["c_python"] - row["c_from_c"]
     return rows
 
 
-def table(rows):
-    cols = ["N", "function", "c_from_c", "c_python", "numpy", "numpy_batch", "quadrature",
-            "speedup"]
+def measure_bending(segments=(1, 2, 4, 8), repeat=2000, harness=None):
+    """c_from_c and c_python in the bending chart, at the bench state converted (nearly
+    straight: the series branch of the integrals)."""
+    rows = []
+    harness = harness or c_from_c(segments, repeat)
+    for N in segments:
+        rb = Robot.paper(N, backend="c", coordinates="bending")
+        if rb.backend != "c":
+            return rows
+        q, qd, qdd = state(Robot.paper(N, backend="numpy"))
+        u, ud = to_bending(q, qd)
+        calls = {"generalized_forces": lambda: rb.generalized_forces(u, ud, qdd),
+                 "inverse_dynamics": lambda: rb.inverse_dynamics(u, ud, qdd),
+                 "mass_matrix": lambda: rb.mass_matrix(u),
+                 "forward_dynamics": lambda: rb.forward_dynamics(u, ud, qdd)}
+        for name, fn in calls.items():
+            py = _median_us(fn, repeat)
+            cc = harness[(N, 1)][name] if harness else float("nan")
+            rows.append({"N": N, "function": name, "c_from_c": cc, "c_python": py,
+                         "overhead": py - cc})
+    return rows
+
+
+def table(rows, cols=("N", "function", "c_from_c", "c_python", "overhead", "numpy",
+                     "numpy_batch", "quadrature", "speedup")):
+    cols = list(cols)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         cells = [str(r["N"]), r["function"]] + [
@@ -163,7 +200,11 @@ def main(segments=(1, 2, 4, 8), repeat=2000, quick=False):
         repeat = 50
     print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
           "of 1000; speedup = median of per-round quadrature / c_python")
-    rows = measure(segments, repeat)
+    harness = c_from_c(segments, repeat)
+    rows = measure(segments, repeat, harness)
     print(table(rows))
     print("cost growth with N:", "; ".join(growth(rows)))
+    print("\nbending chart (tx, ty, L), microseconds per call:")
+    print(table(measure_bending(segments, repeat, harness),
+                ("N", "function", "c_from_c", "c_python", "overhead")))
     return 0
