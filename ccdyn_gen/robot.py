@@ -1,4 +1,5 @@
 """Robot and Segment: the public API of ccdyn (see README)."""
+import numbers
 import warnings
 from dataclasses import dataclass
 
@@ -52,9 +53,34 @@ class Segment:
         """A segment with Table 1's parameters."""
         return cls(**{**PAPER_SEGMENT, **overrides})
 
+    def split(self, k):
+        """k arcs of equal rest length making up this section: L0/k, M/k, K/k and c/k (MODEL.md's
+        energies carry no length factor), the same R and E. k = 1: this segment itself."""
+        if k == 1:
+            return [self]
+        return [Segment(radius=self.radius, rest_length=self.rest_length / k,
+                        youngs_modulus=self.youngs_modulus,
+                        bending_stiffness=self.bending_stiffness / k, mass=self.mass / k,
+                        damping=self.damping / k)] * k
+
     def as_vector(self):
         return [self.radius, self.rest_length, self.youngs_modulus, self.bending_stiffness,
                 self.mass, self.damping]
+
+
+def _arc_counts(arcs, n_sections):
+    """arcs: a positive integer for every section, or one per section."""
+    values = [arcs] * n_sections if isinstance(arcs, numbers.Integral) else arcs
+    try:
+        values = list(values)
+    except TypeError:
+        values = None
+    if (values is None or len(values) != n_sections
+            or not all(isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1
+                       for k in values)):
+        raise ValueError(f"arcs must be an integer >= 1 or a sequence of {n_sections} such "
+                         f"integers (arcs per section), got {arcs!r}")
+    return tuple(int(k) for k in values)
 
 
 class Robot:
@@ -71,13 +97,17 @@ class Robot:
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
-                 damping_model="paper"):
+                 damping_model="paper", arcs=1):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
         for k, seg in enumerate(segments):
             if not isinstance(seg, Segment):
                 raise TypeError(f"segments[{k}] must be a Segment, got {type(seg).__name__}")
+        # actuated sections, each a chain of k constant-curvature arcs driven by its actuators
+        self.sections = tuple(segments)
+        self.arcs = _arc_counts(arcs, len(segments))
+        segments = [arc for seg, k in zip(segments, self.arcs) for arc in seg.split(k)]
         if mass_model not in MASS_MODELS:
             raise ValueError(f"mass_model must be one of {sorted(MASS_MODELS)}, got {mass_model!r}")
         if coordinates not in COORDINATES:
@@ -108,6 +138,14 @@ class Robot:
         self.backend = self._backend.name
         # the thin C entry for single calls on good input (None: every call is validated)
         self._fast = backends.load_fast_extension() if self.backend == "c" else None
+        # sections of several arcs: row sums of the per-arc actuator Jacobian (None: 1 arc each)
+        per_arc = np.repeat(np.arange(len(self.sections)), self.arcs)
+        self._arc_actuators = (3 * per_arc[:, None] + np.arange(3)).ravel()
+        self._section_rows = None
+        if len(per_arc) != len(self.sections):
+            rows = np.zeros((self.n_actuators, self.n_dof))
+            rows[self._arc_actuators, np.arange(self.n_dof)] = 1.0
+            self._section_rows = rows
         expected = getattr(self._backend, "param_size", self.params.size)
         if expected != self.params.size:
             raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
@@ -133,7 +171,8 @@ class Robot:
         return cls([Segment.paper()] * n_segments, **options)
 
     def __repr__(self):
-        return (f"Robot(n_segments={self.n_segments}, coordinates={self.coordinates!r}, "
+        arcs = f", arcs={list(self.arcs)}" if self.n_segments != len(self.sections) else ""
+        return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
                 f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}, "
                 f"backend={self.backend!r})")
 
@@ -142,8 +181,8 @@ class Robot:
         current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
                        base_position=self.base_position, mass_model=self.mass_model,
                        backend=self.backend, coordinates=self.coordinates,
-                       damping_model=self.damping_model)
-        segments = options.pop("segments", self.segments)
+                       damping_model=self.damping_model, arcs=self.arcs)
+        segments = options.pop("segments", self.sections)
         return Robot(segments, **{**current, **options})
 
     # ---- checked inputs -------------------------------------------------------------------
@@ -177,23 +216,85 @@ class Robot:
         return self._backend.mass_matrix(q, self.params)
 
     def actuator_jacobian(self, q):
-        """J_act = dl/dq (Eqs. 31-35), block diagonal, shape (..., 3N, 3N)."""
+        """J_act = dl/dq (Eqs. 31-35), shape (..., 3S, 3N) for S sections of N arcs in all:
+        block diagonal (3 x 3 blocks) when every section is one arc; a section of k arcs has
+        a 3 x 3k block, its actuators' lengths being the sums over its arcs."""
         (q,) = self._states(_Q, q)
-        return self._backend.actuator_jacobian(q, self.params)
+        J = self._backend.actuator_jacobian(q, self.params)
+        return J if self._section_rows is None else self._section_rows @ J
+
+    def actuator_lengths(self, q):
+        """Actuator lengths l (MODEL.md, Eqs. 31-32), shape (..., 3S): per section, the sum of
+        l_ij over its arcs."""
+        (q,) = self._states(_Q, q)
+        R = np.array([seg.radius for seg in self.segments])[:, None]
+        beta = 2 * np.pi * np.arange(1, 4) / 3 - np.pi / 6
+        a, b, c = q[..., 0::3, None], q[..., 1::3, None], q[..., 2::3, None]
+        if self.coordinates == "bending":
+            arc = c - R * (a * np.cos(beta) + b * np.sin(beta))
+        else:
+            arc = a * (b - R * np.cos(beta - c))
+        arc = arc.reshape(q.shape)
+        return arc if self._section_rows is None else arc @ self._section_rows.T
+
+    @property
+    def n_actuators(self):
+        """3 per actuated section."""
+        return 3 * len(self.sections)
 
     def actuator_condition(self, q):
-        """2-norm condition number of each segment's 3x3 actuator Jacobian, shape (..., N)."""
+        """2-norm condition number of each section's actuator Jacobian (3 x 3k), shape (..., S)."""
         J = self.actuator_jacobian(q)
-        blocks = np.stack([J[..., 3 * i:3 * i + 3, 3 * i:3 * i + 3]
-                           for i in range(self.n_segments)], axis=-3)
-        return np.linalg.cond(blocks)
+        cols = np.cumsum((0,) + self.arcs) * 3
+        return np.stack([np.linalg.cond(J[..., 3 * s:3 * s + 3, cols[s]:cols[s + 1]])
+                         for s in range(len(self.sections))], axis=-1)
+
+    def _actuation(self, tau_act):
+        """Per-arc actuation (..., 3N) from per-section tau_act (..., 3S): every arc of a
+        section sees its section's three actuator forces, so J_act^T tau_act is exactly the
+        per-arc J_arc^T tau_section."""
+        tau = validation.as_float_array("tau_act", tau_act)
+        if not tau.shape or tau.shape[-1] != self.n_actuators:
+            raise ValueError(f"tau_act must have shape (..., {self.n_actuators}) (3 actuator "
+                             f"forces for each of {len(self.sections)} section(s)); got shape "
+                             f"{tau.shape}")
+        validation.check_finite("tau_act", tau)
+        return np.ascontiguousarray(tau[..., self._arc_actuators])
+
+    def actuator_fit(self, q, qd, qdd):
+        """Actuator forces for a motion when a section has more arcs (3k coordinates) than
+        actuators (3): the least-squares problem of inverse dynamics, in the metric of the
+        motion. tau_act minimizes |qdd - FD(q, qd, tau_act)|_H, i.e. the accelerations the
+        actuators can produce that are closest, in kinetic-energy norm, to the requested qdd:
+        tau_act = (J H^-1 J^T)^-1 J H^-1 tau_load. Returns a dict: tau_act (..., 3S);
+        residual = tau_load - J^T tau_act (..., 3N), the generalized force no actuation can
+        supply (0 when the motion is achievable); qdd, the achieved acceleration
+        FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
+        """
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        load = self.generalized_forces(q, qd, qdd)
+        J = self.actuator_jacobian(q)
+        H = self.mass_matrix(q)
+        Hinv_Jt = np.linalg.solve(H, np.swapaxes(J, -1, -2))
+        A = J @ Hinv_Jt
+        shape = np.broadcast_shapes(A.shape[:-2], load.shape[:-1])
+        rhs = np.einsum("...ka,...k->...a", np.broadcast_to(Hinv_Jt, shape + Hinv_Jt.shape[-2:]),
+                        np.broadcast_to(load, shape + load.shape[-1:]))
+        tau = np.linalg.solve(np.broadcast_to(A, shape + A.shape[-2:]), rhs[..., None])[..., 0]
+        residual = load - np.einsum("...ka,...k->...a", J, tau)
+        achieved = qdd - np.linalg.solve(H, residual[..., None])[..., 0]
+        return {"tau_act": tau, "residual": residual, "qdd": achieved}
 
     def inverse_dynamics(self, q, qd, qdd):
-        """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3N).
+        """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3S).
 
-        J_act is singular at theta = 0; when a segment's actuator Jacobian has a condition
-        number above 1e10 a :class:`SingularityWarning` is issued (see actuator_condition).
+        J_act is singular at theta = 0 in the paper chart; when a segment's actuator Jacobian
+        has a condition number above 1e10 a :class:`SingularityWarning` is issued (see
+        actuator_condition). A section of k > 1 arcs has more coordinates than actuators:
+        then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
         """
+        if self._section_rows is not None:
+            return self.actuator_fit(q, qd, qdd)["tau_act"]
         if self._fast is not None:   # (the C entry declines near-straight paper-chart states)
             out = self._fast.inverse_dynamics(self._n_segments, self._params, q, qd, qdd)
             if type(out) is np.ndarray:
@@ -213,7 +314,10 @@ class Robot:
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
         column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
+        tau_act: (..., 3S), three actuator forces per section.
         """
+        if self._section_rows is not None:
+            tau_act = self._actuation(tau_act)
         if self._fast is not None and (method == "direct" or method == "paper"):
             out = self._fast.forward_dynamics(self._n_segments, self._params,
                                               0 if method == "direct" else 1, q, qd, tau_act)
@@ -276,11 +380,14 @@ class Robot:
 
     def state_from_curvature(self, kappa, phi, length=None):
         """The state, in this robot's chart, of curvatures kappa_i, plane angles phi_i and arc
-        lengths (default: rest lengths). kappa = 0 (straight) needs coordinates="bending"."""
-        kappa = np.broadcast_to(np.asarray(kappa, float), (self.n_segments,))
-        phi = np.broadcast_to(np.asarray(phi, float), (self.n_segments,))
-        length = self.rest_lengths() if length is None else np.broadcast_to(
-            np.asarray(length, float), (self.n_segments,))
+        lengths (default: rest lengths) of the sections (each of its arcs gets the section's
+        curvature and plane, and its share of the length). kappa = 0 (straight) needs
+        coordinates="bending"."""
+        S, per_arc = len(self.sections), np.repeat(np.arange(len(self.sections)), self.arcs)
+        kappa = np.broadcast_to(np.asarray(kappa, float), (S,))[per_arc]
+        phi = np.broadcast_to(np.asarray(phi, float), (S,))[per_arc]
+        length = self.rest_lengths() if length is None else (np.broadcast_to(
+            np.asarray(length, float), (S,)) / np.asarray(self.arcs))[per_arc]
         q = np.empty(self.n_dof)
         if self.coordinates == "bending":
             theta = kappa * length
