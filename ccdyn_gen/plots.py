@@ -112,7 +112,7 @@ def timelapse(traj, robot, path, interval=None):
     bending), fading as time goes on (paper Figs. 4 and 6); side view (y up, z along the
     base) and top view (x-z plane, shows out-of-plane motion)."""
     if interval is None:
-        from .simulate import PAPER_CASES
+        from .cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
     idx = frame_indices(traj.t, interval)
     pts = _views(robot, traj.q[idx])
@@ -210,7 +210,8 @@ def documentation_figures(out="docs/figures", backend="c", duration=2.0):
 
     Writes <case>_<mass model>_{timelapse,curvature_phi}.png (and the free-fall curvature
     and energy plots) into `out`; flat names so the directory can be committed as is."""
-    from .simulate import paper_case, simulate
+    from .cases import paper_case
+    from .simulate import simulate
     out = Path(out)
     written = []
     for case in ("free-fall", "in-plane", "out-of-plane"):

@@ -1,284 +1,98 @@
-"""Time integration of the forward dynamics, the paper's three simulation cases, trajectories.
+"""Time integration of the forward dynamics: ``simulate`` (also ``robot.simulate``).
 
     from ccdyn_gen import paper_case
     from ccdyn_gen.simulate import simulate
     robot, q0, qd0, tau = paper_case("out-of-plane")
-    traj = simulate(robot, q0, qd0, 2.0, actuation=tau)
+    traj = simulate(robot, q0, qd0, 2.0, actuation=tau)          # a Trajectory
+    trajs = simulate(robot, q0s, None, 2.0, actuation=tau)       # q0s (B, 3N): B Trajectory
     traj.save("out.npz")
 
-The state y = [q, qd] is integrated with ``qdd = robot.forward_dynamics(q, qd, tau_act)``
-by ``scipy.integrate.solve_ivp`` (RK45, DOP853, Radau, BDF, LSODA, ...), sampled on
-``t_eval``. Terminal ``solve_ivp`` events stop the run at the edge of the valid region
-(theta_i -> 0, r_i -> 0). A failure of the dynamics (a stage outside the valid region, a
-non-positive-definite mass matrix) does not raise out of ``solve_ivp``: the right-hand side
-records it and returns NaN (a finite value for Radau/BDF), and a terminal event ends the
-run, so that the valid part of the trajectory is still returned. The right-hand side also
-drives the progress line of long runs.
+The state y = [q, qd] is integrated with qdd = forward dynamics(q, qd, tau_act) by one of
+two integrators:
 
-Default solvers (chosen by measurement, docs/simulation.md): see :data:`DEFAULT_SOLVERS`.
+- ``integrator="cvode"`` (default on the C backend): the compiled loop
+  (:mod:`ccdyn_gen.integrator`), SUNDIALS CVODE driving the C forward dynamics with no Python
+  in the loop; root finding stops the run at the edge of the valid region; batches run on
+  all cores. A callable actuation is called from C through a cffi callback.
+- ``integrator="solve_ivp"`` (default on the NumPy backend, or when ``method`` names a SciPy
+  solver): :mod:`ccdyn_gen.ivp`, ``scipy.integrate.solve_ivp`` over the public
+  ``robot.forward_dynamics``.
+
+When the compiled loop is unavailable (scikit-sundae missing, no compiler, link failure),
+``simulate`` falls back to solve_ivp with an :class:`IntegratorFallbackWarning` naming the
+reason, as the C backend falls back to NumPy.
+
+Module layout (data flows one way): robot -> integrator, ivp -> simulate -> trajectory ->
+plots / command. This module re-exports the names that used to live here (paper_case,
+PAPER_CASES, Trajectory, relative_error, robot_description, ...) from cases, trajectory and
+description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.command`.
 """
-import dataclasses
-import json
 import math
 import sys
-import time
 import warnings
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-from scipy import integrate
 
-from .robot import IllConditionedWarning, Robot, SingularityWarning
-
-# ---- the paper's cases (MODEL.md, "The paper's three simulation cases") ---------------------
-PAPER_KAPPA = 0.13
-PAPER_DURATION = 2.0
-PAPER_CASES = {
-    "free-fall": dict(phi=-math.pi / 2, tau=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                      frame_interval=0.05,
-                      description="zero actuation, released at rest (paper Figs. 4, 5)"),
-    "in-plane": dict(phi=math.pi / 2, tau=[-180.0, 0.0, 0.0, -60.0, 0.0, 0.0],
-                     frame_interval=0.067,
-                     description="in-plane bending, tau_act,ip of Eq. 42 (paper Fig. 6)"),
-    "out-of-plane": dict(phi=-math.pi / 2, tau=[0.0, -60.0, 60.0, 0.0, 60.0, -60.0],
-                         frame_interval=0.067,
-                         description="out-of-plane bending, tau_act,op of Eq. 43 "
-                                     "(paper Figs. 6, 7)"),
-}
-
-
-def paper_case(name, **robot_options):
-    """(robot, q0, qd0, tau_act) of one of the paper's cases: "free-fall", "in-plane",
-    "out-of-plane" (MODEL.md's table). Both segments start at rest with kappa = 0.13 1/m at
-    their rest length (theta_i = 0.13 L0, r_i = 1/0.13). robot_options go to Robot.paper
-    (backend, mass_model, gravity, ...)."""
-    if name not in PAPER_CASES:
-        raise ValueError(f"unknown case {name!r}; choose one of {sorted(PAPER_CASES)}")
-    case = PAPER_CASES[name]
-    robot = Robot.paper(**robot_options)
-    if robot.n_segments != 2:
-        raise ValueError("the paper's cases are for two segments")
-    q0 = robot.state_from_curvature([PAPER_KAPPA] * 2, [case["phi"]] * 2)
-    return robot, q0, np.zeros(robot.n_dof), np.array(case["tau"], dtype=float)
-
+from . import integrator as _cvode
+from . import ivp as _ivp
+from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa: F401
+from .description import robot_description, robot_from_description  # noqa: F401
+from .progress import Progress as _Progress
+from .robot import IllConditionedWarning, MASS_CONDITION_WARNING
+from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
+                         energy_drift, relative_error)
 
 # ---- solver defaults ---------------------------------------------------------------------
-#: Chosen by measurement (docs/simulation.md, "Choosing the solver"): per backend, the
-#: cheapest setting (wall time) that keeps all three paper cases, with both mass models,
-#: within 1e-5 (the required 1e-4 with a safety factor of 10) of a DOP853 rtol=1e-12
-#: reference, in the metric of :func:`relative_error`. On the C backend the solver's own
-#: overhead per step dominates, so LSODA (Adams, few rhs calls per step) wins; on the NumPy
-#: backend each rhs call costs ~1 ms, so Radau wins with the fewest calls (its
-#: finite-difference Jacobian is one batched call).
-DEFAULT_SOLVERS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
-                   "numpy": dict(method="Radau", rtol=1e-4, atol=1e-6)}
+#: The default integrator per backend, chosen by measurement (docs/simulation.md,
+#: ccdyn_gen.bench_simulate). C backend: the compiled CVODE loop, Adams (variable order) with
+#: Newton iteration and a dense difference-quotient Jacobian, rtol 1e-6, atol 1e-8: within
+#: 3e-6 of a CVODE rtol 1e-12 reference on all three paper cases (metric of
+#: :func:`relative_error`), the fastest of Adams/BDF x Newton/fixed-point at that accuracy
+#: (fixed point fails on the stiff axial modes; BDF takes 1.1-2.3x the steps). NumPy
+#: backend: solve_ivp Radau, each rhs call there costs ~1 ms, so the fewest calls win.
+DEFAULT_SOLVERS = {"c": dict(integrator="cvode", method="adams", rtol=1e-6, atol=1e-8),
+                   "numpy": dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6)}
 DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
+#: solve_ivp's defaults per backend (integrator="solve_ivp" and the fallback). On the C
+#: backend the solver's own overhead per step dominates, so LSODA (Adams, few rhs calls per
+#: step) wins; on the NumPy backend Radau (fewest calls; batched finite-difference Jacobian).
+SOLVE_IVP_DEFAULTS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
+                      "numpy": dict(method="Radau", rtol=1e-4, atol=1e-6)}
+INTEGRATORS = ("cvode", "solve_ivp")
+CVODE_METHODS = tuple(_cvode.METHODS)
+#: Options of simulate that only the cvode integrator takes (others go to solve_ivp).
+CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order")
 #: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
 #: 0 at a finite length drives r_i = L_i / theta_i and rdot_i ~ 1 / theta_i^2 to infinity;
 #: below theta ~ 1e-5 the step size collapses (DOP853 needs ~1e6 rhs calls to go from
 #: theta = 1e-5 to 1e-6), so the default stops at 1e-4 (kappa L ~ 1e-4: straight).
 THETA_MIN = 1e-4
 R_MIN = 1e-6
+#: Bending chart (tx, ty, L): stop when L_i falls to LENGTH_MARGIN * L0_i.
+LENGTH_MARGIN = 1e-6
 DEFAULT_OUTPUT_STEP = 1e-3
+#: The chart simulate integrates in when not told (chart=None): the robot's own. Set to
+#: "bending" to integrate paper-chart robots in the bending chart (through straight).
+DEFAULT_CHART = None
 
 
 class SimulationStopped(RuntimeWarning):
     """The simulation stopped before the requested duration (see Trajectory.message)."""
 
 
-def relative_error(t, q, t_ref, q_ref):
-    """Error of a trajectory q(t) against a reference, as used to choose the solver:
-
-        max over coordinates k of  max_t |q_k(t) - q_ref,k(t)| / max_t |q_ref,k(t)|
-
-    (q_ref interpolated linearly onto t when the grids differ; both are normally on the
-    same output grid). Coordinates only (theta, r, phi), not velocities.
-    """
-    q, q_ref = np.asarray(q), np.asarray(q_ref)
-    if len(t) != len(t_ref) or not np.allclose(t, t_ref, rtol=0, atol=1e-12):
-        q_ref = np.stack([np.interp(t, t_ref, q_ref[:, k]) for k in range(q_ref.shape[1])],
-                         axis=1)
-    scale = np.max(np.abs(q_ref), axis=0)
-    return float(np.max(np.max(np.abs(q - q_ref), axis=0) / scale))
+class IntegratorFallbackWarning(RuntimeWarning):
+    """The compiled CVODE loop is unavailable; simulate used solve_ivp instead."""
 
 
-# ---- trajectories --------------------------------------------------------------------------
-def robot_description(robot):
-    """A JSON-able description of a Robot (what Trajectory.robot holds)."""
-    return dict(n_segments=robot.n_segments, backend=robot.backend,
-                mass_model=robot.mass_model, gravity=[float(g) for g in robot.gravity],
-                base_rotation=robot.base_rotation.tolist(),
-                base_position=[float(p) for p in robot.base_position],
-                segments=[dataclasses.asdict(seg) for seg in robot.segments])
-
-
-def robot_from_description(desc, **overrides):
-    """Rebuild the Robot that a Trajectory was computed with (backend etc. may be changed)."""
-    from .robot import Segment
-    options = dict(gravity=desc["gravity"], base_rotation=desc["base_rotation"],
-                   base_position=desc["base_position"], mass_model=desc["mass_model"],
-                   backend=desc.get("backend", "c"))
-    options.update(overrides)
-    return Robot([Segment(**s) for s in desc["segments"]], **options)
-
-
-def column_names(n_segments):
-    """The CSV columns: t, theta_1, r_1, phi_1, ..., thetadot_1, ..., tau_1, ..., energy."""
-    coords = [f"{c}_{i}" for i in range(1, n_segments + 1) for c in ("theta", "r", "phi")]
-    rates = [f"{c}dot_{i}" for i in range(1, n_segments + 1) for c in ("theta", "r", "phi")]
-    taus = [f"tau_{k}" for k in range(1, 3 * n_segments + 1)]
-    return ["t"] + coords + rates + taus + ["energy"]
-
-
-_META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "status", "message",
-                "solver", "duration", "notes")
-
-
-@dataclass
-class Trajectory:
-    """A simulated trajectory sampled at K times.
-
-    t (K,); q, qd, tau (K, 3N): coordinates, rates and actuator forces tau_act(t, q, qd);
-    energy (K,): total energy T + V (kinetic, potential separately in .kinetic, .potential).
-    Metadata: case (name or None), robot (robot_description dict), n_rhs (number of states
-    at which the forward dynamics was evaluated), n_calls (number of calls of the right-hand
-    side; smaller than n_rhs when an implicit method evaluates its finite-difference Jacobian
-    in one batched call), n_steps (accepted solver steps, counted by an event function,
-    which solve_ivp evaluates once per accepted step), wall_time
-    (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
-    solver or the dynamics failed), message, solver (method and options), duration
-    (requested, s), notes (summaries of the warnings the dynamics issued, e.g. an
-    ill-conditioned mass matrix near straight).
-    """
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    tau: np.ndarray
-    energy: np.ndarray
-    kinetic: np.ndarray = None
-    potential: np.ndarray = None
-    case: str = None
-    robot: dict = field(default_factory=dict)
-    n_rhs: int = 0
-    n_calls: int = 0
-    n_steps: int = 0
-    wall_time: float = 0.0
-    status: int = 0
-    message: str = ""
-    solver: dict = field(default_factory=dict)
-    duration: float = None
-    notes: list = field(default_factory=list)
-
-    @property
-    def success(self):
-        return self.status == 0
-
-    @property
-    def n_segments(self):
-        return self.q.shape[1] // 3
-
-    @property
-    def kappa(self):
-        """Curvatures kappa_i = 1 / r_i, shape (K, N)."""
-        return 1.0 / self.q[:, 1::3]
-
-    @property
-    def real_time_factor(self):
-        """Simulated time per wall-clock second (> 1: faster than real time)."""
-        span = float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
-        return span / self.wall_time if self.wall_time > 0 else math.inf
-
-    def save(self, path):
-        """Write .npz (exact, with metadata) or .csv (header row + %.17g floats) by suffix."""
-        path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix == ".npz":
-            meta = {name: getattr(self, name) for name in _META_FIELDS}
-            arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, energy=self.energy)
-            for name in ("kinetic", "potential"):
-                if getattr(self, name) is not None:
-                    arrays[name] = getattr(self, name)
-            np.savez(path, metadata=np.array(json.dumps(meta, default=_json_default)), **arrays)
-        elif suffix == ".csv":
-            data = np.column_stack([self.t, self.q, self.qd, self.tau, self.energy])
-            header = ",".join(column_names(self.n_segments))
-            np.savetxt(path, data, delimiter=",", fmt="%.17g", header=header, comments="")
-        else:
-            raise ValueError(f"unknown trajectory format {path.suffix!r}: use .npz or .csv")
-        return path
-
-    @classmethod
-    def load(cls, path):
-        """Read a trajectory written by :meth:`save` (.npz or .csv)."""
-        path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["metadata"]))
-                arrays = {k: data[k] for k in data.files if k != "metadata"}
-            return cls(**arrays, **{k: v for k, v in meta.items() if k in _META_FIELDS})
-        if suffix == ".csv":
-            with open(path) as fh:
-                header = fh.readline().strip().split(",")
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-            n = (len(header) - 2) // 3
-            if len(header) != 3 * n + 2 or n % 3 or header != column_names(n // 3):
-                raise ValueError(f"{path}: not a ccdyn trajectory CSV (header {header[:4]}...)")
-            return cls(t=data[:, 0], q=data[:, 1:1 + n], qd=data[:, 1 + n:1 + 2 * n],
-                       tau=data[:, 1 + 2 * n:1 + 3 * n], energy=data[:, -1])
-        raise ValueError(f"unknown trajectory format {path.suffix!r}: use .npz or .csv")
-
-
-def _json_default(obj):
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, type):
-        return obj.__name__
-    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
-
-
-# ---- the integrator ------------------------------------------------------------------------
-class _Progress:
-    """A cheap one-line progress display on stderr (redrawn at most every 0.2 s)."""
-
-    def __init__(self, enabled, duration, stream=None):
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.duration = duration
-        self.start = time.perf_counter()
-        self.last = -math.inf
-        self.shown = False
-
-    def update(self, t, n_rhs, force=False):
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if not force and now - self.last < 0.2:
-            return
-        self.last = now
-        frac = min(max(t / self.duration, 0.0), 1.0) if self.duration > 0 else 1.0
-        bar = "#" * int(20 * frac)
-        self.stream.write(f"\r[ccdyn] [{bar:<20}] t = {t:.3f}/{self.duration:g} s "
-                          f"({100 * frac:5.1f}%), {n_rhs} rhs calls, {now - self.start:.1f} s")
-        self.stream.flush()
-        self.shown = True
-
-    def close(self, t, n_rhs):
-        if self.enabled:
-            self.update(t, n_rhs, force=True)
-            if self.shown:
-                self.stream.write("\n")
-                self.stream.flush()
-
-
-_FAILURES = (ValueError, np.linalg.LinAlgError, FloatingPointError)
+def __getattr__(name):  # the command's functions, for code that imported them from here
+    if name in ("run_case", "summary"):
+        from . import command
+        return getattr(command, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _actuation_function(actuation, n_dof):
-    """Normalise actuation to f(t, q, qd) -> tau (n_dof,); also return a description."""
+    """Normalise actuation to f(t, q, qd) -> tau (n_dof,); also return whether it is constant."""
     if actuation is None:
         zero = np.zeros(n_dof)
         return (lambda t, q, qd: zero), True
@@ -299,368 +113,359 @@ def _actuation_function(actuation, n_dof):
     return (lambda t, q, qd: tau), True
 
 
-def _summarize_warnings(caught):
-    """Re-issue the warnings recorded during the integration, except that the (possibly
-    thousands of) per-call ill-conditioning warnings become one note each per category."""
-    notes, groups = [], {}
-    for w in caught:
-        if issubclass(w.category, (IllConditionedWarning, SingularityWarning)):
-            groups.setdefault(w.category, []).append(str(w.message))
+def _choose_integrator(robot, integrator, method):
+    if integrator is None:
+        if method is not None and method not in CVODE_METHODS:
+            return "solve_ivp"
+        return DEFAULT_SOLVERS.get(robot.backend, DEFAULT_SOLVER)["integrator"]
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    if integrator == "cvode" and method is not None and method not in CVODE_METHODS:
+        raise ValueError(f"method {method!r} is not a CVODE method: integrator='cvode' takes "
+                         f"{CVODE_METHODS}; solve_ivp methods need integrator='solve_ivp'")
+    return integrator
+
+
+class _Plan:
+    """Everything a run needs, checked once (shared by the states of a batch)."""
+
+    def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
+                 dynamics_method, theta_min, r_min, chart, case, solver_options):
+        self.robot = robot
+        self.case = case
+        self.duration = float(duration)
+        if not (self.duration > 0 and math.isfinite(self.duration)):
+            raise ValueError(f"duration must be a positive finite number of seconds, got "
+                             f"{duration}")
+        self.n = robot.n_dof
+        if t_eval is None:
+            steps = max(int(round(self.duration / DEFAULT_OUTPUT_STEP)), 1)
+            t_eval = np.linspace(0.0, self.duration, steps + 1)
         else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    for category, messages in groups.items():
-        notes.append(f"{len(messages)} right-hand-side evaluation(s) warned "
-                     f"{category.__name__}; the last: {messages[-1]}")
-    return notes
+            t_eval = np.asarray(t_eval, dtype=float)
+            if t_eval.ndim != 1 or not len(t_eval) or np.any(np.diff(t_eval) <= 0) \
+                    or t_eval[0] < 0 or t_eval[-1] > self.duration * (1 + 1e-12):
+                raise ValueError("t_eval must be increasing times within [0, duration]")
+            t_eval = np.minimum(t_eval, self.duration)
+        self.t_eval = t_eval
+        self.progress = bool(getattr(sys.stderr, "isatty", lambda: False)()) \
+            if progress is None else bool(progress)
+        self.dynamics_method = dynamics_method
+        self.theta_min, self.r_min = theta_min, r_min
+        # the chart of the integration: the robot's own unless told otherwise
+        own = getattr(robot, "coordinates", "paper")
+        self.chart = chart or DEFAULT_CHART or own
+        if self.chart not in ("paper", "bending"):
+            raise ValueError(f"chart must be 'paper' or 'bending', got {self.chart!r}")
+        if self.chart != own and not (own == "paper" and self.chart == "bending"):
+            raise ValueError(f"cannot integrate a {own!r}-chart robot in the {self.chart!r} chart")
+        self.run_robot = robot if self.chart == own else robot.with_options(
+            coordinates=self.chart)
+        self.events = _cvode.edge_events(self.run_robot, self.chart, theta_min, r_min,
+                                         LENGTH_MARGIN)
+        self.integrator = _choose_integrator(robot, integrator, method)
+        self.solver_options = dict(solver_options)
+        self.cvode = None
+        if self.integrator == "cvode":
+            unknown = set(self.solver_options) - set(CVODE_OPTIONS)
+            if unknown:
+                raise TypeError(f"unknown option(s) for integrator 'cvode': {sorted(unknown)} "
+                                f"(it takes {CVODE_OPTIONS})")
+            try:
+                self.cvode = _cvode.load_integrator()
+            except _cvode.IntegratorUnavailable as exc:
+                warnings.warn(f"ccdyn: the compiled CVODE loop is unavailable, using solve_ivp "
+                              f"instead: {exc}", IntegratorFallbackWarning, stacklevel=4)
+                self.integrator = "solve_ivp"
+                method = None
+                for name in ("nonlinear", "max_steps", "max_order"):
+                    self.solver_options.pop(name, None)
+        if self.integrator == "cvode":
+            defaults = DEFAULT_SOLVERS["c"]
+        else:
+            defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
+        self.method = defaults["method"] if method is None else method
+        same = self.method == defaults["method"]
+        self.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
+        self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
+
+    # ---- one state -------------------------------------------------------------------------
+    def check_state(self, q0, qd0, where=""):
+        n = self.n
+        q0 = np.array(q0, dtype=float)
+        qd0 = np.array(qd0, dtype=float) if qd0 is not None else np.zeros(n)
+        if q0.shape != (n,) or qd0.shape != (n,):
+            raise ValueError(f"q0{where} and qd0{where} must have shape ({n},); got {q0.shape}, "
+                             f"{qd0.shape}")
+        self.robot.forward_dynamics(q0, qd0, np.zeros(n))  # validates q0 (chart, finite)
+        own = getattr(self.robot, "coordinates", "paper")
+        if own == "paper" and self.chart == "paper" and (
+                np.min(q0[0::3]) <= self.theta_min or np.min(q0[1::3]) <= self.r_min):
+            raise ValueError(f"q0{where} is at or beyond the edge of the valid region "
+                             f"(theta_i <= {self.theta_min} or r_i <= {self.r_min})")
+        if own == "bending" and np.any(q0[2::3] <= LENGTH_MARGIN * self.robot.rest_lengths()):
+            raise ValueError(f"q0{where} is at or beyond the edge of the valid region "
+                             f"(L_i <= {LENGTH_MARGIN:g} L0_i)")
+        return q0, qd0
+
+    def _to_run_chart(self, q0, qd0):
+        if self.run_robot is self.robot:
+            return q0, qd0
+        from .charts import to_bending
+        return to_bending(q0, qd0)
+
+    def actuation_in_run_chart(self, actuation):
+        """Callable actuation sees the robot's own chart even when integrating in another."""
+        if not callable(actuation) or self.run_robot is self.robot:
+            return actuation
+        from .charts import to_paper
+
+        def in_own_chart(t, u, ud):
+            q, qd = to_paper(u, ud)
+            return actuation(t, q, qd)
+        return in_own_chart
+
+    def run(self, q0, qd0, actuation, bar=None):
+        """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
+        integration chart."""
+        y0 = self._to_run_chart(q0, qd0)
+        if self.integrator == "cvode":
+            options = dict(self.solver_options)
+            on_chunk = bar.update if bar is not None and bar.enabled else None
+            return _cvode.integrate(self.run_robot, y0[0], y0[1], self.duration,
+                                    self.actuation_in_run_chart(actuation), self.t_eval,
+                                    method=self.method, rtol=self.rtol, atol=self.atol,
+                                    dynamics_method=self.dynamics_method, events=self.events,
+                                    on_chunk=on_chunk, **options)
+        tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
+        return _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
+                          self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
+                          dynamics_method=self.dynamics_method, events=self.events, bar=bar,
+                          **self.solver_options)
+
+    def solver_info(self):
+        if self.integrator == "cvode":
+            info = dict(integrator="cvode", method=self.method,
+                        nonlinear=self.solver_options.get("nonlinear",
+                                                          _cvode.DEFAULT_NONLINEAR),
+                        rtol=self.rtol, atol=_scalar(self.atol),
+                        dynamics_method=self.dynamics_method,
+                        sundials=self.cvode.sundials_version)
+            info.update({k: v for k, v in self.solver_options.items()
+                         if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
+        else:
+            solver_cls = _ivp.solver_class(self.method)
+            options = dict(self.solver_options)
+            if isinstance(solver_cls, type) and issubclass(solver_cls, (
+                    _ivp.integrate.Radau, _ivp.integrate.BDF)):
+                options.setdefault("vectorized", True)
+            info = dict(integrator="solve_ivp",
+                        method=getattr(solver_cls, "__name__", str(solver_cls)),
+                        rtol=self.rtol, atol=_scalar(self.atol),
+                        dynamics_method=self.dynamics_method,
+                        **{k: v for k, v in options.items()
+                           if isinstance(v, (int, float, str, bool))})
+        if self.chart != getattr(self.robot, "coordinates", "paper"):
+            info["chart"] = self.chart
+        return info
+
+    def trajectory(self, result, actuation):
+        """The Trajectory of one run (in the robot's own chart), and its notes."""
+        robot, n = self.robot, self.n
+        t, q, qd = result.t, result.q, result.qd
+        notes = list(result.notes)
+        energy_robot = self.run_robot
+        if len(t):
+            kinetic, potential = energy_robot.energy(q, qd)
+        else:
+            kinetic = potential = np.empty(0)
+        if self.run_robot is not robot and len(t):
+            q, qd, straight = _to_paper_rows(q, qd)
+            if straight:
+                notes.append(f"{straight} output sample(s) with a straight segment (theta = 0) "
+                             "have no paper coordinates: NaN there")
+        tau_fn, constant = _actuation_function(actuation, n)
+        if constant:
+            tau = np.tile(tau_fn(0.0, None, None), (len(t), 1))
+        else:
+            tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
+        if self.integrator == "cvode":
+            notes += _conditioning_notes(robot, q, self.chart)
+            stats = dict(result.stats)
+            n_rhs = n_calls = stats["dynamics_calls"]
+            n_steps = stats["steps"]
+        else:
+            stats = dict(result.stats)
+            n_rhs, n_calls, n_steps = (stats.pop("dynamics_calls"), stats.pop("rhs_calls"),
+                                       stats["steps"])
+        return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
+                          kinetic=kinetic, potential=potential, case=self.case,
+                          robot=robot_description(robot), n_rhs=int(n_rhs),
+                          n_calls=int(n_calls), n_steps=int(n_steps),
+                          wall_time=result.wall_time, status=result.status,
+                          message=result.message, solver=self.solver_info(),
+                          duration=self.duration, notes=notes, stats=stats)
+
+
+def _scalar(value):
+    arr = np.asarray(value, dtype=float)
+    return float(arr) if arr.ndim == 0 else arr.tolist()
+
+
+def _to_paper_rows(u, ud):
+    """Paper coordinates of bending-chart states; rows with a straight segment become NaN."""
+    from .charts import to_paper
+    theta = np.hypot(u[:, 0::3], u[:, 1::3])
+    ok = (theta > 0).all(axis=1)
+    q = np.full(u.shape, np.nan)
+    qd = np.full(ud.shape, np.nan)
+    if ok.any():
+        q[ok], qd[ok] = to_paper(u[ok], ud[ok])
+    return q, qd, int((~ok).sum())
+
+
+def _conditioning_notes(robot, q, chart):
+    """The compiled loop does not warn per evaluation: check the output samples near
+    straight (paper chart) for an ill-conditioned mass matrix, as the Python API would."""
+    if chart != "paper" or not len(q):
+        return []
+    near = np.isfinite(q).all(axis=1) & (q[:, 0::3].min(axis=1) < 1e-3)
+    if not near.any():
+        return []
+    cond = robot.mass_matrix_condition(q[near])
+    bad = cond > MASS_CONDITION_WARNING
+    if not bad.any():
+        return []
+    worst = float(np.max(cond))
+    return [f"{int(bad.sum())} output sample(s) near straight have an ill-conditioned mass "
+            f"matrix (scaled condition number up to {worst:.3g}): qdd there is accurate only "
+            f"to about {worst * 2.2e-16:.1g} relative"]
 
 
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
-             method=None, rtol=None, atol=None, dynamics_method="direct",
-             theta_min=THETA_MIN, r_min=R_MIN, case=None, **solver_options):
-    """Integrate qdd = robot.forward_dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
+             integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
+             theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
+             **solver_options):
+    """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
-    actuation: None (zero), a constant vector tau_act (length 3N), or a callable
-      f(t, q, qd) -> tau_act.
+    q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
+      by the batch); a batch returns a list of B Trajectory, each equal to the single run
+      of its state, integrated on `threads` threads (default: all CPUs) by the compiled loop.
+    actuation: None (zero), a constant vector tau_act (3N,) (in a batch also (B, 3N), one per
+      state), or a callable f(t, q, qd) -> tau_act. With integrator="cvode" a callable is
+      called from C through a cffi callback at every rhs evaluation: it costs the GIL and a
+      Python call per evaluation, ~5 us on top of the ~4 us of the C evaluation (the 2 s
+      in-plane case: 0.10 s instead of 0.044 s with a constant vector; solve_ivp: 1.8 s).
     t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
-      run stops early), passed to solve_ivp; the solver's own steps are independent of it
-      (solve_ivp interpolates each step's dense output onto it).
+      run stops early); the solver's steps are independent of it (dense output).
     progress: show a progress line on stderr (default: when stderr is a terminal).
-    method, rtol, atol: the SciPy solver ("RK45", "DOP853", "Radau", "BDF", "LSODA" or an
-      OdeSolver subclass) and its tolerances. Defaults (DEFAULT_SOLVERS), chosen by
-      measurement: C backend LSODA rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4
-      atol 1e-6 (finite-difference Jacobian, one batched call per Jacobian). Error metric
-      (relative_error): max over coordinates k of max_t |q_k - q_ref,k| / max_t |q_ref,k|
-      on the 1 ms output grid, against DOP853 rtol 1e-12 atol 1e-14 (which agrees with
-      Radau rtol 1e-11 to 3e-13). Requirement: <= 1e-4 for all three paper cases with both
-      mass models over 2 s; chosen with a 10x margin (<= 1e-5). Totals over the six runs
-      (C backend, 2-CPU machine; docs/simulation.md has every case):
-
-        method  rtol   atol   max error  rhs evals  wall (C)
-        LSODA   1e-6   1e-8   5.0e-6     115k       2.2 s    <- default, C
-        LSODA   1e-5   1e-7   3.2e-5     110k       2.0 s
-        Radau   1e-4   1e-6   8.3e-6      72k       3.2 s    <- default, NumPy (fewest calls)
-        Radau   3e-4   3e-6   3.3e-5      49k       3.1 s
-        DOP853  1e-5   1e-7   5.1e-6     144k       3.0 s
-        DOP853  1e-4   1e-6   6.4e-5     117k       2.3 s
-        RK45    1e-5   1e-7   1.2e-5     143k       3.0 s
-        RK23    1e-5   1e-7   1.2e-4     108k       2.8 s    (fails)
-        BDF     1e-6   1e-8   8.7e-6     170k      12.6 s
-
-      Explicit methods are held near their stability limit by the extension mode
-      (E A / L0 ~ 2e5 N/m), so loosening their tolerances buys little; the NumPy backend's
-      ~1 ms per call makes the number of calls what counts there. Other keywords go to
-      solve_ivp and the solver (max_step, first_step, vectorized, ...; Radau and BDF default
-      to vectorized=True: one batched call per finite-difference Jacobian).
+    integrator: "cvode" (default on the C backend: the compiled loop) or "solve_ivp"
+      (default on the NumPy backend, and when `method` is a SciPy solver name).
+    method, rtol, atol: cvode: "adams" (default) or "bdf"; solve_ivp: "RK45", "DOP853",
+      "Radau", "BDF", "LSODA" or an OdeSolver subclass. Defaults: DEFAULT_SOLVERS (cvode
+      Adams rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4 atol 1e-6) and
+      SOLVE_IVP_DEFAULTS (C backend LSODA rtol 1e-6 atol 1e-8), chosen by measurement
+      (docs/simulation.md). Other keywords: for cvode nonlinear ("newton" | "fixed-point"),
+      max_steps (whole run), first_step, max_step, max_order; for solve_ivp, its options
+      (max_step, first_step, vectorized, ...; Radau and BDF default to vectorized=True).
     dynamics_method: forward_dynamics method, "direct" (default) or "paper" (Eq. 40).
-    theta_min, r_min: the edge of the valid region (defaults THETA_MIN = 1e-4, R_MIN = 1e-6).
-      Terminal events stop the run when any theta_i or r_i falls to these values (theta ->
-      0 at finite length sends r and rdot ~ 1/theta^2 to infinity: from theta = 1e-5 to
-      1e-6 DOP853 needs ~1e6 rhs calls, hence 1e-4); the trajectory then ends at the event, status 1,
-      with a message and a SimulationStopped warning (solve_ivp events: one per theta_i and
-      r_i, terminal, direction -1). A ValueError, LinAlgError or FloatingPointError raised
-      by the dynamics also stops the run (status -1, the first failure's time and error in
-      the message, a SimulationStopped warning) and returns the part computed up to the last
-      accepted step before it.
+    theta_min, r_min: the edge of the valid region of the paper chart (defaults THETA_MIN =
+      1e-4, R_MIN = 1e-6): terminal events stop the run when any theta_i or r_i falls to
+      these values (theta -> 0 at finite length sends r and rdot ~ 1/theta^2 to infinity);
+      in the bending chart when any L_i falls to LENGTH_MARGIN * L0_i. The trajectory then
+      ends at the event, status 1, with a message and a SimulationStopped warning. A failure
+      of the dynamics (a ValueError, LinAlgError or FloatingPointError of the Python API, a
+      nonzero status of the C kernels) also stops the run (status -1, the failure's time and
+      error in the message, a SimulationStopped warning) and returns the part computed up to
+      the last accepted step before it.
+    chart: integrate in this chart ("paper" or "bending"; default: the robot's own). A
+      paper-chart robot integrated in the bending chart passes through straight; its
+      trajectory is converted back to the paper chart (NaN at exactly straight samples).
     case: a name stored in the trajectory's metadata.
 
-    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata).
+    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
-    defaults = DEFAULT_SOLVERS.get(robot.backend, DEFAULT_SOLVER)
-    if method is None:
-        method = defaults["method"]
-    same = method == defaults["method"]
-    if rtol is None:
-        rtol = defaults["rtol"] if same else 1e-6
-    if atol is None:
-        atol = defaults["atol"] if same else 1e-8
-    duration = float(duration)
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration must be a positive finite number of seconds, got {duration}")
-    n = robot.n_dof
-    q0 = np.array(q0, dtype=float)
-    qd0 = np.array(qd0, dtype=float) if qd0 is not None else np.zeros(n)
-    if q0.shape != (n,) or qd0.shape != (n,):
-        raise ValueError(f"q0 and qd0 must have shape ({n},); got {q0.shape}, {qd0.shape}")
-    robot.forward_dynamics(q0, qd0, np.zeros(n))  # validates q0 (theta, r > 0, finite)
-    if np.min(q0[0::3]) <= theta_min or np.min(q0[1::3]) <= r_min:
-        raise ValueError(f"q0 is at or beyond the edge of the valid region "
-                         f"(theta_i <= {theta_min} or r_i <= {r_min})")
-    tau_fn, tau_constant = _actuation_function(actuation, n)
-    if t_eval is None:
-        steps = max(int(round(duration / DEFAULT_OUTPUT_STEP)), 1)
-        t_eval = np.linspace(0.0, duration, steps + 1)
-    else:
-        t_eval = np.asarray(t_eval, dtype=float)
-        if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 \
-                or t_eval[-1] > duration * (1 + 1e-12):
-            raise ValueError("t_eval must be increasing times within [0, duration]")
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-
-    solver_cls = integrate._ivp.ivp.METHODS.get(method, method) if isinstance(method, str) \
-        else method
-    if isinstance(solver_cls, str):
-        raise ValueError(f"unknown method {method!r}")
-    implicit = isinstance(solver_cls, type) and issubclass(solver_cls,
-                                                           (integrate.Radau, integrate.BDF))
-    counter = [0, 0]  # states evaluated, function calls
-    failure = []  # [(t, exception)]: the FIRST failure of the dynamics
-    ok = [0.0, None]  # the last accepted step that no failure precedes: t, y (None: y0)
-    stepping = [0.0, 0]  # largest accepted step time seen by the step event, accepted steps
-    bar = _Progress(progress, duration)
-
-    def failed(t, exc):
-        if not failure:
-            failure.append((t, exc))
-
-    def failure_value(qd):
-        """What rhs returns where the dynamics failed. NaN: the explicit methods then reject
-        the step (NaN error estimate) and shrink it until solve_ivp gives up (status -1).
-        Radau and BDF, however, put the derivative at the current point into their
-        finite-difference Jacobian, and scipy.linalg.lu_factor raises on NaN, which would
-        lose the part already computed; for them a finite value (qd, qdd = 0). Whatever
-        the solver does with it, the failure event below ends the run at the end of the
-        step, and everything after the last accepted step before the failure is dropped,
-        so no value computed from it is returned."""
-        if implicit:
-            return np.concatenate([qd, np.zeros_like(qd)])
-        return np.full((2 * n,) + qd.shape[1:], np.nan)
-
-    def rhs(t, y):
-        if y.ndim == 1 or y.shape[1] > 1:
-            counter[1] += 1
-            if bar.enabled:
-                bar.update(t, counter[0])
-        if y.ndim == 2 and y.shape[1] == 1:  # vectorized solver, one state: the 1-D path
-            return rhs(t, y[:, 0])[:, None]
-        if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
-            q, qd = y[:n].T, y[n:].T
-            if tau_constant:
-                tau = np.broadcast_to(tau_fn(t, q[0], qd[0]), q.shape)
-            else:
-                tau = np.stack([tau_fn(t, q[k], qd[k]) for k in range(q.shape[0])])
-            counter[0] += q.shape[0]
-            try:
-                qdd = robot.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
-                                             np.ascontiguousarray(tau), method=dynamics_method)
-            except _FAILURES as exc:
-                failed(t, exc)
-                return failure_value(qd.T)
-            return np.concatenate([qd.T, qdd.T])
-        q, qd = y[:n], y[n:]
-        counter[0] += 1
-        tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
-        try:
-            qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method)
-        except _FAILURES as exc:
-            failed(t, exc)
-            return failure_value(qd)
-        return np.concatenate([qd, qdd])
-
-    # Terminal events (solve_ivp): the edge of the valid region, one function per theta_i
-    # and r_i, positive inside, fired when falling through zero.
-    def edge_event(k, threshold):
-        def event(t, y):
-            return y[k] - threshold
-        event.terminal, event.direction = True, -1
-        return event
-
-    N = robot.n_segments
-    edge_events = [edge_event(3 * i, theta_min) for i in range(N)] \
-        + [edge_event(3 * i + 1, r_min) for i in range(N)]
-    edge_names = [f"theta_{i + 1} reached {theta_min:g}" for i in range(N)] \
-        + [f"r_{i + 1} reached {r_min:g}" for i in range(N)]
-
-    def failure_event(t, y):
-        """+1 while the dynamics has not failed, then -1 after the last good step.
-
-        solve_ivp evaluates the events once at t0 and once after every accepted step (and,
-        in the step where an event changes sign, at interpolated times inside that step to
-        locate it). A failure of the dynamics (recorded by rhs) makes explicit methods
-        reject the step (NaN error estimate) until the step size underflows (status -1),
-        but an implicit method or LSODA may accept a step whose error estimate or end
-        derivative is NaN, or that its Jacobian evaluation saw failing. This event stops
-        solve_ivp at the end of the first accepted step after a failure: it returns +1 up
-        to the last accepted step that no failure precedes (ok[0]) and -1 after it, so the
-        root bracket [t_old, t] of that step has a sign change and brentq returns ~ok[0].
-        It also counts the accepted steps (calls at a new, later time)."""
-        if t > stepping[0]:
-            stepping[0] = t
-            stepping[1] += 1
-            if not failure:
-                ok[0], ok[1] = t, np.array(y, dtype=float)
-        return 1.0 if not failure or t <= ok[0] else -1.0
-
-    failure_event.terminal, failure_event.direction = True, -1
-
-    options = dict(solver_options)
-    if implicit:
-        options.setdefault("vectorized", True)
-    vectorized = bool(options.get("vectorized", False))
-    y0 = np.concatenate([q0, qd0])
-
-    wall0 = time.perf_counter()
-    status, message = 0, "reached the end of the requested duration"
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", IllConditionedWarning)
-        warnings.simplefilter("always", SingularityWarning)
-        sol = integrate.solve_ivp(rhs, (0.0, max(duration, float(t_eval[-1]))), y0,
-                                  method=solver_cls, t_eval=t_eval, dense_output=False,
-                                  events=[failure_event] + edge_events,
-                                  vectorized=vectorized, rtol=rtol, atol=atol,
-                                  **{k: v for k, v in options.items() if k != "vectorized"})
-    wall = time.perf_counter() - wall0
-    notes = _summarize_warnings(caught)
-
-    t = np.asarray(sol.t, dtype=float)
-    y = np.asarray(sol.y, dtype=float).T.reshape(-1, 2 * n)
-    if len(t) and t[0] == 0.0:
-        y[0] = y0  # the initial state exactly (LSODA's interpolant is not exact at t0)
-    if failure:
-        # status -1 from the solver (steps rejected down to the minimal step) or the
-        # failure event: keep the outputs up to the last accepted step before the failure,
-        # and that step's state
-        t_fail, err = failure[0]
-        status = -1
-        message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
-                   f"returning the trajectory up to the last accepted step")
-        keep = t <= ok[0]
-        t, y = t[keep], y[keep]
-        if ok[1] is not None and (not len(t) or t[-1] < ok[0]):
-            t, y = np.append(t, ok[0]), np.vstack([y, ok[1]])
-    elif sol.status == 1:
-        hits = [(float(te[0]), k) for k, te in enumerate(sol.t_events[1:]) if len(te)]
-        t_stop, k_stop = min(hits)
-        if not len(t) or t[-1] < t_stop:
-            t, y = np.append(t, t_stop), np.vstack([y, sol.y_events[k_stop + 1][0]])
-        status = 1
-        message = (f"stopped at t = {t_stop:.6g} s at the edge of the valid region: "
-                   f"{edge_names[k_stop]}")
-    elif sol.status != 0:
-        status = -1
-        message = f"solver failed at t = {(t[-1] if len(t) else 0.0):.6g} s: {sol.message}"
-    t_last = t[-1] if len(t) else 0.0
-    bar.close(t_last, counter[0])
-
-    # keep only valid, finite states (interpolants may not be trusted past a failure)
-    good = np.isfinite(y).all(axis=1) & (y[:, 0:n:3] > 0).all(axis=1) \
-        & (y[:, 1:n:3] > 0).all(axis=1)
-    if not good.all():
-        first_bad = int(np.argmin(good))
-        t, y = t[:first_bad], y[:first_bad]
-        if status == 0:
-            status, message = -1, "non-finite or invalid interpolated state; truncated"
-    n_steps = stepping[1]
-    q, qd = y[:, :n], y[:, n:]
-    tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
-    if len(t):
-        kinetic, potential = robot.energy(q, qd)
-    else:
-        kinetic = potential = np.empty(0)
-    if status != 0:
-        warnings.warn(message, SimulationStopped, stacklevel=2)
-    for note in notes:
+    plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
+                 dynamics_method, theta_min, r_min, chart, case, solver_options)
+    q0_arr = np.asarray(q0, dtype=float)
+    if q0_arr.ndim == 2:
+        return _simulate_batch(plan, q0_arr, qd0, actuation, threads)
+    q0, qd0 = plan.check_state(q0, qd0)
+    _actuation_function(actuation, plan.n)  # checks a constant actuation
+    bar = _Progress(plan.progress, plan.duration)
+    result = plan.run(q0, qd0, actuation, bar)
+    bar.close(float(result.t[-1]) if len(result.t) else 0.0,
+              result.stats.get("dynamics_calls", 0))
+    traj = plan.trajectory(result, actuation)
+    if traj.status != 0:
+        warnings.warn(traj.message, SimulationStopped, stacklevel=2)
+    for note in traj.notes:
         warnings.warn(note, IllConditionedWarning, stacklevel=2)
-    solver_info = dict(method=getattr(solver_cls, "__name__", str(solver_cls)), rtol=rtol,
-                       atol=atol, dynamics_method=dynamics_method,
-                       **{k: v for k, v in options.items()
-                          if isinstance(v, (int, float, str, bool))})
-    return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential, kinetic=kinetic,
-                      potential=potential, case=case, robot=robot_description(robot),
-                      n_rhs=counter[0], n_calls=counter[1], n_steps=n_steps, wall_time=wall, status=status,
-                      message=message, solver=solver_info, duration=duration, notes=notes)
+    return traj
 
 
-# ---- energy bookkeeping --------------------------------------------------------------------
-def actuator_lengths(robot, q):
-    """l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (MODEL.md), shape (..., 3N)."""
-    q = np.asarray(q, dtype=float)
-    R = np.array([seg.radius for seg in robot.segments])
-    theta, r, phi = q[..., 0::3], q[..., 1::3], q[..., 2::3]
-    j = np.arange(1, 4)
-    lengths = theta[..., None] * (r[..., None] - R[:, None] * np.cos(
-        2 * np.pi * j / 3 - phi[..., None] - np.pi / 6))
-    return lengths.reshape(q.shape)
+def _simulate_batch(plan, q0s, qd0s, actuation, threads):
+    n = plan.n
+    if q0s.shape[1] != n or not q0s.shape[0]:
+        raise ValueError(f"a batch of initial states must have shape (B, {n}), got "
+                         f"{q0s.shape}")
+    B = q0s.shape[0]
+    qd0s = np.zeros((B, n)) if qd0s is None else np.asarray(qd0s, dtype=float)
+    try:
+        qd0s = np.broadcast_to(qd0s, (B, n))
+    except ValueError:
+        raise ValueError(f"qd0 must have shape ({n},) or ({B}, {n}) for a batch of {B} "
+                         f"states, got {qd0s.shape}") from None
+    if actuation is None or callable(actuation):
+        actuations = [actuation] * B
+    else:
+        tau = np.asarray(actuation, dtype=float)
+        if tau.shape not in ((n,), (B, n)):
+            raise ValueError(f"actuation must be None, a callable, ({n},) or ({B}, {n}) for a "
+                             f"batch of {B} states; got shape {tau.shape}")
+        if not np.isfinite(tau).all():
+            raise ValueError("actuation must be finite")
+        actuations = list(np.broadcast_to(tau, (B, n)))
+    states = [plan.check_state(q0s[b], qd0s[b], where=f"[{b}]") for b in range(B)]
+    bar = _Progress(plan.progress, plan.duration)
+    if plan.integrator == "cvode":
+        import os
+        from concurrent.futures import ThreadPoolExecutor
+        threads = (os.cpu_count() or 1) if threads is None else max(int(threads), 1)
+        done = [0, 0]
 
+        def one(b):
+            result = plan.run(states[b][0], states[b][1], actuations[b])
+            done[0] += 1
+            done[1] += result.stats.get("dynamics_calls", 0)
+            bar.update_batch(done[0], B, done[1])
+            return result
 
-def energy_drift(robot, traj, tau_act=None):
-    """max_t |E'(t) - E'(0)| with E' = T + V - tau_act . l(q): conserved when the damping is
-    zero and tau_act is constant (J_act^T tau_act is then the gradient of tau_act . l)."""
-    e = np.asarray(traj.energy, dtype=float)
-    if tau_act is not None:
-        e = e - actuator_lengths(robot, traj.q) @ np.asarray(tau_act, dtype=float)
-    return float(np.max(np.abs(e - e[0]))) if len(e) else 0.0
-
-
-# ---- the command `ccdyn simulate` ----------------------------------------------------------
-def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
-             figures=True, animation=False, damping=None, quiet=False):
-    """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
-    trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
-    energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
-    at the edge of the valid region is reported in the summary, not as an error).
-    damping: override c of every segment (0 turns damping off; the summary then reports the
-    energy drift)."""
-    from .robot import Segment
-    robot, q0, qd0, tau = paper_case(case, backend=backend, mass_model=mass_model)
-    if damping is not None:
-        robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
-                                                        "damping": float(damping)})
-                                             for s in robot.segments])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
-        traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case)
-    directory = Path(out) / case
-    directory.mkdir(parents=True, exist_ok=True)
-    written = [traj.save(directory / "trajectory.npz"), traj.save(directory / "trajectory.csv")]
-    if figures:
-        from . import plots
-        written += plots.case_figures(traj, robot, directory, animate=animation)
-    if not quiet:
-        print(summary(traj, robot, tau, written))
-    return 0
-
-
-def summary(traj, robot, tau_act, written=()):
-    """The text `ccdyn simulate` prints."""
-    n = robot.n_segments
-    t_end = float(traj.t[-1]) if len(traj.t) else 0.0
-    lines = [f"case:          {traj.case}  ({PAPER_CASES.get(traj.case, {}).get('description', '')})",
-             f"backend:       {robot.backend}",
-             f"mass model:    {robot.mass_model}",
-             f"solver:        {traj.solver.get('method')} rtol={traj.solver.get('rtol'):g} "
-             f"atol={traj.solver.get('atol'):g}",
-             f"simulated:     {t_end:.4g} s of {traj.duration:g} s requested; "
-             f"status {traj.status}: {traj.message}",
-             f"wall time:     {traj.wall_time:.3f} s  ({traj.n_rhs} rhs evaluations, "
-             f"{traj.n_steps} steps)",
-             f"real time:     {traj.real_time_factor:.3g} x real time"
-             + ("  (faster than real time)" if traj.real_time_factor > 1
-                else "  (slower than real time)")]
-    if len(traj.t):
-        qf = traj.q[-1]
-        for i in range(n):
-            lines.append(f"final seg {i + 1}:   theta = {qf[3 * i]:.6g} rad, r = {qf[3 * i + 1]:.6g} m"
-                         f" (kappa = {1 / qf[3 * i + 1]:.6g} 1/m), phi = {qf[3 * i + 2]:.6g} rad,"
-                         f" length = {qf[3 * i] * qf[3 * i + 1]:.6g} m")
-        lines.append(f"final speed:   |qdot| = {np.linalg.norm(traj.qd[-1]):.3g}")
-        lines.append(f"energy T+V:    start {traj.energy[0]:.6g} J, end {traj.energy[-1]:.6g} J"
-                     f" (change {traj.energy[-1] - traj.energy[0]:+.4g} J)")
-        if np.any(tau_act):
-            work = float((actuator_lengths(robot, traj.q[-1]) - actuator_lengths(robot, traj.q[0]))
-                         @ np.asarray(tau_act, dtype=float))
-            lines.append(f"actuator work: tau_act . (l(end) - l(0)) = {work:.6g} J")
-        if all(seg.damping == 0 for seg in robot.segments):
-            drift = energy_drift(robot, traj, tau_act)
-            scale = max(float(np.max(np.abs(traj.kinetic))), 1e-300) \
-                if traj.kinetic is not None else 1.0
-            what = "T + V" if not np.any(tau_act) else "T + V - tau_act . l(q)"
-            lines.append(f"energy error:  damping off: max |E - E(0)| = {drift:.3g} J "
-                         f"({drift / scale:.3g} of max T), E = {what}")
+        if threads == 1 or B == 1:
+            results = [one(b) for b in range(B)]
         else:
-            lines.append("energy:        damped (c > 0): T + V is not conserved")
-    for note in traj.notes or ():
-        lines.append(f"note:          {note}")
-    if written:
-        lines.append("wrote:         " + "\n               ".join(str(p) for p in written))
-    return "\n".join(lines)
+            with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
+                results = list(pool.map(one, range(B)))
+    else:
+        results = []
+        for b in range(B):
+            results.append(plan.run(states[b][0], states[b][1], actuations[b]))
+            bar.update_batch(b + 1, B, sum(r.stats.get("dynamics_calls", 0) for r in results))
+    bar.close()
+    trajectories = [plan.trajectory(r, a) for r, a in zip(results, actuations)]
+    stopped = [k for k, tr in enumerate(trajectories) if tr.status != 0]
+    if stopped:
+        warnings.warn(f"{len(stopped)} of {B} runs stopped early (the first, state {stopped[0]}: "
+                      f"{trajectories[stopped[0]].message})", SimulationStopped, stacklevel=3)
+    notes = sorted({note for tr in trajectories for note in tr.notes})
+    for note in notes[:3]:
+        warnings.warn(note, IllConditionedWarning, stacklevel=3)
+    return trajectories
+
+
+__all__ = ["simulate", "SimulationStopped", "IntegratorFallbackWarning", "DEFAULT_SOLVERS",
+           "DEFAULT_SOLVER", "SOLVE_IVP_DEFAULTS", "THETA_MIN", "R_MIN", "LENGTH_MARGIN",
+           # re-exported from cases, trajectory, description (their home since the split)
+           "PAPER_CASES", "PAPER_DURATION", "PAPER_KAPPA", "paper_case", "Trajectory",
+           "relative_error", "column_names", "actuator_lengths", "energy_drift",
+           "robot_description", "robot_from_description"]

@@ -6,8 +6,9 @@ import pytest
 
 from ccdyn_gen import Segment
 from ccdyn_gen import simulate as sim
+from ccdyn_gen.command import run_case
 from ccdyn_gen.simulate import (PAPER_CASES, SimulationStopped, Trajectory, paper_case,
-                                relative_error, run_case, simulate)
+                                relative_error, simulate)
 
 BACKENDS = ["c", "numpy"]
 

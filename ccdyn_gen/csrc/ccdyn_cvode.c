@@ -1,0 +1,473 @@
+/*
+ * ccdyn_cvode: the simulation loop in C (SUNDIALS CVODE over ccdyn_forward_dynamics).
+ * The entry points and their contract: ccdyn_cvode.h. Hand-written, not generated.
+ */
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ccdyn.h"
+#include "ccdyn_cvode.h"
+
+/* ---- SUNDIALS 7 ----------------------------------------------------------------------------
+ * The scikit-sundae wheel ships the SUNDIALS shared libraries without their headers, so these
+ * are our own minimal prototypes of the few functions this file calls, written from the
+ * SUNDIALS 7 documentation (the CVODE, NVECTOR_SERIAL, SUNMATRIX_DENSE, SUNLINSOL_DENSE,
+ * SUNNONLINSOL_FIXEDPOINT and SUNContext chapters). Build assumptions, checked at load time
+ * by ccdyn_gen/integrator.py against the wheel's configuration: sunrealtype is double,
+ * sunindextype is int (32-bit indices), SUNComm is int (no MPI), SUNErrCode is int.
+ * The SUNDIALS objects are opaque pointers here; only their addresses cross this interface.
+ */
+typedef double sun_real;
+typedef int sun_index;
+typedef struct sun_context_s *sun_context;
+typedef struct sun_vector_s *sun_vector;
+typedef struct sun_matrix_s *sun_matrix;
+typedef struct sun_linsol_s *sun_linsol;
+typedef struct sun_nonlinsol_s *sun_nonlinsol;
+typedef int (*sun_rhs_fn)(sun_real t, sun_vector y, sun_vector ydot, void *user_data);
+typedef int (*sun_root_fn)(sun_real t, sun_vector y, sun_real *gout, void *user_data);
+typedef void (*sun_err_fn)(int line, const char *func, const char *file, const char *msg,
+                           int err_code, void *err_user_data, sun_context ctx);
+
+#define SUN_COMM_NULL_VALUE 0
+#define CV_NORMAL_TASK 1
+#define CV_ONE_STEP_TASK 2
+#define CV_SUCCESS_FLAG 0
+#define CV_TSTOP_RETURN_FLAG 1
+#define CV_ROOT_RETURN_FLAG 2
+#define CV_TOO_MUCH_WORK_FLAG (-1)
+
+int SUNContext_Create(int comm, sun_context *ctx);
+int SUNContext_Free(sun_context *ctx);
+int SUNContext_ClearErrHandlers(sun_context ctx);
+int SUNContext_PushErrHandler(sun_context ctx, sun_err_fn fn, void *err_user_data);
+int SUNDIALSGetVersion(char *version, int len);
+
+sun_vector N_VNew_Serial(sun_index length, sun_context ctx);
+sun_real *N_VGetArrayPointer(sun_vector v);
+void N_VDestroy(sun_vector v);
+
+sun_matrix SUNDenseMatrix(sun_index rows, sun_index cols, sun_context ctx);
+void SUNMatDestroy(sun_matrix A);
+sun_linsol SUNLinSol_Dense(sun_vector y, sun_matrix A, sun_context ctx);
+int SUNLinSolFree(sun_linsol LS);
+sun_nonlinsol SUNNonlinSol_FixedPoint(sun_vector y, int m, sun_context ctx);
+int SUNNonlinSolFree(sun_nonlinsol NLS);
+
+void *CVodeCreate(int lmm, sun_context ctx);
+int CVodeInit(void *mem, sun_rhs_fn f, sun_real t0, sun_vector y0);
+int CVodeSVtolerances(void *mem, sun_real reltol, sun_vector abstol);
+int CVodeSetUserData(void *mem, void *user_data);
+int CVodeSetLinearSolver(void *mem, sun_linsol LS, sun_matrix A);
+int CVodeSetNonlinearSolver(void *mem, sun_nonlinsol NLS);
+int CVodeSetMaxNumSteps(void *mem, long mxsteps);
+int CVodeSetInitStep(void *mem, sun_real hin);
+int CVodeSetMaxStep(void *mem, sun_real hmax);
+int CVodeSetMaxOrd(void *mem, int maxord);
+int CVodeSetStopTime(void *mem, sun_real tstop);
+int CVodeRootInit(void *mem, int nrtfn, sun_root_fn g);
+int CVodeSetRootDirection(void *mem, int *rootdir);
+int CVodeSetNoInactiveRootWarn(void *mem);
+int CVode(void *mem, sun_real tout, sun_vector yout, sun_real *tret, int itask);
+int CVodeGetDky(void *mem, sun_real t, int k, sun_vector dky);
+int CVodeGetRootInfo(void *mem, int *rootsfound);
+int CVodeGetNumSteps(void *mem, long *n);
+int CVodeGetNumRhsEvals(void *mem, long *n);
+int CVodeGetNumLinRhsEvals(void *mem, long *n);
+int CVodeGetNumErrTestFails(void *mem, long *n);
+int CVodeGetNumNonlinSolvIters(void *mem, long *n);
+int CVodeGetNumNonlinSolvConvFails(void *mem, long *n);
+int CVodeGetNumJacEvals(void *mem, long *n);
+int CVodeGetNumLinSolvSetups(void *mem, long *n);
+int CVodeGetNumGEvals(void *mem, long *n);
+int CVodeGetLastOrder(void *mem, int *q);
+int CVodeGetLastStep(void *mem, sun_real *h);
+int CVodeGetCurrentTime(void *mem, sun_real *t);
+void CVodeFree(void **mem);
+/* ---- end of the SUNDIALS prototypes -------------------------------------------------------- */
+
+struct ccdyn_cvode {
+    int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots, nonlinear;
+    long max_steps, dynamics_calls;
+    double t0, t_stop, t_end, t_failure;
+    double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
+    int *root_index, *roots_found;
+    ccdyn_actuation_fn actuation;
+    void *user_data;
+    sun_context ctx;
+    sun_vector y, atol;
+    sun_matrix A;
+    sun_linsol LS;
+    sun_nonlinsol NLS;
+    void *mem;
+    char message[512];
+};
+
+static void set_message(ccdyn_cvode *run, const char *text)
+{
+    snprintf(run->message, sizeof run->message, "%s", text);
+}
+
+static void on_sundials_error(int line, const char *func, const char *file, const char *msg,
+                              int err_code, void *err_user_data, sun_context ctx)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)err_user_data;
+    (void)line; (void)file; (void)ctx;
+    snprintf(run->message, sizeof run->message, "%s (SUNDIALS error %d in %s)",
+             msg ? msg : "", err_code, func ? func : "?");
+}
+
+static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const double *y = N_VGetArrayPointer(yv);
+    double *ydot = N_VGetArrayPointer(ydotv);
+    const int n = run->n;
+    const double *tau = run->tau;
+    int status;
+    if (run->actuation) {
+        if (run->actuation(t, y, y + n, run->tau_buf, run->user_data) != 0) {
+            run->status = CCDYN_RUN_ACTUATION_FAILED;
+            run->t_failure = t;
+            return -1;
+        }
+        tau = run->tau_buf;
+    }
+    memcpy(ydot, y + n, (size_t)n * sizeof(double));
+    status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau, run->p,
+                                    run->work, ydot + n);
+    run->dynamics_calls++;
+    if (status != CCDYN_OK) {
+        /* unrecoverable: the first failing evaluation ends the run (CVODE returns at once and
+           keeps the last accepted step), as simulate's solve_ivp path does */
+        if (run->dynamics_status == 0) {
+            run->dynamics_status = status;
+            run->t_failure = t;
+        }
+        return -1;
+    }
+    return 0;
+}
+
+static int roots(sun_real t, sun_vector yv, sun_real *g, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const double *y = N_VGetArrayPointer(yv);
+    (void)t;
+    for (int k = 0; k < run->n_roots; ++k)
+        g[k] = y[run->root_index[k]] - run->root_threshold[k];
+    return 0;
+}
+
+void ccdyn_cvode_free(ccdyn_cvode *run)
+{
+    if (!run) return;
+    if (run->mem) CVodeFree(&run->mem);
+    if (run->NLS) SUNNonlinSolFree(run->NLS);
+    if (run->LS) SUNLinSolFree(run->LS);
+    if (run->A) SUNMatDestroy(run->A);
+    if (run->y) N_VDestroy(run->y);
+    if (run->atol) N_VDestroy(run->atol);
+    if (run->ctx) SUNContext_Free(&run->ctx);
+    free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
+    free(run->root_threshold); free(run->root_index); free(run->roots_found);
+    free(run->y0); free(run->y_end);
+    free(run);
+}
+
+static ccdyn_cvode *fail_create(ccdyn_cvode *run, const char *why, char *message, int size)
+{
+    if (message && size > 0) {
+        if (run && run->message[0])
+            snprintf(message, (size_t)size, "%s: %s", why, run->message);
+        else
+            snprintf(message, (size_t)size, "%s", why);
+    }
+    ccdyn_cvode_free(run);
+    return NULL;
+}
+
+static double *copy_doubles(const double *src, int count)
+{
+    double *dst = (double *)malloc((size_t)(count > 0 ? count : 1) * sizeof(double));
+    if (dst && src && count > 0) memcpy(dst, src, (size_t)count * sizeof(double));
+    return dst;
+}
+
+ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
+                                int lmm, int nonlinear, double rtol, const double *atol,
+                                long max_steps, double first_step, double max_step,
+                                int max_order, int n_roots, const int *root_index,
+                                const double *root_threshold, double t0, const double *y0,
+                                double t_stop, const double *tau, ccdyn_actuation_fn actuation,
+                                void *user_data, char *message, int message_size)
+{
+    ccdyn_cvode *run;
+    int n, work_size;
+    if (n_segments < 1 || ccdyn_n_dof(n_segments) <= 0)
+        return fail_create(NULL, "n_segments must be >= 1", message, message_size);
+    if (p_size != ccdyn_param_size(n_segments))
+        return fail_create(NULL, "the parameter vector has the wrong size for this library",
+                           message, message_size);
+    if (lmm != CCDYN_CVODE_ADAMS && lmm != CCDYN_CVODE_BDF)
+        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS or CCDYN_CVODE_BDF", message,
+                           message_size);
+    if (nonlinear != CCDYN_CVODE_NEWTON && nonlinear != CCDYN_CVODE_FIXED_POINT)
+        return fail_create(NULL, "unknown nonlinear solver", message, message_size);
+    if (!p || !atol || !y0 || (!tau && !actuation) || n_roots < 0
+        || (n_roots > 0 && (!root_index || !root_threshold)) || !(t_stop > t0))
+        return fail_create(NULL, "bad arguments", message, message_size);
+    n = ccdyn_n_dof(n_segments);
+    for (int k = 0; k < n_roots; ++k)
+        if (root_index[k] < 0 || root_index[k] >= 2 * n)
+            return fail_create(NULL, "root_index out of range", message, message_size);
+
+    run = (ccdyn_cvode *)calloc(1, sizeof *run);
+    if (!run) return fail_create(NULL, "out of memory", message, message_size);
+    run->n_segments = n_segments;
+    run->n = n;
+    run->fd_method = fd_method;
+    run->nonlinear = nonlinear;
+    run->max_steps = max_steps;
+    run->t0 = t0;
+    run->t_stop = t_stop;
+    run->t_end = t0;
+    run->event = -1;
+    run->n_roots = n_roots;
+    run->actuation = actuation;
+    run->user_data = user_data;
+    work_size = ccdyn_work_size(n_segments);
+    run->p = copy_doubles(p, p_size);
+    run->work = copy_doubles(NULL, work_size);
+    run->tau = copy_doubles(tau, tau ? n : 0);
+    run->tau_buf = copy_doubles(NULL, n);
+    run->y0 = copy_doubles(y0, 2 * n);
+    run->y_end = copy_doubles(y0, 2 * n);
+    run->root_threshold = copy_doubles(root_threshold, n_roots);
+    run->root_index = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
+    run->roots_found = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
+    if (!run->p || !run->work || !run->tau || !run->tau_buf || !run->y0 || !run->y_end
+        || !run->root_threshold || !run->root_index || !run->roots_found)
+        return fail_create(run, "out of memory", message, message_size);
+    if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
+
+    if (SUNContext_Create(SUN_COMM_NULL_VALUE, &run->ctx) != 0 || !run->ctx)
+        return fail_create(run, "SUNContext_Create failed", message, message_size);
+    /* errors go to run->message instead of stderr */
+    SUNContext_ClearErrHandlers(run->ctx);
+    SUNContext_PushErrHandler(run->ctx, on_sundials_error, run);
+
+    run->y = N_VNew_Serial(2 * n, run->ctx);
+    run->atol = N_VNew_Serial(2 * n, run->ctx);
+    if (!run->y || !run->atol)
+        return fail_create(run, "N_VNew_Serial failed", message, message_size);
+    memcpy(N_VGetArrayPointer(run->y), y0, (size_t)(2 * n) * sizeof(double));
+    memcpy(N_VGetArrayPointer(run->atol), atol, (size_t)(2 * n) * sizeof(double));
+
+    run->mem = CVodeCreate(lmm, run->ctx);
+    if (!run->mem) return fail_create(run, "CVodeCreate failed", message, message_size);
+    if (CVodeInit(run->mem, rhs, t0, run->y) != 0
+        || CVodeSetUserData(run->mem, run) != 0
+        || CVodeSVtolerances(run->mem, rtol, run->atol) != 0
+        || CVodeSetStopTime(run->mem, t_stop) != 0
+        || CVodeSetMaxNumSteps(run->mem, LONG_MAX) != 0)
+        return fail_create(run, "CVODE setup failed", message, message_size);
+    if (nonlinear == CCDYN_CVODE_NEWTON) {
+        run->A = SUNDenseMatrix(2 * n, 2 * n, run->ctx);
+        run->LS = run->A ? SUNLinSol_Dense(run->y, run->A, run->ctx) : NULL;
+        if (!run->LS || CVodeSetLinearSolver(run->mem, run->LS, run->A) != 0)
+            return fail_create(run, "dense linear solver setup failed", message,
+                               message_size);
+    } else {
+        run->NLS = SUNNonlinSol_FixedPoint(run->y, 0, run->ctx);
+        if (!run->NLS || CVodeSetNonlinearSolver(run->mem, run->NLS) != 0)
+            return fail_create(run, "fixed-point solver setup failed", message, message_size);
+    }
+    if ((first_step > 0 && CVodeSetInitStep(run->mem, first_step) != 0)
+        || (max_step > 0 && CVodeSetMaxStep(run->mem, max_step) != 0)
+        || (max_order > 0 && CVodeSetMaxOrd(run->mem, max_order) != 0))
+        return fail_create(run, "bad first_step, max_step or max_order", message,
+                           message_size);
+    if (n_roots > 0) {
+        int *direction = run->roots_found;  /* scratch: CVODE copies the directions */
+        for (int k = 0; k < n_roots; ++k) direction[k] = -1;  /* falling through only */
+        if (CVodeRootInit(run->mem, n_roots, roots) != 0
+            || CVodeSetRootDirection(run->mem, direction) != 0
+            || CVodeSetNoInactiveRootWarn(run->mem) != 0)
+            return fail_create(run, "root finding setup failed", message, message_size);
+    }
+    set_message(run, "running");
+    return run;
+}
+
+static void stats_long(int (*get)(void *, long *), void *mem, double *out)
+{
+    long value = 0;
+    get(mem, &value);
+    *out = (double)value;
+}
+
+void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
+{
+    int order = 0;
+    double h = 0.0, t = run->t0;
+    void *mem = run->mem;
+    for (int k = 0; k < CCDYN_STAT_COUNT; ++k) stats[k] = 0.0;
+    stats_long(CVodeGetNumSteps, mem, stats + CCDYN_STAT_STEPS);
+    stats_long(CVodeGetNumRhsEvals, mem, stats + CCDYN_STAT_RHS);
+    stats_long(CVodeGetNumErrTestFails, mem, stats + CCDYN_STAT_ERR_TEST_FAILS);
+    stats_long(CVodeGetNumNonlinSolvIters, mem, stats + CCDYN_STAT_NONLIN_ITERS);
+    stats_long(CVodeGetNumNonlinSolvConvFails, mem, stats + CCDYN_STAT_NONLIN_FAILS);
+    if (run->nonlinear == CCDYN_CVODE_NEWTON) {
+        stats_long(CVodeGetNumLinRhsEvals, mem, stats + CCDYN_STAT_RHS_JAC);
+        stats_long(CVodeGetNumJacEvals, mem, stats + CCDYN_STAT_JAC_EVALS);
+        stats_long(CVodeGetNumLinSolvSetups, mem, stats + CCDYN_STAT_LIN_SETUPS);
+    }
+    if (run->n_roots > 0) stats_long(CVodeGetNumGEvals, mem, stats + CCDYN_STAT_ROOT_EVALS);
+    if (run->started) {
+        CVodeGetLastOrder(mem, &order);
+        CVodeGetLastStep(mem, &h);
+        CVodeGetCurrentTime(mem, &t);
+    }
+    stats[CCDYN_STAT_LAST_ORDER] = order;
+    stats[CCDYN_STAT_LAST_STEP] = h;
+    stats[CCDYN_STAT_T_CURRENT] = t;
+    stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
+}
+
+/* Record why the run stopped after CVODE returned flag (root or failure). */
+static int stopped(ccdyn_cvode *run, int flag, double tret)
+{
+    const int m = 2 * run->n;
+    if (flag == CV_ROOT_RETURN_FLAG) {
+        CVodeGetRootInfo(run->mem, run->roots_found);
+        run->event = 0;
+        for (int k = 0; k < run->n_roots; ++k)
+            if (run->roots_found[k] != 0) { run->event = k; break; }
+        run->t_end = tret;
+        memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
+        set_message(run, "terminal event");
+        return run->status = CCDYN_RUN_EVENT;
+    }
+    /* a failure: the last accepted step is still CVODE's current state */
+    {
+        double tn = run->t0, nst = 0.0;
+        stats_long(CVodeGetNumSteps, run->mem, &nst);
+        if (nst > 0 && CVodeGetCurrentTime(run->mem, &tn) == 0
+            && CVodeGetDky(run->mem, tn, 0, run->y) == 0) {
+            run->t_end = tn;
+            memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
+        } else {
+            run->t_end = run->t0;
+            memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
+        }
+    }
+    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
+        set_message(run, "the actuation callback failed");
+        return run->status;
+    }
+    if (run->dynamics_status != 0) {
+        snprintf(run->message, sizeof run->message,
+                 "ccdyn_forward_dynamics returned %d at t = %.17g", run->dynamics_status,
+                 run->t_failure);
+        return run->status = CCDYN_RUN_DYNAMICS_FAILED;
+    }
+    if (flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {
+        double nst = 0.0;
+        stats_long(CVodeGetNumSteps, run->mem, &nst);
+        if (nst >= (double)run->max_steps)
+            snprintf(run->message, sizeof run->message,
+                     "reached max_steps = %ld steps (CVODE flag %d)", run->max_steps, flag);
+    } else if (!strcmp(run->message, "running")) {
+        snprintf(run->message, sizeof run->message, "CVODE returned flag %d", flag);
+    }
+    return run->status = CCDYN_RUN_SOLVER_FAILED;
+}
+
+/* Limit the next CVode call (towards tout) to the steps left of the run's budget; 0 when
+   none are left and reaching tout would need another step. */
+static int budget(ccdyn_cvode *run, double tout)
+{
+    double nst = 0.0, tn = run->t0;
+    if (run->max_steps <= 0) return 1;
+    stats_long(CVodeGetNumSteps, run->mem, &nst);
+    if (nst < (double)run->max_steps) {
+        CVodeSetMaxNumSteps(run->mem, run->max_steps - (long)nst);
+        return 1;
+    }
+    CVodeSetMaxNumSteps(run->mem, 1);  /* interpolation within the last step needs none */
+    return run->started && CVodeGetCurrentTime(run->mem, &tn) == 0 && tout <= tn;
+}
+
+/* One CVode call towards tout (normal mode) into run->y; the first call of a run takes one
+   step in one-step mode towards t_stop, so that CVODE's initial step size depends on t_stop
+   only, not on the first output or chunk time: the result is the same however the run is
+   chunked and sampled. Returns the CVODE flag. */
+static int cvode_to(ccdyn_cvode *run, double tout, double *tret)
+{
+    int flag;
+    if (!run->started) {
+        run->started = 1;
+        if (!budget(run, run->t_stop)) return CV_TOO_MUCH_WORK_FLAG;
+        flag = CVode(run->mem, run->t_stop, run->y, tret, CV_ONE_STEP_TASK);
+        if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return flag;
+    }
+    if (!budget(run, tout)) return CV_TOO_MUCH_WORK_FLAG;
+    return CVode(run->mem, tout, run->y, tret, CV_NORMAL_TASK);
+}
+
+int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
+                        double *y_out, int *n_written)
+{
+    const int m = 2 * run->n;
+    double tret = run->t0;
+    int flag, k;
+    *n_written = 0;
+    if (run->status != CCDYN_RUN_OK) return run->status;
+    if (t_target > run->t_stop) t_target = run->t_stop;
+    for (k = 0; k < n_out; ++k) {
+        const double tk = t_out[k];
+        if (tk > t_target || tk < run->t0) {
+            set_message(run, "output times must lie in [t0, t_target] and increase");
+            return run->status = CCDYN_RUN_BAD_ARGUMENT;
+        }
+        if (tk == run->t0 && !run->started) {
+            memcpy(y_out + (size_t)k * m, run->y0, (size_t)m * sizeof(double));
+        } else {
+            flag = cvode_to(run, tk, &tret);
+            if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return stopped(run, flag, tret);
+            memcpy(y_out + (size_t)k * m, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
+            run->t_end = tret;
+        }
+        *n_written = k + 1;
+    }
+    if (n_out == 0 || t_out[n_out - 1] < t_target) {
+        flag = cvode_to(run, t_target, &tret);
+        if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return stopped(run, flag, tret);
+        run->t_end = tret;
+    }
+    return CCDYN_RUN_OK;
+}
+
+int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
+                     int *dynamics_status, double *t_failure)
+{
+    *t = run->t_end;
+    memcpy(y, run->y_end, (size_t)(2 * run->n) * sizeof(double));
+    *event = run->status == CCDYN_RUN_EVENT ? run->event : -1;
+    *dynamics_status = run->dynamics_status;
+    *t_failure = run->t_failure;
+    return run->status;
+}
+
+const char *ccdyn_cvode_message(const ccdyn_cvode *run)
+{
+    return run->message;
+}
+
+int ccdyn_cvode_sundials_version(char *buffer, int size)
+{
+    return SUNDIALSGetVersion(buffer, size);
+}

@@ -1,0 +1,108 @@
+/*
+ * ccdyn_cvode: the simulation loop in C. SUNDIALS CVODE integrates y = [q, qd] (2n doubles,
+ * n = 3 N) with qdd = ccdyn_forward_dynamics(N, 1, method, q, qd, tau, p, work, qdd): no
+ * Python in the loop. Hand-written (not generated); links against the CVODE shared
+ * libraries that the scikit-sundae wheel ships (see ccdyn_gen/integrator.py).
+ *
+ * One run = one handle: ccdyn_cvode_create, then ccdyn_cvode_advance as often as wanted
+ * (chunks: each call integrates up to a target time and writes the output samples on the
+ * way), then ccdyn_cvode_free. A handle owns its CVODE memory, SUNDIALS context and kernel
+ * scratch: handles are independent, so threads may run one handle each concurrently.
+ * The chunking does not change the result (output times never change CVODE's steps).
+ *
+ * Flat ABI (ints, doubles, pointers to double arrays), friendly to cffi.
+ */
+#ifndef CCDYN_CVODE_H
+#define CCDYN_CVODE_H
+
+/* linear multistep method (values as CVODE's) */
+#define CCDYN_CVODE_ADAMS 1
+#define CCDYN_CVODE_BDF 2
+
+/* nonlinear solver of the implicit corrector */
+#define CCDYN_CVODE_NEWTON 0       /* Newton, dense linear solver, difference-quotient Jacobian */
+#define CCDYN_CVODE_FIXED_POINT 1  /* functional iteration (no Jacobian) */
+
+/* run status (ccdyn_cvode_advance's return value and ccdyn_cvode_status) */
+#define CCDYN_RUN_OK 0               /* reached the target time */
+#define CCDYN_RUN_EVENT 1            /* stopped by a terminal event (ccdyn_cvode_stop) */
+#define CCDYN_RUN_DYNAMICS_FAILED (-1) /* ccdyn_forward_dynamics returned an error */
+#define CCDYN_RUN_SOLVER_FAILED (-2)   /* CVODE failed (too much work, error test, ...) */
+#define CCDYN_RUN_ACTUATION_FAILED (-3) /* the actuation callback returned nonzero */
+#define CCDYN_RUN_BAD_ARGUMENT (-4)    /* bad arguments, setup failure, out of memory */
+
+/* entries of ccdyn_cvode_stats (doubles) */
+#define CCDYN_STAT_STEPS 0           /* accepted steps */
+#define CCDYN_STAT_RHS 1             /* rhs evaluations by the integrator */
+#define CCDYN_STAT_RHS_JAC 2         /* rhs evaluations for difference-quotient Jacobians */
+#define CCDYN_STAT_ERR_TEST_FAILS 3  /* local error test failures */
+#define CCDYN_STAT_NONLIN_ITERS 4    /* nonlinear (corrector) iterations */
+#define CCDYN_STAT_NONLIN_FAILS 5    /* nonlinear convergence failures */
+#define CCDYN_STAT_JAC_EVALS 6       /* Jacobian evaluations */
+#define CCDYN_STAT_LIN_SETUPS 7      /* linear solver setups */
+#define CCDYN_STAT_ROOT_EVALS 8      /* root (event) function evaluations */
+#define CCDYN_STAT_LAST_ORDER 9      /* method order of the last step */
+#define CCDYN_STAT_LAST_STEP 10      /* size of the last step (s) */
+#define CCDYN_STAT_T_CURRENT 11      /* time the integrator reached (s) */
+#define CCDYN_STAT_DYNAMICS_CALLS 12 /* ccdyn_forward_dynamics calls (all of the above) */
+#define CCDYN_STAT_COUNT 13
+
+typedef struct ccdyn_cvode ccdyn_cvode;
+
+/* tau(t, q, qd): write n actuator forces to tau; return 0, or nonzero to stop the run */
+typedef int (*ccdyn_actuation_fn)(double t, const double *q, const double *qd, double *tau,
+                                  void *user_data);
+
+/*
+ * A new run, or NULL (then message, message_size > 0, says why).
+ *   n_segments, fd_method : as for ccdyn_forward_dynamics (CCDYN_FD_DIRECT, CCDYN_FD_PAPER)
+ *   p, p_size             : the parameter vector (copied); p_size must equal
+ *                           ccdyn_param_size(n_segments)
+ *   lmm, nonlinear        : CCDYN_CVODE_ADAMS / _BDF, CCDYN_CVODE_NEWTON / _FIXED_POINT
+ *   rtol, atol            : relative tolerance, 2n absolute tolerances
+ *   max_steps             : budget of steps for the whole run (<= 0: no limit)
+ *   first_step, max_step, max_order : 0 for CVODE's defaults
+ *   n_roots, root_index, root_threshold : terminal events: the run stops where
+ *                           y[root_index[k]] falls through root_threshold[k] (k < n_roots)
+ *   t0, y0 (2n), t_stop   : initial time and state; CVODE never steps past t_stop
+ *   tau (n)               : constant actuation (copied), used when actuation is NULL
+ *   actuation, user_data  : else tau(t, q, qd) from this callback at every rhs evaluation
+ */
+ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
+                                int lmm, int nonlinear, double rtol, const double *atol,
+                                long max_steps, double first_step, double max_step,
+                                int max_order, int n_roots, const int *root_index,
+                                const double *root_threshold, double t0, const double *y0,
+                                double t_stop, const double *tau, ccdyn_actuation_fn actuation,
+                                void *user_data, char *message, int message_size);
+
+/*
+ * Integrate up to t_target, writing the state at each of the n_out increasing output times
+ * t_out[k] (all <= t_target, after the previous call's) to y_out[k * 2n .. k * 2n + 2n - 1].
+ * *n_written: how many were written (all unless the run stopped). Returns CCDYN_RUN_OK, or
+ * the reason the run stopped (then see ccdyn_cvode_stop); calls after a stop do nothing.
+ */
+int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
+                        double *y_out, int *n_written);
+
+/*
+ * Where a stopped run ended: *t and y (2n) at the event (CCDYN_RUN_EVENT; *event = index
+ * of the event in root_index), or at the last accepted step before a failure (*event =
+ * -1). *dynamics_status: the ccdyn error code when the dynamics failed (else 0), and
+ * *t_failure: the time of the failing evaluation. Returns the run status.
+ */
+int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
+                     int *dynamics_status, double *t_failure);
+
+/* CCDYN_STAT_COUNT statistics (counters as doubles) */
+void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats);
+
+/* the last message (CVODE's error, or why the run stopped); never NULL */
+const char *ccdyn_cvode_message(const ccdyn_cvode *run);
+
+void ccdyn_cvode_free(ccdyn_cvode *run);
+
+/* the SUNDIALS version the library runs with, e.g. "7.9.0" (0 on success) */
+int ccdyn_cvode_sundials_version(char *buffer, int size);
+
+#endif

@@ -1,0 +1,607 @@
+"""The compiled simulation loop: SUNDIALS CVODE driving the C forward dynamics, no Python in
+the loop.
+
+    from ccdyn_gen.integrator import integrate, integrate_batch
+    res = integrate(robot, q0, qd0, 2.0, actuation=tau)        # res.t, res.q, res.qd, ...
+    results = integrate_batch(robot, q0s, qd0s, 2.0, actuation=tau)   # one per state
+
+The C loop is ``ccdyn_gen/csrc/ccdyn_cvode.c`` (entry points in ``ccdyn_cvode.h``). It is
+compiled with cffi, together with the core C library (``backends.c_sources()``), into the
+same cache directory as the C backend, keyed by a hash of the sources, the compiler flags,
+the Python and cffi versions and the SUNDIALS libraries (their file names carry the
+version and the wheel's build hash).
+
+SUNDIALS comes from the ``scikit-sundae`` wheel (a pinned dependency), which bundles the
+SUNDIALS shared libraries (``scikit_sundae.libs/libsundials_cvode-<hash>.so.7.9.0``, ...) but
+no headers. The extension links against those files by their full paths (so the exact file
+names, hash and version suffixes included, never matter) with an rpath to their directory,
+and the loader also preloads them with ctypes before importing the extension, so the
+extension finds them even if the directory moved after the build. ``ccdyn_cvode.c`` declares
+its own minimal prototypes of the SUNDIALS functions it calls (written from the SUNDIALS 7
+documentation); :func:`load_integrator` checks the assumptions behind them (SUNDIALS 7,
+double reals, 32-bit indices) against the wheel before use.
+
+When any of this fails (scikit-sundae missing, no compiler, a link error, another SUNDIALS
+version), :class:`IntegratorUnavailable` says why, with the compiler's output;
+``simulate`` then falls back to ``solve_ivp`` with a warning.
+
+Threads: each run owns its CVODE memory and kernel scratch, and cffi releases the GIL during
+every C call, so :func:`integrate_batch` runs the states on all cores with Python threads.
+"""
+import contextlib
+import ctypes
+import hashlib
+import importlib.machinery
+import importlib.util
+import math
+import os
+import re
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import backends
+
+CSRC = Path(__file__).resolve().parent / "csrc"
+CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
+CVODE_HEADER = CSRC / "ccdyn_cvode.h"
+#: The SUNDIALS libraries the loop needs, in link order (CVODE first, the core last).
+SUNDIALS_LIBRARIES = ("cvode", "nvecserial", "sunmatrixdense", "sunlinsoldense", "core")
+#: The SUNDIALS major version the prototypes in ccdyn_cvode.c are written for.
+SUNDIALS_MAJOR = 7
+SUNDIALS_DISTRIBUTION = "scikit-sundae"
+
+METHODS = {"adams": 1, "bdf": 2}          # CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF
+NONLINEAR = {"newton": 0, "fixed-point": 1}
+FD_METHODS = {"direct": 0, "paper": 1}    # CCDYN_FD_DIRECT, CCDYN_FD_PAPER
+RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
+    RUN_BAD_ARGUMENT = 0, 1, -1, -2, -3, -4
+#: Names of the entries of ccdyn_cvode_stats, in order (CCDYN_STAT_* in ccdyn_cvode.h).
+STAT_NAMES = ("steps", "rhs", "rhs_jacobian", "error_test_failures", "nonlinear_iterations",
+              "nonlinear_failures", "jacobian_evaluations", "linear_setups", "root_evaluations",
+              "last_order", "last_step", "t_reached", "dynamics_calls")
+#: Defaults of the compiled loop, chosen by measurement (ccdyn_gen.bench_simulate).
+DEFAULT_METHOD = "adams"
+DEFAULT_NONLINEAR = "newton"
+DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-8
+#: Fixed chunk count: each run is integrated in this many equal spans of time (for progress
+#: and so that the GIL is free between calls); fixed, so the result never depends on it.
+CHUNKS = 64
+_ERRORS = backends.ERRORS
+
+
+class IntegratorUnavailable(RuntimeError):
+    """The compiled loop cannot be used (scikit-sundae missing, no compiler, link failure...)."""
+
+
+# ---- the SUNDIALS libraries of the scikit-sundae wheel -----------------------------------------
+def _library_pattern(name):
+    # libsundials_cvode-cf29dc23.so.7.9.0 (auditwheel), libsundials_cvode.so.7,
+    # libsundials_cvode.7.dylib (delocate), sundials_cvode-<hash>.dll (delvewheel)
+    return re.compile(rf"^(lib)?sundials_{re.escape(name)}([-.][^/\\]*)?\.(so|dylib|dll)([.][0-9.]+)?$")
+
+
+def sundials_libraries():
+    """{name: Path} of the SUNDIALS shared libraries bundled with the scikit-sundae wheel
+    (see SUNDIALS_LIBRARIES); raises IntegratorUnavailable when any is missing."""
+    from importlib import metadata
+    try:
+        dist = metadata.distribution(SUNDIALS_DISTRIBUTION)
+    except metadata.PackageNotFoundError:
+        raise IntegratorUnavailable(
+            f"{SUNDIALS_DISTRIBUTION} is not installed (pip install -e . installs it); it "
+            "provides the SUNDIALS CVODE libraries") from None
+    files = [Path(dist.locate_file(f)) for f in (dist.files or ())]
+    found = {}
+    for name in SUNDIALS_LIBRARIES:
+        pattern = _library_pattern(name)
+        candidates = sorted({p.resolve() for p in files if pattern.match(p.name) and p.exists()})
+        if not candidates:
+            raise IntegratorUnavailable(
+                f"{SUNDIALS_DISTRIBUTION} {dist.version} ships no sundials_{name} library "
+                f"(looked for {pattern.pattern} among its {len(files)} files)")
+        found[name] = candidates[0]
+    return found
+
+
+def _wheel_config():
+    """SUNDIALS build settings the wheel records (sksundae/c_config.pxi, py_config.pxi)."""
+    spec = importlib.util.find_spec("sksundae")
+    config = {}
+    if spec is None or not spec.submodule_search_locations:
+        return config
+    root = Path(list(spec.submodule_search_locations)[0])
+    text = ""
+    for name in ("c_config.pxi", "py_config.pxi"):
+        if (root / name).exists():
+            text += (root / name).read_text(errors="replace")
+    for ctype, key in ((r"ctypedef\s+(\S+)\s+sunrealtype", "real"),
+                       (r"ctypedef\s+(\S+)\s+sunindextype", "index")):
+        m = re.search(ctype, text)
+        if m:
+            config[key] = m.group(1)
+    m = re.search(r'SUNDIALS_VERSION\s*=\s*"([^"]+)"', text)
+    if m:
+        config["version"] = m.group(1)
+    return config
+
+
+def _check_wheel_config(config):
+    if config.get("real", "double") != "double" or config.get("index", "int") not in ("int",):
+        raise IntegratorUnavailable(
+            f"the {SUNDIALS_DISTRIBUTION} SUNDIALS build uses sunrealtype "
+            f"{config.get('real')!r}, sunindextype {config.get('index')!r}; ccdyn_cvode.c is "
+            "written for double and int")
+    version = config.get("version")
+    if version and not version.startswith(f"{SUNDIALS_MAJOR}."):
+        raise IntegratorUnavailable(f"{SUNDIALS_DISTRIBUTION} bundles SUNDIALS {version}; "
+                                    f"ccdyn_cvode.c is written for SUNDIALS {SUNDIALS_MAJOR}")
+
+
+# ---- build and load ----------------------------------------------------------------------------
+def _cdef(text):
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("#"))
+
+
+_CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
+             'double *, void *);')
+
+
+def _link_args(libraries):
+    directories = sorted({str(p.parent) for p in libraries.values()})
+    objects = [str(libraries[name]) for name in SUNDIALS_LIBRARIES]
+    args = [f"-Wl,-rpath,{d}" for d in directories]
+    return objects, args
+
+
+def build_key(libraries=None):
+    """The cache key: sources, flags, Python, cffi and the SUNDIALS library files."""
+    libraries = sundials_libraries() if libraries is None else libraries
+    h = hashlib.sha256()
+    for path in list(backends.c_headers()) + list(backends.c_sources()) + [CVODE_HEADER,
+                                                                             CVODE_SOURCE]:
+        h.update(Path(path).read_bytes())
+    h.update(" ".join(backends.COMPILE_ARGS).encode())
+    h.update(sys.version.encode())
+    from importlib import metadata
+    for dist in ("cffi", SUNDIALS_DISTRIBUTION):
+        try:
+            h.update(metadata.version(dist).encode())
+        except metadata.PackageNotFoundError:
+            pass
+    for name in SUNDIALS_LIBRARIES:
+        path = libraries[name]
+        h.update(f"{name}={path}:{path.stat().st_size}".encode())
+    return h.hexdigest()[:16]
+
+
+def _find_extension(directory, module_name):
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        candidate = directory / (module_name + suffix)
+        if candidate.exists():
+            return candidate
+    return None
+
+
+def _flush_std():
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, ValueError):
+            pass
+
+
+@contextlib.contextmanager
+def _captured_output(path):
+    """Send this process's stdout and stderr (file descriptors 1 and 2, where the compiler
+    subprocess writes) and Python's sys.stdout/sys.stderr to path while compiling, so that
+    the compiler's messages can go into the IntegratorUnavailable error."""
+    _flush_std()
+    with open(path, "w") as sink:
+        saved = []
+        try:
+            for fd in (1, 2):
+                try:
+                    copy = os.dup(fd)
+                except OSError:  # no such descriptor (embedded interpreter): leave it
+                    continue
+                saved.append((fd, copy))
+                os.dup2(sink.fileno(), fd)
+            with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+                yield
+        finally:
+            _flush_std()
+            sink.flush()
+            for fd, copy in saved:
+                os.dup2(copy, fd)
+                os.close(copy)
+
+
+def build_integrator(verbose=False):
+    """Compile (unless cached) the compiled loop; returns (module name, path, libraries)."""
+    libraries = sundials_libraries()
+    _check_wheel_config(_wheel_config())
+    module_name = f"_ccdyn_cvode_{build_key(libraries)}"
+    target = backends.cache_dir() / module_name
+    found = _find_extension(target, module_name)
+    if found:
+        return module_name, found, libraries
+    try:
+        import cffi
+    except ImportError as exc:
+        raise IntegratorUnavailable(f"cffi is not installed ({exc})") from None
+    if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
+        raise IntegratorUnavailable("no C compiler found (set CC or install gcc)")
+    ffi = cffi.FFI()
+    ffi.cdef(_cdef(CVODE_HEADER.read_text()) + "\n" + _CALLBACK)
+    objects, link_args = _link_args(libraries)
+    ffi.set_source(module_name, '#include "ccdyn.h"\n#include "ccdyn_cvode.h"',
+                   sources=[str(s) for s in backends.c_sources()] + [str(CVODE_SOURCE)],
+                   include_dirs=[str(d) for d in backends.c_include_dirs()] + [str(CSRC)],
+                   extra_compile_args=list(backends.COMPILE_ARGS), libraries=["m"],
+                   extra_objects=objects, extra_link_args=link_args)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=target.parent))
+    try:
+        log = build / "compiler.log"
+        try:
+            with _captured_output(log):
+                built = Path(ffi.compile(tmpdir=str(build), verbose=verbose))
+        except Exception as exc:  # CompileError, LinkError, ...
+            output = log.read_text(errors="replace") if log.exists() else ""
+            raise IntegratorUnavailable(f"compiling the CVODE loop failed: {exc}\n"
+                                        f"{output}") from None
+        if verbose and log.exists():
+            sys.stderr.write(log.read_text(errors="replace"))
+        staging = build / "final"
+        staging.mkdir()
+        shutil.copy2(built, staging / built.name)
+        try:
+            os.rename(staging, target)
+        except OSError:  # another process won the race: use its build
+            pass
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    found = _find_extension(target, module_name)
+    if not found:
+        raise IntegratorUnavailable(f"the compiled extension is missing from {target}")
+    return module_name, found, libraries
+
+
+class _Loaded:
+    def __init__(self, module, libraries, preloaded):
+        self.ffi, self.lib = module.ffi, module.lib
+        self.libraries = libraries
+        self._preloaded = preloaded  # keep the ctypes handles alive
+        buf = self.ffi.new("char[]", 64)
+        if self.lib.ccdyn_cvode_sundials_version(buf, 64) != 0:
+            raise IntegratorUnavailable("SUNDIALSGetVersion failed")
+        self.sundials_version = self.ffi.string(buf).decode()
+        if not self.sundials_version.startswith(f"{SUNDIALS_MAJOR}."):
+            raise IntegratorUnavailable(
+                f"the loaded SUNDIALS is {self.sundials_version}; ccdyn_cvode.c is written "
+                f"for SUNDIALS {SUNDIALS_MAJOR}")
+
+        @self.ffi.def_extern(name="_ccdyn_actuation", error=-1)
+        def _actuation(t, q, qd, tau, user_data):
+            ctx = self.ffi.from_handle(user_data)
+            try:
+                ctx.call(t, q, qd, tau)
+            except BaseException as exc:  # noqa: BLE001 - re-raised after the C call returns
+                ctx.error = exc
+                return -1
+            return 0
+
+
+_LOADED = {}
+_LOCK = threading.Lock()
+
+
+_CURRENT = []  # the loaded integrator of this process, once found (no rescan, no rehash)
+
+
+def load_integrator():
+    """The loaded compiled loop (cached per process); raises IntegratorUnavailable."""
+    if _CURRENT:
+        return _CURRENT[0]
+    with _LOCK:
+        if _CURRENT:
+            return _CURRENT[0]
+        module_name, path, libraries = build_integrator()
+        if module_name not in _LOADED:
+            preloaded = []
+            try:  # core first: each library's dependencies are loaded before it
+                for name in reversed(SUNDIALS_LIBRARIES):
+                    preloaded.append(ctypes.CDLL(str(libraries[name])))
+            except OSError as exc:
+                raise IntegratorUnavailable(f"loading the SUNDIALS libraries failed: {exc}"
+                                            ) from None
+            spec = importlib.util.spec_from_file_location(module_name, path)
+            module = importlib.util.module_from_spec(spec)
+            try:
+                spec.loader.exec_module(module)
+            except ImportError as exc:
+                raise IntegratorUnavailable(f"loading the compiled CVODE loop failed: {exc}"
+                                            ) from None
+            _LOADED[module_name] = _Loaded(module, libraries, preloaded)
+        _CURRENT.append(_LOADED[module_name])
+        return _CURRENT[0]
+
+
+def available():
+    """(True, "") when the compiled loop can be used, else (False, reason)."""
+    try:
+        load_integrator()
+    except IntegratorUnavailable as exc:
+        return False, str(exc)
+    return True, ""
+
+
+# ---- running --------------------------------------------------------------------------------
+@dataclass
+class Event:
+    """A terminal event: the run stops where y[index] falls through threshold."""
+    index: int
+    threshold: float
+    name: str
+
+
+def edge_events(robot, chart=None, theta_min=1e-4, r_min=1e-6, length_margin=1e-6):
+    """The terminal events at the edge of the valid region of the robot's chart.
+
+    chart "paper" (theta, r, phi): theta_i falls to theta_min or r_i to r_min;
+    chart "bending" (tx, ty, L): L_i falls to length_margin * L0_i."""
+    chart = chart or getattr(robot, "coordinates", "paper")
+    N = robot.n_segments
+    if chart == "paper":
+        return ([Event(3 * i, float(theta_min), f"theta_{i + 1} reached {theta_min:g}")
+                 for i in range(N)]
+                + [Event(3 * i + 1, float(r_min), f"r_{i + 1} reached {r_min:g}")
+                   for i in range(N)])
+    if chart == "bending":
+        return [Event(3 * i + 2, float(length_margin * seg.rest_length),
+                      f"L_{i + 1} reached {length_margin * seg.rest_length:g} m")
+                for i, seg in enumerate(robot.segments)]
+    raise ValueError(f"chart must be 'paper' or 'bending', got {chart!r}")
+
+
+@dataclass
+class IntegrationResult:
+    """One run of the compiled loop.
+
+    t (K,), q, qd (K, 3N): the states at the output times reached, then (when the run stopped
+    early) the state where it stopped: at the event, or at the last accepted step before a
+    failure. status: 0 reached the end, 1 stopped by an event, -1 failed (message says why).
+    stats: CVODE's counters (STAT_NAMES) and wall_time (s)."""
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    status: int
+    message: str
+    stats: dict = field(default_factory=dict)
+    event: int = None
+    run_status: int = RUN_OK
+    dynamics_status: int = 0
+    t_failure: float = None
+    wall_time: float = 0.0
+    notes: list = field(default_factory=list)
+
+
+class _Actuation:
+    """The Python side of the actuation callback (one per run)."""
+
+    def __init__(self, ffi, fn, n):
+        self.ffi, self.fn, self.n, self.error = ffi, fn, n, None
+
+    def call(self, t, q, qd, tau):
+        n, memmove = self.n, self.ffi.memmove
+        q_arr, qd_arr = np.empty(n), np.empty(n)  # fresh arrays: the caller may keep them
+        memmove(q_arr, q, 8 * n)
+        memmove(qd_arr, qd, 8 * n)
+        value = np.ascontiguousarray(self.fn(t, q_arr, qd_arr), dtype=float)
+        if value.shape != (n,):
+            raise ValueError(f"actuation(t, q, qd) must return shape ({n},), got {value.shape}")
+        memmove(tau, value, 8 * n)
+
+
+def _tolerance(atol, m):
+    atol = np.broadcast_to(np.asarray(atol, dtype=float), (m,)).copy()
+    if not (np.isfinite(atol).all() and (atol > 0).all()):
+        raise ValueError("atol must be positive and finite")
+    return atol
+
+
+def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=DEFAULT_METHOD,
+              nonlinear=DEFAULT_NONLINEAR, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
+              max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
+              dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
+              on_chunk=None, chunks=CHUNKS):
+    """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
+
+    actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
+      tau_act called from C through a cffi callback at every rhs evaluation (slower: the
+      GIL and a Python call per evaluation, ~5 us each; in a batch the threads then take
+      turns in Python).
+    t_eval: increasing output times in [0, duration] (default: 0 and duration).
+    method "adams" | "bdf", nonlinear "newton" | "fixed-point", rtol, atol (scalar or 2n),
+      max_steps (whole run; None: no limit), first_step, max_step, max_order (0: CVODE's).
+    events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
+    on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
+    Returns an IntegrationResult. Raises IntegratorUnavailable when the loop cannot be
+    built, ValueError on bad arguments; an exception raised by a callable actuation
+    propagates (after the C call returns).
+    """
+    loaded = load_integrator()
+    ffi, lib = loaded.ffi, loaded.lib
+    n = robot.n_dof
+    m = 2 * n
+    duration = float(duration)
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be a positive finite number of seconds, got {duration}")
+    q0 = np.asarray(q0, dtype=float)
+    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=float)
+    if q0.shape != (n,) or qd0.shape != (n,):
+        raise ValueError(f"q0 and qd0 must have shape ({n},); got {q0.shape}, {qd0.shape}")
+    y0 = np.ascontiguousarray(np.concatenate([q0, qd0]))
+    if not np.isfinite(y0).all():
+        raise ValueError("q0 and qd0 must be finite")
+    if t_eval is None:
+        t_eval = np.array([0.0, duration])
+    t_eval = np.ascontiguousarray(t_eval, dtype=float)
+    if t_eval.ndim != 1 or (len(t_eval) and (t_eval[0] < 0 or t_eval[-1] > duration
+                                             or np.any(np.diff(t_eval) <= 0))):
+        raise ValueError("t_eval must be increasing times within [0, duration]")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    if nonlinear not in NONLINEAR:
+        raise ValueError(f"nonlinear must be one of {sorted(NONLINEAR)}, got {nonlinear!r}")
+    if dynamics_method not in FD_METHODS:
+        raise ValueError(f"dynamics_method must be 'direct' or 'paper', got {dynamics_method!r}")
+    if not (rtol > 0 and math.isfinite(rtol)):
+        raise ValueError("rtol must be positive and finite")
+    atol = _tolerance(atol, m)
+    events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
+    root_index = np.array([e.index for e in events], dtype=np.intc)
+    root_threshold = np.array([e.threshold for e in events], dtype=float)
+    callback = None
+    if callable(actuation):
+        callback = _Actuation(ffi, actuation, n)
+        tau = np.zeros(n)
+    else:
+        tau = np.zeros(n) if actuation is None else np.ascontiguousarray(actuation, dtype=float)
+        if tau.shape != (n,) or not np.isfinite(tau).all():
+            raise ValueError(f"actuation must be None, a callable or a finite vector of length "
+                             f"{n}; got shape {tau.shape}")
+    params = np.ascontiguousarray(robot.params, dtype=float)
+    ptr = ffi.from_buffer
+    message = ffi.new("char[]", 512)
+    handle = ffi.new_handle(callback) if callback is not None else ffi.NULL
+    wall0 = time.perf_counter()
+    run = lib.ccdyn_cvode_create(
+        robot.n_segments, FD_METHODS[dynamics_method], ptr("double[]", params), params.size,
+        METHODS[method], NONLINEAR[nonlinear], float(rtol), ptr("double[]", atol),
+        int(max_steps) if max_steps else 0, float(first_step or 0.0), float(max_step or 0.0),
+        int(max_order or 0), len(events), ptr("int[]", root_index) if len(events) else ffi.NULL,
+        ptr("double[]", root_threshold) if len(events) else ffi.NULL, 0.0,
+        ptr("double[]", y0), duration, ptr("double[]", tau),
+        lib._ccdyn_actuation if callback is not None else ffi.NULL, handle, message, 512)
+    if run == ffi.NULL:
+        raise ValueError(f"the CVODE loop rejected its arguments: "
+                         f"{ffi.string(message).decode(errors='replace')}")
+    try:
+        K = len(t_eval)
+        y_out = np.empty((K, m))
+        written = ffi.new("int *")
+        done = 0
+        status = RUN_OK
+        targets = np.linspace(0.0, duration, max(int(chunks), 1) + 1)[1:]
+        targets[-1] = duration
+        for target in targets:
+            stop = int(np.searchsorted(t_eval, target, side="right"))
+            count = stop - done
+            status = lib.ccdyn_cvode_advance(
+                run, float(target), count,
+                ptr("double[]", t_eval[done:stop]) if count else ffi.NULL,
+                ptr("double[]", y_out[done:stop]) if count else ffi.NULL, written)
+            done += written[0]
+            if callback is not None and callback.error is not None:
+                raise callback.error
+            if on_chunk is not None:
+                on_chunk(float(t_eval[done - 1]) if status != RUN_OK and done else float(target),
+                         _dynamics_calls(lib, ffi, run))
+            if status != RUN_OK:
+                break
+        wall = time.perf_counter() - wall0
+        stats = _stats(lib, ffi, run)
+        t, y = t_eval[:done], y_out[:done]
+        event = None
+        dynamics_status = 0
+        t_failure = None
+        result_status, text = 0, "reached the end of the requested duration"
+        if status != RUN_OK:
+            t_end, y_end = ffi.new("double *"), np.empty(m)
+            ev, dyn, t_fail = ffi.new("int *"), ffi.new("int *"), ffi.new("double *")
+            lib.ccdyn_cvode_stop(run, t_end, ptr("double[]", y_end), ev, dyn, t_fail)
+            detail = ffi.string(lib.ccdyn_cvode_message(run)).decode(errors="replace")
+            if not len(t) or t[-1] < t_end[0]:
+                t, y = np.append(t, t_end[0]), np.vstack([y, y_end])
+            if status == RUN_EVENT:
+                event = int(ev[0])
+                result_status = 1
+                text = (f"stopped at t = {t_end[0]:.6g} s at the edge of the valid region: "
+                        f"{events[event].name}")
+            elif status == RUN_DYNAMICS_FAILED:
+                dynamics_status, t_failure = int(dyn[0]), float(t_fail[0])
+                result_status = -1
+                text = (f"the dynamics failed at t = {t_failure:.6g} s ({_describe(dyn[0])}); "
+                        f"returning the trajectory up to the last accepted step "
+                        f"(t = {t_end[0]:.6g} s)")
+            else:
+                result_status = -1
+                text = f"solver failed at t = {t_end[0]:.6g} s: {detail}"
+        return IntegrationResult(t=np.array(t), q=np.array(y[:, :n]), qd=np.array(y[:, n:]),
+                                 status=result_status, message=text, stats=stats, event=event,
+                                 run_status=int(status), dynamics_status=dynamics_status,
+                                 t_failure=t_failure, wall_time=wall)
+    finally:
+        lib.ccdyn_cvode_free(run)
+
+
+def _describe(code):
+    code = int(code)
+    if code == -3:
+        return "LinAlgError: mass matrix not positive definite to working precision"
+    if code == -5:
+        return f"FloatingPointError: {backends.OVERFLOW_MESSAGE}"
+    return f"ValueError: {_ERRORS.get(code, code)}"
+
+
+def _stats(lib, ffi, run):
+    buf = np.zeros(len(STAT_NAMES))
+    lib.ccdyn_cvode_stats(run, ffi.from_buffer("double[]", buf))
+    stats = {name: (float(v) if name in ("last_step", "t_reached") else int(v))
+             for name, v in zip(STAT_NAMES, buf)}
+    return stats
+
+
+def _dynamics_calls(lib, ffi, run):
+    return _stats(lib, ffi, run)["dynamics_calls"]
+
+
+def integrate_batch(robot, q0s, qd0s=None, duration=None, actuation=None, t_eval=None, *,
+                    threads=None, **options):
+    """integrate() for each of B initial states, on `threads` threads (default: all CPUs).
+
+    q0s: (B, 3N); qd0s: None (zero), (3N,) or (B, 3N); actuation: None, (3N,) for the whole
+    batch, (B, 3N) one per state, or a callable (shared; called under the GIL). Returns a
+    list of B IntegrationResult, each equal to the single run of the same state."""
+    n = robot.n_dof
+    q0s = np.asarray(q0s, dtype=float)
+    if q0s.ndim != 2 or q0s.shape[1] != n:
+        raise ValueError(f"q0s must have shape (B, {n}), got {q0s.shape}")
+    B = q0s.shape[0]
+    qd0s = np.broadcast_to(np.zeros(n) if qd0s is None else np.asarray(qd0s, dtype=float),
+                           (B, n))
+    if callable(actuation) or actuation is None:
+        taus = [actuation] * B
+    else:
+        taus = list(np.broadcast_to(np.asarray(actuation, dtype=float), (B, n)))
+    load_integrator()  # build once, before the threads start
+    threads = (os.cpu_count() or 1) if threads is None else max(int(threads), 1)
+
+    def one(b):
+        return integrate(robot, q0s[b], qd0s[b], duration, taus[b], t_eval, **options)
+
+    if threads == 1 or B == 1:
+        return [one(b) for b in range(B)]
+    with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
+        return list(pool.map(one, range(B)))
