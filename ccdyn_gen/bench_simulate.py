@@ -70,7 +70,8 @@ def cases_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3,
         ivp, ivp_wall = _timed(robot, q0, qd0, tau, duration, t_eval, repeat_ivp, **SOLVE_IVP)
         row = dict(case=case, reference_status=ref.status)
         for name, traj, wall in (("cvode", cv, cv_wall), ("solve_ivp", ivp, ivp_wall)):
-            err = relative_error(traj.t, traj.q, ref.t, ref.q) if traj.status == 0 else np.nan
+            err = (relative_error(traj.t, traj.q, ref.t, ref.q, robot.coordinates)
+                   if traj.status == 0 else np.nan)
             row[name] = dict(wall=wall, n_rhs=traj.n_rhs, n_steps=traj.n_steps,
                              real_time=duration / wall, error=err, status=traj.status,
                              solver=traj.solver)

@@ -4,10 +4,12 @@ import sys
 
 
 def _simulate(args):
-    from .simulate import run_case
+    from .command import run_case
     return run_case(args.case, backend=args.backend, duration=args.duration, out=args.out,
                     mass_model=args.mass_model, figures=not args.no_figures,
-                    animation=args.animation, damping=args.damping)
+                    animation=args.animation, damping=args.damping,
+                    coordinates=args.coordinates, damping_model=args.damping_model,
+                    arcs=args.arcs)
 
 
 def _latex(args):
@@ -56,11 +58,16 @@ def parser():
     sub = p.add_subparsers(dest="command")
     s = sub.add_parser("simulate", help="simulate one of the paper's cases (default: free-fall)")
     s.add_argument("case", nargs="?", default="free-fall",
-                   choices=["free-fall", "in-plane", "out-of-plane"])
+                   choices=["free-fall", "in-plane", "out-of-plane", "straight-sag"])
     s.add_argument("--backend", default="c", choices=["c", "numpy"])
     s.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
     s.add_argument("--out", default="out", help="output directory (default ./out)")
     s.add_argument("--mass-model", default="consistent", choices=["consistent", "paper"])
+    s.add_argument("--coordinates", default="paper", choices=["paper", "bending"],
+                   help="the robot's chart (simulate integrates in the bending chart either way)")
+    s.add_argument("--damping-model", default="paper", choices=["paper", "isotropic"])
+    s.add_argument("--arcs", type=int, default=1, metavar="K",
+                   help="constant-curvature arcs per actuated section (default 1)")
     s.add_argument("--no-figures", action="store_true", help="write the trajectory only")
     s.add_argument("--animation", action="store_true", help="also write an animation (GIF)")
     s.add_argument("--damping", type=float, default=None, metavar="C",

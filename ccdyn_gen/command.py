@@ -13,18 +13,24 @@ from .trajectory import actuator_lengths, energy_drift
 
 
 def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
-             figures=True, animation=False, damping=None, quiet=False, **simulate_options):
+             figures=True, animation=False, damping=None, quiet=False, coordinates="paper",
+             damping_model="paper", arcs=1, **simulate_options):
     """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
     at the edge of the valid region is reported in the summary, not as an error).
     damping: override c of every segment (0 turns damping off; the summary then reports the
-    energy drift). simulate_options go to simulate (integrator, method, rtol, ...)."""
-    robot, q0, qd0, tau = paper_case(case, backend=backend, mass_model=mass_model)
+    energy drift). coordinates, damping_model, arcs: the robot's options (straight-sag uses
+    the bending chart). simulate_options go to simulate (integrator, method, rtol, ...)."""
+    options = dict(backend=backend, mass_model=mass_model, damping_model=damping_model,
+                   arcs=arcs)
+    if PAPER_CASES.get(case, {}).get("coordinates", coordinates) == coordinates:
+        options["coordinates"] = coordinates
+    robot, q0, qd0, tau = paper_case(case, **options)
     if damping is not None:
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(damping)})
-                                             for s in robot.segments])
+                                             for s in robot.sections])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
         traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, **simulate_options)
@@ -51,6 +57,9 @@ def summary(traj, robot, tau_act, written=()):
     integrator = solver.get("integrator", "solve_ivp")
     lines = [f"case:          {traj.case}  ({PAPER_CASES.get(traj.case, {}).get('description', '')})",
              f"backend:       {robot.backend}",
+             f"coordinates:   {getattr(robot, 'coordinates', 'paper')} chart, damping model "
+             f"{getattr(robot, 'damping_model', 'paper')}"
+             + (f", {list(robot.arcs)} arcs per section" if max(robot.arcs) > 1 else ""),
              f"mass model:    {robot.mass_model}",
              f"solver:        {solver.get('method')} rtol={_tolerance(solver.get('rtol'))} "
              f"atol={_tolerance(solver.get('atol'))} ({integrator}"
@@ -64,10 +73,17 @@ def summary(traj, robot, tau_act, written=()):
                 else "  (slower than real time)")]
     if len(traj.t):
         qf = traj.q[-1]
+        bending = getattr(robot, "coordinates", "paper") == "bending"
         for i in range(n):
-            lines.append(f"final seg {i + 1}:   theta = {qf[3 * i]:.6g} rad, r = {qf[3 * i + 1]:.6g} m"
-                         f" (kappa = {1 / qf[3 * i + 1]:.6g} 1/m), phi = {qf[3 * i + 2]:.6g} rad,"
-                         f" length = {qf[3 * i] * qf[3 * i + 1]:.6g} m")
+            a, b, c = qf[3 * i:3 * i + 3]
+            if bending:   # (tx, ty, L): straight is an ordinary state
+                theta = float(np.hypot(a, b))
+                lines.append(f"final seg {i + 1}:   tx = {a:.6g} rad, ty = {b:.6g} rad, L = {c:.6g}"
+                             f" m (theta = {theta:.6g} rad, kappa = {theta / c:.6g} 1/m)")
+            else:
+                lines.append(f"final seg {i + 1}:   theta = {a:.6g} rad, r = {b:.6g} m"
+                             f" (kappa = {1 / b:.6g} 1/m), phi = {c:.6g} rad,"
+                             f" length = {a * b:.6g} m")
         lines.append(f"final speed:   |qdot| = {np.linalg.norm(traj.qd[-1]):.3g}")
         lines.append(f"energy T+V:    start {traj.energy[0]:.6g} J, end {traj.energy[-1]:.6g} J"
                      f" (change {traj.energy[-1] - traj.energy[0]:+.4g} J)")

@@ -71,9 +71,12 @@ R_MIN = 1e-6
 #: Bending chart (tx, ty, L): stop when L_i falls to LENGTH_MARGIN * L0_i.
 LENGTH_MARGIN = 1e-6
 DEFAULT_OUTPUT_STEP = 1e-3
-#: The chart simulate integrates in when not told (chart=None): the robot's own. Set to
-#: "bending" to integrate paper-chart robots in the bending chart (through straight).
-DEFAULT_CHART = None
+#: The chart simulate integrates in when not told (chart=None): the bending chart, for
+#: bending-chart robots and paper-chart robots alike, so that a run passes through straight
+#: (a paper-chart robot's trajectory is converted back to (theta, r, phi); a sample at exactly
+#: straight has no paper coordinates and becomes NaN). chart="paper" integrates in
+#: (theta, r, phi) and stops at the edge of its valid region (THETA_MIN, R_MIN).
+DEFAULT_CHART = "bending"
 
 
 class SimulationStopped(RuntimeWarning):
@@ -82,13 +85,6 @@ class SimulationStopped(RuntimeWarning):
 
 class IntegratorFallbackWarning(RuntimeWarning):
     """The compiled CVODE loop is unavailable; simulate used solve_ivp instead."""
-
-
-def __getattr__(name):  # the command's functions, for code that imported them from here
-    if name in ("run_case", "summary"):
-        from . import command
-        return getattr(command, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _actuation_function(actuation, n_dof):
@@ -378,13 +374,23 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       nonzero status of the C kernels) also stops the run (status -1, the failure's time and
       error in the message, a SimulationStopped warning) and returns the part computed up to
       the last accepted step before it.
-    chart: integrate in this chart ("paper" or "bending"; default: the robot's own). A
-      paper-chart robot integrated in the bending chart passes through straight; its
-      trajectory is converted back to the paper chart (NaN at exactly straight samples).
+    chart: integrate in this chart ("paper" or "bending"; default DEFAULT_CHART, the bending
+      chart). A paper-chart robot integrated in the bending chart passes through straight;
+      its trajectory is converted back to the paper chart (NaN at exactly straight samples).
+      A robot whose sections have several arcs is integrated as its chain of arcs (the
+      trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
     case: a name stored in the trajectory's metadata.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
+    if getattr(robot, "_section_rows", None) is not None:
+        # sections of several arcs: integrate the chain of arcs, each arc driven by its
+        # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
+        chain = robot.with_options(segments=robot.segments, arcs=1)
+        return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
+                        integrator=integrator, method=method, rtol=rtol, atol=atol,
+                        dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
+                        case=case, chart=chart, threads=threads, **solver_options)
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options)
     q0_arr = np.asarray(q0, dtype=float)
@@ -402,6 +408,15 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     for note in traj.notes:
         warnings.warn(note, IllConditionedWarning, stacklevel=2)
     return traj
+
+
+def _per_arc(robot, actuation):
+    """Per-section actuation (3S,), (B, 3S) or f(t, q, qd) -> (3S,) as the arcs see it."""
+    if actuation is None:
+        return None
+    if callable(actuation):
+        return lambda t, q, qd: robot._actuation(actuation(t, q, qd))
+    return robot._actuation(actuation)
 
 
 def _simulate_batch(plan, q0s, qd0s, actuation, threads):

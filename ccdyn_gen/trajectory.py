@@ -12,19 +12,27 @@ from pathlib import Path
 import numpy as np
 
 
-def relative_error(t, q, t_ref, q_ref):
+def relative_error(t, q, t_ref, q_ref, coordinates="paper"):
     """Error of a trajectory q(t) against a reference, as used to choose the solver:
 
         max over coordinates k of  max_t |q_k(t) - q_ref,k(t)| / max_t |q_ref,k(t)|
 
     (q_ref interpolated linearly onto t when the grids differ; both are normally on the
-    same output grid). Coordinates only (theta, r, phi), not velocities.
+    same output grid). Coordinates only, not velocities. A coordinate that stays below 1 %
+    of the largest of its kind in the reference (tx of a planar motion in the bending chart)
+    is measured against that 1 % (kinds: angles theta, phi or tx, ty; lengths r or L).
     """
     q, q_ref = np.asarray(q), np.asarray(q_ref)
     if len(t) != len(t_ref) or not np.allclose(t, t_ref, rtol=0, atol=1e-12):
         q_ref = np.stack([np.interp(t, t_ref, q_ref[:, k]) for k in range(q_ref.shape[1])],
                          axis=1)
     scale = np.max(np.abs(q_ref), axis=0)
+    kinds = ((0, 1), (2,)) if coordinates == "bending" else ((0, 2), (1,))
+    floor = np.zeros_like(scale)
+    for kind in kinds:
+        cols = np.concatenate([np.arange(k, scale.size, 3) for k in kind])
+        floor[cols] = scale[cols].max()
+    scale = np.maximum(scale, 1e-2 * floor)
     return float(np.max(np.max(np.abs(q - q_ref), axis=0) / scale))
 
 

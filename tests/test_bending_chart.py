@@ -347,3 +347,40 @@ def test_power_balance_at_and_near_straight(N, backend, damping_model):
     assert (err < 1e-7 * flows + 1e-14 * (np.abs(T) + np.abs(V)) / h).all(), err / flows
     # the dissipated power is 2 D >= 0 for both models (D is quadratic in the rates)
     assert (np.einsum("...i,...i->...", qd, terms["damping"]) >= -1e-12 * flows).all()
+
+
+# ------------------------------------------------------------------ simulation through straight
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_undamped_free_fall_runs_two_seconds_through_straight(coordinates):
+    """simulate integrates in the bending chart by default: the undamped free fall (the
+    second segment crosses straight within ~10 ms) runs to the end in either robot chart,
+    energy conserved to the solver's tolerance; the paper-chart robot's trajectory is in
+    (theta, r, phi), NaN only at samples that are exactly straight."""
+    from ccdyn_gen import paper_case
+    from ccdyn_gen.trajectory import energy_drift
+    robot, q0, qd0, tau = paper_case("free-fall", coordinates=coordinates)
+    robot = robot.with_options(segments=[Segment.paper(damping=0.0)] * 2)
+    traj = robot.simulate(q0, qd0, 2.0, actuation=tau, progress=False)
+    assert traj.status == 0 and traj.t[-1] == pytest.approx(2.0)
+    assert traj.coordinates == coordinates
+    drift = energy_drift(robot, traj, tau) / np.max(traj.kinetic)
+    assert drift < 1e-4, drift
+    if coordinates == "bending":
+        ty2 = traj.q[:, 4]
+        assert np.sum(np.sign(ty2[1:]) != np.sign(ty2[:-1])) >= 10   # many crossings
+    else:
+        assert np.isfinite(traj.q).all(axis=1).mean() > 0.99
+
+
+@pytest.mark.parametrize("damping_model", DAMPING_MODELS)
+def test_straight_sag_case(damping_model):
+    from ccdyn_gen import paper_case
+    robot, u0, ud0, tau = paper_case("straight-sag", damping_model=damping_model)
+    assert robot.coordinates == "bending" and np.all(u0[0::3] == 0) and np.all(u0[1::3] == 0)
+    traj = robot.simulate(u0, ud0, 2.0, actuation=tau, progress=False)
+    assert traj.status == 0 and traj.t[-1] == pytest.approx(2.0)
+    # it sags (bends towards -y: ty < 0) and comes (nearly) to rest
+    assert traj.q[-1, 1] < -0.1 and np.abs(traj.qd[-1]).max() < 0.05
+    with pytest.raises(ValueError, match="needs coordinates='bending'"):
+        paper_case("straight-sag", coordinates="paper")

@@ -13,6 +13,15 @@ from ccdyn_gen.simulate import (PAPER_CASES, SimulationStopped, Trajectory, pape
 BACKENDS = ["c", "numpy"]
 
 
+
+@pytest.fixture(autouse=True)
+def integrate_in_the_robots_own_chart(monkeypatch):
+    """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
+    files) in the robot's own chart; simulate's default chart (the bending chart, through
+    straight) is tested in tests/test_bending_chart.py."""
+    from ccdyn_gen import simulate as simulate_module
+    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
+
 def undamped(robot):
     return robot.with_options(segments=[Segment.paper(damping=0.0)] * robot.n_segments)
 
@@ -177,7 +186,7 @@ def test_stops_at_edge_of_valid_region(backend, method):
     robot = undamped(paper_case("free-fall", backend=backend)[0])
     _, q0, qd0, _ = paper_case("free-fall")
     with pytest.warns(SimulationStopped, match="edge of the valid region"):
-        traj = simulate(robot, q0, qd0, 0.1, method=method)
+        traj = simulate(robot, q0, qd0, 0.1, method=method, chart="paper")
     assert traj.status == 1 and not traj.success
     assert "theta_2" in traj.message and "stopped at t =" in traj.message
     assert 0.005 < traj.t[-1] < 0.015
@@ -195,7 +204,7 @@ def test_custom_threshold():
     robot = undamped(paper_case("free-fall")[0])
     _, q0, qd0, _ = paper_case("free-fall")
     with pytest.warns(SimulationStopped):
-        traj = simulate(robot, q0, qd0, 0.1, theta_min=0.01)
+        traj = simulate(robot, q0, qd0, 0.1, theta_min=0.01, chart="paper")
     assert traj.q[-1, 3] == pytest.approx(0.01, rel=1e-8) and traj.status == 1
 
 
