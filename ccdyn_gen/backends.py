@@ -64,12 +64,12 @@ class NumpyBackend:
         self.n_segments = n_segments
 
     @_quiet
-    def generalized_forces(self, q, qd, qdd, p):
-        return numpy_kernels.generalized_forces(q, qd, qdd, p)
+    def generalized_forces(self, q, qd, qdd, p, ext=None):
+        return numpy_kernels.generalized_forces(q, qd, qdd, p, ext=ext)
 
     @_quiet
-    def load_terms(self, q, qd, qdd, p):
-        return numpy_kernels.load_terms(q, qd, qdd, p)
+    def load_terms(self, q, qd, qdd, p, ext=None):
+        return numpy_kernels.load_terms(q, qd, qdd, p, ext=ext)
 
     @_quiet
     def mass_matrix(self, q, p):
@@ -80,13 +80,13 @@ class NumpyBackend:
         return numpy_kernels.actuator_jacobian(q, p)
 
     @_quiet
-    def inverse_dynamics(self, q, qd, qdd, p):
-        return numpy_kernels.inverse_dynamics(q, qd, qdd, p)
+    def inverse_dynamics(self, q, qd, qdd, p, ext=None):
+        return numpy_kernels.inverse_dynamics(q, qd, qdd, p, ext=ext)
 
     @_quiet
-    def forward_dynamics(self, q, qd, tau, p, method):
+    def forward_dynamics(self, q, qd, tau, p, method, ext=None):
         try:
-            return numpy_kernels.forward_dynamics(q, qd, tau, p, method=method)
+            return numpy_kernels.forward_dynamics(q, qd, tau, p, method=method, ext=ext)
         except np.linalg.LinAlgError as exc:
             raise np.linalg.LinAlgError(f"forward dynamics: {exc} (mass matrix not positive "
                                         "definite to working precision)") from None
@@ -308,25 +308,36 @@ class CBackend:
             _raise_for(status, what)
         return out
 
-    def _states_call(self, func, what, q, qd, qdd, p):
-        """(q, qd, qdd) -> (..., n): the shape of the generalized-force functions."""
+    def _states_call(self, name, what, q, qd, qdd, p, ext=None):
+        """(q, qd, qdd[, ext]) -> (..., n): the shape of the generalized-force functions;
+        ext (..., 15) selects the ccdyn_*_ext entry point."""
         out = np.empty(q.shape)
         ptr = self.ffi.from_buffer
-        status = func(self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
-                      ptr("double[]", qd), ptr("double[]", qdd), ptr("double[]", p),
-                      self._work()[1], ptr("double[]", out))
+        head = (self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
+                ptr("double[]", qd), ptr("double[]", qdd))
+        if ext is None:
+            status = getattr(self.lib, name)(*head, ptr("double[]", p), self._work()[1],
+                                             ptr("double[]", out))
+        else:
+            status = getattr(self.lib, name + "_ext")(*head, ptr("double[]", ext),
+                                                      ptr("double[]", p), self._work()[1],
+                                                      ptr("double[]", out))
         if status != 0:
             _raise_for(status, what)
         return out
 
-    def generalized_forces(self, q, qd, qdd, p):
-        return self._states_call(self.lib.ccdyn_generalized_forces, "generalized forces",
-                                 q, qd, qdd, p)
+    def generalized_forces(self, q, qd, qdd, p, ext=None):
+        return self._states_call("ccdyn_generalized_forces", "generalized forces", q, qd, qdd,
+                                 p, ext)
 
-    def load_terms(self, q, qd, qdd, p):
-        out = np.empty(q.shape[:-1] + (5, self.n))
-        return self._run(self.lib.ccdyn_load_terms, "load terms", out, self.n_segments,
-                         math.prod(q.shape[:-1]), q, qd, qdd, p)
+    def load_terms(self, q, qd, qdd, p, ext=None):
+        if ext is None:
+            out = np.empty(q.shape[:-1] + (5, self.n))
+            return self._run(self.lib.ccdyn_load_terms, "load terms", out, self.n_segments,
+                             math.prod(q.shape[:-1]), q, qd, qdd, p)
+        out = np.empty(q.shape[:-1] + (6, self.n))
+        return self._run(self.lib.ccdyn_load_terms_ext, "load terms", out, self.n_segments,
+                         math.prod(q.shape[:-1]), q, qd, qdd, ext, p)
 
     def mass_matrix(self, q, p):
         out = np.empty(q.shape + (self.n,))
@@ -348,17 +359,20 @@ class CBackend:
             _raise_for(status, "actuator Jacobian")
         return out
 
-    def inverse_dynamics(self, q, qd, qdd, p):
-        return self._states_call(self.lib.ccdyn_inverse_dynamics, "inverse dynamics",
-                                 q, qd, qdd, p)
+    def inverse_dynamics(self, q, qd, qdd, p, ext=None):
+        return self._states_call("ccdyn_inverse_dynamics", "inverse dynamics", q, qd, qdd, p,
+                                 ext)
 
-    def forward_dynamics(self, q, qd, tau, p, method):
+    def forward_dynamics(self, q, qd, tau, p, method, ext=None):
         out = np.empty(q.shape)
         ptr = self.ffi.from_buffer
-        status = self.lib.ccdyn_forward_dynamics(
-            self.n_segments, math.prod(q.shape[:-1]), FD_METHODS[method], ptr("double[]", q),
-            ptr("double[]", qd), ptr("double[]", tau), ptr("double[]", p), self._work()[1],
-            ptr("double[]", out))
+        head = (self.n_segments, math.prod(q.shape[:-1]), FD_METHODS[method],
+                ptr("double[]", q), ptr("double[]", qd), ptr("double[]", tau))
+        tail = (ptr("double[]", p), self._work()[1], ptr("double[]", out))
+        if ext is None:
+            status = self.lib.ccdyn_forward_dynamics(*head, *tail)
+        else:
+            status = self.lib.ccdyn_forward_dynamics_ext(*head, ptr("double[]", ext), *tail)
         if status != 0:
             _raise_for(status, "forward dynamics")
         return out

@@ -15,6 +15,11 @@ Parameter vector ``p`` (shape (param_size(N),), shared by the batch), as in ccdy
     p[17]     damping model: 0 paper (Eq. 30), 1 isotropic
     p[18 + 6 i + k], k = 0..5: segment i's radius, rest_length, youngs_modulus,
               bending_stiffness, mass, damping
+    p[18 + 6 N + k], k = 0..3: tip payload mass m_p (0: none) and offset o (tip frame, m)
+
+``ext`` (optional, (..., 15), world frame): the base frame's angular velocity, angular
+acceleration and base-point acceleration (a moving base), then a wrench (force, moment) on
+the robot at the tip point, which enters the load side as -J_tip^T w.
 """
 from types import SimpleNamespace
 
@@ -24,11 +29,14 @@ from ccdyn_kernels import kernels as k
 
 GLOBAL_PARAMS = 18
 SEGMENT_PARAMS = len(k.SEGMENT_PARAMETER_NAMES)
+TIP_PARAMS = 4        # after the segments: payload mass m_p and offset o (tip frame)
+EXT_SIZE = 15         # per state: base motion (9), tip wrench (6), world frame
 P_MASS_MODEL, P_CHART, P_DAMPING_MODEL = 15, 16, 17
 LOAD_TERMS = ("inertia", "gravity", "extension", "bending", "damping")
 
 __all__ = ["param_size", "generalized_forces", "load_terms", "mass_matrix", "actuator_jacobian",
-           "inverse_dynamics", "forward_dynamics", "energy", "backbone"]
+           "inverse_dynamics", "forward_dynamics", "energy", "backbone", "tip_frame",
+           "payload_position"]
 
 
 def _switched(series, closed, small, arg_series, arg_closed):
@@ -74,7 +82,11 @@ def _chart(p):
 
 def param_size(n_segments):
     """Length of the parameter vector for n_segments segments."""
-    return GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments
+    return GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments + TIP_PARAMS
+
+
+def _payload(p):
+    return p[len(p) - TIP_PARAMS:]
 
 
 def integrals(qi, p):
@@ -98,13 +110,21 @@ def _rotate(R, v, transpose=False):
     return numpy.einsum("...ba,...b->...a" if transpose else "...ab,...b->...a", R, v)
 
 
-def _inertial_forces(q, qd, qdd, p, with_gravity, integrals_fn=None):
+def _inertial_forces(q, qd, qdd, p, with_gravity, integrals_fn=None, base_motion=None,
+                     tip_wrench=None):
     chart = _chart(p)
     N = q.shape[-1] // 3
-    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1])
+    shapes = [q.shape[:-1], qd.shape[:-1], qdd.shape[:-1]]
+    shapes += [a.shape[:-1] for a in (base_motion, tip_wrench) if a is not None]
+    shape = numpy.broadcast_shapes(*shapes)
     base = numpy.zeros(shape + (9,))
+    if base_motion is not None:
+        for j in range(3):
+            base[..., 3 * j:3 * j + 3] = _rotate(p[3:12], base_motion[..., 3 * j:3 * j + 3],
+                                                 transpose=True)
     if with_gravity:
-        base[..., 6:9] = _rotate(p[3:12], -p[0:3], transpose=True)
+        base[..., 6:9] += _rotate(p[3:12], -p[0:3], transpose=True)
+    Rw = numpy.broadcast_to(p[3:12].reshape(3, 3), shape + (3, 3))
     segments = []
     for i in range(N):
         s = slice(3 * i, 3 * i + 3)
@@ -113,9 +133,18 @@ def _inertial_forces(q, qd, qdd, p, with_gravity, integrals_fn=None):
         (force,) = chart.inertia(qi, qdi, qddi, base, Qv, _slice_mass(p, i, qi))
         segments.append((force,) + chart.frame(qi, Qv))
         (base,) = chart.tip_motion(qi, qdi, qddi, base, Qv)
+        if tip_wrench is not None:
+            Rw = Rw @ segments[-1][1].reshape(segments[-1][1].shape[:-1] + (3, 3))
     tau = numpy.zeros(shape + (3 * N,))
     f = numpy.zeros(shape + (3,))
     n = numpy.zeros(shape + (3,))
+    payload = _payload(p)
+    if payload[0] != 0.0:      # the payload rides on the tip frame's motion
+        (wrench,) = k.payload_inertia(base, payload)
+        f, n = f + wrench[..., 0:3], n + wrench[..., 3:6]
+    if tip_wrench is not None:
+        f = f - numpy.einsum("...ba,...b->...a", Rw, tip_wrench[..., 0:3])
+        n = n - numpy.einsum("...ba,...b->...a", Rw, tip_wrench[..., 3:6])
     for i in range(N - 1, -1, -1):
         force, rotation, offset, jac = segments[i]
         fi, ni = _rotate(rotation, f), _rotate(rotation, n)
@@ -145,29 +174,46 @@ def _as_arrays(*arrays):
     return [numpy.asarray(a, dtype=float) for a in arrays]
 
 
-def generalized_forces(q, qd, qdd, p, integrals_fn=None):
+def _split_ext(ext):
+    if ext is None:
+        return None, None
+    ext = numpy.asarray(ext, dtype=float)
+    return ext[..., 0:9], ext[..., 9:15]
+
+
+def generalized_forces(q, qd, qdd, p, integrals_fn=None, ext=None):
     """tau_load = ID(q, qd, qdd) (Eq. 3 right-hand side), shape (..., n).
 
     integrals_fn: optional replacement for the chart's integrals (qi (..., 3) -> (..., size)),
     e.g. a numerical quadrature for comparisons; the default is the derived closed form.
+    ext: optional (..., 15) moving base and tip wrench (module docstring).
     """
     q, qd, qdd, p = _as_arrays(q, qd, qdd, p)
-    return (_inertial_forces(q, qd, qdd, p, True, integrals_fn)
+    base_motion, tip_wrench = _split_ext(ext)
+    return (_inertial_forces(q, qd, qdd, p, True, integrals_fn, base_motion, tip_wrench)
             + _elastic(q, qd, p).sum(axis=-2))
 
 
-def load_terms(q, qd, qdd, p):
-    """Each load term separately, shape (..., 5, n), in the order of LOAD_TERMS."""
+def load_terms(q, qd, qdd, p, ext=None):
+    """Each load term separately, shape (..., 5, n), in the order of LOAD_TERMS; with ext
+    (..., 6, n), the sixth the external term -J_tip^T w."""
     q, qd, qdd, p = _as_arrays(q, qd, qdd, p)
+    base_motion, tip_wrench = _split_ext(ext)
     zero = numpy.zeros(q.shape[-1])
-    inertia = _inertial_forces(q, qd, qdd, p, False)
+    inertia = _inertial_forces(q, qd, qdd, p, False, base_motion=base_motion)
     gravity = _inertial_forces(q, zero, zero, p, True)
     elastic = _elastic(q, qd, p)
-    shape = numpy.broadcast_shapes(inertia.shape, elastic.shape[:-2] + elastic.shape[-1:])
-    return numpy.concatenate([numpy.broadcast_to(inertia, shape)[..., None, :],
-                              numpy.broadcast_to(gravity, shape)[..., None, :],
-                              numpy.broadcast_to(elastic, shape[:-1] + (3, shape[-1]))],
-                             axis=-2)
+    parts = [inertia, gravity]
+    if ext is not None:
+        parts.append(_inertial_forces(q, zero, zero, p, False, tip_wrench=tip_wrench))
+    shape = numpy.broadcast_shapes(*[a.shape for a in parts],
+                                   elastic.shape[:-2] + elastic.shape[-1:])
+    out = [numpy.broadcast_to(inertia, shape)[..., None, :],
+           numpy.broadcast_to(gravity, shape)[..., None, :],
+           numpy.broadcast_to(elastic, shape[:-1] + (3, shape[-1]))]
+    if ext is not None:
+        out.append(numpy.broadcast_to(parts[2], shape)[..., None, :])
+    return numpy.concatenate(out, axis=-2)
 
 
 def mass_matrix(q, p, integrals_fn=None):
@@ -199,6 +245,10 @@ def mass_matrix(q, p, integrals_fn=None):
         R = rotation.reshape(shape + (3, 3))
         B = numpy.concatenate([numpy.einsum("...ba,...bc->...ac", R, dp),
                                numpy.einsum("...ba,...bc->...ac", R, dpsi)], axis=-2)
+    payload = _payload(p)
+    if payload[0] != 0.0:      # B is now the tip twist map: H += B^T K_p B
+        (Kp,) = k.payload_mass(payload)
+        H += numpy.swapaxes(B, -1, -2) @ (Kp.reshape(6, 6) @ B)
     return H
 
 
@@ -214,9 +264,9 @@ def actuator_jacobian(q, p):
     return J
 
 
-def inverse_dynamics(q, qd, qdd, p):
+def inverse_dynamics(q, qd, qdd, p, ext=None):
     """tau_act = J_act^{-T} tau_load (Algorithm 1 with the solve Eq. 3 asks for)."""
-    load = generalized_forces(q, qd, qdd, p)
+    load = generalized_forces(q, qd, qdd, p, ext=ext)
     J = actuator_jacobian(q, p)
     shape = numpy.broadcast_shapes(load.shape[:-1], J.shape[:-2])
     return numpy.linalg.solve(numpy.broadcast_to(numpy.swapaxes(J, -1, -2), shape + J.shape[-2:]),
@@ -229,24 +279,25 @@ def _cholesky_solve(H, rhs):
     return numpy.linalg.solve(numpy.swapaxes(L, -1, -2), y)[..., 0]
 
 
-def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None):
+def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None, ext=None):
     """qdd from H qdd = J_act^T tau - ID(q, qd, 0) (Eq. 41).
 
     method "direct": H from Q_vv; "paper": H column by column from Eq. 40.
-    integrals_fn: as for :func:`generalized_forces`.
+    integrals_fn: as for :func:`generalized_forces`; ext: moving base and tip wrench.
     """
     q, qd, tau, p = _as_arrays(q, qd, tau, p)
     n = q.shape[-1]
     zero = numpy.zeros(n)
     J = actuator_jacobian(q, p)
     rhs = numpy.einsum("...ka,...k->...a", J, tau) - generalized_forces(q, qd, zero, p,
-                                                                        integrals_fn)
+                                                                        integrals_fn, ext)
     if method == "direct":
         H = mass_matrix(q, p, integrals_fn)
     elif method == "paper":
-        bias = _inertial_forces(q, qd, zero, p, True, integrals_fn)
-        cols = [_inertial_forces(q, qd, numpy.eye(n)[a], p, True, integrals_fn) - bias
-                for a in range(n)]
+        base_motion = _split_ext(ext)[0]
+        bias = _inertial_forces(q, qd, zero, p, True, integrals_fn, base_motion)
+        cols = [_inertial_forces(q, qd, numpy.eye(n)[a], p, True, integrals_fn, base_motion)
+                - bias for a in range(n)]
         H = numpy.stack(cols, axis=-1)
         H = 0.5 * (H + numpy.swapaxes(H, -1, -2))
     else:
@@ -286,6 +337,14 @@ def energy(q, qd, p):
         v, w = _rotate(rotation, vt, True), _rotate(rotation, wt, True)
         P = P + numpy.einsum("...ab,...b->...a", Rw, offset)
         Rw = Rw @ rotation.reshape(rotation.shape[:-1] + (3, 3))
+    payload = _payload(p)
+    if payload[0] != 0.0:      # (v, w), P, Rw: the tip frame's twist and pose
+        (Kp,) = k.payload_mass(payload)
+        xi = numpy.concatenate([v, w], axis=-1)
+        kinetic = kinetic + 0.5 * numpy.einsum("...a,ab,...b->...", xi, Kp.reshape(6, 6), xi)
+        g_tip = numpy.einsum("...ba,b->...a", Rw, p[0:3])
+        (pot,) = k.payload_potential(numpy.broadcast_to(payload, shape + (4,)), g_tip)
+        potential = potential + pot[..., 0] - payload[0] * (P @ p[0:3])
     return numpy.stack([kinetic, potential], axis=-1)
 
 
@@ -307,3 +366,23 @@ def backbone(q, p, n_points=21):
         P = P + numpy.einsum("...ab,...b->...a", Rw, offset)
         Rw = Rw @ rotation.reshape(rotation.shape[:-1] + (3, 3))
     return out
+
+
+def tip_frame(q, p):
+    """World position (..., 3) and rotation (..., 3, 3) of the tip frame of the last segment."""
+    q, p = _as_arrays(q, p)
+    chart = _chart(p)
+    P = numpy.broadcast_to(p[12:15], q.shape[:-1] + (3,)).copy()
+    Rw = numpy.broadcast_to(p[3:12].reshape(3, 3), q.shape[:-1] + (3, 3)).copy()
+    for i in range(q.shape[-1] // 3):
+        qi = q[..., 3 * i:3 * i + 3]
+        rotation, offset, _ = chart.frame(qi, chart.integrals(qi))
+        P = P + numpy.einsum("...ab,...b->...a", Rw, offset)
+        Rw = Rw @ rotation.reshape(rotation.shape[:-1] + (3, 3))
+    return P, Rw
+
+
+def payload_position(q, p):
+    """World position of the tip payload (the tip point when there is none), (..., 3)."""
+    P, Rw = tip_frame(q, p)
+    return P + numpy.einsum("...ab,b->...a", Rw, _payload(p)[1:4])

@@ -97,7 +97,7 @@ class Robot:
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
-                 damping_model="paper", arcs=1):
+                 damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -125,13 +125,17 @@ class Robot:
         self.base_position = (np.zeros(3) if base_position is None
                               else validation.vector3("base_position", base_position))
         self.mass_model = mass_model
+        self.tip_mass = validation.positive_parameter("Robot", "tip_mass", tip_mass,
+                                                      allow_zero=True)
+        self.tip_offset = (np.zeros(3) if tip_offset is None
+                           else validation.vector3("tip_offset", tip_offset))
         self.coordinates = coordinates
         self.damping_model = damping_model
         self._n_segments = len(segments)
         params = np.ascontiguousarray(np.concatenate(
             [self.gravity, self.base_rotation.ravel(), self.base_position,
              [MASS_MODELS[mass_model], COORDINATES[coordinates], DAMPING_MODELS[damping_model]]]
-            + [seg.as_vector() for seg in segments]))
+            + [seg.as_vector() for seg in segments] + [[self.tip_mass], self.tip_offset]))
         params.flags.writeable = False   # the C kernels rely on its size and contents
         self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
@@ -181,7 +185,8 @@ class Robot:
         current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
                        base_position=self.base_position, mass_model=self.mass_model,
                        backend=self.backend, coordinates=self.coordinates,
-                       damping_model=self.damping_model, arcs=self.arcs)
+                       damping_model=self.damping_model, arcs=self.arcs,
+                       tip_mass=self.tip_mass, tip_offset=self.tip_offset)
         segments = options.pop("segments", self.sections)
         return Robot(segments, **{**current, **options})
 
@@ -189,9 +194,39 @@ class Robot:
     def _states(self, names, *values):
         return validation.states(self.n_dof, self.n_segments, names, values, self.coordinates)
 
+    def _with_ext(self, states, tip_wrench, base_motion):
+        """The states broadcast with the ext array (..., 15) of a moving base and a tip wrench
+        (world frame), or (states, None) when neither is given."""
+        if tip_wrench is None and base_motion is None:
+            return states, None
+        parts = [np.zeros(9) if base_motion is None else validation.trailing_vector(
+                     "base_motion", base_motion, 9, "base angular velocity, angular "
+                     "acceleration and linear acceleration, world frame"),
+                 np.zeros(6) if tip_wrench is None else validation.trailing_vector(
+                     "tip_wrench", tip_wrench, 6, "force and moment at the tip, world frame")]
+        try:
+            batch = np.broadcast_shapes(*[a.shape[:-1] for a in list(states) + parts])
+        except ValueError:
+            raise ValueError("batch shapes cannot broadcast together: " + ", ".join(
+                str(a.shape) for a in list(states) + parts)) from None
+        ext = np.concatenate([np.broadcast_to(a, batch + a.shape[-1:]) for a in parts], axis=-1)
+        return ([np.ascontiguousarray(np.broadcast_to(a, batch + a.shape[-1:])) for a in states],
+                np.ascontiguousarray(ext))
+
     # ---- dynamics -------------------------------------------------------------------------
-    def generalized_forces(self, q, qd, qdd):
-        """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N)."""
+    def generalized_forces(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N).
+
+        tip_wrench (..., 6): [force (N), moment (N m)] in the world frame, acting on the robot
+        at the tip point; it enters as -J_tip^T w, so that the equation of motion stays
+        generalized_forces(q, qd, qdd, tip_wrench=w) = J_act^T tau_act. base_motion (..., 9):
+        the base frame's angular velocity, angular acceleration and the base point's linear
+        acceleration, world frame, at the pose base_rotation / base_position (a moving base).
+        """
+        if tip_wrench is not None or base_motion is not None:
+            states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                         base_motion)
+            return self._backend.generalized_forces(*states, self.params, ext)
         if self._fast is not None:   # good input: C checks it; anything else: full path
             out = self._fast.generalized_forces(self._n_segments, self._params, q, qd, qdd)
             if type(out) is np.ndarray:
@@ -199,12 +234,17 @@ class Robot:
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         return self._backend.generalized_forces(q, qd, qdd, self.params)
 
-    def load_terms(self, q, qd, qdd):
-        """Each load term: dict inertia, gravity, extension, bending, damping -> (..., 3N)."""
-        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        terms = self._backend.load_terms(q, qd, qdd, self.params)
-        names = ("inertia", "gravity", "extension", "bending", "damping")
-        return {name: terms[..., k, :] for k, name in enumerate(names)}
+    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """Each load term: dict inertia (with the base's motion), gravity, extension, bending,
+        damping, external (-J_tip^T w; zero without a tip wrench) -> (..., 3N). They add up to
+        generalized_forces(q, qd, qdd, tip_wrench, base_motion)."""
+        states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                     base_motion)
+        terms = self._backend.load_terms(*states, self.params, ext)
+        names = ("inertia", "gravity", "extension", "bending", "damping", "external")
+        out = {name: terms[..., k, :] for k, name in enumerate(names[:terms.shape[-2]])}
+        out.setdefault("external", np.zeros_like(out["inertia"]))
+        return out
 
     def mass_matrix(self, q):
         """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
@@ -261,7 +301,7 @@ class Robot:
         validation.check_finite("tau_act", tau)
         return np.ascontiguousarray(tau[..., self._arc_actuators])
 
-    def actuator_fit(self, q, qd, qdd):
+    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None):
         """Actuator forces for a motion when a section has more arcs (3k coordinates) than
         actuators (3): the least-squares problem of inverse dynamics, in the metric of the
         motion. tau_act minimizes |qdd - FD(q, qd, tau_act)|_H, i.e. the accelerations the
@@ -272,7 +312,7 @@ class Robot:
         FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
         """
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        load = self.generalized_forces(q, qd, qdd)
+        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion)
         J = self.actuator_jacobian(q)
         H = self.mass_matrix(q)
         Hinv_Jt = np.linalg.solve(H, np.swapaxes(J, -1, -2))
@@ -285,7 +325,7 @@ class Robot:
         achieved = qdd - np.linalg.solve(H, residual[..., None])[..., 0]
         return {"tau_act": tau, "residual": residual, "qdd": achieved}
 
-    def inverse_dynamics(self, q, qd, qdd):
+    def inverse_dynamics(self, q, qd, qdd, tip_wrench=None, base_motion=None):
         """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3S).
 
         J_act is singular at theta = 0 in the paper chart; when a segment's actuator Jacobian
@@ -294,8 +334,8 @@ class Robot:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
         """
         if self._section_rows is not None:
-            return self.actuator_fit(q, qd, qdd)["tau_act"]
-        if self._fast is not None:   # (the C entry declines near-straight paper-chart states)
+            return self.actuator_fit(q, qd, qdd, tip_wrench, base_motion)["tau_act"]
+        if self._fast is not None and tip_wrench is None and base_motion is None:   # (the C entry declines near-straight paper-chart states)
             out = self._fast.inverse_dynamics(self._n_segments, self._params, q, qd, qdd)
             if type(out) is np.ndarray:
                 return out
@@ -307,18 +347,22 @@ class Robot:
                 warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
                               f"{np.max(cond):.3g}; theta -> 0): tau_act is ill-determined",
                               SingularityWarning, stacklevel=2)
-        return self._backend.inverse_dynamics(q, qd, qdd, self.params)
+        (q, qd, qdd), ext = self._with_ext((q, qd, qdd), tip_wrench, base_motion)
+        return self._backend.inverse_dynamics(q, qd, qdd, self.params, ext)
 
-    def forward_dynamics(self, q, qd, tau_act, method="direct"):
+    def forward_dynamics(self, q, qd, tau_act, method="direct", tip_wrench=None,
+                         base_motion=None):
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
         column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
-        tau_act: (..., 3S), three actuator forces per section.
+        tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
+        for :meth:`generalized_forces`.
         """
         if self._section_rows is not None:
             tau_act = self._actuation(tau_act)
-        if self._fast is not None and (method == "direct" or method == "paper"):
+        plain = tip_wrench is None and base_motion is None
+        if self._fast is not None and plain and (method == "direct" or method == "paper"):
             out = self._fast.forward_dynamics(self._n_segments, self._params,
                                               0 if method == "direct" else 1, q, qd, tau_act)
             if type(out) is np.ndarray:
@@ -335,8 +379,9 @@ class Robot:
                               f"number {cond:.3g}): qdd is accurate only to about "
                               f"{cond * 2.2e-16:.1g} relative", IllConditionedWarning,
                               stacklevel=2)
+        (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)
         try:
-            result = self._backend.forward_dynamics(q, qd, tau, self.params, method)
+            result = self._backend.forward_dynamics(q, qd, tau, self.params, method, ext)
         except np.linalg.LinAlgError:
             cond = np.max(self.mass_matrix_condition(q))
             hint = ("; the coordinates (theta, r, phi) are singular at zero curvature, so a state "
@@ -374,6 +419,12 @@ class Robot:
 
     def tip_position(self, q):
         return self.backbone(q, 2)[..., -1, -1, :]
+
+    def payload_position(self, q):
+        """World position of the tip payload (tip_mass at tip_offset in the tip frame), (..., 3)."""
+        from . import recursion
+        (q,) = self._states(_Q, q)
+        return recursion.payload_position(q, self.params)
 
     def rest_lengths(self):
         return np.array([seg.rest_length for seg in self.segments])

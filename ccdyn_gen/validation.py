@@ -146,3 +146,13 @@ def rotation_matrix(name, value):
     if not np.allclose(arr.T @ arr, np.eye(3), atol=1e-9) or np.linalg.det(arr) <= 0:
         raise ValueError(f"{name} must be a rotation matrix (orthonormal, det +1)")
     return arr
+
+
+def trailing_vector(name, value, size, meaning):
+    """A finite float array of shape (..., size) (batch axes allowed)."""
+    arr = as_float_array(name, value)
+    if not arr.shape or arr.shape[-1] != size:
+        raise ValueError(f"{name} must have shape (..., {size}) ({meaning}); got shape "
+                         f"{arr.shape}")
+    check_finite(name, arr)
+    return arr

@@ -81,6 +81,12 @@ def latex_terms():
                               "p_i(x) - p_i (base frame)")
     terms["V_elastic"] = _entry(loads.elastic_energy(), "MODEL.md", "V_ext + V_bnd")
     terms.update(bending_latex_terms())
+    from . import bodies
+    terms["payload:wrench"] = _entry(bodies.payload_wrench(), "tip payload",
+                                     "[m_p a_p; o x m_p a_p], tip frame, a_p = a + alpha x o + "
+                                     "omega x (omega x o)")
+    terms["payload:K_p"] = _entry(bodies.payload_mass_matrix(), "tip payload",
+                                  "m_p J^T J over the tip twist, J = [I, -skew(o)]")
     return terms
 
 

@@ -138,6 +138,7 @@ def run_all(verbose=True):
         "bending chart: dR/dt R^T antisymmetric (omega_rel)": check_bending_rotation_rate(),
         "bending chart: separated integrand = Lagrange integrand":
             check_bending_lagrange_pointwise(),
+        "tip payload: wrench = J^T m a_p = K_p [a; alpha] at rest": _payload_check(),
     }
     if verbose:
         for name, residual in results.items():
@@ -216,6 +217,11 @@ def check_bending_lagrange_pointwise():
     lagrange = sp.Matrix([charts.rate(chart, sp.diff(kinetic, v)) - charts.diff(chart, kinetic, c)
                           for c, v in zip(chart.q, chart.qd)]).subs(FIXED_BASE)
     return [e for e in (sp.expand(e) for e in lagrange - separated) if e != 0]
+
+
+def _payload_check():
+    from .bodies import check_payload_virtual_work
+    return check_payload_virtual_work()
 
 
 def check_paper_loads_are_gradients():

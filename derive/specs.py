@@ -255,6 +255,34 @@ def paper_form_specs():
     ]
 
 
+def payload_specs():
+    """The tip payload's wrench, extended mass matrix and potential (chart-independent)."""
+    from . import bodies
+    arg_payload = ArrayArg("payload", bodies.PAYLOAD,
+                           ["payload mass m_p (kg)"] + [f"payload offset {c} (tip frame, m)"
+                                                        for c in VEC])
+    tip = ArrayArg("tip", ARG_BASE.entries, [m.replace("base", "tip frame") for m in
+                                            ARG_BASE.meanings])
+    twist = [f"tip velocity {c}" for c in VEC] + [f"tip angular velocity {c}" for c in VEC]
+    return [
+        KernelSpec("payload_inertia", "Inertia(+gravity) wrench of a point payload rigidly at "
+                   "offset o in the tip frame: force and moment about the tip point (tip frame).",
+                   [tip, arg_payload],
+                   [ArrayArg("wrench", list(bodies.payload_wrench()),
+                             [f"force {c}" for c in VEC] + [f"moment {c}" for c in VEC])],
+                   "payload (issue: loads and bodies)", ["payload"]),
+        KernelSpec("payload_mass", "Extended mass matrix of the payload over the tip twist "
+                   "(row-major 6x6): T_p = 1/2 xi^T K_p xi.", [arg_payload],
+                   [ArrayArg("mass", _flat(bodies.payload_mass_matrix()),
+                             [f"K_p[{twist[i // 6]}][{twist[i % 6]}]" for i in range(36)])],
+                   "payload", ["payload"]),
+        KernelSpec("payload_potential", "Gravity potential of the payload relative to the tip "
+                   "point, -m_p g . o (g in tip-frame components).", [arg_payload, ARG_GRAVITY],
+                   [ArrayArg("energy", [bodies.payload_potential()], ["payload potential"])],
+                   "payload", ["payload"]),
+    ]
+
+
 def all_specs():
     return (integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()
-            + bending_specs())
+            + bending_specs() + payload_specs())

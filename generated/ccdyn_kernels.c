@@ -2480,3 +2480,170 @@ void ccdyn_bending_segment_potential(const double *q, const double *Qv, const do
     energy[2] = (1.0/2.0)*p[3]*((q[0]*q[0]) + (q[1]*q[1]))/(q[2]*q[2]);
 }
 
+/*
+ * Inertia(+gravity) wrench of a point payload rigidly at offset o in the tip frame:
+ * force and moment about the tip point (tip frame).
+ * (payload (issue: loads and bodies))
+ * inputs:
+ *   tip[0]: tip frame angular velocity x
+ *   tip[1]: tip frame angular velocity y
+ *   tip[2]: tip frame angular velocity z
+ *   tip[3]: tip frame angular acceleration x
+ *   tip[4]: tip frame angular acceleration y
+ *   tip[5]: tip frame angular acceleration z
+ *   tip[6]: tip frame-point linear acceleration x (gravity enters as -g)
+ *   tip[7]: tip frame-point linear acceleration y (gravity enters as -g)
+ *   tip[8]: tip frame-point linear acceleration z (gravity enters as -g)
+ *   payload[0]: payload mass m_p (kg)
+ *   payload[1]: payload offset x (tip frame, m)
+ *   payload[2]: payload offset y (tip frame, m)
+ *   payload[3]: payload offset z (tip frame, m)
+ * outputs:
+ *   wrench[0]: force x
+ *   wrench[1]: force y
+ *   wrench[2]: force z
+ *   wrench[3]: moment x
+ *   wrench[4]: moment y
+ *   wrench[5]: moment z
+ */
+void ccdyn_payload_inertia(const double *tip, const double *payload, double *wrench)
+{
+    (void)tip;
+    (void)payload;
+    const double t0 = -payload[1]*tip[1] + payload[2]*tip[0];
+    const double t1 = payload[1]*tip[2] - payload[3]*tip[0];
+    const double t2 = tip[6] + tip[4]*payload[3] - tip[5]*payload[2] + tip[1]*t0 - tip[2]*t1;
+    const double t3 = payload[0]*t2;
+    const double t4 = -payload[2]*tip[2] + payload[3]*tip[1];
+    const double t5 = payload[0]*(tip[7] - tip[3]*payload[3] + tip[5]*payload[1] - tip[0]*t0 + tip[2]*t4);
+    const double t6 = payload[0]*(tip[8] + tip[3]*payload[2] - tip[4]*payload[1] + tip[0]*t1 - tip[1]*t4);
+    wrench[0] = t3;
+    wrench[1] = t5;
+    wrench[2] = t6;
+    wrench[3] = payload[2]*t6 - payload[3]*t5;
+    wrench[4] = payload[0]*payload[3]*t2 - payload[1]*t6;
+    wrench[5] = payload[1]*t5 - payload[2]*t3;
+}
+
+/*
+ * Extended mass matrix of the payload over the tip twist (row-major 6x6): T_p = 1/2 xi^T
+ * K_p xi.
+ * (payload)
+ * inputs:
+ *   payload[0]: payload mass m_p (kg)
+ *   payload[1]: payload offset x (tip frame, m)
+ *   payload[2]: payload offset y (tip frame, m)
+ *   payload[3]: payload offset z (tip frame, m)
+ * outputs:
+ *   mass[0]: K_p[tip velocity x][tip velocity x]
+ *   mass[1]: K_p[tip velocity x][tip velocity y]
+ *   mass[2]: K_p[tip velocity x][tip velocity z]
+ *   mass[3]: K_p[tip velocity x][tip angular velocity x]
+ *   mass[4]: K_p[tip velocity x][tip angular velocity y]
+ *   mass[5]: K_p[tip velocity x][tip angular velocity z]
+ *   mass[6]: K_p[tip velocity y][tip velocity x]
+ *   mass[7]: K_p[tip velocity y][tip velocity y]
+ *   mass[8]: K_p[tip velocity y][tip velocity z]
+ *   mass[9]: K_p[tip velocity y][tip angular velocity x]
+ *   mass[10]: K_p[tip velocity y][tip angular velocity y]
+ *   mass[11]: K_p[tip velocity y][tip angular velocity z]
+ *   mass[12]: K_p[tip velocity z][tip velocity x]
+ *   mass[13]: K_p[tip velocity z][tip velocity y]
+ *   mass[14]: K_p[tip velocity z][tip velocity z]
+ *   mass[15]: K_p[tip velocity z][tip angular velocity x]
+ *   mass[16]: K_p[tip velocity z][tip angular velocity y]
+ *   mass[17]: K_p[tip velocity z][tip angular velocity z]
+ *   mass[18]: K_p[tip angular velocity x][tip velocity x]
+ *   mass[19]: K_p[tip angular velocity x][tip velocity y]
+ *   mass[20]: K_p[tip angular velocity x][tip velocity z]
+ *   mass[21]: K_p[tip angular velocity x][tip angular velocity x]
+ *   mass[22]: K_p[tip angular velocity x][tip angular velocity y]
+ *   mass[23]: K_p[tip angular velocity x][tip angular velocity z]
+ *   mass[24]: K_p[tip angular velocity y][tip velocity x]
+ *   mass[25]: K_p[tip angular velocity y][tip velocity y]
+ *   mass[26]: K_p[tip angular velocity y][tip velocity z]
+ *   mass[27]: K_p[tip angular velocity y][tip angular velocity x]
+ *   mass[28]: K_p[tip angular velocity y][tip angular velocity y]
+ *   mass[29]: K_p[tip angular velocity y][tip angular velocity z]
+ *   mass[30]: K_p[tip angular velocity z][tip velocity x]
+ *   mass[31]: K_p[tip angular velocity z][tip velocity y]
+ *   mass[32]: K_p[tip angular velocity z][tip velocity z]
+ *   mass[33]: K_p[tip angular velocity z][tip angular velocity x]
+ *   mass[34]: K_p[tip angular velocity z][tip angular velocity y]
+ *   mass[35]: K_p[tip angular velocity z][tip angular velocity z]
+ */
+void ccdyn_payload_mass(const double *payload, double *mass)
+{
+    (void)payload;
+    const double t0 = payload[0]*payload[3];
+    const double t1 = payload[0]*payload[2];
+    const double t2 = -t1;
+    const double t3 = -t0;
+    const double t4 = payload[0]*payload[1];
+    const double t5 = -t4;
+    const double t6 = payload[0]*(payload[2]*payload[2]);
+    const double t7 = payload[0]*(payload[3]*payload[3]);
+    const double t8 = -payload[1]*t1;
+    const double t9 = -payload[1]*t0;
+    const double t10 = payload[0]*(payload[1]*payload[1]);
+    const double t11 = -payload[2]*t0;
+    mass[0] = payload[0];
+    mass[1] = 0;
+    mass[2] = 0;
+    mass[3] = 0;
+    mass[4] = t0;
+    mass[5] = t2;
+    mass[6] = 0;
+    mass[7] = payload[0];
+    mass[8] = 0;
+    mass[9] = t3;
+    mass[10] = 0;
+    mass[11] = t4;
+    mass[12] = 0;
+    mass[13] = 0;
+    mass[14] = payload[0];
+    mass[15] = t1;
+    mass[16] = t5;
+    mass[17] = 0;
+    mass[18] = 0;
+    mass[19] = t3;
+    mass[20] = t1;
+    mass[21] = t6 + t7;
+    mass[22] = t8;
+    mass[23] = t9;
+    mass[24] = t0;
+    mass[25] = 0;
+    mass[26] = t5;
+    mass[27] = t8;
+    mass[28] = t10 + t7;
+    mass[29] = t11;
+    mass[30] = t2;
+    mass[31] = t4;
+    mass[32] = 0;
+    mass[33] = t9;
+    mass[34] = t11;
+    mass[35] = t10 + t6;
+}
+
+/*
+ * Gravity potential of the payload relative to the tip point, -m_p g . o (g in tip-frame
+ * components).
+ * (payload)
+ * inputs:
+ *   payload[0]: payload mass m_p (kg)
+ *   payload[1]: payload offset x (tip frame, m)
+ *   payload[2]: payload offset y (tip frame, m)
+ *   payload[3]: payload offset z (tip frame, m)
+ *   g[0]: gravity x (base-frame components)
+ *   g[1]: gravity y (base-frame components)
+ *   g[2]: gravity z (base-frame components)
+ * outputs:
+ *   energy[0]: payload potential
+ */
+void ccdyn_payload_potential(const double *payload, const double *g, double *energy)
+{
+    (void)payload;
+    (void)g;
+    energy[0] = -payload[0]*(g[0]*payload[1] + g[1]*payload[2] + g[2]*payload[3]);
+}
+

@@ -45,5 +45,8 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
 void ccdyn_bending_segment_actuation(const double *q, const double *p, double *jacobian);
 void ccdyn_bending_segment_potential(const double *q, const double *Qv, const double *m, const
     double *g, const double *p, double *energy);
+void ccdyn_payload_inertia(const double *tip, const double *payload, double *wrench);
+void ccdyn_payload_mass(const double *payload, double *mass);
+void ccdyn_payload_potential(const double *payload, const double *g, double *energy);
 
 #endif

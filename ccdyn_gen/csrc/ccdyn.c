@@ -88,8 +88,12 @@ int ccdyn_n_dof(int n_segments) { return n_segments < 1 ? CCDYN_ERR_SIZE : 3 * n
 
 int ccdyn_param_size(int n_segments)
 {
-    return n_segments < 1 ? CCDYN_ERR_SIZE : GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments;
+    return n_segments < 1 ? CCDYN_ERR_SIZE
+                          : GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments + CCDYN_TIP_PARAMS;
 }
+
+/* the tip payload's parameters [m_p, o_x, o_y, o_z], after the segments' */
+static const double *tip_params(int N, const double *p) { return p + GLOBAL_PARAMS + SEGMENT_PARAMS * N; }
 
 int ccdyn_work_size(int n_segments)
 {
@@ -132,16 +136,26 @@ static void cross(const double *u, const double *v, double *out)
     out[2] = u[0] * v[1] - u[1] * v[0];
 }
 
-/* Inertia (+ gravity if with_gravity) generalized forces of one state, written to tau. */
+/* Inertia (+ gravity if with_gravity) generalized forces of one state, written to tau,
+   with the base frame's motion base_motion (NULL: fixed; else world-frame angular velocity,
+   angular acceleration and base-point acceleration, 9) and a world-frame wrench
+   tip_wrench (NULL: none; else force and moment at the tip point, 6) on the robot, which
+   enters as -J_tip^T w. The tip payload (tip_params) rides on the tip frame's motion. */
 static void inertial_forces(int N, const double *q, const double *qd, const double *qdd,
-                            const double *p, int with_gravity, double *work, double *tau)
+                            const double *p, int with_gravity, const double *base_motion,
+                            const double *tip_wrench, double *work, double *tau)
 {
     const chart_t *chart = chart_of(p);
-    double base[9] = {0.0}, motion[9];
-    if (with_gravity) {
-        double minus_g[3] = {-p[0], -p[1], -p[2]};
-        rotate(p + 3, minus_g, 1, base + 6);
+    double base[9] = {0.0}, motion[9], Rw[9];
+    if (base_motion) {
+        for (int k = 0; k < 3; ++k) rotate(p + 3, base_motion + 3 * k, 1, base + 3 * k);
     }
+    if (with_gravity) {
+        double minus_g[3] = {-p[0], -p[1], -p[2]}, local[3];
+        rotate(p + 3, minus_g, 1, local);
+        for (int a = 0; a < 3; ++a) base[6 + a] += local[a];
+    }
+    if (tip_wrench) memcpy(Rw, p + 3, sizeof Rw);
     for (int i = 0; i < N; ++i) {
         double *seg = work + SEG_WORK * i;
         const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
@@ -151,9 +165,35 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
         chart->frame(qi, Qv, seg + 9, seg + 18, seg + 21);
         chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, Qv, motion);
         memcpy(base, motion, sizeof motion);
+        if (tip_wrench) {   /* world rotation of the tip frame, R_w R_rel */
+            const double *Rr = seg + 9;
+            double Rn[9];
+            for (int a = 0; a < 3; ++a)
+                for (int c = 0; c < 3; ++c)
+                    Rn[3 * a + c] = Rw[3 * a] * Rr[c] + Rw[3 * a + 1] * Rr[3 + c]
+                                    + Rw[3 * a + 2] * Rr[6 + c];
+            memcpy(Rw, Rn, sizeof Rn);
+        }
     }
-    /* backward pass: wrench (f, n about the tip point) of everything beyond segment i */
+    /* backward pass: wrench (f, n about the tip point) of everything beyond segment i; at
+       the tip: the payload's inertia (+ gravity) and the external wrench (tip frame) */
     double f[3] = {0.0}, n[3] = {0.0};
+    const double *payload = tip_params(N, p);
+    if (payload[0] != 0.0) {
+        double wrench[6];
+        ccdyn_payload_inertia(base, payload, wrench);
+        memcpy(f, wrench, sizeof f);
+        memcpy(n, wrench + 3, sizeof n);
+    }
+    if (tip_wrench) {
+        double fl[3], nl[3];
+        rotate(Rw, tip_wrench, 1, fl);
+        rotate(Rw, tip_wrench + 3, 1, nl);
+        for (int a = 0; a < 3; ++a) {
+            f[a] -= fl[a];
+            n[a] -= nl[a];
+        }
+    }
     for (int i = N - 1; i >= 0; --i) {
         const double *seg = work + SEG_WORK * i, *R = seg + 9, *d = seg + 18, *J = seg + 21;
         double fi[3], ni[3], dxf[3];
@@ -195,12 +235,14 @@ static void elastic_loads(int N, const double *q, const double *qd, const double
     }
 }
 
+/* ext: NULL or [base motion (9), tip wrench (6)], world frame */
 static void generalized_forces_one(int N, const double *q, const double *qd, const double *qdd,
-                                   const double *p, double *work, double *out)
+                                   const double *p, const double *ext, double *work,
+                                   double *out)
 {
     double load[12];
     const int d = damping_offset(p);
-    inertial_forces(N, q, qd, qdd, p, 1, work, out);
+    inertial_forces(N, q, qd, qdd, p, 1, ext, ext ? ext + 9 : NULL, work, out);
     for (int i = 0; i < N; ++i) {
         segment_elastic(q, qd, p, i, load);
         for (int j = 0; j < 3; ++j) out[3 * i + j] += load[j] + load[3 + j] + load[d + j];
@@ -240,7 +282,7 @@ static void mass_matrix_one(int N, const double *q, const double *p, double *wor
                 for (int k = 0; k < 6; ++k) s += B[k * n + a] * KE[k * n + c];
                 H[a * n + c] += s;
             }
-        if (i == N - 1) break;
+        if (i == N - 1 && tip_params(N, p)[0] == 0.0) break;
         /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
         if (!reuse) chart->frame(qi, Qv, rotation, offset, jac);
         memset(Bn, 0, sizeof(double) * 6 * n);
@@ -267,6 +309,23 @@ static void mass_matrix_one(int N, const double *q, const double *p, double *wor
             }
         }
         memcpy(B, Bn, sizeof(double) * 6 * n);
+    }
+    const double *payload = tip_params(N, p);
+    if (payload[0] != 0.0) {   /* H += B_tip^T K_p B_tip, B_tip (6 x n): the tip twist */
+        double Kp[36];
+        ccdyn_payload_mass(payload, Kp);
+        for (int r = 0; r < 6; ++r)
+            for (int c = 0; c < n; ++c) {
+                double s = 0.0;
+                for (int k = 0; k < 6; ++k) s += Kp[6 * r + k] * B[k * n + c];
+                KE[r * n + c] = s;
+            }
+        for (int a = 0; a < n; ++a)
+            for (int c = 0; c < n; ++c) {
+                double s = 0.0;
+                for (int k = 0; k < 6; ++k) s += B[k * n + a] * KE[k * n + c];
+                H[a * n + c] += s;
+            }
     }
 }
 
@@ -367,36 +426,70 @@ static int batch_ok(int n_segments, int n_batch, const double *q, const double *
     if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;           \
     const int n = 3 * n_segments;                                       \
     (void)n;                                                            \
-    if (!finite_ok(GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments, p)) return CCDYN_ERR_STATE; \
-    if (!flags_ok(p)) return CCDYN_ERR_PARAM;
+    if (!finite_ok(ccdyn_param_size(n_segments), p)) return CCDYN_ERR_STATE; \
+    if (!flags_ok(p) || tip_params(n_segments, p)[0] < 0.0) return CCDYN_ERR_PARAM;
+
+#define EXT_SIZE CCDYN_EXT_SIZE   /* per state: base motion (9), tip wrench (6), world frame */
+
+int ccdyn_generalized_forces_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                                 const double *qdd, const double *ext, const double *p,
+                                 double *work, double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
+        generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
+                               work, out + n * b);
+    }
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
 
 int ccdyn_generalized_forces(int n_segments, int n_batch, const double *q, const double *qd,
                              const double *qdd, const double *p, double *work, double *out)
 {
+    return ccdyn_generalized_forces_ext(n_segments, n_batch, q, qd, qdd, NULL, p, work, out);
+}
+
+/* terms: 5 (inertia, gravity, extension, bending, damping) or 6 (and external) per state */
+static int load_terms(int n_segments, int n_batch, const double *q, const double *qd,
+                      const double *qdd, const double *ext, int terms, const double *p,
+                      double *work, double *out)
+{
     CHECK_SIZES();
+    double *zero = work + SEG_WORK * n_segments;
     if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
-        generalized_forces_one(n_segments, qb, qdb, qddb, p, work, out + n * b);
+        const double *eb = ext ? ext + EXT_SIZE * b : NULL;
+        double *o = out + terms * n * b;
+        inertial_forces(n_segments, qb, qdb, qddb, p, 0, eb, NULL, work, o);
+        inertial_forces(n_segments, qb, zero, zero, p, 1, NULL, NULL, work, o + n);
+        elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
+        if (terms == 6) {
+            if (eb)
+                inertial_forces(n_segments, qb, zero, zero, p, 0, NULL, eb + 9, work, o + 5 * n);
+            else
+                memset(o + 5 * n, 0, sizeof(double) * n);
+        }
     }
-    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+    return finite_ok(terms * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
 int ccdyn_load_terms(int n_segments, int n_batch, const double *q, const double *qd,
                      const double *qdd, const double *p, double *work, double *out)
 {
-    CHECK_SIZES();
-    double *zero = work + SEG_WORK * n_segments;
-    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    memset(zero, 0, sizeof(double) * n);
-    for (int b = 0; b < n_batch; ++b) {
-        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
-        double *o = out + 5 * n * b;
-        inertial_forces(n_segments, qb, qdb, qddb, p, 0, work, o);
-        inertial_forces(n_segments, qb, zero, zero, p, 1, work, o + n);
-        elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
-    }
-    return finite_ok(5 * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+    return load_terms(n_segments, n_batch, q, qd, qdd, NULL, 5, p, work, out);
+}
+
+int ccdyn_load_terms_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                         const double *qdd, const double *ext, const double *p, double *work,
+                         double *out)
+{
+    return load_terms(n_segments, n_batch, q, qd, qdd, ext, 6, p, work, out);
 }
 
 int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double *p,
@@ -421,16 +514,19 @@ int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const 
     return finite_ok(n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
-int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const double *qd,
-                           const double *qdd, const double *p, double *work, double *out)
+int ccdyn_inverse_dynamics_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                               const double *qdd, const double *ext, const double *p,
+                               double *work, double *out)
 {
     CHECK_SIZES();
     double block[9], load[3];
     if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
+    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + n * b;
-        generalized_forces_one(n_segments, qb, qdb, qddb, p, work, o);
+        generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
+                               work, o);
         for (int i = 0; i < n_segments; ++i) {
             chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
             memcpy(load, o + 3 * i, sizeof load);
@@ -440,9 +536,15 @@ int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const d
     return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
-int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,
-                           const double *qd, const double *tau, const double *p, double *work,
-                           double *out)
+int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const double *qd,
+                           const double *qdd, const double *p, double *work, double *out)
+{
+    return ccdyn_inverse_dynamics_ext(n_segments, n_batch, q, qd, qdd, NULL, p, work, out);
+}
+
+int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const double *q,
+                               const double *qd, const double *tau, const double *ext,
+                               const double *p, double *work, double *out)
 {
     CHECK_SIZES();
     if (method != CCDYN_FD_DIRECT && method != CCDYN_FD_PAPER) return CCDYN_ERR_SIZE;
@@ -451,10 +553,12 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
            *col = bias + n, *unit = col + n;
     double block[9];
     if (!batch_ok(n_segments, n_batch, q, qd, tau, p)) return CCDYN_ERR_STATE;
+    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
-        generalized_forces_one(n_segments, qb, qdb, zero, p, work, bias);
+        const double *eb = ext ? ext + EXT_SIZE * b : NULL;
+        generalized_forces_one(n_segments, qb, qdb, zero, p, eb, work, bias);
         /* rhs = J_act^T tau - ID(q, qd, 0) */
         for (int i = 0; i < n_segments; ++i) {
             chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
@@ -467,10 +571,10 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
         } else {
             /* Eq. 40: h_alpha = ID(q, qd, delta_alpha) - ID(q, qd, 0), then symmetrize */
             memset(unit, 0, sizeof(double) * n);
-            inertial_forces(n_segments, qb, qdb, zero, p, 1, work, bias);
+            inertial_forces(n_segments, qb, qdb, zero, p, 1, eb, NULL, work, bias);
             for (int a = 0; a < n; ++a) {
                 unit[a] = 1.0;
-                inertial_forces(n_segments, qb, qdb, unit, p, 1, work, col);
+                inertial_forces(n_segments, qb, qdb, unit, p, 1, eb, NULL, work, col);
                 unit[a] = 0.0;
                 for (int r = 0; r < n; ++r) H[r * n + a] = col[r] - bias[r];
             }
@@ -484,6 +588,14 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
         if (status != CCDYN_OK) return status;
     }
     return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,
+                           const double *qd, const double *tau, const double *p, double *work,
+                           double *out)
+{
+    return ccdyn_forward_dynamics_ext(n_segments, n_batch, method, q, qd, tau, NULL, p, work,
+                                      out);
 }
 
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
@@ -536,6 +648,18 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
                                     + Rw[3 * a + 2] * rotation[6 + c];
             }
             memcpy(Rw, Rn, sizeof Rn);
+        }
+        const double *payload = tip_params(n_segments, p);
+        if (payload[0] != 0.0) {   /* (v, w), P, Rw: the tip frame's twist and pose now */
+            double Kp[36], xi[6], g_tip[3], pot;
+            ccdyn_payload_mass(payload, Kp);
+            memcpy(xi, v, sizeof v);
+            memcpy(xi + 3, w, sizeof w);
+            for (int r = 0; r < 6; ++r)
+                for (int c = 0; c < 6; ++c) kinetic += 0.5 * xi[r] * Kp[6 * r + c] * xi[c];
+            rotate(Rw, p, 1, g_tip);
+            ccdyn_payload_potential(payload, g_tip, &pot);
+            potential += pot - payload[0] * (p[0] * P[0] + p[1] * P[1] + p[2] * P[2]);
         }
         out[2 * b] = kinetic;
         out[2 * b + 1] = potential;

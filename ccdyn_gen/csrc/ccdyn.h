@@ -26,6 +26,14 @@
  *               1 isotropic (D = c |d/dt (tx, ty)/L|^2 / 2)
  *     p[18 + 6 i + k], k = 0..5: segment i's radius R, rest length L0, Young's modulus E,
  *               bending stiffness K, mass M, damping c
+ *     p[18 + 6 N + k], k = 0..3: the tip payload: mass m_p (kg, >= 0; 0: none) and its
+ *               offset o from the tip point in the tip frame (m), a point mass rigidly at
+ *               the tip of the last segment
+ *   ext             : (the _ext functions) n_batch x 15, NULL for none, world frame: the base
+ *               frame's angular velocity (3), angular acceleration (3) and the base point's
+ *               linear acceleration (3) at the pose p[3..14] (a moving base), then a wrench
+ *               on the robot at the tip point: force (3, N), moment (3, N m); the wrench
+ *               enters the load side as -J_tip^T w
  *   work            : ccdyn_work_size(n_segments) doubles of scratch, owned by the caller
  */
 #ifndef CCDYN_H
@@ -44,6 +52,8 @@
 
 #define CCDYN_GLOBAL_PARAMS 18   /* p[0..17] above; the segments' parameters follow */
 #define CCDYN_SEGMENT_PARAMS 6
+#define CCDYN_TIP_PARAMS 4       /* after the segments' parameters */
+#define CCDYN_EXT_SIZE 15        /* per state of ext */
 #define CCDYN_P_MASS_MODEL 15
 #define CCDYN_P_CHART 16
 #define CCDYN_P_DAMPING_MODEL 17
@@ -73,7 +83,21 @@ int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const d
 int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,
                            const double *qd, const double *tau, const double *p, double *work,
                            double *out);
-/* out: n_batch x 2, [kinetic, potential] */
+/* the same with ext (moving base, tip wrench; NULL = none); load terms: n_batch x 6 x n,
+   the sixth the external term -J_tip^T w */
+int ccdyn_generalized_forces_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                                 const double *qdd, const double *ext, const double *p,
+                                 double *work, double *out);
+int ccdyn_load_terms_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                         const double *qdd, const double *ext, const double *p, double *work,
+                         double *out);
+int ccdyn_inverse_dynamics_ext(int n_segments, int n_batch, const double *q, const double *qd,
+                               const double *qdd, const double *ext, const double *p,
+                               double *work, double *out);
+int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const double *q,
+                               const double *qd, const double *tau, const double *ext,
+                               const double *p, double *work, double *out);
+/* out: n_batch x 2, [kinetic, potential] (fixed base; payload included) */
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
                  const double *p, double *work, double *out);
 
