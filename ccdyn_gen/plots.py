@@ -205,6 +205,38 @@ def case_figures(traj, robot, out, prefix="", animate=False):
     return paths
 
 
+def through_straight(traj, path):
+    """Bending chart: tx, ty of every segment over time (crossing zero: through straight)
+    and the relative change of T + V (flat when undamped)."""
+    q = np.asarray(traj.q)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), dpi=100, sharex=True,
+                                 gridspec_kw={"height_ratios": [2.2, 1]})
+    for i in range(q.shape[1] // 3):
+        a1.plot(traj.t, q[:, 3 * i], lw=1, label=f"tx_{i + 1}")
+        a1.plot(traj.t, q[:, 3 * i + 1], lw=1, label=f"ty_{i + 1}")
+    a1.axhline(0.0, color="gray", lw=0.6)
+    a1.set_ylabel("bending vector (rad)")
+    a1.legend(fontsize=8, ncol=4)
+    a1.set_title(_title(traj, "through straight (bending chart)"))
+    scale = float(np.max(np.abs(traj.kinetic))) if traj.kinetic is not None else 1.0
+    a2.plot(traj.t, (traj.energy - traj.energy[0]) / scale, color="k", lw=1)
+    a2.set_ylabel("(E - E(0)) / max T")
+    a2.set_xlabel("t (s)")
+    a2.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
+    return _save(fig, path)
+
+
+def through_straight_figure(out="docs/figures", backend="c", duration=2.0):
+    """The undamped free fall of the paper's robot in the bending chart (README figure)."""
+    from .cases import paper_case
+    from .robot import Segment
+    from .simulate import simulate
+    robot, q0, qd0, tau = paper_case("free-fall", backend=backend, coordinates="bending")
+    robot = robot.with_options(segments=[Segment.paper(damping=0.0)] * 2)
+    traj = simulate(robot, q0, qd0, duration, actuation=tau, case="free-fall", progress=False)
+    return through_straight(traj, Path(out) / "through_straight.png"), traj
+
+
 def documentation_figures(out="docs/figures", backend="c", duration=2.0):
     """The figures docs/simulation.md shows: every paper case with both mass models.
 
@@ -225,6 +257,7 @@ def documentation_figures(out="docs/figures", backend="c", duration=2.0):
                 written.append(energy(traj, out / f"{stem}energy.png"))
             else:
                 written.append(curvature_and_phi(traj, out / f"{stem}curvature_phi.png"))
+    written.append(through_straight_figure(out, backend, duration)[0])
     return written
 
 
