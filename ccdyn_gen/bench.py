@@ -195,7 +195,9 @@ def growth(rows):
     return out
 
 
-def main(segments=(1, 2, 4, 8), repeat=2000, quick=False):
+def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
+         sections=("simulation", "derivatives")):
+    """All benchmarks in one run: the dynamics tables, then each of `sections`."""
     if quick:
         repeat = 50
     print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
@@ -207,4 +209,24 @@ def main(segments=(1, 2, 4, 8), repeat=2000, quick=False):
     print("\nbending chart (tx, ty, L), microseconds per call:")
     print(table(measure_bending(segments, repeat, harness),
                 ("N", "function", "c_from_c", "c_python", "overhead")))
+    for name in sections:
+        print()
+        SECTIONS[name](quick)
     return 0
+
+
+def _simulation(quick):
+    from . import bench_simulate
+    bench_simulate.main(quick=quick)
+
+
+def _derivatives(quick):
+    try:
+        from . import bench_derivatives
+    except ImportError as exc:   # the module is optional while it is being written
+        print(f"(derivative benchmarks unavailable: {exc})")
+        return
+    bench_derivatives.main(quick=quick)
+
+
+SECTIONS = {"simulation": _simulation, "derivatives": _derivatives}

@@ -9,7 +9,18 @@ def _simulate(args):
                     mass_model=args.mass_model, figures=not args.no_figures,
                     animation=args.animation, damping=args.damping,
                     coordinates=args.coordinates, damping_model=args.damping_model,
-                    arcs=args.arcs)
+                    arcs=args.arcs, robot_file=args.robot, tip_mass=args.tip_mass,
+                    tip_force=args.tip_force)
+
+
+def _vector3(text):
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected FX,FY,FZ (three numbers), got {text!r}")
+    return values
 
 
 def _latex(args):
@@ -40,7 +51,9 @@ def _check_appendix(rest):
 
 def _bench(args):
     from .bench import main as bench_main
-    return bench_main(segments=args.segments, repeat=args.repeat, quick=args.quick)
+    sections = [s for s in ("simulation", "derivatives") if s not in (args.skip or [])]
+    return bench_main(segments=args.segments, repeat=args.repeat, quick=args.quick,
+                      sections=sections)
 
 
 def _build(args):
@@ -68,6 +81,13 @@ def parser():
     s.add_argument("--damping-model", default="paper", choices=["paper", "isotropic"])
     s.add_argument("--arcs", type=int, default=1, metavar="K",
                    help="constant-curvature arcs per actuated section (default 1)")
+    s.add_argument("--robot", metavar="FILE", default=None,
+                   help="a TOML robot file instead of the paper's robot (see "
+                        "ccdyn_gen/robots/paper.toml)")
+    s.add_argument("--tip-mass", type=float, default=None, metavar="KG",
+                   help="a point payload at the tip")
+    s.add_argument("--tip-force", type=_vector3, default=None, metavar="FX,FY,FZ",
+                   help="a constant force at the tip, world frame (N)")
     s.add_argument("--no-figures", action="store_true", help="write the trajectory only")
     s.add_argument("--animation", action="store_true", help="also write an animation (GIF)")
     s.add_argument("--damping", type=float, default=None, metavar="C",
@@ -85,6 +105,8 @@ def parser():
     b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8])
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
     b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
+    b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
+                   help="leave these sections out")
     b.set_defaults(func=_bench)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
     bu.add_argument("-v", "--verbose", action="store_true")

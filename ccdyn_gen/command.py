@@ -14,19 +14,32 @@ from .trajectory import actuator_lengths, energy_drift
 
 def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
              figures=True, animation=False, damping=None, quiet=False, coordinates="paper",
-             damping_model="paper", arcs=1, **simulate_options):
+             damping_model="paper", arcs=1, robot_file=None, tip_mass=None, tip_force=None,
+             **simulate_options):
     """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
     at the edge of the valid region is reported in the summary, not as an error).
     damping: override c of every segment (0 turns damping off; the summary then reports the
     energy drift). coordinates, damping_model, arcs: the robot's options (straight-sag uses
-    the bending chart). simulate_options go to simulate (integrator, method, rtol, ...)."""
-    options = dict(backend=backend, mass_model=mass_model, damping_model=damping_model,
-                   arcs=arcs)
-    if PAPER_CASES.get(case, {}).get("coordinates", coordinates) == coordinates:
-        options["coordinates"] = coordinates
-    robot, q0, qd0, tau = paper_case(case, **options)
+    the bending chart). simulate_options go to simulate (integrator, method, rtol, ...).
+    robot_file: a TOML robot file (Robot.from_file) instead of the paper's robot: the case's
+    initial curvatures and planes apply to its sections; an actuated case needs two sections.
+    tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
+    """
+    if robot_file is not None:
+        robot, q0, qd0, tau = _case_for_file(case, robot_file, backend)
+    else:
+        options = dict(backend=backend, mass_model=mass_model, damping_model=damping_model,
+                       arcs=arcs)
+        if PAPER_CASES.get(case, {}).get("coordinates", coordinates) == coordinates:
+            options["coordinates"] = coordinates
+        robot, q0, qd0, tau = paper_case(case, **options)
+    if tip_mass is not None:
+        robot = robot.with_options(tip_mass=tip_mass)
+    if tip_force is not None:
+        simulate_options["tip_wrench"] = np.concatenate([np.asarray(tip_force, float),
+                                                         np.zeros(3)])
     if damping is not None:
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(damping)})
@@ -43,6 +56,22 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent"
     if not quiet:
         print(summary(traj, robot, tau, written))
     return 0
+
+
+def _case_for_file(case, robot_file, backend):
+    from .cases import PAPER_KAPPA
+    from .robot import Robot
+    spec = PAPER_CASES[case]
+    extra = {"coordinates": spec["coordinates"]} if "coordinates" in spec else {}
+    robot = Robot.from_file(robot_file, backend=backend, **extra)
+    S = len(robot.sections)
+    q0 = robot.state_from_curvature([spec.get("kappa", PAPER_KAPPA)] * S, [spec["phi"]] * S)
+    tau = np.asarray(spec["tau"], dtype=float)
+    if S != 2:
+        if np.any(tau):
+            raise ValueError(f"case {case!r} actuates two sections; {robot_file} has {S}")
+        tau = np.zeros(robot.n_actuators)
+    return robot, q0, np.zeros(robot.n_dof), tau
 
 
 def _tolerance(value):

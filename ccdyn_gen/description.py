@@ -13,7 +13,9 @@ def robot_description(robot):
                 mass_model=robot.mass_model, gravity=[float(g) for g in robot.gravity],
                 base_rotation=robot.base_rotation.tolist(),
                 base_position=[float(p) for p in robot.base_position],
-                segments=[dataclasses.asdict(seg) for seg in robot.segments])
+                segments=[dataclasses.asdict(seg) for seg in robot.segments],
+                tip_mass=float(getattr(robot, "tip_mass", 0.0)),
+                tip_offset=[float(o) for o in getattr(robot, "tip_offset", (0.0, 0.0, 0.0))])
     for name in _OPTIONS[1:]:
         if hasattr(robot, name):
             desc[name] = getattr(robot, name)
@@ -25,7 +27,7 @@ def robot_from_description(desc, **overrides):
     options = dict(gravity=desc["gravity"], base_rotation=desc["base_rotation"],
                    base_position=desc["base_position"], mass_model=desc["mass_model"],
                    backend=desc.get("backend", "c"))
-    for name in _OPTIONS[1:]:
+    for name in _OPTIONS[1:] + ("tip_mass", "tip_offset"):
         if name in desc:
             options[name] = desc[name]
     options.update(overrides)

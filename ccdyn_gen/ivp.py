@@ -55,9 +55,11 @@ def valid_states(robot, y):
 
 
 def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rtol, atol,
-          dynamics_method="direct", events=None, bar=None, **solver_options):
+          dynamics_method="direct", events=None, bar=None, loads_fn=None, **solver_options):
     """Run solve_ivp; returns an IntegrationResult (t, q, qd, status, message, stats, notes).
 
+    loads_fn: None or f(t, q, qd) -> {"tip_wrench": ..., "base_motion": ...} passed on to
+    robot.forward_dynamics (external loads and a moving base).
     stats: dynamics_calls (states evaluated), rhs_calls (calls of the right-hand side),
     steps (accepted steps, counted by an event function, which solve_ivp evaluates once per
     accepted step), nfev, njev, nlu (solve_ivp's)."""
@@ -101,9 +103,14 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
             else:
                 tau = np.stack([tau_fn(t, q[k], qd[k]) for k in range(q.shape[0])])
             counter[0] += q.shape[0]
+            extra = {}
+            if loads_fn is not None:
+                per_state = [loads_fn(t, q[k], qd[k]) for k in range(q.shape[0])]
+                extra = {key: np.stack([d[key] for d in per_state]) for key in per_state[0]}
             try:
                 qdd = robot.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
-                                             np.ascontiguousarray(tau), method=dynamics_method)
+                                             np.ascontiguousarray(tau), method=dynamics_method,
+                                             **extra)
             except _FAILURES as exc:
                 failed(t, exc)
                 return failure_value(qd.T)
@@ -111,8 +118,9 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
         q, qd = y[:n], y[n:]
         counter[0] += 1
         tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
+        extra = {} if loads_fn is None else loads_fn(t, q, qd)
         try:
-            qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method)
+            qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method, **extra)
         except _FAILURES as exc:
             failed(t, exc)
             return failure_value(qd)

@@ -170,6 +170,18 @@ class Robot:
         return self._params
 
     @classmethod
+    def from_file(cls, path, **overrides):
+        """The robot a TOML robot file describes (ccdyn_gen/robotfile.py; errors name the
+        file, the key and the rule); overrides: constructor options (backend, ...)."""
+        from . import robotfile
+        return robotfile.from_file(path, **overrides)
+
+    def to_file(self, path):
+        """Write this robot as a TOML robot file (Robot.from_file reads it back)."""
+        from . import robotfile
+        return robotfile.to_file(self, path)
+
+    @classmethod
     def paper(cls, n_segments=2, **options):
         """The paper's robot (Table 1): two identical segments unless n_segments says otherwise."""
         return cls([Segment.paper()] * n_segments, **options)
@@ -456,6 +468,35 @@ class Robot:
         from .simulate import simulate
         return simulate(self, q0, qd0, duration, actuation=actuation, t_eval=t_eval,
                         **solver_options)
+
+    # ---- analytic derivatives (issue 10; ccdyn_gen/derivatives.py, ccdyn_derivatives.h) ----
+    def inverse_dynamics_derivatives(self, q, qd, qdd):
+        """(d tau_load/dq, d tau_load/dqd, d tau_load/dqdd = H) of tau_load = ID(q, qd, qdd)
+        (:meth:`generalized_forces`), each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c.
+        Fixed base, no tip wrench (the payload is included). Bending chart, "paper" damping,
+        theta_i = 0 exactly: that force's derivatives are returned as 0 (see
+        ccdyn_gen/derivatives.py)."""
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        d = self._backend.inverse_dynamics_derivatives(q, qd, qdd, self.params)
+        return d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :]
+
+    def forward_dynamics_derivatives(self, q, qd, tau_act):
+        """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics`, shapes
+        (..., 3N, 3N), (..., 3N, 3N), (..., 3N, 3S): analytic, H^-1 times the derivatives of
+        the inverse dynamics at qdd (and of J_act^T tau_act)."""
+        from .derivatives import section_columns
+        tau_act = tau_act if self._section_rows is None else self._actuation(tau_act)
+        q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
+        d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params)
+        return d[..., 0, :, :], d[..., 1, :, :], section_columns(d[..., 2, :, :],
+                                                                self._section_rows)
+
+    def linearize(self, q, qd, tau_act):
+        """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
+        A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
+        (..., 6N, 3S). See the LQR example in the README."""
+        from .derivatives import linearization
+        return linearization(*self.forward_dynamics_derivatives(q, qd, tau_act))
 
 
 def curvature(q):

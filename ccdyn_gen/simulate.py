@@ -237,7 +237,7 @@ class _Plan:
         return _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
                           self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
                           dynamics_method=self.dynamics_method, events=self.events, bar=bar,
-                          **self.solver_options)
+                          loads_fn=getattr(self, "loads_fn", None), **self.solver_options)
 
     def solver_info(self):
         if self.integrator == "cvode":
@@ -341,7 +341,7 @@ def _conditioning_notes(robot, q, chart):
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
              integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
-             **solver_options):
+             tip_wrench=None, base_motion=None, **solver_options):
     """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
@@ -380,6 +380,12 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       A robot whose sections have several arcs is integrated as its chain of arcs (the
       trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
     case: a name stored in the trajectory's metadata.
+    tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
+      callable f(t, q, qd) -> (6,); base_motion: a constant (9,) [angular velocity, angular
+      acceleration, linear acceleration of the base point] (world frame) or f(t) -> (9,); the
+      base pose stays the robot's base_rotation / base_position (the rates act at that pose,
+      so a rotating base is modelled over short horizons or about the gravity axis). Both
+      are integrated with solve_ivp (the compiled loop takes neither).
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
@@ -390,9 +396,16 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
-                        case=case, chart=chart, threads=threads, **solver_options)
+                        case=case, chart=chart, threads=threads, tip_wrench=tip_wrench,
+                        base_motion=base_motion, **solver_options)
+    if tip_wrench is not None or base_motion is not None:
+        if integrator == "cvode":
+            raise ValueError("the compiled loop (integrator='cvode') takes no tip_wrench or "
+                             "base_motion; use integrator='solve_ivp'")
+        integrator = "solve_ivp"
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options)
+    plan.loads_fn = _loads_function(plan, tip_wrench, base_motion)
     q0_arr = np.asarray(q0, dtype=float)
     if q0_arr.ndim == 2:
         return _simulate_batch(plan, q0_arr, qd0, actuation, threads)
@@ -408,6 +421,23 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     for note in traj.notes:
         warnings.warn(note, IllConditionedWarning, stacklevel=2)
     return traj
+
+
+def _loads_function(plan, tip_wrench, base_motion):
+    """f(t, q, qd) -> forward_dynamics keywords for the tip wrench and the base's motion."""
+    if tip_wrench is None and base_motion is None:
+        return None
+    w = plan.actuation_in_run_chart(tip_wrench) if callable(tip_wrench) else tip_wrench
+
+    def loads(t, q, qd):
+        out = {}
+        if tip_wrench is not None:
+            out["tip_wrench"] = np.asarray(w(t, q, qd) if callable(w) else w, dtype=float)
+        if base_motion is not None:
+            out["base_motion"] = np.asarray(base_motion(t) if callable(base_motion)
+                                            else base_motion, dtype=float)
+        return out
+    return loads
 
 
 def _per_arc(robot, actuation):

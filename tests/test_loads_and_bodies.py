@@ -248,3 +248,66 @@ def test_bad_wrench_and_base_motion_are_rejected(backend):
         robot.generalized_forces(q, z, z, tip_wrench=np.zeros((2, 6)), base_motion=np.zeros((3, 9)))
     batch = robot.generalized_forces(q, z, z, tip_wrench=np.zeros((4, 6)))
     assert batch.shape == (4, 6) and np.allclose(batch, robot.generalized_forces(q, z, z))
+
+
+# ------------------------------------------------------------------ robot files, simulate, CLI
+
+def test_robot_files_round_trip_and_the_paper_file(tmp_path):
+    from ccdyn_gen.robotfile import PAPER_FILE
+    assert np.array_equal(Robot.from_file(PAPER_FILE, backend="numpy").params,
+                          Robot.paper(backend="numpy").params)
+    robot = Robot.paper(arcs=[2, 3], tip_mass=0.1, tip_offset=[0, 0, 0.01], coordinates="bending",
+                        damping_model="isotropic", backend="numpy")
+    back = Robot.from_file(robot.to_file(tmp_path / "r.toml"), backend="numpy")
+    assert np.array_equal(back.params, robot.params) and back.arcs == (2, 3)
+    assert (back.coordinates, back.damping_model) == ("bending", "isotropic")
+
+
+@pytest.mark.parametrize("edit,match", [
+    (("mass = 0.255", "mass = -1"), r"sections\[0\]\.mass: must be > 0"),
+    (("[tip]\nmass = 0.0", "[tip]\nmass = -2.0"), r"tip\.mass: .*must be >= 0"),
+    (("arcs = 1", "arcs = 0"), r"arcs: arcs must be an integer >= 1"),
+    (("arcs = 1", "arcz = 1"), r"arcz: unknown key"),
+    (("damping = 0.05", "dumping = 0.05"), r"sections\[0\]\.dumping: unknown key"),
+    (("radius = 0.0325", ""), r"sections\[0\]\.radius: missing"),
+    (('coordinates = "paper"', 'coordinates = "polar"'), r"coordinates: coordinates must be"),
+    (("gravity = [0.0, -9.8067, 0.0]", "gravity = [0.0, -9.8067"), "not valid TOML")])
+def test_robot_file_errors_name_the_file_the_key_and_the_rule(tmp_path, edit, match):
+    from ccdyn_gen.robotfile import PAPER_FILE
+    path = tmp_path / "bad.toml"
+    path.write_text(PAPER_FILE.read_text().replace(*edit, 1))
+    with pytest.raises(ValueError, match=match) as info:
+        Robot.from_file(path)
+    assert str(path) in str(info.value)
+
+
+def test_simulate_with_a_tip_wrench():
+    """A constant downward tip force sags the robot further; a callable one too; the
+    compiled loop declines it clearly."""
+    from ccdyn_gen import paper_case
+    robot, u0, ud0, tau = paper_case("straight-sag")
+    free = robot.simulate(u0, ud0, 0.3, actuation=tau, progress=False)
+    pushed = robot.simulate(u0, ud0, 0.3, actuation=tau, tip_wrench=[0, -1.0, 0, 0, 0, 0],
+                            progress=False)
+    assert pushed.status == 0 and pushed.solver["integrator"] == "solve_ivp"
+    assert pushed.q[-1, 1] < free.q[-1, 1] - 0.01
+    ramp = robot.simulate(u0, ud0, 0.05, actuation=tau, progress=False,
+                          tip_wrench=lambda t, q, qd: [0, -t, 0, 0, 0, 0])
+    assert ramp.status == 0
+    with pytest.raises(ValueError, match="takes no tip_wrench"):
+        robot.simulate(u0, ud0, 0.05, tip_wrench=np.zeros(6), integrator="cvode")
+
+
+def test_cli_simulate_with_a_robot_file_and_a_tip_load(tmp_path):
+    import subprocess
+    import sys
+    from ccdyn_gen.robotfile import PAPER_FILE
+    out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "straight-sag",
+                          "--robot", str(PAPER_FILE), "--tip-mass", "0.05", "--tip-force",
+                          "0,-0.2,0", "--duration", "0.05", "--no-figures", "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "bending chart" in out.stdout and "status 0" in out.stdout
+    bad = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--tip-force", "1,2",
+                          "--out", str(tmp_path)], capture_output=True, text=True)
+    assert bad.returncode != 0 and "FX,FY,FZ" in bad.stderr
