@@ -194,7 +194,7 @@ def test_generated_numpy_module_is_standalone_and_documented():
             "from ccdyn_gen import recursion as rec\n"
             "import numpy as np\n"
             "p = np.zeros(rec.param_size(1)); p[3:12] = np.eye(3).ravel()\n"
-            "p[rec.GLOBAL_PARAMS:] = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05]\n"
+            "p[rec.GLOBAL_PARAMS:rec.GLOBAL_PARAMS + 6] = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05]\n"
             "print(rec.mass_matrix(np.array([[0.5, 0.5, 0.1]] * 4), p).shape)\n"
             "p[rec.P_CHART] = 1\n"
             "print(rec.mass_matrix(np.array([[0.0, 0.0, 0.24]] * 4), p).shape)\n")
