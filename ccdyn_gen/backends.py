@@ -95,14 +95,30 @@ class NumpyBackend:
     def energy(self, q, qd, p):
         return numpy_kernels.energy(q, qd, p)
 
+    # ---- analytic derivatives (issue 10): stacked (..., 3, n, n), see derivatives.py ----
+    @_quiet
+    def inverse_dynamics_derivatives(self, q, qd, qdd, p):
+        from . import derivatives
+        return derivatives.inverse_dynamics_derivatives(q, qd, qdd, p)
+
+    @_quiet
+    def forward_dynamics_derivatives(self, q, qd, tau, p):
+        from . import derivatives
+        try:
+            return derivatives.forward_dynamics_derivatives(q, qd, tau, p)
+        except np.linalg.LinAlgError as exc:
+            raise np.linalg.LinAlgError(f"forward dynamics derivatives: {exc} (mass matrix not "
+                                        "positive definite to working precision)") from None
+
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
 def c_sources():
     """The C files that make up the ccdyn library: the hand-written recursion and solvers
-    (ccdyn_gen/csrc/ccdyn.c) and the generated per-segment kernels."""
-    return [CSRC / "ccdyn.c", ccdyn_kernels.C_SOURCE]
+    (ccdyn_gen/csrc/ccdyn.c), their derivatives (ccdyn_derivatives.c) and the generated
+    per-segment kernels."""
+    return [CSRC / "ccdyn.c", CSRC / "ccdyn_derivatives.c", ccdyn_kernels.C_SOURCE]
 
 
 def c_include_dirs():
@@ -111,8 +127,9 @@ def c_include_dirs():
 
 
 def c_headers():
-    """The headers of the library, the public API ccdyn.h first (hashed into the cache key)."""
-    return [CSRC / "ccdyn.h", ccdyn_kernels.C_HEADER]
+    """The headers of the library, the public API ccdyn.h first (hashed into the cache key;
+    the cffi module declares and includes every one)."""
+    return [CSRC / "ccdyn.h", CSRC / "ccdyn_derivatives.h", ccdyn_kernels.C_HEADER]
 
 
 def cache_dir():
@@ -165,8 +182,9 @@ def build_c_extension(verbose=False):
     if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
         raise BackendUnavailable("no C compiler found (set CC or install gcc)")
     ffi = cffi.FFI()
-    ffi.cdef(_cdef_from_header(c_headers()[0].read_text()))
-    ffi.set_source(module_name, '#include "ccdyn.h"', sources=[str(s) for s in c_sources()],
+    ffi.cdef("\n".join(_cdef_from_header(h.read_text()) for h in c_headers()))
+    ffi.set_source(module_name, "".join(f'#include "{h.name}"\n' for h in c_headers()),
+                   sources=[str(s) for s in c_sources()],
                    include_dirs=[str(d) for d in c_include_dirs()], extra_compile_args=COMPILE_ARGS,
                    libraries=["m"])
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -381,6 +399,57 @@ class CBackend:
         out = np.empty(q.shape[:-1] + (2,))
         return self._run(self.lib.ccdyn_energy, "energy", out, self.n_segments, math.prod(q.shape[:-1]),
                          q, qd, p)
+
+    # ---- analytic derivatives (issue 10): stacked (..., 3, n, n), ccdyn_derivatives.h ----
+    def _derivatives_work(self):
+        try:
+            return self._local.derivatives_work
+        except AttributeError:
+            buffer = np.empty(self.lib.ccdyn_derivatives_work_size(self.n_segments))
+            self._local.derivatives_work = (buffer, self.ffi.from_buffer("double[]", buffer))
+            return self._local.derivatives_work
+
+    def _derivatives_call(self, func, what, q, a, b, p, *tail):
+        out = np.empty(q.shape[:-1] + (3, self.n, self.n))
+        ptr = self.ffi.from_buffer
+        status = func(self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
+                      ptr("double[]", a), ptr("double[]", b), ptr("double[]", p),
+                      self._derivatives_work()[1], ptr("double[]", out), *tail)
+        if status != 0:
+            _raise_for(status, what)
+        return out
+
+    def inverse_dynamics_derivatives(self, q, qd, qdd, p):
+        return self._derivatives_call(self.lib.ccdyn_inverse_dynamics_derivatives,
+                                      "inverse dynamics derivatives", q, qd, qdd, p)
+
+    def forward_dynamics_derivatives(self, q, qd, tau, p):
+        return self._derivatives_call(self.lib.ccdyn_forward_dynamics_derivatives,
+                                      "forward dynamics derivatives", q, qd, tau, p,
+                                      self.ffi.NULL)
+
+    _FLOAT64 = np.dtype(np.float64)
+
+    def derivatives_if_good(self, forward, q, a, b, p):
+        """The fast path of Robot's derivative methods for one good state: (3, n, n), or None
+        for anything else (other types, shapes, batches) and on any C error, after which the
+        Robot method validates the input and reports as usual. forward: 0 inverse, 1 forward
+        dynamics derivatives."""
+        n = self.n
+        for x in (q, a, b):
+            if (type(x) is not np.ndarray or x.dtype is not self._FLOAT64 or x.shape != (n,)
+                    or x.strides != (8,)):
+                return None
+        cached = getattr(self._local, "derivatives_p", None)
+        if cached is None or cached[0] is not p:
+            cached = self._local.derivatives_p = (p, self.ffi.from_buffer("double[]", p))
+        out = np.empty((3, n, n))
+        ptr = self.ffi.from_buffer
+        args = (self.n_segments, 1, ptr("double[]", q), ptr("double[]", a), ptr("double[]", b),
+                cached[1], self._derivatives_work()[1], ptr("double[]", out))
+        status = (self.lib.ccdyn_forward_dynamics_derivatives(*args, self.ffi.NULL) if forward
+                  else self.lib.ccdyn_inverse_dynamics_derivatives(*args))
+        return out if status == 0 else None
 
 
 FD_METHODS = {"direct": 0, "paper": 1}

@@ -226,7 +226,10 @@ def _derivatives(quick):
     except ImportError as exc:   # the module is optional while it is being written
         print(f"(derivative benchmarks unavailable: {exc})")
         return
-    bench_derivatives.main(quick=quick)
+    segments = (1, 2) if quick else (1, 2, 4)
+    for chart in ("paper", "bending"):
+        bench_derivatives.main(segments=segments, quick=quick, coordinates=chart)
+        print()
 
 
 SECTIONS = {"simulation": _simulation, "derivatives": _derivatives}

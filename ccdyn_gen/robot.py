@@ -476,6 +476,10 @@ class Robot:
         Fixed base, no tip wrench (the payload is included). Bending chart, "paper" damping,
         theta_i = 0 exactly: that force's derivatives are returned as 0 (see
         ccdyn_gen/derivatives.py)."""
+        fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
+        d = fast(0, q, qd, qdd, self._params) if fast is not None else None
+        if d is not None:
+            return d[0], d[1], d[2]
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         d = self._backend.inverse_dynamics_derivatives(q, qd, qdd, self.params)
         return d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :]
@@ -484,12 +488,17 @@ class Robot:
         """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics`, shapes
         (..., 3N, 3N), (..., 3N, 3N), (..., 3N, 3S): analytic, H^-1 times the derivatives of
         the inverse dynamics at qdd (and of J_act^T tau_act)."""
-        from .derivatives import section_columns
-        tau_act = tau_act if self._section_rows is None else self._actuation(tau_act)
-        q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
-        d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params)
-        return d[..., 0, :, :], d[..., 1, :, :], section_columns(d[..., 2, :, :],
-                                                                self._section_rows)
+        rows = self._section_rows   # sections of k arcs: tau_arc = rows^T tau_act
+        tau_act = tau_act if rows is None else self._actuation(tau_act)
+        fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
+        d = fast(1, q, qd, tau_act, self._params) if fast is not None else None
+        if d is not None and rows is None:
+            return d[0], d[1], d[2]
+        if d is None:
+            q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
+            d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params)
+        dtau = d[..., 2, :, :]
+        return d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T
 
     def linearize(self, q, qd, tau_act):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:

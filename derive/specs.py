@@ -284,5 +284,6 @@ def payload_specs():
 
 
 def all_specs():
-    return (integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()
-            + bending_specs() + payload_specs())
+    from .derivatives import with_derivatives   # issue 10: the derivative kernels, appended
+    return with_derivatives(integrals_specs() + kinematics_specs() + load_specs()
+                            + paper_form_specs() + bending_specs() + payload_specs())

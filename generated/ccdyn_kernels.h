@@ -48,5 +48,35 @@ void ccdyn_bending_segment_potential(const double *q, const double *Qv, const do
 void ccdyn_payload_inertia(const double *tip, const double *payload, double *wrench);
 void ccdyn_payload_mass(const double *payload, double *mass);
 void ccdyn_payload_potential(const double *payload, const double *g, double *energy);
+void ccdyn_segment_integrals_series_derivative(const double *q, double *dQv);
+void ccdyn_segment_integrals_closed_derivative(const double *q, double *dQv);
+void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *dQv, const double *m, double *force, double
+    *dforce_dq, double *dforce_dqd, double *dforce_dbase);
+void ccdyn_segment_tip_motion_derivatives(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *dQv, double *motion, double *dmotion_dq,
+    double *dmotion_dqd, double *dmotion_dbase);
+void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const double *dQv,
+    double *drotation_dq, double *doffset_dq, double *djacobian_dq);
+void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const double *p,
+    double *load, double *dload_dq, double *dload_dqd);
+void ccdyn_segment_actuation_derivatives(const double *q, const double *p, double *jacobian,
+    double *djacobian_dq);
+void ccdyn_bending_segment_integrals_series_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_integrals_closed_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_inertia_derivatives(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force,
+    double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
+void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double *qd, const
+    double *qdd, const double *base, const double *Qv, const double *dQv, double *motion, double
+    *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase);
+void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, const double
+    *dQv, double *drotation_dq, double *doffset_dq, double *djacobian_dq);
+void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd, const double
+    *p, double *load, double *dload_dq, double *dload_dqd);
+void ccdyn_bending_segment_actuation_derivatives(const double *q, const double *p, double
+    *jacobian, double *djacobian_dq);
+void ccdyn_payload_inertia_derivatives(const double *tip, const double *payload, double
+    *wrench, double *dwrench_dtip);
 
 #endif

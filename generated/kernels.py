@@ -42,6 +42,21 @@ __all__ = [
     "payload_inertia",
     "payload_mass",
     "payload_potential",
+    "segment_integrals_series_derivative",
+    "segment_integrals_closed_derivative",
+    "segment_inertia_derivatives",
+    "segment_tip_motion_derivatives",
+    "segment_frame_derivatives",
+    "segment_elastic_derivatives",
+    "segment_actuation_derivatives",
+    "bending_segment_integrals_series_derivative",
+    "bending_segment_integrals_closed_derivative",
+    "bending_segment_inertia_derivatives",
+    "bending_segment_tip_motion_derivatives",
+    "bending_segment_frame_derivatives",
+    "bending_segment_elastic_derivatives",
+    "bending_segment_actuation_derivatives",
+    "payload_inertia_derivatives",
 ]
 
 # ---- per-segment kernels (one per KernelSpec) ------------------------------------------------
@@ -3262,3 +3277,4962 @@ def payload_potential(payload, g):
     energy = numpy.zeros(shape + (1,))
     energy[..., 0] = -payload[..., 0]*(g[..., 0]*payload[..., 1] + g[..., 1]*payload[..., 2] + g[..., 2]*payload[..., 3])
     return (energy,)
+
+
+def segment_integrals_series_derivative(q):
+    """d/dtheta of segment_integrals_series (same input): the derivative of every entry of the
+    integrals array. Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized
+    basis (f_v = [1, s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv =
+    columns {0, 1, 3, 5, 7}. Taylor series to theta^30: use for theta < 1.0.
+
+    (Eq. 18, 29, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+      dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+      dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+      dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+      dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+      dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+      dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+      dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+      dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+      dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+      dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+      dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+      dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+      dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+      dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+      dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+      dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+      dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+      dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+      dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+      dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+      dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+      dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+      dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+      dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+      dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+      dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+      dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+      dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+      dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+      dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+      dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+      dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+      dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+      dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+      dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+      dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+      dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+      dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+      dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+      dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+      dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+      dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+      dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+      dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = (q[..., 0]*q[..., 0])
+    t1 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/9146650338351415815045120000000)*t0 - 1/11292160911544957796352000000) + 1/16131658445064225423360000) - 1/26976017466662584320000) + 1/53523844179886080000) - 1/128047474114560000) + 1/376610217984000) - 1/1394852659200) + 1/6706022400) - 1/43545600) + 1/403200) - 1/5760) + 1/144) - 1/8) + 1/2
+    t2 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/326666083512550564823040000000 - 1/282936383799670462545395712000000*t0) - 1/434313881213267607552000000) + 1/672152435211009392640000) - 1/1226182612121026560000) + 1/2676192208994304000) - 1/7113748561920000) + 1/23538138624000) - 1/99632332800) + 1/558835200) - 1/4354560) + 1/50400) - 1/960) + 1/36) - 1/4)
+    t3 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/274094621805930760590852096000000)*t0 - 1/315777214062132212662272000000) + 1/418802671169936621568000000) - 1/646300418472124416000000) + 1/1175091669949317120000) - 1/2554547108585472000) + 1/6758061133824000) - 1/22230464256000) + 1/93405312000) - 1/518918400) + 1/3991680) - 1/45360) + 1/840) - 1/30) + 1/3)
+    t4 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/9451538682963129675546624000000)*t0 - 1/11695452372671563431936000000) + 1/16752106846797464862720000) - 1/28100018194440192000000) + 1/55956746188062720000) - 1/134449847820288000) + 1/397533007872000) - 1/1482030950400) + 1/7185024000) - 1/47174400) + 1/443520) - 1/6480) + 1/168) - 1/10) + 1/3
+    t5 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((8/281677802889440348015625)*t0 - 8/1394206568321175984375) + 4/3994013511371008125) - 8/53596531285171875) + 4/213458046676875) - 4/2051541867375) + 2/12131744625) - 8/723647925) + 4/7016625) - 4/184275) + 2/3465) - 4/405) + 2/21) - 2/5) + 1/3
+    t6 = (16/8695666366619174614546875)*t0 - 16/40239686127062906859375
+    t7 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8/107246659101628921875) + 16/1331337837123669375) - 8/4872411935015625) + 8/42691609335375) - 4/227949096375) + 16/12131744625) - 8/103378275) + 8/2338875) - 4/36855) + 8/3465) - 4/135) + 4/21) - 2/5)
+    t8 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(22369621/3764053637181652598784000000 - 17895697/609776689223427721003008000000*t0) - 241/231726760684683264000) + 1398101/8992005822220861440000) - 1271/64877386884710400) + 1387/677499863040000) - 4369/25107347865600) + 5461/464950886400) - 13/21288960) + 341/14515200) - 17/26880) + 7/640) - 5/48) + 3/8)
+    t9 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/527010082825404522093750)*t0 - 8/19470815867933664609375) + 2/25887124610738015625) - 8/641014514170655625) + 1/584689432201875) - 4/20417726203875) + 1/54273594375) - 8/5746615875) + 1/12162150) - 4/1091475) + 1/8505) - 4/1575) + 1/30) - 2/9) + 1/2)
+    t10 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/36345522953476173937500)*t0 - 4/721141328441987578125) + 1/1035484984429520625) - 4/27870196268289375) + 1/55684707828750) - 2/1074617168625) + 1/6385128750) - 4/383107725) + 1/1871100) - 2/99225) + 1/1890) - 2/225) + 1/12) - 1/3) + 1/4
+    t11 = (32/8695666366619174614546875)*t0 - 32/40239686127062906859375
+    t12 = (8/299850564366178434984375)*t0 - 8/1490358745446774328125
+    t13 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((536870911/282936383799670462545395712000000)*t0 - 19173961/46666583358935794974720000000) + 33554431/434313881213267607552000000) - 8388607/672152435211009392640000) + 42799/25024134941245440000) - 524287/2676192208994304000) + 131071/7113748561920000) - 4681/3362591232000) + 8191/99632332800) - 2047/558835200) + 73/622080) - 127/50400) + 31/960) - 7/36) + 1/4)
+    t14 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/18172761476738086968750)*t0 - 8/721141328441987578125) + 2/1035484984429520625) - 8/27870196268289375) + 1/27842353914375) - 4/1074617168625) + 1/3192564375) - 8/383107725) + 1/935550) - 4/99225) + 1/945) - 4/225) + 1/6) - 2/3) + 1/2
+    t15 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/2596108782391155281250 - 8/4479585704015938437796875*t0) - 4/55472409880152890625) + 4/345161661476506875) - 4/2533654206208125) + 1/5568470782875) - 2/119401907625) + 4/3192564375) - 4/54729675) + 1/311850) - 2/19845) + 2/945) - 2/75) + 1/6) - 1/3)
+    t16 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(22369621/3898484124223854477312000000 - 17895697/630102578864208645036441600000*t0) - 241/240639328403324928000) + 1398101/9366672731480064000000) - 1271/67826359015833600) + 1387/711374856192000) - 4369/26502200524800) + 5461/494010316800) - 13/22809600) + 341/15724800) - 17/29568) + 7/720) - 5/56) + 3/10)
+    dQv = numpy.zeros(shape + (45,))
+    dQv[..., 1] = t1
+    dQv[..., 2] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/163333041756275282411520000000 - 1/141468191899835231272697856000000*t0) - 1/217156940606633803776000000) + 1/336076217605504696320000) - 1/613091306060513280000) + 1/1338096104497152000) - 1/3556874280960000) + 1/11769069312000) - 1/49816166400) + 1/279417600) - 1/2177280) + 1/25200) - 1/480) + 1/18) - 1/2)
+    dQv[..., 3] = t2
+    dQv[..., 4] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/12098743833798169067520000000 - 1/9756427027574843536048128000000*t0) - 1/17372555248530704302080000) + 1/29224018922217799680000) - 1/58389648196239360000) + 1/140852221526016000) - 1/418455797760000) + 1/1569209241600) - 1/7664025600) + 1/50803200) - 1/483840) + 1/7200) - 1/192) + 1/12) - 1/4
+    dQv[..., 5] = t3
+    dQv[..., 6] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/4725769341481564837773312000000)*t0 - 1/5847726186335781715968000000) + 1/8376053423398732431360000) - 1/14050009097220096000000) + 1/27978373094031360000) - 1/67224923910144000) + 1/198766503936000) - 1/741015475200) + 1/3592512000) - 1/23587200) + 1/221760) - 1/3240) + 1/84) - 1/5) + 2/3
+    dQv[..., 7] = t4
+    dQv[..., 8] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/337554952962968916983808000000 - 1/291778145793410164499939328000000*t0) - 1/449825091256598593536000000) + 1/698004451949894369280000) - 1/1277273554292736000000) + 1/2797837309403136000) - 1/7469435990016000) + 1/24845812992000) - 1/105859353600) + 1/598752000) - 1/4717440) + 1/55440) - 1/1080) + 1/42) - 1/5)
+    dQv[..., 9] = t1
+    dQv[..., 10] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((16/8168656283793770092453125)*t0 - 16/37643577344671751578125) + 8/99850337784275203125) - 16/1232720219558953125) + 8/4482618980214375) - 8/38979295480125) + 4/206239658625) - 16/10854718875) + 8/91216125) - 8/2027025) + 4/31185) - 8/2835) + 4/105) - 4/15) + 2/3)
+    dQv[..., 11] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((16/281677802889440348015625)*t0 - 16/1394206568321175984375) + 8/3994013511371008125) - 16/53596531285171875) + 8/213458046676875) - 8/2051541867375) + 4/12131744625) - 16/723647925) + 8/7016625) - 8/184275) + 4/3465) - 8/405) + 4/21) - 4/5) + 2/3
+    dQv[..., 12] = t5
+    dQv[..., 13] = t7
+    dQv[..., 14] = t8
+    dQv[..., 15] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/263505041412702261046875)*t0 - 16/19470815867933664609375) + 4/25887124610738015625) - 16/641014514170655625) + 2/584689432201875) - 8/20417726203875) + 2/54273594375) - 16/5746615875) + 1/6081075) - 8/1091475) + 2/8505) - 8/1575) + 1/15) - 4/9) + 1)
+    dQv[..., 16] = t9
+    dQv[..., 17] = t10
+    dQv[..., 18] = t2
+    dQv[..., 19] = t5
+    dQv[..., 20] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16/107246659101628921875) + 32/1331337837123669375) - 16/4872411935015625) + 16/42691609335375) - 8/227949096375) + 32/12131744625) - 16/103378275) + 16/2338875) - 8/36855) + 16/3465) - 8/135) + 8/21) - 4/5)
+    dQv[..., 21] = t7
+    dQv[..., 22] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t12 - 4/4289866364065156875) + 8/57884253787985625) - 4/232019615953125) + 4/2246926807125) - 2/13408770375) + 8/808782975) - 4/7952175) + 4/212625) - 2/4095) + 4/495) - 2/27) + 2/7) - 1/5
+    dQv[..., 23] = t13
+    dQv[..., 24] = t14
+    dQv[..., 25] = t10
+    dQv[..., 26] = t15
+    dQv[..., 27] = t3
+    dQv[..., 28] = t8
+    dQv[..., 29] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((536870911/141468191899835231272697856000000)*t0 - 19173961/23333291679467897487360000000) + 33554431/217156940606633803776000000) - 8388607/336076217605504696320000) + 42799/12512067470622720000) - 524287/1338096104497152000) + 131071/3556874280960000) - 4681/1681295616000) + 8191/49816166400) - 2047/279417600) + 73/311040) - 127/25200) + 31/480) - 7/18) + 1/2)
+    dQv[..., 30] = t13
+    dQv[..., 31] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((17895697/650428468504989569069875200000)*t0 - 22369621/4032914611266056355840000000) + 241/249551896121966592000) - 1398101/9741339640739266560000) + 1271/70775331146956800) - 1387/745249849344000) + 4369/27897053184000) - 5461/523069747200) + 13/24330240) - 341/16934400) + 17/32256) - 7/800) + 5/64) - 1/4)
+    dQv[..., 32] = (q[..., 0]*q[..., 0]*q[..., 0])*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(22369621/52629535677022035443712000000 - 617093/315051289432104322518220800000*t0) - 241/3007991605041561600000) + 60787/4683336365740032000000) - 1271/712176769666252800) + 73/355687428096000) - 257/13251100262400) + 5461/3705077376000) - 1/11404800) + 31/7862400) - 17/133056) + 1/360) - 1/28) + 1/5)
+    dQv[..., 33] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(22369621/1949242062111927238656000000 - 17895697/315051289432104322518220800000*t0) - 241/120319664201662464000) + 1398101/4683336365740032000000) - 1271/33913179507916800) + 1387/355687428096000) - 4369/13251100262400) + 5461/247005158400) - 13/11404800) + 341/7862400) - 17/14784) + 7/360) - 5/28) + 3/5)
+    dQv[..., 34] = t16
+    dQv[..., 35] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((536870911/291778145793410164499939328000000)*t0 - 19173961/48222136137566988140544000000) + 33554431/449825091256598593536000000) - 8388607/698004451949894369280000) + 42799/26066807230464000000) - 524287/2797837309403136000) + 131071/7469435990016000) - 4681/3549401856000) + 8191/105859353600) - 2047/598752000) + 73/673920) - 127/55440) + 31/1080) - 1/6) + 1/5)
+    dQv[..., 36] = t4
+    dQv[..., 37] = t9
+    dQv[..., 38] = t14
+    dQv[..., 39] = t10
+    dQv[..., 40] = t15
+    dQv[..., 41] = t16
+    dQv[..., 42] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16/107246659101628921875) - 32/1331337837123669375) + 16/4872411935015625) - 16/42691609335375) + 8/227949096375) - 32/12131744625) + 16/103378275) - 16/2338875) + 8/36855) - 16/3465) + 8/135) - 8/21) + 4/5)
+    dQv[..., 43] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8/107246659101628921875) - 16/1331337837123669375) + 8/4872411935015625) - 8/42691609335375) + 4/227949096375) - 16/12131744625) + 8/103378275) - 8/2338875) + 4/36855) - 8/3465) + 4/135) - 4/21) + 2/5)
+    dQv[..., 44] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t12 + 4/4289866364065156875) - 8/57884253787985625) + 4/232019615953125) - 4/2246926807125) + 2/13408770375) - 8/808782975) + 4/7952175) - 4/212625) + 2/4095) - 4/495) + 2/27) - 2/7) + 1/5
+    return (dQv,)
+
+
+def segment_integrals_closed_derivative(q):
+    """d/dtheta of segment_integrals_closed (same input): the derivative of every entry of the
+    integrals array. Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized
+    basis (f_v = [1, s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv =
+    columns {0, 1, 3, 5, 7}. Closed form: use for theta >= 1.0.
+
+    (Eq. 18, 29, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+      dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+      dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+      dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+      dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+      dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+      dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+      dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+      dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+      dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+      dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+      dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+      dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+      dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+      dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+      dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+      dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+      dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+      dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+      dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+      dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+      dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+      dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+      dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+      dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+      dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+      dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+      dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+      dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+      dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+      dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+      dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+      dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+      dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+      dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+      dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+      dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+      dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+      dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+      dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+      dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+      dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+      dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+      dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+      dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = numpy.sin(q[..., 0])
+    t1 = (1.0/q[..., 0])
+    t2 = t0*t1
+    t3 = (1.0/(q[..., 0]*q[..., 0]))
+    t4 = numpy.cos(q[..., 0])
+    t5 = t4 - 1
+    t6 = t2 + t3*t5
+    t7 = t0*t3
+    t8 = 2*t4
+    t9 = t8 - 2
+    t10 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]))
+    t11 = 2*t10
+    t12 = t1*t4
+    t13 = -t11*t5 + t12 - 2*t7
+    t14 = t3*t4
+    t15 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0]))
+    t16 = 3*t15
+    t17 = t0*t3 - t12
+    t18 = 2*t0
+    t19 = -t10*t18 + t2 + t3*t8
+    t20 = 2*q[..., 0]
+    t21 = numpy.sin(t20)
+    t22 = numpy.cos(t20)
+    t23 = t1*t22
+    t24 = (1/2)*t23
+    t25 = t22*t3
+    t26 = t1*t21
+    t27 = (1/2)*t21
+    t28 = (1/4)*t21
+    t29 = (1/2)*t26
+    t30 = -t10*t28 + (1/2)*t25 + t29
+    t31 = t15*t21
+    t32 = (3/4)*t10
+    t33 = t21*t3
+    t34 = -t22*t32 + t24 + (3/8)*t31 - 3/4*t33
+    t35 = -t27
+    t36 = t0 + t35
+    t37 = t1*t36
+    t38 = -t4
+    t39 = (1/4)*t22
+    t40 = -t3*(t38 + t39 + 3/4) + t37
+    t41 = t39 - 1/4
+    t42 = (1/8)*t22
+    t43 = t42 - 1/8
+    t44 = t11*t43 + (1/2)*t21*t3 - t24
+    t45 = -t16*t43 - t21*t32 + (3/4)*t25 + t29
+    t46 = (3/2)*t10*t22
+    t47 = t23 + (3/4)*t31 - 3/2*t33 - t46
+    t48 = q[..., 0]**(-5.0)
+    t49 = -3/2*t10*t21
+    t50 = -3/2*t15*t22 + (3/4)*t21*t48 + t25 + t29 + t49
+    t51 = -t28
+    t52 = t0 + t51
+    t53 = -1/2*t22
+    t54 = t1*(t4 + t53) - t3*t52
+    t55 = -t11*(-t38 - t42 - 7/8) - t3*t52 + t54
+    t56 = -t16*t41 + (3/2)*t25 + t26 + t49
+    t57 = (3/2)*t15*t21 + t24 - t33 - t46 - 4*t48*(3/16 - 3/16*t22)
+    t58 = t18 + t35
+    t59 = -t3*t58
+    t60 = -t8
+    t61 = -t39
+    t62 = t4 + t61
+    t63 = t3*t62
+    t64 = t18 + t51
+    t65 = t10*t64
+    t66 = t53 + t8
+    t67 = -t66
+    t68 = t3*t67
+    t69 = -t64
+    t70 = -1/8*t21
+    t71 = -t11*(t0 + t70) + t3*t62 + t37 + t63
+    t72 = t61 + t8
+    dQv = numpy.zeros(shape + (45,))
+    dQv[..., 1] = t6
+    dQv[..., 2] = 2*t1*t4 - t11*t9 - 4*t7
+    dQv[..., 3] = t13
+    dQv[..., 4] = 6*t0*t10 - 3*t14 + t16*t9 - t2
+    dQv[..., 5] = t17
+    dQv[..., 6] = -4*t0*t10 + 4*t14 + 2*t2
+    dQv[..., 7] = t19
+    dQv[..., 8] = 6*t0*t15 - 6*t10*t4 + t12 - 3*t7
+    dQv[..., 9] = t6
+    dQv[..., 10] = (1/4)*t21*t3 - t24
+    dQv[..., 11] = -t10*t27 + t25 + t26
+    dQv[..., 12] = t30
+    dQv[..., 13] = t34
+    dQv[..., 14] = t40
+    dQv[..., 15] = t11*t41 - t23 + t33
+    dQv[..., 16] = t44
+    dQv[..., 17] = t45
+    dQv[..., 18] = t13
+    dQv[..., 19] = t30
+    dQv[..., 20] = t47
+    dQv[..., 21] = t34
+    dQv[..., 22] = -t50
+    dQv[..., 23] = t55
+    dQv[..., 24] = t56
+    dQv[..., 25] = t45
+    dQv[..., 26] = t57
+    dQv[..., 27] = t17
+    dQv[..., 28] = t40
+    dQv[..., 29] = t1*(-t22 + t8) - t11*(-t39 - t60 - 7/4) - t3*t58 + t59
+    dQv[..., 30] = t55
+    dQv[..., 31] = -t1*t36 - t11*t69 - t16*(t42 + t60 + 15/8) - t63 + t65 + t68
+    dQv[..., 32] = t1*t67 - t3*t69
+    dQv[..., 33] = t1*(t18 - t21) + t3*t66 - 2*t65 - t68
+    dQv[..., 34] = t71
+    dQv[..., 35] = -t10*t72 - t11*t72 - t16*(-t18 - t70) + t54 + t59
+    dQv[..., 36] = t19
+    dQv[..., 37] = t44
+    dQv[..., 38] = t56
+    dQv[..., 39] = t45
+    dQv[..., 40] = t57
+    dQv[..., 41] = t71
+    dQv[..., 42] = -t47
+    dQv[..., 43] = -t34
+    dQv[..., 44] = t50
+    return (dQv,)
+
+
+def segment_inertia_derivatives(q, qd, qdd, base, Qv, dQv, m):
+    """Derivatives of segment_inertia by q, qd, base[0:3], with the values (total derivatives:
+    d/dq includes the chain rule through the integrals, dQv = d Qv / d theta).
+    d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Extended
+    inertia(+gravity) force m J_v^T o Q_v o h_v of one segment: force and moment about the
+    base point (base frame) and the own generalized force.
+
+    (Eq. 18 (with Eq. 16 corrected), differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``force`` (..., 9), ``dforce_dq`` (..., 27), ``dforce_dqd`` (..., 27), ``dforce_dbase`` (..., 27),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      qd[0]: theta rate
+      qd[1]: r rate
+      qd[2]: phi rate
+      qdd[0]: theta acceleration
+      qdd[1]: r acceleration
+      qdd[2]: phi acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v (regularized basis)[0][0]
+      Qv[1]: Q_v (regularized basis)[0][1]
+      Qv[2]: Q_v (regularized basis)[0][2]
+      Qv[3]: Q_v (regularized basis)[0][3]
+      Qv[4]: Q_v (regularized basis)[0][4]
+      Qv[5]: Q_v (regularized basis)[0][5]
+      Qv[6]: Q_v (regularized basis)[0][6]
+      Qv[7]: Q_v (regularized basis)[0][7]
+      Qv[8]: Q_v (regularized basis)[0][8]
+      Qv[9]: Q_v (regularized basis)[1][0]
+      Qv[10]: Q_v (regularized basis)[1][1]
+      Qv[11]: Q_v (regularized basis)[1][2]
+      Qv[12]: Q_v (regularized basis)[1][3]
+      Qv[13]: Q_v (regularized basis)[1][4]
+      Qv[14]: Q_v (regularized basis)[1][5]
+      Qv[15]: Q_v (regularized basis)[1][6]
+      Qv[16]: Q_v (regularized basis)[1][7]
+      Qv[17]: Q_v (regularized basis)[1][8]
+      Qv[18]: Q_v (regularized basis)[2][0]
+      Qv[19]: Q_v (regularized basis)[2][1]
+      Qv[20]: Q_v (regularized basis)[2][2]
+      Qv[21]: Q_v (regularized basis)[2][3]
+      Qv[22]: Q_v (regularized basis)[2][4]
+      Qv[23]: Q_v (regularized basis)[2][5]
+      Qv[24]: Q_v (regularized basis)[2][6]
+      Qv[25]: Q_v (regularized basis)[2][7]
+      Qv[26]: Q_v (regularized basis)[2][8]
+      Qv[27]: Q_v (regularized basis)[3][0]
+      Qv[28]: Q_v (regularized basis)[3][1]
+      Qv[29]: Q_v (regularized basis)[3][2]
+      Qv[30]: Q_v (regularized basis)[3][3]
+      Qv[31]: Q_v (regularized basis)[3][4]
+      Qv[32]: Q_v (regularized basis)[3][5]
+      Qv[33]: Q_v (regularized basis)[3][6]
+      Qv[34]: Q_v (regularized basis)[3][7]
+      Qv[35]: Q_v (regularized basis)[3][8]
+      Qv[36]: Q_v (regularized basis)[4][0]
+      Qv[37]: Q_v (regularized basis)[4][1]
+      Qv[38]: Q_v (regularized basis)[4][2]
+      Qv[39]: Q_v (regularized basis)[4][3]
+      Qv[40]: Q_v (regularized basis)[4][4]
+      Qv[41]: Q_v (regularized basis)[4][5]
+      Qv[42]: Q_v (regularized basis)[4][6]
+      Qv[43]: Q_v (regularized basis)[4][7]
+      Qv[44]: Q_v (regularized basis)[4][8]
+      dQv[0]: d/dtheta of Qv[0]
+      dQv[1]: d/dtheta of Qv[1]
+      dQv[2]: d/dtheta of Qv[2]
+      dQv[3]: d/dtheta of Qv[3]
+      dQv[4]: d/dtheta of Qv[4]
+      dQv[5]: d/dtheta of Qv[5]
+      dQv[6]: d/dtheta of Qv[6]
+      dQv[7]: d/dtheta of Qv[7]
+      dQv[8]: d/dtheta of Qv[8]
+      dQv[9]: d/dtheta of Qv[9]
+      dQv[10]: d/dtheta of Qv[10]
+      dQv[11]: d/dtheta of Qv[11]
+      dQv[12]: d/dtheta of Qv[12]
+      dQv[13]: d/dtheta of Qv[13]
+      dQv[14]: d/dtheta of Qv[14]
+      dQv[15]: d/dtheta of Qv[15]
+      dQv[16]: d/dtheta of Qv[16]
+      dQv[17]: d/dtheta of Qv[17]
+      dQv[18]: d/dtheta of Qv[18]
+      dQv[19]: d/dtheta of Qv[19]
+      dQv[20]: d/dtheta of Qv[20]
+      dQv[21]: d/dtheta of Qv[21]
+      dQv[22]: d/dtheta of Qv[22]
+      dQv[23]: d/dtheta of Qv[23]
+      dQv[24]: d/dtheta of Qv[24]
+      dQv[25]: d/dtheta of Qv[25]
+      dQv[26]: d/dtheta of Qv[26]
+      dQv[27]: d/dtheta of Qv[27]
+      dQv[28]: d/dtheta of Qv[28]
+      dQv[29]: d/dtheta of Qv[29]
+      dQv[30]: d/dtheta of Qv[30]
+      dQv[31]: d/dtheta of Qv[31]
+      dQv[32]: d/dtheta of Qv[32]
+      dQv[33]: d/dtheta of Qv[33]
+      dQv[34]: d/dtheta of Qv[34]
+      dQv[35]: d/dtheta of Qv[35]
+      dQv[36]: d/dtheta of Qv[36]
+      dQv[37]: d/dtheta of Qv[37]
+      dQv[38]: d/dtheta of Qv[38]
+      dQv[39]: d/dtheta of Qv[39]
+      dQv[40]: d/dtheta of Qv[40]
+      dQv[41]: d/dtheta of Qv[41]
+      dQv[42]: d/dtheta of Qv[42]
+      dQv[43]: d/dtheta of Qv[43]
+      dQv[44]: d/dtheta of Qv[44]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      force[0]: force on the base point x
+      force[1]: force on the base point y
+      force[2]: force on the base point z
+      force[3]: moment about the base point x
+      force[4]: moment about the base point y
+      force[5]: moment about the base point z
+      force[6]: own generalized force theta
+      force[7]: own generalized force r
+      force[8]: own generalized force phi
+      dforce_dq[0]: d force[0] / d q[0]
+      dforce_dq[1]: d force[0] / d q[1]
+      dforce_dq[2]: d force[0] / d q[2]
+      dforce_dq[3]: d force[1] / d q[0]
+      dforce_dq[4]: d force[1] / d q[1]
+      dforce_dq[5]: d force[1] / d q[2]
+      dforce_dq[6]: d force[2] / d q[0]
+      dforce_dq[7]: d force[2] / d q[1]
+      dforce_dq[8]: d force[2] / d q[2]
+      dforce_dq[9]: d force[3] / d q[0]
+      dforce_dq[10]: d force[3] / d q[1]
+      dforce_dq[11]: d force[3] / d q[2]
+      dforce_dq[12]: d force[4] / d q[0]
+      dforce_dq[13]: d force[4] / d q[1]
+      dforce_dq[14]: d force[4] / d q[2]
+      dforce_dq[15]: d force[5] / d q[0]
+      dforce_dq[16]: d force[5] / d q[1]
+      dforce_dq[17]: d force[5] / d q[2]
+      dforce_dq[18]: d force[6] / d q[0]
+      dforce_dq[19]: d force[6] / d q[1]
+      dforce_dq[20]: d force[6] / d q[2]
+      dforce_dq[21]: d force[7] / d q[0]
+      dforce_dq[22]: d force[7] / d q[1]
+      dforce_dq[23]: d force[7] / d q[2]
+      dforce_dq[24]: d force[8] / d q[0]
+      dforce_dq[25]: d force[8] / d q[1]
+      dforce_dq[26]: d force[8] / d q[2]
+      dforce_dqd[0]: d force[0] / d qd[0]
+      dforce_dqd[1]: d force[0] / d qd[1]
+      dforce_dqd[2]: d force[0] / d qd[2]
+      dforce_dqd[3]: d force[1] / d qd[0]
+      dforce_dqd[4]: d force[1] / d qd[1]
+      dforce_dqd[5]: d force[1] / d qd[2]
+      dforce_dqd[6]: d force[2] / d qd[0]
+      dforce_dqd[7]: d force[2] / d qd[1]
+      dforce_dqd[8]: d force[2] / d qd[2]
+      dforce_dqd[9]: d force[3] / d qd[0]
+      dforce_dqd[10]: d force[3] / d qd[1]
+      dforce_dqd[11]: d force[3] / d qd[2]
+      dforce_dqd[12]: d force[4] / d qd[0]
+      dforce_dqd[13]: d force[4] / d qd[1]
+      dforce_dqd[14]: d force[4] / d qd[2]
+      dforce_dqd[15]: d force[5] / d qd[0]
+      dforce_dqd[16]: d force[5] / d qd[1]
+      dforce_dqd[17]: d force[5] / d qd[2]
+      dforce_dqd[18]: d force[6] / d qd[0]
+      dforce_dqd[19]: d force[6] / d qd[1]
+      dforce_dqd[20]: d force[6] / d qd[2]
+      dforce_dqd[21]: d force[7] / d qd[0]
+      dforce_dqd[22]: d force[7] / d qd[1]
+      dforce_dqd[23]: d force[7] / d qd[2]
+      dforce_dqd[24]: d force[8] / d qd[0]
+      dforce_dqd[25]: d force[8] / d qd[1]
+      dforce_dqd[26]: d force[8] / d qd[2]
+      dforce_dbase[0]: d force[0] / d base[0]
+      dforce_dbase[1]: d force[0] / d base[1]
+      dforce_dbase[2]: d force[0] / d base[2]
+      dforce_dbase[3]: d force[1] / d base[0]
+      dforce_dbase[4]: d force[1] / d base[1]
+      dforce_dbase[5]: d force[1] / d base[2]
+      dforce_dbase[6]: d force[2] / d base[0]
+      dforce_dbase[7]: d force[2] / d base[1]
+      dforce_dbase[8]: d force[2] / d base[2]
+      dforce_dbase[9]: d force[3] / d base[0]
+      dforce_dbase[10]: d force[3] / d base[1]
+      dforce_dbase[11]: d force[3] / d base[2]
+      dforce_dbase[12]: d force[4] / d base[0]
+      dforce_dbase[13]: d force[4] / d base[1]
+      dforce_dbase[14]: d force[4] / d base[2]
+      dforce_dbase[15]: d force[5] / d base[0]
+      dforce_dbase[16]: d force[5] / d base[1]
+      dforce_dbase[17]: d force[5] / d base[2]
+      dforce_dbase[18]: d force[6] / d base[0]
+      dforce_dbase[19]: d force[6] / d base[1]
+      dforce_dbase[20]: d force[6] / d base[2]
+      dforce_dbase[21]: d force[7] / d base[0]
+      dforce_dbase[22]: d force[7] / d base[1]
+      dforce_dbase[23]: d force[7] / d base[2]
+      dforce_dbase[24]: d force[8] / d base[0]
+      dforce_dbase[25]: d force[8] / d base[1]
+      dforce_dbase[26]: d force[8] / d base[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1], m.shape[:-1])
+    t0 = base[..., 4]*q[..., 1]
+    t1 = 2*qd[..., 1]
+    t2 = base[..., 0]*base[..., 2]
+    t3 = base[..., 1]*t1 + q[..., 1]*t2 + t0
+    t4 = numpy.sin(q[..., 2])
+    t5 = base[..., 0]*t4
+    t6 = q[..., 1]*t5
+    t7 = numpy.cos(q[..., 2])
+    t8 = base[..., 1]*t7
+    t9 = q[..., 1]*t8
+    t10 = -t9
+    t11 = t10 + t6
+    t12 = qd[..., 1]*t4
+    t13 = base[..., 2]*t7
+    t14 = q[..., 1]*t13
+    t15 = qd[..., 2]*t7
+    t16 = q[..., 1]*t15
+    t17 = t12 + t14 + t16
+    t18 = -t17
+    t19 = base[..., 2]*t4
+    t20 = qd[..., 2]*t4
+    t21 = -t19 - t20
+    t22 = base[..., 5]*t4
+    t23 = qdd[..., 2]*t4
+    t24 = qd[..., 2]*t18 - q[..., 1]*t22 - q[..., 1]*t23 + qdd[..., 1]*t7 + qd[..., 1]*t21
+    t25 = base[..., 1]*t11 - base[..., 2]*t17 + t24
+    t26 = Qv[..., 2]*qd[..., 0]
+    t27 = base[..., 1]*t26
+    t28 = q[..., 1]*t19
+    t29 = q[..., 1]*t20
+    t30 = -qd[..., 1]*t7 + t28 + t29
+    t31 = -t30
+    t32 = Qv[..., 6]*t31
+    t33 = Qv[..., 7]*qdd[..., 0]
+    t34 = t33*t7
+    t35 = (qd[..., 0]*qd[..., 0])
+    t36 = Qv[..., 8]*t35
+    t37 = t36*t7
+    t38 = q[..., 1]*t34 + q[..., 1]*t37 + t32*qd[..., 0]
+    t39 = base[..., 0]*t26
+    t40 = t33*t4
+    t41 = q[..., 1]*t40
+    t42 = t36*t4
+    t43 = q[..., 1]*t42
+    t44 = base[..., 3]*q[..., 1]
+    t45 = -base[..., 0]*t1 + base[..., 1]*base[..., 2]*q[..., 1] - t44
+    t46 = Qv[..., 6]*t17
+    t47 = t13 + t15
+    t48 = base[..., 5]*t7
+    t49 = qdd[..., 2]*t7
+    t50 = base[..., 2]*t31 + q[..., 1]*t48 + q[..., 1]*t49 + qdd[..., 1]*t4
+    t51 = -base[..., 0]*t11 + qd[..., 2]*t31 + qd[..., 1]*t47 + t50
+    t52 = Qv[..., 2]*qd[..., 1]
+    t53 = Qv[..., 3]*qdd[..., 0]
+    t54 = Qv[..., 4]*t35
+    t55 = Qv[..., 6]*t11
+    t56 = (base[..., 0]*base[..., 0])
+    t57 = (base[..., 1]*base[..., 1])
+    t58 = -q[..., 1]*t56 - q[..., 1]*t57 + qdd[..., 1]
+    t59 = t5 - t8
+    t60 = base[..., 0]*t7
+    t61 = q[..., 1]*t60
+    t62 = base[..., 1]*t4
+    t63 = q[..., 1]*t62
+    t64 = t61 + t63
+    t65 = base[..., 0]*t17 - base[..., 1]*t31 + qd[..., 2]*t64 + qd[..., 1]*t59 - t0*t7 + t4*t44
+    t66 = Qv[..., 29]*qd[..., 1]
+    t67 = Qv[..., 30]*qdd[..., 0]
+    t68 = Qv[..., 31]*t35
+    t69 = Qv[..., 33]*t11
+    t70 = Qv[..., 27]*base[..., 8] + Qv[..., 28]*t58 + Qv[..., 32]*t65 + q[..., 1]*t67 + q[..., 1]*t68 + t66*qd[..., 0] + t69*qd[..., 0]
+    t71 = Qv[..., 11]*qd[..., 0]
+    t72 = base[..., 0]*t71
+    t73 = Qv[..., 16]*qdd[..., 0]
+    t74 = t4*t73
+    t75 = q[..., 1]*t74
+    t76 = Qv[..., 17]*t35
+    t77 = t4*t76
+    t78 = q[..., 1]*t77
+    t79 = Qv[..., 15]*t17
+    t80 = Qv[..., 9]*base[..., 7] + Qv[..., 10]*t45 + Qv[..., 14]*t51 - q[..., 1]*t72 + t75 + t78 + t79*qd[..., 0]
+    t81 = t7*t70
+    t82 = q[..., 1]*t81
+    t83 = base[..., 1]*t71
+    t84 = Qv[..., 15]*t31
+    t85 = t7*t73
+    t86 = t7*t76
+    t87 = q[..., 1]*t85 + q[..., 1]*t86 + t84*qd[..., 0]
+    t88 = Qv[..., 9]*base[..., 6] + Qv[..., 10]*t3 + Qv[..., 14]*t25 + q[..., 1]*t83 + t87
+    t89 = Qv[..., 29]*qd[..., 0]
+    t90 = base[..., 0]*t89
+    t91 = q[..., 1]*t4
+    t92 = Qv[..., 34]*qdd[..., 0]
+    t93 = t91*t92
+    t94 = Qv[..., 35]*t35
+    t95 = t91*t94
+    t96 = Qv[..., 33]*t17
+    t97 = Qv[..., 27]*base[..., 7] + Qv[..., 28]*t45 + Qv[..., 32]*t51 - q[..., 1]*t90 + t93 + t95 + t96*qd[..., 0]
+    t98 = base[..., 1]*t89
+    t99 = Qv[..., 33]*t31
+    t100 = q[..., 1]*t7
+    t101 = t100*t92 + t100*t94 + t99*qd[..., 0]
+    t102 = Qv[..., 27]*base[..., 6] + Qv[..., 28]*t3 + Qv[..., 32]*t25 + q[..., 1]*t98 + t101
+    t103 = t102*t4
+    t104 = m[..., 0]*(-q[..., 1]*t103 + q[..., 1]*t7*t97)
+    t105 = Qv[..., 20]*qd[..., 1]
+    t106 = Qv[..., 21]*qdd[..., 0]
+    t107 = Qv[..., 22]*t35
+    t108 = Qv[..., 24]*t11
+    t109 = Qv[..., 18]*base[..., 8] + Qv[..., 19]*t58 + Qv[..., 23]*t65 + q[..., 1]*t106 + q[..., 1]*t107 + t105*qd[..., 0] + t108*qd[..., 0]
+    t110 = Qv[..., 38]*qd[..., 0]
+    t111 = base[..., 0]*t110
+    t112 = Qv[..., 43]*qdd[..., 0]
+    t113 = t112*t91
+    t114 = Qv[..., 44]*t35
+    t115 = t114*t91
+    t116 = Qv[..., 42]*t17
+    t117 = Qv[..., 36]*base[..., 7] + Qv[..., 37]*t45 + Qv[..., 41]*t51 - q[..., 1]*t111 + t113 + t115 + t116*qd[..., 0]
+    t118 = t117*t4
+    t119 = base[..., 1]*t110
+    t120 = Qv[..., 42]*t31
+    t121 = t100*t112 + t100*t114 + t120*qd[..., 0]
+    t122 = Qv[..., 36]*base[..., 6] + Qv[..., 37]*t3 + Qv[..., 41]*t25 + q[..., 1]*t119 + t121
+    t123 = t122*t7
+    t124 = Qv[..., 11]*qd[..., 1]
+    t125 = Qv[..., 12]*qdd[..., 0]
+    t126 = Qv[..., 13]*t35
+    t127 = Qv[..., 15]*t11
+    t128 = t4*t97
+    t129 = t102*t7
+    t130 = dQv[..., 0]*m[..., 0]
+    t131 = m[..., 0]*qd[..., 0]
+    t132 = base[..., 1]*t131
+    t133 = dQv[..., 2]*q[..., 1]
+    t134 = m[..., 0]*t100
+    t135 = dQv[..., 7]*qdd[..., 0]
+    t136 = dQv[..., 8]*t35
+    t137 = dQv[..., 1]*m[..., 0]
+    t138 = t31*qd[..., 0]
+    t139 = dQv[..., 6]*m[..., 0]
+    t140 = dQv[..., 5]*m[..., 0]
+    t141 = base[..., 4] + t2
+    t142 = Qv[..., 6]*qd[..., 0]
+    t143 = -t47
+    t144 = base[..., 1]*t59 - base[..., 2]*t47 + qd[..., 2]*t143 - t22 - t23
+    t145 = base[..., 1]*t64 + qd[..., 2]*t30 + qd[..., 1]*t143 - t50
+    t146 = base[..., 0]*t131
+    t147 = m[..., 0]*t91
+    t148 = t17*qd[..., 0]
+    t149 = -base[..., 3] + base[..., 1]*base[..., 2]
+    t150 = -base[..., 0]*t59 + base[..., 2]*t21 + qd[..., 2]*t21 + t48 + t49
+    t151 = -base[..., 0]*t64 + base[..., 2]*t18 + t24
+    t152 = qd[..., 1]*t131
+    t153 = q[..., 1]*qdd[..., 0]
+    t154 = m[..., 0]*t153
+    t155 = q[..., 1]*t35
+    t156 = m[..., 0]*t155
+    t157 = t11*qd[..., 0]
+    t158 = -t56 - t57
+    t159 = t60 + t62
+    t160 = base[..., 3]*t4 - base[..., 4]*t7 + base[..., 0]*t47 - base[..., 1]*t21 + qd[..., 2]*t159
+    t161 = base[..., 0]*t31 - base[..., 1]*t18 - qd[..., 2]*t11 + qd[..., 1]*t159 + t0*t4 + t44*t7
+    t162 = dQv[..., 9]*m[..., 0]
+    t163 = q[..., 1]*t162
+    t164 = dQv[..., 27]*m[..., 0]
+    t165 = base[..., 8]*t164
+    t166 = (q[..., 1]*q[..., 1])
+    t167 = dQv[..., 11]*t166
+    t168 = dQv[..., 29]*m[..., 0]
+    t169 = q[..., 1]*t168*qd[..., 0]
+    t170 = t166*qdd[..., 0]
+    t171 = m[..., 0]*t170
+    t172 = t171*t4
+    t173 = t166*t35
+    t174 = m[..., 0]*t173
+    t175 = t174*t4
+    t176 = dQv[..., 10]*m[..., 0]
+    t177 = q[..., 1]*t176
+    t178 = dQv[..., 33]*m[..., 0]
+    t179 = t157*t178
+    t180 = dQv[..., 28]*m[..., 0]
+    t181 = t180*t58
+    t182 = m[..., 0]*q[..., 1]
+    t183 = dQv[..., 15]*t182
+    t184 = dQv[..., 32]*m[..., 0]
+    t185 = t184*t65
+    t186 = dQv[..., 14]*m[..., 0]
+    t187 = q[..., 1]*t186
+    t188 = Qv[..., 15]*qd[..., 0]
+    t189 = Qv[..., 33]*qd[..., 0]
+    t190 = Qv[..., 28]*t158 + Qv[..., 32]*t160 + t189*t59 + t67 + t68
+    t191 = Qv[..., 32]*t161 + t189*t64
+    t192 = t171*t7
+    t193 = qd[..., 1]*t7
+    t194 = t174*t7
+    t195 = t166*qd[..., 0]
+    t196 = t164*(-base[..., 6]*t91 + base[..., 7]*q[..., 1]*t7) + t168*(-t195*t60 - t195*t62) + t178*(q[..., 1]*t17*t7*qd[..., 0] - t138*t91) + t180*(t100*t45 - t3*t91) + t184*(q[..., 1]*t51*t7 - t25*t91)
+    t197 = Qv[..., 28]*t149 + Qv[..., 32]*t150 + t189*t47 + t4*t92 + t4*t94 - t90
+    t198 = Qv[..., 28]*t141 + Qv[..., 32]*t144 + t189*t21 + t7*t92 + t7*t94 + t98
+    t199 = -t103 + t7*t97
+    t200 = m[..., 0]*(t100*t197 - t198*t91 + t199)
+    t201 = Qv[..., 32]*t151 + t101
+    t202 = Qv[..., 32]*t145 + t18*t189 - t93 - t95
+    t203 = m[..., 0]*(-q[..., 1]*t128 - q[..., 1]*t129 + q[..., 1]*t201*t7 - t202*t91)
+    t204 = base[..., 6]*t7
+    t205 = base[..., 7]*t4
+    t206 = t11*t131
+    t207 = (t4*t4)
+    t208 = (t7*t7)
+    t209 = t3*t7
+    t210 = t4*t45
+    t211 = t4*t51
+    t212 = t25*t7
+    t213 = Qv[..., 24]*qd[..., 0]
+    t214 = Qv[..., 42]*qd[..., 0]
+    t215 = Qv[..., 2]*q[..., 1]
+    t216 = 2*qd[..., 0]
+    t217 = Qv[..., 8]*t216
+    t218 = 2*Qv[..., 1]
+    t219 = base[..., 1]*t218
+    t220 = -2*t19 - 2*t20
+    t221 = t142*t91
+    t222 = 2*t12 + 2*t16
+    t223 = -2*t14 - t222
+    t224 = Qv[..., 5]*t223 - t221
+    t225 = base[..., 0]*t218
+    t226 = 2*t13 + 2*t15
+    t227 = t100*t142
+    t228 = -2*t193 + 2*t29
+    t229 = -t228 - 2*t28
+    t230 = Qv[..., 5]*t229 + t227
+    t231 = 2*q[..., 1]
+    t232 = t231*qd[..., 0]
+    t233 = 2*t5 - 2*t8
+    t234 = 2*t61 + 2*t63
+    t235 = Qv[..., 5]*m[..., 0]
+    t236 = Qv[..., 31]*t232 + t66 + t69
+    t237 = Qv[..., 11]*q[..., 1]
+    t238 = Qv[..., 17]*t216
+    t239 = Qv[..., 32]*t233 + t89
+    t240 = 2*Qv[..., 10]
+    t241 = base[..., 0]*t240
+    t242 = Qv[..., 32]*t234
+    t243 = t100*t188
+    t244 = Qv[..., 14]*t229 + t243
+    t245 = base[..., 1]*t240
+    t246 = t188*t91
+    t247 = Qv[..., 14]*t223 - t246
+    t248 = Qv[..., 29]*q[..., 1]
+    t249 = Qv[..., 35]*t216
+    t250 = -base[..., 0]*t248 + t249*t91 + t96
+    t251 = base[..., 1]*t248 + t100*t249 + t99
+    t252 = m[..., 0]*(t100*t250 - t251*t91)
+    t253 = 2*Qv[..., 28]
+    t254 = base[..., 0]*t253
+    t255 = Qv[..., 32]*t226 + t189*t4 - t254
+    t256 = base[..., 1]*t253
+    t257 = Qv[..., 32]*t220 + t189*t7 + t256
+    t258 = m[..., 0]*(t100*t255 - t257*t91)
+    t259 = t100*t189
+    t260 = Qv[..., 32]*t229 + t259
+    t261 = t189*t91
+    t262 = Qv[..., 32]*t223 - t261
+    t263 = m[..., 0]*(t100*t260 - t262*t91)
+    t264 = Qv[..., 38]*q[..., 1]
+    t265 = Qv[..., 44]*t216
+    t266 = 2*Qv[..., 37]
+    t267 = Qv[..., 23]*q[..., 1]
+    t268 = Qv[..., 41]*t229 + t100*t214
+    t269 = Qv[..., 41]*t223 - t214*t91
+    t270 = Qv[..., 1]*q[..., 1]
+    t271 = base[..., 2]*t270
+    t272 = t6 - 2*t9
+    t273 = Qv[..., 1]*t1 + q[..., 1]*t26
+    t274 = -t10 - 2*t6
+    t275 = t14 + t222
+    t276 = t228 + t28
+    t277 = Qv[..., 10]*t1 + q[..., 1]*t71
+    t278 = Qv[..., 32]*t275 - q[..., 1]*t254 + t261
+    t279 = Qv[..., 10]*q[..., 1]
+    t280 = base[..., 2]*t279
+    t281 = Qv[..., 32]*t276 - q[..., 1]*t256 - t259
+    t282 = Qv[..., 32]*t64
+    t283 = Qv[..., 28]*q[..., 1]
+    t284 = base[..., 2]*t283
+    t285 = Qv[..., 32]*t63 + t284
+    t286 = Qv[..., 28]*t1 + q[..., 1]*t89
+    t287 = Qv[..., 32]*t274 - t286
+    t288 = m[..., 0]*(q[..., 1]*t287*t7 - t285*t91)
+    t289 = Qv[..., 32]*t61 + t284
+    t290 = Qv[..., 32]*t272 + t286
+    t291 = m[..., 0]*(t100*t289 - t290*t91)
+    t292 = base[..., 0]*t283 + t262
+    t293 = base[..., 1]*t283 + t260
+    t294 = m[..., 0]*(q[..., 1]*t293*t7 - t292*t91)
+    t295 = Qv[..., 37]*q[..., 1]
+    t296 = base[..., 2]*t295
+    t297 = Qv[..., 37]*t1 + q[..., 1]*t110
+    t298 = Qv[..., 19]*t231
+    force = numpy.zeros(shape + (9,))
+    dforce_dq = numpy.zeros(shape + (27,))
+    dforce_dqd = numpy.zeros(shape + (27,))
+    dforce_dbase = numpy.zeros(shape + (27,))
+    force[..., 0] = m[..., 0]*(Qv[..., 0]*base[..., 6] + Qv[..., 1]*t3 + Qv[..., 5]*t25 + q[..., 1]*t27 + t38)
+    force[..., 1] = m[..., 0]*(Qv[..., 0]*base[..., 7] + Qv[..., 1]*t45 + Qv[..., 5]*t51 - q[..., 1]*t39 + t41 + t43 + t46*qd[..., 0])
+    force[..., 2] = m[..., 0]*(Qv[..., 0]*base[..., 8] + Qv[..., 1]*t58 + Qv[..., 5]*t65 + q[..., 1]*t53 + q[..., 1]*t54 + t52*qd[..., 0] + t55*qd[..., 0])
+    force[..., 3] = m[..., 0]*(q[..., 1]*t4*t70 - q[..., 1]*t80)
+    force[..., 4] = m[..., 0]*(q[..., 1]*t88 - t82)
+    force[..., 5] = t104
+    force[..., 6] = m[..., 0]*(q[..., 1]*t109 + q[..., 1]*t118 + q[..., 1]*t123)
+    force[..., 7] = m[..., 0]*(Qv[..., 9]*base[..., 8] + Qv[..., 10]*t58 + Qv[..., 14]*t65 + q[..., 1]*t125 + q[..., 1]*t126 + t124*qd[..., 0] + t127*qd[..., 0] + t128 + t129)
+    force[..., 8] = t104
+    dforce_dq[..., 0] = base[..., 6]*t130 + t132*t133 + t134*t135 + t134*t136 + t137*t3 + t138*t139 + t140*t25
+    dforce_dq[..., 1] = m[..., 0]*(Qv[..., 1]*t141 + Qv[..., 5]*t144 + t142*t21 + t27 + t34 + t37)
+    dforce_dq[..., 2] = m[..., 0]*(Qv[..., 5]*t145 + t142*t18 - t41 - t43)
+    dforce_dq[..., 3] = base[..., 7]*t130 - t133*t146 + t135*t147 + t136*t147 + t137*t45 + t139*t148 + t140*t51
+    dforce_dq[..., 4] = m[..., 0]*(Qv[..., 1]*t149 + Qv[..., 5]*t150 + t142*t47 - t39 + t40 + t42)
+    dforce_dq[..., 5] = m[..., 0]*(Qv[..., 5]*t151 + t38)
+    dforce_dq[..., 6] = base[..., 8]*t130 + dQv[..., 2]*t152 + dQv[..., 3]*t154 + dQv[..., 4]*t156 + t137*t58 + t139*t157 + t140*t65
+    dforce_dq[..., 7] = m[..., 0]*(Qv[..., 1]*t158 + Qv[..., 5]*t160 + t142*t59 + t53 + t54)
+    dforce_dq[..., 8] = m[..., 0]*(Qv[..., 5]*t161 + t142*t64)
+    dforce_dq[..., 9] = -base[..., 7]*t163 - dQv[..., 16]*t172 - dQv[..., 17]*t175 + dQv[..., 30]*t172 + dQv[..., 31]*t175 + t12*t169 + t146*t167 - t148*t183 + t165*t91 - t177*t45 + t179*t91 + t181*t91 + t185*t91 - t187*t51
+    dforce_dq[..., 10] = m[..., 0]*(q[..., 1]*t190*t4 - q[..., 1]*(Qv[..., 10]*t149 + Qv[..., 14]*t150 + t188*t47 - t72 + t74 + t77) + t4*t70 - t80)
+    dforce_dq[..., 11] = m[..., 0]*(-q[..., 1]*(Qv[..., 14]*t151 + t87) + t191*t91 + t82)
+    dforce_dq[..., 12] = base[..., 6]*t163 + dQv[..., 16]*t192 + dQv[..., 17]*t194 - dQv[..., 30]*t192 - dQv[..., 31]*t194 - t100*t165 - t100*t179 - t100*t181 - t100*t185 + t132*t167 + t138*t183 - t169*t193 + t177*t3 + t187*t25
+    dforce_dq[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 10]*t141 + Qv[..., 14]*t144 + t188*t21 + t83 + t85 + t86) - t100*t190 - t81 + t88)
+    dforce_dq[..., 14] = m[..., 0]*(q[..., 1]*t4*t70 + q[..., 1]*(Qv[..., 14]*t145 + t18*t188 - t75 - t78) - t100*t191)
+    dforce_dq[..., 15] = t196
+    dforce_dq[..., 16] = t200
+    dforce_dq[..., 17] = t203
+    dforce_dq[..., 18] = base[..., 8]*dQv[..., 18]*t182 + dQv[..., 19]*t182*t58 + dQv[..., 20]*q[..., 1]*t152 + dQv[..., 21]*t171 + dQv[..., 22]*t174 + dQv[..., 23]*t182*t65 + dQv[..., 24]*q[..., 1]*t206 + dQv[..., 36]*m[..., 0]*(q[..., 1]*t204 + q[..., 1]*t205) + dQv[..., 37]*m[..., 0]*(q[..., 1]*t209 + q[..., 1]*t210) + dQv[..., 38]*m[..., 0]*(base[..., 1]*t166*t7*qd[..., 0] - t195*t5) + dQv[..., 41]*m[..., 0]*(q[..., 1]*t211 + q[..., 1]*t212) + dQv[..., 42]*m[..., 0]*(t100*t138 + t148*t91) + dQv[..., 43]*m[..., 0]*(t170*t207 + t170*t208) + dQv[..., 44]*m[..., 0]*(t173*t207 + t173*t208)
+    dforce_dq[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 19]*t158 + Qv[..., 23]*t160 + t106 + t107 + t213*t59) + t100*(Qv[..., 37]*t141 + Qv[..., 41]*t144 + t112*t7 + t114*t7 + t119 + t21*t214) + t109 + t118 + t123 + t91*(Qv[..., 37]*t149 + Qv[..., 41]*t150 - t111 + t112*t4 + t114*t4 + t214*t47))
+    dforce_dq[..., 20] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t161 + t213*t64) + t100*t117 + t100*(Qv[..., 41]*t145 - t113 - t115 + t18*t214) - t122*t91 + t91*(Qv[..., 41]*t151 + t121))
+    dforce_dq[..., 21] = base[..., 8]*t162 + dQv[..., 11]*t152 + dQv[..., 12]*t154 + dQv[..., 13]*t156 + dQv[..., 15]*t206 + dQv[..., 34]*m[..., 0]*(t153*t207 + t153*t208) + dQv[..., 35]*m[..., 0]*(t155*t207 + t155*t208) + t164*(t204 + t205) + t168*(base[..., 1]*q[..., 1]*t7*qd[..., 0] - t6*qd[..., 0]) + t176*t58 + t178*(t138*t7 + t148*t4) + t180*(t209 + t210) + t184*(t211 + t212) + t186*t65
+    dforce_dq[..., 22] = m[..., 0]*(Qv[..., 10]*t158 + Qv[..., 14]*t160 + t125 + t126 + t188*t59 + t197*t4 + t198*t7)
+    dforce_dq[..., 23] = m[..., 0]*(Qv[..., 14]*t161 + t188*t64 + t199 + t201*t4 + t202*t7)
+    dforce_dq[..., 24] = t196
+    dforce_dq[..., 25] = t200
+    dforce_dq[..., 26] = t203
+    dforce_dqd[..., 0] = m[..., 0]*(base[..., 1]*t215 + t100*t217 + t32)
+    dforce_dqd[..., 1] = m[..., 0]*(Qv[..., 5]*t220 + t142*t7 + t219)
+    dforce_dqd[..., 2] = m[..., 0]*t224
+    dforce_dqd[..., 3] = m[..., 0]*(-base[..., 0]*t215 + t217*t91 + t46)
+    dforce_dqd[..., 4] = m[..., 0]*(Qv[..., 5]*t226 + t142*t4 - t225)
+    dforce_dqd[..., 5] = m[..., 0]*t230
+    dforce_dqd[..., 6] = m[..., 0]*(Qv[..., 4]*t232 + t52 + t55)
+    dforce_dqd[..., 7] = m[..., 0]*(Qv[..., 5]*t233 + t26)
+    dforce_dqd[..., 8] = t234*t235
+    dforce_dqd[..., 9] = m[..., 0]*(-q[..., 1]*(-base[..., 0]*t237 + t238*t91 + t79) + t236*t91)
+    dforce_dqd[..., 10] = m[..., 0]*(-q[..., 1]*(Qv[..., 14]*t226 + t188*t4 - t241) + t239*t91)
+    dforce_dqd[..., 11] = m[..., 0]*(-q[..., 1]*t244 + t242*t91)
+    dforce_dqd[..., 12] = m[..., 0]*(q[..., 1]*(base[..., 1]*t237 + t100*t238 + t84) - t100*t236)
+    dforce_dqd[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t220 + t188*t7 + t245) - t100*t239)
+    dforce_dqd[..., 14] = m[..., 0]*(q[..., 1]*t247 - t100*t242)
+    dforce_dqd[..., 15] = t252
+    dforce_dqd[..., 16] = t258
+    dforce_dqd[..., 17] = t263
+    dforce_dqd[..., 18] = m[..., 0]*(q[..., 1]*(Qv[..., 22]*t232 + t105 + t108) + t100*(base[..., 1]*t264 + t100*t265 + t120) + t91*(-base[..., 0]*t264 + t116 + t265*t91))
+    dforce_dqd[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 20]*qd[..., 0] + Qv[..., 23]*t233) + t100*(Qv[..., 41]*t220 + base[..., 1]*t266 + t214*t7) + t91*(Qv[..., 41]*t226 - base[..., 0]*t266 + t214*t4))
+    dforce_dqd[..., 20] = m[..., 0]*(t100*t269 + t234*t267 + t268*t91)
+    dforce_dqd[..., 21] = m[..., 0]*(Qv[..., 13]*t232 + t124 + t127 + t250*t4 + t251*t7)
+    dforce_dqd[..., 22] = m[..., 0]*(Qv[..., 14]*t233 + t255*t4 + t257*t7 + t71)
+    dforce_dqd[..., 23] = m[..., 0]*(Qv[..., 14]*t234 + t260*t4 + t262*t7)
+    dforce_dqd[..., 24] = t252
+    dforce_dqd[..., 25] = t258
+    dforce_dqd[..., 26] = t263
+    dforce_dbase[..., 0] = m[..., 0]*(Qv[..., 5]*t63 + t271)
+    dforce_dbase[..., 1] = m[..., 0]*(Qv[..., 5]*t272 + t273)
+    dforce_dbase[..., 2] = m[..., 0]*(base[..., 0]*t270 + t224)
+    dforce_dbase[..., 3] = m[..., 0]*(Qv[..., 5]*t274 - t273)
+    dforce_dbase[..., 4] = m[..., 0]*(Qv[..., 5]*t61 + t271)
+    dforce_dbase[..., 5] = m[..., 0]*(base[..., 1]*t270 + t230)
+    dforce_dbase[..., 6] = m[..., 0]*(Qv[..., 5]*t275 - q[..., 1]*t225 + t221)
+    dforce_dbase[..., 7] = m[..., 0]*(Qv[..., 5]*t276 - q[..., 1]*t219 - t227)
+    dforce_dbase[..., 8] = t235*t64
+    dforce_dbase[..., 9] = m[..., 0]*(q[..., 1]*t278*t4 - q[..., 1]*(Qv[..., 14]*t274 - t277))
+    dforce_dbase[..., 10] = m[..., 0]*(q[..., 1]*t281*t4 - q[..., 1]*(Qv[..., 14]*t61 + t280))
+    dforce_dbase[..., 11] = m[..., 0]*(-q[..., 1]*(base[..., 1]*t279 + t244) + t282*t91)
+    dforce_dbase[..., 12] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t63 + t280) - t100*t278)
+    dforce_dbase[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t272 + t277) - t100*t281)
+    dforce_dbase[..., 14] = m[..., 0]*(q[..., 1]*(base[..., 0]*t279 + t247) - t100*t282)
+    dforce_dbase[..., 15] = t288
+    dforce_dbase[..., 16] = t291
+    dforce_dbase[..., 17] = t294
+    dforce_dbase[..., 18] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t275 - base[..., 0]*t298 + t213*t91) + t100*(Qv[..., 41]*t63 + t296) + t91*(Qv[..., 41]*t274 - t297))
+    dforce_dbase[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t276 - base[..., 1]*t298 - t100*t213) + t100*(Qv[..., 41]*t272 + t297) + t91*(Qv[..., 41]*t61 + t296))
+    dforce_dbase[..., 20] = m[..., 0]*(t100*(base[..., 0]*t295 + t269) + t267*t64 + t91*(base[..., 1]*t295 + t268))
+    dforce_dbase[..., 21] = m[..., 0]*(Qv[..., 14]*t275 - q[..., 1]*t241 + t246 + t285*t7 + t287*t4)
+    dforce_dbase[..., 22] = m[..., 0]*(Qv[..., 14]*t276 - q[..., 1]*t245 - t243 + t289*t4 + t290*t7)
+    dforce_dbase[..., 23] = m[..., 0]*(Qv[..., 14]*t64 + t292*t7 + t293*t4)
+    dforce_dbase[..., 24] = t288
+    dforce_dbase[..., 25] = t291
+    dforce_dbase[..., 26] = t294
+    return (force, dforce_dq, dforce_dqd, dforce_dbase,)
+
+
+def segment_tip_motion_derivatives(q, qd, qdd, base, Qv, dQv):
+    """Derivatives of segment_tip_motion by q, qd, base, with the values (total derivatives:
+    d/dq includes the chain rule through the integrals, dQv = d Qv / d theta).
+    d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Motion (omega, alpha, a)
+    of the tip frame i+1 in tip-frame components, from the base frame's motion and the
+    segment's own rates (derived by differentiation).
+
+    (Eqs. 36-38 differentiated, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``motion`` (..., 9), ``dmotion_dq`` (..., 27), ``dmotion_dqd`` (..., 27), ``dmotion_dbase`` (..., 81),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      qd[0]: theta rate
+      qd[1]: r rate
+      qd[2]: phi rate
+      qdd[0]: theta acceleration
+      qdd[1]: r acceleration
+      qdd[2]: phi acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v (regularized basis)[0][0]
+      Qv[1]: Q_v (regularized basis)[0][1]
+      Qv[2]: Q_v (regularized basis)[0][2]
+      Qv[3]: Q_v (regularized basis)[0][3]
+      Qv[4]: Q_v (regularized basis)[0][4]
+      Qv[5]: Q_v (regularized basis)[0][5]
+      Qv[6]: Q_v (regularized basis)[0][6]
+      Qv[7]: Q_v (regularized basis)[0][7]
+      Qv[8]: Q_v (regularized basis)[0][8]
+      Qv[9]: Q_v (regularized basis)[1][0]
+      Qv[10]: Q_v (regularized basis)[1][1]
+      Qv[11]: Q_v (regularized basis)[1][2]
+      Qv[12]: Q_v (regularized basis)[1][3]
+      Qv[13]: Q_v (regularized basis)[1][4]
+      Qv[14]: Q_v (regularized basis)[1][5]
+      Qv[15]: Q_v (regularized basis)[1][6]
+      Qv[16]: Q_v (regularized basis)[1][7]
+      Qv[17]: Q_v (regularized basis)[1][8]
+      Qv[18]: Q_v (regularized basis)[2][0]
+      Qv[19]: Q_v (regularized basis)[2][1]
+      Qv[20]: Q_v (regularized basis)[2][2]
+      Qv[21]: Q_v (regularized basis)[2][3]
+      Qv[22]: Q_v (regularized basis)[2][4]
+      Qv[23]: Q_v (regularized basis)[2][5]
+      Qv[24]: Q_v (regularized basis)[2][6]
+      Qv[25]: Q_v (regularized basis)[2][7]
+      Qv[26]: Q_v (regularized basis)[2][8]
+      Qv[27]: Q_v (regularized basis)[3][0]
+      Qv[28]: Q_v (regularized basis)[3][1]
+      Qv[29]: Q_v (regularized basis)[3][2]
+      Qv[30]: Q_v (regularized basis)[3][3]
+      Qv[31]: Q_v (regularized basis)[3][4]
+      Qv[32]: Q_v (regularized basis)[3][5]
+      Qv[33]: Q_v (regularized basis)[3][6]
+      Qv[34]: Q_v (regularized basis)[3][7]
+      Qv[35]: Q_v (regularized basis)[3][8]
+      Qv[36]: Q_v (regularized basis)[4][0]
+      Qv[37]: Q_v (regularized basis)[4][1]
+      Qv[38]: Q_v (regularized basis)[4][2]
+      Qv[39]: Q_v (regularized basis)[4][3]
+      Qv[40]: Q_v (regularized basis)[4][4]
+      Qv[41]: Q_v (regularized basis)[4][5]
+      Qv[42]: Q_v (regularized basis)[4][6]
+      Qv[43]: Q_v (regularized basis)[4][7]
+      Qv[44]: Q_v (regularized basis)[4][8]
+      dQv[0]: d/dtheta of Qv[0]
+      dQv[1]: d/dtheta of Qv[1]
+      dQv[2]: d/dtheta of Qv[2]
+      dQv[3]: d/dtheta of Qv[3]
+      dQv[4]: d/dtheta of Qv[4]
+      dQv[5]: d/dtheta of Qv[5]
+      dQv[6]: d/dtheta of Qv[6]
+      dQv[7]: d/dtheta of Qv[7]
+      dQv[8]: d/dtheta of Qv[8]
+      dQv[9]: d/dtheta of Qv[9]
+      dQv[10]: d/dtheta of Qv[10]
+      dQv[11]: d/dtheta of Qv[11]
+      dQv[12]: d/dtheta of Qv[12]
+      dQv[13]: d/dtheta of Qv[13]
+      dQv[14]: d/dtheta of Qv[14]
+      dQv[15]: d/dtheta of Qv[15]
+      dQv[16]: d/dtheta of Qv[16]
+      dQv[17]: d/dtheta of Qv[17]
+      dQv[18]: d/dtheta of Qv[18]
+      dQv[19]: d/dtheta of Qv[19]
+      dQv[20]: d/dtheta of Qv[20]
+      dQv[21]: d/dtheta of Qv[21]
+      dQv[22]: d/dtheta of Qv[22]
+      dQv[23]: d/dtheta of Qv[23]
+      dQv[24]: d/dtheta of Qv[24]
+      dQv[25]: d/dtheta of Qv[25]
+      dQv[26]: d/dtheta of Qv[26]
+      dQv[27]: d/dtheta of Qv[27]
+      dQv[28]: d/dtheta of Qv[28]
+      dQv[29]: d/dtheta of Qv[29]
+      dQv[30]: d/dtheta of Qv[30]
+      dQv[31]: d/dtheta of Qv[31]
+      dQv[32]: d/dtheta of Qv[32]
+      dQv[33]: d/dtheta of Qv[33]
+      dQv[34]: d/dtheta of Qv[34]
+      dQv[35]: d/dtheta of Qv[35]
+      dQv[36]: d/dtheta of Qv[36]
+      dQv[37]: d/dtheta of Qv[37]
+      dQv[38]: d/dtheta of Qv[38]
+      dQv[39]: d/dtheta of Qv[39]
+      dQv[40]: d/dtheta of Qv[40]
+      dQv[41]: d/dtheta of Qv[41]
+      dQv[42]: d/dtheta of Qv[42]
+      dQv[43]: d/dtheta of Qv[43]
+      dQv[44]: d/dtheta of Qv[44]
+    Outputs:
+      motion[0]: tip base angular velocity x
+      motion[1]: tip base angular velocity y
+      motion[2]: tip base angular velocity z
+      motion[3]: tip base angular acceleration x
+      motion[4]: tip base angular acceleration y
+      motion[5]: tip base angular acceleration z
+      motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+      motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+      motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+      dmotion_dq[0]: d motion[0] / d q[0]
+      dmotion_dq[1]: d motion[0] / d q[1]
+      dmotion_dq[2]: d motion[0] / d q[2]
+      dmotion_dq[3]: d motion[1] / d q[0]
+      dmotion_dq[4]: d motion[1] / d q[1]
+      dmotion_dq[5]: d motion[1] / d q[2]
+      dmotion_dq[6]: d motion[2] / d q[0]
+      dmotion_dq[7]: d motion[2] / d q[1]
+      dmotion_dq[8]: d motion[2] / d q[2]
+      dmotion_dq[9]: d motion[3] / d q[0]
+      dmotion_dq[10]: d motion[3] / d q[1]
+      dmotion_dq[11]: d motion[3] / d q[2]
+      dmotion_dq[12]: d motion[4] / d q[0]
+      dmotion_dq[13]: d motion[4] / d q[1]
+      dmotion_dq[14]: d motion[4] / d q[2]
+      dmotion_dq[15]: d motion[5] / d q[0]
+      dmotion_dq[16]: d motion[5] / d q[1]
+      dmotion_dq[17]: d motion[5] / d q[2]
+      dmotion_dq[18]: d motion[6] / d q[0]
+      dmotion_dq[19]: d motion[6] / d q[1]
+      dmotion_dq[20]: d motion[6] / d q[2]
+      dmotion_dq[21]: d motion[7] / d q[0]
+      dmotion_dq[22]: d motion[7] / d q[1]
+      dmotion_dq[23]: d motion[7] / d q[2]
+      dmotion_dq[24]: d motion[8] / d q[0]
+      dmotion_dq[25]: d motion[8] / d q[1]
+      dmotion_dq[26]: d motion[8] / d q[2]
+      dmotion_dqd[0]: d motion[0] / d qd[0]
+      dmotion_dqd[1]: d motion[0] / d qd[1]
+      dmotion_dqd[2]: d motion[0] / d qd[2]
+      dmotion_dqd[3]: d motion[1] / d qd[0]
+      dmotion_dqd[4]: d motion[1] / d qd[1]
+      dmotion_dqd[5]: d motion[1] / d qd[2]
+      dmotion_dqd[6]: d motion[2] / d qd[0]
+      dmotion_dqd[7]: d motion[2] / d qd[1]
+      dmotion_dqd[8]: d motion[2] / d qd[2]
+      dmotion_dqd[9]: d motion[3] / d qd[0]
+      dmotion_dqd[10]: d motion[3] / d qd[1]
+      dmotion_dqd[11]: d motion[3] / d qd[2]
+      dmotion_dqd[12]: d motion[4] / d qd[0]
+      dmotion_dqd[13]: d motion[4] / d qd[1]
+      dmotion_dqd[14]: d motion[4] / d qd[2]
+      dmotion_dqd[15]: d motion[5] / d qd[0]
+      dmotion_dqd[16]: d motion[5] / d qd[1]
+      dmotion_dqd[17]: d motion[5] / d qd[2]
+      dmotion_dqd[18]: d motion[6] / d qd[0]
+      dmotion_dqd[19]: d motion[6] / d qd[1]
+      dmotion_dqd[20]: d motion[6] / d qd[2]
+      dmotion_dqd[21]: d motion[7] / d qd[0]
+      dmotion_dqd[22]: d motion[7] / d qd[1]
+      dmotion_dqd[23]: d motion[7] / d qd[2]
+      dmotion_dqd[24]: d motion[8] / d qd[0]
+      dmotion_dqd[25]: d motion[8] / d qd[1]
+      dmotion_dqd[26]: d motion[8] / d qd[2]
+      dmotion_dbase[0]: d motion[0] / d base[0]
+      dmotion_dbase[1]: d motion[0] / d base[1]
+      dmotion_dbase[2]: d motion[0] / d base[2]
+      dmotion_dbase[3]: d motion[0] / d base[3]
+      dmotion_dbase[4]: d motion[0] / d base[4]
+      dmotion_dbase[5]: d motion[0] / d base[5]
+      dmotion_dbase[6]: d motion[0] / d base[6]
+      dmotion_dbase[7]: d motion[0] / d base[7]
+      dmotion_dbase[8]: d motion[0] / d base[8]
+      dmotion_dbase[9]: d motion[1] / d base[0]
+      dmotion_dbase[10]: d motion[1] / d base[1]
+      dmotion_dbase[11]: d motion[1] / d base[2]
+      dmotion_dbase[12]: d motion[1] / d base[3]
+      dmotion_dbase[13]: d motion[1] / d base[4]
+      dmotion_dbase[14]: d motion[1] / d base[5]
+      dmotion_dbase[15]: d motion[1] / d base[6]
+      dmotion_dbase[16]: d motion[1] / d base[7]
+      dmotion_dbase[17]: d motion[1] / d base[8]
+      dmotion_dbase[18]: d motion[2] / d base[0]
+      dmotion_dbase[19]: d motion[2] / d base[1]
+      dmotion_dbase[20]: d motion[2] / d base[2]
+      dmotion_dbase[21]: d motion[2] / d base[3]
+      dmotion_dbase[22]: d motion[2] / d base[4]
+      dmotion_dbase[23]: d motion[2] / d base[5]
+      dmotion_dbase[24]: d motion[2] / d base[6]
+      dmotion_dbase[25]: d motion[2] / d base[7]
+      dmotion_dbase[26]: d motion[2] / d base[8]
+      dmotion_dbase[27]: d motion[3] / d base[0]
+      dmotion_dbase[28]: d motion[3] / d base[1]
+      dmotion_dbase[29]: d motion[3] / d base[2]
+      dmotion_dbase[30]: d motion[3] / d base[3]
+      dmotion_dbase[31]: d motion[3] / d base[4]
+      dmotion_dbase[32]: d motion[3] / d base[5]
+      dmotion_dbase[33]: d motion[3] / d base[6]
+      dmotion_dbase[34]: d motion[3] / d base[7]
+      dmotion_dbase[35]: d motion[3] / d base[8]
+      dmotion_dbase[36]: d motion[4] / d base[0]
+      dmotion_dbase[37]: d motion[4] / d base[1]
+      dmotion_dbase[38]: d motion[4] / d base[2]
+      dmotion_dbase[39]: d motion[4] / d base[3]
+      dmotion_dbase[40]: d motion[4] / d base[4]
+      dmotion_dbase[41]: d motion[4] / d base[5]
+      dmotion_dbase[42]: d motion[4] / d base[6]
+      dmotion_dbase[43]: d motion[4] / d base[7]
+      dmotion_dbase[44]: d motion[4] / d base[8]
+      dmotion_dbase[45]: d motion[5] / d base[0]
+      dmotion_dbase[46]: d motion[5] / d base[1]
+      dmotion_dbase[47]: d motion[5] / d base[2]
+      dmotion_dbase[48]: d motion[5] / d base[3]
+      dmotion_dbase[49]: d motion[5] / d base[4]
+      dmotion_dbase[50]: d motion[5] / d base[5]
+      dmotion_dbase[51]: d motion[5] / d base[6]
+      dmotion_dbase[52]: d motion[5] / d base[7]
+      dmotion_dbase[53]: d motion[5] / d base[8]
+      dmotion_dbase[54]: d motion[6] / d base[0]
+      dmotion_dbase[55]: d motion[6] / d base[1]
+      dmotion_dbase[56]: d motion[6] / d base[2]
+      dmotion_dbase[57]: d motion[6] / d base[3]
+      dmotion_dbase[58]: d motion[6] / d base[4]
+      dmotion_dbase[59]: d motion[6] / d base[5]
+      dmotion_dbase[60]: d motion[6] / d base[6]
+      dmotion_dbase[61]: d motion[6] / d base[7]
+      dmotion_dbase[62]: d motion[6] / d base[8]
+      dmotion_dbase[63]: d motion[7] / d base[0]
+      dmotion_dbase[64]: d motion[7] / d base[1]
+      dmotion_dbase[65]: d motion[7] / d base[2]
+      dmotion_dbase[66]: d motion[7] / d base[3]
+      dmotion_dbase[67]: d motion[7] / d base[4]
+      dmotion_dbase[68]: d motion[7] / d base[5]
+      dmotion_dbase[69]: d motion[7] / d base[6]
+      dmotion_dbase[70]: d motion[7] / d base[7]
+      dmotion_dbase[71]: d motion[7] / d base[8]
+      dmotion_dbase[72]: d motion[8] / d base[0]
+      dmotion_dbase[73]: d motion[8] / d base[1]
+      dmotion_dbase[74]: d motion[8] / d base[2]
+      dmotion_dbase[75]: d motion[8] / d base[3]
+      dmotion_dbase[76]: d motion[8] / d base[4]
+      dmotion_dbase[77]: d motion[8] / d base[5]
+      dmotion_dbase[78]: d motion[8] / d base[6]
+      dmotion_dbase[79]: d motion[8] / d base[7]
+      dmotion_dbase[80]: d motion[8] / d base[8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1])
+    t0 = (1/2)*q[..., 0]
+    t1 = numpy.sin(t0)
+    t2 = (t1*t1)
+    t3 = 2*t2
+    t4 = qd[..., 2]*t3
+    t5 = base[..., 2] + t4
+    t6 = numpy.sin(q[..., 0])
+    t7 = numpy.cos(q[..., 2])
+    t8 = t6*t7
+    t9 = t5*t8
+    t10 = t7*qd[..., 0]
+    t11 = numpy.sin(q[..., 2])
+    t12 = qd[..., 2]*t11
+    t13 = t12*t6
+    t14 = base[..., 1] + t10 - t13
+    t15 = t11*t3
+    t16 = t15*t7
+    t17 = (t7*t7)
+    t18 = t17*t3
+    t19 = t18 - 1
+    t20 = -t19
+    t21 = t11*qd[..., 0]
+    t22 = qd[..., 2]*t7
+    t23 = t22*t6
+    t24 = t21 + t23
+    t25 = base[..., 0] - t24
+    t26 = t11*t6
+    t27 = t26*t5
+    t28 = (t11*t11)
+    t29 = t28*t3
+    t30 = 1 - t29
+    t31 = -t19 - t29
+    t32 = qdd[..., 2]*t3
+    t33 = qd[..., 2]*qd[..., 0]
+    t34 = numpy.cos(t0)
+    t35 = t1*t34
+    t36 = 2*t35
+    t37 = base[..., 5] + base[..., 0]*t14 - base[..., 1]*t25 + t32 + t33*t36
+    t38 = t37*t8
+    t39 = t7*qdd[..., 0]
+    t40 = qdd[..., 2]*t26
+    t41 = numpy.cos(q[..., 0])
+    t42 = t21*t41
+    t43 = qd[..., 2]*t42
+    t44 = -t24
+    t45 = base[..., 4] - base[..., 0]*t5 + base[..., 2]*t25 + qd[..., 2]*t44 + t39 - t40 - t43
+    t46 = t11*qdd[..., 0]
+    t47 = -t10
+    t48 = t13 + t47
+    t49 = t10*t41
+    t50 = qdd[..., 2]*t8 - qd[..., 2]*t48 + qd[..., 2]*t49 + t46
+    t51 = base[..., 3] + base[..., 1]*t5 - base[..., 2]*t14 - t50
+    t52 = t26*t37
+    t53 = t41*qdd[..., 0]
+    t54 = q[..., 1]*t11
+    t55 = t3*t54
+    t56 = q[..., 1]*t7
+    t57 = t3*t56
+    t58 = base[..., 0]*t7
+    t59 = t3*t58
+    t60 = q[..., 1]*t59
+    t61 = base[..., 1]*t11
+    t62 = t3*t61
+    t63 = q[..., 1]*t62
+    t64 = t60 + t63
+    t65 = t41*qd[..., 0]
+    t66 = base[..., 0]*t3
+    t67 = base[..., 1]*t3
+    t68 = t11*t66 + t65 - t67*t7
+    t69 = qd[..., 1]*t41
+    t70 = t6*qd[..., 0]
+    t71 = q[..., 1]*t70
+    t72 = t36*t54
+    t73 = t36*t56
+    t74 = base[..., 0]*t72 - base[..., 1]*t73 + t69 - t71
+    t75 = base[..., 0]*t6
+    t76 = q[..., 1]*t75
+    t77 = -t76
+    t78 = qd[..., 1]*t11
+    t79 = base[..., 2]*t7
+    t80 = t3*t79
+    t81 = q[..., 1]*t80
+    t82 = t22*t3
+    t83 = t21*t36
+    t84 = q[..., 1]*t83
+    t85 = q[..., 1]*t82 + t3*t78 + t81 + t84
+    t86 = t77 + t85
+    t87 = qd[..., 1]*t7
+    t88 = base[..., 2]*t11
+    t89 = t3*t88
+    t90 = q[..., 1]*t89
+    t91 = -t90
+    t92 = t12*t3
+    t93 = q[..., 1]*t92
+    t94 = base[..., 1]*t6
+    t95 = q[..., 1]*t94
+    t96 = t10*t36
+    t97 = q[..., 1]*t96
+    t98 = t95 + t97
+    t99 = t3*t87 + t91 - t93 + t98
+    t100 = base[..., 8] + base[..., 3]*t55 - base[..., 4]*t57 + base[..., 0]*t86 - base[..., 1]*t99 + qd[..., 2]*t64 + q[..., 1]*t53 + qdd[..., 1]*t6 + qd[..., 1]*t68 + t74*qd[..., 0]
+    t101 = t100*t8
+    t102 = -2*qd[..., 1]*t2*t7 + t90 + t93 - t97
+    t103 = -t102
+    t104 = t80 + t82 + t83
+    t105 = t104 - t75
+    t106 = base[..., 0]*t41
+    t107 = q[..., 1]*t106
+    t108 = t36*t79
+    t109 = t22*t36
+    t110 = (t34*t34)
+    t111 = t110*t21
+    t112 = t2*t21
+    t113 = q[..., 1]*t111 - q[..., 1]*t112
+    t114 = q[..., 1]*t108 + q[..., 1]*t109 + t113 + t36*t78
+    t115 = -t107 + t114
+    t116 = t54*t66
+    t117 = -t56*t67
+    t118 = t116 + t117
+    t119 = qd[..., 1]*t6
+    t120 = q[..., 1]*t65
+    t121 = t119 + t120
+    t122 = t118 + t121
+    t123 = base[..., 3]*t6
+    t124 = qdd[..., 1]*t3
+    t125 = t36*t46
+    t126 = base[..., 5]*t57 + q[..., 1]*t125 + t11*t124 + t32*t56
+    t127 = base[..., 7] - base[..., 0]*t122 + base[..., 2]*t99 + qd[..., 2]*t103 - q[..., 1]*t123 + qd[..., 1]*t105 + t115*qd[..., 0] + t126
+    t128 = -t89 - t92 + t94 + t96
+    t129 = base[..., 1]*t41
+    t130 = q[..., 1]*t129
+    t131 = t36*t88
+    t132 = q[..., 1]*t131
+    t133 = t12*t36
+    t134 = q[..., 1]*t133
+    t135 = t10*t2
+    t136 = q[..., 1]*t135
+    t137 = q[..., 1]*t10*t110 - t136
+    t138 = t130 - t132 - t134 + t137 + t36*t87
+    t139 = base[..., 4]*t6
+    t140 = -t85
+    t141 = t36*t39
+    t142 = -base[..., 5]*t55 + qd[..., 2]*t140 + q[..., 1]*t141 + t124*t7 - t32*t54
+    t143 = base[..., 6] + base[..., 1]*t122 - base[..., 2]*t86 + q[..., 1]*t139 + qd[..., 1]*t128 + t138*qd[..., 0] + t142
+    t144 = t100*t26
+    t145 = t41*t5
+    t146 = t22*t41
+    t147 = t36*t7
+    t148 = t11*t147
+    t149 = t17*t36
+    t150 = 4*t2
+    t151 = t150*t7
+    t152 = t11*t151
+    t153 = -t16*t44 + t20*t48
+    t154 = t12*t41
+    t155 = t28*t36
+    t156 = t16*t48
+    t157 = qd[..., 2]*t41
+    t158 = t157*t6
+    t159 = t11*t41
+    t160 = t41*t7
+    t161 = qd[..., 2]*t36
+    t162 = -t149 - t155
+    t163 = t26*t44 + t48*t8
+    t164 = qdd[..., 2]*t36
+    t165 = -t106*t12 + t110*t33 + t129*t22 + t164 - t2*t33
+    t166 = (qd[..., 2]*qd[..., 2])
+    t167 = -base[..., 0]*t161 - qdd[..., 2]*t159 + qd[..., 2]*t11*t6*qd[..., 0] - t157*t79 - t160*t166
+    t168 = base[..., 1]*t161 - qdd[..., 2]*t160 + qd[..., 2]*t10*t6 + t157*t88 + t159*t166
+    t169 = base[..., 0]*t44 - base[..., 1]*t48
+    t170 = base[..., 2]*t48 - t50
+    t171 = -base[..., 2]*t44 + qd[..., 2]*t24 - t39 + t40 + t43
+    t172 = q[..., 1]*t6
+    t173 = q[..., 1]*t36
+    t174 = t173*t58 + t173*t61
+    t175 = 2*base[..., 0]*t1*t11*t34 - base[..., 1]*t147 - t70
+    t176 = t2*t54
+    t177 = base[..., 0]*t176
+    t178 = base[..., 3]*t72 - base[..., 4]*t73 + base[..., 0]*t115 - base[..., 1]*t138 + qd[..., 2]*t174 + qdd[..., 1]*t41 + qd[..., 1]*t175 - t172*qdd[..., 0] + qd[..., 0]*(base[..., 0]*q[..., 1]*t11*t110 + base[..., 1]*q[..., 1]*t2*t7 - base[..., 1]*t110*t56 - t121 - t177)
+    t179 = q[..., 1]*t41
+    t180 = q[..., 1]*t110
+    t181 = q[..., 1]*t2
+    t182 = -t106 + t108 + t109 + t111 - t112
+    t183 = q[..., 1]*t110*t7*qd[..., 0] + 2*qd[..., 1]*t1*t34*t7 - t132 - t134 - t136
+    t184 = t2*t78
+    t185 = t181*t79
+    t186 = t181*t22
+    t187 = -base[..., 3]*t179 + base[..., 5]*t73 - base[..., 0]*t74 + base[..., 2]*t138 + qd[..., 2]*t183 + qdd[..., 1]*t11*t36 + qd[..., 1]*t182 + t164*t56 + t180*t46 - t181*t46 + qd[..., 0]*(t110*t78 + t180*t22 + t180*t79 - t184 - t185 - t186 + t76 - t84)
+    t188 = base[..., 1]*t41 + t110*t7*qd[..., 0] - t131 - t133 - t135
+    t189 = -t114
+    t190 = t2*t87
+    t191 = base[..., 4]*t179 - base[..., 5]*t72 + base[..., 1]*t74 - base[..., 2]*t115 + qd[..., 2]*t189 + qdd[..., 1]*t147 + qd[..., 1]*t188 - t164*t54 + t180*t39 - t181*t39 + qd[..., 0]*(base[..., 2]*q[..., 1]*t11*t2 + qd[..., 2]*q[..., 1]*t11*t2 + qd[..., 1]*t110*t7 - t12*t180 - t180*t88 - t190 - t98)
+    t192 = t3*t7
+    t193 = t59 + t62
+    t194 = base[..., 3]*t15 - base[..., 4]*t192 + base[..., 0]*t105 - base[..., 1]*t128 + qd[..., 2]*t193 + t175*qd[..., 0] + t53
+    t195 = 2*t1*t34*t7*qd[..., 0] - t89 - t92
+    t196 = base[..., 5]*t192 - base[..., 0]*t68 + base[..., 2]*t128 + qd[..., 2]*t195 - t123 + t125 + t182*qd[..., 0] + t32*t7
+    t197 = -t104
+    t198 = -base[..., 5]*t15 + base[..., 1]*t68 - base[..., 2]*t105 + qd[..., 2]*t197 - t11*t32 + t139 + t141 + t188*qd[..., 0]
+    t199 = base[..., 3]*t57 + base[..., 4]*t55 + base[..., 0]*t103 - base[..., 1]*t140 - qd[..., 2]*t118 + qd[..., 1]*t193 + t174*qd[..., 0]
+    t200 = -base[..., 0]*t64 + base[..., 2]*t140 + qd[..., 1]*t195 + t142 + t183*qd[..., 0]
+    t201 = base[..., 1]*t64 - base[..., 2]*t103 + qd[..., 2]*t102 + qd[..., 1]*t197 - t126 + t189*qd[..., 0]
+    t202 = t11*t20
+    t203 = t30*t7
+    t204 = (t6*t6)
+    t205 = t161 + t58 + t61
+    t206 = -t12 - t154 - t88
+    t207 = -t146 - t22 - t79
+    t208 = -t11*t75 + t36*qd[..., 0] + t7*t94
+    t209 = -t21 - 2*t23 - t42 - t6*t79 - t66
+    t210 = 2*t13 + t47 - t49 + t6*t88 + t67
+    t211 = 4*t35
+    t212 = base[..., 0]*t211*t54 - base[..., 1]*t211*t56 + 2*t69 - 2*t71
+    t213 = q[..., 1]*t211
+    t214 = -2*t107 + t113 + t211*t78 + t213*t22 + t213*t79 + qd[..., 0]*(q[..., 1]*t11*t110 - t176)
+    t215 = t2*t56
+    t216 = -t12*t213 + 2*t130 + t137 + t211*t87 - t213*t88 + qd[..., 0]*(q[..., 1]*t110*t7 - t215)
+    t217 = base[..., 0]*t11*t150 - base[..., 1]*t151 + 2*t65
+    t218 = t21*t211
+    t219 = t150*t22 + t150*t79 + t218 - 2*t75
+    t220 = t10*t211
+    t221 = -t12*t150 - t150*t88 + t220 + 2*t94
+    t222 = 4*t181
+    t223 = t222*t58 + t222*t61
+    t224 = 4*t190
+    t225 = 4*t181*t88
+    t226 = 4*t12*t181
+    t227 = q[..., 1]*t220
+    t228 = t224 - t225 - t226 + t227
+    t229 = q[..., 1]*t218 + 4*t184 + 4*t186
+    t230 = 4*t185 + t229
+    t231 = -t230
+    t232 = -t16
+    t233 = -t8
+    t234 = -t26
+    t235 = 4*(t1*t1*t1*t1)
+    t236 = t11*t22*t235
+    t237 = -t48
+    t238 = base[..., 2]*t172
+    t239 = t238 + t63
+    t240 = 2*t119 + 2*t120
+    t241 = -t117 - 4*t177 - t240
+    t242 = t229 - 2*t76 + t81
+    t243 = t238 + t60
+    t244 = -4*base[..., 1]*t215 + t116 + t240
+    t245 = t224 - t226 + t227
+    t246 = -t245 - t91 - 2*t95
+    t247 = -t225 + t245 + t95
+    t248 = -t230 - t77
+    t249 = q[..., 1]*t3
+    t250 = t3*t31
+    motion = numpy.zeros(shape + (9,))
+    dmotion_dq = numpy.zeros(shape + (27,))
+    dmotion_dqd = numpy.zeros(shape + (27,))
+    dmotion_dbase = numpy.zeros(shape + (81,))
+    motion[..., 0] = -t14*t16 + t20*t25 - t9
+    motion[..., 1] = t14*t30 - t16*t25 - t27
+    motion[..., 2] = t14*t26 + t25*t8 + t31*t5
+    motion[..., 3] = -t16*t45 + t20*t51 - t38
+    motion[..., 4] = -t16*t51 + t30*t45 - t52
+    motion[..., 5] = t26*t45 + t31*t37 + t51*t8
+    motion[..., 6] = -t101 - t127*t16 + t143*t20
+    motion[..., 7] = t127*t30 - t143*t16 - t144
+    motion[..., 8] = t100*t31 + t127*t26 + t143*t8
+    dmotion_dq[..., 0] = 2*qd[..., 2]*t2*t28*t41*t7 - t14*t148 - t145*t7 - t146*t20 - t149*t25 - t23*t36
+    dmotion_dq[..., 2] = -t14*t18 + t14*t29 + t152*t25 + t153 + t27
+    dmotion_dq[..., 3] = 2*qd[..., 2]*t11*t17*t2*t41 - t11*t145 - t13*t36 - t14*t155 - t148*t25 - t154*t30
+    dmotion_dq[..., 5] = -t14*t152 - t156 - t18*t25 + 2*t2*t25*t28 + t30*t44 - t9
+    dmotion_dq[..., 6] = t14*t159 - t158*t17 - t158*t28 + t160*t25 + t161*t31 + t162*t5
+    dmotion_dq[..., 8] = t14*t8 + t163 - t25*t26
+    dmotion_dq[..., 9] = -t148*t45 - t149*t51 - t16*t167 - t160*t37 - t165*t8 + t168*t20
+    dmotion_dq[..., 11] = t152*t51 - t16*t170 - t169*t8 + t171*t20 - t18*t45 + t29*t45 + t52
+    dmotion_dq[..., 12] = -t148*t51 - t155*t45 - t159*t37 - t16*t168 - t165*t26 + t167*t30
+    dmotion_dq[..., 14] = -t152*t45 - t16*t171 - t169*t26 + t170*t30 - t18*t51 + 2*t2*t28*t51 - t38
+    dmotion_dq[..., 15] = t159*t45 + t160*t51 + t162*t37 + t165*t31 + t167*t26 + t168*t8
+    dmotion_dq[..., 17] = t169*t31 + t170*t26 + t171*t8 - t26*t51 + t45*t8
+    dmotion_dq[..., 18] = -t100*t160 - t127*t148 - t143*t149 - t16*t187 - t178*t8 + t191*t20
+    dmotion_dq[..., 19] = -t16*t196 - t194*t8 + t198*t20
+    dmotion_dq[..., 20] = -t127*t18 + t127*t29 + t143*t152 + t144 - t16*t200 - t199*t8 + t20*t201
+    dmotion_dq[..., 21] = -t100*t159 - t127*t155 - t143*t148 - t16*t191 - t178*t26 + t187*t30
+    dmotion_dq[..., 22] = -t16*t198 - t194*t26 + t196*t30
+    dmotion_dq[..., 23] = -t101 - t127*t152 - t143*t18 + 2*t143*t2*t28 - t16*t201 - t199*t26 + t200*t30
+    dmotion_dq[..., 24] = t100*t162 + t127*t159 + t143*t160 + t178*t31 + t187*t26 + t191*t8
+    dmotion_dq[..., 25] = t194*t31 + t196*t26 + t198*t8
+    dmotion_dq[..., 26] = t127*t8 - t143*t26 + t199*t31 + t200*t26 + t201*t8
+    dmotion_dqd[..., 0] = -t11*t18 - t202
+    dmotion_dqd[..., 2] = 2*t2*t28*t6*t7 - t20*t8 - t3*t8
+    dmotion_dqd[..., 3] = t203 + t29*t7
+    dmotion_dqd[..., 5] = 2*t11*t17*t2*t6 - t26*t3 - t26*t30
+    dmotion_dqd[..., 8] = -t17*t204 + 2*t2*t31 - t204*t28
+    dmotion_dqd[..., 9] = -t16*t206 + t20*t207 - t205*t8
+    dmotion_dqd[..., 11] = -t16*t209 + t20*t210 - t208*t8
+    dmotion_dqd[..., 12] = -t16*t207 - t205*t26 + t206*t30
+    dmotion_dqd[..., 14] = -t16*t210 - t208*t26 + t209*t30
+    dmotion_dqd[..., 15] = t205*t31 + t206*t26 + t207*t8
+    dmotion_dqd[..., 17] = t208*t31 + t209*t26 + t210*t8
+    dmotion_dqd[..., 18] = -t16*t214 + t20*t216 - t212*t8
+    dmotion_dqd[..., 19] = -t16*t219 + t20*t221 - t217*t8
+    dmotion_dqd[..., 20] = -t16*t228 + t20*t231 - t223*t8
+    dmotion_dqd[..., 21] = -t16*t216 - t212*t26 + t214*t30
+    dmotion_dqd[..., 22] = -t16*t221 - t217*t26 + t219*t30
+    dmotion_dqd[..., 23] = -t16*t231 - t223*t26 + t228*t30
+    dmotion_dqd[..., 24] = t212*t31 + t214*t26 + t216*t8
+    dmotion_dqd[..., 25] = t217*t31 + t219*t26 + t221*t8
+    dmotion_dqd[..., 26] = t223*t31 + t228*t26 + t231*t8
+    dmotion_dbase[..., 0] = t20
+    dmotion_dbase[..., 1] = t232
+    dmotion_dbase[..., 2] = t233
+    dmotion_dbase[..., 9] = t232
+    dmotion_dbase[..., 10] = t30
+    dmotion_dbase[..., 11] = t234
+    dmotion_dbase[..., 18] = t8
+    dmotion_dbase[..., 19] = t26
+    dmotion_dbase[..., 20] = t31
+    dmotion_dbase[..., 27] = t236 - t237*t8
+    dmotion_dbase[..., 28] = t20*t4 - t24*t8
+    dmotion_dbase[..., 29] = t153
+    dmotion_dbase[..., 30] = t20
+    dmotion_dbase[..., 31] = t232
+    dmotion_dbase[..., 32] = t233
+    dmotion_dbase[..., 36] = -t237*t26 - t30*t4
+    dmotion_dbase[..., 37] = -t236 - t24*t26
+    dmotion_dbase[..., 38] = -t156 + t30*t44
+    dmotion_dbase[..., 39] = t232
+    dmotion_dbase[..., 40] = t30
+    dmotion_dbase[..., 41] = t234
+    dmotion_dbase[..., 45] = -t13*t3 + t237*t31
+    dmotion_dbase[..., 46] = t23*t3 + t24*t31
+    dmotion_dbase[..., 47] = t163
+    dmotion_dbase[..., 48] = t8
+    dmotion_dbase[..., 49] = t26
+    dmotion_dbase[..., 50] = t31
+    dmotion_dbase[..., 54] = -t16*t241 + t20*t239 - t242*t8
+    dmotion_dbase[..., 55] = -t16*t243 + t20*t244 - t246*t8
+    dmotion_dbase[..., 56] = -t16*t247 + t20*t248 - t64*t8
+    dmotion_dbase[..., 58] = t172*t18 + t172*t20
+    dmotion_dbase[..., 59] = -t17*t235*t54 - t202*t249
+    dmotion_dbase[..., 60] = t20
+    dmotion_dbase[..., 61] = t232
+    dmotion_dbase[..., 62] = t233
+    dmotion_dbase[..., 63] = -t16*t239 + t241*t30 - t242*t26
+    dmotion_dbase[..., 64] = -t16*t244 + t243*t30 - t246*t26
+    dmotion_dbase[..., 65] = -t16*t248 + t247*t30 - t26*t64
+    dmotion_dbase[..., 66] = -t172*t29 - t172*t30
+    dmotion_dbase[..., 68] = t203*t249 + t235*t28*t56
+    dmotion_dbase[..., 69] = t232
+    dmotion_dbase[..., 70] = t30
+    dmotion_dbase[..., 71] = t234
+    dmotion_dbase[..., 72] = t239*t8 + t241*t26 + t242*t31
+    dmotion_dbase[..., 73] = t243*t26 + t244*t8 + t246*t31
+    dmotion_dbase[..., 74] = t247*t26 + t248*t8 + t31*t64
+    dmotion_dbase[..., 75] = -t204*t54 + t250*t54
+    dmotion_dbase[..., 76] = q[..., 1]*t204*t7 - t250*t56
+    dmotion_dbase[..., 78] = t8
+    dmotion_dbase[..., 79] = t26
+    dmotion_dbase[..., 80] = t31
+    return (motion, dmotion_dq, dmotion_dqd, dmotion_dbase,)
+
+
+def segment_frame_derivatives(q, Qv, dQv):
+    """Derivatives of segment_frame by q (total derivatives: d/dq includes the chain rule
+    through the integrals, dQv = d Qv / d theta). d<out>_d<in>[a * n_in + b] = d out[a] / d
+    in[b]. Value kernel: Tip frame of a segment: rotation R_i^T R_{i+1} (row-major), offset
+    p_{i+1} - p_i and the 6x3 tip Jacobian [d offset/dq; d omega_rel/dqd], all in the base
+    frame.
+
+    (Eqs. 36-37, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``drotation_dq`` (..., 27), ``doffset_dq`` (..., 9), ``djacobian_dq`` (..., 54),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      Qv[0]: Q_v (regularized basis)[0][0]
+      Qv[1]: Q_v (regularized basis)[0][1]
+      Qv[2]: Q_v (regularized basis)[0][2]
+      Qv[3]: Q_v (regularized basis)[0][3]
+      Qv[4]: Q_v (regularized basis)[0][4]
+      Qv[5]: Q_v (regularized basis)[0][5]
+      Qv[6]: Q_v (regularized basis)[0][6]
+      Qv[7]: Q_v (regularized basis)[0][7]
+      Qv[8]: Q_v (regularized basis)[0][8]
+      Qv[9]: Q_v (regularized basis)[1][0]
+      Qv[10]: Q_v (regularized basis)[1][1]
+      Qv[11]: Q_v (regularized basis)[1][2]
+      Qv[12]: Q_v (regularized basis)[1][3]
+      Qv[13]: Q_v (regularized basis)[1][4]
+      Qv[14]: Q_v (regularized basis)[1][5]
+      Qv[15]: Q_v (regularized basis)[1][6]
+      Qv[16]: Q_v (regularized basis)[1][7]
+      Qv[17]: Q_v (regularized basis)[1][8]
+      Qv[18]: Q_v (regularized basis)[2][0]
+      Qv[19]: Q_v (regularized basis)[2][1]
+      Qv[20]: Q_v (regularized basis)[2][2]
+      Qv[21]: Q_v (regularized basis)[2][3]
+      Qv[22]: Q_v (regularized basis)[2][4]
+      Qv[23]: Q_v (regularized basis)[2][5]
+      Qv[24]: Q_v (regularized basis)[2][6]
+      Qv[25]: Q_v (regularized basis)[2][7]
+      Qv[26]: Q_v (regularized basis)[2][8]
+      Qv[27]: Q_v (regularized basis)[3][0]
+      Qv[28]: Q_v (regularized basis)[3][1]
+      Qv[29]: Q_v (regularized basis)[3][2]
+      Qv[30]: Q_v (regularized basis)[3][3]
+      Qv[31]: Q_v (regularized basis)[3][4]
+      Qv[32]: Q_v (regularized basis)[3][5]
+      Qv[33]: Q_v (regularized basis)[3][6]
+      Qv[34]: Q_v (regularized basis)[3][7]
+      Qv[35]: Q_v (regularized basis)[3][8]
+      Qv[36]: Q_v (regularized basis)[4][0]
+      Qv[37]: Q_v (regularized basis)[4][1]
+      Qv[38]: Q_v (regularized basis)[4][2]
+      Qv[39]: Q_v (regularized basis)[4][3]
+      Qv[40]: Q_v (regularized basis)[4][4]
+      Qv[41]: Q_v (regularized basis)[4][5]
+      Qv[42]: Q_v (regularized basis)[4][6]
+      Qv[43]: Q_v (regularized basis)[4][7]
+      Qv[44]: Q_v (regularized basis)[4][8]
+      dQv[0]: d/dtheta of Qv[0]
+      dQv[1]: d/dtheta of Qv[1]
+      dQv[2]: d/dtheta of Qv[2]
+      dQv[3]: d/dtheta of Qv[3]
+      dQv[4]: d/dtheta of Qv[4]
+      dQv[5]: d/dtheta of Qv[5]
+      dQv[6]: d/dtheta of Qv[6]
+      dQv[7]: d/dtheta of Qv[7]
+      dQv[8]: d/dtheta of Qv[8]
+      dQv[9]: d/dtheta of Qv[9]
+      dQv[10]: d/dtheta of Qv[10]
+      dQv[11]: d/dtheta of Qv[11]
+      dQv[12]: d/dtheta of Qv[12]
+      dQv[13]: d/dtheta of Qv[13]
+      dQv[14]: d/dtheta of Qv[14]
+      dQv[15]: d/dtheta of Qv[15]
+      dQv[16]: d/dtheta of Qv[16]
+      dQv[17]: d/dtheta of Qv[17]
+      dQv[18]: d/dtheta of Qv[18]
+      dQv[19]: d/dtheta of Qv[19]
+      dQv[20]: d/dtheta of Qv[20]
+      dQv[21]: d/dtheta of Qv[21]
+      dQv[22]: d/dtheta of Qv[22]
+      dQv[23]: d/dtheta of Qv[23]
+      dQv[24]: d/dtheta of Qv[24]
+      dQv[25]: d/dtheta of Qv[25]
+      dQv[26]: d/dtheta of Qv[26]
+      dQv[27]: d/dtheta of Qv[27]
+      dQv[28]: d/dtheta of Qv[28]
+      dQv[29]: d/dtheta of Qv[29]
+      dQv[30]: d/dtheta of Qv[30]
+      dQv[31]: d/dtheta of Qv[31]
+      dQv[32]: d/dtheta of Qv[32]
+      dQv[33]: d/dtheta of Qv[33]
+      dQv[34]: d/dtheta of Qv[34]
+      dQv[35]: d/dtheta of Qv[35]
+      dQv[36]: d/dtheta of Qv[36]
+      dQv[37]: d/dtheta of Qv[37]
+      dQv[38]: d/dtheta of Qv[38]
+      dQv[39]: d/dtheta of Qv[39]
+      dQv[40]: d/dtheta of Qv[40]
+      dQv[41]: d/dtheta of Qv[41]
+      dQv[42]: d/dtheta of Qv[42]
+      dQv[43]: d/dtheta of Qv[43]
+      dQv[44]: d/dtheta of Qv[44]
+    Outputs:
+      drotation_dq[0]: d rotation[0] / d q[0]
+      drotation_dq[1]: d rotation[0] / d q[1]
+      drotation_dq[2]: d rotation[0] / d q[2]
+      drotation_dq[3]: d rotation[1] / d q[0]
+      drotation_dq[4]: d rotation[1] / d q[1]
+      drotation_dq[5]: d rotation[1] / d q[2]
+      drotation_dq[6]: d rotation[2] / d q[0]
+      drotation_dq[7]: d rotation[2] / d q[1]
+      drotation_dq[8]: d rotation[2] / d q[2]
+      drotation_dq[9]: d rotation[3] / d q[0]
+      drotation_dq[10]: d rotation[3] / d q[1]
+      drotation_dq[11]: d rotation[3] / d q[2]
+      drotation_dq[12]: d rotation[4] / d q[0]
+      drotation_dq[13]: d rotation[4] / d q[1]
+      drotation_dq[14]: d rotation[4] / d q[2]
+      drotation_dq[15]: d rotation[5] / d q[0]
+      drotation_dq[16]: d rotation[5] / d q[1]
+      drotation_dq[17]: d rotation[5] / d q[2]
+      drotation_dq[18]: d rotation[6] / d q[0]
+      drotation_dq[19]: d rotation[6] / d q[1]
+      drotation_dq[20]: d rotation[6] / d q[2]
+      drotation_dq[21]: d rotation[7] / d q[0]
+      drotation_dq[22]: d rotation[7] / d q[1]
+      drotation_dq[23]: d rotation[7] / d q[2]
+      drotation_dq[24]: d rotation[8] / d q[0]
+      drotation_dq[25]: d rotation[8] / d q[1]
+      drotation_dq[26]: d rotation[8] / d q[2]
+      doffset_dq[0]: d offset[0] / d q[0]
+      doffset_dq[1]: d offset[0] / d q[1]
+      doffset_dq[2]: d offset[0] / d q[2]
+      doffset_dq[3]: d offset[1] / d q[0]
+      doffset_dq[4]: d offset[1] / d q[1]
+      doffset_dq[5]: d offset[1] / d q[2]
+      doffset_dq[6]: d offset[2] / d q[0]
+      doffset_dq[7]: d offset[2] / d q[1]
+      doffset_dq[8]: d offset[2] / d q[2]
+      djacobian_dq[0]: d jacobian[0] / d q[0]
+      djacobian_dq[1]: d jacobian[0] / d q[1]
+      djacobian_dq[2]: d jacobian[0] / d q[2]
+      djacobian_dq[3]: d jacobian[1] / d q[0]
+      djacobian_dq[4]: d jacobian[1] / d q[1]
+      djacobian_dq[5]: d jacobian[1] / d q[2]
+      djacobian_dq[6]: d jacobian[2] / d q[0]
+      djacobian_dq[7]: d jacobian[2] / d q[1]
+      djacobian_dq[8]: d jacobian[2] / d q[2]
+      djacobian_dq[9]: d jacobian[3] / d q[0]
+      djacobian_dq[10]: d jacobian[3] / d q[1]
+      djacobian_dq[11]: d jacobian[3] / d q[2]
+      djacobian_dq[12]: d jacobian[4] / d q[0]
+      djacobian_dq[13]: d jacobian[4] / d q[1]
+      djacobian_dq[14]: d jacobian[4] / d q[2]
+      djacobian_dq[15]: d jacobian[5] / d q[0]
+      djacobian_dq[16]: d jacobian[5] / d q[1]
+      djacobian_dq[17]: d jacobian[5] / d q[2]
+      djacobian_dq[18]: d jacobian[6] / d q[0]
+      djacobian_dq[19]: d jacobian[6] / d q[1]
+      djacobian_dq[20]: d jacobian[6] / d q[2]
+      djacobian_dq[21]: d jacobian[7] / d q[0]
+      djacobian_dq[22]: d jacobian[7] / d q[1]
+      djacobian_dq[23]: d jacobian[7] / d q[2]
+      djacobian_dq[24]: d jacobian[8] / d q[0]
+      djacobian_dq[25]: d jacobian[8] / d q[1]
+      djacobian_dq[26]: d jacobian[8] / d q[2]
+      djacobian_dq[27]: d jacobian[9] / d q[0]
+      djacobian_dq[28]: d jacobian[9] / d q[1]
+      djacobian_dq[29]: d jacobian[9] / d q[2]
+      djacobian_dq[30]: d jacobian[10] / d q[0]
+      djacobian_dq[31]: d jacobian[10] / d q[1]
+      djacobian_dq[32]: d jacobian[10] / d q[2]
+      djacobian_dq[33]: d jacobian[11] / d q[0]
+      djacobian_dq[34]: d jacobian[11] / d q[1]
+      djacobian_dq[35]: d jacobian[11] / d q[2]
+      djacobian_dq[36]: d jacobian[12] / d q[0]
+      djacobian_dq[37]: d jacobian[12] / d q[1]
+      djacobian_dq[38]: d jacobian[12] / d q[2]
+      djacobian_dq[39]: d jacobian[13] / d q[0]
+      djacobian_dq[40]: d jacobian[13] / d q[1]
+      djacobian_dq[41]: d jacobian[13] / d q[2]
+      djacobian_dq[42]: d jacobian[14] / d q[0]
+      djacobian_dq[43]: d jacobian[14] / d q[1]
+      djacobian_dq[44]: d jacobian[14] / d q[2]
+      djacobian_dq[45]: d jacobian[15] / d q[0]
+      djacobian_dq[46]: d jacobian[15] / d q[1]
+      djacobian_dq[47]: d jacobian[15] / d q[2]
+      djacobian_dq[48]: d jacobian[16] / d q[0]
+      djacobian_dq[49]: d jacobian[16] / d q[1]
+      djacobian_dq[50]: d jacobian[16] / d q[2]
+      djacobian_dq[51]: d jacobian[17] / d q[0]
+      djacobian_dq[52]: d jacobian[17] / d q[1]
+      djacobian_dq[53]: d jacobian[17] / d q[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], Qv.shape[:-1], dQv.shape[:-1])
+    t0 = numpy.cos(q[..., 2])
+    t1 = (t0*t0)
+    t2 = (1/2)*q[..., 0]
+    t3 = numpy.sin(t2)
+    t4 = numpy.cos(t2)
+    t5 = 2*t3*t4
+    t6 = t1*t5
+    t7 = (t3*t3)
+    t8 = numpy.sin(q[..., 2])
+    t9 = t0*t8
+    t10 = 4*t7*t9
+    t11 = -t5*t9
+    t12 = (t8*t8)
+    t13 = 2*t7
+    t14 = -t1*t13 + t12*t13
+    t15 = numpy.cos(q[..., 0])
+    t16 = t0*t15
+    t17 = numpy.sin(q[..., 0])
+    t18 = t17*t8
+    t19 = t12*t5
+    t20 = t15*t8
+    t21 = t0*t17
+    t22 = -t16
+    t23 = -t20
+    t24 = -t21
+    t25 = q[..., 1]*t0
+    t26 = t25*t5
+    t27 = t0*t13
+    t28 = t13*t8
+    t29 = -q[..., 1]*t28
+    t30 = q[..., 1]*t8
+    t31 = t30*t5
+    t32 = q[..., 1]*t27
+    t33 = (t4*t4)
+    t34 = t0*t5
+    t35 = -t31
+    t36 = -t28
+    t37 = t5*t8
+    drotation_dq = numpy.zeros(shape + (27,))
+    doffset_dq = numpy.zeros(shape + (9,))
+    djacobian_dq = numpy.zeros(shape + (54,))
+    drotation_dq[..., 0] = -t6
+    drotation_dq[..., 2] = t10
+    drotation_dq[..., 3] = t11
+    drotation_dq[..., 5] = t14
+    drotation_dq[..., 6] = t16
+    drotation_dq[..., 8] = -t18
+    drotation_dq[..., 9] = t11
+    drotation_dq[..., 11] = t14
+    drotation_dq[..., 12] = -t19
+    drotation_dq[..., 14] = -t10
+    drotation_dq[..., 15] = t20
+    drotation_dq[..., 17] = t21
+    drotation_dq[..., 18] = t22
+    drotation_dq[..., 20] = t18
+    drotation_dq[..., 21] = t23
+    drotation_dq[..., 23] = t24
+    drotation_dq[..., 24] = -t19 - t6
+    doffset_dq[..., 0] = t26
+    doffset_dq[..., 1] = t27
+    doffset_dq[..., 2] = t29
+    doffset_dq[..., 3] = t31
+    doffset_dq[..., 4] = t28
+    doffset_dq[..., 5] = t32
+    doffset_dq[..., 6] = q[..., 1]*t15
+    doffset_dq[..., 7] = t17
+    djacobian_dq[..., 0] = q[..., 1]*t0*t33 - t25*t7
+    djacobian_dq[..., 1] = t34
+    djacobian_dq[..., 2] = t35
+    djacobian_dq[..., 3] = t34
+    djacobian_dq[..., 5] = t36
+    djacobian_dq[..., 6] = t35
+    djacobian_dq[..., 7] = t36
+    djacobian_dq[..., 8] = -t32
+    djacobian_dq[..., 9] = q[..., 1]*t33*t8 - t30*t7
+    djacobian_dq[..., 10] = t37
+    djacobian_dq[..., 11] = t26
+    djacobian_dq[..., 12] = t37
+    djacobian_dq[..., 14] = t27
+    djacobian_dq[..., 15] = t26
+    djacobian_dq[..., 16] = t27
+    djacobian_dq[..., 17] = t29
+    djacobian_dq[..., 18] = -q[..., 1]*t17
+    djacobian_dq[..., 19] = t15
+    djacobian_dq[..., 21] = t15
+    djacobian_dq[..., 29] = -t0
+    djacobian_dq[..., 33] = t22
+    djacobian_dq[..., 35] = t18
+    djacobian_dq[..., 38] = -t8
+    djacobian_dq[..., 42] = t23
+    djacobian_dq[..., 44] = t24
+    djacobian_dq[..., 51] = t5
+    return (drotation_dq, doffset_dq, djacobian_dq,)
+
+
+def segment_elastic_derivatives(q, qd, p):
+    """Derivatives of segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in + b] = d
+    out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment (own
+    coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model.
+
+    (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      qd[0]: theta rate
+      qd[1]: r rate
+      qd[2]: phi rate
+      p[0]: radius
+      p[1]: rest_length
+      p[2]: youngs_modulus
+      p[3]: bending_stiffness
+      p[4]: mass
+      p[5]: damping
+    Outputs:
+      load[0]: extension theta
+      load[1]: extension r
+      load[2]: extension phi
+      load[3]: bending theta
+      load[4]: bending r
+      load[5]: bending phi
+      load[6]: damping (paper model) theta
+      load[7]: damping (paper model) r
+      load[8]: damping (paper model) phi
+      load[9]: damping (isotropic model) theta
+      load[10]: damping (isotropic model) r
+      load[11]: damping (isotropic model) phi
+      dload_dq[0]: d load[0] / d q[0]
+      dload_dq[1]: d load[0] / d q[1]
+      dload_dq[2]: d load[0] / d q[2]
+      dload_dq[3]: d load[1] / d q[0]
+      dload_dq[4]: d load[1] / d q[1]
+      dload_dq[5]: d load[1] / d q[2]
+      dload_dq[6]: d load[2] / d q[0]
+      dload_dq[7]: d load[2] / d q[1]
+      dload_dq[8]: d load[2] / d q[2]
+      dload_dq[9]: d load[3] / d q[0]
+      dload_dq[10]: d load[3] / d q[1]
+      dload_dq[11]: d load[3] / d q[2]
+      dload_dq[12]: d load[4] / d q[0]
+      dload_dq[13]: d load[4] / d q[1]
+      dload_dq[14]: d load[4] / d q[2]
+      dload_dq[15]: d load[5] / d q[0]
+      dload_dq[16]: d load[5] / d q[1]
+      dload_dq[17]: d load[5] / d q[2]
+      dload_dq[18]: d load[6] / d q[0]
+      dload_dq[19]: d load[6] / d q[1]
+      dload_dq[20]: d load[6] / d q[2]
+      dload_dq[21]: d load[7] / d q[0]
+      dload_dq[22]: d load[7] / d q[1]
+      dload_dq[23]: d load[7] / d q[2]
+      dload_dq[24]: d load[8] / d q[0]
+      dload_dq[25]: d load[8] / d q[1]
+      dload_dq[26]: d load[8] / d q[2]
+      dload_dq[27]: d load[9] / d q[0]
+      dload_dq[28]: d load[9] / d q[1]
+      dload_dq[29]: d load[9] / d q[2]
+      dload_dq[30]: d load[10] / d q[0]
+      dload_dq[31]: d load[10] / d q[1]
+      dload_dq[32]: d load[10] / d q[2]
+      dload_dq[33]: d load[11] / d q[0]
+      dload_dq[34]: d load[11] / d q[1]
+      dload_dq[35]: d load[11] / d q[2]
+      dload_dqd[0]: d load[0] / d qd[0]
+      dload_dqd[1]: d load[0] / d qd[1]
+      dload_dqd[2]: d load[0] / d qd[2]
+      dload_dqd[3]: d load[1] / d qd[0]
+      dload_dqd[4]: d load[1] / d qd[1]
+      dload_dqd[5]: d load[1] / d qd[2]
+      dload_dqd[6]: d load[2] / d qd[0]
+      dload_dqd[7]: d load[2] / d qd[1]
+      dload_dqd[8]: d load[2] / d qd[2]
+      dload_dqd[9]: d load[3] / d qd[0]
+      dload_dqd[10]: d load[3] / d qd[1]
+      dload_dqd[11]: d load[3] / d qd[2]
+      dload_dqd[12]: d load[4] / d qd[0]
+      dload_dqd[13]: d load[4] / d qd[1]
+      dload_dqd[14]: d load[4] / d qd[2]
+      dload_dqd[15]: d load[5] / d qd[0]
+      dload_dqd[16]: d load[5] / d qd[1]
+      dload_dqd[17]: d load[5] / d qd[2]
+      dload_dqd[18]: d load[6] / d qd[0]
+      dload_dqd[19]: d load[6] / d qd[1]
+      dload_dqd[20]: d load[6] / d qd[2]
+      dload_dqd[21]: d load[7] / d qd[0]
+      dload_dqd[22]: d load[7] / d qd[1]
+      dload_dqd[23]: d load[7] / d qd[2]
+      dload_dqd[24]: d load[8] / d qd[0]
+      dload_dqd[25]: d load[8] / d qd[1]
+      dload_dqd[26]: d load[8] / d qd[2]
+      dload_dqd[27]: d load[9] / d qd[0]
+      dload_dqd[28]: d load[9] / d qd[1]
+      dload_dqd[29]: d load[9] / d qd[2]
+      dload_dqd[30]: d load[10] / d qd[0]
+      dload_dqd[31]: d load[10] / d qd[1]
+      dload_dqd[32]: d load[10] / d qd[2]
+      dload_dqd[33]: d load[11] / d qd[0]
+      dload_dqd[34]: d load[11] / d qd[1]
+      dload_dqd[35]: d load[11] / d qd[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
+    t0 = 3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])/p[..., 1]
+    t1 = t0*(-p[..., 1] + q[..., 1]*q[..., 0])
+    t2 = (1.0/(q[..., 1]*q[..., 1]*q[..., 1]))
+    t3 = (1.0/(q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1]))
+    t4 = p[..., 5]*t3
+    t5 = qd[..., 1]*t4
+    t6 = (q[..., 1]*q[..., 1])
+    t7 = p[..., 5]/t6
+    t8 = q[..., 1]*t0*q[..., 0] + t1
+    t9 = -4*p[..., 5]*qd[..., 1]/q[..., 1]**5
+    load = numpy.zeros(shape + (12,))
+    dload_dq = numpy.zeros(shape + (36,))
+    dload_dqd = numpy.zeros(shape + (36,))
+    load[..., 0] = q[..., 1]*t1
+    load[..., 1] = t1*q[..., 0]
+    load[..., 4] = -p[..., 3]*t2
+    load[..., 7] = t5
+    load[..., 10] = t5
+    load[..., 11] = qd[..., 2]*t7
+    dload_dq[..., 0] = t0*t6
+    dload_dq[..., 1] = t8
+    dload_dq[..., 3] = t8
+    dload_dq[..., 4] = t0*(q[..., 0]*q[..., 0])
+    dload_dq[..., 13] = 3*p[..., 3]*t3
+    dload_dq[..., 22] = t9
+    dload_dq[..., 31] = t9
+    dload_dq[..., 34] = -2*p[..., 5]*qd[..., 2]*t2
+    dload_dqd[..., 22] = t4
+    dload_dqd[..., 31] = t4
+    dload_dqd[..., 35] = t7
+    return (load, dload_dq, dload_dqd,)
+
+
+def segment_actuation_derivatives(q, p):
+    """Derivatives of segment_actuation by q, with the values. d<out>_d<in>[a * n_in + b] = d
+    out[a] / d in[b]. Value kernel: Actuator Jacobian J_act,i = d l_i / d q_i (row j:
+    actuator j), row-major 3x3.
+
+    (Eqs. 31-35, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``jacobian`` (..., 9), ``djacobian_dq`` (..., 27),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      p[0]: radius
+      p[1]: rest_length
+      p[2]: youngs_modulus
+      p[3]: bending_stiffness
+      p[4]: mass
+      p[5]: damping
+    Outputs:
+      jacobian[0]: J_act (actuator, coordinate)[0][0]
+      jacobian[1]: J_act (actuator, coordinate)[0][1]
+      jacobian[2]: J_act (actuator, coordinate)[0][2]
+      jacobian[3]: J_act (actuator, coordinate)[1][0]
+      jacobian[4]: J_act (actuator, coordinate)[1][1]
+      jacobian[5]: J_act (actuator, coordinate)[1][2]
+      jacobian[6]: J_act (actuator, coordinate)[2][0]
+      jacobian[7]: J_act (actuator, coordinate)[2][1]
+      jacobian[8]: J_act (actuator, coordinate)[2][2]
+      djacobian_dq[0]: d jacobian[0] / d q[0]
+      djacobian_dq[1]: d jacobian[0] / d q[1]
+      djacobian_dq[2]: d jacobian[0] / d q[2]
+      djacobian_dq[3]: d jacobian[1] / d q[0]
+      djacobian_dq[4]: d jacobian[1] / d q[1]
+      djacobian_dq[5]: d jacobian[1] / d q[2]
+      djacobian_dq[6]: d jacobian[2] / d q[0]
+      djacobian_dq[7]: d jacobian[2] / d q[1]
+      djacobian_dq[8]: d jacobian[2] / d q[2]
+      djacobian_dq[9]: d jacobian[3] / d q[0]
+      djacobian_dq[10]: d jacobian[3] / d q[1]
+      djacobian_dq[11]: d jacobian[3] / d q[2]
+      djacobian_dq[12]: d jacobian[4] / d q[0]
+      djacobian_dq[13]: d jacobian[4] / d q[1]
+      djacobian_dq[14]: d jacobian[4] / d q[2]
+      djacobian_dq[15]: d jacobian[5] / d q[0]
+      djacobian_dq[16]: d jacobian[5] / d q[1]
+      djacobian_dq[17]: d jacobian[5] / d q[2]
+      djacobian_dq[18]: d jacobian[6] / d q[0]
+      djacobian_dq[19]: d jacobian[6] / d q[1]
+      djacobian_dq[20]: d jacobian[6] / d q[2]
+      djacobian_dq[21]: d jacobian[7] / d q[0]
+      djacobian_dq[22]: d jacobian[7] / d q[1]
+      djacobian_dq[23]: d jacobian[7] / d q[2]
+      djacobian_dq[24]: d jacobian[8] / d q[0]
+      djacobian_dq[25]: d jacobian[8] / d q[1]
+      djacobian_dq[26]: d jacobian[8] / d q[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], p.shape[:-1])
+    t0 = -q[..., 1]
+    t1 = p[..., 0]*numpy.sin(q[..., 2])
+    t2 = p[..., 0]*numpy.cos(q[..., 2])
+    t3 = q[..., 2] + (1/3)*3.14159265358979323846
+    t4 = p[..., 0]*numpy.sin(t3)
+    t5 = p[..., 0]*numpy.cos(t3)
+    t6 = q[..., 2] + (1/6)*3.14159265358979323846
+    t7 = p[..., 0]*numpy.cos(t6)
+    t8 = p[..., 0]*numpy.sin(t6)
+    t9 = -t2
+    jacobian = numpy.zeros(shape + (9,))
+    djacobian_dq = numpy.zeros(shape + (27,))
+    jacobian[..., 0] = -t0 - t1
+    jacobian[..., 1] = q[..., 0]
+    jacobian[..., 2] = -t2*q[..., 0]
+    jacobian[..., 3] = q[..., 1] + t4
+    jacobian[..., 4] = q[..., 0]
+    jacobian[..., 5] = t5*q[..., 0]
+    jacobian[..., 6] = -t0 - t7
+    jacobian[..., 7] = q[..., 0]
+    jacobian[..., 8] = t8*q[..., 0]
+    djacobian_dq[..., 1] = 1
+    djacobian_dq[..., 2] = t9
+    djacobian_dq[..., 3] = 1
+    djacobian_dq[..., 6] = t9
+    djacobian_dq[..., 8] = t1*q[..., 0]
+    djacobian_dq[..., 10] = 1
+    djacobian_dq[..., 11] = t5
+    djacobian_dq[..., 12] = 1
+    djacobian_dq[..., 15] = t5
+    djacobian_dq[..., 17] = -t4*q[..., 0]
+    djacobian_dq[..., 19] = 1
+    djacobian_dq[..., 20] = t8
+    djacobian_dq[..., 21] = 1
+    djacobian_dq[..., 24] = t8
+    djacobian_dq[..., 26] = t7*q[..., 0]
+    return (jacobian, djacobian_dq,)
+
+
+def bending_segment_integrals_series_derivative(q):
+    """d/dsigma of bending_segment_integrals_series (same input): the derivative of every entry
+    of the integrals array. Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx
+    with f_v = [1, A_0, A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k:
+    d^k/dsigma^k of sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the
+    tip values S_k, C_k. Taylor series to sigma^15: use for theta < 2.0.
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: sigma = theta^2 = tx^2 + ty^2
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/18946632843727932759736320000000 - 1/17542055795579568677814534144000000*q[..., 0]) - 1/23452949585516450807808000000) + 1/33607621760550469632000000) - 1/56404400157567221760000) + 1/112400072777760768000) - 1/270322445352960000) + 1/800296713216000) - 1/2988969984000) + 1/14529715200) - 1/95800320) + 1/907200) - 1/13440) + 1/360) - 1/24
+    t1 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/1230136662665017253531744206848000000)*q[..., 0] - 1/1253003985398540619843895296000000) + 1/1457433295671379443056640000000) - 1/1954412465459704233984000000) + 1/3055238341868224512000000) - 1/5640440015756722176000) + 1/12488896975306752000) - 1/33790305669120000) + 1/114328101888000) - 1/498161664000) + 1/2905943040) - 1/23950080) + 1/302400) - 1/6720) + 1/360
+    t2 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/87866904476072660966553157632000000 - 1/91174834997524808202941041213440000000*q[..., 0]) - 1/96384921953733893834145792000000) + 1/121452774639281620254720000000) - 1/177673860496336748544000000) + 1/305523834186822451200000) - 1/626715557306302464000) + 1/1561112121913344000) - 1/4827186524160000) + 1/19054683648000) - 1/99632332800) + 1/726485760) - 1/7983360) + 1/151200) - 1/6720
+    t3 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/587345618155565915551825920000000 - 1/578887841254125766367879626752000000*q[..., 0]) - 1/680135537979977073426432000000) + 1/907405787534862680064000000) - 1/1410110003939180544000000) + 1/2585201673888497664000) - 1/5676771352412160000) + 1/15205637551104000) - 1/50812489728000) + 1/217945728000) - 1/1245404160) + 1/9979200) - 1/120960) + 1/2520) - 1/120
+    t4 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/43054783193275603873611047239680000000)*q[..., 0] - 1/41349131518151840454848544768000000) + 1/45180432165812762734755840000000) - 1/56677961498331422785536000000) + 1/82491435230442061824000000) - 1/141011000393918054400000) + 1/287244630432055296000) - 1/709596419051520000) + 1/2172233935872000) - 1/8468748288000) + 1/43589145600) - 1/311351040) + 1/3326400) - 1/60480) + 1/2520
+    t5 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((16/160391566132290675765317109375)*q[..., 0] - 1/38509379623599201864421875) + 8/1346481805020951114140625) - 8/6756539523402622078125) + 8/39334981551381140625) - 2/67239284703215625) + 4/1095751306274625) - 8/21655164155625) + 8/265165275375) - 1/516891375) + 4/42567525) - 4/1216215) + 4/51975) - 1/945) + 2/315
+    t6 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(49981/874880593072574095687680000000 - 16843009/77185045500550102182383950233600000*q[..., 0]) - 617093/46905899171032901615616000000) + 22369621/8469120683658718347264000000) - 241/526651728828825600000) + 60787/899200582222086144000) - 1271/151380569397657600) + 73/84687482880000) - 257/3586763980800) + 5461/1162377216000) - 1/4257792) + 31/3628800) - 17/80640) + 1/320) - 1/48
+    t7 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((133143986177/24799555119326747831199963210055680000000)*q[..., 0] - 10379504299/7029352358085812877324252610560000000) + 233798623/652930116460777990489374720000000) - 57852469/762220861529284651253760000000) + 128625323/9239040745809510924288000000) - 17616077/8065829222532112711680000) + 24749/85638150687817728000) - 495161/15611121219133440000) + 51739/18292496302080000) - 1139/5706215424000) + 15019/1394852659200) - 709/1676505600) + 163/14515200) - 107/604800) + 7/5760
+    t8 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((141733920751/24799555119326747831199963210055680000000)*q[..., 0] - 693458261/439334522380363304832765788160000000) + 251117039/652930116460777990489374720000000) - 31240333/381110430764642325626880000000) + 139810129/9239040745809510924288000000) - 4823449/2016457305633028177920000) + 191479/599467054814724096000) - 276707/7805560609566720000) + 58637/18292496302080000) - 139/603542016000) + 17747/1394852659200) - 433/838252800) + 209/14515200) - 37/151200) + 11/5760
+    t9 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(353618974043/8856983971188124225428558289305600000000 - 3415201591/24799555119326747831199963210055680000000*q[..., 0]) - 9189797/897778910133569736922890240000000) + 2954503/1283740398365110991585280000000) - 2491513/5543424447485706554572800000) + 153231907/2032588964078092403343360000) - 80309/7493338185184051200000) + 95233/74933381851840512000) - 5261/42682491371520000) + 11971/1255367393280000) - 1787/3138418483200) + 3361/134120448000) - 11/14515200) + 101/7257600) - 1/8640
+    t10 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((5726623061/19116323737814368119883304974417920000000)*q[..., 0] - 16843009/192962613751375255455959875584000000) + 49981/2220850736261149627514880000000) - 617093/121173572858501662507008000000) + 22369621/22327681802372984733696000000) - 241/1421959667837829120000) + 60787/2497779395061350400000) - 1271/435219137018265600) + 73/254062448640000) - 257/11358085939200) + 5461/3952082534400) - 1/15966720) + 31/15724800) - 17/443520) + 1/2880
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t0
+    dQv[..., 2] = t1
+    dQv[..., 3] = t2
+    dQv[..., 4] = t3
+    dQv[..., 5] = t4
+    dQv[..., 6] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/3075341656662543133829360517120000000 - 1/3373468894908417903508818524897280000000*q[..., 0]) - 1/3180702424473218496526811136000000) + 1/3765036013817730227896320000000) - 1/5152541954393765707776000000) + 1/8249143523044206182400000) - 1/15667888932657561600000) + 1/35905578804006912000) - 1/101370917007360000) + 1/362038989312000) - 1/1693749657600) + 1/10897286400) - 1/103783680) + 1/1663200) - 1/60480
+    dQv[..., 7] = t0
+    dQv[..., 8] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(16/17504263465272364483828125 - 1/269565657365194413050953125*q[..., 0]) - 4/20269618570207866234375) + 16/432684797065192546875) - 2/336196423516078125) + 8/9861761756471625) - 2/21655164155625) + 16/1856156927625) - 1/1550674125) + 8/212837625) - 2/1216215) + 8/155925) - 1/945) + 4/315) - 1/15
+    dQv[..., 9] = t5
+    dQv[..., 10] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1478263282325259684472968750 - 4/1618496712789478637268199921875*q[..., 0]) - 1/6128813733198811967812500) + 4/116362625125267380234375) - 2/319400050197214861875) + 1/1026129953514290625) - 1/7826795044818750) + 4/288355606914375) - 2/1637785524375) + 1/11785123350) - 1/222660900) + 2/11609325) - 1/225225) + 1/14850) - 1/2268
+    dQv[..., 11] = t6
+    dQv[..., 12] = t7
+    dQv[..., 13] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(156050478421/4428491985594062112714279144652800000000 - 4437835231/36245503635939092984061484691619840000000*q[..., 0]) - 33912345941/3785035885123130010866905251840000000) + 705725473/353670479749588078181744640000000) - 2811427/7293979536165403361280000000) + 324359509/5081472410195231008358400000) - 5722229/640145176391437516800000) + 7801/7493338185184051200) - 176219/1784128139329536000) + 79333/10670622842880000) - 5381/12553673932800) + 2243/124540416000) - 571/1117670400) + 31/3628800) - 37/604800
+    dQv[..., 14] = t1
+    dQv[..., 15] = t5
+    dQv[..., 16] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1388671568244940915717031250 - 4/1526011186344365572281445640625*q[..., 0]) - 1/5733406395573082163437500) + 4/108337616495938595390625) - 2/295740787219643390625) + 1/944039557233147375) - 1/7146204171356250) + 4/260893168160625) - 2/1465387048125) + 1/10398638250) - 1/192972780) + 2/9823275) - 1/184275) + 1/11550) - 1/1620
+    dQv[..., 17] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((4/62920667913896853922288223671875)*q[..., 0] - 4/218001598049195081754492234375) + 1/213641779729990910110312500) - 1/955567732595513693906250) + 2/9848874226903508671875) - 2/59148157443928678125) + 1/209786568274032750) - 2/3573102085678125) + 2/37270452594375) - 2/488462349375) + 1/4159455300) - 1/96486390) + 1/3274425) - 1/184275) + 1/23100
+    dQv[..., 18] = t8
+    dQv[..., 19] = t9
+    dQv[..., 20] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((754792135523/245019604578948268572255636515350118400000000)*q[..., 0] - 78586293497/84141347726287180141571303748403200000000) + 1196595784357/4769145215255143813692300617318400000000) - 163232089/2755682488048873775832760320000000) + 53989417/4434739557988565243658240000000) - 164204591/76222086152928465125376000000) + 19253327/59432425850236619980800000) - 5063/124251781131878400000) + 900091/214095376719544320000) - 285139/821637958901760000) + 5567/251073478656000) - 2053/1961511552000) + 1013/29804544000) - 17/25401600) + 43/7257600
+    dQv[..., 21] = t3
+    dQv[..., 22] = t6
+    dQv[..., 23] = t8
+    dQv[..., 24] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(129769967/3237201743855308561925642649600000000 - 1276882169/9239049946415847231231358842961920000000*q[..., 0]) - 324359509/31541965709359416757224210432000000) + 38966437/16841451416647051341987840000000) - 59519/131610267034323517440000000) + 64312657/846912068365871834726400000) - 734003/67894185374849433600000) + 5347/4162965658435584000) - 371369/2973546898882560000) + 8623/889218570240000) - 29/49816166400) + 7507/290594304000) - 59/74511360) + 1/67200) - 13/100800
+    dQv[..., 25] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(49981/14435529785697472578846720000000 - 16843009/1350738296259626788191719129088000000*q[..., 0]) - 617093/727041437151009975042048000000) + 22369621/122802249913051416035328000000) - 241/7109798339189145600000) + 60787/11240007277776076800000) - 1271/1740876548073062400) + 73/889218570240000) - 257/34074257817600) + 5461/9880206336000) - 1/31933440) + 31/23587200) - 17/443520) + 1/1440) - 1/168
+    dQv[..., 26] = t10
+    dQv[..., 27] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(333575793277/163854203466980298170428328352153600000000 - 3231917069/483591324826871582708399282596085760000000*q[..., 0]) - 389494583/708429176359944119680971571200000000) + 30480413/233422516634728131599951462400000) - 341443/12635746902357125234688000000) + 710235451/147362699895661699242393600000) - 6807677/9306726025998591590400000) + 10891/117083409143500800000) - 90691/9326124364677120000) + 16619/20371189063680000) - 12689/238519804723200) + 19111/7410154752000) - 13/149688000) + 17/9434880) - 23/1330560
+    dQv[..., 28] = t4
+    dQv[..., 29] = t7
+    dQv[..., 30] = t9
+    dQv[..., 31] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((800372959621/245019604578948268572255636515350118400000000)*q[..., 0] - 167271564151/168282695452574360283142607496806400000000) + 159842129243/596143151906892976711537577164800000000) - 1051552603/16534094928293242654996561920000000) + 58281697/4434739557988565243658240000000) - 356756893/152444172305856930250752000000) + 66724387/188202681859082629939200000) - 547843/12176674550924083200000) + 1004569/214095376719544320000) - 645013/1643275917803520000) + 1601/62768369664000) - 439/356638464000) + 3683/89413632000) - 43/50803200) + 29/3628800
+    dQv[..., 32] = t10
+    dQv[..., 33] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(353618974043/163854203466980298170428328352153600000000 - 3415201591/483591324826871582708399282596085760000000*q[..., 0]) - 9189797/15711130927337470396150579200000000) + 2954503/21181716573024331361157120000000) - 2491513/85923078936028451595878400000) + 153231907/29472539979132339848478720000) - 80309/101160065499984691200000) + 95233/936667273148006400000) - 5261/490848650772480000) + 11971/13181357629440000) - 1787/29814975590400) + 3361/1140023808000) - 11/108864000) + 101/47174400) - 1/47520
+    dQv[..., 34] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((64798545631/418575157822369958810936712380389785600000000)*q[..., 0] - 3415201591/69084474975267368958342754656583680000000) + 353618974043/25208338994920045872373588977254400000000) - 9189797/2618521821222911732691763200000000) + 2954503/3851221195095332974755840000000) - 2491513/17184615787205690319175680000) + 153231907/6549453328696075521884160000) - 80309/25290016374996172800000) + 95233/267619220899430400000) - 5261/163616216924160000) + 11971/5272543051776000) - 1787/14907487795200) + 3361/760015872000) - 11/108864000) + 101/94348800
+    dQv[..., 35] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/631554428124264425324544000000 - 1/548189243611861521181704192000000*q[..., 0]) - 1/837605342339873243136000000) + 1/1292600836944248832000000) - 1/2350183339898634240000) + 1/5109094217170944000) - 1/13516122267648000) + 1/44460928512000) - 1/186810624000) + 1/1037836800) - 1/7983360) + 1/90720) - 1/1680) + 1/60) - 1/6
+    dQv[..., 36] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/36180490078382860397992476672000000)*q[..., 0] - 1/39156374543704394370121728000000) + 1/48581109855712648101888000000) - 1/69800445194989436928000000) + 1/117509166994931712000000) - 1/235018333989863424000) + 1/567677135241216000) - 1/1689515283456000) + 1/6351561216000) - 1/31135104000) + 1/207567360) - 1/1995840) + 1/30240) - 1/840) + 1/60
+    dQv[..., 37] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/2584320719884490028428034048000000 - 1/2532634305486800227859473367040000000*q[..., 0]) - 1/3012028811054184182317056000000) + 1/4048425821309387341824000000) - 1/6345495017726312448000000) + 1/11750916699493171200000) - 1/26113148221095936000) + 1/70959641905152000) - 1/241359326208000) + 1/1058593536000) - 1/6227020800) + 1/51891840) - 1/665280) + 1/15120) - 1/840
+    dQv[..., 38] = t0
+    dQv[..., 39] = t1
+    dQv[..., 40] = t2
+    return (dQv,)
+
+
+def bending_segment_integrals_closed_derivative(q):
+    """d/dsigma of bending_segment_integrals_closed (same input): the derivative of every entry
+    of the integrals array. Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx
+    with f_v = [1, A_0, A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k:
+    d^k/dsigma^k of sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the
+    tip values S_k, C_k. Closed form: use for theta >= 2.0.
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: theta = sqrt(tx^2 + ty^2)
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = numpy.sin(q[..., 0])
+    t1 = (1.0/(q[..., 0]*q[..., 0]))
+    t2 = t0*t1
+    t3 = numpy.cos(q[..., 0])
+    t4 = t3 - 1
+    t5 = -t4
+    t6 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]))
+    t7 = 2*t6
+    t8 = t2 - t5*t7
+    t9 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0]))
+    t10 = (5/2)*t0
+    t11 = q[..., 0]**(-5.0)
+    t12 = 4*t11
+    t13 = -t10*t9 - t12*t4 + (1/2)*t3*t6
+    t14 = q[..., 0]**(-6.0)
+    t15 = t11*t3
+    t16 = (1/4)*t0
+    t17 = 2*t3
+    t18 = q[..., 0]**(-7.0)
+    t19 = 6*t18
+    t20 = t3*t6
+    t21 = 3*t0*t9 - t20 - t7
+    t22 = (1/2)*t0
+    t23 = (1/2)*t3
+    t24 = -15/2*t0*t14 - t12*(-t23 - 1) + (3/2)*t15 + t22*t9
+    t25 = q[..., 0]**(-8.0)
+    t26 = 3*t0
+    t27 = (7/4)*t3
+    t28 = 2*q[..., 0]
+    t29 = numpy.sin(t28)
+    t30 = numpy.cos(t28)
+    t31 = t14*t29
+    t32 = (3/8)*t30
+    t33 = (1/8)*t30
+    t34 = t11*t32 - t12*(-t33 - 1/4) + (1/4)*t29*t9 - 15/16*t31
+    t35 = (1/6)*t11
+    t36 = t25*t29
+    t37 = (5/8)*t30
+    t38 = (1/4)*t30
+    t39 = t0 - 1/2*t29
+    t40 = -t3
+    t41 = t38 + t40 + 3/4
+    t42 = -t12*t41 + t39*t9
+    t43 = (1/2)*t11
+    t44 = (5/16)*t30
+    t45 = -5/8*t29
+    t46 = -t0 - t45
+    t47 = -t11*t38 + (5/8)*t14*t29 + t14*t46 - t19*(-t40 - t44 - 11/16) - t43
+    t48 = t18*t30
+    t49 = (1/8)*t29
+    t50 = t14*t49
+    t51 = (1/16)*t30
+    t52 = 2*t0
+    t53 = -t17
+    t54 = q[..., 0]**(-9.0)
+    t55 = 8*t54
+    t56 = (11/16)*t29
+    t57 = (3/16)*t30
+    t58 = q[..., 0]**(-10.0)
+    t59 = (1/16)*t29
+    t60 = (1/32)*t30
+    t61 = -t49
+    t62 = 5*t14
+    t63 = t11*(t23 - t38) + t14*(-t0 + (3/8)*t29) - t19*(-t40 - t57 - 13/16) + t43 - t62*(t22 + t61)
+    t64 = -1/2*t30
+    t65 = -1/4*t29
+    t66 = t22 + t65
+    t67 = 7*t25
+    t68 = t18*(-t23 - t64) - t19*(1/16 - t51) + t25*t39 - t41*t55 + t50 + t66*t67
+    t69 = (3/32)*t18
+    t70 = 9*t58
+    t71 = q[..., 0]**(-11.0)
+    t72 = 10*t71
+    t73 = (5/4)*t3
+    t74 = (5/4)*t0
+    t75 = (1/4)*t3
+    t76 = -t33
+    t77 = t14*t66 + t18*((5/2)*t3 - t37) - t19*(-t23 - t76 - 3/2) - t67*(t10 - 5/16*t29)
+    t78 = (1/4)*t18
+    t79 = -13/32*t29
+    t80 = (1.0/q[..., 0])
+    t81 = t3*t80
+    t82 = -t2 + t81
+    t83 = (1/2)*t1
+    t84 = 2*t0*t6 - t0*t80 - t1*t17
+    t85 = (1/2)*t80
+    t86 = -t82*t83 + t84*t85
+    t87 = 6*t9
+    t88 = 6*t20
+    t89 = -4*t0*t6 + t1*t3 + t5*t87
+    t90 = -t8*t83 + t85*t89
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t8
+    dQv[..., 2] = t13
+    dQv[..., 3] = (33/4)*t0*t14 - 9/4*t15 - t16*t9 - t19*(2 - t17)
+    dQv[..., 4] = t21
+    dQv[..., 5] = t24
+    dQv[..., 6] = (105/4)*t0*t25 + (1/4)*t11*t3 - t14*t26 - 15/4*t18*t3 - t19*(t27 + 2)
+    dQv[..., 7] = t8
+    dQv[..., 8] = (3/4)*t29*t9 - 1/2*t30*t6 - t6
+    dQv[..., 9] = t34
+    dQv[..., 10] = t11*t33 - t18*t37 - t19*(t38 + 3/8) - 13/16*t31 + t35 + (35/16)*t36
+    dQv[..., 11] = t42
+    dQv[..., 12] = t47
+    dQv[..., 13] = -t19*(-t51 - 5/16) + t25*(-11/8*t29 + t52) - 21/8*t36 + (3/4)*t48 + t50 - t55*((11/16)*t30 + t53 + 21/16)
+    dQv[..., 14] = t13
+    dQv[..., 15] = t34
+    dQv[..., 16] = (1/8)*t11*t30 - t14*t56 - t18*t44 - t19*(t57 + 1/8) + (35/32)*t25*t29 - t35
+    dQv[..., 17] = -t14*t59 - t19*(t60 - 1/24) + (123/64)*t25*t29 - 315/128*t29*t58 + (35/64)*t30*t54 - 11/32*t48 - t55*(-23/64*t30 - 3/16)
+    dQv[..., 18] = t63
+    dQv[..., 19] = t68
+    dQv[..., 20] = (1/16)*t18*t30 - t25*t56 + t54*(t3 - 41/32*t30) - t55*((15/64)*t30 - 3/32) + t58*((73/64)*t29 - t52) - t69 - t70*(t0 - 41/64*t29) - t72*(-73/128*t30 - t53 - 183/128)
+    dQv[..., 21] = t21
+    dQv[..., 22] = t42
+    dQv[..., 23] = t63
+    dQv[..., 24] = t14*(-t16 - t61) + t18*(-t64 - t73) - t19*(-t51 + t75 + 3/16) + t25*(t45 + t52) - t55*(t44 + t53 + 27/16) - t67*(-t65 - t74)
+    dQv[..., 25] = t11*(-t17 - t64) - 6*t11 - t62*(-t52 - t65)
+    dQv[..., 26] = t77
+    dQv[..., 27] = t18*(t75 + t76) + t25*(-7/4*t0 + (3/4)*t29) + t54*(-23/4*t3 + (11/8)*t30) - t55*(t27 - t32 + 3) - t67*(t16 - t59) - t70*(-23/4*t0 + (11/16)*t29) + t78
+    dQv[..., 28] = t24
+    dQv[..., 29] = t47
+    dQv[..., 30] = t68
+    dQv[..., 31] = t18*t51 + t25*(t16 + t79) - 7/32*t36 + t54*(-31/32*t30 + t73) - t55*((13/64)*t30 - t75 - 3/32) + t58*((55/64)*t29 - t52) + t69 - t70*(-31/64*t29 + t74) - t72*(-55/128*t30 - t53 - 201/128)
+    dQv[..., 32] = t77
+    dQv[..., 33] = -t18*t33 + (7/16)*t25*t29 + t25*t46 + t54*(-3*t3 + (13/16)*t30) - t55*(t3 - t44 + 3/2) - t70*(-t26 - t79) - t78
+    dQv[..., 34] = t25*t59 + t54*((17/32)*t30 - t75) - t55*(-t60 - 1/16) + t58*((11/4)*t0 - 53/32*t29) - t70*(-t16 + (17/64)*t29) + t71*((27/4)*t3 - 117/64*t30) - t72*(-11/4*t3 + (53/64)*t30 - 3) - 11*((27/4)*t0 - 117/128*t29)/q[..., 0]**12
+    dQv[..., 35] = t82
+    dQv[..., 36] = t86
+    dQv[..., 37] = -t83*t86 + t85*(-t1*t84 + t6*t82 + t85*(3*t0*t1 - t0*t87 - t81 + t88))
+    dQv[..., 38] = t8
+    dQv[..., 39] = t90
+    dQv[..., 40] = -t83*t90 + t85*(-t1*t89 + t6*t8 + t85*(18*t0*t9 - 24*t11*t5 - t2 - t88))
+    return (dQv,)
+
+
+def bending_segment_inertia_derivatives(q, qd, qdd, base, Qv, dQv, m):
+    """Derivatives of bending_segment_inertia by q, qd, base[0:3], with the values (total
+    derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d sigma).
+    d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Extended
+    inertia(+gravity) force m J_v^T o Q_v o h_v of one segment: force and moment about the
+    base point (base frame) and the own generalized force.
+
+    (Eq. 18 (with Eq. 16 corrected), differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``force`` (..., 9), ``dforce_dq`` (..., 27), ``dforce_dqd`` (..., 27), ``dforce_dbase`` (..., 27),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      qd[0]: tx rate
+      qd[1]: ty rate
+      qd[2]: L rate
+      qdd[0]: tx acceleration
+      qdd[1]: ty acceleration
+      qdd[2]: L acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[0]: d/dsigma of Qv[0]
+      dQv[1]: d/dsigma of Qv[1]
+      dQv[2]: d/dsigma of Qv[2]
+      dQv[3]: d/dsigma of Qv[3]
+      dQv[4]: d/dsigma of Qv[4]
+      dQv[5]: d/dsigma of Qv[5]
+      dQv[6]: d/dsigma of Qv[6]
+      dQv[7]: d/dsigma of Qv[7]
+      dQv[8]: d/dsigma of Qv[8]
+      dQv[9]: d/dsigma of Qv[9]
+      dQv[10]: d/dsigma of Qv[10]
+      dQv[11]: d/dsigma of Qv[11]
+      dQv[12]: d/dsigma of Qv[12]
+      dQv[13]: d/dsigma of Qv[13]
+      dQv[14]: d/dsigma of Qv[14]
+      dQv[15]: d/dsigma of Qv[15]
+      dQv[16]: d/dsigma of Qv[16]
+      dQv[17]: d/dsigma of Qv[17]
+      dQv[18]: d/dsigma of Qv[18]
+      dQv[19]: d/dsigma of Qv[19]
+      dQv[20]: d/dsigma of Qv[20]
+      dQv[21]: d/dsigma of Qv[21]
+      dQv[22]: d/dsigma of Qv[22]
+      dQv[23]: d/dsigma of Qv[23]
+      dQv[24]: d/dsigma of Qv[24]
+      dQv[25]: d/dsigma of Qv[25]
+      dQv[26]: d/dsigma of Qv[26]
+      dQv[27]: d/dsigma of Qv[27]
+      dQv[28]: d/dsigma of Qv[28]
+      dQv[29]: d/dsigma of Qv[29]
+      dQv[30]: d/dsigma of Qv[30]
+      dQv[31]: d/dsigma of Qv[31]
+      dQv[32]: d/dsigma of Qv[32]
+      dQv[33]: d/dsigma of Qv[33]
+      dQv[34]: d/dsigma of Qv[34]
+      dQv[35]: d/dsigma of Qv[35]
+      dQv[36]: d/dsigma of Qv[36]
+      dQv[37]: d/dsigma of Qv[37]
+      dQv[38]: d/dsigma of Qv[38]
+      dQv[39]: d/dsigma of Qv[39]
+      dQv[40]: d/dsigma of Qv[40]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      force[0]: force on the base point x
+      force[1]: force on the base point y
+      force[2]: force on the base point z
+      force[3]: moment about the base point x
+      force[4]: moment about the base point y
+      force[5]: moment about the base point z
+      force[6]: own generalized force tx
+      force[7]: own generalized force ty
+      force[8]: own generalized force L
+      dforce_dq[0]: d force[0] / d q[0]
+      dforce_dq[1]: d force[0] / d q[1]
+      dforce_dq[2]: d force[0] / d q[2]
+      dforce_dq[3]: d force[1] / d q[0]
+      dforce_dq[4]: d force[1] / d q[1]
+      dforce_dq[5]: d force[1] / d q[2]
+      dforce_dq[6]: d force[2] / d q[0]
+      dforce_dq[7]: d force[2] / d q[1]
+      dforce_dq[8]: d force[2] / d q[2]
+      dforce_dq[9]: d force[3] / d q[0]
+      dforce_dq[10]: d force[3] / d q[1]
+      dforce_dq[11]: d force[3] / d q[2]
+      dforce_dq[12]: d force[4] / d q[0]
+      dforce_dq[13]: d force[4] / d q[1]
+      dforce_dq[14]: d force[4] / d q[2]
+      dforce_dq[15]: d force[5] / d q[0]
+      dforce_dq[16]: d force[5] / d q[1]
+      dforce_dq[17]: d force[5] / d q[2]
+      dforce_dq[18]: d force[6] / d q[0]
+      dforce_dq[19]: d force[6] / d q[1]
+      dforce_dq[20]: d force[6] / d q[2]
+      dforce_dq[21]: d force[7] / d q[0]
+      dforce_dq[22]: d force[7] / d q[1]
+      dforce_dq[23]: d force[7] / d q[2]
+      dforce_dq[24]: d force[8] / d q[0]
+      dforce_dq[25]: d force[8] / d q[1]
+      dforce_dq[26]: d force[8] / d q[2]
+      dforce_dqd[0]: d force[0] / d qd[0]
+      dforce_dqd[1]: d force[0] / d qd[1]
+      dforce_dqd[2]: d force[0] / d qd[2]
+      dforce_dqd[3]: d force[1] / d qd[0]
+      dforce_dqd[4]: d force[1] / d qd[1]
+      dforce_dqd[5]: d force[1] / d qd[2]
+      dforce_dqd[6]: d force[2] / d qd[0]
+      dforce_dqd[7]: d force[2] / d qd[1]
+      dforce_dqd[8]: d force[2] / d qd[2]
+      dforce_dqd[9]: d force[3] / d qd[0]
+      dforce_dqd[10]: d force[3] / d qd[1]
+      dforce_dqd[11]: d force[3] / d qd[2]
+      dforce_dqd[12]: d force[4] / d qd[0]
+      dforce_dqd[13]: d force[4] / d qd[1]
+      dforce_dqd[14]: d force[4] / d qd[2]
+      dforce_dqd[15]: d force[5] / d qd[0]
+      dforce_dqd[16]: d force[5] / d qd[1]
+      dforce_dqd[17]: d force[5] / d qd[2]
+      dforce_dqd[18]: d force[6] / d qd[0]
+      dforce_dqd[19]: d force[6] / d qd[1]
+      dforce_dqd[20]: d force[6] / d qd[2]
+      dforce_dqd[21]: d force[7] / d qd[0]
+      dforce_dqd[22]: d force[7] / d qd[1]
+      dforce_dqd[23]: d force[7] / d qd[2]
+      dforce_dqd[24]: d force[8] / d qd[0]
+      dforce_dqd[25]: d force[8] / d qd[1]
+      dforce_dqd[26]: d force[8] / d qd[2]
+      dforce_dbase[0]: d force[0] / d base[0]
+      dforce_dbase[1]: d force[0] / d base[1]
+      dforce_dbase[2]: d force[0] / d base[2]
+      dforce_dbase[3]: d force[1] / d base[0]
+      dforce_dbase[4]: d force[1] / d base[1]
+      dforce_dbase[5]: d force[1] / d base[2]
+      dforce_dbase[6]: d force[2] / d base[0]
+      dforce_dbase[7]: d force[2] / d base[1]
+      dforce_dbase[8]: d force[2] / d base[2]
+      dforce_dbase[9]: d force[3] / d base[0]
+      dforce_dbase[10]: d force[3] / d base[1]
+      dforce_dbase[11]: d force[3] / d base[2]
+      dforce_dbase[12]: d force[4] / d base[0]
+      dforce_dbase[13]: d force[4] / d base[1]
+      dforce_dbase[14]: d force[4] / d base[2]
+      dforce_dbase[15]: d force[5] / d base[0]
+      dforce_dbase[16]: d force[5] / d base[1]
+      dforce_dbase[17]: d force[5] / d base[2]
+      dforce_dbase[18]: d force[6] / d base[0]
+      dforce_dbase[19]: d force[6] / d base[1]
+      dforce_dbase[20]: d force[6] / d base[2]
+      dforce_dbase[21]: d force[7] / d base[0]
+      dforce_dbase[22]: d force[7] / d base[1]
+      dforce_dbase[23]: d force[7] / d base[2]
+      dforce_dbase[24]: d force[8] / d base[0]
+      dforce_dbase[25]: d force[8] / d base[1]
+      dforce_dbase[26]: d force[8] / d base[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1], m.shape[:-1])
+    t0 = base[..., 0]*base[..., 2]
+    t1 = q[..., 2]*base[..., 4]
+    t2 = 2*qd[..., 2]
+    t3 = base[..., 1]*t2 + t1
+    t4 = q[..., 2]*t0 + t3
+    t5 = 2*qd[..., 0]
+    t6 = t5*q[..., 0]
+    t7 = 2*qd[..., 1]
+    t8 = t7*q[..., 1]
+    t9 = t6 + t8
+    t10 = q[..., 2]*t9
+    t11 = 2*t10
+    t12 = Qv[..., 2]*base[..., 1]
+    t13 = (t9*t9)
+    t14 = Qv[..., 6]*t13
+    t15 = q[..., 2]*t14
+    t16 = q[..., 2]*qdd[..., 0]
+    t17 = qd[..., 2]*qd[..., 0]
+    t18 = q[..., 2]*base[..., 5]
+    t19 = q[..., 2]*qd[..., 1]
+    t20 = base[..., 2]*q[..., 1]
+    t21 = -t20 + qd[..., 0]
+    t22 = base[..., 0]*q[..., 1]
+    t23 = q[..., 2]*t22
+    t24 = base[..., 1]*q[..., 0]
+    t25 = q[..., 2]*t24
+    t26 = -t25
+    t27 = t23 + t26
+    t28 = qd[..., 2]*q[..., 1]
+    t29 = base[..., 2]*q[..., 0]
+    t30 = q[..., 2]*t29
+    t31 = t19 + t28 + t30
+    t32 = qdd[..., 2]*q[..., 0] + qd[..., 2]*t21 + base[..., 1]*t27 - base[..., 2]*t19 - base[..., 2]*t31 + t16 + t17 - t18*q[..., 1]
+    t33 = q[..., 2]*qdd[..., 1]
+    t34 = 2*t33
+    t35 = t34*q[..., 1]
+    t36 = (qd[..., 1]*qd[..., 1])
+    t37 = 2*t36
+    t38 = q[..., 2]*t37
+    t39 = (q[..., 0]*q[..., 0])
+    t40 = 2*t16
+    t41 = qd[..., 2]*q[..., 0]
+    t42 = q[..., 2]*qd[..., 0]
+    t43 = 2*t42
+    t44 = q[..., 2]*t20
+    t45 = -t44
+    t46 = t41 + t42 + t45
+    t47 = -t10*t20 + t35*q[..., 0] + t38*q[..., 0] + t39*t40 + t41*t9 + t46*t9 + qd[..., 0]*(t10 + t43*q[..., 0])
+    t48 = base[..., 0]*t11
+    t49 = q[..., 2]*base[..., 3]
+    t50 = base[..., 0]*t2 + t49
+    t51 = q[..., 2]*base[..., 1]*base[..., 2] - t50
+    t52 = qd[..., 2]*qd[..., 1]
+    t53 = t29 + qd[..., 1]
+    t54 = qdd[..., 2]*q[..., 1] + qd[..., 2]*t53 - base[..., 0]*t27 + base[..., 2]*t42 + base[..., 2]*t46 + t18*q[..., 0] + t33 + t52
+    t55 = t40*q[..., 0]
+    t56 = (qd[..., 0]*qd[..., 0])
+    t57 = 2*t56
+    t58 = q[..., 2]*t57
+    t59 = (q[..., 1]*q[..., 1])
+    t60 = 2*t19
+    t61 = t10*t29 + t28*t9 + t31*t9 + t34*t59 + t55*q[..., 1] + t58*q[..., 1] + qd[..., 1]*(t10 + t60*q[..., 1])
+    t62 = Qv[..., 3]*t13
+    t63 = (base[..., 0]*base[..., 0])
+    t64 = q[..., 2]*t63
+    t65 = -qdd[..., 2]
+    t66 = (base[..., 1]*base[..., 1])
+    t67 = q[..., 2]*t66 + t65
+    t68 = -t64 - t67
+    t69 = t2*t9
+    t70 = t35 + t38 + t69
+    t71 = t55 + t58
+    t72 = t70 + t71
+    t73 = t10*t22 - t10*t24 + t27*t9
+    t74 = base[..., 0]*t19
+    t75 = base[..., 1]*t42
+    t76 = t22 - t24
+    t77 = qd[..., 2]*t76 + base[..., 0]*t31 - base[..., 1]*t46 - t1*q[..., 0] + t49*q[..., 1] + t74 - t75
+    t78 = Qv[..., 24]*t13
+    t79 = q[..., 2]*t78 + Qv[..., 21]*base[..., 8] + Qv[..., 22]*t68 + Qv[..., 23]*t72 + Qv[..., 25]*t77 + Qv[..., 26]*t73
+    t80 = q[..., 2]*t79
+    t81 = q[..., 2]*q[..., 1]
+    t82 = Qv[..., 13]*t13
+    t83 = Qv[..., 7]*base[..., 7] + Qv[..., 8]*t51 - Qv[..., 9]*t48 + Qv[..., 11]*t54 + Qv[..., 12]*t61 + t81*t82
+    t84 = base[..., 1]*t11
+    t85 = q[..., 2]*t82
+    t86 = Qv[..., 7]*base[..., 6] + Qv[..., 8]*t4 + Qv[..., 9]*t84 + Qv[..., 11]*t32 + Qv[..., 12]*t47 + t85*q[..., 0]
+    t87 = Qv[..., 27]*t13
+    t88 = Qv[..., 21]*base[..., 7] + Qv[..., 22]*t51 - Qv[..., 23]*t48 + Qv[..., 25]*t54 + Qv[..., 26]*t61 + t81*t87
+    t89 = q[..., 2]*t88
+    t90 = q[..., 2]*q[..., 0]
+    t91 = Qv[..., 21]*base[..., 6] + Qv[..., 22]*t4 + Qv[..., 23]*t84 + Qv[..., 25]*t32 + Qv[..., 26]*t47 + t87*t90
+    t92 = q[..., 2]*t91
+    t93 = Qv[..., 17]*t13
+    t94 = 2*q[..., 2]*t93 + 2*Qv[..., 14]*base[..., 8] + 2*Qv[..., 15]*t68 + 2*Qv[..., 16]*t72 + 2*Qv[..., 18]*t77 + 2*Qv[..., 19]*t73
+    t95 = Qv[..., 34]*t13
+    t96 = Qv[..., 28]*base[..., 7] + Qv[..., 29]*t51 - Qv[..., 30]*t48 + Qv[..., 32]*t54 + Qv[..., 33]*t61 + t81*t95
+    t97 = 2*t96
+    t98 = t81*t97
+    t99 = Qv[..., 28]*base[..., 6] + Qv[..., 29]*t4 + Qv[..., 30]*t84 + Qv[..., 32]*t32 + Qv[..., 33]*t47 + t90*t95
+    t100 = 2*t39
+    t101 = t100*t99
+    t102 = t59*t97
+    t103 = t99*q[..., 0]
+    t104 = 2*t81
+    t105 = Qv[..., 10]*t13
+    t106 = 4*Qv[..., 2]
+    t107 = 4*q[..., 0]
+    t108 = t107*qd[..., 0]
+    t109 = Qv[..., 6]*t10
+    t110 = q[..., 2]*(base[..., 2]*base[..., 2])
+    t111 = -t110 - t67
+    t112 = 4*q[..., 2]
+    t113 = 2*t17
+    t114 = 2*t20
+    t115 = t107*t16 + t112*t56 + t113*q[..., 0] - t114*t42 + t46*t5 + t70
+    t116 = dQv[..., 0]*m[..., 0]
+    t117 = dQv[..., 1]*m[..., 0]
+    t118 = dQv[..., 2]*m[..., 0]
+    t119 = dQv[..., 6]*m[..., 0]*t13
+    t120 = dQv[..., 4]*m[..., 0]
+    t121 = dQv[..., 5]*m[..., 0]
+    t122 = 2*base[..., 6]*t116 + 2*t117*t4 + 2*t118*t84 + 2*t119*t90 + 2*t120*t32 + 2*t121*t47
+    t123 = 4*t19
+    t124 = base[..., 2]*t2 + t18
+    t125 = q[..., 2]*base[..., 0]*base[..., 1] - t124
+    t126 = t107*t19
+    t127 = Qv[..., 6]*t9
+    t128 = t19*t5
+    t129 = base[..., 2]*t11
+    t130 = -t114*t19 + t128 - t129 + t34*q[..., 0] + t41*t7 + t46*t7
+    t131 = base[..., 4] + t0
+    t132 = 2*t9
+    t133 = -base[..., 5]*q[..., 1] + base[..., 1]*t76 - base[..., 2]*t53 - base[..., 2]*qd[..., 1] + qdd[..., 0]
+    t134 = 2*qdd[..., 1]
+    t135 = t134*q[..., 1]
+    t136 = 2*qdd[..., 0]
+    t137 = t135*q[..., 0] + t136*t39 - t20*t9 + t21*t9 + t37*q[..., 0] + qd[..., 0]*(t108 + t8)
+    t138 = 4*t42
+    t139 = base[..., 0]*t138
+    t140 = q[..., 2]*base[..., 0]
+    t141 = base[..., 1]*t140 + t124
+    t142 = 4*q[..., 1]
+    t143 = t142*qd[..., 0]
+    t144 = 2*t29
+    t145 = t113*q[..., 1] + t128 + t129 + t144*t42 + t31*t5 + t40*q[..., 1]
+    t146 = 2*base[..., 7]*t116 + 2*t117*t51 - 2*t118*t48 + 2*t119*t81 + 2*t120*t54 + 2*t121*t61
+    t147 = t142*t19
+    t148 = -t110 - t64 - t65
+    t149 = t112*t36 + t142*t33 + t144*t19 + t28*t7 + t31*t7 + t69 + t71
+    t150 = -base[..., 3] + base[..., 1]*base[..., 2]
+    t151 = base[..., 0]*t132
+    t152 = base[..., 5]*q[..., 0] - base[..., 0]*t76 + base[..., 2]*t21 + base[..., 2]*qd[..., 0] + qdd[..., 1]
+    t153 = t136*q[..., 0]
+    t154 = t142*qd[..., 1]
+    t155 = t134*t59 + t153*q[..., 1] + t29*t9 + t53*t9 + t57*q[..., 1] + qd[..., 1]*(t154 + t6)
+    t156 = 4*t17 + t40
+    t157 = 4*t10
+    t158 = t157*qd[..., 0]
+    t159 = q[..., 2]*base[..., 0]*base[..., 2] - t3
+    t160 = 2*t22
+    t161 = 2*t24
+    t162 = t160*t42 - t161*t42 + t27*t5 - t84
+    t163 = q[..., 2]*t13
+    t164 = m[..., 0]*t163
+    t165 = m[..., 0]*t72
+    t166 = 2*base[..., 8]*t116 + 2*dQv[..., 2]*t165 + 2*dQv[..., 3]*t164 + 2*t117*t68 + 2*t120*t77 + 2*t121*t73
+    t167 = t34 + 4*t52
+    t168 = q[..., 2]*base[..., 1]*base[..., 2] + t50
+    t169 = t123*t9
+    t170 = t160*t19 - t161*t19 + t27*t7 + t48
+    t171 = -t63 - t66
+    t172 = t135 + t153 + t37 + t57
+    t173 = base[..., 3]*q[..., 1] - base[..., 4]*q[..., 0] + base[..., 0]*t53 + base[..., 0]*qd[..., 1] - base[..., 1]*t21 - base[..., 1]*qd[..., 0]
+    t174 = t22*t9
+    t175 = t174 - t24*t9 + t76*t9
+    t176 = Qv[..., 23]*t156 + Qv[..., 24]*t158 + Qv[..., 25]*t159 + Qv[..., 26]*t162
+    t177 = Qv[..., 13]*t10
+    t178 = dQv[..., 7]*m[..., 0]
+    t179 = q[..., 2]*t178
+    t180 = dQv[..., 21]*m[..., 0]
+    t181 = base[..., 8]*t180
+    t182 = (q[..., 2]*q[..., 2])
+    t183 = t151*t182
+    t184 = dQv[..., 9]*m[..., 0]
+    t185 = dQv[..., 8]*m[..., 0]
+    t186 = q[..., 2]*t185
+    t187 = t13*t182
+    t188 = m[..., 0]*t187
+    t189 = t188*q[..., 1]
+    t190 = dQv[..., 22]*m[..., 0]
+    t191 = t190*t68
+    t192 = dQv[..., 23]*t165
+    t193 = dQv[..., 26]*m[..., 0]
+    t194 = t193*t73
+    t195 = dQv[..., 11]*m[..., 0]
+    t196 = q[..., 2]*t195
+    t197 = dQv[..., 25]*m[..., 0]
+    t198 = t197*t77
+    t199 = dQv[..., 12]*m[..., 0]
+    t200 = q[..., 2]*t199
+    t201 = -2*base[..., 7]*t179 - 2*dQv[..., 13]*t189 + 2*dQv[..., 24]*t189 + 2*t181*t81 + 2*t183*t184 - 2*t186*t51 + 2*t191*t81 + 2*t192*t81 + 2*t194*t81 - 2*t196*t54 + 2*t198*t81 - 2*t200*t61
+    t202 = Qv[..., 23]*t167 + Qv[..., 24]*t169 + Qv[..., 25]*t168 + Qv[..., 26]*t170
+    t203 = 4*Qv[..., 9]
+    t204 = Qv[..., 13]*t9
+    t205 = Qv[..., 22]*t171 + Qv[..., 23]*t172 + Qv[..., 25]*t173 + Qv[..., 26]*t175 + t78
+    t206 = base[..., 1]*t132
+    t207 = t182*t206
+    t208 = t188*q[..., 0]
+    t209 = 2*base[..., 6]*t179 + 2*dQv[..., 13]*t208 - 2*dQv[..., 24]*t208 - 2*t181*t90 + 2*t184*t207 + 2*t186*t4 - 2*t191*t90 - 2*t192*t90 - 2*t194*t90 + 2*t196*t32 - 2*t198*t90 + 2*t200*t47
+    t210 = base[..., 1]*t123
+    t211 = dQv[..., 23]*m[..., 0]
+    t212 = 2*t180*(q[..., 2]*base[..., 7]*q[..., 0] - base[..., 6]*t81) + 2*t190*(-t4*t81 + t51*t90) + 2*t193*(-t47*t81 + t61*t90) + 2*t197*(-t32*t81 + t54*t90) + 2*t211*(-t183*q[..., 0] - t207*q[..., 1])
+    t213 = Qv[..., 27]*t10
+    t214 = -Qv[..., 23]*t139 + Qv[..., 25]*t141 + Qv[..., 26]*t145 + t143*t213
+    t215 = q[..., 2]*t214
+    t216 = 4*Qv[..., 23]
+    t217 = q[..., 2]*t87
+    t218 = Qv[..., 25]*t111 + Qv[..., 26]*t115 + t108*t213 + t216*t75 + t217
+    t219 = q[..., 2]*t218
+    t220 = Qv[..., 27]*t9
+    t221 = Qv[..., 23]*t210 + Qv[..., 25]*t125 + Qv[..., 26]*t130 + t126*t220
+    t222 = q[..., 2]*t221
+    t223 = Qv[..., 25]*t148 + Qv[..., 26]*t149 + t147*t220 - t216*t74 + t217
+    t224 = Qv[..., 22]*t150 - Qv[..., 23]*t151 + Qv[..., 25]*t152 + Qv[..., 26]*t155 + t87*q[..., 1]
+    t225 = q[..., 2]*t224
+    t226 = Qv[..., 22]*t131 + Qv[..., 23]*t206 + Qv[..., 25]*t133 + Qv[..., 26]*t137 + t87*q[..., 0]
+    t227 = q[..., 2]*t226
+    t228 = q[..., 2]*t180
+    t229 = 2*t90
+    t230 = m[..., 0]*t229
+    t231 = base[..., 8]*dQv[..., 14]
+    t232 = q[..., 2]*t190
+    t233 = base[..., 7]*q[..., 1]
+    t234 = q[..., 2]*t100
+    t235 = dQv[..., 28]*m[..., 0]
+    t236 = dQv[..., 27]*m[..., 0]
+    t237 = t187*t236
+    t238 = 2*t187
+    t239 = t238*q[..., 0]
+    t240 = dQv[..., 17]*m[..., 0]
+    t241 = dQv[..., 15]*t68
+    t242 = dQv[..., 30]*m[..., 0]
+    t243 = t51*q[..., 1]
+    t244 = dQv[..., 29]*m[..., 0]
+    t245 = dQv[..., 16]*t165
+    t246 = dQv[..., 34]*m[..., 0]
+    t247 = dQv[..., 19]*t73
+    t248 = q[..., 2]*t197
+    t249 = dQv[..., 18]*t77
+    t250 = q[..., 2]*t193
+    t251 = t54*q[..., 1]
+    t252 = dQv[..., 32]*m[..., 0]
+    t253 = t61*q[..., 1]
+    t254 = dQv[..., 33]*m[..., 0]
+    t255 = 2*base[..., 6]*t228 + 2*t207*t211 + 2*t229*t245 + 2*t230*t231 + 2*t230*t241 + 2*t230*t247 + 2*t230*t249 + 2*t232*t4 + 2*t235*(base[..., 6]*t234 + t229*t233) + 2*t237*q[..., 0] + 2*t239*t240 + 2*t242*(4*base[..., 1]*t182*t39*t9 - t107*t174*t182) + 2*t244*(t229*t243 + t234*t4) + 2*t246*(t238*(q[..., 0]*q[..., 0]*q[..., 0]) + t239*t59) + 2*t248*t32 + 2*t250*t47 + 2*t252*(t229*t251 + t234*t32) + 2*t254*(t229*t253 + t234*t47)
+    t256 = Qv[..., 16]*t156 + Qv[..., 17]*t158 + Qv[..., 18]*t159 + Qv[..., 19]*t162
+    t257 = Qv[..., 34]*t10
+    t258 = -Qv[..., 30]*t139 + Qv[..., 32]*t141 + Qv[..., 33]*t145 + t143*t257
+    t259 = t104*q[..., 0]
+    t260 = 4*Qv[..., 30]
+    t261 = q[..., 2]*t95
+    t262 = Qv[..., 32]*t111 + Qv[..., 33]*t115 + t108*t257 + t260*t75 + t261
+    t263 = q[..., 2]*t94
+    t264 = Qv[..., 16]*t167 + Qv[..., 17]*t169 + Qv[..., 18]*t168 + Qv[..., 19]*t170
+    t265 = Qv[..., 34]*t9
+    t266 = Qv[..., 30]*t210 + Qv[..., 32]*t125 + Qv[..., 33]*t130 + t126*t265
+    t267 = Qv[..., 32]*t148 + Qv[..., 33]*t149 + t147*t265 - t260*t74 + t261
+    t268 = Qv[..., 15]*t171 + Qv[..., 16]*t172 + Qv[..., 18]*t173 + Qv[..., 19]*t175 + t93
+    t269 = Qv[..., 29]*t131 + Qv[..., 30]*t206 + Qv[..., 32]*t133 + Qv[..., 33]*t137 + t95*q[..., 0]
+    t270 = Qv[..., 29]*t150 - Qv[..., 30]*t151 + Qv[..., 32]*t152 + Qv[..., 33]*t155 + t95*q[..., 1]
+    t271 = 2*q[..., 2]
+    t272 = t271*t59
+    t273 = m[..., 0]*t104
+    t274 = base[..., 6]*q[..., 0]
+    t275 = t4*q[..., 0]
+    t276 = t32*q[..., 0]
+    t277 = t47*q[..., 0]
+    t278 = 2*base[..., 7]*t228 + 2*t104*t245 - 2*t183*t211 + 2*t231*t273 + 2*t232*t51 + 2*t235*(base[..., 7]*t272 + t104*t274) + 2*t237*q[..., 1] + 2*t238*t240*q[..., 1] + 2*t241*t273 + 2*t242*(-4*base[..., 0]*t182*t59*t9 + 4*base[..., 1]*t182*t9*q[..., 0]*q[..., 1]) + 2*t244*(t104*t275 + t272*t51) + 2*t246*(t100*t187*q[..., 1] + t238*(q[..., 1]*q[..., 1]*q[..., 1])) + 2*t247*t273 + 2*t248*t54 + 2*t249*t273 + 2*t250*t61 + 2*t252*(t104*t276 + t272*t54) + 2*t254*(t104*t277 + t272*t61)
+    t279 = t112*q[..., 1]
+    t280 = 2*q[..., 1]
+    t281 = 2*base[..., 8]*t178 + 2*dQv[..., 9]*t165 + 2*dQv[..., 10]*t164 + 2*t180*(t233 + t274) + 2*t185*t68 + 2*t190*(t243 + t275) + 2*t193*(t253 + t277) + 2*t195*t77 + 2*t197*(t251 + t276) + 2*t199*t73 + 2*t211*(2*q[..., 2]*base[..., 1]*t9*q[..., 0] - t11*t22) + 2*t236*(t163*t39 + t163*t59)
+    t282 = Qv[..., 4]*t2
+    t283 = Qv[..., 6]*t157
+    t284 = 2*t44
+    t285 = t284*q[..., 0]
+    t286 = 2*t46
+    t287 = t11 + t2*t39 - t285 + t286*q[..., 0] + 6*t42*q[..., 0]
+    t288 = Qv[..., 4]*t271
+    t289 = base[..., 2]*t288
+    t290 = t107*q[..., 1]
+    t291 = t109*t290
+    t292 = 2*t28
+    t293 = t292*q[..., 0]
+    t294 = -base[..., 2]*t272 + t126 + t286*q[..., 1] + t293 + t43*q[..., 1]
+    t295 = 2*Qv[..., 1]
+    t296 = base[..., 1]*t295
+    t297 = -t114 + 2*qd[..., 0]
+    t298 = Qv[..., 5]*t132
+    t299 = base[..., 0]*t112*q[..., 0]
+    t300 = 2*t31
+    t301 = base[..., 2]*t234 + t142*t42 + t293 + t300*q[..., 0] + t60*q[..., 0]
+    t302 = t11 + 6*t19*q[..., 1] + t2*t59 + t285 + t300*q[..., 1]
+    t303 = t144 + t7
+    t304 = t138 + 4*t41
+    t305 = Qv[..., 3]*t10
+    t306 = 2*t23
+    t307 = 2*t27
+    t308 = -base[..., 1]*t234 + t306*q[..., 0] + t307*q[..., 0]
+    t309 = 2*t140
+    t310 = t123 + 4*t28
+    t311 = -t25*t280 + t307*q[..., 1] + t309*t59
+    t312 = t108 + t154
+    t313 = t160 - t161
+    t314 = base[..., 1]*t271
+    t315 = Qv[..., 24]*t10
+    t316 = Qv[..., 23]*t304 - Qv[..., 25]*t314 + Qv[..., 26]*t308 + t107*t315
+    t317 = base[..., 2]*t271
+    t318 = Qv[..., 11]*t317
+    t319 = t177*t290
+    t320 = Qv[..., 23]*t310 + Qv[..., 25]*t309 + Qv[..., 26]*t311 + t142*t315
+    t321 = Qv[..., 11]*t2
+    t322 = Qv[..., 13]*t157
+    t323 = Qv[..., 23]*t312 + Qv[..., 25]*t313
+    t324 = 2*Qv[..., 8]
+    t325 = Qv[..., 12]*t132
+    t326 = base[..., 1]*t279
+    t327 = base[..., 1]*t324
+    t328 = Qv[..., 25]*t317
+    t329 = t213*t290
+    t330 = -Qv[..., 23]*t299 + Qv[..., 26]*t301 + t328 + t329
+    t331 = q[..., 2]*t330
+    t332 = Qv[..., 25]*t2
+    t333 = Qv[..., 27]*t157
+    t334 = Qv[..., 26]*t287 + t216*t25 + t332 + t333*t39
+    t335 = q[..., 2]*t334
+    t336 = Qv[..., 23]*t326 + Qv[..., 26]*t294 - t328 + t329
+    t337 = q[..., 2]*t336
+    t338 = Qv[..., 26]*t302 - t216*t23 + t332 + t333*t59
+    t339 = q[..., 2]*t338
+    t340 = 2*Qv[..., 22]
+    t341 = Qv[..., 26]*t132
+    t342 = Qv[..., 25]*t303 - base[..., 0]*t340 + t341*q[..., 1]
+    t343 = q[..., 2]*t342
+    t344 = base[..., 1]*t340
+    t345 = Qv[..., 25]*t297 + t341*q[..., 0] + t344
+    t346 = q[..., 2]*t345
+    t347 = Qv[..., 17]*t10
+    t348 = Qv[..., 16]*t304 - Qv[..., 18]*t314 + Qv[..., 19]*t308 + t107*t347
+    t349 = Qv[..., 32]*t317
+    t350 = t257*t290
+    t351 = -Qv[..., 30]*t299 + Qv[..., 33]*t301 + t349 + t350
+    t352 = Qv[..., 32]*t2
+    t353 = Qv[..., 34]*t157
+    t354 = Qv[..., 33]*t287 + t25*t260 + t352 + t353*t39
+    t355 = Qv[..., 16]*t310 + Qv[..., 18]*t309 + Qv[..., 19]*t311 + t142*t347
+    t356 = Qv[..., 30]*t326 + Qv[..., 33]*t294 - t349 + t350
+    t357 = Qv[..., 33]*t302 - t23*t260 + t352 + t353*t59
+    t358 = Qv[..., 16]*t312 + Qv[..., 18]*t313
+    t359 = 2*Qv[..., 29]
+    t360 = Qv[..., 33]*t132
+    t361 = Qv[..., 32]*t303 - base[..., 0]*t359 + t360*q[..., 1]
+    t362 = Qv[..., 32]*t297 + base[..., 1]*t359 + t360*q[..., 0]
+    t363 = Qv[..., 10]*t10
+    t364 = q[..., 2]*Qv[..., 1]
+    t365 = base[..., 2]*t364
+    t366 = base[..., 1]*t81
+    t367 = t23 - 2*t25
+    t368 = Qv[..., 1]*t2 + Qv[..., 2]*t11
+    t369 = Qv[..., 5]*t11
+    t370 = t369*q[..., 1]
+    t371 = t292 + t60
+    t372 = -2*t30 - t371
+    t373 = -t26 - t306
+    t374 = t140*q[..., 0]
+    t375 = t369*q[..., 0]
+    t376 = 2*t41 + t43
+    t377 = -t284 + t376
+    t378 = t30 + t371
+    t379 = -t376 - t45
+    t380 = t366 + t374
+    t381 = Qv[..., 8]*t2 + Qv[..., 9]*t11
+    t382 = Qv[..., 26]*t11
+    t383 = t382*q[..., 1]
+    t384 = Qv[..., 25]*t378 - t140*t340 + t383
+    t385 = q[..., 2]*Qv[..., 8]
+    t386 = base[..., 2]*t385
+    t387 = t382*q[..., 0]
+    t388 = -q[..., 2]*t344 + Qv[..., 25]*t379 - t387
+    t389 = Qv[..., 25]*t380
+    t390 = Qv[..., 12]*t11
+    t391 = t390*q[..., 0]
+    t392 = t390*q[..., 1]
+    t393 = q[..., 2]*Qv[..., 22]
+    t394 = base[..., 2]*t393
+    t395 = Qv[..., 25]*t366 + t394
+    t396 = q[..., 2]*t395
+    t397 = Qv[..., 22]*t2 + Qv[..., 23]*t11
+    t398 = Qv[..., 25]*t373 - t397
+    t399 = q[..., 2]*t398
+    t400 = Qv[..., 25]*t374 + t394
+    t401 = q[..., 2]*t400
+    t402 = Qv[..., 25]*t367 + t397
+    t403 = q[..., 2]*t402
+    t404 = Qv[..., 25]*t377 + base[..., 1]*t393 + t387
+    t405 = q[..., 2]*t404
+    t406 = Qv[..., 22]*t140 + Qv[..., 25]*t372 - t383
+    t407 = q[..., 2]*t406
+    t408 = q[..., 2]*Qv[..., 29]
+    t409 = base[..., 2]*t408
+    t410 = Qv[..., 32]*t366 + t409
+    t411 = Qv[..., 29]*t2 + Qv[..., 30]*t11
+    t412 = Qv[..., 32]*t373 - t411
+    t413 = Qv[..., 19]*t11
+    t414 = -Qv[..., 15]*t309 + Qv[..., 18]*t378 + t413*q[..., 1]
+    t415 = Qv[..., 32]*t374 + t409
+    t416 = Qv[..., 32]*t367 + t411
+    t417 = -Qv[..., 15]*t314 + Qv[..., 18]*t379 - t413*q[..., 0]
+    t418 = Qv[..., 18]*t380
+    t419 = Qv[..., 33]*t11
+    t420 = Qv[..., 32]*t377 + base[..., 1]*t408 + t419*q[..., 0]
+    t421 = Qv[..., 29]*t140 + Qv[..., 32]*t372 - t419*q[..., 1]
+    force = numpy.zeros(shape + (9,))
+    dforce_dq = numpy.zeros(shape + (27,))
+    dforce_dqd = numpy.zeros(shape + (27,))
+    dforce_dbase = numpy.zeros(shape + (27,))
+    force[..., 0] = m[..., 0]*(Qv[..., 0]*base[..., 6] + Qv[..., 1]*t4 + Qv[..., 4]*t32 + Qv[..., 5]*t47 + t11*t12 + t15*q[..., 0])
+    force[..., 1] = m[..., 0]*(Qv[..., 0]*base[..., 7] + Qv[..., 1]*t51 - Qv[..., 2]*t48 + Qv[..., 4]*t54 + Qv[..., 5]*t61 + t15*q[..., 1])
+    force[..., 2] = m[..., 0]*(q[..., 2]*t62 + Qv[..., 0]*base[..., 8] + Qv[..., 1]*t68 + Qv[..., 2]*t72 + Qv[..., 4]*t77 + Qv[..., 5]*t73)
+    force[..., 3] = m[..., 0]*(-q[..., 2]*t83 + t80*q[..., 1])
+    force[..., 4] = m[..., 0]*(q[..., 2]*t86 - t80*q[..., 0])
+    force[..., 5] = m[..., 0]*(t89*q[..., 0] - t92*q[..., 1])
+    force[..., 6] = m[..., 0]*(q[..., 2]*t101 + t90*t94 + t92 + t98*q[..., 0])
+    force[..., 7] = m[..., 0]*(q[..., 2]*t102 + t103*t104 + t81*t94 + t89)
+    force[..., 8] = m[..., 0]*(q[..., 2]*t105 + Qv[..., 7]*base[..., 8] + Qv[..., 8]*t68 + Qv[..., 9]*t72 + Qv[..., 11]*t77 + Qv[..., 12]*t73 + t88*q[..., 1] + t91*q[..., 0])
+    dforce_dq[..., 0] = m[..., 0]*(Qv[..., 4]*t111 + Qv[..., 5]*t115 + t106*t75 + t108*t109 + t15) + t122*q[..., 0]
+    dforce_dq[..., 1] = m[..., 0]*(Qv[..., 4]*t125 + Qv[..., 5]*t130 + t12*t123 + t126*t127) + t122*q[..., 1]
+    dforce_dq[..., 2] = m[..., 0]*(Qv[..., 1]*t131 + Qv[..., 4]*t133 + Qv[..., 5]*t137 + t12*t132 + t14*q[..., 0])
+    dforce_dq[..., 3] = m[..., 0]*(-Qv[..., 2]*t139 + Qv[..., 4]*t141 + Qv[..., 5]*t145 + t109*t143) + t146*q[..., 0]
+    dforce_dq[..., 4] = m[..., 0]*(Qv[..., 4]*t148 + Qv[..., 5]*t149 - t106*t74 + t127*t147 + t15) + t146*q[..., 1]
+    dforce_dq[..., 5] = m[..., 0]*(Qv[..., 1]*t150 - Qv[..., 2]*t151 + Qv[..., 4]*t152 + Qv[..., 5]*t155 + t14*q[..., 1])
+    dforce_dq[..., 6] = m[..., 0]*(Qv[..., 2]*t156 + Qv[..., 3]*t158 + Qv[..., 4]*t159 + Qv[..., 5]*t162) + t166*q[..., 0]
+    dforce_dq[..., 7] = m[..., 0]*(Qv[..., 2]*t167 + Qv[..., 3]*t169 + Qv[..., 4]*t168 + Qv[..., 5]*t170) + t166*q[..., 1]
+    dforce_dq[..., 8] = m[..., 0]*(Qv[..., 1]*t171 + Qv[..., 2]*t172 + Qv[..., 4]*t173 + Qv[..., 5]*t175 + t62)
+    dforce_dq[..., 9] = m[..., 0]*(-q[..., 2]*(-Qv[..., 9]*t139 + Qv[..., 11]*t141 + Qv[..., 12]*t145 + t143*t177) + t176*t81) + t201*q[..., 0]
+    dforce_dq[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t148 + Qv[..., 12]*t149 + t147*t204 - t203*t74 + t85) + t202*t81 + t80) + t201*q[..., 1]
+    dforce_dq[..., 11] = m[..., 0]*(q[..., 2]*t205*q[..., 1] - q[..., 2]*(Qv[..., 8]*t150 - Qv[..., 9]*t151 + Qv[..., 11]*t152 + Qv[..., 12]*t155 + t82*q[..., 1]) + t79*q[..., 1] - t83)
+    dforce_dq[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t111 + Qv[..., 12]*t115 + t108*t177 + t203*t75 + t85) - t176*t90 - t80) + t209*q[..., 0]
+    dforce_dq[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 9]*t210 + Qv[..., 11]*t125 + Qv[..., 12]*t130 + t126*t204) - t202*t90) + t209*q[..., 1]
+    dforce_dq[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 8]*t131 + Qv[..., 9]*t206 + Qv[..., 11]*t133 + Qv[..., 12]*t137 + t82*q[..., 0]) - t205*t90 - t79*q[..., 0] + t86)
+    dforce_dq[..., 15] = m[..., 0]*(t215*q[..., 0] - t219*q[..., 1] + t89) + t212*q[..., 0]
+    dforce_dq[..., 16] = m[..., 0]*(q[..., 2]*t223*q[..., 0] - t222*q[..., 1] - t92) + t212*q[..., 1]
+    dforce_dq[..., 17] = m[..., 0]*(t225*q[..., 0] - t227*q[..., 1] + t88*q[..., 0] - t91*q[..., 1])
+    dforce_dq[..., 18] = m[..., 0]*(t103*t112 + t219 + t229*t256 + t234*t262 + t258*t259 + t263 + t98) + t255*q[..., 0]
+    dforce_dq[..., 19] = m[..., 0]*(t222 + t229*t264 + t234*t266 + t259*t267 + t90*t97) + t255*q[..., 1]
+    dforce_dq[..., 20] = m[..., 0]*(t101 + t227 + t229*t268 + t234*t269 + t259*t270 + t91 + t94*q[..., 0] + t97*q[..., 0]*q[..., 1])
+    dforce_dq[..., 21] = m[..., 0]*(t104*t256 + t104*t99 + t215 + t258*t272 + t259*t262) + t278*q[..., 0]
+    dforce_dq[..., 22] = m[..., 0]*(q[..., 2]*t223 + t104*t264 + t229*t99 + t259*t266 + t263 + t267*t272 + t279*t96) + t278*q[..., 1]
+    dforce_dq[..., 23] = m[..., 0]*(t102 + t103*t280 + t104*t268 + t225 + t259*t269 + t270*t272 + t88 + t94*q[..., 1])
+    dforce_dq[..., 24] = m[..., 0]*(Qv[..., 9]*t156 + Qv[..., 10]*t158 + Qv[..., 11]*t159 + Qv[..., 12]*t162 + t214*q[..., 1] + t218*q[..., 0] + t91) + t281*q[..., 0]
+    dforce_dq[..., 25] = m[..., 0]*(Qv[..., 9]*t167 + Qv[..., 10]*t169 + Qv[..., 11]*t168 + Qv[..., 12]*t170 + t221*q[..., 0] + t223*q[..., 1] + t88) + t281*q[..., 1]
+    dforce_dq[..., 26] = m[..., 0]*(Qv[..., 8]*t171 + Qv[..., 9]*t172 + Qv[..., 11]*t173 + Qv[..., 12]*t175 + t105 + t224*q[..., 1] + t226*q[..., 0])
+    dforce_dqd[..., 0] = m[..., 0]*(Qv[..., 5]*t287 + t106*t25 + t282 + t283*t39)
+    dforce_dqd[..., 1] = m[..., 0]*(Qv[..., 5]*t294 + t12*t279 - t289 + t291)
+    dforce_dqd[..., 2] = m[..., 0]*(Qv[..., 4]*t297 + t296 + t298*q[..., 0])
+    dforce_dqd[..., 3] = m[..., 0]*(-Qv[..., 2]*t299 + Qv[..., 5]*t301 + t289 + t291)
+    dforce_dqd[..., 4] = m[..., 0]*(Qv[..., 5]*t302 - t106*t23 + t282 + t283*t59)
+    dforce_dqd[..., 5] = m[..., 0]*(Qv[..., 4]*t303 - base[..., 0]*t295 + t298*q[..., 1])
+    dforce_dqd[..., 6] = m[..., 0]*(Qv[..., 2]*t304 + Qv[..., 5]*t308 - base[..., 1]*t288 + t107*t305)
+    dforce_dqd[..., 7] = m[..., 0]*(Qv[..., 2]*t310 + Qv[..., 4]*t309 + Qv[..., 5]*t311 + t142*t305)
+    dforce_dqd[..., 8] = m[..., 0]*(Qv[..., 2]*t312 + Qv[..., 4]*t313)
+    dforce_dqd[..., 9] = m[..., 0]*(-q[..., 2]*(-Qv[..., 9]*t299 + Qv[..., 12]*t301 + t318 + t319) + t316*t81)
+    dforce_dqd[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 12]*t302 - t203*t23 + t321 + t322*t59) + t320*t81)
+    dforce_dqd[..., 11] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t303 - base[..., 0]*t324 + t325*q[..., 1]) + t323*t81)
+    dforce_dqd[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 12]*t287 + t203*t25 + t321 + t322*t39) - t316*t90)
+    dforce_dqd[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 9]*t326 + Qv[..., 12]*t294 - t318 + t319) - t320*t90)
+    dforce_dqd[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t297 + t325*q[..., 0] + t327) - t323*t90)
+    dforce_dqd[..., 15] = m[..., 0]*(t331*q[..., 0] - t335*q[..., 1])
+    dforce_dqd[..., 16] = m[..., 0]*(-t337*q[..., 1] + t339*q[..., 0])
+    dforce_dqd[..., 17] = m[..., 0]*(t343*q[..., 0] - t346*q[..., 1])
+    dforce_dqd[..., 18] = m[..., 0]*(t229*t348 + t234*t354 + t259*t351 + t335)
+    dforce_dqd[..., 19] = m[..., 0]*(t229*t355 + t234*t356 + t259*t357 + t337)
+    dforce_dqd[..., 20] = m[..., 0]*(t229*t358 + t234*t362 + t259*t361 + t346)
+    dforce_dqd[..., 21] = m[..., 0]*(t104*t348 + t259*t354 + t272*t351 + t331)
+    dforce_dqd[..., 22] = m[..., 0]*(t104*t355 + t259*t356 + t272*t357 + t339)
+    dforce_dqd[..., 23] = m[..., 0]*(t104*t358 + t259*t362 + t272*t361 + t343)
+    dforce_dqd[..., 24] = m[..., 0]*(Qv[..., 9]*t304 - Qv[..., 11]*t314 + Qv[..., 12]*t308 + t107*t363 + t330*q[..., 1] + t334*q[..., 0])
+    dforce_dqd[..., 25] = m[..., 0]*(Qv[..., 9]*t310 + Qv[..., 11]*t309 + Qv[..., 12]*t311 + t142*t363 + t336*q[..., 0] + t338*q[..., 1])
+    dforce_dqd[..., 26] = m[..., 0]*(Qv[..., 9]*t312 + Qv[..., 11]*t313 + t342*q[..., 1] + t345*q[..., 0])
+    dforce_dbase[..., 0] = m[..., 0]*(Qv[..., 4]*t366 + t365)
+    dforce_dbase[..., 1] = m[..., 0]*(Qv[..., 4]*t367 + t368)
+    dforce_dbase[..., 2] = m[..., 0]*(Qv[..., 1]*t140 + Qv[..., 4]*t372 - t370)
+    dforce_dbase[..., 3] = m[..., 0]*(Qv[..., 4]*t373 - t368)
+    dforce_dbase[..., 4] = m[..., 0]*(Qv[..., 4]*t374 + t365)
+    dforce_dbase[..., 5] = m[..., 0]*(Qv[..., 4]*t377 + base[..., 1]*t364 + t375)
+    dforce_dbase[..., 6] = m[..., 0]*(Qv[..., 4]*t378 - t140*t295 + t370)
+    dforce_dbase[..., 7] = m[..., 0]*(-q[..., 2]*t296 + Qv[..., 4]*t379 - t375)
+    dforce_dbase[..., 8] = Qv[..., 4]*m[..., 0]*t380
+    dforce_dbase[..., 9] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t373 - t381) + t384*t81)
+    dforce_dbase[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t374 + t386) + t388*t81)
+    dforce_dbase[..., 11] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t377 + base[..., 1]*t385 + t391) + t389*t81)
+    dforce_dbase[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t366 + t386) - t384*t90)
+    dforce_dbase[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t367 + t381) - t388*t90)
+    dforce_dbase[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 8]*t140 + Qv[..., 11]*t372 - t392) - t389*t90)
+    dforce_dbase[..., 15] = m[..., 0]*(-t396*q[..., 1] + t399*q[..., 0])
+    dforce_dbase[..., 16] = m[..., 0]*(t401*q[..., 0] - t403*q[..., 1])
+    dforce_dbase[..., 17] = m[..., 0]*(t405*q[..., 0] - t407*q[..., 1])
+    dforce_dbase[..., 18] = m[..., 0]*(t229*t414 + t234*t410 + t259*t412 + t396)
+    dforce_dbase[..., 19] = m[..., 0]*(t229*t417 + t234*t416 + t259*t415 + t403)
+    dforce_dbase[..., 20] = m[..., 0]*(t229*t418 + t234*t421 + t259*t420 + t407)
+    dforce_dbase[..., 21] = m[..., 0]*(t104*t414 + t259*t410 + t272*t412 + t399)
+    dforce_dbase[..., 22] = m[..., 0]*(t104*t417 + t259*t416 + t272*t415 + t401)
+    dforce_dbase[..., 23] = m[..., 0]*(t104*t418 + t259*t421 + t272*t420 + t405)
+    dforce_dbase[..., 24] = m[..., 0]*(Qv[..., 11]*t378 - t140*t324 + t392 + t395*q[..., 0] + t398*q[..., 1])
+    dforce_dbase[..., 25] = m[..., 0]*(-q[..., 2]*t327 + Qv[..., 11]*t379 - t391 + t400*q[..., 1] + t402*q[..., 0])
+    dforce_dbase[..., 26] = m[..., 0]*(Qv[..., 11]*t380 + t404*q[..., 1] + t406*q[..., 0])
+    return (force, dforce_dq, dforce_dqd, dforce_dbase,)
+
+
+def bending_segment_tip_motion_derivatives(q, qd, qdd, base, Qv, dQv):
+    """Derivatives of bending_segment_tip_motion by q, qd, base, with the values (total
+    derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d sigma).
+    d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Motion (omega, alpha, a)
+    of the tip frame i+1 in tip-frame components, from the base frame's motion and the
+    segment's own rates (derived by differentiation).
+
+    (Eqs. 36-38 differentiated, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``motion`` (..., 9), ``dmotion_dq`` (..., 27), ``dmotion_dqd`` (..., 27), ``dmotion_dbase`` (..., 81),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      qd[0]: tx rate
+      qd[1]: ty rate
+      qd[2]: L rate
+      qdd[0]: tx acceleration
+      qdd[1]: ty acceleration
+      qdd[2]: L acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[0]: d/dsigma of Qv[0]
+      dQv[1]: d/dsigma of Qv[1]
+      dQv[2]: d/dsigma of Qv[2]
+      dQv[3]: d/dsigma of Qv[3]
+      dQv[4]: d/dsigma of Qv[4]
+      dQv[5]: d/dsigma of Qv[5]
+      dQv[6]: d/dsigma of Qv[6]
+      dQv[7]: d/dsigma of Qv[7]
+      dQv[8]: d/dsigma of Qv[8]
+      dQv[9]: d/dsigma of Qv[9]
+      dQv[10]: d/dsigma of Qv[10]
+      dQv[11]: d/dsigma of Qv[11]
+      dQv[12]: d/dsigma of Qv[12]
+      dQv[13]: d/dsigma of Qv[13]
+      dQv[14]: d/dsigma of Qv[14]
+      dQv[15]: d/dsigma of Qv[15]
+      dQv[16]: d/dsigma of Qv[16]
+      dQv[17]: d/dsigma of Qv[17]
+      dQv[18]: d/dsigma of Qv[18]
+      dQv[19]: d/dsigma of Qv[19]
+      dQv[20]: d/dsigma of Qv[20]
+      dQv[21]: d/dsigma of Qv[21]
+      dQv[22]: d/dsigma of Qv[22]
+      dQv[23]: d/dsigma of Qv[23]
+      dQv[24]: d/dsigma of Qv[24]
+      dQv[25]: d/dsigma of Qv[25]
+      dQv[26]: d/dsigma of Qv[26]
+      dQv[27]: d/dsigma of Qv[27]
+      dQv[28]: d/dsigma of Qv[28]
+      dQv[29]: d/dsigma of Qv[29]
+      dQv[30]: d/dsigma of Qv[30]
+      dQv[31]: d/dsigma of Qv[31]
+      dQv[32]: d/dsigma of Qv[32]
+      dQv[33]: d/dsigma of Qv[33]
+      dQv[34]: d/dsigma of Qv[34]
+      dQv[35]: d/dsigma of Qv[35]
+      dQv[36]: d/dsigma of Qv[36]
+      dQv[37]: d/dsigma of Qv[37]
+      dQv[38]: d/dsigma of Qv[38]
+      dQv[39]: d/dsigma of Qv[39]
+      dQv[40]: d/dsigma of Qv[40]
+    Outputs:
+      motion[0]: tip base angular velocity x
+      motion[1]: tip base angular velocity y
+      motion[2]: tip base angular velocity z
+      motion[3]: tip base angular acceleration x
+      motion[4]: tip base angular acceleration y
+      motion[5]: tip base angular acceleration z
+      motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+      motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+      motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+      dmotion_dq[0]: d motion[0] / d q[0]
+      dmotion_dq[1]: d motion[0] / d q[1]
+      dmotion_dq[2]: d motion[0] / d q[2]
+      dmotion_dq[3]: d motion[1] / d q[0]
+      dmotion_dq[4]: d motion[1] / d q[1]
+      dmotion_dq[5]: d motion[1] / d q[2]
+      dmotion_dq[6]: d motion[2] / d q[0]
+      dmotion_dq[7]: d motion[2] / d q[1]
+      dmotion_dq[8]: d motion[2] / d q[2]
+      dmotion_dq[9]: d motion[3] / d q[0]
+      dmotion_dq[10]: d motion[3] / d q[1]
+      dmotion_dq[11]: d motion[3] / d q[2]
+      dmotion_dq[12]: d motion[4] / d q[0]
+      dmotion_dq[13]: d motion[4] / d q[1]
+      dmotion_dq[14]: d motion[4] / d q[2]
+      dmotion_dq[15]: d motion[5] / d q[0]
+      dmotion_dq[16]: d motion[5] / d q[1]
+      dmotion_dq[17]: d motion[5] / d q[2]
+      dmotion_dq[18]: d motion[6] / d q[0]
+      dmotion_dq[19]: d motion[6] / d q[1]
+      dmotion_dq[20]: d motion[6] / d q[2]
+      dmotion_dq[21]: d motion[7] / d q[0]
+      dmotion_dq[22]: d motion[7] / d q[1]
+      dmotion_dq[23]: d motion[7] / d q[2]
+      dmotion_dq[24]: d motion[8] / d q[0]
+      dmotion_dq[25]: d motion[8] / d q[1]
+      dmotion_dq[26]: d motion[8] / d q[2]
+      dmotion_dqd[0]: d motion[0] / d qd[0]
+      dmotion_dqd[1]: d motion[0] / d qd[1]
+      dmotion_dqd[2]: d motion[0] / d qd[2]
+      dmotion_dqd[3]: d motion[1] / d qd[0]
+      dmotion_dqd[4]: d motion[1] / d qd[1]
+      dmotion_dqd[5]: d motion[1] / d qd[2]
+      dmotion_dqd[6]: d motion[2] / d qd[0]
+      dmotion_dqd[7]: d motion[2] / d qd[1]
+      dmotion_dqd[8]: d motion[2] / d qd[2]
+      dmotion_dqd[9]: d motion[3] / d qd[0]
+      dmotion_dqd[10]: d motion[3] / d qd[1]
+      dmotion_dqd[11]: d motion[3] / d qd[2]
+      dmotion_dqd[12]: d motion[4] / d qd[0]
+      dmotion_dqd[13]: d motion[4] / d qd[1]
+      dmotion_dqd[14]: d motion[4] / d qd[2]
+      dmotion_dqd[15]: d motion[5] / d qd[0]
+      dmotion_dqd[16]: d motion[5] / d qd[1]
+      dmotion_dqd[17]: d motion[5] / d qd[2]
+      dmotion_dqd[18]: d motion[6] / d qd[0]
+      dmotion_dqd[19]: d motion[6] / d qd[1]
+      dmotion_dqd[20]: d motion[6] / d qd[2]
+      dmotion_dqd[21]: d motion[7] / d qd[0]
+      dmotion_dqd[22]: d motion[7] / d qd[1]
+      dmotion_dqd[23]: d motion[7] / d qd[2]
+      dmotion_dqd[24]: d motion[8] / d qd[0]
+      dmotion_dqd[25]: d motion[8] / d qd[1]
+      dmotion_dqd[26]: d motion[8] / d qd[2]
+      dmotion_dbase[0]: d motion[0] / d base[0]
+      dmotion_dbase[1]: d motion[0] / d base[1]
+      dmotion_dbase[2]: d motion[0] / d base[2]
+      dmotion_dbase[3]: d motion[0] / d base[3]
+      dmotion_dbase[4]: d motion[0] / d base[4]
+      dmotion_dbase[5]: d motion[0] / d base[5]
+      dmotion_dbase[6]: d motion[0] / d base[6]
+      dmotion_dbase[7]: d motion[0] / d base[7]
+      dmotion_dbase[8]: d motion[0] / d base[8]
+      dmotion_dbase[9]: d motion[1] / d base[0]
+      dmotion_dbase[10]: d motion[1] / d base[1]
+      dmotion_dbase[11]: d motion[1] / d base[2]
+      dmotion_dbase[12]: d motion[1] / d base[3]
+      dmotion_dbase[13]: d motion[1] / d base[4]
+      dmotion_dbase[14]: d motion[1] / d base[5]
+      dmotion_dbase[15]: d motion[1] / d base[6]
+      dmotion_dbase[16]: d motion[1] / d base[7]
+      dmotion_dbase[17]: d motion[1] / d base[8]
+      dmotion_dbase[18]: d motion[2] / d base[0]
+      dmotion_dbase[19]: d motion[2] / d base[1]
+      dmotion_dbase[20]: d motion[2] / d base[2]
+      dmotion_dbase[21]: d motion[2] / d base[3]
+      dmotion_dbase[22]: d motion[2] / d base[4]
+      dmotion_dbase[23]: d motion[2] / d base[5]
+      dmotion_dbase[24]: d motion[2] / d base[6]
+      dmotion_dbase[25]: d motion[2] / d base[7]
+      dmotion_dbase[26]: d motion[2] / d base[8]
+      dmotion_dbase[27]: d motion[3] / d base[0]
+      dmotion_dbase[28]: d motion[3] / d base[1]
+      dmotion_dbase[29]: d motion[3] / d base[2]
+      dmotion_dbase[30]: d motion[3] / d base[3]
+      dmotion_dbase[31]: d motion[3] / d base[4]
+      dmotion_dbase[32]: d motion[3] / d base[5]
+      dmotion_dbase[33]: d motion[3] / d base[6]
+      dmotion_dbase[34]: d motion[3] / d base[7]
+      dmotion_dbase[35]: d motion[3] / d base[8]
+      dmotion_dbase[36]: d motion[4] / d base[0]
+      dmotion_dbase[37]: d motion[4] / d base[1]
+      dmotion_dbase[38]: d motion[4] / d base[2]
+      dmotion_dbase[39]: d motion[4] / d base[3]
+      dmotion_dbase[40]: d motion[4] / d base[4]
+      dmotion_dbase[41]: d motion[4] / d base[5]
+      dmotion_dbase[42]: d motion[4] / d base[6]
+      dmotion_dbase[43]: d motion[4] / d base[7]
+      dmotion_dbase[44]: d motion[4] / d base[8]
+      dmotion_dbase[45]: d motion[5] / d base[0]
+      dmotion_dbase[46]: d motion[5] / d base[1]
+      dmotion_dbase[47]: d motion[5] / d base[2]
+      dmotion_dbase[48]: d motion[5] / d base[3]
+      dmotion_dbase[49]: d motion[5] / d base[4]
+      dmotion_dbase[50]: d motion[5] / d base[5]
+      dmotion_dbase[51]: d motion[5] / d base[6]
+      dmotion_dbase[52]: d motion[5] / d base[7]
+      dmotion_dbase[53]: d motion[5] / d base[8]
+      dmotion_dbase[54]: d motion[6] / d base[0]
+      dmotion_dbase[55]: d motion[6] / d base[1]
+      dmotion_dbase[56]: d motion[6] / d base[2]
+      dmotion_dbase[57]: d motion[6] / d base[3]
+      dmotion_dbase[58]: d motion[6] / d base[4]
+      dmotion_dbase[59]: d motion[6] / d base[5]
+      dmotion_dbase[60]: d motion[6] / d base[6]
+      dmotion_dbase[61]: d motion[6] / d base[7]
+      dmotion_dbase[62]: d motion[6] / d base[8]
+      dmotion_dbase[63]: d motion[7] / d base[0]
+      dmotion_dbase[64]: d motion[7] / d base[1]
+      dmotion_dbase[65]: d motion[7] / d base[2]
+      dmotion_dbase[66]: d motion[7] / d base[3]
+      dmotion_dbase[67]: d motion[7] / d base[4]
+      dmotion_dbase[68]: d motion[7] / d base[5]
+      dmotion_dbase[69]: d motion[7] / d base[6]
+      dmotion_dbase[70]: d motion[7] / d base[7]
+      dmotion_dbase[71]: d motion[7] / d base[8]
+      dmotion_dbase[72]: d motion[8] / d base[0]
+      dmotion_dbase[73]: d motion[8] / d base[1]
+      dmotion_dbase[74]: d motion[8] / d base[2]
+      dmotion_dbase[75]: d motion[8] / d base[3]
+      dmotion_dbase[76]: d motion[8] / d base[4]
+      dmotion_dbase[77]: d motion[8] / d base[5]
+      dmotion_dbase[78]: d motion[8] / d base[6]
+      dmotion_dbase[79]: d motion[8] / d base[7]
+      dmotion_dbase[80]: d motion[8] / d base[8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1])
+    t0 = Qv[..., 35]*qd[..., 1]
+    t1 = 2*q[..., 0]
+    t2 = t1*qd[..., 0]
+    t3 = 2*q[..., 1]
+    t4 = t3*qd[..., 1]
+    t5 = t2 + t4
+    t6 = Qv[..., 36]*t5
+    t7 = t6*q[..., 1]
+    t8 = t0 + t7
+    t9 = t8*q[..., 0]
+    t10 = (1/2)*Qv[..., 35]
+    t11 = Qv[..., 35]*qd[..., 0]
+    t12 = t6*q[..., 0]
+    t13 = t11 + t12
+    t14 = t13*q[..., 1]
+    t15 = Qv[..., 38]*q[..., 1]
+    t16 = Qv[..., 38]*q[..., 0]
+    t17 = 2*t16
+    t18 = t17*qd[..., 0]
+    t19 = (q[..., 0]*q[..., 0])
+    t20 = Qv[..., 39]*t5
+    t21 = -t18 - t19*t20
+    t22 = (1/2)*q[..., 0]
+    t23 = t21*t22
+    t24 = 2*t15
+    t25 = t24*qd[..., 1]
+    t26 = (q[..., 1]*q[..., 1])
+    t27 = t20*t26
+    t28 = -t25 - t27
+    t29 = t22*t28
+    t30 = t16*qd[..., 1]
+    t31 = t15*qd[..., 0]
+    t32 = t20*q[..., 1]
+    t33 = -t30 - t31 - t32*q[..., 0]
+    t34 = Qv[..., 38]*t19
+    t35 = t34 - 1
+    t36 = -t35
+    t37 = (1/2)*t36
+    t38 = Qv[..., 38]*t26
+    t39 = t38 - 1
+    t40 = -t39
+    t41 = (1/2)*t40
+    t42 = -t10*t14 + t10*t9 + t15*t23 - t15*t29 + t33*t37 - t33*t41
+    t43 = base[..., 2] + t42
+    t44 = Qv[..., 35]*t43
+    t45 = -t8
+    t46 = Qv[..., 35]*q[..., 0]
+    t47 = (1/2)*t46
+    t48 = -t13
+    t49 = t33*q[..., 1]
+    t50 = -t35 - t38
+    t51 = -t19 - t26
+    t52 = Qv[..., 39]*t5*t51 - t18 - t25
+    t53 = -1/2*Qv[..., 38]*t45*q[..., 0]*q[..., 1] + t10*t49 - 1/2*t13*t50 + t21*t47 + t37*t48 + t47*t52
+    t54 = base[..., 1] - t53
+    t55 = t15*t54
+    t56 = t48*q[..., 0]
+    t57 = (1/2)*t56
+    t58 = Qv[..., 35]*q[..., 1]
+    t59 = (1/2)*t58
+    t60 = t33*q[..., 0]
+    t61 = (1/2)*t50
+    t62 = t10*t60 - t15*t57 + t28*t59 + t41*t45 + t52*t59 - t61*t8
+    t63 = base[..., 0] + t62
+    t64 = t63*q[..., 0]
+    t65 = Qv[..., 35]*t63
+    t66 = t54*q[..., 1]
+    t67 = t0*t22
+    t68 = (1/2)*q[..., 1]
+    t69 = t11*t68
+    t70 = -1/2*t14 + t67 - t69 + (1/2)*t9
+    t71 = (q[..., 1]*q[..., 1]*q[..., 1])
+    t72 = (q[..., 0]*q[..., 0]*q[..., 0])
+    t73 = (1/2)*t5
+    t74 = t72*t73
+    t75 = t5*q[..., 1]
+    t76 = t37*q[..., 0]
+    t77 = (1/2)*Qv[..., 38]*t5*t71*q[..., 0] - t15*t74 + (1/2)*t40*t5*q[..., 0]*q[..., 1] - t75*t76
+    t78 = Qv[..., 40]*t5
+    t79 = Qv[..., 39]*t71
+    t80 = 2*Qv[..., 36]
+    t81 = Qv[..., 35] + t19*t80
+    t82 = 2*Qv[..., 39]
+    t83 = t72*t82
+    t84 = -t17 - t83
+    t85 = t22*t84
+    t86 = Qv[..., 39]*t19
+    t87 = -t15 - t3*t86
+    t88 = Qv[..., 36]*t19*t58 + t15*t85 + t34*t79 + t37*t87 - t41*t87 - t59*t81
+    t89 = Qv[..., 39]*t72
+    t90 = Qv[..., 35] + t26*t80
+    t91 = t71*t82
+    t92 = -t24 - t91
+    t93 = t15*t22
+    t94 = Qv[..., 39]*t26
+    t95 = -t1*t94 - t16
+    t96 = (1/2)*Qv[..., 35]*t90*q[..., 0] - Qv[..., 36]*t26*t46 + (1/2)*t36*t95 - t38*t89 - t41*t95 - t92*t93
+    t97 = q[..., 1]*qd[..., 0]
+    t98 = t34*t97
+    t99 = q[..., 0]*qd[..., 1]
+    t100 = t38*t99
+    t101 = -t97 - t99
+    t102 = t28*t68
+    t103 = (1/2)*t19
+    t104 = t100 + (1/2)*t101*t36 - t101*t41 - t102*q[..., 0] - t103*t33 + (1/2)*t21*q[..., 0]*q[..., 1] + (1/2)*t26*t33 - t98
+    t105 = Qv[..., 36]*q[..., 1]
+    t106 = t11*q[..., 0]
+    t107 = t79*qd[..., 0]
+    t108 = Qv[..., 36]*t2
+    t109 = t108 + t6
+    t110 = (1/2)*t15
+    t111 = t19*qd[..., 0]
+    t112 = Qv[..., 38]*qd[..., 0]
+    t113 = 2*t112
+    t114 = t1*t20 + t113
+    t115 = -t111*t82 - t114
+    t116 = t115*t22
+    t117 = t1*t97
+    t118 = Qv[..., 38]*qd[..., 1]
+    t119 = t118 + t32
+    t120 = -Qv[..., 39]*t117 - t119
+    t121 = t10*t8 + t105*t106 + t107*t16 - t109*t59 + t110*t21 - t110*t28 + t116*t15 + t120*t37 - t120*t41 - t16*t33
+    t122 = t0*q[..., 0]
+    t123 = t105*t122
+    t124 = t15*t89*qd[..., 1]
+    t125 = t10*t13
+    t126 = Qv[..., 36]*t4 + t6
+    t127 = (1/2)*t16
+    t128 = t127*t28
+    t129 = t26*t82
+    t130 = 2*t118
+    t131 = t130 + t20*t3
+    t132 = -t129*qd[..., 1] - t131
+    t133 = t132*t93
+    t134 = t3*t99
+    t135 = t20*q[..., 0]
+    t136 = t112 + t135
+    t137 = -Qv[..., 39]*t134 - t136
+    t138 = t137*t41
+    t139 = (1/2)*Qv[..., 38]*t21*q[..., 0] + Qv[..., 38]*t33*q[..., 1] + (1/2)*Qv[..., 35]*t126*q[..., 0] - t123 - t124 - t125 - t128 - t133 + (1/2)*t137*t36 - t138
+    t140 = base[..., 5] + base[..., 0]*t54 - base[..., 1]*t63 + t104*t20 + t121*qd[..., 0] + t139*qd[..., 1] + t6*t70 + t77*t78 + t88*qdd[..., 0] + t96*qdd[..., 1]
+    t141 = Qv[..., 35]*t140
+    t142 = t10*t5
+    t143 = t5*q[..., 0]
+    t144 = t10*t26
+    t145 = t10*t143
+    t146 = t142*t72 + t143*t144 - t145*t51
+    t147 = (1/2)*t38
+    t148 = t143*t147
+    t149 = t143*t37 - t148
+    t150 = t143*t61 + t149
+    t151 = Qv[..., 37]*t5
+    t152 = t36*q[..., 0]
+    t153 = -t90
+    t154 = t15*t153
+    t155 = t105*t50
+    t156 = t155*q[..., 0]
+    t157 = 2*Qv[..., 39]*t51*q[..., 1] - t24
+    t158 = t105*t152 + t154*t22 + t156 - t157*t47 + t58*t89 - t59*t95
+    t159 = t26*t34
+    t160 = Qv[..., 36]*t159
+    t161 = -t81
+    t162 = 2*Qv[..., 39]*t51*q[..., 0] - t17
+    t163 = -t160 - t161*t37 - t162*t47 - t47*t84 + (1/2)*t50*t81 - t59*t87
+    t164 = t11*t19
+    t165 = -t5
+    t166 = t45*q[..., 1]
+    t167 = (1/2)*t51
+    t168 = -t101*t59 + t103*t48 + t13*t167 + t164 - t165*t47 + t166*t22
+    t169 = t37*qd[..., 0]
+    t170 = -t110*t99 + t169 - t22*t52 - t23 - 1/2*t49 + (1/2)*t50*qd[..., 0]
+    t171 = t36*t99
+    t172 = t50*t99
+    t173 = -t126
+    t174 = t10*t33
+    t175 = -t174
+    t176 = Qv[..., 35]*t137
+    t177 = 2*Qv[..., 39]*t51*qd[..., 1] - t131
+    t178 = Qv[..., 35]*t177
+    t179 = Qv[..., 36]*t171 + Qv[..., 36]*t172 + t0*t89 + t127*t45 - t13*t15 + t173*t93 + t175 - t176*t68 - t178*t22
+    t180 = Qv[..., 36]*qd[..., 0]
+    t181 = t38*q[..., 0]
+    t182 = t180*t181
+    t183 = t13*t16
+    t184 = t10*t21
+    t185 = -t109
+    t186 = t185*t37
+    t187 = Qv[..., 35]*t120
+    t188 = t187*t68
+    t189 = Qv[..., 35]*t115
+    t190 = t189*t22
+    t191 = t10*t52
+    t192 = 2*Qv[..., 39]*t51*qd[..., 0] - t114
+    t193 = Qv[..., 35]*t192
+    t194 = t193*t22
+    t195 = (1/2)*Qv[..., 38]*t45*q[..., 1] + Qv[..., 38]*t48*q[..., 0] + (1/2)*t109*t50 - t182 - t183 - t184 - t186 - t188 - t190 - t191 - t194
+    t196 = base[..., 4] - base[..., 0]*t43 + base[..., 2]*t63 + t146*t78 + t150*t151 + t158*qdd[..., 1] + t163*qdd[..., 0] + t168*t20 + t170*t6 + t179*qd[..., 1] + t195*qd[..., 0]
+    t197 = t15*t196
+    t198 = t10*t19
+    t199 = (1/2)*Qv[..., 35]*t5*t51*q[..., 1] - t142*t71 - t198*t75
+    t200 = (1/2)*t34
+    t201 = t200*t75
+    t202 = t41*t75
+    t203 = t201 - t202 - t61*t75
+    t204 = t105*t40
+    t205 = (1/2)*Qv[..., 35]*t162*q[..., 1] + (1/2)*Qv[..., 35]*t87*q[..., 0] - t156 - t161*t93 - t204*q[..., 0] - t46*t79
+    t206 = t153*t41 + t157*t59 + t160 + t47*t95 + t59*t92 - t61*t90
+    t207 = t0*t26
+    t208 = (1/2)*t26
+    t209 = (1/2)*Qv[..., 35]*t101*q[..., 0] + (1/2)*Qv[..., 35]*t165*q[..., 1] - t167*t8 - t207 - t208*t45 - t56*t68
+    t210 = t102 - t41*qd[..., 1]
+    t211 = t210 + t22*t31 + t52*t68 + (1/2)*t60 - t61*qd[..., 1]
+    t212 = t11*t79
+    t213 = t40*t97
+    t214 = Qv[..., 36]*t213
+    t215 = t50*t97
+    t216 = Qv[..., 36]*t215
+    t217 = t110*t48
+    t218 = t15*t185
+    t219 = t218*t22
+    t220 = Qv[..., 38]*t8*q[..., 0] + (1/2)*Qv[..., 35]*t120*q[..., 0] + (1/2)*Qv[..., 35]*t192*q[..., 1] - t175 - t212 - t214 - t216 - t217 - t219
+    t221 = t105*t34
+    t222 = t16*t48
+    t223 = t15*t45
+    t224 = Qv[..., 35]*t132
+    t225 = t10*t28 - t126*t61 + t15*t8 + t173*t41 + t176*t22 + t178*t68 + t191 + t221*qd[..., 1] - 1/2*t222 - t223 + t224*t68
+    t226 = base[..., 3] + base[..., 1]*t43 - base[..., 2]*t54 + t151*t203 + t199*t78 + t20*t209 + t205*qdd[..., 0] + t206*qdd[..., 1] + t211*t6 + t220*qd[..., 0] + t225*qd[..., 1]
+    t227 = t226*q[..., 0]
+    t228 = t196*q[..., 1]
+    t229 = Qv[..., 35]*t226
+    t230 = q[..., 2]*base[..., 3]
+    t231 = q[..., 2]*base[..., 4]
+    t232 = q[..., 2]*qdd[..., 0]
+    t233 = Qv[..., 36]*t1
+    t234 = q[..., 2]*qdd[..., 1]
+    t235 = Qv[..., 36]*t3
+    t236 = Qv[..., 38]*q[..., 2]
+    t237 = base[..., 0]*t236
+    t238 = q[..., 2]*qd[..., 1]
+    t239 = t238*t80
+    t240 = t237 + t239
+    t241 = base[..., 1]*t236
+    t242 = 2*q[..., 2]*Qv[..., 36]*qd[..., 0] - t241
+    t243 = (t5*t5)
+    t244 = Qv[..., 37]*t243
+    t245 = base[..., 0]*q[..., 1]
+    t246 = q[..., 2]*t245
+    t247 = base[..., 1]*q[..., 0]
+    t248 = q[..., 2]*t247
+    t249 = t246 - t248
+    t250 = base[..., 0]*t15
+    t251 = base[..., 1]*t16
+    t252 = t250 - t251 + t6
+    t253 = Qv[..., 35]*base[..., 0]
+    t254 = q[..., 2]*t253
+    t255 = -t254
+    t256 = base[..., 2]*t16
+    t257 = q[..., 2]*t256
+    t258 = q[..., 2]*t118 + q[..., 2]*t32 + qd[..., 2]*t15 + t255 + t257
+    t259 = Qv[..., 35]*base[..., 1]
+    t260 = q[..., 2]*t259
+    t261 = base[..., 2]*t15
+    t262 = -q[..., 2]*t261
+    t263 = q[..., 2]*t112 + q[..., 2]*t135 + qd[..., 2]*t16 + t260 + t262
+    t264 = q[..., 2]*t244 + qdd[..., 2]*Qv[..., 35] + qd[..., 2]*t252 + qd[..., 2]*t6 + base[..., 8] + base[..., 0]*t258 - base[..., 1]*t263 + t15*t230 - t16*t231 + t20*t249 + t232*t233 + t234*t235 + t240*qd[..., 1] + t242*qd[..., 0]
+    t265 = Qv[..., 35]*t264
+    t266 = q[..., 2]*base[..., 5]
+    t267 = t1*t232
+    t268 = t267*q[..., 1]
+    t269 = q[..., 2]*t129 + t236
+    t270 = base[..., 2]*t236
+    t271 = t82*t97
+    t272 = q[..., 2]*t271
+    t273 = t270 + t272
+    t274 = q[..., 2]*t6
+    t275 = Qv[..., 40]*t243
+    t276 = q[..., 2]*t275
+    t277 = qd[..., 2]*q[..., 1]
+    t278 = base[..., 2]*q[..., 0]
+    t279 = q[..., 2]*t278 + t238 + t277
+    t280 = t238*t3
+    t281 = Qv[..., 38]*qd[..., 2]
+    t282 = q[..., 2]*t20
+    t283 = t281 + t282
+    t284 = Qv[..., 39]*t280 + t283
+    t285 = t119 - t253 + t256
+    t286 = qd[..., 2]*Qv[..., 35]
+    t287 = q[..., 2]*t250
+    t288 = -q[..., 2]*t251
+    t289 = t274 + t286 + t287 + t288
+    t290 = Qv[..., 39]*t268 + qdd[..., 2]*t15 + qd[..., 2]*t285 - Qv[..., 35]*t230 + base[..., 7] - base[..., 0]*t274 - base[..., 0]*t289 + base[..., 2]*t263 + t16*t266 + t20*t279 + t269*qdd[..., 1] + t273*qd[..., 0] + t276*q[..., 1] + t284*qd[..., 1]
+    t291 = t15*t290
+    t292 = Qv[..., 39]*t1
+    t293 = t292*q[..., 1]
+    t294 = t19*t82
+    t295 = q[..., 2]*t294 + t236
+    t296 = 2*Qv[..., 39]*q[..., 2]*q[..., 0]*qd[..., 1] - t270
+    t297 = q[..., 2]*qd[..., 0]
+    t298 = qd[..., 2]*q[..., 0]
+    t299 = base[..., 2]*q[..., 1]
+    t300 = q[..., 2]*t299
+    t301 = t297 + t298 - t300
+    t302 = t1*t297
+    t303 = Qv[..., 39]*t302 + t283
+    t304 = t136 + t259 - t261
+    t305 = qdd[..., 2]*t16 + qd[..., 2]*t304 + Qv[..., 35]*t231 + base[..., 6] + base[..., 1]*t274 + base[..., 1]*t289 - base[..., 2]*t258 - t15*t266 + t20*t301 + t234*t293 + t276*q[..., 0] + t295*qdd[..., 0] + t296*qd[..., 1] + t303*qd[..., 0]
+    t306 = t305*q[..., 0]
+    t307 = t290*q[..., 1]
+    t308 = Qv[..., 35]*t305
+    t309 = t15*q[..., 0]
+    t310 = dQv[..., 38]*(-t104*t46 - t168*t309 - t19*t63 + t209*t36 - t66*q[..., 0]) + dQv[..., 39]*(-t146*t309 + t199*t36 - t46*t77) + dQv[..., 35]*(-t170*t309 + t211*t36 - t43*q[..., 0] - t46*t70) + dQv[..., 36]*(-t150*t309 + t203*t36)
+    t311 = dQv[..., 38]*(-t104*t58 + t168*t40 - t209*t309 - t26*t54 - t64*q[..., 1]) + dQv[..., 39]*(t146*t40 - t199*t309 - t58*t77) + dQv[..., 35]*(t170*t40 - t211*t309 - t43*q[..., 1] - t58*t70) + dQv[..., 36]*(t150*t40 - t203*t309)
+    t312 = t50*t77
+    t313 = dQv[..., 38]*(t104*t50 + t168*t58 + t209*t46 + t43*t51) + dQv[..., 39]*(t146*t58 + t199*t46 + t312) + dQv[..., 35]*(t170*t58 + t211*t46 + t50*t70 + t64 + t66) + dQv[..., 36]*(t150*t58 + t203*t46)
+    t314 = t11*t71
+    t315 = 2*t75
+    t316 = t315*t46
+    t317 = t10*t95
+    t318 = Qv[..., 38] + t129
+    t319 = -t318
+    t320 = t129*t46
+    t321 = t233*t38 - t320
+    t322 = t16*t90 + t317 + t319*t47 + t321
+    t323 = 2*qd[..., 0]
+    t324 = Qv[..., 40]*t199
+    t325 = t143*t24
+    t326 = Qv[..., 37]*t323
+    t327 = -t22*t32
+    t328 = -t107 + t120*t22 + t192*t68 + (1/2)*t30 + t327
+    t329 = Qv[..., 36]*q[..., 0]
+    t330 = t11*q[..., 1]
+    t331 = Qv[..., 38]*t8
+    t332 = q[..., 0]*qd[..., 0]
+    t333 = 8*Qv[..., 39]
+    t334 = 2*t20
+    t335 = -t332*t333 - t334
+    t336 = t82*qd[..., 0]
+    t337 = t10*t87
+    t338 = 2*Qv[..., 38]
+    t339 = -2*Qv[..., 39]*t51 + t338
+    t340 = -t339 - 4*t86
+    t341 = t294*t58
+    t342 = t155 - 4*t221
+    t343 = (1/2)*Qv[..., 35]*t340*q[..., 1] - Qv[..., 35]*t79 - t110*t161 - t204 + t337 - t341 - t342
+    t344 = -t10*t101
+    t345 = Qv[..., 36]*t51
+    t346 = t68*q[..., 0]
+    t347 = Qv[..., 36]*t71*qd[..., 0] - t185*t346 - t330 - t344 - t345*t97 - t48*t68 - t67 + t8*q[..., 0]
+    t348 = t80*qd[..., 0]
+    t349 = t15*t99
+    t350 = 4*t38
+    t351 = 4*Qv[..., 39]
+    t352 = t351*t99
+    t353 = t351*t97
+    t354 = -t352 - t353
+    t355 = Qv[..., 39]*t4
+    t356 = Qv[..., 39]*t2 + t20
+    t357 = -t355 - t356
+    t358 = -1/2*Qv[..., 38]*t48 - 3*t11*t94 + t126*t16 - t127*t185 + (1/2)*t176 + t180*t350 - t180*t40 - t180*t50 + (1/2)*t193 + t349*t80 + t354*t59 + t357*t47
+    t359 = base[..., 1]*t121 - base[..., 2]*t195 + t151*(-t213 - t215 + t325 + t98) + t20*t347 + t203*t326 + t209*t336 + t211*t348 + t322*qdd[..., 1] + t323*t324 + t328*t6 + t343*qdd[..., 0] + t358*qd[..., 1] + t78*(Qv[..., 35]*t51*q[..., 1]*qd[..., 0] - t164*q[..., 1] - t314 - t316) + qd[..., 0]*(t187 - t218 - t292*t330 + 6*t31*t329 + t331 + t335*t59)
+    t360 = t0 - t109*t68 + t329*t97 + (1/2)*t7
+    t361 = Qv[..., 40]*t323
+    t362 = t293*t36
+    t363 = t40*q[..., 1]
+    t364 = -t338 - 6*t86
+    t365 = t110*t84 - t16*t87 + t17*t79 + t292*t363 - t362 + t364*t93
+    t366 = Qv[..., 35]*Qv[..., 36]
+    t367 = 3*Qv[..., 39]
+    t368 = t159*t367
+    t369 = (1/2)*Qv[..., 35]*t90 - t110*t92 - t16*t95 - t26*t366 + (1/2)*t319*t36 - t319*t41 - t368
+    t370 = -Qv[..., 38]*t33
+    t371 = Qv[..., 38]*t26*qd[..., 1] + Qv[..., 39]*t71*q[..., 0]*qd[..., 0] - t101*t16 - t103*t120 + (1/2)*t115*q[..., 0]*q[..., 1] + (1/2)*t120*t26 - t15*t2 + (1/2)*t21*q[..., 1] - t210 - t37*qd[..., 1] - t60
+    t372 = t34*q[..., 1]
+    t373 = t372*qd[..., 1]
+    t374 = 3*Qv[..., 38]*Qv[..., 39]*t26*q[..., 0]*qd[..., 0] + (1/2)*Qv[..., 38]*t115*q[..., 0] + Qv[..., 38]*t120*q[..., 1] + (1/2)*Qv[..., 38]*t21 - 1/2*Qv[..., 38]*t28 + Qv[..., 35]*Qv[..., 36]*q[..., 0]*qd[..., 0] + (1/2)*Qv[..., 35]*t126 - t0*t105 - t10*t109 - t110*t132 - t137*t16 + (1/2)*t357*t36 - t357*t41 - t367*t373
+    t375 = base[..., 0]*t195 - base[..., 1]*t220 + t104*t336 + t20*t371 + t348*t70 + t360*t6 + t361*t77 + t365*qdd[..., 0] + t369*qdd[..., 1] + t374*qd[..., 1] + t78*((1/2)*Qv[..., 38]*t5*t71 + Qv[..., 38]*t71*q[..., 0]*qd[..., 0] - t152*t97 - t201 + t202 - t31*t72 - t37*t75 + t40*q[..., 0]*q[..., 1]*qd[..., 0]) + qd[..., 0]*(t112*t91 + t115*t15 - t120*t17 + t213*t82 - t271*t36 + t335*t93 + t370)
+    t376 = (5/2)*Qv[..., 35]*t5
+    t377 = t144*t5
+    t378 = t51*q[..., 0]
+    t379 = t142*t51
+    t380 = -t379
+    t381 = t10*t157
+    t382 = t105*t36 + (1/2)*t154 - t319*t59 + t342 - t381 + 5*t58*t86
+    t383 = t181*qd[..., 0]
+    t384 = 2*t5
+    t385 = t34*t384
+    t386 = t38*t73
+    t387 = t50*q[..., 0]
+    t388 = t5*t61
+    t389 = (1/2)*t20*t51
+    t390 = (1/2)*Qv[..., 38]*q[..., 1]*qd[..., 1] + (1/2)*Qv[..., 39]*t19*t5 - t116 - t120*t68 - t192*t22 - t389
+    t391 = t10*t162
+    t392 = Qv[..., 38]*t161*q[..., 0] + 2*Qv[..., 36]*t36*q[..., 0] + 2*Qv[..., 36]*t50*q[..., 0] - t10*t84 - t16*t81 - t321 - t340*t47 - t364*t47 - t391
+    t393 = t26*q[..., 0]
+    t394 = -t10*t165
+    t395 = t0*t68 + t103*t185 + 3*t106 + t109*t167 - t13*q[..., 0] + (1/2)*t166 - t180*t393 + t394 + t56
+    t396 = Qv[..., 38]*t13
+    t397 = Qv[..., 36]*qd[..., 1]
+    t398 = (1/2)*Qv[..., 38]*t173*q[..., 1] + (1/2)*Qv[..., 38]*t45 + 3*Qv[..., 39]*Qv[..., 35]*t19*qd[..., 1] + Qv[..., 36]*t36*qd[..., 1] + Qv[..., 36]*t50*qd[..., 1] - t108*t15 - t109*t15 - 1/2*t178 - 1/2*t187 - 4*t34*t397 - t354*t47 - t357*t59
+    t399 = -base[..., 0]*t121 + base[..., 2]*t220 + t146*t361 + t150*t326 + t151*(t152*qd[..., 0] + t37*t5 - t383 - t385 - t386 + t387*qd[..., 0] + t388) + t168*t336 + t170*t348 + t20*t395 + t382*qdd[..., 1] + t390*t6 + t392*qdd[..., 0] + t398*qd[..., 1] + t78*(t106*t26 - t11*t378 + t11*t72 + t19*t376 + t377 + t380) + qd[..., 0]*(2*Qv[..., 38]*t185*q[..., 0] + Qv[..., 38]*t48 + 2*Qv[..., 39]*Qv[..., 35]*t26*qd[..., 0] + 2*Qv[..., 36]*t36*qd[..., 0] + 2*Qv[..., 36]*t50*qd[..., 0] - t109*t17 - t189 - t193 - t335*t46 - t348*t38 - t396)
+    t400 = t143*t15
+    t401 = Qv[..., 35]*t77
+    t402 = 4*t332 + t4
+    t403 = q[..., 1]*qd[..., 1]
+    t404 = t2 + 4*t403
+    t405 = base[..., 0]*t150 - base[..., 1]*t203 + t5*t70 + qd[..., 0]*(t10*t75 + t330*q[..., 0] - t402*t59) + qd[..., 1]*((1/2)*Qv[..., 35]*t404*q[..., 0] - t122*q[..., 1] - t145)
+    t406 = t16*t71
+    t407 = t387*q[..., 1]
+    t408 = t152*q[..., 1] - t406 + t407
+    t409 = -t159
+    t410 = t19*t36
+    t411 = t19*t50 + t409 + t410
+    t412 = -t404
+    t413 = -3/2*t400
+    t414 = t143*t208 - 1/2*t5*t51*q[..., 0] + t74
+    t415 = -t414
+    t416 = -t402
+    t417 = base[..., 2]*t203 + t170*t5 + t20*t415 + t408*qdd[..., 1] + t411*qdd[..., 0] + qd[..., 0]*(-t37*t416 - t383 - t385 - t386 + (1/2)*t402*t50) + qd[..., 1]*(t171 + t172 + t412*t93 + t413)
+    t418 = Qv[..., 38]*t72*q[..., 1] - t363*q[..., 0] - t407
+    t419 = -t26*t40 - t26*t50 - t409
+    t420 = t71*t73
+    t421 = t103*t75 - t167*t75 + t420
+    t422 = -base[..., 2]*t150 + t20*t421 + t211*t5 + t418*qdd[..., 0] + t419*qdd[..., 1] + qd[..., 0]*(-t213 - t215 - t413 - t416*t93) + qd[..., 1]*(t34*t73 + t373 + t38*t384 - t404*t61 + t41*t412)
+    t423 = -Qv[..., 35]*t51*q[..., 0]*q[..., 1] + t46*t71 + t58*t72
+    t424 = (q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0])
+    t425 = t19*t26
+    t426 = Qv[..., 35]*t425
+    t427 = -Qv[..., 35]*t19*t51 + Qv[..., 35]*t424 + t426
+    t428 = t0*t72
+    t429 = t47*t75
+    t430 = -t134 - t143
+    t431 = -t315 + 2*t51*qd[..., 1]
+    t432 = t198*t5
+    t433 = -t117 - t75
+    t434 = 2*t143
+    t435 = -2*t111 - t434
+    t436 = -t434 + 2*t51*qd[..., 0]
+    t437 = -base[..., 0]*t77 + base[..., 2]*t199 + t168*t5 + t414*t6 + t423*qdd[..., 1] + t427*qdd[..., 0] + qd[..., 0]*(-t379 + t432 - t433*t59 - t435*t47 - t436*t47) + qd[..., 1]*(t428 + t429 - t430*t59 - t431*t47)
+    t438 = -t423
+    t439 = (q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1])
+    t440 = Qv[..., 35]*t26*t51 - Qv[..., 35]*t439 - t426
+    t441 = -t421
+    t442 = 2*t26
+    t443 = -t315 - t442*qd[..., 1]
+    t444 = base[..., 1]*t77 - base[..., 2]*t146 + t209*t5 + t438*qdd[..., 0] + t440*qdd[..., 1] + t441*t6 + qd[..., 0]*((1/2)*Qv[..., 35]*t433*q[..., 0] + (1/2)*Qv[..., 35]*t436*q[..., 1] - t314 - t429) + qd[..., 1]*(-t377 + t379 + t430*t47 + t431*t59 + t443*t59)
+    t445 = Qv[..., 38]*t19*t71 - t15*t424 + t19*t40*q[..., 1] - t410*q[..., 1]
+    t446 = Qv[..., 38]*t439*q[..., 0] - t152*t26 + t26*t40*q[..., 0] - t38*t72
+    t447 = Qv[..., 38]*t74 + t15*t72*qd[..., 1]
+    t448 = base[..., 0]*t146 - base[..., 1]*t199 + t104*t5 + t445*qdd[..., 0] + t446*qdd[..., 1] + qd[..., 0]*(Qv[..., 38]*t420 + t201 + t37*t433 + t406*qd[..., 0] - t41*t433 + t435*t93) + qd[..., 1]*(-t148 + (1/2)*t36*t430 - t41*t430 - t443*t93 - t447)
+    t449 = Qv[..., 36]*t19*q[..., 1] - t59 - t68*t81
+    t450 = t22*t90 - t26*t329 + t47
+    t451 = -t105*t99 - t11 - 1/2*t12 + (1/2)*t126*q[..., 0]
+    t452 = base[..., 0]*t170 - base[..., 1]*t211 + t360*qd[..., 0] + t449*qdd[..., 0] + t450*qdd[..., 1] + t451*qd[..., 1] + t6*(-t97 + t99)
+    t453 = Qv[..., 39]*t72*q[..., 1] - t157*t22 - t68*t95 - t93
+    t454 = -t101*t68 - t165*t22 + (1/2)*t19*qd[..., 0] + (1/2)*t51*qd[..., 0] - t68*t99
+    t455 = -t147 - t162*t22 - t35 - t68*t87 - t85
+    t456 = Qv[..., 39]*t72*qd[..., 1] - t137*t68 - t177*t22 - 1/2*t31 - t327
+    t457 = -base[..., 0]*t70 + base[..., 2]*t211 + t20*t454 + t390*qd[..., 0] + t414*t78 + t453*qdd[..., 1] + t455*qdd[..., 0] + t456*qd[..., 1]
+    t458 = t162*t68 + t22*t87 - t79*q[..., 0] + t93
+    t459 = t101*t22 + t165*t68 - t167*qd[..., 1] - t208*qd[..., 1] + t22*t97
+    t460 = t68*t92
+    t461 = t157*t68 + t200 + t22*t95 + t39 + t460
+    t462 = t132*t68
+    t463 = -t127*qd[..., 0] + t137*t22 + t177*t68 - 1/2*t27 + t389 + t462
+    t464 = base[..., 1]*t70 - base[..., 2]*t170 + t20*t459 + t328*qd[..., 0] + t441*t78 + t458*qdd[..., 0] + t461*qdd[..., 1] + t463*qd[..., 1]
+    t465 = t105*t378 + (3/2)*t46*q[..., 1]
+    t466 = -t105*t72 + t153*t346 + t465
+    t467 = 2*Qv[..., 35]
+    t468 = -Qv[..., 36]*t425
+    t469 = t103*t161 + t144 + t167*t81 + t19*t467 + t468
+    t470 = t122 - t14 + t173*t346 + t22*t45 + t344 + t345*t99 - t397*t72 + t69
+    t471 = -base[..., 0]*t104 + base[..., 2]*t209 + t151*t415 + t395*qd[..., 0] + t454*t6 + t466*qdd[..., 1] + t469*qdd[..., 0] + t470*qd[..., 1]
+    t472 = Qv[..., 36]*t71*q[..., 0] - t161*t346 - t465
+    t473 = -t153*t208 - t167*t90 - t198 - t26*t467 - t468
+    t474 = t0*q[..., 1]
+    t475 = Qv[..., 36]*t19*q[..., 1]*qd[..., 1] - t11*t22 - t126*t167 - t166 - t173*t208 - t394 - 3*t474 - t57 + t8*q[..., 1]
+    t476 = base[..., 1]*t104 - base[..., 2]*t168 + t151*t421 + t347*qd[..., 0] + t459*t6 + t472*qdd[..., 0] + t473*qdd[..., 1] + t475*qd[..., 1]
+    t477 = 2*t19
+    t478 = -t103*t87 + t208*t87 + t346*t84 - t37*q[..., 1] - t372 + t41*q[..., 1] + t71*t86
+    t479 = Qv[..., 38]*t26*q[..., 0] - t103*t95 - t26*t89 + (1/2)*t26*t95 + (1/2)*t40*q[..., 0] - t460*q[..., 0] - t76
+    t480 = Qv[..., 38]*t101*q[..., 1] + 2*Qv[..., 38]*q[..., 0]*q[..., 1]*qd[..., 1] - t103*t137 + (1/2)*t137*t26 - t169 + t23 - t29 + t33*q[..., 1] - t34*qd[..., 0] + (1/2)*t40*qd[..., 0] - t462*q[..., 0] - t89*q[..., 1]*qd[..., 1]
+    t481 = base[..., 0]*t168 - base[..., 1]*t209 + t20*(-t101*t19 + t101*t26 + 2*t26*q[..., 0]*qd[..., 1] - t477*t97) + t371*qd[..., 0] + t478*qdd[..., 0] + t479*qdd[..., 1] + t480*qd[..., 1]
+    t482 = dQv[..., 38]*(-t19*t226 - t228*q[..., 0] - t309*t471 + t36*t476 - t46*t481) + dQv[..., 39]*(-t309*t437 + t36*t444 - t448*t46) + dQv[..., 40]*(-t143*t401 - t146*t400 + t199*t36*t5) + dQv[..., 35]*(-t140*q[..., 0] - t309*t457 + t36*t464 - t452*t46) + dQv[..., 36]*(-t309*t417 + t36*t422 - t405*t46) + dQv[..., 37]*(-t150*t400 + t203*t36*t5)
+    t483 = Qv[..., 38] + t294
+    t484 = -t483
+    t485 = t235*t34 - t341
+    t486 = -t15*t81 - t337 - t484*t59 - t485
+    t487 = 2*qd[..., 1]
+    t488 = Qv[..., 40]*t487
+    t489 = Qv[..., 37]*t487
+    t490 = -t333*t403 - t334
+    t491 = -t339 - 4*t94
+    t492 = -t329*t350 + t329*t50
+    t493 = Qv[..., 35]*t89 + t127*t153 - t317 + t320 + t329*t36 - t47*t491 + t492
+    t494 = t82*qd[..., 1]
+    t495 = t80*qd[..., 1]
+    t496 = -base[..., 0]*t139 + base[..., 2]*t225 + t146*t488 + t150*t489 + t151*(-t100 - t325 + t36*q[..., 0]*qd[..., 1] + t50*q[..., 0]*qd[..., 1]) + t168*t494 + t170*t495 + t20*t470 + t398*qd[..., 0] + t456*t6 + t486*qdd[..., 0] + t493*qdd[..., 1] + t78*(-t122*t51 + t207*q[..., 0] + t316 + t428) + qd[..., 1]*(Qv[..., 38]*t173*q[..., 0] + 2*Qv[..., 39]*Qv[..., 35]*q[..., 0]*q[..., 1]*qd[..., 1] - 6*Qv[..., 36]*t349 - t176 - t396 - t47*t490)
+    t497 = -t338 - 6*t94
+    t498 = Qv[..., 38]*t95*q[..., 1] + 2*Qv[..., 39]*t40*q[..., 0]*q[..., 1] - t127*t92 - t24*t89 - t362 - t497*t93
+    t499 = -t10*t81 + t127*t84 + t15*t87 + t19*t366 + t368 + t37*t484 - t41*t484
+    t500 = base[..., 0]*t179 - base[..., 1]*t225 + t104*t494 + t20*t480 + t374*qd[..., 0] + t451*t6 + t488*t77 + t495*t70 + t498*qdd[..., 1] + t499*qdd[..., 0] + t78*(Qv[..., 38]*t71*q[..., 0]*qd[..., 1] - t149 - t171*q[..., 1] + (1/2)*t40*t5*q[..., 0] + t40*q[..., 0]*q[..., 1]*qd[..., 1] - t447) + qd[..., 1]*(2*Qv[..., 38]*t137*q[..., 1] + 2*Qv[..., 39]*t40*q[..., 0]*qd[..., 1] - t118*t83 - t132*t16 - t171*t82 - t370 - t490*t93)
+    t501 = (1/2)*Qv[..., 35]*t484*q[..., 0] - 1/2*t16*t161 - t329*t40 + t391 - 5*t46*t94 - t492
+    t502 = t10*t92 + t15*t90 - t154 - t235*t40 - t235*t50 + t381 + t485 + t491*t59 + t497*t59
+    t503 = base[..., 1]*t139 - base[..., 2]*t179 + t151*((1/2)*Qv[..., 38]*t19*t5 + Qv[..., 38]*t19*q[..., 1]*qd[..., 1] + 2*Qv[..., 38]*t26*t5 - t363*qd[..., 1] - t388 - t403*t50 - t41*t5) + t20*t475 + t203*t489 + t209*t494 + t211*t495 + t324*t487 + t358*qd[..., 0] + t463*t6 + t501*qdd[..., 0] + t502*qdd[..., 1] + t78*(Qv[..., 35]*t51*q[..., 1]*qd[..., 1] - t0*t71 - t19*t474 - t26*t376 - t380 - t432) + qd[..., 1]*(-Qv[..., 38]*t45 - t0*t294 + t126*t24 - t173*t24 + t178 + t224 + t331 + t34*t495 - t40*t495 + t490*t58 - t495*t50)
+    t504 = dQv[..., 38]*(-t196*t26 - t227*q[..., 1] - t309*t476 + t40*t471 - t481*t58) + dQv[..., 39]*(-t309*t444 + t40*t437 - t448*t58) + dQv[..., 40]*(t146*t40*t5 - t199*t400 - t401*t75) + dQv[..., 35]*(-t140*q[..., 1] - t309*t464 + t40*t457 - t452*t58) + dQv[..., 36]*(-t309*t422 + t40*t417 - t405*t58) + dQv[..., 37]*(t150*t40*t5 - t203*t400)
+    t505 = Qv[..., 35]*t143
+    t506 = Qv[..., 35]*t75
+    t507 = dQv[..., 38]*(t140*t51 + t46*t476 + t471*t58 + t481*t50) + dQv[..., 39]*(t437*t58 + t444*t46 + t448*t50) + dQv[..., 40]*(t146*t506 + t199*t505 + t312*t5) + dQv[..., 35]*(t227 + t228 + t452*t50 + t457*t58 + t46*t464) + dQv[..., 36]*(t405*t50 + t417*t58 + t422*t46) + dQv[..., 37]*(t150*t506 + t203*t505)
+    t508 = qd[..., 2]*qd[..., 0]
+    t509 = -Qv[..., 38]*base[..., 1] + 2*Qv[..., 36]*qd[..., 0]
+    t510 = 4*t151
+    t511 = qd[..., 2]*t509 - base[..., 4]*t236 + base[..., 0]*t273 - base[..., 1]*t282 - base[..., 1]*t303 + t232*t80 + t249*t336 + t297*t510 + t508*t80
+    t512 = base[..., 5]*t236
+    t513 = Qv[..., 39]*t3
+    t514 = t297*t494
+    t515 = Qv[..., 38]*base[..., 2]
+    t516 = t271 + t515
+    t517 = base[..., 2]*t282
+    t518 = q[..., 2]*t5
+    t519 = 4*Qv[..., 40]
+    t520 = t518*t519
+    t521 = qd[..., 2]*t516 - base[..., 0]*t242 - base[..., 0]*t297*t80 + base[..., 2]*t303 + t232*t513 + t279*t336 + t512 + t514 + t517 + t520*t97
+    t522 = (qd[..., 1]*qd[..., 1])
+    t523 = q[..., 2]*t522
+    t524 = (qd[..., 0]*qd[..., 0])
+    t525 = q[..., 2]*t524
+    t526 = t234*t3
+    t527 = base[..., 1]*t297
+    t528 = Qv[..., 38]*qdd[..., 2] + qd[..., 2]*t20 + t276
+    t529 = Qv[..., 39]*t526 + qd[..., 2]*t356 + base[..., 1]*t242 - base[..., 2]*t273 + t143*t297*t519 + t232*t351*q[..., 0] + t301*t336 + t351*t525 + t523*t82 + t527*t80 + t528
+    t530 = q[..., 2]*t243
+    t531 = dQv[..., 37]*t530
+    t532 = q[..., 2]*base[..., 0]
+    t533 = 2*t518
+    t534 = 2*q[..., 2]
+    t535 = 2*qd[..., 2]
+    t536 = t267 + t5*t535 + t522*t534 + t524*t534 + t526
+    t537 = q[..., 2]*base[..., 1]
+    t538 = t143*t537
+    t539 = t249*t5 + t532*t75 - t538
+    t540 = q[..., 2]*base[..., 2]
+    t541 = t143*t540 + t234*t442 + t268 + t277*t5 + t279*t5 + t3*t525 + qd[..., 1]*(t280 + t518)
+    t542 = t234*q[..., 1]
+    t543 = t1*t523 + t1*t542 + t232*t477 + t298*t5 + t301*t5 - t540*t75 + qd[..., 0]*(t302 + t518)
+    t544 = -q[..., 2]*(base[..., 0]*base[..., 0]) - q[..., 2]*(base[..., 1]*base[..., 1]) + qdd[..., 2]
+    t545 = q[..., 2]*base[..., 1]*base[..., 2] - base[..., 0]*t535 - t230
+    t546 = base[..., 0]*t540 + base[..., 1]*t535 + t231
+    t547 = qd[..., 2]*qd[..., 1]
+    t548 = t278 + qd[..., 1]
+    t549 = qdd[..., 2]*q[..., 1] + qd[..., 2]*t548 - base[..., 0]*t249 + base[..., 2]*t297 + base[..., 2]*t301 + t234 + t266*q[..., 0] + t547
+    t550 = base[..., 0]*t238
+    t551 = t245 - t247
+    t552 = qd[..., 2]*t551 + base[..., 0]*t279 - base[..., 1]*t301 + t230*q[..., 1] - t231*q[..., 0] - t527 + t550
+    t553 = -t299 + qd[..., 0]
+    t554 = qdd[..., 2]*q[..., 0] + qd[..., 2]*t553 + base[..., 1]*t249 - base[..., 2]*t238 - base[..., 2]*t279 + t232 - t266*q[..., 1] + t508
+    t555 = dQv[..., 38]*(-t19*t305 - t307*q[..., 0] - t309*t549 + t36*t554 - t46*t552) + dQv[..., 39]*(-t309*t541 + t36*t543 - t46*t539) + dQv[..., 40]*(q[..., 2]*t243*t36*q[..., 0] - t181*t530) + dQv[..., 35]*(-t264*q[..., 0] - t309*t545 + t36*t546 - t46*t544) + dQv[..., 36]*(base[..., 1]*t36*t533 + t325*t532 - t46*t536) - t46*t531
+    t556 = Qv[..., 38]*base[..., 0] + t495
+    t557 = qd[..., 2]*t556 + base[..., 3]*t236 + base[..., 0]*t282 + base[..., 0]*t284 - base[..., 1]*t296 + t234*t80 + t238*t510 + t249*t494 + t547*t80
+    t558 = 2*Qv[..., 39]*q[..., 0]*qd[..., 1] - t515
+    t559 = qd[..., 2]*t558 + base[..., 1]*t239 + base[..., 1]*t240 - base[..., 2]*t284 + t234*t292 + t301*t494 - t512 + t514 - t517 + t520*t99
+    t560 = t20 + t355
+    t561 = t519*t75
+    t562 = Qv[..., 39]*t267 + qd[..., 2]*t560 - base[..., 0]*t240 + base[..., 2]*t296 + t238*t561 + t279*t494 + t351*t523 + t351*t542 + t525*t82 + t528 - t550*t80
+    t563 = base[..., 3]*t15 - base[..., 4]*t16 + base[..., 0]*t285 - base[..., 1]*t304 + t20*t551 + t233*qdd[..., 0] + t235*qdd[..., 1] + t244 + t509*qd[..., 0] + t556*qd[..., 1]
+    t564 = -Qv[..., 35]*base[..., 3] + base[..., 5]*t16 - base[..., 0]*t252 - base[..., 0]*t6 + base[..., 2]*t304 + t20*t548 + t275*q[..., 1] + t293*qdd[..., 0] + t318*qdd[..., 1] + t516*qd[..., 0] + t560*qd[..., 1]
+    t565 = Qv[..., 35]*base[..., 4] - base[..., 5]*t15 + base[..., 1]*t252 + base[..., 1]*t6 - base[..., 2]*t285 + t20*t553 + t275*q[..., 0] + t293*qdd[..., 1] + t356*qd[..., 0] + t483*qdd[..., 0] + t558*qd[..., 1]
+    t566 = dQv[..., 38]*(-t26*t290 - t306*q[..., 1] - t309*t554 + t40*t549 - t552*t58) + dQv[..., 39]*(-t309*t543 + t40*t541 - t539*t58) + dQv[..., 40]*(q[..., 2]*t243*t40*q[..., 1] - t372*t530) + dQv[..., 35]*(-t264*q[..., 1] - t309*t546 + t40*t545 - t544*t58) + dQv[..., 36]*(-base[..., 0]*t40*t533 - t24*t538 - t536*t58) - t531*t58
+    t567 = q[..., 2]*Qv[..., 35]
+    t568 = t243*t567
+    t569 = dQv[..., 38]*(t264*t51 + t46*t554 + t50*t552 + t549*t58) + dQv[..., 39]*(t46*t543 + t50*t539 + t541*t58) + dQv[..., 40]*(t19*t568 + t26*t568) + dQv[..., 35]*(t306 + t307 + t46*t546 + t50*t544 + t545*t58) + dQv[..., 36]*(-t254*t315 + t260*t434 + t50*t536) + t50*t531
+    t570 = Qv[..., 40]*t1
+    t571 = base[..., 0]*t163 - base[..., 1]*t205 + t104*t292 + t121 + t20*t478 + t233*t70 + t365*qd[..., 0] + t445*t78 + t449*t6 + t499*qd[..., 1] + t570*t77
+    t572 = Qv[..., 37]*t1
+    t573 = base[..., 1]*t88 - base[..., 2]*t163 + t1*t324 + t151*t418 + t16*t8 + t174 + t187*t22 + t193*t68 + t20*t472 + t203*t572 + t209*t292 + t211*t233 - t212 - t214 - t216 - t217 - t219 + t343*qd[..., 0] + t438*t78 + t458*t6 + t501*qd[..., 1]
+    t574 = -base[..., 0]*t88 + base[..., 2]*t205 + t109*t61 + t146*t570 + t150*t572 + t151*t411 + t168*t292 + t170*t233 - t182 - t183 - t184 - t186 - t188 - t190 - t191 - t194 + t20*t469 + t222 + (1/2)*t223 + t392*qd[..., 0] + t427*t78 + t455*t6 + t486*qd[..., 1]
+    t575 = Qv[..., 40]*t3
+    t576 = base[..., 0]*t158 - base[..., 1]*t206 + t104*t513 - t123 - t124 - t125 + t126*t47 + t127*t21 - t128 - t133 + t137*t37 - t138 + t15*t33 + t20*t479 + t235*t70 + t369*qd[..., 0] + t446*t78 + t450*t6 + t498*qd[..., 1] + t575*t77
+    t577 = Qv[..., 37]*t3
+    t578 = -base[..., 0]*t96 + base[..., 2]*t206 + t146*t575 + t150*t577 + t151*t408 + t168*t513 + t170*t235 + t179 + t20*t466 + t382*qd[..., 0] + t423*t78 + t453*t6 + t493*qd[..., 1]
+    t579 = base[..., 1]*t96 - base[..., 2]*t158 + t151*t419 + t20*t473 + t203*t577 + t209*t513 + t211*t235 + t225 + t3*t324 + t322*qd[..., 0] + t440*t78 + t461*t6 + t502*qd[..., 1]
+    t580 = 4*Qv[..., 36]
+    t581 = 4*q[..., 2]*Qv[..., 37]
+    t582 = -base[..., 1]*t295 + t143*t581 - t241 + t246*t292 + t249*t292 + t297*t580 + t298*t580
+    t583 = q[..., 2]*t561*q[..., 0] + t298*t513
+    t584 = q[..., 2]*t353 + q[..., 2]*t82*t99 + base[..., 2]*t295 + t270 + t279*t292 - 4*t329*t532 + t583
+    t585 = 6*Qv[..., 39]
+    t586 = t292*t300
+    t587 = t281 + 2*t282
+    t588 = qd[..., 2]*t483 + t19*t520 + t248*t580 + t292*t301 + t297*t585*q[..., 0] - t586 + t587
+    t589 = base[..., 0]*t269 + t237 + t238*t580 - t248*t513 + t249*t513 + t277*t580 + t581*t75
+    t590 = qd[..., 2]*t318 + t238*t585*q[..., 1] - t246*t580 + t26*t520 + t279*t513 + t586 + t587
+    t591 = q[..., 2]*t352 - base[..., 2]*t269 + 4*t105*t537 - t270 + t272 + t301*t513 + t583
+    t592 = base[..., 0]*t24 - base[..., 1]*t17 + 2*t6
+    t593 = base[..., 2]*t17 + t131 - 2*t253
+    t594 = -base[..., 2]*t24 + t114 + 2*t259
+    t595 = -t309
+    t596 = -t46
+    t597 = -t58
+    t598 = -t42
+    t599 = -t53
+    t600 = -t62
+    t601 = Qv[..., 35]*t540
+    t602 = t15*t537
+    t603 = t601 + t602
+    t604 = 2*t274 + 2*t286
+    t605 = -t24*t532 - t288 - t604
+    t606 = q[..., 2]*t130 + qd[..., 2]*t24 + t282*t3
+    t607 = -2*t254 + t257 + t606
+    t608 = t16*t532
+    t609 = t601 + t608
+    t610 = q[..., 2]*t113 + qd[..., 2]*t17 + t1*t282
+    t611 = -2*t260 - t262 - t610
+    t612 = -t17*t537 + t287 + t604
+    t613 = t602 + t608
+    t614 = -t24*t540 + t260 + t610
+    t615 = -t17*t540 - t255 - t606
+    t616 = (Qv[..., 38]*Qv[..., 38])*q[..., 2]
+    t617 = q[..., 2]*t15
+    t618 = q[..., 2]*t16
+    t619 = (Qv[..., 35]*Qv[..., 35])
+    motion = numpy.zeros(shape + (9,))
+    dmotion_dq = numpy.zeros(shape + (27,))
+    dmotion_dqd = numpy.zeros(shape + (27,))
+    dmotion_dbase = numpy.zeros(shape + (81,))
+    motion[..., 0] = t36*t63 - t44*q[..., 0] - t55*q[..., 0]
+    motion[..., 1] = -t15*t64 + t40*t54 - t44*q[..., 1]
+    motion[..., 2] = Qv[..., 35]*t66 + t43*t50 + t65*q[..., 0]
+    motion[..., 3] = -t141*q[..., 0] - t197*q[..., 0] + t226*t36
+    motion[..., 4] = -t141*q[..., 1] - t15*t227 + t196*t40
+    motion[..., 5] = Qv[..., 35]*t228 + t140*t50 + t229*q[..., 0]
+    motion[..., 6] = -t265*q[..., 0] - t291*q[..., 0] + t305*t36
+    motion[..., 7] = -t15*t306 - t265*q[..., 1] + t290*t40
+    motion[..., 8] = Qv[..., 35]*t307 + t264*t50 + t308*q[..., 0]
+    dmotion_dq[..., 0] = -t121*t46 - t17*t63 - t195*t309 + t220*t36 + 2*t310*q[..., 0] - t44 - t55
+    dmotion_dq[..., 1] = -t139*t46 - t16*t54 - t179*t309 + t225*t36 + 2*t310*q[..., 1]
+    dmotion_dq[..., 3] = -t121*t58 - t15*t63 + t195*t40 - t220*t309 + 2*t311*q[..., 0]
+    dmotion_dq[..., 4] = -t139*t58 - t16*t63 + t179*t40 - t225*t309 - t24*t54 + 2*t311*q[..., 1] - t44
+    dmotion_dq[..., 6] = t1*t313 + t121*t50 - t17*t43 + t195*t58 + t220*t46 + t65
+    dmotion_dq[..., 7] = Qv[..., 35]*t54 + t139*t50 + t179*t58 + t225*t46 - t24*t43 + t3*t313
+    dmotion_dq[..., 9] = -t141 - t17*t226 - t197 - t309*t399 + t359*t36 - t375*t46 + 2*t482*q[..., 0]
+    dmotion_dq[..., 10] = -t16*t196 - t309*t496 + t36*t503 - t46*t500 + 2*t482*q[..., 1]
+    dmotion_dq[..., 12] = -t15*t226 - t309*t359 - t375*t58 + t399*t40 + 2*t504*q[..., 0]
+    dmotion_dq[..., 13] = -t141 - t16*t226 - t196*t24 - t309*t503 + t40*t496 - t500*t58 + 2*t504*q[..., 1]
+    dmotion_dq[..., 15] = t1*t507 - t140*t17 + t229 + t359*t46 + t375*t50 + t399*t58
+    dmotion_dq[..., 16] = Qv[..., 35]*t196 - t140*t24 + t3*t507 + t46*t503 + t496*t58 + t50*t500
+    dmotion_dq[..., 18] = -t17*t305 - t265 - t291 - t309*t521 + t36*t529 - t46*t511 + 2*t555*q[..., 0]
+    dmotion_dq[..., 19] = -t16*t290 - t309*t562 + t36*t559 - t46*t557 + 2*t555*q[..., 1]
+    dmotion_dq[..., 20] = -t309*t564 + t36*t565 - t46*t563
+    dmotion_dq[..., 21] = -t15*t305 - t309*t529 + t40*t521 - t511*t58 + 2*t566*q[..., 0]
+    dmotion_dq[..., 22] = -t16*t305 - t24*t290 - t265 - t309*t559 + t40*t562 - t557*t58 + 2*t566*q[..., 1]
+    dmotion_dq[..., 23] = -t309*t565 + t40*t564 - t563*t58
+    dmotion_dq[..., 24] = t1*t569 - t17*t264 + t308 + t46*t529 + t50*t511 + t521*t58
+    dmotion_dq[..., 25] = Qv[..., 35]*t290 - t24*t264 + t3*t569 + t46*t559 + t50*t557 + t562*t58
+    dmotion_dq[..., 26] = t46*t565 + t50*t563 + t564*t58
+    dmotion_dqd[..., 0] = -t163*t309 + t205*t36 - t46*t88
+    dmotion_dqd[..., 1] = -t158*t309 + t206*t36 - t46*t96
+    dmotion_dqd[..., 3] = t163*t40 - t205*t309 - t58*t88
+    dmotion_dqd[..., 4] = t158*t40 - t206*t309 - t58*t96
+    dmotion_dqd[..., 6] = t163*t58 + t205*t46 + t50*t88
+    dmotion_dqd[..., 7] = t158*t58 + t206*t46 + t50*t96
+    dmotion_dqd[..., 9] = -t309*t574 + t36*t573 - t46*t571
+    dmotion_dqd[..., 10] = -t309*t578 + t36*t579 - t46*t576
+    dmotion_dqd[..., 12] = -t309*t573 + t40*t574 - t571*t58
+    dmotion_dqd[..., 13] = -t309*t579 + t40*t578 - t576*t58
+    dmotion_dqd[..., 15] = t46*t573 + t50*t571 + t574*t58
+    dmotion_dqd[..., 16] = t46*t579 + t50*t576 + t578*t58
+    dmotion_dqd[..., 18] = -t309*t584 + t36*t588 - t46*t582
+    dmotion_dqd[..., 19] = -t309*t590 + t36*t591 - t46*t589
+    dmotion_dqd[..., 20] = -t309*t593 + t36*t594 - t46*t592
+    dmotion_dqd[..., 21] = -t309*t588 + t40*t584 - t58*t582
+    dmotion_dqd[..., 22] = -t309*t591 + t40*t590 - t58*t589
+    dmotion_dqd[..., 23] = -t309*t594 + t40*t593 - t58*t592
+    dmotion_dqd[..., 24] = t46*t588 + t50*t582 + t58*t584
+    dmotion_dqd[..., 25] = t46*t591 + t50*t589 + t58*t590
+    dmotion_dqd[..., 26] = t46*t594 + t50*t592 + t58*t593
+    dmotion_dbase[..., 0] = t36
+    dmotion_dbase[..., 1] = t595
+    dmotion_dbase[..., 2] = t596
+    dmotion_dbase[..., 9] = t595
+    dmotion_dbase[..., 10] = t40
+    dmotion_dbase[..., 11] = t597
+    dmotion_dbase[..., 18] = t46
+    dmotion_dbase[..., 19] = t58
+    dmotion_dbase[..., 20] = t50
+    dmotion_dbase[..., 27] = -t309*t598 - t46*t599
+    dmotion_dbase[..., 28] = t36*t42 - t46*t600
+    dmotion_dbase[..., 29] = -t309*t62 + t36*t53
+    dmotion_dbase[..., 30] = t36
+    dmotion_dbase[..., 31] = t595
+    dmotion_dbase[..., 32] = t596
+    dmotion_dbase[..., 36] = t40*t598 - t58*t599
+    dmotion_dbase[..., 37] = -t309*t42 - t58*t600
+    dmotion_dbase[..., 38] = -t309*t53 + t40*t62
+    dmotion_dbase[..., 39] = t595
+    dmotion_dbase[..., 40] = t40
+    dmotion_dbase[..., 41] = t597
+    dmotion_dbase[..., 45] = t50*t599 + t58*t598
+    dmotion_dbase[..., 46] = t42*t46 + t50*t600
+    dmotion_dbase[..., 47] = t46*t53 + t58*t62
+    dmotion_dbase[..., 48] = t46
+    dmotion_dbase[..., 49] = t58
+    dmotion_dbase[..., 50] = t50
+    dmotion_dbase[..., 54] = -t309*t605 + t36*t603 - t46*t607
+    dmotion_dbase[..., 55] = -t309*t609 + t36*t612 - t46*t611
+    dmotion_dbase[..., 56] = -t309*t614 + t36*t615 - t46*t613
+    dmotion_dbase[..., 58] = t34*t567 + t36*t567
+    dmotion_dbase[..., 59] = -t19*t616*q[..., 1] - t36*t617
+    dmotion_dbase[..., 60] = t36
+    dmotion_dbase[..., 61] = t595
+    dmotion_dbase[..., 62] = t596
+    dmotion_dbase[..., 63] = -t309*t603 + t40*t605 - t58*t607
+    dmotion_dbase[..., 64] = -t309*t612 + t40*t609 - t58*t611
+    dmotion_dbase[..., 65] = -t309*t615 + t40*t614 - t58*t613
+    dmotion_dbase[..., 66] = -t38*t567 - t40*t567
+    dmotion_dbase[..., 68] = t393*t616 + t40*t618
+    dmotion_dbase[..., 69] = t595
+    dmotion_dbase[..., 70] = t40
+    dmotion_dbase[..., 71] = t597
+    dmotion_dbase[..., 72] = t46*t603 + t50*t607 + t58*t605
+    dmotion_dbase[..., 73] = t46*t612 + t50*t611 + t58*t609
+    dmotion_dbase[..., 74] = t46*t615 + t50*t613 + t58*t614
+    dmotion_dbase[..., 75] = -q[..., 2]*t619*q[..., 1] + t50*t617
+    dmotion_dbase[..., 76] = q[..., 2]*t619*q[..., 0] - t50*t618
+    dmotion_dbase[..., 78] = t46
+    dmotion_dbase[..., 79] = t58
+    dmotion_dbase[..., 80] = t50
+    return (motion, dmotion_dq, dmotion_dqd, dmotion_dbase,)
+
+
+def bending_segment_frame_derivatives(q, Qv, dQv):
+    """Derivatives of bending_segment_frame by q (total derivatives: d/dq includes the chain
+    rule through the integrals, dQv = d Qv / d sigma). d<out>_d<in>[a * n_in + b] = d out[a]
+    / d in[b]. Value kernel: Tip frame of a segment: rotation R_i^T R_{i+1} (row-major),
+    offset p_{i+1} - p_i and the 6x3 tip Jacobian [d offset/dq; d omega_rel/dqd], all in the
+    base frame.
+
+    (Eqs. 36-37, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``drotation_dq`` (..., 27), ``doffset_dq`` (..., 9), ``djacobian_dq`` (..., 54),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[0]: d/dsigma of Qv[0]
+      dQv[1]: d/dsigma of Qv[1]
+      dQv[2]: d/dsigma of Qv[2]
+      dQv[3]: d/dsigma of Qv[3]
+      dQv[4]: d/dsigma of Qv[4]
+      dQv[5]: d/dsigma of Qv[5]
+      dQv[6]: d/dsigma of Qv[6]
+      dQv[7]: d/dsigma of Qv[7]
+      dQv[8]: d/dsigma of Qv[8]
+      dQv[9]: d/dsigma of Qv[9]
+      dQv[10]: d/dsigma of Qv[10]
+      dQv[11]: d/dsigma of Qv[11]
+      dQv[12]: d/dsigma of Qv[12]
+      dQv[13]: d/dsigma of Qv[13]
+      dQv[14]: d/dsigma of Qv[14]
+      dQv[15]: d/dsigma of Qv[15]
+      dQv[16]: d/dsigma of Qv[16]
+      dQv[17]: d/dsigma of Qv[17]
+      dQv[18]: d/dsigma of Qv[18]
+      dQv[19]: d/dsigma of Qv[19]
+      dQv[20]: d/dsigma of Qv[20]
+      dQv[21]: d/dsigma of Qv[21]
+      dQv[22]: d/dsigma of Qv[22]
+      dQv[23]: d/dsigma of Qv[23]
+      dQv[24]: d/dsigma of Qv[24]
+      dQv[25]: d/dsigma of Qv[25]
+      dQv[26]: d/dsigma of Qv[26]
+      dQv[27]: d/dsigma of Qv[27]
+      dQv[28]: d/dsigma of Qv[28]
+      dQv[29]: d/dsigma of Qv[29]
+      dQv[30]: d/dsigma of Qv[30]
+      dQv[31]: d/dsigma of Qv[31]
+      dQv[32]: d/dsigma of Qv[32]
+      dQv[33]: d/dsigma of Qv[33]
+      dQv[34]: d/dsigma of Qv[34]
+      dQv[35]: d/dsigma of Qv[35]
+      dQv[36]: d/dsigma of Qv[36]
+      dQv[37]: d/dsigma of Qv[37]
+      dQv[38]: d/dsigma of Qv[38]
+      dQv[39]: d/dsigma of Qv[39]
+      dQv[40]: d/dsigma of Qv[40]
+    Outputs:
+      drotation_dq[0]: d rotation[0] / d q[0]
+      drotation_dq[1]: d rotation[0] / d q[1]
+      drotation_dq[2]: d rotation[0] / d q[2]
+      drotation_dq[3]: d rotation[1] / d q[0]
+      drotation_dq[4]: d rotation[1] / d q[1]
+      drotation_dq[5]: d rotation[1] / d q[2]
+      drotation_dq[6]: d rotation[2] / d q[0]
+      drotation_dq[7]: d rotation[2] / d q[1]
+      drotation_dq[8]: d rotation[2] / d q[2]
+      drotation_dq[9]: d rotation[3] / d q[0]
+      drotation_dq[10]: d rotation[3] / d q[1]
+      drotation_dq[11]: d rotation[3] / d q[2]
+      drotation_dq[12]: d rotation[4] / d q[0]
+      drotation_dq[13]: d rotation[4] / d q[1]
+      drotation_dq[14]: d rotation[4] / d q[2]
+      drotation_dq[15]: d rotation[5] / d q[0]
+      drotation_dq[16]: d rotation[5] / d q[1]
+      drotation_dq[17]: d rotation[5] / d q[2]
+      drotation_dq[18]: d rotation[6] / d q[0]
+      drotation_dq[19]: d rotation[6] / d q[1]
+      drotation_dq[20]: d rotation[6] / d q[2]
+      drotation_dq[21]: d rotation[7] / d q[0]
+      drotation_dq[22]: d rotation[7] / d q[1]
+      drotation_dq[23]: d rotation[7] / d q[2]
+      drotation_dq[24]: d rotation[8] / d q[0]
+      drotation_dq[25]: d rotation[8] / d q[1]
+      drotation_dq[26]: d rotation[8] / d q[2]
+      doffset_dq[0]: d offset[0] / d q[0]
+      doffset_dq[1]: d offset[0] / d q[1]
+      doffset_dq[2]: d offset[0] / d q[2]
+      doffset_dq[3]: d offset[1] / d q[0]
+      doffset_dq[4]: d offset[1] / d q[1]
+      doffset_dq[5]: d offset[1] / d q[2]
+      doffset_dq[6]: d offset[2] / d q[0]
+      doffset_dq[7]: d offset[2] / d q[1]
+      doffset_dq[8]: d offset[2] / d q[2]
+      djacobian_dq[0]: d jacobian[0] / d q[0]
+      djacobian_dq[1]: d jacobian[0] / d q[1]
+      djacobian_dq[2]: d jacobian[0] / d q[2]
+      djacobian_dq[3]: d jacobian[1] / d q[0]
+      djacobian_dq[4]: d jacobian[1] / d q[1]
+      djacobian_dq[5]: d jacobian[1] / d q[2]
+      djacobian_dq[6]: d jacobian[2] / d q[0]
+      djacobian_dq[7]: d jacobian[2] / d q[1]
+      djacobian_dq[8]: d jacobian[2] / d q[2]
+      djacobian_dq[9]: d jacobian[3] / d q[0]
+      djacobian_dq[10]: d jacobian[3] / d q[1]
+      djacobian_dq[11]: d jacobian[3] / d q[2]
+      djacobian_dq[12]: d jacobian[4] / d q[0]
+      djacobian_dq[13]: d jacobian[4] / d q[1]
+      djacobian_dq[14]: d jacobian[4] / d q[2]
+      djacobian_dq[15]: d jacobian[5] / d q[0]
+      djacobian_dq[16]: d jacobian[5] / d q[1]
+      djacobian_dq[17]: d jacobian[5] / d q[2]
+      djacobian_dq[18]: d jacobian[6] / d q[0]
+      djacobian_dq[19]: d jacobian[6] / d q[1]
+      djacobian_dq[20]: d jacobian[6] / d q[2]
+      djacobian_dq[21]: d jacobian[7] / d q[0]
+      djacobian_dq[22]: d jacobian[7] / d q[1]
+      djacobian_dq[23]: d jacobian[7] / d q[2]
+      djacobian_dq[24]: d jacobian[8] / d q[0]
+      djacobian_dq[25]: d jacobian[8] / d q[1]
+      djacobian_dq[26]: d jacobian[8] / d q[2]
+      djacobian_dq[27]: d jacobian[9] / d q[0]
+      djacobian_dq[28]: d jacobian[9] / d q[1]
+      djacobian_dq[29]: d jacobian[9] / d q[2]
+      djacobian_dq[30]: d jacobian[10] / d q[0]
+      djacobian_dq[31]: d jacobian[10] / d q[1]
+      djacobian_dq[32]: d jacobian[10] / d q[2]
+      djacobian_dq[33]: d jacobian[11] / d q[0]
+      djacobian_dq[34]: d jacobian[11] / d q[1]
+      djacobian_dq[35]: d jacobian[11] / d q[2]
+      djacobian_dq[36]: d jacobian[12] / d q[0]
+      djacobian_dq[37]: d jacobian[12] / d q[1]
+      djacobian_dq[38]: d jacobian[12] / d q[2]
+      djacobian_dq[39]: d jacobian[13] / d q[0]
+      djacobian_dq[40]: d jacobian[13] / d q[1]
+      djacobian_dq[41]: d jacobian[13] / d q[2]
+      djacobian_dq[42]: d jacobian[14] / d q[0]
+      djacobian_dq[43]: d jacobian[14] / d q[1]
+      djacobian_dq[44]: d jacobian[14] / d q[2]
+      djacobian_dq[45]: d jacobian[15] / d q[0]
+      djacobian_dq[46]: d jacobian[15] / d q[1]
+      djacobian_dq[47]: d jacobian[15] / d q[2]
+      djacobian_dq[48]: d jacobian[16] / d q[0]
+      djacobian_dq[49]: d jacobian[16] / d q[1]
+      djacobian_dq[50]: d jacobian[16] / d q[2]
+      djacobian_dq[51]: d jacobian[17] / d q[0]
+      djacobian_dq[52]: d jacobian[17] / d q[1]
+      djacobian_dq[53]: d jacobian[17] / d q[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], Qv.shape[:-1], dQv.shape[:-1])
+    t0 = Qv[..., 38]*q[..., 0]
+    t1 = 2*t0
+    t2 = (q[..., 0]*q[..., 0]*q[..., 0])
+    t3 = 2*dQv[..., 38]
+    t4 = (q[..., 0]*q[..., 0])
+    t5 = t3*t4
+    t6 = t5*q[..., 1]
+    t7 = Qv[..., 38]*q[..., 1]
+    t8 = -t6 - t7
+    t9 = (q[..., 1]*q[..., 1])
+    t10 = t3*t9
+    t11 = t10*q[..., 0]
+    t12 = -t0 - t11
+    t13 = 2*dQv[..., 35]
+    t14 = Qv[..., 35] + t13*t4
+    t15 = t13*q[..., 0]
+    t16 = t15*q[..., 1]
+    t17 = 2*t7
+    t18 = (q[..., 1]*q[..., 1]*q[..., 1])
+    t19 = Qv[..., 35] + t13*t9
+    t20 = -t16
+    t21 = -t4 - t9
+    t22 = Qv[..., 38]*q[..., 2]
+    t23 = q[..., 2]*dQv[..., 38]
+    t24 = 2*t23
+    t25 = q[..., 0]*q[..., 1]
+    t26 = t24*t25
+    t27 = t13*q[..., 1]
+    t28 = 4*Qv[..., 39]
+    t29 = q[..., 2]*q[..., 0]
+    t30 = q[..., 2]*t4
+    t31 = 2*dQv[..., 39]
+    t32 = 2*t23 + 2*t30*t31
+    t33 = 2*Qv[..., 39]
+    t34 = t33*t4
+    t35 = Qv[..., 38] + t34
+    t36 = q[..., 2]*q[..., 1]
+    t37 = t4*q[..., 1]
+    t38 = 4*q[..., 2]*dQv[..., 39]
+    t39 = t33*t36 + t37*t38
+    t40 = t9*q[..., 0]
+    t41 = t29*t33 + t38*t40
+    t42 = t25*t33
+    t43 = t25*t3
+    t44 = q[..., 2]*t9
+    t45 = 2*t23 + 2*t31*t44
+    t46 = t33*t9
+    t47 = Qv[..., 38] + t46
+    t48 = 2*Qv[..., 36]
+    t49 = q[..., 2]*t48
+    t50 = 4*dQv[..., 36]
+    t51 = q[..., 2]*t25*t50
+    t52 = t48*q[..., 1]
+    t53 = t18*q[..., 0]
+    t54 = t2*q[..., 1]
+    t55 = -Qv[..., 35]*t21*q[..., 0]*q[..., 1] + Qv[..., 35]*t53 + Qv[..., 35]*t54
+    t56 = Qv[..., 38]*t9
+    t57 = t56 - 1
+    t58 = -t57
+    t59 = t25*t58
+    t60 = Qv[..., 38]*t4
+    t61 = -t57 - t60
+    t62 = t25*t61
+    t63 = Qv[..., 35] + t4*t48
+    t64 = -t63
+    t65 = (1/2)*t64
+    t66 = (3/2)*Qv[..., 35]*t25 + Qv[..., 36]*t21*t25
+    t67 = (1/2)*q[..., 0]
+    t68 = t67*t7
+    t69 = t34*q[..., 1]
+    t70 = -t69 - t7
+    t71 = (1/2)*t70
+    t72 = Qv[..., 39]*t21*q[..., 0] - 1/2*t1
+    t73 = dQv[..., 38]*(Qv[..., 36]*t18*q[..., 0] - t25*t65 - t66) - dQv[..., 39]*t55 + dQv[..., 35]*(-Qv[..., 39]*t53 + t68 + t71*q[..., 0] + t72*q[..., 1]) + dQv[..., 36]*(Qv[..., 38]*t2*q[..., 1] - t59 - t62)
+    t74 = Qv[..., 35]*t71
+    t75 = Qv[..., 39]*Qv[..., 35]
+    t76 = Qv[..., 36]*q[..., 1]
+    t77 = 2*Qv[..., 38]
+    t78 = -2*Qv[..., 39]*t21 + t77
+    t79 = -t28*t4 - t78
+    t80 = Qv[..., 35]*t69
+    t81 = Qv[..., 36]*t4
+    t82 = t61*t76 - 4*t7*t81
+    t83 = 4*Qv[..., 36]*t0*t9
+    t84 = 5*t75
+    t85 = Qv[..., 36]*q[..., 0]
+    t86 = -t35
+    t87 = (1/2)*Qv[..., 35]
+    t88 = t87*q[..., 0]
+    t89 = t61*t85
+    t90 = Qv[..., 35]*t72
+    t91 = t46*q[..., 0]
+    t92 = -t0 - t91
+    t93 = t87*t92
+    t94 = (q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1])
+    t95 = Qv[..., 35]*t9
+    t96 = t4*t95
+    t97 = t4*t56
+    t98 = -t97
+    t99 = -t81*t9
+    t100 = Qv[..., 35] + t48*t9
+    t101 = -t100
+    t102 = (1/2)*t21
+    t103 = -t17 - t18*t33
+    t104 = (1/2)*q[..., 1]
+    t105 = 2*Qv[..., 39]*t21*q[..., 1] - t17
+    t106 = 2*dQv[..., 38]*(-t100*t102 - 1/2*t101*t9 - t4*t87 - 2*t95 - t99) + 2*dQv[..., 39]*(Qv[..., 35]*t21*t9 - Qv[..., 35]*t94 - t96) + 2*dQv[..., 35]*(t103*t104 + t104*t105 + t57 + (1/2)*t60 + t67*t92) + 2*dQv[..., 36]*(-t58*t9 - t61*t9 - t98)
+    t107 = -t47
+    t108 = Qv[..., 35]*t91
+    t109 = Qv[..., 36]*t1*t9 - t108
+    t110 = t105*t87
+    t111 = 6*Qv[..., 39]
+    t112 = -t111*t9 - t77
+    t113 = t87*q[..., 1]
+    t114 = -t28*t9 - t78
+    t115 = t101*t7
+    t116 = t17*t81 - t80
+    t117 = -t1 - t2*t33
+    t118 = (q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0])
+    t119 = Qv[..., 35]*t4
+    t120 = t60 - 1
+    t121 = -t120
+    t122 = t121*t4
+    t123 = (1/2)*t4
+    t124 = dQv[..., 38]*(t102*t63 + 2*t119 + t123*t64 + t87*t9 + t99) + dQv[..., 39]*(Qv[..., 35]*t118 - t119*t21 + t96) + dQv[..., 35]*(-t117*t67 - t120 - 1/2*t56 - t71*q[..., 1] - t72*q[..., 0]) + dQv[..., 36]*(t122 + t4*t61 + t98)
+    t125 = -t111*t4 - t77
+    t126 = t121*t25
+    t127 = (1/2)*t101
+    t128 = 2*dQv[..., 38]*(-Qv[..., 36]*t54 + t127*t25 + t66) + 2*dQv[..., 39]*t55 + 2*dQv[..., 35]*(Qv[..., 39]*t2*q[..., 1] - t104*t92 - t105*t67 - t68) + 2*dQv[..., 36]*(-t0*t18 + t126 + t62)
+    t129 = Qv[..., 39]*t18
+    t130 = t126*t33
+    t131 = (1/2)*t117
+    t132 = 2*dQv[..., 38]*(-t104*t121 + t104*t58 + t129*t4 + t131*t25 - t4*t7 - t4*t71 + t71*t9) + 2*dQv[..., 39]*(Qv[..., 38]*t18*t4 - t118*t7 - t122*q[..., 1] + t4*t58*q[..., 1]) + 2*dQv[..., 35]*(Qv[..., 36]*t4*q[..., 1] - t104*t63 - t113)
+    t133 = 3*Qv[..., 39]*t97
+    t134 = (1/2)*t86
+    t135 = (1/2)*t103
+    t136 = Qv[..., 39]*t2
+    t137 = dQv[..., 38]*(Qv[..., 38]*t9*q[..., 0] - t121*t67 - t123*t92 - t135*t25 - t136*t9 + (1/2)*t58*q[..., 0] + (1/2)*t9*t92) + dQv[..., 39]*(Qv[..., 38]*t94*q[..., 0] - t121*t40 - t2*t56 + t58*t9*q[..., 0]) + dQv[..., 35]*(t100*t67 - t85*t9 + t88)
+    drotation_dq = numpy.zeros(shape + (27,))
+    doffset_dq = numpy.zeros(shape + (9,))
+    djacobian_dq = numpy.zeros(shape + (54,))
+    drotation_dq[..., 0] = -t1 - t2*t3
+    drotation_dq[..., 1] = -t6
+    drotation_dq[..., 3] = t8
+    drotation_dq[..., 4] = t12
+    drotation_dq[..., 6] = t14
+    drotation_dq[..., 7] = t16
+    drotation_dq[..., 9] = t8
+    drotation_dq[..., 10] = t12
+    drotation_dq[..., 12] = -t11
+    drotation_dq[..., 13] = -t17 - t18*t3
+    drotation_dq[..., 15] = t16
+    drotation_dq[..., 16] = t19
+    drotation_dq[..., 18] = -t14
+    drotation_dq[..., 19] = t20
+    drotation_dq[..., 21] = t20
+    drotation_dq[..., 22] = -t19
+    drotation_dq[..., 24] = 2*dQv[..., 38]*t21*q[..., 0] - t1
+    drotation_dq[..., 25] = 2*dQv[..., 38]*t21*q[..., 1] - t17
+    doffset_dq[..., 0] = t22 + t24*t4
+    doffset_dq[..., 1] = t26
+    doffset_dq[..., 2] = t0
+    doffset_dq[..., 3] = t26
+    doffset_dq[..., 4] = t22 + t24*t9
+    doffset_dq[..., 5] = t7
+    doffset_dq[..., 6] = q[..., 2]*t15
+    doffset_dq[..., 7] = q[..., 2]*t27
+    doffset_dq[..., 8] = Qv[..., 35]
+    djacobian_dq[..., 0] = t28*t29 + t32*q[..., 0]
+    djacobian_dq[..., 1] = t32*q[..., 1]
+    djacobian_dq[..., 2] = t35
+    djacobian_dq[..., 3] = t39
+    djacobian_dq[..., 4] = t41
+    djacobian_dq[..., 5] = t42
+    djacobian_dq[..., 6] = Qv[..., 38] + t5
+    djacobian_dq[..., 7] = t43
+    djacobian_dq[..., 9] = t39
+    djacobian_dq[..., 10] = t41
+    djacobian_dq[..., 11] = t42
+    djacobian_dq[..., 12] = t45*q[..., 0]
+    djacobian_dq[..., 13] = t28*t36 + t45*q[..., 1]
+    djacobian_dq[..., 14] = t47
+    djacobian_dq[..., 15] = t43
+    djacobian_dq[..., 16] = Qv[..., 38] + t10
+    djacobian_dq[..., 18] = t30*t50 + t49
+    djacobian_dq[..., 19] = t51
+    djacobian_dq[..., 20] = t48*q[..., 0]
+    djacobian_dq[..., 21] = t51
+    djacobian_dq[..., 22] = t44*t50 + t49
+    djacobian_dq[..., 23] = t52
+    djacobian_dq[..., 24] = t15
+    djacobian_dq[..., 25] = t27
+    djacobian_dq[..., 27] = (1/2)*Qv[..., 35]*t79*q[..., 1] - t18*t75 - t58*t76 - t65*t7 + 2*t73*q[..., 0] + t74 - t80 - t82
+    djacobian_dq[..., 28] = -1/2*t0*t64 - t40*t84 - t58*t85 + 2*t73*q[..., 1] + t83 + t86*t88 - t89 + t90
+    djacobian_dq[..., 30] = t0*t100 + t106*q[..., 0] + t107*t88 + t109 + t93
+    djacobian_dq[..., 31] = t100*t7 + t103*t87 + t106*q[..., 1] + t110 + t112*t113 + t113*t114 - t115 + t116 - t52*t58 - t52*t61
+    djacobian_dq[..., 36] = Qv[..., 38]*t64*q[..., 0] + 2*Qv[..., 36]*t121*q[..., 0] + 2*Qv[..., 36]*t61*q[..., 0] - t0*t63 - t109 - t117*t87 + 2*t124*q[..., 0] - t125*t88 - t79*t88 - t90
+    djacobian_dq[..., 37] = -t113*t86 - t116 + 2*t124*q[..., 1] - t63*t7 - t74
+    djacobian_dq[..., 39] = -t107*t113 - t110 + (1/2)*t115 + t121*t76 + t128*q[..., 0] + t37*t84 + t82
+    djacobian_dq[..., 40] = t0*t127 + t108 - t114*t88 + t121*t85 + t128*q[..., 1] + t2*t75 - t83 + t89 - t93
+    djacobian_dq[..., 45] = -t0*t70 + t1*t129 + t125*t68 - t130 + t131*t7 + t132*q[..., 0] + t33*t59
+    djacobian_dq[..., 46] = Qv[..., 35]*t81 + t0*t131 + t121*t134 + t132*q[..., 1] + t133 - t134*t58 - t63*t87 + t7*t70
+    djacobian_dq[..., 48] = (1/2)*Qv[..., 35]*t100 - Qv[..., 36]*t95 - t0*t92 + (1/2)*t107*t121 - 1/2*t107*t58 - t133 - t135*t7 + 2*t137*q[..., 0]
+    djacobian_dq[..., 49] = Qv[..., 38]*t92*q[..., 1] + 2*Qv[..., 39]*t58*q[..., 0]*q[..., 1] - t0*t135 - t112*t68 - t130 - t136*t17 + 2*t137*q[..., 1]
+    return (drotation_dq, doffset_dq, djacobian_dq,)
+
+
+def bending_segment_elastic_derivatives(q, qd, p):
+    """Derivatives of bending_segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in
+    + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one
+    segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each
+    damping model.
+
+    (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      qd[0]: tx rate
+      qd[1]: ty rate
+      qd[2]: L rate
+      p[0]: radius
+      p[1]: rest_length
+      p[2]: youngs_modulus
+      p[3]: bending_stiffness
+      p[4]: mass
+      p[5]: damping
+    Outputs:
+      load[0]: extension tx
+      load[1]: extension ty
+      load[2]: extension L
+      load[3]: bending tx
+      load[4]: bending ty
+      load[5]: bending L
+      load[6]: damping (paper model) tx
+      load[7]: damping (paper model) ty
+      load[8]: damping (paper model) L
+      load[9]: damping (isotropic model) tx
+      load[10]: damping (isotropic model) ty
+      load[11]: damping (isotropic model) L
+      dload_dq[0]: d load[0] / d q[0]
+      dload_dq[1]: d load[0] / d q[1]
+      dload_dq[2]: d load[0] / d q[2]
+      dload_dq[3]: d load[1] / d q[0]
+      dload_dq[4]: d load[1] / d q[1]
+      dload_dq[5]: d load[1] / d q[2]
+      dload_dq[6]: d load[2] / d q[0]
+      dload_dq[7]: d load[2] / d q[1]
+      dload_dq[8]: d load[2] / d q[2]
+      dload_dq[9]: d load[3] / d q[0]
+      dload_dq[10]: d load[3] / d q[1]
+      dload_dq[11]: d load[3] / d q[2]
+      dload_dq[12]: d load[4] / d q[0]
+      dload_dq[13]: d load[4] / d q[1]
+      dload_dq[14]: d load[4] / d q[2]
+      dload_dq[15]: d load[5] / d q[0]
+      dload_dq[16]: d load[5] / d q[1]
+      dload_dq[17]: d load[5] / d q[2]
+      dload_dq[18]: d load[6] / d q[0]
+      dload_dq[19]: d load[6] / d q[1]
+      dload_dq[20]: d load[6] / d q[2]
+      dload_dq[21]: d load[7] / d q[0]
+      dload_dq[22]: d load[7] / d q[1]
+      dload_dq[23]: d load[7] / d q[2]
+      dload_dq[24]: d load[8] / d q[0]
+      dload_dq[25]: d load[8] / d q[1]
+      dload_dq[26]: d load[8] / d q[2]
+      dload_dq[27]: d load[9] / d q[0]
+      dload_dq[28]: d load[9] / d q[1]
+      dload_dq[29]: d load[9] / d q[2]
+      dload_dq[30]: d load[10] / d q[0]
+      dload_dq[31]: d load[10] / d q[1]
+      dload_dq[32]: d load[10] / d q[2]
+      dload_dq[33]: d load[11] / d q[0]
+      dload_dq[34]: d load[11] / d q[1]
+      dload_dq[35]: d load[11] / d q[2]
+      dload_dqd[0]: d load[0] / d qd[0]
+      dload_dqd[1]: d load[0] / d qd[1]
+      dload_dqd[2]: d load[0] / d qd[2]
+      dload_dqd[3]: d load[1] / d qd[0]
+      dload_dqd[4]: d load[1] / d qd[1]
+      dload_dqd[5]: d load[1] / d qd[2]
+      dload_dqd[6]: d load[2] / d qd[0]
+      dload_dqd[7]: d load[2] / d qd[1]
+      dload_dqd[8]: d load[2] / d qd[2]
+      dload_dqd[9]: d load[3] / d qd[0]
+      dload_dqd[10]: d load[3] / d qd[1]
+      dload_dqd[11]: d load[3] / d qd[2]
+      dload_dqd[12]: d load[4] / d qd[0]
+      dload_dqd[13]: d load[4] / d qd[1]
+      dload_dqd[14]: d load[4] / d qd[2]
+      dload_dqd[15]: d load[5] / d qd[0]
+      dload_dqd[16]: d load[5] / d qd[1]
+      dload_dqd[17]: d load[5] / d qd[2]
+      dload_dqd[18]: d load[6] / d qd[0]
+      dload_dqd[19]: d load[6] / d qd[1]
+      dload_dqd[20]: d load[6] / d qd[2]
+      dload_dqd[21]: d load[7] / d qd[0]
+      dload_dqd[22]: d load[7] / d qd[1]
+      dload_dqd[23]: d load[7] / d qd[2]
+      dload_dqd[24]: d load[8] / d qd[0]
+      dload_dqd[25]: d load[8] / d qd[1]
+      dload_dqd[26]: d load[8] / d qd[2]
+      dload_dqd[27]: d load[9] / d qd[0]
+      dload_dqd[28]: d load[9] / d qd[1]
+      dload_dqd[29]: d load[9] / d qd[2]
+      dload_dqd[30]: d load[10] / d qd[0]
+      dload_dqd[31]: d load[10] / d qd[1]
+      dload_dqd[32]: d load[10] / d qd[2]
+      dload_dqd[33]: d load[11] / d qd[0]
+      dload_dqd[34]: d load[11] / d qd[1]
+      dload_dqd[35]: d load[11] / d qd[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
+    t0 = 3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])/p[..., 1]
+    t1 = (1.0/(q[..., 2]*q[..., 2]))
+    t2 = p[..., 3]*t1
+    t3 = (q[..., 0]*q[..., 0])
+    t4 = (q[..., 1]*q[..., 1])
+    t5 = t3 + t4
+    t6 = (1.0/(q[..., 2]*q[..., 2]*q[..., 2]))
+    t7 = p[..., 3]*t6
+    t8 = numpy.where((t5) > 0.0, (q[..., 0])/numpy.sqrt(numpy.where((t5) > 0.0, t5, 1.0)), 0.0)
+    t9 = numpy.sqrt(t5)
+    t10 = (1.0/q[..., 2])
+    t11 = t8*qd[..., 0]
+    t12 = numpy.where((t5) > 0.0, (q[..., 1])/numpy.sqrt(numpy.where((t5) > 0.0, t5, 1.0)), 0.0)
+    t13 = t12*qd[..., 1]
+    t14 = t11 + t13
+    t15 = -qd[..., 2]*t1*t9 + t10*t14
+    t16 = p[..., 5]*t10
+    t17 = t15*t16
+    t18 = p[..., 5]*t1
+    t19 = t15*t18
+    t20 = qd[..., 2]*t10
+    t21 = t20*q[..., 0]
+    t22 = -2*t21 + 2*qd[..., 0]
+    t23 = (1/2)*t18
+    t24 = t20*q[..., 1]
+    t25 = -2*t24 + 2*qd[..., 1]
+    t26 = -t21 + qd[..., 0]
+    t27 = 2*t6
+    t28 = t26*t27
+    t29 = -t24 + qd[..., 1]
+    t30 = t27*t29
+    t31 = (1/2)*p[..., 5]
+    t32 = 2*t7
+    t33 = -t32*q[..., 0]
+    t34 = -t32*q[..., 1]
+    t35 = (1.0/(q[..., 2]*q[..., 2]*q[..., 2]*q[..., 2]))
+    t36 = t35*t5
+    t37 = (t8*t8)
+    t38 = p[..., 5]*t6
+    t39 = qd[..., 2]*t38
+    t40 = (t5*t5*t5)
+    t41 = numpy.where((t40) > 0.0, (q[..., 0]*q[..., 1])/numpy.sqrt(numpy.where((t40) > 0.0, t40, 1.0)), 0.0)
+    t42 = t18*t8
+    t43 = numpy.where((t40) > 0.0, (t4)/numpy.sqrt(numpy.where((t40) > 0.0, t40, 1.0)), 0.0)
+    t44 = t11*t18 + t17
+    t45 = t12*t39*t8
+    t46 = numpy.where((t40) > 0.0, (t3)/numpy.sqrt(numpy.where((t40) > 0.0, t40, 1.0)), 0.0)
+    t47 = 2*qd[..., 2]*t6*t9 - t1*t14
+    t48 = t16*t47
+    t49 = t13*t18 + t17
+    t50 = (t12*t12)
+    t51 = t41*qd[..., 0]
+    t52 = t38*t9
+    t53 = t52*qd[..., 1]
+    t54 = qd[..., 2]*p[..., 5]*t35*t9 - t19
+    t55 = -t39
+    t56 = 2*qd[..., 2]/q[..., 2]**5
+    t57 = 6*t35
+    t58 = t12*t42
+    t59 = -t52*t8
+    t60 = -t12*t52
+    t61 = -t38*q[..., 0]
+    t62 = -t38*q[..., 1]
+    t63 = 2*t35
+    load = numpy.zeros(shape + (12,))
+    dload_dq = numpy.zeros(shape + (36,))
+    dload_dqd = numpy.zeros(shape + (36,))
+    load[..., 2] = (1/2)*t0*(2*q[..., 2] - 2*p[..., 1])
+    load[..., 3] = t2*q[..., 0]
+    load[..., 4] = t2*q[..., 1]
+    load[..., 5] = -t5*t7
+    load[..., 6] = t17*t8
+    load[..., 7] = t12*t17
+    load[..., 8] = -t19*t9
+    load[..., 9] = t22*t23
+    load[..., 10] = t23*t25
+    load[..., 11] = t31*(-t28*q[..., 0] - t30*q[..., 1])
+    dload_dq[..., 8] = t0
+    dload_dq[..., 9] = t2
+    dload_dq[..., 11] = t33
+    dload_dq[..., 13] = t2
+    dload_dq[..., 14] = t34
+    dload_dq[..., 15] = t33
+    dload_dq[..., 16] = t34
+    dload_dq[..., 17] = 3*p[..., 3]*t36
+    dload_dq[..., 18] = -t37*t39 - t41*t42*qd[..., 1] + t43*t44
+    dload_dq[..., 19] = p[..., 5]*t1*t46*t8*qd[..., 1] - t41*t44 - t45
+    dload_dq[..., 20] = -t19*t8 + t48*t8
+    dload_dq[..., 21] = p[..., 5]*t1*t12*t43*qd[..., 0] - t41*t49 - t45
+    dload_dq[..., 22] = -t12*t18*t51 - t39*t50 + t46*t49
+    dload_dq[..., 23] = -t12*t19 + t12*t48
+    dload_dq[..., 24] = t41*t53 - t43*t52*qd[..., 0] + t54*t8
+    dload_dq[..., 25] = t12*t54 - t46*t53 + t51*t52
+    dload_dq[..., 26] = 2*p[..., 5]*t15*t6*t9 - t18*t47*t9
+    dload_dq[..., 27] = t55
+    dload_dq[..., 29] = qd[..., 2]*p[..., 5]*t35*q[..., 0] - t22*t38
+    dload_dq[..., 31] = t55
+    dload_dq[..., 32] = qd[..., 2]*p[..., 5]*t35*q[..., 1] - t25*t38
+    dload_dq[..., 33] = t31*(2*qd[..., 2]*t35*q[..., 0] - t28)
+    dload_dq[..., 34] = t31*(2*qd[..., 2]*t35*q[..., 1] - t30)
+    dload_dq[..., 35] = t31*(t26*t57*q[..., 0] + t29*t57*q[..., 1] - t3*t56 - t4*t56)
+    dload_dqd[..., 18] = t18*t37
+    dload_dqd[..., 19] = t58
+    dload_dqd[..., 20] = t59
+    dload_dqd[..., 21] = t58
+    dload_dqd[..., 22] = t18*t50
+    dload_dqd[..., 23] = t60
+    dload_dqd[..., 24] = t59
+    dload_dqd[..., 25] = t60
+    dload_dqd[..., 26] = p[..., 5]*t36
+    dload_dqd[..., 27] = t18
+    dload_dqd[..., 29] = t61
+    dload_dqd[..., 31] = t18
+    dload_dqd[..., 32] = t62
+    dload_dqd[..., 33] = t61
+    dload_dqd[..., 34] = t62
+    dload_dqd[..., 35] = t31*(t3*t63 + t4*t63)
+    return (load, dload_dq, dload_dqd,)
+
+
+def bending_segment_actuation_derivatives(q, p):
+    """Derivatives of bending_segment_actuation by q, with the values. d<out>_d<in>[a * n_in +
+    b] = d out[a] / d in[b]. Value kernel: Actuator Jacobian J_act,i = d l_i / d q_i (row j:
+    actuator j), row-major 3x3.
+
+    (Eqs. 31-35, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``jacobian`` (..., 9), ``djacobian_dq`` (..., 27),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      p[0]: radius
+      p[1]: rest_length
+      p[2]: youngs_modulus
+      p[3]: bending_stiffness
+      p[4]: mass
+      p[5]: damping
+    Outputs:
+      jacobian[0]: J_act (actuator, coordinate)[0][0]
+      jacobian[1]: J_act (actuator, coordinate)[0][1]
+      jacobian[2]: J_act (actuator, coordinate)[0][2]
+      jacobian[3]: J_act (actuator, coordinate)[1][0]
+      jacobian[4]: J_act (actuator, coordinate)[1][1]
+      jacobian[5]: J_act (actuator, coordinate)[1][2]
+      jacobian[6]: J_act (actuator, coordinate)[2][0]
+      jacobian[7]: J_act (actuator, coordinate)[2][1]
+      jacobian[8]: J_act (actuator, coordinate)[2][2]
+      djacobian_dq[0]: d jacobian[0] / d q[0]
+      djacobian_dq[1]: d jacobian[0] / d q[1]
+      djacobian_dq[2]: d jacobian[0] / d q[2]
+      djacobian_dq[3]: d jacobian[1] / d q[0]
+      djacobian_dq[4]: d jacobian[1] / d q[1]
+      djacobian_dq[5]: d jacobian[1] / d q[2]
+      djacobian_dq[6]: d jacobian[2] / d q[0]
+      djacobian_dq[7]: d jacobian[2] / d q[1]
+      djacobian_dq[8]: d jacobian[2] / d q[2]
+      djacobian_dq[9]: d jacobian[3] / d q[0]
+      djacobian_dq[10]: d jacobian[3] / d q[1]
+      djacobian_dq[11]: d jacobian[3] / d q[2]
+      djacobian_dq[12]: d jacobian[4] / d q[0]
+      djacobian_dq[13]: d jacobian[4] / d q[1]
+      djacobian_dq[14]: d jacobian[4] / d q[2]
+      djacobian_dq[15]: d jacobian[5] / d q[0]
+      djacobian_dq[16]: d jacobian[5] / d q[1]
+      djacobian_dq[17]: d jacobian[5] / d q[2]
+      djacobian_dq[18]: d jacobian[6] / d q[0]
+      djacobian_dq[19]: d jacobian[6] / d q[1]
+      djacobian_dq[20]: d jacobian[6] / d q[2]
+      djacobian_dq[21]: d jacobian[7] / d q[0]
+      djacobian_dq[22]: d jacobian[7] / d q[1]
+      djacobian_dq[23]: d jacobian[7] / d q[2]
+      djacobian_dq[24]: d jacobian[8] / d q[0]
+      djacobian_dq[25]: d jacobian[8] / d q[1]
+      djacobian_dq[26]: d jacobian[8] / d q[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], p.shape[:-1])
+    t0 = (1/2)*p[..., 0]
+    t1 = numpy.sqrt(3)*t0
+    jacobian = numpy.zeros(shape + (9,))
+    djacobian_dq = numpy.zeros(shape + (27,))
+    jacobian[..., 1] = -p[..., 0]
+    jacobian[..., 2] = 1
+    jacobian[..., 3] = t1
+    jacobian[..., 4] = t0
+    jacobian[..., 5] = 1
+    jacobian[..., 6] = -t1
+    jacobian[..., 7] = t0
+    jacobian[..., 8] = 1
+    return (jacobian, djacobian_dq,)
+
+
+def payload_inertia_derivatives(tip, payload):
+    """Derivatives of payload_inertia by tip, with the values. d<out>_d<in>[a * n_in + b] = d
+    out[a] / d in[b]. Value kernel: Inertia(+gravity) wrench of a point payload rigidly at
+    offset o in the tip frame: force and moment about the tip point (tip frame).
+
+    (payload (issue: loads and bodies), differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``wrench`` (..., 6), ``dwrench_dtip`` (..., 54),).
+
+    Inputs:
+      tip[0]: tip frame angular velocity x
+      tip[1]: tip frame angular velocity y
+      tip[2]: tip frame angular velocity z
+      tip[3]: tip frame angular acceleration x
+      tip[4]: tip frame angular acceleration y
+      tip[5]: tip frame angular acceleration z
+      tip[6]: tip frame-point linear acceleration x (gravity enters as -g)
+      tip[7]: tip frame-point linear acceleration y (gravity enters as -g)
+      tip[8]: tip frame-point linear acceleration z (gravity enters as -g)
+      payload[0]: payload mass m_p (kg)
+      payload[1]: payload offset x (tip frame, m)
+      payload[2]: payload offset y (tip frame, m)
+      payload[3]: payload offset z (tip frame, m)
+    Outputs:
+      wrench[0]: force x
+      wrench[1]: force y
+      wrench[2]: force z
+      wrench[3]: moment x
+      wrench[4]: moment y
+      wrench[5]: moment z
+      dwrench_dtip[0]: d wrench[0] / d tip[0]
+      dwrench_dtip[1]: d wrench[0] / d tip[1]
+      dwrench_dtip[2]: d wrench[0] / d tip[2]
+      dwrench_dtip[3]: d wrench[0] / d tip[3]
+      dwrench_dtip[4]: d wrench[0] / d tip[4]
+      dwrench_dtip[5]: d wrench[0] / d tip[5]
+      dwrench_dtip[6]: d wrench[0] / d tip[6]
+      dwrench_dtip[7]: d wrench[0] / d tip[7]
+      dwrench_dtip[8]: d wrench[0] / d tip[8]
+      dwrench_dtip[9]: d wrench[1] / d tip[0]
+      dwrench_dtip[10]: d wrench[1] / d tip[1]
+      dwrench_dtip[11]: d wrench[1] / d tip[2]
+      dwrench_dtip[12]: d wrench[1] / d tip[3]
+      dwrench_dtip[13]: d wrench[1] / d tip[4]
+      dwrench_dtip[14]: d wrench[1] / d tip[5]
+      dwrench_dtip[15]: d wrench[1] / d tip[6]
+      dwrench_dtip[16]: d wrench[1] / d tip[7]
+      dwrench_dtip[17]: d wrench[1] / d tip[8]
+      dwrench_dtip[18]: d wrench[2] / d tip[0]
+      dwrench_dtip[19]: d wrench[2] / d tip[1]
+      dwrench_dtip[20]: d wrench[2] / d tip[2]
+      dwrench_dtip[21]: d wrench[2] / d tip[3]
+      dwrench_dtip[22]: d wrench[2] / d tip[4]
+      dwrench_dtip[23]: d wrench[2] / d tip[5]
+      dwrench_dtip[24]: d wrench[2] / d tip[6]
+      dwrench_dtip[25]: d wrench[2] / d tip[7]
+      dwrench_dtip[26]: d wrench[2] / d tip[8]
+      dwrench_dtip[27]: d wrench[3] / d tip[0]
+      dwrench_dtip[28]: d wrench[3] / d tip[1]
+      dwrench_dtip[29]: d wrench[3] / d tip[2]
+      dwrench_dtip[30]: d wrench[3] / d tip[3]
+      dwrench_dtip[31]: d wrench[3] / d tip[4]
+      dwrench_dtip[32]: d wrench[3] / d tip[5]
+      dwrench_dtip[33]: d wrench[3] / d tip[6]
+      dwrench_dtip[34]: d wrench[3] / d tip[7]
+      dwrench_dtip[35]: d wrench[3] / d tip[8]
+      dwrench_dtip[36]: d wrench[4] / d tip[0]
+      dwrench_dtip[37]: d wrench[4] / d tip[1]
+      dwrench_dtip[38]: d wrench[4] / d tip[2]
+      dwrench_dtip[39]: d wrench[4] / d tip[3]
+      dwrench_dtip[40]: d wrench[4] / d tip[4]
+      dwrench_dtip[41]: d wrench[4] / d tip[5]
+      dwrench_dtip[42]: d wrench[4] / d tip[6]
+      dwrench_dtip[43]: d wrench[4] / d tip[7]
+      dwrench_dtip[44]: d wrench[4] / d tip[8]
+      dwrench_dtip[45]: d wrench[5] / d tip[0]
+      dwrench_dtip[46]: d wrench[5] / d tip[1]
+      dwrench_dtip[47]: d wrench[5] / d tip[2]
+      dwrench_dtip[48]: d wrench[5] / d tip[3]
+      dwrench_dtip[49]: d wrench[5] / d tip[4]
+      dwrench_dtip[50]: d wrench[5] / d tip[5]
+      dwrench_dtip[51]: d wrench[5] / d tip[6]
+      dwrench_dtip[52]: d wrench[5] / d tip[7]
+      dwrench_dtip[53]: d wrench[5] / d tip[8]
+    """
+    shape = numpy.broadcast_shapes(tip.shape[:-1], payload.shape[:-1])
+    t0 = payload[..., 1]*tip[..., 1]
+    t1 = -payload[..., 2]*tip[..., 0]
+    t2 = -t0 - t1
+    t3 = payload[..., 1]*tip[..., 2]
+    t4 = payload[..., 3]*tip[..., 0]
+    t5 = -t4
+    t6 = t3 + t5
+    t7 = tip[..., 6] + tip[..., 4]*payload[..., 3] - tip[..., 5]*payload[..., 2] + tip[..., 1]*t2 - tip[..., 2]*t6
+    t8 = payload[..., 0]*t7
+    t9 = payload[..., 2]*tip[..., 2]
+    t10 = -payload[..., 3]*tip[..., 1]
+    t11 = -t10 - t9
+    t12 = payload[..., 0]*(tip[..., 7] - tip[..., 3]*payload[..., 3] + tip[..., 5]*payload[..., 1] - tip[..., 0]*t2 + tip[..., 2]*t11)
+    t13 = payload[..., 0]*(tip[..., 8] + tip[..., 3]*payload[..., 2] - tip[..., 4]*payload[..., 1] + tip[..., 0]*t6 - tip[..., 1]*t11)
+    t14 = payload[..., 2]*tip[..., 1]
+    t15 = payload[..., 3]*tip[..., 2]
+    t16 = t14 + t15
+    t17 = payload[..., 0]*t16
+    t18 = -2*t0 - t1
+    t19 = payload[..., 0]*t18
+    t20 = -2*t3 - t5
+    t21 = payload[..., 0]*t20
+    t22 = payload[..., 0]*payload[..., 3]
+    t23 = payload[..., 0]*payload[..., 2]
+    t24 = -t23
+    t25 = -2*payload[..., 2]*tip[..., 0] + t0
+    t26 = payload[..., 0]*t25
+    t27 = payload[..., 1]*tip[..., 0]
+    t28 = t15 + t27
+    t29 = payload[..., 0]*t28
+    t30 = -t10 - 2*t9
+    t31 = payload[..., 0]*t30
+    t32 = -t22
+    t33 = payload[..., 0]*payload[..., 1]
+    t34 = t3 - 2*t4
+    t35 = -2*payload[..., 3]*tip[..., 1] + t9
+    t36 = t14 + t27
+    t37 = -t33
+    t38 = payload[..., 0]*(payload[..., 2]*payload[..., 2])
+    t39 = payload[..., 0]*(payload[..., 3]*payload[..., 3])
+    t40 = -payload[..., 1]*t23
+    t41 = -payload[..., 1]*t22
+    t42 = payload[..., 0]*(payload[..., 1]*payload[..., 1])
+    t43 = -payload[..., 2]*t22
+    wrench = numpy.zeros(shape + (6,))
+    dwrench_dtip = numpy.zeros(shape + (54,))
+    wrench[..., 0] = t8
+    wrench[..., 1] = t12
+    wrench[..., 2] = t13
+    wrench[..., 3] = payload[..., 2]*t13 - payload[..., 3]*t12
+    wrench[..., 4] = payload[..., 0]*payload[..., 3]*t7 - payload[..., 1]*t13
+    wrench[..., 5] = payload[..., 1]*t12 - payload[..., 2]*t8
+    dwrench_dtip[..., 0] = t17
+    dwrench_dtip[..., 1] = t19
+    dwrench_dtip[..., 2] = t21
+    dwrench_dtip[..., 4] = t22
+    dwrench_dtip[..., 5] = t24
+    dwrench_dtip[..., 6] = payload[..., 0]
+    dwrench_dtip[..., 9] = t26
+    dwrench_dtip[..., 10] = t29
+    dwrench_dtip[..., 11] = t31
+    dwrench_dtip[..., 12] = t32
+    dwrench_dtip[..., 14] = t33
+    dwrench_dtip[..., 16] = payload[..., 0]
+    dwrench_dtip[..., 18] = payload[..., 0]*t34
+    dwrench_dtip[..., 19] = payload[..., 0]*t35
+    dwrench_dtip[..., 20] = payload[..., 0]*t36
+    dwrench_dtip[..., 21] = t23
+    dwrench_dtip[..., 22] = t37
+    dwrench_dtip[..., 26] = payload[..., 0]
+    dwrench_dtip[..., 27] = -t22*t25 + t23*t34
+    dwrench_dtip[..., 28] = -t22*t28 + t23*t35
+    dwrench_dtip[..., 29] = -t22*t30 + t23*t36
+    dwrench_dtip[..., 30] = t38 + t39
+    dwrench_dtip[..., 31] = t40
+    dwrench_dtip[..., 32] = t41
+    dwrench_dtip[..., 34] = t32
+    dwrench_dtip[..., 35] = t23
+    dwrench_dtip[..., 36] = payload[..., 0]*payload[..., 3]*t16 - t33*t34
+    dwrench_dtip[..., 37] = payload[..., 0]*payload[..., 3]*t18 - t33*t35
+    dwrench_dtip[..., 38] = payload[..., 0]*payload[..., 3]*t20 - t33*t36
+    dwrench_dtip[..., 39] = t40
+    dwrench_dtip[..., 40] = t39 + t42
+    dwrench_dtip[..., 41] = t43
+    dwrench_dtip[..., 42] = t22
+    dwrench_dtip[..., 44] = t37
+    dwrench_dtip[..., 45] = payload[..., 1]*t26 - payload[..., 2]*t17
+    dwrench_dtip[..., 46] = payload[..., 1]*t29 - payload[..., 2]*t19
+    dwrench_dtip[..., 47] = payload[..., 1]*t31 - payload[..., 2]*t21
+    dwrench_dtip[..., 48] = t41
+    dwrench_dtip[..., 49] = t43
+    dwrench_dtip[..., 50] = t38 + t42
+    dwrench_dtip[..., 51] = t24
+    dwrench_dtip[..., 52] = t33
+    return (wrench, dwrench_dtip,)

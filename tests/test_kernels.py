@@ -24,13 +24,13 @@ def _random_inputs(spec, rng):
             v = [rng.uniform(0.3, 2.5), rng.uniform(0.1, 0.6), rng.uniform(-3, 3)][:arg.size]
             if spec.name.startswith("bending_"):
                 v = [rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(0.1, 0.6)]
-            if spec.name == "segment_integrals_series":
+            if spec.name.startswith("segment_integrals_series"):   # and its _derivative
                 v = [rng.uniform(0.01, 0.99)]
-            if spec.name == "segment_integrals_closed":
+            if spec.name.startswith("segment_integrals_closed"):
                 v = [rng.uniform(1.0, 6.0)]
-            if spec.name == "bending_segment_integrals_series":
+            if spec.name.startswith("bending_segment_integrals_series"):
                 v = [rng.uniform(0.0, 3.99)]      # sigma = theta^2 below the switch
-            if spec.name == "bending_segment_integrals_closed":
+            if spec.name.startswith("bending_segment_integrals_closed"):
                 v = [rng.uniform(2.0, 6.0)]       # theta above the switch
         elif arg.name == "p":
             v = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05] * rng.uniform(0.5, 1.5, 6)

@@ -1,0 +1,211 @@
+"""Analytic derivatives of the per-segment kernels (issue 10), as more KernelSpecs.
+
+Every derivative kernel is the symbolic Jacobian of a value kernel of :mod:`.specs`,
+differentiated by SymPy and printed through the same CSE and templates. The recursion that
+propagates them over the chain (forward pass for the frames' motion and its tangents,
+backward pass for the wrenches and theirs) is hand-written: ``ccdyn_gen/csrc/
+ccdyn_derivatives.c`` (C) and ``ccdyn_gen/derivatives.py`` (NumPy).
+
+Kernels, per chart (prefix "" for the paper chart, "bending_" for the bending chart):
+
+* ``{prefix}segment_integrals_{series,closed}_derivative``: d Qv / d v of the integrals array,
+  v = theta (paper chart) or v = sigma = theta^2 (bending chart; the tip values S_k, C_k
+  included), from the same Taylor series (below the switch) and closed forms (above it).
+* ``{prefix}segment_{inertia,tip_motion,frame,elastic,actuation}_derivatives``: the value
+  kernel's outputs (same names and layout, so one call gives both; not for the frame, whose
+  value kernel the recursion calls itself so that H is bit for bit the mass matrix's) and,
+  for each input it is differentiated by, ``d<output>_d<input>``: row-major
+  (output size) x (input size), ``d<output>_d<input>[a * n_in + b] = d output[a] / d input[b]``.
+* ``payload_inertia_derivatives``: the tip payload's wrench and its derivative by the tip
+  frame's motion (chart-independent).
+
+Chain rule through the integrals. The value kernels take the integrals array Qv as an input;
+the derivative kernels take Qv and its derivative dQv = d Qv / d v, and their d/dq is the total
+derivative  d/dq_k = partial/partial q_k + sum_j (partial/partial Qv_j) dQv_j dv/dq_k  with
+dv/dq = (1, 0, 0) (paper) or (2 tx, 2 ty, 0) (bending). The slice mass m is an input: the
+recursion adds the "paper" mass model's m(q) = M / L(q) (everything is linear in m).
+
+Which inputs: inertia by q, qd and the base angular velocity (its derivatives by the base's
+linear and angular acceleration and by qdd are columns of the extended mass matrix K, which
+the recursion has anyway); tip motion by q, qd and the whole base motion; frame and actuation
+by q; elastic loads by q and qd.
+
+The "paper" damping model in the bending chart contains the unit bending direction
+n = (tx, ty)/theta (charts.UnitDirection, taken as 0 at theta = 0). For theta > 0 the kernels
+give its exact derivatives (dn_x/dtx = ty^2/theta^3, ..., d theta/dtx = n_x: entries grow like
+1/theta near straight, as the force turns with n). At theta = 0 exactly every derivative of
+n and of theta is returned as 0: there the force is 0 for every rate and every L (MODEL.md),
+so its derivatives by qd and L (= 0) are exact, while the derivatives by tx, ty do not exist
+(the force jumps) and are returned as 0 too. The isotropic model is smooth everywhere.
+"""
+import sympy as sp
+
+from . import charts, integrals
+from .specs import ArrayArg, KernelSpec
+
+# value kernel role -> the inputs it is differentiated by: (input name, slots or None = all)
+DIFFERENTIATE = {
+    "segment_inertia": (("q", None), ("qd", None), ("base", (0, 1, 2))),
+    "segment_tip_motion": (("q", None), ("qd", None), ("base", None)),
+    "segment_frame": (("q", None),),
+    "segment_elastic": (("q", None), ("qd", None)),
+    "segment_actuation": (("q", None),),
+}
+# value kernels whose derivative kernel leaves the values out (the recursion calls the value
+# kernel itself, so that e.g. H from these frames is bit for bit the mass matrix's)
+WITHOUT_VALUES = {"segment_frame"}
+# chart-independent kernels: the tip payload's wrench, by the tip frame's motion
+PAYLOAD_DIFFERENTIATE = {"payload_inertia": (("tip", None),)}
+CHART_PREFIXES = {"paper": "", "bending": "bending_"}
+
+
+def _derivative_symbol(sym):
+    return sp.Symbol("d" + sym.name, real=True)
+
+
+def _variable_gradient(chart):
+    """d v / d q of the integrals' variable v: theta (paper) or sigma (bending)."""
+    if chart.name == "paper":
+        return [sp.S.One, sp.S.Zero, sp.S.Zero]
+    return [2 * chart.q[0], 2 * chart.q[1], sp.S.Zero]
+
+
+def _remove_unit_direction(expr, chart):
+    """Replace UnitDirection(t, sigma) and sqrt(sigma) by symbols, with their gradients.
+
+    Returns (expr with symbols, {symbol: (value, [d value / d q_k for each k])}).
+    """
+    if chart.name != "bending":
+        return expr, {}
+    tx, ty = chart.q[0], chart.q[1]
+    sigma = tx ** 2 + ty ** 2
+    nx, ny, th = sp.symbols("n_x n_y theta_b", real=True)
+    U = charts.UnitDirection
+
+    def cubed(a):   # a / theta^3, printed with the guard: 0 at straight
+        return U(a, sigma ** 3)
+
+    replacements = {U(tx, sigma): nx, U(ty, sigma): ny, sp.sqrt(sigma): th}
+    out = expr.xreplace(replacements)
+    left = [e for e in sp.preorder_traversal(out) if isinstance(e, U)
+            or (e.is_Pow and e.base == sigma and not e.exp.is_Integer)]
+    if left:
+        raise ValueError(f"unexpected forms of the unit direction left: {left}")
+    grads = {nx: (U(tx, sigma), [cubed(ty ** 2), -cubed(tx * ty), sp.S.Zero]),
+             ny: (U(ty, sigma), [-cubed(tx * ty), cubed(tx ** 2), sp.S.Zero]),
+             th: (sp.sqrt(sigma), [U(tx, sigma), U(ty, sigma), sp.S.Zero])}
+    return out, grads
+
+
+def _gradient(expr, arg, slots, chart, qv_entries, dqv_entries):
+    """d expr / d arg[b] for b in slots; for arg q the total derivative (chain rules)."""
+    if arg.name != "q":
+        return [sp.diff(expr, arg.entries[b]) for b in slots]
+    body, hidden = _remove_unit_direction(expr, chart)
+    through_qv = sum((sp.diff(body, s) * ds for s, ds in zip(qv_entries, dqv_entries)
+                      if body.has(s)), sp.S.Zero)
+    dv = _variable_gradient(chart)
+    back = {sym: value for sym, (value, _) in hidden.items()}
+    out = []
+    for b in slots:
+        d = sp.diff(body, arg.entries[b]) + through_qv * dv[b]
+        for sym, (_, grad) in hidden.items():
+            if body.has(sym) and grad[b] != 0:
+                d += sp.diff(body, sym) * grad[b]
+        out.append(d.xreplace(back) if hidden else d)
+    return out
+
+
+def derivative_spec(spec, chart, wrt=None):
+    """The derivative kernel of a value kernel: its outputs (unless the role is in
+    WITHOUT_VALUES) and their Jacobians. chart is None for chart-independent kernels."""
+    role = spec.name[len(chart.prefix):] if chart is not None else spec.name
+    wrt = DIFFERENTIATE[role] if wrt is None else wrt
+    by_name = {a.name: a for a in spec.inputs}
+    inputs = list(spec.inputs)
+    qv_entries, dqv_entries = [], []
+    if "Qv" in by_name:
+        qv = by_name["Qv"]
+        qv_entries = qv.entries
+        dqv_entries = [_derivative_symbol(s) for s in qv_entries]
+        variable = "theta" if chart.name == "paper" else "sigma"
+        dqv = ArrayArg("dQv", dqv_entries, [f"d/d{variable} of Qv[{k}]"
+                                            for k in range(qv.size)])
+        inputs.insert(inputs.index(qv) + 1, dqv)
+    outputs = [] if role in WITHOUT_VALUES else list(spec.outputs)
+    for out in spec.outputs:
+        for name, slots in wrt:
+            arg = by_name[name]
+            slots = tuple(range(arg.size)) if slots is None else slots
+            entries, meanings = [], []
+            for a, e in enumerate(out.entries):
+                grads = _gradient(e, arg, slots, chart, qv_entries, dqv_entries)
+                for b, g in zip(slots, grads):
+                    entries.append(g)
+                    meanings.append(f"d {out.name}[{a}] / d {arg.name}[{b}]")
+            outputs.append(ArrayArg(f"d{out.name}_d{name}", entries, meanings))
+    wrt_text = ", ".join(name if slots is None else f"{name}[{slots[0]}:{slots[-1] + 1}]"
+                         for name, slots in wrt)
+    doc = (f"Derivatives of {spec.name} by {wrt_text}"
+           + ("" if role in WITHOUT_VALUES else ", with the values")
+           + (f" (total derivatives: d/dq includes the chain rule through the integrals, "
+              f"dQv = d Qv / d {'theta' if chart.name == 'paper' else 'sigma'})"
+              if qv_entries else "")
+           + f". d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: {spec.doc}")
+    return KernelSpec(spec.name + "_derivatives", doc, inputs, outputs,
+                      spec.equations + ", differentiated", ["derivatives"] + list(spec.tags))
+
+
+def _series_polynomials(chart_name):
+    """The expanded Taylor polynomials that the series kernels print in Horner form."""
+    if chart_name == "paper":
+        Q = integrals.q_v_series("regularized")
+        return [Q[i, j] for i in range(Q.rows) for j in range(Q.cols)]
+    return charts.integrals_series("bending")
+
+
+def integrals_derivative_spec(spec, chart):
+    """d Qv / d v of an integrals kernel (series or closed form), v its own input.
+
+    The series is differentiated term by term (from the expanded polynomial, then printed in
+    Horner form like the value kernel), the closed form as it is.
+    """
+    (arg,) = spec.inputs
+    (out,) = spec.outputs
+    (v,) = arg.entries
+    series = "series" in spec.name
+    sources = _series_polynomials(chart.name) if series else out.entries
+    entries = []
+    for e in sources:
+        if series:   # term by term (sp.diff on these long polynomials is slow)
+            d = sp.Poly(e, v).diff(v).as_expr()
+            entries.append(sp.horner(d, wrt=v) if d.has(v) else d)
+        else:
+            entries.append(sp.diff(e, v))
+    variable = "theta" if chart.name == "paper" else "sigma"
+    doc = (f"d/d{variable} of {spec.name} (same input): the derivative of every entry of the "
+           f"integrals array. Value kernel: {spec.doc}")
+    return KernelSpec(spec.name + "_derivative", doc, [arg],
+                      [ArrayArg("dQv", entries, [f"d/d{variable} of {m}" for m in out.meanings])],
+                      spec.equations + ", differentiated", ["derivatives", "integrals"])
+
+
+def derivative_specs(value_specs):
+    """The derivative kernels of both charts, from the value kernels' specs."""
+    by_name = {s.name: s for s in value_specs}
+    out = []
+    for chart_name, prefix in CHART_PREFIXES.items():
+        chart = charts.CHARTS[chart_name]
+        for kind in ("series", "closed"):
+            out.append(integrals_derivative_spec(
+                by_name[f"{prefix}segment_integrals_{kind}"], chart))
+        for role in DIFFERENTIATE:
+            out.append(derivative_spec(by_name[prefix + role], chart))
+    for name, wrt in PAYLOAD_DIFFERENTIATE.items():
+        out.append(derivative_spec(by_name[name], None, wrt))
+    return out
+
+
+def with_derivatives(value_specs):
+    """value_specs followed by their derivative kernels (specs.all_specs)."""
+    return list(value_specs) + derivative_specs(value_specs)

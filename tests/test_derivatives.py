@@ -1,0 +1,392 @@
+"""Analytic derivatives of the dynamics (issue 10) against the verified dynamics.
+
+Complex steps cannot pass through the C library, so the reference is a 6th-order central
+difference of the public API (robot.generalized_forces, robot.forward_dynamics), evaluated in
+one batched call per matrix. Agreement: for every column c,
+    max_r |analytic[r, c] - fd[r, c]| <= 1e-7 * scale_c,
+scale_c = the column's magnitude max_r |fd[r, c]| (or the difference quotient's rounding
+level, 1e3 eps max|f| / h_c, if that is larger: a column that is zero to rounding).
+States: random (theta 0.05..2 rad, L within 20 % of L0, random rates), N = 1..4, both
+charts, both mass models, both damping models, both backends; the bending chart also at and
+near straight (theta = 0, 1e-8, 1e-4). Then the identities: dtau/dqdd = H exactly, the
+Hessian of the potential, sym(dtau/dqd) = dH/dt, C = NumPy, batch axes, bad input.
+"""
+import numpy as np
+import pytest
+
+from ccdyn_gen import Robot, Segment
+
+BACKENDS = ("c", "numpy")
+CHARTS = ("paper", "bending")
+MASS_MODELS = ("consistent", "paper")
+DAMPING_MODELS = ("paper", "isotropic")
+TOL = 1e-7
+STENCIL = ((1, 3 / 4), (2, -3 / 20), (3, 1 / 60))   # 6th-order central first derivative
+
+
+def fd_jacobian(f, x, h):
+    """(J, noise): d f / d x by the 6th-order stencil, one batched call of f; noise[c] the
+    rounding level of column c."""
+    n = x.size
+    eye = np.eye(n)
+    X = np.array([x + s * j * h[k] * eye[k] for k in range(n) for j, _ in STENCIL
+                  for s in (1, -1)])
+    F = np.asarray(f(X)).reshape(n, len(STENCIL), 2, -1)
+    J = sum(w * (F[:, a, 0] - F[:, a, 1]) for a, (_, w) in enumerate(STENCIL)) / h[:, None]
+    return J.T, 1e3 * np.finfo(float).eps * np.abs(F).max() / h
+
+
+def column_errors(analytic, fd, noise):
+    scale = np.maximum(np.abs(fd).max(axis=0), noise)
+    return np.abs(analytic - fd).max(axis=0) / scale
+
+
+def assert_columns(analytic, fd_and_noise, what, tol=TOL):
+    err = column_errors(analytic, *fd_and_noise)
+    assert err.max() <= tol, f"{what}: column errors {np.array2string(err, precision=2)}"
+
+
+def steps(robot, q):
+    """FD steps: ~2e-3 of each coordinate's scale (tau is quadratic in qd, linear in tau)."""
+    N = robot.n_segments
+    if robot.coordinates == "paper":
+        scale = np.ravel([[min(q[3 * i], 1.0), q[3 * i + 1], 1.0] for i in range(N)])
+    else:
+        scale = np.ravel([[1.0, 1.0, q[3 * i + 2]] for i in range(N)])
+    return 2e-3 * scale, np.ones(robot.n_dof)
+
+
+def random_state(robot, rng, theta=None):
+    N = robot.n_segments
+    L = 0.24 * rng.uniform(0.8, 1.2, N)
+    th = rng.uniform(0.05, 2.0, N) if theta is None else np.full(N, float(theta))
+    ph = rng.uniform(-np.pi, np.pi, N)
+    if robot.coordinates == "paper":
+        q = np.ravel(np.stack([th, L / th, ph], axis=-1))
+    else:
+        q = np.ravel(np.stack([th * np.cos(ph), th * np.sin(ph), L], axis=-1))
+    return q, rng.normal(size=3 * N), 5.0 * rng.normal(size=3 * N)
+
+
+def make_robot(N, chart, mass_model, damping_model, backend, **options):
+    return Robot.paper(N, coordinates=chart, mass_model=mass_model, damping_model=damping_model,
+                       backend=backend, **options)
+
+
+def check_inverse_dynamics(robot, q, qd, qdd, tol=TOL):
+    dq, dqd, dqdd = robot.inverse_dynamics_derivatives(q, qd, qdd)
+    hq, hqd = steps(robot, q)
+    assert_columns(dq, fd_jacobian(lambda X: robot.generalized_forces(X, qd, qdd), q, hq),
+                   "dtau/dq", tol)
+    assert_columns(dqd, fd_jacobian(lambda X: robot.generalized_forces(q, X, qdd), qd, hqd),
+                   "dtau/dqd", tol)
+    np.testing.assert_array_equal(dqdd, robot.mass_matrix(q))
+
+
+def check_forward_dynamics(robot, q, qd, tau, tol=TOL):
+    dq, dqd, dtau = robot.forward_dynamics_derivatives(q, qd, tau)
+    hq, hqd = steps(robot, q)
+    assert_columns(dq, fd_jacobian(lambda X: robot.forward_dynamics(X, qd, tau), q, hq),
+                   "dqdd/dq", tol)
+    assert_columns(dqd, fd_jacobian(lambda X: robot.forward_dynamics(q, X, tau), qd, hqd),
+                   "dqdd/dqd", tol)
+    assert_columns(dtau, fd_jacobian(lambda X: robot.forward_dynamics(q, qd, X), tau,
+                                     10.0 * hqd), "dqdd/dtau", tol)
+
+
+CASES = [(N, chart, mm, dm) for chart in CHARTS for mm in MASS_MODELS for dm in DAMPING_MODELS
+         for N in (1, 2, 3, 4)]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("N, chart, mass_model, damping_model", CASES)
+def test_derivatives_match_high_order_differences_at_random_states(
+        N, chart, mass_model, damping_model, backend):
+    rng = np.random.default_rng([N, len(chart), len(mass_model), len(damping_model)])
+    payload = dict(tip_mass=0.05, tip_offset=(0.01, -0.02, 0.03)) if N == 2 else {}
+    robot = make_robot(N, chart, mass_model, damping_model, backend, **payload)
+    q, qd, tau = random_state(robot, rng)
+    check_inverse_dynamics(robot, q, qd, robot.forward_dynamics(q, qd, tau))
+    check_forward_dynamics(robot, q, qd, tau)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("theta", [0.0, 1e-8, 1e-4])
+@pytest.mark.parametrize("mass_model", MASS_MODELS)
+def test_bending_chart_at_and_near_straight(theta, mass_model, backend):
+    """Isotropic damping (smooth everywhere); every segment at bending angle theta; the
+    difference quotients cross straight (tx = +-h)."""
+    rng = np.random.default_rng(7)
+    for N in (1, 2, 3):
+        robot = make_robot(N, "bending", mass_model, "isotropic", backend)
+        q, qd, tau = random_state(robot, rng, theta)
+        check_inverse_dynamics(robot, q, qd, robot.forward_dynamics(q, qd, tau))
+        check_forward_dynamics(robot, q, qd, tau)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_paper_damping_at_straight_returns_the_documented_convention(backend):
+    """The bending chart's "paper" damping force contains (tx, ty)/theta: at theta = 0 it is
+    0 for every rate and L, and all its derivatives are returned as 0. So at a straight state
+    the derivatives equal those of the same robot without damping; the columns of the rates
+    and of L are exact derivatives (checked against differences), the tx, ty ones a
+    convention (the force jumps there)."""
+    rng = np.random.default_rng(11)
+    robot = make_robot(2, "bending", "consistent", "paper", backend)
+    undamped = Robot([Segment.paper(damping=0.0)] * 2, coordinates="bending", backend=backend)
+    q, qd, qdd = random_state(robot, rng, 0.0)
+    damped, plain = (r.inverse_dynamics_derivatives(q, qd, qdd) for r in (robot, undamped))
+    for a, b in zip(damped, plain):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14 * np.abs(b).max())
+    dq, dqd, _ = damped
+    hq, hqd = steps(robot, q)
+    assert_columns(dqd, fd_jacobian(lambda X: robot.generalized_forces(q, X, qdd), qd, hqd),
+                   "dtau/dqd at straight")
+    length = np.arange(2, robot.n_dof, 3)
+    J, noise = fd_jacobian(lambda X: robot.generalized_forces(X, qd, qdd), q, hq)
+    assert column_errors(dq[:, length], J[:, length], noise[length]).max() <= TOL
+    assert np.all(np.isfinite(robot.forward_dynamics_derivatives(q, qd, qdd)[0]))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_paper_damping_close_to_straight(backend):
+    """theta > 0 small: the exact derivatives of the force that turns with (tx, ty)/theta
+    (steps well below theta)."""
+    rng = np.random.default_rng(5)
+    robot = make_robot(2, "bending", "consistent", "paper", backend)
+    q, qd, qdd = random_state(robot, rng, 0.05)
+    dq, _, _ = robot.inverse_dynamics_derivatives(q, qd, qdd)
+    hq = 2e-3 * np.ravel([[0.05, 0.05, q[3 * i + 2]] for i in range(2)])
+    assert_columns(dq, fd_jacobian(lambda X: robot.generalized_forces(X, qd, qdd), q, hq),
+                   "dtau/dq, paper damping, theta = 0.05")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("chart", CHARTS)
+def test_static_derivative_is_the_hessian_of_the_potential(chart, backend):
+    """Consistent mass, qd = qdd = 0: tau = dV/dq (V from robot.energy), so dtau/dq is the
+    Hessian of V: symmetric, and the gradient itself matches the energy's differences."""
+    rng = np.random.default_rng(3)
+    robot = make_robot(3, chart, "consistent", "paper", backend,
+                       tip_mass=0.1, tip_offset=(0.0, 0.02, 0.01))
+    q, _, _ = random_state(robot, rng)
+    zero = np.zeros(robot.n_dof)
+    dq, _, _ = robot.inverse_dynamics_derivatives(q, zero, zero)
+    scale = np.abs(dq).max(axis=0)
+    asym = np.abs(dq - dq.T) / np.maximum(scale[:, None], scale[None, :])
+    assert asym.max() <= 1e-10
+    hq, _ = steps(robot, q)
+    grad = fd_jacobian(lambda X: robot.energy(X, np.zeros_like(X))[1][..., None], q, hq)
+    assert_columns(robot.generalized_forces(q, zero, zero)[None, :], grad, "dV/dq = tau(q, 0, 0)")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("chart", CHARTS)
+def test_rate_derivative_is_consistent_with_the_kinetic_energy(chart, backend):
+    """Lagrange, no damping: dtau/dqd + dtau/dqd^T = 2 dH/dt = 2 sum_k dH/dq_k qd_k (the other
+    terms of dtau/dqd are antisymmetric), and dtau/dqdd = H."""
+    rng = np.random.default_rng(4)
+    robot = Robot([Segment.paper(damping=0.0)] * 2, coordinates=chart, backend=backend)
+    q, qd, qdd = random_state(robot, rng)
+    _, dqd, H = robot.inverse_dynamics_derivatives(q, qd, qdd)
+    Hdot, noise = fd_jacobian(lambda s: robot.mass_matrix(q + s[:, :1] * qd).reshape(len(s), -1),
+                              np.zeros(1), np.array([1e-3]))
+    Hdot = Hdot.reshape(H.shape)
+    np.testing.assert_allclose(dqd + dqd.T, 2 * Hdot, rtol=0, atol=1e-8 * np.abs(Hdot).max())
+    np.testing.assert_array_equal(H, robot.mass_matrix(q))
+
+
+@pytest.mark.parametrize("chart", CHARTS)
+def test_c_and_numpy_agree(chart):
+    rng = np.random.default_rng(9)
+    for mm in MASS_MODELS:
+        for dm in DAMPING_MODELS:
+            rc = make_robot(3, chart, mm, dm, "c", tip_mass=0.02, tip_offset=(0.01, 0, 0))
+            rn = rc.with_options(backend="numpy")
+            states = [random_state(rc, rng) for _ in range(4)]
+            q, qd, x = (np.array([s[k] for s in states]) for k in range(3))
+            for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
+                for a, b in zip(getattr(rc, name)(q, qd, x), getattr(rn, name)(q, qd, x)):
+                    scale = np.abs(a).max(axis=-2, keepdims=True)
+                    assert (np.abs(a - b) / scale).max() <= 1e-10, (mm, dm, name)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_batch_axes_broadcast_like_the_dynamics(backend):
+    rng = np.random.default_rng(2)
+    robot = make_robot(2, "bending", "consistent", "isotropic", backend)
+    q = np.array([random_state(robot, rng)[0] for _ in range(3)]).reshape(3, 1, 6)
+    qd = rng.normal(size=(2, 6))
+    x = rng.normal(size=6)
+    for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
+        out = getattr(robot, name)(q, qd, x)
+        assert [o.shape for o in out] == [(3, 2, 6, 6)] * 3
+        for a in range(3):
+            for b in range(2):
+                one = getattr(robot, name)(q[a, 0], qd[b], x)
+                for o, ref in zip(out, one):
+                    np.testing.assert_allclose(o[a, b], ref, rtol=1e-14, atol=1e-14 *
+                                               np.abs(ref).max())
+    A, B = robot.linearize(q, qd, x)
+    assert A.shape == (3, 2, 12, 12) and B.shape == (3, 2, 12, 6)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_linearize_is_the_jacobian_of_the_state_equation(backend):
+    rng = np.random.default_rng(8)
+    robot = make_robot(2, "paper", "consistent", "paper", backend)
+    q, qd, tau = random_state(robot, rng)
+    n = robot.n_dof
+    A, B = robot.linearize(q, qd, tau)
+
+    def f(x, u):
+        return np.concatenate([x[..., n:], robot.forward_dynamics(x[..., :n], x[..., n:], u)],
+                              axis=-1)
+    x = np.concatenate([q, qd])
+    hq, hqd = steps(robot, q)
+    assert_columns(A, fd_jacobian(lambda X: f(X, tau), x, np.concatenate([hq, hqd])), "A")
+    assert_columns(B, fd_jacobian(lambda U: f(np.broadcast_to(x, U.shape[:-1] + x.shape), U),
+                                  tau, 10.0 * hqd), "B")
+    np.testing.assert_array_equal(A[:n, :n], 0.0)
+    np.testing.assert_array_equal(A[:n, n:], np.eye(n))
+    np.testing.assert_array_equal(B[:n], 0.0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sections_of_several_arcs(backend):
+    """A section of k arcs has 3 actuators for 3k coordinates: d qdd / d tau_act is 3N x 3S."""
+    rng = np.random.default_rng(6)
+    robot = Robot([Segment.paper()] * 2, arcs=(2, 1), coordinates="bending", backend=backend)
+    q, qd, _ = random_state(robot, rng)
+    tau = rng.normal(size=robot.n_actuators)
+    dq, dqd, dtau = robot.forward_dynamics_derivatives(q, qd, tau)
+    assert dq.shape == (9, 9) and dtau.shape == (9, 6)
+    assert_columns(dtau, fd_jacobian(lambda X: robot.forward_dynamics(q, qd, X), tau,
+                                     np.full(6, 10.0)), "dqdd/dtau_act")
+    hq, _ = steps(robot, q)
+    assert_columns(dq, fd_jacobian(lambda X: robot.forward_dynamics(X, qd, tau), q, hq),
+                   "dqdd/dq")
+    A, B = robot.linearize(q, qd, tau)
+    assert A.shape == (18, 18) and B.shape == (18, 6)
+
+
+BAD_INPUTS = [
+    ("theta <= 0", lambda q: q * np.array([0.0, 1, 1, 1, 1, 1])),
+    ("r < 0", lambda q: q * np.array([1, -1.0, 1, 1, 1, 1])),
+    ("nan", lambda q: q + np.array([0, 0, np.nan, 0, 0, 0])),
+    ("inf", lambda q: q + np.array([0, 0, 0, np.inf, 0, 0])),
+    ("wrong shape", lambda q: q[:5]),
+    ("complex", lambda q: q.astype(complex)),
+    ("string", lambda q: "q"),
+    ("ragged", lambda q: [[1.0, 2.0], [3.0]]),
+]
+
+
+def _error(fn, *args):
+    try:
+        fn(*args)
+    except Exception as exc:  # noqa: BLE001 - the exception itself is what is compared
+        return type(exc), str(exc)
+    return None
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("label, corrupt", BAD_INPUTS, ids=[b[0] for b in BAD_INPUTS])
+def test_bad_input_raises_the_same_errors_as_the_dynamics(label, corrupt, backend):
+    robot = Robot.paper(backend=backend)
+    q = robot.state_from_curvature(0.13, -np.pi / 2)
+    ok = np.zeros(6)
+    for argument in range(1 if label in ("theta <= 0", "r < 0") else 3):
+        args = [q, ok, ok]
+        args[argument] = corrupt(args[argument])
+        want = _error(robot.generalized_forces, *args)
+        assert want is not None and want[0] in (ValueError, TypeError), label
+        assert _error(robot.inverse_dynamics_derivatives, *args) == want, (label, argument)
+        fd = _error(robot.forward_dynamics, *args)
+        for fn in (robot.forward_dynamics_derivatives, robot.linearize):
+            got = _error(fn, *args)
+            assert got is not None and got[0] is fd[0], (label, argument, got, fd)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_mass_matrix_that_is_not_positive_definite_raises_linalgerror(backend):
+    robot = Robot.paper(backend=backend)
+    q = np.array([1e-9, 0.24e9, 0.3, 0.0312, 7.7, -1.5])
+    with pytest.raises(np.linalg.LinAlgError), pytest.warns(RuntimeWarning):
+        robot.forward_dynamics(q, np.zeros(6), np.zeros(6))
+    with pytest.raises(np.linalg.LinAlgError, match="forward dynamics derivatives"):
+        robot.forward_dynamics_derivatives(q, np.zeros(6), np.zeros(6))
+
+
+def test_c_entry_points_check_sizes_flags_and_states():
+    from ccdyn_gen.backends import load_c_library
+    ffi, lib = load_c_library()
+    robot = Robot.paper(backend="c")
+    p = robot.params.copy()
+    n, N = 6, 2
+    work = ffi.new("double[]", lib.ccdyn_derivatives_work_size(N))
+    out = ffi.new("double[]", 3 * n * n)
+    q = ffi.new("double[]", list(robot.state_from_curvature(0.13, -np.pi / 2)))
+    z = ffi.new("double[]", n)
+
+    def call(fn, p_, n_segments=N, n_batch=1, q_=q, tail=()):
+        pp = ffi.new("double[]", list(p_))
+        return fn(n_segments, n_batch, q_, z, z, pp, work, out, *tail)
+
+    OK, SIZE, STATE, PARAM = 0, -1, -2, -6   # ccdyn.h's status codes
+    assert lib.ccdyn_derivatives_work_size(0) == SIZE
+    for fn, tail in ((lib.ccdyn_inverse_dynamics_derivatives, ()),
+                     (lib.ccdyn_forward_dynamics_derivatives, (ffi.NULL,))):
+        assert call(fn, p, tail=tail) == OK
+        assert call(fn, p, n_batch=0, tail=tail) == OK
+        assert call(fn, p, n_segments=0, tail=tail) == SIZE
+        assert call(fn, p, n_batch=-1, tail=tail) == SIZE
+        bad = p.copy()
+        bad[16] = 2.0
+        assert call(fn, bad, tail=tail) == PARAM
+        bad = p.copy()
+        bad[0] = np.nan
+        assert call(fn, bad, tail=tail) == STATE
+        straight = ffi.new("double[]", [0.0, 1, 0, 0.1, 1, 0])
+        assert call(fn, p, q_=straight, tail=tail) == STATE
+
+
+REFERENCE_CASES = [(1, "paper", "consistent", "paper", None),
+                   (1, "paper", "paper", "isotropic", None),
+                   (1, "bending", "consistent", "paper", None),
+                   (1, "bending", "paper", "isotropic", 0.0),
+                   (2, "paper", "consistent", "isotropic", None)]
+
+
+@pytest.mark.parametrize("N, chart, mass_model, damping_model, theta", REFERENCE_CASES)
+def test_derivatives_match_the_independent_high_precision_reference(
+        N, chart, mass_model, damping_model, theta):
+    """The 30-digit mpmath reference (tests/reference.py: slice positions only, no code
+    shared with ccdyn), differentiated by central differences at 60-digit working precision
+    (h = 1e-12, truncation ~1e-24): d tau/dq and d tau/dqd agree to 1e-12 per column, well
+    beyond what float64 differences of the dynamics can resolve."""
+    from mpmath import mp, mpf
+
+    from . import reference as ref
+    rng = np.random.default_rng([N, len(chart), len(mass_model)])
+    robot = make_robot(N, chart, mass_model, damping_model, "c")
+    model = ref.paper_model(N, coordinates=chart, mass_model=mass_model,
+                            damping_model=damping_model)
+    q, qd, tau = random_state(robot, rng, theta)
+    qdd = robot.forward_dynamics(q, qd, tau)
+    dq, dqd, _ = robot.inverse_dynamics_derivatives(q, qd, qdd)
+    n = robot.n_dof
+    with mp.workdps(60):
+        h = mpf("1e-12")
+        x = [[mpf(float(v)) for v in a] for a in (q, qd, qdd)]
+        for which, analytic in ((0, dq), (1, dqd)):
+            J = np.empty((n, n))
+            for k in range(n):
+                plus, minus = [list(a) for a in x], [list(a) for a in x]
+                plus[which][k] += h
+                minus[which][k] -= h
+                fp = ref.reference_all(model, *plus, dps=30, raw=True)["tau_load"]
+                fm = ref.reference_all(model, *minus, dps=30, raw=True)["tau_load"]
+                J[:, k] = [float((fp[r] - fm[r]) / (2 * h)) for r in range(n)]
+            err = column_errors(analytic, J, np.full(n, 1e-300))
+            assert err.max() <= 1e-12, (which, err)
