@@ -168,6 +168,18 @@ def _find_extension(directory, module_name):
     return None
 
 
+def install_build(built, build_dir, target):
+    """Move the built file into the cache directory `target` atomically: stage it in
+    build_dir/final, then one rename (another process may have won the race: keep its)."""
+    staging = Path(build_dir) / "final"
+    staging.mkdir()
+    shutil.copy2(built, staging / Path(built).name)
+    try:
+        os.rename(staging, target)
+    except OSError:  # another process won the race: use its build
+        pass
+
+
 def build_c_extension(verbose=False):
     """Compile (if not cached) and return the path of the cffi extension module."""
     module_name = f"_ccdyn_c_{source_hash()}"
@@ -199,13 +211,7 @@ def build_c_extension(verbose=False):
         except Exception as exc:  # distutils CompileError, LinkError, ...
             raise BackendUnavailable(f"compiling the C kernels failed: {exc}\n{log.getvalue()}"
                                      ) from None
-        staging = build / "final"
-        staging.mkdir()
-        shutil.copy2(built, staging / built.name)
-        try:
-            os.rename(staging, target)
-        except OSError:  # another process won the race: use its build
-            pass
+        install_build(built, build, target)
     finally:
         shutil.rmtree(build, ignore_errors=True)
     found = _find_extension(target, module_name)
@@ -251,13 +257,7 @@ def build_fast_extension():
         run = subprocess.run(cmd, capture_output=True, text=True)
         if run.returncode != 0:
             raise BackendUnavailable(f"compiling the fast entry failed:\n{run.stderr}")
-        staging = build / "final"
-        staging.mkdir()
-        os.rename(out, staging / path.name)
-        try:
-            os.rename(staging, target)
-        except OSError:  # another process won the race
-            pass
+        install_build(out, build, target)
     finally:
         shutil.rmtree(build, ignore_errors=True)
     return path

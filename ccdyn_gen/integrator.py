@@ -31,7 +31,6 @@ every C call, so :func:`integrate_batch` runs the states on all cores with Pytho
 import contextlib
 import ctypes
 import hashlib
-import importlib.machinery
 import importlib.util
 import math
 import os
@@ -184,14 +183,6 @@ def build_key(libraries=None):
     return h.hexdigest()[:16]
 
 
-def _find_extension(directory, module_name):
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        candidate = directory / (module_name + suffix)
-        if candidate.exists():
-            return candidate
-    return None
-
-
 def _flush_std():
     for stream in (sys.stdout, sys.stderr):
         try:
@@ -232,7 +223,7 @@ def build_integrator(verbose=False):
     _check_wheel_config(_wheel_config())
     module_name = f"_ccdyn_cvode_{build_key(libraries)}"
     target = backends.cache_dir() / module_name
-    found = _find_extension(target, module_name)
+    found = backends._find_extension(target, module_name)
     if found:
         return module_name, found, libraries
     try:
@@ -262,16 +253,10 @@ def build_integrator(verbose=False):
                                         f"{output}") from None
         if verbose and log.exists():
             sys.stderr.write(log.read_text(errors="replace"))
-        staging = build / "final"
-        staging.mkdir()
-        shutil.copy2(built, staging / built.name)
-        try:
-            os.rename(staging, target)
-        except OSError:  # another process won the race: use its build
-            pass
+        backends.install_build(built, build, target)
     finally:
         shutil.rmtree(build, ignore_errors=True)
-    found = _find_extension(target, module_name)
+    found = backends._find_extension(target, module_name)
     if not found:
         raise IntegratorUnavailable(f"the compiled extension is missing from {target}")
     return module_name, found, libraries
