@@ -132,6 +132,11 @@ def c_headers():
     return [CSRC / "ccdyn.h", CSRC / "ccdyn_derivatives.h", ccdyn_kernels.C_HEADER]
 
 
+def c_private_headers():
+    """Headers the library's C files share among themselves (hashed, not declared to cffi)."""
+    return [CSRC / "ccdyn_internal.h"]
+
+
 def cache_dir():
     root = os.environ.get("CCDYN_CACHE_DIR")
     if root:
@@ -148,7 +153,7 @@ def _cdef_from_header(text):
 
 def source_hash():
     h = hashlib.sha256()
-    for path in c_headers() + c_sources():
+    for path in c_headers() + c_private_headers() + c_sources():
         h.update(path.read_bytes())
     h.update(" ".join(COMPILE_ARGS).encode())
     h.update(sys.version.encode())

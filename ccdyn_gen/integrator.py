@@ -166,8 +166,9 @@ def build_key(libraries=None):
     """The cache key: sources, flags, Python, cffi and the SUNDIALS library files."""
     libraries = sundials_libraries() if libraries is None else libraries
     h = hashlib.sha256()
-    for path in list(backends.c_headers()) + list(backends.c_sources()) + [CVODE_HEADER,
-                                                                             CVODE_SOURCE]:
+    sources = (list(backends.c_headers()) + list(backends.c_private_headers())
+               + list(backends.c_sources()) + [CVODE_HEADER, CVODE_SOURCE])
+    for path in sources:
         h.update(Path(path).read_bytes())
     h.update(" ".join(backends.COMPILE_ARGS).encode())
     h.update(sys.version.encode())

@@ -42,9 +42,9 @@ class PrintedKernel:
 
 
 def print_kernel(spec, target):
-    exprs = [e for out in spec.outputs for e in out.entries]
-    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     printer = printing.printer_for(spec, target)
+    exprs = printer.prepare([e for out in spec.outputs for e in out.entries], spec.tags)
+    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     temporaries = [(str(sym), printer.doprint(expr)) for sym, expr in temps]
     assignments, k = [], 0
     for out in spec.outputs:
@@ -71,9 +71,11 @@ def render_all(kernel_specs, latex_terms):
         "charts": [
             {"name": "paper", "prefix": "", "switch_variable": "theta",
              "series_switch": repr(float(integrals.SERIES_SWITCH)),
+             "series_levels": [repr(float(sw)) for sw, _ in specs.paper_series_levels()],
              "integrals": by_name["segment_integrals_series"].outputs[0].size},
             {"name": "bending", "prefix": "bending_", "switch_variable": "theta",
              "series_switch": repr(float(charts.SERIES_SWITCH)),
+             "series_levels": [repr(float(sw)) for sw, _ in specs.bending_series_levels()],
              "integrals": by_name["bending_segment_integrals_series"].outputs[0].size},
         ],
         "segment_parameters": specs.SEGMENT_PARAMETER_NAMES,

@@ -3,6 +3,7 @@
 Symbols are mapped to array slots (``q[0]`` in C, ``q[..., 0]`` in NumPy) inside the printer,
 from the :class:`~.specs.KernelSpec` inputs; nothing is string-replaced afterwards.
 """
+import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import precedence
@@ -19,8 +20,42 @@ def slot_map(spec, style):
     return slots
 
 
+def _expand_shifted_trig(expr):
+    """sin(u + c), cos(u + c) with c a number -> angle addition: sin u, cos u times constants."""
+    def shifted(e):
+        return (isinstance(e, (sp.sin, sp.cos)) and e.args[0].is_Add
+                and any(t.is_number for t in e.args[0].args))
+
+    def expand(e):
+        arg = e.args[0]
+        const = sp.Add(*[t for t in arg.args if t.is_number])
+        s, c = sp.sin(arg - const), sp.cos(arg - const)
+        if isinstance(e, sp.sin):
+            return s * sp.cos(const) + c * sp.sin(const)
+        return c * sp.cos(const) - s * sp.sin(const)
+
+    return expr.replace(shifted, expand)
+
+
+def _half_angles(exprs):
+    """Where both u and u/2 are trigonometric arguments: sin u = 2 sin(u/2) cos(u/2) and
+    cos u = 1 - 2 sin(u/2)^2 (no cancellation), so u/2 is the only angle evaluated."""
+    args = {e.args[0] for x in exprs for e in x.atoms(sp.sin, sp.cos)}
+    rules = {}
+    for u in args:
+        if u / 2 in args:
+            half = u / 2
+            rules[sp.sin(u)] = 2 * sp.sin(half) * sp.cos(half)
+            rules[sp.cos(u)] = 1 - 2 * sp.sin(half) ** 2
+    return [x.xreplace(rules) if rules else x for x in exprs]
+
+
 class _SlotMixin:
     """Prints input symbols as array slots; small integer powers as products."""
+
+    def prepare(self, exprs, tags):
+        """The expressions as this target prints them best (before common subexpressions)."""
+        return list(exprs)
 
     def __init__(self, slots, settings=None):
         super().__init__(settings or {})
@@ -31,19 +66,30 @@ class _SlotMixin:
             return self._slots[expr]
         return super()._print_Symbol(expr)
 
+    _product_powers = 4
+
     def _print_Pow(self, expr):
         base, exponent = expr.as_base_exp()
-        if exponent.is_Integer and 2 <= exponent <= 4:
+        if exponent.is_Integer and 2 <= exponent <= self._product_powers:
             factor = self.parenthesize(base, precedence(expr))
             return "(" + "*".join([factor] * int(exponent)) + ")"
-        if exponent.is_Integer and -4 <= exponent <= -1:
+        if exponent.is_Integer and -self._product_powers <= exponent <= -1:
             return f"({self._one}/{self._print(base ** -exponent)})"
         return super()._print_Pow(expr)
 
 
 class KernelCPrinter(_SlotMixin, C99CodePrinter):
-    """C99 with array slots, no M_PI (not ISO C), and products for small powers."""
+    """C99 with array slots, no M_PI (not ISO C), and products for integer powers up to 16
+    (a libm pow call costs more than the multiplications)."""
     _one = "1.0"
+    _product_powers = 16
+
+    def prepare(self, exprs, tags):
+        """Fewer libm calls in the kinematic kernels: shifted angles by angle addition, whole
+        angles from half angles. The integrals (closed forms that cancel) stay as derived."""
+        if "integrals" in tags:
+            return list(exprs)
+        return _half_angles([_expand_shifted_trig(e) for e in exprs])
 
     def _print_UnitDirection(self, expr):
         t, s = (self._print(a) for a in expr.args)

@@ -4,11 +4,13 @@ Templates read only these objects. Every input and output is a flat array of dou
 ``meanings`` say what each index holds and end up as comments in the generated files.
 """
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import List
 
 import sympy as sp
 
 from . import charts, integrals, kinematics, loads
+from . import series as series_levels
 from . import symbols as S
 from .symbols import (accel, alpha, gvec, m, omega, q, qd, qdd, segment_parameters,
                       SEGMENT_PARAMETER_NAMES, sigma, theta, x)
@@ -83,7 +85,32 @@ def integrals_specs():
                    f"{integrals.SERIES_ORDER}: use for theta < {integrals.SERIES_SWITCH}.",
                    [ARG_THETA], [ArrayArg("Qv", series, ARG_QV.meanings)], "Eq. 18, 29",
                    ["integrals"]),
-    ]
+    ] + [KernelSpec(f"segment_integrals_series_{k}", doc + f" Taylor series to theta^{order}: "
+                    f"use for theta < {switch} (the order that reaches the last bit there).",
+                    [ARG_THETA], [ArrayArg("Qv", _truncated(_flat(integrals.q_v_series("regularized")),
+                                                         theta, order),
+                                           ARG_QV.meanings)], "Eq. 18, 29", ["integrals"])
+         for k, (switch, order) in enumerate(paper_series_levels())]
+
+
+def _truncated(polynomials, variable, order):
+    return [sp.horner(t, wrt=variable) if t.has(variable) else t
+            for t in (series_levels.truncate(sp.expand(e), variable, order)
+                      for e in polynomials)]
+
+
+@lru_cache(maxsize=None)
+def paper_series_levels():
+    """[(switch, order)]: the paper chart's shorter series kernels, theta < switch."""
+    return series_levels.levels(_flat(integrals.q_v_series("regularized")), theta,
+                                integrals.SERIES_LEVELS)
+
+
+@lru_cache(maxsize=None)
+def bending_series_levels():
+    """[(switch, order)]: the bending chart's shorter series kernels, theta < switch."""
+    return series_levels.levels(charts.integrals_series("bending"), sigma,
+                                charts.SERIES_LEVELS, lambda t: t ** 2)
 
 
 def kinematics_specs():
@@ -222,7 +249,13 @@ def bending_specs():
                    f"{charts.SERIES_ORDER}: use for theta < {charts.SERIES_SWITCH}.", [series_in],
                    [ArrayArg("Qv", series, arg_qv.meanings)], "Eq. 18 in the bending chart",
                    ["integrals"]),
-    ] + chart_kinematics_specs(chart, arg_qv)
+    ] + [KernelSpec(f"bending_segment_integrals_series_{k}", doc + f" Taylor series to sigma^"
+                    f"{order}: use for theta < {switch} (the order that reaches the last bit "
+                    "there).", [series_in],
+                    [ArrayArg("Qv", _truncated(charts.integrals_series("bending"), sigma, order),
+                              arg_qv.meanings)], "Eq. 18 in the bending chart", ["integrals"])
+         for k, (switch, order) in enumerate(bending_series_levels())]
+      + chart_kinematics_specs(chart, arg_qv)
       + chart_load_specs(chart, arg_qv, charts.inertia_extended_force("bending", Q),
                          charts.extended_mass_matrix("bending", Q),
                          charts.centroid_offset("bending", Q))
@@ -283,7 +316,45 @@ def payload_specs():
     ]
 
 
+def fused_spec(name, doc, parts, tags):
+    """One kernel computing the outputs of several (same inputs where they share a name), so
+    that one common-subexpression pass shares their trigonometry and products."""
+    inputs, by_name = [], {}
+    for part in parts:
+        for arg in part.inputs:
+            if arg.name in by_name:
+                assert by_name[arg.name].entries == arg.entries, (name, arg.name)
+                continue
+            by_name[arg.name] = arg
+            inputs.append(arg)
+    outputs = [out for part in parts for out in part.outputs]
+    assert len({out.name for out in outputs}) == len(outputs), name
+    return KernelSpec(name, doc + " Fuses " + ", ".join(p.name for p in parts) + ".", inputs,
+                      outputs, "; ".join(p.equations for p in parts), tags)
+
+
+FORWARD_PARTS = ("segment_inertia", "segment_frame", "segment_tip_motion")
+
+
+def forward_specs(value_specs):
+    """Per chart, the forward pass of one segment in one kernel (what ccdyn.c calls)."""
+    by_name = {s.name: s for s in value_specs}
+    out = []
+    for prefix in ("", "bending_"):
+        forward = [by_name[prefix + part] for part in FORWARD_PARTS]
+        out += [fused_spec(prefix + "segment_forward",
+                           "Forward pass of Algorithm 1 for one segment: its extended inertia "
+                           "force, its tip frame and the tip frame's motion.", forward,
+                           ["forward"]),
+                fused_spec(prefix + "segment_forward_mass",
+                           "Forward pass of Algorithm 1 for one segment and its extended mass "
+                           "matrix (what forward dynamics needs).",
+                           forward + [by_name[prefix + "segment_mass"]], ["forward"])]
+    return out
+
+
 def all_specs():
     from .derivatives import with_derivatives   # issue 10: the derivative kernels, appended
-    return with_derivatives(integrals_specs() + kinematics_specs() + load_specs()
-                            + paper_form_specs() + bending_specs() + payload_specs())
+    values = (integrals_specs() + kinematics_specs() + load_specs() + paper_form_specs()
+              + bending_specs() + payload_specs())
+    return with_derivatives(values + forward_specs(values))

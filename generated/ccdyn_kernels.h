@@ -13,12 +13,23 @@
 /* paper chart: integrals array of 45 doubles; Taylor series below theta = 1.0 */
 #define CCDYN_PAPER_INTEGRALS 45
 #define CCDYN_PAPER_SERIES_SWITCH 1.0
+/* shorter series kernels segment_integrals_series_<k> for theta below these */
+#define CCDYN_PAPER_SERIES_LEVELS 2
+#define CCDYN_PAPER_SERIES_SWITCH_0 0.25
+#define CCDYN_PAPER_SERIES_SWITCH_1 0.5
 /* bending chart: integrals array of 41 doubles; Taylor series below theta = 2.0 */
 #define CCDYN_BENDING_INTEGRALS 41
 #define CCDYN_BENDING_SERIES_SWITCH 2.0
+/* shorter series kernels bending_segment_integrals_series_<k> for theta below these */
+#define CCDYN_BENDING_SERIES_LEVELS 3
+#define CCDYN_BENDING_SERIES_SWITCH_0 0.25
+#define CCDYN_BENDING_SERIES_SWITCH_1 0.5
+#define CCDYN_BENDING_SERIES_SWITCH_2 1.0
 
 void ccdyn_segment_integrals_closed(const double *q, double *Qv);
 void ccdyn_segment_integrals_series(const double *q, double *Qv);
+void ccdyn_segment_integrals_series_0(const double *q, double *Qv);
+void ccdyn_segment_integrals_series_1(const double *q, double *Qv);
 void ccdyn_segment_frame(const double *q, const double *Qv, double *rotation, double *offset,
     double *jacobian);
 void ccdyn_segment_tip_motion(const double *q, const double *qd, const double *qdd, const
@@ -32,6 +43,9 @@ void ccdyn_segment_potential(const double *q, const double *Qv, const double *m,
     *g, const double *p, double *energy);
 void ccdyn_bending_segment_integrals_closed(const double *q, double *Qv);
 void ccdyn_bending_segment_integrals_series(const double *q, double *Qv);
+void ccdyn_bending_segment_integrals_series_0(const double *q, double *Qv);
+void ccdyn_bending_segment_integrals_series_1(const double *q, double *Qv);
+void ccdyn_bending_segment_integrals_series_2(const double *q, double *Qv);
 void ccdyn_bending_segment_frame(const double *q, const double *Qv, double *rotation, double
     *offset, double *jacobian);
 void ccdyn_bending_segment_tip_motion(const double *q, const double *qd, const double *qdd,
@@ -48,6 +62,18 @@ void ccdyn_bending_segment_potential(const double *q, const double *Qv, const do
 void ccdyn_payload_inertia(const double *tip, const double *payload, double *wrench);
 void ccdyn_payload_mass(const double *payload, double *mass);
 void ccdyn_payload_potential(const double *payload, const double *g, double *energy);
+void ccdyn_segment_forward(const double *q, const double *qd, const double *qdd, const double
+    *base, const double *Qv, const double *m, double *force, double *rotation, double *offset,
+    double *jacobian, double *motion);
+void ccdyn_segment_forward_mass(const double *q, const double *qd, const double *qdd, const
+    double *base, const double *Qv, const double *m, double *force, double *rotation, double
+    *offset, double *jacobian, double *motion, double *mass);
+void ccdyn_bending_segment_forward(const double *q, const double *qd, const double *qdd, const
+    double *base, const double *Qv, const double *m, double *force, double *rotation, double
+    *offset, double *jacobian, double *motion);
+void ccdyn_bending_segment_forward_mass(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *m, double *force, double *rotation, double
+    *offset, double *jacobian, double *motion, double *mass);
 void ccdyn_segment_integrals_series_derivative(const double *q, double *dQv);
 void ccdyn_segment_integrals_closed_derivative(const double *q, double *dQv);
 void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const double *qdd,

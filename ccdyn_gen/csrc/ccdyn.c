@@ -7,14 +7,21 @@
 #include <math.h>
 #include <string.h>
 #include "ccdyn.h"
+#include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
 #define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
 #define SEGMENT_PARAMS CCDYN_SEGMENT_PARAMS
 #define MAX_INTEGRALS 64
 /* per-segment scratch: extended force (9), R_rel (9), tip offset (3), tip Jacobian (18),
-   integrals (MAX_INTEGRALS): what the forward pass leaves for the mass matrix to reuse */
-#define SEG_WORK (39 + MAX_INTEGRALS)
+   integrals (MAX_INTEGRALS): what the forward pass leaves for the mass matrix to reuse; then
+   the extended mass matrix K (81) */
+#define SEG_R 9
+#define SEG_D 18
+#define SEG_J 21
+#define SEG_QV 39
+#define SEG_K (SEG_QV + MAX_INTEGRALS)
+#define SEG_WORK (SEG_K + 81)
 
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
@@ -22,8 +29,13 @@ typedef struct {
     int (*state_ok)(const double *qi);
     double (*arc_length)(const double *qi);
     void (*integrals)(const double *qi, double *Qv);
-    void (*inertia)(const double *q, const double *qd, const double *qdd, const double *base,
-                    const double *Qv, const double *m, double *force);
+    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
+                    const double *Qv, const double *m, double *force, double *rotation,
+                    double *offset, double *jacobian, double *motion);
+    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m, double *force,
+                         double *rotation, double *offset, double *jacobian, double *motion,
+                         double *mass);
     void (*mass)(const double *q, const double *Qv, const double *m, double *K);
     void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
                   double *jacobian);
@@ -43,9 +55,18 @@ static int paper_state_ok(const double *qi)
 
 static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
 
+#if CCDYN_PAPER_SERIES_LEVELS != 2 || CCDYN_BENDING_SERIES_LEVELS != 3
+#error "the integrals dispatch below expects 2 (paper) and 3 (bending) shorter series kernels"
+#endif
+
+/* the shortest series that reaches the last bit at this theta (derive/series.py) */
 static void paper_integrals(const double *qi, double *Qv)
 {
-    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
+    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_0)
+        ccdyn_segment_integrals_series_0(qi, Qv);
+    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_1)
+        ccdyn_segment_integrals_series_1(qi, Qv);
+    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
         ccdyn_segment_integrals_series(qi, Qv);
     else
         ccdyn_segment_integrals_closed(qi, Qv);
@@ -62,7 +83,13 @@ static double bending_arc_length(const double *qi) { return qi[2]; }
 static void bending_integrals(const double *qi, double *Qv)
 {
     double sigma = qi[0] * qi[0] + qi[1] * qi[1];
-    if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
+    if (sigma < CCDYN_BENDING_SERIES_SWITCH_0 * CCDYN_BENDING_SERIES_SWITCH_0) {
+        ccdyn_bending_segment_integrals_series_0(&sigma, Qv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_1 * CCDYN_BENDING_SERIES_SWITCH_1) {
+        ccdyn_bending_segment_integrals_series_1(&sigma, Qv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_2 * CCDYN_BENDING_SERIES_SWITCH_2) {
+        ccdyn_bending_segment_integrals_series_2(&sigma, Qv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
         ccdyn_bending_segment_integrals_series(&sigma, Qv);
     } else {
         double theta = sqrt(sigma);
@@ -71,16 +98,23 @@ static void bending_integrals(const double *qi, double *Qv)
 }
 
 static const chart_t CHARTS[2] = {
-    {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_inertia,
+    {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_forward,
+     ccdyn_segment_forward_mass,
      ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_tip_motion, ccdyn_segment_elastic,
      ccdyn_segment_actuation, ccdyn_segment_potential},
-    {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_inertia,
+    {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_forward,
+     ccdyn_bending_segment_forward_mass,
      ccdyn_bending_segment_mass, ccdyn_bending_segment_frame, ccdyn_bending_segment_tip_motion,
      ccdyn_bending_segment_elastic, ccdyn_bending_segment_actuation,
      ccdyn_bending_segment_potential},
 };
 
 static const chart_t *chart_of(const double *p) { return &CHARTS[p[CCDYN_P_CHART] != 0.0]; }
+
+void ccdyn_chart_integrals(int chart, const double *qi, double *Qv)
+{
+    CHARTS[chart != 0].integrals(qi, Qv);
+}
 
 /* ---- recursion (Algorithm 1) ------------------------------------------------------------ */
 
@@ -141,10 +175,14 @@ static void cross(const double *u, const double *v, double *out)
    angular acceleration and base-point acceleration, 9) and a world-frame wrench
    tip_wrench (NULL: none; else force and moment at the tip point, 6) on the robot, which
    enters as -J_tip^T w. The tip payload (tip_params) rides on the tip frame's motion. */
+#define WITH_GRAVITY 1   /* inertial_forces flags */
+#define WITH_MASS 2      /* also leave each segment's extended mass matrix K in work */
+
 static void inertial_forces(int N, const double *q, const double *qd, const double *qdd,
-                            const double *p, int with_gravity, const double *base_motion,
+                            const double *p, int flags, const double *base_motion,
                             const double *tip_wrench, double *work, double *tau)
 {
+    const int with_gravity = flags & WITH_GRAVITY;
     const chart_t *chart = chart_of(p);
     double base[9] = {0.0}, motion[9], Rw[9];
     if (base_motion) {
@@ -159,14 +197,17 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
     for (int i = 0; i < N; ++i) {
         double *seg = work + SEG_WORK * i;
         const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
-        double mass = slice_mass(chart, p, ps, qi), *Qv = seg + 39;
+        double mass = slice_mass(chart, p, ps, qi), *Qv = seg + SEG_QV;
         chart->integrals(qi, Qv);
-        chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg);
-        chart->frame(qi, Qv, seg + 9, seg + 18, seg + 21);
-        chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, Qv, motion);
+        if (flags & WITH_MASS)
+            chart->forward_mass(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg, seg + SEG_R,
+                                seg + SEG_D, seg + SEG_J, motion, seg + SEG_K);
+        else
+            chart->forward(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg, seg + SEG_R,
+                           seg + SEG_D, seg + SEG_J, motion);
         memcpy(base, motion, sizeof motion);
         if (tip_wrench) {   /* world rotation of the tip frame, R_w R_rel */
-            const double *Rr = seg + 9;
+            const double *Rr = seg + SEG_R;
             double Rn[9];
             for (int a = 0; a < 3; ++a)
                 for (int c = 0; c < 3; ++c)
@@ -195,7 +236,7 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
         }
     }
     for (int i = N - 1; i >= 0; --i) {
-        const double *seg = work + SEG_WORK * i, *R = seg + 9, *d = seg + 18, *J = seg + 21;
+        const double *seg = work + SEG_WORK * i, *R = seg + SEG_R, *d = seg + SEG_D, *J = seg + SEG_J;
         double fi[3], ni[3], dxf[3];
         rotate(R, f, 0, fi);
         rotate(R, n, 0, ni);
@@ -237,96 +278,113 @@ static void elastic_loads(int N, const double *q, const double *qd, const double
 
 /* ext: NULL or [base motion (9), tip wrench (6)], world frame */
 static void generalized_forces_one(int N, const double *q, const double *qd, const double *qdd,
-                                   const double *p, const double *ext, double *work,
-                                   double *out)
+                                   const double *p, const double *ext, int with_mass,
+                                   double *work, double *out)
 {
     double load[12];
     const int d = damping_offset(p);
-    inertial_forces(N, q, qd, qdd, p, 1, ext, ext ? ext + 9 : NULL, work, out);
+    inertial_forces(N, q, qd, qdd, p, WITH_GRAVITY | (with_mass ? WITH_MASS : 0), ext,
+                    ext ? ext + 9 : NULL, work, out);
     for (int i = 0; i < N; ++i) {
         segment_elastic(q, qd, p, i, load);
         for (int j = 0; j < 3; ++j) out[3 * i + j] += load[j] + load[3 + j] + load[d + j];
     }
 }
 
-/* H = sum_i E_i^T K_i E_i, E_i = [B_i; S_i]: B_i (6 x n) maps qd to the base twist of segment i.
-   reuse: the integrals and tip frames are those inertial_forces left in work for this q. */
-static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
-                            int reuse)
+/* H = sum_i E_i^T K_i E_i (+ the payload's B_tip^T K_p B_tip), E_i = [B_i; S_i]: B_i (6 x n)
+   maps qd to the base twist of segment i (only its first 3 i columns are nonzero), S_i picks
+   segment i's rates. Segment i's extended mass matrix K_i (9 x 9), tip rotation R_rel (9), tip
+   offset d (3) and tip Jacobian J (6 x 3) are read at seg + i * layout[0] + layout[1..4]. The
+   lower triangle is summed and mirrored, so H is exactly symmetric. scratch: 15 n doubles. */
+void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const int *layout,
+                                double *scratch, double *H)
 {
     const int n = 3 * N;
-    double *B = work + SEG_WORK * N + n, *Bn = B + 6 * n, *KE = Bn + 6 * n;
-    const chart_t *chart = chart_of(p);
-    double K[81], own_Qv[MAX_INTEGRALS], own_frame[30];
+    double *B = scratch, *T = scratch + 6 * n;   /* B: 6 x n, T: 9 x n, row stride n */
+    const double *payload = tip_params(N, p);
     memset(H, 0, sizeof(double) * n * n);
-    memset(B, 0, sizeof(double) * 6 * n);
     for (int i = 0; i < N; ++i) {
-        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
-        const int cols = 3 * i + 3, own = 3 * i;
-        double mass = slice_mass(chart, p, ps, qi);
-        double *seg = work + SEG_WORK * i, *Qv = reuse ? seg + 39 : own_Qv;
-        double *rotation = reuse ? seg + 9 : own_frame, *offset = rotation + 9, *jac = offset + 3;
-        if (!reuse) chart->integrals(qi, Qv);
-        chart->mass(qi, Qv, &mass, K);
-        /* KE = K E (9 x cols) */
-        for (int r = 0; r < 9; ++r)
-            for (int c = 0; c < cols; ++c) {
-                double s = c >= own ? K[9 * r + 6 + (c - own)] : 0.0;
-                for (int k = 0; k < 6; ++k) s += K[9 * r + k] * B[k * n + c];
-                KE[r * n + c] = s;
-            }
-        /* H += E^T KE */
-        for (int a = 0; a < cols; ++a)
-            for (int c = 0; c < cols; ++c) {
-                double s = a >= own ? KE[(6 + a - own) * n + c] : 0.0;
-                for (int k = 0; k < 6; ++k) s += B[k * n + a] * KE[k * n + c];
-                H[a * n + c] += s;
-            }
-        if (i == N - 1 && tip_params(N, p)[0] == 0.0) break;
-        /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
-        if (!reuse) chart->frame(qi, Qv, rotation, offset, jac);
-        memset(Bn, 0, sizeof(double) * 6 * n);
-        for (int c = 0; c < cols; ++c) {
-            double dp[3], dpsi[3], pxd[3];
-            for (int a = 0; a < 3; ++a) {
-                dp[a] = B[a * n + c];
-                dpsi[a] = B[(3 + a) * n + c];
-            }
-            cross(dpsi, offset, pxd);
-            for (int a = 0; a < 3; ++a) {
-                dp[a] += pxd[a];
-                if (c >= own) {
-                    dp[a] += jac[3 * a + (c - own)];
-                    dpsi[a] += jac[3 * (3 + a) + (c - own)];
+        const double *s = seg + layout[0] * i, *K = s + layout[1];
+        const int own = 3 * i;
+        for (int a = 0; a < 3; ++a)            /* K_qq */
+            for (int c = 0; c <= a; ++c) H[(own + a) * n + own + c] += K[9 * (6 + a) + 6 + c];
+        if (own > 0) {
+            for (int r = 0; r < 9; ++r)        /* T = K[:, :6] B */
+                for (int c = 0; c < own; ++c) {
+                    double v = 0.0;
+                    for (int k = 0; k < 6; ++k) v += K[9 * r + k] * B[k * n + c];
+                    T[r * n + c] = v;
+                }
+            for (int a = 0; a < own; ++a)      /* B^T K_bb B */
+                for (int c = 0; c <= a; ++c) {
+                    double v = 0.0;
+                    for (int k = 0; k < 6; ++k) v += B[k * n + a] * T[k * n + c];
+                    H[a * n + c] += v;
+                }
+            for (int a = 0; a < 3; ++a)        /* K_qb B */
+                for (int c = 0; c < own; ++c) H[(own + a) * n + c] += T[(6 + a) * n + c];
+        }
+        if (i == N - 1 && payload[0] == 0.0) break;
+        /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J S_i), column by column in place */
+        const double *R = s + layout[2], *d = s + layout[3], *J = s + layout[4];
+        for (int c = 0; c < own + 3; ++c) {
+            double dp[3], dpsi[3], rp[3], rpsi[3];
+            if (c < own) {
+                double pxd[3];
+                for (int a = 0; a < 3; ++a) {
+                    dp[a] = B[a * n + c];
+                    dpsi[a] = B[(3 + a) * n + c];
+                }
+                cross(dpsi, d, pxd);
+                for (int a = 0; a < 3; ++a) dp[a] += pxd[a];
+            } else {
+                for (int a = 0; a < 3; ++a) {
+                    dp[a] = J[3 * a + (c - own)];
+                    dpsi[a] = J[3 * (3 + a) + (c - own)];
                 }
             }
-            double rp[3], rpsi[3];
-            rotate(rotation, dp, 1, rp);
-            rotate(rotation, dpsi, 1, rpsi);
+            rotate(R, dp, 1, rp);
+            rotate(R, dpsi, 1, rpsi);
             for (int a = 0; a < 3; ++a) {
-                Bn[a * n + c] = rp[a];
-                Bn[(3 + a) * n + c] = rpsi[a];
+                B[a * n + c] = rp[a];
+                B[(3 + a) * n + c] = rpsi[a];
             }
         }
-        memcpy(B, Bn, sizeof(double) * 6 * n);
     }
-    const double *payload = tip_params(N, p);
-    if (payload[0] != 0.0) {   /* H += B_tip^T K_p B_tip, B_tip (6 x n): the tip twist */
+    if (payload[0] != 0.0) {   /* B is now B_tip (6 x n), the tip twist */
         double Kp[36];
         ccdyn_payload_mass(payload, Kp);
         for (int r = 0; r < 6; ++r)
             for (int c = 0; c < n; ++c) {
-                double s = 0.0;
-                for (int k = 0; k < 6; ++k) s += Kp[6 * r + k] * B[k * n + c];
-                KE[r * n + c] = s;
+                double v = 0.0;
+                for (int k = 0; k < 6; ++k) v += Kp[6 * r + k] * B[k * n + c];
+                T[r * n + c] = v;
             }
         for (int a = 0; a < n; ++a)
-            for (int c = 0; c < n; ++c) {
-                double s = 0.0;
-                for (int k = 0; k < 6; ++k) s += B[k * n + a] * KE[k * n + c];
-                H[a * n + c] += s;
+            for (int c = 0; c <= a; ++c) {
+                double v = 0.0;
+                for (int k = 0; k < 6; ++k) v += B[k * n + a] * T[k * n + c];
+                H[a * n + c] += v;
             }
     }
+    for (int a = 0; a < n; ++a)
+        for (int c = 0; c < a; ++c) H[c * n + a] = H[a * n + c];
+}
+
+/* reuse: the integrals, tip frames and K are those inertial_forces (WITH_MASS) left in work */
+static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
+                            int reuse)
+{
+    static const int layout[5] = {SEG_WORK, SEG_K, SEG_R, SEG_D, SEG_J};
+    const chart_t *chart = chart_of(p);
+    for (int i = 0; i < N && !reuse; ++i) {
+        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+        double mass = slice_mass(chart, p, ps, qi), *seg = work + SEG_WORK * i;
+        chart->integrals(qi, seg + SEG_QV);
+        chart->frame(qi, seg + SEG_QV, seg + SEG_R, seg + SEG_D, seg + SEG_J);
+        chart->mass(qi, seg + SEG_QV, &mass, seg + SEG_K);
+    }
+    ccdyn_assemble_mass_matrix(N, p, work, layout, work + SEG_WORK * N + 3 * N, H);
 }
 
 static void actuator_jacobian_one(int N, const double *q, const double *p, double *J)
@@ -372,8 +430,9 @@ static int solve3_transposed(const double *A, const double *b, double *x)
     return CCDYN_OK;
 }
 
-/* in-place Cholesky H = L L^T (lower triangle), then solve H x = b; x may alias b */
-static int cholesky_solve(int n, double *H, const double *b, double *x)
+/* in-place Cholesky H = L L^T (lower triangle); inv_diag = 1 / L[j][j] (one division and one
+   square root per column, multiplications elsewhere) */
+int ccdyn_cholesky(int n, double *H, double *inv_diag)
 {
     for (int j = 0; j < n; ++j) {
         double d = H[j * n + j];
@@ -381,23 +440,38 @@ static int cholesky_solve(int n, double *H, const double *b, double *x)
         if (!(d > 0.0)) return CCDYN_ERR_NOT_PD;
         d = sqrt(d);
         H[j * n + j] = d;
+        inv_diag[j] = 1.0 / d;
         for (int i = j + 1; i < n; ++i) {
             double s = H[i * n + j];
             for (int k = 0; k < j; ++k) s -= H[i * n + k] * H[j * n + k];
-            H[i * n + j] = s / d;
+            H[i * n + j] = s * inv_diag[j];
         }
     }
+    return CCDYN_OK;
+}
+
+/* M <- scale (L L^T)^-1 M for M row-major n x m: substitution on whole rows */
+void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
+                          double *M)
+{
     for (int i = 0; i < n; ++i) {
-        double s = b[i];
-        for (int k = 0; k < i; ++k) s -= H[i * n + k] * x[k];
-        x[i] = s / H[i * n + i];
+        double *Mi = M + i * m;
+        for (int k = 0; k < i; ++k) {
+            const double l = L[i * n + k], *Mk = M + k * m;
+            for (int c = 0; c < m; ++c) Mi[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < m; ++c) Mi[c] *= inv_diag[i];
     }
     for (int i = n - 1; i >= 0; --i) {
-        double s = x[i];
-        for (int k = i + 1; k < n; ++k) s -= H[k * n + i] * x[k];
-        x[i] = s / H[i * n + i];
+        double *Mi = M + i * m;
+        for (int k = i + 1; k < n; ++k) {
+            const double l = L[k * n + i], *Mk = M + k * m;
+            for (int c = 0; c < m; ++c) Mi[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < m; ++c) Mi[c] *= inv_diag[i];
     }
-    return CCDYN_OK;
+    if (scale != 1.0)
+        for (int k = 0; k < n * m; ++k) M[k] *= scale;
 }
 
 static int is_flag(double v) { return v == 0.0 || v == 1.0; }
@@ -441,7 +515,7 @@ int ccdyn_generalized_forces_ext(int n_segments, int n_batch, const double *q, c
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
-                               work, out + n * b);
+                               0, work, out + n * b);
     }
     return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
@@ -467,7 +541,7 @@ static int load_terms(int n_segments, int n_batch, const double *q, const double
         const double *eb = ext ? ext + EXT_SIZE * b : NULL;
         double *o = out + terms * n * b;
         inertial_forces(n_segments, qb, qdb, qddb, p, 0, eb, NULL, work, o);
-        inertial_forces(n_segments, qb, zero, zero, p, 1, NULL, NULL, work, o + n);
+        inertial_forces(n_segments, qb, zero, zero, p, WITH_GRAVITY, NULL, NULL, work, o + n);
         elastic_loads(n_segments, qb, qdb, p, o + 2 * n, o + 3 * n, o + 4 * n);
         if (terms == 6) {
             if (eb)
@@ -526,7 +600,7 @@ int ccdyn_inverse_dynamics_ext(int n_segments, int n_batch, const double *q, con
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + n * b;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
-                               work, o);
+                               0, work, o);
         for (int i = 0; i < n_segments; ++i) {
             chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
             memcpy(load, o + 3 * i, sizeof load);
@@ -558,7 +632,8 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
         const double *eb = ext ? ext + EXT_SIZE * b : NULL;
-        generalized_forces_one(n_segments, qb, qdb, zero, p, eb, work, bias);
+        generalized_forces_one(n_segments, qb, qdb, zero, p, eb, method == CCDYN_FD_DIRECT,
+                               work, bias);
         /* rhs = J_act^T tau - ID(q, qd, 0) */
         for (int i = 0; i < n_segments; ++i) {
             chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
@@ -571,10 +646,10 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
         } else {
             /* Eq. 40: h_alpha = ID(q, qd, delta_alpha) - ID(q, qd, 0), then symmetrize */
             memset(unit, 0, sizeof(double) * n);
-            inertial_forces(n_segments, qb, qdb, zero, p, 1, eb, NULL, work, bias);
+            inertial_forces(n_segments, qb, qdb, zero, p, WITH_GRAVITY, eb, NULL, work, bias);
             for (int a = 0; a < n; ++a) {
                 unit[a] = 1.0;
-                inertial_forces(n_segments, qb, qdb, unit, p, 1, eb, NULL, work, col);
+                inertial_forces(n_segments, qb, qdb, unit, p, WITH_GRAVITY, eb, NULL, work, col);
                 unit[a] = 0.0;
                 for (int r = 0; r < n; ++r) H[r * n + a] = col[r] - bias[r];
             }
@@ -584,8 +659,10 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
                     H[r * n + c] = H[c * n + r] = s;
                 }
         }
-        int status = cholesky_solve(n, H, rhs, out + n * b);
+        int status = ccdyn_cholesky(n, H, col);
         if (status != CCDYN_OK) return status;
+        ccdyn_cholesky_solve(n, H, col, 1.0, 1, rhs);
+        memcpy(out + n * b, rhs, sizeof(double) * n);
     }
     return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }

@@ -27,6 +27,7 @@
 #include <string.h>
 #include "ccdyn.h"
 #include "ccdyn_derivatives.h"
+#include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
 #define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
@@ -76,15 +77,14 @@ static double paper_arc_length(const double *qi, double *gradient)
     return qi[0] * qi[1];
 }
 
+/* Qv from ccdyn.c's own dispatch, so that Qv (and with it H) is bit for bit the dynamics' */
 static void paper_integrals(const double *qi, double *Qv, double *dQv)
 {
-    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH) {
-        ccdyn_segment_integrals_series(qi, Qv);
+    ccdyn_chart_integrals(0, qi, Qv);
+    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
         ccdyn_segment_integrals_series_derivative(qi, dQv);
-    } else {
-        ccdyn_segment_integrals_closed(qi, Qv);
+    else
         ccdyn_segment_integrals_closed_derivative(qi, dQv);
-    }
 }
 
 static int bending_state_ok(const double *qi)
@@ -99,16 +99,14 @@ static double bending_arc_length(const double *qi, double *gradient)
     return qi[2];
 }
 
-/* the same switch as ccdyn.c, so that Qv (and with it H) is bit for bit the dynamics' */
 static void bending_integrals(const double *qi, double *Qv, double *dQv)
 {
     double sigma = qi[0] * qi[0] + qi[1] * qi[1];
+    ccdyn_chart_integrals(1, qi, Qv);
     if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
-        ccdyn_bending_segment_integrals_series(&sigma, Qv);
         ccdyn_bending_segment_integrals_series_derivative(&sigma, dQv);
     } else {
         double theta = sqrt(sigma);
-        ccdyn_bending_segment_integrals_closed(&theta, Qv);
         ccdyn_bending_segment_integrals_closed_derivative(&theta, dQv);
     }
 }
@@ -244,77 +242,13 @@ static void prepare(int N, const double *q, const double *p, double *work)
     }
 }
 
-/* H = sum_i E_i^T K_i E_i (+ the payload). Every entry is summed in the order of ccdyn.c's
-   mass_matrix_one, so H is bit for bit ccdyn_mass_matrix's. scratch: 21 n doubles. */
+/* H = sum_i E_i^T K_i E_i (+ the payload), by ccdyn.c's own assembly from the records, so H
+   is bit for bit ccdyn_mass_matrix's. scratch: 15 n doubles. */
 static void assemble_mass_matrix(int N, const double *p, double *work, double *scratch,
                                  double *H)
 {
-    const int n = 3 * N;
-    double *B = scratch, *Bn = B + 6 * n, *KE = Bn + 6 * n;
-    const double *payload = tip_params(N, p);
-    memset(H, 0, sizeof(double) * n * n);
-    memset(B, 0, sizeof(double) * 6 * n);
-    for (int i = 0; i < N; ++i) {
-        const double *s = record(work, i), *K = s + S_K;
-        const double *rotation = s + S_R, *offset = s + S_D, *jac = s + S_J;
-        const int cols = 3 * i + 3, own = 3 * i;
-        /* KE = K E (9 x cols) */
-        for (int r = 0; r < 9; ++r)
-            for (int c = 0; c < cols; ++c) {
-                double v = c >= own ? K[9 * r + 6 + (c - own)] : 0.0;
-                for (int k = 0; k < 6; ++k) v += K[9 * r + k] * B[k * n + c];
-                KE[r * n + c] = v;
-            }
-        /* H += E^T KE */
-        for (int a = 0; a < cols; ++a)
-            for (int c = 0; c < cols; ++c) {
-                double v = a >= own ? KE[(6 + a - own) * n + c] : 0.0;
-                for (int k = 0; k < 6; ++k) v += B[k * n + a] * KE[k * n + c];
-                H[a * n + c] += v;
-            }
-        if (i == N - 1 && payload[0] == 0.0) break;
-        /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
-        memset(Bn, 0, sizeof(double) * 6 * n);
-        for (int c = 0; c < cols; ++c) {
-            double dp[3], dpsi[3], pxd[3];
-            for (int a = 0; a < 3; ++a) {
-                dp[a] = B[a * n + c];
-                dpsi[a] = B[(3 + a) * n + c];
-            }
-            cross(dpsi, offset, pxd);
-            for (int a = 0; a < 3; ++a) {
-                dp[a] += pxd[a];
-                if (c >= own) {
-                    dp[a] += jac[3 * a + (c - own)];
-                    dpsi[a] += jac[3 * (3 + a) + (c - own)];
-                }
-            }
-            double rp[3], rpsi[3];
-            rotate(rotation, dp, 1, rp);
-            rotate(rotation, dpsi, 1, rpsi);
-            for (int a = 0; a < 3; ++a) {
-                Bn[a * n + c] = rp[a];
-                Bn[(3 + a) * n + c] = rpsi[a];
-            }
-        }
-        memcpy(B, Bn, sizeof(double) * 6 * n);
-    }
-    if (payload[0] != 0.0) {   /* H += B_tip^T K_p B_tip, B_tip (6 x n): the tip twist */
-        double Kp[36];
-        ccdyn_payload_mass(payload, Kp);
-        for (int r = 0; r < 6; ++r)
-            for (int c = 0; c < n; ++c) {
-                double v = 0.0;
-                for (int k = 0; k < 6; ++k) v += Kp[6 * r + k] * B[k * n + c];
-                KE[r * n + c] = v;
-            }
-        for (int a = 0; a < n; ++a)
-            for (int c = 0; c < n; ++c) {
-                double v = 0.0;
-                for (int k = 0; k < 6; ++k) v += B[k * n + a] * KE[k * n + c];
-                H[a * n + c] += v;
-            }
-    }
+    static const int layout[5] = {SEG_D, S_K, S_R, S_D, S_J};
+    ccdyn_assemble_mass_matrix(N, p, work, layout, scratch, H);
 }
 
 /* tau_load = ID(q, qd, qdd) from the records (value kernels only): the forward dynamics' bias */

@@ -1,0 +1,54 @@
+"""The shorter series kernels near straight (derive/series.py) lose nothing: on its range each
+agrees with the full series to the last bits, entry by entry, and the C dispatch picks them."""
+import numpy as np
+import pytest
+
+from ccdyn_derive import specs
+from ccdyn_kernels import kernels as nk
+from ccdyn_gen import Robot
+
+LEVELS = {"paper": (specs.paper_series_levels(), "segment_integrals_series", False),
+          "bending": (specs.bending_series_levels(), "bending_segment_integrals_series", True)}
+
+
+def _integrals(name, theta, squared):
+    arg = np.array([theta * theta if squared else theta])
+    return np.concatenate(getattr(nk, name)(arg))
+
+
+@pytest.mark.parametrize("chart", sorted(LEVELS))
+def test_each_shorter_series_matches_the_full_series_on_its_range(chart):
+    levels, full, squared = LEVELS[chart]
+    rng = np.random.default_rng(7)
+    assert [s for s, _ in levels] == sorted(s for s, _ in levels)
+    for k, (switch, order) in enumerate(levels):
+        for theta in list(rng.uniform(0.0, switch, 40)) + [0.0, switch * (1 - 1e-12)]:
+            short = _integrals(f"{full}_{k}", theta, squared)
+            exact = _integrals(full, theta, squared)
+            err = np.abs(short - exact)
+            assert np.all(err <= 4e-16 * np.abs(exact) + 1e-300), (chart, k, theta, err.max())
+
+
+def test_orders_decrease_towards_straight():
+    for levels, _, _ in LEVELS.values():
+        orders = [order for _, order in levels]
+        assert orders == sorted(orders) and orders[0] < orders[-1]
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_c_dynamics_across_the_switches_match_numpy(coordinates):
+    """The C library switches kernels at every level; the NumPy backend uses the full series:
+    both agree on both sides of each switch."""
+    rc = Robot.paper(2, backend="c", coordinates=coordinates)
+    rn = Robot.paper(2, backend="numpy", coordinates=coordinates)
+    levels = LEVELS[coordinates][0]
+    rng = np.random.default_rng(3)
+    for switch, _ in levels:
+        for theta in (switch * (1 - 1e-9), switch * (1 + 1e-9)):
+            q = (np.array([theta, 0.25 / theta, 0.4, 0.3, 0.8, -0.2]) if coordinates == "paper"
+                 else np.array([theta * 0.6, theta * 0.8, 0.25, 0.1, -0.2, 0.26]))
+            qd, qdd = rng.normal(size=6), rng.normal(size=6)
+            for f in ("generalized_forces", "mass_matrix"):
+                args = (q,) if f == "mass_matrix" else (q, qd, qdd)
+                a, b = getattr(rc, f)(*args), getattr(rn, f)(*args)
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
