@@ -1,5 +1,9 @@
 """`ccdyn bench` / `make bench`: microseconds per call, median of many, side by side.
 
+Every column is CPU time of the calling thread (time.thread_time, CLOCK_THREAD_CPUTIME_ID in
+the C harness), so other processes on a shared machine do not inflate it; every function
+timed is single-threaded (one state per call, small dense NumPy/LAPACK operations).
+
 Columns, for generalized forces (inverse dynamics in generalized coordinates), the mass
 matrix and forward dynamics, at each N:
   c_from_c    the generated C called from C in a loop (bench_harness.c)
@@ -42,10 +46,10 @@ def _median_us(fn, calls, repeats=15):
     fn()
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(calls):
             fn()
-        times.append((time.perf_counter() - t0) / calls * 1e6)
+        times.append((time.thread_time() - t0) / calls * 1e6)
     return float(np.median(times))
 
 
@@ -92,10 +96,10 @@ def _interleaved(fns, calls, rounds=15):
     samples = [[] for _ in fns]
     for _ in range(rounds):
         for k, (fn, n) in enumerate(zip(fns, calls)):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             for _ in range(n):
                 fn()
-            samples[k].append((time.perf_counter() - t0) / n * 1e6)
+            samples[k].append((time.thread_time() - t0) / n * 1e6)
     return [np.array(s) for s in samples]
 
 

@@ -1,4 +1,5 @@
-/* Times the generated C kernels called from C in a loop (used by `ccdyn bench`).
+/* Times the generated C kernels called from C in a loop (used by `ccdyn bench`), on the
+ * calling thread's CPU clock (what a busy neighbour on a shared machine does not inflate).
  * usage: bench_harness N_SEGMENTS CALLS REPEATS [CHART]  (CHART 0 paper, 1 bending)
  * prints: <function> <median microseconds per call>  for each timed function */
 #define _POSIX_C_SOURCE 199309L
@@ -12,7 +13,7 @@
 static double now(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 

@@ -140,8 +140,9 @@ class Robot:
         self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
         self.backend = self._backend.name
-        # the thin C entry for single calls on good input (None: every call is validated)
-        self._fast = backends.load_fast_extension() if self.backend == "c" else None
+        # the thin C entry for calls on good input (None: every call is validated)
+        fast = backends.load_fast_extension() if self.backend == "c" else None
+        self._fast = fast.Kernels(self.n_segments, params) if fast is not None else None
         # sections of several arcs: row sums of the per-arc actuator Jacobian (None: 1 arc each)
         per_arc = np.repeat(np.arange(len(self.sections)), self.arcs)
         self._arc_actuators = (3 * per_arc[:, None] + np.arange(3)).ravel()
@@ -235,14 +236,15 @@ class Robot:
         the base frame's angular velocity, angular acceleration and the base point's linear
         acceleration, world frame, at the pose base_rotation / base_position (a moving base).
         """
-        if tip_wrench is not None or base_motion is not None:
+        if tip_wrench is None and base_motion is None:
+            if self._fast is not None:   # good input: C checks it; anything else: full path
+                out = self._fast.generalized_forces(q, qd, qdd)
+                if out is not None:
+                    return out
+        else:
             states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
                                          base_motion)
             return self._backend.generalized_forces(*states, self.params, ext)
-        if self._fast is not None:   # good input: C checks it; anything else: full path
-            out = self._fast.generalized_forces(self._n_segments, self._params, q, qd, qdd)
-            if type(out) is np.ndarray:
-                return out
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         return self._backend.generalized_forces(q, qd, qdd, self.params)
 
@@ -261,8 +263,8 @@ class Robot:
     def mass_matrix(self, q):
         """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
         if self._fast is not None:
-            out = self._fast.mass_matrix(self._n_segments, self._params, q)
-            if type(out) is np.ndarray:
+            out = self._fast.mass_matrix(q)
+            if out is not None:
                 return out
         (q,) = self._states(_Q, q)
         return self._backend.mass_matrix(q, self.params)
@@ -345,12 +347,13 @@ class Robot:
         actuator_condition). A section of k > 1 arcs has more coordinates than actuators:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
         """
+        if tip_wrench is None and base_motion is None and self._fast is not None and (
+                self._section_rows is None):   # (the C entry declines near-straight paper-chart states)
+            out = self._fast.inverse_dynamics(q, qd, qdd)
+            if out is not None:
+                return out
         if self._section_rows is not None:
             return self.actuator_fit(q, qd, qdd, tip_wrench, base_motion)["tau_act"]
-        if self._fast is not None and tip_wrench is None and base_motion is None:   # (the C entry declines near-straight paper-chart states)
-            out = self._fast.inverse_dynamics(self._n_segments, self._params, q, qd, qdd)
-            if type(out) is np.ndarray:
-                return out
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         if self.coordinates == "paper" and (
                 min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) < 1e-3:
@@ -373,11 +376,9 @@ class Robot:
         """
         if self._section_rows is not None:
             tau_act = self._actuation(tau_act)
-        plain = tip_wrench is None and base_motion is None
-        if self._fast is not None and plain and (method == "direct" or method == "paper"):
-            out = self._fast.forward_dynamics(self._n_segments, self._params,
-                                              0 if method == "direct" else 1, q, qd, tau_act)
-            if type(out) is np.ndarray:
+        if tip_wrench is None and base_motion is None and self._fast is not None:
+            out = self._fast.forward_dynamics(q, qd, tau_act, method)
+            if out is not None:
                 return out
         if method not in ("direct", "paper"):
             raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")

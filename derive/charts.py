@@ -353,7 +353,7 @@ def entire_series(symbol, order):
 END_VALUES = S_VALUES[:3] + C_VALUES[:3]   # S_k, C_k (k <= 2) at the tip, after Q_v
 SERIES_SWITCH = 2.0    # theta below which the Taylor series in sigma is used (sigma < 4)
 SERIES_ORDER = 15      # highest power of sigma kept (theta^30, as in the paper chart)
-SERIES_LEVELS = (0.25, 0.5, 1.0)   # shorter series kernels for theta below these (series.py)
+SERIES_LEVELS = (0.25, 0.5, 1.0, 2.0)   # shorter series kernels for theta below these (series.py)
 
 
 def integral_inputs(chart_name):

@@ -23,7 +23,7 @@ from .symbols import theta, x
 
 SERIES_SWITCH = 1.0   # theta below which the Taylor series is used
 SERIES_ORDER = 30     # highest power of theta kept in the series
-SERIES_LEVELS = (0.25, 0.5)   # shorter series kernels for theta below these (series.py)
+SERIES_LEVELS = (0.25, 0.5, 1.0)   # shorter series kernels for theta below these (series.py)
 
 s_x, c_x = sp.sin(theta * x), sp.cos(theta * x)
 

@@ -102,6 +102,7 @@ def _truncated(polynomials, variable, order):
 @lru_cache(maxsize=None)
 def paper_series_levels():
     """[(switch, order)]: the paper chart's shorter series kernels, theta < switch."""
+    assert integrals.SERIES_LEVELS[-1] == integrals.SERIES_SWITCH
     return series_levels.levels(_flat(integrals.q_v_series("regularized")), theta,
                                 integrals.SERIES_LEVELS)
 
@@ -109,6 +110,7 @@ def paper_series_levels():
 @lru_cache(maxsize=None)
 def bending_series_levels():
     """[(switch, order)]: the bending chart's shorter series kernels, theta < switch."""
+    assert charts.SERIES_LEVELS[-1] == charts.SERIES_SWITCH
     return series_levels.levels(charts.integrals_series("bending"), sigma,
                                 charts.SERIES_LEVELS, lambda t: t ** 2)
 

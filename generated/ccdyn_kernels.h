@@ -14,22 +14,25 @@
 #define CCDYN_PAPER_INTEGRALS 45
 #define CCDYN_PAPER_SERIES_SWITCH 1.0
 /* shorter series kernels segment_integrals_series_<k> for theta below these */
-#define CCDYN_PAPER_SERIES_LEVELS 2
+#define CCDYN_PAPER_SERIES_LEVELS 3
 #define CCDYN_PAPER_SERIES_SWITCH_0 0.25
 #define CCDYN_PAPER_SERIES_SWITCH_1 0.5
+#define CCDYN_PAPER_SERIES_SWITCH_2 1.0
 /* bending chart: integrals array of 41 doubles; Taylor series below theta = 2.0 */
 #define CCDYN_BENDING_INTEGRALS 41
 #define CCDYN_BENDING_SERIES_SWITCH 2.0
 /* shorter series kernels bending_segment_integrals_series_<k> for theta below these */
-#define CCDYN_BENDING_SERIES_LEVELS 3
+#define CCDYN_BENDING_SERIES_LEVELS 4
 #define CCDYN_BENDING_SERIES_SWITCH_0 0.25
 #define CCDYN_BENDING_SERIES_SWITCH_1 0.5
 #define CCDYN_BENDING_SERIES_SWITCH_2 1.0
+#define CCDYN_BENDING_SERIES_SWITCH_3 2.0
 
 void ccdyn_segment_integrals_closed(const double *q, double *Qv);
 void ccdyn_segment_integrals_series(const double *q, double *Qv);
 void ccdyn_segment_integrals_series_0(const double *q, double *Qv);
 void ccdyn_segment_integrals_series_1(const double *q, double *Qv);
+void ccdyn_segment_integrals_series_2(const double *q, double *Qv);
 void ccdyn_segment_frame(const double *q, const double *Qv, double *rotation, double *offset,
     double *jacobian);
 void ccdyn_segment_tip_motion(const double *q, const double *qd, const double *qdd, const
@@ -46,6 +49,7 @@ void ccdyn_bending_segment_integrals_series(const double *q, double *Qv);
 void ccdyn_bending_segment_integrals_series_0(const double *q, double *Qv);
 void ccdyn_bending_segment_integrals_series_1(const double *q, double *Qv);
 void ccdyn_bending_segment_integrals_series_2(const double *q, double *Qv);
+void ccdyn_bending_segment_integrals_series_3(const double *q, double *Qv);
 void ccdyn_bending_segment_frame(const double *q, const double *Qv, double *rotation, double
     *offset, double *jacobian);
 void ccdyn_bending_segment_tip_motion(const double *q, const double *qd, const double *qdd,

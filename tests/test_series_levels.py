@@ -29,10 +29,15 @@ def test_each_shorter_series_matches_the_full_series_on_its_range(chart):
             assert np.all(err <= 4e-16 * np.abs(exact) + 1e-300), (chart, k, theta, err.max())
 
 
-def test_orders_decrease_towards_straight():
-    for levels, _, _ in LEVELS.values():
+def test_orders_decrease_towards_straight_and_the_last_range_ends_at_the_switch():
+    from ccdyn_derive import charts, integrals
+    for chart, (levels, _, _) in LEVELS.items():
         orders = [order for _, order in levels]
         assert orders == sorted(orders) and orders[0] < orders[-1]
+        switch = integrals.SERIES_SWITCH if chart == "paper" else charts.SERIES_SWITCH
+        assert levels[-1][0] == switch
+        full = integrals.SERIES_ORDER if chart == "paper" else charts.SERIES_ORDER
+        assert orders[-1] <= full
 
 
 @pytest.mark.parametrize("coordinates", ["paper", "bending"])

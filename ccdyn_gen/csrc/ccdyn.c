@@ -39,8 +39,6 @@ typedef struct {
     void (*mass)(const double *q, const double *Qv, const double *m, double *K);
     void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
                   double *jacobian);
-    void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
-                       const double *Qv, double *motion);
     void (*elastic)(const double *q, const double *qd, const double *p, double *load);
     void (*actuation)(const double *q, const double *p, double *jacobian);
     void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
@@ -55,19 +53,20 @@ static int paper_state_ok(const double *qi)
 
 static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
 
-#if CCDYN_PAPER_SERIES_LEVELS != 2 || CCDYN_BENDING_SERIES_LEVELS != 3
-#error "the integrals dispatch below expects 2 (paper) and 3 (bending) shorter series kernels"
+#if CCDYN_PAPER_SERIES_LEVELS != 3 || CCDYN_BENDING_SERIES_LEVELS != 4
+#error "the integrals dispatch below expects 3 (paper) and 4 (bending) series kernels by range"
 #endif
 
-/* the shortest series that reaches the last bit at this theta (derive/series.py) */
+/* the shortest series that reaches the last bit at this theta (derive/series.py); the last
+   range ends at the switch to the closed form */
 static void paper_integrals(const double *qi, double *Qv)
 {
     if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_0)
         ccdyn_segment_integrals_series_0(qi, Qv);
     else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_1)
         ccdyn_segment_integrals_series_1(qi, Qv);
-    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
-        ccdyn_segment_integrals_series(qi, Qv);
+    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_2)
+        ccdyn_segment_integrals_series_2(qi, Qv);
     else
         ccdyn_segment_integrals_closed(qi, Qv);
 }
@@ -89,8 +88,8 @@ static void bending_integrals(const double *qi, double *Qv)
         ccdyn_bending_segment_integrals_series_1(&sigma, Qv);
     } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_2 * CCDYN_BENDING_SERIES_SWITCH_2) {
         ccdyn_bending_segment_integrals_series_2(&sigma, Qv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
-        ccdyn_bending_segment_integrals_series(&sigma, Qv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_3 * CCDYN_BENDING_SERIES_SWITCH_3) {
+        ccdyn_bending_segment_integrals_series_3(&sigma, Qv);
     } else {
         double theta = sqrt(sigma);
         ccdyn_bending_segment_integrals_closed(&theta, Qv);
@@ -100,11 +99,11 @@ static void bending_integrals(const double *qi, double *Qv)
 static const chart_t CHARTS[2] = {
     {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_forward,
      ccdyn_segment_forward_mass,
-     ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_tip_motion, ccdyn_segment_elastic,
+     ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_elastic,
      ccdyn_segment_actuation, ccdyn_segment_potential},
     {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_forward,
      ccdyn_bending_segment_forward_mass,
-     ccdyn_bending_segment_mass, ccdyn_bending_segment_frame, ccdyn_bending_segment_tip_motion,
+     ccdyn_bending_segment_mass, ccdyn_bending_segment_frame,
      ccdyn_bending_segment_elastic, ccdyn_bending_segment_actuation,
      ccdyn_bending_segment_potential},
 };
@@ -296,8 +295,14 @@ static void generalized_forces_one(int N, const double *q, const double *qd, con
    segment i's rates. Segment i's extended mass matrix K_i (9 x 9), tip rotation R_rel (9), tip
    offset d (3) and tip Jacobian J (6 x 3) are read at seg + i * layout[0] + layout[1..4]. The
    lower triangle is summed and mirrored, so H is exactly symmetric. scratch: 15 n doubles. */
-void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const int *layout,
-                                double *scratch, double *H)
+#if defined(__GNUC__)
+#define ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE static inline
+#endif
+
+ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *seg,
+                                        const int *layout, double *scratch, double *H)
 {
     const int n = 3 * N;
     double *B = scratch, *T = scratch + 6 * n;   /* B: 6 x n, T: 9 x n, row stride n */
@@ -371,6 +376,19 @@ void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const
         for (int c = 0; c < a; ++c) H[c * n + a] = H[a * n + c];
 }
 
+/* the common sizes compiled with N known, so that the small loops unroll */
+void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const int *layout,
+                                double *scratch, double *H)
+{
+    switch (N) {
+    case 1: assemble_mass_matrix(1, p, seg, layout, scratch, H); break;
+    case 2: assemble_mass_matrix(2, p, seg, layout, scratch, H); break;
+    case 3: assemble_mass_matrix(3, p, seg, layout, scratch, H); break;
+    case 4: assemble_mass_matrix(4, p, seg, layout, scratch, H); break;
+    default: assemble_mass_matrix(N, p, seg, layout, scratch, H); break;
+    }
+}
+
 /* reuse: the integrals, tip frames and K are those inertial_forces (WITH_MASS) left in work */
 static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
                             int reuse)
@@ -432,7 +450,7 @@ static int solve3_transposed(const double *A, const double *b, double *x)
 
 /* in-place Cholesky H = L L^T (lower triangle); inv_diag = 1 / L[j][j] (one division and one
    square root per column, multiplications elsewhere) */
-int ccdyn_cholesky(int n, double *H, double *inv_diag)
+ALWAYS_INLINE int cholesky(int n, double *H, double *inv_diag)
 {
     for (int j = 0; j < n; ++j) {
         double d = H[j * n + j];
@@ -451,8 +469,8 @@ int ccdyn_cholesky(int n, double *H, double *inv_diag)
 }
 
 /* M <- scale (L L^T)^-1 M for M row-major n x m: substitution on whole rows */
-void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
-                          double *M)
+ALWAYS_INLINE void cholesky_solve(int n, const double *L, const double *inv_diag, double scale,
+                                  int m, double *M)
 {
     for (int i = 0; i < n; ++i) {
         double *Mi = M + i * m;
@@ -472,6 +490,31 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
     }
     if (scale != 1.0)
         for (int k = 0; k < n * m; ++k) M[k] *= scale;
+}
+
+int ccdyn_cholesky(int n, double *H, double *inv_diag)
+{
+    switch (n) {
+    case 3: return cholesky(3, H, inv_diag);
+    case 6: return cholesky(6, H, inv_diag);
+    case 9: return cholesky(9, H, inv_diag);
+    case 12: return cholesky(12, H, inv_diag);
+    default: return cholesky(n, H, inv_diag);
+    }
+}
+
+void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
+                          double *M)
+{
+    if (m == 1) {
+        switch (n) {
+        case 3: cholesky_solve(3, L, inv_diag, scale, 1, M); return;
+        case 6: cholesky_solve(6, L, inv_diag, scale, 1, M); return;
+        case 9: cholesky_solve(9, L, inv_diag, scale, 1, M); return;
+        case 12: cholesky_solve(12, L, inv_diag, scale, 1, M); return;
+        }
+    }
+    cholesky_solve(n, L, inv_diag, scale, m, M);
 }
 
 static int is_flag(double v) { return v == 0.0 || v == 1.0; }

@@ -1,18 +1,20 @@
 /*
  * _ccdyn_fast: the thin Python entry to the C library for the hot calls.
  *
- * A CPython extension (vectorcall, the NumPy C API, GIL released around the C call) that
+ * A CPython extension (vectorcall, the NumPy C API, GIL released around batch calls) that
  * takes float64 C-contiguous arrays that already have the robot's shape and calls ccdyn.h.
  * It never raises for bad input: it returns None when it cannot take the arguments as they
- * are (lists, other dtypes, broadcasting shapes, ...), a negative ccdyn status when the C
- * code rejects the state, or +1 when the result needs a conditioning check (paper chart,
- * theta < 1e-3); the Python caller then takes its full path, which validates, explains and
- * warns. On the good path the call costs a few hundred nanoseconds on top of the C time.
+ * are (lists, other dtypes, broadcasting shapes, ...), when the C code rejects the state, or
+ * when the result needs a conditioning check (paper chart, theta < 1e-3); the Python caller
+ * then takes its full path, which validates, explains and warns. On the good path the call
+ * costs a few hundred nanoseconds on top of the C time.
  *
- *   generalized_forces(n_segments, p, q, qd, qdd)       -> ndarray (shape of q)
- *   inverse_dynamics(n_segments, p, q, qd, qdd)         -> ndarray (shape of q)
- *   forward_dynamics(n_segments, p, method, q, qd, tau) -> ndarray (shape of q)
- *   mass_matrix(n_segments, p, q)                       -> ndarray (shape of q + (n,))
+ *   Kernels(n_segments, p): the calls of one robot (p: its parameter array, kept alive)
+ *     .generalized_forces(q, qd, qdd)      -> ndarray (shape of q) or None
+ *     .inverse_dynamics(q, qd, qdd)        -> ndarray (shape of q) or None
+ *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct"
+ *                                              or "paper"
+ *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
  */
 #define PY_SSIZE_T_CLEAN
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
@@ -23,6 +25,7 @@
 
 #define STACK_WORK 4096
 #define NEAR_STRAIGHT 1e-3
+#define RELEASE_GIL_SEGMENTS 16   /* segments x states */
 
 /* a float64, aligned, native-order, C-contiguous ndarray, or NULL */
 static PyArrayObject *take(PyObject *obj)
@@ -55,23 +58,31 @@ static int near_straight(const double *p, const double *q, npy_intp count)
 
 enum { GENERALIZED_FORCES, INVERSE_DYNAMICS, FORWARD_DYNAMICS, MASS_MATRIX };
 
-/* args: n_segments, p, [method,] arrays... */
-static PyObject *dispatch(int which, PyObject *const *args, Py_ssize_t nargs)
+typedef struct {
+    PyObject_HEAD
+    int n_segments;
+    PyArrayObject *p;   /* owned reference; float64, C-contiguous, ccdyn_param_size doubles */
+} Kernels;
+
+static int method_code(PyObject *method)
+{
+    if (!PyUnicode_Check(method)) return -1;
+    if (PyUnicode_CompareWithASCIIString(method, "direct") == 0) return CCDYN_FD_DIRECT;
+    if (PyUnicode_CompareWithASCIIString(method, "paper") == 0) return CCDYN_FD_PAPER;
+    return -1;
+}
+
+/* args: the arrays [, method for forward dynamics] */
+static PyObject *dispatch(Kernels *self, int which, PyObject *const *args, Py_ssize_t nargs)
 {
     const int n_arrays = which == MASS_MATRIX ? 1 : 3;
-    const int head = which == FORWARD_DYNAMICS ? 3 : 2;
-    if (nargs != head + n_arrays) Py_RETURN_NONE;
-    long n_segments = PyLong_AsLong(args[0]);
-    long method = which == FORWARD_DYNAMICS ? PyLong_AsLong(args[2]) : 0;
-    if (PyErr_Occurred() || n_segments < 1 || n_segments > 100000) {
-        PyErr_Clear();
-        Py_RETURN_NONE;
-    }
-    const npy_intp n = 3 * n_segments;
-    PyArrayObject *p = take(args[1]), *a[3] = {NULL, NULL, NULL};
-    if (!p || PyArray_SIZE(p) != ccdyn_param_size((int)n_segments)) Py_RETURN_NONE;
+    if (nargs != n_arrays + (which == FORWARD_DYNAMICS)) Py_RETURN_NONE;
+    int method = 0;
+    if (which == FORWARD_DYNAMICS && (method = method_code(args[3])) < 0) Py_RETURN_NONE;
+    const npy_intp n = 3 * (npy_intp)self->n_segments;
+    PyArrayObject *a[3] = {NULL, NULL, NULL};
     for (int k = 0; k < n_arrays; ++k) {
-        a[k] = take(args[head + k]);
+        a[k] = take(args[k]);
         if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
             || !same_shape(a[0], a[k]))
             Py_RETURN_NONE;
@@ -84,78 +95,126 @@ static PyObject *dispatch(int which, PyObject *const *args, Py_ssize_t nargs)
     dims[nd] = n;
     PyObject *out = PyArray_SimpleNew(nd + (which == MASS_MATRIX), dims, NPY_DOUBLE);
     if (!out) return NULL;
-    const double *pp = PyArray_DATA(p), *q = PyArray_DATA(a[0]);
+    const double *pp = PyArray_DATA(self->p), *q = PyArray_DATA(a[0]);
     const double *x1 = a[1] ? PyArray_DATA(a[1]) : NULL, *x2 = a[2] ? PyArray_DATA(a[2]) : NULL;
     double *dst = PyArray_DATA((PyArrayObject *)out);
-    const int N = (int)n_segments, B = (int)n_batch;
+    const int N = self->n_segments, B = (int)n_batch;
     int status, size = ccdyn_work_size(N);
     double stack[STACK_WORK], *work = size <= STACK_WORK ? stack : malloc(sizeof(double) * size);
     if (!work) {
         Py_DECREF(out);
         return PyErr_NoMemory();
     }
-    Py_BEGIN_ALLOW_THREADS
+    /* the GIL is released only when the call is long enough for another thread to use it
+       (releasing and taking it back costs about as much as one state's dynamics) */
+    PyThreadState *released = (npy_intp)N * B >= RELEASE_GIL_SEGMENTS ? PyEval_SaveThread() : NULL;
     switch (which) {
     case GENERALIZED_FORCES: status = ccdyn_generalized_forces(N, B, q, x1, x2, pp, work, dst); break;
     case INVERSE_DYNAMICS: status = ccdyn_inverse_dynamics(N, B, q, x1, x2, pp, work, dst); break;
     case FORWARD_DYNAMICS:
-        status = ccdyn_forward_dynamics(N, B, (int)method, q, x1, x2, pp, work, dst);
+        status = ccdyn_forward_dynamics(N, B, method, q, x1, x2, pp, work, dst);
         break;
     default: status = ccdyn_mass_matrix(N, B, q, pp, work, dst); break;
     }
-    Py_END_ALLOW_THREADS
+    if (released) PyEval_RestoreThread(released);
     if (work != stack) free(work);
-    if (status == CCDYN_OK && (which == INVERSE_DYNAMICS || which == FORWARD_DYNAMICS)
-        && near_straight(pp, q, count))
-        status = 1;
-    if (status != CCDYN_OK) {
+    if (status != CCDYN_OK
+        || ((which == INVERSE_DYNAMICS || which == FORWARD_DYNAMICS) && near_straight(pp, q, count))) {
         Py_DECREF(out);
-        return PyLong_FromLong(status);
+        Py_RETURN_NONE;
     }
     return out;
 }
 
 static PyObject *generalized_forces(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    (void)self;
-    return dispatch(GENERALIZED_FORCES, args, nargs);
+    return dispatch((Kernels *)self, GENERALIZED_FORCES, args, nargs);
 }
 
 static PyObject *inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    (void)self;
-    return dispatch(INVERSE_DYNAMICS, args, nargs);
+    return dispatch((Kernels *)self, INVERSE_DYNAMICS, args, nargs);
 }
 
 static PyObject *forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    (void)self;
-    return dispatch(FORWARD_DYNAMICS, args, nargs);
+    return dispatch((Kernels *)self, FORWARD_DYNAMICS, args, nargs);
 }
 
 static PyObject *mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    (void)self;
-    return dispatch(MASS_MATRIX, args, nargs);
+    return dispatch((Kernels *)self, MASS_MATRIX, args, nargs);
 }
 
-static PyMethodDef methods[] = {
+static PyMethodDef kernels_methods[] = {
     {"generalized_forces", (PyCFunction)(void (*)(void))generalized_forces, METH_FASTCALL,
-     "generalized_forces(n_segments, p, q, qd, qdd)"},
+     "generalized_forces(q, qd, qdd) -> ndarray or None"},
     {"inverse_dynamics", (PyCFunction)(void (*)(void))inverse_dynamics, METH_FASTCALL,
-     "inverse_dynamics(n_segments, p, q, qd, qdd)"},
+     "inverse_dynamics(q, qd, qdd) -> ndarray or None"},
     {"forward_dynamics", (PyCFunction)(void (*)(void))forward_dynamics, METH_FASTCALL,
-     "forward_dynamics(n_segments, p, method, q, qd, tau)"},
+     "forward_dynamics(q, qd, tau, method) -> ndarray or None"},
     {"mass_matrix", (PyCFunction)(void (*)(void))mass_matrix, METH_FASTCALL,
-     "mass_matrix(n_segments, p, q)"},
+     "mass_matrix(q) -> ndarray or None"},
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ccdyn_fast", NULL, -1, methods,
+/* Kernels(n_segments, p): raises (TypeError/ValueError) only here, at construction */
+static PyObject *kernels_new(PyTypeObject *type, PyObject *args, PyObject *kwargs)
+{
+    int n_segments;
+    PyObject *p_obj;
+    if (kwargs && PyDict_Size(kwargs) != 0) {
+        PyErr_SetString(PyExc_TypeError, "Kernels(n_segments, p) takes no keyword arguments");
+        return NULL;
+    }
+    if (!PyArg_ParseTuple(args, "iO:Kernels", &n_segments, &p_obj)) return NULL;
+    PyArrayObject *p = take(p_obj);
+    if (n_segments < 1 || n_segments > 100000 || !p || PyArray_NDIM(p) != 1
+        || PyArray_SIZE(p) != ccdyn_param_size(n_segments)) {
+        PyErr_SetString(PyExc_ValueError, "Kernels: n_segments must be >= 1 and p a float64 "
+                        "C-contiguous vector of ccdyn_param_size(n_segments) doubles");
+        return NULL;
+    }
+    Kernels *self = (Kernels *)type->tp_alloc(type, 0);
+    if (!self) return NULL;
+    self->n_segments = n_segments;
+    Py_INCREF(p);
+    self->p = p;
+    return (PyObject *)self;
+}
+
+static void kernels_dealloc(PyObject *obj)
+{
+    Kernels *self = (Kernels *)obj;
+    Py_XDECREF(self->p);
+    Py_TYPE(obj)->tp_free(obj);
+}
+
+static PyTypeObject KernelsType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "_ccdyn_fast.Kernels",
+    .tp_basicsize = sizeof(Kernels),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Kernels(n_segments, p): the thin C calls of one robot",
+    .tp_methods = kernels_methods,
+    .tp_new = kernels_new,
+    .tp_dealloc = kernels_dealloc,
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_ccdyn_fast", NULL, -1, NULL,
                                     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__ccdyn_fast(void)
 {
     import_array();
-    return PyModule_Create(&module);
+    if (PyType_Ready(&KernelsType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    Py_INCREF(&KernelsType);
+    if (PyModule_AddObject(m, "Kernels", (PyObject *)&KernelsType) < 0) {
+        Py_DECREF(&KernelsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
 }
