@@ -51,7 +51,10 @@ def _quiet(method):
     def wrapper(*args, **kwargs):
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             result = method(*args, **kwargs)
-        return check_result(method.__name__.replace("_", " "), result)
+        what = method.__name__.replace("_", " ")
+        if isinstance(result, tuple):   # the derivatives with their wrench columns
+            return tuple(check_result(what, r) for r in result)
+        return check_result(what, result)
     wrapper.__name__, wrapper.__doc__ = method.__name__, method.__doc__
     return wrapper
 
@@ -96,16 +99,17 @@ class NumpyBackend:
         return numpy_kernels.energy(q, qd, p)
 
     # ---- analytic derivatives (issue 10): stacked (..., 3, n, n), see derivatives.py ----
+    # ext: None or (..., 15) as for the dynamics; wrench=True: (stacked, d/d tip wrench)
     @_quiet
-    def inverse_dynamics_derivatives(self, q, qd, qdd, p):
+    def inverse_dynamics_derivatives(self, q, qd, qdd, p, ext=None, wrench=False):
         from . import derivatives
-        return derivatives.inverse_dynamics_derivatives(q, qd, qdd, p)
+        return derivatives.inverse_dynamics_derivatives(q, qd, qdd, p, ext, wrench)
 
     @_quiet
-    def forward_dynamics_derivatives(self, q, qd, tau, p):
+    def forward_dynamics_derivatives(self, q, qd, tau, p, ext=None, wrench=False):
         from . import derivatives
         try:
-            return derivatives.forward_dynamics_derivatives(q, qd, tau, p)
+            return derivatives.forward_dynamics_derivatives(q, qd, tau, p, ext, wrench)
         except np.linalg.LinAlgError as exc:
             raise np.linalg.LinAlgError(f"forward dynamics derivatives: {exc} (mass matrix not "
                                         "positive definite to working precision)") from None
@@ -409,24 +413,32 @@ class CBackend:
             self._local.derivatives_work = (buffer, self.ffi.from_buffer("double[]", buffer))
             return self._local.derivatives_work
 
-    def _derivatives_call(self, func, what, q, a, b, p, *tail):
+    def _derivatives_call(self, forward, what, q, a, b, p, ext, wrench):
+        """(..., 3, n, n) (and (..., n, 6), the derivatives by the tip wrench, if wrench) from
+        the _ext entry points of ccdyn_derivatives.h; ext None or (..., 15)."""
         out = np.empty(q.shape[:-1] + (3, self.n, self.n))
-        ptr = self.ffi.from_buffer
-        status = func(self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
-                      ptr("double[]", a), ptr("double[]", b), ptr("double[]", p),
-                      self._derivatives_work()[1], ptr("double[]", out), *tail)
+        dw = np.empty(q.shape[:-1] + (self.n, 6)) if wrench else None
+        ptr, null = self.ffi.from_buffer, self.ffi.NULL
+        head = (self.n_segments, math.prod(q.shape[:-1]), ptr("double[]", q),
+                ptr("double[]", a), ptr("double[]", b),
+                null if ext is None else ptr("double[]", ext), ptr("double[]", p),
+                self._derivatives_work()[1], ptr("double[]", out))
+        tail = null if dw is None else ptr("double[]", dw)
+        if forward:
+            status = self.lib.ccdyn_forward_dynamics_derivatives_ext(*head, null, tail)
+        else:
+            status = self.lib.ccdyn_inverse_dynamics_derivatives_ext(*head, tail)
         if status != 0:
             _raise_for(status, what)
-        return out
+        return (out, dw) if wrench else out
 
-    def inverse_dynamics_derivatives(self, q, qd, qdd, p):
-        return self._derivatives_call(self.lib.ccdyn_inverse_dynamics_derivatives,
-                                      "inverse dynamics derivatives", q, qd, qdd, p)
+    def inverse_dynamics_derivatives(self, q, qd, qdd, p, ext=None, wrench=False):
+        return self._derivatives_call(False, "inverse dynamics derivatives", q, qd, qdd, p,
+                                      ext, wrench)
 
-    def forward_dynamics_derivatives(self, q, qd, tau, p):
-        return self._derivatives_call(self.lib.ccdyn_forward_dynamics_derivatives,
-                                      "forward dynamics derivatives", q, qd, tau, p,
-                                      self.ffi.NULL)
+    def forward_dynamics_derivatives(self, q, qd, tau, p, ext=None, wrench=False):
+        return self._derivatives_call(True, "forward dynamics derivatives", q, qd, tau, p,
+                                      ext, wrench)
 
     _FLOAT64 = np.dtype(np.float64)
 
@@ -434,12 +446,15 @@ class CBackend:
         """The fast path of Robot's derivative methods for one good state: (3, n, n), or None
         for anything else (other types, shapes, batches) and on any C error, after which the
         Robot method validates the input and reports as usual. forward: 0 inverse, 1 forward
-        dynamics derivatives."""
+        dynamics derivatives; the forward ones also decline paper-chart states with a theta
+        below NEAR_STRAIGHT, where Robot checks H's conditioning (as for forward_dynamics)."""
         n = self.n
         for x in (q, a, b):
             if (type(x) is not np.ndarray or x.dtype is not self._FLOAT64 or x.shape != (n,)
                     or x.strides != (8,)):
                 return None
+        if forward and p[16] == 0.0 and min(q.tolist()[0::3]) < NEAR_STRAIGHT:
+            return None   # paper chart near straight: the Robot method checks the conditioning
         cached = getattr(self._local, "derivatives_p", None)
         if cached is None or cached[0] is not p:
             cached = self._local.derivatives_p = (p, self.ffi.from_buffer("double[]", p))
@@ -453,6 +468,7 @@ class CBackend:
 
 
 FD_METHODS = {"direct": 0, "paper": 1}
+NEAR_STRAIGHT = 1e-3   # theta below which the paper chart's H is checked (ccdyn_python.c)
 
 
 def make_backend(name, n_segments):

@@ -16,7 +16,9 @@ each column costs O(N) (every function takes leading batch axes, (..., n), n = 3
   H dqdd/dtau = J_act^T with ID's derivatives at qdd = FD (Carpentier & Mansard, RSS 2018).
 * :func:`linearization`: (A, B) of x' = f(x, u), x = [q, qd], u = tau.
 
-Fixed base, no external tip wrench; the tip payload is included. The "paper" damping model in
+Loads: ``ext`` (..., 15) as in ``recursion`` (base motion, tip wrench w, world frame) is held
+fixed; ``wrench=True`` adds the derivative by w (d tau/d w = -J_tip^T, d qdd/d w =
+H^-1 J_tip^T, (..., n, 6)). The tip payload is included. The "paper" damping model in
 the bending chart has no derivative by tx, ty at theta = 0 exactly; there the kernels return 0
 for every derivative of its force (exact for the rates and L, see ccdyn_derivatives.h).
 """
@@ -106,15 +108,57 @@ def _prepare(q, p):
     return segments
 
 
-def _derivative_pass(q, qd, qdd, p, segments):
-    """(d tau_load/d q, d tau_load/d qd), each (..., n, n), at (q, qd, qdd)."""
+def _rotation_chain(p, segments, shape):
+    """R_w^T of the tip frame (tip frame <- world), (..., 3, 3)."""
+    Rt = numpy.broadcast_to(p[3:12].reshape(3, 3).T, shape + (3, 3))
+    for s in segments:
+        Rt = numpy.swapaxes(s.R, -1, -2) @ Rt
+    return Rt
+
+
+def _tip_wrench_tangents(p, segments, w, shape, ne):
+    """(R_w^T w (..., 6), its tangents (..., 6, ne) by the q directions): the tip wrench in
+    the tip frame, carried forward along the chain (as ccdyn_derivatives.c)."""
+    g = numpy.concatenate([rec._rotate(p[3:12], w[..., 0:3], transpose=True),
+                           rec._rotate(p[3:12], w[..., 3:6], transpose=True)], axis=-1)
+    g = numpy.broadcast_to(g, shape + (6,))
+    G = numpy.zeros(shape + (6, ne))
+    for i, s in enumerate(segments):
+        Rt = numpy.swapaxes(s.R, -1, -2)
+        G[..., 0:3, :6 * i] = Rt @ G[..., 0:3, :6 * i]
+        G[..., 3:6, :6 * i] = Rt @ G[..., 3:6, :6 * i]
+        G[..., 0:3, 6 * i:6 * i + 3] = numpy.einsum("...abc,...a->...bc", s.Rq, g[..., 0:3])
+        G[..., 3:6, 6 * i:6 * i + 3] = numpy.einsum("...abc,...a->...bc", s.Rq, g[..., 3:6])
+        g = numpy.concatenate([numpy.einsum("...ab,...a->...b", s.R, g[..., 0:3]),
+                               numpy.einsum("...ab,...a->...b", s.R, g[..., 3:6])], axis=-1)
+    return g, G
+
+
+def _skew(v):
+    z = numpy.zeros_like(v[..., 0])
+    return numpy.stack([numpy.stack([z, -v[..., 2], v[..., 1]], -1),
+                        numpy.stack([v[..., 2], z, -v[..., 0]], -1),
+                        numpy.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def _derivative_pass(q, qd, qdd, p, segments, base_motion=None, tip_wrench=None,
+                     wrench=False):
+    """(d tau_load/d q, d tau_load/d qd), each (..., n, n), at (q, qd, qdd) with the base
+    motion (..., 9) and the tip wrench (..., 6) (world frame, None: none); wrench=True adds
+    d tau_load / d w = -J_tip^T (..., n, 6)."""
     chart, deriv = _charts(p)
     N, n = q.shape[-1] // 3, q.shape[-1]
     ne = 6 * N
-    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1])
+    shapes = [q.shape[:-1], qd.shape[:-1], qdd.shape[:-1]]
+    shapes += [a.shape[:-1] for a in (base_motion, tip_wrench) if a is not None]
+    shape = numpy.broadcast_shapes(*shapes)
     payload = rec._payload(p)
     base = numpy.zeros(shape + (9,))
-    base[..., 6:9] = rec._rotate(p[3:12], -p[0:3], transpose=True)
+    if base_motion is not None:
+        for j in range(3):
+            base[..., 3 * j:3 * j + 3] = rec._rotate(p[3:12], base_motion[..., 3 * j:3 * j + 3],
+                                                     transpose=True)
+    base[..., 6:9] += rec._rotate(p[3:12], -p[0:3], transpose=True)
     Db = numpy.zeros(shape + (9, ne))
     forces = []
     for i, s in enumerate(segments):
@@ -132,10 +176,16 @@ def _derivative_pass(q, qd, qdd, p, segments):
         forces.append((F, DF))
         if i == N - 1 and payload[0] == 0.0:
             break
-        motion, Tq, Tqd, Tb = deriv.tip_motion(qi, qdi, qddi, base, s.Qv, s.dQv)
+        # the tip motion by the base's: the kernel gives d/d omega; d alpha' = R^T d alpha,
+        # d a' = R^T (d a + d alpha x d) (derive/derivatives.py)
+        motion, Tq, Tqd, Tw = deriv.tip_motion(qi, qdi, qddi, base, s.Qv, s.dQv)
         Dn = numpy.zeros(shape + (9, ne))
         if i:
-            Dn[..., :, :inh] = _mat(Tb, 9, 9) @ Db[..., :, :inh]
+            Rt = numpy.swapaxes(s.R, -1, -2)
+            v = Db[..., :, :inh]
+            Dn[..., :, :inh] = _mat(Tw, 9, 3) @ v[..., 0:3, :]
+            Dn[..., 3:6, :inh] += Rt @ v[..., 3:6, :]
+            Dn[..., 6:9, :inh] += Rt @ (v[..., 6:9, :] - _skew(s.d) @ v[..., 3:6, :])
         Dn[..., :, inh:inh + 3] = _mat(Tq, 9, 3)
         Dn[..., :, inh + 3:inh + 6] = _mat(Tqd, 9, 3)
         Db, base = Dn, motion
@@ -147,6 +197,15 @@ def _derivative_pass(q, qd, qdd, p, segments):
         W, dW = k.payload_inertia_derivatives(base, payload)
         DW = _mat(dW, 6, 9) @ Db
         f, nm, Df, Dm = W[..., 0:3], W[..., 3:6], DW[..., 0:3, :], DW[..., 3:6, :]
+    if tip_wrench is not None:
+        g, G = _tip_wrench_tangents(p, segments, tip_wrench, shape, ne)
+        f, nm = f - g[..., 0:3], nm - g[..., 3:6]
+        Df, Dm = Df - G[..., 0:3, :], Dm - G[..., 3:6, :]
+    if wrench:   # the 6 unit tip wrenches (columns), in the tip frame: -R_w^T
+        Rt = _rotation_chain(p, segments, shape)
+        Uf = numpy.concatenate([-Rt, numpy.zeros(shape + (3, 3))], axis=-1)
+        Um = numpy.concatenate([numpy.zeros(shape + (3, 3)), -Rt], axis=-1)
+        Dw = numpy.zeros(shape + (n, 6))
     D = numpy.zeros(shape + (n, ne))
     rows = [0, 1, 3 if p[rec.P_DAMPING_MODEL] != 0.0 else 2]
     for i in range(N - 1, -1, -1):
@@ -162,8 +221,8 @@ def _derivative_pass(q, qd, qdd, p, segments):
         dfi[..., :, own] += numpy.einsum("...abc,...b->...ac", s.Rq, f)
         dni[..., :, own] += numpy.einsum("...abc,...b->...ac", s.Rq, nm)
         J = s.J
-        dt = (numpy.swapaxes(J[..., 0:3, :], -1, -2) @ dfi
-              + numpy.swapaxes(J[..., 3:6, :], -1, -2) @ dni)
+        JvT, JwT = numpy.swapaxes(J[..., 0:3, :], -1, -2), numpy.swapaxes(J[..., 3:6, :], -1, -2)
+        dt = JvT @ dfi + JwT @ dni
         dt[..., :, :known] += DF[..., 6:9, :known]
         dt[..., :, own] += (numpy.einsum("...kac,...k->...ac", s.Jq[..., 0:3, :, :], fi)
                             + numpy.einsum("...kac,...k->...ac", s.Jq[..., 3:6, :, :], ni))
@@ -172,6 +231,11 @@ def _derivative_pass(q, qd, qdd, p, segments):
         Dm[..., :, :known] += DF[..., 3:6, :known]
         Df = dfi
         Df[..., :, :known] += DF[..., 0:3, :known]
+        if wrench:
+            uf, um = R @ Uf, R @ Um
+            Dw[..., 3 * i:3 * i + 3, :] = JvT @ uf + JwT @ um
+            Um = um + numpy.cross(s.d[..., :, None], uf, axis=-2)
+            Uf = uf
         sl = slice(3 * i, 3 * i + 3)
         _, dlq, dlqd = deriv.elastic(q[..., sl], qd[..., sl], rec._segment(p, i))
         dt[..., :, own] += _mat(dlq, 4, 9)[..., rows, :].reshape(dlq.shape[:-1] + (3, 3, 3)).sum(-3)
@@ -181,6 +245,8 @@ def _derivative_pass(q, qd, qdd, p, segments):
         nm = ni + numpy.cross(s.d, fi) + F[..., 3:6]
         f = fi + F[..., 0:3]
     cq, cqd = directions(N)
+    if wrench:
+        return D[..., cq], D[..., cqd], Dw
     return D[..., cq], D[..., cqd]
 
 
@@ -188,23 +254,39 @@ def _as_arrays(*arrays):
     return [numpy.asarray(a, dtype=float) for a in arrays]
 
 
-def inverse_dynamics_derivatives(q, qd, qdd, p):
-    """[d tau_load/d q, d tau_load/d qd, d tau_load/d qdd = H], stacked (..., 3, n, n)."""
+def _split_ext(ext):
+    if ext is None:
+        return None, None
+    ext = numpy.asarray(ext, dtype=float)
+    return ext[..., 0:9], ext[..., 9:15]
+
+
+def inverse_dynamics_derivatives(q, qd, qdd, p, ext=None, wrench=False):
+    """[d tau_load/d q, d tau_load/d qd, d tau_load/d qdd = H], stacked (..., 3, n, n), of
+    tau_load = recursion.generalized_forces(q, qd, qdd, p, ext=ext); wrench=True: also
+    d tau_load / d w = -J_tip^T (..., n, 6), w = ext[..., 9:15] the tip wrench (world)."""
     q, qd, qdd, p = _as_arrays(q, qd, qdd, p)
-    dq, dqd = _derivative_pass(q, qd, qdd, p, _prepare(q, p))
+    base_motion, tip_wrench = _split_ext(ext)
+    out = _derivative_pass(q, qd, qdd, p, _prepare(q, p), base_motion, tip_wrench, wrench)
+    dq, dqd = out[0], out[1]
     H = rec.mass_matrix(q, p)
     shape = numpy.broadcast_shapes(dq.shape, H.shape)
-    return numpy.stack([dq, dqd, numpy.broadcast_to(H, shape)], axis=-3)
+    stacked = numpy.stack([dq, dqd, numpy.broadcast_to(H, shape)], axis=-3)
+    return (stacked, out[2]) if wrench else stacked
 
 
-def forward_dynamics_derivatives(q, qd, tau, p):
-    """[d qdd/d q, d qdd/d qd, d qdd/d tau] of qdd = FD(q, qd, tau), stacked (..., 3, n, n)."""
+def forward_dynamics_derivatives(q, qd, tau, p, ext=None, wrench=False):
+    """[d qdd/d q, d qdd/d qd, d qdd/d tau] of qdd = FD(q, qd, tau) (with ext as
+    recursion.forward_dynamics), stacked (..., 3, n, n); wrench=True: also
+    d qdd / d w = H^-1 J_tip^T (..., n, 6)."""
     q, qd, tau, p = _as_arrays(q, qd, tau, p)
     _, deriv = _charts(p)
     N, n = q.shape[-1] // 3, q.shape[-1]
-    qdd = rec.forward_dynamics(q, qd, tau, p)
+    base_motion, tip_wrench = _split_ext(ext)
+    qdd = rec.forward_dynamics(q, qd, tau, p, ext=ext)
     H = rec.mass_matrix(q, p)
-    dq, dqd = _derivative_pass(q, qd, qdd, p, _prepare(q, p))
+    out = _derivative_pass(q, qd, qdd, p, _prepare(q, p), base_motion, tip_wrench, wrench)
+    dq, dqd = out[0], out[1]
     shape = dq.shape[:-2]
     tau = numpy.broadcast_to(tau, shape + (n,))
     Jt = numpy.zeros(shape + (n, n))
@@ -216,10 +298,12 @@ def forward_dynamics_derivatives(q, qd, tau, p):
         dq[..., sl, sl] -= numpy.einsum("...ack,...a->...ck",
                                         dJ.reshape(dJ.shape[:-1] + (3, 3, 3)), tau[..., sl])
     L = numpy.linalg.cholesky(numpy.broadcast_to(H, shape + (n, n)))
-    rhs = numpy.concatenate([-dq, -dqd, Jt], axis=-1)
+    parts = [-dq, -dqd, Jt] + ([-out[2]] if wrench else [])
+    rhs = numpy.concatenate(parts, axis=-1)
     y = numpy.linalg.solve(L, rhs)
     x = numpy.linalg.solve(numpy.swapaxes(L, -1, -2), y)
-    return numpy.stack([x[..., :n], x[..., n:2 * n], x[..., 2 * n:]], axis=-3)
+    stacked = numpy.stack([x[..., :n], x[..., n:2 * n], x[..., 2 * n:3 * n]], axis=-3)
+    return (stacked, x[..., 3 * n:]) if wrench else stacked
 
 
 def linearization(dqdd_dq, dqdd_dqd, dqdd_dtau):

@@ -470,42 +470,102 @@ class Robot:
                         **solver_options)
 
     # ---- analytic derivatives (issue 10; ccdyn_gen/derivatives.py, ccdyn_derivatives.h) ----
-    def inverse_dynamics_derivatives(self, q, qd, qdd):
+    def inverse_dynamics_derivatives(self, q, qd, qdd, tip_wrench=None, base_motion=None,
+                                     wrench_derivative=False):
         """(d tau_load/dq, d tau_load/dqd, d tau_load/dqdd = H) of tau_load = ID(q, qd, qdd)
-        (:meth:`generalized_forces`), each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c.
-        Fixed base, no tip wrench (the payload is included). Bending chart, "paper" damping,
-        theta_i = 0 exactly: that force's derivatives are returned as 0 (see
-        ccdyn_gen/derivatives.py)."""
-        fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
+        (:meth:`generalized_forces`, with the same tip_wrench and base_motion, held fixed),
+        each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c. wrench_derivative=True appends
+        d tau_load / d tip_wrench = -J_tip^T, (..., 3N, 6) (J_tip: qd -> the tip point's
+        velocity and the tip frame's angular velocity, world frame; tau_load is linear in the
+        wrench). The payload is included. Bending chart, "paper" damping, theta_i = 0
+        exactly: that force's derivatives are returned as 0 (see ccdyn_gen/derivatives.py)."""
+        plain = tip_wrench is None and base_motion is None and not wrench_derivative
+        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
         d = fast(0, q, qd, qdd, self._params) if fast is not None else None
-        if d is not None:
+        if d is not None:   # one good state: the C code checks it
             return d[0], d[1], d[2]
-        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        d = self._backend.inverse_dynamics_derivatives(q, qd, qdd, self.params)
-        return d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :]
+        states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                     base_motion)
+        d = self._backend.inverse_dynamics_derivatives(*states, self.params, ext,
+                                                       wrench_derivative)
+        d, dw = d if wrench_derivative else (d, None)
+        out = (d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :])
+        return out + (dw,) if wrench_derivative else out
 
-    def forward_dynamics_derivatives(self, q, qd, tau_act):
-        """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics`, shapes
-        (..., 3N, 3N), (..., 3N, 3N), (..., 3N, 3S): analytic, H^-1 times the derivatives of
-        the inverse dynamics at qdd (and of J_act^T tau_act)."""
+    def _warn_if_ill_conditioned(self, q, stacklevel):
+        """The check of :meth:`forward_dynamics`: paper chart, some theta < 1e-3, and H's scaled
+        condition number above MASS_CONDITION_WARNING -> IllConditionedWarning (nothing is
+        computed otherwise)."""
+        if self.coordinates != "paper" or (
+                min(q.tolist()[0::3]) if q.ndim == 1 else q[..., 0::3].min()) >= 1e-3:
+            return
+        cond = np.max(self.mass_matrix_condition(q))
+        if cond > MASS_CONDITION_WARNING:
+            warnings.warn(f"mass matrix ill-conditioned near straight (scaled condition number "
+                          f"{cond:.3g}): qdd and its derivatives are accurate only to about "
+                          f"{cond * 2.2e-16:.1g} relative", IllConditionedWarning,
+                          stacklevel=stacklevel + 1)
+
+    def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
+                                      wrench_derivative, stacklevel):
         rows = self._section_rows   # sections of k arcs: tau_arc = rows^T tau_act
         tau_act = tau_act if rows is None else self._actuation(tau_act)
-        fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
+        plain = tip_wrench is None and base_motion is None and not wrench_derivative
+        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
         d = fast(1, q, qd, tau_act, self._params) if fast is not None else None
-        if d is not None and rows is None:
-            return d[0], d[1], d[2]
+        dw = None
         if d is None:
             q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
-            d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params)
+            self._warn_if_ill_conditioned(q, stacklevel + 1)
+            (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)
+            try:
+                d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params, ext,
+                                                               wrench_derivative)
+            except np.linalg.LinAlgError:
+                cond = np.max(self.mass_matrix_condition(q))
+                hint = ("; the coordinates (theta, r, phi) are singular at zero curvature, so a "
+                        "state this close to straight cannot be solved in them (use "
+                        "coordinates='bending')" if self.coordinates == "paper" else "")
+                raise np.linalg.LinAlgError(
+                    f"forward dynamics derivatives: the mass matrix is not positive definite "
+                    f"to working precision (scaled condition number {cond:.3g}){hint}"
+                ) from None
+            if wrench_derivative:
+                d, dw = d
         dtau = d[..., 2, :, :]
-        return d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T
+        out = (d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T)
+        return out + (dw,) if wrench_derivative else out
 
-    def linearize(self, q, qd, tau_act):
+    def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
+                                     wrench_derivative=False):
+        """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics` (with the
+        same tip_wrench and base_motion, held fixed), shapes (..., 3N, 3N), (..., 3N, 3N),
+        (..., 3N, 3S): analytic, H^-1 times the derivatives of the inverse dynamics at qdd (and
+        of J_act^T tau_act). wrench_derivative=True appends d qdd / d tip_wrench =
+        H^-1 J_tip^T, (..., 3N, 6). Near straight in the paper chart it warns
+        (IllConditionedWarning) exactly where forward_dynamics does; a mass matrix that is not
+        positive definite raises numpy.linalg.LinAlgError."""
+        return self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
+                                                  wrench_derivative, stacklevel=2)
+
+    def linearize(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
+                  wrench_derivative=False):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
         A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
-        (..., 6N, 3S). See the LQR example in the README."""
+        (..., 6N, 3S), with the tip_wrench and base_motion of :meth:`forward_dynamics` held
+        fixed. wrench_derivative=True: (A, B, E), E = [[0], [dqdd/d tip_wrench]] (..., 6N, 6),
+        the tip wrench as a further input (a disturbance, or a contact force to plan).
+        Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
+        README."""
         from .derivatives import linearization
-        return linearization(*self.forward_dynamics_derivatives(q, qd, tau_act))
+        d = self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
+                                               wrench_derivative, stacklevel=2)
+        A, B = linearization(*d[:3])
+        if not wrench_derivative:
+            return A, B
+        E = np.zeros(B.shape[:-1] + (6,))
+        E[..., self.n_dof:, :] = d[3]
+        return A, B, E
 
 
 def curvature(q):

@@ -27,8 +27,11 @@ recursion adds the "paper" mass model's m(q) = M / L(q) (everything is linear in
 
 Which inputs: inertia by q, qd and the base angular velocity (its derivatives by the base's
 linear and angular acceleration and by qdd are columns of the extended mass matrix K, which
-the recursion has anyway); tip motion by q, qd and the whole base motion; frame and actuation
-by q; elastic loads by q and qd.
+the recursion has anyway); tip motion by q, qd and the base angular velocity (it is linear in
+the base's angular and linear acceleration, with the tip frame's R and d as coefficients:
+d omega'/d(alpha, a) = 0, d alpha'/d alpha = R^T, d alpha'/d a = 0, d a'/d a = R^T,
+d a'/d alpha = -R^T skew(d), which the recursion applies itself; checked in
+tests/test_derivatives.py); frame and actuation by q; elastic loads by q and qd.
 
 The "paper" damping model in the bending chart contains the unit bending direction
 n = (tx, ty)/theta (charts.UnitDirection, taken as 0 at theta = 0). For theta > 0 the kernels
@@ -46,7 +49,7 @@ from .specs import ArrayArg, KernelSpec
 # value kernel role -> the inputs it is differentiated by: (input name, slots or None = all)
 DIFFERENTIATE = {
     "segment_inertia": (("q", None), ("qd", None), ("base", (0, 1, 2))),
-    "segment_tip_motion": (("q", None), ("qd", None), ("base", None)),
+    "segment_tip_motion": (("q", None), ("qd", None), ("base", (0, 1, 2))),
     "segment_frame": (("q", None),),
     "segment_elastic": (("q", None), ("qd", None)),
     "segment_actuation": (("q", None),),

@@ -3557,11 +3557,11 @@ void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const 
 }
 
 /*
- * Derivatives of segment_tip_motion by q, qd, base, with the values (total derivatives:
- * d/dq includes the chain rule through the integrals, dQv = d Qv / d theta).
- * d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Motion (omega, alpha,
- * a) of the tip frame i+1 in tip-frame components, from the base frame's motion and the
- * segment's own rates (derived by differentiation).
+ * Derivatives of segment_tip_motion by q, qd, base[0:3], with the values (total
+ * derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d
+ * theta). d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Motion (omega,
+ * alpha, a) of the tip frame i+1 in tip-frame components, from the base frame's motion
+ * and the segment's own rates (derived by differentiation).
  * (Eqs. 36-38 differentiated, differentiated)
  * inputs:
  *   q[0]: theta (bending angle, rad)
@@ -3739,84 +3739,30 @@ void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const 
  *   dmotion_dbase[0]: d motion[0] / d base[0]
  *   dmotion_dbase[1]: d motion[0] / d base[1]
  *   dmotion_dbase[2]: d motion[0] / d base[2]
- *   dmotion_dbase[3]: d motion[0] / d base[3]
- *   dmotion_dbase[4]: d motion[0] / d base[4]
- *   dmotion_dbase[5]: d motion[0] / d base[5]
- *   dmotion_dbase[6]: d motion[0] / d base[6]
- *   dmotion_dbase[7]: d motion[0] / d base[7]
- *   dmotion_dbase[8]: d motion[0] / d base[8]
- *   dmotion_dbase[9]: d motion[1] / d base[0]
- *   dmotion_dbase[10]: d motion[1] / d base[1]
- *   dmotion_dbase[11]: d motion[1] / d base[2]
- *   dmotion_dbase[12]: d motion[1] / d base[3]
- *   dmotion_dbase[13]: d motion[1] / d base[4]
- *   dmotion_dbase[14]: d motion[1] / d base[5]
- *   dmotion_dbase[15]: d motion[1] / d base[6]
- *   dmotion_dbase[16]: d motion[1] / d base[7]
- *   dmotion_dbase[17]: d motion[1] / d base[8]
- *   dmotion_dbase[18]: d motion[2] / d base[0]
- *   dmotion_dbase[19]: d motion[2] / d base[1]
- *   dmotion_dbase[20]: d motion[2] / d base[2]
- *   dmotion_dbase[21]: d motion[2] / d base[3]
- *   dmotion_dbase[22]: d motion[2] / d base[4]
- *   dmotion_dbase[23]: d motion[2] / d base[5]
- *   dmotion_dbase[24]: d motion[2] / d base[6]
- *   dmotion_dbase[25]: d motion[2] / d base[7]
- *   dmotion_dbase[26]: d motion[2] / d base[8]
- *   dmotion_dbase[27]: d motion[3] / d base[0]
- *   dmotion_dbase[28]: d motion[3] / d base[1]
- *   dmotion_dbase[29]: d motion[3] / d base[2]
- *   dmotion_dbase[30]: d motion[3] / d base[3]
- *   dmotion_dbase[31]: d motion[3] / d base[4]
- *   dmotion_dbase[32]: d motion[3] / d base[5]
- *   dmotion_dbase[33]: d motion[3] / d base[6]
- *   dmotion_dbase[34]: d motion[3] / d base[7]
- *   dmotion_dbase[35]: d motion[3] / d base[8]
- *   dmotion_dbase[36]: d motion[4] / d base[0]
- *   dmotion_dbase[37]: d motion[4] / d base[1]
- *   dmotion_dbase[38]: d motion[4] / d base[2]
- *   dmotion_dbase[39]: d motion[4] / d base[3]
- *   dmotion_dbase[40]: d motion[4] / d base[4]
- *   dmotion_dbase[41]: d motion[4] / d base[5]
- *   dmotion_dbase[42]: d motion[4] / d base[6]
- *   dmotion_dbase[43]: d motion[4] / d base[7]
- *   dmotion_dbase[44]: d motion[4] / d base[8]
- *   dmotion_dbase[45]: d motion[5] / d base[0]
- *   dmotion_dbase[46]: d motion[5] / d base[1]
- *   dmotion_dbase[47]: d motion[5] / d base[2]
- *   dmotion_dbase[48]: d motion[5] / d base[3]
- *   dmotion_dbase[49]: d motion[5] / d base[4]
- *   dmotion_dbase[50]: d motion[5] / d base[5]
- *   dmotion_dbase[51]: d motion[5] / d base[6]
- *   dmotion_dbase[52]: d motion[5] / d base[7]
- *   dmotion_dbase[53]: d motion[5] / d base[8]
- *   dmotion_dbase[54]: d motion[6] / d base[0]
- *   dmotion_dbase[55]: d motion[6] / d base[1]
- *   dmotion_dbase[56]: d motion[6] / d base[2]
- *   dmotion_dbase[57]: d motion[6] / d base[3]
- *   dmotion_dbase[58]: d motion[6] / d base[4]
- *   dmotion_dbase[59]: d motion[6] / d base[5]
- *   dmotion_dbase[60]: d motion[6] / d base[6]
- *   dmotion_dbase[61]: d motion[6] / d base[7]
- *   dmotion_dbase[62]: d motion[6] / d base[8]
- *   dmotion_dbase[63]: d motion[7] / d base[0]
- *   dmotion_dbase[64]: d motion[7] / d base[1]
- *   dmotion_dbase[65]: d motion[7] / d base[2]
- *   dmotion_dbase[66]: d motion[7] / d base[3]
- *   dmotion_dbase[67]: d motion[7] / d base[4]
- *   dmotion_dbase[68]: d motion[7] / d base[5]
- *   dmotion_dbase[69]: d motion[7] / d base[6]
- *   dmotion_dbase[70]: d motion[7] / d base[7]
- *   dmotion_dbase[71]: d motion[7] / d base[8]
- *   dmotion_dbase[72]: d motion[8] / d base[0]
- *   dmotion_dbase[73]: d motion[8] / d base[1]
- *   dmotion_dbase[74]: d motion[8] / d base[2]
- *   dmotion_dbase[75]: d motion[8] / d base[3]
- *   dmotion_dbase[76]: d motion[8] / d base[4]
- *   dmotion_dbase[77]: d motion[8] / d base[5]
- *   dmotion_dbase[78]: d motion[8] / d base[6]
- *   dmotion_dbase[79]: d motion[8] / d base[7]
- *   dmotion_dbase[80]: d motion[8] / d base[8]
+ *   dmotion_dbase[3]: d motion[1] / d base[0]
+ *   dmotion_dbase[4]: d motion[1] / d base[1]
+ *   dmotion_dbase[5]: d motion[1] / d base[2]
+ *   dmotion_dbase[6]: d motion[2] / d base[0]
+ *   dmotion_dbase[7]: d motion[2] / d base[1]
+ *   dmotion_dbase[8]: d motion[2] / d base[2]
+ *   dmotion_dbase[9]: d motion[3] / d base[0]
+ *   dmotion_dbase[10]: d motion[3] / d base[1]
+ *   dmotion_dbase[11]: d motion[3] / d base[2]
+ *   dmotion_dbase[12]: d motion[4] / d base[0]
+ *   dmotion_dbase[13]: d motion[4] / d base[1]
+ *   dmotion_dbase[14]: d motion[4] / d base[2]
+ *   dmotion_dbase[15]: d motion[5] / d base[0]
+ *   dmotion_dbase[16]: d motion[5] / d base[1]
+ *   dmotion_dbase[17]: d motion[5] / d base[2]
+ *   dmotion_dbase[18]: d motion[6] / d base[0]
+ *   dmotion_dbase[19]: d motion[6] / d base[1]
+ *   dmotion_dbase[20]: d motion[6] / d base[2]
+ *   dmotion_dbase[21]: d motion[7] / d base[0]
+ *   dmotion_dbase[22]: d motion[7] / d base[1]
+ *   dmotion_dbase[23]: d motion[7] / d base[2]
+ *   dmotion_dbase[24]: d motion[8] / d base[0]
+ *   dmotion_dbase[25]: d motion[8] / d base[1]
+ *   dmotion_dbase[26]: d motion[8] / d base[2]
  */
 void ccdyn_segment_tip_motion_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, double *motion, double *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase)
 {
@@ -4028,55 +3974,48 @@ void ccdyn_segment_tip_motion_derivatives(const double *q, const double *qd, con
     const double t199 = base[3]*t57 + base[4]*t55 + base[0]*t103 - base[1]*t140 - qd[2]*t118 + qd[1]*t193 + t174*qd[0];
     const double t200 = -base[0]*t64 + base[2]*t140 + qd[1]*t195 + t142 + t183*qd[0];
     const double t201 = base[1]*t64 - base[2]*t103 + qd[2]*t102 + qd[1]*t197 - t126 + t189*qd[0];
-    const double t202 = t11*t20;
-    const double t203 = t30*t7;
-    const double t204 = (t6*t6);
-    const double t205 = t161 + t58 + t61;
-    const double t206 = -t12 - t154 - t88;
-    const double t207 = -t146 - t22 - t79;
-    const double t208 = -t11*t75 + t36*qd[0] + t7*t94;
-    const double t209 = -t21 - 2*t23 - t42 - t6*t79 - t66;
-    const double t210 = 2*t13 + t47 - t49 + t6*t88 + t67;
-    const double t211 = 4*t35;
-    const double t212 = base[0]*t211*t54 - base[1]*t211*t56 + 2*t69 - 2*t71;
-    const double t213 = q[1]*t211;
-    const double t214 = -2*t107 + t113 + t211*t78 + t213*t22 + t213*t79 + qd[0]*(q[1]*t11*t110 - t176);
-    const double t215 = t2*t56;
-    const double t216 = -t12*t213 + 2*t130 + t137 + t211*t87 - t213*t88 + qd[0]*(q[1]*t110*t7 - t215);
-    const double t217 = base[0]*t11*t150 - base[1]*t151 + 2*t65;
-    const double t218 = t21*t211;
-    const double t219 = t150*t22 + t150*t79 + t218 - 2*t75;
-    const double t220 = t10*t211;
-    const double t221 = -t12*t150 - t150*t88 + t220 + 2*t94;
-    const double t222 = 4*t181;
-    const double t223 = t222*t58 + t222*t61;
-    const double t224 = 4*t190;
-    const double t225 = 4*t181*t88;
-    const double t226 = 4*t12*t181;
-    const double t227 = q[1]*t220;
-    const double t228 = t224 - t225 - t226 + t227;
-    const double t229 = q[1]*t218 + 4*t184 + 4*t186;
-    const double t230 = 4*t185 + t229;
-    const double t231 = -t230;
-    const double t232 = -t16;
-    const double t233 = -t8;
-    const double t234 = -t26;
-    const double t235 = 4*(t1*t1*t1*t1);
-    const double t236 = t11*t22*t235;
-    const double t237 = -t48;
-    const double t238 = base[2]*t172;
-    const double t239 = t238 + t63;
-    const double t240 = 2*t119 + 2*t120;
-    const double t241 = -t117 - 4*t177 - t240;
-    const double t242 = t229 - 2*t76 + t81;
-    const double t243 = t238 + t60;
-    const double t244 = -4*base[1]*t215 + t116 + t240;
-    const double t245 = t224 - t226 + t227;
-    const double t246 = -t245 - t91 - 2*t95;
-    const double t247 = -t225 + t245 + t95;
-    const double t248 = -t230 - t77;
-    const double t249 = q[1]*t3;
-    const double t250 = t3*t31;
+    const double t202 = (t6*t6);
+    const double t203 = t161 + t58 + t61;
+    const double t204 = -t12 - t154 - t88;
+    const double t205 = -t146 - t22 - t79;
+    const double t206 = -t11*t75 + t36*qd[0] + t7*t94;
+    const double t207 = -t21 - 2*t23 - t42 - t6*t79 - t66;
+    const double t208 = 2*t13 + t47 - t49 + t6*t88 + t67;
+    const double t209 = 4*t35;
+    const double t210 = base[0]*t209*t54 - base[1]*t209*t56 + 2*t69 - 2*t71;
+    const double t211 = q[1]*t209;
+    const double t212 = -2*t107 + t113 + t209*t78 + t211*t22 + t211*t79 + qd[0]*(q[1]*t11*t110 - t176);
+    const double t213 = t2*t56;
+    const double t214 = -t12*t211 + 2*t130 + t137 + t209*t87 - t211*t88 + qd[0]*(q[1]*t110*t7 - t213);
+    const double t215 = base[0]*t11*t150 - base[1]*t151 + 2*t65;
+    const double t216 = t209*t21;
+    const double t217 = t150*t22 + t150*t79 + t216 - 2*t75;
+    const double t218 = t10*t209;
+    const double t219 = -t12*t150 - t150*t88 + t218 + 2*t94;
+    const double t220 = 4*t181;
+    const double t221 = t220*t58 + t220*t61;
+    const double t222 = 4*t190;
+    const double t223 = 4*t181*t88;
+    const double t224 = 4*t12*t181;
+    const double t225 = q[1]*t218;
+    const double t226 = t222 - t223 - t224 + t225;
+    const double t227 = q[1]*t216 + 4*t184 + 4*t186;
+    const double t228 = 4*t185 + t227;
+    const double t229 = -t228;
+    const double t230 = -t16;
+    const double t231 = 4*(t1*t1*t1*t1)*t11*t22;
+    const double t232 = -t48;
+    const double t233 = base[2]*t172;
+    const double t234 = t233 + t63;
+    const double t235 = 2*t119 + 2*t120;
+    const double t236 = -t117 - 4*t177 - t235;
+    const double t237 = t227 - 2*t76 + t81;
+    const double t238 = t233 + t60;
+    const double t239 = -4*base[1]*t213 + t116 + t235;
+    const double t240 = t222 - t224 + t225;
+    const double t241 = -t240 - t91 - 2*t95;
+    const double t242 = -t223 + t240 + t95;
+    const double t243 = -t228 - t77;
     motion[0] = -t14*t16 + t20*t25 - t9;
     motion[1] = t14*t30 - t16*t25 - t27;
     motion[2] = t14*t26 + t25*t8 + t31*t5;
@@ -4113,114 +4052,60 @@ void ccdyn_segment_tip_motion_derivatives(const double *q, const double *qd, con
     dmotion_dq[24] = t100*t162 + t127*t159 + t143*t160 + t178*t31 + t187*t26 + t191*t8;
     dmotion_dq[25] = t194*t31 + t196*t26 + t198*t8;
     dmotion_dq[26] = t127*t8 - t143*t26 + t199*t31 + t200*t26 + t201*t8;
-    dmotion_dqd[0] = -t11*t18 - t202;
+    dmotion_dqd[0] = -t11*t18 - t11*t20;
     dmotion_dqd[1] = 0;
     dmotion_dqd[2] = 2*t2*t28*t6*t7 - t20*t8 - t3*t8;
-    dmotion_dqd[3] = t203 + t29*t7;
+    dmotion_dqd[3] = t29*t7 + t30*t7;
     dmotion_dqd[4] = 0;
     dmotion_dqd[5] = 2*t11*t17*t2*t6 - t26*t3 - t26*t30;
     dmotion_dqd[6] = 0;
     dmotion_dqd[7] = 0;
-    dmotion_dqd[8] = -t17*t204 + 2*t2*t31 - t204*t28;
-    dmotion_dqd[9] = -t16*t206 + t20*t207 - t205*t8;
+    dmotion_dqd[8] = -t17*t202 + 2*t2*t31 - t202*t28;
+    dmotion_dqd[9] = -t16*t204 + t20*t205 - t203*t8;
     dmotion_dqd[10] = 0;
-    dmotion_dqd[11] = -t16*t209 + t20*t210 - t208*t8;
-    dmotion_dqd[12] = -t16*t207 - t205*t26 + t206*t30;
+    dmotion_dqd[11] = -t16*t207 + t20*t208 - t206*t8;
+    dmotion_dqd[12] = -t16*t205 - t203*t26 + t204*t30;
     dmotion_dqd[13] = 0;
-    dmotion_dqd[14] = -t16*t210 - t208*t26 + t209*t30;
-    dmotion_dqd[15] = t205*t31 + t206*t26 + t207*t8;
+    dmotion_dqd[14] = -t16*t208 - t206*t26 + t207*t30;
+    dmotion_dqd[15] = t203*t31 + t204*t26 + t205*t8;
     dmotion_dqd[16] = 0;
-    dmotion_dqd[17] = t208*t31 + t209*t26 + t210*t8;
-    dmotion_dqd[18] = -t16*t214 + t20*t216 - t212*t8;
-    dmotion_dqd[19] = -t16*t219 + t20*t221 - t217*t8;
-    dmotion_dqd[20] = -t16*t228 + t20*t231 - t223*t8;
-    dmotion_dqd[21] = -t16*t216 - t212*t26 + t214*t30;
-    dmotion_dqd[22] = -t16*t221 - t217*t26 + t219*t30;
-    dmotion_dqd[23] = -t16*t231 - t223*t26 + t228*t30;
-    dmotion_dqd[24] = t212*t31 + t214*t26 + t216*t8;
-    dmotion_dqd[25] = t217*t31 + t219*t26 + t221*t8;
-    dmotion_dqd[26] = t223*t31 + t228*t26 + t231*t8;
+    dmotion_dqd[17] = t206*t31 + t207*t26 + t208*t8;
+    dmotion_dqd[18] = -t16*t212 + t20*t214 - t210*t8;
+    dmotion_dqd[19] = -t16*t217 + t20*t219 - t215*t8;
+    dmotion_dqd[20] = -t16*t226 + t20*t229 - t221*t8;
+    dmotion_dqd[21] = -t16*t214 - t210*t26 + t212*t30;
+    dmotion_dqd[22] = -t16*t219 - t215*t26 + t217*t30;
+    dmotion_dqd[23] = -t16*t229 - t221*t26 + t226*t30;
+    dmotion_dqd[24] = t210*t31 + t212*t26 + t214*t8;
+    dmotion_dqd[25] = t215*t31 + t217*t26 + t219*t8;
+    dmotion_dqd[26] = t221*t31 + t226*t26 + t229*t8;
     dmotion_dbase[0] = t20;
-    dmotion_dbase[1] = t232;
-    dmotion_dbase[2] = t233;
-    dmotion_dbase[3] = 0;
-    dmotion_dbase[4] = 0;
-    dmotion_dbase[5] = 0;
-    dmotion_dbase[6] = 0;
-    dmotion_dbase[7] = 0;
-    dmotion_dbase[8] = 0;
-    dmotion_dbase[9] = t232;
-    dmotion_dbase[10] = t30;
-    dmotion_dbase[11] = t234;
-    dmotion_dbase[12] = 0;
-    dmotion_dbase[13] = 0;
-    dmotion_dbase[14] = 0;
-    dmotion_dbase[15] = 0;
-    dmotion_dbase[16] = 0;
-    dmotion_dbase[17] = 0;
-    dmotion_dbase[18] = t8;
-    dmotion_dbase[19] = t26;
-    dmotion_dbase[20] = t31;
-    dmotion_dbase[21] = 0;
-    dmotion_dbase[22] = 0;
-    dmotion_dbase[23] = 0;
-    dmotion_dbase[24] = 0;
-    dmotion_dbase[25] = 0;
-    dmotion_dbase[26] = 0;
-    dmotion_dbase[27] = t236 - t237*t8;
-    dmotion_dbase[28] = t20*t4 - t24*t8;
-    dmotion_dbase[29] = t153;
-    dmotion_dbase[30] = t20;
-    dmotion_dbase[31] = t232;
-    dmotion_dbase[32] = t233;
-    dmotion_dbase[33] = 0;
-    dmotion_dbase[34] = 0;
-    dmotion_dbase[35] = 0;
-    dmotion_dbase[36] = -t237*t26 - t30*t4;
-    dmotion_dbase[37] = -t236 - t24*t26;
-    dmotion_dbase[38] = -t156 + t30*t44;
-    dmotion_dbase[39] = t232;
-    dmotion_dbase[40] = t30;
-    dmotion_dbase[41] = t234;
-    dmotion_dbase[42] = 0;
-    dmotion_dbase[43] = 0;
-    dmotion_dbase[44] = 0;
-    dmotion_dbase[45] = -t13*t3 + t237*t31;
-    dmotion_dbase[46] = t23*t3 + t24*t31;
-    dmotion_dbase[47] = t163;
-    dmotion_dbase[48] = t8;
-    dmotion_dbase[49] = t26;
-    dmotion_dbase[50] = t31;
-    dmotion_dbase[51] = 0;
-    dmotion_dbase[52] = 0;
-    dmotion_dbase[53] = 0;
-    dmotion_dbase[54] = -t16*t241 + t20*t239 - t242*t8;
-    dmotion_dbase[55] = -t16*t243 + t20*t244 - t246*t8;
-    dmotion_dbase[56] = -t16*t247 + t20*t248 - t64*t8;
-    dmotion_dbase[57] = 0;
-    dmotion_dbase[58] = t172*t18 + t172*t20;
-    dmotion_dbase[59] = -t17*t235*t54 - t202*t249;
-    dmotion_dbase[60] = t20;
-    dmotion_dbase[61] = t232;
-    dmotion_dbase[62] = t233;
-    dmotion_dbase[63] = -t16*t239 + t241*t30 - t242*t26;
-    dmotion_dbase[64] = -t16*t244 + t243*t30 - t246*t26;
-    dmotion_dbase[65] = -t16*t248 + t247*t30 - t26*t64;
-    dmotion_dbase[66] = -t172*t29 - t172*t30;
-    dmotion_dbase[67] = 0;
-    dmotion_dbase[68] = t203*t249 + t235*t28*t56;
-    dmotion_dbase[69] = t232;
-    dmotion_dbase[70] = t30;
-    dmotion_dbase[71] = t234;
-    dmotion_dbase[72] = t239*t8 + t241*t26 + t242*t31;
-    dmotion_dbase[73] = t243*t26 + t244*t8 + t246*t31;
-    dmotion_dbase[74] = t247*t26 + t248*t8 + t31*t64;
-    dmotion_dbase[75] = -t204*t54 + t250*t54;
-    dmotion_dbase[76] = q[1]*t204*t7 - t250*t56;
-    dmotion_dbase[77] = 0;
-    dmotion_dbase[78] = t8;
-    dmotion_dbase[79] = t26;
-    dmotion_dbase[80] = t31;
+    dmotion_dbase[1] = t230;
+    dmotion_dbase[2] = -t8;
+    dmotion_dbase[3] = t230;
+    dmotion_dbase[4] = t30;
+    dmotion_dbase[5] = -t26;
+    dmotion_dbase[6] = t8;
+    dmotion_dbase[7] = t26;
+    dmotion_dbase[8] = t31;
+    dmotion_dbase[9] = t231 - t232*t8;
+    dmotion_dbase[10] = t20*t4 - t24*t8;
+    dmotion_dbase[11] = t153;
+    dmotion_dbase[12] = -t232*t26 - t30*t4;
+    dmotion_dbase[13] = -t231 - t24*t26;
+    dmotion_dbase[14] = -t156 + t30*t44;
+    dmotion_dbase[15] = -t13*t3 + t232*t31;
+    dmotion_dbase[16] = t23*t3 + t24*t31;
+    dmotion_dbase[17] = t163;
+    dmotion_dbase[18] = -t16*t236 + t20*t234 - t237*t8;
+    dmotion_dbase[19] = -t16*t238 + t20*t239 - t241*t8;
+    dmotion_dbase[20] = -t16*t242 + t20*t243 - t64*t8;
+    dmotion_dbase[21] = -t16*t234 + t236*t30 - t237*t26;
+    dmotion_dbase[22] = -t16*t239 + t238*t30 - t241*t26;
+    dmotion_dbase[23] = -t16*t243 + t242*t30 - t26*t64;
+    dmotion_dbase[24] = t234*t8 + t236*t26 + t237*t31;
+    dmotion_dbase[25] = t238*t26 + t239*t8 + t241*t31;
+    dmotion_dbase[26] = t242*t26 + t243*t8 + t31*t64;
 }
 
 /*
@@ -5885,7 +5770,7 @@ void ccdyn_bending_segment_inertia_derivatives(const double *q, const double *qd
 }
 
 /*
- * Derivatives of bending_segment_tip_motion by q, qd, base, with the values (total
+ * Derivatives of bending_segment_tip_motion by q, qd, base[0:3], with the values (total
  * derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d
  * sigma). d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Motion (omega,
  * alpha, a) of the tip frame i+1 in tip-frame components, from the base frame's motion
@@ -6059,84 +5944,30 @@ void ccdyn_bending_segment_inertia_derivatives(const double *q, const double *qd
  *   dmotion_dbase[0]: d motion[0] / d base[0]
  *   dmotion_dbase[1]: d motion[0] / d base[1]
  *   dmotion_dbase[2]: d motion[0] / d base[2]
- *   dmotion_dbase[3]: d motion[0] / d base[3]
- *   dmotion_dbase[4]: d motion[0] / d base[4]
- *   dmotion_dbase[5]: d motion[0] / d base[5]
- *   dmotion_dbase[6]: d motion[0] / d base[6]
- *   dmotion_dbase[7]: d motion[0] / d base[7]
- *   dmotion_dbase[8]: d motion[0] / d base[8]
- *   dmotion_dbase[9]: d motion[1] / d base[0]
- *   dmotion_dbase[10]: d motion[1] / d base[1]
- *   dmotion_dbase[11]: d motion[1] / d base[2]
- *   dmotion_dbase[12]: d motion[1] / d base[3]
- *   dmotion_dbase[13]: d motion[1] / d base[4]
- *   dmotion_dbase[14]: d motion[1] / d base[5]
- *   dmotion_dbase[15]: d motion[1] / d base[6]
- *   dmotion_dbase[16]: d motion[1] / d base[7]
- *   dmotion_dbase[17]: d motion[1] / d base[8]
- *   dmotion_dbase[18]: d motion[2] / d base[0]
- *   dmotion_dbase[19]: d motion[2] / d base[1]
- *   dmotion_dbase[20]: d motion[2] / d base[2]
- *   dmotion_dbase[21]: d motion[2] / d base[3]
- *   dmotion_dbase[22]: d motion[2] / d base[4]
- *   dmotion_dbase[23]: d motion[2] / d base[5]
- *   dmotion_dbase[24]: d motion[2] / d base[6]
- *   dmotion_dbase[25]: d motion[2] / d base[7]
- *   dmotion_dbase[26]: d motion[2] / d base[8]
- *   dmotion_dbase[27]: d motion[3] / d base[0]
- *   dmotion_dbase[28]: d motion[3] / d base[1]
- *   dmotion_dbase[29]: d motion[3] / d base[2]
- *   dmotion_dbase[30]: d motion[3] / d base[3]
- *   dmotion_dbase[31]: d motion[3] / d base[4]
- *   dmotion_dbase[32]: d motion[3] / d base[5]
- *   dmotion_dbase[33]: d motion[3] / d base[6]
- *   dmotion_dbase[34]: d motion[3] / d base[7]
- *   dmotion_dbase[35]: d motion[3] / d base[8]
- *   dmotion_dbase[36]: d motion[4] / d base[0]
- *   dmotion_dbase[37]: d motion[4] / d base[1]
- *   dmotion_dbase[38]: d motion[4] / d base[2]
- *   dmotion_dbase[39]: d motion[4] / d base[3]
- *   dmotion_dbase[40]: d motion[4] / d base[4]
- *   dmotion_dbase[41]: d motion[4] / d base[5]
- *   dmotion_dbase[42]: d motion[4] / d base[6]
- *   dmotion_dbase[43]: d motion[4] / d base[7]
- *   dmotion_dbase[44]: d motion[4] / d base[8]
- *   dmotion_dbase[45]: d motion[5] / d base[0]
- *   dmotion_dbase[46]: d motion[5] / d base[1]
- *   dmotion_dbase[47]: d motion[5] / d base[2]
- *   dmotion_dbase[48]: d motion[5] / d base[3]
- *   dmotion_dbase[49]: d motion[5] / d base[4]
- *   dmotion_dbase[50]: d motion[5] / d base[5]
- *   dmotion_dbase[51]: d motion[5] / d base[6]
- *   dmotion_dbase[52]: d motion[5] / d base[7]
- *   dmotion_dbase[53]: d motion[5] / d base[8]
- *   dmotion_dbase[54]: d motion[6] / d base[0]
- *   dmotion_dbase[55]: d motion[6] / d base[1]
- *   dmotion_dbase[56]: d motion[6] / d base[2]
- *   dmotion_dbase[57]: d motion[6] / d base[3]
- *   dmotion_dbase[58]: d motion[6] / d base[4]
- *   dmotion_dbase[59]: d motion[6] / d base[5]
- *   dmotion_dbase[60]: d motion[6] / d base[6]
- *   dmotion_dbase[61]: d motion[6] / d base[7]
- *   dmotion_dbase[62]: d motion[6] / d base[8]
- *   dmotion_dbase[63]: d motion[7] / d base[0]
- *   dmotion_dbase[64]: d motion[7] / d base[1]
- *   dmotion_dbase[65]: d motion[7] / d base[2]
- *   dmotion_dbase[66]: d motion[7] / d base[3]
- *   dmotion_dbase[67]: d motion[7] / d base[4]
- *   dmotion_dbase[68]: d motion[7] / d base[5]
- *   dmotion_dbase[69]: d motion[7] / d base[6]
- *   dmotion_dbase[70]: d motion[7] / d base[7]
- *   dmotion_dbase[71]: d motion[7] / d base[8]
- *   dmotion_dbase[72]: d motion[8] / d base[0]
- *   dmotion_dbase[73]: d motion[8] / d base[1]
- *   dmotion_dbase[74]: d motion[8] / d base[2]
- *   dmotion_dbase[75]: d motion[8] / d base[3]
- *   dmotion_dbase[76]: d motion[8] / d base[4]
- *   dmotion_dbase[77]: d motion[8] / d base[5]
- *   dmotion_dbase[78]: d motion[8] / d base[6]
- *   dmotion_dbase[79]: d motion[8] / d base[7]
- *   dmotion_dbase[80]: d motion[8] / d base[8]
+ *   dmotion_dbase[3]: d motion[1] / d base[0]
+ *   dmotion_dbase[4]: d motion[1] / d base[1]
+ *   dmotion_dbase[5]: d motion[1] / d base[2]
+ *   dmotion_dbase[6]: d motion[2] / d base[0]
+ *   dmotion_dbase[7]: d motion[2] / d base[1]
+ *   dmotion_dbase[8]: d motion[2] / d base[2]
+ *   dmotion_dbase[9]: d motion[3] / d base[0]
+ *   dmotion_dbase[10]: d motion[3] / d base[1]
+ *   dmotion_dbase[11]: d motion[3] / d base[2]
+ *   dmotion_dbase[12]: d motion[4] / d base[0]
+ *   dmotion_dbase[13]: d motion[4] / d base[1]
+ *   dmotion_dbase[14]: d motion[4] / d base[2]
+ *   dmotion_dbase[15]: d motion[5] / d base[0]
+ *   dmotion_dbase[16]: d motion[5] / d base[1]
+ *   dmotion_dbase[17]: d motion[5] / d base[2]
+ *   dmotion_dbase[18]: d motion[6] / d base[0]
+ *   dmotion_dbase[19]: d motion[6] / d base[1]
+ *   dmotion_dbase[20]: d motion[6] / d base[2]
+ *   dmotion_dbase[21]: d motion[7] / d base[0]
+ *   dmotion_dbase[22]: d motion[7] / d base[1]
+ *   dmotion_dbase[23]: d motion[7] / d base[2]
+ *   dmotion_dbase[24]: d motion[8] / d base[0]
+ *   dmotion_dbase[25]: d motion[8] / d base[1]
+ *   dmotion_dbase[26]: d motion[8] / d base[2]
  */
 void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, double *motion, double *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase)
 {
@@ -6522,30 +6353,30 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t373 = t372*qd[1];
     const double t374 = 3*Qv[38]*Qv[39]*t26*q[0]*qd[0] + (1.0/2.0)*Qv[38]*t115*q[0] + Qv[38]*t120*q[1] + (1.0/2.0)*Qv[38]*t21 - 1.0/2.0*Qv[38]*t28 + Qv[35]*Qv[36]*q[0]*qd[0] + (1.0/2.0)*Qv[35]*t126 - t0*t105 - t10*t109 - t110*t132 - t137*t16 + (1.0/2.0)*t357*t36 - t357*t41 - t367*t373;
     const double t375 = base[0]*t195 - base[1]*t220 + t104*t336 + t20*t371 + t348*t70 + t360*t6 + t361*t77 + t365*qdd[0] + t369*qdd[1] + t374*qd[1] + t78*((1.0/2.0)*Qv[38]*t5*t71 + Qv[38]*t71*q[0]*qd[0] - t152*t97 - t201 + t202 - t31*t72 - t37*t75 + t40*q[0]*q[1]*qd[0]) + qd[0]*(t112*t91 + t115*t15 - t120*t17 + t213*t82 - t271*t36 + t335*t93 + t370);
-    const double t376 = (5.0/2.0)*Qv[35]*t5;
-    const double t377 = t144*t5;
-    const double t378 = t51*q[0];
-    const double t379 = t142*t51;
-    const double t380 = -t379;
-    const double t381 = t10*t157;
-    const double t382 = t105*t36 + (1.0/2.0)*t154 - t319*t59 + t342 - t381 + 5*t58*t86;
-    const double t383 = t181*qd[0];
-    const double t384 = 2*t5;
-    const double t385 = t34*t384;
-    const double t386 = t38*t73;
-    const double t387 = t50*q[0];
-    const double t388 = t5*t61;
-    const double t389 = (1.0/2.0)*t20*t51;
-    const double t390 = (1.0/2.0)*Qv[38]*q[1]*qd[1] + (1.0/2.0)*Qv[39]*t19*t5 - t116 - t120*t68 - t192*t22 - t389;
-    const double t391 = t10*t162;
-    const double t392 = Qv[38]*t161*q[0] + 2*Qv[36]*t36*q[0] + 2*Qv[36]*t50*q[0] - t10*t84 - t16*t81 - t321 - t340*t47 - t364*t47 - t391;
-    const double t393 = t26*q[0];
+    const double t376 = Qv[35]*t19;
+    const double t377 = (5.0/2.0)*t5;
+    const double t378 = t144*t5;
+    const double t379 = t51*q[0];
+    const double t380 = t142*t51;
+    const double t381 = -t380;
+    const double t382 = t10*t157;
+    const double t383 = t105*t36 + (1.0/2.0)*t154 - t319*t59 + t342 - t382 + 5*t58*t86;
+    const double t384 = t181*qd[0];
+    const double t385 = 2*t5;
+    const double t386 = t34*t385;
+    const double t387 = t38*t73;
+    const double t388 = t50*q[0];
+    const double t389 = t5*t61;
+    const double t390 = (1.0/2.0)*t20*t51;
+    const double t391 = (1.0/2.0)*Qv[38]*q[1]*qd[1] + (1.0/2.0)*Qv[39]*t19*t5 - t116 - t120*t68 - t192*t22 - t390;
+    const double t392 = t10*t162;
+    const double t393 = Qv[38]*t161*q[0] + 2*Qv[36]*t36*q[0] + 2*Qv[36]*t50*q[0] - t10*t84 - t16*t81 - t321 - t340*t47 - t364*t47 - t392;
     const double t394 = -t10*t165;
-    const double t395 = t0*t68 + t103*t185 + 3*t106 + t109*t167 - t13*q[0] + (1.0/2.0)*t166 - t180*t393 + t394 + t56;
+    const double t395 = t0*t68 + t103*t185 + 3*t106 + t109*t167 - t13*q[0] + (1.0/2.0)*t166 - t180*t26*q[0] + t394 + t56;
     const double t396 = Qv[38]*t13;
     const double t397 = Qv[36]*qd[1];
     const double t398 = (1.0/2.0)*Qv[38]*t173*q[1] + (1.0/2.0)*Qv[38]*t45 + 3*Qv[39]*Qv[35]*t19*qd[1] + Qv[36]*t36*qd[1] + Qv[36]*t50*qd[1] - t108*t15 - t109*t15 - 1.0/2.0*t178 - 1.0/2.0*t187 - 4*t34*t397 - t354*t47 - t357*t59;
-    const double t399 = -base[0]*t121 + base[2]*t220 + t146*t361 + t150*t326 + t151*(t152*qd[0] + t37*t5 - t383 - t385 - t386 + t387*qd[0] + t388) + t168*t336 + t170*t348 + t20*t395 + t382*qdd[1] + t390*t6 + t392*qdd[0] + t398*qd[1] + t78*(t106*t26 - t11*t378 + t11*t72 + t19*t376 + t377 + t380) + qd[0]*(2*Qv[38]*t185*q[0] + Qv[38]*t48 + 2*Qv[39]*Qv[35]*t26*qd[0] + 2*Qv[36]*t36*qd[0] + 2*Qv[36]*t50*qd[0] - t109*t17 - t189 - t193 - t335*t46 - t348*t38 - t396);
+    const double t399 = -base[0]*t121 + base[2]*t220 + t146*t361 + t150*t326 + t151*(t152*qd[0] + t37*t5 - t384 - t386 - t387 + t388*qd[0] + t389) + t168*t336 + t170*t348 + t20*t395 + t383*qdd[1] + t391*t6 + t393*qdd[0] + t398*qd[1] + t78*(t106*t26 - t11*t379 + t11*t72 + t376*t377 + t378 + t381) + qd[0]*(2*Qv[38]*t185*q[0] + Qv[38]*t48 + 2*Qv[39]*Qv[35]*t26*qd[0] + 2*Qv[36]*t36*qd[0] + 2*Qv[36]*t50*qd[0] - t109*t17 - t189 - t193 - t335*t46 - t348*t38 - t396);
     const double t400 = t143*t15;
     const double t401 = Qv[35]*t77;
     const double t402 = 4*t332 + t4;
@@ -6553,7 +6384,7 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t404 = t2 + 4*t403;
     const double t405 = base[0]*t150 - base[1]*t203 + t5*t70 + qd[0]*(t10*t75 + t330*q[0] - t402*t59) + qd[1]*((1.0/2.0)*Qv[35]*t404*q[0] - t122*q[1] - t145);
     const double t406 = t16*t71;
-    const double t407 = t387*q[1];
+    const double t407 = t388*q[1];
     const double t408 = t152*q[1] - t406 + t407;
     const double t409 = -t159;
     const double t410 = t19*t36;
@@ -6563,12 +6394,12 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t414 = t143*t208 - 1.0/2.0*t5*t51*q[0] + t74;
     const double t415 = -t414;
     const double t416 = -t402;
-    const double t417 = base[2]*t203 + t170*t5 + t20*t415 + t408*qdd[1] + t411*qdd[0] + qd[0]*(-t37*t416 - t383 - t385 - t386 + (1.0/2.0)*t402*t50) + qd[1]*(t171 + t172 + t412*t93 + t413);
+    const double t417 = base[2]*t203 + t170*t5 + t20*t415 + t408*qdd[1] + t411*qdd[0] + qd[0]*(-t37*t416 - t384 - t386 - t387 + (1.0/2.0)*t402*t50) + qd[1]*(t171 + t172 + t412*t93 + t413);
     const double t418 = Qv[38]*t72*q[1] - t363*q[0] - t407;
     const double t419 = -t26*t40 - t26*t50 - t409;
     const double t420 = t71*t73;
     const double t421 = t103*t75 - t167*t75 + t420;
-    const double t422 = -base[2]*t150 + t20*t421 + t211*t5 + t418*qdd[0] + t419*qdd[1] + qd[0]*(-t213 - t215 - t413 - t416*t93) + qd[1]*(t34*t73 + t373 + t38*t384 - t404*t61 + t41*t412);
+    const double t422 = -base[2]*t150 + t20*t421 + t211*t5 + t418*qdd[0] + t419*qdd[1] + qd[0]*(-t213 - t215 - t413 - t416*t93) + qd[1]*(t34*t73 + t373 + t38*t385 - t404*t61 + t41*t412);
     const double t423 = -Qv[35]*t51*q[0]*q[1] + t46*t71 + t58*t72;
     const double t424 = (q[0]*q[0]*q[0]*q[0]);
     const double t425 = t19*t26;
@@ -6583,14 +6414,14 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t434 = 2*t143;
     const double t435 = -2*t111 - t434;
     const double t436 = -t434 + 2*t51*qd[0];
-    const double t437 = -base[0]*t77 + base[2]*t199 + t168*t5 + t414*t6 + t423*qdd[1] + t427*qdd[0] + qd[0]*(-t379 + t432 - t433*t59 - t435*t47 - t436*t47) + qd[1]*(t428 + t429 - t430*t59 - t431*t47);
+    const double t437 = -base[0]*t77 + base[2]*t199 + t168*t5 + t414*t6 + t423*qdd[1] + t427*qdd[0] + qd[0]*(-t380 + t432 - t433*t59 - t435*t47 - t436*t47) + qd[1]*(t428 + t429 - t430*t59 - t431*t47);
     const double t438 = -t423;
     const double t439 = (q[1]*q[1]*q[1]*q[1]);
     const double t440 = Qv[35]*t26*t51 - Qv[35]*t439 - t426;
     const double t441 = -t421;
     const double t442 = 2*t26;
     const double t443 = -t315 - t442*qd[1];
-    const double t444 = base[1]*t77 - base[2]*t146 + t209*t5 + t438*qdd[0] + t440*qdd[1] + t441*t6 + qd[0]*((1.0/2.0)*Qv[35]*t433*q[0] + (1.0/2.0)*Qv[35]*t436*q[1] - t314 - t429) + qd[1]*(-t377 + t379 + t430*t47 + t431*t59 + t443*t59);
+    const double t444 = base[1]*t77 - base[2]*t146 + t209*t5 + t438*qdd[0] + t440*qdd[1] + t441*t6 + qd[0]*((1.0/2.0)*Qv[35]*t433*q[0] + (1.0/2.0)*Qv[35]*t436*q[1] - t314 - t429) + qd[1]*(-t378 + t380 + t430*t47 + t431*t59 + t443*t59);
     const double t445 = Qv[38]*t19*t71 - t15*t424 + t19*t40*q[1] - t410*q[1];
     const double t446 = Qv[38]*t439*q[0] - t152*t26 + t26*t40*q[0] - t38*t72;
     const double t447 = Qv[38]*t74 + t15*t72*qd[1];
@@ -6603,15 +6434,15 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t454 = -t101*t68 - t165*t22 + (1.0/2.0)*t19*qd[0] + (1.0/2.0)*t51*qd[0] - t68*t99;
     const double t455 = -t147 - t162*t22 - t35 - t68*t87 - t85;
     const double t456 = Qv[39]*t72*qd[1] - t137*t68 - t177*t22 - 1.0/2.0*t31 - t327;
-    const double t457 = -base[0]*t70 + base[2]*t211 + t20*t454 + t390*qd[0] + t414*t78 + t453*qdd[1] + t455*qdd[0] + t456*qd[1];
+    const double t457 = -base[0]*t70 + base[2]*t211 + t20*t454 + t391*qd[0] + t414*t78 + t453*qdd[1] + t455*qdd[0] + t456*qd[1];
     const double t458 = t162*t68 + t22*t87 - t79*q[0] + t93;
     const double t459 = t101*t22 + t165*t68 - t167*qd[1] - t208*qd[1] + t22*t97;
     const double t460 = t68*t92;
     const double t461 = t157*t68 + t200 + t22*t95 + t39 + t460;
     const double t462 = t132*t68;
-    const double t463 = -t127*qd[0] + t137*t22 + t177*t68 - 1.0/2.0*t27 + t389 + t462;
+    const double t463 = -t127*qd[0] + t137*t22 + t177*t68 - 1.0/2.0*t27 + t390 + t462;
     const double t464 = base[1]*t70 - base[2]*t170 + t20*t459 + t328*qd[0] + t441*t78 + t458*qdd[0] + t461*qdd[1] + t463*qd[1];
-    const double t465 = t105*t378 + (3.0/2.0)*t46*q[1];
+    const double t465 = t105*t379 + (3.0/2.0)*t46*q[1];
     const double t466 = -t105*t72 + t153*t346 + t465;
     const double t467 = 2*Qv[35];
     const double t468 = -Qv[36]*t425;
@@ -6647,125 +6478,118 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     const double t498 = Qv[38]*t95*q[1] + 2*Qv[39]*t40*q[0]*q[1] - t127*t92 - t24*t89 - t362 - t497*t93;
     const double t499 = -t10*t81 + t127*t84 + t15*t87 + t19*t366 + t368 + t37*t484 - t41*t484;
     const double t500 = base[0]*t179 - base[1]*t225 + t104*t494 + t20*t480 + t374*qd[0] + t451*t6 + t488*t77 + t495*t70 + t498*qdd[1] + t499*qdd[0] + t78*(Qv[38]*t71*q[0]*qd[1] - t149 - t171*q[1] + (1.0/2.0)*t40*t5*q[0] + t40*q[0]*q[1]*qd[1] - t447) + qd[1]*(2*Qv[38]*t137*q[1] + 2*Qv[39]*t40*q[0]*qd[1] - t118*t83 - t132*t16 - t171*t82 - t370 - t490*t93);
-    const double t501 = (1.0/2.0)*Qv[35]*t484*q[0] - 1.0/2.0*t16*t161 - t329*t40 + t391 - 5*t46*t94 - t492;
-    const double t502 = t10*t92 + t15*t90 - t154 - t235*t40 - t235*t50 + t381 + t485 + t491*t59 + t497*t59;
-    const double t503 = base[1]*t139 - base[2]*t179 + t151*((1.0/2.0)*Qv[38]*t19*t5 + Qv[38]*t19*q[1]*qd[1] + 2*Qv[38]*t26*t5 - t363*qd[1] - t388 - t403*t50 - t41*t5) + t20*t475 + t203*t489 + t209*t494 + t211*t495 + t324*t487 + t358*qd[0] + t463*t6 + t501*qdd[0] + t502*qdd[1] + t78*(Qv[35]*t51*q[1]*qd[1] - t0*t71 - t19*t474 - t26*t376 - t380 - t432) + qd[1]*(-Qv[38]*t45 - t0*t294 + t126*t24 - t173*t24 + t178 + t224 + t331 + t34*t495 - t40*t495 + t490*t58 - t495*t50);
-    const double t504 = dQv[38]*(-t196*t26 - t227*q[1] - t309*t476 + t40*t471 - t481*t58) + dQv[39]*(-t309*t444 + t40*t437 - t448*t58) + dQv[40]*(t146*t40*t5 - t199*t400 - t401*t75) + dQv[35]*(-t140*q[1] - t309*t464 + t40*t457 - t452*t58) + dQv[36]*(-t309*t422 + t40*t417 - t405*t58) + dQv[37]*(t150*t40*t5 - t203*t400);
-    const double t505 = Qv[35]*t143;
-    const double t506 = Qv[35]*t75;
-    const double t507 = dQv[38]*(t140*t51 + t46*t476 + t471*t58 + t481*t50) + dQv[39]*(t437*t58 + t444*t46 + t448*t50) + dQv[40]*(t146*t506 + t199*t505 + t312*t5) + dQv[35]*(t227 + t228 + t452*t50 + t457*t58 + t46*t464) + dQv[36]*(t405*t50 + t417*t58 + t422*t46) + dQv[37]*(t150*t506 + t203*t505);
-    const double t508 = qd[2]*qd[0];
-    const double t509 = -Qv[38]*base[1] + 2*Qv[36]*qd[0];
-    const double t510 = 4*t151;
-    const double t511 = qd[2]*t509 - base[4]*t236 + base[0]*t273 - base[1]*t282 - base[1]*t303 + t232*t80 + t249*t336 + t297*t510 + t508*t80;
-    const double t512 = base[5]*t236;
-    const double t513 = Qv[39]*t3;
-    const double t514 = t297*t494;
-    const double t515 = Qv[38]*base[2];
-    const double t516 = t271 + t515;
-    const double t517 = base[2]*t282;
-    const double t518 = q[2]*t5;
-    const double t519 = 4*Qv[40];
-    const double t520 = t518*t519;
-    const double t521 = qd[2]*t516 - base[0]*t242 - base[0]*t297*t80 + base[2]*t303 + t232*t513 + t279*t336 + t512 + t514 + t517 + t520*t97;
-    const double t522 = (qd[1]*qd[1]);
-    const double t523 = q[2]*t522;
-    const double t524 = (qd[0]*qd[0]);
-    const double t525 = q[2]*t524;
-    const double t526 = t234*t3;
-    const double t527 = base[1]*t297;
-    const double t528 = Qv[38]*qdd[2] + qd[2]*t20 + t276;
-    const double t529 = Qv[39]*t526 + qd[2]*t356 + base[1]*t242 - base[2]*t273 + t143*t297*t519 + t232*t351*q[0] + t301*t336 + t351*t525 + t523*t82 + t527*t80 + t528;
-    const double t530 = q[2]*t243;
-    const double t531 = dQv[37]*t530;
-    const double t532 = q[2]*base[0];
-    const double t533 = 2*t518;
-    const double t534 = 2*q[2];
-    const double t535 = 2*qd[2];
-    const double t536 = t267 + t5*t535 + t522*t534 + t524*t534 + t526;
-    const double t537 = q[2]*base[1];
-    const double t538 = t143*t537;
-    const double t539 = t249*t5 + t532*t75 - t538;
-    const double t540 = q[2]*base[2];
-    const double t541 = t143*t540 + t234*t442 + t268 + t277*t5 + t279*t5 + t3*t525 + qd[1]*(t280 + t518);
-    const double t542 = t234*q[1];
-    const double t543 = t1*t523 + t1*t542 + t232*t477 + t298*t5 + t301*t5 - t540*t75 + qd[0]*(t302 + t518);
-    const double t544 = -q[2]*(base[0]*base[0]) - q[2]*(base[1]*base[1]) + qdd[2];
-    const double t545 = q[2]*base[1]*base[2] - base[0]*t535 - t230;
-    const double t546 = base[0]*t540 + base[1]*t535 + t231;
-    const double t547 = qd[2]*qd[1];
-    const double t548 = t278 + qd[1];
-    const double t549 = qdd[2]*q[1] + qd[2]*t548 - base[0]*t249 + base[2]*t297 + base[2]*t301 + t234 + t266*q[0] + t547;
-    const double t550 = base[0]*t238;
-    const double t551 = t245 - t247;
-    const double t552 = qd[2]*t551 + base[0]*t279 - base[1]*t301 + t230*q[1] - t231*q[0] - t527 + t550;
-    const double t553 = -t299 + qd[0];
-    const double t554 = qdd[2]*q[0] + qd[2]*t553 + base[1]*t249 - base[2]*t238 - base[2]*t279 + t232 - t266*q[1] + t508;
-    const double t555 = dQv[38]*(-t19*t305 - t307*q[0] - t309*t549 + t36*t554 - t46*t552) + dQv[39]*(-t309*t541 + t36*t543 - t46*t539) + dQv[40]*(q[2]*t243*t36*q[0] - t181*t530) + dQv[35]*(-t264*q[0] - t309*t545 + t36*t546 - t46*t544) + dQv[36]*(base[1]*t36*t533 + t325*t532 - t46*t536) - t46*t531;
-    const double t556 = Qv[38]*base[0] + t495;
-    const double t557 = qd[2]*t556 + base[3]*t236 + base[0]*t282 + base[0]*t284 - base[1]*t296 + t234*t80 + t238*t510 + t249*t494 + t547*t80;
-    const double t558 = 2*Qv[39]*q[0]*qd[1] - t515;
-    const double t559 = qd[2]*t558 + base[1]*t239 + base[1]*t240 - base[2]*t284 + t234*t292 + t301*t494 - t512 + t514 - t517 + t520*t99;
-    const double t560 = t20 + t355;
-    const double t561 = t519*t75;
-    const double t562 = Qv[39]*t267 + qd[2]*t560 - base[0]*t240 + base[2]*t296 + t238*t561 + t279*t494 + t351*t523 + t351*t542 + t525*t82 + t528 - t550*t80;
-    const double t563 = base[3]*t15 - base[4]*t16 + base[0]*t285 - base[1]*t304 + t20*t551 + t233*qdd[0] + t235*qdd[1] + t244 + t509*qd[0] + t556*qd[1];
-    const double t564 = -Qv[35]*base[3] + base[5]*t16 - base[0]*t252 - base[0]*t6 + base[2]*t304 + t20*t548 + t275*q[1] + t293*qdd[0] + t318*qdd[1] + t516*qd[0] + t560*qd[1];
-    const double t565 = Qv[35]*base[4] - base[5]*t15 + base[1]*t252 + base[1]*t6 - base[2]*t285 + t20*t553 + t275*q[0] + t293*qdd[1] + t356*qd[0] + t483*qdd[0] + t558*qd[1];
-    const double t566 = dQv[38]*(-t26*t290 - t306*q[1] - t309*t554 + t40*t549 - t552*t58) + dQv[39]*(-t309*t543 + t40*t541 - t539*t58) + dQv[40]*(q[2]*t243*t40*q[1] - t372*t530) + dQv[35]*(-t264*q[1] - t309*t546 + t40*t545 - t544*t58) + dQv[36]*(-base[0]*t40*t533 - t24*t538 - t536*t58) - t531*t58;
-    const double t567 = q[2]*Qv[35];
-    const double t568 = t243*t567;
-    const double t569 = dQv[38]*(t264*t51 + t46*t554 + t50*t552 + t549*t58) + dQv[39]*(t46*t543 + t50*t539 + t541*t58) + dQv[40]*(t19*t568 + t26*t568) + dQv[35]*(t306 + t307 + t46*t546 + t50*t544 + t545*t58) + dQv[36]*(-t254*t315 + t260*t434 + t50*t536) + t50*t531;
-    const double t570 = Qv[40]*t1;
-    const double t571 = base[0]*t163 - base[1]*t205 + t104*t292 + t121 + t20*t478 + t233*t70 + t365*qd[0] + t445*t78 + t449*t6 + t499*qd[1] + t570*t77;
-    const double t572 = Qv[37]*t1;
-    const double t573 = base[1]*t88 - base[2]*t163 + t1*t324 + t151*t418 + t16*t8 + t174 + t187*t22 + t193*t68 + t20*t472 + t203*t572 + t209*t292 + t211*t233 - t212 - t214 - t216 - t217 - t219 + t343*qd[0] + t438*t78 + t458*t6 + t501*qd[1];
-    const double t574 = -base[0]*t88 + base[2]*t205 + t109*t61 + t146*t570 + t150*t572 + t151*t411 + t168*t292 + t170*t233 - t182 - t183 - t184 - t186 - t188 - t190 - t191 - t194 + t20*t469 + t222 + (1.0/2.0)*t223 + t392*qd[0] + t427*t78 + t455*t6 + t486*qd[1];
-    const double t575 = Qv[40]*t3;
-    const double t576 = base[0]*t158 - base[1]*t206 + t104*t513 - t123 - t124 - t125 + t126*t47 + t127*t21 - t128 - t133 + t137*t37 - t138 + t15*t33 + t20*t479 + t235*t70 + t369*qd[0] + t446*t78 + t450*t6 + t498*qd[1] + t575*t77;
-    const double t577 = Qv[37]*t3;
-    const double t578 = -base[0]*t96 + base[2]*t206 + t146*t575 + t150*t577 + t151*t408 + t168*t513 + t170*t235 + t179 + t20*t466 + t382*qd[0] + t423*t78 + t453*t6 + t493*qd[1];
-    const double t579 = base[1]*t96 - base[2]*t158 + t151*t419 + t20*t473 + t203*t577 + t209*t513 + t211*t235 + t225 + t3*t324 + t322*qd[0] + t440*t78 + t461*t6 + t502*qd[1];
-    const double t580 = 4*Qv[36];
-    const double t581 = 4*q[2]*Qv[37];
-    const double t582 = -base[1]*t295 + t143*t581 - t241 + t246*t292 + t249*t292 + t297*t580 + t298*t580;
-    const double t583 = q[2]*t561*q[0] + t298*t513;
-    const double t584 = q[2]*t353 + q[2]*t82*t99 + base[2]*t295 + t270 + t279*t292 - 4*t329*t532 + t583;
-    const double t585 = 6*Qv[39];
-    const double t586 = t292*t300;
-    const double t587 = t281 + 2*t282;
-    const double t588 = qd[2]*t483 + t19*t520 + t248*t580 + t292*t301 + t297*t585*q[0] - t586 + t587;
-    const double t589 = base[0]*t269 + t237 + t238*t580 - t248*t513 + t249*t513 + t277*t580 + t581*t75;
-    const double t590 = qd[2]*t318 + t238*t585*q[1] - t246*t580 + t26*t520 + t279*t513 + t586 + t587;
-    const double t591 = q[2]*t352 - base[2]*t269 + 4*t105*t537 - t270 + t272 + t301*t513 + t583;
-    const double t592 = base[0]*t24 - base[1]*t17 + 2*t6;
-    const double t593 = base[2]*t17 + t131 - 2*t253;
-    const double t594 = -base[2]*t24 + t114 + 2*t259;
-    const double t595 = -t309;
-    const double t596 = -t46;
-    const double t597 = -t58;
-    const double t598 = -t42;
-    const double t599 = -t53;
-    const double t600 = -t62;
-    const double t601 = Qv[35]*t540;
-    const double t602 = t15*t537;
-    const double t603 = t601 + t602;
-    const double t604 = 2*t274 + 2*t286;
-    const double t605 = -t24*t532 - t288 - t604;
-    const double t606 = q[2]*t130 + qd[2]*t24 + t282*t3;
-    const double t607 = -2*t254 + t257 + t606;
-    const double t608 = t16*t532;
-    const double t609 = t601 + t608;
-    const double t610 = q[2]*t113 + qd[2]*t17 + t1*t282;
-    const double t611 = -2*t260 - t262 - t610;
-    const double t612 = -t17*t537 + t287 + t604;
-    const double t613 = t602 + t608;
-    const double t614 = -t24*t540 + t260 + t610;
-    const double t615 = -t17*t540 - t255 - t606;
-    const double t616 = (Qv[38]*Qv[38])*q[2];
-    const double t617 = q[2]*t15;
-    const double t618 = q[2]*t16;
-    const double t619 = (Qv[35]*Qv[35]);
+    const double t501 = Qv[35]*t26;
+    const double t502 = (1.0/2.0)*Qv[35]*t484*q[0] - 1.0/2.0*t16*t161 - t329*t40 + t392 - 5*t46*t94 - t492;
+    const double t503 = t10*t92 + t15*t90 - t154 - t235*t40 - t235*t50 + t382 + t485 + t491*t59 + t497*t59;
+    const double t504 = base[1]*t139 - base[2]*t179 + t151*((1.0/2.0)*Qv[38]*t19*t5 + Qv[38]*t19*q[1]*qd[1] + 2*Qv[38]*t26*t5 - t363*qd[1] - t389 - t403*t50 - t41*t5) + t20*t475 + t203*t489 + t209*t494 + t211*t495 + t324*t487 + t358*qd[0] + t463*t6 + t502*qdd[0] + t503*qdd[1] + t78*(Qv[35]*t51*q[1]*qd[1] - t0*t71 - t19*t474 - t377*t501 - t381 - t432) + qd[1]*(-Qv[38]*t45 - t0*t294 + t126*t24 - t173*t24 + t178 + t224 + t331 + t34*t495 - t40*t495 + t490*t58 - t495*t50);
+    const double t505 = dQv[38]*(-t196*t26 - t227*q[1] - t309*t476 + t40*t471 - t481*t58) + dQv[39]*(-t309*t444 + t40*t437 - t448*t58) + dQv[40]*(t146*t40*t5 - t199*t400 - t401*t75) + dQv[35]*(-t140*q[1] - t309*t464 + t40*t457 - t452*t58) + dQv[36]*(-t309*t422 + t40*t417 - t405*t58) + dQv[37]*(t150*t40*t5 - t203*t400);
+    const double t506 = Qv[35]*t143;
+    const double t507 = Qv[35]*t75;
+    const double t508 = dQv[38]*(t140*t51 + t46*t476 + t471*t58 + t481*t50) + dQv[39]*(t437*t58 + t444*t46 + t448*t50) + dQv[40]*(t146*t507 + t199*t506 + t312*t5) + dQv[35]*(t227 + t228 + t452*t50 + t457*t58 + t46*t464) + dQv[36]*(t405*t50 + t417*t58 + t422*t46) + dQv[37]*(t150*t507 + t203*t506);
+    const double t509 = qd[2]*qd[0];
+    const double t510 = -Qv[38]*base[1] + 2*Qv[36]*qd[0];
+    const double t511 = 4*t151;
+    const double t512 = qd[2]*t510 - base[4]*t236 + base[0]*t273 - base[1]*t282 - base[1]*t303 + t232*t80 + t249*t336 + t297*t511 + t509*t80;
+    const double t513 = base[5]*t236;
+    const double t514 = Qv[39]*t3;
+    const double t515 = t297*t494;
+    const double t516 = Qv[38]*base[2];
+    const double t517 = t271 + t516;
+    const double t518 = base[2]*t282;
+    const double t519 = q[2]*t5;
+    const double t520 = 4*Qv[40];
+    const double t521 = t519*t520;
+    const double t522 = qd[2]*t517 - base[0]*t242 - base[0]*t297*t80 + base[2]*t303 + t232*t514 + t279*t336 + t513 + t515 + t518 + t521*t97;
+    const double t523 = (qd[1]*qd[1]);
+    const double t524 = q[2]*t523;
+    const double t525 = (qd[0]*qd[0]);
+    const double t526 = q[2]*t525;
+    const double t527 = t234*t3;
+    const double t528 = base[1]*t297;
+    const double t529 = Qv[38]*qdd[2] + qd[2]*t20 + t276;
+    const double t530 = Qv[39]*t527 + qd[2]*t356 + base[1]*t242 - base[2]*t273 + t143*t297*t520 + t232*t351*q[0] + t301*t336 + t351*t526 + t524*t82 + t528*t80 + t529;
+    const double t531 = q[2]*t243;
+    const double t532 = dQv[37]*t531;
+    const double t533 = q[2]*base[0];
+    const double t534 = 2*t519;
+    const double t535 = 2*q[2];
+    const double t536 = 2*qd[2];
+    const double t537 = t267 + t5*t536 + t523*t535 + t525*t535 + t527;
+    const double t538 = q[2]*base[1];
+    const double t539 = t143*t538;
+    const double t540 = t249*t5 + t533*t75 - t539;
+    const double t541 = q[2]*base[2];
+    const double t542 = t143*t541 + t234*t442 + t268 + t277*t5 + t279*t5 + t3*t526 + qd[1]*(t280 + t519);
+    const double t543 = t234*q[1];
+    const double t544 = t1*t524 + t1*t543 + t232*t477 + t298*t5 + t301*t5 - t541*t75 + qd[0]*(t302 + t519);
+    const double t545 = -q[2]*(base[0]*base[0]) - q[2]*(base[1]*base[1]) + qdd[2];
+    const double t546 = q[2]*base[1]*base[2] - base[0]*t536 - t230;
+    const double t547 = base[0]*t541 + base[1]*t536 + t231;
+    const double t548 = qd[2]*qd[1];
+    const double t549 = t278 + qd[1];
+    const double t550 = qdd[2]*q[1] + qd[2]*t549 - base[0]*t249 + base[2]*t297 + base[2]*t301 + t234 + t266*q[0] + t548;
+    const double t551 = base[0]*t238;
+    const double t552 = t245 - t247;
+    const double t553 = qd[2]*t552 + base[0]*t279 - base[1]*t301 + t230*q[1] - t231*q[0] - t528 + t551;
+    const double t554 = -t299 + qd[0];
+    const double t555 = qdd[2]*q[0] + qd[2]*t554 + base[1]*t249 - base[2]*t238 - base[2]*t279 + t232 - t266*q[1] + t509;
+    const double t556 = dQv[38]*(-t19*t305 - t307*q[0] - t309*t550 + t36*t555 - t46*t553) + dQv[39]*(-t309*t542 + t36*t544 - t46*t540) + dQv[40]*(q[2]*t243*t36*q[0] - t181*t531) + dQv[35]*(-t264*q[0] - t309*t546 + t36*t547 - t46*t545) + dQv[36]*(base[1]*t36*t534 + t325*t533 - t46*t537) - t46*t532;
+    const double t557 = Qv[38]*base[0] + t495;
+    const double t558 = qd[2]*t557 + base[3]*t236 + base[0]*t282 + base[0]*t284 - base[1]*t296 + t234*t80 + t238*t511 + t249*t494 + t548*t80;
+    const double t559 = 2*Qv[39]*q[0]*qd[1] - t516;
+    const double t560 = qd[2]*t559 + base[1]*t239 + base[1]*t240 - base[2]*t284 + t234*t292 + t301*t494 - t513 + t515 - t518 + t521*t99;
+    const double t561 = t20 + t355;
+    const double t562 = t520*t75;
+    const double t563 = Qv[39]*t267 + qd[2]*t561 - base[0]*t240 + base[2]*t296 + t238*t562 + t279*t494 + t351*t524 + t351*t543 + t526*t82 + t529 - t551*t80;
+    const double t564 = base[3]*t15 - base[4]*t16 + base[0]*t285 - base[1]*t304 + t20*t552 + t233*qdd[0] + t235*qdd[1] + t244 + t510*qd[0] + t557*qd[1];
+    const double t565 = -Qv[35]*base[3] + base[5]*t16 - base[0]*t252 - base[0]*t6 + base[2]*t304 + t20*t549 + t275*q[1] + t293*qdd[0] + t318*qdd[1] + t517*qd[0] + t561*qd[1];
+    const double t566 = Qv[35]*base[4] - base[5]*t15 + base[1]*t252 + base[1]*t6 - base[2]*t285 + t20*t554 + t275*q[0] + t293*qdd[1] + t356*qd[0] + t483*qdd[0] + t559*qd[1];
+    const double t567 = dQv[38]*(-t26*t290 - t306*q[1] - t309*t555 + t40*t550 - t553*t58) + dQv[39]*(-t309*t544 + t40*t542 - t540*t58) + dQv[40]*(q[2]*t243*t40*q[1] - t372*t531) + dQv[35]*(-t264*q[1] - t309*t547 + t40*t546 - t545*t58) + dQv[36]*(-base[0]*t40*t534 - t24*t539 - t537*t58) - t532*t58;
+    const double t568 = dQv[38]*(t264*t51 + t46*t555 + t50*t553 + t550*t58) + dQv[39]*(t46*t544 + t50*t540 + t542*t58) + dQv[40]*(t376*t531 + t501*t531) + dQv[35]*(t306 + t307 + t46*t547 + t50*t545 + t546*t58) + dQv[36]*(-t254*t315 + t260*t434 + t50*t537) + t50*t532;
+    const double t569 = Qv[40]*t1;
+    const double t570 = base[0]*t163 - base[1]*t205 + t104*t292 + t121 + t20*t478 + t233*t70 + t365*qd[0] + t445*t78 + t449*t6 + t499*qd[1] + t569*t77;
+    const double t571 = Qv[37]*t1;
+    const double t572 = base[1]*t88 - base[2]*t163 + t1*t324 + t151*t418 + t16*t8 + t174 + t187*t22 + t193*t68 + t20*t472 + t203*t571 + t209*t292 + t211*t233 - t212 - t214 - t216 - t217 - t219 + t343*qd[0] + t438*t78 + t458*t6 + t502*qd[1];
+    const double t573 = -base[0]*t88 + base[2]*t205 + t109*t61 + t146*t569 + t150*t571 + t151*t411 + t168*t292 + t170*t233 - t182 - t183 - t184 - t186 - t188 - t190 - t191 - t194 + t20*t469 + t222 + (1.0/2.0)*t223 + t393*qd[0] + t427*t78 + t455*t6 + t486*qd[1];
+    const double t574 = Qv[40]*t3;
+    const double t575 = base[0]*t158 - base[1]*t206 + t104*t514 - t123 - t124 - t125 + t126*t47 + t127*t21 - t128 - t133 + t137*t37 - t138 + t15*t33 + t20*t479 + t235*t70 + t369*qd[0] + t446*t78 + t450*t6 + t498*qd[1] + t574*t77;
+    const double t576 = Qv[37]*t3;
+    const double t577 = -base[0]*t96 + base[2]*t206 + t146*t574 + t150*t576 + t151*t408 + t168*t514 + t170*t235 + t179 + t20*t466 + t383*qd[0] + t423*t78 + t453*t6 + t493*qd[1];
+    const double t578 = base[1]*t96 - base[2]*t158 + t151*t419 + t20*t473 + t203*t576 + t209*t514 + t211*t235 + t225 + t3*t324 + t322*qd[0] + t440*t78 + t461*t6 + t503*qd[1];
+    const double t579 = 4*Qv[36];
+    const double t580 = 4*q[2]*Qv[37];
+    const double t581 = -base[1]*t295 + t143*t580 - t241 + t246*t292 + t249*t292 + t297*t579 + t298*t579;
+    const double t582 = q[2]*t562*q[0] + t298*t514;
+    const double t583 = q[2]*t353 + q[2]*t82*t99 + base[2]*t295 + t270 + t279*t292 - 4*t329*t533 + t582;
+    const double t584 = 6*Qv[39];
+    const double t585 = t292*t300;
+    const double t586 = t281 + 2*t282;
+    const double t587 = qd[2]*t483 + t19*t521 + t248*t579 + t292*t301 + t297*t584*q[0] - t585 + t586;
+    const double t588 = base[0]*t269 + t237 + t238*t579 - t248*t514 + t249*t514 + t277*t579 + t580*t75;
+    const double t589 = qd[2]*t318 + t238*t584*q[1] - t246*t579 + t26*t521 + t279*t514 + t585 + t586;
+    const double t590 = q[2]*t352 - base[2]*t269 + 4*t105*t538 - t270 + t272 + t301*t514 + t582;
+    const double t591 = base[0]*t24 - base[1]*t17 + 2*t6;
+    const double t592 = base[2]*t17 + t131 - 2*t253;
+    const double t593 = -base[2]*t24 + t114 + 2*t259;
+    const double t594 = -t309;
+    const double t595 = -t42;
+    const double t596 = -t53;
+    const double t597 = -t62;
+    const double t598 = Qv[35]*t541;
+    const double t599 = t15*t538;
+    const double t600 = t598 + t599;
+    const double t601 = 2*t274 + 2*t286;
+    const double t602 = -t24*t533 - t288 - t601;
+    const double t603 = q[2]*t130 + qd[2]*t24 + t282*t3;
+    const double t604 = -2*t254 + t257 + t603;
+    const double t605 = t16*t533;
+    const double t606 = t598 + t605;
+    const double t607 = q[2]*t113 + qd[2]*t17 + t1*t282;
+    const double t608 = -2*t260 - t262 - t607;
+    const double t609 = -t17*t538 + t287 + t601;
+    const double t610 = t599 + t605;
+    const double t611 = -t24*t541 + t260 + t607;
+    const double t612 = -t17*t541 - t255 - t603;
     motion[0] = t36*t63 - t44*q[0] - t55*q[0];
     motion[1] = -t15*t64 + t40*t54 - t44*q[1];
     motion[2] = Qv[35]*t66 + t43*t50 + t65*q[0];
@@ -6785,23 +6609,23 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     dmotion_dq[7] = Qv[35]*t54 + t139*t50 + t179*t58 + t225*t46 - t24*t43 + t3*t313;
     dmotion_dq[8] = 0;
     dmotion_dq[9] = -t141 - t17*t226 - t197 - t309*t399 + t359*t36 - t375*t46 + 2*t482*q[0];
-    dmotion_dq[10] = -t16*t196 - t309*t496 + t36*t503 - t46*t500 + 2*t482*q[1];
+    dmotion_dq[10] = -t16*t196 - t309*t496 + t36*t504 - t46*t500 + 2*t482*q[1];
     dmotion_dq[11] = 0;
-    dmotion_dq[12] = -t15*t226 - t309*t359 - t375*t58 + t399*t40 + 2*t504*q[0];
-    dmotion_dq[13] = -t141 - t16*t226 - t196*t24 - t309*t503 + t40*t496 - t500*t58 + 2*t504*q[1];
+    dmotion_dq[12] = -t15*t226 - t309*t359 - t375*t58 + t399*t40 + 2*t505*q[0];
+    dmotion_dq[13] = -t141 - t16*t226 - t196*t24 - t309*t504 + t40*t496 - t500*t58 + 2*t505*q[1];
     dmotion_dq[14] = 0;
-    dmotion_dq[15] = t1*t507 - t140*t17 + t229 + t359*t46 + t375*t50 + t399*t58;
-    dmotion_dq[16] = Qv[35]*t196 - t140*t24 + t3*t507 + t46*t503 + t496*t58 + t50*t500;
+    dmotion_dq[15] = t1*t508 - t140*t17 + t229 + t359*t46 + t375*t50 + t399*t58;
+    dmotion_dq[16] = Qv[35]*t196 - t140*t24 + t3*t508 + t46*t504 + t496*t58 + t50*t500;
     dmotion_dq[17] = 0;
-    dmotion_dq[18] = -t17*t305 - t265 - t291 - t309*t521 + t36*t529 - t46*t511 + 2*t555*q[0];
-    dmotion_dq[19] = -t16*t290 - t309*t562 + t36*t559 - t46*t557 + 2*t555*q[1];
-    dmotion_dq[20] = -t309*t564 + t36*t565 - t46*t563;
-    dmotion_dq[21] = -t15*t305 - t309*t529 + t40*t521 - t511*t58 + 2*t566*q[0];
-    dmotion_dq[22] = -t16*t305 - t24*t290 - t265 - t309*t559 + t40*t562 - t557*t58 + 2*t566*q[1];
-    dmotion_dq[23] = -t309*t565 + t40*t564 - t563*t58;
-    dmotion_dq[24] = t1*t569 - t17*t264 + t308 + t46*t529 + t50*t511 + t521*t58;
-    dmotion_dq[25] = Qv[35]*t290 - t24*t264 + t3*t569 + t46*t559 + t50*t557 + t562*t58;
-    dmotion_dq[26] = t46*t565 + t50*t563 + t564*t58;
+    dmotion_dq[18] = -t17*t305 - t265 - t291 - t309*t522 + t36*t530 - t46*t512 + 2*t556*q[0];
+    dmotion_dq[19] = -t16*t290 - t309*t563 + t36*t560 - t46*t558 + 2*t556*q[1];
+    dmotion_dq[20] = -t309*t565 + t36*t566 - t46*t564;
+    dmotion_dq[21] = -t15*t305 - t309*t530 + t40*t522 - t512*t58 + 2*t567*q[0];
+    dmotion_dq[22] = -t16*t305 - t24*t290 - t265 - t309*t560 + t40*t563 - t558*t58 + 2*t567*q[1];
+    dmotion_dq[23] = -t309*t566 + t40*t565 - t564*t58;
+    dmotion_dq[24] = t1*t568 - t17*t264 + t308 + t46*t530 + t50*t512 + t522*t58;
+    dmotion_dq[25] = Qv[35]*t290 - t24*t264 + t3*t568 + t46*t560 + t50*t558 + t563*t58;
+    dmotion_dq[26] = t46*t566 + t50*t564 + t565*t58;
     dmotion_dqd[0] = -t163*t309 + t205*t36 - t46*t88;
     dmotion_dqd[1] = -t158*t309 + t206*t36 - t46*t96;
     dmotion_dqd[2] = 0;
@@ -6811,105 +6635,51 @@ void ccdyn_bending_segment_tip_motion_derivatives(const double *q, const double 
     dmotion_dqd[6] = t163*t58 + t205*t46 + t50*t88;
     dmotion_dqd[7] = t158*t58 + t206*t46 + t50*t96;
     dmotion_dqd[8] = 0;
-    dmotion_dqd[9] = -t309*t574 + t36*t573 - t46*t571;
-    dmotion_dqd[10] = -t309*t578 + t36*t579 - t46*t576;
+    dmotion_dqd[9] = -t309*t573 + t36*t572 - t46*t570;
+    dmotion_dqd[10] = -t309*t577 + t36*t578 - t46*t575;
     dmotion_dqd[11] = 0;
-    dmotion_dqd[12] = -t309*t573 + t40*t574 - t571*t58;
-    dmotion_dqd[13] = -t309*t579 + t40*t578 - t576*t58;
+    dmotion_dqd[12] = -t309*t572 + t40*t573 - t570*t58;
+    dmotion_dqd[13] = -t309*t578 + t40*t577 - t575*t58;
     dmotion_dqd[14] = 0;
-    dmotion_dqd[15] = t46*t573 + t50*t571 + t574*t58;
-    dmotion_dqd[16] = t46*t579 + t50*t576 + t578*t58;
+    dmotion_dqd[15] = t46*t572 + t50*t570 + t573*t58;
+    dmotion_dqd[16] = t46*t578 + t50*t575 + t577*t58;
     dmotion_dqd[17] = 0;
-    dmotion_dqd[18] = -t309*t584 + t36*t588 - t46*t582;
-    dmotion_dqd[19] = -t309*t590 + t36*t591 - t46*t589;
-    dmotion_dqd[20] = -t309*t593 + t36*t594 - t46*t592;
-    dmotion_dqd[21] = -t309*t588 + t40*t584 - t58*t582;
-    dmotion_dqd[22] = -t309*t591 + t40*t590 - t58*t589;
-    dmotion_dqd[23] = -t309*t594 + t40*t593 - t58*t592;
-    dmotion_dqd[24] = t46*t588 + t50*t582 + t58*t584;
-    dmotion_dqd[25] = t46*t591 + t50*t589 + t58*t590;
-    dmotion_dqd[26] = t46*t594 + t50*t592 + t58*t593;
+    dmotion_dqd[18] = -t309*t583 + t36*t587 - t46*t581;
+    dmotion_dqd[19] = -t309*t589 + t36*t590 - t46*t588;
+    dmotion_dqd[20] = -t309*t592 + t36*t593 - t46*t591;
+    dmotion_dqd[21] = -t309*t587 + t40*t583 - t58*t581;
+    dmotion_dqd[22] = -t309*t590 + t40*t589 - t58*t588;
+    dmotion_dqd[23] = -t309*t593 + t40*t592 - t58*t591;
+    dmotion_dqd[24] = t46*t587 + t50*t581 + t58*t583;
+    dmotion_dqd[25] = t46*t590 + t50*t588 + t58*t589;
+    dmotion_dqd[26] = t46*t593 + t50*t591 + t58*t592;
     dmotion_dbase[0] = t36;
-    dmotion_dbase[1] = t595;
-    dmotion_dbase[2] = t596;
-    dmotion_dbase[3] = 0;
-    dmotion_dbase[4] = 0;
-    dmotion_dbase[5] = 0;
-    dmotion_dbase[6] = 0;
-    dmotion_dbase[7] = 0;
-    dmotion_dbase[8] = 0;
-    dmotion_dbase[9] = t595;
-    dmotion_dbase[10] = t40;
-    dmotion_dbase[11] = t597;
-    dmotion_dbase[12] = 0;
-    dmotion_dbase[13] = 0;
-    dmotion_dbase[14] = 0;
-    dmotion_dbase[15] = 0;
-    dmotion_dbase[16] = 0;
-    dmotion_dbase[17] = 0;
-    dmotion_dbase[18] = t46;
-    dmotion_dbase[19] = t58;
-    dmotion_dbase[20] = t50;
-    dmotion_dbase[21] = 0;
-    dmotion_dbase[22] = 0;
-    dmotion_dbase[23] = 0;
-    dmotion_dbase[24] = 0;
-    dmotion_dbase[25] = 0;
-    dmotion_dbase[26] = 0;
-    dmotion_dbase[27] = -t309*t598 - t46*t599;
-    dmotion_dbase[28] = t36*t42 - t46*t600;
-    dmotion_dbase[29] = -t309*t62 + t36*t53;
-    dmotion_dbase[30] = t36;
-    dmotion_dbase[31] = t595;
-    dmotion_dbase[32] = t596;
-    dmotion_dbase[33] = 0;
-    dmotion_dbase[34] = 0;
-    dmotion_dbase[35] = 0;
-    dmotion_dbase[36] = t40*t598 - t58*t599;
-    dmotion_dbase[37] = -t309*t42 - t58*t600;
-    dmotion_dbase[38] = -t309*t53 + t40*t62;
-    dmotion_dbase[39] = t595;
-    dmotion_dbase[40] = t40;
-    dmotion_dbase[41] = t597;
-    dmotion_dbase[42] = 0;
-    dmotion_dbase[43] = 0;
-    dmotion_dbase[44] = 0;
-    dmotion_dbase[45] = t50*t599 + t58*t598;
-    dmotion_dbase[46] = t42*t46 + t50*t600;
-    dmotion_dbase[47] = t46*t53 + t58*t62;
-    dmotion_dbase[48] = t46;
-    dmotion_dbase[49] = t58;
-    dmotion_dbase[50] = t50;
-    dmotion_dbase[51] = 0;
-    dmotion_dbase[52] = 0;
-    dmotion_dbase[53] = 0;
-    dmotion_dbase[54] = -t309*t605 + t36*t603 - t46*t607;
-    dmotion_dbase[55] = -t309*t609 + t36*t612 - t46*t611;
-    dmotion_dbase[56] = -t309*t614 + t36*t615 - t46*t613;
-    dmotion_dbase[57] = 0;
-    dmotion_dbase[58] = t34*t567 + t36*t567;
-    dmotion_dbase[59] = -t19*t616*q[1] - t36*t617;
-    dmotion_dbase[60] = t36;
-    dmotion_dbase[61] = t595;
-    dmotion_dbase[62] = t596;
-    dmotion_dbase[63] = -t309*t603 + t40*t605 - t58*t607;
-    dmotion_dbase[64] = -t309*t612 + t40*t609 - t58*t611;
-    dmotion_dbase[65] = -t309*t615 + t40*t614 - t58*t613;
-    dmotion_dbase[66] = -t38*t567 - t40*t567;
-    dmotion_dbase[67] = 0;
-    dmotion_dbase[68] = t393*t616 + t40*t618;
-    dmotion_dbase[69] = t595;
-    dmotion_dbase[70] = t40;
-    dmotion_dbase[71] = t597;
-    dmotion_dbase[72] = t46*t603 + t50*t607 + t58*t605;
-    dmotion_dbase[73] = t46*t612 + t50*t611 + t58*t609;
-    dmotion_dbase[74] = t46*t615 + t50*t613 + t58*t614;
-    dmotion_dbase[75] = -q[2]*t619*q[1] + t50*t617;
-    dmotion_dbase[76] = q[2]*t619*q[0] - t50*t618;
-    dmotion_dbase[77] = 0;
-    dmotion_dbase[78] = t46;
-    dmotion_dbase[79] = t58;
-    dmotion_dbase[80] = t50;
+    dmotion_dbase[1] = t594;
+    dmotion_dbase[2] = -t46;
+    dmotion_dbase[3] = t594;
+    dmotion_dbase[4] = t40;
+    dmotion_dbase[5] = -t58;
+    dmotion_dbase[6] = t46;
+    dmotion_dbase[7] = t58;
+    dmotion_dbase[8] = t50;
+    dmotion_dbase[9] = -t309*t595 - t46*t596;
+    dmotion_dbase[10] = t36*t42 - t46*t597;
+    dmotion_dbase[11] = -t309*t62 + t36*t53;
+    dmotion_dbase[12] = t40*t595 - t58*t596;
+    dmotion_dbase[13] = -t309*t42 - t58*t597;
+    dmotion_dbase[14] = -t309*t53 + t40*t62;
+    dmotion_dbase[15] = t50*t596 + t58*t595;
+    dmotion_dbase[16] = t42*t46 + t50*t597;
+    dmotion_dbase[17] = t46*t53 + t58*t62;
+    dmotion_dbase[18] = -t309*t602 + t36*t600 - t46*t604;
+    dmotion_dbase[19] = -t309*t606 + t36*t609 - t46*t608;
+    dmotion_dbase[20] = -t309*t611 + t36*t612 - t46*t610;
+    dmotion_dbase[21] = -t309*t600 + t40*t602 - t58*t604;
+    dmotion_dbase[22] = -t309*t609 + t40*t606 - t58*t608;
+    dmotion_dbase[23] = -t309*t612 + t40*t611 - t58*t610;
+    dmotion_dbase[24] = t46*t600 + t50*t604 + t58*t602;
+    dmotion_dbase[25] = t46*t609 + t50*t608 + t58*t606;
+    dmotion_dbase[26] = t46*t612 + t50*t610 + t58*t611;
 }
 
 /*

@@ -36,13 +36,13 @@ def fd_jacobian(f, x, h):
     return J.T, 1e3 * np.finfo(float).eps * np.abs(F).max() / h
 
 
-def column_errors(analytic, fd, noise):
-    scale = np.maximum(np.abs(fd).max(axis=0), noise)
+def column_errors(analytic, fd, noise, floor=0.0):
+    scale = np.maximum(np.maximum(np.abs(fd).max(axis=0), noise), floor)
     return np.abs(analytic - fd).max(axis=0) / scale
 
 
-def assert_columns(analytic, fd_and_noise, what, tol=TOL):
-    err = column_errors(analytic, *fd_and_noise)
+def assert_columns(analytic, fd_and_noise, what, tol=TOL, floor=0.0):
+    err = column_errors(analytic, *fd_and_noise, floor)
     assert err.max() <= tol, f"{what}: column errors {np.array2string(err, precision=2)}"
 
 
@@ -282,9 +282,9 @@ BAD_INPUTS = [
 ]
 
 
-def _error(fn, *args):
+def _error(fn, *args, **kwargs):
     try:
-        fn(*args)
+        fn(*args, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the exception itself is what is compared
         return type(exc), str(exc)
     return None
@@ -314,7 +314,8 @@ def test_a_mass_matrix_that_is_not_positive_definite_raises_linalgerror(backend)
     q = np.array([1e-9, 0.24e9, 0.3, 0.0312, 7.7, -1.5])
     with pytest.raises(np.linalg.LinAlgError), pytest.warns(RuntimeWarning):
         robot.forward_dynamics(q, np.zeros(6), np.zeros(6))
-    with pytest.raises(np.linalg.LinAlgError, match="forward dynamics derivatives"):
+    with pytest.raises(np.linalg.LinAlgError, match="forward dynamics derivatives"), \
+            pytest.warns(RuntimeWarning):   # the forward dynamics' IllConditionedWarning
         robot.forward_dynamics_derivatives(q, np.zeros(6), np.zeros(6))
 
 
@@ -390,3 +391,221 @@ def test_derivatives_match_the_independent_high_precision_reference(
                 J[:, k] = [float((fp[r] - fm[r]) / (2 * h)) for r in range(n)]
             err = column_errors(analytic, J, np.full(n, 1e-300))
             assert err.max() <= 1e-12, (which, err)
+
+
+# ---- loads: a tip wrench and a moving base (the _ext inputs), and d/d tip wrench ----------
+
+def random_loads(rng):
+    """A tip wrench (N, N m) and a base motion (rad/s, rad/s^2, m/s^2), world frame."""
+    wrench = np.concatenate([3.0 * rng.normal(size=3), 0.3 * rng.normal(size=3)])
+    base = np.concatenate([rng.normal(size=3), 5.0 * rng.normal(size=3), 5.0 * rng.normal(size=3)])
+    return wrench, base
+
+
+def check_with_loads(robot, q, qd, tau, w, b, tol=TOL):
+    """Every derivative, with the loads held fixed, against 6th-order differences of the
+    verified dynamics with the same loads; the wrench columns against differences in w."""
+    gf = robot.generalized_forces
+    fd = robot.forward_dynamics
+    qdd = fd(q, qd, tau, tip_wrench=w, base_motion=b)
+    hq, hqd = steps(robot, q)
+    hw = np.ones(6)
+    dq, dqd, H, dw = robot.inverse_dynamics_derivatives(q, qd, qdd, tip_wrench=w, base_motion=b,
+                                                        wrench_derivative=True)
+    assert_columns(dq, fd_jacobian(lambda X: gf(X, qd, qdd, w, b), q, hq),
+                   "dtau/dq, loads", tol)
+    assert_columns(dqd, fd_jacobian(lambda X: gf(q, X, qdd, w, b), qd, hqd), "dtau/dqd, loads",
+                   tol)
+    assert_columns(dw, fd_jacobian(lambda X: gf(q, qd, qdd, X, b), w, hw), "dtau/dw", tol)
+    np.testing.assert_array_equal(H, robot.mass_matrix(q))
+    # the loads are held fixed: the same matrices as from the plain call with ext
+    plain = robot.inverse_dynamics_derivatives(q, qd, qdd, tip_wrench=w, base_motion=b)
+    for a, c in zip(plain, (dq, dqd, H)):
+        np.testing.assert_array_equal(a, c)
+    Dq, Dqd, Dtau, Dw = robot.forward_dynamics_derivatives(q, qd, tau, tip_wrench=w,
+                                                           base_motion=b, wrench_derivative=True)
+    assert_columns(Dq, fd_jacobian(lambda X: fd(X, qd, tau, tip_wrench=w, base_motion=b), q, hq),
+                   "dqdd/dq, loads", tol)
+    assert_columns(Dqd, fd_jacobian(lambda X: fd(q, X, tau, tip_wrench=w, base_motion=b), qd,
+                                    hqd), "dqdd/dqd, loads", tol)
+    assert_columns(Dtau, fd_jacobian(lambda X: fd(q, qd, X, tip_wrench=w, base_motion=b), tau,
+                                     10.0 * hqd), "dqdd/dtau, loads", tol)
+    # the moment about the backbone's axis has no twist to drive: near straight its column
+    # vanishes like theta, below the rounding of the solve H^-1 J_tip^T (eps cond(H) times the
+    # matrix's largest entries), so columns are scaled at least by 1e-6 of the matrix max
+    assert_columns(Dw, fd_jacobian(lambda X: fd(q, qd, tau, tip_wrench=X, base_motion=b), w,
+                                   hw), "dqdd/dw", tol, floor=1e-6 * np.abs(Dw).max())
+    # the identities of the documentation: d tau/dw = -J_tip^T, d qdd/dw = -H^-1 d tau/dw
+    np.testing.assert_allclose(Dw, -np.linalg.solve(H, dw), rtol=0,
+                               atol=1e-12 * np.abs(Dw).max())
+
+
+LOAD_CASES = [(N, chart, mm, dm) for chart in CHARTS for N in (1, 2, 3)
+              for mm, dm in (("consistent", "paper"), ("paper", "isotropic"))]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("N, chart, mass_model, damping_model", LOAD_CASES)
+def test_derivatives_with_a_tip_wrench_and_a_moving_base(N, chart, mass_model, damping_model,
+                                                         backend):
+    rng = np.random.default_rng([N, len(chart), len(mass_model), 17])
+    payload = dict(tip_mass=0.05, tip_offset=(0.01, -0.02, 0.03)) if N != 1 else {}
+    robot = make_robot(N, chart, mass_model, damping_model, backend, **payload)
+    q, qd, tau = random_state(robot, rng)
+    check_with_loads(robot, q, qd, tau, *random_loads(rng))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("theta", [0.0, 1e-8, 1e-4])
+def test_derivatives_with_loads_at_and_near_straight(theta, backend):
+    """Bending chart, isotropic damping, every segment at bending angle theta (the
+    differences cross straight), the paper mass model at N = 2."""
+    rng = np.random.default_rng(23)
+    for N in (1, 2, 3):
+        robot = make_robot(N, "bending", "paper" if N == 2 else "consistent", "isotropic",
+                           backend, tip_mass=0.03)
+        q, qd, tau = random_state(robot, rng, theta)
+        check_with_loads(robot, q, qd, tau, *random_loads(rng))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("chart", CHARTS)
+def test_wrench_derivative_is_minus_the_tip_jacobian_transposed(chart, backend):
+    """Independent of the recursion: qd^T (d tau/d w) w = -(f . v_tip + m . omega_tip), the
+    power of the wrench, with the tip point's velocity and the tip frame's angular velocity
+    from differences of the tip frame's pose (recursion.tip_frame: positions only)."""
+    from ccdyn_gen import recursion
+    rng = np.random.default_rng(29)
+    robot = make_robot(3, chart, "consistent", "paper", backend,
+                       base_rotation=[[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    q, qd, qdd = random_state(robot, rng)
+    w, _ = random_loads(rng)
+    *_, dw = robot.inverse_dynamics_derivatives(q, qd, qdd, wrench_derivative=True)
+    h = 1e-5
+    (Pp, Rp), (Pm, Rm) = (recursion.tip_frame(q + s * h * qd, robot.params) for s in (1, -1))
+    _, R0 = recursion.tip_frame(q, robot.params)
+    v = (Pp - Pm) / (2 * h)
+    W = (Rp - Rm) / (2 * h) @ R0.T   # skew(omega), world frame
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    power = w[:3] @ v + w[3:] @ omega
+    assert abs(qd @ dw @ w + power) <= 1e-8 * (np.abs(w[:3] @ v) + np.abs(w[3:] @ omega))
+    # and it does not depend on the wrench or the base motion given
+    *_, dw2 = robot.inverse_dynamics_derivatives(q, qd, qdd, *random_loads(rng),
+                                                 wrench_derivative=True)
+    np.testing.assert_allclose(dw2, dw, rtol=0, atol=1e-13 * np.abs(dw).max())
+
+
+@pytest.mark.parametrize("chart", CHARTS)
+def test_c_and_numpy_agree_with_loads_and_batch_axes(chart):
+    rng = np.random.default_rng(31)
+    rc = make_robot(2, chart, "consistent", "isotropic", "c", tip_mass=0.02)
+    rn = rc.with_options(backend="numpy")
+    q = np.array([random_state(rc, rng)[0] for _ in range(3)]).reshape(3, 1, 6)
+    qd = rng.normal(size=(2, 6))
+    x = rng.normal(size=6)
+    w = np.array([random_loads(rng)[0] for _ in range(2)])          # (2, 6)
+    b = random_loads(rng)[1]                                         # (9,)
+    for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
+        got_c = getattr(rc, name)(q, qd, x, tip_wrench=w, base_motion=b, wrench_derivative=True)
+        got_n = getattr(rn, name)(q, qd, x, tip_wrench=w, base_motion=b, wrench_derivative=True)
+        assert [o.shape for o in got_c] == [(3, 2, 6, 6)] * 3 + [(3, 2, 6, 6)]
+        for a, c in zip(got_c, got_n):
+            scale = np.abs(a).max(axis=-2, keepdims=True)
+            assert (np.abs(a - c) / scale).max() <= 1e-10, name
+        one = getattr(rc, name)(q[2, 0], qd[1], x, tip_wrench=w[1], base_motion=b,
+                                wrench_derivative=True)
+        for o, ref in zip(got_c, one):
+            np.testing.assert_allclose(o[2, 1], ref, rtol=1e-14, atol=1e-14 * np.abs(ref).max())
+    A, B, E = rc.linearize(q, qd, x, tip_wrench=w, base_motion=b, wrench_derivative=True)
+    assert A.shape == (3, 2, 12, 12) and B.shape == (3, 2, 12, 6) and E.shape == (3, 2, 12, 6)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_linearize_with_loads_and_the_wrench_as_an_input(backend):
+    rng = np.random.default_rng(37)
+    robot = make_robot(2, "bending", "consistent", "isotropic", backend)
+    q, qd, tau = random_state(robot, rng)
+    w, b = random_loads(rng)
+    n = robot.n_dof
+    A, B, E = robot.linearize(q, qd, tau, tip_wrench=w, base_motion=b, wrench_derivative=True)
+
+    def f(x, u, wr):
+        return np.concatenate([x[..., n:], robot.forward_dynamics(
+            x[..., :n], x[..., n:], u, tip_wrench=wr, base_motion=b)], axis=-1)
+    x = np.concatenate([q, qd])
+    hq, hqd = steps(robot, q)
+    assert_columns(A, fd_jacobian(lambda X: f(X, tau, w), x, np.concatenate([hq, hqd])), "A")
+    assert_columns(B, fd_jacobian(lambda U: f(np.broadcast_to(x, U.shape[:-1] + x.shape), U, w),
+                                  tau, 10.0 * hqd), "B")
+    assert_columns(E, fd_jacobian(lambda W: f(np.broadcast_to(x, W.shape[:-1] + x.shape), tau, W),
+                                  w, np.ones(6)), "E")
+    np.testing.assert_array_equal(E[:n], 0.0)
+    A0, B0 = robot.linearize(q, qd, tau, tip_wrench=w, base_motion=b)
+    np.testing.assert_array_equal(A0, A)
+    np.testing.assert_array_equal(B0, B)
+
+
+def test_tip_motion_is_linear_in_the_base_accelerations():
+    """The recursion applies d(tip motion)/d(alpha, a) from R and d itself (the kernels give
+    only d/d omega): check that structure on the value kernel, both charts."""
+    from ccdyn_kernels import kernels as k
+
+    from ccdyn_gen import recursion as rec
+    rng = np.random.default_rng(41)
+    for chart, qi in ((0, np.array([0.7, 0.35, 0.4])), (1, np.array([0.7, 0.3, 0.25])),
+                      (1, np.array([0.0, 0.0, 0.25]))):
+        kern = rec.CHARTS[chart]
+        Qv = kern.integrals(qi)
+        R, d, _ = kern.frame(qi, Qv)
+        R = R.reshape(3, 3)
+        qd, qdd, base = rng.normal(size=3), rng.normal(size=3), rng.normal(size=9)
+        (m0,) = kern.tip_motion(qi, qd, qdd, base, Qv)
+        da, dl = rng.normal(size=3), rng.normal(size=3)
+        moved = base + np.concatenate([np.zeros(3), da, dl])
+        (m1,) = kern.tip_motion(qi, qd, qdd, moved, Qv)
+        want = np.concatenate([np.zeros(3), R.T @ da, R.T @ (dl + np.cross(da, d))])
+        np.testing.assert_allclose(m1 - m0, want, rtol=0, atol=1e-13 * np.abs(m0).max())
+        assert k is not None
+
+
+# ---- conditioning: the derivatives warn where the forward dynamics does --------------------
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_forward_derivatives_warn_where_forward_dynamics_warns(backend):
+    import warnings
+
+    from ccdyn_gen import IllConditionedWarning
+    robot = Robot.paper(backend=backend)
+    zero = np.zeros(6)
+    near = np.array([2e-6, 0.24 / 2e-6, 0.3, 0.0312, 7.7, -1.5])   # theta_1 = 2e-6: warns
+    with pytest.warns(IllConditionedWarning) as fd_record:
+        robot.forward_dynamics(near, zero, zero)
+    for fn in (robot.forward_dynamics_derivatives, robot.linearize):
+        with pytest.warns(IllConditionedWarning) as record:
+            fn(near, zero, zero)
+        assert [str(r.message).split(":")[0] for r in record] == \
+            [str(r.message).split(":")[0] for r in fd_record]
+        assert record[0].filename == __file__   # points at the caller
+    ok = robot.state_from_curvature(0.13, -np.pi / 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        robot.forward_dynamics(ok, zero, zero)
+        robot.forward_dynamics_derivatives(ok, zero, zero)
+        robot.linearize(ok, zero, zero)
+        robot.inverse_dynamics_derivatives(near, zero, zero)   # ID: no solve, no warning
+        robot.with_options(coordinates="bending").forward_dynamics_derivatives(
+            np.array([0.0, 0.0, 0.24, 0.0, 0.0, 0.24]), zero, zero)   # straight: fine there
+
+
+def test_bad_loads_raise_like_the_dynamics():
+    robot = Robot.paper()
+    q = robot.state_from_curvature(0.13, -np.pi / 2)
+    zero = np.zeros(6)
+    for kwargs in (dict(tip_wrench=np.zeros(5)), dict(base_motion=[0.0] * 8),
+                   dict(tip_wrench=[np.nan] + [0.0] * 5), dict(base_motion="b")):
+        want = _error(robot.generalized_forces, q, zero, zero, **kwargs)
+        assert want is not None
+        assert _error(robot.inverse_dynamics_derivatives, q, zero, zero, **kwargs) == want
+        fd = _error(robot.forward_dynamics, q, zero, zero, **kwargs)
+        for fn in (robot.forward_dynamics_derivatives, robot.linearize):
+            assert _error(fn, q, zero, zero, **kwargs) == fd, kwargs

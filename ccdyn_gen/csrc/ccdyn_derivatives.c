@@ -8,9 +8,11 @@
  *
  * Forward pass, segment i, base motion b_i = (omega, alpha, a) in frame-i components: the
  * derivative kernels give the extended inertia force F_i, the tip motion b_{i+1} and their
- * partial derivatives by q_i, qd_i and b_i. The tangent Db_i (9 x ne) is non-zero only for
- * the directions of the segments j < i:
- *     Db_{i+1} = T_b Db_i (j < i),   T_q, T_qd (j = i)
+ * partial derivatives by q_i, qd_i and the base's omega. The tangent Db_i (9 x ne) is
+ * non-zero only for the directions of the segments j < i:
+ *     Db_{i+1} = T_omega Domega + [0; R^T Dalpha; R^T (Da + Dalpha x d)] (j < i),
+ *                T_q, T_qd (j = i)
+ * (the tip motion is linear in alpha and a, with the tip frame's R and offset d).
  *     DF_i     = F_omega Domega + K[:, 3:6] Dalpha + K[:, 0:3] Da (j < i),   F_q, F_qd (j = i)
  * (dF/d(a, alpha, qdd) are columns of the extended mass matrix K). The "paper" mass model's
  * m = M / L(q) adds F dlog(m)/dq_i to F_q.
@@ -20,7 +22,11 @@
  *     Df' = R Df (+ R_q f),  Dn' = R Dn (+ R_q n)                    (+: own q directions)
  *     Dtau_i = DF_i[6:9] + J_v^T Df' + J_w^T Dn' (+ J_q^T [f'; n']) + elastic (own directions)
  *     Dn <- Dn' + d x Df' (+ d_q x f') + DF_i[3:6],  Df <- Df' + DF_i[0:3]
- * The tip payload's wrench starts the backward pass with its derivative by the tip motion.
+ * The tip payload's wrench starts the backward pass with its derivative by the tip motion,
+ * and a tip wrench w (world frame) with -R_w^T w, whose tangents by the q directions are
+ * carried forward along the chain (tip_wrench_tangents). d tau / d w = -J_tip^T is the
+ * backward pass of the 6 unit wrenches (no inertia, no own-direction terms).
+ * A moving base only changes b_1 (the base motion is not a function of q).
  * Every direction costs O(1) per segment: O(N) per column, O(N^2) for the matrices.
  */
 #include <math.h>
@@ -154,10 +160,14 @@ int ccdyn_derivatives_work_size(int n_segments)
 {
     if (n_segments < 1) return CCDYN_ERR_SIZE;
     const int N = n_segments, n = 3 * N, ne = n_directions(N);
-    /* records, DF per segment (9 x ne), Db twice (9 x ne), Df and Dn (3 x ne each),
-       H assembly (B, Bn: 6 x n; KE: 9 x n), forward dynamics (H, 3 vectors, a column) */
-    return SEG_D * N + 9 * ne * N + 18 * ne + 6 * ne + 21 * n + n * n + 4 * n;
+    /* records, DF per segment (9 x ne), Db twice (9 x ne), Df and Dn (3 x ne each), the tip
+       wrench's tangents (6 x ne), H assembly (B, Bn: 6 x n; KE: 9 x n), forward dynamics
+       (H, 3 vectors, a column) */
+    return SEG_D * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n;
 }
+
+/* offset of the H-assembly scratch in work (after the tangents) */
+static int scratch_offset(int N) { return SEG_D * N + 9 * n_directions(N) * N + 30 * n_directions(N); }
 
 static double *record(double *work, int i) { return work + SEG_D * i; }
 
@@ -217,11 +227,31 @@ static void cross(const double *u, const double *v, double *out)
 
 static int damping_offset(const double *p) { return p[CCDYN_P_DAMPING_MODEL] != 0.0 ? 9 : 6; }
 
-static void gravity_base(const double *p, double *base)
+/* the base motion of segment 1 in its own frame, gravity included as an acceleration (as
+   ccdyn.c's inertial_forces): base_motion NULL (fixed) or world-frame [omega, alpha, a] */
+static void base_start(const double *p, const double *base_motion, double *base)
 {
-    double minus_g[3] = {-p[0], -p[1], -p[2]};
+    double minus_g[3] = {-p[0], -p[1], -p[2]}, local[3];
     memset(base, 0, 9 * sizeof(double));
-    rotate(p + 3, minus_g, 1, base + 6);
+    if (base_motion)
+        for (int k = 0; k < 3; ++k) rotate(p + 3, base_motion + 3 * k, 1, base + 3 * k);
+    rotate(p + 3, minus_g, 1, local);
+    for (int a = 0; a < 3; ++a) base[6 + a] += local[a];
+}
+
+/* Rt = R_w^T of the tip frame (tip frame <- world), R_w = R_base R_1 ... R_N */
+static void tip_rotation_transposed(int N, const double *p, const double *work, double *Rt)
+{
+    double next[9];
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) Rt[3 * a + b] = p[3 + 3 * b + a];
+    for (int i = 0; i < N; ++i) {
+        const double *R = record((double *)work, i) + S_R;
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b)
+                next[3 * a + b] = R[a] * Rt[b] + R[3 + a] * Rt[3 + b] + R[6 + a] * Rt[6 + b];
+        memcpy(Rt, next, sizeof next);
+    }
 }
 
 /* ---- the passes --------------------------------------------------------------------------- */
@@ -319,12 +349,12 @@ static void assemble_mass_matrix(int N, const double *p, double *work, double *s
 
 /* tau_load = ID(q, qd, qdd) from the records (value kernels only): the forward dynamics' bias */
 static void generalized_forces_from_records(int N, const double *q, const double *qd,
-                                            const double *qdd, const double *p, double *work,
-                                            double *tau)
+                                            const double *qdd, const double *p,
+                                            const double *ext, double *work, double *tau)
 {
     const dchart_t *chart = chart_of(p);
     double base[9], motion[9];
-    gravity_base(p, base);
+    base_start(p, ext, base);
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i);
         const double *qi = q + 3 * i;
@@ -341,6 +371,16 @@ static void generalized_forces_from_records(int N, const double *q, const double
         ccdyn_payload_inertia(base, payload, wrench);
         memcpy(f, wrench, sizeof f);
         memcpy(n, wrench + 3, sizeof n);
+    }
+    if (ext) {   /* the tip wrench w (world) enters as -J_tip^T w: -R_w^T w at the tip */
+        double Rt[9], fl[3], nl[3];
+        tip_rotation_transposed(N, p, work, Rt);
+        rotate(Rt, ext + 9, 0, fl);
+        rotate(Rt, ext + 12, 0, nl);
+        for (int a = 0; a < 3; ++a) {
+            f[a] -= fl[a];
+            n[a] -= nl[a];
+        }
     }
     const int d = damping_offset(p);
     for (int i = N - 1; i >= 0; --i) {
@@ -398,23 +438,75 @@ static void backward_step(const double *R, const double *d, const double *J, con
         }
 }
 
-/* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd);
-   the records must hold prepare()'s results. Tangents are stored direction by direction:
-   DF_i[9 e + r], Db[9 e + k], W[6 e + k] = [Df; Dn]. */
+/* G[6 e + k] = d (R_w^T w)[k] / d q_j[c], e = 6 j + c: the tangents of the tip wrench w
+   (world frame, force and moment) seen in the tip frame, carried forward along the chain
+   (g_{i+1} = R_i^T g_i: rotated for the directions of the segments before, (dR_i/dq_i)^T g_i
+   for segment i's own); the qd directions stay 0. tip (6): R_w^T w itself. */
+static void tip_wrench_tangents(int N, const double *p, double *work, const double *w,
+                                double *G, double *tip)
+{
+    const int ne = n_directions(N);
+    double g[6], next[6];
+    memset(G, 0, sizeof(double) * 6 * ne);
+    rotate(p + 3, w, 1, g);
+    rotate(p + 3, w + 3, 1, g + 3);
+    for (int i = 0; i < N; ++i) {
+        const double *s = record(work, i), *R = s + S_R, *Rq = s + S_RQ;
+        for (int e = 0; e < 6 * i; ++e) {
+            if (e % 6 >= 3) continue;   /* qd directions: 0 */
+            double *x = G + 6 * e;
+            rotate(R, x, 1, next);
+            rotate(R, x + 3, 1, next + 3);
+            memcpy(x, next, sizeof next);
+        }
+        for (int c = 0; c < 3; ++c) {
+            double *x = G + 6 * (6 * i + c);
+            for (int b = 0; b < 3; ++b) {
+                double sf = 0.0, sn = 0.0;
+                for (int a = 0; a < 3; ++a) {
+                    const double r = Rq[(3 * a + b) * 3 + c];
+                    sf += r * g[a];
+                    sn += r * g[3 + a];
+                }
+                x[b] = sf;
+                x[3 + b] = sn;
+            }
+        }
+        rotate(R, g, 1, next);
+        rotate(R, g + 3, 1, next + 3);
+        memcpy(g, next, sizeof next);
+    }
+    memcpy(tip, g, sizeof g);
+}
+
+static int all_zero(int n, const double *v)
+{
+    for (int k = 0; k < n; ++k)
+        if (v[k] != 0.0) return 0;
+    return 1;
+}
+
+/* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd) with ext
+   (NULL, or the base motion (9) and the tip wrench (6), world frame, as in ccdyn.h); dw (NULL,
+   or n x 6): d tau_load / d w = -J_tip^T, w the tip wrench. The records must hold prepare()'s
+   results. Tangents are stored direction by direction: DF_i[9 e + r], Db[9 e + k],
+   W[6 e + k] = [Df; Dn], G[6 e + k] (the tip wrench's). */
 static void derivative_pass(int N, const double *q, const double *qd, const double *qdd,
-                            const double *p, double *work, double *dq, double *dqd)
+                            const double *p, const double *ext, double *work, double *dq,
+                            double *dqd, double *dw)
 {
     const dchart_t *chart = chart_of(p);
     const int n = 3 * N, ne = n_directions(N);
     const double *payload = tip_params(N, p);
     double *DF = work + SEG_D * N, *Db = DF + 9 * ne * N, *Dbn = Db + 9 * ne;
-    double *W = Dbn + 9 * ne;
-    double base[9], motion[9], Tq[27], Tqd[27], Tb[81], Fq[27], Fqd[27], Fw[27];
-    gravity_base(p, base);
+    double *W = Dbn + 9 * ne, *G = W + 6 * ne;
+    double base[9], motion[9], Tq[27], Tqd[27], Tw[27], Fq[27], Fqd[27], Fw[27];
+    base_start(p, ext, base);
     /* forward pass */
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
         const double *qi = q + 3 * i, *qdi = qd + 3 * i, *qddi = qdd + 3 * i, *K = s + S_K;
+        const double *R = s + S_R, *d = s + S_D;
         const int inherited = 6 * i, last = i == N - 1 && payload[0] == 0.0;
         chart->inertia_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw);
         for (int c = 0; c < 3; ++c)
@@ -433,15 +525,24 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             }
         }
         if (last) break;
-        chart->tip_motion_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, motion, Tq, Tqd, Tb);
+        /* the tip motion (omega', alpha', a') by the base motion (omega, alpha, a): the kernel
+           gives d/d omega (Tw, 9 x 3); it is linear in alpha and a, d alpha' = R^T d alpha,
+           d a' = R^T (d a + d alpha x d) (derive/derivatives.py) */
+        chart->tip_motion_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, motion, Tq, Tqd, Tw);
         for (int e = 0; e < inherited; ++e) {
             const double *v = Db + 9 * e;
-            double *out = Dbn + 9 * e;
+            double *out = Dbn + 9 * e, lin[3], axd[3], ra[3], rl[3];
+            cross(v + 3, d, axd);
+            for (int a = 0; a < 3; ++a) lin[a] = v[6 + a] + axd[a];
+            rotate(R, v + 3, 1, ra);
+            rotate(R, lin, 1, rl);
             for (int r = 0; r < 9; ++r) {
-                const double *Tr = Tb + 9 * r;
-                out[r] = Tr[0] * v[0] + Tr[1] * v[1] + Tr[2] * v[2] + Tr[3] * v[3]
-                         + Tr[4] * v[4] + Tr[5] * v[5] + Tr[6] * v[6] + Tr[7] * v[7]
-                         + Tr[8] * v[8];
+                const double *Tr = Tw + 3 * r;
+                out[r] = Tr[0] * v[0] + Tr[1] * v[1] + Tr[2] * v[2];
+            }
+            for (int a = 0; a < 3; ++a) {
+                out[3 + a] += ra[a];
+                out[6 + a] += rl[a];
             }
         }
         for (int c = 0; c < 3; ++c)
@@ -454,7 +555,7 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
         Dbn = t;
         memcpy(base, motion, sizeof motion);
     }
-    /* backward pass */
+    /* backward pass, started at the tip by the payload and the tip wrench */
     double f[3] = {0.0}, nm[3] = {0.0};
     if (payload[0] != 0.0) {   /* Db now holds the tip motion's tangents (all directions) */
         double Wp[6], dW[54];
@@ -469,6 +570,26 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             }
     } else {
         memset(W, 0, sizeof(double) * 6 * ne);
+    }
+    if (ext && !all_zero(6, ext + 9)) {   /* -R_w^T w and its tangents */
+        double tip[6];
+        tip_wrench_tangents(N, p, work, ext + 9, G, tip);
+        for (int a = 0; a < 3; ++a) {
+            f[a] -= tip[a];
+            nm[a] -= tip[3 + a];
+        }
+        for (int k = 0; k < 6 * ne; ++k) W[k] -= G[k];
+    }
+    double unit[36];   /* the backward pass of the 6 unit tip wrenches: d tau / d w */
+    if (dw) {
+        double Rt[9];
+        tip_rotation_transposed(N, p, work, Rt);
+        memset(unit, 0, sizeof unit);
+        for (int k = 0; k < 3; ++k)
+            for (int b = 0; b < 3; ++b) {
+                unit[6 * k + b] = -Rt[3 * b + k];
+                unit[6 * (3 + k) + 3 + b] = -Rt[3 * b + k];
+            }
     }
     const int dmp = damping_offset(p);
     for (int i = N - 1; i >= 0; --i) {
@@ -504,6 +625,11 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             double *M = kind ? dqd : dq;
             for (int a = 0; a < 3; ++a) M[(3 * i + a) * n + col] = dt[a];
         }
+        if (dw)
+            for (int k = 0; k < 6; ++k) {
+                backward_step(R, d, J, NULL, NULL, unit + 6 * k, dt);
+                for (int a = 0; a < 3; ++a) dw[(3 * i + a) * 6 + k] = dt[a];
+            }
         chart->elastic_d(q + 3 * i, qd + 3 * i, segment_params(p, i), load, dlq, dlqd);
         for (int a = 0; a < 3; ++a)
             for (int c = 0; c < 3; ++c) {
@@ -570,42 +696,56 @@ static void cholesky_solve_rows(int n, const double *L, const double *inv_diag, 
     if (!finite_ok(ccdyn_param_size(N), p)) return CCDYN_ERR_STATE;             \
     if (!params_ok(N, p)) return CCDYN_ERR_PARAM;
 
-int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double *q,
-                                       const double *qd, const double *qdd, const double *p,
-                                       double *work, double *out)
+int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
+                                           const double *qd, const double *qdd,
+                                           const double *ext, const double *p, double *work,
+                                           double *out, double *out_wrench)
 {
     CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    const int ne = n_directions(N);
-    double *scratch = work + SEG_D * N + 9 * ne * N + 24 * ne;
+    if (ext && !finite_ok(CCDYN_EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    double *scratch = work + scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + 3 * n * n * b;
         prepare(N, qb, p, work);
         assemble_mass_matrix(N, p, work, scratch, o + 2 * n * n);
-        derivative_pass(N, qb, qdb, qddb, p, work, o, o + n * n);
+        derivative_pass(N, qb, qdb, qddb, p, ext ? ext + CCDYN_EXT_SIZE * b : NULL, work, o,
+                        o + n * n, out_wrench ? out_wrench + 6 * n * b : NULL);
     }
+    if (out_wrench && !finite_ok(6 * n * n_batch, out_wrench)) return CCDYN_ERR_RANGE;
     return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
-int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
-                                       const double *qd, const double *tau, const double *p,
-                                       double *work, double *out, double *qdd_out)
+int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double *q,
+                                       const double *qd, const double *qdd, const double *p,
+                                       double *work, double *out)
+{
+    return ccdyn_inverse_dynamics_derivatives_ext(n_segments, n_batch, q, qd, qdd, NULL, p,
+                                                  work, out, NULL);
+}
+
+int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
+                                           const double *qd, const double *tau,
+                                           const double *ext, const double *p, double *work,
+                                           double *out, double *qdd_out, double *out_wrench)
 {
     CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, p)) return CCDYN_ERR_STATE;
-    const int ne = n_directions(N);
-    double *scratch = work + SEG_D * N + 9 * ne * N + 24 * ne;
+    if (ext && !finite_ok(CCDYN_EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    double *scratch = work + scratch_offset(N);
     double *H = scratch + 21 * n, *bias = H + n * n, *rhs = bias + n, *qdd = rhs + n,
            *col = qdd + n;
     const dchart_t *chart = chart_of(p);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
+        const double *eb = ext ? ext + CCDYN_EXT_SIZE * b : NULL;
         double *o = out + 3 * n * n * b, *dq = o, *dqd = o + n * n, *dtau = o + 2 * n * n;
+        double *dw = out_wrench ? out_wrench + 6 * n * b : NULL;
         prepare(N, qb, p, work);
         assemble_mass_matrix(N, p, work, scratch, H);
         memset(qdd, 0, sizeof(double) * n);
-        generalized_forces_from_records(N, qb, qdb, qdd, p, work, bias);
+        generalized_forces_from_records(N, qb, qdb, qdd, p, eb, work, bias);
         /* rhs = J_act^T tau - ID(q, qd, 0); dtau <- J_act^T; dq <- -d(J_act^T tau)/dq */
         memset(dtau, 0, sizeof(double) * n * n);
         double Jact[9], dJact[27];
@@ -622,7 +762,7 @@ int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double
         if (status != CCDYN_OK) return status;
         memcpy(qdd, rhs, sizeof(double) * n);
         cholesky_solve_rows(n, H, col, 1.0, 1, qdd);
-        derivative_pass(N, qb, qdb, qdd, p, work, dq, dqd);
+        derivative_pass(N, qb, qdb, qdd, p, eb, work, dq, dqd, dw);
         for (int i = 0; i < N; ++i) {
             const double *t = taub + 3 * i;
             chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
@@ -635,8 +775,18 @@ int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double
         cholesky_solve_rows(n, H, col, -1.0, n, dq);
         cholesky_solve_rows(n, H, col, -1.0, n, dqd);
         cholesky_solve_rows(n, H, col, 1.0, n, dtau);
+        if (dw) cholesky_solve_rows(n, H, col, -1.0, 6, dw);   /* H^-1 J_tip^T */
         if (qdd_out) memcpy(qdd_out + n * b, qdd, sizeof(double) * n);
     }
     if (qdd_out && !finite_ok(n * n_batch, qdd_out)) return CCDYN_ERR_RANGE;
+    if (out_wrench && !finite_ok(6 * n * n_batch, out_wrench)) return CCDYN_ERR_RANGE;
     return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
+                                       const double *qd, const double *tau, const double *p,
+                                       double *work, double *out, double *qdd_out)
+{
+    return ccdyn_forward_dynamics_derivatives_ext(n_segments, n_batch, q, qd, tau, NULL, p,
+                                                  work, out, qdd_out, NULL);
 }

@@ -26,8 +26,17 @@
  *     the ID derivatives taken at qdd = FD(q, qd, tau) (Carpentier & Mansard, RSS 2018).
  *   work: ccdyn_derivatives_work_size(n_segments) doubles of scratch, owned by the caller.
  *
- * Fixed base and no tip wrench (the _ext inputs of ccdyn.h are not differentiated here); the
- * tip payload p[18 + 6 N ..] is included.
+ * Loads (the _ext variants): ext is NULL (fixed base, no tip wrench) or n_batch x 15 per
+ * state as in ccdyn.h: the base frame's angular velocity, angular acceleration and linear
+ * acceleration, then the tip wrench w = [force, moment] on the robot at the tip point, all in
+ * the world frame. The derivatives are those of ccdyn_generalized_forces_ext and
+ * ccdyn_forward_dynamics_ext (method CCDYN_FD_DIRECT) with that ext, held fixed (the base
+ * motion and w are not functions of q). out_wrench: NULL, or n_batch x n x 6 per state,
+ * out_wrench[r * 6 + k] = d y_r / d w_k:
+ *       inverse dynamics: d tau_load / d w = -J_tip^T   (J_tip: qd -> the tip point's velocity
+ *                         and the tip frame's angular velocity, world frame, 6 x n)
+ *       forward dynamics: d qdd / d w = H^-1 J_tip^T
+ * (both linear in w, so independent of w itself). The tip payload p[18 + 6 N ..] is included.
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
  * except for the "paper" damping model (p[17] = 0), whose force contains the unit bending
@@ -54,5 +63,16 @@ int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double
 int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
                                        const double *qd, const double *tau, const double *p,
                                        double *work, double *out, double *qdd_out);
+
+/* the same with loads: ext NULL or n_batch x CCDYN_EXT_SIZE (ccdyn.h); out_wrench NULL or
+   n_batch x n x 6, the derivatives by the tip wrench w = ext[9 .. 15) */
+int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
+                                           const double *qd, const double *qdd,
+                                           const double *ext, const double *p, double *work,
+                                           double *out, double *out_wrench);
+int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
+                                           const double *qd, const double *tau,
+                                           const double *ext, const double *p, double *work,
+                                           double *out, double *qdd_out, double *out_wrench);
 
 #endif
