@@ -275,7 +275,9 @@ static void prepare(int N, const double *q, const double *p, double *work)
 }
 
 /* H = sum_i E_i^T K_i E_i (+ the payload). Every entry is summed in the order of ccdyn.c's
-   mass_matrix_one, so H is bit for bit ccdyn_mass_matrix's. scratch: 21 n doubles. */
+   mass_matrix_one, so H is bit for bit ccdyn_mass_matrix's (up to the sign of a zero): the
+   columns of B (6 x n, the base twist of segment i) from segment i on are 0, and the terms
+   they would add are skipped (x + 0 == x). scratch: 21 n doubles. */
 static void assemble_mass_matrix(int N, const double *p, double *work, double *scratch,
                                  double *H)
 {
@@ -283,40 +285,43 @@ static void assemble_mass_matrix(int N, const double *p, double *work, double *s
     double *B = scratch, *Bn = B + 6 * n, *KE = Bn + 6 * n;
     const double *payload = tip_params(N, p);
     memset(H, 0, sizeof(double) * n * n);
-    memset(B, 0, sizeof(double) * 6 * n);
     for (int i = 0; i < N; ++i) {
         const double *s = record(work, i), *K = s + S_K;
         const double *rotation = s + S_R, *offset = s + S_D, *jac = s + S_J;
         const int cols = 3 * i + 3, own = 3 * i;
-        /* KE = K E (9 x cols) */
-        for (int r = 0; r < 9; ++r)
-            for (int c = 0; c < cols; ++c) {
-                double v = c >= own ? K[9 * r + 6 + (c - own)] : 0.0;
+        /* KE = K E (9 x cols): B's columns c < own, the identity's c >= own */
+        for (int r = 0; r < 9; ++r) {
+            for (int c = 0; c < own; ++c) {
+                double v = 0.0;
                 for (int k = 0; k < 6; ++k) v += K[9 * r + k] * B[k * n + c];
                 KE[r * n + c] = v;
             }
+            for (int c = own; c < cols; ++c) KE[r * n + c] = K[9 * r + 6 + (c - own)];
+        }
         /* H += E^T KE */
-        for (int a = 0; a < cols; ++a)
+        for (int a = 0; a < own; ++a)
             for (int c = 0; c < cols; ++c) {
-                double v = a >= own ? KE[(6 + a - own) * n + c] : 0.0;
+                double v = 0.0;
                 for (int k = 0; k < 6; ++k) v += B[k * n + a] * KE[k * n + c];
                 H[a * n + c] += v;
             }
+        for (int a = own; a < cols; ++a)
+            for (int c = 0; c < cols; ++c) H[a * n + c] += KE[(6 + a - own) * n + c];
         if (i == N - 1 && payload[0] == 0.0) break;
         /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J_tip S_i) */
-        memset(Bn, 0, sizeof(double) * 6 * n);
         for (int c = 0; c < cols; ++c) {
             double dp[3], dpsi[3], pxd[3];
-            for (int a = 0; a < 3; ++a) {
-                dp[a] = B[a * n + c];
-                dpsi[a] = B[(3 + a) * n + c];
-            }
-            cross(dpsi, offset, pxd);
-            for (int a = 0; a < 3; ++a) {
-                dp[a] += pxd[a];
-                if (c >= own) {
-                    dp[a] += jac[3 * a + (c - own)];
-                    dpsi[a] += jac[3 * (3 + a) + (c - own)];
+            if (c < own) {
+                for (int a = 0; a < 3; ++a) {
+                    dp[a] = B[a * n + c];
+                    dpsi[a] = B[(3 + a) * n + c];
+                }
+                cross(dpsi, offset, pxd);
+                for (int a = 0; a < 3; ++a) dp[a] += pxd[a];
+            } else {
+                for (int a = 0; a < 3; ++a) {
+                    dp[a] = jac[3 * a + (c - own)];
+                    dpsi[a] = jac[3 * (3 + a) + (c - own)];
                 }
             }
             double rp[3], rpsi[3];
@@ -327,7 +332,7 @@ static void assemble_mass_matrix(int N, const double *p, double *work, double *s
                 Bn[(3 + a) * n + c] = rpsi[a];
             }
         }
-        memcpy(B, Bn, sizeof(double) * 6 * n);
+        for (int k = 0; k < 6; ++k) memcpy(B + k * n, Bn + k * n, sizeof(double) * cols);
     }
     if (payload[0] != 0.0) {   /* H += B_tip^T K_p B_tip, B_tip (6 x n): the tip twist */
         double Kp[36];
@@ -486,6 +491,44 @@ static int all_zero(int n, const double *v)
     return 1;
 }
 
+/* the backward step of segment i for every direction: W (6 x ne, [Df; Dn] beyond segment i)
+   in, the same at its base out, the rows 3 i .. 3 i + 2 of dq and dqd (without the elastic
+   loads); f, nm: the wrench beyond (frame i+1), fi, ni: the same rotated into frame i */
+static void backward_directions(int N, const double *s, const double *DFi, int i,
+                                const double *f, const double *nm, const double *fi,
+                                const double *ni, double *W, double *dq, double *dqd)
+{
+    const int n = 3 * N, ne = n_directions(N), own = 6 * i;
+    const double *R = s + S_R, *d = s + S_D, *J = s + S_J;
+    const double *Rq = s + S_RQ, *dQ = s + S_DQ, *Jq = s + S_JQ;
+    double extra[3][12], dt[3];
+    for (int c = 0; c < 3; ++c) {   /* the terms of the q_i[c] direction */
+        double *x = extra[c], dd[3] = {dQ[c], dQ[3 + c], dQ[6 + c]};
+        for (int a = 0; a < 3; ++a) {
+            double sf = 0.0, sn = 0.0, st = 0.0;
+            for (int b = 0; b < 3; ++b) {
+                const double r = Rq[(3 * a + b) * 3 + c];
+                sf += r * f[b];
+                sn += r * nm[b];
+                st += Jq[(3 * b + a) * 3 + c] * fi[b] + Jq[(3 * (3 + b) + a) * 3 + c] * ni[b];
+            }
+            x[a] = sf;
+            x[3 + a] = sn;
+            x[6 + a] = st;
+        }
+        cross(dd, fi, x + 9);
+    }
+    for (int e = 0; e < ne; ++e) {
+        const int c = e - own;
+        const double *x = c >= 0 && c < 3 ? extra[c] : NULL;
+        backward_step(R, d, J, e < own + 6 ? DFi + 9 * e : NULL, x, W + 6 * e, dt);
+        /* direction e = 6 j + 3 kind + c -> column 3 j + c of dq (kind 0) or dqd (kind 1) */
+        const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
+        double *M = kind ? dqd : dq;
+        for (int a = 0; a < 3; ++a) M[(3 * i + a) * n + col] = dt[a];
+    }
+}
+
 /* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd) with ext
    (NULL, or the base motion (9) and the tip wrench (6), world frame, as in ccdyn.h); dw (NULL,
    or n x 6): d tau_load / d w = -J_tip^T, w the tip wrench. The records must hold prepare()'s
@@ -592,38 +635,28 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             }
     }
     const int dmp = damping_offset(p);
+    /* nothing beyond the last segment (no payload, no tip wrench): W = 0, f = n = 0 there */
+    int nothing_beyond = payload[0] == 0.0 && (!ext || all_zero(6, ext + 9));
     for (int i = N - 1; i >= 0; --i) {
         const double *s = record(work, i), *R = s + S_R, *d = s + S_D, *J = s + S_J;
-        const double *Rq = s + S_RQ, *dQ = s + S_DQ, *Jq = s + S_JQ, *F = s + S_F;
-        const double *DFi = DF + 9 * ne * i;
-        const int own = 6 * i;
-        double fi[3], ni[3], load[12], dlq[36], dlqd[36], extra[3][12], dt[3];
+        const double *F = s + S_F, *DFi = DF + 9 * ne * i;
+        double fi[3], ni[3], load[12], dlq[36], dlqd[36], dt[3];
         rotate(R, f, 0, fi);
         rotate(R, nm, 0, ni);
-        for (int c = 0; c < 3; ++c) {   /* the terms of the q_i[c] direction */
-            double *x = extra[c], dd[3] = {dQ[c], dQ[3 + c], dQ[6 + c]};
-            for (int a = 0; a < 3; ++a) {
-                double sf = 0.0, sn = 0.0, st = 0.0;
-                for (int b = 0; b < 3; ++b) {
-                    const double r = Rq[(3 * a + b) * 3 + c];
-                    sf += r * f[b];
-                    sn += r * nm[b];
-                    st += Jq[(3 * b + a) * 3 + c] * fi[b] + Jq[(3 * (3 + b) + a) * 3 + c] * ni[b];
+        if (nothing_beyond) {   /* every direction: just the segment's own inertia tangent */
+            for (int e = 0; e < ne; ++e) {
+                const double *DFe = DFi + 9 * e;
+                const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
+                double *M = kind ? dqd : dq;
+                for (int a = 0; a < 3; ++a) {
+                    M[(3 * i + a) * n + col] = DFe[6 + a];
+                    W[6 * e + a] = DFe[a];
+                    W[6 * e + 3 + a] = DFe[3 + a];
                 }
-                x[a] = sf;
-                x[3 + a] = sn;
-                x[6 + a] = st;
             }
-            cross(dd, fi, x + 9);
-        }
-        for (int e = 0; e < ne; ++e) {
-            const int c = e - own;
-            const double *x = c >= 0 && c < 3 ? extra[c] : NULL;
-            backward_step(R, d, J, e < own + 6 ? DFi + 9 * e : NULL, x, W + 6 * e, dt);
-            /* direction e = 6 j + 3 kind + c -> column 3 j + c of dq (kind 0) or dqd (kind 1) */
-            const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
-            double *M = kind ? dqd : dq;
-            for (int a = 0; a < 3; ++a) M[(3 * i + a) * n + col] = dt[a];
+            nothing_beyond = 0;
+        } else {
+            backward_directions(N, s, DFi, i, f, nm, fi, ni, W, dq, dqd);
         }
         if (dw)
             for (int k = 0; k < 6; ++k) {
