@@ -256,10 +256,25 @@ static void tip_rotation_transposed(int N, const double *p, const double *work, 
 
 /* ---- the passes --------------------------------------------------------------------------- */
 
+static int all_zero(int n, const double *v)
+{
+    for (int k = 0; k < n; ++k)
+        if (v[k] != 0.0) return 0;
+    return 1;
+}
+
+/* no load beyond the last segment (no payload, no tip wrench): the backward pass starts at 0 */
+static int nothing_beyond(int N, const double *p, const double *ext)
+{
+    return tip_params(N, p)[0] == 0.0 && (!ext || all_zero(6, ext + 9));
+}
+
 /* q-dependent kernels of every segment into the records */
-static void prepare(int N, const double *q, const double *p, double *work)
+static void prepare(int N, const double *q, const double *p, const double *ext, double *work)
 {
     const dchart_t *chart = chart_of(p);
+    /* the last segment's frame derivatives act only on a wrench from beyond it */
+    const int skip_last = nothing_beyond(N, p, ext);
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i), grad[3];
         const double *qi = q + 3 * i;
@@ -269,7 +284,8 @@ static void prepare(int N, const double *q, const double *p, double *work)
         for (int c = 0; c < 3; ++c) s[S_LOGM + c] = paper_mass ? -grad[c] / L : 0.0;
         chart->integrals(qi, s + S_QV, s + S_DQV);
         chart->frame(qi, s + S_QV, s + S_R, s + S_D, s + S_J);
-        chart->frame_d(qi, s + S_QV, s + S_DQV, s + S_RQ, s + S_DQ, s + S_JQ);
+        if (!(skip_last && i == N - 1))
+            chart->frame_d(qi, s + S_QV, s + S_DQV, s + S_RQ, s + S_DQ, s + S_JQ);
         chart->mass(qi, s + S_QV, s + S_M, s + S_K);
     }
 }
@@ -484,12 +500,6 @@ static void tip_wrench_tangents(int N, const double *p, double *work, const doub
     memcpy(tip, g, sizeof g);
 }
 
-static int all_zero(int n, const double *v)
-{
-    for (int k = 0; k < n; ++k)
-        if (v[k] != 0.0) return 0;
-    return 1;
-}
 
 /* the backward step of segment i for every direction: W (6 x ne, [Df; Dn] beyond segment i)
    in, the same at its base out, the rows 3 i .. 3 i + 2 of dq and dqd (without the elastic
@@ -635,15 +645,16 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             }
     }
     const int dmp = damping_offset(p);
-    /* nothing beyond the last segment (no payload, no tip wrench): W = 0, f = n = 0 there */
-    int nothing_beyond = payload[0] == 0.0 && (!ext || all_zero(6, ext + 9));
+    /* nothing beyond the last segment: W = 0, f = n = 0 there (and prepare() left its frame
+       derivatives out) */
+    int start_empty = nothing_beyond(N, p, ext);
     for (int i = N - 1; i >= 0; --i) {
         const double *s = record(work, i), *R = s + S_R, *d = s + S_D, *J = s + S_J;
         const double *F = s + S_F, *DFi = DF + 9 * ne * i;
         double fi[3], ni[3], load[12], dlq[36], dlqd[36], dt[3];
         rotate(R, f, 0, fi);
         rotate(R, nm, 0, ni);
-        if (nothing_beyond) {   /* every direction: just the segment's own inertia tangent */
+        if (start_empty) {   /* every direction: just the segment's own inertia tangent */
             for (int e = 0; e < ne; ++e) {
                 const double *DFe = DFi + 9 * e;
                 const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
@@ -654,7 +665,7 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
                     W[6 * e + 3 + a] = DFe[3 + a];
                 }
             }
-            nothing_beyond = 0;
+            start_empty = 0;
         } else {
             backward_directions(N, s, DFi, i, f, nm, fi, ni, W, dq, dqd);
         }
@@ -741,7 +752,7 @@ int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const do
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + 3 * n * n * b;
-        prepare(N, qb, p, work);
+        prepare(N, qb, p, ext ? ext + CCDYN_EXT_SIZE * b : NULL, work);
         assemble_mass_matrix(N, p, work, scratch, o + 2 * n * n);
         derivative_pass(N, qb, qdb, qddb, p, ext ? ext + CCDYN_EXT_SIZE * b : NULL, work, o,
                         o + n * n, out_wrench ? out_wrench + 6 * n * b : NULL);
@@ -775,7 +786,7 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
         const double *eb = ext ? ext + CCDYN_EXT_SIZE * b : NULL;
         double *o = out + 3 * n * n * b, *dq = o, *dqd = o + n * n, *dtau = o + 2 * n * n;
         double *dw = out_wrench ? out_wrench + 6 * n * b : NULL;
-        prepare(N, qb, p, work);
+        prepare(N, qb, p, eb, work);
         assemble_mass_matrix(N, p, work, scratch, H);
         memset(qdd, 0, sizeof(double) * n);
         generalized_forces_from_records(N, qb, qdb, qdd, p, eb, work, bias);
