@@ -5,7 +5,12 @@ For the inverse dynamics (d tau_load / d(q, qd, qdd), with H) and the forward dy
 columns alternate, so a drift of the shared machine's speed hits every column alike):
 
   C level         the dynamics and their derivatives called from C in a loop
-                  (bench_derivatives_harness.c); ratio = derivatives / dynamics
+                  (bench_derivatives_harness.c, thread CPU time, so that the other users of
+                  a shared machine do not count); ratio = derivatives / dynamics, the median
+                  of the per-round ratios (for the
+                  inverse dynamics ccdyn_inverse_dynamics, tau_act = J_act^-T tau_load;
+                  "ratio to tau_load": to ccdyn_generalized_forces, the function whose
+                  derivatives these are, without the actuator solve)
   through Python  robot.generalized_forces / forward_dynamics and the analytic
                   robot.inverse_dynamics_derivatives / forward_dynamics_derivatives (C backend,
                   one state per call, input checks included); ratio = derivatives / dynamics
@@ -155,9 +160,12 @@ def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper"):
             c = harness[N] if harness else None
             c_dyn = c[name] if c else nan
             c_der = c[name + "_derivatives"] if c else nan
+            ratio = (lambda dyn: c[f"ratio:{name}_derivatives/{dyn}"] if c else nan)
             rows.append({
                 "N": N, "function": name,
-                "c_dynamics": c_dyn, "c_derivatives": c_der, "c_ratio": c_der / c_dyn,
+                "c_dynamics": c_dyn, "c_derivatives": c_der, "c_ratio": ratio(name),
+                "c_ratio_gf": (ratio("generalized_forces") if name == "inverse_dynamics"
+                               else nan),
                 "py_dynamics": float(np.median(t[0])), "py_derivatives": float(np.median(t[1])),
                 "py_ratio": float(np.median(t[1] / t[0])),
                 "fd_loop": float(np.median(t[2])), "fd_batched": float(np.median(t[3])),
@@ -170,6 +178,7 @@ def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper"):
 
 COLUMNS = [("N", "N"), ("function", "function"), ("c_dynamics", "C: dynamics"),
            ("c_derivatives", "C: derivatives"), ("c_ratio", "ratio"),
+           ("c_ratio_gf", "ratio to tau_load"),
            ("py_dynamics", "Python: dynamics"), ("py_derivatives", "Python: derivatives"),
            ("py_ratio", "ratio"), ("fd_loop", "central FD"), ("fd_batched", "central FD, batched"),
            ("speedup", "speed-up"), ("speedup_batched", "speed-up (batched FD)"),
@@ -187,7 +196,7 @@ def table(rows):
                 cells.append(str(v))
             elif np.isnan(v):
                 cells.append("-")
-            elif key in ("c_ratio", "py_ratio", "speedup", "speedup_batched"):
+            elif key in ("c_ratio", "c_ratio_gf", "py_ratio", "speedup", "speedup_batched"):
                 cells.append(f"{v:.1f}x")
             elif key == "fd_error":
                 cells.append(f"{v:.1e}")

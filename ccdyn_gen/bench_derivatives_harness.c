@@ -1,8 +1,10 @@
 /* Times the analytic derivatives against the dynamics they differentiate, called from C in a
  * loop (used by ccdyn_gen/bench_derivatives.py). The functions are timed in alternating
- * rounds (so a drift of the machine's speed hits every column alike).
+ * rounds (so a drift of the machine's speed hits every column alike), on the thread's CPU
+ * clock (CLOCK_THREAD_CPUTIME_ID: time spent descheduled on a shared machine is not counted).
  * usage: bench_derivatives_harness N_SEGMENTS CALLS ROUNDS [CHART]  (CHART 0 paper, 1 bending)
- * prints: <function> <median microseconds per call>  for each timed function */
+ * prints: <function> <median microseconds per call>  for each timed function, then
+ *         ratio:<derivatives>/<dynamics> <median over the rounds of the per-round ratio> */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
@@ -15,7 +17,7 @@
 static double now(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
@@ -74,6 +76,14 @@ int main(int argc, char **argv)
             }
             t[f * rounds + r] = (now() - t0) / calls * 1e6;
         }
+    const int pairs[3][2] = {{F_ID_D, F_ID}, {F_ID_D, F_GF}, {F_FD_D, F_FD}};
+    double *ratio = malloc(sizeof(double) * rounds);
+    for (int k = 0; k < 3; ++k) {
+        const int a = pairs[k][0], b = pairs[k][1];
+        for (int r = 0; r < rounds; ++r) ratio[r] = t[a * rounds + r] / t[b * rounds + r];
+        qsort(ratio, rounds, sizeof(double), cmp);
+        printf("ratio:%s/%s %.6f\n", names[a], names[b], ratio[rounds / 2]);
+    }
     for (int f = 0; f < N_FUNCTIONS; ++f) {
         qsort(t + f * rounds, rounds, sizeof(double), cmp);
         printf("%s %.6f\n", names[f], t[f * rounds + rounds / 2]);
