@@ -268,6 +268,16 @@ def test_sections_of_several_arcs(backend):
                    "dqdd/dq")
     A, B = robot.linearize(q, qd, tau)
     assert A.shape == (18, 18) and B.shape == (18, 6)
+    # with the loads: the tip wrench drives the arcs as for one-arc sections
+    w, b = random_loads(rng)
+    Dq, _, Dtau, Dw = robot.forward_dynamics_derivatives(q, qd, tau, tip_wrench=w, base_motion=b,
+                                                         wrench_derivative=True)
+    assert Dtau.shape == (9, 6) and Dw.shape == (9, 6)
+    fd = robot.forward_dynamics
+    assert_columns(Dq, fd_jacobian(lambda X: fd(X, qd, tau, tip_wrench=w, base_motion=b), q, hq),
+                   "dqdd/dq, sections, loads")
+    assert_columns(Dw, fd_jacobian(lambda X: fd(q, qd, tau, tip_wrench=X, base_motion=b), w,
+                                   np.ones(6)), "dqdd/dw, sections", floor=1e-6 * np.abs(Dw).max())
 
 
 BAD_INPUTS = [
