@@ -44,7 +44,9 @@ so its derivatives by qd and L (= 0) are exact, while the derivatives by tx, ty 
 import sympy as sp
 
 from . import charts, integrals
-from .specs import ArrayArg, KernelSpec
+from . import symbols as S
+from . import series as series_levels
+from .specs import ArrayArg, KernelSpec, fused_spec
 
 # value kernel role -> the inputs it is differentiated by: (input name, slots or None = all)
 DIFFERENTIATE = {
@@ -193,6 +195,41 @@ def integrals_derivative_spec(spec, chart):
                       spec.equations + ", differentiated", ["derivatives", "integrals"])
 
 
+def series_derivative_levels(chart_name):
+    """[(switch, order, polynomials)]: d Qv / d v as series truncated per range of theta (the
+    value kernels' switches), each order computed on the derivative polynomials themselves
+    (derive/series.py), so that each reaches the last bit on its range."""
+    v = S.theta if chart_name == "paper" else S.sigma
+    switches = integrals.SERIES_LEVELS if chart_name == "paper" else charts.SERIES_LEVELS
+    to_variable = (lambda t: t) if chart_name == "paper" else (lambda t: t ** 2)
+    polys = [sp.Poly(e, v).diff(v).as_expr() if e.has(v) else sp.S.Zero
+             for e in _series_polynomials(chart_name)]
+    return [(switch, order, [series_levels.truncate(e, v, order) for e in polys])
+            for switch, order in series_levels.levels(polys, v, switches, to_variable)]
+
+
+def level_derivative_specs(value_specs, chart):
+    """d Qv / d v kernels by range, beside the value kernels of the same ranges."""
+    prefix = CHART_PREFIXES[chart.name]
+    variable = "theta" if chart.name == "paper" else "sigma"
+    out = []
+    for k, (switch, order, polys) in enumerate(series_derivative_levels(chart.name)):
+        spec = {s.name: s for s in value_specs}[f"{prefix}segment_integrals_series_{k}"]
+        (arg,), (values,) = spec.inputs, spec.outputs
+        (v,) = arg.entries
+        entries = [sp.horner(e, wrt=v) if e.has(v) else e for e in polys]
+        out.append(KernelSpec(
+            spec.name + "_derivative",
+            f"d/d{variable} of the integrals array as a Taylor series to {variable}^{order}: "
+            f"use for theta < {switch}. Value kernel: {spec.doc}", [arg],
+            [ArrayArg("dQv", entries, [f"d/d{variable} of {m}" for m in values.meanings])],
+            spec.equations + ", differentiated", ["derivatives", "integrals"]))
+    return out
+
+
+FORWARD_DERIVATIVE_PARTS = ("segment_inertia_derivatives", "segment_tip_motion_derivatives")
+
+
 def derivative_specs(value_specs):
     """The derivative kernels of both charts, from the value kernels' specs."""
     by_name = {s.name: s for s in value_specs}
@@ -202,8 +239,15 @@ def derivative_specs(value_specs):
         for kind in ("series", "closed"):
             out.append(integrals_derivative_spec(
                 by_name[f"{prefix}segment_integrals_{kind}"], chart))
+        out += level_derivative_specs(value_specs, chart)
         for role in DIFFERENTIATE:
             out.append(derivative_spec(by_name[prefix + role], chart))
+        mine = {s.name: s for s in out}
+        out.append(fused_spec(prefix + "segment_forward_derivatives",
+                              "Forward pass of the derivative recursion for one segment: the "
+                              "inertia force and the tip motion with their derivatives.",
+                              [mine[prefix + part] for part in FORWARD_DERIVATIVE_PARTS],
+                              ["derivatives", "forward"]))
     for name, wrt in PAYLOAD_DIFFERENTIATE.items():
         out.append(derivative_spec(by_name[name], None, wrt))
     return out

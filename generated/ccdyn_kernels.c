@@ -5505,6 +5505,375 @@ void ccdyn_segment_integrals_closed_derivative(const double *q, double *dQv)
 }
 
 /*
+ * d/dtheta of the integrals array as a Taylor series to theta^15: use for theta < 0.25.
+ * Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1,
+ * s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5,
+ * 7}. Taylor series to theta^16: use for theta < 0.25 (the order that reaches the last
+ * bit there).
+ * (Eq. 18, 29, differentiated)
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ * outputs:
+ *   dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+ *   dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+ *   dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+ *   dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+ *   dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+ *   dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+ *   dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+ *   dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+ *   dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+ *   dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+ *   dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+ *   dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+ *   dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+ *   dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+ *   dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+ *   dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+ *   dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+ *   dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+ *   dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+ *   dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+ *   dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+ *   dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+ *   dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+ *   dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+ *   dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+ *   dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+ *   dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+ *   dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+ *   dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+ *   dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+ *   dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+ *   dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+ *   dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+ *   dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+ *   dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+ *   dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+ *   dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+ *   dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+ *   dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+ *   dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+ *   dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+ *   dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+ *   dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+ *   dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+ *   dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+ */
+void ccdyn_segment_integrals_series_0_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = (q[0]*q[0]);
+    const double t1 = t0*(t0*(t0*(t0*(t0*(t0*(1.0/6706022400.0 - 1.0/1394852659200.0*t0) - 1.0/43545600.0) + 1.0/403200.0) - 1.0/5760.0) + 1.0/144.0) - 1.0/8.0) + 1.0/2.0;
+    const double t2 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/23538138624000.0)*t0 - 1.0/99632332800.0) + 1.0/558835200.0) - 1.0/4354560.0) + 1.0/50400.0) - 1.0/960.0) + 1.0/36.0) - 1.0/4.0);
+    const double t3 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/93405312000.0 - 1.0/22230464256000.0*t0) - 1.0/518918400.0) + 1.0/3991680.0) - 1.0/45360.0) + 1.0/840.0) - 1.0/30.0) + 1.0/3.0);
+    const double t4 = t0*(t0*(t0*(t0*(t0*(t0*(1.0/7185024000.0 - 1.0/1482030950400.0*t0) - 1.0/47174400.0) + 1.0/443520.0) - 1.0/6480.0) + 1.0/168.0) - 1.0/10.0) + 1.0/3.0;
+    const double t5 = t0*(t0*(t0*(t0*(t0*(t0*(4.0/7016625.0 - 8.0/723647925.0*t0) - 4.0/184275.0) + 2.0/3465.0) - 4.0/405.0) + 2.0/21.0) - 2.0/5.0) + 1.0/3.0;
+    const double t6 = (16.0/12131744625.0)*t0 - 8.0/103378275.0;
+    const double t7 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8.0/2338875.0) - 4.0/36855.0) + 8.0/3465.0) - 4.0/135.0) + 4.0/21.0) - 2.0/5.0);
+    const double t8 = t0*(t0*(t0*(t0*(t0*(t0*((5461.0/464950886400.0)*t0 - 13.0/21288960.0) + 341.0/14515200.0) - 17.0/26880.0) + 7.0/640.0) - 5.0/48.0) + 3.0/8.0);
+    const double t9 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/12162150.0 - 8.0/5746615875.0*t0) - 4.0/1091475.0) + 1.0/8505.0) - 4.0/1575.0) + 1.0/30.0) - 2.0/9.0) + 1.0/2.0);
+    const double t10 = t0*(t0*(t0*(t0*(t0*(t0*(1.0/1871100.0 - 4.0/383107725.0*t0) - 2.0/99225.0) + 1.0/1890.0) - 2.0/225.0) + 1.0/12.0) - 1.0/3.0) + 1.0/4.0;
+    const double t11 = (32.0/12131744625.0)*t0 - 16.0/103378275.0;
+    const double t12 = (8.0/808782975.0)*t0 - 4.0/7952175.0;
+    const double t13 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191.0/99632332800.0 - 4681.0/3362591232000.0*t0) - 2047.0/558835200.0) + 73.0/622080.0) - 127.0/50400.0) + 31.0/960.0) - 7.0/36.0) + 1.0/4.0);
+    const double t14 = t0*(t0*(t0*(t0*(t0*(t0*(1.0/935550.0 - 8.0/383107725.0*t0) - 4.0/99225.0) + 1.0/945.0) - 4.0/225.0) + 1.0/6.0) - 2.0/3.0) + 1.0/2.0;
+    const double t15 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*((4.0/3192564375.0)*t0 - 4.0/54729675.0) + 1.0/311850.0) - 2.0/19845.0) + 2.0/945.0) - 2.0/75.0) + 1.0/6.0) - 1.0/3.0);
+    const double t16 = t0*(t0*(t0*(t0*(t0*(t0*((5461.0/494010316800.0)*t0 - 13.0/22809600.0) + 341.0/15724800.0) - 17.0/29568.0) + 7.0/720.0) - 5.0/56.0) + 3.0/10.0);
+    dQv[0] = 0;
+    dQv[1] = t1;
+    dQv[2] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/11769069312000.0)*t0 - 1.0/49816166400.0) + 1.0/279417600.0) - 1.0/2177280.0) + 1.0/25200.0) - 1.0/480.0) + 1.0/18.0) - 1.0/2.0);
+    dQv[3] = t2;
+    dQv[4] = t0*(t0*(t0*(t0*(t0*(t0*((1.0/1569209241600.0)*t0 - 1.0/7664025600.0) + 1.0/50803200.0) - 1.0/483840.0) + 1.0/7200.0) - 1.0/192.0) + 1.0/12.0) - 1.0/4.0;
+    dQv[5] = t3;
+    dQv[6] = t0*(t0*(t0*(t0*(t0*(t0*(1.0/3592512000.0 - 1.0/741015475200.0*t0) - 1.0/23587200.0) + 1.0/221760.0) - 1.0/3240.0) + 1.0/84.0) - 1.0/5.0) + 2.0/3.0;
+    dQv[7] = t4;
+    dQv[8] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/24845812992000.0)*t0 - 1.0/105859353600.0) + 1.0/598752000.0) - 1.0/4717440.0) + 1.0/55440.0) - 1.0/1080.0) + 1.0/42.0) - 1.0/5.0);
+    dQv[9] = t1;
+    dQv[10] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(8.0/91216125.0 - 16.0/10854718875.0*t0) - 8.0/2027025.0) + 4.0/31185.0) - 8.0/2835.0) + 4.0/105.0) - 4.0/15.0) + 2.0/3.0);
+    dQv[11] = t0*(t0*(t0*(t0*(t0*(t0*(8.0/7016625.0 - 16.0/723647925.0*t0) - 8.0/184275.0) + 4.0/3465.0) - 8.0/405.0) + 4.0/21.0) - 4.0/5.0) + 2.0/3.0;
+    dQv[12] = t5;
+    dQv[13] = t7;
+    dQv[14] = t8;
+    dQv[15] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/6081075.0 - 16.0/5746615875.0*t0) - 8.0/1091475.0) + 2.0/8505.0) - 8.0/1575.0) + 1.0/15.0) - 4.0/9.0) + 1);
+    dQv[16] = t9;
+    dQv[17] = t10;
+    dQv[18] = t2;
+    dQv[19] = t5;
+    dQv[20] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16.0/2338875.0) - 8.0/36855.0) + 16.0/3465.0) - 8.0/135.0) + 8.0/21.0) - 4.0/5.0);
+    dQv[21] = t7;
+    dQv[22] = t0*(t0*(t0*(t0*(t0*(t0*t12 + 4.0/212625.0) - 2.0/4095.0) + 4.0/495.0) - 2.0/27.0) + 2.0/7.0) - 1.0/5.0;
+    dQv[23] = t13;
+    dQv[24] = t14;
+    dQv[25] = t10;
+    dQv[26] = t15;
+    dQv[27] = t3;
+    dQv[28] = t8;
+    dQv[29] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191.0/49816166400.0 - 4681.0/1681295616000.0*t0) - 2047.0/279417600.0) + 73.0/311040.0) - 127.0/25200.0) + 31.0/480.0) - 7.0/18.0) + 1.0/2.0);
+    dQv[30] = t13;
+    dQv[31] = t0*(t0*(t0*(t0*(t0*(t0*(13.0/24330240.0 - 5461.0/523069747200.0*t0) - 341.0/16934400.0) + 17.0/32256.0) - 7.0/800.0) + 5.0/64.0) - 1.0/4.0);
+    dQv[32] = (q[0]*q[0]*q[0])*(t0*(t0*(t0*(t0*(t0*((5461.0/3705077376000.0)*t0 - 1.0/11404800.0) + 31.0/7862400.0) - 17.0/133056.0) + 1.0/360.0) - 1.0/28.0) + 1.0/5.0);
+    dQv[33] = t0*(t0*(t0*(t0*(t0*(t0*((5461.0/247005158400.0)*t0 - 13.0/11404800.0) + 341.0/7862400.0) - 17.0/14784.0) + 7.0/360.0) - 5.0/28.0) + 3.0/5.0);
+    dQv[34] = t16;
+    dQv[35] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191.0/105859353600.0 - 4681.0/3549401856000.0*t0) - 2047.0/598752000.0) + 73.0/673920.0) - 127.0/55440.0) + 31.0/1080.0) - 1.0/6.0) + 1.0/5.0);
+    dQv[36] = t4;
+    dQv[37] = t9;
+    dQv[38] = t14;
+    dQv[39] = t10;
+    dQv[40] = t15;
+    dQv[41] = t16;
+    dQv[42] = q[0]*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16.0/2338875.0) + 8.0/36855.0) - 16.0/3465.0) + 8.0/135.0) - 8.0/21.0) + 4.0/5.0);
+    dQv[43] = q[0]*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8.0/2338875.0) + 4.0/36855.0) - 8.0/3465.0) + 4.0/135.0) - 4.0/21.0) + 2.0/5.0);
+    dQv[44] = t0*(t0*(t0*(t0*(t0*(-t0*t12 - 4.0/212625.0) + 2.0/4095.0) - 4.0/495.0) + 2.0/27.0) - 2.0/7.0) + 1.0/5.0;
+}
+
+/*
+ * d/dtheta of the integrals array as a Taylor series to theta^18: use for theta < 0.5.
+ * Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1,
+ * s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5,
+ * 7}. Taylor series to theta^18: use for theta < 0.5 (the order that reaches the last
+ * bit there).
+ * (Eq. 18, 29, differentiated)
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ * outputs:
+ *   dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+ *   dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+ *   dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+ *   dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+ *   dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+ *   dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+ *   dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+ *   dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+ *   dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+ *   dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+ *   dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+ *   dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+ *   dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+ *   dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+ *   dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+ *   dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+ *   dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+ *   dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+ *   dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+ *   dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+ *   dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+ *   dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+ *   dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+ *   dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+ *   dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+ *   dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+ *   dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+ *   dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+ *   dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+ *   dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+ *   dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+ *   dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+ *   dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+ *   dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+ *   dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+ *   dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+ *   dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+ *   dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+ *   dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+ *   dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+ *   dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+ *   dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+ *   dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+ *   dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+ *   dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+ */
+void ccdyn_segment_integrals_series_1_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = (q[0]*q[0]);
+    const double t1 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/376610217984000.0 - 1.0/128047474114560000.0*t0) - 1.0/1394852659200.0) + 1.0/6706022400.0) - 1.0/43545600.0) + 1.0/403200.0) - 1.0/5760.0) + 1.0/144.0) - 1.0/8.0) + 1.0/2.0;
+    const double t2 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/23538138624000.0 - 1.0/7113748561920000.0*t0) - 1.0/99632332800.0) + 1.0/558835200.0) - 1.0/4354560.0) + 1.0/50400.0) - 1.0/960.0) + 1.0/36.0) - 1.0/4.0);
+    const double t3 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/6758061133824000.0)*t0 - 1.0/22230464256000.0) + 1.0/93405312000.0) - 1.0/518918400.0) + 1.0/3991680.0) - 1.0/45360.0) + 1.0/840.0) - 1.0/30.0) + 1.0/3.0);
+    const double t4 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/397533007872000.0 - 1.0/134449847820288000.0*t0) - 1.0/1482030950400.0) + 1.0/7185024000.0) - 1.0/47174400.0) + 1.0/443520.0) - 1.0/6480.0) + 1.0/168.0) - 1.0/10.0) + 1.0/3.0;
+    const double t5 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(2.0/12131744625.0 - 4.0/2051541867375.0*t0) - 8.0/723647925.0) + 4.0/7016625.0) - 4.0/184275.0) + 2.0/3465.0) - 4.0/405.0) + 2.0/21.0) - 2.0/5.0) + 1.0/3.0;
+    const double t6 = (4.0/227949096375.0)*t0 - 16.0/12131744625.0;
+    const double t7 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8.0/103378275.0) + 8.0/2338875.0) - 4.0/36855.0) + 8.0/3465.0) - 4.0/135.0) + 4.0/21.0) - 2.0/5.0);
+    const double t8 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387.0/677499863040000.0)*t0 - 4369.0/25107347865600.0) + 5461.0/464950886400.0) - 13.0/21288960.0) + 341.0/14515200.0) - 17.0/26880.0) + 7.0/640.0) - 5.0/48.0) + 3.0/8.0);
+    const double t9 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/54273594375.0)*t0 - 8.0/5746615875.0) + 1.0/12162150.0) - 4.0/1091475.0) + 1.0/8505.0) - 4.0/1575.0) + 1.0/30.0) - 2.0/9.0) + 1.0/2.0);
+    const double t10 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/6385128750.0 - 2.0/1074617168625.0*t0) - 4.0/383107725.0) + 1.0/1871100.0) - 2.0/99225.0) + 1.0/1890.0) - 2.0/225.0) + 1.0/12.0) - 1.0/3.0) + 1.0/4.0;
+    const double t11 = (8.0/227949096375.0)*t0 - 32.0/12131744625.0;
+    const double t12 = (4.0/2246926807125.0)*t0 - 2.0/13408770375.0;
+    const double t13 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071.0/7113748561920000.0)*t0 - 4681.0/3362591232000.0) + 8191.0/99632332800.0) - 2047.0/558835200.0) + 73.0/622080.0) - 127.0/50400.0) + 31.0/960.0) - 7.0/36.0) + 1.0/4.0);
+    const double t14 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/3192564375.0 - 4.0/1074617168625.0*t0) - 8.0/383107725.0) + 1.0/935550.0) - 4.0/99225.0) + 1.0/945.0) - 4.0/225.0) + 1.0/6.0) - 2.0/3.0) + 1.0/2.0;
+    const double t15 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4.0/3192564375.0 - 2.0/119401907625.0*t0) - 4.0/54729675.0) + 1.0/311850.0) - 2.0/19845.0) + 2.0/945.0) - 2.0/75.0) + 1.0/6.0) - 1.0/3.0);
+    const double t16 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387.0/711374856192000.0)*t0 - 4369.0/26502200524800.0) + 5461.0/494010316800.0) - 13.0/22809600.0) + 341.0/15724800.0) - 17.0/29568.0) + 7.0/720.0) - 5.0/56.0) + 3.0/10.0);
+    dQv[0] = 0;
+    dQv[1] = t1;
+    dQv[2] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/11769069312000.0 - 1.0/3556874280960000.0*t0) - 1.0/49816166400.0) + 1.0/279417600.0) - 1.0/2177280.0) + 1.0/25200.0) - 1.0/480.0) + 1.0/18.0) - 1.0/2.0);
+    dQv[3] = t2;
+    dQv[4] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/140852221526016000.0)*t0 - 1.0/418455797760000.0) + 1.0/1569209241600.0) - 1.0/7664025600.0) + 1.0/50803200.0) - 1.0/483840.0) + 1.0/7200.0) - 1.0/192.0) + 1.0/12.0) - 1.0/4.0;
+    dQv[5] = t3;
+    dQv[6] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/198766503936000.0 - 1.0/67224923910144000.0*t0) - 1.0/741015475200.0) + 1.0/3592512000.0) - 1.0/23587200.0) + 1.0/221760.0) - 1.0/3240.0) + 1.0/84.0) - 1.0/5.0) + 2.0/3.0;
+    dQv[7] = t4;
+    dQv[8] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/24845812992000.0 - 1.0/7469435990016000.0*t0) - 1.0/105859353600.0) + 1.0/598752000.0) - 1.0/4717440.0) + 1.0/55440.0) - 1.0/1080.0) + 1.0/42.0) - 1.0/5.0);
+    dQv[9] = t1;
+    dQv[10] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4.0/206239658625.0)*t0 - 16.0/10854718875.0) + 8.0/91216125.0) - 8.0/2027025.0) + 4.0/31185.0) - 8.0/2835.0) + 4.0/105.0) - 4.0/15.0) + 2.0/3.0);
+    dQv[11] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4.0/12131744625.0 - 8.0/2051541867375.0*t0) - 16.0/723647925.0) + 8.0/7016625.0) - 8.0/184275.0) + 4.0/3465.0) - 8.0/405.0) + 4.0/21.0) - 4.0/5.0) + 2.0/3.0;
+    dQv[12] = t5;
+    dQv[13] = t7;
+    dQv[14] = t8;
+    dQv[15] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((2.0/54273594375.0)*t0 - 16.0/5746615875.0) + 1.0/6081075.0) - 8.0/1091475.0) + 2.0/8505.0) - 8.0/1575.0) + 1.0/15.0) - 4.0/9.0) + 1);
+    dQv[16] = t9;
+    dQv[17] = t10;
+    dQv[18] = t2;
+    dQv[19] = t5;
+    dQv[20] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16.0/103378275.0) + 16.0/2338875.0) - 8.0/36855.0) + 16.0/3465.0) - 8.0/135.0) + 8.0/21.0) - 4.0/5.0);
+    dQv[21] = t7;
+    dQv[22] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t12 + 8.0/808782975.0) - 4.0/7952175.0) + 4.0/212625.0) - 2.0/4095.0) + 4.0/495.0) - 2.0/27.0) + 2.0/7.0) - 1.0/5.0;
+    dQv[23] = t13;
+    dQv[24] = t14;
+    dQv[25] = t10;
+    dQv[26] = t15;
+    dQv[27] = t3;
+    dQv[28] = t8;
+    dQv[29] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071.0/3556874280960000.0)*t0 - 4681.0/1681295616000.0) + 8191.0/49816166400.0) - 2047.0/279417600.0) + 73.0/311040.0) - 127.0/25200.0) + 31.0/480.0) - 7.0/18.0) + 1.0/2.0);
+    dQv[30] = t13;
+    dQv[31] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4369.0/27897053184000.0 - 1387.0/745249849344000.0*t0) - 5461.0/523069747200.0) + 13.0/24330240.0) - 341.0/16934400.0) + 17.0/32256.0) - 7.0/800.0) + 5.0/64.0) - 1.0/4.0);
+    dQv[32] = (q[0]*q[0]*q[0])*(t0*(t0*(t0*(t0*(t0*(t0*(5461.0/3705077376000.0 - 257.0/13251100262400.0*t0) - 1.0/11404800.0) + 31.0/7862400.0) - 17.0/133056.0) + 1.0/360.0) - 1.0/28.0) + 1.0/5.0);
+    dQv[33] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387.0/355687428096000.0)*t0 - 4369.0/13251100262400.0) + 5461.0/247005158400.0) - 13.0/11404800.0) + 341.0/7862400.0) - 17.0/14784.0) + 7.0/360.0) - 5.0/28.0) + 3.0/5.0);
+    dQv[34] = t16;
+    dQv[35] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071.0/7469435990016000.0)*t0 - 4681.0/3549401856000.0) + 8191.0/105859353600.0) - 2047.0/598752000.0) + 73.0/673920.0) - 127.0/55440.0) + 31.0/1080.0) - 1.0/6.0) + 1.0/5.0);
+    dQv[36] = t4;
+    dQv[37] = t9;
+    dQv[38] = t14;
+    dQv[39] = t10;
+    dQv[40] = t15;
+    dQv[41] = t16;
+    dQv[42] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16.0/103378275.0) - 16.0/2338875.0) + 8.0/36855.0) - 16.0/3465.0) + 8.0/135.0) - 8.0/21.0) + 4.0/5.0);
+    dQv[43] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8.0/103378275.0) - 8.0/2338875.0) + 4.0/36855.0) - 8.0/3465.0) + 4.0/135.0) - 4.0/21.0) + 2.0/5.0);
+    dQv[44] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t12 - 8.0/808782975.0) + 4.0/7952175.0) - 4.0/212625.0) + 2.0/4095.0) - 4.0/495.0) + 2.0/27.0) - 2.0/7.0) + 1.0/5.0;
+}
+
+/*
+ * d/dtheta of the integrals array as a Taylor series to theta^24: use for theta < 1.0.
+ * Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1,
+ * s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5,
+ * 7}. Taylor series to theta^23: use for theta < 1.0 (the order that reaches the last
+ * bit there).
+ * (Eq. 18, 29, differentiated)
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ * outputs:
+ *   dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+ *   dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+ *   dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+ *   dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+ *   dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+ *   dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+ *   dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+ *   dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+ *   dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+ *   dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+ *   dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+ *   dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+ *   dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+ *   dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+ *   dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+ *   dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+ *   dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+ *   dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+ *   dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+ *   dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+ *   dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+ *   dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+ *   dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+ *   dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+ *   dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+ *   dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+ *   dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+ *   dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+ *   dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+ *   dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+ *   dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+ *   dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+ *   dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+ *   dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+ *   dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+ *   dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+ *   dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+ *   dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+ *   dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+ *   dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+ *   dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+ *   dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+ *   dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+ *   dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+ *   dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+ */
+void ccdyn_segment_integrals_series_2_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = (q[0]*q[0]);
+    const double t1 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/16131658445064225423360000.0)*t0 - 1.0/26976017466662584320000.0) + 1.0/53523844179886080000.0) - 1.0/128047474114560000.0) + 1.0/376610217984000.0) - 1.0/1394852659200.0) + 1.0/6706022400.0) - 1.0/43545600.0) + 1.0/403200.0) - 1.0/5760.0) + 1.0/144.0) - 1.0/8.0) + 1.0/2.0;
+    const double t2 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/672152435211009392640000.0)*t0 - 1.0/1226182612121026560000.0) + 1.0/2676192208994304000.0) - 1.0/7113748561920000.0) + 1.0/23538138624000.0) - 1.0/99632332800.0) + 1.0/558835200.0) - 1.0/4354560.0) + 1.0/50400.0) - 1.0/960.0) + 1.0/36.0) - 1.0/4.0);
+    const double t3 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/1175091669949317120000.0 - 1.0/646300418472124416000000.0*t0) - 1.0/2554547108585472000.0) + 1.0/6758061133824000.0) - 1.0/22230464256000.0) + 1.0/93405312000.0) - 1.0/518918400.0) + 1.0/3991680.0) - 1.0/45360.0) + 1.0/840.0) - 1.0/30.0) + 1.0/3.0);
+    const double t4 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/16752106846797464862720000.0)*t0 - 1.0/28100018194440192000000.0) + 1.0/55956746188062720000.0) - 1.0/134449847820288000.0) + 1.0/397533007872000.0) - 1.0/1482030950400.0) + 1.0/7185024000.0) - 1.0/47174400.0) + 1.0/443520.0) - 1.0/6480.0) + 1.0/168.0) - 1.0/10.0) + 1.0/3.0;
+    const double t5 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4.0/3994013511371008125.0)*t0 - 8.0/53596531285171875.0) + 4.0/213458046676875.0) - 4.0/2051541867375.0) + 2.0/12131744625.0) - 8.0/723647925.0) + 4.0/7016625.0) - 4.0/184275.0) + 2.0/3465.0) - 4.0/405.0) + 2.0/21.0) - 2.0/5.0) + 1.0/3.0;
+    const double t6 = (16.0/1331337837123669375.0)*t0 - 8.0/4872411935015625.0;
+    const double t7 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8.0/42691609335375.0) - 4.0/227949096375.0) + 16.0/12131744625.0) - 8.0/103378275.0) + 8.0/2338875.0) - 4.0/36855.0) + 8.0/3465.0) - 4.0/135.0) + 4.0/21.0) - 2.0/5.0);
+    const double t8 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101.0/8992005822220861440000.0 - 241.0/231726760684683264000.0*t0) - 1271.0/64877386884710400.0) + 1387.0/677499863040000.0) - 4369.0/25107347865600.0) + 5461.0/464950886400.0) - 13.0/21288960.0) + 341.0/14515200.0) - 17.0/26880.0) + 7.0/640.0) - 5.0/48.0) + 3.0/8.0);
+    const double t9 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/584689432201875.0 - 8.0/641014514170655625.0*t0) - 4.0/20417726203875.0) + 1.0/54273594375.0) - 8.0/5746615875.0) + 1.0/12162150.0) - 4.0/1091475.0) + 1.0/8505.0) - 4.0/1575.0) + 1.0/30.0) - 2.0/9.0) + 1.0/2.0);
+    const double t10 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/1035484984429520625.0)*t0 - 4.0/27870196268289375.0) + 1.0/55684707828750.0) - 2.0/1074617168625.0) + 1.0/6385128750.0) - 4.0/383107725.0) + 1.0/1871100.0) - 2.0/99225.0) + 1.0/1890.0) - 2.0/225.0) + 1.0/12.0) - 1.0/3.0) + 1.0/4.0;
+    const double t11 = (32.0/1331337837123669375.0)*t0 - 16.0/4872411935015625.0;
+    const double t12 = (4.0/4289866364065156875.0)*t0 - 8.0/57884253787985625.0;
+    const double t13 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799.0/25024134941245440000.0 - 8388607.0/672152435211009392640000.0*t0) - 524287.0/2676192208994304000.0) + 131071.0/7113748561920000.0) - 4681.0/3362591232000.0) + 8191.0/99632332800.0) - 2047.0/558835200.0) + 73.0/622080.0) - 127.0/50400.0) + 31.0/960.0) - 7.0/36.0) + 1.0/4.0);
+    const double t14 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((2.0/1035484984429520625.0)*t0 - 8.0/27870196268289375.0) + 1.0/27842353914375.0) - 4.0/1074617168625.0) + 1.0/3192564375.0) - 8.0/383107725.0) + 1.0/935550.0) - 4.0/99225.0) + 1.0/945.0) - 4.0/225.0) + 1.0/6.0) - 2.0/3.0) + 1.0/2.0;
+    const double t15 = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4.0/345161661476506875.0)*t0 - 4.0/2533654206208125.0) + 1.0/5568470782875.0) - 2.0/119401907625.0) + 4.0/3192564375.0) - 4.0/54729675.0) + 1.0/311850.0) - 2.0/19845.0) + 2.0/945.0) - 2.0/75.0) + 1.0/6.0) - 1.0/3.0);
+    const double t16 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101.0/9366672731480064000000.0 - 241.0/240639328403324928000.0*t0) - 1271.0/67826359015833600.0) + 1387.0/711374856192000.0) - 4369.0/26502200524800.0) + 5461.0/494010316800.0) - 13.0/22809600.0) + 341.0/15724800.0) - 17.0/29568.0) + 7.0/720.0) - 5.0/56.0) + 3.0/10.0);
+    dQv[0] = 0;
+    dQv[1] = t1;
+    dQv[2] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/336076217605504696320000.0)*t0 - 1.0/613091306060513280000.0) + 1.0/1338096104497152000.0) - 1.0/3556874280960000.0) + 1.0/11769069312000.0) - 1.0/49816166400.0) + 1.0/279417600.0) - 1.0/2177280.0) + 1.0/25200.0) - 1.0/480.0) + 1.0/18.0) - 1.0/2.0);
+    dQv[3] = t2;
+    dQv[4] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1.0/29224018922217799680000.0 - 1.0/17372555248530704302080000.0*t0) - 1.0/58389648196239360000.0) + 1.0/140852221526016000.0) - 1.0/418455797760000.0) + 1.0/1569209241600.0) - 1.0/7664025600.0) + 1.0/50803200.0) - 1.0/483840.0) + 1.0/7200.0) - 1.0/192.0) + 1.0/12.0) - 1.0/4.0;
+    dQv[5] = t3;
+    dQv[6] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/8376053423398732431360000.0)*t0 - 1.0/14050009097220096000000.0) + 1.0/27978373094031360000.0) - 1.0/67224923910144000.0) + 1.0/198766503936000.0) - 1.0/741015475200.0) + 1.0/3592512000.0) - 1.0/23587200.0) + 1.0/221760.0) - 1.0/3240.0) + 1.0/84.0) - 1.0/5.0) + 2.0/3.0;
+    dQv[7] = t4;
+    dQv[8] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1.0/698004451949894369280000.0)*t0 - 1.0/1277273554292736000000.0) + 1.0/2797837309403136000.0) - 1.0/7469435990016000.0) + 1.0/24845812992000.0) - 1.0/105859353600.0) + 1.0/598752000.0) - 1.0/4717440.0) + 1.0/55440.0) - 1.0/1080.0) + 1.0/42.0) - 1.0/5.0);
+    dQv[9] = t1;
+    dQv[10] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(8.0/4482618980214375.0 - 16.0/1232720219558953125.0*t0) - 8.0/38979295480125.0) + 4.0/206239658625.0) - 16.0/10854718875.0) + 8.0/91216125.0) - 8.0/2027025.0) + 4.0/31185.0) - 8.0/2835.0) + 4.0/105.0) - 4.0/15.0) + 2.0/3.0);
+    dQv[11] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((8.0/3994013511371008125.0)*t0 - 16.0/53596531285171875.0) + 8.0/213458046676875.0) - 8.0/2051541867375.0) + 4.0/12131744625.0) - 16.0/723647925.0) + 8.0/7016625.0) - 8.0/184275.0) + 4.0/3465.0) - 8.0/405.0) + 4.0/21.0) - 4.0/5.0) + 2.0/3.0;
+    dQv[12] = t5;
+    dQv[13] = t7;
+    dQv[14] = t8;
+    dQv[15] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(2.0/584689432201875.0 - 16.0/641014514170655625.0*t0) - 8.0/20417726203875.0) + 2.0/54273594375.0) - 16.0/5746615875.0) + 1.0/6081075.0) - 8.0/1091475.0) + 2.0/8505.0) - 8.0/1575.0) + 1.0/15.0) - 4.0/9.0) + 1);
+    dQv[16] = t9;
+    dQv[17] = t10;
+    dQv[18] = t2;
+    dQv[19] = t5;
+    dQv[20] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16.0/42691609335375.0) - 8.0/227949096375.0) + 32.0/12131744625.0) - 16.0/103378275.0) + 16.0/2338875.0) - 8.0/36855.0) + 16.0/3465.0) - 8.0/135.0) + 8.0/21.0) - 4.0/5.0);
+    dQv[21] = t7;
+    dQv[22] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t12 - 4.0/232019615953125.0) + 4.0/2246926807125.0) - 2.0/13408770375.0) + 8.0/808782975.0) - 4.0/7952175.0) + 4.0/212625.0) - 2.0/4095.0) + 4.0/495.0) - 2.0/27.0) + 2.0/7.0) - 1.0/5.0;
+    dQv[23] = t13;
+    dQv[24] = t14;
+    dQv[25] = t10;
+    dQv[26] = t15;
+    dQv[27] = t3;
+    dQv[28] = t8;
+    dQv[29] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799.0/12512067470622720000.0 - 8388607.0/336076217605504696320000.0*t0) - 524287.0/1338096104497152000.0) + 131071.0/3556874280960000.0) - 4681.0/1681295616000.0) + 8191.0/49816166400.0) - 2047.0/279417600.0) + 73.0/311040.0) - 127.0/25200.0) + 31.0/480.0) - 7.0/18.0) + 1.0/2.0);
+    dQv[30] = t13;
+    dQv[31] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((241.0/249551896121966592000.0)*t0 - 1398101.0/9741339640739266560000.0) + 1271.0/70775331146956800.0) - 1387.0/745249849344000.0) + 4369.0/27897053184000.0) - 5461.0/523069747200.0) + 13.0/24330240.0) - 341.0/16934400.0) + 17.0/32256.0) - 7.0/800.0) + 5.0/64.0) - 1.0/4.0);
+    dQv[32] = (q[0]*q[0]*q[0])*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((60787.0/4683336365740032000000.0)*t0 - 1271.0/712176769666252800.0) + 73.0/355687428096000.0) - 257.0/13251100262400.0) + 5461.0/3705077376000.0) - 1.0/11404800.0) + 31.0/7862400.0) - 17.0/133056.0) + 1.0/360.0) - 1.0/28.0) + 1.0/5.0);
+    dQv[33] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101.0/4683336365740032000000.0 - 241.0/120319664201662464000.0*t0) - 1271.0/33913179507916800.0) + 1387.0/355687428096000.0) - 4369.0/13251100262400.0) + 5461.0/247005158400.0) - 13.0/11404800.0) + 341.0/7862400.0) - 17.0/14784.0) + 7.0/360.0) - 5.0/28.0) + 3.0/5.0);
+    dQv[34] = t16;
+    dQv[35] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799.0/26066807230464000000.0 - 8388607.0/698004451949894369280000.0*t0) - 524287.0/2797837309403136000.0) + 131071.0/7469435990016000.0) - 4681.0/3549401856000.0) + 8191.0/105859353600.0) - 2047.0/598752000.0) + 73.0/673920.0) - 127.0/55440.0) + 31.0/1080.0) - 1.0/6.0) + 1.0/5.0);
+    dQv[36] = t4;
+    dQv[37] = t9;
+    dQv[38] = t14;
+    dQv[39] = t10;
+    dQv[40] = t15;
+    dQv[41] = t16;
+    dQv[42] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16.0/42691609335375.0) + 8.0/227949096375.0) - 32.0/12131744625.0) + 16.0/103378275.0) - 16.0/2338875.0) + 8.0/36855.0) - 16.0/3465.0) + 8.0/135.0) - 8.0/21.0) + 4.0/5.0);
+    dQv[43] = q[0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8.0/42691609335375.0) + 4.0/227949096375.0) - 16.0/12131744625.0) + 8.0/103378275.0) - 8.0/2338875.0) + 4.0/36855.0) - 8.0/3465.0) + 4.0/135.0) - 4.0/21.0) + 2.0/5.0);
+    dQv[44] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t12 + 4.0/232019615953125.0) - 4.0/2246926807125.0) + 2.0/13408770375.0) - 8.0/808782975.0) + 4.0/7952175.0) - 4.0/212625.0) + 2.0/4095.0) - 4.0/495.0) + 2.0/27.0) - 2.0/7.0) + 1.0/5.0;
+}
+
+/*
  * Derivatives of segment_inertia by q, qd, base[0:3], with the values (total
  * derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d
  * theta). d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Extended
@@ -7308,6 +7677,1025 @@ void ccdyn_segment_actuation_derivatives(const double *q, const double *p, doubl
 }
 
 /*
+ * Forward pass of the derivative recursion for one segment: the inertia force and the
+ * tip motion with their derivatives. Fuses segment_inertia_derivatives,
+ * segment_tip_motion_derivatives.
+ * (Eq. 18 (with Eq. 16 corrected), differentiated; Eqs. 36-38 differentiated, differentiated)
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ *   q[1]: r (curvature radius, m)
+ *   q[2]: phi (bending-plane angle, rad)
+ *   qd[0]: theta rate
+ *   qd[1]: r rate
+ *   qd[2]: phi rate
+ *   qdd[0]: theta acceleration
+ *   qdd[1]: r acceleration
+ *   qdd[2]: phi acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v (regularized basis)[0][0]
+ *   Qv[1]: Q_v (regularized basis)[0][1]
+ *   Qv[2]: Q_v (regularized basis)[0][2]
+ *   Qv[3]: Q_v (regularized basis)[0][3]
+ *   Qv[4]: Q_v (regularized basis)[0][4]
+ *   Qv[5]: Q_v (regularized basis)[0][5]
+ *   Qv[6]: Q_v (regularized basis)[0][6]
+ *   Qv[7]: Q_v (regularized basis)[0][7]
+ *   Qv[8]: Q_v (regularized basis)[0][8]
+ *   Qv[9]: Q_v (regularized basis)[1][0]
+ *   Qv[10]: Q_v (regularized basis)[1][1]
+ *   Qv[11]: Q_v (regularized basis)[1][2]
+ *   Qv[12]: Q_v (regularized basis)[1][3]
+ *   Qv[13]: Q_v (regularized basis)[1][4]
+ *   Qv[14]: Q_v (regularized basis)[1][5]
+ *   Qv[15]: Q_v (regularized basis)[1][6]
+ *   Qv[16]: Q_v (regularized basis)[1][7]
+ *   Qv[17]: Q_v (regularized basis)[1][8]
+ *   Qv[18]: Q_v (regularized basis)[2][0]
+ *   Qv[19]: Q_v (regularized basis)[2][1]
+ *   Qv[20]: Q_v (regularized basis)[2][2]
+ *   Qv[21]: Q_v (regularized basis)[2][3]
+ *   Qv[22]: Q_v (regularized basis)[2][4]
+ *   Qv[23]: Q_v (regularized basis)[2][5]
+ *   Qv[24]: Q_v (regularized basis)[2][6]
+ *   Qv[25]: Q_v (regularized basis)[2][7]
+ *   Qv[26]: Q_v (regularized basis)[2][8]
+ *   Qv[27]: Q_v (regularized basis)[3][0]
+ *   Qv[28]: Q_v (regularized basis)[3][1]
+ *   Qv[29]: Q_v (regularized basis)[3][2]
+ *   Qv[30]: Q_v (regularized basis)[3][3]
+ *   Qv[31]: Q_v (regularized basis)[3][4]
+ *   Qv[32]: Q_v (regularized basis)[3][5]
+ *   Qv[33]: Q_v (regularized basis)[3][6]
+ *   Qv[34]: Q_v (regularized basis)[3][7]
+ *   Qv[35]: Q_v (regularized basis)[3][8]
+ *   Qv[36]: Q_v (regularized basis)[4][0]
+ *   Qv[37]: Q_v (regularized basis)[4][1]
+ *   Qv[38]: Q_v (regularized basis)[4][2]
+ *   Qv[39]: Q_v (regularized basis)[4][3]
+ *   Qv[40]: Q_v (regularized basis)[4][4]
+ *   Qv[41]: Q_v (regularized basis)[4][5]
+ *   Qv[42]: Q_v (regularized basis)[4][6]
+ *   Qv[43]: Q_v (regularized basis)[4][7]
+ *   Qv[44]: Q_v (regularized basis)[4][8]
+ *   dQv[0]: d/dtheta of Qv[0]
+ *   dQv[1]: d/dtheta of Qv[1]
+ *   dQv[2]: d/dtheta of Qv[2]
+ *   dQv[3]: d/dtheta of Qv[3]
+ *   dQv[4]: d/dtheta of Qv[4]
+ *   dQv[5]: d/dtheta of Qv[5]
+ *   dQv[6]: d/dtheta of Qv[6]
+ *   dQv[7]: d/dtheta of Qv[7]
+ *   dQv[8]: d/dtheta of Qv[8]
+ *   dQv[9]: d/dtheta of Qv[9]
+ *   dQv[10]: d/dtheta of Qv[10]
+ *   dQv[11]: d/dtheta of Qv[11]
+ *   dQv[12]: d/dtheta of Qv[12]
+ *   dQv[13]: d/dtheta of Qv[13]
+ *   dQv[14]: d/dtheta of Qv[14]
+ *   dQv[15]: d/dtheta of Qv[15]
+ *   dQv[16]: d/dtheta of Qv[16]
+ *   dQv[17]: d/dtheta of Qv[17]
+ *   dQv[18]: d/dtheta of Qv[18]
+ *   dQv[19]: d/dtheta of Qv[19]
+ *   dQv[20]: d/dtheta of Qv[20]
+ *   dQv[21]: d/dtheta of Qv[21]
+ *   dQv[22]: d/dtheta of Qv[22]
+ *   dQv[23]: d/dtheta of Qv[23]
+ *   dQv[24]: d/dtheta of Qv[24]
+ *   dQv[25]: d/dtheta of Qv[25]
+ *   dQv[26]: d/dtheta of Qv[26]
+ *   dQv[27]: d/dtheta of Qv[27]
+ *   dQv[28]: d/dtheta of Qv[28]
+ *   dQv[29]: d/dtheta of Qv[29]
+ *   dQv[30]: d/dtheta of Qv[30]
+ *   dQv[31]: d/dtheta of Qv[31]
+ *   dQv[32]: d/dtheta of Qv[32]
+ *   dQv[33]: d/dtheta of Qv[33]
+ *   dQv[34]: d/dtheta of Qv[34]
+ *   dQv[35]: d/dtheta of Qv[35]
+ *   dQv[36]: d/dtheta of Qv[36]
+ *   dQv[37]: d/dtheta of Qv[37]
+ *   dQv[38]: d/dtheta of Qv[38]
+ *   dQv[39]: d/dtheta of Qv[39]
+ *   dQv[40]: d/dtheta of Qv[40]
+ *   dQv[41]: d/dtheta of Qv[41]
+ *   dQv[42]: d/dtheta of Qv[42]
+ *   dQv[43]: d/dtheta of Qv[43]
+ *   dQv[44]: d/dtheta of Qv[44]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force theta
+ *   force[7]: own generalized force r
+ *   force[8]: own generalized force phi
+ *   dforce_dq[0]: d force[0] / d q[0]
+ *   dforce_dq[1]: d force[0] / d q[1]
+ *   dforce_dq[2]: d force[0] / d q[2]
+ *   dforce_dq[3]: d force[1] / d q[0]
+ *   dforce_dq[4]: d force[1] / d q[1]
+ *   dforce_dq[5]: d force[1] / d q[2]
+ *   dforce_dq[6]: d force[2] / d q[0]
+ *   dforce_dq[7]: d force[2] / d q[1]
+ *   dforce_dq[8]: d force[2] / d q[2]
+ *   dforce_dq[9]: d force[3] / d q[0]
+ *   dforce_dq[10]: d force[3] / d q[1]
+ *   dforce_dq[11]: d force[3] / d q[2]
+ *   dforce_dq[12]: d force[4] / d q[0]
+ *   dforce_dq[13]: d force[4] / d q[1]
+ *   dforce_dq[14]: d force[4] / d q[2]
+ *   dforce_dq[15]: d force[5] / d q[0]
+ *   dforce_dq[16]: d force[5] / d q[1]
+ *   dforce_dq[17]: d force[5] / d q[2]
+ *   dforce_dq[18]: d force[6] / d q[0]
+ *   dforce_dq[19]: d force[6] / d q[1]
+ *   dforce_dq[20]: d force[6] / d q[2]
+ *   dforce_dq[21]: d force[7] / d q[0]
+ *   dforce_dq[22]: d force[7] / d q[1]
+ *   dforce_dq[23]: d force[7] / d q[2]
+ *   dforce_dq[24]: d force[8] / d q[0]
+ *   dforce_dq[25]: d force[8] / d q[1]
+ *   dforce_dq[26]: d force[8] / d q[2]
+ *   dforce_dqd[0]: d force[0] / d qd[0]
+ *   dforce_dqd[1]: d force[0] / d qd[1]
+ *   dforce_dqd[2]: d force[0] / d qd[2]
+ *   dforce_dqd[3]: d force[1] / d qd[0]
+ *   dforce_dqd[4]: d force[1] / d qd[1]
+ *   dforce_dqd[5]: d force[1] / d qd[2]
+ *   dforce_dqd[6]: d force[2] / d qd[0]
+ *   dforce_dqd[7]: d force[2] / d qd[1]
+ *   dforce_dqd[8]: d force[2] / d qd[2]
+ *   dforce_dqd[9]: d force[3] / d qd[0]
+ *   dforce_dqd[10]: d force[3] / d qd[1]
+ *   dforce_dqd[11]: d force[3] / d qd[2]
+ *   dforce_dqd[12]: d force[4] / d qd[0]
+ *   dforce_dqd[13]: d force[4] / d qd[1]
+ *   dforce_dqd[14]: d force[4] / d qd[2]
+ *   dforce_dqd[15]: d force[5] / d qd[0]
+ *   dforce_dqd[16]: d force[5] / d qd[1]
+ *   dforce_dqd[17]: d force[5] / d qd[2]
+ *   dforce_dqd[18]: d force[6] / d qd[0]
+ *   dforce_dqd[19]: d force[6] / d qd[1]
+ *   dforce_dqd[20]: d force[6] / d qd[2]
+ *   dforce_dqd[21]: d force[7] / d qd[0]
+ *   dforce_dqd[22]: d force[7] / d qd[1]
+ *   dforce_dqd[23]: d force[7] / d qd[2]
+ *   dforce_dqd[24]: d force[8] / d qd[0]
+ *   dforce_dqd[25]: d force[8] / d qd[1]
+ *   dforce_dqd[26]: d force[8] / d qd[2]
+ *   dforce_dbase[0]: d force[0] / d base[0]
+ *   dforce_dbase[1]: d force[0] / d base[1]
+ *   dforce_dbase[2]: d force[0] / d base[2]
+ *   dforce_dbase[3]: d force[1] / d base[0]
+ *   dforce_dbase[4]: d force[1] / d base[1]
+ *   dforce_dbase[5]: d force[1] / d base[2]
+ *   dforce_dbase[6]: d force[2] / d base[0]
+ *   dforce_dbase[7]: d force[2] / d base[1]
+ *   dforce_dbase[8]: d force[2] / d base[2]
+ *   dforce_dbase[9]: d force[3] / d base[0]
+ *   dforce_dbase[10]: d force[3] / d base[1]
+ *   dforce_dbase[11]: d force[3] / d base[2]
+ *   dforce_dbase[12]: d force[4] / d base[0]
+ *   dforce_dbase[13]: d force[4] / d base[1]
+ *   dforce_dbase[14]: d force[4] / d base[2]
+ *   dforce_dbase[15]: d force[5] / d base[0]
+ *   dforce_dbase[16]: d force[5] / d base[1]
+ *   dforce_dbase[17]: d force[5] / d base[2]
+ *   dforce_dbase[18]: d force[6] / d base[0]
+ *   dforce_dbase[19]: d force[6] / d base[1]
+ *   dforce_dbase[20]: d force[6] / d base[2]
+ *   dforce_dbase[21]: d force[7] / d base[0]
+ *   dforce_dbase[22]: d force[7] / d base[1]
+ *   dforce_dbase[23]: d force[7] / d base[2]
+ *   dforce_dbase[24]: d force[8] / d base[0]
+ *   dforce_dbase[25]: d force[8] / d base[1]
+ *   dforce_dbase[26]: d force[8] / d base[2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ *   dmotion_dq[0]: d motion[0] / d q[0]
+ *   dmotion_dq[1]: d motion[0] / d q[1]
+ *   dmotion_dq[2]: d motion[0] / d q[2]
+ *   dmotion_dq[3]: d motion[1] / d q[0]
+ *   dmotion_dq[4]: d motion[1] / d q[1]
+ *   dmotion_dq[5]: d motion[1] / d q[2]
+ *   dmotion_dq[6]: d motion[2] / d q[0]
+ *   dmotion_dq[7]: d motion[2] / d q[1]
+ *   dmotion_dq[8]: d motion[2] / d q[2]
+ *   dmotion_dq[9]: d motion[3] / d q[0]
+ *   dmotion_dq[10]: d motion[3] / d q[1]
+ *   dmotion_dq[11]: d motion[3] / d q[2]
+ *   dmotion_dq[12]: d motion[4] / d q[0]
+ *   dmotion_dq[13]: d motion[4] / d q[1]
+ *   dmotion_dq[14]: d motion[4] / d q[2]
+ *   dmotion_dq[15]: d motion[5] / d q[0]
+ *   dmotion_dq[16]: d motion[5] / d q[1]
+ *   dmotion_dq[17]: d motion[5] / d q[2]
+ *   dmotion_dq[18]: d motion[6] / d q[0]
+ *   dmotion_dq[19]: d motion[6] / d q[1]
+ *   dmotion_dq[20]: d motion[6] / d q[2]
+ *   dmotion_dq[21]: d motion[7] / d q[0]
+ *   dmotion_dq[22]: d motion[7] / d q[1]
+ *   dmotion_dq[23]: d motion[7] / d q[2]
+ *   dmotion_dq[24]: d motion[8] / d q[0]
+ *   dmotion_dq[25]: d motion[8] / d q[1]
+ *   dmotion_dq[26]: d motion[8] / d q[2]
+ *   dmotion_dqd[0]: d motion[0] / d qd[0]
+ *   dmotion_dqd[1]: d motion[0] / d qd[1]
+ *   dmotion_dqd[2]: d motion[0] / d qd[2]
+ *   dmotion_dqd[3]: d motion[1] / d qd[0]
+ *   dmotion_dqd[4]: d motion[1] / d qd[1]
+ *   dmotion_dqd[5]: d motion[1] / d qd[2]
+ *   dmotion_dqd[6]: d motion[2] / d qd[0]
+ *   dmotion_dqd[7]: d motion[2] / d qd[1]
+ *   dmotion_dqd[8]: d motion[2] / d qd[2]
+ *   dmotion_dqd[9]: d motion[3] / d qd[0]
+ *   dmotion_dqd[10]: d motion[3] / d qd[1]
+ *   dmotion_dqd[11]: d motion[3] / d qd[2]
+ *   dmotion_dqd[12]: d motion[4] / d qd[0]
+ *   dmotion_dqd[13]: d motion[4] / d qd[1]
+ *   dmotion_dqd[14]: d motion[4] / d qd[2]
+ *   dmotion_dqd[15]: d motion[5] / d qd[0]
+ *   dmotion_dqd[16]: d motion[5] / d qd[1]
+ *   dmotion_dqd[17]: d motion[5] / d qd[2]
+ *   dmotion_dqd[18]: d motion[6] / d qd[0]
+ *   dmotion_dqd[19]: d motion[6] / d qd[1]
+ *   dmotion_dqd[20]: d motion[6] / d qd[2]
+ *   dmotion_dqd[21]: d motion[7] / d qd[0]
+ *   dmotion_dqd[22]: d motion[7] / d qd[1]
+ *   dmotion_dqd[23]: d motion[7] / d qd[2]
+ *   dmotion_dqd[24]: d motion[8] / d qd[0]
+ *   dmotion_dqd[25]: d motion[8] / d qd[1]
+ *   dmotion_dqd[26]: d motion[8] / d qd[2]
+ *   dmotion_dbase[0]: d motion[0] / d base[0]
+ *   dmotion_dbase[1]: d motion[0] / d base[1]
+ *   dmotion_dbase[2]: d motion[0] / d base[2]
+ *   dmotion_dbase[3]: d motion[1] / d base[0]
+ *   dmotion_dbase[4]: d motion[1] / d base[1]
+ *   dmotion_dbase[5]: d motion[1] / d base[2]
+ *   dmotion_dbase[6]: d motion[2] / d base[0]
+ *   dmotion_dbase[7]: d motion[2] / d base[1]
+ *   dmotion_dbase[8]: d motion[2] / d base[2]
+ *   dmotion_dbase[9]: d motion[3] / d base[0]
+ *   dmotion_dbase[10]: d motion[3] / d base[1]
+ *   dmotion_dbase[11]: d motion[3] / d base[2]
+ *   dmotion_dbase[12]: d motion[4] / d base[0]
+ *   dmotion_dbase[13]: d motion[4] / d base[1]
+ *   dmotion_dbase[14]: d motion[4] / d base[2]
+ *   dmotion_dbase[15]: d motion[5] / d base[0]
+ *   dmotion_dbase[16]: d motion[5] / d base[1]
+ *   dmotion_dbase[17]: d motion[5] / d base[2]
+ *   dmotion_dbase[18]: d motion[6] / d base[0]
+ *   dmotion_dbase[19]: d motion[6] / d base[1]
+ *   dmotion_dbase[20]: d motion[6] / d base[2]
+ *   dmotion_dbase[21]: d motion[7] / d base[0]
+ *   dmotion_dbase[22]: d motion[7] / d base[1]
+ *   dmotion_dbase[23]: d motion[7] / d base[2]
+ *   dmotion_dbase[24]: d motion[8] / d base[0]
+ *   dmotion_dbase[25]: d motion[8] / d base[1]
+ *   dmotion_dbase[26]: d motion[8] / d base[2]
+ */
+void ccdyn_segment_forward_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)dQv;
+    (void)m;
+    const double t0 = base[4]*q[1];
+    const double t1 = 2*qd[1];
+    const double t2 = base[0]*base[2];
+    const double t3 = base[1]*t1 + q[1]*t2 + t0;
+    const double t4 = sin(q[2]);
+    const double t5 = base[0]*t4;
+    const double t6 = q[1]*t5;
+    const double t7 = cos(q[2]);
+    const double t8 = base[1]*t7;
+    const double t9 = q[1]*t8;
+    const double t10 = -t9;
+    const double t11 = t10 + t6;
+    const double t12 = qd[1]*t4;
+    const double t13 = base[2]*t7;
+    const double t14 = q[1]*t13;
+    const double t15 = qd[2]*t7;
+    const double t16 = q[1]*t15;
+    const double t17 = t12 + t14 + t16;
+    const double t18 = -t17;
+    const double t19 = qdd[1]*t7;
+    const double t20 = base[2]*t4;
+    const double t21 = qd[2]*t4;
+    const double t22 = t20 + t21;
+    const double t23 = -t22;
+    const double t24 = base[5]*t4;
+    const double t25 = q[1]*t24;
+    const double t26 = qdd[2]*t4;
+    const double t27 = q[1]*t26;
+    const double t28 = qd[2]*t18 + qd[1]*t23 + t19 - t25 - t27;
+    const double t29 = base[1]*t11 - base[2]*t17 + t28;
+    const double t30 = Qv[2]*qd[0];
+    const double t31 = base[1]*t30;
+    const double t32 = q[1]*t20;
+    const double t33 = q[1]*t21;
+    const double t34 = -qd[1]*t7 + t32 + t33;
+    const double t35 = -t34;
+    const double t36 = Qv[6]*t35;
+    const double t37 = t7*qdd[0];
+    const double t38 = Qv[7]*t37;
+    const double t39 = (qd[0]*qd[0]);
+    const double t40 = Qv[8]*t39;
+    const double t41 = t40*t7;
+    const double t42 = q[1]*t38 + q[1]*t41 + t36*qd[0];
+    const double t43 = base[0]*t30;
+    const double t44 = t4*qdd[0];
+    const double t45 = Qv[7]*t44;
+    const double t46 = q[1]*t45;
+    const double t47 = t4*t40;
+    const double t48 = q[1]*t47;
+    const double t49 = base[3]*q[1];
+    const double t50 = -base[0]*t1 + base[1]*base[2]*q[1] - t49;
+    const double t51 = Qv[6]*t17;
+    const double t52 = t13 + t15;
+    const double t53 = qdd[1]*t4;
+    const double t54 = base[5]*t7;
+    const double t55 = q[1]*t54;
+    const double t56 = qdd[2]*t7;
+    const double t57 = q[1]*t56;
+    const double t58 = base[2]*t35 + t53 + t55 + t57;
+    const double t59 = -base[0]*t11 + qd[2]*t35 + qd[1]*t52 + t58;
+    const double t60 = Qv[2]*qd[1];
+    const double t61 = Qv[3]*qdd[0];
+    const double t62 = Qv[4]*t39;
+    const double t63 = Qv[6]*t11;
+    const double t64 = (base[0]*base[0]);
+    const double t65 = (base[1]*base[1]);
+    const double t66 = -q[1]*t64 - q[1]*t65 + qdd[1];
+    const double t67 = t4*t49;
+    const double t68 = t0*t7;
+    const double t69 = t5 - t8;
+    const double t70 = base[0]*t7;
+    const double t71 = q[1]*t70;
+    const double t72 = base[1]*t4;
+    const double t73 = q[1]*t72;
+    const double t74 = t71 + t73;
+    const double t75 = base[0]*t17 - base[1]*t35 + qd[2]*t74 + qd[1]*t69 + t67 - t68;
+    const double t76 = Qv[29]*qd[1];
+    const double t77 = Qv[30]*qdd[0];
+    const double t78 = Qv[31]*t39;
+    const double t79 = Qv[33]*t11;
+    const double t80 = Qv[27]*base[8] + Qv[28]*t66 + Qv[32]*t75 + q[1]*t77 + q[1]*t78 + t76*qd[0] + t79*qd[0];
+    const double t81 = Qv[11]*qd[0];
+    const double t82 = base[0]*t81;
+    const double t83 = Qv[16]*t44;
+    const double t84 = q[1]*t83;
+    const double t85 = Qv[17]*t39;
+    const double t86 = t4*t85;
+    const double t87 = q[1]*t86;
+    const double t88 = Qv[15]*t17;
+    const double t89 = Qv[9]*base[7] + Qv[10]*t50 + Qv[14]*t59 - q[1]*t82 + t84 + t87 + t88*qd[0];
+    const double t90 = t7*t80;
+    const double t91 = q[1]*t90;
+    const double t92 = base[1]*t81;
+    const double t93 = Qv[15]*t35;
+    const double t94 = Qv[16]*t37;
+    const double t95 = t7*t85;
+    const double t96 = q[1]*t94 + q[1]*t95 + t93*qd[0];
+    const double t97 = Qv[9]*base[6] + Qv[10]*t3 + Qv[14]*t29 + q[1]*t92 + t96;
+    const double t98 = Qv[29]*qd[0];
+    const double t99 = base[0]*t98;
+    const double t100 = Qv[34]*t44;
+    const double t101 = q[1]*t100;
+    const double t102 = q[1]*t4;
+    const double t103 = Qv[35]*t39;
+    const double t104 = t102*t103;
+    const double t105 = Qv[33]*t17;
+    const double t106 = Qv[27]*base[7] + Qv[28]*t50 + Qv[32]*t59 - q[1]*t99 + t101 + t104 + t105*qd[0];
+    const double t107 = base[1]*t98;
+    const double t108 = Qv[33]*t35;
+    const double t109 = Qv[34]*t37;
+    const double t110 = q[1]*t7;
+    const double t111 = q[1]*t109 + t103*t110 + t108*qd[0];
+    const double t112 = Qv[27]*base[6] + Qv[28]*t3 + Qv[32]*t29 + q[1]*t107 + t111;
+    const double t113 = t112*t4;
+    const double t114 = m[0]*(q[1]*t106*t7 - q[1]*t113);
+    const double t115 = Qv[20]*qd[1];
+    const double t116 = Qv[21]*qdd[0];
+    const double t117 = Qv[22]*t39;
+    const double t118 = Qv[24]*t11;
+    const double t119 = Qv[18]*base[8] + Qv[19]*t66 + Qv[23]*t75 + q[1]*t116 + q[1]*t117 + t115*qd[0] + t118*qd[0];
+    const double t120 = Qv[38]*qd[0];
+    const double t121 = base[0]*t120;
+    const double t122 = Qv[43]*t44;
+    const double t123 = q[1]*t122;
+    const double t124 = Qv[44]*t39;
+    const double t125 = t102*t124;
+    const double t126 = Qv[42]*t17;
+    const double t127 = Qv[36]*base[7] + Qv[37]*t50 + Qv[41]*t59 - q[1]*t121 + t123 + t125 + t126*qd[0];
+    const double t128 = t127*t4;
+    const double t129 = base[1]*t120;
+    const double t130 = Qv[42]*t35;
+    const double t131 = Qv[43]*t37;
+    const double t132 = q[1]*t131 + t110*t124 + t130*qd[0];
+    const double t133 = Qv[36]*base[6] + Qv[37]*t3 + Qv[41]*t29 + q[1]*t129 + t132;
+    const double t134 = t133*t7;
+    const double t135 = Qv[11]*qd[1];
+    const double t136 = Qv[12]*qdd[0];
+    const double t137 = Qv[13]*t39;
+    const double t138 = Qv[15]*t11;
+    const double t139 = t106*t4;
+    const double t140 = t112*t7;
+    const double t141 = dQv[0]*m[0];
+    const double t142 = m[0]*qd[0];
+    const double t143 = base[1]*t142;
+    const double t144 = dQv[2]*q[1];
+    const double t145 = m[0]*q[1];
+    const double t146 = dQv[7]*t145;
+    const double t147 = dQv[8]*m[0]*t39;
+    const double t148 = dQv[1]*m[0];
+    const double t149 = dQv[6]*t142;
+    const double t150 = dQv[5]*m[0];
+    const double t151 = base[4] + t2;
+    const double t152 = Qv[6]*qd[0];
+    const double t153 = -t52;
+    const double t154 = base[1]*t69 - base[2]*t52 + qd[2]*t153 - t24 - t26;
+    const double t155 = base[1]*t74 + qd[2]*t34 + qd[1]*t153 - t58;
+    const double t156 = base[0]*t142;
+    const double t157 = -base[3] + base[1]*base[2];
+    const double t158 = -base[0]*t69 + base[2]*t23 + qd[2]*t23 + t54 + t56;
+    const double t159 = -base[0]*t74 + base[2]*t18 + t28;
+    const double t160 = qd[1]*t142;
+    const double t161 = q[1]*qdd[0];
+    const double t162 = m[0]*t161;
+    const double t163 = q[1]*t39;
+    const double t164 = m[0]*t163;
+    const double t165 = -t64 - t65;
+    const double t166 = base[3]*t4;
+    const double t167 = base[4]*t7;
+    const double t168 = t70 + t72;
+    const double t169 = base[0]*t52 - base[1]*t23 + qd[2]*t168 + t166 - t167;
+    const double t170 = t49*t7;
+    const double t171 = t0*t4;
+    const double t172 = base[0]*t35 - base[1]*t18 - qd[2]*t11 + qd[1]*t168 + t170 + t171;
+    const double t173 = dQv[9]*m[0];
+    const double t174 = q[1]*t173;
+    const double t175 = dQv[27]*m[0];
+    const double t176 = base[8]*t175;
+    const double t177 = (q[1]*q[1]);
+    const double t178 = dQv[11]*t177;
+    const double t179 = dQv[29]*m[0];
+    const double t180 = q[1]*qd[0];
+    const double t181 = t179*t180;
+    const double t182 = m[0]*t177;
+    const double t183 = t182*t44;
+    const double t184 = t177*t39;
+    const double t185 = m[0]*t184;
+    const double t186 = t185*t4;
+    const double t187 = dQv[10]*m[0];
+    const double t188 = q[1]*t187;
+    const double t189 = t4*qd[0];
+    const double t190 = q[1]*t189;
+    const double t191 = dQv[33]*m[0];
+    const double t192 = t11*t191;
+    const double t193 = dQv[28]*m[0];
+    const double t194 = t193*t66;
+    const double t195 = dQv[15]*t142;
+    const double t196 = q[1]*t195;
+    const double t197 = dQv[32]*m[0];
+    const double t198 = t197*t75;
+    const double t199 = dQv[14]*m[0];
+    const double t200 = q[1]*t199;
+    const double t201 = Qv[15]*qd[0];
+    const double t202 = Qv[33]*qd[0];
+    const double t203 = Qv[28]*t165 + Qv[32]*t169 + t202*t69 + t77 + t78;
+    const double t204 = Qv[32]*t172 + t202*t74;
+    const double t205 = t182*t37;
+    const double t206 = qd[1]*t7;
+    const double t207 = t185*t7;
+    const double t208 = t7*qd[0];
+    const double t209 = q[1]*t208;
+    const double t210 = t177*qd[0];
+    const double t211 = t175*(-base[6]*t102 + base[7]*q[1]*t7) + t179*(-t210*t70 - t210*t72) + t191*(q[1]*t17*t7*qd[0] - t190*t35) + t193*(-t102*t3 + t110*t50) + t197*(q[1]*t59*t7 - t102*t29);
+    const double t212 = Qv[28]*t157 + Qv[32]*t158 + t100 + t103*t4 + t202*t52 - t99;
+    const double t213 = Qv[28]*t151 + Qv[32]*t154 + t103*t7 + t107 + t109 + t202*t23;
+    const double t214 = t106*t7 - t113;
+    const double t215 = m[0]*(-t102*t213 + t110*t212 + t214);
+    const double t216 = Qv[32]*t159 + t111;
+    const double t217 = Qv[32]*t155 - t101 - t104 + t18*t202;
+    const double t218 = m[0]*(-q[1]*t139 - q[1]*t140 + q[1]*t216*t7 - t102*t217);
+    const double t219 = t177*qdd[0];
+    const double t220 = base[6]*t7;
+    const double t221 = base[7]*t4;
+    const double t222 = (t4*t4);
+    const double t223 = (t7*t7);
+    const double t224 = t3*t7;
+    const double t225 = t4*t50;
+    const double t226 = t17*t189;
+    const double t227 = t208*t35;
+    const double t228 = t4*t59;
+    const double t229 = t29*t7;
+    const double t230 = Qv[24]*qd[0];
+    const double t231 = Qv[42]*qd[0];
+    const double t232 = Qv[2]*q[1];
+    const double t233 = 2*Qv[8];
+    const double t234 = 2*Qv[1];
+    const double t235 = base[1]*t234;
+    const double t236 = Qv[6]*t208;
+    const double t237 = 2*t20;
+    const double t238 = 2*t21;
+    const double t239 = -t237 - t238;
+    const double t240 = Qv[6]*t189;
+    const double t241 = q[1]*t240;
+    const double t242 = 2*t14;
+    const double t243 = 2*t12;
+    const double t244 = 2*t16;
+    const double t245 = t243 + t244;
+    const double t246 = -t242 - t245;
+    const double t247 = Qv[5]*t246 - t241;
+    const double t248 = base[0]*t234;
+    const double t249 = 2*t13;
+    const double t250 = 2*t15;
+    const double t251 = t249 + t250;
+    const double t252 = q[1]*t236;
+    const double t253 = 2*t32;
+    const double t254 = 2*t206;
+    const double t255 = 2*t33;
+    const double t256 = -t254 + t255;
+    const double t257 = -t253 - t256;
+    const double t258 = Qv[5]*t257 + t252;
+    const double t259 = 2*q[1];
+    const double t260 = t259*qd[0];
+    const double t261 = 2*t8;
+    const double t262 = -t261 + 2*t5;
+    const double t263 = 2*t71;
+    const double t264 = 2*t73;
+    const double t265 = t263 + t264;
+    const double t266 = Qv[5]*m[0];
+    const double t267 = Qv[31]*t260 + t76 + t79;
+    const double t268 = Qv[11]*q[1];
+    const double t269 = 2*Qv[17];
+    const double t270 = Qv[32]*t262 + t98;
+    const double t271 = 2*Qv[10];
+    const double t272 = base[0]*t271;
+    const double t273 = Qv[15]*t189;
+    const double t274 = Qv[32]*t265;
+    const double t275 = Qv[15]*t208;
+    const double t276 = q[1]*t275;
+    const double t277 = Qv[14]*t257 + t276;
+    const double t278 = base[1]*t271;
+    const double t279 = q[1]*t273;
+    const double t280 = Qv[14]*t246 - t279;
+    const double t281 = Qv[29]*q[1];
+    const double t282 = 2*Qv[35];
+    const double t283 = -base[0]*t281 + t105 + t190*t282;
+    const double t284 = base[1]*t281 + t108 + t209*t282;
+    const double t285 = m[0]*(-t102*t284 + t110*t283);
+    const double t286 = 2*Qv[28];
+    const double t287 = base[0]*t286;
+    const double t288 = Qv[33]*t189;
+    const double t289 = Qv[32]*t251 - t287 + t288;
+    const double t290 = base[1]*t286;
+    const double t291 = Qv[33]*t208;
+    const double t292 = Qv[32]*t239 + t290 + t291;
+    const double t293 = m[0]*(-t102*t292 + t110*t289);
+    const double t294 = q[1]*t291;
+    const double t295 = Qv[32]*t257 + t294;
+    const double t296 = q[1]*t288;
+    const double t297 = Qv[32]*t246 - t296;
+    const double t298 = m[0]*(-t102*t297 + t110*t295);
+    const double t299 = Qv[38]*q[1];
+    const double t300 = 2*Qv[44];
+    const double t301 = 2*Qv[37];
+    const double t302 = Qv[42]*t189;
+    const double t303 = Qv[42]*t208;
+    const double t304 = Qv[23]*q[1];
+    const double t305 = Qv[41]*t257 + q[1]*t303;
+    const double t306 = Qv[41]*t246 - q[1]*t302;
+    const double t307 = Qv[1]*q[1];
+    const double t308 = base[2]*t307;
+    const double t309 = 2*t9;
+    const double t310 = -t309 + t6;
+    const double t311 = Qv[1]*t1 + q[1]*t30;
+    const double t312 = 2*t6;
+    const double t313 = -t10 - t312;
+    const double t314 = t14 + t245;
+    const double t315 = t256 + t32;
+    const double t316 = Qv[10]*t1 + q[1]*t81;
+    const double t317 = Qv[32]*t314 - q[1]*t287 + t296;
+    const double t318 = Qv[10]*q[1];
+    const double t319 = base[2]*t318;
+    const double t320 = Qv[32]*t315 - q[1]*t290 - t294;
+    const double t321 = Qv[32]*t74;
+    const double t322 = Qv[28]*q[1];
+    const double t323 = base[2]*t322;
+    const double t324 = Qv[32]*t73 + t323;
+    const double t325 = Qv[28]*t1 + q[1]*t98;
+    const double t326 = Qv[32]*t313 - t325;
+    const double t327 = m[0]*(q[1]*t326*t7 - t102*t324);
+    const double t328 = Qv[32]*t71 + t323;
+    const double t329 = Qv[32]*t310 + t325;
+    const double t330 = m[0]*(-t102*t329 + t110*t328);
+    const double t331 = base[0]*t322 + t297;
+    const double t332 = base[1]*t322 + t295;
+    const double t333 = m[0]*(q[1]*t332*t7 - t102*t331);
+    const double t334 = Qv[37]*q[1];
+    const double t335 = base[2]*t334;
+    const double t336 = Qv[37]*t1 + q[1]*t120;
+    const double t337 = Qv[19]*t259;
+    const double t338 = (1.0/2.0)*q[0];
+    const double t339 = sin(t338);
+    const double t340 = (t339*t339);
+    const double t341 = 2*t340;
+    const double t342 = qd[2]*t341;
+    const double t343 = base[2] + t342;
+    const double t344 = cos(t338);
+    const double t345 = t339*t344;
+    const double t346 = 2*t345;
+    const double t347 = t346*t7;
+    const double t348 = t343*t347;
+    const double t349 = t238*t345;
+    const double t350 = base[1] + t208 - t349;
+    const double t351 = t4*t7;
+    const double t352 = t341*t351;
+    const double t353 = t223*t341;
+    const double t354 = t353 - 1;
+    const double t355 = -t354;
+    const double t356 = t250*t345;
+    const double t357 = t189 + t356;
+    const double t358 = base[0] - t357;
+    const double t359 = t346*t4;
+    const double t360 = t343*t359;
+    const double t361 = t222*t341;
+    const double t362 = 1 - t361;
+    const double t363 = -t354 - t361;
+    const double t364 = qd[2]*qd[0];
+    const double t365 = base[5] + base[0]*t350 - base[1]*t358 + qdd[2]*t341 + t346*t364;
+    const double t366 = t347*t365;
+    const double t367 = t26*t346;
+    const double t368 = 1 - t341;
+    const double t369 = t368*qd[0];
+    const double t370 = t21*t369;
+    const double t371 = -t357;
+    const double t372 = base[4] - base[0]*t343 + base[2]*t358 + qd[2]*t371 - t367 + t37 - t370;
+    const double t373 = -t208;
+    const double t374 = t349 + t373;
+    const double t375 = -qd[2]*t374 + t15*t369 + t346*t56 + t44;
+    const double t376 = base[3] + base[1]*t343 - base[2]*t350 - t375;
+    const double t377 = t359*t365;
+    const double t378 = t368*qdd[0];
+    const double t379 = t341*t71;
+    const double t380 = t341*t73;
+    const double t381 = t379 + t380;
+    const double t382 = t341*t5 - t341*t8 + t369;
+    const double t383 = qd[1]*t368;
+    const double t384 = -t260*t345 - t309*t345 + t312*t345 + t383;
+    const double t385 = t259*t345;
+    const double t386 = base[0]*t385;
+    const double t387 = -t386;
+    const double t388 = t14*t341;
+    const double t389 = t190*t346;
+    const double t390 = t12*t341 + t16*t341 + t388 + t389;
+    const double t391 = t387 + t390;
+    const double t392 = t32*t341;
+    const double t393 = -t392;
+    const double t394 = t33*t341;
+    const double t395 = base[1]*t385;
+    const double t396 = t209*t346;
+    const double t397 = t395 + t396;
+    const double t398 = t206*t341 + t393 - t394 + t397;
+    const double t399 = base[8] + base[0]*t391 - base[1]*t398 + qd[2]*t381 + q[1]*t378 + qdd[1]*t346 + qd[1]*t382 + t341*t67 - t341*t68 + t384*qd[0];
+    const double t400 = t347*t399;
+    const double t401 = -2*qd[1]*t340*t7 + t392 + t394 - t396;
+    const double t402 = -t401;
+    const double t403 = base[0]*t346;
+    const double t404 = t13*t341 + t15*t341 + t189*t346;
+    const double t405 = -t403 + t404;
+    const double t406 = base[0]*t368;
+    const double t407 = q[1]*t406;
+    const double t408 = (t344*t344);
+    const double t409 = t189*t408;
+    const double t410 = t189*t340;
+    const double t411 = q[1]*t409 - q[1]*t410;
+    const double t412 = t242*t345 + t243*t345 + t244*t345 + t411;
+    const double t413 = -t407 + t412;
+    const double t414 = t341*t6;
+    const double t415 = -t341*t9;
+    const double t416 = t414 + t415;
+    const double t417 = q[1]*t369;
+    const double t418 = t1*t345 + t417;
+    const double t419 = t416 + t418;
+    const double t420 = t341*t53 + t341*t55 + t341*t57 + t385*t44;
+    const double t421 = base[7] - base[0]*t419 + base[2]*t398 + qd[2]*t402 + qd[1]*t405 - t346*t49 + t413*qd[0] + t420;
+    const double t422 = base[1]*t346;
+    const double t423 = t20*t341;
+    const double t424 = t21*t341;
+    const double t425 = t208*t346 + t422 - t423 - t424;
+    const double t426 = base[1]*t368;
+    const double t427 = q[1]*t426;
+    const double t428 = t253*t345;
+    const double t429 = t255*t345;
+    const double t430 = t208*t340;
+    const double t431 = q[1]*t430;
+    const double t432 = q[1]*t208*t408 - t431;
+    const double t433 = t254*t345 + t427 - t428 - t429 + t432;
+    const double t434 = -t390;
+    const double t435 = qd[2]*t434 + t19*t341 - t25*t341 - t27*t341 + t37*t385;
+    const double t436 = base[6] + base[1]*t419 - base[2]*t391 + qd[1]*t425 + t0*t346 + t433*qd[0] + t435;
+    const double t437 = t359*t399;
+    const double t438 = 4*t340;
+    const double t439 = t408*t438;
+    const double t440 = t343*t368;
+    const double t441 = t15*t368;
+    const double t442 = t346*t351;
+    const double t443 = t223*t346;
+    const double t444 = 4*t7;
+    const double t445 = t340*t4*t444;
+    const double t446 = -t352*t371 + t355*t374;
+    const double t447 = t21*t368;
+    const double t448 = t222*t346;
+    const double t449 = t352*t374;
+    const double t450 = qd[2]*t368;
+    const double t451 = t368*t4;
+    const double t452 = t368*t7;
+    const double t453 = qd[2]*t346;
+    const double t454 = -t443 - t448;
+    const double t455 = t347*t374 + t359*t371;
+    const double t456 = qdd[2]*t346 + t15*t426 - t21*t406 - t340*t364 + t364*t408;
+    const double t457 = (qd[2]*qd[2]);
+    const double t458 = 2*qd[2]*t339*t344*t4*qd[0] - qd[2]*t403 - t13*t450 - t26*t368 - t452*t457;
+    const double t459 = qd[2]*t422 + t20*t450 + t356*qd[0] - t368*t56 + t451*t457;
+    const double t460 = base[0]*t371 - base[1]*t374;
+    const double t461 = base[2]*t374 - t375;
+    const double t462 = -base[2]*t371 + qd[2]*t357 + t367 - t37 + t370;
+    const double t463 = t263*t345 + t264*t345;
+    const double t464 = -2*base[0]*t339*t344*t4 + t261*t345 + t346*qd[0];
+    const double t465 = -t464;
+    const double t466 = t340*t6;
+    const double t467 = base[0]*t413 - base[1]*t433 + qd[2]*t463 + qdd[1]*t368 + qd[1]*t465 - t161*t346 + t346*t67 - t346*t68 + qd[0]*(base[0]*q[1]*t4*t408 + base[1]*q[1]*t340*t7 - t408*t9 - t418 - t466);
+    const double t468 = q[1]*t44;
+    const double t469 = t249*t345;
+    const double t470 = t356 - t406 + t409 - t410 + t469;
+    const double t471 = q[1]*t408*t7*qd[0] + 2*qd[1]*t339*t344*t7 - t428 - t429 - t431;
+    const double t472 = t12*t340;
+    const double t473 = t14*t340;
+    const double t474 = t16*t340;
+    const double t475 = -base[0]*t384 + base[2]*t433 + qd[2]*t471 + qd[1]*t470 - t340*t468 + t346*t53 + t346*t55 + t346*t57 - t368*t49 + t408*t468 + qd[0]*(t12*t408 + t14*t408 + t16*t408 + t386 - t389 - t472 - t473 - t474);
+    const double t476 = q[1]*t37;
+    const double t477 = t237*t345;
+    const double t478 = base[1]*t368 - t349 + t408*t7*qd[0] - t430 - t477;
+    const double t479 = -t412;
+    const double t480 = t206*t340;
+    const double t481 = base[1]*t384 - base[2]*t413 + qd[2]*t479 + qd[1]*t478 + t0*t368 + t19*t346 - t25*t346 - t27*t346 - t340*t476 + t408*t476 + qd[0]*(base[2]*q[1]*t340*t4 + qd[2]*q[1]*t340*t4 + qd[1]*t408*t7 - t32*t408 - t33*t408 - t397 - t480);
+    const double t482 = t341*t70 + t341*t72;
+    const double t483 = base[0]*t405 - base[1]*t425 + qd[2]*t482 + t166*t341 - t167*t341 + t378 + t465*qd[0];
+    const double t484 = 2*t339*t344*t7*qd[0] - t423 - t424;
+    const double t485 = -base[3]*t346 - base[0]*t382 + base[2]*t425 + qd[2]*t484 + t341*t54 + t341*t56 + t346*t44 + t470*qd[0];
+    const double t486 = -t404;
+    const double t487 = base[4]*t346 + base[1]*t382 - base[2]*t405 + qd[2]*t486 - t24*t341 - t26*t341 + t346*t37 + t478*qd[0];
+    const double t488 = base[0]*t402 - base[1]*t434 - qd[2]*t416 + qd[1]*t482 + t170*t341 + t171*t341 + t463*qd[0];
+    const double t489 = -base[0]*t381 + base[2]*t434 + qd[1]*t484 + t435 + t471*qd[0];
+    const double t490 = base[1]*t381 - base[2]*t402 + qd[2]*t401 + qd[1]*t486 - t420 + t479*qd[0];
+    const double t491 = (t339*t339*t339);
+    const double t492 = t344*t491;
+    const double t493 = 4*t492;
+    const double t494 = t168 + t453;
+    const double t495 = -t22 - t447;
+    const double t496 = -t441 - t52;
+    const double t497 = 4*t345;
+    const double t498 = -base[0]*t341 - t15*t497 - t189*t368 - t189 - t469;
+    const double t499 = base[1]*t341 - t208*t368 + t21*t497 + t373 + t477;
+    const double t500 = -t180*t497 + 2*t383 + t497*t6 - t497*t9;
+    const double t501 = t12*t497 + t14*t497 + t16*t497 - 2*t407 + t411 + qd[0]*(q[1]*t4*t408 - t102*t340);
+    const double t502 = t206*t497 - t32*t497 - t33*t497 + 2*t427 + t432 + qd[0]*(q[1]*t408*t7 - t110*t340);
+    const double t503 = 2*t369 + t438*t5 - t438*t8;
+    const double t504 = base[0]*t497;
+    const double t505 = t13*t438 + t15*t438 + t189*t497 - t504;
+    const double t506 = base[1]*t497;
+    const double t507 = -t20*t438 + t208*t497 - t21*t438 + t506;
+    const double t508 = t438*t71 + t438*t73;
+    const double t509 = 4*t480;
+    const double t510 = 4*t32*t340;
+    const double t511 = 4*t33*t340;
+    const double t512 = t209*t497;
+    const double t513 = t509 - t510 - t511 + t512;
+    const double t514 = t190*t497 + 4*t472 + 4*t474;
+    const double t515 = 4*t473 + t514;
+    const double t516 = -t515;
+    const double t517 = -t352;
+    const double t518 = t21*(t339*t339*t339*t339)*t444;
+    const double t519 = -t374;
+    const double t520 = base[2]*t385;
+    const double t521 = t380 + t520;
+    const double t522 = qd[1]*t497 + 2*t417;
+    const double t523 = -t415 - 4*t466 - t522;
+    const double t524 = -q[1]*t504 + t388 + t514;
+    const double t525 = t379 + t520;
+    const double t526 = -4*t340*t9 + t414 + t522;
+    const double t527 = t509 - t511 + t512;
+    const double t528 = -q[1]*t506 - t393 - t527;
+    const double t529 = t395 - t510 + t527;
+    const double t530 = -t387 - t515;
+    force[0] = m[0]*(Qv[0]*base[6] + Qv[1]*t3 + Qv[5]*t29 + q[1]*t31 + t42);
+    force[1] = m[0]*(Qv[0]*base[7] + Qv[1]*t50 + Qv[5]*t59 - q[1]*t43 + t46 + t48 + t51*qd[0]);
+    force[2] = m[0]*(Qv[0]*base[8] + Qv[1]*t66 + Qv[5]*t75 + q[1]*t61 + q[1]*t62 + t60*qd[0] + t63*qd[0]);
+    force[3] = m[0]*(q[1]*t4*t80 - q[1]*t89);
+    force[4] = m[0]*(q[1]*t97 - t91);
+    force[5] = t114;
+    force[6] = m[0]*(q[1]*t119 + q[1]*t128 + q[1]*t134);
+    force[7] = m[0]*(Qv[9]*base[8] + Qv[10]*t66 + Qv[14]*t75 + q[1]*t136 + q[1]*t137 + t135*qd[0] + t138*qd[0] + t139 + t140);
+    force[8] = t114;
+    dforce_dq[0] = base[6]*t141 + t110*t147 + t143*t144 + t146*t37 + t148*t3 + t149*t35 + t150*t29;
+    dforce_dq[1] = m[0]*(Qv[1]*t151 + Qv[5]*t154 + t152*t23 + t31 + t38 + t41);
+    dforce_dq[2] = m[0]*(Qv[5]*t155 + t152*t18 - t46 - t48);
+    dforce_dq[3] = base[7]*t141 + t102*t147 - t144*t156 + t146*t44 + t148*t50 + t149*t17 + t150*t59;
+    dforce_dq[4] = m[0]*(Qv[1]*t157 + Qv[5]*t158 + t152*t52 - t43 + t45 + t47);
+    dforce_dq[5] = m[0]*(Qv[5]*t159 + t42);
+    dforce_dq[6] = base[8]*t141 + dQv[2]*t160 + dQv[3]*t162 + dQv[4]*t164 + t11*t149 + t148*t66 + t150*t75;
+    dforce_dq[7] = m[0]*(Qv[1]*t165 + Qv[5]*t169 + t152*t69 + t61 + t62);
+    dforce_dq[8] = m[0]*(Qv[5]*t172 + t152*t74);
+    dforce_dq[9] = -base[7]*t174 - dQv[16]*t183 - dQv[17]*t186 + dQv[30]*t183 + dQv[31]*t186 + t102*t176 + t102*t194 + t102*t198 + t12*t181 + t156*t178 - t17*t196 - t188*t50 + t190*t192 - t200*t59;
+    dforce_dq[10] = m[0]*(q[1]*t203*t4 - q[1]*(Qv[10]*t157 + Qv[14]*t158 + t201*t52 - t82 + t83 + t86) + t4*t80 - t89);
+    dforce_dq[11] = m[0]*(-q[1]*(Qv[14]*t159 + t96) + t102*t204 + t91);
+    dforce_dq[12] = base[6]*t174 + dQv[16]*t205 + dQv[17]*t207 - dQv[30]*t205 - dQv[31]*t207 - t110*t176 - t110*t194 - t110*t198 + t143*t178 - t181*t206 + t188*t3 - t192*t209 + t196*t35 + t200*t29;
+    dforce_dq[13] = m[0]*(q[1]*(Qv[10]*t151 + Qv[14]*t154 + t201*t23 + t92 + t94 + t95) - t110*t203 - t90 + t97);
+    dforce_dq[14] = m[0]*(q[1]*t4*t80 + q[1]*(Qv[14]*t155 + t18*t201 - t84 - t87) - t110*t204);
+    dforce_dq[15] = t211;
+    dforce_dq[16] = t215;
+    dforce_dq[17] = t218;
+    dforce_dq[18] = base[8]*dQv[18]*t145 + dQv[19]*t145*t66 + dQv[20]*q[1]*t160 + dQv[21]*m[0]*t219 + dQv[22]*t185 + dQv[23]*t145*t75 + dQv[24]*q[1]*t11*t142 + dQv[36]*m[0]*(q[1]*t220 + q[1]*t221) + dQv[37]*m[0]*(q[1]*t224 + q[1]*t225) + dQv[38]*m[0]*(base[1]*t177*t7*qd[0] - t210*t5) + dQv[41]*m[0]*(q[1]*t228 + q[1]*t229) + dQv[42]*m[0]*(q[1]*t226 + q[1]*t227) + dQv[43]*m[0]*(t219*t222 + t219*t223) + dQv[44]*m[0]*(t184*t222 + t184*t223);
+    dforce_dq[19] = m[0]*(q[1]*(Qv[19]*t165 + Qv[23]*t169 + t116 + t117 + t230*t69) + t102*(Qv[37]*t157 + Qv[41]*t158 - t121 + t122 + t124*t4 + t231*t52) + t110*(Qv[37]*t151 + Qv[41]*t154 + t124*t7 + t129 + t131 + t23*t231) + t119 + t128 + t134);
+    dforce_dq[20] = m[0]*(q[1]*(Qv[23]*t172 + t230*t74) - t102*t133 + t102*(Qv[41]*t159 + t132) + t110*t127 + t110*(Qv[41]*t155 - t123 - t125 + t18*t231));
+    dforce_dq[21] = base[8]*t173 + dQv[11]*t160 + dQv[12]*t162 + dQv[13]*t164 + dQv[34]*m[0]*(t161*t222 + t161*t223) + dQv[35]*m[0]*(t163*t222 + t163*t223) + t11*t195 + t175*(t220 + t221) + t179*(base[1]*q[1]*t7*qd[0] - t6*qd[0]) + t187*t66 + t191*(t226 + t227) + t193*(t224 + t225) + t197*(t228 + t229) + t199*t75;
+    dforce_dq[22] = m[0]*(Qv[10]*t165 + Qv[14]*t169 + t136 + t137 + t201*t69 + t212*t4 + t213*t7);
+    dforce_dq[23] = m[0]*(Qv[14]*t172 + t201*t74 + t214 + t216*t4 + t217*t7);
+    dforce_dq[24] = t211;
+    dforce_dq[25] = t215;
+    dforce_dq[26] = t218;
+    dforce_dqd[0] = m[0]*(base[1]*t232 + t209*t233 + t36);
+    dforce_dqd[1] = m[0]*(Qv[5]*t239 + t235 + t236);
+    dforce_dqd[2] = m[0]*t247;
+    dforce_dqd[3] = m[0]*(-base[0]*t232 + t190*t233 + t51);
+    dforce_dqd[4] = m[0]*(Qv[5]*t251 + t240 - t248);
+    dforce_dqd[5] = m[0]*t258;
+    dforce_dqd[6] = m[0]*(Qv[4]*t260 + t60 + t63);
+    dforce_dqd[7] = m[0]*(Qv[5]*t262 + t30);
+    dforce_dqd[8] = t265*t266;
+    dforce_dqd[9] = m[0]*(-q[1]*(-base[0]*t268 + t190*t269 + t88) + t102*t267);
+    dforce_dqd[10] = m[0]*(-q[1]*(Qv[14]*t251 - t272 + t273) + t102*t270);
+    dforce_dqd[11] = m[0]*(-q[1]*t277 + t102*t274);
+    dforce_dqd[12] = m[0]*(q[1]*(base[1]*t268 + t209*t269 + t93) - t110*t267);
+    dforce_dqd[13] = m[0]*(q[1]*(Qv[14]*t239 + t275 + t278) - t110*t270);
+    dforce_dqd[14] = m[0]*(q[1]*t280 - t110*t274);
+    dforce_dqd[15] = t285;
+    dforce_dqd[16] = t293;
+    dforce_dqd[17] = t298;
+    dforce_dqd[18] = m[0]*(q[1]*(Qv[22]*t260 + t115 + t118) + t102*(-base[0]*t299 + t126 + t190*t300) + t110*(base[1]*t299 + t130 + t209*t300));
+    dforce_dqd[19] = m[0]*(q[1]*(Qv[20]*qd[0] + Qv[23]*t262) + t102*(Qv[41]*t251 - base[0]*t301 + t302) + t110*(Qv[41]*t239 + base[1]*t301 + t303));
+    dforce_dqd[20] = m[0]*(t102*t305 + t110*t306 + t265*t304);
+    dforce_dqd[21] = m[0]*(Qv[13]*t260 + t135 + t138 + t283*t4 + t284*t7);
+    dforce_dqd[22] = m[0]*(Qv[14]*t262 + t289*t4 + t292*t7 + t81);
+    dforce_dqd[23] = m[0]*(Qv[14]*t265 + t295*t4 + t297*t7);
+    dforce_dqd[24] = t285;
+    dforce_dqd[25] = t293;
+    dforce_dqd[26] = t298;
+    dforce_dbase[0] = m[0]*(Qv[5]*t73 + t308);
+    dforce_dbase[1] = m[0]*(Qv[5]*t310 + t311);
+    dforce_dbase[2] = m[0]*(base[0]*t307 + t247);
+    dforce_dbase[3] = m[0]*(Qv[5]*t313 - t311);
+    dforce_dbase[4] = m[0]*(Qv[5]*t71 + t308);
+    dforce_dbase[5] = m[0]*(base[1]*t307 + t258);
+    dforce_dbase[6] = m[0]*(Qv[5]*t314 - q[1]*t248 + t241);
+    dforce_dbase[7] = m[0]*(Qv[5]*t315 - q[1]*t235 - t252);
+    dforce_dbase[8] = t266*t74;
+    dforce_dbase[9] = m[0]*(q[1]*t317*t4 - q[1]*(Qv[14]*t313 - t316));
+    dforce_dbase[10] = m[0]*(q[1]*t320*t4 - q[1]*(Qv[14]*t71 + t319));
+    dforce_dbase[11] = m[0]*(-q[1]*(base[1]*t318 + t277) + t102*t321);
+    dforce_dbase[12] = m[0]*(q[1]*(Qv[14]*t73 + t319) - t110*t317);
+    dforce_dbase[13] = m[0]*(q[1]*(Qv[14]*t310 + t316) - t110*t320);
+    dforce_dbase[14] = m[0]*(q[1]*(base[0]*t318 + t280) - t110*t321);
+    dforce_dbase[15] = t327;
+    dforce_dbase[16] = t330;
+    dforce_dbase[17] = t333;
+    dforce_dbase[18] = m[0]*(q[1]*(Qv[23]*t314 + Qv[24]*t190 - base[0]*t337) + t102*(Qv[41]*t313 - t336) + t110*(Qv[41]*t73 + t335));
+    dforce_dbase[19] = m[0]*(q[1]*(Qv[23]*t315 - Qv[24]*t209 - base[1]*t337) + t102*(Qv[41]*t71 + t335) + t110*(Qv[41]*t310 + t336));
+    dforce_dbase[20] = m[0]*(t102*(base[1]*t334 + t305) + t110*(base[0]*t334 + t306) + t304*t74);
+    dforce_dbase[21] = m[0]*(Qv[14]*t314 - q[1]*t272 + t279 + t324*t7 + t326*t4);
+    dforce_dbase[22] = m[0]*(Qv[14]*t315 - q[1]*t278 - t276 + t328*t4 + t329*t7);
+    dforce_dbase[23] = m[0]*(Qv[14]*t74 + t331*t7 + t332*t4);
+    dforce_dbase[24] = t327;
+    dforce_dbase[25] = t330;
+    dforce_dbase[26] = t333;
+    motion[0] = -t348 - t350*t352 + t355*t358;
+    motion[1] = t350*t362 - t352*t358 - t360;
+    motion[2] = t343*t363 + t347*t358 + t350*t359;
+    motion[3] = -t352*t372 + t355*t376 - t366;
+    motion[4] = -t352*t376 + t362*t372 - t377;
+    motion[5] = t347*t376 + t359*t372 + t363*t365;
+    motion[6] = -t352*t421 + t355*t436 - t400;
+    motion[7] = -t352*t436 + t362*t421 - t437;
+    motion[8] = t347*t436 + t359*t421 + t363*t399;
+    dmotion_dq[0] = 2*qd[2]*t222*t340*t368*t7 - t15*t439 - t350*t442 - t355*t441 - t358*t443 - t440*t7;
+    dmotion_dq[1] = 0;
+    dmotion_dq[2] = -t350*t353 + t350*t361 + t358*t445 + t360 + t446;
+    dmotion_dq[3] = 2*qd[2]*t223*t340*t368*t4 - t21*t439 - t350*t448 - t358*t442 - t362*t447 - t4*t440;
+    dmotion_dq[4] = 0;
+    dmotion_dq[5] = 2*t222*t340*t358 - t348 - t350*t445 - t353*t358 + t362*t371 - t449;
+    dmotion_dq[6] = t343*t454 + t350*t451 + t358*t452 + t363*t453 - t443*t450 - t448*t450;
+    dmotion_dq[7] = 0;
+    dmotion_dq[8] = t347*t350 - t358*t359 + t455;
+    dmotion_dq[9] = -t347*t456 - t352*t458 + t355*t459 - t365*t452 - t372*t442 - t376*t443;
+    dmotion_dq[10] = 0;
+    dmotion_dq[11] = -t347*t460 - t352*t461 - t353*t372 + t355*t462 + t361*t372 + t376*t445 + t377;
+    dmotion_dq[12] = -t352*t459 - t359*t456 + t362*t458 - t365*t451 - t372*t448 - t376*t442;
+    dmotion_dq[13] = 0;
+    dmotion_dq[14] = 2*t222*t340*t376 - t352*t462 - t353*t376 - t359*t460 + t362*t461 - t366 - t372*t445;
+    dmotion_dq[15] = t347*t459 + t359*t458 + t363*t456 + t365*t454 + t372*t451 + t376*t452;
+    dmotion_dq[16] = 0;
+    dmotion_dq[17] = t347*t372 + t347*t462 - t359*t376 + t359*t461 + t363*t460;
+    dmotion_dq[18] = -t347*t467 - t352*t475 + t355*t481 - t399*t452 - t421*t442 - t436*t443;
+    dmotion_dq[19] = -t347*t483 - t352*t485 + t355*t487;
+    dmotion_dq[20] = -t347*t488 - t352*t489 - t353*t421 + t355*t490 + t361*t421 + t436*t445 + t437;
+    dmotion_dq[21] = -t352*t481 - t359*t467 + t362*t475 - t399*t451 - t421*t448 - t436*t442;
+    dmotion_dq[22] = -t352*t487 - t359*t483 + t362*t485;
+    dmotion_dq[23] = 2*t222*t340*t436 - t352*t490 - t353*t436 - t359*t488 + t362*t489 - t400 - t421*t445;
+    dmotion_dq[24] = t347*t481 + t359*t475 + t363*t467 + t399*t454 + t421*t451 + t436*t452;
+    dmotion_dq[25] = t347*t487 + t359*t485 + t363*t483;
+    dmotion_dq[26] = t347*t421 + t347*t490 - t359*t436 + t359*t489 + t363*t488;
+    dmotion_dqd[0] = -t353*t4 - t355*t4;
+    dmotion_dqd[1] = 0;
+    dmotion_dqd[2] = 4*t222*t344*t491*t7 - t347*t355 - t444*t492;
+    dmotion_dqd[3] = t361*t7 + t362*t7;
+    dmotion_dqd[4] = 0;
+    dmotion_dqd[5] = 4*t223*t344*t4*t491 - t359*t362 - t4*t493;
+    dmotion_dqd[6] = 0;
+    dmotion_dqd[7] = 0;
+    dmotion_dqd[8] = -t222*t439 - t223*t439 + 2*t340*t363;
+    dmotion_dqd[9] = -t347*t494 - t352*t495 + t355*t496;
+    dmotion_dqd[10] = 0;
+    dmotion_dqd[11] = -t347*t464 - t352*t498 + t355*t499;
+    dmotion_dqd[12] = -t352*t496 - t359*t494 + t362*t495;
+    dmotion_dqd[13] = 0;
+    dmotion_dqd[14] = -t352*t499 - t359*t464 + t362*t498;
+    dmotion_dqd[15] = t347*t496 + t359*t495 + t363*t494;
+    dmotion_dqd[16] = 0;
+    dmotion_dqd[17] = t347*t499 + t359*t498 + t363*t464;
+    dmotion_dqd[18] = -t347*t500 - t352*t501 + t355*t502;
+    dmotion_dqd[19] = -t347*t503 - t352*t505 + t355*t507;
+    dmotion_dqd[20] = -t347*t508 - t352*t513 + t355*t516;
+    dmotion_dqd[21] = -t352*t502 - t359*t500 + t362*t501;
+    dmotion_dqd[22] = -t352*t507 - t359*t503 + t362*t505;
+    dmotion_dqd[23] = -t352*t516 - t359*t508 + t362*t513;
+    dmotion_dqd[24] = t347*t502 + t359*t501 + t363*t500;
+    dmotion_dqd[25] = t347*t507 + t359*t505 + t363*t503;
+    dmotion_dqd[26] = t347*t516 + t359*t513 + t363*t508;
+    dmotion_dbase[0] = t355;
+    dmotion_dbase[1] = t517;
+    dmotion_dbase[2] = -t347;
+    dmotion_dbase[3] = t517;
+    dmotion_dbase[4] = t362;
+    dmotion_dbase[5] = -t359;
+    dmotion_dbase[6] = t347;
+    dmotion_dbase[7] = t359;
+    dmotion_dbase[8] = t363;
+    dmotion_dbase[9] = -t347*t519 + t518;
+    dmotion_dbase[10] = t342*t355 - t347*t357;
+    dmotion_dbase[11] = t446;
+    dmotion_dbase[12] = -t342*t362 - t359*t519;
+    dmotion_dbase[13] = -t357*t359 - t518;
+    dmotion_dbase[14] = t362*t371 - t449;
+    dmotion_dbase[15] = -t21*t493 + t363*t519;
+    dmotion_dbase[16] = t15*t493 + t357*t363;
+    dmotion_dbase[17] = t455;
+    dmotion_dbase[18] = -t347*t524 - t352*t523 + t355*t521;
+    dmotion_dbase[19] = -t347*t528 - t352*t525 + t355*t526;
+    dmotion_dbase[20] = -t347*t381 - t352*t529 + t355*t530;
+    dmotion_dbase[21] = -t352*t521 - t359*t524 + t362*t523;
+    dmotion_dbase[22] = -t352*t526 - t359*t528 + t362*t525;
+    dmotion_dbase[23] = -t352*t530 - t359*t381 + t362*t529;
+    dmotion_dbase[24] = t347*t521 + t359*t523 + t363*t524;
+    dmotion_dbase[25] = t347*t526 + t359*t525 + t363*t528;
+    dmotion_dbase[26] = t347*t530 + t359*t529 + t363*t381;
+}
+
+/*
  * d/dsigma of bending_segment_integrals_series (same input): the derivative of every
  * entry of the integrals array. Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v
  * f_a^T dx with f_v = [1, A_0, A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2]
@@ -7603,6 +8991,446 @@ void ccdyn_bending_segment_integrals_closed_derivative(const double *q, double *
     dQv[38] = t8;
     dQv[39] = t90;
     dQv[40] = -t83*t90 + t85*(-t1*t89 + t6*t8 + t85*(18*t0*t9 - 24*t11*t5 - t2 - t88));
+}
+
+/*
+ * d/dsigma of the integrals array as a Taylor series to sigma^6: use for theta < 0.25.
+ * Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0,
+ * A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of
+ * sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values
+ * S_k, C_k. Taylor series to sigma^6: use for theta < 0.25 (the order that reaches the
+ * last bit there).
+ * (Eq. 18 in the bending chart, differentiated)
+ * inputs:
+ *   q[0]: sigma = theta^2 = tx^2 + ty^2
+ * outputs:
+ *   dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+ *   dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+ *   dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+ *   dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+ *   dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+ *   dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+ *   dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+ *   dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+ *   dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+ *   dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+ *   dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+ *   dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+ *   dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+ *   dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+ *   dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+ *   dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+ *   dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+ *   dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+ *   dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+ *   dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+ *   dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+ *   dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+ *   dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+ *   dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+ *   dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+ *   dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+ *   dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+ *   dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+ *   dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+ *   dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+ *   dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+ *   dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+ *   dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+ *   dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+ *   dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+ *   dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ */
+void ccdyn_bending_segment_integrals_series_0_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/14529715200.0 - 1.0/2988969984000.0*q[0]) - 1.0/95800320.0) + 1.0/907200.0) - 1.0/13440.0) + 1.0/360.0) - 1.0/24.0;
+    const double t1 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/114328101888000.0)*q[0] - 1.0/498161664000.0) + 1.0/2905943040.0) - 1.0/23950080.0) + 1.0/302400.0) - 1.0/6720.0) + 1.0/360.0;
+    const double t2 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/19054683648000.0 - 1.0/4827186524160000.0*q[0]) - 1.0/99632332800.0) + 1.0/726485760.0) - 1.0/7983360.0) + 1.0/151200.0) - 1.0/6720.0;
+    const double t3 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/217945728000.0 - 1.0/50812489728000.0*q[0]) - 1.0/1245404160.0) + 1.0/9979200.0) - 1.0/120960.0) + 1.0/2520.0) - 1.0/120.0;
+    const double t4 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/2172233935872000.0)*q[0] - 1.0/8468748288000.0) + 1.0/43589145600.0) - 1.0/311351040.0) + 1.0/3326400.0) - 1.0/60480.0) + 1.0/2520.0;
+    const double t5 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((8.0/265165275375.0)*q[0] - 1.0/516891375.0) + 4.0/42567525.0) - 4.0/1216215.0) + 4.0/51975.0) - 1.0/945.0) + 2.0/315.0;
+    const double t6 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(5461.0/1162377216000.0 - 257.0/3586763980800.0*q[0]) - 1.0/4257792.0) + 31.0/3628800.0) - 17.0/80640.0) + 1.0/320.0) - 1.0/48.0;
+    const double t7 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((51739.0/18292496302080000.0)*q[0] - 1139.0/5706215424000.0) + 15019.0/1394852659200.0) - 709.0/1676505600.0) + 163.0/14515200.0) - 107.0/604800.0) + 7.0/5760.0;
+    const double t8 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((58637.0/18292496302080000.0)*q[0] - 139.0/603542016000.0) + 17747.0/1394852659200.0) - 433.0/838252800.0) + 209.0/14515200.0) - 37.0/151200.0) + 11.0/5760.0;
+    const double t9 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(11971.0/1255367393280000.0 - 5261.0/42682491371520000.0*q[0]) - 1787.0/3138418483200.0) + 3361.0/134120448000.0) - 11.0/14515200.0) + 101.0/7257600.0) - 1.0/8640.0;
+    const double t10 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((73.0/254062448640000.0)*q[0] - 257.0/11358085939200.0) + 5461.0/3952082534400.0) - 1.0/15966720.0) + 31.0/15724800.0) - 17.0/443520.0) + 1.0/2880.0;
+    dQv[0] = 0;
+    dQv[1] = t0;
+    dQv[2] = t1;
+    dQv[3] = t2;
+    dQv[4] = t3;
+    dQv[5] = t4;
+    dQv[6] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/362038989312000.0 - 1.0/101370917007360000.0*q[0]) - 1.0/1693749657600.0) + 1.0/10897286400.0) - 1.0/103783680.0) + 1.0/1663200.0) - 1.0/60480.0;
+    dQv[7] = t0;
+    dQv[8] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(8.0/212837625.0 - 1.0/1550674125.0*q[0]) - 2.0/1216215.0) + 8.0/155925.0) - 1.0/945.0) + 4.0/315.0) - 1.0/15.0;
+    dQv[9] = t5;
+    dQv[10] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/11785123350.0 - 2.0/1637785524375.0*q[0]) - 1.0/222660900.0) + 2.0/11609325.0) - 1.0/225225.0) + 1.0/14850.0) - 1.0/2268.0;
+    dQv[11] = t6;
+    dQv[12] = t7;
+    dQv[13] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(79333.0/10670622842880000.0 - 176219.0/1784128139329536000.0*q[0]) - 5381.0/12553673932800.0) + 2243.0/124540416000.0) - 571.0/1117670400.0) + 31.0/3628800.0) - 37.0/604800.0;
+    dQv[14] = t1;
+    dQv[15] = t5;
+    dQv[16] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/10398638250.0 - 2.0/1465387048125.0*q[0]) - 1.0/192972780.0) + 2.0/9823275.0) - 1.0/184275.0) + 1.0/11550.0) - 1.0/1620.0;
+    dQv[17] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((2.0/37270452594375.0)*q[0] - 2.0/488462349375.0) + 1.0/4159455300.0) - 1.0/96486390.0) + 1.0/3274425.0) - 1.0/184275.0) + 1.0/23100.0;
+    dQv[18] = t8;
+    dQv[19] = t9;
+    dQv[20] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((900091.0/214095376719544320000.0)*q[0] - 285139.0/821637958901760000.0) + 5567.0/251073478656000.0) - 2053.0/1961511552000.0) + 1013.0/29804544000.0) - 17.0/25401600.0) + 43.0/7257600.0;
+    dQv[21] = t3;
+    dQv[22] = t6;
+    dQv[23] = t8;
+    dQv[24] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(8623.0/889218570240000.0 - 371369.0/2973546898882560000.0*q[0]) - 29.0/49816166400.0) + 7507.0/290594304000.0) - 59.0/74511360.0) + 1.0/67200.0) - 13.0/100800.0;
+    dQv[25] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(5461.0/9880206336000.0 - 257.0/34074257817600.0*q[0]) - 1.0/31933440.0) + 31.0/23587200.0) - 17.0/443520.0) + 1.0/1440.0) - 1.0/168.0;
+    dQv[26] = t10;
+    dQv[27] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(16619.0/20371189063680000.0 - 90691.0/9326124364677120000.0*q[0]) - 12689.0/238519804723200.0) + 19111.0/7410154752000.0) - 13.0/149688000.0) + 17.0/9434880.0) - 23.0/1330560.0;
+    dQv[28] = t4;
+    dQv[29] = t7;
+    dQv[30] = t9;
+    dQv[31] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1004569.0/214095376719544320000.0)*q[0] - 645013.0/1643275917803520000.0) + 1601.0/62768369664000.0) - 439.0/356638464000.0) + 3683.0/89413632000.0) - 43.0/50803200.0) + 29.0/3628800.0;
+    dQv[32] = t10;
+    dQv[33] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(11971.0/13181357629440000.0 - 5261.0/490848650772480000.0*q[0]) - 1787.0/29814975590400.0) + 3361.0/1140023808000.0) - 11.0/108864000.0) + 101.0/47174400.0) - 1.0/47520.0;
+    dQv[34] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((95233.0/267619220899430400000.0)*q[0] - 5261.0/163616216924160000.0) + 11971.0/5272543051776000.0) - 1787.0/14907487795200.0) + 3361.0/760015872000.0) - 11.0/108864000.0) + 101.0/94348800.0;
+    dQv[35] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/1037836800.0 - 1.0/186810624000.0*q[0]) - 1.0/7983360.0) + 1.0/90720.0) - 1.0/1680.0) + 1.0/60.0) - 1.0/6.0;
+    dQv[36] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/6351561216000.0)*q[0] - 1.0/31135104000.0) + 1.0/207567360.0) - 1.0/1995840.0) + 1.0/30240.0) - 1.0/840.0) + 1.0/60.0;
+    dQv[37] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/1058593536000.0 - 1.0/241359326208000.0*q[0]) - 1.0/6227020800.0) + 1.0/51891840.0) - 1.0/665280.0) + 1.0/15120.0) - 1.0/840.0;
+    dQv[38] = t0;
+    dQv[39] = t1;
+    dQv[40] = t2;
+}
+
+/*
+ * d/dsigma of the integrals array as a Taylor series to sigma^7: use for theta < 0.5.
+ * Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0,
+ * A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of
+ * sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values
+ * S_k, C_k. Taylor series to sigma^8: use for theta < 0.5 (the order that reaches the
+ * last bit there).
+ * (Eq. 18 in the bending chart, differentiated)
+ * inputs:
+ *   q[0]: sigma = theta^2 = tx^2 + ty^2
+ * outputs:
+ *   dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+ *   dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+ *   dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+ *   dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+ *   dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+ *   dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+ *   dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+ *   dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+ *   dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+ *   dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+ *   dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+ *   dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+ *   dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+ *   dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+ *   dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+ *   dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+ *   dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+ *   dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+ *   dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+ *   dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+ *   dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+ *   dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+ *   dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+ *   dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+ *   dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+ *   dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+ *   dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+ *   dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+ *   dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+ *   dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+ *   dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+ *   dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+ *   dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+ *   dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+ *   dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+ *   dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ */
+void ccdyn_bending_segment_integrals_series_1_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/800296713216000.0)*q[0] - 1.0/2988969984000.0) + 1.0/14529715200.0) - 1.0/95800320.0) + 1.0/907200.0) - 1.0/13440.0) + 1.0/360.0) - 1.0/24.0;
+    const double t1 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/114328101888000.0 - 1.0/33790305669120000.0*q[0]) - 1.0/498161664000.0) + 1.0/2905943040.0) - 1.0/23950080.0) + 1.0/302400.0) - 1.0/6720.0) + 1.0/360.0;
+    const double t2 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/1561112121913344000.0)*q[0] - 1.0/4827186524160000.0) + 1.0/19054683648000.0) - 1.0/99632332800.0) + 1.0/726485760.0) - 1.0/7983360.0) + 1.0/151200.0) - 1.0/6720.0;
+    const double t3 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/15205637551104000.0)*q[0] - 1.0/50812489728000.0) + 1.0/217945728000.0) - 1.0/1245404160.0) + 1.0/9979200.0) - 1.0/120960.0) + 1.0/2520.0) - 1.0/120.0;
+    const double t4 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/2172233935872000.0 - 1.0/709596419051520000.0*q[0]) - 1.0/8468748288000.0) + 1.0/43589145600.0) - 1.0/311351040.0) + 1.0/3326400.0) - 1.0/60480.0) + 1.0/2520.0;
+    const double t5 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(8.0/265165275375.0 - 8.0/21655164155625.0*q[0]) - 1.0/516891375.0) + 4.0/42567525.0) - 4.0/1216215.0) + 4.0/51975.0) - 1.0/945.0) + 2.0/315.0;
+    const double t6 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((73.0/84687482880000.0)*q[0] - 257.0/3586763980800.0) + 5461.0/1162377216000.0) - 1.0/4257792.0) + 31.0/3628800.0) - 17.0/80640.0) + 1.0/320.0) - 1.0/48.0;
+    const double t7 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(51739.0/18292496302080000.0 - 495161.0/15611121219133440000.0*q[0]) - 1139.0/5706215424000.0) + 15019.0/1394852659200.0) - 709.0/1676505600.0) + 163.0/14515200.0) - 107.0/604800.0) + 7.0/5760.0;
+    const double t8 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(58637.0/18292496302080000.0 - 276707.0/7805560609566720000.0*q[0]) - 139.0/603542016000.0) + 17747.0/1394852659200.0) - 433.0/838252800.0) + 209.0/14515200.0) - 37.0/151200.0) + 11.0/5760.0;
+    const double t9 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((95233.0/74933381851840512000.0)*q[0] - 5261.0/42682491371520000.0) + 11971.0/1255367393280000.0) - 1787.0/3138418483200.0) + 3361.0/134120448000.0) - 11.0/14515200.0) + 101.0/7257600.0) - 1.0/8640.0;
+    const double t10 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(73.0/254062448640000.0 - 1271.0/435219137018265600.0*q[0]) - 257.0/11358085939200.0) + 5461.0/3952082534400.0) - 1.0/15966720.0) + 31.0/15724800.0) - 17.0/443520.0) + 1.0/2880.0;
+    dQv[0] = 0;
+    dQv[1] = t0;
+    dQv[2] = t1;
+    dQv[3] = t2;
+    dQv[4] = t3;
+    dQv[5] = t4;
+    dQv[6] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/35905578804006912000.0)*q[0] - 1.0/101370917007360000.0) + 1.0/362038989312000.0) - 1.0/1693749657600.0) + 1.0/10897286400.0) - 1.0/103783680.0) + 1.0/1663200.0) - 1.0/60480.0;
+    dQv[7] = t0;
+    dQv[8] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((16.0/1856156927625.0)*q[0] - 1.0/1550674125.0) + 8.0/212837625.0) - 2.0/1216215.0) + 8.0/155925.0) - 1.0/945.0) + 4.0/315.0) - 1.0/15.0;
+    dQv[9] = t5;
+    dQv[10] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((4.0/288355606914375.0)*q[0] - 2.0/1637785524375.0) + 1.0/11785123350.0) - 1.0/222660900.0) + 2.0/11609325.0) - 1.0/225225.0) + 1.0/14850.0) - 1.0/2268.0;
+    dQv[11] = t6;
+    dQv[12] = t7;
+    dQv[13] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((7801.0/7493338185184051200.0)*q[0] - 176219.0/1784128139329536000.0) + 79333.0/10670622842880000.0) - 5381.0/12553673932800.0) + 2243.0/124540416000.0) - 571.0/1117670400.0) + 31.0/3628800.0) - 37.0/604800.0;
+    dQv[14] = t1;
+    dQv[15] = t5;
+    dQv[16] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((4.0/260893168160625.0)*q[0] - 2.0/1465387048125.0) + 1.0/10398638250.0) - 1.0/192972780.0) + 2.0/9823275.0) - 1.0/184275.0) + 1.0/11550.0) - 1.0/1620.0;
+    dQv[17] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(2.0/37270452594375.0 - 2.0/3573102085678125.0*q[0]) - 2.0/488462349375.0) + 1.0/4159455300.0) - 1.0/96486390.0) + 1.0/3274425.0) - 1.0/184275.0) + 1.0/23100.0;
+    dQv[18] = t8;
+    dQv[19] = t9;
+    dQv[20] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(900091.0/214095376719544320000.0 - 5063.0/124251781131878400000.0*q[0]) - 285139.0/821637958901760000.0) + 5567.0/251073478656000.0) - 2053.0/1961511552000.0) + 1013.0/29804544000.0) - 17.0/25401600.0) + 43.0/7257600.0;
+    dQv[21] = t3;
+    dQv[22] = t6;
+    dQv[23] = t8;
+    dQv[24] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((5347.0/4162965658435584000.0)*q[0] - 371369.0/2973546898882560000.0) + 8623.0/889218570240000.0) - 29.0/49816166400.0) + 7507.0/290594304000.0) - 59.0/74511360.0) + 1.0/67200.0) - 13.0/100800.0;
+    dQv[25] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((73.0/889218570240000.0)*q[0] - 257.0/34074257817600.0) + 5461.0/9880206336000.0) - 1.0/31933440.0) + 31.0/23587200.0) - 17.0/443520.0) + 1.0/1440.0) - 1.0/168.0;
+    dQv[26] = t10;
+    dQv[27] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((10891.0/117083409143500800000.0)*q[0] - 90691.0/9326124364677120000.0) + 16619.0/20371189063680000.0) - 12689.0/238519804723200.0) + 19111.0/7410154752000.0) - 13.0/149688000.0) + 17.0/9434880.0) - 23.0/1330560.0;
+    dQv[28] = t4;
+    dQv[29] = t7;
+    dQv[30] = t9;
+    dQv[31] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1004569.0/214095376719544320000.0 - 547843.0/12176674550924083200000.0*q[0]) - 645013.0/1643275917803520000.0) + 1601.0/62768369664000.0) - 439.0/356638464000.0) + 3683.0/89413632000.0) - 43.0/50803200.0) + 29.0/3628800.0;
+    dQv[32] = t10;
+    dQv[33] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((95233.0/936667273148006400000.0)*q[0] - 5261.0/490848650772480000.0) + 11971.0/13181357629440000.0) - 1787.0/29814975590400.0) + 3361.0/1140023808000.0) - 11.0/108864000.0) + 101.0/47174400.0) - 1.0/47520.0;
+    dQv[34] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(95233.0/267619220899430400000.0 - 80309.0/25290016374996172800000.0*q[0]) - 5261.0/163616216924160000.0) + 11971.0/5272543051776000.0) - 1787.0/14907487795200.0) + 3361.0/760015872000.0) - 11.0/108864000.0) + 101.0/94348800.0;
+    dQv[35] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/44460928512000.0)*q[0] - 1.0/186810624000.0) + 1.0/1037836800.0) - 1.0/7983360.0) + 1.0/90720.0) - 1.0/1680.0) + 1.0/60.0) - 1.0/6.0;
+    dQv[36] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/6351561216000.0 - 1.0/1689515283456000.0*q[0]) - 1.0/31135104000.0) + 1.0/207567360.0) - 1.0/1995840.0) + 1.0/30240.0) - 1.0/840.0) + 1.0/60.0;
+    dQv[37] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/70959641905152000.0)*q[0] - 1.0/241359326208000.0) + 1.0/1058593536000.0) - 1.0/6227020800.0) + 1.0/51891840.0) - 1.0/665280.0) + 1.0/15120.0) - 1.0/840.0;
+    dQv[38] = t0;
+    dQv[39] = t1;
+    dQv[40] = t2;
+}
+
+/*
+ * d/dsigma of the integrals array as a Taylor series to sigma^10: use for theta < 1.0.
+ * Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0,
+ * A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of
+ * sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values
+ * S_k, C_k. Taylor series to sigma^10: use for theta < 1.0 (the order that reaches the
+ * last bit there).
+ * (Eq. 18 in the bending chart, differentiated)
+ * inputs:
+ *   q[0]: sigma = theta^2 = tx^2 + ty^2
+ * outputs:
+ *   dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+ *   dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+ *   dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+ *   dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+ *   dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+ *   dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+ *   dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+ *   dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+ *   dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+ *   dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+ *   dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+ *   dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+ *   dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+ *   dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+ *   dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+ *   dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+ *   dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+ *   dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+ *   dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+ *   dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+ *   dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+ *   dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+ *   dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+ *   dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+ *   dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+ *   dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+ *   dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+ *   dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+ *   dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+ *   dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+ *   dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+ *   dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+ *   dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+ *   dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+ *   dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+ *   dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ */
+void ccdyn_bending_segment_integrals_series_2_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/112400072777760768000.0 - 1.0/56404400157567221760000.0*q[0]) - 1.0/270322445352960000.0) + 1.0/800296713216000.0) - 1.0/2988969984000.0) + 1.0/14529715200.0) - 1.0/95800320.0) + 1.0/907200.0) - 1.0/13440.0) + 1.0/360.0) - 1.0/24.0;
+    const double t1 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/3055238341868224512000000.0)*q[0] - 1.0/5640440015756722176000.0) + 1.0/12488896975306752000.0) - 1.0/33790305669120000.0) + 1.0/114328101888000.0) - 1.0/498161664000.0) + 1.0/2905943040.0) - 1.0/23950080.0) + 1.0/302400.0) - 1.0/6720.0) + 1.0/360.0;
+    const double t2 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/305523834186822451200000.0 - 1.0/177673860496336748544000000.0*q[0]) - 1.0/626715557306302464000.0) + 1.0/1561112121913344000.0) - 1.0/4827186524160000.0) + 1.0/19054683648000.0) - 1.0/99632332800.0) + 1.0/726485760.0) - 1.0/7983360.0) + 1.0/151200.0) - 1.0/6720.0;
+    const double t3 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/2585201673888497664000.0 - 1.0/1410110003939180544000000.0*q[0]) - 1.0/5676771352412160000.0) + 1.0/15205637551104000.0) - 1.0/50812489728000.0) + 1.0/217945728000.0) - 1.0/1245404160.0) + 1.0/9979200.0) - 1.0/120960.0) + 1.0/2520.0) - 1.0/120.0;
+    const double t4 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/82491435230442061824000000.0)*q[0] - 1.0/141011000393918054400000.0) + 1.0/287244630432055296000.0) - 1.0/709596419051520000.0) + 1.0/2172233935872000.0) - 1.0/8468748288000.0) + 1.0/43589145600.0) - 1.0/311351040.0) + 1.0/3326400.0) - 1.0/60480.0) + 1.0/2520.0;
+    const double t5 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((8.0/39334981551381140625.0)*q[0] - 2.0/67239284703215625.0) + 4.0/1095751306274625.0) - 8.0/21655164155625.0) + 8.0/265165275375.0) - 1.0/516891375.0) + 4.0/42567525.0) - 4.0/1216215.0) + 4.0/51975.0) - 1.0/945.0) + 2.0/315.0;
+    const double t6 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(60787.0/899200582222086144000.0 - 241.0/526651728828825600000.0*q[0]) - 1271.0/151380569397657600.0) + 73.0/84687482880000.0) - 257.0/3586763980800.0) + 5461.0/1162377216000.0) - 1.0/4257792.0) + 31.0/3628800.0) - 17.0/80640.0) + 1.0/320.0) - 1.0/48.0;
+    const double t7 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((128625323.0/9239040745809510924288000000.0)*q[0] - 17616077.0/8065829222532112711680000.0) + 24749.0/85638150687817728000.0) - 495161.0/15611121219133440000.0) + 51739.0/18292496302080000.0) - 1139.0/5706215424000.0) + 15019.0/1394852659200.0) - 709.0/1676505600.0) + 163.0/14515200.0) - 107.0/604800.0) + 7.0/5760.0;
+    const double t8 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((139810129.0/9239040745809510924288000000.0)*q[0] - 4823449.0/2016457305633028177920000.0) + 191479.0/599467054814724096000.0) - 276707.0/7805560609566720000.0) + 58637.0/18292496302080000.0) - 139.0/603542016000.0) + 17747.0/1394852659200.0) - 433.0/838252800.0) + 209.0/14515200.0) - 37.0/151200.0) + 11.0/5760.0;
+    const double t9 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(153231907.0/2032588964078092403343360000.0 - 2491513.0/5543424447485706554572800000.0*q[0]) - 80309.0/7493338185184051200000.0) + 95233.0/74933381851840512000.0) - 5261.0/42682491371520000.0) + 11971.0/1255367393280000.0) - 1787.0/3138418483200.0) + 3361.0/134120448000.0) - 11.0/14515200.0) + 101.0/7257600.0) - 1.0/8640.0;
+    const double t10 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((22369621.0/22327681802372984733696000000.0)*q[0] - 241.0/1421959667837829120000.0) + 60787.0/2497779395061350400000.0) - 1271.0/435219137018265600.0) + 73.0/254062448640000.0) - 257.0/11358085939200.0) + 5461.0/3952082534400.0) - 1.0/15966720.0) + 31.0/15724800.0) - 17.0/443520.0) + 1.0/2880.0;
+    dQv[0] = 0;
+    dQv[1] = t0;
+    dQv[2] = t1;
+    dQv[3] = t2;
+    dQv[4] = t3;
+    dQv[5] = t4;
+    dQv[6] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/8249143523044206182400000.0 - 1.0/5152541954393765707776000000.0*q[0]) - 1.0/15667888932657561600000.0) + 1.0/35905578804006912000.0) - 1.0/101370917007360000.0) + 1.0/362038989312000.0) - 1.0/1693749657600.0) + 1.0/10897286400.0) - 1.0/103783680.0) + 1.0/1663200.0) - 1.0/60480.0;
+    dQv[7] = t0;
+    dQv[8] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(8.0/9861761756471625.0 - 2.0/336196423516078125.0*q[0]) - 2.0/21655164155625.0) + 16.0/1856156927625.0) - 1.0/1550674125.0) + 8.0/212837625.0) - 2.0/1216215.0) + 8.0/155925.0) - 1.0/945.0) + 4.0/315.0) - 1.0/15.0;
+    dQv[9] = t5;
+    dQv[10] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/1026129953514290625.0 - 2.0/319400050197214861875.0*q[0]) - 1.0/7826795044818750.0) + 4.0/288355606914375.0) - 2.0/1637785524375.0) + 1.0/11785123350.0) - 1.0/222660900.0) + 2.0/11609325.0) - 1.0/225225.0) + 1.0/14850.0) - 1.0/2268.0;
+    dQv[11] = t6;
+    dQv[12] = t7;
+    dQv[13] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(324359509.0/5081472410195231008358400000.0 - 2811427.0/7293979536165403361280000000.0*q[0]) - 5722229.0/640145176391437516800000.0) + 7801.0/7493338185184051200.0) - 176219.0/1784128139329536000.0) + 79333.0/10670622842880000.0) - 5381.0/12553673932800.0) + 2243.0/124540416000.0) - 571.0/1117670400.0) + 31.0/3628800.0) - 37.0/604800.0;
+    dQv[14] = t1;
+    dQv[15] = t5;
+    dQv[16] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/944039557233147375.0 - 2.0/295740787219643390625.0*q[0]) - 1.0/7146204171356250.0) + 4.0/260893168160625.0) - 2.0/1465387048125.0) + 1.0/10398638250.0) - 1.0/192972780.0) + 2.0/9823275.0) - 1.0/184275.0) + 1.0/11550.0) - 1.0/1620.0;
+    dQv[17] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((2.0/9848874226903508671875.0)*q[0] - 2.0/59148157443928678125.0) + 1.0/209786568274032750.0) - 2.0/3573102085678125.0) + 2.0/37270452594375.0) - 2.0/488462349375.0) + 1.0/4159455300.0) - 1.0/96486390.0) + 1.0/3274425.0) - 1.0/184275.0) + 1.0/23100.0;
+    dQv[18] = t8;
+    dQv[19] = t9;
+    dQv[20] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((53989417.0/4434739557988565243658240000000.0)*q[0] - 164204591.0/76222086152928465125376000000.0) + 19253327.0/59432425850236619980800000.0) - 5063.0/124251781131878400000.0) + 900091.0/214095376719544320000.0) - 285139.0/821637958901760000.0) + 5567.0/251073478656000.0) - 2053.0/1961511552000.0) + 1013.0/29804544000.0) - 17.0/25401600.0) + 43.0/7257600.0;
+    dQv[21] = t3;
+    dQv[22] = t6;
+    dQv[23] = t8;
+    dQv[24] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(64312657.0/846912068365871834726400000.0 - 59519.0/131610267034323517440000000.0*q[0]) - 734003.0/67894185374849433600000.0) + 5347.0/4162965658435584000.0) - 371369.0/2973546898882560000.0) + 8623.0/889218570240000.0) - 29.0/49816166400.0) + 7507.0/290594304000.0) - 59.0/74511360.0) + 1.0/67200.0) - 13.0/100800.0;
+    dQv[25] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(60787.0/11240007277776076800000.0 - 241.0/7109798339189145600000.0*q[0]) - 1271.0/1740876548073062400.0) + 73.0/889218570240000.0) - 257.0/34074257817600.0) + 5461.0/9880206336000.0) - 1.0/31933440.0) + 31.0/23587200.0) - 17.0/443520.0) + 1.0/1440.0) - 1.0/168.0;
+    dQv[26] = t10;
+    dQv[27] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(710235451.0/147362699895661699242393600000.0 - 341443.0/12635746902357125234688000000.0*q[0]) - 6807677.0/9306726025998591590400000.0) + 10891.0/117083409143500800000.0) - 90691.0/9326124364677120000.0) + 16619.0/20371189063680000.0) - 12689.0/238519804723200.0) + 19111.0/7410154752000.0) - 13.0/149688000.0) + 17.0/9434880.0) - 23.0/1330560.0;
+    dQv[28] = t4;
+    dQv[29] = t7;
+    dQv[30] = t9;
+    dQv[31] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((58281697.0/4434739557988565243658240000000.0)*q[0] - 356756893.0/152444172305856930250752000000.0) + 66724387.0/188202681859082629939200000.0) - 547843.0/12176674550924083200000.0) + 1004569.0/214095376719544320000.0) - 645013.0/1643275917803520000.0) + 1601.0/62768369664000.0) - 439.0/356638464000.0) + 3683.0/89413632000.0) - 43.0/50803200.0) + 29.0/3628800.0;
+    dQv[32] = t10;
+    dQv[33] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(153231907.0/29472539979132339848478720000.0 - 2491513.0/85923078936028451595878400000.0*q[0]) - 80309.0/101160065499984691200000.0) + 95233.0/936667273148006400000.0) - 5261.0/490848650772480000.0) + 11971.0/13181357629440000.0) - 1787.0/29814975590400.0) + 3361.0/1140023808000.0) - 11.0/108864000.0) + 101.0/47174400.0) - 1.0/47520.0;
+    dQv[34] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((2954503.0/3851221195095332974755840000000.0)*q[0] - 2491513.0/17184615787205690319175680000.0) + 153231907.0/6549453328696075521884160000.0) - 80309.0/25290016374996172800000.0) + 95233.0/267619220899430400000.0) - 5261.0/163616216924160000.0) + 11971.0/5272543051776000.0) - 1787.0/14907487795200.0) + 3361.0/760015872000.0) - 11.0/108864000.0) + 101.0/94348800.0;
+    dQv[35] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/5109094217170944000.0 - 1.0/2350183339898634240000.0*q[0]) - 1.0/13516122267648000.0) + 1.0/44460928512000.0) - 1.0/186810624000.0) + 1.0/1037836800.0) - 1.0/7983360.0) + 1.0/90720.0) - 1.0/1680.0) + 1.0/60.0) - 1.0/6.0;
+    dQv[36] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/117509166994931712000000.0)*q[0] - 1.0/235018333989863424000.0) + 1.0/567677135241216000.0) - 1.0/1689515283456000.0) + 1.0/6351561216000.0) - 1.0/31135104000.0) + 1.0/207567360.0) - 1.0/1995840.0) + 1.0/30240.0) - 1.0/840.0) + 1.0/60.0;
+    dQv[37] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/11750916699493171200000.0 - 1.0/6345495017726312448000000.0*q[0]) - 1.0/26113148221095936000.0) + 1.0/70959641905152000.0) - 1.0/241359326208000.0) + 1.0/1058593536000.0) - 1.0/6227020800.0) + 1.0/51891840.0) - 1.0/665280.0) + 1.0/15120.0) - 1.0/840.0;
+    dQv[38] = t0;
+    dQv[39] = t1;
+    dQv[40] = t2;
+}
+
+/*
+ * d/dsigma of the integrals array as a Taylor series to sigma^14: use for theta < 2.0.
+ * Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0,
+ * A_1, B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of
+ * sin(theta x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values
+ * S_k, C_k. Taylor series to sigma^14: use for theta < 2.0 (the order that reaches the
+ * last bit there).
+ * (Eq. 18 in the bending chart, differentiated)
+ * inputs:
+ *   q[0]: sigma = theta^2 = tx^2 + ty^2
+ * outputs:
+ *   dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+ *   dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+ *   dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+ *   dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+ *   dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+ *   dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+ *   dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+ *   dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+ *   dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+ *   dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+ *   dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+ *   dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+ *   dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+ *   dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+ *   dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+ *   dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+ *   dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+ *   dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+ *   dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+ *   dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+ *   dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+ *   dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+ *   dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+ *   dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+ *   dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+ *   dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+ *   dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+ *   dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+ *   dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+ *   dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+ *   dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+ *   dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+ *   dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+ *   dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+ *   dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+ *   dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ */
+void ccdyn_bending_segment_integrals_series_3_derivative(const double *q, double *dQv)
+{
+    (void)q;
+    const double t0 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/18946632843727932759736320000000.0 - 1.0/17542055795579568677814534144000000.0*q[0]) - 1.0/23452949585516450807808000000.0) + 1.0/33607621760550469632000000.0) - 1.0/56404400157567221760000.0) + 1.0/112400072777760768000.0) - 1.0/270322445352960000.0) + 1.0/800296713216000.0) - 1.0/2988969984000.0) + 1.0/14529715200.0) - 1.0/95800320.0) + 1.0/907200.0) - 1.0/13440.0) + 1.0/360.0) - 1.0/24.0;
+    const double t1 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/1230136662665017253531744206848000000.0)*q[0] - 1.0/1253003985398540619843895296000000.0) + 1.0/1457433295671379443056640000000.0) - 1.0/1954412465459704233984000000.0) + 1.0/3055238341868224512000000.0) - 1.0/5640440015756722176000.0) + 1.0/12488896975306752000.0) - 1.0/33790305669120000.0) + 1.0/114328101888000.0) - 1.0/498161664000.0) + 1.0/2905943040.0) - 1.0/23950080.0) + 1.0/302400.0) - 1.0/6720.0) + 1.0/360.0;
+    const double t2 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/87866904476072660966553157632000000.0 - 1.0/91174834997524808202941041213440000000.0*q[0]) - 1.0/96384921953733893834145792000000.0) + 1.0/121452774639281620254720000000.0) - 1.0/177673860496336748544000000.0) + 1.0/305523834186822451200000.0) - 1.0/626715557306302464000.0) + 1.0/1561112121913344000.0) - 1.0/4827186524160000.0) + 1.0/19054683648000.0) - 1.0/99632332800.0) + 1.0/726485760.0) - 1.0/7983360.0) + 1.0/151200.0) - 1.0/6720.0;
+    const double t3 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/587345618155565915551825920000000.0 - 1.0/578887841254125766367879626752000000.0*q[0]) - 1.0/680135537979977073426432000000.0) + 1.0/907405787534862680064000000.0) - 1.0/1410110003939180544000000.0) + 1.0/2585201673888497664000.0) - 1.0/5676771352412160000.0) + 1.0/15205637551104000.0) - 1.0/50812489728000.0) + 1.0/217945728000.0) - 1.0/1245404160.0) + 1.0/9979200.0) - 1.0/120960.0) + 1.0/2520.0) - 1.0/120.0;
+    const double t4 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/43054783193275603873611047239680000000.0)*q[0] - 1.0/41349131518151840454848544768000000.0) + 1.0/45180432165812762734755840000000.0) - 1.0/56677961498331422785536000000.0) + 1.0/82491435230442061824000000.0) - 1.0/141011000393918054400000.0) + 1.0/287244630432055296000.0) - 1.0/709596419051520000.0) + 1.0/2172233935872000.0) - 1.0/8468748288000.0) + 1.0/43589145600.0) - 1.0/311351040.0) + 1.0/3326400.0) - 1.0/60480.0) + 1.0/2520.0;
+    const double t5 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((16.0/160391566132290675765317109375.0)*q[0] - 1.0/38509379623599201864421875.0) + 8.0/1346481805020951114140625.0) - 8.0/6756539523402622078125.0) + 8.0/39334981551381140625.0) - 2.0/67239284703215625.0) + 4.0/1095751306274625.0) - 8.0/21655164155625.0) + 8.0/265165275375.0) - 1.0/516891375.0) + 4.0/42567525.0) - 4.0/1216215.0) + 4.0/51975.0) - 1.0/945.0) + 2.0/315.0;
+    const double t6 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(49981.0/874880593072574095687680000000.0 - 16843009.0/77185045500550102182383950233600000.0*q[0]) - 617093.0/46905899171032901615616000000.0) + 22369621.0/8469120683658718347264000000.0) - 241.0/526651728828825600000.0) + 60787.0/899200582222086144000.0) - 1271.0/151380569397657600.0) + 73.0/84687482880000.0) - 257.0/3586763980800.0) + 5461.0/1162377216000.0) - 1.0/4257792.0) + 31.0/3628800.0) - 17.0/80640.0) + 1.0/320.0) - 1.0/48.0;
+    const double t7 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((133143986177.0/24799555119326747831199963210055680000000.0)*q[0] - 10379504299.0/7029352358085812877324252610560000000.0) + 233798623.0/652930116460777990489374720000000.0) - 57852469.0/762220861529284651253760000000.0) + 128625323.0/9239040745809510924288000000.0) - 17616077.0/8065829222532112711680000.0) + 24749.0/85638150687817728000.0) - 495161.0/15611121219133440000.0) + 51739.0/18292496302080000.0) - 1139.0/5706215424000.0) + 15019.0/1394852659200.0) - 709.0/1676505600.0) + 163.0/14515200.0) - 107.0/604800.0) + 7.0/5760.0;
+    const double t8 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((141733920751.0/24799555119326747831199963210055680000000.0)*q[0] - 693458261.0/439334522380363304832765788160000000.0) + 251117039.0/652930116460777990489374720000000.0) - 31240333.0/381110430764642325626880000000.0) + 139810129.0/9239040745809510924288000000.0) - 4823449.0/2016457305633028177920000.0) + 191479.0/599467054814724096000.0) - 276707.0/7805560609566720000.0) + 58637.0/18292496302080000.0) - 139.0/603542016000.0) + 17747.0/1394852659200.0) - 433.0/838252800.0) + 209.0/14515200.0) - 37.0/151200.0) + 11.0/5760.0;
+    const double t9 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(353618974043.0/8856983971188124225428558289305600000000.0 - 3415201591.0/24799555119326747831199963210055680000000.0*q[0]) - 9189797.0/897778910133569736922890240000000.0) + 2954503.0/1283740398365110991585280000000.0) - 2491513.0/5543424447485706554572800000.0) + 153231907.0/2032588964078092403343360000.0) - 80309.0/7493338185184051200000.0) + 95233.0/74933381851840512000.0) - 5261.0/42682491371520000.0) + 11971.0/1255367393280000.0) - 1787.0/3138418483200.0) + 3361.0/134120448000.0) - 11.0/14515200.0) + 101.0/7257600.0) - 1.0/8640.0;
+    const double t10 = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((5726623061.0/19116323737814368119883304974417920000000.0)*q[0] - 16843009.0/192962613751375255455959875584000000.0) + 49981.0/2220850736261149627514880000000.0) - 617093.0/121173572858501662507008000000.0) + 22369621.0/22327681802372984733696000000.0) - 241.0/1421959667837829120000.0) + 60787.0/2497779395061350400000.0) - 1271.0/435219137018265600.0) + 73.0/254062448640000.0) - 257.0/11358085939200.0) + 5461.0/3952082534400.0) - 1.0/15966720.0) + 31.0/15724800.0) - 17.0/443520.0) + 1.0/2880.0;
+    dQv[0] = 0;
+    dQv[1] = t0;
+    dQv[2] = t1;
+    dQv[3] = t2;
+    dQv[4] = t3;
+    dQv[5] = t4;
+    dQv[6] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/3075341656662543133829360517120000000.0 - 1.0/3373468894908417903508818524897280000000.0*q[0]) - 1.0/3180702424473218496526811136000000.0) + 1.0/3765036013817730227896320000000.0) - 1.0/5152541954393765707776000000.0) + 1.0/8249143523044206182400000.0) - 1.0/15667888932657561600000.0) + 1.0/35905578804006912000.0) - 1.0/101370917007360000.0) + 1.0/362038989312000.0) - 1.0/1693749657600.0) + 1.0/10897286400.0) - 1.0/103783680.0) + 1.0/1663200.0) - 1.0/60480.0;
+    dQv[7] = t0;
+    dQv[8] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(16.0/17504263465272364483828125.0 - 1.0/269565657365194413050953125.0*q[0]) - 4.0/20269618570207866234375.0) + 16.0/432684797065192546875.0) - 2.0/336196423516078125.0) + 8.0/9861761756471625.0) - 2.0/21655164155625.0) + 16.0/1856156927625.0) - 1.0/1550674125.0) + 8.0/212837625.0) - 2.0/1216215.0) + 8.0/155925.0) - 1.0/945.0) + 4.0/315.0) - 1.0/15.0;
+    dQv[9] = t5;
+    dQv[10] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/1478263282325259684472968750.0 - 4.0/1618496712789478637268199921875.0*q[0]) - 1.0/6128813733198811967812500.0) + 4.0/116362625125267380234375.0) - 2.0/319400050197214861875.0) + 1.0/1026129953514290625.0) - 1.0/7826795044818750.0) + 4.0/288355606914375.0) - 2.0/1637785524375.0) + 1.0/11785123350.0) - 1.0/222660900.0) + 2.0/11609325.0) - 1.0/225225.0) + 1.0/14850.0) - 1.0/2268.0;
+    dQv[11] = t6;
+    dQv[12] = t7;
+    dQv[13] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(156050478421.0/4428491985594062112714279144652800000000.0 - 4437835231.0/36245503635939092984061484691619840000000.0*q[0]) - 33912345941.0/3785035885123130010866905251840000000.0) + 705725473.0/353670479749588078181744640000000.0) - 2811427.0/7293979536165403361280000000.0) + 324359509.0/5081472410195231008358400000.0) - 5722229.0/640145176391437516800000.0) + 7801.0/7493338185184051200.0) - 176219.0/1784128139329536000.0) + 79333.0/10670622842880000.0) - 5381.0/12553673932800.0) + 2243.0/124540416000.0) - 571.0/1117670400.0) + 31.0/3628800.0) - 37.0/604800.0;
+    dQv[14] = t1;
+    dQv[15] = t5;
+    dQv[16] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/1388671568244940915717031250.0 - 4.0/1526011186344365572281445640625.0*q[0]) - 1.0/5733406395573082163437500.0) + 4.0/108337616495938595390625.0) - 2.0/295740787219643390625.0) + 1.0/944039557233147375.0) - 1.0/7146204171356250.0) + 4.0/260893168160625.0) - 2.0/1465387048125.0) + 1.0/10398638250.0) - 1.0/192972780.0) + 2.0/9823275.0) - 1.0/184275.0) + 1.0/11550.0) - 1.0/1620.0;
+    dQv[17] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((4.0/62920667913896853922288223671875.0)*q[0] - 4.0/218001598049195081754492234375.0) + 1.0/213641779729990910110312500.0) - 1.0/955567732595513693906250.0) + 2.0/9848874226903508671875.0) - 2.0/59148157443928678125.0) + 1.0/209786568274032750.0) - 2.0/3573102085678125.0) + 2.0/37270452594375.0) - 2.0/488462349375.0) + 1.0/4159455300.0) - 1.0/96486390.0) + 1.0/3274425.0) - 1.0/184275.0) + 1.0/23100.0;
+    dQv[18] = t8;
+    dQv[19] = t9;
+    dQv[20] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((754792135523.0/245019604578948268572255636515350118400000000.0)*q[0] - 78586293497.0/84141347726287180141571303748403200000000.0) + 1196595784357.0/4769145215255143813692300617318400000000.0) - 163232089.0/2755682488048873775832760320000000.0) + 53989417.0/4434739557988565243658240000000.0) - 164204591.0/76222086152928465125376000000.0) + 19253327.0/59432425850236619980800000.0) - 5063.0/124251781131878400000.0) + 900091.0/214095376719544320000.0) - 285139.0/821637958901760000.0) + 5567.0/251073478656000.0) - 2053.0/1961511552000.0) + 1013.0/29804544000.0) - 17.0/25401600.0) + 43.0/7257600.0;
+    dQv[21] = t3;
+    dQv[22] = t6;
+    dQv[23] = t8;
+    dQv[24] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(129769967.0/3237201743855308561925642649600000000.0 - 1276882169.0/9239049946415847231231358842961920000000.0*q[0]) - 324359509.0/31541965709359416757224210432000000.0) + 38966437.0/16841451416647051341987840000000.0) - 59519.0/131610267034323517440000000.0) + 64312657.0/846912068365871834726400000.0) - 734003.0/67894185374849433600000.0) + 5347.0/4162965658435584000.0) - 371369.0/2973546898882560000.0) + 8623.0/889218570240000.0) - 29.0/49816166400.0) + 7507.0/290594304000.0) - 59.0/74511360.0) + 1.0/67200.0) - 13.0/100800.0;
+    dQv[25] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(49981.0/14435529785697472578846720000000.0 - 16843009.0/1350738296259626788191719129088000000.0*q[0]) - 617093.0/727041437151009975042048000000.0) + 22369621.0/122802249913051416035328000000.0) - 241.0/7109798339189145600000.0) + 60787.0/11240007277776076800000.0) - 1271.0/1740876548073062400.0) + 73.0/889218570240000.0) - 257.0/34074257817600.0) + 5461.0/9880206336000.0) - 1.0/31933440.0) + 31.0/23587200.0) - 17.0/443520.0) + 1.0/1440.0) - 1.0/168.0;
+    dQv[26] = t10;
+    dQv[27] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(333575793277.0/163854203466980298170428328352153600000000.0 - 3231917069.0/483591324826871582708399282596085760000000.0*q[0]) - 389494583.0/708429176359944119680971571200000000.0) + 30480413.0/233422516634728131599951462400000.0) - 341443.0/12635746902357125234688000000.0) + 710235451.0/147362699895661699242393600000.0) - 6807677.0/9306726025998591590400000.0) + 10891.0/117083409143500800000.0) - 90691.0/9326124364677120000.0) + 16619.0/20371189063680000.0) - 12689.0/238519804723200.0) + 19111.0/7410154752000.0) - 13.0/149688000.0) + 17.0/9434880.0) - 23.0/1330560.0;
+    dQv[28] = t4;
+    dQv[29] = t7;
+    dQv[30] = t9;
+    dQv[31] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((800372959621.0/245019604578948268572255636515350118400000000.0)*q[0] - 167271564151.0/168282695452574360283142607496806400000000.0) + 159842129243.0/596143151906892976711537577164800000000.0) - 1051552603.0/16534094928293242654996561920000000.0) + 58281697.0/4434739557988565243658240000000.0) - 356756893.0/152444172305856930250752000000.0) + 66724387.0/188202681859082629939200000.0) - 547843.0/12176674550924083200000.0) + 1004569.0/214095376719544320000.0) - 645013.0/1643275917803520000.0) + 1601.0/62768369664000.0) - 439.0/356638464000.0) + 3683.0/89413632000.0) - 43.0/50803200.0) + 29.0/3628800.0;
+    dQv[32] = t10;
+    dQv[33] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(353618974043.0/163854203466980298170428328352153600000000.0 - 3415201591.0/483591324826871582708399282596085760000000.0*q[0]) - 9189797.0/15711130927337470396150579200000000.0) + 2954503.0/21181716573024331361157120000000.0) - 2491513.0/85923078936028451595878400000.0) + 153231907.0/29472539979132339848478720000.0) - 80309.0/101160065499984691200000.0) + 95233.0/936667273148006400000.0) - 5261.0/490848650772480000.0) + 11971.0/13181357629440000.0) - 1787.0/29814975590400.0) + 3361.0/1140023808000.0) - 11.0/108864000.0) + 101.0/47174400.0) - 1.0/47520.0;
+    dQv[34] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((64798545631.0/418575157822369958810936712380389785600000000.0)*q[0] - 3415201591.0/69084474975267368958342754656583680000000.0) + 353618974043.0/25208338994920045872373588977254400000000.0) - 9189797.0/2618521821222911732691763200000000.0) + 2954503.0/3851221195095332974755840000000.0) - 2491513.0/17184615787205690319175680000.0) + 153231907.0/6549453328696075521884160000.0) - 80309.0/25290016374996172800000.0) + 95233.0/267619220899430400000.0) - 5261.0/163616216924160000.0) + 11971.0/5272543051776000.0) - 1787.0/14907487795200.0) + 3361.0/760015872000.0) - 11.0/108864000.0) + 101.0/94348800.0;
+    dQv[35] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/631554428124264425324544000000.0 - 1.0/548189243611861521181704192000000.0*q[0]) - 1.0/837605342339873243136000000.0) + 1.0/1292600836944248832000000.0) - 1.0/2350183339898634240000.0) + 1.0/5109094217170944000.0) - 1.0/13516122267648000.0) + 1.0/44460928512000.0) - 1.0/186810624000.0) + 1.0/1037836800.0) - 1.0/7983360.0) + 1.0/90720.0) - 1.0/1680.0) + 1.0/60.0) - 1.0/6.0;
+    dQv[36] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*((1.0/36180490078382860397992476672000000.0)*q[0] - 1.0/39156374543704394370121728000000.0) + 1.0/48581109855712648101888000000.0) - 1.0/69800445194989436928000000.0) + 1.0/117509166994931712000000.0) - 1.0/235018333989863424000.0) + 1.0/567677135241216000.0) - 1.0/1689515283456000.0) + 1.0/6351561216000.0) - 1.0/31135104000.0) + 1.0/207567360.0) - 1.0/1995840.0) + 1.0/30240.0) - 1.0/840.0) + 1.0/60.0;
+    dQv[37] = q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(q[0]*(1.0/2584320719884490028428034048000000.0 - 1.0/2532634305486800227859473367040000000.0*q[0]) - 1.0/3012028811054184182317056000000.0) + 1.0/4048425821309387341824000000.0) - 1.0/6345495017726312448000000.0) + 1.0/11750916699493171200000.0) - 1.0/26113148221095936000.0) + 1.0/70959641905152000.0) - 1.0/241359326208000.0) + 1.0/1058593536000.0) - 1.0/6227020800.0) + 1.0/51891840.0) - 1.0/665280.0) + 1.0/15120.0) - 1.0/840.0;
+    dQv[38] = t0;
+    dQv[39] = t1;
+    dQv[40] = t2;
 }
 
 /*
@@ -10017,6 +11845,1484 @@ void ccdyn_bending_segment_actuation_derivatives(const double *q, const double *
     djacobian_dq[24] = 0;
     djacobian_dq[25] = 0;
     djacobian_dq[26] = 0;
+}
+
+/*
+ * Forward pass of the derivative recursion for one segment: the inertia force and the
+ * tip motion with their derivatives. Fuses bending_segment_inertia_derivatives,
+ * bending_segment_tip_motion_derivatives.
+ * (Eq. 18 (with Eq. 16 corrected), differentiated; Eqs. 36-38 differentiated, differentiated)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[0]: d/dsigma of Qv[0]
+ *   dQv[1]: d/dsigma of Qv[1]
+ *   dQv[2]: d/dsigma of Qv[2]
+ *   dQv[3]: d/dsigma of Qv[3]
+ *   dQv[4]: d/dsigma of Qv[4]
+ *   dQv[5]: d/dsigma of Qv[5]
+ *   dQv[6]: d/dsigma of Qv[6]
+ *   dQv[7]: d/dsigma of Qv[7]
+ *   dQv[8]: d/dsigma of Qv[8]
+ *   dQv[9]: d/dsigma of Qv[9]
+ *   dQv[10]: d/dsigma of Qv[10]
+ *   dQv[11]: d/dsigma of Qv[11]
+ *   dQv[12]: d/dsigma of Qv[12]
+ *   dQv[13]: d/dsigma of Qv[13]
+ *   dQv[14]: d/dsigma of Qv[14]
+ *   dQv[15]: d/dsigma of Qv[15]
+ *   dQv[16]: d/dsigma of Qv[16]
+ *   dQv[17]: d/dsigma of Qv[17]
+ *   dQv[18]: d/dsigma of Qv[18]
+ *   dQv[19]: d/dsigma of Qv[19]
+ *   dQv[20]: d/dsigma of Qv[20]
+ *   dQv[21]: d/dsigma of Qv[21]
+ *   dQv[22]: d/dsigma of Qv[22]
+ *   dQv[23]: d/dsigma of Qv[23]
+ *   dQv[24]: d/dsigma of Qv[24]
+ *   dQv[25]: d/dsigma of Qv[25]
+ *   dQv[26]: d/dsigma of Qv[26]
+ *   dQv[27]: d/dsigma of Qv[27]
+ *   dQv[28]: d/dsigma of Qv[28]
+ *   dQv[29]: d/dsigma of Qv[29]
+ *   dQv[30]: d/dsigma of Qv[30]
+ *   dQv[31]: d/dsigma of Qv[31]
+ *   dQv[32]: d/dsigma of Qv[32]
+ *   dQv[33]: d/dsigma of Qv[33]
+ *   dQv[34]: d/dsigma of Qv[34]
+ *   dQv[35]: d/dsigma of Qv[35]
+ *   dQv[36]: d/dsigma of Qv[36]
+ *   dQv[37]: d/dsigma of Qv[37]
+ *   dQv[38]: d/dsigma of Qv[38]
+ *   dQv[39]: d/dsigma of Qv[39]
+ *   dQv[40]: d/dsigma of Qv[40]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   dforce_dq[0]: d force[0] / d q[0]
+ *   dforce_dq[1]: d force[0] / d q[1]
+ *   dforce_dq[2]: d force[0] / d q[2]
+ *   dforce_dq[3]: d force[1] / d q[0]
+ *   dforce_dq[4]: d force[1] / d q[1]
+ *   dforce_dq[5]: d force[1] / d q[2]
+ *   dforce_dq[6]: d force[2] / d q[0]
+ *   dforce_dq[7]: d force[2] / d q[1]
+ *   dforce_dq[8]: d force[2] / d q[2]
+ *   dforce_dq[9]: d force[3] / d q[0]
+ *   dforce_dq[10]: d force[3] / d q[1]
+ *   dforce_dq[11]: d force[3] / d q[2]
+ *   dforce_dq[12]: d force[4] / d q[0]
+ *   dforce_dq[13]: d force[4] / d q[1]
+ *   dforce_dq[14]: d force[4] / d q[2]
+ *   dforce_dq[15]: d force[5] / d q[0]
+ *   dforce_dq[16]: d force[5] / d q[1]
+ *   dforce_dq[17]: d force[5] / d q[2]
+ *   dforce_dq[18]: d force[6] / d q[0]
+ *   dforce_dq[19]: d force[6] / d q[1]
+ *   dforce_dq[20]: d force[6] / d q[2]
+ *   dforce_dq[21]: d force[7] / d q[0]
+ *   dforce_dq[22]: d force[7] / d q[1]
+ *   dforce_dq[23]: d force[7] / d q[2]
+ *   dforce_dq[24]: d force[8] / d q[0]
+ *   dforce_dq[25]: d force[8] / d q[1]
+ *   dforce_dq[26]: d force[8] / d q[2]
+ *   dforce_dqd[0]: d force[0] / d qd[0]
+ *   dforce_dqd[1]: d force[0] / d qd[1]
+ *   dforce_dqd[2]: d force[0] / d qd[2]
+ *   dforce_dqd[3]: d force[1] / d qd[0]
+ *   dforce_dqd[4]: d force[1] / d qd[1]
+ *   dforce_dqd[5]: d force[1] / d qd[2]
+ *   dforce_dqd[6]: d force[2] / d qd[0]
+ *   dforce_dqd[7]: d force[2] / d qd[1]
+ *   dforce_dqd[8]: d force[2] / d qd[2]
+ *   dforce_dqd[9]: d force[3] / d qd[0]
+ *   dforce_dqd[10]: d force[3] / d qd[1]
+ *   dforce_dqd[11]: d force[3] / d qd[2]
+ *   dforce_dqd[12]: d force[4] / d qd[0]
+ *   dforce_dqd[13]: d force[4] / d qd[1]
+ *   dforce_dqd[14]: d force[4] / d qd[2]
+ *   dforce_dqd[15]: d force[5] / d qd[0]
+ *   dforce_dqd[16]: d force[5] / d qd[1]
+ *   dforce_dqd[17]: d force[5] / d qd[2]
+ *   dforce_dqd[18]: d force[6] / d qd[0]
+ *   dforce_dqd[19]: d force[6] / d qd[1]
+ *   dforce_dqd[20]: d force[6] / d qd[2]
+ *   dforce_dqd[21]: d force[7] / d qd[0]
+ *   dforce_dqd[22]: d force[7] / d qd[1]
+ *   dforce_dqd[23]: d force[7] / d qd[2]
+ *   dforce_dqd[24]: d force[8] / d qd[0]
+ *   dforce_dqd[25]: d force[8] / d qd[1]
+ *   dforce_dqd[26]: d force[8] / d qd[2]
+ *   dforce_dbase[0]: d force[0] / d base[0]
+ *   dforce_dbase[1]: d force[0] / d base[1]
+ *   dforce_dbase[2]: d force[0] / d base[2]
+ *   dforce_dbase[3]: d force[1] / d base[0]
+ *   dforce_dbase[4]: d force[1] / d base[1]
+ *   dforce_dbase[5]: d force[1] / d base[2]
+ *   dforce_dbase[6]: d force[2] / d base[0]
+ *   dforce_dbase[7]: d force[2] / d base[1]
+ *   dforce_dbase[8]: d force[2] / d base[2]
+ *   dforce_dbase[9]: d force[3] / d base[0]
+ *   dforce_dbase[10]: d force[3] / d base[1]
+ *   dforce_dbase[11]: d force[3] / d base[2]
+ *   dforce_dbase[12]: d force[4] / d base[0]
+ *   dforce_dbase[13]: d force[4] / d base[1]
+ *   dforce_dbase[14]: d force[4] / d base[2]
+ *   dforce_dbase[15]: d force[5] / d base[0]
+ *   dforce_dbase[16]: d force[5] / d base[1]
+ *   dforce_dbase[17]: d force[5] / d base[2]
+ *   dforce_dbase[18]: d force[6] / d base[0]
+ *   dforce_dbase[19]: d force[6] / d base[1]
+ *   dforce_dbase[20]: d force[6] / d base[2]
+ *   dforce_dbase[21]: d force[7] / d base[0]
+ *   dforce_dbase[22]: d force[7] / d base[1]
+ *   dforce_dbase[23]: d force[7] / d base[2]
+ *   dforce_dbase[24]: d force[8] / d base[0]
+ *   dforce_dbase[25]: d force[8] / d base[1]
+ *   dforce_dbase[26]: d force[8] / d base[2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ *   dmotion_dq[0]: d motion[0] / d q[0]
+ *   dmotion_dq[1]: d motion[0] / d q[1]
+ *   dmotion_dq[2]: d motion[0] / d q[2]
+ *   dmotion_dq[3]: d motion[1] / d q[0]
+ *   dmotion_dq[4]: d motion[1] / d q[1]
+ *   dmotion_dq[5]: d motion[1] / d q[2]
+ *   dmotion_dq[6]: d motion[2] / d q[0]
+ *   dmotion_dq[7]: d motion[2] / d q[1]
+ *   dmotion_dq[8]: d motion[2] / d q[2]
+ *   dmotion_dq[9]: d motion[3] / d q[0]
+ *   dmotion_dq[10]: d motion[3] / d q[1]
+ *   dmotion_dq[11]: d motion[3] / d q[2]
+ *   dmotion_dq[12]: d motion[4] / d q[0]
+ *   dmotion_dq[13]: d motion[4] / d q[1]
+ *   dmotion_dq[14]: d motion[4] / d q[2]
+ *   dmotion_dq[15]: d motion[5] / d q[0]
+ *   dmotion_dq[16]: d motion[5] / d q[1]
+ *   dmotion_dq[17]: d motion[5] / d q[2]
+ *   dmotion_dq[18]: d motion[6] / d q[0]
+ *   dmotion_dq[19]: d motion[6] / d q[1]
+ *   dmotion_dq[20]: d motion[6] / d q[2]
+ *   dmotion_dq[21]: d motion[7] / d q[0]
+ *   dmotion_dq[22]: d motion[7] / d q[1]
+ *   dmotion_dq[23]: d motion[7] / d q[2]
+ *   dmotion_dq[24]: d motion[8] / d q[0]
+ *   dmotion_dq[25]: d motion[8] / d q[1]
+ *   dmotion_dq[26]: d motion[8] / d q[2]
+ *   dmotion_dqd[0]: d motion[0] / d qd[0]
+ *   dmotion_dqd[1]: d motion[0] / d qd[1]
+ *   dmotion_dqd[2]: d motion[0] / d qd[2]
+ *   dmotion_dqd[3]: d motion[1] / d qd[0]
+ *   dmotion_dqd[4]: d motion[1] / d qd[1]
+ *   dmotion_dqd[5]: d motion[1] / d qd[2]
+ *   dmotion_dqd[6]: d motion[2] / d qd[0]
+ *   dmotion_dqd[7]: d motion[2] / d qd[1]
+ *   dmotion_dqd[8]: d motion[2] / d qd[2]
+ *   dmotion_dqd[9]: d motion[3] / d qd[0]
+ *   dmotion_dqd[10]: d motion[3] / d qd[1]
+ *   dmotion_dqd[11]: d motion[3] / d qd[2]
+ *   dmotion_dqd[12]: d motion[4] / d qd[0]
+ *   dmotion_dqd[13]: d motion[4] / d qd[1]
+ *   dmotion_dqd[14]: d motion[4] / d qd[2]
+ *   dmotion_dqd[15]: d motion[5] / d qd[0]
+ *   dmotion_dqd[16]: d motion[5] / d qd[1]
+ *   dmotion_dqd[17]: d motion[5] / d qd[2]
+ *   dmotion_dqd[18]: d motion[6] / d qd[0]
+ *   dmotion_dqd[19]: d motion[6] / d qd[1]
+ *   dmotion_dqd[20]: d motion[6] / d qd[2]
+ *   dmotion_dqd[21]: d motion[7] / d qd[0]
+ *   dmotion_dqd[22]: d motion[7] / d qd[1]
+ *   dmotion_dqd[23]: d motion[7] / d qd[2]
+ *   dmotion_dqd[24]: d motion[8] / d qd[0]
+ *   dmotion_dqd[25]: d motion[8] / d qd[1]
+ *   dmotion_dqd[26]: d motion[8] / d qd[2]
+ *   dmotion_dbase[0]: d motion[0] / d base[0]
+ *   dmotion_dbase[1]: d motion[0] / d base[1]
+ *   dmotion_dbase[2]: d motion[0] / d base[2]
+ *   dmotion_dbase[3]: d motion[1] / d base[0]
+ *   dmotion_dbase[4]: d motion[1] / d base[1]
+ *   dmotion_dbase[5]: d motion[1] / d base[2]
+ *   dmotion_dbase[6]: d motion[2] / d base[0]
+ *   dmotion_dbase[7]: d motion[2] / d base[1]
+ *   dmotion_dbase[8]: d motion[2] / d base[2]
+ *   dmotion_dbase[9]: d motion[3] / d base[0]
+ *   dmotion_dbase[10]: d motion[3] / d base[1]
+ *   dmotion_dbase[11]: d motion[3] / d base[2]
+ *   dmotion_dbase[12]: d motion[4] / d base[0]
+ *   dmotion_dbase[13]: d motion[4] / d base[1]
+ *   dmotion_dbase[14]: d motion[4] / d base[2]
+ *   dmotion_dbase[15]: d motion[5] / d base[0]
+ *   dmotion_dbase[16]: d motion[5] / d base[1]
+ *   dmotion_dbase[17]: d motion[5] / d base[2]
+ *   dmotion_dbase[18]: d motion[6] / d base[0]
+ *   dmotion_dbase[19]: d motion[6] / d base[1]
+ *   dmotion_dbase[20]: d motion[6] / d base[2]
+ *   dmotion_dbase[21]: d motion[7] / d base[0]
+ *   dmotion_dbase[22]: d motion[7] / d base[1]
+ *   dmotion_dbase[23]: d motion[7] / d base[2]
+ *   dmotion_dbase[24]: d motion[8] / d base[0]
+ *   dmotion_dbase[25]: d motion[8] / d base[1]
+ *   dmotion_dbase[26]: d motion[8] / d base[2]
+ */
+void ccdyn_bending_segment_forward_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)dQv;
+    (void)m;
+    const double t0 = base[0]*base[2];
+    const double t1 = q[2]*base[4];
+    const double t2 = 2*qd[2];
+    const double t3 = base[1]*t2 + t1;
+    const double t4 = q[2]*t0 + t3;
+    const double t5 = 2*qd[0];
+    const double t6 = t5*q[0];
+    const double t7 = 2*qd[1];
+    const double t8 = t7*q[1];
+    const double t9 = t6 + t8;
+    const double t10 = q[2]*t9;
+    const double t11 = 2*t10;
+    const double t12 = Qv[2]*base[1];
+    const double t13 = (t9*t9);
+    const double t14 = Qv[6]*t13;
+    const double t15 = q[2]*t14;
+    const double t16 = q[2]*qdd[0];
+    const double t17 = qdd[2]*q[0];
+    const double t18 = qd[2]*qd[0];
+    const double t19 = q[2]*base[5];
+    const double t20 = q[2]*qd[1];
+    const double t21 = base[2]*q[1];
+    const double t22 = -t21 + qd[0];
+    const double t23 = base[0]*q[1];
+    const double t24 = q[2]*t23;
+    const double t25 = base[1]*q[0];
+    const double t26 = q[2]*t25;
+    const double t27 = -t26;
+    const double t28 = t24 + t27;
+    const double t29 = qd[2]*q[1];
+    const double t30 = base[2]*q[0];
+    const double t31 = q[2]*t30;
+    const double t32 = t20 + t29 + t31;
+    const double t33 = qd[2]*t22 + base[1]*t28 - base[2]*t20 - base[2]*t32 + t16 + t17 + t18 - t19*q[1];
+    const double t34 = q[2]*qdd[1];
+    const double t35 = 2*t34;
+    const double t36 = q[0]*q[1];
+    const double t37 = t35*t36;
+    const double t38 = (qd[1]*qd[1]);
+    const double t39 = 2*t38;
+    const double t40 = q[2]*t39;
+    const double t41 = (q[0]*q[0]);
+    const double t42 = 2*t16;
+    const double t43 = qd[2]*q[0];
+    const double t44 = q[2]*qd[0];
+    const double t45 = 2*t44;
+    const double t46 = t45*q[0];
+    const double t47 = q[2]*t21;
+    const double t48 = -t47;
+    const double t49 = t43 + t44 + t48;
+    const double t50 = t49*t9;
+    const double t51 = -t10*t21 + t37 + t40*q[0] + t41*t42 + t43*t9 + t50 + qd[0]*(t10 + t46);
+    const double t52 = base[0]*t11;
+    const double t53 = q[2]*base[3];
+    const double t54 = base[0]*t2 + t53;
+    const double t55 = q[2]*base[1]*base[2] - t54;
+    const double t56 = qdd[2]*q[1];
+    const double t57 = qd[2]*qd[1];
+    const double t58 = t30 + qd[1];
+    const double t59 = qd[2]*t58 - base[0]*t28 + base[2]*t44 + base[2]*t49 + t19*q[0] + t34 + t56 + t57;
+    const double t60 = t36*t42;
+    const double t61 = (qd[0]*qd[0]);
+    const double t62 = 2*t61;
+    const double t63 = q[2]*t62;
+    const double t64 = (q[1]*q[1]);
+    const double t65 = 2*t20;
+    const double t66 = t65*q[1];
+    const double t67 = t32*t9;
+    const double t68 = t10*t30 + t29*t9 + t35*t64 + t60 + t63*q[1] + t67 + qd[1]*(t10 + t66);
+    const double t69 = Qv[3]*t13;
+    const double t70 = (base[0]*base[0]);
+    const double t71 = q[2]*t70;
+    const double t72 = -qdd[2];
+    const double t73 = (base[1]*base[1]);
+    const double t74 = q[2]*t73 + t72;
+    const double t75 = -t71 - t74;
+    const double t76 = t2*t9;
+    const double t77 = t35*q[1];
+    const double t78 = t40 + t76 + t77;
+    const double t79 = t42*q[0];
+    const double t80 = t63 + t79;
+    const double t81 = t78 + t80;
+    const double t82 = t28*t9;
+    const double t83 = t10*t23 - t10*t25 + t82;
+    const double t84 = base[0]*t20;
+    const double t85 = base[1]*t44;
+    const double t86 = t23 - t25;
+    const double t87 = qd[2]*t86 + base[0]*t32 - base[1]*t49 - t1*q[0] + t53*q[1] + t84 - t85;
+    const double t88 = Qv[24]*t13;
+    const double t89 = q[2]*t88 + Qv[21]*base[8] + Qv[22]*t75 + Qv[23]*t81 + Qv[25]*t87 + Qv[26]*t83;
+    const double t90 = q[2]*t89;
+    const double t91 = q[2]*q[1];
+    const double t92 = Qv[13]*t13;
+    const double t93 = Qv[7]*base[7] + Qv[8]*t55 - Qv[9]*t52 + Qv[11]*t59 + Qv[12]*t68 + t91*t92;
+    const double t94 = base[1]*t11;
+    const double t95 = q[2]*t92;
+    const double t96 = Qv[7]*base[6] + Qv[8]*t4 + Qv[9]*t94 + Qv[11]*t33 + Qv[12]*t51 + t95*q[0];
+    const double t97 = Qv[27]*t13;
+    const double t98 = Qv[21]*base[7] + Qv[22]*t55 - Qv[23]*t52 + Qv[25]*t59 + Qv[26]*t68 + t91*t97;
+    const double t99 = q[2]*t98;
+    const double t100 = q[2]*q[0];
+    const double t101 = Qv[21]*base[6] + Qv[22]*t4 + Qv[23]*t94 + Qv[25]*t33 + Qv[26]*t51 + t100*t97;
+    const double t102 = q[2]*t101;
+    const double t103 = Qv[17]*t13;
+    const double t104 = 2*q[2]*t103 + 2*Qv[14]*base[8] + 2*Qv[15]*t75 + 2*Qv[16]*t81 + 2*Qv[18]*t87 + 2*Qv[19]*t83;
+    const double t105 = Qv[34]*t13;
+    const double t106 = Qv[28]*base[7] + Qv[29]*t55 - Qv[30]*t52 + Qv[32]*t59 + Qv[33]*t68 + t105*t91;
+    const double t107 = 2*t106;
+    const double t108 = t107*t91;
+    const double t109 = Qv[28]*base[6] + Qv[29]*t4 + Qv[30]*t94 + Qv[32]*t33 + Qv[33]*t51 + t100*t105;
+    const double t110 = 2*t41;
+    const double t111 = t109*t110;
+    const double t112 = 2*t64;
+    const double t113 = t106*t112;
+    const double t114 = t109*q[0];
+    const double t115 = 2*t91;
+    const double t116 = Qv[10]*t13;
+    const double t117 = 4*Qv[2];
+    const double t118 = q[0]*qd[0];
+    const double t119 = 4*t118;
+    const double t120 = t10*t119;
+    const double t121 = q[2]*(base[2]*base[2]);
+    const double t122 = -t121 - t74;
+    const double t123 = t49*t5;
+    const double t124 = 4*q[2];
+    const double t125 = t124*t61;
+    const double t126 = 2*t18;
+    const double t127 = 4*q[0];
+    const double t128 = t127*t16;
+    const double t129 = 2*t21;
+    const double t130 = t123 + t125 + t126*q[0] + t128 - t129*t44 + t78;
+    const double t131 = dQv[0]*m[0];
+    const double t132 = dQv[1]*m[0];
+    const double t133 = dQv[2]*m[0];
+    const double t134 = t100*t13;
+    const double t135 = dQv[6]*m[0];
+    const double t136 = dQv[4]*m[0];
+    const double t137 = dQv[5]*m[0];
+    const double t138 = 2*base[6]*t131 + 2*t132*t4 + 2*t133*t94 + 2*t134*t135 + 2*t136*t33 + 2*t137*t51;
+    const double t139 = 4*t20;
+    const double t140 = base[2]*t2 + t19;
+    const double t141 = q[2]*base[0]*base[1] - t140;
+    const double t142 = t9*q[0];
+    const double t143 = Qv[6]*t139;
+    const double t144 = t35*q[0];
+    const double t145 = t20*t5;
+    const double t146 = base[2]*t11;
+    const double t147 = t49*t7;
+    const double t148 = -t129*t20 + t144 + t145 - t146 + t147 + t43*t7;
+    const double t149 = base[4] + t0;
+    const double t150 = 2*t9;
+    const double t151 = base[5]*q[1];
+    const double t152 = base[1]*t86 - base[2]*t58 - base[2]*qd[1] - t151 + qdd[0];
+    const double t153 = 2*qdd[1];
+    const double t154 = t153*q[1];
+    const double t155 = t154*q[0];
+    const double t156 = 2*qdd[0];
+    const double t157 = t119 + t8;
+    const double t158 = t22*t9;
+    const double t159 = t155 + t156*t41 + t157*qd[0] + t158 - t21*t9 + t39*q[0];
+    const double t160 = 4*t44;
+    const double t161 = base[0]*t160;
+    const double t162 = q[2]*base[0];
+    const double t163 = base[1]*t162 + t140;
+    const double t164 = q[1]*qd[0];
+    const double t165 = 4*t10;
+    const double t166 = Qv[6]*t165;
+    const double t167 = t42*q[1];
+    const double t168 = 2*t30;
+    const double t169 = t32*t5;
+    const double t170 = t126*q[1] + t145 + t146 + t167 + t168*t44 + t169;
+    const double t171 = t13*t91;
+    const double t172 = 2*base[7]*t131 + 2*t132*t55 - 2*t133*t52 + 2*t135*t171 + 2*t136*t59 + 2*t137*t68;
+    const double t173 = t9*q[1];
+    const double t174 = -t121 - t71 - t72;
+    const double t175 = t32*t7;
+    const double t176 = t124*t38;
+    const double t177 = 4*q[1];
+    const double t178 = t177*t34;
+    const double t179 = t168*t20 + t175 + t176 + t178 + t29*t7 + t76 + t80;
+    const double t180 = -base[3] + base[1]*base[2];
+    const double t181 = base[0]*t150;
+    const double t182 = base[5]*q[0];
+    const double t183 = -base[0]*t86 + base[2]*t22 + base[2]*qd[0] + t182 + qdd[1];
+    const double t184 = t156*q[0];
+    const double t185 = t184*q[1];
+    const double t186 = q[1]*qd[1];
+    const double t187 = 4*t186;
+    const double t188 = t187 + t6;
+    const double t189 = t58*t9;
+    const double t190 = t153*t64 + t185 + t188*qd[1] + t189 + t30*t9 + t62*q[1];
+    const double t191 = 4*t18 + t42;
+    const double t192 = t165*qd[0];
+    const double t193 = q[2]*base[0]*base[2] - t3;
+    const double t194 = 2*t23;
+    const double t195 = 2*t25;
+    const double t196 = t28*t5;
+    const double t197 = t194*t44 - t195*t44 + t196 - t94;
+    const double t198 = q[2]*t13;
+    const double t199 = m[0]*t198;
+    const double t200 = m[0]*t81;
+    const double t201 = 2*base[8]*t131 + 2*dQv[2]*t200 + 2*dQv[3]*t199 + 2*t132*t75 + 2*t136*t87 + 2*t137*t83;
+    const double t202 = t35 + 4*t57;
+    const double t203 = q[2]*base[1]*base[2] + t54;
+    const double t204 = t139*t9;
+    const double t205 = t28*t7;
+    const double t206 = t194*t20 - t195*t20 + t205 + t52;
+    const double t207 = -t70 - t73;
+    const double t208 = t154 + t184 + t39 + t62;
+    const double t209 = base[3]*q[1];
+    const double t210 = base[4]*q[0];
+    const double t211 = base[0]*t58 + base[0]*qd[1] - base[1]*t22 - base[1]*qd[0] + t209 - t210;
+    const double t212 = t86*t9;
+    const double t213 = t212 + t23*t9 - t25*t9;
+    const double t214 = Qv[23]*t191 + Qv[24]*t192 + Qv[25]*t193 + Qv[26]*t197;
+    const double t215 = Qv[13]*t165;
+    const double t216 = dQv[7]*m[0];
+    const double t217 = q[2]*t216;
+    const double t218 = dQv[21]*m[0];
+    const double t219 = base[8]*t218;
+    const double t220 = (q[2]*q[2]);
+    const double t221 = t181*t220;
+    const double t222 = dQv[9]*m[0];
+    const double t223 = dQv[8]*m[0];
+    const double t224 = q[2]*t223;
+    const double t225 = t13*t220;
+    const double t226 = m[0]*t225;
+    const double t227 = t226*q[1];
+    const double t228 = dQv[22]*m[0];
+    const double t229 = t228*t75;
+    const double t230 = dQv[23]*t200;
+    const double t231 = dQv[26]*m[0];
+    const double t232 = t231*t83;
+    const double t233 = dQv[11]*m[0];
+    const double t234 = q[2]*t233;
+    const double t235 = dQv[25]*m[0];
+    const double t236 = t235*t87;
+    const double t237 = dQv[12]*m[0];
+    const double t238 = q[2]*t237;
+    const double t239 = -2*base[7]*t217 - 2*dQv[13]*t227 + 2*dQv[24]*t227 + 2*t219*t91 + 2*t221*t222 - 2*t224*t55 + 2*t229*t91 + 2*t230*t91 + 2*t232*t91 - 2*t234*t59 + 2*t236*t91 - 2*t238*t68;
+    const double t240 = Qv[23]*t202 + Qv[24]*t204 + Qv[25]*t203 + Qv[26]*t206;
+    const double t241 = 4*Qv[9];
+    const double t242 = Qv[13]*t139;
+    const double t243 = Qv[22]*t207 + Qv[23]*t208 + Qv[25]*t211 + Qv[26]*t213 + t88;
+    const double t244 = base[1]*t150;
+    const double t245 = t220*t244;
+    const double t246 = t226*q[0];
+    const double t247 = 2*base[6]*t217 + 2*dQv[13]*t246 - 2*dQv[24]*t246 - 2*t100*t219 - 2*t100*t229 - 2*t100*t230 - 2*t100*t232 - 2*t100*t236 + 2*t222*t245 + 2*t224*t4 + 2*t234*t33 + 2*t238*t51;
+    const double t248 = base[1]*t139;
+    const double t249 = 2*t142;
+    const double t250 = base[0]*t220;
+    const double t251 = 2*t173;
+    const double t252 = dQv[23]*m[0];
+    const double t253 = 2*t218*(q[2]*base[7]*q[0] - base[6]*t91) + 2*t228*(t100*t55 - t4*t91) + 2*t231*(t100*t68 - t51*t91) + 2*t235*(t100*t59 - t33*t91) + 2*t252*(-base[1]*t220*t251 - t249*t250);
+    const double t254 = Qv[27]*t165;
+    const double t255 = -Qv[23]*t161 + Qv[25]*t163 + Qv[26]*t170 + t164*t254;
+    const double t256 = q[2]*t255;
+    const double t257 = 4*Qv[23];
+    const double t258 = q[2]*t97;
+    const double t259 = Qv[25]*t122 + Qv[26]*t130 + Qv[27]*t120 + t257*t85 + t258;
+    const double t260 = q[2]*t259;
+    const double t261 = Qv[27]*t139;
+    const double t262 = Qv[23]*t248 + Qv[25]*t141 + Qv[26]*t148 + t142*t261;
+    const double t263 = q[2]*t262;
+    const double t264 = Qv[25]*t174 + Qv[26]*t179 + t173*t261 - t257*t84 + t258;
+    const double t265 = Qv[22]*t180 - Qv[23]*t181 + Qv[25]*t183 + Qv[26]*t190 + t97*q[1];
+    const double t266 = q[2]*t265;
+    const double t267 = Qv[22]*t149 + Qv[23]*t244 + Qv[25]*t152 + Qv[26]*t159 + t97*q[0];
+    const double t268 = q[2]*t267;
+    const double t269 = q[2]*t218;
+    const double t270 = 2*t100;
+    const double t271 = m[0]*t270;
+    const double t272 = base[8]*dQv[14];
+    const double t273 = q[2]*t228;
+    const double t274 = base[7]*q[1];
+    const double t275 = q[2]*t110;
+    const double t276 = dQv[28]*m[0];
+    const double t277 = dQv[27]*m[0];
+    const double t278 = t225*q[0];
+    const double t279 = 2*t225;
+    const double t280 = dQv[17]*m[0]*t279;
+    const double t281 = dQv[15]*t75;
+    const double t282 = dQv[30]*m[0];
+    const double t283 = t55*q[1];
+    const double t284 = dQv[29]*m[0];
+    const double t285 = dQv[16]*t200;
+    const double t286 = (q[0]*q[0]*q[0]);
+    const double t287 = dQv[34]*m[0];
+    const double t288 = dQv[19]*t83;
+    const double t289 = q[2]*t235;
+    const double t290 = dQv[18]*t87;
+    const double t291 = q[2]*t231;
+    const double t292 = t59*q[1];
+    const double t293 = dQv[32]*m[0];
+    const double t294 = t68*q[1];
+    const double t295 = dQv[33]*m[0];
+    const double t296 = 2*base[6]*t269 + 2*t245*t252 + 2*t270*t285 + 2*t271*t272 + 2*t271*t281 + 2*t271*t288 + 2*t271*t290 + 2*t273*t4 + 2*t276*(base[6]*t275 + t270*t274) + 2*t277*t278 + 2*t280*q[0] + 2*t282*(4*base[1]*t220*t41*t9 - 4*t142*t220*t23) + 2*t284*(t270*t283 + t275*t4) + 2*t287*(t112*t278 + t279*t286) + 2*t289*t33 + 2*t291*t51 + 2*t293*(t270*t292 + t275*t33) + 2*t295*(t270*t294 + t275*t51);
+    const double t297 = Qv[16]*t191 + Qv[17]*t192 + Qv[18]*t193 + Qv[19]*t197;
+    const double t298 = Qv[34]*t165;
+    const double t299 = -Qv[30]*t161 + Qv[32]*t163 + Qv[33]*t170 + t164*t298;
+    const double t300 = t115*q[0];
+    const double t301 = 4*Qv[30];
+    const double t302 = q[2]*t105;
+    const double t303 = Qv[32]*t122 + Qv[33]*t130 + Qv[34]*t120 + t301*t85 + t302;
+    const double t304 = q[2]*t104;
+    const double t305 = Qv[16]*t202 + Qv[17]*t204 + Qv[18]*t203 + Qv[19]*t206;
+    const double t306 = Qv[34]*t139;
+    const double t307 = Qv[30]*t248 + Qv[32]*t141 + Qv[33]*t148 + t142*t306;
+    const double t308 = Qv[32]*t174 + Qv[33]*t179 + t173*t306 - t301*t84 + t302;
+    const double t309 = Qv[15]*t207 + Qv[16]*t208 + Qv[18]*t211 + Qv[19]*t213 + t103;
+    const double t310 = Qv[29]*t149 + Qv[30]*t244 + Qv[32]*t152 + Qv[33]*t159 + t105*q[0];
+    const double t311 = Qv[29]*t180 - Qv[30]*t181 + Qv[32]*t183 + Qv[33]*t190 + t105*q[1];
+    const double t312 = q[2]*t112;
+    const double t313 = m[0]*t115;
+    const double t314 = base[6]*q[0];
+    const double t315 = t225*q[1];
+    const double t316 = t64*t9;
+    const double t317 = t4*q[0];
+    const double t318 = (q[1]*q[1]*q[1]);
+    const double t319 = t33*q[0];
+    const double t320 = t51*q[0];
+    const double t321 = 2*base[7]*t269 + 2*t115*t285 - 2*t221*t252 + 2*t272*t313 + 2*t273*t55 + 2*t276*(base[7]*t312 + t115*t314) + 2*t277*t315 + 2*t280*q[1] + 2*t281*t313 + 2*t282*(4*base[1]*t220*t9*q[0]*q[1] - 4*t250*t316) + 2*t284*(t115*t317 + t312*t55) + 2*t287*(t110*t315 + t279*t318) + 2*t288*t313 + 2*t289*t59 + 2*t290*t313 + 2*t291*t68 + 2*t293*(t115*t319 + t312*t59) + 2*t295*(t115*t320 + t312*t68);
+    const double t322 = t124*q[1];
+    const double t323 = t11*t23;
+    const double t324 = t198*t41;
+    const double t325 = t198*t64;
+    const double t326 = 2*base[8]*t216 + 2*dQv[9]*t200 + 2*dQv[10]*t199 + 2*t218*(t274 + t314) + 2*t223*t75 + 2*t228*(t283 + t317) + 2*t231*(t294 + t320) + 2*t233*t87 + 2*t235*(t292 + t319) + 2*t237*t83 + 2*t252*(2*q[2]*base[1]*t9*q[0] - t323) + 2*t277*(t324 + t325);
+    const double t327 = Qv[4]*t2;
+    const double t328 = 6*t44*q[0];
+    const double t329 = 2*t47;
+    const double t330 = t329*q[0];
+    const double t331 = 2*t49;
+    const double t332 = t331*q[0];
+    const double t333 = t11 + t2*t41 + t328 - t330 + t332;
+    const double t334 = q[2]*base[2];
+    const double t335 = 2*Qv[4];
+    const double t336 = t334*t335;
+    const double t337 = t166*t36;
+    const double t338 = t139*q[0];
+    const double t339 = t45*q[1];
+    const double t340 = 2*t29;
+    const double t341 = t340*q[0];
+    const double t342 = t331*q[1];
+    const double t343 = -t112*t334 + t338 + t339 + t341 + t342;
+    const double t344 = 2*Qv[1];
+    const double t345 = base[1]*t344;
+    const double t346 = -t129 + 2*qd[0];
+    const double t347 = base[0]*t124;
+    const double t348 = t347*q[0];
+    const double t349 = t65*q[0];
+    const double t350 = t160*q[1];
+    const double t351 = 2*t32;
+    const double t352 = t351*q[0];
+    const double t353 = t110*t334 + t341 + t349 + t350 + t352;
+    const double t354 = 6*t20*q[1];
+    const double t355 = t351*q[1];
+    const double t356 = t11 + t2*t64 + t330 + t354 + t355;
+    const double t357 = t168 + t7;
+    const double t358 = q[2]*base[1];
+    const double t359 = 4*t43;
+    const double t360 = t160 + t359;
+    const double t361 = Qv[3]*t10;
+    const double t362 = 2*t24;
+    const double t363 = 2*t28;
+    const double t364 = t363*q[0];
+    const double t365 = -base[1]*t275 + t362*q[0] + t364;
+    const double t366 = 4*t29;
+    const double t367 = t139 + t366;
+    const double t368 = 2*t26;
+    const double t369 = t363*q[1];
+    const double t370 = t112*t162 - t368*q[1] + t369;
+    const double t371 = t119 + t187;
+    const double t372 = t194 - t195;
+    const double t373 = 2*Qv[25];
+    const double t374 = Qv[24]*t10;
+    const double t375 = Qv[23]*t360 + Qv[26]*t365 + t127*t374 - t358*t373;
+    const double t376 = 2*t334;
+    const double t377 = Qv[11]*t376;
+    const double t378 = t215*t36;
+    const double t379 = Qv[23]*t367 + Qv[26]*t370 + t162*t373 + t177*t374;
+    const double t380 = Qv[11]*t2;
+    const double t381 = Qv[23]*t371 + Qv[25]*t372;
+    const double t382 = 2*Qv[8];
+    const double t383 = base[1]*t322;
+    const double t384 = base[1]*t382;
+    const double t385 = Qv[25]*t376;
+    const double t386 = t254*t36;
+    const double t387 = -Qv[23]*t348 + Qv[26]*t353 + t385 + t386;
+    const double t388 = q[2]*t387;
+    const double t389 = Qv[25]*t2;
+    const double t390 = Qv[26]*t333 + t254*t41 + t257*t26 + t389;
+    const double t391 = q[2]*t390;
+    const double t392 = Qv[23]*t383 + Qv[26]*t343 - t385 + t386;
+    const double t393 = q[2]*t392;
+    const double t394 = Qv[26]*t356 - t24*t257 + t254*t64 + t389;
+    const double t395 = q[2]*t394;
+    const double t396 = 2*Qv[22];
+    const double t397 = Qv[25]*t357 + Qv[26]*t251 - base[0]*t396;
+    const double t398 = q[2]*t397;
+    const double t399 = base[1]*t396;
+    const double t400 = Qv[25]*t346 + Qv[26]*t249 + t399;
+    const double t401 = q[2]*t400;
+    const double t402 = 2*Qv[18];
+    const double t403 = Qv[17]*t10;
+    const double t404 = Qv[16]*t360 + Qv[19]*t365 + t127*t403 - t358*t402;
+    const double t405 = Qv[32]*t376;
+    const double t406 = t298*t36;
+    const double t407 = -Qv[30]*t348 + Qv[33]*t353 + t405 + t406;
+    const double t408 = Qv[32]*t2;
+    const double t409 = Qv[33]*t333 + t26*t301 + t298*t41 + t408;
+    const double t410 = Qv[16]*t367 + Qv[19]*t370 + t162*t402 + t177*t403;
+    const double t411 = Qv[30]*t383 + Qv[33]*t343 - t405 + t406;
+    const double t412 = Qv[33]*t356 - t24*t301 + t298*t64 + t408;
+    const double t413 = Qv[16]*t371 + Qv[18]*t372;
+    const double t414 = 2*Qv[29];
+    const double t415 = Qv[32]*t357 + Qv[33]*t251 - base[0]*t414;
+    const double t416 = Qv[32]*t346 + Qv[33]*t249 + base[1]*t414;
+    const double t417 = 2*Qv[11];
+    const double t418 = Qv[10]*t10;
+    const double t419 = q[2]*Qv[1];
+    const double t420 = base[2]*t419;
+    const double t421 = base[1]*t91;
+    const double t422 = t24 - t368;
+    const double t423 = Qv[1]*t2 + Qv[2]*t11;
+    const double t424 = Qv[5]*t11;
+    const double t425 = t424*q[1];
+    const double t426 = t340 + t65;
+    const double t427 = -2*t31 - t426;
+    const double t428 = -t27 - t362;
+    const double t429 = t162*q[0];
+    const double t430 = t424*q[0];
+    const double t431 = 2*t43 + t45;
+    const double t432 = -t329 + t431;
+    const double t433 = t31 + t426;
+    const double t434 = -t431 - t48;
+    const double t435 = t421 + t429;
+    const double t436 = Qv[8]*t2 + Qv[9]*t11;
+    const double t437 = Qv[26]*t11;
+    const double t438 = t437*q[1];
+    const double t439 = Qv[25]*t433 - t162*t396 + t438;
+    const double t440 = q[2]*Qv[8];
+    const double t441 = base[2]*t440;
+    const double t442 = t437*q[0];
+    const double t443 = -q[2]*t399 + Qv[25]*t434 - t442;
+    const double t444 = Qv[25]*t435;
+    const double t445 = Qv[12]*t11;
+    const double t446 = t445*q[0];
+    const double t447 = t445*q[1];
+    const double t448 = q[2]*Qv[22];
+    const double t449 = base[2]*t448;
+    const double t450 = Qv[25]*t421 + t449;
+    const double t451 = q[2]*t450;
+    const double t452 = Qv[22]*t2 + Qv[23]*t11;
+    const double t453 = Qv[25]*t428 - t452;
+    const double t454 = q[2]*t453;
+    const double t455 = Qv[25]*t429 + t449;
+    const double t456 = q[2]*t455;
+    const double t457 = Qv[25]*t422 + t452;
+    const double t458 = q[2]*t457;
+    const double t459 = Qv[25]*t432 + base[1]*t448 + t442;
+    const double t460 = q[2]*t459;
+    const double t461 = Qv[22]*t162 + Qv[25]*t427 - t438;
+    const double t462 = q[2]*t461;
+    const double t463 = q[2]*Qv[29];
+    const double t464 = base[2]*t463;
+    const double t465 = Qv[32]*t421 + t464;
+    const double t466 = Qv[29]*t2 + Qv[30]*t11;
+    const double t467 = Qv[32]*t428 - t466;
+    const double t468 = 2*Qv[15];
+    const double t469 = Qv[19]*t11;
+    const double t470 = Qv[18]*t433 - t162*t468 + t469*q[1];
+    const double t471 = Qv[32]*t429 + t464;
+    const double t472 = Qv[32]*t422 + t466;
+    const double t473 = Qv[18]*t434 - t358*t468 - t469*q[0];
+    const double t474 = Qv[18]*t435;
+    const double t475 = Qv[33]*t11;
+    const double t476 = Qv[32]*t432 + base[1]*t463 + t475*q[0];
+    const double t477 = Qv[29]*t162 + Qv[32]*t427 - t475*q[1];
+    const double t478 = Qv[35]*qd[1];
+    const double t479 = Qv[36]*t9;
+    const double t480 = t479*q[1];
+    const double t481 = t478 + t480;
+    const double t482 = t481*q[0];
+    const double t483 = (1.0/2.0)*Qv[35];
+    const double t484 = Qv[35]*qd[0];
+    const double t485 = t479*q[0];
+    const double t486 = t484 + t485;
+    const double t487 = t486*q[1];
+    const double t488 = Qv[38]*q[1];
+    const double t489 = Qv[38]*q[0];
+    const double t490 = t489*t5;
+    const double t491 = Qv[39]*t9;
+    const double t492 = -t41*t491 - t490;
+    const double t493 = (1.0/2.0)*q[0];
+    const double t494 = t492*t493;
+    const double t495 = t488*t7;
+    const double t496 = t491*t64;
+    const double t497 = -t495 - t496;
+    const double t498 = t493*t497;
+    const double t499 = t489*qd[1];
+    const double t500 = t488*qd[0];
+    const double t501 = t491*q[1];
+    const double t502 = -t499 - t500 - t501*q[0];
+    const double t503 = Qv[38]*t41;
+    const double t504 = t503 - 1;
+    const double t505 = -t504;
+    const double t506 = (1.0/2.0)*t505;
+    const double t507 = Qv[38]*t64;
+    const double t508 = t507 - 1;
+    const double t509 = -t508;
+    const double t510 = (1.0/2.0)*t509;
+    const double t511 = t482*t483 - t483*t487 + t488*t494 - t488*t498 + t502*t506 - t502*t510;
+    const double t512 = base[2] + t511;
+    const double t513 = Qv[35]*t512;
+    const double t514 = -t481;
+    const double t515 = Qv[35]*q[0];
+    const double t516 = (1.0/2.0)*t515;
+    const double t517 = -t486;
+    const double t518 = t502*q[1];
+    const double t519 = -t504 - t507;
+    const double t520 = -t41 - t64;
+    const double t521 = Qv[39]*t520*t9 - t490 - t495;
+    const double t522 = -1.0/2.0*Qv[38]*t514*q[0]*q[1] + t483*t518 - 1.0/2.0*t486*t519 + t492*t516 + t506*t517 + t516*t521;
+    const double t523 = base[1] - t522;
+    const double t524 = t488*t523;
+    const double t525 = t517*q[0];
+    const double t526 = (1.0/2.0)*t525;
+    const double t527 = Qv[35]*q[1];
+    const double t528 = (1.0/2.0)*t527;
+    const double t529 = t502*q[0];
+    const double t530 = (1.0/2.0)*t519;
+    const double t531 = -t481*t530 + t483*t529 - t488*t526 + t497*t528 + t510*t514 + t521*t528;
+    const double t532 = base[0] + t531;
+    const double t533 = t532*q[0];
+    const double t534 = Qv[35]*t532;
+    const double t535 = t523*q[1];
+    const double t536 = t478*t493;
+    const double t537 = (1.0/2.0)*q[1];
+    const double t538 = t484*t537;
+    const double t539 = (1.0/2.0)*t482 - 1.0/2.0*t487 + t536 - t538;
+    const double t540 = (1.0/2.0)*t9;
+    const double t541 = t286*t540;
+    const double t542 = t506*q[0];
+    const double t543 = (1.0/2.0)*Qv[38]*t318*t9*q[0] - t173*t542 - t488*t541 + (1.0/2.0)*t509*t9*q[0]*q[1];
+    const double t544 = Qv[40]*t9;
+    const double t545 = Qv[39]*t318;
+    const double t546 = Qv[35] + Qv[36]*t110;
+    const double t547 = 2*t489;
+    const double t548 = 2*Qv[39];
+    const double t549 = -t286*t548 - t547;
+    const double t550 = t493*t549;
+    const double t551 = Qv[39]*t110;
+    const double t552 = -t488 - t551*q[1];
+    const double t553 = Qv[36]*t41*t527 + t488*t550 + t503*t545 + t506*t552 - t510*t552 - t528*t546;
+    const double t554 = Qv[36]*t64;
+    const double t555 = Qv[39]*t286;
+    const double t556 = Qv[35] + Qv[36]*t112;
+    const double t557 = 2*t488;
+    const double t558 = -t318*t548 - t557;
+    const double t559 = t488*t493;
+    const double t560 = Qv[39]*t112;
+    const double t561 = -t489 - t560*q[0];
+    const double t562 = (1.0/2.0)*Qv[35]*t556*q[0] + (1.0/2.0)*t505*t561 - t507*t555 - t510*t561 - t515*t554 - t558*t559;
+    const double t563 = t164*t503;
+    const double t564 = q[0]*qd[1];
+    const double t565 = t507*t564;
+    const double t566 = -t164 - t564;
+    const double t567 = t497*t537;
+    const double t568 = (1.0/2.0)*t41;
+    const double t569 = (1.0/2.0)*t492*q[0]*q[1] - t502*t568 + (1.0/2.0)*t502*t64 + (1.0/2.0)*t505*t566 - t510*t566 - t563 + t565 - t567*q[0];
+    const double t570 = Qv[36]*q[1];
+    const double t571 = t484*q[0];
+    const double t572 = t545*qd[0];
+    const double t573 = Qv[36]*t6;
+    const double t574 = t479 + t573;
+    const double t575 = (1.0/2.0)*t488;
+    const double t576 = Qv[39]*t41;
+    const double t577 = Qv[38]*t5;
+    const double t578 = t491*q[0];
+    const double t579 = t577 + 2*t578;
+    const double t580 = -t5*t576 - t579;
+    const double t581 = t493*t580;
+    const double t582 = Qv[39]*t6;
+    const double t583 = Qv[38]*qd[1] + t501;
+    const double t584 = -t582*q[1] - t583;
+    const double t585 = t481*t483 + t488*t581 - t489*t502 + t489*t572 + t492*t575 - t497*t575 + t506*t584 - t510*t584 - t528*t574 + t570*t571;
+    const double t586 = t478*q[0];
+    const double t587 = t570*t586;
+    const double t588 = t488*t555*qd[1];
+    const double t589 = t483*t486;
+    const double t590 = Qv[36]*t8 + t479;
+    const double t591 = (1.0/2.0)*t489;
+    const double t592 = t497*t591;
+    const double t593 = t64*t7;
+    const double t594 = Qv[38]*t7;
+    const double t595 = 2*t501 + t594;
+    const double t596 = -Qv[39]*t593 - t595;
+    const double t597 = t559*t596;
+    const double t598 = Qv[39]*t8;
+    const double t599 = Qv[38]*qd[0] + t578;
+    const double t600 = -t598*q[0] - t599;
+    const double t601 = t510*t600;
+    const double t602 = (1.0/2.0)*Qv[38]*t492*q[0] + Qv[38]*t502*q[1] + (1.0/2.0)*Qv[35]*t590*q[0] + (1.0/2.0)*t505*t600 - t587 - t588 - t589 - t592 - t597 - t601;
+    const double t603 = base[5] + base[0]*t523 - base[1]*t532 + t479*t539 + t491*t569 + t543*t544 + t553*qdd[0] + t562*qdd[1] + t585*qd[0] + t602*qd[1];
+    const double t604 = Qv[35]*t603;
+    const double t605 = t483*t9;
+    const double t606 = t483*t64;
+    const double t607 = t142*t483;
+    const double t608 = t142*t606 + t286*t605 - t520*t607;
+    const double t609 = (1.0/2.0)*t507;
+    const double t610 = t142*t609;
+    const double t611 = t142*t506 - t610;
+    const double t612 = t142*t530 + t611;
+    const double t613 = Qv[37]*t9;
+    const double t614 = t505*q[0];
+    const double t615 = -t556;
+    const double t616 = t488*t615;
+    const double t617 = t519*t570;
+    const double t618 = t617*q[0];
+    const double t619 = 2*Qv[39]*t520*q[1] - t557;
+    const double t620 = t493*t616 - t516*t619 + t527*t555 - t528*t561 + t570*t614 + t618;
+    const double t621 = t503*t64;
+    const double t622 = Qv[36]*t621;
+    const double t623 = -t546;
+    const double t624 = 2*Qv[39]*t520*q[0] - t547;
+    const double t625 = -t506*t623 - t516*t549 - t516*t624 + (1.0/2.0)*t519*t546 - t528*t552 - t622;
+    const double t626 = t41*t484;
+    const double t627 = -t9;
+    const double t628 = t514*q[1];
+    const double t629 = (1.0/2.0)*t520;
+    const double t630 = t486*t629 + t493*t628 - t516*t627 + t517*t568 - t528*t566 + t626;
+    const double t631 = t506*qd[0];
+    const double t632 = -t493*t521 - t494 - 1.0/2.0*t518 + (1.0/2.0)*t519*qd[0] - t564*t575 + t631;
+    const double t633 = t505*t564;
+    const double t634 = t519*t564;
+    const double t635 = -t590;
+    const double t636 = t483*t502;
+    const double t637 = -t636;
+    const double t638 = Qv[35]*t600;
+    const double t639 = 2*Qv[39]*t520*qd[1] - t595;
+    const double t640 = Qv[35]*t639;
+    const double t641 = Qv[36]*t633 + Qv[36]*t634 + t478*t555 - t486*t488 - t493*t640 + t514*t591 - t537*t638 + t559*t635 + t637;
+    const double t642 = t118*t507;
+    const double t643 = Qv[36]*t642;
+    const double t644 = t486*t489;
+    const double t645 = t483*t492;
+    const double t646 = -t574;
+    const double t647 = t506*t646;
+    const double t648 = Qv[35]*t584;
+    const double t649 = t537*t648;
+    const double t650 = Qv[35]*t580;
+    const double t651 = t493*t650;
+    const double t652 = t483*t521;
+    const double t653 = 2*Qv[39]*t520*qd[0] - t579;
+    const double t654 = Qv[35]*t653;
+    const double t655 = t493*t654;
+    const double t656 = (1.0/2.0)*Qv[38]*t514*q[1] + Qv[38]*t517*q[0] + (1.0/2.0)*t519*t574 - t643 - t644 - t645 - t647 - t649 - t651 - t652 - t655;
+    const double t657 = base[4] - base[0]*t512 + base[2]*t532 + t479*t632 + t491*t630 + t544*t608 + t612*t613 + t620*qdd[1] + t625*qdd[0] + t641*qd[1] + t656*qd[0];
+    const double t658 = t488*t657;
+    const double t659 = t41*t483;
+    const double t660 = (1.0/2.0)*Qv[35]*t520*t9*q[1] - t173*t659 - t318*t605;
+    const double t661 = (1.0/2.0)*t503;
+    const double t662 = t173*t661;
+    const double t663 = t173*t510;
+    const double t664 = -t173*t530 + t662 - t663;
+    const double t665 = t509*t570;
+    const double t666 = (1.0/2.0)*Qv[35]*t552*q[0] + (1.0/2.0)*Qv[35]*t624*q[1] - t515*t545 - t559*t623 - t618 - t665*q[0];
+    const double t667 = t510*t615 + t516*t561 + t528*t558 + t528*t619 - t530*t556 + t622;
+    const double t668 = t478*t64;
+    const double t669 = (1.0/2.0)*t64;
+    const double t670 = (1.0/2.0)*Qv[35]*t566*q[0] + (1.0/2.0)*Qv[35]*t627*q[1] - t481*t629 - t514*t669 - t525*t537 - t668;
+    const double t671 = -t510*qd[1] + t567;
+    const double t672 = t118*t575 + t521*t537 + (1.0/2.0)*t529 - t530*qd[1] + t671;
+    const double t673 = t484*t545;
+    const double t674 = t164*t509;
+    const double t675 = Qv[36]*t674;
+    const double t676 = t164*t519;
+    const double t677 = Qv[36]*t676;
+    const double t678 = t517*t575;
+    const double t679 = t488*t646;
+    const double t680 = t493*t679;
+    const double t681 = Qv[38]*t481*q[0] + (1.0/2.0)*Qv[35]*t584*q[0] + (1.0/2.0)*Qv[35]*t653*q[1] - t637 - t673 - t675 - t677 - t678 - t680;
+    const double t682 = t186*t503;
+    const double t683 = t489*t517;
+    const double t684 = t488*t514;
+    const double t685 = Qv[35]*t596;
+    const double t686 = Qv[36]*t682 + t481*t488 + t483*t497 + t493*t638 + t510*t635 - t530*t590 + t537*t640 + t537*t685 + t652 - 1.0/2.0*t683 - t684;
+    const double t687 = base[3] + base[1]*t512 - base[2]*t523 + t479*t672 + t491*t670 + t544*t660 + t613*t664 + t666*qdd[0] + t667*qdd[1] + t681*qd[0] + t686*qd[1];
+    const double t688 = t687*q[0];
+    const double t689 = t657*q[1];
+    const double t690 = Qv[35]*t687;
+    const double t691 = Qv[36]*q[0];
+    const double t692 = Qv[38]*q[2];
+    const double t693 = base[0]*t692;
+    const double t694 = Qv[36]*t65;
+    const double t695 = t693 + t694;
+    const double t696 = base[1]*t692;
+    const double t697 = 2*q[2]*Qv[36]*qd[0] - t696;
+    const double t698 = Qv[37]*t13;
+    const double t699 = Qv[38]*t23 - Qv[38]*t25 + t479;
+    const double t700 = Qv[35]*base[0];
+    const double t701 = q[2]*t700;
+    const double t702 = -t701;
+    const double t703 = t30*t692;
+    const double t704 = Qv[39]*t10;
+    const double t705 = Qv[38]*t20 + Qv[38]*t29 + t702 + t703 + t704*q[1];
+    const double t706 = Qv[35]*base[1];
+    const double t707 = q[2]*t706;
+    const double t708 = -t21*t692;
+    const double t709 = Qv[38]*t43 + Qv[38]*t44 + t704*q[0] + t707 + t708;
+    const double t710 = Qv[39]*t82 + q[2]*t698 + qdd[2]*Qv[35] + qd[2]*t479 + qd[2]*t699 + base[8] + base[0]*t705 - base[1]*t709 - t1*t489 + t35*t570 + t42*t691 + t488*t53 + t695*qd[1] + t697*qd[0];
+    const double t711 = Qv[35]*t710;
+    const double t712 = q[2]*t560 + t692;
+    const double t713 = base[2]*t692;
+    const double t714 = Qv[39]*t339;
+    const double t715 = t713 + t714;
+    const double t716 = Qv[36]*t10;
+    const double t717 = Qv[40]*t13;
+    const double t718 = Qv[38]*qd[2];
+    const double t719 = t704 + t718;
+    const double t720 = Qv[39]*t66 + t719;
+    const double t721 = Qv[38]*t30 + t583 - t700;
+    const double t722 = qd[2]*Qv[35];
+    const double t723 = t23*t692;
+    const double t724 = -t25*t692;
+    const double t725 = t716 + t722 + t723 + t724;
+    const double t726 = Qv[38]*t56 + Qv[39]*t60 + Qv[39]*t67 + qd[2]*t721 - Qv[35]*t53 + base[7] - base[0]*t716 - base[0]*t725 + base[2]*t709 + t19*t489 + t712*qdd[1] + t715*qd[0] + t717*t91 + t720*qd[1];
+    const double t727 = t488*t726;
+    const double t728 = q[2]*t551 + t692;
+    const double t729 = 2*Qv[39]*q[2]*q[0]*qd[1] - t713;
+    const double t730 = Qv[39]*t46 + t719;
+    const double t731 = -Qv[38]*t21 + t599 + t706;
+    const double t732 = Qv[38]*t17 + Qv[39]*t37 + Qv[39]*t50 + qd[2]*t731 + Qv[35]*t1 + base[6] + base[1]*t716 + base[1]*t725 - base[2]*t705 + t100*t717 - t19*t488 + t728*qdd[0] + t729*qd[1] + t730*qd[0];
+    const double t733 = t732*q[0];
+    const double t734 = t726*q[1];
+    const double t735 = Qv[35]*t732;
+    const double t736 = t488*q[0];
+    const double t737 = dQv[38]*(-t41*t532 + t505*t670 - t515*t569 - t535*q[0] - t630*t736) + dQv[39]*(t505*t660 - t515*t543 - t608*t736) + dQv[35]*(t505*t672 - t512*q[0] - t515*t539 - t632*t736) + dQv[36]*(t505*t664 - t612*t736);
+    const double t738 = dQv[38]*(t509*t630 - t523*t64 - t527*t569 - t533*q[1] - t670*t736) + dQv[39]*(t509*t608 - t527*t543 - t660*t736) + dQv[35]*(t509*t632 - t512*q[1] - t527*t539 - t672*t736) + dQv[36]*(t509*t612 - t664*t736);
+    const double t739 = t519*t543;
+    const double t740 = 2*dQv[38]*(t512*t520 + t515*t670 + t519*t569 + t527*t630) + 2*dQv[39]*(t515*t660 + t527*t608 + t739) + 2*dQv[35]*(t515*t672 + t519*t539 + t527*t632 + t533 + t535) + 2*dQv[36]*(t515*t664 + t527*t612);
+    const double t741 = t318*t484;
+    const double t742 = t251*t515;
+    const double t743 = t483*t561;
+    const double t744 = Qv[38] + t560;
+    const double t745 = -t744;
+    const double t746 = t515*t560;
+    const double t747 = 2*t691;
+    const double t748 = t507*t747 - t746;
+    const double t749 = t489*t556 + t516*t745 + t743 + t748;
+    const double t750 = Qv[40]*t5;
+    const double t751 = t142*t557;
+    const double t752 = Qv[37]*t5;
+    const double t753 = -t493*t501;
+    const double t754 = t493*t584 + (1.0/2.0)*t499 + t537*t653 - t572 + t753;
+    const double t755 = 6*Qv[36]*t488;
+    const double t756 = Qv[39]*t5;
+    const double t757 = t515*q[1];
+    const double t758 = Qv[38]*t481;
+    const double t759 = 8*Qv[39];
+    const double t760 = 2*t491;
+    const double t761 = -t118*t759 - t760;
+    const double t762 = t483*t552;
+    const double t763 = 2*Qv[38];
+    const double t764 = -2*Qv[39]*t520 + t763;
+    const double t765 = -4*t576 - t764;
+    const double t766 = t527*t551;
+    const double t767 = 4*t503;
+    const double t768 = -t570*t767 + t617;
+    const double t769 = -Qv[35]*t545 + (1.0/2.0)*Qv[35]*t765*q[1] - t575*t623 - t665 + t762 - t766 - t768;
+    const double t770 = t484*q[1];
+    const double t771 = -t483*t566;
+    const double t772 = Qv[36]*t520;
+    const double t773 = t537*q[0];
+    const double t774 = Qv[36]*t318*qd[0] - t164*t772 + t481*q[0] - t517*t537 - t536 - t646*t773 - t770 - t771;
+    const double t775 = Qv[36]*t5;
+    const double t776 = Qv[36]*qd[0];
+    const double t777 = 4*t507;
+    const double t778 = Qv[39]*t64;
+    const double t779 = 4*Qv[39];
+    const double t780 = -t164*t779 - t564*t779;
+    const double t781 = t491 + t582;
+    const double t782 = -t598 - t781;
+    const double t783 = -1.0/2.0*Qv[38]*t517 - 3*t484*t778 + t489*t590 + t495*t691 - t509*t776 + t516*t782 - t519*t776 + t528*t780 - t591*t646 + (1.0/2.0)*t638 + (1.0/2.0)*t654 + t776*t777;
+    const double t784 = base[1]*t585 - base[2]*t656 + t479*t754 + t491*t774 + t544*(Qv[35]*t520*q[1]*qd[0] - t626*q[1] - t741 - t742) + t613*(t563 - t674 - t676 + t751) + t660*t750 + t664*t752 + t670*t756 + t672*t775 + t749*qdd[1] + t769*qdd[0] + t783*qd[1] + qd[0]*(t118*t755 + t528*t761 + t648 - t679 - t756*t757 + t758);
+    const double t785 = t164*t691 + t478 + (1.0/2.0)*t480 - t537*t574;
+    const double t786 = t614*q[1];
+    const double t787 = t548*t786;
+    const double t788 = t509*q[1];
+    const double t789 = t788*q[0];
+    const double t790 = -6*t576 - t763;
+    const double t791 = -t489*t552 + t545*t547 + t548*t789 + t549*t575 + t559*t790 - t787;
+    const double t792 = Qv[35]*Qv[36];
+    const double t793 = 3*Qv[39];
+    const double t794 = t621*t793;
+    const double t795 = (1.0/2.0)*Qv[35]*t556 - t489*t561 + (1.0/2.0)*t505*t745 - t510*t745 - t558*t575 - t64*t792 - t794;
+    const double t796 = t756*q[1];
+    const double t797 = -Qv[38]*t502;
+    const double t798 = Qv[38]*t64*qd[1] + Qv[39]*t318*q[0]*qd[0] - t488*t6 - t489*t566 + (1.0/2.0)*t492*q[1] - t506*qd[1] - t529 - t568*t584 + (1.0/2.0)*t580*q[0]*q[1] + (1.0/2.0)*t584*t64 - t671;
+    const double t799 = 3*Qv[38]*Qv[39]*t64*q[0]*qd[0] + (1.0/2.0)*Qv[38]*t492 - 1.0/2.0*Qv[38]*t497 + (1.0/2.0)*Qv[38]*t580*q[0] + Qv[38]*t584*q[1] + Qv[35]*Qv[36]*q[0]*qd[0] + (1.0/2.0)*Qv[35]*t590 - t478*t570 - t483*t574 - t489*t600 + (1.0/2.0)*t505*t782 - t510*t782 - t575*t596 - t682*t793;
+    const double t800 = base[0]*t656 - base[1]*t681 + t479*t785 + t491*t798 + t539*t775 + t543*t750 + t544*((1.0/2.0)*Qv[38]*t318*t9 + Qv[38]*t318*q[0]*qd[0] - t164*t614 - t173*t506 - t286*t500 + t509*q[0]*q[1]*qd[0] - t662 + t663) + t569*t756 + t791*qdd[0] + t795*qdd[1] + t799*qd[1] + qd[0]*(t488*t580 - t505*t796 + t545*t577 - t547*t584 + t559*t761 + t756*t788 + t797);
+    const double t801 = (5.0/2.0)*Qv[35];
+    const double t802 = t606*t9;
+    const double t803 = t520*q[0];
+    const double t804 = t520*t605;
+    const double t805 = -t804;
+    const double t806 = t483*t619;
+    const double t807 = t505*t570 + 5*t527*t576 - t528*t745 + (1.0/2.0)*t616 + t768 - t806;
+    const double t808 = t150*t503;
+    const double t809 = t507*t540;
+    const double t810 = t530*t9;
+    const double t811 = (1.0/2.0)*t491*t520;
+    const double t812 = (1.0/2.0)*Qv[38]*q[1]*qd[1] + (1.0/2.0)*Qv[39]*t41*t9 - t493*t653 - t537*t584 - t581 - t811;
+    const double t813 = t483*t624;
+    const double t814 = Qv[38]*t623*q[0] + 2*Qv[36]*t505*q[0] + 2*Qv[36]*t519*q[0] - t483*t549 - t489*t546 - t516*t765 - t516*t790 - t748 - t813;
+    const double t815 = -t483*t627;
+    const double t816 = -t118*t554 + t478*t537 - t486*q[0] + t525 + t568*t646 + 3*t571 + t574*t629 + (1.0/2.0)*t628 + t815;
+    const double t817 = Qv[38]*t486;
+    const double t818 = Qv[36]*qd[1];
+    const double t819 = (1.0/2.0)*Qv[38]*t514 + (1.0/2.0)*Qv[38]*t635*q[1] + 3*Qv[39]*Qv[35]*t41*qd[1] + Qv[36]*t505*qd[1] + Qv[36]*t519*qd[1] - t488*t573 - t488*t574 - t516*t780 - t528*t782 - 1.0/2.0*t640 - 1.0/2.0*t648 - t767*t818;
+    const double t820 = -base[0]*t585 + base[2]*t681 + t479*t812 + t491*t816 + t544*(t286*t484 + t41*t801*t9 - t484*t803 + t571*t64 + t802 + t805) + t608*t750 + t612*t752 + t613*(t118*t505 + t118*t519 + t506*t9 - t642 - t808 - t809 + t810) + t630*t756 + t632*t775 + t807*qdd[1] + t814*qdd[0] + t819*qd[1] + qd[0]*(Qv[38]*t517 + 2*Qv[38]*t646*q[0] + 2*Qv[39]*Qv[35]*t64*qd[0] + 2*Qv[36]*t505*qd[0] + 2*Qv[36]*t519*qd[0] - t507*t775 - t515*t761 - t547*t574 - t650 - t654 - t817);
+    const double t821 = t142*t488;
+    const double t822 = Qv[35]*t543;
+    const double t823 = base[0]*t612 - base[1]*t664 + t539*t9 + qd[0]*(-t157*t528 + t173*t483 + t770*q[0]) + qd[1]*((1.0/2.0)*Qv[35]*t188*q[0] - t586*q[1] - t607);
+    const double t824 = t318*t489;
+    const double t825 = t36*t519;
+    const double t826 = t786 - t824 + t825;
+    const double t827 = -t621;
+    const double t828 = t41*t505;
+    const double t829 = t41*t519 + t827 + t828;
+    const double t830 = -t188;
+    const double t831 = -3.0/2.0*t821;
+    const double t832 = t142*t669 - 1.0/2.0*t520*t9*q[0] + t541;
+    const double t833 = -t832;
+    const double t834 = -t157;
+    const double t835 = base[2]*t664 + t491*t833 + t632*t9 + t826*qdd[1] + t829*qdd[0] + qd[0]*((1.0/2.0)*t157*t519 - t506*t834 - t642 - t808 - t809) + qd[1]*(t559*t830 + t633 + t634 + t831);
+    const double t836 = Qv[38]*t286*q[1] - t789 - t825;
+    const double t837 = -t509*t64 - t519*t64 - t827;
+    const double t838 = t318*t540;
+    const double t839 = t173*t568 - t173*t629 + t838;
+    const double t840 = -base[2]*t612 + t491*t839 + t672*t9 + t836*qdd[0] + t837*qdd[1] + qd[0]*(-t559*t834 - t674 - t676 - t831) + qd[1]*(t150*t507 - t188*t530 + t503*t540 + t510*t830 + t682);
+    const double t841 = -Qv[35]*t520*q[0]*q[1] + t286*t527 + t318*t515;
+    const double t842 = (q[0]*q[0]*q[0]*q[0]);
+    const double t843 = t41*t64;
+    const double t844 = Qv[35]*t843;
+    const double t845 = -Qv[35]*t41*t520 + Qv[35]*t842 + t844;
+    const double t846 = t286*t478;
+    const double t847 = t173*t516;
+    const double t848 = -t142 - t8*q[0];
+    const double t849 = -t251 + 2*t520*qd[1];
+    const double t850 = t659*t9;
+    const double t851 = -t173 - t6*q[1];
+    const double t852 = t41*t5;
+    const double t853 = -t249 - t852;
+    const double t854 = -t249 + 2*t520*qd[0];
+    const double t855 = -base[0]*t543 + base[2]*t660 + t479*t832 + t630*t9 + t841*qdd[1] + t845*qdd[0] + qd[0]*(-t516*t853 - t516*t854 - t528*t851 - t804 + t850) + qd[1]*(-t516*t849 - t528*t848 + t846 + t847);
+    const double t856 = -t841;
+    const double t857 = (q[1]*q[1]*q[1]*q[1]);
+    const double t858 = Qv[35]*t520*t64 - Qv[35]*t857 - t844;
+    const double t859 = -t839;
+    const double t860 = -t251 - t593;
+    const double t861 = base[1]*t543 - base[2]*t608 + t479*t859 + t670*t9 + t856*qdd[0] + t858*qdd[1] + qd[0]*((1.0/2.0)*Qv[35]*t851*q[0] + (1.0/2.0)*Qv[35]*t854*q[1] - t741 - t847) + qd[1]*(t516*t848 + t528*t849 + t528*t860 - t802 + t804);
+    const double t862 = Qv[38]*t318*t41 + t41*t509*q[1] - t488*t842 - t828*q[1];
+    const double t863 = Qv[38]*t857*q[0] - t286*t507 + t509*t64*q[0] - t614*t64;
+    const double t864 = Qv[38]*t541 + t286*t488*qd[1];
+    const double t865 = base[0]*t608 - base[1]*t660 + t569*t9 + t862*qdd[0] + t863*qdd[1] + qd[0]*(Qv[38]*t838 + t506*t851 - t510*t851 + t559*t853 + t662 + t824*qd[0]) + qd[1]*((1.0/2.0)*t505*t848 - t510*t848 - t559*t860 - t610 - t864);
+    const double t866 = Qv[36]*t41*q[1] - t528 - t537*t546;
+    const double t867 = t493*t556 + t516 - t64*t691;
+    const double t868 = -t484 - 1.0/2.0*t485 - t564*t570 + (1.0/2.0)*t590*q[0];
+    const double t869 = base[0]*t632 - base[1]*t672 + t479*(-t164 + t564) + t785*qd[0] + t866*qdd[0] + t867*qdd[1] + t868*qd[1];
+    const double t870 = Qv[39]*t286*q[1] - t493*t619 - t537*t561 - t559;
+    const double t871 = (1.0/2.0)*t41*qd[0] - t493*t627 + (1.0/2.0)*t520*qd[0] - t537*t564 - t537*t566;
+    const double t872 = -t493*t624 - t504 - t537*t552 - t550 - t609;
+    const double t873 = Qv[39]*t286*qd[1] - t493*t639 - 1.0/2.0*t500 - t537*t600 - t753;
+    const double t874 = -base[0]*t539 + base[2]*t672 + t491*t871 + t544*t832 + t812*qd[0] + t870*qdd[1] + t872*qdd[0] + t873*qd[1];
+    const double t875 = t493*t552 + t537*t624 - t545*q[0] + t559;
+    const double t876 = t164*t493 + t493*t566 + t537*t627 - t629*qd[1] - t669*qd[1];
+    const double t877 = t537*t558;
+    const double t878 = t493*t561 + t508 + t537*t619 + t661 + t877;
+    const double t879 = t537*t596;
+    const double t880 = t493*t600 - 1.0/2.0*t496 + t537*t639 - t591*qd[0] + t811 + t879;
+    const double t881 = base[1]*t539 - base[2]*t632 + t491*t876 + t544*t859 + t754*qd[0] + t875*qdd[0] + t878*qdd[1] + t880*qd[1];
+    const double t882 = t570*t803 + (3.0/2.0)*t757;
+    const double t883 = -t286*t570 + t615*t773 + t882;
+    const double t884 = -Qv[36]*t843;
+    const double t885 = Qv[35]*t110 + t546*t629 + t568*t623 + t606 + t884;
+    const double t886 = -t286*t818 - t487 + t493*t514 + t538 + t564*t772 + t586 + t635*t773 + t771;
+    const double t887 = -base[0]*t569 + base[2]*t670 + t479*t871 + t613*t833 + t816*qd[0] + t883*qdd[1] + t885*qdd[0] + t886*qd[1];
+    const double t888 = Qv[36]*t318*q[0] - t623*t773 - t882;
+    const double t889 = -Qv[35]*t112 - t556*t629 - t615*t669 - t659 - t884;
+    const double t890 = t478*q[1];
+    const double t891 = Qv[36]*t41*q[1]*qd[1] + t481*q[1] - t484*t493 - t526 - t590*t629 - t628 - t635*t669 - t815 - 3*t890;
+    const double t892 = base[1]*t569 - base[2]*t630 + t479*t876 + t613*t839 + t774*qd[0] + t888*qdd[0] + t889*qdd[1] + t891*qd[1];
+    const double t893 = t318*t576 - t503*q[1] - t506*q[1] + t510*q[1] + t549*t773 - t552*t568 + t552*t669;
+    const double t894 = Qv[38]*t64*q[0] + (1.0/2.0)*t509*q[0] - t542 - t555*t64 - t561*t568 + (1.0/2.0)*t561*t64 - t877*q[0];
+    const double t895 = Qv[38]*t566*q[1] + 2*Qv[38]*q[0]*q[1]*qd[1] - t186*t555 + t494 - t498 + t502*q[1] - t503*qd[0] + (1.0/2.0)*t509*qd[0] - t568*t600 + (1.0/2.0)*t600*t64 - t631 - t879*q[0];
+    const double t896 = base[0]*t630 - base[1]*t670 + t491*(-t41*t566 + t566*t64 + 2*t64*q[0]*qd[1] - t852*q[1]) + t798*qd[0] + t893*qdd[0] + t894*qdd[1] + t895*qd[1];
+    const double t897 = dQv[38]*(-t41*t687 + t505*t892 - t515*t896 - t689*q[0] - t736*t887) + dQv[39]*(t505*t861 - t515*t865 - t736*t855) + dQv[40]*(-t142*t822 + t505*t660*t9 - t608*t821) + dQv[35]*(t505*t881 - t515*t869 - t603*q[0] - t736*t874) + dQv[36]*(t505*t840 - t515*t823 - t736*t835) + dQv[37]*(t505*t664*t9 - t612*t821);
+    const double t898 = Qv[38] + t551;
+    const double t899 = -t898;
+    const double t900 = 2*t570;
+    const double t901 = t503*t900 - t766;
+    const double t902 = -t488*t546 - t528*t899 - t762 - t901;
+    const double t903 = Qv[40]*t7;
+    const double t904 = Qv[37]*t7;
+    const double t905 = -t186*t759 - t760;
+    const double t906 = -t764 - 4*t778;
+    const double t907 = t519*t691 - t691*t777;
+    const double t908 = Qv[35]*t555 + t505*t691 - t516*t906 + t591*t615 - t743 + t746 + t907;
+    const double t909 = Qv[39]*t7;
+    const double t910 = Qv[36]*t7;
+    const double t911 = -base[0]*t602 + base[2]*t686 + t479*t873 + t491*t886 + t544*(-t520*t586 + t668*q[0] + t742 + t846) + t608*t903 + t612*t904 + t613*(t505*q[0]*qd[1] + t519*q[0]*qd[1] - t565 - t751) + t630*t909 + t632*t910 + t819*qd[0] + t902*qdd[0] + t908*qdd[1] + qd[1]*(Qv[38]*t635*q[0] + 2*Qv[39]*Qv[35]*q[0]*q[1]*qd[1] - t516*t905 - t564*t755 - t638 - t817);
+    const double t912 = -t763 - 6*t778;
+    const double t913 = Qv[38]*t561*q[1] + 2*Qv[39]*t509*q[0]*q[1] - t555*t557 - t558*t591 - t559*t912 - t787;
+    const double t914 = t41*t792 - t483*t546 + t488*t552 + t506*t899 - t510*t899 + t549*t591 + t794;
+    const double t915 = base[0]*t641 - base[1]*t686 + t479*t868 + t491*t895 + t539*t910 + t543*t903 + t544*(Qv[38]*t318*q[0]*qd[1] + (1.0/2.0)*t509*t9*q[0] + t509*q[0]*q[1]*qd[1] - t611 - t633*q[1] - t864) + t569*t909 + t799*qd[0] + t913*qdd[1] + t914*qdd[0] + qd[1]*(2*Qv[38]*t600*q[1] + 2*Qv[39]*t509*q[0]*qd[1] - t489*t596 - t555*t594 - t559*t905 - t614*t909 - t797);
+    const double t916 = (1.0/2.0)*Qv[35]*t899*q[0] - 1.0/2.0*t489*t623 - t509*t691 - 5*t515*t778 + t813 - t907;
+    const double t917 = t483*t558 + t488*t556 + t528*t906 + t528*t912 - t616 - 2*t617 - 2*t665 + t806 + t901;
+    const double t918 = base[1]*t602 - base[2]*t641 + t479*t880 + t491*t891 + t544*(Qv[35]*t520*q[1]*qd[1] - t316*t801 - t318*t478 - t41*t890 - t805 - t850) + t613*((1.0/2.0)*Qv[38]*t41*t9 + Qv[38]*t41*q[1]*qd[1] + 2*Qv[38]*t64*t9 - t186*t509 - t186*t519 - t510*t9 - t810) + t660*t903 + t664*t904 + t670*t909 + t672*t910 + t783*qd[0] + t916*qdd[0] + t917*qdd[1] + qd[1]*(-Qv[38]*t514 - Qv[35]*t576*t7 + t503*t910 - t509*t910 - t519*t910 + t527*t905 + t557*t590 - t557*t635 + t640 + t685 + t758);
+    const double t919 = dQv[38]*(t509*t887 - t527*t896 - t64*t657 - t688*q[1] - t736*t892) + dQv[39]*(t509*t855 - t527*t865 - t736*t861) + dQv[40]*(-t173*t822 + t509*t608*t9 - t660*t821) + dQv[35]*(t509*t874 - t527*t869 - t603*q[1] - t736*t881) + dQv[36]*(t509*t835 - t527*t823 - t736*t840) + dQv[37]*(t509*t612*t9 - t664*t821);
+    const double t920 = Qv[35]*t142;
+    const double t921 = Qv[35]*t173;
+    const double t922 = 2*dQv[38]*(t515*t892 + t519*t896 + t520*t603 + t527*t887) + 2*dQv[39]*(t515*t861 + t519*t865 + t527*t855) + 2*dQv[40]*(t608*t921 + t660*t920 + t739*t9) + 2*dQv[35]*(t515*t881 + t519*t869 + t527*t874 + t688 + t689) + 2*dQv[36]*(t515*t840 + t519*t823 + t527*t835) + 2*dQv[37]*(t612*t921 + t664*t920);
+    const double t923 = -Qv[38]*base[1] + 2*Qv[36]*qd[0];
+    const double t924 = -Qv[38]*t1 + Qv[39]*t196 + qd[2]*t923 + Qv[36]*t126 + Qv[36]*t42 + Qv[37]*t192 + base[0]*t715 - base[1]*t704 - base[1]*t730;
+    const double t925 = Qv[38]*t19;
+    const double t926 = Qv[39]*t145;
+    const double t927 = Qv[38]*base[2];
+    const double t928 = t796 + t927;
+    const double t929 = base[2]*t704;
+    const double t930 = Qv[40]*t165;
+    const double t931 = Qv[39]*t167 + Qv[39]*t169 + qd[2]*t928 - Qv[36]*base[0]*t45 - base[0]*t697 + base[2]*t730 + t164*t930 + t925 + t926 + t929;
+    const double t932 = 2*Qv[36];
+    const double t933 = Qv[38]*qdd[2] + Qv[40]*t198 + qd[2]*t491;
+    const double t934 = Qv[39]*t123 + Qv[39]*t125 + Qv[39]*t128 + Qv[39]*t40 + Qv[39]*t77 + Qv[40]*t120 + qd[2]*t781 + base[1]*t697 - base[2]*t715 + t85*t932 + t933;
+    const double t935 = dQv[37]*t198;
+    const double t936 = dQv[38]*(-t292*t489 + t33*t505 - t41*t732 - t515*t87 - t734*q[0]) + dQv[39]*(-t294*t489 + t505*t51 - t515*t83) + dQv[40]*(q[2]*t13*t505*q[0] - t134*t507) + dQv[35]*(-t283*t489 + t4*t505 - t515*t75 - t710*q[0]) + dQv[36]*(t323*t489 + t505*t94 - t515*t81) - t515*t935;
+    const double t937 = Qv[38]*base[0] + t910;
+    const double t938 = Qv[38]*t53 + Qv[39]*t205 + qd[2]*t937 + Qv[36]*t35 + base[0]*t704 + base[0]*t720 - base[1]*t729 + t139*t613 + t57*t932;
+    const double t939 = 2*Qv[39]*q[0]*qd[1] - t927;
+    const double t940 = Qv[40]*t139;
+    const double t941 = Qv[39]*t144 + Qv[39]*t147 + qd[2]*t939 + base[1]*t694 + base[1]*t695 - base[2]*t720 + t142*t940 - t925 + t926 - t929;
+    const double t942 = t491 + t598;
+    const double t943 = Qv[39]*t175 + Qv[39]*t176 + Qv[39]*t178 + Qv[39]*t63 + Qv[39]*t79 + qd[2]*t942 - base[0]*t695 + base[2]*t729 + t173*t940 - t84*t932 + t933;
+    const double t944 = Qv[38]*t209 - Qv[38]*t210 + Qv[39]*t212 + Qv[36]*t154 + Qv[36]*t184 + base[0]*t721 - base[1]*t731 + t698 + t923*qd[0] + t937*qd[1];
+    const double t945 = Qv[38]*t182 + Qv[39]*t185 + Qv[39]*t189 - Qv[35]*base[3] - base[0]*t479 - base[0]*t699 + base[2]*t731 + t717*q[1] + t744*qdd[1] + t928*qd[0] + t942*qd[1];
+    const double t946 = -Qv[38]*t151 + Qv[39]*t155 + Qv[39]*t158 + Qv[35]*base[4] + base[1]*t479 + base[1]*t699 - base[2]*t721 + t717*q[0] + t781*qd[0] + t898*qdd[0] + t939*qd[1];
+    const double t947 = t11*t25;
+    const double t948 = dQv[38]*(-t319*t488 + t509*t59 - t527*t87 - t64*t726 - t733*q[1]) + dQv[39]*(-t320*t488 + t509*t68 - t527*t83) + dQv[40]*(q[2]*t13*t509*q[1] - t171*t503) + dQv[35]*(-t317*t488 + t509*t55 - t527*t75 - t710*q[1]) + dQv[36]*(-t488*t947 - t509*t52 - t527*t81) - t527*t935;
+    const double t949 = 2*dQv[38]*(Qv[35]*t292 + Qv[35]*t319 + t519*t87 + t520*t710) + 2*dQv[39]*(Qv[35]*t294 + Qv[35]*t320 + t519*t83) + 2*dQv[40]*(Qv[35]*t324 + Qv[35]*t325) + 2*dQv[35]*(Qv[35]*t283 + Qv[35]*t317 + t519*t75 + t733 + t734) + 2*dQv[36]*(-Qv[35]*t323 + Qv[35]*t947 + t519*t81) + 2*t519*t935;
+    const double t950 = t548*q[0];
+    const double t951 = 2*q[0];
+    const double t952 = Qv[40]*t951;
+    const double t953 = base[0]*t625 - base[1]*t666 + t479*t866 + t491*t893 + t539*t747 + t543*t952 + t544*t862 + t569*t950 + t585 + t791*qd[0] + t914*qd[1];
+    const double t954 = Qv[37]*t951;
+    const double t955 = base[1]*t553 - base[2]*t625 + t479*t875 + t481*t489 + t491*t888 + t493*t648 + t537*t654 + t544*t856 + t613*t836 + t636 + t660*t952 + t664*t954 + t670*t950 + t672*t747 - t673 - t675 - t677 - t678 - t680 + t769*qd[0] + t916*qd[1];
+    const double t956 = -base[0]*t553 + base[2]*t666 + t479*t872 + t491*t885 + t530*t574 + t544*t845 + t608*t952 + t612*t954 + t613*t829 + t630*t950 + t632*t747 - t643 - t644 - t645 - t647 - t649 - t651 - t652 - t655 + t683 + (1.0/2.0)*t684 + t814*qd[0] + t902*qd[1];
+    const double t957 = 2*q[1];
+    const double t958 = Qv[40]*t957;
+    const double t959 = t548*q[1];
+    const double t960 = base[0]*t620 - base[1]*t667 + t479*t867 + t488*t502 + t491*t894 + t492*t591 + t506*t600 + t516*t590 + t539*t900 + t543*t958 + t544*t863 + t569*t959 - t587 - t588 - t589 - t592 - t597 - t601 + t795*qd[0] + t913*qd[1];
+    const double t961 = Qv[37]*t957;
+    const double t962 = -base[0]*t562 + base[2]*t667 + t479*t870 + t491*t883 + t544*t841 + t608*t958 + t612*t961 + t613*t826 + t630*t959 + t632*t900 + t641 + t807*qd[0] + t908*qd[1];
+    const double t963 = base[1]*t562 - base[2]*t620 + t479*t878 + t491*t889 + t544*t858 + t613*t837 + t660*t958 + t664*t961 + t670*t959 + t672*t900 + t686 + t749*qd[0] + t917*qd[1];
+    const double t964 = Qv[37]*t10;
+    const double t965 = Qv[39]*t364 + Qv[36]*t160 + Qv[36]*t359 - base[1]*t728 + t127*t964 + t24*t950 - t696;
+    const double t966 = Qv[39]*t341 + t36*t930;
+    const double t967 = Qv[39]*t349 + Qv[39]*t350 + Qv[39]*t352 + base[2]*t728 - t347*t691 + t713 + t966;
+    const double t968 = 4*Qv[36];
+    const double t969 = t47*t950;
+    const double t970 = Qv[39]*t11;
+    const double t971 = t718 + t970;
+    const double t972 = Qv[39]*t328 + Qv[39]*t332 + qd[2]*t898 + t26*t968 + t41*t930 - t969 + t971;
+    const double t973 = Qv[39]*t369 + Qv[36]*t139 + Qv[36]*t366 + base[0]*t712 + t177*t964 - t26*t959 + t693;
+    const double t974 = Qv[39]*t354 + Qv[39]*t355 + qd[2]*t744 - t24*t968 + t64*t930 + t969 + t971;
+    const double t975 = Qv[39]*t338 + Qv[39]*t342 + base[1]*t124*t570 - base[2]*t712 - t713 + t714 + t966;
+    const double t976 = t23*t763 - t25*t763 + 2*t479;
+    const double t977 = t30*t763 + t595 - 2*t700;
+    const double t978 = -t21*t763 + t579 + 2*t706;
+    const double t979 = -t736;
+    const double t980 = -t511;
+    const double t981 = -t522;
+    const double t982 = -t531;
+    const double t983 = Qv[35]*t334;
+    const double t984 = t358*t488;
+    const double t985 = t983 + t984;
+    const double t986 = Qv[36]*t11 + 2*t722;
+    const double t987 = -t194*t692 - t724 - t986;
+    const double t988 = t20*t763 + t29*t763 + t970*q[1];
+    const double t989 = -2*t701 + t703 + t988;
+    const double t990 = t162*t489;
+    const double t991 = t983 + t990;
+    const double t992 = t43*t763 + t44*t763 + t970*q[0];
+    const double t993 = -2*t707 - t708 - t992;
+    const double t994 = -t195*t692 + t723 + t986;
+    const double t995 = t984 + t990;
+    const double t996 = -t129*t692 + t707 + t992;
+    const double t997 = -t168*t692 - t702 - t988;
+    force[0] = m[0]*(Qv[0]*base[6] + Qv[1]*t4 + Qv[4]*t33 + Qv[5]*t51 + t11*t12 + t15*q[0]);
+    force[1] = m[0]*(Qv[0]*base[7] + Qv[1]*t55 - Qv[2]*t52 + Qv[4]*t59 + Qv[5]*t68 + t15*q[1]);
+    force[2] = m[0]*(q[2]*t69 + Qv[0]*base[8] + Qv[1]*t75 + Qv[2]*t81 + Qv[4]*t87 + Qv[5]*t83);
+    force[3] = m[0]*(-q[2]*t93 + t90*q[1]);
+    force[4] = m[0]*(q[2]*t96 - t90*q[0]);
+    force[5] = m[0]*(-t102*q[1] + t99*q[0]);
+    force[6] = m[0]*(q[2]*t111 + t100*t104 + t102 + t108*q[0]);
+    force[7] = m[0]*(q[2]*t113 + t104*t91 + t114*t115 + t99);
+    force[8] = m[0]*(q[2]*t116 + Qv[7]*base[8] + Qv[8]*t75 + Qv[9]*t81 + Qv[11]*t87 + Qv[12]*t83 + t101*q[0] + t98*q[1]);
+    dforce_dq[0] = m[0]*(Qv[4]*t122 + Qv[5]*t130 + Qv[6]*t120 + t117*t85 + t15) + t138*q[0];
+    dforce_dq[1] = m[0]*(Qv[4]*t141 + Qv[5]*t148 + t12*t139 + t142*t143) + t138*q[1];
+    dforce_dq[2] = m[0]*(Qv[1]*t149 + Qv[4]*t152 + Qv[5]*t159 + t12*t150 + t14*q[0]);
+    dforce_dq[3] = m[0]*(-Qv[2]*t161 + Qv[4]*t163 + Qv[5]*t170 + t164*t166) + t172*q[0];
+    dforce_dq[4] = m[0]*(Qv[4]*t174 + Qv[5]*t179 - t117*t84 + t143*t173 + t15) + t172*q[1];
+    dforce_dq[5] = m[0]*(Qv[1]*t180 - Qv[2]*t181 + Qv[4]*t183 + Qv[5]*t190 + t14*q[1]);
+    dforce_dq[6] = m[0]*(Qv[2]*t191 + Qv[3]*t192 + Qv[4]*t193 + Qv[5]*t197) + t201*q[0];
+    dforce_dq[7] = m[0]*(Qv[2]*t202 + Qv[3]*t204 + Qv[4]*t203 + Qv[5]*t206) + t201*q[1];
+    dforce_dq[8] = m[0]*(Qv[1]*t207 + Qv[2]*t208 + Qv[4]*t211 + Qv[5]*t213 + t69);
+    dforce_dq[9] = m[0]*(-q[2]*(-Qv[9]*t161 + Qv[11]*t163 + Qv[12]*t170 + t164*t215) + t214*t91) + t239*q[0];
+    dforce_dq[10] = m[0]*(-q[2]*(Qv[11]*t174 + Qv[12]*t179 + t173*t242 - t241*t84 + t95) + t240*t91 + t90) + t239*q[1];
+    dforce_dq[11] = m[0]*(q[2]*t243*q[1] - q[2]*(Qv[8]*t180 - Qv[9]*t181 + Qv[11]*t183 + Qv[12]*t190 + t92*q[1]) + t89*q[1] - t93);
+    dforce_dq[12] = m[0]*(q[2]*(Qv[11]*t122 + Qv[12]*t130 + Qv[13]*t120 + t241*t85 + t95) - t100*t214 - t90) + t247*q[0];
+    dforce_dq[13] = m[0]*(q[2]*(Qv[9]*t248 + Qv[11]*t141 + Qv[12]*t148 + t142*t242) - t100*t240) + t247*q[1];
+    dforce_dq[14] = m[0]*(q[2]*(Qv[8]*t149 + Qv[9]*t244 + Qv[11]*t152 + Qv[12]*t159 + t92*q[0]) - t100*t243 - t89*q[0] + t96);
+    dforce_dq[15] = m[0]*(t256*q[0] - t260*q[1] + t99) + t253*q[0];
+    dforce_dq[16] = m[0]*(q[2]*t264*q[0] - t102 - t263*q[1]) + t253*q[1];
+    dforce_dq[17] = m[0]*(-t101*q[1] + t266*q[0] - t268*q[1] + t98*q[0]);
+    dforce_dq[18] = m[0]*(t108 + t114*t124 + t260 + t270*t297 + t275*t303 + t299*t300 + t304) + t296*q[0];
+    dforce_dq[19] = m[0]*(t106*t270 + t263 + t270*t305 + t275*t307 + t300*t308) + t296*q[1];
+    dforce_dq[20] = m[0]*(t101 + t104*q[0] + t107*t36 + t111 + t268 + t270*t309 + t275*t310 + t300*t311);
+    dforce_dq[21] = m[0]*(t109*t115 + t115*t297 + t256 + t299*t312 + t300*t303) + t321*q[0];
+    dforce_dq[22] = m[0]*(q[2]*t264 + t106*t322 + t109*t270 + t115*t305 + t300*t307 + t304 + t308*t312) + t321*q[1];
+    dforce_dq[23] = m[0]*(t104*q[1] + 2*t109*t36 + t113 + t115*t309 + t266 + t300*t310 + t311*t312 + t98);
+    dforce_dq[24] = m[0]*(Qv[9]*t191 + Qv[10]*t192 + Qv[11]*t193 + Qv[12]*t197 + t101 + t255*q[1] + t259*q[0]) + t326*q[0];
+    dforce_dq[25] = m[0]*(Qv[9]*t202 + Qv[10]*t204 + Qv[11]*t203 + Qv[12]*t206 + t262*q[0] + t264*q[1] + t98) + t326*q[1];
+    dforce_dq[26] = m[0]*(Qv[8]*t207 + Qv[9]*t208 + Qv[11]*t211 + Qv[12]*t213 + t116 + t265*q[1] + t267*q[0]);
+    dforce_dqd[0] = m[0]*(Qv[5]*t333 + t117*t26 + t166*t41 + t327);
+    dforce_dqd[1] = m[0]*(Qv[5]*t343 + t12*t322 - t336 + t337);
+    dforce_dqd[2] = m[0]*(Qv[4]*t346 + Qv[5]*t249 + t345);
+    dforce_dqd[3] = m[0]*(-Qv[2]*t348 + Qv[5]*t353 + t336 + t337);
+    dforce_dqd[4] = m[0]*(Qv[5]*t356 - t117*t24 + t166*t64 + t327);
+    dforce_dqd[5] = m[0]*(Qv[4]*t357 + Qv[5]*t251 - base[0]*t344);
+    dforce_dqd[6] = m[0]*(Qv[2]*t360 + Qv[5]*t365 + t127*t361 - t335*t358);
+    dforce_dqd[7] = m[0]*(Qv[2]*t367 + Qv[5]*t370 + t162*t335 + t177*t361);
+    dforce_dqd[8] = m[0]*(Qv[2]*t371 + Qv[4]*t372);
+    dforce_dqd[9] = m[0]*(-q[2]*(-Qv[9]*t348 + Qv[12]*t353 + t377 + t378) + t375*t91);
+    dforce_dqd[10] = m[0]*(-q[2]*(Qv[12]*t356 + t215*t64 - t24*t241 + t380) + t379*t91);
+    dforce_dqd[11] = m[0]*(-q[2]*(Qv[11]*t357 + Qv[12]*t251 - base[0]*t382) + t381*t91);
+    dforce_dqd[12] = m[0]*(q[2]*(Qv[12]*t333 + t215*t41 + t241*t26 + t380) - t100*t375);
+    dforce_dqd[13] = m[0]*(q[2]*(Qv[9]*t383 + Qv[12]*t343 - t377 + t378) - t100*t379);
+    dforce_dqd[14] = m[0]*(q[2]*(Qv[11]*t346 + Qv[12]*t249 + t384) - t100*t381);
+    dforce_dqd[15] = m[0]*(t388*q[0] - t391*q[1]);
+    dforce_dqd[16] = m[0]*(-t393*q[1] + t395*q[0]);
+    dforce_dqd[17] = m[0]*(t398*q[0] - t401*q[1]);
+    dforce_dqd[18] = m[0]*(t270*t404 + t275*t409 + t300*t407 + t391);
+    dforce_dqd[19] = m[0]*(t270*t410 + t275*t411 + t300*t412 + t393);
+    dforce_dqd[20] = m[0]*(t270*t413 + t275*t416 + t300*t415 + t401);
+    dforce_dqd[21] = m[0]*(t115*t404 + t300*t409 + t312*t407 + t388);
+    dforce_dqd[22] = m[0]*(t115*t410 + t300*t411 + t312*t412 + t395);
+    dforce_dqd[23] = m[0]*(t115*t413 + t300*t416 + t312*t415 + t398);
+    dforce_dqd[24] = m[0]*(Qv[9]*t360 + Qv[12]*t365 + t127*t418 - t358*t417 + t387*q[1] + t390*q[0]);
+    dforce_dqd[25] = m[0]*(Qv[9]*t367 + Qv[12]*t370 + t162*t417 + t177*t418 + t392*q[0] + t394*q[1]);
+    dforce_dqd[26] = m[0]*(Qv[9]*t371 + Qv[11]*t372 + t397*q[1] + t400*q[0]);
+    dforce_dbase[0] = m[0]*(Qv[4]*t421 + t420);
+    dforce_dbase[1] = m[0]*(Qv[4]*t422 + t423);
+    dforce_dbase[2] = m[0]*(Qv[1]*t162 + Qv[4]*t427 - t425);
+    dforce_dbase[3] = m[0]*(Qv[4]*t428 - t423);
+    dforce_dbase[4] = m[0]*(Qv[4]*t429 + t420);
+    dforce_dbase[5] = m[0]*(Qv[4]*t432 + base[1]*t419 + t430);
+    dforce_dbase[6] = m[0]*(Qv[4]*t433 - t162*t344 + t425);
+    dforce_dbase[7] = m[0]*(-q[2]*t345 + Qv[4]*t434 - t430);
+    dforce_dbase[8] = Qv[4]*m[0]*t435;
+    dforce_dbase[9] = m[0]*(-q[2]*(Qv[11]*t428 - t436) + t439*t91);
+    dforce_dbase[10] = m[0]*(-q[2]*(Qv[11]*t429 + t441) + t443*t91);
+    dforce_dbase[11] = m[0]*(-q[2]*(Qv[11]*t432 + base[1]*t440 + t446) + t444*t91);
+    dforce_dbase[12] = m[0]*(q[2]*(Qv[11]*t421 + t441) - t100*t439);
+    dforce_dbase[13] = m[0]*(q[2]*(Qv[11]*t422 + t436) - t100*t443);
+    dforce_dbase[14] = m[0]*(q[2]*(Qv[8]*t162 + Qv[11]*t427 - t447) - t100*t444);
+    dforce_dbase[15] = m[0]*(-t451*q[1] + t454*q[0]);
+    dforce_dbase[16] = m[0]*(t456*q[0] - t458*q[1]);
+    dforce_dbase[17] = m[0]*(t460*q[0] - t462*q[1]);
+    dforce_dbase[18] = m[0]*(t270*t470 + t275*t465 + t300*t467 + t451);
+    dforce_dbase[19] = m[0]*(t270*t473 + t275*t472 + t300*t471 + t458);
+    dforce_dbase[20] = m[0]*(t270*t474 + t275*t477 + t300*t476 + t462);
+    dforce_dbase[21] = m[0]*(t115*t470 + t300*t465 + t312*t467 + t454);
+    dforce_dbase[22] = m[0]*(t115*t473 + t300*t472 + t312*t471 + t456);
+    dforce_dbase[23] = m[0]*(t115*t474 + t300*t477 + t312*t476 + t460);
+    dforce_dbase[24] = m[0]*(Qv[11]*t433 - t162*t382 + t447 + t450*q[0] + t453*q[1]);
+    dforce_dbase[25] = m[0]*(-q[2]*t384 + Qv[11]*t434 - t446 + t455*q[1] + t457*q[0]);
+    dforce_dbase[26] = m[0]*(Qv[11]*t435 + t459*q[1] + t461*q[0]);
+    motion[0] = t505*t532 - t513*q[0] - t524*q[0];
+    motion[1] = -t488*t533 + t509*t523 - t513*q[1];
+    motion[2] = Qv[35]*t535 + t512*t519 + t534*q[0];
+    motion[3] = t505*t687 - t604*q[0] - t658*q[0];
+    motion[4] = -t488*t688 + t509*t657 - t604*q[1];
+    motion[5] = Qv[35]*t689 + t519*t603 + t690*q[0];
+    motion[6] = t505*t732 - t711*q[0] - t727*q[0];
+    motion[7] = -t488*t733 + t509*t726 - t711*q[1];
+    motion[8] = Qv[35]*t734 + t519*t710 + t735*q[0];
+    dmotion_dq[0] = t505*t681 - t513 - t515*t585 - t524 - t532*t547 - t656*t736 + 2*t737*q[0];
+    dmotion_dq[1] = -t489*t523 + t505*t686 - t515*t602 - t641*t736 + 2*t737*q[1];
+    dmotion_dq[2] = 0;
+    dmotion_dq[3] = -t488*t532 + t509*t656 - t527*t585 - t681*t736 + 2*t738*q[0];
+    dmotion_dq[4] = -t489*t532 + t509*t641 - t513 - t523*t557 - t527*t602 - t686*t736 + 2*t738*q[1];
+    dmotion_dq[5] = 0;
+    dmotion_dq[6] = -t512*t547 + t515*t681 + t519*t585 + t527*t656 + t534 + t740*q[0];
+    dmotion_dq[7] = Qv[35]*t523 - t512*t557 + t515*t686 + t519*t602 + t527*t641 + t740*q[1];
+    dmotion_dq[8] = 0;
+    dmotion_dq[9] = t505*t784 - t515*t800 - t547*t687 - t604 - t658 - t736*t820 + 2*t897*q[0];
+    dmotion_dq[10] = -t489*t657 + t505*t918 - t515*t915 - t736*t911 + 2*t897*q[1];
+    dmotion_dq[11] = 0;
+    dmotion_dq[12] = -t488*t687 + t509*t820 - t527*t800 - t736*t784 + 2*t919*q[0];
+    dmotion_dq[13] = -t489*t687 + t509*t911 - t527*t915 - t557*t657 - t604 - t736*t918 + 2*t919*q[1];
+    dmotion_dq[14] = 0;
+    dmotion_dq[15] = t515*t784 + t519*t800 + t527*t820 - t547*t603 + t690 + t922*q[0];
+    dmotion_dq[16] = Qv[35]*t657 + t515*t918 + t519*t915 + t527*t911 - t557*t603 + t922*q[1];
+    dmotion_dq[17] = 0;
+    dmotion_dq[18] = t505*t934 - t515*t924 - t547*t732 - t711 - t727 - t736*t931 + 2*t936*q[0];
+    dmotion_dq[19] = -t489*t726 + t505*t941 - t515*t938 - t736*t943 + 2*t936*q[1];
+    dmotion_dq[20] = t505*t946 - t515*t944 - t736*t945;
+    dmotion_dq[21] = -t488*t732 + t509*t931 - t527*t924 - t736*t934 + 2*t948*q[0];
+    dmotion_dq[22] = -t489*t732 + t509*t943 - t527*t938 - t557*t726 - t711 - t736*t941 + 2*t948*q[1];
+    dmotion_dq[23] = t509*t945 - t527*t944 - t736*t946;
+    dmotion_dq[24] = t515*t934 + t519*t924 + t527*t931 - t547*t710 + t735 + t949*q[0];
+    dmotion_dq[25] = Qv[35]*t726 + t515*t941 + t519*t938 + t527*t943 - t557*t710 + t949*q[1];
+    dmotion_dq[26] = t515*t946 + t519*t944 + t527*t945;
+    dmotion_dqd[0] = t505*t666 - t515*t553 - t625*t736;
+    dmotion_dqd[1] = t505*t667 - t515*t562 - t620*t736;
+    dmotion_dqd[2] = 0;
+    dmotion_dqd[3] = t509*t625 - t527*t553 - t666*t736;
+    dmotion_dqd[4] = t509*t620 - t527*t562 - t667*t736;
+    dmotion_dqd[5] = 0;
+    dmotion_dqd[6] = t515*t666 + t519*t553 + t527*t625;
+    dmotion_dqd[7] = t515*t667 + t519*t562 + t527*t620;
+    dmotion_dqd[8] = 0;
+    dmotion_dqd[9] = t505*t955 - t515*t953 - t736*t956;
+    dmotion_dqd[10] = t505*t963 - t515*t960 - t736*t962;
+    dmotion_dqd[11] = 0;
+    dmotion_dqd[12] = t509*t956 - t527*t953 - t736*t955;
+    dmotion_dqd[13] = t509*t962 - t527*t960 - t736*t963;
+    dmotion_dqd[14] = 0;
+    dmotion_dqd[15] = t515*t955 + t519*t953 + t527*t956;
+    dmotion_dqd[16] = t515*t963 + t519*t960 + t527*t962;
+    dmotion_dqd[17] = 0;
+    dmotion_dqd[18] = t505*t972 - t515*t965 - t736*t967;
+    dmotion_dqd[19] = t505*t975 - t515*t973 - t736*t974;
+    dmotion_dqd[20] = t505*t978 - t515*t976 - t736*t977;
+    dmotion_dqd[21] = t509*t967 - t527*t965 - t736*t972;
+    dmotion_dqd[22] = t509*t974 - t527*t973 - t736*t975;
+    dmotion_dqd[23] = t509*t977 - t527*t976 - t736*t978;
+    dmotion_dqd[24] = t515*t972 + t519*t965 + t527*t967;
+    dmotion_dqd[25] = t515*t975 + t519*t973 + t527*t974;
+    dmotion_dqd[26] = t515*t978 + t519*t976 + t527*t977;
+    dmotion_dbase[0] = t505;
+    dmotion_dbase[1] = t979;
+    dmotion_dbase[2] = -t515;
+    dmotion_dbase[3] = t979;
+    dmotion_dbase[4] = t509;
+    dmotion_dbase[5] = -t527;
+    dmotion_dbase[6] = t515;
+    dmotion_dbase[7] = t527;
+    dmotion_dbase[8] = t519;
+    dmotion_dbase[9] = -t515*t981 - t736*t980;
+    dmotion_dbase[10] = t505*t511 - t515*t982;
+    dmotion_dbase[11] = t505*t522 - t531*t736;
+    dmotion_dbase[12] = t509*t980 - t527*t981;
+    dmotion_dbase[13] = -t511*t736 - t527*t982;
+    dmotion_dbase[14] = t509*t531 - t522*t736;
+    dmotion_dbase[15] = t519*t981 + t527*t980;
+    dmotion_dbase[16] = t511*t515 + t519*t982;
+    dmotion_dbase[17] = t515*t522 + t527*t531;
+    dmotion_dbase[18] = t505*t985 - t515*t989 - t736*t987;
+    dmotion_dbase[19] = t505*t994 - t515*t993 - t736*t991;
+    dmotion_dbase[20] = t505*t997 - t515*t995 - t736*t996;
+    dmotion_dbase[21] = t509*t987 - t527*t989 - t736*t985;
+    dmotion_dbase[22] = t509*t991 - t527*t993 - t736*t994;
+    dmotion_dbase[23] = t509*t996 - t527*t995 - t736*t997;
+    dmotion_dbase[24] = t515*t985 + t519*t989 + t527*t987;
+    dmotion_dbase[25] = t515*t994 + t519*t993 + t527*t991;
+    dmotion_dbase[26] = t515*t997 + t519*t995 + t527*t996;
 }
 
 /*

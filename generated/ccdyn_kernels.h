@@ -80,6 +80,9 @@ void ccdyn_bending_segment_forward_mass(const double *q, const double *qd, const
     *offset, double *jacobian, double *motion, double *mass);
 void ccdyn_segment_integrals_series_derivative(const double *q, double *dQv);
 void ccdyn_segment_integrals_closed_derivative(const double *q, double *dQv);
+void ccdyn_segment_integrals_series_0_derivative(const double *q, double *dQv);
+void ccdyn_segment_integrals_series_1_derivative(const double *q, double *dQv);
+void ccdyn_segment_integrals_series_2_derivative(const double *q, double *dQv);
 void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const double *qdd,
     const double *base, const double *Qv, const double *dQv, const double *m, double *force, double
     *dforce_dq, double *dforce_dqd, double *dforce_dbase);
@@ -92,8 +95,16 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     double *load, double *dload_dq, double *dload_dqd);
 void ccdyn_segment_actuation_derivatives(const double *q, const double *p, double *jacobian,
     double *djacobian_dq);
+void ccdyn_segment_forward_derivatives(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *dQv, const double *m, double *force, double
+    *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double *dmotion_dq,
+    double *dmotion_dqd, double *dmotion_dbase);
 void ccdyn_bending_segment_integrals_series_derivative(const double *q, double *dQv);
 void ccdyn_bending_segment_integrals_closed_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_integrals_series_0_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_integrals_series_1_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_integrals_series_2_derivative(const double *q, double *dQv);
+void ccdyn_bending_segment_integrals_series_3_derivative(const double *q, double *dQv);
 void ccdyn_bending_segment_inertia_derivatives(const double *q, const double *qd, const double
     *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force,
     double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
@@ -106,6 +117,10 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     *p, double *load, double *dload_dq, double *dload_dqd);
 void ccdyn_bending_segment_actuation_derivatives(const double *q, const double *p, double
     *jacobian, double *djacobian_dq);
+void ccdyn_bending_segment_forward_derivatives(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force,
+    double *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double
+    *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase);
 void ccdyn_payload_inertia_derivatives(const double *tip, const double *payload, double
     *wrench, double *dwrench_dtip);
 

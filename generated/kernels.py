@@ -55,18 +55,27 @@ __all__ = [
     "bending_segment_forward_mass",
     "segment_integrals_series_derivative",
     "segment_integrals_closed_derivative",
+    "segment_integrals_series_0_derivative",
+    "segment_integrals_series_1_derivative",
+    "segment_integrals_series_2_derivative",
     "segment_inertia_derivatives",
     "segment_tip_motion_derivatives",
     "segment_frame_derivatives",
     "segment_elastic_derivatives",
     "segment_actuation_derivatives",
+    "segment_forward_derivatives",
     "bending_segment_integrals_series_derivative",
     "bending_segment_integrals_closed_derivative",
+    "bending_segment_integrals_series_0_derivative",
+    "bending_segment_integrals_series_1_derivative",
+    "bending_segment_integrals_series_2_derivative",
+    "bending_segment_integrals_series_3_derivative",
     "bending_segment_inertia_derivatives",
     "bending_segment_tip_motion_derivatives",
     "bending_segment_frame_derivatives",
     "bending_segment_elastic_derivatives",
     "bending_segment_actuation_derivatives",
+    "bending_segment_forward_derivatives",
     "payload_inertia_derivatives",
 ]
 
@@ -6127,6 +6136,381 @@ def segment_integrals_closed_derivative(q):
     return (dQv,)
 
 
+def segment_integrals_series_0_derivative(q):
+    """d/dtheta of the integrals array as a Taylor series to theta^15: use for theta < 0.25.
+    Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1, s_x,
+    x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5, 7}.
+    Taylor series to theta^16: use for theta < 0.25 (the order that reaches the last bit
+    there).
+
+    (Eq. 18, 29, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+      dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+      dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+      dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+      dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+      dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+      dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+      dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+      dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+      dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+      dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+      dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+      dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+      dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+      dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+      dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+      dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+      dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+      dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+      dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+      dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+      dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+      dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+      dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+      dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+      dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+      dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+      dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+      dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+      dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+      dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+      dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+      dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+      dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+      dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+      dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+      dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+      dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+      dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+      dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+      dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+      dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+      dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+      dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+      dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = (q[..., 0]*q[..., 0])
+    t1 = t0*(t0*(t0*(t0*(t0*(t0*(1/6706022400 - 1/1394852659200*t0) - 1/43545600) + 1/403200) - 1/5760) + 1/144) - 1/8) + 1/2
+    t2 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*((1/23538138624000)*t0 - 1/99632332800) + 1/558835200) - 1/4354560) + 1/50400) - 1/960) + 1/36) - 1/4)
+    t3 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(1/93405312000 - 1/22230464256000*t0) - 1/518918400) + 1/3991680) - 1/45360) + 1/840) - 1/30) + 1/3)
+    t4 = t0*(t0*(t0*(t0*(t0*(t0*(1/7185024000 - 1/1482030950400*t0) - 1/47174400) + 1/443520) - 1/6480) + 1/168) - 1/10) + 1/3
+    t5 = t0*(t0*(t0*(t0*(t0*(t0*(4/7016625 - 8/723647925*t0) - 4/184275) + 2/3465) - 4/405) + 2/21) - 2/5) + 1/3
+    t6 = (16/12131744625)*t0 - 8/103378275
+    t7 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8/2338875) - 4/36855) + 8/3465) - 4/135) + 4/21) - 2/5)
+    t8 = t0*(t0*(t0*(t0*(t0*(t0*((5461/464950886400)*t0 - 13/21288960) + 341/14515200) - 17/26880) + 7/640) - 5/48) + 3/8)
+    t9 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(1/12162150 - 8/5746615875*t0) - 4/1091475) + 1/8505) - 4/1575) + 1/30) - 2/9) + 1/2)
+    t10 = t0*(t0*(t0*(t0*(t0*(t0*(1/1871100 - 4/383107725*t0) - 2/99225) + 1/1890) - 2/225) + 1/12) - 1/3) + 1/4
+    t11 = (32/12131744625)*t0 - 16/103378275
+    t12 = (8/808782975)*t0 - 4/7952175
+    t13 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191/99632332800 - 4681/3362591232000*t0) - 2047/558835200) + 73/622080) - 127/50400) + 31/960) - 7/36) + 1/4)
+    t14 = t0*(t0*(t0*(t0*(t0*(t0*(1/935550 - 8/383107725*t0) - 4/99225) + 1/945) - 4/225) + 1/6) - 2/3) + 1/2
+    t15 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*((4/3192564375)*t0 - 4/54729675) + 1/311850) - 2/19845) + 2/945) - 2/75) + 1/6) - 1/3)
+    t16 = t0*(t0*(t0*(t0*(t0*(t0*((5461/494010316800)*t0 - 13/22809600) + 341/15724800) - 17/29568) + 7/720) - 5/56) + 3/10)
+    dQv = numpy.zeros(shape + (45,))
+    dQv[..., 1] = t1
+    dQv[..., 2] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*((1/11769069312000)*t0 - 1/49816166400) + 1/279417600) - 1/2177280) + 1/25200) - 1/480) + 1/18) - 1/2)
+    dQv[..., 3] = t2
+    dQv[..., 4] = t0*(t0*(t0*(t0*(t0*(t0*((1/1569209241600)*t0 - 1/7664025600) + 1/50803200) - 1/483840) + 1/7200) - 1/192) + 1/12) - 1/4
+    dQv[..., 5] = t3
+    dQv[..., 6] = t0*(t0*(t0*(t0*(t0*(t0*(1/3592512000 - 1/741015475200*t0) - 1/23587200) + 1/221760) - 1/3240) + 1/84) - 1/5) + 2/3
+    dQv[..., 7] = t4
+    dQv[..., 8] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*((1/24845812992000)*t0 - 1/105859353600) + 1/598752000) - 1/4717440) + 1/55440) - 1/1080) + 1/42) - 1/5)
+    dQv[..., 9] = t1
+    dQv[..., 10] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(8/91216125 - 16/10854718875*t0) - 8/2027025) + 4/31185) - 8/2835) + 4/105) - 4/15) + 2/3)
+    dQv[..., 11] = t0*(t0*(t0*(t0*(t0*(t0*(8/7016625 - 16/723647925*t0) - 8/184275) + 4/3465) - 8/405) + 4/21) - 4/5) + 2/3
+    dQv[..., 12] = t5
+    dQv[..., 13] = t7
+    dQv[..., 14] = t8
+    dQv[..., 15] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(1/6081075 - 16/5746615875*t0) - 8/1091475) + 2/8505) - 8/1575) + 1/15) - 4/9) + 1)
+    dQv[..., 16] = t9
+    dQv[..., 17] = t10
+    dQv[..., 18] = t2
+    dQv[..., 19] = t5
+    dQv[..., 20] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16/2338875) - 8/36855) + 16/3465) - 8/135) + 8/21) - 4/5)
+    dQv[..., 21] = t7
+    dQv[..., 22] = t0*(t0*(t0*(t0*(t0*(t0*t12 + 4/212625) - 2/4095) + 4/495) - 2/27) + 2/7) - 1/5
+    dQv[..., 23] = t13
+    dQv[..., 24] = t14
+    dQv[..., 25] = t10
+    dQv[..., 26] = t15
+    dQv[..., 27] = t3
+    dQv[..., 28] = t8
+    dQv[..., 29] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191/49816166400 - 4681/1681295616000*t0) - 2047/279417600) + 73/311040) - 127/25200) + 31/480) - 7/18) + 1/2)
+    dQv[..., 30] = t13
+    dQv[..., 31] = t0*(t0*(t0*(t0*(t0*(t0*(13/24330240 - 5461/523069747200*t0) - 341/16934400) + 17/32256) - 7/800) + 5/64) - 1/4)
+    dQv[..., 32] = (q[..., 0]*q[..., 0]*q[..., 0])*(t0*(t0*(t0*(t0*(t0*((5461/3705077376000)*t0 - 1/11404800) + 31/7862400) - 17/133056) + 1/360) - 1/28) + 1/5)
+    dQv[..., 33] = t0*(t0*(t0*(t0*(t0*(t0*((5461/247005158400)*t0 - 13/11404800) + 341/7862400) - 17/14784) + 7/360) - 5/28) + 3/5)
+    dQv[..., 34] = t16
+    dQv[..., 35] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(8191/105859353600 - 4681/3549401856000*t0) - 2047/598752000) + 73/673920) - 127/55440) + 31/1080) - 1/6) + 1/5)
+    dQv[..., 36] = t4
+    dQv[..., 37] = t9
+    dQv[..., 38] = t14
+    dQv[..., 39] = t10
+    dQv[..., 40] = t15
+    dQv[..., 41] = t16
+    dQv[..., 42] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16/2338875) + 8/36855) - 16/3465) + 8/135) - 8/21) + 4/5)
+    dQv[..., 43] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8/2338875) + 4/36855) - 8/3465) + 4/135) - 4/21) + 2/5)
+    dQv[..., 44] = t0*(t0*(t0*(t0*(t0*(-t0*t12 - 4/212625) + 2/4095) - 4/495) + 2/27) - 2/7) + 1/5
+    return (dQv,)
+
+
+def segment_integrals_series_1_derivative(q):
+    """d/dtheta of the integrals array as a Taylor series to theta^18: use for theta < 0.5.
+    Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1, s_x,
+    x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5, 7}.
+    Taylor series to theta^18: use for theta < 0.5 (the order that reaches the last bit
+    there).
+
+    (Eq. 18, 29, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+      dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+      dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+      dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+      dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+      dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+      dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+      dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+      dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+      dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+      dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+      dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+      dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+      dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+      dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+      dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+      dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+      dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+      dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+      dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+      dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+      dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+      dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+      dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+      dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+      dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+      dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+      dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+      dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+      dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+      dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+      dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+      dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+      dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+      dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+      dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+      dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+      dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+      dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+      dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+      dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+      dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+      dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+      dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+      dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = (q[..., 0]*q[..., 0])
+    t1 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/376610217984000 - 1/128047474114560000*t0) - 1/1394852659200) + 1/6706022400) - 1/43545600) + 1/403200) - 1/5760) + 1/144) - 1/8) + 1/2
+    t2 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/23538138624000 - 1/7113748561920000*t0) - 1/99632332800) + 1/558835200) - 1/4354560) + 1/50400) - 1/960) + 1/36) - 1/4)
+    t3 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/6758061133824000)*t0 - 1/22230464256000) + 1/93405312000) - 1/518918400) + 1/3991680) - 1/45360) + 1/840) - 1/30) + 1/3)
+    t4 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/397533007872000 - 1/134449847820288000*t0) - 1/1482030950400) + 1/7185024000) - 1/47174400) + 1/443520) - 1/6480) + 1/168) - 1/10) + 1/3
+    t5 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(2/12131744625 - 4/2051541867375*t0) - 8/723647925) + 4/7016625) - 4/184275) + 2/3465) - 4/405) + 2/21) - 2/5) + 1/3
+    t6 = (4/227949096375)*t0 - 16/12131744625
+    t7 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8/103378275) + 8/2338875) - 4/36855) + 8/3465) - 4/135) + 4/21) - 2/5)
+    t8 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387/677499863040000)*t0 - 4369/25107347865600) + 5461/464950886400) - 13/21288960) + 341/14515200) - 17/26880) + 7/640) - 5/48) + 3/8)
+    t9 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/54273594375)*t0 - 8/5746615875) + 1/12162150) - 4/1091475) + 1/8505) - 4/1575) + 1/30) - 2/9) + 1/2)
+    t10 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/6385128750 - 2/1074617168625*t0) - 4/383107725) + 1/1871100) - 2/99225) + 1/1890) - 2/225) + 1/12) - 1/3) + 1/4
+    t11 = (8/227949096375)*t0 - 32/12131744625
+    t12 = (4/2246926807125)*t0 - 2/13408770375
+    t13 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071/7113748561920000)*t0 - 4681/3362591232000) + 8191/99632332800) - 2047/558835200) + 73/622080) - 127/50400) + 31/960) - 7/36) + 1/4)
+    t14 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/3192564375 - 4/1074617168625*t0) - 8/383107725) + 1/935550) - 4/99225) + 1/945) - 4/225) + 1/6) - 2/3) + 1/2
+    t15 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4/3192564375 - 2/119401907625*t0) - 4/54729675) + 1/311850) - 2/19845) + 2/945) - 2/75) + 1/6) - 1/3)
+    t16 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387/711374856192000)*t0 - 4369/26502200524800) + 5461/494010316800) - 13/22809600) + 341/15724800) - 17/29568) + 7/720) - 5/56) + 3/10)
+    dQv = numpy.zeros(shape + (45,))
+    dQv[..., 1] = t1
+    dQv[..., 2] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/11769069312000 - 1/3556874280960000*t0) - 1/49816166400) + 1/279417600) - 1/2177280) + 1/25200) - 1/480) + 1/18) - 1/2)
+    dQv[..., 3] = t2
+    dQv[..., 4] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/140852221526016000)*t0 - 1/418455797760000) + 1/1569209241600) - 1/7664025600) + 1/50803200) - 1/483840) + 1/7200) - 1/192) + 1/12) - 1/4
+    dQv[..., 5] = t3
+    dQv[..., 6] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/198766503936000 - 1/67224923910144000*t0) - 1/741015475200) + 1/3592512000) - 1/23587200) + 1/221760) - 1/3240) + 1/84) - 1/5) + 2/3
+    dQv[..., 7] = t4
+    dQv[..., 8] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/24845812992000 - 1/7469435990016000*t0) - 1/105859353600) + 1/598752000) - 1/4717440) + 1/55440) - 1/1080) + 1/42) - 1/5)
+    dQv[..., 9] = t1
+    dQv[..., 10] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4/206239658625)*t0 - 16/10854718875) + 8/91216125) - 8/2027025) + 4/31185) - 8/2835) + 4/105) - 4/15) + 2/3)
+    dQv[..., 11] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4/12131744625 - 8/2051541867375*t0) - 16/723647925) + 8/7016625) - 8/184275) + 4/3465) - 8/405) + 4/21) - 4/5) + 2/3
+    dQv[..., 12] = t5
+    dQv[..., 13] = t7
+    dQv[..., 14] = t8
+    dQv[..., 15] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((2/54273594375)*t0 - 16/5746615875) + 1/6081075) - 8/1091475) + 2/8505) - 8/1575) + 1/15) - 4/9) + 1)
+    dQv[..., 16] = t9
+    dQv[..., 17] = t10
+    dQv[..., 18] = t2
+    dQv[..., 19] = t5
+    dQv[..., 20] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16/103378275) + 16/2338875) - 8/36855) + 16/3465) - 8/135) + 8/21) - 4/5)
+    dQv[..., 21] = t7
+    dQv[..., 22] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t12 + 8/808782975) - 4/7952175) + 4/212625) - 2/4095) + 4/495) - 2/27) + 2/7) - 1/5
+    dQv[..., 23] = t13
+    dQv[..., 24] = t14
+    dQv[..., 25] = t10
+    dQv[..., 26] = t15
+    dQv[..., 27] = t3
+    dQv[..., 28] = t8
+    dQv[..., 29] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071/3556874280960000)*t0 - 4681/1681295616000) + 8191/49816166400) - 2047/279417600) + 73/311040) - 127/25200) + 31/480) - 7/18) + 1/2)
+    dQv[..., 30] = t13
+    dQv[..., 31] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(4369/27897053184000 - 1387/745249849344000*t0) - 5461/523069747200) + 13/24330240) - 341/16934400) + 17/32256) - 7/800) + 5/64) - 1/4)
+    dQv[..., 32] = (q[..., 0]*q[..., 0]*q[..., 0])*(t0*(t0*(t0*(t0*(t0*(t0*(5461/3705077376000 - 257/13251100262400*t0) - 1/11404800) + 31/7862400) - 17/133056) + 1/360) - 1/28) + 1/5)
+    dQv[..., 33] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1387/355687428096000)*t0 - 4369/13251100262400) + 5461/247005158400) - 13/11404800) + 341/7862400) - 17/14784) + 7/360) - 5/28) + 3/5)
+    dQv[..., 34] = t16
+    dQv[..., 35] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((131071/7469435990016000)*t0 - 4681/3549401856000) + 8191/105859353600) - 2047/598752000) + 73/673920) - 127/55440) + 31/1080) - 1/6) + 1/5)
+    dQv[..., 36] = t4
+    dQv[..., 37] = t9
+    dQv[..., 38] = t14
+    dQv[..., 39] = t10
+    dQv[..., 40] = t15
+    dQv[..., 41] = t16
+    dQv[..., 42] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16/103378275) - 16/2338875) + 8/36855) - 16/3465) + 8/135) - 8/21) + 4/5)
+    dQv[..., 43] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8/103378275) - 8/2338875) + 4/36855) - 8/3465) + 4/135) - 4/21) + 2/5)
+    dQv[..., 44] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t12 - 8/808782975) + 4/7952175) - 4/212625) + 2/4095) - 4/495) + 2/27) - 2/7) + 1/5
+    return (dQv,)
+
+
+def segment_integrals_series_2_derivative(q):
+    """d/dtheta of the integrals array as a Taylor series to theta^24: use for theta < 1.0.
+    Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the regularized basis (f_v = [1, s_x,
+    x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column 0, Q_vv = columns {0, 1, 3, 5, 7}.
+    Taylor series to theta^23: use for theta < 1.0 (the order that reaches the last bit
+    there).
+
+    (Eq. 18, 29, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 45),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+    Outputs:
+      dQv[0]: d/dtheta of Q_v (regularized basis)[0][0]
+      dQv[1]: d/dtheta of Q_v (regularized basis)[0][1]
+      dQv[2]: d/dtheta of Q_v (regularized basis)[0][2]
+      dQv[3]: d/dtheta of Q_v (regularized basis)[0][3]
+      dQv[4]: d/dtheta of Q_v (regularized basis)[0][4]
+      dQv[5]: d/dtheta of Q_v (regularized basis)[0][5]
+      dQv[6]: d/dtheta of Q_v (regularized basis)[0][6]
+      dQv[7]: d/dtheta of Q_v (regularized basis)[0][7]
+      dQv[8]: d/dtheta of Q_v (regularized basis)[0][8]
+      dQv[9]: d/dtheta of Q_v (regularized basis)[1][0]
+      dQv[10]: d/dtheta of Q_v (regularized basis)[1][1]
+      dQv[11]: d/dtheta of Q_v (regularized basis)[1][2]
+      dQv[12]: d/dtheta of Q_v (regularized basis)[1][3]
+      dQv[13]: d/dtheta of Q_v (regularized basis)[1][4]
+      dQv[14]: d/dtheta of Q_v (regularized basis)[1][5]
+      dQv[15]: d/dtheta of Q_v (regularized basis)[1][6]
+      dQv[16]: d/dtheta of Q_v (regularized basis)[1][7]
+      dQv[17]: d/dtheta of Q_v (regularized basis)[1][8]
+      dQv[18]: d/dtheta of Q_v (regularized basis)[2][0]
+      dQv[19]: d/dtheta of Q_v (regularized basis)[2][1]
+      dQv[20]: d/dtheta of Q_v (regularized basis)[2][2]
+      dQv[21]: d/dtheta of Q_v (regularized basis)[2][3]
+      dQv[22]: d/dtheta of Q_v (regularized basis)[2][4]
+      dQv[23]: d/dtheta of Q_v (regularized basis)[2][5]
+      dQv[24]: d/dtheta of Q_v (regularized basis)[2][6]
+      dQv[25]: d/dtheta of Q_v (regularized basis)[2][7]
+      dQv[26]: d/dtheta of Q_v (regularized basis)[2][8]
+      dQv[27]: d/dtheta of Q_v (regularized basis)[3][0]
+      dQv[28]: d/dtheta of Q_v (regularized basis)[3][1]
+      dQv[29]: d/dtheta of Q_v (regularized basis)[3][2]
+      dQv[30]: d/dtheta of Q_v (regularized basis)[3][3]
+      dQv[31]: d/dtheta of Q_v (regularized basis)[3][4]
+      dQv[32]: d/dtheta of Q_v (regularized basis)[3][5]
+      dQv[33]: d/dtheta of Q_v (regularized basis)[3][6]
+      dQv[34]: d/dtheta of Q_v (regularized basis)[3][7]
+      dQv[35]: d/dtheta of Q_v (regularized basis)[3][8]
+      dQv[36]: d/dtheta of Q_v (regularized basis)[4][0]
+      dQv[37]: d/dtheta of Q_v (regularized basis)[4][1]
+      dQv[38]: d/dtheta of Q_v (regularized basis)[4][2]
+      dQv[39]: d/dtheta of Q_v (regularized basis)[4][3]
+      dQv[40]: d/dtheta of Q_v (regularized basis)[4][4]
+      dQv[41]: d/dtheta of Q_v (regularized basis)[4][5]
+      dQv[42]: d/dtheta of Q_v (regularized basis)[4][6]
+      dQv[43]: d/dtheta of Q_v (regularized basis)[4][7]
+      dQv[44]: d/dtheta of Q_v (regularized basis)[4][8]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = (q[..., 0]*q[..., 0])
+    t1 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/16131658445064225423360000)*t0 - 1/26976017466662584320000) + 1/53523844179886080000) - 1/128047474114560000) + 1/376610217984000) - 1/1394852659200) + 1/6706022400) - 1/43545600) + 1/403200) - 1/5760) + 1/144) - 1/8) + 1/2
+    t2 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/672152435211009392640000)*t0 - 1/1226182612121026560000) + 1/2676192208994304000) - 1/7113748561920000) + 1/23538138624000) - 1/99632332800) + 1/558835200) - 1/4354560) + 1/50400) - 1/960) + 1/36) - 1/4)
+    t3 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/1175091669949317120000 - 1/646300418472124416000000*t0) - 1/2554547108585472000) + 1/6758061133824000) - 1/22230464256000) + 1/93405312000) - 1/518918400) + 1/3991680) - 1/45360) + 1/840) - 1/30) + 1/3)
+    t4 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/16752106846797464862720000)*t0 - 1/28100018194440192000000) + 1/55956746188062720000) - 1/134449847820288000) + 1/397533007872000) - 1/1482030950400) + 1/7185024000) - 1/47174400) + 1/443520) - 1/6480) + 1/168) - 1/10) + 1/3
+    t5 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4/3994013511371008125)*t0 - 8/53596531285171875) + 4/213458046676875) - 4/2051541867375) + 2/12131744625) - 8/723647925) + 4/7016625) - 4/184275) + 2/3465) - 4/405) + 2/21) - 2/5) + 1/3
+    t6 = (16/1331337837123669375)*t0 - 8/4872411935015625
+    t7 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t6 + 8/42691609335375) - 4/227949096375) + 16/12131744625) - 8/103378275) + 8/2338875) - 4/36855) + 8/3465) - 4/135) + 4/21) - 2/5)
+    t8 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101/8992005822220861440000 - 241/231726760684683264000*t0) - 1271/64877386884710400) + 1387/677499863040000) - 4369/25107347865600) + 5461/464950886400) - 13/21288960) + 341/14515200) - 17/26880) + 7/640) - 5/48) + 3/8)
+    t9 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/584689432201875 - 8/641014514170655625*t0) - 4/20417726203875) + 1/54273594375) - 8/5746615875) + 1/12162150) - 4/1091475) + 1/8505) - 4/1575) + 1/30) - 2/9) + 1/2)
+    t10 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/1035484984429520625)*t0 - 4/27870196268289375) + 1/55684707828750) - 2/1074617168625) + 1/6385128750) - 4/383107725) + 1/1871100) - 2/99225) + 1/1890) - 2/225) + 1/12) - 1/3) + 1/4
+    t11 = (32/1331337837123669375)*t0 - 16/4872411935015625
+    t12 = (4/4289866364065156875)*t0 - 8/57884253787985625
+    t13 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799/25024134941245440000 - 8388607/672152435211009392640000*t0) - 524287/2676192208994304000) + 131071/7113748561920000) - 4681/3362591232000) + 8191/99632332800) - 2047/558835200) + 73/622080) - 127/50400) + 31/960) - 7/36) + 1/4)
+    t14 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((2/1035484984429520625)*t0 - 8/27870196268289375) + 1/27842353914375) - 4/1074617168625) + 1/3192564375) - 8/383107725) + 1/935550) - 4/99225) + 1/945) - 4/225) + 1/6) - 2/3) + 1/2
+    t15 = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((4/345161661476506875)*t0 - 4/2533654206208125) + 1/5568470782875) - 2/119401907625) + 4/3192564375) - 4/54729675) + 1/311850) - 2/19845) + 2/945) - 2/75) + 1/6) - 1/3)
+    t16 = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101/9366672731480064000000 - 241/240639328403324928000*t0) - 1271/67826359015833600) + 1387/711374856192000) - 4369/26502200524800) + 5461/494010316800) - 13/22809600) + 341/15724800) - 17/29568) + 7/720) - 5/56) + 3/10)
+    dQv = numpy.zeros(shape + (45,))
+    dQv[..., 1] = t1
+    dQv[..., 2] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/336076217605504696320000)*t0 - 1/613091306060513280000) + 1/1338096104497152000) - 1/3556874280960000) + 1/11769069312000) - 1/49816166400) + 1/279417600) - 1/2177280) + 1/25200) - 1/480) + 1/18) - 1/2)
+    dQv[..., 3] = t2
+    dQv[..., 4] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1/29224018922217799680000 - 1/17372555248530704302080000*t0) - 1/58389648196239360000) + 1/140852221526016000) - 1/418455797760000) + 1/1569209241600) - 1/7664025600) + 1/50803200) - 1/483840) + 1/7200) - 1/192) + 1/12) - 1/4
+    dQv[..., 5] = t3
+    dQv[..., 6] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/8376053423398732431360000)*t0 - 1/14050009097220096000000) + 1/27978373094031360000) - 1/67224923910144000) + 1/198766503936000) - 1/741015475200) + 1/3592512000) - 1/23587200) + 1/221760) - 1/3240) + 1/84) - 1/5) + 2/3
+    dQv[..., 7] = t4
+    dQv[..., 8] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((1/698004451949894369280000)*t0 - 1/1277273554292736000000) + 1/2797837309403136000) - 1/7469435990016000) + 1/24845812992000) - 1/105859353600) + 1/598752000) - 1/4717440) + 1/55440) - 1/1080) + 1/42) - 1/5)
+    dQv[..., 9] = t1
+    dQv[..., 10] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(8/4482618980214375 - 16/1232720219558953125*t0) - 8/38979295480125) + 4/206239658625) - 16/10854718875) + 8/91216125) - 8/2027025) + 4/31185) - 8/2835) + 4/105) - 4/15) + 2/3)
+    dQv[..., 11] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((8/3994013511371008125)*t0 - 16/53596531285171875) + 8/213458046676875) - 8/2051541867375) + 4/12131744625) - 16/723647925) + 8/7016625) - 8/184275) + 4/3465) - 8/405) + 4/21) - 4/5) + 2/3
+    dQv[..., 12] = t5
+    dQv[..., 13] = t7
+    dQv[..., 14] = t8
+    dQv[..., 15] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(2/584689432201875 - 16/641014514170655625*t0) - 8/20417726203875) + 2/54273594375) - 16/5746615875) + 1/6081075) - 8/1091475) + 2/8505) - 8/1575) + 1/15) - 4/9) + 1)
+    dQv[..., 16] = t9
+    dQv[..., 17] = t10
+    dQv[..., 18] = t2
+    dQv[..., 19] = t5
+    dQv[..., 20] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t11 + 16/42691609335375) - 8/227949096375) + 32/12131744625) - 16/103378275) + 16/2338875) - 8/36855) + 16/3465) - 8/135) + 8/21) - 4/5)
+    dQv[..., 21] = t7
+    dQv[..., 22] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t12 - 4/232019615953125) + 4/2246926807125) - 2/13408770375) + 8/808782975) - 4/7952175) + 4/212625) - 2/4095) + 4/495) - 2/27) + 2/7) - 1/5
+    dQv[..., 23] = t13
+    dQv[..., 24] = t14
+    dQv[..., 25] = t10
+    dQv[..., 26] = t15
+    dQv[..., 27] = t3
+    dQv[..., 28] = t8
+    dQv[..., 29] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799/12512067470622720000 - 8388607/336076217605504696320000*t0) - 524287/1338096104497152000) + 131071/3556874280960000) - 4681/1681295616000) + 8191/49816166400) - 2047/279417600) + 73/311040) - 127/25200) + 31/480) - 7/18) + 1/2)
+    dQv[..., 30] = t13
+    dQv[..., 31] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((241/249551896121966592000)*t0 - 1398101/9741339640739266560000) + 1271/70775331146956800) - 1387/745249849344000) + 4369/27897053184000) - 5461/523069747200) + 13/24330240) - 341/16934400) + 17/32256) - 7/800) + 5/64) - 1/4)
+    dQv[..., 32] = (q[..., 0]*q[..., 0]*q[..., 0])*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*((60787/4683336365740032000000)*t0 - 1271/712176769666252800) + 73/355687428096000) - 257/13251100262400) + 5461/3705077376000) - 1/11404800) + 31/7862400) - 17/133056) + 1/360) - 1/28) + 1/5)
+    dQv[..., 33] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(1398101/4683336365740032000000 - 241/120319664201662464000*t0) - 1271/33913179507916800) + 1387/355687428096000) - 4369/13251100262400) + 5461/247005158400) - 13/11404800) + 341/7862400) - 17/14784) + 7/360) - 5/28) + 3/5)
+    dQv[..., 34] = t16
+    dQv[..., 35] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(42799/26066807230464000000 - 8388607/698004451949894369280000*t0) - 524287/2797837309403136000) + 131071/7469435990016000) - 4681/3549401856000) + 8191/105859353600) - 2047/598752000) + 73/673920) - 127/55440) + 31/1080) - 1/6) + 1/5)
+    dQv[..., 36] = t4
+    dQv[..., 37] = t9
+    dQv[..., 38] = t14
+    dQv[..., 39] = t10
+    dQv[..., 40] = t15
+    dQv[..., 41] = t16
+    dQv[..., 42] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t11 - 16/42691609335375) + 8/227949096375) - 32/12131744625) + 16/103378275) - 16/2338875) + 8/36855) - 16/3465) + 8/135) - 8/21) + 4/5)
+    dQv[..., 43] = q[..., 0]*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(-t0*t6 - 8/42691609335375) + 4/227949096375) - 16/12131744625) + 8/103378275) - 8/2338875) + 4/36855) - 8/3465) + 4/135) - 4/21) + 2/5)
+    dQv[..., 44] = t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*(t0*t12 + 4/232019615953125) - 4/2246926807125) + 2/13408770375) - 8/808782975) + 4/7952175) - 4/212625) + 2/4095) - 4/495) + 2/27) - 2/7) + 1/5
+    return (dQv,)
+
+
 def segment_inertia_derivatives(q, qd, qdd, base, Qv, dQv, m):
     """Derivatives of segment_inertia by q, qd, base[0:3], with the values (total derivatives:
     d/dq includes the chain rule through the integrals, dQv = d Qv / d theta).
@@ -7805,6 +8189,1015 @@ def segment_actuation_derivatives(q, p):
     return (jacobian, djacobian_dq,)
 
 
+def segment_forward_derivatives(q, qd, qdd, base, Qv, dQv, m):
+    """Forward pass of the derivative recursion for one segment: the inertia force and the tip
+    motion with their derivatives. Fuses segment_inertia_derivatives,
+    segment_tip_motion_derivatives.
+
+    (Eq. 18 (with Eq. 16 corrected), differentiated; Eqs. 36-38 differentiated, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``force`` (..., 9), ``dforce_dq`` (..., 27), ``dforce_dqd`` (..., 27), ``dforce_dbase`` (..., 27), ``motion`` (..., 9), ``dmotion_dq`` (..., 27), ``dmotion_dqd`` (..., 27), ``dmotion_dbase`` (..., 27),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      qd[0]: theta rate
+      qd[1]: r rate
+      qd[2]: phi rate
+      qdd[0]: theta acceleration
+      qdd[1]: r acceleration
+      qdd[2]: phi acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v (regularized basis)[0][0]
+      Qv[1]: Q_v (regularized basis)[0][1]
+      Qv[2]: Q_v (regularized basis)[0][2]
+      Qv[3]: Q_v (regularized basis)[0][3]
+      Qv[4]: Q_v (regularized basis)[0][4]
+      Qv[5]: Q_v (regularized basis)[0][5]
+      Qv[6]: Q_v (regularized basis)[0][6]
+      Qv[7]: Q_v (regularized basis)[0][7]
+      Qv[8]: Q_v (regularized basis)[0][8]
+      Qv[9]: Q_v (regularized basis)[1][0]
+      Qv[10]: Q_v (regularized basis)[1][1]
+      Qv[11]: Q_v (regularized basis)[1][2]
+      Qv[12]: Q_v (regularized basis)[1][3]
+      Qv[13]: Q_v (regularized basis)[1][4]
+      Qv[14]: Q_v (regularized basis)[1][5]
+      Qv[15]: Q_v (regularized basis)[1][6]
+      Qv[16]: Q_v (regularized basis)[1][7]
+      Qv[17]: Q_v (regularized basis)[1][8]
+      Qv[18]: Q_v (regularized basis)[2][0]
+      Qv[19]: Q_v (regularized basis)[2][1]
+      Qv[20]: Q_v (regularized basis)[2][2]
+      Qv[21]: Q_v (regularized basis)[2][3]
+      Qv[22]: Q_v (regularized basis)[2][4]
+      Qv[23]: Q_v (regularized basis)[2][5]
+      Qv[24]: Q_v (regularized basis)[2][6]
+      Qv[25]: Q_v (regularized basis)[2][7]
+      Qv[26]: Q_v (regularized basis)[2][8]
+      Qv[27]: Q_v (regularized basis)[3][0]
+      Qv[28]: Q_v (regularized basis)[3][1]
+      Qv[29]: Q_v (regularized basis)[3][2]
+      Qv[30]: Q_v (regularized basis)[3][3]
+      Qv[31]: Q_v (regularized basis)[3][4]
+      Qv[32]: Q_v (regularized basis)[3][5]
+      Qv[33]: Q_v (regularized basis)[3][6]
+      Qv[34]: Q_v (regularized basis)[3][7]
+      Qv[35]: Q_v (regularized basis)[3][8]
+      Qv[36]: Q_v (regularized basis)[4][0]
+      Qv[37]: Q_v (regularized basis)[4][1]
+      Qv[38]: Q_v (regularized basis)[4][2]
+      Qv[39]: Q_v (regularized basis)[4][3]
+      Qv[40]: Q_v (regularized basis)[4][4]
+      Qv[41]: Q_v (regularized basis)[4][5]
+      Qv[42]: Q_v (regularized basis)[4][6]
+      Qv[43]: Q_v (regularized basis)[4][7]
+      Qv[44]: Q_v (regularized basis)[4][8]
+      dQv[0]: d/dtheta of Qv[0]
+      dQv[1]: d/dtheta of Qv[1]
+      dQv[2]: d/dtheta of Qv[2]
+      dQv[3]: d/dtheta of Qv[3]
+      dQv[4]: d/dtheta of Qv[4]
+      dQv[5]: d/dtheta of Qv[5]
+      dQv[6]: d/dtheta of Qv[6]
+      dQv[7]: d/dtheta of Qv[7]
+      dQv[8]: d/dtheta of Qv[8]
+      dQv[9]: d/dtheta of Qv[9]
+      dQv[10]: d/dtheta of Qv[10]
+      dQv[11]: d/dtheta of Qv[11]
+      dQv[12]: d/dtheta of Qv[12]
+      dQv[13]: d/dtheta of Qv[13]
+      dQv[14]: d/dtheta of Qv[14]
+      dQv[15]: d/dtheta of Qv[15]
+      dQv[16]: d/dtheta of Qv[16]
+      dQv[17]: d/dtheta of Qv[17]
+      dQv[18]: d/dtheta of Qv[18]
+      dQv[19]: d/dtheta of Qv[19]
+      dQv[20]: d/dtheta of Qv[20]
+      dQv[21]: d/dtheta of Qv[21]
+      dQv[22]: d/dtheta of Qv[22]
+      dQv[23]: d/dtheta of Qv[23]
+      dQv[24]: d/dtheta of Qv[24]
+      dQv[25]: d/dtheta of Qv[25]
+      dQv[26]: d/dtheta of Qv[26]
+      dQv[27]: d/dtheta of Qv[27]
+      dQv[28]: d/dtheta of Qv[28]
+      dQv[29]: d/dtheta of Qv[29]
+      dQv[30]: d/dtheta of Qv[30]
+      dQv[31]: d/dtheta of Qv[31]
+      dQv[32]: d/dtheta of Qv[32]
+      dQv[33]: d/dtheta of Qv[33]
+      dQv[34]: d/dtheta of Qv[34]
+      dQv[35]: d/dtheta of Qv[35]
+      dQv[36]: d/dtheta of Qv[36]
+      dQv[37]: d/dtheta of Qv[37]
+      dQv[38]: d/dtheta of Qv[38]
+      dQv[39]: d/dtheta of Qv[39]
+      dQv[40]: d/dtheta of Qv[40]
+      dQv[41]: d/dtheta of Qv[41]
+      dQv[42]: d/dtheta of Qv[42]
+      dQv[43]: d/dtheta of Qv[43]
+      dQv[44]: d/dtheta of Qv[44]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      force[0]: force on the base point x
+      force[1]: force on the base point y
+      force[2]: force on the base point z
+      force[3]: moment about the base point x
+      force[4]: moment about the base point y
+      force[5]: moment about the base point z
+      force[6]: own generalized force theta
+      force[7]: own generalized force r
+      force[8]: own generalized force phi
+      dforce_dq[0]: d force[0] / d q[0]
+      dforce_dq[1]: d force[0] / d q[1]
+      dforce_dq[2]: d force[0] / d q[2]
+      dforce_dq[3]: d force[1] / d q[0]
+      dforce_dq[4]: d force[1] / d q[1]
+      dforce_dq[5]: d force[1] / d q[2]
+      dforce_dq[6]: d force[2] / d q[0]
+      dforce_dq[7]: d force[2] / d q[1]
+      dforce_dq[8]: d force[2] / d q[2]
+      dforce_dq[9]: d force[3] / d q[0]
+      dforce_dq[10]: d force[3] / d q[1]
+      dforce_dq[11]: d force[3] / d q[2]
+      dforce_dq[12]: d force[4] / d q[0]
+      dforce_dq[13]: d force[4] / d q[1]
+      dforce_dq[14]: d force[4] / d q[2]
+      dforce_dq[15]: d force[5] / d q[0]
+      dforce_dq[16]: d force[5] / d q[1]
+      dforce_dq[17]: d force[5] / d q[2]
+      dforce_dq[18]: d force[6] / d q[0]
+      dforce_dq[19]: d force[6] / d q[1]
+      dforce_dq[20]: d force[6] / d q[2]
+      dforce_dq[21]: d force[7] / d q[0]
+      dforce_dq[22]: d force[7] / d q[1]
+      dforce_dq[23]: d force[7] / d q[2]
+      dforce_dq[24]: d force[8] / d q[0]
+      dforce_dq[25]: d force[8] / d q[1]
+      dforce_dq[26]: d force[8] / d q[2]
+      dforce_dqd[0]: d force[0] / d qd[0]
+      dforce_dqd[1]: d force[0] / d qd[1]
+      dforce_dqd[2]: d force[0] / d qd[2]
+      dforce_dqd[3]: d force[1] / d qd[0]
+      dforce_dqd[4]: d force[1] / d qd[1]
+      dforce_dqd[5]: d force[1] / d qd[2]
+      dforce_dqd[6]: d force[2] / d qd[0]
+      dforce_dqd[7]: d force[2] / d qd[1]
+      dforce_dqd[8]: d force[2] / d qd[2]
+      dforce_dqd[9]: d force[3] / d qd[0]
+      dforce_dqd[10]: d force[3] / d qd[1]
+      dforce_dqd[11]: d force[3] / d qd[2]
+      dforce_dqd[12]: d force[4] / d qd[0]
+      dforce_dqd[13]: d force[4] / d qd[1]
+      dforce_dqd[14]: d force[4] / d qd[2]
+      dforce_dqd[15]: d force[5] / d qd[0]
+      dforce_dqd[16]: d force[5] / d qd[1]
+      dforce_dqd[17]: d force[5] / d qd[2]
+      dforce_dqd[18]: d force[6] / d qd[0]
+      dforce_dqd[19]: d force[6] / d qd[1]
+      dforce_dqd[20]: d force[6] / d qd[2]
+      dforce_dqd[21]: d force[7] / d qd[0]
+      dforce_dqd[22]: d force[7] / d qd[1]
+      dforce_dqd[23]: d force[7] / d qd[2]
+      dforce_dqd[24]: d force[8] / d qd[0]
+      dforce_dqd[25]: d force[8] / d qd[1]
+      dforce_dqd[26]: d force[8] / d qd[2]
+      dforce_dbase[0]: d force[0] / d base[0]
+      dforce_dbase[1]: d force[0] / d base[1]
+      dforce_dbase[2]: d force[0] / d base[2]
+      dforce_dbase[3]: d force[1] / d base[0]
+      dforce_dbase[4]: d force[1] / d base[1]
+      dforce_dbase[5]: d force[1] / d base[2]
+      dforce_dbase[6]: d force[2] / d base[0]
+      dforce_dbase[7]: d force[2] / d base[1]
+      dforce_dbase[8]: d force[2] / d base[2]
+      dforce_dbase[9]: d force[3] / d base[0]
+      dforce_dbase[10]: d force[3] / d base[1]
+      dforce_dbase[11]: d force[3] / d base[2]
+      dforce_dbase[12]: d force[4] / d base[0]
+      dforce_dbase[13]: d force[4] / d base[1]
+      dforce_dbase[14]: d force[4] / d base[2]
+      dforce_dbase[15]: d force[5] / d base[0]
+      dforce_dbase[16]: d force[5] / d base[1]
+      dforce_dbase[17]: d force[5] / d base[2]
+      dforce_dbase[18]: d force[6] / d base[0]
+      dforce_dbase[19]: d force[6] / d base[1]
+      dforce_dbase[20]: d force[6] / d base[2]
+      dforce_dbase[21]: d force[7] / d base[0]
+      dforce_dbase[22]: d force[7] / d base[1]
+      dforce_dbase[23]: d force[7] / d base[2]
+      dforce_dbase[24]: d force[8] / d base[0]
+      dforce_dbase[25]: d force[8] / d base[1]
+      dforce_dbase[26]: d force[8] / d base[2]
+      motion[0]: tip base angular velocity x
+      motion[1]: tip base angular velocity y
+      motion[2]: tip base angular velocity z
+      motion[3]: tip base angular acceleration x
+      motion[4]: tip base angular acceleration y
+      motion[5]: tip base angular acceleration z
+      motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+      motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+      motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+      dmotion_dq[0]: d motion[0] / d q[0]
+      dmotion_dq[1]: d motion[0] / d q[1]
+      dmotion_dq[2]: d motion[0] / d q[2]
+      dmotion_dq[3]: d motion[1] / d q[0]
+      dmotion_dq[4]: d motion[1] / d q[1]
+      dmotion_dq[5]: d motion[1] / d q[2]
+      dmotion_dq[6]: d motion[2] / d q[0]
+      dmotion_dq[7]: d motion[2] / d q[1]
+      dmotion_dq[8]: d motion[2] / d q[2]
+      dmotion_dq[9]: d motion[3] / d q[0]
+      dmotion_dq[10]: d motion[3] / d q[1]
+      dmotion_dq[11]: d motion[3] / d q[2]
+      dmotion_dq[12]: d motion[4] / d q[0]
+      dmotion_dq[13]: d motion[4] / d q[1]
+      dmotion_dq[14]: d motion[4] / d q[2]
+      dmotion_dq[15]: d motion[5] / d q[0]
+      dmotion_dq[16]: d motion[5] / d q[1]
+      dmotion_dq[17]: d motion[5] / d q[2]
+      dmotion_dq[18]: d motion[6] / d q[0]
+      dmotion_dq[19]: d motion[6] / d q[1]
+      dmotion_dq[20]: d motion[6] / d q[2]
+      dmotion_dq[21]: d motion[7] / d q[0]
+      dmotion_dq[22]: d motion[7] / d q[1]
+      dmotion_dq[23]: d motion[7] / d q[2]
+      dmotion_dq[24]: d motion[8] / d q[0]
+      dmotion_dq[25]: d motion[8] / d q[1]
+      dmotion_dq[26]: d motion[8] / d q[2]
+      dmotion_dqd[0]: d motion[0] / d qd[0]
+      dmotion_dqd[1]: d motion[0] / d qd[1]
+      dmotion_dqd[2]: d motion[0] / d qd[2]
+      dmotion_dqd[3]: d motion[1] / d qd[0]
+      dmotion_dqd[4]: d motion[1] / d qd[1]
+      dmotion_dqd[5]: d motion[1] / d qd[2]
+      dmotion_dqd[6]: d motion[2] / d qd[0]
+      dmotion_dqd[7]: d motion[2] / d qd[1]
+      dmotion_dqd[8]: d motion[2] / d qd[2]
+      dmotion_dqd[9]: d motion[3] / d qd[0]
+      dmotion_dqd[10]: d motion[3] / d qd[1]
+      dmotion_dqd[11]: d motion[3] / d qd[2]
+      dmotion_dqd[12]: d motion[4] / d qd[0]
+      dmotion_dqd[13]: d motion[4] / d qd[1]
+      dmotion_dqd[14]: d motion[4] / d qd[2]
+      dmotion_dqd[15]: d motion[5] / d qd[0]
+      dmotion_dqd[16]: d motion[5] / d qd[1]
+      dmotion_dqd[17]: d motion[5] / d qd[2]
+      dmotion_dqd[18]: d motion[6] / d qd[0]
+      dmotion_dqd[19]: d motion[6] / d qd[1]
+      dmotion_dqd[20]: d motion[6] / d qd[2]
+      dmotion_dqd[21]: d motion[7] / d qd[0]
+      dmotion_dqd[22]: d motion[7] / d qd[1]
+      dmotion_dqd[23]: d motion[7] / d qd[2]
+      dmotion_dqd[24]: d motion[8] / d qd[0]
+      dmotion_dqd[25]: d motion[8] / d qd[1]
+      dmotion_dqd[26]: d motion[8] / d qd[2]
+      dmotion_dbase[0]: d motion[0] / d base[0]
+      dmotion_dbase[1]: d motion[0] / d base[1]
+      dmotion_dbase[2]: d motion[0] / d base[2]
+      dmotion_dbase[3]: d motion[1] / d base[0]
+      dmotion_dbase[4]: d motion[1] / d base[1]
+      dmotion_dbase[5]: d motion[1] / d base[2]
+      dmotion_dbase[6]: d motion[2] / d base[0]
+      dmotion_dbase[7]: d motion[2] / d base[1]
+      dmotion_dbase[8]: d motion[2] / d base[2]
+      dmotion_dbase[9]: d motion[3] / d base[0]
+      dmotion_dbase[10]: d motion[3] / d base[1]
+      dmotion_dbase[11]: d motion[3] / d base[2]
+      dmotion_dbase[12]: d motion[4] / d base[0]
+      dmotion_dbase[13]: d motion[4] / d base[1]
+      dmotion_dbase[14]: d motion[4] / d base[2]
+      dmotion_dbase[15]: d motion[5] / d base[0]
+      dmotion_dbase[16]: d motion[5] / d base[1]
+      dmotion_dbase[17]: d motion[5] / d base[2]
+      dmotion_dbase[18]: d motion[6] / d base[0]
+      dmotion_dbase[19]: d motion[6] / d base[1]
+      dmotion_dbase[20]: d motion[6] / d base[2]
+      dmotion_dbase[21]: d motion[7] / d base[0]
+      dmotion_dbase[22]: d motion[7] / d base[1]
+      dmotion_dbase[23]: d motion[7] / d base[2]
+      dmotion_dbase[24]: d motion[8] / d base[0]
+      dmotion_dbase[25]: d motion[8] / d base[1]
+      dmotion_dbase[26]: d motion[8] / d base[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1], m.shape[:-1])
+    t0 = base[..., 4]*q[..., 1]
+    t1 = 2*qd[..., 1]
+    t2 = base[..., 0]*base[..., 2]
+    t3 = base[..., 1]*t1 + q[..., 1]*t2 + t0
+    t4 = numpy.sin(q[..., 2])
+    t5 = base[..., 0]*t4
+    t6 = q[..., 1]*t5
+    t7 = numpy.cos(q[..., 2])
+    t8 = base[..., 1]*t7
+    t9 = q[..., 1]*t8
+    t10 = -t9
+    t11 = t10 + t6
+    t12 = qd[..., 1]*t4
+    t13 = base[..., 2]*t7
+    t14 = q[..., 1]*t13
+    t15 = qd[..., 2]*t7
+    t16 = q[..., 1]*t15
+    t17 = t12 + t14 + t16
+    t18 = -t17
+    t19 = qdd[..., 1]*t7
+    t20 = base[..., 2]*t4
+    t21 = qd[..., 2]*t4
+    t22 = t20 + t21
+    t23 = -t22
+    t24 = base[..., 5]*t4
+    t25 = q[..., 1]*t24
+    t26 = qdd[..., 2]*t4
+    t27 = q[..., 1]*t26
+    t28 = qd[..., 2]*t18 + qd[..., 1]*t23 + t19 - t25 - t27
+    t29 = base[..., 1]*t11 - base[..., 2]*t17 + t28
+    t30 = Qv[..., 2]*qd[..., 0]
+    t31 = base[..., 1]*t30
+    t32 = q[..., 1]*t20
+    t33 = q[..., 1]*t21
+    t34 = -qd[..., 1]*t7 + t32 + t33
+    t35 = -t34
+    t36 = Qv[..., 6]*t35
+    t37 = t7*qdd[..., 0]
+    t38 = Qv[..., 7]*t37
+    t39 = (qd[..., 0]*qd[..., 0])
+    t40 = Qv[..., 8]*t39
+    t41 = t40*t7
+    t42 = q[..., 1]*t38 + q[..., 1]*t41 + t36*qd[..., 0]
+    t43 = base[..., 0]*t30
+    t44 = t4*qdd[..., 0]
+    t45 = Qv[..., 7]*t44
+    t46 = q[..., 1]*t45
+    t47 = t4*t40
+    t48 = q[..., 1]*t47
+    t49 = base[..., 3]*q[..., 1]
+    t50 = -base[..., 0]*t1 + base[..., 1]*base[..., 2]*q[..., 1] - t49
+    t51 = Qv[..., 6]*t17
+    t52 = t13 + t15
+    t53 = qdd[..., 1]*t4
+    t54 = base[..., 5]*t7
+    t55 = q[..., 1]*t54
+    t56 = qdd[..., 2]*t7
+    t57 = q[..., 1]*t56
+    t58 = base[..., 2]*t35 + t53 + t55 + t57
+    t59 = -base[..., 0]*t11 + qd[..., 2]*t35 + qd[..., 1]*t52 + t58
+    t60 = Qv[..., 2]*qd[..., 1]
+    t61 = Qv[..., 3]*qdd[..., 0]
+    t62 = Qv[..., 4]*t39
+    t63 = Qv[..., 6]*t11
+    t64 = (base[..., 0]*base[..., 0])
+    t65 = (base[..., 1]*base[..., 1])
+    t66 = -q[..., 1]*t64 - q[..., 1]*t65 + qdd[..., 1]
+    t67 = t4*t49
+    t68 = t0*t7
+    t69 = t5 - t8
+    t70 = base[..., 0]*t7
+    t71 = q[..., 1]*t70
+    t72 = base[..., 1]*t4
+    t73 = q[..., 1]*t72
+    t74 = t71 + t73
+    t75 = base[..., 0]*t17 - base[..., 1]*t35 + qd[..., 2]*t74 + qd[..., 1]*t69 + t67 - t68
+    t76 = Qv[..., 29]*qd[..., 1]
+    t77 = Qv[..., 30]*qdd[..., 0]
+    t78 = Qv[..., 31]*t39
+    t79 = Qv[..., 33]*t11
+    t80 = Qv[..., 27]*base[..., 8] + Qv[..., 28]*t66 + Qv[..., 32]*t75 + q[..., 1]*t77 + q[..., 1]*t78 + t76*qd[..., 0] + t79*qd[..., 0]
+    t81 = Qv[..., 11]*qd[..., 0]
+    t82 = base[..., 0]*t81
+    t83 = Qv[..., 16]*t44
+    t84 = q[..., 1]*t83
+    t85 = Qv[..., 17]*t39
+    t86 = t4*t85
+    t87 = q[..., 1]*t86
+    t88 = Qv[..., 15]*t17
+    t89 = Qv[..., 9]*base[..., 7] + Qv[..., 10]*t50 + Qv[..., 14]*t59 - q[..., 1]*t82 + t84 + t87 + t88*qd[..., 0]
+    t90 = t7*t80
+    t91 = q[..., 1]*t90
+    t92 = base[..., 1]*t81
+    t93 = Qv[..., 15]*t35
+    t94 = Qv[..., 16]*t37
+    t95 = t7*t85
+    t96 = q[..., 1]*t94 + q[..., 1]*t95 + t93*qd[..., 0]
+    t97 = Qv[..., 9]*base[..., 6] + Qv[..., 10]*t3 + Qv[..., 14]*t29 + q[..., 1]*t92 + t96
+    t98 = Qv[..., 29]*qd[..., 0]
+    t99 = base[..., 0]*t98
+    t100 = Qv[..., 34]*t44
+    t101 = q[..., 1]*t100
+    t102 = q[..., 1]*t4
+    t103 = Qv[..., 35]*t39
+    t104 = t102*t103
+    t105 = Qv[..., 33]*t17
+    t106 = Qv[..., 27]*base[..., 7] + Qv[..., 28]*t50 + Qv[..., 32]*t59 - q[..., 1]*t99 + t101 + t104 + t105*qd[..., 0]
+    t107 = base[..., 1]*t98
+    t108 = Qv[..., 33]*t35
+    t109 = Qv[..., 34]*t37
+    t110 = q[..., 1]*t7
+    t111 = q[..., 1]*t109 + t103*t110 + t108*qd[..., 0]
+    t112 = Qv[..., 27]*base[..., 6] + Qv[..., 28]*t3 + Qv[..., 32]*t29 + q[..., 1]*t107 + t111
+    t113 = t112*t4
+    t114 = m[..., 0]*(q[..., 1]*t106*t7 - q[..., 1]*t113)
+    t115 = Qv[..., 20]*qd[..., 1]
+    t116 = Qv[..., 21]*qdd[..., 0]
+    t117 = Qv[..., 22]*t39
+    t118 = Qv[..., 24]*t11
+    t119 = Qv[..., 18]*base[..., 8] + Qv[..., 19]*t66 + Qv[..., 23]*t75 + q[..., 1]*t116 + q[..., 1]*t117 + t115*qd[..., 0] + t118*qd[..., 0]
+    t120 = Qv[..., 38]*qd[..., 0]
+    t121 = base[..., 0]*t120
+    t122 = Qv[..., 43]*t44
+    t123 = q[..., 1]*t122
+    t124 = Qv[..., 44]*t39
+    t125 = t102*t124
+    t126 = Qv[..., 42]*t17
+    t127 = Qv[..., 36]*base[..., 7] + Qv[..., 37]*t50 + Qv[..., 41]*t59 - q[..., 1]*t121 + t123 + t125 + t126*qd[..., 0]
+    t128 = t127*t4
+    t129 = base[..., 1]*t120
+    t130 = Qv[..., 42]*t35
+    t131 = Qv[..., 43]*t37
+    t132 = q[..., 1]*t131 + t110*t124 + t130*qd[..., 0]
+    t133 = Qv[..., 36]*base[..., 6] + Qv[..., 37]*t3 + Qv[..., 41]*t29 + q[..., 1]*t129 + t132
+    t134 = t133*t7
+    t135 = Qv[..., 11]*qd[..., 1]
+    t136 = Qv[..., 12]*qdd[..., 0]
+    t137 = Qv[..., 13]*t39
+    t138 = Qv[..., 15]*t11
+    t139 = t106*t4
+    t140 = t112*t7
+    t141 = dQv[..., 0]*m[..., 0]
+    t142 = m[..., 0]*qd[..., 0]
+    t143 = base[..., 1]*t142
+    t144 = dQv[..., 2]*q[..., 1]
+    t145 = m[..., 0]*q[..., 1]
+    t146 = dQv[..., 7]*t145
+    t147 = dQv[..., 8]*m[..., 0]*t39
+    t148 = dQv[..., 1]*m[..., 0]
+    t149 = dQv[..., 6]*t142
+    t150 = dQv[..., 5]*m[..., 0]
+    t151 = base[..., 4] + t2
+    t152 = Qv[..., 6]*qd[..., 0]
+    t153 = -t52
+    t154 = base[..., 1]*t69 - base[..., 2]*t52 + qd[..., 2]*t153 - t24 - t26
+    t155 = base[..., 1]*t74 + qd[..., 2]*t34 + qd[..., 1]*t153 - t58
+    t156 = base[..., 0]*t142
+    t157 = -base[..., 3] + base[..., 1]*base[..., 2]
+    t158 = -base[..., 0]*t69 + base[..., 2]*t23 + qd[..., 2]*t23 + t54 + t56
+    t159 = -base[..., 0]*t74 + base[..., 2]*t18 + t28
+    t160 = qd[..., 1]*t142
+    t161 = q[..., 1]*qdd[..., 0]
+    t162 = m[..., 0]*t161
+    t163 = q[..., 1]*t39
+    t164 = m[..., 0]*t163
+    t165 = -t64 - t65
+    t166 = base[..., 3]*t4
+    t167 = base[..., 4]*t7
+    t168 = t70 + t72
+    t169 = base[..., 0]*t52 - base[..., 1]*t23 + qd[..., 2]*t168 + t166 - t167
+    t170 = t49*t7
+    t171 = t0*t4
+    t172 = base[..., 0]*t35 - base[..., 1]*t18 - qd[..., 2]*t11 + qd[..., 1]*t168 + t170 + t171
+    t173 = dQv[..., 9]*m[..., 0]
+    t174 = q[..., 1]*t173
+    t175 = dQv[..., 27]*m[..., 0]
+    t176 = base[..., 8]*t175
+    t177 = (q[..., 1]*q[..., 1])
+    t178 = dQv[..., 11]*t177
+    t179 = dQv[..., 29]*m[..., 0]
+    t180 = q[..., 1]*t179*qd[..., 0]
+    t181 = m[..., 0]*t177
+    t182 = t181*t44
+    t183 = t177*t39
+    t184 = m[..., 0]*t183
+    t185 = t184*t4
+    t186 = dQv[..., 10]*m[..., 0]
+    t187 = q[..., 1]*t186
+    t188 = t4*qd[..., 0]
+    t189 = q[..., 1]*t188
+    t190 = dQv[..., 33]*m[..., 0]
+    t191 = t11*t190
+    t192 = dQv[..., 28]*m[..., 0]
+    t193 = t192*t66
+    t194 = dQv[..., 15]*t142
+    t195 = q[..., 1]*t194
+    t196 = dQv[..., 32]*m[..., 0]
+    t197 = t196*t75
+    t198 = dQv[..., 14]*m[..., 0]
+    t199 = q[..., 1]*t198
+    t200 = Qv[..., 15]*qd[..., 0]
+    t201 = Qv[..., 33]*qd[..., 0]
+    t202 = Qv[..., 28]*t165 + Qv[..., 32]*t169 + t201*t69 + t77 + t78
+    t203 = Qv[..., 32]*t172 + t201*t74
+    t204 = t181*t37
+    t205 = qd[..., 1]*t7
+    t206 = t184*t7
+    t207 = t7*qd[..., 0]
+    t208 = q[..., 1]*t207
+    t209 = t177*qd[..., 0]
+    t210 = t175*(-base[..., 6]*t102 + base[..., 7]*q[..., 1]*t7) + t179*(-t209*t70 - t209*t72) + t190*(q[..., 1]*t17*t7*qd[..., 0] - t189*t35) + t192*(-t102*t3 + t110*t50) + t196*(q[..., 1]*t59*t7 - t102*t29)
+    t211 = Qv[..., 28]*t157 + Qv[..., 32]*t158 + t100 + t103*t4 + t201*t52 - t99
+    t212 = Qv[..., 28]*t151 + Qv[..., 32]*t154 + t103*t7 + t107 + t109 + t201*t23
+    t213 = t106*t7 - t113
+    t214 = m[..., 0]*(-t102*t212 + t110*t211 + t213)
+    t215 = Qv[..., 32]*t159 + t111
+    t216 = Qv[..., 32]*t155 - t101 - t104 + t18*t201
+    t217 = m[..., 0]*(-q[..., 1]*t139 - q[..., 1]*t140 + q[..., 1]*t215*t7 - t102*t216)
+    t218 = t177*qdd[..., 0]
+    t219 = base[..., 6]*t7
+    t220 = base[..., 7]*t4
+    t221 = (t4*t4)
+    t222 = (t7*t7)
+    t223 = t3*t7
+    t224 = t4*t50
+    t225 = t17*t188
+    t226 = t207*t35
+    t227 = t4*t59
+    t228 = t29*t7
+    t229 = Qv[..., 24]*qd[..., 0]
+    t230 = Qv[..., 42]*qd[..., 0]
+    t231 = Qv[..., 2]*q[..., 1]
+    t232 = 2*Qv[..., 8]
+    t233 = 2*Qv[..., 1]
+    t234 = base[..., 1]*t233
+    t235 = Qv[..., 6]*t207
+    t236 = 2*t20
+    t237 = 2*t21
+    t238 = -t236 - t237
+    t239 = Qv[..., 6]*t188
+    t240 = q[..., 1]*t239
+    t241 = 2*t14
+    t242 = 2*t12
+    t243 = 2*t16
+    t244 = t242 + t243
+    t245 = -t241 - t244
+    t246 = Qv[..., 5]*t245 - t240
+    t247 = base[..., 0]*t233
+    t248 = 2*t13
+    t249 = 2*t15
+    t250 = t248 + t249
+    t251 = q[..., 1]*t235
+    t252 = 2*t32
+    t253 = 2*t205
+    t254 = 2*t33
+    t255 = -t253 + t254
+    t256 = -t252 - t255
+    t257 = Qv[..., 5]*t256 + t251
+    t258 = 2*q[..., 1]
+    t259 = t258*qd[..., 0]
+    t260 = 2*t5
+    t261 = 2*t8
+    t262 = t260 - t261
+    t263 = 2*t71
+    t264 = 2*t73
+    t265 = t263 + t264
+    t266 = Qv[..., 5]*m[..., 0]
+    t267 = Qv[..., 31]*t259 + t76 + t79
+    t268 = Qv[..., 11]*q[..., 1]
+    t269 = 2*Qv[..., 17]
+    t270 = Qv[..., 32]*t262 + t98
+    t271 = 2*Qv[..., 10]
+    t272 = base[..., 0]*t271
+    t273 = Qv[..., 15]*t188
+    t274 = Qv[..., 32]*t265
+    t275 = Qv[..., 15]*t207
+    t276 = q[..., 1]*t275
+    t277 = Qv[..., 14]*t256 + t276
+    t278 = base[..., 1]*t271
+    t279 = q[..., 1]*t273
+    t280 = Qv[..., 14]*t245 - t279
+    t281 = Qv[..., 29]*q[..., 1]
+    t282 = 2*Qv[..., 35]
+    t283 = -base[..., 0]*t281 + t105 + t189*t282
+    t284 = base[..., 1]*t281 + t108 + t208*t282
+    t285 = m[..., 0]*(-t102*t284 + t110*t283)
+    t286 = 2*Qv[..., 28]
+    t287 = base[..., 0]*t286
+    t288 = Qv[..., 33]*t188
+    t289 = Qv[..., 32]*t250 - t287 + t288
+    t290 = base[..., 1]*t286
+    t291 = Qv[..., 33]*t207
+    t292 = Qv[..., 32]*t238 + t290 + t291
+    t293 = m[..., 0]*(-t102*t292 + t110*t289)
+    t294 = q[..., 1]*t291
+    t295 = Qv[..., 32]*t256 + t294
+    t296 = q[..., 1]*t288
+    t297 = Qv[..., 32]*t245 - t296
+    t298 = m[..., 0]*(-t102*t297 + t110*t295)
+    t299 = Qv[..., 38]*q[..., 1]
+    t300 = 2*Qv[..., 44]
+    t301 = 2*Qv[..., 37]
+    t302 = Qv[..., 42]*t188
+    t303 = Qv[..., 42]*t207
+    t304 = Qv[..., 23]*q[..., 1]
+    t305 = Qv[..., 41]*t256 + q[..., 1]*t303
+    t306 = Qv[..., 41]*t245 - q[..., 1]*t302
+    t307 = Qv[..., 1]*q[..., 1]
+    t308 = base[..., 2]*t307
+    t309 = 2*t9
+    t310 = -t309 + t6
+    t311 = Qv[..., 1]*t1 + q[..., 1]*t30
+    t312 = 2*t6
+    t313 = -t10 - t312
+    t314 = t14 + t244
+    t315 = t255 + t32
+    t316 = Qv[..., 10]*t1 + q[..., 1]*t81
+    t317 = Qv[..., 32]*t314 - q[..., 1]*t287 + t296
+    t318 = Qv[..., 10]*q[..., 1]
+    t319 = base[..., 2]*t318
+    t320 = Qv[..., 32]*t315 - q[..., 1]*t290 - t294
+    t321 = Qv[..., 32]*t74
+    t322 = Qv[..., 28]*q[..., 1]
+    t323 = base[..., 2]*t322
+    t324 = Qv[..., 32]*t73 + t323
+    t325 = Qv[..., 28]*t1 + q[..., 1]*t98
+    t326 = Qv[..., 32]*t313 - t325
+    t327 = m[..., 0]*(q[..., 1]*t326*t7 - t102*t324)
+    t328 = Qv[..., 32]*t71 + t323
+    t329 = Qv[..., 32]*t310 + t325
+    t330 = m[..., 0]*(-t102*t329 + t110*t328)
+    t331 = base[..., 0]*t322 + t297
+    t332 = base[..., 1]*t322 + t295
+    t333 = m[..., 0]*(q[..., 1]*t332*t7 - t102*t331)
+    t334 = Qv[..., 37]*q[..., 1]
+    t335 = base[..., 2]*t334
+    t336 = Qv[..., 37]*t1 + q[..., 1]*t120
+    t337 = Qv[..., 19]*t258
+    t338 = (1/2)*q[..., 0]
+    t339 = numpy.sin(t338)
+    t340 = (t339*t339)
+    t341 = 2*t340
+    t342 = qd[..., 2]*t341
+    t343 = base[..., 2] + t342
+    t344 = numpy.sin(q[..., 0])
+    t345 = t344*t7
+    t346 = t343*t345
+    t347 = t21*t344
+    t348 = base[..., 1] + t207 - t347
+    t349 = t4*t7
+    t350 = t341*t349
+    t351 = t222*t341
+    t352 = t351 - 1
+    t353 = -t352
+    t354 = t15*t344 + t188
+    t355 = base[..., 0] - t354
+    t356 = t344*t4
+    t357 = t343*t356
+    t358 = t221*t341
+    t359 = 1 - t358
+    t360 = -t352 - t358
+    t361 = qd[..., 2]*qd[..., 0]
+    t362 = numpy.cos(t338)
+    t363 = t339*t362
+    t364 = 2*t363
+    t365 = base[..., 5] + base[..., 0]*t348 - base[..., 1]*t355 + qdd[..., 2]*t341 + t361*t364
+    t366 = t345*t365
+    t367 = t26*t344
+    t368 = numpy.cos(q[..., 0])
+    t369 = t368*qd[..., 0]
+    t370 = t21*t369
+    t371 = -t354
+    t372 = base[..., 4] - base[..., 0]*t343 + base[..., 2]*t355 + qd[..., 2]*t371 - t367 + t37 - t370
+    t373 = -t207
+    t374 = t347 + t373
+    t375 = -qd[..., 2]*t374 + t15*t369 + t344*t56 + t44
+    t376 = base[..., 3] + base[..., 1]*t343 - base[..., 2]*t348 - t375
+    t377 = t356*t365
+    t378 = t368*qdd[..., 0]
+    t379 = t341*t71
+    t380 = t341*t73
+    t381 = t379 + t380
+    t382 = t260*t340 - t261*t340 + t369
+    t383 = qd[..., 1]*t368
+    t384 = t344*qd[..., 0]
+    t385 = q[..., 1]*t384
+    t386 = -t309*t363 + t312*t363 + t383 - t385
+    t387 = base[..., 0]*t344
+    t388 = q[..., 1]*t387
+    t389 = -t388
+    t390 = t14*t341
+    t391 = t189*t364
+    t392 = t16*t341 + t242*t340 + t390 + t391
+    t393 = t389 + t392
+    t394 = t32*t341
+    t395 = -t394
+    t396 = t33*t341
+    t397 = base[..., 1]*t344
+    t398 = q[..., 1]*t397
+    t399 = t208*t364
+    t400 = t398 + t399
+    t401 = t253*t340 + t395 - t396 + t400
+    t402 = base[..., 8] + base[..., 0]*t393 - base[..., 1]*t401 + qd[..., 2]*t381 + q[..., 1]*t378 + qdd[..., 1]*t344 + qd[..., 1]*t382 + t341*t67 - t341*t68 + t386*qd[..., 0]
+    t403 = t345*t402
+    t404 = -2*qd[..., 1]*t340*t7 + t394 + t396 - t399
+    t405 = -t404
+    t406 = t249*t340
+    t407 = t188*t364 + t248*t340 + t406
+    t408 = -t387 + t407
+    t409 = base[..., 0]*t368
+    t410 = q[..., 1]*t409
+    t411 = (t362*t362)
+    t412 = t188*t411
+    t413 = t188*t340
+    t414 = q[..., 1]*t412 - q[..., 1]*t413
+    t415 = t241*t363 + t242*t363 + t243*t363 + t414
+    t416 = -t410 + t415
+    t417 = t341*t6
+    t418 = -t341*t9
+    t419 = t417 + t418
+    t420 = qd[..., 1]*t344
+    t421 = q[..., 1]*t369
+    t422 = t420 + t421
+    t423 = t419 + t422
+    t424 = t258*t363
+    t425 = t341*t53 + t341*t55 + t341*t57 + t424*t44
+    t426 = base[..., 7] - base[..., 0]*t423 + base[..., 2]*t401 + qd[..., 2]*t405 + qd[..., 1]*t408 - t344*t49 + t416*qd[..., 0] + t425
+    t427 = t236*t340
+    t428 = t237*t340
+    t429 = t207*t364 + t397 - t427 - t428
+    t430 = base[..., 1]*t368
+    t431 = q[..., 1]*t430
+    t432 = t252*t363
+    t433 = t254*t363
+    t434 = t207*t340
+    t435 = q[..., 1]*t434
+    t436 = q[..., 1]*t207*t411 - t435
+    t437 = t253*t363 + t431 - t432 - t433 + t436
+    t438 = -t392
+    t439 = qd[..., 2]*t438 + t19*t341 - t25*t341 - t27*t341 + t37*t424
+    t440 = base[..., 6] + base[..., 1]*t423 - base[..., 2]*t393 + qd[..., 1]*t429 + t0*t344 + t437*qd[..., 0] + t439
+    t441 = t356*t402
+    t442 = t249*t344
+    t443 = t343*t368
+    t444 = t15*t368
+    t445 = t349*t364
+    t446 = t222*t364
+    t447 = 4*t340
+    t448 = t349*t447
+    t449 = -t350*t371 + t353*t374
+    t450 = t237*t344
+    t451 = t21*t368
+    t452 = t221*t364
+    t453 = t350*t374
+    t454 = qd[..., 2]*t368
+    t455 = t344*t454
+    t456 = t368*t4
+    t457 = t368*t7
+    t458 = qd[..., 2]*t364
+    t459 = -t446 - t452
+    t460 = t345*t374 + t356*t371
+    t461 = qdd[..., 2]*t364 + t15*t430 - t21*t409 - t340*t361 + t361*t411
+    t462 = (qd[..., 2]*qd[..., 2])
+    t463 = -base[..., 0]*t458 + qd[..., 2]*t344*t4*qd[..., 0] - t13*t454 - t26*t368 - t457*t462
+    t464 = base[..., 1]*t458 + t15*t384 + t20*t454 - t368*t56 + t456*t462
+    t465 = base[..., 0]*t371 - base[..., 1]*t374
+    t466 = base[..., 2]*t374 - t375
+    t467 = -base[..., 2]*t371 + qd[..., 2]*t354 + t367 - t37 + t370
+    t468 = t263*t363 + t264*t363
+    t469 = 2*base[..., 0]*t339*t362*t4 - t261*t363 - t384
+    t470 = t340*t6
+    t471 = base[..., 0]*t416 - base[..., 1]*t437 + qd[..., 2]*t468 + qdd[..., 1]*t368 + qd[..., 1]*t469 - t161*t344 + t364*t67 - t364*t68 + qd[..., 0]*(base[..., 0]*q[..., 1]*t4*t411 + base[..., 1]*q[..., 1]*t340*t7 - t411*t9 - t422 - t470)
+    t472 = q[..., 1]*t44
+    t473 = t248*t363 + t249*t363 - t409 + t412 - t413
+    t474 = q[..., 1]*t411*t7*qd[..., 0] + 2*qd[..., 1]*t339*t362*t7 - t432 - t433 - t435
+    t475 = t12*t340
+    t476 = t14*t340
+    t477 = t16*t340
+    t478 = -base[..., 0]*t386 + base[..., 2]*t437 + qd[..., 2]*t474 + qd[..., 1]*t473 - t340*t472 + t364*t53 + t364*t55 + t364*t57 - t368*t49 + t411*t472 + qd[..., 0]*(t12*t411 + t14*t411 + t16*t411 + t388 - t391 - t475 - t476 - t477)
+    t479 = q[..., 1]*t37
+    t480 = base[..., 1]*t368 - t236*t363 - t237*t363 + t411*t7*qd[..., 0] - t434
+    t481 = -t415
+    t482 = t205*t340
+    t483 = base[..., 1]*t386 - base[..., 2]*t416 + qd[..., 2]*t481 + qd[..., 1]*t480 + t0*t368 + t19*t364 - t25*t364 - t27*t364 - t340*t479 + t411*t479 + qd[..., 0]*(base[..., 2]*q[..., 1]*t340*t4 + qd[..., 2]*q[..., 1]*t340*t4 + qd[..., 1]*t411*t7 - t32*t411 - t33*t411 - t400 - t482)
+    t484 = t341*t70 + t341*t72
+    t485 = base[..., 0]*t408 - base[..., 1]*t429 + qd[..., 2]*t484 + t166*t341 - t167*t341 + t378 + t469*qd[..., 0]
+    t486 = 2*t339*t362*t7*qd[..., 0] - t427 - t428
+    t487 = -base[..., 3]*t344 - base[..., 0]*t382 + base[..., 2]*t429 + qd[..., 2]*t486 + t341*t54 + t341*t56 + t364*t44 + t473*qd[..., 0]
+    t488 = -t407
+    t489 = base[..., 4]*t344 + base[..., 1]*t382 - base[..., 2]*t408 + qd[..., 2]*t488 - t24*t341 - t26*t341 + t364*t37 + t480*qd[..., 0]
+    t490 = base[..., 0]*t405 - base[..., 1]*t438 - qd[..., 2]*t419 + qd[..., 1]*t484 + t170*t341 + t171*t341 + t468*qd[..., 0]
+    t491 = -base[..., 0]*t381 + base[..., 2]*t438 + qd[..., 1]*t486 + t439 + t474*qd[..., 0]
+    t492 = base[..., 1]*t381 - base[..., 2]*t405 + qd[..., 2]*t404 + qd[..., 1]*t488 - t425 + t481*qd[..., 0]
+    t493 = (t344*t344)
+    t494 = t168 + t458
+    t495 = -t22 - t451
+    t496 = -t444 - t52
+    t497 = -t344*t5 + t344*t8 + t364*qd[..., 0]
+    t498 = -base[..., 0]*t341 - t13*t344 - t188*t368 - t188 - t442
+    t499 = base[..., 1]*t341 + t20*t344 - t207*t368 + t373 + t450
+    t500 = 4*t363
+    t501 = 2*t383 - 2*t385 + t500*t6 - t500*t9
+    t502 = t12*t500 + t14*t500 + t16*t500 - 2*t410 + t414 + qd[..., 0]*(q[..., 1]*t4*t411 - t102*t340)
+    t503 = t205*t500 - t32*t500 - t33*t500 + 2*t431 + t436 + qd[..., 0]*(q[..., 1]*t411*t7 - t110*t340)
+    t504 = 2*t369 + t447*t5 - t447*t8
+    t505 = t13*t447 + t15*t447 + t188*t500 - 2*t387
+    t506 = -t20*t447 + t207*t500 - t21*t447 + 2*t397
+    t507 = t447*t71 + t447*t73
+    t508 = 4*t482
+    t509 = 4*t32*t340
+    t510 = 4*t33*t340
+    t511 = t208*t500
+    t512 = t508 - t509 - t510 + t511
+    t513 = t189*t500 + 4*t475 + 4*t477
+    t514 = 4*t476 + t513
+    t515 = -t514
+    t516 = -t350
+    t517 = 4*t21*(t339*t339*t339*t339)*t7
+    t518 = -t374
+    t519 = base[..., 2]*q[..., 1]*t344
+    t520 = t380 + t519
+    t521 = 2*t420 + 2*t421
+    t522 = -t418 - 4*t470 - t521
+    t523 = -2*t388 + t390 + t513
+    t524 = t379 + t519
+    t525 = -4*t340*t9 + t417 + t521
+    t526 = t508 - t510 + t511
+    t527 = -t395 - 2*t398 - t526
+    t528 = t398 - t509 + t526
+    t529 = -t389 - t514
+    force = numpy.zeros(shape + (9,))
+    dforce_dq = numpy.zeros(shape + (27,))
+    dforce_dqd = numpy.zeros(shape + (27,))
+    dforce_dbase = numpy.zeros(shape + (27,))
+    motion = numpy.zeros(shape + (9,))
+    dmotion_dq = numpy.zeros(shape + (27,))
+    dmotion_dqd = numpy.zeros(shape + (27,))
+    dmotion_dbase = numpy.zeros(shape + (27,))
+    force[..., 0] = m[..., 0]*(Qv[..., 0]*base[..., 6] + Qv[..., 1]*t3 + Qv[..., 5]*t29 + q[..., 1]*t31 + t42)
+    force[..., 1] = m[..., 0]*(Qv[..., 0]*base[..., 7] + Qv[..., 1]*t50 + Qv[..., 5]*t59 - q[..., 1]*t43 + t46 + t48 + t51*qd[..., 0])
+    force[..., 2] = m[..., 0]*(Qv[..., 0]*base[..., 8] + Qv[..., 1]*t66 + Qv[..., 5]*t75 + q[..., 1]*t61 + q[..., 1]*t62 + t60*qd[..., 0] + t63*qd[..., 0])
+    force[..., 3] = m[..., 0]*(q[..., 1]*t4*t80 - q[..., 1]*t89)
+    force[..., 4] = m[..., 0]*(q[..., 1]*t97 - t91)
+    force[..., 5] = t114
+    force[..., 6] = m[..., 0]*(q[..., 1]*t119 + q[..., 1]*t128 + q[..., 1]*t134)
+    force[..., 7] = m[..., 0]*(Qv[..., 9]*base[..., 8] + Qv[..., 10]*t66 + Qv[..., 14]*t75 + q[..., 1]*t136 + q[..., 1]*t137 + t135*qd[..., 0] + t138*qd[..., 0] + t139 + t140)
+    force[..., 8] = t114
+    dforce_dq[..., 0] = base[..., 6]*t141 + t110*t147 + t143*t144 + t146*t37 + t148*t3 + t149*t35 + t150*t29
+    dforce_dq[..., 1] = m[..., 0]*(Qv[..., 1]*t151 + Qv[..., 5]*t154 + t152*t23 + t31 + t38 + t41)
+    dforce_dq[..., 2] = m[..., 0]*(Qv[..., 5]*t155 + t152*t18 - t46 - t48)
+    dforce_dq[..., 3] = base[..., 7]*t141 + t102*t147 - t144*t156 + t146*t44 + t148*t50 + t149*t17 + t150*t59
+    dforce_dq[..., 4] = m[..., 0]*(Qv[..., 1]*t157 + Qv[..., 5]*t158 + t152*t52 - t43 + t45 + t47)
+    dforce_dq[..., 5] = m[..., 0]*(Qv[..., 5]*t159 + t42)
+    dforce_dq[..., 6] = base[..., 8]*t141 + dQv[..., 2]*t160 + dQv[..., 3]*t162 + dQv[..., 4]*t164 + t11*t149 + t148*t66 + t150*t75
+    dforce_dq[..., 7] = m[..., 0]*(Qv[..., 1]*t165 + Qv[..., 5]*t169 + t152*t69 + t61 + t62)
+    dforce_dq[..., 8] = m[..., 0]*(Qv[..., 5]*t172 + t152*t74)
+    dforce_dq[..., 9] = -base[..., 7]*t174 - dQv[..., 16]*t182 - dQv[..., 17]*t185 + dQv[..., 30]*t182 + dQv[..., 31]*t185 + t102*t176 + t102*t193 + t102*t197 + t12*t180 + t156*t178 - t17*t195 - t187*t50 + t189*t191 - t199*t59
+    dforce_dq[..., 10] = m[..., 0]*(q[..., 1]*t202*t4 - q[..., 1]*(Qv[..., 10]*t157 + Qv[..., 14]*t158 + t200*t52 - t82 + t83 + t86) + t4*t80 - t89)
+    dforce_dq[..., 11] = m[..., 0]*(-q[..., 1]*(Qv[..., 14]*t159 + t96) + t102*t203 + t91)
+    dforce_dq[..., 12] = base[..., 6]*t174 + dQv[..., 16]*t204 + dQv[..., 17]*t206 - dQv[..., 30]*t204 - dQv[..., 31]*t206 - t110*t176 - t110*t193 - t110*t197 + t143*t178 - t180*t205 + t187*t3 - t191*t208 + t195*t35 + t199*t29
+    dforce_dq[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 10]*t151 + Qv[..., 14]*t154 + t200*t23 + t92 + t94 + t95) - t110*t202 - t90 + t97)
+    dforce_dq[..., 14] = m[..., 0]*(q[..., 1]*t4*t80 + q[..., 1]*(Qv[..., 14]*t155 + t18*t200 - t84 - t87) - t110*t203)
+    dforce_dq[..., 15] = t210
+    dforce_dq[..., 16] = t214
+    dforce_dq[..., 17] = t217
+    dforce_dq[..., 18] = base[..., 8]*dQv[..., 18]*t145 + dQv[..., 19]*t145*t66 + dQv[..., 20]*q[..., 1]*t160 + dQv[..., 21]*m[..., 0]*t218 + dQv[..., 22]*t184 + dQv[..., 23]*t145*t75 + dQv[..., 24]*q[..., 1]*t11*t142 + dQv[..., 36]*m[..., 0]*(q[..., 1]*t219 + q[..., 1]*t220) + dQv[..., 37]*m[..., 0]*(q[..., 1]*t223 + q[..., 1]*t224) + dQv[..., 38]*m[..., 0]*(base[..., 1]*t177*t7*qd[..., 0] - t209*t5) + dQv[..., 41]*m[..., 0]*(q[..., 1]*t227 + q[..., 1]*t228) + dQv[..., 42]*m[..., 0]*(q[..., 1]*t225 + q[..., 1]*t226) + dQv[..., 43]*m[..., 0]*(t218*t221 + t218*t222) + dQv[..., 44]*m[..., 0]*(t183*t221 + t183*t222)
+    dforce_dq[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 19]*t165 + Qv[..., 23]*t169 + t116 + t117 + t229*t69) + t102*(Qv[..., 37]*t157 + Qv[..., 41]*t158 - t121 + t122 + t124*t4 + t230*t52) + t110*(Qv[..., 37]*t151 + Qv[..., 41]*t154 + t124*t7 + t129 + t131 + t23*t230) + t119 + t128 + t134)
+    dforce_dq[..., 20] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t172 + t229*t74) - t102*t133 + t102*(Qv[..., 41]*t159 + t132) + t110*t127 + t110*(Qv[..., 41]*t155 - t123 - t125 + t18*t230))
+    dforce_dq[..., 21] = base[..., 8]*t173 + dQv[..., 11]*t160 + dQv[..., 12]*t162 + dQv[..., 13]*t164 + dQv[..., 34]*m[..., 0]*(t161*t221 + t161*t222) + dQv[..., 35]*m[..., 0]*(t163*t221 + t163*t222) + t11*t194 + t175*(t219 + t220) + t179*(base[..., 1]*q[..., 1]*t7*qd[..., 0] - t6*qd[..., 0]) + t186*t66 + t190*(t225 + t226) + t192*(t223 + t224) + t196*(t227 + t228) + t198*t75
+    dforce_dq[..., 22] = m[..., 0]*(Qv[..., 10]*t165 + Qv[..., 14]*t169 + t136 + t137 + t200*t69 + t211*t4 + t212*t7)
+    dforce_dq[..., 23] = m[..., 0]*(Qv[..., 14]*t172 + t200*t74 + t213 + t215*t4 + t216*t7)
+    dforce_dq[..., 24] = t210
+    dforce_dq[..., 25] = t214
+    dforce_dq[..., 26] = t217
+    dforce_dqd[..., 0] = m[..., 0]*(base[..., 1]*t231 + t208*t232 + t36)
+    dforce_dqd[..., 1] = m[..., 0]*(Qv[..., 5]*t238 + t234 + t235)
+    dforce_dqd[..., 2] = m[..., 0]*t246
+    dforce_dqd[..., 3] = m[..., 0]*(-base[..., 0]*t231 + t189*t232 + t51)
+    dforce_dqd[..., 4] = m[..., 0]*(Qv[..., 5]*t250 + t239 - t247)
+    dforce_dqd[..., 5] = m[..., 0]*t257
+    dforce_dqd[..., 6] = m[..., 0]*(Qv[..., 4]*t259 + t60 + t63)
+    dforce_dqd[..., 7] = m[..., 0]*(Qv[..., 5]*t262 + t30)
+    dforce_dqd[..., 8] = t265*t266
+    dforce_dqd[..., 9] = m[..., 0]*(-q[..., 1]*(-base[..., 0]*t268 + t189*t269 + t88) + t102*t267)
+    dforce_dqd[..., 10] = m[..., 0]*(-q[..., 1]*(Qv[..., 14]*t250 - t272 + t273) + t102*t270)
+    dforce_dqd[..., 11] = m[..., 0]*(-q[..., 1]*t277 + t102*t274)
+    dforce_dqd[..., 12] = m[..., 0]*(q[..., 1]*(base[..., 1]*t268 + t208*t269 + t93) - t110*t267)
+    dforce_dqd[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t238 + t275 + t278) - t110*t270)
+    dforce_dqd[..., 14] = m[..., 0]*(q[..., 1]*t280 - t110*t274)
+    dforce_dqd[..., 15] = t285
+    dforce_dqd[..., 16] = t293
+    dforce_dqd[..., 17] = t298
+    dforce_dqd[..., 18] = m[..., 0]*(q[..., 1]*(Qv[..., 22]*t259 + t115 + t118) + t102*(-base[..., 0]*t299 + t126 + t189*t300) + t110*(base[..., 1]*t299 + t130 + t208*t300))
+    dforce_dqd[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 20]*qd[..., 0] + Qv[..., 23]*t262) + t102*(Qv[..., 41]*t250 - base[..., 0]*t301 + t302) + t110*(Qv[..., 41]*t238 + base[..., 1]*t301 + t303))
+    dforce_dqd[..., 20] = m[..., 0]*(t102*t305 + t110*t306 + t265*t304)
+    dforce_dqd[..., 21] = m[..., 0]*(Qv[..., 13]*t259 + t135 + t138 + t283*t4 + t284*t7)
+    dforce_dqd[..., 22] = m[..., 0]*(Qv[..., 14]*t262 + t289*t4 + t292*t7 + t81)
+    dforce_dqd[..., 23] = m[..., 0]*(Qv[..., 14]*t265 + t295*t4 + t297*t7)
+    dforce_dqd[..., 24] = t285
+    dforce_dqd[..., 25] = t293
+    dforce_dqd[..., 26] = t298
+    dforce_dbase[..., 0] = m[..., 0]*(Qv[..., 5]*t73 + t308)
+    dforce_dbase[..., 1] = m[..., 0]*(Qv[..., 5]*t310 + t311)
+    dforce_dbase[..., 2] = m[..., 0]*(base[..., 0]*t307 + t246)
+    dforce_dbase[..., 3] = m[..., 0]*(Qv[..., 5]*t313 - t311)
+    dforce_dbase[..., 4] = m[..., 0]*(Qv[..., 5]*t71 + t308)
+    dforce_dbase[..., 5] = m[..., 0]*(base[..., 1]*t307 + t257)
+    dforce_dbase[..., 6] = m[..., 0]*(Qv[..., 5]*t314 - q[..., 1]*t247 + t240)
+    dforce_dbase[..., 7] = m[..., 0]*(Qv[..., 5]*t315 - q[..., 1]*t234 - t251)
+    dforce_dbase[..., 8] = t266*t74
+    dforce_dbase[..., 9] = m[..., 0]*(q[..., 1]*t317*t4 - q[..., 1]*(Qv[..., 14]*t313 - t316))
+    dforce_dbase[..., 10] = m[..., 0]*(q[..., 1]*t320*t4 - q[..., 1]*(Qv[..., 14]*t71 + t319))
+    dforce_dbase[..., 11] = m[..., 0]*(-q[..., 1]*(base[..., 1]*t318 + t277) + t102*t321)
+    dforce_dbase[..., 12] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t73 + t319) - t110*t317)
+    dforce_dbase[..., 13] = m[..., 0]*(q[..., 1]*(Qv[..., 14]*t310 + t316) - t110*t320)
+    dforce_dbase[..., 14] = m[..., 0]*(q[..., 1]*(base[..., 0]*t318 + t280) - t110*t321)
+    dforce_dbase[..., 15] = t327
+    dforce_dbase[..., 16] = t330
+    dforce_dbase[..., 17] = t333
+    dforce_dbase[..., 18] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t314 + Qv[..., 24]*t189 - base[..., 0]*t337) + t102*(Qv[..., 41]*t313 - t336) + t110*(Qv[..., 41]*t73 + t335))
+    dforce_dbase[..., 19] = m[..., 0]*(q[..., 1]*(Qv[..., 23]*t315 - Qv[..., 24]*t208 - base[..., 1]*t337) + t102*(Qv[..., 41]*t71 + t335) + t110*(Qv[..., 41]*t310 + t336))
+    dforce_dbase[..., 20] = m[..., 0]*(t102*(base[..., 1]*t334 + t305) + t110*(base[..., 0]*t334 + t306) + t304*t74)
+    dforce_dbase[..., 21] = m[..., 0]*(Qv[..., 14]*t314 - q[..., 1]*t272 + t279 + t324*t7 + t326*t4)
+    dforce_dbase[..., 22] = m[..., 0]*(Qv[..., 14]*t315 - q[..., 1]*t278 - t276 + t328*t4 + t329*t7)
+    dforce_dbase[..., 23] = m[..., 0]*(Qv[..., 14]*t74 + t331*t7 + t332*t4)
+    dforce_dbase[..., 24] = t327
+    dforce_dbase[..., 25] = t330
+    dforce_dbase[..., 26] = t333
+    motion[..., 0] = -t346 - t348*t350 + t353*t355
+    motion[..., 1] = t348*t359 - t350*t355 - t357
+    motion[..., 2] = t343*t360 + t345*t355 + t348*t356
+    motion[..., 3] = -t350*t372 + t353*t376 - t366
+    motion[..., 4] = -t350*t376 + t359*t372 - t377
+    motion[..., 5] = t345*t376 + t356*t372 + t360*t365
+    motion[..., 6] = -t350*t426 + t353*t440 - t403
+    motion[..., 7] = -t350*t440 + t359*t426 - t441
+    motion[..., 8] = t345*t440 + t356*t426 + t360*t402
+    dmotion_dq[..., 0] = 2*qd[..., 2]*t221*t340*t368*t7 - t348*t445 - t353*t444 - t355*t446 - t363*t442 - t443*t7
+    dmotion_dq[..., 2] = -t348*t351 + t348*t358 + t355*t448 + t357 + t449
+    dmotion_dq[..., 3] = 2*qd[..., 2]*t222*t340*t368*t4 - t348*t452 - t355*t445 - t359*t451 - t363*t450 - t4*t443
+    dmotion_dq[..., 5] = 2*t221*t340*t355 - t346 - t348*t448 - t351*t355 + t359*t371 - t453
+    dmotion_dq[..., 6] = -t221*t455 - t222*t455 + t343*t459 + t348*t456 + t355*t457 + t360*t458
+    dmotion_dq[..., 8] = t345*t348 - t355*t356 + t460
+    dmotion_dq[..., 9] = -t345*t461 - t350*t463 + t353*t464 - t365*t457 - t372*t445 - t376*t446
+    dmotion_dq[..., 11] = -t345*t465 - t350*t466 - t351*t372 + t353*t467 + t358*t372 + t376*t448 + t377
+    dmotion_dq[..., 12] = -t350*t464 - t356*t461 + t359*t463 - t365*t456 - t372*t452 - t376*t445
+    dmotion_dq[..., 14] = 2*t221*t340*t376 - t350*t467 - t351*t376 - t356*t465 + t359*t466 - t366 - t372*t448
+    dmotion_dq[..., 15] = t345*t464 + t356*t463 + t360*t461 + t365*t459 + t372*t456 + t376*t457
+    dmotion_dq[..., 17] = t345*t372 + t345*t467 - t356*t376 + t356*t466 + t360*t465
+    dmotion_dq[..., 18] = -t345*t471 - t350*t478 + t353*t483 - t402*t457 - t426*t445 - t440*t446
+    dmotion_dq[..., 19] = -t345*t485 - t350*t487 + t353*t489
+    dmotion_dq[..., 20] = -t345*t490 - t350*t491 - t351*t426 + t353*t492 + t358*t426 + t440*t448 + t441
+    dmotion_dq[..., 21] = -t350*t483 - t356*t471 + t359*t478 - t402*t456 - t426*t452 - t440*t445
+    dmotion_dq[..., 22] = -t350*t489 - t356*t485 + t359*t487
+    dmotion_dq[..., 23] = 2*t221*t340*t440 - t350*t492 - t351*t440 - t356*t490 + t359*t491 - t403 - t426*t448
+    dmotion_dq[..., 24] = t345*t483 + t356*t478 + t360*t471 + t402*t459 + t426*t456 + t440*t457
+    dmotion_dq[..., 25] = t345*t489 + t356*t487 + t360*t485
+    dmotion_dq[..., 26] = t345*t426 + t345*t492 - t356*t440 + t356*t491 + t360*t490
+    dmotion_dqd[..., 0] = -t351*t4 - t353*t4
+    dmotion_dqd[..., 2] = 2*t221*t340*t344*t7 - t341*t345 - t345*t353
+    dmotion_dqd[..., 3] = t358*t7 + t359*t7
+    dmotion_dqd[..., 5] = 2*t222*t340*t344*t4 - t341*t356 - t356*t359
+    dmotion_dqd[..., 8] = -t221*t493 - t222*t493 + 2*t340*t360
+    dmotion_dqd[..., 9] = -t345*t494 - t350*t495 + t353*t496
+    dmotion_dqd[..., 11] = -t345*t497 - t350*t498 + t353*t499
+    dmotion_dqd[..., 12] = -t350*t496 - t356*t494 + t359*t495
+    dmotion_dqd[..., 14] = -t350*t499 - t356*t497 + t359*t498
+    dmotion_dqd[..., 15] = t345*t496 + t356*t495 + t360*t494
+    dmotion_dqd[..., 17] = t345*t499 + t356*t498 + t360*t497
+    dmotion_dqd[..., 18] = -t345*t501 - t350*t502 + t353*t503
+    dmotion_dqd[..., 19] = -t345*t504 - t350*t505 + t353*t506
+    dmotion_dqd[..., 20] = -t345*t507 - t350*t512 + t353*t515
+    dmotion_dqd[..., 21] = -t350*t503 - t356*t501 + t359*t502
+    dmotion_dqd[..., 22] = -t350*t506 - t356*t504 + t359*t505
+    dmotion_dqd[..., 23] = -t350*t515 - t356*t507 + t359*t512
+    dmotion_dqd[..., 24] = t345*t503 + t356*t502 + t360*t501
+    dmotion_dqd[..., 25] = t345*t506 + t356*t505 + t360*t504
+    dmotion_dqd[..., 26] = t345*t515 + t356*t512 + t360*t507
+    dmotion_dbase[..., 0] = t353
+    dmotion_dbase[..., 1] = t516
+    dmotion_dbase[..., 2] = -t345
+    dmotion_dbase[..., 3] = t516
+    dmotion_dbase[..., 4] = t359
+    dmotion_dbase[..., 5] = -t356
+    dmotion_dbase[..., 6] = t345
+    dmotion_dbase[..., 7] = t356
+    dmotion_dbase[..., 8] = t360
+    dmotion_dbase[..., 9] = -t345*t518 + t517
+    dmotion_dbase[..., 10] = t342*t353 - t345*t354
+    dmotion_dbase[..., 11] = t449
+    dmotion_dbase[..., 12] = -t342*t359 - t356*t518
+    dmotion_dbase[..., 13] = -t354*t356 - t517
+    dmotion_dbase[..., 14] = t359*t371 - t453
+    dmotion_dbase[..., 15] = -t344*t428 + t360*t518
+    dmotion_dbase[..., 16] = t344*t406 + t354*t360
+    dmotion_dbase[..., 17] = t460
+    dmotion_dbase[..., 18] = -t345*t523 - t350*t522 + t353*t520
+    dmotion_dbase[..., 19] = -t345*t527 - t350*t524 + t353*t525
+    dmotion_dbase[..., 20] = -t345*t381 - t350*t528 + t353*t529
+    dmotion_dbase[..., 21] = -t350*t520 - t356*t523 + t359*t522
+    dmotion_dbase[..., 22] = -t350*t525 - t356*t527 + t359*t524
+    dmotion_dbase[..., 23] = -t350*t529 - t356*t381 + t359*t528
+    dmotion_dbase[..., 24] = t345*t520 + t356*t522 + t360*t523
+    dmotion_dbase[..., 25] = t345*t525 + t356*t524 + t360*t527
+    dmotion_dbase[..., 26] = t345*t529 + t356*t528 + t360*t381
+    return (force, dforce_dq, dforce_dqd, dforce_dbase, motion, dmotion_dq, dmotion_dqd, dmotion_dbase,)
+
+
 def bending_segment_integrals_series_derivative(q):
     """d/dsigma of bending_segment_integrals_series (same input): the derivative of every entry
     of the integrals array. Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx
@@ -8104,6 +9497,454 @@ def bending_segment_integrals_closed_derivative(q):
     dQv[..., 38] = t8
     dQv[..., 39] = t90
     dQv[..., 40] = -t83*t90 + t85*(-t1*t89 + t6*t8 + t85*(18*t0*t9 - 24*t11*t5 - t2 - t88))
+    return (dQv,)
+
+
+def bending_segment_integrals_series_0_derivative(q):
+    """d/dsigma of the integrals array as a Taylor series to sigma^6: use for theta < 0.25.
+    Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0, A_1,
+    B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of sin(theta
+    x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values S_k, C_k.
+    Taylor series to sigma^6: use for theta < 0.25 (the order that reaches the last bit
+    there).
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: sigma = theta^2 = tx^2 + ty^2
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/14529715200 - 1/2988969984000*q[..., 0]) - 1/95800320) + 1/907200) - 1/13440) + 1/360) - 1/24
+    t1 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/114328101888000)*q[..., 0] - 1/498161664000) + 1/2905943040) - 1/23950080) + 1/302400) - 1/6720) + 1/360
+    t2 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/19054683648000 - 1/4827186524160000*q[..., 0]) - 1/99632332800) + 1/726485760) - 1/7983360) + 1/151200) - 1/6720
+    t3 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/217945728000 - 1/50812489728000*q[..., 0]) - 1/1245404160) + 1/9979200) - 1/120960) + 1/2520) - 1/120
+    t4 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/2172233935872000)*q[..., 0] - 1/8468748288000) + 1/43589145600) - 1/311351040) + 1/3326400) - 1/60480) + 1/2520
+    t5 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((8/265165275375)*q[..., 0] - 1/516891375) + 4/42567525) - 4/1216215) + 4/51975) - 1/945) + 2/315
+    t6 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(5461/1162377216000 - 257/3586763980800*q[..., 0]) - 1/4257792) + 31/3628800) - 17/80640) + 1/320) - 1/48
+    t7 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((51739/18292496302080000)*q[..., 0] - 1139/5706215424000) + 15019/1394852659200) - 709/1676505600) + 163/14515200) - 107/604800) + 7/5760
+    t8 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((58637/18292496302080000)*q[..., 0] - 139/603542016000) + 17747/1394852659200) - 433/838252800) + 209/14515200) - 37/151200) + 11/5760
+    t9 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(11971/1255367393280000 - 5261/42682491371520000*q[..., 0]) - 1787/3138418483200) + 3361/134120448000) - 11/14515200) + 101/7257600) - 1/8640
+    t10 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((73/254062448640000)*q[..., 0] - 257/11358085939200) + 5461/3952082534400) - 1/15966720) + 31/15724800) - 17/443520) + 1/2880
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t0
+    dQv[..., 2] = t1
+    dQv[..., 3] = t2
+    dQv[..., 4] = t3
+    dQv[..., 5] = t4
+    dQv[..., 6] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/362038989312000 - 1/101370917007360000*q[..., 0]) - 1/1693749657600) + 1/10897286400) - 1/103783680) + 1/1663200) - 1/60480
+    dQv[..., 7] = t0
+    dQv[..., 8] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(8/212837625 - 1/1550674125*q[..., 0]) - 2/1216215) + 8/155925) - 1/945) + 4/315) - 1/15
+    dQv[..., 9] = t5
+    dQv[..., 10] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/11785123350 - 2/1637785524375*q[..., 0]) - 1/222660900) + 2/11609325) - 1/225225) + 1/14850) - 1/2268
+    dQv[..., 11] = t6
+    dQv[..., 12] = t7
+    dQv[..., 13] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(79333/10670622842880000 - 176219/1784128139329536000*q[..., 0]) - 5381/12553673932800) + 2243/124540416000) - 571/1117670400) + 31/3628800) - 37/604800
+    dQv[..., 14] = t1
+    dQv[..., 15] = t5
+    dQv[..., 16] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/10398638250 - 2/1465387048125*q[..., 0]) - 1/192972780) + 2/9823275) - 1/184275) + 1/11550) - 1/1620
+    dQv[..., 17] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((2/37270452594375)*q[..., 0] - 2/488462349375) + 1/4159455300) - 1/96486390) + 1/3274425) - 1/184275) + 1/23100
+    dQv[..., 18] = t8
+    dQv[..., 19] = t9
+    dQv[..., 20] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((900091/214095376719544320000)*q[..., 0] - 285139/821637958901760000) + 5567/251073478656000) - 2053/1961511552000) + 1013/29804544000) - 17/25401600) + 43/7257600
+    dQv[..., 21] = t3
+    dQv[..., 22] = t6
+    dQv[..., 23] = t8
+    dQv[..., 24] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(8623/889218570240000 - 371369/2973546898882560000*q[..., 0]) - 29/49816166400) + 7507/290594304000) - 59/74511360) + 1/67200) - 13/100800
+    dQv[..., 25] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(5461/9880206336000 - 257/34074257817600*q[..., 0]) - 1/31933440) + 31/23587200) - 17/443520) + 1/1440) - 1/168
+    dQv[..., 26] = t10
+    dQv[..., 27] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(16619/20371189063680000 - 90691/9326124364677120000*q[..., 0]) - 12689/238519804723200) + 19111/7410154752000) - 13/149688000) + 17/9434880) - 23/1330560
+    dQv[..., 28] = t4
+    dQv[..., 29] = t7
+    dQv[..., 30] = t9
+    dQv[..., 31] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1004569/214095376719544320000)*q[..., 0] - 645013/1643275917803520000) + 1601/62768369664000) - 439/356638464000) + 3683/89413632000) - 43/50803200) + 29/3628800
+    dQv[..., 32] = t10
+    dQv[..., 33] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(11971/13181357629440000 - 5261/490848650772480000*q[..., 0]) - 1787/29814975590400) + 3361/1140023808000) - 11/108864000) + 101/47174400) - 1/47520
+    dQv[..., 34] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((95233/267619220899430400000)*q[..., 0] - 5261/163616216924160000) + 11971/5272543051776000) - 1787/14907487795200) + 3361/760015872000) - 11/108864000) + 101/94348800
+    dQv[..., 35] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1037836800 - 1/186810624000*q[..., 0]) - 1/7983360) + 1/90720) - 1/1680) + 1/60) - 1/6
+    dQv[..., 36] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/6351561216000)*q[..., 0] - 1/31135104000) + 1/207567360) - 1/1995840) + 1/30240) - 1/840) + 1/60
+    dQv[..., 37] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1058593536000 - 1/241359326208000*q[..., 0]) - 1/6227020800) + 1/51891840) - 1/665280) + 1/15120) - 1/840
+    dQv[..., 38] = t0
+    dQv[..., 39] = t1
+    dQv[..., 40] = t2
+    return (dQv,)
+
+
+def bending_segment_integrals_series_1_derivative(q):
+    """d/dsigma of the integrals array as a Taylor series to sigma^7: use for theta < 0.5.
+    Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0, A_1,
+    B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of sin(theta
+    x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values S_k, C_k.
+    Taylor series to sigma^8: use for theta < 0.5 (the order that reaches the last bit
+    there).
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: sigma = theta^2 = tx^2 + ty^2
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/800296713216000)*q[..., 0] - 1/2988969984000) + 1/14529715200) - 1/95800320) + 1/907200) - 1/13440) + 1/360) - 1/24
+    t1 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/114328101888000 - 1/33790305669120000*q[..., 0]) - 1/498161664000) + 1/2905943040) - 1/23950080) + 1/302400) - 1/6720) + 1/360
+    t2 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/1561112121913344000)*q[..., 0] - 1/4827186524160000) + 1/19054683648000) - 1/99632332800) + 1/726485760) - 1/7983360) + 1/151200) - 1/6720
+    t3 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/15205637551104000)*q[..., 0] - 1/50812489728000) + 1/217945728000) - 1/1245404160) + 1/9979200) - 1/120960) + 1/2520) - 1/120
+    t4 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/2172233935872000 - 1/709596419051520000*q[..., 0]) - 1/8468748288000) + 1/43589145600) - 1/311351040) + 1/3326400) - 1/60480) + 1/2520
+    t5 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(8/265165275375 - 8/21655164155625*q[..., 0]) - 1/516891375) + 4/42567525) - 4/1216215) + 4/51975) - 1/945) + 2/315
+    t6 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((73/84687482880000)*q[..., 0] - 257/3586763980800) + 5461/1162377216000) - 1/4257792) + 31/3628800) - 17/80640) + 1/320) - 1/48
+    t7 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(51739/18292496302080000 - 495161/15611121219133440000*q[..., 0]) - 1139/5706215424000) + 15019/1394852659200) - 709/1676505600) + 163/14515200) - 107/604800) + 7/5760
+    t8 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(58637/18292496302080000 - 276707/7805560609566720000*q[..., 0]) - 139/603542016000) + 17747/1394852659200) - 433/838252800) + 209/14515200) - 37/151200) + 11/5760
+    t9 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((95233/74933381851840512000)*q[..., 0] - 5261/42682491371520000) + 11971/1255367393280000) - 1787/3138418483200) + 3361/134120448000) - 11/14515200) + 101/7257600) - 1/8640
+    t10 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(73/254062448640000 - 1271/435219137018265600*q[..., 0]) - 257/11358085939200) + 5461/3952082534400) - 1/15966720) + 31/15724800) - 17/443520) + 1/2880
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t0
+    dQv[..., 2] = t1
+    dQv[..., 3] = t2
+    dQv[..., 4] = t3
+    dQv[..., 5] = t4
+    dQv[..., 6] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/35905578804006912000)*q[..., 0] - 1/101370917007360000) + 1/362038989312000) - 1/1693749657600) + 1/10897286400) - 1/103783680) + 1/1663200) - 1/60480
+    dQv[..., 7] = t0
+    dQv[..., 8] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((16/1856156927625)*q[..., 0] - 1/1550674125) + 8/212837625) - 2/1216215) + 8/155925) - 1/945) + 4/315) - 1/15
+    dQv[..., 9] = t5
+    dQv[..., 10] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((4/288355606914375)*q[..., 0] - 2/1637785524375) + 1/11785123350) - 1/222660900) + 2/11609325) - 1/225225) + 1/14850) - 1/2268
+    dQv[..., 11] = t6
+    dQv[..., 12] = t7
+    dQv[..., 13] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((7801/7493338185184051200)*q[..., 0] - 176219/1784128139329536000) + 79333/10670622842880000) - 5381/12553673932800) + 2243/124540416000) - 571/1117670400) + 31/3628800) - 37/604800
+    dQv[..., 14] = t1
+    dQv[..., 15] = t5
+    dQv[..., 16] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((4/260893168160625)*q[..., 0] - 2/1465387048125) + 1/10398638250) - 1/192972780) + 2/9823275) - 1/184275) + 1/11550) - 1/1620
+    dQv[..., 17] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(2/37270452594375 - 2/3573102085678125*q[..., 0]) - 2/488462349375) + 1/4159455300) - 1/96486390) + 1/3274425) - 1/184275) + 1/23100
+    dQv[..., 18] = t8
+    dQv[..., 19] = t9
+    dQv[..., 20] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(900091/214095376719544320000 - 5063/124251781131878400000*q[..., 0]) - 285139/821637958901760000) + 5567/251073478656000) - 2053/1961511552000) + 1013/29804544000) - 17/25401600) + 43/7257600
+    dQv[..., 21] = t3
+    dQv[..., 22] = t6
+    dQv[..., 23] = t8
+    dQv[..., 24] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((5347/4162965658435584000)*q[..., 0] - 371369/2973546898882560000) + 8623/889218570240000) - 29/49816166400) + 7507/290594304000) - 59/74511360) + 1/67200) - 13/100800
+    dQv[..., 25] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((73/889218570240000)*q[..., 0] - 257/34074257817600) + 5461/9880206336000) - 1/31933440) + 31/23587200) - 17/443520) + 1/1440) - 1/168
+    dQv[..., 26] = t10
+    dQv[..., 27] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((10891/117083409143500800000)*q[..., 0] - 90691/9326124364677120000) + 16619/20371189063680000) - 12689/238519804723200) + 19111/7410154752000) - 13/149688000) + 17/9434880) - 23/1330560
+    dQv[..., 28] = t4
+    dQv[..., 29] = t7
+    dQv[..., 30] = t9
+    dQv[..., 31] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1004569/214095376719544320000 - 547843/12176674550924083200000*q[..., 0]) - 645013/1643275917803520000) + 1601/62768369664000) - 439/356638464000) + 3683/89413632000) - 43/50803200) + 29/3628800
+    dQv[..., 32] = t10
+    dQv[..., 33] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((95233/936667273148006400000)*q[..., 0] - 5261/490848650772480000) + 11971/13181357629440000) - 1787/29814975590400) + 3361/1140023808000) - 11/108864000) + 101/47174400) - 1/47520
+    dQv[..., 34] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(95233/267619220899430400000 - 80309/25290016374996172800000*q[..., 0]) - 5261/163616216924160000) + 11971/5272543051776000) - 1787/14907487795200) + 3361/760015872000) - 11/108864000) + 101/94348800
+    dQv[..., 35] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/44460928512000)*q[..., 0] - 1/186810624000) + 1/1037836800) - 1/7983360) + 1/90720) - 1/1680) + 1/60) - 1/6
+    dQv[..., 36] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/6351561216000 - 1/1689515283456000*q[..., 0]) - 1/31135104000) + 1/207567360) - 1/1995840) + 1/30240) - 1/840) + 1/60
+    dQv[..., 37] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/70959641905152000)*q[..., 0] - 1/241359326208000) + 1/1058593536000) - 1/6227020800) + 1/51891840) - 1/665280) + 1/15120) - 1/840
+    dQv[..., 38] = t0
+    dQv[..., 39] = t1
+    dQv[..., 40] = t2
+    return (dQv,)
+
+
+def bending_segment_integrals_series_2_derivative(q):
+    """d/dsigma of the integrals array as a Taylor series to sigma^10: use for theta < 1.0.
+    Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0, A_1,
+    B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of sin(theta
+    x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values S_k, C_k.
+    Taylor series to sigma^10: use for theta < 1.0 (the order that reaches the last bit
+    there).
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: sigma = theta^2 = tx^2 + ty^2
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/112400072777760768000 - 1/56404400157567221760000*q[..., 0]) - 1/270322445352960000) + 1/800296713216000) - 1/2988969984000) + 1/14529715200) - 1/95800320) + 1/907200) - 1/13440) + 1/360) - 1/24
+    t1 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/3055238341868224512000000)*q[..., 0] - 1/5640440015756722176000) + 1/12488896975306752000) - 1/33790305669120000) + 1/114328101888000) - 1/498161664000) + 1/2905943040) - 1/23950080) + 1/302400) - 1/6720) + 1/360
+    t2 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/305523834186822451200000 - 1/177673860496336748544000000*q[..., 0]) - 1/626715557306302464000) + 1/1561112121913344000) - 1/4827186524160000) + 1/19054683648000) - 1/99632332800) + 1/726485760) - 1/7983360) + 1/151200) - 1/6720
+    t3 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/2585201673888497664000 - 1/1410110003939180544000000*q[..., 0]) - 1/5676771352412160000) + 1/15205637551104000) - 1/50812489728000) + 1/217945728000) - 1/1245404160) + 1/9979200) - 1/120960) + 1/2520) - 1/120
+    t4 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/82491435230442061824000000)*q[..., 0] - 1/141011000393918054400000) + 1/287244630432055296000) - 1/709596419051520000) + 1/2172233935872000) - 1/8468748288000) + 1/43589145600) - 1/311351040) + 1/3326400) - 1/60480) + 1/2520
+    t5 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((8/39334981551381140625)*q[..., 0] - 2/67239284703215625) + 4/1095751306274625) - 8/21655164155625) + 8/265165275375) - 1/516891375) + 4/42567525) - 4/1216215) + 4/51975) - 1/945) + 2/315
+    t6 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(60787/899200582222086144000 - 241/526651728828825600000*q[..., 0]) - 1271/151380569397657600) + 73/84687482880000) - 257/3586763980800) + 5461/1162377216000) - 1/4257792) + 31/3628800) - 17/80640) + 1/320) - 1/48
+    t7 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((128625323/9239040745809510924288000000)*q[..., 0] - 17616077/8065829222532112711680000) + 24749/85638150687817728000) - 495161/15611121219133440000) + 51739/18292496302080000) - 1139/5706215424000) + 15019/1394852659200) - 709/1676505600) + 163/14515200) - 107/604800) + 7/5760
+    t8 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((139810129/9239040745809510924288000000)*q[..., 0] - 4823449/2016457305633028177920000) + 191479/599467054814724096000) - 276707/7805560609566720000) + 58637/18292496302080000) - 139/603542016000) + 17747/1394852659200) - 433/838252800) + 209/14515200) - 37/151200) + 11/5760
+    t9 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(153231907/2032588964078092403343360000 - 2491513/5543424447485706554572800000*q[..., 0]) - 80309/7493338185184051200000) + 95233/74933381851840512000) - 5261/42682491371520000) + 11971/1255367393280000) - 1787/3138418483200) + 3361/134120448000) - 11/14515200) + 101/7257600) - 1/8640
+    t10 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((22369621/22327681802372984733696000000)*q[..., 0] - 241/1421959667837829120000) + 60787/2497779395061350400000) - 1271/435219137018265600) + 73/254062448640000) - 257/11358085939200) + 5461/3952082534400) - 1/15966720) + 31/15724800) - 17/443520) + 1/2880
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t0
+    dQv[..., 2] = t1
+    dQv[..., 3] = t2
+    dQv[..., 4] = t3
+    dQv[..., 5] = t4
+    dQv[..., 6] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/8249143523044206182400000 - 1/5152541954393765707776000000*q[..., 0]) - 1/15667888932657561600000) + 1/35905578804006912000) - 1/101370917007360000) + 1/362038989312000) - 1/1693749657600) + 1/10897286400) - 1/103783680) + 1/1663200) - 1/60480
+    dQv[..., 7] = t0
+    dQv[..., 8] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(8/9861761756471625 - 2/336196423516078125*q[..., 0]) - 2/21655164155625) + 16/1856156927625) - 1/1550674125) + 8/212837625) - 2/1216215) + 8/155925) - 1/945) + 4/315) - 1/15
+    dQv[..., 9] = t5
+    dQv[..., 10] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1026129953514290625 - 2/319400050197214861875*q[..., 0]) - 1/7826795044818750) + 4/288355606914375) - 2/1637785524375) + 1/11785123350) - 1/222660900) + 2/11609325) - 1/225225) + 1/14850) - 1/2268
+    dQv[..., 11] = t6
+    dQv[..., 12] = t7
+    dQv[..., 13] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(324359509/5081472410195231008358400000 - 2811427/7293979536165403361280000000*q[..., 0]) - 5722229/640145176391437516800000) + 7801/7493338185184051200) - 176219/1784128139329536000) + 79333/10670622842880000) - 5381/12553673932800) + 2243/124540416000) - 571/1117670400) + 31/3628800) - 37/604800
+    dQv[..., 14] = t1
+    dQv[..., 15] = t5
+    dQv[..., 16] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/944039557233147375 - 2/295740787219643390625*q[..., 0]) - 1/7146204171356250) + 4/260893168160625) - 2/1465387048125) + 1/10398638250) - 1/192972780) + 2/9823275) - 1/184275) + 1/11550) - 1/1620
+    dQv[..., 17] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((2/9848874226903508671875)*q[..., 0] - 2/59148157443928678125) + 1/209786568274032750) - 2/3573102085678125) + 2/37270452594375) - 2/488462349375) + 1/4159455300) - 1/96486390) + 1/3274425) - 1/184275) + 1/23100
+    dQv[..., 18] = t8
+    dQv[..., 19] = t9
+    dQv[..., 20] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((53989417/4434739557988565243658240000000)*q[..., 0] - 164204591/76222086152928465125376000000) + 19253327/59432425850236619980800000) - 5063/124251781131878400000) + 900091/214095376719544320000) - 285139/821637958901760000) + 5567/251073478656000) - 2053/1961511552000) + 1013/29804544000) - 17/25401600) + 43/7257600
+    dQv[..., 21] = t3
+    dQv[..., 22] = t6
+    dQv[..., 23] = t8
+    dQv[..., 24] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(64312657/846912068365871834726400000 - 59519/131610267034323517440000000*q[..., 0]) - 734003/67894185374849433600000) + 5347/4162965658435584000) - 371369/2973546898882560000) + 8623/889218570240000) - 29/49816166400) + 7507/290594304000) - 59/74511360) + 1/67200) - 13/100800
+    dQv[..., 25] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(60787/11240007277776076800000 - 241/7109798339189145600000*q[..., 0]) - 1271/1740876548073062400) + 73/889218570240000) - 257/34074257817600) + 5461/9880206336000) - 1/31933440) + 31/23587200) - 17/443520) + 1/1440) - 1/168
+    dQv[..., 26] = t10
+    dQv[..., 27] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(710235451/147362699895661699242393600000 - 341443/12635746902357125234688000000*q[..., 0]) - 6807677/9306726025998591590400000) + 10891/117083409143500800000) - 90691/9326124364677120000) + 16619/20371189063680000) - 12689/238519804723200) + 19111/7410154752000) - 13/149688000) + 17/9434880) - 23/1330560
+    dQv[..., 28] = t4
+    dQv[..., 29] = t7
+    dQv[..., 30] = t9
+    dQv[..., 31] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((58281697/4434739557988565243658240000000)*q[..., 0] - 356756893/152444172305856930250752000000) + 66724387/188202681859082629939200000) - 547843/12176674550924083200000) + 1004569/214095376719544320000) - 645013/1643275917803520000) + 1601/62768369664000) - 439/356638464000) + 3683/89413632000) - 43/50803200) + 29/3628800
+    dQv[..., 32] = t10
+    dQv[..., 33] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(153231907/29472539979132339848478720000 - 2491513/85923078936028451595878400000*q[..., 0]) - 80309/101160065499984691200000) + 95233/936667273148006400000) - 5261/490848650772480000) + 11971/13181357629440000) - 1787/29814975590400) + 3361/1140023808000) - 11/108864000) + 101/47174400) - 1/47520
+    dQv[..., 34] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((2954503/3851221195095332974755840000000)*q[..., 0] - 2491513/17184615787205690319175680000) + 153231907/6549453328696075521884160000) - 80309/25290016374996172800000) + 95233/267619220899430400000) - 5261/163616216924160000) + 11971/5272543051776000) - 1787/14907487795200) + 3361/760015872000) - 11/108864000) + 101/94348800
+    dQv[..., 35] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/5109094217170944000 - 1/2350183339898634240000*q[..., 0]) - 1/13516122267648000) + 1/44460928512000) - 1/186810624000) + 1/1037836800) - 1/7983360) + 1/90720) - 1/1680) + 1/60) - 1/6
+    dQv[..., 36] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/117509166994931712000000)*q[..., 0] - 1/235018333989863424000) + 1/567677135241216000) - 1/1689515283456000) + 1/6351561216000) - 1/31135104000) + 1/207567360) - 1/1995840) + 1/30240) - 1/840) + 1/60
+    dQv[..., 37] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/11750916699493171200000 - 1/6345495017726312448000000*q[..., 0]) - 1/26113148221095936000) + 1/70959641905152000) - 1/241359326208000) + 1/1058593536000) - 1/6227020800) + 1/51891840) - 1/665280) + 1/15120) - 1/840
+    dQv[..., 38] = t0
+    dQv[..., 39] = t1
+    dQv[..., 40] = t2
+    return (dQv,)
+
+
+def bending_segment_integrals_series_3_derivative(q):
+    """d/dsigma of the integrals array as a Taylor series to sigma^14: use for theta < 2.0.
+    Value kernel: Bending chart: Q_v(sigma) = int_0^1 f_v f_a^T dx with f_v = [1, A_0, A_1,
+    B_0, B_1], f_a = [1, A_0, A_1, A_2, B_0, B_1, B_2] (A_k, B_k: d^k/dsigma^k of sin(theta
+    x)/theta and (1 - cos(theta x))/theta^2), row-major, then the tip values S_k, C_k.
+    Taylor series to sigma^14: use for theta < 2.0 (the order that reaches the last bit
+    there).
+
+    (Eq. 18 in the bending chart, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``dQv`` (..., 41),).
+
+    Inputs:
+      q[0]: sigma = theta^2 = tx^2 + ty^2
+    Outputs:
+      dQv[0]: d/dsigma of Q_v[0][0] = int 1 * 1 dx
+      dQv[1]: d/dsigma of Q_v[0][1] = int 1 * A_0 dx
+      dQv[2]: d/dsigma of Q_v[0][2] = int 1 * A_1 dx
+      dQv[3]: d/dsigma of Q_v[0][3] = int 1 * A_2 dx
+      dQv[4]: d/dsigma of Q_v[0][4] = int 1 * B_0 dx
+      dQv[5]: d/dsigma of Q_v[0][5] = int 1 * B_1 dx
+      dQv[6]: d/dsigma of Q_v[0][6] = int 1 * B_2 dx
+      dQv[7]: d/dsigma of Q_v[1][0] = int A_0 * 1 dx
+      dQv[8]: d/dsigma of Q_v[1][1] = int A_0 * A_0 dx
+      dQv[9]: d/dsigma of Q_v[1][2] = int A_0 * A_1 dx
+      dQv[10]: d/dsigma of Q_v[1][3] = int A_0 * A_2 dx
+      dQv[11]: d/dsigma of Q_v[1][4] = int A_0 * B_0 dx
+      dQv[12]: d/dsigma of Q_v[1][5] = int A_0 * B_1 dx
+      dQv[13]: d/dsigma of Q_v[1][6] = int A_0 * B_2 dx
+      dQv[14]: d/dsigma of Q_v[2][0] = int A_1 * 1 dx
+      dQv[15]: d/dsigma of Q_v[2][1] = int A_1 * A_0 dx
+      dQv[16]: d/dsigma of Q_v[2][2] = int A_1 * A_1 dx
+      dQv[17]: d/dsigma of Q_v[2][3] = int A_1 * A_2 dx
+      dQv[18]: d/dsigma of Q_v[2][4] = int A_1 * B_0 dx
+      dQv[19]: d/dsigma of Q_v[2][5] = int A_1 * B_1 dx
+      dQv[20]: d/dsigma of Q_v[2][6] = int A_1 * B_2 dx
+      dQv[21]: d/dsigma of Q_v[3][0] = int B_0 * 1 dx
+      dQv[22]: d/dsigma of Q_v[3][1] = int B_0 * A_0 dx
+      dQv[23]: d/dsigma of Q_v[3][2] = int B_0 * A_1 dx
+      dQv[24]: d/dsigma of Q_v[3][3] = int B_0 * A_2 dx
+      dQv[25]: d/dsigma of Q_v[3][4] = int B_0 * B_0 dx
+      dQv[26]: d/dsigma of Q_v[3][5] = int B_0 * B_1 dx
+      dQv[27]: d/dsigma of Q_v[3][6] = int B_0 * B_2 dx
+      dQv[28]: d/dsigma of Q_v[4][0] = int B_1 * 1 dx
+      dQv[29]: d/dsigma of Q_v[4][1] = int B_1 * A_0 dx
+      dQv[30]: d/dsigma of Q_v[4][2] = int B_1 * A_1 dx
+      dQv[31]: d/dsigma of Q_v[4][3] = int B_1 * A_2 dx
+      dQv[32]: d/dsigma of Q_v[4][4] = int B_1 * B_0 dx
+      dQv[33]: d/dsigma of Q_v[4][5] = int B_1 * B_1 dx
+      dQv[34]: d/dsigma of Q_v[4][6] = int B_1 * B_2 dx
+      dQv[35]: d/dsigma of S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[36]: d/dsigma of S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[37]: d/dsigma of S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[38]: d/dsigma of C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[39]: d/dsigma of C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[40]: d/dsigma of C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1])
+    t0 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/18946632843727932759736320000000 - 1/17542055795579568677814534144000000*q[..., 0]) - 1/23452949585516450807808000000) + 1/33607621760550469632000000) - 1/56404400157567221760000) + 1/112400072777760768000) - 1/270322445352960000) + 1/800296713216000) - 1/2988969984000) + 1/14529715200) - 1/95800320) + 1/907200) - 1/13440) + 1/360) - 1/24
+    t1 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/1230136662665017253531744206848000000)*q[..., 0] - 1/1253003985398540619843895296000000) + 1/1457433295671379443056640000000) - 1/1954412465459704233984000000) + 1/3055238341868224512000000) - 1/5640440015756722176000) + 1/12488896975306752000) - 1/33790305669120000) + 1/114328101888000) - 1/498161664000) + 1/2905943040) - 1/23950080) + 1/302400) - 1/6720) + 1/360
+    t2 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/87866904476072660966553157632000000 - 1/91174834997524808202941041213440000000*q[..., 0]) - 1/96384921953733893834145792000000) + 1/121452774639281620254720000000) - 1/177673860496336748544000000) + 1/305523834186822451200000) - 1/626715557306302464000) + 1/1561112121913344000) - 1/4827186524160000) + 1/19054683648000) - 1/99632332800) + 1/726485760) - 1/7983360) + 1/151200) - 1/6720
+    t3 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/587345618155565915551825920000000 - 1/578887841254125766367879626752000000*q[..., 0]) - 1/680135537979977073426432000000) + 1/907405787534862680064000000) - 1/1410110003939180544000000) + 1/2585201673888497664000) - 1/5676771352412160000) + 1/15205637551104000) - 1/50812489728000) + 1/217945728000) - 1/1245404160) + 1/9979200) - 1/120960) + 1/2520) - 1/120
+    t4 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/43054783193275603873611047239680000000)*q[..., 0] - 1/41349131518151840454848544768000000) + 1/45180432165812762734755840000000) - 1/56677961498331422785536000000) + 1/82491435230442061824000000) - 1/141011000393918054400000) + 1/287244630432055296000) - 1/709596419051520000) + 1/2172233935872000) - 1/8468748288000) + 1/43589145600) - 1/311351040) + 1/3326400) - 1/60480) + 1/2520
+    t5 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((16/160391566132290675765317109375)*q[..., 0] - 1/38509379623599201864421875) + 8/1346481805020951114140625) - 8/6756539523402622078125) + 8/39334981551381140625) - 2/67239284703215625) + 4/1095751306274625) - 8/21655164155625) + 8/265165275375) - 1/516891375) + 4/42567525) - 4/1216215) + 4/51975) - 1/945) + 2/315
+    t6 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(49981/874880593072574095687680000000 - 16843009/77185045500550102182383950233600000*q[..., 0]) - 617093/46905899171032901615616000000) + 22369621/8469120683658718347264000000) - 241/526651728828825600000) + 60787/899200582222086144000) - 1271/151380569397657600) + 73/84687482880000) - 257/3586763980800) + 5461/1162377216000) - 1/4257792) + 31/3628800) - 17/80640) + 1/320) - 1/48
+    t7 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((133143986177/24799555119326747831199963210055680000000)*q[..., 0] - 10379504299/7029352358085812877324252610560000000) + 233798623/652930116460777990489374720000000) - 57852469/762220861529284651253760000000) + 128625323/9239040745809510924288000000) - 17616077/8065829222532112711680000) + 24749/85638150687817728000) - 495161/15611121219133440000) + 51739/18292496302080000) - 1139/5706215424000) + 15019/1394852659200) - 709/1676505600) + 163/14515200) - 107/604800) + 7/5760
+    t8 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((141733920751/24799555119326747831199963210055680000000)*q[..., 0] - 693458261/439334522380363304832765788160000000) + 251117039/652930116460777990489374720000000) - 31240333/381110430764642325626880000000) + 139810129/9239040745809510924288000000) - 4823449/2016457305633028177920000) + 191479/599467054814724096000) - 276707/7805560609566720000) + 58637/18292496302080000) - 139/603542016000) + 17747/1394852659200) - 433/838252800) + 209/14515200) - 37/151200) + 11/5760
+    t9 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(353618974043/8856983971188124225428558289305600000000 - 3415201591/24799555119326747831199963210055680000000*q[..., 0]) - 9189797/897778910133569736922890240000000) + 2954503/1283740398365110991585280000000) - 2491513/5543424447485706554572800000) + 153231907/2032588964078092403343360000) - 80309/7493338185184051200000) + 95233/74933381851840512000) - 5261/42682491371520000) + 11971/1255367393280000) - 1787/3138418483200) + 3361/134120448000) - 11/14515200) + 101/7257600) - 1/8640
+    t10 = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((5726623061/19116323737814368119883304974417920000000)*q[..., 0] - 16843009/192962613751375255455959875584000000) + 49981/2220850736261149627514880000000) - 617093/121173572858501662507008000000) + 22369621/22327681802372984733696000000) - 241/1421959667837829120000) + 60787/2497779395061350400000) - 1271/435219137018265600) + 73/254062448640000) - 257/11358085939200) + 5461/3952082534400) - 1/15966720) + 31/15724800) - 17/443520) + 1/2880
+    dQv = numpy.zeros(shape + (41,))
+    dQv[..., 1] = t0
+    dQv[..., 2] = t1
+    dQv[..., 3] = t2
+    dQv[..., 4] = t3
+    dQv[..., 5] = t4
+    dQv[..., 6] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/3075341656662543133829360517120000000 - 1/3373468894908417903508818524897280000000*q[..., 0]) - 1/3180702424473218496526811136000000) + 1/3765036013817730227896320000000) - 1/5152541954393765707776000000) + 1/8249143523044206182400000) - 1/15667888932657561600000) + 1/35905578804006912000) - 1/101370917007360000) + 1/362038989312000) - 1/1693749657600) + 1/10897286400) - 1/103783680) + 1/1663200) - 1/60480
+    dQv[..., 7] = t0
+    dQv[..., 8] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(16/17504263465272364483828125 - 1/269565657365194413050953125*q[..., 0]) - 4/20269618570207866234375) + 16/432684797065192546875) - 2/336196423516078125) + 8/9861761756471625) - 2/21655164155625) + 16/1856156927625) - 1/1550674125) + 8/212837625) - 2/1216215) + 8/155925) - 1/945) + 4/315) - 1/15
+    dQv[..., 9] = t5
+    dQv[..., 10] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1478263282325259684472968750 - 4/1618496712789478637268199921875*q[..., 0]) - 1/6128813733198811967812500) + 4/116362625125267380234375) - 2/319400050197214861875) + 1/1026129953514290625) - 1/7826795044818750) + 4/288355606914375) - 2/1637785524375) + 1/11785123350) - 1/222660900) + 2/11609325) - 1/225225) + 1/14850) - 1/2268
+    dQv[..., 11] = t6
+    dQv[..., 12] = t7
+    dQv[..., 13] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(156050478421/4428491985594062112714279144652800000000 - 4437835231/36245503635939092984061484691619840000000*q[..., 0]) - 33912345941/3785035885123130010866905251840000000) + 705725473/353670479749588078181744640000000) - 2811427/7293979536165403361280000000) + 324359509/5081472410195231008358400000) - 5722229/640145176391437516800000) + 7801/7493338185184051200) - 176219/1784128139329536000) + 79333/10670622842880000) - 5381/12553673932800) + 2243/124540416000) - 571/1117670400) + 31/3628800) - 37/604800
+    dQv[..., 14] = t1
+    dQv[..., 15] = t5
+    dQv[..., 16] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/1388671568244940915717031250 - 4/1526011186344365572281445640625*q[..., 0]) - 1/5733406395573082163437500) + 4/108337616495938595390625) - 2/295740787219643390625) + 1/944039557233147375) - 1/7146204171356250) + 4/260893168160625) - 2/1465387048125) + 1/10398638250) - 1/192972780) + 2/9823275) - 1/184275) + 1/11550) - 1/1620
+    dQv[..., 17] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((4/62920667913896853922288223671875)*q[..., 0] - 4/218001598049195081754492234375) + 1/213641779729990910110312500) - 1/955567732595513693906250) + 2/9848874226903508671875) - 2/59148157443928678125) + 1/209786568274032750) - 2/3573102085678125) + 2/37270452594375) - 2/488462349375) + 1/4159455300) - 1/96486390) + 1/3274425) - 1/184275) + 1/23100
+    dQv[..., 18] = t8
+    dQv[..., 19] = t9
+    dQv[..., 20] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((754792135523/245019604578948268572255636515350118400000000)*q[..., 0] - 78586293497/84141347726287180141571303748403200000000) + 1196595784357/4769145215255143813692300617318400000000) - 163232089/2755682488048873775832760320000000) + 53989417/4434739557988565243658240000000) - 164204591/76222086152928465125376000000) + 19253327/59432425850236619980800000) - 5063/124251781131878400000) + 900091/214095376719544320000) - 285139/821637958901760000) + 5567/251073478656000) - 2053/1961511552000) + 1013/29804544000) - 17/25401600) + 43/7257600
+    dQv[..., 21] = t3
+    dQv[..., 22] = t6
+    dQv[..., 23] = t8
+    dQv[..., 24] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(129769967/3237201743855308561925642649600000000 - 1276882169/9239049946415847231231358842961920000000*q[..., 0]) - 324359509/31541965709359416757224210432000000) + 38966437/16841451416647051341987840000000) - 59519/131610267034323517440000000) + 64312657/846912068365871834726400000) - 734003/67894185374849433600000) + 5347/4162965658435584000) - 371369/2973546898882560000) + 8623/889218570240000) - 29/49816166400) + 7507/290594304000) - 59/74511360) + 1/67200) - 13/100800
+    dQv[..., 25] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(49981/14435529785697472578846720000000 - 16843009/1350738296259626788191719129088000000*q[..., 0]) - 617093/727041437151009975042048000000) + 22369621/122802249913051416035328000000) - 241/7109798339189145600000) + 60787/11240007277776076800000) - 1271/1740876548073062400) + 73/889218570240000) - 257/34074257817600) + 5461/9880206336000) - 1/31933440) + 31/23587200) - 17/443520) + 1/1440) - 1/168
+    dQv[..., 26] = t10
+    dQv[..., 27] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(333575793277/163854203466980298170428328352153600000000 - 3231917069/483591324826871582708399282596085760000000*q[..., 0]) - 389494583/708429176359944119680971571200000000) + 30480413/233422516634728131599951462400000) - 341443/12635746902357125234688000000) + 710235451/147362699895661699242393600000) - 6807677/9306726025998591590400000) + 10891/117083409143500800000) - 90691/9326124364677120000) + 16619/20371189063680000) - 12689/238519804723200) + 19111/7410154752000) - 13/149688000) + 17/9434880) - 23/1330560
+    dQv[..., 28] = t4
+    dQv[..., 29] = t7
+    dQv[..., 30] = t9
+    dQv[..., 31] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((800372959621/245019604578948268572255636515350118400000000)*q[..., 0] - 167271564151/168282695452574360283142607496806400000000) + 159842129243/596143151906892976711537577164800000000) - 1051552603/16534094928293242654996561920000000) + 58281697/4434739557988565243658240000000) - 356756893/152444172305856930250752000000) + 66724387/188202681859082629939200000) - 547843/12176674550924083200000) + 1004569/214095376719544320000) - 645013/1643275917803520000) + 1601/62768369664000) - 439/356638464000) + 3683/89413632000) - 43/50803200) + 29/3628800
+    dQv[..., 32] = t10
+    dQv[..., 33] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(353618974043/163854203466980298170428328352153600000000 - 3415201591/483591324826871582708399282596085760000000*q[..., 0]) - 9189797/15711130927337470396150579200000000) + 2954503/21181716573024331361157120000000) - 2491513/85923078936028451595878400000) + 153231907/29472539979132339848478720000) - 80309/101160065499984691200000) + 95233/936667273148006400000) - 5261/490848650772480000) + 11971/13181357629440000) - 1787/29814975590400) + 3361/1140023808000) - 11/108864000) + 101/47174400) - 1/47520
+    dQv[..., 34] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((64798545631/418575157822369958810936712380389785600000000)*q[..., 0] - 3415201591/69084474975267368958342754656583680000000) + 353618974043/25208338994920045872373588977254400000000) - 9189797/2618521821222911732691763200000000) + 2954503/3851221195095332974755840000000) - 2491513/17184615787205690319175680000) + 153231907/6549453328696075521884160000) - 80309/25290016374996172800000) + 95233/267619220899430400000) - 5261/163616216924160000) + 11971/5272543051776000) - 1787/14907487795200) + 3361/760015872000) - 11/108864000) + 101/94348800
+    dQv[..., 35] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/631554428124264425324544000000 - 1/548189243611861521181704192000000*q[..., 0]) - 1/837605342339873243136000000) + 1/1292600836944248832000000) - 1/2350183339898634240000) + 1/5109094217170944000) - 1/13516122267648000) + 1/44460928512000) - 1/186810624000) + 1/1037836800) - 1/7983360) + 1/90720) - 1/1680) + 1/60) - 1/6
+    dQv[..., 36] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*((1/36180490078382860397992476672000000)*q[..., 0] - 1/39156374543704394370121728000000) + 1/48581109855712648101888000000) - 1/69800445194989436928000000) + 1/117509166994931712000000) - 1/235018333989863424000) + 1/567677135241216000) - 1/1689515283456000) + 1/6351561216000) - 1/31135104000) + 1/207567360) - 1/1995840) + 1/30240) - 1/840) + 1/60
+    dQv[..., 37] = q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(q[..., 0]*(1/2584320719884490028428034048000000 - 1/2532634305486800227859473367040000000*q[..., 0]) - 1/3012028811054184182317056000000) + 1/4048425821309387341824000000) - 1/6345495017726312448000000) + 1/11750916699493171200000) - 1/26113148221095936000) + 1/70959641905152000) - 1/241359326208000) + 1/1058593536000) - 1/6227020800) + 1/51891840) - 1/665280) + 1/15120) - 1/840
+    dQv[..., 38] = t0
+    dQv[..., 39] = t1
+    dQv[..., 40] = t2
     return (dQv,)
 
 
@@ -10428,6 +12269,1476 @@ def bending_segment_actuation_derivatives(q, p):
     jacobian[..., 7] = t0
     jacobian[..., 8] = 1
     return (jacobian, djacobian_dq,)
+
+
+def bending_segment_forward_derivatives(q, qd, qdd, base, Qv, dQv, m):
+    """Forward pass of the derivative recursion for one segment: the inertia force and the tip
+    motion with their derivatives. Fuses bending_segment_inertia_derivatives,
+    bending_segment_tip_motion_derivatives.
+
+    (Eq. 18 (with Eq. 16 corrected), differentiated; Eqs. 36-38 differentiated, differentiated). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``force`` (..., 9), ``dforce_dq`` (..., 27), ``dforce_dqd`` (..., 27), ``dforce_dbase`` (..., 27), ``motion`` (..., 9), ``dmotion_dq`` (..., 27), ``dmotion_dqd`` (..., 27), ``dmotion_dbase`` (..., 27),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      qd[0]: tx rate
+      qd[1]: ty rate
+      qd[2]: L rate
+      qdd[0]: tx acceleration
+      qdd[1]: ty acceleration
+      qdd[2]: L acceleration
+      base[0]: base angular velocity x
+      base[1]: base angular velocity y
+      base[2]: base angular velocity z
+      base[3]: base angular acceleration x
+      base[4]: base angular acceleration y
+      base[5]: base angular acceleration z
+      base[6]: base-point linear acceleration x (gravity enters as -g)
+      base[7]: base-point linear acceleration y (gravity enters as -g)
+      base[8]: base-point linear acceleration z (gravity enters as -g)
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      dQv[0]: d/dsigma of Qv[0]
+      dQv[1]: d/dsigma of Qv[1]
+      dQv[2]: d/dsigma of Qv[2]
+      dQv[3]: d/dsigma of Qv[3]
+      dQv[4]: d/dsigma of Qv[4]
+      dQv[5]: d/dsigma of Qv[5]
+      dQv[6]: d/dsigma of Qv[6]
+      dQv[7]: d/dsigma of Qv[7]
+      dQv[8]: d/dsigma of Qv[8]
+      dQv[9]: d/dsigma of Qv[9]
+      dQv[10]: d/dsigma of Qv[10]
+      dQv[11]: d/dsigma of Qv[11]
+      dQv[12]: d/dsigma of Qv[12]
+      dQv[13]: d/dsigma of Qv[13]
+      dQv[14]: d/dsigma of Qv[14]
+      dQv[15]: d/dsigma of Qv[15]
+      dQv[16]: d/dsigma of Qv[16]
+      dQv[17]: d/dsigma of Qv[17]
+      dQv[18]: d/dsigma of Qv[18]
+      dQv[19]: d/dsigma of Qv[19]
+      dQv[20]: d/dsigma of Qv[20]
+      dQv[21]: d/dsigma of Qv[21]
+      dQv[22]: d/dsigma of Qv[22]
+      dQv[23]: d/dsigma of Qv[23]
+      dQv[24]: d/dsigma of Qv[24]
+      dQv[25]: d/dsigma of Qv[25]
+      dQv[26]: d/dsigma of Qv[26]
+      dQv[27]: d/dsigma of Qv[27]
+      dQv[28]: d/dsigma of Qv[28]
+      dQv[29]: d/dsigma of Qv[29]
+      dQv[30]: d/dsigma of Qv[30]
+      dQv[31]: d/dsigma of Qv[31]
+      dQv[32]: d/dsigma of Qv[32]
+      dQv[33]: d/dsigma of Qv[33]
+      dQv[34]: d/dsigma of Qv[34]
+      dQv[35]: d/dsigma of Qv[35]
+      dQv[36]: d/dsigma of Qv[36]
+      dQv[37]: d/dsigma of Qv[37]
+      dQv[38]: d/dsigma of Qv[38]
+      dQv[39]: d/dsigma of Qv[39]
+      dQv[40]: d/dsigma of Qv[40]
+      m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+    Outputs:
+      force[0]: force on the base point x
+      force[1]: force on the base point y
+      force[2]: force on the base point z
+      force[3]: moment about the base point x
+      force[4]: moment about the base point y
+      force[5]: moment about the base point z
+      force[6]: own generalized force tx
+      force[7]: own generalized force ty
+      force[8]: own generalized force L
+      dforce_dq[0]: d force[0] / d q[0]
+      dforce_dq[1]: d force[0] / d q[1]
+      dforce_dq[2]: d force[0] / d q[2]
+      dforce_dq[3]: d force[1] / d q[0]
+      dforce_dq[4]: d force[1] / d q[1]
+      dforce_dq[5]: d force[1] / d q[2]
+      dforce_dq[6]: d force[2] / d q[0]
+      dforce_dq[7]: d force[2] / d q[1]
+      dforce_dq[8]: d force[2] / d q[2]
+      dforce_dq[9]: d force[3] / d q[0]
+      dforce_dq[10]: d force[3] / d q[1]
+      dforce_dq[11]: d force[3] / d q[2]
+      dforce_dq[12]: d force[4] / d q[0]
+      dforce_dq[13]: d force[4] / d q[1]
+      dforce_dq[14]: d force[4] / d q[2]
+      dforce_dq[15]: d force[5] / d q[0]
+      dforce_dq[16]: d force[5] / d q[1]
+      dforce_dq[17]: d force[5] / d q[2]
+      dforce_dq[18]: d force[6] / d q[0]
+      dforce_dq[19]: d force[6] / d q[1]
+      dforce_dq[20]: d force[6] / d q[2]
+      dforce_dq[21]: d force[7] / d q[0]
+      dforce_dq[22]: d force[7] / d q[1]
+      dforce_dq[23]: d force[7] / d q[2]
+      dforce_dq[24]: d force[8] / d q[0]
+      dforce_dq[25]: d force[8] / d q[1]
+      dforce_dq[26]: d force[8] / d q[2]
+      dforce_dqd[0]: d force[0] / d qd[0]
+      dforce_dqd[1]: d force[0] / d qd[1]
+      dforce_dqd[2]: d force[0] / d qd[2]
+      dforce_dqd[3]: d force[1] / d qd[0]
+      dforce_dqd[4]: d force[1] / d qd[1]
+      dforce_dqd[5]: d force[1] / d qd[2]
+      dforce_dqd[6]: d force[2] / d qd[0]
+      dforce_dqd[7]: d force[2] / d qd[1]
+      dforce_dqd[8]: d force[2] / d qd[2]
+      dforce_dqd[9]: d force[3] / d qd[0]
+      dforce_dqd[10]: d force[3] / d qd[1]
+      dforce_dqd[11]: d force[3] / d qd[2]
+      dforce_dqd[12]: d force[4] / d qd[0]
+      dforce_dqd[13]: d force[4] / d qd[1]
+      dforce_dqd[14]: d force[4] / d qd[2]
+      dforce_dqd[15]: d force[5] / d qd[0]
+      dforce_dqd[16]: d force[5] / d qd[1]
+      dforce_dqd[17]: d force[5] / d qd[2]
+      dforce_dqd[18]: d force[6] / d qd[0]
+      dforce_dqd[19]: d force[6] / d qd[1]
+      dforce_dqd[20]: d force[6] / d qd[2]
+      dforce_dqd[21]: d force[7] / d qd[0]
+      dforce_dqd[22]: d force[7] / d qd[1]
+      dforce_dqd[23]: d force[7] / d qd[2]
+      dforce_dqd[24]: d force[8] / d qd[0]
+      dforce_dqd[25]: d force[8] / d qd[1]
+      dforce_dqd[26]: d force[8] / d qd[2]
+      dforce_dbase[0]: d force[0] / d base[0]
+      dforce_dbase[1]: d force[0] / d base[1]
+      dforce_dbase[2]: d force[0] / d base[2]
+      dforce_dbase[3]: d force[1] / d base[0]
+      dforce_dbase[4]: d force[1] / d base[1]
+      dforce_dbase[5]: d force[1] / d base[2]
+      dforce_dbase[6]: d force[2] / d base[0]
+      dforce_dbase[7]: d force[2] / d base[1]
+      dforce_dbase[8]: d force[2] / d base[2]
+      dforce_dbase[9]: d force[3] / d base[0]
+      dforce_dbase[10]: d force[3] / d base[1]
+      dforce_dbase[11]: d force[3] / d base[2]
+      dforce_dbase[12]: d force[4] / d base[0]
+      dforce_dbase[13]: d force[4] / d base[1]
+      dforce_dbase[14]: d force[4] / d base[2]
+      dforce_dbase[15]: d force[5] / d base[0]
+      dforce_dbase[16]: d force[5] / d base[1]
+      dforce_dbase[17]: d force[5] / d base[2]
+      dforce_dbase[18]: d force[6] / d base[0]
+      dforce_dbase[19]: d force[6] / d base[1]
+      dforce_dbase[20]: d force[6] / d base[2]
+      dforce_dbase[21]: d force[7] / d base[0]
+      dforce_dbase[22]: d force[7] / d base[1]
+      dforce_dbase[23]: d force[7] / d base[2]
+      dforce_dbase[24]: d force[8] / d base[0]
+      dforce_dbase[25]: d force[8] / d base[1]
+      dforce_dbase[26]: d force[8] / d base[2]
+      motion[0]: tip base angular velocity x
+      motion[1]: tip base angular velocity y
+      motion[2]: tip base angular velocity z
+      motion[3]: tip base angular acceleration x
+      motion[4]: tip base angular acceleration y
+      motion[5]: tip base angular acceleration z
+      motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+      motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+      motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+      dmotion_dq[0]: d motion[0] / d q[0]
+      dmotion_dq[1]: d motion[0] / d q[1]
+      dmotion_dq[2]: d motion[0] / d q[2]
+      dmotion_dq[3]: d motion[1] / d q[0]
+      dmotion_dq[4]: d motion[1] / d q[1]
+      dmotion_dq[5]: d motion[1] / d q[2]
+      dmotion_dq[6]: d motion[2] / d q[0]
+      dmotion_dq[7]: d motion[2] / d q[1]
+      dmotion_dq[8]: d motion[2] / d q[2]
+      dmotion_dq[9]: d motion[3] / d q[0]
+      dmotion_dq[10]: d motion[3] / d q[1]
+      dmotion_dq[11]: d motion[3] / d q[2]
+      dmotion_dq[12]: d motion[4] / d q[0]
+      dmotion_dq[13]: d motion[4] / d q[1]
+      dmotion_dq[14]: d motion[4] / d q[2]
+      dmotion_dq[15]: d motion[5] / d q[0]
+      dmotion_dq[16]: d motion[5] / d q[1]
+      dmotion_dq[17]: d motion[5] / d q[2]
+      dmotion_dq[18]: d motion[6] / d q[0]
+      dmotion_dq[19]: d motion[6] / d q[1]
+      dmotion_dq[20]: d motion[6] / d q[2]
+      dmotion_dq[21]: d motion[7] / d q[0]
+      dmotion_dq[22]: d motion[7] / d q[1]
+      dmotion_dq[23]: d motion[7] / d q[2]
+      dmotion_dq[24]: d motion[8] / d q[0]
+      dmotion_dq[25]: d motion[8] / d q[1]
+      dmotion_dq[26]: d motion[8] / d q[2]
+      dmotion_dqd[0]: d motion[0] / d qd[0]
+      dmotion_dqd[1]: d motion[0] / d qd[1]
+      dmotion_dqd[2]: d motion[0] / d qd[2]
+      dmotion_dqd[3]: d motion[1] / d qd[0]
+      dmotion_dqd[4]: d motion[1] / d qd[1]
+      dmotion_dqd[5]: d motion[1] / d qd[2]
+      dmotion_dqd[6]: d motion[2] / d qd[0]
+      dmotion_dqd[7]: d motion[2] / d qd[1]
+      dmotion_dqd[8]: d motion[2] / d qd[2]
+      dmotion_dqd[9]: d motion[3] / d qd[0]
+      dmotion_dqd[10]: d motion[3] / d qd[1]
+      dmotion_dqd[11]: d motion[3] / d qd[2]
+      dmotion_dqd[12]: d motion[4] / d qd[0]
+      dmotion_dqd[13]: d motion[4] / d qd[1]
+      dmotion_dqd[14]: d motion[4] / d qd[2]
+      dmotion_dqd[15]: d motion[5] / d qd[0]
+      dmotion_dqd[16]: d motion[5] / d qd[1]
+      dmotion_dqd[17]: d motion[5] / d qd[2]
+      dmotion_dqd[18]: d motion[6] / d qd[0]
+      dmotion_dqd[19]: d motion[6] / d qd[1]
+      dmotion_dqd[20]: d motion[6] / d qd[2]
+      dmotion_dqd[21]: d motion[7] / d qd[0]
+      dmotion_dqd[22]: d motion[7] / d qd[1]
+      dmotion_dqd[23]: d motion[7] / d qd[2]
+      dmotion_dqd[24]: d motion[8] / d qd[0]
+      dmotion_dqd[25]: d motion[8] / d qd[1]
+      dmotion_dqd[26]: d motion[8] / d qd[2]
+      dmotion_dbase[0]: d motion[0] / d base[0]
+      dmotion_dbase[1]: d motion[0] / d base[1]
+      dmotion_dbase[2]: d motion[0] / d base[2]
+      dmotion_dbase[3]: d motion[1] / d base[0]
+      dmotion_dbase[4]: d motion[1] / d base[1]
+      dmotion_dbase[5]: d motion[1] / d base[2]
+      dmotion_dbase[6]: d motion[2] / d base[0]
+      dmotion_dbase[7]: d motion[2] / d base[1]
+      dmotion_dbase[8]: d motion[2] / d base[2]
+      dmotion_dbase[9]: d motion[3] / d base[0]
+      dmotion_dbase[10]: d motion[3] / d base[1]
+      dmotion_dbase[11]: d motion[3] / d base[2]
+      dmotion_dbase[12]: d motion[4] / d base[0]
+      dmotion_dbase[13]: d motion[4] / d base[1]
+      dmotion_dbase[14]: d motion[4] / d base[2]
+      dmotion_dbase[15]: d motion[5] / d base[0]
+      dmotion_dbase[16]: d motion[5] / d base[1]
+      dmotion_dbase[17]: d motion[5] / d base[2]
+      dmotion_dbase[18]: d motion[6] / d base[0]
+      dmotion_dbase[19]: d motion[6] / d base[1]
+      dmotion_dbase[20]: d motion[6] / d base[2]
+      dmotion_dbase[21]: d motion[7] / d base[0]
+      dmotion_dbase[22]: d motion[7] / d base[1]
+      dmotion_dbase[23]: d motion[7] / d base[2]
+      dmotion_dbase[24]: d motion[8] / d base[0]
+      dmotion_dbase[25]: d motion[8] / d base[1]
+      dmotion_dbase[26]: d motion[8] / d base[2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1], base.shape[:-1], Qv.shape[:-1], dQv.shape[:-1], m.shape[:-1])
+    t0 = base[..., 0]*base[..., 2]
+    t1 = q[..., 2]*base[..., 4]
+    t2 = 2*qd[..., 2]
+    t3 = base[..., 1]*t2 + t1
+    t4 = q[..., 2]*t0 + t3
+    t5 = 2*qd[..., 0]
+    t6 = t5*q[..., 0]
+    t7 = 2*qd[..., 1]
+    t8 = t7*q[..., 1]
+    t9 = t6 + t8
+    t10 = q[..., 2]*t9
+    t11 = 2*t10
+    t12 = Qv[..., 2]*base[..., 1]
+    t13 = (t9*t9)
+    t14 = Qv[..., 6]*t13
+    t15 = q[..., 2]*t14
+    t16 = q[..., 2]*qdd[..., 0]
+    t17 = qdd[..., 2]*q[..., 0]
+    t18 = qd[..., 2]*qd[..., 0]
+    t19 = q[..., 2]*base[..., 5]
+    t20 = q[..., 2]*qd[..., 1]
+    t21 = base[..., 2]*q[..., 1]
+    t22 = -t21 + qd[..., 0]
+    t23 = base[..., 0]*q[..., 1]
+    t24 = q[..., 2]*t23
+    t25 = base[..., 1]*q[..., 0]
+    t26 = q[..., 2]*t25
+    t27 = -t26
+    t28 = t24 + t27
+    t29 = qd[..., 2]*q[..., 1]
+    t30 = base[..., 2]*q[..., 0]
+    t31 = q[..., 2]*t30
+    t32 = t20 + t29 + t31
+    t33 = qd[..., 2]*t22 + base[..., 1]*t28 - base[..., 2]*t20 - base[..., 2]*t32 + t16 + t17 + t18 - t19*q[..., 1]
+    t34 = q[..., 2]*qdd[..., 1]
+    t35 = 2*t34
+    t36 = q[..., 0]*q[..., 1]
+    t37 = t35*t36
+    t38 = (qd[..., 1]*qd[..., 1])
+    t39 = 2*t38
+    t40 = q[..., 2]*t39
+    t41 = (q[..., 0]*q[..., 0])
+    t42 = 2*t16
+    t43 = qd[..., 2]*q[..., 0]
+    t44 = q[..., 2]*qd[..., 0]
+    t45 = 2*t44
+    t46 = t45*q[..., 0]
+    t47 = q[..., 2]*t21
+    t48 = -t47
+    t49 = t43 + t44 + t48
+    t50 = t49*t9
+    t51 = -t10*t21 + t37 + t40*q[..., 0] + t41*t42 + t43*t9 + t50 + qd[..., 0]*(t10 + t46)
+    t52 = base[..., 0]*t11
+    t53 = q[..., 2]*base[..., 3]
+    t54 = base[..., 0]*t2 + t53
+    t55 = q[..., 2]*base[..., 1]*base[..., 2] - t54
+    t56 = qdd[..., 2]*q[..., 1]
+    t57 = qd[..., 2]*qd[..., 1]
+    t58 = t30 + qd[..., 1]
+    t59 = qd[..., 2]*t58 - base[..., 0]*t28 + base[..., 2]*t44 + base[..., 2]*t49 + t19*q[..., 0] + t34 + t56 + t57
+    t60 = t36*t42
+    t61 = (qd[..., 0]*qd[..., 0])
+    t62 = 2*t61
+    t63 = q[..., 2]*t62
+    t64 = (q[..., 1]*q[..., 1])
+    t65 = 2*t20
+    t66 = t65*q[..., 1]
+    t67 = t32*t9
+    t68 = t10*t30 + t29*t9 + t35*t64 + t60 + t63*q[..., 1] + t67 + qd[..., 1]*(t10 + t66)
+    t69 = Qv[..., 3]*t13
+    t70 = (base[..., 0]*base[..., 0])
+    t71 = q[..., 2]*t70
+    t72 = -qdd[..., 2]
+    t73 = (base[..., 1]*base[..., 1])
+    t74 = q[..., 2]*t73 + t72
+    t75 = -t71 - t74
+    t76 = t2*t9
+    t77 = t35*q[..., 1]
+    t78 = t40 + t76 + t77
+    t79 = t42*q[..., 0]
+    t80 = t63 + t79
+    t81 = t78 + t80
+    t82 = t28*t9
+    t83 = t10*t23 - t10*t25 + t82
+    t84 = base[..., 0]*t20
+    t85 = base[..., 1]*t44
+    t86 = t23 - t25
+    t87 = qd[..., 2]*t86 + base[..., 0]*t32 - base[..., 1]*t49 - t1*q[..., 0] + t53*q[..., 1] + t84 - t85
+    t88 = Qv[..., 24]*t13
+    t89 = q[..., 2]*t88 + Qv[..., 21]*base[..., 8] + Qv[..., 22]*t75 + Qv[..., 23]*t81 + Qv[..., 25]*t87 + Qv[..., 26]*t83
+    t90 = q[..., 2]*t89
+    t91 = q[..., 2]*q[..., 1]
+    t92 = Qv[..., 13]*t13
+    t93 = Qv[..., 7]*base[..., 7] + Qv[..., 8]*t55 - Qv[..., 9]*t52 + Qv[..., 11]*t59 + Qv[..., 12]*t68 + t91*t92
+    t94 = base[..., 1]*t11
+    t95 = q[..., 2]*t92
+    t96 = Qv[..., 7]*base[..., 6] + Qv[..., 8]*t4 + Qv[..., 9]*t94 + Qv[..., 11]*t33 + Qv[..., 12]*t51 + t95*q[..., 0]
+    t97 = Qv[..., 27]*t13
+    t98 = Qv[..., 21]*base[..., 7] + Qv[..., 22]*t55 - Qv[..., 23]*t52 + Qv[..., 25]*t59 + Qv[..., 26]*t68 + t91*t97
+    t99 = q[..., 2]*t98
+    t100 = q[..., 2]*q[..., 0]
+    t101 = Qv[..., 21]*base[..., 6] + Qv[..., 22]*t4 + Qv[..., 23]*t94 + Qv[..., 25]*t33 + Qv[..., 26]*t51 + t100*t97
+    t102 = q[..., 2]*t101
+    t103 = Qv[..., 17]*t13
+    t104 = 2*q[..., 2]*t103 + 2*Qv[..., 14]*base[..., 8] + 2*Qv[..., 15]*t75 + 2*Qv[..., 16]*t81 + 2*Qv[..., 18]*t87 + 2*Qv[..., 19]*t83
+    t105 = Qv[..., 34]*t13
+    t106 = Qv[..., 28]*base[..., 7] + Qv[..., 29]*t55 - Qv[..., 30]*t52 + Qv[..., 32]*t59 + Qv[..., 33]*t68 + t105*t91
+    t107 = 2*t106
+    t108 = t107*t91
+    t109 = Qv[..., 28]*base[..., 6] + Qv[..., 29]*t4 + Qv[..., 30]*t94 + Qv[..., 32]*t33 + Qv[..., 33]*t51 + t100*t105
+    t110 = 2*t41
+    t111 = t109*t110
+    t112 = 2*t64
+    t113 = t106*t112
+    t114 = t109*q[..., 0]
+    t115 = 2*t91
+    t116 = Qv[..., 10]*t13
+    t117 = 4*Qv[..., 2]
+    t118 = q[..., 0]*qd[..., 0]
+    t119 = 4*t118
+    t120 = t10*t119
+    t121 = q[..., 2]*(base[..., 2]*base[..., 2])
+    t122 = -t121 - t74
+    t123 = t49*t5
+    t124 = 4*q[..., 2]
+    t125 = t124*t61
+    t126 = 2*t18
+    t127 = 4*q[..., 0]
+    t128 = t127*t16
+    t129 = 2*t21
+    t130 = t123 + t125 + t126*q[..., 0] + t128 - t129*t44 + t78
+    t131 = dQv[..., 0]*m[..., 0]
+    t132 = dQv[..., 1]*m[..., 0]
+    t133 = dQv[..., 2]*m[..., 0]
+    t134 = t100*t13
+    t135 = dQv[..., 6]*m[..., 0]
+    t136 = dQv[..., 4]*m[..., 0]
+    t137 = dQv[..., 5]*m[..., 0]
+    t138 = 2*base[..., 6]*t131 + 2*t132*t4 + 2*t133*t94 + 2*t134*t135 + 2*t136*t33 + 2*t137*t51
+    t139 = 4*t20
+    t140 = base[..., 2]*t2 + t19
+    t141 = q[..., 2]*base[..., 0]*base[..., 1] - t140
+    t142 = t9*q[..., 0]
+    t143 = Qv[..., 6]*t139
+    t144 = t35*q[..., 0]
+    t145 = t20*t5
+    t146 = base[..., 2]*t11
+    t147 = t49*t7
+    t148 = -t129*t20 + t144 + t145 - t146 + t147 + t43*t7
+    t149 = base[..., 4] + t0
+    t150 = 2*t9
+    t151 = base[..., 5]*q[..., 1]
+    t152 = base[..., 1]*t86 - base[..., 2]*t58 - base[..., 2]*qd[..., 1] - t151 + qdd[..., 0]
+    t153 = 2*qdd[..., 1]
+    t154 = t153*q[..., 1]
+    t155 = t154*q[..., 0]
+    t156 = 2*qdd[..., 0]
+    t157 = t119 + t8
+    t158 = t22*t9
+    t159 = t155 + t156*t41 + t157*qd[..., 0] + t158 - t21*t9 + t39*q[..., 0]
+    t160 = 4*t44
+    t161 = base[..., 0]*t160
+    t162 = q[..., 2]*base[..., 0]
+    t163 = base[..., 1]*t162 + t140
+    t164 = q[..., 1]*qd[..., 0]
+    t165 = 4*t10
+    t166 = Qv[..., 6]*t165
+    t167 = t42*q[..., 1]
+    t168 = 2*t30
+    t169 = t32*t5
+    t170 = t126*q[..., 1] + t145 + t146 + t167 + t168*t44 + t169
+    t171 = t13*t91
+    t172 = 2*base[..., 7]*t131 + 2*t132*t55 - 2*t133*t52 + 2*t135*t171 + 2*t136*t59 + 2*t137*t68
+    t173 = t9*q[..., 1]
+    t174 = -t121 - t71 - t72
+    t175 = t32*t7
+    t176 = t124*t38
+    t177 = 4*q[..., 1]
+    t178 = t177*t34
+    t179 = t168*t20 + t175 + t176 + t178 + t29*t7 + t76 + t80
+    t180 = -base[..., 3] + base[..., 1]*base[..., 2]
+    t181 = base[..., 0]*t150
+    t182 = base[..., 5]*q[..., 0]
+    t183 = -base[..., 0]*t86 + base[..., 2]*t22 + base[..., 2]*qd[..., 0] + t182 + qdd[..., 1]
+    t184 = t156*q[..., 0]
+    t185 = t184*q[..., 1]
+    t186 = q[..., 1]*qd[..., 1]
+    t187 = 4*t186
+    t188 = t187 + t6
+    t189 = t58*t9
+    t190 = t153*t64 + t185 + t188*qd[..., 1] + t189 + t30*t9 + t62*q[..., 1]
+    t191 = 4*t18 + t42
+    t192 = t165*qd[..., 0]
+    t193 = q[..., 2]*base[..., 0]*base[..., 2] - t3
+    t194 = 2*t23
+    t195 = 2*t25
+    t196 = t28*t5
+    t197 = t194*t44 - t195*t44 + t196 - t94
+    t198 = q[..., 2]*t13
+    t199 = m[..., 0]*t198
+    t200 = m[..., 0]*t81
+    t201 = 2*base[..., 8]*t131 + 2*dQv[..., 2]*t200 + 2*dQv[..., 3]*t199 + 2*t132*t75 + 2*t136*t87 + 2*t137*t83
+    t202 = t35 + 4*t57
+    t203 = q[..., 2]*base[..., 1]*base[..., 2] + t54
+    t204 = t139*t9
+    t205 = t28*t7
+    t206 = t194*t20 - t195*t20 + t205 + t52
+    t207 = -t70 - t73
+    t208 = t154 + t184 + t39 + t62
+    t209 = base[..., 3]*q[..., 1]
+    t210 = base[..., 4]*q[..., 0]
+    t211 = base[..., 0]*t58 + base[..., 0]*qd[..., 1] - base[..., 1]*t22 - base[..., 1]*qd[..., 0] + t209 - t210
+    t212 = t86*t9
+    t213 = t212 + t23*t9 - t25*t9
+    t214 = Qv[..., 23]*t191 + Qv[..., 24]*t192 + Qv[..., 25]*t193 + Qv[..., 26]*t197
+    t215 = Qv[..., 13]*t165
+    t216 = dQv[..., 7]*m[..., 0]
+    t217 = q[..., 2]*t216
+    t218 = dQv[..., 21]*m[..., 0]
+    t219 = base[..., 8]*t218
+    t220 = (q[..., 2]*q[..., 2])
+    t221 = t181*t220
+    t222 = dQv[..., 9]*m[..., 0]
+    t223 = dQv[..., 8]*m[..., 0]
+    t224 = q[..., 2]*t223
+    t225 = t13*t220
+    t226 = m[..., 0]*t225
+    t227 = t226*q[..., 1]
+    t228 = dQv[..., 22]*m[..., 0]
+    t229 = t228*t75
+    t230 = dQv[..., 23]*t200
+    t231 = dQv[..., 26]*m[..., 0]
+    t232 = t231*t83
+    t233 = dQv[..., 11]*m[..., 0]
+    t234 = q[..., 2]*t233
+    t235 = dQv[..., 25]*m[..., 0]
+    t236 = t235*t87
+    t237 = dQv[..., 12]*m[..., 0]
+    t238 = q[..., 2]*t237
+    t239 = -2*base[..., 7]*t217 - 2*dQv[..., 13]*t227 + 2*dQv[..., 24]*t227 + 2*t219*t91 + 2*t221*t222 - 2*t224*t55 + 2*t229*t91 + 2*t230*t91 + 2*t232*t91 - 2*t234*t59 + 2*t236*t91 - 2*t238*t68
+    t240 = Qv[..., 23]*t202 + Qv[..., 24]*t204 + Qv[..., 25]*t203 + Qv[..., 26]*t206
+    t241 = 4*Qv[..., 9]
+    t242 = Qv[..., 13]*t139
+    t243 = Qv[..., 22]*t207 + Qv[..., 23]*t208 + Qv[..., 25]*t211 + Qv[..., 26]*t213 + t88
+    t244 = base[..., 1]*t150
+    t245 = t220*t244
+    t246 = t226*q[..., 0]
+    t247 = 2*base[..., 6]*t217 + 2*dQv[..., 13]*t246 - 2*dQv[..., 24]*t246 - 2*t100*t219 - 2*t100*t229 - 2*t100*t230 - 2*t100*t232 - 2*t100*t236 + 2*t222*t245 + 2*t224*t4 + 2*t234*t33 + 2*t238*t51
+    t248 = base[..., 1]*t139
+    t249 = 2*t142
+    t250 = base[..., 0]*t220
+    t251 = 2*t173
+    t252 = dQv[..., 23]*m[..., 0]
+    t253 = 2*t218*(q[..., 2]*base[..., 7]*q[..., 0] - base[..., 6]*t91) + 2*t228*(t100*t55 - t4*t91) + 2*t231*(t100*t68 - t51*t91) + 2*t235*(t100*t59 - t33*t91) + 2*t252*(-base[..., 1]*t220*t251 - t249*t250)
+    t254 = Qv[..., 27]*t165
+    t255 = -Qv[..., 23]*t161 + Qv[..., 25]*t163 + Qv[..., 26]*t170 + t164*t254
+    t256 = q[..., 2]*t255
+    t257 = 4*Qv[..., 23]
+    t258 = q[..., 2]*t97
+    t259 = Qv[..., 25]*t122 + Qv[..., 26]*t130 + Qv[..., 27]*t120 + t257*t85 + t258
+    t260 = q[..., 2]*t259
+    t261 = Qv[..., 27]*t139
+    t262 = Qv[..., 23]*t248 + Qv[..., 25]*t141 + Qv[..., 26]*t148 + t142*t261
+    t263 = q[..., 2]*t262
+    t264 = Qv[..., 25]*t174 + Qv[..., 26]*t179 + t173*t261 - t257*t84 + t258
+    t265 = Qv[..., 22]*t180 - Qv[..., 23]*t181 + Qv[..., 25]*t183 + Qv[..., 26]*t190 + t97*q[..., 1]
+    t266 = q[..., 2]*t265
+    t267 = Qv[..., 22]*t149 + Qv[..., 23]*t244 + Qv[..., 25]*t152 + Qv[..., 26]*t159 + t97*q[..., 0]
+    t268 = q[..., 2]*t267
+    t269 = q[..., 2]*t218
+    t270 = 2*t100
+    t271 = m[..., 0]*t270
+    t272 = base[..., 8]*dQv[..., 14]
+    t273 = q[..., 2]*t228
+    t274 = base[..., 7]*q[..., 1]
+    t275 = q[..., 2]*t110
+    t276 = dQv[..., 28]*m[..., 0]
+    t277 = dQv[..., 27]*m[..., 0]
+    t278 = t225*q[..., 0]
+    t279 = 2*t225
+    t280 = dQv[..., 17]*m[..., 0]*t279
+    t281 = dQv[..., 15]*t75
+    t282 = dQv[..., 30]*m[..., 0]
+    t283 = t55*q[..., 1]
+    t284 = dQv[..., 29]*m[..., 0]
+    t285 = dQv[..., 16]*t200
+    t286 = (q[..., 0]*q[..., 0]*q[..., 0])
+    t287 = dQv[..., 34]*m[..., 0]
+    t288 = dQv[..., 19]*t83
+    t289 = q[..., 2]*t235
+    t290 = dQv[..., 18]*t87
+    t291 = q[..., 2]*t231
+    t292 = t59*q[..., 1]
+    t293 = dQv[..., 32]*m[..., 0]
+    t294 = t68*q[..., 1]
+    t295 = dQv[..., 33]*m[..., 0]
+    t296 = 2*base[..., 6]*t269 + 2*t245*t252 + 2*t270*t285 + 2*t271*t272 + 2*t271*t281 + 2*t271*t288 + 2*t271*t290 + 2*t273*t4 + 2*t276*(base[..., 6]*t275 + t270*t274) + 2*t277*t278 + 2*t280*q[..., 0] + 2*t282*(4*base[..., 1]*t220*t41*t9 - 4*t142*t220*t23) + 2*t284*(t270*t283 + t275*t4) + 2*t287*(t112*t278 + t279*t286) + 2*t289*t33 + 2*t291*t51 + 2*t293*(t270*t292 + t275*t33) + 2*t295*(t270*t294 + t275*t51)
+    t297 = Qv[..., 16]*t191 + Qv[..., 17]*t192 + Qv[..., 18]*t193 + Qv[..., 19]*t197
+    t298 = Qv[..., 34]*t165
+    t299 = -Qv[..., 30]*t161 + Qv[..., 32]*t163 + Qv[..., 33]*t170 + t164*t298
+    t300 = t115*q[..., 0]
+    t301 = 4*Qv[..., 30]
+    t302 = q[..., 2]*t105
+    t303 = Qv[..., 32]*t122 + Qv[..., 33]*t130 + Qv[..., 34]*t120 + t301*t85 + t302
+    t304 = q[..., 2]*t104
+    t305 = Qv[..., 16]*t202 + Qv[..., 17]*t204 + Qv[..., 18]*t203 + Qv[..., 19]*t206
+    t306 = Qv[..., 34]*t139
+    t307 = Qv[..., 30]*t248 + Qv[..., 32]*t141 + Qv[..., 33]*t148 + t142*t306
+    t308 = Qv[..., 32]*t174 + Qv[..., 33]*t179 + t173*t306 - t301*t84 + t302
+    t309 = Qv[..., 15]*t207 + Qv[..., 16]*t208 + Qv[..., 18]*t211 + Qv[..., 19]*t213 + t103
+    t310 = Qv[..., 29]*t149 + Qv[..., 30]*t244 + Qv[..., 32]*t152 + Qv[..., 33]*t159 + t105*q[..., 0]
+    t311 = Qv[..., 29]*t180 - Qv[..., 30]*t181 + Qv[..., 32]*t183 + Qv[..., 33]*t190 + t105*q[..., 1]
+    t312 = q[..., 2]*t112
+    t313 = m[..., 0]*t115
+    t314 = base[..., 6]*q[..., 0]
+    t315 = t225*q[..., 1]
+    t316 = t64*t9
+    t317 = t4*q[..., 0]
+    t318 = (q[..., 1]*q[..., 1]*q[..., 1])
+    t319 = t33*q[..., 0]
+    t320 = t51*q[..., 0]
+    t321 = 2*base[..., 7]*t269 + 2*t115*t285 - 2*t221*t252 + 2*t272*t313 + 2*t273*t55 + 2*t276*(base[..., 7]*t312 + t115*t314) + 2*t277*t315 + 2*t280*q[..., 1] + 2*t281*t313 + 2*t282*(4*base[..., 1]*t220*t9*q[..., 0]*q[..., 1] - 4*t250*t316) + 2*t284*(t115*t317 + t312*t55) + 2*t287*(t110*t315 + t279*t318) + 2*t288*t313 + 2*t289*t59 + 2*t290*t313 + 2*t291*t68 + 2*t293*(t115*t319 + t312*t59) + 2*t295*(t115*t320 + t312*t68)
+    t322 = t124*q[..., 1]
+    t323 = t11*t23
+    t324 = t198*t41
+    t325 = t198*t64
+    t326 = 2*base[..., 8]*t216 + 2*dQv[..., 9]*t200 + 2*dQv[..., 10]*t199 + 2*t218*(t274 + t314) + 2*t223*t75 + 2*t228*(t283 + t317) + 2*t231*(t294 + t320) + 2*t233*t87 + 2*t235*(t292 + t319) + 2*t237*t83 + 2*t252*(2*q[..., 2]*base[..., 1]*t9*q[..., 0] - t323) + 2*t277*(t324 + t325)
+    t327 = Qv[..., 4]*t2
+    t328 = 6*t44*q[..., 0]
+    t329 = 2*t47
+    t330 = t329*q[..., 0]
+    t331 = 2*t49
+    t332 = t331*q[..., 0]
+    t333 = t11 + t2*t41 + t328 - t330 + t332
+    t334 = q[..., 2]*base[..., 2]
+    t335 = 2*Qv[..., 4]
+    t336 = t334*t335
+    t337 = t166*t36
+    t338 = t139*q[..., 0]
+    t339 = t45*q[..., 1]
+    t340 = 2*t29
+    t341 = t340*q[..., 0]
+    t342 = t331*q[..., 1]
+    t343 = -t112*t334 + t338 + t339 + t341 + t342
+    t344 = 2*Qv[..., 1]
+    t345 = base[..., 1]*t344
+    t346 = -t129 + 2*qd[..., 0]
+    t347 = base[..., 0]*t124
+    t348 = t347*q[..., 0]
+    t349 = t65*q[..., 0]
+    t350 = t160*q[..., 1]
+    t351 = 2*t32
+    t352 = t351*q[..., 0]
+    t353 = t110*t334 + t341 + t349 + t350 + t352
+    t354 = 6*t20*q[..., 1]
+    t355 = t351*q[..., 1]
+    t356 = t11 + t2*t64 + t330 + t354 + t355
+    t357 = t168 + t7
+    t358 = q[..., 2]*base[..., 1]
+    t359 = 4*t43
+    t360 = t160 + t359
+    t361 = Qv[..., 3]*t10
+    t362 = 2*t24
+    t363 = 2*t28
+    t364 = t363*q[..., 0]
+    t365 = -base[..., 1]*t275 + t362*q[..., 0] + t364
+    t366 = 4*t29
+    t367 = t139 + t366
+    t368 = 2*t26
+    t369 = t363*q[..., 1]
+    t370 = t112*t162 - t368*q[..., 1] + t369
+    t371 = t119 + t187
+    t372 = t194 - t195
+    t373 = 2*Qv[..., 25]
+    t374 = Qv[..., 24]*t10
+    t375 = Qv[..., 23]*t360 + Qv[..., 26]*t365 + t127*t374 - t358*t373
+    t376 = 2*t334
+    t377 = Qv[..., 11]*t376
+    t378 = t215*t36
+    t379 = Qv[..., 23]*t367 + Qv[..., 26]*t370 + t162*t373 + t177*t374
+    t380 = Qv[..., 11]*t2
+    t381 = Qv[..., 23]*t371 + Qv[..., 25]*t372
+    t382 = 2*Qv[..., 8]
+    t383 = base[..., 1]*t322
+    t384 = base[..., 1]*t382
+    t385 = Qv[..., 25]*t376
+    t386 = t254*t36
+    t387 = -Qv[..., 23]*t348 + Qv[..., 26]*t353 + t385 + t386
+    t388 = q[..., 2]*t387
+    t389 = Qv[..., 25]*t2
+    t390 = Qv[..., 26]*t333 + t254*t41 + t257*t26 + t389
+    t391 = q[..., 2]*t390
+    t392 = Qv[..., 23]*t383 + Qv[..., 26]*t343 - t385 + t386
+    t393 = q[..., 2]*t392
+    t394 = Qv[..., 26]*t356 - t24*t257 + t254*t64 + t389
+    t395 = q[..., 2]*t394
+    t396 = 2*Qv[..., 22]
+    t397 = Qv[..., 25]*t357 + Qv[..., 26]*t251 - base[..., 0]*t396
+    t398 = q[..., 2]*t397
+    t399 = base[..., 1]*t396
+    t400 = Qv[..., 25]*t346 + Qv[..., 26]*t249 + t399
+    t401 = q[..., 2]*t400
+    t402 = 2*Qv[..., 18]
+    t403 = Qv[..., 17]*t10
+    t404 = Qv[..., 16]*t360 + Qv[..., 19]*t365 + t127*t403 - t358*t402
+    t405 = Qv[..., 32]*t376
+    t406 = t298*t36
+    t407 = -Qv[..., 30]*t348 + Qv[..., 33]*t353 + t405 + t406
+    t408 = Qv[..., 32]*t2
+    t409 = Qv[..., 33]*t333 + t26*t301 + t298*t41 + t408
+    t410 = Qv[..., 16]*t367 + Qv[..., 19]*t370 + t162*t402 + t177*t403
+    t411 = Qv[..., 30]*t383 + Qv[..., 33]*t343 - t405 + t406
+    t412 = Qv[..., 33]*t356 - t24*t301 + t298*t64 + t408
+    t413 = Qv[..., 16]*t371 + Qv[..., 18]*t372
+    t414 = 2*Qv[..., 29]
+    t415 = Qv[..., 32]*t357 + Qv[..., 33]*t251 - base[..., 0]*t414
+    t416 = Qv[..., 32]*t346 + Qv[..., 33]*t249 + base[..., 1]*t414
+    t417 = 2*Qv[..., 11]
+    t418 = Qv[..., 10]*t10
+    t419 = q[..., 2]*Qv[..., 1]
+    t420 = base[..., 2]*t419
+    t421 = base[..., 1]*t91
+    t422 = t24 - t368
+    t423 = Qv[..., 1]*t2 + Qv[..., 2]*t11
+    t424 = Qv[..., 5]*t11
+    t425 = t424*q[..., 1]
+    t426 = t340 + t65
+    t427 = -2*t31 - t426
+    t428 = -t27 - t362
+    t429 = t162*q[..., 0]
+    t430 = t424*q[..., 0]
+    t431 = 2*t43 + t45
+    t432 = -t329 + t431
+    t433 = t31 + t426
+    t434 = -t431 - t48
+    t435 = t421 + t429
+    t436 = Qv[..., 8]*t2 + Qv[..., 9]*t11
+    t437 = Qv[..., 26]*t11
+    t438 = t437*q[..., 1]
+    t439 = Qv[..., 25]*t433 - t162*t396 + t438
+    t440 = q[..., 2]*Qv[..., 8]
+    t441 = base[..., 2]*t440
+    t442 = t437*q[..., 0]
+    t443 = -q[..., 2]*t399 + Qv[..., 25]*t434 - t442
+    t444 = Qv[..., 25]*t435
+    t445 = Qv[..., 12]*t11
+    t446 = t445*q[..., 0]
+    t447 = t445*q[..., 1]
+    t448 = q[..., 2]*Qv[..., 22]
+    t449 = base[..., 2]*t448
+    t450 = Qv[..., 25]*t421 + t449
+    t451 = q[..., 2]*t450
+    t452 = Qv[..., 22]*t2 + Qv[..., 23]*t11
+    t453 = Qv[..., 25]*t428 - t452
+    t454 = q[..., 2]*t453
+    t455 = Qv[..., 25]*t429 + t449
+    t456 = q[..., 2]*t455
+    t457 = Qv[..., 25]*t422 + t452
+    t458 = q[..., 2]*t457
+    t459 = Qv[..., 25]*t432 + base[..., 1]*t448 + t442
+    t460 = q[..., 2]*t459
+    t461 = Qv[..., 22]*t162 + Qv[..., 25]*t427 - t438
+    t462 = q[..., 2]*t461
+    t463 = q[..., 2]*Qv[..., 29]
+    t464 = base[..., 2]*t463
+    t465 = Qv[..., 32]*t421 + t464
+    t466 = Qv[..., 29]*t2 + Qv[..., 30]*t11
+    t467 = Qv[..., 32]*t428 - t466
+    t468 = 2*Qv[..., 15]
+    t469 = Qv[..., 19]*t11
+    t470 = Qv[..., 18]*t433 - t162*t468 + t469*q[..., 1]
+    t471 = Qv[..., 32]*t429 + t464
+    t472 = Qv[..., 32]*t422 + t466
+    t473 = Qv[..., 18]*t434 - t358*t468 - t469*q[..., 0]
+    t474 = Qv[..., 18]*t435
+    t475 = Qv[..., 33]*t11
+    t476 = Qv[..., 32]*t432 + base[..., 1]*t463 + t475*q[..., 0]
+    t477 = Qv[..., 29]*t162 + Qv[..., 32]*t427 - t475*q[..., 1]
+    t478 = Qv[..., 35]*qd[..., 1]
+    t479 = Qv[..., 36]*t9
+    t480 = t479*q[..., 1]
+    t481 = t478 + t480
+    t482 = t481*q[..., 0]
+    t483 = (1/2)*Qv[..., 35]
+    t484 = Qv[..., 35]*qd[..., 0]
+    t485 = t479*q[..., 0]
+    t486 = t484 + t485
+    t487 = t486*q[..., 1]
+    t488 = Qv[..., 38]*q[..., 1]
+    t489 = Qv[..., 38]*q[..., 0]
+    t490 = t489*t5
+    t491 = Qv[..., 39]*t9
+    t492 = -t41*t491 - t490
+    t493 = (1/2)*q[..., 0]
+    t494 = t492*t493
+    t495 = t488*t7
+    t496 = t491*t64
+    t497 = -t495 - t496
+    t498 = t493*t497
+    t499 = t489*qd[..., 1]
+    t500 = t488*qd[..., 0]
+    t501 = t491*q[..., 1]
+    t502 = -t499 - t500 - t501*q[..., 0]
+    t503 = Qv[..., 38]*t41
+    t504 = t503 - 1
+    t505 = -t504
+    t506 = (1/2)*t505
+    t507 = Qv[..., 38]*t64
+    t508 = t507 - 1
+    t509 = -t508
+    t510 = (1/2)*t509
+    t511 = t482*t483 - t483*t487 + t488*t494 - t488*t498 + t502*t506 - t502*t510
+    t512 = base[..., 2] + t511
+    t513 = Qv[..., 35]*t512
+    t514 = -t481
+    t515 = Qv[..., 35]*q[..., 0]
+    t516 = (1/2)*t515
+    t517 = -t486
+    t518 = t502*q[..., 1]
+    t519 = -t504 - t507
+    t520 = -t41 - t64
+    t521 = Qv[..., 39]*t520*t9 - t490 - t495
+    t522 = -1/2*Qv[..., 38]*t514*q[..., 0]*q[..., 1] + t483*t518 - 1/2*t486*t519 + t492*t516 + t506*t517 + t516*t521
+    t523 = base[..., 1] - t522
+    t524 = t488*t523
+    t525 = t517*q[..., 0]
+    t526 = (1/2)*t525
+    t527 = Qv[..., 35]*q[..., 1]
+    t528 = (1/2)*t527
+    t529 = t502*q[..., 0]
+    t530 = (1/2)*t519
+    t531 = -t481*t530 + t483*t529 - t488*t526 + t497*t528 + t510*t514 + t521*t528
+    t532 = base[..., 0] + t531
+    t533 = t532*q[..., 0]
+    t534 = Qv[..., 35]*t532
+    t535 = t523*q[..., 1]
+    t536 = t478*t493
+    t537 = (1/2)*q[..., 1]
+    t538 = t484*t537
+    t539 = (1/2)*t482 - 1/2*t487 + t536 - t538
+    t540 = (1/2)*t9
+    t541 = t286*t540
+    t542 = t506*q[..., 0]
+    t543 = (1/2)*Qv[..., 38]*t318*t9*q[..., 0] - t173*t542 - t488*t541 + (1/2)*t509*t9*q[..., 0]*q[..., 1]
+    t544 = Qv[..., 40]*t9
+    t545 = Qv[..., 39]*t318
+    t546 = Qv[..., 35] + Qv[..., 36]*t110
+    t547 = 2*t489
+    t548 = 2*Qv[..., 39]
+    t549 = -t286*t548 - t547
+    t550 = t493*t549
+    t551 = Qv[..., 39]*t110
+    t552 = -t488 - t551*q[..., 1]
+    t553 = Qv[..., 36]*t41*t527 + t488*t550 + t503*t545 + t506*t552 - t510*t552 - t528*t546
+    t554 = Qv[..., 36]*t64
+    t555 = Qv[..., 39]*t286
+    t556 = Qv[..., 35] + Qv[..., 36]*t112
+    t557 = 2*t488
+    t558 = -t318*t548 - t557
+    t559 = t488*t493
+    t560 = Qv[..., 39]*t112
+    t561 = -t489 - t560*q[..., 0]
+    t562 = (1/2)*Qv[..., 35]*t556*q[..., 0] + (1/2)*t505*t561 - t507*t555 - t510*t561 - t515*t554 - t558*t559
+    t563 = t164*t503
+    t564 = q[..., 0]*qd[..., 1]
+    t565 = t507*t564
+    t566 = -t164 - t564
+    t567 = t497*t537
+    t568 = (1/2)*t41
+    t569 = (1/2)*t492*q[..., 0]*q[..., 1] - t502*t568 + (1/2)*t502*t64 + (1/2)*t505*t566 - t510*t566 - t563 + t565 - t567*q[..., 0]
+    t570 = Qv[..., 36]*q[..., 1]
+    t571 = t484*q[..., 0]
+    t572 = t545*qd[..., 0]
+    t573 = Qv[..., 36]*t6
+    t574 = t479 + t573
+    t575 = (1/2)*t488
+    t576 = Qv[..., 39]*t41
+    t577 = Qv[..., 38]*t5
+    t578 = t491*q[..., 0]
+    t579 = t577 + 2*t578
+    t580 = -t5*t576 - t579
+    t581 = t493*t580
+    t582 = Qv[..., 39]*t6
+    t583 = Qv[..., 38]*qd[..., 1] + t501
+    t584 = -t582*q[..., 1] - t583
+    t585 = t481*t483 + t488*t581 - t489*t502 + t489*t572 + t492*t575 - t497*t575 + t506*t584 - t510*t584 - t528*t574 + t570*t571
+    t586 = t478*q[..., 0]
+    t587 = t570*t586
+    t588 = t488*t555*qd[..., 1]
+    t589 = t483*t486
+    t590 = Qv[..., 36]*t8 + t479
+    t591 = (1/2)*t489
+    t592 = t497*t591
+    t593 = t64*t7
+    t594 = Qv[..., 38]*t7
+    t595 = 2*t501 + t594
+    t596 = -Qv[..., 39]*t593 - t595
+    t597 = t559*t596
+    t598 = Qv[..., 39]*t8
+    t599 = Qv[..., 38]*qd[..., 0] + t578
+    t600 = -t598*q[..., 0] - t599
+    t601 = t510*t600
+    t602 = (1/2)*Qv[..., 38]*t492*q[..., 0] + Qv[..., 38]*t502*q[..., 1] + (1/2)*Qv[..., 35]*t590*q[..., 0] + (1/2)*t505*t600 - t587 - t588 - t589 - t592 - t597 - t601
+    t603 = base[..., 5] + base[..., 0]*t523 - base[..., 1]*t532 + t479*t539 + t491*t569 + t543*t544 + t553*qdd[..., 0] + t562*qdd[..., 1] + t585*qd[..., 0] + t602*qd[..., 1]
+    t604 = Qv[..., 35]*t603
+    t605 = t483*t9
+    t606 = t483*t64
+    t607 = t142*t483
+    t608 = t142*t606 + t286*t605 - t520*t607
+    t609 = (1/2)*t507
+    t610 = t142*t609
+    t611 = t142*t506 - t610
+    t612 = t142*t530 + t611
+    t613 = Qv[..., 37]*t9
+    t614 = t505*q[..., 0]
+    t615 = -t556
+    t616 = t488*t615
+    t617 = t519*t570
+    t618 = t617*q[..., 0]
+    t619 = 2*Qv[..., 39]*t520*q[..., 1] - t557
+    t620 = t493*t616 - t516*t619 + t527*t555 - t528*t561 + t570*t614 + t618
+    t621 = t503*t64
+    t622 = Qv[..., 36]*t621
+    t623 = -t546
+    t624 = 2*Qv[..., 39]*t520*q[..., 0] - t547
+    t625 = -t506*t623 - t516*t549 - t516*t624 + (1/2)*t519*t546 - t528*t552 - t622
+    t626 = t41*t484
+    t627 = -t9
+    t628 = t514*q[..., 1]
+    t629 = (1/2)*t520
+    t630 = t486*t629 + t493*t628 - t516*t627 + t517*t568 - t528*t566 + t626
+    t631 = t506*qd[..., 0]
+    t632 = -t493*t521 - t494 - 1/2*t518 + (1/2)*t519*qd[..., 0] - t564*t575 + t631
+    t633 = t505*t564
+    t634 = t519*t564
+    t635 = -t590
+    t636 = t483*t502
+    t637 = -t636
+    t638 = Qv[..., 35]*t600
+    t639 = 2*Qv[..., 39]*t520*qd[..., 1] - t595
+    t640 = Qv[..., 35]*t639
+    t641 = Qv[..., 36]*t633 + Qv[..., 36]*t634 + t478*t555 - t486*t488 - t493*t640 + t514*t591 - t537*t638 + t559*t635 + t637
+    t642 = t118*t507
+    t643 = Qv[..., 36]*t642
+    t644 = t486*t489
+    t645 = t483*t492
+    t646 = -t574
+    t647 = t506*t646
+    t648 = Qv[..., 35]*t584
+    t649 = t537*t648
+    t650 = Qv[..., 35]*t580
+    t651 = t493*t650
+    t652 = t483*t521
+    t653 = 2*Qv[..., 39]*t520*qd[..., 0] - t579
+    t654 = Qv[..., 35]*t653
+    t655 = t493*t654
+    t656 = (1/2)*Qv[..., 38]*t514*q[..., 1] + Qv[..., 38]*t517*q[..., 0] + (1/2)*t519*t574 - t643 - t644 - t645 - t647 - t649 - t651 - t652 - t655
+    t657 = base[..., 4] - base[..., 0]*t512 + base[..., 2]*t532 + t479*t632 + t491*t630 + t544*t608 + t612*t613 + t620*qdd[..., 1] + t625*qdd[..., 0] + t641*qd[..., 1] + t656*qd[..., 0]
+    t658 = t488*t657
+    t659 = t41*t483
+    t660 = (1/2)*Qv[..., 35]*t520*t9*q[..., 1] - t173*t659 - t318*t605
+    t661 = (1/2)*t503
+    t662 = t173*t661
+    t663 = t173*t510
+    t664 = -t173*t530 + t662 - t663
+    t665 = t509*t570
+    t666 = (1/2)*Qv[..., 35]*t552*q[..., 0] + (1/2)*Qv[..., 35]*t624*q[..., 1] - t515*t545 - t559*t623 - t618 - t665*q[..., 0]
+    t667 = t510*t615 + t516*t561 + t528*t558 + t528*t619 - t530*t556 + t622
+    t668 = t478*t64
+    t669 = (1/2)*t64
+    t670 = (1/2)*Qv[..., 35]*t566*q[..., 0] + (1/2)*Qv[..., 35]*t627*q[..., 1] - t481*t629 - t514*t669 - t525*t537 - t668
+    t671 = -t510*qd[..., 1] + t567
+    t672 = t118*t575 + t521*t537 + (1/2)*t529 - t530*qd[..., 1] + t671
+    t673 = t484*t545
+    t674 = t164*t509
+    t675 = Qv[..., 36]*t674
+    t676 = t164*t519
+    t677 = Qv[..., 36]*t676
+    t678 = t517*t575
+    t679 = t488*t646
+    t680 = t493*t679
+    t681 = Qv[..., 38]*t481*q[..., 0] + (1/2)*Qv[..., 35]*t584*q[..., 0] + (1/2)*Qv[..., 35]*t653*q[..., 1] - t637 - t673 - t675 - t677 - t678 - t680
+    t682 = t186*t503
+    t683 = t489*t517
+    t684 = t488*t514
+    t685 = Qv[..., 35]*t596
+    t686 = Qv[..., 36]*t682 + t481*t488 + t483*t497 + t493*t638 + t510*t635 - t530*t590 + t537*t640 + t537*t685 + t652 - 1/2*t683 - t684
+    t687 = base[..., 3] + base[..., 1]*t512 - base[..., 2]*t523 + t479*t672 + t491*t670 + t544*t660 + t613*t664 + t666*qdd[..., 0] + t667*qdd[..., 1] + t681*qd[..., 0] + t686*qd[..., 1]
+    t688 = t687*q[..., 0]
+    t689 = t657*q[..., 1]
+    t690 = Qv[..., 35]*t687
+    t691 = Qv[..., 36]*q[..., 0]
+    t692 = Qv[..., 38]*q[..., 2]
+    t693 = base[..., 0]*t692
+    t694 = Qv[..., 36]*t65
+    t695 = t693 + t694
+    t696 = base[..., 1]*t692
+    t697 = 2*q[..., 2]*Qv[..., 36]*qd[..., 0] - t696
+    t698 = Qv[..., 37]*t13
+    t699 = Qv[..., 38]*t23 - Qv[..., 38]*t25 + t479
+    t700 = Qv[..., 35]*base[..., 0]
+    t701 = q[..., 2]*t700
+    t702 = -t701
+    t703 = t30*t692
+    t704 = Qv[..., 39]*t10
+    t705 = Qv[..., 38]*t20 + Qv[..., 38]*t29 + t702 + t703 + t704*q[..., 1]
+    t706 = Qv[..., 35]*base[..., 1]
+    t707 = q[..., 2]*t706
+    t708 = -t21*t692
+    t709 = Qv[..., 38]*t43 + Qv[..., 38]*t44 + t704*q[..., 0] + t707 + t708
+    t710 = Qv[..., 39]*t82 + q[..., 2]*t698 + qdd[..., 2]*Qv[..., 35] + qd[..., 2]*t479 + qd[..., 2]*t699 + base[..., 8] + base[..., 0]*t705 - base[..., 1]*t709 - t1*t489 + t35*t570 + t42*t691 + t488*t53 + t695*qd[..., 1] + t697*qd[..., 0]
+    t711 = Qv[..., 35]*t710
+    t712 = q[..., 2]*t560 + t692
+    t713 = base[..., 2]*t692
+    t714 = Qv[..., 39]*t339
+    t715 = t713 + t714
+    t716 = Qv[..., 36]*t10
+    t717 = Qv[..., 40]*t13
+    t718 = Qv[..., 38]*qd[..., 2]
+    t719 = t704 + t718
+    t720 = Qv[..., 39]*t66 + t719
+    t721 = Qv[..., 38]*t30 + t583 - t700
+    t722 = qd[..., 2]*Qv[..., 35]
+    t723 = t23*t692
+    t724 = -t25*t692
+    t725 = t716 + t722 + t723 + t724
+    t726 = Qv[..., 38]*t56 + Qv[..., 39]*t60 + Qv[..., 39]*t67 + qd[..., 2]*t721 - Qv[..., 35]*t53 + base[..., 7] - base[..., 0]*t716 - base[..., 0]*t725 + base[..., 2]*t709 + t19*t489 + t712*qdd[..., 1] + t715*qd[..., 0] + t717*t91 + t720*qd[..., 1]
+    t727 = t488*t726
+    t728 = q[..., 2]*t551 + t692
+    t729 = 2*Qv[..., 39]*q[..., 2]*q[..., 0]*qd[..., 1] - t713
+    t730 = Qv[..., 39]*t46 + t719
+    t731 = -Qv[..., 38]*t21 + t599 + t706
+    t732 = Qv[..., 38]*t17 + Qv[..., 39]*t37 + Qv[..., 39]*t50 + qd[..., 2]*t731 + Qv[..., 35]*t1 + base[..., 6] + base[..., 1]*t716 + base[..., 1]*t725 - base[..., 2]*t705 + t100*t717 - t19*t488 + t728*qdd[..., 0] + t729*qd[..., 1] + t730*qd[..., 0]
+    t733 = t732*q[..., 0]
+    t734 = t726*q[..., 1]
+    t735 = Qv[..., 35]*t732
+    t736 = t488*q[..., 0]
+    t737 = dQv[..., 38]*(-t41*t532 + t505*t670 - t515*t569 - t535*q[..., 0] - t630*t736) + dQv[..., 39]*(t505*t660 - t515*t543 - t608*t736) + dQv[..., 35]*(t505*t672 - t512*q[..., 0] - t515*t539 - t632*t736) + dQv[..., 36]*(t505*t664 - t612*t736)
+    t738 = dQv[..., 38]*(t509*t630 - t523*t64 - t527*t569 - t533*q[..., 1] - t670*t736) + dQv[..., 39]*(t509*t608 - t527*t543 - t660*t736) + dQv[..., 35]*(t509*t632 - t512*q[..., 1] - t527*t539 - t672*t736) + dQv[..., 36]*(t509*t612 - t664*t736)
+    t739 = t519*t543
+    t740 = 2*dQv[..., 38]*(t512*t520 + t515*t670 + t519*t569 + t527*t630) + 2*dQv[..., 39]*(t515*t660 + t527*t608 + t739) + 2*dQv[..., 35]*(t515*t672 + t519*t539 + t527*t632 + t533 + t535) + 2*dQv[..., 36]*(t515*t664 + t527*t612)
+    t741 = t318*t484
+    t742 = t251*t515
+    t743 = t483*t561
+    t744 = Qv[..., 38] + t560
+    t745 = -t744
+    t746 = t515*t560
+    t747 = 2*t691
+    t748 = t507*t747 - t746
+    t749 = t489*t556 + t516*t745 + t743 + t748
+    t750 = Qv[..., 40]*t5
+    t751 = t142*t557
+    t752 = Qv[..., 37]*t5
+    t753 = -t493*t501
+    t754 = t493*t584 + (1/2)*t499 + t537*t653 - t572 + t753
+    t755 = 6*Qv[..., 36]*t488
+    t756 = Qv[..., 39]*t5
+    t757 = t515*q[..., 1]
+    t758 = Qv[..., 38]*t481
+    t759 = 8*Qv[..., 39]
+    t760 = 2*t491
+    t761 = -t118*t759 - t760
+    t762 = t483*t552
+    t763 = 2*Qv[..., 38]
+    t764 = -2*Qv[..., 39]*t520 + t763
+    t765 = -4*t576 - t764
+    t766 = t527*t551
+    t767 = 4*t503
+    t768 = -t570*t767 + t617
+    t769 = -Qv[..., 35]*t545 + (1/2)*Qv[..., 35]*t765*q[..., 1] - t575*t623 - t665 + t762 - t766 - t768
+    t770 = t484*q[..., 1]
+    t771 = -t483*t566
+    t772 = Qv[..., 36]*t520
+    t773 = t537*q[..., 0]
+    t774 = Qv[..., 36]*t318*qd[..., 0] - t164*t772 + t481*q[..., 0] - t517*t537 - t536 - t646*t773 - t770 - t771
+    t775 = Qv[..., 36]*t5
+    t776 = Qv[..., 36]*qd[..., 0]
+    t777 = 4*t507
+    t778 = Qv[..., 39]*t64
+    t779 = 4*Qv[..., 39]
+    t780 = -t164*t779 - t564*t779
+    t781 = t491 + t582
+    t782 = -t598 - t781
+    t783 = -1/2*Qv[..., 38]*t517 - 3*t484*t778 + t489*t590 + t495*t691 - t509*t776 + t516*t782 - t519*t776 + t528*t780 - t591*t646 + (1/2)*t638 + (1/2)*t654 + t776*t777
+    t784 = base[..., 1]*t585 - base[..., 2]*t656 + t479*t754 + t491*t774 + t544*(Qv[..., 35]*t520*q[..., 1]*qd[..., 0] - t626*q[..., 1] - t741 - t742) + t613*(t563 - t674 - t676 + t751) + t660*t750 + t664*t752 + t670*t756 + t672*t775 + t749*qdd[..., 1] + t769*qdd[..., 0] + t783*qd[..., 1] + qd[..., 0]*(t118*t755 + t528*t761 + t648 - t679 - t756*t757 + t758)
+    t785 = t164*t691 + t478 + (1/2)*t480 - t537*t574
+    t786 = t614*q[..., 1]
+    t787 = t548*t786
+    t788 = t509*q[..., 1]
+    t789 = t788*q[..., 0]
+    t790 = -6*t576 - t763
+    t791 = -t489*t552 + t545*t547 + t548*t789 + t549*t575 + t559*t790 - t787
+    t792 = Qv[..., 35]*Qv[..., 36]
+    t793 = 3*Qv[..., 39]
+    t794 = t621*t793
+    t795 = (1/2)*Qv[..., 35]*t556 - t489*t561 + (1/2)*t505*t745 - t510*t745 - t558*t575 - t64*t792 - t794
+    t796 = t756*q[..., 1]
+    t797 = -Qv[..., 38]*t502
+    t798 = Qv[..., 38]*t64*qd[..., 1] + Qv[..., 39]*t318*q[..., 0]*qd[..., 0] - t488*t6 - t489*t566 + (1/2)*t492*q[..., 1] - t506*qd[..., 1] - t529 - t568*t584 + (1/2)*t580*q[..., 0]*q[..., 1] + (1/2)*t584*t64 - t671
+    t799 = 3*Qv[..., 38]*Qv[..., 39]*t64*q[..., 0]*qd[..., 0] + (1/2)*Qv[..., 38]*t492 - 1/2*Qv[..., 38]*t497 + (1/2)*Qv[..., 38]*t580*q[..., 0] + Qv[..., 38]*t584*q[..., 1] + Qv[..., 35]*Qv[..., 36]*q[..., 0]*qd[..., 0] + (1/2)*Qv[..., 35]*t590 - t478*t570 - t483*t574 - t489*t600 + (1/2)*t505*t782 - t510*t782 - t575*t596 - t682*t793
+    t800 = base[..., 0]*t656 - base[..., 1]*t681 + t479*t785 + t491*t798 + t539*t775 + t543*t750 + t544*((1/2)*Qv[..., 38]*t318*t9 + Qv[..., 38]*t318*q[..., 0]*qd[..., 0] - t164*t614 - t173*t506 - t286*t500 + t509*q[..., 0]*q[..., 1]*qd[..., 0] - t662 + t663) + t569*t756 + t791*qdd[..., 0] + t795*qdd[..., 1] + t799*qd[..., 1] + qd[..., 0]*(t488*t580 - t505*t796 + t545*t577 - t547*t584 + t559*t761 + t756*t788 + t797)
+    t801 = (5/2)*Qv[..., 35]
+    t802 = t606*t9
+    t803 = t520*q[..., 0]
+    t804 = t520*t605
+    t805 = -t804
+    t806 = t483*t619
+    t807 = t505*t570 + 5*t527*t576 - t528*t745 + (1/2)*t616 + t768 - t806
+    t808 = t150*t503
+    t809 = t507*t540
+    t810 = t530*t9
+    t811 = (1/2)*t491*t520
+    t812 = (1/2)*Qv[..., 38]*q[..., 1]*qd[..., 1] + (1/2)*Qv[..., 39]*t41*t9 - t493*t653 - t537*t584 - t581 - t811
+    t813 = t483*t624
+    t814 = Qv[..., 38]*t623*q[..., 0] + 2*Qv[..., 36]*t505*q[..., 0] + 2*Qv[..., 36]*t519*q[..., 0] - t483*t549 - t489*t546 - t516*t765 - t516*t790 - t748 - t813
+    t815 = -t483*t627
+    t816 = -t118*t554 + t478*t537 - t486*q[..., 0] + t525 + t568*t646 + 3*t571 + t574*t629 + (1/2)*t628 + t815
+    t817 = Qv[..., 38]*t486
+    t818 = Qv[..., 36]*qd[..., 1]
+    t819 = (1/2)*Qv[..., 38]*t514 + (1/2)*Qv[..., 38]*t635*q[..., 1] + 3*Qv[..., 39]*Qv[..., 35]*t41*qd[..., 1] + Qv[..., 36]*t505*qd[..., 1] + Qv[..., 36]*t519*qd[..., 1] - t488*t573 - t488*t574 - t516*t780 - t528*t782 - 1/2*t640 - 1/2*t648 - t767*t818
+    t820 = -base[..., 0]*t585 + base[..., 2]*t681 + t479*t812 + t491*t816 + t544*(t286*t484 + t41*t801*t9 - t484*t803 + t571*t64 + t802 + t805) + t608*t750 + t612*t752 + t613*(t118*t505 + t118*t519 + t506*t9 - t642 - t808 - t809 + t810) + t630*t756 + t632*t775 + t807*qdd[..., 1] + t814*qdd[..., 0] + t819*qd[..., 1] + qd[..., 0]*(Qv[..., 38]*t517 + 2*Qv[..., 38]*t646*q[..., 0] + 2*Qv[..., 39]*Qv[..., 35]*t64*qd[..., 0] + 2*Qv[..., 36]*t505*qd[..., 0] + 2*Qv[..., 36]*t519*qd[..., 0] - t507*t775 - t515*t761 - t547*t574 - t650 - t654 - t817)
+    t821 = t142*t488
+    t822 = Qv[..., 35]*t543
+    t823 = base[..., 0]*t612 - base[..., 1]*t664 + t539*t9 + qd[..., 0]*(-t157*t528 + t173*t483 + t770*q[..., 0]) + qd[..., 1]*((1/2)*Qv[..., 35]*t188*q[..., 0] - t586*q[..., 1] - t607)
+    t824 = t318*t489
+    t825 = t36*t519
+    t826 = t786 - t824 + t825
+    t827 = -t621
+    t828 = t41*t505
+    t829 = t41*t519 + t827 + t828
+    t830 = -t188
+    t831 = -3/2*t821
+    t832 = t142*t669 - 1/2*t520*t9*q[..., 0] + t541
+    t833 = -t832
+    t834 = -t157
+    t835 = base[..., 2]*t664 + t491*t833 + t632*t9 + t826*qdd[..., 1] + t829*qdd[..., 0] + qd[..., 0]*((1/2)*t157*t519 - t506*t834 - t642 - t808 - t809) + qd[..., 1]*(t559*t830 + t633 + t634 + t831)
+    t836 = Qv[..., 38]*t286*q[..., 1] - t789 - t825
+    t837 = -t509*t64 - t519*t64 - t827
+    t838 = t318*t540
+    t839 = t173*t568 - t173*t629 + t838
+    t840 = -base[..., 2]*t612 + t491*t839 + t672*t9 + t836*qdd[..., 0] + t837*qdd[..., 1] + qd[..., 0]*(-t559*t834 - t674 - t676 - t831) + qd[..., 1]*(t150*t507 - t188*t530 + t503*t540 + t510*t830 + t682)
+    t841 = -Qv[..., 35]*t520*q[..., 0]*q[..., 1] + t286*t527 + t318*t515
+    t842 = (q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0])
+    t843 = t41*t64
+    t844 = Qv[..., 35]*t843
+    t845 = -Qv[..., 35]*t41*t520 + Qv[..., 35]*t842 + t844
+    t846 = t286*t478
+    t847 = t173*t516
+    t848 = -t142 - t8*q[..., 0]
+    t849 = -t251 + 2*t520*qd[..., 1]
+    t850 = t659*t9
+    t851 = -t173 - t6*q[..., 1]
+    t852 = t41*t5
+    t853 = -t249 - t852
+    t854 = -t249 + 2*t520*qd[..., 0]
+    t855 = -base[..., 0]*t543 + base[..., 2]*t660 + t479*t832 + t630*t9 + t841*qdd[..., 1] + t845*qdd[..., 0] + qd[..., 0]*(-t516*t853 - t516*t854 - t528*t851 - t804 + t850) + qd[..., 1]*(-t516*t849 - t528*t848 + t846 + t847)
+    t856 = -t841
+    t857 = (q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1])
+    t858 = Qv[..., 35]*t520*t64 - Qv[..., 35]*t857 - t844
+    t859 = -t839
+    t860 = -t251 - t593
+    t861 = base[..., 1]*t543 - base[..., 2]*t608 + t479*t859 + t670*t9 + t856*qdd[..., 0] + t858*qdd[..., 1] + qd[..., 0]*((1/2)*Qv[..., 35]*t851*q[..., 0] + (1/2)*Qv[..., 35]*t854*q[..., 1] - t741 - t847) + qd[..., 1]*(t516*t848 + t528*t849 + t528*t860 - t802 + t804)
+    t862 = Qv[..., 38]*t318*t41 + t41*t509*q[..., 1] - t488*t842 - t828*q[..., 1]
+    t863 = Qv[..., 38]*t857*q[..., 0] - t286*t507 + t509*t64*q[..., 0] - t614*t64
+    t864 = Qv[..., 38]*t541 + t286*t488*qd[..., 1]
+    t865 = base[..., 0]*t608 - base[..., 1]*t660 + t569*t9 + t862*qdd[..., 0] + t863*qdd[..., 1] + qd[..., 0]*(Qv[..., 38]*t838 + t506*t851 - t510*t851 + t559*t853 + t662 + t824*qd[..., 0]) + qd[..., 1]*((1/2)*t505*t848 - t510*t848 - t559*t860 - t610 - t864)
+    t866 = Qv[..., 36]*t41*q[..., 1] - t528 - t537*t546
+    t867 = t493*t556 + t516 - t64*t691
+    t868 = -t484 - 1/2*t485 - t564*t570 + (1/2)*t590*q[..., 0]
+    t869 = base[..., 0]*t632 - base[..., 1]*t672 + t479*(-t164 + t564) + t785*qd[..., 0] + t866*qdd[..., 0] + t867*qdd[..., 1] + t868*qd[..., 1]
+    t870 = Qv[..., 39]*t286*q[..., 1] - t493*t619 - t537*t561 - t559
+    t871 = (1/2)*t41*qd[..., 0] - t493*t627 + (1/2)*t520*qd[..., 0] - t537*t564 - t537*t566
+    t872 = -t493*t624 - t504 - t537*t552 - t550 - t609
+    t873 = Qv[..., 39]*t286*qd[..., 1] - t493*t639 - 1/2*t500 - t537*t600 - t753
+    t874 = -base[..., 0]*t539 + base[..., 2]*t672 + t491*t871 + t544*t832 + t812*qd[..., 0] + t870*qdd[..., 1] + t872*qdd[..., 0] + t873*qd[..., 1]
+    t875 = t493*t552 + t537*t624 - t545*q[..., 0] + t559
+    t876 = t164*t493 + t493*t566 + t537*t627 - t629*qd[..., 1] - t669*qd[..., 1]
+    t877 = t537*t558
+    t878 = t493*t561 + t508 + t537*t619 + t661 + t877
+    t879 = t537*t596
+    t880 = t493*t600 - 1/2*t496 + t537*t639 - t591*qd[..., 0] + t811 + t879
+    t881 = base[..., 1]*t539 - base[..., 2]*t632 + t491*t876 + t544*t859 + t754*qd[..., 0] + t875*qdd[..., 0] + t878*qdd[..., 1] + t880*qd[..., 1]
+    t882 = t570*t803 + (3/2)*t757
+    t883 = -t286*t570 + t615*t773 + t882
+    t884 = -Qv[..., 36]*t843
+    t885 = Qv[..., 35]*t110 + t546*t629 + t568*t623 + t606 + t884
+    t886 = -t286*t818 - t487 + t493*t514 + t538 + t564*t772 + t586 + t635*t773 + t771
+    t887 = -base[..., 0]*t569 + base[..., 2]*t670 + t479*t871 + t613*t833 + t816*qd[..., 0] + t883*qdd[..., 1] + t885*qdd[..., 0] + t886*qd[..., 1]
+    t888 = Qv[..., 36]*t318*q[..., 0] - t623*t773 - t882
+    t889 = -Qv[..., 35]*t112 - t556*t629 - t615*t669 - t659 - t884
+    t890 = t478*q[..., 1]
+    t891 = Qv[..., 36]*t41*q[..., 1]*qd[..., 1] + t481*q[..., 1] - t484*t493 - t526 - t590*t629 - t628 - t635*t669 - t815 - 3*t890
+    t892 = base[..., 1]*t569 - base[..., 2]*t630 + t479*t876 + t613*t839 + t774*qd[..., 0] + t888*qdd[..., 0] + t889*qdd[..., 1] + t891*qd[..., 1]
+    t893 = t318*t576 - t503*q[..., 1] - t506*q[..., 1] + t510*q[..., 1] + t549*t773 - t552*t568 + t552*t669
+    t894 = Qv[..., 38]*t64*q[..., 0] + (1/2)*t509*q[..., 0] - t542 - t555*t64 - t561*t568 + (1/2)*t561*t64 - t877*q[..., 0]
+    t895 = Qv[..., 38]*t566*q[..., 1] + 2*Qv[..., 38]*q[..., 0]*q[..., 1]*qd[..., 1] - t186*t555 + t494 - t498 + t502*q[..., 1] - t503*qd[..., 0] + (1/2)*t509*qd[..., 0] - t568*t600 + (1/2)*t600*t64 - t631 - t879*q[..., 0]
+    t896 = base[..., 0]*t630 - base[..., 1]*t670 + t491*(-t41*t566 + t566*t64 + 2*t64*q[..., 0]*qd[..., 1] - t852*q[..., 1]) + t798*qd[..., 0] + t893*qdd[..., 0] + t894*qdd[..., 1] + t895*qd[..., 1]
+    t897 = dQv[..., 38]*(-t41*t687 + t505*t892 - t515*t896 - t689*q[..., 0] - t736*t887) + dQv[..., 39]*(t505*t861 - t515*t865 - t736*t855) + dQv[..., 40]*(-t142*t822 + t505*t660*t9 - t608*t821) + dQv[..., 35]*(t505*t881 - t515*t869 - t603*q[..., 0] - t736*t874) + dQv[..., 36]*(t505*t840 - t515*t823 - t736*t835) + dQv[..., 37]*(t505*t664*t9 - t612*t821)
+    t898 = Qv[..., 38] + t551
+    t899 = -t898
+    t900 = 2*t570
+    t901 = t503*t900 - t766
+    t902 = -t488*t546 - t528*t899 - t762 - t901
+    t903 = Qv[..., 40]*t7
+    t904 = Qv[..., 37]*t7
+    t905 = -t186*t759 - t760
+    t906 = -t764 - 4*t778
+    t907 = t519*t691 - t691*t777
+    t908 = Qv[..., 35]*t555 + t505*t691 - t516*t906 + t591*t615 - t743 + t746 + t907
+    t909 = Qv[..., 39]*t7
+    t910 = Qv[..., 36]*t7
+    t911 = -base[..., 0]*t602 + base[..., 2]*t686 + t479*t873 + t491*t886 + t544*(-t520*t586 + t668*q[..., 0] + t742 + t846) + t608*t903 + t612*t904 + t613*(t505*q[..., 0]*qd[..., 1] + t519*q[..., 0]*qd[..., 1] - t565 - t751) + t630*t909 + t632*t910 + t819*qd[..., 0] + t902*qdd[..., 0] + t908*qdd[..., 1] + qd[..., 1]*(Qv[..., 38]*t635*q[..., 0] + 2*Qv[..., 39]*Qv[..., 35]*q[..., 0]*q[..., 1]*qd[..., 1] - t516*t905 - t564*t755 - t638 - t817)
+    t912 = -t763 - 6*t778
+    t913 = Qv[..., 38]*t561*q[..., 1] + 2*Qv[..., 39]*t509*q[..., 0]*q[..., 1] - t555*t557 - t558*t591 - t559*t912 - t787
+    t914 = t41*t792 - t483*t546 + t488*t552 + t506*t899 - t510*t899 + t549*t591 + t794
+    t915 = base[..., 0]*t641 - base[..., 1]*t686 + t479*t868 + t491*t895 + t539*t910 + t543*t903 + t544*(Qv[..., 38]*t318*q[..., 0]*qd[..., 1] + (1/2)*t509*t9*q[..., 0] + t509*q[..., 0]*q[..., 1]*qd[..., 1] - t611 - t633*q[..., 1] - t864) + t569*t909 + t799*qd[..., 0] + t913*qdd[..., 1] + t914*qdd[..., 0] + qd[..., 1]*(2*Qv[..., 38]*t600*q[..., 1] + 2*Qv[..., 39]*t509*q[..., 0]*qd[..., 1] - t489*t596 - t555*t594 - t559*t905 - t614*t909 - t797)
+    t916 = (1/2)*Qv[..., 35]*t899*q[..., 0] - 1/2*t489*t623 - t509*t691 - 5*t515*t778 + t813 - t907
+    t917 = t483*t558 + t488*t556 + t528*t906 + t528*t912 - t616 - 2*t617 - 2*t665 + t806 + t901
+    t918 = base[..., 1]*t602 - base[..., 2]*t641 + t479*t880 + t491*t891 + t544*(Qv[..., 35]*t520*q[..., 1]*qd[..., 1] - t316*t801 - t318*t478 - t41*t890 - t805 - t850) + t613*((1/2)*Qv[..., 38]*t41*t9 + Qv[..., 38]*t41*q[..., 1]*qd[..., 1] + 2*Qv[..., 38]*t64*t9 - t186*t509 - t186*t519 - t510*t9 - t810) + t660*t903 + t664*t904 + t670*t909 + t672*t910 + t783*qd[..., 0] + t916*qdd[..., 0] + t917*qdd[..., 1] + qd[..., 1]*(-Qv[..., 38]*t514 - Qv[..., 35]*t576*t7 + t503*t910 - t509*t910 - t519*t910 + t527*t905 + t557*t590 - t557*t635 + t640 + t685 + t758)
+    t919 = dQv[..., 38]*(t509*t887 - t527*t896 - t64*t657 - t688*q[..., 1] - t736*t892) + dQv[..., 39]*(t509*t855 - t527*t865 - t736*t861) + dQv[..., 40]*(-t173*t822 + t509*t608*t9 - t660*t821) + dQv[..., 35]*(t509*t874 - t527*t869 - t603*q[..., 1] - t736*t881) + dQv[..., 36]*(t509*t835 - t527*t823 - t736*t840) + dQv[..., 37]*(t509*t612*t9 - t664*t821)
+    t920 = Qv[..., 35]*t142
+    t921 = Qv[..., 35]*t173
+    t922 = 2*dQv[..., 38]*(t515*t892 + t519*t896 + t520*t603 + t527*t887) + 2*dQv[..., 39]*(t515*t861 + t519*t865 + t527*t855) + 2*dQv[..., 40]*(t608*t921 + t660*t920 + t739*t9) + 2*dQv[..., 35]*(t515*t881 + t519*t869 + t527*t874 + t688 + t689) + 2*dQv[..., 36]*(t515*t840 + t519*t823 + t527*t835) + 2*dQv[..., 37]*(t612*t921 + t664*t920)
+    t923 = -Qv[..., 38]*base[..., 1] + 2*Qv[..., 36]*qd[..., 0]
+    t924 = -Qv[..., 38]*t1 + Qv[..., 39]*t196 + qd[..., 2]*t923 + Qv[..., 36]*t126 + Qv[..., 36]*t42 + Qv[..., 37]*t192 + base[..., 0]*t715 - base[..., 1]*t704 - base[..., 1]*t730
+    t925 = Qv[..., 38]*t19
+    t926 = Qv[..., 39]*t145
+    t927 = Qv[..., 38]*base[..., 2]
+    t928 = t796 + t927
+    t929 = base[..., 2]*t704
+    t930 = Qv[..., 40]*t165
+    t931 = Qv[..., 39]*t167 + Qv[..., 39]*t169 + qd[..., 2]*t928 - Qv[..., 36]*base[..., 0]*t45 - base[..., 0]*t697 + base[..., 2]*t730 + t164*t930 + t925 + t926 + t929
+    t932 = 2*Qv[..., 36]
+    t933 = Qv[..., 38]*qdd[..., 2] + Qv[..., 40]*t198 + qd[..., 2]*t491
+    t934 = Qv[..., 39]*t123 + Qv[..., 39]*t125 + Qv[..., 39]*t128 + Qv[..., 39]*t40 + Qv[..., 39]*t77 + Qv[..., 40]*t120 + qd[..., 2]*t781 + base[..., 1]*t697 - base[..., 2]*t715 + t85*t932 + t933
+    t935 = dQv[..., 37]*t198
+    t936 = dQv[..., 38]*(-t292*t489 + t33*t505 - t41*t732 - t515*t87 - t734*q[..., 0]) + dQv[..., 39]*(-t294*t489 + t505*t51 - t515*t83) + dQv[..., 40]*(q[..., 2]*t13*t505*q[..., 0] - t134*t507) + dQv[..., 35]*(-t283*t489 + t4*t505 - t515*t75 - t710*q[..., 0]) + dQv[..., 36]*(t323*t489 + t505*t94 - t515*t81) - t515*t935
+    t937 = Qv[..., 38]*base[..., 0] + t910
+    t938 = Qv[..., 38]*t53 + Qv[..., 39]*t205 + qd[..., 2]*t937 + Qv[..., 36]*t35 + base[..., 0]*t704 + base[..., 0]*t720 - base[..., 1]*t729 + t139*t613 + t57*t932
+    t939 = 2*Qv[..., 39]*q[..., 0]*qd[..., 1] - t927
+    t940 = Qv[..., 40]*t139
+    t941 = Qv[..., 39]*t144 + Qv[..., 39]*t147 + qd[..., 2]*t939 + base[..., 1]*t694 + base[..., 1]*t695 - base[..., 2]*t720 + t142*t940 - t925 + t926 - t929
+    t942 = t491 + t598
+    t943 = Qv[..., 39]*t175 + Qv[..., 39]*t176 + Qv[..., 39]*t178 + Qv[..., 39]*t63 + Qv[..., 39]*t79 + qd[..., 2]*t942 - base[..., 0]*t695 + base[..., 2]*t729 + t173*t940 - t84*t932 + t933
+    t944 = Qv[..., 38]*t209 - Qv[..., 38]*t210 + Qv[..., 39]*t212 + Qv[..., 36]*t154 + Qv[..., 36]*t184 + base[..., 0]*t721 - base[..., 1]*t731 + t698 + t923*qd[..., 0] + t937*qd[..., 1]
+    t945 = Qv[..., 38]*t182 + Qv[..., 39]*t185 + Qv[..., 39]*t189 - Qv[..., 35]*base[..., 3] - base[..., 0]*t479 - base[..., 0]*t699 + base[..., 2]*t731 + t717*q[..., 1] + t744*qdd[..., 1] + t928*qd[..., 0] + t942*qd[..., 1]
+    t946 = -Qv[..., 38]*t151 + Qv[..., 39]*t155 + Qv[..., 39]*t158 + Qv[..., 35]*base[..., 4] + base[..., 1]*t479 + base[..., 1]*t699 - base[..., 2]*t721 + t717*q[..., 0] + t781*qd[..., 0] + t898*qdd[..., 0] + t939*qd[..., 1]
+    t947 = t11*t25
+    t948 = dQv[..., 38]*(-t319*t488 + t509*t59 - t527*t87 - t64*t726 - t733*q[..., 1]) + dQv[..., 39]*(-t320*t488 + t509*t68 - t527*t83) + dQv[..., 40]*(q[..., 2]*t13*t509*q[..., 1] - t171*t503) + dQv[..., 35]*(-t317*t488 + t509*t55 - t527*t75 - t710*q[..., 1]) + dQv[..., 36]*(-t488*t947 - t509*t52 - t527*t81) - t527*t935
+    t949 = 2*dQv[..., 38]*(Qv[..., 35]*t292 + Qv[..., 35]*t319 + t519*t87 + t520*t710) + 2*dQv[..., 39]*(Qv[..., 35]*t294 + Qv[..., 35]*t320 + t519*t83) + 2*dQv[..., 40]*(Qv[..., 35]*t324 + Qv[..., 35]*t325) + 2*dQv[..., 35]*(Qv[..., 35]*t283 + Qv[..., 35]*t317 + t519*t75 + t733 + t734) + 2*dQv[..., 36]*(-Qv[..., 35]*t323 + Qv[..., 35]*t947 + t519*t81) + 2*t519*t935
+    t950 = t548*q[..., 0]
+    t951 = 2*q[..., 0]
+    t952 = Qv[..., 40]*t951
+    t953 = base[..., 0]*t625 - base[..., 1]*t666 + t479*t866 + t491*t893 + t539*t747 + t543*t952 + t544*t862 + t569*t950 + t585 + t791*qd[..., 0] + t914*qd[..., 1]
+    t954 = Qv[..., 37]*t951
+    t955 = base[..., 1]*t553 - base[..., 2]*t625 + t479*t875 + t481*t489 + t491*t888 + t493*t648 + t537*t654 + t544*t856 + t613*t836 + t636 + t660*t952 + t664*t954 + t670*t950 + t672*t747 - t673 - t675 - t677 - t678 - t680 + t769*qd[..., 0] + t916*qd[..., 1]
+    t956 = -base[..., 0]*t553 + base[..., 2]*t666 + t479*t872 + t491*t885 + t530*t574 + t544*t845 + t608*t952 + t612*t954 + t613*t829 + t630*t950 + t632*t747 - t643 - t644 - t645 - t647 - t649 - t651 - t652 - t655 + t683 + (1/2)*t684 + t814*qd[..., 0] + t902*qd[..., 1]
+    t957 = 2*q[..., 1]
+    t958 = Qv[..., 40]*t957
+    t959 = t548*q[..., 1]
+    t960 = base[..., 0]*t620 - base[..., 1]*t667 + t479*t867 + t488*t502 + t491*t894 + t492*t591 + t506*t600 + t516*t590 + t539*t900 + t543*t958 + t544*t863 + t569*t959 - t587 - t588 - t589 - t592 - t597 - t601 + t795*qd[..., 0] + t913*qd[..., 1]
+    t961 = Qv[..., 37]*t957
+    t962 = -base[..., 0]*t562 + base[..., 2]*t667 + t479*t870 + t491*t883 + t544*t841 + t608*t958 + t612*t961 + t613*t826 + t630*t959 + t632*t900 + t641 + t807*qd[..., 0] + t908*qd[..., 1]
+    t963 = base[..., 1]*t562 - base[..., 2]*t620 + t479*t878 + t491*t889 + t544*t858 + t613*t837 + t660*t958 + t664*t961 + t670*t959 + t672*t900 + t686 + t749*qd[..., 0] + t917*qd[..., 1]
+    t964 = Qv[..., 37]*t10
+    t965 = Qv[..., 39]*t364 + Qv[..., 36]*t160 + Qv[..., 36]*t359 - base[..., 1]*t728 + t127*t964 + t24*t950 - t696
+    t966 = Qv[..., 39]*t341 + t36*t930
+    t967 = Qv[..., 39]*t349 + Qv[..., 39]*t350 + Qv[..., 39]*t352 + base[..., 2]*t728 - t347*t691 + t713 + t966
+    t968 = 4*Qv[..., 36]
+    t969 = t47*t950
+    t970 = Qv[..., 39]*t11
+    t971 = t718 + t970
+    t972 = Qv[..., 39]*t328 + Qv[..., 39]*t332 + qd[..., 2]*t898 + t26*t968 + t41*t930 - t969 + t971
+    t973 = Qv[..., 39]*t369 + Qv[..., 36]*t139 + Qv[..., 36]*t366 + base[..., 0]*t712 + t177*t964 - t26*t959 + t693
+    t974 = Qv[..., 39]*t354 + Qv[..., 39]*t355 + qd[..., 2]*t744 - t24*t968 + t64*t930 + t969 + t971
+    t975 = Qv[..., 39]*t338 + Qv[..., 39]*t342 + base[..., 1]*t124*t570 - base[..., 2]*t712 - t713 + t714 + t966
+    t976 = t23*t763 - t25*t763 + 2*t479
+    t977 = t30*t763 + t595 - 2*t700
+    t978 = -t21*t763 + t579 + 2*t706
+    t979 = -t736
+    t980 = -t511
+    t981 = -t522
+    t982 = -t531
+    t983 = Qv[..., 35]*t334
+    t984 = t358*t488
+    t985 = t983 + t984
+    t986 = Qv[..., 36]*t11 + 2*t722
+    t987 = -t194*t692 - t724 - t986
+    t988 = t20*t763 + t29*t763 + t970*q[..., 1]
+    t989 = -2*t701 + t703 + t988
+    t990 = t162*t489
+    t991 = t983 + t990
+    t992 = t43*t763 + t44*t763 + t970*q[..., 0]
+    t993 = -2*t707 - t708 - t992
+    t994 = -t195*t692 + t723 + t986
+    t995 = t984 + t990
+    t996 = -t129*t692 + t707 + t992
+    t997 = -t168*t692 - t702 - t988
+    force = numpy.zeros(shape + (9,))
+    dforce_dq = numpy.zeros(shape + (27,))
+    dforce_dqd = numpy.zeros(shape + (27,))
+    dforce_dbase = numpy.zeros(shape + (27,))
+    motion = numpy.zeros(shape + (9,))
+    dmotion_dq = numpy.zeros(shape + (27,))
+    dmotion_dqd = numpy.zeros(shape + (27,))
+    dmotion_dbase = numpy.zeros(shape + (27,))
+    force[..., 0] = m[..., 0]*(Qv[..., 0]*base[..., 6] + Qv[..., 1]*t4 + Qv[..., 4]*t33 + Qv[..., 5]*t51 + t11*t12 + t15*q[..., 0])
+    force[..., 1] = m[..., 0]*(Qv[..., 0]*base[..., 7] + Qv[..., 1]*t55 - Qv[..., 2]*t52 + Qv[..., 4]*t59 + Qv[..., 5]*t68 + t15*q[..., 1])
+    force[..., 2] = m[..., 0]*(q[..., 2]*t69 + Qv[..., 0]*base[..., 8] + Qv[..., 1]*t75 + Qv[..., 2]*t81 + Qv[..., 4]*t87 + Qv[..., 5]*t83)
+    force[..., 3] = m[..., 0]*(-q[..., 2]*t93 + t90*q[..., 1])
+    force[..., 4] = m[..., 0]*(q[..., 2]*t96 - t90*q[..., 0])
+    force[..., 5] = m[..., 0]*(-t102*q[..., 1] + t99*q[..., 0])
+    force[..., 6] = m[..., 0]*(q[..., 2]*t111 + t100*t104 + t102 + t108*q[..., 0])
+    force[..., 7] = m[..., 0]*(q[..., 2]*t113 + t104*t91 + t114*t115 + t99)
+    force[..., 8] = m[..., 0]*(q[..., 2]*t116 + Qv[..., 7]*base[..., 8] + Qv[..., 8]*t75 + Qv[..., 9]*t81 + Qv[..., 11]*t87 + Qv[..., 12]*t83 + t101*q[..., 0] + t98*q[..., 1])
+    dforce_dq[..., 0] = m[..., 0]*(Qv[..., 4]*t122 + Qv[..., 5]*t130 + Qv[..., 6]*t120 + t117*t85 + t15) + t138*q[..., 0]
+    dforce_dq[..., 1] = m[..., 0]*(Qv[..., 4]*t141 + Qv[..., 5]*t148 + t12*t139 + t142*t143) + t138*q[..., 1]
+    dforce_dq[..., 2] = m[..., 0]*(Qv[..., 1]*t149 + Qv[..., 4]*t152 + Qv[..., 5]*t159 + t12*t150 + t14*q[..., 0])
+    dforce_dq[..., 3] = m[..., 0]*(-Qv[..., 2]*t161 + Qv[..., 4]*t163 + Qv[..., 5]*t170 + t164*t166) + t172*q[..., 0]
+    dforce_dq[..., 4] = m[..., 0]*(Qv[..., 4]*t174 + Qv[..., 5]*t179 - t117*t84 + t143*t173 + t15) + t172*q[..., 1]
+    dforce_dq[..., 5] = m[..., 0]*(Qv[..., 1]*t180 - Qv[..., 2]*t181 + Qv[..., 4]*t183 + Qv[..., 5]*t190 + t14*q[..., 1])
+    dforce_dq[..., 6] = m[..., 0]*(Qv[..., 2]*t191 + Qv[..., 3]*t192 + Qv[..., 4]*t193 + Qv[..., 5]*t197) + t201*q[..., 0]
+    dforce_dq[..., 7] = m[..., 0]*(Qv[..., 2]*t202 + Qv[..., 3]*t204 + Qv[..., 4]*t203 + Qv[..., 5]*t206) + t201*q[..., 1]
+    dforce_dq[..., 8] = m[..., 0]*(Qv[..., 1]*t207 + Qv[..., 2]*t208 + Qv[..., 4]*t211 + Qv[..., 5]*t213 + t69)
+    dforce_dq[..., 9] = m[..., 0]*(-q[..., 2]*(-Qv[..., 9]*t161 + Qv[..., 11]*t163 + Qv[..., 12]*t170 + t164*t215) + t214*t91) + t239*q[..., 0]
+    dforce_dq[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t174 + Qv[..., 12]*t179 + t173*t242 - t241*t84 + t95) + t240*t91 + t90) + t239*q[..., 1]
+    dforce_dq[..., 11] = m[..., 0]*(q[..., 2]*t243*q[..., 1] - q[..., 2]*(Qv[..., 8]*t180 - Qv[..., 9]*t181 + Qv[..., 11]*t183 + Qv[..., 12]*t190 + t92*q[..., 1]) + t89*q[..., 1] - t93)
+    dforce_dq[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t122 + Qv[..., 12]*t130 + Qv[..., 13]*t120 + t241*t85 + t95) - t100*t214 - t90) + t247*q[..., 0]
+    dforce_dq[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 9]*t248 + Qv[..., 11]*t141 + Qv[..., 12]*t148 + t142*t242) - t100*t240) + t247*q[..., 1]
+    dforce_dq[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 8]*t149 + Qv[..., 9]*t244 + Qv[..., 11]*t152 + Qv[..., 12]*t159 + t92*q[..., 0]) - t100*t243 - t89*q[..., 0] + t96)
+    dforce_dq[..., 15] = m[..., 0]*(t256*q[..., 0] - t260*q[..., 1] + t99) + t253*q[..., 0]
+    dforce_dq[..., 16] = m[..., 0]*(q[..., 2]*t264*q[..., 0] - t102 - t263*q[..., 1]) + t253*q[..., 1]
+    dforce_dq[..., 17] = m[..., 0]*(-t101*q[..., 1] + t266*q[..., 0] - t268*q[..., 1] + t98*q[..., 0])
+    dforce_dq[..., 18] = m[..., 0]*(t108 + t114*t124 + t260 + t270*t297 + t275*t303 + t299*t300 + t304) + t296*q[..., 0]
+    dforce_dq[..., 19] = m[..., 0]*(t106*t270 + t263 + t270*t305 + t275*t307 + t300*t308) + t296*q[..., 1]
+    dforce_dq[..., 20] = m[..., 0]*(t101 + t104*q[..., 0] + t107*t36 + t111 + t268 + t270*t309 + t275*t310 + t300*t311)
+    dforce_dq[..., 21] = m[..., 0]*(t109*t115 + t115*t297 + t256 + t299*t312 + t300*t303) + t321*q[..., 0]
+    dforce_dq[..., 22] = m[..., 0]*(q[..., 2]*t264 + t106*t322 + t109*t270 + t115*t305 + t300*t307 + t304 + t308*t312) + t321*q[..., 1]
+    dforce_dq[..., 23] = m[..., 0]*(t104*q[..., 1] + 2*t109*t36 + t113 + t115*t309 + t266 + t300*t310 + t311*t312 + t98)
+    dforce_dq[..., 24] = m[..., 0]*(Qv[..., 9]*t191 + Qv[..., 10]*t192 + Qv[..., 11]*t193 + Qv[..., 12]*t197 + t101 + t255*q[..., 1] + t259*q[..., 0]) + t326*q[..., 0]
+    dforce_dq[..., 25] = m[..., 0]*(Qv[..., 9]*t202 + Qv[..., 10]*t204 + Qv[..., 11]*t203 + Qv[..., 12]*t206 + t262*q[..., 0] + t264*q[..., 1] + t98) + t326*q[..., 1]
+    dforce_dq[..., 26] = m[..., 0]*(Qv[..., 8]*t207 + Qv[..., 9]*t208 + Qv[..., 11]*t211 + Qv[..., 12]*t213 + t116 + t265*q[..., 1] + t267*q[..., 0])
+    dforce_dqd[..., 0] = m[..., 0]*(Qv[..., 5]*t333 + t117*t26 + t166*t41 + t327)
+    dforce_dqd[..., 1] = m[..., 0]*(Qv[..., 5]*t343 + t12*t322 - t336 + t337)
+    dforce_dqd[..., 2] = m[..., 0]*(Qv[..., 4]*t346 + Qv[..., 5]*t249 + t345)
+    dforce_dqd[..., 3] = m[..., 0]*(-Qv[..., 2]*t348 + Qv[..., 5]*t353 + t336 + t337)
+    dforce_dqd[..., 4] = m[..., 0]*(Qv[..., 5]*t356 - t117*t24 + t166*t64 + t327)
+    dforce_dqd[..., 5] = m[..., 0]*(Qv[..., 4]*t357 + Qv[..., 5]*t251 - base[..., 0]*t344)
+    dforce_dqd[..., 6] = m[..., 0]*(Qv[..., 2]*t360 + Qv[..., 5]*t365 + t127*t361 - t335*t358)
+    dforce_dqd[..., 7] = m[..., 0]*(Qv[..., 2]*t367 + Qv[..., 5]*t370 + t162*t335 + t177*t361)
+    dforce_dqd[..., 8] = m[..., 0]*(Qv[..., 2]*t371 + Qv[..., 4]*t372)
+    dforce_dqd[..., 9] = m[..., 0]*(-q[..., 2]*(-Qv[..., 9]*t348 + Qv[..., 12]*t353 + t377 + t378) + t375*t91)
+    dforce_dqd[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 12]*t356 + t215*t64 - t24*t241 + t380) + t379*t91)
+    dforce_dqd[..., 11] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t357 + Qv[..., 12]*t251 - base[..., 0]*t382) + t381*t91)
+    dforce_dqd[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 12]*t333 + t215*t41 + t241*t26 + t380) - t100*t375)
+    dforce_dqd[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 9]*t383 + Qv[..., 12]*t343 - t377 + t378) - t100*t379)
+    dforce_dqd[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t346 + Qv[..., 12]*t249 + t384) - t100*t381)
+    dforce_dqd[..., 15] = m[..., 0]*(t388*q[..., 0] - t391*q[..., 1])
+    dforce_dqd[..., 16] = m[..., 0]*(-t393*q[..., 1] + t395*q[..., 0])
+    dforce_dqd[..., 17] = m[..., 0]*(t398*q[..., 0] - t401*q[..., 1])
+    dforce_dqd[..., 18] = m[..., 0]*(t270*t404 + t275*t409 + t300*t407 + t391)
+    dforce_dqd[..., 19] = m[..., 0]*(t270*t410 + t275*t411 + t300*t412 + t393)
+    dforce_dqd[..., 20] = m[..., 0]*(t270*t413 + t275*t416 + t300*t415 + t401)
+    dforce_dqd[..., 21] = m[..., 0]*(t115*t404 + t300*t409 + t312*t407 + t388)
+    dforce_dqd[..., 22] = m[..., 0]*(t115*t410 + t300*t411 + t312*t412 + t395)
+    dforce_dqd[..., 23] = m[..., 0]*(t115*t413 + t300*t416 + t312*t415 + t398)
+    dforce_dqd[..., 24] = m[..., 0]*(Qv[..., 9]*t360 + Qv[..., 12]*t365 + t127*t418 - t358*t417 + t387*q[..., 1] + t390*q[..., 0])
+    dforce_dqd[..., 25] = m[..., 0]*(Qv[..., 9]*t367 + Qv[..., 12]*t370 + t162*t417 + t177*t418 + t392*q[..., 0] + t394*q[..., 1])
+    dforce_dqd[..., 26] = m[..., 0]*(Qv[..., 9]*t371 + Qv[..., 11]*t372 + t397*q[..., 1] + t400*q[..., 0])
+    dforce_dbase[..., 0] = m[..., 0]*(Qv[..., 4]*t421 + t420)
+    dforce_dbase[..., 1] = m[..., 0]*(Qv[..., 4]*t422 + t423)
+    dforce_dbase[..., 2] = m[..., 0]*(Qv[..., 1]*t162 + Qv[..., 4]*t427 - t425)
+    dforce_dbase[..., 3] = m[..., 0]*(Qv[..., 4]*t428 - t423)
+    dforce_dbase[..., 4] = m[..., 0]*(Qv[..., 4]*t429 + t420)
+    dforce_dbase[..., 5] = m[..., 0]*(Qv[..., 4]*t432 + base[..., 1]*t419 + t430)
+    dforce_dbase[..., 6] = m[..., 0]*(Qv[..., 4]*t433 - t162*t344 + t425)
+    dforce_dbase[..., 7] = m[..., 0]*(-q[..., 2]*t345 + Qv[..., 4]*t434 - t430)
+    dforce_dbase[..., 8] = Qv[..., 4]*m[..., 0]*t435
+    dforce_dbase[..., 9] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t428 - t436) + t439*t91)
+    dforce_dbase[..., 10] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t429 + t441) + t443*t91)
+    dforce_dbase[..., 11] = m[..., 0]*(-q[..., 2]*(Qv[..., 11]*t432 + base[..., 1]*t440 + t446) + t444*t91)
+    dforce_dbase[..., 12] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t421 + t441) - t100*t439)
+    dforce_dbase[..., 13] = m[..., 0]*(q[..., 2]*(Qv[..., 11]*t422 + t436) - t100*t443)
+    dforce_dbase[..., 14] = m[..., 0]*(q[..., 2]*(Qv[..., 8]*t162 + Qv[..., 11]*t427 - t447) - t100*t444)
+    dforce_dbase[..., 15] = m[..., 0]*(-t451*q[..., 1] + t454*q[..., 0])
+    dforce_dbase[..., 16] = m[..., 0]*(t456*q[..., 0] - t458*q[..., 1])
+    dforce_dbase[..., 17] = m[..., 0]*(t460*q[..., 0] - t462*q[..., 1])
+    dforce_dbase[..., 18] = m[..., 0]*(t270*t470 + t275*t465 + t300*t467 + t451)
+    dforce_dbase[..., 19] = m[..., 0]*(t270*t473 + t275*t472 + t300*t471 + t458)
+    dforce_dbase[..., 20] = m[..., 0]*(t270*t474 + t275*t477 + t300*t476 + t462)
+    dforce_dbase[..., 21] = m[..., 0]*(t115*t470 + t300*t465 + t312*t467 + t454)
+    dforce_dbase[..., 22] = m[..., 0]*(t115*t473 + t300*t472 + t312*t471 + t456)
+    dforce_dbase[..., 23] = m[..., 0]*(t115*t474 + t300*t477 + t312*t476 + t460)
+    dforce_dbase[..., 24] = m[..., 0]*(Qv[..., 11]*t433 - t162*t382 + t447 + t450*q[..., 0] + t453*q[..., 1])
+    dforce_dbase[..., 25] = m[..., 0]*(-q[..., 2]*t384 + Qv[..., 11]*t434 - t446 + t455*q[..., 1] + t457*q[..., 0])
+    dforce_dbase[..., 26] = m[..., 0]*(Qv[..., 11]*t435 + t459*q[..., 1] + t461*q[..., 0])
+    motion[..., 0] = t505*t532 - t513*q[..., 0] - t524*q[..., 0]
+    motion[..., 1] = -t488*t533 + t509*t523 - t513*q[..., 1]
+    motion[..., 2] = Qv[..., 35]*t535 + t512*t519 + t534*q[..., 0]
+    motion[..., 3] = t505*t687 - t604*q[..., 0] - t658*q[..., 0]
+    motion[..., 4] = -t488*t688 + t509*t657 - t604*q[..., 1]
+    motion[..., 5] = Qv[..., 35]*t689 + t519*t603 + t690*q[..., 0]
+    motion[..., 6] = t505*t732 - t711*q[..., 0] - t727*q[..., 0]
+    motion[..., 7] = -t488*t733 + t509*t726 - t711*q[..., 1]
+    motion[..., 8] = Qv[..., 35]*t734 + t519*t710 + t735*q[..., 0]
+    dmotion_dq[..., 0] = t505*t681 - t513 - t515*t585 - t524 - t532*t547 - t656*t736 + 2*t737*q[..., 0]
+    dmotion_dq[..., 1] = -t489*t523 + t505*t686 - t515*t602 - t641*t736 + 2*t737*q[..., 1]
+    dmotion_dq[..., 3] = -t488*t532 + t509*t656 - t527*t585 - t681*t736 + 2*t738*q[..., 0]
+    dmotion_dq[..., 4] = -t489*t532 + t509*t641 - t513 - t523*t557 - t527*t602 - t686*t736 + 2*t738*q[..., 1]
+    dmotion_dq[..., 6] = -t512*t547 + t515*t681 + t519*t585 + t527*t656 + t534 + t740*q[..., 0]
+    dmotion_dq[..., 7] = Qv[..., 35]*t523 - t512*t557 + t515*t686 + t519*t602 + t527*t641 + t740*q[..., 1]
+    dmotion_dq[..., 9] = t505*t784 - t515*t800 - t547*t687 - t604 - t658 - t736*t820 + 2*t897*q[..., 0]
+    dmotion_dq[..., 10] = -t489*t657 + t505*t918 - t515*t915 - t736*t911 + 2*t897*q[..., 1]
+    dmotion_dq[..., 12] = -t488*t687 + t509*t820 - t527*t800 - t736*t784 + 2*t919*q[..., 0]
+    dmotion_dq[..., 13] = -t489*t687 + t509*t911 - t527*t915 - t557*t657 - t604 - t736*t918 + 2*t919*q[..., 1]
+    dmotion_dq[..., 15] = t515*t784 + t519*t800 + t527*t820 - t547*t603 + t690 + t922*q[..., 0]
+    dmotion_dq[..., 16] = Qv[..., 35]*t657 + t515*t918 + t519*t915 + t527*t911 - t557*t603 + t922*q[..., 1]
+    dmotion_dq[..., 18] = t505*t934 - t515*t924 - t547*t732 - t711 - t727 - t736*t931 + 2*t936*q[..., 0]
+    dmotion_dq[..., 19] = -t489*t726 + t505*t941 - t515*t938 - t736*t943 + 2*t936*q[..., 1]
+    dmotion_dq[..., 20] = t505*t946 - t515*t944 - t736*t945
+    dmotion_dq[..., 21] = -t488*t732 + t509*t931 - t527*t924 - t736*t934 + 2*t948*q[..., 0]
+    dmotion_dq[..., 22] = -t489*t732 + t509*t943 - t527*t938 - t557*t726 - t711 - t736*t941 + 2*t948*q[..., 1]
+    dmotion_dq[..., 23] = t509*t945 - t527*t944 - t736*t946
+    dmotion_dq[..., 24] = t515*t934 + t519*t924 + t527*t931 - t547*t710 + t735 + t949*q[..., 0]
+    dmotion_dq[..., 25] = Qv[..., 35]*t726 + t515*t941 + t519*t938 + t527*t943 - t557*t710 + t949*q[..., 1]
+    dmotion_dq[..., 26] = t515*t946 + t519*t944 + t527*t945
+    dmotion_dqd[..., 0] = t505*t666 - t515*t553 - t625*t736
+    dmotion_dqd[..., 1] = t505*t667 - t515*t562 - t620*t736
+    dmotion_dqd[..., 3] = t509*t625 - t527*t553 - t666*t736
+    dmotion_dqd[..., 4] = t509*t620 - t527*t562 - t667*t736
+    dmotion_dqd[..., 6] = t515*t666 + t519*t553 + t527*t625
+    dmotion_dqd[..., 7] = t515*t667 + t519*t562 + t527*t620
+    dmotion_dqd[..., 9] = t505*t955 - t515*t953 - t736*t956
+    dmotion_dqd[..., 10] = t505*t963 - t515*t960 - t736*t962
+    dmotion_dqd[..., 12] = t509*t956 - t527*t953 - t736*t955
+    dmotion_dqd[..., 13] = t509*t962 - t527*t960 - t736*t963
+    dmotion_dqd[..., 15] = t515*t955 + t519*t953 + t527*t956
+    dmotion_dqd[..., 16] = t515*t963 + t519*t960 + t527*t962
+    dmotion_dqd[..., 18] = t505*t972 - t515*t965 - t736*t967
+    dmotion_dqd[..., 19] = t505*t975 - t515*t973 - t736*t974
+    dmotion_dqd[..., 20] = t505*t978 - t515*t976 - t736*t977
+    dmotion_dqd[..., 21] = t509*t967 - t527*t965 - t736*t972
+    dmotion_dqd[..., 22] = t509*t974 - t527*t973 - t736*t975
+    dmotion_dqd[..., 23] = t509*t977 - t527*t976 - t736*t978
+    dmotion_dqd[..., 24] = t515*t972 + t519*t965 + t527*t967
+    dmotion_dqd[..., 25] = t515*t975 + t519*t973 + t527*t974
+    dmotion_dqd[..., 26] = t515*t978 + t519*t976 + t527*t977
+    dmotion_dbase[..., 0] = t505
+    dmotion_dbase[..., 1] = t979
+    dmotion_dbase[..., 2] = -t515
+    dmotion_dbase[..., 3] = t979
+    dmotion_dbase[..., 4] = t509
+    dmotion_dbase[..., 5] = -t527
+    dmotion_dbase[..., 6] = t515
+    dmotion_dbase[..., 7] = t527
+    dmotion_dbase[..., 8] = t519
+    dmotion_dbase[..., 9] = -t515*t981 - t736*t980
+    dmotion_dbase[..., 10] = t505*t511 - t515*t982
+    dmotion_dbase[..., 11] = t505*t522 - t531*t736
+    dmotion_dbase[..., 12] = t509*t980 - t527*t981
+    dmotion_dbase[..., 13] = -t511*t736 - t527*t982
+    dmotion_dbase[..., 14] = t509*t531 - t522*t736
+    dmotion_dbase[..., 15] = t519*t981 + t527*t980
+    dmotion_dbase[..., 16] = t511*t515 + t519*t982
+    dmotion_dbase[..., 17] = t515*t522 + t527*t531
+    dmotion_dbase[..., 18] = t505*t985 - t515*t989 - t736*t987
+    dmotion_dbase[..., 19] = t505*t994 - t515*t993 - t736*t991
+    dmotion_dbase[..., 20] = t505*t997 - t515*t995 - t736*t996
+    dmotion_dbase[..., 21] = t509*t987 - t527*t989 - t736*t985
+    dmotion_dbase[..., 22] = t509*t991 - t527*t993 - t736*t994
+    dmotion_dbase[..., 23] = t509*t996 - t527*t995 - t736*t997
+    dmotion_dbase[..., 24] = t515*t985 + t519*t989 + t527*t987
+    dmotion_dbase[..., 25] = t515*t994 + t519*t993 + t527*t991
+    dmotion_dbase[..., 26] = t515*t997 + t519*t995 + t527*t996
+    return (force, dforce_dq, dforce_dqd, dforce_dbase, motion, dmotion_dq, dmotion_dqd, dmotion_dbase,)
 
 
 def payload_inertia_derivatives(tip, payload):

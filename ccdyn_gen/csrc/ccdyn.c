@@ -295,12 +295,6 @@ static void generalized_forces_one(int N, const double *q, const double *qd, con
    segment i's rates. Segment i's extended mass matrix K_i (9 x 9), tip rotation R_rel (9), tip
    offset d (3) and tip Jacobian J (6 x 3) are read at seg + i * layout[0] + layout[1..4]. The
    lower triangle is summed and mirrored, so H is exactly symmetric. scratch: 15 n doubles. */
-#if defined(__GNUC__)
-#define ALWAYS_INLINE static inline __attribute__((always_inline))
-#else
-#define ALWAYS_INLINE static inline
-#endif
-
 ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *seg,
                                         const int *layout, double *scratch, double *H)
 {
@@ -512,6 +506,13 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
         case 6: cholesky_solve(6, L, inv_diag, scale, 1, M); return;
         case 9: cholesky_solve(9, L, inv_diag, scale, 1, M); return;
         case 12: cholesky_solve(12, L, inv_diag, scale, 1, M); return;
+        }
+    } else if (m == n) {   /* the derivatives' n x n right-hand sides */
+        switch (n) {
+        case 3: cholesky_solve(3, L, inv_diag, scale, 3, M); return;
+        case 6: cholesky_solve(6, L, inv_diag, scale, 6, M); return;
+        case 9: cholesky_solve(9, L, inv_diag, scale, 9, M); return;
+        case 12: cholesky_solve(12, L, inv_diag, scale, 12, M); return;
         }
     }
     cholesky_solve(n, L, inv_diag, scale, m, M);

@@ -59,10 +59,12 @@ typedef struct {
                       double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
     void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
                        const double *Qv, double *motion);
-    void (*tip_motion_d)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *dQv,
-                         double *motion, double *dmotion_dq, double *dmotion_dqd,
-                         double *dmotion_dbase);
+    /* inertia_d and the tip motion's derivatives in one kernel */
+    void (*forward_d)(const double *q, const double *qd, const double *qdd, const double *base,
+                      const double *Qv, const double *dQv, const double *m, double *force,
+                      double *dforce_dq, double *dforce_dqd, double *dforce_dbase,
+                      double *motion, double *dmotion_dq, double *dmotion_dqd,
+                      double *dmotion_dbase);
     void (*elastic)(const double *q, const double *qd, const double *p, double *load);
     void (*elastic_d)(const double *q, const double *qd, const double *p, double *load,
                       double *dload_dq, double *dload_dqd);
@@ -87,8 +89,12 @@ static double paper_arc_length(const double *qi, double *gradient)
 static void paper_integrals(const double *qi, double *Qv, double *dQv)
 {
     ccdyn_chart_integrals(0, qi, Qv);
-    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH)
-        ccdyn_segment_integrals_series_derivative(qi, dQv);
+    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_0)
+        ccdyn_segment_integrals_series_0_derivative(qi, dQv);
+    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_1)
+        ccdyn_segment_integrals_series_1_derivative(qi, dQv);
+    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_2)
+        ccdyn_segment_integrals_series_2_derivative(qi, dQv);
     else
         ccdyn_segment_integrals_closed_derivative(qi, dQv);
 }
@@ -109,8 +115,14 @@ static void bending_integrals(const double *qi, double *Qv, double *dQv)
 {
     double sigma = qi[0] * qi[0] + qi[1] * qi[1];
     ccdyn_chart_integrals(1, qi, Qv);
-    if (sigma < CCDYN_BENDING_SERIES_SWITCH * CCDYN_BENDING_SERIES_SWITCH) {
-        ccdyn_bending_segment_integrals_series_derivative(&sigma, dQv);
+    if (sigma < CCDYN_BENDING_SERIES_SWITCH_0 * CCDYN_BENDING_SERIES_SWITCH_0) {
+        ccdyn_bending_segment_integrals_series_0_derivative(&sigma, dQv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_1 * CCDYN_BENDING_SERIES_SWITCH_1) {
+        ccdyn_bending_segment_integrals_series_1_derivative(&sigma, dQv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_2 * CCDYN_BENDING_SERIES_SWITCH_2) {
+        ccdyn_bending_segment_integrals_series_2_derivative(&sigma, dQv);
+    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_3 * CCDYN_BENDING_SERIES_SWITCH_3) {
+        ccdyn_bending_segment_integrals_series_3_derivative(&sigma, dQv);
     } else {
         double theta = sqrt(sigma);
         ccdyn_bending_segment_integrals_closed_derivative(&theta, dQv);
@@ -121,12 +133,13 @@ static const dchart_t CHARTS[2] = {
     {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_frame,
      ccdyn_segment_frame_derivatives, ccdyn_segment_mass, ccdyn_segment_inertia,
      ccdyn_segment_inertia_derivatives, ccdyn_segment_tip_motion,
-     ccdyn_segment_tip_motion_derivatives, ccdyn_segment_elastic,
+     ccdyn_segment_forward_derivatives,
+     ccdyn_segment_elastic,
      ccdyn_segment_elastic_derivatives, ccdyn_segment_actuation_derivatives},
     {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_frame,
      ccdyn_bending_segment_frame_derivatives, ccdyn_bending_segment_mass,
      ccdyn_bending_segment_inertia, ccdyn_bending_segment_inertia_derivatives,
-     ccdyn_bending_segment_tip_motion, ccdyn_bending_segment_tip_motion_derivatives,
+     ccdyn_bending_segment_tip_motion, ccdyn_bending_segment_forward_derivatives,
      ccdyn_bending_segment_elastic, ccdyn_bending_segment_elastic_derivatives,
      ccdyn_bending_segment_actuation_derivatives},
 };
@@ -490,7 +503,11 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
         const double *qi = q + 3 * i, *qdi = qd + 3 * i, *qddi = qdd + 3 * i, *K = s + S_K;
         const double *R = s + S_R, *d = s + S_D;
         const int inherited = 6 * i, last = i == N - 1 && payload[0] == 0.0;
-        chart->inertia_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw);
+        if (last)
+            chart->inertia_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw);
+        else   /* and the tip motion, used below */
+            chart->forward_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw,
+                             motion, Tq, Tqd, Tw);
         for (int c = 0; c < 3; ++c)
             for (int r = 0; r < 9; ++r) {
                 DFi[9 * (inherited + c) + r] = Fq[3 * r + c] + F[r] * s[S_LOGM + c];
@@ -510,7 +527,6 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
         /* the tip motion (omega', alpha', a') by the base motion (omega, alpha, a): the kernel
            gives d/d omega (Tw, 9 x 3); it is linear in alpha and a, d alpha' = R^T d alpha,
            d a' = R^T (d a + d alpha x d) (derive/derivatives.py) */
-        chart->tip_motion_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, motion, Tq, Tqd, Tw);
         for (int e = 0; e < inherited; ++e) {
             const double *v = Db + 9 * e;
             double *out = Dbn + 9 * e, lin[3], axd[3], ra[3], rl[3];

@@ -5,6 +5,14 @@
 #ifndef CCDYN_INTERNAL_H
 #define CCDYN_INTERNAL_H
 
+/* for functions the callers instantiate with small sizes known at compile time (the loops
+   then unroll): ALWAYS_INLINE void f_n(int N, ...) plus a switch over the common N */
+#if defined(__GNUC__)
+#define ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE static inline
+#endif
+
 /* H = sum_i E_i^T K_i E_i (+ the tip payload's term), from each segment's extended mass
    matrix K_i (81), tip rotation R_rel (9), tip offset (3) and tip Jacobian (18), read at
    seg + i * layout[0] + layout[1], layout[2], layout[3], layout[4]; H (n x n, n = 3 N) is
