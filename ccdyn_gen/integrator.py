@@ -4,6 +4,14 @@ the loop.
     from ccdyn_gen.integrator import integrate, integrate_batch
     res = integrate(robot, q0, qd0, 2.0, actuation=tau)        # res.t, res.q, res.qd, ...
     results = integrate_batch(robot, q0s, qd0s, 2.0, actuation=tau)   # one per state
+    res = integrate(robot, q0, qd0, 2.0, tip_wrench=w, base_motion=f)  # loads, moving base
+
+A tip wrench and a moving base (constant, or callables through a cffi callback; conventions
+in :mod:`ccdyn_gen.loads`) make the right-hand side ccdyn_forward_dynamics_ext, the base pose
+updated at each evaluation. Newton's method takes the analytic Jacobian of the right-hand
+side (``jacobian="analytic"``, from ccdyn_forward_dynamics_derivatives) or CVODE's
+difference quotients (``"difference"``); the default (DEFAULT_JACOBIAN, chosen by
+measurement) applies where the analytic one is exact: constant actuation, no loads.
 
 The C loop is ``ccdyn_gen/csrc/ccdyn_cvode.c`` (entry points in ``ccdyn_cvode.h``). It is
 compiled with cffi, together with the core C library (``backends.c_sources()``), into the
@@ -47,6 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from . import backends
+from .loads import Loads
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
@@ -61,16 +70,22 @@ METHODS = {"adams": 1, "bdf": 2}          # CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF
 NONLINEAR = {"newton": 0, "fixed-point": 1}
 FD_METHODS = {"direct": 0, "paper": 1}    # CCDYN_FD_DIRECT, CCDYN_FD_PAPER
 RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
-    RUN_BAD_ARGUMENT = 0, 1, -1, -2, -3, -4
+    RUN_BAD_ARGUMENT, RUN_LOADS_FAILED = 0, 1, -1, -2, -3, -4, -5
+#: The Jacobian of the right-hand side for Newton's method (CCDYN_JACOBIAN_*).
+JACOBIANS = {"difference": 0, "analytic": 1}
 #: Names of the entries of ccdyn_cvode_stats, in order (CCDYN_STAT_* in ccdyn_cvode.h).
 STAT_NAMES = ("steps", "rhs", "rhs_jacobian", "error_test_failures", "nonlinear_iterations",
               "nonlinear_failures", "jacobian_evaluations", "linear_setups", "root_evaluations",
-              "last_order", "last_step", "t_reached", "dynamics_calls")
+              "last_order", "last_step", "t_reached", "dynamics_calls", "derivative_calls")
 #: Defaults of the compiled loop, chosen by measurement (ccdyn_gen.bench_simulate).
 DEFAULT_METHOD = "adams"
 DEFAULT_NONLINEAR = "newton"
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
+#: The Jacobian Newton's method uses where the analytic one applies (constant actuation, no
+#: tip wrench or moving base; elsewhere always "difference"), chosen by measurement
+#: (docs/simulation.md, python -m ccdyn_gen.bench_simulate --jacobian).
+DEFAULT_JACOBIAN = "analytic"
 #: Fixed chunk count: each run is integrated in this many equal spans of time (for progress
 #: and so that the GIL is free between calls); fixed, so the result never depends on it.
 CHUNKS = 64
@@ -152,7 +167,9 @@ def _cdef(text):
 
 
 _CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
-             'double *, void *);')
+             'double *, void *);\n'
+             'extern "Python" int _ccdyn_loads(double, const double *, const double *, '
+             'double *, double *, void *);')
 
 
 def _link_args(libraries):
@@ -286,6 +303,16 @@ class _Loaded:
                 return -1
             return 0
 
+        @self.ffi.def_extern(name="_ccdyn_loads", error=-1)
+        def _loads(t, q, qd, pose, ext, user_data):
+            ctx = self.ffi.from_handle(user_data)
+            try:
+                ctx.call(t, q, qd, pose, ext)
+            except BaseException as exc:  # noqa: BLE001 - re-raised after the C call returns
+                ctx.error = exc
+                return -1
+            return 0
+
 
 _LOADED = {}
 _LOCK = threading.Lock()
@@ -366,7 +393,8 @@ class IntegrationResult:
     t (K,), q, qd (K, 3N): the states at the output times reached, then (when the run stopped
     early) the state where it stopped: at the event, or at the last accepted step before a
     failure. status: 0 reached the end, 1 stopped by an event, -1 failed (message says why).
-    stats: CVODE's counters (STAT_NAMES) and wall_time (s)."""
+    stats: CVODE's counters (STAT_NAMES) and wall_time (s). jacobian: the Jacobian Newton's
+    method used ("analytic", "difference"; None: no Jacobian)."""
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -379,6 +407,7 @@ class IntegrationResult:
     t_failure: float = None
     wall_time: float = 0.0
     notes: list = field(default_factory=list)
+    jacobian: str = None
 
 
 class _Actuation:
@@ -398,6 +427,51 @@ class _Actuation:
         memmove(tau, value, 8 * n)
 
 
+class _LoadsCallback:
+    """The Python side of the loads callback (one per run): writes the callable tip wrench
+    into ext[9:15] and a callable base motion's pose and rates into pose[0:12], ext[0:9]."""
+
+    def __init__(self, ffi, loads, n):
+        self.ffi, self.loads, self.n, self.error = ffi, loads, n, None
+
+    def call(self, t, q, qd, pose, ext):
+        memmove, loads = self.ffi.memmove, self.loads
+        if loads.wrench_callable:
+            n = self.n
+            q_arr, qd_arr = np.empty(n), np.empty(n)
+            memmove(q_arr, q, 8 * n)
+            memmove(qd_arr, qd, 8 * n)
+            memmove(ext + 9, np.ascontiguousarray(loads.wrench(t, q_arr, qd_arr)), 48)
+        if loads.base_callable:
+            R, p, rates, moving = loads.base(t)
+            if moving:
+                memmove(pose, np.ascontiguousarray(np.concatenate([R.ravel(), p])), 96)
+            memmove(ext, np.ascontiguousarray(rates), 72)
+
+
+def choose_jacobian(jacobian, actuation, loads, nonlinear="newton"):
+    """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
+    exact (constant actuation, no loads, Newton), else "difference"; an explicit "analytic"
+    elsewhere raises ValueError. Returns None for the fixed-point solver (it uses none)."""
+    if jacobian is not None and jacobian not in JACOBIANS:
+        raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
+                         f"{jacobian!r}")
+    if nonlinear == "fixed-point":
+        if jacobian == "analytic":
+            raise ValueError("jacobian='analytic' needs nonlinear='newton' (the fixed-point "
+                             "iteration uses no Jacobian)")
+        return None
+    applies = not callable(actuation) and not (loads is not None and loads.any)
+    if jacobian == "analytic" and not applies:
+        raise ValueError("jacobian='analytic' needs a constant actuation and no tip_wrench or "
+                         "base_motion: the analytic derivatives are those of the fixed-base, "
+                         "wrench-free forward dynamics at constant tau_act (use "
+                         "jacobian='difference')")
+    if jacobian is None:
+        return DEFAULT_JACOBIAN if applies else "difference"
+    return jacobian
+
+
 def _tolerance(atol, m):
     atol = np.broadcast_to(np.asarray(atol, dtype=float), (m,)).copy()
     if not (np.isfinite(atol).all() and (atol > 0).all()):
@@ -409,7 +483,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               nonlinear=DEFAULT_NONLINEAR, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
               max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
               dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
-              on_chunk=None, chunks=CHUNKS):
+              on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -421,6 +495,10 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       max_steps (whole run; None: no limit), first_step, max_step, max_order (0: CVODE's).
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
     on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
+    tip_wrench, base_motion: constant or callable (ccdyn_gen.loads; a callable through a cffi
+      callback at every rhs evaluation, the callable wrench seeing the robot's chart).
+    jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
+      analytic one is exact, else "difference").
     Returns an IntegrationResult. Raises IntegratorUnavailable when the loop cannot be
     built, ValueError on bad arguments; an exception raised by a callable actuation
     propagates (after the C call returns).
@@ -454,34 +532,15 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if not (rtol > 0 and math.isfinite(rtol)):
         raise ValueError("rtol must be positive and finite")
     atol = _tolerance(atol, m)
+    loads = Loads(robot, tip_wrench, base_motion)
+    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear)
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
-    root_index = np.array([e.index for e in events], dtype=np.intc)
-    root_threshold = np.array([e.threshold for e in events], dtype=float)
-    callback = None
-    if callable(actuation):
-        callback = _Actuation(ffi, actuation, n)
-        tau = np.zeros(n)
-    else:
-        tau = np.zeros(n) if actuation is None else np.ascontiguousarray(actuation, dtype=float)
-        if tau.shape != (n,) or not np.isfinite(tau).all():
-            raise ValueError(f"actuation must be None, a callable or a finite vector of length "
-                             f"{n}; got shape {tau.shape}")
-    params = np.ascontiguousarray(robot.params, dtype=float)
-    ptr = ffi.from_buffer
-    message = ffi.new("char[]", 512)
-    handle = ffi.new_handle(callback) if callback is not None else ffi.NULL
     wall0 = time.perf_counter()
-    run = lib.ccdyn_cvode_create(
-        robot.n_segments, FD_METHODS[dynamics_method], ptr("double[]", params), params.size,
-        METHODS[method], NONLINEAR[nonlinear], float(rtol), ptr("double[]", atol),
-        int(max_steps) if max_steps else 0, float(first_step or 0.0), float(max_step or 0.0),
-        int(max_order or 0), len(events), ptr("int[]", root_index) if len(events) else ffi.NULL,
-        ptr("double[]", root_threshold) if len(events) else ffi.NULL, 0.0,
-        ptr("double[]", y0), duration, ptr("double[]", tau),
-        lib._ccdyn_actuation if callback is not None else ffi.NULL, handle, message, 512)
-    if run == ffi.NULL:
-        raise ValueError(f"the CVODE loop rejected its arguments: "
-                         f"{ffi.string(message).decode(errors='replace')}")
+    handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
+                  nonlinear=nonlinear, rtol=rtol, atol=atol, max_steps=max_steps,
+                  first_step=first_step, max_step=max_step, max_order=max_order, events=events,
+                  dynamics_method=dynamics_method)
+    run, ptr = handle.run, ffi.from_buffer
     try:
         K = len(t_eval)
         y_out = np.empty((K, m))
@@ -498,8 +557,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
                 ptr("double[]", t_eval[done:stop]) if count else ffi.NULL,
                 ptr("double[]", y_out[done:stop]) if count else ffi.NULL, written)
             done += written[0]
-            if callback is not None and callback.error is not None:
-                raise callback.error
+            handle.raise_callback_error()
             if on_chunk is not None:
                 on_chunk(float(t_eval[done - 1]) if status != RUN_OK and done else float(target),
                          _dynamics_calls(lib, ffi, run))
@@ -536,9 +594,122 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
         return IntegrationResult(t=np.array(t), q=np.array(y[:, :n]), qd=np.array(y[:, n:]),
                                  status=result_status, message=text, stats=stats, event=event,
                                  run_status=int(status), dynamics_status=dynamics_status,
-                                 t_failure=t_failure, wall_time=wall)
+                                 t_failure=t_failure, wall_time=wall, jacobian=jacobian)
     finally:
-        lib.ccdyn_cvode_free(run)
+        handle.close()
+
+
+class _Run:
+    """One handle of the C loop (ccdyn_cvode_create, then its loads and Jacobian), with the
+    callbacks it calls kept alive; close() frees it. Arguments checked by the caller."""
+
+    def __init__(self, loaded, robot, y0, duration, actuation, loads, jacobian, *, method,
+                 nonlinear, rtol, atol, max_steps, first_step, max_step, max_order, events,
+                 dynamics_method):
+        ffi, lib = self.ffi, self.lib = loaded.ffi, loaded.lib
+        n = robot.n_dof
+        self.actuation = self.loads = None
+        if callable(actuation):
+            self.actuation = _Actuation(ffi, actuation, n)
+            tau = np.zeros(n)
+        else:
+            tau = np.zeros(n) if actuation is None else np.ascontiguousarray(actuation,
+                                                                             dtype=float)
+            if tau.shape != (n,) or not np.isfinite(tau).all():
+                raise ValueError(f"actuation must be None, a callable or a finite vector of "
+                                 f"length {n}; got shape {tau.shape}")
+        root_index = np.array([e.index for e in events], dtype=np.intc)
+        root_threshold = np.array([e.threshold for e in events], dtype=float)
+        params = np.ascontiguousarray(robot.params, dtype=float)
+        ptr = ffi.from_buffer
+        message = ffi.new("char[]", 512)
+        self._handles = []
+        handle = ffi.NULL
+        if self.actuation is not None:
+            handle = ffi.new_handle(self.actuation)
+            self._handles.append(handle)
+        self.run = lib.ccdyn_cvode_create(
+            robot.n_segments, FD_METHODS[dynamics_method], ptr("double[]", params), params.size,
+            METHODS[method], NONLINEAR[nonlinear], float(rtol), ptr("double[]", atol),
+            int(max_steps) if max_steps else 0, float(first_step or 0.0),
+            float(max_step or 0.0), int(max_order or 0), len(events),
+            ptr("int[]", root_index) if len(events) else ffi.NULL,
+            ptr("double[]", root_threshold) if len(events) else ffi.NULL, 0.0,
+            ptr("double[]", y0), duration, ptr("double[]", tau),
+            lib._ccdyn_actuation if self.actuation is not None else ffi.NULL, handle,
+            message, 512)
+        if self.run == ffi.NULL:
+            raise ValueError(f"the CVODE loop rejected its arguments: "
+                             f"{ffi.string(message).decode(errors='replace')}")
+        try:
+            if loads.any:
+                ext = np.ascontiguousarray(loads.ext)
+                handle = ffi.NULL
+                if not loads.constant:
+                    self.loads = _LoadsCallback(ffi, loads, n)
+                    handle = ffi.new_handle(self.loads)
+                    self._handles.append(handle)
+                if lib.ccdyn_cvode_set_loads(
+                        self.run, ptr("double[]", ext),
+                        lib._ccdyn_loads if self.loads is not None else ffi.NULL, handle) != 0:
+                    raise ValueError("the CVODE loop rejected the loads: " + self.message())
+            if jacobian is not None and lib.ccdyn_cvode_set_jacobian(
+                    self.run, JACOBIANS[jacobian]) != 0:
+                raise ValueError(f"the CVODE loop rejected jacobian={jacobian!r}: "
+                                 + self.message())
+        except BaseException:
+            self.close()
+            raise
+
+    def message(self):
+        return self.ffi.string(self.lib.ccdyn_cvode_message(self.run)).decode(errors="replace")
+
+    def raise_callback_error(self):
+        """Re-raise what a Python callback raised during the last C call."""
+        for callback in (self.actuation, self.loads):
+            if callback is not None and callback.error is not None:
+                error, callback.error = callback.error, None
+                raise error
+
+    def close(self):
+        if self.run is not None and self.run != self.ffi.NULL:
+            self.lib.ccdyn_cvode_free(self.run)
+        self.run = None
+
+
+def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=None,
+             jacobian="analytic", dynamics_method="direct"):
+    """The compiled loop's right-hand side at (t, q, qd), ydot = [qd, qdd] (2n,), and the
+    Jacobian Newton's method uses there, (2n, 2n), J[r, c] = d ydot_r / d y_c, computed by
+    the same C functions CVODE calls (jacobian "analytic"; "difference": None, CVODE's
+    difference quotients are internal). Returns (ydot, J); for checks and linearization.
+    Raises ValueError when the dynamics fails there (with the C status)."""
+    loaded = load_integrator()
+    n = robot.n_dof
+    y = np.ascontiguousarray(np.concatenate([np.asarray(q, float), np.asarray(qd, float)]))
+    if y.shape != (2 * n,) or not np.isfinite(y).all():
+        raise ValueError(f"q and qd must be finite vectors of length {n}")
+    t = float(t)
+    loads = Loads(robot, tip_wrench, base_motion)
+    jacobian = choose_jacobian(jacobian, actuation, loads)
+    handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
+                  nonlinear="newton", rtol=DEFAULT_RTOL, atol=_tolerance(DEFAULT_ATOL, 2 * n),
+                  max_steps=0, first_step=0.0, max_step=0.0, max_order=0, events=[],
+                  dynamics_method=dynamics_method)
+    ffi, ptr = handle.ffi, handle.ffi.from_buffer
+    try:
+        ydot = np.empty(2 * n)
+        J = np.empty((2 * n, 2 * n)) if jacobian == "analytic" else None
+        status = handle.lib.ccdyn_cvode_evaluate(
+            handle.run, t, ptr("double[]", y), ptr("double[]", ydot),
+            ptr("double[]", J) if J is not None else ffi.NULL)
+        handle.raise_callback_error()
+        if status != 0:
+            raise ValueError(f"the compiled right-hand side failed at t = {t}: "
+                             f"{handle.message()}")
+        return ydot, J
+    finally:
+        handle.close()
 
 
 def _describe(code):

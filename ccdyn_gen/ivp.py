@@ -55,11 +55,16 @@ def valid_states(robot, y):
 
 
 def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rtol, atol,
-          dynamics_method="direct", events=None, bar=None, loads_fn=None, **solver_options):
+          dynamics_method="direct", events=None, bar=None, loads_fn=None, jac=None,
+          **solver_options):
     """Run solve_ivp; returns an IntegrationResult (t, q, qd, status, message, stats, notes).
 
-    loads_fn: None or f(t, q, qd) -> {"tip_wrench": ..., "base_motion": ...} passed on to
-    robot.forward_dynamics (external loads and a moving base).
+    loads_fn: None or f(t, q, qd) -> {"tip_wrench": ..., "base_motion": ..., "base_pose":
+    (R_base, p_base)} (each key optional): the first two are passed on to
+    robot.forward_dynamics (external loads, the base's rates), the pose replaces the robot's
+    base pose for that evaluation (robot.at_base_pose; a moving base).
+    jac: None, or jac(t, y) -> (2n, 2n), the Jacobian of the right-hand side for the implicit
+    methods (Radau, BDF, LSODA); solve_ivp's finite differences when None.
     stats: dynamics_calls (states evaluated), rhs_calls (calls of the right-hand side),
     steps (accepted steps, counted by an event function, which solve_ivp evaluates once per
     accepted step), nfev, njev, nlu (solve_ivp's)."""
@@ -103,12 +108,15 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
             else:
                 tau = np.stack([tau_fn(t, q[k], qd[k]) for k in range(q.shape[0])])
             counter[0] += q.shape[0]
-            extra = {}
+            extra, at = {}, robot
             if loads_fn is not None:
                 per_state = [loads_fn(t, q[k], qd[k]) for k in range(q.shape[0])]
-                extra = {key: np.stack([d[key] for d in per_state]) for key in per_state[0]}
+                pose = per_state[0].get("base_pose")   # a function of t only
+                at = robot if pose is None else robot.at_base_pose(*pose)
+                extra = {key: np.stack([d[key] for d in per_state]) for key in per_state[0]
+                         if key != "base_pose"}
             try:
-                qdd = robot.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
+                qdd = at.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
                                              np.ascontiguousarray(tau), method=dynamics_method,
                                              **extra)
             except _FAILURES as exc:
@@ -118,9 +126,11 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
         q, qd = y[:n], y[n:]
         counter[0] += 1
         tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
-        extra = {} if loads_fn is None else loads_fn(t, q, qd)
+        extra = {} if loads_fn is None else dict(loads_fn(t, q, qd))
+        pose = extra.pop("base_pose", None)
+        at = robot if pose is None else robot.at_base_pose(*pose)
         try:
-            qdd = robot.forward_dynamics(q, qd, tau, method=dynamics_method, **extra)
+            qdd = at.forward_dynamics(q, qd, tau, method=dynamics_method, **extra)
         except _FAILURES as exc:
             failed(t, exc)
             return failure_value(qd)
@@ -159,6 +169,17 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
 
     failure_event.terminal, failure_event.direction = True, -1
 
+    jacobian = None
+    if jac is not None:
+        def jacobian(t, y):
+            """jac, but a failure of the dynamics there is recorded like one of rhs (the
+            failure event ends the run) and answered by the Jacobian of qdd = 0."""
+            try:
+                return jac(t, y)
+            except _FAILURES as exc:
+                failed(t, exc)
+                return np.eye(2 * n, k=n)
+
     options = dict(solver_options)
     if implicit:
         options.setdefault("vectorized", True)
@@ -173,7 +194,8 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
         sol = integrate.solve_ivp(rhs, (0.0, max(duration, float(t_eval[-1]))), y0,
                                   method=solver_cls, t_eval=t_eval, dense_output=False,
                                   events=[failure_event] + solver_events,
-                                  vectorized=vectorized, rtol=rtol, atol=atol, **options)
+                                  vectorized=vectorized, rtol=rtol, atol=atol,
+                                  **({} if jacobian is None else {"jac": jacobian}), **options)
     wall = time.perf_counter() - wall0
     notes = summarize_warnings(caught)
 

@@ -81,8 +81,12 @@ def frame_indices(t, interval):
     return np.unique(idx)
 
 
-def _views(robot, q, n_points=31):
-    """Backbone points (F, N, P, 3) of the states q (F, 3N)."""
+def _views(robot, q, n_points=31, traj=None, idx=None):
+    """Backbone points (F, N, P, 3) of the states q (F, 3N); with traj and idx of a
+    trajectory whose base moved, each frame at its sample's base pose."""
+    if traj is not None and getattr(traj, "base_rotation", None) is not None:
+        return np.stack([robot.at_base_pose(traj.base_rotation[k], traj.base_position[k])
+                         .backbone(traj.q[k], n_points=n_points) for k in idx])
     return robot.backbone(np.atleast_2d(q), n_points=n_points)
 
 
@@ -115,7 +119,7 @@ def timelapse(traj, robot, path, interval=None):
         from .cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
     idx = frame_indices(traj.t, interval)
-    pts = _views(robot, traj.q[idx])
+    pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
     alphas = np.linspace(1.0, 0.12, len(idx)) if len(idx) > 1 else np.ones(1)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), layout="constrained")
     for ax, view in zip(axes, ("side", "top")):
@@ -152,7 +156,7 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True):
     from matplotlib.animation import FuncAnimation, PillowWriter
     dt = speed / fps
     idx = frame_indices(traj.t, dt)
-    pts = _views(robot, traj.q[idx])
+    pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
     lim = {}
     for view, (h, v, *_rest) in VIEWS.items():
         lim[view] = [(pts[..., k].min(), pts[..., k].max()) for k in (h, v)]

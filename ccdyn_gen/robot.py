@@ -202,6 +202,21 @@ class Robot:
         segments = options.pop("segments", self.sections)
         return Robot(segments, **{**current, **options})
 
+    def at_base_pose(self, base_rotation, base_position):
+        """This robot with its base at another pose (a moving base at one instant): a light
+        copy sharing the compiled kernels, only base_rotation, base_position and the
+        parameter vector p[3..14] differ (checked: a rotation matrix, a finite 3-vector)."""
+        import copy
+        R = validation.rotation_matrix("base_rotation", base_rotation)
+        p = validation.vector3("base_position", base_position)
+        moved = copy.copy(self)
+        moved.base_rotation, moved.base_position = R, p
+        params = self._params.copy()
+        params[3:12], params[12:15] = R.ravel(), p
+        params.flags.writeable = False
+        moved._params = params
+        return moved
+
     # ---- checked inputs -------------------------------------------------------------------
     def _states(self, names, *values):
         return validation.states(self.n_dof, self.n_segments, names, values, self.coordinates)

@@ -35,6 +35,7 @@ import numpy as np
 
 from . import integrator as _cvode
 from . import ivp as _ivp
+from .loads import Loads
 from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa: F401
 from .description import robot_description, robot_from_description  # noqa: F401
 from .progress import Progress as _Progress
@@ -77,6 +78,11 @@ DEFAULT_OUTPUT_STEP = 1e-3
 #: straight has no paper coordinates and becomes NaN). chart="paper" integrates in
 #: (theta, r, phi) and stops at the edge of its valid region (THETA_MIN, R_MIN).
 DEFAULT_CHART = "bending"
+#: solve_ivp methods that take a Jacobian (jac=), and the one they use by default where the
+#: analytic Jacobian is exact (constant actuation, no tip wrench or moving base), chosen by
+#: measurement (docs/simulation.md; python -m ccdyn_gen.bench_simulate --jacobian).
+JACOBIAN_METHODS = ("Radau", "BDF", "LSODA")
+SOLVE_IVP_DEFAULT_JACOBIAN = "analytic"
 
 
 class SimulationStopped(RuntimeWarning):
@@ -126,7 +132,8 @@ class _Plan:
     """Everything a run needs, checked once (shared by the states of a batch)."""
 
     def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
-                 dynamics_method, theta_min, r_min, chart, case, solver_options):
+                 dynamics_method, theta_min, r_min, chart, case, solver_options,
+                 tip_wrench=None, base_motion=None, jacobian=None):
         self.robot = robot
         self.case = case
         self.duration = float(duration)
@@ -159,6 +166,14 @@ class _Plan:
             coordinates=self.chart)
         self.events = _cvode.edge_events(self.run_robot, self.chart, theta_min, r_min,
                                          LENGTH_MARGIN)
+        # loads, checked once; a callable wrench sees the robot's own chart
+        self.loads = Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
+        if jacobian is not None and jacobian not in _cvode.JACOBIANS:
+            raise ValueError(f"jacobian must be one of {sorted(_cvode.JACOBIANS)} or None "
+                             f"(default), got {jacobian!r}")
+        if jacobian is not None and "jac" in solver_options:
+            raise ValueError("give jacobian= or solve_ivp's own jac=, not both")
+        self.jacobian = jacobian
         self.integrator = _choose_integrator(robot, integrator, method)
         self.solver_options = dict(solver_options)
         self.cvode = None
@@ -184,6 +199,12 @@ class _Plan:
         same = self.method == defaults["method"]
         self.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
         self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
+        if self.integrator == "solve_ivp":
+            name = getattr(_ivp.solver_class(self.method), "__name__", str(self.method))
+            if jacobian == "analytic" and name not in JACOBIAN_METHODS:
+                raise ValueError(f"jacobian='analytic' needs an implicit solve_ivp method "
+                                 f"{JACOBIAN_METHODS}; {name} uses no Jacobian")
+            self.takes_jacobian = name in JACOBIAN_METHODS
 
     # ---- one state -------------------------------------------------------------------------
     def check_state(self, q0, qd0, where=""):
@@ -225,6 +246,7 @@ class _Plan:
         """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
         integration chart."""
         y0 = self._to_run_chart(q0, qd0)
+        loads = self.loads
         if self.integrator == "cvode":
             options = dict(self.solver_options)
             on_chunk = bar.update if bar is not None and bar.enabled else None
@@ -232,12 +254,38 @@ class _Plan:
                                     self.actuation_in_run_chart(actuation), self.t_eval,
                                     method=self.method, rtol=self.rtol, atol=self.atol,
                                     dynamics_method=self.dynamics_method, events=self.events,
-                                    on_chunk=on_chunk, **options)
+                                    on_chunk=on_chunk, tip_wrench=loads.tip_wrench,
+                                    base_motion=loads.base_motion, jacobian=self.jacobian,
+                                    **options)
         tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
-        return _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
-                          self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
-                          dynamics_method=self.dynamics_method, events=self.events, bar=bar,
-                          loads_fn=getattr(self, "loads_fn", None), **self.solver_options)
+        jacobian, jac = self.ivp_jacobian(actuation, tau_fn)
+        result = _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
+                            self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
+                            dynamics_method=self.dynamics_method, events=self.events, bar=bar,
+                            loads_fn=_loads_function(loads), jac=jac, **self.solver_options)
+        result.jacobian = jacobian
+        return result
+
+    def ivp_jacobian(self, actuation, tau_fn):
+        """(name, jac) for solve_ivp: the analytic Jacobian [[0, I], [dqdd/dq, dqdd/dqd]]
+        (robot.linearize at the constant tau_act) where it is exact and the method takes one,
+        else solve_ivp's own finite differences (jac None)."""
+        if not self.takes_jacobian:
+            return None, None
+        option = self.jacobian
+        if "jac" in self.solver_options:
+            return "user", None
+        name = _cvode.choose_jacobian(option, actuation, self.loads)
+        if option is None:
+            name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
+        if name != "analytic":
+            return "difference", None
+        robot, n = self.run_robot, self.n
+        tau = tau_fn(0.0, None, None)
+
+        def jac(t, y):
+            return robot.linearize(y[:n], y[n:], tau)[0]
+        return "analytic", jac
 
     def solver_info(self):
         if self.integrator == "cvode":
@@ -247,6 +295,8 @@ class _Plan:
                         rtol=self.rtol, atol=_scalar(self.atol),
                         dynamics_method=self.dynamics_method,
                         sundials=self.cvode.sundials_version)
+            if self.loads.any:
+                info["loads"] = _loads_info(self.loads)
             info.update({k: v for k, v in self.solver_options.items()
                          if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
         else:
@@ -261,6 +311,8 @@ class _Plan:
                         dynamics_method=self.dynamics_method,
                         **{k: v for k, v in options.items()
                            if isinstance(v, (int, float, str, bool))})
+            if self.loads.any:
+                info["loads"] = _loads_info(self.loads)
         if self.chart != getattr(self.robot, "coordinates", "paper"):
             info["chart"] = self.chart
         return info
@@ -271,8 +323,12 @@ class _Plan:
         t, q, qd = result.t, result.q, result.qd
         notes = list(result.notes)
         energy_robot = self.run_robot
-        if len(t):
+        poses = self.loads.poses(t)   # a moving base: its pose at each sample (else None)
+        if len(t) and poses is None:
             kinetic, potential = energy_robot.energy(q, qd)
+        elif len(t):   # V at each sample's base pose (T is relative to the base frame)
+            kinetic, potential = np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
+                                           for R, p, qk, qdk in zip(*poses, q, qd)]).T
         else:
             kinetic = potential = np.empty(0)
         if self.run_robot is not robot and len(t):
@@ -294,13 +350,18 @@ class _Plan:
             stats = dict(result.stats)
             n_rhs, n_calls, n_steps = (stats.pop("dynamics_calls"), stats.pop("rhs_calls"),
                                        stats["steps"])
+        solver = self.solver_info()
+        if result.jacobian is not None:
+            solver["jacobian"] = result.jacobian
         return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
                           kinetic=kinetic, potential=potential, case=self.case,
                           robot=robot_description(robot), n_rhs=int(n_rhs),
                           n_calls=int(n_calls), n_steps=int(n_steps),
                           wall_time=result.wall_time, status=result.status,
-                          message=result.message, solver=self.solver_info(),
-                          duration=self.duration, notes=notes, stats=stats)
+                          message=result.message, solver=solver,
+                          duration=self.duration, notes=notes, stats=stats,
+                          base_rotation=None if poses is None else poses[0],
+                          base_position=None if poses is None else poses[1])
 
 
 def _scalar(value):
@@ -341,7 +402,7 @@ def _conditioning_notes(robot, q, chart):
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
              integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
-             tip_wrench=None, base_motion=None, **solver_options):
+             tip_wrench=None, base_motion=None, jacobian=None, **solver_options):
     """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
@@ -381,11 +442,22 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
     case: a name stored in the trajectory's metadata.
     tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
-      callable f(t, q, qd) -> (6,); base_motion: a constant (9,) [angular velocity, angular
-      acceleration, linear acceleration of the base point] (world frame) or f(t) -> (9,); the
-      base pose stays the robot's base_rotation / base_position (the rates act at that pose,
-      so a rotating base is modelled over short horizons or about the gravity axis). Both
-      are integrated with solve_ivp (the compiled loop takes neither).
+      callable f(t, q, qd) -> (6,) (seeing the robot's own chart). base_motion: a constant
+      (9,) [angular velocity, angular acceleration, linear acceleration of the base point]
+      (world frame) acting at the robot's own base pose, or a callable f(t) returning those
+      rates (9,) (the pose stays the robot's), or a moving base: (R_base (3, 3), p_base (3,),
+      rates (9,)) or one flat (21,) [R_base row-major, p_base, rates]; the pose then replaces
+      base_rotation / base_position at every evaluation (gravity in the base frame follows
+      it) and the Trajectory records it per sample (traj.base_rotation (K, 3, 3),
+      traj.base_position (K, 3); robot.at_base_pose(R, p).backbone(q) draws a sample).
+      Conventions: ccdyn_gen/loads.py. Both integrators take both (the compiled loop calls
+      a callable through a cffi callback at every rhs evaluation); a batch shares them.
+    jacobian: the Jacobian of the right-hand side for Newton's method (cvode) and the
+      implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
+      dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
+      own finite differences) or None: DEFAULT_JACOBIAN / SOLVE_IVP_DEFAULT_JACOBIAN where the
+      analytic Jacobian is exact (a constant actuation, no tip_wrench or base_motion), else
+      "difference". Trajectory.solver["jacobian"] says which was used.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
@@ -397,15 +469,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
                         case=case, chart=chart, threads=threads, tip_wrench=tip_wrench,
-                        base_motion=base_motion, **solver_options)
-    if tip_wrench is not None or base_motion is not None:
-        if integrator == "cvode":
-            raise ValueError("the compiled loop (integrator='cvode') takes no tip_wrench or "
-                             "base_motion; use integrator='solve_ivp'")
-        integrator = "solve_ivp"
+                        base_motion=base_motion, jacobian=jacobian, **solver_options)
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
-                 dynamics_method, theta_min, r_min, chart, case, solver_options)
-    plan.loads_fn = _loads_function(plan, tip_wrench, base_motion)
+                 dynamics_method, theta_min, r_min, chart, case, solver_options,
+                 tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian)
     q0_arr = np.asarray(q0, dtype=float)
     if q0_arr.ndim == 2:
         return _simulate_batch(plan, q0_arr, qd0, actuation, threads)
@@ -423,21 +490,34 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     return traj
 
 
-def _loads_function(plan, tip_wrench, base_motion):
-    """f(t, q, qd) -> forward_dynamics keywords for the tip wrench and the base's motion."""
-    if tip_wrench is None and base_motion is None:
+def _loads_function(loads):
+    """f(t, q, qd) -> the tip wrench and base rates (forward_dynamics keywords) and a moving
+    base's pose ("base_pose": (R_base, p_base)) for ivp.solve, or None without loads."""
+    if not loads.any:
         return None
-    w = plan.actuation_in_run_chart(tip_wrench) if callable(tip_wrench) else tip_wrench
 
-    def loads(t, q, qd):
+    def at(t, q, qd):
         out = {}
-        if tip_wrench is not None:
-            out["tip_wrench"] = np.asarray(w(t, q, qd) if callable(w) else w, dtype=float)
-        if base_motion is not None:
-            out["base_motion"] = np.asarray(base_motion(t) if callable(base_motion)
-                                            else base_motion, dtype=float)
+        w = loads.wrench(t, q, qd)
+        if w is not None:
+            out["tip_wrench"] = w
+        base = loads.base(t)
+        if base is not None:
+            out["base_motion"] = base[2]
+            if base[3]:
+                out["base_pose"] = (base[0], base[1])
         return out
-    return loads
+    return at
+
+
+def _loads_info(loads):
+    """What solver_info records of the loads (JSON-able)."""
+    info = {}
+    if loads.tip_wrench is not None:
+        info["tip_wrench"] = "callable" if loads.wrench_callable else loads.ext[9:].tolist()
+    if loads.base_motion is not None:
+        info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
+    return info
 
 
 def _per_arc(robot, actuation):

@@ -68,6 +68,10 @@ class Trajectory:
     (requested, s), notes (summaries of the warnings the dynamics issued, e.g. an
     ill-conditioned mass matrix near straight), stats (the integrator's own counters: CVODE's
     steps, rhs evaluations, error test failures, ...; solve_ivp's nfev, njev, nlu).
+    base_rotation (K, 3, 3), base_position (K, 3): the base pose at each sample when the base
+    moved (simulate's base_motion returning a pose; ccdyn_gen/loads.py), else None (the pose
+    is robot["base_rotation"], robot["base_position"]); robot.at_base_pose(R, p) is the robot
+    at one sample (its backbone, energy). Saved in .npz, not in .csv.
     """
     t: np.ndarray
     q: np.ndarray
@@ -88,6 +92,13 @@ class Trajectory:
     duration: float = None
     notes: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    base_rotation: np.ndarray = None
+    base_position: np.ndarray = None
+
+    @property
+    def moving_base(self):
+        """True when the base pose changes along the trajectory (base_rotation is per sample)."""
+        return self.base_rotation is not None
 
     @property
     def success(self):
@@ -122,7 +133,7 @@ class Trajectory:
         if suffix == ".npz":
             meta = {name: getattr(self, name) for name in _META_FIELDS}
             arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, energy=self.energy)
-            for name in ("kinetic", "potential"):
+            for name in ("kinetic", "potential", "base_rotation", "base_position"):
                 if getattr(self, name) is not None:
                     arrays[name] = getattr(self, name)
             np.savez(path, metadata=np.array(json.dumps(meta, default=_json_default)), **arrays)

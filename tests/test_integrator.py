@@ -164,7 +164,9 @@ def test_max_steps(loaded):
 def test_callable_actuation_through_the_callback(loaded):
     robot, q0, qd0, tau = paper_case("in-plane")
     t_eval = np.linspace(0, 0.03, 31)
-    const = integrate(robot, q0, qd0, 0.03, tau, t_eval)
+    # the same Jacobian as the callable's (difference quotients: dtau/dq of a callable is
+    # unknown), so that the two runs take the same steps
+    const = integrate(robot, q0, qd0, 0.03, tau, t_eval, jacobian="difference")
     calls = []
 
     def same(t, q, qd):

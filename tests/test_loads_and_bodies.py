@@ -282,20 +282,18 @@ def test_robot_file_errors_name_the_file_the_key_and_the_rule(tmp_path, edit, ma
 
 
 def test_simulate_with_a_tip_wrench():
-    """A constant downward tip force sags the robot further; a callable one too; the
-    compiled loop declines it clearly."""
+    """A constant downward tip force sags the robot further; a callable one too (both in the
+    compiled loop; tests/test_simulate_loads.py compares it with solve_ivp)."""
     from ccdyn_gen import paper_case
     robot, u0, ud0, tau = paper_case("straight-sag")
     free = robot.simulate(u0, ud0, 0.3, actuation=tau, progress=False)
     pushed = robot.simulate(u0, ud0, 0.3, actuation=tau, tip_wrench=[0, -1.0, 0, 0, 0, 0],
                             progress=False)
-    assert pushed.status == 0 and pushed.solver["integrator"] == "solve_ivp"
+    assert pushed.status == 0 and pushed.solver["integrator"] == "cvode"
     assert pushed.q[-1, 1] < free.q[-1, 1] - 0.01
     ramp = robot.simulate(u0, ud0, 0.05, actuation=tau, progress=False,
                           tip_wrench=lambda t, q, qd: [0, -t, 0, 0, 0, 0])
-    assert ramp.status == 0
-    with pytest.raises(ValueError, match="takes no tip_wrench"):
-        robot.simulate(u0, ud0, 0.05, tip_wrench=np.zeros(6), integrator="cvode")
+    assert ramp.status == 0 and ramp.solver["loads"] == {"tip_wrench": "callable"}
 
 
 def test_cli_simulate_with_a_robot_file_and_a_tip_load(tmp_path):

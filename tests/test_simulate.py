@@ -108,7 +108,8 @@ def test_default_solver_accuracy_against_tight_run():
 
 def test_constant_and_callable_actuation():
     robot, q0, qd0, tau = paper_case("in-plane")
-    const = simulate(robot, q0, qd0, 0.03, actuation=tau)
+    # difference quotients, as for the callable (whose dtau/dq is unknown): the same steps
+    const = simulate(robot, q0, qd0, 0.03, actuation=tau, jacobian="difference")
     seen = []
 
     def same(t, q, qd):

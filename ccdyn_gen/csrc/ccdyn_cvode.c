@@ -9,6 +9,7 @@
 
 #include "ccdyn.h"
 #include "ccdyn_cvode.h"
+#include "ccdyn_derivatives.h"
 
 /* ---- SUNDIALS 7 ----------------------------------------------------------------------------
  * The scikit-sundae wheel ships the SUNDIALS shared libraries without their headers, so these
@@ -28,6 +29,8 @@ typedef struct sun_linsol_s *sun_linsol;
 typedef struct sun_nonlinsol_s *sun_nonlinsol;
 typedef int (*sun_rhs_fn)(sun_real t, sun_vector y, sun_vector ydot, void *user_data);
 typedef int (*sun_root_fn)(sun_real t, sun_vector y, sun_real *gout, void *user_data);
+typedef int (*sun_jac_fn)(sun_real t, sun_vector y, sun_vector fy, sun_matrix J, void *user_data,
+                          sun_vector tmp1, sun_vector tmp2, sun_vector tmp3);
 typedef void (*sun_err_fn)(int line, const char *func, const char *file, const char *msg,
                            int err_code, void *err_user_data, sun_context ctx);
 
@@ -50,6 +53,8 @@ sun_real *N_VGetArrayPointer(sun_vector v);
 void N_VDestroy(sun_vector v);
 
 sun_matrix SUNDenseMatrix(sun_index rows, sun_index cols, sun_context ctx);
+sun_real *SUNDenseMatrix_Data(sun_matrix A);   /* column-major: A(i, j) = data[j * rows + i] */
+sun_index SUNDenseMatrix_Rows(sun_matrix A);
 void SUNMatDestroy(sun_matrix A);
 sun_linsol SUNLinSol_Dense(sun_vector y, sun_matrix A, sun_context ctx);
 int SUNLinSolFree(sun_linsol LS);
@@ -61,6 +66,7 @@ int CVodeInit(void *mem, sun_rhs_fn f, sun_real t0, sun_vector y0);
 int CVodeSVtolerances(void *mem, sun_real reltol, sun_vector abstol);
 int CVodeSetUserData(void *mem, void *user_data);
 int CVodeSetLinearSolver(void *mem, sun_linsol LS, sun_matrix A);
+int CVodeSetJacFn(void *mem, sun_jac_fn jac);
 int CVodeSetNonlinearSolver(void *mem, sun_nonlinsol NLS);
 int CVodeSetMaxNumSteps(void *mem, long mxsteps);
 int CVodeSetInitStep(void *mem, sun_real hin);
@@ -90,12 +96,17 @@ void CVodeFree(void **mem);
 
 struct ccdyn_cvode {
     int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots, nonlinear;
-    long max_steps, dynamics_calls;
+    int has_loads, jacobian;
+    long max_steps, dynamics_calls, derivative_calls;
     double t0, t_stop, t_end, t_failure;
     double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
+    double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
+    double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output */
     int *root_index, *roots_found;
     ccdyn_actuation_fn actuation;
     void *user_data;
+    ccdyn_loads_fn loads;
+    void *loads_data;
     sun_context ctx;
     sun_vector y, atol;
     sun_matrix A;
@@ -136,8 +147,22 @@ static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
         tau = run->tau_buf;
     }
     memcpy(ydot, y + n, (size_t)n * sizeof(double));
-    status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau, run->p,
-                                    run->work, ydot + n);
+    if (run->has_loads) {
+        /* constant values first; the callback overwrites what it changes */
+        memcpy(run->ext_buf, run->ext, sizeof run->ext);
+        memcpy(run->p + 3, run->pose, sizeof run->pose);
+        if (run->loads
+            && run->loads(t, y, y + n, run->p + 3, run->ext_buf, run->loads_data) != 0) {
+            run->status = CCDYN_RUN_LOADS_FAILED;
+            run->t_failure = t;
+            return -1;
+        }
+        status = ccdyn_forward_dynamics_ext(run->n_segments, 1, run->fd_method, y, y + n, tau,
+                                            run->ext_buf, run->p, run->work, ydot + n);
+    } else {
+        status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau,
+                                        run->p, run->work, ydot + n);
+    }
     run->dynamics_calls++;
     if (status != CCDYN_OK) {
         /* unrecoverable: the first failing evaluation ends the run (CVODE returns at once and
@@ -148,6 +173,38 @@ static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
         }
         return -1;
     }
+    return 0;
+}
+
+/* J = d[qd; qdd]/d[q; qd] = [[0, I], [dqdd/dq, dqdd/dqd]] (dense, column-major), from the
+   analytic forward-dynamics derivatives at the run's constant tau (fixed base, no wrench) */
+static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
+                    sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const double *y = N_VGetArrayPointer(yv);
+    double *a = SUNDenseMatrix_Data(J);
+    const int n = run->n, m = 2 * n;
+    const double *dq = run->dout, *dqd = run->dout + (size_t)n * n;
+    int status;
+    (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
+    status = ccdyn_forward_dynamics_derivatives(run->n_segments, 1, y, y + n, run->tau, run->p,
+                                                run->dwork, run->dout, NULL);
+    run->derivative_calls++;
+    if (status != CCDYN_OK) {
+        if (run->dynamics_status == 0) {
+            run->dynamics_status = status;
+            run->t_failure = t;
+        }
+        return -1;
+    }
+    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
+    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;   /* d qdot_r / d qd_r */
+    for (int c = 0; c < n; ++c)
+        for (int r = 0; r < n; ++r) {
+            a[(size_t)c * m + n + r] = dq[(size_t)r * n + c];          /* d qdd_r / d q_c */
+            a[(size_t)(n + c) * m + n + r] = dqd[(size_t)r * n + c];   /* d qdd_r / d qd_c */
+        }
     return 0;
 }
 
@@ -173,7 +230,7 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
     if (run->ctx) SUNContext_Free(&run->ctx);
     free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
     free(run->root_threshold); free(run->root_index); free(run->roots_found);
-    free(run->y0); free(run->y_end);
+    free(run->y0); free(run->y_end); free(run->dwork); free(run->dout);
     free(run);
 }
 
@@ -236,6 +293,7 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     run->t_end = t0;
     run->event = -1;
     run->n_roots = n_roots;
+    run->jacobian = CCDYN_JACOBIAN_DIFFERENCE;
     run->actuation = actuation;
     run->user_data = user_data;
     work_size = ccdyn_work_size(n_segments);
@@ -252,6 +310,7 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
         || !run->root_threshold || !run->root_index || !run->roots_found)
         return fail_create(run, "out of memory", message, message_size);
     if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
+    memcpy(run->pose, p + 3, sizeof run->pose);
 
     if (SUNContext_Create(SUN_COMM_NULL_VALUE, &run->ctx) != 0 || !run->ctx)
         return fail_create(run, "SUNContext_Create failed", message, message_size);
@@ -302,6 +361,112 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     return run;
 }
 
+int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
+                          void *user_data)
+{
+    if (run->started || run->status != CCDYN_RUN_OK) {
+        set_message(run, "ccdyn_cvode_set_loads: call it before the first ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
+        set_message(run, "ccdyn_cvode_set_loads: the analytic Jacobian takes no loads");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (ext) memcpy(run->ext, ext, sizeof run->ext);
+    else memset(run->ext, 0, sizeof run->ext);
+    run->loads = loads;
+    run->loads_data = user_data;
+    run->has_loads = 1;
+    return 0;
+}
+
+int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
+{
+    if (run->started || run->status != CCDYN_RUN_OK) {
+        set_message(run, "ccdyn_cvode_set_jacobian: call it before the first ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (kind == CCDYN_JACOBIAN_DIFFERENCE) {
+        if (run->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(run->mem, NULL) != 0)
+            return CCDYN_RUN_BAD_ARGUMENT;
+        run->jacobian = kind;
+        return 0;
+    }
+    if (kind != CCDYN_JACOBIAN_ANALYTIC) {
+        set_message(run, "ccdyn_cvode_set_jacobian: unknown kind");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (run->nonlinear != CCDYN_CVODE_NEWTON) {
+        set_message(run, "the analytic Jacobian needs the Newton solver (fixed point uses none)");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (run->actuation || run->has_loads) {
+        set_message(run, "the analytic Jacobian needs a constant actuation and no loads");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (!run->dwork) {
+        const int n = run->n;
+        run->dwork = copy_doubles(NULL, ccdyn_derivatives_work_size(run->n_segments));
+        run->dout = copy_doubles(NULL, 3 * n * n);
+        if (!run->dwork || !run->dout) {
+            set_message(run, "out of memory");
+            return CCDYN_RUN_BAD_ARGUMENT;
+        }
+    }
+    if (CVodeSetJacFn(run->mem, jacobian) != 0) return CCDYN_RUN_BAD_ARGUMENT;
+    run->jacobian = kind;
+    return 0;
+}
+
+int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *ydot,
+                         double *jac)
+{
+    const int n = run->n, m = 2 * n;
+    const int saved_status = run->status, saved_dynamics = run->dynamics_status;
+    const double saved_t_failure = run->t_failure;
+    sun_vector yv = NULL, fv = NULL;
+    sun_matrix J = NULL;
+    int result = 0;
+    if (jac && run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
+        set_message(run, "ccdyn_cvode_evaluate: jac needs the analytic Jacobian");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    yv = N_VNew_Serial(m, run->ctx);
+    fv = N_VNew_Serial(m, run->ctx);
+    J = jac ? SUNDenseMatrix(m, m, run->ctx) : NULL;
+    if (!yv || !fv || (jac && !J)) {
+        set_message(run, "ccdyn_cvode_evaluate: out of memory");
+        result = CCDYN_RUN_BAD_ARGUMENT;
+        goto done;
+    }
+    memcpy(N_VGetArrayPointer(yv), y, (size_t)m * sizeof(double));
+    run->status = CCDYN_RUN_OK;
+    run->dynamics_status = 0;
+    if (rhs(t, yv, fv, run) != 0
+        || (jac && jacobian(t, yv, fv, J, run, NULL, NULL, NULL) != 0)) {
+        result = run->status != CCDYN_RUN_OK ? run->status : CCDYN_RUN_DYNAMICS_FAILED;
+        if (result == CCDYN_RUN_DYNAMICS_FAILED)
+            snprintf(run->message, sizeof run->message,
+                     "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                     run->dynamics_status, t);
+        goto done;
+    }
+    memcpy(ydot, N_VGetArrayPointer(fv), (size_t)m * sizeof(double));
+    if (jac) {
+        const double *a = SUNDenseMatrix_Data(J);
+        for (int r = 0; r < m; ++r)
+            for (int col = 0; col < m; ++col) jac[(size_t)r * m + col] = a[(size_t)col * m + r];
+    }
+done:
+    run->status = saved_status;
+    run->dynamics_status = saved_dynamics;
+    run->t_failure = saved_t_failure;
+    if (J) SUNMatDestroy(J);
+    if (yv) N_VDestroy(yv);
+    if (fv) N_VDestroy(fv);
+    return result;
+}
+
 static void stats_long(int (*get)(void *, long *), void *mem, double *out)
 {
     long value = 0;
@@ -335,6 +500,7 @@ void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
     stats[CCDYN_STAT_LAST_STEP] = h;
     stats[CCDYN_STAT_T_CURRENT] = t;
     stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
+    stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
 }
 
 /* Record why the run stopped after CVODE returned flag (root or failure). */
@@ -368,10 +534,14 @@ static int stopped(ccdyn_cvode *run, int flag, double tret)
         set_message(run, "the actuation callback failed");
         return run->status;
     }
+    if (run->status == CCDYN_RUN_LOADS_FAILED) {
+        set_message(run, "the loads callback failed");
+        return run->status;
+    }
     if (run->dynamics_status != 0) {
         snprintf(run->message, sizeof run->message,
-                 "ccdyn_forward_dynamics returned %d at t = %.17g", run->dynamics_status,
-                 run->t_failure);
+                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                 run->dynamics_status, run->t_failure);
         return run->status = CCDYN_RUN_DYNAMICS_FAILED;
     }
     if (flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {

@@ -10,6 +10,11 @@
  * scratch: handles are independent, so threads may run one handle each concurrently.
  * The chunking does not change the result (output times never change CVODE's steps).
  *
+ * Options set after ccdyn_cvode_create and before the first ccdyn_cvode_advance:
+ * ccdyn_cvode_set_loads (a tip wrench and a moving base: ccdyn_forward_dynamics_ext, the base
+ * pose updated per evaluation) and ccdyn_cvode_set_jacobian (the analytic Jacobian of the
+ * right-hand side from ccdyn_forward_dynamics_derivatives instead of difference quotients).
+ *
  * Flat ABI (ints, doubles, pointers to double arrays), friendly to cffi.
  */
 #ifndef CCDYN_CVODE_H
@@ -30,6 +35,14 @@
 #define CCDYN_RUN_SOLVER_FAILED (-2)   /* CVODE failed (too much work, error test, ...) */
 #define CCDYN_RUN_ACTUATION_FAILED (-3) /* the actuation callback returned nonzero */
 #define CCDYN_RUN_BAD_ARGUMENT (-4)    /* bad arguments, setup failure, out of memory */
+#define CCDYN_RUN_LOADS_FAILED (-5)    /* the loads callback returned nonzero */
+
+/* the Jacobian of the right-hand side for Newton's method (ccdyn_cvode_set_jacobian) */
+#define CCDYN_JACOBIAN_DIFFERENCE 0  /* CVODE's dense difference quotients (2n rhs per Jacobian) */
+#define CCDYN_JACOBIAN_ANALYTIC 1    /* [[0, I], [dqdd/dq, dqdd/dqd]], ccdyn_derivatives.h */
+
+/* the base pose in the loads callback: R_base (row-major 3x3) then p_base, as p[3..14] */
+#define CCDYN_POSE_SIZE 12
 
 /* entries of ccdyn_cvode_stats (doubles) */
 #define CCDYN_STAT_STEPS 0           /* accepted steps */
@@ -45,13 +58,24 @@
 #define CCDYN_STAT_LAST_STEP 10      /* size of the last step (s) */
 #define CCDYN_STAT_T_CURRENT 11      /* time the integrator reached (s) */
 #define CCDYN_STAT_DYNAMICS_CALLS 12 /* ccdyn_forward_dynamics calls (all of the above) */
-#define CCDYN_STAT_COUNT 13
+#define CCDYN_STAT_DERIVATIVE_CALLS 13 /* ccdyn_forward_dynamics_derivatives calls (analytic) */
+#define CCDYN_STAT_COUNT 14
 
 typedef struct ccdyn_cvode ccdyn_cvode;
 
 /* tau(t, q, qd): write n actuator forces to tau; return 0, or nonzero to stop the run */
 typedef int (*ccdyn_actuation_fn)(double t, const double *q, const double *qd, double *tau,
                                   void *user_data);
+
+/*
+ * loads(t, q, qd, pose, ext): the base pose (CCDYN_POSE_SIZE: R_base row-major, p_base, world
+ * frame) and ext (CCDYN_EXT_SIZE, ccdyn.h: base angular velocity, angular acceleration, linear
+ * acceleration, tip force, tip moment, world frame) at this evaluation. Both arrive filled
+ * with the run's constant values (the pose of p, the constant ext of ccdyn_cvode_set_loads);
+ * the callback overwrites what it changes. Return 0, or nonzero to stop the run.
+ */
+typedef int (*ccdyn_loads_fn)(double t, const double *q, const double *qd, double *pose,
+                              double *ext, void *user_data);
 
 /*
  * A new run, or NULL (then message, message_size > 0, says why).
@@ -75,6 +99,39 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
                                 const double *root_threshold, double t0, const double *y0,
                                 double t_stop, const double *tau, ccdyn_actuation_fn actuation,
                                 void *user_data, char *message, int message_size);
+
+/*
+ * External loads and a moving base for this run (before its first ccdyn_cvode_advance): the
+ * right-hand side becomes ccdyn_forward_dynamics_ext with ext = the constant ext
+ * (CCDYN_EXT_SIZE doubles, copied; NULL: zeros), and, when loads is not NULL, the pose and ext
+ * that loads(t, q, qd, pose, ext, user_data) writes at each evaluation (the pose goes into the
+ * run's copy of p[3..14], so gravity in the base frame follows a rotating base). Returns 0,
+ * or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
+ */
+int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
+                          void *user_data);
+
+/*
+ * The Jacobian Newton's method uses (before the first ccdyn_cvode_advance):
+ * CCDYN_JACOBIAN_DIFFERENCE (the default) or CCDYN_JACOBIAN_ANALYTIC, J = [[0, I],
+ * [dqdd/dq, dqdd/dqd]] from ccdyn_forward_dynamics_derivatives at the run's constant tau.
+ * The analytic Jacobian needs the Newton solver, a constant actuation (no actuation
+ * callback: dtau/dq is unknown) and no loads (the derivatives are of the fixed-base,
+ * wrench-free dynamics). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
+ */
+int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind);
+
+/*
+ * The run's right-hand side at (t, y): ydot (2n) = [qd, qdd] (with its actuation and loads),
+ * and, when jac is not NULL, the Jacobian Newton's method would use there, row-major
+ * 2n x 2n (jac[r * 2n + c] = d ydot_r / d y_c), computed by the very functions CVODE calls;
+ * jac needs the analytic Jacobian (ccdyn_cvode_set_jacobian). For checks: it does not touch
+ * the integration (but counts in the statistics). Returns 0, CCDYN_RUN_DYNAMICS_FAILED (the
+ * dynamics failed; ccdyn_cvode_message says how), CCDYN_RUN_ACTUATION_FAILED,
+ * CCDYN_RUN_LOADS_FAILED or CCDYN_RUN_BAD_ARGUMENT.
+ */
+int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *ydot,
+                         double *jac);
 
 /*
  * Integrate up to t_target, writing the state at each of the n_out increasing output times
