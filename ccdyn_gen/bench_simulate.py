@@ -9,6 +9,12 @@ throughput of the compiled loop, robot-seconds per wall second, for B perturbed 
 (curvatures +-5 %, bending planes +-0.05 rad), with the process CPU time (CPU / wall is the
 number of cores the threads kept busy) and a check that the batch results equal the single
 runs.
+
+``python -m ccdyn_gen.bench_simulate --jacobian``: the analytic Jacobian of the right-hand
+side against difference quotients, side by side per case and solver (CVODE Adams and BDF;
+solve_ivp Radau, BDF, LSODA on the C backend; Radau on the NumPy backend): wall time (median),
+steps, forward-dynamics evaluations, Jacobian evaluations and the error of q against a CVODE
+rtol 1e-12 reference.
 """
 import os
 import sys
@@ -122,6 +128,66 @@ def batch_table(batch_sizes=(1, 16, 256), duration=2.0, threads=None, check=4, s
     return rows
 
 
+#: (label, backend, simulate options) of the Jacobian comparison.
+JACOBIAN_SOLVERS = (
+    ("CVODE Adams rtol 1e-6", "c", dict(integrator="cvode", method="adams")),
+    ("CVODE BDF rtol 1e-6", "c", dict(integrator="cvode", method="bdf")),
+    ("solve_ivp LSODA rtol 1e-6", "c", dict(integrator="solve_ivp", method="LSODA",
+                                             rtol=1e-6, atol=1e-8)),
+    ("solve_ivp BDF rtol 1e-6", "c", dict(integrator="solve_ivp", method="BDF", rtol=1e-6,
+                                           atol=1e-8)),
+    ("solve_ivp Radau rtol 1e-6", "c", dict(integrator="solve_ivp", method="Radau",
+                                             rtol=1e-6, atol=1e-8)),
+)
+#: The NumPy backend's default (Radau rtol 1e-4): slow (~10 ms per step), so not in the
+#: default table; jacobian_table(solvers=JACOBIAN_SOLVERS + (NUMPY_RADAU,), duration=0.1).
+NUMPY_RADAU = ("NumPy backend, solve_ivp Radau rtol 1e-4", "numpy",
+               dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6))
+
+
+def jacobian_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=1,
+                   solvers=JACOBIAN_SOLVERS, file=sys.stdout):
+    """Analytic Jacobian vs difference quotients, per case and solver; a list of dicts."""
+    rows = []
+    print("| case | solver | Jacobian | wall (ms, median) | steps | dynamics evals | "
+          "Jacobian evals | max rel. error of q vs CVODE 1e-12 | wall analytic / difference "
+          "(median of pairs) |", file=file)
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |", file=file)
+    t_eval = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+    for case in cases:
+        robot, q0, qd0, tau = paper_case(case)
+        ref = _reference(robot, q0, qd0, tau, duration, t_eval, "cvode")
+        for label, backend, options in solvers:
+            robot, q0, qd0, tau = paper_case(case, backend=backend)
+            # the two Jacobians run alternately, so that both see the same load of a shared
+            # machine; the ratio is the median of the per-pair ratios
+            n_runs = repeat if options["integrator"] == "cvode" else repeat_ivp
+            runs = {"difference": [], "analytic": []}
+            for _ in range(n_runs):
+                for jacobian in runs:
+                    runs[jacobian].append(simulate(robot, q0, qd0, duration, actuation=tau,
+                                                   t_eval=t_eval, progress=False,
+                                                   jacobian=jacobian, **options))
+            ratio = float(np.median([a.wall_time / d.wall_time for a, d in
+                                     zip(runs["analytic"], runs["difference"])]))
+            for jacobian, trajs in runs.items():
+                traj, wall = trajs[-1], float(np.median([r.wall_time for r in trajs]))
+                err = (relative_error(traj.t, traj.q, ref.t, ref.q, robot.coordinates)
+                       if traj.status == 0 else np.nan)
+                stats = traj.stats
+                jac_evals = stats.get("jacobian_evaluations", stats.get("njev", 0))
+                row = dict(case=case, solver=label, jacobian=traj.solver.get("jacobian"),
+                           wall=wall, steps=traj.n_steps, dynamics=traj.n_rhs,
+                           jacobian_evaluations=int(jac_evals), error=err, status=traj.status,
+                           ratio=ratio if jacobian == "analytic" else None, runs=n_runs)
+                rows.append(row)
+                shown = f"{ratio:.2f}" if jacobian == "analytic" else ""
+                print(f"| {case} | {label} | {row['jacobian']} | {1e3 * wall:.1f} | "
+                      f"{row['steps']} | {row['dynamics']} | {row['jacobian_evaluations']} | "
+                      f"{err:.2g} | {shown} |", file=file, flush=True)
+    return rows
+
+
 def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, reference="dop853",
          batch_sizes=(1, 16, 256), threads=None, quick=False, file=sys.stdout):
     """Print both tables (markdown); quick=True: 0.1 s, one repeat, small batches (a smoke
@@ -141,4 +207,13 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv[1:])
+    if "--jacobian" in sys.argv[1:]:
+        quick = "--quick" in sys.argv[1:]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            print(f"Analytic Jacobian vs difference quotients, the paper's cases, "
+                  f"{0.1 if quick else 2.0:g} s, one run of `python -m ccdyn_gen.bench_simulate "
+                  f"--jacobian` ({os.cpu_count()} CPUs):\n")
+            jacobian_table(duration=0.1 if quick else 2.0, repeat=1 if quick else 5)
+    else:
+        main(quick="--quick" in sys.argv[1:])
