@@ -84,7 +84,9 @@ DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
 #: The Jacobian Newton's method uses where the analytic one applies (constant actuation, no
 #: tip wrench or moving base; elsewhere always "difference"), chosen by measurement
-#: (docs/simulation.md, python -m ccdyn_gen.bench_simulate --jacobian).
+#: (docs/simulation.md, python -m ccdyn_gen.bench_simulate --jacobian): on the paper's 2 s
+#: cases it takes 0.84-1.00x the wall time of difference quotients (Adams; BDF 0.89-0.92x),
+#: 12-20 % fewer forward-dynamics evaluations, and keeps a planar motion planar.
 DEFAULT_JACOBIAN = "analytic"
 #: Fixed chunk count: each run is integrated in this many equal spans of time (for progress
 #: and so that the GIL is free between calls); fixed, so the result never depends on it.

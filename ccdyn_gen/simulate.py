@@ -35,9 +35,9 @@ import numpy as np
 
 from . import integrator as _cvode
 from . import ivp as _ivp
-from .loads import Loads
 from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa: F401
 from .description import robot_description, robot_from_description  # noqa: F401
+from .loads import Loads
 from .progress import Progress as _Progress
 from .robot import IllConditionedWarning, MASS_CONDITION_WARNING
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -46,7 +46,8 @@ from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F4
 # ---- solver defaults ---------------------------------------------------------------------
 #: The default integrator per backend, chosen by measurement (docs/simulation.md,
 #: ccdyn_gen.bench_simulate). C backend: the compiled CVODE loop, Adams (variable order) with
-#: Newton iteration and a dense difference-quotient Jacobian, rtol 1e-6, atol 1e-8: within
+#: Newton iteration and a dense Jacobian (analytic where exact: integrator.DEFAULT_JACOBIAN;
+#: measured with difference quotients), rtol 1e-6, atol 1e-8: within
 #: 3e-6 of a CVODE rtol 1e-12 reference on all three paper cases (metric of
 #: :func:`relative_error`), the fastest of Adams/BDF x Newton/fixed-point at that accuracy
 #: (fixed point fails on the stiff axial modes; BDF takes 1.1-2.3x the steps). NumPy
@@ -80,9 +81,12 @@ DEFAULT_OUTPUT_STEP = 1e-3
 DEFAULT_CHART = "bending"
 #: solve_ivp methods that take a Jacobian (jac=), and the one they use by default where the
 #: analytic Jacobian is exact (constant actuation, no tip wrench or moving base), chosen by
-#: measurement (docs/simulation.md; python -m ccdyn_gen.bench_simulate --jacobian).
+#: measurement (docs/simulation.md; python -m ccdyn_gen.bench_simulate --jacobian): solve_ivp
+#: reuses a Jacobian over tens to hundreds of steps, so the analytic one saved no measurable
+#: wall time there (0.92-1.07x on the C backend, 1.00-1.19x on the NumPy backend): its own
+#: finite differences stay the default; jacobian="analytic" asks for the analytic one.
 JACOBIAN_METHODS = ("Radau", "BDF", "LSODA")
-SOLVE_IVP_DEFAULT_JACOBIAN = "analytic"
+SOLVE_IVP_DEFAULT_JACOBIAN = "difference"
 
 
 class SimulationStopped(RuntimeWarning):

@@ -22,9 +22,9 @@ from ccdyn_gen.trajectory import Trajectory, relative_error
 
 @pytest.fixture(scope="module", autouse=True)
 def loaded():
-    ok, why = cvode.available()
-    if not ok:
-        pytest.skip(f"compiled loop unavailable: {why}")
+    # no skip: scikit-sundae is a pinned dependency, and a link failure of the new SUNDIALS
+    # prototypes (CVodeSetJacFn, SUNDenseMatrix_Data) must fail here, not hide
+    return cvode.load_integrator()
 
 
 TIGHT = dict(rtol=1e-9, atol=1e-11)
@@ -284,7 +284,7 @@ def test_solve_ivp_gets_the_analytic_jacobian(monkeypatch, method):
     monkeypatch.setattr(ivp, "solve", spy)
     robot, q0, qd0, tau = paper_case("out-of-plane")
     traj = simulate(robot, q0, qd0, 0.01, actuation=tau, progress=False,
-                    integrator="solve_ivp", method=method)
+                    integrator="solve_ivp", method=method, jacobian="analytic")
     assert traj.solver["jacobian"] == "analytic" and seen["jac"] is not None
     run_robot, n = seen["robot"], robot.n_dof
     assert run_robot.coordinates == "bending"
@@ -334,6 +334,9 @@ def test_jacobian_defaults_and_errors():
         "jacobian") is None
     assert "jacobian" not in run(actuation=tau, integrator="solve_ivp",
                                  method="RK45").solver
+    from ccdyn_gen.simulate import SOLVE_IVP_DEFAULT_JACOBIAN
+    assert run(actuation=tau, integrator="solve_ivp").solver["jacobian"] == \
+        SOLVE_IVP_DEFAULT_JACOBIAN
     with pytest.raises(ValueError, match="jacobian must be one of"):
         run(actuation=tau, jacobian="exact")
     with pytest.raises(ValueError, match="needs a constant actuation and no tip_wrench"):
