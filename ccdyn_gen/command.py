@@ -92,7 +92,8 @@ def summary(traj, robot, tau_act, written=()):
              f"mass model:    {robot.mass_model}",
              f"solver:        {solver.get('method')} rtol={_tolerance(solver.get('rtol'))} "
              f"atol={_tolerance(solver.get('atol'))} ({integrator}"
-             + (f", SUNDIALS {solver['sundials']}" if solver.get("sundials") else "") + ")",
+             + (f", SUNDIALS {solver['sundials']}" if solver.get("sundials") else "")
+             + (f", {solver['jacobian']} Jacobian" if solver.get("jacobian") else "") + ")",
              f"simulated:     {t_end:.4g} s of {traj.duration:g} s requested; "
              f"status {traj.status}: {traj.message}",
              f"wall time:     {traj.wall_time:.3f} s  ({traj.n_rhs} rhs evaluations, "

@@ -364,3 +364,20 @@ def test_analytic_jacobian_at_the_edge_of_the_valid_region():
     assert res.status == -1 and res.run_status == cvode.RUN_DYNAMICS_FAILED
     assert "dynamics failed" in res.message and 0.009 < res.t[-1] < 0.0105
     assert np.isfinite(res.q).all() and (res.q[:, 0::3] > 0).all()
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_at_base_pose_is_the_robot_built_at_that_pose(backend):
+    robot, q0, qd0, tau = _robot(backend=backend)
+    R, p = _rot([0.0, 1.0, 1.0], 0.7), np.array([1.0, 2.0, -0.5])
+    moved, built = robot.at_base_pose(R, p), robot.with_options(base_rotation=R, base_position=p)
+    np.testing.assert_array_equal(moved.params, built.params)
+    assert not moved.params.flags.writeable and robot.params[3:12].tolist() == R0.ravel().tolist()
+    qd = np.full(robot.n_dof, 0.1)
+    np.testing.assert_array_equal(moved.forward_dynamics(q0, qd, tau),
+                                  built.forward_dynamics(q0, qd, tau))
+    np.testing.assert_array_equal(moved.backbone(q0), built.backbone(q0))
+    with pytest.raises(ValueError, match="base_rotation must be a rotation matrix"):
+        robot.at_base_pose(2 * R, p)
+    with pytest.raises(ValueError, match=r"base_position must have shape \(3,\)"):
+        robot.at_base_pose(R, p[:2])
