@@ -170,8 +170,8 @@ class _Plan:
             coordinates=self.chart)
         self.events = _cvode.edge_events(self.run_robot, self.chart, theta_min, r_min,
                                          LENGTH_MARGIN)
-        # loads, checked once; a callable wrench sees the robot's own chart
-        self.loads = Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
+        # loads, checked once (a batch's per-state loads: make_loads per state)
+        self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
         if jacobian is not None and jacobian not in _cvode.JACOBIANS:
             raise ValueError(f"jacobian must be one of {sorted(_cvode.JACOBIANS)} or None "
                              f"(default), got {jacobian!r}")
@@ -246,11 +246,16 @@ class _Plan:
             return actuation(t, q, qd)
         return in_own_chart
 
-    def run(self, q0, qd0, actuation, bar=None):
+    def make_loads(self, tip_wrench, base_motion):
+        """Checked Loads of one run, in the run chart (a callable wrench sees the robot's own
+        chart, like a callable actuation)."""
+        return Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
+
+    def run(self, q0, qd0, actuation, bar=None, loads=None):
         """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
-        integration chart."""
+        integration chart. loads: this run's (default: the plan's)."""
         y0 = self._to_run_chart(q0, qd0)
-        loads = self.loads
+        loads = self.loads if loads is None else loads
         if self.integrator == "cvode":
             options = dict(self.solver_options)
             on_chunk = bar.update if bar is not None and bar.enabled else None
@@ -262,7 +267,7 @@ class _Plan:
                                     base_motion=loads.base_motion, jacobian=self.jacobian,
                                     **options)
         tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
-        jacobian, jac = self.ivp_jacobian(actuation, tau_fn)
+        jacobian, jac = self.ivp_jacobian(actuation, tau_fn, loads)
         result = _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
                             self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
                             dynamics_method=self.dynamics_method, events=self.events, bar=bar,
@@ -270,7 +275,7 @@ class _Plan:
         result.jacobian = jacobian
         return result
 
-    def ivp_jacobian(self, actuation, tau_fn):
+    def ivp_jacobian(self, actuation, tau_fn, loads):
         """(name, jac) for solve_ivp: the analytic Jacobian [[0, I], [dqdd/dq, dqdd/dqd]]
         (robot.linearize at the constant tau_act) where it is exact and the method takes one,
         else solve_ivp's own finite differences (jac None)."""
@@ -279,7 +284,7 @@ class _Plan:
         option = self.jacobian
         if "jac" in self.solver_options:
             return "user", None
-        name = _cvode.choose_jacobian(option, actuation, self.loads)
+        name = _cvode.choose_jacobian(option, actuation, loads)
         if option is None:
             name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
         if name != "analytic":
@@ -291,7 +296,8 @@ class _Plan:
             return robot.linearize(y[:n], y[n:], tau)[0]
         return "analytic", jac
 
-    def solver_info(self):
+    def solver_info(self, loads=None):
+        loads = self.loads if loads is None else loads
         if self.integrator == "cvode":
             info = dict(integrator="cvode", method=self.method,
                         nonlinear=self.solver_options.get("nonlinear",
@@ -299,8 +305,8 @@ class _Plan:
                         rtol=self.rtol, atol=_scalar(self.atol),
                         dynamics_method=self.dynamics_method,
                         sundials=self.cvode.sundials_version)
-            if self.loads.any:
-                info["loads"] = _loads_info(self.loads)
+            if loads.any:
+                info["loads"] = _loads_info(loads)
             info.update({k: v for k, v in self.solver_options.items()
                          if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
         else:
@@ -315,19 +321,20 @@ class _Plan:
                         dynamics_method=self.dynamics_method,
                         **{k: v for k, v in options.items()
                            if isinstance(v, (int, float, str, bool))})
-            if self.loads.any:
-                info["loads"] = _loads_info(self.loads)
+            if loads.any:
+                info["loads"] = _loads_info(loads)
         if self.chart != getattr(self.robot, "coordinates", "paper"):
             info["chart"] = self.chart
         return info
 
-    def trajectory(self, result, actuation):
+    def trajectory(self, result, actuation, loads=None):
         """The Trajectory of one run (in the robot's own chart), and its notes."""
+        loads = self.loads if loads is None else loads
         robot, n = self.robot, self.n
         t, q, qd = result.t, result.q, result.qd
         notes = list(result.notes)
         energy_robot = self.run_robot
-        poses = self.loads.poses(t)   # a moving base: its pose at each sample (else None)
+        poses = loads.poses(t)   # a moving base: its pose at each sample (else None)
         if len(t) and poses is None:
             kinetic, potential = energy_robot.energy(q, qd)
         elif len(t):   # V at each sample's base pose (T is relative to the base frame)
@@ -354,7 +361,7 @@ class _Plan:
             stats = dict(result.stats)
             n_rhs, n_calls, n_steps = (stats.pop("dynamics_calls"), stats.pop("rhs_calls"),
                                        stats["steps"])
-        solver = self.solver_info()
+        solver = self.solver_info(loads)
         if result.jacobian is not None:
             solver["jacobian"] = result.jacobian
         return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
@@ -455,7 +462,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       it) and the Trajectory records it per sample (traj.base_rotation (K, 3, 3),
       traj.base_position (K, 3); robot.at_base_pose(R, p).backbone(q) draws a sample).
       Conventions: ccdyn_gen/loads.py. Both integrators take both (the compiled loop calls
-      a callable through a cffi callback at every rhs evaluation); a batch shares them.
+      a callable through a cffi callback at every rhs evaluation). In a batch a callable or
+      a (6,) / (9,) constant is shared, a (B, 6) / (B, 9) array gives one per state.
     jacobian: the Jacobian of the right-hand side for Newton's method (cvode) and the
       implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
@@ -479,9 +487,12 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                  tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian)
     q0_arr = np.asarray(q0, dtype=float)
     if q0_arr.ndim == 2:
-        return _simulate_batch(plan, q0_arr, qd0, actuation, threads)
+        return _simulate_batch(plan, q0_arr, qd0, actuation, threads, tip_wrench, base_motion)
     q0, qd0 = plan.check_state(q0, qd0)
     _actuation_function(actuation, plan.n)  # checks a constant actuation
+    if any(a is not b for a, b in zip(_batch_free(tip_wrench, base_motion),
+                                      (tip_wrench, base_motion))):
+        plan.make_loads(tip_wrench, base_motion)   # per-state loads, one state: raises
     bar = _Progress(plan.progress, plan.duration)
     result = plan.run(q0, qd0, actuation, bar)
     bar.close(float(result.t[-1]) if len(result.t) else 0.0,
@@ -533,7 +544,32 @@ def _per_arc(robot, actuation):
     return robot._actuation(actuation)
 
 
-def _simulate_batch(plan, q0s, qd0s, actuation, threads):
+def _batch_free(tip_wrench, base_motion):
+    """The loads shared by a batch: per-state (B, 6) / (B, 9) arrays become None here (each
+    run gets its own, _simulate_batch)."""
+    def shared(value):
+        return None if value is not None and not callable(value) and np.ndim(value) == 2 \
+            else value
+    return shared(tip_wrench), shared(base_motion)
+
+
+def _per_state_loads(plan, B, tip_wrench, base_motion):
+    """One Loads per state of a batch of B: tip_wrench (6,) or (B, 6), base_motion (9,) or
+    (B, 9) (callables are shared)."""
+    values = []
+    for name, value, size in (("tip_wrench", tip_wrench, 6), ("base_motion", base_motion, 9)):
+        if value is None or callable(value) or np.ndim(value) != 2:
+            values.append([value] * B)
+            continue
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (B, size):
+            raise ValueError(f"{name} must have shape ({size},) or ({B}, {size}) for a batch of "
+                             f"{B} states, or be a callable; got shape {arr.shape}")
+        values.append(list(arr))
+    return [plan.make_loads(w, b) for w, b in zip(*values)]
+
+
+def _simulate_batch(plan, q0s, qd0s, actuation, threads, tip_wrench=None, base_motion=None):
     n = plan.n
     if q0s.shape[1] != n or not q0s.shape[0]:
         raise ValueError(f"a batch of initial states must have shape (B, {n}), got "
@@ -556,6 +592,7 @@ def _simulate_batch(plan, q0s, qd0s, actuation, threads):
             raise ValueError("actuation must be finite")
         actuations = list(np.broadcast_to(tau, (B, n)))
     states = [plan.check_state(q0s[b], qd0s[b], where=f"[{b}]") for b in range(B)]
+    loads = _per_state_loads(plan, B, tip_wrench, base_motion)
     bar = _Progress(plan.progress, plan.duration)
     if plan.integrator == "cvode":
         import os
@@ -564,7 +601,7 @@ def _simulate_batch(plan, q0s, qd0s, actuation, threads):
         done = [0, 0]
 
         def one(b):
-            result = plan.run(states[b][0], states[b][1], actuations[b])
+            result = plan.run(states[b][0], states[b][1], actuations[b], loads=loads[b])
             done[0] += 1
             done[1] += result.stats.get("dynamics_calls", 0)
             bar.update_batch(done[0], B, done[1])
@@ -578,10 +615,11 @@ def _simulate_batch(plan, q0s, qd0s, actuation, threads):
     else:
         results = []
         for b in range(B):
-            results.append(plan.run(states[b][0], states[b][1], actuations[b]))
+            results.append(plan.run(states[b][0], states[b][1], actuations[b],
+                                    loads=loads[b]))
             bar.update_batch(b + 1, B, sum(r.stats.get("dynamics_calls", 0) for r in results))
     bar.close()
-    trajectories = [plan.trajectory(r, a) for r, a in zip(results, actuations)]
+    trajectories = [plan.trajectory(r, a, ld) for r, a, ld in zip(results, actuations, loads)]
     stopped = [k for k, tr in enumerate(trajectories) if tr.status != 0]
     if stopped:
         warnings.warn(f"{len(stopped)} of {B} runs stopped early (the first, state {stopped[0]}: "

@@ -381,3 +381,26 @@ def test_at_base_pose_is_the_robot_built_at_that_pose(backend):
         robot.at_base_pose(2 * R, p)
     with pytest.raises(ValueError, match=r"base_position must have shape \(3,\)"):
         robot.at_base_pose(R, p[:2])
+
+
+@pytest.mark.parametrize("integrator", ["cvode", "solve_ivp"])
+def test_per_state_loads_in_a_batch(integrator):
+    """tip_wrench (B, 6) and base_motion (B, 9): each state its own, equal to its single run."""
+    robot, q0, qd0, tau = _robot()
+    q0s = np.stack([q0, robot.state_from_curvature([0.12, 0.14], [-1.5, -1.6])])
+    wrenches = np.stack([WRENCH, -2 * WRENCH])
+    rates = np.stack([np.r_[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0], np.zeros(9)])
+    extra = dict(method="LSODA") if integrator == "solve_ivp" else {}
+    kw = dict(actuation=tau, progress=False, integrator=integrator, **extra)
+    batch = simulate(robot, q0s, None, 0.02, tip_wrench=wrenches, base_motion=rates, **kw)
+    for b in range(2):
+        single = simulate(robot, q0s[b], None, 0.02, tip_wrench=wrenches[b],
+                          base_motion=rates[b], **kw)
+        np.testing.assert_array_equal(batch[b].q, single.q)
+        assert batch[b].solver["loads"]["tip_wrench"] == wrenches[b].tolist()
+    assert np.abs(batch[0].q[-1] - simulate(robot, q0s[0], None, 0.02, tip_wrench=wrenches[1],
+                                            base_motion=rates[1], **kw).q[-1]).max() > 1e-6
+    with pytest.raises(ValueError, match=r"tip_wrench must have shape \(6,\) or \(2, 6\)"):
+        simulate(robot, q0s, None, 0.02, tip_wrench=np.zeros((3, 6)), **kw)
+    with pytest.raises(ValueError, match=r"tip_wrench must have shape \(6,\)"):
+        simulate(robot, q0, None, 0.02, tip_wrench=wrenches, **kw)
