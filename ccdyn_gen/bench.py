@@ -53,7 +53,7 @@ def _median_us(fn, calls, repeats=15):
     return float(np.median(times))
 
 
-def c_from_c(segments, calls, repeats=15):
+def c_from_c(segments, calls, repeats=15, kappa=None):
     """{N: {function: us}} (paper chart) and {(N, chart): {function: us}} from the C harness,
     or None if no compiler."""
     cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
@@ -73,7 +73,8 @@ def c_from_c(segments, calls, repeats=15):
         out = {}
         for N in segments:
             for chart in (0, 1):
-                run = subprocess.run([str(exe), str(N), str(calls * 5), str(repeats), str(chart)],
+                args = [str(exe), str(N), str(calls * 5), str(repeats), str(chart)]
+                run = subprocess.run(args + ([repr(kappa)] if kappa else []),
                                      capture_output=True, text=True, check=True)
                 out[(N, chart)] = {name: float(us) for name, us in
                                    (line.split() for line in run.stdout.splitlines())}
@@ -82,8 +83,13 @@ def c_from_c(segments, calls, repeats=15):
         return out
 
 
-def state(robot):
-    q = robot.state_from_curvature(0.13, -np.pi / 2) + 0.01
+BENT = 3.5   # rad/m: theta = 0.85 per segment, the second bench state
+
+
+def state(robot, kappa=0.13):
+    """The bench state: every segment at curvature kappa (default nearly straight, theta =
+    0.041), plane angle -pi/2, all coordinates + 0.01 (the C harness uses the same)."""
+    q = robot.state_from_curvature(kappa, -np.pi / 2) + 0.01
     rng = np.random.default_rng(0)
     return q, 0.1 * rng.normal(size=robot.n_dof), 0.1 * rng.normal(size=robot.n_dof)
 
@@ -174,6 +180,41 @@ def measure_bending(segments=(1, 2, 4, 8), repeat=2000, harness=None):
     return rows
 
 
+def measure_bent(segments=(1, 2, 4, 8), repeat=2000, kappa=BENT):
+    """c_from_c, c_python and the quadrature baseline in both charts at a bent state (theta =
+    0.85 per segment: the longer series of the integrals), one state per call."""
+    rows = []
+    harness = c_from_c(segments, repeat, kappa=kappa)
+    for N in segments:
+        rn = Robot.paper(N, backend="numpy")
+        q, qd, qdd = state(rn, kappa)
+        base = QuadratureBaseline(rn)
+        for chart, coordinates in enumerate(("paper", "bending")):
+            rb = Robot.paper(N, backend="c", coordinates=coordinates)
+            if rb.backend != "c":
+                return rows
+            u, ud = (q, qd) if chart == 0 else to_bending(q, qd)
+            calls = {"generalized_forces": (lambda: rb.generalized_forces(u, ud, qdd),
+                                            lambda: base.generalized_forces(q, qd, qdd)),
+                     "inverse_dynamics": (lambda: rb.inverse_dynamics(u, ud, qdd), None),
+                     "mass_matrix": (lambda: rb.mass_matrix(u), lambda: base.mass_matrix(q)),
+                     "forward_dynamics": (lambda: rb.forward_dynamics(u, ud, qdd),
+                                          lambda: base.forward_dynamics(q, qd, qdd))}
+            for name, (fn, slow) in calls.items():
+                nan = float("nan")
+                if slow is None:
+                    py, quad, ratio = _median_us(fn, repeat), nan, nan
+                else:
+                    t = _interleaved([slow, fn], [max(5, repeat // (100 * N)), repeat])
+                    py, quad = float(np.median(t[1])), float(np.median(t[0]))
+                    ratio = float(np.median(t[0] / t[1]))
+                cc = harness[(N, chart)][name] if harness else nan
+                rows.append({"N": N, "function": f"{name} ({coordinates})", "c_from_c": cc,
+                             "c_python": py, "overhead": py - cc, "quadrature": quad,
+                             "speedup": ratio})
+    return rows
+
+
 def table(rows, cols=("N", "function", "c_from_c", "c_python", "overhead", "numpy",
                      "numpy_batch", "quadrature", "speedup")):
     cols = list(cols)
@@ -213,6 +254,11 @@ def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
     print("\nbending chart (tx, ty, L), microseconds per call:")
     print(table(measure_bending(segments, repeat, harness),
                 ("N", "function", "c_from_c", "c_python", "overhead")))
+    print(f"\nboth charts at a bent state (curvature {BENT} rad/m, theta = "
+          f"{0.24 * BENT + 0.01:.2f} per segment), microseconds per call; quadrature: the "
+          "baseline at the same state (paper chart coordinates):")
+    print(table(measure_bent(segments, repeat),
+                ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")))
     for name in sections:
         print()
         SECTIONS[name](quick)

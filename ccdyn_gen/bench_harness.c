@@ -1,6 +1,8 @@
 /* Times the generated C kernels called from C in a loop (used by `ccdyn bench`), on the
  * calling thread's CPU clock (what a busy neighbour on a shared machine does not inflate).
- * usage: bench_harness N_SEGMENTS CALLS REPEATS [CHART]  (CHART 0 paper, 1 bending)
+ * usage: bench_harness N_SEGMENTS CALLS REPEATS [CHART [KAPPA]]  (CHART 0 paper, 1 bending;
+ *        every segment at curvature KAPPA rad/m, default 0.13, as bench.py's state: theta =
+ *        0.24 KAPPA + 0.01, r = 1/KAPPA + 0.01, phi = -pi/2 + 0.01)
  * prints: <function> <median microseconds per call>  for each timed function */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -27,9 +29,10 @@ static volatile double sink;
 
 int main(int argc, char **argv)
 {
-    if (argc != 4 && argc != 5) return 2;
+    if (argc < 4 || argc > 6) return 2;
     int N = atoi(argv[1]), calls = atoi(argv[2]), repeats = atoi(argv[3]);
-    int chart = argc == 5 ? atoi(argv[4]) : CCDYN_CHART_PAPER;
+    int chart = argc >= 5 ? atoi(argv[4]) : CCDYN_CHART_PAPER;
+    double kappa = argc == 6 ? atof(argv[5]) : 0.13;
     int n = ccdyn_n_dof(N), np_ = ccdyn_param_size(N), nw = ccdyn_work_size(N);
     if (n < 0 || calls < 1 || repeats < 1) return 2;
     double *q = malloc(sizeof(double) * n), *qd = malloc(sizeof(double) * n);
@@ -42,7 +45,7 @@ int main(int argc, char **argv)
     p[CCDYN_P_CHART] = chart;
     for (int i = 0; i < N; ++i) {
         memcpy(p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i, seg, sizeof seg);
-        double theta = 0.0312 + 0.01 * i, r = 1.0 / 0.13, phi = -1.5707963 + 0.1 * i;
+        double theta = 0.24 * kappa + 0.01, r = 1.0 / kappa + 0.01, phi = -1.5707963267948966 + 0.01;
         q[3 * i] = chart ? theta * cos(phi) : theta;
         q[3 * i + 1] = chart ? theta * sin(phi) : r;
         q[3 * i + 2] = chart ? theta * r : phi;

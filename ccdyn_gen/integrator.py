@@ -454,8 +454,9 @@ class _LoadsCallback:
 
 def choose_jacobian(jacobian, actuation, loads, nonlinear="newton"):
     """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
-    exact (constant actuation, no loads, Newton), else "difference"; an explicit "analytic"
-    elsewhere raises ValueError. Returns None for the fixed-point solver (it uses none)."""
+    exact (constant actuation, no loads or constant ones, Newton), else "difference"; an
+    explicit "analytic" elsewhere raises ValueError. Returns None for the fixed-point solver
+    (it uses none)."""
     if jacobian is not None and jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
                          f"{jacobian!r}")
@@ -464,11 +465,11 @@ def choose_jacobian(jacobian, actuation, loads, nonlinear="newton"):
             raise ValueError("jacobian='analytic' needs nonlinear='newton' (the fixed-point "
                              "iteration uses no Jacobian)")
         return None
-    applies = not callable(actuation) and not (loads is not None and loads.any)
+    applies = not callable(actuation) and (loads is None or not loads.any or loads.constant)
     if jacobian == "analytic" and not applies:
-        raise ValueError("jacobian='analytic' needs a constant actuation and no tip_wrench or "
-                         "base_motion: the analytic derivatives are those of the fixed-base, "
-                         "wrench-free forward dynamics at constant tau_act (use "
+        raise ValueError("jacobian='analytic' needs a constant actuation and a constant (or "
+                         "no) tip_wrench and base_motion: the analytic derivatives are those of "
+                         "the forward dynamics at constant tau_act and loads (use "
                          "jacobian='difference')")
     if jacobian is None:
         return DEFAULT_JACOBIAN if applies else "difference"

@@ -216,6 +216,8 @@ class Robot:
         params[3:12], params[12:15] = R.ravel(), p
         params.flags.writeable = False
         moved._params = params
+        if self._fast is not None:   # the thin entry holds the parameter vector it was made with
+            moved._fast = type(self._fast)(self.n_segments, params)
         return moved
 
     # ---- checked inputs -------------------------------------------------------------------

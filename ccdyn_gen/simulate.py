@@ -291,9 +291,11 @@ class _Plan:
             return "difference", None
         robot, n = self.run_robot, self.n
         tau = tau_fn(0.0, None, None)
+        fixed = {} if loads is None or not loads.any else {   # constant loads (choose_jacobian)
+            "base_motion": loads.ext[:9], "tip_wrench": loads.ext[9:]}
 
         def jac(t, y):
-            return robot.linearize(y[:n], y[n:], tau)[0]
+            return robot.linearize(y[:n], y[n:], tau, **fixed)[0]
         return "analytic", jac
 
     def solver_info(self, loads=None):

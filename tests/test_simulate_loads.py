@@ -82,7 +82,9 @@ def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
     b = simulate(robot, q0, qd0, 0.08, integrator="solve_ivp", method="LSODA", **kw)
     assert a.status == 0 and b.status == 0
     assert a.solver["integrator"] == "cvode" and b.solver["integrator"] == "solve_ivp"
-    assert a.solver["jacobian"] == "difference"   # the analytic one does not cover loads
+    # the analytic Jacobian covers constant loads, not callables
+    assert a.solver["jacobian"] == ("difference" if "callable" in name or name == "moving base"
+                                    else "analytic")
     assert relative_error(a.t, a.q, b.t, b.q) < 2e-6
     free = simulate(robot, q0, qd0, 0.08, integrator="cvode", actuation=tau, progress=False,
                     chart=chart, **TIGHT)
@@ -246,6 +248,27 @@ def _assert_jacobian(J, Jfd, n):
     assert np.all(np.abs(J[n:] - Jfd[n:]) <= 1e-6 * scale), np.abs(J[n:] - Jfd[n:]).max()
 
 
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_compiled_jacobian_with_constant_loads_equals_differences_of_its_rhs(coordinates):
+    """A constant tip wrench and base motion: the analytic Jacobian (the _ext derivatives)
+    against central differences of the compiled right-hand side with the same loads."""
+    robot, q0, qd0, tau = paper_case("out-of-plane", coordinates=coordinates)
+    rng = np.random.default_rng(9)
+    n = robot.n_dof
+    q = robot.state_from_curvature(rng.uniform(0.5, 3.0, 2), rng.uniform(-3, 3, 2))
+    qd = rng.normal(size=n) * 0.3
+    loads = dict(tip_wrench=WRENCH, base_motion=LOADS["constant base motion"]["base_motion"])
+    ydot, J = cvode.evaluate(robot, 0.0, q, qd, tau, **loads)
+    np.testing.assert_allclose(ydot[n:], robot.forward_dynamics(q, qd, tau, **loads),
+                               rtol=1e-12)
+    Jfd = _central(lambda z: cvode.evaluate(robot, 0.0, z[:n], z[n:], tau,
+                                            jacobian="difference", **loads)[0], np.r_[q, qd])
+    _assert_jacobian(J, Jfd, n)
+    free = cvode.evaluate(robot, 0.0, q, qd, tau)[1]
+    # the loads change it, by far more than the analytic Jacobian differs from differences
+    assert np.abs(J - free).max() > 100 * np.abs(J - Jfd)[n:].max()
+
+
 ROBOTS = [dict(coordinates="paper"), dict(coordinates="bending"),
           dict(coordinates="bending", mass_model="paper", damping_model="isotropic"),
           dict(coordinates="paper", tip_mass=0.1, tip_offset=[0.01, 0.0, 0.02])]
@@ -329,7 +352,9 @@ def test_jacobian_defaults_and_errors():
     run = lambda **kw: _quiet(simulate, robot, q0, qd0, 0.005, progress=False, **kw)  # noqa
     assert run(actuation=tau).solver["jacobian"] == cvode.DEFAULT_JACOBIAN
     assert run(actuation=lambda t, q, qd: tau).solver["jacobian"] == "difference"
-    assert run(actuation=tau, tip_wrench=WRENCH).solver["jacobian"] == "difference"
+    assert run(actuation=tau, tip_wrench=WRENCH).solver["jacobian"] == cvode.DEFAULT_JACOBIAN
+    assert run(actuation=tau, tip_wrench=lambda t, q, qd: WRENCH).solver["jacobian"] == \
+        "difference"
     assert run(actuation=tau, nonlinear="fixed-point", max_steps=50).solver.get(
         "jacobian") is None
     assert "jacobian" not in run(actuation=tau, integrator="solve_ivp",
@@ -339,10 +364,10 @@ def test_jacobian_defaults_and_errors():
         SOLVE_IVP_DEFAULT_JACOBIAN
     with pytest.raises(ValueError, match="jacobian must be one of"):
         run(actuation=tau, jacobian="exact")
-    with pytest.raises(ValueError, match="needs a constant actuation and no tip_wrench"):
+    with pytest.raises(ValueError, match="needs a constant actuation and a constant"):
         run(actuation=lambda t, q, qd: tau, jacobian="analytic")
-    with pytest.raises(ValueError, match="needs a constant actuation and no tip_wrench"):
-        run(actuation=tau, base_motion=np.zeros(9), jacobian="analytic")
+    with pytest.raises(ValueError, match="needs a constant actuation and a constant"):
+        run(actuation=tau, base_motion=lambda t: np.zeros(9), jacobian="analytic")
     with pytest.raises(ValueError, match="needs nonlinear='newton'"):
         run(actuation=tau, nonlinear="fixed-point", jacobian="analytic")
     with pytest.raises(ValueError, match="needs an implicit solve_ivp method"):

@@ -188,8 +188,10 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
     const double *dq = run->dout, *dqd = run->dout + (size_t)n * n;
     int status;
     (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
-    status = ccdyn_forward_dynamics_derivatives(run->n_segments, 1, y, y + n, run->tau, run->p,
-                                                run->dwork, run->dout, NULL);
+    /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
+    status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
+                                                    run->ext, run->p, run->dwork, run->dout, NULL,
+                                                    NULL);
     run->derivative_calls++;
     if (status != CCDYN_OK) {
         if (run->dynamics_status == 0) {
@@ -400,8 +402,9 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
         set_message(run, "the analytic Jacobian needs the Newton solver (fixed point uses none)");
         return CCDYN_RUN_BAD_ARGUMENT;
     }
-    if (run->actuation || run->has_loads) {
-        set_message(run, "the analytic Jacobian needs a constant actuation and no loads");
+    if (run->actuation || run->loads) {
+        set_message(run, "the analytic Jacobian needs a constant actuation and constant (or no) "
+                    "loads");
         return CCDYN_RUN_BAD_ARGUMENT;
     }
     if (!run->dwork) {
