@@ -94,3 +94,23 @@ def test_thin_entry_is_thread_safe():
     with ThreadPoolExecutor(max_workers=4) as pool:
         threaded = list(pool.map(lambda s: robot.forward_dynamics(*s), states))
     assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+
+
+def test_thin_entry_object_checks_its_robot_and_declines_bad_calls():
+    """Kernels(n_segments, p) is made once per robot; it refuses a bad robot at construction
+    and declines (None) any call it cannot take, so the full path explains it."""
+    fast = backends.load_fast_extension()
+    robot = Robot.paper(2, backend="c")
+    with pytest.raises(ValueError, match="n_segments must be >= 1"):
+        fast.Kernels(0, robot.params)
+    with pytest.raises(ValueError, match="ccdyn_param_size"):
+        fast.Kernels(3, robot.params)
+    k = fast.Kernels(2, robot.params)
+    q, qd = np.array([0.5, 0.4, 0.3, 0.8, 0.3, -1.0]), np.full(6, 0.1)
+    assert np.array_equal(k.forward_dynamics(q, qd, qd, "direct"),
+                          robot.forward_dynamics(q, qd, qd))
+    assert k.forward_dynamics(q, qd, qd, "exact") is None
+    assert k.generalized_forces(q, qd) is None and k.mass_matrix(q[:3]) is None
+    assert k.generalized_forces(np.r_[-0.5, q[1:]], qd, qd) is None   # outside the chart
+    with pytest.raises(ValueError, match="method must be"):
+        robot.forward_dynamics(q, qd, qd, method="exact")
