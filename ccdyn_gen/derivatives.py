@@ -70,6 +70,9 @@ CHARTS = (_chart_derivatives("", _paper_dintegrals, _paper_length_gradient),
 
 
 def _charts(p):
+    if p[rec.P_SLICE_INERTIA] != 0.0:
+        raise NotImplementedError("the analytic derivatives have no kernels for the slices' "
+                                  "rotation (slice inertia model 'disk', p[18] = 1)")
     index = int(p[rec.P_CHART] != 0.0)
     return rec.CHARTS[index], CHARTS[index]
 

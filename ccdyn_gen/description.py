@@ -4,7 +4,7 @@ import dataclasses
 from .robot import Robot, Segment
 
 #: Constructor options a description records beyond the segments (when the Robot has them).
-_OPTIONS = ("mass_model", "coordinates", "damping_model")
+_OPTIONS = ("mass_model", "coordinates", "damping_model", "slice_inertia")
 
 
 def robot_description(robot):

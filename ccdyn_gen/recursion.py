@@ -13,9 +13,10 @@ Parameter vector ``p`` (shape (param_size(N),), shared by the batch), as in ccdy
     p[15]     mass model: 0 consistent (dm = M dx), 1 paper's Eq. 5 (dm = M/L dx)
     p[16]     coordinate chart: 0 paper (theta, r, phi), 1 bending (tx, ty, L)
     p[17]     damping model: 0 paper (Eq. 30), 1 isotropic
-    p[18 + 6 i + k], k = 0..5: segment i's radius, rest_length, youngs_modulus,
+    p[18]     slice inertia model: 0 none (A5), 1 disk (rotating slices, thin disks of radius R)
+    p[19 + 6 i + k], k = 0..5: segment i's radius, rest_length, youngs_modulus,
               bending_stiffness, mass, damping
-    p[18 + 6 N + k], k = 0..3: tip payload mass m_p (0: none) and offset o (tip frame, m)
+    p[19 + 6 N + k], k = 0..3: tip payload mass m_p (0: none) and offset o (tip frame, m)
 
 ``ext`` (optional, (..., 15), world frame): the base frame's angular velocity, angular
 acceleration and base-point acceleration (a moving base), then a wrench (force, moment) on
@@ -27,11 +28,11 @@ import numpy
 
 from ccdyn_kernels import kernels as k
 
-GLOBAL_PARAMS = 18
+GLOBAL_PARAMS = 19
 SEGMENT_PARAMS = len(k.SEGMENT_PARAMETER_NAMES)
 TIP_PARAMS = 4        # after the segments: payload mass m_p and offset o (tip frame)
 EXT_SIZE = 15         # per state: base motion (9), tip wrench (6), world frame
-P_MASS_MODEL, P_CHART, P_DAMPING_MODEL = 15, 16, 17
+P_MASS_MODEL, P_CHART, P_DAMPING_MODEL, P_SLICE_INERTIA = 15, 16, 17, 18
 LOAD_TERMS = ("inertia", "gravity", "extension", "bending", "damping")
 
 __all__ = ["param_size", "generalized_forces", "load_terms", "mass_matrix", "actuator_jacobian",
@@ -67,7 +68,7 @@ def _bending_integrals(qi):
 
 def _chart_kernels(prefix, integrals, arc_length):
     names = ("inertia", "mass", "frame", "tip_motion", "elastic", "actuation", "potential",
-             "slice")
+             "slice", "disk_inertia", "disk_mass")
     return SimpleNamespace(integrals=integrals, arc_length=arc_length,
                            **{n: getattr(k, f"{prefix}segment_{n}") for n in names})
 
@@ -78,6 +79,20 @@ CHARTS = (_chart_kernels("", _paper_integrals, lambda qi: qi[..., 0] * qi[..., 1
 
 def _chart(p):
     return CHARTS[int(p[P_CHART] != 0.0)]
+
+
+def _rotating_slices(p):
+    """Slice inertia model "disk": the slices' rotational inertia is added."""
+    return p[P_SLICE_INERTIA] != 0.0
+
+
+def _segment_mass_matrix(chart, p, i, qi, Qv, mass):
+    """The extended mass matrix K_i (..., 81), with the slices' rotation if p says so."""
+    (K,) = chart.mass(qi, Qv, mass)
+    if _rotating_slices(p):
+        (K_rot,) = chart.disk_mass(qi, Qv, mass, _segment(p, i))
+        K = K + K_rot
+    return K
 
 
 def param_size(n_segments):
@@ -130,7 +145,11 @@ def _inertial_forces(q, qd, qdd, p, with_gravity, integrals_fn=None, base_motion
         s = slice(3 * i, 3 * i + 3)
         qi, qdi, qddi = q[..., s], qd[..., s], qdd[..., s]
         Qv = (integrals_fn or chart.integrals)(qi)
-        (force,) = chart.inertia(qi, qdi, qddi, base, Qv, _slice_mass(p, i, qi))
+        mass = _slice_mass(p, i, qi)
+        (force,) = chart.inertia(qi, qdi, qddi, base, Qv, mass)
+        if _rotating_slices(p):
+            (rot,) = chart.disk_inertia(qi, qdi, qddi, base, Qv, mass, _segment(p, i))
+            force = force + rot
         segments.append((force,) + chart.frame(qi, Qv))
         (base,) = chart.tip_motion(qi, qdi, qddi, base, Qv)
         if tip_wrench is not None:
@@ -231,7 +250,7 @@ def mass_matrix(q, p, integrals_fn=None):
         s = slice(3 * i, 3 * i + 3)
         qi = q[..., s]
         Qv = (integrals_fn or chart.integrals)(qi)
-        (K,) = chart.mass(qi, Qv, _slice_mass(p, i, qi))
+        K = _segment_mass_matrix(chart, p, i, qi, Qv, _slice_mass(p, i, qi))
         K = K.reshape(shape + (9, 9))
         E = numpy.concatenate([B, numpy.zeros(shape + (3, n))], axis=-2)
         E[..., 6:9, s] = numpy.eye(3)
@@ -323,7 +342,7 @@ def energy(q, qd, p):
         s = slice(3 * i, 3 * i + 3)
         qi, qdi = q[..., s], qd[..., s]
         Qv, mass = chart.integrals(qi), _slice_mass(p, i, qi)
-        (K,) = chart.mass(qi, Qv, mass)
+        K = _segment_mass_matrix(chart, p, i, qi, Qv, mass)
         xi = numpy.concatenate(numpy.broadcast_arrays(v, w, qdi), axis=-1)
         kinetic = kinetic + 0.5 * numpy.einsum("...a,...ab,...b->...", xi,
                                                K.reshape(K.shape[:-1] + (9, 9)), xi)

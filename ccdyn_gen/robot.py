@@ -10,6 +10,7 @@ from . import backends, validation
 MASS_MODELS = {"consistent": 0.0, "paper": 1.0}
 COORDINATES = {"paper": 0.0, "bending": 1.0}
 DAMPING_MODELS = {"paper": 0.0, "isotropic": 1.0}
+SLICE_INERTIA = {"none": 0.0, "disk": 1.0}
 PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,
                      bending_stiffness=0.25, mass=0.255, damping=0.05)
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
@@ -91,13 +92,17 @@ class Robot:
     "bending": u = [tx_1, ty_1, L_1, ...], tx = theta cos phi, ty = theta sin phi, L = theta r
     (L > 0; straight, tx = ty = 0, is an ordinary state). ``damping_model``: "paper" (Eq. 30,
     damps the size of the curvature) or "isotropic" (damps the curvature vector's rate; smooth
-    through straight). Every method takes arrays with optional leading batch axes, shape
-    (..., 3N), on both backends.
+    through straight). ``slice_inertia``: "none" (the paper's assumption A5: the slices carry
+    translational inertia only) or "disk" (each slice is also a thin disk of radius R, the
+    segment's radius, rotating with the slice frame: R^2/4 about the diameters and R^2/2
+    about the backbone per unit mass; derive/rotation.py). Every method takes arrays with
+    optional leading batch axes, shape (..., 3N), on both backends.
     """
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
-                 damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None):
+                 damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None,
+                 slice_inertia="none"):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -116,6 +121,9 @@ class Robot:
         if damping_model not in DAMPING_MODELS:
             raise ValueError(f"damping_model must be one of {sorted(DAMPING_MODELS)}, got "
                              f"{damping_model!r}")
+        if not isinstance(slice_inertia, str) or slice_inertia not in SLICE_INERTIA:
+            raise ValueError(f"slice_inertia must be one of {sorted(SLICE_INERTIA)}, got "
+                             f"{slice_inertia!r}")
         if backend not in ("c", "numpy"):
             raise ValueError(f"backend must be 'c' or 'numpy', got {backend!r}")
         self.segments = tuple(segments)
@@ -131,10 +139,12 @@ class Robot:
                            else validation.vector3("tip_offset", tip_offset))
         self.coordinates = coordinates
         self.damping_model = damping_model
+        self.slice_inertia = slice_inertia
         self._n_segments = len(segments)
         params = np.ascontiguousarray(np.concatenate(
             [self.gravity, self.base_rotation.ravel(), self.base_position,
-             [MASS_MODELS[mass_model], COORDINATES[coordinates], DAMPING_MODELS[damping_model]]]
+             [MASS_MODELS[mass_model], COORDINATES[coordinates], DAMPING_MODELS[damping_model],
+              SLICE_INERTIA[slice_inertia]]]
             + [seg.as_vector() for seg in segments] + [[self.tip_mass], self.tip_offset]))
         params.flags.writeable = False   # the C kernels rely on its size and contents
         self._params = params
@@ -188,8 +198,9 @@ class Robot:
 
     def __repr__(self):
         arcs = f", arcs={list(self.arcs)}" if self.n_segments != len(self.sections) else ""
+        disk = ", slice_inertia='disk'" if self.slice_inertia != "none" else ""
         return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
-                f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}, "
+                f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
                 f"backend={self.backend!r})")
 
     def with_options(self, **options):
@@ -198,7 +209,8 @@ class Robot:
                        base_position=self.base_position, mass_model=self.mass_model,
                        backend=self.backend, coordinates=self.coordinates,
                        damping_model=self.damping_model, arcs=self.arcs,
-                       tip_mass=self.tip_mass, tip_offset=self.tip_offset)
+                       tip_mass=self.tip_mass, tip_offset=self.tip_offset,
+                       slice_inertia=self.slice_inertia)
         segments = options.pop("segments", self.sections)
         return Robot(segments, **{**current, **options})
 
@@ -475,7 +487,8 @@ class Robot:
         (:meth:`generalized_forces`), each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c.
         Fixed base, no tip wrench (the payload is included). Bending chart, "paper" damping,
         theta_i = 0 exactly: that force's derivatives are returned as 0 (see
-        ccdyn_gen/derivatives.py)."""
+        ccdyn_gen/derivatives.py). Not for slice_inertia="disk" (NotImplementedError)."""
+        self._no_disk_derivatives("inverse_dynamics_derivatives")
         fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
         d = fast(0, q, qd, qdd, self._params) if fast is not None else None
         if d is not None:
@@ -487,7 +500,9 @@ class Robot:
     def forward_dynamics_derivatives(self, q, qd, tau_act):
         """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics`, shapes
         (..., 3N, 3N), (..., 3N, 3N), (..., 3N, 3S): analytic, H^-1 times the derivatives of
-        the inverse dynamics at qdd (and of J_act^T tau_act)."""
+        the inverse dynamics at qdd (and of J_act^T tau_act). Not for slice_inertia="disk"
+        (NotImplementedError)."""
+        self._no_disk_derivatives("forward_dynamics_derivatives")
         rows = self._section_rows   # sections of k arcs: tau_arc = rows^T tau_act
         tau_act = tau_act if rows is None else self._actuation(tau_act)
         fast = getattr(self._backend, "derivatives_if_good", None)   # one good state: C checks
@@ -499,6 +514,13 @@ class Robot:
             d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params)
         dtau = d[..., 2, :, :]
         return d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T
+
+    def _no_disk_derivatives(self, name):
+        if self.slice_inertia != "none":
+            raise NotImplementedError(
+                f"{name}: the analytic derivatives have no kernels for the slices' rotation "
+                f"(slice_inertia={self.slice_inertia!r}); use slice_inertia='none' or finite "
+                "differences of forward_dynamics / inverse_dynamics")
 
     def linearize(self, q, qd, tau_act):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:

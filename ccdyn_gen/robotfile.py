@@ -3,6 +3,7 @@
     coordinates = "bending"        # "paper" | "bending"
     mass_model = "consistent"      # "consistent" | "paper"
     damping_model = "isotropic"    # "paper" | "isotropic"
+    slice_inertia = "none"         # "none" (the paper's A5) | "disk" (rotating slices)
     gravity = [0.0, -9.8067, 0.0]
     base_position = [0.0, 0.0, 0.0]
     base_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -28,7 +29,7 @@ from .robot import Robot, Segment
 
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
 _TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position",
-        "base_rotation", "arcs", "tip", "sections")
+        "base_rotation", "arcs", "slice_inertia", "tip", "sections")
 _SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping")
 _TIP = ("mass", "offset")
 
@@ -73,7 +74,7 @@ def robot_options_from_file(path):
         except (TypeError, ValueError) as exc:
             key = next((name for name in _SECTION if f"Segment.{name}" in str(exc)), "")
             _fail(path, where + key, str(exc).replace(f"Segment.{key} ", ""))
-    options = {key: data[key] for key in _TOP[:7] if key in data}
+    options = {key: data[key] for key in _TOP[:8] if key in data}
     if "tip" in data:
         _check_keys(path, "tip.", data["tip"], _TIP)
         if "mass" in data["tip"]:
@@ -92,7 +93,8 @@ def from_file(path, **overrides):
         message = str(exc)
         key = next((name for name in ("tip_mass", "tip_offset", "base_rotation", "gravity",
                                       "base_position", "arcs", "coordinates", "mass_model",
-                                      "damping_model") if name in message), "robot")
+                                      "damping_model", "slice_inertia") if name in message),
+                   "robot")
         key = {"tip_mass": "tip.mass", "tip_offset": "tip.offset"}.get(key, key)
         raise ValueError(f"{path}: {key}: {message}") from None
 
@@ -113,6 +115,7 @@ def to_file(robot, path):
              f"coordinates = {_value(robot.coordinates)}",
              f"mass_model = {_value(robot.mass_model)}",
              f"damping_model = {_value(robot.damping_model)}",
+             f"slice_inertia = {_value(robot.slice_inertia)}",
              f"gravity = {_value([float(g) for g in robot.gravity])}",
              f"base_position = {_value([float(p) for p in robot.base_position])}",
              f"base_rotation = {_value([[float(x) for x in row] for row in robot.base_rotation])}",

@@ -15,7 +15,10 @@
   integrand d/dt d(1/2|v(x)|^2)/dqd - d(1/2|v(x)|^2)/dq at every x, so after integrating,
   Eq. 18 with dm = M dx equals d/dt dT/dqd - dT/dq with T of the consistent mass model;
   and the integrated forms (closed-form Q_v against the Lagrangian built from closed-form
-  Q_vv) agree numerically to 30 digits.
+  Q_vv) agree numerically to 30 digits;
+* rotating slices (thin disks, :mod:`.rotation`), in both charts: the disk's w^T I w equals the
+  frame vectors' sum c_k |de_k/dt|^2 (moving base), and the separated integrand equals the
+  Lagrange integrand of 1/2 w^T I w with w from dR/dt R^T (virtual work = Lagrange).
 """
 import random
 
@@ -140,6 +143,8 @@ def run_all(verbose=True):
             check_bending_lagrange_pointwise(),
         "tip payload: wrench = J^T m a_p = K_p [a; alpha] at rest": _payload_check(),
     }
+    from .rotation import run_checks   # rotating slices (thin disks, lifts A5)
+    results.update(run_checks())
     if verbose:
         for name, residual in results.items():
             print(f"{'ok ' if not residual else 'FAIL'}  {name}")

@@ -283,7 +283,47 @@ def payload_specs():
     ]
 
 
+def disk_specs():
+    """Rotating slices (thin disks of radius R, lifting A5; :mod:`.rotation`): the disks'
+    extended inertia force and extended mass matrix in each chart, from the same integrals
+    array Qv as the translational kernels (no new integrals)."""
+    from . import rotation
+    out = []
+    for chart_name, Q, arg_qv in (("paper", Q_SYMBOLS, ARG_QV),
+                                  ("bending", charts.q_v_symbols("bending"), None)):
+        chart = charts.CHARTS[chart_name]
+        if arg_qv is None:
+            arg_qv = ArrayArg("Qv", charts.integral_inputs("bending"),
+                              [f"integrals array of {chart.prefix}segment_integrals_*[{k}]"
+                               for k in range(len(charts.integral_inputs("bending")))])
+        q, qd, qdd = chart_args(chart)
+        coords = chart.coordinate_names
+        xi = XI[:6] + [f"{c} rate" for c in coords]
+        ext = EXT_MEANINGS[:6] + [f"own generalized force {c}" for c in coords]
+        F = rotation.rotary_extended_force(chart_name, Q)
+        K = rotation.rotary_extended_mass_matrix(chart_name, Q)
+        out += [
+            KernelSpec(chart.prefix + "segment_disk_inertia",
+                       "Inertia load of the slices' rotation (thin disks of radius R: R^2/4 about "
+                       "the diameters, R^2/2 about the backbone, per unit mass): extended force "
+                       "(zero), moment about the base point (base frame) and own generalized "
+                       "force, m sum_k c_k J_k^T o Q_v o h_k over the frame vectors e_1, e_2.",
+                       [q, qd, qdd, ARG_BASE, arg_qv, ARG_MASS, ARG_PARAMS],
+                       [ArrayArg("force", list(F), ext)], "rotating slices (lifts A5)",
+                       ["disk"]),
+            KernelSpec(chart.prefix + "segment_disk_mass",
+                       "Extended mass matrix of the slices' rotation (row-major 9x9) over "
+                       "xi = [v_base, omega_base, qd]: T_rot = 1/2 xi^T K_rot xi.",
+                       [q, arg_qv, ARG_MASS, ARG_PARAMS],
+                       [ArrayArg("mass", _flat(K),
+                                 [f"K_rot[{xi[i // 9]}][{xi[i % 9]}]" for i in range(81)])],
+                       "rotating slices (lifts A5)", ["disk"]),
+        ]
+    return out
+
+
 def all_specs():
     from .derivatives import with_derivatives   # issue 10: the derivative kernels, appended
     return with_derivatives(integrals_specs() + kinematics_specs() + load_specs()
-                            + paper_form_specs() + bending_specs() + payload_specs())
+                            + paper_form_specs() + bending_specs() + payload_specs()
+                            + disk_specs())

@@ -2648,6 +2648,996 @@ void ccdyn_payload_potential(const double *payload, const double *g, double *ene
 }
 
 /*
+ * Inertia load of the slices' rotation (thin disks of radius R: R^2/4 about the
+ * diameters, R^2/2 about the backbone, per unit mass): extended force (zero), moment
+ * about the base point (base frame) and own generalized force, m sum_k c_k J_k^T o Q_v o
+ * h_k over the frame vectors e_1, e_2.
+ * (rotating slices (lifts A5))
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ *   q[1]: r (curvature radius, m)
+ *   q[2]: phi (bending-plane angle, rad)
+ *   qd[0]: theta rate
+ *   qd[1]: r rate
+ *   qd[2]: phi rate
+ *   qdd[0]: theta acceleration
+ *   qdd[1]: r acceleration
+ *   qdd[2]: phi acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v (regularized basis)[0][0]
+ *   Qv[1]: Q_v (regularized basis)[0][1]
+ *   Qv[2]: Q_v (regularized basis)[0][2]
+ *   Qv[3]: Q_v (regularized basis)[0][3]
+ *   Qv[4]: Q_v (regularized basis)[0][4]
+ *   Qv[5]: Q_v (regularized basis)[0][5]
+ *   Qv[6]: Q_v (regularized basis)[0][6]
+ *   Qv[7]: Q_v (regularized basis)[0][7]
+ *   Qv[8]: Q_v (regularized basis)[0][8]
+ *   Qv[9]: Q_v (regularized basis)[1][0]
+ *   Qv[10]: Q_v (regularized basis)[1][1]
+ *   Qv[11]: Q_v (regularized basis)[1][2]
+ *   Qv[12]: Q_v (regularized basis)[1][3]
+ *   Qv[13]: Q_v (regularized basis)[1][4]
+ *   Qv[14]: Q_v (regularized basis)[1][5]
+ *   Qv[15]: Q_v (regularized basis)[1][6]
+ *   Qv[16]: Q_v (regularized basis)[1][7]
+ *   Qv[17]: Q_v (regularized basis)[1][8]
+ *   Qv[18]: Q_v (regularized basis)[2][0]
+ *   Qv[19]: Q_v (regularized basis)[2][1]
+ *   Qv[20]: Q_v (regularized basis)[2][2]
+ *   Qv[21]: Q_v (regularized basis)[2][3]
+ *   Qv[22]: Q_v (regularized basis)[2][4]
+ *   Qv[23]: Q_v (regularized basis)[2][5]
+ *   Qv[24]: Q_v (regularized basis)[2][6]
+ *   Qv[25]: Q_v (regularized basis)[2][7]
+ *   Qv[26]: Q_v (regularized basis)[2][8]
+ *   Qv[27]: Q_v (regularized basis)[3][0]
+ *   Qv[28]: Q_v (regularized basis)[3][1]
+ *   Qv[29]: Q_v (regularized basis)[3][2]
+ *   Qv[30]: Q_v (regularized basis)[3][3]
+ *   Qv[31]: Q_v (regularized basis)[3][4]
+ *   Qv[32]: Q_v (regularized basis)[3][5]
+ *   Qv[33]: Q_v (regularized basis)[3][6]
+ *   Qv[34]: Q_v (regularized basis)[3][7]
+ *   Qv[35]: Q_v (regularized basis)[3][8]
+ *   Qv[36]: Q_v (regularized basis)[4][0]
+ *   Qv[37]: Q_v (regularized basis)[4][1]
+ *   Qv[38]: Q_v (regularized basis)[4][2]
+ *   Qv[39]: Q_v (regularized basis)[4][3]
+ *   Qv[40]: Q_v (regularized basis)[4][4]
+ *   Qv[41]: Q_v (regularized basis)[4][5]
+ *   Qv[42]: Q_v (regularized basis)[4][6]
+ *   Qv[43]: Q_v (regularized basis)[4][7]
+ *   Qv[44]: Q_v (regularized basis)[4][8]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force theta
+ *   force[7]: own generalized force r
+ *   force[8]: own generalized force phi
+ */
+void ccdyn_segment_disk_inertia(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = base[1]*base[2];
+    const double t1 = base[3] + t0;
+    const double t2 = sin(q[2]);
+    const double t3 = (qd[0]*qd[0]);
+    const double t4 = t2*t3;
+    const double t5 = t2*qdd[0];
+    const double t6 = cos(q[2]);
+    const double t7 = 2*qd[2];
+    const double t8 = t7*qd[0];
+    const double t9 = -t5 - t6*t8;
+    const double t10 = 2*qd[0];
+    const double t11 = (t2*t2);
+    const double t12 = -base[0]*t10*t11 + 2*base[1]*t2*t6*qd[0];
+    const double t13 = qdd[2]*t6;
+    const double t14 = (base[0]*base[0]);
+    const double t15 = t14*t2;
+    const double t16 = (base[1]*base[1]);
+    const double t17 = t16*t2;
+    const double t18 = (qd[2]*qd[2]);
+    const double t19 = t18*t2;
+    const double t20 = -t13 + t15 + t17 + t19;
+    const double t21 = base[0]*base[2];
+    const double t22 = t2*t6;
+    const double t23 = base[1]*t7;
+    const double t24 = (t6*t6);
+    const double t25 = base[0]*t22;
+    const double t26 = 4*qd[2];
+    const double t27 = -base[3]*t11 + base[4]*t2*t6 + 2*base[1]*qd[2]*t24 - t0*t11 - t11*t23 - t21*t22 - t25*t26;
+    const double t28 = (p[0]*p[0]);
+    const double t29 = (1.0/4.0)*t28;
+    const double t30 = Qv[27]*t1 + Qv[28]*t20 + Qv[30]*t9 - Qv[31]*t4 + Qv[32]*t27 + Qv[34]*t12;
+    const double t31 = t11*t29;
+    const double t32 = t3*t6;
+    const double t33 = -base[4] + base[0]*base[2];
+    const double t34 = t2*t8 - t6*qdd[0];
+    const double t35 = 2*base[1]*t24*qd[0] - t10*t25;
+    const double t36 = qdd[2]*t2 + t14*t6 + t16*t6 + t18*t6;
+    const double t37 = t0*t6;
+    const double t38 = base[0]*t7;
+    const double t39 = t22*t26;
+    const double t40 = -base[3]*t2*t6 + base[4]*t24 + 2*base[0]*qd[2]*t11 - base[1]*t39 - t2*t37 - t21*t24 - t24*t38;
+    const double t41 = Qv[27]*t33 + Qv[28]*t36 + Qv[30]*t34 - Qv[31]*t32 + Qv[32]*t40 + Qv[34]*t35;
+    const double t42 = t22*t29;
+    const double t43 = base[0]*base[1];
+    const double t44 = base[5] + t43;
+    const double t45 = Qv[12]*t6;
+    const double t46 = base[0]*t10;
+    const double t47 = t4*t6;
+    const double t48 = -Qv[17]*t47;
+    const double t49 = base[3]*t6 - t2*t38 - t37;
+    const double t50 = t5*t6;
+    const double t51 = base[2]*t24;
+    const double t52 = t24*t8;
+    const double t53 = 2*qd[2]*t11*qd[0] - t10*t51 - t50 - t52;
+    const double t54 = (base[2]*base[2]);
+    const double t55 = base[2]*t39 + qdd[2]*t11 - qdd[2]*t24 + 4*t19*t6 + t22*t54;
+    const double t56 = -base[5]*t24 + t15*t6 - t24*t43 + t55;
+    const double t57 = t29*t6;
+    const double t58 = Qv[12]*t2;
+    const double t59 = Qv[17]*t3;
+    const double t60 = -t14 - t54;
+    const double t61 = base[3]*t2 - t0*t2 + t38*t6;
+    const double t62 = base[2]*t10*t22 + t39*qd[0];
+    const double t63 = -t11*qdd[0] - t62;
+    const double t64 = t22*t43;
+    const double t65 = 2*t18;
+    const double t66 = base[2]*t11;
+    const double t67 = base[5]*t22 - t11*t65 + 2*t13*t2 + t24*t65 + t51*t7 - t66*t7;
+    const double t68 = t11*t14 + t11*t54 - t64 - t67;
+    const double t69 = t2*t29;
+    const double t70 = base[1]*t10;
+    const double t71 = -base[5] + base[0]*base[1];
+    const double t72 = -base[4]*t2 - t2*t21 - t23*t6;
+    const double t73 = t10*t66 + t11*t8 - t50 - t52;
+    const double t74 = base[5]*t11 - t11*t43 + t17*t6 + t55;
+    const double t75 = -t16 - t54;
+    const double t76 = -base[4]*t6 + 2*base[1]*qd[2]*t2 - t21*t6;
+    const double t77 = -t24*qdd[0] + t62;
+    const double t78 = t16*t24 + t24*t54 - t64 + t67;
+    const double t79 = t46*t6;
+    const double t80 = -Qv[8]*t47;
+    const double t81 = t2*t70;
+    const double t82 = -Qv[35]*t47;
+    const double t83 = Qv[27]*t44 + Qv[28]*t49 + Qv[30]*t79 + Qv[32]*t56 + Qv[34]*t53 + t82;
+    const double t84 = t24*t29;
+    const double t85 = Qv[27]*t71 + Qv[28]*t72 - Qv[30]*t81 + Qv[32]*t74 + Qv[34]*t73 + t82;
+    const double t86 = t2*t46;
+    const double t87 = Qv[35]*t3;
+    const double t88 = Qv[27]*t60 + Qv[28]*t61 + Qv[30]*t86 + Qv[32]*t68 + Qv[34]*t63 - t11*t87;
+    const double t89 = t6*t70;
+    const double t90 = Qv[27]*t75 + Qv[28]*t76 - Qv[30]*t89 + Qv[32]*t78 + Qv[34]*t77 - t24*t87;
+    const double t91 = -Qv[44]*t47;
+    const double t92 = Qv[44]*t3;
+    const double t93 = t29*(t11 - t24);
+    const double t94 = (1.0/2.0)*t22*t28;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = m[0]*(t29*(Qv[0]*t1 + Qv[1]*t20 + Qv[3]*t9 - Qv[4]*t4 + Qv[5]*t27 + Qv[7]*t12) - t30*t31 - t41*t42 + t57*(Qv[9]*t44 + Qv[10]*t49 + Qv[14]*t56 + Qv[16]*t53 + t45*t46 + t48) + t69*(Qv[9]*t60 + Qv[10]*t61 + Qv[14]*t68 + Qv[16]*t63 - t11*t59 + t46*t58));
+    force[4] = m[0]*((1.0/4.0)*t2*t28*t30*t6 + (1.0/4.0)*t24*t28*t41 - t29*(Qv[0]*t33 + Qv[1]*t36 + Qv[3]*t34 - Qv[4]*t32 + Qv[5]*t40 + Qv[7]*t35) - t57*(Qv[9]*t75 + Qv[10]*t76 + Qv[14]*t78 + Qv[16]*t77 - t24*t59 - t45*t70) - t69*(Qv[9]*t71 + Qv[10]*t72 + Qv[14]*t74 + Qv[16]*t73 + t48 - t58*t70));
+    force[5] = m[0]*((1.0/4.0)*t11*t28*t85 + (1.0/4.0)*t2*t28*t6*t90 + (1.0/4.0)*t28*(Qv[0]*t44 + Qv[1]*t49 + Qv[3]*t79 + Qv[5]*t56 + Qv[7]*t53 + t80) - t29*(Qv[0]*t71 + Qv[1]*t72 - Qv[3]*t81 + Qv[5]*t74 + Qv[7]*t73 + t80) - t42*t88 - t83*t84);
+    force[6] = m[0]*(-t31*(Qv[36]*t60 + Qv[37]*t61 + Qv[39]*t86 + Qv[41]*t68 + Qv[43]*t63 - t11*t92) - t42*(Qv[36]*t44 + Qv[37]*t49 + Qv[39]*t79 + Qv[41]*t56 + Qv[43]*t53 + t91) - t42*(Qv[36]*t71 + Qv[37]*t72 - Qv[39]*t81 + Qv[41]*t74 + Qv[43]*t73 + t91) - t57*(Qv[18]*t33 + Qv[19]*t36 + Qv[21]*t34 - Qv[22]*t32 + Qv[23]*t40 + Qv[25]*t35) - t69*(Qv[18]*t1 + Qv[19]*t20 + Qv[21]*t9 - Qv[22]*t4 + Qv[23]*t27 + Qv[25]*t12) - t84*(Qv[36]*t75 + Qv[37]*t76 - Qv[39]*t89 + Qv[41]*t78 + Qv[43]*t77 - t24*t92));
+    force[7] = 0;
+    force[8] = m[0]*(-t57*(Qv[9]*t1 + Qv[10]*t20 + Qv[12]*t9 - Qv[13]*t4 + Qv[14]*t27 + Qv[16]*t12) + t69*(Qv[9]*t33 + Qv[10]*t36 + Qv[12]*t34 - Qv[13]*t32 + Qv[14]*t40 + Qv[16]*t35) + t83*t93 + t85*t93 - t88*t94 + t90*t94);
+}
+
+/*
+ * Extended mass matrix of the slices' rotation (row-major 9x9) over xi = [v_base,
+ * omega_base, qd]: T_rot = 1/2 xi^T K_rot xi.
+ * (rotating slices (lifts A5))
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ *   q[1]: r (curvature radius, m)
+ *   q[2]: phi (bending-plane angle, rad)
+ *   Qv[0]: Q_v (regularized basis)[0][0]
+ *   Qv[1]: Q_v (regularized basis)[0][1]
+ *   Qv[2]: Q_v (regularized basis)[0][2]
+ *   Qv[3]: Q_v (regularized basis)[0][3]
+ *   Qv[4]: Q_v (regularized basis)[0][4]
+ *   Qv[5]: Q_v (regularized basis)[0][5]
+ *   Qv[6]: Q_v (regularized basis)[0][6]
+ *   Qv[7]: Q_v (regularized basis)[0][7]
+ *   Qv[8]: Q_v (regularized basis)[0][8]
+ *   Qv[9]: Q_v (regularized basis)[1][0]
+ *   Qv[10]: Q_v (regularized basis)[1][1]
+ *   Qv[11]: Q_v (regularized basis)[1][2]
+ *   Qv[12]: Q_v (regularized basis)[1][3]
+ *   Qv[13]: Q_v (regularized basis)[1][4]
+ *   Qv[14]: Q_v (regularized basis)[1][5]
+ *   Qv[15]: Q_v (regularized basis)[1][6]
+ *   Qv[16]: Q_v (regularized basis)[1][7]
+ *   Qv[17]: Q_v (regularized basis)[1][8]
+ *   Qv[18]: Q_v (regularized basis)[2][0]
+ *   Qv[19]: Q_v (regularized basis)[2][1]
+ *   Qv[20]: Q_v (regularized basis)[2][2]
+ *   Qv[21]: Q_v (regularized basis)[2][3]
+ *   Qv[22]: Q_v (regularized basis)[2][4]
+ *   Qv[23]: Q_v (regularized basis)[2][5]
+ *   Qv[24]: Q_v (regularized basis)[2][6]
+ *   Qv[25]: Q_v (regularized basis)[2][7]
+ *   Qv[26]: Q_v (regularized basis)[2][8]
+ *   Qv[27]: Q_v (regularized basis)[3][0]
+ *   Qv[28]: Q_v (regularized basis)[3][1]
+ *   Qv[29]: Q_v (regularized basis)[3][2]
+ *   Qv[30]: Q_v (regularized basis)[3][3]
+ *   Qv[31]: Q_v (regularized basis)[3][4]
+ *   Qv[32]: Q_v (regularized basis)[3][5]
+ *   Qv[33]: Q_v (regularized basis)[3][6]
+ *   Qv[34]: Q_v (regularized basis)[3][7]
+ *   Qv[35]: Q_v (regularized basis)[3][8]
+ *   Qv[36]: Q_v (regularized basis)[4][0]
+ *   Qv[37]: Q_v (regularized basis)[4][1]
+ *   Qv[38]: Q_v (regularized basis)[4][2]
+ *   Qv[39]: Q_v (regularized basis)[4][3]
+ *   Qv[40]: Q_v (regularized basis)[4][4]
+ *   Qv[41]: Q_v (regularized basis)[4][5]
+ *   Qv[42]: Q_v (regularized basis)[4][6]
+ *   Qv[43]: Q_v (regularized basis)[4][7]
+ *   Qv[44]: Q_v (regularized basis)[4][8]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ * outputs:
+ *   mass[0]: K_rot[base velocity x][base velocity x]
+ *   mass[1]: K_rot[base velocity x][base velocity y]
+ *   mass[2]: K_rot[base velocity x][base velocity z]
+ *   mass[3]: K_rot[base velocity x][base angular velocity x]
+ *   mass[4]: K_rot[base velocity x][base angular velocity y]
+ *   mass[5]: K_rot[base velocity x][base angular velocity z]
+ *   mass[6]: K_rot[base velocity x][theta rate]
+ *   mass[7]: K_rot[base velocity x][r rate]
+ *   mass[8]: K_rot[base velocity x][phi rate]
+ *   mass[9]: K_rot[base velocity y][base velocity x]
+ *   mass[10]: K_rot[base velocity y][base velocity y]
+ *   mass[11]: K_rot[base velocity y][base velocity z]
+ *   mass[12]: K_rot[base velocity y][base angular velocity x]
+ *   mass[13]: K_rot[base velocity y][base angular velocity y]
+ *   mass[14]: K_rot[base velocity y][base angular velocity z]
+ *   mass[15]: K_rot[base velocity y][theta rate]
+ *   mass[16]: K_rot[base velocity y][r rate]
+ *   mass[17]: K_rot[base velocity y][phi rate]
+ *   mass[18]: K_rot[base velocity z][base velocity x]
+ *   mass[19]: K_rot[base velocity z][base velocity y]
+ *   mass[20]: K_rot[base velocity z][base velocity z]
+ *   mass[21]: K_rot[base velocity z][base angular velocity x]
+ *   mass[22]: K_rot[base velocity z][base angular velocity y]
+ *   mass[23]: K_rot[base velocity z][base angular velocity z]
+ *   mass[24]: K_rot[base velocity z][theta rate]
+ *   mass[25]: K_rot[base velocity z][r rate]
+ *   mass[26]: K_rot[base velocity z][phi rate]
+ *   mass[27]: K_rot[base angular velocity x][base velocity x]
+ *   mass[28]: K_rot[base angular velocity x][base velocity y]
+ *   mass[29]: K_rot[base angular velocity x][base velocity z]
+ *   mass[30]: K_rot[base angular velocity x][base angular velocity x]
+ *   mass[31]: K_rot[base angular velocity x][base angular velocity y]
+ *   mass[32]: K_rot[base angular velocity x][base angular velocity z]
+ *   mass[33]: K_rot[base angular velocity x][theta rate]
+ *   mass[34]: K_rot[base angular velocity x][r rate]
+ *   mass[35]: K_rot[base angular velocity x][phi rate]
+ *   mass[36]: K_rot[base angular velocity y][base velocity x]
+ *   mass[37]: K_rot[base angular velocity y][base velocity y]
+ *   mass[38]: K_rot[base angular velocity y][base velocity z]
+ *   mass[39]: K_rot[base angular velocity y][base angular velocity x]
+ *   mass[40]: K_rot[base angular velocity y][base angular velocity y]
+ *   mass[41]: K_rot[base angular velocity y][base angular velocity z]
+ *   mass[42]: K_rot[base angular velocity y][theta rate]
+ *   mass[43]: K_rot[base angular velocity y][r rate]
+ *   mass[44]: K_rot[base angular velocity y][phi rate]
+ *   mass[45]: K_rot[base angular velocity z][base velocity x]
+ *   mass[46]: K_rot[base angular velocity z][base velocity y]
+ *   mass[47]: K_rot[base angular velocity z][base velocity z]
+ *   mass[48]: K_rot[base angular velocity z][base angular velocity x]
+ *   mass[49]: K_rot[base angular velocity z][base angular velocity y]
+ *   mass[50]: K_rot[base angular velocity z][base angular velocity z]
+ *   mass[51]: K_rot[base angular velocity z][theta rate]
+ *   mass[52]: K_rot[base angular velocity z][r rate]
+ *   mass[53]: K_rot[base angular velocity z][phi rate]
+ *   mass[54]: K_rot[theta rate][base velocity x]
+ *   mass[55]: K_rot[theta rate][base velocity y]
+ *   mass[56]: K_rot[theta rate][base velocity z]
+ *   mass[57]: K_rot[theta rate][base angular velocity x]
+ *   mass[58]: K_rot[theta rate][base angular velocity y]
+ *   mass[59]: K_rot[theta rate][base angular velocity z]
+ *   mass[60]: K_rot[theta rate][theta rate]
+ *   mass[61]: K_rot[theta rate][r rate]
+ *   mass[62]: K_rot[theta rate][phi rate]
+ *   mass[63]: K_rot[r rate][base velocity x]
+ *   mass[64]: K_rot[r rate][base velocity y]
+ *   mass[65]: K_rot[r rate][base velocity z]
+ *   mass[66]: K_rot[r rate][base angular velocity x]
+ *   mass[67]: K_rot[r rate][base angular velocity y]
+ *   mass[68]: K_rot[r rate][base angular velocity z]
+ *   mass[69]: K_rot[r rate][theta rate]
+ *   mass[70]: K_rot[r rate][r rate]
+ *   mass[71]: K_rot[r rate][phi rate]
+ *   mass[72]: K_rot[phi rate][base velocity x]
+ *   mass[73]: K_rot[phi rate][base velocity y]
+ *   mass[74]: K_rot[phi rate][base velocity z]
+ *   mass[75]: K_rot[phi rate][base angular velocity x]
+ *   mass[76]: K_rot[phi rate][base angular velocity y]
+ *   mass[77]: K_rot[phi rate][base angular velocity z]
+ *   mass[78]: K_rot[phi rate][theta rate]
+ *   mass[79]: K_rot[phi rate][r rate]
+ *   mass[80]: K_rot[phi rate][phi rate]
+ */
+void ccdyn_segment_disk_mass(const double *q, const double *Qv, const double *m, const double *p, double *mass)
+{
+    (void)q;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = (p[0]*p[0]);
+    const double t1 = Qv[0]*t0;
+    const double t2 = cos(q[2]);
+    const double t3 = (t2*t2);
+    const double t4 = sin(q[2]);
+    const double t5 = (t4*t4);
+    const double t6 = (1.0/4.0)*t0;
+    const double t7 = t5*t6;
+    const double t8 = Qv[32]*t7;
+    const double t9 = t3*t6;
+    const double t10 = Qv[10]*t7 + Qv[10]*t9;
+    const double t11 = (1.0/4.0)*t1 + t10 + t3*t8;
+    const double t12 = (t4*t4*t4*t4);
+    const double t13 = Qv[32]*t6;
+    const double t14 = -Qv[5]*t7 - Qv[27]*t7 + t12*t13;
+    const double t15 = t2*t6;
+    const double t16 = t15*t4;
+    const double t17 = (t2*t2*t2);
+    const double t18 = t17*t4;
+    const double t19 = (t4*t4*t4);
+    const double t20 = m[0]*(Qv[5]*t16 + Qv[27]*t16 - t13*t18 - t13*t19*t2);
+    const double t21 = Qv[9]*t15;
+    const double t22 = Qv[14]*t6;
+    const double t23 = Qv[14]*t2;
+    const double t24 = t4*t6;
+    const double t25 = t19*t6;
+    const double t26 = t4*t9;
+    const double t27 = Qv[1]*t15;
+    const double t28 = (1.0/2.0)*t0;
+    const double t29 = t28*t5;
+    const double t30 = -t3 + t5;
+    const double t31 = (t2*t2*t2*t2);
+    const double t32 = -Qv[5]*t9 - Qv[27]*t9 + t13*t31;
+    const double t33 = Qv[9]*t24;
+    const double t34 = t17*t6;
+    const double t35 = t2*t7;
+    const double t36 = Qv[1]*t24;
+    const double t37 = t28*t4;
+    const double t38 = t3*t37;
+    const double t39 = Qv[32]*t0;
+    const double t40 = t3*t5;
+    const double t41 = t39*t40;
+    const double t42 = m[0]*(-Qv[32]*t30*t9 + t30*t8 + t41);
+    const double t43 = Qv[43]*t6;
+    const double t44 = t2*t30*t37;
+    mass[0] = 0;
+    mass[1] = 0;
+    mass[2] = 0;
+    mass[3] = 0;
+    mass[4] = 0;
+    mass[5] = 0;
+    mass[6] = 0;
+    mass[7] = 0;
+    mass[8] = 0;
+    mass[9] = 0;
+    mass[10] = 0;
+    mass[11] = 0;
+    mass[12] = 0;
+    mass[13] = 0;
+    mass[14] = 0;
+    mass[15] = 0;
+    mass[16] = 0;
+    mass[17] = 0;
+    mass[18] = 0;
+    mass[19] = 0;
+    mass[20] = 0;
+    mass[21] = 0;
+    mass[22] = 0;
+    mass[23] = 0;
+    mass[24] = 0;
+    mass[25] = 0;
+    mass[26] = 0;
+    mass[27] = 0;
+    mass[28] = 0;
+    mass[29] = 0;
+    mass[30] = m[0]*(t11 + t14);
+    mass[31] = t20;
+    mass[32] = m[0]*(-t17*t22 + t21 - t23*t7);
+    mass[33] = m[0]*(-Qv[3]*t24 - Qv[16]*t25 - Qv[16]*t26 + (1.0/4.0)*Qv[30]*t0*t19 + (1.0/4.0)*Qv[30]*t0*t3*t4);
+    mass[34] = 0;
+    mass[35] = m[0]*((1.0/4.0)*Qv[14]*t0*t2*t30 - t23*t29 - t27);
+    mass[36] = 0;
+    mass[37] = 0;
+    mass[38] = 0;
+    mass[39] = t20;
+    mass[40] = m[0]*(t11 + t32);
+    mass[41] = m[0]*(-Qv[14]*t26 - t19*t22 + t33);
+    mass[42] = m[0]*(Qv[3]*t15 + Qv[16]*t34 + Qv[16]*t35 - Qv[30]*t34 - Qv[30]*t35);
+    mass[43] = 0;
+    mass[44] = m[0]*(-Qv[14]*t38 - t22*t30*t4 - t36);
+    mass[45] = 0;
+    mass[46] = 0;
+    mass[47] = 0;
+    mass[48] = m[0]*(-Qv[28]*t34 - Qv[28]*t35 + t27);
+    mass[49] = m[0]*(-Qv[28]*t25 - Qv[28]*t26 + t36);
+    mass[50] = m[0]*((1.0/2.0)*t1 + t14 + t32 + (1.0/2.0)*t41);
+    mass[51] = 0;
+    mass[52] = 0;
+    mass[53] = t42;
+    mass[54] = 0;
+    mass[55] = 0;
+    mass[56] = 0;
+    mass[57] = m[0]*(-Qv[18]*t24 + (1.0/4.0)*Qv[23]*t0*t19 + (1.0/4.0)*Qv[23]*t0*t3*t4 - Qv[37]*t25 - Qv[37]*t26);
+    mass[58] = m[0]*(Qv[18]*t15 - Qv[23]*t34 - Qv[23]*t35 + Qv[37]*t34 + Qv[37]*t35);
+    mass[59] = 0;
+    mass[60] = m[0]*(Qv[21]*t7 + Qv[21]*t9 + Qv[43]*t28*t40 + t12*t43 + t31*t43);
+    mass[61] = 0;
+    mass[62] = m[0]*((1.0/2.0)*Qv[41]*t0*t19*t2 - Qv[41]*t18*t28 - Qv[41]*t44);
+    mass[63] = 0;
+    mass[64] = 0;
+    mass[65] = 0;
+    mass[66] = 0;
+    mass[67] = 0;
+    mass[68] = 0;
+    mass[69] = 0;
+    mass[70] = 0;
+    mass[71] = 0;
+    mass[72] = 0;
+    mass[73] = 0;
+    mass[74] = 0;
+    mass[75] = m[0]*((1.0/4.0)*Qv[28]*t0*t2*t30 - Qv[28]*t2*t29 - t21);
+    mass[76] = m[0]*(-Qv[28]*t24*t30 - Qv[28]*t38 - t33);
+    mass[77] = t42;
+    mass[78] = m[0]*((1.0/2.0)*Qv[34]*t0*t19*t2 - Qv[34]*t18*t28 - Qv[34]*t44);
+    mass[79] = 0;
+    mass[80] = m[0]*(t10 + (1.0/2.0)*(t30*t30)*t39 + 2*t41);
+}
+
+/*
+ * Inertia load of the slices' rotation (thin disks of radius R: R^2/4 about the
+ * diameters, R^2/2 about the backbone, per unit mass): extended force (zero), moment
+ * about the base point (base frame) and own generalized force, m sum_k c_k J_k^T o Q_v o
+ * h_k over the frame vectors e_1, e_2.
+ * (rotating slices (lifts A5))
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: integrals array of bending_segment_integrals_*[0]
+ *   Qv[1]: integrals array of bending_segment_integrals_*[1]
+ *   Qv[2]: integrals array of bending_segment_integrals_*[2]
+ *   Qv[3]: integrals array of bending_segment_integrals_*[3]
+ *   Qv[4]: integrals array of bending_segment_integrals_*[4]
+ *   Qv[5]: integrals array of bending_segment_integrals_*[5]
+ *   Qv[6]: integrals array of bending_segment_integrals_*[6]
+ *   Qv[7]: integrals array of bending_segment_integrals_*[7]
+ *   Qv[8]: integrals array of bending_segment_integrals_*[8]
+ *   Qv[9]: integrals array of bending_segment_integrals_*[9]
+ *   Qv[10]: integrals array of bending_segment_integrals_*[10]
+ *   Qv[11]: integrals array of bending_segment_integrals_*[11]
+ *   Qv[12]: integrals array of bending_segment_integrals_*[12]
+ *   Qv[13]: integrals array of bending_segment_integrals_*[13]
+ *   Qv[14]: integrals array of bending_segment_integrals_*[14]
+ *   Qv[15]: integrals array of bending_segment_integrals_*[15]
+ *   Qv[16]: integrals array of bending_segment_integrals_*[16]
+ *   Qv[17]: integrals array of bending_segment_integrals_*[17]
+ *   Qv[18]: integrals array of bending_segment_integrals_*[18]
+ *   Qv[19]: integrals array of bending_segment_integrals_*[19]
+ *   Qv[20]: integrals array of bending_segment_integrals_*[20]
+ *   Qv[21]: integrals array of bending_segment_integrals_*[21]
+ *   Qv[22]: integrals array of bending_segment_integrals_*[22]
+ *   Qv[23]: integrals array of bending_segment_integrals_*[23]
+ *   Qv[24]: integrals array of bending_segment_integrals_*[24]
+ *   Qv[25]: integrals array of bending_segment_integrals_*[25]
+ *   Qv[26]: integrals array of bending_segment_integrals_*[26]
+ *   Qv[27]: integrals array of bending_segment_integrals_*[27]
+ *   Qv[28]: integrals array of bending_segment_integrals_*[28]
+ *   Qv[29]: integrals array of bending_segment_integrals_*[29]
+ *   Qv[30]: integrals array of bending_segment_integrals_*[30]
+ *   Qv[31]: integrals array of bending_segment_integrals_*[31]
+ *   Qv[32]: integrals array of bending_segment_integrals_*[32]
+ *   Qv[33]: integrals array of bending_segment_integrals_*[33]
+ *   Qv[34]: integrals array of bending_segment_integrals_*[34]
+ *   Qv[35]: integrals array of bending_segment_integrals_*[35]
+ *   Qv[36]: integrals array of bending_segment_integrals_*[36]
+ *   Qv[37]: integrals array of bending_segment_integrals_*[37]
+ *   Qv[38]: integrals array of bending_segment_integrals_*[38]
+ *   Qv[39]: integrals array of bending_segment_integrals_*[39]
+ *   Qv[40]: integrals array of bending_segment_integrals_*[40]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ */
+void ccdyn_bending_segment_disk_inertia(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = base[1]*base[2];
+    const double t1 = base[3] + t0;
+    const double t2 = 2*qd[0];
+    const double t3 = t2*q[0];
+    const double t4 = 2*qd[1];
+    const double t5 = t4*q[1];
+    const double t6 = t3 + t5;
+    const double t7 = (t6*t6);
+    const double t8 = t7*q[1];
+    const double t9 = (base[0]*base[0]);
+    const double t10 = (base[1]*base[1]);
+    const double t11 = t10*q[1] + t9*q[1] - qdd[1];
+    const double t12 = q[1]*qdd[0];
+    const double t13 = 2*q[0];
+    const double t14 = (qd[0]*qd[0]);
+    const double t15 = 2*q[1];
+    const double t16 = (q[1]*q[1]);
+    const double t17 = 2*qdd[1];
+    const double t18 = -t12*t13 - t14*t15 - t16*t17 - t6*qd[1] + qd[1]*(-t3 - 4*q[1]*qd[1]);
+    const double t19 = base[1]*q[0];
+    const double t20 = t6*q[1];
+    const double t21 = base[0]*t16;
+    const double t22 = base[1]*q[0]*q[1] - t21;
+    const double t23 = t19*t20 - t21*t6 + t22*t6;
+    const double t24 = base[4]*q[0];
+    const double t25 = q[1]*qd[0];
+    const double t26 = base[0]*q[1];
+    const double t27 = base[2]*q[0];
+    const double t28 = t27*q[1];
+    const double t29 = -t28 - t5;
+    const double t30 = q[0]*qd[1];
+    const double t31 = t25 + t30;
+    const double t32 = base[2]*t16 - t31;
+    const double t33 = -base[3]*t16 + base[0]*t29 + base[1]*t25 - base[1]*t32 + t24*q[1] + qd[1]*(base[1]*q[0] - 2*t26);
+    const double t34 = (p[0]*p[0]);
+    const double t35 = (1.0/4.0)*t34;
+    const double t36 = Qv[21]*t1 + Qv[22]*t11 + Qv[23]*t18 - Qv[24]*t8 + Qv[25]*t33 + Qv[26]*t23;
+    const double t37 = -base[4] + base[0]*base[2];
+    const double t38 = t7*q[0];
+    const double t39 = t10*q[0] + t9*q[0] - qdd[0];
+    const double t40 = q[0]*qdd[1];
+    const double t41 = (qd[1]*qd[1]);
+    const double t42 = (q[0]*q[0]);
+    const double t43 = 2*qdd[0];
+    const double t44 = -t13*t41 - t15*t40 - t42*t43 - t6*qd[0] + qd[0]*(-t5 - 4*q[0]*qd[0]);
+    const double t45 = base[1]*t42 - t26*q[0];
+    const double t46 = -base[0]*t20*q[0] + base[1]*t42*t6 + t45*t6;
+    const double t47 = base[3]*q[0];
+    const double t48 = t28 - t3;
+    const double t49 = base[2]*t42;
+    const double t50 = -t31 - t49;
+    const double t51 = base[4]*t42 - base[0]*t30 + base[0]*t50 - base[1]*t48 - t47*q[1] + qd[0]*(2*base[1]*q[0] - t26);
+    const double t52 = Qv[21]*t37 + Qv[22]*t39 + Qv[23]*t44 - Qv[24]*t38 + Qv[25]*t51 + Qv[26]*t46;
+    const double t53 = q[0]*q[1];
+    const double t54 = t35*t53;
+    const double t55 = (base[2]*base[2]);
+    const double t56 = -t55 - t9;
+    const double t57 = 2*t20;
+    const double t58 = Qv[9]*base[0];
+    const double t59 = base[3]*q[1] + base[0]*t4 - t0*q[1];
+    const double t60 = Qv[13]*t7;
+    const double t61 = t15*qdd[1];
+    const double t62 = base[5]*t53;
+    const double t63 = -base[0]*t22 - base[2]*t25 + base[2]*t32 - t61 - t62 + qd[1]*(-t27 - t4);
+    const double t64 = (q[1]*q[1]*q[1]);
+    const double t65 = 2*t16;
+    const double t66 = t20*t27;
+    const double t67 = -t14*t65 - t17*t64 + t29*t6 - t65*q[0]*qdd[0] - t66 + qd[1]*(-t16*t4 - t57);
+    const double t68 = t35*q[1];
+    const double t69 = base[5] + base[0]*base[1];
+    const double t70 = t6*q[0];
+    const double t71 = 2*t70;
+    const double t72 = base[0]*t2 - t0*q[0] + t47;
+    const double t73 = t8*q[0];
+    const double t74 = -Qv[13]*t73;
+    const double t75 = t12 + t40 + qd[0]*qd[1];
+    const double t76 = -base[5]*t42 - base[0]*t45 + base[2]*t48 - t75 + qd[0]*(-2*t27 - qd[1]);
+    const double t77 = t40*t65;
+    const double t78 = 2*t42;
+    const double t79 = t12*t78;
+    const double t80 = -t13*t25 - t20;
+    const double t81 = -t15*t30 - t70;
+    const double t82 = -t49*t6 + t50*t6 - t77 - t79 + t80*qd[0] + t81*qd[1];
+    const double t83 = t35*q[0];
+    const double t84 = -t10 - t55;
+    const double t85 = 2*t19*t6;
+    const double t86 = -base[0]*t27 - base[1]*t2 - t24;
+    const double t87 = base[2]*q[1];
+    const double t88 = base[1]*t45 + base[2]*t30 - base[2]*t50 - t13*qdd[0] + t62 + qd[0]*(-t2 + t87);
+    const double t89 = (q[0]*q[0]*q[0]);
+    const double t90 = -t41*t78 - t42*t61 - t43*t89 + t48*t6 + t66 + qd[0]*(-t2*t42 - t71);
+    const double t91 = -base[5] + base[0]*base[1];
+    const double t92 = base[1]*t57;
+    const double t93 = -base[4]*q[1] - base[0]*base[2]*q[1] - base[1]*t4;
+    const double t94 = base[5]*t16 + base[1]*t22 - base[2]*t29 - t75 + qd[1]*(2*t87 - qd[0]);
+    const double t95 = base[2]*t16*t6 + t32*t6 - t77 - t79 + t80*qd[0] + t81*qd[1];
+    const double t96 = Qv[27]*t7;
+    const double t97 = Qv[21]*t84 + Qv[22]*t86 - Qv[23]*t85 + Qv[25]*t88 + Qv[26]*t90 - t42*t96;
+    const double t98 = base[0]*t57;
+    const double t99 = Qv[21]*t56 + Qv[22]*t59 + Qv[23]*t98 + Qv[25]*t63 + Qv[26]*t67 - t16*t96;
+    const double t100 = base[0]*t71;
+    const double t101 = -Qv[6]*t73;
+    const double t102 = -Qv[27]*t73;
+    const double t103 = Qv[21]*t69 + Qv[22]*t72 + Qv[23]*t100 + Qv[25]*t76 + Qv[26]*t82 + t102;
+    const double t104 = Qv[21]*t91 + Qv[22]*t93 - Qv[23]*t92 + Qv[25]*t94 + Qv[26]*t95 + t102;
+    const double t105 = (1.0/2.0)*t34;
+    const double t106 = t105*(Qv[14]*t1 + Qv[15]*t11 + Qv[16]*t18 - Qv[17]*t8 + Qv[18]*t33 + Qv[19]*t23);
+    const double t107 = t105*q[0];
+    const double t108 = Qv[34]*t7;
+    const double t109 = Qv[28]*t84 + Qv[29]*t86 - Qv[30]*t85 + Qv[32]*t88 + Qv[33]*t90 - t108*t42;
+    const double t110 = Qv[14]*t37 + Qv[15]*t39 + Qv[16]*t44 - Qv[17]*t38 + Qv[18]*t51 + Qv[19]*t46;
+    const double t111 = t105*t42;
+    const double t112 = Qv[28]*t56 + Qv[29]*t59 + Qv[30]*t98 + Qv[32]*t63 + Qv[33]*t67 - t108*t16;
+    const double t113 = t107*t16;
+    const double t114 = -Qv[34]*t73;
+    const double t115 = Qv[28]*t69 + Qv[29]*t72 + Qv[30]*t100 + Qv[32]*t76 + Qv[33]*t82 + t114;
+    const double t116 = t111*q[1];
+    const double t117 = Qv[28]*t91 + Qv[29]*t93 - Qv[30]*t92 + Qv[32]*t94 + Qv[33]*t95 + t114;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = m[0]*(-t16*t35*t36 + t35*(Qv[0]*t1 + Qv[1]*t11 + Qv[2]*t18 - Qv[3]*t8 + Qv[4]*t33 + Qv[5]*t23) - t52*t54 + t68*(Qv[7]*t56 + Qv[8]*t59 + Qv[11]*t63 + Qv[12]*t67 - t16*t60 + t57*t58) + t83*(Qv[7]*t69 + Qv[8]*t72 + Qv[11]*t76 + Qv[12]*t82 + t58*t71 + t74));
+    force[4] = m[0]*((1.0/4.0)*t34*t36*q[0]*q[1] + (1.0/4.0)*t34*t42*t52 - t35*(Qv[0]*t37 + Qv[1]*t39 + Qv[2]*t44 - Qv[3]*t38 + Qv[4]*t51 + Qv[5]*t46) - t68*(Qv[7]*t91 + Qv[8]*t93 - Qv[9]*t92 + Qv[11]*t94 + Qv[12]*t95 + t74) - t83*(Qv[7]*t84 + Qv[8]*t86 - Qv[9]*t85 + Qv[11]*t88 + Qv[12]*t90 - t42*t60));
+    force[5] = m[0]*(-t103*t35*t42 + (1.0/4.0)*t104*t16*t34 + (1.0/4.0)*t34*t97*q[0]*q[1] + (1.0/4.0)*t34*(Qv[0]*t69 + Qv[1]*t72 + Qv[2]*t100 + Qv[4]*t76 + Qv[5]*t82 + t101) - t35*(Qv[0]*t91 + Qv[1]*t93 - Qv[2]*t92 + Qv[4]*t94 + Qv[5]*t95 + t101) - t54*t99);
+    force[6] = m[0]*(-t103*t68 - t104*t68 - t105*t109*t89 - t106*t53 - t107*t97 - t110*t111 - t112*t113 - t115*t116 - t116*t117 - t35*(Qv[7]*t37 + Qv[8]*t39 + Qv[9]*t44 - Qv[10]*t38 + Qv[11]*t51 + Qv[12]*t46));
+    force[7] = m[0]*(-t103*t83 - t104*t83 - t105*t110*t53 - t105*t112*t64 - t105*t99*q[1] - t106*t16 - t109*t116 - t113*t115 - t113*t117 - t35*(Qv[7]*t1 + Qv[8]*t11 + Qv[9]*t18 - Qv[10]*t8 + Qv[11]*t33 + Qv[12]*t23));
+    force[8] = 0;
+}
+
+/*
+ * Extended mass matrix of the slices' rotation (row-major 9x9) over xi = [v_base,
+ * omega_base, qd]: T_rot = 1/2 xi^T K_rot xi.
+ * (rotating slices (lifts A5))
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   Qv[0]: integrals array of bending_segment_integrals_*[0]
+ *   Qv[1]: integrals array of bending_segment_integrals_*[1]
+ *   Qv[2]: integrals array of bending_segment_integrals_*[2]
+ *   Qv[3]: integrals array of bending_segment_integrals_*[3]
+ *   Qv[4]: integrals array of bending_segment_integrals_*[4]
+ *   Qv[5]: integrals array of bending_segment_integrals_*[5]
+ *   Qv[6]: integrals array of bending_segment_integrals_*[6]
+ *   Qv[7]: integrals array of bending_segment_integrals_*[7]
+ *   Qv[8]: integrals array of bending_segment_integrals_*[8]
+ *   Qv[9]: integrals array of bending_segment_integrals_*[9]
+ *   Qv[10]: integrals array of bending_segment_integrals_*[10]
+ *   Qv[11]: integrals array of bending_segment_integrals_*[11]
+ *   Qv[12]: integrals array of bending_segment_integrals_*[12]
+ *   Qv[13]: integrals array of bending_segment_integrals_*[13]
+ *   Qv[14]: integrals array of bending_segment_integrals_*[14]
+ *   Qv[15]: integrals array of bending_segment_integrals_*[15]
+ *   Qv[16]: integrals array of bending_segment_integrals_*[16]
+ *   Qv[17]: integrals array of bending_segment_integrals_*[17]
+ *   Qv[18]: integrals array of bending_segment_integrals_*[18]
+ *   Qv[19]: integrals array of bending_segment_integrals_*[19]
+ *   Qv[20]: integrals array of bending_segment_integrals_*[20]
+ *   Qv[21]: integrals array of bending_segment_integrals_*[21]
+ *   Qv[22]: integrals array of bending_segment_integrals_*[22]
+ *   Qv[23]: integrals array of bending_segment_integrals_*[23]
+ *   Qv[24]: integrals array of bending_segment_integrals_*[24]
+ *   Qv[25]: integrals array of bending_segment_integrals_*[25]
+ *   Qv[26]: integrals array of bending_segment_integrals_*[26]
+ *   Qv[27]: integrals array of bending_segment_integrals_*[27]
+ *   Qv[28]: integrals array of bending_segment_integrals_*[28]
+ *   Qv[29]: integrals array of bending_segment_integrals_*[29]
+ *   Qv[30]: integrals array of bending_segment_integrals_*[30]
+ *   Qv[31]: integrals array of bending_segment_integrals_*[31]
+ *   Qv[32]: integrals array of bending_segment_integrals_*[32]
+ *   Qv[33]: integrals array of bending_segment_integrals_*[33]
+ *   Qv[34]: integrals array of bending_segment_integrals_*[34]
+ *   Qv[35]: integrals array of bending_segment_integrals_*[35]
+ *   Qv[36]: integrals array of bending_segment_integrals_*[36]
+ *   Qv[37]: integrals array of bending_segment_integrals_*[37]
+ *   Qv[38]: integrals array of bending_segment_integrals_*[38]
+ *   Qv[39]: integrals array of bending_segment_integrals_*[39]
+ *   Qv[40]: integrals array of bending_segment_integrals_*[40]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ * outputs:
+ *   mass[0]: K_rot[base velocity x][base velocity x]
+ *   mass[1]: K_rot[base velocity x][base velocity y]
+ *   mass[2]: K_rot[base velocity x][base velocity z]
+ *   mass[3]: K_rot[base velocity x][base angular velocity x]
+ *   mass[4]: K_rot[base velocity x][base angular velocity y]
+ *   mass[5]: K_rot[base velocity x][base angular velocity z]
+ *   mass[6]: K_rot[base velocity x][tx rate]
+ *   mass[7]: K_rot[base velocity x][ty rate]
+ *   mass[8]: K_rot[base velocity x][L rate]
+ *   mass[9]: K_rot[base velocity y][base velocity x]
+ *   mass[10]: K_rot[base velocity y][base velocity y]
+ *   mass[11]: K_rot[base velocity y][base velocity z]
+ *   mass[12]: K_rot[base velocity y][base angular velocity x]
+ *   mass[13]: K_rot[base velocity y][base angular velocity y]
+ *   mass[14]: K_rot[base velocity y][base angular velocity z]
+ *   mass[15]: K_rot[base velocity y][tx rate]
+ *   mass[16]: K_rot[base velocity y][ty rate]
+ *   mass[17]: K_rot[base velocity y][L rate]
+ *   mass[18]: K_rot[base velocity z][base velocity x]
+ *   mass[19]: K_rot[base velocity z][base velocity y]
+ *   mass[20]: K_rot[base velocity z][base velocity z]
+ *   mass[21]: K_rot[base velocity z][base angular velocity x]
+ *   mass[22]: K_rot[base velocity z][base angular velocity y]
+ *   mass[23]: K_rot[base velocity z][base angular velocity z]
+ *   mass[24]: K_rot[base velocity z][tx rate]
+ *   mass[25]: K_rot[base velocity z][ty rate]
+ *   mass[26]: K_rot[base velocity z][L rate]
+ *   mass[27]: K_rot[base angular velocity x][base velocity x]
+ *   mass[28]: K_rot[base angular velocity x][base velocity y]
+ *   mass[29]: K_rot[base angular velocity x][base velocity z]
+ *   mass[30]: K_rot[base angular velocity x][base angular velocity x]
+ *   mass[31]: K_rot[base angular velocity x][base angular velocity y]
+ *   mass[32]: K_rot[base angular velocity x][base angular velocity z]
+ *   mass[33]: K_rot[base angular velocity x][tx rate]
+ *   mass[34]: K_rot[base angular velocity x][ty rate]
+ *   mass[35]: K_rot[base angular velocity x][L rate]
+ *   mass[36]: K_rot[base angular velocity y][base velocity x]
+ *   mass[37]: K_rot[base angular velocity y][base velocity y]
+ *   mass[38]: K_rot[base angular velocity y][base velocity z]
+ *   mass[39]: K_rot[base angular velocity y][base angular velocity x]
+ *   mass[40]: K_rot[base angular velocity y][base angular velocity y]
+ *   mass[41]: K_rot[base angular velocity y][base angular velocity z]
+ *   mass[42]: K_rot[base angular velocity y][tx rate]
+ *   mass[43]: K_rot[base angular velocity y][ty rate]
+ *   mass[44]: K_rot[base angular velocity y][L rate]
+ *   mass[45]: K_rot[base angular velocity z][base velocity x]
+ *   mass[46]: K_rot[base angular velocity z][base velocity y]
+ *   mass[47]: K_rot[base angular velocity z][base velocity z]
+ *   mass[48]: K_rot[base angular velocity z][base angular velocity x]
+ *   mass[49]: K_rot[base angular velocity z][base angular velocity y]
+ *   mass[50]: K_rot[base angular velocity z][base angular velocity z]
+ *   mass[51]: K_rot[base angular velocity z][tx rate]
+ *   mass[52]: K_rot[base angular velocity z][ty rate]
+ *   mass[53]: K_rot[base angular velocity z][L rate]
+ *   mass[54]: K_rot[tx rate][base velocity x]
+ *   mass[55]: K_rot[tx rate][base velocity y]
+ *   mass[56]: K_rot[tx rate][base velocity z]
+ *   mass[57]: K_rot[tx rate][base angular velocity x]
+ *   mass[58]: K_rot[tx rate][base angular velocity y]
+ *   mass[59]: K_rot[tx rate][base angular velocity z]
+ *   mass[60]: K_rot[tx rate][tx rate]
+ *   mass[61]: K_rot[tx rate][ty rate]
+ *   mass[62]: K_rot[tx rate][L rate]
+ *   mass[63]: K_rot[ty rate][base velocity x]
+ *   mass[64]: K_rot[ty rate][base velocity y]
+ *   mass[65]: K_rot[ty rate][base velocity z]
+ *   mass[66]: K_rot[ty rate][base angular velocity x]
+ *   mass[67]: K_rot[ty rate][base angular velocity y]
+ *   mass[68]: K_rot[ty rate][base angular velocity z]
+ *   mass[69]: K_rot[ty rate][tx rate]
+ *   mass[70]: K_rot[ty rate][ty rate]
+ *   mass[71]: K_rot[ty rate][L rate]
+ *   mass[72]: K_rot[L rate][base velocity x]
+ *   mass[73]: K_rot[L rate][base velocity y]
+ *   mass[74]: K_rot[L rate][base velocity z]
+ *   mass[75]: K_rot[L rate][base angular velocity x]
+ *   mass[76]: K_rot[L rate][base angular velocity y]
+ *   mass[77]: K_rot[L rate][base angular velocity z]
+ *   mass[78]: K_rot[L rate][tx rate]
+ *   mass[79]: K_rot[L rate][ty rate]
+ *   mass[80]: K_rot[L rate][L rate]
+ */
+void ccdyn_bending_segment_disk_mass(const double *q, const double *Qv, const double *m, const double *p, double *mass)
+{
+    (void)q;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = (q[1]*q[1]);
+    const double t1 = (p[0]*p[0]);
+    const double t2 = (1.0/4.0)*t1;
+    const double t3 = t0*t2;
+    const double t4 = (q[1]*q[1]*q[1]*q[1]);
+    const double t5 = Qv[25]*t2;
+    const double t6 = -Qv[4]*t3 - Qv[21]*t3 + t4*t5;
+    const double t7 = (q[0]*q[0]);
+    const double t8 = Qv[8]*t2;
+    const double t9 = Qv[25]*t3;
+    const double t10 = Qv[0]*t2 + t0*t8 + t7*t8 + t7*t9;
+    const double t11 = q[0]*q[1];
+    const double t12 = t11*t2;
+    const double t13 = (q[1]*q[1]*q[1]);
+    const double t14 = t13*t5;
+    const double t15 = (q[0]*q[0]*q[0]);
+    const double t16 = t15*t5;
+    const double t17 = m[0]*(Qv[4]*t12 + Qv[21]*t12 - t14*q[0] - t16*q[1]);
+    const double t18 = Qv[11]*t2;
+    const double t19 = Qv[11]*t3;
+    const double t20 = (1.0/2.0)*t1;
+    const double t21 = t11*t20;
+    const double t22 = t11*t18;
+    const double t23 = Qv[22]*t2;
+    const double t24 = t11*t23;
+    const double t25 = t13*q[0];
+    const double t26 = Qv[12]*t20;
+    const double t27 = t15*q[1];
+    const double t28 = Qv[2]*t21 - 1.0/2.0*Qv[23]*t1*t13*q[0] - 1.0/2.0*Qv[23]*t1*t15*q[1] + t22 - t24 + t25*t26 + t26*t27;
+    const double t29 = t0*t20;
+    const double t30 = t20*t4;
+    const double t31 = t18*t7;
+    const double t32 = t29*t7;
+    const double t33 = Qv[1]*t2 + Qv[12]*t32 - Qv[23]*t32;
+    const double t34 = t2*t7;
+    const double t35 = (q[0]*q[0]*q[0]*q[0]);
+    const double t36 = -Qv[4]*t34 - Qv[21]*t34 + t35*t5;
+    const double t37 = t20*t7;
+    const double t38 = t20*t35;
+    const double t39 = Qv[22]*t34;
+    const double t40 = Qv[22]*t3;
+    const double t41 = Qv[25]*t29;
+    const double t42 = m[0]*(-t14 - t5*t7*q[1]);
+    const double t43 = m[0]*(t16 + t9*q[0]);
+    const double t44 = Qv[29]*t20;
+    const double t45 = Qv[14]*t21 - 1.0/2.0*Qv[18]*t1*t13*q[0] - 1.0/2.0*Qv[18]*t1*t15*q[1] - t22 + t24 + t25*t44 + t27*t44;
+    const double t46 = Qv[7]*t2 - Qv[18]*t32 + Qv[29]*t32;
+    const double t47 = t1*t35;
+    const double t48 = Qv[25]*t1;
+    const double t49 = Qv[33]*t1;
+    const double t50 = t4*t49*t7;
+    const double t51 = Qv[33]*t0*t47;
+    const double t52 = Qv[16]*t1;
+    const double t53 = t0*t7;
+    const double t54 = t1*t53;
+    const double t55 = Qv[26]*t54 + Qv[32]*t54 + t52*t53 + t8;
+    const double t56 = Qv[26]*t1;
+    const double t57 = Qv[32]*t1;
+    const double t58 = m[0]*(Qv[9]*t21 + Qv[15]*t21 + Qv[25]*t21 + 2*t13*t15*t49 + t25*t52 + t25*t56 + t25*t57 + t27*t52 + t27*t56 + t27*t57 + t49*pow(q[0], 5)*q[1] + t49*q[0]*pow(q[1], 5));
+    const double t59 = t1*t4;
+    mass[0] = 0;
+    mass[1] = 0;
+    mass[2] = 0;
+    mass[3] = 0;
+    mass[4] = 0;
+    mass[5] = 0;
+    mass[6] = 0;
+    mass[7] = 0;
+    mass[8] = 0;
+    mass[9] = 0;
+    mass[10] = 0;
+    mass[11] = 0;
+    mass[12] = 0;
+    mass[13] = 0;
+    mass[14] = 0;
+    mass[15] = 0;
+    mass[16] = 0;
+    mass[17] = 0;
+    mass[18] = 0;
+    mass[19] = 0;
+    mass[20] = 0;
+    mass[21] = 0;
+    mass[22] = 0;
+    mass[23] = 0;
+    mass[24] = 0;
+    mass[25] = 0;
+    mass[26] = 0;
+    mass[27] = 0;
+    mass[28] = 0;
+    mass[29] = 0;
+    mass[30] = m[0]*(t10 + t6);
+    mass[31] = t17;
+    mass[32] = m[0]*((1.0/4.0)*Qv[7]*t1*q[0] - t15*t18 - t19*q[0]);
+    mass[33] = -m[0]*t28;
+    mass[34] = m[0]*(-Qv[2]*t29 - Qv[11]*t29 - Qv[12]*t30 + (1.0/4.0)*Qv[22]*t0*t1 + (1.0/2.0)*Qv[23]*t1*t4 - t31 - t33);
+    mass[35] = 0;
+    mass[36] = 0;
+    mass[37] = 0;
+    mass[38] = 0;
+    mass[39] = t17;
+    mass[40] = m[0]*(t10 + t36);
+    mass[41] = m[0]*((1.0/4.0)*Qv[7]*t1*q[1] - t13*t18 - t31*q[1]);
+    mass[42] = m[0]*(Qv[2]*t37 + Qv[11]*t37 + Qv[12]*t38 - Qv[23]*t38 + t19 + t33 - t39);
+    mass[43] = m[0]*t28;
+    mass[44] = 0;
+    mass[45] = 0;
+    mass[46] = 0;
+    mass[47] = 0;
+    mass[48] = m[0]*((1.0/4.0)*Qv[1]*t1*q[0] - t15*t23 - t40*q[0]);
+    mass[49] = m[0]*((1.0/4.0)*Qv[1]*t1*q[1] - t13*t23 - t39*q[1]);
+    mass[50] = m[0]*(Qv[0]*t20 + t36 + t41*t7 + t6);
+    mass[51] = t42;
+    mass[52] = t43;
+    mass[53] = 0;
+    mass[54] = 0;
+    mass[55] = 0;
+    mass[56] = 0;
+    mass[57] = -m[0]*t45;
+    mass[58] = m[0]*(Qv[14]*t37 - Qv[18]*t38 + Qv[22]*t37 + Qv[29]*t38 - t31 + t40 + t46);
+    mass[59] = t42;
+    mass[60] = m[0]*(Qv[9]*t37 + Qv[15]*t37 + Qv[16]*t47 + Qv[26]*t47 + Qv[32]*t47 + t41 + t48*t7 + t49*pow(q[0], 6) + t50 + 2*t51 + t55);
+    mass[61] = t58;
+    mass[62] = 0;
+    mass[63] = 0;
+    mass[64] = 0;
+    mass[65] = 0;
+    mass[66] = m[0]*((1.0/4.0)*Qv[11]*t0*t1 - Qv[14]*t29 + (1.0/2.0)*Qv[18]*t1*t4 - Qv[22]*t29 - Qv[29]*t30 - t39 - t46);
+    mass[67] = m[0]*t45;
+    mass[68] = t43;
+    mass[69] = t58;
+    mass[70] = m[0]*(Qv[9]*t29 + Qv[15]*t29 + Qv[16]*t59 + Qv[25]*t37 + Qv[26]*t59 + Qv[32]*t59 + t0*t48 + t49*pow(q[1], 6) + 2*t50 + t51 + t55);
+    mass[71] = 0;
+    mass[72] = 0;
+    mass[73] = 0;
+    mass[74] = 0;
+    mass[75] = 0;
+    mass[76] = 0;
+    mass[77] = 0;
+    mass[78] = 0;
+    mass[79] = 0;
+    mass[80] = 0;
+}
+
+/*
  * d/dtheta of segment_integrals_series (same input): the derivative of every entry of
  * the integrals array. Value kernel: Q_v(theta) = int_0^1 f_v f_a^T dx in the
  * regularized basis (f_v = [1, s_x, x c_x, 1 - c_x, x s_x]), row-major 5x9. G = column

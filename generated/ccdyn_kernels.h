@@ -48,6 +48,14 @@ void ccdyn_bending_segment_potential(const double *q, const double *Qv, const do
 void ccdyn_payload_inertia(const double *tip, const double *payload, double *wrench);
 void ccdyn_payload_mass(const double *payload, double *mass);
 void ccdyn_payload_potential(const double *payload, const double *g, double *energy);
+void ccdyn_segment_disk_inertia(const double *q, const double *qd, const double *qdd, const
+    double *base, const double *Qv, const double *m, const double *p, double *force);
+void ccdyn_segment_disk_mass(const double *q, const double *Qv, const double *m, const double
+    *p, double *mass);
+void ccdyn_bending_segment_disk_inertia(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *m, const double *p, double *force);
+void ccdyn_bending_segment_disk_mass(const double *q, const double *Qv, const double *m, const
+    double *p, double *mass);
 void ccdyn_segment_integrals_series_derivative(const double *q, double *dQv);
 void ccdyn_segment_integrals_closed_derivative(const double *q, double *dQv);
 void ccdyn_segment_inertia_derivatives(const double *q, const double *qd, const double *qdd,

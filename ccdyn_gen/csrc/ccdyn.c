@@ -33,6 +33,12 @@ typedef struct {
     void (*actuation)(const double *q, const double *p, double *jacobian);
     void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
                       const double *p, double *energy);
+    /* the slices' rotation (slice inertia model "disk"): extended force and mass matrix */
+    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m,
+                         const double *p, double *force);
+    void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
+                      double *K);
 } chart_t;
 
 /* paper chart (theta, r, phi): theta > 0, r > 0 */
@@ -73,14 +79,19 @@ static void bending_integrals(const double *qi, double *Qv)
 static const chart_t CHARTS[2] = {
     {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_inertia,
      ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_tip_motion, ccdyn_segment_elastic,
-     ccdyn_segment_actuation, ccdyn_segment_potential},
+     ccdyn_segment_actuation, ccdyn_segment_potential, ccdyn_segment_disk_inertia,
+     ccdyn_segment_disk_mass},
     {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_inertia,
      ccdyn_bending_segment_mass, ccdyn_bending_segment_frame, ccdyn_bending_segment_tip_motion,
      ccdyn_bending_segment_elastic, ccdyn_bending_segment_actuation,
-     ccdyn_bending_segment_potential},
+     ccdyn_bending_segment_potential, ccdyn_bending_segment_disk_inertia,
+     ccdyn_bending_segment_disk_mass},
 };
 
 static const chart_t *chart_of(const double *p) { return &CHARTS[p[CCDYN_P_CHART] != 0.0]; }
+
+/* slice inertia model "disk": the slices' rotational inertia is added */
+static int rotating_slices(const double *p) { return p[CCDYN_P_SLICE_INERTIA] != 0.0; }
 
 /* ---- recursion (Algorithm 1) ------------------------------------------------------------ */
 
@@ -119,6 +130,15 @@ static double slice_mass(const chart_t *chart, const double *p, const double *ps
                          const double *qi)
 {
     return p[CCDYN_P_MASS_MODEL] != 0.0 ? ps[4] / chart->arc_length(qi) : ps[4];
+}
+
+/* K += the extended mass matrix of the slices' rotation (slice inertia model "disk") */
+static void add_disk_mass(const chart_t *chart, const double *qi, const double *Qv,
+                          const double *mass, const double *ps, double *K)
+{
+    double Krot[81];
+    chart->disk_mass(qi, Qv, mass, ps, Krot);
+    for (int k = 0; k < 81; ++k) K[k] += Krot[k];
 }
 
 /* out = R^T v (transpose = 1) or R v (transpose = 0), R row-major 3x3 */
@@ -162,6 +182,11 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
         double mass = slice_mass(chart, p, ps, qi), *Qv = seg + 39;
         chart->integrals(qi, Qv);
         chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg);
+        if (rotating_slices(p)) {
+            double rot[9];
+            chart->disk_inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, ps, rot);
+            for (int k = 0; k < 9; ++k) seg[k] += rot[k];
+        }
         chart->frame(qi, Qv, seg + 9, seg + 18, seg + 21);
         chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, Qv, motion);
         memcpy(base, motion, sizeof motion);
@@ -268,6 +293,7 @@ static void mass_matrix_one(int N, const double *q, const double *p, double *wor
         double *rotation = reuse ? seg + 9 : own_frame, *offset = rotation + 9, *jac = offset + 3;
         if (!reuse) chart->integrals(qi, Qv);
         chart->mass(qi, Qv, &mass, K);
+        if (rotating_slices(p)) add_disk_mass(chart, qi, Qv, &mass, ps, K);
         /* KE = K E (9 x cols) */
         for (int r = 0; r < 9; ++r)
             for (int c = 0; c < cols; ++c) {
@@ -405,7 +431,7 @@ static int is_flag(double v) { return v == 0.0 || v == 1.0; }
 static int flags_ok(const double *p)
 {
     return is_flag(p[CCDYN_P_MASS_MODEL]) && is_flag(p[CCDYN_P_CHART])
-           && is_flag(p[CCDYN_P_DAMPING_MODEL]);
+           && is_flag(p[CCDYN_P_DAMPING_MODEL]) && is_flag(p[CCDYN_P_SLICE_INERTIA]);
 }
 
 /* every state of the batch is checked before anything is computed */
@@ -618,6 +644,7 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
             double rotation[9], offset[3], jac[18];
             chart->integrals(qi, Qv);
             chart->mass(qi, Qv, &mass, K);
+            if (rotating_slices(p)) add_disk_mass(chart, qi, Qv, &mass, ps, K);
             memcpy(xi, v, sizeof v);
             memcpy(xi + 3, w, sizeof w);
             memcpy(xi + 6, qdi, 3 * sizeof(double));

@@ -24,9 +24,12 @@
  *     p[16]     coordinate chart: 0 paper (theta, r, phi), 1 bending (tx, ty, L)
  *     p[17]     damping model: 0 paper (Eq. 30, D = c kappadot^2 / 2),
  *               1 isotropic (D = c |d/dt (tx, ty)/L|^2 / 2)
- *     p[18 + 6 i + k], k = 0..5: segment i's radius R, rest length L0, Young's modulus E,
+ *     p[18]     slice inertia model: 0 none (the paper's A5: translational inertia only),
+ *               1 disk (each slice also a thin disk of radius R rotating with the slice frame:
+ *               R^2/4 about the diameters, R^2/2 about the backbone, per unit mass)
+ *     p[19 + 6 i + k], k = 0..5: segment i's radius R, rest length L0, Young's modulus E,
  *               bending stiffness K, mass M, damping c
- *     p[18 + 6 N + k], k = 0..3: the tip payload: mass m_p (kg, >= 0; 0: none) and its
+ *     p[19 + 6 N + k], k = 0..3: the tip payload: mass m_p (kg, >= 0; 0: none) and its
  *               offset o from the tip point in the tip frame (m), a point mass rigidly at
  *               the tip of the last segment
  *   ext             : (the _ext functions) n_batch x 15, NULL for none, world frame: the base
@@ -45,18 +48,19 @@
 #define CCDYN_ERR_NOT_PD (-3)    /* mass matrix not numerically positive definite */
 #define CCDYN_ERR_SINGULAR (-4)  /* actuator Jacobian singular (paper chart, theta = 0) */
 #define CCDYN_ERR_RANGE (-5)     /* finite input, non-finite result (float64 overflow) */
-#define CCDYN_ERR_PARAM (-6)     /* p[15], p[16] or p[17] is not one of the documented flags */
+#define CCDYN_ERR_PARAM (-6)     /* p[15..18] is not one of the documented flags */
 
 #define CCDYN_FD_DIRECT 0        /* H from Q_vv, Cholesky solve */
 #define CCDYN_FD_PAPER 1         /* H by Eq. 40 (n + 1 inverse-dynamics calls), Eq. 41 */
 
-#define CCDYN_GLOBAL_PARAMS 18   /* p[0..17] above; the segments' parameters follow */
+#define CCDYN_GLOBAL_PARAMS 19   /* p[0..18] above; the segments' parameters follow */
 #define CCDYN_SEGMENT_PARAMS 6
 #define CCDYN_TIP_PARAMS 4       /* after the segments' parameters */
 #define CCDYN_EXT_SIZE 15        /* per state of ext */
 #define CCDYN_P_MASS_MODEL 15
 #define CCDYN_P_CHART 16
 #define CCDYN_P_DAMPING_MODEL 17
+#define CCDYN_P_SLICE_INERTIA 18
 #define CCDYN_CHART_PAPER 0
 #define CCDYN_CHART_BENDING 1
 

@@ -184,8 +184,10 @@ static int is_flag(double v) { return v == 0.0 || v == 1.0; }
 
 static int params_ok(int N, const double *p)
 {
+    /* the slices' rotation (p[18] = 1, "disk") has no derivative kernels: refused */
     return is_flag(p[CCDYN_P_MASS_MODEL]) && is_flag(p[CCDYN_P_CHART])
-           && is_flag(p[CCDYN_P_DAMPING_MODEL]) && tip_params(N, p)[0] >= 0.0;
+           && is_flag(p[CCDYN_P_DAMPING_MODEL]) && p[CCDYN_P_SLICE_INERTIA] == 0.0
+           && tip_params(N, p)[0] >= 0.0;
 }
 
 static int batch_ok(int N, int n_batch, const double *q, const double *a, const double *b,

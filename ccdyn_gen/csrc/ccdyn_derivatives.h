@@ -36,6 +36,9 @@
  * the kernels return 0 for all its derivatives: exact for the rates and L, a convention for
  * tx, ty (the force jumps, it has no derivative by them there).
  *
+ * The slices' rotation (slice inertia model p[18] = 1, "disk") has no derivative kernels:
+ * those parameters are refused with CCDYN_ERR_PARAM.
+ *
  * Status: CCDYN_OK, CCDYN_ERR_SIZE, CCDYN_ERR_STATE (nothing written), CCDYN_ERR_PARAM,
  * CCDYN_ERR_RANGE (non-finite result), and for the forward dynamics CCDYN_ERR_NOT_PD.
  */
