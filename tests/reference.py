@@ -64,12 +64,20 @@ PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 COORDINATES = ("paper", "bending")
 DAMPING_MODELS = ("paper", "isotropic")
 MODEL_KEYS = ("gravity", "base_rotation", "base_position", "mass_model", "coordinates",
-              "damping_model", "segments")
+              "damping_model", "slice_inertia", "segments")
+SLICE_INERTIA = ("none", "disk")
 
 
 def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
-               mass_model="consistent", coordinates="paper", damping_model="paper"):
+               mass_model="consistent", coordinates="paper", damping_model="paper",
+               slice_inertia="none"):
     """A plain dict describing the robot (all numbers are kept as Python floats).
+
+    slice_inertia: "none" (translational slice inertia only) or "disk": every slice is also a
+    thin disk of radius R (the segment's radius) whose frame is the slice frame R(x) =
+    Rot(s_i, theta_i x) R_i (MODEL.md), inertia per unit mass R^2/4 about the frame's x and y
+    axes and R^2/2 about its z axis (the backbone); T gains 1/2 int w^T I w dm with w the
+    slice frame's angular velocity, vee(dR/dt R^T), by central differences of the frames.
 
     coordinates: "paper" (q = [theta, r, phi] per segment) or "bending"
     (u = [tx, ty, L] per segment, MODEL.md "Bending-vector coordinates"); every reference
@@ -92,6 +100,8 @@ def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_positio
         raise ValueError(f"unknown coordinates {coordinates!r}")
     if damping_model not in DAMPING_MODELS:
         raise ValueError(f"unknown damping model {damping_model!r}")
+    if slice_inertia not in SLICE_INERTIA:
+        raise ValueError(f"unknown slice inertia model {slice_inertia!r}")
     return dict(
         segments=segs,
         gravity=np.asarray(gravity, dtype=float).reshape(3).copy(),
@@ -100,6 +110,7 @@ def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_positio
         mass_model=mass_model,
         coordinates=coordinates,
         damping_model=damping_model,
+        slice_inertia=slice_inertia,
     )
 
 
@@ -128,6 +139,10 @@ def _chart(model):
 
 def _damping_model(model):
     return model.get("damping_model", "paper")
+
+
+def _disks(model):
+    return model.get("slice_inertia", "none") == "disk"
 
 
 def n_dof(model):
@@ -314,6 +329,90 @@ def _chain_paper(model, q, xs):
         p = _add(p, _scale(mp.sin(th), a), _scale(_vers(th), b))
     frames.append((cx, cy, cz, p))   # tip frame of the last segment
     return pts, frames
+
+
+def _slice_frames(model, q, xs):
+    """World columns (e_x, e_y, e_z) of the slice frames R(x) = Rot(s_i, theta_i x) R_i at xs:
+    frames[i][m] = (ex, ey, ez). Paper chart: Rot(s, theta x) literally; bending chart: the
+    rotation by x w_i, Rot(x w) = I + S1(theta^2 x^2) skew(x w) + C1(theta^2 x^2) skew(x w)^2."""
+    _, base = _chain(model, q, [])
+    out = []
+    bending = _chart(model) == "bending"
+    for i in range(len(model["segments"])):
+        cx, cy, cz, _p = base[i]
+        seg = []
+        if bending:
+            tx, ty = q[3 * i], q[3 * i + 1]
+            w = _sub(_scale(tx, cy), _scale(ty, cx))
+            th2 = tx * tx + ty * ty
+            for x in xs:
+                S, C = _S1C1(th2 * x * x)
+                wx = _scale(x, w)
+
+                def rot(v, wx=wx, S=S, C=C):
+                    wv = _cross(wx, v)
+                    return _add(v, _scale(S, wv), _scale(C, _cross(wx, wv)))
+
+                seg.append((rot(cx), rot(cy), rot(cz)))
+        else:
+            th, ph = q[3 * i], q[3 * i + 2]
+            s = _add(_scale(-mp.sin(ph), cx), _scale(mp.cos(ph), cy))
+            for x in xs:
+                seg.append(tuple(_rot_apply(s, th * x, c) for c in (cx, cy, cz)))
+        out.append(seg)
+    return out
+
+
+def _vee_skew(A, B):
+    """vee of the antisymmetric part of sum_c A_c B_c^T (A, B: lists of 3 column vectors),
+    e.g. dR/dt R^T -> the angular velocity."""
+    M = [[sum(A[c][a] * B[c][b] for c in range(3)) for b in range(3)] for a in range(3)]
+    return ((M[2][1] - M[1][2]) / 2, (M[0][2] - M[2][0]) / 2, (M[1][0] - M[0][1]) / 2)
+
+
+def _disk_inertia_apply(frame, radius, w):
+    """I w for the thin disk in slice frame (ex, ey, ez): R^2/4 (w.ex) ex + R^2/4 (w.ey) ey +
+    R^2/2 (w.ez) ez, per unit mass."""
+    ex, ey, ez = frame
+    q4 = radius * radius / 4
+    return _add(_scale(q4 * _dot(w, ex), ex), _scale(q4 * _dot(w, ey), ey),
+                _scale(2 * q4 * _dot(w, ez), ez))
+
+
+def _disk_data(model, q, qd, qdd, ctx):
+    """At the quadrature nodes: the slice frames F, the angular-velocity Jacobians Jw
+    (Jw[i][m][k] = vee(dR/dq_k R^T)), w = vee(dR/dt R^T) and alpha = vee(d2R/dt2 R^T) (the
+    symmetric part dR/dt dR/dt^T drops out), by central differences of the frames."""
+    n = len(q)
+    h = ctx.h
+    xs = ctx.xs
+    F0 = _slice_frames(model, q, xs)
+    N = len(F0)
+    Jw = [[[None] * n for _ in xs] for _ in range(N)]
+    for k in range(n):
+        qp = list(q)
+        qm = list(q)
+        qp[k] += h
+        qm[k] -= h
+        Fp, Fm = _slice_frames(model, qp, xs), _slice_frames(model, qm, xs)
+        for i in range(N):
+            for m in range(len(xs)):
+                dR = [_scale(1 / (2 * h), _sub(Fp[i][m][c], Fm[i][m][c])) for c in range(3)]
+                Jw[i][m][k] = _vee_skew(dR, F0[i][m])
+    qt_p = [q[k] + qd[k] * h + qdd[k] * h * h / 2 for k in range(n)]
+    qt_m = [q[k] - qd[k] * h + qdd[k] * h * h / 2 for k in range(n)]
+    Fp, Fm = _slice_frames(model, qt_p, xs), _slice_frames(model, qt_m, xs)
+    W, AL = [], []
+    for i in range(N):
+        W.append([])
+        AL.append([])
+        for m in range(len(xs)):
+            Rd = [_scale(1 / (2 * h), _sub(Fp[i][m][c], Fm[i][m][c])) for c in range(3)]
+            Rdd = [_scale(1 / (h * h), _add(Fp[i][m][c], Fm[i][m][c],
+                                             _scale(-2, F0[i][m][c]))) for c in range(3)]
+            W[i].append(_vee_skew(Rd, F0[i][m]))
+            AL[i].append(_vee_skew(Rdd, F0[i][m]))
+    return F0, Jw, W, AL
 
 
 def slice_position(q, i, x, model, dps=DEFAULT_DPS):
@@ -624,6 +723,22 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
                         H[k, l] += wd * _dot(Jm[k], Jm[l])
                 kin += wd * _dot(V[i][m], V[i][m]) / 2
                 vg -= wd * _dot(g, P[i][m])
+        if _disks(model):
+            # the disks: virtual work J_w^T (I alpha + w x I w), H += J_w^T I J_w, T += w.Iw/2
+            F, Jw, W, AL = _disk_data(model, q, qd, qdd, ctx)
+            for i in range(N):
+                Rd = mpf(model["segments"][i]["radius"])
+                for m, w in enumerate(ctx.ws):
+                    wd = w * dmw[i]
+                    fr, om = F[i][m], W[i][m]
+                    Iw = _disk_inertia_apply(fr, Rd, om)
+                    torque = _add(_disk_inertia_apply(fr, Rd, AL[i][m]), _cross(om, Iw))
+                    for k in range(n):
+                        inr[k] += wd * _dot(Jw[i][m][k], torque)
+                        IJ = _disk_inertia_apply(fr, Rd, Jw[i][m][k])
+                        for l in range(k, n):
+                            H[k, l] += wd * _dot(Jw[i][m][l], IJ)
+                    kin += wd * _dot(om, Iw) / 2
         for k in range(n):
             for l in range(k):
                 H[k, l] = H[l, k]
@@ -743,6 +858,16 @@ def _kinetic_mp(model, q, qd, ctx):
         for m, w in enumerate(ctx.ws):
             v = _scale(inv, _sub(Pp[i][m], Pm[i][m]))
             T += w * dmw[i] * _dot(v, v)
+    if _disks(model):   # + int w^T I w dm, w = vee(dR/dt R^T) from the slice frames
+        F0 = _slice_frames(model, q, ctx.xs)
+        Fp = _slice_frames(model, [q[k] + qd[k] * h for k in range(n)], ctx.xs)
+        Fm = _slice_frames(model, [q[k] - qd[k] * h for k in range(n)], ctx.xs)
+        for i in range(len(F0)):
+            Rd = mpf(model["segments"][i]["radius"])
+            for m, w in enumerate(ctx.ws):
+                Rdot = [_scale(inv, _sub(Fp[i][m][c], Fm[i][m][c])) for c in range(3)]
+                om = _vee_skew(Rdot, F0[i][m])
+                T += w * dmw[i] * _dot(om, _disk_inertia_apply(F0[i][m], Rd, om))
     return T / 2
 
 
@@ -846,7 +971,7 @@ def random_state(rng, model, theta_range=(0.2, 2.5), length_range=(0.6, 1.6), ve
 
 
 def random_model(rng, n_segments, mass_model="consistent", random_base=False, scale=(0.5, 2.0),
-                 coordinates="paper", damping_model="paper"):
+                 coordinates="paper", damping_model="paper", slice_inertia="none"):
     segs = []
     for _ in range(n_segments):
         segs.append({k: v * rng.uniform(*scale) for k, v in PAPER_SEGMENT.items()})
@@ -857,7 +982,7 @@ def random_model(rng, n_segments, mass_model="consistent", random_base=False, sc
         gdir = rng.normal(size=3)
         kw["gravity"] = 9.8067 * gdir / np.linalg.norm(gdir)
     return make_model(segs, mass_model=mass_model, coordinates=coordinates,
-                      damping_model=damping_model, **kw)
+                      damping_model=damping_model, slice_inertia=slice_inertia, **kw)
 
 
 def copy_model(model, **changes):
