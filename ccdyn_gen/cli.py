@@ -10,7 +10,7 @@ def _simulate(args):
                     animation=args.animation, damping=args.damping,
                     coordinates=args.coordinates, damping_model=args.damping_model,
                     arcs=args.arcs, robot_file=args.robot, tip_mass=args.tip_mass,
-                    tip_force=args.tip_force)
+                    tip_force=args.tip_force, slice_inertia=args.slice_inertia)
 
 
 def _vector3(text):
@@ -84,6 +84,9 @@ def parser():
     s.add_argument("--robot", metavar="FILE", default=None,
                    help="a TOML robot file instead of the paper's robot (see "
                         "ccdyn_gen/robots/paper.toml)")
+    s.add_argument("--slice-inertia", default=None, choices=["none", "disk"],
+                   help="slices' rotational inertia: none (the paper's A5; the default) or "
+                        "disk (thin disks of the segment radius)")
     s.add_argument("--tip-mass", type=float, default=None, metavar="KG",
                    help="a point payload at the tip")
     s.add_argument("--tip-force", type=_vector3, default=None, metavar="FX,FY,FZ",

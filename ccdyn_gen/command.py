@@ -15,7 +15,7 @@ from .trajectory import actuator_lengths, energy_drift
 def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
              figures=True, animation=False, damping=None, quiet=False, coordinates="paper",
              damping_model="paper", arcs=1, robot_file=None, tip_mass=None, tip_force=None,
-             **simulate_options):
+             slice_inertia=None, **simulate_options):
     """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
@@ -26,6 +26,7 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent"
     robot_file: a TOML robot file (Robot.from_file) instead of the paper's robot: the case's
     initial curvatures and planes apply to its sections; an actuated case needs two sections.
     tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
+    slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
     """
     if robot_file is not None:
         robot, q0, qd0, tau = _case_for_file(case, robot_file, backend)
@@ -37,6 +38,8 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent"
         robot, q0, qd0, tau = paper_case(case, **options)
     if tip_mass is not None:
         robot = robot.with_options(tip_mass=tip_mass)
+    if slice_inertia is not None:
+        robot = robot.with_options(slice_inertia=slice_inertia)
     if tip_force is not None:
         simulate_options["tip_wrench"] = np.concatenate([np.asarray(tip_force, float),
                                                          np.zeros(3)])
@@ -89,7 +92,9 @@ def summary(traj, robot, tau_act, written=()):
              f"coordinates:   {getattr(robot, 'coordinates', 'paper')} chart, damping model "
              f"{getattr(robot, 'damping_model', 'paper')}"
              + (f", {list(robot.arcs)} arcs per section" if max(robot.arcs) > 1 else ""),
-             f"mass model:    {robot.mass_model}",
+             f"mass model:    {robot.mass_model}"
+             + (f", slice inertia {robot.slice_inertia}"
+                if getattr(robot, "slice_inertia", "none") != "none" else ""),
              f"solver:        {solver.get('method')} rtol={_tolerance(solver.get('rtol'))} "
              f"atol={_tolerance(solver.get('atol'))} ({integrator}"
              + (f", SUNDIALS {solver['sundials']}" if solver.get("sundials") else "") + ")",

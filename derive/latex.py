@@ -87,7 +87,35 @@ def latex_terms():
                                      "omega x (omega x o)")
     terms["payload:K_p"] = _entry(bodies.payload_mass_matrix(), "tip payload",
                                   "m_p J^T J over the tip twist, J = [I, -skew(o)]")
+    terms.update(disk_latex_terms())
     return terms
+
+
+def disk_latex_terms():
+    """Rotating slices (thin disks, lifts A5; :mod:`.rotation`), named "disk:<name>"."""
+    from . import rotation
+    return {
+        "disk:I": _entry(sp.diag(*rotation.DISK_INERTIA), "rotating slices",
+                         "thin disk's inertia per unit mass in the slice frame (diameters, "
+                         "backbone)"),
+        "disk:c": _entry(sp.Matrix(rotation.frame_vector_weights()), "rotating slices",
+                         "weights c_k: w^T I w = sum_k c_k |de_k/dt|^2 (e_k: slice frame columns)"),
+        "disk:R_slice": _entry(rotation.slice_rotation("paper"), "rotating slices",
+                               "R_i^T R(x) = Rot(s, theta x) (paper chart, base frame)"),
+        "bending:disk:R_slice": _entry(rotation.slice_rotation("bending"), "rotating slices",
+                                       "R_i^T R(x) = I + A skew(w) + B skew(w)^2 (bending chart)"),
+        "disk:T_rot": {"latex": r"T_{i,rot} = \frac{1}{2}\int_0^1 \boldsymbol{\omega}(x)^T "
+                                r"\mathbf{R}(x) \mathbf{I} \mathbf{R}(x)^T \boldsymbol{\omega}(x)"
+                                r"\, dm_i = \frac{1}{2}\int_0^1 \sum_k c_k \left|\dot{\mathbf{e}}_k"
+                                r"(x)\right|^2 dm_i",
+                       "equation": "rotating slices",
+                       "description": "rotational kinetic energy of the slices, w = vee(dR/dt R^T)"},
+        "disk:tau_rot": {"latex": r"\tau_{i,rot} = m_i \sum_k c_k \sum_{a,b} Q_{ab}\, "
+                                  r"\mathbf{J}_{k,a}^T \mathbf{h}_{k,b}",
+                         "equation": "rotating slices",
+                         "description": "the disks' inertia load over the same integrals Q_v "
+                                        "(J_{k,a}, h_{k,b}: parts of de_k/dq and d2e_k/dt2)"},
+    }
 
 
 def bending_latex_terms():

@@ -23,7 +23,7 @@ def proof_results():
 def test_every_proof_has_zero_residual(proof_results):
     failing = {k: v for k, v in proof_results.items() if v}
     assert not failing, f"non-zero residuals: {failing}"
-    assert len(proof_results) == 16
+    assert len(proof_results) == 20
 
 
 def test_zero_test_detects_a_nonzero_trig_identity():
@@ -156,3 +156,13 @@ def test_interrupted_write_never_leaves_half_written_directory(tmp_path, monkeyp
     codegen.write_generated({"a.txt": "new\n", "b.txt": "new\n"}, target)
     assert {p.read_text() for p in target.iterdir()} == {"new\n"}
     assert not list(tmp_path.glob(".generated-*"))
+
+
+def test_disk_lagrange_integrated_forms_agree_and_the_check_can_fail():
+    """Rotating slices: closed-form F_rot = d/dt dT/dqd - dT/dq of T = 1/2 qd^T K_rot qd
+    (paper chart, 30 digits); an entry of Q_v off by 1e-3 is caught."""
+    from ccdyn_derive import rotation
+    assert rotation.check_rotation_lagrange_integrated() < 1e-25
+    corrupted = integrals.q_v("regularized").copy()
+    corrupted[1, 1] = corrupted[1, 1] * (1 + sp.Rational(1, 1000))
+    assert rotation.check_rotation_lagrange_integrated(q_v=corrupted) > 1e-9

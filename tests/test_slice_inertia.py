@@ -207,3 +207,13 @@ def test_robot_file_and_description_keep_slice_inertia(tmp_path):
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(ValueError, match=r"bad\.toml: slice_inertia: slice_inertia must be one of"):
         Robot.from_file(tmp_path / "bad.toml")
+
+
+def test_cli_simulate_with_disks(tmp_path):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "free-fall",
+                          "--slice-inertia", "disk", "--duration", "0.02", "--no-figures",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "slice inertia disk" in out.stdout and "status 0" in out.stdout

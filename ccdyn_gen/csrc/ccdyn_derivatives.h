@@ -27,7 +27,7 @@
  *   work: ccdyn_derivatives_work_size(n_segments) doubles of scratch, owned by the caller.
  *
  * Fixed base and no tip wrench (the _ext inputs of ccdyn.h are not differentiated here); the
- * tip payload p[18 + 6 N ..] is included.
+ * tip payload p[19 + 6 N ..] is included.
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
  * except for the "paper" damping model (p[17] = 0), whose force contains the unit bending
