@@ -217,3 +217,72 @@ def test_cli_simulate_with_disks(tmp_path):
                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "slice inertia disk" in out.stdout and "status 0" in out.stdout
+
+
+def _rotating_base_disk_reference(model, q, qd, qdd, omega, alpha, dps=20):
+    """The disks' generalized inertia force seen from a base frame rotating with angular
+    velocity omega and acceleration alpha (world frame): the reference's slice frames,
+    rotated by R(t) (second order in t), differentiated numerically; J_w^T (I alpha + w x I w)
+    with w = vee(dR/dt R^T), alpha = vee(d2R/dt2 R^T)."""
+    from mpmath import mp, mpf
+    ctx = ref._Ctx(dps)
+    with mp.workdps(ctx.wp):
+        h = ctx.h
+        qm, qdm, qddm = ref._to_mp(q), ref._to_mp(qd), ref._to_mp(qdd)
+        w, a = [mpf(float(c)) for c in omega], [mpf(float(c)) for c in alpha]
+        n = len(qm)
+
+        def world(qq, t):
+            phi = [w[k] * t + a[k] * t * t / 2 for k in range(3)]
+            rot = lambda v: ref._add(v, ref._cross(phi, v), ref._scale(  # noqa: E731
+                mpf(1) / 2, ref._cross(phi, ref._cross(phi, v))))
+            return [[tuple(rot(c) for c in fr) for fr in seg]
+                    for seg in ref._slice_frames(model, qq, ctx.xs)]
+        path = lambda t: [qm[k] + qdm[k] * t + qddm[k] * t * t / 2 for k in range(n)]  # noqa
+        Fp, F0, Fm = world(path(h), h), world(qm, 0), world(path(-h), -h)
+        dmw = ref._dm_weights(model, qm)
+        out = [mpf(0)] * n
+        cols = []
+        for k in range(n):
+            qp, qn = list(qm), list(qm)
+            qp[k] += h
+            qn[k] -= h
+            cols.append((world(qp, 0), world(qn, 0)))
+        for i in range(n // 3):
+            Rd = mpf(model["segments"][i]["radius"])
+            for m_, wt in enumerate(ctx.ws):
+                fr = F0[i][m_]
+                Rdot = [ref._scale(1 / (2 * h), ref._sub(Fp[i][m_][c], Fm[i][m_][c]))
+                        for c in range(3)]
+                Rdd = [ref._scale(1 / (h * h), ref._add(Fp[i][m_][c], Fm[i][m_][c],
+                                                         ref._scale(-2, fr[c])))
+                       for c in range(3)]
+                om, al = ref._vee_skew(Rdot, fr), ref._vee_skew(Rdd, fr)
+                Iw = ref._disk_inertia_apply(fr, Rd, om)
+                torque = ref._add(ref._disk_inertia_apply(fr, Rd, al), ref._cross(om, Iw))
+                for k in range(n):
+                    Wp, Wn = cols[k]
+                    dR = [ref._scale(1 / (2 * h), ref._sub(Wp[i][m_][c], Wn[i][m_][c]))
+                          for c in range(3)]
+                    out[k] += wt * dmw[i] * ref._dot(ref._vee_skew(dR, fr), torque)
+        return np.array([float(v) for v in out])
+
+
+@pytest.mark.parametrize("chart", CHARTS)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_disks_on_a_rotating_base_against_the_reference(backend, chart):
+    """Centrifugal, Coriolis and Euler loads of the disks (base_motion), against the
+    reference's slice frames in the rotating frame."""
+    rng = np.random.default_rng([27, CHARTS.index(chart)])
+    model = ref.random_model(rng, 2, random_base=True, coordinates=chart)
+    none, disk = _robot(model, backend, "none"), _robot(model, backend, "disk")
+    q, qd, qdd = ref.random_state(rng, model)
+    omega, alpha = rng.normal(size=3) * 2, rng.normal(size=3) * 3
+    motion = np.r_[omega, alpha, 0, 0, 0]
+    want = _rotating_base_disk_reference(ref.copy_model(model, slice_inertia="disk"), q, qd, qdd,
+                                         omega, alpha)
+    got = (disk.load_terms(q, qd, qdd, base_motion=motion)["inertia"]
+           - none.load_terms(q, qd, qdd, base_motion=motion)["inertia"])
+    assert _close(got, want, np.abs(want).max())
+    fixed = disk.load_terms(q, qd, qdd)["inertia"] - none.load_terms(q, qd, qdd)["inertia"]
+    assert np.abs(fixed - want).max() > 1e-3 * np.abs(want).max()
