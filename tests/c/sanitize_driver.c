@@ -24,6 +24,7 @@ int main(void)
         const int bending = (trial / 2) % 2;
         p[1] = -9.8067; p[3] = p[7] = p[11] = 1.0; p[CCDYN_P_MASS_MODEL] = trial % 2;
         p[CCDYN_P_CHART] = bending; p[CCDYN_P_DAMPING_MODEL] = (trial / 4) % 2;
+        p[CCDYN_P_SLICE_INERTIA] = (trial / 8) % 2;   /* rotating slices every other 8 */
         for (int i = 0; i < N; ++i) {
             double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
             memcpy(p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i, seg, sizeof seg);
@@ -54,6 +55,13 @@ int main(void)
         s[8] = ccdyn_mass_matrix(N, B, q, p, work, out);
         p[CCDYN_P_CHART] = bending;
         if (s[8] != CCDYN_ERR_PARAM) { fprintf(stderr, "chart flag 2 accepted\n"); return 1; }
+        const double slice_flag = p[CCDYN_P_SLICE_INERTIA];
+        p[CCDYN_P_SLICE_INERTIA] = 0.5;                                    /* bad flag */
+        if (ccdyn_mass_matrix(N, B, q, p, work, out) != CCDYN_ERR_PARAM) {
+            fprintf(stderr, "slice inertia flag 0.5 accepted\n");
+            return 1;
+        }
+        p[CCDYN_P_SLICE_INERTIA] = slice_flag;
         for (int k = 0; k < 7; ++k) {
             calls++;
             if (s[k] != 0) errors++;
