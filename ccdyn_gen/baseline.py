@@ -107,6 +107,10 @@ class QuadratureBaseline:
         if chart != "paper":
             raise NotImplementedError(f"QuadratureBaseline supports only the paper chart "
                                       f"(theta, r, phi), not coordinates={chart!r}")
+        slices = getattr(robot, "slice_inertia", "none")
+        if slices != "none":
+            raise NotImplementedError(f"QuadratureBaseline has translational slice inertia only "
+                                      f"(the paper's A5), not slice_inertia={slices!r}")
         damping = getattr(robot, "damping_model", "paper")
         if damping != "paper":
             raise NotImplementedError(f"QuadratureBaseline supports only the paper damping "

@@ -150,6 +150,8 @@ def test_only_paper_chart_and_damping():
         QuadratureBaseline(_robot_like(coordinates="bending"))
     with pytest.raises(NotImplementedError, match="damping"):
         QuadratureBaseline(_robot_like(damping_model="isotropic"))
+    with pytest.raises(NotImplementedError, match="slice_inertia='disk'"):
+        QuadratureBaseline(_robot_like(slice_inertia="disk"))
 
 
 def test_independent_of_the_derivation():
