@@ -202,16 +202,13 @@ def _random_point(chart_name, rng, digits=40):
 
 
 def _numeric_residuals(chart_name, exprs, samples, seed, tol=1e-20):
+    """|expr| (30 digits) at random states, those above tol: the residuals of an identity."""
     rng = random.Random(seed)
     out = []
     closed = [_closed(chart_name, e) for e in exprs]
     for _ in range(samples):
         pt = _random_point(chart_name, rng)
-        scale = 0
-        values = []
-        for e in closed:
-            v = sp.N(e.xreplace(pt), 30)
-            values.append(abs(v))
+        values = [abs(sp.N(e.xreplace(pt), 30)) for e in closed]
         out += [v for v in values if v > tol]
     return out
 
