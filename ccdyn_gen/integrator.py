@@ -452,11 +452,11 @@ class _LoadsCallback:
             memmove(ext, np.ascontiguousarray(rates), 72)
 
 
-def choose_jacobian(jacobian, actuation, loads, nonlinear="newton"):
+def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
     """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
-    exact (constant actuation, no loads or constant ones, Newton), else "difference"; an
-    explicit "analytic" elsewhere raises ValueError. Returns None for the fixed-point solver
-    (it uses none)."""
+    exact (constant actuation, no loads or constant ones, Newton, a robot whose derivatives
+    exist: not slice_inertia="disk"), else "difference"; an explicit "analytic" elsewhere
+    raises ValueError. Returns None for the fixed-point solver (it uses none)."""
     if jacobian is not None and jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
                          f"{jacobian!r}")
@@ -465,6 +465,11 @@ def choose_jacobian(jacobian, actuation, loads, nonlinear="newton"):
             raise ValueError("jacobian='analytic' needs nonlinear='newton' (the fixed-point "
                              "iteration uses no Jacobian)")
         return None
+    if robot is not None and getattr(robot, "slice_inertia", "none") != "none":
+        if jacobian == "analytic":
+            raise ValueError("jacobian='analytic' needs the analytic derivatives, which "
+                             "slice_inertia='disk' does not have (use jacobian='difference')")
+        return "difference"
     applies = not callable(actuation) and (loads is None or not loads.any or loads.constant)
     if jacobian == "analytic" and not applies:
         raise ValueError("jacobian='analytic' needs a constant actuation and a constant (or "
@@ -537,7 +542,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
         raise ValueError("rtol must be positive and finite")
     atol = _tolerance(atol, m)
     loads = Loads(robot, tip_wrench, base_motion)
-    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear)
+    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
@@ -695,7 +700,7 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
         raise ValueError(f"q and qd must be finite vectors of length {n}")
     t = float(t)
     loads = Loads(robot, tip_wrench, base_motion)
-    jacobian = choose_jacobian(jacobian, actuation, loads)
+    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot)
     handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
                   nonlinear="newton", rtol=DEFAULT_RTOL, atol=_tolerance(DEFAULT_ATOL, 2 * n),
                   max_steps=0, first_step=0.0, max_step=0.0, max_order=0, events=[],

@@ -284,7 +284,7 @@ class _Plan:
         option = self.jacobian
         if "jac" in self.solver_options:
             return "user", None
-        name = _cvode.choose_jacobian(option, actuation, loads)
+        name = _cvode.choose_jacobian(option, actuation, loads, robot=self.run_robot)
         if option is None:
             name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
         if name != "analytic":

@@ -36,7 +36,8 @@
  *       inverse dynamics: d tau_load / d w = -J_tip^T   (J_tip: qd -> the tip point's velocity
  *                         and the tip frame's angular velocity, world frame, 6 x n)
  *       forward dynamics: d qdd / d w = H^-1 J_tip^T
- * (both linear in w, so independent of w itself). The tip payload p[18 + 6 N ..] is included.
+ * (both linear in w, so independent of w itself). The tip payload p[19 + 6 N ..] is included. Slice
+ * inertia model "disk" (p[18] = 1): not differentiated, CCDYN_ERR_PARAM.
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
  * except for the "paper" damping model (p[17] = 0), whose force contains the unit bending
@@ -44,6 +45,9 @@
  * 1/theta near straight); at theta = 0 exactly the force is 0 for every rate and every L, and
  * the kernels return 0 for all its derivatives: exact for the rates and L, a convention for
  * tx, ty (the force jumps, it has no derivative by them there).
+ *
+ * The slices' rotation (slice inertia model p[18] = 1, "disk") has no derivative kernels:
+ * those parameters are refused with CCDYN_ERR_PARAM.
  *
  * Status: CCDYN_OK, CCDYN_ERR_SIZE, CCDYN_ERR_STATE (nothing written), CCDYN_ERR_PARAM,
  * CCDYN_ERR_RANGE (non-finite result), and for the forward dynamics CCDYN_ERR_NOT_PD.
