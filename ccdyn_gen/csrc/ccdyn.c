@@ -59,23 +59,8 @@ static int paper_state_ok(const double *qi)
 
 static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
 
-#if CCDYN_PAPER_SERIES_LEVELS != 3 || CCDYN_BENDING_SERIES_LEVELS != 4
-#error "the integrals dispatch below expects 3 (paper) and 4 (bending) series kernels by range"
-#endif
-
-/* the shortest series that reaches the last bit at this theta (derive/series.py); the last
-   range ends at the switch to the closed form */
-static void paper_integrals(const double *qi, double *Qv)
-{
-    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_0)
-        ccdyn_segment_integrals_series_0(qi, Qv);
-    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_1)
-        ccdyn_segment_integrals_series_1(qi, Qv);
-    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_2)
-        ccdyn_segment_integrals_series_2(qi, Qv);
-    else
-        ccdyn_segment_integrals_closed(qi, Qv);
-}
+static void paper_integrals(const double *qi, double *Qv);
+static void bending_integrals(const double *qi, double *Qv);
 
 /* bending chart (tx, ty, L): L > 0; straight (tx = ty = 0) is an ordinary state */
 static int bending_state_ok(const double *qi)
@@ -85,21 +70,54 @@ static int bending_state_ok(const double *qi)
 
 static double bending_arc_length(const double *qi) { return qi[2]; }
 
+/* ---- the integrals by range of the bending angle ------------------------------------------ */
+
+#if CCDYN_PAPER_SERIES_LEVELS != 3 || CCDYN_BENDING_SERIES_LEVELS != 4
+#error "the tables below expect 3 (paper) and 4 (bending) series kernels by range"
+#endif
+
+static const double PAPER_SWITCHES[] = {CCDYN_PAPER_SERIES_SWITCH_0, CCDYN_PAPER_SERIES_SWITCH_1,
+                                        CCDYN_PAPER_SERIES_SWITCH_2};
+static const double BENDING_SWITCHES[] = {
+    CCDYN_BENDING_SERIES_SWITCH_0, CCDYN_BENDING_SERIES_SWITCH_1, CCDYN_BENDING_SERIES_SWITCH_2,
+    CCDYN_BENDING_SERIES_SWITCH_3};
+
+int ccdyn_integrals_range(int chart, const double *qi, double *arg)
+{
+    if (chart == 0) {
+        arg[0] = qi[0];
+        for (int k = 0; k < CCDYN_PAPER_SERIES_LEVELS; ++k)
+            if (qi[0] < PAPER_SWITCHES[k]) return k;
+        return CCDYN_PAPER_SERIES_LEVELS;
+    }
+    const double sigma = qi[0] * qi[0] + qi[1] * qi[1];
+    arg[0] = sigma;
+    for (int k = 0; k < CCDYN_BENDING_SERIES_LEVELS; ++k)
+        if (sigma < BENDING_SWITCHES[k] * BENDING_SWITCHES[k]) return k;
+    arg[0] = sqrt(sigma);
+    return CCDYN_BENDING_SERIES_LEVELS;
+}
+
+typedef void (*integrals_fn)(const double *arg, double *Qv);
+
+static const integrals_fn PAPER_INTEGRALS[] = {
+    ccdyn_segment_integrals_series_0, ccdyn_segment_integrals_series_1,
+    ccdyn_segment_integrals_series_2, ccdyn_segment_integrals_closed};
+static const integrals_fn BENDING_INTEGRALS[] = {
+    ccdyn_bending_segment_integrals_series_0, ccdyn_bending_segment_integrals_series_1,
+    ccdyn_bending_segment_integrals_series_2, ccdyn_bending_segment_integrals_series_3,
+    ccdyn_bending_segment_integrals_closed};
+
+static void paper_integrals(const double *qi, double *Qv)
+{
+    double arg;
+    PAPER_INTEGRALS[ccdyn_integrals_range(0, qi, &arg)](&arg, Qv);
+}
+
 static void bending_integrals(const double *qi, double *Qv)
 {
-    double sigma = qi[0] * qi[0] + qi[1] * qi[1];
-    if (sigma < CCDYN_BENDING_SERIES_SWITCH_0 * CCDYN_BENDING_SERIES_SWITCH_0) {
-        ccdyn_bending_segment_integrals_series_0(&sigma, Qv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_1 * CCDYN_BENDING_SERIES_SWITCH_1) {
-        ccdyn_bending_segment_integrals_series_1(&sigma, Qv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_2 * CCDYN_BENDING_SERIES_SWITCH_2) {
-        ccdyn_bending_segment_integrals_series_2(&sigma, Qv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_3 * CCDYN_BENDING_SERIES_SWITCH_3) {
-        ccdyn_bending_segment_integrals_series_3(&sigma, Qv);
-    } else {
-        double theta = sqrt(sigma);
-        ccdyn_bending_segment_integrals_closed(&theta, Qv);
-    }
+    double arg;
+    BENDING_INTEGRALS[ccdyn_integrals_range(1, qi, &arg)](&arg, Qv);
 }
 
 static const chart_t CHARTS[2] = {

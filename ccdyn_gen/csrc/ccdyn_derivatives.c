@@ -86,17 +86,25 @@ static double paper_arc_length(const double *qi, double *gradient)
 }
 
 /* Qv from ccdyn.c's own dispatch, so that Qv (and with it H) is bit for bit the dynamics' */
+/* Qv from ccdyn.c's own dispatch, so that Qv (and with it H) is bit for bit the dynamics';
+   dQv from the derivative kernel of the same range (ccdyn_integrals_range) */
+typedef void (*integrals_fn)(const double *arg, double *dQv);
+
+static const integrals_fn PAPER_DERIVATIVES[] = {
+    ccdyn_segment_integrals_series_0_derivative, ccdyn_segment_integrals_series_1_derivative,
+    ccdyn_segment_integrals_series_2_derivative, ccdyn_segment_integrals_closed_derivative};
+static const integrals_fn BENDING_DERIVATIVES[] = {
+    ccdyn_bending_segment_integrals_series_0_derivative,
+    ccdyn_bending_segment_integrals_series_1_derivative,
+    ccdyn_bending_segment_integrals_series_2_derivative,
+    ccdyn_bending_segment_integrals_series_3_derivative,
+    ccdyn_bending_segment_integrals_closed_derivative};
+
 static void paper_integrals(const double *qi, double *Qv, double *dQv)
 {
+    double arg;
     ccdyn_chart_integrals(0, qi, Qv);
-    if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_0)
-        ccdyn_segment_integrals_series_0_derivative(qi, dQv);
-    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_1)
-        ccdyn_segment_integrals_series_1_derivative(qi, dQv);
-    else if (qi[0] < CCDYN_PAPER_SERIES_SWITCH_2)
-        ccdyn_segment_integrals_series_2_derivative(qi, dQv);
-    else
-        ccdyn_segment_integrals_closed_derivative(qi, dQv);
+    PAPER_DERIVATIVES[ccdyn_integrals_range(0, qi, &arg)](&arg, dQv);
 }
 
 static int bending_state_ok(const double *qi)
@@ -113,20 +121,9 @@ static double bending_arc_length(const double *qi, double *gradient)
 
 static void bending_integrals(const double *qi, double *Qv, double *dQv)
 {
-    double sigma = qi[0] * qi[0] + qi[1] * qi[1];
+    double arg;
     ccdyn_chart_integrals(1, qi, Qv);
-    if (sigma < CCDYN_BENDING_SERIES_SWITCH_0 * CCDYN_BENDING_SERIES_SWITCH_0) {
-        ccdyn_bending_segment_integrals_series_0_derivative(&sigma, dQv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_1 * CCDYN_BENDING_SERIES_SWITCH_1) {
-        ccdyn_bending_segment_integrals_series_1_derivative(&sigma, dQv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_2 * CCDYN_BENDING_SERIES_SWITCH_2) {
-        ccdyn_bending_segment_integrals_series_2_derivative(&sigma, dQv);
-    } else if (sigma < CCDYN_BENDING_SERIES_SWITCH_3 * CCDYN_BENDING_SERIES_SWITCH_3) {
-        ccdyn_bending_segment_integrals_series_3_derivative(&sigma, dQv);
-    } else {
-        double theta = sqrt(sigma);
-        ccdyn_bending_segment_integrals_closed_derivative(&theta, dQv);
-    }
+    BENDING_DERIVATIVES[ccdyn_integrals_range(1, qi, &arg)](&arg, dQv);
 }
 
 static const dchart_t CHARTS[2] = {

@@ -24,6 +24,11 @@ void ccdyn_assemble_mass_matrix(int n_segments, const double *p, const double *s
    that reaches the last bit at this bending angle, or the closed form */
 void ccdyn_chart_integrals(int chart, const double *qi, double *Qv);
 
+/* which integrals kernel serves this segment: k < CCDYN_<CHART>_SERIES_LEVELS the series of
+   range k (theta < CCDYN_<CHART>_SERIES_SWITCH_k), or that number for the closed form; arg:
+   the kernel's input (theta, or in the bending chart sigma for a series, theta closed) */
+int ccdyn_integrals_range(int chart, const double *qi, double *arg);
+
 /* in-place Cholesky H = L L^T of an n x n row-major H (lower triangle), inv_diag (n) = 1 / L_jj;
    CCDYN_ERR_NOT_PD if H is not positive definite to working precision */
 int ccdyn_cholesky(int n, double *H, double *inv_diag);
