@@ -53,34 +53,44 @@ def _median_us(fn, calls, repeats=15):
     return float(np.median(times))
 
 
-def c_from_c(segments, calls, repeats=15, kappa=None):
-    """{N: {function: us}} (paper chart) and {(N, chart): {function: us}} from the C harness,
-    or None if no compiler."""
-    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
-    cc = cc.split()[0]
+def run_harness(source, runs, label):
+    """Compile the C harness `source` with the library and run it once per argument list in
+    runs; [{name: float}] from each run's "name value" lines, or None without a compiler (or
+    when it fails to compile: its stderr is shown)."""
+    cc = (os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc").split()[0]
     if shutil.which(cc) is None:
-        print(f"(no C compiler {cc!r}: skipping the C-from-C column)", file=sys.stderr)
+        print(f"(no C compiler {cc!r}: skipping the {label})", file=sys.stderr)
         return None
-    harness = Path(__file__).with_name("bench_harness.c")
     with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "bench_harness"
-        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in c_include_dirs()], str(harness),
+        exe = Path(tmp) / Path(source).stem
+        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in c_include_dirs()], str(source),
                *map(str, c_sources()), "-lm", "-o", str(exe)]
         build = subprocess.run(cmd, capture_output=True, text=True)
         if build.returncode != 0:
-            print(f"compiling the C benchmark failed:\n{build.stderr}", file=sys.stderr)
+            print(f"compiling {Path(source).name} failed:\n{build.stderr}", file=sys.stderr)
             return None
-        out = {}
-        for N in segments:
-            for chart in (0, 1):
-                args = [str(exe), str(N), str(calls * 5), str(repeats), str(chart)]
-                run = subprocess.run(args + ([repr(kappa)] if kappa else []),
-                                     capture_output=True, text=True, check=True)
-                out[(N, chart)] = {name: float(us) for name, us in
-                                   (line.split() for line in run.stdout.splitlines())}
-                if chart == 0:
-                    out[N] = out[(N, 0)]
-        return out
+        results = []
+        for args in runs:
+            run = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True,
+                                 check=True)
+            results.append({name: float(value) for name, value in
+                            (line.split() for line in run.stdout.splitlines())})
+        return results
+
+
+def c_from_c(segments, calls, repeats=15, kappa=None):
+    """{N: {function: us}} (paper chart) and {(N, chart): {function: us}} from the C harness,
+    or None if no compiler."""
+    keys = [(N, chart) for N in segments for chart in (0, 1)]
+    runs = [[N, calls * 5, repeats, chart] + ([repr(kappa)] if kappa else [])
+            for N, chart in keys]
+    results = run_harness(Path(__file__).with_name("bench_harness.c"), runs,
+                          "C-from-C column")
+    if results is None:
+        return None
+    out = dict(zip(keys, results))
+    out.update({N: out[(N, 0)] for N in segments})
+    return out
 
 
 BENT = 3.5   # rad/m: theta = 0.85 per segment, the second bench state

@@ -25,17 +25,12 @@ columns alternate, so a drift of the shared machine's speed hits every column al
 ``main()`` prints the table; the targets of the issue (N = 2): C-level derivatives <= 4x the
 dynamics, through Python >= 5x faster than central differences.
 """
-import os
-import shutil
-import subprocess
 import sys
-import sysconfig
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .backends import COMPILE_ARGS, c_include_dirs, c_sources
+from .bench import run_harness, state   # state: the benchmark state of bench.py
 from .robot import Robot
 
 HARNESS = Path(__file__).with_name("bench_derivatives_harness.c")
@@ -44,32 +39,9 @@ FUNCTIONS = ("inverse_dynamics", "forward_dynamics")
 
 def c_from_c(segments, calls, rounds=15, chart=0):
     """{N: {name: us}} from the C harness (None without a compiler)."""
-    cc = (os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc").split()[0]
-    if shutil.which(cc) is None:
-        print(f"(no C compiler {cc!r}: skipping the C-level columns)", file=sys.stderr)
-        return None
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "bench_derivatives_harness"
-        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in c_include_dirs()], str(HARNESS),
-               *map(str, c_sources()), "-lm", "-o", str(exe)]
-        build = subprocess.run(cmd, capture_output=True, text=True)
-        if build.returncode != 0:
-            print(f"compiling the C harness failed:\n{build.stderr}", file=sys.stderr)
-            return None
-        out = {}
-        for N in segments:
-            run = subprocess.run([str(exe), str(N), str(calls), str(rounds), str(chart)],
-                                 capture_output=True, text=True, check=True)
-            out[N] = {name: float(us) for name, us in
-                      (line.split() for line in run.stdout.splitlines())}
-        return out
-
-
-def state(robot):
-    """The benchmark state of bench.py: the paper's curvature, perturbed."""
-    q = robot.state_from_curvature(0.13, -np.pi / 2) + 0.01
-    rng = np.random.default_rng(0)
-    return q, 0.1 * rng.normal(size=robot.n_dof), 0.1 * rng.normal(size=robot.n_dof)
+    results = run_harness(HARNESS, [[N, calls, rounds, chart] for N in segments],
+                          "C-level columns")
+    return None if results is None else dict(zip(segments, results))
 
 
 def coordinate_scales(robot, q):

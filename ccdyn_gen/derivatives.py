@@ -253,23 +253,12 @@ def _derivative_pass(q, qd, qdd, p, segments, base_motion=None, tip_wrench=None,
     return D[..., cq], D[..., cqd]
 
 
-def _as_arrays(*arrays):
-    return [numpy.asarray(a, dtype=float) for a in arrays]
-
-
-def _split_ext(ext):
-    if ext is None:
-        return None, None
-    ext = numpy.asarray(ext, dtype=float)
-    return ext[..., 0:9], ext[..., 9:15]
-
-
 def inverse_dynamics_derivatives(q, qd, qdd, p, ext=None, wrench=False):
     """[d tau_load/d q, d tau_load/d qd, d tau_load/d qdd = H], stacked (..., 3, n, n), of
     tau_load = recursion.generalized_forces(q, qd, qdd, p, ext=ext); wrench=True: also
     d tau_load / d w = -J_tip^T (..., n, 6), w = ext[..., 9:15] the tip wrench (world)."""
-    q, qd, qdd, p = _as_arrays(q, qd, qdd, p)
-    base_motion, tip_wrench = _split_ext(ext)
+    q, qd, qdd, p = rec._as_arrays(q, qd, qdd, p)
+    base_motion, tip_wrench = rec._split_ext(ext)
     out = _derivative_pass(q, qd, qdd, p, _prepare(q, p), base_motion, tip_wrench, wrench)
     dq, dqd = out[0], out[1]
     H = rec.mass_matrix(q, p)
@@ -282,10 +271,10 @@ def forward_dynamics_derivatives(q, qd, tau, p, ext=None, wrench=False):
     """[d qdd/d q, d qdd/d qd, d qdd/d tau] of qdd = FD(q, qd, tau) (with ext as
     recursion.forward_dynamics), stacked (..., 3, n, n); wrench=True: also
     d qdd / d w = H^-1 J_tip^T (..., n, 6)."""
-    q, qd, tau, p = _as_arrays(q, qd, tau, p)
+    q, qd, tau, p = rec._as_arrays(q, qd, tau, p)
     _, deriv = _charts(p)
     N, n = q.shape[-1] // 3, q.shape[-1]
-    base_motion, tip_wrench = _split_ext(ext)
+    base_motion, tip_wrench = rec._split_ext(ext)
     qdd = rec.forward_dynamics(q, qd, tau, p, ext=ext)
     H = rec.mass_matrix(q, p)
     out = _derivative_pass(q, qd, qdd, p, _prepare(q, p), base_motion, tip_wrench, wrench)

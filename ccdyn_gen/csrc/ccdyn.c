@@ -51,22 +51,10 @@ typedef struct {
                       double *K);
 } chart_t;
 
-/* paper chart (theta, r, phi): theta > 0, r > 0 */
-static int paper_state_ok(const double *qi)
-{
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[0] > 0.0 && qi[1] > 0.0;
-}
-
 static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
 
 static void paper_integrals(const double *qi, double *Qv);
 static void bending_integrals(const double *qi, double *Qv);
-
-/* bending chart (tx, ty, L): L > 0; straight (tx = ty = 0) is an ordinary state */
-static int bending_state_ok(const double *qi)
-{
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[2] > 0.0;
-}
 
 static double bending_arc_length(const double *qi) { return qi[2]; }
 
@@ -152,8 +140,6 @@ int ccdyn_param_size(int n_segments)
                           : GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments + CCDYN_TIP_PARAMS;
 }
 
-/* the tip payload's parameters [m_p, o_x, o_y, o_z], after the segments' */
-static const double *tip_params(int N, const double *p) { return p + GLOBAL_PARAMS + SEGMENT_PARAMS * N; }
 
 int ccdyn_work_size(int n_segments)
 {
@@ -168,12 +154,6 @@ static int state_ok(const chart_t *chart, int n_segments, const double *q)
     return 1;
 }
 
-static int finite_ok(int n, const double *v)
-{
-    for (int k = 0; k < n; ++k)
-        if (!isfinite(v[k])) return 0;
-    return 1;
-}
 
 static double slice_mass(const chart_t *chart, const double *p, const double *ps,
                          const double *qi)
@@ -190,20 +170,6 @@ static void add_disk_mass(const chart_t *chart, const double *qi, const double *
     for (int k = 0; k < 81; ++k) K[k] += Krot[k];
 }
 
-/* out = R^T v (transpose = 1) or R v (transpose = 0), R row-major 3x3 */
-static void rotate(const double *R, const double *v, int transpose, double *out)
-{
-    for (int a = 0; a < 3; ++a)
-        out[a] = transpose ? R[a] * v[0] + R[3 + a] * v[1] + R[6 + a] * v[2]
-                           : R[3 * a] * v[0] + R[3 * a + 1] * v[1] + R[3 * a + 2] * v[2];
-}
-
-static void cross(const double *u, const double *v, double *out)
-{
-    out[0] = u[1] * v[2] - u[2] * v[1];
-    out[1] = u[2] * v[0] - u[0] * v[2];
-    out[2] = u[0] * v[1] - u[1] * v[0];
-}
 
 /* Inertia (+ gravity if with_gravity) generalized forces of one state, written to tau,
    with the base frame's motion base_motion (NULL: fixed; else world-frame angular velocity,
@@ -300,7 +266,6 @@ static void segment_elastic(const double *q, const double *qd, const double *p, 
     chart_of(p)->elastic(q + 3 * i, qd + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, load);
 }
 
-static int damping_offset(const double *p) { return p[CCDYN_P_DAMPING_MODEL] != 0.0 ? 9 : 6; }
 
 static void elastic_loads(int N, const double *q, const double *qd, const double *p,
                           double *ext, double *bnd, double *dmp)
@@ -561,7 +526,6 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
     cholesky_solve(n, L, inv_diag, scale, m, M);
 }
 
-static int is_flag(double v) { return v == 0.0 || v == 1.0; }
 
 static int flags_ok(const double *p)
 {

@@ -72,11 +72,6 @@ typedef struct {
                         double *djacobian_dq);
 } dchart_t;
 
-static int paper_state_ok(const double *qi)
-{
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[0] > 0.0 && qi[1] > 0.0;
-}
-
 static double paper_arc_length(const double *qi, double *gradient)
 {
     gradient[0] = qi[1];
@@ -105,11 +100,6 @@ static void paper_integrals(const double *qi, double *Qv, double *dQv)
     double arg;
     ccdyn_chart_integrals(0, qi, Qv);
     PAPER_DERIVATIVES[ccdyn_integrals_range(0, qi, &arg)](&arg, dQv);
-}
-
-static int bending_state_ok(const double *qi)
-{
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[2] > 0.0;
 }
 
 static double bending_arc_length(const double *qi, double *gradient)
@@ -179,26 +169,12 @@ static int scratch_offset(int N) { return SEG_D * N + 9 * n_directions(N) * N + 
 
 static double *record(double *work, int i) { return work + SEG_D * i; }
 
-/* ---- small helpers (as in ccdyn.c) ------------------------------------------------------ */
-
-static const double *tip_params(int N, const double *p)
-{
-    return p + GLOBAL_PARAMS + SEGMENT_PARAMS * N;
-}
+/* ---- small helpers (the rest: ccdyn_internal.h) ----------------------------------------- */
 
 static const double *segment_params(const double *p, int i)
 {
     return p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
 }
-
-static int finite_ok(int n, const double *v)
-{
-    for (int k = 0; k < n; ++k)
-        if (!isfinite(v[k])) return 0;
-    return 1;
-}
-
-static int is_flag(double v) { return v == 0.0 || v == 1.0; }
 
 static int params_ok(int N, const double *p)
 {
@@ -221,21 +197,6 @@ static int batch_ok(int N, int n_batch, const double *q, const double *a, const 
     return 1;
 }
 
-static void rotate(const double *R, const double *v, int transpose, double *out)
-{
-    for (int a = 0; a < 3; ++a)
-        out[a] = transpose ? R[a] * v[0] + R[3 + a] * v[1] + R[6 + a] * v[2]
-                           : R[3 * a] * v[0] + R[3 * a + 1] * v[1] + R[3 * a + 2] * v[2];
-}
-
-static void cross(const double *u, const double *v, double *out)
-{
-    out[0] = u[1] * v[2] - u[2] * v[1];
-    out[1] = u[2] * v[0] - u[0] * v[2];
-    out[2] = u[0] * v[1] - u[1] * v[0];
-}
-
-static int damping_offset(const double *p) { return p[CCDYN_P_DAMPING_MODEL] != 0.0 ? 9 : 6; }
 
 /* the base motion of segment 1 in its own frame, gravity included as an acceleration (as
    ccdyn.c's inertial_forces): base_motion NULL (fixed) or world-frame [omega, alpha, a] */
