@@ -4,16 +4,18 @@
     robot = Robot.paper(backend="c")
     robot.inverse_dynamics(q, qd, qdd)
 """
-from .robot import IllConditionedWarning, Robot, Segment, SingularityWarning, curvature
-from .charts import to_bending, to_paper
-from .latex import latex, latex_names
+from .model.conditioning import IllConditionedWarning, SingularityWarning
+from .model.robot import Robot, curvature
+from .model.segment import Segment
+from .model.charts import to_bending, to_paper
+from .model.latex import latex, latex_names
 
 __all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature",
-           "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory"]
+           "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory", "simulate"]
 
 
 def __getattr__(name):  # simulation pulls in SciPy: load it only when asked for
-    if name in ("paper_case", "Trajectory", "PAPER_CASES"):
-        from . import simulate
+    if name in ("paper_case", "Trajectory", "PAPER_CASES", "simulate"):
+        from .simulation import simulate
         return getattr(simulate, name)
     raise AttributeError(f"module 'ccdyn_gen' has no attribute {name!r}")

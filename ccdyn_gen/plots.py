@@ -7,7 +7,7 @@
     plots.energy(traj, "energy.png")
     plots.animation(traj, robot, "animation.gif")    # needs pillow
 
-``python -m ccdyn_gen.plots DIR`` regenerates the figures that docs/simulation.md shows.
+``python -m ccdyn_studies.figures DIR`` regenerates the figures that the docs show.
 """
 from pathlib import Path
 
@@ -116,7 +116,7 @@ def timelapse(traj, robot, path, interval=None):
     bending), fading as time goes on (paper Figs. 4 and 6); side view (y up, z along the
     base) and top view (x-z plane, shows out-of-plane motion)."""
     if interval is None:
-        from .cases import PAPER_CASES
+        from .simulation.cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
     idx = frame_indices(traj.t, interval)
     pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
@@ -228,44 +228,3 @@ def through_straight(traj, path):
     a2.set_xlabel("t (s)")
     a2.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
     return _save(fig, path)
-
-
-def through_straight_figure(out="docs/figures", backend="c", duration=2.0):
-    """The undamped free fall of the paper's robot in the bending chart (README figure)."""
-    from .cases import paper_case
-    from .robot import Segment
-    from .simulate import simulate
-    robot, q0, qd0, tau = paper_case("free-fall", backend=backend, coordinates="bending")
-    robot = robot.with_options(segments=[Segment.paper(damping=0.0)] * 2)
-    traj = simulate(robot, q0, qd0, duration, actuation=tau, case="free-fall", progress=False)
-    return through_straight(traj, Path(out) / "through_straight.png"), traj
-
-
-def documentation_figures(out="docs/figures", backend="c", duration=2.0):
-    """The figures docs/simulation.md shows: every paper case with both mass models.
-
-    Writes <case>_<mass model>_{timelapse,curvature_phi}.png (and the free-fall curvature
-    and energy plots) into `out`; flat names so the directory can be committed as is."""
-    from .cases import paper_case
-    from .simulate import simulate
-    out = Path(out)
-    written = []
-    for case in ("free-fall", "in-plane", "out-of-plane"):
-        for mm in ("consistent", "paper"):
-            robot, q0, qd0, tau = paper_case(case, backend=backend, mass_model=mm)
-            traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, progress=False)
-            stem = f"{case}_{mm}_"
-            written.append(timelapse(traj, robot, out / f"{stem}timelapse.png"))
-            if case == "free-fall":
-                written.append(curvatures(traj, out / f"{stem}curvature.png"))
-                written.append(energy(traj, out / f"{stem}energy.png"))
-            else:
-                written.append(curvature_and_phi(traj, out / f"{stem}curvature_phi.png"))
-    written.append(through_straight_figure(out, backend, duration)[0])
-    return written
-
-
-if __name__ == "__main__":
-    import sys
-    for p in documentation_figures(sys.argv[1] if len(sys.argv) > 1 else "docs/figures"):
-        print(p)

@@ -1,10 +1,10 @@
 """Independent, slow, high-precision reference for ccdyn.
 
-Built only from the slice positions and load formulas of MODEL.md; it shares no code with
+Built only from the slice positions and load formulas of docs/model.md; it shares no code with
 the project (no ccdyn_gen / ccdyn_derive / ccdyn_kernels imports).  Everything is evaluated
 with mpmath:
 
-* positions p_i(x) follow MODEL.md literally (frames, bhat, a, b, c, Rot(s, theta)),
+* positions p_i(x) follow docs/model.md literally (frames, bhat, a, b, c, Rot(s, theta)),
   with 1 - cos(t) written as the versine 2 sin^2(t/2);
 * slice Jacobians J_i(x) = dp_i(x)/dq are central differences in q, slice accelerations
   are second central differences in time along q(t) = q + qd t + qdd t^2 / 2, both at a
@@ -18,9 +18,9 @@ with mpmath:
 Two charts (model key ``coordinates``):
 
 * "paper" (default): q = [theta_i, r_i, phi_i], positions as above, extension / bending /
-  damping loads from MODEL.md's closed forms (Eqs. 24, 28, 30);
+  damping loads from docs/model.md's closed forms (Eqs. 24, 28, 30);
 * "bending": u = [tx_i, ty_i, L_i] (tx = theta cos phi, ty = theta sin phi, L = theta r),
-  positions from MODEL.md's entire-function formulas with S1(s) = sin(sqrt s)/sqrt s and
+  positions from docs/model.md's entire-function formulas with S1(s) = sin(sqrt s)/sqrt s and
   C1(s) = (1 - cos sqrt s)/s evaluated by their Taylor series for small s (exact at
   theta = 0); extension, bending and damping loads are numerical derivatives dV/du and
   dD/du-dot of the energies and the dissipation function.
@@ -75,12 +75,12 @@ def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_positio
 
     slice_inertia: "none" (translational slice inertia only) or "disk": every slice is also a
     thin disk of radius R (the segment's radius) whose frame is the slice frame R(x) =
-    Rot(s_i, theta_i x) R_i (MODEL.md), inertia per unit mass R^2/4 about the frame's x and y
+    Rot(s_i, theta_i x) R_i (docs/model.md), inertia per unit mass R^2/4 about the frame's x and y
     axes and R^2/2 about its z axis (the backbone); T gains 1/2 int w^T I w dm with w the
     slice frame's angular velocity, vee(dR/dt R^T), by central differences of the frames.
 
     coordinates: "paper" (q = [theta, r, phi] per segment) or "bending"
-    (u = [tx, ty, L] per segment, MODEL.md "Bending-vector coordinates"); every reference
+    (u = [tx, ty, L] per segment, docs/model.md, "Generalized coordinates and charts"); every reference
     function takes and returns states, forces, H, J_act ... in the model's chart.
     damping_model: "paper" (D = 1/2 c kappadot^2) or "isotropic"
     (D = 1/2 c |d/dt (curvature vector)|^2)."""
@@ -233,7 +233,7 @@ def default_nodes(dps):
 
 
 # --------------------------------------------------------------------------------------
-# kinematics (MODEL.md "Frames and positions")
+# kinematics (docs/model.md, "Frames and positions")
 # --------------------------------------------------------------------------------------
 
 def _chain(model, q, xs):
@@ -270,7 +270,7 @@ def _S1C1(s):
 
 
 def _chain_bending(model, u, xs):
-    """MODEL.md "Bending-vector coordinates": u = [tx, ty, L] per segment,
+    """docs/model.md, "Generalized coordinates and charts": u = [tx, ty, L] per segment,
     p_i(x) = p_i + L_i [x S1(theta^2 x^2) z_i + x^2 C1(theta^2 x^2) (tx_i x_i + ty_i y_i)],
     R_{i+1} = Rot(w_i) R_i, w_i = tx_i y_i - ty_i x_i, Rot(w) = I + S1 skew(w) + C1 skew(w)^2."""
     Rb = np.asarray(model["base_rotation"], dtype=float)
@@ -517,7 +517,7 @@ def _kinematic_data(model, q, qd, qdd, ctx, need_acc=True):
 
 
 def _closed_form_loads(model, q, qd):
-    """Paper chart only: MODEL.md's closed forms (Eqs. 24, 28, 30) of the extension, bending
+    """Paper chart only: docs/model.md's closed forms (Eqs. 24, 28, 30) of the extension, bending
     and damping loads.  With the "isotropic" damping model the damping entry is the gradient
     of D = 1/2 c (rdot^2/r^4 + phidot^2/r^2) (used by the self-tests only)."""
     if _chart(model) != "paper":
@@ -595,7 +595,7 @@ def _numeric_loads(model, q, qd, ctx):
     in qd_k; D is quadratic in qd, so the latter is exact up to O(ht^2) terms and round-off).
 
     Paper damping in the bending chart: kappa = theta / L is not differentiable at
-    theta = 0, where MODEL.md takes the force (and here D) as 0; near 0 the time step is
+    theta = 0, where docs/model.md takes the force (and here D) as 0; near 0 the time step is
     scaled by theta so the difference never straddles the cone point."""
     chart = _chart(model)
     dmodel = _damping_model(model)
@@ -745,7 +745,7 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
         chart = _chart(model)
         ext, bnd, dmp, diss = _numeric_loads(model, q, qd, ctx)
         if chart == "paper":
-            # MODEL.md's closed forms (Eqs. 24, 28; Eq. 30 with the paper damping model)
+            # docs/model.md's closed forms (Eqs. 24, 28; Eq. 30 with the paper damping model)
             ext_c, bnd_c, dmp_c = _closed_form_loads(model, q, qd)
             ext, bnd = ext_c, bnd_c
             if _damping_model(model) == "paper":
@@ -925,7 +925,7 @@ def random_rotation(rng):
 
 def random_state(rng, model, theta_range=(0.2, 2.5), length_range=(0.6, 1.6), vel_scale=1.0,
                  thetas=None, straight=()):
-    """q, qd, qdd in the non-singular range of MODEL.md / the brief, in the model's chart.
+    """q, qd, qdd in the non-singular range of docs/model.md, in the model's chart.
 
     Per segment theta ~ U(theta_range), L = theta r ~ U(length_range) * L0, phi ~ U(-pi, pi);
     in the bending chart the state is u = (theta cos phi, theta sin phi, L).
@@ -992,7 +992,7 @@ def copy_model(model, **changes):
 
 
 # --------------------------------------------------------------------------------------
-# chart conversions (MODEL.md "Bending-vector coordinates")
+# chart conversions (docs/model.md, "Generalized coordinates and charts")
 # --------------------------------------------------------------------------------------
 
 def _seg_to_bending(qi):

@@ -13,7 +13,8 @@ from ccdyn_derive.symbols import theta, x
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ERRATA = ROOT / "docs" / "errata.md"
-# MODEL.md and the paper live in shared/, beside the repository
+# the paper's text, where a copy lies beside the checkout (not part of the repository;
+# the test that reads it skips without it)
 PAPER = (pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper"
          / "liu-bentzvi-constant-curvature-dynamics.md")
 

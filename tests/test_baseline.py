@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ccdyn_gen import Robot, Segment
-from ccdyn_gen.baseline import QuadratureBaseline
+from ccdyn_gen.bench.baseline import QuadratureBaseline
 
 TOL = 1e-9
 MASS_MODELS = ("consistent", "paper")
@@ -100,7 +100,7 @@ def test_near_straight():
 
 def test_paper_robot_bench_state():
     """The benchmark's state on the paper's robot, N = 1, 2, 4, 8."""
-    from ccdyn_gen.bench import state
+    from ccdyn_gen.bench.harness import state
     for N in (1, 2, 4, 8):
         robot = Robot.paper(N, backend="numpy")
         base = QuadratureBaseline(robot)
@@ -156,7 +156,7 @@ def test_only_paper_chart_and_damping():
 
 def test_independent_of_the_derivation():
     """The baseline must not use the generated kernels or the derivation."""
-    import ccdyn_gen.baseline as module
+    import ccdyn_gen.bench.baseline as module
     tree = ast.parse(Path(module.__file__).read_text())
     names = set()
     for node in ast.walk(tree):

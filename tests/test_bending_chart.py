@@ -1,4 +1,4 @@
-"""The bending-vector chart (MODEL.md): exact at and around straight, against the reference.
+"""The bending-vector chart (docs/model.md): exact at and around straight, against the reference.
 
 Every kernel (load terms, generalized forces, H, J_act, tau_act, energy, forward dynamics) is
 compared entry by entry with the independent 30-digit reference (tests/reference.py, built
@@ -358,7 +358,7 @@ def test_undamped_free_fall_runs_two_seconds_through_straight(coordinates):
     energy conserved to the solver's tolerance; the paper-chart robot's trajectory is in
     (theta, r, phi), NaN only at samples that are exactly straight."""
     from ccdyn_gen import paper_case
-    from ccdyn_gen.trajectory import energy_drift
+    from ccdyn_gen.simulation.trajectory import energy_drift
     robot, q0, qd0, tau = paper_case("free-fall", coordinates=coordinates)
     robot = robot.with_options(segments=[Segment.paper(damping=0.0)] * 2)
     traj = robot.simulate(q0, qd0, 2.0, actuation=tau, progress=False)

@@ -1,9 +1,9 @@
-"""The Cosserat-rod comparison (ccdyn_gen.cosserat, issue 12 parts 2 and 3).
+"""The Cosserat-rod comparison (ccdyn_studies.cosserat).
 
-docs/cosserat_results.json is the full run (`python -m ccdyn_gen.cosserat --out docs`).
+docs/cosserat_results.json is the full run (`python -m ccdyn_studies.cosserat --out docs`).
 Always: the ccdyn side of the stored results is reproduced by a fresh computation (no
 PyElastica needed). With PyElastica installed (the `cosserat` extra): the quick comparison
-runs and its rod reproduces the stored rod, and k = 4 arcs per section meets issue 12's
+runs and its rod reproduces the stored rod, and k = 4 arcs per section meets the
 acceptance against the stored converged rod.
 """
 import json
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ccdyn_gen import cosserat
+from ccdyn_studies import cosserat
 
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "cosserat_results.json"
 

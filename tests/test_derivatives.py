@@ -1,4 +1,4 @@
-"""Analytic derivatives of the dynamics (issue 10) against the verified dynamics.
+"""Analytic derivatives of the dynamics against the verified dynamics.
 
 Complex steps cannot pass through the C library, so the reference is a 6th-order central
 difference of the public API (robot.generalized_forces, robot.forward_dynamics), evaluated in
@@ -330,7 +330,7 @@ def test_a_mass_matrix_that_is_not_positive_definite_raises_linalgerror(backend)
 
 
 def test_c_entry_points_check_sizes_flags_and_states():
-    from ccdyn_gen.backends import load_c_library
+    from ccdyn_gen.backends.c.build import load_c_library
     ffi, lib = load_c_library()
     robot = Robot.paper(backend="c")
     p = robot.params.copy()
@@ -484,7 +484,7 @@ def test_wrench_derivative_is_minus_the_tip_jacobian_transposed(chart, backend):
     """Independent of the recursion: qd^T (d tau/d w) w = -(f . v_tip + m . omega_tip), the
     power of the wrench, with the tip point's velocity and the tip frame's angular velocity
     from differences of the tip frame's pose (recursion.tip_frame: positions only)."""
-    from ccdyn_gen import recursion
+    from ccdyn_gen.backends.numpy import recursion
     rng = np.random.default_rng(29)
     robot = make_robot(3, chart, "consistent", "paper", backend,
                        base_rotation=[[0, 0, 1], [1, 0, 0], [0, 1, 0]])
@@ -560,7 +560,7 @@ def test_tip_motion_is_linear_in_the_base_accelerations():
     only d/d omega): check that structure on the value kernel, both charts."""
     from ccdyn_kernels import kernels as k
 
-    from ccdyn_gen import recursion as rec
+    from ccdyn_gen.backends.numpy import recursion as rec
     rng = np.random.default_rng(41)
     for chart, qi in ((0, np.array([0.7, 0.35, 0.4])), (1, np.array([0.7, 0.3, 0.25])),
                       (1, np.array([0.0, 0.0, 0.25]))):

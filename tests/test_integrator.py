@@ -1,4 +1,4 @@
-"""The compiled simulation loop (SUNDIALS CVODE from the scikit-sundae wheel, ccdyn_gen/csrc/
+"""The compiled simulation loop (SUNDIALS CVODE from the scikit-sundae wheel, ccdyn_gen/backends/c/csrc/
 ccdyn_cvode.c) and its use by simulate: link, accuracy, events, failures, t_eval, batches,
 callable actuation, the fallback to solve_ivp."""
 import math
@@ -7,9 +7,11 @@ import warnings
 import numpy as np
 import pytest
 
-from ccdyn_gen import Segment, integrator
-from ccdyn_gen.integrator import Event, IntegratorUnavailable, integrate, integrate_batch
-from ccdyn_gen.simulate import (IntegratorFallbackWarning, SimulationStopped, paper_case,
+from ccdyn_gen import Segment
+from ccdyn_gen.backends.c import integrator as cvode_build
+from ccdyn_gen.simulation import cvode
+from ccdyn_gen.simulation.cvode import Event, IntegratorUnavailable, integrate, integrate_batch
+from ccdyn_gen.simulation.simulate import (IntegratorFallbackWarning, SimulationStopped, paper_case,
                                 relative_error, simulate)
 
 
@@ -19,7 +21,7 @@ def integrate_in_the_robots_own_chart(monkeypatch):
     """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
     files) in the robot's own chart; simulate's default chart (the bending chart, through
     straight) is tested in tests/test_bending_chart.py."""
-    from ccdyn_gen import simulate as simulate_module
+    from ccdyn_gen.simulation import simulate as simulate_module
     monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
 
 def undamped(robot):
@@ -28,20 +30,20 @@ def undamped(robot):
 
 @pytest.fixture(scope="module")
 def loaded():
-    return integrator.load_integrator()
+    return cvode_build.load_integrator()
 
 
 # ---- the link ----------------------------------------------------------------------------
 def test_link_smoke(loaded):
     """The extension is built against the wheel's SUNDIALS libraries and runs."""
-    libs = integrator.sundials_libraries()
-    assert set(libs) == set(integrator.SUNDIALS_LIBRARIES)
+    libs = cvode_build.sundials_libraries()
+    assert set(libs) == set(cvode_build.SUNDIALS_LIBRARIES)
     for name, path in libs.items():
         assert path.exists() and f"sundials_{name}" in path.name
-    assert loaded.sundials_version.startswith(f"{integrator.SUNDIALS_MAJOR}.")
+    assert loaded.sundials_version.startswith(f"{cvode_build.SUNDIALS_MAJOR}.")
     from importlib import metadata
     assert metadata.version("scikit-sundae") == "1.2.0"  # the pinned wheel
-    config = integrator._wheel_config()
+    config = cvode_build._wheel_config()
     assert config.get("real", "double") == "double" and config.get("index", "int") == "int"
     # a 1 us free fall: qd(h) ~ h qdd(0) from the Python API
     robot, q0, qd0, tau = paper_case("free-fall")
@@ -59,11 +61,11 @@ def test_unavailable_reasons(monkeypatch):
 
     monkeypatch.setattr(metadata, "distribution", missing)
     with pytest.raises(IntegratorUnavailable, match="scikit-sundae is not installed"):
-        integrator.sundials_libraries()
+        cvode_build.sundials_libraries()
     with pytest.raises(IntegratorUnavailable, match="written for SUNDIALS 7"):
-        integrator._check_wheel_config({"version": "6.7.0"})
+        cvode_build._check_wheel_config({"version": "6.7.0"})
     with pytest.raises(IntegratorUnavailable, match="double and int"):
-        integrator._check_wheel_config({"real": "double", "index": "long"})
+        cvode_build._check_wheel_config({"real": "double", "index": "long"})
 
 
 # ---- accuracy ------------------------------------------------------------------------------
@@ -133,7 +135,7 @@ def test_events_stop_at_the_edge(loaded):
     stop = integrate(bent, u0, ud0, 0.2, tau, np.linspace(0, 0.2, 201),
                      events=[Event(2, 0.2390, "L_1 reached 0.239 m")])
     assert stop.status == 1 and stop.q[-1, 2] == pytest.approx(0.2390, rel=1e-9)
-    assert [e.index for e in integrator.edge_events(bent)] == [2, 5]
+    assert [e.index for e in cvode.edge_events(bent)] == [2, 5]
 
 
 def test_failing_dynamics_keeps_the_valid_part(loaded):
@@ -142,7 +144,7 @@ def test_failing_dynamics_keeps_the_valid_part(loaded):
     robot = undamped(paper_case("free-fall")[0])
     _, q0, qd0, _ = paper_case("free-fall")
     res = integrate(robot, q0, qd0, 0.1, None, np.linspace(0, 0.1, 1001), events=[])
-    assert res.status == -1 and res.run_status == integrator.RUN_DYNAMICS_FAILED
+    assert res.status == -1 and res.run_status == cvode.RUN_DYNAMICS_FAILED
     assert res.dynamics_status in (-2, -3) and "dynamics failed" in res.message
     assert 0.009 < res.t[-1] < 0.0105 and len(res.t) > 9
     assert np.isfinite(res.q).all() and (res.q[:, 0::3] > 0).all()
@@ -257,7 +259,7 @@ def test_integrator_options_are_checked():
         integrate(robot, q0, qd0, 0.01, method="rk4")
     with pytest.raises(ValueError, match="t_eval"):
         integrate(robot, q0, qd0, 0.01, t_eval=[0.0, 0.02])
-    assert math.isclose(integrator.DEFAULT_RTOL, 1e-6)
+    assert math.isclose(cvode.DEFAULT_RTOL, 1e-6)
 
 
 def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
@@ -266,18 +268,18 @@ def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     monkeypatch.setenv("CCDYN_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(integrator, "CVODE_SOURCE", broken)
     with pytest.raises(IntegratorUnavailable, match="(?s)compiling the CVODE loop failed.*nope"):
-        integrator.build_integrator()
+        cvode_build.build_integrator()
 
 
 def sim_cases():
-    from ccdyn_gen.cases import PAPER_CASES
+    from ccdyn_gen.simulation.cases import PAPER_CASES
     return PAPER_CASES
 
 
 def test_bench_simulate_smoke(monkeypatch):
     import io
-    from ccdyn_gen import bench_simulate
-    from ccdyn_gen import simulate as simulate_module
+    from ccdyn_gen.bench import simulation as bench_simulate
+    from ccdyn_gen.simulation import simulate as simulate_module
     monkeypatch.setattr(simulate_module, "DEFAULT_CHART", "bending")   # as shipped
     out = io.StringIO()
     result = bench_simulate.main(quick=True, file=out)

@@ -161,7 +161,7 @@ def test_importing_runtime_does_not_import_sympy_or_compile():
 
 
 def test_c_library_is_cached_by_source_hash(monkeypatch):
-    from ccdyn_gen import backends
+    from ccdyn_gen.backends.c import build as backends
     name, path = backends.build_c_extension()
     assert backends.source_hash() in name and path.exists()
 
@@ -191,7 +191,7 @@ def test_generated_numpy_module_is_standalone_and_documented():
     cffi)."""
     code = ("import sys; sys.modules['sympy'] = None; sys.modules['cffi'] = None\n"
             "from ccdyn_kernels import kernels as k\n"
-            "from ccdyn_gen import recursion as rec\n"
+            "from ccdyn_gen.backends.numpy import recursion as rec\n"
             "import numpy as np\n"
             "p = np.zeros(rec.param_size(1)); p[3:12] = np.eye(3).ravel()\n"
             "p[rec.GLOBAL_PARAMS:rec.GLOBAL_PARAMS + 6] = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05]\n"

@@ -1,4 +1,4 @@
-"""Tip payload, tip wrench and a moving base (issue "Loads and bodies"), both charts, both
+"""Tip payload, tip wrench and a moving base, both charts, both
 backends, checked against positions only: numerical differentiation of the payload's and the
 tip frame's world pose (the robot's own kinematics, no dynamics) and of the slice positions
 of the independent mpmath reference in a moving base frame."""
@@ -90,7 +90,7 @@ def test_tip_wrench_enters_as_minus_J_tip_transpose_w(backend, coordinates):
     rng = np.random.default_rng(8)
     q, qd, qdd = _state(robot, rng)
     w = rng.normal(size=6) * [2, 2, 2, 0.2, 0.2, 0.2]
-    from ccdyn_gen import recursion
+    from ccdyn_gen.backends.numpy import recursion
 
     def tip(qq):
         return recursion.tip_frame(qq, robot.params)
@@ -253,7 +253,7 @@ def test_bad_wrench_and_base_motion_are_rejected(backend):
 # ------------------------------------------------------------------ robot files, simulate, CLI
 
 def test_robot_files_round_trip_and_the_paper_file(tmp_path):
-    from ccdyn_gen.robotfile import PAPER_FILE
+    from ccdyn_gen.files.robotfile import PAPER_FILE
     assert np.array_equal(Robot.from_file(PAPER_FILE, backend="numpy").params,
                           Robot.paper(backend="numpy").params)
     robot = Robot.paper(arcs=[2, 3], tip_mass=0.1, tip_offset=[0, 0, 0.01], coordinates="bending",
@@ -273,7 +273,7 @@ def test_robot_files_round_trip_and_the_paper_file(tmp_path):
     (('coordinates = "paper"', 'coordinates = "polar"'), r"coordinates: coordinates must be"),
     (("gravity = [0.0, -9.8067, 0.0]", "gravity = [0.0, -9.8067"), "not valid TOML")])
 def test_robot_file_errors_name_the_file_the_key_and_the_rule(tmp_path, edit, match):
-    from ccdyn_gen.robotfile import PAPER_FILE
+    from ccdyn_gen.files.robotfile import PAPER_FILE
     path = tmp_path / "bad.toml"
     path.write_text(PAPER_FILE.read_text().replace(*edit, 1))
     with pytest.raises(ValueError, match=match) as info:
@@ -299,7 +299,7 @@ def test_simulate_with_a_tip_wrench():
 def test_cli_simulate_with_a_robot_file_and_a_tip_load(tmp_path):
     import subprocess
     import sys
-    from ccdyn_gen.robotfile import PAPER_FILE
+    from ccdyn_gen.files.robotfile import PAPER_FILE
     out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "straight-sag",
                           "--robot", str(PAPER_FILE), "--tip-mass", "0.05", "--tip-force",
                           "0,-0.2,0", "--duration", "0.05", "--no-figures", "--out",

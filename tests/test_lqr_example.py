@@ -1,4 +1,4 @@
-"""The LQR example (issue 10, for the README): robot.linearize() -> scipy's continuous-time
+"""The LQR example of the docs: robot.linearize() -> scipy's continuous-time
 algebraic Riccati equation -> a state feedback that holds the paper's robot at a bent pose;
 the closed loop, simulated over robot.forward_dynamics from a perturbed state (LSODA with the
 analytic Jacobian of the closed loop), converges; the open loop is hardly damped."""

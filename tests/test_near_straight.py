@@ -1,4 +1,4 @@
-"""Near-straight segments: exact where the math allows (issue 5).
+"""Near-straight segments: exact where the math allows.
 
 Every load term, H, J_act and the energy are compared entry by entry with the independent
 40-digit reference (tests/reference.py) for theta_i from 1e-8 to 3 rad and theta_i r_i from

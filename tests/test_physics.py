@@ -1,5 +1,5 @@
 """Physical consistency of the runtime (no reference needed): mass matrix, forward/inverse
-dynamics round trip, energy conservation and power balance (MODEL.md)."""
+dynamics round trip, energy conservation and power balance (docs/model.md)."""
 
 import math
 

@@ -30,7 +30,7 @@ def test_readme_c_example_compiles_and_runs(tmp_path):
     source = tmp_path / "example.c"
     source.write_text(block)
     exe = tmp_path / "example"
-    from ccdyn_gen.backends import c_include_dirs, c_sources
+    from ccdyn_gen.backends.c.build import c_include_dirs, c_sources
     build = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
                             *[f"-I{d}" for d in c_include_dirs()], str(source),
                             *map(str, c_sources()), "-lm", "-o", str(exe)],

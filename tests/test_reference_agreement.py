@@ -154,7 +154,7 @@ def test_mass_matrix_actuator_jacobian_inverse_dynamics(N, mass_model, j, backen
 
 @pytest.mark.parametrize("N,mass_model,j", CASES, ids=CASE_IDS)
 def test_energy(N, mass_model, j, backend):
-    """T and V with the model's dm (MODEL.md: the same dm in every integral)."""
+    """T and V with the model's dm (docs/model.md: the same dm in every integral)."""
     c = case_data(N, mass_model, j)
     robot = robot_for(N, mass_model, j, backend)
     R = c["ref"]
@@ -256,7 +256,7 @@ def test_robot_paper_is_table_1(backend):
 # ------------------------------------------------------------------ near-straight segments
 
 NEAR_STRAIGHT = [
-    # (N, thetas): one or all segments nearly straight (MODEL.md: legal input, must be accurate)
+    # (N, thetas): one or all segments nearly straight (docs/model.md: legal input, must be accurate)
     (1, [1e-3]),
     (1, [1e-6]),
     (2, [1e-4, 1.2]),

@@ -345,7 +345,7 @@ def test_one_segment_mass_matrix_near_straight(th):
 
 
 # ============================================================================ bending chart,
-# damping models, chart conversions (MODEL.md "Bending-vector coordinates")
+# damping models, chart conversions (docs/model.md, "Generalized coordinates and charts")
 
 BDPS = 20        # modest precision for the new tests (still ~1e-28 relative, see below)
 
@@ -423,7 +423,7 @@ def test_chart_conversions_round_trip_and_jacobian_closed_form():
     u2, ud2, udd2 = ref.to_bending(q[3:], qd[3:], qdd[3:], dps=BDPS)
     assert _rel(u2, u[3:]) < 1e-15 and _rel(ud2, ud[3:]) < 1e-15 and _rel(udd2, udd[3:]) < 1e-15
     assert _rel(ref.to_paper(u), q) == 0 and _rel(ref.to_bending(q[3:]), u2) == 0
-    # q as MODEL.md writes it
+    # q as docs/model.md writes it
     for i in range(3):
         tx, ty, L = u[3 * i: 3 * i + 3]
         th = math.hypot(tx, ty)
@@ -508,7 +508,7 @@ def test_covariance_between_the_charts(damping_model, mass_model, seed):
 
 @pytest.mark.parametrize("mass_model,random_base", [("consistent", False), ("paper", True)])
 def test_straight_one_segment_mass_matrix(mass_model, random_base):
-    """MODEL.md: at tx = ty = 0, dp/dtx = L x^2/2 x_1, dp/dty = L x^2/2 y_1, dp/dL = x z_1, so
+    """docs/model.md: at tx = ty = 0, dp/dtx = L x^2/2 x_1, dp/dty = L x^2/2 y_1, dp/dL = x z_1, so
     H = M diag(L^2/20, L^2/20, 1/3) (consistent) or (M/L) diag(...) (paper mass model)."""
     M, L = 0.37, 0.29
     R0 = ref.random_rotation(np.random.default_rng(2)) if random_base else np.eye(3)

@@ -1,4 +1,4 @@
-"""Sections made of several constant-curvature arcs driven by the same actuators (issue 12)."""
+"""Sections made of several constant-curvature arcs driven by the same actuators."""
 import numpy as np
 import pytest
 

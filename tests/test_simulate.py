@@ -1,13 +1,13 @@
-"""Time integration (ccdyn_gen.simulate), trajectories, the paper's cases, figures."""
+"""Time integration (ccdyn_gen.simulation), trajectories, the paper's cases, figures."""
 import math
 
 import numpy as np
 import pytest
 
 from ccdyn_gen import Segment
-from ccdyn_gen import simulate as sim
-from ccdyn_gen.command import run_case
-from ccdyn_gen.simulate import (PAPER_CASES, SimulationStopped, Trajectory, paper_case,
+from ccdyn_gen.simulation import simulate as sim
+from ccdyn_gen.cli.simulate_case import run_case
+from ccdyn_gen.simulation.simulate import (PAPER_CASES, SimulationStopped, Trajectory, paper_case,
                                 relative_error, simulate)
 
 BACKENDS = ["c", "numpy"]
@@ -19,7 +19,7 @@ def integrate_in_the_robots_own_chart(monkeypatch):
     """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
     files) in the robot's own chart; simulate's default chart (the bending chart, through
     straight) is tested in tests/test_bending_chart.py."""
-    from ccdyn_gen import simulate as simulate_module
+    from ccdyn_gen.simulation import simulate as simulate_module
     monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
 
 def undamped(robot):
@@ -27,7 +27,7 @@ def undamped(robot):
 
 
 # ---- the paper's cases -------------------------------------------------------------------
-TABLE = {  # MODEL.md, "The paper's three simulation cases"
+TABLE = {  # docs/model.md, "The paper's cases"
     "free-fall": (-math.pi / 2, [0, 0, 0, 0, 0, 0]),
     "in-plane": (math.pi / 2, [-180, 0, 0, -60, 0, 0]),
     "out-of-plane": (-math.pi / 2, [0, -60, 60, 0, 60, -60]),
@@ -157,7 +157,7 @@ def test_t_eval_and_method_options():
 
 
 def test_energy_conserved_without_damping():
-    """c = 0, constant actuation: E' = T + V - tau . l(q) is conserved (MODEL.md). Start near
+    """c = 0, constant actuation: E' = T + V - tau . l(q) is conserved (docs/model.md). Start near
     an equilibrium (the damped out-of-plane run's end state, perturbed)."""
     robot, q0, qd0, tau = paper_case("out-of-plane")
     settled = simulate(robot, q0, qd0, 1.0, actuation=tau, t_eval=[0.0, 1.0])
@@ -303,7 +303,7 @@ def test_run_case_undamped_reports_energy_error(tmp_path, capsys):
 
 
 def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
-    from ccdyn_gen.cli import main
+    from ccdyn_gen.cli.main import main
     assert main(["simulate", "in-plane", "--backend", "numpy", "--duration", "0.01",
                  "--out", str(tmp_path), "--mass-model", "paper", "--no-figures"]) == 0
     out = capsys.readouterr().out

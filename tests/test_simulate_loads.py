@@ -1,6 +1,6 @@
 """simulate with a tip wrench and a moving base in the compiled loop (CVODE) and in solve_ivp
-(issue 11 items 2/3 in simulate), and the analytic Jacobian of the right-hand side that
-Newton's method uses (issue 10 item 3).
+(in simulate), and the analytic Jacobian of the right-hand side that
+Newton's method uses.
 
 The compiled loop is checked against the independent solve_ivp path (the public Python API,
 robot.forward_dynamics with tip_wrench / base_motion, robot.at_base_pose), and both against
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from ccdyn_gen import Robot, Segment, paper_case
-from ccdyn_gen import integrator as cvode
-from ccdyn_gen import ivp
-from ccdyn_gen.simulate import simulate
-from ccdyn_gen.trajectory import Trajectory, relative_error
+from ccdyn_gen.simulation import cvode
+from ccdyn_gen.simulation import ivp
+from ccdyn_gen.simulation.simulate import simulate
+from ccdyn_gen.simulation.trajectory import Trajectory, relative_error
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -359,7 +359,7 @@ def test_jacobian_defaults_and_errors():
         "jacobian") is None
     assert "jacobian" not in run(actuation=tau, integrator="solve_ivp",
                                  method="RK45").solver
-    from ccdyn_gen.simulate import SOLVE_IVP_DEFAULT_JACOBIAN
+    from ccdyn_gen.simulation.simulate import SOLVE_IVP_DEFAULT_JACOBIAN
     assert run(actuation=tau, integrator="solve_ivp").solver["jacobian"] == \
         SOLVE_IVP_DEFAULT_JACOBIAN
     with pytest.raises(ValueError, match="jacobian must be one of"):

@@ -191,13 +191,13 @@ def test_derivatives_refuse_disks(backend):
                  lambda: robot.linearize(u, z, z)):
         with pytest.raises(NotImplementedError, match="slice_inertia='disk'"):
             call()
-    from ccdyn_gen import derivatives
+    from ccdyn_gen.backends.numpy import derivatives
     with pytest.raises(NotImplementedError, match="disk"):
         derivatives.inverse_dynamics_derivatives(u, z, z, robot.params)
 
 
 def test_robot_file_and_description_keep_slice_inertia(tmp_path):
-    from ccdyn_gen.description import robot_description, robot_from_description
+    from ccdyn_gen.files.description import robot_description, robot_from_description
     robot = Robot.paper(coordinates="bending", slice_inertia="disk")
     back = Robot.from_file(robot.to_file(tmp_path / "r.toml"))
     assert back.slice_inertia == "disk" and np.array_equal(back.params, robot.params)

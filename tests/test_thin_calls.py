@@ -1,4 +1,4 @@
-"""The thin C entry (ccdyn_gen/csrc/ccdyn_python.c): same results as the validated cffi path,
+"""The thin C entry (ccdyn_gen/backends/c/csrc/ccdyn_python.c): same results as the validated cffi path,
 and every input it cannot take as it is goes through the full path (conversion, broadcasting,
 errors, warnings)."""
 import warnings
@@ -6,7 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from ccdyn_gen import IllConditionedWarning, Robot, SingularityWarning, backends
+from ccdyn_gen import IllConditionedWarning, Robot, SingularityWarning
+from ccdyn_gen.backends.c import build as backends
 
 pytestmark = pytest.mark.skipif(backends.load_fast_extension() is None,
                                 reason="thin C entry unavailable")

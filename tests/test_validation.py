@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import ccdyn_kernels
-from ccdyn_gen.backends import c_include_dirs, c_sources
+from ccdyn_gen.backends.c.build import c_include_dirs, c_sources
 from ccdyn_gen import Robot, Segment
 
 BACKENDS = ["c", "numpy"]

@@ -1,0 +1,252 @@
+"""`ccdyn bench` / `make bench`: microseconds per call, median of many, side by side.
+
+Every column is CPU time of the calling thread (time.thread_time, CLOCK_THREAD_CPUTIME_ID in
+the C harness), so other processes on a shared machine do not inflate it; every function
+timed is single-threaded (one state per call, small dense NumPy/LAPACK operations).
+
+Columns, for generalized forces (inverse dynamics in generalized coordinates), the mass
+matrix and forward dynamics, at each N:
+  c_from_c    the generated C called from C in a loop (api_harness.c)
+  c_python    the same C through the Python API (Robot(backend="c")), one state per call
+              (input checks included: the thin C entry checks good input in C)
+  overhead    c_python - c_from_c: what the Python call adds
+  numpy       the NumPy backend, one state per call
+  numpy_batch the NumPy backend on a batch of 1000 states, per state
+  quadrature  the baseline a competent user would write without the symbolic derivation
+              (ccdyn_gen/baseline.py): a hand-written O(N) recursion (RNEA-style, local
+              frames) with 16-node Gauss-Legendre quadrature over the slices vectorized in
+              NumPy, composite mass matrix, LAPACK Cholesky; one state per call
+  speedup     quadrature / c_python, the median of per-round ratios (the columns are timed
+              in alternating rounds, so a drift of the machine's speed cancels)
+The bending-chart table gives c_from_c and c_python of the same functions in the
+bending-vector chart (tx, ty, L) at a nearly straight state.
+"""
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+from .baseline import QuadratureBaseline
+from ..model.charts import to_bending
+from ..model.robot import Robot
+from .harness import BENT, run_harness, state  # noqa: F401
+
+FUNCTIONS = ("generalized_forces", "mass_matrix", "forward_dynamics")
+
+
+def _median_us(fn, calls, repeats=15):
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        for _ in range(calls):
+            fn()
+        times.append((time.thread_time() - t0) / calls * 1e6)
+    return float(np.median(times))
+
+
+def c_from_c(segments, calls, repeats=15, kappa=None):
+    """{N: {function: us}} (paper chart) and {(N, chart): {function: us}} from the C harness,
+    or None if no compiler."""
+    keys = [(N, chart) for N in segments for chart in (0, 1)]
+    runs = [[N, calls * 5, repeats, chart] + ([repr(kappa)] if kappa else [])
+            for N, chart in keys]
+    results = run_harness(Path(__file__).with_name("api_harness.c"), runs,
+                          "C-from-C column")
+    if results is None:
+        return None
+    out = dict(zip(keys, results))
+    out.update({N: out[(N, 0)] for N in segments})
+    return out
+
+
+def _interleaved(fns, calls, rounds=15):
+    """Median microseconds per call of each fn, measured in alternating rounds (so that a
+    drift of the machine's speed hits every column alike), and the per-round ratios."""
+    for fn, _ in zip(fns, calls):
+        fn()
+    samples = [[] for _ in fns]
+    for _ in range(rounds):
+        for k, (fn, n) in enumerate(zip(fns, calls)):
+            t0 = time.thread_time()
+            for _ in range(n):
+                fn()
+            samples[k].append((time.thread_time() - t0) / n * 1e6)
+    return [np.array(s) for s in samples]
+
+
+def measure(segments=(1, 2, 4, 8), repeat=2000, harness=None):
+    rows = []
+    harness = harness or c_from_c(segments, repeat)
+    nan = float("nan")
+    for N in segments:
+        rc = Robot.paper(N, backend="c")
+        rn = Robot.paper(N, backend="numpy")
+        base = QuadratureBaseline(rn)
+        q, qd, qdd = state(rn)
+        B = 1000
+        qb, qdb, qddb = (np.broadcast_to(a, (B, a.size)).copy() for a in (q, qd, qdd))
+        calls = {
+            "generalized_forces": lambda r: (lambda: r.generalized_forces(q, qd, qdd)),
+            "mass_matrix": lambda r: (lambda: r.mass_matrix(q)),
+            "forward_dynamics": lambda r: (lambda: r.forward_dynamics(q, qd, qdd)),
+        }
+        batch = {
+            "generalized_forces": lambda: rn.generalized_forces(qb, qdb, qddb),
+            "mass_matrix": lambda: rn.mass_matrix(qb),
+            "forward_dynamics": lambda: rn.forward_dynamics(qb, qdb, qddb),
+        }
+        slow = max(5, repeat // (100 * N))
+        have_c = rc.backend == "c"
+        for name in FUNCTIONS:
+            fns = [calls[name](rn), batch[name], calls[name](base)]
+            counts = [slow, 1, slow]
+            if have_c:
+                fns.append(calls[name](rc))
+                counts.append(repeat)
+            t = _interleaved(fns, counts)
+            row = {"N": N, "function": name,
+                   "c_from_c": harness[N][name] if harness else nan,
+                   "numpy": float(np.median(t[0])), "numpy_batch": float(np.median(t[1])) / B,
+                   "quadrature": float(np.median(t[2])),
+                   "c_python": float(np.median(t[3])) if have_c else nan,
+                   "speedup": float(np.median(t[2] / t[3])) if have_c else nan}
+            rows.append(row)
+        if harness and have_c:
+            rows.append({"N": N, "function": "inverse_dynamics", "c_from_c":
+                         harness[N]["inverse_dynamics"], "c_python": _median_us(
+                             lambda: rc.inverse_dynamics(q, qd, qdd), repeat),
+                         "numpy": nan, "numpy_batch": nan, "quadrature": nan, "speedup": nan})
+        for row in rows:
+            if row["N"] == N:
+                row["overhead"] = row["c_python"] - row["c_from_c"]
+    return rows
+
+
+def measure_bending(segments=(1, 2, 4, 8), repeat=2000, harness=None):
+    """c_from_c and c_python in the bending chart, at the bench state converted (nearly
+    straight: the series branch of the integrals)."""
+    rows = []
+    harness = harness or c_from_c(segments, repeat)
+    for N in segments:
+        rb = Robot.paper(N, backend="c", coordinates="bending")
+        if rb.backend != "c":
+            return rows
+        q, qd, qdd = state(Robot.paper(N, backend="numpy"))
+        u, ud = to_bending(q, qd)
+        calls = {"generalized_forces": lambda: rb.generalized_forces(u, ud, qdd),
+                 "inverse_dynamics": lambda: rb.inverse_dynamics(u, ud, qdd),
+                 "mass_matrix": lambda: rb.mass_matrix(u),
+                 "forward_dynamics": lambda: rb.forward_dynamics(u, ud, qdd)}
+        for name, fn in calls.items():
+            py = _median_us(fn, repeat)
+            cc = harness[(N, 1)][name] if harness else float("nan")
+            rows.append({"N": N, "function": name, "c_from_c": cc, "c_python": py,
+                         "overhead": py - cc})
+    return rows
+
+
+def measure_bent(segments=(1, 2, 4, 8), repeat=2000, kappa=BENT):
+    """c_from_c, c_python and the quadrature baseline in both charts at a bent state (theta =
+    0.85 per segment: the longer series of the integrals), one state per call."""
+    rows = []
+    harness = c_from_c(segments, repeat, kappa=kappa)
+    for N in segments:
+        rn = Robot.paper(N, backend="numpy")
+        q, qd, qdd = state(rn, kappa)
+        base = QuadratureBaseline(rn)
+        for chart, coordinates in enumerate(("paper", "bending")):
+            rb = Robot.paper(N, backend="c", coordinates=coordinates)
+            if rb.backend != "c":
+                return rows
+            u, ud = (q, qd) if chart == 0 else to_bending(q, qd)
+            calls = {"generalized_forces": (lambda: rb.generalized_forces(u, ud, qdd),
+                                            lambda: base.generalized_forces(q, qd, qdd)),
+                     "inverse_dynamics": (lambda: rb.inverse_dynamics(u, ud, qdd), None),
+                     "mass_matrix": (lambda: rb.mass_matrix(u), lambda: base.mass_matrix(q)),
+                     "forward_dynamics": (lambda: rb.forward_dynamics(u, ud, qdd),
+                                          lambda: base.forward_dynamics(q, qd, qdd))}
+            for name, (fn, slow) in calls.items():
+                nan = float("nan")
+                if slow is None:
+                    py, quad, ratio = _median_us(fn, repeat), nan, nan
+                else:
+                    t = _interleaved([slow, fn], [max(5, repeat // (100 * N)), repeat])
+                    py, quad = float(np.median(t[1])), float(np.median(t[0]))
+                    ratio = float(np.median(t[0] / t[1]))
+                cc = harness[(N, chart)][name] if harness else nan
+                rows.append({"N": N, "function": f"{name} ({coordinates})", "c_from_c": cc,
+                             "c_python": py, "overhead": py - cc, "quadrature": quad,
+                             "speedup": ratio})
+    return rows
+
+
+def table(rows, cols=("N", "function", "c_from_c", "c_python", "overhead", "numpy",
+                     "numpy_batch", "quadrature", "speedup")):
+    cols = list(cols)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = [str(r["N"]), r["function"]] + [
+            "-" if np.isnan(r[c]) else (f"{r[c]:.0f}x" if c == "speedup" else f"{r[c]:.3g}")
+            for c in cols[2:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def growth(rows):
+    """Fitted exponent a of cost ~ N^a per function and column (log-log least squares)."""
+    out = []
+    for name in FUNCTIONS + ("inverse_dynamics",):
+        for col in ("c_from_c", "c_python", "numpy"):
+            pts = [(r["N"], r[col]) for r in rows if r["function"] == name and
+                   not np.isnan(r[col])]
+            if len(pts) >= 2:
+                n, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+                out.append(f"{name} {col}: ~N^{np.polyfit(n, t, 1)[0]:.2f}")
+    return out
+
+
+def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
+         sections=("simulation", "derivatives")):
+    """All benchmarks in one run: the dynamics tables, then each of `sections`."""
+    if quick:
+        repeat = 50
+    print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
+          "of 1000; speedup = median of per-round quadrature / c_python")
+    harness = c_from_c(segments, repeat)
+    rows = measure(segments, repeat, harness)
+    print(table(rows))
+    print("cost growth with N:", "; ".join(growth(rows)))
+    print("\nbending chart (tx, ty, L), microseconds per call:")
+    print(table(measure_bending(segments, repeat, harness),
+                ("N", "function", "c_from_c", "c_python", "overhead")))
+    print(f"\nboth charts at a bent state (curvature {BENT} rad/m, theta = "
+          f"{0.24 * BENT + 0.01:.2f} per segment), microseconds per call; quadrature: the "
+          "baseline at the same state (paper chart coordinates):")
+    print(table(measure_bent(segments, repeat),
+                ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")))
+    for name in sections:
+        print()
+        SECTIONS[name](quick)
+    return 0
+
+
+def _simulation(quick):
+    from . import simulation as bench_simulate
+    bench_simulate.main(quick=quick)
+
+
+def _derivatives(quick):
+    try:
+        from . import derivatives as bench_derivatives
+    except ImportError as exc:   # the module is optional while it is being written
+        print(f"(derivative benchmarks unavailable: {exc})")
+        return
+    segments = (1, 2) if quick else (1, 2, 4)
+    for chart in ("paper", "bending"):
+        bench_derivatives.main(segments=segments, quick=quick, coordinates=chart)
+        print()
+
+
+SECTIONS = {"simulation": _simulation, "derivatives": _derivatives}

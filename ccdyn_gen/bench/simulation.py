@@ -1,0 +1,219 @@
+"""Simulation benchmarks, side by side in one run (``python -m ccdyn_gen.bench.simulation``).
+
+For each of the paper's cases (2 s): the compiled loop (``simulate``'s default: CVODE Adams,
+rtol 1e-6, in C) against ``solve_ivp`` (LSODA, rtol 1e-6, atol 1e-8) over the public
+``robot.forward_dynamics``: wall time (median of several runs), rhs evaluations, steps,
+x real time, and the max relative error of q (``relative_error``) against a tight reference
+(DOP853 rtol 1e-12 atol 1e-14 over the Python API, or CVODE at rtol 1e-12); then the batch
+throughput of the compiled loop, robot-seconds per wall second, for B perturbed free falls
+(curvatures +-5 %, bending planes +-0.05 rad), with the process CPU time (CPU / wall is the
+number of cores the threads kept busy) and a check that the batch results equal the single
+runs.
+
+``python -m ccdyn_gen.bench.simulation --jacobian``: the analytic Jacobian of the right-hand
+side against difference quotients, side by side per case and solver (CVODE Adams and BDF;
+solve_ivp Radau, BDF, LSODA on the C backend; Radau on the NumPy backend): wall time (median),
+steps, forward-dynamics evaluations, Jacobian evaluations and the error of q against a CVODE
+rtol 1e-12 reference.
+"""
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from ..simulation.cases import PAPER_CASES, paper_case
+from ..simulation.simulate import simulate
+from ..simulation.trajectory import relative_error
+
+SOLVE_IVP = dict(integrator="solve_ivp", method="LSODA", rtol=1e-6, atol=1e-8)
+
+
+def _reference(robot, q0, qd0, tau, duration, t_eval, reference):
+    if reference == "dop853":
+        options = dict(integrator="solve_ivp", method="DOP853", rtol=1e-12, atol=1e-14)
+    elif reference == "cvode":
+        options = dict(integrator="cvode", method="bdf", rtol=1e-12, atol=1e-14)
+    else:
+        raise ValueError(f"reference must be 'dop853' or 'cvode', got {reference!r}")
+    return simulate(robot, q0, qd0, duration, actuation=tau, t_eval=t_eval, progress=False,
+                    **options)
+
+
+def _timed(robot, q0, qd0, tau, duration, t_eval, repeat, **options):
+    runs = [simulate(robot, q0, qd0, duration, actuation=tau, t_eval=t_eval, progress=False,
+                     **options) for _ in range(repeat)]
+    return runs[-1], float(np.median([r.wall_time for r in runs]))
+
+
+def perturbed_states(robot, q0, B, seed=0):
+    """B initial states near q0: curvatures x (1 +- 5 %) at the same arc lengths, bending
+    planes +- 0.05 rad (uniform)."""
+    rng = np.random.default_rng(seed)
+    kappa = 1.0 / q0[1::3]
+    length = q0[0::3] * q0[1::3]
+    out = np.empty((B, robot.n_dof))
+    for b in range(B):
+        k = kappa * (1 + 0.05 * rng.uniform(-1, 1, kappa.shape))
+        phi = q0[2::3] + 0.05 * rng.uniform(-1, 1, kappa.shape)
+        out[b] = robot.state_from_curvature(k, phi, length)
+    return out
+
+
+def cases_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3,
+                reference="dop853", file=sys.stdout):
+    """The per-case comparison; returns a list of dicts (one per case)."""
+    rows = []
+    print(f"| case | integrator | wall (ms, median) | rhs evals | steps | x real time | "
+          f"max rel. error of q vs {reference} 1e-12 | speed-up |", file=file)
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |", file=file)
+    for case in cases:
+        robot, q0, qd0, tau = paper_case(case)
+        t_eval = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+        ref = _reference(robot, q0, qd0, tau, duration, t_eval, reference)
+        cv, cv_wall = _timed(robot, q0, qd0, tau, duration, t_eval, repeat)
+        ivp, ivp_wall = _timed(robot, q0, qd0, tau, duration, t_eval, repeat_ivp, **SOLVE_IVP)
+        row = dict(case=case, reference_status=ref.status)
+        for name, traj, wall in (("cvode", cv, cv_wall), ("solve_ivp", ivp, ivp_wall)):
+            err = (relative_error(traj.t, traj.q, ref.t, ref.q, robot.coordinates)
+                   if traj.status == 0 else np.nan)
+            row[name] = dict(wall=wall, n_rhs=traj.n_rhs, n_steps=traj.n_steps,
+                             real_time=duration / wall, error=err, status=traj.status,
+                             solver=traj.solver)
+        row["speedup"] = ivp_wall / cv_wall
+        rows.append(row)
+        for name in ("cvode", "solve_ivp"):
+            r = row[name]
+            label = (f"compiled loop (CVODE {r['solver']['method']} rtol {r['solver']['rtol']:g})"
+                     if name == "cvode" and r["solver"]["integrator"] == "cvode"
+                     else f"solve_ivp {r['solver']['method']} rtol {r['solver']['rtol']:g}")
+            speed = f"{row['speedup']:.1f}x" if name == "cvode" else "1x"
+            print(f"| {case} | {label} | {1e3 * r['wall']:.1f} | {r['n_rhs']} | {r['n_steps']} | "
+                  f"{r['real_time']:.1f} | {r['error']:.2g} | {speed} |", file=file)
+    return rows
+
+
+def batch_table(batch_sizes=(1, 16, 256), duration=2.0, threads=None, check=4, seed=0,
+                file=sys.stdout):
+    """Batch throughput of the compiled loop on perturbed free falls; returns a list of dicts."""
+    robot, q0, qd0, tau = paper_case("free-fall")
+    threads = threads or os.cpu_count() or 1
+    t_eval = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+    q0s = perturbed_states(robot, q0, max(batch_sizes), seed)
+    simulate(robot, q0s[0], None, 0.01, actuation=tau, progress=False)  # build, warm up
+    rows = []
+    print(f"| B | threads | wall (s) | CPU (s) | robot-seconds per wall second | "
+          f"steps per state (median) | equal to single runs |", file=file)
+    print("| --- | --- | --- | --- | --- | --- | --- |", file=file)
+    for B in batch_sizes:
+        t0, c0 = time.perf_counter(), time.process_time()
+        trajs = simulate(robot, q0s[:B], None, duration, actuation=tau, t_eval=t_eval,
+                         progress=False, threads=threads)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        same = True
+        for b in range(min(check, B)):
+            single = simulate(robot, q0s[b], None, duration, actuation=tau, t_eval=t_eval,
+                              progress=False)
+            same &= bool(np.array_equal(single.q, trajs[b].q)
+                         and np.array_equal(single.qd, trajs[b].qd))
+        row = dict(B=B, threads=min(threads, B), wall=wall, cpu=cpu, throughput=B * duration / wall,
+                   steps=float(np.median([t.n_steps for t in trajs])), equal=same,
+                   statuses=sorted({t.status for t in trajs}),
+                   integrator=trajs[0].solver.get("integrator"))
+        rows.append(row)
+        print(f"| {B} | {row['threads']} | {wall:.2f} | {cpu:.2f} | {row['throughput']:.1f} | "
+              f"{row['steps']:.0f} | {'yes' if same else 'NO'} (first {min(check, B)}) |",
+              file=file)
+    return rows
+
+
+#: (label, backend, simulate options) of the Jacobian comparison.
+JACOBIAN_SOLVERS = (
+    ("CVODE Adams rtol 1e-6", "c", dict(integrator="cvode", method="adams")),
+    ("CVODE BDF rtol 1e-6", "c", dict(integrator="cvode", method="bdf")),
+    ("solve_ivp LSODA rtol 1e-6", "c", dict(integrator="solve_ivp", method="LSODA",
+                                             rtol=1e-6, atol=1e-8)),
+    ("solve_ivp BDF rtol 1e-6", "c", dict(integrator="solve_ivp", method="BDF", rtol=1e-6,
+                                           atol=1e-8)),
+    ("solve_ivp Radau rtol 1e-6", "c", dict(integrator="solve_ivp", method="Radau",
+                                             rtol=1e-6, atol=1e-8)),
+)
+#: The NumPy backend's default (Radau rtol 1e-4): slow per step, so not in the
+#: default table; jacobian_table(solvers=JACOBIAN_SOLVERS + (NUMPY_RADAU,), duration=0.1).
+NUMPY_RADAU = ("NumPy backend, solve_ivp Radau rtol 1e-4", "numpy",
+               dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6))
+
+
+def jacobian_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=1,
+                   solvers=JACOBIAN_SOLVERS, file=sys.stdout):
+    """Analytic Jacobian vs difference quotients, per case and solver; a list of dicts."""
+    rows = []
+    print("| case | solver | Jacobian | wall (ms, median) | steps | dynamics evals | "
+          "Jacobian evals | max rel. error of q vs CVODE 1e-12 | wall analytic / difference "
+          "(median of pairs) |", file=file)
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |", file=file)
+    t_eval = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+    for case in cases:
+        robot, q0, qd0, tau = paper_case(case)
+        ref = _reference(robot, q0, qd0, tau, duration, t_eval, "cvode")
+        for label, backend, options in solvers:
+            robot, q0, qd0, tau = paper_case(case, backend=backend)
+            # the two Jacobians run alternately, so that both see the same load of a shared
+            # machine; the ratio is the median of the per-pair ratios
+            n_runs = repeat if options["integrator"] == "cvode" else repeat_ivp
+            runs = {"difference": [], "analytic": []}
+            for _ in range(n_runs):
+                for jacobian in runs:
+                    runs[jacobian].append(simulate(robot, q0, qd0, duration, actuation=tau,
+                                                   t_eval=t_eval, progress=False,
+                                                   jacobian=jacobian, **options))
+            ratio = float(np.median([a.wall_time / d.wall_time for a, d in
+                                     zip(runs["analytic"], runs["difference"])]))
+            for jacobian, trajs in runs.items():
+                traj, wall = trajs[-1], float(np.median([r.wall_time for r in trajs]))
+                err = (relative_error(traj.t, traj.q, ref.t, ref.q, robot.coordinates)
+                       if traj.status == 0 else np.nan)
+                stats = traj.stats
+                jac_evals = stats.get("jacobian_evaluations", stats.get("njev", 0))
+                row = dict(case=case, solver=label, jacobian=traj.solver.get("jacobian"),
+                           wall=wall, steps=traj.n_steps, dynamics=traj.n_rhs,
+                           jacobian_evaluations=int(jac_evals), error=err, status=traj.status,
+                           ratio=ratio if jacobian == "analytic" else None, runs=n_runs)
+                rows.append(row)
+                shown = f"{ratio:.2f}" if jacobian == "analytic" else ""
+                print(f"| {case} | {label} | {row['jacobian']} | {1e3 * wall:.1f} | "
+                      f"{row['steps']} | {row['dynamics']} | {row['jacobian_evaluations']} | "
+                      f"{err:.2g} | {shown} |", file=file, flush=True)
+    return rows
+
+
+def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, reference="dop853",
+         batch_sizes=(1, 16, 256), threads=None, quick=False, file=sys.stdout):
+    """Print both tables (markdown); quick=True: 0.1 s, one repeat, small batches (a smoke
+    test). Returns {"cases": [...], "batch": [...]}."""
+    if quick:
+        duration, repeat, repeat_ivp, batch_sizes, reference = 0.1, 1, 1, (1, 4), "cvode"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # early stops are in the tables
+        print(f"Simulation of the paper's cases, {duration:g} s, one run of "
+              f"`python -m ccdyn_gen.bench.simulation` (medians of {repeat} compiled-loop and "
+              f"{repeat_ivp} solve_ivp runs; {os.cpu_count()} CPUs):\n", file=file)
+        rows = cases_table(cases, duration, repeat, repeat_ivp, reference, file)
+        print(f"\nBatch throughput of the compiled loop, perturbed free falls of {duration:g} "
+              f"s:\n", file=file)
+        batch = batch_table(batch_sizes, duration, threads, file=file)
+    return {"cases": rows, "batch": batch}
+
+
+if __name__ == "__main__":
+    if "--jacobian" in sys.argv[1:]:
+        quick = "--quick" in sys.argv[1:]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            print(f"Analytic Jacobian vs difference quotients, the paper's cases, "
+                  f"{0.1 if quick else 2.0:g} s, one run of `python -m ccdyn_gen.bench.simulation "
+                  f"--jacobian` ({os.cpu_count()} CPUs):\n")
+            jacobian_table(duration=0.1 if quick else 2.0, repeat=1 if quick else 5)
+    else:
+        main(quick="--quick" in sys.argv[1:])

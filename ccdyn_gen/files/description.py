@@ -1,0 +1,35 @@
+"""Robot descriptions: the JSON-able dict a Trajectory keeps of the robot it was computed with."""
+import dataclasses
+
+from ..model.robot import Robot
+from ..model.segment import Segment
+
+#: Constructor options a description records beyond the segments (when the Robot has them).
+_OPTIONS = ("mass_model", "coordinates", "damping_model", "slice_inertia")
+
+
+def robot_description(robot):
+    """A JSON-able description of a Robot (what Trajectory.robot holds)."""
+    desc = dict(n_segments=robot.n_segments, backend=robot.backend,
+                mass_model=robot.mass_model, gravity=[float(g) for g in robot.gravity],
+                base_rotation=robot.base_rotation.tolist(),
+                base_position=[float(p) for p in robot.base_position],
+                segments=[dataclasses.asdict(seg) for seg in robot.segments],
+                tip_mass=float(getattr(robot, "tip_mass", 0.0)),
+                tip_offset=[float(o) for o in getattr(robot, "tip_offset", (0.0, 0.0, 0.0))])
+    for name in _OPTIONS[1:]:
+        if hasattr(robot, name):
+            desc[name] = getattr(robot, name)
+    return desc
+
+
+def robot_from_description(desc, **overrides):
+    """Rebuild the Robot that a Trajectory was computed with (backend etc. may be changed)."""
+    options = dict(gravity=desc["gravity"], base_rotation=desc["base_rotation"],
+                   base_position=desc["base_position"], mass_model=desc["mass_model"],
+                   backend=desc.get("backend", "c"))
+    for name in _OPTIONS[1:] + ("tip_mass", "tip_offset"):
+        if name in desc:
+            options[name] = desc[name]
+    options.update(overrides)
+    return Robot([Segment(**s) for s in desc["segments"]], **options)

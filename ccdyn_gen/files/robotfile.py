@@ -1,0 +1,132 @@
+"""Robot files: a robot described in TOML (read with the standard library's tomllib).
+
+    coordinates = "bending"        # "paper" | "bending"
+    mass_model = "consistent"      # "consistent" | "paper"
+    damping_model = "isotropic"    # "paper" | "isotropic"
+    slice_inertia = "none"         # "none" (the paper's A5) | "disk" (rotating slices)
+    gravity = [0.0, -9.8067, 0.0]
+    base_position = [0.0, 0.0, 0.0]
+    base_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    arcs = 1                       # or one integer per section
+    [tip]
+    mass = 0.05                    # kg, a point payload at the tip (0: none)
+    offset = [0.0, 0.0, 0.02]      # m, in the tip frame
+    [[sections]]                   # one table per actuated section, base to tip
+    radius = 0.0325
+    rest_length = 0.24
+    youngs_modulus = 15e6
+    bending_stiffness = 0.25
+    mass = 0.255
+    damping = 0.05
+
+Every key is optional except the sections (defaults: the Robot constructor's). Errors name the
+file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
+"""
+import math
+from pathlib import Path
+
+from ..model.segment import Segment
+
+PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
+_TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position",
+        "base_rotation", "arcs", "slice_inertia", "tip", "sections")
+_SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping")
+_TIP = ("mass", "offset")
+
+
+def _fail(path, key, rule):
+    raise ValueError(f"{path}: {key}: {rule}")
+
+
+def _check_keys(path, where, table, allowed):
+    if not isinstance(table, dict):
+        _fail(path, where, "must be a table")
+    for key in table:
+        if key not in allowed:
+            _fail(path, f"{where}{key}" if where else key,
+                  f"unknown key (allowed: {', '.join(allowed)})")
+
+
+def robot_options_from_file(path):
+    """(sections, options) of the Robot a TOML file describes."""
+    import tomllib
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    _check_keys(path, "", data, _TOP)
+    sections = data.get("sections")
+    if not isinstance(sections, list) or not sections:
+        _fail(path, "sections", "at least one [[sections]] table is needed")
+    segs = []
+    for k, sec in enumerate(sections):
+        where = f"sections[{k}]."
+        _check_keys(path, where, sec, _SECTION)
+        missing = [key for key in _SECTION[:5] if key not in sec]
+        if missing:
+            _fail(path, where + missing[0], "missing (every section needs "
+                  + ", ".join(_SECTION[:5]) + ")")
+        try:
+            segs.append(Segment(**sec))
+        except (TypeError, ValueError) as exc:
+            key = next((name for name in _SECTION if f"Segment.{name}" in str(exc)), "")
+            _fail(path, where + key, str(exc).replace(f"Segment.{key} ", ""))
+    options = {key: data[key] for key in _TOP[:8] if key in data}
+    if "tip" in data:
+        _check_keys(path, "tip.", data["tip"], _TIP)
+        if "mass" in data["tip"]:
+            options["tip_mass"] = data["tip"]["mass"]
+        if "offset" in data["tip"]:
+            options["tip_offset"] = data["tip"]["offset"]
+    return segs, options, path
+
+
+def read(path):
+    """(segments, options, path) of the Robot a TOML file describes: the Segments of its
+    sections and the other constructor options. Errors name the file, the key and the rule."""
+    return robot_options_from_file(path)
+
+
+def error_in(path, exc):
+    """The ValueError that names the file and the key for an error the Robot constructor
+    raised on options read from `path`."""
+    message = str(exc)
+    key = next((name for name in ("tip_mass", "tip_offset", "base_rotation", "gravity",
+                                  "base_position", "arcs", "coordinates", "mass_model",
+                                  "damping_model", "slice_inertia") if name in message),
+               "robot")
+    key = {"tip_mass": "tip.mass", "tip_offset": "tip.offset"}.get(key, key)
+    return ValueError(f"{path}: {key}: {message}")
+
+
+def _value(v):
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else _fail("robot", "value", "must be finite")
+    return str(v)
+
+
+def to_file(robot, path):
+    """Write the robot as TOML; from_file(path) rebuilds it (except the backend)."""
+    lines = ["# ccdyn robot file (see docs/robot-files.md)",
+             f"coordinates = {_value(robot.coordinates)}",
+             f"mass_model = {_value(robot.mass_model)}",
+             f"damping_model = {_value(robot.damping_model)}",
+             f"slice_inertia = {_value(robot.slice_inertia)}",
+             f"gravity = {_value([float(g) for g in robot.gravity])}",
+             f"base_position = {_value([float(p) for p in robot.base_position])}",
+             f"base_rotation = {_value([[float(x) for x in row] for row in robot.base_rotation])}",
+             f"arcs = {_value(list(robot.arcs)) if len(set(robot.arcs)) > 1 else robot.arcs[0]}",
+             "", "[tip]", f"mass = {_value(float(robot.tip_mass))}",
+             f"offset = {_value([float(o) for o in robot.tip_offset])}"]
+    for seg in robot.sections:
+        lines += ["", "[[sections]]"] + [f"{name} = {_value(float(getattr(seg, name)))}"
+                                         for name in _SECTION]
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)

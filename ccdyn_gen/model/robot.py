@@ -1,0 +1,556 @@
+"""Robot and Segment: the public API of ccdyn (see README)."""
+import numbers
+import warnings
+
+import numpy as np
+
+from .. import backends
+from . import validation
+from .conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
+                           IllConditionedWarning, SingularityWarning, near_straight)
+from .segment import PAPER_SEGMENT, Segment  # noqa: F401
+from .layout import COORDINATES, DAMPING_MODELS, MASS_MODELS, SLICE_INERTIA
+PAPER_GRAVITY = (0.0, -9.8067, 0.0)
+_Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q", "qd", "tau_act")
+
+
+def _arc_counts(arcs, n_sections):
+    """arcs: a positive integer for every section, or one per section."""
+    values = [arcs] * n_sections if isinstance(arcs, numbers.Integral) else arcs
+    try:
+        values = list(values)
+    except TypeError:
+        values = None
+    if (values is None or len(values) != n_sections
+            or not all(isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1
+                       for k in values)):
+        raise ValueError(f"arcs must be an integer >= 1 or a sequence of {n_sections} such "
+                         f"integers (arcs per section), got {arcs!r}")
+    return tuple(int(k) for k in values)
+
+
+class Robot:
+    """An N-segment constant-curvature continuum robot.
+
+    Coordinates (docs/model.md), three per segment, in the chart ``coordinates`` names:
+    "paper": q = [theta_1, r_1, phi_1, ..., theta_N, r_N, phi_N] (theta, r > 0);
+    "bending": u = [tx_1, ty_1, L_1, ...], tx = theta cos phi, ty = theta sin phi, L = theta r
+    (L > 0; straight, tx = ty = 0, is an ordinary state). ``damping_model``: "paper" (Eq. 30,
+    damps the size of the curvature) or "isotropic" (damps the curvature vector's rate; smooth
+    through straight). ``slice_inertia``: "none" (the paper's assumption A5: the slices carry
+    translational inertia only) or "disk" (each slice is also a thin disk of radius R, the
+    segment's radius, rotating with the slice frame: R^2/4 about the diameters and R^2/2
+    about the backbone per unit mass; derive/rotation.py). Every method takes arrays with
+    optional leading batch axes, shape (..., 3N), on both backends.
+    """
+
+    def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
+                 mass_model="consistent", backend="c", coordinates="paper",
+                 damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None,
+                 slice_inertia="none"):
+        segments = list(segments) if not isinstance(segments, Segment) else [segments]
+        if not segments:
+            raise ValueError("segments must contain at least one Segment")
+        for k, seg in enumerate(segments):
+            if not isinstance(seg, Segment):
+                raise TypeError(f"segments[{k}] must be a Segment, got {type(seg).__name__}")
+        # actuated sections, each a chain of k constant-curvature arcs driven by its actuators
+        self.sections = tuple(segments)
+        self.arcs = _arc_counts(arcs, len(segments))
+        segments = [arc for seg, k in zip(segments, self.arcs) for arc in seg.split(k)]
+        if mass_model not in MASS_MODELS:
+            raise ValueError(f"mass_model must be one of {sorted(MASS_MODELS)}, got {mass_model!r}")
+        if coordinates not in COORDINATES:
+            raise ValueError(f"coordinates must be one of {sorted(COORDINATES)}, got "
+                             f"{coordinates!r}")
+        if damping_model not in DAMPING_MODELS:
+            raise ValueError(f"damping_model must be one of {sorted(DAMPING_MODELS)}, got "
+                             f"{damping_model!r}")
+        if not isinstance(slice_inertia, str) or slice_inertia not in SLICE_INERTIA:
+            raise ValueError(f"slice_inertia must be one of {sorted(SLICE_INERTIA)}, got "
+                             f"{slice_inertia!r}")
+        if backend not in ("c", "numpy"):
+            raise ValueError(f"backend must be 'c' or 'numpy', got {backend!r}")
+        self.segments = tuple(segments)
+        self.gravity = validation.vector3("gravity", gravity)
+        self.base_rotation = (np.eye(3) if base_rotation is None
+                              else validation.rotation_matrix("base_rotation", base_rotation))
+        self.base_position = (np.zeros(3) if base_position is None
+                              else validation.vector3("base_position", base_position))
+        self.mass_model = mass_model
+        self.tip_mass = validation.positive_parameter("Robot", "tip_mass", tip_mass,
+                                                      allow_zero=True)
+        self.tip_offset = (np.zeros(3) if tip_offset is None
+                           else validation.vector3("tip_offset", tip_offset))
+        self.coordinates = coordinates
+        self.damping_model = damping_model
+        self.slice_inertia = slice_inertia
+        self._n_segments = len(segments)
+        params = np.ascontiguousarray(np.concatenate(
+            [self.gravity, self.base_rotation.ravel(), self.base_position,
+             [MASS_MODELS[mass_model], COORDINATES[coordinates], DAMPING_MODELS[damping_model],
+              SLICE_INERTIA[slice_inertia]]]
+            + [seg.as_vector() for seg in segments] + [[self.tip_mass], self.tip_offset]))
+        params.flags.writeable = False   # the C kernels rely on its size and contents
+        self._params = params
+        self._backend = backends.make_backend(backend, self.n_segments)
+        self.backend = self._backend.name
+        # the thin C entry for calls on good input (None: every call is validated)
+        fast = backends.thin_entry() if self.backend == "c" else None
+        self._fast = fast.Kernels(self.n_segments, params) if fast is not None else None
+        # sections of several arcs: row sums of the per-arc actuator Jacobian (None: 1 arc each)
+        per_arc = np.repeat(np.arange(len(self.sections)), self.arcs)
+        self._arc_actuators = (3 * per_arc[:, None] + np.arange(3)).ravel()
+        self._section_rows = None
+        if len(per_arc) != len(self.sections):
+            rows = np.zeros((self.n_actuators, self.n_dof))
+            rows[self._arc_actuators, np.arange(self.n_dof)] = 1.0
+            self._section_rows = rows
+        expected = getattr(self._backend, "param_size", self.params.size)
+        if expected != self.params.size:
+            raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
+                               f"{self.n_segments} segment(s), the runtime built "
+                               f"{self.params.size}: rebuild them (`ccdyn build`)")
+
+    @property
+    def n_segments(self):
+        return self._n_segments
+
+    @property
+    def n_dof(self):
+        return 3 * self._n_segments
+
+    @property
+    def params(self):
+        """The flat parameter vector the kernels take (read-only; layout in ccdyn.h)."""
+        return self._params
+
+    @classmethod
+    def from_file(cls, path, **overrides):
+        """The robot a TOML robot file describes (ccdyn_gen/files/robotfile.py; errors name the
+        file, the key and the rule); overrides: constructor options (backend, ...)."""
+        from ..files import robotfile
+        segments, options, path = robotfile.read(path)
+        options.update(overrides)
+        try:
+            return cls(segments, **options)
+        except (TypeError, ValueError) as exc:
+            raise robotfile.error_in(path, exc) from None
+
+    def to_file(self, path):
+        """Write this robot as a TOML robot file (Robot.from_file reads it back)."""
+        from ..files import robotfile
+        return robotfile.to_file(self, path)
+
+    @classmethod
+    def paper(cls, n_segments=2, **options):
+        """The paper's robot (Table 1): two identical segments unless n_segments says otherwise."""
+        return cls([Segment.paper()] * n_segments, **options)
+
+    def __repr__(self):
+        arcs = f", arcs={list(self.arcs)}" if self.n_segments != len(self.sections) else ""
+        disk = ", slice_inertia='disk'" if self.slice_inertia != "none" else ""
+        return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
+                f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
+                f"backend={self.backend!r})")
+
+    def with_options(self, **options):
+        """A copy of this robot with some constructor options changed."""
+        current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
+                       base_position=self.base_position, mass_model=self.mass_model,
+                       backend=self.backend, coordinates=self.coordinates,
+                       damping_model=self.damping_model, arcs=self.arcs,
+                       tip_mass=self.tip_mass, tip_offset=self.tip_offset,
+                       slice_inertia=self.slice_inertia)
+        segments = options.pop("segments", self.sections)
+        return Robot(segments, **{**current, **options})
+
+    def at_base_pose(self, base_rotation, base_position):
+        """This robot with its base at another pose (a moving base at one instant): a light
+        copy sharing the compiled kernels, only base_rotation, base_position and the
+        parameter vector p[3..14] differ (checked: a rotation matrix, a finite 3-vector)."""
+        import copy
+        R = validation.rotation_matrix("base_rotation", base_rotation)
+        p = validation.vector3("base_position", base_position)
+        moved = copy.copy(self)
+        moved.base_rotation, moved.base_position = R, p
+        params = self._params.copy()
+        params[3:12], params[12:15] = R.ravel(), p
+        params.flags.writeable = False
+        moved._params = params
+        if self._fast is not None:   # the thin entry holds the parameter vector it was made with
+            moved._fast = type(self._fast)(self.n_segments, params)
+        return moved
+
+    # ---- checked inputs -------------------------------------------------------------------
+    def _states(self, names, *values):
+        return validation.states(self.n_dof, self.n_segments, names, values, self.coordinates)
+
+    def _with_ext(self, states, tip_wrench, base_motion):
+        """The states broadcast with the ext array (..., 15) of a moving base and a tip wrench
+        (world frame), or (states, None) when neither is given."""
+        if tip_wrench is None and base_motion is None:
+            return states, None
+        parts = [np.zeros(9) if base_motion is None else validation.trailing_vector(
+                     "base_motion", base_motion, 9, "base angular velocity, angular "
+                     "acceleration and linear acceleration, world frame"),
+                 np.zeros(6) if tip_wrench is None else validation.trailing_vector(
+                     "tip_wrench", tip_wrench, 6, "force and moment at the tip, world frame")]
+        try:
+            batch = np.broadcast_shapes(*[a.shape[:-1] for a in list(states) + parts])
+        except ValueError:
+            raise ValueError("batch shapes cannot broadcast together: " + ", ".join(
+                str(a.shape) for a in list(states) + parts)) from None
+        ext = np.concatenate([np.broadcast_to(a, batch + a.shape[-1:]) for a in parts], axis=-1)
+        return ([np.ascontiguousarray(np.broadcast_to(a, batch + a.shape[-1:])) for a in states],
+                np.ascontiguousarray(ext))
+
+    # ---- dynamics -------------------------------------------------------------------------
+    def generalized_forces(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N).
+
+        tip_wrench (..., 6): [force (N), moment (N m)] in the world frame, acting on the robot
+        at the tip point; it enters as -J_tip^T w, so that the equation of motion stays
+        generalized_forces(q, qd, qdd, tip_wrench=w) = J_act^T tau_act. base_motion (..., 9):
+        the base frame's angular velocity, angular acceleration and the base point's linear
+        acceleration, world frame, at the pose base_rotation / base_position (a moving base).
+        """
+        if tip_wrench is None and base_motion is None:
+            if self._fast is not None:   # good input: C checks it; anything else: full path
+                out = self._fast.generalized_forces(q, qd, qdd)
+                if out is not None:
+                    return out
+        else:
+            states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                         base_motion)
+            return self._backend.generalized_forces(*states, self.params, ext)
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        return self._backend.generalized_forces(q, qd, qdd, self.params)
+
+    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """Each load term: dict inertia (with the base's motion), gravity, extension, bending,
+        damping, external (-J_tip^T w; zero without a tip wrench) -> (..., 3N). They add up to
+        generalized_forces(q, qd, qdd, tip_wrench, base_motion)."""
+        states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                     base_motion)
+        terms = self._backend.load_terms(*states, self.params, ext)
+        names = ("inertia", "gravity", "extension", "bending", "damping", "external")
+        out = {name: terms[..., k, :] for k, name in enumerate(names[:terms.shape[-2]])}
+        out.setdefault("external", np.zeros_like(out["inertia"]))
+        return out
+
+    def mass_matrix(self, q):
+        """H(q) = sum_i J_v^T o Q_vv o J_v (symmetric positive definite), shape (..., 3N, 3N)."""
+        if self._fast is not None:
+            out = self._fast.mass_matrix(q)
+            if out is not None:
+                return out
+        (q,) = self._states(_Q, q)
+        return self._backend.mass_matrix(q, self.params)
+
+    def actuator_jacobian(self, q):
+        """J_act = dl/dq (Eqs. 31-35), shape (..., 3S, 3N) for S sections of N arcs in all:
+        block diagonal (3 x 3 blocks) when every section is one arc; a section of k arcs has
+        a 3 x 3k block, its actuators' lengths being the sums over its arcs."""
+        (q,) = self._states(_Q, q)
+        J = self._backend.actuator_jacobian(q, self.params)
+        return J if self._section_rows is None else self._section_rows @ J
+
+    def actuator_lengths(self, q):
+        """Actuator lengths l (docs/model.md, Actuators; Eqs. 31-32), shape (..., 3S): per section, the sum of
+        l_ij over its arcs."""
+        (q,) = self._states(_Q, q)
+        R = np.array([seg.radius for seg in self.segments])[:, None]
+        beta = 2 * np.pi * np.arange(1, 4) / 3 - np.pi / 6
+        a, b, c = q[..., 0::3, None], q[..., 1::3, None], q[..., 2::3, None]
+        if self.coordinates == "bending":
+            arc = c - R * (a * np.cos(beta) + b * np.sin(beta))
+        else:
+            arc = a * (b - R * np.cos(beta - c))
+        arc = arc.reshape(q.shape)
+        return arc if self._section_rows is None else arc @ self._section_rows.T
+
+    @property
+    def n_actuators(self):
+        """3 per actuated section."""
+        return 3 * len(self.sections)
+
+    def actuator_condition(self, q):
+        """2-norm condition number of each section's actuator Jacobian (3 x 3k), shape (..., S)."""
+        J = self.actuator_jacobian(q)
+        cols = np.cumsum((0,) + self.arcs) * 3
+        return np.stack([np.linalg.cond(J[..., 3 * s:3 * s + 3, cols[s]:cols[s + 1]])
+                         for s in range(len(self.sections))], axis=-1)
+
+    def _actuation(self, tau_act):
+        """Per-arc actuation (..., 3N) from per-section tau_act (..., 3S): every arc of a
+        section sees its section's three actuator forces, so J_act^T tau_act is exactly the
+        per-arc J_arc^T tau_section."""
+        tau = validation.as_float_array("tau_act", tau_act)
+        if not tau.shape or tau.shape[-1] != self.n_actuators:
+            raise ValueError(f"tau_act must have shape (..., {self.n_actuators}) (3 actuator "
+                             f"forces for each of {len(self.sections)} section(s)); got shape "
+                             f"{tau.shape}")
+        validation.check_finite("tau_act", tau)
+        return np.ascontiguousarray(tau[..., self._arc_actuators])
+
+    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """Actuator forces for a motion when a section has more arcs (3k coordinates) than
+        actuators (3): the least-squares problem of inverse dynamics, in the metric of the
+        motion. tau_act minimizes |qdd - FD(q, qd, tau_act)|_H, i.e. the accelerations the
+        actuators can produce that are closest, in kinetic-energy norm, to the requested qdd:
+        tau_act = (J H^-1 J^T)^-1 J H^-1 tau_load. Returns a dict: tau_act (..., 3S);
+        residual = tau_load - J^T tau_act (..., 3N), the generalized force no actuation can
+        supply (0 when the motion is achievable); qdd, the achieved acceleration
+        FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
+        """
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion)
+        J = self.actuator_jacobian(q)
+        H = self.mass_matrix(q)
+        Hinv_Jt = np.linalg.solve(H, np.swapaxes(J, -1, -2))
+        A = J @ Hinv_Jt
+        shape = np.broadcast_shapes(A.shape[:-2], load.shape[:-1])
+        rhs = np.einsum("...ka,...k->...a", np.broadcast_to(Hinv_Jt, shape + Hinv_Jt.shape[-2:]),
+                        np.broadcast_to(load, shape + load.shape[-1:]))
+        tau = np.linalg.solve(np.broadcast_to(A, shape + A.shape[-2:]), rhs[..., None])[..., 0]
+        residual = load - np.einsum("...ka,...k->...a", J, tau)
+        achieved = qdd - np.linalg.solve(H, residual[..., None])[..., 0]
+        return {"tau_act": tau, "residual": residual, "qdd": achieved}
+
+    def inverse_dynamics(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+        """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3S).
+
+        J_act is singular at theta = 0 in the paper chart; when a segment's actuator Jacobian
+        has a condition number above 1e10 a :class:`SingularityWarning` is issued (see
+        actuator_condition). A section of k > 1 arcs has more coordinates than actuators:
+        then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
+        """
+        if tip_wrench is None and base_motion is None and self._fast is not None and (
+                self._section_rows is None):   # (the C entry declines near-straight paper-chart states)
+            out = self._fast.inverse_dynamics(q, qd, qdd)
+            if out is not None:
+                return out
+        if self._section_rows is not None:
+            return self.actuator_fit(q, qd, qdd, tip_wrench, base_motion)["tau_act"]
+        q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
+        if near_straight(self.coordinates, q):
+            cond = self.actuator_condition(q)
+            if not np.all(cond < ACTUATOR_CONDITION_WARNING):
+                warnings.warn(f"actuator Jacobian nearly singular (condition number up to "
+                              f"{np.max(cond):.3g}; theta -> 0): tau_act is ill-determined",
+                              SingularityWarning, stacklevel=2)
+        (q, qd, qdd), ext = self._with_ext((q, qd, qdd), tip_wrench, base_motion)
+        return self._backend.inverse_dynamics(q, qd, qdd, self.params, ext)
+
+    def forward_dynamics(self, q, qd, tau_act, method="direct", tip_wrench=None,
+                         base_motion=None):
+        """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
+
+        method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
+        column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
+        tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
+        for :meth:`generalized_forces`.
+        """
+        if self._section_rows is not None:
+            tau_act = self._actuation(tau_act)
+        if tip_wrench is None and base_motion is None and self._fast is not None:
+            out = self._fast.forward_dynamics(q, qd, tau_act, method)
+            if out is not None:
+                return out
+        if method not in ("direct", "paper"):
+            raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
+        q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
+        self._warn_if_ill_conditioned(q, stacklevel=2, what="qdd")
+        (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)
+        try:
+            result = self._backend.forward_dynamics(q, qd, tau, self.params, method, ext)
+        except np.linalg.LinAlgError:
+            cond = np.max(self.mass_matrix_condition(q))
+            hint = ("; the coordinates (theta, r, phi) are singular at zero curvature, so a state "
+                    "this close to straight cannot be solved in them (use coordinates='bending')"
+                    if self.coordinates == "paper" else "")
+            raise np.linalg.LinAlgError(
+                f"forward dynamics: the mass matrix is not positive definite to working "
+                f"precision (scaled condition number {cond:.3g}){hint}") from None
+        return result
+
+    def energy(self, q, qd):
+        """(kinetic, potential): T and V = V_gvt + V_ext + V_bnd, each of shape (...)."""
+        q, qd = self._states(_Q_QD, q, qd)
+        e = self._backend.energy(q, qd, self.params)
+        return e[..., 0], e[..., 1]
+
+    def mass_matrix_condition(self, q):
+        """Condition number of the Jacobi-scaled H (D^-1/2 H D^-1/2), shape (...).
+
+        The coordinates (theta, r, phi) are singular at zero curvature, so H itself becomes
+        ill-conditioned near straight; this is the number that governs the solve's accuracy.
+        """
+        H = self.mass_matrix(q)
+        d = 1.0 / np.sqrt(np.einsum("...ii->...i", H))
+        eig = np.linalg.eigvalsh(H * d[..., :, None] * d[..., None, :])
+        with np.errstate(divide="ignore"):
+            return np.where(eig[..., 0] > 0, eig[..., -1] / eig[..., 0], np.inf)
+
+    # ---- geometry -------------------------------------------------------------------------
+    def backbone(self, q, n_points=21):
+        """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
+        from ..backends.numpy import recursion
+        (q,) = self._states(_Q, q)
+        return recursion.backbone(q, self.params, int(n_points))
+
+    def tip_position(self, q):
+        return self.backbone(q, 2)[..., -1, -1, :]
+
+    def payload_position(self, q):
+        """World position of the tip payload (tip_mass at tip_offset in the tip frame), (..., 3)."""
+        from ..backends.numpy import recursion
+        (q,) = self._states(_Q, q)
+        return recursion.payload_position(q, self.params)
+
+    def rest_lengths(self):
+        return np.array([seg.rest_length for seg in self.segments])
+
+    def state_from_curvature(self, kappa, phi, length=None):
+        """The state, in this robot's chart, of curvatures kappa_i, plane angles phi_i and arc
+        lengths (default: rest lengths) of the sections (each of its arcs gets the section's
+        curvature and plane, and its share of the length). kappa = 0 (straight) needs
+        coordinates="bending"."""
+        S, per_arc = len(self.sections), np.repeat(np.arange(len(self.sections)), self.arcs)
+        kappa = np.broadcast_to(np.asarray(kappa, float), (S,))[per_arc]
+        phi = np.broadcast_to(np.asarray(phi, float), (S,))[per_arc]
+        length = self.rest_lengths() if length is None else (np.broadcast_to(
+            np.asarray(length, float), (S,)) / np.asarray(self.arcs))[per_arc]
+        q = np.empty(self.n_dof)
+        if self.coordinates == "bending":
+            theta = kappa * length
+            q[0::3], q[1::3], q[2::3] = theta * np.cos(phi), theta * np.sin(phi), length
+            return q
+        if not np.all(kappa > 0):
+            raise ValueError("kappa must be > 0 in the paper chart (theta, r, phi), which cannot "
+                             f"represent a straight segment (got {kappa.tolist()}); use a robot "
+                             "with coordinates='bending'")
+        q[0::3], q[1::3], q[2::3] = kappa * length, 1.0 / kappa, phi
+        return q
+
+    def simulate(self, q0, qd0, duration, actuation=None, t_eval=None, **solver_options):
+        """Integrate the forward dynamics; see :func:`ccdyn_gen.simulation.simulate.simulate`."""
+        from ..simulation.simulate import simulate
+        return simulate(self, q0, qd0, duration, actuation=actuation, t_eval=t_eval,
+                        **solver_options)
+
+    # ---- analytic derivatives (backends/numpy/derivatives.py, ccdyn_derivatives.h) ----
+    def inverse_dynamics_derivatives(self, q, qd, qdd, tip_wrench=None, base_motion=None,
+                                     wrench_derivative=False):
+        """(d tau_load/dq, d tau_load/dqd, d tau_load/dqdd = H) of tau_load = ID(q, qd, qdd)
+        (:meth:`generalized_forces`, with the same tip_wrench and base_motion, held fixed),
+        each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c. wrench_derivative=True appends
+        d tau_load / d tip_wrench = -J_tip^T, (..., 3N, 6) (J_tip: qd -> the tip point's
+        velocity and the tip frame's angular velocity, world frame; tau_load is linear in the
+        wrench). The payload is included. Bending chart, "paper" damping, theta_i = 0
+        exactly: that force's derivatives are returned as 0 (see ccdyn_gen/backends/numpy/derivatives.py).
+        Not for slice_inertia="disk" (NotImplementedError)."""
+        self._no_disk_derivatives("inverse_dynamics_derivatives")
+        plain = tip_wrench is None and base_motion is None and not wrench_derivative
+        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
+        d = fast(0, q, qd, qdd, self._params) if fast is not None else None
+        if d is not None:   # one good state: the C code checks it
+            return d[0], d[1], d[2]
+        states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
+                                     base_motion)
+        d = self._backend.inverse_dynamics_derivatives(*states, self.params, ext,
+                                                       wrench_derivative)
+        d, dw = d if wrench_derivative else (d, None)
+        out = (d[..., 0, :, :], d[..., 1, :, :], d[..., 2, :, :])
+        return out + (dw,) if wrench_derivative else out
+
+    def _warn_if_ill_conditioned(self, q, stacklevel, what="qdd and its derivatives"):
+        """Paper chart, some theta below NEAR_STRAIGHT, and H's scaled condition number above
+        MASS_CONDITION_WARNING -> IllConditionedWarning (nothing is computed otherwise)."""
+        if not near_straight(self.coordinates, q):
+            return
+        cond = np.max(self.mass_matrix_condition(q))
+        if cond > MASS_CONDITION_WARNING:
+            warnings.warn(f"mass matrix ill-conditioned near straight (scaled condition number "
+                          f"{cond:.3g}): {what} {'is' if what == 'qdd' else 'are'} accurate "
+                          f"only to about {cond * 2.2e-16:.1g} relative", IllConditionedWarning,
+                          stacklevel=stacklevel + 1)
+
+    def _no_disk_derivatives(self, name):
+        if self.slice_inertia != "none":
+            raise NotImplementedError(
+                f"{name}: the analytic derivatives have no kernels for the slices' rotation "
+                f"(slice_inertia={self.slice_inertia!r}); use slice_inertia='none' or finite "
+                "differences of forward_dynamics / inverse_dynamics")
+
+    def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
+                                      wrench_derivative, stacklevel):
+        self._no_disk_derivatives("forward_dynamics_derivatives")
+        rows = self._section_rows   # sections of k arcs: tau_arc = rows^T tau_act
+        tau_act = tau_act if rows is None else self._actuation(tau_act)
+        plain = tip_wrench is None and base_motion is None and not wrench_derivative
+        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
+        d = fast(1, q, qd, tau_act, self._params) if fast is not None else None
+        dw = None
+        if d is None:
+            q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
+            self._warn_if_ill_conditioned(q, stacklevel + 1)
+            (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)
+            try:
+                d = self._backend.forward_dynamics_derivatives(q, qd, tau, self.params, ext,
+                                                               wrench_derivative)
+            except np.linalg.LinAlgError:
+                cond = np.max(self.mass_matrix_condition(q))
+                hint = ("; the coordinates (theta, r, phi) are singular at zero curvature, so a "
+                        "state this close to straight cannot be solved in them (use "
+                        "coordinates='bending')" if self.coordinates == "paper" else "")
+                raise np.linalg.LinAlgError(
+                    f"forward dynamics derivatives: the mass matrix is not positive definite "
+                    f"to working precision (scaled condition number {cond:.3g}){hint}"
+                ) from None
+            if wrench_derivative:
+                d, dw = d
+        dtau = d[..., 2, :, :]
+        out = (d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T)
+        return out + (dw,) if wrench_derivative else out
+
+    def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
+                                     wrench_derivative=False):
+        """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics` (with the
+        same tip_wrench and base_motion, held fixed), shapes (..., 3N, 3N), (..., 3N, 3N),
+        (..., 3N, 3S): analytic, H^-1 times the derivatives of the inverse dynamics at qdd (and
+        of J_act^T tau_act). wrench_derivative=True appends d qdd / d tip_wrench =
+        H^-1 J_tip^T, (..., 3N, 6). Near straight in the paper chart it warns
+        (IllConditionedWarning) exactly where forward_dynamics does; a mass matrix that is not
+        positive definite raises numpy.linalg.LinAlgError. Not for slice_inertia="disk"
+        (NotImplementedError)."""
+        return self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
+                                                  wrench_derivative, stacklevel=2)
+
+    def linearize(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
+                  wrench_derivative=False):
+        """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
+        A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
+        (..., 6N, 3S), with the tip_wrench and base_motion of :meth:`forward_dynamics` held
+        fixed. wrench_derivative=True: (A, B, E), E = [[0], [dqdd/d tip_wrench]] (..., 6N, 6),
+        the tip wrench as a further input (a disturbance, or a contact force to plan).
+        Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
+        README."""
+        from ..backends.numpy.derivatives import linearization
+        d = self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
+                                               wrench_derivative, stacklevel=2)
+        A, B = linearization(*d[:3])
+        if not wrench_derivative:
+            return A, B
+        E = np.zeros(B.shape[:-1] + (6,))
+        E[..., self.n_dof:, :] = d[3]
+        return A, B, E
+
+
+def curvature(q):
+    """kappa_i = 1 / r_i, shape (..., N)."""
+    return 1.0 / np.asarray(q)[..., 1::3]
+
+
+__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature"]

@@ -1,0 +1,60 @@
+"""What a simulation run returns before it becomes a Trajectory, and the terminal events at the
+edge of a chart's valid region; shared by the compiled loop (cvode.py) and solve_ivp (ivp.py)."""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: run statuses of the compiled loop (CCDYN_RUN_* in ccdyn_cvode.h)
+RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
+    RUN_BAD_ARGUMENT, RUN_LOADS_FAILED = 0, 1, -1, -2, -3, -4, -5
+
+
+@dataclass
+class Event:
+    """A terminal event: the run stops where y[index] falls through threshold."""
+    index: int
+    threshold: float
+    name: str
+
+
+def edge_events(robot, chart=None, theta_min=1e-4, r_min=1e-6, length_margin=1e-6):
+    """The terminal events at the edge of the valid region of the robot's chart.
+
+    chart "paper" (theta, r, phi): theta_i falls to theta_min or r_i to r_min;
+    chart "bending" (tx, ty, L): L_i falls to length_margin * L0_i."""
+    chart = chart or getattr(robot, "coordinates", "paper")
+    N = robot.n_segments
+    if chart == "paper":
+        return ([Event(3 * i, float(theta_min), f"theta_{i + 1} reached {theta_min:g}")
+                 for i in range(N)]
+                + [Event(3 * i + 1, float(r_min), f"r_{i + 1} reached {r_min:g}")
+                   for i in range(N)])
+    if chart == "bending":
+        return [Event(3 * i + 2, float(length_margin * seg.rest_length),
+                      f"L_{i + 1} reached {length_margin * seg.rest_length:g} m")
+                for i, seg in enumerate(robot.segments)]
+    raise ValueError(f"chart must be 'paper' or 'bending', got {chart!r}")
+
+
+@dataclass
+class IntegrationResult:
+    """One run of the compiled loop.
+
+    t (K,), q, qd (K, 3N): the states at the output times reached, then (when the run stopped
+    early) the state where it stopped: at the event, or at the last accepted step before a
+    failure. status: 0 reached the end, 1 stopped by an event, -1 failed (message says why).
+    stats: CVODE's counters (STAT_NAMES) and wall_time (s). jacobian: the Jacobian Newton's
+    method used ("analytic", "difference"; None: no Jacobian)."""
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    status: int
+    message: str
+    stats: dict = field(default_factory=dict)
+    event: int = None
+    run_status: int = RUN_OK
+    dynamics_status: int = 0
+    t_failure: float = None
+    wall_time: float = 0.0
+    notes: list = field(default_factory=list)
+    jacobian: str = None

@@ -1,0 +1,637 @@
+"""Time integration of the forward dynamics: ``simulate`` (also ``robot.simulate``).
+
+    from ccdyn_gen import paper_case
+    from ccdyn_gen.simulation import simulate
+    robot, q0, qd0, tau = paper_case("out-of-plane")
+    traj = simulate(robot, q0, qd0, 2.0, actuation=tau)          # a Trajectory
+    trajs = simulate(robot, q0s, None, 2.0, actuation=tau)       # q0s (B, 3N): B Trajectory
+    traj.save("out.npz")
+
+The state y = [q, qd] is integrated with qdd = forward dynamics(q, qd, tau_act) by one of
+two integrators:
+
+- ``integrator="cvode"`` (default on the C backend): the compiled loop
+  (:mod:`ccdyn_gen.simulation.cvode`), SUNDIALS CVODE driving the C forward dynamics with no Python
+  in the loop; root finding stops the run at the edge of the valid region; batches run on
+  all cores. A callable actuation is called from C through a cffi callback.
+- ``integrator="solve_ivp"`` (default on the NumPy backend, or when ``method`` names a SciPy
+  solver): :mod:`ccdyn_gen.ivp`, ``scipy.integrate.solve_ivp`` over the public
+  ``robot.forward_dynamics``.
+
+When the compiled loop is unavailable (scikit-sundae missing, no compiler, link failure),
+``simulate`` falls back to solve_ivp with an :class:`IntegratorFallbackWarning` naming the
+reason, as the C backend falls back to NumPy.
+
+Module layout (data flows one way): robot -> integrator, ivp -> simulate -> trajectory ->
+plots / command. This module re-exports the names that used to live here (paper_case,
+PAPER_CASES, Trajectory, relative_error, robot_description, ...) from cases, trajectory and
+description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.command`.
+"""
+import math
+import sys
+import warnings
+
+import numpy as np
+
+from . import cvode as _cvode
+from . import ivp as _ivp
+from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa: F401
+from ..files.description import robot_description, robot_from_description  # noqa: F401
+from .loads import Loads
+from .progress import Progress as _Progress
+from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
+                                  near_straight_states)
+from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
+                         energy_drift, relative_error)
+
+# ---- solver defaults ---------------------------------------------------------------------
+#: The default integrator per backend, chosen by measurement (docs/simulation.md,
+#: ccdyn bench). C backend: the compiled CVODE loop, Adams (variable order) with
+#: Newton iteration and a dense Jacobian (analytic where exact: cvode.DEFAULT_JACOBIAN),
+#: rtol 1e-6, atol 1e-8: the fastest of Adams/BDF x Newton/fixed-point at the paper cases'
+#: accuracy (fixed point fails on the stiff axial modes). NumPy backend: solve_ivp Radau,
+#: where each rhs call is expensive, so the fewest calls win.
+DEFAULT_SOLVERS = {"c": dict(integrator="cvode", method="adams", rtol=1e-6, atol=1e-8),
+                   "numpy": dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6)}
+DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
+#: solve_ivp's defaults per backend (integrator="solve_ivp" and the fallback). On the C
+#: backend the solver's own overhead per step dominates, so LSODA (Adams, few rhs calls per
+#: step) wins; on the NumPy backend Radau (fewest calls; batched finite-difference Jacobian).
+SOLVE_IVP_DEFAULTS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
+                      "numpy": dict(method="Radau", rtol=1e-4, atol=1e-6)}
+INTEGRATORS = ("cvode", "solve_ivp")
+CVODE_METHODS = tuple(_cvode.METHODS)
+#: Options of simulate that only the cvode integrator takes (others go to solve_ivp).
+CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order")
+#: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
+#: 0 at a finite length drives r_i = L_i / theta_i and rdot_i ~ 1 / theta_i^2 to infinity;
+#: below theta ~ 1e-5 the step size collapses (DOP853 needs ~1e6 rhs calls to go from
+#: theta = 1e-5 to 1e-6), so the default stops at 1e-4 (kappa L ~ 1e-4: straight).
+THETA_MIN = 1e-4
+R_MIN = 1e-6
+#: Bending chart (tx, ty, L): stop when L_i falls to LENGTH_MARGIN * L0_i.
+LENGTH_MARGIN = 1e-6
+DEFAULT_OUTPUT_STEP = 1e-3
+#: The chart simulate integrates in when not told (chart=None): the bending chart, for
+#: bending-chart robots and paper-chart robots alike, so that a run passes through straight
+#: (a paper-chart robot's trajectory is converted back to (theta, r, phi); a sample at exactly
+#: straight has no paper coordinates and becomes NaN). chart="paper" integrates in
+#: (theta, r, phi) and stops at the edge of its valid region (THETA_MIN, R_MIN).
+DEFAULT_CHART = "bending"
+#: solve_ivp methods that take a Jacobian (jac=), and the one they use by default where the
+#: analytic Jacobian is exact (constant actuation, no tip wrench or moving base), chosen by
+#: measurement (docs/simulation.md): solve_ivp reuses a Jacobian over tens to hundreds of
+#: steps, so the analytic one saved no measurable wall time there: its own finite
+#: differences stay the default; jacobian="analytic" asks for the analytic one.
+JACOBIAN_METHODS = ("Radau", "BDF", "LSODA")
+SOLVE_IVP_DEFAULT_JACOBIAN = "difference"
+
+
+class SimulationStopped(RuntimeWarning):
+    """The simulation stopped before the requested duration (see Trajectory.message)."""
+
+
+class IntegratorFallbackWarning(RuntimeWarning):
+    """The compiled CVODE loop is unavailable; simulate used solve_ivp instead."""
+
+
+def _actuation_function(actuation, n_dof):
+    """Normalise actuation to f(t, q, qd) -> tau (n_dof,); also return whether it is constant."""
+    if actuation is None:
+        zero = np.zeros(n_dof)
+        return (lambda t, q, qd: zero), True
+    if callable(actuation):
+        def f(t, q, qd):
+            tau = np.asarray(actuation(t, q, qd), dtype=float)
+            if tau.shape != (n_dof,):
+                raise ValueError(f"actuation(t, q, qd) must return shape ({n_dof},), "
+                                 f"got {tau.shape}")
+            return tau
+        return f, False
+    tau = np.array(actuation, dtype=float)
+    if tau.shape != (n_dof,):
+        raise ValueError(f"actuation must be None, a callable or a vector of length {n_dof}; "
+                         f"got shape {tau.shape}")
+    if not np.isfinite(tau).all():
+        raise ValueError("actuation must be finite")
+    return (lambda t, q, qd: tau), True
+
+
+def _choose_integrator(robot, integrator, method):
+    if integrator is None:
+        if method is not None and method not in CVODE_METHODS:
+            return "solve_ivp"
+        return DEFAULT_SOLVERS.get(robot.backend, DEFAULT_SOLVER)["integrator"]
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    if integrator == "cvode" and method is not None and method not in CVODE_METHODS:
+        raise ValueError(f"method {method!r} is not a CVODE method: integrator='cvode' takes "
+                         f"{CVODE_METHODS}; solve_ivp methods need integrator='solve_ivp'")
+    return integrator
+
+
+class _Plan:
+    """Everything a run needs, checked once (shared by the states of a batch)."""
+
+    def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
+                 dynamics_method, theta_min, r_min, chart, case, solver_options,
+                 tip_wrench=None, base_motion=None, jacobian=None):
+        self.robot = robot
+        self.case = case
+        self.duration = float(duration)
+        if not (self.duration > 0 and math.isfinite(self.duration)):
+            raise ValueError(f"duration must be a positive finite number of seconds, got "
+                             f"{duration}")
+        self.n = robot.n_dof
+        if t_eval is None:
+            steps = max(int(round(self.duration / DEFAULT_OUTPUT_STEP)), 1)
+            t_eval = np.linspace(0.0, self.duration, steps + 1)
+        else:
+            t_eval = np.asarray(t_eval, dtype=float)
+            if t_eval.ndim != 1 or not len(t_eval) or np.any(np.diff(t_eval) <= 0) \
+                    or t_eval[0] < 0 or t_eval[-1] > self.duration * (1 + 1e-12):
+                raise ValueError("t_eval must be increasing times within [0, duration]")
+            t_eval = np.minimum(t_eval, self.duration)
+        self.t_eval = t_eval
+        self.progress = bool(getattr(sys.stderr, "isatty", lambda: False)()) \
+            if progress is None else bool(progress)
+        self.dynamics_method = dynamics_method
+        self.theta_min, self.r_min = theta_min, r_min
+        # the chart of the integration: the robot's own unless told otherwise
+        own = getattr(robot, "coordinates", "paper")
+        self.chart = chart or DEFAULT_CHART or own
+        if self.chart not in ("paper", "bending"):
+            raise ValueError(f"chart must be 'paper' or 'bending', got {self.chart!r}")
+        if self.chart != own and not (own == "paper" and self.chart == "bending"):
+            raise ValueError(f"cannot integrate a {own!r}-chart robot in the {self.chart!r} chart")
+        self.run_robot = robot if self.chart == own else robot.with_options(
+            coordinates=self.chart)
+        self.events = _cvode.edge_events(self.run_robot, self.chart, theta_min, r_min,
+                                         LENGTH_MARGIN)
+        # loads, checked once (a batch's per-state loads: make_loads per state)
+        self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
+        if jacobian is not None and jacobian not in _cvode.JACOBIANS:
+            raise ValueError(f"jacobian must be one of {sorted(_cvode.JACOBIANS)} or None "
+                             f"(default), got {jacobian!r}")
+        if jacobian is not None and "jac" in solver_options:
+            raise ValueError("give jacobian= or solve_ivp's own jac=, not both")
+        self.jacobian = jacobian
+        self.integrator = _choose_integrator(robot, integrator, method)
+        self.solver_options = dict(solver_options)
+        self.cvode = None
+        if self.integrator == "cvode":
+            unknown = set(self.solver_options) - set(CVODE_OPTIONS)
+            if unknown:
+                raise TypeError(f"unknown option(s) for integrator 'cvode': {sorted(unknown)} "
+                                f"(it takes {CVODE_OPTIONS})")
+            try:
+                self.cvode = _cvode.load_integrator()
+            except _cvode.IntegratorUnavailable as exc:
+                warnings.warn(f"ccdyn: the compiled CVODE loop is unavailable, using solve_ivp "
+                              f"instead: {exc}", IntegratorFallbackWarning, stacklevel=4)
+                self.integrator = "solve_ivp"
+                method = None
+                for name in ("nonlinear", "max_steps", "max_order"):
+                    self.solver_options.pop(name, None)
+        if self.integrator == "cvode":
+            defaults = DEFAULT_SOLVERS["c"]
+        else:
+            defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
+        self.method = defaults["method"] if method is None else method
+        same = self.method == defaults["method"]
+        self.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
+        self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
+        if self.integrator == "solve_ivp":
+            name = getattr(_ivp.solver_class(self.method), "__name__", str(self.method))
+            if jacobian == "analytic" and name not in JACOBIAN_METHODS:
+                raise ValueError(f"jacobian='analytic' needs an implicit solve_ivp method "
+                                 f"{JACOBIAN_METHODS}; {name} uses no Jacobian")
+            self.takes_jacobian = name in JACOBIAN_METHODS
+
+    # ---- one state -------------------------------------------------------------------------
+    def check_state(self, q0, qd0, where=""):
+        n = self.n
+        q0 = np.array(q0, dtype=float)
+        qd0 = np.array(qd0, dtype=float) if qd0 is not None else np.zeros(n)
+        if q0.shape != (n,) or qd0.shape != (n,):
+            raise ValueError(f"q0{where} and qd0{where} must have shape ({n},); got {q0.shape}, "
+                             f"{qd0.shape}")
+        self.robot.forward_dynamics(q0, qd0, np.zeros(n))  # validates q0 (chart, finite)
+        own = getattr(self.robot, "coordinates", "paper")
+        if own == "paper" and self.chart == "paper" and (
+                np.min(q0[0::3]) <= self.theta_min or np.min(q0[1::3]) <= self.r_min):
+            raise ValueError(f"q0{where} is at or beyond the edge of the valid region "
+                             f"(theta_i <= {self.theta_min} or r_i <= {self.r_min})")
+        if own == "bending" and np.any(q0[2::3] <= LENGTH_MARGIN * self.robot.rest_lengths()):
+            raise ValueError(f"q0{where} is at or beyond the edge of the valid region "
+                             f"(L_i <= {LENGTH_MARGIN:g} L0_i)")
+        return q0, qd0
+
+    def _to_run_chart(self, q0, qd0):
+        if self.run_robot is self.robot:
+            return q0, qd0
+        from ..model.charts import to_bending
+        return to_bending(q0, qd0)
+
+    def actuation_in_run_chart(self, actuation):
+        """Callable actuation sees the robot's own chart even when integrating in another."""
+        if not callable(actuation) or self.run_robot is self.robot:
+            return actuation
+        from ..model.charts import to_paper
+
+        def in_own_chart(t, u, ud):
+            q, qd = to_paper(u, ud)
+            return actuation(t, q, qd)
+        return in_own_chart
+
+    def make_loads(self, tip_wrench, base_motion):
+        """Checked Loads of one run, in the run chart (a callable wrench sees the robot's own
+        chart, like a callable actuation)."""
+        return Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
+
+    def run(self, q0, qd0, actuation, bar=None, loads=None):
+        """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
+        integration chart. loads: this run's (default: the plan's)."""
+        y0 = self._to_run_chart(q0, qd0)
+        loads = self.loads if loads is None else loads
+        if self.integrator == "cvode":
+            options = dict(self.solver_options)
+            on_chunk = bar.update if bar is not None and bar.enabled else None
+            return _cvode.integrate(self.run_robot, y0[0], y0[1], self.duration,
+                                    self.actuation_in_run_chart(actuation), self.t_eval,
+                                    method=self.method, rtol=self.rtol, atol=self.atol,
+                                    dynamics_method=self.dynamics_method, events=self.events,
+                                    on_chunk=on_chunk, tip_wrench=loads.tip_wrench,
+                                    base_motion=loads.base_motion, jacobian=self.jacobian,
+                                    **options)
+        tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
+        jacobian, jac = self.ivp_jacobian(actuation, tau_fn, loads)
+        result = _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
+                            self.t_eval, method=self.method, rtol=self.rtol, atol=self.atol,
+                            dynamics_method=self.dynamics_method, events=self.events, bar=bar,
+                            loads_fn=_loads_function(loads), jac=jac, **self.solver_options)
+        result.jacobian = jacobian
+        return result
+
+    def ivp_jacobian(self, actuation, tau_fn, loads):
+        """(name, jac) for solve_ivp: the analytic Jacobian [[0, I], [dqdd/dq, dqdd/dqd]]
+        (robot.linearize at the constant tau_act) where it is exact and the method takes one,
+        else solve_ivp's own finite differences (jac None)."""
+        if not self.takes_jacobian:
+            return None, None
+        option = self.jacobian
+        if "jac" in self.solver_options:
+            return "user", None
+        name = _cvode.choose_jacobian(option, actuation, loads, robot=self.run_robot)
+        if option is None:
+            name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
+        if name != "analytic":
+            return "difference", None
+        robot, n = self.run_robot, self.n
+        tau = tau_fn(0.0, None, None)
+        fixed = {} if loads is None or not loads.any else {   # constant loads (choose_jacobian)
+            "base_motion": loads.ext[:9], "tip_wrench": loads.ext[9:]}
+
+        def jac(t, y):
+            return robot.linearize(y[:n], y[n:], tau, **fixed)[0]
+        return "analytic", jac
+
+    def solver_info(self, loads=None):
+        loads = self.loads if loads is None else loads
+        if self.integrator == "cvode":
+            info = dict(integrator="cvode", method=self.method,
+                        nonlinear=self.solver_options.get("nonlinear",
+                                                          _cvode.DEFAULT_NONLINEAR),
+                        rtol=self.rtol, atol=_scalar(self.atol),
+                        dynamics_method=self.dynamics_method,
+                        sundials=self.cvode.sundials_version)
+            if loads.any:
+                info["loads"] = _loads_info(loads)
+            info.update({k: v for k, v in self.solver_options.items()
+                         if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
+        else:
+            solver_cls = _ivp.solver_class(self.method)
+            options = dict(self.solver_options)
+            if isinstance(solver_cls, type) and issubclass(solver_cls, (
+                    _ivp.integrate.Radau, _ivp.integrate.BDF)):
+                options.setdefault("vectorized", True)
+            info = dict(integrator="solve_ivp",
+                        method=getattr(solver_cls, "__name__", str(solver_cls)),
+                        rtol=self.rtol, atol=_scalar(self.atol),
+                        dynamics_method=self.dynamics_method,
+                        **{k: v for k, v in options.items()
+                           if isinstance(v, (int, float, str, bool))})
+            if loads.any:
+                info["loads"] = _loads_info(loads)
+        if self.chart != getattr(self.robot, "coordinates", "paper"):
+            info["chart"] = self.chart
+        return info
+
+    def trajectory(self, result, actuation, loads=None):
+        """The Trajectory of one run (in the robot's own chart), and its notes."""
+        loads = self.loads if loads is None else loads
+        robot, n = self.robot, self.n
+        t, q, qd = result.t, result.q, result.qd
+        notes = list(result.notes)
+        energy_robot = self.run_robot
+        poses = loads.poses(t)   # a moving base: its pose at each sample (else None)
+        if len(t) and poses is None:
+            kinetic, potential = energy_robot.energy(q, qd)
+        elif len(t):   # V at each sample's base pose (T is relative to the base frame)
+            kinetic, potential = np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
+                                           for R, p, qk, qdk in zip(*poses, q, qd)]).T
+        else:
+            kinetic = potential = np.empty(0)
+        if self.run_robot is not robot and len(t):
+            q, qd, straight = _to_paper_rows(q, qd)
+            if straight:
+                notes.append(f"{straight} output sample(s) with a straight segment (theta = 0) "
+                             "have no paper coordinates: NaN there")
+        tau_fn, constant = _actuation_function(actuation, n)
+        if constant:
+            tau = np.tile(tau_fn(0.0, None, None), (len(t), 1))
+        else:
+            tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
+        if self.integrator == "cvode":
+            notes += _conditioning_notes(robot, q, self.chart)
+            stats = dict(result.stats)
+            n_rhs = n_calls = stats["dynamics_calls"]
+            n_steps = stats["steps"]
+        else:
+            stats = dict(result.stats)
+            n_rhs, n_calls, n_steps = (stats.pop("dynamics_calls"), stats.pop("rhs_calls"),
+                                       stats["steps"])
+        solver = self.solver_info(loads)
+        if result.jacobian is not None:
+            solver["jacobian"] = result.jacobian
+        return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
+                          kinetic=kinetic, potential=potential, case=self.case,
+                          robot=robot_description(robot), n_rhs=int(n_rhs),
+                          n_calls=int(n_calls), n_steps=int(n_steps),
+                          wall_time=result.wall_time, status=result.status,
+                          message=result.message, solver=solver,
+                          duration=self.duration, notes=notes, stats=stats,
+                          base_rotation=None if poses is None else poses[0],
+                          base_position=None if poses is None else poses[1])
+
+
+def _scalar(value):
+    arr = np.asarray(value, dtype=float)
+    return float(arr) if arr.ndim == 0 else arr.tolist()
+
+
+def _to_paper_rows(u, ud):
+    """Paper coordinates of bending-chart states; rows with a straight segment become NaN."""
+    from ..model.charts import to_paper
+    theta = np.hypot(u[:, 0::3], u[:, 1::3])
+    ok = (theta > 0).all(axis=1)
+    q = np.full(u.shape, np.nan)
+    qd = np.full(ud.shape, np.nan)
+    if ok.any():
+        q[ok], qd[ok] = to_paper(u[ok], ud[ok])
+    return q, qd, int((~ok).sum())
+
+
+def _conditioning_notes(robot, q, chart):
+    """The compiled loop does not warn per evaluation: check the output samples near
+    straight (paper chart) for an ill-conditioned mass matrix, as the Python API would."""
+    if chart != "paper" or not len(q):
+        return []
+    near = near_straight_states(q)
+    if not near.any():
+        return []
+    cond = robot.mass_matrix_condition(q[near])
+    bad = cond > MASS_CONDITION_WARNING
+    if not bad.any():
+        return []
+    worst = float(np.max(cond))
+    return [f"{int(bad.sum())} output sample(s) near straight have an ill-conditioned mass "
+            f"matrix (scaled condition number up to {worst:.3g}): qdd there is accurate only "
+            f"to about {worst * 2.2e-16:.1g} relative"]
+
+
+def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
+             integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
+             theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
+             tip_wrench=None, base_motion=None, jacobian=None, **solver_options):
+    """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
+
+    q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
+      by the batch); a batch returns a list of B Trajectory, each equal to the single run
+      of its state, integrated on `threads` threads (default: all CPUs) by the compiled loop.
+    actuation: None (zero), a constant vector tau_act (3N,) (in a batch also (B, 3N), one per
+      state), or a callable f(t, q, qd) -> tau_act. With integrator="cvode" a callable is
+      called from C through a cffi callback at every rhs evaluation: it costs the GIL and a
+      Python call per evaluation, more than the C evaluation itself (docs/simulation.md).
+    t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
+      run stops early); the solver's steps are independent of it (dense output).
+    progress: show a progress line on stderr (default: when stderr is a terminal).
+    integrator: "cvode" (default on the C backend: the compiled loop) or "solve_ivp"
+      (default on the NumPy backend, and when `method` is a SciPy solver name).
+    method, rtol, atol: cvode: "adams" (default) or "bdf"; solve_ivp: "RK45", "DOP853",
+      "Radau", "BDF", "LSODA" or an OdeSolver subclass. Defaults: DEFAULT_SOLVERS (cvode
+      Adams rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4 atol 1e-6) and
+      SOLVE_IVP_DEFAULTS (C backend LSODA rtol 1e-6 atol 1e-8), chosen by measurement
+      (docs/simulation.md). Other keywords: for cvode nonlinear ("newton" | "fixed-point"),
+      max_steps (whole run), first_step, max_step, max_order; for solve_ivp, its options
+      (max_step, first_step, vectorized, ...; Radau and BDF default to vectorized=True).
+    dynamics_method: forward_dynamics method, "direct" (default) or "paper" (Eq. 40).
+    theta_min, r_min: the edge of the valid region of the paper chart (defaults THETA_MIN =
+      1e-4, R_MIN = 1e-6): terminal events stop the run when any theta_i or r_i falls to
+      these values (theta -> 0 at finite length sends r and rdot ~ 1/theta^2 to infinity);
+      in the bending chart when any L_i falls to LENGTH_MARGIN * L0_i. The trajectory then
+      ends at the event, status 1, with a message and a SimulationStopped warning. A failure
+      of the dynamics (a ValueError, LinAlgError or FloatingPointError of the Python API, a
+      nonzero status of the C kernels) also stops the run (status -1, the failure's time and
+      error in the message, a SimulationStopped warning) and returns the part computed up to
+      the last accepted step before it.
+    chart: integrate in this chart ("paper" or "bending"; default DEFAULT_CHART, the bending
+      chart). A paper-chart robot integrated in the bending chart passes through straight;
+      its trajectory is converted back to the paper chart (NaN at exactly straight samples).
+      A robot whose sections have several arcs is integrated as its chain of arcs (the
+      trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
+    case: a name stored in the trajectory's metadata.
+    tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
+      callable f(t, q, qd) -> (6,) (seeing the robot's own chart). base_motion: a constant
+      (9,) [angular velocity, angular acceleration, linear acceleration of the base point]
+      (world frame) acting at the robot's own base pose, or a callable f(t) returning those
+      rates (9,) (the pose stays the robot's), or a moving base: (R_base (3, 3), p_base (3,),
+      rates (9,)) or one flat (21,) [R_base row-major, p_base, rates]; the pose then replaces
+      base_rotation / base_position at every evaluation (gravity in the base frame follows
+      it) and the Trajectory records it per sample (traj.base_rotation (K, 3, 3),
+      traj.base_position (K, 3); robot.at_base_pose(R, p).backbone(q) draws a sample).
+      Conventions: ccdyn_gen/loads.py. Both integrators take both (the compiled loop calls
+      a callable through a cffi callback at every rhs evaluation). In a batch a callable or
+      a (6,) / (9,) constant is shared, a (B, 6) / (B, 9) array gives one per state.
+    jacobian: the Jacobian of the right-hand side for Newton's method (cvode) and the
+      implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
+      dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
+      own finite differences) or None: DEFAULT_JACOBIAN / SOLVE_IVP_DEFAULT_JACOBIAN where the
+      analytic Jacobian is exact (a constant actuation, no tip_wrench or base_motion), else
+      "difference". Trajectory.solver["jacobian"] says which was used.
+
+    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
+    """
+    if getattr(robot, "_section_rows", None) is not None:
+        # sections of several arcs: integrate the chain of arcs, each arc driven by its
+        # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
+        chain = robot.with_options(segments=robot.segments, arcs=1)
+        return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
+                        integrator=integrator, method=method, rtol=rtol, atol=atol,
+                        dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
+                        case=case, chart=chart, threads=threads, tip_wrench=tip_wrench,
+                        base_motion=base_motion, jacobian=jacobian, **solver_options)
+    plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
+                 dynamics_method, theta_min, r_min, chart, case, solver_options,
+                 tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian)
+    q0_arr = np.asarray(q0, dtype=float)
+    if q0_arr.ndim == 2:
+        return _simulate_batch(plan, q0_arr, qd0, actuation, threads, tip_wrench, base_motion)
+    q0, qd0 = plan.check_state(q0, qd0)
+    _actuation_function(actuation, plan.n)  # checks a constant actuation
+    if any(a is not b for a, b in zip(_batch_free(tip_wrench, base_motion),
+                                      (tip_wrench, base_motion))):
+        plan.make_loads(tip_wrench, base_motion)   # per-state loads, one state: raises
+    bar = _Progress(plan.progress, plan.duration)
+    result = plan.run(q0, qd0, actuation, bar)
+    bar.close(float(result.t[-1]) if len(result.t) else 0.0,
+              result.stats.get("dynamics_calls", 0))
+    traj = plan.trajectory(result, actuation)
+    if traj.status != 0:
+        warnings.warn(traj.message, SimulationStopped, stacklevel=2)
+    for note in traj.notes:
+        warnings.warn(note, IllConditionedWarning, stacklevel=2)
+    return traj
+
+
+def _loads_function(loads):
+    """f(t, q, qd) -> the tip wrench and base rates (forward_dynamics keywords) and a moving
+    base's pose ("base_pose": (R_base, p_base)) for ivp.solve, or None without loads."""
+    if not loads.any:
+        return None
+
+    def at(t, q, qd):
+        out = {}
+        w = loads.wrench(t, q, qd)
+        if w is not None:
+            out["tip_wrench"] = w
+        base = loads.base(t)
+        if base is not None:
+            out["base_motion"] = base[2]
+            if base[3]:
+                out["base_pose"] = (base[0], base[1])
+        return out
+    return at
+
+
+def _loads_info(loads):
+    """What solver_info records of the loads (JSON-able)."""
+    info = {}
+    if loads.tip_wrench is not None:
+        info["tip_wrench"] = "callable" if loads.wrench_callable else loads.ext[9:].tolist()
+    if loads.base_motion is not None:
+        info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
+    return info
+
+
+def _per_arc(robot, actuation):
+    """Per-section actuation (3S,), (B, 3S) or f(t, q, qd) -> (3S,) as the arcs see it."""
+    if actuation is None:
+        return None
+    if callable(actuation):
+        return lambda t, q, qd: robot._actuation(actuation(t, q, qd))
+    return robot._actuation(actuation)
+
+
+def _batch_free(tip_wrench, base_motion):
+    """The loads shared by a batch: per-state (B, 6) / (B, 9) arrays become None here (each
+    run gets its own, _simulate_batch)."""
+    def shared(value):
+        return None if value is not None and not callable(value) and np.ndim(value) == 2 \
+            else value
+    return shared(tip_wrench), shared(base_motion)
+
+
+def _per_state_loads(plan, B, tip_wrench, base_motion):
+    """One Loads per state of a batch of B: tip_wrench (6,) or (B, 6), base_motion (9,) or
+    (B, 9) (callables are shared)."""
+    values = []
+    for name, value, size in (("tip_wrench", tip_wrench, 6), ("base_motion", base_motion, 9)):
+        if value is None or callable(value) or np.ndim(value) != 2:
+            values.append([value] * B)
+            continue
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (B, size):
+            raise ValueError(f"{name} must have shape ({size},) or ({B}, {size}) for a batch of "
+                             f"{B} states, or be a callable; got shape {arr.shape}")
+        values.append(list(arr))
+    return [plan.make_loads(w, b) for w, b in zip(*values)]
+
+
+def _simulate_batch(plan, q0s, qd0s, actuation, threads, tip_wrench=None, base_motion=None):
+    n = plan.n
+    if q0s.shape[1] != n or not q0s.shape[0]:
+        raise ValueError(f"a batch of initial states must have shape (B, {n}), got "
+                         f"{q0s.shape}")
+    B = q0s.shape[0]
+    qd0s = np.zeros((B, n)) if qd0s is None else np.asarray(qd0s, dtype=float)
+    try:
+        qd0s = np.broadcast_to(qd0s, (B, n))
+    except ValueError:
+        raise ValueError(f"qd0 must have shape ({n},) or ({B}, {n}) for a batch of {B} "
+                         f"states, got {qd0s.shape}") from None
+    if actuation is None or callable(actuation):
+        actuations = [actuation] * B
+    else:
+        tau = np.asarray(actuation, dtype=float)
+        if tau.shape not in ((n,), (B, n)):
+            raise ValueError(f"actuation must be None, a callable, ({n},) or ({B}, {n}) for a "
+                             f"batch of {B} states; got shape {tau.shape}")
+        if not np.isfinite(tau).all():
+            raise ValueError("actuation must be finite")
+        actuations = list(np.broadcast_to(tau, (B, n)))
+    states = [plan.check_state(q0s[b], qd0s[b], where=f"[{b}]") for b in range(B)]
+    loads = _per_state_loads(plan, B, tip_wrench, base_motion)
+    bar = _Progress(plan.progress, plan.duration)
+    if plan.integrator == "cvode":
+        import os
+        from concurrent.futures import ThreadPoolExecutor
+        threads = (os.cpu_count() or 1) if threads is None else max(int(threads), 1)
+        done = [0, 0]
+
+        def one(b):
+            result = plan.run(states[b][0], states[b][1], actuations[b], loads=loads[b])
+            done[0] += 1
+            done[1] += result.stats.get("dynamics_calls", 0)
+            bar.update_batch(done[0], B, done[1])
+            return result
+
+        if threads == 1 or B == 1:
+            results = [one(b) for b in range(B)]
+        else:
+            with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
+                results = list(pool.map(one, range(B)))
+    else:
+        results = []
+        for b in range(B):
+            results.append(plan.run(states[b][0], states[b][1], actuations[b],
+                                    loads=loads[b]))
+            bar.update_batch(b + 1, B, sum(r.stats.get("dynamics_calls", 0) for r in results))
+    bar.close()
+    trajectories = [plan.trajectory(r, a, ld) for r, a, ld in zip(results, actuations, loads)]
+    stopped = [k for k, tr in enumerate(trajectories) if tr.status != 0]
+    if stopped:
+        warnings.warn(f"{len(stopped)} of {B} runs stopped early (the first, state {stopped[0]}: "
+                      f"{trajectories[stopped[0]].message})", SimulationStopped, stacklevel=3)
+    notes = sorted({note for tr in trajectories for note in tr.notes})
+    for note in notes[:3]:
+        warnings.warn(note, IllConditionedWarning, stacklevel=3)
+    return trajectories
+
+
+__all__ = ["simulate", "SimulationStopped", "IntegratorFallbackWarning", "DEFAULT_SOLVERS",
+           "DEFAULT_SOLVER", "SOLVE_IVP_DEFAULTS", "THETA_MIN", "R_MIN", "LENGTH_MARGIN",
+           # re-exported from cases, trajectory, description (their home since the split)
+           "PAPER_CASES", "PAPER_DURATION", "PAPER_KAPPA", "paper_case", "Trajectory",
+           "relative_error", "column_names", "actuator_lengths", "energy_drift",
+           "robot_description", "robot_from_description"]
