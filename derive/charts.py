@@ -6,13 +6,15 @@ Two charts (MODEL.md):
 * ``bending``: u_i = (tx_i, ty_i, L_i) = (theta cos phi, theta sin phi, theta r), the
   bending-vector chart, in which a straight segment (tx = ty = 0) is an ordinary state.
 
-A :class:`Chart` says only what differs between them: the coordinate symbols and their
-rates, the slice position p_i(x) - p_i and the tip frame (R_i^T R_{i+1}, p_{i+1} - p_i) in the
+A :class:`Chart` says only what differs between them: its kernel-name prefix, the coordinate
+symbols and their rates, the slice position p_i(x) - p_i and the tip frame (R_i^T R_{i+1}, p_{i+1} - p_i) in the
 segment's base frame, the energies and dissipation functions, the actuator lengths, the
 conversion to the paper chart. Everything else is derived from that by the functions below,
 the same way for every chart: Jacobians, accelerations (by differentiating positions twice
 with a moving base frame), the tip frame's motion and Jacobian, and the loads as gradients
-of the energies (extension, bending) and of the dissipation (damping).
+of the energies (extension, bending) and of the dissipation (damping). Each chart also owns
+its :class:`Series` settings: the variable of its integrals' Taylor series, the switch to the
+closed form, the order and the shorter series kernels near straight.
 
 Entire basis functions (bending chart). With sigma = theta^2 = tx^2 + ty^2,
 
@@ -22,25 +24,34 @@ Entire basis functions (bending chart). With sigma = theta^2 = tx^2 + ty^2,
 are entire in sigma, and p_i(x) - p_i = L [A z + B (tx x + ty y)]. Their sigma-derivatives
 A_k = d^k A / d sigma^k enter the Jacobians (k <= 1) and the accelerations (k <= 2); the chain
 rule through sigma is applied by :func:`diff` and :func:`rate`. The values at x = 1,
-S_k = A_k(sigma, 1) and C_k = B_k(sigma, 1) (S1, C1 of MODEL.md and their derivatives), give the
-tip frame. Nothing divides by theta: the kernels take the A/B integrals and the S/C values
-as inputs, evaluated as Taylor series in sigma near straight and in closed form elsewhere
-(:mod:`.integrals`).
+S_k = A_k(sigma, 1) and C_k = B_k(sigma, 1) (S1, C1 of docs/model.md, Near-straight segments,
+and their derivatives), give the tip frame. Nothing divides by theta: the kernels take the A/B
+integrals and the S/C values as inputs, evaluated as Taylor series in sigma near straight and
+in closed form elsewhere (:func:`integrals_series`, :func:`integrals_closed`).
+
+The paper chart's separated form is not derived from basis symbols here: it is the literal
+closed form of :mod:`.integrals` and :mod:`.loads` (the basis s_x, x c_x, ... of Eqs. 14, 17),
+which :mod:`.appendix` compares with the paper's printed Appendix and which the paper chart's
+kernels have always printed. The paper chart hands it over as its :class:`LiteralForm`, so
+that every caller asks a chart the same questions.
 """
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import sympy as sp
 
-from . import kinematics, loads, symbols as S
+from . import integrals, kinematics, loads, symbols as S
+from .series import levels as truncation_levels
+from .spec_types import flat
 
 ENTIRE_ORDERS = 4   # sigma-derivatives 0..3 of each basis function get a symbol
 
 
 class UnitDirection(sp.Function):
     """t / sqrt(sigma), taken as 0 at sigma = 0: a component of the unit bending direction
-    (tx, ty)/theta, bounded but undefined at straight (MODEL.md, "paper" damping). The
+    (tx, ty)/theta, bounded but undefined at straight (docs/model.md, Damping models:
+    the "paper" model). The
     printers emit it with the guard; it is a function of the coordinates only."""
     nargs = 2
 
@@ -62,9 +73,43 @@ ENTIRE_FAMILIES = (A_FUNCTIONS, B_FUNCTIONS, S_VALUES, C_VALUES)
 
 
 @dataclass(frozen=True)
+class Series:
+    """How a chart's integrals kernels are evaluated: a Taylor series in ``variable`` for
+    theta < switch, the closed form in theta above; shorter series for theta < each level."""
+    variable: sp.Symbol               # the series variable: theta, or sigma = theta^2
+    in_theta: sp.Expr                 # that variable as a function of S.theta
+    in_coordinates: sp.Expr           # that variable as a function of the chart's coordinates
+    switch: float                     # theta below which the Taylor series is used
+    order: int                        # highest power of the variable kept
+    levels: Tuple[float, ...]         # shorter series kernels for theta below these (series.py);
+                                      # increasing, the last one is the switch
+
+    def of_theta(self, value):
+        """The series variable at theta = value."""
+        return self.in_theta.subs(S.theta, value)
+
+    def gradient(self, q):
+        """d variable / d q for the chart's coordinates q (the chain rule through Qv)."""
+        return [sp.diff(self.in_coordinates, c) for c in q]
+
+
+@dataclass(frozen=True)
+class LiteralForm:
+    """A chart's separated form written out in closed form, instead of derived from basis
+    symbols by :func:`separation` (the paper chart: :mod:`.integrals` and :mod:`.loads`)."""
+    q_v_symbols: sp.Matrix                      # the integrals array's input symbols
+    closed: Callable[[], sp.Matrix]             # Q_v in closed form
+    series: Callable[[int], sp.Matrix]          # Q_v as Taylor polynomials to an order
+    inertia_extended_force: Callable            # Q -> extended inertia force (9-vector)
+    extended_mass_matrix: Callable              # Q -> extended mass matrix (9x9)
+    centroid_offset: Callable                   # Q -> int (p(x) - p_i) dx
+
+
+@dataclass(frozen=True)
 class Chart:
     name: str
     prefix: str                       # kernel-name prefix: "" (paper) or "bending_"
+    series: Series                    # how the integrals kernels are evaluated
     q: sp.Matrix                      # coordinates of one segment
     qd: sp.Matrix
     qdd: sp.Matrix
@@ -82,6 +127,7 @@ class Chart:
     actuator_lengths: sp.Matrix       # l_i1, l_i2, l_i3
     to_paper: sp.Matrix               # (theta, r, phi) in this chart's coordinates
     angular_velocity: Optional[sp.Matrix] = None   # omega_rel in closed form, if proved elsewhere
+    literal: Optional[LiteralForm] = None          # the separated form, if written out elsewhere
 
     @property
     def slice_basis(self):
@@ -155,7 +201,7 @@ def slice_acceleration(chart):
 
 def elastic_loads(chart):
     """[extension, bending, damping ("paper"), damping ("isotropic")] generalized forces:
-    dV_ext/dq, dV_bnd/dq, dD/dqd (MODEL.md: the loads are gradients)."""
+    dV_ext/dq, dV_bnd/dq, dD/dqd (docs/model.md, Loads: the loads are gradients)."""
     grad = lambda V: sp.Matrix([diff(chart, V, c) for c in chart.q])
     return [grad(chart.extension_energy), grad(chart.bending_energy),
             sp.Matrix([sp.diff(chart.dissipation["paper"], v) for v in chart.qd]),
@@ -164,6 +210,14 @@ def elastic_loads(chart):
 
 def actuator_jacobian(chart):
     return jacobian(chart, chart.actuator_lengths)
+
+
+def drawn_slice_offset(chart):
+    """p_i(x) - p_i with the slice basis functions in closed form (sinc of theta x, theta from
+    the chart's coordinates), for drawing; nothing to replace in a chart without them."""
+    th = chart.to_paper[0]
+    return chart.slice_offset.subs({A_FUNCTIONS[0]: S.x * sp.sinc(th * S.x),
+                                    B_FUNCTIONS[0]: S.x ** 2 * sp.sinc(th * S.x / 2) ** 2 / 2})
 
 
 # ---- the separated form in a chart: Q_v = int f_v f_a^T dx -----------------------------------
@@ -203,6 +257,9 @@ def separation(chart_name):
 
 
 def q_v_symbols(chart_name):
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return literal.q_v_symbols
     sep = separation(chart_name)
     return sp.Matrix(len(sep.f_v), len(sep.f_a),
                      lambda k, l: sp.Symbol(f"Q_{k}_{l}", real=True))
@@ -210,6 +267,9 @@ def q_v_symbols(chart_name):
 
 def inertia_extended_force(chart_name, Q):
     """m * sum_{k,l} Q_v[k,l] J_k^T h_l (Eq. 18 in the chart), the extended 9-vector."""
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return literal.inertia_extended_force(Q)
     sep = separation(chart_name)
     w = [sum((Q[k, l] * sep.h[l] for l in range(len(sep.f_a))), sp.zeros(3, 1))
          for k in range(len(sep.f_v))]
@@ -224,6 +284,9 @@ def vv_columns(chart_name):
 
 def extended_mass_matrix(chart_name, Q):
     """K = m sum_{k,l} Q_vv[k,l] J_k^T J_l (9x9) over xi = [v_i, omega_i, qd_i]."""
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return literal.extended_mass_matrix(Q)
     sep, cols = separation(chart_name), vv_columns(chart_name)
     out = sp.zeros(9, 9)
     for k in range(len(sep.f_v)):
@@ -234,6 +297,9 @@ def extended_mass_matrix(chart_name, Q):
 
 def centroid_offset(chart_name, Q):
     """int_0^1 (p_i(x) - p_i) dx = sum_k G[k] d_k with G = Q_v[:, 0]."""
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return literal.centroid_offset(Q)
     chart, sep = CHARTS[chart_name], separation(chart_name)
     parts = linear_parts(chart.slice_offset, sep.f_v)
     return sum((Q[k, 0] * parts[k] for k in range(len(sep.f_v))), sp.zeros(3, 1))
@@ -255,7 +321,10 @@ def _paper_chart():
     A = sp.pi * S.radius ** 2
     kappa_rate = -S.dr / r ** 2
     return Chart(
-        name="paper", prefix="", q=S.q, qd=S.qd, qdd=S.qdd,
+        name="paper", prefix="",
+        series=Series(variable=th, in_theta=th, in_coordinates=th, switch=1.0, order=30,
+                      levels=(0.25, 0.5, 1.0)),
+        q=S.q, qd=S.qd, qdd=S.qdd,
         coordinate_names=("theta", "r", "phi"),
         coordinate_meanings=("theta (bending angle, rad)", "r (curvature radius, m)",
                              "phi (bending-plane angle, rad)"),
@@ -270,6 +339,14 @@ def _paper_chart():
         actuator_lengths=loads.actuator_lengths(),
         to_paper=sp.Matrix([th, r, ph]),
         angular_velocity=kinematics.relative_angular_velocity(),
+        # the Appendix's basis, regularized (integrals.py, loads.py): see the module docstring
+        literal=LiteralForm(
+            q_v_symbols=integrals.q_v_symbols("Q"),
+            closed=lambda: integrals.q_v("regularized"),
+            series=lambda order: integrals.q_v_series("regularized", order),
+            inertia_extended_force=loads.inertia_extended_force,
+            extended_mass_matrix=loads.extended_mass_matrix,
+            centroid_offset=loads.centroid_offset),
     )
 
 
@@ -293,7 +370,11 @@ def _bending_chart():
     curvature_rate = (S.ud[:2, 0] - bend[:2, 0] * S.dL / L) / L              # d/dt ((tx, ty)/L)
     betas = loads.actuator_angles()
     return Chart(
-        name="bending", prefix="bending_", q=S.u, qd=S.ud, qdd=S.udd,
+        name="bending", prefix="bending_",
+        # sigma < 4; order 15 in sigma is theta^30, as in the paper chart
+        series=Series(variable=S.sigma, in_theta=S.theta ** 2, in_coordinates=sigma, switch=2.0,
+                      order=15, levels=(0.25, 0.5, 1.0, 2.0)),
+        q=S.u, qd=S.ud, qdd=S.udd,
         coordinate_names=("tx", "ty", "L"),
         coordinate_meanings=("tx = theta cos(phi) (rad)", "ty = theta sin(phi) (rad)",
                              "L = theta r (arc length, m)"),
@@ -348,32 +429,42 @@ def entire_series(symbol, order):
     return out
 
 
-# ---- the integrals kernel of a chart with entire basis functions ------------------------------
+# ---- the integrals array of a chart -----------------------------------------------------------
 
 END_VALUES = S_VALUES[:3] + C_VALUES[:3]   # S_k, C_k (k <= 2) at the tip, after Q_v
-SERIES_SWITCH = 2.0    # theta below which the Taylor series in sigma is used (sigma < 4)
-SERIES_ORDER = 15      # highest power of sigma kept (theta^30, as in the paper chart)
-SERIES_LEVELS = (0.25, 0.5, 1.0, 2.0)   # shorter series kernels for theta below these (series.py)
 
 
 def integral_inputs(chart_name):
-    """Symbols of the kernels' integral input: Q_v row-major, then the tip values S_k, C_k."""
-    Q = q_v_symbols(chart_name)
-    return [Q[i, j] for i in range(Q.rows) for j in range(Q.cols)] + END_VALUES
+    """Symbols of the kernels' integral input: Q_v row-major, then (charts with entire basis
+    functions) the tip values S_k, C_k."""
+    ends = [] if CHARTS[chart_name].literal is not None else END_VALUES
+    return flat(q_v_symbols(chart_name)) + ends
 
 
 @lru_cache(maxsize=None)
 def integrals_closed(chart_name):
-    """Q_v (row-major) and the tip values in closed form, as functions of theta."""
-    from .integrals import _integrate
+    """The integrals array (row-major Q_v, then the tip values) in closed form, in theta."""
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return flat(literal.closed())
     sep, closed = separation(chart_name), entire_closed_forms()
-    entries = [_integrate(sp.expand((fv * fa).subs(closed))) for fv in sep.f_v for fa in sep.f_a]
+    entries = [integrals.integrate(sp.expand((fv * fa).subs(closed)))
+               for fv in sep.f_v for fa in sep.f_a]
     return entries + [closed[v] for v in END_VALUES]
 
 
+def integrals_series(chart_name, order=None):
+    """The integrals array as Taylor polynomials in the chart's series variable (exact
+    rationals), up to order (default: the chart's series order)."""
+    return _integrals_series(chart_name, CHARTS[chart_name].series.order if order is None
+                             else order)
+
+
 @lru_cache(maxsize=None)
-def integrals_series(chart_name, order=SERIES_ORDER):
-    """Q_v (row-major) and the tip values as Taylor polynomials in sigma (exact rationals)."""
+def _integrals_series(chart_name, order):
+    literal = CHARTS[chart_name].literal
+    if literal is not None:
+        return flat(literal.series(order))
     x, sigma = S.x, S.sigma
     sep = separation(chart_name)
 
@@ -387,3 +478,17 @@ def integrals_series(chart_name, order=SERIES_ORDER):
             entries.append(sum((c * sigma ** i / (j + 1) for (i, j), c in product.terms()
                                 if i <= order), sp.S.Zero))
     return entries + [entire_series(v, order) for v in END_VALUES]
+
+
+@lru_cache(maxsize=None)
+def series_levels(chart_name):
+    """[(switch, order)]: the chart's shorter series kernels, for theta < switch."""
+    settings = CHARTS[chart_name].series
+    assert settings.levels[-1] == settings.switch
+    return series_levels_of(integrals_series(chart_name), settings)
+
+
+def series_levels_of(polynomials, settings):
+    """[(switch, order)] for polynomials in the series variable of settings (a :class:`Series`),
+    each order the lowest that reaches the last bit on theta < switch (:mod:`.series`)."""
+    return truncation_levels(polynomials, settings.variable, settings.levels, settings.of_theta)

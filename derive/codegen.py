@@ -1,6 +1,6 @@
 """Render the kernel specs through the Jinja templates into generated/.
 
-Derivation (:mod:`.specs`), printing (:mod:`.printing`) and rendering (here) stay separate.
+Derivation (:mod:`.specs`, :mod:`.derivatives`), printing (:mod:`.printing`) and rendering (here) stay separate.
 Output is deterministic: CSE with ``order='canonical'``, numbered temporaries, no dates or
 versions in the files. ``write_generated`` writes to a temporary directory and then moves the
 files into place, so an interrupted run never leaves a half-written generated/.
@@ -17,7 +17,9 @@ from typing import List, Tuple
 import jinja2
 import sympy as sp
 
-from . import charts, integrals, printing, specs
+from . import charts, printing
+from .spec_types import KernelSpec
+from .symbols import SEGMENT_PARAMETER_NAMES
 
 C_EXCLUDED_TAGS = {"shape", "paper-form"}   # NumPy-only kernels (drawing, the paper's own form)
 
@@ -36,7 +38,7 @@ OUTPUT_FILES = {  # generated file -> template
 @dataclass
 class PrintedKernel:
     """A spec plus its printed body for one target: what the templates read."""
-    spec: specs.KernelSpec
+    spec: KernelSpec
     temporaries: List[Tuple[str, str]]
     assignments: List[Tuple[str, int, str, str]]   # (array, index, code, meaning)
 
@@ -68,17 +70,13 @@ def render_all(kernel_specs, latex_terms):
         "c_kernels": [print_kernel(s, "c") for s in kernel_specs
                       if not C_EXCLUDED_TAGS & set(s.tags)],
         "numpy_kernels": [print_kernel(s, "numpy") for s in kernel_specs],
-        "charts": [
-            {"name": "paper", "prefix": "", "switch_variable": "theta",
-             "series_switch": repr(float(integrals.SERIES_SWITCH)),
-             "series_levels": [repr(float(sw)) for sw, _ in specs.paper_series_levels()],
-             "integrals": by_name["segment_integrals_series"].outputs[0].size},
-            {"name": "bending", "prefix": "bending_", "switch_variable": "theta",
-             "series_switch": repr(float(charts.SERIES_SWITCH)),
-             "series_levels": [repr(float(sw)) for sw, _ in specs.bending_series_levels()],
-             "integrals": by_name["bending_segment_integrals_series"].outputs[0].size},
-        ],
-        "segment_parameters": specs.SEGMENT_PARAMETER_NAMES,
+        "charts": [   # every chart's switches are values of theta, whatever its series variable
+            {"name": chart.name, "prefix": chart.prefix, "switch_variable": "theta",
+             "series_switch": repr(float(chart.series.switch)),
+             "series_levels": [repr(float(sw)) for sw, _ in charts.series_levels(chart.name)],
+             "integrals": by_name[chart.prefix + "segment_integrals_series"].outputs[0].size}
+            for chart in charts.CHARTS.values()],
+        "segment_parameters": SEGMENT_PARAMETER_NAMES,
     }
     files = {}
     for out_name, template_name in OUTPUT_FILES.items():

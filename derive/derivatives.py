@@ -1,4 +1,4 @@
-"""Analytic derivatives of the per-segment kernels (issue 10), as more KernelSpecs.
+"""Analytic derivatives of the per-segment kernels, as more KernelSpecs.
 
 Every derivative kernel is the symbolic Jacobian of a value kernel of :mod:`.specs`,
 differentiated by SymPy and printed through the same CSE and templates. The recursion that
@@ -6,7 +6,8 @@ propagates them over the chain (forward pass for the frames' motion and its tang
 backward pass for the wrenches and theirs) is hand-written: ``ccdyn_gen/csrc/
 ccdyn_derivatives.c`` (C) and ``ccdyn_gen/derivatives.py`` (NumPy).
 
-Kernels, per chart (prefix "" for the paper chart, "bending_" for the bending chart):
+Kernels, per chart (``{prefix}``: the chart's prefix, "" for the paper chart, "bending_" for
+the bending chart):
 
 * ``{prefix}segment_integrals_{series,closed}_derivative``: d Qv / d v of the integrals array,
   v = theta (paper chart) or v = sigma = theta^2 (bending chart; the tip values S_k, C_k
@@ -22,8 +23,9 @@ Kernels, per chart (prefix "" for the paper chart, "bending_" for the bending ch
 Chain rule through the integrals. The value kernels take the integrals array Qv as an input;
 the derivative kernels take Qv and its derivative dQv = d Qv / d v, and their d/dq is the total
 derivative  d/dq_k = partial/partial q_k + sum_j (partial/partial Qv_j) dQv_j dv/dq_k  with
-dv/dq = (1, 0, 0) (paper) or (2 tx, 2 ty, 0) (bending). The slice mass m is an input: the
-recursion adds the "paper" mass model's m(q) = M / L(q) (everything is linear in m).
+v the chart's series variable: dv/dq = (1, 0, 0) (paper) or (2 tx, 2 ty, 0) (bending). The
+slice mass m is an input: the recursion adds the "paper" mass model's m(q) = M / L(q)
+(everything is linear in m).
 
 Which inputs: inertia by q, qd and the base angular velocity (its derivatives by the base's
 linear and angular acceleration and by qdd are columns of the extended mass matrix K, which
@@ -37,16 +39,16 @@ The "paper" damping model in the bending chart contains the unit bending directi
 n = (tx, ty)/theta (charts.UnitDirection, taken as 0 at theta = 0). For theta > 0 the kernels
 give its exact derivatives (dn_x/dtx = ty^2/theta^3, ..., d theta/dtx = n_x: entries grow like
 1/theta near straight, as the force turns with n). At theta = 0 exactly every derivative of
-n and of theta is returned as 0: there the force is 0 for every rate and every L (MODEL.md),
+n and of theta is returned as 0: there the force is 0 for every rate and every L
+(docs/model.md, Damping models),
 so its derivatives by qd and L (= 0) are exact, while the derivatives by tx, ty do not exist
 (the force jumps) and are returned as 0 too. The isotropic model is smooth everywhere.
 """
 import sympy as sp
 
-from . import charts, integrals
-from . import symbols as S
-from . import series as series_levels
-from .specs import ArrayArg, KernelSpec, fused_spec
+from . import charts
+from .series import truncate
+from .spec_types import ArrayArg, KernelSpec, fused_spec
 
 # value kernel role -> the inputs it is differentiated by: (input name, slots or None = all)
 DIFFERENTIATE = {
@@ -61,39 +63,37 @@ DIFFERENTIATE = {
 WITHOUT_VALUES = {"segment_frame"}
 # chart-independent kernels: the tip payload's wrench, by the tip frame's motion
 PAYLOAD_DIFFERENTIATE = {"payload_inertia": (("tip", None),)}
-CHART_PREFIXES = {"paper": "", "bending": "bending_"}
 
 
 def _derivative_symbol(sym):
     return sp.Symbol("d" + sym.name, real=True)
 
 
-def _variable_gradient(chart):
-    """d v / d q of the integrals' variable v: theta (paper) or sigma (bending)."""
-    if chart.name == "paper":
-        return [sp.S.One, sp.S.Zero, sp.S.Zero]
-    return [2 * chart.q[0], 2 * chart.q[1], sp.S.Zero]
-
-
 def _remove_unit_direction(expr, chart):
     """Replace UnitDirection(t, sigma) and sqrt(sigma) by symbols, with their gradients.
 
-    Returns (expr with symbols, {symbol: (value, [d value / d q_k for each k])}).
+    Returns (expr with symbols, {symbol: (value, [d value / d q_k for each k])}). With
+    (tx, ty) the chart's first two coordinates; only the bending chart's "paper" damping has
+    these forms (its unit bending direction), every other expression is returned as it is.
     """
-    if chart.name != "bending":
-        return expr, {}
     tx, ty = chart.q[0], chart.q[1]
     sigma = tx ** 2 + ty ** 2
-    nx, ny, th = sp.symbols("n_x n_y theta_b", real=True)
     U = charts.UnitDirection
+
+    def forms(e):   # the unit direction, or theta = sqrt(sigma) to an odd power
+        return [t for t in sp.preorder_traversal(e) if isinstance(t, U)
+                or (t.is_Pow and t.base == sigma and not t.exp.is_Integer)]
+
+    if not forms(expr):
+        return expr, {}
+    nx, ny, th = sp.symbols("n_x n_y theta_b", real=True)
 
     def cubed(a):   # a / theta^3, printed with the guard: 0 at straight
         return U(a, sigma ** 3)
 
     replacements = {U(tx, sigma): nx, U(ty, sigma): ny, sp.sqrt(sigma): th}
     out = expr.xreplace(replacements)
-    left = [e for e in sp.preorder_traversal(out) if isinstance(e, U)
-            or (e.is_Pow and e.base == sigma and not e.exp.is_Integer)]
+    left = forms(out)
     if left:
         raise ValueError(f"unexpected forms of the unit direction left: {left}")
     grads = {nx: (U(tx, sigma), [cubed(ty ** 2), -cubed(tx * ty), sp.S.Zero]),
@@ -109,7 +109,7 @@ def _gradient(expr, arg, slots, chart, qv_entries, dqv_entries):
     body, hidden = _remove_unit_direction(expr, chart)
     through_qv = sum((sp.diff(body, s) * ds for s, ds in zip(qv_entries, dqv_entries)
                       if body.has(s)), sp.S.Zero)
-    dv = _variable_gradient(chart)
+    dv = chart.series.gradient(chart.q)
     back = {sym: value for sym, (value, _) in hidden.items()}
     out = []
     for b in slots:
@@ -133,7 +133,7 @@ def derivative_spec(spec, chart, wrt=None):
         qv = by_name["Qv"]
         qv_entries = qv.entries
         dqv_entries = [_derivative_symbol(s) for s in qv_entries]
-        variable = "theta" if chart.name == "paper" else "sigma"
+        variable = chart.series.variable
         dqv = ArrayArg("dQv", dqv_entries, [f"d/d{variable} of Qv[{k}]"
                                             for k in range(qv.size)])
         inputs.insert(inputs.index(qv) + 1, dqv)
@@ -154,19 +154,11 @@ def derivative_spec(spec, chart, wrt=None):
     doc = (f"Derivatives of {spec.name} by {wrt_text}"
            + ("" if role in WITHOUT_VALUES else ", with the values")
            + (f" (total derivatives: d/dq includes the chain rule through the integrals, "
-              f"dQv = d Qv / d {'theta' if chart.name == 'paper' else 'sigma'})"
+              f"dQv = d Qv / d {chart.series.variable})"
               if qv_entries else "")
            + f". d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: {spec.doc}")
     return KernelSpec(spec.name + "_derivatives", doc, inputs, outputs,
                       spec.equations + ", differentiated", ["derivatives"] + list(spec.tags))
-
-
-def _series_polynomials(chart_name):
-    """The expanded Taylor polynomials that the series kernels print in Horner form."""
-    if chart_name == "paper":
-        Q = integrals.q_v_series("regularized")
-        return [Q[i, j] for i in range(Q.rows) for j in range(Q.cols)]
-    return charts.integrals_series("bending")
 
 
 def integrals_derivative_spec(spec, chart):
@@ -179,7 +171,7 @@ def integrals_derivative_spec(spec, chart):
     (out,) = spec.outputs
     (v,) = arg.entries
     series = "series" in spec.name
-    sources = _series_polynomials(chart.name) if series else out.entries
+    sources = charts.integrals_series(chart.name) if series else out.entries
     entries = []
     for e in sources:
         if series:   # term by term (sp.diff on these long polynomials is slow)
@@ -187,7 +179,7 @@ def integrals_derivative_spec(spec, chart):
             entries.append(sp.horner(d, wrt=v) if d.has(v) else d)
         else:
             entries.append(sp.diff(e, v))
-    variable = "theta" if chart.name == "paper" else "sigma"
+    variable = chart.series.variable
     doc = (f"d/d{variable} of {spec.name} (same input): the derivative of every entry of the "
            f"integrals array. Value kernel: {spec.doc}")
     return KernelSpec(spec.name + "_derivative", doc, [arg],
@@ -195,26 +187,23 @@ def integrals_derivative_spec(spec, chart):
                       spec.equations + ", differentiated", ["derivatives", "integrals"])
 
 
-def series_derivative_levels(chart_name):
+def series_derivative_levels(chart):
     """[(switch, order, polynomials)]: d Qv / d v as series truncated per range of theta (the
     value kernels' switches), each order computed on the derivative polynomials themselves
     (derive/series.py), so that each reaches the last bit on its range."""
-    v = S.theta if chart_name == "paper" else S.sigma
-    switches = integrals.SERIES_LEVELS if chart_name == "paper" else charts.SERIES_LEVELS
-    to_variable = (lambda t: t) if chart_name == "paper" else (lambda t: t ** 2)
+    v = chart.series.variable
     polys = [sp.Poly(e, v).diff(v).as_expr() if e.has(v) else sp.S.Zero
-             for e in _series_polynomials(chart_name)]
-    return [(switch, order, [series_levels.truncate(e, v, order) for e in polys])
-            for switch, order in series_levels.levels(polys, v, switches, to_variable)]
+             for e in charts.integrals_series(chart.name)]
+    return [(switch, order, [truncate(e, v, order) for e in polys])
+            for switch, order in charts.series_levels_of(polys, chart.series)]
 
 
 def level_derivative_specs(value_specs, chart):
     """d Qv / d v kernels by range, beside the value kernels of the same ranges."""
-    prefix = CHART_PREFIXES[chart.name]
-    variable = "theta" if chart.name == "paper" else "sigma"
+    variable = chart.series.variable
     out = []
-    for k, (switch, order, polys) in enumerate(series_derivative_levels(chart.name)):
-        spec = {s.name: s for s in value_specs}[f"{prefix}segment_integrals_series_{k}"]
+    for k, (switch, order, polys) in enumerate(series_derivative_levels(chart)):
+        spec = {s.name: s for s in value_specs}[f"{chart.prefix}segment_integrals_series_{k}"]
         (arg,), (values,) = spec.inputs, spec.outputs
         (v,) = arg.entries
         entries = [sp.horner(e, wrt=v) if e.has(v) else e for e in polys]
@@ -234,8 +223,8 @@ def derivative_specs(value_specs):
     """The derivative kernels of both charts, from the value kernels' specs."""
     by_name = {s.name: s for s in value_specs}
     out = []
-    for chart_name, prefix in CHART_PREFIXES.items():
-        chart = charts.CHARTS[chart_name]
+    for chart in charts.CHARTS.values():
+        prefix = chart.prefix
         for kind in ("series", "closed"):
             out.append(integrals_derivative_spec(
                 by_name[f"{prefix}segment_integrals_{kind}"], chart))
@@ -251,8 +240,3 @@ def derivative_specs(value_specs):
     for name, wrt in PAYLOAD_DIFFERENTIATE.items():
         out.append(derivative_spec(by_name[name], None, wrt))
     return out
-
-
-def with_derivatives(value_specs):
-    """value_specs followed by their derivative kernels (specs.all_specs)."""
-    return list(value_specs) + derivative_specs(value_specs)

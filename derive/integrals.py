@@ -12,18 +12,19 @@ Two bases are kept:
   of size r = L/theta cancels when the segment is nearly straight. The kernels use this one.
 
 Every entry has removable singularities at theta = 0 (divisions by theta^k whose numerators
-cancel). The kernels evaluate the closed form for theta >= SERIES_SWITCH and the Taylor
-series (exact rational coefficients, up to theta^SERIES_ORDER) below it.
+cancel). The kernels evaluate the closed form above a switch and the Taylor series (exact
+rational coefficients) below it; the switch and the order are the paper chart's series
+settings (``charts.CHARTS["paper"].series``).
+
+This is the paper chart's separated form written out literally, as the Appendix prints it:
+:mod:`.charts` hands it to the kernels through the paper chart's :class:`~.charts.LiteralForm`,
+and :mod:`.appendix` compares it with the printed paper entry by entry.
 """
 from functools import lru_cache
 
 import sympy as sp
 
 from .symbols import theta, x
-
-SERIES_SWITCH = 1.0   # theta below which the Taylor series is used
-SERIES_ORDER = 30     # highest power of theta kept in the series
-SERIES_LEVELS = (0.25, 0.5, 1.0)   # shorter series kernels for theta below these (series.py)
 
 s_x, c_x = sp.sin(theta * x), sp.cos(theta * x)
 
@@ -44,7 +45,7 @@ def f_a(form="regularized"):
 _E = sp.Symbol("E_")   # stands for exp(i theta x) while integrating
 
 
-def _integrate(expr):
+def integrate(expr):
     """int_0^1 expr dx in closed form, for expr a polynomial in x, s_x and c_x.
 
     Deterministic by construction (SymPy's general ``integrate`` is not, run to run): write
@@ -94,18 +95,18 @@ def _entries(form, columns):
 @lru_cache(maxsize=None)
 def q_v(form="regularized"):
     """Q_v(theta), closed form, 5x9."""
-    return sp.Matrix([[_integrate(e) for e in row] for row in _entries(form, f_a(form))])
+    return sp.Matrix([[integrate(e) for e in row] for row in _entries(form, f_a(form))])
 
 
 @lru_cache(maxsize=None)
-def q_v_series(form="regularized", order=SERIES_ORDER):
-    """Q_v(theta) as a Taylor polynomial, 5x9 (exact near theta = 0)."""
+def q_v_series(form, order):
+    """Q_v(theta) as a Taylor polynomial up to theta^order, 5x9 (exact near theta = 0)."""
     return sp.Matrix([[_taylor(e, order) for e in row] for row in _entries(form, f_a(form))])
 
 
 def g_vector(form="regularized"):
     """G(theta) = int f_v dx (Eq. 29); it is the first column of Q_v since f_a[0] = 1."""
-    return sp.Matrix([_integrate(e) for e in f_v(form)])
+    return sp.Matrix([integrate(e) for e in f_v(form)])
 
 
 # f_v is a sub-vector of f_a: f_v = f_a[VV_COLUMNS], so Q_vv = Q_v[:, VV_COLUMNS]
@@ -116,7 +117,7 @@ VV_COLUMNS = (0, 1, 3, 5, 7)
 def q_vv(form="regularized"):
     """Q_vv(theta) = int f_v f_v^T dx, closed form, 5x5 (symmetric)."""
     fv = f_v(form)
-    return sp.Matrix([[_integrate(fv[i] * fv[j]) for j in range(5)] for i in range(5)])
+    return sp.Matrix([[integrate(fv[i] * fv[j]) for j in range(5)] for i in range(5)])
 
 
 def q_v_symbols(name="Q"):

@@ -8,7 +8,7 @@ paper's Eqs. 10, 15 and 16 are *checked* against the result, not transcribed.
 """
 import sympy as sp
 
-from .symbols import TIME_RATES, accel, ddtheta, dphi, dtheta, omega, phi, q, qd, r, theta, x
+from .symbols import TIME_RATES, accel, ddtheta, dphi, dtheta, omega, phi, q, r, theta, x
 
 # unit vectors of the base frame and the bending plane (MODEL.md)
 z_axis = sp.Matrix([0, 0, 1])                              # z_i: backbone tangent at the base
@@ -128,15 +128,3 @@ def relative_angular_velocity():
     """
     return dtheta * bend_axis + dphi * (versine(theta) * z_axis - sp.sin(theta) * bend_direction)
 
-
-def tip_jacobian():
-    """6x3 Jacobian of the tip frame motion [d(p_{i+1} - p_i); omega_{i+1} - omega_i] w.r.t. qd_i."""
-    return sp.Matrix.vstack(tip_offset().jacobian(q), relative_angular_velocity().jacobian(qd))
-
-
-def tip_motion():
-    """(omega, alpha, a) of the tip frame i+1 in base-frame-i components, by differentiation."""
-    w_tip = omega + relative_angular_velocity()
-    alpha_tip = vector_rate(w_tip)
-    acc_tip = accel + vector_rate(vector_rate(tip_offset()))
-    return w_tip, alpha_tip, acc_tip

@@ -1,7 +1,7 @@
 """One printer subclass per target. Every printing tweak lives here.
 
 Symbols are mapped to array slots (``q[0]`` in C, ``q[..., 0]`` in NumPy) inside the printer,
-from the :class:`~.specs.KernelSpec` inputs; nothing is string-replaced afterwards.
+from the :class:`~.spec_types.KernelSpec` inputs; nothing is string-replaced afterwards.
 """
 import sympy as sp
 from sympy.printing.c import C99CodePrinter

@@ -24,7 +24,7 @@ import random
 
 import sympy as sp
 
-from . import integrals, kinematics, loads
+from . import bodies, charts, integrals, kinematics, loads, rotation
 from .symbols import accel, alpha, ddphi, ddr, ddtheta, dphi, dr, dtheta, m, omega, phi, q, qd, r
 from .symbols import theta
 
@@ -143,8 +143,7 @@ def run_all(verbose=True):
             check_bending_lagrange_pointwise(),
         "tip payload: wrench = J^T m a_p = K_p [a; alpha] at rest": _payload_check(),
     }
-    from .rotation import run_checks   # rotating slices (thin disks, lifts A5)
-    results.update(run_checks())
+    results.update(rotation.run_checks())   # rotating slices (thin disks, lifts A5)
     if verbose:
         for name, residual in results.items():
             print(f"{'ok ' if not residual else 'FAIL'}  {name}")
@@ -155,8 +154,7 @@ def run_all(verbose=True):
 
 def _bending_closed(expr):
     """Substitute the closed forms of the basis functions (functions of theta, x)."""
-    from .charts import entire_closed_forms
-    return expr.subs(entire_closed_forms())
+    return expr.subs(charts.entire_closed_forms())
 
 
 def _paper_to_bending_subs():
@@ -174,7 +172,6 @@ def _in_paper_coordinates(expr):
 def check_bending_positions():
     """The bending chart's slice position, tip offset and tip rotation are the paper chart's
     (MODEL.md), once u = u(q) and the basis functions' closed forms are substituted."""
-    from . import charts
     paper, bending = charts.CHARTS["paper"], charts.CHARTS["bending"]
     res = list(_in_paper_coordinates(bending.slice_offset) - paper.slice_offset)
     res += list(_in_paper_coordinates(bending.tip_offset) - paper.tip_offset)
@@ -184,8 +181,7 @@ def check_bending_positions():
 
 def check_bending_series():
     """The Taylor series of the basis functions are those of their closed forms (to sigma^4)."""
-    from . import charts
-    from .symbols import sigma, x
+    from .symbols import sigma
     closed = charts.entire_closed_forms()
     res = []
     for family in charts.ENTIRE_FAMILIES:
@@ -198,7 +194,6 @@ def check_bending_series():
 
 def check_bending_rotation_rate():
     """dR/dt R^T is antisymmetric with the closed-form S_k, C_k, so its vee is omega_rel."""
-    from . import charts
     chart = charts.CHARTS["bending"]
     R = chart.tip_rotation
     W = R.applyfunc(lambda e: charts.rate(chart, e)) * R.T
@@ -210,7 +205,6 @@ def check_bending_lagrange_pointwise():
     """Bending chart, fixed base: the separated virtual-work integrand sum_kl f_v,k f_a,l
     J_k^T h_l equals the Lagrange integrand d/dt d(1/2|v|^2)/dud - d(1/2|v|^2)/du at every
     x, as an identity in the basis functions (chain rule through sigma)."""
-    from . import charts
     chart, sep = charts.CHARTS["bending"], charts.separation("bending")
     separated = sp.zeros(3, 1)
     for k, fv in enumerate(sep.f_v):
@@ -225,13 +219,11 @@ def check_bending_lagrange_pointwise():
 
 
 def _payload_check():
-    from .bodies import check_payload_virtual_work
-    return check_payload_virtual_work()
+    return bodies.check_payload_virtual_work()
 
 
 def check_paper_loads_are_gradients():
     """Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (MODEL.md) that the kernels use."""
-    from . import charts
     ext, bnd, dmp, _ = charts.elastic_loads(charts.CHARTS["paper"])
     return [e for e in sp.expand(sp.Matrix.vstack(ext - loads.extension_load(),
                                                    bnd - loads.bending_load(),
@@ -242,7 +234,6 @@ def check_bending_covariance(samples=2, digits=30, seed=3):
     """H_u = J^T H_q J and tau_u = J^T tau_q (one segment, fixed base, consistent mass), with
     J = dq/du, qd = J ud, qdd = J udd + Jdot ud, at random generic states; max residual,
     relative. Both sides from the closed-form integrals of their own chart (Q_v, 30 digits)."""
-    from . import charts
     from .symbols import L, dL, ddL, dtx, dty, ddtx, ddty, tx, ty
     bending = charts.CHARTS["bending"]
     Qq = integrals.q_v("regularized")

@@ -64,13 +64,10 @@ def slice_rotation(chart_name):
 
 
 def _jacobian(chart_name, vec):
-    chart = charts.CHARTS[chart_name]
-    return vec.jacobian(chart.q) if chart_name == "paper" else charts.jacobian(chart, vec)
+    return charts.jacobian(charts.CHARTS[chart_name], vec)
 
 
 def _vector_rate(chart_name, vec):
-    if chart_name == "paper":
-        return kinematics.vector_rate(vec)
     return charts.vector_rate(charts.CHARTS[chart_name], vec)
 
 
@@ -165,8 +162,7 @@ def slice_angular_velocity(chart_name):
     """w(x) = omega_i + vee(dRot/dt Rot^T), base-frame components (by differentiation)."""
     chart = charts.CHARTS[chart_name]
     Rot = slice_rotation(chart_name)
-    rate = kinematics.rate if chart_name == "paper" else (lambda e: charts.rate(chart, e))
-    W = Rot.applyfunc(rate) * Rot.T
+    W = Rot.applyfunc(lambda e: charts.rate(chart, e)) * Rot.T
     return S.omega + sp.Matrix([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]]) / 2
 
 

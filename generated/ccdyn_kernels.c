@@ -1382,7 +1382,7 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
  * V_ext, V_bnd and of the dissipation D of each damping model.
- * (Eqs. 24, 28, 30 (MODEL.md damping models))
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: theta (bending angle, rad)
  *   q[1]: r (curvature radius, m)
@@ -1481,7 +1481,7 @@ void ccdyn_segment_actuation(const double *q, const double *p, double *jacobian)
 /*
  * Potential energy of one segment: gravity relative to the base point (-g . int (p(x) -
  * p_i) dm), extension and bending.
- * (MODEL.md energies)
+ * (docs/model.md, Energies)
  * inputs:
  *   q[0]: theta (bending angle, rad)
  *   q[1]: r (curvature radius, m)
@@ -3101,7 +3101,7 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
  * V_ext, V_bnd and of the dissipation D of each damping model.
- * (Eqs. 24, 28, 30 (MODEL.md damping models))
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
  *   q[1]: ty = theta sin(phi) (rad)
@@ -3208,7 +3208,7 @@ void ccdyn_bending_segment_actuation(const double *q, const double *p, double *j
 /*
  * Potential energy of one segment: gravity relative to the base point (-g . int (p(x) -
  * p_i) dm), extension and bending.
- * (MODEL.md energies)
+ * (docs/model.md, Energies)
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
  *   q[1]: ty = theta sin(phi) (rad)
@@ -3285,7 +3285,7 @@ void ccdyn_bending_segment_potential(const double *q, const double *Qv, const do
 /*
  * Inertia(+gravity) wrench of a point payload rigidly at offset o in the tip frame:
  * force and moment about the tip point (tip frame).
- * (payload (issue: loads and bodies))
+ * (payload at the tip (docs/model.md, Loads))
  * inputs:
  *   tip[0]: tip frame angular velocity x
  *   tip[1]: tip frame angular velocity y
@@ -3954,47 +3954,47 @@ void ccdyn_segment_disk_mass(const double *q, const double *Qv, const double *m,
  *   base[6]: base-point linear acceleration x (gravity enters as -g)
  *   base[7]: base-point linear acceleration y (gravity enters as -g)
  *   base[8]: base-point linear acceleration z (gravity enters as -g)
- *   Qv[0]: integrals array of bending_segment_integrals_*[0]
- *   Qv[1]: integrals array of bending_segment_integrals_*[1]
- *   Qv[2]: integrals array of bending_segment_integrals_*[2]
- *   Qv[3]: integrals array of bending_segment_integrals_*[3]
- *   Qv[4]: integrals array of bending_segment_integrals_*[4]
- *   Qv[5]: integrals array of bending_segment_integrals_*[5]
- *   Qv[6]: integrals array of bending_segment_integrals_*[6]
- *   Qv[7]: integrals array of bending_segment_integrals_*[7]
- *   Qv[8]: integrals array of bending_segment_integrals_*[8]
- *   Qv[9]: integrals array of bending_segment_integrals_*[9]
- *   Qv[10]: integrals array of bending_segment_integrals_*[10]
- *   Qv[11]: integrals array of bending_segment_integrals_*[11]
- *   Qv[12]: integrals array of bending_segment_integrals_*[12]
- *   Qv[13]: integrals array of bending_segment_integrals_*[13]
- *   Qv[14]: integrals array of bending_segment_integrals_*[14]
- *   Qv[15]: integrals array of bending_segment_integrals_*[15]
- *   Qv[16]: integrals array of bending_segment_integrals_*[16]
- *   Qv[17]: integrals array of bending_segment_integrals_*[17]
- *   Qv[18]: integrals array of bending_segment_integrals_*[18]
- *   Qv[19]: integrals array of bending_segment_integrals_*[19]
- *   Qv[20]: integrals array of bending_segment_integrals_*[20]
- *   Qv[21]: integrals array of bending_segment_integrals_*[21]
- *   Qv[22]: integrals array of bending_segment_integrals_*[22]
- *   Qv[23]: integrals array of bending_segment_integrals_*[23]
- *   Qv[24]: integrals array of bending_segment_integrals_*[24]
- *   Qv[25]: integrals array of bending_segment_integrals_*[25]
- *   Qv[26]: integrals array of bending_segment_integrals_*[26]
- *   Qv[27]: integrals array of bending_segment_integrals_*[27]
- *   Qv[28]: integrals array of bending_segment_integrals_*[28]
- *   Qv[29]: integrals array of bending_segment_integrals_*[29]
- *   Qv[30]: integrals array of bending_segment_integrals_*[30]
- *   Qv[31]: integrals array of bending_segment_integrals_*[31]
- *   Qv[32]: integrals array of bending_segment_integrals_*[32]
- *   Qv[33]: integrals array of bending_segment_integrals_*[33]
- *   Qv[34]: integrals array of bending_segment_integrals_*[34]
- *   Qv[35]: integrals array of bending_segment_integrals_*[35]
- *   Qv[36]: integrals array of bending_segment_integrals_*[36]
- *   Qv[37]: integrals array of bending_segment_integrals_*[37]
- *   Qv[38]: integrals array of bending_segment_integrals_*[38]
- *   Qv[39]: integrals array of bending_segment_integrals_*[39]
- *   Qv[40]: integrals array of bending_segment_integrals_*[40]
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
  *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
  *   p[0]: radius
  *   p[1]: rest_length
@@ -4159,47 +4159,47 @@ void ccdyn_bending_segment_disk_inertia(const double *q, const double *qd, const
  *   q[0]: tx = theta cos(phi) (rad)
  *   q[1]: ty = theta sin(phi) (rad)
  *   q[2]: L = theta r (arc length, m)
- *   Qv[0]: integrals array of bending_segment_integrals_*[0]
- *   Qv[1]: integrals array of bending_segment_integrals_*[1]
- *   Qv[2]: integrals array of bending_segment_integrals_*[2]
- *   Qv[3]: integrals array of bending_segment_integrals_*[3]
- *   Qv[4]: integrals array of bending_segment_integrals_*[4]
- *   Qv[5]: integrals array of bending_segment_integrals_*[5]
- *   Qv[6]: integrals array of bending_segment_integrals_*[6]
- *   Qv[7]: integrals array of bending_segment_integrals_*[7]
- *   Qv[8]: integrals array of bending_segment_integrals_*[8]
- *   Qv[9]: integrals array of bending_segment_integrals_*[9]
- *   Qv[10]: integrals array of bending_segment_integrals_*[10]
- *   Qv[11]: integrals array of bending_segment_integrals_*[11]
- *   Qv[12]: integrals array of bending_segment_integrals_*[12]
- *   Qv[13]: integrals array of bending_segment_integrals_*[13]
- *   Qv[14]: integrals array of bending_segment_integrals_*[14]
- *   Qv[15]: integrals array of bending_segment_integrals_*[15]
- *   Qv[16]: integrals array of bending_segment_integrals_*[16]
- *   Qv[17]: integrals array of bending_segment_integrals_*[17]
- *   Qv[18]: integrals array of bending_segment_integrals_*[18]
- *   Qv[19]: integrals array of bending_segment_integrals_*[19]
- *   Qv[20]: integrals array of bending_segment_integrals_*[20]
- *   Qv[21]: integrals array of bending_segment_integrals_*[21]
- *   Qv[22]: integrals array of bending_segment_integrals_*[22]
- *   Qv[23]: integrals array of bending_segment_integrals_*[23]
- *   Qv[24]: integrals array of bending_segment_integrals_*[24]
- *   Qv[25]: integrals array of bending_segment_integrals_*[25]
- *   Qv[26]: integrals array of bending_segment_integrals_*[26]
- *   Qv[27]: integrals array of bending_segment_integrals_*[27]
- *   Qv[28]: integrals array of bending_segment_integrals_*[28]
- *   Qv[29]: integrals array of bending_segment_integrals_*[29]
- *   Qv[30]: integrals array of bending_segment_integrals_*[30]
- *   Qv[31]: integrals array of bending_segment_integrals_*[31]
- *   Qv[32]: integrals array of bending_segment_integrals_*[32]
- *   Qv[33]: integrals array of bending_segment_integrals_*[33]
- *   Qv[34]: integrals array of bending_segment_integrals_*[34]
- *   Qv[35]: integrals array of bending_segment_integrals_*[35]
- *   Qv[36]: integrals array of bending_segment_integrals_*[36]
- *   Qv[37]: integrals array of bending_segment_integrals_*[37]
- *   Qv[38]: integrals array of bending_segment_integrals_*[38]
- *   Qv[39]: integrals array of bending_segment_integrals_*[39]
- *   Qv[40]: integrals array of bending_segment_integrals_*[40]
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
  *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
  *   p[0]: radius
  *   p[1]: rest_length
@@ -8356,7 +8356,7 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  * d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment
  * (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping
  * model.
- * (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated)
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: theta (bending angle, rad)
  *   q[1]: r (curvature radius, m)
@@ -12485,7 +12485,7 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  * n_in + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of
  * one segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of
  * each damping model.
- * (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated)
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
  *   q[1]: ty = theta sin(phi) (rad)
@@ -14319,7 +14319,7 @@ void ccdyn_bending_segment_forward_derivatives(const double *q, const double *qd
  * Derivatives of payload_inertia by tip, with the values. d<out>_d<in>[a * n_in + b] = d
  * out[a] / d in[b]. Value kernel: Inertia(+gravity) wrench of a point payload rigidly at
  * offset o in the tip frame: force and moment about the tip point (tip frame).
- * (payload (issue: loads and bodies), differentiated)
+ * (payload at the tip (docs/model.md, Loads), differentiated)
  * inputs:
  *   tip[0]: tip frame angular velocity x
  *   tip[1]: tip frame angular velocity y

@@ -1449,7 +1449,7 @@ def segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
     V_ext, V_bnd and of the dissipation D of each damping model.
 
-    (Eqs. 24, 28, 30 (MODEL.md damping models)). Every argument has shape (..., size); leading batch axes
+    (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
 
     Inputs:
@@ -1541,7 +1541,7 @@ def segment_potential(q, Qv, m, g, p):
     """Potential energy of one segment: gravity relative to the base point (-g . int (p(x) -
     p_i) dm), extension and bending.
 
-    (MODEL.md energies). Every argument has shape (..., size); leading batch axes
+    (docs/model.md, Energies). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``energy`` (..., 3),).
 
     Inputs:
@@ -3754,7 +3754,7 @@ def bending_segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
     V_ext, V_bnd and of the dissipation D of each damping model.
 
-    (Eqs. 24, 28, 30 (MODEL.md damping models)). Every argument has shape (..., size); leading batch axes
+    (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
 
     Inputs:
@@ -3861,7 +3861,7 @@ def bending_segment_potential(q, Qv, m, g, p):
     """Potential energy of one segment: gravity relative to the base point (-g . int (p(x) -
     p_i) dm), extension and bending.
 
-    (MODEL.md energies). Every argument has shape (..., size); leading batch axes
+    (docs/model.md, Energies). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``energy`` (..., 3),).
 
     Inputs:
@@ -3937,7 +3937,7 @@ def bending_segment_slice(q, x):
     """Slice position p_i(x) - p_i in the base frame (bending chart, entire functions written
     with sinc).
 
-    (MODEL.md bending chart). Every argument has shape (..., size); leading batch axes
+    (docs/model.md, Generalized coordinates and charts). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``offset`` (..., 3),).
 
     Inputs:
@@ -3964,7 +3964,7 @@ def payload_inertia(tip, payload):
     """Inertia(+gravity) wrench of a point payload rigidly at offset o in the tip frame: force
     and moment about the tip point (tip frame).
 
-    (payload (issue: loads and bodies)). Every argument has shape (..., size); leading batch axes
+    (payload at the tip (docs/model.md, Loads)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``wrench`` (..., 6),).
 
     Inputs:
@@ -4565,47 +4565,47 @@ def bending_segment_disk_inertia(q, qd, qdd, base, Qv, m, p):
       base[6]: base-point linear acceleration x (gravity enters as -g)
       base[7]: base-point linear acceleration y (gravity enters as -g)
       base[8]: base-point linear acceleration z (gravity enters as -g)
-      Qv[0]: integrals array of bending_segment_integrals_*[0]
-      Qv[1]: integrals array of bending_segment_integrals_*[1]
-      Qv[2]: integrals array of bending_segment_integrals_*[2]
-      Qv[3]: integrals array of bending_segment_integrals_*[3]
-      Qv[4]: integrals array of bending_segment_integrals_*[4]
-      Qv[5]: integrals array of bending_segment_integrals_*[5]
-      Qv[6]: integrals array of bending_segment_integrals_*[6]
-      Qv[7]: integrals array of bending_segment_integrals_*[7]
-      Qv[8]: integrals array of bending_segment_integrals_*[8]
-      Qv[9]: integrals array of bending_segment_integrals_*[9]
-      Qv[10]: integrals array of bending_segment_integrals_*[10]
-      Qv[11]: integrals array of bending_segment_integrals_*[11]
-      Qv[12]: integrals array of bending_segment_integrals_*[12]
-      Qv[13]: integrals array of bending_segment_integrals_*[13]
-      Qv[14]: integrals array of bending_segment_integrals_*[14]
-      Qv[15]: integrals array of bending_segment_integrals_*[15]
-      Qv[16]: integrals array of bending_segment_integrals_*[16]
-      Qv[17]: integrals array of bending_segment_integrals_*[17]
-      Qv[18]: integrals array of bending_segment_integrals_*[18]
-      Qv[19]: integrals array of bending_segment_integrals_*[19]
-      Qv[20]: integrals array of bending_segment_integrals_*[20]
-      Qv[21]: integrals array of bending_segment_integrals_*[21]
-      Qv[22]: integrals array of bending_segment_integrals_*[22]
-      Qv[23]: integrals array of bending_segment_integrals_*[23]
-      Qv[24]: integrals array of bending_segment_integrals_*[24]
-      Qv[25]: integrals array of bending_segment_integrals_*[25]
-      Qv[26]: integrals array of bending_segment_integrals_*[26]
-      Qv[27]: integrals array of bending_segment_integrals_*[27]
-      Qv[28]: integrals array of bending_segment_integrals_*[28]
-      Qv[29]: integrals array of bending_segment_integrals_*[29]
-      Qv[30]: integrals array of bending_segment_integrals_*[30]
-      Qv[31]: integrals array of bending_segment_integrals_*[31]
-      Qv[32]: integrals array of bending_segment_integrals_*[32]
-      Qv[33]: integrals array of bending_segment_integrals_*[33]
-      Qv[34]: integrals array of bending_segment_integrals_*[34]
-      Qv[35]: integrals array of bending_segment_integrals_*[35]
-      Qv[36]: integrals array of bending_segment_integrals_*[36]
-      Qv[37]: integrals array of bending_segment_integrals_*[37]
-      Qv[38]: integrals array of bending_segment_integrals_*[38]
-      Qv[39]: integrals array of bending_segment_integrals_*[39]
-      Qv[40]: integrals array of bending_segment_integrals_*[40]
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
       m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
       p[0]: radius
       p[1]: rest_length
@@ -4763,47 +4763,47 @@ def bending_segment_disk_mass(q, Qv, m, p):
       q[0]: tx = theta cos(phi) (rad)
       q[1]: ty = theta sin(phi) (rad)
       q[2]: L = theta r (arc length, m)
-      Qv[0]: integrals array of bending_segment_integrals_*[0]
-      Qv[1]: integrals array of bending_segment_integrals_*[1]
-      Qv[2]: integrals array of bending_segment_integrals_*[2]
-      Qv[3]: integrals array of bending_segment_integrals_*[3]
-      Qv[4]: integrals array of bending_segment_integrals_*[4]
-      Qv[5]: integrals array of bending_segment_integrals_*[5]
-      Qv[6]: integrals array of bending_segment_integrals_*[6]
-      Qv[7]: integrals array of bending_segment_integrals_*[7]
-      Qv[8]: integrals array of bending_segment_integrals_*[8]
-      Qv[9]: integrals array of bending_segment_integrals_*[9]
-      Qv[10]: integrals array of bending_segment_integrals_*[10]
-      Qv[11]: integrals array of bending_segment_integrals_*[11]
-      Qv[12]: integrals array of bending_segment_integrals_*[12]
-      Qv[13]: integrals array of bending_segment_integrals_*[13]
-      Qv[14]: integrals array of bending_segment_integrals_*[14]
-      Qv[15]: integrals array of bending_segment_integrals_*[15]
-      Qv[16]: integrals array of bending_segment_integrals_*[16]
-      Qv[17]: integrals array of bending_segment_integrals_*[17]
-      Qv[18]: integrals array of bending_segment_integrals_*[18]
-      Qv[19]: integrals array of bending_segment_integrals_*[19]
-      Qv[20]: integrals array of bending_segment_integrals_*[20]
-      Qv[21]: integrals array of bending_segment_integrals_*[21]
-      Qv[22]: integrals array of bending_segment_integrals_*[22]
-      Qv[23]: integrals array of bending_segment_integrals_*[23]
-      Qv[24]: integrals array of bending_segment_integrals_*[24]
-      Qv[25]: integrals array of bending_segment_integrals_*[25]
-      Qv[26]: integrals array of bending_segment_integrals_*[26]
-      Qv[27]: integrals array of bending_segment_integrals_*[27]
-      Qv[28]: integrals array of bending_segment_integrals_*[28]
-      Qv[29]: integrals array of bending_segment_integrals_*[29]
-      Qv[30]: integrals array of bending_segment_integrals_*[30]
-      Qv[31]: integrals array of bending_segment_integrals_*[31]
-      Qv[32]: integrals array of bending_segment_integrals_*[32]
-      Qv[33]: integrals array of bending_segment_integrals_*[33]
-      Qv[34]: integrals array of bending_segment_integrals_*[34]
-      Qv[35]: integrals array of bending_segment_integrals_*[35]
-      Qv[36]: integrals array of bending_segment_integrals_*[36]
-      Qv[37]: integrals array of bending_segment_integrals_*[37]
-      Qv[38]: integrals array of bending_segment_integrals_*[38]
-      Qv[39]: integrals array of bending_segment_integrals_*[39]
-      Qv[40]: integrals array of bending_segment_integrals_*[40]
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
       m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
       p[0]: radius
       p[1]: rest_length
@@ -8823,7 +8823,7 @@ def segment_elastic_derivatives(q, qd, p):
     out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment (own
     coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model.
 
-    (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated). Every argument has shape (..., size); leading batch axes
+    (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
 
     Inputs:
@@ -12842,7 +12842,7 @@ def bending_segment_elastic_derivatives(q, qd, p):
     segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each
     damping model.
 
-    (Eqs. 24, 28, 30 (MODEL.md damping models), differentiated). Every argument has shape (..., size); leading batch axes
+    (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
 
     Inputs:
@@ -14612,7 +14612,7 @@ def payload_inertia_derivatives(tip, payload):
     out[a] / d in[b]. Value kernel: Inertia(+gravity) wrench of a point payload rigidly at
     offset o in the tip frame: force and moment about the tip point (tip frame).
 
-    (payload (issue: loads and bodies), differentiated). Every argument has shape (..., size); leading batch axes
+    (payload at the tip (docs/model.md, Loads), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``wrench`` (..., 6), ``dwrench_dtip`` (..., 54),).
 
     Inputs:

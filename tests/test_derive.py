@@ -72,7 +72,9 @@ def test_bending_series_matches_closed_form_in_float64():
 def test_series_matches_closed_form_and_high_precision(form):
     """Series below the switch and closed form above agree with 40-digit evaluation."""
     import mpmath
-    closed, series = integrals.q_v(form), integrals.q_v_series(form)
+    from ccdyn_derive import charts
+    closed = integrals.q_v(form)
+    series = integrals.q_v_series(form, charts.CHARTS["paper"].series.order)
     for value in (0.05, 0.5, 0.999):
         exact = closed.subs(theta, sp.Rational(value).limit_denominator(10**6)).evalf(40)
         approx = series.subs(theta, sp.Rational(value).limit_denominator(10**6)).evalf(40)

@@ -3,12 +3,13 @@ agrees with the full series to the last bits, entry by entry, and the C dispatch
 import numpy as np
 import pytest
 
-from ccdyn_derive import specs
+from ccdyn_derive import charts
 from ccdyn_kernels import kernels as nk
 from ccdyn_gen import Robot
 
-LEVELS = {"paper": (specs.paper_series_levels(), "segment_integrals_series", False),
-          "bending": (specs.bending_series_levels(), "bending_segment_integrals_series", True)}
+LEVELS = {name: (charts.series_levels(name), chart.prefix + "segment_integrals_series",
+                 chart.series.variable != chart.series.in_theta)
+          for name, chart in charts.CHARTS.items()}
 
 
 def _integrals(name, theta, squared):
@@ -30,14 +31,12 @@ def test_each_shorter_series_matches_the_full_series_on_its_range(chart):
 
 
 def test_orders_decrease_towards_straight_and_the_last_range_ends_at_the_switch():
-    from ccdyn_derive import charts, integrals
     for chart, (levels, _, _) in LEVELS.items():
         orders = [order for _, order in levels]
         assert orders == sorted(orders) and orders[0] < orders[-1]
-        switch = integrals.SERIES_SWITCH if chart == "paper" else charts.SERIES_SWITCH
-        assert levels[-1][0] == switch
-        full = integrals.SERIES_ORDER if chart == "paper" else charts.SERIES_ORDER
-        assert orders[-1] <= full
+        settings = charts.CHARTS[chart].series
+        assert levels[-1][0] == settings.switch
+        assert orders[-1] <= settings.order
 
 
 @pytest.mark.parametrize("coordinates", ["paper", "bending"])
