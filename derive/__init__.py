@@ -1,6 +1,6 @@
 """ccdyn_derive: the symbolic half of ccdyn (needs SymPy).
 
-The model of Liu & Ben-Tzvi, term by term, under the conventions of MODEL.md:
+The model of Liu & Ben-Tzvi, term by term, under the conventions of docs/model.md:
 
 * :mod:`.symbols`     -- every SymPy symbol, with its meaning and array slot
 * :mod:`.kinematics`  -- slice position (Eqs. 6-9), the time-derivative operator, h_v (Eq. 16),
@@ -11,7 +11,11 @@ The model of Liu & Ben-Tzvi, term by term, under the conventions of MODEL.md:
                          actuation Jacobian (31-35), energies
 * :mod:`.proofs`      -- SymPy-level checks of the separation of variables and of Lagrange
 * :mod:`.appendix`    -- the paper's Appendix transcribed as printed, compared entry by entry
-* :mod:`.specs`       -- one :class:`~.specs.KernelSpec` per generated kernel
+* :mod:`.charts`      -- the coordinate charts (paper, bending vector): what each chart says,
+                         the same derivation for every chart, each chart's series settings
+* :mod:`.spec_types`  -- :class:`~.spec_types.KernelSpec` and :class:`~.spec_types.ArrayArg`
+* :mod:`.specs`       -- one KernelSpec per generated value kernel, for every chart
+* :mod:`.derivatives` -- the derivative kernels of the value kernels
 * :mod:`.printing`    -- one printer subclass per target (C99, NumPy)
 * :mod:`.codegen`     -- renders the templates into ``generated/``
 """

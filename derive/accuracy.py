@@ -18,9 +18,9 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from . import integrals, loads
+from . import charts, integrals, loads
 from .specs import ARG_BASE
-from .symbols import m, q, qd, qdd
+from .symbols import m, q, qd, qdd, theta, x
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -65,8 +65,6 @@ def bending_errors(thetas, rest_length=0.24, seed=0):
     """Rows (theta, force error, mass error) of the bending chart's float64 kernels."""
     from ccdyn_gen import recursion
     from ccdyn_kernels import kernels as k
-    from . import charts
-    from .symbols import theta, x
     rng = np.random.default_rng(seed)
     sep = charts.separation("bending")
     chart = charts.CHARTS["bending"]

@@ -28,6 +28,7 @@ from functools import lru_cache
 
 import sympy as sp
 
+from . import integrals
 from .symbols import theta
 
 ROWS, COLS = 5, 9
@@ -256,8 +257,7 @@ def not_printed(statements=STATEMENTS):
 
 def derived_q_v():
     """Q_v derived with SymPy from f_v (Eq. 14) and f_a (Eq. 17), paper basis, 5x9 (0-based)."""
-    from .integrals import q_v
-    return q_v("paper")
+    return integrals.q_v("paper")
 
 
 # ---------------------------------------------------------------------------------------------

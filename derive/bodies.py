@@ -1,4 +1,4 @@
-"""Bodies and loads at the tip of the last segment (issue "Loads and bodies"): a point payload
+"""Bodies and loads at the tip of the last segment (docs/model.md, Loads): a point payload
 rigidly attached to the tip frame at an offset, in any chart (it only sees the tip frame).
 
 The payload of mass m_p sits at o (tip-frame components) from the tip point. With the tip

@@ -1,6 +1,6 @@
 """Coordinate charts: the per-segment coordinates are a parameter of one pipeline.
 
-Two charts (MODEL.md):
+Two charts (docs/model.md, Generalized coordinates and charts):
 
 * ``paper``:   q_i = (theta_i, r_i, phi_i), the paper's coordinates (singular at straight);
 * ``bending``: u_i = (tx_i, ty_i, L_i) = (theta cos phi, theta sin phi, theta r), the

@@ -1,16 +1,23 @@
-"""Kinematics of one segment in its base frame (paper Sec. 3.1 and 4.1, MODEL.md "Frames").
+"""Kinematics of one segment in its base frame (paper Sec. 3.1 and 4.1; docs/model.md, Frames and
+positions).
 
 Vectors are the base-frame components of world vectors. The base frame rotates with angular
 velocity ``omega`` (components in the base frame), so the world-frame time derivative of a
 vector with components ``u`` has components ``omega x u + du/dt`` (:func:`vector_rate`).
 Velocities and accelerations are obtained this way, by differentiating positions; the
 paper's Eqs. 10, 15 and 16 are *checked* against the result, not transcribed.
+
+These are the paper chart's own forms, in both bases (``"paper"`` and ``"regularized"``): the
+blocks J_k and h_v that :mod:`.loads` pairs with the Appendix's integrals, and the paper
+chart's slice position, tip frame and relative angular velocity that :mod:`.charts` puts into
+its :class:`~.charts.Chart` (the tip frame's motion and Jacobian are then derived there, the
+same way for every chart).
 """
 import sympy as sp
 
 from .symbols import TIME_RATES, accel, ddtheta, dphi, dtheta, omega, phi, q, r, theta, x
 
-# unit vectors of the base frame and the bending plane (MODEL.md)
+# unit vectors of the base frame and the bending plane (docs/model.md, Frames and positions)
 z_axis = sp.Matrix([0, 0, 1])                              # z_i: backbone tangent at the base
 bend_direction = sp.Matrix([sp.cos(phi), sp.sin(phi), 0])  # bhat_i: base -> curvature centre
 bend_axis = sp.Matrix([-sp.sin(phi), sp.cos(phi), 0])      # s_i = z_i x bhat_i
@@ -104,7 +111,8 @@ def h_v(form="regularized"):
 
 
 def axis_angle_rotation(axis, angle):
-    """Rot(s, t) = I + sin t S + (1 - cos t) S^2 (MODEL.md), with 1 - cos t as a versine."""
+    """Rot(s, t) = I + sin t S + (1 - cos t) S^2 (docs/model.md, Frames and positions),
+    with 1 - cos t as a versine."""
     S = skew(axis)
     return sp.eye(3) + sp.sin(angle) * S + versine(angle) * S * S
 

@@ -6,7 +6,7 @@ the loads ``tau_inr``, ``tau_ext``, ``tau_bnd``, ``tau_dmp``, ``tau_gvt``, ``J_a
 """
 import sympy as sp
 
-from . import integrals, kinematics, loads
+from . import bodies, charts, integrals, kinematics, loads, rotation
 
 _SETTINGS = dict(mat_delim="(", mat_str="matrix")
 
@@ -79,9 +79,8 @@ def latex_terms():
                                 "omega_{i+1} - omega_i (base frame)")
     terms["p_slice"] = _entry(kinematics.slice_offset("paper"), "Eq. 6",
                               "p_i(x) - p_i (base frame)")
-    terms["V_elastic"] = _entry(loads.elastic_energy(), "MODEL.md", "V_ext + V_bnd")
+    terms["V_elastic"] = _entry(loads.elastic_energy(), "docs/model.md, Energies", "V_ext + V_bnd")
     terms.update(bending_latex_terms())
-    from . import bodies
     terms["payload:wrench"] = _entry(bodies.payload_wrench(), "tip payload",
                                      "[m_p a_p; o x m_p a_p], tip frame, a_p = a + alpha x o + "
                                      "omega x (omega x o)")
@@ -93,7 +92,6 @@ def latex_terms():
 
 def disk_latex_terms():
     """Rotating slices (thin disks, lifts A5; :mod:`.rotation`), named "disk:<name>"."""
-    from . import rotation
     return {
         "disk:I": _entry(sp.diag(*rotation.DISK_INERTIA), "rotating slices",
                          "thin disk's inertia per unit mass in the slice frame (diameters, "
@@ -119,8 +117,8 @@ def disk_latex_terms():
 
 
 def bending_latex_terms():
-    """The bending-vector chart's terms (MODEL.md), named "bending:<name>"."""
-    from . import charts
+    """The bending-vector chart's terms (docs/model.md, Generalized coordinates and charts),
+    named "bending:<name>"."""
     chart, sep = charts.CHARTS["bending"], charts.separation("bending")
     closed_forms = charts.entire_closed_forms()
     rows, cols = len(sep.f_v), len(sep.f_a)
@@ -129,13 +127,14 @@ def bending_latex_terms():
     Qs = sp.Matrix(rows, cols, series[:rows * cols])
     ext, bnd, dmp, dmp_iso = charts.elastic_loads(chart)
     terms = {
-        "bending:u": _entry(chart.q, "MODEL.md", "u_i = (tx, ty, L) = (theta cos phi, theta "
+        "bending:u": _entry(chart.q, "docs/model.md, Generalized coordinates and charts", "u_i = (tx, ty, L) = (theta cos phi, theta "
                             "sin phi, theta r)"),
-        "bending:to_paper": _entry(chart.to_paper, "MODEL.md", "(theta, r, phi) from u"),
-        "bending:p_slice": _entry(chart.slice_offset, "MODEL.md",
+        "bending:to_paper": _entry(chart.to_paper, "docs/model.md, Generalized coordinates and charts", "(theta, r, phi) from u"),
+        "bending:p_slice": _entry(chart.slice_offset, "docs/model.md, Frames and positions",
                                   "p_i(x) - p_i = L (A z + B (tx x + ty y)), base frame"),
         "bending:A_B": _entry(sp.Matrix([closed_forms[charts.A_FUNCTIONS[0]],
-                                         closed_forms[charts.B_FUNCTIONS[0]]]), "MODEL.md",
+                                         closed_forms[charts.B_FUNCTIONS[0]]]),
+                             "docs/model.md, Near-straight segments",
                               "A = sin(theta x)/theta = x S1(sigma x^2), B = (1 - cos theta x)"
                               "/theta^2 = x^2 C1(sigma x^2): entire in sigma = theta^2"),
         "bending:f_v": _entry(sp.Matrix(sep.f_v), "Eq. 14 (bending chart)",
@@ -154,11 +153,14 @@ def bending_latex_terms():
         "bending:tau_dmp": _entry(dmp, "Eq. 30 (bending chart)",
                                   "paper damping dD/du-dot; UnitDirection(t, sigma) = "
                                   "t/theta (0 at straight)"),
-        "bending:tau_dmp_iso": _entry(dmp_iso, "MODEL.md", "isotropic damping dD/du-dot"),
+        "bending:tau_dmp_iso": _entry(dmp_iso, "docs/model.md, Damping models",
+                                      "isotropic damping dD/du-dot"),
         "bending:D": _entry(sp.Matrix([chart.dissipation["paper"],
-                                       chart.dissipation["isotropic"]]), "MODEL.md",
+                                       chart.dissipation["isotropic"]]),
+                            "docs/model.md, Damping models",
                             "Rayleigh dissipation: paper model, isotropic model"),
-        "bending:V_elastic": _entry(chart.extension_energy + chart.bending_energy, "MODEL.md",
+        "bending:V_elastic": _entry(chart.extension_energy + chart.bending_energy,
+                                    "docs/model.md, Energies",
                                     "V_ext + V_bnd"),
         "bending:l_act": _entry(chart.actuator_lengths, "Eqs. 31-32 (bending chart)",
                                 "actuator lengths: linear in u"),
@@ -172,6 +174,7 @@ def bending_latex_terms():
                 f"entry ({i + 1},{j + 1}) of Q_v = int {sep.f_v[i]} {sep.f_a[j]} dx, closed "
                 "form in theta")
     paper = charts.CHARTS["paper"]
-    terms["tau_dmp_iso"] = _entry(charts.elastic_loads(paper)[3], "MODEL.md",
+    terms["tau_dmp_iso"] = _entry(charts.elastic_loads(paper)[3],
+                                  "docs/model.md, Damping models",
                                   "isotropic damping load (paper chart)")
     return terms

@@ -1,4 +1,4 @@
-"""Generalized loads of one segment (paper Sec. 3, MODEL.md "Loads").
+"""Generalized loads of one segment (paper Sec. 3, docs/model.md, Loads).
 
 All loads are on the load side of Eq. 3:  J_act^T tau_act = sum_i tau_load,i.
 
@@ -11,6 +11,12 @@ of the base frame, own coordinates), all in base-frame components:
 Its first three entries are the inertia force int a(x) dm, the next three its moment about p_i,
 the last three the segment's own tau_inr. The recursion (Algorithm 1) passes the first six to
 the segments before it. Gravity enters as a base acceleration of -g, exactly like Eq. 29.
+
+These are the paper chart's closed forms, written with the Appendix's basis (kept literal so
+that :mod:`.appendix` and the proofs compare them with the printed paper): the paper chart's
+separated form (:class:`~.charts.LiteralForm`) and its actuator lengths come from here, while
+its elastic and damping loads are derived as gradients in :mod:`.charts`; Eqs. 24, 28, 30
+below are the paper's printed loads, which :mod:`.proofs` checks against those gradients.
 """
 import sympy as sp
 
@@ -95,18 +101,18 @@ def actuator_jacobian():
 
 
 def elastic_energy():
-    """V_ext + V_bnd of one segment (MODEL.md): 1/2 E A (theta r - L0)^2 / L0 + 1/2 K / r^2."""
+    """V_ext + V_bnd of one segment (docs/model.md, Energies): 1/2 E A (theta r - L0)^2 / L0 + 1/2 K / r^2."""
     return (youngs_modulus * cross_section_area() * (theta * r - rest_length) ** 2
             / (2 * rest_length) + bending_stiffness / (2 * r ** 2))
 
 
 def bending_stiffness_energy():
-    """V_bnd = 1/2 K / r^2 (MODEL.md)."""
+    """V_bnd = 1/2 K / r^2 (docs/model.md, Energies)."""
     return bending_stiffness / (2 * r ** 2)
 
 
 def dissipation():
-    """Rayleigh dissipation D = 1/2 c (d kappa/dt)^2 (MODEL.md)."""
+    """Rayleigh dissipation D = 1/2 c (d kappa/dt)^2 (docs/model.md, Damping models)."""
     return damping * (dr / r ** 2) ** 2 / 2
 
 

@@ -5,11 +5,12 @@
 * the slice Jacobian equals J_v^T o f_v (Eqs. 11-14), in both bases;
 * G is the first column of Q_v and Q_vv = Q_v[:, (0, 1, 3, 5, 7)];
 * the relative angular velocity of the tip frame satisfies skew(w) = dR/dt R^T;
-* the bending chart (MODEL.md): its positions and tip frame equal the paper chart's, the
+* the bending chart (docs/model.md, Generalized coordinates and charts): its positions and tip frame equal the paper chart's, the
   series of its entire basis functions are their Taylor series, dR/dt R^T is antisymmetric,
   its separated integrand equals the Lagrange integrand, and (30 digits, random states) its
   H and inertia force are covariant with the paper chart's, H_u = J^T H_q J, tau_u = J^T tau_q;
-* the paper chart's Eqs. 24, 28, 30 are the gradients of MODEL.md's V_ext, V_bnd and D;
+* the paper chart's Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (docs/model.md,
+  Energies; Damping models);
 * separation of variables vs Lagrange: for one segment with a fixed base, the virtual-work
   integrand J(x)^T d2p/dt2 written as sum_kl f_v,k f_a,l J_k^T h_l equals the Lagrange
   integrand d/dt d(1/2|v(x)|^2)/dqd - d(1/2|v(x)|^2)/dq at every x, so after integrating,
@@ -171,7 +172,7 @@ def _in_paper_coordinates(expr):
 
 def check_bending_positions():
     """The bending chart's slice position, tip offset and tip rotation are the paper chart's
-    (MODEL.md), once u = u(q) and the basis functions' closed forms are substituted."""
+    (docs/model.md, Frames and positions), once u = u(q) and the basis functions' closed forms are substituted."""
     paper, bending = charts.CHARTS["paper"], charts.CHARTS["bending"]
     res = list(_in_paper_coordinates(bending.slice_offset) - paper.slice_offset)
     res += list(_in_paper_coordinates(bending.tip_offset) - paper.tip_offset)
@@ -223,7 +224,8 @@ def _payload_check():
 
 
 def check_paper_loads_are_gradients():
-    """Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (MODEL.md) that the kernels use."""
+    """Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (docs/model.md,
+    Energies; Damping models) that the kernels use."""
     ext, bnd, dmp, _ = charts.elastic_loads(charts.CHARTS["paper"])
     return [e for e in sp.expand(sp.Matrix.vstack(ext - loads.extension_load(),
                                                    bnd - loads.bending_load(),

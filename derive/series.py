@@ -4,7 +4,9 @@ The series kernels near straight carry every term that matters up to their switc
 the paper chart, sigma^15 in the bending chart), but closer to straight far fewer terms reach
 the last bit. Each range below the switch gets a kernel truncated to the lowest order whose
 dropped terms stay below a quarter of an ulp of every entry on the whole range; the order is
-computed here from the exact rational coefficients, not chosen by hand.
+computed here from the exact rational coefficients, not chosen by hand. The ranges and the full
+series' order are each chart's settings (:class:`~.charts.Series`); :func:`~.charts.series_levels`
+applies this module to a chart.
 """
 import sympy as sp
 

@@ -8,7 +8,8 @@ import sympy as sp
 # integral variable x in [0, 1] along the segment (paper: x)
 x = sp.Symbol("x", real=True)
 
-# generalized coordinates of one segment (MODEL.md: theta_i, r_i, phi_i)
+# generalized coordinates of one segment (docs/model.md, Generalized coordinates and charts:
+# theta_i, r_i, phi_i)
 bending_angle = theta = sp.Symbol("theta", positive=True)      # theta_i
 curvature_radius = r = sp.Symbol("r", positive=True)           # r_i
 plane_angle = phi = sp.Symbol("phi", real=True)                # phi_i
@@ -47,7 +48,7 @@ TIME_RATES = {theta: dtheta, r: dr, phi: dphi,
               dtheta: ddtheta, dr: ddr, dphi: ddphi,
               **{omega[k]: alpha[k] for k in range(3)}}
 
-# ---- bending-vector chart (MODEL.md "Bending-vector coordinates") ---------------------------
+# ---- bending-vector chart (docs/model.md, Generalized coordinates and charts) -----------------
 # u_i = (tx_i, ty_i, L_i) = (theta cos phi, theta sin phi, theta r)
 bend_x = tx = sp.Symbol("t_x", real=True)                       # tx_i
 bend_y = ty = sp.Symbol("t_y", real=True)                       # ty_i
