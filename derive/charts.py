@@ -32,8 +32,11 @@ in closed form elsewhere (:func:`integrals_series`, :func:`integrals_closed`).
 The paper chart's separated form is not derived from basis symbols here: it is the literal
 closed form of :mod:`.integrals` and :mod:`.loads` (the basis s_x, x c_x, ... of Eqs. 14, 17),
 which :mod:`.appendix` compares with the paper's printed Appendix and which the paper chart's
-kernels have always printed. The paper chart hands it over as its :class:`LiteralForm`, so
-that every caller asks a chart the same questions.
+kernels have always printed. Deriving it here instead would need s_x, c_x as basis symbols
+and would print mathematically equal but differently arranged kernels, which round
+differently; so the paper chart hands its literal form over as its :class:`LiteralForm`, and
+every caller still asks a chart the same questions (prefix, series settings, integrals array,
+separated loads).
 """
 from dataclasses import dataclass
 from functools import lru_cache
