@@ -21,6 +21,7 @@ matrix and forward dynamics, at each N:
 The bending-chart table gives c_from_c and c_python of the same functions in the
 bending-vector chart (tx, ty, L) at a nearly straight state.
 """
+import sys
 import time
 from pathlib import Path
 
@@ -207,46 +208,150 @@ def growth(rows):
     return out
 
 
+COLUMN_LEGEND = """\
+- `c_from_c`: the generated C called from C in a loop (`ccdyn_gen/bench/api_harness.c`), at
+  the same state as the Python columns;
+- `c_python`: the same C through the Python API (`Robot(backend="c")`), one state per call,
+  input checks included; `overhead` = c_python - c_from_c, what the Python call adds;
+- `numpy`: the NumPy backend, one state per call; `numpy_batch`: per state of a batch of 1000;
+- `quadrature`: the baseline a competent user would write without the symbolic derivation
+  (`ccdyn_gen/bench/baseline.py`): a hand-written O(N) recursion in local frames
+  (RNEA-style) with 16-node Gauss-Legendre quadrature over the slices vectorized in NumPy,
+  the composite mass matrix and a LAPACK Cholesky solve, one state per call;
+- `speedup` = quadrature / c_python, the median of per-round ratios (the columns are timed
+  in alternating rounds, so a drift of the machine's speed hits every column alike).
+
+Every column is CPU time of the calling thread (`time.thread_time`,
+`CLOCK_THREAD_CPUTIME_ID` in the C harness), so other processes on a shared machine do not
+inflate it; every function timed is single-threaded."""
+
+
+class _Tee:
+    """Writes to several streams (stdout and the --markdown file)."""
+
+    def __init__(self, *streams):
+        self.streams = streams
+
+    def write(self, text):
+        for s in self.streams:
+            s.write(text)
+
+    def flush(self):
+        for s in self.streams:
+            s.flush()
+
+
+def _command(segments, repeat, quick, sections, markdown):
+    parts = ["ccdyn bench"]
+    if tuple(segments) != (1, 2, 4, 8):
+        parts.append("--segments " + " ".join(map(str, segments)))
+    if repeat != 2000 and not quick:
+        parts.append(f"--repeat {repeat}")
+    if quick:
+        parts.append("--quick")
+    skipped = [s for s in SECTIONS if s not in sections]
+    if skipped:
+        parts.append("--skip " + " ".join(skipped))
+    parts.append(f"--markdown {markdown}")
+    return " ".join(parts)
+
+
+def machine():
+    """One line on the machine: platform, CPU model and count, Python."""
+    import os
+    import platform
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{platform.platform()}, {cpu + ', ' if cpu else ''}{os.cpu_count()} CPUs, "
+            f"Python {platform.python_version()} ({platform.python_implementation()})")
+
+
 def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
-         sections=("simulation", "derivatives")):
-    """All benchmarks in one run: the dynamics tables, then each of `sections`."""
+         sections=("simulation", "derivatives"), markdown=None):
+    """All benchmarks in one run: the dynamics tables, then each of `sections`. With
+    markdown=PATH the same output, with headings, the command and the machine, is also
+    written to PATH as a markdown page."""
+    if markdown is None:
+        return _main(segments, repeat, quick, sections, sys.stdout, md=False)
+    with open(markdown, "w", encoding="utf-8") as page:
+        out = _Tee(sys.stdout, page)
+        print("# Speed\n", file=out)
+        print(f"Written by `{_command(segments, repeat, quick, sections, markdown)}` in one "
+              f"run on {machine()}."
+              + (" Quick mode: few calls per measurement and short simulations, so the "
+                 "figures are rough." if quick else "")
+              + " Timings depend on the machine and its load; rerun the command to get "
+              "yours.\n", file=out)
+        print(COLUMN_LEGEND + "\n", file=out)
+        return _main(segments, repeat, quick, sections, out, md=True)
+
+
+def _main(segments, repeat, quick, sections, out, md):
     if quick:
         repeat = 50
+
+    def heading(text):
+        if md:
+            print(f"## {text}\n", file=out)
+
+    def gap():
+        if md:
+            print(file=out)
+
+    heading("Dynamics, paper chart")
     print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
-          "of 1000; speedup = median of per-round quadrature / c_python")
+          "of 1000; speedup = median of per-round quadrature / c_python", file=out)
+    gap()
     harness = c_from_c(segments, repeat)
     rows = measure(segments, repeat, harness)
-    print(table(rows))
-    print("cost growth with N:", "; ".join(growth(rows)))
-    print("\nbending chart (tx, ty, L), microseconds per call:")
+    print(table(rows), file=out)
+    gap()
+    print("cost growth with N:", "; ".join(growth(rows)), file=out)
+    gap()
+    heading("Dynamics, bending chart")
+    print(("" if md else "\n") + "bending chart (tx, ty, L), microseconds per call:", file=out)
+    gap()
     print(table(measure_bending(segments, repeat, harness),
-                ("N", "function", "c_from_c", "c_python", "overhead")))
-    print(f"\nboth charts at a bent state (curvature {BENT} rad/m, theta = "
+                ("N", "function", "c_from_c", "c_python", "overhead")), file=out)
+    gap()
+    heading("Both charts at a bent state")
+    print(("" if md else "\n") + f"both charts at a bent state (curvature {BENT} rad/m, theta = "
           f"{0.24 * BENT + 0.01:.2f} per segment), microseconds per call; quadrature: the "
-          "baseline at the same state (paper chart coordinates):")
+          "baseline at the same state (paper chart coordinates):", file=out)
+    gap()
     print(table(measure_bent(segments, repeat),
-                ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")))
+                ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")),
+          file=out)
     for name in sections:
-        print()
-        SECTIONS[name](quick)
+        print(file=out)
+        heading(SECTION_TITLES[name])
+        SECTIONS[name](quick, out)
+    out.flush()
     return 0
 
 
-def _simulation(quick):
+def _simulation(quick, out):
     from . import simulation as bench_simulate
-    bench_simulate.main(quick=quick)
+    bench_simulate.main(quick=quick, file=out)
 
 
-def _derivatives(quick):
+def _derivatives(quick, out):
     try:
         from . import derivatives as bench_derivatives
     except ImportError as exc:   # the module is optional while it is being written
-        print(f"(derivative benchmarks unavailable: {exc})")
+        print(f"(derivative benchmarks unavailable: {exc})", file=out)
         return
     segments = (1, 2) if quick else (1, 2, 4)
     for chart in ("paper", "bending"):
-        bench_derivatives.main(segments=segments, quick=quick, coordinates=chart)
-        print()
+        bench_derivatives.main(segments=segments, quick=quick, coordinates=chart, file=out)
+        print(file=out)
 
 
 SECTIONS = {"simulation": _simulation, "derivatives": _derivatives}
+SECTION_TITLES = {"simulation": "Simulation", "derivatives": "Derivatives"}

@@ -177,14 +177,17 @@ def table(rows):
     return "\n".join(lines)
 
 
-def main(segments=(1, 2, 4), repeat=2000, quick=False, coordinates="paper"):
+def main(segments=(1, 2, 4), repeat=2000, quick=False, coordinates="paper", file=None):
+    file = sys.stdout if file is None else file
     if quick:
         repeat = 50
     print(f"microseconds per call ({coordinates} chart; medians of 15 alternating rounds); "
           "ratio = derivatives / the dynamics they differentiate; speed-up = central finite "
-          "differences over the public API / analytic derivatives (median of per-round ratios)")
+          "differences over the public API / analytic derivatives (median of per-round ratios)",
+          file=file)
     rows = measure(segments, repeat, coordinates)
-    print(table(rows))
+    print(file=file)
+    print(table(rows), file=file)
     return 0
 
 

@@ -196,9 +196,9 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
         duration, repeat, repeat_ivp, batch_sizes, reference = 0.1, 1, 1, (1, 4), "cvode"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # early stops are in the tables
-        print(f"Simulation of the paper's cases, {duration:g} s, one run of "
-              f"`python -m ccdyn_gen.bench.simulation` (medians of {repeat} compiled-loop and "
-              f"{repeat_ivp} solve_ivp runs; {os.cpu_count()} CPUs):\n", file=file)
+        print(f"Simulation of the paper's cases, {duration:g} s, in one run (wall time: "
+              f"medians of {repeat} compiled-loop and {repeat_ivp} solve_ivp runs; "
+              f"{os.cpu_count()} CPUs):\n", file=file)
         rows = cases_table(cases, duration, repeat, repeat_ivp, reference, file)
         print(f"\nBatch throughput of the compiled loop, perturbed free falls of {duration:g} "
               f"s:\n", file=file)

@@ -53,7 +53,7 @@ def _bench(args):
     from ..bench.api import main as bench_main
     sections = [s for s in ("simulation", "derivatives") if s not in (args.skip or [])]
     return bench_main(segments=args.segments, repeat=args.repeat, quick=args.quick,
-                      sections=sections)
+                      sections=sections, markdown=args.markdown)
 
 
 def _build(args):
@@ -110,6 +110,8 @@ def parser():
     b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
     b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
                    help="leave these sections out")
+    b.add_argument("--markdown", metavar="PATH", default=None,
+                   help="also write the tables to PATH as a markdown page (docs/speed.md)")
     b.set_defaults(func=_bench)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
     bu.add_argument("-v", "--verbose", action="store_true")
