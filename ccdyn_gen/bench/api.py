@@ -221,9 +221,10 @@ COLUMN_LEGEND = """\
 - `speedup` = quadrature / c_python, the median of per-round ratios (the columns are timed
   in alternating rounds, so a drift of the machine's speed hits every column alike).
 
-Every column is CPU time of the calling thread (`time.thread_time`,
-`CLOCK_THREAD_CPUTIME_ID` in the C harness), so other processes on a shared machine do not
-inflate it; every function timed is single-threaded."""
+Every column of the per-call tables (dynamics and derivatives) is CPU time of the calling
+thread (`time.thread_time`, `CLOCK_THREAD_CPUTIME_ID` in the C harnesses), so other processes
+on a shared machine do not inflate it; every function timed is single-threaded. The
+simulation tables are wall time (and the batch's process CPU time)."""
 
 
 class _Tee:
@@ -268,8 +269,12 @@ def machine():
                 break
     except OSError:
         pass
+    try:
+        load = ", load average {:.1f} at the start".format(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        load = ""
     return (f"{platform.platform()}, {cpu + ', ' if cpu else ''}{os.cpu_count()} CPUs, "
-            f"Python {platform.python_version()} ({platform.python_implementation()})")
+            f"Python {platform.python_version()} ({platform.python_implementation()}){load}")
 
 
 def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
@@ -328,8 +333,10 @@ def _main(segments, repeat, quick, sections, out, md):
     print(table(measure_bent(segments, repeat),
                 ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")),
           file=out)
+    gap()
     for name in sections:
-        print(file=out)
+        if not md:
+            print(file=out)
         heading(SECTION_TITLES[name])
         SECTIONS[name](quick, out)
     out.flush()

@@ -89,17 +89,18 @@ def column_error(approx, exact):
 
 
 def _interleaved(fns, calls, rounds=15):
-    """Microseconds per call of each fn, timed in alternating rounds: (..., rounds) arrays."""
+    """Microseconds per call of each fn (CPU time of the calling thread, like the C
+    harness), timed in alternating rounds: (..., rounds) arrays."""
     import time
     for fn in fns:
         fn()
     samples = [[] for _ in fns]
     for _ in range(rounds):
         for k, (fn, count) in enumerate(zip(fns, calls)):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             for _ in range(count):
                 fn()
-            samples[k].append((time.perf_counter() - t0) / count * 1e6)
+            samples[k].append((time.thread_time() - t0) / count * 1e6)
     return [np.array(s) for s in samples]
 
 
