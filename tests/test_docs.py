@@ -67,7 +67,9 @@ def test_c_blocks_compile_and_run(page, tmp_path):
         source = tmp_path / f"example{k}.c"
         source.write_text(body)
         exe = tmp_path / f"example{k}"
-        build = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
+        # -O0: a check of the example, not of its speed (the generated kernels compile
+        # several times faster)
+        build = subprocess.run(["gcc", "-std=c99", "-O0", "-Wall", "-Werror",
                                 *[f"-I{d}" for d in c_include_dirs()], str(source),
                                 *map(str, c_sources()), "-lm", "-o", str(exe)],
                                capture_output=True, text=True)
