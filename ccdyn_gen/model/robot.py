@@ -154,16 +154,25 @@ class Robot:
                 f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
                 f"backend={self.backend!r})")
 
+    def _options(self):
+        """The constructor options that rebuild this robot (with its sections)."""
+        return dict(gravity=self.gravity, base_rotation=self.base_rotation,
+                    base_position=self.base_position, mass_model=self.mass_model,
+                    backend=self.backend, coordinates=self.coordinates,
+                    damping_model=self.damping_model, arcs=self.arcs,
+                    tip_mass=self.tip_mass, tip_offset=self.tip_offset,
+                    slice_inertia=self.slice_inertia)
+
     def with_options(self, **options):
         """A copy of this robot with some constructor options changed."""
-        current = dict(gravity=self.gravity, base_rotation=self.base_rotation,
-                       base_position=self.base_position, mass_model=self.mass_model,
-                       backend=self.backend, coordinates=self.coordinates,
-                       damping_model=self.damping_model, arcs=self.arcs,
-                       tip_mass=self.tip_mass, tip_offset=self.tip_offset,
-                       slice_inertia=self.slice_inertia)
         segments = options.pop("segments", self.sections)
-        return Robot(segments, **{**current, **options})
+        return Robot(segments, **{**self._options(), **options})
+
+    def __reduce__(self):
+        """A Robot pickles as its description (sections and options) and rebuilds its backend
+        where it is unpickled (another process or machine; the compile cache makes that a
+        one-time cost per machine)."""
+        return (_rebuild_robot, (list(self.sections), self._options()))
 
     def at_base_pose(self, base_rotation, base_position):
         """This robot with its base at another pose (a moving base at one instant): a light
@@ -546,6 +555,10 @@ class Robot:
         E = np.zeros(B.shape[:-1] + (6,))
         E[..., self.n_dof:, :] = d[3]
         return A, B, E
+
+
+def _rebuild_robot(sections, options):
+    return Robot(sections, **options)
 
 
 def curvature(q):

@@ -413,7 +413,8 @@ def _conditioning_notes(robot, q, chart):
 def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=None, *,
              integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
-             tip_wrench=None, base_motion=None, jacobian=None, **solver_options):
+             tip_wrench=None, base_motion=None, jacobian=None, executor=None, chunk_size=None,
+             **solver_options):
     """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
@@ -469,9 +470,28 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       own finite differences) or None: DEFAULT_JACOBIAN / SOLVE_IVP_DEFAULT_JACOBIAN where the
       analytic Jacobian is exact (a constant actuation, no tip_wrench or base_motion), else
       "difference". Trajectory.solver["jacobian"] says which was used.
+    executor: for a batch, any concurrent.futures.Executor (ProcessPoolExecutor, Dask's
+      client.get_executor(), mpi4py's MPIPoolExecutor): the batch is cut into chunks of
+      chunk_size consecutive states (default: one chunk per worker), each run by the batch
+      loop in a worker, and the trajectories come back in input order, equal bit for bit to
+      the local batch's (docs/distributed.md). Callables must then be picklable.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
+    if executor is not None:
+        q0s = np.asarray(q0, dtype=float)
+        if q0s.ndim != 2 or not q0s.shape[0]:
+            raise ValueError(f"executor: runs a batch of initial states q0 (B, n); got q0 of "
+                             f"shape {q0s.shape}")
+        from .distributed import simulate_on
+        options = dict(t_eval=t_eval, integrator=integrator, method=method, rtol=rtol,
+                       atol=atol, dynamics_method=dynamics_method, theta_min=theta_min,
+                       r_min=r_min, case=case, chart=chart, threads=threads, jacobian=jacobian,
+                       **solver_options)
+        return simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench,
+                           base_motion, chunk_size, options)
+    if chunk_size is not None:
+        raise ValueError("chunk_size: only with an executor")
     if getattr(robot, "_section_rows", None) is not None:
         # sections of several arcs: integrate the chain of arcs, each arc driven by its
         # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
