@@ -54,6 +54,53 @@ from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F4
 DEFAULT_SOLVERS = {"c": dict(integrator="cvode", method="adams", rtol=1e-6, atol=1e-8),
                    "numpy": dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6)}
 DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
+#: The compiled loop's method for a stiff robot (see stiffness): BDF limited to order 2, the
+#: highest A-stable order, so that the lightly damped oscillatory modes (axial, bending) stay
+#: stable at steps far longer than the fastest decay, with the analytic Jacobian; rtol 1e-5
+#: keeps the tip within a small fraction of the model's own error (docs/simulation.md).
+STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-7, max_order=2)
+#: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
+#: oscillation (the linearization at rest, straight; see stiffness). The paper's robot (one
+#: arc per section) sits near 2 and stays on Adams, where BDF takes more steps; sections of
+#: several arcs reach 8 to 1700 (docs/simulation.md has the measurement).
+STIFFNESS_RATIO = 4.0
+
+
+def stiffness(robot):
+    """(stiff, reason): whether the compiled loop should take STIFF_SOLVER for this robot.
+
+    Decided from the robot, at rest and straight in the bending chart (gravity included):
+    the eigenvalues of the linearization A = d(qd, qdd)/d(q, qd). The fastest decay
+    max(-Re lambda) comes from the bending damping of the lightest arcs, the fastest
+    oscillation max |Im lambda| from the undamped axial modes; an explicit-like method
+    (Adams) must resolve the former, BDF steps over it. Cached on the robot."""
+    cached = getattr(robot, "_stiffness", None)
+    if cached is not None:
+        return cached
+    bent = robot if robot.coordinates == "bending" else robot.with_options(
+        coordinates="bending")
+    q = np.zeros(bent.n_dof)
+    q[2::3] = bent.rest_lengths()
+    try:
+        A, _ = bent.linearize(q, np.zeros(bent.n_dof), np.zeros(bent.n_actuators))
+        eig = np.linalg.eigvals(A)
+        decay, oscillation = float(np.max(-eig.real)), float(np.max(np.abs(eig.imag)))
+    except (ValueError, NotImplementedError, np.linalg.LinAlgError):
+        # no analytic derivatives (rotating slices): keep the non-stiff default
+        result = (False, "the default method (no linearization for this robot)")
+    else:
+        ratio = decay / max(oscillation, 1e-300)
+        stiff = ratio > STIFFNESS_RATIO
+        result = (stiff, f"{'bdf (order <= 2)' if stiff else 'adams'}: the fastest decay "
+                         f"{decay:.3g} 1/s is {ratio:.3g} times the fastest oscillation "
+                         f"{oscillation:.3g} rad/s (stiff above {STIFFNESS_RATIO:g})")
+    try:
+        robot._stiffness = result
+    except AttributeError:
+        pass
+    return result
+
+
 #: solve_ivp's defaults per backend (integrator="solve_ivp" and the fallback). On the C
 #: backend the solver's own overhead per step dominates, so LSODA (Adams, few rhs calls per
 #: step) wins; on the NumPy backend Radau (fewest calls; batched finite-difference Jacobian).
@@ -193,8 +240,14 @@ class _Plan:
                 method = None
                 for name in ("nonlinear", "max_steps", "max_order"):
                     self.solver_options.pop(name, None)
+        self.choice = None
         if self.integrator == "cvode":
             defaults = DEFAULT_SOLVERS["c"]
+            if method is None and rtol is None and atol is None:
+                stiff, self.choice = stiffness(self.run_robot)
+                if stiff:
+                    defaults = STIFF_SOLVER
+                    self.solver_options.setdefault("max_order", STIFF_SOLVER["max_order"])
         else:
             defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
         self.method = defaults["method"] if method is None else method
@@ -309,6 +362,8 @@ class _Plan:
                 info["loads"] = _loads_info(loads)
             info.update({k: v for k, v in self.solver_options.items()
                          if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
+            if self.choice:
+                info["choice"] = self.choice
         else:
             solver_cls = _ivp.solver_class(self.method)
             options = dict(self.solver_options)

@@ -1,0 +1,52 @@
+"""The compiled loop's default method follows the robot: Adams for the paper's robot (one arc
+per section, unchanged), BDF of order <= 2 for stiff robots (sections of several arcs), and a
+method the user names is kept."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ccdyn_gen import Robot, Segment, paper_case, simulate
+from ccdyn_gen.simulation import simulate as simulate_module
+
+
+def test_the_paper_cases_keep_adams():
+    for case in ("free-fall", "in-plane", "out-of-plane"):
+        robot, q0, qd0, tau = paper_case(case)
+        stiff, reason = simulate_module.stiffness(robot)
+        assert not stiff and reason.startswith("adams")
+        traj = simulate(robot, q0, qd0, 0.01, actuation=tau, progress=False)
+        assert traj.solver["method"] == "adams" and traj.solver["rtol"] == 1e-6
+        assert "max_order" not in traj.solver
+
+
+@pytest.mark.parametrize("damping", [0.05, 0.002])
+def test_sections_of_four_arcs_take_bdf_of_order_two(damping):
+    robot = Robot([Segment.paper(damping=damping)] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic")
+    stiff, reason = simulate_module.stiffness(robot)
+    assert stiff and "bdf" in reason
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.2, progress=False)
+        tight = simulate(robot, q0, None, 0.2, method="bdf", rtol=1e-9, atol=1e-11,
+                         progress=False)
+    assert traj.solver["method"] == "bdf" and traj.solver["max_order"] == 2
+    assert traj.solver["rtol"] == simulate_module.STIFF_SOLVER["rtol"]
+    assert "fastest decay" in traj.solver["choice"]
+    tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
+    tip_tight = np.array([robot.tip_position(q) for q in tight.q[::10]])
+    assert np.abs(tip - tip_tight).max() < 1e-4     # 0.1 mm at every 0.01 s
+
+
+def test_a_named_method_or_tolerance_is_kept():
+    robot = Robot([Segment.paper()] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        named = simulate(robot, q0, None, 0.002, method="adams", progress=False)
+        tol = simulate(robot, q0, None, 0.002, rtol=1e-7, progress=False)
+    assert named.solver["method"] == "adams" and "choice" not in named.solver
+    assert tol.solver["method"] == "adams" and tol.solver["rtol"] == 1e-7
