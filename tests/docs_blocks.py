@@ -15,7 +15,7 @@ PAGES = [README] + sorted((ROOT / "docs").glob("*.md"))
 
 #: Pages another branch is writing; a link to one of them may precede the page. Empty this
 #: once they are merged.
-PENDING = {"docs/architecture.md"}
+PENDING = set()
 
 FENCE = re.compile(r"^```([\w-]*)[^\n]*\n(.*?)^```", re.S | re.M)
 
