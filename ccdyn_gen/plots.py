@@ -3,13 +3,18 @@
     from ccdyn_gen import plots
     plots.curvatures(traj, "curvature.png")          # kappa_i(t), like the paper's Fig. 5
     plots.curvature_and_phi(traj, "kappa_phi.png")   # kappa_i(t) and phi_i(t), Fig. 7
-    plots.timelapse(traj, robot, "timelapse.png")    # fading backbone frames, Figs. 4 and 6
+    plots.timelapse(traj, robot, "timelapse.png")    # backbone frames coloured by time, Figs. 4, 6
     plots.energy(traj, "energy.png")
     plots.animation(traj, robot, "animation.gif")    # needs pillow
+
+Pass robot= to the curvature figures of a robot whose sections have several arcs: the
+legends then say "section s, arc a".
 
 ``python -m ccdyn_studies.figures DIR`` regenerates the figures that the docs show.
 """
 from pathlib import Path
+
+import textwrap
 
 import matplotlib
 
@@ -18,7 +23,36 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 DPI = 100
-SEGMENT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+#: Below this bending angle theta (rad) a segment counts as straight: its bending-plane angle
+#: phi is undefined and the phi panel leaves a gap there.
+STRAIGHT_THETA = 1e-9
+#: The colormap of the time-lapse's frames (early: dark, late: light).
+TIME_COLORMAP = "viridis"
+
+
+def segment_colors(n):
+    """n distinct colours, one per arc: tab10 up to 10, tab20 up to 20, else samples of a
+    continuous colormap (no colour repeats)."""
+    if n <= 10:
+        return [plt.get_cmap("tab10")(k) for k in range(n)]
+    if n <= 20:
+        return [plt.get_cmap("tab20")(k) for k in range(n)]
+    return [plt.get_cmap("turbo")(x) for x in np.linspace(0.05, 0.95, n)]
+
+
+def segment_labels(n, arcs=None):
+    """Legend names of the n arcs: "section s" when every section is one arc, else
+    "section s, arc a" (arcs: the arcs per section, e.g. robot.arcs)."""
+    arcs = tuple(arcs) if arcs is not None else (1,) * n
+    if sum(arcs) != n:
+        raise ValueError(f"arcs {arcs} do not add up to the trajectory's {n} segments")
+    if all(k == 1 for k in arcs):
+        return [f"section {s + 1}" for s in range(n)]
+    return [f"section {s + 1}, arc {a + 1}" for s, k in enumerate(arcs) for a in range(k)]
+
+
+def _arcs(robot):
+    return getattr(robot, "arcs", None) if robot is not None else None
 
 
 def _title(traj, what):
@@ -31,6 +65,44 @@ def _title(traj, what):
     return " - ".join(parts)
 
 
+def _wrapped(text, width_inches, fontsize):
+    """text wrapped to a width (about 0.55 fontsize points per character)."""
+    return textwrap.fill(text, max(int(width_inches * 72 / (0.55 * fontsize)), 20))
+
+
+def set_title(ax, text, fontsize=11):
+    """An axes title that wraps instead of running off the figure (centred on the axes,
+    it gets 80 % of the figure's width)."""
+    return ax.set_title(_wrapped(text, 0.8 * ax.figure.get_figwidth(), fontsize),
+                        fontsize=fontsize)
+
+
+def set_suptitle(fig, text, fontsize=10):
+    """A figure title that wraps instead of running off the figure."""
+    return fig.suptitle(_wrapped(text, 0.9 * fig.get_figwidth(), fontsize), fontsize=fontsize)
+
+
+def chart_curvature_and_phi(traj):
+    """(kappa, phi), each (K, N): the curvature and the bending-plane angle of every segment
+    computed from the trajectory's chart (docs/model.md, Generalized coordinates and charts).
+    Bending chart (tx, ty, L): theta = hypot(tx, ty), kappa = theta / L, phi = atan2(ty, tx);
+    paper chart (theta, r, phi): kappa = 1 / r. phi is NaN where a segment is straight
+    (theta <= STRAIGHT_THETA: undefined) and unwrapped (no 2 pi jumps) over the rest."""
+    q = np.asarray(traj.q, dtype=float)
+    a, b, c = q[:, 0::3], q[:, 1::3], q[:, 2::3]
+    if traj.coordinates == "bending":
+        theta = np.hypot(a, b)
+        kappa = theta / c
+        phi = np.arctan2(b, a)
+    else:
+        theta, kappa, phi = a, 1.0 / b, c.copy()
+    phi[~(theta > STRAIGHT_THETA)] = np.nan
+    for column in phi.T:   # unwrap each segment over its defined samples
+        defined = np.isfinite(column)
+        column[defined] = np.unwrap(column[defined])
+    return kappa, phi
+
+
 def _save(fig, path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -39,33 +111,41 @@ def _save(fig, path):
     return path
 
 
-def curvatures(traj, path):
-    """kappa_i = 1/r_i over time (paper Fig. 5)."""
+def _legend(ax, n):
+    ax.legend(loc="best", fontsize=9 if n <= 4 else 7, ncol=1 if n <= 4 else 2)
+
+
+def curvatures(traj, path, robot=None):
+    """kappa_i over time (paper Fig. 5), one line per arc."""
+    kappa, _ = chart_curvature_and_phi(traj)
+    n = traj.n_segments
     fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
-    for i in range(traj.n_segments):
-        ax.plot(traj.t, traj.kappa[:, i], color=SEGMENT_COLORS[i % 6], label=f"$\\kappa_{i + 1}$")
+    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, _arcs(robot)))):
+        ax.plot(traj.t, kappa[:, i], color=color, label=label)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("curvature (1/m)")
-    ax.set_title(_title(traj, "curvature"))
+    ax.set_ylabel("curvature $\\kappa$ (1/m)")
+    set_title(ax, _title(traj, "curvature"))
     ax.grid(alpha=0.3)
-    ax.legend()
+    _legend(ax, n)
     return _save(fig, path)
 
 
-def curvature_and_phi(traj, path):
-    """kappa_i(t) above, phi_i(t) below (paper Fig. 7)."""
+def curvature_and_phi(traj, path, robot=None):
+    """kappa_i(t) above, phi_i(t) below (paper Fig. 7), from the trajectory's chart
+    (chart_curvature_and_phi: a gap where a segment is straight)."""
+    kappa, phi = chart_curvature_and_phi(traj)
+    n = traj.n_segments
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
-    for i in range(traj.n_segments):
-        c = SEGMENT_COLORS[i % 6]
-        ax1.plot(traj.t, traj.kappa[:, i], color=c, label=f"$\\kappa_{i + 1}$")
-        ax2.plot(traj.t, traj.q[:, 3 * i + 2], color=c, label=f"$\\varphi_{i + 1}$")
-    ax1.set_ylabel("curvature (1/m)")
-    ax2.set_ylabel("bending-plane angle (rad)")
+    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, _arcs(robot)))):
+        ax1.plot(traj.t, kappa[:, i], color=color, label=label)
+        ax2.plot(traj.t, phi[:, i], color=color, label=label)
+    ax1.set_ylabel("curvature $\\kappa$ (1/m)")
+    ax2.set_ylabel("bending-plane angle $\\varphi$ (rad)")
     ax2.set_xlabel("t (s)")
-    ax1.set_title(_title(traj, "curvature and bending-plane rotation"))
+    set_title(ax1, _title(traj, "curvature and bending-plane rotation"))
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-        ax.legend(loc="best")
+    _legend(ax1, n)
     return _save(fig, path)
 
 
@@ -95,14 +175,13 @@ VIEWS = {"side": (2, 1, "z (m)", "y (m)", "side view (y-z plane)"),
          "top": (2, 0, "z (m)", "x (m)", "top view (x-z plane)")}
 
 
-def _draw_frames(ax, pts, view, alphas):
+def _draw_frames(ax, pts, view, colors):
+    """Every frame's backbone in its time's colour; dots at the ends of the arcs."""
     h, v, xl, yl, title = VIEWS[view]
     for f in range(pts.shape[0]):
-        for i in range(pts.shape[1]):
-            ax.plot(pts[f, i, :, h], pts[f, i, :, v], color=SEGMENT_COLORS[i % 6],
-                    alpha=alphas[f], lw=2.0 if f == 0 else 1.4)
-            ax.plot(pts[f, i, -1, h], pts[f, i, -1, v], "o", ms=2.5,
-                    color=SEGMENT_COLORS[i % 6], alpha=alphas[f])
+        backbone = pts[f].reshape(-1, 3)
+        ax.plot(backbone[:, h], backbone[:, v], color=colors[f], lw=2.0 if f == 0 else 1.3)
+        ax.plot(pts[f, :, -1, h], pts[f, :, -1, v], "o", ms=2.5, color=colors[f])
     ax.plot([0], [0], "ks", ms=6)
     ax.set_xlabel(xl)
     ax.set_ylabel(yl)
@@ -113,42 +192,58 @@ def _draw_frames(ax, pts, view, alphas):
 
 def timelapse(traj, robot, path, interval=None):
     """Backbone shapes every `interval` s (default: the case's: 0.05 s free fall, 0.067 s
-    bending), fading as time goes on (paper Figs. 4 and 6); side view (y up, z along the
-    base) and top view (x-z plane, shows out-of-plane motion)."""
+    bending) coloured by time (the colour bar; paper Figs. 4 and 6), dots at the ends of the
+    arcs; side view (y up, z along the base) and top view (x-z plane, shows out-of-plane
+    motion)."""
     if interval is None:
         from .simulation.cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
     idx = frame_indices(traj.t, interval)
     pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
-    alphas = np.linspace(1.0, 0.12, len(idx)) if len(idx) > 1 else np.ones(1)
+    times = traj.t[idx]
+    t_end = float(times[-1]) if times[-1] > times[0] else float(times[0]) + interval
+    norm = matplotlib.colors.Normalize(vmin=float(times[0]), vmax=t_end)
+    cmap = plt.get_cmap(TIME_COLORMAP)
+    colors = cmap(norm(times))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), layout="constrained")
     for ax, view in zip(axes, ("side", "top")):
-        _draw_frames(ax, pts, view, alphas)
-    fig.suptitle(_title(traj, f"time-lapse, {len(idx)} frames {interval:g} s apart "
-                              f"(t = 0 .. {traj.t[idx[-1]]:.2f} s; fading with time)"),
-                 fontsize=10)
+        _draw_frames(ax, pts, view, colors)
+    bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=list(axes),
+                       shrink=0.85, pad=0.02)
+    bar.set_label("t (s)")
+    set_suptitle(fig, _title(traj, f"time-lapse, {len(idx)} frames {interval:g} s apart "
+                                   f"(t = 0 .. {traj.t[idx[-1]]:.2f} s)"))
     return _save(fig, path)
 
 
 def energy(traj, path):
-    """Total energy T + V over time (and T, V when the trajectory carries them)."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
-    ax.plot(traj.t, traj.energy, "k", label="T + V")
-    if traj.kinetic is not None and len(traj.kinetic) == len(traj.t):
-        ax.plot(traj.t, traj.kinetic, color="tab:red", lw=1, label="T")
-        ax.plot(traj.t, traj.potential, color="tab:blue", lw=1, label="V")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("energy (J)")
-    ax.set_title(_title(traj, "energy"))
-    ax.grid(alpha=0.3)
-    ax.legend()
+    """Total energy T + V over time; when the trajectory carries T and V, V with it and the
+    kinetic energy T below on axes of its own (T is often small next to V)."""
+    parts = traj.kinetic is not None and len(traj.kinetic) == len(traj.t)
+    if not parts:
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+        axes = [ax]
+    else:
+        fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained",
+                                 gridspec_kw={"height_ratios": [3, 2]})
+    axes[0].plot(traj.t, traj.energy, "k", label="T + V")
+    if parts:
+        axes[0].plot(traj.t, traj.potential, color="tab:blue", lw=1, label="V")
+        axes[1].plot(traj.t, traj.kinetic, color="tab:red", lw=1, label="T")
+        axes[1].set_ylabel("kinetic T (J)")
+    axes[0].set_ylabel("energy (J)")
+    axes[-1].set_xlabel("t (s)")
+    set_title(axes[0], _title(traj, "energy"))
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best")
     return _save(fig, path)
 
 
-def animation(traj, robot, path, fps=25, speed=0.25, trail=True):
+def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False):
     """A GIF of the backbone (side and top view) via PillowWriter; `speed` is the playback
-    rate relative to real time (0.25: four times slower). Returns the path, or None if
-    pillow is not installed."""
+    rate relative to real time (0.25: four times slower); progress: a progress line per
+    frame on stderr. Returns the path, or None if pillow is not installed."""
     try:
         import PIL  # noqa: F401
     except ImportError:
@@ -176,8 +271,8 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True):
         ax.plot([0], [0], "ks", ms=6)
         if trail:
             ax.plot(pts[0, :, :, h].ravel(), pts[0, :, :, v].ravel(), color="0.7", lw=1)
-        lines[view] = [ax.plot([], [], color=SEGMENT_COLORS[i % 6], lw=2.5)[0]
-                       for i in range(pts.shape[1])]
+        lines[view] = [ax.plot([], [], color=color, lw=2.5)[0]
+                       for color in segment_colors(pts.shape[1])]
     label = fig.suptitle("", fontsize=10)
 
     def draw(f):
@@ -190,20 +285,26 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True):
     anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=72)
+    from .simulation.progress import Progress
+    bar = Progress(progress, len(idx))
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=72,
+              progress_callback=lambda frame, total: bar.update_count(frame + 1, total,
+                                                                        "animation frames"))
+    bar.close()
     plt.close(fig)
     return path
 
 
-def case_figures(traj, robot, out, prefix="", animate=False):
-    """All figures of one run into directory `out`; returns the list of paths written."""
+def case_figures(traj, robot, out, prefix="", animate=False, progress=False):
+    """All figures of one run into directory `out`; returns the list of paths written.
+    progress: a progress line per frame of the animation on stderr."""
     out = Path(out)
-    paths = [curvatures(traj, out / f"{prefix}curvature.png"),
-             curvature_and_phi(traj, out / f"{prefix}curvature_phi.png"),
+    paths = [curvatures(traj, out / f"{prefix}curvature.png", robot=robot),
+             curvature_and_phi(traj, out / f"{prefix}curvature_phi.png", robot=robot),
              timelapse(traj, robot, out / f"{prefix}timelapse.png"),
              energy(traj, out / f"{prefix}energy.png")]
     if animate:
-        gif = animation(traj, robot, out / f"{prefix}animation.gif")
+        gif = animation(traj, robot, out / f"{prefix}animation.gif", progress=progress)
         if gif is not None:
             paths.append(gif)
     return paths
@@ -221,7 +322,7 @@ def through_straight(traj, path):
     a1.axhline(0.0, color="gray", lw=0.6)
     a1.set_ylabel("bending vector (rad)")
     a1.legend(fontsize=8, ncol=4)
-    a1.set_title(_title(traj, "through straight (bending chart)"))
+    set_title(a1, _title(traj, "through straight (bending chart)"))
     scale = float(np.max(np.abs(traj.kinetic))) if traj.kinetic is not None else 1.0
     a2.plot(traj.t, (traj.energy - traj.energy[0]) / scale, color="k", lw=1)
     a2.set_ylabel("(E - E(0)) / max T")

@@ -1,16 +1,58 @@
 """The `ccdyn` command (also `python -m ccdyn_gen`)."""
 import argparse
+import difflib
+import math
 import sys
 
+#: How long a run must take before `ccdyn simulate` shows its progress line (s).
+PROGRESS_AFTER = 1.0
 
-def _simulate(args):
-    from .simulate_case import run_case
-    return run_case(args.case, backend=args.backend, duration=args.duration, out=args.out,
-                    mass_model=args.mass_model, figures=not args.no_figures,
-                    animation=args.animation, damping=args.damping,
-                    coordinates=args.coordinates, damping_model=args.damping_model,
-                    arcs=args.arcs, robot_file=args.robot, tip_mass=args.tip_mass,
-                    tip_force=args.tip_force, slice_inertia=args.slice_inertia)
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (`ccdyn simulate: error: ...`, exit status 2) and a
+    suggestion for a mistyped --option (before the positional arguments can swallow it)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._check_long_options(sys.argv[1:] if args is None else list(args))
+        return super().parse_known_args(args, namespace)
+
+    def _check_long_options(self, args):
+        options = sorted({name for action in self._actions for name in action.option_strings
+                          if name.startswith("--")})
+        commands = {name for action in self._actions
+                    if isinstance(action, argparse._SubParsersAction) for name in action.choices}
+        for token in args:
+            if token == "--" or token in commands:
+                return   # positional arguments, or a subcommand's options (its parser checks)
+            if not token.startswith("--"):
+                continue
+            name = token.split("=", 1)[0]
+            if any(option.startswith(name) for option in options):
+                continue   # an option or an abbreviation of one (argparse resolves it)
+            close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
+            self.error(f"{name} is not an option"
+                       + (f"; did you mean {close[0]}?" if close
+                          else f" (`{self.prog} --help` lists them)"))
+
+
+def _number(kind, minimum, inclusive, unit=""):
+    """An argparse type: a finite float (or int) >= minimum (> minimum when not inclusive)."""
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        ok = value is not None and math.isfinite(value) and (
+            value >= minimum if inclusive else value > minimum)
+        if not ok:
+            bound = f">= {minimum:g}" if inclusive else f"> {minimum:g}"
+            what = "an integer" if kind is int else "a finite number"
+            raise argparse.ArgumentTypeError(f"must be {what} {bound}{unit}, got {text!r}")
+        return value
+    return parse
 
 
 def _vector3(text):
@@ -18,9 +60,27 @@ def _vector3(text):
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"expected FX,FY,FZ (three numbers), got {text!r}")
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected FX,FY,FZ (three finite numbers, N), got "
+                                         f"{text!r}")
     return values
+
+
+def _simulate(args):
+    from .simulate_case import run_case
+    try:
+        return run_case(args.case, backend=args.backend, duration=args.duration, out=args.out,
+                        mass_model=args.mass_model, figures=not args.no_figures,
+                        animation=args.animation, damping=args.damping,
+                        coordinates=args.coordinates, damping_model=args.damping_model,
+                        arcs=args.arcs, robot_file=args.robot, tip_mass=args.tip_mass,
+                        tip_force=args.tip_force, slice_inertia=args.slice_inertia,
+                        progress=False if args.no_progress else PROGRESS_AFTER)
+    except (ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"ccdyn simulate: error: {exc}", file=sys.stderr)
+        return 2
 
 
 def _latex(args):
@@ -30,8 +90,8 @@ def _latex(args):
         return 0
     try:
         term = latex(args.name)
-    except KeyError as exc:
-        print(f"ccdyn latex: {exc.args[0]}", file=sys.stderr)
+    except ValueError as exc:
+        print(f"ccdyn latex: error: {exc}", file=sys.stderr)
         return 2
     if args.verbose:
         print(f"% {term.name}: {term.description} ({term.equation})")
@@ -65,37 +125,59 @@ def _build(args):
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="ccdyn", description=(
+    p = _Parser(prog="ccdyn", description=(
         "Dynamics of constant-curvature continuum robots (Liu & Ben-Tzvi), derived with SymPy "
         "and generated as C and NumPy kernels."))
     sub = p.add_subparsers(dest="command")
-    s = sub.add_parser("simulate", help="simulate one of the paper's cases (default: free-fall)")
+    s = sub.add_parser("simulate", help="simulate one of the paper's cases (default: free-fall)",
+                       description="Simulate one of the paper's cases and write out/RUN/: "
+                                   "trajectory.npz, trajectory.csv and figures (RUN: the case "
+                                   "and the options that differ from the defaults).")
     s.add_argument("case", nargs="?", default="free-fall",
-                   choices=["free-fall", "in-plane", "out-of-plane", "straight-sag"])
-    s.add_argument("--backend", default="c", choices=["c", "numpy"])
-    s.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
-    s.add_argument("--out", default="out", help="output directory (default ./out)")
-    s.add_argument("--mass-model", default="consistent", choices=["consistent", "paper"])
-    s.add_argument("--coordinates", default="paper", choices=["paper", "bending"],
-                   help="the robot's chart (simulate integrates in the bending chart either way)")
-    s.add_argument("--damping-model", default="paper", choices=["paper", "isotropic"])
-    s.add_argument("--arcs", type=int, default=1, metavar="K",
-                   help="constant-curvature arcs per actuated section (default 1)")
+                   choices=["free-fall", "in-plane", "out-of-plane", "straight-sag"],
+                   help="free-fall (default), in-plane, out-of-plane (the paper's cases) or "
+                        "straight-sag (released straight; bending chart)")
+    s.add_argument("--backend", default="c", choices=["c", "numpy"],
+                   help="c (default: compiled kernels, CVODE) or numpy (no compiler; slower)")
+    s.add_argument("--duration", type=_number(float, 0, False, " s"), default=2.0,
+                   metavar="SECONDS", help="simulated time in s (default 2)")
+    s.add_argument("--out", default="out", metavar="DIR",
+                   help="output directory (default ./out); the run goes into DIR/RUN/")
+    s.add_argument("--mass-model", default=None, choices=["consistent", "paper"],
+                   help="consistent (default: each segment keeps its mass M) or paper "
+                        "(m = M/L, Eq. 5 as printed; for comparison only)")
+    s.add_argument("--coordinates", default=None, choices=["paper", "bending"],
+                   help="the robot's chart: paper (theta, r, phi) or bending (tx, ty, L) "
+                        "(default: paper; bending for straight-sag and with --arcs > 1)")
+    s.add_argument("--damping-model", default=None, choices=["paper", "isotropic"],
+                   help="paper (damps the curvature's magnitude, Eq. 30; the default) or "
+                        "isotropic (damps the curvature vector; the default with --arcs > 1)")
+    s.add_argument("--arcs", type=_number(int, 1, True), default=None, metavar="K",
+                   help="constant-curvature arcs per actuated section (integer >= 1, "
+                        "default 1)")
     s.add_argument("--robot", metavar="FILE", default=None,
-                   help="a TOML robot file instead of the paper's robot (see "
-                        "ccdyn_gen/robots/paper.toml)")
+                   help="a TOML robot file instead of the paper's robot (example: "
+                        "ccdyn_gen/files/robots/paper.toml)")
     s.add_argument("--slice-inertia", default=None, choices=["none", "disk"],
                    help="slices' rotational inertia: none (the paper's A5; the default) or "
                         "disk (thin disks of the segment radius)")
-    s.add_argument("--tip-mass", type=float, default=None, metavar="KG",
-                   help="a point payload at the tip")
+    s.add_argument("--tip-mass", type=_number(float, 0, True, " kg"), default=None,
+                   metavar="KG", help="a point payload at the tip in kg (default: none)")
     s.add_argument("--tip-force", type=_vector3, default=None, metavar="FX,FY,FZ",
-                   help="a constant force at the tip, world frame (N)")
-    s.add_argument("--no-figures", action="store_true", help="write the trajectory only")
-    s.add_argument("--animation", action="store_true", help="also write an animation (GIF)")
-    s.add_argument("--damping", type=float, default=None, metavar="C",
-                   help="override every segment's damping c (0: undamped; the summary then "
-                        "prints the energy error)")
+                   help="a constant force at the tip in N, world frame (default: none)")
+    s.add_argument("--damping", type=_number(float, 0, True), default=None, metavar="C",
+                   help="override every section's damping c (N m^3 s, >= 0; default: the "
+                        "robot's, 0.05 for the paper's; 0: undamped, the summary then prints "
+                        "the energy error)")
+    s.add_argument("--no-figures", action="store_true",
+                   help="write the trajectory only (default: also the PNG figures)")
+    s.add_argument("--animation", action="store_true",
+                   help="also write animation.gif (needs pillow; takes a while)")
+    s.add_argument("--no-progress", action="store_true",
+                   help=f"no progress lines on stderr (default: shown for runs longer than "
+                        f"{PROGRESS_AFTER:g} s and for the animation)")
+    s.add_argument("--debug", action="store_true",
+                   help="on an error, show the Python traceback (default: the message only)")
     s.set_defaults(func=_simulate)
     la = sub.add_parser("latex", help="print the LaTeX of a derived term")
     la.add_argument("name", nargs="?", help='e.g. Q_v, "Q_v[4,2]", G, Q_vv, h_v, tau_ext, J_act')
@@ -105,14 +187,15 @@ def parser():
     sub.add_parser("check-appendix", add_help=False,
                    help="compare the paper's Appendix with the derived Q_v [--json] [--strict]")
     b = sub.add_parser("bench", help="benchmarks (C from C, C via Python, NumPy, quadrature)")
-    b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8])
+    b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8], metavar="N",
+                   help="robot sizes in segments (default 1 2 4 8)")
     b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
     b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
     b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
                    help="leave these sections out")
     b.set_defaults(func=_bench)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
-    bu.add_argument("-v", "--verbose", action="store_true")
+    bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
     bu.set_defaults(func=_build)
     return p
 

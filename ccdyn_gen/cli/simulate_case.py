@@ -1,41 +1,61 @@
 """The command `ccdyn simulate`: run one of the paper's cases, write its files and figures,
 print a summary."""
 import dataclasses
+import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..simulation.cases import PAPER_CASES, paper_case
+from ..simulation.cases import PAPER_CASES, PAPER_KAPPA, paper_case
 from ..model.segment import Segment
 from ..simulation.simulate import SimulationStopped, simulate
 from ..simulation.trajectory import actuator_lengths, energy_drift
 
+#: The robot options of a run when the command line names none (paper_case's robot).
+ROBOT_DEFAULTS = dict(coordinates="paper", damping_model="paper", mass_model="consistent",
+                      arcs=1)
+#: With several arcs per section the paper chart is ill-conditioned (arcs near straight),
+#: so those runs default to the bending chart and isotropic damping.
+SEVERAL_ARCS_DEFAULTS = dict(coordinates="bending", damping_model="isotropic")
 
-def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent",
-             figures=True, animation=False, damping=None, quiet=False, coordinates="paper",
-             damping_model="paper", arcs=1, robot_file=None, tip_mass=None, tip_force=None,
-             slice_inertia=None, **simulate_options):
-    """Simulate one of the paper's cases and write out/<case>/: trajectory.npz,
+
+class OptionError(ValueError):
+    """A bad option of `ccdyn simulate` (the message names the option)."""
+
+
+def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figures=True,
+             animation=False, damping=None, quiet=False, coordinates=None, damping_model=None,
+             arcs=None, robot_file=None, tip_mass=None, tip_force=None, slice_inertia=None,
+             progress=None, **simulate_options):
+    """Simulate one of the paper's cases and write out/<run>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
-    energy.png (animation=True: animation.gif). Prints a summary and returns 0 (an early stop
-    at the edge of the valid region is reported in the summary, not as an error).
+    energy.png (animation=True: animation.gif). <run> is the case's name followed by the
+    options that differ from the defaults (run_name, e.g. out-of-plane_arcs4_bending_isotropic);
+    the summary says when it replaced an earlier run's files. Prints a summary and returns 0
+    (an early stop at the edge of the valid region is reported in the summary, not as an
+    error). Bad options raise OptionError (a ValueError) naming the option.
+
+    mass_model, coordinates, damping_model, arcs: the robot's options (None: the defaults,
+    ROBOT_DEFAULTS; with several arcs per section the bending chart and isotropic damping,
+    SEVERAL_ARCS_DEFAULTS, which the summary notes; straight-sag needs the bending chart).
     damping: override c of every segment (0 turns damping off; the summary then reports the
-    energy drift). coordinates, damping_model, arcs: the robot's options (straight-sag uses
-    the bending chart). simulate_options go to simulate (integrator, method, rtol, ...).
+    energy drift). simulate_options go to simulate (integrator, method, rtol, ...).
     robot_file: a TOML robot file (Robot.from_file) instead of the paper's robot: the case's
-    initial curvatures and planes apply to its sections; an actuated case needs two sections.
+    initial curvatures and planes apply to its sections; an actuated case needs two sections;
+    its own options hold unless named here.
     tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
     slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
+    progress: simulate's progress option (None: on a terminal after a second; a number: after
+    that many seconds); when not False the animation also shows a line per frame.
     """
-    if robot_file is not None:
-        robot, q0, qd0, tau = _case_for_file(case, robot_file, backend)
-    else:
-        options = dict(backend=backend, mass_model=mass_model, damping_model=damping_model,
-                       arcs=arcs)
-        if PAPER_CASES.get(case, {}).get("coordinates", coordinates) == coordinates:
-            options["coordinates"] = coordinates
-        robot, q0, qd0, tau = paper_case(case, **options)
+    from ..backends.c import build
+    compiled_before = sum(build.COMPILE_SECONDS.values())
+    named = {key: value for key, value in dict(mass_model=mass_model, coordinates=coordinates,
+                                                damping_model=damping_model, arcs=arcs).items()
+             if value is not None}
+    options, notes = robot_options(case, named, robot_file)
+    robot, q0, qd0, tau = _case_robot(case, backend, options, robot_file)
     if tip_mass is not None:
         robot = robot.with_options(tip_mass=tip_mass)
     if slice_inertia is not None:
@@ -47,32 +67,125 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model="consistent"
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(damping)})
                                              for s in robot.sections])
+    directory = Path(out) / run_name(case, backend, options, robot_file, damping, tip_mass,
+                                     tip_force, slice_inertia)
+    replaced = _output_directory(directory, out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
-        traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, **simulate_options)
-    directory = Path(out) / case
-    directory.mkdir(parents=True, exist_ok=True)
-    written = [traj.save(directory / "trajectory.npz"), traj.save(directory / "trajectory.csv")]
-    if figures:
-        from .. import plots
-        written += plots.case_figures(traj, robot, directory, animate=animation)
+        traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, progress=progress,
+                        **simulate_options)
+    try:
+        written = [traj.save(directory / "trajectory.npz"),
+                   traj.save(directory / "trajectory.csv")]
+        if figures:
+            from .. import plots
+            written += plots.case_figures(traj, robot, directory, animate=animation,
+                                          progress=progress is not False)
+    except OSError as exc:
+        raise OptionError(f"--out {out}: cannot write {directory} ({exc.strerror or exc})") \
+            from None
+    if replaced:
+        notes.append(f"replaced the files of an earlier run in {directory}")
     if not quiet:
-        print(summary(traj, robot, tau, written))
+        print(summary(traj, robot, tau, written, notes=notes,
+                      compile_seconds=sum(build.COMPILE_SECONDS.values()) - compiled_before))
     return 0
 
 
-def _case_for_file(case, robot_file, backend):
-    from ..simulation.cases import PAPER_KAPPA
+def robot_options(case, named, robot_file=None):
+    """(options, notes): the robot options of a run from those named on the command line
+    (named), the robot file's own, the case's needs and the defaults; notes say which
+    defaults several arcs per section changed. An option the case cannot use: OptionError."""
+    spec = PAPER_CASES[case]
+    own = {}
+    if robot_file is not None:
+        from ..files import robotfile
+        try:
+            own = robotfile.read(robot_file)[1]
+        except ValueError as exc:
+            raise OptionError(f"--robot {exc}") from None
+    required = spec.get("coordinates")
+    if required and named.get("coordinates", required) != required:
+        raise OptionError(f"--coordinates {named['coordinates']}: case {case!r} needs the "
+                          f"{required} chart (it starts straight)")
+    options = {**own, **named}
+    if required:
+        options["coordinates"] = required
+    notes = []
+    if np.max(options.get("arcs", 1)) > 1:
+        chosen = {key: value for key, value in SEVERAL_ARCS_DEFAULTS.items()
+                  if key not in options}
+        options.update(chosen)
+        if chosen:
+            flags = " and ".join(f"--{key.replace('_', '-')}" for key in chosen)
+            notes.append("several arcs per section: " + ", ".join(
+                f"{value} {key.replace('_model', ' model').replace('coordinates', 'chart')}"
+                for key, value in chosen.items()) + f" (name {flags} to choose)")
+    if robot_file is None:
+        options = {**ROBOT_DEFAULTS, **options}
+    return options, notes
+
+
+def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip_mass=None,
+             tip_force=None, slice_inertia=None):
+    """The output folder of a run: the case followed by its options that differ from the
+    defaults, e.g. "out-of-plane_arcs4_bending_isotropic" or "free-fall_numpy_damping0"."""
+    options = options or {}
+    parts = [case]
+    if robot_file is not None:
+        parts.append(Path(robot_file).stem)
+    if backend != "c":
+        parts.append(backend)
+    arcs = options.get("arcs", 1)
+    if np.max(arcs) > 1:
+        parts.append("arcs" + ("-".join(str(k) for k in arcs) if np.ndim(arcs) else str(arcs)))
+    if options.get("coordinates", "paper") != PAPER_CASES[case].get("coordinates", "paper"):
+        parts.append(options["coordinates"])
+    if options.get("damping_model", "paper") != "paper":
+        parts.append(options["damping_model"])
+    if options.get("mass_model", "consistent") != "consistent":
+        parts.append(f"{options['mass_model']}-mass")
+    if slice_inertia not in (None, "none"):
+        parts.append(f"{slice_inertia}-slices")
+    if damping is not None:
+        parts.append(f"damping{damping:g}")
+    if tip_mass is not None:
+        parts.append(f"tip{tip_mass:g}kg")
+    if tip_force is not None:
+        parts.append("force" + ",".join(f"{f:g}" for f in tip_force))
+    return "_".join(parts)
+
+
+def _output_directory(directory, out):
+    """Create the output folder before the run (so that a bad --out fails at once); True
+    when it already held a run's files."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError(f"--out {out}: cannot create {directory} ({exc.strerror or exc})") \
+            from None
+    if not os.access(directory, os.W_OK):
+        raise OptionError(f"--out {out}: cannot write to {directory} (permission denied)")
+    return (directory / "trajectory.npz").exists()
+
+
+def _case_robot(case, backend, options, robot_file):
+    """(robot, q0, qd0, tau_act) of the case for the paper's robot or a robot file."""
+    if robot_file is None:
+        return paper_case(case, backend=backend, **options)
     from ..model.robot import Robot
     spec = PAPER_CASES[case]
-    extra = {"coordinates": spec["coordinates"]} if "coordinates" in spec else {}
-    robot = Robot.from_file(robot_file, backend=backend, **extra)
+    try:
+        robot = Robot.from_file(robot_file, backend=backend, **options)
+    except ValueError as exc:
+        raise OptionError(f"--robot {exc}") from None
     S = len(robot.sections)
     q0 = robot.state_from_curvature([spec.get("kappa", PAPER_KAPPA)] * S, [spec["phi"]] * S)
     tau = np.asarray(spec["tau"], dtype=float)
     if S != 2:
         if np.any(tau):
-            raise ValueError(f"case {case!r} actuates two sections; {robot_file} has {S}")
+            raise OptionError(f"--robot {robot_file}: case {case!r} actuates two sections; "
+                              f"the file has {S}")
         tau = np.zeros(robot.n_actuators)
     return robot, q0, np.zeros(robot.n_dof), tau
 
@@ -81,17 +194,52 @@ def _tolerance(value):
     return f"{value:g}" if isinstance(value, (int, float)) else "per-component"
 
 
-def summary(traj, robot, tau_act, written=()):
-    """The text `ccdyn simulate` prints."""
-    n = robot.n_segments
+def tip_speed(robot, q, qd):
+    """|d/dt tip position| (m/s) at the state (q, qd): a central difference along qd."""
+    q, qd = np.asarray(q, float), np.asarray(qd, float)
+    if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+        return float("nan")
+    norm = float(np.linalg.norm(qd))
+    if norm == 0:
+        return 0.0
+    h = 1e-6 / norm
+    return float(np.linalg.norm(robot.tip_position(q + h * qd)
+                                - robot.tip_position(q - h * qd)) / (2 * h))
+
+
+def _final_segment_lines(robot, qf):
+    """One line per arc of the final state, named "section s" or "section s, arc a"."""
+    from ..plots import segment_labels
+    labels = segment_labels(robot.n_segments, robot.arcs)
+    width = max(len(label) for label in labels) + 8
+    lines = []
+    bending = getattr(robot, "coordinates", "paper") == "bending"
+    for i, label in enumerate(labels):
+        a, b, c = qf[3 * i:3 * i + 3]
+        head = f"final {label}:".ljust(width)
+        if bending:   # (tx, ty, L): straight is an ordinary state
+            theta = float(np.hypot(a, b))
+            lines.append(f"{head}tx = {a:.6g} rad, ty = {b:.6g} rad, L = {c:.6g} m "
+                         f"(theta = {theta:.6g} rad, kappa = {theta / c:.6g} 1/m)")
+        else:
+            lines.append(f"{head}theta = {a:.6g} rad, r = {b:.6g} m (kappa = {1 / b:.6g} 1/m),"
+                         f" phi = {c:.6g} rad, length = {a * b:.6g} m")
+    return lines
+
+
+def summary(traj, robot, tau_act, written=(), notes=(), compile_seconds=0.0):
+    """The text `ccdyn simulate` prints. robot: the robot simulated (its sections and arcs);
+    notes: lines about the run's options; compile_seconds: time spent compiling."""
     t_end = float(traj.t[-1]) if len(traj.t) else 0.0
     solver = traj.solver or {}
     integrator = solver.get("integrator", "solve_ivp")
+    several = max(robot.arcs) > 1
+    compile_text = f"compile (once): {compile_seconds:.1f} s; " if compile_seconds > 0 else ""
     lines = [f"case:          {traj.case}  ({PAPER_CASES.get(traj.case, {}).get('description', '')})",
              f"backend:       {robot.backend}",
              f"coordinates:   {getattr(robot, 'coordinates', 'paper')} chart, damping model "
              f"{getattr(robot, 'damping_model', 'paper')}"
-             + (f", {list(robot.arcs)} arcs per section" if max(robot.arcs) > 1 else ""),
+             + (f", {list(robot.arcs)} arcs per section" if several else ""),
              f"mass model:    {robot.mass_model}"
              + (f", slice inertia {robot.slice_inertia}"
                 if getattr(robot, "slice_inertia", "none") != "none" else ""),
@@ -101,25 +249,15 @@ def summary(traj, robot, tau_act, written=()):
              + (f", {solver['jacobian']} Jacobian" if solver.get("jacobian") else "") + ")",
              f"simulated:     {t_end:.4g} s of {traj.duration:g} s requested; "
              f"status {traj.status}: {traj.message}",
-             f"wall time:     {traj.wall_time:.3f} s  ({traj.n_rhs} rhs evaluations, "
-             f"{traj.n_steps} steps)",
+             f"wall time:     {compile_text}run: {traj.wall_time:.3f} s  ({traj.n_rhs} rhs "
+             f"evaluations, {traj.n_steps} steps)",
              f"real time:     {traj.real_time_factor:.3g} x real time"
              + ("  (faster than real time)" if traj.real_time_factor > 1
                 else "  (slower than real time)")]
     if len(traj.t):
-        qf = traj.q[-1]
-        bending = getattr(robot, "coordinates", "paper") == "bending"
-        for i in range(n):
-            a, b, c = qf[3 * i:3 * i + 3]
-            if bending:   # (tx, ty, L): straight is an ordinary state
-                theta = float(np.hypot(a, b))
-                lines.append(f"final seg {i + 1}:   tx = {a:.6g} rad, ty = {b:.6g} rad, L = {c:.6g}"
-                             f" m (theta = {theta:.6g} rad, kappa = {theta / c:.6g} 1/m)")
-            else:
-                lines.append(f"final seg {i + 1}:   theta = {a:.6g} rad, r = {b:.6g} m"
-                             f" (kappa = {1 / b:.6g} 1/m), phi = {c:.6g} rad,"
-                             f" length = {a * b:.6g} m")
-        lines.append(f"final speed:   |qdot| = {np.linalg.norm(traj.qd[-1]):.3g}")
+        lines += _final_segment_lines(robot, traj.q[-1])
+        speed = tip_speed(robot, traj.q[-1], traj.qd[-1])
+        lines.append(f"tip speed:     {speed:.3g} m/s at the end")
         lines.append(f"energy T+V:    start {traj.energy[0]:.6g} J, end {traj.energy[-1]:.6g} J"
                      f" (change {traj.energy[-1] - traj.energy[0]:+.4g} J)")
         if np.any(tau_act):
@@ -135,7 +273,7 @@ def summary(traj, robot, tau_act, written=()):
                          f"({drift / scale:.3g} of max T), E = {what}")
         else:
             lines.append("energy:        damped (c > 0): T + V is not conserved")
-    for note in traj.notes or ():
+    for note in list(notes) + list(traj.notes or ()):
         lines.append(f"note:          {note}")
     if written:
         lines.append("wrote:         " + "\n               ".join(str(p) for p in written))

@@ -1,4 +1,5 @@
 """LaTeX of the derived terms, read from generated/latex.json (no SymPy needed)."""
+import difflib
 import json
 import re
 from functools import lru_cache
@@ -16,6 +17,13 @@ class LatexTerm(str):
 
     def _repr_latex_(self):
         return f"$\\displaystyle {self}$"
+
+
+class UnknownTermError(ValueError, KeyError):
+    """latex() of a name it does not know (a ValueError; also a KeyError, as it used to be)."""
+
+    def __str__(self):
+        return str(self.args[0]) if self.args else ""
 
 
 @lru_cache(maxsize=1)
@@ -38,7 +46,25 @@ def latex(name):
         key = f"Q_v[{match.group(1)},{match.group(2)}]"
     terms = _terms()
     if key not in terms:
-        raise KeyError(f"unknown term {name!r}; `ccdyn latex --list` (or latex_names()) lists "
-                       "the names")
+        raise UnknownTermError(f"latex(name): unknown term {name!r}; {_valid_names(key, terms)}")
     entry = terms[key]
     return LatexTerm(entry["latex"], key, entry["equation"], entry["description"])
+
+
+def _valid_names(key, terms):
+    """What latex() takes instead of `key`: the index range of an indexed name, or the names
+    close to it, and where the full list is."""
+    listing = "`ccdyn latex --list` (or latex_names()) lists the names"
+    indexed = re.fullmatch(r"(.+)\[[\d,]*\]", key)
+    if indexed:
+        pattern = re.escape(indexed.group(1)) + r"\[([\d,]+)\]"
+        indices = [tuple(int(i) for i in match.group(1).split(","))
+                   for match in map(lambda k: re.fullmatch(pattern, k), terms) if match]
+        if indices:
+            names = "row,col" if len(indices[0]) == 2 else "i"
+            ranges = " and ".join(f"{min(i[d] for i in indices)}..{max(i[d] for i in indices)}"
+                                  for d in range(len(indices[0])))
+            return (f"{indexed.group(1)}[{names}] takes {names} in {ranges} (1-based, as in "
+                    f"the paper); {listing}")
+    close = difflib.get_close_matches(key, list(terms), n=4)
+    return (f"close names: {', '.join(close)}; " if close else "") + listing

@@ -82,9 +82,11 @@ def states(n_dof, n_segments, names, values, chart="paper"):
             value = as_float_array(name, value)
         shape = value.shape
         if not shape or shape[-1] != n_dof:
-            raise ValueError(f"{name} must have shape (..., {n_dof}) (3 coordinates "
-                             f"{CHART_NAMES[chart]} for each of {n_segments} segment(s)); got "
-                             f"shape {shape}")
+            what = (f"3 actuator forces for each of {n_segments} section(s)"
+                    if name == "tau_act" else
+                    f"3 coordinates {CHART_NAMES[chart]} for each of {n_segments} segment(s)")
+            raise ValueError(f"{name} must have shape (..., {n_dof}) ({what}); got shape "
+                             f"{shape}")
         if not value.flags.c_contiguous:
             value = np.ascontiguousarray(value)
         out.append(value)

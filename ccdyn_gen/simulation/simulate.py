@@ -72,6 +72,8 @@ R_MIN = 1e-6
 #: Bending chart (tx, ty, L): stop when L_i falls to LENGTH_MARGIN * L0_i.
 LENGTH_MARGIN = 1e-6
 DEFAULT_OUTPUT_STEP = 1e-3
+#: progress=None shows the progress line (on a terminal) once a run has taken this long (s).
+PROGRESS_DELAY = 1.0
 #: The chart simulate integrates in when not told (chart=None): the bending chart, for
 #: bending-chart robots and paper-chart robots alike, so that a run passes through straight
 #: (a paper-chart robot's trajectory is converted back to (theta, r, phi); a sample at exactly
@@ -153,8 +155,7 @@ class _Plan:
                 raise ValueError("t_eval must be increasing times within [0, duration]")
             t_eval = np.minimum(t_eval, self.duration)
         self.t_eval = t_eval
-        self.progress = bool(getattr(sys.stderr, "isatty", lambda: False)()) \
-            if progress is None else bool(progress)
+        self.progress, self.progress_delay = _progress_setting(progress)
         self.dynamics_method = dynamics_method
         self.theta_min, self.r_min = theta_min, r_min
         # the chart of the integration: the robot's own unless told otherwise
@@ -375,6 +376,19 @@ class _Plan:
                           base_position=None if poses is None else poses[1])
 
 
+def _progress_setting(progress):
+    """(shown, delay in s) of simulate's progress option."""
+    if progress is None:
+        return bool(getattr(sys.stderr, "isatty", lambda: False)()), PROGRESS_DELAY
+    if isinstance(progress, bool):
+        return progress, 0.0
+    delay = float(progress)
+    if not (delay >= 0 and math.isfinite(delay)):
+        raise ValueError(f"progress must be True, False, None or a number of seconds >= 0, "
+                         f"got {progress!r}")
+    return True, delay
+
+
 def _scalar(value):
     arr = np.asarray(value, dtype=float)
     return float(arr) if arr.ndim == 0 else arr.tolist()
@@ -425,7 +439,9 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       Python call per evaluation, more than the C evaluation itself (docs/simulation.md).
     t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
       run stops early); the solver's steps are independent of it (dense output).
-    progress: show a progress line on stderr (default: when stderr is a terminal).
+    progress: a progress line on stderr: True (at once), False (never), a number (once the
+      run has taken that many seconds) or None (default: when stderr is a terminal, after
+      PROGRESS_DELAY s).
     integrator: "cvode" (default on the C backend: the compiled loop) or "solve_ivp"
       (default on the NumPy backend, and when `method` is a SciPy solver name).
     method, rtol, atol: cvode: "adams" (default) or "bdf"; solve_ivp: "RK45", "DOP853",
@@ -492,7 +508,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     if any(a is not b for a, b in zip(_batch_free(tip_wrench, base_motion),
                                       (tip_wrench, base_motion))):
         plan.make_loads(tip_wrench, base_motion)   # per-state loads, one state: raises
-    bar = _Progress(plan.progress, plan.duration)
+    bar = _Progress(plan.progress, plan.duration, delay=plan.progress_delay)
     result = plan.run(q0, qd0, actuation, bar)
     bar.close(float(result.t[-1]) if len(result.t) else 0.0,
               result.stats.get("dynamics_calls", 0))
@@ -592,7 +608,7 @@ def _simulate_batch(plan, q0s, qd0s, actuation, threads, tip_wrench=None, base_m
         actuations = list(np.broadcast_to(tau, (B, n)))
     states = [plan.check_state(q0s[b], qd0s[b], where=f"[{b}]") for b in range(B)]
     loads = _per_state_loads(plan, B, tip_wrench, base_motion)
-    bar = _Progress(plan.progress, plan.duration)
+    bar = _Progress(plan.progress, plan.duration, delay=plan.progress_delay)
     if plan.integrator == "cvode":
         import os
         from concurrent.futures import ThreadPoolExecutor

@@ -182,9 +182,11 @@ def _json_default(obj):
 
 # ---- energy bookkeeping --------------------------------------------------------------------
 def actuator_lengths(robot, q):
-    """l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (docs/model.md), shape (..., 3N);
-    in the bending chart (robot.coordinates == "bending") l_ij = L_i - R_i (tx_i cos b_j +
-    ty_i sin b_j), b_j = 2 pi j / 3 - pi / 6 (the same lengths)."""
+    """The actuators' lengths, shape (..., 3S) for S sections: per section the sum over its
+    arcs of l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (docs/model.md); in
+    the bending chart (robot.coordinates == "bending") l_ij = L_i - R_i (tx_i cos b_j +
+    ty_i sin b_j), b_j = 2 pi j / 3 - pi / 6 (the same lengths). Unlike
+    robot.actuator_lengths it takes any q (NaN rows give NaN)."""
     q = np.asarray(q, dtype=float)
     R = np.array([seg.radius for seg in robot.segments])
     j = np.arange(1, 4)
@@ -192,11 +194,14 @@ def actuator_lengths(robot, q):
         tx, ty, L = q[..., 0::3, None], q[..., 1::3, None], q[..., 2::3, None]
         b = 2 * np.pi * j / 3 - np.pi / 6
         lengths = L - R[:, None] * (tx * np.cos(b) + ty * np.sin(b))
-        return lengths.reshape(q.shape)
-    theta, r, phi = q[..., 0::3], q[..., 1::3], q[..., 2::3]
-    lengths = theta[..., None] * (r[..., None] - R[:, None] * np.cos(
-        2 * np.pi * j / 3 - phi[..., None] - np.pi / 6))
-    return lengths.reshape(q.shape)
+    else:
+        theta, r, phi = q[..., 0::3], q[..., 1::3], q[..., 2::3]
+        lengths = theta[..., None] * (r[..., None] - R[:, None] * np.cos(
+            2 * np.pi * j / 3 - phi[..., None] - np.pi / 6))
+    arcs = tuple(getattr(robot, "arcs", None) or (1,) * lengths.shape[-2])
+    if len(arcs) != lengths.shape[-2]:   # sum each section's arcs
+        lengths = np.add.reduceat(lengths, np.cumsum((0,) + arcs[:-1]), axis=-2)
+    return lengths.reshape(q.shape[:-1] + (3 * len(arcs),))
 
 
 def energy_drift(robot, traj, tau_act=None):

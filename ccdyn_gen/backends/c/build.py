@@ -124,9 +124,16 @@ def announce(what):
     return time.perf_counter()
 
 
+#: Seconds this process spent compiling, per thing compiled (what `ccdyn simulate` reports
+#: apart from the run time).
+COMPILE_SECONDS = {}
+
+
 def done(what, started):
-    print(f"ccdyn: compiled {what} in {time.perf_counter() - started:.1f} s (cached in "
-          f"{cache_dir()})", file=sys.stderr, flush=True)
+    seconds = time.perf_counter() - started
+    COMPILE_SECONDS[what] = COMPILE_SECONDS.get(what, 0.0) + seconds
+    print(f"ccdyn: compiled {what} in {seconds:.1f} s (cached in {cache_dir()})",
+          file=sys.stderr, flush=True)
 
 
 def _flush_std():
