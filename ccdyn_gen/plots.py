@@ -103,6 +103,19 @@ def chart_curvature_and_phi(traj):
     return kappa, phi
 
 
+def through_straight_between(phi):
+    """(K - 1, N) booleans: between samples k and k + 1 the segment passed through straight
+    (its bending direction turned by more than pi / 2, phi jumping by about pi), so a line of
+    phi must break there."""
+    return np.abs(np.diff(phi, axis=0)) > np.pi / 2
+
+
+def _with_gaps(t, y, breaks):
+    """t and y with a NaN sample inserted between k and k + 1 wherever breaks[k]."""
+    at = np.flatnonzero(breaks) + 1
+    return np.insert(np.asarray(t, float), at, np.nan), np.insert(y, at, np.nan)
+
+
 def _save(fig, path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -132,13 +145,15 @@ def curvatures(traj, path, robot=None):
 
 def curvature_and_phi(traj, path, robot=None):
     """kappa_i(t) above, phi_i(t) below (paper Fig. 7), from the trajectory's chart
-    (chart_curvature_and_phi: a gap where a segment is straight)."""
+    (chart_curvature_and_phi); the phi lines have gaps where a segment is or passes through
+    straight (phi undefined)."""
     kappa, phi = chart_curvature_and_phi(traj)
+    breaks = through_straight_between(phi)
     n = traj.n_segments
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
     for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, _arcs(robot)))):
         ax1.plot(traj.t, kappa[:, i], color=color, label=label)
-        ax2.plot(traj.t, phi[:, i], color=color, label=label)
+        ax2.plot(*_with_gaps(traj.t, phi[:, i], breaks[:, i]), color=color, label=label)
     ax1.set_ylabel("curvature $\\kappa$ (1/m)")
     ax2.set_ylabel("bending-plane angle $\\varphi$ (rad)")
     ax2.set_xlabel("t (s)")

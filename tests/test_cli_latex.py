@@ -37,6 +37,16 @@ def test_every_required_term_is_available():
         ccdyn_gen.latex("Q_w")
 
 
+def test_an_unknown_term_is_a_value_error_naming_the_valid_range():
+    with pytest.raises(ValueError, match=r"latex\(name\): unknown term 'Q_v\[9,9\]'; "
+                                         r"Q_v\[row,col\] takes row,col in 1\.\.5 and 1\.\.9"):
+        ccdyn_gen.latex("Q_v[9,9]")
+    with pytest.raises(ValueError, match=r"h_v\[i\] takes i in 1\.\.9"):
+        ccdyn_gen.latex("h_v[0]")
+    with pytest.raises(ValueError, match="close names: Q_v"):
+        ccdyn_gen.latex("Q_w")
+
+
 def test_cli_latex_and_list():
     out = run("latex", "Q_v[2,1]")
     assert out.returncode == 0 and "\\cos" in out.stdout
@@ -44,6 +54,9 @@ def test_cli_latex_and_list():
     assert "Q_v[5,9]" in listing.stdout.split()
     bad = run("latex", "nope")
     assert bad.returncode == 2 and "unknown term" in bad.stderr
+    out_of_range = run("latex", "Q_v[9,9]")
+    assert out_of_range.returncode == 2 and "Traceback" not in out_of_range.stderr
+    assert out_of_range.stderr.startswith("ccdyn latex: error: latex(name): unknown term")
 
 
 def test_latex_json_matches_the_derivation():
@@ -67,4 +80,4 @@ def test_cli_simulate_undamped_prints_the_energy_error(tmp_path):
               "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     assert "energy error:" in out.stdout and "damping off" in out.stdout
-    assert (tmp_path / "free-fall" / "trajectory.npz").exists()
+    assert (tmp_path / "free-fall_damping0" / "trajectory.npz").exists()

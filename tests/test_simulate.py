@@ -282,7 +282,7 @@ def test_run_case_writes_files_and_summary(tmp_path, capsys):
     assert run_case("out-of-plane", duration=0.05, out=tmp_path) == 0
     out = capsys.readouterr().out
     for word in ("out-of-plane", "backend:", "mass model:", "wall time:", "rhs evaluations",
-                 "real time", "final seg 2", "energy T+V:"):
+                 "real time", "final section 2", "tip speed:", "energy T+V:"):
         assert word in out, word
     d = tmp_path / "out-of-plane"
     for name in ("curvature.png", "curvature_phi.png", "timelapse.png", "energy.png"):
@@ -299,7 +299,8 @@ def test_run_case_undamped_reports_energy_error(tmp_path, capsys):
                     damping=0.0) == 0
     out = capsys.readouterr().out
     assert "energy error:" in out and "damping off" in out
-    assert not list((tmp_path / "free-fall").glob("*.png"))
+    assert (tmp_path / "free-fall_damping0" / "trajectory.npz").exists()
+    assert not list((tmp_path / "free-fall_damping0").glob("*.png"))
 
 
 def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
@@ -308,7 +309,7 @@ def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
                  "--out", str(tmp_path), "--mass-model", "paper", "--no-figures"]) == 0
     out = capsys.readouterr().out
     assert "numpy" in out and "paper" in out
-    traj = Trajectory.load(tmp_path / "in-plane" / "trajectory.npz")
+    traj = Trajectory.load(tmp_path / "in-plane_numpy_paper-mass" / "trajectory.npz")
     assert traj.robot["mass_model"] == "paper" and traj.robot["backend"] == "numpy"
 
 

@@ -156,8 +156,8 @@ def parser():
                    help="constant-curvature arcs per actuated section (integer >= 1, "
                         "default 1)")
     s.add_argument("--robot", metavar="FILE", default=None,
-                   help="a TOML robot file instead of the paper's robot (example: "
-                        "ccdyn_gen/files/robots/paper.toml)")
+                   help="a TOML robot file (default: the paper's robot, which "
+                        "ccdyn_gen/files/robots/paper.toml describes)")
     s.add_argument("--slice-inertia", default=None, choices=["none", "disk"],
                    help="slices' rotational inertia: none (the paper's A5; the default) or "
                         "disk (thin disks of the segment radius)")
