@@ -12,9 +12,8 @@ legends then say "section s, arc a".
 
 ``python -m ccdyn_studies.figures DIR`` regenerates the figures that the docs show.
 """
-from pathlib import Path
-
 import textwrap
+from pathlib import Path
 
 import matplotlib
 
@@ -49,10 +48,6 @@ def segment_labels(n, arcs=None):
     if all(k == 1 for k in arcs):
         return [f"section {s + 1}" for s in range(n)]
     return [f"section {s + 1}, arc {a + 1}" for s, k in enumerate(arcs) for a in range(k)]
-
-
-def _arcs(robot):
-    return getattr(robot, "arcs", None) if robot is not None else None
 
 
 def _title(traj, what):
@@ -133,7 +128,7 @@ def curvatures(traj, path, robot=None):
     kappa, _ = chart_curvature_and_phi(traj)
     n = traj.n_segments
     fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
-    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, _arcs(robot)))):
+    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, getattr(robot, "arcs", None)))):
         ax.plot(traj.t, kappa[:, i], color=color, label=label)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("curvature $\\kappa$ (1/m)")
@@ -151,7 +146,7 @@ def curvature_and_phi(traj, path, robot=None):
     breaks = through_straight_between(phi)
     n = traj.n_segments
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
-    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, _arcs(robot)))):
+    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, getattr(robot, "arcs", None)))):
         ax1.plot(traj.t, kappa[:, i], color=color, label=label)
         ax2.plot(*_with_gaps(traj.t, phi[:, i], breaks[:, i]), color=color, label=label)
     ax1.set_ylabel("curvature $\\kappa$ (1/m)")

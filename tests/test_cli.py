@@ -139,8 +139,8 @@ def test_several_arcs_use_the_bending_chart_and_say_so(four_arcs):
     run, out = four_arcs
     out_text = run.stdout
     assert "coordinates:   bending chart, damping model isotropic" in out_text
-    assert "note:          several arcs per section: bending chart, isotropic damping" \
-        in out_text
+    assert ("note:          several arcs per section: the bending chart and isotropic damping "
+            "(--coordinates, --damping-model choose others)") in out_text
     assert "final section 2, arc 4:" in out_text and "final seg" not in out_text
     assert "|qdot|" not in out_text
     speed = next(ln for ln in out_text.splitlines() if ln.startswith("tip speed:"))
@@ -363,3 +363,12 @@ def test_the_tau_act_shape_error_names_actuator_forces():
     robot, q0, qd0, _ = paper_case("in-plane", backend="numpy")
     with pytest.raises(ValueError, match=r"3 actuator forces for each of 2 section\(s\)"):
         robot.forward_dynamics(q0, qd0, np.zeros(5))
+
+
+def test_a_robot_file_takes_the_arcs_option(tmp_path, capsys):
+    from ccdyn_gen.files.robotfile import PAPER_FILE
+    assert run_case("free-fall", duration=0.002, out=tmp_path, figures=False,
+                    robot_file=PAPER_FILE, arcs=2) == 0
+    out = capsys.readouterr().out
+    assert "bending chart, damping model isotropic, [2, 2] arcs per section" in out
+    assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic").is_dir()

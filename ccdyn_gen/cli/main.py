@@ -135,6 +135,7 @@ def parser():
                                    "and the options that differ from the defaults).")
     s.add_argument("case", nargs="?", default="free-fall",
                    choices=["free-fall", "in-plane", "out-of-plane", "straight-sag"],
+                   metavar="CASE",
                    help="free-fall (default), in-plane, out-of-plane (the paper's cases) or "
                         "straight-sag (released straight; bending chart)")
     s.add_argument("--backend", default="c", choices=["c", "numpy"],
@@ -170,7 +171,8 @@ def parser():
                         "robot's, 0.05 for the paper's; 0: undamped, the summary then prints "
                         "the energy error)")
     s.add_argument("--no-figures", action="store_true",
-                   help="write the trajectory only (default: also the PNG figures)")
+                   help="write the trajectory only (default: also curvature.png, "
+                        "curvature_phi.png, timelapse.png, energy.png)")
     s.add_argument("--animation", action="store_true",
                    help="also write animation.gif (needs pillow; takes a while)")
     s.add_argument("--no-progress", action="store_true",

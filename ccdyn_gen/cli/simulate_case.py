@@ -2,6 +2,7 @@
 print a summary."""
 import dataclasses
 import os
+import sys
 import warnings
 from pathlib import Path
 
@@ -18,6 +19,7 @@ ROBOT_DEFAULTS = dict(coordinates="paper", damping_model="paper", mass_model="co
 #: With several arcs per section the paper chart is ill-conditioned (arcs near straight),
 #: so those runs default to the bending chart and isotropic damping.
 SEVERAL_ARCS_DEFAULTS = dict(coordinates="bending", damping_model="isotropic")
+SEVERAL_ARCS_NOTES = dict(coordinates="the bending chart", damping_model="isotropic damping")
 
 
 class OptionError(ValueError):
@@ -79,8 +81,10 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
                    traj.save(directory / "trajectory.csv")]
         if figures:
             from .. import plots
+            frames_progress = progress is not False and (
+                progress is not None or sys.stderr.isatty())
             written += plots.case_figures(traj, robot, directory, animate=animation,
-                                          progress=progress is not False)
+                                          progress=frames_progress)
     except OSError as exc:
         raise OptionError(f"--out {out}: cannot write {directory} ({exc.strerror or exc})") \
             from None
@@ -93,10 +97,12 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
 
 
 def robot_options(case, named, robot_file=None):
-    """(options, notes): the robot options of a run from those named on the command line
-    (named), the robot file's own, the case's needs and the defaults; notes say which
-    defaults several arcs per section changed. An option the case cannot use: OptionError."""
-    spec = PAPER_CASES[case]
+    """(options, notes): the robot options of a run (for a robot file: those that override
+    the file's) from the options named on the command line (named), the case's needs, the
+    defaults of several arcs per section (SEVERAL_ARCS_DEFAULTS: with --arcs K > 1, or a
+    file of several arcs that does not name them) and ROBOT_DEFAULTS (a robot file's own
+    options hold where nothing is named); notes say which defaults several arcs per section
+    chose. An option the case cannot use: OptionError."""
     own = {}
     if robot_file is not None:
         from ..files import robotfile
@@ -104,23 +110,22 @@ def robot_options(case, named, robot_file=None):
             own = robotfile.read(robot_file)[1]
         except ValueError as exc:
             raise OptionError(f"--robot {exc}") from None
-    required = spec.get("coordinates")
+    required = PAPER_CASES[case].get("coordinates")
     if required and named.get("coordinates", required) != required:
         raise OptionError(f"--coordinates {named['coordinates']}: case {case!r} needs the "
                           f"{required} chart (it starts straight)")
-    options = {**own, **named}
-    if required:
-        options["coordinates"] = required
+    options = {**named, **({"coordinates": required} if required else {})}
     notes = []
-    if np.max(options.get("arcs", 1)) > 1:
-        chosen = {key: value for key, value in SEVERAL_ARCS_DEFAULTS.items()
-                  if key not in options}
-        options.update(chosen)
+    if np.max({**own, **options}.get("arcs", 1)) > 1:
+        # a file written for several arcs keeps its chart and damping; --arcs overrides them
+        kept = options if "arcs" in named else {**own, **options}
+        chosen = [key for key in SEVERAL_ARCS_DEFAULTS if key not in kept]
+        options.update({key: SEVERAL_ARCS_DEFAULTS[key] for key in chosen})
         if chosen:
-            flags = " and ".join(f"--{key.replace('_', '-')}" for key in chosen)
-            notes.append("several arcs per section: " + ", ".join(
-                f"{value} {key.replace('_model', ' model').replace('coordinates', 'chart')}"
-                for key, value in chosen.items()) + f" (name {flags} to choose)")
+            notes.append("several arcs per section: "
+                         + " and ".join(SEVERAL_ARCS_NOTES[key] for key in chosen)
+                         + " (" + ", ".join(f"--{key.replace('_', '-')}" for key in chosen)
+                         + " choose others)")
     if robot_file is None:
         options = {**ROBOT_DEFAULTS, **options}
     return options, notes
