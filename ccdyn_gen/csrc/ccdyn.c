@@ -10,12 +10,10 @@
 #include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
-#define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
-#define SEGMENT_PARAMS CCDYN_SEGMENT_PARAMS
-#define MAX_INTEGRALS 64
 /* per-segment scratch: extended force (9), R_rel (9), tip offset (3), tip Jacobian (18),
    integrals (MAX_INTEGRALS): what the forward pass leaves for the mass matrix to reuse; then
    the extended mass matrix K (81) */
+#define SEG_F 0
 #define SEG_R 9
 #define SEG_D 18
 #define SEG_J 21
@@ -23,40 +21,39 @@
 #define SEG_K (SEG_QV + MAX_INTEGRALS)
 #define SEG_WORK (SEG_K + 81)
 
+static const int LAYOUT[LAYOUT_SIZE] = {SEG_WORK, SEG_K, SEG_R, SEG_D, SEG_J, SEG_F};
+
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
-typedef struct {
-    int (*state_ok)(const double *qi);
-    double (*arc_length)(const double *qi);
-    void (*integrals)(const double *qi, double *Qv);
-    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
-                    const double *Qv, const double *m, double *force, double *rotation,
-                    double *offset, double *jacobian, double *motion);
-    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m, double *force,
-                         double *rotation, double *offset, double *jacobian, double *motion,
-                         double *mass);
-    void (*mass)(const double *q, const double *Qv, const double *m, double *K);
-    void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
-                  double *jacobian);
-    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
-    void (*actuation)(const double *q, const double *p, double *jacobian);
-    void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
-                      const double *p, double *energy);
-    /* the slices' rotation (slice inertia model "disk"): extended force and mass matrix */
-    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m,
-                         const double *p, double *force);
-    void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
-                      double *K);
-} chart_t;
+/* paper chart (theta, r, phi): theta > 0, r > 0; bending chart (tx, ty, L): L > 0 (straight,
+   tx = ty = 0, is an ordinary state) */
+static int paper_state_ok(const double *qi)
+{
+    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[0] > 0.0 && qi[1] > 0.0;
+}
+
+static int bending_state_ok(const double *qi)
+{
+    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[2] > 0.0;
+}
 
 static double paper_arc_length(const double *qi) { return qi[0] * qi[1]; }
 
-static void paper_integrals(const double *qi, double *Qv);
-static void bending_integrals(const double *qi, double *Qv);
+static void paper_arc_length_gradient(const double *qi, double *gradient)
+{
+    gradient[0] = qi[1];
+    gradient[1] = qi[0];
+    gradient[2] = 0.0;
+}
 
 static double bending_arc_length(const double *qi) { return qi[2]; }
+
+static void bending_arc_length_gradient(const double *qi, double *gradient)
+{
+    (void)qi;
+    gradient[0] = gradient[1] = 0.0;
+    gradient[2] = 1.0;
+}
 
 /* ---- the integrals by range of the bending angle ------------------------------------------ */
 
@@ -70,7 +67,12 @@ static const double BENDING_SWITCHES[] = {
     CCDYN_BENDING_SERIES_SWITCH_0, CCDYN_BENDING_SERIES_SWITCH_1, CCDYN_BENDING_SERIES_SWITCH_2,
     CCDYN_BENDING_SERIES_SWITCH_3};
 
-int ccdyn_integrals_range(int chart, const double *qi, double *arg)
+/* which integrals kernel serves this segment (chart 0 paper, 1 bending): k <
+   CCDYN_<CHART>_SERIES_LEVELS the series of range k (theta < CCDYN_<CHART>_SERIES_SWITCH_k),
+   or that number for the closed form, the shortest series that reaches the last bit at this
+   bending angle (docs/model.md, "Near-straight segments"); arg: the kernel's input (theta, or
+   in the bending chart sigma for a series, theta closed) */
+static int integrals_range(int chart, const double *qi, double *arg)
 {
     if (chart == 0) {
         arg[0] = qi[0];
@@ -88,44 +90,77 @@ int ccdyn_integrals_range(int chart, const double *qi, double *arg)
 
 typedef void (*integrals_fn)(const double *arg, double *Qv);
 
+/* the integrals and their derivatives by range, closed form last */
 static const integrals_fn PAPER_INTEGRALS[] = {
     ccdyn_segment_integrals_series_0, ccdyn_segment_integrals_series_1,
     ccdyn_segment_integrals_series_2, ccdyn_segment_integrals_closed};
+static const integrals_fn PAPER_DERIVATIVES[] = {
+    ccdyn_segment_integrals_series_0_derivative, ccdyn_segment_integrals_series_1_derivative,
+    ccdyn_segment_integrals_series_2_derivative, ccdyn_segment_integrals_closed_derivative};
 static const integrals_fn BENDING_INTEGRALS[] = {
     ccdyn_bending_segment_integrals_series_0, ccdyn_bending_segment_integrals_series_1,
     ccdyn_bending_segment_integrals_series_2, ccdyn_bending_segment_integrals_series_3,
     ccdyn_bending_segment_integrals_closed};
+static const integrals_fn BENDING_DERIVATIVES[] = {
+    ccdyn_bending_segment_integrals_series_0_derivative,
+    ccdyn_bending_segment_integrals_series_1_derivative,
+    ccdyn_bending_segment_integrals_series_2_derivative,
+    ccdyn_bending_segment_integrals_series_3_derivative,
+    ccdyn_bending_segment_integrals_closed_derivative};
 
-static void paper_integrals(const double *qi, double *Qv)
+/* the kernel of this segment's range from one of the tables above */
+static void by_range(const integrals_fn *kernels, int chart, const double *qi, double *out)
 {
     double arg;
-    PAPER_INTEGRALS[ccdyn_integrals_range(0, qi, &arg)](&arg, Qv);
+    kernels[integrals_range(chart, qi, &arg)](&arg, out);
+}
+
+static void paper_integrals(const double *qi, double *Qv) { by_range(PAPER_INTEGRALS, 0, qi, Qv); }
+
+static void paper_integrals_derivative(const double *qi, double *dQv)
+{
+    by_range(PAPER_DERIVATIVES, 0, qi, dQv);
 }
 
 static void bending_integrals(const double *qi, double *Qv)
 {
-    double arg;
-    BENDING_INTEGRALS[ccdyn_integrals_range(1, qi, &arg)](&arg, Qv);
+    by_range(BENDING_INTEGRALS, 1, qi, Qv);
 }
 
-static const chart_t CHARTS[2] = {
-    {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_forward,
-     ccdyn_segment_forward_mass, ccdyn_segment_mass, ccdyn_segment_frame, ccdyn_segment_elastic,
-     ccdyn_segment_actuation, ccdyn_segment_potential, ccdyn_segment_disk_inertia,
-     ccdyn_segment_disk_mass},
-    {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_forward,
-     ccdyn_bending_segment_forward_mass, ccdyn_bending_segment_mass, ccdyn_bending_segment_frame,
-     ccdyn_bending_segment_elastic, ccdyn_bending_segment_actuation,
-     ccdyn_bending_segment_potential, ccdyn_bending_segment_disk_inertia,
-     ccdyn_bending_segment_disk_mass},
-};
-
-static const chart_t *chart_of(const double *p) { return &CHARTS[p[CCDYN_P_CHART] != 0.0]; }
-
-void ccdyn_chart_integrals(int chart, const double *qi, double *Qv)
+static void bending_integrals_derivative(const double *qi, double *dQv)
 {
-    CHARTS[chart != 0].integrals(qi, Qv);
+    by_range(BENDING_DERIVATIVES, 1, qi, dQv);
 }
+
+const chart_t ccdyn_charts[2] = {
+    {.state_ok = paper_state_ok, .arc_length = paper_arc_length,
+     .arc_length_gradient = paper_arc_length_gradient, .integrals = paper_integrals,
+     .integrals_derivative = paper_integrals_derivative, .frame = ccdyn_segment_frame,
+     .frame_d = ccdyn_segment_frame_derivatives, .mass = ccdyn_segment_mass,
+     .forward = ccdyn_segment_forward, .forward_mass = ccdyn_segment_forward_mass,
+     .inertia = ccdyn_segment_inertia, .tip_motion = ccdyn_segment_tip_motion,
+     .inertia_d = ccdyn_segment_inertia_derivatives,
+     .forward_d = ccdyn_segment_forward_derivatives, .elastic = ccdyn_segment_elastic,
+     .elastic_d = ccdyn_segment_elastic_derivatives, .actuation = ccdyn_segment_actuation,
+     .actuation_d = ccdyn_segment_actuation_derivatives, .potential = ccdyn_segment_potential,
+     .disk_inertia = ccdyn_segment_disk_inertia, .disk_mass = ccdyn_segment_disk_mass},
+    {.state_ok = bending_state_ok, .arc_length = bending_arc_length,
+     .arc_length_gradient = bending_arc_length_gradient, .integrals = bending_integrals,
+     .integrals_derivative = bending_integrals_derivative, .frame = ccdyn_bending_segment_frame,
+     .frame_d = ccdyn_bending_segment_frame_derivatives, .mass = ccdyn_bending_segment_mass,
+     .forward = ccdyn_bending_segment_forward,
+     .forward_mass = ccdyn_bending_segment_forward_mass,
+     .inertia = ccdyn_bending_segment_inertia, .tip_motion = ccdyn_bending_segment_tip_motion,
+     .inertia_d = ccdyn_bending_segment_inertia_derivatives,
+     .forward_d = ccdyn_bending_segment_forward_derivatives,
+     .elastic = ccdyn_bending_segment_elastic,
+     .elastic_d = ccdyn_bending_segment_elastic_derivatives,
+     .actuation = ccdyn_bending_segment_actuation,
+     .actuation_d = ccdyn_bending_segment_actuation_derivatives,
+     .potential = ccdyn_bending_segment_potential,
+     .disk_inertia = ccdyn_bending_segment_disk_inertia,
+     .disk_mass = ccdyn_bending_segment_disk_mass},
+};
 
 /* slice inertia model "disk": the slices' rotational inertia is added */
 static int rotating_slices(const double *p) { return p[CCDYN_P_SLICE_INERTIA] != 0.0; }
@@ -137,7 +172,8 @@ int ccdyn_n_dof(int n_segments) { return n_segments < 1 ? CCDYN_ERR_SIZE : 3 * n
 int ccdyn_param_size(int n_segments)
 {
     return n_segments < 1 ? CCDYN_ERR_SIZE
-                          : GLOBAL_PARAMS + SEGMENT_PARAMS * n_segments + CCDYN_TIP_PARAMS;
+                          : CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * n_segments
+                                + CCDYN_TIP_PARAMS;
 }
 
 
@@ -145,20 +181,6 @@ int ccdyn_work_size(int n_segments)
 {
     int n = 3 * n_segments;
     return n_segments < 1 ? CCDYN_ERR_SIZE : SEG_WORK * n_segments + 27 * n + n * n;
-}
-
-static int state_ok(const chart_t *chart, int n_segments, const double *q)
-{
-    for (int i = 0; i < n_segments; ++i)
-        if (!chart->state_ok(q + 3 * i)) return 0;
-    return 1;
-}
-
-
-static double slice_mass(const chart_t *chart, const double *p, const double *ps,
-                         const double *qi)
-{
-    return p[CCDYN_P_MASS_MODEL] != 0.0 ? ps[4] / chart->arc_length(qi) : ps[4];
 }
 
 /* K += the extended mass matrix of the slices' rotation (slice inertia model "disk") */
@@ -183,87 +205,37 @@ static void inertial_forces(int N, const double *q, const double *qd, const doub
                             const double *p, int flags, const double *base_motion,
                             const double *tip_wrench, double *work, double *tau)
 {
-    const int with_gravity = flags & WITH_GRAVITY;
     const chart_t *chart = chart_of(p);
-    double base[9] = {0.0}, motion[9], Rw[9];
-    if (base_motion) {
-        for (int k = 0; k < 3; ++k) rotate(p + 3, base_motion + 3 * k, 1, base + 3 * k);
-    }
-    if (with_gravity) {
-        double minus_g[3] = {-p[0], -p[1], -p[2]}, local[3];
-        rotate(p + 3, minus_g, 1, local);
-        for (int a = 0; a < 3; ++a) base[6 + a] += local[a];
-    }
-    if (tip_wrench) memcpy(Rw, p + 3, sizeof Rw);
+    double base[9], motion[9];
+    base_start(p, base_motion, flags & WITH_GRAVITY, base);
     for (int i = 0; i < N; ++i) {
         double *seg = work + SEG_WORK * i;
-        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+        const double *qi = q + 3 * i, *ps = segment_params(p, i);
         double mass = slice_mass(chart, p, ps, qi), *Qv = seg + SEG_QV;
         chart->integrals(qi, Qv);
         if (flags & WITH_MASS)
-            chart->forward_mass(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg, seg + SEG_R,
-                                seg + SEG_D, seg + SEG_J, motion, seg + SEG_K);
+            chart->forward_mass(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F,
+                                seg + SEG_R, seg + SEG_D, seg + SEG_J, motion, seg + SEG_K);
         else
-            chart->forward(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg, seg + SEG_R,
-                           seg + SEG_D, seg + SEG_J, motion);
+            chart->forward(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F,
+                           seg + SEG_R, seg + SEG_D, seg + SEG_J, motion);
         if (rotating_slices(p)) {   /* the disks' load, and K (before base moves on) */
             double rot[9];
             chart->disk_inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, ps, rot);
-            for (int k = 0; k < 9; ++k) seg[k] += rot[k];
+            for (int k = 0; k < 9; ++k) seg[SEG_F + k] += rot[k];
             if (flags & WITH_MASS) add_disk_mass(chart, qi, Qv, &mass, ps, seg + SEG_K);
         }
         memcpy(base, motion, sizeof motion);
-        if (tip_wrench) {   /* world rotation of the tip frame, R_w R_rel */
-            const double *Rr = seg + SEG_R;
-            double Rn[9];
-            for (int a = 0; a < 3; ++a)
-                for (int c = 0; c < 3; ++c)
-                    Rn[3 * a + c] = Rw[3 * a] * Rr[c] + Rw[3 * a + 1] * Rr[3 + c]
-                                    + Rw[3 * a + 2] * Rr[6 + c];
-            memcpy(Rw, Rn, sizeof Rn);
-        }
     }
-    /* backward pass: wrench (f, n about the tip point) of everything beyond segment i; at
-       the tip: the payload's inertia (+ gravity) and the external wrench (tip frame) */
-    double f[3] = {0.0}, n[3] = {0.0};
-    const double *payload = tip_params(N, p);
-    if (payload[0] != 0.0) {
-        double wrench[6];
-        ccdyn_payload_inertia(base, payload, wrench);
-        memcpy(f, wrench, sizeof f);
-        memcpy(n, wrench + 3, sizeof n);
-    }
-    if (tip_wrench) {
-        double fl[3], nl[3];
-        rotate(Rw, tip_wrench, 1, fl);
-        rotate(Rw, tip_wrench + 3, 1, nl);
-        for (int a = 0; a < 3; ++a) {
-            f[a] -= fl[a];
-            n[a] -= nl[a];
-        }
-    }
-    for (int i = N - 1; i >= 0; --i) {
-        const double *seg = work + SEG_WORK * i, *R = seg + SEG_R, *d = seg + SEG_D, *J = seg + SEG_J;
-        double fi[3], ni[3], dxf[3];
-        rotate(R, f, 0, fi);
-        rotate(R, n, 0, ni);
-        for (int j = 0; j < 3; ++j)
-            tau[3 * i + j] = seg[6 + j]
-                + J[j] * fi[0] + J[3 + j] * fi[1] + J[6 + j] * fi[2]
-                + J[9 + j] * ni[0] + J[12 + j] * ni[1] + J[15 + j] * ni[2];
-        cross(d, fi, dxf);
-        for (int a = 0; a < 3; ++a) {
-            n[a] = ni[a] + dxf[a] + seg[3 + a];
-            f[a] = fi[a] + seg[a];
-        }
-    }
+    /* base is now the tip frame's motion, which the payload rides on */
+    backward_pass(N, p, base, tip_wrench, work, LAYOUT, tau);
 }
 
 /* elastic load of segment i: [extension, bending, damping (paper), damping (isotropic)] */
 static void segment_elastic(const double *q, const double *qd, const double *p, int i,
                             double *load)
 {
-    chart_of(p)->elastic(q + 3 * i, qd + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, load);
+    chart_of(p)->elastic(q + 3 * i, qd + 3 * i, segment_params(p, i), load);
 }
 
 
@@ -300,7 +272,7 @@ static void generalized_forces_one(int N, const double *q, const double *qd, con
 /* H = sum_i E_i^T K_i E_i (+ the payload's B_tip^T K_p B_tip), E_i = [B_i; S_i]: B_i (6 x n)
    maps qd to the base twist of segment i (only its first 3 i columns are nonzero), S_i picks
    segment i's rates. Segment i's extended mass matrix K_i (9 x 9), tip rotation R_rel (9), tip
-   offset d (3) and tip Jacobian J (6 x 3) are read at seg + i * layout[0] + layout[1..4]. The
+   offset d (3) and tip Jacobian J (6 x 3) are read from the records (layout). The
    lower triangle is summed and mirrored, so H is exactly symmetric. scratch: 15 n doubles. */
 ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *seg,
                                         const int *layout, double *scratch, double *H)
@@ -310,7 +282,7 @@ ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *se
     const double *payload = tip_params(N, p);
     memset(H, 0, sizeof(double) * n * n);
     for (int i = 0; i < N; ++i) {
-        const double *s = seg + layout[0] * i, *K = s + layout[1];
+        const double *K = record_at(seg, layout, i, LAYOUT_K);
         const int own = 3 * i;
         for (int a = 0; a < 3; ++a)            /* K_qq */
             for (int c = 0; c <= a; ++c) H[(own + a) * n + own + c] += K[9 * (6 + a) + 6 + c];
@@ -332,7 +304,8 @@ ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *se
         }
         if (i == N - 1 && payload[0] == 0.0) break;
         /* B_{i+1} = R_rel^T ([dp + dpsi x d; dpsi] + J S_i), column by column in place */
-        const double *R = s + layout[2], *d = s + layout[3], *J = s + layout[4];
+        const double *R = record_at(seg, layout, i, LAYOUT_R);
+        const double *d = record_at(seg, layout, i, LAYOUT_D), *J = record_at(seg, layout, i, LAYOUT_J);
         for (int c = 0; c < own + 3; ++c) {
             double dp[3], dpsi[3], rp[3], rpsi[3];
             if (c < own) {
@@ -394,17 +367,16 @@ void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const
 static void mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
                             int reuse)
 {
-    static const int layout[5] = {SEG_WORK, SEG_K, SEG_R, SEG_D, SEG_J};
     const chart_t *chart = chart_of(p);
     for (int i = 0; i < N && !reuse; ++i) {
-        const double *qi = q + 3 * i, *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+        const double *qi = q + 3 * i, *ps = segment_params(p, i);
         double mass = slice_mass(chart, p, ps, qi), *seg = work + SEG_WORK * i;
         chart->integrals(qi, seg + SEG_QV);
         chart->frame(qi, seg + SEG_QV, seg + SEG_R, seg + SEG_D, seg + SEG_J);
         chart->mass(qi, seg + SEG_QV, &mass, seg + SEG_K);
         if (rotating_slices(p)) add_disk_mass(chart, qi, seg + SEG_QV, &mass, ps, seg + SEG_K);
     }
-    ccdyn_assemble_mass_matrix(N, p, work, layout, work + SEG_WORK * N + 3 * N, H);
+    ccdyn_assemble_mass_matrix(N, p, work, LAYOUT, work + SEG_WORK * N + 3 * N, H);
 }
 
 static void actuator_jacobian_one(int N, const double *q, const double *p, double *J)
@@ -413,7 +385,7 @@ static void actuator_jacobian_one(int N, const double *q, const double *p, doubl
     double block[9];
     memset(J, 0, sizeof(double) * n * n);
     for (int i = 0; i < N; ++i) {
-        chart_of(p)->actuation(q + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+        chart_of(p)->actuation(q + 3 * i, segment_params(p, i), block);
         for (int a = 0; a < 3; ++a)
             for (int c = 0; c < 3; ++c) J[(3 * i + a) * n + 3 * i + c] = block[3 * a + c];
     }
@@ -527,32 +499,14 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
 }
 
 
-static int flags_ok(const double *p)
-{
-    return is_flag(p[CCDYN_P_MASS_MODEL]) && is_flag(p[CCDYN_P_CHART])
-           && is_flag(p[CCDYN_P_DAMPING_MODEL]) && is_flag(p[CCDYN_P_SLICE_INERTIA]);
-}
-
-/* every state of the batch is checked before anything is computed */
-static int batch_ok(int n_segments, int n_batch, const double *q, const double *a,
-                    const double *b, const double *p)
-{
-    const int n = 3 * n_segments;
-    const chart_t *chart = chart_of(p);
-    for (int k = 0; k < n_batch; ++k) {
-        if (!state_ok(chart, n_segments, q + n * k)) return 0;
-        if (a && !finite_ok(n, a + n * k)) return 0;
-        if (b && !finite_ok(n, b + n * k)) return 0;
-    }
-    return 1;
-}
-
+/* the checks of params_status (ccdyn_internal.h); n = 3 n_segments from here on */
 #define CHECK_SIZES()                                                   \
-    if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;           \
+    {                                                                   \
+        const int params_ = params_status(n_segments, n_batch, p);     \
+        if (params_ != CCDYN_OK) return params_;                        \
+    }                                                                   \
     const int n = 3 * n_segments;                                       \
-    (void)n;                                                            \
-    if (!finite_ok(ccdyn_param_size(n_segments), p)) return CCDYN_ERR_STATE; \
-    if (!flags_ok(p) || tip_params(n_segments, p)[0] < 0.0) return CCDYN_ERR_PARAM;
+    (void)n;
 
 #define EXT_SIZE CCDYN_EXT_SIZE   /* per state: base motion (9), tip wrench (6), world frame */
 
@@ -561,8 +515,7 @@ int ccdyn_generalized_forces_ext(int n_segments, int n_batch, const double *q, c
                                  double *work, double *out)
 {
     CHECK_SIZES();
-    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, ext, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
@@ -584,8 +537,7 @@ static int load_terms(int n_segments, int n_batch, const double *q, const double
 {
     CHECK_SIZES();
     double *zero = work + SEG_WORK * n_segments;
-    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, ext, p)) return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
@@ -621,7 +573,7 @@ int ccdyn_mass_matrix(int n_segments, int n_batch, const double *q, const double
                       double *work, double *out)
 {
     CHECK_SIZES();
-    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, p)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, NULL, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         mass_matrix_one(n_segments, q + n * b, p, work, out + n * n * b, 0);
     }
@@ -632,7 +584,7 @@ int ccdyn_actuator_jacobian(int n_segments, int n_batch, const double *q, const 
                             double *out)
 {
     CHECK_SIZES();
-    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, p)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, NULL, NULL, NULL, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         actuator_jacobian_one(n_segments, q + n * b, p, out + n * n * b);
     }
@@ -645,15 +597,14 @@ int ccdyn_inverse_dynamics_ext(int n_segments, int n_batch, const double *q, con
 {
     CHECK_SIZES();
     double block[9], load[3];
-    if (!batch_ok(n_segments, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, ext, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
         double *o = out + n * b;
         generalized_forces_one(n_segments, qb, qdb, qddb, p, ext ? ext + EXT_SIZE * b : NULL,
                                0, work, o);
         for (int i = 0; i < n_segments; ++i) {
-            chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+            chart_of(p)->actuation(qb + 3 * i, segment_params(p, i), block);
             memcpy(load, o + 3 * i, sizeof load);
             if (solve3_transposed(block, load, o + 3 * i) != CCDYN_OK) return CCDYN_ERR_SINGULAR;
         }
@@ -677,8 +628,7 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
     double *zero = base, *H = base + 22 * n, *rhs = H + n * n, *bias = rhs + n,
            *col = bias + n, *unit = col + n;
     double block[9];
-    if (!batch_ok(n_segments, n_batch, q, qd, tau, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
@@ -687,7 +637,7 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
                                work, bias);
         /* rhs = J_act^T tau - ID(q, qd, 0) */
         for (int i = 0; i < n_segments; ++i) {
-            chart_of(p)->actuation(qb + 3 * i, p + GLOBAL_PARAMS + SEGMENT_PARAMS * i, block);
+            chart_of(p)->actuation(qb + 3 * i, segment_params(p, i), block);
             for (int c = 0; c < 3; ++c)
                 rhs[3 * i + c] = block[c] * taub[3 * i] + block[3 + c] * taub[3 * i + 1]
                                  + block[6 + c] * taub[3 * i + 2] - bias[3 * i + c];
@@ -732,7 +682,7 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
     CHECK_SIZES();
     (void)work;
     const chart_t *chart = chart_of(p);
-    if (!batch_ok(n_segments, n_batch, q, qd, NULL, p)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, NULL, NULL, p)) return CCDYN_ERR_STATE;
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b;
         double v[3] = {0.0}, w[3] = {0.0}, P[3], Rw[9], kinetic = 0.0, potential = 0.0;
@@ -740,7 +690,7 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
         memcpy(Rw, p + 3, sizeof Rw);
         for (int i = 0; i < n_segments; ++i) {
             const double *qi = qb + 3 * i, *qdi = qdb + 3 * i;
-            const double *ps = p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
+            const double *ps = segment_params(p, i);
             double mass = slice_mass(chart, p, ps, qi), Qv[MAX_INTEGRALS], K[81], xi[9];
             double g_loc[3], pot[3];
             double rotation[9], offset[3], jac[18];
@@ -770,12 +720,8 @@ int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
             rotate(rotation, vt, 1, v);
             rotate(rotation, wt, 1, w);
             rotate(Rw, offset, 0, dP);
-            for (int a = 0; a < 3; ++a) {
-                P[a] += dP[a];
-                for (int c = 0; c < 3; ++c)
-                    Rn[3 * a + c] = Rw[3 * a] * rotation[c] + Rw[3 * a + 1] * rotation[3 + c]
-                                    + Rw[3 * a + 2] * rotation[6 + c];
-            }
+            for (int a = 0; a < 3; ++a) P[a] += dP[a];
+            mat3_mul(Rw, rotation, Rn);
             memcpy(Rw, Rn, sizeof Rn);
         }
         const double *payload = tip_params(n_segments, p);

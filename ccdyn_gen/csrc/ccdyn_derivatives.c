@@ -36,103 +36,6 @@
 #include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
-#define GLOBAL_PARAMS CCDYN_GLOBAL_PARAMS
-#define SEGMENT_PARAMS CCDYN_SEGMENT_PARAMS
-#define MAX_INTEGRALS 64
-
-/* ---- per-chart kernels ------------------------------------------------------------------ */
-
-typedef struct {
-    int (*state_ok)(const double *qi);
-    /* L(q_i) and dL/dq_i (the "paper" mass model's m = M / L) */
-    double (*arc_length)(const double *qi, double *gradient);
-    void (*integrals)(const double *qi, double *Qv, double *dQv);
-    void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
-                  double *jacobian);
-    void (*frame_d)(const double *q, const double *Qv, const double *dQv, double *drotation,
-                    double *doffset, double *djacobian);
-    void (*mass)(const double *q, const double *Qv, const double *m, double *K);
-    void (*inertia)(const double *q, const double *qd, const double *qdd, const double *base,
-                    const double *Qv, const double *m, double *force);
-    void (*inertia_d)(const double *q, const double *qd, const double *qdd, const double *base,
-                      const double *Qv, const double *dQv, const double *m, double *force,
-                      double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
-    void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
-                       const double *Qv, double *motion);
-    /* inertia_d and the tip motion's derivatives in one kernel */
-    void (*forward_d)(const double *q, const double *qd, const double *qdd, const double *base,
-                      const double *Qv, const double *dQv, const double *m, double *force,
-                      double *dforce_dq, double *dforce_dqd, double *dforce_dbase,
-                      double *motion, double *dmotion_dq, double *dmotion_dqd,
-                      double *dmotion_dbase);
-    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
-    void (*elastic_d)(const double *q, const double *qd, const double *p, double *load,
-                      double *dload_dq, double *dload_dqd);
-    void (*actuation_d)(const double *q, const double *p, double *jacobian,
-                        double *djacobian_dq);
-} dchart_t;
-
-static double paper_arc_length(const double *qi, double *gradient)
-{
-    gradient[0] = qi[1];
-    gradient[1] = qi[0];
-    gradient[2] = 0.0;
-    return qi[0] * qi[1];
-}
-
-/* Qv from ccdyn.c's own dispatch, so that Qv (and with it H) is bit for bit the dynamics' */
-/* Qv from ccdyn.c's own dispatch, so that Qv (and with it H) is bit for bit the dynamics';
-   dQv from the derivative kernel of the same range (ccdyn_integrals_range) */
-typedef void (*integrals_fn)(const double *arg, double *dQv);
-
-static const integrals_fn PAPER_DERIVATIVES[] = {
-    ccdyn_segment_integrals_series_0_derivative, ccdyn_segment_integrals_series_1_derivative,
-    ccdyn_segment_integrals_series_2_derivative, ccdyn_segment_integrals_closed_derivative};
-static const integrals_fn BENDING_DERIVATIVES[] = {
-    ccdyn_bending_segment_integrals_series_0_derivative,
-    ccdyn_bending_segment_integrals_series_1_derivative,
-    ccdyn_bending_segment_integrals_series_2_derivative,
-    ccdyn_bending_segment_integrals_series_3_derivative,
-    ccdyn_bending_segment_integrals_closed_derivative};
-
-static void paper_integrals(const double *qi, double *Qv, double *dQv)
-{
-    double arg;
-    ccdyn_chart_integrals(0, qi, Qv);
-    PAPER_DERIVATIVES[ccdyn_integrals_range(0, qi, &arg)](&arg, dQv);
-}
-
-static double bending_arc_length(const double *qi, double *gradient)
-{
-    gradient[0] = gradient[1] = 0.0;
-    gradient[2] = 1.0;
-    return qi[2];
-}
-
-static void bending_integrals(const double *qi, double *Qv, double *dQv)
-{
-    double arg;
-    ccdyn_chart_integrals(1, qi, Qv);
-    BENDING_DERIVATIVES[ccdyn_integrals_range(1, qi, &arg)](&arg, dQv);
-}
-
-static const dchart_t CHARTS[2] = {
-    {paper_state_ok, paper_arc_length, paper_integrals, ccdyn_segment_frame,
-     ccdyn_segment_frame_derivatives, ccdyn_segment_mass, ccdyn_segment_inertia,
-     ccdyn_segment_inertia_derivatives, ccdyn_segment_tip_motion,
-     ccdyn_segment_forward_derivatives,
-     ccdyn_segment_elastic,
-     ccdyn_segment_elastic_derivatives, ccdyn_segment_actuation_derivatives},
-    {bending_state_ok, bending_arc_length, bending_integrals, ccdyn_bending_segment_frame,
-     ccdyn_bending_segment_frame_derivatives, ccdyn_bending_segment_mass,
-     ccdyn_bending_segment_inertia, ccdyn_bending_segment_inertia_derivatives,
-     ccdyn_bending_segment_tip_motion, ccdyn_bending_segment_forward_derivatives,
-     ccdyn_bending_segment_elastic, ccdyn_bending_segment_elastic_derivatives,
-     ccdyn_bending_segment_actuation_derivatives},
-};
-
-static const dchart_t *chart_of(const double *p) { return &CHARTS[p[CCDYN_P_CHART] != 0.0]; }
-
 /* ---- scratch layout --------------------------------------------------------------------- */
 
 /* per-segment record: what the q-dependent kernels leave for the passes */
@@ -152,6 +55,8 @@ enum {
     SEG_D = S_F + 9
 };
 
+static const int LAYOUT[LAYOUT_SIZE] = {SEG_D, S_K, S_R, S_D, S_J, S_F};
+
 static int n_directions(int N) { return 6 * N; }
 
 int ccdyn_derivatives_work_size(int n_segments)
@@ -168,62 +73,6 @@ int ccdyn_derivatives_work_size(int n_segments)
 static int scratch_offset(int N) { return SEG_D * N + 9 * n_directions(N) * N + 30 * n_directions(N); }
 
 static double *record(double *work, int i) { return work + SEG_D * i; }
-
-/* ---- small helpers (the rest: ccdyn_internal.h) ----------------------------------------- */
-
-static const double *segment_params(const double *p, int i)
-{
-    return p + GLOBAL_PARAMS + SEGMENT_PARAMS * i;
-}
-
-static int params_ok(int N, const double *p)
-{
-    /* the slices' rotation (p[18] = 1, "disk") has no derivative kernels: refused */
-    return is_flag(p[CCDYN_P_MASS_MODEL]) && is_flag(p[CCDYN_P_CHART])
-           && is_flag(p[CCDYN_P_DAMPING_MODEL]) && p[CCDYN_P_SLICE_INERTIA] == 0.0
-           && tip_params(N, p)[0] >= 0.0;
-}
-
-static int batch_ok(int N, int n_batch, const double *q, const double *a, const double *b,
-                    const double *p)
-{
-    const int n = 3 * N;
-    const dchart_t *chart = chart_of(p);
-    for (int k = 0; k < n_batch; ++k) {
-        for (int i = 0; i < N; ++i)
-            if (!chart->state_ok(q + n * k + 3 * i)) return 0;
-        if (!finite_ok(n, a + n * k) || !finite_ok(n, b + n * k)) return 0;
-    }
-    return 1;
-}
-
-
-/* the base motion of segment 1 in its own frame, gravity included as an acceleration (as
-   ccdyn.c's inertial_forces): base_motion NULL (fixed) or world-frame [omega, alpha, a] */
-static void base_start(const double *p, const double *base_motion, double *base)
-{
-    double minus_g[3] = {-p[0], -p[1], -p[2]}, local[3];
-    memset(base, 0, 9 * sizeof(double));
-    if (base_motion)
-        for (int k = 0; k < 3; ++k) rotate(p + 3, base_motion + 3 * k, 1, base + 3 * k);
-    rotate(p + 3, minus_g, 1, local);
-    for (int a = 0; a < 3; ++a) base[6 + a] += local[a];
-}
-
-/* Rt = R_w^T of the tip frame (tip frame <- world), R_w = R_base R_1 ... R_N */
-static void tip_rotation_transposed(int N, const double *p, const double *work, double *Rt)
-{
-    double next[9];
-    for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) Rt[3 * a + b] = p[3 + 3 * b + a];
-    for (int i = 0; i < N; ++i) {
-        const double *R = record((double *)work, i) + S_R;
-        for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b)
-                next[3 * a + b] = R[a] * Rt[b] + R[3 + a] * Rt[3 + b] + R[6 + a] * Rt[6 + b];
-        memcpy(Rt, next, sizeof next);
-    }
-}
 
 /* ---- the passes --------------------------------------------------------------------------- */
 
@@ -243,17 +92,20 @@ static int nothing_beyond(int N, const double *p, const double *ext)
 /* q-dependent kernels of every segment into the records */
 static void prepare(int N, const double *q, const double *p, const double *ext, double *work)
 {
-    const dchart_t *chart = chart_of(p);
+    const chart_t *chart = chart_of(p);
     /* the last segment's frame derivatives act only on a wrench from beyond it */
     const int skip_last = nothing_beyond(N, p, ext);
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i), grad[3];
         const double *qi = q + 3 * i;
-        const double L = chart->arc_length(qi, grad);
+        const double L = chart->arc_length(qi);
         const int paper_mass = p[CCDYN_P_MASS_MODEL] != 0.0;
-        s[S_M] = paper_mass ? segment_params(p, i)[4] / L : segment_params(p, i)[4];
+        chart->arc_length_gradient(qi, grad);
+        s[S_M] = slice_mass(chart, p, segment_params(p, i), qi);
         for (int c = 0; c < 3; ++c) s[S_LOGM + c] = paper_mass ? -grad[c] / L : 0.0;
-        chart->integrals(qi, s + S_QV, s + S_DQV);
+        /* the dynamics' own chart table: Qv (and with it H) is bit for bit theirs */
+        chart->integrals(qi, s + S_QV);
+        chart->integrals_derivative(qi, s + S_DQV);
         chart->frame(qi, s + S_QV, s + S_R, s + S_D, s + S_J);
         if (!(skip_last && i == N - 1))
             chart->frame_d(qi, s + S_QV, s + S_DQV, s + S_RQ, s + S_DQ, s + S_JQ);
@@ -266,8 +118,7 @@ static void prepare(int N, const double *q, const double *p, const double *ext, 
 static void assemble_mass_matrix(int N, const double *p, double *work, double *scratch,
                                  double *H)
 {
-    static const int layout[5] = {SEG_D, S_K, S_R, S_D, S_J};
-    ccdyn_assemble_mass_matrix(N, p, work, layout, scratch, H);
+    ccdyn_assemble_mass_matrix(N, p, work, LAYOUT, scratch, H);
 }
 
 /* tau_load = ID(q, qd, qdd) from the records (value kernels only): the forward dynamics' bias */
@@ -275,9 +126,9 @@ static void generalized_forces_from_records(int N, const double *q, const double
                                             const double *qdd, const double *p,
                                             const double *ext, double *work, double *tau)
 {
-    const dchart_t *chart = chart_of(p);
-    double base[9], motion[9];
-    base_start(p, ext, base);
+    const chart_t *chart = chart_of(p);
+    double base[9], motion[9], load[12];
+    base_start(p, ext, 1, base);
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i);
         const double *qi = q + 3 * i;
@@ -287,41 +138,12 @@ static void generalized_forces_from_records(int N, const double *q, const double
             memcpy(base, motion, sizeof motion);
         }
     }
-    double f[3] = {0.0}, n[3] = {0.0}, load[12];
-    const double *payload = tip_params(N, p);
-    if (payload[0] != 0.0) {
-        double wrench[6];
-        ccdyn_payload_inertia(base, payload, wrench);
-        memcpy(f, wrench, sizeof f);
-        memcpy(n, wrench + 3, sizeof n);
-    }
-    if (ext) {   /* the tip wrench w (world) enters as -J_tip^T w: -R_w^T w at the tip */
-        double Rt[9], fl[3], nl[3];
-        tip_rotation_transposed(N, p, work, Rt);
-        rotate(Rt, ext + 9, 0, fl);
-        rotate(Rt, ext + 12, 0, nl);
-        for (int a = 0; a < 3; ++a) {
-            f[a] -= fl[a];
-            n[a] -= nl[a];
-        }
-    }
+    backward_pass(N, p, base, ext ? ext + 9 : NULL, work, LAYOUT, tau);
     const int d = damping_offset(p);
-    for (int i = N - 1; i >= 0; --i) {
-        const double *s = record(work, i), *R = s + S_R, *J = s + S_J, *F = s + S_F;
-        double fi[3], ni[3], dxf[3];
-        rotate(R, f, 0, fi);
-        rotate(R, n, 0, ni);
+    for (int i = 0; i < N; ++i) {   /* the elastic loads, summed onto each term in turn */
         chart->elastic(q + 3 * i, qd + 3 * i, segment_params(p, i), load);
         for (int j = 0; j < 3; ++j)
-            tau[3 * i + j] = F[6 + j]
-                + J[j] * fi[0] + J[3 + j] * fi[1] + J[6 + j] * fi[2]
-                + J[9 + j] * ni[0] + J[12 + j] * ni[1] + J[15 + j] * ni[2]
-                + load[j] + load[3 + j] + load[d + j];
-        cross(s + S_D, fi, dxf);
-        for (int a = 0; a < 3; ++a) {
-            n[a] = ni[a] + dxf[a] + F[3 + a];
-            f[a] = fi[a] + F[a];
-        }
+            tau[3 * i + j] = tau[3 * i + j] + load[j] + load[3 + j] + load[d + j];
     }
 }
 
@@ -450,13 +272,13 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
                             const double *p, const double *ext, double *work, double *dq,
                             double *dqd, double *dw)
 {
-    const dchart_t *chart = chart_of(p);
+    const chart_t *chart = chart_of(p);
     const int n = 3 * N, ne = n_directions(N);
     const double *payload = tip_params(N, p);
     double *DF = work + SEG_D * N, *Db = DF + 9 * ne * N, *Dbn = Db + 9 * ne;
     double *W = Dbn + 9 * ne, *G = W + 6 * ne;
     double base[9], motion[9], Tq[27], Tqd[27], Tw[27], Fq[27], Fqd[27], Fw[27];
-    base_start(p, ext, base);
+    base_start(p, ext, 1, base);
     /* forward pass */
     for (int i = 0; i < N; ++i) {
         double *s = record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
@@ -540,13 +362,13 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
     }
     double unit[36];   /* the backward pass of the 6 unit tip wrenches: d tau / d w */
     if (dw) {
-        double Rt[9];
-        tip_rotation_transposed(N, p, work, Rt);
+        double Rw[9];
+        tip_rotation(N, p, work, LAYOUT, Rw);
         memset(unit, 0, sizeof unit);
         for (int k = 0; k < 3; ++k)
             for (int b = 0; b < 3; ++b) {
-                unit[6 * k + b] = -Rt[3 * b + k];
-                unit[6 * (3 + k) + 3 + b] = -Rt[3 * b + k];
+                unit[6 * k + b] = -Rw[3 * k + b];
+                unit[6 * (3 + k) + 3 + b] = -Rw[3 * k + b];
             }
     }
     const int dmp = damping_offset(p);
@@ -557,8 +379,7 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
         const double *s = record(work, i), *R = s + S_R, *d = s + S_D, *J = s + S_J;
         const double *F = s + S_F, *DFi = DF + 9 * ne * i;
         double fi[3], ni[3], load[12], dlq[36], dlqd[36], dt[3];
-        rotate(R, f, 0, fi);
-        rotate(R, nm, 0, ni);
+        wrench_into_frame(R, f, nm, fi, ni);
         if (start_empty) {   /* every direction: just the segment's own inertia tangent */
             for (int e = 0; e < ne; ++e) {
                 const double *DFe = DFi + 9 * e;
@@ -587,20 +408,19 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
                 dqd[(3 * i + a) * n + 3 * i + c] += dlqd[3 * a + c] + dlqd[3 * (3 + a) + c]
                                                     + dlqd[3 * (dmp + a) + c];
             }
-        double dxf[3];
-        cross(d, fi, dxf);
-        for (int a = 0; a < 3; ++a) {
-            nm[a] = ni[a] + dxf[a] + F[3 + a];
-            f[a] = fi[a] + F[a];
-        }
+        wrench_to_base(d, F, fi, ni, f, nm);
     }
 }
 
+/* params_status (ccdyn_internal.h), and the slices' rotation (slice inertia model "disk")
+   has no derivative kernels: refused */
 #define CHECK_SIZES()                                                           \
-    if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;                   \
-    const int N = n_segments, n = 3 * n_segments;                               \
-    if (!finite_ok(ccdyn_param_size(N), p)) return CCDYN_ERR_STATE;             \
-    if (!params_ok(N, p)) return CCDYN_ERR_PARAM;
+    {                                                                           \
+        const int params_ = params_status(n_segments, n_batch, p);             \
+        if (params_ != CCDYN_OK) return params_;                                \
+    }                                                                           \
+    if (p[CCDYN_P_SLICE_INERTIA] != 0.0) return CCDYN_ERR_PARAM;                \
+    const int N = n_segments, n = 3 * n_segments;
 
 int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
                                            const double *qd, const double *qdd,
@@ -608,8 +428,7 @@ int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const do
                                            double *out, double *out_wrench)
 {
     CHECK_SIZES();
-    if (!batch_ok(N, n_batch, q, qd, qdd, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(CCDYN_EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(N, n_batch, q, qd, qdd, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
@@ -637,12 +456,11 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
                                            double *out, double *qdd_out, double *out_wrench)
 {
     CHECK_SIZES();
-    if (!batch_ok(N, n_batch, q, qd, tau, p)) return CCDYN_ERR_STATE;
-    if (ext && !finite_ok(CCDYN_EXT_SIZE * n_batch, ext)) return CCDYN_ERR_STATE;
+    if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + scratch_offset(N);
     double *H = scratch + 21 * n, *bias = H + n * n, *rhs = bias + n, *qdd = rhs + n,
            *col = qdd + n;
-    const dchart_t *chart = chart_of(p);
+    const chart_t *chart = chart_of(p);
     for (int b = 0; b < n_batch; ++b) {
         const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
         const double *eb = ext ? ext + CCDYN_EXT_SIZE * b : NULL;

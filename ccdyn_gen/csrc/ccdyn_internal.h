@@ -1,12 +1,15 @@
 /*
  * ccdyn: what the library's own C files share and its users do not see (not declared to
- * cffi). Hand-written.
+ * cffi): the chart table, the input checks, the record layout and the per-segment steps of
+ * the backward pass, the H assembly and Cholesky. Hand-written.
  */
 #ifndef CCDYN_INTERNAL_H
 #define CCDYN_INTERNAL_H
 
 #include <math.h>
+#include <string.h>
 #include "ccdyn.h"
+#include "ccdyn_kernels.h"
 
 /* for functions the callers instantiate with small sizes known at compile time (the loops
    then unroll): ALWAYS_INLINE void f_n(int N, ...) plus a switch over the common N.
@@ -19,49 +22,83 @@
 #define ALWAYS_INLINE static inline
 #endif
 
-/* H = sum_i E_i^T K_i E_i (+ the tip payload's term), from each segment's extended mass
-   matrix K_i (81), tip rotation R_rel (9), tip offset (3) and tip Jacobian (18), read at
-   seg + i * layout[0] + layout[1], layout[2], layout[3], layout[4]; H (n x n, n = 3 N) is
-   exactly symmetric. scratch: 15 n doubles. */
-void ccdyn_assemble_mass_matrix(int n_segments, const double *p, const double *seg,
-                                const int *layout, double *scratch, double *H);
+#define MAX_INTEGRALS 64   /* room for any chart's integrals array */
 
-/* the integrals array of one segment in a chart (0 paper, 1 bending): the shortest series
-   that reaches the last bit at this bending angle, or the closed form */
-void ccdyn_chart_integrals(int chart, const double *qi, double *Qv);
+/* ---- coordinate charts ------------------------------------------------------------------ */
 
-/* which integrals kernel serves this segment: k < CCDYN_<CHART>_SERIES_LEVELS the series of
-   range k (theta < CCDYN_<CHART>_SERIES_SWITCH_k), or that number for the closed form; arg:
-   the kernel's input (theta, or in the bending chart sigma for a series, theta closed) */
-int ccdyn_integrals_range(int chart, const double *qi, double *arg);
+/* the per-segment kernels of one coordinate chart (generated, ccdyn_kernels.h), for the value
+   recursion (ccdyn.c) and the derivative recursion (ccdyn_derivatives.c); every chart shares
+   the recursions: a new chart is new kernels and one row of ccdyn_charts */
+typedef struct {
+    /* a valid state of one segment (docs/model.md, "Generalized coordinates and charts") */
+    int (*state_ok)(const double *qi);
+    /* L(q_i), and dL/dq_i (3; the "paper" mass model's m = M / L) */
+    double (*arc_length)(const double *qi);
+    void (*arc_length_gradient)(const double *qi, double *gradient);
+    /* the integrals array by range of the bending angle, and its derivative by theta (paper)
+       or sigma (bending) from the derivative kernel of the same range */
+    void (*integrals)(const double *qi, double *Qv);
+    void (*integrals_derivative)(const double *qi, double *dQv);
+    void (*frame)(const double *q, const double *Qv, double *rotation, double *offset,
+                  double *jacobian);
+    void (*frame_d)(const double *q, const double *Qv, const double *dQv, double *drotation,
+                    double *doffset, double *djacobian);
+    void (*mass)(const double *q, const double *Qv, const double *m, double *K);
+    /* the extended inertia force with the tip frame, the tip motion (and K) */
+    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
+                    const double *Qv, const double *m, double *force, double *rotation,
+                    double *offset, double *jacobian, double *motion);
+    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m, double *force,
+                         double *rotation, double *offset, double *jacobian, double *motion,
+                         double *mass);
+    void (*inertia)(const double *q, const double *qd, const double *qdd, const double *base,
+                    const double *Qv, const double *m, double *force);
+    void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
+                       const double *Qv, double *motion);
+    void (*inertia_d)(const double *q, const double *qd, const double *qdd, const double *base,
+                      const double *Qv, const double *dQv, const double *m, double *force,
+                      double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
+    /* inertia_d and the tip motion's derivatives in one kernel */
+    void (*forward_d)(const double *q, const double *qd, const double *qdd, const double *base,
+                      const double *Qv, const double *dQv, const double *m, double *force,
+                      double *dforce_dq, double *dforce_dqd, double *dforce_dbase,
+                      double *motion, double *dmotion_dq, double *dmotion_dqd,
+                      double *dmotion_dbase);
+    /* load: [extension, bending, damping (paper), damping (isotropic)], 3 each */
+    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
+    void (*elastic_d)(const double *q, const double *qd, const double *p, double *load,
+                      double *dload_dq, double *dload_dqd);
+    void (*actuation)(const double *q, const double *p, double *jacobian);
+    void (*actuation_d)(const double *q, const double *p, double *jacobian,
+                        double *djacobian_dq);
+    void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
+                      const double *p, double *energy);
+    /* the slices' rotation (slice inertia model "disk"): extended force and mass matrix */
+    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m,
+                         const double *p, double *force);
+    void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
+                      double *K);
+} chart_t;
 
-/* in-place Cholesky H = L L^T of an n x n row-major H (lower triangle), inv_diag (n) = 1 / L_jj;
-   CCDYN_ERR_NOT_PD if H is not positive definite to working precision */
-int ccdyn_cholesky(int n, double *H, double *inv_diag);
+/* [CCDYN_CHART_PAPER], [CCDYN_CHART_BENDING] (defined in ccdyn.c) */
+extern const chart_t ccdyn_charts[2];
 
-/* M <- scale (L L^T)^-1 M, M row-major n x m, from ccdyn_cholesky's L and inv_diag */
-void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
-                          double *M);
-
-/* ---- small helpers both recursions use ------------------------------------------------ */
-
-/* a valid state of one segment: paper chart (theta, r, phi) theta > 0, r > 0; bending chart
-   (tx, ty, L) L > 0 (straight, tx = ty = 0, is an ordinary state) */
-static inline int paper_state_ok(const double *qi)
+static inline const chart_t *chart_of(const double *p)
 {
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[0] > 0.0 && qi[1] > 0.0;
+    return &ccdyn_charts[p[CCDYN_P_CHART] != 0.0];
 }
 
-static inline int bending_state_ok(const double *qi)
+/* ---- parameters and checks -------------------------------------------------------------- */
+
+/* segment i's parameters, and the tip payload's [m_p, o_x, o_y, o_z] after the segments' */
+static inline const double *segment_params(const double *p, int i)
 {
-    return isfinite(qi[0]) && isfinite(qi[1]) && isfinite(qi[2]) && qi[2] > 0.0;
+    return p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i;
 }
 
-/* the tip payload's parameters [m_p, o_x, o_y, o_z], after the segments' */
-static inline const double *tip_params(int N, const double *p)
-{
-    return p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * N;
-}
+static inline const double *tip_params(int N, const double *p) { return segment_params(p, N); }
 
 static inline int finite_ok(int n, const double *v)
 {
@@ -78,6 +115,45 @@ static inline int damping_offset(const double *p)
     return p[CCDYN_P_DAMPING_MODEL] != 0.0 ? 9 : 6;
 }
 
+/* the status every entry point starts with: the sizes, finite parameters, the documented
+   flags and a payload mass >= 0 (CCDYN_OK if all hold) */
+static inline int params_status(int n_segments, int n_batch, const double *p)
+{
+    if (n_segments < 1 || n_batch < 0) return CCDYN_ERR_SIZE;
+    if (!finite_ok(ccdyn_param_size(n_segments), p)) return CCDYN_ERR_STATE;
+    if (!is_flag(p[CCDYN_P_MASS_MODEL]) || !is_flag(p[CCDYN_P_CHART])
+        || !is_flag(p[CCDYN_P_DAMPING_MODEL]) || !is_flag(p[CCDYN_P_SLICE_INERTIA])
+        || tip_params(n_segments, p)[0] < 0.0)
+        return CCDYN_ERR_PARAM;
+    return CCDYN_OK;
+}
+
+/* every state of the batch is checked before anything is computed: q valid in the chart,
+   a and b (n per state; NULL: not taken) and ext (CCDYN_EXT_SIZE per state; NULL) finite */
+static inline int batch_ok(int N, int n_batch, const double *q, const double *a,
+                           const double *b, const double *ext, const double *p)
+{
+    const int n = 3 * N;
+    const chart_t *chart = chart_of(p);
+    for (int k = 0; k < n_batch; ++k) {
+        for (int i = 0; i < N; ++i)
+            if (!chart->state_ok(q + n * k + 3 * i)) return 0;
+        if (a && !finite_ok(n, a + n * k)) return 0;
+        if (b && !finite_ok(n, b + n * k)) return 0;
+    }
+    return !ext || finite_ok(CCDYN_EXT_SIZE * n_batch, ext);
+}
+
+/* the slice mass m of segment i (ps: its parameters): M / L(q) in the "paper" mass model
+   (docs/model.md, "Mass models"), else the parameter itself */
+static inline double slice_mass(const chart_t *chart, const double *p, const double *ps,
+                                const double *qi)
+{
+    return p[CCDYN_P_MASS_MODEL] != 0.0 ? ps[4] / chart->arc_length(qi) : ps[4];
+}
+
+/* ---- small vector helpers --------------------------------------------------------------- */
+
 /* out = R^T v (transpose = 1) or R v (transpose = 0), R row-major 3x3 */
 static inline void rotate(const double *R, const double *v, int transpose, double *out)
 {
@@ -92,5 +168,131 @@ static inline void cross(const double *u, const double *v, double *out)
     out[1] = u[2] * v[0] - u[0] * v[2];
     out[2] = u[0] * v[1] - u[1] * v[0];
 }
+
+/* out = A B, 3x3 row-major */
+static inline void mat3_mul(const double *A, const double *B, double *out)
+{
+    for (int a = 0; a < 3; ++a)
+        for (int c = 0; c < 3; ++c)
+            out[3 * a + c] = A[3 * a] * B[c] + A[3 * a + 1] * B[3 + c] + A[3 * a + 2] * B[6 + c];
+}
+
+/* ---- the per-segment records and the backward pass -------------------------------------- */
+
+/* where a pass keeps segment i's results: seg + i * layout[LAYOUT_STRIDE] + layout[k] for the
+   extended mass matrix K (81), tip rotation R_rel (9), tip offset d (3), tip Jacobian J (6 x 3)
+   and extended inertia force F (9) */
+enum { LAYOUT_STRIDE, LAYOUT_K, LAYOUT_R, LAYOUT_D, LAYOUT_J, LAYOUT_F, LAYOUT_SIZE };
+
+static inline const double *record_at(const double *seg, const int *layout, int i, int what)
+{
+    return seg + layout[LAYOUT_STRIDE] * i + layout[what];
+}
+
+/* the base motion of segment 1 in its own frame (omega, alpha, a: 9) from base_motion (NULL:
+   fixed; else world-frame [omega, alpha, a]); with_gravity: -g joins a (gravity as an
+   acceleration of the base) */
+static inline void base_start(const double *p, const double *base_motion, int with_gravity,
+                              double *base)
+{
+    memset(base, 0, 9 * sizeof(double));
+    if (base_motion)
+        for (int k = 0; k < 3; ++k) rotate(p + 3, base_motion + 3 * k, 1, base + 3 * k);
+    if (with_gravity) {
+        double minus_g[3] = {-p[0], -p[1], -p[2]}, local[3];
+        rotate(p + 3, minus_g, 1, local);
+        for (int a = 0; a < 3; ++a) base[6 + a] += local[a];
+    }
+}
+
+/* R_w = R_base R_1 ... R_N, the world rotation of the tip frame, from the records */
+static inline void tip_rotation(int N, const double *p, const double *seg, const int *layout,
+                                double *Rw)
+{
+    double next[9];
+    memcpy(Rw, p + 3, sizeof next);
+    for (int i = 0; i < N; ++i) {
+        mat3_mul(Rw, record_at(seg, layout, i, LAYOUT_R), next);
+        memcpy(Rw, next, sizeof next);
+    }
+}
+
+/* one segment of the backward pass (docs/model.md, "Inverse and forward dynamics"): the
+   wrench (f, n about the tip point of segment i, frame i+1) of everything beyond it, seen in
+   frame i: fi = R f, ni = R n */
+ALWAYS_INLINE void wrench_into_frame(const double *R, const double *f, const double *n,
+                                     double *fi, double *ni)
+{
+    rotate(R, f, 0, fi);
+    rotate(R, n, 0, ni);
+}
+
+/* ... and moved to the segment's base with its own inertia force F (9):
+   n <- ni + d x fi + F[3:6], f <- fi + F[0:3] */
+ALWAYS_INLINE void wrench_to_base(const double *d, const double *F, const double *fi,
+                                  const double *ni, double *f, double *n)
+{
+    double dxf[3];
+    cross(d, fi, dxf);
+    for (int a = 0; a < 3; ++a) {
+        n[a] = ni[a] + dxf[a] + F[3 + a];
+        f[a] = fi[a] + F[a];
+    }
+}
+
+/* the backward pass over the records of a forward pass (layout): tau_i = F_i[6:9] + J_i^T
+   [fi; ni] (inertia, and gravity if the forward pass had it), started at the tip by the
+   payload's inertia at the tip motion tip (9; gravity included as there) and a world-frame
+   tip wrench w (NULL: none), which enters as -R_w^T w */
+ALWAYS_INLINE void backward_pass(int N, const double *p, const double *tip,
+                                 const double *tip_wrench, const double *seg, const int *layout,
+                                 double *tau)
+{
+    double f[3] = {0.0}, n[3] = {0.0};
+    const double *payload = tip_params(N, p);
+    if (payload[0] != 0.0) {
+        double wrench[6];
+        ccdyn_payload_inertia(tip, payload, wrench);
+        memcpy(f, wrench, sizeof f);
+        memcpy(n, wrench + 3, sizeof n);
+    }
+    if (tip_wrench) {
+        double Rw[9], fl[3], nl[3];
+        tip_rotation(N, p, seg, layout, Rw);
+        rotate(Rw, tip_wrench, 1, fl);
+        rotate(Rw, tip_wrench + 3, 1, nl);
+        for (int a = 0; a < 3; ++a) {
+            f[a] -= fl[a];
+            n[a] -= nl[a];
+        }
+    }
+    for (int i = N - 1; i >= 0; --i) {
+        const double *F = record_at(seg, layout, i, LAYOUT_F);
+        const double *J = record_at(seg, layout, i, LAYOUT_J);
+        double fi[3], ni[3];
+        wrench_into_frame(record_at(seg, layout, i, LAYOUT_R), f, n, fi, ni);
+        for (int j = 0; j < 3; ++j)
+            tau[3 * i + j] = F[6 + j]
+                + J[j] * fi[0] + J[3 + j] * fi[1] + J[6 + j] * fi[2]
+                + J[9 + j] * ni[0] + J[12 + j] * ni[1] + J[15 + j] * ni[2];
+        wrench_to_base(record_at(seg, layout, i, LAYOUT_D), F, fi, ni, f, n);
+    }
+}
+
+/* ---- mass matrix and solvers (ccdyn.c) ------------------------------------------------- */
+
+/* H = sum_i E_i^T K_i E_i (+ the tip payload's term), from each segment's K, R_rel, d and J
+   in the records (layout; F is not read); H (n x n, n = 3 N) is exactly symmetric.
+   scratch: 15 n doubles. */
+void ccdyn_assemble_mass_matrix(int n_segments, const double *p, const double *seg,
+                                const int *layout, double *scratch, double *H);
+
+/* in-place Cholesky H = L L^T of an n x n row-major H (lower triangle), inv_diag (n) = 1 / L_jj;
+   CCDYN_ERR_NOT_PD if H is not positive definite to working precision */
+int ccdyn_cholesky(int n, double *H, double *inv_diag);
+
+/* M <- scale (L L^T)^-1 M, M row-major n x m, from ccdyn_cholesky's L and inv_diag */
+void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
+                          double *M);
 
 #endif
