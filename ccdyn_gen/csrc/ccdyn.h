@@ -15,7 +15,8 @@
  *   q, qd, qdd, tau : n_batch x n, three coordinates per segment, in the chart p[16] names:
  *                       chart 0 (paper):   [theta_i, r_i, phi_i]  (rad, m, rad), theta, r > 0
  *                       chart 1 (bending): [tx_i, ty_i, L_i]      (rad, rad, m),  L > 0
- *                     (tx = theta cos phi, ty = theta sin phi, L = theta r; MODEL.md)
+ *                     (tx = theta cos phi, ty = theta sin phi, L = theta r; docs/model.md,
+ *                     "Generalized coordinates and charts")
  *   p               : ccdyn_param_size(n_segments) doubles, shared by the whole batch
  *     p[0..2]   gravity acceleration vector g in world coordinates (m/s^2)
  *     p[3..11]  base rotation R_base, row-major (world <- base frame of segment 1)

@@ -1,5 +1,5 @@
 /*
- * ccdyn derivatives: analytic derivatives of the inverse and forward dynamics (issue 10).
+ * ccdyn derivatives: analytic derivatives of the inverse and forward dynamics.
  *
  * The recursion of Algorithm 1 with tangents (ccdyn_derivatives.c, hand-written), over the
  * per-segment derivative kernels generated from the SymPy derivation (ccdyn_kernels.h,
