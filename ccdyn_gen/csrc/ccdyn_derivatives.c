@@ -140,7 +140,7 @@ static void generalized_forces_from_records(int N, const double *q, const double
     }
     backward_pass(N, p, base, ext ? ext + 9 : NULL, work, LAYOUT, tau);
     const int d = damping_offset(p);
-    for (int i = 0; i < N; ++i) {   /* the elastic loads, summed onto each term in turn */
+    for (int i = 0; i < N; ++i) {   /* + the extension, bending and damping loads, in turn */
         chart->elastic(q + 3 * i, qd + 3 * i, segment_params(p, i), load);
         for (int j = 0; j < 3; ++j)
             tau[3 * i + j] = tau[3 * i + j] + load[j] + load[3 + j] + load[d + j];
