@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ccdyn_gen.backends import c_include_dirs, c_sources
+from ccdyn_gen.backends.c.build import c_include_dirs, c_sources
 
 DRIVER = Path(__file__).with_name("c") / "sanitize_driver.c"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic-errors"]

@@ -5,7 +5,7 @@
  * ccdyn.c (hand-written); the per-segment kernels they call are generated from the SymPy
  * derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile both:
  *
- *     cc -std=c99 -O2 -I<ccdyn_gen/csrc> -I<generated> app.c ccdyn.c ccdyn_kernels.c -lm
+ *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn.c ccdyn_kernels.c -lm
  *
  * No allocation, no global state: thread-safe and re-entrant. Every function works on
  * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error;

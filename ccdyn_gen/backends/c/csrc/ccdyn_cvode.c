@@ -16,7 +16,7 @@
  * are our own minimal prototypes of the few functions this file calls, written from the
  * SUNDIALS 7 documentation (the CVODE, NVECTOR_SERIAL, SUNMATRIX_DENSE, SUNLINSOL_DENSE,
  * SUNNONLINSOL_FIXEDPOINT and SUNContext chapters). Build assumptions, checked at load time
- * by ccdyn_gen/integrator.py against the wheel's configuration: sunrealtype is double,
+ * by ccdyn_gen/backends/c/integrator.py against the wheel's configuration: sunrealtype is double,
  * sunindextype is int (32-bit indices), SUNComm is int (no MPI), SUNErrCode is int.
  * The SUNDIALS objects are opaque pointers here; only their addresses cross this interface.
  */

@@ -2,7 +2,7 @@
  * ccdyn_cvode: the simulation loop in C. SUNDIALS CVODE integrates y = [q, qd] (2n doubles,
  * n = 3 N) with qdd = ccdyn_forward_dynamics(N, 1, method, q, qd, tau, p, work, qdd): no
  * Python in the loop. Hand-written (not generated); links against the CVODE shared
- * libraries that the scikit-sundae wheel ships (see ccdyn_gen/integrator.py).
+ * libraries that the scikit-sundae wheel ships (see ccdyn_gen/backends/c/integrator.py).
  *
  * One run = one handle: ccdyn_cvode_create, then ccdyn_cvode_advance as often as wanted
  * (chunks: each call integrates up to a target time and writes the output samples on the

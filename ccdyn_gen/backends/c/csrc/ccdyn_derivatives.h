@@ -9,7 +9,7 @@
  * damping model p[17], segment and tip-payload parameters), same status codes, no
  * allocation, no global state; compile it with the rest of the library:
  *
- *     cc -std=c99 -O2 -I<ccdyn_gen/csrc> -I<generated> app.c ccdyn.c ccdyn_derivatives.c \
+ *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn.c ccdyn_derivatives.c \
  *        ccdyn_kernels.c -lm
  *
  * Layouts (n = 3 * n_segments, all matrices row-major n x n, M[r * n + c] = d y_r / d x_c):
