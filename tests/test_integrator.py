@@ -234,7 +234,7 @@ def test_fallback_to_solve_ivp_with_a_warning(monkeypatch):
     def unavailable():
         raise IntegratorUnavailable("no SUNDIALS here (test)")
 
-    monkeypatch.setattr(integrator, "load_integrator", unavailable)
+    monkeypatch.setattr(cvode, "load_integrator", unavailable)
     robot, q0, qd0, tau = paper_case("in-plane")
     with pytest.warns(IntegratorFallbackWarning, match="no SUNDIALS here"):
         traj = simulate(robot, q0, qd0, 0.01, actuation=tau, max_order=5)
@@ -266,7 +266,7 @@ def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     broken = tmp_path / "ccdyn_cvode.c"
     broken.write_text('#include "ccdyn_cvode.h"\nint ccdyn_cvode_broken(void) { return nope; }\n')
     monkeypatch.setenv("CCDYN_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(integrator, "CVODE_SOURCE", broken)
+    monkeypatch.setattr(cvode_build, "CVODE_SOURCE", broken)
     with pytest.raises(IntegratorUnavailable, match="(?s)compiling the CVODE loop failed.*nope"):
         cvode_build.build_integrator()
 

@@ -24,7 +24,7 @@ import warnings
 import numpy as np
 
 from ..simulation.cases import PAPER_CASES, paper_case
-from ..simulation.simulate import simulate
+from ..simulation.simulate import DEFAULT_OUTPUT_STEP, simulate
 from ..simulation.trajectory import relative_error
 
 SOLVE_IVP = dict(integrator="solve_ivp", method="LSODA", rtol=1e-6, atol=1e-8)
@@ -188,6 +188,53 @@ def jacobian_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=
     return rows
 
 
+def _tips(robot, traj, every):
+    return np.array([robot.tip_position(q) for q in traj.q[::every]])
+
+
+def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.13,
+               actuated_arcs=(4,), file=sys.stdout):
+    """Sections of k arcs on simulate's defaults: the paper's two sections (Table 1), bending
+    chart, isotropic damping, released at rest from kappa (and the out-of-plane actuation for
+    `actuated_arcs`). Per row: the method simulate chose, steps, dynamics and Jacobian
+    evaluations, wall time, times real time, and the largest tip distance from a tight run
+    (CVODE BDF rtol 1e-9) at every 0.01 s."""
+    from ..model.robot import Robot
+    from ..model.segment import Segment
+    from ..simulation.cases import PAPER_CASES
+    out_of_plane = np.asarray(PAPER_CASES["out-of-plane"]["tau"], dtype=float)
+    runs = [(k, c, None) for c in dampings for k in arcs]
+    runs += [(k, Segment.paper().damping, "out-of-plane") for k in actuated_arcs]
+    print("| arcs per section | dof | c | actuation | method | steps | dynamics | Jacobians | "
+          "wall (s) | x real time | tip vs rtol 1e-9 (mm) |", file=file)
+    print("|---:|---:|---:|---|---|---:|---:|---:|---:|---:|---:|", file=file)
+    rows = []
+    for k, c, case in runs:
+        robot = Robot([Segment.paper(damping=c)] * 2, arcs=k, coordinates="bending",
+                      damping_model="isotropic")
+        q0 = robot.state_from_curvature(kappa, 0.0)
+        tau = out_of_plane if case else None
+        every = max(int(round(0.01 / DEFAULT_OUTPUT_STEP)), 1)
+        t0 = time.perf_counter()
+        traj = simulate(robot, q0, None, duration, actuation=tau, progress=False)
+        wall = time.perf_counter() - t0
+        tight = simulate(robot, q0, None, duration, actuation=tau, method="bdf", rtol=1e-9,
+                         atol=1e-11, progress=False)
+        err = float(np.abs(_tips(robot, traj, every) - _tips(robot, tight, every)).max())
+        stats = traj.stats or {}
+        row = dict(arcs=k, dof=robot.n_dof, damping=c, actuation=case or "none",
+                   method=traj.solver["method"] + (f" (order <= {traj.solver['max_order']})"
+                                                   if "max_order" in traj.solver else ""),
+                   steps=traj.n_steps, dynamics=traj.n_rhs,
+                   jacobians=stats.get("jacobian_evaluations", "-"), wall=wall,
+                   real_time=duration / wall, tip_error_mm=err * 1e3)
+        rows.append(row)
+        print(f"| {k} | {row['dof']} | {c:g} | {row['actuation']} | {row['method']} | "
+              f"{row['steps']} | {row['dynamics']} | {row['jacobians']} | {wall:.3f} | "
+              f"{row['real_time']:.1f} | {row['tip_error_mm']:.4f} |", file=file, flush=True)
+    return rows
+
+
 def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, reference="dop853",
          batch_sizes=(1, 16, 256), threads=None, quick=False, file=sys.stdout):
     """Print both tables (markdown); quick=True: 0.1 s, one repeat, small batches (a smoke
@@ -203,7 +250,12 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
         print(f"\nBatch throughput of the compiled loop, perturbed free falls of {duration:g} "
               f"s:\n", file=file)
         batch = batch_table(batch_sizes, duration, threads, file=file)
-    return {"cases": rows, "batch": batch}
+        print(f"\nSections of several arcs on the defaults, released from kappa = 0.13 1/m, "
+              f"{duration:g} s:\n", file=file)
+        arcs = arcs_table(arcs=(1, 2) if quick else (1, 2, 4, 8),
+                          dampings=(0.05,) if quick else (0.05, 0.002), duration=duration,
+                          actuated_arcs=() if quick else (4,), file=file)
+    return {"cases": rows, "batch": batch, "arcs": arcs}
 
 
 if __name__ == "__main__":

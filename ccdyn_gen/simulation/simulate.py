@@ -25,7 +25,7 @@ reason, as the C backend falls back to NumPy.
 Module layout (data flows one way): robot -> integrator, ivp -> simulate -> trajectory ->
 plots / command. This module re-exports the names that used to live here (paper_case,
 PAPER_CASES, Trajectory, relative_error, robot_description, ...) from cases, trajectory and
-description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.command`.
+description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.cli.simulate_case`.
 """
 import math
 import sys
