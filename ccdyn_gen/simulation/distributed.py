@@ -14,6 +14,7 @@ import warnings
 import numpy as np
 
 from ..model.conditioning import IllConditionedWarning
+from .results import SimulationStopped
 
 
 def _is_per_state(value, B):
@@ -65,19 +66,18 @@ def _check_picklable(name, value, executor):
 
 
 def _run_chunk(robot, q0, qd0, duration, actuation, tip_wrench, base_motion, options):
-    """One chunk in a worker: the ordinary local batch (its warnings return with it)."""
-    from .simulate import simulate
+    """One chunk in a worker: the ordinary local batch, through Robot.simulate (its warnings
+    return with it)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        trajectories = simulate(robot, q0, qd0, duration, actuation, tip_wrench=tip_wrench,
-                                base_motion=base_motion, **options)
+        trajectories = robot.simulate(q0, qd0, duration, actuation, tip_wrench=tip_wrench,
+                                      base_motion=base_motion, **options)
     return trajectories, [(str(w.message), w.category.__name__) for w in caught]
 
 
 def simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench, base_motion,
                 chunk_size, options):
     """The batch q0s (B, 3N) on `executor`: a list of B Trajectory in input order."""
-    from .simulate import SimulationStopped
     B = q0s.shape[0]
     if chunk_size is None:
         chunk_size = math.ceil(B / workers_of(executor))

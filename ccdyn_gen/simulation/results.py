@@ -4,6 +4,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+
+class SimulationStopped(RuntimeWarning):
+    """The simulation stopped before the requested duration (see Trajectory.message)."""
+
+
+class IntegratorFallbackWarning(RuntimeWarning):
+    """The compiled CVODE loop is unavailable; simulate used solve_ivp instead."""
+
 #: run statuses of the compiled loop (CCDYN_RUN_* in ccdyn_cvode.h)
 RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
     RUN_BAD_ARGUMENT, RUN_LOADS_FAILED = 0, 1, -1, -2, -3, -4, -5

@@ -39,6 +39,7 @@ from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa:
 from ..files.description import robot_description, robot_from_description  # noqa: F401
 from .loads import Loads
 from .progress import Progress as _Progress
+from .results import IntegratorFallbackWarning, SimulationStopped  # noqa: F401
 from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
                                   near_straight_states)
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -134,14 +135,6 @@ DEFAULT_CHART = "bending"
 #: differences stay the default; jacobian="analytic" asks for the analytic one.
 JACOBIAN_METHODS = ("Radau", "BDF", "LSODA")
 SOLVE_IVP_DEFAULT_JACOBIAN = "difference"
-
-
-class SimulationStopped(RuntimeWarning):
-    """The simulation stopped before the requested duration (see Trajectory.message)."""
-
-
-class IntegratorFallbackWarning(RuntimeWarning):
-    """The compiled CVODE loop is unavailable; simulate used solve_ivp instead."""
 
 
 def _actuation_function(actuation, n_dof):
