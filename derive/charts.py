@@ -126,7 +126,8 @@ class Chart:
     arc_length: sp.Expr               # L_i
     extension_energy: sp.Expr         # V_ext
     bending_energy: sp.Expr           # V_bnd
-    dissipation: Dict                 # damping model -> D(q, qd)
+    dissipation: Dict                 # damping model -> D(q, qd), axial damping D_ax included
+    axial_dissipation: sp.Expr        # D_ax(q, qd), the part of every D that damps extension
     actuator_lengths: sp.Matrix       # l_i1, l_i2, l_i3
     to_paper: sp.Matrix               # (theta, r, phi) in this chart's coordinates
     angular_velocity: Optional[sp.Matrix] = None   # omega_rel in closed form, if proved elsewhere
@@ -202,9 +203,17 @@ def slice_acceleration(chart):
     return S.accel + vector_rate(chart, vector_rate(chart, chart.slice_offset))
 
 
+def axial_dissipation(arc_length_rate):
+    """D_ax = c_a Ldot^2 / (2 L0): Kelvin-Voigt damping of the axial strain eps = (L - L0)/L0,
+    stress eta eps-dot over the area A, c_a = eta A (docs/model.md, Damping models). It is added
+    to the dissipation of either damping model, in every chart."""
+    return S.axial_damping * arc_length_rate ** 2 / (2 * S.rest_length)
+
+
 def elastic_loads(chart):
     """[extension, bending, damping ("paper"), damping ("isotropic")] generalized forces:
-    dV_ext/dq, dV_bnd/dq, dD/dqd (docs/model.md, Loads: the loads are gradients)."""
+    dV_ext/dq, dV_bnd/dq, dD/dqd (docs/model.md, Loads: the loads are gradients). Each damping
+    model's D includes the axial damping D_ax (:func:`axial_dissipation`)."""
     grad = lambda V: sp.Matrix([diff(chart, V, c) for c in chart.q])
     return [grad(chart.extension_energy), grad(chart.bending_energy),
             sp.Matrix([sp.diff(chart.dissipation["paper"], v) for v in chart.qd]),
@@ -323,6 +332,7 @@ def _paper_chart():
     th, r, ph = S.theta, S.r, S.phi
     A = sp.pi * S.radius ** 2
     kappa_rate = -S.dr / r ** 2
+    axial = axial_dissipation(S.dtheta * r + th * S.dr)      # Ldot = thetadot r + theta rdot
     return Chart(
         name="paper", prefix="",
         series=Series(variable=th, in_theta=th, in_coordinates=th, switch=1.0, order=30,
@@ -337,8 +347,9 @@ def _paper_chart():
         arc_length=th * r,
         extension_energy=S.youngs_modulus * A * (th * r - S.rest_length) ** 2 / (2 * S.rest_length),
         bending_energy=S.bending_stiffness / (2 * r ** 2),
-        dissipation={"paper": S.damping * kappa_rate ** 2 / 2,
-                     "isotropic": S.damping * (kappa_rate ** 2 + (S.dphi / r) ** 2) / 2},
+        dissipation={"paper": S.damping * kappa_rate ** 2 / 2 + axial,
+                     "isotropic": S.damping * (kappa_rate ** 2 + (S.dphi / r) ** 2) / 2 + axial},
+        axial_dissipation=axial,
         actuator_lengths=loads.actuator_lengths(),
         to_paper=sp.Matrix([th, r, ph]),
         angular_velocity=kinematics.relative_angular_velocity(),
@@ -371,6 +382,7 @@ def _bending_chart():
     nx, ny = UnitDirection(tx, sigma), UnitDirection(ty, sigma)
     kappa_rate = (nx * S.dtx + ny * S.dty) / L - theta * S.dL / L ** 2      # d/dt (theta / L)
     curvature_rate = (S.ud[:2, 0] - bend[:2, 0] * S.dL / L) / L              # d/dt ((tx, ty)/L)
+    axial = axial_dissipation(S.dL)
     betas = loads.actuator_angles()
     return Chart(
         name="bending", prefix="bending_",
@@ -388,8 +400,9 @@ def _bending_chart():
         arc_length=L,
         extension_energy=S.youngs_modulus * area * (L - S.rest_length) ** 2 / (2 * S.rest_length),
         bending_energy=S.bending_stiffness * sigma / (2 * L ** 2),
-        dissipation={"paper": S.damping * kappa_rate ** 2 / 2,
-                     "isotropic": S.damping * (curvature_rate.T * curvature_rate)[0] / 2},
+        dissipation={"paper": S.damping * kappa_rate ** 2 / 2 + axial,
+                     "isotropic": S.damping * (curvature_rate.T * curvature_rate)[0] / 2 + axial},
+        axial_dissipation=axial,
         actuator_lengths=sp.Matrix([L - S.radius * (tx * sp.cos(b) + ty * sp.sin(b))
                                     for b in betas]),
         to_paper=sp.Matrix([theta, L / theta, sp.atan2(ty, tx)]),

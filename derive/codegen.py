@@ -19,7 +19,7 @@ import sympy as sp
 
 from . import charts, printing
 from .spec_types import KernelSpec
-from .symbols import SEGMENT_PARAMETER_NAMES
+from .symbols import ADDED_PARAMETERS, SEGMENT_PARAMETER_NAMES
 
 C_EXCLUDED_TAGS = {"shape", "paper-form"}   # NumPy-only kernels (drawing, the paper's own form)
 
@@ -43,15 +43,45 @@ class PrintedKernel:
     assignments: List[Tuple[str, int, str, str]]   # (array, index, code, meaning)
 
 
+def split_added_terms(exprs):
+    """(the expressions without the terms of ADDED_PARAMETERS, those terms): every entry is
+    linear in each added parameter, e = e|_{c=0} + sum_c c de/dc."""
+    zero = {c: 0 for c in ADDED_PARAMETERS}
+    base = [e.xreplace(zero) for e in exprs]
+    added = [sum((c * sp.diff(e, c) for c in ADDED_PARAMETERS if e.has(c)), sp.S.Zero)
+             for e in exprs]
+    for e, b, a in zip(exprs, base, added):
+        if a != 0 and any(sp.diff(a, c, 2) != 0 for c in ADDED_PARAMETERS):
+            raise ValueError(f"{e} is not linear in {ADDED_PARAMETERS}")
+    return base, added
+
+
 def print_kernel(spec, target):
+    """Common subexpressions, then each output printed. The terms of the parameters that were
+    added to the model later and default to 0 (symbols.ADDED_PARAMETERS) get their own
+    common subexpressions (temporaries u0, u1, ...) and are printed as a second sum after the
+    rest, ``old + (added)``: with the parameters 0 the added sum is an exact zero, so the
+    kernel computes bit for bit what it computed before they existed."""
     printer = printing.printer_for(spec, target)
-    exprs = printer.prepare([e for out in spec.outputs for e in out.entries], spec.tags)
-    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
+    exprs = [e for out in spec.outputs for e in out.entries]
+    base, added = split_added_terms(exprs)
+    temps, reduced = sp.cse(printer.prepare(base, spec.tags),
+                            symbols=sp.numbered_symbols("t"), order="canonical")
     temporaries = [(str(sym), printer.doprint(expr)) for sym, expr in temps]
+    extra = [None] * len(exprs)
+    if any(a != 0 for a in added):
+        temps_a, reduced_a = sp.cse(printer.prepare(added, spec.tags),
+                                    symbols=sp.numbered_symbols("u"), order="canonical")
+        temporaries += [(str(sym), printer.doprint(expr)) for sym, expr in temps_a]
+        extra = [None if a == 0 else r for a, r in zip(added, reduced_a)]
     assignments, k = [], 0
     for out in spec.outputs:
         for index, meaning in enumerate(out.meanings):
-            assignments.append((out.name, index, printer.doprint(reduced[k]), meaning))
+            code = printer.doprint(reduced[k])
+            if extra[k] is not None:
+                code = (f"({printer.doprint(extra[k])})" if base[k] == 0
+                        else f"{code} + ({printer.doprint(extra[k])})")
+            assignments.append((out.name, index, code, meaning))
             k += 1
     return PrintedKernel(spec, temporaries, assignments)
 

@@ -2,7 +2,8 @@
 
 Names: ``Q_v`` (and ``Q_v[row,col]``, 1-based as in the paper), ``G``, ``Q_vv``, ``f_v``,
 ``f_a``, the regularized ``Q_v^reg``, the Jacobian blocks ``J_v`` (Eq. 13), ``h_v`` (Eq. 16),
-the loads ``tau_inr``, ``tau_ext``, ``tau_bnd``, ``tau_dmp``, ``tau_gvt``, ``J_act`` and more.
+the loads ``tau_inr``, ``tau_ext``, ``tau_bnd``, ``tau_dmp``, ``tau_axial`` (axial damping, added
+to either damping model's load), ``tau_gvt``, ``J_act`` and more.
 """
 import sympy as sp
 
@@ -65,7 +66,13 @@ def latex_terms():
                                   "Eq. 18", "own-coordinate part of tau_inr, Q_kl symbolic")
     terms["tau_ext"] = _entry(loads.extension_load(), "Eq. 24", "extension load")
     terms["tau_bnd"] = _entry(loads.bending_load(), "Eq. 28", "bending load")
-    terms["tau_dmp"] = _entry(loads.damping_load(), "Eq. 30", "damping load")
+    terms["tau_dmp"] = _entry(loads.damping_load(), "Eq. 30",
+                              "damping load (paper model; the kernels add tau_axial)")
+    terms["tau_axial"] = _entry(loads.axial_damping_load(), "docs/model.md, Damping models",
+                                "axial damping load dD_ax/dq-dot (Kelvin-Voigt on the axial "
+                                "strain, c_a = eta A), added to either damping model's load")
+    terms["D_axial"] = _entry(loads.axial_dissipation(), "docs/model.md, Damping models",
+                              "axial Rayleigh dissipation D_ax = c_a Ldot^2 / (2 L0)")
     G = sp.Matrix(5, 1, lambda k, _: sp.Symbol(f"G_{k + 1}"))
     tau_g = -sum((G[k] * blocks[k][:, 6:].T for k in range(5)), sp.zeros(3, 3)) * sp.Matrix(
         sp.symbols("g_x g_y g_z"))
@@ -151,14 +158,21 @@ def bending_latex_terms():
         "bending:tau_ext": _entry(ext, "Eq. 24 (bending chart)", "extension load dV_ext/du"),
         "bending:tau_bnd": _entry(bnd, "Eq. 28 (bending chart)", "bending load dV_bnd/du"),
         "bending:tau_dmp": _entry(dmp, "Eq. 30 (bending chart)",
-                                  "paper damping dD/du-dot; UnitDirection(t, sigma) = "
-                                  "t/theta (0 at straight)"),
+                                  "paper damping dD/du-dot, axial damping included; "
+                                  "UnitDirection(t, sigma) = t/theta (0 at straight)"),
         "bending:tau_dmp_iso": _entry(dmp_iso, "docs/model.md, Damping models",
-                                      "isotropic damping dD/du-dot"),
+                                      "isotropic damping dD/du-dot, axial damping included"),
+        "bending:tau_axial": _entry(sp.Matrix([sp.diff(chart.axial_dissipation, v)
+                                               for v in chart.qd]),
+                                    "docs/model.md, Damping models",
+                                    "axial damping load dD_ax/du-dot (in both damping models)"),
         "bending:D": _entry(sp.Matrix([chart.dissipation["paper"],
                                        chart.dissipation["isotropic"]]),
                             "docs/model.md, Damping models",
-                            "Rayleigh dissipation: paper model, isotropic model"),
+                            "Rayleigh dissipation: paper model, isotropic model (each with "
+                            "D_ax)"),
+        "bending:D_axial": _entry(chart.axial_dissipation, "docs/model.md, Damping models",
+                                  "axial Rayleigh dissipation D_ax = c_a Ldot^2 / (2 L0)"),
         "bending:V_elastic": _entry(chart.extension_energy + chart.bending_energy,
                                     "docs/model.md, Energies",
                                     "V_ext + V_bnd"),
@@ -176,5 +190,6 @@ def bending_latex_terms():
     paper = charts.CHARTS["paper"]
     terms["tau_dmp_iso"] = _entry(charts.elastic_loads(paper)[3],
                                   "docs/model.md, Damping models",
-                                  "isotropic damping load (paper chart)")
+                                  "isotropic damping load (paper chart), axial damping "
+                                  "included")
     return terms

@@ -16,13 +16,14 @@ These are the paper chart's closed forms, written with the Appendix's basis (kep
 that :mod:`.appendix` and the proofs compare them with the printed paper): the paper chart's
 separated form (:class:`~.charts.LiteralForm`) and its actuator lengths come from here, while
 its elastic and damping loads are derived as gradients in :mod:`.charts`; Eqs. 24, 28, 30
-below are the paper's printed loads, which :mod:`.proofs` checks against those gradients.
+below are the paper's printed loads, which :mod:`.proofs` checks against those gradients
+(with the axial damping load, which the paper does not have, added to Eq. 30).
 """
 import sympy as sp
 
 from . import integrals, kinematics
-from .symbols import (bending_stiffness, damping, dr, gvec, m, phi, q, r, radius,
-                      rest_length, theta, youngs_modulus)
+from .symbols import (axial_damping, bending_stiffness, damping, dr, dtheta, gvec, m, phi, q,
+                      r, radius, rest_length, theta, youngs_modulus)
 
 
 def inertia_extended_force(Q, form="regularized"):
@@ -74,6 +75,14 @@ def damping_load():
     return sp.Matrix([0, damping * dr / r ** 4, 0])
 
 
+def axial_damping_load():
+    """tau_ax (not in the paper): c_a Ldot / L0 * (r e_theta + theta e_r), Ldot = thetadot r +
+    theta rdot, the gradient of D_ax = c_a Ldot^2 / (2 L0) by the rates (docs/model.md,
+    Damping models: axial damping); it has the direction of tau_ext (Eq. 24)."""
+    strain_rate_force = axial_damping * (dtheta * r + theta * dr) / rest_length
+    return sp.Matrix([strain_rate_force * r, strain_rate_force * theta, 0])
+
+
 def gravity_load_fixed_base(form="regularized"):
     """tau_gvt (Eq. 29) of one segment whose base is fixed: -int J(x)^T g dm, own columns only.
 
@@ -116,7 +125,14 @@ def dissipation():
     return damping * (dr / r ** 2) ** 2 / 2
 
 
+def axial_dissipation():
+    """D_ax = 1/2 c_a Ldot^2 / L0, Ldot = thetadot r + theta rdot (docs/model.md, Damping
+    models: axial damping)."""
+    return axial_damping * (dtheta * r + theta * dr) ** 2 / (2 * rest_length)
+
+
 __all__ = ["inertia_extended_force", "extended_mass_matrix", "centroid_offset",
-           "extension_load", "bending_load", "damping_load", "gravity_load_fixed_base",
+           "extension_load", "bending_load", "damping_load", "axial_damping_load",
+           "gravity_load_fixed_base",
            "actuator_jacobian", "actuator_lengths", "elastic_energy", "bending_stiffness_energy",
-           "dissipation"]
+           "dissipation", "axial_dissipation"]

@@ -225,11 +225,14 @@ def _payload_check():
 
 def check_paper_loads_are_gradients():
     """Eqs. 24, 28, 30 are the gradients of V_ext, V_bnd and D (docs/model.md,
-    Energies; Damping models) that the kernels use."""
-    ext, bnd, dmp, _ = charts.elastic_loads(charts.CHARTS["paper"])
-    return [e for e in sp.expand(sp.Matrix.vstack(ext - loads.extension_load(),
-                                                   bnd - loads.bending_load(),
-                                                   dmp - loads.damping_load())) if e != 0]
+    Energies; Damping models) that the kernels use; the damping load is Eq. 30 plus the axial
+    damping load, and the chart's D_ax is loads.axial_dissipation()."""
+    paper = charts.CHARTS["paper"]
+    ext, bnd, dmp, _ = charts.elastic_loads(paper)
+    return [e for e in sp.expand(sp.Matrix.vstack(
+        ext - loads.extension_load(), bnd - loads.bending_load(),
+        dmp - loads.damping_load() - loads.axial_damping_load(),
+        sp.Matrix([paper.axial_dissipation - loads.axial_dissipation()]))) if e != 0]
 
 
 def check_bending_covariance(samples=2, digits=30, seed=3):

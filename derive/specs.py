@@ -139,7 +139,8 @@ def chart_args(chart):
             ArrayArg("qdd", list(chart.qdd), [f"{c} acceleration" for c in names]))
 
 
-ELASTIC_TERMS = ("extension", "bending", "damping (paper model)", "damping (isotropic model)")
+ELASTIC_TERMS = ("extension", "bending", "damping (paper model + axial)",
+                 "damping (isotropic model + axial)")
 
 
 def chart_load_specs(chart):
@@ -171,7 +172,8 @@ def chart_load_specs(chart):
                    "J_v^T o Q_vv o J_v", ["mass"]),
         KernelSpec(chart.prefix + "segment_elastic",
                    "Extension, bending and damping loads of one segment (own coordinates): "
-                   "gradients of V_ext, V_bnd and of the dissipation D of each damping model.",
+                   "gradients of V_ext, V_bnd and of the dissipation D of each damping model "
+                   "(each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).",
                    [q, qd, ARG_PARAMS],
                    [ArrayArg("load", elastic, [f"{n} {c}" for n in ELASTIC_TERMS for c in coords])],
                    "Eqs. 24, 28, 30 (docs/model.md, Damping models)", ["elastic"]),

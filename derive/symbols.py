@@ -39,9 +39,18 @@ youngs_modulus = sp.Symbol("E", positive=True)     # E
 bending_stiffness = sp.Symbol("K", positive=True)  # K
 mass = sp.Symbol("M", positive=True)               # M_i
 damping = sp.Symbol("c_dmp", nonnegative=True)     # c_{i,dmp}
-segment_parameters = [radius, rest_length, youngs_modulus, bending_stiffness, mass, damping]
+# not in the paper: Kelvin-Voigt damping of the axial strain, c_a = eta A (N s), the axial force
+# per unit strain rate (docs/model.md, Damping models: axial damping). Appended last, so that the
+# indices of the paper's parameters stay what they were.
+axial_damping = sp.Symbol("c_ax", nonnegative=True)  # c_{i,a}
+segment_parameters = [radius, rest_length, youngs_modulus, bending_stiffness, mass, damping,
+                      axial_damping]
 SEGMENT_PARAMETER_NAMES = ["radius", "rest_length", "youngs_modulus",
-                           "bending_stiffness", "mass", "damping"]
+                           "bending_stiffness", "mass", "damping", "axial_damping"]
+# parameters added to the model after the paper's, each defaulting to 0, in whose terms every
+# kernel is linear: codegen prints their terms as a separate sum, so that with them 0 the
+# kernels compute bit for bit what they computed before (derive/codegen.py, print_kernel)
+ADDED_PARAMETERS = (axial_damping,)
 
 # which scalar becomes which when differentiated in time (d/dt of the base-frame components)
 TIME_RATES = {theta: dtheta, r: dr, phi: dphi,

@@ -1381,7 +1381,8 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
 
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
- * V_ext, V_bnd and of the dissipation D of each damping model.
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: theta (bending angle, rad)
@@ -1396,6 +1397,7 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension theta
  *   load[1]: extension r
@@ -1403,12 +1405,12 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
  *   load[3]: bending theta
  *   load[4]: bending r
  *   load[5]: bending phi
- *   load[6]: damping (paper model) theta
- *   load[7]: damping (paper model) r
- *   load[8]: damping (paper model) phi
- *   load[9]: damping (isotropic model) theta
- *   load[10]: damping (isotropic model) r
- *   load[11]: damping (isotropic model) phi
+ *   load[6]: damping (paper model + axial) theta
+ *   load[7]: damping (paper model + axial) r
+ *   load[8]: damping (paper model + axial) phi
+ *   load[9]: damping (isotropic model + axial) theta
+ *   load[10]: damping (isotropic model + axial) r
+ *   load[11]: damping (isotropic model + axial) phi
  */
 void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, double *load)
 {
@@ -1417,17 +1419,20 @@ void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, d
     (void)p;
     const double t0 = 3.14159265358979323846*p[2]*(p[0]*p[0])*(-p[1] + q[1]*q[0])/p[1];
     const double t1 = p[5]*qd[1]/(q[1]*q[1]*q[1]*q[1]);
+    const double u0 = p[6]*(q[1]*qd[0] + qd[1]*q[0])/p[1];
+    const double u1 = q[1]*u0;
+    const double u2 = q[0]*u0;
     load[0] = q[1]*t0;
     load[1] = t0*q[0];
     load[2] = 0;
     load[3] = 0;
     load[4] = -p[3]/(q[1]*q[1]*q[1]);
     load[5] = 0;
-    load[6] = 0;
-    load[7] = t1;
+    load[6] = (u1);
+    load[7] = t1 + (u2);
     load[8] = 0;
-    load[9] = 0;
-    load[10] = t1;
+    load[9] = (u1);
+    load[10] = t1 + (u2);
     load[11] = p[5]*qd[2]/(q[1]*q[1]);
 }
 
@@ -1444,6 +1449,7 @@ void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, d
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -1541,6 +1547,7 @@ void ccdyn_segment_actuation(const double *q, const double *p, double *jacobian)
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   energy[0]: gravity potential relative to the base point
  *   energy[1]: extension energy
@@ -3100,7 +3107,8 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
 
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
- * V_ext, V_bnd and of the dissipation D of each damping model.
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
@@ -3115,6 +3123,7 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension tx
  *   load[1]: extension ty
@@ -3122,12 +3131,12 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
  *   load[3]: bending tx
  *   load[4]: bending ty
  *   load[5]: bending L
- *   load[6]: damping (paper model) tx
- *   load[7]: damping (paper model) ty
- *   load[8]: damping (paper model) L
- *   load[9]: damping (isotropic model) tx
- *   load[10]: damping (isotropic model) ty
- *   load[11]: damping (isotropic model) L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
  */
 void ccdyn_bending_segment_elastic(const double *q, const double *qd, const double *p, double *load)
 {
@@ -3150,6 +3159,7 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
     const double t13 = t0*t12;
     const double t14 = t10*q[1];
     const double t15 = 2*t2;
+    const double u0 = qd[2]*p[6]/p[1];
     load[0] = 0;
     load[1] = 0;
     load[2] = (1.0/2.0)*3.14159265358979323846*p[2]*(p[0]*p[0])*(2*q[2] - 2*p[1])/p[1];
@@ -3158,10 +3168,10 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
     load[5] = -p[3]*t2*t3;
     load[6] = t4*t9;
     load[7] = t7*t9;
-    load[8] = -t6*t8;
+    load[8] = -t6*t8 + (u0);
     load[9] = t13*(-2*t11 + 2*qd[0]);
     load[10] = t13*(-2*t14 + 2*qd[1]);
-    load[11] = t12*(-t15*q[0]*(-t11 + qd[0]) - t15*q[1]*(-t14 + qd[1]));
+    load[11] = t12*(-t15*q[0]*(-t11 + qd[0]) - t15*q[1]*(-t14 + qd[1])) + (u0);
 }
 
 /*
@@ -3177,6 +3187,7 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -3264,6 +3275,7 @@ void ccdyn_bending_segment_actuation(const double *q, const double *p, double *j
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   energy[0]: gravity potential relative to the base point
  *   energy[1]: extension energy
@@ -3526,6 +3538,7 @@ void ccdyn_payload_potential(const double *payload, const double *g, double *ene
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   force[0]: force on the base point x
  *   force[1]: force on the base point y
@@ -3712,6 +3725,7 @@ void ccdyn_segment_disk_inertia(const double *q, const double *qd, const double 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   mass[0]: K_rot[base velocity x][base velocity x]
  *   mass[1]: K_rot[base velocity x][base velocity y]
@@ -4002,6 +4016,7 @@ void ccdyn_segment_disk_mass(const double *q, const double *Qv, const double *m,
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   force[0]: force on the base point x
  *   force[1]: force on the base point y
@@ -4207,6 +4222,7 @@ void ccdyn_bending_segment_disk_inertia(const double *q, const double *qd, const
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   mass[0]: K_rot[base velocity x][base velocity x]
  *   mass[1]: K_rot[base velocity x][base velocity y]
@@ -8355,7 +8371,7 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  * Derivatives of segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in + b] =
  * d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment
  * (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping
- * model.
+ * model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: theta (bending angle, rad)
@@ -8370,6 +8386,7 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension theta
  *   load[1]: extension r
@@ -8377,12 +8394,12 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  *   load[3]: bending theta
  *   load[4]: bending r
  *   load[5]: bending phi
- *   load[6]: damping (paper model) theta
- *   load[7]: damping (paper model) r
- *   load[8]: damping (paper model) phi
- *   load[9]: damping (isotropic model) theta
- *   load[10]: damping (isotropic model) r
- *   load[11]: damping (isotropic model) phi
+ *   load[6]: damping (paper model + axial) theta
+ *   load[7]: damping (paper model + axial) r
+ *   load[8]: damping (paper model + axial) phi
+ *   load[9]: damping (isotropic model + axial) theta
+ *   load[10]: damping (isotropic model + axial) r
+ *   load[11]: damping (isotropic model + axial) phi
  *   dload_dq[0]: d load[0] / d q[0]
  *   dload_dq[1]: d load[0] / d q[1]
  *   dload_dq[2]: d load[0] / d q[2]
@@ -8471,17 +8488,33 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     const double t7 = p[5]/t6;
     const double t8 = q[1]*t0*q[0] + t1;
     const double t9 = -4*p[5]*qd[1]/(q[1]*q[1]*q[1]*q[1]*q[1]);
+    const double u0 = (1.0/p[1]);
+    const double u1 = q[1]*qd[0];
+    const double u2 = qd[1]*q[0];
+    const double u3 = u0*(u1 + u2);
+    const double u4 = p[6]*u3;
+    const double u5 = q[1]*u4;
+    const double u6 = q[0]*u4;
+    const double u7 = p[6]*u0;
+    const double u8 = q[1]*u7;
+    const double u9 = qd[1]*u8;
+    const double u10 = p[6]*(u0*u1 + u3);
+    const double u11 = p[6]*(u0*u2 + u3);
+    const double u12 = q[0]*qd[0]*u7;
+    const double u13 = (q[1]*q[1])*u7;
+    const double u14 = q[0]*u8;
+    const double u15 = (q[0]*q[0])*u7;
     load[0] = q[1]*t1;
     load[1] = t1*q[0];
     load[2] = 0;
     load[3] = 0;
     load[4] = -p[3]*t2;
     load[5] = 0;
-    load[6] = 0;
-    load[7] = t5;
+    load[6] = (u5);
+    load[7] = t5 + (u6);
     load[8] = 0;
-    load[9] = 0;
-    load[10] = t5;
+    load[9] = (u5);
+    load[10] = t5 + (u6);
     load[11] = qd[2]*t7;
     dload_dq[0] = t0*t6;
     dload_dq[1] = t8;
@@ -8501,20 +8534,20 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     dload_dq[15] = 0;
     dload_dq[16] = 0;
     dload_dq[17] = 0;
-    dload_dq[18] = 0;
-    dload_dq[19] = 0;
+    dload_dq[18] = (u9);
+    dload_dq[19] = (u10);
     dload_dq[20] = 0;
-    dload_dq[21] = 0;
-    dload_dq[22] = t9;
+    dload_dq[21] = (u11);
+    dload_dq[22] = t9 + (u12);
     dload_dq[23] = 0;
     dload_dq[24] = 0;
     dload_dq[25] = 0;
     dload_dq[26] = 0;
-    dload_dq[27] = 0;
-    dload_dq[28] = 0;
+    dload_dq[27] = (u9);
+    dload_dq[28] = (u10);
     dload_dq[29] = 0;
-    dload_dq[30] = 0;
-    dload_dq[31] = t9;
+    dload_dq[30] = (u11);
+    dload_dq[31] = t9 + (u12);
     dload_dq[32] = 0;
     dload_dq[33] = 0;
     dload_dq[34] = -2*p[5]*qd[2]*t2;
@@ -8537,20 +8570,20 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     dload_dqd[15] = 0;
     dload_dqd[16] = 0;
     dload_dqd[17] = 0;
-    dload_dqd[18] = 0;
-    dload_dqd[19] = 0;
+    dload_dqd[18] = (u13);
+    dload_dqd[19] = (u14);
     dload_dqd[20] = 0;
-    dload_dqd[21] = 0;
-    dload_dqd[22] = t4;
+    dload_dqd[21] = (u14);
+    dload_dqd[22] = t4 + (u15);
     dload_dqd[23] = 0;
     dload_dqd[24] = 0;
     dload_dqd[25] = 0;
     dload_dqd[26] = 0;
-    dload_dqd[27] = 0;
-    dload_dqd[28] = 0;
+    dload_dqd[27] = (u13);
+    dload_dqd[28] = (u14);
     dload_dqd[29] = 0;
-    dload_dqd[30] = 0;
-    dload_dqd[31] = t4;
+    dload_dqd[30] = (u14);
+    dload_dqd[31] = t4 + (u15);
     dload_dqd[32] = 0;
     dload_dqd[33] = 0;
     dload_dqd[34] = 0;
@@ -8572,6 +8605,7 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -12484,7 +12518,7 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  * Derivatives of bending_segment_elastic by q, qd, with the values. d<out>_d<in>[a *
  * n_in + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of
  * one segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of
- * each damping model.
+ * each damping model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
@@ -12499,6 +12533,7 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension tx
  *   load[1]: extension ty
@@ -12506,12 +12541,12 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  *   load[3]: bending tx
  *   load[4]: bending ty
  *   load[5]: bending L
- *   load[6]: damping (paper model) tx
- *   load[7]: damping (paper model) ty
- *   load[8]: damping (paper model) L
- *   load[9]: damping (isotropic model) tx
- *   load[10]: damping (isotropic model) ty
- *   load[11]: damping (isotropic model) L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
  *   dload_dq[0]: d load[0] / d q[0]
  *   dload_dq[1]: d load[0] / d q[1]
  *   dload_dq[2]: d load[0] / d q[2]
@@ -12654,6 +12689,8 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     const double t61 = -t38*q[0];
     const double t62 = -t38*q[1];
     const double t63 = 2*t35;
+    const double u0 = p[6]/p[1];
+    const double u1 = qd[2]*u0;
     load[0] = 0;
     load[1] = 0;
     load[2] = (1.0/2.0)*t0*(2*q[2] - 2*p[1]);
@@ -12662,10 +12699,10 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     load[5] = -t5*t7;
     load[6] = t17*t8;
     load[7] = t12*t17;
-    load[8] = -t19*t9;
+    load[8] = -t19*t9 + (u1);
     load[9] = t22*t23;
     load[10] = t23*t25;
-    load[11] = t31*(-t28*q[0] - t30*q[1]);
+    load[11] = t31*(-t28*q[0] - t30*q[1]) + (u1);
     dload_dq[0] = 0;
     dload_dq[1] = 0;
     dload_dq[2] = 0;
@@ -12728,7 +12765,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     dload_dqd[23] = t60;
     dload_dqd[24] = t59;
     dload_dqd[25] = t60;
-    dload_dqd[26] = p[5]*t36;
+    dload_dqd[26] = p[5]*t36 + (u0);
     dload_dqd[27] = t18;
     dload_dqd[28] = 0;
     dload_dqd[29] = t61;
@@ -12737,7 +12774,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     dload_dqd[32] = t62;
     dload_dqd[33] = t61;
     dload_dqd[34] = t62;
-    dload_dqd[35] = t31*(t3*t63 + t4*t63);
+    dload_dqd[35] = t31*(t3*t63 + t4*t63) + (u0);
 }
 
 /*
@@ -12755,6 +12792,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]

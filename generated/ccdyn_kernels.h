@@ -10,6 +10,13 @@
 #ifndef CCDYN_KERNELS_H
 #define CCDYN_KERNELS_H
 
+/* doubles per segment in p (radius, rest_length, youngs_modulus, bending_stiffness, mass, damping, axial_damping); ccdyn.h's public
+   CCDYN_SEGMENT_PARAMS must agree */
+#define CCDYN_KERNELS_SEGMENT_PARAMS 7
+#if defined(CCDYN_SEGMENT_PARAMS) && CCDYN_SEGMENT_PARAMS != CCDYN_KERNELS_SEGMENT_PARAMS
+#error "ccdyn.h's CCDYN_SEGMENT_PARAMS differs from the generated kernels' parameter layout"
+#endif
+
 /* paper chart: integrals array of 45 doubles; Taylor series below theta = 1.0 */
 #define CCDYN_PAPER_INTEGRALS 45
 #define CCDYN_PAPER_SERIES_SWITCH 1.0

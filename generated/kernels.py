@@ -11,7 +11,7 @@ the bending-vector chart (tx, ty, L); ``paper_*`` are the paper's own form (for 
 """
 import numpy
 
-SEGMENT_PARAMETER_NAMES = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping", )
+SEGMENT_PARAMETER_NAMES = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping", "axial_damping", )
 PAPER_SERIES_SWITCH = 1.0   # theta below which the Taylor series is used
 BENDING_SERIES_SWITCH = 2.0   # theta below which the Taylor series is used
 
@@ -1447,7 +1447,8 @@ def segment_mass(q, Qv, m):
 
 def segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
-    V_ext, V_bnd and of the dissipation D of each damping model.
+    V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+    damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
@@ -1465,6 +1466,7 @@ def segment_elastic(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension theta
       load[1]: extension r
@@ -1472,22 +1474,27 @@ def segment_elastic(q, qd, p):
       load[3]: bending theta
       load[4]: bending r
       load[5]: bending phi
-      load[6]: damping (paper model) theta
-      load[7]: damping (paper model) r
-      load[8]: damping (paper model) phi
-      load[9]: damping (isotropic model) theta
-      load[10]: damping (isotropic model) r
-      load[11]: damping (isotropic model) phi
+      load[6]: damping (paper model + axial) theta
+      load[7]: damping (paper model + axial) r
+      load[8]: damping (paper model + axial) phi
+      load[9]: damping (isotropic model + axial) theta
+      load[10]: damping (isotropic model + axial) r
+      load[11]: damping (isotropic model + axial) phi
     """
     shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
     t0 = 3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])*(-p[..., 1] + q[..., 1]*q[..., 0])/p[..., 1]
     t1 = p[..., 5]*qd[..., 1]/(q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1])
+    u0 = p[..., 6]*(q[..., 1]*qd[..., 0] + qd[..., 1]*q[..., 0])/p[..., 1]
+    u1 = q[..., 1]*u0
+    u2 = q[..., 0]*u0
     load = numpy.zeros(shape + (12,))
     load[..., 0] = q[..., 1]*t0
     load[..., 1] = t0*q[..., 0]
     load[..., 4] = -p[..., 3]/(q[..., 1]*q[..., 1]*q[..., 1])
-    load[..., 7] = t1
-    load[..., 10] = t1
+    load[..., 6] = (u1)
+    load[..., 7] = t1 + (u2)
+    load[..., 9] = (u1)
+    load[..., 10] = t1 + (u2)
     load[..., 11] = p[..., 5]*qd[..., 2]/(q[..., 1]*q[..., 1])
     return (load,)
 
@@ -1508,6 +1515,7 @@ def segment_actuation(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -1603,6 +1611,7 @@ def segment_potential(q, Qv, m, g, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       energy[0]: gravity potential relative to the base point
       energy[1]: extension energy
@@ -3752,7 +3761,8 @@ def bending_segment_mass(q, Qv, m):
 
 def bending_segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
-    V_ext, V_bnd and of the dissipation D of each damping model.
+    V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+    damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
@@ -3770,6 +3780,7 @@ def bending_segment_elastic(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension tx
       load[1]: extension ty
@@ -3777,12 +3788,12 @@ def bending_segment_elastic(q, qd, p):
       load[3]: bending tx
       load[4]: bending ty
       load[5]: bending L
-      load[6]: damping (paper model) tx
-      load[7]: damping (paper model) ty
-      load[8]: damping (paper model) L
-      load[9]: damping (isotropic model) tx
-      load[10]: damping (isotropic model) ty
-      load[11]: damping (isotropic model) L
+      load[6]: damping (paper model + axial) tx
+      load[7]: damping (paper model + axial) ty
+      load[8]: damping (paper model + axial) L
+      load[9]: damping (isotropic model + axial) tx
+      load[10]: damping (isotropic model + axial) ty
+      load[11]: damping (isotropic model + axial) L
     """
     shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
     t0 = (1.0/(q[..., 2]*q[..., 2]))
@@ -3801,6 +3812,7 @@ def bending_segment_elastic(q, qd, p):
     t13 = t0*t12
     t14 = t10*q[..., 1]
     t15 = 2*t2
+    u0 = qd[..., 2]*p[..., 6]/p[..., 1]
     load = numpy.zeros(shape + (12,))
     load[..., 2] = (1/2)*3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])*(2*q[..., 2] - 2*p[..., 1])/p[..., 1]
     load[..., 3] = t1*q[..., 0]
@@ -3808,10 +3820,10 @@ def bending_segment_elastic(q, qd, p):
     load[..., 5] = -p[..., 3]*t2*t3
     load[..., 6] = t4*t9
     load[..., 7] = t7*t9
-    load[..., 8] = -t6*t8
+    load[..., 8] = -t6*t8 + (u0)
     load[..., 9] = t13*(-2*t11 + 2*qd[..., 0])
     load[..., 10] = t13*(-2*t14 + 2*qd[..., 1])
-    load[..., 11] = t12*(-t15*q[..., 0]*(-t11 + qd[..., 0]) - t15*q[..., 1]*(-t14 + qd[..., 1]))
+    load[..., 11] = t12*(-t15*q[..., 0]*(-t11 + qd[..., 0]) - t15*q[..., 1]*(-t14 + qd[..., 1])) + (u0)
     return (load,)
 
 
@@ -3831,6 +3843,7 @@ def bending_segment_actuation(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -3919,6 +3932,7 @@ def bending_segment_potential(q, Qv, m, g, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       energy[0]: gravity potential relative to the base point
       energy[1]: extension energy
@@ -4202,6 +4216,7 @@ def segment_disk_inertia(q, qd, qdd, base, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       force[0]: force on the base point x
       force[1]: force on the base point y
@@ -4381,6 +4396,7 @@ def segment_disk_mass(q, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       mass[0]: K_rot[base velocity x][base velocity x]
       mass[1]: K_rot[base velocity x][base velocity y]
@@ -4613,6 +4629,7 @@ def bending_segment_disk_inertia(q, qd, qdd, base, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       force[0]: force on the base point x
       force[1]: force on the base point y
@@ -4811,6 +4828,7 @@ def bending_segment_disk_mass(q, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       mass[0]: K_rot[base velocity x][base velocity x]
       mass[1]: K_rot[base velocity x][base velocity y]
@@ -8821,7 +8839,8 @@ def segment_frame_derivatives(q, Qv, dQv):
 def segment_elastic_derivatives(q, qd, p):
     """Derivatives of segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in + b] = d
     out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment (own
-    coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model.
+    coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model
+    (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
@@ -8839,6 +8858,7 @@ def segment_elastic_derivatives(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension theta
       load[1]: extension r
@@ -8846,12 +8866,12 @@ def segment_elastic_derivatives(q, qd, p):
       load[3]: bending theta
       load[4]: bending r
       load[5]: bending phi
-      load[6]: damping (paper model) theta
-      load[7]: damping (paper model) r
-      load[8]: damping (paper model) phi
-      load[9]: damping (isotropic model) theta
-      load[10]: damping (isotropic model) r
-      load[11]: damping (isotropic model) phi
+      load[6]: damping (paper model + axial) theta
+      load[7]: damping (paper model + axial) r
+      load[8]: damping (paper model + axial) phi
+      load[9]: damping (isotropic model + axial) theta
+      load[10]: damping (isotropic model + axial) r
+      load[11]: damping (isotropic model + axial) phi
       dload_dq[0]: d load[0] / d q[0]
       dload_dq[1]: d load[0] / d q[1]
       dload_dq[2]: d load[0] / d q[2]
@@ -8936,25 +8956,55 @@ def segment_elastic_derivatives(q, qd, p):
     t7 = p[..., 5]/t6
     t8 = q[..., 1]*t0*q[..., 0] + t1
     t9 = -4*p[..., 5]*qd[..., 1]/q[..., 1]**5
+    u0 = (1.0/p[..., 1])
+    u1 = q[..., 1]*qd[..., 0]
+    u2 = qd[..., 1]*q[..., 0]
+    u3 = u0*(u1 + u2)
+    u4 = p[..., 6]*u3
+    u5 = q[..., 1]*u4
+    u6 = q[..., 0]*u4
+    u7 = p[..., 6]*u0
+    u8 = q[..., 1]*u7
+    u9 = qd[..., 1]*u8
+    u10 = p[..., 6]*(u0*u1 + u3)
+    u11 = p[..., 6]*(u0*u2 + u3)
+    u12 = q[..., 0]*qd[..., 0]*u7
+    u13 = (q[..., 1]*q[..., 1])*u7
+    u14 = q[..., 0]*u8
+    u15 = (q[..., 0]*q[..., 0])*u7
     load = numpy.zeros(shape + (12,))
     dload_dq = numpy.zeros(shape + (36,))
     dload_dqd = numpy.zeros(shape + (36,))
     load[..., 0] = q[..., 1]*t1
     load[..., 1] = t1*q[..., 0]
     load[..., 4] = -p[..., 3]*t2
-    load[..., 7] = t5
-    load[..., 10] = t5
+    load[..., 6] = (u5)
+    load[..., 7] = t5 + (u6)
+    load[..., 9] = (u5)
+    load[..., 10] = t5 + (u6)
     load[..., 11] = qd[..., 2]*t7
     dload_dq[..., 0] = t0*t6
     dload_dq[..., 1] = t8
     dload_dq[..., 3] = t8
     dload_dq[..., 4] = t0*(q[..., 0]*q[..., 0])
     dload_dq[..., 13] = 3*p[..., 3]*t3
-    dload_dq[..., 22] = t9
-    dload_dq[..., 31] = t9
+    dload_dq[..., 18] = (u9)
+    dload_dq[..., 19] = (u10)
+    dload_dq[..., 21] = (u11)
+    dload_dq[..., 22] = t9 + (u12)
+    dload_dq[..., 27] = (u9)
+    dload_dq[..., 28] = (u10)
+    dload_dq[..., 30] = (u11)
+    dload_dq[..., 31] = t9 + (u12)
     dload_dq[..., 34] = -2*p[..., 5]*qd[..., 2]*t2
-    dload_dqd[..., 22] = t4
-    dload_dqd[..., 31] = t4
+    dload_dqd[..., 18] = (u13)
+    dload_dqd[..., 19] = (u14)
+    dload_dqd[..., 21] = (u14)
+    dload_dqd[..., 22] = t4 + (u15)
+    dload_dqd[..., 27] = (u13)
+    dload_dqd[..., 28] = (u14)
+    dload_dqd[..., 30] = (u14)
+    dload_dqd[..., 31] = t4 + (u15)
     dload_dqd[..., 35] = t7
     return (load, dload_dq, dload_dqd,)
 
@@ -8977,6 +9027,7 @@ def segment_actuation_derivatives(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -12840,7 +12891,7 @@ def bending_segment_elastic_derivatives(q, qd, p):
     """Derivatives of bending_segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in
     + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one
     segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each
-    damping model.
+    damping model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
@@ -12858,6 +12909,7 @@ def bending_segment_elastic_derivatives(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension tx
       load[1]: extension ty
@@ -12865,12 +12917,12 @@ def bending_segment_elastic_derivatives(q, qd, p):
       load[3]: bending tx
       load[4]: bending ty
       load[5]: bending L
-      load[6]: damping (paper model) tx
-      load[7]: damping (paper model) ty
-      load[8]: damping (paper model) L
-      load[9]: damping (isotropic model) tx
-      load[10]: damping (isotropic model) ty
-      load[11]: damping (isotropic model) L
+      load[6]: damping (paper model + axial) tx
+      load[7]: damping (paper model + axial) ty
+      load[8]: damping (paper model + axial) L
+      load[9]: damping (isotropic model + axial) tx
+      load[10]: damping (isotropic model + axial) ty
+      load[11]: damping (isotropic model + axial) L
       dload_dq[0]: d load[0] / d q[0]
       dload_dq[1]: d load[0] / d q[1]
       dload_dq[2]: d load[0] / d q[2]
@@ -13009,6 +13061,8 @@ def bending_segment_elastic_derivatives(q, qd, p):
     t61 = -t38*q[..., 0]
     t62 = -t38*q[..., 1]
     t63 = 2*t35
+    u0 = p[..., 6]/p[..., 1]
+    u1 = qd[..., 2]*u0
     load = numpy.zeros(shape + (12,))
     dload_dq = numpy.zeros(shape + (36,))
     dload_dqd = numpy.zeros(shape + (36,))
@@ -13018,10 +13072,10 @@ def bending_segment_elastic_derivatives(q, qd, p):
     load[..., 5] = -t5*t7
     load[..., 6] = t17*t8
     load[..., 7] = t12*t17
-    load[..., 8] = -t19*t9
+    load[..., 8] = -t19*t9 + (u1)
     load[..., 9] = t22*t23
     load[..., 10] = t23*t25
-    load[..., 11] = t31*(-t28*q[..., 0] - t30*q[..., 1])
+    load[..., 11] = t31*(-t28*q[..., 0] - t30*q[..., 1]) + (u1)
     dload_dq[..., 8] = t0
     dload_dq[..., 9] = t2
     dload_dq[..., 11] = t33
@@ -13054,14 +13108,14 @@ def bending_segment_elastic_derivatives(q, qd, p):
     dload_dqd[..., 23] = t60
     dload_dqd[..., 24] = t59
     dload_dqd[..., 25] = t60
-    dload_dqd[..., 26] = p[..., 5]*t36
+    dload_dqd[..., 26] = p[..., 5]*t36 + (u0)
     dload_dqd[..., 27] = t18
     dload_dqd[..., 29] = t61
     dload_dqd[..., 31] = t18
     dload_dqd[..., 32] = t62
     dload_dqd[..., 33] = t61
     dload_dqd[..., 34] = t62
-    dload_dqd[..., 35] = t31*(t3*t63 + t4*t63)
+    dload_dqd[..., 35] = t31*(t3*t63 + t4*t63) + (u0)
     return (load, dload_dq, dload_dqd,)
 
 
@@ -13083,6 +13137,7 @@ def bending_segment_actuation_derivatives(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]

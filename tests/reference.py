@@ -27,7 +27,11 @@ Two charts (model key ``coordinates``):
 
 Two damping models (model key ``damping_model``): "paper" (D = 1/2 c kappadot^2, default)
 and "isotropic" (D = 1/2 c |d/dt (curvature vector)|^2); in the paper chart the paper model
-keeps the closed form c rdot / r^4, otherwise the load is a numerical dD/dqd.
+keeps the closed form c rdot / r^4, otherwise the load is a numerical dD/dqd. Either model
+adds the axial damping of the optional segment key ``axial_damping`` (c_a, default 0):
+D_ax = c_a Ldot^2 / (2 L0) with L the arc length (Kelvin-Voigt on the strain (L - L0)/L0),
+in the paper chart with the paper model in closed form, c_a Ldot / L0 (r, theta, 0) with
+Ldot = thetadot r + theta rdot, otherwise from a central difference of L in time, like D.
 to_bending / to_paper / reference_chart_jacobian convert states between the charts.
 
 Results are returned as numpy float64 arrays (the high-precision values are rounded once at
@@ -53,7 +57,9 @@ PAPER_SEGMENT = dict(
     mass=0.255,
     damping=0.05,
 )
-SEGMENT_KEYS = tuple(PAPER_SEGMENT)
+# optional segment keys and their defaults (not in the paper)
+OPTIONAL_SEGMENT_KEYS = dict(axial_damping=0.0)
+SEGMENT_KEYS = tuple(PAPER_SEGMENT) + tuple(OPTIONAL_SEGMENT_KEYS)
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 
 
@@ -86,9 +92,10 @@ def make_model(segments, gravity=PAPER_GRAVITY, base_rotation=None, base_positio
     (D = 1/2 c |d/dt (curvature vector)|^2)."""
     segs = []
     for s in segments:
-        missing = set(SEGMENT_KEYS) - set(s)
+        missing = set(PAPER_SEGMENT) - set(s)
         if missing:
             raise ValueError(f"segment lacks {sorted(missing)}")
+        s = {**OPTIONAL_SEGMENT_KEYS, **s}
         segs.append({k: float(s[k]) for k in SEGMENT_KEYS})
     if base_rotation is None:
         base_rotation = np.eye(3)
@@ -120,7 +127,7 @@ def paper_model(n_segments=2, **overrides):
     Overrides may be segment keys (applied to every segment) or model keys
     (gravity, base_rotation, base_position, mass_model, coordinates, damping_model,
     segments)."""
-    seg = dict(PAPER_SEGMENT)
+    seg = {**PAPER_SEGMENT, **OPTIONAL_SEGMENT_KEYS}
     model_kw = {}
     for k, v in overrides.items():
         if k in SEGMENT_KEYS:
@@ -543,7 +550,17 @@ def _closed_form_loads(model, q, qd):
         dmp[3 * i + 1] = c * rd / r ** 4
         if iso:
             dmp[3 * i + 2] = c * qd[3 * i + 2] / r ** 2
+        # axial damping: D_ax = c_a Ldot^2 / (2 L0), L = theta r, Ldot = thetadot r + theta rdot
+        fa = mpf(seg["axial_damping"]) * (qd[3 * i] * r + th * rd) / L0
+        dmp[3 * i] += fa * r
+        dmp[3 * i + 1] += fa * th
     return ext, bnd, dmp
+
+
+def _closed_form_axial_dissipation(model, q, qd):
+    """sum_i c_a Ldot_i^2 / (2 L0_i) in the paper chart (Ldot = thetadot r + theta rdot)."""
+    return sum(mpf(s["axial_damping"]) * (qd[3 * i] * q[3 * i + 1] + q[3 * i] * qd[3 * i + 1])
+               ** 2 / (2 * mpf(s["rest_length"])) for i, s in enumerate(model["segments"]))
 
 
 def _seg_potentials(chart, seg, qi):
@@ -588,6 +605,21 @@ def _seg_dissipation_fd(chart, damping_model, c, qi, qdi, ht):
     return c * (rx * rx + ry * ry) / 2
 
 
+def _seg_arc_length(chart, qi):
+    """L_i: theta r (paper chart) or the coordinate L (bending chart)."""
+    return qi[2] if chart == "bending" else qi[0] * qi[1]
+
+
+def _seg_axial_dissipation_fd(chart, ca, L0, qi, qdi, ht):
+    """D_ax,i = c_a Ldot^2 / (2 L0), Ldot a central difference in time along q_i + qd_i t."""
+    if ca == 0:
+        return mpf(0)
+    Lp = _seg_arc_length(chart, [qi[k] + qdi[k] * ht for k in range(3)])
+    Lm = _seg_arc_length(chart, [qi[k] - qdi[k] * ht for k in range(3)])
+    rate = (Lp - Lm) / (2 * ht)
+    return ca * rate * rate / (2 * L0)
+
+
 def _numeric_loads(model, q, qd, ctx):
     """(ext, bnd, dmp, D) in the model's chart by numerical differentiation:
     ext_k = dV_ext/dq_k, bnd_k = dV_bnd/dq_k (central differences, step h max(1, |q_k|)),
@@ -621,20 +653,29 @@ def _numeric_loads(model, q, qd, ctx):
         c = mpf(seg["damping"])
         vscale = max(1, max(abs(v) for v in qdi))
         ht = h / vscale
+        eta = vscale / 1000
+        ca, L0 = mpf(seg["axial_damping"]), mpf(seg["rest_length"])
+        D += _seg_axial_dissipation_fd(chart, ca, L0, qi, qdi, ht)
+        for k in range(3):
+            vp = list(qdi)
+            vm = list(qdi)
+            vp[k] += eta
+            vm[k] -= eta
+            dmp[3 * i + k] += (_seg_axial_dissipation_fd(chart, ca, L0, qi, vp, ht)
+                               - _seg_axial_dissipation_fd(chart, ca, L0, qi, vm, ht)) / (2 * eta)
         if chart == "bending" and dmodel == "paper":
             th = mp.sqrt(qi[0] ** 2 + qi[1] ** 2)
             if th == 0:
-                continue            # force (and D) taken as 0 at exactly straight
+                continue            # the curvature part of the force (and of D) is 0 here
             ht *= min(1, th)
-        eta = vscale / 1000
         D += _seg_dissipation_fd(chart, dmodel, c, qi, qdi, ht)
         for k in range(3):
             vp = list(qdi)
             vm = list(qdi)
             vp[k] += eta
             vm[k] -= eta
-            dmp[3 * i + k] = (_seg_dissipation_fd(chart, dmodel, c, qi, vp, ht)
-                              - _seg_dissipation_fd(chart, dmodel, c, qi, vm, ht)) / (2 * eta)
+            dmp[3 * i + k] += (_seg_dissipation_fd(chart, dmodel, c, qi, vp, ht)
+                               - _seg_dissipation_fd(chart, dmodel, c, qi, vm, ht)) / (2 * eta)
     return ext, bnd, dmp, D
 
 
@@ -752,6 +793,7 @@ def reference_all(model, q, qd, qdd, tau_act=None, dps=DEFAULT_DPS, nodes=None, 
                 dmp = dmp_c
                 diss = sum(mpf(s["damping"]) * (qd[3 * i + 1] / q[3 * i + 1] ** 2) ** 2 / 2
                            for i, s in enumerate(model["segments"]))
+                diss += _closed_form_axial_dissipation(model, q, qd)
         vext = mpf(0)
         vbnd = mpf(0)
         for i, seg in enumerate(model["segments"]):

@@ -31,7 +31,8 @@ hand-derived from docs/model.md's kinematics; nothing comes from ``ccdyn_kernels
 * Backward pass (float arithmetic again): the wrench of everything beyond segment i, carried
   to its tip, is projected onto (theta_i, r_i, phi_i) through the tip Jacobian (linear and
   angular part) and added to the segment's own wrench.
-* Elastic loads (extension, bending, damping) by docs/model.md's formulas; both mass models
+* Elastic loads (extension, bending, damping, and axial damping c_a Ldot / L0 (r, theta, 0) when
+  a segment has it) by docs/model.md's formulas; both mass models
   (consistent dm = M dx and "paper" dm = M/(theta r) dx).
 * Mass matrix by the composite approach, H = sum_i E_i^T K_i E_i, with K_i the 9x9 extended
   mass matrix of segment i (base-point velocity, base angular velocity, own rates), one
@@ -124,9 +125,10 @@ class QuadratureBaseline:
         rotation = np.asarray(robot.base_rotation, dtype=float).reshape(3, 3)
         # gravity as the base frame's acceleration -g, in base-frame coordinates
         self.base_acceleration = (rotation.T @ -np.asarray(robot.gravity, dtype=float)).tolist()
-        # per segment: R, L0, E A, K, c
+        # per segment: R, L0, E A, K, c, c_a (axial damping)
         self.segments = [(s.radius, s.rest_length, math.pi * s.radius ** 2 * s.youngs_modulus,
-                          s.bending_stiffness, s.damping) for s in robot.segments]
+                          s.bending_stiffness, s.damping, getattr(s, "axial_damping", 0.0))
+                         for s in robot.segments]
         self._wm = np.array([s.mass for s in robot.segments])[:, None] * _W   # dm = M dx
         E0 = np.zeros((N, 9, N, 3))
         E0[np.arange(N), 6:, np.arange(N), :] = np.eye(3)
@@ -280,11 +282,15 @@ class QuadratureBaseline:
 
     def _elastic(self, qs, qds, tau):
         """Adds extension, bending and damping (docs/model.md) to tau (list, in place)."""
-        for i, (_, L0, EA, K, c) in enumerate(self.segments):
+        for i, (_, L0, EA, K, c, ca) in enumerate(self.segments):
             th, r = qs[3 * i], qs[3 * i + 1]
             e = EA * (th * r - L0) / L0
             tau[3 * i] += e * r
             tau[3 * i + 1] += e * th - K / r ** 3 + c * qds[3 * i + 1] / r ** 4
+            if ca != 0.0:   # axial damping: dD_ax/dqd, D_ax = c_a Ldot^2 / (2 L0)
+                f = ca * (qds[3 * i] * r + th * qds[3 * i + 1]) / L0
+                tau[3 * i] += f * r
+                tau[3 * i + 1] += f * th
         return tau
 
     def _generalized_forces(self, q, qd, qdd):

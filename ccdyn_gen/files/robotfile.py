@@ -18,6 +18,7 @@
     bending_stiffness = 0.25
     mass = 0.255
     damping = 0.05
+    axial_damping = 0.0            # N s, Kelvin-Voigt damping of extension (optional, 0: none)
 
 Every key is optional except the sections (defaults: the Robot constructor's). Errors name the
 file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
@@ -30,7 +31,8 @@ from ..model.segment import Segment
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
 _TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position",
         "base_rotation", "arcs", "slice_inertia", "tip", "sections")
-_SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping")
+_SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping",
+            "axial_damping")
 _TIP = ("mass", "offset")
 
 

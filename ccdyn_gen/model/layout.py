@@ -7,9 +7,10 @@
     p[16]     coordinate chart: 0 paper (theta, r, phi), 1 bending (tx, ty, L)
     p[17]     damping model: 0 paper (Eq. 30), 1 isotropic
     p[18]     slice inertia model: 0 none (A5), 1 disk (rotating slices, thin disks of radius R)
-    p[19 + 6 i + k], k = 0..5: segment i's radius, rest_length, youngs_modulus,
-              bending_stiffness, mass, damping
-    p[19 + 6 N + k], k = 0..3: tip payload mass m_p (0: none) and offset o (tip frame, m)
+    p[19 + 7 i + k], k = 0..6: segment i's radius, rest_length, youngs_modulus,
+              bending_stiffness, mass, damping, axial_damping (SEGMENT_PARAMS = 7, the
+              generated kernels' SEGMENT_PARAMETER_NAMES)
+    p[19 + 7 N + k], k = 0..3: tip payload mass m_p (0: none) and offset o (tip frame, m)
 
 ``ext`` (per state, 15 doubles, world frame): the base frame's angular velocity, angular
 acceleration and base-point acceleration (a moving base), then a wrench (force, moment) on

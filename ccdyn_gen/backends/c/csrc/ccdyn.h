@@ -27,9 +27,9 @@
  *     p[18]     slice inertia model: 0 none (the paper's A5: translational inertia only),
  *               1 disk (each slice also a thin disk of radius R rotating with the slice frame:
  *               R^2/4 about the diameters, R^2/2 about the backbone, per unit mass)
- *     p[19 + 6 i + k], k = 0..5: segment i's radius R, rest length L0, Young's modulus E,
- *               bending stiffness K, mass M, damping c
- *     p[19 + 6 N + k], k = 0..3: the tip payload: mass m_p (kg, >= 0; 0: none) and its
+ *     p[19 + 7 i + k], k = 0..6: segment i's radius R, rest length L0, Young's modulus E,
+ *               bending stiffness K, mass M, damping c, axial damping c_a (N s)
+ *     p[19 + 7 N + k], k = 0..3: the tip payload: mass m_p (kg, >= 0; 0: none) and its
  *               offset o from the tip point in the tip frame (m), a point mass rigidly at
  *               the tip of the last segment
  *   ext             : (the _ext functions) n_batch x 15, NULL for none, world frame: the base
@@ -54,7 +54,7 @@
 #define CCDYN_FD_PAPER 1         /* H by Eq. 40 (n + 1 inverse-dynamics calls), Eq. 41 */
 
 #define CCDYN_GLOBAL_PARAMS 19   /* p[0..18] above; the segments' parameters follow */
-#define CCDYN_SEGMENT_PARAMS 6
+#define CCDYN_SEGMENT_PARAMS 7
 #define CCDYN_TIP_PARAMS 4       /* after the segments' parameters */
 #define CCDYN_EXT_SIZE 15        /* per state of ext */
 #define CCDYN_P_MASS_MODEL 15

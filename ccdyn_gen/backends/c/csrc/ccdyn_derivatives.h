@@ -36,7 +36,7 @@
  *       inverse dynamics: d tau_load / d w = -J_tip^T   (J_tip: qd -> the tip point's velocity
  *                         and the tip frame's angular velocity, world frame, 6 x n)
  *       forward dynamics: d qdd / d w = H^-1 J_tip^T
- * (both linear in w, so independent of w itself). The tip payload p[19 + 6 N ..] is included. Slice
+ * (both linear in w, so independent of w itself). The tip payload p[19 + 7 N ..] is included. Slice
  * inertia model "disk" (p[18] = 1): not differentiated, CCDYN_ERR_PARAM.
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
