@@ -46,7 +46,7 @@ so its derivatives by qd and L (= 0) are exact, while the derivatives by tx, ty 
 """
 import sympy as sp
 
-from . import charts
+from . import charts, symbols as S
 from .series import truncate
 from .spec_types import ArrayArg, KernelSpec, fused_spec
 
@@ -165,20 +165,25 @@ def integrals_derivative_spec(spec, chart):
     """d Qv / d v of an integrals kernel (series or closed form), v its own input.
 
     The series is differentiated term by term (from the expanded polynomial, then printed in
-    Horner form like the value kernel), the closed form as it is.
+    Horner form like the value kernel), the closed form as it is. The closed form's input is
+    theta whatever the chart's series variable v; its derivative is d/dv = (d/dtheta) /
+    (dv/dtheta) (bending chart: v = sigma = theta^2, 1 / (2 theta); paper chart: v = theta).
     """
     (arg,) = spec.inputs
     (out,) = spec.outputs
     (v,) = arg.entries
     series = "series" in spec.name
     sources = charts.integrals_series(chart.name) if series else out.entries
+    dv_dtheta = sp.diff(chart.series.in_theta, S.theta)
+    if not series and v != S.theta:
+        raise ValueError(f"{spec.name}: the closed form's input must be theta, got {v}")
     entries = []
     for e in sources:
         if series:   # term by term (sp.diff on these long polynomials is slow)
             d = sp.Poly(e, v).diff(v).as_expr()
             entries.append(sp.horner(d, wrt=v) if d.has(v) else d)
         else:
-            entries.append(sp.diff(e, v))
+            entries.append(sp.diff(e, v) / dv_dtheta)
     variable = chart.series.variable
     doc = (f"d/d{variable} of {spec.name} (same input): the derivative of every entry of the "
            f"integrals array. Value kernel: {spec.doc}")

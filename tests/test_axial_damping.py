@@ -141,7 +141,7 @@ def test_energy_decreases_at_the_axial_dissipation_rate(chart):
     t = np.linspace(0.0, 0.02, 4001)
     traj = robot.simulate(q0, np.zeros_like(q0), 0.02, t_eval=t, rtol=1e-11, atol=1e-13,
                           chart=chart)
-    assert traj.success and traj.solver.startswith("cvode"), (traj.status, traj.solver)
+    assert traj.success and traj.solver["integrator"] == "cvode", (traj.status, traj.solver)
     T, V = robot.energy(traj.q, traj.qd)
     E = T + V
     D = axial_dissipation(robot, traj.q, traj.qd)
@@ -149,10 +149,10 @@ def test_energy_decreases_at_the_axial_dissipation_rate(chart):
     tau_dmp = robot.load_terms(traj.q, traj.qd, np.zeros_like(traj.q))["damping"]
     power = np.einsum("ki,ki->k", traj.qd, tau_dmp)
     assert np.allclose(power, 2 * D, rtol=1e-12, atol=1e-12 * (2 * D).max())
-    # integrated: Simpson's rule on the 5 us grid
+    # integrated: Simpson's rule on the 5 us grid (pairs of steps)
     h = t[1] - t[0]
-    lost = np.concatenate([[0.0], np.cumsum(h / 6 * (2 * D[:-2:2] + 8 * D[1:-1:2]
-                                                          + 2 * D[2::2]))])
+    P = 2 * D
+    lost = np.concatenate([[0.0], np.cumsum(h / 3 * (P[:-2:2] + 4 * P[1:-1:2] + P[2::2]))])
     dissipated = lost[-1]
     assert dissipated > 0.05 * (E[0] - E.min())      # the damper does take energy out
     balance = E[::2] + lost - E[0]
@@ -162,19 +162,30 @@ def test_energy_decreases_at_the_axial_dissipation_rate(chart):
     assert np.abs(rate + 2 * D[1:-1]).max() < 1e-3 * (2 * D).max()
 
 
-def test_axial_damping_damps_the_axial_oscillation():
-    """The axial ringing (extension energy about its mean) decays with c_a > 0, not without."""
-    amplitude = {}
-    for ca in (0.0, 3.0):
-        robot, q0 = _released("bending", axial_damping=ca)
-        t = np.linspace(0.0, 0.03, 3001)
-        traj = robot.simulate(q0, np.zeros_like(q0), 0.03, t_eval=t, rtol=1e-10, atol=1e-12)
-        assert traj.success
-        strain = arc_lengths("bending", traj.q)[:, 0] / robot.segments[0].rest_length - 1
-        early, late = strain[:500], strain[-500:]
-        amplitude[ca] = (np.ptp(early), np.ptp(late))
-    assert amplitude[3.0][1] < 0.3 * amplitude[3.0][0]
-    assert amplitude[0.0][1] > 0.5 * amplitude[0.0][0]
+@pytest.mark.parametrize("ca", [2.0, 7.0])
+def test_damping_ratio_of_the_axial_mode(ca):
+    """One straight segment, no gravity, stretched and released: it rings at
+    omega = sqrt(k / m_eff), k = E A / L0, m_eff = M / 3, and decays with the damping ratio
+    zeta = c_a / (2 L0 sqrt(k m_eff)) = c_a omega / (2 E A) (docs/model.md, Damping models),
+    measured by the logarithmic decrement over the simulated peaks."""
+    seg = Segment.paper(damping=0.0, axial_damping=ca)
+    robot = Robot([seg], coordinates="bending", gravity=(0.0, 0.0, 0.0), backend="c")
+    EA = seg.youngs_modulus * np.pi * seg.radius ** 2
+    k, m_eff = EA / seg.rest_length, seg.mass / 3
+    omega = np.sqrt(k / m_eff)
+    zeta = ca / (2 * seg.rest_length * np.sqrt(k * m_eff))
+    assert np.isclose(zeta, ca * omega / (2 * EA), rtol=1e-14)
+    t = np.linspace(0.0, 0.04, 40001)
+    traj = robot.simulate([0.0, 0.0, 1.01 * seg.rest_length], None, 0.04, t_eval=t,
+                          rtol=1e-11, atol=1e-14)
+    assert traj.success and np.abs(traj.q[:, :2]).max() < 1e-12    # stays straight
+    x = traj.q[:, 2] - seg.rest_length
+    peaks = [i for i in range(1, len(x) - 1) if x[i] > x[i - 1] and x[i] >= x[i + 1]]
+    delta = np.log(x[peaks[0]] / x[peaks[-1]]) / (len(peaks) - 1)
+    measured = delta / np.sqrt(4 * np.pi ** 2 + delta ** 2)
+    period = (t[peaks[-1]] - t[peaks[0]]) / (len(peaks) - 1)
+    assert np.isclose(measured, zeta, rtol=2e-3), (measured, zeta)
+    assert np.isclose(period, 2 * np.pi / (omega * np.sqrt(1 - zeta ** 2)), rtol=1e-3)
 
 
 @pytest.mark.parametrize("chart", CHARTS)
@@ -183,30 +194,20 @@ def test_compiled_loop_runs_with_axial_damping(chart):
     = 2, both charts (a paper-chart robot is integrated in the bending chart by default)."""
     robot, q0 = _released(chart, damping=0.05, arcs=2)
     traj = robot.simulate(q0, None, 0.05)
-    assert traj.success and traj.solver.startswith("cvode") and traj.n_steps > 0
+    assert traj.success and traj.solver["integrator"] == "cvode" and traj.n_steps > 0
     assert np.isfinite(traj.q).all() and traj.robot["segments"][0]["axial_damping"] == 3.0
 
 
 # ------------------------------------------------------------------ derivatives
 
-def _fd_forward_dynamics(robot, q, qd, tau, which, h=1e-6):
-    x = [q, qd, tau][which]
-    cols = []
-    for k in range(x.size):
-        step = h * max(1.0, abs(x[k]))
-        args_p = [a.copy() for a in (q, qd, tau)]
-        args_m = [a.copy() for a in (q, qd, tau)]
-        args_p[which][k] += step
-        args_m[which][k] -= step
-        cols.append((robot.forward_dynamics(*args_p) - robot.forward_dynamics(*args_m))
-                    / (2 * step))
-    return np.stack(cols, axis=-1)
-
-
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("damping_model", DAMPING_MODELS)
 @pytest.mark.parametrize("chart", CHARTS)
 def test_forward_dynamics_derivatives_against_finite_differences(chart, damping_model, backend):
+    """With c_a > 0 (and bending angles on both sides of the bending chart's series switch at
+    theta = 2), against the 6th-order differences of tests/test_derivatives.py, column by
+    column."""
+    from .test_derivatives import check_forward_dynamics, check_inverse_dynamics
     rng = np.random.default_rng([CHARTS.index(chart), DAMPING_MODELS.index(damping_model), 5])
     model = ref.random_model(rng, 2, coordinates=chart, damping_model=damping_model)
     for seg in model["segments"]:
@@ -214,18 +215,15 @@ def test_forward_dynamics_derivatives_against_finite_differences(chart, damping_
     q, qd, _ = ref.random_state(rng, model)
     tau = rng.uniform(-20, 20, q.shape)
     robot = make_robot(model, backend)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        dq, dqd, dtau = robot.forward_dynamics_derivatives(q, qd, tau)
     # the axial damping must show in d qdd / d qd (it is linear in qd)
     off = make_robot(ref.copy_model(model, segments=[{**s, "axial_damping": 0.0}
                                                      for s in model["segments"]]), backend)
-    assert np.abs(dqd - off.forward_dynamics_derivatives(q, qd, tau)[1]).max() > 1e-3 * np.abs(
-        dqd).max()
-    for which, got in enumerate((dq, dqd, dtau)):
-        want = _fd_forward_dynamics(robot, q, qd, tau, which)
-        scale = np.abs(want).max()
-        assert np.abs(got - want).max() < 1e-6 * scale, (which, np.abs(got - want).max() / scale)
+    dqd, dqd_off = (r.forward_dynamics_derivatives(q, qd, tau)[1] for r in (robot, off))
+    assert np.abs(dqd - dqd_off).max() > 1e-3 * np.abs(dqd).max()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_inverse_dynamics(robot, q, qd, robot.forward_dynamics(q, qd, tau))
+        check_forward_dynamics(robot, q, qd, tau)
 
 
 @pytest.mark.parametrize("damping_model", DAMPING_MODELS)

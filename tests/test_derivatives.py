@@ -125,6 +125,20 @@ def test_bending_chart_at_and_near_straight(theta, mass_model, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("damping_model", DAMPING_MODELS)
+@pytest.mark.parametrize("theta", [1.99, 2.01, 2.5, 3.0])
+def test_bending_chart_on_both_sides_of_the_series_switch(theta, damping_model, backend):
+    """The bending chart's integrals switch from the series in sigma to the closed form in
+    theta at theta = 2: the closed form's derivative must be d/dsigma = (d/dtheta) / (2 theta)
+    like the series' (the random states above stay below theta = 2)."""
+    rng = np.random.default_rng(13)
+    robot = make_robot(2, "bending", "consistent", damping_model, backend)
+    q, qd, tau = random_state(robot, rng, theta)
+    check_inverse_dynamics(robot, q, qd, robot.forward_dynamics(q, qd, tau))
+    check_forward_dynamics(robot, q, qd, tau)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_paper_damping_at_straight_returns_the_documented_convention(backend):
     """The bending chart's "paper" damping force contains (tx, ty)/theta: at theta = 0 it is
     0 for every rate and L, and all its derivatives are returned as 0. So at a straight state
