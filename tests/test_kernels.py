@@ -33,7 +33,8 @@ def _random_inputs(spec, rng):
             if spec.name.startswith("bending_segment_integrals_closed"):
                 v = [rng.uniform(2.0, 6.0)]       # theta above the switch
         elif arg.name == "p":
-            v = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05] * rng.uniform(0.5, 1.5, 6)
+            # R, L0, E, K, M, c, c_a (axial damping)
+            v = [0.0325, 0.24, 15e6, 0.25, 0.255, 0.05, 3.0] * rng.uniform(0.5, 1.5, 7)
         elif arg.name in ("m",):
             v = [rng.uniform(0.1, 1.0)]
         elif arg.name == "x":
@@ -136,14 +137,15 @@ def test_single_segment_against_direct_sympy_evaluation():
     seg = rc.segments[0]
     Q = integrals.q_v("regularized")
     F = loads.inertia_extended_force(Q, "regularized")[6:, 0]
-    elastic = loads.extension_load() + loads.bending_load() + loads.damping_load()
+    elastic = (loads.extension_load() + loads.bending_load() + loads.damping_load()
+               + loads.axial_damping_load())
     g_local = rc.base_rotation.T @ (-rc.gravity)
     from ccdyn_derive import symbols as S
     subs = {S.theta: q[0], S.r: q[1], S.phi: q[2], S.dtheta: qd[0], S.dr: qd[1], S.dphi: qd[2],
             S.ddtheta: qdd[0], S.ddr: qdd[1], S.ddphi: qdd[2], S.m: seg.mass,
             S.radius: seg.radius, S.rest_length: seg.rest_length,
             S.youngs_modulus: seg.youngs_modulus, S.bending_stiffness: seg.bending_stiffness,
-            S.damping: seg.damping}
+            S.damping: seg.damping, S.axial_damping: seg.axial_damping}
     subs.update({omega[k]: 0 for k in range(3)})
     subs.update({alpha[k]: 0 for k in range(3)})
     subs.update({accel[k]: g_local[k] for k in range(3)})
