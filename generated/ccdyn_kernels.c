@@ -1381,7 +1381,8 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
 
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
- * V_ext, V_bnd and of the dissipation D of each damping model.
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: theta (bending angle, rad)
@@ -1396,6 +1397,7 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension theta
  *   load[1]: extension r
@@ -1403,12 +1405,12 @@ void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, doub
  *   load[3]: bending theta
  *   load[4]: bending r
  *   load[5]: bending phi
- *   load[6]: damping (paper model) theta
- *   load[7]: damping (paper model) r
- *   load[8]: damping (paper model) phi
- *   load[9]: damping (isotropic model) theta
- *   load[10]: damping (isotropic model) r
- *   load[11]: damping (isotropic model) phi
+ *   load[6]: damping (paper model + axial) theta
+ *   load[7]: damping (paper model + axial) r
+ *   load[8]: damping (paper model + axial) phi
+ *   load[9]: damping (isotropic model + axial) theta
+ *   load[10]: damping (isotropic model + axial) r
+ *   load[11]: damping (isotropic model + axial) phi
  */
 void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, double *load)
 {
@@ -1417,17 +1419,20 @@ void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, d
     (void)p;
     const double t0 = 3.14159265358979323846*p[2]*(p[0]*p[0])*(-p[1] + q[1]*q[0])/p[1];
     const double t1 = p[5]*qd[1]/(q[1]*q[1]*q[1]*q[1]);
+    const double u0 = p[6]*(q[1]*qd[0] + qd[1]*q[0])/p[1];
+    const double u1 = q[1]*u0;
+    const double u2 = q[0]*u0;
     load[0] = q[1]*t0;
     load[1] = t0*q[0];
     load[2] = 0;
     load[3] = 0;
     load[4] = -p[3]/(q[1]*q[1]*q[1]);
     load[5] = 0;
-    load[6] = 0;
-    load[7] = t1;
+    load[6] = (u1);
+    load[7] = t1 + (u2);
     load[8] = 0;
-    load[9] = 0;
-    load[10] = t1;
+    load[9] = (u1);
+    load[10] = t1 + (u2);
     load[11] = p[5]*qd[2]/(q[1]*q[1]);
 }
 
@@ -1444,6 +1449,7 @@ void ccdyn_segment_elastic(const double *q, const double *qd, const double *p, d
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -1541,6 +1547,7 @@ void ccdyn_segment_actuation(const double *q, const double *p, double *jacobian)
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   energy[0]: gravity potential relative to the base point
  *   energy[1]: extension energy
@@ -3100,7 +3107,8 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
 
 /*
  * Extension, bending and damping loads of one segment (own coordinates): gradients of
- * V_ext, V_bnd and of the dissipation D of each damping model.
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models))
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
@@ -3115,6 +3123,7 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension tx
  *   load[1]: extension ty
@@ -3122,12 +3131,12 @@ void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double 
  *   load[3]: bending tx
  *   load[4]: bending ty
  *   load[5]: bending L
- *   load[6]: damping (paper model) tx
- *   load[7]: damping (paper model) ty
- *   load[8]: damping (paper model) L
- *   load[9]: damping (isotropic model) tx
- *   load[10]: damping (isotropic model) ty
- *   load[11]: damping (isotropic model) L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
  */
 void ccdyn_bending_segment_elastic(const double *q, const double *qd, const double *p, double *load)
 {
@@ -3150,6 +3159,7 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
     const double t13 = t0*t12;
     const double t14 = t10*q[1];
     const double t15 = 2*t2;
+    const double u0 = qd[2]*p[6]/p[1];
     load[0] = 0;
     load[1] = 0;
     load[2] = (1.0/2.0)*3.14159265358979323846*p[2]*(p[0]*p[0])*(2*q[2] - 2*p[1])/p[1];
@@ -3158,10 +3168,10 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
     load[5] = -p[3]*t2*t3;
     load[6] = t4*t9;
     load[7] = t7*t9;
-    load[8] = -t6*t8;
+    load[8] = -t6*t8 + (u0);
     load[9] = t13*(-2*t11 + 2*qd[0]);
     load[10] = t13*(-2*t14 + 2*qd[1]);
-    load[11] = t12*(-t15*q[0]*(-t11 + qd[0]) - t15*q[1]*(-t14 + qd[1]));
+    load[11] = t12*(-t15*q[0]*(-t11 + qd[0]) - t15*q[1]*(-t14 + qd[1])) + (u0);
 }
 
 /*
@@ -3177,6 +3187,7 @@ void ccdyn_bending_segment_elastic(const double *q, const double *qd, const doub
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -3264,6 +3275,7 @@ void ccdyn_bending_segment_actuation(const double *q, const double *p, double *j
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   energy[0]: gravity potential relative to the base point
  *   energy[1]: extension energy
@@ -3526,6 +3538,7 @@ void ccdyn_payload_potential(const double *payload, const double *g, double *ene
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   force[0]: force on the base point x
  *   force[1]: force on the base point y
@@ -3712,6 +3725,7 @@ void ccdyn_segment_disk_inertia(const double *q, const double *qd, const double 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   mass[0]: K_rot[base velocity x][base velocity x]
  *   mass[1]: K_rot[base velocity x][base velocity y]
@@ -4002,6 +4016,7 @@ void ccdyn_segment_disk_mass(const double *q, const double *Qv, const double *m,
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   force[0]: force on the base point x
  *   force[1]: force on the base point y
@@ -4207,6 +4222,7 @@ void ccdyn_bending_segment_disk_inertia(const double *q, const double *qd, const
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   mass[0]: K_rot[base velocity x][base velocity x]
  *   mass[1]: K_rot[base velocity x][base velocity y]
@@ -8355,7 +8371,7 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  * Derivatives of segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in + b] =
  * d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment
  * (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping
- * model.
+ * model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: theta (bending angle, rad)
@@ -8370,6 +8386,7 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension theta
  *   load[1]: extension r
@@ -8377,12 +8394,12 @@ void ccdyn_segment_frame_derivatives(const double *q, const double *Qv, const do
  *   load[3]: bending theta
  *   load[4]: bending r
  *   load[5]: bending phi
- *   load[6]: damping (paper model) theta
- *   load[7]: damping (paper model) r
- *   load[8]: damping (paper model) phi
- *   load[9]: damping (isotropic model) theta
- *   load[10]: damping (isotropic model) r
- *   load[11]: damping (isotropic model) phi
+ *   load[6]: damping (paper model + axial) theta
+ *   load[7]: damping (paper model + axial) r
+ *   load[8]: damping (paper model + axial) phi
+ *   load[9]: damping (isotropic model + axial) theta
+ *   load[10]: damping (isotropic model + axial) r
+ *   load[11]: damping (isotropic model + axial) phi
  *   dload_dq[0]: d load[0] / d q[0]
  *   dload_dq[1]: d load[0] / d q[1]
  *   dload_dq[2]: d load[0] / d q[2]
@@ -8471,17 +8488,33 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     const double t7 = p[5]/t6;
     const double t8 = q[1]*t0*q[0] + t1;
     const double t9 = -4*p[5]*qd[1]/(q[1]*q[1]*q[1]*q[1]*q[1]);
+    const double u0 = (1.0/p[1]);
+    const double u1 = q[1]*qd[0];
+    const double u2 = qd[1]*q[0];
+    const double u3 = u0*(u1 + u2);
+    const double u4 = p[6]*u3;
+    const double u5 = q[1]*u4;
+    const double u6 = q[0]*u4;
+    const double u7 = p[6]*u0;
+    const double u8 = q[1]*u7;
+    const double u9 = qd[1]*u8;
+    const double u10 = p[6]*(u0*u1 + u3);
+    const double u11 = p[6]*(u0*u2 + u3);
+    const double u12 = q[0]*qd[0]*u7;
+    const double u13 = (q[1]*q[1])*u7;
+    const double u14 = q[0]*u8;
+    const double u15 = (q[0]*q[0])*u7;
     load[0] = q[1]*t1;
     load[1] = t1*q[0];
     load[2] = 0;
     load[3] = 0;
     load[4] = -p[3]*t2;
     load[5] = 0;
-    load[6] = 0;
-    load[7] = t5;
+    load[6] = (u5);
+    load[7] = t5 + (u6);
     load[8] = 0;
-    load[9] = 0;
-    load[10] = t5;
+    load[9] = (u5);
+    load[10] = t5 + (u6);
     load[11] = qd[2]*t7;
     dload_dq[0] = t0*t6;
     dload_dq[1] = t8;
@@ -8501,20 +8534,20 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     dload_dq[15] = 0;
     dload_dq[16] = 0;
     dload_dq[17] = 0;
-    dload_dq[18] = 0;
-    dload_dq[19] = 0;
+    dload_dq[18] = (u9);
+    dload_dq[19] = (u10);
     dload_dq[20] = 0;
-    dload_dq[21] = 0;
-    dload_dq[22] = t9;
+    dload_dq[21] = (u11);
+    dload_dq[22] = t9 + (u12);
     dload_dq[23] = 0;
     dload_dq[24] = 0;
     dload_dq[25] = 0;
     dload_dq[26] = 0;
-    dload_dq[27] = 0;
-    dload_dq[28] = 0;
+    dload_dq[27] = (u9);
+    dload_dq[28] = (u10);
     dload_dq[29] = 0;
-    dload_dq[30] = 0;
-    dload_dq[31] = t9;
+    dload_dq[30] = (u11);
+    dload_dq[31] = t9 + (u12);
     dload_dq[32] = 0;
     dload_dq[33] = 0;
     dload_dq[34] = -2*p[5]*qd[2]*t2;
@@ -8537,20 +8570,20 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     dload_dqd[15] = 0;
     dload_dqd[16] = 0;
     dload_dqd[17] = 0;
-    dload_dqd[18] = 0;
-    dload_dqd[19] = 0;
+    dload_dqd[18] = (u13);
+    dload_dqd[19] = (u14);
     dload_dqd[20] = 0;
-    dload_dqd[21] = 0;
-    dload_dqd[22] = t4;
+    dload_dqd[21] = (u14);
+    dload_dqd[22] = t4 + (u15);
     dload_dqd[23] = 0;
     dload_dqd[24] = 0;
     dload_dqd[25] = 0;
     dload_dqd[26] = 0;
-    dload_dqd[27] = 0;
-    dload_dqd[28] = 0;
+    dload_dqd[27] = (u13);
+    dload_dqd[28] = (u14);
     dload_dqd[29] = 0;
-    dload_dqd[30] = 0;
-    dload_dqd[31] = t4;
+    dload_dqd[30] = (u14);
+    dload_dqd[31] = t4 + (u15);
     dload_dqd[32] = 0;
     dload_dqd[33] = 0;
     dload_dqd[34] = 0;
@@ -8572,6 +8605,7 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -9858,129 +9892,130 @@ void ccdyn_bending_segment_integrals_closed_derivative(const double *q, double *
     const double t6 = (1.0/(q[0]*q[0]*q[0]));
     const double t7 = 2*t6;
     const double t8 = t2 - t5*t7;
-    const double t9 = (1.0/(q[0]*q[0]*q[0]*q[0]));
-    const double t10 = (5.0/2.0)*t0;
-    const double t11 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t12 = 4*t11;
-    const double t13 = -t10*t9 - t12*t4 + (1.0/2.0)*t3*t6;
-    const double t14 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t15 = t11*t3;
-    const double t16 = (1.0/4.0)*t0;
-    const double t17 = 2*t3;
-    const double t18 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t19 = 6*t18;
-    const double t20 = t3*t6;
-    const double t21 = 3*t0*t9 - t20 - t7;
-    const double t22 = (1.0/2.0)*t0;
-    const double t23 = (1.0/2.0)*t3;
-    const double t24 = -15.0/2.0*t0*t14 - t12*(-t23 - 1) + (3.0/2.0)*t15 + t22*t9;
-    const double t25 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t26 = 3*t0;
-    const double t27 = (7.0/4.0)*t3;
-    const double t28 = 2*q[0];
-    const double t29 = sin(t28);
-    const double t30 = cos(t28);
-    const double t31 = t14*t29;
-    const double t32 = (3.0/8.0)*t30;
-    const double t33 = (1.0/8.0)*t30;
-    const double t34 = t11*t32 - t12*(-t33 - 1.0/4.0) + (1.0/4.0)*t29*t9 - 15.0/16.0*t31;
-    const double t35 = (1.0/6.0)*t11;
-    const double t36 = t25*t29;
-    const double t37 = (5.0/8.0)*t30;
-    const double t38 = (1.0/4.0)*t30;
-    const double t39 = t0 - 1.0/2.0*t29;
-    const double t40 = -t3;
-    const double t41 = t38 + t40 + 3.0/4.0;
-    const double t42 = -t12*t41 + t39*t9;
-    const double t43 = (1.0/2.0)*t11;
-    const double t44 = (5.0/16.0)*t30;
-    const double t45 = -5.0/8.0*t29;
-    const double t46 = -t0 - t45;
-    const double t47 = -t11*t38 + (5.0/8.0)*t14*t29 + t14*t46 - t19*(-t40 - t44 - 11.0/16.0) - t43;
-    const double t48 = t18*t30;
-    const double t49 = (1.0/8.0)*t29;
-    const double t50 = t14*t49;
-    const double t51 = (1.0/16.0)*t30;
-    const double t52 = 2*t0;
-    const double t53 = -t17;
-    const double t54 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t55 = 8*t54;
-    const double t56 = (11.0/16.0)*t29;
-    const double t57 = (3.0/16.0)*t30;
-    const double t58 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t59 = (1.0/16.0)*t29;
-    const double t60 = (1.0/32.0)*t30;
-    const double t61 = -t49;
-    const double t62 = 5*t14;
-    const double t63 = t11*(t23 - t38) + t14*(-t0 + (3.0/8.0)*t29) - t19*(-t40 - t57 - 13.0/16.0) + t43 - t62*(t22 + t61);
-    const double t64 = -1.0/2.0*t30;
-    const double t65 = -1.0/4.0*t29;
-    const double t66 = t22 + t65;
-    const double t67 = 7*t25;
-    const double t68 = t18*(-t23 - t64) - t19*(1.0/16.0 - t51) + t25*t39 - t41*t55 + t50 + t66*t67;
-    const double t69 = (3.0/32.0)*t18;
-    const double t70 = 9*t58;
-    const double t71 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
-    const double t72 = 10*t71;
-    const double t73 = (5.0/4.0)*t3;
-    const double t74 = (5.0/4.0)*t0;
-    const double t75 = (1.0/4.0)*t3;
-    const double t76 = -t33;
-    const double t77 = t14*t66 + t18*((5.0/2.0)*t3 - t37) - t19*(-t23 - t76 - 3.0/2.0) - t67*(t10 - 5.0/16.0*t29);
-    const double t78 = (1.0/4.0)*t18;
-    const double t79 = -13.0/32.0*t29;
-    const double t80 = (1.0/q[0]);
-    const double t81 = t3*t80;
-    const double t82 = -t2 + t81;
-    const double t83 = (1.0/2.0)*t1;
-    const double t84 = 2*t0*t6 - t0*t80 - t1*t17;
-    const double t85 = (1.0/2.0)*t80;
-    const double t86 = -t82*t83 + t84*t85;
-    const double t87 = 6*t9;
-    const double t88 = 6*t20;
-    const double t89 = -4*t0*t6 + t1*t3 + t5*t87;
-    const double t90 = -t8*t83 + t85*t89;
+    const double t9 = (1.0/q[0]);
+    const double t10 = (1.0/2.0)*t9;
+    const double t11 = t10*t8;
+    const double t12 = (1.0/(q[0]*q[0]*q[0]*q[0]));
+    const double t13 = (5.0/2.0)*t0;
+    const double t14 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t15 = 4*t14;
+    const double t16 = t10*(-t12*t13 - t15*t4 + (1.0/2.0)*t3*t6);
+    const double t17 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t18 = t14*t3;
+    const double t19 = (1.0/4.0)*t0;
+    const double t20 = 2*t3;
+    const double t21 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t22 = 6*t21;
+    const double t23 = t3*t6;
+    const double t24 = t10*(3*t0*t12 - t23 - t7);
+    const double t25 = (1.0/2.0)*t0;
+    const double t26 = (1.0/2.0)*t3;
+    const double t27 = t10*(-15.0/2.0*t0*t17 + t12*t25 - t15*(-t26 - 1) + (3.0/2.0)*t18);
+    const double t28 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t29 = 3*t0;
+    const double t30 = (7.0/4.0)*t3;
+    const double t31 = 2*q[0];
+    const double t32 = sin(t31);
+    const double t33 = cos(t31);
+    const double t34 = t17*t32;
+    const double t35 = (3.0/8.0)*t33;
+    const double t36 = (1.0/8.0)*t33;
+    const double t37 = t10*((1.0/4.0)*t12*t32 + t14*t35 - t15*(-t36 - 1.0/4.0) - 15.0/16.0*t34);
+    const double t38 = (1.0/6.0)*t14;
+    const double t39 = t28*t32;
+    const double t40 = (5.0/8.0)*t33;
+    const double t41 = (1.0/4.0)*t33;
+    const double t42 = t0 - 1.0/2.0*t32;
+    const double t43 = -t3;
+    const double t44 = t41 + t43 + 3.0/4.0;
+    const double t45 = t10*(t12*t42 - t15*t44);
+    const double t46 = (1.0/2.0)*t14;
+    const double t47 = (5.0/16.0)*t33;
+    const double t48 = -5.0/8.0*t32;
+    const double t49 = -t0 - t48;
+    const double t50 = t10*(-t14*t41 + (5.0/8.0)*t17*t32 + t17*t49 - t22*(-t43 - t47 - 11.0/16.0) - t46);
+    const double t51 = t21*t33;
+    const double t52 = (1.0/8.0)*t32;
+    const double t53 = t17*t52;
+    const double t54 = (1.0/16.0)*t33;
+    const double t55 = 2*t0;
+    const double t56 = -t20;
+    const double t57 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t58 = 8*t57;
+    const double t59 = (11.0/16.0)*t32;
+    const double t60 = (3.0/16.0)*t33;
+    const double t61 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t62 = (1.0/16.0)*t32;
+    const double t63 = (1.0/32.0)*t33;
+    const double t64 = -t52;
+    const double t65 = 5*t17;
+    const double t66 = t10*(t14*(t26 - t41) + t17*(-t0 + (3.0/8.0)*t32) - t22*(-t43 - t60 - 13.0/16.0) + t46 - t65*(t25 + t64));
+    const double t67 = -1.0/2.0*t33;
+    const double t68 = -1.0/4.0*t32;
+    const double t69 = t25 + t68;
+    const double t70 = 7*t28;
+    const double t71 = t10*(t21*(-t26 - t67) - t22*(1.0/16.0 - t54) + t28*t42 - t44*t58 + t53 + t69*t70);
+    const double t72 = (3.0/32.0)*t21;
+    const double t73 = 9*t61;
+    const double t74 = (1.0/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    const double t75 = 10*t74;
+    const double t76 = (5.0/4.0)*t3;
+    const double t77 = (5.0/4.0)*t0;
+    const double t78 = (1.0/4.0)*t3;
+    const double t79 = -t36;
+    const double t80 = t10*(t17*t69 + t21*((5.0/2.0)*t3 - t40) - t22*(-t26 - t79 - 3.0/2.0) - t70*(t13 - 5.0/16.0*t32));
+    const double t81 = (1.0/4.0)*t21;
+    const double t82 = -13.0/32.0*t32;
+    const double t83 = t3*t9;
+    const double t84 = -t2 + t83;
+    const double t85 = (1.0/2.0)*t1;
+    const double t86 = 2*t0*t6 - t0*t9 - t1*t20;
+    const double t87 = t10*t86 - t84*t85;
+    const double t88 = 6*t12;
+    const double t89 = 6*t23;
+    const double t90 = -4*t0*t6 + t1*t3 + t5*t88;
+    const double t91 = t10*t90 - t8*t85;
     dQv[0] = 0;
-    dQv[1] = t8;
-    dQv[2] = t13;
-    dQv[3] = (33.0/4.0)*t0*t14 - 9.0/4.0*t15 - t16*t9 - t19*(2 - t17);
-    dQv[4] = t21;
-    dQv[5] = t24;
-    dQv[6] = (105.0/4.0)*t0*t25 + (1.0/4.0)*t11*t3 - t14*t26 - 15.0/4.0*t18*t3 - t19*(t27 + 2);
-    dQv[7] = t8;
-    dQv[8] = (3.0/4.0)*t29*t9 - 1.0/2.0*t30*t6 - t6;
-    dQv[9] = t34;
-    dQv[10] = t11*t33 - t18*t37 - t19*(t38 + 3.0/8.0) - 13.0/16.0*t31 + t35 + (35.0/16.0)*t36;
-    dQv[11] = t42;
-    dQv[12] = t47;
-    dQv[13] = -t19*(-t51 - 5.0/16.0) + t25*(-11.0/8.0*t29 + t52) - 21.0/8.0*t36 + (3.0/4.0)*t48 + t50 - t55*((11.0/16.0)*t30 + t53 + 21.0/16.0);
-    dQv[14] = t13;
-    dQv[15] = t34;
-    dQv[16] = (1.0/8.0)*t11*t30 - t14*t56 - t18*t44 - t19*(t57 + 1.0/8.0) + (35.0/32.0)*t25*t29 - t35;
-    dQv[17] = -t14*t59 - t19*(t60 - 1.0/24.0) + (123.0/64.0)*t25*t29 - 315.0/128.0*t29*t58 + (35.0/64.0)*t30*t54 - 11.0/32.0*t48 - t55*(-23.0/64.0*t30 - 3.0/16.0);
-    dQv[18] = t63;
-    dQv[19] = t68;
-    dQv[20] = (1.0/16.0)*t18*t30 - t25*t56 + t54*(t3 - 41.0/32.0*t30) - t55*((15.0/64.0)*t30 - 3.0/32.0) + t58*((73.0/64.0)*t29 - t52) - t69 - t70*(t0 - 41.0/64.0*t29) - t72*(-73.0/128.0*t30 - t53 - 183.0/128.0);
-    dQv[21] = t21;
-    dQv[22] = t42;
-    dQv[23] = t63;
-    dQv[24] = t14*(-t16 - t61) + t18*(-t64 - t73) - t19*(-t51 + t75 + 3.0/16.0) + t25*(t45 + t52) - t55*(t44 + t53 + 27.0/16.0) - t67*(-t65 - t74);
-    dQv[25] = t11*(-t17 - t64) - 6*t11 - t62*(-t52 - t65);
-    dQv[26] = t77;
-    dQv[27] = t18*(t75 + t76) + t25*(-7.0/4.0*t0 + (3.0/4.0)*t29) + t54*(-23.0/4.0*t3 + (11.0/8.0)*t30) - t55*(t27 - t32 + 3) - t67*(t16 - t59) - t70*(-23.0/4.0*t0 + (11.0/16.0)*t29) + t78;
-    dQv[28] = t24;
-    dQv[29] = t47;
-    dQv[30] = t68;
-    dQv[31] = t18*t51 + t25*(t16 + t79) - 7.0/32.0*t36 + t54*(-31.0/32.0*t30 + t73) - t55*((13.0/64.0)*t30 - t75 - 3.0/32.0) + t58*((55.0/64.0)*t29 - t52) + t69 - t70*(-31.0/64.0*t29 + t74) - t72*(-55.0/128.0*t30 - t53 - 201.0/128.0);
-    dQv[32] = t77;
-    dQv[33] = -t18*t33 + (7.0/16.0)*t25*t29 + t25*t46 + t54*(-3*t3 + (13.0/16.0)*t30) - t55*(t3 - t44 + 3.0/2.0) - t70*(-t26 - t79) - t78;
-    dQv[34] = t25*t59 + t54*((17.0/32.0)*t30 - t75) - t55*(-t60 - 1.0/16.0) + t58*((11.0/4.0)*t0 - 53.0/32.0*t29) - t70*(-t16 + (17.0/64.0)*t29) + t71*((27.0/4.0)*t3 - 117.0/64.0*t30) - t72*(-11.0/4.0*t3 + (53.0/64.0)*t30 - 3) - 11*((27.0/4.0)*t0 - 117.0/128.0*t29)/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]);
-    dQv[35] = t82;
-    dQv[36] = t86;
-    dQv[37] = -t83*t86 + t85*(-t1*t84 + t6*t82 + t85*(3*t0*t1 - t0*t87 - t81 + t88));
-    dQv[38] = t8;
-    dQv[39] = t90;
-    dQv[40] = -t83*t90 + t85*(-t1*t89 + t6*t8 + t85*(18*t0*t9 - 24*t11*t5 - t2 - t88));
+    dQv[1] = t11;
+    dQv[2] = t16;
+    dQv[3] = t10*((33.0/4.0)*t0*t17 - t12*t19 - 9.0/4.0*t18 - t22*(2 - t20));
+    dQv[4] = t24;
+    dQv[5] = t27;
+    dQv[6] = t10*((105.0/4.0)*t0*t28 + (1.0/4.0)*t14*t3 - t17*t29 - 15.0/4.0*t21*t3 - t22*(t30 + 2));
+    dQv[7] = t11;
+    dQv[8] = t10*((3.0/4.0)*t12*t32 - 1.0/2.0*t33*t6 - t6);
+    dQv[9] = t37;
+    dQv[10] = t10*(t14*t36 - t21*t40 - t22*(t41 + 3.0/8.0) - 13.0/16.0*t34 + t38 + (35.0/16.0)*t39);
+    dQv[11] = t45;
+    dQv[12] = t50;
+    dQv[13] = t10*(-t22*(-t54 - 5.0/16.0) + t28*(-11.0/8.0*t32 + t55) - 21.0/8.0*t39 + (3.0/4.0)*t51 + t53 - t58*((11.0/16.0)*t33 + t56 + 21.0/16.0));
+    dQv[14] = t16;
+    dQv[15] = t37;
+    dQv[16] = t10*((1.0/8.0)*t14*t33 - t17*t59 - t21*t47 - t22*(t60 + 1.0/8.0) + (35.0/32.0)*t28*t32 - t38);
+    dQv[17] = t10*(-t17*t62 - t22*(t63 - 1.0/24.0) + (123.0/64.0)*t28*t32 - 315.0/128.0*t32*t61 + (35.0/64.0)*t33*t57 - 11.0/32.0*t51 - t58*(-23.0/64.0*t33 - 3.0/16.0));
+    dQv[18] = t66;
+    dQv[19] = t71;
+    dQv[20] = t10*((1.0/16.0)*t21*t33 - t28*t59 + t57*(t3 - 41.0/32.0*t33) - t58*((15.0/64.0)*t33 - 3.0/32.0) + t61*((73.0/64.0)*t32 - t55) - t72 - t73*(t0 - 41.0/64.0*t32) - t75*(-73.0/128.0*t33 - t56 - 183.0/128.0));
+    dQv[21] = t24;
+    dQv[22] = t45;
+    dQv[23] = t66;
+    dQv[24] = t10*(t17*(-t19 - t64) + t21*(-t67 - t76) - t22*(-t54 + t78 + 3.0/16.0) + t28*(t48 + t55) - t58*(t47 + t56 + 27.0/16.0) - t70*(-t68 - t77));
+    dQv[25] = t10*(t14*(-t20 - t67) - 6*t14 - t65*(-t55 - t68));
+    dQv[26] = t80;
+    dQv[27] = t10*(t21*(t78 + t79) + t28*(-7.0/4.0*t0 + (3.0/4.0)*t32) + t57*(-23.0/4.0*t3 + (11.0/8.0)*t33) - t58*(t30 - t35 + 3) - t70*(t19 - t62) - t73*(-23.0/4.0*t0 + (11.0/16.0)*t32) + t81);
+    dQv[28] = t27;
+    dQv[29] = t50;
+    dQv[30] = t71;
+    dQv[31] = t10*(t21*t54 + t28*(t19 + t82) - 7.0/32.0*t39 + t57*(-31.0/32.0*t33 + t76) - t58*((13.0/64.0)*t33 - t78 - 3.0/32.0) + t61*((55.0/64.0)*t32 - t55) + t72 - t73*(-31.0/64.0*t32 + t77) - t75*(-55.0/128.0*t33 - t56 - 201.0/128.0));
+    dQv[32] = t80;
+    dQv[33] = t10*(-t21*t36 + (7.0/16.0)*t28*t32 + t28*t49 + t57*(-3*t3 + (13.0/16.0)*t33) - t58*(t3 - t47 + 3.0/2.0) - t73*(-t29 - t82) - t81);
+    dQv[34] = t10*(t28*t62 + t57*((17.0/32.0)*t33 - t78) - t58*(-t63 - 1.0/16.0) + t61*((11.0/4.0)*t0 - 53.0/32.0*t32) - t73*(-t19 + (17.0/64.0)*t32) + t74*((27.0/4.0)*t3 - 117.0/64.0*t33) - t75*(-11.0/4.0*t3 + (53.0/64.0)*t33 - 3) - 11*((27.0/4.0)*t0 - 117.0/128.0*t32)/(q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]*q[0]));
+    dQv[35] = t10*t84;
+    dQv[36] = t10*t87;
+    dQv[37] = t10*(t10*(-t1*t86 + t10*(3*t0*t1 - t0*t88 - t83 + t89) + t6*t84) - t85*t87);
+    dQv[38] = t11;
+    dQv[39] = t10*t91;
+    dQv[40] = t10*(t10*(-t1*t90 + t10*(18*t0*t12 - 24*t14*t5 - t2 - t89) + t6*t8) - t85*t91);
 }
 
 /*
@@ -12484,7 +12519,7 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  * Derivatives of bending_segment_elastic by q, qd, with the values. d<out>_d<in>[a *
  * n_in + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of
  * one segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of
- * each damping model.
+ * each damping model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
  * (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated)
  * inputs:
  *   q[0]: tx = theta cos(phi) (rad)
@@ -12499,6 +12534,7 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   load[0]: extension tx
  *   load[1]: extension ty
@@ -12506,12 +12542,12 @@ void ccdyn_bending_segment_frame_derivatives(const double *q, const double *Qv, 
  *   load[3]: bending tx
  *   load[4]: bending ty
  *   load[5]: bending L
- *   load[6]: damping (paper model) tx
- *   load[7]: damping (paper model) ty
- *   load[8]: damping (paper model) L
- *   load[9]: damping (isotropic model) tx
- *   load[10]: damping (isotropic model) ty
- *   load[11]: damping (isotropic model) L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
  *   dload_dq[0]: d load[0] / d q[0]
  *   dload_dq[1]: d load[0] / d q[1]
  *   dload_dq[2]: d load[0] / d q[2]
@@ -12654,6 +12690,8 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     const double t61 = -t38*q[0];
     const double t62 = -t38*q[1];
     const double t63 = 2*t35;
+    const double u0 = p[6]/p[1];
+    const double u1 = qd[2]*u0;
     load[0] = 0;
     load[1] = 0;
     load[2] = (1.0/2.0)*t0*(2*q[2] - 2*p[1]);
@@ -12662,10 +12700,10 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     load[5] = -t5*t7;
     load[6] = t17*t8;
     load[7] = t12*t17;
-    load[8] = -t19*t9;
+    load[8] = -t19*t9 + (u1);
     load[9] = t22*t23;
     load[10] = t23*t25;
-    load[11] = t31*(-t28*q[0] - t30*q[1]);
+    load[11] = t31*(-t28*q[0] - t30*q[1]) + (u1);
     dload_dq[0] = 0;
     dload_dq[1] = 0;
     dload_dq[2] = 0;
@@ -12728,7 +12766,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     dload_dqd[23] = t60;
     dload_dqd[24] = t59;
     dload_dqd[25] = t60;
-    dload_dqd[26] = p[5]*t36;
+    dload_dqd[26] = p[5]*t36 + (u0);
     dload_dqd[27] = t18;
     dload_dqd[28] = 0;
     dload_dqd[29] = t61;
@@ -12737,7 +12775,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     dload_dqd[32] = t62;
     dload_dqd[33] = t61;
     dload_dqd[34] = t62;
-    dload_dqd[35] = t31*(t3*t63 + t4*t63);
+    dload_dqd[35] = t31*(t3*t63 + t4*t63) + (u0);
 }
 
 /*
@@ -12755,6 +12793,7 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
  *   p[3]: bending_stiffness
  *   p[4]: mass
  *   p[5]: damping
+ *   p[6]: axial_damping
  * outputs:
  *   jacobian[0]: J_act (actuator, coordinate)[0][0]
  *   jacobian[1]: J_act (actuator, coordinate)[0][1]

@@ -11,7 +11,7 @@ the bending-vector chart (tx, ty, L); ``paper_*`` are the paper's own form (for 
 """
 import numpy
 
-SEGMENT_PARAMETER_NAMES = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping", )
+SEGMENT_PARAMETER_NAMES = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping", "axial_damping", )
 PAPER_SERIES_SWITCH = 1.0   # theta below which the Taylor series is used
 BENDING_SERIES_SWITCH = 2.0   # theta below which the Taylor series is used
 
@@ -1447,7 +1447,8 @@ def segment_mass(q, Qv, m):
 
 def segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
-    V_ext, V_bnd and of the dissipation D of each damping model.
+    V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+    damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
@@ -1465,6 +1466,7 @@ def segment_elastic(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension theta
       load[1]: extension r
@@ -1472,22 +1474,27 @@ def segment_elastic(q, qd, p):
       load[3]: bending theta
       load[4]: bending r
       load[5]: bending phi
-      load[6]: damping (paper model) theta
-      load[7]: damping (paper model) r
-      load[8]: damping (paper model) phi
-      load[9]: damping (isotropic model) theta
-      load[10]: damping (isotropic model) r
-      load[11]: damping (isotropic model) phi
+      load[6]: damping (paper model + axial) theta
+      load[7]: damping (paper model + axial) r
+      load[8]: damping (paper model + axial) phi
+      load[9]: damping (isotropic model + axial) theta
+      load[10]: damping (isotropic model + axial) r
+      load[11]: damping (isotropic model + axial) phi
     """
     shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
     t0 = 3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])*(-p[..., 1] + q[..., 1]*q[..., 0])/p[..., 1]
     t1 = p[..., 5]*qd[..., 1]/(q[..., 1]*q[..., 1]*q[..., 1]*q[..., 1])
+    u0 = p[..., 6]*(q[..., 1]*qd[..., 0] + qd[..., 1]*q[..., 0])/p[..., 1]
+    u1 = q[..., 1]*u0
+    u2 = q[..., 0]*u0
     load = numpy.zeros(shape + (12,))
     load[..., 0] = q[..., 1]*t0
     load[..., 1] = t0*q[..., 0]
     load[..., 4] = -p[..., 3]/(q[..., 1]*q[..., 1]*q[..., 1])
-    load[..., 7] = t1
-    load[..., 10] = t1
+    load[..., 6] = (u1)
+    load[..., 7] = t1 + (u2)
+    load[..., 9] = (u1)
+    load[..., 10] = t1 + (u2)
     load[..., 11] = p[..., 5]*qd[..., 2]/(q[..., 1]*q[..., 1])
     return (load,)
 
@@ -1508,6 +1515,7 @@ def segment_actuation(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -1603,6 +1611,7 @@ def segment_potential(q, Qv, m, g, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       energy[0]: gravity potential relative to the base point
       energy[1]: extension energy
@@ -3752,7 +3761,8 @@ def bending_segment_mass(q, Qv, m):
 
 def bending_segment_elastic(q, qd, p):
     """Extension, bending and damping loads of one segment (own coordinates): gradients of
-    V_ext, V_bnd and of the dissipation D of each damping model.
+    V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+    damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models)). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12),).
@@ -3770,6 +3780,7 @@ def bending_segment_elastic(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension tx
       load[1]: extension ty
@@ -3777,12 +3788,12 @@ def bending_segment_elastic(q, qd, p):
       load[3]: bending tx
       load[4]: bending ty
       load[5]: bending L
-      load[6]: damping (paper model) tx
-      load[7]: damping (paper model) ty
-      load[8]: damping (paper model) L
-      load[9]: damping (isotropic model) tx
-      load[10]: damping (isotropic model) ty
-      load[11]: damping (isotropic model) L
+      load[6]: damping (paper model + axial) tx
+      load[7]: damping (paper model + axial) ty
+      load[8]: damping (paper model + axial) L
+      load[9]: damping (isotropic model + axial) tx
+      load[10]: damping (isotropic model + axial) ty
+      load[11]: damping (isotropic model + axial) L
     """
     shape = numpy.broadcast_shapes(q.shape[:-1], qd.shape[:-1], p.shape[:-1])
     t0 = (1.0/(q[..., 2]*q[..., 2]))
@@ -3801,6 +3812,7 @@ def bending_segment_elastic(q, qd, p):
     t13 = t0*t12
     t14 = t10*q[..., 1]
     t15 = 2*t2
+    u0 = qd[..., 2]*p[..., 6]/p[..., 1]
     load = numpy.zeros(shape + (12,))
     load[..., 2] = (1/2)*3.14159265358979323846*p[..., 2]*(p[..., 0]*p[..., 0])*(2*q[..., 2] - 2*p[..., 1])/p[..., 1]
     load[..., 3] = t1*q[..., 0]
@@ -3808,10 +3820,10 @@ def bending_segment_elastic(q, qd, p):
     load[..., 5] = -p[..., 3]*t2*t3
     load[..., 6] = t4*t9
     load[..., 7] = t7*t9
-    load[..., 8] = -t6*t8
+    load[..., 8] = -t6*t8 + (u0)
     load[..., 9] = t13*(-2*t11 + 2*qd[..., 0])
     load[..., 10] = t13*(-2*t14 + 2*qd[..., 1])
-    load[..., 11] = t12*(-t15*q[..., 0]*(-t11 + qd[..., 0]) - t15*q[..., 1]*(-t14 + qd[..., 1]))
+    load[..., 11] = t12*(-t15*q[..., 0]*(-t11 + qd[..., 0]) - t15*q[..., 1]*(-t14 + qd[..., 1])) + (u0)
     return (load,)
 
 
@@ -3831,6 +3843,7 @@ def bending_segment_actuation(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -3919,6 +3932,7 @@ def bending_segment_potential(q, Qv, m, g, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       energy[0]: gravity potential relative to the base point
       energy[1]: extension energy
@@ -4202,6 +4216,7 @@ def segment_disk_inertia(q, qd, qdd, base, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       force[0]: force on the base point x
       force[1]: force on the base point y
@@ -4381,6 +4396,7 @@ def segment_disk_mass(q, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       mass[0]: K_rot[base velocity x][base velocity x]
       mass[1]: K_rot[base velocity x][base velocity y]
@@ -4613,6 +4629,7 @@ def bending_segment_disk_inertia(q, qd, qdd, base, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       force[0]: force on the base point x
       force[1]: force on the base point y
@@ -4811,6 +4828,7 @@ def bending_segment_disk_mass(q, Qv, m, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       mass[0]: K_rot[base velocity x][base velocity x]
       mass[1]: K_rot[base velocity x][base velocity y]
@@ -8821,7 +8839,8 @@ def segment_frame_derivatives(q, Qv, dQv):
 def segment_elastic_derivatives(q, qd, p):
     """Derivatives of segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in + b] = d
     out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one segment (own
-    coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model.
+    coordinates): gradients of V_ext, V_bnd and of the dissipation D of each damping model
+    (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
@@ -8839,6 +8858,7 @@ def segment_elastic_derivatives(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension theta
       load[1]: extension r
@@ -8846,12 +8866,12 @@ def segment_elastic_derivatives(q, qd, p):
       load[3]: bending theta
       load[4]: bending r
       load[5]: bending phi
-      load[6]: damping (paper model) theta
-      load[7]: damping (paper model) r
-      load[8]: damping (paper model) phi
-      load[9]: damping (isotropic model) theta
-      load[10]: damping (isotropic model) r
-      load[11]: damping (isotropic model) phi
+      load[6]: damping (paper model + axial) theta
+      load[7]: damping (paper model + axial) r
+      load[8]: damping (paper model + axial) phi
+      load[9]: damping (isotropic model + axial) theta
+      load[10]: damping (isotropic model + axial) r
+      load[11]: damping (isotropic model + axial) phi
       dload_dq[0]: d load[0] / d q[0]
       dload_dq[1]: d load[0] / d q[1]
       dload_dq[2]: d load[0] / d q[2]
@@ -8936,25 +8956,55 @@ def segment_elastic_derivatives(q, qd, p):
     t7 = p[..., 5]/t6
     t8 = q[..., 1]*t0*q[..., 0] + t1
     t9 = -4*p[..., 5]*qd[..., 1]/q[..., 1]**5
+    u0 = (1.0/p[..., 1])
+    u1 = q[..., 1]*qd[..., 0]
+    u2 = qd[..., 1]*q[..., 0]
+    u3 = u0*(u1 + u2)
+    u4 = p[..., 6]*u3
+    u5 = q[..., 1]*u4
+    u6 = q[..., 0]*u4
+    u7 = p[..., 6]*u0
+    u8 = q[..., 1]*u7
+    u9 = qd[..., 1]*u8
+    u10 = p[..., 6]*(u0*u1 + u3)
+    u11 = p[..., 6]*(u0*u2 + u3)
+    u12 = q[..., 0]*qd[..., 0]*u7
+    u13 = (q[..., 1]*q[..., 1])*u7
+    u14 = q[..., 0]*u8
+    u15 = (q[..., 0]*q[..., 0])*u7
     load = numpy.zeros(shape + (12,))
     dload_dq = numpy.zeros(shape + (36,))
     dload_dqd = numpy.zeros(shape + (36,))
     load[..., 0] = q[..., 1]*t1
     load[..., 1] = t1*q[..., 0]
     load[..., 4] = -p[..., 3]*t2
-    load[..., 7] = t5
-    load[..., 10] = t5
+    load[..., 6] = (u5)
+    load[..., 7] = t5 + (u6)
+    load[..., 9] = (u5)
+    load[..., 10] = t5 + (u6)
     load[..., 11] = qd[..., 2]*t7
     dload_dq[..., 0] = t0*t6
     dload_dq[..., 1] = t8
     dload_dq[..., 3] = t8
     dload_dq[..., 4] = t0*(q[..., 0]*q[..., 0])
     dload_dq[..., 13] = 3*p[..., 3]*t3
-    dload_dq[..., 22] = t9
-    dload_dq[..., 31] = t9
+    dload_dq[..., 18] = (u9)
+    dload_dq[..., 19] = (u10)
+    dload_dq[..., 21] = (u11)
+    dload_dq[..., 22] = t9 + (u12)
+    dload_dq[..., 27] = (u9)
+    dload_dq[..., 28] = (u10)
+    dload_dq[..., 30] = (u11)
+    dload_dq[..., 31] = t9 + (u12)
     dload_dq[..., 34] = -2*p[..., 5]*qd[..., 2]*t2
-    dload_dqd[..., 22] = t4
-    dload_dqd[..., 31] = t4
+    dload_dqd[..., 18] = (u13)
+    dload_dqd[..., 19] = (u14)
+    dload_dqd[..., 21] = (u14)
+    dload_dqd[..., 22] = t4 + (u15)
+    dload_dqd[..., 27] = (u13)
+    dload_dqd[..., 28] = (u14)
+    dload_dqd[..., 30] = (u14)
+    dload_dqd[..., 31] = t4 + (u15)
     dload_dqd[..., 35] = t7
     return (load, dload_dq, dload_dqd,)
 
@@ -8977,6 +9027,7 @@ def segment_actuation_derivatives(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
@@ -10240,129 +10291,130 @@ def bending_segment_integrals_closed_derivative(q):
     t6 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]))
     t7 = 2*t6
     t8 = t2 - t5*t7
-    t9 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0]))
-    t10 = (5/2)*t0
-    t11 = q[..., 0]**(-5.0)
-    t12 = 4*t11
-    t13 = -t10*t9 - t12*t4 + (1/2)*t3*t6
-    t14 = q[..., 0]**(-6.0)
-    t15 = t11*t3
-    t16 = (1/4)*t0
-    t17 = 2*t3
-    t18 = q[..., 0]**(-7.0)
-    t19 = 6*t18
-    t20 = t3*t6
-    t21 = 3*t0*t9 - t20 - t7
-    t22 = (1/2)*t0
-    t23 = (1/2)*t3
-    t24 = -15/2*t0*t14 - t12*(-t23 - 1) + (3/2)*t15 + t22*t9
-    t25 = q[..., 0]**(-8.0)
-    t26 = 3*t0
-    t27 = (7/4)*t3
-    t28 = 2*q[..., 0]
-    t29 = numpy.sin(t28)
-    t30 = numpy.cos(t28)
-    t31 = t14*t29
-    t32 = (3/8)*t30
-    t33 = (1/8)*t30
-    t34 = t11*t32 - t12*(-t33 - 1/4) + (1/4)*t29*t9 - 15/16*t31
-    t35 = (1/6)*t11
-    t36 = t25*t29
-    t37 = (5/8)*t30
-    t38 = (1/4)*t30
-    t39 = t0 - 1/2*t29
-    t40 = -t3
-    t41 = t38 + t40 + 3/4
-    t42 = -t12*t41 + t39*t9
-    t43 = (1/2)*t11
-    t44 = (5/16)*t30
-    t45 = -5/8*t29
-    t46 = -t0 - t45
-    t47 = -t11*t38 + (5/8)*t14*t29 + t14*t46 - t19*(-t40 - t44 - 11/16) - t43
-    t48 = t18*t30
-    t49 = (1/8)*t29
-    t50 = t14*t49
-    t51 = (1/16)*t30
-    t52 = 2*t0
-    t53 = -t17
-    t54 = q[..., 0]**(-9.0)
-    t55 = 8*t54
-    t56 = (11/16)*t29
-    t57 = (3/16)*t30
-    t58 = q[..., 0]**(-10.0)
-    t59 = (1/16)*t29
-    t60 = (1/32)*t30
-    t61 = -t49
-    t62 = 5*t14
-    t63 = t11*(t23 - t38) + t14*(-t0 + (3/8)*t29) - t19*(-t40 - t57 - 13/16) + t43 - t62*(t22 + t61)
-    t64 = -1/2*t30
-    t65 = -1/4*t29
-    t66 = t22 + t65
-    t67 = 7*t25
-    t68 = t18*(-t23 - t64) - t19*(1/16 - t51) + t25*t39 - t41*t55 + t50 + t66*t67
-    t69 = (3/32)*t18
-    t70 = 9*t58
-    t71 = q[..., 0]**(-11.0)
-    t72 = 10*t71
-    t73 = (5/4)*t3
-    t74 = (5/4)*t0
-    t75 = (1/4)*t3
-    t76 = -t33
-    t77 = t14*t66 + t18*((5/2)*t3 - t37) - t19*(-t23 - t76 - 3/2) - t67*(t10 - 5/16*t29)
-    t78 = (1/4)*t18
-    t79 = -13/32*t29
-    t80 = (1.0/q[..., 0])
-    t81 = t3*t80
-    t82 = -t2 + t81
-    t83 = (1/2)*t1
-    t84 = 2*t0*t6 - t0*t80 - t1*t17
-    t85 = (1/2)*t80
-    t86 = -t82*t83 + t84*t85
-    t87 = 6*t9
-    t88 = 6*t20
-    t89 = -4*t0*t6 + t1*t3 + t5*t87
-    t90 = -t8*t83 + t85*t89
+    t9 = (1.0/q[..., 0])
+    t10 = (1/2)*t9
+    t11 = t10*t8
+    t12 = (1.0/(q[..., 0]*q[..., 0]*q[..., 0]*q[..., 0]))
+    t13 = (5/2)*t0
+    t14 = q[..., 0]**(-5.0)
+    t15 = 4*t14
+    t16 = t10*(-t12*t13 - t15*t4 + (1/2)*t3*t6)
+    t17 = q[..., 0]**(-6.0)
+    t18 = t14*t3
+    t19 = (1/4)*t0
+    t20 = 2*t3
+    t21 = q[..., 0]**(-7.0)
+    t22 = 6*t21
+    t23 = t3*t6
+    t24 = t10*(3*t0*t12 - t23 - t7)
+    t25 = (1/2)*t0
+    t26 = (1/2)*t3
+    t27 = t10*(-15/2*t0*t17 + t12*t25 - t15*(-t26 - 1) + (3/2)*t18)
+    t28 = q[..., 0]**(-8.0)
+    t29 = 3*t0
+    t30 = (7/4)*t3
+    t31 = 2*q[..., 0]
+    t32 = numpy.sin(t31)
+    t33 = numpy.cos(t31)
+    t34 = t17*t32
+    t35 = (3/8)*t33
+    t36 = (1/8)*t33
+    t37 = t10*((1/4)*t12*t32 + t14*t35 - t15*(-t36 - 1/4) - 15/16*t34)
+    t38 = (1/6)*t14
+    t39 = t28*t32
+    t40 = (5/8)*t33
+    t41 = (1/4)*t33
+    t42 = t0 - 1/2*t32
+    t43 = -t3
+    t44 = t41 + t43 + 3/4
+    t45 = t10*(t12*t42 - t15*t44)
+    t46 = (1/2)*t14
+    t47 = (5/16)*t33
+    t48 = -5/8*t32
+    t49 = -t0 - t48
+    t50 = t10*(-t14*t41 + (5/8)*t17*t32 + t17*t49 - t22*(-t43 - t47 - 11/16) - t46)
+    t51 = t21*t33
+    t52 = (1/8)*t32
+    t53 = t17*t52
+    t54 = (1/16)*t33
+    t55 = 2*t0
+    t56 = -t20
+    t57 = q[..., 0]**(-9.0)
+    t58 = 8*t57
+    t59 = (11/16)*t32
+    t60 = (3/16)*t33
+    t61 = q[..., 0]**(-10.0)
+    t62 = (1/16)*t32
+    t63 = (1/32)*t33
+    t64 = -t52
+    t65 = 5*t17
+    t66 = t10*(t14*(t26 - t41) + t17*(-t0 + (3/8)*t32) - t22*(-t43 - t60 - 13/16) + t46 - t65*(t25 + t64))
+    t67 = -1/2*t33
+    t68 = -1/4*t32
+    t69 = t25 + t68
+    t70 = 7*t28
+    t71 = t10*(t21*(-t26 - t67) - t22*(1/16 - t54) + t28*t42 - t44*t58 + t53 + t69*t70)
+    t72 = (3/32)*t21
+    t73 = 9*t61
+    t74 = q[..., 0]**(-11.0)
+    t75 = 10*t74
+    t76 = (5/4)*t3
+    t77 = (5/4)*t0
+    t78 = (1/4)*t3
+    t79 = -t36
+    t80 = t10*(t17*t69 + t21*((5/2)*t3 - t40) - t22*(-t26 - t79 - 3/2) - t70*(t13 - 5/16*t32))
+    t81 = (1/4)*t21
+    t82 = -13/32*t32
+    t83 = t3*t9
+    t84 = -t2 + t83
+    t85 = (1/2)*t1
+    t86 = 2*t0*t6 - t0*t9 - t1*t20
+    t87 = t10*t86 - t84*t85
+    t88 = 6*t12
+    t89 = 6*t23
+    t90 = -4*t0*t6 + t1*t3 + t5*t88
+    t91 = t10*t90 - t8*t85
     dQv = numpy.zeros(shape + (41,))
-    dQv[..., 1] = t8
-    dQv[..., 2] = t13
-    dQv[..., 3] = (33/4)*t0*t14 - 9/4*t15 - t16*t9 - t19*(2 - t17)
-    dQv[..., 4] = t21
-    dQv[..., 5] = t24
-    dQv[..., 6] = (105/4)*t0*t25 + (1/4)*t11*t3 - t14*t26 - 15/4*t18*t3 - t19*(t27 + 2)
-    dQv[..., 7] = t8
-    dQv[..., 8] = (3/4)*t29*t9 - 1/2*t30*t6 - t6
-    dQv[..., 9] = t34
-    dQv[..., 10] = t11*t33 - t18*t37 - t19*(t38 + 3/8) - 13/16*t31 + t35 + (35/16)*t36
-    dQv[..., 11] = t42
-    dQv[..., 12] = t47
-    dQv[..., 13] = -t19*(-t51 - 5/16) + t25*(-11/8*t29 + t52) - 21/8*t36 + (3/4)*t48 + t50 - t55*((11/16)*t30 + t53 + 21/16)
-    dQv[..., 14] = t13
-    dQv[..., 15] = t34
-    dQv[..., 16] = (1/8)*t11*t30 - t14*t56 - t18*t44 - t19*(t57 + 1/8) + (35/32)*t25*t29 - t35
-    dQv[..., 17] = -t14*t59 - t19*(t60 - 1/24) + (123/64)*t25*t29 - 315/128*t29*t58 + (35/64)*t30*t54 - 11/32*t48 - t55*(-23/64*t30 - 3/16)
-    dQv[..., 18] = t63
-    dQv[..., 19] = t68
-    dQv[..., 20] = (1/16)*t18*t30 - t25*t56 + t54*(t3 - 41/32*t30) - t55*((15/64)*t30 - 3/32) + t58*((73/64)*t29 - t52) - t69 - t70*(t0 - 41/64*t29) - t72*(-73/128*t30 - t53 - 183/128)
-    dQv[..., 21] = t21
-    dQv[..., 22] = t42
-    dQv[..., 23] = t63
-    dQv[..., 24] = t14*(-t16 - t61) + t18*(-t64 - t73) - t19*(-t51 + t75 + 3/16) + t25*(t45 + t52) - t55*(t44 + t53 + 27/16) - t67*(-t65 - t74)
-    dQv[..., 25] = t11*(-t17 - t64) - 6*t11 - t62*(-t52 - t65)
-    dQv[..., 26] = t77
-    dQv[..., 27] = t18*(t75 + t76) + t25*(-7/4*t0 + (3/4)*t29) + t54*(-23/4*t3 + (11/8)*t30) - t55*(t27 - t32 + 3) - t67*(t16 - t59) - t70*(-23/4*t0 + (11/16)*t29) + t78
-    dQv[..., 28] = t24
-    dQv[..., 29] = t47
-    dQv[..., 30] = t68
-    dQv[..., 31] = t18*t51 + t25*(t16 + t79) - 7/32*t36 + t54*(-31/32*t30 + t73) - t55*((13/64)*t30 - t75 - 3/32) + t58*((55/64)*t29 - t52) + t69 - t70*(-31/64*t29 + t74) - t72*(-55/128*t30 - t53 - 201/128)
-    dQv[..., 32] = t77
-    dQv[..., 33] = -t18*t33 + (7/16)*t25*t29 + t25*t46 + t54*(-3*t3 + (13/16)*t30) - t55*(t3 - t44 + 3/2) - t70*(-t26 - t79) - t78
-    dQv[..., 34] = t25*t59 + t54*((17/32)*t30 - t75) - t55*(-t60 - 1/16) + t58*((11/4)*t0 - 53/32*t29) - t70*(-t16 + (17/64)*t29) + t71*((27/4)*t3 - 117/64*t30) - t72*(-11/4*t3 + (53/64)*t30 - 3) - 11*((27/4)*t0 - 117/128*t29)/q[..., 0]**12
-    dQv[..., 35] = t82
-    dQv[..., 36] = t86
-    dQv[..., 37] = -t83*t86 + t85*(-t1*t84 + t6*t82 + t85*(3*t0*t1 - t0*t87 - t81 + t88))
-    dQv[..., 38] = t8
-    dQv[..., 39] = t90
-    dQv[..., 40] = -t83*t90 + t85*(-t1*t89 + t6*t8 + t85*(18*t0*t9 - 24*t11*t5 - t2 - t88))
+    dQv[..., 1] = t11
+    dQv[..., 2] = t16
+    dQv[..., 3] = t10*((33/4)*t0*t17 - t12*t19 - 9/4*t18 - t22*(2 - t20))
+    dQv[..., 4] = t24
+    dQv[..., 5] = t27
+    dQv[..., 6] = t10*((105/4)*t0*t28 + (1/4)*t14*t3 - t17*t29 - 15/4*t21*t3 - t22*(t30 + 2))
+    dQv[..., 7] = t11
+    dQv[..., 8] = t10*((3/4)*t12*t32 - 1/2*t33*t6 - t6)
+    dQv[..., 9] = t37
+    dQv[..., 10] = t10*(t14*t36 - t21*t40 - t22*(t41 + 3/8) - 13/16*t34 + t38 + (35/16)*t39)
+    dQv[..., 11] = t45
+    dQv[..., 12] = t50
+    dQv[..., 13] = t10*(-t22*(-t54 - 5/16) + t28*(-11/8*t32 + t55) - 21/8*t39 + (3/4)*t51 + t53 - t58*((11/16)*t33 + t56 + 21/16))
+    dQv[..., 14] = t16
+    dQv[..., 15] = t37
+    dQv[..., 16] = t10*((1/8)*t14*t33 - t17*t59 - t21*t47 - t22*(t60 + 1/8) + (35/32)*t28*t32 - t38)
+    dQv[..., 17] = t10*(-t17*t62 - t22*(t63 - 1/24) + (123/64)*t28*t32 - 315/128*t32*t61 + (35/64)*t33*t57 - 11/32*t51 - t58*(-23/64*t33 - 3/16))
+    dQv[..., 18] = t66
+    dQv[..., 19] = t71
+    dQv[..., 20] = t10*((1/16)*t21*t33 - t28*t59 + t57*(t3 - 41/32*t33) - t58*((15/64)*t33 - 3/32) + t61*((73/64)*t32 - t55) - t72 - t73*(t0 - 41/64*t32) - t75*(-73/128*t33 - t56 - 183/128))
+    dQv[..., 21] = t24
+    dQv[..., 22] = t45
+    dQv[..., 23] = t66
+    dQv[..., 24] = t10*(t17*(-t19 - t64) + t21*(-t67 - t76) - t22*(-t54 + t78 + 3/16) + t28*(t48 + t55) - t58*(t47 + t56 + 27/16) - t70*(-t68 - t77))
+    dQv[..., 25] = t10*(t14*(-t20 - t67) - 6*t14 - t65*(-t55 - t68))
+    dQv[..., 26] = t80
+    dQv[..., 27] = t10*(t21*(t78 + t79) + t28*(-7/4*t0 + (3/4)*t32) + t57*(-23/4*t3 + (11/8)*t33) - t58*(t30 - t35 + 3) - t70*(t19 - t62) - t73*(-23/4*t0 + (11/16)*t32) + t81)
+    dQv[..., 28] = t27
+    dQv[..., 29] = t50
+    dQv[..., 30] = t71
+    dQv[..., 31] = t10*(t21*t54 + t28*(t19 + t82) - 7/32*t39 + t57*(-31/32*t33 + t76) - t58*((13/64)*t33 - t78 - 3/32) + t61*((55/64)*t32 - t55) + t72 - t73*(-31/64*t32 + t77) - t75*(-55/128*t33 - t56 - 201/128))
+    dQv[..., 32] = t80
+    dQv[..., 33] = t10*(-t21*t36 + (7/16)*t28*t32 + t28*t49 + t57*(-3*t3 + (13/16)*t33) - t58*(t3 - t47 + 3/2) - t73*(-t29 - t82) - t81)
+    dQv[..., 34] = t10*(t28*t62 + t57*((17/32)*t33 - t78) - t58*(-t63 - 1/16) + t61*((11/4)*t0 - 53/32*t32) - t73*(-t19 + (17/64)*t32) + t74*((27/4)*t3 - 117/64*t33) - t75*(-11/4*t3 + (53/64)*t33 - 3) - 11*((27/4)*t0 - 117/128*t32)/q[..., 0]**12)
+    dQv[..., 35] = t10*t84
+    dQv[..., 36] = t10*t87
+    dQv[..., 37] = t10*(t10*(-t1*t86 + t10*(3*t0*t1 - t0*t88 - t83 + t89) + t6*t84) - t85*t87)
+    dQv[..., 38] = t11
+    dQv[..., 39] = t10*t91
+    dQv[..., 40] = t10*(t10*(-t1*t90 + t10*(18*t0*t12 - 24*t14*t5 - t2 - t89) + t6*t8) - t85*t91)
     return (dQv,)
 
 
@@ -12840,7 +12892,7 @@ def bending_segment_elastic_derivatives(q, qd, p):
     """Derivatives of bending_segment_elastic by q, qd, with the values. d<out>_d<in>[a * n_in
     + b] = d out[a] / d in[b]. Value kernel: Extension, bending and damping loads of one
     segment (own coordinates): gradients of V_ext, V_bnd and of the dissipation D of each
-    damping model.
+    damping model (each D includes the axial damping D_ax = c_a Ldot^2 / (2 L0)).
 
     (Eqs. 24, 28, 30 (docs/model.md, Damping models), differentiated). Every argument has shape (..., size); leading batch axes
     broadcast. Returns the tuple (``load`` (..., 12), ``dload_dq`` (..., 36), ``dload_dqd`` (..., 36),).
@@ -12858,6 +12910,7 @@ def bending_segment_elastic_derivatives(q, qd, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       load[0]: extension tx
       load[1]: extension ty
@@ -12865,12 +12918,12 @@ def bending_segment_elastic_derivatives(q, qd, p):
       load[3]: bending tx
       load[4]: bending ty
       load[5]: bending L
-      load[6]: damping (paper model) tx
-      load[7]: damping (paper model) ty
-      load[8]: damping (paper model) L
-      load[9]: damping (isotropic model) tx
-      load[10]: damping (isotropic model) ty
-      load[11]: damping (isotropic model) L
+      load[6]: damping (paper model + axial) tx
+      load[7]: damping (paper model + axial) ty
+      load[8]: damping (paper model + axial) L
+      load[9]: damping (isotropic model + axial) tx
+      load[10]: damping (isotropic model + axial) ty
+      load[11]: damping (isotropic model + axial) L
       dload_dq[0]: d load[0] / d q[0]
       dload_dq[1]: d load[0] / d q[1]
       dload_dq[2]: d load[0] / d q[2]
@@ -13009,6 +13062,8 @@ def bending_segment_elastic_derivatives(q, qd, p):
     t61 = -t38*q[..., 0]
     t62 = -t38*q[..., 1]
     t63 = 2*t35
+    u0 = p[..., 6]/p[..., 1]
+    u1 = qd[..., 2]*u0
     load = numpy.zeros(shape + (12,))
     dload_dq = numpy.zeros(shape + (36,))
     dload_dqd = numpy.zeros(shape + (36,))
@@ -13018,10 +13073,10 @@ def bending_segment_elastic_derivatives(q, qd, p):
     load[..., 5] = -t5*t7
     load[..., 6] = t17*t8
     load[..., 7] = t12*t17
-    load[..., 8] = -t19*t9
+    load[..., 8] = -t19*t9 + (u1)
     load[..., 9] = t22*t23
     load[..., 10] = t23*t25
-    load[..., 11] = t31*(-t28*q[..., 0] - t30*q[..., 1])
+    load[..., 11] = t31*(-t28*q[..., 0] - t30*q[..., 1]) + (u1)
     dload_dq[..., 8] = t0
     dload_dq[..., 9] = t2
     dload_dq[..., 11] = t33
@@ -13054,14 +13109,14 @@ def bending_segment_elastic_derivatives(q, qd, p):
     dload_dqd[..., 23] = t60
     dload_dqd[..., 24] = t59
     dload_dqd[..., 25] = t60
-    dload_dqd[..., 26] = p[..., 5]*t36
+    dload_dqd[..., 26] = p[..., 5]*t36 + (u0)
     dload_dqd[..., 27] = t18
     dload_dqd[..., 29] = t61
     dload_dqd[..., 31] = t18
     dload_dqd[..., 32] = t62
     dload_dqd[..., 33] = t61
     dload_dqd[..., 34] = t62
-    dload_dqd[..., 35] = t31*(t3*t63 + t4*t63)
+    dload_dqd[..., 35] = t31*(t3*t63 + t4*t63) + (u0)
     return (load, dload_dq, dload_dqd,)
 
 
@@ -13083,6 +13138,7 @@ def bending_segment_actuation_derivatives(q, p):
       p[3]: bending_stiffness
       p[4]: mass
       p[5]: damping
+      p[6]: axial_damping
     Outputs:
       jacobian[0]: J_act (actuator, coordinate)[0][0]
       jacobian[1]: J_act (actuator, coordinate)[0][1]
