@@ -9,7 +9,7 @@ from . import validation
 from .conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
                            IllConditionedWarning, SingularityWarning, near_straight)
 from .segment import PAPER_SEGMENT, Segment  # noqa: F401
-from .layout import COORDINATES, DAMPING_MODELS, MASS_MODELS, SLICE_INERTIA
+from .layout import COORDINATES, DAMPING_MODELS, FD_METHODS, MASS_MODELS, SLICE_INERTIA
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 _Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q", "qd", "tau_act")
 
@@ -357,7 +357,9 @@ class Robot:
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
-        column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve.
+        column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve; "aba": the
+        articulated-body recursion, O(N) without forming H (the C library's "direct" takes it
+        from CCDYN_FD_ABA_FROM segments on; the results differ only by rounding).
         tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
         for :meth:`generalized_forces`.
         """
@@ -367,8 +369,8 @@ class Robot:
             out = self._fast.forward_dynamics(q, qd, tau_act, method)
             if out is not None:
                 return out
-        if method not in ("direct", "paper"):
-            raise ValueError(f"method must be 'direct' or 'paper', got {method!r}")
+        if method not in FD_METHODS:
+            raise ValueError(f"method must be 'direct', 'paper' or 'aba', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
         self._warn_if_ill_conditioned(q, stacklevel=2, what="qdd")
         (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)

@@ -12,8 +12,8 @@
  *   Kernels(n_segments, p): the calls of one robot (p: its parameter array, kept alive)
  *     .generalized_forces(q, qd, qdd)      -> ndarray (shape of q) or None
  *     .inverse_dynamics(q, qd, qdd)        -> ndarray (shape of q) or None
- *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct"
- *                                              or "paper"
+ *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct",
+ *                                              "paper" or "aba"
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
  */
 #define PY_SSIZE_T_CLEAN
@@ -69,6 +69,7 @@ static int method_code(PyObject *method)
     if (!PyUnicode_Check(method)) return -1;
     if (PyUnicode_CompareWithASCIIString(method, "direct") == 0) return CCDYN_FD_DIRECT;
     if (PyUnicode_CompareWithASCIIString(method, "paper") == 0) return CCDYN_FD_PAPER;
+    if (PyUnicode_CompareWithASCIIString(method, "aba") == 0) return CCDYN_FD_ABA;
     return -1;
 }
 
