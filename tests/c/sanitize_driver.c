@@ -29,6 +29,10 @@ int main(void)
             double seg[6] = {0.0325, 0.24, 15e6, 0.25, 0.255, 0.05};
             memcpy(p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i, seg, sizeof seg);
         }
+        double *tip = p + CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * N;
+        if ((trial / 3) % 2) { tip[0] = 0.2; tip[1] = 0.01; tip[3] = 0.03; }   /* a payload */
+        double *ext = malloc(sizeof(double) * CCDYN_EXT_SIZE * B);
+        for (int k = 0; k < CCDYN_EXT_SIZE * B; ++k) ext[k] = uniform(-1, 1);
         for (int k = 0; k < n * B; ++k) {
             int c = k % 3;
             if (bending)   /* tx, ty (some exactly straight), L */
@@ -47,7 +51,17 @@ int main(void)
         s[2] = ccdyn_mass_matrix(N, B, q, p, work, out);
         s[3] = ccdyn_actuator_jacobian(N, B, q, p, out);
         s[4] = ccdyn_inverse_dynamics(N, B, q, qd, qdd, p, work, out);
-        s[5] = ccdyn_forward_dynamics(N, B, trial % 2, q, qd, qdd, p, work, out);
+        s[5] = ccdyn_forward_dynamics(N, B, trial % 3, q, qd, qdd, p, work, out);   /* 2: aba */
+        const int s_ext = ccdyn_forward_dynamics_ext(N, B, CCDYN_FD_ABA, q, qd, qdd, ext, p,
+                                                     work, out);
+        if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7) && s_ext != CCDYN_ERR_STATE) {
+            fprintf(stderr, "invalid input accepted by forward_dynamics_ext (aba)\n");
+            return 1;
+        }
+        if (ccdyn_forward_dynamics(N, B, 3, q, qd, qdd, p, work, out) != CCDYN_ERR_SIZE) {
+            fprintf(stderr, "forward dynamics method 3 accepted\n");
+            return 1;
+        }
         s[6] = ccdyn_energy(N, B, q, qd, p, work, out);
         s[7] = ccdyn_generalized_forces(0, B, q, qd, qdd, p, work, out);  /* bad size */
         if (s[7] != CCDYN_ERR_SIZE) { fprintf(stderr, "n_segments = 0 accepted\n"); return 1; }
@@ -71,7 +85,7 @@ int main(void)
                 return 1;
             }
         }
-        free(q); free(qd); free(qdd); free(p); free(work); free(out);
+        free(q); free(qd); free(qdd); free(p); free(work); free(out); free(ext);
     }
     printf("calls %ld errors %ld\n", calls, errors);
     return 0;
