@@ -56,9 +56,10 @@ def test_aba_equals_the_h_route(n_segments, coordinates, tip_mass):
     qdd = robot.forward_dynamics(q, qd, tau, method="aba")
     want, H, rhs = _h_route(robot, q, qd, tau)
     _assert_same_solution(qdd, want, H, rhs)
-    if n_segments <= 3:   # the small chains also agree with C's own Cholesky route
-        assert np.allclose(robot.forward_dynamics(q, qd, tau, method="direct"), qdd,
-                           rtol=1e-10, atol=1e-12)
+    cholesky = robot.forward_dynamics(q, qd, tau, method="cholesky")   # C's own H route
+    _assert_same_solution(cholesky, want, H, rhs)
+    direct = robot.forward_dynamics(q, qd, tau, method="direct")
+    assert np.array_equal(direct, qdd if n_segments >= ABA_FROM else cholesky)
 
 
 @pytest.mark.parametrize("coordinates", ["paper", "bending"])
@@ -100,7 +101,7 @@ def test_the_thin_entry_takes_aba_and_a_bad_method_is_a_value_error():
         assert robot._fast.forward_dynamics(q, qd, tau, "aba") is not None
         assert robot._fast.forward_dynamics(q, qd, tau, "bogus") is None
     for method in ("bogus", "ABA", None):
-        with pytest.raises(ValueError, match="method must be 'direct', 'paper' or 'aba'"):
+        with pytest.raises(ValueError, match="method must be 'direct', 'paper', 'aba' or 'cholesky'"):
             robot.forward_dynamics(q, qd, tau, method=method)
     numpy_robot = Robot.paper(3, backend="numpy")
     assert np.allclose(numpy_robot.forward_dynamics(q, qd, tau, method="aba"),
@@ -125,6 +126,6 @@ def test_aba_reports_not_positive_definite_and_unknown_methods():
                                           ptr("double[]", params), ptr("double[]", work),
                                           ptr("double[]", out))
 
-    assert call(2, p) == -3 and call(0, p) == -3   # CCDYN_ERR_NOT_PD
-    assert call(3, np.array(robot.params)) == -1 and call(-1, np.array(robot.params)) == -1
+    assert call(2, p) == -3 and call(0, p) == -3 and call(3, p) == -3   # CCDYN_ERR_NOT_PD
+    assert call(4, np.array(robot.params)) == -1 and call(-1, np.array(robot.params)) == -1
     assert call(2, np.array(robot.params)) == 0

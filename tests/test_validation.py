@@ -143,7 +143,7 @@ def test_unknown_backend_mass_model_and_bad_robot_options():
         Robot.paper(backend="fortran")
     with pytest.raises(ValueError, match="mass_model must be one of"):
         Robot.paper(mass_model="lumped")
-    with pytest.raises(ValueError, match="method must be 'direct', 'paper' or 'aba'"):
+    with pytest.raises(ValueError, match="method must be 'direct', 'paper', 'aba' or 'cholesky'"):
         Robot.paper(backend="numpy").forward_dynamics(GOOD_Q, Z, Z, method="lu")
     with pytest.raises(ValueError, match="base_rotation must be a rotation"):
         Robot.paper(base_rotation=np.diag([1.0, 1.0, -1.0]))

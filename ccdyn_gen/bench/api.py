@@ -125,6 +125,46 @@ def measure(segments=(1, 2, 4, 8), repeat=2000, harness=None):
     return rows
 
 
+FD_SEGMENTS = (1, 2, 4, 8, 16, 32)
+
+
+def forward_dynamics_methods(segments=FD_SEGMENTS, repeat=2000):
+    """Inverse dynamics beside the forward-dynamics methods ("cholesky": H and Cholesky;
+    "aba": articulated bodies; "direct": the default, which picks one by N), microseconds per
+    call through the Python API (thin entry, alternating rounds) and from C (fd_harness.c),
+    paper chart at the bench state; fd/id = the default's forward over inverse dynamics."""
+    methods = ("cholesky", "aba", "direct")
+    calls = {N: max(20, repeat // N) for N in segments}
+    harness = run_harness(Path(__file__).with_name("fd_harness.c"),
+                          [[N, max(20, 5 * repeat // N), 15] for N in segments],
+                          "C-from-C forward dynamics") or [{} for _ in segments]
+    rows = []
+    for N, from_c in zip(segments, harness):
+        robot = Robot.paper(N, backend="c")
+        q, qd, tau = state(robot)
+        fns = [lambda: robot.inverse_dynamics(q, qd, tau)] + [
+            (lambda m: lambda: robot.forward_dynamics(q, qd, tau, method=m))(m) for m in methods]
+        t = [float(np.median(x)) for x in _interleaved(fns, [calls[N]] * len(fns))]
+        row = {"N": N, "id_python": t[0]}
+        row.update({f"fd_{m}_python": v for m, v in zip(methods, t[1:])})
+        row.update({"id_c": from_c.get("inverse_dynamics", float("nan"))})
+        row.update({f"fd_{m}_c": from_c.get(f"fd_{m}", float("nan")) for m in methods})
+        row["fd/id_python"] = row["fd_direct_python"] / row["id_python"]
+        row["fd/id_c"] = row["fd_direct_c"] / row["id_c"]
+        rows.append(row)
+    return rows
+
+
+def forward_dynamics_table(rows):
+    cols = list(rows[0])
+    width = [max(len(c), 7) for c in cols]
+    lines = [" ".join(f"{c:>{w}}" for c, w in zip(cols, width))]
+    for row in rows:
+        lines.append(" ".join(f"{row[c]:>{w}.2f}" if k else f"{row[c]:>{w}d}"
+                              for k, (c, w) in enumerate(zip(cols, width))))
+    return "\n".join(lines)
+
+
 def measure_bending(segments=(1, 2, 4, 8), repeat=2000, harness=None):
     """c_from_c and c_python in the bending chart, at the bench state converted (nearly
     straight: the series branch of the integrals)."""
@@ -324,6 +364,12 @@ def _main(segments, repeat, quick, sections, out, md):
     gap()
     print(table(measure_bending(segments, repeat, harness),
                 ("N", "function", "c_from_c", "c_python", "overhead")), file=out)
+    gap()
+    heading("Forward dynamics methods")
+    print(("" if md else "\n") + "inverse dynamics and forward dynamics by method, paper chart, "
+          "microseconds per call through the Python API and from C:", file=out)
+    gap()
+    print(forward_dynamics_table(forward_dynamics_methods(repeat=repeat)), file=out)
     gap()
     heading("Both charts at a bent state")
     print(("" if md else "\n") + f"both charts at a bent state (curvature {BENT} rad/m, theta = "

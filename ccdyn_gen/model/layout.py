@@ -32,9 +32,10 @@ COORDINATES = {"paper": 0.0, "bending": 1.0}
 DAMPING_MODELS = {"paper": 0.0, "isotropic": 1.0}
 SLICE_INERTIA = {"none": 0.0, "disk": 1.0}
 
-#: forward-dynamics methods: "direct" (H from Q_vv, Cholesky), "paper" (Eqs. 39-41), "aba"
-#: (articulated bodies, O(N); the C library's "direct" takes it for longer chains)
-FD_METHODS = {"direct": 0, "paper": 1, "aba": 2}
+#: forward-dynamics methods: "direct" (H from Q_vv, Cholesky; the C library takes "aba" for
+#: longer chains), "paper" (Eqs. 39-41), "aba" (articulated bodies, O(N), no H), "cholesky"
+#: (H from Q_vv, Cholesky, at every N)
+FD_METHODS = {"direct": 0, "paper": 1, "aba": 2, "cholesky": 3}
 
 
 def param_size(n_segments):

@@ -358,8 +358,10 @@ class Robot:
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
         column by Eq. 40 (n + 1 inverse-dynamics calls), then the same solve; "aba": the
-        articulated-body recursion, O(N) without forming H (the C library's "direct" takes it
-        from CCDYN_FD_ABA_FROM segments on; the results differ only by rounding).
+        articulated-body recursion, O(N) without forming H; "cholesky": H and Cholesky at
+        every N. The C library's "direct" is "cholesky" for short chains and "aba" from
+        CCDYN_FD_ABA_FROM segments on (csrc/ccdyn.h), where it is faster; the results of
+        the methods differ only by rounding.
         tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
         for :meth:`generalized_forces`.
         """
@@ -370,7 +372,7 @@ class Robot:
             if out is not None:
                 return out
         if method not in FD_METHODS:
-            raise ValueError(f"method must be 'direct', 'paper' or 'aba', got {method!r}")
+            raise ValueError(f"method must be 'direct', 'paper', 'aba' or 'cholesky', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
         self._warn_if_ill_conditioned(q, stacklevel=2, what="qdd")
         (q, qd, tau), ext = self._with_ext((q, qd, tau), tip_wrench, base_motion)

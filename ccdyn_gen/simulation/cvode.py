@@ -183,7 +183,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if nonlinear not in NONLINEAR:
         raise ValueError(f"nonlinear must be one of {sorted(NONLINEAR)}, got {nonlinear!r}")
     if dynamics_method not in FD_METHODS:
-        raise ValueError(f"dynamics_method must be 'direct', 'paper' or 'aba', "
+        raise ValueError(f"dynamics_method must be 'direct', 'paper', 'aba' or 'cholesky', "
                          f"got {dynamics_method!r}")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise ValueError("rtol must be positive and finite")

@@ -507,7 +507,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       (docs/simulation.md). Other keywords: for cvode nonlinear ("newton" | "fixed-point"),
       max_steps (whole run), first_step, max_step, max_order; for solve_ivp, its options
       (max_step, first_step, vectorized, ...; Radau and BDF default to vectorized=True).
-    dynamics_method: forward_dynamics method, "direct" (default), "paper" (Eq. 40) or "aba".
+    dynamics_method: forward_dynamics method, "direct" (default), "paper" (Eq. 40),
+      "aba" or "cholesky" (Robot.forward_dynamics).
     theta_min, r_min: the edge of the valid region of the paper chart (defaults THETA_MIN =
       1e-4, R_MIN = 1e-6): terminal events stop the run when any theta_i or r_i falls to
       these values (theta -> 0 at finite length sends r and rdot ~ 1/theta^2 to infinity);

@@ -51,15 +51,15 @@ int main(void)
         s[2] = ccdyn_mass_matrix(N, B, q, p, work, out);
         s[3] = ccdyn_actuator_jacobian(N, B, q, p, out);
         s[4] = ccdyn_inverse_dynamics(N, B, q, qd, qdd, p, work, out);
-        s[5] = ccdyn_forward_dynamics(N, B, trial % 3, q, qd, qdd, p, work, out);   /* 2: aba */
+        s[5] = ccdyn_forward_dynamics(N, B, trial % 4, q, qd, qdd, p, work, out);   /* 2: aba */
         const int s_ext = ccdyn_forward_dynamics_ext(N, B, CCDYN_FD_ABA, q, qd, qdd, ext, p,
                                                      work, out);
         if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7) && s_ext != CCDYN_ERR_STATE) {
             fprintf(stderr, "invalid input accepted by forward_dynamics_ext (aba)\n");
             return 1;
         }
-        if (ccdyn_forward_dynamics(N, B, 3, q, qd, qdd, p, work, out) != CCDYN_ERR_SIZE) {
-            fprintf(stderr, "forward dynamics method 3 accepted\n");
+        if (ccdyn_forward_dynamics(N, B, 4, q, qd, qdd, p, work, out) != CCDYN_ERR_SIZE) {
+            fprintf(stderr, "forward dynamics method 4 accepted\n");
             return 1;
         }
         s[6] = ccdyn_energy(N, B, q, qd, p, work, out);

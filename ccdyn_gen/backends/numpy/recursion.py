@@ -282,8 +282,8 @@ def _cholesky_solve(H, rhs):
 def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None, ext=None):
     """qdd from H qdd = J_act^T tau - ID(q, qd, 0) (Eq. 41).
 
-    method "direct": H from Q_vv; "paper": H column by column from Eq. 40; "aba": the C
-    library's articulated-body solve, here the same H solve as "direct".
+    method "direct": H from Q_vv; "paper": H column by column from Eq. 40; "aba", "cholesky":
+    the C library's other solves, here the same H solve as "direct".
     integrals_fn: as for :func:`generalized_forces`; ext: moving base and tip wrench.
     """
     q, qd, tau, p = _as_arrays(q, qd, tau, p)
@@ -292,7 +292,7 @@ def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None, ext=None
     J = actuator_jacobian(q, p)
     rhs = numpy.einsum("...ka,...k->...a", J, tau) - generalized_forces(q, qd, zero, p,
                                                                         integrals_fn, ext)
-    if method in ("direct", "aba"):
+    if method in ("direct", "aba", "cholesky"):
         H = mass_matrix(q, p, integrals_fn)
     elif method == "paper":
         base_motion = _split_ext(ext)[0]
@@ -302,7 +302,7 @@ def forward_dynamics(q, qd, tau, p, method="direct", integrals_fn=None, ext=None
         H = numpy.stack(cols, axis=-1)
         H = 0.5 * (H + numpy.swapaxes(H, -1, -2))
     else:
-        raise ValueError(f"method must be 'direct', 'paper' or 'aba', got {method!r}")
+        raise ValueError(f"method must be 'direct', 'paper', 'aba' or 'cholesky', got {method!r}")
     shape = numpy.broadcast_shapes(H.shape[:-2], rhs.shape[:-1])
     return _cholesky_solve(numpy.broadcast_to(H, shape + (n, n)),
                            numpy.broadcast_to(rhs, shape + (n,)))

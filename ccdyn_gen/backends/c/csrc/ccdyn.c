@@ -793,9 +793,9 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
                                const double *p, double *work, double *out)
 {
     CHECK_SIZES();
-    if (method != CCDYN_FD_DIRECT && method != CCDYN_FD_PAPER && method != CCDYN_FD_ABA)
-        return CCDYN_ERR_SIZE;
-    if (method == CCDYN_FD_DIRECT && n_segments >= CCDYN_FD_ABA_FROM) method = CCDYN_FD_ABA;
+    if (method < CCDYN_FD_DIRECT || method > CCDYN_FD_CHOLESKY) return CCDYN_ERR_SIZE;
+    if (method == CCDYN_FD_DIRECT)
+        method = n_segments >= CCDYN_FD_ABA_FROM ? CCDYN_FD_ABA : CCDYN_FD_CHOLESKY;
     double *base = work + SEG_WORK * n_segments;
     double *zero = base, *H = base + 22 * n, *rhs = H + n * n, *bias = rhs + n,
            *col = bias + n, *unit = col + n;
@@ -820,7 +820,7 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
             memcpy(out + n * b, rhs, sizeof(double) * n);
             continue;
         }
-        if (method == CCDYN_FD_DIRECT) {
+        if (method == CCDYN_FD_CHOLESKY) {
             mass_matrix_one(n_segments, qb, p, work, H, 1);   /* after the bias forces */
         } else {
             /* Eq. 40: h_alpha = ID(q, qd, delta_alpha) - ID(q, qd, 0), then symmetrize */

@@ -51,9 +51,11 @@
 #define CCDYN_ERR_RANGE (-5)     /* finite input, non-finite result (float64 overflow) */
 #define CCDYN_ERR_PARAM (-6)     /* p[15..18] is not one of the documented flags */
 
-#define CCDYN_FD_DIRECT 0        /* H from Q_vv, Cholesky solve */
+#define CCDYN_FD_DIRECT 0        /* H from Q_vv, Cholesky solve (CCDYN_FD_ABA from
+                                    CCDYN_FD_ABA_FROM segments on, where it is faster) */
 #define CCDYN_FD_PAPER 1         /* H by Eq. 40 (n + 1 inverse-dynamics calls), Eq. 41 */
 #define CCDYN_FD_ABA 2           /* articulated bodies: O(N), no H (same qdd up to rounding) */
+#define CCDYN_FD_CHOLESKY 3      /* H from Q_vv, Cholesky solve, at every N */
 #define CCDYN_FD_ABA_FROM 4      /* CCDYN_FD_DIRECT takes the CCDYN_FD_ABA route from this N */
 
 #define CCDYN_GLOBAL_PARAMS 19   /* p[0..18] above; the segments' parameters follow */

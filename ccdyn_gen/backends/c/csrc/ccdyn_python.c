@@ -13,7 +13,7 @@
  *     .generalized_forces(q, qd, qdd)      -> ndarray (shape of q) or None
  *     .inverse_dynamics(q, qd, qdd)        -> ndarray (shape of q) or None
  *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct",
- *                                              "paper" or "aba"
+ *                                              "paper", "aba" or "cholesky"
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
  */
 #define PY_SSIZE_T_CLEAN
@@ -70,6 +70,7 @@ static int method_code(PyObject *method)
     if (PyUnicode_CompareWithASCIIString(method, "direct") == 0) return CCDYN_FD_DIRECT;
     if (PyUnicode_CompareWithASCIIString(method, "paper") == 0) return CCDYN_FD_PAPER;
     if (PyUnicode_CompareWithASCIIString(method, "aba") == 0) return CCDYN_FD_ABA;
+    if (PyUnicode_CompareWithASCIIString(method, "cholesky") == 0) return CCDYN_FD_CHOLESKY;
     return -1;
 }
 
