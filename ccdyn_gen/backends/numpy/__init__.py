@@ -58,7 +58,7 @@ class NumpyBackend:
     def energy(self, q, qd, p):
         return numpy_kernels.energy(q, qd, p)
 
-    # ---- analytic derivatives (issue 10): stacked (..., 3, n, n), see derivatives.py ----
+    # ---- analytic derivatives: stacked (..., 3, n, n), see derivatives.py ----
     # ext: None or (..., 15) as for the dynamics; wrench=True: (stacked, d/d tip wrench)
     @_quiet
     def inverse_dynamics_derivatives(self, q, qd, qdd, p, ext=None, wrench=False):
