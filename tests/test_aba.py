@@ -9,6 +9,7 @@ import pytest
 
 from ccdyn_gen import Robot
 from ccdyn_gen.backends.c import build as backends
+from ccdyn_gen.model.layout import GLOBAL_PARAMS, SEGMENT_PARAMS
 
 HEADER = Path(backends.__file__).with_name("csrc") / "ccdyn.h"
 ABA_FROM = int(re.search(r"#define CCDYN_FD_ABA_FROM (\d+)", HEADER.read_text()).group(1))
@@ -115,7 +116,7 @@ def test_aba_reports_not_positive_definite_and_unknown_methods():
     ffi, lib = backend.ffi, backend.lib
     p = np.array(robot.params)
     for i in range(n_segments):   # massless segments: K = 0
-        p[19 + 6 * i + 4] = 0.0
+        p[GLOBAL_PARAMS + SEGMENT_PARAMS * i + 4] = 0.0   # the segment's mass
     q, qd, tau = _states(np.random.default_rng(5), n_segments, "paper")
     out, work = np.empty(3 * n_segments), np.empty(backend.work_size)
     ptr = ffi.from_buffer
