@@ -11,11 +11,15 @@ from .model.charts import to_bending, to_paper
 from .model.latex import latex, latex_names
 
 __all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature",
-           "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory", "simulate"]
+           "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory", "simulate",
+           "identify", "Identification"]
 
 
 def __getattr__(name):  # simulation pulls in SciPy: load it only when asked for
     if name in ("paper_case", "Trajectory", "PAPER_CASES", "simulate"):
         from .simulation import simulate
         return getattr(simulate, name)
+    if name in ("identify", "Identification"):   # identification pulls in SciPy too
+        from . import identification
+        return getattr(identification, name)
     raise AttributeError(f"module 'ccdyn_gen' has no attribute {name!r}")
