@@ -198,6 +198,8 @@ def parser():
     b.add_argument("--markdown", metavar="PATH", default=None,
                    help="also write the tables to PATH as a markdown page (docs/speed.md)")
     b.set_defaults(func=_bench)
+    from .identify import add_parser as add_identify
+    add_identify(sub, _number)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
     bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
     bu.set_defaults(func=_build)

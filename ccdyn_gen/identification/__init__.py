@@ -71,6 +71,7 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         raise TypeError(f"robot must be a ccdyn_gen.Robot, got {type(robot).__name__}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    params = parameter_list(robot, parameters, shared)
     t = _times(t)
     n, S = robot.n_dof, len(robot.sections)
     q = validation.as_float_array("q", q)
@@ -78,11 +79,21 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         raise ValueError(f"q must have shape ({len(t)}, {n}) (one row of the robot's {n} "
                          f"coordinates per sample time), got {q.shape}")
     validation.check_coordinates("q", q, robot.coordinates)
+    if robot.coordinates == "paper":
+        q = output_error.unwrap_phi(q)   # phi modulo 2 pi would break the smoothing
     if qd0 is not None:
         qd0 = validation.as_float_array("qd0", qd0)
         if qd0.shape != (n,):
             raise ValueError(f"qd0 must have shape ({n},) or be None (fitted), got {qd0.shape}")
         validation.check_finite("qd0", qd0)
+    if noise is not None:
+        try:
+            sigma = np.broadcast_to(validation.as_float_array("noise", noise), (n,)).copy()
+        except ValueError:
+            sigma = np.array([np.nan])
+        if not (np.isfinite(sigma).all() and (sigma > 0).all()):
+            raise ValueError(f"noise must be a positive finite number or one per coordinate "
+                             f"({n}) (the std of q's measurement noise), got {noise!r}")
     smoothing = equation_error.DEFAULT_SMOOTHING if smoothing is None else smoothing
     smoothing = validation.positive_parameter("identify", "smoothing", smoothing)
     if method == "output" and robot.slice_inertia != "none":
@@ -92,7 +103,6 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
     act = Signal("actuation", actuation, robot.n_actuators, t,
                  "three actuator forces per section", zero=True)
     wrench = Signal("tip_wrench", tip_wrench, 6, t, "force and moment at the tip, world frame")
-    params = parameter_list(robot, parameters, shared)
     start = np.array([p.value(robot) for p in params])
     say = log or (lambda line: None)
 
@@ -132,11 +142,6 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         sigma = np.sqrt(np.mean((q[keep] - qs[keep]) ** 2, axis=0))
         spread = np.sqrt(np.mean((q - q.mean(axis=0)) ** 2, axis=0))
         sigma = np.maximum(sigma, 1e-9 * spread + 1e-300)
-    else:
-        sigma = np.broadcast_to(validation.as_float_array("noise", noise), (n,)).copy()
-        if not (np.isfinite(sigma).all() and (sigma > 0).all()):
-            raise ValueError("noise must be a positive finite number or one per coordinate "
-                             f"({n}) (the std of q's measurement noise)")
     weights = 1.0 / sigma
     regressor = Regressor(robot, params, first)
     simulator = output_error.Simulator(t, act, wrench, False, simulate_options)

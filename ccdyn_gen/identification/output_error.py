@@ -26,10 +26,24 @@ MAX_GRID_STEP = 5e-4
 SIMULATION_TOLERANCES = dict(rtol=1e-8, atol=1e-10)
 MAX_ITERATIONS = 30
 #: converged when a step changes no parameter by more than TOLERANCE (relative to its start)
-#: or lowers the cost by less than TOLERANCE of it
-TOLERANCE = 1e-8
+#: or lowers the cost (the weighted sum of squares) by less than GAIN_TOLERANCE of it: the
+#: poorly observed directions of the initial state (a fast, overdamped mode's velocity) can
+#: otherwise creep on for many iterations without moving the parameters
+TOLERANCE = 1e-6
+GAIN_TOLERANCE = 1e-5
 #: Levenberg-Marquardt: rejected steps (each a simulation) before an iteration gives up
 MAX_REJECTIONS = 8
+
+
+def unwrap_phi(q, reference=None):
+    """Paper chart: the bending-plane angles phi_i made continuous in time (simulate and
+    measurements may return them modulo 2 pi), on the branch of `reference` at the start."""
+    q = np.array(q, float)
+    phi = np.unwrap(q[:, 2::3], axis=0)
+    if reference is not None:
+        phi += 2 * np.pi * np.round((np.asarray(reference)[2::3] - phi[0]) / (2 * np.pi))
+    q[:, 2::3] = phi
+    return q
 
 
 class Simulator:
@@ -62,7 +76,10 @@ class Simulator:
                 return None
         if traj.status != 0 or len(traj.t) != len(self.grid) or not np.isfinite(traj.q).all():
             return None
-        return traj.q, traj.qd
+        q = traj.q
+        if robot.coordinates == "paper":   # phi continuous, on the branch of q0's
+            q = unwrap_phi(q, q0)
+        return q, traj.qd
 
     def sensitivities(self, robot, regressor, q, qd, scales, fit_qd0):
         """dq/du at the samples, (K, 3N, P + 3N [+ 3N]) for u = [theta / scales, q0, qd0]."""
@@ -153,7 +170,7 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
                 lam *= 10
                 continue
             predicted = -(2.0 * g @ step + step @ N @ step)   # the Gauss-Newton model's gain
-            if predicted <= tol * current["cost"] or np.max(np.abs(step[:P])) < tol:
+            if predicted <= GAIN_TOLERANCE * current["cost"] or np.max(np.abs(step[:P])) < tol:
                 converged = True   # nothing left to gain: do not spend a simulation on it
                 break
             trial = evaluate(x + step)
@@ -171,7 +188,7 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
         if log:
             log(f"  output error iteration {iterations}: cost {current['cost']:.6g}, "
                 f"step {np.max(np.abs(step[:P])):.3g} (relative in theta)")
-        if np.max(np.abs(step[:P])) < tol or gain <= tol * current["cost"]:
+        if np.max(np.abs(step[:P])) < tol or gain <= GAIN_TOLERANCE * current["cost"]:
             break
     # standard errors at the solution
     S = simulator.sensitivities(current["robot"], regressor, current["q"], current["qd"],
