@@ -141,15 +141,32 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         keep = slice(len(t) // 10, len(t) - len(t) // 10)
         sigma = np.sqrt(np.mean((q[keep] - qs[keep]) ** 2, axis=0))
         spread = np.sqrt(np.mean((q - q.mean(axis=0)) ** 2, axis=0))
-        sigma = np.maximum(sigma, 1e-9 * spread + 1e-300)
+        sigma = np.maximum(sigma, 1e-9 * spread)
+        # a coordinate that never moves (planar data): the smallest spread of the others
+        sigma[sigma == 0] = np.min(sigma[sigma > 0]) if np.any(sigma > 0) else 1.0
     weights = 1.0 / sigma
-    regressor = Regressor(robot, params, first)
     simulator = output_error.Simulator(t, act, wrench, False, simulate_options)
-    run = simulator.run(with_values(robot, params, first), q0, qd0_start)
-    if run is None:
+    # start where the output error is lower: the equation-error estimate, or the robot's own
+    # values (the equation error can be far off when the model does not fit every equation
+    # of motion, e.g. an axial coordinate a shape sensor reads poorly)
+    runs = []
+    for label, values in (("the equation-error estimate", first), ("the robot's values", start)):
+        run = simulator.run(with_values(robot, params, values), q0, qd0_start)
+        if run is not None:
+            cost = float(np.sum(((run[0][::simulator.sub] - q) * weights) ** 2))
+            runs.append((cost, label, values, run))
+        if values is start or np.array_equal(first, start):
+            break
+    if not runs:
         raise ValueError("identify: the simulation from the equation-error estimate and the "
                          "smoothed initial state failed (outside the model's valid region)")
+    _, label, first, run = min(runs, key=lambda r: r[0])
+    if label != "the equation-error estimate":
+        notes.append(f"the output error started from {label} (a lower output error than the "
+                     f"equation-error estimate's)")
+    say(f"output error: starting from {label}")
     simulator.feedback = act.depends_on_state(simulator.grid + simulator.t0, *run)
+    regressor = Regressor(robot, params, first)
 
     def check(columns, extra):
         check_identifiable(columns, params, np.ones(len(params)), extra=extra,

@@ -131,32 +131,58 @@ def rod_robot(tilt=0.0, arcs=ARCS, **values):
                  gravity=gravity_for_tilt(tilt))
 
 
-def example(log=print):
+def rod_data(arcs=ARCS, path=DATA):
+    """(t, {motion: q}, {motion: tip (K, 2)}) of the stored rod data, read as sections of
+    `arcs` arcs (a divisor of ARCS: neighbouring arcs merged, ty and L added)."""
+    data = np.load(path)
+    if ARCS % arcs:
+        raise ValueError(f"arcs must divide {ARCS}")
+    merge = ARCS // arcs
+    qs = {}
+    for motion in ("release", "tilted"):
+        q = data[f"q_{motion}"]
+        q = q.reshape(len(q), -1, merge, 3).sum(axis=2).reshape(len(q), -1)
+        qs[motion] = q
+    return data["t"], qs, {m: data[f"tip_{m}"] for m in qs}
+
+
+#: the example weights every coordinate alike (rad and m): the default noise estimate would
+#: weight the rod's barely stretching lengths most, which the arcs' axial model does not match
+EXAMPLE_NOISE = 1e-4
+
+
+def example(arcs_list=(1, 2), log=print):
     """Fit K and c per section to the horizontal release, predict the tilted one."""
     from ccdyn_gen import identify
-    data = np.load(DATA)
-    t = data["t"]
-    start = rod_robot()
-    t0 = time.perf_counter()
-    fit = identify(start, t, data["q_release"], parameters=("bending_stiffness", "damping"),
-                   qd0=np.zeros(start.n_dof))
-    wall = time.perf_counter() - t0
-    log(fit.report())
-    out = dict(values=fit.values, std=fit.std, start=fit.start, wall=wall,
-               residual_fit=fit.residual.tolist())
-    for label, robot in (("paper values", start), ("fitted", fit.robot)):
-        for motion, tilt in (("release", 0.0), ("tilted", TILT)):
-            model = robot.with_options(gravity=gravity_for_tilt(tilt))
-            q = data[f"q_{motion}"]
-            traj = model.simulate(q[0], np.zeros(model.n_dof), t[-1], t_eval=t)
-            tip = model.tip_position(traj.q)[:, 1:]
-            err = np.max(np.linalg.norm(tip - data[f"tip_{motion}"], axis=1))
-            qerr = np.sqrt(np.mean((traj.q - q) ** 2, axis=0))
-            out[f"{label}/{motion}"] = dict(tip_error_max=float(err),
-                                            q_rms_max=float(qerr.max()))
-            log(f"{label:13s} {motion:8s}: largest tip distance from the rod "
-                f"{1e3 * err:.2f} mm, q rms up to {qerr.max():.3g}")
+    out = {}
+    for arcs in arcs_list:
+        t, qs, tips = rod_data(arcs)
+        start = rod_robot(arcs=arcs)
+        t0 = time.perf_counter()
+        fit = identify(start, t, qs["release"], parameters=("bending_stiffness", "damping"),
+                       qd0=np.zeros(start.n_dof), noise=EXAMPLE_NOISE)
+        wall = time.perf_counter() - t0
+        log(f"k = {arcs}:\n" + fit.report())
+        res = dict(values=fit.values, std=fit.std, start=fit.start, wall=wall,
+                   residual_fit=fit.residual.tolist())
+        for label, robot in (("paper values", start), ("fitted", fit.robot)):
+            for motion, tilt in (("release", 0.0), ("tilted", TILT)):
+                res[f"{label}/{motion}"] = prediction_error(robot, tilt, t, qs[motion],
+                                                            tips[motion])
+                log(f"k = {arcs}, {label:12s}, {motion:8s}: largest tip distance from the rod "
+                    f"{1e3 * res[f'{label}/{motion}']['tip_max']:.2f} mm, rms "
+                    f"{1e3 * res[f'{label}/{motion}']['tip_rms']:.2f} mm")
+        out[str(arcs)] = res
     return out
+
+
+def prediction_error(robot, tilt, t, q, tip):
+    """The robot released like the rod (same start, at rest, gravity for the tilt): its tip's
+    largest and rms distance from the rod's (m)."""
+    model = robot.with_options(gravity=gravity_for_tilt(tilt))
+    traj = model.simulate(q[0], np.zeros(model.n_dof), t[-1], t_eval=t)
+    d = np.linalg.norm(model.tip_position(traj.q)[:, 1:] - tip, axis=1)
+    return dict(tip_max=float(d.max()), tip_rms=float(np.sqrt(np.mean(d ** 2))))
 
 
 # ---- the synthetic table -------------------------------------------------------------------
