@@ -2,6 +2,7 @@
 
     python -m ccdyn_studies.identification rod        # the rod's release data (PyElastica)
     python -m ccdyn_studies.identification synthetic  # the noise table (ccdyn only)
+    python -m ccdyn_studies.identification windows    # the equation error's smoothing window
     python -m ccdyn_studies.identification example    # the worked example on the rod data
 
 rod: a PyElastica Cosserat rod with the paper robot's matched properties (the rod of
@@ -238,6 +239,31 @@ def synthetic(log=print, levels=NOISE_LEVELS, rates=RATES, seed=1):
     return rows
 
 
+WINDOWS = (0.01, 0.02, 0.04, 0.08, 0.16)
+
+
+def smoothing_windows(log=print, windows=WINDOWS, levels=(0.0, 2e-5, 1e-4), rate=500, seed=1):
+    """The equation error's largest parameter error against the Savitzky-Golay window."""
+    from ccdyn_gen import identify
+    paper, truth, q0, qd0, duration = synthetic_case()
+    true_values = np.array([K for K, _ in TRUTH] + [c for _, c in TRUTH])
+    t = np.arange(int(round(duration * rate)) + 1) / rate
+    traj = truth.simulate(q0, qd0, duration, actuation=actuation, t_eval=t, rtol=1e-10,
+                          atol=1e-12)
+    rows = []
+    for noise in levels:
+        q = traj.q + noise * np.random.default_rng(seed).standard_normal(traj.q.shape)
+        row = dict(noise=noise, rate=rate, errors={})
+        for w in windows:
+            fit = identify(paper, t, q, actuation=actuation, method="equation", smoothing=w)
+            values = np.array(list(fit.values.values()))
+            row["errors"][str(w)] = float(np.max(np.abs(values / true_values - 1)))
+        rows.append(row)
+        log(f"| {noise:g} | " + " | ".join(f"{100 * e:.3g}%" for e in row["errors"].values())
+            + " |")
+    return rows
+
+
 def table_row(row):
     def cell(r):
         if "error" in r:
@@ -255,7 +281,7 @@ TABLE_HEADER = ("| sampling (Hz) | noise on q | equation error: largest paramete
 
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m ccdyn_studies.identification")
-    parser.add_argument("what", choices=("rod", "synthetic", "example"))
+    parser.add_argument("what", choices=("rod", "synthetic", "windows", "example"))
     args = parser.parse_args(argv)
     if args.what == "rod":
         write_rod_data()
@@ -266,6 +292,9 @@ def main(argv=None):
     if args.what == "synthetic":
         print(TABLE_HEADER)
         results["synthetic"] = synthetic()
+    elif args.what == "windows":
+        print("| noise on q | " + " | ".join(f"{w:g} s" for w in WINDOWS) + " |")
+        results["windows"] = smoothing_windows()
     else:
         results["example"] = example()
     RESULTS.write_text(json.dumps(results, indent=1) + "\n")
