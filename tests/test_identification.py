@@ -231,6 +231,22 @@ def test_sections_of_two_arcs_with_sampled_actuation_on_the_equation_error():
     assert fit.robot.arcs == (2, 2)
 
 
+def test_sections_of_two_arcs_on_the_output_error_with_the_rod_data():
+    """The worked example's rod data read as sections of two arcs: the fit stays close to
+    the rod's own K = EI L0 and c, and predicts the tilted release no worse than they do."""
+    from ccdyn_studies.identification import TILT, prediction_error, rod_data, rod_robot
+    t, q, tip = rod_data(arcs=2)
+    start = rod_robot(arcs=2)
+    fit = identify(start, t, q["release"], qd0=np.zeros(start.n_dof), noise=1e-4)
+    assert fit.robot.arcs == (2, 2)
+    for s in range(2):
+        assert fit.values[f"bending_stiffness[{s}]"] == pytest.approx(0.25, rel=0.05)
+        assert fit.values[f"damping[{s}]"] == pytest.approx(0.002, rel=0.1)
+    before = prediction_error(start, TILT, t, q["tilted"], tip["tilted"])
+    after = prediction_error(fit.robot, TILT, t, q["tilted"], tip["tilted"])
+    assert after["tip_rms"] <= before["tip_rms"]
+
+
 # ---- the CLI --------------------------------------------------------------------------------
 def test_cli_writes_the_fitted_robot_and_the_report(tmp_path, capsys):
     truth = Robot([Segment.paper(bending_stiffness=0.3, damping=0.04),
