@@ -50,3 +50,34 @@ def test_a_named_method_or_tolerance_is_kept():
         tol = simulate(robot, q0, None, 0.002, rtol=1e-7, progress=False)
     assert named.solver["method"] == "adams" and "choice" not in named.solver
     assert tol.solver["method"] == "adams" and tol.solver["rtol"] == 1e-7
+
+
+def test_the_stiff_default_tolerates_rates_more_loosely_than_coordinates():
+    robot = Robot([Segment.paper()] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.002, progress=False)
+    stiff = simulate_module.STIFF_SOLVER
+    assert traj.solver["method"] == "bdf"
+    assert traj.solver["atol"] == [stiff["atol"], stiff["rate_atol"]]
+    assert stiff["rate_atol"] > stiff["atol"]
+
+
+def test_stiffness_from_symmetric_eigenproblems_matches_the_linearization():
+    """The fastest decay (largest eigenvalue of H^-1 D) and the fastest oscillation (square
+    root of the largest of H^-1 K) against the eigenvalues of the full linearization."""
+    for arcs, damping in ((4, 0.05), (4, 0.002), (2, 0.05)):
+        robot = Robot([Segment.paper(damping=damping)] * 2, arcs=arcs,
+                      coordinates="bending", damping_model="isotropic")
+        chain = robot.with_options(segments=robot.segments, arcs=1)
+        q = np.zeros(chain.n_dof)
+        q[2::3] = chain.rest_lengths()
+        A, _ = chain.linearize(q, np.zeros(chain.n_dof), np.zeros(chain.n_actuators))
+        eig = np.linalg.eigvals(A)
+        ratio = np.max(-eig.real) / np.max(np.abs(eig.imag))
+        stiff, reason = simulate_module.stiffness(chain)
+        assert stiff == (ratio > simulate_module.STIFFNESS_RATIO)
+        quoted = float(reason.split(" is ")[1].split(" times")[0])
+        assert abs(quoted - ratio) < 0.01 * ratio

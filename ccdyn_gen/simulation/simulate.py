@@ -59,7 +59,12 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: highest A-stable order, so that the lightly damped oscillatory modes (axial, bending) stay
 #: stable at steps far longer than the fastest decay, with the analytic Jacobian; rtol 1e-5
 #: keeps the tip within a small fraction of the model's own error (docs/simulation.md).
-STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-7, max_order=2)
+#: atol is the coordinates' absolute tolerance (rad, m) and rate_atol the rates' (rad/s,
+#: m/s): rate errors far below the coordinates' scale times the slowest bending frequency
+#: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
+#: axial ringing it would otherwise step over (docs/simulation.md has the measurement).
+STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
+                    max_order=2)
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
 #: oscillation (the linearization at rest, straight; see stiffness). The paper's robot (one
 #: arc per section) sits near 2 and stays on Adams, where BDF takes more steps; sections of
@@ -71,10 +76,15 @@ def stiffness(robot):
     """(stiff, reason): whether the compiled loop should take STIFF_SOLVER for this robot.
 
     Decided from the robot, at rest and straight in the bending chart (gravity included):
-    the eigenvalues of the linearization A = d(qd, qdd)/d(q, qd). The fastest decay
-    max(-Re lambda) comes from the bending damping of the lightest arcs, the fastest
-    oscillation max |Im lambda| from the undamped axial modes; an explicit-like method
-    (Adams) must resolve the former, BDF steps over it. Cached on the robot."""
+    the mass matrix H, the stiffness K = d tau/dq and the damping D = d tau/dqd, all three
+    symmetric there (qd = 0). The fastest decay is the largest eigenvalue of H^-1 D (the
+    overdamped limit of the modes of H x'' + D x' + K x = 0), the fastest oscillation the
+    square root of the largest eigenvalue of H^-1 K; both from symmetric eigenproblems after
+    a Cholesky factor of H, which agree with the eigenvalues of the linearization
+    d(qd, qdd)/d(q, qd) wherever the decision is close (docs/simulation.md). The decay comes
+    from the bending damping of the lightest arcs, the oscillation from the undamped axial
+    modes; an explicit-like method (Adams) must resolve the former, BDF steps over it. Cached
+    on the robot."""
     cached = getattr(robot, "_stiffness", None)
     if cached is not None:
         return cached
@@ -83,9 +93,12 @@ def stiffness(robot):
     q = np.zeros(bent.n_dof)
     q[2::3] = bent.rest_lengths()
     try:
-        A, _ = bent.linearize(q, np.zeros(bent.n_dof), np.zeros(bent.n_actuators))
-        eig = np.linalg.eigvals(A)
-        decay, oscillation = float(np.max(-eig.real)), float(np.max(np.abs(eig.imag)))
+        zero = np.zeros(bent.n_dof)
+        K, D, H = bent.inverse_dynamics_derivatives(q, zero, zero)
+        L_inv = np.linalg.inv(np.linalg.cholesky(H))
+        decay, oscillation = (float(np.linalg.eigvalsh(_symmetric(L_inv @ M @ L_inv.T))[-1])
+                              for M in (D, K))
+        oscillation = np.sqrt(max(oscillation, 0.0))
     except (ValueError, NotImplementedError, np.linalg.LinAlgError):
         # no analytic derivatives (rotating slices): keep the non-stiff default
         result = (False, "the default method (no linearization for this robot)")
@@ -100,6 +113,10 @@ def stiffness(robot):
     except AttributeError:
         pass
     return result
+
+
+def _symmetric(M):
+    return 0.5 * (M + M.T)
 
 
 #: solve_ivp's defaults per backend (integrator="solve_ivp" and the fallback). On the C
@@ -248,6 +265,8 @@ class _Plan:
         same = self.method == defaults["method"]
         self.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
         self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
+        if atol is None and same and "rate_atol" in defaults:
+            self.atol = np.repeat([defaults["atol"], defaults["rate_atol"]], self.n)
         if self.integrator == "solve_ivp":
             name = getattr(_ivp.solver_class(self.method), "__name__", str(self.method))
             if jacobian == "analytic" and name not in JACOBIAN_METHODS:
@@ -384,13 +403,14 @@ class _Plan:
         notes = list(result.notes)
         energy_robot = self.run_robot
         poses = loads.poses(t)   # a moving base: its pose at each sample (else None)
-        if len(t) and poses is None:
-            kinetic, potential = energy_robot.energy(q, qd)
-        elif len(t):   # V at each sample's base pose (T is relative to the base frame)
-            kinetic, potential = np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
-                                           for R, p, qk, qdk in zip(*poses, q, qd)]).T
-        else:
-            kinetic = potential = np.empty(0)
+
+        def energy(q=q, qd=qd):   # evaluated when the trajectory's energy is first read
+            if len(t) and poses is None:
+                return energy_robot.energy(q, qd)
+            if len(t):   # V at each sample's base pose (T is relative to the base frame)
+                return np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
+                                 for R, p, qk, qdk in zip(*poses, q, qd)]).T
+            return np.empty(0), np.empty(0)
         if self.run_robot is not robot and len(t):
             q, qd, straight = _to_paper_rows(q, qd)
             if straight:
@@ -413,8 +433,7 @@ class _Plan:
         solver = self.solver_info(loads)
         if result.jacobian is not None:
             solver["jacobian"] = result.jacobian
-        return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
-                          kinetic=kinetic, potential=potential, case=self.case,
+        traj = Trajectory(t=t, q=q, qd=qd, tau=tau, case=self.case,
                           robot=robot_description(robot), n_rhs=int(n_rhs),
                           n_calls=int(n_calls), n_steps=int(n_steps),
                           wall_time=result.wall_time, status=result.status,
@@ -422,6 +441,8 @@ class _Plan:
                           duration=self.duration, notes=notes, stats=stats,
                           base_rotation=None if poses is None else poses[0],
                           base_position=None if poses is None else poses[1])
+        traj.__dict__["_energy_source"] = energy
+        return traj
 
 
 def _progress_setting(progress):
@@ -438,8 +459,16 @@ def _progress_setting(progress):
 
 
 def _scalar(value):
+    """A tolerance for the solver record: a number, [coordinates, rates] when each half of
+    the state has one value, else the list."""
     arr = np.asarray(value, dtype=float)
-    return float(arr) if arr.ndim == 0 else arr.tolist()
+    if arr.ndim == 0:
+        return float(arr)
+    half = arr.size // 2
+    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all() and (
+            arr[half:] == arr[half]).all():
+        return [float(arr[0]), float(arr[half])]
+    return arr.tolist()
 
 
 def _to_paper_rows(u, ud):
@@ -560,7 +589,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     if getattr(robot, "_section_rows", None) is not None:
         # sections of several arcs: integrate the chain of arcs, each arc driven by its
         # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
-        chain = robot.with_options(segments=robot.segments, arcs=1)
+        chain = _arc_chain(robot)
         return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
@@ -587,6 +616,19 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     for note in traj.notes:
         warnings.warn(note, IllConditionedWarning, stacklevel=2)
     return traj
+
+
+def _arc_chain(robot):
+    """The chain of arcs of a robot whose sections have several arcs, built once per robot
+    (so that its compiled library handle and its stiffness analysis are kept between runs)."""
+    chain = getattr(robot, "_arc_chain", None)
+    if chain is None:
+        chain = robot.with_options(segments=robot.segments, arcs=1)
+        try:
+            robot._arc_chain = chain
+        except AttributeError:
+            pass
+    return chain
 
 
 def _loads_function(loads):

@@ -53,6 +53,31 @@ _META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "st
                 "solver", "duration", "notes", "stats")
 
 
+class _EnergyArray:
+    """A Trajectory's energy, kinetic or potential array. simulate hands a trajectory an energy
+    source (a function returning (kinetic, potential) at the samples) instead of the arrays,
+    so that a run whose energy is never looked at does not pay for it; the first access of
+    any of the three evaluates the source once and keeps the arrays."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_" + name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return None   # the dataclass default
+        values = obj.__dict__
+        source = values.get("_energy_source")
+        if source is not None:
+            kinetic, potential = source()
+            values["_kinetic"], values["_potential"] = kinetic, potential
+            values["_energy"] = kinetic + potential
+            del values["_energy_source"]
+        return values.get(self.slot)
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
+
 @dataclass
 class Trajectory:
     """A simulated trajectory sampled at K times.
@@ -77,9 +102,9 @@ class Trajectory:
     q: np.ndarray
     qd: np.ndarray
     tau: np.ndarray
-    energy: np.ndarray
-    kinetic: np.ndarray = None
-    potential: np.ndarray = None
+    energy: np.ndarray = _EnergyArray()
+    kinetic: np.ndarray = _EnergyArray()
+    potential: np.ndarray = _EnergyArray()
     case: str = None
     robot: dict = field(default_factory=dict)
     n_rhs: int = 0
@@ -94,6 +119,10 @@ class Trajectory:
     stats: dict = field(default_factory=dict)
     base_rotation: np.ndarray = None
     base_position: np.ndarray = None
+
+    def __getstate__(self):   # a pickled trajectory carries its energy, not its source
+        self.energy
+        return self.__dict__
 
     @property
     def moving_base(self):
