@@ -193,12 +193,13 @@ def _tips(robot, traj, every):
 
 
 def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.13,
-               actuated_arcs=(4,), file=sys.stdout):
+               actuated_arcs=(4,), repeat=5, file=sys.stdout):
     """Sections of k arcs on simulate's defaults: the paper's two sections (Table 1), bending
     chart, isotropic damping, released at rest from kappa (and the out-of-plane actuation for
     `actuated_arcs`). Per row: the method simulate chose, steps, dynamics and Jacobian
-    evaluations, wall time, times real time, and the largest tip distance from a tight run
-    (CVODE BDF rtol 1e-9) at every 0.01 s."""
+    evaluations, wall time (the median of `repeat` runs of the same robot, so the one-time
+    stiffness analysis is not in it), times real time, and the largest tip distance from a
+    tight run (CVODE BDF rtol 1e-9) at every 0.01 s."""
     from ..model.robot import Robot
     from ..model.segment import Segment
     from ..simulation.cases import PAPER_CASES
@@ -215,9 +216,12 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
         q0 = robot.state_from_curvature(kappa, 0.0)
         tau = out_of_plane if case else None
         every = max(int(round(0.01 / DEFAULT_OUTPUT_STEP)), 1)
-        t0 = time.perf_counter()
-        traj = simulate(robot, q0, None, duration, actuation=tau, progress=False)
-        wall = time.perf_counter() - t0
+        walls = []
+        for _ in range(max(int(repeat), 1)):
+            t0 = time.perf_counter()
+            traj = simulate(robot, q0, None, duration, actuation=tau, progress=False)
+            walls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
         tight = simulate(robot, q0, None, duration, actuation=tau, method="bdf", rtol=1e-9,
                          atol=1e-11, progress=False)
         err = float(np.abs(_tips(robot, traj, every) - _tips(robot, tight, every)).max())
