@@ -81,3 +81,41 @@ def test_stiffness_from_symmetric_eigenproblems_matches_the_linearization():
         assert stiff == (ratio > simulate_module.STIFFNESS_RATIO)
         quoted = float(reason.split(" is ")[1].split(" times")[0])
         assert abs(quoted - ratio) < 0.01 * ratio
+
+
+def _release(arcs=4, duration=0.2, **options):
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(robot, q0, None, duration, progress=False, **options)
+
+
+def test_the_block_newton_solve_agrees_with_the_dense_one():
+    """The Newton matrix solved by blocks (an n x n Schur complement) against SUNDIALS' dense
+    LU of the whole 2n x 2n matrix: the same steps to rounding, the same trajectory."""
+    block, dense = _release(), _release(linear_solver="dense")
+    assert block.stats["linear_solver"] == "block" and block.solver["linear_solver"] == "block"
+    assert dense.stats["linear_solver"] == "dense"
+    assert abs(block.n_steps - dense.n_steps) <= max(3, dense.n_steps // 100)
+    assert np.abs(block.q - dense.q).max() < 1e-7
+
+
+def test_the_block_solve_needs_the_analytic_jacobian():
+    traj = _release(duration=0.01, jacobian="difference")
+    assert traj.stats["linear_solver"] == "dense"
+
+
+def test_the_paper_cases_keep_the_dense_solve_bit_for_bit():
+    robot, q0, qd0, tau = paper_case("out-of-plane")
+    default = simulate(robot, q0, qd0, 0.05, actuation=tau, progress=False)
+    dense = simulate(robot, q0, qd0, 0.05, actuation=tau, progress=False,
+                     linear_solver="dense")
+    assert default.stats["linear_solver"] == "dense"
+    assert np.array_equal(default.q, dense.q)
+
+
+def test_an_unknown_linear_solver_is_refused_by_name():
+    with pytest.raises(ValueError, match="linear_solver"):
+        _release(duration=0.01, linear_solver="lapack")

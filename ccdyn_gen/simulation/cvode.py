@@ -40,6 +40,13 @@ METHODS = {"adams": 1, "bdf": 2}          # CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF
 NONLINEAR = {"newton": 0, "fixed-point": 1}
 #: The Jacobian of the right-hand side for Newton's method (CCDYN_JACOBIAN_*).
 JACOBIANS = {"difference": 0, "analytic": 1}
+#: How Newton's linear systems are solved: "block" reduces the 2n x 2n Newton matrix
+#: I - gamma [[0, I], [A, B]] to an n x n one (with the analytic Jacobian, whose structure is
+#: exact; ccdyn_cvode.c), "dense" factors it whole with SUNDIALS' dense solver. The stiff
+#: default (simulate.STIFF_SOLVER) takes "block"; "dense" stays the default elsewhere so that
+#: the paper's cases keep their results bit for bit.
+LINEAR_SOLVERS = ("block", "dense")
+DEFAULT_LINEAR_SOLVER = "dense"
 #: Names of the entries of ccdyn_cvode_stats, in order (CCDYN_STAT_* in ccdyn_cvode.h).
 STAT_NAMES = ("steps", "rhs", "rhs_jacobian", "error_test_failures", "nonlinear_iterations",
               "nonlinear_failures", "jacobian_evaluations", "linear_setups", "root_evaluations",
@@ -138,7 +145,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               nonlinear=DEFAULT_NONLINEAR, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
               max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
               dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
-              on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None):
+              on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None,
+              linear_solver=DEFAULT_LINEAR_SOLVER):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -188,6 +196,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if not (rtol > 0 and math.isfinite(rtol)):
         raise ValueError("rtol must be positive and finite")
     atol = _tolerance(atol, m)
+    if linear_solver not in LINEAR_SOLVERS:
+        raise ValueError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {linear_solver!r}")
     loads = Loads(robot, tip_wrench, base_motion)
     jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
@@ -195,7 +205,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
                   nonlinear=nonlinear, rtol=rtol, atol=atol, max_steps=max_steps,
                   first_step=first_step, max_step=max_step, max_order=max_order, events=events,
-                  dynamics_method=dynamics_method)
+                  dynamics_method=dynamics_method, linear_solver=linear_solver)
     run, ptr = handle.run, ffi.from_buffer
     try:
         K = len(t_eval)
@@ -221,6 +231,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
                 break
         wall = time.perf_counter() - wall0
         stats = _stats(lib, ffi, run)
+        stats["linear_solver"] = "block" if lib.ccdyn_cvode_block_newton(run) else (
+            "dense" if nonlinear == "newton" else "none")
         t, y = t_eval[:done], y_out[:done]
         event = None
         dynamics_status = 0
@@ -261,7 +273,7 @@ class _Run:
 
     def __init__(self, loaded, robot, y0, duration, actuation, loads, jacobian, *, method,
                  nonlinear, rtol, atol, max_steps, first_step, max_step, max_order, events,
-                 dynamics_method):
+                 dynamics_method, linear_solver=DEFAULT_LINEAR_SOLVER):
         ffi, lib = self.ffi, self.lib = loaded.ffi, loaded.lib
         n = robot.n_dof
         self.actuation = self.loads = None
@@ -309,6 +321,8 @@ class _Run:
                         self.run, ptr("double[]", ext),
                         lib._ccdyn_loads if self.loads is not None else ffi.NULL, handle) != 0:
                     raise ValueError("the CVODE loop rejected the loads: " + self.message())
+            if lib.ccdyn_cvode_set_block_newton(self.run, linear_solver == "block") != 0:
+                raise ValueError("the CVODE loop rejected linear_solver: " + self.message())
             if jacobian is not None and lib.ccdyn_cvode_set_jacobian(
                     self.run, JACOBIANS[jacobian]) != 0:
                 raise ValueError(f"the CVODE loop rejected jacobian={jacobian!r}: "

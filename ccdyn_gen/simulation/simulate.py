@@ -64,7 +64,7 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
 #: axial ringing it would otherwise step over (docs/simulation.md has the measurement).
 STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
-                    max_order=2)
+                    max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
 #: oscillation (the linearization at rest, straight; see stiffness). The paper's robot (one
 #: arc per section) sits near 2 and stays on Adams, where BDF takes more steps; sections of
@@ -127,7 +127,8 @@ SOLVE_IVP_DEFAULTS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
 INTEGRATORS = ("cvode", "solve_ivp")
 CVODE_METHODS = tuple(_cvode.METHODS)
 #: Options of simulate that only the cvode integrator takes (others go to solve_ivp).
-CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order")
+CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order",
+                 "linear_solver")
 #: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
 #: 0 at a finite length drives r_i = L_i / theta_i and rdot_i ~ 1 / theta_i^2 to infinity;
 #: below theta ~ 1e-5 the step size collapses (DOP853 needs ~1e6 rhs calls to go from
@@ -249,7 +250,7 @@ class _Plan:
                               f"instead: {exc}", IntegratorFallbackWarning, stacklevel=4)
                 self.integrator = "solve_ivp"
                 method = None
-                for name in ("nonlinear", "max_steps", "max_order"):
+                for name in ("nonlinear", "max_steps", "max_order", "linear_solver"):
                     self.solver_options.pop(name, None)
         self.choice = None
         if self.integrator == "cvode":
@@ -258,7 +259,8 @@ class _Plan:
                 stiff, self.choice = stiffness(self.run_robot)
                 if stiff:
                     defaults = STIFF_SOLVER
-                    self.solver_options.setdefault("max_order", STIFF_SOLVER["max_order"])
+                    for name in ("max_order", "linear_solver"):
+                        self.solver_options.setdefault(name, STIFF_SOLVER[name])
         else:
             defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
         self.method = defaults["method"] if method is None else method

@@ -3,6 +3,7 @@
  * The entry points and their contract: ccdyn_cvode.h. Hand-written, not generated.
  */
 #include <limits.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -92,11 +93,23 @@ int CVodeGetLastOrder(void *mem, int *q);
 int CVodeGetLastStep(void *mem, sun_real *h);
 int CVodeGetCurrentTime(void *mem, sun_real *t);
 void CVodeFree(void **mem);
+/* the dense linear solver's own functions (only their addresses are used, see below) and
+ * the empty linear solver of sundials_core */
+sun_linsol SUNLinSolNewEmpty(sun_context ctx);
+void SUNLinSolFreeEmpty(sun_linsol S);
+int SUNLinSolGetType_Dense(sun_linsol S);
+int SUNLinSolGetID_Dense(sun_linsol S);
+int SUNLinSolInitialize_Dense(sun_linsol S);
+int SUNLinSolSetup_Dense(sun_linsol S, sun_matrix A);
+int SUNLinSolSolve_Dense(sun_linsol S, sun_matrix A, sun_vector x, sun_vector b, sun_real tol);
+sun_index SUNLinSolLastFlag_Dense(sun_linsol S);
+int SUNLinSolSpace_Dense(sun_linsol S, long *lenrw, long *leniw);
+int SUNLinSolFree_Dense(sun_linsol S);
 /* ---- end of the SUNDIALS prototypes -------------------------------------------------------- */
 
 struct ccdyn_cvode {
     int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots, nonlinear;
-    int has_loads, jacobian;
+    int has_loads, jacobian, block_newton, block_solver;
     long max_steps, dynamics_calls, derivative_calls;
     double t0, t_stop, t_end, t_failure;
     double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
@@ -210,6 +223,241 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
     return 0;
 }
 
+/* ---- the Newton matrix by its block structure -----------------------------------------------
+ * For y = [q; qd] the Jacobian is J = [[0, I], [A, B]] (A = dqdd/dq, B = dqdd/dqd), so CVODE's
+ * Newton matrix M = I - gamma J is [[I, -gamma I], [M21, M22]]. Eliminating the first half,
+ * M [x1; x2] = [r1; r2] becomes
+ *     (M22 + gamma M21) x2 = r2 - M21 r1,    x1 = r1 + gamma x2:
+ * one n x n LU per setup instead of a 2n x 2n one (8 times fewer operations) and n x n
+ * triangular solves (4 times fewer). gamma is read from M itself (its block M12 = -gamma I),
+ * and a matrix without that structure, which the analytic Jacobian never gives, is
+ * factored whole.
+ *
+ * CVODE takes a linear solver as a table of functions. The wheel ships no SUNDIALS headers, so
+ * the table's layout is not taken on trust: the dense solver's own table is read slot by slot
+ * and each slot identified by comparing it with the dense solver's exported functions. The
+ * solver below fills the same slots of an empty solver's table. A slot that is not
+ * recognised, or a function not found, leaves the run on the dense solver. */
+static double *copy_doubles(const double *src, int count);
+typedef void (*sun_any_fn)(void);
+/* SUNDIALS' linear solver object is a few pointers: its content first, then (after a Python
+ * binding's pointer in recent releases) the function table, then the context. Which word holds
+ * the table is found from the dense solver (linsol_layout). */
+#define MAX_HEAD_WORDS 4
+#define LINSOL_CONTENT(S) (((void **)(S))[0])
+
+enum { SLOT_GETTYPE, SLOT_GETID, SLOT_INITIALIZE, SLOT_SETUP, SLOT_SOLVE, SLOT_LASTFLAG,
+       SLOT_SPACE, SLOT_FREE, N_SLOTS };
+#define MAX_TABLE_SLOTS 32
+
+typedef struct {
+    int n, last_flag, whole;   /* whole: the last setup factored M itself */
+    double gamma;
+    double *lu, *rhs;          /* (2n)^2 for a whole factor, else n^2; 2n */
+    int *pivot;                /* 2n */
+} schur_solver;
+
+/* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps
+ * recorded in pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k
+ * is zero. */
+static int lu_factor(double *a, int m, int *pivot)
+{
+    for (int k = 0; k < m; ++k) {
+        int p = k;
+        double big = fabs(a[(size_t)k * m + k]);
+        for (int i = k + 1; i < m; ++i)
+            if (fabs(a[(size_t)k * m + i]) > big) { big = fabs(a[(size_t)k * m + i]); p = i; }
+        pivot[k] = p;
+        if (big == 0.0) return k + 1;
+        if (p != k)   /* the rows of the columns still to eliminate (LINPACK's order: the
+                         multipliers stay where they were computed, as lu_solve expects) */
+            for (int j = k; j < m; ++j) {
+                double t = a[(size_t)j * m + k];
+                a[(size_t)j * m + k] = a[(size_t)j * m + p];
+                a[(size_t)j * m + p] = t;
+            }
+        const double inv = 1.0 / a[(size_t)k * m + k];
+        for (int i = k + 1; i < m; ++i) a[(size_t)k * m + i] *= inv;
+        for (int j = k + 1; j < m; ++j) {
+            const double f = a[(size_t)j * m + k];
+            if (f != 0.0)
+                for (int i = k + 1; i < m; ++i) a[(size_t)j * m + i] -= f * a[(size_t)k * m + i];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *a, int m, const int *pivot, double *b)
+{
+    for (int k = 0; k < m; ++k) {
+        const int p = pivot[k];
+        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
+        for (int i = k + 1; i < m; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    }
+    for (int k = m - 1; k >= 0; --k) {
+        b[k] /= a[(size_t)k * m + k];
+        for (int i = 0; i < k; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    }
+}
+
+static int newton_structured(const double *M, int n, double *gamma)
+{
+    const int m = 2 * n;
+    const double g = -M[(size_t)n * m];
+    for (int j = 0; j < m; ++j)
+        for (int i = 0; i < n; ++i) {
+            const double want = j < n ? (i == j ? 1.0 : 0.0) : (i == j - n ? -g : 0.0);
+            if (M[(size_t)j * m + i] != want) return 0;
+        }
+    *gamma = g;
+    return 1;
+}
+
+static int schur_setup(sun_linsol S, sun_matrix A)
+{
+    schur_solver *ls = (schur_solver *)LINSOL_CONTENT(S);
+    const int n = ls->n, m = 2 * n;
+    const double *M = SUNDenseMatrix_Data(A);
+    ls->whole = !newton_structured(M, n, &ls->gamma);
+    if (ls->whole) {
+        memcpy(ls->lu, M, (size_t)m * m * sizeof(double));
+        ls->last_flag = lu_factor(ls->lu, m, ls->pivot);
+    } else {
+        const double g = ls->gamma;
+        for (int j = 0; j < n; ++j)
+            for (int i = 0; i < n; ++i)
+                ls->lu[(size_t)j * n + i] = M[(size_t)(n + j) * m + n + i]
+                                            + g * M[(size_t)j * m + n + i];
+        ls->last_flag = lu_factor(ls->lu, n, ls->pivot);
+    }
+    return ls->last_flag;   /* > 0: a singular matrix, which CVODE recovers from */
+}
+
+static int schur_solve(sun_linsol S, sun_matrix A, sun_vector xv, sun_vector bv, sun_real tol)
+{
+    schur_solver *ls = (schur_solver *)LINSOL_CONTENT(S);
+    const int n = ls->n, m = 2 * n;
+    const double *M = SUNDenseMatrix_Data(A), *b = N_VGetArrayPointer(bv);
+    double *x = N_VGetArrayPointer(xv), *r = ls->rhs;
+    (void)tol;
+    memcpy(r, b, (size_t)m * sizeof(double));
+    if (ls->whole) {
+        lu_solve(ls->lu, m, ls->pivot, r);
+    } else {
+        for (int j = 0; j < n; ++j) {            /* r2 -= M21 r1 */
+            const double rj = r[j];
+            if (rj != 0.0)
+                for (int i = 0; i < n; ++i) r[n + i] -= M[(size_t)j * m + n + i] * rj;
+        }
+        lu_solve(ls->lu, n, ls->pivot, r + n);
+        for (int i = 0; i < n; ++i) r[i] += ls->gamma * r[n + i];
+    }
+    memcpy(x, r, (size_t)m * sizeof(double));
+    ls->last_flag = 0;
+    return 0;
+}
+
+static int schur_initialize(sun_linsol S)
+{
+    ((schur_solver *)LINSOL_CONTENT(S))->last_flag = 0;
+    return 0;
+}
+
+static sun_index schur_last_flag(sun_linsol S)
+{
+    return ((schur_solver *)LINSOL_CONTENT(S))->last_flag;
+}
+
+static int schur_space(sun_linsol S, long *lenrw, long *leniw)
+{
+    const int n = ((schur_solver *)LINSOL_CONTENT(S))->n;
+    *lenrw = 4L * n * n + 2L * n;
+    *leniw = 2L * n + 4;
+    return 0;
+}
+
+static int schur_free(sun_linsol S)
+{
+    schur_solver *ls;
+    if (!S) return 0;
+    ls = (schur_solver *)LINSOL_CONTENT(S);
+    if (ls) {
+        free(ls->lu);
+        free(ls->rhs);
+        free(ls->pivot);
+        free(ls);
+    }
+    LINSOL_CONTENT(S) = NULL;
+    SUNLinSolFreeEmpty(S);
+    return 0;
+}
+
+/* The slots of the linear solver table, from the dense solver's (1), or 0 when its layout is
+ * not the one this file knows. */
+static int linsol_slots(sun_linsol dense, int n_rows, int slot[N_SLOTS], int *ops_word)
+{
+    const sun_any_fn known[N_SLOTS] = {
+        (sun_any_fn)SUNLinSolGetType_Dense, (sun_any_fn)SUNLinSolGetID_Dense,
+        (sun_any_fn)SUNLinSolInitialize_Dense, (sun_any_fn)SUNLinSolSetup_Dense,
+        (sun_any_fn)SUNLinSolSolve_Dense, (sun_any_fn)SUNLinSolLastFlag_Dense,
+        (sun_any_fn)SUNLinSolSpace_Dense, (sun_any_fn)SUNLinSolFree_Dense};
+    void **words = (void **)dense;
+    const sun_any_fn *ops = NULL;
+    int found = 0;
+    for (int k = 0; k < N_SLOTS; ++k) slot[k] = -1;
+    /* the dense solver's content starts with its size N (sunindextype, an int here) */
+    if (!words[0] || *(const sun_index *)words[0] != n_rows) return 0;
+    /* the table is the word whose first entry is the dense solver's gettype; stop there so as
+     * not to read past a shorter object */
+    for (int w = 1; w < MAX_HEAD_WORDS && !ops; ++w)
+        if (words[w] && ((const sun_any_fn *)words[w])[0] == known[SLOT_GETTYPE]) {
+            ops = (const sun_any_fn *)words[w];
+            *ops_word = w;
+        }
+    if (!ops) return 0;
+    /* the free function is the table's last member; stop there so as not to read past it */
+    for (int i = 0; i < MAX_TABLE_SLOTS && slot[SLOT_FREE] < 0; ++i) {
+        int k;
+        if (!ops[i]) continue;
+        for (k = 0; k < N_SLOTS && ops[i] != known[k]; ++k) {}
+        if (k == N_SLOTS || slot[k] >= 0) return 0;   /* not a dense function, or twice */
+        slot[k] = i;
+        ++found;
+    }
+    return found == N_SLOTS;
+}
+
+/* A block-structured linear solver for a 2n system, or NULL (then keep the dense one). */
+static sun_linsol schur_linsol(sun_linsol dense, int n, sun_context ctx)
+{
+    int slot[N_SLOTS];
+    sun_linsol S;
+    schur_solver *ls;
+    sun_any_fn *ops;
+    int ops_word = -1;
+    if (!linsol_slots(dense, 2 * n, slot, &ops_word)) return NULL;
+    S = SUNLinSolNewEmpty(ctx);
+    if (!S) return NULL;
+    ops = (sun_any_fn *)((void **)S)[ops_word];
+    ls = (schur_solver *)calloc(1, sizeof *ls);
+    if (!ops || !ls) { free(ls); SUNLinSolFreeEmpty(S); return NULL; }
+    ls->n = n;
+    ls->lu = copy_doubles(NULL, 4 * n * n);
+    ls->rhs = copy_doubles(NULL, 2 * n);
+    ls->pivot = (int *)calloc((size_t)(2 * n), sizeof(int));
+    LINSOL_CONTENT(S) = ls;
+    if (!ls->lu || !ls->rhs || !ls->pivot) { schur_free(S); return NULL; }
+    ops[slot[SLOT_GETTYPE]] = (sun_any_fn)SUNLinSolGetType_Dense;   /* "direct" */
+    ops[slot[SLOT_GETID]] = (sun_any_fn)SUNLinSolGetID_Dense;
+    ops[slot[SLOT_INITIALIZE]] = (sun_any_fn)schur_initialize;
+    ops[slot[SLOT_SETUP]] = (sun_any_fn)schur_setup;
+    ops[slot[SLOT_SOLVE]] = (sun_any_fn)schur_solve;
+    ops[slot[SLOT_LASTFLAG]] = (sun_any_fn)schur_last_flag;
+    ops[slot[SLOT_SPACE]] = (sun_any_fn)schur_space;
+    ops[slot[SLOT_FREE]] = (sun_any_fn)schur_free;
+    return S;
+}
+
 static int roots(sun_real t, sun_vector yv, sun_real *g, void *user_data)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
@@ -296,6 +544,7 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     run->event = -1;
     run->n_roots = n_roots;
     run->jacobian = CCDYN_JACOBIAN_DIFFERENCE;
+    run->block_newton = 1;
     run->actuation = actuation;
     run->user_data = user_data;
     work_size = ccdyn_work_size(n_segments);
@@ -416,9 +665,40 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
             return CCDYN_RUN_BAD_ARGUMENT;
         }
     }
+    if (run->block_newton && run->LS && !run->block_solver) {
+        /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks */
+        sun_linsol block = schur_linsol(run->LS, run->n, run->ctx);
+        if (block) {
+            if (CVodeSetLinearSolver(run->mem, block, run->A) != 0) {
+                SUNLinSolFree(block);
+                if (CVodeSetLinearSolver(run->mem, run->LS, run->A) != 0)
+                    return CCDYN_RUN_BAD_ARGUMENT;
+            } else {
+                SUNLinSolFree(run->LS);
+                run->LS = block;
+                run->block_solver = 1;
+            }
+        }
+    }
     if (CVodeSetJacFn(run->mem, jacobian) != 0) return CCDYN_RUN_BAD_ARGUMENT;
     run->jacobian = kind;
     return 0;
+}
+
+int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on)
+{
+    if (run->started || run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
+        set_message(run, "ccdyn_cvode_set_block_newton: call it before "
+                    "ccdyn_cvode_set_jacobian and the first ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    run->block_newton = on != 0;
+    return 0;
+}
+
+int ccdyn_cvode_block_newton(const ccdyn_cvode *run)
+{
+    return run->block_solver;
 }
 
 int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *ydot,

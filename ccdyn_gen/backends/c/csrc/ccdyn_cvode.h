@@ -108,6 +108,13 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
  * run's copy of p[3..14], so gravity in the base frame follows a rotating base). Returns 0,
  * or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
  */
+/* The Newton matrix solved by blocks (on = 1, the default): with the analytic Jacobian,
+ * whose top half is exactly [0, I], the 2n x 2n system is reduced to an n x n one (see
+ * ccdyn_cvode.c); on = 0 keeps SUNDIALS' dense solver. Call before ccdyn_cvode_set_jacobian.
+ * ccdyn_cvode_block_newton: 1 when the run solves by blocks. */
+int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on);
+int ccdyn_cvode_block_newton(const ccdyn_cvode *run);
+
 int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
                           void *user_data);
 
