@@ -47,7 +47,7 @@ class Robot:
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
                  damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None,
-                 slice_inertia="none"):
+                 slice_inertia="none", tendons=None):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -106,6 +106,15 @@ class Robot:
             rows = np.zeros((self.n_actuators, self.n_dof))
             rows[self._arc_actuators, np.arange(self.n_dof)] = 1.0
             self._section_rows = rows
+        # tendons replace the paper's actuators (model/tendons.py): tau_arc = -C T
+        self.tendons, self._tendon_map = None, None
+        if tendons is not None:
+            from .tendons import TendonMap
+            self._tendon_map = TendonMap(tendons, self.sections, self.arcs)
+            self.tendons = self._tendon_map.tendons
+        # tau_arc = _arc_map @ tau_act (None: the arcs take tau_act itself)
+        self._arc_map = (-self._tendon_map.C if self._tendon_map is not None
+                         else None if self._section_rows is None else self._section_rows.T)
         expected = getattr(self._backend, "param_size", self.params.size)
         if expected != self.params.size:
             raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
@@ -150,6 +159,7 @@ class Robot:
     def __repr__(self):
         arcs = f", arcs={list(self.arcs)}" if self.n_segments != len(self.sections) else ""
         disk = ", slice_inertia='disk'" if self.slice_inertia != "none" else ""
+        disk += f", tendons={len(self.tendons)}" if self.tendons is not None else ""
         return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
                 f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
                 f"backend={self.backend!r})")
@@ -161,7 +171,8 @@ class Robot:
                     backend=self.backend, coordinates=self.coordinates,
                     damping_model=self.damping_model, arcs=self.arcs,
                     tip_mass=self.tip_mass, tip_offset=self.tip_offset,
-                    slice_inertia=self.slice_inertia)
+                    slice_inertia=self.slice_inertia,
+                    tendons=None if self.tendons is None else list(self.tendons))
 
     def with_options(self, **options):
         """A copy of this robot with some constructor options changed."""
@@ -263,12 +274,19 @@ class Robot:
         a 3 x 3k block, its actuators' lengths being the sums over its arcs."""
         (q,) = self._states(_Q, q)
         J = self._backend.actuator_jacobian(q, self.params)
+        if self._tendon_map is not None:   # tendons: J_t = C^T J_arc (model/tendons.py)
+            return np.einsum("ak,...ab->...kb", self._tendon_map.C, J)
         return J if self._section_rows is None else self._section_rows @ J
 
     def actuator_lengths(self, q):
         """Actuator lengths l (docs/model.md, Actuators; Eqs. 31-32), shape (..., 3S): per section, the sum of
-        l_ij over its arcs."""
+        l_ij over its arcs. With tendons: the tendon lengths (..., n_t), l_k = sum over the
+        arcs it passes of L - d (tx cos b + ty sin b) (docs/model.md, Tendons)."""
         (q,) = self._states(_Q, q)
+        if self._tendon_map is not None:
+            from .charts import to_bending
+            u = q if self.coordinates == "bending" else to_bending(q)
+            return u @ self._tendon_map.G.T
         R = np.array([seg.radius for seg in self.segments])[:, None]
         beta = 2 * np.pi * np.arange(1, 4) / 3 - np.pi / 6
         a, b, c = q[..., 0::3, None], q[..., 1::3, None], q[..., 2::3, None]
@@ -281,11 +299,14 @@ class Robot:
 
     @property
     def n_actuators(self):
-        """3 per actuated section."""
-        return 3 * len(self.sections)
+        """3 per actuated section, or the number of tendons."""
+        return 3 * len(self.sections) if self.tendons is None else len(self.tendons)
 
     def actuator_condition(self, q):
         """2-norm condition number of each section's actuator Jacobian (3 x 3k), shape (..., S)."""
+        if self.tendons is not None:
+            raise ValueError("actuator_condition: a robot with tendons has no per-section "
+                             "actuator blocks; use np.linalg.cond(robot.actuator_jacobian(q))")
         J = self.actuator_jacobian(q)
         cols = np.cumsum((0,) + self.arcs) * 3
         return np.stack([np.linalg.cond(J[..., 3 * s:3 * s + 3, cols[s]:cols[s + 1]])
@@ -296,6 +317,9 @@ class Robot:
         section sees its section's three actuator forces, so J_act^T tau_act is exactly the
         per-arc J_arc^T tau_section."""
         tau = validation.as_float_array("tau_act", tau_act)
+        if self._tendon_map is not None:   # tensions T >= 0 -> tau_arc = -C T
+            validation.check_finite("tensions", tau)
+            return self._tendon_map.per_arc(self._tendon_map.check_tensions("tensions", tau))
         if not tau.shape or tau.shape[-1] != self.n_actuators:
             raise ValueError(f"tau_act must have shape (..., {self.n_actuators}) (3 actuator "
                              f"forces for each of {len(self.sections)} section(s)); got shape "
@@ -312,11 +336,19 @@ class Robot:
         residual = tau_load - J^T tau_act (..., 3N), the generalized force no actuation can
         supply (0 when the motion is achievable); qdd, the achieved acceleration
         FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
+        With tendons: the tensions T >= 0 minimizing the same norm of qdd - FD(q, qd, T)
+        (nonnegative least squares); residual = tau_load + J_t^T T.
         """
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion)
         J = self.actuator_jacobian(q)
         H = self.mass_matrix(q)
+        if self._tendon_map is not None:
+            from .tendons import nonnegative_fit
+            T = nonnegative_fit(load, J, H)
+            residual = load + np.einsum("...ka,...k->...a", J, T)
+            achieved = qdd - np.linalg.solve(H, residual[..., None])[..., 0]
+            return {"tau_act": T, "residual": residual, "qdd": achieved}
         Hinv_Jt = np.linalg.solve(H, np.swapaxes(J, -1, -2))
         A = J @ Hinv_Jt
         shape = np.broadcast_shapes(A.shape[:-2], load.shape[:-1])
@@ -336,11 +368,11 @@ class Robot:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
         """
         if tip_wrench is None and base_motion is None and self._fast is not None and (
-                self._section_rows is None):   # (the C entry declines near-straight paper-chart states)
+                self._arc_map is None):   # (the C entry declines near-straight paper-chart states)
             out = self._fast.inverse_dynamics(q, qd, qdd)
             if out is not None:
                 return out
-        if self._section_rows is not None:
+        if self._arc_map is not None:   # several arcs or tendons: (nonnegative) least squares
             return self.actuator_fit(q, qd, qdd, tip_wrench, base_motion)["tau_act"]
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         if near_straight(self.coordinates, q):
@@ -365,7 +397,7 @@ class Robot:
         tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
         for :meth:`generalized_forces`.
         """
-        if self._section_rows is not None:
+        if self._arc_map is not None:
             tau_act = self._actuation(tau_act)
         if tip_wrench is None and base_motion is None and self._fast is not None:
             out = self._fast.forward_dynamics(q, qd, tau_act, method)
@@ -453,6 +485,38 @@ class Robot:
         return simulate(self, q0, qd0, duration, actuation=actuation, t_eval=t_eval,
                         **solver_options)
 
+    # ---- statics and tendon drives (model/statics.py, model/tendons.py) --------------------
+    def static_equilibrium(self, actuation=None, tip_wrench=None, q0=None, displacement=None,
+                           tol=1e-12, max_iter=100):
+        """The static shape (3N,) under actuation (tensions, or the paper's actuator forces),
+        gravity, payload and a constant tip wrench, by damped Newton on the analytic
+        derivatives, from straight by default; see :func:`ccdyn_gen.model.statics.static_equilibrium`
+        (StaticsError, a RuntimeError, when it does not converge)."""
+        from .statics import static_equilibrium
+        return static_equilibrium(self, actuation, tip_wrench, q0, displacement, tol, max_iter)
+
+    def tendon_tensions(self, q, displacement):
+        """Tensions (..., n_t) of displacement-controlled tendons (Tendon(..., stiffness=k_t)):
+        T = k_t max(0, l(q) - slack_length + u), u the commanded motor displacements (m, > 0
+        hauls in); a slack tendon carries 0 (docs/model.md, Tendons)."""
+        if self._tendon_map is None:
+            raise ValueError("tendon_tensions: this robot has no tendons")
+        u = validation.as_float_array("displacement", displacement)
+        validation.check_finite("displacement", u)
+        if not u.shape or u.shape[-1] != len(self.tendons):
+            raise ValueError(f"displacement must have shape (..., {len(self.tendons)}); got "
+                             f"{u.shape}")
+        return self._tendon_map.tensions(self.actuator_lengths(q), u)
+
+    def displacement_drive(self, displacement):
+        """actuation(t, q, qd) -> tensions for simulate, of motor displacements u (n_t,) or a
+        function u(t) (see :meth:`tendon_tensions`)."""
+        if self._tendon_map is None:
+            raise ValueError("displacement_drive: this robot has no tendons")
+        if not callable(displacement):
+            self.tendon_tensions(self.state_from_curvature(0.1, 0.0), displacement)   # checks
+        return _DisplacementDrive(self, displacement)
+
     # ---- analytic derivatives (backends/numpy/derivatives.py, ccdyn_derivatives.h) ----
     def inverse_dynamics_derivatives(self, q, qd, qdd, tip_wrench=None, base_motion=None,
                                      wrench_derivative=False):
@@ -500,7 +564,7 @@ class Robot:
     def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
                                       wrench_derivative, stacklevel):
         self._no_disk_derivatives("forward_dynamics_derivatives")
-        rows = self._section_rows   # sections of k arcs: tau_arc = rows^T tau_act
+        rows = self._arc_map   # sections of k arcs, tendons: tau_arc = _arc_map tau_act
         tau_act = tau_act if rows is None else self._actuation(tau_act)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
         fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
@@ -525,7 +589,7 @@ class Robot:
             if wrench_derivative:
                 d, dw = d
         dtau = d[..., 2, :, :]
-        out = (d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows.T)
+        out = (d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows)
         return out + (dw,) if wrench_derivative else out
 
     def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
@@ -559,6 +623,17 @@ class Robot:
         E = np.zeros(B.shape[:-1] + (6,))
         E[..., self.n_dof:, :] = d[3]
         return A, B, E
+
+
+class _DisplacementDrive:
+    """Tensions of displacement-controlled tendons as a simulate actuation (picklable)."""
+
+    def __init__(self, robot, displacement):
+        self.robot, self.displacement = robot, displacement
+
+    def __call__(self, t, q, qd):
+        u = self.displacement(t) if callable(self.displacement) else self.displacement
+        return self.robot.tendon_tensions(q, u)
 
 
 def _rebuild_robot(sections, options):

@@ -557,10 +557,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                            base_motion, chunk_size, options)
     if chunk_size is not None:
         raise ValueError("chunk_size: only with an executor")
-    if getattr(robot, "_section_rows", None) is not None:
-        # sections of several arcs: integrate the chain of arcs, each arc driven by its
-        # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
-        chain = robot.with_options(segments=robot.segments, arcs=1)
+    if getattr(robot, "_arc_map", None) is not None:
+        # sections of several arcs, tendons: integrate the chain of arcs, each arc driven by
+        # its per-arc actuator forces (its section's, or -C T of the tendon tensions T; see
+        # Robot.forward_dynamics)
+        chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None)
         return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
