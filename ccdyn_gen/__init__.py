@@ -7,10 +7,12 @@
 from .model.conditioning import IllConditionedWarning, SingularityWarning
 from .model.robot import Robot, curvature
 from .model.segment import Segment
+from .model.tendons import Tendon
+from .model.statics import StaticsError
 from .model.charts import to_bending, to_paper
 from .model.latex import latex, latex_names
 
-__all__ = ["Robot", "Segment", "SingularityWarning", "IllConditionedWarning", "curvature",
+__all__ = ["Robot", "Segment", "Tendon", "StaticsError", "SingularityWarning", "IllConditionedWarning", "curvature",
            "to_bending", "to_paper", "latex", "latex_names", "paper_case", "Trajectory", "simulate"]
 
 

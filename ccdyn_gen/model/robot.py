@@ -103,7 +103,7 @@ class Robot:
         self._arc_actuators = (3 * per_arc[:, None] + np.arange(3)).ravel()
         self._section_rows = None
         if len(per_arc) != len(self.sections):
-            rows = np.zeros((self.n_actuators, self.n_dof))
+            rows = np.zeros((3 * len(self.sections), self.n_dof))
             rows[self._arc_actuators, np.arange(self.n_dof)] = 1.0
             self._section_rows = rows
         # tendons replace the paper's actuators (model/tendons.py): tau_arc = -C T
