@@ -1,5 +1,6 @@
 """Tendons through several sections: lengths, Jacobian, tensions as generalized forces."""
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -283,3 +284,73 @@ def test_simulate_with_tensions_matches_forward_dynamics():
     slow = robot.with_options(backend="numpy").simulate(u0, np.zeros(6), 0.01, actuation=T,
                                                         t_eval=t_eval)
     assert np.allclose(slow.q[-1], traj.q[-1], rtol=1e-3, atol=1e-6)
+
+
+ROBOT_FILE = """coordinates = "bending"
+damping_model = "isotropic"
+[[sections]]
+radius = 0.0325
+rest_length = 0.24
+youngs_modulus = 15e6
+bending_stiffness = 0.25
+mass = 0.255
+damping = 0.05
+[[sections]]
+radius = 0.0325
+rest_length = 0.24
+youngs_modulus = 15e6
+bending_stiffness = 0.25
+mass = 0.255
+damping = 0.05
+[[tendons]]
+end_section = 1
+angle = 1.5708
+offset = 0.02
+[[tendons]]
+end_section = 1
+start_section = 0
+angle = [4.0, 4.5]
+offset = [0.025, 0.02]
+stiffness = 3000.0
+"""
+
+
+def test_robot_files_with_tendons(tmp_path):
+    path = tmp_path / "tendons.toml"
+    path.write_text(ROBOT_FILE)
+    robot = Robot.from_file(path, backend="numpy")
+    assert robot.tendons == (Tendon(1, 1.5708, 0.02), Tendon(1, [4.0, 4.5], [0.025, 0.02],
+                                                             stiffness=3000.0))
+    robot.to_file(tmp_path / "again.toml")
+    assert Robot.from_file(tmp_path / "again.toml").tendons == robot.tendons
+    for bad, rule in [("offset = 0.02", "tendons[0].offset: missing"),
+                      ("offset = -0.02", "tendons[0].offset: must be >= 0"),
+                      ("offset = 0.02\ncolour = 1", "tendons[0].colour: unknown key"),
+                      ("end_section = 1", "end_section = 5")]:
+        text = ROBOT_FILE.replace("offset = 0.02\n[[tendons]]", bad + "\n[[tendons]]", 1)
+        if bad == "offset = 0.02":
+            text = ROBOT_FILE.replace("angle = 1.5708\noffset = 0.02\n", "angle = 1.5708\n")
+        if bad == "end_section = 1":
+            text = ROBOT_FILE.replace("end_section = 1", "end_section = 5", 1)
+            rule = "tendons: tendons[0].end_section = 5 must be < the number of sections"
+        path.write_text(text)
+        with pytest.raises(ValueError, match=re.escape(f"{path}: {rule}")):
+            Robot.from_file(path)
+
+
+def test_cli_simulate_with_tensions(tmp_path, capsys):
+    import importlib
+    cli_main = importlib.import_module("ccdyn_gen.cli.main")
+    path = tmp_path / "tendons.toml"
+    path.write_text(ROBOT_FILE)
+    args = ["simulate", "straight-sag", "--robot", str(path), "--duration", "0.05",
+            "--no-figures", "--no-progress", "--out", str(tmp_path)]
+    assert cli_main.main(args + ["--tension", "20,5"]) == 0
+    out = capsys.readouterr().out
+    assert "tendons: tensions T = 20,5 N" in out
+    traj = np.load(tmp_path / "straight-sag_tendons_tension20,5" / "trajectory.npz")
+    assert traj["q"].shape[-1] == 6
+    assert cli_main.main(args + ["--tension", "20,-5"]) == 2
+    assert "--tension: the tension of tendon 1 must be >= 0" in capsys.readouterr().err
+    assert cli_main.main(args + ["--tension", "1,2,3"]) == 2
+    assert "expected 2 tensions" in capsys.readouterr().err

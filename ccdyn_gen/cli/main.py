@@ -66,6 +66,17 @@ def _vector3(text):
     return values
 
 
+def _tensions(text):
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected T1,T2,... (finite numbers, N, one per "
+                                         f"tendon), got {text!r}")
+    return values
+
+
 def _simulate(args):
     from .simulate_case import run_case
     try:
@@ -75,6 +86,7 @@ def _simulate(args):
                         coordinates=args.coordinates, damping_model=args.damping_model,
                         arcs=args.arcs, robot_file=args.robot, tip_mass=args.tip_mass,
                         tip_force=args.tip_force, slice_inertia=args.slice_inertia,
+                        tension=args.tension,
                         progress=False if args.no_progress else PROGRESS_AFTER)
     except (ValueError, OSError) as exc:
         if args.debug:
@@ -166,6 +178,9 @@ def parser():
                    metavar="KG", help="a point payload at the tip in kg (default: none)")
     s.add_argument("--tip-force", type=_vector3, default=None, metavar="FX,FY,FZ",
                    help="a constant force at the tip in N, world frame (default: none)")
+    s.add_argument("--tension", type=_tensions, default=None, metavar="T1,T2,...",
+                   help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "
+                        "the --robot file; default: zero)")
     s.add_argument("--damping", type=_number(float, 0, True), default=None, metavar="C",
                    help="override every section's damping c (N m^3 s, >= 0; default: the "
                         "robot's, 0.05 for the paper's; 0: undamped, the summary then prints "

@@ -29,7 +29,7 @@ class OptionError(ValueError):
 def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figures=True,
              animation=False, damping=None, quiet=False, coordinates=None, damping_model=None,
              arcs=None, robot_file=None, tip_mass=None, tip_force=None, slice_inertia=None,
-             progress=None, **simulate_options):
+             progress=None, tension=None, **simulate_options):
     """Simulate one of the paper's cases and write out/<run>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). <run> is the case's name followed by the
@@ -48,6 +48,8 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
     its own options hold unless named here.
     tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
     slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
+    tension: constant tendon tensions (N, >= 0, one per tendon) for a robot file with
+    [[tendons]] (the paper's cases' actuator forces do not apply to tendons).
     progress: simulate's progress option (None: on a terminal after a second; a number: after
     that many seconds); when not False the animation also shows a line per frame.
     """
@@ -57,7 +59,7 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
                                                 damping_model=damping_model, arcs=arcs).items()
              if value is not None}
     options, notes = robot_options(case, named, robot_file)
-    robot, q0, qd0, tau = _case_robot(case, backend, options, robot_file)
+    robot, q0, qd0, tau = _case_robot(case, backend, options, robot_file, tension)
     if tip_mass is not None:
         robot = robot.with_options(tip_mass=tip_mass)
     if slice_inertia is not None:
@@ -70,7 +72,7 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
                                                         "damping": float(damping)})
                                              for s in robot.sections])
     directory = Path(out) / run_name(case, backend, options, robot_file, damping, tip_mass,
-                                     tip_force, slice_inertia)
+                                     tip_force, slice_inertia, tension)
     replaced = _output_directory(directory, out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
@@ -90,6 +92,10 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
             from None
     if replaced:
         notes.append(f"replaced the files of an earlier run in {directory}")
+    if robot.tendons is not None:   # the summary's actuator work and energy: tau_act = -T
+        notes.append("tendons: tensions T = " + ",".join(f"{t:g}" for t in tau)
+                     + " N; tau_act = -T in the lines above")
+        tau = -tau
     if not quiet:
         print(summary(traj, robot, tau, written, notes=notes,
                       compile_seconds=sum(build.COMPILE_SECONDS.values()) - compiled_before))
@@ -132,7 +138,7 @@ def robot_options(case, named, robot_file=None):
 
 
 def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip_mass=None,
-             tip_force=None, slice_inertia=None):
+             tip_force=None, slice_inertia=None, tension=None):
     """The output folder of a run: the case followed by its options that differ from the
     defaults, e.g. "out-of-plane_arcs4_bending_isotropic" or "free-fall_numpy_damping0"."""
     options = options or {}
@@ -158,6 +164,8 @@ def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip
         parts.append(f"tip{tip_mass:g}kg")
     if tip_force is not None:
         parts.append("force" + ",".join(f"{f:g}" for f in tip_force))
+    if tension is not None:
+        parts.append("tension" + ",".join(f"{t:g}" for t in tension))
     return "_".join(parts)
 
 
@@ -174,8 +182,11 @@ def _output_directory(directory, out):
     return (directory / "trajectory.npz").exists()
 
 
-def _case_robot(case, backend, options, robot_file):
-    """(robot, q0, qd0, tau_act) of the case for the paper's robot or a robot file."""
+def _case_robot(case, backend, options, robot_file, tension=None):
+    """(robot, q0, qd0, tau_act) of the case for the paper's robot or a robot file; with
+    tendons tau_act is the tensions (--tension, default zero)."""
+    if tension is not None and robot_file is None:
+        raise OptionError("--tension: needs a robot file with [[tendons]] (--robot FILE)")
     if robot_file is None:
         return paper_case(case, backend=backend, **options)
     from ..model.robot import Robot
@@ -187,6 +198,22 @@ def _case_robot(case, backend, options, robot_file):
     S = len(robot.sections)
     q0 = robot.state_from_curvature([spec.get("kappa", PAPER_KAPPA)] * S, [spec["phi"]] * S)
     tau = np.asarray(spec["tau"], dtype=float)
+    if robot.tendons is not None or tension is not None:
+        if robot.tendons is None:
+            raise OptionError(f"--tension: the robot file {robot_file} has no [[tendons]]")
+        if np.any(tau):
+            raise OptionError(f"--robot {robot_file}: case {case!r} drives the paper's "
+                              f"actuators, which tendons replace; use free-fall or "
+                              f"straight-sag with --tension")
+        tau = np.zeros(robot.n_actuators) if tension is None else np.asarray(tension, float)
+        if tau.shape != (robot.n_actuators,):
+            raise OptionError(f"--tension: expected {robot.n_actuators} tensions (one per "
+                              f"tendon of {robot_file}), got {tau.size}")
+        bad = np.flatnonzero(~(tau >= 0))
+        if bad.size:
+            raise OptionError(f"--tension: the tension of tendon {bad[0]} must be >= 0 "
+                              f"(tension >= 0: a tendon can only pull), got {tau[bad[0]]:g}")
+        return robot, q0, np.zeros(robot.n_dof), tau
     if S != 2:
         if np.any(tau):
             raise OptionError(f"--robot {robot_file}: case {case!r} actuates two sections; "

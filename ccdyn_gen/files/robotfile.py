@@ -19,6 +19,13 @@
     mass = 0.255
     damping = 0.05
     axial_damping = 0.0            # N s, Kelvin-Voigt damping of extension (optional, 0: none)
+    [[tendons]]                    # optional: tendons replace the paper's actuators
+    end_section = 1                # 0-based: fixed at the tip of this section
+    start_section = 0              # runs from the base of this section (optional, 0)
+    angle = 1.5708                 # rad, or one per section passed
+    offset = 0.02                  # m, or one per section passed
+    stiffness = 2000.0             # N/m (optional: a displacement-controlled drive)
+    slack_length = 0.48            # m (optional; default the straight rest length)
 
 Every key is optional except the sections (defaults: the Robot constructor's). Errors name the
 file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
@@ -30,10 +37,11 @@ from ..model.segment import Segment
 
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
 _TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position",
-        "base_rotation", "arcs", "slice_inertia", "tip", "sections")
+        "base_rotation", "arcs", "slice_inertia", "tip", "sections", "tendons")
 _SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping",
             "axial_damping")
 _TIP = ("mass", "offset")
+_TENDON = ("end_section", "angle", "offset", "start_section", "stiffness", "slack_length")
 
 
 def _fail(path, key, rule):
@@ -83,7 +91,29 @@ def robot_options_from_file(path):
             options["tip_mass"] = data["tip"]["mass"]
         if "offset" in data["tip"]:
             options["tip_offset"] = data["tip"]["offset"]
+    if "tendons" in data:
+        options["tendons"] = _tendons(path, data["tendons"])
     return segs, options, path
+
+
+def _tendons(path, tables):
+    from ..model.tendons import Tendon
+    if not isinstance(tables, list) or not tables:
+        _fail(path, "tendons", "must be one or more [[tendons]] tables")
+    out = []
+    for k, table in enumerate(tables):
+        where = f"tendons[{k}]."
+        _check_keys(path, where, table, _TENDON)
+        missing = [key for key in _TENDON[:3] if key not in table]
+        if missing:
+            _fail(path, where + missing[0], "missing (every tendon needs end_section, angle, "
+                  "offset)")
+        try:
+            out.append(Tendon(**table))
+        except (TypeError, ValueError) as exc:
+            key = next((name for name in _TENDON if f"Tendon.{name}" in str(exc)), "")
+            _fail(path, where + key, str(exc).replace(f"Tendon.{key} ", ""))
+    return out
 
 
 def read(path):
@@ -96,7 +126,7 @@ def error_in(path, exc):
     """The ValueError that names the file and the key for an error the Robot constructor
     raised on options read from `path`."""
     message = str(exc)
-    key = next((name for name in ("tip_mass", "tip_offset", "base_rotation", "gravity",
+    key = next((name for name in ("tendons", "tip_mass", "tip_offset", "base_rotation", "gravity",
                                   "base_position", "arcs", "coordinates", "mass_model",
                                   "damping_model", "slice_inertia") if name in message),
                "robot")
@@ -130,5 +160,13 @@ def to_file(robot, path):
     for seg in robot.sections:
         lines += ["", "[[sections]]"] + [f"{name} = {_value(float(getattr(seg, name)))}"
                                          for name in _SECTION]
+    for t in robot.tendons or ():
+        lines += ["", "[[tendons]]", f"end_section = {t.end_section}",
+                  f"start_section = {t.start_section}"]
+        for name in ("angle", "offset"):
+            values = [float(v) for v in getattr(t, name)]
+            lines.append(f"{name} = {_value(values[0] if len(set(values)) == 1 else values)}")
+        lines += [f"{name} = {_value(float(getattr(t, name)))}"
+                  for name in ("stiffness", "slack_length") if getattr(t, name) is not None]
     Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)

@@ -186,8 +186,15 @@ def actuator_lengths(robot, q):
     arcs of l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (docs/model.md); in
     the bending chart (robot.coordinates == "bending") l_ij = L_i - R_i (tx_i cos b_j +
     ty_i sin b_j), b_j = 2 pi j / 3 - pi / 6 (the same lengths). Unlike
-    robot.actuator_lengths it takes any q (NaN rows give NaN)."""
+    robot.actuator_lengths it takes any q (NaN rows give NaN). A robot with tendons: the
+    tendon lengths (..., n_t) (docs/model.md, Tendons)."""
     q = np.asarray(q, dtype=float)
+    if getattr(robot, "tendons", None) is not None:
+        a, b, c = q[..., 0::3], q[..., 1::3], q[..., 2::3]
+        if getattr(robot, "coordinates", "paper") != "bending":   # (theta, r, phi) -> u
+            a, b, c = a * np.cos(c), a * np.sin(c), a * b
+        u = np.stack([a, b, c], axis=-1).reshape(q.shape)
+        return u @ robot._tendon_map.G.T
     R = np.array([seg.radius for seg in robot.segments])
     j = np.arange(1, 4)
     if getattr(robot, "coordinates", "paper") == "bending":
