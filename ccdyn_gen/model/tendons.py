@@ -153,7 +153,7 @@ class TendonMap:
             idx = tuple(int(i) for i in bad[0])
             raise ValueError(f"{name}: the tension of tendon {idx[-1]} (tendons[{idx[-1]}]) "
                              f"must be >= 0 (tension >= 0: a tendon can only pull); got "
-                             f"{T[idx]!r}" + (f" at batch index {idx[:-1]}" if idx[:-1] else ""))
+                             f"{float(T[idx])!r}" + (f" at batch index {idx[:-1]}" if idx[:-1] else ""))
         return T
 
     def per_arc(self, T):

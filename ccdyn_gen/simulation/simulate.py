@@ -516,6 +516,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       its trajectory is converted back to the paper chart (NaN at exactly straight samples).
       A robot whose sections have several arcs is integrated as its chain of arcs (the
       trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
+      A robot with tendons takes tensions T >= 0 (n_t,) as actuation and is integrated the
+      same way, its arcs driven by the per-arc actuator forces -C T (docs/tendons.md).
     case: a name stored in the trajectory's metadata.
     tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
       callable f(t, q, qd) -> (6,) (seeing the robot's own chart). base_motion: a constant
