@@ -354,3 +354,29 @@ def test_cli_simulate_with_tensions(tmp_path, capsys):
     assert "--tension: the tension of tendon 1 must be >= 0" in capsys.readouterr().err
     assert cli_main.main(args + ["--tension", "1,2,3"]) == 2
     assert "expected 2 tensions" in capsys.readouterr().err
+
+
+def test_paper_chart_robot_simulates_and_batches_take_tensions():
+    """A paper-chart tendon robot simulates (in the bending chart) to the bending robot's
+    trajectory; batches of tensions (B, n_t) work in forward_dynamics and simulate."""
+    rng = np.random.default_rng(11)
+    secs = _sections(rng, 2)
+    paper = Robot(secs, coordinates="paper", backend="c", tendons=_tendons())
+    bending = paper.with_options(coordinates="bending")
+    q0 = paper.state_from_curvature(0.5, 0.3)
+    T = np.array([5.0, 3, 8, 2, 1])
+    a = paper.simulate(q0, np.zeros(6), 0.05, actuation=T, t_eval=[0.0, 0.05], rtol=1e-10,
+                       atol=1e-12)
+    b = bending.simulate(to_bending(q0), np.zeros(6), 0.05, actuation=T, t_eval=[0.0, 0.05],
+                         rtol=1e-10, atol=1e-12)
+    assert np.allclose(to_bending(a.q[-1]), b.q[-1], rtol=1e-7, atol=1e-9)
+    Ts = np.stack([T, 2 * T, np.zeros(5)])
+    u = to_bending(q0)
+    batch = bending.forward_dynamics(u, np.zeros(6), Ts)
+    assert batch.shape == (3, 6)
+    assert np.allclose(batch[1], bending.forward_dynamics(u, np.zeros(6), 2 * T))
+    runs = bending.simulate(np.stack([u] * 3), None, 0.02, actuation=Ts, t_eval=[0.0, 0.02])
+    single = bending.simulate(u, np.zeros(6), 0.02, actuation=2 * T, t_eval=[0.0, 0.02])
+    assert np.array_equal(runs[1].q, single.q)
+    with pytest.raises(ValueError, match=r"tendon 3 \(tendons\[3\]\) must be >= 0.*batch index \(3,\)"):
+        bending.forward_dynamics(u, np.zeros(6), np.concatenate([Ts, [[0, 0, 0, -1.0, 0]]]))
