@@ -394,8 +394,9 @@ class Robot:
         every N. The C library's "direct" is "cholesky" for short chains and "aba" from
         CCDYN_FD_ABA_FROM segments on (csrc/ccdyn.h), where it is faster; the results of
         the methods differ only by rounding.
-        tau_act: (..., 3S), three actuator forces per section. tip_wrench, base_motion: as
-        for :meth:`generalized_forces`.
+        tau_act: (..., 3S), three actuator forces per section; with tendons the tensions
+        (..., n_t), T >= 0, entering as -J_t^T T. tip_wrench, base_motion: as for
+        :meth:`generalized_forces`.
         """
         if self._arc_map is not None:
             tau_act = self._actuation(tau_act)
@@ -609,7 +610,8 @@ class Robot:
                   wrench_derivative=False):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
         A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
-        (..., 6N, 3S), with the tip_wrench and base_motion of :meth:`forward_dynamics` held
+        (..., 6N, 3S; with tendons u = T and (..., 6N, n_t)), with the tip_wrench and
+        base_motion of :meth:`forward_dynamics` held
         fixed. wrench_derivative=True: (A, B, E), E = [[0], [dqdd/d tip_wrench]] (..., 6N, 6),
         the tip wrench as a further input (a disturbance, or a contact force to plan).
         Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
