@@ -131,3 +131,22 @@ def test_paper_chart_straight_solution_and_bad_input():
         robot.static_equilibrium(np.ones(3))
     with pytest.raises(ValueError, match="give actuation or displacement, not both"):
         robot.static_equilibrium(np.ones(4), displacement=np.zeros(4))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_hanging_robot_stretches_by_its_weight(backend):
+    """Base turned so that the backbone hangs along gravity: straight, and each section
+    stretched by the weight below its middle, EA (L_s - L0) / L0 = g (M_s / 2 + masses
+    beyond it) (consistent mass model). Also checks that a copy at another base pose solves
+    its own statics (not the cached one of the original)."""
+    robot = Robot(SECTIONS, coordinates="bending", backend=backend, tip_mass=0.05)
+    robot.static_equilibrium()
+    down = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])      # base z along world -y
+    u = robot.at_base_pose(down, np.zeros(3)).static_equilibrium()
+    g = 9.8067
+    beyond = [SECTIONS[1].mass + 0.05, 0.05]
+    for s, sec in enumerate(SECTIONS):
+        EA = sec.youngs_modulus * np.pi * sec.radius ** 2
+        L = sec.rest_length * (1 + g * (sec.mass / 2 + beyond[s]) / EA)
+        assert abs(u[3 * s]) < 1e-14 and abs(u[3 * s + 1]) < 1e-14
+        assert np.isclose(u[3 * s + 2], L, rtol=1e-12)

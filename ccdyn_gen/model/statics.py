@@ -31,10 +31,17 @@ class StaticsError(RuntimeError):
 def _statics_chain(robot):
     """The chain of arcs in the bending chart, with what cannot act at rest made neutral:
     paper actuators per arc (no tendons), no rotating slices, isotropic damping (both
-    damping models give zero force at rest; the paper model has no limit at straight)."""
-    return robot.with_options(segments=robot.segments, arcs=1, tendons=None,
-                              coordinates="bending", slice_inertia="none",
-                              damping_model="isotropic")
+    damping models give zero force at rest; the paper model has no limit at straight).
+    Kept on the robot for its parameter vector (a copy at another base pose builds its own)."""
+    key = robot.params.tobytes()
+    cached = robot.__dict__.get("_statics_chain_cache")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None,
+                               coordinates="bending", slice_inertia="none",
+                               damping_model="isotropic")
+    robot.__dict__["_statics_chain_cache"] = (key, chain)
+    return chain
 
 
 def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displacement=None,
