@@ -380,3 +380,18 @@ def test_paper_chart_robot_simulates_and_batches_take_tensions():
     assert np.array_equal(runs[1].q, single.q)
     with pytest.raises(ValueError, match=r"tendon 3 \(tendons\[3\]\) must be >= 0.*batch index \(3,\)"):
         bending.forward_dynamics(u, np.zeros(6), np.concatenate([Ts, [[0, 0, 0, -1.0, 0]]]))
+
+
+def test_a_copy_at_another_base_pose_simulates_at_its_pose():
+    """simulate keeps the chain of arcs of a tendon robot; a copy at another base pose
+    (at_base_pose) must not reuse the original's."""
+    robot = Robot.paper(coordinates="bending", backend="c", tendons=_tendons())
+    u0 = robot.state_from_curvature(0.0, 0.0)
+    T = np.array([5.0, 3, 8, 2, 1])
+    robot.simulate(u0, None, 0.01, actuation=T, t_eval=[0.0, 0.01])
+    down = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    moved = robot.at_base_pose(down, np.zeros(3)).simulate(u0, None, 0.01, actuation=T,
+                                                           t_eval=[0.0, 0.01])
+    fresh = robot.with_options(base_rotation=down).simulate(u0, None, 0.01, actuation=T,
+                                                            t_eval=[0.0, 0.01])
+    assert np.allclose(moved.q[-1], fresh.q[-1], rtol=1e-12, atol=1e-15)
