@@ -547,6 +547,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       its trajectory is converted back to the paper chart (NaN at exactly straight samples).
       A robot whose sections have several arcs is integrated as its chain of arcs (the
       trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
+      A robot with tendons takes tensions T >= 0 (n_t,) as actuation and is integrated the
+      same way, its arcs driven by the per-arc actuator forces -C T (docs/tendons.md).
     case: a name stored in the trajectory's metadata.
     tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
       callable f(t, q, qd) -> (6,) (seeing the robot's own chart). base_motion: a constant
@@ -588,9 +590,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                            base_motion, chunk_size, options)
     if chunk_size is not None:
         raise ValueError("chunk_size: only with an executor")
-    if getattr(robot, "_section_rows", None) is not None:
-        # sections of several arcs: integrate the chain of arcs, each arc driven by its
-        # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
+    if getattr(robot, "_arc_map", None) is not None:
+        # sections of several arcs, tendons: integrate the chain of arcs, each arc driven by
+        # its per-arc actuator forces (its section's, or -C T of the tendon tensions T; see
+        # Robot.forward_dynamics)
         chain = _arc_chain(robot)
         return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
@@ -621,11 +624,12 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
 
 
 def _arc_chain(robot):
-    """The chain of arcs of a robot whose sections have several arcs, built once per robot
-    (so that its compiled library handle and its stiffness analysis are kept between runs)."""
+    """The chain of arcs of a robot whose sections have several arcs or that has tendons,
+    built once per robot (so that its compiled library handle and its stiffness analysis are
+    kept between runs)."""
     chain = getattr(robot, "_arc_chain", None)
     if chain is None:
-        chain = robot.with_options(segments=robot.segments, arcs=1)
+        chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None)
         try:
             robot._arc_chain = chain
         except AttributeError:
