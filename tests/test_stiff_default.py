@@ -119,3 +119,20 @@ def test_the_paper_cases_keep_the_dense_solve_bit_for_bit():
 def test_an_unknown_linear_solver_is_refused_by_name():
     with pytest.raises(ValueError, match="linear_solver"):
         _release(duration=0.01, linear_solver="lapack")
+
+
+def test_sections_of_two_arcs_take_bdf_below_the_ratio():
+    """k = 2 with light damping has a ratio near 1 (Adams by the ratio alone), yet BDF with the
+    rate tolerance takes far fewer steps there; sections of several arcs always take it."""
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.2, progress=False)
+        adams = simulate(robot, q0, None, 0.2, method="adams", progress=False)
+    assert traj.solver["method"] == "bdf" and "sections of 2 arcs" in traj.solver["choice"]
+    assert traj.n_steps < adams.n_steps
+    tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
+    tip_adams = np.array([robot.tip_position(q) for q in adams.q[::10]])
+    assert np.abs(tip - tip_adams).max() < 1e-4

@@ -259,7 +259,27 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
         arcs = arcs_table(arcs=(1, 2) if quick else (1, 2, 4, 8),
                           dampings=(0.05,) if quick else (0.05, 0.002), duration=duration,
                           actuated_arcs=() if quick else (4,), file=file)
-    return {"cases": rows, "batch": batch, "arcs": arcs}
+        rod = None if quick else rod_table(file)
+    return {"cases": rows, "batch": batch, "arcs": arcs, "rod": rod}
+
+
+def rod_table(file=sys.stdout):
+    """ccdyn's k-arc sections beside PyElastica rods of 50, 100 and 200 elements on the
+    release of the Cosserat comparison, each against the converged rod
+    (ccdyn_studies.cosserat.speed_table; the rod rows where PyElastica is installed). None
+    when the studies or their stored results are not installed (a non-editable install)."""
+    try:
+        from ccdyn_studies import cosserat
+    except ImportError:
+        cosserat = None
+    if cosserat is None or not cosserat.RESULTS.exists():
+        print("\n(the Cosserat-rod rows need the studies of an editable install: "
+              "docs/studies and docs/cosserat_results.json)", file=file)
+        return None
+    print("\nSections of several arcs beside a Cosserat rod (PyElastica), the release of "
+          "docs/cosserat.md (straight and horizontal, at rest, 1 s); the tip against the "
+          "converged rod:\n", file=file)
+    return cosserat.speed_table(file=file)
 
 
 if __name__ == "__main__":

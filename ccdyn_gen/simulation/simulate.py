@@ -83,8 +83,10 @@ def stiffness(robot):
     a Cholesky factor of H, which agree with the eigenvalues of the linearization
     d(qd, qdd)/d(q, qd) wherever the decision is close (docs/simulation.md). The decay comes
     from the bending damping of the lightest arcs, the oscillation from the undamped axial
-    modes; an explicit-like method (Adams) must resolve the former, BDF steps over it. Cached
-    on the robot."""
+    modes; an explicit-like method (Adams) must resolve the former, BDF steps over it.
+    Sections of several arcs take STIFF_SOLVER whatever the ratio: their fastest oscillation
+    grows with the arcs, and BDF with the rate tolerance took fewer steps than Adams on every
+    such robot measured (docs/simulation.md). Cached on the robot."""
     cached = getattr(robot, "_stiffness", None)
     if cached is not None:
         return cached
@@ -104,10 +106,13 @@ def stiffness(robot):
         result = (False, "the default method (no linearization for this robot)")
     else:
         ratio = decay / max(oscillation, 1e-300)
-        stiff = ratio > STIFFNESS_RATIO
+        arcs = max(getattr(robot, "_arcs_per_section", None) or (1,))
+        stiff = ratio > STIFFNESS_RATIO or arcs > 1
+        why = (f"stiff above {STIFFNESS_RATIO:g}" if ratio > STIFFNESS_RATIO or arcs == 1 else
+               f"below {STIFFNESS_RATIO:g}, but sections of {arcs} arcs take bdf")
         result = (stiff, f"{'bdf (order <= 2)' if stiff else 'adams'}: the fastest decay "
                          f"{decay:.3g} 1/s is {ratio:.3g} times the fastest oscillation "
-                         f"{oscillation:.3g} rad/s (stiff above {STIFFNESS_RATIO:g})")
+                         f"{oscillation:.3g} rad/s ({why})")
     try:
         robot._stiffness = result
     except AttributeError:
@@ -632,6 +637,7 @@ def _arc_chain(robot):
         chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None)
         try:
             robot._arc_chain = chain
+            chain._arcs_per_section = tuple(robot.arcs)   # for stiffness()
         except AttributeError:
             pass
     return chain

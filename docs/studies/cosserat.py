@@ -1205,6 +1205,77 @@ def run(quick=False, out="out/cosserat", log=print, with_rod=True, command=None)
     return results
 
 
+RESULTS = Path(__file__).resolve().parents[1] / "cosserat_results.json"
+SPEED_ELEMENTS = (50, 100, 200)
+
+
+def speed_table(arcs=ARCS, elements=SPEED_ELEMENTS, dampings=tuple(TRANSIENT_DAMPING), repeat=3,
+                file=None):
+    """ccdyn on its defaults beside PyElastica rods, on the release of this comparison (the
+    paper's robot straight and horizontal, at rest, under gravity, 1 s), in one run.
+
+    Rows: ccdyn with k arcs per section (`ccdyn_robot`, simulate's defaults, wall time the
+    median of `repeat` runs) and, where PyElastica is installed, the rod of 50, 100 and 200
+    elements (PositionVerlet at 0.8 of its stable step, one run after the numba warm-up).
+    Each with its steps, wall time, times real time, and the largest distance of the tip's y
+    from the converged rod's (the extrapolation from 100 and 200 elements stored in
+    docs/cosserat_results.json) at every 5 ms. Returns the rows."""
+    file = sys.stdout if file is None else file
+    limit = json.loads(RESULTS.read_text())["variants"]["paper"]["rod_limit"]["transients"]
+    try:
+        _elastica()
+        have_rod = True
+    except ImportError:
+        have_rod = False
+    EI = VARIANTS["paper"]["EI"]
+    print("| model | c | steps | wall (s) | x real time | tip y vs converged rod (mm) |",
+          file=file)
+    print("|---|---:|---:|---:|---:|---:|", file=file)
+    rows = []
+
+    def emit(row):
+        rows.append(row)
+        print(f"| {row['model']} | {row['damping']:g} | {row['steps']} | {row['wall']:.3f} | "
+              f"{row['real_time']:.2f} | {row['tip_error_mm']:.3f} |", file=file, flush=True)
+
+    if have_rod:
+        _warm_up()
+    for name in dampings:
+        c = TRANSIENT_DAMPING[name]
+        t_ref = np.asarray(limit[name]["t"], dtype=float)
+        y_ref = np.asarray(limit[name]["tip_y"], dtype=float)
+        duration = float(t_ref[-1])
+        for k in arcs:
+            robot = ccdyn_robot(k, "paper", damping=c)
+            u0 = np.zeros(robot.n_dof)
+            u0[2::3] = robot.rest_lengths()
+            robot.simulate(u0, None, 2 * SAMPLE, progress=False)   # warm-up (build, load)
+            walls = []
+            for _ in range(max(int(repeat), 1)):
+                t0 = time.perf_counter()
+                traj = robot.simulate(u0, None, duration, t_eval=t_ref, progress=False)
+                walls.append(time.perf_counter() - t0)
+            wall = float(np.median(walls))
+            tip = robot.tip_position(traj.q)[:, 1]
+            emit(dict(model=f"ccdyn, {k} arc{'s' if k > 1 else ''} per section", damping=c,
+                      steps=int(traj.n_steps), wall=wall, real_time=duration / wall,
+                      tip_error_mm=float(np.max(np.abs(tip - y_ref))) * 1e3))
+        if not have_rod:
+            continue
+        for n in elements:
+            dt = _time_step(rod_stable_step(n, EI))
+            rod = rod_transient(n, EI, duration, dt, c_section=c)
+            tip = np.asarray(rod["tip_y"])[::STORED_EVERY]
+            emit(dict(model=f"PyElastica rod, {n} elements", damping=c,
+                      steps=int(round(duration / dt)), wall=rod["wall_time"],
+                      real_time=duration / rod["wall_time"],
+                      tip_error_mm=float(np.max(np.abs(tip - y_ref))) * 1e3))
+    if not have_rod:
+        print("\n(PyElastica is not installed: the rod rows need the cosserat extra, "
+              "pip install -e '.[cosserat]')", file=file)
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(
         prog="python -m ccdyn_studies.cosserat",
