@@ -50,3 +50,89 @@ def test_a_named_method_or_tolerance_is_kept():
         tol = simulate(robot, q0, None, 0.002, rtol=1e-7, progress=False)
     assert named.solver["method"] == "adams" and "choice" not in named.solver
     assert tol.solver["method"] == "adams" and tol.solver["rtol"] == 1e-7
+
+
+def test_the_stiff_default_tolerates_rates_more_loosely_than_coordinates():
+    robot = Robot([Segment.paper()] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.002, progress=False)
+    stiff = simulate_module.STIFF_SOLVER
+    assert traj.solver["method"] == "bdf"
+    assert traj.solver["atol"] == [stiff["atol"], stiff["rate_atol"]]
+    assert stiff["rate_atol"] > stiff["atol"]
+
+
+def test_stiffness_from_symmetric_eigenproblems_matches_the_linearization():
+    """The fastest decay (largest eigenvalue of H^-1 D) and the fastest oscillation (square
+    root of the largest of H^-1 K) against the eigenvalues of the full linearization."""
+    for arcs, damping in ((4, 0.05), (4, 0.002), (2, 0.05)):
+        robot = Robot([Segment.paper(damping=damping)] * 2, arcs=arcs,
+                      coordinates="bending", damping_model="isotropic")
+        chain = robot.with_options(segments=robot.segments, arcs=1)
+        q = np.zeros(chain.n_dof)
+        q[2::3] = chain.rest_lengths()
+        A, _ = chain.linearize(q, np.zeros(chain.n_dof), np.zeros(chain.n_actuators))
+        eig = np.linalg.eigvals(A)
+        ratio = np.max(-eig.real) / np.max(np.abs(eig.imag))
+        stiff, reason = simulate_module.stiffness(chain)
+        assert stiff == (ratio > simulate_module.STIFFNESS_RATIO)
+        quoted = float(reason.split(" is ")[1].split(" times")[0])
+        assert abs(quoted - ratio) < 0.01 * ratio
+
+
+def _release(arcs=4, duration=0.2, **options):
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate(robot, q0, None, duration, progress=False, **options)
+
+
+def test_the_block_newton_solve_agrees_with_the_dense_one():
+    """The Newton matrix solved by blocks (an n x n Schur complement) against SUNDIALS' dense
+    LU of the whole 2n x 2n matrix: the same steps to rounding, the same trajectory."""
+    block, dense = _release(), _release(linear_solver="dense")
+    assert block.stats["linear_solver"] == "block" and block.solver["linear_solver"] == "block"
+    assert dense.stats["linear_solver"] == "dense"
+    assert abs(block.n_steps - dense.n_steps) <= max(3, dense.n_steps // 100)
+    assert np.abs(block.q - dense.q).max() < 1e-7
+
+
+def test_the_block_solve_needs_the_analytic_jacobian():
+    traj = _release(duration=0.01, jacobian="difference")
+    assert traj.stats["linear_solver"] == "dense"
+
+
+def test_the_paper_cases_keep_the_dense_solve_bit_for_bit():
+    robot, q0, qd0, tau = paper_case("out-of-plane")
+    default = simulate(robot, q0, qd0, 0.05, actuation=tau, progress=False)
+    dense = simulate(robot, q0, qd0, 0.05, actuation=tau, progress=False,
+                     linear_solver="dense")
+    assert default.stats["linear_solver"] == "dense"
+    assert np.array_equal(default.q, dense.q)
+
+
+def test_an_unknown_linear_solver_is_refused_by_name():
+    with pytest.raises(ValueError, match="linear_solver"):
+        _release(duration=0.01, linear_solver="lapack")
+
+
+def test_sections_of_two_arcs_take_bdf_below_the_ratio():
+    """k = 2 with light damping has a ratio near 1 (Adams by the ratio alone), yet BDF with the
+    rate tolerance takes far fewer steps there; sections of several arcs always take it."""
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.2, progress=False)
+        adams = simulate(robot, q0, None, 0.2, method="adams", progress=False)
+    assert traj.solver["method"] == "bdf" and "sections of 2 arcs" in traj.solver["choice"]
+    assert traj.n_steps < adams.n_steps
+    tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
+    tip_adams = np.array([robot.tip_position(q) for q in adams.q[::10]])
+    assert np.abs(tip - tip_adams).max() < 1e-4

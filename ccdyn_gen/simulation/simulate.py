@@ -59,7 +59,12 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: highest A-stable order, so that the lightly damped oscillatory modes (axial, bending) stay
 #: stable at steps far longer than the fastest decay, with the analytic Jacobian; rtol 1e-5
 #: keeps the tip within a small fraction of the model's own error (docs/simulation.md).
-STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-7, max_order=2)
+#: atol is the coordinates' absolute tolerance (rad, m) and rate_atol the rates' (rad/s,
+#: m/s): rate errors far below the coordinates' scale times the slowest bending frequency
+#: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
+#: axial ringing it would otherwise step over (docs/simulation.md has the measurement).
+STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
+                    max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
 #: oscillation (the linearization at rest, straight; see stiffness). The paper's robot (one
 #: arc per section) sits near 2 and stays on Adams, where BDF takes more steps; sections of
@@ -71,10 +76,17 @@ def stiffness(robot):
     """(stiff, reason): whether the compiled loop should take STIFF_SOLVER for this robot.
 
     Decided from the robot, at rest and straight in the bending chart (gravity included):
-    the eigenvalues of the linearization A = d(qd, qdd)/d(q, qd). The fastest decay
-    max(-Re lambda) comes from the bending damping of the lightest arcs, the fastest
-    oscillation max |Im lambda| from the undamped axial modes; an explicit-like method
-    (Adams) must resolve the former, BDF steps over it. Cached on the robot."""
+    the mass matrix H, the stiffness K = d tau/dq and the damping D = d tau/dqd, all three
+    symmetric there (qd = 0). The fastest decay is the largest eigenvalue of H^-1 D (the
+    overdamped limit of the modes of H x'' + D x' + K x = 0), the fastest oscillation the
+    square root of the largest eigenvalue of H^-1 K; both from symmetric eigenproblems after
+    a Cholesky factor of H, which agree with the eigenvalues of the linearization
+    d(qd, qdd)/d(q, qd) wherever the decision is close (docs/simulation.md). The decay comes
+    from the bending damping of the lightest arcs, the oscillation from the undamped axial
+    modes; an explicit-like method (Adams) must resolve the former, BDF steps over it.
+    Sections of several arcs take STIFF_SOLVER whatever the ratio: their fastest oscillation
+    grows with the arcs, and BDF with the rate tolerance took fewer steps than Adams on every
+    such robot measured (docs/simulation.md). Cached on the robot."""
     cached = getattr(robot, "_stiffness", None)
     if cached is not None:
         return cached
@@ -83,23 +95,33 @@ def stiffness(robot):
     q = np.zeros(bent.n_dof)
     q[2::3] = bent.rest_lengths()
     try:
-        A, _ = bent.linearize(q, np.zeros(bent.n_dof), np.zeros(bent.n_actuators))
-        eig = np.linalg.eigvals(A)
-        decay, oscillation = float(np.max(-eig.real)), float(np.max(np.abs(eig.imag)))
+        zero = np.zeros(bent.n_dof)
+        K, D, H = bent.inverse_dynamics_derivatives(q, zero, zero)
+        L_inv = np.linalg.inv(np.linalg.cholesky(H))
+        decay, oscillation = (float(np.linalg.eigvalsh(_symmetric(L_inv @ M @ L_inv.T))[-1])
+                              for M in (D, K))
+        oscillation = np.sqrt(max(oscillation, 0.0))
     except (ValueError, NotImplementedError, np.linalg.LinAlgError):
         # no analytic derivatives (rotating slices): keep the non-stiff default
         result = (False, "the default method (no linearization for this robot)")
     else:
         ratio = decay / max(oscillation, 1e-300)
-        stiff = ratio > STIFFNESS_RATIO
+        arcs = max(getattr(robot, "_arcs_per_section", None) or (1,))
+        stiff = ratio > STIFFNESS_RATIO or arcs > 1
+        why = (f"stiff above {STIFFNESS_RATIO:g}" if ratio > STIFFNESS_RATIO or arcs == 1 else
+               f"below {STIFFNESS_RATIO:g}, but sections of {arcs} arcs take bdf")
         result = (stiff, f"{'bdf (order <= 2)' if stiff else 'adams'}: the fastest decay "
                          f"{decay:.3g} 1/s is {ratio:.3g} times the fastest oscillation "
-                         f"{oscillation:.3g} rad/s (stiff above {STIFFNESS_RATIO:g})")
+                         f"{oscillation:.3g} rad/s ({why})")
     try:
         robot._stiffness = result
     except AttributeError:
         pass
     return result
+
+
+def _symmetric(M):
+    return 0.5 * (M + M.T)
 
 
 #: solve_ivp's defaults per backend (integrator="solve_ivp" and the fallback). On the C
@@ -110,7 +132,8 @@ SOLVE_IVP_DEFAULTS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
 INTEGRATORS = ("cvode", "solve_ivp")
 CVODE_METHODS = tuple(_cvode.METHODS)
 #: Options of simulate that only the cvode integrator takes (others go to solve_ivp).
-CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order")
+CVODE_OPTIONS = ("nonlinear", "max_steps", "first_step", "max_step", "max_order",
+                 "linear_solver")
 #: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
 #: 0 at a finite length drives r_i = L_i / theta_i and rdot_i ~ 1 / theta_i^2 to infinity;
 #: below theta ~ 1e-5 the step size collapses (DOP853 needs ~1e6 rhs calls to go from
@@ -232,7 +255,7 @@ class _Plan:
                               f"instead: {exc}", IntegratorFallbackWarning, stacklevel=4)
                 self.integrator = "solve_ivp"
                 method = None
-                for name in ("nonlinear", "max_steps", "max_order"):
+                for name in ("nonlinear", "max_steps", "max_order", "linear_solver"):
                     self.solver_options.pop(name, None)
         self.choice = None
         if self.integrator == "cvode":
@@ -241,13 +264,16 @@ class _Plan:
                 stiff, self.choice = stiffness(self.run_robot)
                 if stiff:
                     defaults = STIFF_SOLVER
-                    self.solver_options.setdefault("max_order", STIFF_SOLVER["max_order"])
+                    for name in ("max_order", "linear_solver"):
+                        self.solver_options.setdefault(name, STIFF_SOLVER[name])
         else:
             defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
         self.method = defaults["method"] if method is None else method
         same = self.method == defaults["method"]
         self.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
         self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
+        if atol is None and same and "rate_atol" in defaults:
+            self.atol = np.repeat([defaults["atol"], defaults["rate_atol"]], self.n)
         if self.integrator == "solve_ivp":
             name = getattr(_ivp.solver_class(self.method), "__name__", str(self.method))
             if jacobian == "analytic" and name not in JACOBIAN_METHODS:
@@ -384,13 +410,14 @@ class _Plan:
         notes = list(result.notes)
         energy_robot = self.run_robot
         poses = loads.poses(t)   # a moving base: its pose at each sample (else None)
-        if len(t) and poses is None:
-            kinetic, potential = energy_robot.energy(q, qd)
-        elif len(t):   # V at each sample's base pose (T is relative to the base frame)
-            kinetic, potential = np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
-                                           for R, p, qk, qdk in zip(*poses, q, qd)]).T
-        else:
-            kinetic = potential = np.empty(0)
+
+        def energy(q=q, qd=qd):   # evaluated when the trajectory's energy is first read
+            if len(t) and poses is None:
+                return energy_robot.energy(q, qd)
+            if len(t):   # V at each sample's base pose (T is relative to the base frame)
+                return np.array([energy_robot.at_base_pose(R, p).energy(qk, qdk)
+                                 for R, p, qk, qdk in zip(*poses, q, qd)]).T
+            return np.empty(0), np.empty(0)
         if self.run_robot is not robot and len(t):
             q, qd, straight = _to_paper_rows(q, qd)
             if straight:
@@ -413,8 +440,7 @@ class _Plan:
         solver = self.solver_info(loads)
         if result.jacobian is not None:
             solver["jacobian"] = result.jacobian
-        return Trajectory(t=t, q=q, qd=qd, tau=tau, energy=kinetic + potential,
-                          kinetic=kinetic, potential=potential, case=self.case,
+        traj = Trajectory(t=t, q=q, qd=qd, tau=tau, case=self.case,
                           robot=robot_description(robot), n_rhs=int(n_rhs),
                           n_calls=int(n_calls), n_steps=int(n_steps),
                           wall_time=result.wall_time, status=result.status,
@@ -422,6 +448,8 @@ class _Plan:
                           duration=self.duration, notes=notes, stats=stats,
                           base_rotation=None if poses is None else poses[0],
                           base_position=None if poses is None else poses[1])
+        traj.__dict__["_energy_source"] = energy
+        return traj
 
 
 def _progress_setting(progress):
@@ -438,8 +466,16 @@ def _progress_setting(progress):
 
 
 def _scalar(value):
+    """A tolerance for the solver record: a number, [coordinates, rates] when each half of
+    the state has one value, else the list."""
     arr = np.asarray(value, dtype=float)
-    return float(arr) if arr.ndim == 0 else arr.tolist()
+    if arr.ndim == 0:
+        return float(arr)
+    half = arr.size // 2
+    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all() and (
+            arr[half:] == arr[half]).all():
+        return [float(arr[0]), float(arr[half])]
+    return arr.tolist()
 
 
 def _to_paper_rows(u, ud):
@@ -516,6 +552,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       its trajectory is converted back to the paper chart (NaN at exactly straight samples).
       A robot whose sections have several arcs is integrated as its chain of arcs (the
       trajectory's q and tau are per arc, each arc seeing its section's actuator forces).
+      A robot with tendons takes tensions T >= 0 (n_t,) as actuation and is integrated the
+      same way, its arcs driven by the per-arc actuator forces -C T (docs/tendons.md).
     case: a name stored in the trajectory's metadata.
     tip_wrench: a constant (6,) [force, moment] (world frame) on the robot at the tip, or a
       callable f(t, q, qd) -> (6,) (seeing the robot's own chart). base_motion: a constant
@@ -557,10 +595,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                            base_motion, chunk_size, options)
     if chunk_size is not None:
         raise ValueError("chunk_size: only with an executor")
-    if getattr(robot, "_section_rows", None) is not None:
-        # sections of several arcs: integrate the chain of arcs, each arc driven by its
-        # section's actuator forces (J_act^T tau_act per arc; see Robot.forward_dynamics)
-        chain = robot.with_options(segments=robot.segments, arcs=1)
+    if getattr(robot, "_arc_map", None) is not None:
+        # sections of several arcs, tendons: integrate the chain of arcs, each arc driven by
+        # its per-arc actuator forces (its section's, or -C T of the tendon tensions T; see
+        # Robot.forward_dynamics)
+        chain = _arc_chain(robot)
         return simulate(chain, q0, qd0, duration, _per_arc(robot, actuation), t_eval, progress,
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
@@ -587,6 +626,21 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     for note in traj.notes:
         warnings.warn(note, IllConditionedWarning, stacklevel=2)
     return traj
+
+
+def _arc_chain(robot):
+    """The chain of arcs of a robot whose sections have several arcs or that has tendons,
+    built once per robot (so that its compiled library handle and its stiffness analysis are
+    kept between runs)."""
+    chain = getattr(robot, "_arc_chain", None)
+    if chain is None:
+        chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None)
+        try:
+            robot._arc_chain = chain
+            chain._arcs_per_section = tuple(robot.arcs)   # for stiffness()
+        except AttributeError:
+            pass
+    return chain
 
 
 def _loads_function(loads):

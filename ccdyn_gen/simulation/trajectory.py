@@ -53,6 +53,31 @@ _META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "st
                 "solver", "duration", "notes", "stats")
 
 
+class _EnergyArray:
+    """A Trajectory's energy, kinetic or potential array. simulate hands a trajectory an energy
+    source (a function returning (kinetic, potential) at the samples) instead of the arrays,
+    so that a run whose energy is never looked at does not pay for it; the first access of
+    any of the three evaluates the source once and keeps the arrays."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_" + name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return None   # the dataclass default
+        values = obj.__dict__
+        source = values.get("_energy_source")
+        if source is not None:
+            kinetic, potential = source()
+            values["_kinetic"], values["_potential"] = kinetic, potential
+            values["_energy"] = kinetic + potential
+            del values["_energy_source"]
+        return values.get(self.slot)
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
+
 @dataclass
 class Trajectory:
     """A simulated trajectory sampled at K times.
@@ -77,9 +102,9 @@ class Trajectory:
     q: np.ndarray
     qd: np.ndarray
     tau: np.ndarray
-    energy: np.ndarray
-    kinetic: np.ndarray = None
-    potential: np.ndarray = None
+    energy: np.ndarray = _EnergyArray()
+    kinetic: np.ndarray = _EnergyArray()
+    potential: np.ndarray = _EnergyArray()
     case: str = None
     robot: dict = field(default_factory=dict)
     n_rhs: int = 0
@@ -94,6 +119,10 @@ class Trajectory:
     stats: dict = field(default_factory=dict)
     base_rotation: np.ndarray = None
     base_position: np.ndarray = None
+
+    def __getstate__(self):   # a pickled trajectory carries its energy, not its source
+        self.energy
+        return self.__dict__
 
     @property
     def moving_base(self):
@@ -186,8 +215,15 @@ def actuator_lengths(robot, q):
     arcs of l_ij = theta_i (r_i - R_i cos(2 pi j / 3 - phi_i - pi / 6)) (docs/model.md); in
     the bending chart (robot.coordinates == "bending") l_ij = L_i - R_i (tx_i cos b_j +
     ty_i sin b_j), b_j = 2 pi j / 3 - pi / 6 (the same lengths). Unlike
-    robot.actuator_lengths it takes any q (NaN rows give NaN)."""
+    robot.actuator_lengths it takes any q (NaN rows give NaN). A robot with tendons: the
+    tendon lengths (..., n_t) (docs/model.md, Tendons)."""
     q = np.asarray(q, dtype=float)
+    if getattr(robot, "tendons", None) is not None:
+        a, b, c = q[..., 0::3], q[..., 1::3], q[..., 2::3]
+        if getattr(robot, "coordinates", "paper") != "bending":   # (theta, r, phi) -> u
+            a, b, c = a * np.cos(c), a * np.sin(c), a * b
+        u = np.stack([a, b, c], axis=-1).reshape(q.shape)
+        return u @ robot._tendon_map.G.T
     R = np.array([seg.radius for seg in robot.segments])
     j = np.arange(1, 4)
     if getattr(robot, "coordinates", "paper") == "bending":
