@@ -275,3 +275,31 @@ def test_cli_writes_the_fitted_robot_and_the_report(tmp_path, capsys):
                             "stiffness", "--out", str(out)])
     assert status == 2
     assert "unknown parameter 'stiffness'" in capsys.readouterr().err
+
+
+def test_tendon_robots_are_identified_from_their_tensions():
+    """With tendons the actuators' generalized force is -J_t^T T (pulling): the equation error
+    must take that sign, and then it lands on the true values before the output error."""
+    import dataclasses
+    from ccdyn_gen import Tendon
+    true = [dataclasses.replace(Segment.paper(), bending_stiffness=0.3, damping=0.04),
+            dataclasses.replace(Segment.paper(), bending_stiffness=0.2, damping=0.065)]
+    tendons = [Tendon(end_section=1, angle=np.pi / 2, offset=0.02),
+               Tendon(end_section=0, angle=0.0, offset=0.02)]
+    robot_true = Robot(true, coordinates="bending", damping_model="isotropic", tendons=tendons)
+    guess = Robot([Segment.paper()] * 2, coordinates="bending", damping_model="isotropic",
+                  tendons=tendons)
+    t = np.arange(0, 1.0 + 1e-12, 0.002)
+
+    def tensions(tk, q, qd):
+        return np.array([20 + 15 * np.sin(5 * tk), 10 + 8 * np.sin(3 * tk + 1)])
+
+    q0 = robot_true.state_from_curvature(0.05, 0.0)
+    traj = robot_true.simulate(q0, None, 1.0, actuation=tensions, t_eval=t, progress=False)
+    equation = identify(guess, traj.t, traj.q, actuation=tensions, method="equation")
+    fit = identify(guess, traj.t, traj.q, actuation=tensions)
+    want = {"bending_stiffness[0]": 0.3, "bending_stiffness[1]": 0.2, "damping[0]": 0.04,
+            "damping[1]": 0.065}
+    for name, value in want.items():
+        assert abs(equation.values[name] / value - 1) < 1e-2, (name, equation.values[name])
+        assert abs(fit.values[name] / value - 1) < 1e-3, (name, fit.values[name])

@@ -182,7 +182,7 @@ def parser():
                    help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "
                         "the --robot file; default: zero)")
     s.add_argument("--damping", type=_number(float, 0, True), default=None, metavar="C",
-                   help="override every section's damping c (N m^3 s, >= 0; default: the "
+                   help="override every section's damping c (N m s/rad^2, >= 0; default: the "
                         "robot's, 0.05 for the paper's; 0: undamped, the summary then prints "
                         "the energy error)")
     s.add_argument("--no-figures", action="store_true",

@@ -50,7 +50,10 @@ def fit(robot, params, start, t, q, tau_act, tip_wrench, smoothing):
     w = None if wrench is None else wrench[sel]
     Y, y0 = reg.columns(qs[sel], qd[sel], qdd[sel], tip_wrench=w)
     J = reg.robot.actuator_jacobian(qs[sel])       # (m, 3S, 3N)
-    rhs = np.einsum("kan,ka->kn", J, tau[sel]) - y0
+    # the actuators' generalized force: J_act^T tau_act, or -J_t^T T for tendon tensions
+    # (docs/model.md, Tendons)
+    sign = -1.0 if getattr(reg.robot, "tendons", None) is not None else 1.0
+    rhs = sign * np.einsum("kan,ka->kn", J, tau[sel]) - y0
     scale = np.where(reg.values > 0, reg.values, reg.steps)
     n = Y.shape[1]
     # first pass: each coordinate's rows scaled by its force's spread; second: by the
