@@ -68,22 +68,8 @@ def robot_options_from_file(path):
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
     _check_keys(path, "", data, _TOP)
-    sections = data.get("sections")
-    if not isinstance(sections, list) or not sections:
-        _fail(path, "sections", "at least one [[sections]] table is needed")
-    segs = []
-    for k, sec in enumerate(sections):
-        where = f"sections[{k}]."
-        _check_keys(path, where, sec, _SECTION)
-        missing = [key for key in _SECTION[:5] if key not in sec]
-        if missing:
-            _fail(path, where + missing[0], "missing (every section needs "
-                  + ", ".join(_SECTION[:5]) + ")")
-        try:
-            segs.append(Segment(**sec))
-        except (TypeError, ValueError) as exc:
-            key = next((name for name in _SECTION if f"Segment.{name}" in str(exc)), "")
-            _fail(path, where + key, str(exc).replace(f"Segment.{key} ", ""))
+    segs = _objects(path, "sections", data.get("sections"), Segment, _SECTION, 5,
+                    "at least one [[sections]] table is needed")
     options = {key: data[key] for key in _TOP[:8] if key in data}
     if "tip" in data:
         _check_keys(path, "tip.", data["tip"], _TIP)
@@ -98,21 +84,29 @@ def robot_options_from_file(path):
 
 def _tendons(path, tables):
     from ..model.tendons import Tendon
+    return _objects(path, "tendons", tables, Tendon, _TENDON, 3,
+                    "must be one or more [[tendons]] tables")
+
+
+def _objects(path, name, tables, cls, keys, n_required, empty):
+    """The objects cls(**table) of an array of tables [[name]]: the tables' keys checked
+    against keys (the first n_required required), errors naming the table and the key."""
     if not isinstance(tables, list) or not tables:
-        _fail(path, "tendons", "must be one or more [[tendons]] tables")
+        _fail(path, name, empty)
     out = []
     for k, table in enumerate(tables):
-        where = f"tendons[{k}]."
-        _check_keys(path, where, table, _TENDON)
-        missing = [key for key in _TENDON[:3] if key not in table]
+        where = f"{name}[{k}]."
+        _check_keys(path, where, table, keys)
+        missing = [key for key in keys[:n_required] if key not in table]
         if missing:
-            _fail(path, where + missing[0], "missing (every tendon needs end_section, angle, "
-                  "offset)")
+            _fail(path, where + missing[0], f"missing (every {name[:-1]} needs "
+                  + ", ".join(keys[:n_required]) + ")")
         try:
-            out.append(Tendon(**table))
+            out.append(cls(**table))
         except (TypeError, ValueError) as exc:
-            key = next((name for name in _TENDON if f"Tendon.{name}" in str(exc)), "")
-            _fail(path, where + key, str(exc).replace(f"Tendon.{key} ", ""))
+            owner = cls.__name__
+            key = next((key for key in keys if f"{owner}.{key}" in str(exc)), "")
+            _fail(path, where + key, str(exc).replace(f"{owner}.{key} ", ""))
     return out
 
 
