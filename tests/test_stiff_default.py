@@ -61,8 +61,39 @@ def test_the_stiff_default_tolerates_rates_more_loosely_than_coordinates():
         traj = simulate(robot, q0, None, 0.002, progress=False)
     stiff = simulate_module.STIFF_SOLVER
     assert traj.solver["method"] == "bdf"
-    assert traj.solver["atol"] == [stiff["atol"], stiff["rate_atol"]]
     assert stiff["rate_atol"] > stiff["atol"]
+    # the extension rates: atol times the fastest oscillation (the axial one)
+    omega = float(traj.solver["choice"].split("fastest oscillation ")[1].split(" rad/s")[0])
+    coordinates, rates, extension = traj.solver["atol"]
+    assert (coordinates, rates) == (stiff["atol"], stiff["rate_atol"])
+    assert abs(extension - omega * stiff["atol"]) < 1e-3 * extension
+    assert extension == simulate_module.extension_rate_atol(robot)
+    assert extension > rates
+
+
+def test_the_extension_rate_tolerance_steps_over_axial_ringing_not_the_tip():
+    """The paper's out-of-plane actuation, applied at once to sections of four arcs, rings the
+    undamped axial modes (well under a micrometre). The default follows the tip to 0.1 mm of a
+    tight run with far fewer steps than one rate tolerance for every coordinate takes."""
+    robot = Robot([Segment.paper()] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    tau = paper_case("out-of-plane")[3]
+    stiff = simulate_module.STIFF_SOLVER
+    uniform = np.repeat([stiff["atol"], stiff["rate_atol"]], robot.n_dof)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = simulate(robot, q0, None, 0.1, actuation=tau, progress=False)
+        one_rate = simulate(robot, q0, None, 0.1, actuation=tau, progress=False,
+                            method="bdf", rtol=stiff["rtol"], atol=uniform, max_order=2,
+                            linear_solver="block")
+        tight = simulate(robot, q0, None, 0.1, actuation=tau, method="bdf", rtol=1e-9,
+                         atol=1e-11, progress=False)
+    assert len(traj.solver["atol"]) == 3
+    assert traj.n_steps * 3 < one_rate.n_steps
+    tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
+    tip_tight = np.array([robot.tip_position(q) for q in tight.q[::10]])
+    assert np.abs(tip - tip_tight).max() < 1e-4     # 0.1 mm at every 0.01 s
 
 
 def test_stiffness_from_symmetric_eigenproblems_matches_the_linearization():

@@ -63,6 +63,10 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: m/s): rate errors far below the coordinates' scale times the slowest bending frequency
 #: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
 #: axial ringing it would otherwise step over (docs/simulation.md has the measurement).
+#: The rates of the extensions (L_i in the bending chart, the chart of the integration by
+#: default) take the coordinates' atol times the robot's fastest oscillation omega (see
+#: stiffness), when that is looser: the extension is that oscillation, and a rate error
+#: delta there moves L by about delta / omega, the coordinates' atol (extension_rate_atol).
 STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
                     max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
@@ -104,6 +108,7 @@ def stiffness(robot):
     except (ValueError, NotImplementedError, np.linalg.LinAlgError):
         # no analytic derivatives (rotating slices): keep the non-stiff default
         result = (False, "the default method (no linearization for this robot)")
+        oscillation = None
     else:
         ratio = decay / max(oscillation, 1e-300)
         arcs = max(getattr(robot, "_arcs_per_section", None) or (1,))
@@ -115,9 +120,25 @@ def stiffness(robot):
                          f"{oscillation:.3g} rad/s ({why})")
     try:
         robot._stiffness = result
+        robot._fastest_oscillation = oscillation
     except AttributeError:
         pass
     return result
+
+
+def extension_rate_atol(robot, atol=STIFF_SOLVER["atol"], rate_atol=STIFF_SOLVER["rate_atol"]):
+    """The stiff default's absolute tolerance on the extension rates dL_i/dt (m/s): atol times
+    the robot's fastest oscillation omega (rad/s, from stiffness), or rate_atol where that is
+    tighter or omega is unknown. The fastest oscillation is the extension's, undamped or
+    lightly damped; its rate swings omega times its amplitude, so a rate error delta moves L
+    by about delta / omega: omega * atol keeps that at the coordinates' atol, where a
+    tolerance of rate_atol would make BDF follow axial ringing of well under a micrometre
+    (docs/simulation.md)."""
+    stiffness(robot)
+    omega = getattr(robot, "_fastest_oscillation", None)
+    if omega is None or not math.isfinite(omega):
+        return float(rate_atol)
+    return float(max(rate_atol, omega * atol))
 
 
 def _symmetric(M):
@@ -274,6 +295,9 @@ class _Plan:
         self.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
         if atol is None and same and "rate_atol" in defaults:
             self.atol = np.repeat([defaults["atol"], defaults["rate_atol"]], self.n)
+            if self.chart == "bending":   # the extension rates (L_i): extension_rate_atol
+                self.atol[self.n + 2::3] = extension_rate_atol(
+                    self.run_robot, defaults["atol"], defaults["rate_atol"])
         if self.integrator == "solve_ivp":
             name = getattr(_ivp.solver_class(self.method), "__name__", str(self.method))
             if jacobian == "analytic" and name not in JACOBIAN_METHODS:
@@ -467,14 +491,19 @@ def _progress_setting(progress):
 
 def _scalar(value):
     """A tolerance for the solver record: a number, [coordinates, rates] when each half of
-    the state has one value, else the list."""
+    the state has one value, [coordinates, rates, extension rates] when the rates of every
+    third coordinate (L_i in the bending chart) have their own, else the list."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
         return float(arr)
     half = arr.size // 2
-    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all() and (
-            arr[half:] == arr[half]).all():
-        return [float(arr[0]), float(arr[half])]
+    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all():
+        rates = arr[half:]
+        if (rates == rates[0]).all():
+            return [float(arr[0]), float(rates[0])]
+        bending = np.delete(rates, np.s_[2::3])
+        if half % 3 == 0 and (bending == rates[0]).all() and (rates[2::3] == rates[2]).all():
+            return [float(arr[0]), float(rates[0]), float(rates[2])]
     return arr.tolist()
 
 
