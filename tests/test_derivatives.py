@@ -633,3 +633,37 @@ def test_bad_loads_raise_like_the_dynamics():
         fd = _error(robot.forward_dynamics, q, zero, zero, **kwargs)
         for fn in (robot.forward_dynamics_derivatives, robot.linearize):
             assert _error(fn, q, zero, zero, **kwargs) == fd, kwargs
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_the_terms_before_the_solves_give_the_forward_dynamics_derivatives(coordinates):
+    """ccdyn_forward_dynamics_terms_ext (what the compiled loop's block Newton solve reads):
+    K, C and H with dqdd/dq = -H^-1 K, dqdd/dqd = -H^-1 C, against the full derivatives and
+    the mass matrix, at an actuated, moving state of sections of two arcs with a payload."""
+    from ccdyn_gen.backends.c.build import load_c_library
+    ffi, lib = load_c_library()
+    robot = Robot([Segment.paper()] * 2, arcs=2, coordinates=coordinates,
+                  damping_model="isotropic", tip_mass=0.05)
+    rng = np.random.default_rng(7)
+    n, N = robot.n_dof, robot.n_segments
+    q = robot.state_from_curvature(0.13, 0.4)
+    q = q + 1e-3 * rng.standard_normal(n)
+    qd = 0.3 * rng.standard_normal(n)
+    tau_act = 5.0 * rng.standard_normal(robot.n_actuators)
+    dq, dqd, _ = robot.forward_dynamics_derivatives(q, qd, tau_act)
+    tau = robot._actuation(tau_act)   # the per-arc forces the C library takes
+    p = np.ascontiguousarray(robot.params, dtype=float)
+    out = np.empty(3 * n * n)
+    work = np.empty(lib.ccdyn_derivatives_work_size(N))
+    ptr = ffi.from_buffer
+    status = lib.ccdyn_forward_dynamics_terms_ext(
+        N, 1, ptr("double[]", np.ascontiguousarray(q)), ptr("double[]", np.ascontiguousarray(qd)),
+        ptr("double[]", tau), ffi.NULL, ptr("double[]", p), ptr("double[]", work),
+        ptr("double[]", out))
+    assert status == 0
+    K, C, H = out.reshape(3, n, n)
+    np.testing.assert_allclose(H, robot.mass_matrix(q), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(-np.linalg.solve(H, K), dq, rtol=1e-9,
+                               atol=1e-9 * np.abs(dq).max())
+    np.testing.assert_allclose(-np.linalg.solve(H, C), dqd, rtol=1e-9,
+                               atol=1e-9 * np.abs(dqd).max())

@@ -114,7 +114,9 @@ struct ccdyn_cvode {
     double t0, t_stop, t_end, t_failure;
     double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
     double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
-    double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output */
+    double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output (the
+                               block solver's K, C, H) */
+    double *dfull;          /* 3 n^2: dqdd/d(q, qd, tau) for the whole Jacobian */
     int *root_index, *roots_found;
     ccdyn_actuation_fn actuation;
     void *user_data;
@@ -189,30 +191,33 @@ static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
     return 0;
 }
 
+static int derivatives_failed(ccdyn_cvode *run, double t, int status)
+{
+    if (run->dynamics_status == 0) {
+        run->dynamics_status = status;
+        run->t_failure = t;
+    }
+    return -1;
+}
+
 /* J = d[qd; qdd]/d[q; qd] = [[0, I], [dqdd/dq, dqdd/dqd]] (dense, column-major), from the
    analytic forward-dynamics derivatives at the run's constant tau (fixed base, no wrench) */
-static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
-                    sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
+static int jacobian_full(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J,
+                         void *user_data, sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
     const double *y = N_VGetArrayPointer(yv);
     double *a = SUNDenseMatrix_Data(J);
     const int n = run->n, m = 2 * n;
-    const double *dq = run->dout, *dqd = run->dout + (size_t)n * n;
+    const double *dq = run->dfull, *dqd = run->dfull + (size_t)n * n;
     int status;
     (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
     /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
     status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                    run->ext, run->p, run->dwork, run->dout, NULL,
-                                                    NULL);
+                                                    run->ext, run->p, run->dwork, run->dfull,
+                                                    NULL, NULL);
     run->derivative_calls++;
-    if (status != CCDYN_OK) {
-        if (run->dynamics_status == 0) {
-            run->dynamics_status = status;
-            run->t_failure = t;
-        }
-        return -1;
-    }
+    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
     memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
     for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;   /* d qdot_r / d qd_r */
     for (int c = 0; c < n; ++c)
@@ -223,15 +228,42 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
     return 0;
 }
 
+/* CVODE's Jacobian callback. Solving by blocks, the run keeps the terms K, C, H of the
+   derivatives (ccdyn_forward_dynamics_terms_ext, no solves with H) in run->dout, which the
+   block solver reads, and J holds only its exact top half [0, I] (the bottom half zero):
+   the Newton matrix's gamma is read from there. Otherwise J is the whole Jacobian. */
+static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
+                    sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    if (!run->block_solver) return jacobian_full(t, yv, fy, J, user_data, tmp1, tmp2, tmp3);
+    const double *y = N_VGetArrayPointer(yv);
+    double *a = SUNDenseMatrix_Data(J);
+    const int n = run->n, m = 2 * n;
+    int status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
+                                                  run->ext, run->p, run->dwork, run->dout);
+    run->derivative_calls++;
+    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
+    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
+    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;
+    return 0;
+}
+
 /* ---- the Newton matrix by its block structure -----------------------------------------------
  * For y = [q; qd] the Jacobian is J = [[0, I], [A, B]] (A = dqdd/dq, B = dqdd/dqd), so CVODE's
- * Newton matrix M = I - gamma J is [[I, -gamma I], [M21, M22]]. Eliminating the first half,
- * M [x1; x2] = [r1; r2] becomes
- *     (M22 + gamma M21) x2 = r2 - M21 r1,    x1 = r1 + gamma x2:
- * one n x n LU per setup instead of a 2n x 2n one (8 times fewer operations) and n x n
- * triangular solves (4 times fewer). gamma is read from M itself (its block M12 = -gamma I),
- * and a matrix without that structure, which the analytic Jacobian never gives, is
- * factored whole.
+ * Newton matrix M = I - gamma J is [[I, -gamma I], [M21, M22]] = [[I, -gamma I],
+ * [-gamma A, I - gamma B]]. Eliminating the first half, M [x1; x2] = [r1; r2] becomes
+ *     (I - gamma B - gamma^2 A) x2 = r2 + gamma A r1,    x1 = r1 + gamma x2.
+ * With A = -H^-1 K and B = -H^-1 C (K, C the derivatives of the generalized forces by q and
+ * qd, H the mass matrix), I - gamma B - gamma^2 A = H^-1 G with G = H + gamma C + gamma^2 K,
+ * the iteration matrix of implicit methods for mechanical systems, so
+ *     G x2 = H r2 - gamma K r1,    x1 = r1 + gamma x2:
+ * one n x n LU per setup instead of a 2n x 2n one (8 times fewer operations), n x n solves,
+ * and a Jacobian without solves with H (three n x n triangular solves with n right-hand sides
+ * each, most of its cost for long chains). The run's Jacobian callback leaves K, C, H
+ * (row-major) in `terms` and J's exact top half [0, I]; gamma is read from M's block
+ * M12 = -gamma I, and a matrix without that structure (which CVODE never forms from this
+ * Jacobian) fails the setup rather than being solved wrongly.
  *
  * CVODE takes a linear solver as a table of functions. The wheel ships no SUNDIALS headers, so
  * the table's layout is not taken on trust: the dense solver's own table is read slot by slot
@@ -251,10 +283,11 @@ enum { SLOT_GETTYPE, SLOT_GETID, SLOT_INITIALIZE, SLOT_SETUP, SLOT_SOLVE, SLOT_L
 #define MAX_TABLE_SLOTS 32
 
 typedef struct {
-    int n, last_flag, whole;   /* whole: the last setup factored M itself */
+    int n, last_flag;
+    const double *terms;       /* K, C, H (n x n each, row-major), the Jacobian callback's */
     double gamma;
-    double *lu, *rhs;          /* (2n)^2 for a whole factor, else n^2; 2n */
-    int *pivot;                /* 2n */
+    double *lu, *rhs;          /* n^2; 3n */
+    int *pivot;                /* n */
 } schur_solver;
 
 /* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps
@@ -316,43 +349,42 @@ static int newton_structured(const double *M, int n, double *gamma)
 static int schur_setup(sun_linsol S, sun_matrix A)
 {
     schur_solver *ls = (schur_solver *)LINSOL_CONTENT(S);
-    const int n = ls->n, m = 2 * n;
-    const double *M = SUNDenseMatrix_Data(A);
-    ls->whole = !newton_structured(M, n, &ls->gamma);
-    if (ls->whole) {
-        memcpy(ls->lu, M, (size_t)m * m * sizeof(double));
-        ls->last_flag = lu_factor(ls->lu, m, ls->pivot);
-    } else {
-        const double g = ls->gamma;
-        for (int j = 0; j < n; ++j)
-            for (int i = 0; i < n; ++i)
-                ls->lu[(size_t)j * n + i] = M[(size_t)(n + j) * m + n + i]
-                                            + g * M[(size_t)j * m + n + i];
-        ls->last_flag = lu_factor(ls->lu, n, ls->pivot);
-    }
+    const int n = ls->n;
+    if (!newton_structured(SUNDenseMatrix_Data(A), n, &ls->gamma))
+        return ls->last_flag = -1;   /* not M = I - gamma J of this Jacobian: unrecoverable */
+    const double g = ls->gamma, g2 = g * g;   /* G = H + gamma C + gamma^2 K, column-major */
+    const double *K = ls->terms, *C = K + (size_t)n * n, *H = C + (size_t)n * n;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            const size_t ij = (size_t)i * n + j;
+            ls->lu[(size_t)j * n + i] = H[ij] + g * C[ij] + g2 * K[ij];
+        }
+    ls->last_flag = lu_factor(ls->lu, n, ls->pivot);
     return ls->last_flag;   /* > 0: a singular matrix, which CVODE recovers from */
 }
 
 static int schur_solve(sun_linsol S, sun_matrix A, sun_vector xv, sun_vector bv, sun_real tol)
 {
     schur_solver *ls = (schur_solver *)LINSOL_CONTENT(S);
-    const int n = ls->n, m = 2 * n;
-    const double *M = SUNDenseMatrix_Data(A), *b = N_VGetArrayPointer(bv);
-    double *x = N_VGetArrayPointer(xv), *r = ls->rhs;
-    (void)tol;
-    memcpy(r, b, (size_t)m * sizeof(double));
-    if (ls->whole) {
-        lu_solve(ls->lu, m, ls->pivot, r);
-    } else {
-        for (int j = 0; j < n; ++j) {            /* r2 -= M21 r1 */
-            const double rj = r[j];
-            if (rj != 0.0)
-                for (int i = 0; i < n; ++i) r[n + i] -= M[(size_t)j * m + n + i] * rj;
+    const int n = ls->n;
+    const double *b = N_VGetArrayPointer(bv), *r1 = b, *r2 = b + n;
+    const double *K = ls->terms, *H = K + 2 * (size_t)n * n;
+    double *x = N_VGetArrayPointer(xv), *t = ls->rhs;
+    (void)A; (void)tol;
+    for (int i = 0; i < n; ++i) {   /* t = H r2 - gamma K r1 */
+        const double *Hi = H + (size_t)i * n, *Ki = K + (size_t)i * n;
+        double v = 0.0, w = 0.0;
+        for (int j = 0; j < n; ++j) {
+            v += Hi[j] * r2[j];
+            w += Ki[j] * r1[j];
         }
-        lu_solve(ls->lu, n, ls->pivot, r + n);
-        for (int i = 0; i < n; ++i) r[i] += ls->gamma * r[n + i];
+        t[i] = v - ls->gamma * w;
     }
-    memcpy(x, r, (size_t)m * sizeof(double));
+    lu_solve(ls->lu, n, ls->pivot, t);   /* x2 = G^-1 t, x1 = r1 + gamma x2 (b may be x) */
+    for (int i = 0; i < n; ++i) {
+        x[i] = r1[i] + ls->gamma * t[i];
+        x[n + i] = t[i];
+    }
     ls->last_flag = 0;
     return 0;
 }
@@ -371,8 +403,8 @@ static sun_index schur_last_flag(sun_linsol S)
 static int schur_space(sun_linsol S, long *lenrw, long *leniw)
 {
     const int n = ((schur_solver *)LINSOL_CONTENT(S))->n;
-    *lenrw = 4L * n * n + 2L * n;
-    *leniw = 2L * n + 4;
+    *lenrw = 1L * n * n + 1L * n;
+    *leniw = 1L * n + 4;
     return 0;
 }
 
@@ -427,8 +459,9 @@ static int linsol_slots(sun_linsol dense, int n_rows, int slot[N_SLOTS], int *op
     return found == N_SLOTS;
 }
 
-/* A block-structured linear solver for a 2n system, or NULL (then keep the dense one). */
-static sun_linsol schur_linsol(sun_linsol dense, int n, sun_context ctx)
+/* A block-structured linear solver for a 2n system, or NULL (then keep the dense one);
+   terms: K, C, H, where the Jacobian callback leaves them */
+static sun_linsol schur_linsol(sun_linsol dense, int n, const double *terms, sun_context ctx)
 {
     int slot[N_SLOTS];
     sun_linsol S;
@@ -442,9 +475,10 @@ static sun_linsol schur_linsol(sun_linsol dense, int n, sun_context ctx)
     ls = (schur_solver *)calloc(1, sizeof *ls);
     if (!ops || !ls) { free(ls); SUNLinSolFreeEmpty(S); return NULL; }
     ls->n = n;
-    ls->lu = copy_doubles(NULL, 4 * n * n);
-    ls->rhs = copy_doubles(NULL, 2 * n);
-    ls->pivot = (int *)calloc((size_t)(2 * n), sizeof(int));
+    ls->terms = terms;
+    ls->lu = copy_doubles(NULL, n * n);
+    ls->rhs = copy_doubles(NULL, n);
+    ls->pivot = (int *)calloc((size_t)n, sizeof(int));
     LINSOL_CONTENT(S) = ls;
     if (!ls->lu || !ls->rhs || !ls->pivot) { schur_free(S); return NULL; }
     ops[slot[SLOT_GETTYPE]] = (sun_any_fn)SUNLinSolGetType_Dense;   /* "direct" */
@@ -480,7 +514,7 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
     if (run->ctx) SUNContext_Free(&run->ctx);
     free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
     free(run->root_threshold); free(run->root_index); free(run->roots_found);
-    free(run->y0); free(run->y_end); free(run->dwork); free(run->dout);
+    free(run->y0); free(run->y_end); free(run->dwork); free(run->dout); free(run->dfull);
     free(run);
 }
 
@@ -660,14 +694,15 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
         const int n = run->n;
         run->dwork = copy_doubles(NULL, ccdyn_derivatives_work_size(run->n_segments));
         run->dout = copy_doubles(NULL, 3 * n * n);
-        if (!run->dwork || !run->dout) {
+        run->dfull = copy_doubles(NULL, 3 * n * n);
+        if (!run->dwork || !run->dout || !run->dfull) {
             set_message(run, "out of memory");
             return CCDYN_RUN_BAD_ARGUMENT;
         }
     }
     if (run->block_newton && run->LS && !run->block_solver) {
         /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks */
-        sun_linsol block = schur_linsol(run->LS, run->n, run->ctx);
+        sun_linsol block = schur_linsol(run->LS, run->n, run->dout, run->ctx);
         if (block) {
             if (CVodeSetLinearSolver(run->mem, block, run->A) != 0) {
                 SUNLinSolFree(block);
@@ -726,7 +761,7 @@ int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *yd
     run->status = CCDYN_RUN_OK;
     run->dynamics_status = 0;
     if (rhs(t, yv, fv, run) != 0
-        || (jac && jacobian(t, yv, fv, J, run, NULL, NULL, NULL) != 0)) {
+        || (jac && jacobian_full(t, yv, fv, J, run, NULL, NULL, NULL) != 0)) {
         result = run->status != CCDYN_RUN_OK ? run->status : CCDYN_RUN_DYNAMICS_FAILED;
         if (result == CCDYN_RUN_DYNAMICS_FAILED)
             snprintf(run->message, sizeof run->message,

@@ -450,6 +450,55 @@ int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double
                                                   work, out, NULL);
 }
 
+/* One state's forward-dynamics derivatives before H^-1 is applied: with
+   qdd = H^-1 (J_act^T tau - ID(q, qd, 0)), K = d(ID(q, qd, qdd) - J_act^T tau)/dq and
+   C = dID/dqd at that qdd (dqdd/dq = -H^-1 K, dqdd/dqd = -H^-1 C), into dq and dqd; dtau
+   (NULL: skipped) <- J_act^T; dw (NULL: skipped) <- J_tip^T (d tau / d w = -J_tip^T);
+   H_out (NULL: skipped) <- H. Leaves qdd in qdd and H's Cholesky factor in H (inverse
+   diagonal in col). */
+static int forward_terms(int N, const double *qb, const double *qdb, const double *taub,
+                         const double *eb, const double *p, double *work, double *scratch,
+                         double *dq, double *dqd, double *dtau, double *dw, double *H_out)
+{
+    const int n = 3 * N;
+    double *H = scratch + 21 * n, *bias = H + n * n, *rhs = bias + n, *qdd = rhs + n,
+           *col = qdd + n;
+    const chart_t *chart = chart_of(p);
+    double Jact[9], dJact[27];
+    prepare(N, qb, p, eb, work);
+    assemble_mass_matrix(N, p, work, scratch, H);
+    if (H_out) memcpy(H_out, H, sizeof(double) * n * n);
+    memset(qdd, 0, sizeof(double) * n);
+    generalized_forces_from_records(N, qb, qdb, qdd, p, eb, work, bias);
+    /* rhs = J_act^T tau - ID(q, qd, 0); dtau <- J_act^T */
+    if (dtau) memset(dtau, 0, sizeof(double) * n * n);
+    for (int i = 0; i < N; ++i) {
+        const double *t = taub + 3 * i;
+        chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
+        for (int c = 0; c < 3; ++c) {
+            rhs[3 * i + c] = Jact[c] * t[0] + Jact[3 + c] * t[1] + Jact[6 + c] * t[2]
+                             - bias[3 * i + c];
+            if (dtau)
+                for (int a = 0; a < 3; ++a) dtau[(3 * i + c) * n + 3 * i + a] = Jact[3 * a + c];
+        }
+    }
+    int status = ccdyn_cholesky(n, H, col);
+    if (status != CCDYN_OK) return status;
+    memcpy(qdd, rhs, sizeof(double) * n);
+    ccdyn_cholesky_solve(n, H, col, 1.0, 1, qdd);
+    derivative_pass(N, qb, qdb, qdd, p, eb, work, dq, dqd, dw);
+    for (int i = 0; i < N; ++i) {   /* dq -= d(J_act^T tau)/dq */
+        const double *t = taub + 3 * i;
+        chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
+        for (int c = 0; c < 3; ++c)
+            for (int k = 0; k < 3; ++k)
+                dq[(3 * i + c) * n + 3 * i + k] -= dJact[3 * c + k] * t[0]
+                                                   + dJact[3 * (3 + c) + k] * t[1]
+                                                   + dJact[3 * (6 + c) + k] * t[2];
+    }
+    return CCDYN_OK;
+}
+
 int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
                                            const double *qd, const double *tau,
                                            const double *ext, const double *p, double *work,
@@ -458,52 +507,39 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
     CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + scratch_offset(N);
-    double *H = scratch + 21 * n, *bias = H + n * n, *rhs = bias + n, *qdd = rhs + n,
-           *col = qdd + n;
-    const chart_t *chart = chart_of(p);
+    const double *L = scratch + 21 * n, *qdd = L + n * n + 2 * n, *col = qdd + n;
     for (int b = 0; b < n_batch; ++b) {
-        const double *qb = q + n * b, *qdb = qd + n * b, *taub = tau + n * b;
-        const double *eb = ext ? ext + CCDYN_EXT_SIZE * b : NULL;
         double *o = out + 3 * n * n * b, *dq = o, *dqd = o + n * n, *dtau = o + 2 * n * n;
         double *dw = out_wrench ? out_wrench + 6 * n * b : NULL;
-        prepare(N, qb, p, eb, work);
-        assemble_mass_matrix(N, p, work, scratch, H);
-        memset(qdd, 0, sizeof(double) * n);
-        generalized_forces_from_records(N, qb, qdb, qdd, p, eb, work, bias);
-        /* rhs = J_act^T tau - ID(q, qd, 0); dtau <- J_act^T; dq <- -d(J_act^T tau)/dq */
-        memset(dtau, 0, sizeof(double) * n * n);
-        double Jact[9], dJact[27];
-        for (int i = 0; i < N; ++i) {
-            const double *t = taub + 3 * i;
-            chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
-            for (int c = 0; c < 3; ++c) {
-                rhs[3 * i + c] = Jact[c] * t[0] + Jact[3 + c] * t[1] + Jact[6 + c] * t[2]
-                                 - bias[3 * i + c];
-                for (int a = 0; a < 3; ++a) dtau[(3 * i + c) * n + 3 * i + a] = Jact[3 * a + c];
-            }
-        }
-        int status = ccdyn_cholesky(n, H, col);
+        int status = forward_terms(N, q + n * b, qd + n * b, tau + n * b,
+                                   ext ? ext + CCDYN_EXT_SIZE * b : NULL, p, work, scratch, dq,
+                                   dqd, dtau, dw, NULL);
         if (status != CCDYN_OK) return status;
-        memcpy(qdd, rhs, sizeof(double) * n);
-        ccdyn_cholesky_solve(n, H, col, 1.0, 1, qdd);
-        derivative_pass(N, qb, qdb, qdd, p, eb, work, dq, dqd, dw);
-        for (int i = 0; i < N; ++i) {
-            const double *t = taub + 3 * i;
-            chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
-            for (int c = 0; c < 3; ++c)
-                for (int k = 0; k < 3; ++k)
-                    dq[(3 * i + c) * n + 3 * i + k] -= dJact[3 * c + k] * t[0]
-                                                       + dJact[3 * (3 + c) + k] * t[1]
-                                                       + dJact[3 * (6 + c) + k] * t[2];
-        }
-        ccdyn_cholesky_solve(n, H, col, -1.0, n, dq);
-        ccdyn_cholesky_solve(n, H, col, -1.0, n, dqd);
-        ccdyn_cholesky_solve(n, H, col, 1.0, n, dtau);
-        if (dw) ccdyn_cholesky_solve(n, H, col, -1.0, 6, dw);   /* H^-1 J_tip^T */
+        ccdyn_cholesky_solve(n, L, col, -1.0, n, dq);
+        ccdyn_cholesky_solve(n, L, col, -1.0, n, dqd);
+        ccdyn_cholesky_solve(n, L, col, 1.0, n, dtau);
+        if (dw) ccdyn_cholesky_solve(n, L, col, -1.0, 6, dw);   /* H^-1 J_tip^T */
         if (qdd_out) memcpy(qdd_out + n * b, qdd, sizeof(double) * n);
     }
     if (qdd_out && !finite_ok(n * n_batch, qdd_out)) return CCDYN_ERR_RANGE;
     if (out_wrench && !finite_ok(6 * n * n_batch, out_wrench)) return CCDYN_ERR_RANGE;
+    return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *q,
+                                     const double *qd, const double *tau, const double *ext,
+                                     const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
+    double *scratch = work + scratch_offset(N);
+    for (int b = 0; b < n_batch; ++b) {
+        double *o = out + 3 * n * n * b;
+        int status = forward_terms(N, q + n * b, qd + n * b, tau + n * b,
+                                   ext ? ext + CCDYN_EXT_SIZE * b : NULL, p, work, scratch, o,
+                                   o + n * n, NULL, NULL, o + 2 * n * n);
+        if (status != CCDYN_OK) return status;
+    }
     return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 

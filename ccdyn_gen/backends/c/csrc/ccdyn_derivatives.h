@@ -79,4 +79,12 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
                                            const double *ext, const double *p, double *work,
                                            double *out, double *qdd_out, double *out_wrench);
 
+/* The forward-dynamics derivatives before H^-1: per state (out: n_batch x 3 x n x n) K, C and
+   H, with dqdd/dq = -H^-1 K, dqdd/dqd = -H^-1 C (K = d(ID(q, qd, qdd) - J_act^T tau)/dq and
+   C = dID/dqd at qdd = FD(q, qd, tau)) and H the mass matrix: what a Newton matrix of the form
+   H + gamma C + gamma^2 K needs, without the O(n^3) solves; ext as above */
+int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *q,
+                                     const double *qd, const double *tau, const double *ext,
+                                     const double *p, double *work, double *out);
+
 #endif
