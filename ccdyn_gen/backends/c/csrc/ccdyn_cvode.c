@@ -229,8 +229,8 @@ static int jacobian_full(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J,
 }
 
 /* CVODE's Jacobian callback. Solving by blocks, the run keeps the terms K, C, H of the
-   derivatives (ccdyn_forward_dynamics_terms_ext, no solves with H) in run->dout, which the
-   block solver reads, and J holds only its exact top half [0, I] (the bottom half zero):
+   derivatives (ccdyn_forward_dynamics_terms_ext, no solves with H) in run->dout (column-major),
+   which the block solver reads, and J holds only its exact top half [0, I] (the bottom half zero):
    the Newton matrix's gamma is read from there. Otherwise J is the whole Jacobian. */
 static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
                     sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
@@ -241,9 +241,15 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
     double *a = SUNDenseMatrix_Data(J);
     const int n = run->n, m = 2 * n;
     int status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                  run->ext, run->p, run->dwork, run->dout);
+                                                  run->ext, run->p, run->dwork, run->dfull);
     run->derivative_calls++;
     if (status != CCDYN_OK) return derivatives_failed(run, t, status);
+    for (int k = 0; k < 3; ++k) {   /* K, C, H column-major: the solver's loops run down columns */
+        const double *src = run->dfull + (size_t)k * n * n;
+        double *dst = run->dout + (size_t)k * n * n;
+        for (int r = 0; r < n; ++r)
+            for (int c = 0; c < n; ++c) dst[(size_t)c * n + r] = src[(size_t)r * n + c];
+    }
     memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
     for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;
     return 0;
@@ -261,7 +267,8 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
  * one n x n LU per setup instead of a 2n x 2n one (8 times fewer operations), n x n solves,
  * and a Jacobian without solves with H (three n x n triangular solves with n right-hand sides
  * each, most of its cost for long chains). The run's Jacobian callback leaves K, C, H
- * (row-major) in `terms` and J's exact top half [0, I]; gamma is read from M's block
+ * (column-major, so that every loop below runs down contiguous columns without a sum to
+ * reduce) in `terms` and J's exact top half [0, I]; gamma is read from M's block
  * M12 = -gamma I, and a matrix without that structure (which CVODE never forms from this
  * Jacobian) fails the setup rather than being solved wrongly.
  *
@@ -284,7 +291,7 @@ enum { SLOT_GETTYPE, SLOT_GETID, SLOT_INITIALIZE, SLOT_SETUP, SLOT_SOLVE, SLOT_L
 
 typedef struct {
     int n, last_flag;
-    const double *terms;       /* K, C, H (n x n each, row-major), the Jacobian callback's */
+    const double *terms;       /* K, C, H (n x n each, column-major), the Jacobian callback's */
     double gamma;
     double *lu, *rhs;          /* n^2; 3n */
     int *pivot;                /* n */
@@ -354,11 +361,7 @@ static int schur_setup(sun_linsol S, sun_matrix A)
         return ls->last_flag = -1;   /* not M = I - gamma J of this Jacobian: unrecoverable */
     const double g = ls->gamma, g2 = g * g;   /* G = H + gamma C + gamma^2 K, column-major */
     const double *K = ls->terms, *C = K + (size_t)n * n, *H = C + (size_t)n * n;
-    for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j) {
-            const size_t ij = (size_t)i * n + j;
-            ls->lu[(size_t)j * n + i] = H[ij] + g * C[ij] + g2 * K[ij];
-        }
+    for (size_t k = 0; k < (size_t)n * n; ++k) ls->lu[k] = H[k] + g * C[k] + g2 * K[k];
     ls->last_flag = lu_factor(ls->lu, n, ls->pivot);
     return ls->last_flag;   /* > 0: a singular matrix, which CVODE recovers from */
 }
@@ -371,14 +374,11 @@ static int schur_solve(sun_linsol S, sun_matrix A, sun_vector xv, sun_vector bv,
     const double *K = ls->terms, *H = K + 2 * (size_t)n * n;
     double *x = N_VGetArrayPointer(xv), *t = ls->rhs;
     (void)A; (void)tol;
-    for (int i = 0; i < n; ++i) {   /* t = H r2 - gamma K r1 */
-        const double *Hi = H + (size_t)i * n, *Ki = K + (size_t)i * n;
-        double v = 0.0, w = 0.0;
-        for (int j = 0; j < n; ++j) {
-            v += Hi[j] * r2[j];
-            w += Ki[j] * r1[j];
-        }
-        t[i] = v - ls->gamma * w;
+    memset(t, 0, (size_t)n * sizeof(double));
+    for (int j = 0; j < n; ++j) {   /* t = H r2 - gamma K r1, by columns */
+        const double *Hj = H + (size_t)j * n, *Kj = K + (size_t)j * n;
+        const double h = r2[j], k = -ls->gamma * r1[j];
+        for (int i = 0; i < n; ++i) t[i] += Hj[i] * h + Kj[i] * k;
     }
     lu_solve(ls->lu, n, ls->pivot, t);   /* x2 = G^-1 t, x1 = r1 + gamma x2 (b may be x) */
     for (int i = 0; i < n; ++i) {
