@@ -289,3 +289,16 @@ def test_bench_simulate_smoke(monkeypatch):
     assert len(result["cases"]) == len(sim_cases()) and all(r["equal"] for r in result["batch"])
     for row in result["cases"][:3]:   # the paper's cases (straight-sag: reported, see docs)
         assert row["cvode"]["error"] < 1e-4 and row["cvode"]["solver"]["integrator"] == "cvode"
+
+
+def test_bench_block_solve_table_compares_the_same_steps():
+    """The block-solve table: both solves take the same steps to the same trajectory, and it
+    reports both Jacobians' costs (figures, not a timed check)."""
+    import io
+    from ccdyn_gen.bench.simulation import block_solve_table
+    out = io.StringIO()
+    rows = block_solve_table(arcs=(2,), duration=0.05, repeat=1, calls=4, rounds=3, file=out)
+    assert "Jacobian for dense" in out.getvalue()
+    (row,) = rows
+    assert abs(row["steps_dense"] - row["steps_block"]) <= 2 and row["q_difference"] < 1e-7
+    assert row["jacobian_block_us"] > 0 and row["jacobian_dense_us"] > 0

@@ -239,6 +239,65 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
     return rows
 
 
+def block_solve_table(arcs=(4, 8), damping=0.002, duration=2.0, kappa=0.13, repeat=5,
+                      calls=64, rounds=41, file=sys.stdout):
+    """Newton's systems of the stiff default by blocks against SUNDIALS' dense LU of the whole
+    2n x 2n matrix (linear_solver="block" / "dense", the runs alternating, median of `repeat`),
+    on the release of arcs_table with light damping; and the Jacobian each needs, per state
+    (median of `rounds` batched calls of `calls` states, alternating): the dense solve needs
+    dqdd/d(q, qd) (ccdyn_forward_dynamics_derivatives_ext, H^-1 applied), the block solve
+    only K, C and H before H^-1 (ccdyn_forward_dynamics_terms_ext)."""
+    from ..backends.c.build import load_c_library
+    from ..model.robot import Robot
+    from ..model.segment import Segment
+    ffi, lib = load_c_library()
+    ptr = ffi.from_buffer
+    print("| arcs per section | dof | dense LU: wall (ms) | block: wall (ms) | steps (dense / "
+          "block) | max abs q difference | Jacobian for dense (us) | for block (us) |",
+          file=file)
+    print("|---:|---:|---:|---:|---|---:|---:|---:|", file=file)
+    rows = []
+    for k in arcs:
+        robot = Robot([Segment.paper(damping=damping)] * 2, arcs=k, coordinates="bending",
+                      damping_model="isotropic")
+        q0 = robot.state_from_curvature(kappa, 0.0)
+        walls = {"dense": [], "block": []}
+        trajs = {}
+        for _ in range(max(int(repeat), 1)):
+            for solver in walls:
+                t0 = time.perf_counter()
+                trajs[solver] = simulate(robot, q0, None, duration, progress=False,
+                                         linear_solver=solver)
+                walls[solver].append(time.perf_counter() - t0)
+        n, N = robot.n_dof, robot.n_segments
+        q = np.ascontiguousarray(np.tile(q0, (calls, 1)))
+        zero = np.zeros((calls, n))
+        p = np.ascontiguousarray(robot.params, dtype=float)
+        out = np.empty(calls * 3 * n * n)
+        work = np.empty(lib.ccdyn_derivatives_work_size(N))
+        args = [ptr("double[]", a) for a in (q, zero, zero)] + [ffi.NULL] + [
+            ptr("double[]", a) for a in (p, work, out)]
+        jac = {"dense": [], "block": []}
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            lib.ccdyn_forward_dynamics_derivatives_ext(N, calls, *args, ffi.NULL, ffi.NULL)
+            jac["dense"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            lib.ccdyn_forward_dynamics_terms_ext(N, calls, *args)
+            jac["block"].append(time.perf_counter() - t0)
+        row = dict(arcs=k, dof=n, **{f"wall_{s}": float(np.median(w)) for s, w in walls.items()},
+                   steps_dense=trajs["dense"].n_steps, steps_block=trajs["block"].n_steps,
+                   q_difference=float(np.abs(trajs["dense"].q - trajs["block"].q).max()),
+                   **{f"jacobian_{s}_us": float(np.median(w)) / calls * 1e6
+                      for s, w in jac.items()})
+        rows.append(row)
+        print(f"| {k} | {n} | {1e3 * row['wall_dense']:.1f} | {1e3 * row['wall_block']:.1f} | "
+              f"{row['steps_dense']} / {row['steps_block']} | {row['q_difference']:.2g} | "
+              f"{row['jacobian_dense_us']:.1f} | {row['jacobian_block_us']:.1f} |", file=file,
+              flush=True)
+    return rows
+
+
 def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, reference="dop853",
          batch_sizes=(1, 16, 256), threads=None, quick=False, file=sys.stdout):
     """Print both tables (markdown); quick=True: 0.1 s, one repeat, small batches (a smoke
@@ -259,8 +318,14 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
         arcs = arcs_table(arcs=(1, 2) if quick else (1, 2, 4, 8),
                           dampings=(0.05,) if quick else (0.05, 0.002), duration=duration,
                           actuated_arcs=() if quick else (4,), file=file)
+        block = None
+        if not quick:
+            print(f"\nNewton's systems by blocks against the dense LU, the same release with "
+                  f"c = 0.002 (median of 5 alternating runs), and the Jacobian each needs per "
+                  f"state:\n", file=file)
+            block = block_solve_table(duration=duration, file=file)
         rod = None if quick else rod_table(file)
-    return {"cases": rows, "batch": batch, "arcs": arcs, "rod": rod}
+    return {"cases": rows, "batch": batch, "arcs": arcs, "block": block, "rod": rod}
 
 
 def rod_table(file=sys.stdout):
