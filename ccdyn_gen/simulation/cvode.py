@@ -41,8 +41,9 @@ NONLINEAR = {"newton": 0, "fixed-point": 1}
 #: The Jacobian of the right-hand side for Newton's method (CCDYN_JACOBIAN_*).
 JACOBIANS = {"difference": 0, "analytic": 1}
 #: How Newton's linear systems are solved: "block" reduces the 2n x 2n Newton matrix
-#: I - gamma [[0, I], [A, B]] to an n x n one (with the analytic Jacobian, whose structure is
-#: exact; ccdyn_cvode.c), "dense" factors it whole with SUNDIALS' dense solver. The stiff
+#: I - gamma [[0, I], [A, B]] to the n x n H + gamma C + gamma^2 K (with the analytic
+#: Jacobian's terms before H^-1; ccdyn_cvode.c), "dense" factors it whole with SUNDIALS' dense
+#: solver. The stiff
 #: default (simulate.STIFF_SOLVER) takes "block"; "dense" stays the default elsewhere so that
 #: the paper's cases keep their results bit for bit.
 LINEAR_SOLVERS = ("block", "dense")
