@@ -4,28 +4,7 @@
  *        every segment at curvature KAPPA rad/m, default 0.13, as bench.py's state: theta =
  *        0.24 KAPPA + 0.01, r = 1/KAPPA + 0.01, phi = -pi/2 + 0.01)
  * prints: <function> <median microseconds per call>  for each timed function */
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-#include "ccdyn.h"
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static volatile double sink;
+#include "harness.h"
 
 int main(int argc, char **argv)
 {

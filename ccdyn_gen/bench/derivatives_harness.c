@@ -1,33 +1,12 @@
 /* Times the analytic derivatives against the dynamics they differentiate, called from C in a
- * loop (used by ccdyn_gen/bench_derivatives.py). The functions are timed in alternating
+ * loop (used by ccdyn_gen/bench/derivatives.py). The functions are timed in alternating
  * rounds (so a drift of the machine's speed hits every column alike), on the thread's CPU
  * clock (CLOCK_THREAD_CPUTIME_ID: time spent descheduled on a shared machine is not counted).
  * usage: bench_derivatives_harness N_SEGMENTS CALLS ROUNDS [CHART]  (CHART 0 paper, 1 bending)
  * prints: <function> <median microseconds per call>  for each timed function, then
  *         ratio:<derivatives>/<dynamics> <median over the rounds of the per-round ratio> */
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-#include "ccdyn.h"
+#include "harness.h"
 #include "ccdyn_derivatives.h"
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static volatile double sink;
 
 enum { F_ID, F_GF, F_ID_D, F_FD, F_FD_D, N_FUNCTIONS };
 

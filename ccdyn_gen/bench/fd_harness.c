@@ -3,28 +3,7 @@
  * alternating rounds so that a drift of the machine's speed hits every method alike.
  * usage: fd_harness N_SEGMENTS CALLS REPEATS  (paper chart, the bench state of api_harness.c)
  * prints: <name> <median microseconds per call>  for inverse_dynamics and fd_<method> */
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-#include "ccdyn.h"
-
-static double now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-static volatile double sink;
+#include "harness.h"
 
 #define N_TIMED 4
 

@@ -22,7 +22,8 @@ def run_harness(source, runs, label):
         return None
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / Path(source).stem
-        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in c_include_dirs()], str(source),
+        includes = [Path(__file__).resolve().parent, *c_include_dirs()]   # harness.h first
+        cmd = [cc, *COMPILE_ARGS, *[f"-I{d}" for d in includes], str(source),
                *map(str, c_sources()), "-lm", "-o", str(exe)]
         build = subprocess.run(cmd, capture_output=True, text=True)
         if build.returncode != 0:
