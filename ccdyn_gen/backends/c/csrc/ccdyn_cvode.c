@@ -293,7 +293,7 @@ typedef struct {
     int n, last_flag;
     const double *terms;       /* K, C, H (n x n each, column-major), the Jacobian callback's */
     double gamma;
-    double *lu, *rhs;          /* n^2; 3n */
+    double *lu, *rhs;          /* n^2; n */
     int *pivot;                /* n */
 } schur_solver;
 

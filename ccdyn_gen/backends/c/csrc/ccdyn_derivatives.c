@@ -456,13 +456,28 @@ int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double
    (NULL: skipped) <- J_act^T; dw (NULL: skipped) <- J_tip^T (d tau / d w = -J_tip^T);
    H_out (NULL: skipped) <- H. Leaves qdd in qdd and H's Cholesky factor in H (inverse
    diagonal in col). */
+/* the forward dynamics' part of the H-assembly scratch: H (n x n), then bias, rhs, qdd and
+   col (n each) */
+typedef struct { double *H, *bias, *rhs, *qdd, *col; } fd_scratch;
+
+static fd_scratch fd_scratch_at(double *scratch, int n)
+{
+    fd_scratch f;
+    f.H = scratch + 21 * n;
+    f.bias = f.H + n * n;
+    f.rhs = f.bias + n;
+    f.qdd = f.rhs + n;
+    f.col = f.qdd + n;
+    return f;
+}
+
 static int forward_terms(int N, const double *qb, const double *qdb, const double *taub,
                          const double *eb, const double *p, double *work, double *scratch,
                          double *dq, double *dqd, double *dtau, double *dw, double *H_out)
 {
     const int n = 3 * N;
-    double *H = scratch + 21 * n, *bias = H + n * n, *rhs = bias + n, *qdd = rhs + n,
-           *col = qdd + n;
+    const fd_scratch f = fd_scratch_at(scratch, n);
+    double *H = f.H, *bias = f.bias, *rhs = f.rhs, *qdd = f.qdd, *col = f.col;
     const chart_t *chart = chart_of(p);
     double Jact[9], dJact[27];
     prepare(N, qb, p, eb, work);
@@ -507,7 +522,8 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
     CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + scratch_offset(N);
-    const double *L = scratch + 21 * n, *qdd = L + n * n + 2 * n, *col = qdd + n;
+    const fd_scratch f = fd_scratch_at(scratch, n);   /* forward_terms leaves L, qdd, col */
+    const double *L = f.H, *qdd = f.qdd, *col = f.col;
     for (int b = 0; b < n_batch; ++b) {
         double *o = out + 3 * n * n * b, *dq = o, *dqd = o + n * n, *dtau = o + 2 * n * n;
         double *dw = out_wrench ? out_wrench + 6 * n * b : NULL;
