@@ -36,7 +36,9 @@ from .results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILE
                       RUN_EVENT, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED, Event,
                       IntegrationResult, edge_events)
 
-METHODS = {"adams": 1, "bdf": 2}          # CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF
+#: CVODE's Adams and BDF, and the loop's own L-stable third-order ESDIRK (csrc/ccdyn_esdirk.h:
+#: Newton by blocks with the analytic Jacobian only); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK.
+METHODS = {"adams": 1, "bdf": 2, "esdirk3": 3}
 NONLINEAR = {"newton": 0, "fixed-point": 1}
 #: The Jacobian of the right-hand side for Newton's method (CCDYN_JACOBIAN_*).
 JACOBIANS = {"difference": 0, "analytic": 1}
@@ -147,7 +149,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
               dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
               on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None,
-              linear_solver=DEFAULT_LINEAR_SOLVER):
+              linear_solver=None):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -155,8 +157,12 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       GIL and a Python call per evaluation; in a batch the threads then take turns in
       Python).
     t_eval: increasing output times in [0, duration] (default: 0 and duration).
-    method "adams" | "bdf", nonlinear "newton" | "fixed-point", rtol, atol (scalar or 2n),
-      max_steps (whole run; None: no limit), first_step, max_step, max_order (0: CVODE's).
+    method "adams" | "bdf" (CVODE) | "esdirk3" (the loop's own ESDIRK3(2)4L[2]SA: Newton by
+      blocks, the analytic Jacobian), nonlinear "newton" | "fixed-point", rtol, atol (scalar
+      or 2n), max_steps (whole run; None: no limit), first_step, max_step, max_order (0:
+      CVODE's; Adams and BDF only).
+    linear_solver: "block" | "dense" (LINEAR_SOLVERS; None: DEFAULT_LINEAR_SOLVER, and
+      "block" for "esdirk3", which has no dense solve).
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
     on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
     tip_wrench, base_motion: constant or callable (ccdyn_gen.loads; a callable through a cffi
@@ -197,10 +203,20 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if not (rtol > 0 and math.isfinite(rtol)):
         raise ValueError("rtol must be positive and finite")
     atol = _tolerance(atol, m)
+    esdirk = method == "esdirk3"
+    if linear_solver is None:
+        linear_solver = "block" if esdirk else DEFAULT_LINEAR_SOLVER
     if linear_solver not in LINEAR_SOLVERS:
         raise ValueError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {linear_solver!r}")
+    if esdirk and (linear_solver != "block" or nonlinear != "newton" or max_order):
+        raise ValueError("method='esdirk3' takes nonlinear='newton', linear_solver='block' and "
+                         "no max_order (a one-step method of order 3)")
     loads = Loads(robot, tip_wrench, base_motion)
     jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
+    if esdirk and jacobian != "analytic":
+        raise ValueError("method='esdirk3' needs the analytic Jacobian, which applies only with "
+                         "a constant actuation, constant (or no) loads and no slice_inertia="
+                         "'disk' (use method='bdf' there)")
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,

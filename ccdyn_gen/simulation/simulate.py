@@ -55,10 +55,14 @@ from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F4
 DEFAULT_SOLVERS = {"c": dict(integrator="cvode", method="adams", rtol=1e-6, atol=1e-8),
                    "numpy": dict(integrator="solve_ivp", method="Radau", rtol=1e-4, atol=1e-6)}
 DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
-#: The compiled loop's method for a stiff robot (see stiffness): BDF limited to order 2, the
-#: highest A-stable order, so that the lightly damped oscillatory modes (axial, bending) stay
-#: stable at steps far longer than the fastest decay, with the analytic Jacobian; rtol 1e-5
-#: keeps the tip within a small fraction of the model's own error (docs/simulation.md).
+#: The compiled loop's method for a stiff robot (see stiffness): the loop's own ESDIRK3(2)4L[2]SA
+#: (csrc/ccdyn_esdirk.h), L-stable, so that the fast decays of short arcs are damped at steps
+#: far longer than their time constants, and of third order with a small phase error on the
+#: lightly damped oscillatory modes (axial, bending), where BDF is limited to order 2; with
+#: the analytic Jacobian and Newton by blocks. rtol 3e-5 keeps the tip within a small
+#: fraction of the model's own error (docs/simulation.md). Where the analytic Jacobian does
+#: not apply (an actuation or loads given as functions of time), STIFF_SOLVER_BDF instead:
+#: CVODE's BDF limited to order 2, the highest A-stable order, rtol 1e-5.
 #: atol is the coordinates' absolute tolerance (rad, m) and rate_atol the rates' (rad/s,
 #: m/s): rate errors far below the coordinates' scale times the slowest bending frequency
 #: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
@@ -67,8 +71,10 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: default) take the coordinates' atol times the robot's fastest oscillation omega (see
 #: stiffness), when that is looser: the extension is that oscillation, and a rate error
 #: delta there moves L by about delta / omega, the coordinates' atol (extension_rate_atol).
-STIFF_SOLVER = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
-                    max_order=2, linear_solver="block")
+STIFF_SOLVER = dict(integrator="cvode", method="esdirk3", rtol=3e-5, atol=1e-8, rate_atol=1e-6,
+                    linear_solver="block")
+STIFF_SOLVER_BDF = dict(integrator="cvode", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
+                        max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
 #: oscillation (the linearization at rest, straight; see stiffness). The paper's robot (one
 #: arc per section) sits near 2 and stays on Adams, where BDF takes more steps; sections of
@@ -114,8 +120,8 @@ def stiffness(robot):
         arcs = max(getattr(robot, "_arcs_per_section", None) or (1,))
         stiff = ratio > STIFFNESS_RATIO or arcs > 1
         why = (f"stiff above {STIFFNESS_RATIO:g}" if ratio > STIFFNESS_RATIO or arcs == 1 else
-               f"below {STIFFNESS_RATIO:g}, but sections of {arcs} arcs take bdf")
-        result = (stiff, f"{'bdf (order <= 2)' if stiff else 'adams'}: the fastest decay "
+               f"below {STIFFNESS_RATIO:g}, but sections of {arcs} arcs are stiff")
+        result = (stiff, f"{'stiff' if stiff else 'adams'}: the fastest decay "
                          f"{decay:.3g} 1/s is {ratio:.3g} times the fastest oscillation "
                          f"{oscillation:.3g} rad/s ({why})")
     try:
@@ -203,6 +209,12 @@ def _actuation_function(actuation, n_dof):
     return (lambda t, q, qd: tau), True
 
 
+def _stiff_name(solver):
+    """How a stiff default names itself in traj.solver["choice"]."""
+    order = solver.get("max_order")
+    return solver["method"] + (f" (order <= {order})" if order else "")
+
+
 def _choose_integrator(robot, integrator, method):
     if integrator is None:
         if method is not None and method not in CVODE_METHODS:
@@ -221,7 +233,7 @@ class _Plan:
 
     def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
-                 tip_wrench=None, base_motion=None, jacobian=None):
+                 tip_wrench=None, base_motion=None, jacobian=None, actuation=None):
         self.robot = robot
         self.case = case
         self.duration = float(duration)
@@ -279,14 +291,21 @@ class _Plan:
                 for name in ("nonlinear", "max_steps", "max_order", "linear_solver"):
                     self.solver_options.pop(name, None)
         self.choice = None
+        self.stiff_fallback = None
         if self.integrator == "cvode":
             defaults = DEFAULT_SOLVERS["c"]
             if method is None and rtol is None and atol is None:
                 stiff, self.choice = stiffness(self.run_robot)
                 if stiff:
                     defaults = STIFF_SOLVER
+                    if not self.analytic_jacobian(actuation, self.loads):
+                        defaults = STIFF_SOLVER_BDF
+                    elif "max_order" not in self.solver_options:
+                        self.stiff_fallback = STIFF_SOLVER_BDF   # for a run that needs it
                     for name in ("max_order", "linear_solver"):
-                        self.solver_options.setdefault(name, STIFF_SOLVER[name])
+                        if name in defaults:
+                            self.solver_options.setdefault(name, defaults[name])
+                    self.choice = self.choice.replace("stiff", _stiff_name(defaults), 1)
         else:
             defaults = SOLVE_IVP_DEFAULTS.get(robot.backend, SOLVE_IVP_DEFAULTS["c"])
         self.method = defaults["method"] if method is None else method
@@ -304,6 +323,15 @@ class _Plan:
                 raise ValueError(f"jacobian='analytic' needs an implicit solve_ivp method "
                                  f"{JACOBIAN_METHODS}; {name} uses no Jacobian")
             self.takes_jacobian = name in JACOBIAN_METHODS
+
+    def analytic_jacobian(self, actuation, loads):
+        """Whether the compiled loop's analytic Jacobian applies to a run with this actuation
+        and these loads (the stiff default's ESDIRK needs it)."""
+        try:
+            return _cvode.choose_jacobian(self.jacobian, actuation, loads,
+                                          robot=self.run_robot) == "analytic"
+        except ValueError:
+            return False
 
     # ---- one state -------------------------------------------------------------------------
     def check_state(self, q0, qd0, where=""):
@@ -354,9 +382,12 @@ class _Plan:
         if self.integrator == "cvode":
             options = dict(self.solver_options)
             on_chunk = bar.update if bar is not None and bar.enabled else None
+            method, rtol = self.run_method(actuation, loads)
+            if method != self.method:   # the stiff default without the analytic Jacobian
+                options["max_order"] = self.stiff_fallback["max_order"]
             return _cvode.integrate(self.run_robot, y0[0], y0[1], self.duration,
                                     self.actuation_in_run_chart(actuation), self.t_eval,
-                                    method=self.method, rtol=self.rtol, atol=self.atol,
+                                    method=method, rtol=rtol, atol=self.atol,
                                     dynamics_method=self.dynamics_method, events=self.events,
                                     on_chunk=on_chunk, tip_wrench=loads.tip_wrench,
                                     base_motion=loads.base_motion, jacobian=self.jacobian,
@@ -369,6 +400,14 @@ class _Plan:
                             loads_fn=_loads_function(loads), jac=jac, **self.solver_options)
         result.jacobian = jacobian
         return result
+
+    def run_method(self, actuation, loads):
+        """(method, rtol) of one compiled run: the plan's, or STIFF_SOLVER_BDF's when the plan
+        is on the stiff default and this run's actuation or loads rule out the analytic
+        Jacobian (a batch's per-state loads)."""
+        if self.stiff_fallback is not None and not self.analytic_jacobian(actuation, loads):
+            return self.stiff_fallback["method"], self.stiff_fallback["rtol"]
+        return self.method, self.rtol
 
     def ivp_jacobian(self, actuation, tau_fn, loads):
         """(name, jac) for solve_ivp: the analytic Jacobian [[0, I], [dqdd/dq, dqdd/dqd]]
@@ -393,13 +432,14 @@ class _Plan:
             return robot.linearize(y[:n], y[n:], tau, **fixed)[0]
         return "analytic", jac
 
-    def solver_info(self, loads=None):
+    def solver_info(self, loads=None, actuation=None):
         loads = self.loads if loads is None else loads
         if self.integrator == "cvode":
-            info = dict(integrator="cvode", method=self.method,
+            method, rtol = self.run_method(actuation, loads)
+            info = dict(integrator="cvode", method=method,
                         nonlinear=self.solver_options.get("nonlinear",
                                                           _cvode.DEFAULT_NONLINEAR),
-                        rtol=self.rtol, atol=_scalar(self.atol),
+                        rtol=rtol, atol=_scalar(self.atol),
                         dynamics_method=self.dynamics_method,
                         sundials=self.cvode.sundials_version)
             if loads.any:
@@ -408,6 +448,10 @@ class _Plan:
                          if isinstance(v, (int, float, str, bool)) and k != "nonlinear"})
             if self.choice:
                 info["choice"] = self.choice
+            if method != self.method:   # this run's fallback (run_method)
+                info["max_order"] = self.stiff_fallback["max_order"]
+                info["choice"] = self.choice.replace(_stiff_name(STIFF_SOLVER),
+                                                     _stiff_name(self.stiff_fallback), 1)
         else:
             solver_cls = _ivp.solver_class(self.method)
             options = dict(self.solver_options)
@@ -461,7 +505,7 @@ class _Plan:
             stats = dict(result.stats)
             n_rhs, n_calls, n_steps = (stats.pop("dynamics_calls"), stats.pop("rhs_calls"),
                                        stats["steps"])
-        solver = self.solver_info(loads)
+        solver = self.solver_info(loads, actuation)
         if result.jacobian is not None:
             solver["jacobian"] = result.jacobian
         traj = Trajectory(t=t, q=q, qd=qd, tau=tau, case=self.case,
@@ -636,7 +680,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                         base_motion=base_motion, jacobian=jacobian, **solver_options)
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
-                 tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian)
+                 tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian,
+                 actuation=actuation)
     q0_arr = np.asarray(q0, dtype=float)
     if q0_arr.ndim == 2:
         return _simulate_batch(plan, q0_arr, qd0, actuation, threads, tip_wrench, base_motion)

@@ -26,6 +26,9 @@ from . import build
 
 CVODE_SOURCE = build.CSRC / "ccdyn_cvode.c"
 CVODE_HEADER = build.CSRC / "ccdyn_cvode.h"
+#: The loop's own integrator (the ESDIRK method) and the block Newton solve both share.
+ESDIRK_SOURCE = build.CSRC / "ccdyn_esdirk.c"
+ESDIRK_HEADER = build.CSRC / "ccdyn_esdirk.h"
 #: The SUNDIALS libraries the loop needs, in link order (CVODE first, the core last).
 SUNDIALS_LIBRARIES = ("cvode", "nvecserial", "sunmatrixdense", "sunlinsoldense", "core")
 #: The SUNDIALS major version the prototypes in ccdyn_cvode.c are written for.
@@ -119,7 +122,7 @@ def build_key(libraries=None):
     libraries = sundials_libraries() if libraries is None else libraries
     return build.source_key(
         build.c_headers() + build.c_private_headers() + build.c_sources()
-        + [CVODE_HEADER, CVODE_SOURCE],
+        + [CVODE_HEADER, CVODE_SOURCE, ESDIRK_HEADER, ESDIRK_SOURCE],
         extra=[f"{name}={libraries[name]}:{libraries[name].stat().st_size}"
                for name in SUNDIALS_LIBRARIES],
         distributions=("cffi", SUNDIALS_DISTRIBUTION))
@@ -135,7 +138,7 @@ def build_integrator(verbose=False):
         module_name, "the CVODE loop",
         build.cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
         '#include "ccdyn.h"\n#include "ccdyn_cvode.h"',
-        build.c_sources() + [CVODE_SOURCE], error=IntegratorUnavailable,
+        build.c_sources() + [CVODE_SOURCE, ESDIRK_SOURCE], error=IntegratorUnavailable,
         include_dirs=build.c_include_dirs(), extra_objects=objects, extra_link_args=link_args,
         verbose=verbose)
     return module_name, path, libraries

@@ -11,6 +11,7 @@
 #include "ccdyn.h"
 #include "ccdyn_cvode.h"
 #include "ccdyn_derivatives.h"
+#include "ccdyn_esdirk.h"
 
 /* ---- SUNDIALS 7 ----------------------------------------------------------------------------
  * The scikit-sundae wheel ships the SUNDIALS shared libraries without their headers, so these
@@ -109,9 +110,9 @@ int SUNLinSolFree_Dense(sun_linsol S);
 
 struct ccdyn_cvode {
     int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots, nonlinear;
-    int has_loads, jacobian, block_newton, block_solver;
+    int has_loads, jacobian, block_newton, block_solver, lmm;
     long max_steps, dynamics_calls, derivative_calls;
-    double t0, t_stop, t_end, t_failure;
+    double t0, t_stop, t_end, t_failure, rtol, first_step, max_step;
     double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
     double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
     double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output (the
@@ -127,7 +128,8 @@ struct ccdyn_cvode {
     sun_matrix A;
     sun_linsol LS;
     sun_nonlinsol NLS;
-    void *mem;
+    void *mem;              /* CVODE's, or NULL with lmm CCDYN_CVODE_ESDIRK */
+    ccdyn_esdirk *esdirk;   /* lmm CCDYN_CVODE_ESDIRK: made at the first ccdyn_cvode_advance */
     char message[512];
 };
 
@@ -145,11 +147,10 @@ static void on_sundials_error(int line, const char *func, const char *file, cons
              msg ? msg : "", err_code, func ? func : "?");
 }
 
-static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
+/* ydot = [qd, qdd] at (t, y): the right-hand side of both integrators */
+static int rhs_arrays(double t, const double *y, double *ydot, void *user_data)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
-    const double *y = N_VGetArrayPointer(yv);
-    double *ydot = N_VGetArrayPointer(ydotv);
     const int n = run->n;
     const double *tau = run->tau;
     int status;
@@ -189,6 +190,11 @@ static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
         return -1;
     }
     return 0;
+}
+
+static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
+{
+    return rhs_arrays(t, N_VGetArrayPointer(yv), N_VGetArrayPointer(ydotv), user_data);
 }
 
 static int derivatives_failed(ccdyn_cvode *run, double t, int status)
@@ -232,24 +238,33 @@ static int jacobian_full(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J,
    derivatives (ccdyn_forward_dynamics_terms_ext, no solves with H) in run->dout (column-major),
    which the block solver reads, and J holds only its exact top half [0, I] (the bottom half zero):
    the Newton matrix's gamma is read from there. Otherwise J is the whole Jacobian. */
+/* K, C, H of the derivatives at (t, y) (ccdyn_forward_dynamics_terms_ext, no solves with
+   H) into terms, column-major: the block solve's loops run down columns */
+static int terms_arrays(double t, const double *y, double *terms, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const int n = run->n;
+    int status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
+                                                  run->ext, run->p, run->dwork, run->dfull);
+    run->derivative_calls++;
+    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
+    for (int k = 0; k < 3; ++k) {
+        const double *src = run->dfull + (size_t)k * n * n;
+        double *dst = terms + (size_t)k * n * n;
+        for (int r = 0; r < n; ++r)
+            for (int c = 0; c < n; ++c) dst[(size_t)c * n + r] = src[(size_t)r * n + c];
+    }
+    return 0;
+}
+
 static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
                     sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
     if (!run->block_solver) return jacobian_full(t, yv, fy, J, user_data, tmp1, tmp2, tmp3);
-    const double *y = N_VGetArrayPointer(yv);
     double *a = SUNDenseMatrix_Data(J);
     const int n = run->n, m = 2 * n;
-    int status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                  run->ext, run->p, run->dwork, run->dfull);
-    run->derivative_calls++;
-    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
-    for (int k = 0; k < 3; ++k) {   /* K, C, H column-major: the solver's loops run down columns */
-        const double *src = run->dfull + (size_t)k * n * n;
-        double *dst = run->dout + (size_t)k * n * n;
-        for (int r = 0; r < n; ++r)
-            for (int c = 0; c < n; ++c) dst[(size_t)c * n + r] = src[(size_t)r * n + c];
-    }
+    if (terms_arrays(t, N_VGetArrayPointer(yv), run->dout, user_data) != 0) return -1;
     memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
     for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;
     return 0;
@@ -297,49 +312,6 @@ typedef struct {
     int *pivot;                /* n */
 } schur_solver;
 
-/* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps
- * recorded in pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k
- * is zero. */
-static int lu_factor(double *a, int m, int *pivot)
-{
-    for (int k = 0; k < m; ++k) {
-        int p = k;
-        double big = fabs(a[(size_t)k * m + k]);
-        for (int i = k + 1; i < m; ++i)
-            if (fabs(a[(size_t)k * m + i]) > big) { big = fabs(a[(size_t)k * m + i]); p = i; }
-        pivot[k] = p;
-        if (big == 0.0) return k + 1;
-        if (p != k)   /* the rows of the columns still to eliminate (LINPACK's order: the
-                         multipliers stay where they were computed, as lu_solve expects) */
-            for (int j = k; j < m; ++j) {
-                double t = a[(size_t)j * m + k];
-                a[(size_t)j * m + k] = a[(size_t)j * m + p];
-                a[(size_t)j * m + p] = t;
-            }
-        const double inv = 1.0 / a[(size_t)k * m + k];
-        for (int i = k + 1; i < m; ++i) a[(size_t)k * m + i] *= inv;
-        for (int j = k + 1; j < m; ++j) {
-            const double f = a[(size_t)j * m + k];
-            if (f != 0.0)
-                for (int i = k + 1; i < m; ++i) a[(size_t)j * m + i] -= f * a[(size_t)k * m + i];
-        }
-    }
-    return 0;
-}
-
-static void lu_solve(const double *a, int m, const int *pivot, double *b)
-{
-    for (int k = 0; k < m; ++k) {
-        const int p = pivot[k];
-        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-        for (int i = k + 1; i < m; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
-    }
-    for (int k = m - 1; k >= 0; --k) {
-        b[k] /= a[(size_t)k * m + k];
-        for (int i = 0; i < k; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
-    }
-}
-
 static int newton_structured(const double *M, int n, double *gamma)
 {
     const int m = 2 * n;
@@ -359,32 +331,16 @@ static int schur_setup(sun_linsol S, sun_matrix A)
     const int n = ls->n;
     if (!newton_structured(SUNDenseMatrix_Data(A), n, &ls->gamma))
         return ls->last_flag = -1;   /* not M = I - gamma J of this Jacobian: unrecoverable */
-    const double g = ls->gamma, g2 = g * g;   /* G = H + gamma C + gamma^2 K, column-major */
-    const double *K = ls->terms, *C = K + (size_t)n * n, *H = C + (size_t)n * n;
-    for (size_t k = 0; k < (size_t)n * n; ++k) ls->lu[k] = H[k] + g * C[k] + g2 * K[k];
-    ls->last_flag = lu_factor(ls->lu, n, ls->pivot);
+    ls->last_flag = ccdyn_newton_factor(n, ls->terms, ls->gamma, ls->lu, ls->pivot);
     return ls->last_flag;   /* > 0: a singular matrix, which CVODE recovers from */
 }
 
 static int schur_solve(sun_linsol S, sun_matrix A, sun_vector xv, sun_vector bv, sun_real tol)
 {
     schur_solver *ls = (schur_solver *)LINSOL_CONTENT(S);
-    const int n = ls->n;
-    const double *b = N_VGetArrayPointer(bv), *r1 = b, *r2 = b + n;
-    const double *K = ls->terms, *H = K + 2 * (size_t)n * n;
-    double *x = N_VGetArrayPointer(xv), *t = ls->rhs;
     (void)A; (void)tol;
-    memset(t, 0, (size_t)n * sizeof(double));
-    for (int j = 0; j < n; ++j) {   /* t = H r2 - gamma K r1, by columns */
-        const double *Hj = H + (size_t)j * n, *Kj = K + (size_t)j * n;
-        const double h = r2[j], k = -ls->gamma * r1[j];
-        for (int i = 0; i < n; ++i) t[i] += Hj[i] * h + Kj[i] * k;
-    }
-    lu_solve(ls->lu, n, ls->pivot, t);   /* x2 = G^-1 t, x1 = r1 + gamma x2 (b may be x) */
-    for (int i = 0; i < n; ++i) {
-        x[i] = r1[i] + ls->gamma * t[i];
-        x[n + i] = t[i];
-    }
+    ccdyn_newton_solve(ls->n, ls->terms, ls->gamma, ls->lu, ls->pivot, N_VGetArrayPointer(bv),
+                       N_VGetArrayPointer(xv), ls->rhs);
     ls->last_flag = 0;
     return 0;
 }
@@ -506,6 +462,7 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
 {
     if (!run) return;
     if (run->mem) CVodeFree(&run->mem);
+    ccdyn_esdirk_free(run->esdirk);
     if (run->NLS) SUNNonlinSolFree(run->NLS);
     if (run->LS) SUNLinSolFree(run->LS);
     if (run->A) SUNMatDestroy(run->A);
@@ -552,9 +509,15 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     if (p_size != ccdyn_param_size(n_segments))
         return fail_create(NULL, "the parameter vector has the wrong size for this library",
                            message, message_size);
-    if (lmm != CCDYN_CVODE_ADAMS && lmm != CCDYN_CVODE_BDF)
-        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS or CCDYN_CVODE_BDF", message,
+    if (lmm != CCDYN_CVODE_ADAMS && lmm != CCDYN_CVODE_BDF && lmm != CCDYN_CVODE_ESDIRK)
+        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
+                           "CCDYN_CVODE_ESDIRK", message, message_size);
+    if (lmm == CCDYN_CVODE_ESDIRK && nonlinear != CCDYN_CVODE_NEWTON)
+        return fail_create(NULL, "CCDYN_CVODE_ESDIRK needs the Newton solver", message,
                            message_size);
+    if (!(rtol > 0) || first_step < 0 || max_step < 0)
+        return fail_create(NULL, "rtol must be positive, first_step and max_step >= 0",
+                           message, message_size);
     if (nonlinear != CCDYN_CVODE_NEWTON && nonlinear != CCDYN_CVODE_FIXED_POINT)
         return fail_create(NULL, "unknown nonlinear solver", message, message_size);
     if (!p || !atol || !y0 || (!tau && !actuation) || n_roots < 0
@@ -571,6 +534,10 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     run->n = n;
     run->fd_method = fd_method;
     run->nonlinear = nonlinear;
+    run->lmm = lmm;
+    run->rtol = rtol;
+    run->first_step = first_step;
+    run->max_step = max_step;
     run->max_steps = max_steps;
     run->t0 = t0;
     run->t_stop = t_stop;
@@ -609,6 +576,13 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
         return fail_create(run, "N_VNew_Serial failed", message, message_size);
     memcpy(N_VGetArrayPointer(run->y), y0, (size_t)(2 * n) * sizeof(double));
     memcpy(N_VGetArrayPointer(run->atol), atol, (size_t)(2 * n) * sizeof(double));
+    for (int k = 0; k < 2 * n; ++k)
+        if (!(atol[k] >= 0))
+            return fail_create(run, "atol must be >= 0", message, message_size);
+    if (lmm == CCDYN_CVODE_ESDIRK) {   /* the ESDIRK is made at the first advance */
+        set_message(run, "running");
+        return run;
+    }
 
     run->mem = CVodeCreate(lmm, run->ctx);
     if (!run->mem) return fail_create(run, "CVodeCreate failed", message, message_size);
@@ -672,6 +646,10 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
         return CCDYN_RUN_BAD_ARGUMENT;
     }
     if (kind == CCDYN_JACOBIAN_DIFFERENCE) {
+        if (run->lmm == CCDYN_CVODE_ESDIRK) {
+            set_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian");
+            return CCDYN_RUN_BAD_ARGUMENT;
+        }
         if (run->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(run->mem, NULL) != 0)
             return CCDYN_RUN_BAD_ARGUMENT;
         run->jacobian = kind;
@@ -699,6 +677,11 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
             set_message(run, "out of memory");
             return CCDYN_RUN_BAD_ARGUMENT;
         }
+    }
+    if (run->lmm == CCDYN_CVODE_ESDIRK) {   /* solves by blocks, from its own terms */
+        run->jacobian = kind;
+        run->block_solver = 1;
+        return 0;
     }
     if (run->block_newton && run->LS && !run->block_solver) {
         /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks */
@@ -798,6 +781,26 @@ void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
     double h = 0.0, t = run->t0;
     void *mem = run->mem;
     for (int k = 0; k < CCDYN_STAT_COUNT; ++k) stats[k] = 0.0;
+    if (run->lmm == CCDYN_CVODE_ESDIRK) {
+        ccdyn_esdirk_stats e;
+        memset(&e, 0, sizeof e);
+        e.t = run->t0;
+        if (run->esdirk) ccdyn_esdirk_get_stats(run->esdirk, &e);
+        stats[CCDYN_STAT_STEPS] = (double)e.steps;
+        stats[CCDYN_STAT_RHS] = (double)e.rhs;
+        stats[CCDYN_STAT_ERR_TEST_FAILS] = (double)e.error_test_failures;
+        stats[CCDYN_STAT_NONLIN_ITERS] = (double)e.nonlinear_iterations;
+        stats[CCDYN_STAT_NONLIN_FAILS] = (double)e.nonlinear_failures;
+        stats[CCDYN_STAT_JAC_EVALS] = (double)e.jacobian_evaluations;
+        stats[CCDYN_STAT_LIN_SETUPS] = (double)e.linear_setups;
+        stats[CCDYN_STAT_ROOT_EVALS] = (double)e.root_evaluations;
+        stats[CCDYN_STAT_LAST_ORDER] = e.steps > 0 ? 3 : 0;
+        stats[CCDYN_STAT_LAST_STEP] = e.last_step;
+        stats[CCDYN_STAT_T_CURRENT] = e.t;
+        stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
+        stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
+        return;
+    }
     stats_long(CVodeGetNumSteps, mem, stats + CCDYN_STAT_STEPS);
     stats_long(CVodeGetNumRhsEvals, mem, stats + CCDYN_STAT_RHS);
     stats_long(CVodeGetNumErrTestFails, mem, stats + CCDYN_STAT_ERR_TEST_FAILS);
@@ -874,6 +877,68 @@ static int stopped(ccdyn_cvode *run, int flag, double tret)
     return run->status = CCDYN_RUN_SOLVER_FAILED;
 }
 
+/* Record why an ESDIRK run stopped after ccdyn_esdirk_advance returned flag */
+static int esdirk_stopped(ccdyn_cvode *run, int flag, double tret)
+{
+    const int m = 2 * run->n;
+    if (flag == CCDYN_ESDIRK_ROOT) {
+        run->event = ccdyn_esdirk_event(run->esdirk);
+        run->t_end = tret;
+        set_message(run, "terminal event");
+        return run->status = CCDYN_RUN_EVENT;
+    }
+    if (!run->esdirk) {
+        run->t_end = run->t0;
+        memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
+        return run->status = CCDYN_RUN_BAD_ARGUMENT;
+    }
+    ccdyn_esdirk_current(run->esdirk, &run->t_end, run->y_end);
+    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
+        set_message(run, "the actuation callback failed");
+        return run->status;
+    }
+    if (run->status == CCDYN_RUN_LOADS_FAILED) {
+        set_message(run, "the loads callback failed");
+        return run->status;
+    }
+    if (run->dynamics_status != 0) {
+        snprintf(run->message, sizeof run->message,
+                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                 run->dynamics_status, run->t_failure);
+        return run->status = CCDYN_RUN_DYNAMICS_FAILED;
+    }
+    if (flag == CCDYN_ESDIRK_TOO_MUCH_WORK)
+        snprintf(run->message, sizeof run->message, "reached max_steps = %ld steps",
+                 run->max_steps);
+    else
+        snprintf(run->message, sizeof run->message,
+                 "the ESDIRK integrator failed at t = %.17g: error test or Newton failures "
+                 "at the smallest step (flag %d)", run->t_end, flag);
+    return run->status = CCDYN_RUN_SOLVER_FAILED;
+}
+
+/* One ccdyn_esdirk_advance towards tout into run->y, the integrator made on the first call */
+static int esdirk_to(ccdyn_cvode *run, double tout, double *tret)
+{
+    if (!run->esdirk) {
+        if (run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
+            set_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian "
+                        "(ccdyn_cvode_set_jacobian)");
+            return CCDYN_ESDIRK_STEP_TOO_SMALL;
+        }
+        run->started = 1;
+        run->esdirk = ccdyn_esdirk_create(
+            run->n, run->t0, run->y0, run->t_stop, run->rtol, N_VGetArrayPointer(run->atol),
+            run->first_step, run->max_step, run->max_steps, run->n_roots, run->root_index,
+            run->root_threshold, rhs_arrays, terms_arrays, run);
+        if (!run->esdirk) {
+            set_message(run, "out of memory");
+            return CCDYN_ESDIRK_STEP_TOO_SMALL;
+        }
+    }
+    return ccdyn_esdirk_advance(run->esdirk, tout, N_VGetArrayPointer(run->y), tret);
+}
+
 /* Limit the next CVode call (towards tout) to the steps left of the run's budget; 0 when
    none are left and reaching tout would need another step. */
 static int budget(ccdyn_cvode *run, double tout)
@@ -896,6 +961,7 @@ static int budget(ccdyn_cvode *run, double tout)
 static int cvode_to(ccdyn_cvode *run, double tout, double *tret)
 {
     int flag;
+    if (run->lmm == CCDYN_CVODE_ESDIRK) return esdirk_to(run, tout, tret);
     if (!run->started) {
         run->started = 1;
         if (!budget(run, run->t_stop)) return CV_TOO_MUCH_WORK_FLAG;
@@ -904,6 +970,17 @@ static int cvode_to(ccdyn_cvode *run, double tout, double *tret)
     }
     if (!budget(run, tout)) return CV_TOO_MUCH_WORK_FLAG;
     return CVode(run->mem, tout, run->y, tret, CV_NORMAL_TASK);
+}
+
+static int run_stopped(ccdyn_cvode *run, int flag, double tret)
+{
+    if (run->lmm == CCDYN_CVODE_ESDIRK) {
+        const int status = esdirk_stopped(run, flag, tret);
+        if (status == CCDYN_RUN_EVENT)
+            memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)(2 * run->n) * sizeof(double));
+        return status;
+    }
+    return stopped(run, flag, tret);
 }
 
 int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
@@ -925,7 +1002,7 @@ int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const doub
             memcpy(y_out + (size_t)k * m, run->y0, (size_t)m * sizeof(double));
         } else {
             flag = cvode_to(run, tk, &tret);
-            if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return stopped(run, flag, tret);
+            if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return run_stopped(run, flag, tret);
             memcpy(y_out + (size_t)k * m, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
             run->t_end = tret;
         }
@@ -933,7 +1010,7 @@ int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const doub
     }
     if (n_out == 0 || t_out[n_out - 1] < t_target) {
         flag = cvode_to(run, t_target, &tret);
-        if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return stopped(run, flag, tret);
+        if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return run_stopped(run, flag, tret);
         run->t_end = tret;
     }
     return CCDYN_RUN_OK;

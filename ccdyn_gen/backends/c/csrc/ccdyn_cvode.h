@@ -20,9 +20,12 @@
 #ifndef CCDYN_CVODE_H
 #define CCDYN_CVODE_H
 
-/* linear multistep method (values as CVODE's) */
+/* the method: CVODE's linear multistep methods (values as CVODE's), or the loop's own
+ * L-stable third-order ESDIRK (ccdyn_esdirk.h), which needs the Newton solver and the
+ * analytic Jacobian (ccdyn_cvode_set_jacobian) and always solves by blocks */
 #define CCDYN_CVODE_ADAMS 1
 #define CCDYN_CVODE_BDF 2
+#define CCDYN_CVODE_ESDIRK 3
 
 /* nonlinear solver of the implicit corrector */
 #define CCDYN_CVODE_NEWTON 0       /* Newton, dense linear solver, difference-quotient Jacobian */

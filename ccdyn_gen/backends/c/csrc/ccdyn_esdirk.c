@@ -1,0 +1,508 @@
+/*
+ * ccdyn_esdirk.c: the ESDIRK3(2)4L[2]SA integrator of ccdyn_esdirk.h and the block Newton
+ * solve it shares with the CVODE loop. Hand-written (not generated).
+ *
+ * The method (Kennedy and Carpenter, "Additive Runge-Kutta schemes for convection-diffusion-
+ * reaction equations", Appl. Numer. Math. 44 (2003), the implicit tableau of ARK3(2)4L[2]SA):
+ * stage 1 is y_n, stages 2 to 4 solve
+ *     z_i = y_n + h sum_{j<i} a_ij k_j + h gamma f(t_n + c_i h, z_i),   k_i = f(z_i),
+ * y_{n+1} = z_4 (stiffly accurate: b = the last row of a), and the embedded solution's
+ * difference e = h sum_i (b_i - bh_i) k_i estimates the local error. It is L-stable, so the
+ * fast decays of short arcs are damped at steps far longer than their time constants, and
+ * third order with a small error in the phase of an oscillation: on the lightly damped bending
+ * oscillations it needs several times fewer steps than BDF of order 2 for the same accuracy
+ * (docs/simulation.md has the measurement).
+ *
+ * Around it, as CVODE does:
+ *   - every implicit stage has the same diagonal gamma, so one factorization of G (block
+ *     solve, ccdyn_newton_factor) serves the whole step; it is refactored when h moves more
+ *     than ESDIRK_REFACTOR from the step it was factored for, and the Jacobian's terms are
+ *     recomputed every ESDIRK_JACOBIAN_AGE steps, after a Newton failure with older terms, or
+ *     after repeated error test failures;
+ *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
+ *     when the correction, times the convergence rate seen so far (CVODE's crate), is below
+ *     ESDIRK_NEWTON_TOL in the error test's norm; it fails when it diverges or after
+ *     ESDIRK_NEWTON_ITERS iterations;
+ *   - the error estimate is filtered through M^-1 (as in Hairer and Wanner's RADAU5 and
+ *     Shampine's ode23tb), which keeps it bounded on the stiff components;
+ *   - the step size follows 0.9 (1 / err)^(1/3), between a fifth and five times (not above
+ *     after a rejection);
+ *   - output times and events are read from the cubic Hermite interpolant of the step
+ *     (third order, as the method), the events located on it by the Illinois method.
+ */
+#include "ccdyn_esdirk.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* ---- Newton's systems by blocks ------------------------------------------------------- */
+
+/* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps in
+ * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero */
+static int lu_factor(double *a, int m, int *pivot)
+{
+    for (int k = 0; k < m; ++k) {
+        int p = k;
+        double big = fabs(a[(size_t)k * m + k]);
+        for (int i = k + 1; i < m; ++i)
+            if (fabs(a[(size_t)k * m + i]) > big) { big = fabs(a[(size_t)k * m + i]); p = i; }
+        pivot[k] = p;
+        if (big == 0.0) return k + 1;
+        if (p != k)   /* the rows of the columns still to eliminate (LINPACK's order: the
+                         multipliers stay where they were computed, as lu_solve expects) */
+            for (int j = k; j < m; ++j) {
+                double t = a[(size_t)j * m + k];
+                a[(size_t)j * m + k] = a[(size_t)j * m + p];
+                a[(size_t)j * m + p] = t;
+            }
+        const double inv = 1.0 / a[(size_t)k * m + k];
+        for (int i = k + 1; i < m; ++i) a[(size_t)k * m + i] *= inv;
+        for (int j = k + 1; j < m; ++j) {
+            const double f = a[(size_t)j * m + k];
+            if (f != 0.0)
+                for (int i = k + 1; i < m; ++i) a[(size_t)j * m + i] -= f * a[(size_t)k * m + i];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *a, int m, const int *pivot, double *b)
+{
+    for (int k = 0; k < m; ++k) {
+        const int p = pivot[k];
+        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
+        for (int i = k + 1; i < m; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    }
+    for (int k = m - 1; k >= 0; --k) {
+        b[k] /= a[(size_t)k * m + k];
+        for (int i = 0; i < k; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    }
+}
+
+int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot)
+{
+    const double g2 = g * g;
+    const double *K = terms, *C = K + (size_t)n * n, *H = C + (size_t)n * n;
+    for (size_t k = 0; k < (size_t)n * n; ++k) lu[k] = H[k] + g * C[k] + g2 * K[k];
+    return lu_factor(lu, n, pivot);
+}
+
+void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
+                        const int *pivot, const double *r, double *x, double *scratch)
+{
+    const double *r1 = r, *r2 = r + n;
+    const double *K = terms, *H = K + 2 * (size_t)n * n;
+    double *t = scratch;
+    memset(t, 0, (size_t)n * sizeof(double));
+    for (int j = 0; j < n; ++j) {   /* t = H r2 - g K r1, by columns */
+        const double *Hj = H + (size_t)j * n, *Kj = K + (size_t)j * n;
+        const double h = r2[j], k = -g * r1[j];
+        for (int i = 0; i < n; ++i) t[i] += Hj[i] * h + Kj[i] * k;
+    }
+    lu_solve(lu, n, pivot, t);   /* x2 = G^-1 t, x1 = r1 + g x2 (r may be x) */
+    for (int i = 0; i < n; ++i) {
+        x[i] = r1[i] + g * t[i];
+        x[n + i] = t[i];
+    }
+}
+
+/* ---- the method ------------------------------------------------------------------------- */
+
+#define STAGES 4
+#define ORDER 3
+#define ESDIRK_REFACTOR 0.2       /* refactor G when |h / h_factored - 1| exceeds this */
+#define ESDIRK_JACOBIAN_AGE 50    /* steps between two evaluations of the terms (CVODE's msbj) */
+#define ESDIRK_NEWTON_TOL 0.1     /* Newton's stopping test, in the error test's norm */
+#define ESDIRK_NEWTON_ITERS 4
+#define ESDIRK_SAFETY 0.9
+#define ESDIRK_GROW 5.0
+#define ESDIRK_SHRINK 0.2
+#define ESDIRK_NEWTON_SHRINK 0.25 /* the step after a Newton failure with fresh terms */
+#define ESDIRK_MAX_FAILURES 10    /* failures in a row at one step before giving up */
+
+static const double GAMMA = 1767732205903.0 / 4055673282236.0;
+static const double A[STAGES][STAGES] = {
+    {0.0, 0.0, 0.0, 0.0},
+    {1767732205903.0 / 4055673282236.0, 1767732205903.0 / 4055673282236.0, 0.0, 0.0},
+    {2746238789719.0 / 10658868560708.0, -640167445237.0 / 6845629431997.0,
+     1767732205903.0 / 4055673282236.0, 0.0},
+    {1471266399579.0 / 7840856788654.0, -4482444167858.0 / 7529755066697.0,
+     11266239266428.0 / 11593286722821.0, 1767732205903.0 / 4055673282236.0}};
+static const double BHAT[STAGES] = {
+    2756255671327.0 / 12835298489170.0, -10771552573575.0 / 22201958757719.0,
+    9247589265047.0 / 10645013368117.0, 2193209047091.0 / 5459859503100.0};
+static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0.6, 1.0};
+
+struct ccdyn_esdirk {
+    int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
+    long max_steps, terms_age;
+    double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
+    double t_prev, h_prev, t_root;
+    double *atol, *y, *fy, *y_prev, *f_prev, *k, *z, *base, *dz, *err, *ewt, *y_root;
+    double *terms, *lu, *scratch, *root_threshold;
+    int *pivot, *root_index;
+    ccdyn_esdirk_rhs_fn f;
+    ccdyn_esdirk_terms_fn terms_fn;
+    void *data;
+    ccdyn_esdirk_stats stats;
+};
+
+static double *doubles(int count)
+{
+    return (double *)calloc((size_t)(count > 0 ? count : 1), sizeof(double));
+}
+
+void ccdyn_esdirk_free(ccdyn_esdirk *e)
+{
+    if (!e) return;
+    free(e->atol); free(e->y); free(e->fy); free(e->y_prev); free(e->f_prev); free(e->k);
+    free(e->z); free(e->base); free(e->dz); free(e->err); free(e->ewt); free(e->y_root);
+    free(e->terms); free(e->lu); free(e->scratch); free(e->root_threshold);
+    free(e->pivot); free(e->root_index);
+    free(e);
+}
+
+ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_stop,
+                                  double rtol, const double *atol, double first_step,
+                                  double max_step, long max_steps, int n_roots,
+                                  const int *root_index, const double *root_threshold,
+                                  ccdyn_esdirk_rhs_fn f, ccdyn_esdirk_terms_fn terms,
+                                  void *data)
+{
+    const int m = 2 * n;
+    ccdyn_esdirk *e = (ccdyn_esdirk *)calloc(1, sizeof *e);
+    if (!e) return NULL;
+    e->n = n;
+    e->m = m;
+    e->t = t0;
+    e->t_stop = t_stop;
+    e->rtol = rtol;
+    e->first_step = first_step;
+    e->max_step = max_step > 0 ? max_step : INFINITY;
+    e->max_steps = max_steps;
+    e->n_roots = n_roots;
+    e->event = -1;
+    e->need_terms = 1;
+    e->crate = 1.0;
+    e->f = f;
+    e->terms_fn = terms;
+    e->data = data;
+    e->stats.t = t0;
+    e->atol = doubles(m); e->y = doubles(m); e->fy = doubles(m); e->y_prev = doubles(m);
+    e->f_prev = doubles(m); e->k = doubles(STAGES * m); e->z = doubles(m);
+    e->base = doubles(m); e->dz = doubles(m); e->err = doubles(m); e->ewt = doubles(m);
+    e->y_root = doubles(m); e->terms = doubles(3 * n * n); e->lu = doubles(n * n);
+    e->scratch = doubles(n); e->root_threshold = doubles(n_roots);
+    e->pivot = (int *)calloc((size_t)n, sizeof(int));
+    e->root_index = (int *)calloc((size_t)(n_roots > 0 ? n_roots : 1), sizeof(int));
+    if (!e->atol || !e->y || !e->fy || !e->y_prev || !e->f_prev || !e->k || !e->z || !e->base
+        || !e->dz || !e->err || !e->ewt || !e->y_root || !e->terms || !e->lu || !e->scratch
+        || !e->root_threshold || !e->pivot || !e->root_index) {
+        ccdyn_esdirk_free(e);
+        return NULL;
+    }
+    memcpy(e->atol, atol, (size_t)m * sizeof(double));
+    memcpy(e->y, y0, (size_t)m * sizeof(double));
+    if (n_roots > 0) {
+        memcpy(e->root_index, root_index, (size_t)n_roots * sizeof(int));
+        memcpy(e->root_threshold, root_threshold, (size_t)n_roots * sizeof(double));
+    }
+    return e;
+}
+
+/* the error test's weights 1 / (rtol |y_i| + atol_i), of the larger of |a_i|, |b_i| */
+static void weights(const ccdyn_esdirk *e, const double *a, const double *b)
+{
+    for (int i = 0; i < e->m; ++i) {
+        const double s = b ? fmax(fabs(a[i]), fabs(b[i])) : fabs(a[i]);
+        e->ewt[i] = 1.0 / (e->rtol * s + e->atol[i]);
+    }
+}
+
+static double wrms(const ccdyn_esdirk *e, const double *v)
+{
+    double s = 0.0;
+    for (int i = 0; i < e->m; ++i) {
+        const double w = v[i] * e->ewt[i];
+        s += w * w;
+    }
+    return sqrt(s / e->m);
+}
+
+static int rhs(ccdyn_esdirk *e, double t, const double *y, double *ydot)
+{
+    e->stats.rhs++;
+    return e->f(t, y, ydot, e->data);
+}
+
+/* the cubic Hermite interpolant through (t0, y0, f0), (t0 + h, y1, f1) at t (also beyond) */
+static double hermite(double s, double h, double y0, double f0, double y1, double f1)
+{
+    const double s2 = s * s, s3 = s2 * s;
+    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * f0 + (3 * s2 - 2 * s3) * y1
+           + (s3 - s2) * h * f1;
+}
+
+static void interpolate(const ccdyn_esdirk *e, double t, double *out)
+{
+    const double s = (t - e->t_prev) / e->h_prev;
+    for (int i = 0; i < e->m; ++i)
+        out[i] = hermite(s, e->h_prev, e->y_prev[i], e->f_prev[i], e->y[i], e->fy[i]);
+}
+
+/* the first step: Hairer and Wanner's estimate from f at y0 and after an Euler step */
+static int initial_step(ccdyn_esdirk *e)
+{
+    const double span = e->t_stop - e->t;
+    double h;
+    if (e->first_step > 0) {
+        h = e->first_step;
+    } else {
+        double d0, d1, d2, h0, h1;
+        weights(e, e->y, NULL);
+        d0 = wrms(e, e->y);
+        d1 = wrms(e, e->fy);
+        h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+        h0 = fmin(h0, span);
+        for (int i = 0; i < e->m; ++i) e->z[i] = e->y[i] + h0 * e->fy[i];
+        if (rhs(e, e->t + h0, e->z, e->dz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
+        for (int i = 0; i < e->m; ++i) e->err[i] = e->dz[i] - e->fy[i];
+        d2 = wrms(e, e->err) / h0;
+        h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, 1e-3 * h0)
+                                   : pow(0.01 / fmax(d1, d2), 1.0 / (ORDER + 1));
+        h = fmin(100 * h0, h1);
+    }
+    e->h = fmin(fmin(h, e->max_step), span);
+    return CCDYN_ESDIRK_SUCCESS;
+}
+
+/* Newton's iteration for stage i (the base in e->base, the predictor in e->z): 0, 1 when it
+ * did not converge, or a callback's failure */
+static int solve_stage(ccdyn_esdirk *e, int i, double h)
+{
+    const int m = e->m;
+    const double hg = h * GAMMA, g = e->h_factored * GAMMA;
+    double previous = 0.0;
+    for (int it = 0; it < ESDIRK_NEWTON_ITERS; ++it) {
+        double *kz = e->k + (size_t)i * m, norm;
+        if (rhs(e, e->t + C[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
+        e->stats.nonlinear_iterations++;
+        for (int r = 0; r < m; ++r) e->dz[r] = e->base[r] + hg * kz[r] - e->z[r];
+        ccdyn_newton_solve(e->n, e->terms, g, e->lu, e->pivot, e->dz, e->dz, e->scratch);
+        for (int r = 0; r < m; ++r) e->z[r] += e->dz[r];
+        norm = wrms(e, e->dz);
+        if (it > 0) {
+            if (norm > 2.0 * previous) return 1;   /* diverging */
+            e->crate = fmax(0.3 * e->crate, norm / previous);
+        }
+        if (norm * fmin(1.0, e->crate) <= ESDIRK_NEWTON_TOL || norm == 0.0) {
+            for (int r = 0; r < m; ++r) kz[r] = (e->z[r] - e->base[r]) / hg;
+            return 0;
+        }
+        previous = norm;
+    }
+    return 1;
+}
+
+/* Attempt one step of size e->h from (e->t, e->y): 0 accepted (the step in y_new = e->z,
+ * its f in k[3]), 1 rejected (e->h reduced), 2 Newton failed (e->h or the terms renewed),
+ * or a callback's failure */
+static int attempt(ccdyn_esdirk *e, int *after_failure)
+{
+    const int m = e->m, n = e->n;
+    const double h = e->h;
+    double *k = e->k, en;
+    if (e->need_terms) {
+        if (e->terms_fn(e->t, e->y, e->terms, e->data) != 0) return CCDYN_ESDIRK_TERMS_FAILED;
+        e->stats.jacobian_evaluations++;
+        e->need_terms = 0;
+        e->terms_age = 0;
+        e->factored = 0;
+        e->crate = 1.0;
+    }
+    if (!e->factored || fabs(h / e->h_factored - 1.0) > ESDIRK_REFACTOR) {
+        e->stats.linear_setups++;
+        if (ccdyn_newton_factor(n, e->terms, h * GAMMA, e->lu, e->pivot) != 0) {
+            e->factored = 0;   /* singular: a smaller step (or fresher terms) */
+            if (e->terms_age > 0) e->need_terms = 1;
+            else e->h *= ESDIRK_NEWTON_SHRINK;
+            return 2;
+        }
+        e->factored = 1;
+        e->h_factored = h;
+    }
+    weights(e, e->y, NULL);
+    memcpy(k, e->fy, (size_t)m * sizeof(double));
+    for (int i = 1; i < STAGES; ++i) {
+        int status;
+        for (int r = 0; r < m; ++r) {
+            double s = 0.0;
+            for (int j = 0; j < i; ++j) s += A[i][j] * k[(size_t)j * m + r];
+            e->base[r] = e->y[r] + h * s;
+        }
+        if (e->have_prev) {   /* the previous step's interpolant, extrapolated */
+            const double s = (e->t + C[i] * h - e->t_prev) / e->h_prev;
+            for (int r = 0; r < m; ++r)
+                e->z[r] = hermite(s, e->h_prev, e->y_prev[r], e->f_prev[r], e->y[r], e->fy[r]);
+        } else if (i == 1) {
+            for (int r = 0; r < m; ++r) e->z[r] = e->y[r] + C[1] * h * k[r];
+        } else {
+            for (int r = 0; r < m; ++r) e->z[r] += (C[i] - C[i - 1]) * h * k[(size_t)(i - 1) * m + r];
+        }
+        status = solve_stage(e, i, h);
+        if (status < 0) return status;
+        if (status > 0) {
+            e->stats.nonlinear_failures++;
+            if (e->terms_age > 0) e->need_terms = 1;   /* older terms: renew them first */
+            else e->h *= ESDIRK_NEWTON_SHRINK;
+            *after_failure = 1;
+            return 2;
+        }
+    }
+    /* y_new = z (the last stage); the filtered error estimate M^-1 h sum (b - bh) k */
+    for (int r = 0; r < m; ++r) {
+        double s = 0.0;
+        for (int j = 0; j < STAGES; ++j) s += (A[STAGES - 1][j] - BHAT[j]) * k[(size_t)j * m + r];
+        e->err[r] = h * s;
+    }
+    ccdyn_newton_solve(n, e->terms, e->h_factored * GAMMA, e->lu, e->pivot, e->err, e->err,
+                       e->scratch);
+    weights(e, e->y, e->z);
+    en = wrms(e, e->err);
+    if (!(en <= 1.0)) {   /* also NaN */
+        e->stats.error_test_failures++;
+        e->h *= isfinite(en) ? fmax(ESDIRK_SHRINK, ESDIRK_SAFETY * pow(en, -1.0 / ORDER))
+                             : ESDIRK_SHRINK;
+        if (*after_failure && e->terms_age > 0) e->need_terms = 1;
+        *after_failure = 1;
+        return 1;
+    }
+    {
+        double factor = en > 0.0 ? ESDIRK_SAFETY * pow(en, -1.0 / ORDER) : ESDIRK_GROW;
+        factor = fmin(fmax(factor, ESDIRK_SHRINK), *after_failure ? 1.0 : ESDIRK_GROW);
+        e->h_prev = h;
+        e->h = h * factor;
+    }
+    return 0;
+}
+
+/* the earliest event in the step just taken (from t_prev, y_prev to t, y), on the
+ * interpolant: sets e->event, e->t_root, e->y_root */
+static void find_events(ccdyn_esdirk *e)
+{
+    double t_best = INFINITY;
+    int best = -1;
+    if (e->n_roots == 0) return;
+    e->stats.root_evaluations++;
+    for (int k = 0; k < e->n_roots; ++k) {
+        const int i = e->root_index[k];
+        const double thr = e->root_threshold[k];
+        double ga = e->y_prev[i] - thr, gb = e->y[i] - thr, a = 0.0, b = 1.0;
+        int side = 0;
+        if (!(ga > 0.0 && gb <= 0.0)) continue;   /* falling through only */
+        for (int it = 0; it < 60 && b - a > 4 * DBL_EPSILON; ++it) {   /* Illinois */
+            const double s = (a * gb - b * ga) / (gb - ga);
+            const double gs = hermite(s, e->h_prev, e->y_prev[i], e->f_prev[i], e->y[i],
+                                      e->fy[i]) - thr;
+            e->stats.root_evaluations++;
+            if (gs > 0.0) {
+                a = s; ga = gs;
+                if (side == -1) gb *= 0.5;
+                side = -1;
+            } else {
+                b = s; gb = gs;
+                if (side == 1) ga *= 0.5;
+                side = 1;
+                if (gs == 0.0) break;
+            }
+        }
+        {
+            const double t_k = e->t_prev + b * e->h_prev;   /* on the far side: g <= 0 */
+            if (t_k < t_best) { t_best = t_k; best = k; }
+        }
+    }
+    if (best >= 0) {
+        e->event = best;
+        e->t_root = t_best;
+        interpolate(e, t_best, e->y_root);
+    }
+}
+
+/* one accepted step (or a failure) */
+static int step(ccdyn_esdirk *e)
+{
+    int failures = 0, after_failure = 0;
+    if (e->max_steps > 0 && e->stats.steps >= e->max_steps) return CCDYN_ESDIRK_TOO_MUCH_WORK;
+    for (;;) {
+        const double left = e->t_stop - e->t;
+        int status;
+        e->h = fmin(e->h, e->max_step);
+        if (e->h >= 0.95 * left) e->h = left;   /* no sliver of a last step */
+        if (e->h <= 16.0 * DBL_EPSILON * fmax(fabs(e->t), 1.0) || failures > ESDIRK_MAX_FAILURES)
+            return CCDYN_ESDIRK_STEP_TOO_SMALL;
+        status = attempt(e, &after_failure);
+        if (status < 0) return status;
+        if (status == 0) break;
+        ++failures;
+    }
+    /* accept: the previous step for the interpolant, then the new state */
+    memcpy(e->y_prev, e->y, (size_t)e->m * sizeof(double));
+    memcpy(e->f_prev, e->fy, (size_t)e->m * sizeof(double));
+    e->t_prev = e->t;
+    e->t = e->h_prev >= e->t_stop - e->t ? e->t_stop : e->t + e->h_prev;
+    memcpy(e->y, e->z, (size_t)e->m * sizeof(double));
+    memcpy(e->fy, e->k + (size_t)(STAGES - 1) * e->m, (size_t)e->m * sizeof(double));
+    e->have_prev = 1;
+    e->stats.steps++;
+    e->stats.last_step = e->h_prev;
+    e->stats.t = e->t;
+    if (++e->terms_age >= ESDIRK_JACOBIAN_AGE) e->need_terms = 1;
+    find_events(e);
+    return CCDYN_ESDIRK_SUCCESS;
+}
+
+int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tret)
+{
+    const int m = e->m;
+    if (!e->started) {
+        int status;
+        e->started = 1;
+        if (rhs(e, e->t, e->y, e->fy) != 0) return e->stopped = CCDYN_ESDIRK_RHS_FAILED;
+        status = initial_step(e);
+        if (status != 0) return e->stopped = status;
+    }
+    if (e->stopped) return e->stopped;
+    if (tout > e->t_stop) tout = e->t_stop;
+    while (e->event < 0 && e->t < tout) {
+        const int status = step(e);
+        if (status != CCDYN_ESDIRK_SUCCESS) return e->stopped = status;
+    }
+    if (e->event >= 0 && e->t_root <= tout) {
+        memcpy(yout, e->y_root, (size_t)m * sizeof(double));
+        *tret = e->t_root;
+        return e->stopped = CCDYN_ESDIRK_ROOT;
+    }
+    if (!e->have_prev || tout >= e->t) memcpy(yout, e->y, (size_t)m * sizeof(double));
+    else interpolate(e, tout, yout);
+    *tret = e->have_prev ? tout : e->t;
+    return CCDYN_ESDIRK_SUCCESS;
+}
+
+long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y)
+{
+    *t = e->t;
+    memcpy(y, e->y, (size_t)e->m * sizeof(double));
+    return e->stats.steps;
+}
+
+int ccdyn_esdirk_event(const ccdyn_esdirk *e)
+{
+    return e->event;
+}
+
+void ccdyn_esdirk_get_stats(const ccdyn_esdirk *e, ccdyn_esdirk_stats *stats)
+{
+    *stats = e->stats;
+}

@@ -1,0 +1,83 @@
+/*
+ * ccdyn_esdirk: a one-step implicit integrator for the compiled simulation loop, the
+ * L-stable third-order ESDIRK3(2)4L[2]SA of Kennedy and Carpenter (four stages, the first
+ * explicit, the last the solution, an embedded second-order solution for the error estimate),
+ * with Newton's systems solved by the mechanical block structure below. Hand-written (not
+ * generated); internal to the loop (ccdyn_cvode.c), not part of its cffi interface.
+ *
+ * For y = [q; qd] (2n) with the Jacobian [[0, I], [A, B]], A = -H^-1 K and B = -H^-1 C (K, C
+ * the derivatives of the generalized forces by q and qd, H the mass matrix), the Newton matrix
+ * M = I - g J of an implicit stage (g: the step times the method's diagonal) is solved as
+ *     G x2 = H r2 - g K r1,   x1 = r1 + g x2,   G = H + g C + g^2 K
+ * (an n x n LU instead of a 2n x 2n one). The same two functions serve CVODE's BDF in
+ * ccdyn_cvode.c.
+ */
+#ifndef CCDYN_ESDIRK_H
+#define CCDYN_ESDIRK_H
+
+/* ---- Newton's systems by blocks (terms: K, C, H, n x n each, column-major) ---------------- */
+
+/* lu (n^2) = the LU of G = H + g C + g^2 K, pivot (n): 0, or k + 1 when G is singular */
+int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot);
+
+/* x (2n) = M^-1 r with the factors of ccdyn_newton_factor (same g); x may be r; scratch: n */
+void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
+                        const int *pivot, const double *r, double *x, double *scratch);
+
+/* ---- the integrator -------------------------------------------------------------------- */
+
+/* ydot = f(t, y) (2n): 0, or nonzero (unrecoverable: the run stops) */
+typedef int (*ccdyn_esdirk_rhs_fn)(double t, const double *y, double *ydot, void *data);
+/* K, C, H at (t, y) into terms (3 n^2, column-major): 0, or nonzero (the run stops) */
+typedef int (*ccdyn_esdirk_terms_fn)(double t, const double *y, double *terms, void *data);
+
+/* return values of ccdyn_esdirk_advance (CVODE's meaning where CVODE has one) */
+#define CCDYN_ESDIRK_SUCCESS 0
+#define CCDYN_ESDIRK_ROOT 2            /* a terminal event: the state at the event */
+#define CCDYN_ESDIRK_TOO_MUCH_WORK (-1) /* max_steps reached */
+#define CCDYN_ESDIRK_STEP_TOO_SMALL (-3) /* error test or Newton failures at the smallest step */
+#define CCDYN_ESDIRK_RHS_FAILED (-8)   /* f returned nonzero */
+#define CCDYN_ESDIRK_TERMS_FAILED (-6) /* the terms callback returned nonzero */
+
+typedef struct {
+    long steps, rhs, error_test_failures, nonlinear_iterations, nonlinear_failures,
+         jacobian_evaluations, linear_setups, root_evaluations;
+    double last_step, t;
+} ccdyn_esdirk_stats;
+
+typedef struct ccdyn_esdirk ccdyn_esdirk;
+
+/*
+ * A new integration of y' = f(t, y), y(t0) = y0 (2n), that never steps past t_stop, or NULL
+ * (out of memory). rtol and atol (2n): the local error test, as CVODE's (weighted RMS norm
+ * of the error with weights 1 / (rtol |y_i| + atol_i) at most 1). first_step, max_step: 0 for
+ * the defaults; max_steps <= 0: no limit. Terminal events: the run stops where
+ * y[root_index[k]] falls through root_threshold[k] (k < n_roots; arrays copied).
+ */
+ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_stop,
+                                  double rtol, const double *atol, double first_step,
+                                  double max_step, long max_steps, int n_roots,
+                                  const int *root_index, const double *root_threshold,
+                                  ccdyn_esdirk_rhs_fn f, ccdyn_esdirk_terms_fn terms,
+                                  void *data);
+
+/*
+ * Step on until tout is reached (tout <= t_stop, not before the previous call's) and write
+ * y(tout), interpolated in the last step, to yout (2n); *tret = tout. The steps do not depend
+ * on tout. A terminal event before tout: yout and *tret are the state and time of the event,
+ * and the return value CCDYN_ESDIRK_ROOT (later calls return it again). A failure: a negative
+ * value, the state of the last accepted step is ccdyn_esdirk_current's.
+ */
+int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tret);
+
+/* the last accepted step's time and state (2n); the number of steps taken */
+long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y);
+
+/* the index (into root_index) of the event that stopped the run, or -1 */
+int ccdyn_esdirk_event(const ccdyn_esdirk *e);
+
+void ccdyn_esdirk_get_stats(const ccdyn_esdirk *e, ccdyn_esdirk_stats *stats);
+
+void ccdyn_esdirk_free(ccdyn_esdirk *e);
+
+#endif
