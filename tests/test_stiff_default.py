@@ -1,6 +1,7 @@
 """The compiled loop's default method follows the robot: Adams for the paper's robot (one arc
-per section, unchanged), BDF of order <= 2 for stiff robots (sections of several arcs), and a
-method the user names is kept."""
+per section, unchanged), the loop's ESDIRK for stiff robots (sections of several arcs), BDF of
+order <= 2 where that needs a Jacobian the loop does not have, and a method the user names is
+kept."""
 import warnings
 
 import numpy as np
@@ -21,20 +22,21 @@ def test_the_paper_cases_keep_adams():
 
 
 @pytest.mark.parametrize("damping", [0.05, 0.002])
-def test_sections_of_four_arcs_take_bdf_of_order_two(damping):
+def test_sections_of_four_arcs_take_the_esdirk(damping):
     robot = Robot([Segment.paper(damping=damping)] * 2, arcs=4, coordinates="bending",
                   damping_model="isotropic")
     stiff, reason = simulate_module.stiffness(robot)
-    assert stiff and "bdf" in reason
+    assert stiff and reason.startswith("stiff")
     q0 = robot.state_from_curvature(0.13, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         traj = simulate(robot, q0, None, 0.2, progress=False)
         tight = simulate(robot, q0, None, 0.2, method="bdf", rtol=1e-9, atol=1e-11,
                          progress=False)
-    assert traj.solver["method"] == "bdf" and traj.solver["max_order"] == 2
+    assert traj.solver["method"] == "esdirk3" and "max_order" not in traj.solver
     assert traj.solver["rtol"] == simulate_module.STIFF_SOLVER["rtol"]
-    assert "fastest decay" in traj.solver["choice"]
+    assert traj.solver["choice"].startswith("esdirk3: the fastest decay")
+    assert traj.stats["linear_solver"] == "block" and traj.stats["last_order"] == 3
     tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
     tip_tight = np.array([robot.tip_position(q) for q in tight.q[::10]])
     assert np.abs(tip - tip_tight).max() < 1e-4     # 0.1 mm at every 0.01 s
@@ -60,7 +62,7 @@ def test_the_stiff_default_tolerates_rates_more_loosely_than_coordinates():
         warnings.simplefilter("ignore")
         traj = simulate(robot, q0, None, 0.002, progress=False)
     stiff = simulate_module.STIFF_SOLVER
-    assert traj.solver["method"] == "bdf"
+    assert traj.solver["method"] == "esdirk3"
     assert stiff["rate_atol"] > stiff["atol"]
     # the extension rates: atol times the fastest oscillation (the axial one)
     omega = float(traj.solver["choice"].split("fastest oscillation ")[1].split(" rad/s")[0])
@@ -125,8 +127,10 @@ def _release(arcs=4, duration=0.2, **options):
 
 def test_the_block_newton_solve_agrees_with_the_dense_one():
     """The Newton matrix solved by blocks (an n x n Schur complement) against SUNDIALS' dense
-    LU of the whole 2n x 2n matrix: the same steps to rounding, the same trajectory."""
-    block, dense = _release(), _release(linear_solver="dense")
+    LU of the whole 2n x 2n matrix: the same steps to rounding, the same trajectory (CVODE's
+    BDF, which a max_order or linear_solver given keeps as the stiff default)."""
+    block, dense = _release(max_order=2), _release(max_order=2, linear_solver="dense")
+    assert block.solver["method"] == dense.solver["method"] == "bdf"
     assert block.stats["linear_solver"] == "block" and block.solver["linear_solver"] == "block"
     assert dense.stats["linear_solver"] == "dense"
     assert abs(block.n_steps - dense.n_steps) <= max(3, dense.n_steps // 100)
@@ -152,9 +156,9 @@ def test_an_unknown_linear_solver_is_refused_by_name():
         _release(duration=0.01, linear_solver="lapack")
 
 
-def test_sections_of_two_arcs_take_bdf_below_the_ratio():
-    """k = 2 with light damping has a ratio near 1 (Adams by the ratio alone), yet BDF with the
-    rate tolerance takes far fewer steps there; sections of several arcs always take it."""
+def test_sections_of_two_arcs_are_stiff_below_the_ratio():
+    """k = 2 with light damping has a ratio near 1 (Adams by the ratio alone), yet the stiff
+    default takes far fewer steps there; sections of several arcs always take it."""
     robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=2, coordinates="bending",
                   damping_model="isotropic")
     q0 = robot.state_from_curvature(0.13, 0.0)
@@ -162,8 +166,48 @@ def test_sections_of_two_arcs_take_bdf_below_the_ratio():
         warnings.simplefilter("ignore")
         traj = simulate(robot, q0, None, 0.2, progress=False)
         adams = simulate(robot, q0, None, 0.2, method="adams", progress=False)
-    assert traj.solver["method"] == "bdf" and "sections of 2 arcs" in traj.solver["choice"]
+    assert traj.solver["method"] == "esdirk3" and "sections of 2 arcs" in traj.solver["choice"]
     assert traj.n_steps < adams.n_steps
     tip = np.array([robot.tip_position(q) for q in traj.q[::10]])
     tip_adams = np.array([robot.tip_position(q) for q in adams.q[::10]])
     assert np.abs(tip - tip_adams).max() < 1e-4
+
+
+def test_without_the_analytic_jacobian_the_stiff_default_is_bdf_of_order_two():
+    """An actuation given as a function of time rules out the analytic Jacobian, which the
+    ESDIRK needs: the stiff default is then CVODE's BDF of order <= 2 (STIFF_SOLVER_BDF), and
+    with the same constant actuation as a function it follows the ESDIRK's run."""
+    robot = Robot([Segment.paper()] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    tau = paper_case("out-of-plane")[3]
+    fallback = simulate_module.STIFF_SOLVER_BDF
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        constant = simulate(robot, q0, None, 0.05, actuation=tau, progress=False)
+        called = simulate(robot, q0, None, 0.05, actuation=lambda t, q, qd: tau,
+                          progress=False)
+    assert constant.solver["method"] == "esdirk3"
+    assert called.solver["method"] == "bdf" and called.solver["max_order"] == 2
+    assert called.solver["rtol"] == fallback["rtol"] and called.stats["last_order"] <= 2
+    assert called.solver["choice"].startswith("bdf (order <= 2): the fastest decay")
+    assert called.solver["jacobian"] == "difference"
+    tips = [np.array([robot.tip_position(q) for q in traj.q]) for traj in (constant, called)]
+    assert np.abs(tips[0] - tips[1]).max() < 1e-4
+
+
+def test_the_esdirk_needs_the_analytic_jacobian_and_says_so():
+    robot = Robot([Segment.paper()] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with pytest.raises(ValueError, match="esdirk3.*analytic Jacobian"):
+        simulate(robot, q0, None, 0.01, method="esdirk3", jacobian="difference",
+                 progress=False)
+    with pytest.raises(ValueError, match="esdirk3.*analytic Jacobian"):
+        simulate(robot, q0, None, 0.01, method="esdirk3", progress=False,
+                 actuation=lambda t, q, qd: np.zeros(robot.n_dof))
+    with pytest.raises(ValueError, match="max_order"):
+        simulate(robot, q0, None, 0.01, method="esdirk3", max_order=2, progress=False)
+    with pytest.raises(ValueError, match="linear_solver='block'"):
+        simulate(robot, q0, None, 0.01, method="esdirk3", linear_solver="dense",
+                 progress=False)

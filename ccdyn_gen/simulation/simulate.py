@@ -298,8 +298,11 @@ class _Plan:
                 stiff, self.choice = stiffness(self.run_robot)
                 if stiff:
                     defaults = STIFF_SOLVER
-                    if not self.analytic_jacobian(actuation, self.loads):
-                        defaults = STIFF_SOLVER_BDF
+                    if not self.analytic_jacobian(actuation, self.loads) or any(
+                            self.solver_options.get(name, value) != value for name, value in
+                            (("linear_solver", "block"), ("nonlinear", "newton"),
+                             ("max_order", None))):
+                        defaults = STIFF_SOLVER_BDF   # what only CVODE's methods take
                     elif "max_order" not in self.solver_options:
                         self.stiff_fallback = STIFF_SOLVER_BDF   # for a run that needs it
                     for name in ("max_order", "linear_solver"):
