@@ -192,6 +192,15 @@ def _tips(robot, traj, every):
     return np.array([robot.tip_position(q) for q in traj.q[::every]])
 
 
+def _atol(traj, n):
+    """The 2n absolute tolerances a trajectory of the stiff default ran with (coordinates,
+    rates, extension rates: traj.solver["atol"])."""
+    coordinates, rates, extension = traj.solver["atol"]
+    atol = np.repeat([coordinates, rates], n)
+    atol[n + 2::3] = extension
+    return atol
+
+
 def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.13,
                actuated_arcs=(4,), repeat=5, file=sys.stdout):
     """Sections of k arcs on simulate's defaults: the paper's two sections (Table 1), bending
@@ -199,7 +208,11 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
     `actuated_arcs`). Per row: the method simulate chose, steps, dynamics and Jacobian
     evaluations, wall time (the median of `repeat` runs of the same robot, so the one-time
     stiffness analysis is not in it), times real time, and the largest tip distance from a
-    tight run (CVODE BDF rtol 1e-9) at every 0.01 s."""
+    tight run (CVODE BDF rtol 1e-9) at every 0.01 s. Beside each stiff row, the baseline in
+    the same run: CVODE's BDF of order <= 2 with the same Jacobian, block solve and absolute
+    tolerances at rtol 1e-5 (simulate.STIFF_SOLVER_BDF, the stiff default before the ESDIRK),
+    the runs alternating."""
+    from ..simulation.simulate import STIFF_SOLVER_BDF
     from ..model.robot import Robot
     from ..model.segment import Segment
     from ..simulation.cases import PAPER_CASES
@@ -207,8 +220,9 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
     runs = [(k, c, None) for c in dampings for k in arcs]
     runs += [(k, Segment.paper().damping, "out-of-plane") for k in actuated_arcs]
     print("| arcs per section | dof | c | actuation | method | steps | dynamics | Jacobians | "
-          "wall (s) | x real time | tip vs rtol 1e-9 (mm) |", file=file)
-    print("|---:|---:|---:|---|---|---:|---:|---:|---:|---:|---:|", file=file)
+          "wall (s) | x real time | tip vs rtol 1e-9 (mm) | BDF2 baseline: steps | x real time "
+          "| tip (mm) |", file=file)
+    print("|---:|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|", file=file)
     rows = []
     for k, c, case in runs:
         robot = Robot([Segment.paper(damping=c)] * 2, arcs=k, coordinates="bending",
@@ -216,15 +230,24 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
         q0 = robot.state_from_curvature(kappa, 0.0)
         tau = out_of_plane if case else None
         every = max(int(round(0.01 / DEFAULT_OUTPUT_STEP)), 1)
-        walls = []
+        walls, base_walls, base = [], [], None
         for _ in range(max(int(repeat), 1)):
             t0 = time.perf_counter()
             traj = simulate(robot, q0, None, duration, actuation=tau, progress=False)
             walls.append(time.perf_counter() - t0)
+            if traj.solver["method"] == "esdirk3":
+                t0 = time.perf_counter()
+                base = simulate(robot, q0, None, duration, actuation=tau, progress=False,
+                                method=STIFF_SOLVER_BDF["method"], rtol=STIFF_SOLVER_BDF["rtol"],
+                                atol=_atol(traj, robot.n_dof),
+                                max_order=STIFF_SOLVER_BDF["max_order"],
+                                linear_solver=STIFF_SOLVER_BDF["linear_solver"])
+                base_walls.append(time.perf_counter() - t0)
         wall = float(np.median(walls))
         tight = simulate(robot, q0, None, duration, actuation=tau, method="bdf", rtol=1e-9,
                          atol=1e-11, progress=False)
-        err = float(np.abs(_tips(robot, traj, every) - _tips(robot, tight, every)).max())
+        tight_tips = _tips(robot, tight, every)
+        err = float(np.abs(_tips(robot, traj, every) - tight_tips).max())
         stats = traj.stats or {}
         row = dict(arcs=k, dof=robot.n_dof, damping=c, actuation=case or "none",
                    method=traj.solver["method"] + (f" (order <= {traj.solver['max_order']})"
@@ -232,10 +255,20 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
                    steps=traj.n_steps, dynamics=traj.n_rhs,
                    jacobians=stats.get("jacobian_evaluations", "-"), wall=wall,
                    real_time=duration / wall, tip_error_mm=err * 1e3)
+        baseline = "| - | - | - |"
+        if base is not None:
+            base_wall = float(np.median(base_walls))
+            base_err = float(np.abs(_tips(robot, base, every) - tight_tips).max())
+            row.update(baseline_steps=base.n_steps, baseline_wall=base_wall,
+                       baseline_real_time=duration / base_wall,
+                       baseline_tip_error_mm=base_err * 1e3)
+            baseline = (f"| {base.n_steps} | {duration / base_wall:.1f} | "
+                        f"{base_err * 1e3:.4f} |")
         rows.append(row)
         print(f"| {k} | {row['dof']} | {c:g} | {row['actuation']} | {row['method']} | "
               f"{row['steps']} | {row['dynamics']} | {row['jacobians']} | {wall:.3f} | "
-              f"{row['real_time']:.1f} | {row['tip_error_mm']:.4f} |", file=file, flush=True)
+              f"{row['real_time']:.1f} | {row['tip_error_mm']:.4f} {baseline}", file=file,
+              flush=True)
     return rows
 
 
@@ -267,7 +300,7 @@ def block_solve_table(arcs=(4, 8), damping=0.002, duration=2.0, kappa=0.13, repe
             for solver in walls:
                 t0 = time.perf_counter()
                 trajs[solver] = simulate(robot, q0, None, duration, progress=False,
-                                         linear_solver=solver)
+                                         linear_solver=solver, max_order=2)
                 walls[solver].append(time.perf_counter() - t0)
         n, N = robot.n_dof, robot.n_segments
         q = np.ascontiguousarray(np.tile(q0, (calls, 1)))
