@@ -577,8 +577,9 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     memcpy(N_VGetArrayPointer(run->y), y0, (size_t)(2 * n) * sizeof(double));
     memcpy(N_VGetArrayPointer(run->atol), atol, (size_t)(2 * n) * sizeof(double));
     for (int k = 0; k < 2 * n; ++k)
-        if (!(atol[k] >= 0))
-            return fail_create(run, "atol must be >= 0", message, message_size);
+        if (!(atol[k] >= 0) || (lmm == CCDYN_CVODE_ESDIRK && !(atol[k] > 0)))
+            return fail_create(run, lmm == CCDYN_CVODE_ESDIRK ? "atol must be > 0"
+                               : "atol must be >= 0", message, message_size);
     if (lmm == CCDYN_CVODE_ESDIRK) {   /* the ESDIRK is made at the first advance */
         set_message(run, "running");
         return run;
@@ -824,6 +825,28 @@ void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
     stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
 }
 
+/* A failure of the actuation or loads callback or of the dynamics ends a run whatever the
+   integrator: 1 (run->status and the message set), or 0 when none failed */
+static int callback_failed(ccdyn_cvode *run)
+{
+    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
+        set_message(run, "the actuation callback failed");
+        return 1;
+    }
+    if (run->status == CCDYN_RUN_LOADS_FAILED) {
+        set_message(run, "the loads callback failed");
+        return 1;
+    }
+    if (run->dynamics_status != 0) {
+        snprintf(run->message, sizeof run->message,
+                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                 run->dynamics_status, run->t_failure);
+        run->status = CCDYN_RUN_DYNAMICS_FAILED;
+        return 1;
+    }
+    return 0;
+}
+
 /* Record why the run stopped after CVODE returned flag (root or failure). */
 static int stopped(ccdyn_cvode *run, int flag, double tret)
 {
@@ -851,20 +874,7 @@ static int stopped(ccdyn_cvode *run, int flag, double tret)
             memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
         }
     }
-    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
-        set_message(run, "the actuation callback failed");
-        return run->status;
-    }
-    if (run->status == CCDYN_RUN_LOADS_FAILED) {
-        set_message(run, "the loads callback failed");
-        return run->status;
-    }
-    if (run->dynamics_status != 0) {
-        snprintf(run->message, sizeof run->message,
-                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
-                 run->dynamics_status, run->t_failure);
-        return run->status = CCDYN_RUN_DYNAMICS_FAILED;
-    }
+    if (callback_failed(run)) return run->status;
     if (flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {
         double nst = 0.0;
         stats_long(CVodeGetNumSteps, run->mem, &nst);
@@ -893,20 +903,7 @@ static int esdirk_stopped(ccdyn_cvode *run, int flag, double tret)
         return run->status = CCDYN_RUN_BAD_ARGUMENT;
     }
     ccdyn_esdirk_current(run->esdirk, &run->t_end, run->y_end);
-    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
-        set_message(run, "the actuation callback failed");
-        return run->status;
-    }
-    if (run->status == CCDYN_RUN_LOADS_FAILED) {
-        set_message(run, "the loads callback failed");
-        return run->status;
-    }
-    if (run->dynamics_status != 0) {
-        snprintf(run->message, sizeof run->message,
-                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
-                 run->dynamics_status, run->t_failure);
-        return run->status = CCDYN_RUN_DYNAMICS_FAILED;
-    }
+    if (callback_failed(run)) return run->status;
     if (flag == CCDYN_ESDIRK_TOO_MUCH_WORK)
         snprintf(run->message, sizeof run->message, "reached max_steps = %ld steps",
                  run->max_steps);
