@@ -61,8 +61,10 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: lightly damped oscillatory modes (axial, bending), where BDF is limited to order 2; with
 #: the analytic Jacobian and Newton by blocks. rtol 3e-5 keeps the tip within a small
 #: fraction of the model's own error (docs/simulation.md). Where the analytic Jacobian does
-#: not apply (an actuation or loads given as functions of time), STIFF_SOLVER_BDF instead:
-#: CVODE's BDF limited to order 2, the highest A-stable order, rtol 1e-5.
+#: not apply (an actuation or loads given as functions of time), or with an option only
+#: CVODE's methods take (max_order, linear_solver="dense", nonlinear="fixed-point"),
+#: STIFF_SOLVER_BDF instead: CVODE's BDF limited to order 2, the highest A-stable order,
+#: rtol 1e-5.
 #: atol is the coordinates' absolute tolerance (rad, m) and rate_atol the rates' (rad/s,
 #: m/s): rate errors far below the coordinates' scale times the slowest bending frequency
 #: do not move the tip, and a tight rate tolerance makes BDF resolve the lightly damped
@@ -303,7 +305,7 @@ class _Plan:
                             (("linear_solver", "block"), ("nonlinear", "newton"),
                              ("max_order", None))):
                         defaults = STIFF_SOLVER_BDF   # what only CVODE's methods take
-                    elif "max_order" not in self.solver_options:
+                    else:
                         self.stiff_fallback = STIFF_SOLVER_BDF   # for a run that needs it
                     for name in ("max_order", "linear_solver"):
                         if name in defaults:

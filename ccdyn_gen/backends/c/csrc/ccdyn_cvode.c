@@ -891,9 +891,10 @@ static int stopped(ccdyn_cvode *run, int flag, double tret)
 static int esdirk_stopped(ccdyn_cvode *run, int flag, double tret)
 {
     const int m = 2 * run->n;
-    if (flag == CCDYN_ESDIRK_ROOT) {
+    if (flag == CCDYN_ESDIRK_ROOT) {   /* run->y holds the state at the event */
         run->event = ccdyn_esdirk_event(run->esdirk);
         run->t_end = tret;
+        memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
         set_message(run, "terminal event");
         return run->status = CCDYN_RUN_EVENT;
     }
@@ -971,13 +972,8 @@ static int cvode_to(ccdyn_cvode *run, double tout, double *tret)
 
 static int run_stopped(ccdyn_cvode *run, int flag, double tret)
 {
-    if (run->lmm == CCDYN_CVODE_ESDIRK) {
-        const int status = esdirk_stopped(run, flag, tret);
-        if (status == CCDYN_RUN_EVENT)
-            memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)(2 * run->n) * sizeof(double));
-        return status;
-    }
-    return stopped(run, flag, tret);
+    return run->lmm == CCDYN_CVODE_ESDIRK ? esdirk_stopped(run, flag, tret)
+                                          : stopped(run, flag, tret);
 }
 
 int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
