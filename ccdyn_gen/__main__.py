@@ -1,5 +1,7 @@
+"""`python -m ccdyn_gen`: the `ccdyn` command."""
 import sys
 
 from .cli.main import main
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

@@ -36,7 +36,7 @@ def _reference_functions():
 
 
 def errors(thetas, rest_length=0.24, seed=0):
-    from ccdyn_gen import recursion
+    from ccdyn_gen.backends.numpy import recursion
     from ccdyn_kernels import kernels as k
     rng = np.random.default_rng(seed)
     ref_force, ref_mass = _reference_functions()
@@ -63,7 +63,7 @@ def errors(thetas, rest_length=0.24, seed=0):
 
 def bending_errors(thetas, rest_length=0.24, seed=0):
     """Rows (theta, force error, mass error) of the bending chart's float64 kernels."""
-    from ccdyn_gen import recursion
+    from ccdyn_gen.backends.numpy import recursion
     from ccdyn_kernels import kernels as k
     rng = np.random.default_rng(seed)
     sep = charts.separation("bending")
