@@ -1,0 +1,59 @@
+/*
+ * A test driver for the loop's ESDIRK (tests/test_esdirk_method.py): it includes
+ * ccdyn_esdirk.c itself, so that the method's tableau (static in that file) can be read out
+ * and checked, and runs the integrator at a fixed step on a linear mechanical system
+ * H q'' + C q' + K q = 0 (one coordinate), where the exact solution is known.
+ */
+#include "ccdyn_esdirk.c"
+
+/* the tableau: a (4 x 4, row-major), b (the last row of a: stiffly accurate), bhat, c */
+void esdirk_tableau(double *a, double *b, double *bhat, double *c, double *gamma)
+{
+    for (int i = 0; i < STAGES; ++i) {
+        for (int j = 0; j < STAGES; ++j) a[i * STAGES + j] = A[i][j];
+        b[i] = A[STAGES - 1][i];
+        bhat[i] = BHAT[i];
+        c[i] = C[i];
+    }
+    *gamma = GAMMA;
+}
+
+typedef struct { double k, c, h; } oscillator;
+
+static int oscillator_rhs(double t, const double *y, double *ydot, void *data)
+{
+    const oscillator *o = data;
+    (void)t;
+    ydot[0] = y[1];
+    ydot[1] = -(o->k * y[0] + o->c * y[1]) / o->h;
+    return 0;
+}
+
+static int oscillator_terms(double t, const double *y, double *terms, void *data)
+{
+    const oscillator *o = data;
+    (void)t; (void)y;
+    terms[0] = o->k;
+    terms[1] = o->c;
+    terms[2] = o->h;
+    return 0;
+}
+
+/* y(t_end) from y0 at the fixed step `step` (the error test switched off by tolerances it
+ * always passes; the step may not grow past max_step = step): the advance's status, the
+ * steps taken in *steps */
+int esdirk_run_fixed(double k, double c, double h, const double *y0, double t_end,
+                     double step, double *y_out, long *steps)
+{
+    oscillator o = {k, c, h};
+    const double atol[2] = {1e300, 1e300};
+    double tret = 0.0;
+    int status;
+    ccdyn_esdirk *e = ccdyn_esdirk_create(1, 0.0, y0, t_end, 1e100, atol, step, step, 0,
+                                          0, NULL, NULL, oscillator_rhs, oscillator_terms, &o);
+    if (e == NULL) return -100;
+    status = ccdyn_esdirk_advance(e, t_end, y_out, &tret);
+    *steps = ccdyn_esdirk_current(e, &tret, y_out);
+    ccdyn_esdirk_free(e);
+    return status;
+}
