@@ -22,9 +22,22 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 DPI = 100
-#: Below this bending angle theta (rad) a segment counts as straight: its bending-plane angle
-#: phi is undefined and the phi panel leaves a gap there.
-STRAIGHT_THETA = 1e-9
+#: A segment counts as straight, its bending-plane angle phi undefined and the phi panel
+#: leaving a gap, where its bending angle theta (rad) is at most STRAIGHT_THETA or at most
+#: STRAIGHT_FRACTION of the largest theta it reaches in the trajectory (near straight phi is
+#: the direction of a vanishing vector: noise, not a bending plane).
+STRAIGHT_THETA = 1e-6
+STRAIGHT_FRACTION = 1e-3
+#: Legends with more entries than this go outside the axes (right of them); smaller ones sit
+#: below the axes. Neither covers data.
+LEGEND_INSIDE_MAX = 4
+#: Line styles (dash patterns) and widths, cycled per arc, so that curves lying on top of
+#: each other (all phi at -pi/2 in the free fall) stay distinguishable: wide solid lines
+#: below, narrower dashed and dotted ones above.
+LINE_STYLES = ("-", (0, (5, 2)), (0, (1, 1.5)), (0, (6, 2, 1, 2)))
+LINE_WIDTHS = (2.6, 1.9, 1.5, 1.2)
+#: The animation's resolution (dots per inch of its 8 x 3.6 inch frames).
+ANIMATION_DPI = 72
 #: The colormap of the time-lapse's frames (early: dark, late: light).
 TIME_COLORMAP = "viridis"
 
@@ -39,6 +52,14 @@ def segment_colors(n):
     return [plt.get_cmap("turbo")(x) for x in np.linspace(0.05, 0.95, n)]
 
 
+def segment_styles(n):
+    """n dicts of line style keywords (linestyle, linewidth, zorder), one per arc: LINE_STYLES
+    and LINE_WIDTHS cycled, later arcs drawn above earlier ones."""
+    return [dict(linestyle=LINE_STYLES[k % len(LINE_STYLES)],
+                 linewidth=LINE_WIDTHS[k % len(LINE_WIDTHS)], zorder=2 + 0.01 * k)
+            for k in range(n)]
+
+
 def segment_labels(n, arcs=None):
     """Legend names of the n arcs: "section s" when every section is one arc, else
     "section s, arc a" (arcs: the arcs per section, e.g. robot.arcs)."""
@@ -50,13 +71,41 @@ def segment_labels(n, arcs=None):
     return [f"section {s + 1}, arc {a + 1}" for s, k in enumerate(arcs) for a in range(k)]
 
 
-def _title(traj, what):
+#: The robot options of the paper's cases (docs/model.md, The paper's cases); a title names
+#: those a trajectory's robot has otherwise.
+DEFAULT_OPTIONS = dict(coordinates="paper", damping_model="paper", mass_model="consistent",
+                       slice_inertia="none")
+
+
+def differences(traj):
+    """What a trajectory's run changed from the defaults, as short phrases ("bending chart",
+    "paper mass", "tip mass 0.1 kg", ...), from the robot description it keeps. A title names
+    them; `ccdyn simulate` passes its own list (every non-default option) instead."""
+    desc = traj.robot or {}
+    from .simulation.cases import PAPER_CASES
+    defaults = {**DEFAULT_OPTIONS, **{key: value for key, value
+                                       in PAPER_CASES.get(traj.case, {}).items()
+                                       if key in DEFAULT_OPTIONS}}
+    words = dict(coordinates="{} chart", damping_model="{} damping", mass_model="{} mass",
+                 slice_inertia="{} slices")
+    found = [words[key].format(desc[key]) for key in DEFAULT_OPTIONS
+             if key in desc and desc[key] != defaults[key]]
+    if desc.get("tip_mass"):
+        found.append(f"tip mass {desc['tip_mass']:g} kg")
+    return found
+
+
+def _title(traj, what, variant=None):
+    """what, the case, and what differs from the defaults (variant: a list of phrases, by
+    default differences(traj)), or "defaults" when nothing does."""
     parts = [what]
     if traj.case:
         parts.append(traj.case)
-    mm = traj.robot.get("mass_model") if traj.robot else None
-    if mm:
-        parts.append(f"{mm} mass")
+    variant = differences(traj) if variant is None else list(variant)
+    if traj.case:
+        parts.append(", ".join(variant) if variant else "defaults")
+    elif variant:
+        parts.append(", ".join(variant))
     return " - ".join(parts)
 
 
@@ -81,8 +130,8 @@ def chart_curvature_and_phi(traj):
     """(kappa, phi), each (K, N): the curvature and the bending-plane angle of every segment
     computed from the trajectory's chart (docs/model.md, Generalized coordinates and charts).
     Bending chart (tx, ty, L): theta = hypot(tx, ty), kappa = theta / L, phi = atan2(ty, tx);
-    paper chart (theta, r, phi): kappa = 1 / r. phi is NaN where a segment is straight
-    (theta <= STRAIGHT_THETA: undefined) and unwrapped (no 2 pi jumps) over the rest."""
+    paper chart (theta, r, phi): kappa = 1 / r. phi is wrapped to (-pi, pi] and NaN where a
+    segment is straight or nearly so (is_straight: undefined there)."""
     q = np.asarray(traj.q, dtype=float)
     a, b, c = q[:, 0::3], q[:, 1::3], q[:, 2::3]
     if traj.coordinates == "bending":
@@ -91,17 +140,31 @@ def chart_curvature_and_phi(traj):
         phi = np.arctan2(b, a)
     else:
         theta, kappa, phi = a, 1.0 / b, c.copy()
-    phi[~(theta > STRAIGHT_THETA)] = np.nan
-    for column in phi.T:   # unwrap each segment over its defined samples
-        defined = np.isfinite(column)
-        column[defined] = np.unwrap(column[defined])
+    phi = wrap_angle(phi)
+    phi[is_straight(theta)] = np.nan
     return kappa, phi
 
 
+def wrap_angle(phi):
+    """phi wrapped to (-pi, pi] (NaN stays NaN)."""
+    phi = np.asarray(phi, dtype=float)
+    return np.pi - np.mod(np.pi - phi, 2 * np.pi)
+
+
+def is_straight(theta):
+    """(K, N) booleans: the samples at which a segment counts as straight (bending angle
+    |theta| <= STRAIGHT_THETA, or <= STRAIGHT_FRACTION of the segment's largest |theta| in the
+    trajectory; NaN counts as straight)."""
+    theta = np.abs(np.asarray(theta, dtype=float))
+    finite = np.where(np.isfinite(theta), theta, 0.0)
+    largest = finite.max(axis=0, initial=0.0)
+    return ~(theta > np.maximum(STRAIGHT_THETA, STRAIGHT_FRACTION * largest))
+
+
 def through_straight_between(phi):
-    """(K - 1, N) booleans: between samples k and k + 1 the segment passed through straight
-    (its bending direction turned by more than pi / 2, phi jumping by about pi), so a line of
-    phi must break there."""
+    """(K - 1, N) booleans: between samples k and k + 1 the line of phi must break: the
+    segment passed through straight (its bending direction turned by more than pi / 2, phi
+    jumping by about pi) or phi wrapped at +-pi (a jump of about 2 pi)."""
     return np.abs(np.diff(phi, axis=0)) > np.pi / 2
 
 
@@ -119,43 +182,65 @@ def _save(fig, path):
     return path
 
 
-def _legend(ax, n):
-    ax.legend(loc="best", fontsize=9 if n <= 4 else 7, ncol=1 if n <= 4 else 2)
+def _legend(fig, axes):
+    """One legend for the figure, of the labelled lines of `axes` (a list), outside the axes
+    so that it covers no data: below them for up to LEGEND_INSIDE_MAX entries (one row),
+    right of them for more (one column up to 12, else two)."""
+    handles = [line for ax in axes for line in ax.get_lines()
+               if not line.get_label().startswith("_")]
+    n = len(handles)
+    if n <= LEGEND_INSIDE_MAX:
+        return fig.legend(handles=handles, loc="outside lower center", ncol=n, fontsize=9,
+                          frameon=False)
+    return fig.legend(handles=handles, loc="outside right upper", ncol=1 if n <= 12 else 2,
+                      fontsize=7)
 
 
-def curvatures(traj, path, robot=None):
-    """kappa_i over time (paper Fig. 5), one line per arc."""
+def _curves(n, robot):
+    """(colour, label, style keywords) of each of n arcs."""
+    return zip(segment_colors(n), segment_labels(n, getattr(robot, "arcs", None)),
+               segment_styles(n))
+
+
+def curvatures(traj, path, robot=None, variant=None):
+    """kappa_i over time (paper Fig. 5), one line per arc. variant: the title's list of what
+    differs from the defaults (default: differences(traj))."""
     kappa, _ = chart_curvature_and_phi(traj)
     n = traj.n_segments
     fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
-    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, getattr(robot, "arcs", None)))):
-        ax.plot(traj.t, kappa[:, i], color=color, label=label)
+    for i, (color, label, style) in enumerate(_curves(n, robot)):
+        ax.plot(traj.t, kappa[:, i], color=color, label=label, **style)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("curvature $\\kappa$ (1/m)")
-    set_title(ax, _title(traj, "curvature"))
+    set_title(ax, _title(traj, "curvature", variant))
     ax.grid(alpha=0.3)
-    _legend(ax, n)
+    _legend(fig, [ax])
     return _save(fig, path)
 
 
-def curvature_and_phi(traj, path, robot=None):
+def curvature_and_phi(traj, path, robot=None, variant=None):
     """kappa_i(t) above, phi_i(t) below (paper Fig. 7), from the trajectory's chart
-    (chart_curvature_and_phi); the phi lines have gaps where a segment is or passes through
-    straight (phi undefined)."""
+    (chart_curvature_and_phi): phi in (-pi, pi], its lines with gaps where a segment is
+    (nearly) straight, passes through straight or wraps at +-pi; one legend for both panels,
+    outside them. variant: the title's list of what differs from the defaults."""
     kappa, phi = chart_curvature_and_phi(traj)
     breaks = through_straight_between(phi)
     n = traj.n_segments
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True, layout="constrained")
-    for i, (color, label) in enumerate(zip(segment_colors(n), segment_labels(n, getattr(robot, "arcs", None)))):
-        ax1.plot(traj.t, kappa[:, i], color=color, label=label)
-        ax2.plot(*_with_gaps(traj.t, phi[:, i], breaks[:, i]), color=color, label=label)
+    for i, (color, label, style) in enumerate(_curves(n, robot)):
+        ax1.plot(traj.t, kappa[:, i], color=color, label=label, **style)
+        ax2.plot(*_with_gaps(traj.t, phi[:, i], breaks[:, i]), color=color, label=label,
+                 **style)
     ax1.set_ylabel("curvature $\\kappa$ (1/m)")
     ax2.set_ylabel("bending-plane angle $\\varphi$ (rad)")
     ax2.set_xlabel("t (s)")
-    set_title(ax1, _title(traj, "curvature and bending-plane rotation"))
+    ax2.set_ylim(-np.pi * 1.06, np.pi * 1.06)
+    ax2.set_yticks([-np.pi, -np.pi / 2, 0, np.pi / 2, np.pi],
+                   ["$-\\pi$", "$-\\pi/2$", "0", "$\\pi/2$", "$\\pi$"])
+    set_title(ax1, _title(traj, "curvature and bending-plane rotation", variant))
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-    _legend(ax1, n)
+    _legend(fig, [ax1])
     return _save(fig, path)
 
 
@@ -200,11 +285,11 @@ def _draw_frames(ax, pts, view, colors):
     ax.grid(alpha=0.3)
 
 
-def timelapse(traj, robot, path, interval=None):
+def timelapse(traj, robot, path, interval=None, variant=None):
     """Backbone shapes every `interval` s (default: the case's: 0.05 s free fall, 0.067 s
     bending) coloured by time (the colour bar; paper Figs. 4 and 6), dots at the ends of the
     arcs; side view (y up, z along the base) and top view (x-z plane, shows out-of-plane
-    motion)."""
+    motion). variant: the title's list of what differs from the defaults."""
     if interval is None:
         from .simulation.cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
@@ -222,13 +307,14 @@ def timelapse(traj, robot, path, interval=None):
                        shrink=0.85, pad=0.02)
     bar.set_label("t (s)")
     set_suptitle(fig, _title(traj, f"time-lapse, {len(idx)} frames {interval:g} s apart "
-                                   f"(t = 0 .. {traj.t[idx[-1]]:.2f} s)"))
+                                   f"(t = 0 .. {traj.t[idx[-1]]:.2f} s)", variant))
     return _save(fig, path)
 
 
-def energy(traj, path):
+def energy(traj, path, variant=None):
     """Total energy T + V over time; when the trajectory carries T and V, V with it and the
-    kinetic energy T below on axes of its own (T is often small next to V)."""
+    kinetic energy T below on axes of its own (T is often small next to V); the legend
+    outside the axes. variant: the title's list of what differs from the defaults."""
     parts = traj.kinetic is not None and len(traj.kinetic) == len(traj.t)
     if not parts:
         fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
@@ -243,33 +329,33 @@ def energy(traj, path):
         axes[1].set_ylabel("kinetic T (J)")
     axes[0].set_ylabel("energy (J)")
     axes[-1].set_xlabel("t (s)")
-    set_title(axes[0], _title(traj, "energy"))
+    set_title(axes[0], _title(traj, "energy", variant))
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(loc="best")
+    _legend(fig, axes)
     return _save(fig, path)
 
 
-def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False):
-    """A GIF of the backbone (side and top view) via PillowWriter; `speed` is the playback
-    rate relative to real time (0.25: four times slower); progress: a progress line per
-    frame on stderr. Returns the path, or None if pillow is not installed."""
+def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False,
+              variant=None):
+    """A GIF of the backbone (side and top view), written with pillow; `speed` is the playback
+    rate relative to real time (0.25: four times slower), so a run of d s has about
+    d fps / speed frames (200 for the 2 s free fall); progress: a progress line per frame on
+    stderr; variant: the title's list of what differs from the defaults. The axes are drawn
+    once and each frame redraws only the backbone lines and the time (blitting), a few
+    hundredths of a second per frame. Returns the path, or None if pillow is not installed."""
     try:
-        import PIL  # noqa: F401
+        from PIL import Image
     except ImportError:
         return None
-    from matplotlib.animation import FuncAnimation, PillowWriter
     dt = speed / fps
     idx = frame_indices(traj.t, dt)
     pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
-    lim = {}
-    for view, (h, v, *_rest) in VIEWS.items():
-        lim[view] = [(pts[..., k].min(), pts[..., k].max()) for k in (h, v)]
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), layout="constrained")
-    lines = {}
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), dpi=ANIMATION_DPI, layout="constrained")
+    lines = []
     for ax, view in zip(axes, ("side", "top")):
         h, v, xl, yl, title = VIEWS[view]
-        (x0, x1), (y0, y1) = lim[view]
+        (x0, x1), (y0, y1) = [(pts[..., k].min(), pts[..., k].max()) for k in (h, v)]
         pad = 0.05 * max(x1 - x0, y1 - y0, 0.05)
         ax.set_xlim(x0 - pad, x1 + pad)
         ax.set_ylim(y0 - pad, y1 + pad)
@@ -281,40 +367,59 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False)
         ax.plot([0], [0], "ks", ms=6)
         if trail:
             ax.plot(pts[0, :, :, h].ravel(), pts[0, :, :, v].ravel(), color="0.7", lw=1)
-        lines[view] = [ax.plot([], [], color=color, lw=2.5)[0]
-                       for color in segment_colors(pts.shape[1])]
-    label = fig.suptitle("", fontsize=10)
-
-    def draw(f):
-        for view, (h, v, *_rest) in VIEWS.items():
-            for i, line in enumerate(lines[view]):
-                line.set_data(pts[f, i, :, h], pts[f, i, :, v])
-        label.set_text(_title(traj, f"t = {traj.t[idx[f]]:.3f} s"))
-        return [ln for ls in lines.values() for ln in ls] + [label]
-
-    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
+        for i, color in enumerate(segment_colors(pts.shape[1])):
+            line, = ax.plot(pts[0, i, :, h], pts[0, i, :, v], color=color, lw=2.5,
+                            animated=True)
+            lines.append((line, i, h, v))
+    label = set_suptitle(fig, _title(traj, f"t = {traj.t[idx[-1]]:.3f} s", variant))
+    label.set_animated(True)
+    fig.canvas.draw()                    # the layout and everything that does not move, once
+    fig.set_layout_engine("none")
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     from .simulation.progress import Progress
     bar = Progress(progress, len(idx))
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=72,
-              progress_callback=lambda frame, total: bar.update_count(frame + 1, total,
-                                                                        "animation frames"))
-    bar.close()
+    frames, palette = [], None
+    for f in range(len(idx)):
+        fig.canvas.restore_region(background)
+        for line, i, h, v in lines:
+            line.set_data(pts[f, i, :, h], pts[f, i, :, v])
+            fig.draw_artist(line)
+        label.set_text(_title(traj, f"t = {traj.t[idx[f]]:.3f} s", variant))
+        fig.draw_artist(label)
+        image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])
+        if palette is None:              # one palette for all frames, from the first
+            palette = image.quantize(colors=255)
+        frames.append(image.quantize(palette=palette, dither=Image.Dither.NONE))
+        bar.update_count(f + 1, len(idx), "animation frames")
     plt.close(fig)
+    if frames:
+        frames[0].save(path, save_all=True, append_images=frames[1:], loop=0,
+                       duration=max(int(round(1000 / fps)), 20))
+    bar.close()
     return path
 
 
-def case_figures(traj, robot, out, prefix="", animate=False, progress=False):
-    """All figures of one run into directory `out`; returns the list of paths written.
-    progress: a progress line per frame of the animation on stderr."""
+#: The figures case_figures writes, and the animation.
+CASE_FIGURES = ("curvature.png", "curvature_phi.png", "timelapse.png", "energy.png")
+ANIMATION = "animation.gif"
+
+
+def case_figures(traj, robot, out, prefix="", animate=False, progress=False, variant=None):
+    """All figures of one run into directory `out` (CASE_FIGURES; with animate=True also
+    ANIMATION); returns the list of paths written. progress: a progress line per frame of
+    the animation on stderr; variant: the titles' list of what differs from the defaults
+    (default: differences(traj))."""
     out = Path(out)
-    paths = [curvatures(traj, out / f"{prefix}curvature.png", robot=robot),
-             curvature_and_phi(traj, out / f"{prefix}curvature_phi.png", robot=robot),
-             timelapse(traj, robot, out / f"{prefix}timelapse.png"),
-             energy(traj, out / f"{prefix}energy.png")]
+    paths = [curvatures(traj, out / f"{prefix}curvature.png", robot=robot, variant=variant),
+             curvature_and_phi(traj, out / f"{prefix}curvature_phi.png", robot=robot,
+                               variant=variant),
+             timelapse(traj, robot, out / f"{prefix}timelapse.png", variant=variant),
+             energy(traj, out / f"{prefix}energy.png", variant=variant)]
     if animate:
-        gif = animation(traj, robot, out / f"{prefix}animation.gif", progress=progress)
+        gif = animation(traj, robot, out / f"{prefix}{ANIMATION}", progress=progress,
+                        variant=variant)
         if gif is not None:
             paths.append(gif)
     return paths

@@ -144,7 +144,10 @@ def parser():
     s = sub.add_parser("simulate", help="simulate one of the paper's cases (default: free-fall)",
                        description="Simulate one of the paper's cases and write out/RUN/: "
                                    "trajectory.npz, trajectory.csv and figures (RUN: the case "
-                                   "and the options that differ from the defaults).")
+                                   "followed by every option that differs from the "
+                                   "defaults, the duration included; a rerun into the same "
+                                   "RUN removes the files of it that it does not write "
+                                   "again).")
     s.add_argument("case", nargs="?", default="free-fall",
                    choices=["free-fall", "in-plane", "out-of-plane", "straight-sag"],
                    metavar="CASE",
@@ -182,14 +185,15 @@ def parser():
                    help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "
                         "the --robot file; default: zero)")
     s.add_argument("--damping", type=_number(float, 0, True), default=None, metavar="C",
-                   help="override every section's damping c (N m s/rad^2, >= 0; default: the "
+                   help="override every section's damping c (N m^3 s, >= 0; default: the "
                         "robot's, 0.05 for the paper's; 0: undamped, the summary then prints "
                         "the energy error)")
     s.add_argument("--no-figures", action="store_true",
                    help="write the trajectory only (default: also curvature.png, "
                         "curvature_phi.png, timelapse.png, energy.png)")
     s.add_argument("--animation", action="store_true",
-                   help="also write animation.gif (needs pillow; takes a while)")
+                   help="also write animation.gif (needs pillow; after the summary, 4x slower "
+                        "than real time at 25 frames/s, about 200 frames for 2 s)")
     s.add_argument("--no-progress", action="store_true",
                    help=f"no progress lines on stderr (default: shown for runs longer than "
                         f"{PROGRESS_AFTER:g} s and for the animation)")

@@ -13,6 +13,12 @@ from ..model.segment import Segment
 from ..simulation.simulate import SimulationStopped, simulate
 from ..simulation.trajectory import actuator_lengths, energy_drift
 
+#: The simulated time of a run when the command line names none (s).
+DEFAULT_DURATION = 2.0
+#: The files `ccdyn simulate` writes into a run's folder: a rerun into the same folder
+#: removes those of them it does not write again (and no other file).
+RUN_FILES = ("trajectory.npz", "trajectory.csv", "curvature.png", "curvature_phi.png",
+             "timelapse.png", "energy.png", "animation.gif")
 #: The robot options of a run when the command line names none (paper_case's robot).
 ROBOT_DEFAULTS = dict(coordinates="paper", damping_model="paper", mass_model="consistent",
                       arcs=1)
@@ -26,17 +32,20 @@ class OptionError(ValueError):
     """A bad option of `ccdyn simulate` (the message names the option)."""
 
 
-def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figures=True,
+def run_case(case, backend="c", duration=DEFAULT_DURATION, out="out", mass_model=None, figures=True,
              animation=False, damping=None, quiet=False, coordinates=None, damping_model=None,
              arcs=None, robot_file=None, tip_mass=None, tip_force=None, slice_inertia=None,
              progress=None, tension=None, **simulate_options):
     """Simulate one of the paper's cases and write out/<run>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). <run> is the case's name followed by the
-    options that differ from the defaults (run_name, e.g. out-of-plane_arcs4_bending_isotropic);
-    the summary says when it replaced an earlier run's files. Prints a summary and returns 0
-    (an early stop at the edge of the valid region is reported in the summary, not as an
-    error). Bad options raise OptionError (a ValueError) naming the option.
+    options that differ from the defaults (run_name, e.g. out-of-plane_arcs4_bending_isotropic
+    or free-fall_0.7s); the figures' titles name the same options. A rerun into the same
+    folder replaces its files and removes those of RUN_FILES it does not write again (the
+    summary says so); other files stay. Prints a summary (before the animation, which comes
+    last) and returns 0 (an early stop at the edge of the valid region is reported in the
+    summary, not as an error). Bad options raise OptionError (a ValueError) naming the
+    option.
 
     mass_model, coordinates, damping_model, arcs: the robot's options (None: the defaults,
     ROBOT_DEFAULTS; with several arcs per section the bending chart and isotropic damping,
@@ -71,35 +80,68 @@ def run_case(case, backend="c", duration=2.0, out="out", mass_model=None, figure
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(damping)})
                                              for s in robot.sections])
-    directory = Path(out) / run_name(case, backend, options, robot_file, damping, tip_mass,
-                                     tip_force, slice_inertia, tension)
+    changed = run_options(case, backend, options, robot_file, damping, tip_mass, tip_force,
+                          slice_inertia, tension, duration, simulate_options)
+    directory = Path(out) / "_".join([case] + [folder for folder, _ in changed])
     replaced = _output_directory(directory, out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
         traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, progress=progress,
                         **simulate_options)
+    variant = [text for _, text in changed]
     try:
         written = [traj.save(directory / "trajectory.npz"),
                    traj.save(directory / "trajectory.csv")]
         if figures:
             from .. import plots
-            frames_progress = progress is not False and (
-                progress is not None or sys.stderr.isatty())
-            written += plots.case_figures(traj, robot, directory, animate=animation,
-                                          progress=frames_progress)
+            written += plots.case_figures(traj, robot, directory, variant=variant)
+        removed = remove_stale_files(directory, {Path(p).name for p in written}
+                                     | ({"animation.gif"} if figures and animation else set()))
     except OSError as exc:
         raise OptionError(f"--out {out}: cannot write {directory} ({exc.strerror or exc})") \
             from None
     if replaced:
         notes.append(f"replaced the files of an earlier run in {directory}")
+    if removed:
+        notes.append("removed an earlier run's " + ", ".join(removed)
+                     + " (this run does not write them)")
+    if figures and animation:
+        notes.append("writing animation.gif next (the last step)")
     if robot.tendons is not None:   # the summary's actuator work and energy: tau_act = -T
         notes.append("tendons: tensions T = " + ",".join(f"{t:g}" for t in tau)
                      + " N; tau_act = -T in the lines above")
         tau = -tau
     if not quiet:
         print(summary(traj, robot, tau, written, notes=notes,
-                      compile_seconds=sum(build.COMPILE_SECONDS.values()) - compiled_before))
+                      compile_seconds=sum(build.COMPILE_SECONDS.values()) - compiled_before),
+              flush=True)
+    if figures and animation:
+        from .. import plots
+        frames_progress = progress is not False and (
+            progress is not None or sys.stderr.isatty())
+        try:
+            gif = plots.animation(traj, robot, directory / plots.ANIMATION,
+                                  progress=frames_progress, variant=variant)
+        except OSError as exc:
+            raise OptionError(f"--out {out}: cannot write {directory} "
+                              f"({exc.strerror or exc})") from None
+        if not quiet:
+            print("wrote:         " + (str(gif) if gif is not None else
+                                       "no animation.gif (it needs pillow)"))
     return 0
+
+
+def remove_stale_files(directory, kept):
+    """Remove the files of RUN_FILES in directory that are not in kept (names): what an
+    earlier run wrote and this one does not. Returns the names removed; no other file is
+    touched."""
+    removed = []
+    for name in RUN_FILES:
+        stale = Path(directory) / name
+        if name not in kept and stale.is_file():
+            stale.unlink()
+            removed.append(name)
+    return removed
 
 
 def robot_options(case, named, robot_file=None):
@@ -137,36 +179,59 @@ def robot_options(case, named, robot_file=None):
     return options, notes
 
 
-def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip_mass=None,
-             tip_force=None, slice_inertia=None, tension=None):
-    """The output folder of a run: the case followed by its options that differ from the
-    defaults, e.g. "out-of-plane_arcs4_bending_isotropic" or "free-fall_numpy_damping0"."""
+def run_options(case, backend="c", options=None, robot_file=None, damping=None,
+                tip_mass=None, tip_force=None, slice_inertia=None, tension=None,
+                duration=DEFAULT_DURATION, simulate_options=None):
+    """Every option of a run that differs from the defaults, in a fixed order, as pairs
+    (folder part, title phrase): ("arcs4", "4 arcs per section"), ("0.7s", "0.7 s"), ...
+    run_name joins the folder parts; the figures' titles list the phrases. simulate_options:
+    simulate's own options (integrator, rtol, ...; tip_wrench is tip_force's)."""
     options = options or {}
-    parts = [case]
+    parts = []
     if robot_file is not None:
-        parts.append(Path(robot_file).stem)
+        parts.append((Path(robot_file).stem, f"robot {Path(robot_file).name}"))
     if backend != "c":
-        parts.append(backend)
+        parts.append((backend, f"{backend} backend"))
     arcs = options.get("arcs", 1)
     if np.max(arcs) > 1:
-        parts.append("arcs" + ("-".join(str(k) for k in arcs) if np.ndim(arcs) else str(arcs)))
+        text = "-".join(str(k) for k in arcs) if np.ndim(arcs) else str(arcs)
+        parts.append(("arcs" + text, f"{text} arcs per section"))
     if options.get("coordinates", "paper") != PAPER_CASES[case].get("coordinates", "paper"):
-        parts.append(options["coordinates"])
+        parts.append((options["coordinates"], f"{options['coordinates']} chart"))
     if options.get("damping_model", "paper") != "paper":
-        parts.append(options["damping_model"])
+        parts.append((options["damping_model"], f"{options['damping_model']} damping"))
     if options.get("mass_model", "consistent") != "consistent":
-        parts.append(f"{options['mass_model']}-mass")
+        parts.append((f"{options['mass_model']}-mass", f"{options['mass_model']} mass"))
     if slice_inertia not in (None, "none"):
-        parts.append(f"{slice_inertia}-slices")
+        parts.append((f"{slice_inertia}-slices", f"{slice_inertia} slices"))
     if damping is not None:
-        parts.append(f"damping{damping:g}")
+        parts.append((f"damping{damping:g}", f"c = {damping:g} N m^3 s"))
     if tip_mass is not None:
-        parts.append(f"tip{tip_mass:g}kg")
+        parts.append((f"tip{tip_mass:g}kg", f"tip mass {tip_mass:g} kg"))
     if tip_force is not None:
-        parts.append("force" + ",".join(f"{f:g}" for f in tip_force))
+        force = ",".join(f"{f:g}" for f in tip_force)
+        parts.append(("force" + force, f"tip force ({force}) N"))
     if tension is not None:
-        parts.append("tension" + ",".join(f"{t:g}" for t in tension))
-    return "_".join(parts)
+        tensions = ",".join(f"{t:g}" for t in tension)
+        parts.append(("tension" + tensions, f"tensions {tensions} N"))
+    if duration != DEFAULT_DURATION:
+        parts.append((f"{duration:g}s", f"{duration:g} s"))
+    for key, value in sorted((simulate_options or {}).items()):
+        if key != "tip_wrench" and value is not None and np.ndim(value) == 0:
+            parts.append((f"{key}{value:g}" if isinstance(value, float) else f"{key}{value}",
+                          f"{key} {value}"))
+    return parts
+
+
+def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip_mass=None,
+             tip_force=None, slice_inertia=None, tension=None, duration=DEFAULT_DURATION,
+             simulate_options=None):
+    """The output folder of a run: the case followed by every option that differs from the
+    defaults (run_options), e.g. "out-of-plane_arcs4_bending_isotropic",
+    "free-fall_numpy_damping0" or "free-fall_0.7s"."""
+    return "_".join([case] + [folder for folder, _ in run_options(
+        case, backend, options, robot_file, damping, tip_mass, tip_force, slice_inertia,
+        tension, duration, simulate_options)])
 
 
 def _output_directory(directory, out):

@@ -1,0 +1,245 @@
+"""The figures of `ccdyn simulate` and of ccdyn_gen.plots: the phi panel after a pass through
+straight, curves that lie on each other, legends that cover no data, titles and run folders
+that name what differs from the defaults, and a rerun that removes its earlier files. The
+plots are called in-process (Agg) on small synthetic trajectories."""
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ccdyn_gen import paper_case, plots
+from ccdyn_gen.cli import simulate_case
+from ccdyn_gen.cli.simulate_case import run_case, run_name, run_options
+from ccdyn_gen.simulation.trajectory import Trajectory
+
+
+def captured_figures(monkeypatch):
+    """The figures the plots module saves (instead of closing them)."""
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig) or Path(path))
+    return figures
+
+
+def synthetic(coordinates, q, case="straight-sag", **robot):
+    t = np.linspace(0.0, 1.0, len(q))
+    zeros = np.zeros_like(q)
+    return Trajectory(t=t, q=q, qd=zeros, tau=zeros, energy=np.zeros(len(t)), case=case,
+                      robot={"coordinates": coordinates, "mass_model": "consistent", **robot})
+
+
+def through_straight_trajectory():
+    """Two sections in the bending chart, 101 samples on t in [0, 1]. Section 1 starts
+    straight up to numerical noise (theta = 1e-12 at t = 0, pointing at phi = 3 rad), bends
+    towards phi = -pi/2, passes through straight at t = 0.3 (theta = 0 exactly) and bends on
+    towards +pi/2 (the straight-sag case with a tendon). Section 2 starts exactly straight
+    and then turns its bending plane through +-pi (phi = pi - 0.5 + t)."""
+    t = np.linspace(0.0, 1.0, 101)
+    ty1 = 0.2 * (t - 0.3)
+    tx1 = np.zeros_like(t)
+    tx1[0], ty1[0] = 1e-12 * np.cos(3.0), 1e-12 * np.sin(3.0)
+    theta2, phi2 = 0.1 * t, np.pi - 0.5 + t
+    q = np.column_stack([tx1, ty1, np.full_like(t, 0.24),
+                         theta2 * np.cos(phi2), theta2 * np.sin(phi2), np.full_like(t, 0.24)])
+    return synthetic("bending", q)
+
+
+def phi_lines(monkeypatch, traj, **options):
+    figures = captured_figures(monkeypatch)
+    plots.curvature_and_phi(traj, "unused.png", **options)
+    kappa_ax, phi_ax = figures[0].axes
+    return figures[0], phi_ax.get_lines()
+
+
+def test_phi_after_a_pass_through_straight_is_wrapped_with_gaps_at_straight(monkeypatch):
+    traj = through_straight_trajectory()
+    _, lines = phi_lines(monkeypatch, traj)
+    q = traj.q
+    for i, line in enumerate(lines):
+        x, y = (np.asarray(v, float) for v in line.get_data())
+        drawn = np.isfinite(y)
+        assert np.all((y[drawn] > -np.pi) & (y[drawn] <= np.pi)), "phi not in (-pi, pi]"
+        rows = np.searchsorted(traj.t, x[drawn])
+        np.testing.assert_array_equal(traj.t[rows], x[drawn])
+        expected = np.arctan2(q[rows, 3 * i + 1], q[rows, 3 * i])
+        np.testing.assert_allclose(y[drawn], expected, atol=1e-12)   # the data's phi itself
+        theta = np.hypot(q[rows, 3 * i], q[rows, 3 * i + 1])
+        assert np.all(theta > 1e-6), "a phi point where the section is straight"
+        assert 0.0 not in x[drawn], "a phi point at t = 0 (kappa = 0 there)"
+        # no line runs across a jump: between drawn neighbours phi changes little
+        pairs = drawn[:-1] & drawn[1:]
+        assert np.all(np.abs(np.diff(y)[pairs]) < 0.1)
+    x1, y1 = (np.asarray(v, float) for v in lines[0].get_data())
+    after = np.isfinite(y1) & (x1 > 0.3)
+    assert after.any()
+    np.testing.assert_allclose(y1[after], np.pi / 2, atol=1e-12)   # not -3 pi / 2
+    before = np.isfinite(y1) & (x1 < 0.3)
+    np.testing.assert_allclose(y1[before], -np.pi / 2, atol=1e-12)
+    assert 0.3 not in x1[np.isfinite(y1)]
+    x2, y2 = (np.asarray(v, float) for v in lines[1].get_data())
+    finite = np.isfinite(y2)
+    assert y2[finite].max() > 3.0 and y2[finite].min() < -3.0   # wrapped at +-pi, not unwrapped
+
+
+def test_chart_phi_is_nan_where_kappa_is_near_zero():
+    traj = through_straight_trajectory()
+    kappa, phi = plots.chart_curvature_and_phi(traj)
+    assert np.isnan(phi[0]).all()                        # t = 0: both straight
+    assert np.isnan(phi[30, 0])                          # t = 0.3: section 1 straight
+    assert np.all(np.isfinite(phi[np.abs(kappa) > 1e-3]))
+
+
+def free_fall_like(n):
+    """n arcs all bent alike, phi = -pi/2 for all (their curves lie on each other)."""
+    t = np.linspace(0.0, 1.0, 41)
+    theta = 0.03 + 0.01 * t
+    q = np.column_stack([np.zeros_like(t), -theta, np.full_like(t, 0.24)] * n)
+    return synthetic("bending", q, case="free-fall")
+
+
+def test_curves_on_top_of_each_other_stay_distinguishable_and_have_a_legend(monkeypatch):
+    traj = free_fall_like(2)
+    fig, lines = phi_lines(monkeypatch, traj)
+    np.testing.assert_allclose(lines[0].get_ydata(), lines[1].get_ydata())   # the same data
+    styles = {(str(line.get_linestyle()), line.get_linewidth()) for line in lines}
+    assert len(styles) == 2, "two curves on one another drawn alike"
+    legends = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    labels = [t.get_text() for legend in legends for t in legend.get_texts()]
+    assert labels == ["section 1", "section 2"]
+
+
+def boxes_overlap(a, b):
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+@pytest.mark.parametrize("n", [2, 8])
+def test_the_legends_lie_outside_every_axes(monkeypatch, n):
+    traj = free_fall_like(n)
+    robot = type("R", (), {"arcs": (n // 2, n // 2)})() if n > 2 else None
+    figures = captured_figures(monkeypatch)
+    plots.curvatures(traj, "unused.png", robot=robot)
+    plots.curvature_and_phi(traj, "unused.png", robot=robot)
+    plots.energy(traj, "unused.png")
+    for fig in figures:
+        fig.canvas.draw()
+        legends = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+        assert legends
+        for legend in legends:
+            box = legend.get_window_extent()
+            assert box.x0 >= 0 and box.x1 <= fig.bbox.width and box.y0 >= 0
+            for ax in fig.axes:
+                assert not boxes_overlap(box, ax.get_window_extent()), legend
+    if n == 8:   # many entries: right of the axes
+        fig = figures[0]
+        assert fig.legends[0].get_window_extent().x0 >= fig.axes[0].get_window_extent().x1
+
+
+def titles(figures):
+    return [t.get_text().replace("\n", " ") for fig in figures
+            for t in [fig._suptitle] + [ax.title for ax in fig.axes]
+            if t is not None and t.get_text()]
+
+
+def test_titles_name_what_differs_from_the_defaults(monkeypatch):
+    figures = captured_figures(monkeypatch)
+    q = np.tile([0.0312, 1 / 0.13, -np.pi / 2], (5, 2))
+    plots.curvatures(synthetic("paper", q, case="free-fall"), "unused.png")
+    assert titles(figures) == ["curvature - free-fall - defaults"]
+    figures.clear()
+    plots.curvatures(free_fall_like(2), "unused.png")
+    assert titles(figures) == ["curvature - free-fall - bending chart"]
+    figures.clear()
+    traj = free_fall_like(2)
+    traj.robot.update(mass_model="paper", damping_model="isotropic", tip_mass=0.1)
+    plots.curvatures(traj, "unused.png")
+    assert titles(figures) == ["curvature - free-fall - bending chart, isotropic damping, "
+                               "paper mass, tip mass 0.1 kg"]
+    figures.clear()
+    plots.curvatures(traj, "unused.png", variant=["4 arcs per section", "0.7 s"])
+    assert titles(figures) == ["curvature - free-fall - 4 arcs per section, 0.7 s"]
+    assert "consistent mass" not in " ".join(titles(figures))
+
+
+def test_run_folder_names_every_non_default_option_the_duration_included():
+    assert run_name("free-fall") == "free-fall"
+    assert run_name("free-fall", duration=2.0) == "free-fall"
+    assert run_name("free-fall", duration=0.7) == "free-fall_0.7s"
+    assert run_name("out-of-plane", options=dict(arcs=4, coordinates="bending",
+                                                 damping_model="isotropic"),
+                    duration=0.01) == "out-of-plane_arcs4_bending_isotropic_0.01s"
+    assert run_name("free-fall", simulate_options=dict(rtol=1e-6)) == "free-fall_rtol1e-06"
+    assert [text for _, text in run_options("free-fall", "numpy", damping=0.0,
+                                            duration=0.5)] == [
+        "numpy backend", "c = 0 N m^3 s", "0.5 s"]
+
+
+def run(tmp_path, **options):
+    return run_case("free-fall", backend="numpy", duration=0.01, out=tmp_path, quiet=True,
+                    progress=False, **options)
+
+
+def test_the_run_titles_and_folder_name_its_options(tmp_path, monkeypatch):
+    figures = captured_figures(monkeypatch)
+    run(tmp_path, damping=0.0)
+    assert (tmp_path / "free-fall_numpy_damping0_0.01s" / "trajectory.npz").is_file()
+    assert len(figures) == 4
+    for title in titles(figures):
+        if " - free-fall - " in title:
+            assert title.endswith("free-fall - numpy backend, c = 0 N m^3 s, 0.01 s"), title
+
+
+def test_a_rerun_removes_the_files_it_does_not_rewrite_and_no_others(tmp_path, capsys):
+    run(tmp_path)
+    folder = tmp_path / "free-fall_numpy_0.01s"
+    assert (folder / "curvature_phi.png").is_file()
+    (folder / "animation.gif").write_bytes(b"an earlier run's")
+    (folder / "notes.txt").write_text("the user's own")
+    run_case("free-fall", backend="numpy", duration=0.01, out=tmp_path, progress=False,
+             figures=False)
+    assert sorted(p.name for p in folder.iterdir()) == ["notes.txt", "trajectory.csv",
+                                                        "trajectory.npz"]
+    out = capsys.readouterr().out
+    assert ("removed an earlier run's curvature.png, curvature_phi.png, timelapse.png, "
+            "energy.png, animation.gif (this run does not write them)") in out
+
+
+def test_the_summary_is_printed_before_the_animation_starts(tmp_path, monkeypatch, capsys):
+    seen = {}
+
+    def animation(traj, robot, path, progress=False, variant=None):
+        seen["stdout"] = capsys.readouterr().out
+        seen["variant"] = variant
+        Path(path).write_bytes(b"GIF89a")
+        return Path(path)
+
+    monkeypatch.setattr(plots, "animation", animation)
+    monkeypatch.setattr(plots, "_save", lambda fig, path: Path(path))
+    run_case("free-fall", backend="numpy", duration=0.01, out=tmp_path, progress=False,
+             animation=True)
+    assert "case:          free-fall" in seen["stdout"]
+    assert "writing animation.gif next" in seen["stdout"]
+    assert seen["variant"] == ["numpy backend", "0.01 s"]
+    assert "animation.gif" in capsys.readouterr().out
+
+
+def test_the_animation_redraws_only_what_moves(tmp_path):
+    """The animation blits: the axes are drawn once, each frame only its lines and time (the
+    bound, 0.5 s a frame, is over three times the 0.15 s that 200 frames in 30 s allow)."""
+    pytest.importorskip("PIL")
+    from PIL import Image
+    robot, q0, qd0, tau = paper_case("free-fall", backend="numpy")
+    traj = robot.simulate(q0, qd0, 0.1, actuation=tau, progress=False, t_eval=np.linspace(0, 0.1, 101))
+    start = time.perf_counter()
+    path = plots.animation(traj, robot, tmp_path / "a.gif")
+    per_frame = (time.perf_counter() - start) / len(plots.frame_indices(traj.t, 0.01))
+    with Image.open(path) as gif:
+        assert gif.n_frames == len(plots.frame_indices(traj.t, 0.01)) == 11
+        assert gif.size == (576, 259)
+    assert per_frame < 0.5, f"{per_frame:.2f} s per frame"
+
+
+def test_only_the_files_of_a_run_are_ever_removed(tmp_path):
+    for name in ("energy.png", "energy.png.bak", "other.gif"):
+        (tmp_path / name).write_text("x")
+    assert simulate_case.remove_stale_files(tmp_path, {"trajectory.npz"}) == ["energy.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["energy.png.bak", "other.gif"]
