@@ -84,13 +84,13 @@ def test_curvature_phi_figure_plots_kappa_and_phi_of_the_bending_chart(monkeypat
             np.testing.assert_allclose(np.cos(y), np.cos(expected), atol=1e-12)
             np.testing.assert_allclose(np.sin(y), np.sin(expected), atol=1e-12)
             assert np.all(np.abs(np.diff(y)) < 0.1), "a jump in the phi line"
+            assert np.all((y > -np.pi) & (y <= np.pi))   # wrapped to (-pi, pi]
         drawn = np.concatenate([x for x, _ in runs])
-        assert len(runs) == (1 if i == 0 else 2)
+        assert len(runs) == 2    # section 1: a break where phi wraps at pi; 2: at straight
         assert i == 0 or traj.t[straight[0]] not in drawn   # a gap at straight
-    assert np.ptp(line_runs(phi_ax.get_lines()[0])[0][1]) == pytest.approx(3.0)   # unwrapped
 
 
-def test_curvature_phi_figure_in_the_paper_chart_unwraps_phi(monkeypatch):
+def test_curvature_phi_figure_in_the_paper_chart_wraps_phi(monkeypatch):
     s = np.linspace(0.0, 1.0, 51)
     phi = np.angle(np.exp(1j * (2.5 + 2.0 * s)))    # wraps from pi to -pi
     q = np.column_stack([0.03 + 0.01 * s, 1 / (0.13 + s), phi] * 2)
@@ -99,8 +99,10 @@ def test_curvature_phi_figure_in_the_paper_chart_unwraps_phi(monkeypatch):
     plots.curvature_and_phi(traj, "unused.png")
     kappa_ax, phi_ax = figures[0].axes
     np.testing.assert_allclose(kappa_ax.get_lines()[0].get_data()[1], 0.13 + s, rtol=1e-14)
-    (x, y), = line_runs(phi_ax.get_lines()[0])
-    np.testing.assert_allclose(y, 2.5 + 2.0 * s, atol=1e-12)
+    runs = line_runs(phi_ax.get_lines()[0])
+    assert len(runs) == 2                      # broken where phi wraps from pi to -pi
+    y = np.concatenate([y for _, y in runs])
+    np.testing.assert_allclose(y, plots.wrap_angle(2.5 + 2.0 * s), atol=1e-12)
 
 
 def test_chart_curvature_and_phi_agree_between_the_charts():
@@ -126,7 +128,7 @@ def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
     run, out = four_arcs
     assert run.returncode == 0, run.stderr
     assert "Traceback" not in run.stderr
-    folder = out / "out-of-plane_arcs4_bending_isotropic"
+    folder = out / "out-of-plane_arcs4_bending_isotropic_0.01s"
     traj = Trajectory.load(folder / "trajectory.npz")
     robot, _, _, tau = paper_case("out-of-plane", arcs=4, coordinates="bending",
                                   damping_model="isotropic")
@@ -154,7 +156,7 @@ def test_named_options_win_over_the_defaults_of_several_arcs(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "paper chart, damping model paper, [2, 2] arcs" in out
     assert "several arcs" not in out and "energy error:" in out
-    assert (tmp_path / "free-fall_arcs2_damping0").is_dir()
+    assert (tmp_path / "free-fall_arcs2_damping0_0.005s").is_dir()
 
 
 def test_an_undamped_actuated_run_of_several_arcs(tmp_path, capsys):
@@ -175,7 +177,8 @@ def test_run_folders_are_named_after_the_options_and_replacing_is_said(tmp_path,
     assert capsys.readouterr().out.count("replaced the files of an earlier run") == 1
     run_case("free-fall", duration=0.002, out=tmp_path, figures=False, damping=0.0)
     assert "replaced" not in capsys.readouterr().out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["free-fall", "free-fall_damping0"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["free-fall_0.002s",
+                                                          "free-fall_damping0_0.002s"]
 
 
 def test_arc_labels_and_colours():
@@ -188,12 +191,12 @@ def test_arc_labels_and_colours():
 
 def test_figures_of_several_arcs_name_section_and_arc(four_arcs, monkeypatch):
     _, out = four_arcs
-    traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic" / "trajectory.npz")
+    traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic_0.01s" / "trajectory.npz")
     robot = paper_case("out-of-plane", arcs=4, coordinates="bending",
                        damping_model="isotropic")[0]
     figures = captured_figures(monkeypatch)
     plots.curvatures(traj, "unused.png", robot=robot)
-    legend = [t.get_text() for t in figures[0].axes[0].get_legend().get_texts()]
+    legend = [t.get_text() for t in figures[0].legends[0].get_texts()]
     assert legend[0] == "section 1, arc 1" and legend[-1] == "section 2, arc 4"
     colors = {tuple(line.get_color()) for line in figures[0].axes[0].get_lines()}
     assert len(colors) == 8
@@ -371,4 +374,4 @@ def test_a_robot_file_takes_the_arcs_option(tmp_path, capsys):
                     robot_file=PAPER_FILE, arcs=2) == 0
     out = capsys.readouterr().out
     assert "bending chart, damping model isotropic, [2, 2] arcs per section" in out
-    assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic").is_dir()
+    assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic_0.002s").is_dir()

@@ -80,4 +80,4 @@ def test_cli_simulate_undamped_prints_the_energy_error(tmp_path):
               "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     assert "energy error:" in out.stdout and "damping off" in out.stdout
-    assert (tmp_path / "free-fall_damping0" / "trajectory.npz").exists()
+    assert (tmp_path / "free-fall_damping0_0.005s" / "trajectory.npz").exists()

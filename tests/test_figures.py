@@ -14,6 +14,13 @@ from ccdyn_gen.cli.simulate_case import run_case, run_name, run_options
 from ccdyn_gen.simulation.trajectory import Trajectory
 
 
+@pytest.fixture(autouse=True)
+def close_figures():
+    yield
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
 def captured_figures(monkeypatch):
     """The figures the plots module saves (instead of closing them)."""
     figures = []

@@ -284,7 +284,7 @@ def test_run_case_writes_files_and_summary(tmp_path, capsys):
     for word in ("out-of-plane", "backend:", "mass model:", "wall time:", "rhs evaluations",
                  "real time", "final section 2", "tip speed:", "energy T+V:"):
         assert word in out, word
-    d = tmp_path / "out-of-plane"
+    d = tmp_path / "out-of-plane_0.05s"
     for name in ("curvature.png", "curvature_phi.png", "timelapse.png", "energy.png"):
         p = d / name
         assert p.exists() and p.stat().st_size > 5000, name
@@ -299,8 +299,8 @@ def test_run_case_undamped_reports_energy_error(tmp_path, capsys):
                     damping=0.0) == 0
     out = capsys.readouterr().out
     assert "energy error:" in out and "damping off" in out
-    assert (tmp_path / "free-fall_damping0" / "trajectory.npz").exists()
-    assert not list((tmp_path / "free-fall_damping0").glob("*.png"))
+    assert (tmp_path / "free-fall_damping0_0.005s" / "trajectory.npz").exists()
+    assert not list((tmp_path / "free-fall_damping0_0.005s").glob("*.png"))
 
 
 def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
