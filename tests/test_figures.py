@@ -10,7 +10,7 @@ import pytest
 
 from ccdyn_gen import paper_case, plots
 from ccdyn_gen.cli import simulate_case
-from ccdyn_gen.cli.simulate_case import run_case, run_name, run_options
+from ccdyn_gen.cli.simulate_case import run_case, run_name
 from ccdyn_gen.simulation.trajectory import Trajectory
 
 
@@ -175,7 +175,7 @@ def test_run_folder_names_every_non_default_option_the_duration_included():
                                                  damping_model="isotropic"),
                     duration=0.01) == "out-of-plane_arcs4_bending_isotropic_0.01s"
     assert run_name("free-fall", simulate_options=dict(rtol=1e-6)) == "free-fall_rtol1e-06"
-    assert [text for _, text in run_options("free-fall", "numpy", damping=0.0,
+    assert [text for _, text in simulate_case.run_options("free-fall", "numpy", damping=0.0,
                                             duration=0.5)] == [
         "numpy backend", "c = 0 N m^3 s", "0.5 s"]
 

@@ -12,13 +12,13 @@
     mass = 0.05                    # kg, a point payload at the tip (0: none)
     offset = [0.0, 0.0, 0.02]      # m, in the tip frame
     [[sections]]                   # one table per actuated section, base to tip
-    radius = 0.0325
-    rest_length = 0.24
-    youngs_modulus = 15e6
-    bending_stiffness = 0.25
-    mass = 0.255
-    damping = 0.05
-    axial_damping = 0.0            # N s, Kelvin-Voigt damping of extension (optional, 0: none)
+    radius = 0.0325                # R, m
+    rest_length = 0.24             # L0, m
+    youngs_modulus = 15e6          # E, Pa
+    bending_stiffness = 0.25       # K, N m^3 (K = EI L0; or flexural_rigidity = EI, N m^2)
+    mass = 0.255                   # M, kg
+    damping = 0.05                 # c, N m^3 s (optional, 0: none)
+    axial_damping = 0.0            # c_a, N s, Kelvin-Voigt damping of extension (optional)
     [[tendons]]                    # optional: tendons replace the paper's actuators
     end_section = 1                # 0-based: fixed at the tip of this section
     start_section = 0              # runs from the base of this section (optional, 0)
@@ -27,8 +27,9 @@
     stiffness = 2000.0             # N/m (optional: a displacement-controlled drive)
     slack_length = 0.48            # m (optional; default the straight rest length)
 
-Every key is optional except the sections (defaults: the Robot constructor's). Errors name the
-file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
+Every key is optional except the sections (defaults: the Robot constructor's). A section may
+give flexural_rigidity (EI, N m^2) instead of bending_stiffness: K = EI L0 (Segment.from_rod).
+Errors name the file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
 """
 import math
 from pathlib import Path
@@ -40,6 +41,10 @@ _TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position"
         "base_rotation", "arcs", "slice_inertia", "tip", "sections", "tendons")
 _SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping",
             "axial_damping")
+#: The unit comment to_file writes after each section key (docs/model.md's units).
+SECTION_UNITS = dict(radius="R, m", rest_length="L0, m", youngs_modulus="E, Pa",
+                     bending_stiffness="K, N m^3 (K = EI L0)", mass="M, kg",
+                     damping="c, N m^3 s", axial_damping="c_a, N s")
 _TIP = ("mass", "offset")
 _TENDON = ("end_section", "angle", "offset", "start_section", "stiffness", "slack_length")
 
@@ -68,7 +73,10 @@ def robot_options_from_file(path):
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
     _check_keys(path, "", data, _TOP)
-    segs = _objects(path, "sections", data.get("sections"), Segment, _SECTION, 5,
+    sections = data.get("sections")
+    if isinstance(sections, list):
+        sections = [_stiffness_from_rigidity(path, k, table) for k, table in enumerate(sections)]
+    segs = _objects(path, "sections", sections, Segment, _SECTION, 5,
                     "at least one [[sections]] table is needed")
     options = {key: data[key] for key in _TOP[:8] if key in data}
     if "tip" in data:
@@ -80,6 +88,30 @@ def robot_options_from_file(path):
     if "tendons" in data:
         options["tendons"] = _tendons(path, data["tendons"])
     return segs, options, path
+
+
+def _stiffness_from_rigidity(path, k, table):
+    """A section table with flexural_rigidity (EI, N m^2) as one with bending_stiffness
+    K = EI L0 (N m^3); other tables unchanged."""
+    if not isinstance(table, dict) or "flexural_rigidity" not in table:
+        return table
+    where = f"sections[{k}]."
+    table = dict(table)
+    rigidity = table.pop("flexural_rigidity")
+    if "bending_stiffness" in table:
+        _fail(path, where + "flexural_rigidity", "give bending_stiffness (K, N m^3) or "
+              "flexural_rigidity (EI, N m^2; K = EI L0), not both")
+    from ..model import validation
+    try:
+        rigidity = validation.positive_parameter("Segment", "flexural_rigidity", rigidity)
+        rest_length = validation.positive_parameter("Segment", "rest_length",
+                                                    table.get("rest_length", 1.0))
+    except (TypeError, ValueError) as exc:
+        key = "flexural_rigidity" if "flexural_rigidity" in str(exc) else "rest_length"
+        _fail(path, where + key, str(exc).replace(f"Segment.{key} ", ""))
+    if "rest_length" in table:
+        table["bending_stiffness"] = rigidity * rest_length
+    return table
 
 
 def _tendons(path, tables):
@@ -152,8 +184,9 @@ def to_file(robot, path):
              "", "[tip]", f"mass = {_value(float(robot.tip_mass))}",
              f"offset = {_value([float(o) for o in robot.tip_offset])}"]
     for seg in robot.sections:
-        lines += ["", "[[sections]]"] + [f"{name} = {_value(float(getattr(seg, name)))}"
-                                         for name in _SECTION]
+        lines += ["", "[[sections]]"] + [
+            f"{name} = {_value(float(getattr(seg, name)))}".ljust(31) + f"# {SECTION_UNITS[name]}"
+            for name in _SECTION]
     for t in robot.tendons or ():
         lines += ["", "[[tendons]]", f"end_section = {t.end_section}",
                   f"start_section = {t.start_section}"]

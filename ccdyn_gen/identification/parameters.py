@@ -11,8 +11,8 @@ import numpy as np
 
 #: name -> (what it is, unit) for the parameters identify can fit
 SECTION_PARAMETERS = {
-    "bending_stiffness": ("K, the bending stiffness", "N m^2"),
-    "damping": ("c, the bending damping", "N m s/rad^2"),
+    "bending_stiffness": ("K, the bending stiffness", "N m^3"),
+    "damping": ("c, the bending damping", "N m^3 s"),
     "youngs_modulus": ("E, Young's modulus (the axial stiffness E A / L0)", "Pa"),
     "mass": ("M, the section's mass", "kg"),
     "axial_damping": ("c_a, the axial damping", "N s"),

@@ -1,4 +1,5 @@
 """Segment: one arc of constant curvature and its physical parameters (docs/model.md)."""
+import math
 from dataclasses import dataclass
 
 from . import validation
@@ -12,8 +13,12 @@ class Segment:
     """One constant-curvature segment (Table 1 of the paper gives the defaults' magnitudes).
 
     radius: R, actuator circle and cross-section radius (m); rest_length: L_0 (m);
-    youngs_modulus: E (Pa); bending_stiffness: K (N m^2); mass: M (kg);
-    damping: c (N m s/rad^2, >= 0); axial_damping: c_a (N s, >= 0), Kelvin-Voigt damping of
+    youngs_modulus: E (Pa); bending_stiffness: K (N m^3), the paper's bending stiffness, whose
+    energy 1/2 K kappa^2 has no length factor: K = EI L_0 for a rod of flexural rigidity EI
+    (Segment.from_rod takes EI); mass: M (kg); damping: c (N m^3 s, >= 0), the bending
+    damping, likewise c = c' L_0 for a Kelvin-Voigt coefficient c' per unit length (Table 1
+    prints other units for K and c: docs/model.md, Energies and Damping models;
+    docs/errata.md); axial_damping: c_a (N s, >= 0), Kelvin-Voigt damping of
     the axial strain, the axial force per unit strain rate (c_a = eta A for a material of
     viscosity eta and cross-section A): D_ax = c_a Ldot^2 / (2 L0), added to either damping
     model (docs/model.md, Damping models). Not in the paper; 0 (the default) leaves it out.
@@ -38,6 +43,35 @@ class Segment:
     def paper(cls, **overrides):
         """A segment with Table 1's parameters."""
         return cls(**{**PAPER_SEGMENT, **overrides})
+
+    @classmethod
+    def from_rod(cls, radius, rest_length, youngs_modulus, mass, flexural_rigidity=None,
+                 damping=0.0, axial_damping=0.0):
+        """A segment from a rod's flexural rigidity EI (N m^2; default that of a solid
+        circular cross-section of the radius, E pi R^4 / 4): bending_stiffness K = EI L_0
+        (N m^3; docs/model.md, Energies). The other parameters as Segment's: R (m), L_0 (m),
+        E (Pa), M (kg), damping c (N m^3 s), axial_damping c_a (N s). For the paper's robot
+        K = 0.25 N m^3 is EI = 0.25 / 0.24 = 1.042 N m^2; the material's EI = E pi R^4 / 4
+        is 13.14 N m^2 (K = 3.15 N m^3)."""
+        radius = validation.positive_parameter("Segment.from_rod", "radius", radius)
+        rest_length = validation.positive_parameter("Segment.from_rod", "rest_length",
+                                                    rest_length)
+        youngs_modulus = validation.positive_parameter("Segment.from_rod", "youngs_modulus",
+                                                       youngs_modulus)
+        if flexural_rigidity is None:
+            flexural_rigidity = youngs_modulus * math.pi * radius ** 4 / 4
+        flexural_rigidity = validation.positive_parameter("Segment.from_rod",
+                                                          "flexural_rigidity",
+                                                          flexural_rigidity)
+        return cls(radius=radius, rest_length=rest_length, youngs_modulus=youngs_modulus,
+                   bending_stiffness=flexural_rigidity * rest_length, mass=mass,
+                   damping=damping, axial_damping=axial_damping)
+
+    @property
+    def flexural_rigidity(self):
+        """EI = K / L_0 (N m^2): the flexural rigidity of a rod that stores this segment's
+        bending energy 1/2 K kappa^2 over its rest length."""
+        return self.bending_stiffness / self.rest_length
 
     def split(self, k):
         """k arcs of equal rest length making up this section: L0/k, M/k, K/k and c/k (the bending

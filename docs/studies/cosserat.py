@@ -4,7 +4,7 @@
     python -m ccdyn_studies.cosserat --quick        # the short version CI runs (coarse rod)
 
 The paper's robot (Table 1: two sections, R = 0.0325 m, L0 = 0.24 m, E = 15 MPa,
-K = 0.25 N m^2, M = 0.255 kg, c = 0.05 N m s/rad^2 each; g = 9.8067 m/s^2 along -y; clamped
+K = 0.25 N m^3, M = 0.255 kg, c = 0.05 N m^3 s each; g = 9.8067 m/s^2 along -y; clamped
 at the base with the base tangent horizontal along z) is modelled two ways:
 
 - ccdyn, each section as a chain of k constant-curvature arcs (k = 1, 2, 4, 8) with the split
@@ -38,7 +38,7 @@ What is compared (both models, the same way where possible):
   energy is extension (ccdyn) or most of their kinetic energy is tangential (the rod).
 - release transients: from straight and horizontal, at rest, released under gravity for 1 s
   with Kelvin-Voigt bending damping, c = 0.002 (light: zeta_1 ~ 0.06) and Table 1's
-  c = 0.05 N m s/rad^2 per section (which overdamps the first mode: zeta_1 ~ 1.5); the tip
+  c = 0.05 N m^3 s per section (which overdamps the first mode: zeta_1 ~ 1.5); the tip
   trajectories are compared. ccdyn: the isotropic damping model, c/k per arc, which
   dissipates 1/2 (c/k) |d kappa/dt|^2 per arc. The rod: PyElastica has no internal
   (Kelvin-Voigt) damping (its AnalyticalLinearDamper damps absolute velocities, which would
@@ -79,9 +79,9 @@ _TABLE1 = Segment.paper()
 RADIUS = _TABLE1.radius                        # m
 REST_LENGTH = _TABLE1.rest_length              # m, per section
 YOUNGS_MODULUS = _TABLE1.youngs_modulus        # Pa
-BENDING_STIFFNESS = _TABLE1.bending_stiffness  # N m^2 (K: EI times the section length)
+BENDING_STIFFNESS = _TABLE1.bending_stiffness  # N m^3 (K: EI times the section length)
 MASS = _TABLE1.mass                            # kg, per section
-DAMPING = _TABLE1.damping                      # N m s / rad^2 (c), per section
+DAMPING = _TABLE1.damping                      # N m^3 s (c), per section
 #: The release transients' Kelvin-Voigt damping per section: Table 1's c, which overdamps the
 #: first bending mode of the paper's robot (zeta_1 ~ 1.5: c/K = 0.2 s), and a light damping
 #: (zeta_1 ~ 0.06) that shows the oscillation, its frequency and its phase drift.
@@ -99,9 +99,9 @@ MATERIAL_EI = YOUNGS_MODULUS * math.pi * RADIUS ** 4 / 4   # E pi R^4 / 4 = 13.1
 #: bending stiffness of a solid cylinder (EI = E pi R^4 / 4 = 13.1 N m^2, K = EI L0).
 VARIANTS = {
     "paper": dict(K=BENDING_STIFFNESS, EI=BENDING_STIFFNESS / REST_LENGTH,
-                  label="EI = K/L0 = 1.042 N m^2 (Table 1's K = 0.25 N m^2)"),
+                  label="EI = K/L0 = 1.042 N m^2 (Table 1's K = 0.25 N m^3)"),
     "material": dict(K=MATERIAL_EI * REST_LENGTH, EI=MATERIAL_EI,
-                     label="EI = E pi R^4/4 = 13.1 N m^2 (K = EI L0 = 3.15 N m^2)"),
+                     label="EI = E pi R^4/4 = 13.1 N m^2 (K = EI L0 = 3.15 N m^3)"),
 }
 #: The rod's shear modulus for the statics and the frequencies: G = 100 E, nearly
 #: unshearable like ccdyn (G = 10 E would still lower the material variant's f2 by 0.2%).
@@ -1107,7 +1107,7 @@ def figure(results, path):
                         label=f"ccdyn, k = {k}")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("tip y (mm)")
-        ax.set_title(f"release from straight, Kelvin-Voigt c = {c} N m s/rad$^2$ per section",
+        ax.set_title(f"release from straight, Kelvin-Voigt c = {c} N m$^3$ s per section",
                      fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -1294,7 +1294,7 @@ def main(argv=None):
         print(f"\n### {var['label']}\n")
         print(var["table"])
         print("\nModal damping ratios of the first two bending modes, Kelvin-Voigt damping "
-              "(c in N m s/rad^2 per section; projected on the undamped modes):\n")
+              "(c in N m^3 s per section; projected on the undamped modes):\n")
         print(var["damping_table"])
         dw = var.get("done_when")
         if dw:
