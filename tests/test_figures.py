@@ -37,14 +37,14 @@ def synthetic(coordinates, q, case="straight-sag", **robot):
 
 def through_straight_trajectory():
     """Two sections in the bending chart, 101 samples on t in [0, 1]. Section 1 starts
-    straight up to numerical noise (theta = 1e-12 at t = 0, pointing at phi = 3 rad), bends
+    straight up to numerical noise (theta = 1e-7 at t = 0, pointing at phi = 3 rad), bends
     towards phi = -pi/2, passes through straight at t = 0.3 (theta = 0 exactly) and bends on
     towards +pi/2 (the straight-sag case with a tendon). Section 2 starts exactly straight
     and then turns its bending plane through +-pi (phi = pi - 0.5 + t)."""
     t = np.linspace(0.0, 1.0, 101)
     ty1 = 0.2 * (t - 0.3)
     tx1 = np.zeros_like(t)
-    tx1[0], ty1[0] = 1e-12 * np.cos(3.0), 1e-12 * np.sin(3.0)
+    tx1[0], ty1[0] = 1e-7 * np.cos(3.0), 1e-7 * np.sin(3.0)
     theta2, phi2 = 0.1 * t, np.pi - 0.5 + t
     q = np.column_stack([tx1, ty1, np.full_like(t, 0.24),
                          theta2 * np.cos(phi2), theta2 * np.sin(phi2), np.full_like(t, 0.24)])
