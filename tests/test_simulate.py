@@ -309,7 +309,7 @@ def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
                  "--out", str(tmp_path), "--mass-model", "paper", "--no-figures"]) == 0
     out = capsys.readouterr().out
     assert "numpy" in out and "paper" in out
-    traj = Trajectory.load(tmp_path / "in-plane_numpy_paper-mass" / "trajectory.npz")
+    traj = Trajectory.load(tmp_path / "in-plane_numpy_paper-mass_0.01s" / "trajectory.npz")
     assert traj.robot["mass_model"] == "paper" and traj.robot["backend"] == "numpy"
 
 

@@ -348,7 +348,7 @@ def test_cli_simulate_with_tensions(tmp_path, capsys):
     assert cli_main.main(args + ["--tension", "20,5"]) == 0
     out = capsys.readouterr().out
     assert "tendons: tensions T = 20,5 N" in out
-    traj = np.load(tmp_path / "straight-sag_tendons_tension20,5" / "trajectory.npz")
+    traj = np.load(tmp_path / "straight-sag_tendons_tension20,5_0.05s" / "trajectory.npz")
     assert traj["q"].shape[-1] == 6
     assert cli_main.main(args + ["--tension", "20,-5"]) == 2
     assert "--tension: the tension of tendon 1 must be >= 0" in capsys.readouterr().err
