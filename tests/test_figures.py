@@ -2,7 +2,6 @@
 straight, curves that lie on each other, legends that cover no data, titles and run folders
 that name what differs from the defaults, and a rerun that removes its earlier files. The
 plots are called in-process (Agg) on small synthetic trajectories."""
-import time
 from pathlib import Path
 
 import numpy as np
@@ -229,20 +228,30 @@ def test_the_summary_is_printed_before_the_animation_starts(tmp_path, monkeypatc
     assert "animation.gif" in capsys.readouterr().out
 
 
-def test_the_animation_redraws_only_what_moves(tmp_path):
-    """The animation blits: the axes are drawn once, each frame only its lines and time (the
-    bound, 0.5 s a frame, is over three times the 0.15 s that 200 frames in 30 s allow)."""
+def test_the_animation_redraws_only_what_moves(tmp_path, monkeypatch):
+    """The animation blits: the whole figure is drawn once, and each frame redraws only its
+    moving artists (the backbone lines and the time), which is what keeps the 2 s free fall's
+    200 frames within seconds (docs/simulation.md has the measured time; counted, not timed,
+    so a loaded machine cannot fail it)."""
     pytest.importorskip("PIL")
     from PIL import Image
+    import matplotlib.figure
     robot, q0, qd0, tau = paper_case("free-fall", backend="numpy")
     traj = robot.simulate(q0, qd0, 0.1, actuation=tau, progress=False, t_eval=np.linspace(0, 0.1, 101))
-    start = time.perf_counter()
+    full_draws, artist_draws = [], []
+    draw, draw_artist = matplotlib.figure.Figure.draw, matplotlib.figure.Figure.draw_artist
+    monkeypatch.setattr(matplotlib.figure.Figure, "draw",
+                        lambda self, *a, **k: (full_draws.append(1), draw(self, *a, **k))[1])
+    monkeypatch.setattr(matplotlib.figure.Figure, "draw_artist",
+                        lambda self, a: (artist_draws.append(a), draw_artist(self, a))[1])
     path = plots.animation(traj, robot, tmp_path / "a.gif")
-    per_frame = (time.perf_counter() - start) / len(plots.frame_indices(traj.t, 0.01))
+    frames = len(plots.frame_indices(traj.t, 0.01))
     with Image.open(path) as gif:
-        assert gif.n_frames == len(plots.frame_indices(traj.t, 0.01)) == 11
+        assert gif.n_frames == frames == 11
         assert gif.size == (576, 259)
-    assert per_frame < 0.5, f"{per_frame:.2f} s per frame"
+    assert len(full_draws) == 1, f"{len(full_draws)} full draws for {frames} frames"
+    moving = len(artist_draws) / frames
+    assert 1 <= moving <= 2 * robot.n_segments + 1, moving   # lines (+ trails) and the time
 
 
 def test_only_the_files_of_a_run_are_ever_removed(tmp_path):
