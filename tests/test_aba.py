@@ -1,6 +1,7 @@
-"""Forward dynamics by articulated bodies (csrc/ccdyn.c, CCDYN_FD_ABA, method="aba"): the same
-qdd as the H route up to rounding, for both charts, with a payload, a moving base and a tip
-wrench, in batches; the C library's "direct" takes it for longer chains."""
+"""Forward dynamics by articulated bodies (csrc/ccdyn_articulated.c, CCDYN_FD_ABA,
+method="aba"): the same qdd as the H route up to rounding, for both charts, with a payload, a
+moving base and a tip wrench, in batches; the C library's "direct" takes it for longer
+chains."""
 import re
 from pathlib import Path
 

@@ -34,10 +34,15 @@ FAST_SOURCE = CSRC / "ccdyn_python.c"
 
 # ---- what goes into the library ------------------------------------------------------------
 def c_sources():
-    """The C files that make up the ccdyn library: the hand-written recursion and solvers
-    (csrc/ccdyn.c), their derivatives (csrc/ccdyn_derivatives.c) and the generated
-    per-segment kernels."""
-    return [CSRC / "ccdyn.c", CSRC / "ccdyn_derivatives.c", ccdyn_kernels.C_SOURCE]
+    """The C files that make up the ccdyn library: the hand-written ones in csrc/, by
+    algorithm family with each algorithm's derivatives beside it (the chart table; the
+    recursion of Algorithm 1, the mass matrix with Cholesky, the articulated bodies and the
+    forward dynamics; the public entry points over batches: docs/architecture.md, "The C
+    library"), and the generated per-segment kernels."""
+    names = ("ccdyn_charts.c", "ccdyn_recursion.c", "ccdyn_recursion_derivatives.c",
+             "ccdyn_mass_matrix.c", "ccdyn_articulated.c", "ccdyn_forward_dynamics.c",
+             "ccdyn_forward_dynamics_derivatives.c", "ccdyn_batch.c", "ccdyn_batch_derivatives.c")
+    return [CSRC / name for name in names] + [ccdyn_kernels.C_SOURCE]
 
 
 def c_include_dirs():

@@ -1,5 +1,6 @@
 """Analytic derivatives of the dynamics in NumPy: the recursion of Algorithm 1 with
-tangents, the same algorithm as ``ccdyn_gen/backends/c/csrc/ccdyn_derivatives.c``.
+tangents, the same algorithm as ``ccdyn_gen/backends/c/csrc/ccdyn_recursion_derivatives.c``
+(and ``ccdyn_forward_dynamics_derivatives.c``).
 
 The per-segment derivative kernels are generated from the SymPy derivation
 (``derive/derivatives.py``): the Jacobians of the extended inertia force, of the tip motion, of
@@ -121,7 +122,7 @@ def _rotation_chain(p, segments, shape):
 
 def _tip_wrench_tangents(p, segments, w, shape, ne):
     """(R_w^T w (..., 6), its tangents (..., 6, ne) by the q directions): the tip wrench in
-    the tip frame, carried forward along the chain (as ccdyn_derivatives.c)."""
+    the tip frame, carried forward along the chain (as ccdyn_recursion_derivatives.c)."""
     g = numpy.concatenate([rec._rotate(p[3:12], w[..., 0:3], transpose=True),
                            rec._rotate(p[3:12], w[..., 3:6], transpose=True)], axis=-1)
     g = numpy.broadcast_to(g, shape + (6,))

@@ -1,7 +1,8 @@
 """The recursion of Algorithm 1 in NumPy, over any number of segments, for every chart.
 
 Hand-written; it combines the generated per-segment kernels (``ccdyn_kernels.kernels``)
-exactly as ``ccdyn_gen/backends/c/csrc/ccdyn.c`` does in C: a forward pass for the frames' motion, a
+exactly as the C library does (``ccdyn_gen/backends/c/csrc/``: ``ccdyn_recursion.c``,
+``ccdyn_mass_matrix.c``, ``ccdyn_forward_dynamics.c``): a forward pass for the frames' motion, a
 backward pass for the wrenches, H = sum_i E_i^T K_i E_i, Cholesky forward dynamics. Needs
 only NumPy (no SymPy, no compiler). Every function takes leading batch axes, (..., n) with
 n = 3 N for N segments, three coordinates per segment in the chart that p names.

@@ -1,11 +1,15 @@
 /*
  * ccdyn: dynamics of N-segment constant-curvature continuum robots (C99, libm only).
  *
- * The public C API. The recursion of Algorithm 1, the mass matrix and the solvers live in
- * ccdyn.c (hand-written); the per-segment kernels they call are generated from the SymPy
- * derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile both:
+ * The public C API. The chart table, the recursion of Algorithm 1, the mass matrix, the
+ * articulated bodies, the forward dynamics and these entry points live in ccdyn_charts.c,
+ * ccdyn_recursion.c, ccdyn_mass_matrix.c, ccdyn_articulated.c, ccdyn_forward_dynamics.c and
+ * ccdyn_batch.c (hand-written); the per-segment kernels they call are generated from the
+ * SymPy derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile them all:
  *
- *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn.c ccdyn_kernels.c -lm
+ *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn_charts.c \
+ *        ccdyn_recursion.c ccdyn_mass_matrix.c ccdyn_articulated.c ccdyn_forward_dynamics.c \
+ *        ccdyn_batch.c ccdyn_kernels.c -lm
  *
  * No allocation, no global state: thread-safe and re-entrant. Every function works on
  * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error;

@@ -1,16 +1,19 @@
 /*
  * ccdyn derivatives: analytic derivatives of the inverse and forward dynamics.
  *
- * The recursion of Algorithm 1 with tangents (ccdyn_derivatives.c, hand-written), over the
+ * The recursion of Algorithm 1 with tangents (ccdyn_recursion_derivatives.c, and
+ * ccdyn_forward_dynamics_derivatives.c and ccdyn_batch_derivatives.c, hand-written), over the
  * per-segment derivative kernels generated from the SymPy derivation (ccdyn_kernels.h,
  * `make derive`): a forward pass carries the frames' motion and its derivatives by every
  * coordinate and rate of the segments before, a backward pass the wrenches and theirs, so
  * each column costs O(N). Same conventions as ccdyn.h (charts p[16], mass model p[15],
  * damping model p[17], segment and tip-payload parameters), same status codes, no
- * allocation, no global state; compile it with the rest of the library:
+ * allocation, no global state; compile those three files with the rest of the library
+ * (ccdyn.h lists it):
  *
- *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn.c ccdyn_derivatives.c \
- *        ccdyn_kernels.c -lm
+ *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c \
+ *        <the .c files of ccdyn.h's line> ccdyn_recursion_derivatives.c \
+ *        ccdyn_forward_dynamics_derivatives.c ccdyn_batch_derivatives.c -lm
  *
  * Layouts (n = 3 * n_segments, all matrices row-major n x n, M[r * n + c] = d y_r / d x_c):
  *   q, qd, qdd, tau : n_batch x n, as in ccdyn.h (the chart p[16] names the coordinates)

@@ -1,7 +1,20 @@
 /*
  * ccdyn: what the library's own C files share and its users do not see (not declared to
- * cffi): the chart table, the input checks, the record layout and the per-segment steps of
- * the backward pass, the H assembly and Cholesky. Hand-written.
+ * cffi, not in ccdyn.h): the chart table, the input checks, the record layouts and the
+ * per-segment steps of the backward pass, Cholesky, and the one-state functions each file
+ * of the library offers the others. Hand-written.
+ *
+ * The library's files, by algorithm family (each algorithm's derivatives beside it):
+ *   ccdyn_charts.c              the chart table: valid states, arc length, integrals by range
+ *   ccdyn_recursion.c           Algorithm 1: generalized forces, load terms, inverse dynamics,
+ *                               the energy
+ *   ccdyn_recursion_derivatives.c   the same recursion with tangents
+ *   ccdyn_mass_matrix.c         H = sum_i E_i^T K_i E_i, Cholesky
+ *   ccdyn_articulated.c         the articulated-body solve H x = rhs in O(N), without H
+ *   ccdyn_forward_dynamics.c    qdd by each CCDYN_FD_* method
+ *   ccdyn_forward_dynamics_derivatives.c   its derivatives, and the terms before H^-1
+ *   ccdyn_batch.c, ccdyn_batch_derivatives.c   the public entry points of ccdyn.h and
+ *                               ccdyn_derivatives.h: sizes, checks, batches, status codes
  */
 #ifndef CCDYN_INTERNAL_H
 #define CCDYN_INTERNAL_H
@@ -27,7 +40,8 @@
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
 /* the per-segment kernels of one coordinate chart (generated, ccdyn_kernels.h), for the value
-   recursion (ccdyn.c) and the derivative recursion (ccdyn_derivatives.c); every chart shares
+   recursion (ccdyn_recursion.c) and the derivative recursion (ccdyn_recursion_derivatives.c);
+   every chart shares
    the recursions: a new chart is new kernels and one row of ccdyn_charts */
 typedef struct {
     /* a valid state of one segment (docs/model.md, "Generalized coordinates and charts") */
@@ -82,7 +96,7 @@ typedef struct {
                       double *K);
 } chart_t;
 
-/* [CCDYN_CHART_PAPER], [CCDYN_CHART_BENDING] (defined in ccdyn.c) */
+/* [CCDYN_CHART_PAPER], [CCDYN_CHART_BENDING] (defined in ccdyn_charts.c) */
 extern const chart_t ccdyn_charts[2];
 
 static inline const chart_t *chart_of(const double *p)
@@ -152,6 +166,18 @@ static inline double slice_mass(const chart_t *chart, const double *p, const dou
     return p[CCDYN_P_MASS_MODEL] != 0.0 ? ps[4] / chart->arc_length(qi) : ps[4];
 }
 
+/* slice inertia model "disk": the slices' rotational inertia is added */
+static inline int rotating_slices(const double *p) { return p[CCDYN_P_SLICE_INERTIA] != 0.0; }
+
+/* K += the extended mass matrix of the slices' rotation (slice inertia model "disk") */
+static inline void add_disk_mass(const chart_t *chart, const double *qi, const double *Qv,
+                                 const double *mass, const double *ps, double *K)
+{
+    double Krot[81];
+    chart->disk_mass(qi, Qv, mass, ps, Krot);
+    for (int k = 0; k < 81; ++k) K[k] += Krot[k];
+}
+
 /* ---- small vector helpers --------------------------------------------------------------- */
 
 /* out = R^T v (transpose = 1) or R v (transpose = 0), R row-major 3x3 */
@@ -188,6 +214,51 @@ static inline const double *record_at(const double *seg, const int *layout, int 
 {
     return seg + layout[LAYOUT_STRIDE] * i + layout[what];
 }
+
+/* the value recursion's records (ccdyn_recursion.c; read by ccdyn_mass_matrix.c and
+   ccdyn_articulated.c), per segment: extended force (9), R_rel (9), tip offset (3), tip
+   Jacobian (18), integrals (MAX_INTEGRALS): what the forward pass leaves for the mass matrix
+   to reuse; then the extended mass matrix K (81) */
+#define SEG_F 0
+#define SEG_R 9
+#define SEG_D 18
+#define SEG_J 21
+#define SEG_QV 39
+#define SEG_K (SEG_QV + MAX_INTEGRALS)
+#define SEG_WORK (SEG_K + 81)
+
+static const int VALUE_LAYOUT[LAYOUT_SIZE] = {SEG_WORK, SEG_K, SEG_R, SEG_D, SEG_J, SEG_F};
+
+/* the derivative recursion's records (ccdyn_recursion_derivatives.c), one per segment: what
+   the q-dependent kernels leave for the passes */
+enum {
+    S_QV = 0,                        /* integrals (MAX_INTEGRALS) */
+    S_DQV = S_QV + MAX_INTEGRALS,    /* their derivative by theta or sigma */
+    S_K = S_DQV + MAX_INTEGRALS,     /* extended mass matrix, 9 x 9 */
+    S_R = S_K + 81,                  /* tip rotation R_i^T R_{i+1}, 3 x 3 */
+    S_D = S_R + 9,                   /* tip offset, 3 */
+    S_J = S_D + 3,                   /* tip Jacobian, 6 x 3 */
+    S_RQ = S_J + 18,                 /* d rotation / d q_i, 9 x 3 */
+    S_DQ = S_RQ + 27,                /* d offset / d q_i, 3 x 3 */
+    S_JQ = S_DQ + 9,                 /* d jacobian / d q_i, 18 x 3 */
+    S_M = S_JQ + 54,                 /* slice mass m */
+    S_LOGM = S_M + 1,                /* d log(m) / d q_i, 3 */
+    S_F = S_LOGM + 3,                /* extended inertia force, 9 */
+    S_SIZE = S_F + 9                 /* the record's size */
+};
+
+static const int DERIVATIVE_LAYOUT[LAYOUT_SIZE] = {S_SIZE, S_K, S_R, S_D, S_J, S_F};
+
+/* the derivatives' directions: q_j[c] is e = 6 j + c, qd_j[c] is e = 6 j + 3 + c */
+static inline int n_directions(int N) { return 6 * N; }
+
+/* offset of the H-assembly scratch in the derivatives' work (after the tangents) */
+static inline int derivatives_scratch_offset(int N)
+{
+    return S_SIZE * N + 9 * n_directions(N) * N + 30 * n_directions(N);
+}
+
+static inline double *derivative_record(double *work, int i) { return work + S_SIZE * i; }
 
 /* the base motion of segment 1 in its own frame (omega, alpha, a: 9) from base_motion (NULL:
    fixed; else world-frame [omega, alpha, a]); with_gravity: -g joins a (gravity as an
@@ -279,7 +350,78 @@ ALWAYS_INLINE void backward_pass(int N, const double *p, const double *tip,
     }
 }
 
-/* ---- mass matrix and solvers (ccdyn.c) ------------------------------------------------- */
+/* ---- Cholesky (ccdyn_mass_matrix.c's solves, and the articulated bodies' 3 x 3 blocks) --- */
+
+/* in-place Cholesky H = L L^T (lower triangle); inv_diag = 1 / L[j][j] (one division and one
+   square root per column, multiplications elsewhere) */
+ALWAYS_INLINE int cholesky(int n, double *H, double *inv_diag)
+{
+    for (int j = 0; j < n; ++j) {
+        double d = H[j * n + j];
+        for (int k = 0; k < j; ++k) d -= H[j * n + k] * H[j * n + k];
+        if (!(d > 0.0)) return CCDYN_ERR_NOT_PD;
+        d = sqrt(d);
+        H[j * n + j] = d;
+        inv_diag[j] = 1.0 / d;
+        for (int i = j + 1; i < n; ++i) {
+            double s = H[i * n + j];
+            for (int k = 0; k < j; ++k) s -= H[i * n + k] * H[j * n + k];
+            H[i * n + j] = s * inv_diag[j];
+        }
+    }
+    return CCDYN_OK;
+}
+
+/* M <- scale (L L^T)^-1 M for M row-major n x m: substitution on whole rows */
+ALWAYS_INLINE void cholesky_solve(int n, const double *L, const double *inv_diag, double scale,
+                                  int m, double *M)
+{
+    for (int i = 0; i < n; ++i) {
+        double *Mi = M + i * m;
+        for (int k = 0; k < i; ++k) {
+            const double l = L[i * n + k], *Mk = M + k * m;
+            for (int c = 0; c < m; ++c) Mi[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < m; ++c) Mi[c] *= inv_diag[i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double *Mi = M + i * m;
+        for (int k = i + 1; k < n; ++k) {
+            const double l = L[k * n + i], *Mk = M + k * m;
+            for (int c = 0; c < m; ++c) Mi[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < m; ++c) Mi[c] *= inv_diag[i];
+    }
+    if (scale != 1.0)
+        for (int k = 0; k < n * m; ++k) M[k] *= scale;
+}
+
+/* ---- what the library's files offer each other (one state per call) ------------------- */
+
+/* ccdyn_recursion.c. ccdyn_inertial_forces' flags: */
+#define WITH_GRAVITY 1   /* gravity joins the inertia forces */
+#define WITH_MASS 2      /* also leave each segment's extended mass matrix K in work */
+
+/* the inertia (+ gravity with WITH_GRAVITY) generalized forces of one state into tau (n),
+   the records into work; base_motion: NULL or world-frame [omega, alpha, a] (9); tip_wrench:
+   NULL or world-frame [force, moment] (6) */
+void ccdyn_inertial_forces(int N, const double *q, const double *qd, const double *qdd,
+                           const double *p, int flags, const double *base_motion,
+                           const double *tip_wrench, double *work, double *tau);
+/* tau_load = ID(q, qd, qdd) into out (n); ext: NULL or [base motion (9), tip wrench (6)];
+   with_mass: also leave K in the records (for ccdyn_mass_matrix_one's reuse) */
+void ccdyn_generalized_forces_one(int N, const double *q, const double *qd, const double *qdd,
+                                  const double *p, const double *ext, int with_mass,
+                                  double *work, double *out);
+void ccdyn_load_terms_one(int N, const double *q, const double *qd, const double *qdd,
+                          const double *ext, int terms, const double *p, const double *zero,
+                          double *work, double *out);
+void ccdyn_actuator_jacobian_one(int N, const double *q, const double *p, double *J);
+int ccdyn_inverse_dynamics_one(int N, const double *q, const double *qd, const double *qdd,
+                               const double *ext, const double *p, double *work, double *out);
+void ccdyn_energy_one(int N, const double *q, const double *qd, const double *p, double *out);
+
+/* ccdyn_mass_matrix.c */
 
 /* H = sum_i E_i^T K_i E_i (+ the tip payload's term), from each segment's K, R_rel, d and J
    in the records (layout; F is not read); H (n x n, n = 3 N) is exactly symmetric.
@@ -294,5 +436,41 @@ int ccdyn_cholesky(int n, double *H, double *inv_diag);
 /* M <- scale (L L^T)^-1 M, M row-major n x m, from ccdyn_cholesky's L and inv_diag */
 void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
                           double *M);
+
+/* H(q) of one state (n x n); reuse: the records ccdyn_inertial_forces (WITH_MASS) left in
+   work are taken as they are */
+void ccdyn_mass_matrix_one(int N, const double *q, const double *p, double *work, double *H,
+                           int reuse);
+
+/* ccdyn_articulated.c: H x = x in place from the records (layout) of a forward pass with
+   WITH_MASS; scratch: 21 N doubles. CCDYN_ERR_NOT_PD if a block is not positive definite */
+int ccdyn_articulated_solve(int N, const double *p, const double *seg, const int *layout,
+                            double *scratch, double *x);
+
+/* ccdyn_forward_dynamics.c */
+int ccdyn_forward_dynamics_one(int N, int method, const double *q, const double *qd,
+                               const double *tau, const double *ext, const double *p,
+                               double *zero, double *work, double *out);
+
+/* ccdyn_recursion_derivatives.c: the records of every segment (the q-dependent kernels), the
+   tangent passes, and one state's d tau_load / d (q, qd, qdd) */
+void ccdyn_derivatives_prepare(int N, const double *q, const double *p, const double *ext,
+                               double *work);
+void ccdyn_derivative_pass(int N, const double *q, const double *qd, const double *qdd,
+                           const double *p, const double *ext, double *work, double *dq,
+                           double *dqd, double *dw);
+void ccdyn_inverse_dynamics_derivatives_one(int N, const double *q, const double *qd,
+                                            const double *qdd, const double *ext,
+                                            const double *p, double *work, double *scratch,
+                                            double *out, double *dw);
+
+/* ccdyn_forward_dynamics_derivatives.c: one state's terms before H^-1, and its derivatives */
+int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double *taub,
+                        const double *eb, const double *p, double *work, double *scratch,
+                        double *dq, double *dqd, double *dtau, double *dw, double *H_out);
+int ccdyn_forward_dynamics_derivatives_one(int N, const double *q, const double *qd,
+                                           const double *tau, const double *ext,
+                                           const double *p, double *work, double *scratch,
+                                           double *out, double *qdd_out, double *dw);
 
 #endif

@@ -1,7 +1,9 @@
 /*
- * ccdyn derivatives: the recursion of Algorithm 1 with tangents (ccdyn_derivatives.h).
- * Hand-written; the per-segment derivative kernels it calls are generated from the
- * derivation (derive/derivatives.py -> ccdyn_kernels.h).
+ * ccdyn derivatives: the recursion of Algorithm 1 with tangents, the derivatives of
+ * ccdyn_recursion.c's generalized forces by q, qd and the tip wrench (entry points in
+ * ccdyn_derivatives.h, ccdyn_batch_derivatives.c; the forward dynamics' derivatives are
+ * ccdyn_forward_dynamics_derivatives.c). Hand-written; the per-segment derivative kernels it
+ * calls are generated from the derivation (derive/derivatives.py -> ccdyn_kernels.h).
  *
  * Directions. The columns of d tau / d (q, qd) are the directions e = 6 j + c (q_j[c]) and
  * e = 6 j + 3 + c (qd_j[c]) of segment j, c = 0..2: ne = 2 n in all.
@@ -36,44 +38,6 @@
 #include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
-/* ---- scratch layout --------------------------------------------------------------------- */
-
-/* per-segment record: what the q-dependent kernels leave for the passes */
-enum {
-    S_QV = 0,                        /* integrals (MAX_INTEGRALS) */
-    S_DQV = S_QV + MAX_INTEGRALS,    /* their derivative by theta or sigma */
-    S_K = S_DQV + MAX_INTEGRALS,     /* extended mass matrix, 9 x 9 */
-    S_R = S_K + 81,                  /* tip rotation R_i^T R_{i+1}, 3 x 3 */
-    S_D = S_R + 9,                   /* tip offset, 3 */
-    S_J = S_D + 3,                   /* tip Jacobian, 6 x 3 */
-    S_RQ = S_J + 18,                 /* d rotation / d q_i, 9 x 3 */
-    S_DQ = S_RQ + 27,                /* d offset / d q_i, 3 x 3 */
-    S_JQ = S_DQ + 9,                 /* d jacobian / d q_i, 18 x 3 */
-    S_M = S_JQ + 54,                 /* slice mass m */
-    S_LOGM = S_M + 1,                /* d log(m) / d q_i, 3 */
-    S_F = S_LOGM + 3,                /* extended inertia force, 9 */
-    SEG_D = S_F + 9
-};
-
-static const int LAYOUT[LAYOUT_SIZE] = {SEG_D, S_K, S_R, S_D, S_J, S_F};
-
-static int n_directions(int N) { return 6 * N; }
-
-int ccdyn_derivatives_work_size(int n_segments)
-{
-    if (n_segments < 1) return CCDYN_ERR_SIZE;
-    const int N = n_segments, n = 3 * N, ne = n_directions(N);
-    /* records, DF per segment (9 x ne), Db twice (9 x ne), Df and Dn (3 x ne each), the tip
-       wrench's tangents (6 x ne), H assembly (B, Bn: 6 x n; KE: 9 x n), forward dynamics
-       (H, 3 vectors, a column) */
-    return SEG_D * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n;
-}
-
-/* offset of the H-assembly scratch in work (after the tangents) */
-static int scratch_offset(int N) { return SEG_D * N + 9 * n_directions(N) * N + 30 * n_directions(N); }
-
-static double *record(double *work, int i) { return work + SEG_D * i; }
-
 /* ---- the passes --------------------------------------------------------------------------- */
 
 static int all_zero(int n, const double *v)
@@ -90,13 +54,14 @@ static int nothing_beyond(int N, const double *p, const double *ext)
 }
 
 /* q-dependent kernels of every segment into the records */
-static void prepare(int N, const double *q, const double *p, const double *ext, double *work)
+void ccdyn_derivatives_prepare(int N, const double *q, const double *p, const double *ext,
+                               double *work)
 {
     const chart_t *chart = chart_of(p);
     /* the last segment's frame derivatives act only on a wrench from beyond it */
     const int skip_last = nothing_beyond(N, p, ext);
     for (int i = 0; i < N; ++i) {
-        double *s = record(work, i), grad[3];
+        double *s = derivative_record(work, i), grad[3];
         const double *qi = q + 3 * i;
         const double L = chart->arc_length(qi);
         const int paper_mass = p[CCDYN_P_MASS_MODEL] != 0.0;
@@ -110,40 +75,6 @@ static void prepare(int N, const double *q, const double *p, const double *ext, 
         if (!(skip_last && i == N - 1))
             chart->frame_d(qi, s + S_QV, s + S_DQV, s + S_RQ, s + S_DQ, s + S_JQ);
         chart->mass(qi, s + S_QV, s + S_M, s + S_K);
-    }
-}
-
-/* H = sum_i E_i^T K_i E_i (+ the payload), by ccdyn.c's own assembly from the records, so H
-   is bit for bit ccdyn_mass_matrix's. scratch: 15 n doubles. */
-static void assemble_mass_matrix(int N, const double *p, double *work, double *scratch,
-                                 double *H)
-{
-    ccdyn_assemble_mass_matrix(N, p, work, LAYOUT, scratch, H);
-}
-
-/* tau_load = ID(q, qd, qdd) from the records (value kernels only): the forward dynamics' bias */
-static void generalized_forces_from_records(int N, const double *q, const double *qd,
-                                            const double *qdd, const double *p,
-                                            const double *ext, double *work, double *tau)
-{
-    const chart_t *chart = chart_of(p);
-    double base[9], motion[9], load[12];
-    base_start(p, ext, 1, base);
-    for (int i = 0; i < N; ++i) {
-        double *s = record(work, i);
-        const double *qi = q + 3 * i;
-        chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, s + S_QV, s + S_M, s + S_F);
-        if (i < N - 1 || tip_params(N, p)[0] != 0.0) {
-            chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, s + S_QV, motion);
-            memcpy(base, motion, sizeof motion);
-        }
-    }
-    backward_pass(N, p, base, ext ? ext + 9 : NULL, work, LAYOUT, tau);
-    const int d = damping_offset(p);
-    for (int i = 0; i < N; ++i) {   /* + the extension, bending and damping loads, in turn */
-        chart->elastic(q + 3 * i, qd + 3 * i, segment_params(p, i), load);
-        for (int j = 0; j < 3; ++j)
-            tau[3 * i + j] = tau[3 * i + j] + load[j] + load[3 + j] + load[d + j];
     }
 }
 
@@ -196,7 +127,7 @@ static void tip_wrench_tangents(int N, const double *p, double *work, const doub
     rotate(p + 3, w, 1, g);
     rotate(p + 3, w + 3, 1, g + 3);
     for (int i = 0; i < N; ++i) {
-        const double *s = record(work, i), *R = s + S_R, *Rq = s + S_RQ;
+        const double *s = derivative_record(work, i), *R = s + S_R, *Rq = s + S_RQ;
         for (int e = 0; e < 6 * i; ++e) {
             if (e % 6 >= 3) continue;   /* qd directions: 0 */
             double *x = G + 6 * e;
@@ -265,23 +196,23 @@ static void backward_directions(int N, const double *s, const double *DFi, int i
 
 /* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd) with ext
    (NULL, or the base motion (9) and the tip wrench (6), world frame, as in ccdyn.h); dw (NULL,
-   or n x 6): d tau_load / d w = -J_tip^T, w the tip wrench. The records must hold prepare()'s
+   or n x 6): d tau_load / d w = -J_tip^T, w the tip wrench. The records must hold ccdyn_derivatives_prepare()'s
    results. Tangents are stored direction by direction: DF_i[9 e + r], Db[9 e + k],
    W[6 e + k] = [Df; Dn], G[6 e + k] (the tip wrench's). */
-static void derivative_pass(int N, const double *q, const double *qd, const double *qdd,
-                            const double *p, const double *ext, double *work, double *dq,
-                            double *dqd, double *dw)
+void ccdyn_derivative_pass(int N, const double *q, const double *qd, const double *qdd,
+                           const double *p, const double *ext, double *work, double *dq,
+                           double *dqd, double *dw)
 {
     const chart_t *chart = chart_of(p);
     const int n = 3 * N, ne = n_directions(N);
     const double *payload = tip_params(N, p);
-    double *DF = work + SEG_D * N, *Db = DF + 9 * ne * N, *Dbn = Db + 9 * ne;
+    double *DF = work + S_SIZE * N, *Db = DF + 9 * ne * N, *Dbn = Db + 9 * ne;
     double *W = Dbn + 9 * ne, *G = W + 6 * ne;
     double base[9], motion[9], Tq[27], Tqd[27], Tw[27], Fq[27], Fqd[27], Fw[27];
     base_start(p, ext, 1, base);
     /* forward pass */
     for (int i = 0; i < N; ++i) {
-        double *s = record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
+        double *s = derivative_record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
         const double *qi = q + 3 * i, *qdi = qd + 3 * i, *qddi = qdd + 3 * i, *K = s + S_K;
         const double *R = s + S_R, *d = s + S_D;
         const int inherited = 6 * i, last = i == N - 1 && payload[0] == 0.0;
@@ -363,7 +294,7 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
     double unit[36];   /* the backward pass of the 6 unit tip wrenches: d tau / d w */
     if (dw) {
         double Rw[9];
-        tip_rotation(N, p, work, LAYOUT, Rw);
+        tip_rotation(N, p, work, DERIVATIVE_LAYOUT, Rw);
         memset(unit, 0, sizeof unit);
         for (int k = 0; k < 3; ++k)
             for (int b = 0; b < 3; ++b) {
@@ -372,11 +303,11 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
             }
     }
     const int dmp = damping_offset(p);
-    /* nothing beyond the last segment: W = 0, f = n = 0 there (and prepare() left its frame
-       derivatives out) */
+    /* nothing beyond the last segment: W = 0, f = n = 0 there (and ccdyn_derivatives_prepare()
+       left its frame derivatives out) */
     int start_empty = nothing_beyond(N, p, ext);
     for (int i = N - 1; i >= 0; --i) {
-        const double *s = record(work, i), *R = s + S_R, *d = s + S_D, *J = s + S_J;
+        const double *s = derivative_record(work, i), *R = s + S_R, *d = s + S_D, *J = s + S_J;
         const double *F = s + S_F, *DFi = DF + 9 * ne * i;
         double fi[3], ni[3], load[12], dlq[36], dlqd[36], dt[3];
         wrench_into_frame(R, f, nm, fi, ni);
@@ -412,157 +343,18 @@ static void derivative_pass(int N, const double *q, const double *qd, const doub
     }
 }
 
-/* params_status (ccdyn_internal.h), and the slices' rotation (slice inertia model "disk")
-   has no derivative kernels: refused */
-#define CHECK_SIZES()                                                           \
-    {                                                                           \
-        const int params_ = params_status(n_segments, n_batch, p);             \
-        if (params_ != CCDYN_OK) return params_;                                \
-    }                                                                           \
-    if (p[CCDYN_P_SLICE_INERTIA] != 0.0) return CCDYN_ERR_PARAM;                \
-    const int N = n_segments, n = 3 * n_segments;
-
-int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
-                                           const double *qd, const double *qdd,
-                                           const double *ext, const double *p, double *work,
-                                           double *out, double *out_wrench)
-{
-    CHECK_SIZES();
-    if (!batch_ok(N, n_batch, q, qd, qdd, ext, p)) return CCDYN_ERR_STATE;
-    double *scratch = work + scratch_offset(N);
-    for (int b = 0; b < n_batch; ++b) {
-        const double *qb = q + n * b, *qdb = qd + n * b, *qddb = qdd + n * b;
-        double *o = out + 3 * n * n * b;
-        prepare(N, qb, p, ext ? ext + CCDYN_EXT_SIZE * b : NULL, work);
-        assemble_mass_matrix(N, p, work, scratch, o + 2 * n * n);
-        derivative_pass(N, qb, qdb, qddb, p, ext ? ext + CCDYN_EXT_SIZE * b : NULL, work, o,
-                        o + n * n, out_wrench ? out_wrench + 6 * n * b : NULL);
-    }
-    if (out_wrench && !finite_ok(6 * n * n_batch, out_wrench)) return CCDYN_ERR_RANGE;
-    return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
-}
-
-int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double *q,
-                                       const double *qd, const double *qdd, const double *p,
-                                       double *work, double *out)
-{
-    return ccdyn_inverse_dynamics_derivatives_ext(n_segments, n_batch, q, qd, qdd, NULL, p,
-                                                  work, out, NULL);
-}
-
-/* One state's forward-dynamics derivatives before H^-1 is applied: with
-   qdd = H^-1 (J_act^T tau - ID(q, qd, 0)), K = d(ID(q, qd, qdd) - J_act^T tau)/dq and
-   C = dID/dqd at that qdd (dqdd/dq = -H^-1 K, dqdd/dqd = -H^-1 C), into dq and dqd; dtau
-   (NULL: skipped) <- J_act^T; dw (NULL: skipped) <- J_tip^T (d tau / d w = -J_tip^T);
-   H_out (NULL: skipped) <- H. Leaves qdd in qdd and H's Cholesky factor in H (inverse
-   diagonal in col). */
-/* the forward dynamics' part of the H-assembly scratch: H (n x n), then bias, rhs, qdd and
-   col (n each) */
-typedef struct { double *H, *bias, *rhs, *qdd, *col; } fd_scratch;
-
-static fd_scratch fd_scratch_at(double *scratch, int n)
-{
-    fd_scratch f;
-    f.H = scratch + 21 * n;
-    f.bias = f.H + n * n;
-    f.rhs = f.bias + n;
-    f.qdd = f.rhs + n;
-    f.col = f.qdd + n;
-    return f;
-}
-
-static int forward_terms(int N, const double *qb, const double *qdb, const double *taub,
-                         const double *eb, const double *p, double *work, double *scratch,
-                         double *dq, double *dqd, double *dtau, double *dw, double *H_out)
+/* d tau_load / d (q, qd, qdd) of one state into out (3 x n x n: dq, dqd, H) and, unless NULL,
+   d tau_load / d w into dw (n x 6); ext: NULL or [base motion (9), tip wrench (6)]; scratch:
+   the H assembly's (work + derivatives_scratch_offset(N)) */
+void ccdyn_inverse_dynamics_derivatives_one(int N, const double *q, const double *qd,
+                                            const double *qdd, const double *ext,
+                                            const double *p, double *work, double *scratch,
+                                            double *out, double *dw)
 {
     const int n = 3 * N;
-    const fd_scratch f = fd_scratch_at(scratch, n);
-    double *H = f.H, *bias = f.bias, *rhs = f.rhs, *qdd = f.qdd, *col = f.col;
-    const chart_t *chart = chart_of(p);
-    double Jact[9], dJact[27];
-    prepare(N, qb, p, eb, work);
-    assemble_mass_matrix(N, p, work, scratch, H);
-    if (H_out) memcpy(H_out, H, sizeof(double) * n * n);
-    memset(qdd, 0, sizeof(double) * n);
-    generalized_forces_from_records(N, qb, qdb, qdd, p, eb, work, bias);
-    /* rhs = J_act^T tau - ID(q, qd, 0); dtau <- J_act^T */
-    if (dtau) memset(dtau, 0, sizeof(double) * n * n);
-    for (int i = 0; i < N; ++i) {
-        const double *t = taub + 3 * i;
-        chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
-        for (int c = 0; c < 3; ++c) {
-            rhs[3 * i + c] = Jact[c] * t[0] + Jact[3 + c] * t[1] + Jact[6 + c] * t[2]
-                             - bias[3 * i + c];
-            if (dtau)
-                for (int a = 0; a < 3; ++a) dtau[(3 * i + c) * n + 3 * i + a] = Jact[3 * a + c];
-        }
-    }
-    int status = ccdyn_cholesky(n, H, col);
-    if (status != CCDYN_OK) return status;
-    memcpy(qdd, rhs, sizeof(double) * n);
-    ccdyn_cholesky_solve(n, H, col, 1.0, 1, qdd);
-    derivative_pass(N, qb, qdb, qdd, p, eb, work, dq, dqd, dw);
-    for (int i = 0; i < N; ++i) {   /* dq -= d(J_act^T tau)/dq */
-        const double *t = taub + 3 * i;
-        chart->actuation_d(qb + 3 * i, segment_params(p, i), Jact, dJact);
-        for (int c = 0; c < 3; ++c)
-            for (int k = 0; k < 3; ++k)
-                dq[(3 * i + c) * n + 3 * i + k] -= dJact[3 * c + k] * t[0]
-                                                   + dJact[3 * (3 + c) + k] * t[1]
-                                                   + dJact[3 * (6 + c) + k] * t[2];
-    }
-    return CCDYN_OK;
-}
-
-int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
-                                           const double *qd, const double *tau,
-                                           const double *ext, const double *p, double *work,
-                                           double *out, double *qdd_out, double *out_wrench)
-{
-    CHECK_SIZES();
-    if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
-    double *scratch = work + scratch_offset(N);
-    const fd_scratch f = fd_scratch_at(scratch, n);   /* forward_terms leaves L, qdd, col */
-    const double *L = f.H, *qdd = f.qdd, *col = f.col;
-    for (int b = 0; b < n_batch; ++b) {
-        double *o = out + 3 * n * n * b, *dq = o, *dqd = o + n * n, *dtau = o + 2 * n * n;
-        double *dw = out_wrench ? out_wrench + 6 * n * b : NULL;
-        int status = forward_terms(N, q + n * b, qd + n * b, tau + n * b,
-                                   ext ? ext + CCDYN_EXT_SIZE * b : NULL, p, work, scratch, dq,
-                                   dqd, dtau, dw, NULL);
-        if (status != CCDYN_OK) return status;
-        ccdyn_cholesky_solve(n, L, col, -1.0, n, dq);
-        ccdyn_cholesky_solve(n, L, col, -1.0, n, dqd);
-        ccdyn_cholesky_solve(n, L, col, 1.0, n, dtau);
-        if (dw) ccdyn_cholesky_solve(n, L, col, -1.0, 6, dw);   /* H^-1 J_tip^T */
-        if (qdd_out) memcpy(qdd_out + n * b, qdd, sizeof(double) * n);
-    }
-    if (qdd_out && !finite_ok(n * n_batch, qdd_out)) return CCDYN_ERR_RANGE;
-    if (out_wrench && !finite_ok(6 * n * n_batch, out_wrench)) return CCDYN_ERR_RANGE;
-    return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
-}
-
-int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *q,
-                                     const double *qd, const double *tau, const double *ext,
-                                     const double *p, double *work, double *out)
-{
-    CHECK_SIZES();
-    if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
-    double *scratch = work + scratch_offset(N);
-    for (int b = 0; b < n_batch; ++b) {
-        double *o = out + 3 * n * n * b;
-        int status = forward_terms(N, q + n * b, qd + n * b, tau + n * b,
-                                   ext ? ext + CCDYN_EXT_SIZE * b : NULL, p, work, scratch, o,
-                                   o + n * n, NULL, NULL, o + 2 * n * n);
-        if (status != CCDYN_OK) return status;
-    }
-    return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
-}
-
-int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
-                                       const double *qd, const double *tau, const double *p,
-                                       double *work, double *out, double *qdd_out)
-{
-    return ccdyn_forward_dynamics_derivatives_ext(n_segments, n_batch, q, qd, tau, NULL, p,
-                                                  work, out, qdd_out, NULL);
+    ccdyn_derivatives_prepare(N, q, p, ext, work);
+    /* H = sum_i E_i^T K_i E_i (+ the payload), by the value recursion's own assembly from the
+       records, so H is bit for bit ccdyn_mass_matrix's. scratch: 15 n doubles. */
+    ccdyn_assemble_mass_matrix(N, p, work, DERIVATIVE_LAYOUT, scratch, out + 2 * n * n);
+    ccdyn_derivative_pass(N, q, qd, qdd, p, ext, work, out, out + n * n, dw);
 }
