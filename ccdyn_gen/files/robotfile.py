@@ -67,6 +67,9 @@ def robot_options_from_file(path):
         raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: not a robot file (arrays or tables nested too deeply for "
+                         f"the TOML reader)") from None
     _check_keys(path, "", data, _TOP)
     segs = _objects(path, "sections", data.get("sections"), Segment, _SECTION, 5,
                     "at least one [[sections]] table is needed")

@@ -23,8 +23,11 @@ class SingularityWarning(RuntimeWarning):
 
 
 def min_theta(q):
-    """The smallest bending angle theta among the segments of q (..., 3N), paper chart."""
+    """The smallest bending angle theta among the segments of q (..., 3N), paper chart (inf
+    for a batch of 0 states)."""
     q = np.asarray(q)
+    if not q.size:
+        return float("inf")
     return min(q.tolist()[0::3]) if q.ndim == 1 else float(q[..., 0::3].min())
 
 

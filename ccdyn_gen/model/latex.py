@@ -31,6 +31,12 @@ def _terms():
     return json.loads(ccdyn_kernels.LATEX.read_text())
 
 
+@lru_cache(maxsize=1)
+def _unspaced():
+    """The listed names by their spelling without whitespace (latex() ignores whitespace)."""
+    return {re.sub(r"\s+", "", k): k for k in _terms()}
+
+
 def latex_names():
     """Names accepted by :func:`latex` (entries Q_v[row,col] are 1-based, as in the paper)."""
     return sorted(_terms())
@@ -40,11 +46,12 @@ def latex(name):
     """LaTeX of a derived term, e.g. latex("Q_v"), latex("Q_v[4,2]"), latex("tau_ext")."""
     if not isinstance(name, str):
         raise TypeError(f"name must be a string, got {type(name).__name__}")
+    terms = _terms()
     key = re.sub(r"\s+", "", name)
+    key = _unspaced().get(key, key)   # listed names that hold a space ("J_v:a J_theta")
     match = re.fullmatch(r"Q_v\((\d+),(\d+)\)", key)
     if match:
         key = f"Q_v[{match.group(1)},{match.group(2)}]"
-    terms = _terms()
     if key not in terms:
         raise UnknownTermError(f"latex(name): unknown term {name!r}; {_valid_names(key, terms)}")
     entry = terms[key]

@@ -15,7 +15,8 @@ _Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q",
 
 
 def _arc_counts(arcs, n_sections):
-    """arcs: a positive integer for every section, or one per section."""
+    """arcs: an integer in 1..MAX_ARCS for every section, or one per section; at most
+    MAX_SEGMENTS arcs in all."""
     values = [arcs] * n_sections if isinstance(arcs, numbers.Integral) else arcs
     try:
         values = list(values)
@@ -24,8 +25,15 @@ def _arc_counts(arcs, n_sections):
     if (values is None or len(values) != n_sections
             or not all(isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1
                        for k in values)):
+        shown = repr(arcs) if len(repr(arcs)) <= 80 else repr(arcs)[:77] + "..."
         raise ValueError(f"arcs must be an integer >= 1 or a sequence of {n_sections} such "
-                         f"integers (arcs per section), got {arcs!r}")
+                         f"integers (arcs per section), got {shown}")
+    if max(values) > validation.MAX_ARCS:
+        raise ValueError(f"arcs must be at most {validation.MAX_ARCS} per section, got "
+                         f"{max(values)}")
+    if sum(values) > validation.MAX_SEGMENTS:
+        raise ValueError(f"arcs: at most {validation.MAX_SEGMENTS} arcs in all sections "
+                         f"together, got {sum(values)} ({n_sections} sections)")
     return tuple(int(k) for k in values)
 
 
@@ -51,6 +59,9 @@ class Robot:
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
+        if len(segments) > validation.MAX_SEGMENTS:
+            raise ValueError(f"segments: at most {validation.MAX_SEGMENTS} sections (arcs in "
+                             f"all), got {len(segments)}")
         for k, seg in enumerate(segments):
             if not isinstance(seg, Segment):
                 raise TypeError(f"segments[{k}] must be a Segment, got {type(seg).__name__}")

@@ -8,6 +8,13 @@ import numbers
 import numpy as np
 
 COORDINATE_NAMES = ("theta", "r", "phi")
+
+#: Size limits (docs/python.md, Input checks): arcs per actuated section, arcs in all
+#: sections together (the segments the kernels see, so also the sections of a Robot), and
+#: samples of a simulation's output (t_eval, or the default grid of one sample per ms).
+MAX_ARCS = 64
+MAX_SEGMENTS = 256
+MAX_SAMPLES = 1_000_000
 _FLOAT64 = np.dtype(np.float64)
 
 
@@ -23,7 +30,9 @@ def as_float_array(name, value):
         raise ValueError(f"{name} must be a rectangular array of real numbers ({exc})") from None
     if arr.dtype.kind == "c":
         raise TypeError(f"{name} must be real; got a complex array (dtype {arr.dtype})")
-    if arr.dtype.kind not in "fiub":
+    if arr.dtype.kind == "b":
+        raise TypeError(f"{name} must be an array of real numbers, not booleans (dtype bool)")
+    if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name} must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(np.float64)
 
@@ -33,7 +42,7 @@ def check_finite(name, arr):
         bad = np.argwhere(~np.isfinite(arr))[0]
         where = tuple(int(k) for k in bad)
         raise ValueError(f"{name} must be finite (no NaN or inf); {name}{list(where)} = "
-                         f"{arr[tuple(bad)]!r}")
+                         f"{float(arr[tuple(bad)])!r}")
 
 
 POSITIVE_COORDINATES = {"paper": ((0, "theta"), (1, "r")), "bending": ((2, "L"),)}
@@ -58,6 +67,8 @@ def _quick_ok(arrays, chart):
     may be spurious, e.g. when a sum of huge finite values overflows; the caller then checks
     value by value)."""
     q = arrays[0]
+    if not q.size:   # a batch of 0 states: nothing to check
+        return True
     positive = POSITIVE_COORDINATES[chart]
     if q.size <= 96 and all(a.ndim == 1 for a in arrays):  # one state: Python floats win
         values = q.tolist()

@@ -28,6 +28,7 @@ PAPER_CASES, Trajectory, relative_error, robot_description, ...) from cases, tra
 description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.cli.simulate_case`.
 """
 import math
+import numbers
 import sys
 import warnings
 
@@ -40,6 +41,8 @@ from ..files.description import robot_description, robot_from_description  # noq
 from .loads import Loads
 from .progress import Progress as _Progress
 from .results import IntegratorFallbackWarning, SimulationStopped  # noqa: F401
+from ..model import validation
+from ..model.validation import MAX_SAMPLES
 from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
                                   near_straight_states)
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -238,6 +241,9 @@ class _Plan:
                  tip_wrench=None, base_motion=None, jacobian=None, actuation=None):
         self.robot = robot
         self.case = case
+        if isinstance(duration, (bool, np.bool_)) or not isinstance(duration, numbers.Real):
+            raise TypeError(f"duration must be a number of seconds, got "
+                            f"{type(duration).__name__} {duration!r}")
         self.duration = float(duration)
         if not (self.duration > 0 and math.isfinite(self.duration)):
             raise ValueError(f"duration must be a positive finite number of seconds, got "
@@ -245,10 +251,21 @@ class _Plan:
         self.n = robot.n_dof
         if t_eval is None:
             steps = max(int(round(self.duration / DEFAULT_OUTPUT_STEP)), 1)
+            if steps + 1 > MAX_SAMPLES:
+                raise ValueError(f"t_eval: the default output (one sample every "
+                                 f"{DEFAULT_OUTPUT_STEP:g} s) of a {self.duration:g} s run "
+                                 f"has {steps + 1} samples, more than the limit "
+                                 f"{MAX_SAMPLES}; give t_eval (at most {MAX_SAMPLES} times)")
             t_eval = np.linspace(0.0, self.duration, steps + 1)
         else:
-            t_eval = np.asarray(t_eval, dtype=float)
-            if t_eval.ndim != 1 or not len(t_eval) or np.any(np.diff(t_eval) <= 0) \
+            t_eval = validation.as_float_array("t_eval", t_eval)
+            if t_eval.ndim != 1 or not len(t_eval):
+                raise ValueError(f"t_eval must be a 1-d array of at least one time, got shape "
+                                 f"{t_eval.shape}")
+            if len(t_eval) > MAX_SAMPLES:
+                raise ValueError(f"t_eval: at most {MAX_SAMPLES} samples, got {len(t_eval)}")
+            validation.check_finite("t_eval", t_eval)
+            if np.any(np.diff(t_eval) <= 0) \
                     or t_eval[0] < 0 or t_eval[-1] > self.duration * (1 + 1e-12):
                 raise ValueError("t_eval must be increasing times within [0, duration]")
             t_eval = np.minimum(t_eval, self.duration)
@@ -341,8 +358,9 @@ class _Plan:
     # ---- one state -------------------------------------------------------------------------
     def check_state(self, q0, qd0, where=""):
         n = self.n
-        q0 = np.array(q0, dtype=float)
-        qd0 = np.array(qd0, dtype=float) if qd0 is not None else np.zeros(n)
+        q0 = np.array(validation.as_float_array(f"q0{where}", q0))
+        qd0 = (np.array(validation.as_float_array(f"qd0{where}", qd0)) if qd0 is not None
+               else np.zeros(n))
         if q0.shape != (n,) or qd0.shape != (n,):
             raise ValueError(f"q0{where} and qd0{where} must have shape ({n},); got {q0.shape}, "
                              f"{qd0.shape}")
@@ -657,8 +675,19 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       loop in a worker, and the trajectories come back in input order, equal bit for bit to
       the local batch's (docs/distributed.md). Callables must then be picklable.
 
-    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
+    Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them
+    (an empty list for a batch of 0 states, q0 of shape (0, 3N), once the options are
+    checked).
     """
+    q0_arr = validation.as_float_array("q0", q0)
+    if threads is not None:
+        rule = f"threads must be None (all CPUs) or an integer >= 1, got {threads!r}"
+        if isinstance(threads, bool) or not isinstance(threads, numbers.Integral):
+            raise TypeError(rule)
+        if threads < 1:
+            raise ValueError(rule)
+    if executor is not None and q0_arr.ndim == 2 and not q0_arr.shape[0]:
+        executor = None   # a batch of 0 states: checked and answered here, as without one
     if executor is not None:
         q0s = np.asarray(q0, dtype=float)
         if q0s.ndim != 2 or not q0s.shape[0]:
@@ -687,7 +716,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
                  tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian,
                  actuation=actuation)
-    q0_arr = np.asarray(q0, dtype=float)
+    if q0_arr.ndim == 2 and not q0_arr.shape[0]:
+        if q0_arr.shape[1] != plan.n:
+            raise ValueError(f"a batch of initial states must have shape (B, {plan.n}), got "
+                             f"{q0_arr.shape}")
+        return []
     if q0_arr.ndim == 2:
         return _simulate_batch(plan, q0_arr, qd0, actuation, threads, tip_wrench, base_motion)
     q0, qd0 = plan.check_state(q0, qd0)
