@@ -136,6 +136,11 @@ def _build(args):
     return 0
 
 
+def _add_debug(p):
+    p.add_argument("--debug", action="store_true",
+                   help="on an error, show the Python traceback (default: the message only)")
+
+
 def parser():
     p = _Parser(prog="ccdyn", description=(
         "Dynamics of constant-curvature continuum robots (Liu & Ben-Tzvi), derived with SymPy "
@@ -200,28 +205,48 @@ def parser():
     la.add_argument("name", nargs="?", help='e.g. Q_v, "Q_v[4,2]", G, Q_vv, h_v, tau_ext, J_act')
     la.add_argument("--list", action="store_true", help="list the names")
     la.add_argument("-v", "--verbose", action="store_true", help="also print what it is")
+    _add_debug(la)
     la.set_defaults(func=_latex)
     sub.add_parser("check-appendix", add_help=False,
                    help="compare the paper's Appendix with the derived Q_v [--json] [--strict]")
     b = sub.add_parser("bench", help="benchmarks (C from C, C via Python, NumPy, quadrature)")
-    b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8], metavar="N",
-                   help="robot sizes in segments (default 1 2 4 8)")
-    b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
+    b.add_argument("--segments", type=_number(int, 1, True), nargs="+", default=[1, 2, 4, 8],
+                   metavar="N", help="robot sizes in segments (integers >= 1, default 1 2 4 8)")
+    b.add_argument("--repeat", type=_number(int, 1, True), default=2000, metavar="CALLS",
+                   help="calls per measurement (integer >= 1, default 2000)")
     b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
     b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
                    help="leave these sections out")
     b.add_argument("--markdown", metavar="PATH", default=None,
                    help="also write the tables to PATH as a markdown page (docs/speed.md)")
+    _add_debug(b)
     b.set_defaults(func=_bench)
     from .identify import add_parser as add_identify
     add_identify(sub, _number)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
     bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
+    _add_debug(bu)
     bu.set_defaults(func=_build)
     return p
 
 
+#: the exceptions whose message says it all (anything else also names its type)
+_USER_ERRORS = (ValueError, TypeError, OSError, FloatingPointError)
+
+
+def error_line(exc):
+    """One line for an exception: its message with the lines joined, and its type unless it
+    is an input error or an overflow (ValueError, TypeError, OSError, FloatingPointError)."""
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    if not isinstance(exc, _USER_ERRORS):
+        message = f"{type(exc).__name__}: {message} (--debug shows the traceback)"
+    return message
+
+
 def main(argv=None):
+    """Run the command `argv` (default sys.argv[1:]) and return its exit status. An error is
+    one line `ccdyn COMMAND: error: ...` on stderr and status 2 (with --debug: the
+    traceback); argparse's errors exit with status 2 the same way."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "check-appendix":
         return _check_appendix(argv[1:])
@@ -229,7 +254,14 @@ def main(argv=None):
     if not getattr(args, "func", None):
         parser().print_help()
         return 0
-    return args.func(args) or 0
+    try:
+        return args.func(args) or 0
+    except Exception as exc:   # noqa: BLE001 (KeyboardInterrupt and SystemExit pass)
+        if isinstance(exc, BrokenPipeError) or getattr(args, "debug", False):
+            raise   # BrokenPipeError: entry_point ends quietly (`ccdyn latex --list | head`)
+            raise
+        print(f"ccdyn {args.command}: error: {error_line(exc)}", file=sys.stderr)
+        return 2
 
 
 def entry_point():
