@@ -303,3 +303,41 @@ def test_tendon_robots_are_identified_from_their_tensions():
     for name, value in want.items():
         assert abs(equation.values[name] / value - 1) < 1e-2, (name, equation.values[name])
         assert abs(fit.values[name] / value - 1) < 1e-3, (name, fit.values[name])
+
+
+# ---- progress and the iteration limit ----------------------------------------------------
+@pytest.fixture(scope="module")
+def short_fit_data():
+    """1 s of two sections with other K and c than the paper's, at 300 Hz, from rest."""
+    truth = Robot([Segment.paper(bending_stiffness=0.3, damping=0.04),
+                   Segment.paper(bending_stiffness=0.2, damping=0.065)],
+                  coordinates="bending", damping_model="isotropic")
+    t = np.arange(301) / 300.0
+    tau = np.array([0.5, -0.2, 0.1, 0.3, 0.0, -0.1])
+    traj = truth.simulate(truth.state_from_curvature([2.0, 1.0], [0.3, -0.5]), None, 1.0,
+                          actuation=tau, t_eval=t, rtol=1e-10, atol=1e-12)
+    return truth.with_options(segments=[Segment.paper()] * 2), t, traj.q, tau
+
+
+def test_identify_shows_its_progress_and_warns_at_the_iteration_limit(short_fit_data, capsys):
+    from ccdyn_gen.identification import IterationLimitWarning
+    start, t, q, tau = short_fit_data
+    with pytest.warns(IterationLimitWarning, match=r"iteration limit \(max_iterations = 1\)"):
+        fit = identify(start, t, q, actuation=tau, qd0=np.zeros(6), max_iterations=1,
+                       progress=True)
+    err = capsys.readouterr().err
+    assert "0/1 output-error iterations" in err and "1/1 output-error iterations" in err
+    assert "residual" in err and err.strip().splitlines()[-1].endswith(" s")
+    assert "note: the output error stopped at its iteration limit" in fit.report()
+
+
+def test_identify_is_quiet_when_told_and_does_not_warn_when_converged(short_fit_data, capsys):
+    import warnings
+    start, t, q, tau = short_fit_data
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit = identify(start, t, q, actuation=tau, qd0=np.zeros(6), progress=False)
+    assert not capsys.readouterr().err
+    assert "iteration limit" not in fit.report()
+    with pytest.raises(ValueError, match="max_iterations must be an integer >= 1"):
+        identify(start, t, q, actuation=tau, max_iterations=0)

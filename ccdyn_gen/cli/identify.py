@@ -43,6 +43,9 @@ def add_parser(sub, number):
                    help="the motion starts at rest (qd0 = 0 held; default: qd0 is fitted)")
     p.add_argument("--out", default="out/identify", metavar="DIR",
                    help="output directory (default ./out/identify)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress lines on stderr (default: one per output-error "
+                        "iteration, with the residual and the time elapsed)")
     p.add_argument("--debug", action="store_true",
                    help="on an error, show the Python traceback (default: the message only)")
     p.set_defaults(func=run)
@@ -78,7 +81,8 @@ def run(args):
         fit = identify(robot, data["t"], data["q"], actuation=data.get("tau"),
                        parameters=_names(args.parameters), shared=_names(args.shared),
                        tip_wrench=data.get("tip_wrench"), method=args.method, qd0=qd0,
-                       smoothing=args.smoothing, noise=args.noise)
+                       smoothing=args.smoothing, noise=args.noise,
+                       progress=not args.no_progress)
     except (ValueError, TypeError, OSError, NotImplementedError) as exc:
         if args.debug:
             raise

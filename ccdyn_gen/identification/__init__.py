@@ -10,9 +10,14 @@ regressor of the generalized forces at Savitzky-Golay-smoothed q, qd, qdd; weigh
 squares) gives the start of an output-error fit (simulate and match q, Levenberg-Marquardt
 over the parameters and the initial state, sensitivities from the analytic derivatives).
 """
+import numbers
+import sys
+import warnings
+
 import numpy as np
 
 from ..model import validation
+from ..simulation.progress import Progress
 from . import equation_error, output_error
 from .inputs import Signal
 from .parameters import PARAMETERS, check_values, parameter_list, with_values
@@ -20,6 +25,12 @@ from .regressor import Regressor, check_identifiable
 from .result import Identification
 
 METHODS = ("output", "equation")
+
+
+class IterationLimitWarning(RuntimeWarning):
+    """identify's output error stopped at max_iterations while it was still improving."""
+
+
 #: the least number of samples identify takes
 MIN_SAMPLES = 20
 
@@ -42,7 +53,7 @@ def _times(t):
 def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damping"),
              tip_wrench=None, *, shared=(), method="output", qd0=None, smoothing=None,
              noise=None, max_iterations=output_error.MAX_ITERATIONS, simulate_options=None,
-             log=None):
+             log=None, progress=None):
     """Fit parameters of `robot` to a recorded motion; returns an :class:`Identification`.
 
     robot: the Robot whose values start the fit (and fix everything not fitted).
@@ -62,6 +73,11 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
       one per coordinate (default: estimated from the data), which weights the output error.
     simulate_options: passed to simulate (default output_error.SIMULATION_TOLERANCES).
     log: a callable taking progress lines (e.g. print), or None.
+    progress: a progress line on stderr for the output error (iteration, weighted rms
+      residual, time elapsed): True, False, or None (default: when stderr is a terminal).
+    max_iterations: the output error's limit (default output_error.MAX_ITERATIONS); a fit
+      that reaches it still improving warns (IterationLimitWarning) and says so in its
+      report.
 
     A parameter the data cannot identify (a rank-deficient regressor, or a sensitivity that
     the other fitted quantities reproduce) raises ValueError naming it.
@@ -71,6 +87,11 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         raise TypeError(f"robot must be a ccdyn_gen.Robot, got {type(robot).__name__}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if progress is not None and not isinstance(progress, bool):
+        raise TypeError(f"progress must be True, False or None, got {progress!r}")
+    if (isinstance(max_iterations, bool) or not isinstance(max_iterations, numbers.Integral)
+            or max_iterations < 1):
+        raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
     params = parameter_list(robot, parameters, shared)
     t = _times(t)
     n, S = robot.n_dof, len(robot.sections)
@@ -172,9 +193,20 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
         check_identifiable(columns, params, np.ones(len(params)), extra=extra,
                            what="the data (output error)")
 
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    bar = Progress(progress, max_iterations) if progress else None
     oe = output_error.fit(robot, params, first, regressor, t, q, weights, q0, qd0_start,
                           fit_qd0, simulator, max_iterations=max_iterations, log=say,
-                          check=check)
+                          check=check, bar=bar)
+    if bar is not None:
+        bar.close()
+    if oe["at_limit"]:
+        limit = (f"the output error stopped at its iteration limit (max_iterations = "
+                 f"{max_iterations}) while still improving: the values may not be converged "
+                 f"(a larger max_iterations continues)")
+        notes.append(limit)
+        warnings.warn(f"identify: {limit}", IterationLimitWarning, stacklevel=2)
     check_values(params, oe["values"], "the output-error fit")
     return Identification(oe["robot"], params, oe["values"], oe["std"], start, oe["residual"],
                           "output", units, equation_error=ee_summary, q0=oe["q0"],
@@ -182,4 +214,4 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
                           descriptions=descriptions, notes=notes)
 
 
-__all__ = ["identify", "Identification", "PARAMETERS", "METHODS"]
+__all__ = ["identify", "Identification", "IterationLimitWarning", "PARAMETERS", "METHODS"]

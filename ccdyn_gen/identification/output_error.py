@@ -116,9 +116,11 @@ class Simulator:
 
 
 def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, simulator,
-        max_iterations=MAX_ITERATIONS, tol=TOLERANCE, log=None, check=None):
+        max_iterations=MAX_ITERATIONS, tol=TOLERANCE, log=None, check=None, bar=None):
     """Levenberg-Marquardt on the weighted output error. Returns a dict: values, std, q0,
-    qd0, residual (rms per coordinate, in q's units), iterations, jacobian, history."""
+    qd0, residual (rms per coordinate, in q's units), iterations, jacobian, history, and
+    at_limit (True when it stopped at max_iterations still improving). bar: a Progress that
+    shows each iteration, its residual and the time elapsed (None: nothing)."""
     P, n = len(params), robot.n_dof
     scales = np.where(np.asarray(start) > 0, start, regressor.steps)
     x = np.concatenate([np.asarray(start) / scales, q0] + ([qd0] if fit_qd0 else []))
@@ -151,6 +153,15 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
     history = [current["cost"]]
     iterations = 0
     J = None
+    at_limit = False
+
+    def show(done, force=True):
+        if bar is not None:
+            rms = np.sqrt(current["cost"] / max(len(current["r"]), 1))
+            bar.update_count(done, max_iterations, "output-error iterations",
+                             f", residual {rms:.4g} (weighted rms)", force=force)
+
+    show(0)
     for iterations in range(1, max_iterations + 1):
         S = simulator.sensitivities(current["robot"], regressor, current["q"], current["qd"],
                                     scales, fit_qd0)
@@ -185,11 +196,14 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
         current = trial
         history.append(current["cost"])
         lam = max(lam / 10, 1e-9)
+        show(iterations)
         if log:
             log(f"  output error iteration {iterations}: cost {current['cost']:.6g}, "
                 f"step {np.max(np.abs(step[:P])):.3g} (relative in theta)")
         if np.max(np.abs(step[:P])) < tol or gain <= GAIN_TOLERANCE * current["cost"]:
             break
+    else:
+        at_limit = max_iterations > 0   # every iteration still improved: not converged
     # standard errors at the solution
     S = simulator.sensitivities(current["robot"], regressor, current["q"], current["qd"],
                                 scales, fit_qd0)
@@ -202,4 +216,4 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
     res = (current["q"][::simulator.sub] - q_data)
     return dict(values=theta, std=np.sqrt(np.diag(cov)[:P]) * scales, q0=q0_, qd0=qd0_,
                 residual=np.sqrt(np.mean(res ** 2, axis=0)), iterations=iterations,
-                history=history, robot=current["robot"], q_fit=current["q"][::simulator.sub])
+                history=history, at_limit=at_limit, robot=current["robot"], q_fit=current["q"][::simulator.sub])
