@@ -120,6 +120,24 @@ class Trajectory:
     base_rotation: np.ndarray = None
     base_position: np.ndarray = None
 
+    #: what each status means, for repr
+    STATUS = {0: "reached the end", 1: "stopped at the edge of the valid region",
+              -1: "the solver or the dynamics failed"}
+
+    def __repr__(self):
+        """One line: the case, the robot's size and chart, the samples, the time span and
+        the status (not the arrays)."""
+        q = np.asarray(self.q)
+        t = np.asarray(self.t)
+        segments = q.shape[1] // 3 if q.ndim == 2 else 0
+        chart = self.robot.get("coordinates") if isinstance(self.robot, dict) else None
+        size = f"{segments} segment(s)" + (f", {chart} chart" if chart else "")
+        span = f"t = {t[0]:g} to {t[-1]:g} s" if t.size else "no times"
+        meaning = self.STATUS.get(self.status, "unknown status")
+        case = f"{self.case!r}, " if self.case else ""
+        return (f"Trajectory({case}{size}, {t.size} samples, {span}, status {self.status}: "
+                f"{meaning})")
+
     def __getstate__(self):   # a pickled trajectory carries its energy, not its source
         self.energy
         return self.__dict__
