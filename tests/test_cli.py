@@ -372,3 +372,111 @@ def test_a_robot_file_takes_the_arcs_option(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "bending chart, damping model isotropic, [2, 2] arcs per section" in out
     assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic").is_dir()
+
+
+# ---- every command's errors: one line, exit 2, --debug for the traceback --------------------
+def robot_file_with(tmp_path, key, value):
+    """The paper's robot file with its top-level `key` set to `value` (TOML text)."""
+    lines = [line for line in (ROOT / "ccdyn_gen/files/robots/paper.toml").read_text()
+             .splitlines() if not line.startswith(f"{key} =")]
+    path = tmp_path / f"{key}.toml"
+    path.write_text(f"{key} = {value}\n" + "\n".join(lines) + "\n")
+    return path
+
+
+def one_error_line(capsys, command):
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith(f"ccdyn {command}: error: ")
+    assert "Traceback" not in captured.err
+    return lines[0]
+
+
+def run_cli(argv):
+    """The command's exit status, whether it returns it or argparse exits."""
+    try:
+        return cli_main.main(argv)
+    except SystemExit as exit_:
+        return exit_.code
+
+
+def test_a_robot_file_whose_numbers_overflow_is_one_line(tmp_path, capsys):
+    robot = tmp_path / "huge.toml"
+    robot.write_text((ROOT / "ccdyn_gen/files/robots/paper.toml").read_text()
+                     .replace("youngs_modulus = 15e6", "youngs_modulus = 1e308"))
+    assert run_cli(["simulate", "--robot", str(robot), "--no-figures",
+                    "--out", str(tmp_path)]) == 2
+    assert "not finite (overflow" in one_error_line(capsys, "simulate")
+
+
+def test_a_robot_file_nested_5000_deep_is_one_line(tmp_path, capsys):
+    robot = robot_file_with(tmp_path, "gravity", "[" * 5000 + "]" * 5000)
+    assert run_cli(["simulate", "--robot", str(robot), "--out", str(tmp_path)]) == 2
+    assert "nested too deeply" in one_error_line(capsys, "simulate")
+
+
+@pytest.mark.parametrize("where", ["file", "option"])
+def test_a_million_arcs_are_refused_with_the_limit(where, tmp_path, capsys):
+    argv = (["--robot", str(robot_file_with(tmp_path, "arcs", "1000000"))] if where == "file"
+            else ["--arcs", "1000000"])
+    assert run_cli(["simulate", *argv, "--no-figures", "--out", str(tmp_path)]) == 2
+    assert "at most 64 per section, got 1000000" in one_error_line(capsys, "simulate")
+
+
+def test_an_unexpected_error_is_one_line_naming_its_type(tmp_path, capsys, monkeypatch):
+    import ccdyn_gen.cli.simulate_case as simulate_case
+
+    def broken(*args, **kwargs):
+        raise RecursionError("maximum recursion depth exceeded\nwhile doing something")
+    monkeypatch.setattr(simulate_case, "run_case", broken)
+    assert run_cli(["simulate", "--out", str(tmp_path)]) == 2
+    line = one_error_line(capsys, "simulate")
+    assert line == ("ccdyn simulate: error: RecursionError: maximum recursion depth exceeded "
+                    "while doing something (--debug shows the traceback)")
+    with pytest.raises(RecursionError):
+        run_cli(["simulate", "--out", str(tmp_path), "--debug"])
+
+
+@pytest.mark.parametrize("command, debug", [("latex", ["Q_v"]), ("bench", ["--quick"]),
+                                            ("build", []), ("identify", ["data.npz"])])
+def test_every_command_catches_any_error_and_has_debug(command, debug, capsys, monkeypatch):
+    from ccdyn_gen.bench import api
+    from ccdyn_gen.backends.c import build
+    import ccdyn_gen.identification as identification
+    import ccdyn_gen.model.latex as latex_module
+
+    def broken(*args, **kwargs):
+        raise KeyError("injected")
+    monkeypatch.setattr(latex_module, "latex", broken)
+    monkeypatch.setattr(api, "main", broken)
+    monkeypatch.setattr(build, "build_c_extension", broken)
+    monkeypatch.setattr(identification, "identify", broken)
+    if command == "identify":
+        monkeypatch.setattr(importlib.import_module("ccdyn_gen.cli.identify"), "_load",
+                            lambda path: {"t": None, "q": None})
+    assert run_cli([command, *debug]) == 2
+    assert one_error_line(capsys, command).endswith("KeyError: 'injected' (--debug shows the "
+                                                    "traceback)")
+    with pytest.raises(KeyError):
+        run_cli([command, *debug, "--debug"])
+
+
+@pytest.mark.parametrize("options, named", [(["--segments", "0"], "--segments"),
+                                            (["--segments", "2", "-1"], "--segments"),
+                                            (["--repeat", "-5"], "--repeat"),
+                                            (["--repeat", "many"], "--repeat")])
+def test_bench_sizes_are_checked_by_argparse(options, named, capsys):
+    assert run_cli(["bench", *options]) == 2
+    line = one_error_line(capsys, "bench")
+    assert named in line and "must be an integer >= 1" in line
+
+
+def test_every_name_latex_lists_is_accepted(capsys):
+    assert run_cli(["latex", "--list"]) == 0
+    names = capsys.readouterr().out.splitlines()
+    assert "J_v:a J_theta" in names
+    for name in names:
+        assert run_cli(["latex", name]) == 0, name
+        assert capsys.readouterr().out.strip()
+    assert run_cli(["latex", "J_v:aJ_theta"]) == 0   # whitespace does not matter
