@@ -480,3 +480,19 @@ def test_every_name_latex_lists_is_accepted(capsys):
         assert run_cli(["latex", name]) == 0, name
         assert capsys.readouterr().out.strip()
     assert run_cli(["latex", "J_v:aJ_theta"]) == 0   # whitespace does not matter
+
+
+def test_bench_quick_takes_the_small_sizes_and_unoptimized_harnesses(monkeypatch):
+    from ccdyn_gen.bench import api, harness
+    seen = {}
+
+    def tables(segments, repeat, quick, sections, out, md):
+        seen.update(segments=tuple(segments), repeat=repeat, args=list(harness._compile_args))
+        return 0
+    monkeypatch.setattr(api, "_tables", tables)
+    assert run_cli(["bench", "--quick"]) == 0
+    assert seen["segments"] == api.QUICK_SEGMENTS == (1, 2)
+    assert seen["repeat"] == api.QUICK_REPEAT and "-O0" in seen["args"]
+    assert harness._compile_args == list(harness.COMPILE_ARGS)   # restored after the run
+    assert run_cli(["bench"]) == 0
+    assert seen["segments"] == (1, 2, 4, 8) and "-O3" in seen["args"]

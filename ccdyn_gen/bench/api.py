@@ -31,9 +31,13 @@ import numpy as np
 from .baseline import QuadratureBaseline
 from ..model.charts import to_bending
 from ..model.robot import Robot
-from .harness import BENT, run_harness, state  # noqa: F401
+from .harness import BENT, quick_compile, run_harness, state  # noqa: F401
 
 FUNCTIONS = ("generalized_forces", "mass_matrix", "forward_dynamics")
+#: the robot sizes (segments) of `ccdyn bench`, and of `ccdyn bench --quick` (a smoke test)
+SEGMENTS, QUICK_SEGMENTS = (1, 2, 4, 8), (1, 2)
+#: calls per measurement of `ccdyn bench --quick`
+QUICK_REPEAT = 50
 
 
 def _median_us(fn, calls, repeats=15):
@@ -126,6 +130,7 @@ def measure(segments=(1, 2, 4, 8), repeat=2000, harness=None):
 
 
 FD_SEGMENTS = (1, 2, 4, 8, 16, 32)
+QUICK_FD_SEGMENTS = (1, 2, 4)
 
 
 def forward_dynamics_methods(segments=FD_SEGMENTS, repeat=2000):
@@ -284,7 +289,7 @@ class _Tee:
 
 def _command(segments, repeat, quick, sections, markdown):
     parts = ["ccdyn bench"]
-    if tuple(segments) != (1, 2, 4, 8):
+    if tuple(segments) != (QUICK_SEGMENTS if quick else SEGMENTS):
         parts.append("--segments " + " ".join(map(str, segments)))
     if repeat != 2000 and not quick:
         parts.append(f"--repeat {repeat}")
@@ -317,11 +322,15 @@ def machine():
             f"Python {platform.python_version()} ({platform.python_implementation()}){load}")
 
 
-def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
+def main(segments=None, repeat=2000, quick=False,
          sections=("simulation", "derivatives"), markdown=None):
     """All benchmarks in one run: the dynamics tables, then each of `sections`. With
     markdown=PATH the same output, with headings, the command and the machine, is also
-    written to PATH as a markdown page."""
+    written to PATH as a markdown page. segments: the robot sizes (default SEGMENTS, with
+    quick QUICK_SEGMENTS). quick: a smoke test (QUICK_REPEAT calls per measurement, the
+    harnesses compiled without optimization, short simulations, fewer sizes)."""
+    if segments is None:
+        segments = QUICK_SEGMENTS if quick else SEGMENTS
     if markdown is None:
         return _main(segments, repeat, quick, sections, sys.stdout, md=False)
     with open(markdown, "w", encoding="utf-8") as page:
@@ -338,8 +347,11 @@ def main(segments=(1, 2, 4, 8), repeat=2000, quick=False,
 
 
 def _main(segments, repeat, quick, sections, out, md):
-    if quick:
-        repeat = 50
+    with quick_compile(quick):
+        return _tables(segments, QUICK_REPEAT if quick else repeat, quick, sections, out, md)
+
+
+def _tables(segments, repeat, quick, sections, out, md):
 
     def heading(text):
         if md:
@@ -369,7 +381,8 @@ def _main(segments, repeat, quick, sections, out, md):
     print(("" if md else "\n") + "inverse dynamics and forward dynamics by method, paper chart, "
           "microseconds per call through the Python API and from C:", file=out)
     gap()
-    print(forward_dynamics_table(forward_dynamics_methods(repeat=repeat)), file=out)
+    print(forward_dynamics_table(forward_dynamics_methods(
+        QUICK_FD_SEGMENTS if quick else FD_SEGMENTS, repeat=repeat)), file=out)
     gap()
     heading("Both charts at a bent state")
     print(("" if md else "\n") + f"both charts at a bent state (curvature {BENT} rad/m, theta = "

@@ -34,6 +34,8 @@ from ..model.robot import Robot
 
 HARNESS = Path(__file__).with_name("derivatives_harness.c")
 FUNCTIONS = ("inverse_dynamics", "forward_dynamics")
+#: alternating rounds per measurement with quick=True (`ccdyn bench --quick`)
+QUICK_ROUNDS = 5
 
 
 def c_from_c(segments, calls, rounds=15, chart=0):
@@ -104,9 +106,9 @@ def _interleaved(fns, calls, rounds=15):
     return [np.array(s) for s in samples]
 
 
-def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper"):
+def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper", rounds=15):
     rows = []
-    harness = c_from_c(segments, repeat, chart=0 if coordinates == "paper" else 1)
+    harness = c_from_c(segments, repeat, rounds, chart=0 if coordinates == "paper" else 1)
     nan = float("nan")
     for N in segments:
         robot = Robot.paper(N, backend="c", coordinates=coordinates)
@@ -127,7 +129,8 @@ def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper"):
         }
         slow = max(20, repeat // (20 * N))
         for name, (dyn, deriv, fd_loop, fd_batch) in cases.items():
-            t = _interleaved([dyn, deriv, fd_loop, fd_batch], [repeat, repeat, slow, slow])
+            t = _interleaved([dyn, deriv, fd_loop, fd_batch], [repeat, repeat, slow, slow],
+                             rounds)
             exact = deriv()
             c = harness[N] if harness else None
             c_dyn = c[name] if c else nan
@@ -180,13 +183,15 @@ def table(rows):
 
 def main(segments=(1, 2, 4), repeat=2000, quick=False, coordinates="paper", file=None):
     file = sys.stdout if file is None else file
+    rounds = QUICK_ROUNDS if quick else 15
     if quick:
         repeat = 50
-    print(f"microseconds per call ({coordinates} chart; medians of 15 alternating rounds); "
+    print(f"microseconds per call ({coordinates} chart; medians of {rounds} alternating "
+          "rounds); "
           "ratio = derivatives / the dynamics they differentiate; speed-up = central finite "
           "differences over the public API / analytic derivatives (median of per-round ratios)",
           file=file)
-    rows = measure(segments, repeat, coordinates)
+    rows = measure(segments, repeat, coordinates, rounds)
     print(file=file)
     print(table(rows), file=file)
     return 0

@@ -210,11 +210,14 @@ def parser():
     sub.add_parser("check-appendix", add_help=False,
                    help="compare the paper's Appendix with the derived Q_v [--json] [--strict]")
     b = sub.add_parser("bench", help="benchmarks (C from C, C via Python, NumPy, quadrature)")
-    b.add_argument("--segments", type=_number(int, 1, True), nargs="+", default=[1, 2, 4, 8],
-                   metavar="N", help="robot sizes in segments (integers >= 1, default 1 2 4 8)")
+    b.add_argument("--segments", type=_number(int, 1, True), nargs="+", default=None,
+                   metavar="N", help="robot sizes in segments (integers >= 1, default 1 2 4 8; "
+                                     "with --quick 1 2)")
     b.add_argument("--repeat", type=_number(int, 1, True), default=2000, metavar="CALLS",
                    help="calls per measurement (integer >= 1, default 2000)")
-    b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
+    b.add_argument("--quick", action="store_true",
+                   help="a smoke test of about a minute: few calls, sizes 1 and 2, short "
+                        "simulations, unoptimized C harnesses (rough figures)")
     b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
                    help="leave these sections out")
     b.add_argument("--markdown", metavar="PATH", default=None,
