@@ -71,7 +71,7 @@ def test_the_samples_have_a_stated_limit(paper):
     q0 = paper_state(paper)
     with pytest.raises(ValueError, match=f"t_eval: at most {validation.MAX_SAMPLES} samples"):
         simulate(paper, q0, None, 1.0, t_eval=np.linspace(0, 1, validation.MAX_SAMPLES + 1))
-    with pytest.raises(ValueError, match="more than the limit 1000000; give t_eval"):
+    with pytest.raises(ValueError, match="a run longer than 1000 s needs t_eval"):
         simulate(paper, q0, None, 1e4)
 
 

@@ -424,6 +424,12 @@ def test_a_million_arcs_are_refused_with_the_limit(where, tmp_path, capsys):
     assert "at most 64 per section, got 1000000" in one_error_line(capsys, "simulate")
 
 
+def test_the_duration_has_a_stated_limit(tmp_path, capsys):
+    assert run_cli(["simulate", "--duration", "2000", "--out", str(tmp_path)]) == 2
+    assert "--duration: must be a finite number > 0 and <= 1000 s, got '2000'" in (
+        one_error_line(capsys, "simulate"))
+
+
 def test_an_unexpected_error_is_one_line_naming_its_type(tmp_path, capsys, monkeypatch):
     import ccdyn_gen.cli.simulate_case as simulate_case
 

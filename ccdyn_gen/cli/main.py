@@ -6,6 +6,9 @@ import sys
 
 #: How long a run must take before `ccdyn simulate` shows its progress line (s).
 PROGRESS_AFTER = 1.0
+#: The longest `ccdyn simulate --duration` (s): its output, one sample per ms, is limited to
+#: a million samples (simulate's MAX_DEFAULT_DURATION; model/validation.py, MAX_SAMPLES).
+MAX_DURATION = 1000.0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,17 +41,20 @@ class _Parser(argparse.ArgumentParser):
                           else f" (`{self.prog} --help` lists them)"))
 
 
-def _number(kind, minimum, inclusive, unit=""):
-    """An argparse type: a finite float (or int) >= minimum (> minimum when not inclusive)."""
+def _number(kind, minimum, inclusive, unit="", maximum=None):
+    """An argparse type: a finite float (or int) >= minimum (> minimum when not inclusive)
+    and, if given, <= maximum."""
     def parse(text):
         try:
             value = kind(text)
         except ValueError:
             value = None
         ok = value is not None and math.isfinite(value) and (
-            value >= minimum if inclusive else value > minimum)
+            value >= minimum if inclusive else value > minimum) and (
+            maximum is None or value <= maximum)
         if not ok:
             bound = f">= {minimum:g}" if inclusive else f"> {minimum:g}"
+            bound += f" and <= {maximum:g}" if maximum is not None else ""
             what = "an integer" if kind is int else "a finite number"
             raise argparse.ArgumentTypeError(f"must be {what} {bound}{unit}, got {text!r}")
         return value
@@ -157,8 +163,10 @@ def parser():
                         "straight-sag (released straight; bending chart)")
     s.add_argument("--backend", default="c", choices=["c", "numpy"],
                    help="c (default: compiled kernels, CVODE) or numpy (no compiler; slower)")
-    s.add_argument("--duration", type=_number(float, 0, False, " s"), default=2.0,
-                   metavar="SECONDS", help="simulated time in s (default 2)")
+    s.add_argument("--duration", type=_number(float, 0, False, " s", MAX_DURATION),
+                   default=2.0, metavar="SECONDS",
+                   help=f"simulated time in s (at most {MAX_DURATION:g}: one sample per ms; "
+                        f"default 2)")
     s.add_argument("--out", default="out", metavar="DIR",
                    help="output directory (default ./out); the run goes into DIR/RUN/")
     s.add_argument("--mass-model", default=None, choices=["consistent", "paper"],

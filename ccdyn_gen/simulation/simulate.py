@@ -175,6 +175,8 @@ R_MIN = 1e-6
 #: Bending chart (tx, ty, L): stop when L_i falls to LENGTH_MARGIN * L0_i.
 LENGTH_MARGIN = 1e-6
 DEFAULT_OUTPUT_STEP = 1e-3
+#: the longest run on the default output grid (MAX_SAMPLES samples; longer runs give t_eval)
+MAX_DEFAULT_DURATION = MAX_SAMPLES * DEFAULT_OUTPUT_STEP
 #: progress=None shows the progress line (on a terminal) once a run has taken this long (s).
 PROGRESS_DELAY = 1.0
 #: The chart simulate integrates in when not told (chart=None): the bending chart, for
@@ -250,12 +252,12 @@ class _Plan:
                              f"{duration}")
         self.n = robot.n_dof
         if t_eval is None:
+            if self.duration > MAX_DEFAULT_DURATION:
+                raise ValueError(f"duration: a run longer than {MAX_DEFAULT_DURATION:g} s needs "
+                                 f"t_eval (the default output, one sample every "
+                                 f"{DEFAULT_OUTPUT_STEP:g} s, is limited to {MAX_SAMPLES} "
+                                 f"samples); got {self.duration:g} s")
             steps = max(int(round(self.duration / DEFAULT_OUTPUT_STEP)), 1)
-            if steps + 1 > MAX_SAMPLES:
-                raise ValueError(f"t_eval: the default output (one sample every "
-                                 f"{DEFAULT_OUTPUT_STEP:g} s) of a {self.duration:g} s run "
-                                 f"has {steps + 1} samples, more than the limit "
-                                 f"{MAX_SAMPLES}; give t_eval (at most {MAX_SAMPLES} times)")
             t_eval = np.linspace(0.0, self.duration, steps + 1)
         else:
             t_eval = validation.as_float_array("t_eval", t_eval)
