@@ -152,6 +152,12 @@ def test_a_batch_of_0_states_gets_empty_results_of_the_same_shape_on_both_backen
     assert got["simulate"] == ("list", [])
 
 
+def test_a_batch_of_0_states_on_an_executor_is_an_empty_list(paper):
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(1) as pool:
+        assert simulate(paper, np.zeros((0, 6)), None, 0.01, executor=pool) == []
+
+
 def test_a_batch_of_0_states_of_the_wrong_width_is_refused(paper):
     with pytest.raises(ValueError, match=r"must have shape \(\.\.\., 6\)"):
         paper.mass_matrix(np.zeros((0, 5)))

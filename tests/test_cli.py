@@ -502,3 +502,31 @@ def test_bench_quick_takes_the_small_sizes_and_unoptimized_harnesses(monkeypatch
     assert harness._compile_args == list(harness.COMPILE_ARGS)   # restored after the run
     assert run_cli(["bench"]) == 0
     assert seen["segments"] == (1, 2, 4, 8) and "-O3" in seen["args"]
+
+
+def test_identify_warnings_are_one_line_each(tmp_path, capsys, monkeypatch):
+    import warnings
+    import ccdyn_gen.identification as identification
+    from ccdyn_gen import Robot
+
+    class Fit:
+        robot = Robot.paper(backend="numpy")
+
+        def report(self):
+            return "the report"
+
+        def to_dict(self):
+            return {}
+
+    def fit_with_a_warning(*args, **kwargs):
+        assert kwargs["progress"] is False
+        warnings.warn("stopped at its iteration limit\n(a larger max_iterations continues)",
+                      identification.IterationLimitWarning)
+        return Fit()
+    monkeypatch.setattr(identification, "identify", fit_with_a_warning)
+    monkeypatch.setattr(importlib.import_module("ccdyn_gen.cli.identify"), "_load",
+                        lambda path: {"t": None, "q": None})
+    assert run_cli(["identify", "data.npz", "--no-progress", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err.strip()
+    assert err == ("ccdyn identify: warning: stopped at its iteration limit (a larger "
+                   "max_iterations continues)")

@@ -2,6 +2,7 @@
 recorded motion and write the fitted robot file and the report (docs/identification.md)."""
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -78,11 +79,15 @@ def run(args):
         qd0 = data.get("qd0")
         if args.at_rest:
             qd0 = np.zeros(robot.n_dof)
-        fit = identify(robot, data["t"], data["q"], actuation=data.get("tau"),
-                       parameters=_names(args.parameters), shared=_names(args.shared),
-                       tip_wrench=data.get("tip_wrench"), method=args.method, qd0=qd0,
-                       smoothing=args.smoothing, noise=args.noise,
-                       progress=not args.no_progress)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit = identify(robot, data["t"], data["q"], actuation=data.get("tau"),
+                           parameters=_names(args.parameters), shared=_names(args.shared),
+                           tip_wrench=data.get("tip_wrench"), method=args.method, qd0=qd0,
+                           smoothing=args.smoothing, noise=args.noise,
+                           progress=not args.no_progress)
+        for message in dict.fromkeys(str(w.message) for w in caught):   # once each, one line
+            print(f"ccdyn identify: warning: {' '.join(message.split())}", file=sys.stderr)
     except (ValueError, TypeError, OSError, NotImplementedError) as exc:
         if args.debug:
             raise

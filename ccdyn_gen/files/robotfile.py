@@ -7,7 +7,7 @@
     gravity = [0.0, -9.8067, 0.0]
     base_position = [0.0, 0.0, 0.0]
     base_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-    arcs = 1                       # or one integer per section
+    arcs = 1                       # or one integer per section (at most 64 each, 256 in all)
     [tip]
     mass = 0.05                    # kg, a point payload at the tip (0: none)
     offset = [0.0, 0.0, 0.02]      # m, in the tip frame

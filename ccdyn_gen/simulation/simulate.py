@@ -615,13 +615,16 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
       by the batch); a batch returns a list of B Trajectory, each equal to the single run
-      of its state, integrated on `threads` threads (default: all CPUs) by the compiled loop.
+      of its state, integrated on `threads` threads (an integer >= 1; default: all CPUs) by
+      the compiled loop. A batch of 0 states, (0, 3N), returns an empty list.
     actuation: None (zero), a constant vector tau_act (3N,) (in a batch also (B, 3N), one per
       state), or a callable f(t, q, qd) -> tau_act. With integrator="cvode" a callable is
       called from C through a cffi callback at every rhs evaluation: it costs the GIL and a
       Python call per evaluation, more than the C evaluation itself (docs/simulation.md).
-    t_eval: output times (default: every 1 ms from 0 to duration, plus the stop time when the
-      run stops early); the solver's steps are independent of it (dense output).
+    t_eval: output times, finite and increasing within [0, duration], at most MAX_SAMPLES
+      of them (default: every 1 ms from 0 to duration, for runs of at most
+      MAX_DEFAULT_DURATION s, plus the stop time when the run stops early); the solver's
+      steps are independent of it (dense output).
     progress: a progress line on stderr: True (at once), False (never), a number (once the
       run has taken that many seconds) or None (default: when stderr is a terminal, after
       PROGRESS_DELAY s).
