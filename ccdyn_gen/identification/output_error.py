@@ -216,4 +216,5 @@ def fit(robot, params, start, regressor, t, q_data, weights, q0, qd0, fit_qd0, s
     res = (current["q"][::simulator.sub] - q_data)
     return dict(values=theta, std=np.sqrt(np.diag(cov)[:P]) * scales, q0=q0_, qd0=qd0_,
                 residual=np.sqrt(np.mean(res ** 2, axis=0)), iterations=iterations,
-                history=history, at_limit=at_limit, robot=current["robot"], q_fit=current["q"][::simulator.sub])
+                history=history, at_limit=at_limit, robot=current["robot"],
+                q_fit=current["q"][::simulator.sub])
