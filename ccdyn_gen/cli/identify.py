@@ -2,6 +2,7 @@
 recorded motion and write the fitted robot file and the report (docs/identification.md)."""
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,9 @@ def add_parser(sub, number):
                    help="the motion starts at rest (qd0 = 0 held; default: qd0 is fitted)")
     p.add_argument("--out", default="out/identify", metavar="DIR",
                    help="output directory (default ./out/identify)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress lines on stderr (default: one per output-error "
+                        "iteration, with the residual and the time elapsed)")
     p.add_argument("--debug", action="store_true",
                    help="on an error, show the Python traceback (default: the message only)")
     p.set_defaults(func=run)
@@ -75,10 +79,15 @@ def run(args):
         qd0 = data.get("qd0")
         if args.at_rest:
             qd0 = np.zeros(robot.n_dof)
-        fit = identify(robot, data["t"], data["q"], actuation=data.get("tau"),
-                       parameters=_names(args.parameters), shared=_names(args.shared),
-                       tip_wrench=data.get("tip_wrench"), method=args.method, qd0=qd0,
-                       smoothing=args.smoothing, noise=args.noise)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit = identify(robot, data["t"], data["q"], actuation=data.get("tau"),
+                           parameters=_names(args.parameters), shared=_names(args.shared),
+                           tip_wrench=data.get("tip_wrench"), method=args.method, qd0=qd0,
+                           smoothing=args.smoothing, noise=args.noise,
+                           progress=not args.no_progress)
+        for message in dict.fromkeys(str(w.message) for w in caught):   # once each, one line
+            print(f"ccdyn identify: warning: {' '.join(message.split())}", file=sys.stderr)
     except (ValueError, TypeError, OSError, NotImplementedError) as exc:
         if args.debug:
             raise

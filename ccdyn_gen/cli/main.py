@@ -6,6 +6,9 @@ import sys
 
 #: How long a run must take before `ccdyn simulate` shows its progress line (s).
 PROGRESS_AFTER = 1.0
+#: The longest `ccdyn simulate --duration` (s): its output, one sample per ms, is limited to
+#: a million samples (simulate's MAX_DEFAULT_DURATION; model/validation.py, MAX_SAMPLES).
+MAX_DURATION = 1000.0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,17 +41,20 @@ class _Parser(argparse.ArgumentParser):
                           else f" (`{self.prog} --help` lists them)"))
 
 
-def _number(kind, minimum, inclusive, unit=""):
-    """An argparse type: a finite float (or int) >= minimum (> minimum when not inclusive)."""
+def _number(kind, minimum, inclusive, unit="", maximum=None):
+    """An argparse type: a finite float (or int) >= minimum (> minimum when not inclusive)
+    and, if given, <= maximum."""
     def parse(text):
         try:
             value = kind(text)
         except ValueError:
             value = None
         ok = value is not None and math.isfinite(value) and (
-            value >= minimum if inclusive else value > minimum)
+            value >= minimum if inclusive else value > minimum) and (
+            maximum is None or value <= maximum)
         if not ok:
             bound = f">= {minimum:g}" if inclusive else f"> {minimum:g}"
+            bound += f" and <= {maximum:g}" if maximum is not None else ""
             what = "an integer" if kind is int else "a finite number"
             raise argparse.ArgumentTypeError(f"must be {what} {bound}{unit}, got {text!r}")
         return value
@@ -136,6 +142,11 @@ def _build(args):
     return 0
 
 
+def _add_debug(p):
+    p.add_argument("--debug", action="store_true",
+                   help="on an error, show the Python traceback (default: the message only)")
+
+
 def parser():
     p = _Parser(prog="ccdyn", description=(
         "Dynamics of constant-curvature continuum robots (Liu & Ben-Tzvi), derived with SymPy "
@@ -155,8 +166,10 @@ def parser():
                         "straight-sag (released straight; bending chart)")
     s.add_argument("--backend", default="c", choices=["c", "numpy"],
                    help="c (default: compiled kernels, CVODE) or numpy (no compiler; slower)")
-    s.add_argument("--duration", type=_number(float, 0, False, " s"), default=2.0,
-                   metavar="SECONDS", help="simulated time in s (default 2)")
+    s.add_argument("--duration", type=_number(float, 0, False, " s", MAX_DURATION),
+                   default=2.0, metavar="SECONDS",
+                   help=f"simulated time in s (at most {MAX_DURATION:g}: one sample per ms; "
+                        f"default 2)")
     s.add_argument("--out", default="out", metavar="DIR",
                    help="output directory (default ./out); the run goes into DIR/RUN/")
     s.add_argument("--mass-model", default=None, choices=["consistent", "paper"],
@@ -204,28 +217,51 @@ def parser():
     la.add_argument("name", nargs="?", help='e.g. Q_v, "Q_v[4,2]", G, Q_vv, h_v, tau_ext, J_act')
     la.add_argument("--list", action="store_true", help="list the names")
     la.add_argument("-v", "--verbose", action="store_true", help="also print what it is")
+    _add_debug(la)
     la.set_defaults(func=_latex)
     sub.add_parser("check-appendix", add_help=False,
                    help="compare the paper's Appendix with the derived Q_v [--json] [--strict]")
     b = sub.add_parser("bench", help="benchmarks (C from C, C via Python, NumPy, quadrature)")
-    b.add_argument("--segments", type=int, nargs="+", default=[1, 2, 4, 8], metavar="N",
-                   help="robot sizes in segments (default 1 2 4 8)")
-    b.add_argument("--repeat", type=int, default=2000, help="calls per measurement")
-    b.add_argument("--quick", action="store_true", help="fewer calls (for a smoke test)")
+    b.add_argument("--segments", type=_number(int, 1, True), nargs="+", default=None,
+                   metavar="N", help="robot sizes in segments (integers >= 1, default 1 2 4 8; "
+                                     "with --quick 1 2)")
+    b.add_argument("--repeat", type=_number(int, 1, True), default=2000, metavar="CALLS",
+                   help="calls per measurement (integer >= 1, default 2000)")
+    b.add_argument("--quick", action="store_true",
+                   help="a smoke test of about a minute: few calls, sizes 1 and 2, short "
+                        "simulations, unoptimized C harnesses (rough figures)")
     b.add_argument("--skip", nargs="+", choices=["simulation", "derivatives"],
                    help="leave these sections out")
     b.add_argument("--markdown", metavar="PATH", default=None,
                    help="also write the tables to PATH as a markdown page (docs/speed.md)")
+    _add_debug(b)
     b.set_defaults(func=_bench)
     from .identify import add_parser as add_identify
     add_identify(sub, _number)
     bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
     bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
+    _add_debug(bu)
     bu.set_defaults(func=_build)
     return p
 
 
+#: the exceptions whose message says it all (anything else also names its type)
+_USER_ERRORS = (ValueError, TypeError, OSError, FloatingPointError)
+
+
+def error_line(exc):
+    """One line for an exception: its message with the lines joined, and its type unless it
+    is an input error or an overflow (ValueError, TypeError, OSError, FloatingPointError)."""
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    if not isinstance(exc, _USER_ERRORS):
+        message = f"{type(exc).__name__}: {message} (--debug shows the traceback)"
+    return message
+
+
 def main(argv=None):
+    """Run the command `argv` (default sys.argv[1:]) and return its exit status. An error is
+    one line `ccdyn COMMAND: error: ...` on stderr and status 2 (with --debug: the
+    traceback); argparse's errors exit with status 2 the same way."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "check-appendix":
         return _check_appendix(argv[1:])
@@ -233,7 +269,14 @@ def main(argv=None):
     if not getattr(args, "func", None):
         parser().print_help()
         return 0
-    return args.func(args) or 0
+    try:
+        return args.func(args) or 0
+    except Exception as exc:   # noqa: BLE001 (KeyboardInterrupt and SystemExit pass)
+        if isinstance(exc, BrokenPipeError) or getattr(args, "debug", False):
+            raise   # BrokenPipeError: entry_point ends quietly (`ccdyn latex --list | head`)
+            raise
+        print(f"ccdyn {args.command}: error: {error_line(exc)}", file=sys.stderr)
+        return 2
 
 
 def entry_point():
