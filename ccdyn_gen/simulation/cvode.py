@@ -19,9 +19,18 @@ The C loop is ``ccdyn_gen/backends/c/csrc/ccdyn_cvode.c`` (entry points in ``ccd
 
 Threads: each run owns its CVODE memory and kernel scratch, and cffi releases the GIL during
 every C call, so :func:`integrate_batch` runs the states on all cores with Python threads.
+
+Ctrl-C: Python runs its SIGINT handler on the main thread only, and only between bytecodes,
+never inside a long C call. So a run started on the main thread goes to a helper thread while
+the main thread waits (:func:`interruptible`); KeyboardInterrupt there sets the run's
+:class:`Interrupt` flag, which the C loop reads at every evaluation of the right-hand side and
+of its derivatives (ccdyn_cvode_set_interrupt): the run stops at once, and the main thread
+re-raises KeyboardInterrupt. A batch shares one flag among its threads.
 """
+import contextvars
 import math
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -33,8 +42,8 @@ from ..backends.c.integrator import (IntegratorUnavailable, available,  # noqa: 
 from ..model.layout import FD_METHODS
 from .loads import Loads
 from .results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILED,  # noqa: F401
-                      RUN_EVENT, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED, Event,
-                      IntegrationResult, edge_events)
+                      RUN_EVENT, RUN_INTERRUPTED, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED,
+                      Event, IntegrationResult, callable_failure, edge_events)
 
 #: CVODE's Adams and BDF, and the loop's own L-stable third-order ESDIRK (csrc/ccdyn_esdirk.h:
 #: Newton by blocks with the analytic Jacobian only); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK.
@@ -69,8 +78,59 @@ CHUNKS = 64
 _ERRORS = errors.ERRORS
 
 
+class Interrupt:
+    """A flag that stops the compiled runs it is given (integrate(..., interrupt=...)) at their
+    next evaluation: set() from any thread; the runs then raise KeyboardInterrupt. One flag may
+    serve a whole batch."""
+
+    def __init__(self):
+        self.flag = np.zeros(1, dtype=np.intc)   # read by C (ccdyn_cvode_set_interrupt)
+
+    def set(self):
+        self.flag[0] = 1
+
+    def is_set(self):
+        return bool(self.flag[0])
+
+
+def interruptible(fn, interrupt):
+    """fn() on a helper thread while this thread waits, so that a KeyboardInterrupt (Ctrl-C)
+    reaches this thread at once although fn spends its time in C: it then sets `interrupt`
+    (which stops the compiled runs given it), waits for fn to return and re-raises. fn runs in
+    a copy of this thread's context (contextvars: numpy.errstate, decimal, ...)."""
+    outcome = {}
+    context = contextvars.copy_context()
+
+    def target():
+        try:
+            outcome["value"] = context.run(fn)
+        except BaseException as exc:  # noqa: BLE001 - re-raised on the calling thread
+            outcome["error"] = exc
+
+    helper = threading.Thread(target=target, name="ccdyn-run", daemon=True)
+    helper.start()
+    try:
+        helper.join()
+    except BaseException:
+        interrupt.set()
+        helper.join()
+        raise
+    if "error" in outcome:
+        error = outcome.pop("error")
+        try:
+            raise error
+        finally:
+            del error
+    return outcome["value"]
+
+
+def _on_main_thread():
+    return threading.current_thread() is threading.main_thread()
+
+
 class _Actuation:
     """The Python side of the actuation callback (one per run)."""
+    name = "actuation"
 
     def __init__(self, ffi, fn, n):
         self.ffi, self.fn, self.n, self.error = ffi, fn, n, None
@@ -92,16 +152,19 @@ class _LoadsCallback:
 
     def __init__(self, ffi, loads, n):
         self.ffi, self.loads, self.n, self.error = ffi, loads, n, None
+        self.name = "loads"
 
     def call(self, t, q, qd, pose, ext):
         memmove, loads = self.ffi.memmove, self.loads
         if loads.wrench_callable:
+            self.name = "tip_wrench"
             n = self.n
             q_arr, qd_arr = np.empty(n), np.empty(n)
             memmove(q_arr, q, 8 * n)
             memmove(qd_arr, qd, 8 * n)
             memmove(ext + 9, np.ascontiguousarray(loads.wrench(t, q_arr, qd_arr)), 48)
         if loads.base_callable:
+            self.name = "base_motion"
             R, p, rates, moving = loads.base(t)
             if moving:
                 memmove(pose, np.ascontiguousarray(np.concatenate([R.ravel(), p])), 96)
@@ -149,7 +212,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
               dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
               on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None,
-              linear_solver=None):
+              linear_solver=None, interrupt=None):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -169,10 +232,35 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
       analytic one is exact, else "difference").
+    interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
+      thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
+      once; elsewhere it runs on the calling thread.
     Returns an IntegrationResult. Raises IntegratorUnavailable when the loop cannot be
-    built, ValueError on bad arguments; an exception raised by a callable actuation
-    propagates (after the C call returns).
+    built, ValueError on bad arguments, KeyboardInterrupt when interrupted. An Exception
+    raised by a callable (actuation, tip_wrench, base_motion) ends the run like a failure of
+    the dynamics: status -1, the callable, the time and the error in the message, the
+    trajectory up to the last accepted step (the error in the result's `error`); anything
+    else it raises (KeyboardInterrupt, SystemExit) propagates after the C call returns.
     """
+    options = dict(method=method, nonlinear=nonlinear, rtol=rtol, atol=atol,
+                   max_steps=max_steps, first_step=first_step, max_step=max_step,
+                   max_order=max_order, dynamics_method=dynamics_method, events=events,
+                   chart=chart, theta_min=theta_min, r_min=r_min, on_chunk=on_chunk,
+                   chunks=chunks, tip_wrench=tip_wrench, base_motion=base_motion,
+                   jacobian=jacobian, linear_solver=linear_solver)
+    if _on_main_thread():
+        interrupt = Interrupt() if interrupt is None else interrupt
+        return interruptible(lambda: _integrate(robot, q0, qd0, duration, actuation, t_eval,
+                                                interrupt=interrupt, **options), interrupt)
+    return _integrate(robot, q0, qd0, duration, actuation, t_eval, interrupt=interrupt,
+                      **options)
+
+
+def _integrate(robot, q0, qd0, duration, actuation, t_eval, *, method, nonlinear, rtol, atol,
+               max_steps, first_step, max_step, max_order, dynamics_method, events, chart,
+               theta_min, r_min, on_chunk, chunks, tip_wrench, base_motion, jacobian,
+               linear_solver, interrupt):
+    """integrate() on the calling thread."""
     loaded = load_integrator()
     ffi, lib = loaded.ffi, loaded.lib
     n = robot.n_dof
@@ -225,11 +313,14 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
                   dynamics_method=dynamics_method, linear_solver=linear_solver)
     run, ptr = handle.run, ffi.from_buffer
     try:
+        if interrupt is not None:
+            lib.ccdyn_cvode_set_interrupt(run, ptr("int[]", interrupt.flag))
         K = len(t_eval)
         y_out = np.empty((K, m))
         written = ffi.new("int *")
         done = 0
         status = RUN_OK
+        callback_error = None
         targets = np.linspace(0.0, duration, max(int(chunks), 1) + 1)[1:]
         targets[-1] = duration
         for target in targets:
@@ -240,7 +331,9 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
                 ptr("double[]", t_eval[done:stop]) if count else ffi.NULL,
                 ptr("double[]", y_out[done:stop]) if count else ffi.NULL, written)
             done += written[0]
-            handle.raise_callback_error()
+            callback_error = handle.callback_error()
+            if status == RUN_INTERRUPTED:
+                raise KeyboardInterrupt("the simulation was interrupted")
             if on_chunk is not None:
                 on_chunk(float(t_eval[done - 1]) if status != RUN_OK and done else float(target),
                          _dynamics_calls(lib, ffi, run))
@@ -267,6 +360,12 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
                 result_status = 1
                 text = (f"stopped at t = {t_end[0]:.6g} s at the edge of the valid region: "
                         f"{events[event].name}")
+            elif callback_error is not None:
+                name, error = callback_error
+                result_status = -1
+                text = (callable_failure(name, error, float(t_fail[0])) +
+                        f"; returning the trajectory up to the last accepted step "
+                        f"(t = {t_end[0]:.6g} s)")
             elif status == RUN_DYNAMICS_FAILED:
                 dynamics_status, t_failure = int(dyn[0]), float(t_fail[0])
                 result_status = -1
@@ -279,7 +378,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
         return IntegrationResult(t=np.array(t), q=np.array(y[:, :n]), qd=np.array(y[:, n:]),
                                  status=result_status, message=text, stats=stats, event=event,
                                  run_status=int(status), dynamics_status=dynamics_status,
-                                 t_failure=t_failure, wall_time=wall, jacobian=jacobian)
+                                 t_failure=t_failure, wall_time=wall, jacobian=jacobian,
+                                 error=None if callback_error is None else callback_error[1])
     finally:
         handle.close()
 
@@ -351,12 +451,22 @@ class _Run:
     def message(self):
         return self.ffi.string(self.lib.ccdyn_cvode_message(self.run)).decode(errors="replace")
 
-    def raise_callback_error(self):
-        """Re-raise what a Python callback raised during the last C call."""
+    def callback_error(self):
+        """(name, error) of what a Python callback raised during the last C call, or None;
+        re-raises it when it is no Exception (KeyboardInterrupt, SystemExit)."""
         for callback in (self.actuation, self.loads):
             if callback is not None and callback.error is not None:
                 error, callback.error = callback.error, None
-                raise error
+                if not isinstance(error, Exception):
+                    raise error
+                return callback.name, error
+        return None
+
+    def raise_callback_error(self):
+        """Re-raise what a Python callback raised during the last C call."""
+        failure = self.callback_error()
+        if failure is not None:
+            raise failure[1]
 
     def close(self):
         if self.run is not None and self.run != self.ffi.NULL:
@@ -426,7 +536,8 @@ def integrate_batch(robot, q0s, qd0s=None, duration=None, actuation=None, t_eval
 
     q0s: (B, 3N); qd0s: None (zero), (3N,) or (B, 3N); actuation: None, (3N,) for the whole
     batch, (B, 3N) one per state, or a callable (shared; called under the GIL). Returns a
-    list of B IntegrationResult, each equal to the single run of the same state."""
+    list of B IntegrationResult, each equal to the single run of the same state. Ctrl-C (a
+    KeyboardInterrupt on this thread) stops every run of the batch and propagates."""
     n = robot.n_dof
     q0s = np.asarray(q0s, dtype=float)
     if q0s.ndim != 2 or q0s.shape[1] != n:
@@ -440,11 +551,29 @@ def integrate_batch(robot, q0s, qd0s=None, duration=None, actuation=None, t_eval
         taus = list(np.broadcast_to(np.asarray(actuation, dtype=float), (B, n)))
     load_integrator()  # build once, before the threads start
     threads = (os.cpu_count() or 1) if threads is None else max(int(threads), 1)
+    interrupt = options.pop("interrupt", None) or Interrupt()
 
     def one(b):
-        return integrate(robot, q0s[b], qd0s[b], duration, taus[b], t_eval, **options)
+        return integrate(robot, q0s[b], qd0s[b], duration, taus[b], t_eval,
+                         interrupt=interrupt, **options)
 
-    if threads == 1 or B == 1:
-        return [one(b) for b in range(B)]
-    with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
-        return list(pool.map(one, range(B)))
+    return map_interruptibly(one, range(B), threads, interrupt)
+
+
+def map_interruptibly(fn, items, threads, interrupt):
+    """[fn(item) for item in items] on up to `threads` threads (in order). A KeyboardInterrupt
+    (or any other exception) on the calling thread while it waits sets `interrupt`, which the
+    compiled runs of fn read, waits for the threads to return and propagates: Ctrl-C stops a
+    batch on threads as it stops a single run."""
+    items = list(items)
+    if threads == 1 or len(items) <= 1:
+        return [fn(item) for item in items]
+    pool = ThreadPoolExecutor(max_workers=min(threads, len(items)))
+    try:
+        futures = [pool.submit(fn, item) for item in items]
+        return [future.result() for future in futures]
+    except BaseException:
+        interrupt.set()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

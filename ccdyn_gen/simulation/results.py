@@ -14,7 +14,23 @@ class IntegratorFallbackWarning(RuntimeWarning):
 
 #: run statuses of the compiled loop (CCDYN_RUN_* in ccdyn_cvode.h)
 RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
-    RUN_BAD_ARGUMENT, RUN_LOADS_FAILED = 0, 1, -1, -2, -3, -4, -5
+    RUN_BAD_ARGUMENT, RUN_LOADS_FAILED, RUN_INTERRUPTED = 0, 1, -1, -2, -3, -4, -5, -6
+
+
+class CallableError(Exception):
+    """A user's callable (name: "actuation", "tip_wrench", "base_motion") raised `error`
+    inside a run; the solve_ivp path turns it into the run's status (as the compiled loop
+    does), never out of simulate."""
+
+    def __init__(self, name, error):
+        super().__init__(f"{name}: {type(error).__name__}: {error}")
+        self.name, self.error = name, error
+
+
+def callable_failure(name, error, t):
+    """The message of a run ended by an exception of the user's callable `name` ("actuation",
+    "tip_wrench", "base_motion") at time t."""
+    return (f"the {name} callable raised {type(error).__name__} at t = {t:.6g} s: {error}")
 
 
 @dataclass
@@ -52,7 +68,8 @@ class IntegrationResult:
     early) the state where it stopped: at the event, or at the last accepted step before a
     failure. status: 0 reached the end, 1 stopped by an event, -1 failed (message says why).
     stats: CVODE's counters (STAT_NAMES) and wall_time (s). jacobian: the Jacobian Newton's
-    method used ("analytic", "difference"; None: no Jacobian)."""
+    method used ("analytic", "difference"; None: no Jacobian). error: the exception of a
+    user's callable (actuation, tip_wrench, base_motion) that ended the run (status -1)."""
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -66,3 +83,4 @@ class IntegrationResult:
     wall_time: float = 0.0
     notes: list = field(default_factory=list)
     jacobian: str = None
+    error: BaseException = None   # what a user's callable raised when it ended the run

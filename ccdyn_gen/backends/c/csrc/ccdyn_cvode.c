@@ -123,6 +123,7 @@ struct ccdyn_cvode {
     void *user_data;
     ccdyn_loads_fn loads;
     void *loads_data;
+    const volatile int *interrupt;   /* ccdyn_cvode_set_interrupt (NULL: none) */
     sun_context ctx;
     sun_vector y, atol;
     sun_matrix A;
@@ -147,6 +148,15 @@ static void on_sundials_error(int line, const char *func, const char *file, cons
              msg ? msg : "", err_code, func ? func : "?");
 }
 
+/* 1 (and the run's status CCDYN_RUN_INTERRUPTED) once the run's interrupt flag is set */
+static int interrupted(ccdyn_cvode *run, double t)
+{
+    if (!run->interrupt || !*run->interrupt) return 0;
+    run->status = CCDYN_RUN_INTERRUPTED;
+    run->t_failure = t;
+    return 1;
+}
+
 /* ydot = [qd, qdd] at (t, y): the right-hand side of both integrators */
 static int rhs_arrays(double t, const double *y, double *ydot, void *user_data)
 {
@@ -154,6 +164,7 @@ static int rhs_arrays(double t, const double *y, double *ydot, void *user_data)
     const int n = run->n;
     const double *tau = run->tau;
     int status;
+    if (interrupted(run, t)) return -1;
     if (run->actuation) {
         if (run->actuation(t, y, y + n, run->tau_buf, run->user_data) != 0) {
             run->status = CCDYN_RUN_ACTUATION_FAILED;
@@ -218,6 +229,7 @@ static int jacobian_full(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J,
     const double *dq = run->dfull, *dqd = run->dfull + (size_t)n * n;
     int status;
     (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
+    if (interrupted(run, t)) return -1;
     /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
     status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
                                                     run->ext, run->p, run->dwork, run->dfull,
@@ -244,7 +256,9 @@ static int terms_arrays(double t, const double *y, double *terms, void *user_dat
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
     const int n = run->n;
-    int status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
+    int status;
+    if (interrupted(run, t)) return -1;
+    status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
                                                   run->ext, run->p, run->dwork, run->dfull);
     run->derivative_calls++;
     if (status != CCDYN_OK) return derivatives_failed(run, t, status);
@@ -704,6 +718,12 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
     return 0;
 }
 
+int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag)
+{
+    run->interrupt = flag;
+    return 0;
+}
+
 int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on)
 {
     if (run->started || run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
@@ -829,6 +849,10 @@ void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
    integrator: 1 (run->status and the message set), or 0 when none failed */
 static int callback_failed(ccdyn_cvode *run)
 {
+    if (run->status == CCDYN_RUN_INTERRUPTED) {
+        set_message(run, "interrupted");
+        return 1;
+    }
     if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
         set_message(run, "the actuation callback failed");
         return 1;

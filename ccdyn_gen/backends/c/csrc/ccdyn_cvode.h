@@ -39,6 +39,7 @@
 #define CCDYN_RUN_ACTUATION_FAILED (-3) /* the actuation callback returned nonzero */
 #define CCDYN_RUN_BAD_ARGUMENT (-4)    /* bad arguments, setup failure, out of memory */
 #define CCDYN_RUN_LOADS_FAILED (-5)    /* the loads callback returned nonzero */
+#define CCDYN_RUN_INTERRUPTED (-6)     /* the interrupt flag was set (ccdyn_cvode_set_interrupt) */
 
 /* the Jacobian of the right-hand side for Newton's method (ccdyn_cvode_set_jacobian) */
 #define CCDYN_JACOBIAN_DIFFERENCE 0  /* CVODE's dense difference quotients (2n rhs per Jacobian) */
@@ -130,6 +131,15 @@ int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn lo
  * wrench-free dynamics). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
  */
 int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind);
+
+/*
+ * An interrupt flag for this run (NULL: none, the default): the loop reads *flag at every
+ * evaluation of the right-hand side and of the derivatives, and once it is nonzero the run
+ * stops at once with CCDYN_RUN_INTERRUPTED (the state of the last accepted step kept, as for
+ * a failure). Another thread (or a signal handler) sets it while ccdyn_cvode_advance runs;
+ * the flag must outlive the run. Several runs may share one flag. Returns 0.
+ */
+int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag);
 
 /*
  * The run's right-hand side at (t, y): ydot (2n) = [qd, qdd] (with its actuation and loads),
