@@ -6,6 +6,16 @@ travels to a worker with the robot (a Robot pickles as its description and rebui
 backend there, compiled once per machine by the cache) and runs the ordinary batch loop
 there; the trajectories come back in input order. Every state is integrated on its own, so
 the result is the local batch's, bit for bit.
+
+Faults: a state whose run fails (its callable raises, the dynamics fails, the run raises) has
+its own status and message, as in the local batch. A chunk whose future fails without its
+chunk having raised (the executor lost the worker: a ProcessPoolExecutor's BrokenProcessPool,
+Dask's KilledWorker, a result that did not come back) is not retried: each of its states gets
+an empty trajectory of status LOST with the executor's error in its message, and the other
+chunks' trajectories are returned (a ProcessPoolExecutor whose worker died fails every chunk
+that had not finished by then, and accepts no more work). An exception the chunk itself
+raised (bad input, refused for the whole batch as locally) propagates, and so does
+KeyboardInterrupt (the chunks not yet started are cancelled).
 """
 import math
 import pickle
@@ -15,6 +25,9 @@ import numpy as np
 
 from ..model.conditioning import IllConditionedWarning
 from .results import SimulationStopped
+
+#: The status of the trajectories of a chunk that the executor lost (no sample computed).
+LOST = -2
 
 
 def _is_per_state(value, B):
@@ -65,19 +78,51 @@ def _check_picklable(name, value, executor):
                     f"pickling it failed: {reason}")
 
 
+class _ChunkRaised:
+    """What a chunk raised, returned as a value: so that an exception out of future.result()
+    is always the executor's own (a lost worker)."""
+
+    def __init__(self, error):
+        self.error = error
+
+
 def _run_chunk(robot, q0, qd0, duration, actuation, tip_wrench, base_motion, options):
     """One chunk in a worker: the ordinary local batch, through Robot.simulate (its warnings
-    return with it)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        trajectories = robot.simulate(q0, qd0, duration, actuation, tip_wrench=tip_wrench,
-                                      base_motion=base_motion, **options)
+    return with it); an Exception it raises comes back as a _ChunkRaised."""
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            trajectories = robot.simulate(q0, qd0, duration, actuation, tip_wrench=tip_wrench,
+                                          base_motion=base_motion, **options)
+    except Exception as exc:  # noqa: BLE001 - re-raised by simulate_on
+        return _ChunkRaised(exc)
     return trajectories, [(str(w.message), w.category.__name__) for w in caught]
+
+
+def _lost_trajectories(robot, count, duration, case, message):
+    """`count` empty trajectories of status LOST (a chunk the executor lost)."""
+    from ..files.description import robot_description
+    from .trajectory import Trajectory
+    n = robot.n_dof
+    if getattr(robot, "_arc_map", None) is not None:   # the trajectory's q is per arc
+        from .simulate import _arc_chain
+        n = _arc_chain(robot).n_dof
+    description = robot_description(robot)
+    lost = []
+    for _ in range(count):
+        empty = np.empty((0, n))
+        traj = Trajectory(t=np.empty(0), q=empty, qd=empty.copy(), tau=empty.copy(),
+                          case=case, robot=description, status=LOST, message=message,
+                          duration=float(duration))
+        traj.energy, traj.kinetic, traj.potential = np.empty(0), np.empty(0), np.empty(0)
+        lost.append(traj)
+    return lost
 
 
 def simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench, base_motion,
                 chunk_size, options):
-    """The batch q0s (B, 3N) on `executor`: a list of B Trajectory in input order."""
+    """The batch q0s (B, 3N) on `executor`: a list of B Trajectory in input order; the
+    states of a chunk the executor lost get status LOST (see the module's docstring)."""
     B = q0s.shape[0]
     if chunk_size is None:
         chunk_size = math.ceil(B / workers_of(executor))
@@ -101,12 +146,34 @@ def simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench, base
             _run_chunk, robot, q0s[chunk], part("qd0", qd0, chunk), duration,
             part("actuation", actuation, chunk), part("tip_wrench", tip_wrench, chunk),
             part("base_motion", base_motion, chunk), options))
-    trajectories, messages = [], []
-    for future in futures:   # input order
-        chunk_trajectories, chunk_messages = future.result()
-        trajectories.extend(chunk_trajectories)
-        messages.extend(chunk_messages)
-    stopped = [k for k, tr in enumerate(trajectories) if tr.status != 0]
+    trajectories, messages, lost = [], [], []
+    try:
+        for index, future in enumerate(futures):   # input order
+            start = index * chunk_size
+            count = min(chunk_size, B - start)
+            try:
+                outcome = future.result()
+            except Exception as exc:  # noqa: BLE001 - the executor lost this chunk
+                states = f"{start}" if count == 1 else f"{start} to {start + count - 1}"
+                lost.append(states)
+                trajectories.extend(_lost_trajectories(
+                    robot, count, duration, options.get("case"),
+                    f"not run: the executor lost the chunk of states {states} "
+                    f"({type(exc).__name__}: {exc})"))
+                continue
+            if isinstance(outcome, _ChunkRaised):
+                raise outcome.error
+            trajectories.extend(outcome[0])
+            messages.extend(outcome[1])
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+    if lost:
+        warnings.warn(f"the executor lost {len(lost)} chunk(s) (states {', '.join(lost)}): "
+                      f"their trajectories are empty, status {LOST}; the other chunks' are "
+                      f"returned", SimulationStopped, stacklevel=3)
+    stopped = [k for k, tr in enumerate(trajectories) if tr.status not in (0, LOST)]
     if stopped:
         warnings.warn(f"{len(stopped)} of {B} runs stopped early (the first, state "
                       f"{stopped[0]}: {trajectories[stopped[0]].message})", SimulationStopped,

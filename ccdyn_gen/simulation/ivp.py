@@ -16,7 +16,7 @@ import numpy as np
 from scipy import integrate
 
 from ..model.conditioning import IllConditionedWarning, SingularityWarning
-from .results import IntegrationResult, edge_events
+from .results import CallableError, IntegrationResult, callable_failure, edge_events
 
 _FAILURES = (ValueError, np.linalg.LinAlgError, FloatingPointError)
 
@@ -95,12 +95,21 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
         return np.full((2 * n,) + qd.shape[1:], np.nan)
 
     def rhs(t, y):
+        """rhs_of, but an exception of a user's callable (CallableError) ends the run like a
+        failure of the dynamics."""
+        try:
+            return rhs_of(t, y)
+        except CallableError as exc:
+            failed(t, exc)
+            return failure_value(y[n:])
+
+    def rhs_of(t, y):
         if y.ndim == 1 or y.shape[1] > 1:
             counter[1] += 1
             if bar is not None and bar.enabled:
                 bar.update(t, counter[0])
         if y.ndim == 2 and y.shape[1] == 1:  # vectorized solver, one state: the 1-D path
-            return rhs(t, y[:, 0])[:, None]
+            return rhs_of(t, y[:, 0])[:, None]
         if y.ndim == 2:  # vectorized call (finite-difference Jacobians of implicit methods)
             q, qd = y[:n].T, y[n:].T
             if tau_constant:
@@ -125,7 +134,7 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
             return np.concatenate([qd.T, qdd.T])
         q, qd = y[:n], y[n:]
         counter[0] += 1
-        tau = tau_fn(t, q, qd)  # errors of a user's actuation function propagate
+        tau = tau_fn(t, q, qd)  # a user's callable raises CallableError (rhs)
         extra = {} if loads_fn is None else dict(loads_fn(t, q, qd))
         pose = extra.pop("base_pose", None)
         at = robot if pose is None else robot.at_base_pose(*pose)
@@ -204,14 +213,20 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
     if len(t) and t[0] == 0.0:
         y[0] = y0  # the initial state exactly (LSODA's interpolant is not exact at t0)
     event = None
+    error = None
     if failure:
         # status -1 from the solver (steps rejected down to the minimal step) or the
         # failure event: keep the outputs up to the last accepted step before the failure,
         # and that step's state
         t_fail, err = failure[0]
         status = -1
-        message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: {err}); "
-                   f"returning the trajectory up to the last accepted step")
+        if isinstance(err, CallableError):
+            error = err.error
+            message = (callable_failure(err.name, err.error, t_fail)
+                       + "; returning the trajectory up to the last accepted step")
+        else:
+            message = (f"the dynamics failed at t = {t_fail:.6g} s ({type(err).__name__}: "
+                       f"{err}); returning the trajectory up to the last accepted step")
         keep = t <= ok[0]
         t, y = t[keep], y[keep]
         if ok[1] is not None and (not len(t) or t[-1] < ok[0]):
@@ -238,4 +253,5 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
     stats = dict(dynamics_calls=counter[0], rhs_calls=counter[1], steps=stepping[1],
                  nfev=int(sol.nfev), njev=int(sol.njev), nlu=int(sol.nlu))
     return IntegrationResult(t=t, q=y[:, :n], qd=y[:, n:], status=status, message=message,
-                             stats=stats, event=event, wall_time=wall, notes=notes)
+                             stats=stats, event=event, wall_time=wall, notes=notes,
+                             error=error)

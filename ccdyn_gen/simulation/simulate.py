@@ -39,7 +39,8 @@ from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa:
 from ..files.description import robot_description, robot_from_description  # noqa: F401
 from .loads import Loads
 from .progress import Progress as _Progress
-from .results import IntegratorFallbackWarning, SimulationStopped  # noqa: F401
+from .results import (CallableError, IntegrationResult, IntegratorFallbackWarning,  # noqa: F401
+                      SimulationStopped, callable_failure)
 from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
                                   near_straight_states)
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -196,10 +197,13 @@ def _actuation_function(actuation, n_dof):
         return (lambda t, q, qd: zero), True
     if callable(actuation):
         def f(t, q, qd):
-            tau = np.asarray(actuation(t, q, qd), dtype=float)
+            try:
+                tau = np.asarray(actuation(t, q, qd), dtype=float)
+            except Exception as exc:  # noqa: BLE001 - the run's status (CallableError)
+                raise CallableError("actuation", exc) from exc
             if tau.shape != (n_dof,):
-                raise ValueError(f"actuation(t, q, qd) must return shape ({n_dof},), "
-                                 f"got {tau.shape}")
+                raise CallableError("actuation", ValueError(
+                    f"actuation(t, q, qd) must return shape ({n_dof},), got {tau.shape}"))
             return tau
         return f, False
     tau = np.array(actuation, dtype=float)
@@ -379,9 +383,10 @@ class _Plan:
         chart, like a callable actuation)."""
         return Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
 
-    def run(self, q0, qd0, actuation, bar=None, loads=None):
+    def run(self, q0, qd0, actuation, bar=None, loads=None, interrupt=None):
         """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
-        integration chart. loads: this run's (default: the plan's)."""
+        integration chart. loads: this run's (default: the plan's). interrupt: a batch's
+        shared cvode.Interrupt (the compiled loop)."""
         y0 = self._to_run_chart(q0, qd0)
         loads = self.loads if loads is None else loads
         if self.integrator == "cvode":
@@ -396,7 +401,7 @@ class _Plan:
                                     dynamics_method=self.dynamics_method, events=self.events,
                                     on_chunk=on_chunk, tip_wrench=loads.tip_wrench,
                                     base_motion=loads.base_motion, jacobian=self.jacobian,
-                                    **options)
+                                    interrupt=interrupt, **options)
         tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
         jacobian, jac = self.ivp_jacobian(actuation, tau_fn, loads)
         result = _ivp.solve(self.run_robot, y0[0], y0[1], self.duration, tau_fn, constant,
@@ -497,10 +502,19 @@ class _Plan:
                 notes.append(f"{straight} output sample(s) with a straight segment (theta = 0) "
                              "have no paper coordinates: NaN there")
         tau_fn, constant = _actuation_function(actuation, n)
+        status, message = result.status, result.message
         if constant:
             tau = np.tile(tau_fn(0.0, None, None), (len(t), 1))
         else:
-            tau = np.array([tau_fn(tk, qk, qdk) for tk, qk, qdk in zip(t, q, qd)]).reshape(-1, n)
+            tau = np.full((len(t), n), np.nan)
+            for k, (tk, qk, qdk) in enumerate(zip(t, q, qd)):
+                try:
+                    tau[k] = tau_fn(tk, qk, qdk)
+                except CallableError as exc:   # NaN where it raises; the run's status says so
+                    if status == 0:
+                        status = -1
+                        message = (callable_failure(exc.name, exc.error, float(tk))
+                                   + " when the trajectory's tau was recorded (NaN there)")
         if self.integrator == "cvode":
             notes += _conditioning_notes(robot, q, self.chart)
             stats = dict(result.stats)
@@ -516,8 +530,8 @@ class _Plan:
         traj = Trajectory(t=t, q=q, qd=qd, tau=tau, case=self.case,
                           robot=robot_description(robot), n_rhs=int(n_rhs),
                           n_calls=int(n_calls), n_steps=int(n_steps),
-                          wall_time=result.wall_time, status=result.status,
-                          message=result.message, solver=solver,
+                          wall_time=result.wall_time, status=status,
+                          message=message, solver=solver,
                           duration=self.duration, notes=notes, stats=stats,
                           base_rotation=None if poses is None else poses[0],
                           base_position=None if poses is None else poses[1])
@@ -730,10 +744,16 @@ def _loads_function(loads):
 
     def at(t, q, qd):
         out = {}
-        w = loads.wrench(t, q, qd)
+        try:
+            w = loads.wrench(t, q, qd)
+        except Exception as exc:  # noqa: BLE001 - the run's status (CallableError)
+            raise CallableError("tip_wrench", exc) from exc
         if w is not None:
             out["tip_wrench"] = w
-        base = loads.base(t)
+        try:
+            base = loads.base(t)
+        except Exception as exc:  # noqa: BLE001
+            raise CallableError("base_motion", exc) from exc
         if base is not None:
             out["base_motion"] = base[2]
             if base[3]:
@@ -786,6 +806,22 @@ def _per_state_loads(plan, B, tip_wrench, base_motion):
     return [plan.make_loads(w, b) for w, b in zip(*values)]
 
 
+def _run_state(plan, state, actuation, loads, interrupt=None):
+    """One state of a batch: plan.run, or, when the run raises an Exception, a result of
+    status -1 at the initial state with the error in its message (the batch keeps the other
+    states' results). KeyboardInterrupt and other BaseExceptions propagate."""
+    try:
+        return plan.run(state[0], state[1], actuation, loads=loads, interrupt=interrupt)
+    except Exception as exc:  # noqa: BLE001 - any failure of one run is that run's status
+        q0, qd0 = plan._to_run_chart(*state)
+        return IntegrationResult(
+            t=np.zeros(1), q=np.array(q0, dtype=float)[None], qd=np.array(qd0, dtype=float)[None],
+            status=-1, message=f"the run raised {type(exc).__name__}: {exc}; only its initial "
+                               f"state is returned",
+            stats=dict(dynamics_calls=0, rhs_calls=0, steps=0),
+            error=exc)
+
+
 def _simulate_batch(plan, q0s, qd0s, actuation, threads, tip_wrench=None, base_motion=None):
     n = plan.n
     if q0s.shape[1] != n or not q0s.shape[0]:
@@ -813,27 +849,22 @@ def _simulate_batch(plan, q0s, qd0s, actuation, threads, tip_wrench=None, base_m
     bar = _Progress(plan.progress, plan.duration, delay=plan.progress_delay)
     if plan.integrator == "cvode":
         import os
-        from concurrent.futures import ThreadPoolExecutor
         threads = (os.cpu_count() or 1) if threads is None else max(int(threads), 1)
         done = [0, 0]
+        interrupt = _cvode.Interrupt()
 
         def one(b):
-            result = plan.run(states[b][0], states[b][1], actuations[b], loads=loads[b])
+            result = _run_state(plan, states[b], actuations[b], loads[b], interrupt)
             done[0] += 1
             done[1] += result.stats.get("dynamics_calls", 0)
             bar.update_batch(done[0], B, done[1])
             return result
 
-        if threads == 1 or B == 1:
-            results = [one(b) for b in range(B)]
-        else:
-            with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
-                results = list(pool.map(one, range(B)))
+        results = _cvode.map_interruptibly(one, range(B), threads, interrupt)
     else:
         results = []
         for b in range(B):
-            results.append(plan.run(states[b][0], states[b][1], actuations[b],
-                                    loads=loads[b]))
+            results.append(_run_state(plan, states[b], actuations[b], loads[b]))
             bar.update_batch(b + 1, B, sum(r.stats.get("dynamics_calls", 0) for r in results))
     bar.close()
     trajectories = [plan.trajectory(r, a, ld) for r, a, ld in zip(results, actuations, loads)]

@@ -89,7 +89,8 @@ class Trajectory:
     side; smaller than n_rhs when an implicit method of solve_ivp evaluates its
     finite-difference Jacobian in one batched call), n_steps (accepted solver steps), wall_time
     (s), status (0: reached the end; 1: stopped at the edge of the valid region; -1: the
-    solver or the dynamics failed), message, solver (integrator, method and options), duration
+    solver, the dynamics or a callable failed; -2: not run, its chunk lost by an executor),
+    message, solver (integrator, method and options), duration
     (requested, s), notes (summaries of the warnings the dynamics issued, e.g. an
     ill-conditioned mass matrix near straight), stats (the integrator's own counters: CVODE's
     steps, rhs evaluations, error test failures, ...; solve_ivp's nfev, njev, nlu).
