@@ -1,0 +1,97 @@
+"""Ctrl-C (SIGINT) stops a long simulate, a batch on threads and identify at once, with
+KeyboardInterrupt, in the compiled loop too, and the process stays usable.
+
+Each case runs in a child process (tests/interrupt_child.py): the child starts a run that
+would take far longer than the test, the parent sends SIGINT a moment later, and the child
+reports when the KeyboardInterrupt reached it (time.monotonic, one clock for both processes)
+and then runs a short simulate. The issue asks for half a second; the assert allows
+INTERRUPT_BOUND for a loaded machine, and every test prints the measured figure.
+"""
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+CHILD = Path(__file__).with_name("interrupt_child.py")
+#: The assert's bound (s) on the time from SIGINT to the KeyboardInterrupt in the child
+#: (the target is 0.5 s; the margin is for a machine shared with other jobs).
+INTERRUPT_BOUND = 2.0
+#: How long the parent lets the run go before it sends SIGINT (s).
+RUN_BEFORE_SIGNAL = 1.0
+
+pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",
+                                reason="sends SIGINT to a child process (POSIX)")
+
+
+def _line(child, prefix, timeout):
+    """The child's next stdout line starting with prefix (fails after timeout s)."""
+    deadline = time.monotonic() + timeout
+    seen = []
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not select.select([child.stdout], [], [], remaining)[0]:
+            break
+        line = child.stdout.readline()
+        if not line:
+            break
+        seen.append(line)
+        if line.startswith(prefix):
+            return line.split()
+    child.kill()
+    raise AssertionError(f"no {prefix!r} line from the child within {timeout} s; stdout: "
+                         f"{''.join(seen)!r}; stderr: {child.stderr.read()!r}")
+
+
+def _interrupt(case):
+    """Run `case` in a child, SIGINT it, return the measured latency (s)."""
+    child = subprocess.Popen([sys.executable, str(CHILD), case], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        _line(child, "ready", 600)   # a first use may compile the C library
+        time.sleep(RUN_BEFORE_SIGNAL)
+        assert child.poll() is None, "the long run ended before the signal"
+        sent = time.monotonic()
+        child.send_signal(signal.SIGINT)
+        caught = float(_line(child, "interrupted", 30)[1])
+        after = _line(child, "after", 120)
+        assert child.wait(60) == 0, child.stderr.read()
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    latency = caught - sent
+    print(f"{case}: KeyboardInterrupt {latency:.3f} s after SIGINT")
+    assert latency < INTERRUPT_BOUND, f"{case}: {latency:.3f} s from SIGINT to KeyboardInterrupt"
+    assert after[1:] == ["0", "51"], after   # status 0, 51 samples: the process is usable
+    return latency
+
+
+def test_sigint_stops_a_long_compiled_run():
+    _interrupt("long")
+
+
+def test_sigint_stops_an_extremely_stiff_run():
+    # Young's modulus 1e30: steps of ~1e-12 s, a run of 1 ms never ends
+    _interrupt("stiff")
+
+
+def test_sigint_stops_the_esdirk_loop():
+    # sections of 4 arcs: the stiff default, the loop's own ESDIRK
+    _interrupt("esdirk")
+
+
+def test_sigint_stops_a_batch_on_threads():
+    _interrupt("batch")
+
+
+def test_sigint_stops_solve_ivp():
+    _interrupt("solve_ivp")
+
+
+def test_sigint_stops_identify():
+    _interrupt("identify")
