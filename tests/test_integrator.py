@@ -184,8 +184,10 @@ def test_callable_actuation_through_the_callback(loaded):
             raise KeyError("boom")
         return tau
 
-    with pytest.raises(KeyError, match="boom"):
-        integrate(robot, q0, qd0, 0.03, bad, t_eval)
+    failed = integrate(robot, q0, qd0, 0.03, bad, t_eval)   # the run's status, not raised
+    assert failed.status == -1 and isinstance(failed.error, KeyError)
+    assert "the actuation callable raised KeyError at t = 0.01" in failed.message
+    assert 0 < failed.t[-1] <= 0.01 and len(failed.t) == len(failed.q)
     ramp = simulate(robot, q0, qd0, 0.03, actuation=lambda t, q, qd: tau * min(t / 0.02, 1.0))
     assert ramp.solver["integrator"] == "cvode"
     np.testing.assert_allclose(ramp.tau[-1], tau)
