@@ -638,7 +638,9 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       of the dynamics (a ValueError, LinAlgError or FloatingPointError of the Python API, a
       nonzero status of the C kernels) also stops the run (status -1, the failure's time and
       error in the message, a SimulationStopped warning) and returns the part computed up to
-      the last accepted step before it.
+      the last accepted step before it. So does an Exception raised by a callable actuation,
+      tip_wrench or base_motion (the message names the callable, the time and the error);
+      KeyboardInterrupt and other BaseExceptions propagate.
     chart: integrate in this chart ("paper" or "bending"; default DEFAULT_CHART, the bending
       chart). A paper-chart robot integrated in the bending chart passes through straight;
       its trajectory is converted back to the paper chart (NaN at exactly straight samples).
@@ -670,6 +672,14 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       chunk_size consecutive states (default: one chunk per worker), each run by the batch
       loop in a worker, and the trajectories come back in input order, equal bit for bit to
       the local batch's (docs/distributed.md). Callables must then be picklable.
+
+    Faults in a batch: a state whose callable raises or whose run fails (or raises) gets its
+    own status -1 and message, and the other states' trajectories are returned; a chunk an
+    executor loses with its worker is not retried: its states get empty trajectories of
+    status -2 (distributed.LOST) naming the executor's error, and the other chunks are
+    returned. Bad input is refused for the whole batch before any run.
+    Ctrl-C (KeyboardInterrupt) stops a run or a whole batch at once, in the compiled loop
+    too (cvode.interruptible), and propagates; the process stays usable.
 
     Returns a Trajectory (t, q, qd, tau, energy = T + V, and metadata), or a list of them.
     """
