@@ -16,6 +16,7 @@ import pytest
 from ccdyn_gen import Robot, Segment, paper_case
 from ccdyn_gen.simulation import cvode
 from ccdyn_gen.simulation import ivp
+from ccdyn_gen.simulation.results import SimulationStopped
 from ccdyn_gen.simulation.simulate import simulate
 from ccdyn_gen.simulation.trajectory import Trajectory, relative_error
 
@@ -230,8 +231,12 @@ def test_bad_loads_raise_clear_errors(integrator):
         if t > 0.005:
             raise KeyError("boom")
         return WRENCH
-    with pytest.raises(KeyError, match="boom"):
-        simulate(robot, q0, qd0, 0.01, tip_wrench=boom, **kw)
+    # an exception the callable raises ends the run with a status (its return values above
+    # are bad input and raise)
+    with pytest.warns(SimulationStopped, match="the tip_wrench callable raised KeyError"):
+        stopped = simulate(robot, q0, qd0, 0.01, tip_wrench=boom, **kw)
+    assert stopped.status == -1 and "'boom'" in stopped.message
+    assert 0 < stopped.t[-1] <= 0.0051
 
 
 # ---- the analytic Jacobian ------------------------------------------------------------------

@@ -43,7 +43,8 @@ from ..model.layout import FD_METHODS
 from .loads import Loads
 from .results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILED,  # noqa: F401
                       RUN_EVENT, RUN_INTERRUPTED, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED,
-                      Event, IntegrationResult, callable_failure, edge_events)
+                      CallableReturnError, Event, IntegrationResult, callable_failure,
+                      edge_events, is_bad_return)
 
 #: CVODE's Adams and BDF, and the loop's own L-stable third-order ESDIRK (csrc/ccdyn_esdirk.h:
 #: Newton by blocks with the analytic Jacobian only); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK.
@@ -142,7 +143,8 @@ class _Actuation:
         memmove(qd_arr, qd, 8 * n)
         value = np.ascontiguousarray(self.fn(t, q_arr, qd_arr), dtype=float)
         if value.shape != (n,):
-            raise ValueError(f"actuation(t, q, qd) must return shape ({n},), got {value.shape}")
+            raise CallableReturnError(f"actuation(t, q, qd) must return shape ({n},), got "
+                                      f"{value.shape}")
         memmove(tau, value, 8 * n)
 
 
@@ -453,11 +455,12 @@ class _Run:
 
     def callback_error(self):
         """(name, error) of what a Python callback raised during the last C call, or None;
-        re-raises it when it is no Exception (KeyboardInterrupt, SystemExit)."""
+        re-raises it when it is no Exception (KeyboardInterrupt, SystemExit) or a return
+        value of the wrong shape (CallableReturnError: bad input)."""
         for callback in (self.actuation, self.loads):
             if callback is not None and callback.error is not None:
                 error, callback.error = callback.error, None
-                if not isinstance(error, Exception):
+                if not isinstance(error, Exception) or is_bad_return(error):
                     raise error
                 return callback.name, error
         return None

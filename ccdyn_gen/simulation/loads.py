@@ -19,6 +19,7 @@ base_motion: a constant (9,) [angular velocity, angular acceleration, linear acc
 import numpy as np
 
 from ..model import validation
+from .results import bad_return
 
 WRENCH_MEANING = "force (N) and moment (N m) at the tip, world frame"
 RATES_MEANING = ("base angular velocity, angular acceleration and linear acceleration of the "
@@ -36,8 +37,12 @@ def constant_wrench(value, name="tip_wrench"):
 
 
 def wrench_value(fn, t, q, qd):
-    """fn(t, q, qd), checked: a finite (6,) array."""
-    return constant_wrench(fn(t, q, qd), name=f"tip_wrench(t, q, qd) at t = {t!r}")
+    """fn(t, q, qd), checked: a finite (6,) array (a bad value raises marked bad_return)."""
+    value = fn(t, q, qd)
+    try:
+        return constant_wrench(value, name=f"tip_wrench(t, q, qd) at t = {t!r}")
+    except (TypeError, ValueError) as exc:
+        raise bad_return(exc) from None
 
 
 def constant_rates(value, name="base_motion"):
@@ -141,7 +146,11 @@ class Loads:
         if self.base_motion is None:
             return None
         if self.base_callable:
-            return base_value(self.base_motion(t), self.robot, t)
+            value = self.base_motion(t)
+            try:
+                return base_value(value, self.robot, t)
+            except (TypeError, ValueError) as exc:
+                raise bad_return(exc) from None
         return self.robot.base_rotation, self.robot.base_position, self._rates, False
 
     def poses(self, t):

@@ -17,6 +17,24 @@ RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED,
     RUN_BAD_ARGUMENT, RUN_LOADS_FAILED, RUN_INTERRUPTED = 0, 1, -1, -2, -3, -4, -5, -6
 
 
+class CallableReturnError(ValueError):
+    """A user's callable returned a value of the wrong shape: bad input, raised out of simulate
+    (also from a batch), unlike an exception the callable raises (CallableError)."""
+
+
+def bad_return(error):
+    """Mark `error` (raised checking what a user's callable returned) as bad input, and return
+    it."""
+    error.callable_return = True
+    return error
+
+
+def is_bad_return(error):
+    """Whether `error` is about what a user's callable returned (bad input, raised out of
+    simulate) rather than an exception the callable raised (the run's status)."""
+    return isinstance(error, CallableReturnError) or getattr(error, "callable_return", False)
+
+
 class CallableError(Exception):
     """A user's callable (name: "actuation", "tip_wrench", "base_motion") raised `error`
     inside a run; the solve_ivp path turns it into the run's status (as the compiled loop

@@ -39,8 +39,9 @@ from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa:
 from ..files.description import robot_description, robot_from_description  # noqa: F401
 from .loads import Loads
 from .progress import Progress as _Progress
-from .results import (CallableError, IntegrationResult, IntegratorFallbackWarning,  # noqa: F401
-                      SimulationStopped, callable_failure)
+from .results import (CallableError, CallableReturnError, IntegrationResult,  # noqa: F401
+                      IntegratorFallbackWarning, SimulationStopped, callable_failure,
+                      is_bad_return)
 from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
                                   near_straight_states)
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -202,8 +203,8 @@ def _actuation_function(actuation, n_dof):
             except Exception as exc:  # noqa: BLE001 - the run's status (CallableError)
                 raise CallableError("actuation", exc) from exc
             if tau.shape != (n_dof,):
-                raise CallableError("actuation", ValueError(
-                    f"actuation(t, q, qd) must return shape ({n_dof},), got {tau.shape}"))
+                raise CallableReturnError(f"actuation(t, q, qd) must return shape ({n_dof},), "
+                                          f"got {tau.shape}")
             return tau
         return f, False
     tau = np.array(actuation, dtype=float)
@@ -640,7 +641,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       error in the message, a SimulationStopped warning) and returns the part computed up to
       the last accepted step before it. So does an Exception raised by a callable actuation,
       tip_wrench or base_motion (the message names the callable, the time and the error);
-      KeyboardInterrupt and other BaseExceptions propagate.
+      KeyboardInterrupt and other BaseExceptions propagate, and a value of the wrong shape
+      or not finite that a callable returns is bad input (ValueError).
     chart: integrate in this chart ("paper" or "bending"; default DEFAULT_CHART, the bending
       chart). A paper-chart robot integrated in the bending chart passes through straight;
       its trajectory is converted back to the paper chart (NaN at exactly straight samples).
@@ -757,12 +759,16 @@ def _loads_function(loads):
         try:
             w = loads.wrench(t, q, qd)
         except Exception as exc:  # noqa: BLE001 - the run's status (CallableError)
+            if is_bad_return(exc):
+                raise
             raise CallableError("tip_wrench", exc) from exc
         if w is not None:
             out["tip_wrench"] = w
         try:
             base = loads.base(t)
         except Exception as exc:  # noqa: BLE001
+            if is_bad_return(exc):
+                raise
             raise CallableError("base_motion", exc) from exc
         if base is not None:
             out["base_motion"] = base[2]
@@ -819,10 +825,13 @@ def _per_state_loads(plan, B, tip_wrench, base_motion):
 def _run_state(plan, state, actuation, loads, interrupt=None):
     """One state of a batch: plan.run, or, when the run raises an Exception, a result of
     status -1 at the initial state with the error in its message (the batch keeps the other
-    states' results). KeyboardInterrupt and other BaseExceptions propagate."""
+    states' results). KeyboardInterrupt and other BaseExceptions propagate, and so does a
+    callable's return value of the wrong shape (CallableReturnError: bad input)."""
     try:
         return plan.run(state[0], state[1], actuation, loads=loads, interrupt=interrupt)
     except Exception as exc:  # noqa: BLE001 - any failure of one run is that run's status
+        if is_bad_return(exc):
+            raise
         q0, qd0 = plan._to_run_chart(*state)
         return IntegrationResult(
             t=np.zeros(1), q=np.array(q0, dtype=float)[None], qd=np.array(qd0, dtype=float)[None],
