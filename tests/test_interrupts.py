@@ -65,7 +65,7 @@ def _interrupt(case):
             child.kill()
             child.wait()
     latency = caught - sent
-    print(f"{case}: KeyboardInterrupt {latency:.3f} s after SIGINT")
+    print(f"{case}: KeyboardInterrupt {1e3 * latency:.2f} ms after SIGINT")
     assert latency < INTERRUPT_BOUND, f"{case}: {latency:.3f} s from SIGINT to KeyboardInterrupt"
     assert after[1:] == ["0", "51"], after   # status 0, 51 samples: the process is usable
     return latency
