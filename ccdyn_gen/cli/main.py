@@ -129,10 +129,23 @@ def _bench(args):
 
 
 def _build(args):
-    from ..backends.c.build import build_c_extension, build_fast_extension
-    name, path = build_c_extension(verbose=args.verbose)
-    print(f"C kernels: {path}")
-    print(f"thin Python entry: {build_fast_extension()}")
+    """ccdyn build: everything ccdyn simulate compiles (the C library, the thin Python entry,
+    the CVODE loop), built together or found in the cache; stale staging folders removed."""
+    from ..backends.c import build
+    labels = {"library": "C kernels", "fast": "thin Python entry", "cvode": "CVODE loop"}
+    try:   # builds all that is missing; each is reported below
+        build.ensure(["library"], verbose=args.verbose, clean=True)
+    except build.BackendUnavailable:
+        pass
+    for name in build.ARTEFACTS:
+        try:
+            path = build.ensure([name], verbose=args.verbose)[name]
+        except (build.BackendUnavailable, RuntimeError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            fallback = "solve_ivp" if name == "cvode" else "the cffi calls"
+            print(f"{labels[name]}: unavailable ({first}); simulate uses {fallback}")
+        else:
+            print(f"{labels[name]}: {path}")
     return 0
 
 
@@ -215,7 +228,8 @@ def parser():
     b.set_defaults(func=_bench)
     from .identify import add_parser as add_identify
     add_identify(sub, _number)
-    bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
+    bu = sub.add_parser("build", help="compile (or find in the cache) everything simulate "
+                        "needs: the C library, the thin Python entry and the CVODE loop")
     bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
     bu.set_defaults(func=_build)
     return p

@@ -4,21 +4,44 @@ entry (csrc/ccdyn_python.c) and the compiled simulation loop (integrator.py, SUN
 Each is compiled on first use (or ahead of time with ``ccdyn build``) into a cache directory
 (``CCDYN_CACHE_DIR``, else ``~/.cache/ccdyn``), in a folder named by a hash of everything that
 goes into it (sources, headers, compiler flags, the Python and cffi versions); later imports
-load the cached file without compiling. A build announces itself on stderr (it takes about
-half a minute). A missing or failing compiler raises the caller's error class with the
-compiler's output; the callers fall back (NumPy backend, cffi calls, solve_ivp), never crash.
+load the cached file without compiling.
+
+How a build goes. The library's C files (the recursion, the derivatives, the generated
+kernels) are compiled once into object files (a cache folder of their own) and linked into
+all three; a build compiles everything that is missing of the three together, one compiler
+process per C file, as many at once as there are cores, and says so in one line on stderr
+(with the time it usually takes, TYPICAL_BUILD_SECONDS). Builds in one cache directory take
+a file lock (fcntl, POSIX), so processes that start together on an empty cache build once and
+all use that build; a build works in a ``.staging-*`` folder and moves it into place with one
+rename, and staging folders that killed builds left behind are removed by the next build.
+
+What is loaded is checked first. Every cache folder holds a ``manifest.json`` (the size and
+sha256 of each file), written into the staging folder before the rename, so a folder and its
+manifest appear together. A folder whose files do not match it (truncated by a full disk or
+a killed copy, overwritten, or without a manifest) is never loaded: one line on stderr says
+so and it is rebuilt. A cache directory that cannot be written gives one warning line (naming
+CCDYN_CACHE_DIR) and a private temporary cache for the process, removed at exit.
+
+A missing or failing compiler raises the caller's error class with the compiler's output;
+the callers fall back (NumPy backend, cffi calls, solve_ivp), never crash.
 """
+import atexit
 import contextlib
 import hashlib
-import importlib.machinery
 import importlib.util
+import json
 import os
 import re
+import shlex
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import threading
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +51,9 @@ import ccdyn_kernels
 from ..errors import BackendUnavailable
 
 COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
+#: Part of every cache key: how the cache folders are laid out and built (object files linked
+#: into the three modules, manifests). A change here gives new folders, never mixed ones.
+BUILD_FORMAT = "objects+manifest-1"
 CSRC = Path(__file__).resolve().parent / "csrc"
 FAST_SOURCE = CSRC / "ccdyn_python.c"
 
@@ -79,6 +105,7 @@ def source_key(paths, extra=(), distributions=("cffi",)):
     for path in paths:
         h.update(Path(path).read_bytes())
     h.update(" ".join(COMPILE_ARGS).encode())
+    h.update(BUILD_FORMAT.encode())
     h.update(sys.version.encode())
     for dist in distributions:
         try:
@@ -95,128 +122,486 @@ def source_hash():
     return source_key(c_headers() + c_private_headers() + c_sources())
 
 
-# ---- the shared build steps ------------------------------------------------------------------
-def find_extension(directory, module_name):
-    """The built extension module `module_name` in `directory`, or None."""
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        candidate = Path(directory) / (module_name + suffix)
-        if candidate.exists():
-            return candidate
+
+# ---- the cache folders: manifests, damage, an unwritable cache, locks, stale staging --------
+MANIFEST = "manifest.json"
+#: Folders a build works in (moved into place with one rename once complete).
+STAGING_PREFIX = ".staging-"
+#: Staging folders older than this are stale even without a lock to tell (seconds).
+STALE_SECONDS = 600
+LOCK_FILE = ".build.lock"
+#: What a cold build of all three takes on a quiet 2-core machine (measured; said when a
+#: build starts). More on a loaded machine.
+TYPICAL_BUILD_SECONDS = 20
+#: The folders of an earlier layout's builds (mkdtemp next to the target): cleaned when stale.
+_LEGACY_STAGING = re.compile(r"_ccdyn_(c|fast|cvode)_[0-9a-f]{16}-[A-Za-z0-9_]{8}")
+
+EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+
+
+def _say(message):
+    print(f"ccdyn: {message}", file=sys.stderr, flush=True)
+
+
+def _sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder, files):
+    """Record the size and sha256 of `files` (names in `folder`) in folder/manifest.json, the
+    files and the manifest flushed to disk (the folder is then moved into place)."""
+    folder = Path(folder)
+    entries = {}
+    for name in files:
+        path = folder / name
+        with open(path, "rb") as f:
+            os.fsync(f.fileno())
+        entries[name] = {"size": path.stat().st_size, "sha256": _sha256(path)}
+    with open(folder / MANIFEST, "w") as f:
+        json.dump({"format": BUILD_FORMAT, "files": entries}, f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def check_folder(folder, files):
+    """None when every file of `files` in `folder` matches the folder's manifest, else why not
+    (a sentence): a file missing, truncated or changed, the manifest missing or unreadable."""
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+        entries = manifest["files"]
+    except FileNotFoundError:
+        return "it has no manifest"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "its manifest is unreadable"
+    for name in files:
+        path = folder / name
+        entry = entries.get(name) if isinstance(entries, dict) else None
+        if not isinstance(entry, dict):
+            return f"the manifest does not list {name}"
+        try:
+            size = path.stat().st_size
+        except OSError:
+            return f"{name} is missing"
+        if size != entry.get("size"):
+            return f"{name} has {size} bytes, the manifest records {entry.get('size')}"
+        try:
+            digest = _sha256(path)
+        except OSError as exc:
+            return f"{name} cannot be read ({exc.strerror or exc})"
+        if digest != entry.get("sha256"):
+            return f"{name} differs from the sha256 its manifest records"
     return None
 
 
-def install_build(built, build_dir, target):
-    """Move the built file into the cache directory `target` atomically: stage it in
-    build_dir/final, then one rename (another process may have won the race: keep its)."""
-    staging = Path(build_dir) / "final"
-    staging.mkdir()
-    shutil.copy2(built, staging / Path(built).name)
+def _discard(folder):
+    """Move a damaged folder out of the way (another process may be doing the same), then
+    remove it; False if it cannot be moved (a read-only cache)."""
+    folder = Path(folder)
+    aside = folder.parent / f"{STAGING_PREFIX}discarded-{folder.name}-{os.getpid()}"
     try:
-        os.rename(staging, target)
-    except OSError:  # another process won the race: use its build
+        os.rename(folder, aside)
+    except FileNotFoundError:
+        return True   # already moved by another process
+    except OSError:
+        return False
+    shutil.rmtree(aside, ignore_errors=True)
+    return True
+
+
+_FALLBACK = {}       # {configured cache dir: the private temporary cache used instead}
+_VERIFIED = set()    # folders checked against their manifest in this process
+_FAILED = {}         # {folder name: the error of its failed build} (not retried per process)
+_BUILD_LOCK = threading.RLock()
+
+
+def search_dirs():
+    """The cache directories looked in: the private fallback of this process first, if any."""
+    configured = cache_dir()
+    fallback = _FALLBACK.get(str(configured))
+    return [fallback, configured] if fallback else [configured]
+
+
+def _probe_writable(directory):
+    directory.mkdir(parents=True, exist_ok=True)
+    with open(directory / LOCK_FILE, "a"):
         pass
+    Path(tempfile.mkdtemp(prefix=STAGING_PREFIX + "probe-", dir=directory)).rmdir()
 
 
-def announce(what):
-    """Say on stderr that a compile starts (it takes long enough to look like a hang)."""
-    print(f"ccdyn: compiling {what} (once; about half a minute) ...", file=sys.stderr,
-          flush=True)
-    return time.perf_counter()
-
-
-#: Seconds this process spent compiling, per thing compiled (what `ccdyn simulate` reports
-#: apart from the run time).
-COMPILE_SECONDS = {}
-
-
-def done(what, started):
-    seconds = time.perf_counter() - started
-    COMPILE_SECONDS[what] = COMPILE_SECONDS.get(what, 0.0) + seconds
-    print(f"ccdyn: compiled {what} in {seconds:.1f} s (cached in {cache_dir()})",
-          file=sys.stderr, flush=True)
-
-
-def _flush_std():
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (AttributeError, ValueError):
-            pass
+def writable_cache_dir():
+    """The directory builds go into: the cache directory, or (with one warning line naming
+    CCDYN_CACHE_DIR) a private temporary one when it cannot be written."""
+    configured = cache_dir()
+    fallback = _FALLBACK.get(str(configured))
+    if fallback:
+        return fallback
+    try:
+        _probe_writable(configured)
+        return configured
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+    fallback = Path(tempfile.mkdtemp(prefix="ccdyn-cache-"))
+    owner = os.getpid()
+    atexit.register(lambda: os.getpid() == owner and shutil.rmtree(fallback, ignore_errors=True))
+    _FALLBACK[str(configured)] = fallback
+    _say(f"warning: the cache directory {configured} cannot be written ({reason}); compiling "
+         f"into a private temporary cache {fallback}, removed at exit (set CCDYN_CACHE_DIR to "
+         "a writable directory to keep the build)")
+    return fallback
 
 
 @contextlib.contextmanager
-def captured_output(path):
-    """Send this process's stdout and stderr (file descriptors 1 and 2, where the compiler
-    subprocess writes) and Python's sys.stdout/sys.stderr to path while compiling, so that
-    the compiler's messages can go into the error raised on failure."""
-    _flush_std()
-    with open(path, "w") as sink:
-        saved = []
+def build_lock(directory):
+    """Hold the cache directory's build lock (fcntl.flock on .build.lock; released by the
+    system if the process dies). Yields True when locked, False where there is no fcntl."""
+    try:
+        import fcntl
+    except ImportError:   # not POSIX: the renames alone settle races
+        yield False
+        return
+    with open(Path(directory) / LOCK_FILE, "a") as handle:
         try:
-            for fd in (1, 2):
-                try:
-                    copy = os.dup(fd)
-                except OSError:  # no such descriptor (embedded interpreter): leave it
-                    continue
-                saved.append((fd, copy))
-                os.dup2(sink.fileno(), fd)
-            with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-                yield
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            _say(f"waiting for another process compiling into {directory} ...")
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield True
         finally:
-            _flush_std()
-            sink.flush()
-            for fd, copy in saved:
-                os.dup2(copy, fd)
-                os.close(copy)
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
-def have_compiler():
-    return shutil.which(os.environ.get("CC", "cc")) is not None or shutil.which("gcc") is not None
+def clean_stale_staging(directory, locked):
+    """Remove what killed builds left in `directory`: every staging folder when we hold the
+    build lock (no build of this layout is then running), else only those older than
+    STALE_SECONDS, and an earlier layout's build folders older than that. Returns the names."""
+    removed = []
+    now = time.time()
+    try:
+        entries = list(Path(directory).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        name = entry.name
+        ours = name.startswith(STAGING_PREFIX)
+        if not (ours or _LEGACY_STAGING.fullmatch(name)) or not entry.is_dir():
+            continue
+        try:
+            old = now - entry.stat().st_mtime > STALE_SECONDS
+        except OSError:
+            continue
+        if old or (ours and locked):
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(name)
+    return removed
 
 
-def build_cffi_module(module_name, what, cdef, source, sources, error=BackendUnavailable,
-                      include_dirs=(), extra_objects=(), extra_link_args=(), verbose=False):
-    """Compile (unless cached) the cffi extension `module_name` and return its path.
+# ---- the three compiled artefacts and the object files they share ------------------------------
+class Artefact:
+    """One cache folder and how to build it.
 
-    cdef: the declarations; source: the C text of the module (its #includes); sources: the C
-    files compiled into it. Failures raise `error` with the compiler's output."""
-    target = cache_dir() / module_name
-    found = find_extension(target, module_name)
-    if found:
-        return found
+    name: "objects", "library", "fast" or "cvode"; what: its name in messages; folder: the
+    cache folder (named by its key); files: what the folder holds; error: the exception
+    class of its failures; compiles(staging): the compiler commands (argument lists) that
+    can run in parallel; link(staging, objects): the link command or None; prepare(staging):
+    writes generated sources first (cffi's module C)."""
+
+    def __init__(self, name, what, folder, files, error, compiles, link=None, prepare=None):
+        self.name, self.what, self.folder, self.files = name, what, folder, list(files)
+        self.error, self.compiles, self.link, self.prepare = error, compiles, link, prepare
+
+    def find(self):
+        """The checked folder of this artefact in the cache, or None (a damaged folder is said
+        on stderr and moved away)."""
+        for directory in search_dirs():
+            folder = directory / self.folder
+            if str(folder) in _VERIFIED and folder.exists():
+                return folder
+            if not folder.exists():
+                continue
+            problem = check_folder(folder, self.files)
+            if problem is None:
+                _VERIFIED.add(str(folder))
+                return folder
+            _say(f"the cached {self.what} in {folder} is damaged ({problem}); rebuilding it")
+            _discard(folder)
+        return None
+
+    def path(self, folder):
+        """The main file (the module, or the folder for the objects)."""
+        return Path(folder) / self.files[0] if self.name != "objects" else Path(folder)
+
+
+def compiler():
+    """The C compiler command (a list): $CC, else Python's compiler, else cc or gcc; raises
+    BackendUnavailable when there is none."""
+    configured = os.environ.get("CC")
+    candidates = [configured] if configured else [sysconfig.get_config_var("CC"), "cc", "gcc"]
+    for candidate in candidates:
+        words = shlex.split(candidate or "")
+        if words and shutil.which(words[0]):
+            return words
+    raise BackendUnavailable("no C compiler found (set CC or install gcc); tried "
+                             + ", ".join(repr(c) for c in candidates if c))
+
+
+def _compile(source, output, includes=()):
+    return [*compiler(), *COMPILE_ARGS, "-fPIC", *[f"-I{d}" for d in includes], "-c",
+            str(source), "-o", str(output)]
+
+
+def _link(inputs, output, extra=()):
+    shared = ["-shared"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
+    return [*compiler(), *shared, *map(str, inputs), *extra, "-lm", "-o", str(output)]
+
+
+def python_include():
+    include = sysconfig.get_paths()["include"]
+    if not (Path(include) / "Python.h").exists():
+        raise BackendUnavailable(f"Python.h not found in {include} (install the Python headers)")
+    return include
+
+
+def objects_artefact():
+    """The object files of the library's C files, compiled once, linked into the three."""
+    sources = c_sources()
+    key = source_key(c_headers() + c_private_headers() + sources, extra=("objects",),
+                     distributions=())
+    names = [Path(s).stem + ".o" for s in sources]
+    return Artefact(
+        "objects", "the C object files", f"_ccdyn_objects_{key}", names, BackendUnavailable,
+        lambda staging: [_compile(s, staging / "final" / n, c_include_dirs())
+                         for s, n in zip(sources, names)])
+
+
+def object_files(folder):
+    return [Path(folder) / (Path(s).stem + ".o") for s in c_sources()]
+
+
+def cffi_artefact(name, what, module_name, cdef, source, own_sources=(), error=BackendUnavailable,
+                  link_objects=(), link_args=()):
+    """A cffi module: its C (written by cffi) and `own_sources` compiled, then linked with the
+    shared objects (and `link_objects`, `link_args`)."""
     try:
         import cffi
     except ImportError as exc:
         raise error(f"cffi is not installed ({exc})") from None
-    if not have_compiler():
-        raise error("no C compiler found (set CC or install gcc)")
-    ffi = cffi.FFI()
-    ffi.cdef(cdef)
-    ffi.set_source(module_name, source, sources=[str(s) for s in sources],
-                   include_dirs=[str(d) for d in include_dirs],
-                   extra_compile_args=list(COMPILE_ARGS), libraries=["m"],
-                   extra_objects=list(extra_objects), extra_link_args=list(extra_link_args))
-    target.parent.mkdir(parents=True, exist_ok=True)
-    build = Path(tempfile.mkdtemp(prefix=module_name + "-", dir=target.parent))
-    started = announce(what)
+    file = module_name + EXT_SUFFIX
+    own = [Path(s) for s in own_sources]
+
+    def prepare(staging):
+        ffi = cffi.FFI()
+        ffi.cdef(cdef)
+        ffi.set_source(module_name, source)
+        with contextlib.redirect_stdout(open(os.devnull, "w")):   # "generating ..."
+            ffi.emit_c_code(str(staging / (module_name + ".c")))
+
+    def compiles(staging):
+        return [_compile(s, staging / (s.stem + ".o"), [python_include(), *c_include_dirs()])
+                for s in [staging / (module_name + ".c"), *own]]
+
+    def link(staging, objects):
+        inputs = [staging / (module_name + ".o"), *[staging / (s.stem + ".o") for s in own],
+                  *object_files(objects), *link_objects]
+        return _link(inputs, staging / "final" / file, link_args)
+
+    return Artefact(name, what, f"{module_name}", [file], error, compiles, link, prepare)
+
+
+def library_artefact():
+    return cffi_artefact(
+        "library", "the C library", f"_ccdyn_c_{source_hash()}",
+        "\n".join(cdef_from_header(h.read_text()) for h in c_headers()),
+        "".join(f'#include "{h.name}"\n' for h in c_headers()))
+
+
+def fast_artefact():
+    """The thin CPython entry _ccdyn_fast: an ordinary extension module (Python's and NumPy's
+    C API, vectorcall), keyed also by the NumPy version."""
+    key = source_key(c_headers() + c_private_headers() + c_sources() + [FAST_SOURCE],
+                     extra=(np.__version__,))
+    file = "_ccdyn_fast" + EXT_SUFFIX
+    return Artefact(
+        "fast", "the thin Python entry", f"_ccdyn_fast_{key}", [file], BackendUnavailable,
+        lambda staging: [_compile(FAST_SOURCE, staging / "ccdyn_python.o",
+                                  [python_include(), np.get_include(), *c_include_dirs()])],
+        lambda staging, objects: _link([staging / "ccdyn_python.o", *object_files(objects)],
+                                       staging / "final" / file))
+
+
+def _artefact(name):
+    if name == "library":
+        return library_artefact()
+    if name == "fast":
+        return fast_artefact()
+    from . import integrator
+    return integrator.cvode_artefact()
+
+
+#: What `ccdyn simulate` needs, built together when any of them is missing.
+ARTEFACTS = ("library", "fast", "cvode")
+
+#: Seconds this process spent compiling, per build (what `ccdyn simulate` reports apart from
+#: the run time).
+COMPILE_SECONDS = {}
+
+
+def _workers():
     try:
-        log = build / "compiler.log"
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def _run(command):
+    run = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return run.returncode, run.stdout
+
+
+def _install(artefact, staging, directory):
+    """Write the manifest into the staging folder's final/ and move it into place with one
+    rename (if another process won the race, keep its folder)."""
+    final = staging / "final"
+    write_manifest(final, artefact.files)
+    try:
+        os.rename(final, directory / artefact.folder)
+    except OSError:
+        if check_folder(directory / artefact.folder, artefact.files) is not None:
+            raise
+    _VERIFIED.add(str(directory / artefact.folder))
+
+
+def _build(artefacts, objects, directory, verbose):
+    """Build `artefacts` (and `objects` first, unless None) into `directory`: every compile at
+    once over the cores, then the links. Returns {name: exception} of those that failed."""
+    failed = {}
+    staging = {}
+    jobs = []    # (size of the source, artefact, command)
+    plan = ([objects] if objects else []) + list(artefacts)
+    for artefact in plan:
+        folder = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{artefact.folder}-",
+                                       dir=directory))
+        (folder / "final").mkdir()
+        staging[artefact.name] = folder
         try:
-            with captured_output(log):
-                built = Path(ffi.compile(tmpdir=str(build), verbose=verbose))
-        except Exception as exc:  # CompileError, LinkError, ...
-            output = log.read_text(errors="replace") if log.exists() else ""
-            raise error(f"compiling {what} failed: {exc}\n{output}") from None
-        if verbose and log.exists():
-            sys.stderr.write(log.read_text(errors="replace"))
-        install_build(built, build, target)
+            if artefact.prepare:
+                artefact.prepare(folder)
+            for command in artefact.compiles(folder):
+                source = Path(command[command.index("-c") + 1])
+                jobs.append((source.stat().st_size, artefact, command))
+        except Exception as exc:  # noqa: BLE001 - cffi's parser, a missing file: that artefact fails
+            failed[artefact.name] = artefact.error(f"preparing {artefact.what} failed: {exc}")
+    jobs.sort(key=lambda job: -job[0])   # the generated kernels first: the longest compile
+    try:
+        with ThreadPoolExecutor(max_workers=_workers()) as pool:
+            results = list(pool.map(lambda job: _run(job[2]), jobs))
+            for (_, artefact, command), (status, output) in zip(jobs, results):
+                if verbose and output:
+                    sys.stderr.write(output)
+                if status != 0 and artefact.name not in failed:
+                    failed[artefact.name] = artefact.error(
+                        f"compiling {artefact.what} failed ({shlex.join(command)} exited with "
+                        f"status {status}):\n{output}")
+            if objects:
+                if "objects" in failed:
+                    for artefact in artefacts:
+                        failed.setdefault(artefact.name, artefact.error(str(failed["objects"])))
+                else:
+                    _install(objects, staging["objects"], directory)
+            links = [a for a in artefacts if a.name not in failed]
+            objects_folder = _objects_folder() if links else None
+            commands = [a.link(staging[a.name], objects_folder) for a in links]
+            for artefact, (status, output) in zip(links, pool.map(_run, commands)):
+                if verbose and output:
+                    sys.stderr.write(output)
+                if status != 0:
+                    failed[artefact.name] = artefact.error(
+                        f"compiling {artefact.what} failed (linking):\n{output}")
+                else:
+                    _install(artefact, staging[artefact.name], directory)
     finally:
-        shutil.rmtree(build, ignore_errors=True)
-    found = find_extension(target, module_name)
-    if not found:
-        raise error(f"the compiled extension is missing from {target}")
-    done(what, started)
+        for folder in staging.values():
+            shutil.rmtree(folder, ignore_errors=True)
+    return failed
+
+
+def _objects_folder():
+    found = objects_artefact().find()
+    if found is None:
+        raise BackendUnavailable("the C object files are missing from the cache")
     return found
+
+
+def _listing(whats):
+    return whats[0] if len(whats) == 1 else ", ".join(whats[:-1]) + " and " + whats[-1]
+
+
+def ensure(requested, verbose=False, clean=False):
+    """{name: path} of the requested artefacts ("library", "fast", "cvode"), built if missing.
+
+    A build builds everything of ARTEFACTS that is missing (they share the object files) and
+    says so once; an artefact that cannot be built raises its error class when it is
+    requested (the others' failures wait until they are). clean: also remove stale staging
+    folders when nothing is built (``ccdyn build``)."""
+    artefacts = {name: _artefact(name) for name in requested}
+    found = {name: a.find() for name, a in artefacts.items()}
+    if all(found.values()):
+        if clean:
+            with contextlib.suppress(OSError):
+                _probe_writable(cache_dir())
+                with build_lock(cache_dir()) as locked:
+                    clean_stale_staging(cache_dir(), locked)
+        return {name: artefacts[name].path(folder) for name, folder in found.items()}
+    for name, artefact in artefacts.items():
+        if found[name] is None and artefact.folder in _FAILED:
+            raise _FAILED[artefact.folder]
+    try:
+        compiler()   # no compiler: the caller's fallback, before any folder is made
+    except BackendUnavailable as exc:
+        first = next(a for name, a in artefacts.items() if found[name] is None)
+        raise first.error(str(exc)) from None
+    with _BUILD_LOCK:
+        directory = writable_cache_dir()
+        with build_lock(directory) as locked:
+            clean_stale_staging(directory, locked)
+            wanted = dict(artefacts)
+            for name in ARTEFACTS:   # what else simulate needs, when it can be built here
+                if name not in wanted:
+                    try:
+                        wanted[name] = _artefact(name)
+                    except Exception:  # noqa: BLE001 - unavailable here: said when requested
+                        continue
+            missing = [a for a in wanted.values()
+                       if a.find() is None and a.folder not in _FAILED]
+            if missing:
+                objects = objects_artefact()
+                objects = None if objects.find() else objects
+                whats = [a.what for a in missing]
+                _say(f"compiling {_listing(whats)} into {directory} (once; usually about "
+                     f"{TYPICAL_BUILD_SECONDS} s on 2 cores, longer on a busy machine) ...")
+                started = time.perf_counter()
+                failed = _build(missing, objects, directory, verbose)
+                seconds = time.perf_counter() - started
+                COMPILE_SECONDS["build"] = COMPILE_SECONDS.get("build", 0.0) + seconds
+                built = [a.what for a in missing if a.name not in failed]
+                if built:
+                    _say(f"compiled {_listing(built)} in {seconds:.1f} s")
+                for artefact in missing:
+                    if artefact.name in failed:
+                        _FAILED[artefact.folder] = failed[artefact.name]
+    paths = {}
+    for name, artefact in artefacts.items():
+        folder = artefact.find()
+        if folder is None:
+            raise _FAILED.get(artefact.folder) or artefact.error(
+                f"{artefact.what} is missing from the cache after its build")
+        paths[name] = artefact.path(folder)
+    return paths
 
 
 def import_extension(module_name, path):
@@ -230,13 +615,8 @@ def import_extension(module_name, path):
 # ---- the C library ---------------------------------------------------------------------------
 def build_c_extension(verbose=False):
     """Compile (if not cached) the C library's cffi module; (module name, path)."""
-    module_name = f"_ccdyn_c_{source_hash()}"
-    path = build_cffi_module(
-        module_name, "the C library",
-        "\n".join(cdef_from_header(h.read_text()) for h in c_headers()),
-        "".join(f'#include "{h.name}"\n' for h in c_headers()), c_sources(),
-        include_dirs=c_include_dirs(), verbose=verbose)
-    return module_name, path
+    path = ensure(["library"], verbose=verbose)["library"]
+    return path.name[:-len(EXT_SUFFIX)], path
 
 
 _LOADED = {}
@@ -252,47 +632,12 @@ def load_c_library():
 
 
 # ---- the thin CPython entry ------------------------------------------------------------------
-def build_fast_extension():
+def build_fast_extension(verbose=False):
     """Compile (if not cached) the thin CPython entry _ccdyn_fast; return its path.
 
-    It is an ordinary extension module (Python's and NumPy's C API, vectorcall) built with the
-    C compiler against this interpreter's and NumPy's headers, cached like the cffi module by a
-    hash of the sources, the flags and the Python and NumPy versions. Raises
-    BackendUnavailable (with the compiler's stderr) when it cannot be built; the cffi path
-    then serves every call.
-    """
-    import subprocess
-    import sysconfig
-    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-    key = source_key(c_headers() + c_private_headers() + c_sources() + [FAST_SOURCE],
-                     extra=(np.__version__,))
-    target = cache_dir() / f"_ccdyn_fast_{key}"
-    path = target / ("_ccdyn_fast" + suffix)
-    if path.exists():
-        return path
-    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
-    cc = cc.split()[0]
-    if shutil.which(cc) is None:
-        raise BackendUnavailable(f"no C compiler {cc!r} for the fast entry")
-    include = sysconfig.get_paths()["include"]
-    if not (Path(include) / "Python.h").exists():
-        raise BackendUnavailable(f"Python.h not found in {include} (install the Python headers)")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    build = Path(tempfile.mkdtemp(prefix=target.name + "-", dir=target.parent))
-    started = announce("the thin Python entry")
-    try:
-        out = build / path.name
-        cmd = [cc, *COMPILE_ARGS, "-fPIC", "-shared", f"-I{include}", f"-I{np.get_include()}",
-               *[f"-I{d}" for d in c_include_dirs()], str(FAST_SOURCE),
-               *map(str, c_sources()), "-lm", "-o", str(out)]
-        run = subprocess.run(cmd, capture_output=True, text=True)
-        if run.returncode != 0:
-            raise BackendUnavailable(f"compiling the fast entry failed:\n{run.stderr}")
-        install_build(out, build, target)
-    finally:
-        shutil.rmtree(build, ignore_errors=True)
-    done("the thin Python entry", started)
-    return path
+    Raises BackendUnavailable (with the compiler's output) when it cannot be built; the cffi
+    path then serves every call."""
+    return ensure(["fast"], verbose=verbose)["fast"]
 
 
 def load_fast_extension():

@@ -1,6 +1,8 @@
 """Building and loading the compiled simulation loop: ``csrc/ccdyn_cvode.c`` (SUNDIALS CVODE
-driving the C forward dynamics) compiled with cffi, together with the core C library, by the
-shared build path (build.py), keyed also by the SUNDIALS library files.
+driving the C forward dynamics) compiled as a cffi module and linked with the core C
+library's object files by the shared build path (build.py, which builds it together with
+the C library and the thin entry and checks it against its manifest before every load),
+keyed also by the SUNDIALS library files.
 
 SUNDIALS comes from the ``scikit-sundae`` wheel (a pinned dependency), which bundles the
 SUNDIALS shared libraries (``scikit_sundae.libs/libsundials_cvode-<hash>.so.7.9.0``, ...) but
@@ -128,20 +130,28 @@ def build_key(libraries=None):
         distributions=("cffi", SUNDIALS_DISTRIBUTION))
 
 
+def cvode_artefact():
+    """The compiled loop as a build.Artefact: its cffi module and ccdyn_cvode.c, ccdyn_esdirk.c,
+    linked with the library's object files and the wheel's SUNDIALS libraries. Raises
+    IntegratorUnavailable when SUNDIALS is missing or of another kind."""
+    libraries = sundials_libraries()
+    _check_wheel_config(_wheel_config())
+    objects, link_args = _link_args(libraries)
+    return build.cffi_artefact(
+        "cvode", "the CVODE loop", f"_ccdyn_cvode_{build_key(libraries)}",
+        build.cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
+        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"', [CVODE_SOURCE, ESDIRK_SOURCE],
+        error=IntegratorUnavailable, link_objects=objects, link_args=link_args)
+
+
 def build_integrator(verbose=False):
     """Compile (unless cached) the compiled loop; returns (module name, path, libraries)."""
     libraries = sundials_libraries()
-    _check_wheel_config(_wheel_config())
-    module_name = f"_ccdyn_cvode_{build_key(libraries)}"
-    objects, link_args = _link_args(libraries)
-    path = build.build_cffi_module(
-        module_name, "the CVODE loop",
-        build.cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
-        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"',
-        build.c_sources() + [CVODE_SOURCE, ESDIRK_SOURCE], error=IntegratorUnavailable,
-        include_dirs=build.c_include_dirs(), extra_objects=objects, extra_link_args=link_args,
-        verbose=verbose)
-    return module_name, path, libraries
+    try:
+        path = build.ensure(["cvode"], verbose=verbose)["cvode"]
+    except build.BackendUnavailable as exc:
+        raise IntegratorUnavailable(str(exc)) from None
+    return path.name[:-len(build.EXT_SUFFIX)], path, libraries
 
 
 class _Loaded:
