@@ -1,0 +1,251 @@
+"""The compile cache under faults: a damaged cached module (truncated, overwritten, without its
+manifest) is rebuilt with one line instead of crashing the process; a cache directory that
+cannot be written falls back to a private one with one warning; processes starting together
+on an empty cache build once and agree; stale staging folders are removed; ``ccdyn build``
+builds everything ``ccdyn simulate`` needs.
+
+The loaders run in subprocesses, so that a crash shows as a signal (a negative return code).
+Most tests start from a copy of one built cache (the suite's own) and so only relink; the ones
+that must compile from nothing are marked slow."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ccdyn_gen.backends.c import build
+
+
+
+def _have_compiler():
+    try:
+        return bool(build.compiler())
+    except build.BackendUnavailable:
+        return False
+
+
+pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler")
+
+#: What each artefact's loader does in a fresh process (prints a line that depends on it).
+LOADERS = {
+    "library": ("from ccdyn_gen.backends.c.build import load_c_library\n"
+                "ffi, lib = load_c_library(); print('dof', lib.ccdyn_n_dof(2))\n"),
+    "fast": ("from ccdyn_gen.backends.c.build import load_fast_extension\n"
+             "import warnings; warnings.simplefilter('error')\n"
+             "print('fast', load_fast_extension() is not None)\n"),
+    "cvode": ("from ccdyn_gen.backends.c.integrator import load_integrator\n"
+              "print('sundials', load_integrator().sundials_version)\n"),
+}
+
+SIMULATE = ("from ccdyn_gen import paper_case, simulate\n"
+            "robot, q0, qd0, tau = paper_case('free-fall')\n"
+            "traj = simulate(robot, q0, qd0, 0.05)\n"
+            "print(traj.solver['integrator'], repr(traj.q[-1].tolist()))\n"
+            "print(repr(robot.forward_dynamics(q0, qd0, tau).tolist()))\n")
+
+
+@pytest.fixture(scope="module")
+def built_cache():
+    """{name: folder} of the suite's built cache: the object files and the three modules."""
+    paths = build.ensure(list(build.ARTEFACTS))
+    folders = {name: path.parent for name, path in paths.items()}
+    folders["objects"] = build.objects_artefact().find()
+    return folders
+
+
+def copy_cache(built_cache, destination, names=("objects", *build.ARTEFACTS)):
+    destination.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        shutil.copytree(built_cache[name], destination / built_cache[name].name)
+    return destination
+
+
+def run_python(code, cache, **env):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "CCDYN_CACHE_DIR": str(cache), **env}, timeout=900)
+
+
+def module_file(cache, built_cache, name):
+    folder = cache / built_cache[name].name
+    return next(p for p in folder.iterdir() if p.name != build.MANIFEST)
+
+
+def damaged_lines(stderr):
+    return [line for line in stderr.splitlines() if "is damaged" in line]
+
+
+# ---- a damaged cached module is rebuilt, never loaded --------------------------------------------
+@pytest.mark.parametrize("name", build.ARTEFACTS)
+def test_a_truncated_cached_module_is_rebuilt_not_loaded(name, built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache")
+    damaged = module_file(cache, built_cache, name)
+    size = damaged.stat().st_size
+    with open(damaged, "r+b") as f:   # a full disk or a killed copy
+        f.truncate(size // 3)
+    out = run_python(LOADERS[name], cache)
+    assert out.returncode == 0, (out.returncode, out.stderr)   # a signal would be negative
+    lines = damaged_lines(out.stderr)
+    assert len(lines) == 1 and damaged.name in lines[0] and "rebuilding" in lines[0], out.stderr
+    assert f"has {size // 3} bytes, the manifest records {size}" in lines[0]
+    assert damaged.stat().st_size == size and build.check_folder(damaged.parent,
+                                                                 [damaged.name]) is None
+    assert "compiled" in out.stderr and out.stdout.strip()
+    again = run_python(LOADERS[name], cache)   # rebuilt once: the next process just loads it
+    assert again.returncode == 0 and again.stderr == "" and again.stdout == out.stdout
+
+
+@pytest.mark.parametrize("damage", ["garbage", "no manifest", "bad manifest"])
+def test_garbage_bytes_or_a_missing_manifest_are_rebuilt(damage, built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache")
+    module = module_file(cache, built_cache, "library")
+    if damage == "garbage":   # the right size, other bytes
+        module.write_bytes(b"\x7fELF" + os.urandom(module.stat().st_size - 4))
+        reason = "differs from the sha256"
+    elif damage == "no manifest":   # a folder of an interrupted copy, or of another layout
+        (module.parent / build.MANIFEST).unlink()
+        reason = "has no manifest"
+    else:
+        (module.parent / build.MANIFEST).write_text("{not json")
+        reason = "manifest is unreadable"
+    out = run_python(LOADERS["library"] + SIMULATE, cache)
+    assert out.returncode == 0, (out.returncode, out.stderr)
+    lines = damaged_lines(out.stderr)
+    assert len(lines) == 1 and reason in lines[0], out.stderr
+    assert out.stdout.startswith("dof 6\ncvode ")
+
+
+def test_check_folder_says_what_is_wrong(tmp_path):
+    (tmp_path / "a.so").write_bytes(b"12345678")
+    build.write_manifest(tmp_path, ["a.so"])
+    assert build.check_folder(tmp_path, ["a.so"]) is None
+    assert "does not list b.so" in build.check_folder(tmp_path, ["a.so", "b.so"])
+    (tmp_path / "a.so").write_bytes(b"1234")
+    assert build.check_folder(tmp_path, ["a.so"]) == "a.so has 4 bytes, the manifest records 8"
+    (tmp_path / "a.so").unlink()
+    assert build.check_folder(tmp_path, ["a.so"]) == "a.so is missing"
+    manifest = json.loads((tmp_path / build.MANIFEST).read_text())
+    assert manifest["files"]["a.so"]["size"] == 8 and len(manifest["files"]["a.so"]["sha256"]) == 64
+
+
+# ---- a cache directory that cannot be written ---------------------------------------------------
+def test_an_unwritable_cache_falls_back_to_a_private_one_with_one_warning(tmp_path, monkeypatch,
+                                                                          capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    configured = blocker / "cache"   # cannot be created: its parent is a file
+    monkeypatch.setenv("CCDYN_CACHE_DIR", str(configured))
+    monkeypatch.setattr(build, "_FALLBACK", {})
+    fallback = build.writable_cache_dir()
+    assert fallback != configured and fallback.is_dir() and os.access(fallback, os.W_OK)
+    assert build.writable_cache_dir() == fallback and build.search_dirs()[0] == fallback
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and "CCDYN_CACHE_DIR" in lines[0] and str(configured) in lines[0]
+    shutil.rmtree(fallback)
+
+
+def test_a_complete_cache_that_cannot_be_written_is_used_as_it_is(built_cache, tmp_path,
+                                                                  monkeypatch, capsys):
+    cache = copy_cache(built_cache, tmp_path / "cache")
+    monkeypatch.setenv("CCDYN_CACHE_DIR", str(cache))
+    monkeypatch.setattr(build, "_FALLBACK", {})
+
+    def read_only(directory):
+        raise PermissionError(13, "Read-only file system")
+    monkeypatch.setattr(build, "_probe_writable", read_only)
+    paths = build.ensure(list(build.ARTEFACTS), clean=True)
+    assert all(cache in path.parents for path in paths.values())
+    assert capsys.readouterr().err == "" and build._FALLBACK == {}
+
+
+@pytest.mark.slow
+def test_a_simulation_runs_on_an_unwritable_cache(tmp_path):
+    """Compiles from nothing into the private cache (tens of seconds)."""
+    (tmp_path / "a-file").write_text("")
+    out = run_python(SIMULATE, tmp_path / "a-file" / "cache")
+    assert out.returncode == 0, out.stderr
+    warnings = [line for line in out.stderr.splitlines() if "cannot be written" in line]
+    assert len(warnings) == 1 and "CCDYN_CACHE_DIR" in warnings[0]
+    assert out.stdout.startswith("cvode ")
+
+
+# ---- processes starting together ----------------------------------------------------------------
+@pytest.mark.slow
+def test_four_processes_on_an_empty_cache_build_once_and_agree(tmp_path):
+    """Compiles from nothing once (tens of seconds); the other three wait for it."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
+    runs = [subprocess.Popen([sys.executable, "-c", SIMULATE], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env) for _ in range(4)]
+    results = [(run.communicate(timeout=900), run.returncode) for run in runs]
+    for (stdout, stderr), status in results:
+        assert status == 0, stderr
+    outputs = {stdout for (stdout, _), _ in results}
+    assert len(outputs) == 1 and next(iter(outputs)).startswith("cvode ")
+    compiling = [line for (_, stderr), _ in results for line in stderr.splitlines()
+                 if line.startswith("ccdyn: compiling")]
+    assert len(compiling) == 1, compiling
+    assert not [p for p in cache.iterdir() if p.name.startswith(build.STAGING_PREFIX)]
+
+
+# ---- stale staging folders ----------------------------------------------------------------------
+def test_stale_staging_folders_are_removed_by_the_next_build(built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache")
+    hour_ago = time.time() - 3600
+    killed = cache / (build.STAGING_PREFIX + "_ccdyn_c_0123456789abcdef-x1y2z3")  # a killed build
+    (killed / "final").mkdir(parents=True)
+    old_layout = cache / "_ccdyn_c_0123456789abcdef-ab12cd34"   # an earlier layout's, an hour old
+    old_layout.mkdir()
+    os.utime(old_layout, (hour_ago, hour_ago))
+    recent_old_layout = cache / "_ccdyn_fast_0123456789abcdef-ef56gh78"   # may be building now
+    recent_old_layout.mkdir()
+    out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "build"], capture_output=True,
+                         text=True, env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
+    assert out.returncode == 0, out.stderr
+    assert not killed.exists() and not old_layout.exists() and recent_old_layout.exists()
+    assert all((cache / built_cache[name].name).is_dir() for name in built_cache)
+
+
+def test_without_the_lock_only_old_staging_folders_are_removed(tmp_path):
+    fresh = tmp_path / (build.STAGING_PREFIX + "fresh")
+    old = tmp_path / (build.STAGING_PREFIX + "old")
+    other = tmp_path / "not-a-staging-folder"
+    for folder in (fresh, old, other):
+        folder.mkdir()
+    os.utime(old, (time.time() - 3600,) * 2)
+    os.utime(other, (time.time() - 3600,) * 2)
+    assert build.clean_stale_staging(tmp_path, locked=False) == [old.name]
+    assert fresh.exists() and other.exists()
+    assert build.clean_stale_staging(tmp_path, locked=True) == [fresh.name]
+
+
+# ---- the first run ------------------------------------------------------------------------------
+def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])  # links only
+    env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
+    made = subprocess.run([sys.executable, "-m", "ccdyn_gen", "build"], capture_output=True,
+                          text=True, env=env)
+    assert made.returncode == 0, made.stderr
+    for label in ("C kernels: ", "thin Python entry: ", "CVODE loop: "):
+        assert label + str(cache) in made.stdout, made.stdout
+    run = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures",
+                          "--duration", "0.05", "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, env=env)
+    assert run.returncode == 0, run.stderr
+    assert "compiling" not in run.stderr and "compile (once)" not in run.stdout
+
+
+def test_the_first_simulate_says_once_what_it_compiles(built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])
+    run = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures",
+                          "--duration", "0.05", "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True,
+                         env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
+    assert run.returncode == 0, run.stderr
+    compiling = [line for line in run.stderr.splitlines() if "compiling" in line]
+    assert len(compiling) == 1, run.stderr
+    assert ("the C library, the thin Python entry and the CVODE loop" in compiling[0]
+            and f"usually about {build.TYPICAL_BUILD_SECONDS} s" in compiling[0])
+    assert "cvode" in run.stdout and "compile (once)" in run.stdout
