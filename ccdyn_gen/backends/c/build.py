@@ -215,6 +215,7 @@ def _discard(folder):
 
 _FALLBACK = {}       # {configured cache dir: the private temporary cache used instead}
 _VERIFIED = set()    # folders checked against their manifest in this process
+_REPORTED = set()    # damaged folders said on stderr (one that cannot be moved: said once)
 _FAILED = {}         # {folder name: the error of its failed build} (not retried per process)
 _BUILD_LOCK = threading.RLock()
 
@@ -328,8 +329,11 @@ class Artefact:
             if problem is None:
                 _VERIFIED.add(str(folder))
                 return folder
-            _say(f"the cached {self.what} in {folder} is damaged ({problem}); rebuilding it")
-            _discard(folder)
+            if str(folder) not in _REPORTED:
+                _REPORTED.add(str(folder))
+                _say(f"the cached {self.what} in {folder} is damaged ({problem}); rebuilding it")
+            if _discard(folder):
+                _REPORTED.discard(str(folder))
         return None
 
     def path(self, folder):
