@@ -137,16 +137,22 @@ def _build(args):
         build.ensure(["library"], verbose=args.verbose, clean=True)
     except build.BackendUnavailable:
         pass
+    status = 0
     for name in build.ARTEFACTS:
         try:
             path = build.ensure([name], verbose=args.verbose)[name]
         except (build.BackendUnavailable, RuntimeError) as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            message = str(exc).strip() or type(exc).__name__
+            if name == "library":   # nothing compiled runs without it
+                print(f"{labels[name]}: unavailable: {message}")
+                status = 1
+                continue
             fallback = "solve_ivp" if name == "cvode" else "the cffi calls"
-            print(f"{labels[name]}: unavailable ({first}); simulate uses {fallback}")
+            print(f"{labels[name]}: unavailable ({message.splitlines()[0]}); simulate uses "
+                  f"{fallback}")
         else:
             print(f"{labels[name]}: {path}")
-    return 0
+    return status
 
 
 def parser():
