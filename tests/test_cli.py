@@ -305,9 +305,13 @@ def test_the_first_run_says_it_compiles_and_reports_the_compile_time(tmp_path):
     run = ccdyn("simulate", "free-fall", "--duration", "0.01", "--no-figures", "--out",
                 str(tmp_path / "out"), env=env)
     assert run.returncode == 0, run.stderr
-    for what in ("the C library", "the CVODE loop"):
-        assert f"ccdyn: compiling {what} (once; about half a minute) ..." in run.stderr
-        assert f"ccdyn: compiled {what} in " in run.stderr
+    compiling = [ln for ln in run.stderr.splitlines() if ln.startswith("ccdyn: compiling")]
+    assert len(compiling) == 1, run.stderr   # one step, said once
+    for what in ("the C library", "the thin Python entry and the CVODE loop"):
+        assert what in compiling[0]
+    assert "(once; usually about " in compiling[0]
+    assert "ccdyn: compiled the C library, the thin Python entry and the CVODE loop in " \
+        in run.stderr
     wall = next(ln for ln in run.stdout.splitlines() if ln.startswith("wall time:"))
     assert "compile (once): " in wall and "; run: " in wall
     again = ccdyn("simulate", "free-fall", "--duration", "0.01", "--no-figures", "--out",
