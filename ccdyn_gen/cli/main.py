@@ -135,11 +135,30 @@ def _bench(args):
 
 
 def _build(args):
-    from ..backends.c.build import build_c_extension, build_fast_extension
-    name, path = build_c_extension(verbose=args.verbose)
-    print(f"C kernels: {path}")
-    print(f"thin Python entry: {build_fast_extension()}")
-    return 0
+    """ccdyn build: everything ccdyn simulate compiles (the C library, the thin Python entry,
+    the CVODE loop), built together or found in the cache; stale staging folders removed."""
+    from ..backends.c import build
+    labels = {"library": "C kernels", "fast": "thin Python entry", "cvode": "CVODE loop"}
+    try:   # builds all that is missing; each is reported below
+        build.ensure(["library"], verbose=args.verbose, clean=True)
+    except build.BackendUnavailable:
+        pass
+    status = 0
+    for name in build.ARTEFACTS:
+        try:
+            path = build.ensure([name], verbose=args.verbose)[name]
+        except (build.BackendUnavailable, RuntimeError) as exc:
+            message = str(exc).strip() or type(exc).__name__
+            if name == "library":   # nothing compiled runs without it
+                print(f"{labels[name]}: unavailable: {message}")
+                status = 1
+                continue
+            fallback = "solve_ivp" if name == "cvode" else "the cffi calls"
+            print(f"{labels[name]}: unavailable ({message.splitlines()[0]}); simulate uses "
+                  f"{fallback}")
+        else:
+            print(f"{labels[name]}: {path}")
+    return status
 
 
 def _add_debug(p):
@@ -238,7 +257,8 @@ def parser():
     b.set_defaults(func=_bench)
     from .identify import add_parser as add_identify
     add_identify(sub, _number)
-    bu = sub.add_parser("build", help="compile (or find in the cache) the C kernels")
+    bu = sub.add_parser("build", help="compile (or find in the cache) everything simulate "
+                        "needs: the C library, the thin Python entry and the CVODE loop")
     bu.add_argument("-v", "--verbose", action="store_true", help="show the compiler's output")
     _add_debug(bu)
     bu.set_defaults(func=_build)
