@@ -4,12 +4,12 @@
     robot = Robot.paper(backend="c")
     robot.inverse_dynamics(q, qd, qdd)
 """
-from .model.conditioning import IllConditionedWarning, SingularityWarning
+from .core.conditioning import IllConditionedWarning, SingularityWarning
 from .model.robot import Robot, curvature
 from .model.segment import Segment
 from .model.tendons import Tendon
 from .model.statics import StaticsError
-from .model.charts import to_bending, to_paper
+from .core.charts import to_bending, to_paper
 from .model.latex import latex, latex_names
 
 __all__ = ["Robot", "Segment", "Tendon", "StaticsError", "SingularityWarning",

@@ -10,7 +10,7 @@ import pytest
 
 from ccdyn_gen import Robot
 from ccdyn_gen.backends.c import build as backends
-from ccdyn_gen.model.layout import GLOBAL_PARAMS, SEGMENT_PARAMS
+from ccdyn_gen.core.layout import GLOBAL_PARAMS, SEGMENT_PARAMS
 
 HEADER = Path(backends.__file__).with_name("csrc") / "ccdyn.h"
 ABA_FROM = int(re.search(r"#define CCDYN_FD_ABA_FROM (\d+)", HEADER.read_text()).group(1))

@@ -9,7 +9,7 @@ from ccdyn_gen.model import validation
 from ccdyn_gen.simulation.simulate import simulate
 
 BACKENDS = ["numpy", "c"]
-PAPER_FILE = validation.__file__.replace("model/validation.py", "files/robots/paper.toml")
+PAPER_FILE = validation.__file__.replace("core/validation.py", "files/robots/paper.toml")
 
 
 @pytest.fixture(scope="module")

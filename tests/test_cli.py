@@ -12,7 +12,7 @@ import pytest
 
 from ccdyn_gen import paper_case, plots
 from ccdyn_gen.cli.simulate_case import run_case, run_name
-from ccdyn_gen.model.charts import to_paper
+from ccdyn_gen.core.charts import to_paper
 from ccdyn_gen.simulation.progress import Progress
 from ccdyn_gen.simulation.trajectory import Trajectory
 

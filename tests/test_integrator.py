@@ -268,7 +268,7 @@ def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     broken = tmp_path / "ccdyn_cvode.c"
     broken.write_text('#include "ccdyn_cvode.h"\nint ccdyn_cvode_broken(void) { return nope; }\n')
     monkeypatch.setenv("CCDYN_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(cvode_build, "CVODE_SOURCE", broken)
+    monkeypatch.setattr(cvode_build.build, "CVODE_SOURCE", broken)
     with pytest.raises(IntegratorUnavailable, match="(?s)compiling the CVODE loop failed.*nope"):
         cvode_build.build_integrator()
 

@@ -29,7 +29,7 @@ import numpy as np
 
 
 from .baseline import QuadratureBaseline
-from ..model.charts import to_bending
+from ..core.charts import to_bending
 from ..model.robot import Robot
 from .harness import BENT, quick_compile, run_harness, state  # noqa: F401
 

@@ -7,7 +7,7 @@ import sys
 #: How long a run must take before `ccdyn simulate` shows its progress line (s).
 PROGRESS_AFTER = 1.0
 #: The longest `ccdyn simulate --duration` (s): its output, one sample per ms, is limited to
-#: a million samples (simulate's MAX_DEFAULT_DURATION; model/validation.py, MAX_SAMPLES).
+#: a million samples (simulate's MAX_DEFAULT_DURATION; core/validation.py, MAX_SAMPLES).
 MAX_DURATION = 1000.0
 
 

@@ -104,7 +104,7 @@ def _stiffness_from_rigidity(path, k, table):
     if "bending_stiffness" in table:
         _fail(path, where + "flexural_rigidity", "give bending_stiffness (K, N m^3) or "
               "flexural_rigidity (EI, N m^2; K = EI L0), not both")
-    from ..model import validation
+    from ..core import validation
     try:
         rigidity = validation.positive_parameter("Segment", "flexural_rigidity", rigidity)
         rest_length = validation.positive_parameter("Segment", "rest_length",

@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 
-from ..model import validation
+from ..core import validation
 from ..simulation.progress import Progress
 from . import equation_error, output_error
 from .inputs import Signal

@@ -2,7 +2,7 @@
 at arrays of samples and by simulate (time shifted to start at 0)."""
 import numpy as np
 
-from ..model import validation
+from ..core import validation
 
 #: relative step of the finite differences of a callable actuation in the state
 FEEDBACK_STEP = 1e-6

@@ -5,11 +5,11 @@ import warnings
 import numpy as np
 
 from .. import backends
-from . import validation
-from .conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
+from ..core import validation
+from ..core.conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
                            IllConditionedWarning, SingularityWarning, near_straight)
 from .segment import PAPER_SEGMENT, Segment  # noqa: F401
-from .layout import COORDINATES, DAMPING_MODELS, FD_METHODS, MASS_MODELS, SLICE_INERTIA
+from ..core.layout import COORDINATES, DAMPING_MODELS, FD_METHODS, MASS_MODELS, SLICE_INERTIA
 PAPER_GRAVITY = (0.0, -9.8067, 0.0)
 _Q, _Q_QD, _Q_QD_QDD, _Q_QD_TAU = ("q",), ("q", "qd"), ("q", "qd", "qdd"), ("q", "qd", "tau_act")
 
@@ -295,7 +295,7 @@ class Robot:
         arcs it passes of L - d (tx cos b + ty sin b) (docs/model.md, Tendons)."""
         (q,) = self._states(_Q, q)
         if self._tendon_map is not None:
-            from .charts import to_bending
+            from ..core.charts import to_bending
             u = q if self.coordinates == "bending" else to_bending(q)
             return u @ self._tendon_map.G.T
         R = np.array([seg.radius for seg in self.segments])[:, None]
@@ -453,18 +453,16 @@ class Robot:
     # ---- geometry -------------------------------------------------------------------------
     def backbone(self, q, n_points=21):
         """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
-        from ..backends.numpy import recursion
         (q,) = self._states(_Q, q)
-        return recursion.backbone(q, self.params, int(n_points))
+        return self._backend.backbone(q, self.params, int(n_points))
 
     def tip_position(self, q):
         return self.backbone(q, 2)[..., -1, -1, :]
 
     def payload_position(self, q):
         """World position of the tip payload (tip_mass at tip_offset in the tip frame), (..., 3)."""
-        from ..backends.numpy import recursion
         (q,) = self._states(_Q, q)
-        return recursion.payload_position(q, self.params)
+        return self._backend.payload_position(q, self.params)
 
     def rest_lengths(self):
         return np.array([seg.rest_length for seg in self.segments])
@@ -627,10 +625,9 @@ class Robot:
         the tip wrench as a further input (a disturbance, or a contact force to plan).
         Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
         README."""
-        from ..backends.numpy.derivatives import linearization
         d = self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
                                                wrench_derivative, stacklevel=2)
-        A, B = linearization(*d[:3])
+        A, B = self._backend.linearization(*d[:3])
         if not wrench_derivative:
             return A, B
         E = np.zeros(B.shape[:-1] + (6,))

@@ -2,7 +2,7 @@
 import math
 from dataclasses import dataclass
 
-from . import validation
+from ..core import validation
 
 #: Table 1 of the paper (docs/model.md, The paper's cases)
 PAPER_SEGMENT = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6,

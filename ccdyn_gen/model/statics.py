@@ -15,8 +15,8 @@ robot gets the bending-chart solution converted.
 """
 import numpy as np
 
-from . import validation
-from .charts import to_bending, to_paper
+from ..core import validation
+from ..core.charts import to_bending, to_paper
 
 
 class StaticsError(RuntimeError):

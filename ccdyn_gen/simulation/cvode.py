@@ -39,7 +39,7 @@ import numpy as np
 from ..backends import errors
 from ..backends.c.integrator import (IntegratorUnavailable, available,  # noqa: F401
                                      load_integrator)
-from ..model.layout import FD_METHODS
+from ..core.layout import FD_METHODS
 from .loads import Loads
 from .results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILED,  # noqa: F401
                       RUN_EVENT, RUN_INTERRUPTED, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED,

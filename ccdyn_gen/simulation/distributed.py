@@ -23,7 +23,7 @@ import warnings
 
 import numpy as np
 
-from ..model.conditioning import IllConditionedWarning
+from ..core.conditioning import IllConditionedWarning
 from .results import SimulationStopped
 
 #: The status of the trajectories of a chunk that the executor lost (no sample computed).
@@ -105,8 +105,8 @@ def _lost_trajectories(robot, count, duration, case, message):
     from .trajectory import Trajectory
     n = robot.n_dof
     if getattr(robot, "_arc_map", None) is not None:   # the trajectory's q is per arc
-        from .simulate import _arc_chain
-        n = _arc_chain(robot).n_dof
+        from .arcs import arc_chain
+        n = arc_chain(robot).n_dof
     description = robot_description(robot)
     lost = []
     for _ in range(count):

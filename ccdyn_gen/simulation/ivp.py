@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 from scipy import integrate
 
-from ..model.conditioning import IllConditionedWarning, SingularityWarning
+from ..core.conditioning import IllConditionedWarning, SingularityWarning
 from .results import CallableError, IntegrationResult, callable_failure, edge_events
 
 _FAILURES = (ValueError, np.linalg.LinAlgError, FloatingPointError)

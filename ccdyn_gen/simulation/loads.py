@@ -18,7 +18,7 @@ base_motion: a constant (9,) [angular velocity, angular acceleration, linear acc
 """
 import numpy as np
 
-from ..model import validation
+from ..core import validation
 from .results import bad_return
 
 WRENCH_MEANING = "force (N) and moment (N m) at the tip, world frame"

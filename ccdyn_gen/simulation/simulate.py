@@ -38,14 +38,15 @@ from . import cvode as _cvode
 from . import ivp as _ivp
 from .cases import PAPER_CASES, PAPER_DURATION, PAPER_KAPPA, paper_case  # noqa: F401
 from ..files.description import robot_description, robot_from_description  # noqa: F401
+from .arcs import arc_chain as _arc_chain, per_arc as _per_arc
 from .loads import Loads
 from .progress import Progress as _Progress
 from .results import (CallableError, CallableReturnError, IntegrationResult,  # noqa: F401
                       IntegratorFallbackWarning, SimulationStopped, callable_failure,
                       is_bad_return)
-from ..model import validation
-from ..model.validation import MAX_SAMPLES
-from ..model.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
+from ..core import validation
+from ..core.validation import MAX_SAMPLES
+from ..core.conditioning import (IllConditionedWarning, MASS_CONDITION_WARNING,
                                   near_straight_states)
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
                          energy_drift, relative_error)
@@ -385,14 +386,14 @@ class _Plan:
     def _to_run_chart(self, q0, qd0):
         if self.run_robot is self.robot:
             return q0, qd0
-        from ..model.charts import to_bending
+        from ..core.charts import to_bending
         return to_bending(q0, qd0)
 
     def actuation_in_run_chart(self, actuation):
         """Callable actuation sees the robot's own chart even when integrating in another."""
         if not callable(actuation) or self.run_robot is self.robot:
             return actuation
-        from ..model.charts import to_paper
+        from ..core.charts import to_paper
 
         def in_own_chart(t, u, ud):
             q, qd = to_paper(u, ud)
@@ -593,7 +594,7 @@ def _scalar(value):
 
 def _to_paper_rows(u, ud):
     """Paper coordinates of bending-chart states; rows with a straight segment become NaN."""
-    from ..model.charts import to_paper
+    from ..core.charts import to_paper
     theta = np.hypot(u[:, 0::3], u[:, 1::3])
     ok = (theta > 0).all(axis=1)
     q = np.full(u.shape, np.nan)
@@ -771,21 +772,6 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     return traj
 
 
-def _arc_chain(robot):
-    """The chain of arcs of a robot whose sections have several arcs or that has tendons,
-    built once per robot (so that its compiled library handle and its stiffness analysis are
-    kept between runs)."""
-    chain = getattr(robot, "_arc_chain", None)
-    if chain is None:
-        chain = robot.with_options(segments=robot.segments, arcs=1, tendons=None)
-        try:
-            robot._arc_chain = chain
-            chain._arcs_per_section = tuple(robot.arcs)   # for stiffness()
-        except AttributeError:
-            pass
-    return chain
-
-
 def _loads_function(loads):
     """f(t, q, qd) -> the tip wrench and base rates (forward_dynamics keywords) and a moving
     base's pose ("base_pose": (R_base, p_base)) for ivp.solve, or None without loads."""
@@ -824,15 +810,6 @@ def _loads_info(loads):
     if loads.base_motion is not None:
         info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
     return info
-
-
-def _per_arc(robot, actuation):
-    """Per-section actuation (3S,), (B, 3S) or f(t, q, qd) -> (3S,) as the arcs see it."""
-    if actuation is None:
-        return None
-    if callable(actuation):
-        return lambda t, q, qd: robot._actuation(actuation(t, q, qd))
-    return robot._actuation(actuation)
 
 
 def _batch_free(tip_wrench, base_motion):

@@ -6,8 +6,8 @@ import threading
 
 import numpy as np
 
-from ...model.conditioning import NEAR_STRAIGHT
-from ...model.layout import FD_METHODS, P_CHART
+from ...core.conditioning import NEAR_STRAIGHT
+from ...core.layout import FD_METHODS, P_CHART
 from ..errors import BackendUnavailable, raise_for as _raise_for
 from .build import load_c_library, load_fast_extension  # noqa: F401
 
@@ -178,3 +178,20 @@ class CBackend:
         status = (self.lib.ccdyn_forward_dynamics_derivatives(*args, self.ffi.NULL) if forward
                   else self.lib.ccdyn_inverse_dynamics_derivatives(*args))
         return out if status == 0 else None
+
+    # ---- geometry and the state-space form ----
+    # The C library has no slice-position kernels yet: the backbone and the payload's position
+    # come from the generated NumPy kernels (the same derivation, derive/charts.py), and the
+    # state-space form is an assembly of the derivatives above.
+    def backbone(self, q, p, n_points):
+        from ..numpy import recursion
+        return recursion.backbone(q, p, n_points)
+
+    def payload_position(self, q, p):
+        from ..numpy import recursion
+        return recursion.payload_position(q, p)
+
+    @staticmethod
+    def linearization(dqdd_dq, dqdd_dqd, dqdd_dtau):
+        from ..numpy.derivatives import linearization
+        return linearization(dqdd_dq, dqdd_dqd, dqdd_dtau)

@@ -49,6 +49,7 @@ import numpy as np
 import ccdyn_kernels
 
 from ..errors import BackendUnavailable
+from . import sundials
 
 COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
 #: Part of every cache key: how the cache folders are laid out and built (object files linked
@@ -443,13 +444,53 @@ def fast_artefact():
                                        staging / "final" / file))
 
 
+# ---- the compiled simulation loop (integrator.py loads it) ------------------------------------
+CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
+CVODE_HEADER = CSRC / "ccdyn_cvode.h"
+#: The loop's own integrator (the ESDIRK method) and the block Newton solve both share.
+ESDIRK_SOURCE = CSRC / "ccdyn_esdirk.c"
+ESDIRK_HEADER = CSRC / "ccdyn_esdirk.h"
+
+_CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
+             'double *, void *);\n'
+             'extern "Python" int _ccdyn_loads(double, const double *, const double *, '
+             'double *, double *, void *);')
+
+
+def _link_args(libraries):
+    directories = sorted({str(p.parent) for p in libraries.values()})
+    objects = [str(libraries[name]) for name in sundials.SUNDIALS_LIBRARIES]
+    args = [f"-Wl,-rpath,{d}" for d in directories]
+    return objects, args
+
+
+def cvode_build_key(libraries=None):
+    """The cache key: sources, flags, Python, cffi and the SUNDIALS library files."""
+    libraries = sundials.sundials_libraries() if libraries is None else libraries
+    return source_key(
+        c_headers() + c_private_headers() + c_sources()
+        + [CVODE_HEADER, CVODE_SOURCE, ESDIRK_HEADER, ESDIRK_SOURCE],
+        extra=[f"{name}={libraries[name]}:{libraries[name].stat().st_size}"
+               for name in sundials.SUNDIALS_LIBRARIES],
+        distributions=("cffi", sundials.SUNDIALS_DISTRIBUTION))
+
+
+def cvode_artefact():
+    """The compiled loop as an Artefact: its cffi module and ccdyn_cvode.c, ccdyn_esdirk.c,
+    linked with the library's object files and the wheel's SUNDIALS libraries. Raises
+    IntegratorUnavailable when SUNDIALS is missing or of another kind."""
+    libraries = sundials.sundials_libraries()
+    sundials._check_wheel_config(sundials._wheel_config())
+    objects, link_args = _link_args(libraries)
+    return cffi_artefact(
+        "cvode", "the CVODE loop", f"_ccdyn_cvode_{cvode_build_key(libraries)}",
+        cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
+        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"', [CVODE_SOURCE, ESDIRK_SOURCE],
+        error=sundials.IntegratorUnavailable, link_objects=objects, link_args=link_args)
+
+
 def _artefact(name):
-    if name == "library":
-        return library_artefact()
-    if name == "fast":
-        return fast_artefact()
-    from . import integrator
-    return integrator.cvode_artefact()
+    return {"library": library_artefact, "fast": fast_artefact, "cvode": cvode_artefact}[name]()
 
 
 #: What `ccdyn simulate` needs, built together when any of them is missing.

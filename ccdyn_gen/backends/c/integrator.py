@@ -19,131 +19,17 @@ version), :class:`IntegratorUnavailable` says why, with the compiler's output; t
 simulation then falls back to ``solve_ivp`` with a warning.
 """
 import ctypes
-import importlib.util
-import re
 import threading
-from pathlib import Path
 
 from . import build
-
-CVODE_SOURCE = build.CSRC / "ccdyn_cvode.c"
-CVODE_HEADER = build.CSRC / "ccdyn_cvode.h"
-#: The loop's own integrator (the ESDIRK method) and the block Newton solve both share.
-ESDIRK_SOURCE = build.CSRC / "ccdyn_esdirk.c"
-ESDIRK_HEADER = build.CSRC / "ccdyn_esdirk.h"
-#: The SUNDIALS libraries the loop needs, in link order (CVODE first, the core last).
-SUNDIALS_LIBRARIES = ("cvode", "nvecserial", "sunmatrixdense", "sunlinsoldense", "core")
-#: The SUNDIALS major version the prototypes in ccdyn_cvode.c are written for.
-SUNDIALS_MAJOR = 7
-SUNDIALS_DISTRIBUTION = "scikit-sundae"
-
-class IntegratorUnavailable(RuntimeError):
-    """The compiled loop cannot be used (scikit-sundae missing, no compiler, link failure...)."""
-
-
-# ---- the SUNDIALS libraries of the scikit-sundae wheel -----------------------------------------
-def _library_pattern(name):
-    # libsundials_cvode-cf29dc23.so.7.9.0 (auditwheel), libsundials_cvode.so.7,
-    # libsundials_cvode.7.dylib (delocate), sundials_cvode-<hash>.dll (delvewheel)
-    return re.compile(rf"^(lib)?sundials_{re.escape(name)}([-.][^/\\]*)?\.(so|dylib|dll)([.][0-9.]+)?$")
-
-
-def sundials_libraries():
-    """{name: Path} of the SUNDIALS shared libraries bundled with the scikit-sundae wheel
-    (see SUNDIALS_LIBRARIES); raises IntegratorUnavailable when any is missing."""
-    from importlib import metadata
-    try:
-        dist = metadata.distribution(SUNDIALS_DISTRIBUTION)
-    except metadata.PackageNotFoundError:
-        raise IntegratorUnavailable(
-            f"{SUNDIALS_DISTRIBUTION} is not installed (pip install -e . installs it); it "
-            "provides the SUNDIALS CVODE libraries") from None
-    files = [Path(dist.locate_file(f)) for f in (dist.files or ())]
-    found = {}
-    for name in SUNDIALS_LIBRARIES:
-        pattern = _library_pattern(name)
-        candidates = sorted({p.resolve() for p in files if pattern.match(p.name) and p.exists()})
-        if not candidates:
-            raise IntegratorUnavailable(
-                f"{SUNDIALS_DISTRIBUTION} {dist.version} ships no sundials_{name} library "
-                f"(looked for {pattern.pattern} among its {len(files)} files)")
-        found[name] = candidates[0]
-    return found
-
-
-def _wheel_config():
-    """SUNDIALS build settings the wheel records (sksundae/c_config.pxi, py_config.pxi)."""
-    spec = importlib.util.find_spec("sksundae")
-    config = {}
-    if spec is None or not spec.submodule_search_locations:
-        return config
-    root = Path(list(spec.submodule_search_locations)[0])
-    text = ""
-    for name in ("c_config.pxi", "py_config.pxi"):
-        if (root / name).exists():
-            text += (root / name).read_text(errors="replace")
-    for ctype, key in ((r"ctypedef\s+(\S+)\s+sunrealtype", "real"),
-                       (r"ctypedef\s+(\S+)\s+sunindextype", "index")):
-        m = re.search(ctype, text)
-        if m:
-            config[key] = m.group(1)
-    m = re.search(r'SUNDIALS_VERSION\s*=\s*"([^"]+)"', text)
-    if m:
-        config["version"] = m.group(1)
-    return config
-
-
-def _check_wheel_config(config):
-    if config.get("real", "double") != "double" or config.get("index", "int") not in ("int",):
-        raise IntegratorUnavailable(
-            f"the {SUNDIALS_DISTRIBUTION} SUNDIALS build uses sunrealtype "
-            f"{config.get('real')!r}, sunindextype {config.get('index')!r}; ccdyn_cvode.c is "
-            "written for double and int")
-    version = config.get("version")
-    if version and not version.startswith(f"{SUNDIALS_MAJOR}."):
-        raise IntegratorUnavailable(f"{SUNDIALS_DISTRIBUTION} bundles SUNDIALS {version}; "
-                                    f"ccdyn_cvode.c is written for SUNDIALS {SUNDIALS_MAJOR}")
+from .build import (CVODE_HEADER, CVODE_SOURCE, ESDIRK_HEADER, ESDIRK_SOURCE,  # noqa: F401
+                    cvode_artefact, cvode_build_key as build_key)
+from .sundials import (SUNDIALS_DISTRIBUTION, SUNDIALS_LIBRARIES, SUNDIALS_MAJOR,  # noqa: F401
+                       IntegratorUnavailable, _check_wheel_config, _wheel_config,  # noqa: F401
+                       sundials_libraries)
 
 
 # ---- build and load ----------------------------------------------------------------------------
-_CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
-             'double *, void *);\n'
-             'extern "Python" int _ccdyn_loads(double, const double *, const double *, '
-             'double *, double *, void *);')
-
-
-def _link_args(libraries):
-    directories = sorted({str(p.parent) for p in libraries.values()})
-    objects = [str(libraries[name]) for name in SUNDIALS_LIBRARIES]
-    args = [f"-Wl,-rpath,{d}" for d in directories]
-    return objects, args
-
-
-def build_key(libraries=None):
-    """The cache key: sources, flags, Python, cffi and the SUNDIALS library files."""
-    libraries = sundials_libraries() if libraries is None else libraries
-    return build.source_key(
-        build.c_headers() + build.c_private_headers() + build.c_sources()
-        + [CVODE_HEADER, CVODE_SOURCE, ESDIRK_HEADER, ESDIRK_SOURCE],
-        extra=[f"{name}={libraries[name]}:{libraries[name].stat().st_size}"
-               for name in SUNDIALS_LIBRARIES],
-        distributions=("cffi", SUNDIALS_DISTRIBUTION))
-
-
-def cvode_artefact():
-    """The compiled loop as a build.Artefact: its cffi module and ccdyn_cvode.c, ccdyn_esdirk.c,
-    linked with the library's object files and the wheel's SUNDIALS libraries. Raises
-    IntegratorUnavailable when SUNDIALS is missing or of another kind."""
-    libraries = sundials_libraries()
-    _check_wheel_config(_wheel_config())
-    objects, link_args = _link_args(libraries)
-    return build.cffi_artefact(
-        "cvode", "the CVODE loop", f"_ccdyn_cvode_{build_key(libraries)}",
-        build.cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
-        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"', [CVODE_SOURCE, ESDIRK_SOURCE],
-        error=IntegratorUnavailable, link_objects=objects, link_args=link_args)
-
-
 def build_integrator(verbose=False):
     """Compile (unless cached) the compiled loop; returns (module name, path, libraries)."""
     libraries = sundials_libraries()

@@ -2,7 +2,7 @@
 NumPy kernels; needs no compiler, takes any leading batch axes."""
 import numpy as np
 
-from ...model.validation import check_result
+from ...core.validation import check_result
 from . import recursion as numpy_kernels
 
 
@@ -73,3 +73,17 @@ class NumpyBackend:
         except np.linalg.LinAlgError as exc:
             raise np.linalg.LinAlgError(f"forward dynamics derivatives: {exc} (mass matrix not "
                                         "positive definite to working precision)") from None
+
+    # ---- geometry and the state-space form ----
+    @_quiet
+    def backbone(self, q, p, n_points):
+        return numpy_kernels.backbone(q, p, n_points)
+
+    @_quiet
+    def payload_position(self, q, p):
+        return numpy_kernels.payload_position(q, p)
+
+    @staticmethod
+    def linearization(dqdd_dq, dqdd_dqd, dqdd_dtau):
+        from .derivatives import linearization
+        return linearization(dqdd_dq, dqdd_dqd, dqdd_dtau)

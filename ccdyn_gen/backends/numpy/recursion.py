@@ -8,7 +8,7 @@ only NumPy (no SymPy, no compiler). Every function takes leading batch axes, (..
 n = 3 N for N segments, three coordinates per segment in the chart that p names.
 
 The parameter vector ``p`` (shared by the batch) and the ``ext`` array are laid out as
-ccdyn_gen/model/layout.py says.
+ccdyn_gen/core/layout.py says.
 """
 from types import SimpleNamespace
 
@@ -16,7 +16,7 @@ import numpy
 
 from ccdyn_kernels import kernels as k
 
-from ...model.layout import (EXT_SIZE, GLOBAL_PARAMS, P_CHART, P_DAMPING_MODEL,  # noqa: F401
+from ...core.layout import (EXT_SIZE, GLOBAL_PARAMS, P_CHART, P_DAMPING_MODEL,  # noqa: F401
                              P_MASS_MODEL, P_SLICE_INERTIA, SEGMENT_PARAMS, TIP_PARAMS,
                              param_size)
 
