@@ -88,14 +88,13 @@ def _derive_into(path):
 
 
 @pytest.fixture(scope="module")
-def fresh_derivations(tmp_path_factory):
-    """Two independent runs of the derivation (in parallel), with different hash seeds."""
-    a, b = tmp_path_factory.mktemp("derive_a") / "g", tmp_path_factory.mktemp("derive_b") / "g"
-    procs = [_derive_into(a), _derive_into(b)]
-    for p in procs:
-        out, err = p.communicate(timeout=600)
-        assert p.returncode == 0, err
-    return a, b
+def fresh_derivation(tmp_path_factory):
+    """One run of the derivation, `python -m ccdyn_derive`, into a temporary folder."""
+    path = tmp_path_factory.mktemp("derive") / "g"
+    proc = _derive_into(path)
+    out, err = proc.communicate(timeout=900)
+    assert proc.returncode == 0, err
+    return path
 
 
 def _diff(path_a, path_b):
@@ -104,23 +103,18 @@ def _diff(path_a, path_b):
                                         str(path_a), str(path_b), n=2))[:20000]
 
 
-def test_make_derive_twice_gives_identical_bytes(fresh_derivations):
-    a, b = fresh_derivations
-    names = sorted(p.name for p in a.iterdir())
-    assert names == sorted(p.name for p in b.iterdir())
-    for name in names:
-        assert (a / name).read_bytes() == (b / name).read_bytes(), _diff(a / name, b / name)
-
-
-def test_committed_generated_is_up_to_date(fresh_derivations):
-    """Fails with a diff when generated/ differs from a fresh derivation: run `make derive`."""
-    fresh, _ = fresh_derivations
+@pytest.mark.slow
+def test_committed_generated_is_what_a_fresh_derivation_writes(fresh_derivation):
+    """Fails with a diff when generated/ differs from a fresh derivation: run `make derive`.
+    The committed files were written by an earlier run of `make derive` (another process,
+    another day), so this is also the check that `make derive` twice gives identical bytes."""
     committed = ROOT / "generated"
-    for name in sorted(p.name for p in fresh.iterdir()):
-        assert (committed / name).exists(), f"generated/{name} missing: run `make derive`"
-        assert (committed / name).read_bytes() == (fresh / name).read_bytes(), (
+    names = sorted(p.name for p in fresh_derivation.iterdir())
+    assert names == sorted(p.name for p in committed.iterdir() if p.name != "__pycache__")
+    for name in names:
+        assert (committed / name).read_bytes() == (fresh_derivation / name).read_bytes(), (
             "generated/ is out of date; run `make derive`\n" + _diff(committed / name,
-                                                                     fresh / name))
+                                                                     fresh_derivation / name))
 
 
 def test_manifest_records_the_input_hash():

@@ -1,4 +1,5 @@
 """Numerics of the generated code: SymPy evaluation, NumPy kernels and C kernels agree."""
+import functools
 import os
 import subprocess
 import sys
@@ -14,7 +15,22 @@ from ccdyn_gen import Robot, Segment
 from ccdyn_kernels import kernels as nk
 
 RNG = np.random.default_rng(12345)
-SPECS = {s.name: s for s in specs.all_specs()}
+#: The kernels to check, by name: the generated module's list, so that collecting this file
+#: does not run the derivation (test_every_generated_kernel_has_a_spec holds the two lists
+#: together).
+KERNEL_NAMES = sorted(nk.__all__)
+
+
+@functools.lru_cache(maxsize=None)
+def derived_specs():
+    """Every kernel's spec, derived once per process (about a minute of SymPy); the tests that
+    need it share one xdist worker (xdist_group "derivation")."""
+    return {s.name: s for s in specs.all_specs()}
+
+
+@pytest.mark.xdist_group("derivation")
+def test_every_generated_kernel_has_a_spec():
+    assert sorted(derived_specs()) == KERNEL_NAMES
 
 
 def _random_inputs(spec, rng):
@@ -45,9 +61,10 @@ def _random_inputs(spec, rng):
     return values
 
 
-@pytest.mark.parametrize("name", sorted(SPECS))
+@pytest.mark.xdist_group("derivation")
+@pytest.mark.parametrize("name", KERNEL_NAMES)
 def test_numpy_kernel_matches_sympy_evaluation(name):
-    spec = SPECS[name]
+    spec = derived_specs()[name]
     symbols = [s for arg in spec.inputs for s in arg.entries]
     exprs = [e for out in spec.outputs for e in out.entries]
     unit = {"UnitDirection": lambda t, s: t / mpmath.sqrt(s) if s > 0 else mpmath.mpf(0)}
