@@ -13,6 +13,7 @@ import pytest
 from ccdyn_gen import paper_case, plots
 from ccdyn_gen.cli.simulate_case import run_case, run_name
 from ccdyn_gen.core.charts import to_paper
+from ccdyn_gen.files import options
 from ccdyn_gen.simulation.progress import Progress
 from ccdyn_gen.simulation.trajectory import Trajectory
 
@@ -273,7 +274,7 @@ def test_the_command_shows_progress_for_long_runs(backend, tmp_path, capsys, mon
     if backend == "c":
         assert cli_main.main(args) == 0
         assert "[ccdyn]" not in capsys.readouterr().err    # short: quiet
-    monkeypatch.setattr(cli_main, "PROGRESS_AFTER", 0.0)   # as if it took long
+    monkeypatch.setattr(options, "PROGRESS_AFTER", 0.0)   # as if it took long
     assert cli_main.main(args) == 0
     err = capsys.readouterr().err
     assert "[ccdyn]" in err and "rhs calls" in err

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files.options import number
+from .common import add_debug
+
 #: the arrays DATA.npz may hold (a Trajectory.save file has t, q and tau)
 DATA_KEYS = dict(t="sample times (K,), uniformly spaced, s",
                  q="the recorded coordinates (K, 3N), in the robot file's chart",
@@ -15,7 +18,7 @@ DATA_KEYS = dict(t="sample times (K,), uniformly spaced, s",
                  qd0="optional: the initial velocity (3N,), held fixed (else fitted)")
 
 
-def add_parser(sub, number):
+def add_parser(sub):
     from ..identification.parameters import PARAMETERS
     p = sub.add_parser(
         "identify", help="fit stiffness, damping, mass to a recorded motion",
@@ -47,8 +50,7 @@ def add_parser(sub, number):
     p.add_argument("--no-progress", action="store_true",
                    help="no progress lines on stderr (default: one per output-error "
                         "iteration, with the residual and the time elapsed)")
-    p.add_argument("--debug", action="store_true",
-                   help="on an error, show the Python traceback (default: the message only)")
+    add_debug(p)
     p.set_defaults(func=run)
     return p
 

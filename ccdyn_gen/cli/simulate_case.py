@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import options as run_options_description
+from ..files.options import DEFAULT_DURATION
 from ..simulation.cases import PAPER_CASES, PAPER_KAPPA, paper_case
 from ..model.segment import Segment
 from ..simulation.simulate import SimulationStopped, simulate
 from ..simulation.trajectory import actuator_lengths, energy_drift
 
-#: The simulated time of a run when the command line names none (s).
-DEFAULT_DURATION = 2.0
 #: The files `ccdyn simulate` writes into a run's folder: a rerun into the same folder
 #: removes those of them it does not write again (and no other file).
 RUN_FILES = ("trajectory.npz", "trajectory.csv", "curvature.png", "curvature_phi.png",
@@ -32,10 +32,7 @@ class OptionError(ValueError):
     """A bad option of `ccdyn simulate` (the message names the option)."""
 
 
-def run_case(case, backend="c", duration=DEFAULT_DURATION, out="out", mass_model=None, figures=True,
-             animation=False, damping=None, quiet=False, coordinates=None, damping_model=None,
-             arcs=None, robot_file=None, tip_mass=None, tip_force=None, slice_inertia=None,
-             progress=None, tension=None, **simulate_options):
+def run_case(case, quiet=False, **options):
     """Simulate one of the paper's cases and write out/<run>/: trajectory.npz,
     trajectory.csv and (figures=True) curvature.png, curvature_phi.png, timelapse.png,
     energy.png (animation=True: animation.gif). <run> is the case's name followed by the
@@ -47,6 +44,9 @@ def run_case(case, backend="c", duration=DEFAULT_DURATION, out="out", mass_model
     summary, not as an error). Bad options raise OptionError (a ValueError) naming the
     option.
 
+    options: the flags of `ccdyn simulate` by their RunOptions field names (files/options.py;
+    a flag not given takes the field's default: backend "c", duration DEFAULT_DURATION, out
+    "out", figures True, the others off or the robot's), and simulate's own options.
     mass_model, coordinates, damping_model, arcs: the robot's options (None: the defaults,
     ROBOT_DEFAULTS; with several arcs per section the bending chart and isotropic damping,
     SEVERAL_ARCS_DEFAULTS, which the summary notes; straight-sag needs the bending chart).
@@ -64,48 +64,51 @@ def run_case(case, backend="c", duration=DEFAULT_DURATION, out="out", mass_model
     """
     from ..backends.c import build
     compiled_before = sum(build.COMPILE_SECONDS.values())
-    named = {key: value for key, value in dict(mass_model=mass_model, coordinates=coordinates,
-                                                damping_model=damping_model, arcs=arcs).items()
-             if value is not None}
-    options, notes = robot_options(case, named, robot_file)
-    robot, q0, qd0, tau = _case_robot(case, backend, options, robot_file, tension)
-    if tip_mass is not None:
-        robot = robot.with_options(tip_mass=tip_mass)
-    if slice_inertia is not None:
-        robot = robot.with_options(slice_inertia=slice_inertia)
-    if tip_force is not None:
-        simulate_options["tip_wrench"] = np.concatenate([np.asarray(tip_force, float),
+    flags = {f.name for f in run_options_description.flag_fields()}
+    run = run_options_description.RunOptions(
+        **{name: options.pop(name) for name in list(options) if name in flags})
+    simulate_options = options
+    named = {key: getattr(run, key) for key in ROBOT_DEFAULTS if getattr(run, key) is not None}
+    options, notes = robot_options(case, named, run.robot_file)
+    robot, q0, qd0, tau = _case_robot(case, run.backend, options, run.robot_file, run.tension)
+    if run.tip_mass is not None:
+        robot = robot.with_options(tip_mass=run.tip_mass)
+    if run.slice_inertia is not None:
+        robot = robot.with_options(slice_inertia=run.slice_inertia)
+    if run.tip_force is not None:
+        simulate_options["tip_wrench"] = np.concatenate([np.asarray(run.tip_force, float),
                                                          np.zeros(3)])
-    if damping is not None:
+    if run.damping is not None:
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
-                                                        "damping": float(damping)})
+                                                        "damping": float(run.damping)})
                                              for s in robot.sections])
-    changed = run_options(case, backend, options, robot_file, damping, tip_mass, tip_force,
-                          slice_inertia, tension, duration, simulate_options)
-    directory = Path(out) / "_".join([case] + [folder for folder, _ in changed])
-    replaced = _output_directory(directory, out)
+    changed = run_options(case, options=options, simulate_options=simulate_options,
+                          **dataclasses.asdict(run))
+    directory = Path(run.out) / "_".join([case] + [folder for folder, _ in changed])
+    replaced = _output_directory(directory, run.out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SimulationStopped)  # reported in the summary
-        traj = simulate(robot, q0, qd0, duration, actuation=tau, case=case, progress=progress,
-                        **simulate_options)
+        traj = simulate(robot, q0, qd0, run.duration, actuation=tau, case=case,
+                        progress=run.progress, **simulate_options)
     variant = [text for _, text in changed]
     try:
         written = [traj.save(directory / "trajectory.npz"),
                    traj.save(directory / "trajectory.csv")]
-        if figures:
+        if run.figures:
             from .. import plots
             written += plots.case_figures(traj, robot, directory, variant=variant)
-        removed = remove_stale_files(directory, {Path(p).name for p in written}
-                                     | ({"animation.gif"} if figures and animation else set()))
+        kept = {Path(p).name for p in written} | (
+            {"animation.gif"} if run.figures and run.animation else set())
+        removed = remove_stale_files(directory, kept)
     except OSError as exc:
-        raise OptionError(f"--out {out}: cannot write {directory} ({exc.strerror or exc})") \
-            from None
+        raise OptionError(f"--out {run.out}: cannot write {directory} "
+                          f"({exc.strerror or exc})") from None
     if replaced:
         notes.append(f"replaced the files of an earlier run in {directory}")
     if removed:
         notes.append("removed an earlier run's " + ", ".join(removed)
                      + " (this run does not write them)")
-    if figures and animation:
+    if run.figures and run.animation:
         notes.append("writing animation.gif next (the last step)")
     if robot.tendons is not None:   # the summary's actuator work and energy: tau_act = -T
         notes.append("tendons: tensions T = " + ",".join(f"{t:g}" for t in tau)
@@ -115,15 +118,15 @@ def run_case(case, backend="c", duration=DEFAULT_DURATION, out="out", mass_model
         print(summary(traj, robot, tau, written, notes=notes,
                       compile_seconds=sum(build.COMPILE_SECONDS.values()) - compiled_before),
               flush=True)
-    if figures and animation:
+    if run.figures and run.animation:
         from .. import plots
-        frames_progress = progress is not False and (
-            progress is not None or sys.stderr.isatty())
+        frames_progress = run.progress is not False and (
+            run.progress is not None or sys.stderr.isatty())
         try:
             gif = plots.animation(traj, robot, directory / plots.ANIMATION,
                                   progress=frames_progress, variant=variant)
         except OSError as exc:
-            raise OptionError(f"--out {out}: cannot write {directory} "
+            raise OptionError(f"--out {run.out}: cannot write {directory} "
                               f"({exc.strerror or exc})") from None
         if not quiet:
             print("wrote:         " + (str(gif) if gif is not None else
@@ -179,43 +182,17 @@ def robot_options(case, named, robot_file=None):
     return options, notes
 
 
-def run_options(case, backend="c", options=None, robot_file=None, damping=None,
-                tip_mass=None, tip_force=None, slice_inertia=None, tension=None,
-                duration=DEFAULT_DURATION, simulate_options=None):
-    """Every option of a run that differs from the defaults, in a fixed order, as pairs
+def run_options(case, backend="c", options=None, simulate_options=None, **named):
+    """Every option of a run that differs from the defaults, in RunOptions' order
+    (files/options.py: each field's `folder`), then simulate's own options, as pairs
     (folder part, title phrase): ("arcs4", "4 arcs per section"), ("0.7s", "0.7 s"), ...
-    run_name joins the folder parts; the figures' titles list the phrases. simulate_options:
-    simulate's own options (integrator, rtol, ...; tip_wrench is tip_force's)."""
-    options = options or {}
-    parts = []
-    if robot_file is not None:
-        parts.append((Path(robot_file).stem, f"robot {Path(robot_file).name}"))
-    if backend != "c":
-        parts.append((backend, f"{backend} backend"))
-    arcs = options.get("arcs", 1)
-    if np.max(arcs) > 1:
-        text = "-".join(str(k) for k in arcs) if np.ndim(arcs) else str(arcs)
-        parts.append(("arcs" + text, f"{text} arcs per section"))
-    if options.get("coordinates", "paper") != PAPER_CASES[case].get("coordinates", "paper"):
-        parts.append((options["coordinates"], f"{options['coordinates']} chart"))
-    if options.get("damping_model", "paper") != "paper":
-        parts.append((options["damping_model"], f"{options['damping_model']} damping"))
-    if options.get("mass_model", "consistent") != "consistent":
-        parts.append((f"{options['mass_model']}-mass", f"{options['mass_model']} mass"))
-    if slice_inertia not in (None, "none"):
-        parts.append((f"{slice_inertia}-slices", f"{slice_inertia} slices"))
-    if damping is not None:
-        parts.append((f"damping{damping:g}", f"c = {damping:g} N m^3 s"))
-    if tip_mass is not None:
-        parts.append((f"tip{tip_mass:g}kg", f"tip mass {tip_mass:g} kg"))
-    if tip_force is not None:
-        force = ",".join(f"{f:g}" for f in tip_force)
-        parts.append(("force" + force, f"tip force ({force}) N"))
-    if tension is not None:
-        tensions = ",".join(f"{t:g}" for t in tension)
-        parts.append(("tension" + tensions, f"tensions {tensions} N"))
-    if duration != DEFAULT_DURATION:
-        parts.append((f"{duration:g}s", f"{duration:g} s"))
+    run_name joins the folder parts; the figures' titles list the phrases. options: the
+    robot options (robot_options' result); named: the other options by field name
+    (robot_file, damping, tip_mass, tip_force, slice_inertia, tension, duration, ...);
+    simulate_options: simulate's own options (integrator, rtol, ...; tip_wrench is
+    tip_force's)."""
+    values = {**named, "backend": backend, **(options or {})}
+    parts = run_options_description.run_parts(PAPER_CASES[case], values)
     for key, value in sorted((simulate_options or {}).items()):
         if key != "tip_wrench" and value is not None and np.ndim(value) == 0:
             parts.append((f"{key}{value:g}" if isinstance(value, float) else f"{key}{value}",
@@ -223,15 +200,12 @@ def run_options(case, backend="c", options=None, robot_file=None, damping=None,
     return parts
 
 
-def run_name(case, backend="c", options=None, robot_file=None, damping=None, tip_mass=None,
-             tip_force=None, slice_inertia=None, tension=None, duration=DEFAULT_DURATION,
-             simulate_options=None):
+def run_name(case, backend="c", options=None, simulate_options=None, **named):
     """The output folder of a run: the case followed by every option that differs from the
-    defaults (run_options), e.g. "out-of-plane_arcs4_bending_isotropic",
-    "free-fall_numpy_damping0" or "free-fall_0.7s"."""
+    defaults (run_options, with the same arguments), e.g.
+    "out-of-plane_arcs4_bending_isotropic", "free-fall_numpy_damping0" or "free-fall_0.7s"."""
     return "_".join([case] + [folder for folder, _ in run_options(
-        case, backend, options, robot_file, damping, tip_mass, tip_force, slice_inertia,
-        tension, duration, simulate_options)])
+        case, backend, options, simulate_options, **named)])
 
 
 def _output_directory(directory, out):

@@ -31,22 +31,27 @@ Every key is optional except the sections (defaults: the Robot constructor's). A
 give flexural_rigidity (EI, N m^2) instead of bending_stiffness: K = EI L0 (Segment.from_rod).
 Errors name the file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
 """
+import dataclasses
 import math
 from pathlib import Path
 
 from ..model.segment import Segment
+from ..model.tendons import Tendon
+from . import options as run_options
 
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
-_TOP = ("coordinates", "mass_model", "damping_model", "gravity", "base_position",
-        "base_rotation", "arcs", "slice_inertia", "tip", "sections", "tendons")
-_SECTION = ("radius", "rest_length", "youngs_modulus", "bending_stiffness", "mass", "damping",
-            "axial_damping")
+#: The keys of a [[sections]] table: Segment's fields (those without a default required).
+_SECTION = tuple(f.name for f in dataclasses.fields(Segment))
 #: The unit comment to_file writes after each section key (docs/model.md's units).
 SECTION_UNITS = dict(radius="R, m", rest_length="L0, m", youngs_modulus="E, Pa",
                      bending_stiffness="K, N m^3 (K = EI L0)", mass="M, kg",
                      damping="c, N m^3 s", axial_damping="c_a, N s")
-_TIP = ("mass", "offset")
-_TENDON = ("end_section", "angle", "offset", "start_section", "stiffness", "slack_length")
+#: The keys of a [[tendons]] table: Tendon's fields (those without a default required).
+_TENDON = tuple(f.name for f in dataclasses.fields(Tendon))
+
+
+def _required(cls):
+    return sum(f.default is dataclasses.MISSING for f in dataclasses.fields(cls))
 
 
 def _fail(path, key, rule):
@@ -75,19 +80,16 @@ def robot_options_from_file(path):
     except RecursionError:
         raise ValueError(f"{path}: not a robot file (arrays or tables nested too deeply for "
                          f"the TOML reader)") from None
-    _check_keys(path, "", data, _TOP)
+    _check_keys(path, "", data, run_options.top_level_keys())
     sections = data.get("sections")
     if isinstance(sections, list):
         sections = [_stiffness_from_rigidity(path, k, table) for k, table in enumerate(sections)]
-    segs = _objects(path, "sections", sections, Segment, _SECTION, 5,
+    segs = _objects(path, "sections", sections, Segment, _SECTION, _required(Segment),
                     "at least one [[sections]] table is needed")
-    options = {key: data[key] for key in _TOP[:8] if key in data}
-    if "tip" in data:
-        _check_keys(path, "tip.", data["tip"], _TIP)
-        if "mass" in data["tip"]:
-            options["tip_mass"] = data["tip"]["mass"]
-        if "offset" in data["tip"]:
-            options["tip_offset"] = data["tip"]["offset"]
+    for table in run_options.top_level_keys():
+        if table in data and run_options.table_keys(table):
+            _check_keys(path, f"{table}.", data[table], run_options.table_keys(table))
+    options = run_options.read_robot_options(data)
     if "tendons" in data:
         options["tendons"] = _tendons(path, data["tendons"])
     return segs, options, path
@@ -118,8 +120,7 @@ def _stiffness_from_rigidity(path, k, table):
 
 
 def _tendons(path, tables):
-    from ..model.tendons import Tendon
-    return _objects(path, "tendons", tables, Tendon, _TENDON, 3,
+    return _objects(path, "tendons", tables, Tendon, _TENDON, _required(Tendon),
                     "must be one or more [[tendons]] tables")
 
 
@@ -155,12 +156,7 @@ def error_in(path, exc):
     """The ValueError that names the file and the key for an error the Robot constructor
     raised on options read from `path`."""
     message = str(exc)
-    key = next((name for name in ("tendons", "tip_mass", "tip_offset", "base_rotation", "gravity",
-                                  "base_position", "arcs", "coordinates", "mass_model",
-                                  "damping_model", "slice_inertia") if name in message),
-               "robot")
-    key = {"tip_mass": "tip.mass", "tip_offset": "tip.offset"}.get(key, key)
-    return ValueError(f"{path}: {key}: {message}")
+    return ValueError(f"{path}: {run_options.key_of_error(message)}: {message}")
 
 
 def _value(v):
@@ -175,17 +171,8 @@ def _value(v):
 
 def to_file(robot, path):
     """Write the robot as TOML; from_file(path) rebuilds it (except the backend)."""
-    lines = ["# ccdyn robot file (see docs/robot-files.md)",
-             f"coordinates = {_value(robot.coordinates)}",
-             f"mass_model = {_value(robot.mass_model)}",
-             f"damping_model = {_value(robot.damping_model)}",
-             f"slice_inertia = {_value(robot.slice_inertia)}",
-             f"gravity = {_value([float(g) for g in robot.gravity])}",
-             f"base_position = {_value([float(p) for p in robot.base_position])}",
-             f"base_rotation = {_value([[float(x) for x in row] for row in robot.base_rotation])}",
-             f"arcs = {_value(list(robot.arcs)) if len(set(robot.arcs)) > 1 else robot.arcs[0]}",
-             "", "[tip]", f"mass = {_value(float(robot.tip_mass))}",
-             f"offset = {_value([float(o) for o in robot.tip_offset])}"]
+    lines = ["# ccdyn robot file (see docs/robot-files.md)"]
+    lines += run_options.robot_file_lines(robot, _value)
     for seg in robot.sections:
         lines += ["", "[[sections]]"] + [
             f"{name} = {_value(float(getattr(seg, name)))}".ljust(31) + f"# {SECTION_UNITS[name]}"
