@@ -68,7 +68,8 @@ def error_line(exc):
 def main(argv=None):
     """Run the command `argv` (default sys.argv[1:]) and return its exit status. An error is
     one line `ccdyn COMMAND: error: ...` on stderr and status 2 (with --debug: the
-    traceback); argparse's errors exit with status 2 the same way."""
+    traceback); argparse's errors exit with status 2 the same way. Ctrl-C while a command
+    runs is the line `ccdyn COMMAND: interrupted` and status 130 (INTERRUPTED)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == check_appendix.NAME:
         return _interruptible(check_appendix.NAME, lambda: check_appendix.run(argv[1:]))

@@ -190,12 +190,12 @@ class RunOptions:
         False, flag="--animation", switch=True,
         help="also write animation.gif (needs pillow; after the summary, 4x slower "
              "than real time at 25 frames/s, about 200 frames for 2 s)")
+    # progress: None is simulate's own rule (on a terminal, after a second); ccdyn simulate
+    # passes PROGRESS_AFTER instead (cli/simulate.py).
     progress: object = option(
         None, flag="--no-progress", switch=False,
         help=f"no progress lines on stderr (default: shown for runs longer than "
              f"{PROGRESS_AFTER:g} s and for the animation)")
-    # progress: None is simulate's own rule (on a terminal, after a second); ccdyn simulate
-    # passes PROGRESS_AFTER instead (cli/simulate.py).
 
 
 def fields():

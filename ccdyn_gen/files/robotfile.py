@@ -30,6 +30,9 @@
 Every key is optional except the sections (defaults: the Robot constructor's). A section may
 give flexural_rigidity (EI, N m^2) instead of bending_stiffness: K = EI L0 (Segment.from_rod).
 Errors name the file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
+The keys other than the sections' and the tendons' (and the [tip] table's) are the fields of
+files/options.py's RunOptions that have a `key`: their reading, the allowed keys and what
+to_file writes come from there; a section's keys are Segment's fields, a tendon's Tendon's.
 """
 import dataclasses
 import math
