@@ -308,7 +308,7 @@ def test_invalid_axial_damping_is_rejected(value):
 
 def test_parameter_layout():
     """axial_damping is the last per-segment parameter (the paper's keep their indices)."""
-    from ccdyn_gen.model import layout
+    from ccdyn_gen.core import layout
     from ccdyn_kernels import kernels
     assert kernels.SEGMENT_PARAMETER_NAMES[-1] == "axial_damping"
     assert layout.SEGMENT_PARAMS == 7

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ccdyn_gen import Robot, Segment
-from ccdyn_gen.model import validation
+from ccdyn_gen.core import validation
 from ccdyn_gen.simulation.simulate import simulate
 
 BACKENDS = ["numpy", "c"]

@@ -465,6 +465,7 @@ def test_every_command_catches_any_error_and_has_debug(command, debug, capsys, m
     monkeypatch.setattr(latex_module, "latex", broken)
     monkeypatch.setattr(api, "main", broken)
     monkeypatch.setattr(build, "build_c_extension", broken)
+    monkeypatch.setattr(build, "ensure", broken)
     monkeypatch.setattr(identification, "identify", broken)
     if command == "identify":
         monkeypatch.setattr(importlib.import_module("ccdyn_gen.cli.identify"), "_load",
