@@ -2,6 +2,8 @@
 import math
 from dataclasses import dataclass
 
+from ccdyn_kernels.kernels import SEGMENT_PARAMETER_NAMES
+
 from ..core import validation
 
 #: Table 1 of the paper (docs/model.md, The paper's cases)
@@ -88,5 +90,6 @@ class Segment:
                         damping=self.damping / k, axial_damping=self.axial_damping)] * k
 
     def as_vector(self):
-        return [self.radius, self.rest_length, self.youngs_modulus, self.bending_stiffness,
-                self.mass, self.damping, self.axial_damping]
+        """The segment's parameters in the order of the kernels' p (derive/symbols.py,
+        SEGMENT_PARAMETER_NAMES): a parameter the derivation adds is a field of this name."""
+        return [getattr(self, name) for name in SEGMENT_PARAMETER_NAMES]
