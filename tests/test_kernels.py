@@ -68,7 +68,7 @@ def test_numpy_kernel_matches_sympy_evaluation(name):
     symbols = [s for arg in spec.inputs for s in arg.entries]
     exprs = [e for out in spec.outputs for e in out.entries]
     unit = {"UnitDirection": lambda t, s: t / mpmath.sqrt(s) if s > 0 else mpmath.mpf(0)}
-    f = sp.lambdify(symbols, exprs, modules=[unit, "mpmath"])
+    f = sp.lambdify(symbols, exprs, modules=[unit, "mpmath"], cse=True)
     kernel = getattr(nk, name)
     mpmath.mp.dps = 30
     for trial in range(3):

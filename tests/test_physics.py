@@ -166,13 +166,14 @@ def settled_free_fall_state():
     return y
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("backend,t_end", [("c", 0.3), ("numpy", 0.04)])
+@pytest.mark.parametrize("backend,t_end", [("c", 0.3)])
 def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state, backend, t_end):
     """Consistent mass, c = 0, tau_act = 0, started near the settled free-fall equilibrium
-    (perturbed, small velocity), DOP853 with rtol 1e-10 / atol 1e-12.  Measured drift:
-    1.2e-8 of max T over 0.3 s (C backend); the threshold 2e-7 leaves ~15x headroom.
-    The NumPy backend is ~1 ms per call, hence its shorter run."""
+    (perturbed, small velocity), SciPy's DOP853 (an integrator that is not ccdyn's) with rtol
+    1e-10 / atol 1e-12.  Measured drift: 1.2e-8 of max T over 0.3 s; the threshold 2e-7
+    leaves ~15x headroom. The C backend stands for both: the NumPy kernels agree with the C
+    kernels to 1e-12 at random states (test_kernels.py), and a NumPy run of this length costs
+    minutes (about 1 ms a call)."""
     rng = np.random.default_rng(42)
     seg0 = Segment(**{**TABLE1, "damping": 0.0})
     robot = Robot([seg0, seg0], mass_model="consistent", backend=backend)

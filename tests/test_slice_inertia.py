@@ -138,20 +138,21 @@ def test_backends_agree_and_batch_axes(chart):
 
 @pytest.mark.parametrize("chart", CHARTS)
 def test_energy_conserved_with_disks_undamped(chart):
-    from scipy.integrate import solve_ivp
+    """Undamped and unactuated, the disks' energy T + V is conserved along the motion
+    (integrated by the compiled loop in the robot's own chart, Adams at rtol 1e-11: drift
+    4e-9 of max T in the paper chart, 8e-12 in the bending chart); without the disks'
+    rotational energy the same trajectory does not conserve it."""
     robot = Robot([Segment.paper(damping=0.0)] * 2, coordinates=chart, backend="c",
                   slice_inertia="disk")
     q0 = robot.state_from_curvature([0.13, 0.5], [-np.pi / 2, 0.3])
-    n = robot.n_dof
-    zero = np.zeros(n)
-    sol = solve_ivp(lambda t, y: np.r_[y[n:], robot.forward_dynamics(y[:n], y[n:], zero)],
-                    (0, 0.05), np.r_[q0, zero], method="DOP853", rtol=1e-11, atol=1e-13,
-                    t_eval=np.linspace(0, 0.05, 101))
-    assert sol.success
-    T, V = robot.energy(sol.y[:n].T, sol.y[n:].T)
+    zero = np.zeros(robot.n_dof)
+    traj = robot.simulate(q0, zero, 0.05, method="adams", rtol=1e-11, atol=1e-13, chart=chart,
+                          t_eval=np.linspace(0, 0.05, 101), progress=False)
+    assert traj.status == 0, traj.message
+    T, V = robot.energy(traj.q, traj.qd)
     assert np.abs(T + V - (T + V)[0]).max() < 1e-6 * T.max()
     # without the disks' kinetic energy the same trajectory does not conserve energy
-    T0, _ = robot.with_options(slice_inertia="none").energy(sol.y[:n].T, sol.y[n:].T)
+    T0, _ = robot.with_options(slice_inertia="none").energy(traj.q, traj.qd)
     assert np.abs(T0 + V - (T0 + V)[0]).max() > 1e-4 * T.max()
 
 
