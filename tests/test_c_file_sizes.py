@@ -5,9 +5,7 @@ from ccdyn_gen.backends.c.build import CSRC
 LIMIT = 700
 
 #: Files over the limit for now.
-EXPECTED_OVER = {
-    "ccdyn_cvode.c",   # split under issue 28
-}
+EXPECTED_OVER = set()
 
 
 def _line_counts():

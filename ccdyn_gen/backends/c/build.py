@@ -445,11 +445,22 @@ def fast_artefact():
 
 
 # ---- the compiled simulation loop (integrator.py loads it) ------------------------------------
+#: The loop's driver (whatever integrator runs) and its interface to the integrators.
+LOOP_SOURCE = CSRC / "ccdyn_loop.c"
+LOOP_HEADER = CSRC / "ccdyn_loop.h"
+#: SUNDIALS CVODE as an integrator of the loop; the loop's public interface (cffi).
 CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
 CVODE_HEADER = CSRC / "ccdyn_cvode.h"
-#: The loop's own integrator (the ESDIRK method) and the block Newton solve both share.
+#: The loop's own integrator (the ESDIRK method) and the block Newton solve both share, and
+#: the ESDIRK as an integrator of the loop.
 ESDIRK_SOURCE = CSRC / "ccdyn_esdirk.c"
 ESDIRK_HEADER = CSRC / "ccdyn_esdirk.h"
+ESDIRK_LOOP_SOURCE = CSRC / "ccdyn_loop_esdirk.c"
+
+
+def cvode_sources():
+    """The loop's C sources (read at call time, so that a test may replace one)."""
+    return [LOOP_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
 
 _CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
              'double *, void *);\n'
@@ -469,14 +480,15 @@ def cvode_build_key(libraries=None):
     libraries = sundials.sundials_libraries() if libraries is None else libraries
     return source_key(
         c_headers() + c_private_headers() + c_sources()
-        + [CVODE_HEADER, CVODE_SOURCE, ESDIRK_HEADER, ESDIRK_SOURCE],
+        + [CVODE_HEADER, LOOP_HEADER, ESDIRK_HEADER] + cvode_sources(),
         extra=[f"{name}={libraries[name]}:{libraries[name].stat().st_size}"
                for name in sundials.SUNDIALS_LIBRARIES],
         distributions=("cffi", sundials.SUNDIALS_DISTRIBUTION))
 
 
 def cvode_artefact():
-    """The compiled loop as an Artefact: its cffi module and ccdyn_cvode.c, ccdyn_esdirk.c,
+    """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
+    ccdyn_loop.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c),
     linked with the library's object files and the wheel's SUNDIALS libraries. Raises
     IntegratorUnavailable when SUNDIALS is missing or of another kind."""
     libraries = sundials.sundials_libraries()
@@ -485,7 +497,7 @@ def cvode_artefact():
     return cffi_artefact(
         "cvode", "the CVODE loop", f"_ccdyn_cvode_{cvode_build_key(libraries)}",
         cdef_from_header(CVODE_HEADER.read_text()) + "\n" + _CALLBACK,
-        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"', [CVODE_SOURCE, ESDIRK_SOURCE],
+        '#include "ccdyn.h"\n#include "ccdyn_cvode.h"', cvode_sources(),
         error=sundials.IntegratorUnavailable, link_objects=objects, link_args=link_args)
 
 

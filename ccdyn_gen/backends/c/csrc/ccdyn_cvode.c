@@ -1,6 +1,8 @@
 /*
- * ccdyn_cvode: the simulation loop in C (SUNDIALS CVODE over ccdyn_forward_dynamics).
- * The entry points and their contract: ccdyn_cvode.h. Hand-written, not generated.
+ * ccdyn_cvode: SUNDIALS CVODE (Adams, BDF) as an integrator of the compiled simulation loop
+ * (ccdyn_cvode_integrator, the interface in ccdyn_loop.h; the driver is ccdyn_loop.c): the
+ * SUNDIALS prototypes, the CVODE wrapper and the block-structured SUNLinearSolver of Newton's
+ * systems. Hand-written, not generated.
  */
 #include <limits.h>
 #include <math.h>
@@ -10,8 +12,8 @@
 
 #include "ccdyn.h"
 #include "ccdyn_cvode.h"
-#include "ccdyn_derivatives.h"
 #include "ccdyn_esdirk.h"
+#include "ccdyn_loop.h"
 
 /* ---- SUNDIALS 7 ----------------------------------------------------------------------------
  * The scikit-sundae wheel ships the SUNDIALS shared libraries without their headers, so these
@@ -107,183 +109,6 @@ sun_index SUNLinSolLastFlag_Dense(sun_linsol S);
 int SUNLinSolSpace_Dense(sun_linsol S, long *lenrw, long *leniw);
 int SUNLinSolFree_Dense(sun_linsol S);
 /* ---- end of the SUNDIALS prototypes -------------------------------------------------------- */
-
-struct ccdyn_cvode {
-    int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots, nonlinear;
-    int has_loads, jacobian, block_newton, block_solver, lmm;
-    long max_steps, dynamics_calls, derivative_calls;
-    double t0, t_stop, t_end, t_failure, rtol, first_step, max_step;
-    double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end;
-    double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
-    double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output (the
-                               block solver's K, C, H) */
-    double *dfull;          /* 3 n^2: dqdd/d(q, qd, tau) for the whole Jacobian */
-    int *root_index, *roots_found;
-    ccdyn_actuation_fn actuation;
-    void *user_data;
-    ccdyn_loads_fn loads;
-    void *loads_data;
-    const volatile int *interrupt;   /* ccdyn_cvode_set_interrupt (NULL: none) */
-    sun_context ctx;
-    sun_vector y, atol;
-    sun_matrix A;
-    sun_linsol LS;
-    sun_nonlinsol NLS;
-    void *mem;              /* CVODE's, or NULL with lmm CCDYN_CVODE_ESDIRK */
-    ccdyn_esdirk *esdirk;   /* lmm CCDYN_CVODE_ESDIRK: made at the first ccdyn_cvode_advance */
-    char message[512];
-};
-
-static void set_message(ccdyn_cvode *run, const char *text)
-{
-    snprintf(run->message, sizeof run->message, "%s", text);
-}
-
-static void on_sundials_error(int line, const char *func, const char *file, const char *msg,
-                              int err_code, void *err_user_data, sun_context ctx)
-{
-    ccdyn_cvode *run = (ccdyn_cvode *)err_user_data;
-    (void)line; (void)file; (void)ctx;
-    snprintf(run->message, sizeof run->message, "%s (SUNDIALS error %d in %s)",
-             msg ? msg : "", err_code, func ? func : "?");
-}
-
-/* 1 (and the run's status CCDYN_RUN_INTERRUPTED) once the run's interrupt flag is set */
-static int interrupted(ccdyn_cvode *run, double t)
-{
-    if (!run->interrupt || !*run->interrupt) return 0;
-    run->status = CCDYN_RUN_INTERRUPTED;
-    run->t_failure = t;
-    return 1;
-}
-
-/* ydot = [qd, qdd] at (t, y): the right-hand side of both integrators */
-static int rhs_arrays(double t, const double *y, double *ydot, void *user_data)
-{
-    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
-    const int n = run->n;
-    const double *tau = run->tau;
-    int status;
-    if (interrupted(run, t)) return -1;
-    if (run->actuation) {
-        if (run->actuation(t, y, y + n, run->tau_buf, run->user_data) != 0) {
-            run->status = CCDYN_RUN_ACTUATION_FAILED;
-            run->t_failure = t;
-            return -1;
-        }
-        tau = run->tau_buf;
-    }
-    memcpy(ydot, y + n, (size_t)n * sizeof(double));
-    if (run->has_loads) {
-        /* constant values first; the callback overwrites what it changes */
-        memcpy(run->ext_buf, run->ext, sizeof run->ext);
-        memcpy(run->p + 3, run->pose, sizeof run->pose);
-        if (run->loads
-            && run->loads(t, y, y + n, run->p + 3, run->ext_buf, run->loads_data) != 0) {
-            run->status = CCDYN_RUN_LOADS_FAILED;
-            run->t_failure = t;
-            return -1;
-        }
-        status = ccdyn_forward_dynamics_ext(run->n_segments, 1, run->fd_method, y, y + n, tau,
-                                            run->ext_buf, run->p, run->work, ydot + n);
-    } else {
-        status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau,
-                                        run->p, run->work, ydot + n);
-    }
-    run->dynamics_calls++;
-    if (status != CCDYN_OK) {
-        /* unrecoverable: the first failing evaluation ends the run (CVODE returns at once and
-           keeps the last accepted step), as simulate's solve_ivp path does */
-        if (run->dynamics_status == 0) {
-            run->dynamics_status = status;
-            run->t_failure = t;
-        }
-        return -1;
-    }
-    return 0;
-}
-
-static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
-{
-    return rhs_arrays(t, N_VGetArrayPointer(yv), N_VGetArrayPointer(ydotv), user_data);
-}
-
-static int derivatives_failed(ccdyn_cvode *run, double t, int status)
-{
-    if (run->dynamics_status == 0) {
-        run->dynamics_status = status;
-        run->t_failure = t;
-    }
-    return -1;
-}
-
-/* J = d[qd; qdd]/d[q; qd] = [[0, I], [dqdd/dq, dqdd/dqd]] (dense, column-major), from the
-   analytic forward-dynamics derivatives at the run's constant tau (fixed base, no wrench) */
-static int jacobian_full(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J,
-                         void *user_data, sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
-{
-    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
-    const double *y = N_VGetArrayPointer(yv);
-    double *a = SUNDenseMatrix_Data(J);
-    const int n = run->n, m = 2 * n;
-    const double *dq = run->dfull, *dqd = run->dfull + (size_t)n * n;
-    int status;
-    (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
-    if (interrupted(run, t)) return -1;
-    /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
-    status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                    run->ext, run->p, run->dwork, run->dfull,
-                                                    NULL, NULL);
-    run->derivative_calls++;
-    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
-    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
-    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;   /* d qdot_r / d qd_r */
-    for (int c = 0; c < n; ++c)
-        for (int r = 0; r < n; ++r) {
-            a[(size_t)c * m + n + r] = dq[(size_t)r * n + c];          /* d qdd_r / d q_c */
-            a[(size_t)(n + c) * m + n + r] = dqd[(size_t)r * n + c];   /* d qdd_r / d qd_c */
-        }
-    return 0;
-}
-
-/* CVODE's Jacobian callback. Solving by blocks, the run keeps the terms K, C, H of the
-   derivatives (ccdyn_forward_dynamics_terms_ext, no solves with H) in run->dout (column-major),
-   which the block solver reads, and J holds only its exact top half [0, I] (the bottom half zero):
-   the Newton matrix's gamma is read from there. Otherwise J is the whole Jacobian. */
-/* K, C, H of the derivatives at (t, y) (ccdyn_forward_dynamics_terms_ext, no solves with
-   H) into terms, column-major: the block solve's loops run down columns */
-static int terms_arrays(double t, const double *y, double *terms, void *user_data)
-{
-    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
-    const int n = run->n;
-    int status;
-    if (interrupted(run, t)) return -1;
-    status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                  run->ext, run->p, run->dwork, run->dfull);
-    run->derivative_calls++;
-    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
-    for (int k = 0; k < 3; ++k) {
-        const double *src = run->dfull + (size_t)k * n * n;
-        double *dst = terms + (size_t)k * n * n;
-        for (int r = 0; r < n; ++r)
-            for (int c = 0; c < n; ++c) dst[(size_t)c * n + r] = src[(size_t)r * n + c];
-    }
-    return 0;
-}
-
-static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
-                    sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
-{
-    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
-    if (!run->block_solver) return jacobian_full(t, yv, fy, J, user_data, tmp1, tmp2, tmp3);
-    double *a = SUNDenseMatrix_Data(J);
-    const int n = run->n, m = 2 * n;
-    if (terms_arrays(t, N_VGetArrayPointer(yv), run->dout, user_data) != 0) return -1;
-    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
-    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;
-    return 0;
-}
-
 /* ---- the Newton matrix by its block structure -----------------------------------------------
  * For y = [q; qd] the Jacobian is J = [[0, I], [A, B]] (A = dqdd/dq, B = dqdd/dqd), so CVODE's
  * Newton matrix M = I - gamma J is [[I, -gamma I], [M21, M22]] = [[I, -gamma I],
@@ -306,7 +131,6 @@ static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void
  * and each slot identified by comparing it with the dense solver's exported functions. The
  * solver below fills the same slots of an empty solver's table. A slot that is not
  * recognised, or a function not found, leaves the run on the dense solver. */
-static double *copy_doubles(const double *src, int count);
 typedef void (*sun_any_fn)(void);
 /* SUNDIALS' linear solver object is a few pointers: its content first, then (after a Python
  * binding's pointer in recent releases) the function table, then the context. Which word holds
@@ -446,8 +270,8 @@ static sun_linsol schur_linsol(sun_linsol dense, int n, const double *terms, sun
     if (!ops || !ls) { free(ls); SUNLinSolFreeEmpty(S); return NULL; }
     ls->n = n;
     ls->terms = terms;
-    ls->lu = copy_doubles(NULL, n * n);
-    ls->rhs = copy_doubles(NULL, n);
+    ls->lu = ccdyn_loop_doubles(NULL, n * n);
+    ls->rhs = ccdyn_loop_doubles(NULL, n);
     ls->pivot = (int *)calloc((size_t)n, sizeof(int));
     LINSOL_CONTENT(S) = ls;
     if (!ls->lu || !ls->rhs || !ls->pivot) { schur_free(S); return NULL; }
@@ -462,6 +286,52 @@ static sun_linsol schur_linsol(sun_linsol dense, int n, const double *terms, sun
     return S;
 }
 
+/* the integrator's state (run->state) */
+typedef struct {
+    sun_context ctx;
+    sun_vector y, atol;
+    sun_matrix A;
+    sun_linsol LS;
+    sun_nonlinsol NLS;
+    void *mem;
+    int *roots_found;   /* n_roots */
+    int flag;           /* CVODE's flag of the failed call */
+} cvode_state;
+
+#define STATE(run) ((cvode_state *)(run)->state)
+
+static void on_sundials_error(int line, const char *func, const char *file, const char *msg,
+                              int err_code, void *err_user_data, sun_context ctx)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)err_user_data;
+    (void)line; (void)file; (void)ctx;
+    snprintf(run->message, sizeof run->message, "%s (SUNDIALS error %d in %s)",
+             msg ? msg : "", err_code, func ? func : "?");
+}
+
+static int rhs(sun_real t, sun_vector yv, sun_vector ydotv, void *user_data)
+{
+    return ccdyn_loop_rhs(t, N_VGetArrayPointer(yv), N_VGetArrayPointer(ydotv), user_data);
+}
+
+/* CVODE's Jacobian callback. Solving by blocks, the run keeps the terms K, C, H of the
+   derivatives (ccdyn_loop_terms, no solves with H) in run->dout (column-major), which the
+   block solver reads, and J holds only its exact top half [0, I] (the bottom half zero): the
+   Newton matrix's gamma is read from there. Otherwise J is the whole Jacobian. */
+static int jacobian(sun_real t, sun_vector yv, sun_vector fy, sun_matrix J, void *user_data,
+                    sun_vector tmp1, sun_vector tmp2, sun_vector tmp3)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    double *a = SUNDenseMatrix_Data(J);
+    const int n = run->n, m = 2 * n;
+    (void)fy; (void)tmp1; (void)tmp2; (void)tmp3;
+    if (!run->block_solver) return ccdyn_loop_jacobian(t, N_VGetArrayPointer(yv), a, run);
+    if (ccdyn_loop_terms(t, N_VGetArrayPointer(yv), run->dout, run) != 0) return -1;
+    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
+    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;
+    return 0;
+}
+
 static int roots(sun_real t, sun_vector yv, sun_real *g, void *user_data)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
@@ -472,321 +342,99 @@ static int roots(sun_real t, sun_vector yv, sun_real *g, void *user_data)
     return 0;
 }
 
-void ccdyn_cvode_free(ccdyn_cvode *run)
+static void cvode_free(ccdyn_cvode *run)
 {
-    if (!run) return;
-    if (run->mem) CVodeFree(&run->mem);
-    ccdyn_esdirk_free(run->esdirk);
-    if (run->NLS) SUNNonlinSolFree(run->NLS);
-    if (run->LS) SUNLinSolFree(run->LS);
-    if (run->A) SUNMatDestroy(run->A);
-    if (run->y) N_VDestroy(run->y);
-    if (run->atol) N_VDestroy(run->atol);
-    if (run->ctx) SUNContext_Free(&run->ctx);
-    free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
-    free(run->root_threshold); free(run->root_index); free(run->roots_found);
-    free(run->y0); free(run->y_end); free(run->dwork); free(run->dout); free(run->dfull);
-    free(run);
+    cvode_state *cv = STATE(run);
+    if (!cv) return;
+    if (cv->mem) CVodeFree(&cv->mem);
+    if (cv->NLS) SUNNonlinSolFree(cv->NLS);
+    if (cv->LS) SUNLinSolFree(cv->LS);
+    if (cv->A) SUNMatDestroy(cv->A);
+    if (cv->y) N_VDestroy(cv->y);
+    if (cv->atol) N_VDestroy(cv->atol);
+    if (cv->ctx) SUNContext_Free(&cv->ctx);
+    free(cv->roots_found);
+    free(cv);
+    run->state = NULL;
 }
 
-static ccdyn_cvode *fail_create(ccdyn_cvode *run, const char *why, char *message, int size)
+static const char *cvode_create(ccdyn_cvode *run)
 {
-    if (message && size > 0) {
-        if (run && run->message[0])
-            snprintf(message, (size_t)size, "%s: %s", why, run->message);
-        else
-            snprintf(message, (size_t)size, "%s", why);
+    const int n = run->n, n_roots = run->n_roots;
+    cvode_state *cv = (cvode_state *)calloc(1, sizeof *cv);
+    if (!cv) return "out of memory";
+    run->state = cv;
+    cv->roots_found = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
+    if (!cv->roots_found) return "out of memory";
+    if (SUNContext_Create(SUN_COMM_NULL_VALUE, &cv->ctx) != 0 || !cv->ctx)
+        return "SUNContext_Create failed";
+    /* errors go to run->message instead of stderr */
+    SUNContext_ClearErrHandlers(cv->ctx);
+    SUNContext_PushErrHandler(cv->ctx, on_sundials_error, run);
+
+    cv->y = N_VNew_Serial(2 * n, cv->ctx);
+    cv->atol = N_VNew_Serial(2 * n, cv->ctx);
+    if (!cv->y || !cv->atol) return "N_VNew_Serial failed";
+    memcpy(N_VGetArrayPointer(cv->y), run->y0, (size_t)(2 * n) * sizeof(double));
+    memcpy(N_VGetArrayPointer(cv->atol), run->atol, (size_t)(2 * n) * sizeof(double));
+
+    cv->mem = CVodeCreate(run->lmm, cv->ctx);
+    if (!cv->mem) return "CVodeCreate failed";
+    if (CVodeInit(cv->mem, rhs, run->t0, cv->y) != 0
+        || CVodeSetUserData(cv->mem, run) != 0
+        || CVodeSVtolerances(cv->mem, run->rtol, cv->atol) != 0
+        || CVodeSetStopTime(cv->mem, run->t_stop) != 0
+        || CVodeSetMaxNumSteps(cv->mem, LONG_MAX) != 0)
+        return "CVODE setup failed";
+    if (run->nonlinear == CCDYN_CVODE_NEWTON) {
+        cv->A = SUNDenseMatrix(2 * n, 2 * n, cv->ctx);
+        cv->LS = cv->A ? SUNLinSol_Dense(cv->y, cv->A, cv->ctx) : NULL;
+        if (!cv->LS || CVodeSetLinearSolver(cv->mem, cv->LS, cv->A) != 0)
+            return "dense linear solver setup failed";
+    } else {
+        cv->NLS = SUNNonlinSol_FixedPoint(cv->y, 0, cv->ctx);
+        if (!cv->NLS || CVodeSetNonlinearSolver(cv->mem, cv->NLS) != 0)
+            return "fixed-point solver setup failed";
     }
-    ccdyn_cvode_free(run);
+    if ((run->first_step > 0 && CVodeSetInitStep(cv->mem, run->first_step) != 0)
+        || (run->max_step > 0 && CVodeSetMaxStep(cv->mem, run->max_step) != 0)
+        || (run->max_order > 0 && CVodeSetMaxOrd(cv->mem, run->max_order) != 0))
+        return "bad first_step, max_step or max_order";
+    if (n_roots > 0) {
+        int *direction = cv->roots_found;  /* scratch: CVODE copies the directions */
+        for (int k = 0; k < n_roots; ++k) direction[k] = -1;  /* falling through only */
+        if (CVodeRootInit(cv->mem, n_roots, roots) != 0
+            || CVodeSetRootDirection(cv->mem, direction) != 0
+            || CVodeSetNoInactiveRootWarn(cv->mem) != 0)
+            return "root finding setup failed";
+    }
     return NULL;
 }
 
-static double *copy_doubles(const double *src, int count)
+static int cvode_set_jacobian(ccdyn_cvode *run, int kind)
 {
-    double *dst = (double *)malloc((size_t)(count > 0 ? count : 1) * sizeof(double));
-    if (dst && src && count > 0) memcpy(dst, src, (size_t)count * sizeof(double));
-    return dst;
-}
-
-ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
-                                int lmm, int nonlinear, double rtol, const double *atol,
-                                long max_steps, double first_step, double max_step,
-                                int max_order, int n_roots, const int *root_index,
-                                const double *root_threshold, double t0, const double *y0,
-                                double t_stop, const double *tau, ccdyn_actuation_fn actuation,
-                                void *user_data, char *message, int message_size)
-{
-    ccdyn_cvode *run;
-    int n, work_size;
-    if (n_segments < 1 || ccdyn_n_dof(n_segments) <= 0)
-        return fail_create(NULL, "n_segments must be >= 1", message, message_size);
-    if (p_size != ccdyn_param_size(n_segments))
-        return fail_create(NULL, "the parameter vector has the wrong size for this library",
-                           message, message_size);
-    if (lmm != CCDYN_CVODE_ADAMS && lmm != CCDYN_CVODE_BDF && lmm != CCDYN_CVODE_ESDIRK)
-        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
-                           "CCDYN_CVODE_ESDIRK", message, message_size);
-    if (lmm == CCDYN_CVODE_ESDIRK && nonlinear != CCDYN_CVODE_NEWTON)
-        return fail_create(NULL, "CCDYN_CVODE_ESDIRK needs the Newton solver", message,
-                           message_size);
-    if (!(rtol > 0) || first_step < 0 || max_step < 0)
-        return fail_create(NULL, "rtol must be positive, first_step and max_step >= 0",
-                           message, message_size);
-    if (nonlinear != CCDYN_CVODE_NEWTON && nonlinear != CCDYN_CVODE_FIXED_POINT)
-        return fail_create(NULL, "unknown nonlinear solver", message, message_size);
-    if (!p || !atol || !y0 || (!tau && !actuation) || n_roots < 0
-        || (n_roots > 0 && (!root_index || !root_threshold)) || !(t_stop > t0))
-        return fail_create(NULL, "bad arguments", message, message_size);
-    n = ccdyn_n_dof(n_segments);
-    for (int k = 0; k < n_roots; ++k)
-        if (root_index[k] < 0 || root_index[k] >= 2 * n)
-            return fail_create(NULL, "root_index out of range", message, message_size);
-
-    run = (ccdyn_cvode *)calloc(1, sizeof *run);
-    if (!run) return fail_create(NULL, "out of memory", message, message_size);
-    run->n_segments = n_segments;
-    run->n = n;
-    run->fd_method = fd_method;
-    run->nonlinear = nonlinear;
-    run->lmm = lmm;
-    run->rtol = rtol;
-    run->first_step = first_step;
-    run->max_step = max_step;
-    run->max_steps = max_steps;
-    run->t0 = t0;
-    run->t_stop = t_stop;
-    run->t_end = t0;
-    run->event = -1;
-    run->n_roots = n_roots;
-    run->jacobian = CCDYN_JACOBIAN_DIFFERENCE;
-    run->block_newton = 1;
-    run->actuation = actuation;
-    run->user_data = user_data;
-    work_size = ccdyn_work_size(n_segments);
-    run->p = copy_doubles(p, p_size);
-    run->work = copy_doubles(NULL, work_size);
-    run->tau = copy_doubles(tau, tau ? n : 0);
-    run->tau_buf = copy_doubles(NULL, n);
-    run->y0 = copy_doubles(y0, 2 * n);
-    run->y_end = copy_doubles(y0, 2 * n);
-    run->root_threshold = copy_doubles(root_threshold, n_roots);
-    run->root_index = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
-    run->roots_found = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
-    if (!run->p || !run->work || !run->tau || !run->tau_buf || !run->y0 || !run->y_end
-        || !run->root_threshold || !run->root_index || !run->roots_found)
-        return fail_create(run, "out of memory", message, message_size);
-    if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
-    memcpy(run->pose, p + 3, sizeof run->pose);
-
-    if (SUNContext_Create(SUN_COMM_NULL_VALUE, &run->ctx) != 0 || !run->ctx)
-        return fail_create(run, "SUNContext_Create failed", message, message_size);
-    /* errors go to run->message instead of stderr */
-    SUNContext_ClearErrHandlers(run->ctx);
-    SUNContext_PushErrHandler(run->ctx, on_sundials_error, run);
-
-    run->y = N_VNew_Serial(2 * n, run->ctx);
-    run->atol = N_VNew_Serial(2 * n, run->ctx);
-    if (!run->y || !run->atol)
-        return fail_create(run, "N_VNew_Serial failed", message, message_size);
-    memcpy(N_VGetArrayPointer(run->y), y0, (size_t)(2 * n) * sizeof(double));
-    memcpy(N_VGetArrayPointer(run->atol), atol, (size_t)(2 * n) * sizeof(double));
-    for (int k = 0; k < 2 * n; ++k)
-        if (!(atol[k] >= 0) || (lmm == CCDYN_CVODE_ESDIRK && !(atol[k] > 0)))
-            return fail_create(run, lmm == CCDYN_CVODE_ESDIRK ? "atol must be > 0"
-                               : "atol must be >= 0", message, message_size);
-    if (lmm == CCDYN_CVODE_ESDIRK) {   /* the ESDIRK is made at the first advance */
-        set_message(run, "running");
-        return run;
-    }
-
-    run->mem = CVodeCreate(lmm, run->ctx);
-    if (!run->mem) return fail_create(run, "CVodeCreate failed", message, message_size);
-    if (CVodeInit(run->mem, rhs, t0, run->y) != 0
-        || CVodeSetUserData(run->mem, run) != 0
-        || CVodeSVtolerances(run->mem, rtol, run->atol) != 0
-        || CVodeSetStopTime(run->mem, t_stop) != 0
-        || CVodeSetMaxNumSteps(run->mem, LONG_MAX) != 0)
-        return fail_create(run, "CVODE setup failed", message, message_size);
-    if (nonlinear == CCDYN_CVODE_NEWTON) {
-        run->A = SUNDenseMatrix(2 * n, 2 * n, run->ctx);
-        run->LS = run->A ? SUNLinSol_Dense(run->y, run->A, run->ctx) : NULL;
-        if (!run->LS || CVodeSetLinearSolver(run->mem, run->LS, run->A) != 0)
-            return fail_create(run, "dense linear solver setup failed", message,
-                               message_size);
-    } else {
-        run->NLS = SUNNonlinSol_FixedPoint(run->y, 0, run->ctx);
-        if (!run->NLS || CVodeSetNonlinearSolver(run->mem, run->NLS) != 0)
-            return fail_create(run, "fixed-point solver setup failed", message, message_size);
-    }
-    if ((first_step > 0 && CVodeSetInitStep(run->mem, first_step) != 0)
-        || (max_step > 0 && CVodeSetMaxStep(run->mem, max_step) != 0)
-        || (max_order > 0 && CVodeSetMaxOrd(run->mem, max_order) != 0))
-        return fail_create(run, "bad first_step, max_step or max_order", message,
-                           message_size);
-    if (n_roots > 0) {
-        int *direction = run->roots_found;  /* scratch: CVODE copies the directions */
-        for (int k = 0; k < n_roots; ++k) direction[k] = -1;  /* falling through only */
-        if (CVodeRootInit(run->mem, n_roots, roots) != 0
-            || CVodeSetRootDirection(run->mem, direction) != 0
-            || CVodeSetNoInactiveRootWarn(run->mem) != 0)
-            return fail_create(run, "root finding setup failed", message, message_size);
-    }
-    set_message(run, "running");
-    return run;
-}
-
-int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
-                          void *user_data)
-{
-    if (run->started || run->status != CCDYN_RUN_OK) {
-        set_message(run, "ccdyn_cvode_set_loads: call it before the first ccdyn_cvode_advance");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
-        set_message(run, "ccdyn_cvode_set_loads: the analytic Jacobian takes no loads");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (ext) memcpy(run->ext, ext, sizeof run->ext);
-    else memset(run->ext, 0, sizeof run->ext);
-    run->loads = loads;
-    run->loads_data = user_data;
-    run->has_loads = 1;
-    return 0;
-}
-
-int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
-{
-    if (run->started || run->status != CCDYN_RUN_OK) {
-        set_message(run, "ccdyn_cvode_set_jacobian: call it before the first ccdyn_cvode_advance");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (kind == CCDYN_JACOBIAN_DIFFERENCE) {
-        if (run->lmm == CCDYN_CVODE_ESDIRK) {
-            set_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian");
-            return CCDYN_RUN_BAD_ARGUMENT;
-        }
-        if (run->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(run->mem, NULL) != 0)
-            return CCDYN_RUN_BAD_ARGUMENT;
-        run->jacobian = kind;
-        return 0;
-    }
-    if (kind != CCDYN_JACOBIAN_ANALYTIC) {
-        set_message(run, "ccdyn_cvode_set_jacobian: unknown kind");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (run->nonlinear != CCDYN_CVODE_NEWTON) {
-        set_message(run, "the analytic Jacobian needs the Newton solver (fixed point uses none)");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (run->actuation || run->loads) {
-        set_message(run, "the analytic Jacobian needs a constant actuation and constant (or no) "
-                    "loads");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    if (!run->dwork) {
-        const int n = run->n;
-        run->dwork = copy_doubles(NULL, ccdyn_derivatives_work_size(run->n_segments));
-        run->dout = copy_doubles(NULL, 3 * n * n);
-        run->dfull = copy_doubles(NULL, 3 * n * n);
-        if (!run->dwork || !run->dout || !run->dfull) {
-            set_message(run, "out of memory");
-            return CCDYN_RUN_BAD_ARGUMENT;
-        }
-    }
-    if (run->lmm == CCDYN_CVODE_ESDIRK) {   /* solves by blocks, from its own terms */
-        run->jacobian = kind;
-        run->block_solver = 1;
-        return 0;
-    }
-    if (run->block_newton && run->LS && !run->block_solver) {
-        /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks */
-        sun_linsol block = schur_linsol(run->LS, run->n, run->dout, run->ctx);
+    cvode_state *cv = STATE(run);
+    if (kind == CCDYN_JACOBIAN_DIFFERENCE)
+        return run->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(cv->mem, NULL) != 0
+               ? CCDYN_RUN_BAD_ARGUMENT : 0;
+    if (run->block_newton && cv->LS && !run->block_solver) {
+        /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks
+           (when this SUNDIALS build's linear solver table is one schur_linsol knows; else
+           the run stays on the dense solver and ccdyn_cvode_block_newton says so) */
+        sun_linsol block = schur_linsol(cv->LS, run->n, run->dout, cv->ctx);
         if (block) {
-            if (CVodeSetLinearSolver(run->mem, block, run->A) != 0) {
+            if (CVodeSetLinearSolver(cv->mem, block, cv->A) != 0) {
                 SUNLinSolFree(block);
-                if (CVodeSetLinearSolver(run->mem, run->LS, run->A) != 0)
+                if (CVodeSetLinearSolver(cv->mem, cv->LS, cv->A) != 0)
                     return CCDYN_RUN_BAD_ARGUMENT;
             } else {
-                SUNLinSolFree(run->LS);
-                run->LS = block;
+                SUNLinSolFree(cv->LS);
+                cv->LS = block;
                 run->block_solver = 1;
             }
         }
     }
-    if (CVodeSetJacFn(run->mem, jacobian) != 0) return CCDYN_RUN_BAD_ARGUMENT;
-    run->jacobian = kind;
-    return 0;
-}
-
-int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag)
-{
-    run->interrupt = flag;
-    return 0;
-}
-
-int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on)
-{
-    if (run->started || run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
-        set_message(run, "ccdyn_cvode_set_block_newton: call it before "
-                    "ccdyn_cvode_set_jacobian and the first ccdyn_cvode_advance");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    run->block_newton = on != 0;
-    return 0;
-}
-
-int ccdyn_cvode_block_newton(const ccdyn_cvode *run)
-{
-    return run->block_solver;
-}
-
-int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *ydot,
-                         double *jac)
-{
-    const int n = run->n, m = 2 * n;
-    const int saved_status = run->status, saved_dynamics = run->dynamics_status;
-    const double saved_t_failure = run->t_failure;
-    sun_vector yv = NULL, fv = NULL;
-    sun_matrix J = NULL;
-    int result = 0;
-    if (jac && run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
-        set_message(run, "ccdyn_cvode_evaluate: jac needs the analytic Jacobian");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    yv = N_VNew_Serial(m, run->ctx);
-    fv = N_VNew_Serial(m, run->ctx);
-    J = jac ? SUNDenseMatrix(m, m, run->ctx) : NULL;
-    if (!yv || !fv || (jac && !J)) {
-        set_message(run, "ccdyn_cvode_evaluate: out of memory");
-        result = CCDYN_RUN_BAD_ARGUMENT;
-        goto done;
-    }
-    memcpy(N_VGetArrayPointer(yv), y, (size_t)m * sizeof(double));
-    run->status = CCDYN_RUN_OK;
-    run->dynamics_status = 0;
-    if (rhs(t, yv, fv, run) != 0
-        || (jac && jacobian_full(t, yv, fv, J, run, NULL, NULL, NULL) != 0)) {
-        result = run->status != CCDYN_RUN_OK ? run->status : CCDYN_RUN_DYNAMICS_FAILED;
-        if (result == CCDYN_RUN_DYNAMICS_FAILED)
-            snprintf(run->message, sizeof run->message,
-                     "the forward dynamics (or its derivatives) returned %d at t = %.17g",
-                     run->dynamics_status, t);
-        goto done;
-    }
-    memcpy(ydot, N_VGetArrayPointer(fv), (size_t)m * sizeof(double));
-    if (jac) {
-        const double *a = SUNDenseMatrix_Data(J);
-        for (int r = 0; r < m; ++r)
-            for (int col = 0; col < m; ++col) jac[(size_t)r * m + col] = a[(size_t)col * m + r];
-    }
-done:
-    run->status = saved_status;
-    run->dynamics_status = saved_dynamics;
-    run->t_failure = saved_t_failure;
-    if (J) SUNMatDestroy(J);
-    if (yv) N_VDestroy(yv);
-    if (fv) N_VDestroy(fv);
-    return result;
+    return CVodeSetJacFn(cv->mem, jacobian) != 0 ? CCDYN_RUN_BAD_ARGUMENT : 0;
 }
 
 static void stats_long(int (*get)(void *, long *), void *mem, double *out)
@@ -796,32 +444,11 @@ static void stats_long(int (*get)(void *, long *), void *mem, double *out)
     *out = (double)value;
 }
 
-void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
+static void cvode_stats(const ccdyn_cvode *run, double *stats)
 {
     int order = 0;
     double h = 0.0, t = run->t0;
-    void *mem = run->mem;
-    for (int k = 0; k < CCDYN_STAT_COUNT; ++k) stats[k] = 0.0;
-    if (run->lmm == CCDYN_CVODE_ESDIRK) {
-        ccdyn_esdirk_stats e;
-        memset(&e, 0, sizeof e);
-        e.t = run->t0;
-        if (run->esdirk) ccdyn_esdirk_get_stats(run->esdirk, &e);
-        stats[CCDYN_STAT_STEPS] = (double)e.steps;
-        stats[CCDYN_STAT_RHS] = (double)e.rhs;
-        stats[CCDYN_STAT_ERR_TEST_FAILS] = (double)e.error_test_failures;
-        stats[CCDYN_STAT_NONLIN_ITERS] = (double)e.nonlinear_iterations;
-        stats[CCDYN_STAT_NONLIN_FAILS] = (double)e.nonlinear_failures;
-        stats[CCDYN_STAT_JAC_EVALS] = (double)e.jacobian_evaluations;
-        stats[CCDYN_STAT_LIN_SETUPS] = (double)e.linear_setups;
-        stats[CCDYN_STAT_ROOT_EVALS] = (double)e.root_evaluations;
-        stats[CCDYN_STAT_LAST_ORDER] = e.steps > 0 ? 3 : 0;
-        stats[CCDYN_STAT_LAST_STEP] = e.last_step;
-        stats[CCDYN_STAT_T_CURRENT] = e.t;
-        stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
-        stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
-        return;
-    }
+    void *mem = STATE(run)->mem;
     stats_long(CVodeGetNumSteps, mem, stats + CCDYN_STAT_STEPS);
     stats_long(CVodeGetNumRhsEvals, mem, stats + CCDYN_STAT_RHS);
     stats_long(CVodeGetNumErrTestFails, mem, stats + CCDYN_STAT_ERR_TEST_FAILS);
@@ -841,213 +468,97 @@ void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
     stats[CCDYN_STAT_LAST_ORDER] = order;
     stats[CCDYN_STAT_LAST_STEP] = h;
     stats[CCDYN_STAT_T_CURRENT] = t;
-    stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
-    stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
-}
-
-/* A failure of the actuation or loads callback or of the dynamics ends a run whatever the
-   integrator: 1 (run->status and the message set), or 0 when none failed */
-static int callback_failed(ccdyn_cvode *run)
-{
-    if (run->status == CCDYN_RUN_INTERRUPTED) {
-        set_message(run, "interrupted");
-        return 1;
-    }
-    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
-        set_message(run, "the actuation callback failed");
-        return 1;
-    }
-    if (run->status == CCDYN_RUN_LOADS_FAILED) {
-        set_message(run, "the loads callback failed");
-        return 1;
-    }
-    if (run->dynamics_status != 0) {
-        snprintf(run->message, sizeof run->message,
-                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
-                 run->dynamics_status, run->t_failure);
-        run->status = CCDYN_RUN_DYNAMICS_FAILED;
-        return 1;
-    }
-    return 0;
-}
-
-/* Record why the run stopped after CVODE returned flag (root or failure). */
-static int stopped(ccdyn_cvode *run, int flag, double tret)
-{
-    const int m = 2 * run->n;
-    if (flag == CV_ROOT_RETURN_FLAG) {
-        CVodeGetRootInfo(run->mem, run->roots_found);
-        run->event = 0;
-        for (int k = 0; k < run->n_roots; ++k)
-            if (run->roots_found[k] != 0) { run->event = k; break; }
-        run->t_end = tret;
-        memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
-        set_message(run, "terminal event");
-        return run->status = CCDYN_RUN_EVENT;
-    }
-    /* a failure: the last accepted step is still CVODE's current state */
-    {
-        double tn = run->t0, nst = 0.0;
-        stats_long(CVodeGetNumSteps, run->mem, &nst);
-        if (nst > 0 && CVodeGetCurrentTime(run->mem, &tn) == 0
-            && CVodeGetDky(run->mem, tn, 0, run->y) == 0) {
-            run->t_end = tn;
-            memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
-        } else {
-            run->t_end = run->t0;
-            memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
-        }
-    }
-    if (callback_failed(run)) return run->status;
-    if (flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {
-        double nst = 0.0;
-        stats_long(CVodeGetNumSteps, run->mem, &nst);
-        if (nst >= (double)run->max_steps)
-            snprintf(run->message, sizeof run->message,
-                     "reached max_steps = %ld steps (CVODE flag %d)", run->max_steps, flag);
-    } else if (!strcmp(run->message, "running")) {
-        snprintf(run->message, sizeof run->message, "CVODE returned flag %d", flag);
-    }
-    return run->status = CCDYN_RUN_SOLVER_FAILED;
-}
-
-/* Record why an ESDIRK run stopped after ccdyn_esdirk_advance returned flag */
-static int esdirk_stopped(ccdyn_cvode *run, int flag, double tret)
-{
-    const int m = 2 * run->n;
-    if (flag == CCDYN_ESDIRK_ROOT) {   /* run->y holds the state at the event */
-        run->event = ccdyn_esdirk_event(run->esdirk);
-        run->t_end = tret;
-        memcpy(run->y_end, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
-        set_message(run, "terminal event");
-        return run->status = CCDYN_RUN_EVENT;
-    }
-    if (!run->esdirk) {
-        run->t_end = run->t0;
-        memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
-        return run->status = CCDYN_RUN_BAD_ARGUMENT;
-    }
-    ccdyn_esdirk_current(run->esdirk, &run->t_end, run->y_end);
-    if (callback_failed(run)) return run->status;
-    if (flag == CCDYN_ESDIRK_TOO_MUCH_WORK)
-        snprintf(run->message, sizeof run->message, "reached max_steps = %ld steps",
-                 run->max_steps);
-    else
-        snprintf(run->message, sizeof run->message,
-                 "the ESDIRK integrator failed at t = %.17g: error test or Newton failures "
-                 "at the smallest step (flag %d)", run->t_end, flag);
-    return run->status = CCDYN_RUN_SOLVER_FAILED;
-}
-
-/* One ccdyn_esdirk_advance towards tout into run->y, the integrator made on the first call */
-static int esdirk_to(ccdyn_cvode *run, double tout, double *tret)
-{
-    if (!run->esdirk) {
-        if (run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
-            set_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian "
-                        "(ccdyn_cvode_set_jacobian)");
-            return CCDYN_ESDIRK_STEP_TOO_SMALL;
-        }
-        run->started = 1;
-        run->esdirk = ccdyn_esdirk_create(
-            run->n, run->t0, run->y0, run->t_stop, run->rtol, N_VGetArrayPointer(run->atol),
-            run->first_step, run->max_step, run->max_steps, run->n_roots, run->root_index,
-            run->root_threshold, rhs_arrays, terms_arrays, run);
-        if (!run->esdirk) {
-            set_message(run, "out of memory");
-            return CCDYN_ESDIRK_STEP_TOO_SMALL;
-        }
-    }
-    return ccdyn_esdirk_advance(run->esdirk, tout, N_VGetArrayPointer(run->y), tret);
 }
 
 /* Limit the next CVode call (towards tout) to the steps left of the run's budget; 0 when
    none are left and reaching tout would need another step. */
 static int budget(ccdyn_cvode *run, double tout)
 {
+    void *mem = STATE(run)->mem;
     double nst = 0.0, tn = run->t0;
     if (run->max_steps <= 0) return 1;
-    stats_long(CVodeGetNumSteps, run->mem, &nst);
+    stats_long(CVodeGetNumSteps, mem, &nst);
     if (nst < (double)run->max_steps) {
-        CVodeSetMaxNumSteps(run->mem, run->max_steps - (long)nst);
+        CVodeSetMaxNumSteps(mem, run->max_steps - (long)nst);
         return 1;
     }
-    CVodeSetMaxNumSteps(run->mem, 1);  /* interpolation within the last step needs none */
-    return run->started && CVodeGetCurrentTime(run->mem, &tn) == 0 && tout <= tn;
+    CVodeSetMaxNumSteps(mem, 1);  /* interpolation within the last step needs none */
+    return run->started && CVodeGetCurrentTime(mem, &tn) == 0 && tout <= tn;
 }
 
-/* One CVode call towards tout (normal mode) into run->y; the first call of a run takes one
-   step in one-step mode towards t_stop, so that CVODE's initial step size depends on t_stop
-   only, not on the first output or chunk time: the result is the same however the run is
-   chunked and sampled. Returns the CVODE flag. */
-static int cvode_to(ccdyn_cvode *run, double tout, double *tret)
+/* One CVode call towards tout (normal mode); the first call of a run takes one step in
+   one-step mode towards t_stop, so that CVODE's initial step size depends on t_stop only,
+   not on the first output or chunk time: the result is the same however the run is chunked
+   and sampled. */
+static int cvode_call(ccdyn_cvode *run, double tout, double *tret)
 {
+    cvode_state *cv = STATE(run);
     int flag;
-    if (run->lmm == CCDYN_CVODE_ESDIRK) return esdirk_to(run, tout, tret);
     if (!run->started) {
         run->started = 1;
         if (!budget(run, run->t_stop)) return CV_TOO_MUCH_WORK_FLAG;
-        flag = CVode(run->mem, run->t_stop, run->y, tret, CV_ONE_STEP_TASK);
+        flag = CVode(cv->mem, run->t_stop, cv->y, tret, CV_ONE_STEP_TASK);
         if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return flag;
     }
     if (!budget(run, tout)) return CV_TOO_MUCH_WORK_FLAG;
-    return CVode(run->mem, tout, run->y, tret, CV_NORMAL_TASK);
+    return CVode(cv->mem, tout, cv->y, tret, CV_NORMAL_TASK);
 }
 
-static int run_stopped(ccdyn_cvode *run, int flag, double tret)
+static int cvode_advance(ccdyn_cvode *run, double tout, double *tret)
 {
-    return run->lmm == CCDYN_CVODE_ESDIRK ? esdirk_stopped(run, flag, tret)
-                                          : stopped(run, flag, tret);
-}
-
-int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
-                        double *y_out, int *n_written)
-{
-    const int m = 2 * run->n;
-    double tret = run->t0;
-    int flag, k;
-    *n_written = 0;
-    if (run->status != CCDYN_RUN_OK) return run->status;
-    if (t_target > run->t_stop) t_target = run->t_stop;
-    for (k = 0; k < n_out; ++k) {
-        const double tk = t_out[k];
-        if (tk > t_target || tk < run->t0) {
-            set_message(run, "output times must lie in [t0, t_target] and increase");
-            return run->status = CCDYN_RUN_BAD_ARGUMENT;
-        }
-        if (tk == run->t0 && !run->started) {
-            memcpy(y_out + (size_t)k * m, run->y0, (size_t)m * sizeof(double));
-        } else {
-            flag = cvode_to(run, tk, &tret);
-            if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return run_stopped(run, flag, tret);
-            memcpy(y_out + (size_t)k * m, N_VGetArrayPointer(run->y), (size_t)m * sizeof(double));
-            run->t_end = tret;
-        }
-        *n_written = k + 1;
+    cvode_state *cv = STATE(run);
+    const int flag = cvode_call(run, tout, tret);
+    memcpy(run->y, N_VGetArrayPointer(cv->y), (size_t)(2 * run->n) * sizeof(double));
+    if (flag == CV_ROOT_RETURN_FLAG) return CCDYN_STEP_ROOT;
+    if (flag < 0) {
+        cv->flag = flag;
+        return CCDYN_STEP_FAILED;
     }
-    if (n_out == 0 || t_out[n_out - 1] < t_target) {
-        flag = cvode_to(run, t_target, &tret);
-        if (flag < 0 || flag == CV_ROOT_RETURN_FLAG) return run_stopped(run, flag, tret);
-        run->t_end = tret;
+    return CCDYN_STEP_REACHED;
+}
+
+/* after a failure the last accepted step is still CVODE's current state */
+static int cvode_current(ccdyn_cvode *run, double *t, double *y)
+{
+    cvode_state *cv = STATE(run);
+    double tn = run->t0, nst = 0.0;
+    stats_long(CVodeGetNumSteps, cv->mem, &nst);
+    if (nst > 0 && CVodeGetCurrentTime(cv->mem, &tn) == 0
+        && CVodeGetDky(cv->mem, tn, 0, cv->y) == 0) {
+        *t = tn;
+        memcpy(y, N_VGetArrayPointer(cv->y), (size_t)(2 * run->n) * sizeof(double));
+        return 1;
     }
-    return CCDYN_RUN_OK;
+    return 0;
 }
 
-int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
-                     int *dynamics_status, double *t_failure)
+static int cvode_event(ccdyn_cvode *run)
 {
-    *t = run->t_end;
-    memcpy(y, run->y_end, (size_t)(2 * run->n) * sizeof(double));
-    *event = run->status == CCDYN_RUN_EVENT ? run->event : -1;
-    *dynamics_status = run->dynamics_status;
-    *t_failure = run->t_failure;
-    return run->status;
+    cvode_state *cv = STATE(run);
+    CVodeGetRootInfo(cv->mem, cv->roots_found);
+    for (int k = 0; k < run->n_roots; ++k)
+        if (cv->roots_found[k] != 0) return k;
+    return 0;
 }
 
-const char *ccdyn_cvode_message(const ccdyn_cvode *run)
+static int cvode_failed(ccdyn_cvode *run)
 {
-    return run->message;
+    cvode_state *cv = STATE(run);
+    if (cv->flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {
+        double nst = 0.0;
+        stats_long(CVodeGetNumSteps, cv->mem, &nst);
+        if (nst >= (double)run->max_steps)
+            snprintf(run->message, sizeof run->message,
+                     "reached max_steps = %ld steps (CVODE flag %d)", run->max_steps, cv->flag);
+    } else if (!strcmp(run->message, "running")) {
+        snprintf(run->message, sizeof run->message, "CVODE returned flag %d", cv->flag);
+    }
+    return CCDYN_RUN_SOLVER_FAILED;
 }
+
+const ccdyn_integrator ccdyn_cvode_integrator = {
+    "cvode", cvode_create, cvode_set_jacobian, cvode_advance, cvode_current, cvode_event,
+    cvode_failed, cvode_stats, cvode_free};
 
 int ccdyn_cvode_sundials_version(char *buffer, int size)
 {

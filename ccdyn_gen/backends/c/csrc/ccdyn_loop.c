@@ -1,0 +1,468 @@
+/*
+ * ccdyn_loop: the compiled simulation loop's driver, whatever integrator runs (the entry
+ * points and their contract: ccdyn_cvode.h; the integrator interface: ccdyn_loop.h).
+ * The run, the right-hand side and derivative terms with the callbacks into Python, the
+ * output loop, the events, the statistics, the interrupt flag. Hand-written, not generated.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ccdyn.h"
+#include "ccdyn_cvode.h"
+#include "ccdyn_derivatives.h"
+#include "ccdyn_loop.h"
+
+void ccdyn_loop_message(ccdyn_cvode *run, const char *text)
+{
+    snprintf(run->message, sizeof run->message, "%s", text);
+}
+
+double *ccdyn_loop_doubles(const double *src, int count)
+{
+    double *dst = (double *)malloc((size_t)(count > 0 ? count : 1) * sizeof(double));
+    if (dst && src && count > 0) memcpy(dst, src, (size_t)count * sizeof(double));
+    return dst;
+}
+
+/* 1 (and the run's status CCDYN_RUN_INTERRUPTED) once the run's interrupt flag is set */
+static int interrupted(ccdyn_cvode *run, double t)
+{
+    if (!run->interrupt || !*run->interrupt) return 0;
+    run->status = CCDYN_RUN_INTERRUPTED;
+    run->t_failure = t;
+    return 1;
+}
+
+int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const int n = run->n;
+    const double *tau = run->tau;
+    int status;
+    if (interrupted(run, t)) return -1;
+    if (run->actuation) {
+        if (run->actuation(t, y, y + n, run->tau_buf, run->user_data) != 0) {
+            run->status = CCDYN_RUN_ACTUATION_FAILED;
+            run->t_failure = t;
+            return -1;
+        }
+        tau = run->tau_buf;
+    }
+    memcpy(ydot, y + n, (size_t)n * sizeof(double));
+    if (run->has_loads) {
+        /* constant values first; the callback overwrites what it changes */
+        memcpy(run->ext_buf, run->ext, sizeof run->ext);
+        memcpy(run->p + 3, run->pose, sizeof run->pose);
+        if (run->loads
+            && run->loads(t, y, y + n, run->p + 3, run->ext_buf, run->loads_data) != 0) {
+            run->status = CCDYN_RUN_LOADS_FAILED;
+            run->t_failure = t;
+            return -1;
+        }
+        status = ccdyn_forward_dynamics_ext(run->n_segments, 1, run->fd_method, y, y + n, tau,
+                                            run->ext_buf, run->p, run->work, ydot + n);
+    } else {
+        status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau,
+                                        run->p, run->work, ydot + n);
+    }
+    run->dynamics_calls++;
+    if (status != CCDYN_OK) {
+        /* unrecoverable: the first failing evaluation ends the run (the integrator returns
+           at once and keeps the last accepted step), as simulate's solve_ivp path does */
+        if (run->dynamics_status == 0) {
+            run->dynamics_status = status;
+            run->t_failure = t;
+        }
+        return -1;
+    }
+    return 0;
+}
+
+static int derivatives_failed(ccdyn_cvode *run, double t, int status)
+{
+    if (run->dynamics_status == 0) {
+        run->dynamics_status = status;
+        run->t_failure = t;
+    }
+    return -1;
+}
+
+/* J = d[qd; qdd]/d[q; qd] = [[0, I], [dqdd/dq, dqdd/dqd]] (dense, column-major), from the
+   analytic forward-dynamics derivatives at the run's constant tau (fixed base, no wrench) */
+int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run)
+{
+    const int n = run->n, m = 2 * n;
+    const double *dq = run->dfull, *dqd = run->dfull + (size_t)n * n;
+    int status;
+    if (interrupted(run, t)) return -1;
+    /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
+    status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
+                                                    run->ext, run->p, run->dwork, run->dfull,
+                                                    NULL, NULL);
+    run->derivative_calls++;
+    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
+    memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
+    for (int r = 0; r < n; ++r) a[(size_t)(n + r) * m + r] = 1.0;   /* d qdot_r / d qd_r */
+    for (int c = 0; c < n; ++c)
+        for (int r = 0; r < n; ++r) {
+            a[(size_t)c * m + n + r] = dq[(size_t)r * n + c];          /* d qdd_r / d q_c */
+            a[(size_t)(n + c) * m + n + r] = dqd[(size_t)r * n + c];   /* d qdd_r / d qd_c */
+        }
+    return 0;
+}
+
+/* K, C, H of the derivatives at (t, y) (ccdyn_forward_dynamics_terms_ext, no solves with
+   H) into terms, column-major: the block solve's loops run down columns */
+int ccdyn_loop_terms(double t, const double *y, double *terms, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const int n = run->n;
+    int status;
+    if (interrupted(run, t)) return -1;
+    status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
+                                              run->ext, run->p, run->dwork, run->dfull);
+    run->derivative_calls++;
+    if (status != CCDYN_OK) return derivatives_failed(run, t, status);
+    for (int k = 0; k < 3; ++k) {
+        const double *src = run->dfull + (size_t)k * n * n;
+        double *dst = terms + (size_t)k * n * n;
+        for (int r = 0; r < n; ++r)
+            for (int c = 0; c < n; ++c) dst[(size_t)c * n + r] = src[(size_t)r * n + c];
+    }
+    return 0;
+}
+
+void ccdyn_cvode_free(ccdyn_cvode *run)
+{
+    if (!run) return;
+    if (run->integrator) run->integrator->free(run);
+    free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
+    free(run->root_threshold); free(run->root_index); free(run->atol); free(run->y);
+    free(run->y0); free(run->y_end); free(run->dwork); free(run->dout); free(run->dfull);
+    free(run);
+}
+
+static ccdyn_cvode *fail_create(ccdyn_cvode *run, const char *why, char *message, int size)
+{
+    if (message && size > 0) {
+        if (run && run->message[0])
+            snprintf(message, (size_t)size, "%s: %s", why, run->message);
+        else
+            snprintf(message, (size_t)size, "%s", why);
+    }
+    ccdyn_cvode_free(run);
+    return NULL;
+}
+
+ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
+                                int lmm, int nonlinear, double rtol, const double *atol,
+                                long max_steps, double first_step, double max_step,
+                                int max_order, int n_roots, const int *root_index,
+                                const double *root_threshold, double t0, const double *y0,
+                                double t_stop, const double *tau, ccdyn_actuation_fn actuation,
+                                void *user_data, char *message, int message_size)
+{
+    ccdyn_cvode *run;
+    const ccdyn_integrator *integrator;
+    const char *why;
+    int n, work_size;
+    if (n_segments < 1 || ccdyn_n_dof(n_segments) <= 0)
+        return fail_create(NULL, "n_segments must be >= 1", message, message_size);
+    if (p_size != ccdyn_param_size(n_segments))
+        return fail_create(NULL, "the parameter vector has the wrong size for this library",
+                           message, message_size);
+    if (lmm == CCDYN_CVODE_ADAMS || lmm == CCDYN_CVODE_BDF)
+        integrator = &ccdyn_cvode_integrator;
+    else if (lmm == CCDYN_CVODE_ESDIRK)
+        integrator = &ccdyn_esdirk_integrator;
+    else
+        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
+                           "CCDYN_CVODE_ESDIRK", message, message_size);
+    if (!(rtol > 0) || first_step < 0 || max_step < 0)
+        return fail_create(NULL, "rtol must be positive, first_step and max_step >= 0",
+                           message, message_size);
+    if (nonlinear != CCDYN_CVODE_NEWTON && nonlinear != CCDYN_CVODE_FIXED_POINT)
+        return fail_create(NULL, "unknown nonlinear solver", message, message_size);
+    if (!p || !atol || !y0 || (!tau && !actuation) || n_roots < 0
+        || (n_roots > 0 && (!root_index || !root_threshold)) || !(t_stop > t0))
+        return fail_create(NULL, "bad arguments", message, message_size);
+    n = ccdyn_n_dof(n_segments);
+    for (int k = 0; k < n_roots; ++k)
+        if (root_index[k] < 0 || root_index[k] >= 2 * n)
+            return fail_create(NULL, "root_index out of range", message, message_size);
+    for (int k = 0; k < 2 * n; ++k)
+        if (!(atol[k] >= 0))
+            return fail_create(NULL, "atol must be >= 0", message, message_size);
+
+    run = (ccdyn_cvode *)calloc(1, sizeof *run);
+    if (!run) return fail_create(NULL, "out of memory", message, message_size);
+    run->n_segments = n_segments;
+    run->n = n;
+    run->fd_method = fd_method;
+    run->nonlinear = nonlinear;
+    run->lmm = lmm;
+    run->max_order = max_order;
+    run->rtol = rtol;
+    run->first_step = first_step;
+    run->max_step = max_step;
+    run->max_steps = max_steps;
+    run->t0 = t0;
+    run->t_stop = t_stop;
+    run->t_end = t0;
+    run->event = -1;
+    run->n_roots = n_roots;
+    run->jacobian = CCDYN_JACOBIAN_DIFFERENCE;
+    run->block_newton = 1;
+    run->actuation = actuation;
+    run->user_data = user_data;
+    work_size = ccdyn_work_size(n_segments);
+    run->p = ccdyn_loop_doubles(p, p_size);
+    run->work = ccdyn_loop_doubles(NULL, work_size);
+    run->tau = ccdyn_loop_doubles(tau, tau ? n : 0);
+    run->tau_buf = ccdyn_loop_doubles(NULL, n);
+    run->atol = ccdyn_loop_doubles(atol, 2 * n);
+    run->y = ccdyn_loop_doubles(y0, 2 * n);
+    run->y0 = ccdyn_loop_doubles(y0, 2 * n);
+    run->y_end = ccdyn_loop_doubles(y0, 2 * n);
+    run->root_threshold = ccdyn_loop_doubles(root_threshold, n_roots);
+    run->root_index = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
+    if (!run->p || !run->work || !run->tau || !run->tau_buf || !run->atol || !run->y
+        || !run->y0 || !run->y_end || !run->root_threshold || !run->root_index)
+        return fail_create(run, "out of memory", message, message_size);
+    if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
+    memcpy(run->pose, p + 3, sizeof run->pose);
+    run->integrator = integrator;
+    why = integrator->create(run);
+    if (why) return fail_create(run, why, message, message_size);
+    ccdyn_loop_message(run, "running");
+    return run;
+}
+
+int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
+                          void *user_data)
+{
+    if (run->started || run->status != CCDYN_RUN_OK) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_loads: call it before the first "
+                           "ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_loads: the analytic Jacobian takes no loads");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (ext) memcpy(run->ext, ext, sizeof run->ext);
+    else memset(run->ext, 0, sizeof run->ext);
+    run->loads = loads;
+    run->loads_data = user_data;
+    run->has_loads = 1;
+    return 0;
+}
+
+int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
+{
+    if (run->started || run->status != CCDYN_RUN_OK) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_jacobian: call it before the first "
+                           "ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (kind != CCDYN_JACOBIAN_DIFFERENCE && kind != CCDYN_JACOBIAN_ANALYTIC) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_jacobian: unknown kind");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (kind == CCDYN_JACOBIAN_ANALYTIC) {
+        if (run->nonlinear != CCDYN_CVODE_NEWTON) {
+            ccdyn_loop_message(run, "the analytic Jacobian needs the Newton solver (fixed "
+                               "point uses none)");
+            return CCDYN_RUN_BAD_ARGUMENT;
+        }
+        if (run->actuation || run->loads) {
+            ccdyn_loop_message(run, "the analytic Jacobian needs a constant actuation and "
+                               "constant (or no) loads");
+            return CCDYN_RUN_BAD_ARGUMENT;
+        }
+        if (!run->dwork) {
+            const int n = run->n;
+            run->dwork = ccdyn_loop_doubles(NULL, ccdyn_derivatives_work_size(run->n_segments));
+            run->dout = ccdyn_loop_doubles(NULL, 3 * n * n);
+            run->dfull = ccdyn_loop_doubles(NULL, 3 * n * n);
+            if (!run->dwork || !run->dout || !run->dfull) {
+                ccdyn_loop_message(run, "out of memory");
+                return CCDYN_RUN_BAD_ARGUMENT;
+            }
+        }
+    }
+    if (run->integrator->set_jacobian(run, kind) != 0) return CCDYN_RUN_BAD_ARGUMENT;
+    run->jacobian = kind;
+    return 0;
+}
+
+int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag)
+{
+    run->interrupt = flag;
+    return 0;
+}
+
+int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on)
+{
+    if (run->started || run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_block_newton: call it before "
+                           "ccdyn_cvode_set_jacobian and the first ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    run->block_newton = on != 0;
+    return 0;
+}
+
+int ccdyn_cvode_block_newton(const ccdyn_cvode *run)
+{
+    return run->block_solver;
+}
+
+int ccdyn_cvode_evaluate(ccdyn_cvode *run, double t, const double *y, double *ydot,
+                         double *jac)
+{
+    const int m = 2 * run->n;
+    const int saved_status = run->status, saved_dynamics = run->dynamics_status;
+    const double saved_t_failure = run->t_failure;
+    double *f = NULL, *a = NULL;
+    int result = 0;
+    if (jac && run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
+        ccdyn_loop_message(run, "ccdyn_cvode_evaluate: jac needs the analytic Jacobian");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    f = ccdyn_loop_doubles(NULL, m);
+    a = jac ? ccdyn_loop_doubles(NULL, m * m) : NULL;
+    if (!f || (jac && !a)) {
+        ccdyn_loop_message(run, "ccdyn_cvode_evaluate: out of memory");
+        result = CCDYN_RUN_BAD_ARGUMENT;
+        goto done;
+    }
+    run->status = CCDYN_RUN_OK;
+    run->dynamics_status = 0;
+    if (ccdyn_loop_rhs(t, y, f, run) != 0 || (jac && ccdyn_loop_jacobian(t, y, a, run) != 0)) {
+        result = run->status != CCDYN_RUN_OK ? run->status : CCDYN_RUN_DYNAMICS_FAILED;
+        if (result == CCDYN_RUN_DYNAMICS_FAILED)
+            snprintf(run->message, sizeof run->message,
+                     "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                     run->dynamics_status, t);
+        goto done;
+    }
+    memcpy(ydot, f, (size_t)m * sizeof(double));
+    if (jac)
+        for (int r = 0; r < m; ++r)
+            for (int col = 0; col < m; ++col) jac[(size_t)r * m + col] = a[(size_t)col * m + r];
+done:
+    run->status = saved_status;
+    run->dynamics_status = saved_dynamics;
+    run->t_failure = saved_t_failure;
+    free(f);
+    free(a);
+    return result;
+}
+
+void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats)
+{
+    for (int k = 0; k < CCDYN_STAT_COUNT; ++k) stats[k] = 0.0;
+    stats[CCDYN_STAT_T_CURRENT] = run->t0;
+    run->integrator->stats(run, stats);
+    stats[CCDYN_STAT_DYNAMICS_CALLS] = (double)run->dynamics_calls;
+    stats[CCDYN_STAT_DERIVATIVE_CALLS] = (double)run->derivative_calls;
+}
+
+/* A failure of the actuation or loads callback or of the dynamics ends a run whatever the
+   integrator: 1 (run->status and the message set), or 0 when none failed */
+static int callback_failed(ccdyn_cvode *run)
+{
+    if (run->status == CCDYN_RUN_INTERRUPTED) {
+        ccdyn_loop_message(run, "interrupted");
+        return 1;
+    }
+    if (run->status == CCDYN_RUN_ACTUATION_FAILED) {
+        ccdyn_loop_message(run, "the actuation callback failed");
+        return 1;
+    }
+    if (run->status == CCDYN_RUN_LOADS_FAILED) {
+        ccdyn_loop_message(run, "the loads callback failed");
+        return 1;
+    }
+    if (run->dynamics_status != 0) {
+        snprintf(run->message, sizeof run->message,
+                 "the forward dynamics (or its derivatives) returned %d at t = %.17g",
+                 run->dynamics_status, run->t_failure);
+        run->status = CCDYN_RUN_DYNAMICS_FAILED;
+        return 1;
+    }
+    return 0;
+}
+
+/* Record why the run stopped after the integrator's advance returned step (root or
+   failure); returns the run status. */
+static int stopped(ccdyn_cvode *run, int step, double tret)
+{
+    const int m = 2 * run->n;
+    if (step == CCDYN_STEP_ROOT) {   /* run->y holds the state at the event */
+        run->event = run->integrator->event(run);
+        run->t_end = tret;
+        memcpy(run->y_end, run->y, (size_t)m * sizeof(double));
+        ccdyn_loop_message(run, "terminal event");
+        return run->status = CCDYN_RUN_EVENT;
+    }
+    /* a failure: keep the last accepted step */
+    if (!run->integrator->current(run, &run->t_end, run->y_end)) {
+        run->t_end = run->t0;
+        memcpy(run->y_end, run->y0, (size_t)m * sizeof(double));
+    }
+    if (callback_failed(run)) return run->status;
+    return run->status = run->integrator->failed(run);
+}
+
+int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const double *t_out,
+                        double *y_out, int *n_written)
+{
+    const int m = 2 * run->n;
+    double tret = run->t0;
+    int step, k;
+    *n_written = 0;
+    if (run->status != CCDYN_RUN_OK) return run->status;
+    if (t_target > run->t_stop) t_target = run->t_stop;
+    for (k = 0; k < n_out; ++k) {
+        const double tk = t_out[k];
+        if (tk > t_target || tk < run->t0) {
+            ccdyn_loop_message(run, "output times must lie in [t0, t_target] and increase");
+            return run->status = CCDYN_RUN_BAD_ARGUMENT;
+        }
+        if (tk == run->t0 && !run->started) {
+            memcpy(y_out + (size_t)k * m, run->y0, (size_t)m * sizeof(double));
+        } else {
+            step = run->integrator->advance(run, tk, &tret);
+            if (step != CCDYN_STEP_REACHED) return stopped(run, step, tret);
+            memcpy(y_out + (size_t)k * m, run->y, (size_t)m * sizeof(double));
+            run->t_end = tret;
+        }
+        *n_written = k + 1;
+    }
+    if (n_out == 0 || t_out[n_out - 1] < t_target) {
+        step = run->integrator->advance(run, t_target, &tret);
+        if (step != CCDYN_STEP_REACHED) return stopped(run, step, tret);
+        run->t_end = tret;
+    }
+    return CCDYN_RUN_OK;
+}
+
+int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
+                     int *dynamics_status, double *t_failure)
+{
+    *t = run->t_end;
+    memcpy(y, run->y_end, (size_t)(2 * run->n) * sizeof(double));
+    *event = run->status == CCDYN_RUN_EVENT ? run->event : -1;
+    *dynamics_status = run->dynamics_status;
+    *t_failure = run->t_failure;
+    return run->status;
+}
+
+const char *ccdyn_cvode_message(const ccdyn_cvode *run)
+{
+    return run->message;
+}

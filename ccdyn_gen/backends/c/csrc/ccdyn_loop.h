@@ -1,0 +1,95 @@
+/*
+ * ccdyn_loop: the compiled simulation loop's driver and the interface of its integrators.
+ * Internal to the loop (ccdyn_loop.c, ccdyn_cvode.c, ccdyn_loop_esdirk.c), not part of its
+ * cffi interface (that is ccdyn_cvode.h). Hand-written, not generated.
+ *
+ * The driver (ccdyn_loop.c) owns the run: its parameters, actuation and loads, the
+ * right-hand side and the derivative terms with the callbacks into Python, the output loop,
+ * the events' thresholds, the statistics it counts itself, the interrupt flag, and why a run
+ * stopped. It does not care which integrator runs: each integrator is a ccdyn_integrator, a
+ * table of the functions below, chosen by the run's method (CCDYN_CVODE_ADAMS and _BDF:
+ * ccdyn_cvode_integrator, SUNDIALS CVODE in ccdyn_cvode.c; CCDYN_CVODE_ESDIRK:
+ * ccdyn_esdirk_integrator, ccdyn_loop_esdirk.c over ccdyn_esdirk.c). A new integrator is
+ * one more table and one more method value.
+ */
+#ifndef CCDYN_LOOP_H
+#define CCDYN_LOOP_H
+
+#include "ccdyn.h"
+#include "ccdyn_cvode.h"
+
+/* what ccdyn_integrator.advance returns */
+#define CCDYN_STEP_REACHED 0   /* the state at tout */
+#define CCDYN_STEP_ROOT 1      /* a terminal event before tout: the state at the event */
+#define CCDYN_STEP_FAILED (-1) /* the integrator or a callback failed (see failed below) */
+
+typedef struct ccdyn_integrator ccdyn_integrator;
+
+struct ccdyn_cvode {
+    int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots;
+    int has_loads, jacobian, block_newton, block_solver;
+    /* the integrator's options (ccdyn_cvode_create) */
+    int lmm, nonlinear, max_order;
+    long max_steps, dynamics_calls, derivative_calls;
+    double t0, t_stop, t_end, t_failure, rtol, first_step, max_step;
+    double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end, *atol;
+    double *y;              /* 2n: the integrator's output (advance writes it) */
+    double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
+    double *dwork, *dout;   /* analytic Jacobian: derivative scratch, 3 n^2 output (the
+                               block solver's K, C, H) */
+    double *dfull;          /* 3 n^2: dqdd/d(q, qd, tau) for the whole Jacobian */
+    int *root_index;
+    ccdyn_actuation_fn actuation;
+    void *user_data;
+    ccdyn_loads_fn loads;
+    void *loads_data;
+    const volatile int *interrupt;   /* ccdyn_cvode_set_interrupt (NULL: none) */
+    const ccdyn_integrator *integrator;
+    void *state;            /* the integrator's own (its create makes it, its free frees it) */
+    char message[512];
+};
+
+/*
+ * An integrator of the loop. Each function takes the run; the integrator keeps its own data
+ * in run->state and reads its options, tolerances and events from the run.
+ */
+struct ccdyn_integrator {
+    const char *name;
+    /* make run->state for y(t0) = run->y0 (or later, at the first advance): NULL, or why
+       not (the driver adds run->message when set) */
+    const char *(*create)(ccdyn_cvode *run);
+    /* kind CCDYN_JACOBIAN_*, after the driver's checks (and, for the analytic one, its
+       scratch run->dwork, dout, dfull): 0, or CCDYN_RUN_BAD_ARGUMENT with run->message */
+    int (*set_jacobian)(ccdyn_cvode *run, int kind);
+    /* step on towards tout (never past run->t_stop) and write y(tout) (or the state at an
+       event) to run->y and the time to *tret: CCDYN_STEP_*; a failure keeps its own flag */
+    int (*advance)(ccdyn_cvode *run, double tout, double *tret);
+    /* the last accepted step: 1 and (*t, y 2n), or 0 when there is none */
+    int (*current)(ccdyn_cvode *run, double *t, double *y);
+    /* the index into run->root_index of the event that stopped the run */
+    int (*event)(ccdyn_cvode *run);
+    /* after a failure that was not a callback's: run->message says how; returns the run
+       status (CCDYN_RUN_SOLVER_FAILED, or CCDYN_RUN_BAD_ARGUMENT for a setup failure) */
+    int (*failed)(ccdyn_cvode *run);
+    /* its entries of the CCDYN_STAT_* statistics (zeroed before; the driver fills
+       CCDYN_STAT_DYNAMICS_CALLS and _DERIVATIVE_CALLS) */
+    void (*stats)(const ccdyn_cvode *run, double *stats);
+    void (*free)(ccdyn_cvode *run);
+};
+
+extern const ccdyn_integrator ccdyn_cvode_integrator;
+extern const ccdyn_integrator ccdyn_esdirk_integrator;
+
+/* ---- the driver's functions the integrators call ----------------------------------------- */
+
+/* ydot = [qd, qdd] at (t, y): 0, or -1 (the run's status or dynamics_status says why) */
+int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *run);
+/* K, C, H of the derivatives at (t, y) into terms (3 n^2, column-major): 0 or -1 */
+int ccdyn_loop_terms(double t, const double *y, double *terms, void *run);
+/* J = [[0, I], [dqdd/dq, dqdd/dqd]] at (t, y) into a (2n x 2n, column-major): 0 or -1 */
+int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run);
+void ccdyn_loop_message(ccdyn_cvode *run, const char *text);
+/* a new array of count doubles, a copy of src when not NULL; NULL when out of memory */
+double *ccdyn_loop_doubles(const double *src, int count);
+
+#endif

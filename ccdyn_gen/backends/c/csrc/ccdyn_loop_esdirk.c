@@ -1,0 +1,130 @@
+/*
+ * ccdyn_loop_esdirk: the loop's own ESDIRK3(2)4L[2]SA (ccdyn_esdirk.c) as an integrator of
+ * the compiled simulation loop (ccdyn_esdirk_integrator, the interface in ccdyn_loop.h; the
+ * driver is ccdyn_loop.c). It needs the Newton solver and the analytic Jacobian, and always
+ * solves Newton's systems by blocks from the driver's derivative terms (ccdyn_loop_terms).
+ * Hand-written, not generated.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ccdyn_cvode.h"
+#include "ccdyn_esdirk.h"
+#include "ccdyn_loop.h"
+
+/* the integrator's state (run->state) */
+typedef struct {
+    ccdyn_esdirk *e;   /* made at the first advance, once the Jacobian is set */
+    int flag;          /* ccdyn_esdirk_advance's flag of the failed call */
+} esdirk_state;
+
+#define STATE(run) ((esdirk_state *)(run)->state)
+
+static const char *esdirk_create(ccdyn_cvode *run)
+{
+    if (run->nonlinear != CCDYN_CVODE_NEWTON) return "CCDYN_CVODE_ESDIRK needs the Newton solver";
+    for (int k = 0; k < 2 * run->n; ++k)
+        if (!(run->atol[k] > 0)) return "atol must be > 0";
+    run->state = calloc(1, sizeof(esdirk_state));
+    return run->state ? NULL : "out of memory";
+}
+
+static int esdirk_set_jacobian(ccdyn_cvode *run, int kind)
+{
+    if (kind != CCDYN_JACOBIAN_ANALYTIC) {
+        ccdyn_loop_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    run->block_solver = 1;   /* solves by blocks, from its own terms */
+    return 0;
+}
+
+/* One ccdyn_esdirk_advance towards tout into run->y, the integrator made on the first call */
+static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
+{
+    esdirk_state *s = STATE(run);
+    int flag;
+    if (!s->e) {
+        if (run->jacobian != CCDYN_JACOBIAN_ANALYTIC) {
+            ccdyn_loop_message(run, "CCDYN_CVODE_ESDIRK needs the analytic Jacobian "
+                               "(ccdyn_cvode_set_jacobian)");
+            s->flag = CCDYN_ESDIRK_STEP_TOO_SMALL;
+            return CCDYN_STEP_FAILED;
+        }
+        run->started = 1;
+        s->e = ccdyn_esdirk_create(
+            run->n, run->t0, run->y0, run->t_stop, run->rtol, run->atol, run->first_step,
+            run->max_step, run->max_steps, run->n_roots, run->root_index, run->root_threshold,
+            ccdyn_loop_rhs, ccdyn_loop_terms, run);
+        if (!s->e) {
+            ccdyn_loop_message(run, "out of memory");
+            s->flag = CCDYN_ESDIRK_STEP_TOO_SMALL;
+            return CCDYN_STEP_FAILED;
+        }
+    }
+    flag = ccdyn_esdirk_advance(s->e, tout, run->y, tret);
+    if (flag == CCDYN_ESDIRK_ROOT) return CCDYN_STEP_ROOT;
+    if (flag < 0) {
+        s->flag = flag;
+        return CCDYN_STEP_FAILED;
+    }
+    return CCDYN_STEP_REACHED;
+}
+
+static int esdirk_current(ccdyn_cvode *run, double *t, double *y)
+{
+    if (!STATE(run)->e) return 0;
+    ccdyn_esdirk_current(STATE(run)->e, t, y);
+    return 1;
+}
+
+static int esdirk_event(ccdyn_cvode *run)
+{
+    return ccdyn_esdirk_event(STATE(run)->e);
+}
+
+static int esdirk_failed(ccdyn_cvode *run)
+{
+    esdirk_state *s = STATE(run);
+    if (!s->e) return CCDYN_RUN_BAD_ARGUMENT;   /* not made: the message says why */
+    if (s->flag == CCDYN_ESDIRK_TOO_MUCH_WORK)
+        snprintf(run->message, sizeof run->message, "reached max_steps = %ld steps",
+                 run->max_steps);
+    else
+        snprintf(run->message, sizeof run->message,
+                 "the ESDIRK integrator failed at t = %.17g: error test or Newton failures "
+                 "at the smallest step (flag %d)", run->t_end, s->flag);
+    return CCDYN_RUN_SOLVER_FAILED;
+}
+
+static void esdirk_stats(const ccdyn_cvode *run, double *stats)
+{
+    ccdyn_esdirk_stats e;
+    memset(&e, 0, sizeof e);
+    e.t = run->t0;
+    if (STATE(run)->e) ccdyn_esdirk_get_stats(STATE(run)->e, &e);
+    stats[CCDYN_STAT_STEPS] = (double)e.steps;
+    stats[CCDYN_STAT_RHS] = (double)e.rhs;
+    stats[CCDYN_STAT_ERR_TEST_FAILS] = (double)e.error_test_failures;
+    stats[CCDYN_STAT_NONLIN_ITERS] = (double)e.nonlinear_iterations;
+    stats[CCDYN_STAT_NONLIN_FAILS] = (double)e.nonlinear_failures;
+    stats[CCDYN_STAT_JAC_EVALS] = (double)e.jacobian_evaluations;
+    stats[CCDYN_STAT_LIN_SETUPS] = (double)e.linear_setups;
+    stats[CCDYN_STAT_ROOT_EVALS] = (double)e.root_evaluations;
+    stats[CCDYN_STAT_LAST_ORDER] = e.steps > 0 ? 3 : 0;
+    stats[CCDYN_STAT_LAST_STEP] = e.last_step;
+    stats[CCDYN_STAT_T_CURRENT] = e.t;
+}
+
+static void esdirk_free(ccdyn_cvode *run)
+{
+    if (!run->state) return;
+    ccdyn_esdirk_free(STATE(run)->e);
+    free(run->state);
+    run->state = NULL;
+}
+
+const ccdyn_integrator ccdyn_esdirk_integrator = {
+    "esdirk3", esdirk_create, esdirk_set_jacobian, esdirk_advance, esdirk_current,
+    esdirk_event, esdirk_failed, esdirk_stats, esdirk_free};
