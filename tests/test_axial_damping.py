@@ -141,7 +141,7 @@ def test_energy_decreases_at_the_axial_dissipation_rate(chart):
     t = np.linspace(0.0, 0.02, 4001)
     traj = robot.simulate(q0, np.zeros_like(q0), 0.02, t_eval=t, rtol=1e-11, atol=1e-13,
                           chart=chart)
-    assert traj.success and traj.solver["integrator"] == "cvode", (traj.status, traj.solver)
+    assert traj.success and traj.solver["integrator"] == "compiled", (traj.status, traj.solver)
     T, V = robot.energy(traj.q, traj.qd)
     E = T + V
     D = axial_dissipation(robot, traj.q, traj.qd)
@@ -194,7 +194,7 @@ def test_compiled_loop_runs_with_axial_damping(chart):
     = 2, both charts (a paper-chart robot is integrated in the bending chart by default)."""
     robot, q0 = _released(chart, damping=0.05, arcs=2)
     traj = robot.simulate(q0, None, 0.05)
-    assert traj.success and traj.solver["integrator"] == "cvode" and traj.n_steps > 0
+    assert traj.success and traj.solver["integrator"] == "compiled" and traj.n_steps > 0
     assert np.isfinite(traj.q).all() and traj.robot["segments"][0]["axial_damping"] == 3.0
 
 

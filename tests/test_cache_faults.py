@@ -248,4 +248,4 @@ def test_the_first_simulate_says_once_what_it_compiles(built_cache, tmp_path):
     assert len(compiling) == 1, run.stderr
     assert ("the C library, the thin Python entry and the CVODE loop" in compiling[0]
             and f"usually about {build.TYPICAL_BUILD_SECONDS} s" in compiling[0])
-    assert "cvode" in run.stdout and "compile (once)" in run.stdout
+    assert "compiled" in run.stdout and "compile (once)" in run.stdout

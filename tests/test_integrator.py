@@ -10,6 +10,7 @@ import pytest
 from ccdyn_gen import Segment
 from ccdyn_gen.backends.c import integrator as cvode_build
 from ccdyn_gen.simulation import cvode
+from ccdyn_gen.simulation.solvers import compiled
 from ccdyn_gen.simulation.cvode import Event, IntegratorUnavailable, integrate, integrate_batch
 from ccdyn_gen.simulation.simulate import (IntegratorFallbackWarning, SimulationStopped, paper_case,
                                 relative_error, simulate)
@@ -21,8 +22,8 @@ def integrate_in_the_robots_own_chart(monkeypatch):
     """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
     files) in the robot's own chart; simulate's default chart (the bending chart, through
     straight) is tested in tests/test_bending_chart.py."""
-    from ccdyn_gen.simulation import simulate as simulate_module
-    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
+    from ccdyn_gen.simulation import plan
+    monkeypatch.setattr(plan, "DEFAULT_CHART", None)
 
 def undamped(robot):
     return robot.with_options(segments=[Segment.paper(damping=0.0)] * robot.n_segments)
@@ -81,7 +82,7 @@ def test_default_within_1e5_of_tight_reference(free_fall_reference):
     """The paper's 2 s free fall with simulate's defaults: q within 1e-5 relative."""
     robot, q0, qd0, tau, t_eval, ref = free_fall_reference
     traj = simulate(robot, q0, qd0, 2.0, actuation=tau, t_eval=t_eval)
-    assert traj.solver["integrator"] == "cvode" and traj.solver["method"] == "adams"
+    assert traj.solver["integrator"] == "compiled" and traj.solver["method"] == "adams"
     assert traj.status == 0
     err = relative_error(traj.t, traj.q, ref.t, ref.q)
     assert 0 < err < 1e-5
@@ -189,7 +190,7 @@ def test_callable_actuation_through_the_callback(loaded):
     assert "the actuation callable raised KeyError at t = 0.01" in failed.message
     assert 0 < failed.t[-1] <= 0.01 and len(failed.t) == len(failed.q)
     ramp = simulate(robot, q0, qd0, 0.03, actuation=lambda t, q, qd: tau * min(t / 0.02, 1.0))
-    assert ramp.solver["integrator"] == "cvode"
+    assert ramp.solver["integrator"] == "compiled"
     np.testing.assert_allclose(ramp.tau[-1], tau)
 
 
@@ -236,7 +237,7 @@ def test_fallback_to_solve_ivp_with_a_warning(monkeypatch):
     def unavailable():
         raise IntegratorUnavailable("no SUNDIALS here (test)")
 
-    monkeypatch.setattr(cvode, "load_integrator", unavailable)
+    monkeypatch.setattr(compiled, "load_integrator", unavailable)
     robot, q0, qd0, tau = paper_case("in-plane")
     with pytest.warns(IntegratorFallbackWarning, match="no SUNDIALS here"):
         traj = simulate(robot, q0, qd0, 0.01, actuation=tau, max_order=5)
@@ -281,8 +282,8 @@ def sim_cases():
 def test_bench_simulate_smoke(monkeypatch):
     import io
     from ccdyn_gen.bench import simulation as bench_simulate
-    from ccdyn_gen.simulation import simulate as simulate_module
-    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", "bending")   # as shipped
+    from ccdyn_gen.simulation import plan
+    monkeypatch.setattr(plan, "DEFAULT_CHART", "bending")   # as shipped
     out = io.StringIO()
     result = bench_simulate.main(quick=True, file=out)
     text = out.getvalue()
@@ -290,7 +291,7 @@ def test_bench_simulate_smoke(monkeypatch):
     assert "robot-seconds per wall second" in text
     assert len(result["cases"]) == len(sim_cases()) and all(r["equal"] for r in result["batch"])
     for row in result["cases"][:3]:   # the paper's cases (straight-sag: reported, see docs)
-        assert row["cvode"]["error"] < 1e-4 and row["cvode"]["solver"]["integrator"] == "cvode"
+        assert row["cvode"]["error"] < 1e-4 and row["cvode"]["solver"]["integrator"] == "compiled"
 
 
 def test_bench_block_solve_table_compares_the_same_steps():

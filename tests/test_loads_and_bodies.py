@@ -289,7 +289,7 @@ def test_simulate_with_a_tip_wrench():
     free = robot.simulate(u0, ud0, 0.3, actuation=tau, progress=False)
     pushed = robot.simulate(u0, ud0, 0.3, actuation=tau, tip_wrench=[0, -1.0, 0, 0, 0, 0],
                             progress=False)
-    assert pushed.status == 0 and pushed.solver["integrator"] == "cvode"
+    assert pushed.status == 0 and pushed.solver["integrator"] == "compiled"
     assert pushed.q[-1, 1] < free.q[-1, 1] - 0.01
     ramp = robot.simulate(u0, ud0, 0.05, actuation=tau, progress=False,
                           tip_wrench=lambda t, q, qd: [0, -t, 0, 0, 0, 0])

@@ -19,8 +19,8 @@ def integrate_in_the_robots_own_chart(monkeypatch):
     """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
     files) in the robot's own chart; simulate's default chart (the bending chart, through
     straight) is tested in tests/test_bending_chart.py."""
-    from ccdyn_gen.simulation import simulate as simulate_module
-    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
+    from ccdyn_gen.simulation import plan
+    monkeypatch.setattr(plan, "DEFAULT_CHART", None)
 
 def undamped(robot):
     return robot.with_options(segments=[Segment.paper(damping=0.0)] * robot.n_segments)

@@ -15,7 +15,7 @@ import pytest
 
 from ccdyn_gen import Robot, Segment, paper_case
 from ccdyn_gen.simulation import cvode
-from ccdyn_gen.simulation import ivp
+from ccdyn_gen.simulation.solvers import ivp
 from ccdyn_gen.simulation.results import SimulationStopped
 from ccdyn_gen.simulation.simulate import simulate
 from ccdyn_gen.simulation.trajectory import Trajectory, relative_error
@@ -82,7 +82,7 @@ def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
     a = simulate(robot, q0, qd0, 0.08, integrator="cvode", **kw)
     b = simulate(robot, q0, qd0, 0.08, integrator="solve_ivp", method="LSODA", **kw)
     assert a.status == 0 and b.status == 0
-    assert a.solver["integrator"] == "cvode" and b.solver["integrator"] == "solve_ivp"
+    assert a.solver["integrator"] == "compiled" and b.solver["integrator"] == "solve_ivp"
     # the analytic Jacobian covers constant loads, not callables
     assert a.solver["jacobian"] == ("difference" if "callable" in name or name == "moving base"
                                     else "analytic")
@@ -180,7 +180,7 @@ def test_power_balance_with_a_tip_wrench_along_the_trajectory():
     t_eval = np.linspace(0.0, 0.3, 3001)
     traj = simulate(robot, q0, qd0, 0.3, actuation=tau, tip_wrench=wrench, t_eval=t_eval,
                     progress=False, rtol=1e-10, atol=1e-12)
-    assert traj.status == 0 and traj.solver["integrator"] == "cvode"
+    assert traj.status == 0 and traj.solver["integrator"] == "compiled"
     q, qd = traj.q, traj.qd
     w = np.array([wrench(t, qk, qdk) for t, qk, qdk in zip(traj.t, q, qd)])
     terms = robot.load_terms(q, qd, np.zeros_like(q), tip_wrench=w)   # no qdd in these two

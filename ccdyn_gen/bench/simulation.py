@@ -86,7 +86,7 @@ def cases_table(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3,
         for name in ("cvode", "solve_ivp"):
             r = row[name]
             label = (f"compiled loop (CVODE {r['solver']['method']} rtol {r['solver']['rtol']:g})"
-                     if name == "cvode" and r["solver"]["integrator"] == "cvode"
+                     if name == "cvode" and r["solver"]["integrator"] == "compiled"
                      else f"solve_ivp {r['solver']['method']} rtol {r['solver']['rtol']:g}")
             speed = f"{row['speedup']:.1f}x" if name == "cvode" else "1x"
             print(f"| {case} | {label} | {1e3 * r['wall']:.1f} | {r['n_rhs']} | {r['n_steps']} | "

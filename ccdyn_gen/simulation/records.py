@@ -1,0 +1,83 @@
+"""How simulate records a run: the progress option, the tolerances and loads in
+traj.solver, the conversion of bending-chart samples back to the paper chart and the
+conditioning notes of the compiled loop's samples."""
+import math
+import sys
+
+import numpy as np
+
+from ..core.conditioning import MASS_CONDITION_WARNING, near_straight_states
+
+#: progress=None shows the progress line (on a terminal) once a run has taken this long (s).
+PROGRESS_DELAY = 1.0
+
+
+def _progress_setting(progress):
+    """(shown, delay in s) of simulate's progress option."""
+    if progress is None:
+        return bool(getattr(sys.stderr, "isatty", lambda: False)()), PROGRESS_DELAY
+    if isinstance(progress, bool):
+        return progress, 0.0
+    delay = float(progress)
+    if not (delay >= 0 and math.isfinite(delay)):
+        raise ValueError(f"progress must be True, False, None or a number of seconds >= 0, "
+                         f"got {progress!r}")
+    return True, delay
+
+
+def _scalar(value):
+    """A tolerance for the solver record: a number, [coordinates, rates] when each half of
+    the state has one value, [coordinates, rates, extension rates] when the rates of every
+    third coordinate (L_i in the bending chart) have their own, else the list."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return float(arr)
+    half = arr.size // 2
+    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all():
+        rates = arr[half:]
+        if (rates == rates[0]).all():
+            return [float(arr[0]), float(rates[0])]
+        bending = np.delete(rates, np.s_[2::3])
+        if half % 3 == 0 and (bending == rates[0]).all() and (rates[2::3] == rates[2]).all():
+            return [float(arr[0]), float(rates[0]), float(rates[2])]
+    return arr.tolist()
+
+
+def _to_paper_rows(u, ud):
+    """Paper coordinates of bending-chart states; rows with a straight segment become NaN."""
+    from ..core.charts import to_paper
+    theta = np.hypot(u[:, 0::3], u[:, 1::3])
+    ok = (theta > 0).all(axis=1)
+    q = np.full(u.shape, np.nan)
+    qd = np.full(ud.shape, np.nan)
+    if ok.any():
+        q[ok], qd[ok] = to_paper(u[ok], ud[ok])
+    return q, qd, int((~ok).sum())
+
+
+def _conditioning_notes(robot, q, chart):
+    """The compiled loop does not warn per evaluation: check the output samples near
+    straight (paper chart) for an ill-conditioned mass matrix, as the Python API would."""
+    if chart != "paper" or not len(q):
+        return []
+    near = near_straight_states(q)
+    if not near.any():
+        return []
+    cond = robot.mass_matrix_condition(q[near])
+    bad = cond > MASS_CONDITION_WARNING
+    if not bad.any():
+        return []
+    worst = float(np.max(cond))
+    return [f"{int(bad.sum())} output sample(s) near straight have an ill-conditioned mass "
+            f"matrix (scaled condition number up to {worst:.3g}): qdd there is accurate only "
+            f"to about {worst * 2.2e-16:.1g} relative"]
+
+
+def _loads_info(loads):
+    """What solver_info records of the loads (JSON-able)."""
+    info = {}
+    if loads.tip_wrench is not None:
+        info["tip_wrench"] = "callable" if loads.wrench_callable else loads.ext[9:].tolist()
+    if loads.base_motion is not None:
+        info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
+    return info
