@@ -252,8 +252,9 @@ def test_fallback_to_solve_ivp_with_a_warning(monkeypatch):
 
 def test_integrator_options_are_checked():
     robot, q0, qd0, tau = paper_case("free-fall")
-    with pytest.raises(ValueError, match="not a CVODE method"):
-        simulate(robot, q0, qd0, 0.01, integrator="cvode", method="RK45")
+    for name in ("compiled", "cvode"):
+        with pytest.raises(ValueError, match="not a method of the compiled loop"):
+            simulate(robot, q0, qd0, 0.01, integrator=name, method="RK45")
     with pytest.raises(ValueError, match="integrator must be"):
         simulate(robot, q0, qd0, 0.01, integrator="euler")
     with pytest.raises(TypeError, match="unknown option"):
@@ -305,3 +306,33 @@ def test_bench_block_solve_table_compares_the_same_steps():
     (row,) = rows
     assert abs(row["steps_dense"] - row["steps_block"]) <= 2 and row["q_difference"] < 1e-7
     assert row["jacobian_block_us"] > 0 and row["jacobian_dense_us"] > 0
+
+
+def test_cvode_is_the_old_name_of_the_compiled_loop():
+    """integrator="compiled" names the compiled loop whatever its method (CVODE's or the
+    ESDIRK); "cvode" still selects it, and both record "compiled", bit for bit the same run."""
+    robot, q0, qd0, tau = paper_case("in-plane")
+    new = simulate(robot, q0, qd0, 0.02, actuation=tau, integrator="compiled", progress=False)
+    old = simulate(robot, q0, qd0, 0.02, actuation=tau, integrator="cvode", progress=False)
+    assert new.solver["integrator"] == old.solver["integrator"] == "compiled"
+    assert np.array_equal(new.q, old.q) and np.array_equal(new.qd, old.qd)
+
+
+def test_a_block_solver_fallback_warns_once_and_is_recorded(monkeypatch):
+    """When this SUNDIALS build's linear solver table is not one ccdyn_cvode.c knows, the
+    block solver is not installed and the run solves densely: one warning line per process
+    (BlockSolverFallbackWarning, a RuntimeWarning), and traj.solver says so."""
+    from ccdyn_gen.simulation.solvers import handle
+    monkeypatch.setattr(handle, "block_installed", lambda lib, run: False)
+    monkeypatch.setattr(handle, "_block_fallback_warned", [])
+    robot, q0, qd0, tau = paper_case("in-plane")
+    options = dict(actuation=tau, method="bdf", linear_solver="block", progress=False)
+    with pytest.warns(compiled.BlockSolverFallbackWarning) as caught:
+        first = simulate(robot, q0, qd0, 0.02, **options)
+        second = simulate(robot, q0, qd0, 0.02, **options)
+    fallbacks = [w for w in caught if issubclass(w.category, compiled.BlockSolverFallbackWarning)]
+    assert len(fallbacks) == 1 and "\n" not in str(fallbacks[0].message)
+    assert issubclass(compiled.BlockSolverFallbackWarning, RuntimeWarning)
+    for traj in (first, second):
+        assert traj.solver["linear_solver"] == "dense"
+        assert traj.solver["block_fallback"] == compiled.BLOCK_FALLBACK
