@@ -1,6 +1,6 @@
 """Loads on a simulated robot: a tip wrench and a moving base, as ``simulate`` takes them
 (shared by the compiled loop, :mod:`ccdyn_gen.simulation.cvode`, and the solve_ivp path,
-:mod:`ccdyn_gen.ivp`).
+:mod:`ccdyn_gen.simulation.solvers.ivp`).
 
 tip_wrench: a constant (6,) [force (N), moment (N m)], world frame, on the robot at the tip
   point, or a callable f(t, q, qd) -> (6,).

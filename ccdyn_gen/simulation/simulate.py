@@ -10,20 +10,22 @@
 The state y = [q, qd] is integrated with qdd = forward dynamics(q, qd, tau_act) by one of
 two integrators:
 
-- ``integrator="cvode"`` (default on the C backend): the compiled loop
-  (:mod:`ccdyn_gen.simulation.cvode`), SUNDIALS CVODE driving the C forward dynamics with no Python
-  in the loop; root finding stops the run at the edge of the valid region; batches run on
-  all cores. A callable actuation is called from C through a cffi callback.
+- ``integrator="compiled"`` (default on the C backend; ``"cvode"`` is its old name, still
+  taken): the compiled loop (:mod:`ccdyn_gen.simulation.solvers.compiled`), one C driver
+  running the C forward dynamics with no Python in the loop, by SUNDIALS CVODE's Adams or BDF
+  or the loop's own ESDIRK ("esdirk3", the stiff default); root finding stops the run at the
+  edge of the valid region; batches run on all cores. A callable actuation is called from C
+  through a cffi callback.
 - ``integrator="solve_ivp"`` (default on the NumPy backend, or when ``method`` names a SciPy
-  solver): :mod:`ccdyn_gen.ivp`, ``scipy.integrate.solve_ivp`` over the public
-  ``robot.forward_dynamics``.
+  solver): :mod:`ccdyn_gen.simulation.solvers.ivp`, ``scipy.integrate.solve_ivp`` over the
+  public ``robot.forward_dynamics``.
 
 When the compiled loop is unavailable (scikit-sundae missing, no compiler, link failure),
 ``simulate`` falls back to solve_ivp with an :class:`IntegratorFallbackWarning` naming the
 reason, as the C backend falls back to NumPy.
 
-Module layout (data flows one way): robot -> integrator, ivp -> simulate -> trajectory ->
-plots / command. This module re-exports the names that used to live here (paper_case,
+Module layout (data flows one way): robot -> solvers (policy, compiled, ivp) -> plan, batch
+-> simulate -> trajectory -> plots / command. This module re-exports the names that used to live here (paper_case,
 PAPER_CASES, Trajectory, relative_error, robot_description, ...) from cases, trajectory and
 description; ``run_case`` and ``summary`` live in :mod:`ccdyn_gen.cli.simulate_case`.
 """
@@ -69,7 +71,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       of its state, integrated on `threads` threads (an integer >= 1; default: all CPUs) by
       the compiled loop. A batch of 0 states, (0, 3N), returns an empty list.
     actuation: None (zero), a constant vector tau_act (3N,) (in a batch also (B, 3N), one per
-      state), or a callable f(t, q, qd) -> tau_act. With integrator="cvode" a callable is
+      state), or a callable f(t, q, qd) -> tau_act. With the compiled loop a callable is
       called from C through a cffi callback at every rhs evaluation: it costs the GIL and a
       Python call per evaluation, more than the C evaluation itself (docs/simulation.md).
     t_eval: output times, finite and increasing within [0, duration], at most MAX_SAMPLES
@@ -79,14 +81,18 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     progress: a progress line on stderr: True (at once), False (never), a number (once the
       run has taken that many seconds) or None (default: when stderr is a terminal, after
       PROGRESS_DELAY s).
-    integrator: "cvode" (default on the C backend: the compiled loop) or "solve_ivp"
-      (default on the NumPy backend, and when `method` is a SciPy solver name).
-    method, rtol, atol: cvode: "adams" (default) or "bdf"; solve_ivp: "RK45", "DOP853",
+    integrator: "compiled" (default on the C backend: the compiled loop, whatever its
+      method; "cvode" is its old name, still taken) or "solve_ivp" (default on the NumPy
+      backend, and when `method` is a SciPy solver name). Trajectories record "compiled".
+    method, rtol, atol: compiled: "adams" (default), "bdf" or "esdirk3" (the loop's own
+      L-stable ESDIRK; the stiff default, STIFF_SOLVER, chosen by stiffness()); solve_ivp: "RK45", "DOP853",
       "Radau", "BDF", "LSODA" or an OdeSolver subclass. Defaults: DEFAULT_SOLVERS (cvode
       Adams rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4 atol 1e-6) and
       SOLVE_IVP_DEFAULTS (C backend LSODA rtol 1e-6 atol 1e-8), chosen by measurement
-      (docs/simulation.md). Other keywords: for cvode nonlinear ("newton" | "fixed-point"),
-      max_steps (whole run), first_step, max_step, max_order; for solve_ivp, its options
+      (docs/simulation.md). Other keywords: for the compiled loop nonlinear ("newton" | "fixed-point"),
+      max_steps (whole run), first_step, max_step, max_order, linear_solver ("block" |
+      "dense"; BlockSolverFallbackWarning once when this SUNDIALS build cannot take the block
+      solver, recorded in traj.solver["block_fallback"]); for solve_ivp, its options
       (max_step, first_step, vectorized, ...; Radau and BDF default to vectorized=True).
     dynamics_method: forward_dynamics method, "direct" (default), "paper" (Eq. 40),
       "aba" or "cholesky" (Robot.forward_dynamics).
@@ -119,10 +125,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       base_rotation / base_position at every evaluation (gravity in the base frame follows
       it) and the Trajectory records it per sample (traj.base_rotation (K, 3, 3),
       traj.base_position (K, 3); robot.at_base_pose(R, p).backbone(q) draws a sample).
-      Conventions: ccdyn_gen/loads.py. Both integrators take both (the compiled loop calls
+      Conventions: ccdyn_gen/simulation/loads.py. Both integrators take both (the compiled loop calls
       a callable through a cffi callback at every rhs evaluation). In a batch a callable or
       a (6,) / (9,) constant is shared, a (B, 6) / (B, 9) array gives one per state.
-    jacobian: the Jacobian of the right-hand side for Newton's method (cvode) and the
+    jacobian: the Jacobian of the right-hand side for Newton's method (compiled) and the
       implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
       own finite differences) or None: DEFAULT_JACOBIAN / SOLVE_IVP_DEFAULT_JACOBIAN where the

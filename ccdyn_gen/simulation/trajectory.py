@@ -95,7 +95,7 @@ class Trajectory:
     ill-conditioned mass matrix near straight), stats (the integrator's own counters: CVODE's
     steps, rhs evaluations, error test failures, ...; solve_ivp's nfev, njev, nlu).
     base_rotation (K, 3, 3), base_position (K, 3): the base pose at each sample when the base
-    moved (simulate's base_motion returning a pose; ccdyn_gen/loads.py), else None (the pose
+    moved (simulate's base_motion returning a pose; ccdyn_gen/simulation/loads.py), else None (the pose
     is robot["base_rotation"], robot["base_position"]); robot.at_base_pose(R, p) is the robot
     at one sample (its backbone, energy). Saved in .npz, not in .csv.
     """

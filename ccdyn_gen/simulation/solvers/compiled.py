@@ -125,7 +125,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       "block" for "esdirk3", which has no dense solve).
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
     on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
-    tip_wrench, base_motion: constant or callable (ccdyn_gen.loads; a callable through a cffi
+    tip_wrench, base_motion: constant or callable (ccdyn_gen.simulation.loads; a callable through a cffi
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
       analytic one is exact, else "difference").
