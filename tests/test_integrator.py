@@ -10,6 +10,7 @@ import pytest
 from ccdyn_gen import Segment
 from ccdyn_gen.backends.c import integrator as cvode_build
 from ccdyn_gen.simulation import cvode
+from ccdyn_gen.simulation.solvers import compiled
 from ccdyn_gen.simulation.cvode import Event, IntegratorUnavailable, integrate, integrate_batch
 from ccdyn_gen.simulation.simulate import (IntegratorFallbackWarning, SimulationStopped, paper_case,
                                 relative_error, simulate)
@@ -21,8 +22,8 @@ def integrate_in_the_robots_own_chart(monkeypatch):
     """These tests are about the integrators' mechanics (events, failures, t_eval, batches,
     files) in the robot's own chart; simulate's default chart (the bending chart, through
     straight) is tested in tests/test_bending_chart.py."""
-    from ccdyn_gen.simulation import simulate as simulate_module
-    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", None)
+    from ccdyn_gen.simulation import plan
+    monkeypatch.setattr(plan, "DEFAULT_CHART", None)
 
 def undamped(robot):
     return robot.with_options(segments=[Segment.paper(damping=0.0)] * robot.n_segments)
@@ -81,7 +82,7 @@ def test_default_within_1e5_of_tight_reference(free_fall_reference):
     """The paper's 2 s free fall with simulate's defaults: q within 1e-5 relative."""
     robot, q0, qd0, tau, t_eval, ref = free_fall_reference
     traj = simulate(robot, q0, qd0, 2.0, actuation=tau, t_eval=t_eval)
-    assert traj.solver["integrator"] == "cvode" and traj.solver["method"] == "adams"
+    assert traj.solver["integrator"] == "compiled" and traj.solver["method"] == "adams"
     assert traj.status == 0
     err = relative_error(traj.t, traj.q, ref.t, ref.q)
     assert 0 < err < 1e-5
@@ -189,7 +190,7 @@ def test_callable_actuation_through_the_callback(loaded):
     assert "the actuation callable raised KeyError at t = 0.01" in failed.message
     assert 0 < failed.t[-1] <= 0.01 and len(failed.t) == len(failed.q)
     ramp = simulate(robot, q0, qd0, 0.03, actuation=lambda t, q, qd: tau * min(t / 0.02, 1.0))
-    assert ramp.solver["integrator"] == "cvode"
+    assert ramp.solver["integrator"] == "compiled"
     np.testing.assert_allclose(ramp.tau[-1], tau)
 
 
@@ -236,7 +237,7 @@ def test_fallback_to_solve_ivp_with_a_warning(monkeypatch):
     def unavailable():
         raise IntegratorUnavailable("no SUNDIALS here (test)")
 
-    monkeypatch.setattr(cvode, "load_integrator", unavailable)
+    monkeypatch.setattr(compiled, "load_integrator", unavailable)
     robot, q0, qd0, tau = paper_case("in-plane")
     with pytest.warns(IntegratorFallbackWarning, match="no SUNDIALS here"):
         traj = simulate(robot, q0, qd0, 0.01, actuation=tau, max_order=5)
@@ -251,8 +252,9 @@ def test_fallback_to_solve_ivp_with_a_warning(monkeypatch):
 
 def test_integrator_options_are_checked():
     robot, q0, qd0, tau = paper_case("free-fall")
-    with pytest.raises(ValueError, match="not a CVODE method"):
-        simulate(robot, q0, qd0, 0.01, integrator="cvode", method="RK45")
+    for name in ("compiled", "cvode"):
+        with pytest.raises(ValueError, match="not a method of the compiled loop"):
+            simulate(robot, q0, qd0, 0.01, integrator=name, method="RK45")
     with pytest.raises(ValueError, match="integrator must be"):
         simulate(robot, q0, qd0, 0.01, integrator="euler")
     with pytest.raises(TypeError, match="unknown option"):
@@ -281,8 +283,8 @@ def sim_cases():
 def test_bench_simulate_smoke(monkeypatch):
     import io
     from ccdyn_gen.bench import simulation as bench_simulate
-    from ccdyn_gen.simulation import simulate as simulate_module
-    monkeypatch.setattr(simulate_module, "DEFAULT_CHART", "bending")   # as shipped
+    from ccdyn_gen.simulation import plan
+    monkeypatch.setattr(plan, "DEFAULT_CHART", "bending")   # as shipped
     out = io.StringIO()
     result = bench_simulate.main(quick=True, file=out)
     text = out.getvalue()
@@ -290,7 +292,7 @@ def test_bench_simulate_smoke(monkeypatch):
     assert "robot-seconds per wall second" in text
     assert len(result["cases"]) == len(sim_cases()) and all(r["equal"] for r in result["batch"])
     for row in result["cases"][:3]:   # the paper's cases (straight-sag: reported, see docs)
-        assert row["cvode"]["error"] < 1e-4 and row["cvode"]["solver"]["integrator"] == "cvode"
+        assert row["cvode"]["error"] < 1e-4 and row["cvode"]["solver"]["integrator"] == "compiled"
 
 
 def test_bench_block_solve_table_compares_the_same_steps():
@@ -304,3 +306,33 @@ def test_bench_block_solve_table_compares_the_same_steps():
     (row,) = rows
     assert abs(row["steps_dense"] - row["steps_block"]) <= 2 and row["q_difference"] < 1e-7
     assert row["jacobian_block_us"] > 0 and row["jacobian_dense_us"] > 0
+
+
+def test_cvode_is_the_old_name_of_the_compiled_loop():
+    """integrator="compiled" names the compiled loop whatever its method (CVODE's or the
+    ESDIRK); "cvode" still selects it, and both record "compiled", bit for bit the same run."""
+    robot, q0, qd0, tau = paper_case("in-plane")
+    new = simulate(robot, q0, qd0, 0.02, actuation=tau, integrator="compiled", progress=False)
+    old = simulate(robot, q0, qd0, 0.02, actuation=tau, integrator="cvode", progress=False)
+    assert new.solver["integrator"] == old.solver["integrator"] == "compiled"
+    assert np.array_equal(new.q, old.q) and np.array_equal(new.qd, old.qd)
+
+
+def test_a_block_solver_fallback_warns_once_and_is_recorded(monkeypatch):
+    """When this SUNDIALS build's linear solver table is not one ccdyn_cvode.c knows, the
+    block solver is not installed and the run solves densely: one warning line per process
+    (BlockSolverFallbackWarning, a RuntimeWarning), and traj.solver says so."""
+    from ccdyn_gen.simulation.solvers import handle
+    monkeypatch.setattr(handle, "block_installed", lambda lib, run: False)
+    monkeypatch.setattr(handle, "_block_fallback_warned", [])
+    robot, q0, qd0, tau = paper_case("in-plane")
+    options = dict(actuation=tau, method="bdf", linear_solver="block", progress=False)
+    with pytest.warns(compiled.BlockSolverFallbackWarning) as caught:
+        first = simulate(robot, q0, qd0, 0.02, **options)
+        second = simulate(robot, q0, qd0, 0.02, **options)
+    fallbacks = [w for w in caught if issubclass(w.category, compiled.BlockSolverFallbackWarning)]
+    assert len(fallbacks) == 1 and "\n" not in str(fallbacks[0].message)
+    assert issubclass(compiled.BlockSolverFallbackWarning, RuntimeWarning)
+    for traj in (first, second):
+        assert traj.solver["linear_solver"] == "dense"
+        assert traj.solver["block_fallback"] == compiled.BLOCK_FALLBACK
