@@ -35,6 +35,7 @@ def _includes():
     return [f"-I{d}" for d in c_include_dirs()]
 
 
+@pytest.mark.slow  # a strict build per compiler
 @pytest.mark.parametrize("build", list(BUILDS))
 def test_the_c_library_compiles_cleanly_and_runs(build, tmp_path):
     cc, flags = BUILDS[build]

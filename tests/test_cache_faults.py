@@ -78,6 +78,7 @@ def damaged_lines(stderr):
 
 
 # ---- a damaged cached module is rebuilt, never loaded --------------------------------------------
+@pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("name", build.ARTEFACTS)
 def test_a_truncated_cached_module_is_rebuilt_not_loaded(name, built_cache, tmp_path):
     cache = copy_cache(built_cache, tmp_path / "cache")
@@ -97,6 +98,7 @@ def test_a_truncated_cached_module_is_rebuilt_not_loaded(name, built_cache, tmp_
     assert again.returncode == 0 and again.stderr == "" and again.stdout == out.stdout
 
 
+@pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("damage", ["garbage", "no manifest", "bad manifest"])
 def test_garbage_bytes_or_a_missing_manifest_are_rebuilt(damage, built_cache, tmp_path):
     cache = copy_cache(built_cache, tmp_path / "cache")
@@ -222,6 +224,7 @@ def test_without_the_lock_only_old_staging_folders_are_removed(tmp_path):
 
 
 # ---- the first run ------------------------------------------------------------------------------
+@pytest.mark.slow  # rebuilds or relinks in a subprocess
 def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
     cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])  # links only
     env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
@@ -237,6 +240,7 @@ def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
     assert "compiling" not in run.stderr and "compile (once)" not in run.stdout
 
 
+@pytest.mark.slow  # rebuilds or relinks in a subprocess
 def test_the_first_simulate_says_once_what_it_compiles(built_cache, tmp_path):
     cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])
     run = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures",

@@ -20,6 +20,7 @@ def proof_results():
     return proofs.run_all(verbose=False)
 
 
+@pytest.mark.slow  # a SymPy proof
 def test_every_proof_has_zero_residual(proof_results):
     failing = {k: v for k, v in proof_results.items() if v}
     assert not failing, f"non-zero residuals: {failing}"
@@ -32,6 +33,7 @@ def test_zero_test_detects_a_nonzero_trig_identity():
     assert not proofs.is_zero(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x) + sp.Rational(1, 10**12))
 
 
+@pytest.mark.slow  # a SymPy proof
 def test_lagrange_integrated_forms_agree_and_the_check_can_fail():
     assert proofs.check_lagrange_integrated() < 1e-25
     corrupted = integrals.q_v("regularized").copy()
@@ -39,6 +41,7 @@ def test_lagrange_integrated_forms_agree_and_the_check_can_fail():
     assert proofs.check_lagrange_integrated(q_vv_source=corrupted) > 1e-9
 
 
+@pytest.mark.slow  # a SymPy proof
 def test_bending_chart_is_covariant_with_the_paper_chart():
     """H_u = J^T H_q J and tau_u = J^T tau_q at random states, 30 digits (charts' own Q_v)."""
     assert proofs.check_bending_covariance() < 1e-25
@@ -68,6 +71,7 @@ def test_bending_series_matches_closed_form_in_float64():
     assert worst < 1e-12, worst
 
 
+@pytest.mark.slow  # a SymPy proof
 @pytest.mark.parametrize("form", ["paper", "regularized"])
 def test_series_matches_closed_form_and_high_precision(form):
     """Series below the switch and closed form above agree with 40-digit evaluation."""
@@ -154,6 +158,7 @@ def test_interrupted_write_never_leaves_half_written_directory(tmp_path, monkeyp
     assert not list(tmp_path.glob(".generated-*"))
 
 
+@pytest.mark.slow  # a SymPy proof
 def test_disk_lagrange_integrated_forms_agree_and_the_check_can_fail():
     """Rotating slices: closed-form F_rot = d/dt dT/dqd - dT/dq of T = 1/2 qd^T K_rot qd
     (paper chart, 30 digits); an entry of Q_v off by 1e-3 is caught."""

@@ -277,6 +277,7 @@ def test_cli_writes_the_fitted_robot_and_the_report(tmp_path, capsys):
     assert "unknown parameter 'stiffness'" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # an output-error fit of a tendon robot
 def test_tendon_robots_are_identified_from_their_tensions():
     """With tendons the actuators' generalized force is -J_t^T T (pulling): the equation error
     must take that sign, and then it lands on the true values before the output error."""

@@ -266,6 +266,7 @@ def test_integrator_options_are_checked():
     assert math.isclose(cvode.DEFAULT_RTOL, 1e-6)
 
 
+@pytest.mark.slow  # a cold compile
 def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     broken = tmp_path / "ccdyn_cvode.c"
     broken.write_text('#include "ccdyn_cvode.h"\nint ccdyn_cvode_broken(void) { return nope; }\n')

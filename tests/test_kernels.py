@@ -28,6 +28,7 @@ def derived_specs():
     return {s.name: s for s in specs.all_specs()}
 
 
+@pytest.mark.slow  # the bench's own compiles / the SymPy derivation
 @pytest.mark.xdist_group("derivation")
 def test_every_generated_kernel_has_a_spec():
     assert sorted(derived_specs()) == KERNEL_NAMES
@@ -61,6 +62,7 @@ def _random_inputs(spec, rng):
     return values
 
 
+@pytest.mark.slow  # the bench's own compiles / the SymPy derivation
 @pytest.mark.xdist_group("derivation")
 @pytest.mark.parametrize("name", KERNEL_NAMES)
 def test_numpy_kernel_matches_sympy_evaluation(name):
@@ -237,6 +239,7 @@ def test_concurrent_calls_from_threads_agree_with_serial_calls():
             assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
 
 
+@pytest.mark.slow  # the bench's own compiles / the SymPy derivation
 def test_bench_smoke_prints_every_column():
     out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "bench", "--quick", "--segments",
                           "1", "2"], capture_output=True, text=True, timeout=600)

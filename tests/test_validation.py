@@ -185,6 +185,7 @@ def test_fuzz_public_api_never_crashes_or_returns_nan(q, qd, x, backend, which):
 _ROBOTS = {b: Robot.paper(backend=b) for b in BACKENDS}
 
 
+@pytest.mark.slow  # a sanitizer build
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_library_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     exe = tmp_path / "sanitize_driver"
