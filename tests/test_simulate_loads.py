@@ -74,20 +74,25 @@ def _quiet(fn, *args, **kwargs):
         return fn(*args, **kwargs)
 
 
+#: The span of the comparisons with solve_ivp (its right-hand side is Python: a tight LSODA
+#: run with a moving base costs about a second per 10 ms simulated)
+SPAN = 0.04
+
+
 @pytest.mark.parametrize("chart", ["bending", "paper"])
 @pytest.mark.parametrize("name", list(LOADS))
 def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
     robot, q0, qd0, tau = _robot()
     kw = dict(actuation=tau, progress=False, chart=chart, **TIGHT, **LOADS[name])
-    a = simulate(robot, q0, qd0, 0.08, integrator="cvode", **kw)
-    b = simulate(robot, q0, qd0, 0.08, integrator="solve_ivp", method="LSODA", **kw)
+    a = simulate(robot, q0, qd0, SPAN, integrator="cvode", **kw)
+    b = simulate(robot, q0, qd0, SPAN, integrator="solve_ivp", method="LSODA", **kw)
     assert a.status == 0 and b.status == 0
     assert a.solver["integrator"] == "compiled" and b.solver["integrator"] == "solve_ivp"
     # the analytic Jacobian covers constant loads, not callables
     assert a.solver["jacobian"] == ("difference" if "callable" in name or name == "moving base"
                                     else "analytic")
     assert relative_error(a.t, a.q, b.t, b.q) < 2e-6
-    free = simulate(robot, q0, qd0, 0.08, integrator="cvode", actuation=tau, progress=False,
+    free = simulate(robot, q0, qd0, SPAN, integrator="cvode", actuation=tau, progress=False,
                     chart=chart, **TIGHT)
     assert relative_error(free.t, free.q, b.t, b.q) > 1e-3   # the load matters
     if name == "moving base":
@@ -127,7 +132,7 @@ def test_base_at_constant_velocity_moves_like_a_fixed_one(integrator):
     options = dict(actuation=tau, progress=False, integrator=integrator,
                    jacobian="difference", duration=0.1)
     if integrator == "solve_ivp":
-        options["method"] = "LSODA"
+        options.update(method="LSODA", duration=0.03)
     d = options.pop("duration")
     moving = simulate(robot, q0, qd0, d, base_motion=lambda t: (R0, P0 + v * t, np.zeros(9)),
                       **options)
@@ -154,7 +159,7 @@ def test_base_turning_about_the_gravity_axis_is_stationary_in_the_base_frame(int
     same gravity and rotation in its own frame at every instant: the same motion as the
     constant rates at the fixed pose. About a horizontal axis the pose matters."""
     robot, q0, qd0, tau = _robot()
-    rate, d = 2.0, 0.1 if integrator == "cvode" else 0.04
+    rate, d = 2.0, 0.1 if integrator == "cvode" else 0.03
     extra = dict(method="LSODA") if integrator == "solve_ivp" else {}
     kw = dict(actuation=tau, progress=False, integrator=integrator, **TIGHT, **extra)
     turning = simulate(robot, q0, qd0, d, base_motion=lambda t: (
