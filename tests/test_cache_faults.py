@@ -116,7 +116,7 @@ def test_garbage_bytes_or_a_missing_manifest_are_rebuilt(damage, built_cache, tm
     assert out.returncode == 0, (out.returncode, out.stderr)
     lines = damaged_lines(out.stderr)
     assert len(lines) == 1 and reason in lines[0], out.stderr
-    assert out.stdout.startswith("dof 6\ncvode ")
+    assert out.stdout.startswith("dof 6\ncompiled ")
 
 
 def test_check_folder_says_what_is_wrong(tmp_path):
@@ -170,7 +170,7 @@ def test_a_simulation_runs_on_an_unwritable_cache(tmp_path):
     assert out.returncode == 0, out.stderr
     warnings = [line for line in out.stderr.splitlines() if "cannot be written" in line]
     assert len(warnings) == 1 and "CCDYN_CACHE_DIR" in warnings[0]
-    assert out.stdout.startswith("cvode ")
+    assert out.stdout.startswith("compiled ")
 
 
 # ---- processes starting together ----------------------------------------------------------------
@@ -185,7 +185,7 @@ def test_four_processes_on_an_empty_cache_build_once_and_agree(tmp_path):
     for (stdout, stderr), status in results:
         assert status == 0, stderr
     outputs = {stdout for (stdout, _), _ in results}
-    assert len(outputs) == 1 and next(iter(outputs)).startswith("cvode ")
+    assert len(outputs) == 1 and next(iter(outputs)).startswith("compiled ")
     compiling = [line for (_, stderr), _ in results for line in stderr.splitlines()
                  if line.startswith("ccdyn: compiling")]
     assert len(compiling) == 1, compiling
