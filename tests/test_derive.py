@@ -12,6 +12,8 @@ import sympy as sp
 from ccdyn_derive import codegen, integrals, proofs
 from ccdyn_derive.symbols import theta
 
+from .derivation import derived_specs, hash_seed_is_pinned
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -93,8 +95,16 @@ def _derive_into(path):
 
 @pytest.fixture(scope="module")
 def fresh_derivation(tmp_path_factory):
-    """One run of the derivation, `python -m ccdyn_derive`, into a temporary folder."""
+    """A fresh derivation written into a temporary folder: the specs this process derived for
+    the other tests rendered here, where the process hashes as `make derive` does (an xdist
+    worker: conftest pins its PYTHONHASHSEED), else `python -m ccdyn_derive` in a
+    subprocess."""
     path = tmp_path_factory.mktemp("derive") / "g"
+    if hash_seed_is_pinned():
+        from ccdyn_derive import latex
+        codegen.write_generated(codegen.render_all(list(derived_specs().values()),
+                                                   latex.latex_terms()), path)
+        return path
     proc = _derive_into(path)
     out, err = proc.communicate(timeout=900)
     assert proc.returncode == 0, err
@@ -108,6 +118,7 @@ def _diff(path_a, path_b):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("derivation")
 def test_committed_generated_is_what_a_fresh_derivation_writes(fresh_derivation):
     """Fails with a diff when generated/ differs from a fresh derivation: run `make derive`.
     The committed files were written by an earlier run of `make derive` (another process,

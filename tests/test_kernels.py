@@ -1,5 +1,4 @@
 """Numerics of the generated code: SymPy evaluation, NumPy kernels and C kernels agree."""
-import functools
 import os
 import subprocess
 import sys
@@ -12,6 +11,8 @@ import sympy as sp
 from ccdyn_derive import integrals, loads, specs
 from ccdyn_derive.symbols import accel, omega, alpha
 from ccdyn_gen import Robot, Segment
+
+from .derivation import derived_specs
 from ccdyn_kernels import kernels as nk
 
 RNG = np.random.default_rng(12345)
@@ -19,13 +20,6 @@ RNG = np.random.default_rng(12345)
 #: does not run the derivation (test_every_generated_kernel_has_a_spec holds the two lists
 #: together).
 KERNEL_NAMES = sorted(nk.__all__)
-
-
-@functools.lru_cache(maxsize=None)
-def derived_specs():
-    """Every kernel's spec, derived once per process (about a minute of SymPy); the tests that
-    need it share one xdist worker (xdist_group "derivation")."""
-    return {s.name: s for s in specs.all_specs()}
 
 
 @pytest.mark.slow  # the bench's own compiles / the SymPy derivation
