@@ -49,7 +49,6 @@ def _edges(module):
     spec = importlib.util.find_spec(module)
     tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
     package = module if spec.submodule_search_locations else module.rpartition(".")[0]
-    top = set()
 
     def visit(node, at_top):
         for child in ast.iter_child_nodes(node):

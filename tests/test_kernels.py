@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ccdyn_derive import integrals, loads, specs
+from ccdyn_derive import integrals, loads
 from ccdyn_derive.symbols import accel, omega, alpha
 from ccdyn_gen import Robot, Segment
 

@@ -53,13 +53,19 @@ def number(kind, minimum, inclusive, unit="", maximum=None):
     return parse
 
 
-def vector3(text):
-    """An argparse type: FX,FY,FZ, three finite numbers."""
+def _finite_list(text):
+    """The comma-separated numbers of text, or [] when any is not a finite number."""
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        values = []
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        return []
+    return values if all(math.isfinite(v) for v in values) else []
+
+
+def vector3(text):
+    """An argparse type: FX,FY,FZ, three finite numbers."""
+    values = _finite_list(text)
+    if len(values) != 3:
         raise argparse.ArgumentTypeError(f"expected FX,FY,FZ (three finite numbers, N), got "
                                          f"{text!r}")
     return values
@@ -67,11 +73,8 @@ def vector3(text):
 
 def tensions(text):
     """An argparse type: T1,T2,..., one or more finite numbers."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if not values or not all(math.isfinite(v) for v in values):
+    values = _finite_list(text)
+    if not values:
         raise argparse.ArgumentTypeError(f"expected T1,T2,... (finite numbers, N, one per "
                                          f"tendon), got {text!r}")
     return values
