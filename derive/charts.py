@@ -123,6 +123,7 @@ class Chart:
     slice_offset: sp.Matrix           # p_i(x) - p_i, base frame
     tip_offset: sp.Matrix             # p_{i+1} - p_i, base frame
     tip_rotation: sp.Matrix           # R_i^T R_{i+1}
+    station_coordinates: sp.Matrix    # the coordinates of the arc from the base to slice x
     arc_length: sp.Expr               # L_i
     extension_energy: sp.Expr         # V_ext
     bending_energy: sp.Expr           # V_bnd
@@ -182,6 +183,25 @@ def tip_jacobian(chart):
     """6x3 Jacobian of the tip frame motion [d(p_{i+1} - p_i); omega_rel] w.r.t. qd_i."""
     w = relative_angular_velocity(chart)
     return sp.Matrix.vstack(jacobian(chart, chart.tip_offset), w.jacobian(chart.qd))
+
+
+def station_frame(chart):
+    """The frame of slice x (docs/model.md, Stations along the backbone): rotation R_i^T R(x),
+    offset p_i(x) - p_i and the 6x3 Jacobian [d offset/dq; d omega(x)/dqd], base frame.
+
+    A constant-curvature arc from its base to slice x is itself an arc, of the same curvature
+    and x times the arc length, with the coordinates ``chart.station_coordinates`` q'(q, x):
+    (x theta, r, phi) in the paper chart, x u in the bending chart. So the slice's frame is
+    the tip frame at q' (:func:`ccdyn_derive.proofs.check_station_frames` proves the offset
+    equal to the slice position, and the rotation to the slices' rotation), and its Jacobian is
+    the tip Jacobian at q' times dq'/dq. The basis values (S_k, C_k) in the result are those
+    of the sub-arc: the kernels take the integrals array evaluated at q'.
+    """
+    sub = dict(zip(chart.q, chart.station_coordinates))
+    chain = chart.station_coordinates.jacobian(chart.q)
+    at = lambda e: e.xreplace(sub)
+    return (chart.tip_rotation.applyfunc(at), chart.tip_offset.applyfunc(at),
+            tip_jacobian(chart).applyfunc(at) * chain)
 
 
 def tip_motion(chart):
@@ -344,6 +364,7 @@ def _paper_chart():
         time_rates=dict(S.TIME_RATES), partials={},
         slice_offset=kinematics.slice_offset("regularized"),
         tip_offset=kinematics.tip_offset(), tip_rotation=kinematics.tip_rotation(),
+        station_coordinates=sp.Matrix([S.x * th, r, ph]),
         arc_length=th * r,
         extension_energy=S.youngs_modulus * A * (th * r - S.rest_length) ** 2 / (2 * S.rest_length),
         bending_energy=S.bending_stiffness / (2 * r ** 2),
@@ -397,6 +418,7 @@ def _bending_chart():
         slice_offset=L * (A0 * kinematics.z_axis + B0 * bend),
         tip_offset=L * (Sk[0] * kinematics.z_axis + Ck[0] * bend),
         tip_rotation=sp.eye(3) + Sk[0] * W + Ck[0] * W * W,
+        station_coordinates=S.x * S.u,
         arc_length=L,
         extension_energy=S.youngs_modulus * area * (L - S.rest_length) ** 2 / (2 * S.rest_length),
         bending_energy=S.bending_stiffness * sigma / (2 * L ** 2),

@@ -137,6 +137,8 @@ def run_all(verbose=True):
             check_lagrange_pointwise("regularized"),
         "Eqs. 24, 28, 30 = gradients of V_ext, V_bnd, D": check_paper_loads_are_gradients(),
         "bending chart: positions and tip frame = the paper chart's": check_bending_positions(),
+        "station frames = slice positions, rotations and their derivatives (both charts)":
+            check_station_frames(),
         "bending chart: series of the basis functions = their closed forms":
             check_bending_series(),
         "bending chart: dR/dt R^T antisymmetric (omega_rel)": check_bending_rotation_rate(),
@@ -178,6 +180,34 @@ def check_bending_positions():
     res += list(_in_paper_coordinates(bending.tip_offset) - paper.tip_offset)
     res += list(_in_paper_coordinates(bending.tip_rotation) - paper.tip_rotation)
     return _nonzero(res)
+
+
+def check_station_frames(samples=3, digits=30, seed=5):
+    """The frame of slice x (charts.station_frame, the tip frame of the sub-arc q'(q, x)) is
+    the slice's: its offset is the slice position p_i(x) - p_i, its rotation the slices'
+    rotation R_i^T R(x) (:mod:`.rotation`), its Jacobian the derivative of that position by q
+    and of the slices' angular velocity by qd; exact in the paper chart, with the closed forms
+    of the basis functions (the sub-arc's S_k, C_k at theta x) at 30 digits in the bending
+    chart."""
+    out = []
+    for name, chart in charts.CHARTS.items():
+        R, d, J = charts.station_frame(chart)
+        slice_offset, slice_rotation = chart.slice_offset, rotation.slice_rotation(name)
+        w = rotation.slice_angular_velocity(name)
+        direct = [slice_offset, slice_rotation, charts.jacobian(chart, slice_offset),
+                  w.jacobian(chart.qd)]
+        station = [d, R, J[:3, :], J[3:, :]]
+        if name == "paper":
+            out += _nonzero([e for a, b in zip(station, direct) for e in a - b])
+            continue
+        closed = charts.entire_closed_forms()
+        sub_arc = {sym: closed[sym].subs(theta, theta * charts.S.x)
+                   for family in (charts.S_VALUES, charts.C_VALUES) for sym in family
+                   if sym in closed}
+        residual = [e for a, b in zip(station, direct)
+                    for e in a.applyfunc(lambda v: v.xreplace(sub_arc)) - b]
+        out += rotation.numeric_residuals(name, residual, samples, seed)
+    return out
 
 
 def check_bending_series():

@@ -197,7 +197,7 @@ def _random_point(chart_name, rng, digits=40):
     return pt
 
 
-def _numeric_residuals(chart_name, exprs, samples, seed, tol=1e-20):
+def numeric_residuals(chart_name, exprs, samples, seed, tol=1e-20):
     """|expr| (30 digits) at random states, those above tol: the residuals of an identity."""
     rng = random.Random(seed)
     out = []
@@ -215,7 +215,7 @@ def check_frame_vector_energy(chart_name, samples=3, seed=11):
     Rot = slice_rotation(chart_name)
     frame = sum((ck * (lambda v: (v.T * v)[0])(_vector_rate(chart_name, Rot[:, k]))
                  for k, ck in enumerate(frame_vector_weights())), sp.S.Zero) / 2
-    return _numeric_residuals(chart_name, [rotational_kinetic_density(chart_name) - frame],
+    return numeric_residuals(chart_name, [rotational_kinetic_density(chart_name) - frame],
                               samples, seed)
 
 

@@ -128,7 +128,32 @@ def chart_kinematics_specs(chart):
             [ArrayArg("motion", [e for v in motion for e in v],
                       [f"tip {s}" for s in ARG_BASE.meanings])],
             "Eqs. 36-38 differentiated", ["chain"]),
+        station_spec(chart),
     ]
+
+
+def station_spec(chart):
+    """The frame of slice x: the tip frame of the sub-arc q'(q, x) from the base to x."""
+    q = chart_args(chart)[0]
+    arg_qv = integrals_arg(chart)
+    sub = ", ".join(f"{n}' = {e}" for n, e in zip(chart.coordinate_names,
+                                                   chart.station_coordinates))
+    arg_qv = ArrayArg("Qv", arg_qv.entries,
+                      [f"{m}, of the sub-arc q'(q, x)" for m in arg_qv.meanings])
+    rotation, offset, jacobian = charts.station_frame(chart)
+    return KernelSpec(
+        chart.prefix + "segment_station",
+        "Frame of slice x (a station along the backbone): rotation R_i^T R(x) (row-major), "
+        "offset p_i(x) - p_i and the 6x3 Jacobian [d offset/dq; d omega(x)/dqd], all in the "
+        f"base frame. It is the tip frame of the sub-arc from the base to x ({sub}), so Qv "
+        "is the integrals array at q' (of which it uses the end values); x = 1 is the tip "
+        "frame.",
+        [q, ARG_X, arg_qv],
+        [ArrayArg("rotation", flat(rotation), matrix_meanings("R(x)", 3, 3)),
+         ArrayArg("offset", list(offset), [f"p(x) - p_base {c}" for c in VEC]),
+         ArrayArg("jacobian", flat(jacobian), matrix_meanings("J(x)", 6, 3))],
+        "Eqs. 36-37 of the sub-arc (docs/model.md, Stations along the backbone)",
+        ["kinematics"])
 
 
 def chart_args(chart):

@@ -44,6 +44,8 @@ void ccdyn_segment_frame(const double *q, const double *Qv, double *rotation, do
     double *jacobian);
 void ccdyn_segment_tip_motion(const double *q, const double *qd, const double *qdd, const
     double *base, const double *Qv, double *motion);
+void ccdyn_segment_station(const double *q, const double *x, const double *Qv, double
+    *rotation, double *offset, double *jacobian);
 void ccdyn_segment_inertia(const double *q, const double *qd, const double *qdd, const double
     *base, const double *Qv, const double *m, double *force);
 void ccdyn_segment_mass(const double *q, const double *Qv, const double *m, double *mass);
@@ -61,6 +63,8 @@ void ccdyn_bending_segment_frame(const double *q, const double *Qv, double *rota
     *offset, double *jacobian);
 void ccdyn_bending_segment_tip_motion(const double *q, const double *qd, const double *qdd,
     const double *base, const double *Qv, double *motion);
+void ccdyn_bending_segment_station(const double *q, const double *x, const double *Qv, double
+    *rotation, double *offset, double *jacobian);
 void ccdyn_bending_segment_inertia(const double *q, const double *qd, const double *qdd, const
     double *base, const double *Qv, const double *m, double *force);
 void ccdyn_bending_segment_mass(const double *q, const double *Qv, const double *m, double

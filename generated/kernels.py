@@ -23,6 +23,7 @@ __all__ = [
     "segment_integrals_series_2",
     "segment_frame",
     "segment_tip_motion",
+    "segment_station",
     "segment_inertia",
     "segment_mass",
     "segment_elastic",
@@ -40,6 +41,7 @@ __all__ = [
     "bending_segment_integrals_series_3",
     "bending_segment_frame",
     "bending_segment_tip_motion",
+    "bending_segment_station",
     "bending_segment_inertia",
     "bending_segment_mass",
     "bending_segment_elastic",
@@ -1050,6 +1052,151 @@ def segment_tip_motion(q, qd, qdd, base, Qv):
     motion[..., 7] = -t11*t60 - t15*t66 + t22*t65
     motion[..., 8] = t11*t65 + t23*t60 + t66*t8
     return (motion,)
+
+
+def segment_station(q, x, Qv):
+    """Frame of slice x (a station along the backbone): rotation R_i^T R(x) (row-major), offset
+    p_i(x) - p_i and the 6x3 Jacobian [d offset/dq; d omega(x)/dqd], all in the base frame.
+    It is the tip frame of the sub-arc from the base to x (theta' = theta*x, r' = r, phi' =
+    phi), so Qv is the integrals array at q' (of which it uses the end values); x = 1 is the
+    tip frame.
+
+    (Eqs. 36-37 of the sub-arc (docs/model.md, Stations along the backbone)). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``rotation`` (..., 9), ``offset`` (..., 3), ``jacobian`` (..., 18),).
+
+    Inputs:
+      q[0]: theta (bending angle, rad)
+      q[1]: r (curvature radius, m)
+      q[2]: phi (bending-plane angle, rad)
+      x[0]: slice parameter x in [0, 1]
+      Qv[0]: Q_v (regularized basis)[0][0], of the sub-arc q'(q, x)
+      Qv[1]: Q_v (regularized basis)[0][1], of the sub-arc q'(q, x)
+      Qv[2]: Q_v (regularized basis)[0][2], of the sub-arc q'(q, x)
+      Qv[3]: Q_v (regularized basis)[0][3], of the sub-arc q'(q, x)
+      Qv[4]: Q_v (regularized basis)[0][4], of the sub-arc q'(q, x)
+      Qv[5]: Q_v (regularized basis)[0][5], of the sub-arc q'(q, x)
+      Qv[6]: Q_v (regularized basis)[0][6], of the sub-arc q'(q, x)
+      Qv[7]: Q_v (regularized basis)[0][7], of the sub-arc q'(q, x)
+      Qv[8]: Q_v (regularized basis)[0][8], of the sub-arc q'(q, x)
+      Qv[9]: Q_v (regularized basis)[1][0], of the sub-arc q'(q, x)
+      Qv[10]: Q_v (regularized basis)[1][1], of the sub-arc q'(q, x)
+      Qv[11]: Q_v (regularized basis)[1][2], of the sub-arc q'(q, x)
+      Qv[12]: Q_v (regularized basis)[1][3], of the sub-arc q'(q, x)
+      Qv[13]: Q_v (regularized basis)[1][4], of the sub-arc q'(q, x)
+      Qv[14]: Q_v (regularized basis)[1][5], of the sub-arc q'(q, x)
+      Qv[15]: Q_v (regularized basis)[1][6], of the sub-arc q'(q, x)
+      Qv[16]: Q_v (regularized basis)[1][7], of the sub-arc q'(q, x)
+      Qv[17]: Q_v (regularized basis)[1][8], of the sub-arc q'(q, x)
+      Qv[18]: Q_v (regularized basis)[2][0], of the sub-arc q'(q, x)
+      Qv[19]: Q_v (regularized basis)[2][1], of the sub-arc q'(q, x)
+      Qv[20]: Q_v (regularized basis)[2][2], of the sub-arc q'(q, x)
+      Qv[21]: Q_v (regularized basis)[2][3], of the sub-arc q'(q, x)
+      Qv[22]: Q_v (regularized basis)[2][4], of the sub-arc q'(q, x)
+      Qv[23]: Q_v (regularized basis)[2][5], of the sub-arc q'(q, x)
+      Qv[24]: Q_v (regularized basis)[2][6], of the sub-arc q'(q, x)
+      Qv[25]: Q_v (regularized basis)[2][7], of the sub-arc q'(q, x)
+      Qv[26]: Q_v (regularized basis)[2][8], of the sub-arc q'(q, x)
+      Qv[27]: Q_v (regularized basis)[3][0], of the sub-arc q'(q, x)
+      Qv[28]: Q_v (regularized basis)[3][1], of the sub-arc q'(q, x)
+      Qv[29]: Q_v (regularized basis)[3][2], of the sub-arc q'(q, x)
+      Qv[30]: Q_v (regularized basis)[3][3], of the sub-arc q'(q, x)
+      Qv[31]: Q_v (regularized basis)[3][4], of the sub-arc q'(q, x)
+      Qv[32]: Q_v (regularized basis)[3][5], of the sub-arc q'(q, x)
+      Qv[33]: Q_v (regularized basis)[3][6], of the sub-arc q'(q, x)
+      Qv[34]: Q_v (regularized basis)[3][7], of the sub-arc q'(q, x)
+      Qv[35]: Q_v (regularized basis)[3][8], of the sub-arc q'(q, x)
+      Qv[36]: Q_v (regularized basis)[4][0], of the sub-arc q'(q, x)
+      Qv[37]: Q_v (regularized basis)[4][1], of the sub-arc q'(q, x)
+      Qv[38]: Q_v (regularized basis)[4][2], of the sub-arc q'(q, x)
+      Qv[39]: Q_v (regularized basis)[4][3], of the sub-arc q'(q, x)
+      Qv[40]: Q_v (regularized basis)[4][4], of the sub-arc q'(q, x)
+      Qv[41]: Q_v (regularized basis)[4][5], of the sub-arc q'(q, x)
+      Qv[42]: Q_v (regularized basis)[4][6], of the sub-arc q'(q, x)
+      Qv[43]: Q_v (regularized basis)[4][7], of the sub-arc q'(q, x)
+      Qv[44]: Q_v (regularized basis)[4][8], of the sub-arc q'(q, x)
+    Outputs:
+      rotation[0]: R(x)[0][0]
+      rotation[1]: R(x)[0][1]
+      rotation[2]: R(x)[0][2]
+      rotation[3]: R(x)[1][0]
+      rotation[4]: R(x)[1][1]
+      rotation[5]: R(x)[1][2]
+      rotation[6]: R(x)[2][0]
+      rotation[7]: R(x)[2][1]
+      rotation[8]: R(x)[2][2]
+      offset[0]: p(x) - p_base x
+      offset[1]: p(x) - p_base y
+      offset[2]: p(x) - p_base z
+      jacobian[0]: J(x)[0][0]
+      jacobian[1]: J(x)[0][1]
+      jacobian[2]: J(x)[0][2]
+      jacobian[3]: J(x)[1][0]
+      jacobian[4]: J(x)[1][1]
+      jacobian[5]: J(x)[1][2]
+      jacobian[6]: J(x)[2][0]
+      jacobian[7]: J(x)[2][1]
+      jacobian[8]: J(x)[2][2]
+      jacobian[9]: J(x)[3][0]
+      jacobian[10]: J(x)[3][1]
+      jacobian[11]: J(x)[3][2]
+      jacobian[12]: J(x)[4][0]
+      jacobian[13]: J(x)[4][1]
+      jacobian[14]: J(x)[4][2]
+      jacobian[15]: J(x)[5][0]
+      jacobian[16]: J(x)[5][1]
+      jacobian[17]: J(x)[5][2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], x.shape[:-1], Qv.shape[:-1])
+    t0 = numpy.cos(q[..., 2])
+    t1 = q[..., 0]*x[..., 0]
+    t2 = (1/2)*t1
+    t3 = numpy.sin(t2)
+    t4 = 2*(t3*t3)
+    t5 = (t0*t0)*t4 - 1
+    t6 = numpy.sin(q[..., 2])
+    t7 = t0*t4
+    t8 = -t6*t7
+    t9 = numpy.sin(t1)
+    t10 = t0*t9
+    t11 = t4*(t6*t6)
+    t12 = t6*t9
+    t13 = -t10
+    t14 = -t12
+    t15 = q[..., 1]*t7
+    t16 = t4*t6
+    t17 = q[..., 1]*t16
+    t18 = t0*x[..., 0]
+    t19 = 2*q[..., 1]*t3*numpy.cos(t2)
+    t20 = t6*x[..., 0]
+    rotation = numpy.zeros(shape + (9,))
+    offset = numpy.zeros(shape + (3,))
+    jacobian = numpy.zeros(shape + (18,))
+    rotation[..., 0] = -t5
+    rotation[..., 1] = t8
+    rotation[..., 2] = t10
+    rotation[..., 3] = t8
+    rotation[..., 4] = 1 - t11
+    rotation[..., 5] = t12
+    rotation[..., 6] = t13
+    rotation[..., 7] = t14
+    rotation[..., 8] = -t11 - t5
+    offset[..., 0] = t15
+    offset[..., 1] = t17
+    offset[..., 2] = q[..., 1]*t9
+    jacobian[..., 0] = t18*t19
+    jacobian[..., 1] = t7
+    jacobian[..., 2] = -t17
+    jacobian[..., 3] = t19*t20
+    jacobian[..., 4] = t16
+    jacobian[..., 5] = t15
+    jacobian[..., 6] = q[..., 1]*x[..., 0]*numpy.cos(t1)
+    jacobian[..., 7] = t9
+    jacobian[..., 9] = -t20
+    jacobian[..., 11] = t13
+    jacobian[..., 12] = t18
+    jacobian[..., 14] = t14
+    jacobian[..., 17] = t4
+    return (rotation, offset, jacobian,)
 
 
 def segment_inertia(q, qd, qdd, base, Qv, m):
@@ -3331,6 +3478,189 @@ def bending_segment_tip_motion(q, qd, qdd, base, Qv):
     motion[..., 7] = -t10*t133 + t141*t34 - t143*t46
     motion[..., 8] = t0*t143 + t10*t141 + t133*t42
     return (motion,)
+
+
+def bending_segment_station(q, x, Qv):
+    """Frame of slice x (a station along the backbone): rotation R_i^T R(x) (row-major), offset
+    p_i(x) - p_i and the 6x3 Jacobian [d offset/dq; d omega(x)/dqd], all in the base frame.
+    It is the tip frame of the sub-arc from the base to x (tx' = t_x*x, ty' = t_y*x, L' =
+    L*x), so Qv is the integrals array at q' (of which it uses the end values); x = 1 is the
+    tip frame.
+
+    (Eqs. 36-37 of the sub-arc (docs/model.md, Stations along the backbone)). Every argument has shape (..., size); leading batch axes
+    broadcast. Returns the tuple (``rotation`` (..., 9), ``offset`` (..., 3), ``jacobian`` (..., 18),).
+
+    Inputs:
+      q[0]: tx = theta cos(phi) (rad)
+      q[1]: ty = theta sin(phi) (rad)
+      q[2]: L = theta r (arc length, m)
+      x[0]: slice parameter x in [0, 1]
+      Qv[0]: Q_v[0][0] = int 1 * 1 dx, of the sub-arc q'(q, x)
+      Qv[1]: Q_v[0][1] = int 1 * A_0 dx, of the sub-arc q'(q, x)
+      Qv[2]: Q_v[0][2] = int 1 * A_1 dx, of the sub-arc q'(q, x)
+      Qv[3]: Q_v[0][3] = int 1 * A_2 dx, of the sub-arc q'(q, x)
+      Qv[4]: Q_v[0][4] = int 1 * B_0 dx, of the sub-arc q'(q, x)
+      Qv[5]: Q_v[0][5] = int 1 * B_1 dx, of the sub-arc q'(q, x)
+      Qv[6]: Q_v[0][6] = int 1 * B_2 dx, of the sub-arc q'(q, x)
+      Qv[7]: Q_v[1][0] = int A_0 * 1 dx, of the sub-arc q'(q, x)
+      Qv[8]: Q_v[1][1] = int A_0 * A_0 dx, of the sub-arc q'(q, x)
+      Qv[9]: Q_v[1][2] = int A_0 * A_1 dx, of the sub-arc q'(q, x)
+      Qv[10]: Q_v[1][3] = int A_0 * A_2 dx, of the sub-arc q'(q, x)
+      Qv[11]: Q_v[1][4] = int A_0 * B_0 dx, of the sub-arc q'(q, x)
+      Qv[12]: Q_v[1][5] = int A_0 * B_1 dx, of the sub-arc q'(q, x)
+      Qv[13]: Q_v[1][6] = int A_0 * B_2 dx, of the sub-arc q'(q, x)
+      Qv[14]: Q_v[2][0] = int A_1 * 1 dx, of the sub-arc q'(q, x)
+      Qv[15]: Q_v[2][1] = int A_1 * A_0 dx, of the sub-arc q'(q, x)
+      Qv[16]: Q_v[2][2] = int A_1 * A_1 dx, of the sub-arc q'(q, x)
+      Qv[17]: Q_v[2][3] = int A_1 * A_2 dx, of the sub-arc q'(q, x)
+      Qv[18]: Q_v[2][4] = int A_1 * B_0 dx, of the sub-arc q'(q, x)
+      Qv[19]: Q_v[2][5] = int A_1 * B_1 dx, of the sub-arc q'(q, x)
+      Qv[20]: Q_v[2][6] = int A_1 * B_2 dx, of the sub-arc q'(q, x)
+      Qv[21]: Q_v[3][0] = int B_0 * 1 dx, of the sub-arc q'(q, x)
+      Qv[22]: Q_v[3][1] = int B_0 * A_0 dx, of the sub-arc q'(q, x)
+      Qv[23]: Q_v[3][2] = int B_0 * A_1 dx, of the sub-arc q'(q, x)
+      Qv[24]: Q_v[3][3] = int B_0 * A_2 dx, of the sub-arc q'(q, x)
+      Qv[25]: Q_v[3][4] = int B_0 * B_0 dx, of the sub-arc q'(q, x)
+      Qv[26]: Q_v[3][5] = int B_0 * B_1 dx, of the sub-arc q'(q, x)
+      Qv[27]: Q_v[3][6] = int B_0 * B_2 dx, of the sub-arc q'(q, x)
+      Qv[28]: Q_v[4][0] = int B_1 * 1 dx, of the sub-arc q'(q, x)
+      Qv[29]: Q_v[4][1] = int B_1 * A_0 dx, of the sub-arc q'(q, x)
+      Qv[30]: Q_v[4][2] = int B_1 * A_1 dx, of the sub-arc q'(q, x)
+      Qv[31]: Q_v[4][3] = int B_1 * A_2 dx, of the sub-arc q'(q, x)
+      Qv[32]: Q_v[4][4] = int B_1 * B_0 dx, of the sub-arc q'(q, x)
+      Qv[33]: Q_v[4][5] = int B_1 * B_1 dx, of the sub-arc q'(q, x)
+      Qv[34]: Q_v[4][6] = int B_1 * B_2 dx, of the sub-arc q'(q, x)
+      Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+      Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+      Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+      Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+      Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+      Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2), of the sub-arc q'(q, x)
+    Outputs:
+      rotation[0]: R(x)[0][0]
+      rotation[1]: R(x)[0][1]
+      rotation[2]: R(x)[0][2]
+      rotation[3]: R(x)[1][0]
+      rotation[4]: R(x)[1][1]
+      rotation[5]: R(x)[1][2]
+      rotation[6]: R(x)[2][0]
+      rotation[7]: R(x)[2][1]
+      rotation[8]: R(x)[2][2]
+      offset[0]: p(x) - p_base x
+      offset[1]: p(x) - p_base y
+      offset[2]: p(x) - p_base z
+      jacobian[0]: J(x)[0][0]
+      jacobian[1]: J(x)[0][1]
+      jacobian[2]: J(x)[0][2]
+      jacobian[3]: J(x)[1][0]
+      jacobian[4]: J(x)[1][1]
+      jacobian[5]: J(x)[1][2]
+      jacobian[6]: J(x)[2][0]
+      jacobian[7]: J(x)[2][1]
+      jacobian[8]: J(x)[2][2]
+      jacobian[9]: J(x)[3][0]
+      jacobian[10]: J(x)[3][1]
+      jacobian[11]: J(x)[3][2]
+      jacobian[12]: J(x)[4][0]
+      jacobian[13]: J(x)[4][1]
+      jacobian[14]: J(x)[4][2]
+      jacobian[15]: J(x)[5][0]
+      jacobian[16]: J(x)[5][1]
+      jacobian[17]: J(x)[5][2]
+    """
+    shape = numpy.broadcast_shapes(q.shape[:-1], x.shape[:-1], Qv.shape[:-1])
+    t0 = (q[..., 0]*q[..., 0])
+    t1 = (x[..., 0]*x[..., 0])
+    t2 = t0*t1
+    t3 = Qv[..., 38]*t2 - 1
+    t4 = -t3
+    t5 = Qv[..., 38]*t1
+    t6 = t5*q[..., 0]
+    t7 = t6*q[..., 1]
+    t8 = -t7
+    t9 = Qv[..., 35]*x[..., 0]
+    t10 = t9*q[..., 0]
+    t11 = (q[..., 1]*q[..., 1])
+    t12 = t1*t11
+    t13 = Qv[..., 38]*t12
+    t14 = 1 - t13
+    t15 = t9*q[..., 1]
+    t16 = -t13 - t3
+    t17 = t5*q[..., 1]
+    t18 = Qv[..., 38]*x[..., 0]
+    t19 = q[..., 2]*t18
+    t20 = (x[..., 0]*x[..., 0]*x[..., 0])
+    t21 = 2*Qv[..., 39]
+    t22 = t20*t21
+    t23 = q[..., 2]*t22
+    t24 = (x[..., 0]*x[..., 0]*x[..., 0]*x[..., 0])
+    t25 = q[..., 2]*t21*t24*q[..., 0]*q[..., 1]
+    t26 = t20*q[..., 0]
+    t27 = 2*Qv[..., 36]
+    t28 = q[..., 2]*t27
+    t29 = t20*q[..., 1]
+    t30 = (q[..., 1]*q[..., 1]*q[..., 1])
+    t31 = Qv[..., 39]*t30
+    t32 = Qv[..., 35]*t24
+    t33 = Qv[..., 36]*t1*q[..., 0]*q[..., 1]
+    t34 = t18*q[..., 1]
+    t35 = -t0*t22*q[..., 1] - t34
+    t36 = Qv[..., 35] + t2*t27
+    t37 = -t36
+    t38 = (1/2)*t7
+    t39 = t16*t33
+    t40 = t18*q[..., 0]
+    t41 = 2*t40
+    t42 = -t12 - t2
+    t43 = 2*Qv[..., 39]*t42*q[..., 0]*x[..., 0] - t41
+    t44 = Qv[..., 38]*t0
+    t45 = Qv[..., 36]*t11
+    t46 = t24*t44*t45
+    t47 = 2*t34
+    t48 = -t22*t30 - t47
+    t49 = (1/2)*t15
+    t50 = -t11*t22*q[..., 0] - t40
+    t51 = (1/2)*t10
+    t52 = Qv[..., 35] + t12*t27
+    t53 = -t52
+    t54 = (1/2)*t14
+    t55 = 2*Qv[..., 39]*t42*q[..., 1]*x[..., 0] - t47
+    t56 = (q[..., 0]*q[..., 0]*q[..., 0])
+    t57 = -t22*t56 - t41
+    t58 = (1/2)*t4
+    t59 = Qv[..., 39]*t56
+    t60 = x[..., 0]**5
+    rotation = numpy.zeros(shape + (9,))
+    offset = numpy.zeros(shape + (3,))
+    jacobian = numpy.zeros(shape + (18,))
+    rotation[..., 0] = t4
+    rotation[..., 1] = t8
+    rotation[..., 2] = t10
+    rotation[..., 3] = t8
+    rotation[..., 4] = t14
+    rotation[..., 5] = t15
+    rotation[..., 6] = -t10
+    rotation[..., 7] = -t15
+    rotation[..., 8] = t16
+    offset[..., 0] = q[..., 2]*t6
+    offset[..., 1] = q[..., 2]*t17
+    offset[..., 2] = q[..., 2]*t9
+    jacobian[..., 0] = x[..., 0]*(t0*t23 + t19)
+    jacobian[..., 1] = t25
+    jacobian[..., 2] = t6
+    jacobian[..., 3] = t25
+    jacobian[..., 4] = x[..., 0]*(t11*t23 + t19)
+    jacobian[..., 5] = t17
+    jacobian[..., 6] = t26*t28
+    jacobian[..., 7] = t28*t29
+    jacobian[..., 8] = t9
+    jacobian[..., 9] = x[..., 0]*((1/2)*Qv[..., 35]*t35*q[..., 0]*x[..., 0] + (1/2)*Qv[..., 35]*t43*q[..., 1]*x[..., 0] - t14*t33 - t31*t32*q[..., 0] - t37*t38 - t39)
+    jacobian[..., 10] = x[..., 0]*(-1/2*t16*t52 + t46 + t48*t49 + t49*t55 + t50*t51 + t53*t54)
+    jacobian[..., 12] = x[..., 0]*((1/2)*t16*t36 - t35*t49 - t37*t58 - t43*t51 - t46 - t51*t57)
+    jacobian[..., 13] = x[..., 0]*(t32*t59*q[..., 1] + t33*t4 + t38*t53 + t39 - t49*t50 - t51*t55)
+    jacobian[..., 15] = x[..., 0]*(Qv[..., 35]*Qv[..., 36]*t0*t29 + t31*t44*t60 - t35*t54 + t35*t58 - t36*t49 + t38*t57)
+    jacobian[..., 16] = x[..., 0]*(-Qv[..., 38]*t11*t59*t60 - Qv[..., 35]*t26*t45 + (1/2)*Qv[..., 35]*t52*q[..., 0]*x[..., 0] - t38*t48 + (1/2)*t4*t50 - t50*t54)
+    return (rotation, offset, jacobian,)
 
 
 def bending_segment_inertia(q, qd, qdd, base, Qv, m):

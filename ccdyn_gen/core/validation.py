@@ -169,3 +169,12 @@ def trailing_vector(name, value, size, meaning):
                          f"{arr.shape}")
     check_finite(name, arr)
     return arr
+
+
+def count(name, value, minimum=1):
+    """An integer >= minimum (a bool or a float is refused): ValueError/TypeError by name."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)

@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 
 from .. import backends
-from ..core import validation
+from ..core import stations, validation
 from ..core.conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
                            IllConditionedWarning, SingularityWarning, near_straight)
 from .segment import PAPER_SEGMENT, Segment  # noqa: F401
@@ -452,12 +452,50 @@ class Robot:
 
     # ---- geometry -------------------------------------------------------------------------
     def backbone(self, q, n_points=21):
-        """World positions of n_points slices per segment, shape (..., N, n_points, 3)."""
+        """World positions of n_points slices per segment, shape (..., N, n_points, 3): the
+        stations at x = 0, 1/(n_points - 1), ..., 1 of each segment (:meth:`pose`)."""
         (q,) = self._states(_Q, q)
-        return self._backend.backbone(q, self.params, int(n_points))
+        n_points = validation.count("n_points", n_points, minimum=2)
+        x = np.tile(np.linspace(0.0, 1.0, n_points), self.n_segments)
+        index = np.repeat(np.arange(self.n_segments), n_points)
+        position = self._backend.stations(q, self.params, index, x)[0]
+        return position.reshape(q.shape[:-1] + (self.n_segments, n_points, 3))
 
     def tip_position(self, q):
-        return self.backbone(q, 2)[..., -1, -1, :]
+        """World position of the tip point (the last segment's end), (..., 3)."""
+        return self.pose(q, self._total_rest_length)[0]
+
+    @property
+    def _total_rest_length(self):
+        return float(self.rest_lengths().sum())
+
+    def pose(self, q, s):
+        """World positions and rotations of backbone stations (docs/kinematics.md).
+
+        s: the rest arc length from the base (m), 0 <= s <= rest_lengths().sum(); a number or
+        a 1-D array of m stations. Returns (position, rotation): (..., 3) and (..., 3, 3) for a
+        number, (..., m, 3) and (..., m, 3, 3) for an array, world frame (the base pose
+        base_rotation / base_position included). The rotation's columns are the station
+        frame's axes: the third is the backbone's tangent. The tip frame is
+        pose(q, rest_lengths().sum()).
+        """
+        (q,) = self._states(_Q, q)
+        index, x, scalar = stations.locate(s, self.rest_lengths())
+        position, rotation = self._backend.stations(q, self.params, index, x)
+        return (position[..., 0, :], rotation[..., 0, :, :]) if scalar else (position, rotation)
+
+    def jacobian(self, q, s):
+        """The geometric Jacobian of backbone stations: [v; w] = J qd (docs/kinematics.md).
+
+        s: as for :meth:`pose`. Returns J of shape (..., 6, n) for a number, (..., m, 6, n) for
+        an array: rows 0-2 the station's linear velocity, rows 3-5 its frame's angular
+        velocity, both world frame, for the base at rest (a moving base adds its own motion).
+        Analytic in both charts (exact at straight in the bending chart).
+        """
+        (q,) = self._states(_Q, q)
+        index, x, scalar = stations.locate(s, self.rest_lengths())
+        J = self._backend.stations(q, self.params, index, x, True)[2]
+        return J[..., 0, :, :] if scalar else J
 
     def payload_position(self, q):
         """World position of the tip payload (tip_mass at tip_offset in the tip frame), (..., 3)."""

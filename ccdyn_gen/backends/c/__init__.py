@@ -180,12 +180,12 @@ class CBackend:
         return out if status == 0 else None
 
     # ---- geometry and the state-space form ----
-    # The C library has no slice-position kernels yet: the backbone and the payload's position
-    # come from the generated NumPy kernels (the same derivation, derive/charts.py), and the
+    # Until the C library has the station poses (csrc/ccdyn_kinematics.c), they and the
+    # payload's position come from the generated NumPy kernels (the same derivation), and the
     # state-space form is an assembly of the derivatives above.
-    def backbone(self, q, p, n_points):
-        from ..numpy import recursion
-        return recursion.backbone(q, p, n_points)
+    def stations(self, q, p, index, x, with_jacobian=False):
+        from ..numpy import kinematics
+        return kinematics.stations(q, p, index, x, with_jacobian)
 
     def payload_position(self, q, p):
         from ..numpy import recursion

@@ -76,8 +76,9 @@ class NumpyBackend:
 
     # ---- geometry and the state-space form ----
     @_quiet
-    def backbone(self, q, p, n_points):
-        return numpy_kernels.backbone(q, p, n_points)
+    def stations(self, q, p, index, x, with_jacobian=False):
+        from . import kinematics
+        return kinematics.stations(q, p, index, x, with_jacobian)
 
     @_quiet
     def payload_position(self, q, p):

@@ -55,7 +55,7 @@ def _bending_integrals(qi):
 
 def _chart_kernels(prefix, integrals, arc_length):
     names = ("inertia", "mass", "frame", "tip_motion", "elastic", "actuation", "potential",
-             "slice", "disk_inertia", "disk_mass")
+             "slice", "disk_inertia", "disk_mass", "station")
     return SimpleNamespace(integrals=integrals, arc_length=arc_length,
                            **{n: getattr(k, f"{prefix}segment_{n}") for n in names})
 
