@@ -82,3 +82,89 @@ def stations(q, p, index, x, with_jacobian=False):
     J[..., numpy.arange(m), index, :, :] = own
     J = numpy.moveaxis(J, -3, -2).reshape(shape + (m, 6, 3 * N))
     return position, rotation, J
+
+
+def _cross_columns(A, v):
+    """Each column of A (..., 3, k) crossed with v (..., 3) (A's columns first)."""
+    return numpy.cross(A, v[..., :, None], axisa=-2, axisb=-2, axisc=-2)
+
+
+def _rotate_columns(w, A):
+    """w x each column of A (..., 3, k)."""
+    return numpy.cross(w[..., :, None], A, axisa=-2, axisb=-2, axisc=-2)
+
+
+def jacobian_derivative(q, p, index, x):
+    """dJ/dq of the stations' geometric Jacobians: (..., m, 6, n, n), the last axis the
+    coordinate differentiated by (docs/kinematics.md, The Jacobian's derivative).
+
+    Analytic, from the tip frames' and the station frame's derivative kernels
+    (``{prefix}segment_frame_derivatives``; the station's at the sub-arc q', times dq'/dq
+    twice). A coordinate a of segment A moves every frame beyond A rigidly with the twist
+    (v_A, w_A) of its column of frame A+1, so for the station in segment i > A: the columns of
+    segments j in (A, i] turn, d col = w_A x col; segment A's own columns change with its tip
+    Jacobian and its lever arm, d col_v = dV + dW x (p - p_A+1) + W x (v_p - v_A); the columns
+    of segments j < A change only with the station's velocity column v_p,
+    d col_v = W_j x v_p. For A = i the columns of j < i are those last, and the own columns
+    change with the station kernel's derivative. Segments beyond i move nothing.
+    """
+    from .derivatives import _charts
+    q = numpy.asarray(q, dtype=float)
+    chart, deriv = _charts(p)
+    N = q.shape[-1] // 3
+    n = 3 * N
+    shape = q.shape[:-1]
+    m = len(index)
+    R, P, Jtip = chain(q, p)
+    position, _, J = stations(q, p, index, x, True)
+    V = R[..., :N, :, :] @ Jtip[..., :3, :]                              # (..., N, 3, 3)
+    W = R[..., :N, :, :] @ Jtip[..., 3:, :]
+    # the tip Jacobians' derivatives (..., N, 6, 3 columns, 3 coordinates)
+    dJtip = numpy.empty(shape + (N, 6, 3, 3))
+    for a in range(N):
+        qa = q[..., 3 * a:3 * a + 3]
+        djac = deriv.frame(qa, chart.integrals(qa), deriv.dintegrals(qa))[2]
+        dJtip[..., a, :, :, :] = djac.reshape(shape + (6, 3, 3))
+    # the station kernels' derivatives by q: d(J_f(q') D)/dq_b = dJ_f/dq'_b D D_b
+    qi = q.reshape(shape + (N, 3))[..., index, :]
+    xs = numpy.broadcast_to(x[:, None], shape + (m, 1))
+    qs = _sub_arc(p, qi, xs)
+    D = _sub_arc(p, numpy.ones_like(qi), xs)                             # diag of dq'/dq
+    djac = deriv.frame(qs, chart.integrals(qs), deriv.dintegrals(qs))[2]
+    dJown = djac.reshape(shape + (m, 6, 3, 3)) * D[..., None, :, None] * D[..., None, None, :]
+    Rb = R[..., index, :, :]                                             # (..., m, 3, 3)
+    dJ = numpy.zeros(shape + (m, 6, n, n))
+    for a in range(N):
+        at_or_before = (a <= index)[:, None, None]                      # (m, 1, 1)
+        before = (a < index)[:, None, None]
+        at = (a == index)[:, None, None]
+        for c in range(3):
+            col = 3 * a + c
+            vp = J[..., :3, col]                                         # (..., m, 3)
+            out = dJ[..., col]                                           # (..., m, 6, n)
+            # segments j < a: d col_v = W_j x v_p
+            if a > 0:
+                Wj = numpy.moveaxis(W[..., :a, :, :], -3, -2).reshape(shape + (3, 3 * a))
+                out[..., :3, :3 * a] = numpy.where(
+                    at_or_before, _cross_columns(Wj[..., None, :, :], vp), 0.0)
+            # segment a itself, for a station beyond it
+            Ra = R[..., a, None, :, :]
+            dV = Ra @ dJtip[..., a, None, :3, :, c]
+            dW = Ra @ dJtip[..., a, None, 3:, :, c]
+            lever = position - P[..., a + 1, None, :]
+            dlever = vp - V[..., a, None, :, c]
+            own_v = dV + _cross_columns(dW, lever) + _cross_columns(W[..., a, None, :, :],
+                                                                      dlever)
+            out[..., :3, 3 * a:3 * a + 3] = numpy.where(before, own_v, 0.0)
+            out[..., 3:, 3 * a:3 * a + 3] = numpy.where(before, dW, 0.0)
+            # the segments beyond a up to the station's (its own columns included) turn
+            w = W[..., a, None, :, c]
+            beyond = J[..., :, 3 * a + 3:]
+            turned = numpy.concatenate([_rotate_columns(w, beyond[..., :3, :]),
+                                        _rotate_columns(w, beyond[..., 3:, :])], axis=-2)
+            out[..., :, 3 * a + 3:] = numpy.where(before, turned, 0.0)
+            # the station's own segment: its kernel's derivative
+            own = numpy.concatenate([Rb @ dJown[..., :3, :, c], Rb @ dJown[..., 3:, :, c]],
+                                    axis=-2)
+            out[..., :, 3 * a:3 * a + 3] = numpy.where(at, own, out[..., :, 3 * a:3 * a + 3])
+    return dJ
