@@ -6,6 +6,7 @@ import numpy as np
 
 from .. import backends
 from ..core import stations, validation
+from . import point_loads
 from ..core.conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
                            IllConditionedWarning, SingularityWarning, near_straight)
 from .segment import PAPER_SEGMENT, Segment  # noqa: F401
@@ -49,13 +50,15 @@ class Robot:
     translational inertia only) or "disk" (each slice is also a thin disk of radius R, the
     segment's radius, rotating with the slice frame: R^2/4 about the diameters and R^2/2
     about the backbone per unit mass; derive/rotation.py). Every method takes arrays with
-    optional leading batch axes, shape (..., 3N), on both backends.
+    optional leading batch axes, shape (..., 3N), on both backends. ``loads``: standing
+    PointLoad / LineLoad along the backbone (model/point_loads.py), what every method's
+    ``loads=None`` applies (a robot file's [[loads]]; robot.loads).
     """
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
                  damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None,
-                 slice_inertia="none", tendons=None):
+                 slice_inertia="none", tendons=None, loads=None):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -118,6 +121,8 @@ class Robot:
             rows[self._arc_actuators, np.arange(self.n_dof)] = 1.0
             self._section_rows = rows
         # tendons replace the paper's actuators (model/tendons.py): tau_arc = -C T
+        # standing loads along the backbone (model/point_loads.py): every method's loads=None
+        self.loads = point_loads.prepare(self, () if loads is None else loads).loads
         self.tendons, self._tendon_map = None, None
         if tendons is not None:
             from .tendons import TendonMap
@@ -183,7 +188,8 @@ class Robot:
                     damping_model=self.damping_model, arcs=self.arcs,
                     tip_mass=self.tip_mass, tip_offset=self.tip_offset,
                     slice_inertia=self.slice_inertia,
-                    tendons=None if self.tendons is None else list(self.tendons))
+                    tendons=None if self.tendons is None else list(self.tendons),
+                    loads=list(self.loads))
 
     def with_options(self, **options):
         """A copy of this robot with some constructor options changed."""
@@ -237,7 +243,8 @@ class Robot:
                 np.ascontiguousarray(ext))
 
     # ---- dynamics -------------------------------------------------------------------------
-    def generalized_forces(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+    def generalized_forces(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None,
+                           t=0.0):
         """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N).
 
         tip_wrench (..., 6): [force (N), moment (N m)] in the world frame, acting on the robot
@@ -245,7 +252,13 @@ class Robot:
         generalized_forces(q, qd, qdd, tip_wrench=w) = J_act^T tau_act. base_motion (..., 9):
         the base frame's angular velocity, angular acceleration and the base point's linear
         acceleration, world frame, at the pose base_rotation / base_position (a moving base).
+        loads: PointLoad / LineLoad along the backbone (model/point_loads.py; None: the robot's
+        own robot.loads, () none), acting on the robot: they enter as -tau_ext, evaluated at
+        time t (s, default 0; for loads that are functions of time).
         """
+        if (station := point_loads.resolve(self, loads)) is not None:
+            return (self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads=())
+                    - station.generalized_force(self, point_loads.check_time(t), q, qd))
         if tip_wrench is None and base_motion is None:
             if self._fast is not None:   # good input: C checks it; anything else: full path
                 out = self._fast.generalized_forces(q, qd, qdd)
@@ -258,16 +271,19 @@ class Robot:
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         return self._backend.generalized_forces(q, qd, qdd, self.params)
 
-    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0):
         """Each load term: dict inertia (with the base's motion), gravity, extension, bending,
-        damping, external (-J_tip^T w; zero without a tip wrench) -> (..., 3N). They add up to
-        generalized_forces(q, qd, qdd, tip_wrench, base_motion)."""
+        damping, external (-J_tip^T w - tau_ext of the loads; zero without either) -> (..., 3N).
+        They add up to generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t)."""
         states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
                                      base_motion)
         terms = self._backend.load_terms(*states, self.params, ext)
         names = ("inertia", "gravity", "extension", "bending", "damping", "external")
         out = {name: terms[..., k, :] for k, name in enumerate(names[:terms.shape[-2]])}
         out.setdefault("external", np.zeros_like(out["inertia"]))
+        if (station := point_loads.resolve(self, loads)) is not None:
+            out["external"] = out["external"] - station.generalized_force(
+                self, point_loads.check_time(t), q, qd)
         return out
 
     def mass_matrix(self, q):
@@ -338,7 +354,7 @@ class Robot:
         validation.check_finite("tau_act", tau)
         return np.ascontiguousarray(tau[..., self._arc_actuators])
 
-    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0):
         """Actuator forces for a motion when a section has more arcs (3k coordinates) than
         actuators (3): the least-squares problem of inverse dynamics, in the metric of the
         motion. tau_act minimizes |qdd - FD(q, qd, tau_act)|_H, i.e. the accelerations the
@@ -348,10 +364,11 @@ class Robot:
         supply (0 when the motion is achievable); qdd, the achieved acceleration
         FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
         With tendons: the tensions T >= 0 minimizing the same norm of qdd - FD(q, qd, T)
-        (nonnegative least squares); residual = tau_load + J_t^T T.
+        (nonnegative least squares); residual = tau_load + J_t^T T. loads, t: as for
+        :meth:`generalized_forces`.
         """
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion)
+        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t)
         J = self.actuator_jacobian(q)
         H = self.mass_matrix(q)
         if self._tendon_map is not None:
@@ -370,14 +387,19 @@ class Robot:
         achieved = qdd - np.linalg.solve(H, residual[..., None])[..., 0]
         return {"tau_act": tau, "residual": residual, "qdd": achieved}
 
-    def inverse_dynamics(self, q, qd, qdd, tip_wrench=None, base_motion=None):
+    def inverse_dynamics(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None,
+                         t=0.0):
         """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3S).
 
         J_act is singular at theta = 0 in the paper chart; when a segment's actuator Jacobian
         has a condition number above 1e10 a :class:`SingularityWarning` is issued (see
         actuator_condition). A section of k > 1 arcs has more coordinates than actuators:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
+        loads, t: as for :meth:`generalized_forces`.
         """
+        if (station := point_loads.resolve(self, loads)) is not None:
+            return point_loads.inverse_dynamics(self, station, q, qd, qdd, tip_wrench,
+                                                base_motion, t)
         if tip_wrench is None and base_motion is None and self._fast is not None and (
                 self._arc_map is None):   # (the C entry declines near-straight paper-chart states)
             out = self._fast.inverse_dynamics(q, qd, qdd)
@@ -396,7 +418,7 @@ class Robot:
         return self._backend.inverse_dynamics(q, qd, qdd, self.params, ext)
 
     def forward_dynamics(self, q, qd, tau_act, method="direct", tip_wrench=None,
-                         base_motion=None):
+                         base_motion=None, loads=None, t=0.0):
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
@@ -406,9 +428,12 @@ class Robot:
         CCDYN_FD_ABA_FROM segments on (csrc/ccdyn.h), where it is faster; the results of
         the methods differ only by rounding.
         tau_act: (..., 3S), three actuator forces per section; with tendons the tensions
-        (..., n_t), T >= 0, entering as -J_t^T T. tip_wrench, base_motion: as for
-        :meth:`generalized_forces`.
+        (..., n_t), T >= 0, entering as -J_t^T T. tip_wrench, base_motion, loads, t: as for
+        :meth:`generalized_forces` (the loads add H^-1 tau_ext).
         """
+        if (station := point_loads.resolve(self, loads)) is not None:
+            return point_loads.forward_dynamics(self, station, q, qd, tau_act, method,
+                                                tip_wrench, base_motion, t)
         if self._arc_map is not None:
             tau_act = self._actuation(tau_act)
         if tip_wrench is None and base_motion is None and self._fast is not None:
@@ -535,13 +560,15 @@ class Robot:
 
     # ---- statics and tendon drives (model/statics.py, model/tendons.py) --------------------
     def static_equilibrium(self, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                           tol=1e-12, max_iter=100):
+                           tol=1e-12, max_iter=100, loads=None, t=0.0):
         """The static shape (3N,) under actuation (tensions, or the paper's actuator forces),
         gravity, payload and a constant tip wrench, by damped Newton on the analytic
         derivatives, from straight by default; see :func:`ccdyn_gen.model.statics.static_equilibrium`
-        (StaticsError, a RuntimeError, when it does not converge)."""
+        (StaticsError, a RuntimeError, when it does not converge). loads: along the backbone
+        (None: robot.loads), evaluated at time t and at rest."""
         from .statics import static_equilibrium
-        return static_equilibrium(self, actuation, tip_wrench, q0, displacement, tol, max_iter)
+        return static_equilibrium(self, actuation, tip_wrench, q0, displacement, tol, max_iter,
+                                  loads, t)
 
     def tendon_tensions(self, q, displacement):
         """Tensions (..., n_t) of displacement-controlled tendons (Tendon(..., stiffness=k_t)):
@@ -567,7 +594,7 @@ class Robot:
 
     # ---- analytic derivatives (backends/numpy/derivatives.py, ccdyn_derivatives.h) ----
     def inverse_dynamics_derivatives(self, q, qd, qdd, tip_wrench=None, base_motion=None,
-                                     wrench_derivative=False):
+                                     wrench_derivative=False, loads=None, t=0.0):
         """(d tau_load/dq, d tau_load/dqd, d tau_load/dqdd = H) of tau_load = ID(q, qd, qdd)
         (:meth:`generalized_forces`, with the same tip_wrench and base_motion, held fixed),
         each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c. wrench_derivative=True appends
@@ -575,8 +602,13 @@ class Robot:
         velocity and the tip frame's angular velocity, world frame; tau_load is linear in the
         wrench). The payload is included. Bending chart, "paper" damping, theta_i = 0
         exactly: that force's derivatives are returned as 0 (see ccdyn_gen/backends/numpy/derivatives.py).
-        Not for slice_inertia="disk" (NotImplementedError)."""
+        Not for slice_inertia="disk" (NotImplementedError). loads, t: as for
+        :meth:`generalized_forces`, their derivatives by q and qd included
+        (point_loads.StationLoads.derivatives)."""
         self._no_disk_derivatives("inverse_dynamics_derivatives")
+        if (station := point_loads.resolve(self, loads)) is not None:
+            return point_loads.inverse_dynamics_derivatives(
+                self, station, q, qd, qdd, tip_wrench, base_motion, wrench_derivative, t)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
         fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
         d = fast(0, q, qd, qdd, self._params) if fast is not None else None
@@ -610,8 +642,12 @@ class Robot:
                 "differences of forward_dynamics / inverse_dynamics")
 
     def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
-                                      wrench_derivative, stacklevel):
+                                      wrench_derivative, stacklevel, loads=None, t=0.0):
         self._no_disk_derivatives("forward_dynamics_derivatives")
+        if (station := point_loads.resolve(self, loads)) is not None:
+            return point_loads.forward_dynamics_derivatives(
+                self, station, q, qd, tau_act, tip_wrench, base_motion, wrench_derivative, t,
+                stacklevel)
         rows = self._arc_map   # sections of k arcs, tendons: tau_arc = _arc_map tau_act
         tau_act = tau_act if rows is None else self._actuation(tau_act)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
@@ -641,7 +677,7 @@ class Robot:
         return out + (dw,) if wrench_derivative else out
 
     def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
-                                     wrench_derivative=False):
+                                     wrench_derivative=False, loads=None, t=0.0):
         """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics` (with the
         same tip_wrench and base_motion, held fixed), shapes (..., 3N, 3N), (..., 3N, 3N),
         (..., 3N, 3S): analytic, H^-1 times the derivatives of the inverse dynamics at qdd (and
@@ -649,12 +685,13 @@ class Robot:
         H^-1 J_tip^T, (..., 3N, 6). Near straight in the paper chart it warns
         (IllConditionedWarning) exactly where forward_dynamics does; a mass matrix that is not
         positive definite raises numpy.linalg.LinAlgError. Not for slice_inertia="disk"
-        (NotImplementedError)."""
+        (NotImplementedError). loads, t: as for :meth:`forward_dynamics`, their derivatives
+        included."""
         return self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
-                                                  wrench_derivative, stacklevel=2)
+                                                  wrench_derivative, 2, loads, t)
 
     def linearize(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
-                  wrench_derivative=False):
+                  wrench_derivative=False, loads=None, t=0.0):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
         A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
         (..., 6N, 3S; with tendons u = T and (..., 6N, n_t)), with the tip_wrench and
@@ -662,9 +699,10 @@ class Robot:
         fixed. wrench_derivative=True: (A, B, E), E = [[0], [dqdd/d tip_wrench]] (..., 6N, 6),
         the tip wrench as a further input (a disturbance, or a contact force to plan).
         Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
-        README."""
+        README. loads, t: as for :meth:`forward_dynamics`, held as they are (their dependence on
+        the state in A)."""
         d = self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
-                                               wrench_derivative, stacklevel=2)
+                                               wrench_derivative, 2, loads, t)
         A, B = self._backend.linearization(*d[:3])
         if not wrench_derivative:
             return A, B

@@ -1,5 +1,5 @@
-"""Static equilibrium: the shape under actuation, gravity, payload and tip wrench
-(docs/model.md, Statics; docs/tendons.md).
+"""Static equilibrium: the shape under actuation, gravity, payload, tip wrench and loads along
+the backbone (docs/model.md, Statics; docs/tendons.md).
 
 The equilibrium is a zero of the static load balance, in the bending chart of the chain of
 arcs (regular at straight, the actuator Jacobian constant there):
@@ -17,6 +17,7 @@ import numpy as np
 
 from ..core import validation
 from ..core.charts import to_bending, to_paper
+from . import point_loads
 
 
 class StaticsError(RuntimeError):
@@ -45,7 +46,7 @@ def _statics_chain(robot):
 
 
 def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                       tol=1e-12, max_iter=100):
+                       tol=1e-12, max_iter=100, loads=None, t=0.0):
     """The static state q (robot's chart, (3N,)) where the actuation, gravity, payload and a
     constant tip wrench (world frame) balance the elastic loads.
 
@@ -55,7 +56,9 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     + u). q0: the starting state in the robot's chart (default straight at rest length;
     a paper-chart robot's start is converted). Raises StaticsError when Newton does not
     converge, ValueError for bad input and for a paper-chart robot whose solution has a
-    straight arc (the paper chart cannot represent it)."""
+    straight arc (the paper chart cannot represent it). loads: PointLoad / LineLoad along the
+    backbone (model/point_loads.py; None: robot.loads), evaluated at time t (s) and at rest
+    (velocity 0), with their derivatives in Newton's matrix."""
     n = robot.n_dof
     if displacement is not None and actuation is not None:
         raise ValueError("static_equilibrium: give actuation or displacement, not both")
@@ -93,6 +96,10 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
             raise ValueError(f"{name} must be > 0, got {value!r}")
 
     chain = _statics_chain(robot)
+    t = point_loads.check_time(t)
+    station = point_loads.prepare(chain, robot.loads if loads is None else
+                                  loads.loads if isinstance(loads, point_loads.StationLoads)
+                                  else point_loads.check_loads(loads))
     if q0 is None:
         u = np.zeros(n)
         u[2::3] = robot.rest_lengths()
@@ -106,14 +113,16 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     f_act = J_arc.T @ tau_arc
 
     def residual(u):
-        F = chain.generalized_forces(u, zeros, zeros, tip_wrench=tip_wrench) - f_act
+        F = chain.generalized_forces(u, zeros, zeros, tip_wrench=tip_wrench, loads=station,
+                                     t=t) - f_act
         if drive is not None:
             tmap, disp = drive
             F += tmap.G.T @ tmap.tensions(tmap.G @ u, disp)
         return F
 
     def jacobian(u):
-        dF = chain.inverse_dynamics_derivatives(u, zeros, zeros, tip_wrench=tip_wrench)[0]
+        dF = chain.inverse_dynamics_derivatives(u, zeros, zeros, tip_wrench=tip_wrench,
+                                                loads=station, t=t)[0]
         if drive is not None:
             tmap, disp = drive
             taut = (tmap.G @ u - tmap.slack_length + disp) > 0
