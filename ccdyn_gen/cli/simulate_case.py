@@ -11,6 +11,7 @@ import numpy as np
 from ..files import options as run_options_description
 from ..files.options import DEFAULT_DURATION
 from ..simulation.cases import PAPER_CASES, PAPER_KAPPA, paper_case
+from ..model.point_loads import PointLoad
 from ..model.segment import Segment
 from ..simulation.simulate import SimulationStopped, simulate
 from ..simulation.trajectory import actuator_lengths, energy_drift
@@ -56,6 +57,8 @@ def run_case(case, quiet=False, **options):
     initial curvatures and planes apply to its sections; an actuated case needs two sections;
     its own options hold unless named here.
     tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
+    point_load: [S, FX, FY, FZ(, MX, MY, MZ)] per load: constant point loads (N, N m, world
+    frame) at the stations S (m of rest arc length), added to the robot file's [[loads]].
     slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
     tension: constant tendon tensions (N, >= 0, one per tendon) for a robot file with
     [[tendons]] (the paper's cases' actuator forces do not apply to tendons).
@@ -78,6 +81,10 @@ def run_case(case, quiet=False, **options):
     if run.tip_force is not None:
         simulate_options["tip_wrench"] = np.concatenate([np.asarray(run.tip_force, float),
                                                          np.zeros(3)])
+    if run.point_load is not None:   # added to the robot file's [[loads]]
+        simulate_options["loads"] = list(robot.loads) + [
+            PointLoad(v[0], v[1:4], v[4:7] if len(v) == 7 else (0.0, 0.0, 0.0))
+            for v in run.point_load]
     if run.damping is not None:
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(run.damping)})
@@ -194,7 +201,7 @@ def run_options(case, backend="c", options=None, simulate_options=None, **named)
     values = {**named, "backend": backend, **(options or {})}
     parts = run_options_description.run_parts(PAPER_CASES[case], values)
     for key, value in sorted((simulate_options or {}).items()):
-        if key != "tip_wrench" and value is not None and np.ndim(value) == 0:
+        if key not in ("tip_wrench", "loads") and value is not None and np.ndim(value) == 0:
             parts.append((f"{key}{value:g}" if isinstance(value, float) else f"{key}{value}",
                           f"{key} {value}"))
     return parts

@@ -71,6 +71,18 @@ def vector3(text):
     return values
 
 
+def point_load(text):
+    """An argparse type: S,FX,FY,FZ[,MX,MY,MZ], a station (m of rest arc length from the
+    base, >= 0) and a force (N), optionally a moment (N m), world frame."""
+    values = _finite_list(text)
+    if len(values) not in (4, 7) or values[0] < 0:
+        raise argparse.ArgumentTypeError(
+            f"expected S,FX,FY,FZ or S,FX,FY,FZ,MX,MY,MZ (finite numbers: the station S >= 0 "
+            f"in m of rest arc length from the base, the force in N, the moment in N m, world "
+            f"frame), got {text!r}")
+    return values
+
+
 def tensions(text):
     """An argparse type: T1,T2,..., one or more finite numbers."""
     values = _finite_list(text)
@@ -82,11 +94,12 @@ def tensions(text):
 
 # ---- how a field is described ----------------------------------------------------------
 def option(default=None, *, flag=None, help=None, parse=None, choices=None, metavar=None,
-           switch=None, key=None, write=None, folder=None):
+           switch=None, key=None, write=None, folder=None, repeat=False):
     """A field of RunOptions. default: the flag's default (None: not named, so the robot's
     or the case's own value holds). flag: the `ccdyn simulate` option ("--tip-mass"), with
     help (the text, its unit and its default), parse (the argparse type, with its limits),
-    choices, metavar; switch: for a flag without a value, the value it sets.
+    choices, metavar; switch: for a flag without a value, the value it sets; repeat: the flag
+    may be given several times (its value: the list of the parsed values).
     key: the robot-file key ("coordinates", or "tip.mass" for a key of the [tip] table),
     which the Robot constructor takes as the keyword of the field's name; write(robot): the
     value to_file writes (default: the robot's attribute of the field's name). folder(value,
@@ -94,7 +107,7 @@ def option(default=None, *, flag=None, help=None, parse=None, choices=None, meta
     folder name and figure titles."""
     return dataclasses.field(default=default, metadata=dict(
         flag=flag, help=help, parse=parse, choices=choices, metavar=metavar, switch=switch,
-        key=key, write=write, folder=folder))
+        key=key, write=write, folder=folder, repeat=repeat))
 
 
 def _floats(value):
@@ -170,6 +183,15 @@ class RunOptions:
         help="a constant force at the tip in N, world frame (default: none)",
         folder=lambda v, case: ("force" + ",".join(f"{f:g}" for f in v),
                                 "tip force (" + ",".join(f"{f:g}" for f in v) + ") N"))
+    point_load: object = option(
+        flag="--point-load", parse=point_load, metavar="S,FX,FY,FZ[,MX,MY,MZ]", repeat=True,
+        help="a constant force (N) and moment (N m), world frame, at the station S (m of rest "
+             "arc length from the base; the tip is the total rest length); repeatable, added "
+             "to the robot file's [[loads]] (default: none)",
+        folder=lambda v, case: ("load" + "_".join(",".join(f"{x:g}" for x in load)
+                                                  for load in v),
+                                "loads " + "; ".join(",".join(f"{x:g}" for x in load)
+                                                     for load in v)))
     tension: object = option(
         flag="--tension", parse=tensions, metavar="T1,T2,...",
         help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "
@@ -224,6 +246,8 @@ def add_flags(parser):
         extra = {k: meta[k] for k in ("choices", "metavar") if meta[k] is not None}
         if meta["parse"] is not None:
             extra["type"] = meta["parse"]
+        if meta["repeat"]:
+            extra["action"] = "append"
         parser.add_argument(meta["flag"], dest=f.name, default=f.default, help=meta["help"],
                             **extra)
 
@@ -234,8 +258,9 @@ def flag_values(namespace):
 
 
 # ---- the robot file ------------------------------------------------------------------------
-#: The robot file's arrays of tables ([[sections]], [[tendons]]), after the other keys.
-ARRAYS_OF_TABLES = ("sections", "tendons")
+#: The robot file's arrays of tables ([[sections]], [[tendons]], [[loads]]), after the other
+#: keys.
+ARRAYS_OF_TABLES = ("sections", "tendons", "loads")
 
 
 def robot_keys():

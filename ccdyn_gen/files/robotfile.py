@@ -26,13 +26,20 @@
     offset = 0.02                  # m, or one per section passed
     stiffness = 2000.0             # N/m (optional: a displacement-controlled drive)
     slack_length = 0.48            # m (optional; default the straight rest length)
+    [[loads]]                      # optional: constant loads along the backbone
+    type = "point"                 # "point": at s | "line": per metre of rest length on [s0, s1]
+    s = 0.24                       # m of rest arc length from the base (line: s0, s1)
+    force = [0.0, 0.0, -1.0]       # N (line: force_per_length, N/m; optional)
+    moment = [0.0, 0.0, 0.0]       # N m (line: moment_per_length, N m/m; optional)
+    frame = "world"                # "world" | "body" (the station's frame; optional)
 
 Every key is optional except the sections (defaults: the Robot constructor's). A section may
 give flexural_rigidity (EI, N m^2) instead of bending_stiffness: K = EI L0 (Segment.from_rod).
 Errors name the file, the key and the rule. `ccdyn_gen/files/robots/paper.toml` is the paper's robot (Table 1).
 The keys other than the sections' and the tendons' (and the [tip] table's) are the fields of
 files/options.py's RunOptions that have a `key`: their reading, the allowed keys and what
-to_file writes come from there; a section's keys are Segment's fields, a tendon's Tendon's.
+to_file writes come from there; a section's keys are Segment's fields, a tendon's Tendon's,
+a load's PointLoad's or LineLoad's (model/point_loads.py, TABLE_TYPES; the Robot's loads=).
 """
 import dataclasses
 import math
@@ -40,6 +47,7 @@ from pathlib import Path
 
 from ..model.segment import Segment
 from ..model.tendons import Tendon
+from ..model import point_loads
 from . import options as run_options
 
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
@@ -95,6 +103,8 @@ def robot_options_from_file(path):
     options = run_options.read_robot_options(data)
     if "tendons" in data:
         options["tendons"] = _tendons(path, data["tendons"])
+    if "loads" in data:
+        options["loads"] = _loads(path, data["loads"])
     return segs, options, path
 
 
@@ -125,6 +135,28 @@ def _stiffness_from_rigidity(path, k, table):
 def _tendons(path, tables):
     return _objects(path, "tendons", tables, Tendon, _TENDON, _required(Tendon),
                     "must be one or more [[tendons]] tables")
+
+
+def _loads(path, tables):
+    """The PointLoad / LineLoad of the [[loads]] tables (each with its type)."""
+    if not isinstance(tables, list) or not tables:
+        _fail(path, "loads", "must be one or more [[loads]] tables")
+    out = []
+    for k, table in enumerate(tables):
+        if not isinstance(table, dict):
+            _fail(path, f"loads[{k}]", "must be a table")
+        kind = table.get("type")
+        if kind not in point_loads.TABLE_TYPES:
+            _fail(path, f"loads[{k}].type", f"must be one of "
+                  f"{', '.join(repr(t) for t in point_loads.TABLE_TYPES)}, got {kind!r}")
+        cls, keys = point_loads.TABLE_TYPES[kind]
+        rest = {key: value for key, value in table.items() if key != "type"}
+        try:
+            out.append(_objects(path, "loads", [rest], cls, keys, 1 if kind == "point" else 2,
+                                "")[0])
+        except ValueError as exc:   # the table's number in the key
+            raise ValueError(str(exc).replace(": loads[0].", f": loads[{k}].", 1)) from None
+    return out
 
 
 def _objects(path, name, tables, cls, keys, n_required, empty):
@@ -188,5 +220,11 @@ def to_file(robot, path):
             lines.append(f"{name} = {_value(values[0] if len(set(values)) == 1 else values)}")
         lines += [f"{name} = {_value(float(getattr(t, name)))}"
                   for name in ("stiffness", "slack_length") if getattr(t, name) is not None]
+    for k, load in enumerate(robot.loads):
+        if not load.constant:
+            _fail("robot", f"loads[{k}]", "a load given by a function cannot be written to a "
+                  "robot file (constant values only)")
+        lines += ["", "[[loads]]"] + [f"{key} = {_value(value)}"
+                                      for key, value in load.describe().items()]
     Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)

@@ -188,6 +188,12 @@ class PointLoad:
             raise ValueError(f"PointLoad.s must lie in [0, {total:.6g}] m (the rest arc length "
                              f"from the base to the tip), got {self.s!r}")
 
+    def describe(self):
+        """A JSON-able dict of this load (a robot file's [[loads]] table for a constant one;
+        a function is "callable")."""
+        return dict(type="point", s=self.s, force=_described(self.force),
+                    moment=_described(self.moment), frame=self.frame)
+
     def __repr__(self):
         return (f"PointLoad(s={self.s!r}, force={_shown(self.force)}, "
                 f"moment={_shown(self.moment)}, frame={self.frame!r})")
@@ -249,6 +255,13 @@ class LineLoad:
             raise ValueError(f"LineLoad.s1 must lie in [0, {total:.6g}] m (the rest arc length "
                              f"from the base to the tip), got {self.s1!r}")
 
+    def describe(self):
+        """As PointLoad.describe."""
+        return dict(type="line", s0=self.s0, s1=self.s1,
+                    force_per_length=_described(self.force_per_length),
+                    moment_per_length=_described(self.moment_per_length), frame=self.frame,
+                    points_per_arc=self.points_per_arc)
+
     def __repr__(self):
         return (f"LineLoad(s0={self.s0!r}, s1={self.s1!r}, "
                 f"force_per_length={_shown(self.force_per_length)}, "
@@ -261,7 +274,15 @@ def _shown(value):
         repr(np.asarray(value, dtype=float).tolist())
 
 
+def _described(value):
+    return "callable" if callable(value) else np.asarray(value, dtype=float).tolist()
+
+
 LOAD_TYPES = (PointLoad, LineLoad)
+#: A robot file's [[loads]] table: its type and the keys of that type (the first required).
+TABLE_TYPES = {"point": (PointLoad, ("s", "force", "moment", "frame")),
+               "line": (LineLoad, ("s0", "s1", "force_per_length", "moment_per_length", "frame",
+                                   "points_per_arc"))}
 
 
 def check_loads(loads, name="loads"):

@@ -1,4 +1,5 @@
-"""Loads on a simulated robot: a tip wrench and a moving base, as ``simulate`` takes them
+"""Loads on a simulated robot: a tip wrench, a moving base and loads along the backbone, as
+``simulate`` takes them
 (shared by the compiled loop, :mod:`ccdyn_gen.simulation.cvode`, and the solve_ivp path,
 :mod:`ccdyn_gen.simulation.solvers.ivp`).
 
@@ -15,6 +16,9 @@ base_motion: a constant (9,) [angular velocity, angular acceleration, linear acc
   keeps the pose and the rates consistent (dR/dt = [omega]x R, d^2 p/dt^2 = the linear
   acceleration); the base's linear velocity does not enter the dynamics (Galilean
   invariance), only the pose does, for drawing and the potential energy.
+loads: PointLoad / LineLoad along the backbone (ccdyn_gen/model/point_loads.py), shared by a
+  batch, prepared once per run robot (a point_loads.StationLoads); their functions of t see
+  the run's time, those of (t, position, velocity) the station's world position and velocity.
 """
 import numpy as np
 
@@ -104,13 +108,17 @@ def _is_rotation(R):
 
 
 class Loads:
-    """A run's tip wrench and base motion (either may be None), checked once.
+    """A run's tip wrench, base motion and loads along the backbone (any may be None),
+    checked once.
 
     wrench(t, q, qd) -> (6,) or None; base(t) -> (R_base, p_base, rates, moving) or None;
-    constant: neither is a callable (then .ext is the constant (15,) ext of the C kernels)."""
+    station: the point_loads.StationLoads of the loads along the backbone, or None (no load);
+    constant: nothing is a callable (then .ext is the constant (15,) ext of the C kernels and
+    the station loads are constant)."""
 
-    def __init__(self, robot, tip_wrench=None, base_motion=None):
+    def __init__(self, robot, tip_wrench=None, base_motion=None, station=None):
         self.robot = robot
+        self.station = station if station is not None and len(station) else None
         self.tip_wrench, self.base_motion = tip_wrench, base_motion
         self.wrench_callable = callable(tip_wrench)
         self.base_callable = callable(base_motion)
@@ -121,11 +129,13 @@ class Loads:
 
     @property
     def any(self):
-        return self.tip_wrench is not None or self.base_motion is not None
+        return (self.tip_wrench is not None or self.base_motion is not None
+                or self.station is not None)
 
     @property
     def constant(self):
-        return not (self.wrench_callable or self.base_callable)
+        return not (self.wrench_callable or self.base_callable) and (
+            self.station is None or self.station.constant)
 
     @property
     def ext(self):

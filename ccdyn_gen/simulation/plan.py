@@ -14,6 +14,7 @@ from ..core.conditioning import MASS_CONDITION_WARNING, near_straight_states
 from ..core.validation import MAX_SAMPLES
 from ..files.description import robot_description
 from .loads import Loads
+from ..model import point_loads
 from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning,
                       callable_failure, edge_events)
 from .solvers import compiled as _compiled, ivp as _ivp, policy as _policy
@@ -72,7 +73,7 @@ class _Plan:
 
     def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
-                 tip_wrench=None, base_motion=None, jacobian=None, actuation=None):
+                 tip_wrench=None, base_motion=None, jacobian=None, actuation=None, loads=None):
         self.robot = robot
         self.case = case
         if isinstance(duration, (bool, np.bool_)) or not isinstance(duration, numbers.Real):
@@ -118,7 +119,9 @@ class _Plan:
             coordinates=self.chart)
         self.events = edge_events(self.run_robot, self.chart, theta_min, r_min,
                                          LENGTH_MARGIN)
-        # loads, checked once (a batch's per-state loads: make_loads per state)
+        # loads, checked once (a batch's per-state loads: make_loads per state); the loads along
+        # the backbone (None: the robot's own) are shared by a batch
+        self.station = point_loads.resolve(self.run_robot, loads)
         self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
         if jacobian is not None and jacobian not in _compiled.JACOBIANS:
             raise ValueError(f"jacobian must be one of {sorted(_compiled.JACOBIANS)} or None "
@@ -127,6 +130,13 @@ class _Plan:
             raise ValueError("give jacobian= or solve_ivp's own jac=, not both")
         self.jacobian = jacobian
         self.integrator = _policy.choose_integrator(robot, integrator, method)
+        if self.station is not None and self.integrator == "compiled":
+            if integrator is not None:
+                raise ValueError(f"loads: loads along the backbone (PointLoad / LineLoad) are not "
+                                 f"in the compiled loop yet (its station loads, "
+                                 f"solvers/handle.py, are missing); use integrator='solve_ivp' "
+                                 f"(got integrator={integrator!r})")
+            self.integrator = "solve_ivp"   # the default with loads along the backbone
         self.solver_options = dict(solver_options)
         self.cvode = None
         if self.integrator == "compiled":
@@ -220,7 +230,8 @@ class _Plan:
     def make_loads(self, tip_wrench, base_motion):
         """Checked Loads of one run, in the run chart (a callable wrench sees the robot's own
         chart, like a callable actuation)."""
-        return Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion)
+        return Loads(self.run_robot, self.actuation_in_run_chart(tip_wrench), base_motion,
+                     self.station)
 
     def run(self, q0, qd0, actuation, bar=None, loads=None, interrupt=None):
         """Integrate one (checked) state; returns the integrator's IntegrationResult, in the
@@ -277,7 +288,7 @@ class _Plan:
         robot, n = self.run_robot, self.n
         tau = tau_fn(0.0, None, None)
         fixed = {} if loads is None or not loads.any else {   # constant loads (choose_jacobian)
-            "base_motion": loads.ext[:9], "tip_wrench": loads.ext[9:]}
+            "base_motion": loads.ext[:9], "tip_wrench": loads.ext[9:], "loads": loads.station}
 
         def jac(t, y):
             return robot.linearize(y[:n], y[n:], tau, **fixed)[0]

@@ -80,4 +80,6 @@ def _loads_info(loads):
         info["tip_wrench"] = "callable" if loads.wrench_callable else loads.ext[9:].tolist()
     if loads.base_motion is not None:
         info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
+    if loads.station is not None:
+        info["along_backbone"] = [load.describe() for load, _ in loads.station.groups]
     return info

@@ -63,7 +63,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
              integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
              tip_wrench=None, base_motion=None, jacobian=None, executor=None, chunk_size=None,
-             **solver_options):
+             loads=None, **solver_options):
     """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
@@ -128,6 +128,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       Conventions: ccdyn_gen/simulation/loads.py. Both integrators take both (the compiled loop calls
       a callable through a cffi callback at every rhs evaluation). In a batch a callable or
       a (6,) / (9,) constant is shared, a (B, 6) / (B, 9) array gives one per state.
+    loads: PointLoad / LineLoad along the backbone (ccdyn_gen/model/point_loads.py; None: the
+      robot's own robot.loads, [] none), shared by a batch; their functions of t see the
+      run's time. They run on solve_ivp (the right-hand side adds H^-1 tau_ext): the default
+      integrator with loads is solve_ivp, and integrator="compiled" with loads is refused
+      (ValueError) until the compiled loop takes station loads.
     jacobian: the Jacobian of the right-hand side for Newton's method (compiled) and the
       implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
@@ -170,7 +175,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         options = dict(t_eval=t_eval, integrator=integrator, method=method, rtol=rtol,
                        atol=atol, dynamics_method=dynamics_method, theta_min=theta_min,
                        r_min=r_min, case=case, chart=chart, threads=threads, jacobian=jacobian,
-                       **solver_options)
+                       loads=loads, **solver_options)
         return simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench,
                            base_motion, chunk_size, options)
     if chunk_size is not None:
@@ -184,11 +189,12 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                         integrator=integrator, method=method, rtol=rtol, atol=atol,
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
                         case=case, chart=chart, threads=threads, tip_wrench=tip_wrench,
-                        base_motion=base_motion, jacobian=jacobian, **solver_options)
+                        base_motion=base_motion, jacobian=jacobian, loads=loads,
+                        **solver_options)
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
                  tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian,
-                 actuation=actuation)
+                 actuation=actuation, loads=loads)
     if q0_arr.ndim == 2 and not q0_arr.shape[0]:
         if q0_arr.shape[1] != plan.n:
             raise ValueError(f"a batch of initial states must have shape (B, {plan.n}), got "

@@ -61,9 +61,10 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
     """Run solve_ivp; returns an IntegrationResult (t, q, qd, status, message, stats, notes).
 
     loads_fn: None or f(t, q, qd) -> {"tip_wrench": ..., "base_motion": ..., "base_pose":
-    (R_base, p_base)} (each key optional): the first two are passed on to
-    robot.forward_dynamics (external loads, the base's rates), the pose replaces the robot's
-    base pose for that evaluation (robot.at_base_pose; a moving base).
+    (R_base, p_base), "loads": StationLoads, "t": t} (each key optional): all but the pose are
+    passed on to robot.forward_dynamics (external loads, the base's rates, the loads along the
+    backbone at time t), the pose replaces the robot's base pose for that evaluation
+    (robot.at_base_pose; a moving base).
     jac: None, or jac(t, y) -> (2n, 2n), the Jacobian of the right-hand side for the implicit
     methods (Radau, BDF, LSODA); solve_ivp's finite differences when None.
     stats: dynamics_calls (states evaluated), rhs_calls (calls of the right-hand side),
@@ -124,7 +125,9 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
                 pose = per_state[0].get("base_pose")   # a function of t only
                 at = robot if pose is None else robot.at_base_pose(*pose)
                 extra = {key: np.stack([d[key] for d in per_state]) for key in per_state[0]
-                         if key != "base_pose"}
+                         if key not in ("base_pose", "loads", "t")}
+                extra.update({key: per_state[0][key] for key in ("loads", "t")
+                              if key in per_state[0]})   # shared by the states
             try:
                 qdd = at.forward_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd),
                                              np.ascontiguousarray(tau), method=dynamics_method,
@@ -259,8 +262,9 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
 
 
 def loads_function(loads):
-    """f(t, q, qd) -> the tip wrench and base rates (forward_dynamics keywords) and a moving
-    base's pose ("base_pose": (R_base, p_base)) for ivp.solve, or None without loads."""
+    """f(t, q, qd) -> the tip wrench, base rates and loads along the backbone at t
+    (forward_dynamics keywords) and a moving base's pose ("base_pose": (R_base, p_base)) for
+    ivp.solve, or None without loads."""
     if not loads.any:
         return None
 
@@ -284,5 +288,7 @@ def loads_function(loads):
             out["base_motion"] = base[2]
             if base[3]:
                 out["base_pose"] = (base[0], base[1])
+        if loads.station is not None:   # H^-1 tau_ext in forward_dynamics
+            out["loads"], out["t"] = loads.station, t
         return out
     return at
