@@ -497,6 +497,17 @@ class Robot:
         J = self._backend.stations(q, self.params, index, x, True)[2]
         return J[..., 0, :, :] if scalar else J
 
+    def inverse_kinematics(self, position, orientation=None, s=None, q0=None, weights=None,
+                           **options):
+        """The coordinates (all arcs') that put station s (default the tip) at position (...,
+        3) and, if given, orientation (..., 3, 3), world frame: projected Levenberg-Marquardt on
+        the analytic Jacobian within bounds that keep the model valid, with restarts; an
+        InverseKinematicsResult (q, errors, success, actuator_lengths, ...), or
+        UnreachableTargetError (a ValueError). Options (tol, max_iter, length_range,
+        max_bending, equal_arcs, ...): :func:`ccdyn_gen.model.inverse_kinematics.inverse_kinematics`."""
+        from .inverse_kinematics import inverse_kinematics
+        return inverse_kinematics(self, position, orientation, s, q0, weights, **options)
+
     def payload_position(self, q):
         """World position of the tip payload (tip_mass at tip_offset in the tip frame), (..., 3)."""
         (q,) = self._states(_Q, q)
