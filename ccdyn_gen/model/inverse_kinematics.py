@@ -196,11 +196,11 @@ class _Problem:
         L, t = v[2::3], np.hypot(v[0::3], v[1::3])
         for g in range(len(L)):
             if not self.L_lo[g] * (1 - 1e-12) <= L[g] <= self.L_hi[g] * (1 + 1e-12):
-                return (f"the arc length {L[g]!r} m of {self._name(g)} is outside the extension "
+                return (f"the arc length {float(L[g]):.6g} m of {self._name(g)} is outside the extension "
                         f"limits [{self.L_lo[g]:.6g}, {self.L_hi[g]:.6g}] m (length_range times "
                         "the rest length)")
             if t[g] > self.bend_max[g] * (1 + 1e-12):
-                return (f"the bending angle {t[g]!r} rad of {self._name(g)} exceeds "
+                return (f"the bending angle {float(t[g]):.6g} rad of {self._name(g)} exceeds "
                         f"{self.bend_max[g]:.6g} rad (max_bending per arc)")
         return None
 
