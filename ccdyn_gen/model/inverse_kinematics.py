@@ -45,7 +45,7 @@ MAX_BENDING = 3.0
 #: equations of a redundant robot (more coordinates than rows) regular
 MIN_DAMPING = 1e-10
 #: a start stops after STALLED iterations in a row lowering its cost by less than PROGRESS
-STALLED, PROGRESS = 8, 1e-3
+STALLED, PROGRESS = 15, 1e-4
 #: the default extension limits, factors of each arc's rest length
 LENGTH_RANGE = (0.5, 1.5)
 
@@ -215,7 +215,7 @@ class _Problem:
 
     def random_starts(self, rng, count):
         g = self.n_var // 3
-        theta = rng.uniform(0.0, 0.6, (count, g)) * self.bend_max
+        theta = rng.uniform(0.0, 0.9, (count, g)) * self.bend_max
         phi = rng.uniform(-np.pi, np.pi, (count, g))
         v = np.empty((count, self.n_var))
         v[:, 0::3], v[:, 1::3] = theta * np.cos(phi), theta * np.sin(phi)
@@ -316,7 +316,7 @@ def _solve(problem, v, s, R_target, p_target, w, tol, orientation_tol, max_iter,
 
 
 def inverse_kinematics(robot, position, orientation=None, s=None, q0=None, weights=None,
-                       tol=1e-10, orientation_tol=1e-9, max_iter=100, starts=8,
+                       tol=1e-10, orientation_tol=1e-9, max_iter=100, starts=16,
                        length_range=LENGTH_RANGE, max_bending=MAX_BENDING, equal_arcs=False,
                        seed=0, raise_unreachable=True):
     """The coordinates q that put the backbone station s at a target position (and
