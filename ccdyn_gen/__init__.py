@@ -9,10 +9,12 @@ from .model.robot import Robot, curvature
 from .model.segment import Segment
 from .model.tendons import Tendon
 from .model.statics import StaticsError
+from .model.inverse_kinematics import InverseKinematicsResult, UnreachableTargetError
 from .core.charts import to_bending, to_paper
 from .model.latex import latex, latex_names
 
-__all__ = ["Robot", "Segment", "Tendon", "StaticsError", "SingularityWarning",
+__all__ = ["Robot", "Segment", "Tendon", "StaticsError", "UnreachableTargetError",
+           "InverseKinematicsResult", "SingularityWarning",
            "IllConditionedWarning", "curvature", "to_bending", "to_paper", "latex", "latex_names",
            "paper_case", "Trajectory", "simulate", "identify", "Identification"]
 

@@ -33,7 +33,6 @@ hundred (NumPy), so a batch of targets is solved in about the time of one.
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..core import charts, stations, validation
 
@@ -234,6 +233,7 @@ def _evaluate(problem, v, s, R_target, p_target, w):
     residual, A = [e_p], [J[..., :3, :]]
     ori = None
     if R_target is not None:
+        from scipy.spatial.transform import Rotation   # (SciPy only when asked for)
         e_r = Rotation.from_matrix(R_target @ np.swapaxes(rotation, -1, -2)).as_rotvec()
         residual.append(e_r)
         A.append(_inverse_right_jacobian(e_r) @ J[..., 3:, :])
@@ -416,6 +416,7 @@ def inverse_kinematics(robot, position, orientation=None, s=None, q0=None, weigh
     position, rotation = robot.pose(q, s)   # the answer checked on the robot itself
     pos = np.linalg.norm(p_target - position, axis=-1)
     if R_target is not None:
+        from scipy.spatial.transform import Rotation
         ori = np.linalg.norm(Rotation.from_matrix(
             R_target @ np.swapaxes(rotation, -1, -2)).as_rotvec(), axis=-1)
     success = (pos <= tol) & (True if ori is None else ori <= orientation_tol)
