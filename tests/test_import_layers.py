@@ -2,12 +2,12 @@
 floor and the floors below it (docs/architecture.md, "The runtime package"), and the imports
 form no circle. Imports inside functions may reach up only where listed in LAZY (the
 conveniences, such as Robot.simulate, which import the simulation when called)."""
-import ast
 import importlib.util
 import pkgutil
-from pathlib import Path
 
 import ccdyn_gen
+
+from .import_statements import import_statements
 
 #: The floors, from the ground up: a module may import its own floor and the floors below.
 FLOORS = [
@@ -46,30 +46,12 @@ def _modules():
 
 def _edges(module):
     """(imported module, at module level?) of every import of ccdyn_gen in module."""
-    spec = importlib.util.find_spec(module)
-    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
-    package = module if spec.submodule_search_locations else module.rpartition(".")[0]
-
-    def visit(node, at_top):
-        for child in ast.iter_child_nodes(node):
-            inner = at_top and not isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef,
-                                                      ast.Lambda))
-            if isinstance(child, ast.ImportFrom):
-                base = child.module or ""
-                if child.level:
-                    parent = package.rsplit(".", child.level - 1)[0] if child.level > 1 \
-                        else package
-                    base = f"{parent}.{base}" if base else parent
-                for alias in child.names:
-                    name = f"{base}.{alias.name}"
-                    yield (name if _is_module(name) else base), at_top
-            elif isinstance(child, ast.Import):
-                for alias in child.names:
-                    yield alias.name, at_top
-            yield from visit(child, inner)
-    for target, at_top in visit(tree, True):
-        if target.startswith("ccdyn_gen"):
-            yield target, at_top
+    for imported in import_statements(module):
+        targets = [f"{imported.module}.{name}" for name in imported.names] or [imported.module]
+        for name in targets:
+            target = name if not imported.names or _is_module(name) else imported.module
+            if target.startswith("ccdyn_gen"):
+                yield target, imported.at_top
 
 
 def _is_module(name):

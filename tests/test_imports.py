@@ -9,6 +9,8 @@ import ccdyn_derive
 import ccdyn_gen
 import ccdyn_studies
 
+from .import_statements import import_statements
+
 
 def _modules(package):
     yield package.__name__
@@ -31,25 +33,6 @@ def test_module_imports(name):
     importlib.import_module(name)
 
 
-def _imports_in(module_name):
-    """(line, module, names) of every `from ... import ...` in the module's source, at any
-    depth (imports inside functions run only when the function does)."""
-    import ast
-    spec = importlib.util.find_spec(module_name)
-    tree = ast.parse(open(spec.origin, encoding="utf-8").read())
-    package = module_name if spec.submodule_search_locations else module_name.rpartition(".")[0]
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                base = f"{parent}.{base}" if base else parent
-            yield node.lineno, base, [alias.name for alias in node.names]
-        elif isinstance(node, ast.Import):
-            for alias in node.names:
-                yield node.lineno, alias.name, []
-
-
 _OPTIONAL = ("elastica", "numba", "dask", "distributed", "sympy", "mpmath", "jinja2")  # extras
 
 
@@ -58,7 +41,7 @@ _OPTIONAL = ("elastica", "numba", "dask", "distributed", "sympy", "mpmath", "jin
 def test_imports_inside_functions_resolve(name):
     """Imports inside functions name modules and attributes that exist."""
     import importlib.util
-    for line, module, names in _imports_in(name):
+    for line, module, names, _ in import_statements(name):
         if module.split(".")[0] in _OPTIONAL:
             continue
         assert importlib.util.find_spec(module) is not None, f"{name}:{line}: no module {module}"
