@@ -141,7 +141,7 @@ class _Plan:
                               f"instead: {exc}", IntegratorFallbackWarning, stacklevel=4)
                 self.integrator = "solve_ivp"
                 method = None
-                for name in ("nonlinear", "max_steps", "max_order", "linear_solver"):
+                for name in _compiled.COMPILED_ONLY_OPTIONS:
                     self.solver_options.pop(name, None)
         _policy.choose_solver(self, method, rtol, atol, actuation)
         if self.integrator == "compiled":   # checked once here; each run takes them as they are
@@ -161,13 +161,9 @@ class _Plan:
         """The compiled loop's options of a run, checked (compiled.check_options) and
         complete (run_checked's keywords but the state, the loads and the interrupt)."""
         checked = _compiled.check_options(
-            2 * self.n, method=method,
-            nonlinear=options.get("nonlinear", _compiled.DEFAULT_NONLINEAR), rtol=rtol,
-            atol=self.atol, dynamics_method=self.dynamics_method,
-            linear_solver=options.get("linear_solver"), max_order=options.get("max_order", 0))
+            2 * self.n, method=method, rtol=rtol, atol=self.atol,
+            dynamics_method=self.dynamics_method, options=options)
         return dict(checked, t_eval=np.ascontiguousarray(self.t_eval, dtype=float),
-                    max_steps=options.get("max_steps"), first_step=options.get("first_step", 0.0),
-                    max_step=options.get("max_step", 0.0), max_order=options.get("max_order", 0),
                     dynamics_method=self.dynamics_method, events=self.events,
                     jacobian=self.jacobian, chunks=_compiled.CHUNKS, loaded=self.cvode)
 

@@ -45,16 +45,18 @@ from ..results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAIL
 from . import cvode as _cvode_methods, esdirk as _esdirk
 from .cvode import (DEFAULT_ATOL, DEFAULT_LINEAR_SOLVER, DEFAULT_METHOD,  # noqa: F401
                     DEFAULT_NONLINEAR, DEFAULT_RTOL, LINEAR_SOLVERS, NONLINEAR)
-from . import handle as _handle
-from .handle import (BLOCK_FALLBACK, JACOBIANS, METHODS, STAT_NAMES, BlockSolverFallbackWarning,  # noqa: F401
+from . import handle as _handle, options as _options
+from .handle import (BLOCK_FALLBACK, FAMILIES, JACOBIANS, METHODS, STAT_NAMES,  # noqa: F401
+                     BlockSolverFallbackWarning,
                      Run as _Run, block_solver_fallback, describe as _describe,
                      dynamics_calls as _dynamics_calls, stats as _stats)
 from .interrupts import (Interrupt, interruptible, map_interruptibly,  # noqa: F401
                          on_main_thread as _on_main_thread)
 
 #: METHODS: the loop's methods, CVODE's Adams and BDF (cvode.METHODS) and its own L-stable
-#: third-order ESDIRK (esdirk.METHODS); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK. JACOBIANS: the
-#: Jacobian of the right-hand side for Newton's method (CCDYN_JACOBIAN_*). Both in handle.
+#: third-order ESDIRK (esdirk.METHODS); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK. FAMILIES: each
+#: method's module (its OPTIONS). JACOBIANS: the Jacobian of the right-hand side for
+#: Newton's method (CCDYN_JACOBIAN_*). All in handle.
 
 
 #: The Jacobian Newton's method uses where the analytic one applies (constant actuation, no
@@ -64,8 +66,13 @@ DEFAULT_JACOBIAN = "analytic"
 #: Fixed chunk count: each run is integrated in this many equal spans of time (for progress
 #: and so that the GIL is free between calls); fixed, so the result never depends on it.
 CHUNKS = 64
-#: Options of simulate that only the compiled loop takes (others go to solve_ivp).
-COMPILED_OPTIONS = _cvode_methods.OPTIONS
+#: The options of simulate that the compiled loop takes (every name of its families'
+#: OPTIONS; others go to solve_ivp), and of them those solve_ivp does not take.
+COMPILED_OPTIONS = tuple(dict.fromkeys(name for family in (_cvode_methods, _esdirk)
+                                       for name in family.OPTIONS))
+COMPILED_ONLY_OPTIONS = tuple(name for name in COMPILED_OPTIONS if not any(
+    family.OPTIONS[name].solve_ivp for family in (_cvode_methods, _esdirk)
+    if name in family.OPTIONS))
 
 
 def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
@@ -105,11 +112,9 @@ def _tolerance(atol, m):
 
 
 def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=DEFAULT_METHOD,
-              nonlinear=DEFAULT_NONLINEAR, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
-              max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
-              dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
-              on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None,
-              linear_solver=None, interrupt=None):
+              rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, dynamics_method="direct", events=None,
+              chart=None, theta_min=1e-4, r_min=1e-6, on_chunk=None, chunks=CHUNKS,
+              tip_wrench=None, base_motion=None, jacobian=None, interrupt=None, **options):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -118,11 +123,13 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       Python).
     t_eval: increasing output times in [0, duration] (default: 0 and duration).
     method "adams" | "bdf" (CVODE) | "esdirk3" (the loop's own ESDIRK3(2)4L[2]SA: Newton by
-      blocks, the analytic Jacobian), nonlinear "newton" | "fixed-point", rtol, atol (scalar
-      or 2n), max_steps (whole run; None: no limit), first_step, max_step, max_order (0:
-      CVODE's; Adams and BDF only).
-    linear_solver: "block" | "dense" (LINEAR_SOLVERS; None: DEFAULT_LINEAR_SOLVER, and
-      "block" for "esdirk3", which has no dense solve).
+      blocks, the analytic Jacobian), rtol, atol (scalar or 2n).
+    options: the method's own, by name (its family's OPTIONS, cvode.OPTIONS or
+      esdirk.OPTIONS; None or left out: the default): nonlinear "newton" | "fixed-point",
+      max_steps (whole run; None: no limit), first_step, max_step (None: the integrator's),
+      max_order (None: CVODE's; Adams and BDF only), linear_solver "block" | "dense"
+      (LINEAR_SOLVERS; default DEFAULT_LINEAR_SOLVER, and "block" for "esdirk3", which has
+      no dense solve). An unknown name raises TypeError.
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
     on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
     tip_wrench, base_motion: constant or callable (ccdyn_gen.simulation.loads; a callable through a cffi
@@ -140,13 +147,11 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     else it raises (KeyboardInterrupt, SystemExit) propagates after the C call returns.
     """
     loaded = load_integrator()
-    checked = check_run(robot, q0, qd0, duration, t_eval, method=method, nonlinear=nonlinear,
-                        rtol=rtol, atol=atol, dynamics_method=dynamics_method,
-                        linear_solver=linear_solver, max_order=max_order)
+    checked = check_run(robot, q0, qd0, duration, t_eval, method=method, rtol=rtol, atol=atol,
+                        dynamics_method=dynamics_method, options=options)
     loads = Loads(robot, tip_wrench, base_motion)
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
-    options = dict(checked, max_steps=max_steps, first_step=first_step, max_step=max_step,
-                   max_order=max_order, dynamics_method=dynamics_method, events=events,
+    options = dict(checked, dynamics_method=dynamics_method, events=events,
                    on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded)
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
@@ -155,10 +160,10 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     return run_checked(robot, duration, actuation, loads, interrupt=interrupt, **options)
 
 
-def check_run(robot, q0, qd0, duration, t_eval, *, method, nonlinear, rtol, atol,
-              dynamics_method, linear_solver, max_order):
+def check_run(robot, q0, qd0, duration, t_eval, *, method, rtol, atol, dynamics_method,
+              options):
     """integrate()'s checks: ValueError on a bad argument, else the checked y0, t_eval,
-    method, nonlinear, rtol, atol (2n) and linear_solver for run_checked."""
+    method, rtol, atol (2n) and the method's options for run_checked."""
     n = robot.n_dof
     m = 2 * n
     duration = float(duration)
@@ -177,54 +182,57 @@ def check_run(robot, q0, qd0, duration, t_eval, *, method, nonlinear, rtol, atol
     if t_eval.ndim != 1 or (len(t_eval) and (t_eval[0] < 0 or t_eval[-1] > duration
                                              or np.any(np.diff(t_eval) <= 0))):
         raise ValueError("t_eval must be increasing times within [0, duration]")
-    options = check_options(m, method=method, nonlinear=nonlinear, rtol=rtol, atol=atol,
-                            dynamics_method=dynamics_method, linear_solver=linear_solver,
-                            max_order=max_order)
-    return dict(options, y0=y0, t_eval=t_eval)
+    checked = check_options(m, method=method, rtol=rtol, atol=atol,
+                            dynamics_method=dynamics_method, options=options)
+    return dict(checked, y0=y0, t_eval=t_eval)
 
 
-def check_options(m, *, method, nonlinear, rtol, atol, dynamics_method, linear_solver,
-                  max_order):
-    """The checks of a run's integrator options (m = 2n states): ValueError on a bad one,
-    else dict(method, nonlinear, rtol, atol (m,), linear_solver) for run_checked."""
+def check_options(m, *, method, rtol, atol, dynamics_method, options):
+    """The checks of a run's integrator options (m = 2n states; options: the method's own by
+    name, its family's OPTIONS): TypeError on an unknown name, ValueError on a bad value, else
+    dict(method, rtol, atol (m,), options (every option of the method's family at its value
+    or default), entries (their C values by name)) for run_checked."""
+    unknown = set(options) - set(COMPILED_OPTIONS)
+    if unknown:
+        raise TypeError(f"unknown option(s) of the compiled loop: {sorted(unknown)} (it takes "
+                        f"{COMPILED_OPTIONS})")
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    if nonlinear not in NONLINEAR:
-        raise ValueError(f"nonlinear must be one of {sorted(NONLINEAR)}, got {nonlinear!r}")
+    family = FAMILIES[method]
+    family.check_options(method, options)
+    for name, value in options.items():
+        if name not in family.OPTIONS and value is not None and value != 0:
+            raise ValueError(f"method={method!r} takes no {name} (its options: "
+                             f"{tuple(family.OPTIONS)})")
+    values, entries = _options.resolve(family.OPTIONS, options)
     if dynamics_method not in FD_METHODS:
         raise ValueError(f"dynamics_method must be 'direct', 'paper', 'aba' or 'cholesky', "
                          f"got {dynamics_method!r}")
     if not (rtol > 0 and math.isfinite(rtol)):
         raise ValueError("rtol must be positive and finite")
     atol = _tolerance(atol, m)
-    if linear_solver is None:
-        linear_solver = _esdirk.LINEAR_SOLVER if method in _esdirk.METHODS \
-            else DEFAULT_LINEAR_SOLVER
-    if linear_solver not in LINEAR_SOLVERS:
-        raise ValueError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {linear_solver!r}")
-    _esdirk.check_options(method, nonlinear, linear_solver, max_order)
-    return dict(method=method, nonlinear=nonlinear, rtol=rtol, atol=atol,
-                linear_solver=linear_solver)
+    return dict(method=method, rtol=rtol, atol=atol, options=values, entries=entries)
 
 
-def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, nonlinear, rtol,
-                atol, max_steps, first_step, max_step, max_order, dynamics_method, events,
-                on_chunk, chunks, jacobian, linear_solver, interrupt, loaded=None):
+def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, atol, options,
+                entries, dynamics_method, events, on_chunk, chunks, jacobian, interrupt,
+                loaded=None):
     """One run of the loop on the calling thread, from checked inputs (check_run, or
-    simulate's plan): y0 (2n), t_eval, atol (2n) arrays, loads a Loads. Resolves the run's
-    Jacobian (choose_jacobian: it depends on the actuation and loads of this run)."""
+    simulate's plan): y0 (2n), t_eval, atol (2n) arrays, loads a Loads, options and entries
+    as check_options gives them. Resolves the run's Jacobian (choose_jacobian: it depends on
+    the actuation and loads of this run)."""
     loaded = load_integrator() if loaded is None else loaded
     ffi, lib = loaded.ffi, loaded.lib
     n = robot.n_dof
     m = 2 * n
     duration = float(duration)
+    nonlinear, linear_solver = options["nonlinear"], options["linear_solver"]
     jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
     _esdirk.check_jacobian(method, jacobian)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
-                  nonlinear=nonlinear, rtol=rtol, atol=atol, max_steps=max_steps,
-                  first_step=first_step, max_step=max_step, max_order=max_order, events=events,
-                  dynamics_method=dynamics_method, linear_solver=linear_solver)
+                  rtol=rtol, atol=atol, entries=entries, events=events,
+                  dynamics_method=dynamics_method)
     run, ptr = handle.run, ffi.from_buffer
     try:
         if interrupt is not None:
@@ -318,10 +326,11 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
     t = float(t)
     loads = Loads(robot, tip_wrench, base_motion)
     jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot)
+    checked = check_options(2 * n, method="bdf", rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
+                            dynamics_method=dynamics_method, options={})
     handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
-                  nonlinear="newton", rtol=DEFAULT_RTOL, atol=_tolerance(DEFAULT_ATOL, 2 * n),
-                  max_steps=0, first_step=0.0, max_step=0.0, max_order=0, events=[],
-                  dynamics_method=dynamics_method)
+                  rtol=checked["rtol"], atol=checked["atol"], entries=checked["entries"],
+                  events=[], dynamics_method=dynamics_method)
     ffi, ptr = handle.ffi, handle.ffi.from_buffer
     try:
         ydot = np.empty(2 * n)

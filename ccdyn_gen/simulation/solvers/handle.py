@@ -9,10 +9,12 @@ from ...backends import errors
 from ...core.layout import FD_METHODS
 from ..results import CallableReturnError, is_bad_return
 
-#: the loop's method codes (compiled.METHODS), the nonlinear solvers, the Jacobians
-from .cvode import DEFAULT_LINEAR_SOLVER, NONLINEAR
+#: the loop's method codes (compiled.METHODS), the family of each (its module: OPTIONS, ...),
+#: the Jacobians
 from . import cvode as _cvode_methods, esdirk as _esdirk
-METHODS = {**_cvode_methods.METHODS, **_esdirk.METHODS}
+FAMILIES = {method: family for family in (_cvode_methods, _esdirk) for method in family.METHODS}
+METHODS = {method: code for family in (_cvode_methods, _esdirk)
+           for method, code in family.METHODS.items()}
 JACOBIANS = {"difference": 0, "analytic": 1}
 #: Names of the entries of ccdyn_cvode_stats, in order (CCDYN_STAT_* in ccdyn_cvode.h).
 STAT_NAMES = ("steps", "rhs", "rhs_jacobian", "error_test_failures", "nonlinear_iterations",
@@ -44,6 +46,29 @@ def block_installed(lib, run):
     return bool(lib.ccdyn_cvode_block_newton(run))
 
 
+
+
+def c_option_names(loaded, method):
+    """The names of a method's options as its C integrator declares them
+    (ccdyn_cvode_options), in the order of the entries of ccdyn_cvode_create's options."""
+    ffi, lib = loaded.ffi, loaded.lib
+    count = lib.ccdyn_cvode_options(METHODS[method], ffi.NULL, 0)
+    names = ffi.new("const char *[]", max(count, 1))
+    lib.ccdyn_cvode_options(METHODS[method], names, count)
+    return tuple(ffi.string(names[k]).decode() for k in range(count))
+
+
+def option_entries(loaded, method, entries):
+    """The flat array of a method's options for ccdyn_cvode_create from entries (name -> its
+    C value, options.resolve), in the order its C integrator names them; RuntimeError when
+    the names of the C integrator and of the family's OPTIONS differ."""
+    names = c_option_names(loaded, method)
+    if set(names) != set(entries):
+        family = FAMILIES[method].__name__
+        raise RuntimeError(
+            f"the options of method {method!r} differ between its C integrator {names} and "
+            f"{family}.OPTIONS {tuple(entries)}: the names must be the same")
+    return np.array([entries[name] for name in names], dtype=float)
 
 
 class _Actuation:
@@ -95,8 +120,9 @@ class Run:
     callbacks it calls kept alive; close() frees it. Arguments checked by the caller."""
 
     def __init__(self, loaded, robot, y0, duration, actuation, loads, jacobian, *, method,
-                 nonlinear, rtol, atol, max_steps, first_step, max_step, max_order, events,
-                 dynamics_method, linear_solver=DEFAULT_LINEAR_SOLVER):
+                 rtol, atol, entries, events, dynamics_method):
+        """entries: the method's options, name -> C value (options.resolve; the C
+        integrator checks them again)."""
         ffi, lib = self.ffi, self.lib = loaded.ffi, loaded.lib
         n = robot.n_dof
         self.actuation = self.loads = None
@@ -112,6 +138,7 @@ class Run:
         root_index = np.array([e.index for e in events], dtype=np.intc)
         root_threshold = np.array([e.threshold for e in events], dtype=float)
         params = np.ascontiguousarray(robot.params, dtype=float)
+        options = option_entries(loaded, method, entries)
         ptr = ffi.from_buffer
         message = ffi.new("char[]", 512)
         self._handles = []
@@ -121,9 +148,8 @@ class Run:
             self._handles.append(handle)
         self.run = lib.ccdyn_cvode_create(
             robot.n_segments, FD_METHODS[dynamics_method], ptr("double[]", params), params.size,
-            METHODS[method], NONLINEAR[nonlinear], float(rtol), ptr("double[]", atol),
-            int(max_steps) if max_steps else 0, float(first_step or 0.0),
-            float(max_step or 0.0), int(max_order or 0), len(events),
+            METHODS[method], float(rtol), ptr("double[]", atol), len(options),
+            ptr("double[]", options) if len(options) else ffi.NULL, len(events),
             ptr("int[]", root_index) if len(events) else ffi.NULL,
             ptr("double[]", root_threshold) if len(events) else ffi.NULL, 0.0,
             ptr("double[]", y0), duration, ptr("double[]", tau),
@@ -144,8 +170,6 @@ class Run:
                         self.run, ptr("double[]", ext),
                         lib._ccdyn_loads if self.loads is not None else ffi.NULL, handle) != 0:
                     raise ValueError("the CVODE loop rejected the loads: " + self.message())
-            if lib.ccdyn_cvode_set_block_newton(self.run, linear_solver == "block") != 0:
-                raise ValueError("the CVODE loop rejected linear_solver: " + self.message())
             if jacobian is not None and lib.ccdyn_cvode_set_jacobian(
                     self.run, JACOBIANS[jacobian]) != 0:
                 raise ValueError(f"the CVODE loop rejected jacobian={jacobian!r}: "

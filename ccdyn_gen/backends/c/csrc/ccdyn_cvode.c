@@ -4,6 +4,7 @@
  * SUNDIALS prototypes, the CVODE wrapper and the block-structured SUNLinearSolver of Newton's
  * systems. Hand-written, not generated.
  */
+#include <float.h>
 #include <limits.h>
 #include <math.h>
 #include <stdio.h>
@@ -286,8 +287,28 @@ static sun_linsol schur_linsol(sun_linsol dense, int n, const double *terms, sun
     return S;
 }
 
+/* ---- the options of CVODE's methods ------------------------------------------------------
+ * Their entries of ccdyn_cvode_create's options, named as OPTIONS in
+ * ccdyn_gen/simulation/solvers/cvode.py, which fills them by these names (its checks and
+ * defaults are there; cvode_options checks them again here). A new option: its name here
+ * and its use in this file, and its entry in OPTIONS (tests/test_integrator_options.py
+ * compares the two lists). */
+enum { OPT_NONLINEAR, OPT_MAX_STEPS, OPT_FIRST_STEP, OPT_MAX_STEP, OPT_MAX_ORDER,
+       OPT_LINEAR_SOLVER, N_OPTIONS };
+static const char *const option_names[N_OPTIONS] = {
+    [OPT_NONLINEAR] = "nonlinear",          /* CCDYN_CVODE_NEWTON or _FIXED_POINT */
+    [OPT_MAX_STEPS] = "max_steps",          /* budget of steps for the run (0: no limit) */
+    [OPT_FIRST_STEP] = "first_step",        /* s (0: CVODE's estimate) */
+    [OPT_MAX_STEP] = "max_step",            /* s (0: no limit) */
+    [OPT_MAX_ORDER] = "max_order",          /* 0: the method's (12 Adams, 5 BDF) */
+    [OPT_LINEAR_SOLVER] = "linear_solver",  /* CCDYN_LINEAR_DENSE or _BLOCK */
+};
+
 /* the integrator's state (run->state) */
 typedef struct {
+    int nonlinear, block_newton, max_order;   /* the options, checked */
+    long max_steps;
+    double first_step, max_step;
     sun_context ctx;
     sun_vector y, atol;
     sun_matrix A;
@@ -358,12 +379,36 @@ static void cvode_free(ccdyn_cvode *run)
     run->state = NULL;
 }
 
+/* the options from run->options into the state: 0, or -1 (run->message says which) */
+static int cvode_options(ccdyn_cvode *run, cvode_state *cv)
+{
+    double v[N_OPTIONS];
+    if (ccdyn_loop_option(run, OPT_NONLINEAR, CCDYN_CVODE_NEWTON, CCDYN_CVODE_FIXED_POINT, 1,
+                          v + OPT_NONLINEAR)
+        || ccdyn_loop_option(run, OPT_MAX_STEPS, 0, (double)LONG_MAX / 2, 1, v + OPT_MAX_STEPS)
+        || ccdyn_loop_option(run, OPT_FIRST_STEP, 0, DBL_MAX, 0, v + OPT_FIRST_STEP)
+        || ccdyn_loop_option(run, OPT_MAX_STEP, 0, DBL_MAX, 0, v + OPT_MAX_STEP)
+        || ccdyn_loop_option(run, OPT_MAX_ORDER, 0, run->method == CCDYN_CVODE_BDF ? 5 : 12, 1,
+                             v + OPT_MAX_ORDER)
+        || ccdyn_loop_option(run, OPT_LINEAR_SOLVER, CCDYN_LINEAR_DENSE, CCDYN_LINEAR_BLOCK, 1,
+                             v + OPT_LINEAR_SOLVER))
+        return -1;
+    cv->nonlinear = (int)v[OPT_NONLINEAR];
+    cv->max_steps = (long)v[OPT_MAX_STEPS];
+    cv->first_step = v[OPT_FIRST_STEP];
+    cv->max_step = v[OPT_MAX_STEP];
+    cv->max_order = (int)v[OPT_MAX_ORDER];
+    cv->block_newton = v[OPT_LINEAR_SOLVER] == CCDYN_LINEAR_BLOCK;
+    return 0;
+}
+
 static const char *cvode_create(ccdyn_cvode *run)
 {
     const int n = run->n, n_roots = run->n_roots;
     cvode_state *cv = (cvode_state *)calloc(1, sizeof *cv);
     if (!cv) return "out of memory";
     run->state = cv;
+    if (cvode_options(run, cv) != 0) return "bad integrator option";
     cv->roots_found = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
     if (!cv->roots_found) return "out of memory";
     if (SUNContext_Create(SUN_COMM_NULL_VALUE, &cv->ctx) != 0 || !cv->ctx)
@@ -378,7 +423,7 @@ static const char *cvode_create(ccdyn_cvode *run)
     memcpy(N_VGetArrayPointer(cv->y), run->y0, (size_t)(2 * n) * sizeof(double));
     memcpy(N_VGetArrayPointer(cv->atol), run->atol, (size_t)(2 * n) * sizeof(double));
 
-    cv->mem = CVodeCreate(run->lmm, cv->ctx);
+    cv->mem = CVodeCreate(run->method, cv->ctx);   /* CCDYN_CVODE_ADAMS, _BDF: CVODE's values */
     if (!cv->mem) return "CVodeCreate failed";
     if (CVodeInit(cv->mem, rhs, run->t0, cv->y) != 0
         || CVodeSetUserData(cv->mem, run) != 0
@@ -386,7 +431,7 @@ static const char *cvode_create(ccdyn_cvode *run)
         || CVodeSetStopTime(cv->mem, run->t_stop) != 0
         || CVodeSetMaxNumSteps(cv->mem, LONG_MAX) != 0)
         return "CVODE setup failed";
-    if (run->nonlinear == CCDYN_CVODE_NEWTON) {
+    if (cv->nonlinear == CCDYN_CVODE_NEWTON) {
         cv->A = SUNDenseMatrix(2 * n, 2 * n, cv->ctx);
         cv->LS = cv->A ? SUNLinSol_Dense(cv->y, cv->A, cv->ctx) : NULL;
         if (!cv->LS || CVodeSetLinearSolver(cv->mem, cv->LS, cv->A) != 0)
@@ -396,9 +441,9 @@ static const char *cvode_create(ccdyn_cvode *run)
         if (!cv->NLS || CVodeSetNonlinearSolver(cv->mem, cv->NLS) != 0)
             return "fixed-point solver setup failed";
     }
-    if ((run->first_step > 0 && CVodeSetInitStep(cv->mem, run->first_step) != 0)
-        || (run->max_step > 0 && CVodeSetMaxStep(cv->mem, run->max_step) != 0)
-        || (run->max_order > 0 && CVodeSetMaxOrd(cv->mem, run->max_order) != 0))
+    if ((cv->first_step > 0 && CVodeSetInitStep(cv->mem, cv->first_step) != 0)
+        || (cv->max_step > 0 && CVodeSetMaxStep(cv->mem, cv->max_step) != 0)
+        || (cv->max_order > 0 && CVodeSetMaxOrd(cv->mem, cv->max_order) != 0))
         return "bad first_step, max_step or max_order";
     if (n_roots > 0) {
         int *direction = cv->roots_found;  /* scratch: CVODE copies the directions */
@@ -415,9 +460,14 @@ static int cvode_set_jacobian(ccdyn_cvode *run, int kind)
 {
     cvode_state *cv = STATE(run);
     if (kind == CCDYN_JACOBIAN_DIFFERENCE)
-        return run->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(cv->mem, NULL) != 0
+        return cv->nonlinear == CCDYN_CVODE_NEWTON && CVodeSetJacFn(cv->mem, NULL) != 0
                ? CCDYN_RUN_BAD_ARGUMENT : 0;
-    if (run->block_newton && cv->LS && !run->block_solver) {
+    if (cv->nonlinear != CCDYN_CVODE_NEWTON) {
+        ccdyn_loop_message(run, "the analytic Jacobian needs the Newton solver (fixed point "
+                           "uses none)");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (cv->block_newton && cv->LS && !run->block_solver) {
         /* the analytic Jacobian has the exact [[0, I], [A, B]] structure: solve by blocks
            (when this SUNDIALS build's linear solver table is one schur_linsol knows; else
            the run stays on the dense solver and ccdyn_cvode_block_newton says so) */
@@ -454,7 +504,7 @@ static void cvode_stats(const ccdyn_cvode *run, double *stats)
     stats_long(CVodeGetNumErrTestFails, mem, stats + CCDYN_STAT_ERR_TEST_FAILS);
     stats_long(CVodeGetNumNonlinSolvIters, mem, stats + CCDYN_STAT_NONLIN_ITERS);
     stats_long(CVodeGetNumNonlinSolvConvFails, mem, stats + CCDYN_STAT_NONLIN_FAILS);
-    if (run->nonlinear == CCDYN_CVODE_NEWTON) {
+    if (STATE(run)->nonlinear == CCDYN_CVODE_NEWTON) {
         stats_long(CVodeGetNumLinRhsEvals, mem, stats + CCDYN_STAT_RHS_JAC);
         stats_long(CVodeGetNumJacEvals, mem, stats + CCDYN_STAT_JAC_EVALS);
         stats_long(CVodeGetNumLinSolvSetups, mem, stats + CCDYN_STAT_LIN_SETUPS);
@@ -475,11 +525,12 @@ static void cvode_stats(const ccdyn_cvode *run, double *stats)
 static int budget(ccdyn_cvode *run, double tout)
 {
     void *mem = STATE(run)->mem;
+    const long max_steps = STATE(run)->max_steps;
     double nst = 0.0, tn = run->t0;
-    if (run->max_steps <= 0) return 1;
+    if (max_steps <= 0) return 1;
     stats_long(CVodeGetNumSteps, mem, &nst);
-    if (nst < (double)run->max_steps) {
-        CVodeSetMaxNumSteps(mem, run->max_steps - (long)nst);
+    if (nst < (double)max_steps) {
+        CVodeSetMaxNumSteps(mem, max_steps - (long)nst);
         return 1;
     }
     CVodeSetMaxNumSteps(mem, 1);  /* interpolation within the last step needs none */
@@ -544,12 +595,12 @@ static int cvode_event(ccdyn_cvode *run)
 static int cvode_failed(ccdyn_cvode *run)
 {
     cvode_state *cv = STATE(run);
-    if (cv->flag == CV_TOO_MUCH_WORK_FLAG && run->max_steps > 0) {
+    if (cv->flag == CV_TOO_MUCH_WORK_FLAG && cv->max_steps > 0) {
         double nst = 0.0;
         stats_long(CVodeGetNumSteps, cv->mem, &nst);
-        if (nst >= (double)run->max_steps)
+        if (nst >= (double)cv->max_steps)
             snprintf(run->message, sizeof run->message,
-                     "reached max_steps = %ld steps (CVODE flag %d)", run->max_steps, cv->flag);
+                     "reached max_steps = %ld steps (CVODE flag %d)", cv->max_steps, cv->flag);
     } else if (!strcmp(run->message, "running")) {
         snprintf(run->message, sizeof run->message, "CVODE returned flag %d", cv->flag);
     }
@@ -557,7 +608,7 @@ static int cvode_failed(ccdyn_cvode *run)
 }
 
 const ccdyn_integrator ccdyn_cvode_integrator = {
-    "cvode", cvode_create, cvode_set_jacobian, cvode_advance, cvode_current, cvode_event,
+    "cvode", N_OPTIONS, option_names, cvode_create, cvode_set_jacobian, cvode_advance, cvode_current, cvode_event,
     cvode_failed, cvode_stats, cvode_free};
 
 int ccdyn_cvode_sundials_version(char *buffer, int size)

@@ -10,7 +10,9 @@
  * scratch: handles are independent, so threads may run one handle each concurrently.
  * The chunking does not change the result (output times never change CVODE's steps).
  *
- * Options set after ccdyn_cvode_create and before the first ccdyn_cvode_advance:
+ * The integrator's options (tolerances, step limits, ...) go to ccdyn_cvode_create as one flat
+ * array of doubles whose entries each integrator names (ccdyn_cvode_options) and checks.
+ * Set after ccdyn_cvode_create and before the first ccdyn_cvode_advance:
  * ccdyn_cvode_set_loads (a tip wrench and a moving base: ccdyn_forward_dynamics_ext, the base
  * pose updated per evaluation) and ccdyn_cvode_set_jacobian (the analytic Jacobian of the
  * right-hand side from ccdyn_forward_dynamics_derivatives instead of difference quotients).
@@ -27,9 +29,12 @@
 #define CCDYN_CVODE_BDF 2
 #define CCDYN_CVODE_ESDIRK 3
 
-/* nonlinear solver of the implicit corrector */
+/* the values of the option nonlinear, the solver of the implicit corrector */
 #define CCDYN_CVODE_NEWTON 0       /* Newton, dense linear solver, difference-quotient Jacobian */
 #define CCDYN_CVODE_FIXED_POINT 1  /* functional iteration (no Jacobian) */
+/* the values of the option linear_solver, how Newton's systems are solved */
+#define CCDYN_LINEAR_DENSE 0       /* SUNDIALS' dense solver of the 2n x 2n matrix */
+#define CCDYN_LINEAR_BLOCK 1       /* by blocks, with the analytic Jacobian (ccdyn_cvode.c) */
 
 /* run status (ccdyn_cvode_advance's return value and ccdyn_cvode_status) */
 #define CCDYN_RUN_OK 0               /* reached the target time */
@@ -86,10 +91,14 @@ typedef int (*ccdyn_loads_fn)(double t, const double *q, const double *qd, doubl
  *   n_segments, fd_method : as for ccdyn_forward_dynamics (CCDYN_FD_DIRECT, CCDYN_FD_PAPER)
  *   p, p_size             : the parameter vector (copied); p_size must equal
  *                           ccdyn_param_size(n_segments)
- *   lmm, nonlinear        : CCDYN_CVODE_ADAMS / _BDF, CCDYN_CVODE_NEWTON / _FIXED_POINT
- *   rtol, atol            : relative tolerance, 2n absolute tolerances
- *   max_steps             : budget of steps for the whole run (<= 0: no limit)
- *   first_step, max_step, max_order : 0 for CVODE's defaults
+ *   method                : CCDYN_CVODE_ADAMS / _BDF / _ESDIRK (the integrator that runs)
+ *   rtol, atol            : relative tolerance (> 0), 2n absolute tolerances (>= 0; > 0 for
+ *                           the ESDIRK)
+ *   n_options, options    : the method's own options, one double each, in the order of the
+ *                           names ccdyn_cvode_options gives (each integrator's file defines
+ *                           and checks them: ccdyn_cvode.c for Adams and BDF, nonlinear,
+ *                           max_steps, first_step, max_step, max_order, linear_solver;
+ *                           ccdyn_loop_esdirk.c for the ESDIRK)
  *   n_roots, root_index, root_threshold : terminal events: the run stops where
  *                           y[root_index[k]] falls through root_threshold[k] (k < n_roots)
  *   t0, y0 (2n), t_stop   : initial time and state; CVODE never steps past t_stop
@@ -97,9 +106,8 @@ typedef int (*ccdyn_loads_fn)(double t, const double *q, const double *qd, doubl
  *   actuation, user_data  : else tau(t, q, qd) from this callback at every rhs evaluation
  */
 ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
-                                int lmm, int nonlinear, double rtol, const double *atol,
-                                long max_steps, double first_step, double max_step,
-                                int max_order, int n_roots, const int *root_index,
+                                int method, double rtol, const double *atol, int n_options,
+                                const double *options, int n_roots, const int *root_index,
                                 const double *root_threshold, double t0, const double *y0,
                                 double t_stop, const double *tau, ccdyn_actuation_fn actuation,
                                 void *user_data, char *message, int message_size);
@@ -112,15 +120,20 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
  * run's copy of p[3..14], so gravity in the base frame follows a rotating base). Returns 0,
  * or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
  */
-/* The Newton matrix solved by blocks (on = 1, the default): with the analytic Jacobian,
- * whose top half is exactly [0, I], the 2n x 2n system is reduced to an n x n one (see
- * ccdyn_cvode.c); on = 0 keeps SUNDIALS' dense solver. Call before ccdyn_cvode_set_jacobian.
- * ccdyn_cvode_block_newton: 1 when the run solves by blocks. */
-int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on);
-int ccdyn_cvode_block_newton(const ccdyn_cvode *run);
-
 int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn loads,
                           void *user_data);
+
+/*
+ * The names of a method's options (the entries of ccdyn_cvode_create's options, in order):
+ * the number of them, the first min(size, number) written to names (static strings), or -1
+ * for an unknown method. The Python side fills the options by these names.
+ */
+int ccdyn_cvode_options(int method, const char **names, int size);
+
+/* 1 when the run solves Newton's systems by blocks: with the analytic Jacobian, whose top
+ * half is exactly [0, I], the 2n x 2n system reduced to an n x n one (ccdyn_cvode.c; the
+ * option linear_solver of Adams and BDF, always for the ESDIRK), else 0 */
+int ccdyn_cvode_block_newton(const ccdyn_cvode *run);
 
 /*
  * The Jacobian Newton's method uses (before the first ccdyn_cvode_advance):

@@ -19,6 +19,37 @@ void ccdyn_loop_message(ccdyn_cvode *run, const char *text)
     snprintf(run->message, sizeof run->message, "%s", text);
 }
 
+int ccdyn_loop_option(ccdyn_cvode *run, int slot, double lo, double hi, int whole,
+                      double *value)
+{
+    const double v = run->options[slot];
+    if (v >= lo && v <= hi && (!whole || v == floor(v))) {
+        *value = v;
+        return 0;
+    }
+    snprintf(run->message, sizeof run->message, "%s = %g must be %s in [%g, %g]",
+             run->integrator->option_names[slot], v, whole ? "a whole number" : "a number",
+             lo, hi);
+    return -1;
+}
+
+/* the integrator of a method, or NULL */
+static const ccdyn_integrator *integrator_of(int method)
+{
+    if (method == CCDYN_CVODE_ADAMS || method == CCDYN_CVODE_BDF) return &ccdyn_cvode_integrator;
+    if (method == CCDYN_CVODE_ESDIRK) return &ccdyn_esdirk_integrator;
+    return NULL;
+}
+
+int ccdyn_cvode_options(int method, const char **names, int size)
+{
+    const ccdyn_integrator *integrator = integrator_of(method);
+    if (!integrator) return -1;
+    for (int k = 0; k < integrator->n_options && k < size; ++k)
+        names[k] = integrator->option_names[k];
+    return integrator->n_options;
+}
+
 double *ccdyn_loop_doubles(const double *src, int count)
 {
     double *dst = (double *)malloc((size_t)(count > 0 ? count : 1) * sizeof(double));
@@ -141,6 +172,7 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
     free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
     free(run->root_threshold); free(run->root_index); free(run->atol); free(run->y);
     free(run->y0); free(run->y_end); free(run->dwork); free(run->dout); free(run->dfull);
+    free(run->options);
     free(run);
 }
 
@@ -157,9 +189,8 @@ static ccdyn_cvode *fail_create(ccdyn_cvode *run, const char *why, char *message
 }
 
 ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, int p_size,
-                                int lmm, int nonlinear, double rtol, const double *atol,
-                                long max_steps, double first_step, double max_step,
-                                int max_order, int n_roots, const int *root_index,
+                                int method, double rtol, const double *atol, int n_options,
+                                const double *options, int n_roots, const int *root_index,
                                 const double *root_threshold, double t0, const double *y0,
                                 double t_stop, const double *tau, ccdyn_actuation_fn actuation,
                                 void *user_data, char *message, int message_size)
@@ -173,18 +204,18 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     if (p_size != ccdyn_param_size(n_segments))
         return fail_create(NULL, "the parameter vector has the wrong size for this library",
                            message, message_size);
-    if (lmm == CCDYN_CVODE_ADAMS || lmm == CCDYN_CVODE_BDF)
-        integrator = &ccdyn_cvode_integrator;
-    else if (lmm == CCDYN_CVODE_ESDIRK)
-        integrator = &ccdyn_esdirk_integrator;
-    else
-        return fail_create(NULL, "lmm must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
+    integrator = integrator_of(method);
+    if (!integrator)
+        return fail_create(NULL, "method must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
                            "CCDYN_CVODE_ESDIRK", message, message_size);
-    if (!(rtol > 0) || first_step < 0 || max_step < 0)
-        return fail_create(NULL, "rtol must be positive, first_step and max_step >= 0",
-                           message, message_size);
-    if (nonlinear != CCDYN_CVODE_NEWTON && nonlinear != CCDYN_CVODE_FIXED_POINT)
-        return fail_create(NULL, "unknown nonlinear solver", message, message_size);
+    if (!(rtol > 0) || !(rtol < HUGE_VAL))
+        return fail_create(NULL, "rtol must be positive and finite", message, message_size);
+    if (n_options != integrator->n_options || (n_options > 0 && !options)) {
+        char why[128];
+        snprintf(why, sizeof why, "the %s method takes %d options (ccdyn_cvode_options), got %d",
+                 integrator->name, integrator->n_options, n_options);
+        return fail_create(NULL, why, message, message_size);
+    }
     if (!p || !atol || !y0 || (!tau && !actuation) || n_roots < 0
         || (n_roots > 0 && (!root_index || !root_threshold)) || !(t_stop > t0))
         return fail_create(NULL, "bad arguments", message, message_size);
@@ -193,28 +224,22 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
         if (root_index[k] < 0 || root_index[k] >= 2 * n)
             return fail_create(NULL, "root_index out of range", message, message_size);
     for (int k = 0; k < 2 * n; ++k)
-        if (!(atol[k] >= 0))
-            return fail_create(NULL, "atol must be >= 0", message, message_size);
+        if (!(atol[k] >= 0) || !(atol[k] < HUGE_VAL))
+            return fail_create(NULL, "atol must be >= 0 and finite", message, message_size);
 
     run = (ccdyn_cvode *)calloc(1, sizeof *run);
     if (!run) return fail_create(NULL, "out of memory", message, message_size);
     run->n_segments = n_segments;
     run->n = n;
     run->fd_method = fd_method;
-    run->nonlinear = nonlinear;
-    run->lmm = lmm;
-    run->max_order = max_order;
+    run->method = method;
     run->rtol = rtol;
-    run->first_step = first_step;
-    run->max_step = max_step;
-    run->max_steps = max_steps;
     run->t0 = t0;
     run->t_stop = t_stop;
     run->t_end = t0;
     run->event = -1;
     run->n_roots = n_roots;
     run->jacobian = CCDYN_JACOBIAN_DIFFERENCE;
-    run->block_newton = 1;
     run->actuation = actuation;
     run->user_data = user_data;
     work_size = ccdyn_work_size(n_segments);
@@ -228,7 +253,9 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     run->y_end = ccdyn_loop_doubles(y0, 2 * n);
     run->root_threshold = ccdyn_loop_doubles(root_threshold, n_roots);
     run->root_index = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
-    if (!run->p || !run->work || !run->tau || !run->tau_buf || !run->atol || !run->y
+    run->n_options = n_options;
+    run->options = ccdyn_loop_doubles(options, n_options);
+    if (!run->options || !run->p || !run->work || !run->tau || !run->tau_buf || !run->atol || !run->y
         || !run->y0 || !run->y_end || !run->root_threshold || !run->root_index)
         return fail_create(run, "out of memory", message, message_size);
     if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
@@ -272,11 +299,6 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
         return CCDYN_RUN_BAD_ARGUMENT;
     }
     if (kind == CCDYN_JACOBIAN_ANALYTIC) {
-        if (run->nonlinear != CCDYN_CVODE_NEWTON) {
-            ccdyn_loop_message(run, "the analytic Jacobian needs the Newton solver (fixed "
-                               "point uses none)");
-            return CCDYN_RUN_BAD_ARGUMENT;
-        }
         if (run->actuation || run->loads) {
             ccdyn_loop_message(run, "the analytic Jacobian needs a constant actuation and "
                                "constant (or no) loads");
@@ -301,17 +323,6 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
 int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag)
 {
     run->interrupt = flag;
-    return 0;
-}
-
-int ccdyn_cvode_set_block_newton(ccdyn_cvode *run, int on)
-{
-    if (run->started || run->jacobian == CCDYN_JACOBIAN_ANALYTIC) {
-        ccdyn_loop_message(run, "ccdyn_cvode_set_block_newton: call it before "
-                           "ccdyn_cvode_set_jacobian and the first ccdyn_cvode_advance");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    run->block_newton = on != 0;
     return 0;
 }
 

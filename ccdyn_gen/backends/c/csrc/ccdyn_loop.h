@@ -27,11 +27,12 @@ typedef struct ccdyn_integrator ccdyn_integrator;
 
 struct ccdyn_cvode {
     int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots;
-    int has_loads, jacobian, block_newton, block_solver;
-    /* the integrator's options (ccdyn_cvode_create) */
-    int lmm, nonlinear, max_order;
-    long max_steps, dynamics_calls, derivative_calls;
-    double t0, t_stop, t_end, t_failure, rtol, first_step, max_step;
+    int has_loads, jacobian, block_solver;
+    int method;             /* CCDYN_CVODE_ADAMS, _BDF or _ESDIRK */
+    int n_options;          /* the integrator's options (ccdyn_cvode_create, copied): */
+    double *options;        /* its own file names and reads them (ccdyn_loop_option) */
+    long dynamics_calls, derivative_calls;
+    double t0, t_stop, t_end, t_failure, rtol;
     double *p, *work, *tau, *tau_buf, *root_threshold, *y0, *y_end, *atol;
     double *y;              /* 2n: the integrator's output (advance writes it) */
     double ext[CCDYN_EXT_SIZE], ext_buf[CCDYN_EXT_SIZE], pose[CCDYN_POSE_SIZE];
@@ -51,10 +52,14 @@ struct ccdyn_cvode {
 
 /*
  * An integrator of the loop. Each function takes the run; the integrator keeps its own data
- * in run->state and reads its options, tolerances and events from the run.
+ * in run->state and reads its tolerances and events from the run, and its options from
+ * run->options (checked by its create with ccdyn_loop_option: the driver only copies them).
  */
 struct ccdyn_integrator {
     const char *name;
+    /* its options: how many, and their names (the entries of run->options, in order) */
+    int n_options;
+    const char *const *option_names;
     /* make run->state for y(t0) = run->y0 (or later, at the first advance): NULL, or why
        not (the driver adds run->message when set) */
     const char *(*create)(ccdyn_cvode *run);
@@ -89,6 +94,11 @@ int ccdyn_loop_terms(double t, const double *y, double *terms, void *run);
 /* J = [[0, I], [dqdd/dq, dqdd/dqd]] at (t, y) into a (2n x 2n, column-major): 0 or -1 */
 int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run);
 void ccdyn_loop_message(ccdyn_cvode *run, const char *text);
+/* the integrator's option run->options[slot], checked: a number (no NaN) in [lo, hi] and,
+   when whole, an integer, into *value: 0, or -1 with run->message naming the option and
+   the rule it broke */
+int ccdyn_loop_option(ccdyn_cvode *run, int slot, double lo, double hi, int whole,
+                      double *value);
 /* a new array of count doubles, a copy of src when not NULL; NULL when out of memory */
 double *ccdyn_loop_doubles(const double *src, int count);
 

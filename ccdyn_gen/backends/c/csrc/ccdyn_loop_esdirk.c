@@ -5,6 +5,9 @@
  * solves Newton's systems by blocks from the driver's derivative terms (ccdyn_loop_terms).
  * Hand-written, not generated.
  */
+#include <float.h>
+#include <limits.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,21 +16,54 @@
 #include "ccdyn_esdirk.h"
 #include "ccdyn_loop.h"
 
+/* ---- the ESDIRK's options -------------------------------------------------------------------
+ * Their entries of ccdyn_cvode_create's options, named as OPTIONS in
+ * ccdyn_gen/simulation/solvers/esdirk.py, which fills them by these names (its checks and
+ * defaults are there; esdirk_create checks them again here). A new option: its name here and
+ * its use in this file, and its entry in OPTIONS (tests/test_integrator_options.py compares
+ * the two lists). */
+enum { OPT_NONLINEAR, OPT_MAX_STEPS, OPT_FIRST_STEP, OPT_MAX_STEP, OPT_LINEAR_SOLVER,
+       N_OPTIONS };
+static const char *const option_names[N_OPTIONS] = {
+    [OPT_NONLINEAR] = "nonlinear",          /* CCDYN_CVODE_NEWTON only */
+    [OPT_MAX_STEPS] = "max_steps",          /* budget of steps for the run (0: no limit) */
+    [OPT_FIRST_STEP] = "first_step",        /* s (0: the integrator's estimate) */
+    [OPT_MAX_STEP] = "max_step",            /* s (0: no limit) */
+    [OPT_LINEAR_SOLVER] = "linear_solver",  /* CCDYN_LINEAR_BLOCK only */
+};
+
 /* the integrator's state (run->state) */
 typedef struct {
     ccdyn_esdirk *e;   /* made at the first advance, once the Jacobian is set */
     int flag;          /* ccdyn_esdirk_advance's flag of the failed call */
+    long max_steps;    /* the options, checked */
+    double first_step, max_step;
 } esdirk_state;
 
 #define STATE(run) ((esdirk_state *)(run)->state)
 
 static const char *esdirk_create(ccdyn_cvode *run)
 {
-    if (run->nonlinear != CCDYN_CVODE_NEWTON) return "CCDYN_CVODE_ESDIRK needs the Newton solver";
+    double v[N_OPTIONS];
+    esdirk_state *s;
+    if (ccdyn_loop_option(run, OPT_NONLINEAR, CCDYN_CVODE_NEWTON, CCDYN_CVODE_NEWTON, 1,
+                          v + OPT_NONLINEAR)
+        || ccdyn_loop_option(run, OPT_LINEAR_SOLVER, CCDYN_LINEAR_BLOCK, CCDYN_LINEAR_BLOCK, 1,
+                             v + OPT_LINEAR_SOLVER))
+        return "CCDYN_CVODE_ESDIRK needs the Newton solver by blocks";
+    if (ccdyn_loop_option(run, OPT_MAX_STEPS, 0, (double)LONG_MAX / 2, 1, v + OPT_MAX_STEPS)
+        || ccdyn_loop_option(run, OPT_FIRST_STEP, 0, DBL_MAX, 0, v + OPT_FIRST_STEP)
+        || ccdyn_loop_option(run, OPT_MAX_STEP, 0, DBL_MAX, 0, v + OPT_MAX_STEP))
+        return "bad integrator option";
     for (int k = 0; k < 2 * run->n; ++k)
         if (!(run->atol[k] > 0)) return "atol must be > 0";
-    run->state = calloc(1, sizeof(esdirk_state));
-    return run->state ? NULL : "out of memory";
+    s = (esdirk_state *)calloc(1, sizeof *s);
+    if (!s) return "out of memory";
+    s->max_steps = (long)v[OPT_MAX_STEPS];
+    s->first_step = v[OPT_FIRST_STEP];
+    s->max_step = v[OPT_MAX_STEP];
+    run->state = s;
+    return NULL;
 }
 
 static int esdirk_set_jacobian(ccdyn_cvode *run, int kind)
@@ -54,8 +90,8 @@ static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
         }
         run->started = 1;
         s->e = ccdyn_esdirk_create(
-            run->n, run->t0, run->y0, run->t_stop, run->rtol, run->atol, run->first_step,
-            run->max_step, run->max_steps, run->n_roots, run->root_index, run->root_threshold,
+            run->n, run->t0, run->y0, run->t_stop, run->rtol, run->atol, s->first_step,
+            s->max_step, s->max_steps, run->n_roots, run->root_index, run->root_threshold,
             ccdyn_loop_rhs, ccdyn_loop_terms, run);
         if (!s->e) {
             ccdyn_loop_message(run, "out of memory");
@@ -90,7 +126,7 @@ static int esdirk_failed(ccdyn_cvode *run)
     if (!s->e) return CCDYN_RUN_BAD_ARGUMENT;   /* not made: the message says why */
     if (s->flag == CCDYN_ESDIRK_TOO_MUCH_WORK)
         snprintf(run->message, sizeof run->message, "reached max_steps = %ld steps",
-                 run->max_steps);
+                 s->max_steps);
     else
         snprintf(run->message, sizeof run->message,
                  "the ESDIRK integrator failed at t = %.17g: error test or Newton failures "
@@ -126,5 +162,5 @@ static void esdirk_free(ccdyn_cvode *run)
 }
 
 const ccdyn_integrator ccdyn_esdirk_integrator = {
-    "esdirk3", esdirk_create, esdirk_set_jacobian, esdirk_advance, esdirk_current,
+    "esdirk3", N_OPTIONS, option_names, esdirk_create, esdirk_set_jacobian, esdirk_advance, esdirk_current,
     esdirk_event, esdirk_failed, esdirk_stats, esdirk_free};
