@@ -608,8 +608,8 @@ static int cvode_failed(ccdyn_cvode *run)
 }
 
 const ccdyn_integrator ccdyn_cvode_integrator = {
-    "cvode", N_OPTIONS, option_names, cvode_create, cvode_set_jacobian, cvode_advance, cvode_current, cvode_event,
-    cvode_failed, cvode_stats, cvode_free};
+    "cvode", N_OPTIONS, option_names, cvode_create, cvode_set_jacobian, cvode_advance,
+    cvode_current, cvode_event, cvode_failed, cvode_stats, cvode_free};
 
 int ccdyn_cvode_sundials_version(char *buffer, int size)
 {

@@ -255,8 +255,8 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
     run->root_index = (int *)malloc((size_t)(n_roots > 0 ? n_roots : 1) * sizeof(int));
     run->n_options = n_options;
     run->options = ccdyn_loop_doubles(options, n_options);
-    if (!run->options || !run->p || !run->work || !run->tau || !run->tau_buf || !run->atol || !run->y
-        || !run->y0 || !run->y_end || !run->root_threshold || !run->root_index)
+    if (!run->options || !run->p || !run->work || !run->tau || !run->tau_buf || !run->atol
+        || !run->y || !run->y0 || !run->y_end || !run->root_threshold || !run->root_index)
         return fail_create(run, "out of memory", message, message_size);
     if (n_roots > 0) memcpy(run->root_index, root_index, (size_t)n_roots * sizeof(int));
     memcpy(run->pose, p + 3, sizeof run->pose);

@@ -162,5 +162,5 @@ static void esdirk_free(ccdyn_cvode *run)
 }
 
 const ccdyn_integrator ccdyn_esdirk_integrator = {
-    "esdirk3", N_OPTIONS, option_names, esdirk_create, esdirk_set_jacobian, esdirk_advance, esdirk_current,
-    esdirk_event, esdirk_failed, esdirk_stats, esdirk_free};
+    "esdirk3", N_OPTIONS, option_names, esdirk_create, esdirk_set_jacobian, esdirk_advance,
+    esdirk_current, esdirk_event, esdirk_failed, esdirk_stats, esdirk_free};
