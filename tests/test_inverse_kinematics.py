@@ -132,7 +132,8 @@ def test_tendon_lengths_realize_the_shape():
     for k, t in enumerate(tendons):
         for i, sec in enumerate(t.sections):
             b, d = t.angle[i], t.offset[i]
-            expected[:, k] += u[:, sec, 2] - d * (u[:, sec, 0] * np.cos(b) + u[:, sec, 1] * np.sin(b))
+            bend = u[:, sec, 0] * np.cos(b) + u[:, sec, 1] * np.sin(b)
+            expected[:, k] += u[:, sec, 2] - d * bend
     assert np.allclose(result.actuator_lengths, expected, rtol=0, atol=1e-15)
 
 

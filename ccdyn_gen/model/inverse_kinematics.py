@@ -195,9 +195,9 @@ class _Problem:
         L, t = v[2::3], np.hypot(v[0::3], v[1::3])
         for g in range(len(L)):
             if not self.L_lo[g] * (1 - 1e-12) <= L[g] <= self.L_hi[g] * (1 + 1e-12):
-                return (f"the arc length {float(L[g]):.6g} m of {self._name(g)} is outside the extension "
-                        f"limits [{self.L_lo[g]:.6g}, {self.L_hi[g]:.6g}] m (length_range times "
-                        "the rest length)")
+                return (f"the arc length {float(L[g]):.6g} m of {self._name(g)} is outside the "
+                        f"extension limits [{self.L_lo[g]:.6g}, {self.L_hi[g]:.6g}] m "
+                        "(length_range times the rest length)")
             if t[g] > self.bend_max[g] * (1 + 1e-12):
                 return (f"the bending angle {float(t[g]):.6g} rad of {self._name(g)} exceeds "
                         f"{self.bend_max[g]:.6g} rad (max_bending per arc)")
@@ -223,8 +223,9 @@ class _Problem:
 
 
 def _evaluate(problem, v, s, R_target, p_target, w):
-    """s: the station as (segment index (1,), slice x (1,)). Weighted residuals (B, k), their Jacobian (B, k, n_var), the position and the
-    orientation errors (B,) and the pose at the variables v (B, n_var)."""
+    """Weighted residuals (B, k), their Jacobian (B, k, n_var) and the position and orientation
+    errors (B,) at the variables v (B, n_var); s: the station as (segment index (1,), slice x
+    (1,))."""
     u = v @ problem.E.T   # valid by construction (L > 0): the backend's stations directly,
     twin = problem.twin   # pose and Jacobian in one call (what Robot.pose / jacobian call)
     position, rotation, J = twin._backend.stations(u, twin.params, *s, True)

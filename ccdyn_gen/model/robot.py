@@ -504,7 +504,8 @@ class Robot:
         the analytic Jacobian within bounds that keep the model valid, with restarts; an
         InverseKinematicsResult (q, errors, success, actuator_lengths, ...), or
         UnreachableTargetError (a ValueError). Options (tol, max_iter, length_range,
-        max_bending, equal_arcs, ...): :func:`ccdyn_gen.model.inverse_kinematics.inverse_kinematics`."""
+        max_bending, equal_arcs, ...): docs/kinematics.md and
+        :func:`ccdyn_gen.model.inverse_kinematics.inverse_kinematics`."""
         from .inverse_kinematics import inverse_kinematics
         return inverse_kinematics(self, position, orientation, s, q0, weights, **options)
 
