@@ -246,7 +246,8 @@ def test_robot_file_loads_round_trip(tmp_path):
     ('type = "point"\ns = 0.1\nforce = [1, 2]', r"loads\[0\]\.force: .*3-vector"),
     ('type = "point"\nforce = [1, 2, 3]', r"loads\[0\]\.s: missing"),
     ('type = "line"\ns0 = 0.3\ns1 = 0.1', r"loads\[0\]\.: .*s0 must be < s1"),
-    ('type = "point"\ns = 2.0', r"loads\[0\]: .*PointLoad.s must lie in \[0, 0.48\]"),
+    ('type = "point"\ns = 2.0', r"bad.toml: loads: loads\[0\]: PointLoad.s must lie in "
+                               r"\[0, 0.48\]"),
     ('type = "point"\ns = 0.1\nspeed = 3', r"loads\[0\]\.speed: unknown key"),
 ])
 def test_bad_robot_file_loads_name_the_key(tmp_path, table, message):

@@ -296,8 +296,8 @@ def read_robot_options(data):
 
 def key_of_error(message):
     """The robot-file key an error of the Robot constructor is about: the option (or
-    "tendons") named first in its message; "robot" if it names none."""
-    keys = {**robot_keys(), "tendons": "tendons"}
+    "tendons", "loads") named first in its message; "robot" if it names none."""
+    keys = {**robot_keys(), "tendons": "tendons", "loads": "loads"}
     found = [(message.find(name), name) for name in keys if name in message]
     return keys[min(found)[1]] if found else "robot"
 
