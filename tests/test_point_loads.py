@@ -224,6 +224,34 @@ def test_simulate_with_a_mid_length_load_follows_an_independent_right_hand_side(
         simulate(robot, q0, None, duration, loads=loads, integrator="compiled")
 
 
+def test_simulate_with_loads_reports_a_raising_load_and_refuses_a_bad_value():
+    robot = _robot("c", "bending")
+    q0 = robot.state_from_curvature([2.0, 3.0], [0.3, 1.2])
+
+    def breaks(t):
+        if t > 2e-4:
+            raise RuntimeError("sensor lost")
+        return (0.0, 0.0, 1.0)
+    with pytest.warns(Warning, match="sensor lost"):
+        traj = simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, breaks)])
+    assert traj.status == -1 and "the loads callable raised RuntimeError" in traj.message
+    assert 0 < traj.t[-1] <= 2e-4 + 1e-12
+    with pytest.raises(ValueError, match=r"PointLoad\.force\(t\) at t = .* must return a finite "
+                                         r"3-vector, got shape \(2,\)"):
+        simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, lambda t: (0.0, 1.0))])
+
+
+def test_a_batch_shares_its_loads():
+    robot = _robot("c", "bending")
+    q0 = np.stack([robot.state_from_curvature([2.0, 3.0], [0.3, 1.2]),
+                   robot.state_from_curvature([1.0, 2.0], [0.0, 0.5])])
+    loads = [PointLoad(0.3, (0.5, 0.0, 0.2))]
+    batch = simulate(robot, q0, None, 1e-3, loads=loads, t_eval=[1e-3])
+    for q, traj in zip(q0, batch):
+        assert np.array_equal(traj.q, simulate(robot, q, None, 1e-3, loads=loads,
+                                               t_eval=[1e-3]).q)
+
+
 # ---- robot files and the CLI --------------------------------------------------------------------
 def test_robot_file_loads_round_trip(tmp_path):
     robot = Robot.paper(coordinates="bending", backend="numpy",

@@ -50,6 +50,10 @@ MAX_POINTS_PER_ARC = 64
 DIFFERENCE_STEP = 1e-6
 
 
+class LoadReturnError(ValueError):
+    """A load's function returned something other than a finite 3-vector (bad input)."""
+
+
 def _signature_kind(owner, name, fn):
     """'t' for f(t), 'tpv' for f(t, position, velocity): by the number of positional
     parameters without a default (1 or 3)."""
@@ -101,7 +105,8 @@ class _Vector:
         if arr is None or arr.shape != (3,) or not np.isfinite(arr).all():
             shape = "not a number array" if arr is None else f"shape {arr.shape}" + (
                 "" if arr.shape != (3,) else ", not finite")
-            raise ValueError(f"{self.name}{where} must return a finite 3-vector, got {shape}")
+            raise LoadReturnError(f"{self.name}{where} must return a finite 3-vector, got "
+                                  f"{shape}")
         return arr
 
     def at(self, t, position, velocity):
@@ -312,6 +317,12 @@ class StationLoads:
     quadrature weights (1 for point loads); body (m,): whether the station's vectors are in
     the body frame; groups: (load, slice of its stations) per load."""
 
+    #: None, or f(exception) -> the exception to raise when a load's function raises (not
+    #: when it returns a bad value): simulate's runs make it their CallableError (guarded)
+    _on_call_error = None
+    #: None, or f(LoadReturnError) -> the exception to raise for a bad returned value
+    _on_bad_return = None
+
     def __init__(self, lengths, loads):
         self.lengths = np.array(lengths, dtype=float)
         self.loads = check_loads(loads)
@@ -347,6 +358,14 @@ class StationLoads:
         """Every load constant (no function of t, position or velocity)."""
         return all(load.constant for load, _ in self.groups)
 
+    def guarded(self, on_call_error, on_bad_return):
+        """A copy whose loads' functions' exceptions become on_call_error(exc) and their bad
+        values on_bad_return(exc) (what a simulation run reports)."""
+        import copy
+        out = copy.copy(self)
+        out._on_call_error, out._on_bad_return = on_call_error, on_bad_return
+        return out
+
     def matches(self, robot):
         lengths = robot.rest_lengths()
         return lengths.shape == self.lengths.shape and np.array_equal(lengths, self.lengths)
@@ -365,9 +384,18 @@ class StationLoads:
         """(force (..., m, 3), moment (..., m, 3)) as the loads give them (world or body)."""
         F = np.empty(position.shape)
         M = np.empty(position.shape)
-        for load, sl in self.groups:
-            F[..., sl, :] = load._force.at(t, position[..., sl, :], velocity[..., sl, :])
-            M[..., sl, :] = load._moment.at(t, position[..., sl, :], velocity[..., sl, :])
+        try:
+            for load, sl in self.groups:
+                F[..., sl, :] = load._force.at(t, position[..., sl, :], velocity[..., sl, :])
+                M[..., sl, :] = load._moment.at(t, position[..., sl, :], velocity[..., sl, :])
+        except LoadReturnError as exc:
+            if self._on_bad_return is None:
+                raise
+            raise self._on_bad_return(exc) from None
+        except Exception as exc:   # noqa: BLE001 - the user's function raised
+            if self._on_call_error is None:
+                raise
+            raise self._on_call_error(exc) from exc
         return F, M
 
     def _wrenches(self, t, qd, position, rotation, J):

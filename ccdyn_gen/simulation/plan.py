@@ -15,7 +15,7 @@ from ..core.validation import MAX_SAMPLES
 from ..files.description import robot_description
 from .loads import Loads
 from ..model import point_loads
-from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning,
+from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning, bad_return,
                       callable_failure, edge_events)
 from .solvers import compiled as _compiled, ivp as _ivp, policy as _policy
 from .solvers.interrupts import on_main_thread as _on_main_thread
@@ -122,6 +122,9 @@ class _Plan:
         # loads, checked once (a batch's per-state loads: make_loads per state); the loads along
         # the backbone (None: the robot's own) are shared by a batch
         self.station = point_loads.resolve(self.run_robot, loads)
+        if self.station is not None:   # a load function's exception: the run's status
+            self.station = self.station.guarded(lambda exc: CallableError("loads", exc),
+                                                bad_return)
         self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
         if jacobian is not None and jacobian not in _compiled.JACOBIANS:
             raise ValueError(f"jacobian must be one of {sorted(_compiled.JACOBIANS)} or None "

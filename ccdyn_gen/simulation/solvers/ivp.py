@@ -133,6 +133,8 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
                                              np.ascontiguousarray(tau), method=dynamics_method,
                                              **extra)
             except _FAILURES as exc:
+                if is_bad_return(exc):
+                    raise
                 failed(t, exc)
                 return failure_value(qd.T)
             return np.concatenate([qd.T, qdd.T])
@@ -145,6 +147,8 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
         try:
             qdd = at.forward_dynamics(q, qd, tau, method=dynamics_method, **extra)
         except _FAILURES as exc:
+            if is_bad_return(exc):   # a load's function returned a bad value: bad input
+                raise
             failed(t, exc)
             return failure_value(qd)
         return np.concatenate([qd, qdd])
