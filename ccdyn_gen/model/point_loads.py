@@ -93,10 +93,6 @@ class _Vector:
         else:
             self.kind, self.fn, self.constant = "constant", None, _vector(self.name, value)
 
-    @property
-    def zero(self):
-        return self.kind == "constant" and not self.constant.any()
-
     def _checked(self, value, where):
         try:
             arr = np.asarray(value, dtype=float)

@@ -176,6 +176,7 @@ class Robot:
         arcs = f", arcs={list(self.arcs)}" if self.n_segments != len(self.sections) else ""
         disk = ", slice_inertia='disk'" if self.slice_inertia != "none" else ""
         disk += f", tendons={len(self.tendons)}" if self.tendons is not None else ""
+        disk += f", loads={len(self.loads)}" if self.loads else ""
         return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
                 f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
                 f"backend={self.backend!r})")

@@ -23,7 +23,8 @@ loads: PointLoad / LineLoad along the backbone (ccdyn_gen/model/point_loads.py),
 import numpy as np
 
 from ..core import validation
-from .results import bad_return
+from ..model import point_loads
+from .results import CallableError, bad_return
 
 WRENCH_MEANING = "force (N) and moment (N m) at the tip, world frame"
 RATES_MEANING = ("base angular velocity, angular acceleration and linear acceleration of the "
@@ -47,6 +48,28 @@ def wrench_value(fn, t, q, qd):
         return constant_wrench(value, name=f"tip_wrench(t, q, qd) at t = {t!r}")
     except (TypeError, ValueError) as exc:
         raise bad_return(exc) from None
+
+
+def along_backbone(robot, loads):
+    """The StationLoads of a run's loads along the backbone on its run robot (None: the
+    robot's own), or None when none act; a load function's exception becomes the run's
+    status (CallableError "loads"), a bad value bad input."""
+    station = point_loads.resolve(robot, loads)
+    if station is None:
+        return None
+    return station.guarded(lambda exc: CallableError("loads", exc), bad_return)
+
+
+def integrator_with_loads(station, chosen, requested):
+    """The integrator of a run with these station loads: the compiled loop has no station
+    loads yet, so the default becomes solve_ivp and integrator="compiled" is refused."""
+    if station is None or chosen != "compiled":
+        return chosen
+    if requested is not None:
+        raise ValueError(f"loads: loads along the backbone (PointLoad / LineLoad) are not in "
+                         f"the compiled loop yet (its station loads, solvers/handle.py, are "
+                         f"missing); use integrator='solve_ivp' (got integrator={requested!r})")
+    return "solve_ivp"
 
 
 def constant_rates(value, name="base_motion"):

@@ -13,9 +13,8 @@ from ..core import validation
 from ..core.conditioning import MASS_CONDITION_WARNING, near_straight_states
 from ..core.validation import MAX_SAMPLES
 from ..files.description import robot_description
-from .loads import Loads
-from ..model import point_loads
-from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning, bad_return,
+from .loads import Loads, along_backbone, integrator_with_loads
+from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning,
                       callable_failure, edge_events)
 from .solvers import compiled as _compiled, ivp as _ivp, policy as _policy
 from .solvers.interrupts import on_main_thread as _on_main_thread
@@ -121,10 +120,7 @@ class _Plan:
                                          LENGTH_MARGIN)
         # loads, checked once (a batch's per-state loads: make_loads per state); the loads along
         # the backbone (None: the robot's own) are shared by a batch
-        self.station = point_loads.resolve(self.run_robot, loads)
-        if self.station is not None:   # a load function's exception: the run's status
-            self.station = self.station.guarded(lambda exc: CallableError("loads", exc),
-                                                bad_return)
+        self.station = along_backbone(self.run_robot, loads)
         self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
         if jacobian is not None and jacobian not in _compiled.JACOBIANS:
             raise ValueError(f"jacobian must be one of {sorted(_compiled.JACOBIANS)} or None "
@@ -132,14 +128,8 @@ class _Plan:
         if jacobian is not None and "jac" in solver_options:
             raise ValueError("give jacobian= or solve_ivp's own jac=, not both")
         self.jacobian = jacobian
-        self.integrator = _policy.choose_integrator(robot, integrator, method)
-        if self.station is not None and self.integrator == "compiled":
-            if integrator is not None:
-                raise ValueError(f"loads: loads along the backbone (PointLoad / LineLoad) are not "
-                                 f"in the compiled loop yet (its station loads, "
-                                 f"solvers/handle.py, are missing); use integrator='solve_ivp' "
-                                 f"(got integrator={integrator!r})")
-            self.integrator = "solve_ivp"   # the default with loads along the backbone
+        self.integrator = integrator_with_loads(
+            self.station, _policy.choose_integrator(robot, integrator, method), integrator)
         self.solver_options = dict(solver_options)
         self.cvode = None
         if self.integrator == "compiled":
