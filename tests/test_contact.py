@@ -261,7 +261,7 @@ def test_default_stations_overlap_and_end_at_the_tip():
     assert np.all(st.radius == RHO)
     four = contact_stations(Robot.paper(2, coordinates="bending", arcs=4))
     assert four.per_arc == (2,) * 8 and np.all(np.diff(four.s) <= RHO)
-    assert contact_stations(robot, per_arc=[3, 5], radius=0.01).per_arc == (3, 5)
+    assert contact_stations(robot, stations_per_arc=[3, 5], radius=0.01).per_arc == (3, 5)
     assert np.all(contact_stations(robot, radius=0.01).radius == 0.01)
     assert contact_stations(robot, radius=0.01).per_arc == (24, 24)
 
@@ -362,6 +362,37 @@ def test_no_contact_gives_zeros():
     assert not record.touching.any() and model.potential(STATE) == 0.0
 
 
+def test_no_obstacles_gives_zeros():
+    model = ContactModel(Robot.paper(2), [])
+    Q, dq, dqd, record = model.derivatives(STATE, RATE)
+    assert np.all(Q == 0.0) and np.all(dq == 0.0) and record.gap.shape == (0, 16)
+    assert record.force.shape == (16, 3) and np.all(record.force == 0.0)
+
+
+def test_the_contact_never_adds_energy():
+    """The power Q_c . qd of the contact forces plus the rate of their elastic energy: zero
+    without damping and friction, and never positive with them (also where the normal force
+    is cut off at zero for a fast separation): an undamped robot's energy plus the contact's
+    potential cannot grow."""
+    robot = Robot.paper(2)
+    obstacles = _touching_model(robot, STATE).obstacles
+    h = 1e-7
+    for contact, sign in ((Contact(damping=0.0, friction=0.0), 0), (Contact(), -1),
+                          (Contact(damping=30.0, friction=0.8), -1)):
+        model = ContactModel(robot, obstacles, contact)
+        if contact.damping == 30.0:                          # some in, but cut off at zero
+            cut = model.evaluate(STATE, RATE)
+            assert ((cut.gap < 0) & ~cut.touching).any()
+        for qd in (RATE, -RATE, 3.0 * RNG.normal(size=6)):
+            power = model.generalized_force(STATE, qd) @ qd
+            rate = (model.potential(STATE + h * qd) - model.potential(STATE - h * qd)) / (2 * h)
+            scale = abs(power) + abs(rate)
+            if sign == 0:
+                assert abs(power + rate) < 1e-6 * scale
+            else:
+                assert power + rate < 1e-6 * scale
+
+
 # ---- bad input by name ------------------------------------------------------------------------
 @pytest.mark.parametrize("make, error, words", [
     (lambda: Plane([0, 0, 0], [0, 0, 0]), ValueError, "Plane.normal must be a nonzero"),
@@ -391,7 +422,9 @@ def test_no_contact_gives_zeros():
     (lambda: ContactModel(Robot.paper(2), [], stations_per_arc=[3]), ValueError,
      "sequence of 2 such integers"),
     (lambda: ContactModel(Robot.paper(2), [], radius=-0.01), ValueError,
-     "contact.radius must be > 0"),
+     "radius must be finite and > 0"),
+    (lambda: ContactModel(Robot.paper(2), [], radius="big"), TypeError,
+     "radius must be a real number"),
     (lambda: ContactModel(Robot.paper(2), []).generalized_force(np.ones(5), np.zeros(6)),
      ValueError, "q must have shape (..., 6)"),
     (lambda: ContactModel(Robot.paper(2), []).derivatives(STATE, [0, 0, np.nan, 0, 0, 0]),

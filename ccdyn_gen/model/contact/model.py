@@ -55,17 +55,27 @@ class Stations:
         return len(self.s)
 
 
-def contact_stations(robot, per_arc=None, radius=None):
-    """The contact stations of ``robot``: ``per_arc`` stations on each arc (None: the default
+def _radius(value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"radius must be a real number (the robot's cross-section radius for "
+                        f"contact, m) or None (each arc's segment radius), got "
+                        f"{type(value).__name__}")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"radius must be finite and > 0 (the robot's cross-section radius for "
+                         f"contact, m), got {value!r}")
+    return float(value)
+
+
+def contact_stations(robot, stations_per_arc=None, radius=None):
+    """The contact stations of ``robot``: ``stations_per_arc`` on each arc (None: the default
     ceil(L0 / rho) of each arc; an integer for every arc; or one integer per arc, 1 to
     MAX_STATIONS_PER_ARC), with spheres of ``radius`` (None: each arc's segment radius; else
     a number > 0 for all, in m)."""
     arcs = robot.segments
     lengths = robot.rest_lengths()
-    if radius is None:
-        rho = np.array([seg.radius for seg in arcs])
-    else:
-        rho = np.full(len(arcs), validation.positive_parameter("contact", "radius", radius))
+    rho = (np.array([seg.radius for seg in arcs]) if radius is None
+           else np.full(len(arcs), _radius(radius)))
+    per_arc = stations_per_arc
     if per_arc is None:
         counts = [default_stations_per_arc(L0, r) for L0, r in zip(lengths, rho)]
     else:
@@ -127,7 +137,8 @@ class ContactModel:
     """
 
     def __init__(self, robot, obstacles, contact=None, stations_per_arc=None, radius=None):
-        if not hasattr(robot, "jacobian") or not hasattr(robot, "segments"):
+        from ..robot import Robot   # here: robot.py may come to import this package
+        if not isinstance(robot, Robot):
             raise TypeError(f"robot must be a Robot, got {type(robot).__name__}")
         if contact is None:
             contact = Contact()
@@ -147,41 +158,50 @@ class ContactModel:
         return validation.states(r.n_dof, r.n_segments, ("q", "qd"), (q, qd), r.coordinates)
 
     def _kinematics(self, q, qd):
-        s = self.stations.s
-        position = self.robot.pose(q, s)[0]                         # (..., m, 3)
-        Jv = self.robot.jacobian(q, s)[..., :3, :]                  # (..., m, 3, n)
+        """Station positions (..., m, 3), J_v (..., m, 3, n) and velocities (..., m, 3), from
+        one pass of the robot's backend over the stations (what Robot.pose and
+        Robot.jacobian each evaluate)."""
+        st = self.stations
+        position, _, J = self.robot._backend.stations(q, self.robot.params, st.index, st.x,
+                                                      True)
+        Jv = J[..., :3, :]
         velocity = np.einsum("...mrn,...n->...mr", Jv, qd)
         return position, Jv, velocity
 
-    def _per_obstacle(self, position, velocity, derivatives):
-        out = []
-        for obstacle in self.obstacles:
-            gap, normal, dnormal = obstacle.geometry(position, self.stations.radius)
-            out.append((gap,) + forces(self.contact, gap, normal, dnormal, velocity,
-                                       derivatives))
-        return out
+    def _contacts(self, position, velocity, derivatives):
+        """Per obstacle (axis -2 of the station axis): gap, f_n, active (..., k, m) and the
+        station forces summed over the obstacles, (..., m, 3); with derivatives also the
+        summed df/dx and df/dv (..., m, 3, 3)."""
+        batch = position.shape[:-1]                                 # (..., m)
+        gap = np.empty(batch[:-1] + (len(self.obstacles),) + batch[-1:])
+        fn, active = np.zeros_like(gap), np.zeros(gap.shape, dtype=bool)
+        force = np.zeros(position.shape)
+        df_dx, df_dv = np.zeros(position.shape + (3,)), np.zeros(position.shape + (3,))
+        for j, obstacle in enumerate(self.obstacles):
+            gap[..., j, :], normal, dnormal = obstacle.geometry(position, self.stations.radius)
+            out = forces(self.contact, gap[..., j, :], normal, dnormal, velocity, derivatives)
+            force += out[0]
+            fn[..., j, :], active[..., j, :] = out[1], out[2]
+            if derivatives:
+                df_dx += out[3]
+                df_dv += out[4]
+        validation.check_result("contact forces", force)
+        record = ContactForces(s=self.stations.s, force=force, normal_force=fn, gap=gap,
+                               penetration=np.maximum(-gap, 0.0), touching=active)
+        return (record, df_dx, df_dv) if derivatives else record
 
     def evaluate(self, q, qd):
         """The contact at (q, qd): a ContactForces record."""
         q, qd = self._states(q, qd)
         position, _, velocity = self._kinematics(q, qd)
-        parts = self._per_obstacle(position, velocity, False)
-        return self._record(parts)
-
-    def _record(self, parts):
-        gap = np.stack([part[0] for part in parts], axis=-2)
-        return ContactForces(
-            s=self.stations.s, force=sum(part[1] for part in parts),
-            normal_force=np.stack([part[2] for part in parts], axis=-2), gap=gap,
-            penetration=np.maximum(-gap, 0.0),
-            touching=np.stack([part[3] for part in parts], axis=-2))
+        return self._contacts(position, velocity, False)
 
     def generalized_force(self, q, qd):
         """Q_c = sum_k J_v(s_k)^T f_k (..., n): the contact's generalized force, on the
         actuators' side of the equation of motion (it adds to J_act^T tau_act)."""
         q, qd = self._states(q, qd)
         position, Jv, velocity = self._kinematics(q, qd)
-        force = sum(part[1] for part in self._per_obstacle(position, velocity, False))
+        force = self._contacts(position, velocity, False).force
         return validation.check_result("contact generalized force",
                                        np.einsum("...mrn,...mr->...n", Jv, force))
 
@@ -191,7 +211,7 @@ class ContactModel:
         (q,) = validation.states(self.robot.n_dof, self.robot.n_segments, ("q",), (q,),
                                  self.robot.coordinates)
         position = self.robot.pose(q, self.stations.s)[0]
-        total = 0.0
+        total = np.zeros(q.shape[:-1])
         for obstacle in self.obstacles:
             gap = obstacle.geometry(position, self.stations.radius)[0]
             total = total + self.contact.potential(gap).sum(axis=-1)
@@ -204,14 +224,11 @@ class ContactModel:
         leaves, or its normal force reaches zero)."""
         q, qd = self._states(q, qd)
         position, Jv, velocity = self._kinematics(q, qd)
-        parts = self._per_obstacle(position, velocity, True)
-        force = sum(part[1] for part in parts)
-        df_dx = sum(part[4] for part in parts)                       # (..., m, 3, 3)
-        df_dv = sum(part[5] for part in parts)
+        record, df_dx, df_dv = self._contacts(position, velocity, True)
+        force = record.force
         Q = np.einsum("...mrn,...mr->...n", Jv, force)
         dQ_dqd = np.einsum("...mra,...mrs,...msb->...ab", Jv, df_dv, Jv)
         dQ_dq = np.einsum("...mra,...mrs,...msb->...ab", Jv, df_dx, Jv)
-        record = self._record(parts)
         touching = record.touching.any(axis=-2)                      # (..., m)
         busy = np.nonzero(touching.reshape(-1, touching.shape[-1]).any(axis=0))[0]
         if busy.size:
