@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from ccdyn_gen import Robot
+from ccdyn_gen import Robot, Segment, Tendon
 from ccdyn_gen.model.contact import (Contact, ContactModel, Cylinder, Plane, Sphere, Tube,
                                      contact_stations, forces)
 
@@ -443,13 +443,15 @@ def test_bad_input_is_named(make, error, words):
 
 
 # ---- quasi-static balances (no integration) --------------------------------------------------
-def _static_balance(robot, model, q0, tol=1e-10):
-    """Newton on generalized_forces(q, 0, 0) = Q_c(q, 0), with both analytic Jacobians."""
+def _static_balance(robot, model, q0, tensions=None, tol=1e-10):
+    """Newton on generalized_forces(q, 0, 0) = Q_c(q, 0) - J_t^T T (tendon tensions T, whose
+    J_t is constant in the bending chart), with both analytic Jacobians."""
     zero = np.zeros(robot.n_dof)
+    pull = 0.0 if tensions is None else robot.actuator_jacobian(q0).T @ tensions
     q = np.array(q0, dtype=float)
     for _ in range(60):
         Q, dQ_dq, _, _ = model.derivatives(q, zero)
-        residual = robot.generalized_forces(q, zero, zero) - Q
+        residual = robot.generalized_forces(q, zero, zero) + pull - Q
         if np.abs(residual).max() < tol:
             return q
         jac = robot.inverse_dynamics_derivatives(q, zero, zero)[0] - dQ_dq
@@ -504,3 +506,26 @@ def test_default_contact_keeps_the_paper_robot_on_a_plane_within_one_percent_of_
     assert record.touching.all()
     assert record.penetration.max() < 0.01 * RHO
     assert 0.0 < record.total[1] < 2 * 0.255 * G           # the base carries the rest
+
+
+def test_a_tendon_presses_the_tip_on_a_frictionless_wall_as_a_tip_force_would():
+    """A tendon bends the robot (no gravity) towards a wall parallel to its rest axis, placed
+    5 mm inside the tip's sphere of the free shape: the contact's balance gives the wall
+    force F at the tip; the robot's own statics under the same tension and the tip force F
+    (Robot.static_equilibrium's tip wrench, -J_tip^T w: another code path) from straight
+    reaches the same shape, and there the wall gives F back."""
+    robot = Robot([Segment.paper()] * 2, coordinates="bending", gravity=(0.0, 0.0, 0.0),
+                  tendons=[Tendon(end_section=1, angle=np.pi / 2, offset=0.02)])
+    tension = [100.0]
+    free = robot.static_equilibrium(tension)
+    wall = Plane([0.0, robot.tip_position(free)[1] + RHO - 5e-3, 0.0], [0.0, -1.0, 0.0])
+    model = ContactModel(robot, wall, Contact(friction=0.0))
+    q = _static_balance(robot, model, free, tensions=tension, tol=1e-11)
+    record = model.evaluate(q, np.zeros(6))
+    assert record.touching.sum() == 1 and record.touching[0, -1]   # the tip only
+    force = record.total
+    assert force[1] < -0.1 and np.all(force[[0, 2]] == 0.0)        # normal to the wall
+    pressed = robot.static_equilibrium(tension, tip_wrench=np.concatenate([force, np.zeros(3)]))
+    assert np.allclose(pressed, q, rtol=0, atol=1e-10)
+    again = model.evaluate(pressed, np.zeros(6)).total
+    assert np.isclose(again[1], force[1], rtol=1e-8, atol=0)
