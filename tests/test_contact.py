@@ -11,7 +11,7 @@ from scipy import optimize
 
 from ccdyn_gen import Robot, Segment, Tendon
 from ccdyn_gen.model.contact import (Contact, ContactModel, Cylinder, Plane, Sphere, Tube,
-                                     contact_stations, forces)
+                                     contact_stations)
 
 RNG = np.random.default_rng(30)
 RHO = 0.0325                                   # the paper's segment radius (m)
@@ -208,8 +208,8 @@ N_UP = np.array([0.0, 0.0, 1.0])
 
 
 def _law(contact, gap, velocity):
-    return forces(contact, np.asarray(gap, float), N_UP, np.zeros((3, 3)),
-                  np.asarray(velocity, float))
+    return contact.forces(np.asarray(gap, float), N_UP, np.zeros((3, 3)),
+                          np.asarray(velocity, float))
 
 
 def test_normal_force_is_hunt_crossley():
@@ -233,8 +233,8 @@ def test_no_force_outside_and_no_pull():
 def test_friction_zero_means_no_tangential_force():
     c = Contact(friction=0.0)
     velocity = RNG.normal(size=(50, 3))
-    f, fn, _ = forces(c, np.full(50, -2e-4), np.broadcast_to(N_UP, (50, 3)),
-                      np.zeros((50, 3, 3)), velocity)
+    f, fn, _ = c.forces(np.full(50, -2e-4), np.broadcast_to(N_UP, (50, 3)),
+                        np.zeros((50, 3, 3)), velocity)
     assert np.all(f[:, :2] == 0.0) and np.all(fn >= 0.0)
 
 
@@ -242,8 +242,8 @@ def test_friction_is_bounded_by_mu_fn_and_reaches_its_stated_share_at_the_slip_s
     c = Contact(friction=0.4, slip_velocity=0.02)
     speeds = np.array([0.0, 1e-4, 0.02, 0.2, 20.0])
     velocity = speeds[:, None] * np.array([0.6, 0.8, 0.0])
-    f, fn, _ = forces(c, np.full(5, -1e-4), np.broadcast_to(N_UP, (5, 3)),
-                      np.zeros((5, 3, 3)), velocity)
+    f, fn, _ = c.forces(np.full(5, -1e-4), np.broadcast_to(N_UP, (5, 3)),
+                        np.zeros((5, 3, 3)), velocity)
     tangential = np.linalg.norm(f[:, :2], axis=-1)
     assert np.all(tangential < 0.4 * fn)
     assert np.isclose(tangential[2], 0.4 * fn[2] / math.sqrt(2), rtol=1e-14)
@@ -319,11 +319,16 @@ def test_frictionless_undamped_force_is_minus_the_potential_gradient():
     assert np.allclose(Q, -grad, rtol=1e-6, atol=1e-6 * np.abs(Q).max())
 
 
-@pytest.mark.parametrize("coordinates", ["paper", "bending"])
-def test_derivatives_against_central_differences(coordinates):
+@pytest.mark.parametrize("coordinates, obstacles", [("paper", "three"),
+                                                    ("bending", "three"), ("paper", "tube")])
+def test_derivatives_against_central_differences(coordinates, obstacles):
     robot = Robot.paper(2, coordinates=coordinates)
     q = STATE if coordinates == "paper" else np.array([0.3, -0.5, 0.25, 0.4, 0.2, 0.23])
     model = _touching_model(robot, q)
+    if obstacles == "tube":                     # the bent robot's outer half presses the wall
+        model = ContactModel(robot, Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], RHO + 0.12),
+                             Contact(friction=0.5))
+    assert np.abs(model.evaluate(q, RATE).gap).min() > 1e-5   # steps of h move < 1e-7 m
     Q, dQ_dq, dQ_dqd, record = model.derivatives(q, RATE)
     assert np.allclose(Q, model.generalized_force(q, RATE), rtol=1e-14, atol=0)
     assert record.touching.sum() >= 3

@@ -14,9 +14,9 @@ and f = 0 where d <= 0. The friction is Coulomb's law made smooth: at the slip s
 acts as a viscous damper of rate mu f_n / v_s, so a station at rest under a tangential load
 creeps at about v_s times the load's share of mu f_n (there is no stiction).
 
-:func:`forces` evaluates the law and, on request, its derivatives by the station's position x
-and velocity v (the normal's derivative dn/dx included), piecewise: zero outside the active
-set (d > 0 and k d^p (1 + b d_dot) > 0).
+:meth:`Contact.forces` evaluates the law and, on request, its derivatives by the station's
+position x and velocity v (the normal's derivative dn/dx included), piecewise: zero outside
+the active set (d > 0 and k d^p (1 + b d_dot) > 0).
 """
 from dataclasses import dataclass
 
@@ -76,46 +76,45 @@ class Contact:
         d = np.maximum(-np.asarray(gap, dtype=float), 0.0)
         return self.stiffness * d ** (self.exponent + 1.0) / (self.exponent + 1.0)
 
+    def forces(self, gap, normal, dnormal, velocity, derivatives=False):
+        """The contact forces f (..., 3) at stations of gap (...), normal (..., 3), dnormal
+        (..., 3, 3) moving with velocity (..., 3); also (f_n (...), active (...) bool).
 
-def forces(contact, gap, normal, dnormal, velocity, derivatives=False):
-    """The contact forces f (..., 3) at stations of gap (...), normal (..., 3), dnormal
-    (..., 3, 3) moving with velocity (..., 3); also (f_n (...), active (...) bool).
-
-    derivatives=True also returns df/dx and df/dv, (..., 3, 3) each ([a, b] = d f_a / d x_b),
-    exact where the law is smooth (inside or outside the active set, away from d = 0 and
-    from the normal force's zero).
-    """
-    k, p, b = contact.stiffness, contact.exponent, contact.damping
-    mu, vs = contact.friction, contact.slip_velocity
-    d = np.maximum(-gap, 0.0)
-    vn = np.einsum("...a,...a->...", normal, velocity)
-    elastic = k * d ** p
-    factor = 1.0 - b * vn                                   # 1 + b d_dot
-    active = (gap < 0.0) & (factor > 0.0)
-    fn = np.where(active, elastic * factor, 0.0)
-    vt = velocity - vn[..., None] * normal
-    slip = np.sqrt(np.einsum("...a,...a->...", vt, vt) + vs * vs)
-    u = vt / slip[..., None]
-    f = fn[..., None] * normal - mu * fn[..., None] * u
-    if not derivatives:
-        return f, fn, active
-    # d vn / dx = v^T N, d vn / dv = n^T
-    dvn_dx = np.einsum("...a,...ab->...b", velocity, dnormal)
-    dd_dx = -normal                                          # d d / dx = -n^T (active)
-    stiff = np.where(active, k * p * d ** (p - 1.0) * factor, 0.0)
-    visc = np.where(active, k * b * d ** p, 0.0)
-    dfn_dx = stiff[..., None] * dd_dx - visc[..., None] * dvn_dx
-    dfn_dv = -visc[..., None] * normal
-    # v_t = v - vn n: dv_t/dv = I - n n^T, dv_t/dx = -n (v^T N) - vn N
-    nn = normal[..., :, None] * normal[..., None, :]
-    dvt_dv = np.eye(3) - nn
-    dvt_dx = -normal[..., :, None] * dvn_dx[..., None, :] - vn[..., None, None] * dnormal
-    du_dvt = (np.eye(3) - u[..., :, None] * u[..., None, :]) / slip[..., None, None]
-    grad_u_x = du_dvt @ dvt_dx
-    grad_u_v = du_dvt @ dvt_dv
-    df_dx = (normal[..., :, None] * dfn_dx[..., None, :] + fn[..., None, None] * dnormal
-             - mu * (u[..., :, None] * dfn_dx[..., None, :] + fn[..., None, None] * grad_u_x))
-    df_dv = (normal[..., :, None] * dfn_dv[..., None, :]
-             - mu * (u[..., :, None] * dfn_dv[..., None, :] + fn[..., None, None] * grad_u_v))
-    return f, fn, active, df_dx, df_dv
+        derivatives=True also returns df/dx and df/dv, (..., 3, 3) each ([a, b] = d f_a / d x_b),
+        exact where the law is smooth (inside or outside the active set, away from d = 0 and
+        from the normal force's zero).
+        """
+        k, p, b = self.stiffness, self.exponent, self.damping
+        mu, vs = self.friction, self.slip_velocity
+        d = np.maximum(-gap, 0.0)
+        vn = np.einsum("...a,...a->...", normal, velocity)
+        elastic = k * d ** p
+        factor = 1.0 - b * vn                                   # 1 + b d_dot
+        active = (gap < 0.0) & (factor > 0.0)
+        fn = np.where(active, elastic * factor, 0.0)
+        vt = velocity - vn[..., None] * normal
+        slip = np.sqrt(np.einsum("...a,...a->...", vt, vt) + vs * vs)
+        u = vt / slip[..., None]
+        f = fn[..., None] * normal - mu * fn[..., None] * u
+        if not derivatives:
+            return f, fn, active
+        # d vn / dx = v^T N, d vn / dv = n^T
+        dvn_dx = np.einsum("...a,...ab->...b", velocity, dnormal)
+        dd_dx = -normal                                          # d d / dx = -n^T (active)
+        stiff = np.where(active, k * p * d ** (p - 1.0) * factor, 0.0)
+        visc = np.where(active, k * b * d ** p, 0.0)
+        dfn_dx = stiff[..., None] * dd_dx - visc[..., None] * dvn_dx
+        dfn_dv = -visc[..., None] * normal
+        # v_t = v - vn n: dv_t/dv = I - n n^T, dv_t/dx = -n (v^T N) - vn N
+        nn = normal[..., :, None] * normal[..., None, :]
+        dvt_dv = np.eye(3) - nn
+        dvt_dx = -normal[..., :, None] * dvn_dx[..., None, :] - vn[..., None, None] * dnormal
+        du_dvt = (np.eye(3) - u[..., :, None] * u[..., None, :]) / slip[..., None, None]
+        grad_u_x = du_dvt @ dvt_dx
+        grad_u_v = du_dvt @ dvt_dv
+        df_dx = (normal[..., :, None] * dfn_dx[..., None, :] + fn[..., None, None] * dnormal
+                 - mu * (u[..., :, None] * dfn_dx[..., None, :] + fn[..., None, None] * grad_u_x))
+        df_dv = (normal[..., :, None] * dfn_dv[..., None, :]
+                 - mu * (u[..., :, None] * dfn_dv[..., None, :] + fn[..., None, None] * grad_u_v))
+        return f, fn, active, df_dx, df_dv
 

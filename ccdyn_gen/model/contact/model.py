@@ -3,9 +3,9 @@ force J^T f and its derivatives by q and qd (docs/contact.md).
 
 The robot's surface is swept by spheres of its cross-section radius rho centred at stations
 along the backbone (a fixed number per arc, :func:`contact_stations`). Each station k and
-obstacle j make one contact with the force f_jk of law.py (a world force at the station, no
-moment: a sphere touches at one point on the line of its centre); the station's force is
-f_k = sum_j f_jk and it enters the equations of motion as the generalized force
+obstacle j make one contact with the force f_jk of Contact.forces (law.py): a world force at
+the station, no moment (a sphere touches at one point on the line of its centre). The
+station's force f_k = sum_j f_jk enters the equations of motion as the generalized force
 
     Q_c(q, qd) = sum_k J_v(s_k)^T f_k,   generalized_forces(q, qd, qdd) = J_act^T tau + Q_c
 
@@ -27,7 +27,7 @@ import numpy as np
 from ...backends.numpy.kinematics import jacobian_derivative
 from ...core import stations as core_stations
 from ...core import validation
-from .law import Contact, forces
+from .law import Contact
 from .obstacles import check_obstacles
 
 #: the most stations per arc accepted
@@ -179,7 +179,7 @@ class ContactModel:
         df_dx, df_dv = np.zeros(position.shape + (3,)), np.zeros(position.shape + (3,))
         for j, obstacle in enumerate(self.obstacles):
             gap[..., j, :], normal, dnormal = obstacle.geometry(position, self.stations.radius)
-            out = forces(self.contact, gap[..., j, :], normal, dnormal, velocity, derivatives)
+            out = self.contact.forces(gap[..., j, :], normal, dnormal, velocity, derivatives)
             force += out[0]
             fn[..., j, :], active[..., j, :] = out[1], out[2]
             if derivatives:
