@@ -220,6 +220,13 @@ def test_normal_force_is_hunt_crossley():
     assert np.allclose(f, fn * N_UP, rtol=1e-14, atol=0)
 
 
+def test_default_stiffness_calculation():
+    """Contact's docstring: a station of the paper's robot carries 0.255 * 9.8067 / 8 N,
+    which the default law holds at 1.35e-4 m, 0.41% of the radius."""
+    d = Contact().penetration_under(0.255 * G / 8)
+    assert np.isclose(d, 1.35e-4, rtol=5e-3) and d < 0.0042 * RHO
+
+
 def test_no_force_outside_and_no_pull():
     c = Contact()
     f, fn, active = _law(c, 1e-4, [0.3, 0.0, -2.0])           # apart, approaching fast
