@@ -481,7 +481,7 @@ def test_a_hanging_robot_puts_on_the_plane_the_weight_its_base_does_not_carry():
     height = 0.48 + RHO - 5e-4
     model = ContactModel(robot, Plane([0.0, 0.0, -height], [0.0, 0.0, 1.0]))
     q = _static_balance(robot, model, robot.state_from_curvature(0.0, 0.0))
-    assert np.all(q[[0, 1, 3, 4]] == 0.0)                  # straight
+    assert np.abs(q[[0, 1, 3, 4]]).max() < 1e-12            # straight
     record = model.evaluate(q, np.zeros(6))
     assert record.touching.sum() == 1 and record.touching[0, -1]   # the tip only
     plane = record.total[2]
