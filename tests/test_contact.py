@@ -326,26 +326,31 @@ def test_frictionless_undamped_force_is_minus_the_potential_gradient():
     assert np.allclose(Q, -grad, rtol=1e-6, atol=1e-6 * np.abs(Q).max())
 
 
-@pytest.mark.parametrize("coordinates, obstacles", [("paper", "three"),
-                                                    ("bending", "three"), ("paper", "tube")])
-def test_derivatives_against_central_differences(coordinates, obstacles):
-    robot = Robot.paper(2, coordinates=coordinates)
+@pytest.mark.parametrize("coordinates, obstacles, arcs", [
+    ("paper", "three", 1), ("bending", "three", 1), ("paper", "tube", 1),
+    ("bending", "tube", 2)])
+def test_derivatives_against_central_differences(coordinates, obstacles, arcs):
+    robot = Robot.paper(2, coordinates=coordinates, arcs=arcs)
     q = STATE if coordinates == "paper" else np.array([0.3, -0.5, 0.25, 0.4, 0.2, 0.23])
-    model = _touching_model(robot, q)
+    if arcs > 1:                                # each arc a share of its section (bending)
+        q = np.repeat(q.reshape(2, 1, 3) / arcs, arcs, axis=0).ravel()
+    rate = np.repeat(RATE.reshape(2, 1, 3), arcs, axis=0).ravel()
+    model = _touching_model(robot, q) if obstacles == "three" else None
     if obstacles == "tube":                     # the bent robot's outer half presses the wall
         model = ContactModel(robot, Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], RHO + 0.12),
                              Contact(friction=0.5))
-    assert np.abs(model.evaluate(q, RATE).gap).min() > 1e-5   # steps of h move < 1e-7 m
-    Q, dQ_dq, dQ_dqd, record = model.derivatives(q, RATE)
-    assert np.allclose(Q, model.generalized_force(q, RATE), rtol=1e-14, atol=0)
+    assert np.abs(model.evaluate(q, rate).gap).min() > 1e-5   # steps of h move < 1e-7 m
+    Q, dQ_dq, dQ_dqd, record = model.derivatives(q, rate)
+    assert np.allclose(Q, model.generalized_force(q, rate), rtol=1e-14, atol=0)
     assert record.touching.sum() >= 3
     h = 1e-7
-    num_q = np.stack([(model.generalized_force(q + h * e, RATE)
-                       - model.generalized_force(q - h * e, RATE)) / (2 * h)
-                      for e in np.eye(6)], axis=-1)
-    num_qd = np.stack([(model.generalized_force(q, RATE + h * e)
-                        - model.generalized_force(q, RATE - h * e)) / (2 * h)
-                       for e in np.eye(6)], axis=-1)
+    steps = np.eye(robot.n_dof)
+    num_q = np.stack([(model.generalized_force(q + h * e, rate)
+                       - model.generalized_force(q - h * e, rate)) / (2 * h)
+                      for e in steps], axis=-1)
+    num_qd = np.stack([(model.generalized_force(q, rate + h * e)
+                        - model.generalized_force(q, rate - h * e)) / (2 * h)
+                       for e in steps], axis=-1)
     scale = np.abs(num_q).max()
     assert np.abs(dQ_dq - num_q).max() < 1e-6 * scale
     assert np.abs(dQ_dqd - num_qd).max() < 1e-6 * np.abs(num_qd).max()
