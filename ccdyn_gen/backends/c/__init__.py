@@ -180,12 +180,62 @@ class CBackend:
         return out if status == 0 else None
 
     # ---- geometry and the state-space form ----
-    # Until the C library has the station poses (csrc/ccdyn_kinematics.c), they and the
-    # payload's position come from the generated NumPy kernels (the same derivation), and the
-    # state-space form is an assembly of the derivatives above.
+    # The stations' poses and Jacobians, and the generalized force of wrenches at stations,
+    # come from csrc/ccdyn_kinematics.c; the payload's position from the generated NumPy
+    # kernels (the same derivation), and the state-space form is an assembly of the
+    # derivatives above.
+    def _stations_work(self):
+        try:
+            return self._local.stations_work
+        except AttributeError:
+            buffer = np.empty(self.lib.ccdyn_stations_work_size(self.n_segments))
+            self._local.stations_work = (buffer, self.ffi.from_buffer("double[]", buffer))
+            return self._local.stations_work
+
+    def _station_arrays(self, index, x):
+        index = np.ascontiguousarray(index, dtype=np.intc)
+        x = np.ascontiguousarray(x, dtype=float)
+        return index, x, len(index)
+
     def stations(self, q, p, index, x, with_jacobian=False):
-        from ..numpy import kinematics
-        return kinematics.stations(q, p, index, x, with_jacobian)
+        """Positions (..., m, 3), rotations (..., m, 3, 3) and, with_jacobian, the geometric
+        Jacobians (..., m, 6, n) of the stations (segment index[k], slice x[k]) from
+        ccdyn_stations."""
+        q = np.ascontiguousarray(q, dtype=float)
+        index, x, m = self._station_arrays(index, x)
+        shape = q.shape[:-1]
+        positions = np.empty(shape + (m, 3))
+        rotations = np.empty(shape + (m, 3, 3))
+        jacobians = np.empty(shape + (m, 6, self.n)) if with_jacobian else None
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_stations(
+            self.n_segments, math.prod(shape), m, ptr("double[]", q), ptr("int[]", index),
+            ptr("double[]", x), ptr("double[]", p), ptr("double[]", positions),
+            ptr("double[]", rotations),
+            self.ffi.NULL if jacobians is None else ptr("double[]", jacobians),
+            self._stations_work()[1])
+        if status != 0:
+            _raise_for(status, "station poses")
+        return (positions, rotations, jacobians) if with_jacobian else (positions, rotations)
+
+    def station_forces(self, q, p, index, x, wrench, body=None):
+        """sum_k J(s_k)^T [F_k; M_k] (..., n) of the wrenches (..., m, 6) at the stations
+        (index, x), world frame or, where body[k], the station's frame (ccdyn_station_forces)."""
+        q = np.ascontiguousarray(q, dtype=float)
+        index, x, m = self._station_arrays(index, x)
+        shape = q.shape[:-1]
+        wrench = np.ascontiguousarray(np.broadcast_to(wrench, shape + (m, 6)), dtype=float)
+        body = None if body is None else np.ascontiguousarray(body, dtype=np.intc)
+        out = np.empty(q.shape)
+        ptr = self.ffi.from_buffer
+        status = self.lib.ccdyn_station_forces(
+            self.n_segments, math.prod(shape), m, ptr("double[]", q), ptr("int[]", index),
+            ptr("double[]", x), ptr("double[]", wrench),
+            self.ffi.NULL if body is None else ptr("int[]", body), ptr("double[]", p),
+            ptr("double[]", out), self._stations_work()[1])
+        if status != 0:
+            _raise_for(status, "station forces")
+        return out
 
     def payload_position(self, q, p):
         from ..numpy import recursion

@@ -64,11 +64,12 @@ def c_sources():
     """The C files that make up the ccdyn library: the hand-written ones in csrc/, by
     algorithm family with each algorithm's derivatives beside it (the chart table; the
     recursion of Algorithm 1, the mass matrix with Cholesky, the articulated bodies and the
-    forward dynamics; the public entry points over batches: docs/architecture.md, "The C
+    forward dynamics; the stations along the backbone; the public entry points over batches: docs/architecture.md, "The C
     library"), and the generated per-segment kernels."""
     names = ("ccdyn_charts.c", "ccdyn_recursion.c", "ccdyn_recursion_derivatives.c",
              "ccdyn_mass_matrix.c", "ccdyn_articulated.c", "ccdyn_forward_dynamics.c",
-             "ccdyn_forward_dynamics_derivatives.c", "ccdyn_batch.c", "ccdyn_batch_derivatives.c")
+             "ccdyn_forward_dynamics_derivatives.c", "ccdyn_kinematics.c", "ccdyn_batch.c",
+             "ccdyn_batch_derivatives.c")
     return [CSRC / name for name in names] + [ccdyn_kernels.C_SOURCE]
 
 

@@ -2,14 +2,14 @@
  * ccdyn: dynamics of N-segment constant-curvature continuum robots (C99, libm only).
  *
  * The public C API. The chart table, the recursion of Algorithm 1, the mass matrix, the
- * articulated bodies, the forward dynamics and these entry points live in ccdyn_charts.c,
- * ccdyn_recursion.c, ccdyn_mass_matrix.c, ccdyn_articulated.c, ccdyn_forward_dynamics.c and
- * ccdyn_batch.c (hand-written); the per-segment kernels they call are generated from the
- * SymPy derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile them all:
+ * articulated bodies, the forward dynamics, the stations and these entry points live in
+ * ccdyn_charts.c, ccdyn_recursion.c, ccdyn_mass_matrix.c, ccdyn_articulated.c,
+ * ccdyn_forward_dynamics.c, ccdyn_kinematics.c and ccdyn_batch.c (hand-written); the
+ * per-segment kernels they call are generated from the SymPy derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile them all:
  *
  *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn_charts.c \
  *        ccdyn_recursion.c ccdyn_mass_matrix.c ccdyn_articulated.c ccdyn_forward_dynamics.c \
- *        ccdyn_batch.c ccdyn_kernels.c -lm
+ *        ccdyn_kinematics.c ccdyn_batch.c ccdyn_kernels.c -lm
  *
  * No allocation, no global state: thread-safe and re-entrant. Every function works on
  * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error;
@@ -110,8 +110,34 @@ int ccdyn_inverse_dynamics_ext(int n_segments, int n_batch, const double *q, con
 int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const double *q,
                                const double *qd, const double *tau, const double *ext,
                                const double *p, double *work, double *out);
+/* the same with gen (n_batch x n, NULL = none): generalized forces added to the right-hand
+   side, H qdd = J_act^T tau - ID(q, qd, 0) + gen (loads at stations: ccdyn_station_forces) */
+int ccdyn_forward_dynamics_gen(int n_segments, int n_batch, int method, const double *q,
+                               const double *qd, const double *tau, const double *ext,
+                               const double *gen, const double *p, double *work, double *out);
 /* out: n_batch x 2, [kinetic, potential] (fixed base; payload included) */
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
                  const double *p, double *work, double *out);
+
+/* Stations along the backbone (ccdyn_kinematics.c): station k is segment index[k]
+   (0 <= index[k] < n_segments) at the slice x[k] in [0, 1] (x = 1: its tip), the same
+   stations for every state of the batch; work: ccdyn_stations_work_size doubles. World
+   frame, the base pose p[3..14] included: positions n_batch x m x 3, rotations
+   n_batch x m x 3 x 3 (row-major; the columns are the station frame's axes), jacobians (NULL:
+   none) n_batch x m x 6 x n, the geometric Jacobian [v; w] = J qd (base at rest).
+   CCDYN_ERR_SIZE for an index out of range or m < 0, CCDYN_ERR_STATE for an x outside
+   [0, 1] or a state outside its chart. */
+int ccdyn_stations_work_size(int n_segments);
+int ccdyn_stations(int n_segments, int n_batch, int n_stations, const double *q,
+                   const int *index, const double *x, const double *p, double *positions,
+                   double *rotations, double *jacobians, double *work);
+/* the generalized force sum_k J(s_k)^T [F_k; M_k] of n_loads wrenches (n_batch x n_loads x 6,
+   force then moment about the station) at the stations (index, x), by a backward
+   accumulation (no J formed); body (NULL: all world) nonzero where the wrench is given in
+   the station's frame (rotated to world by its rotation first); out: n_batch x n */
+int ccdyn_station_forces_work_size(int n_segments);
+int ccdyn_station_forces(int n_segments, int n_batch, int n_loads, const double *q,
+                         const int *index, const double *x, const double *wrench,
+                         const int *body, const double *p, double *out, double *work);
 
 #endif

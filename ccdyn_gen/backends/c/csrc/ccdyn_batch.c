@@ -129,22 +129,33 @@ int ccdyn_inverse_dynamics(int n_segments, int n_batch, const double *q, const d
     return ccdyn_inverse_dynamics_ext(n_segments, n_batch, q, qd, qdd, NULL, p, work, out);
 }
 
-int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const double *q,
+int ccdyn_forward_dynamics_gen(int n_segments, int n_batch, int method, const double *q,
                                const double *qd, const double *tau, const double *ext,
-                               const double *p, double *work, double *out)
+                               const double *gen, const double *p, double *work, double *out)
 {
     CHECK_SIZES();
     if (method < CCDYN_FD_DIRECT || method > CCDYN_FD_CHOLESKY) return CCDYN_ERR_SIZE;
     double *zero = work + SEG_WORK * n_segments;
-    if (!batch_ok(n_segments, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
+    if (!batch_ok(n_segments, n_batch, q, qd, tau, ext, p)
+        || (gen && !finite_ok(n * n_batch, gen)))
+        return CCDYN_ERR_STATE;
     memset(zero, 0, sizeof(double) * n);
     for (int b = 0; b < n_batch; ++b) {
         int status = ccdyn_forward_dynamics_one(n_segments, method, q + n * b, qd + n * b,
                                                 tau + n * b, ext ? ext + EXT_SIZE * b : NULL,
-                                                p, zero, work, out + n * b);
+                                                gen ? gen + n * b : NULL, p, zero, work,
+                                                out + n * b);
         if (status != CCDYN_OK) return status;
     }
     return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
+int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const double *q,
+                               const double *qd, const double *tau, const double *ext,
+                               const double *p, double *work, double *out)
+{
+    return ccdyn_forward_dynamics_gen(n_segments, n_batch, method, q, qd, tau, ext, NULL, p,
+                                      work, out);
 }
 
 int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double *q,

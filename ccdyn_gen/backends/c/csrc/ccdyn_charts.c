@@ -1,6 +1,7 @@
 /*
  * ccdyn: the coordinate charts, one table of kernels per chart (ccdyn_internal.h's chart_t):
- * the valid states, the arc length and the integrals Q_v by range of the bending angle.
+ * the valid states, the arc length and the integrals Q_v by range of the bending angle, the
+ * stations' sub-arcs.
  * Hand-written; every recursion reaches the generated per-segment kernels (ccdyn_kernels.h)
  * through this table, so a new chart is new kernels and one table row.
  */
@@ -40,6 +41,20 @@ static void bending_arc_length_gradient(const double *qi, double *gradient)
     (void)qi;
     gradient[0] = gradient[1] = 0.0;
     gradient[2] = 1.0;
+}
+
+/* the sub-arc from the base to slice x: (x theta, r, phi) in the paper chart, x (tx, ty, L)
+   in the bending chart (the same curvature over x of the length) */
+static void paper_sub_arc(const double *qi, double x, double *sub)
+{
+    sub[0] = x * qi[0];
+    sub[1] = qi[1];
+    sub[2] = qi[2];
+}
+
+static void bending_sub_arc(const double *qi, double x, double *sub)
+{
+    for (int a = 0; a < 3; ++a) sub[a] = x * qi[a];
 }
 
 /* ---- the integrals by range of the bending angle ------------------------------------------ */
@@ -130,7 +145,8 @@ const chart_t ccdyn_charts[2] = {
      .forward_d = ccdyn_segment_forward_derivatives, .elastic = ccdyn_segment_elastic,
      .elastic_d = ccdyn_segment_elastic_derivatives, .actuation = ccdyn_segment_actuation,
      .actuation_d = ccdyn_segment_actuation_derivatives, .potential = ccdyn_segment_potential,
-     .disk_inertia = ccdyn_segment_disk_inertia, .disk_mass = ccdyn_segment_disk_mass},
+     .disk_inertia = ccdyn_segment_disk_inertia, .disk_mass = ccdyn_segment_disk_mass,
+     .sub_arc = paper_sub_arc, .station = ccdyn_segment_station},
     {.state_ok = bending_state_ok, .arc_length = bending_arc_length,
      .arc_length_gradient = bending_arc_length_gradient, .integrals = bending_integrals,
      .integrals_derivative = bending_integrals_derivative, .frame = ccdyn_bending_segment_frame,
@@ -146,5 +162,6 @@ const chart_t ccdyn_charts[2] = {
      .actuation_d = ccdyn_bending_segment_actuation_derivatives,
      .potential = ccdyn_bending_segment_potential,
      .disk_inertia = ccdyn_bending_segment_disk_inertia,
-     .disk_mass = ccdyn_bending_segment_disk_mass},
+     .disk_mass = ccdyn_bending_segment_disk_mass, .sub_arc = bending_sub_arc,
+     .station = ccdyn_bending_segment_station},
 };

@@ -13,6 +13,7 @@
  *   ccdyn_articulated.c         the articulated-body solve H x = rhs in O(N), without H
  *   ccdyn_forward_dynamics.c    qdd by each CCDYN_FD_* method
  *   ccdyn_forward_dynamics_derivatives.c   its derivatives, and the terms before H^-1
+ *   ccdyn_kinematics.c          stations: poses, Jacobians, the generalized force of wrenches
  *   ccdyn_batch.c, ccdyn_batch_derivatives.c   the public entry points of ccdyn.h and
  *                               ccdyn_derivatives.h: sizes, checks, batches, status codes
  */
@@ -94,6 +95,12 @@ typedef struct {
                          const double *p, double *force);
     void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
                       double *K);
+    /* stations (ccdyn_kinematics.c): the sub-arc q'(q_i, x) from the base to slice x, and the
+       frame of slice x (rotation 9, offset 3, Jacobian 6 x 3, base frame) from the integrals
+       at q' */
+    void (*sub_arc)(const double *qi, double x, double *sub);
+    void (*station)(const double *q, const double *x, const double *Qv, double *rotation,
+                    double *offset, double *jacobian);
 } chart_t;
 
 /* [CCDYN_CHART_PAPER], [CCDYN_CHART_BENDING] (defined in ccdyn_charts.c) */
@@ -447,10 +454,17 @@ void ccdyn_mass_matrix_one(int N, const double *q, const double *p, double *work
 int ccdyn_articulated_solve(int N, const double *p, const double *seg, const int *layout,
                             double *scratch, double *x);
 
-/* ccdyn_forward_dynamics.c */
+/* ccdyn_forward_dynamics.c; gen: NULL or n more generalized forces on the right-hand side */
 int ccdyn_forward_dynamics_one(int N, int method, const double *q, const double *qd,
-                               const double *tau, const double *ext, const double *p,
-                               double *zero, double *work, double *out);
+                               const double *tau, const double *ext, const double *gen,
+                               const double *p, double *zero, double *work, double *out);
+
+/* ccdyn_kinematics.c: sum_k J(s_k)^T [F_k; M_k] of m wrenches (m x 6, world frame, or the
+   station's frame where body[k]; body NULL: all world) at stations (index, x) of one state,
+   into out (n); work: ccdyn_stations_work_size doubles */
+void ccdyn_station_forces_one(int N, const double *q, int m, const int *index, const double *x,
+                              const double *wrench, const int *body, const double *p,
+                              double *work, double *out);
 
 /* ccdyn_recursion_derivatives.c: the records of every segment (the q-dependent kernels), the
    tangent passes, and one state's d tau_load / d (q, qd, qdd) */
