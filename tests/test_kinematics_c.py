@@ -177,3 +177,68 @@ def test_c_stations_near_straight_in_the_paper_chart_equal_numpy():
     s = np.linspace(0, robot.rest_lengths().sum(), 9)
     np.testing.assert_allclose(robot.pose(q, s)[0], reference.pose(q, s)[0], atol=TOL)
     np.testing.assert_allclose(robot.jacobian(q, s), reference.jacobian(q, s), atol=1e-12)
+
+
+def _full_path(robot, name, q, s):
+    fast, robot._fast = robot._fast, None
+    try:
+        return getattr(robot, name)(q, s)
+    finally:
+        robot._fast = fast
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_the_thin_entry_pose_and_jacobian_equal_the_full_path(coordinates):
+    rng = np.random.default_rng(4)
+    robot = Robot.paper(3, backend="c", coordinates=coordinates)
+    if robot._fast is None:
+        pytest.skip("thin C entry unavailable")
+    lengths = robot.rest_lengths()
+    for shape in ((), (3,), (2, 2)):
+        q = random_states(coordinates, shape, rng)
+        for s in (0.0, float(lengths[0]), float(lengths[:2].sum()), float(lengths.sum()),
+                  0.1234, 0, float(rng.uniform(0, lengths.sum())), lengths.sum()):
+            fast = robot._fast.pose(q, s)
+            assert fast is not None, (shape, s)
+            slow = _full_path(robot, "pose", q, s)
+            for a, b in zip(fast, slow):
+                assert a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
+            J = robot._fast.jacobian(q, s)
+            assert J is not None
+            np.testing.assert_array_equal(J, _full_path(robot, "jacobian", q, s))
+
+
+@pytest.mark.parametrize("s", [-0.1, 10.0, float("nan"), True, "0.1", [0.1]])
+def test_the_thin_entry_declines_what_it_cannot_take(s):
+    robot = Robot.paper(2, backend="c")
+    if robot._fast is None:
+        pytest.skip("thin C entry unavailable")
+    q = np.array([0.5, 0.4, 0.1, 0.5, 0.4, 0.1])
+    assert robot._fast.pose(q, s) is None
+    assert robot._fast.jacobian(q, s) is None
+    assert robot._fast.jacobian(q.tolist(), 0.1) is None
+    assert robot._fast.jacobian(np.array([0.5, -0.4, 0.1, 0.5, 0.4, 0.1]), 0.1) is None
+
+
+@pytest.mark.parametrize("s, error", [(-0.1, ValueError), (10.0, ValueError),
+                                      (float("nan"), ValueError), ("x", (TypeError, ValueError))])
+def test_robot_pose_and_jacobian_refuse_bad_stations_by_name(s, error):
+    robot = Robot.paper(2, backend="c")
+    q = np.array([0.5, 0.4, 0.1, 0.5, 0.4, 0.1])
+    with pytest.raises(error, match="s"):
+        robot.jacobian(q, s)
+    with pytest.raises(error, match="s"):
+        robot.pose(q, s)
+
+
+def test_bench_times_the_tip_frame_beside_forward_dynamics():
+    from ccdyn_gen.bench import api
+    harness = {1: {"forward_dynamics": 1.0, "tip_pose": 0.5, "tip_jacobian": 0.6}}
+    rows = api.measure_kinematics((1,), repeat=20, harness=harness)
+    assert [r["function"] for r in rows] == ["forward_dynamics", "tip_pose", "tip_jacobian"]
+    for row in rows:
+        assert row["c_python"] > 0 and np.isfinite(row["vs_fd"])
+        assert row["overhead"] == row["c_python"] - row["c_from_c"]
+    text = api.table(rows, ("N", "function", "c_from_c", "c_python", "overhead", "vs_fd"))
+    assert "tip_jacobian" in text and "1.00x" in text

@@ -19,7 +19,8 @@ matrix and forward dynamics, at each N:
   speedup     quadrature / c_python, the median of per-round ratios (the columns are timed
               in alternating rounds, so a drift of the machine's speed cancels)
 The bending-chart table gives c_from_c and c_python of the same functions in the
-bending-vector chart (tx, ty, L) at a nearly straight state.
+bending-vector chart (tx, ty, L) at a nearly straight state. The kinematics table gives the
+tip frame's pose and geometric Jacobian beside forward dynamics (vs_fd: their ratio).
 """
 import sys
 import time
@@ -228,13 +229,41 @@ def measure_bent(segments=(1, 2, 4, 8), repeat=2000, kappa=BENT):
     return rows
 
 
+def measure_kinematics(segments=(1, 2, 4, 8), repeat=2000, harness=None):
+    """The tip frame's pose and geometric Jacobian (robot.pose / robot.jacobian at s = the
+    total rest length) beside forward dynamics, paper chart at the bench state: c_from_c
+    (ccdyn_stations from the C harness) and c_python (alternating rounds), and vs_fd = the
+    call's c_python over forward dynamics' (median of per-round ratios)."""
+    rows = []
+    harness = harness or c_from_c(segments, repeat)
+    nan = float("nan")
+    for N in segments:
+        robot = Robot.paper(N, backend="c")
+        if robot.backend != "c":
+            return rows
+        q, qd, tau = state(robot)
+        tip = robot.rest_lengths().sum()
+        fns = {"forward_dynamics": lambda: robot.forward_dynamics(q, qd, tau),
+               "tip_pose": lambda: robot.pose(q, tip),
+               "tip_jacobian": lambda: robot.jacobian(q, tip)}
+        t = dict(zip(fns, _interleaved(list(fns.values()), [repeat] * len(fns))))
+        for name in fns:
+            cc = harness[N].get(name, nan) if harness else nan
+            py = float(np.median(t[name]))
+            rows.append({"N": N, "function": name, "c_from_c": cc, "c_python": py,
+                         "overhead": py - cc,
+                         "vs_fd": float(np.median(t[name] / t["forward_dynamics"]))})
+    return rows
+
+
 def table(rows, cols=("N", "function", "c_from_c", "c_python", "overhead", "numpy",
                      "numpy_batch", "quadrature", "speedup")):
     cols = list(cols)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         cells = [str(r["N"]), r["function"]] + [
-            "-" if np.isnan(r[c]) else (f"{r[c]:.0f}x" if c == "speedup" else f"{r[c]:.3g}")
+            "-" if np.isnan(r[c]) else (f"{r[c]:.0f}x" if c == "speedup" else
+                                        f"{r[c]:.2f}x" if c == "vs_fd" else f"{r[c]:.3g}")
             for c in cols[2:]]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -383,6 +412,15 @@ def _tables(segments, repeat, quick, sections, out, md):
     gap()
     print(forward_dynamics_table(forward_dynamics_methods(
         QUICK_FD_SEGMENTS if quick else FD_SEGMENTS, repeat=repeat)), file=out)
+    gap()
+    heading("Kinematics: the tip frame")
+    print(("" if md else "\n") + "the tip frame's pose and geometric Jacobian (robot.pose, "
+          "robot.jacobian at s = the tip) beside forward dynamics, paper chart, microseconds "
+          "per call; vs_fd = c_python over forward dynamics' (median of per-round ratios):",
+          file=out)
+    gap()
+    print(table(measure_kinematics(segments, repeat, harness),
+                ("N", "function", "c_from_c", "c_python", "overhead", "vs_fd")), file=out)
     gap()
     heading("Both charts at a bent state")
     print(("" if md else "\n") + f"both charts at a bent state (curvature {BENT} rad/m, theta = "

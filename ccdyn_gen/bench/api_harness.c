@@ -3,7 +3,8 @@
  * usage: bench_harness N_SEGMENTS CALLS REPEATS [CHART [KAPPA]]  (CHART 0 paper, 1 bending;
  *        every segment at curvature KAPPA rad/m, default 0.13, as bench.py's state: theta =
  *        0.24 KAPPA + 0.01, r = 1/KAPPA + 0.01, phi = -pi/2 + 0.01)
- * prints: <function> <median microseconds per call>  for each timed function */
+ * prints: <function> <median microseconds per call>  for each timed function (the dynamics,
+ *         then the tip frame's pose and geometric Jacobian: ccdyn_stations at segment N, x = 1) */
 #include "harness.h"
 
 int main(int argc, char **argv)
@@ -30,9 +31,13 @@ int main(int argc, char **argv)
         q[3 * i + 2] = chart ? theta * r : phi;
     }
     for (int k = 0; k < n; ++k) { qd[k] = 0.1 * (k % 3); qdd[k] = 0.2 * ((k + 1) % 3); }
-    const char *names[4] = {"generalized_forces", "inverse_dynamics", "mass_matrix",
-                            "forward_dynamics"};
-    for (int f = 0; f < 4; ++f) {
+    const char *names[6] = {"generalized_forces", "inverse_dynamics", "mass_matrix",
+                            "forward_dynamics", "tip_pose", "tip_jacobian"};
+    const int tip = N - 1;
+    const double x1 = 1.0;
+    double *pose = malloc(sizeof(double) * 12), *jac = malloc(sizeof(double) * 6 * n);
+    double *swork = malloc(sizeof(double) * ccdyn_stations_work_size(N));
+    for (int f = 0; f < 6; ++f) {
         for (int r = 0; r < repeats; ++r) {
             double t0 = now();
             for (int c = 0; c < calls; ++c) {
@@ -41,6 +46,12 @@ int main(int argc, char **argv)
                 if (f == 1) s = ccdyn_inverse_dynamics(N, 1, q, qd, qdd, p, work, out);
                 if (f == 2) s = ccdyn_mass_matrix(N, 1, q, p, work, out);
                 if (f == 3) s = ccdyn_forward_dynamics(N, 1, 0, q, qd, qdd, p, work, out);
+                if (f == 4)
+                    s = ccdyn_stations(N, 1, 1, q, &tip, &x1, p, pose, pose + 3, NULL, swork);
+                if (f == 5) {
+                    s = ccdyn_stations(N, 1, 1, q, &tip, &x1, p, pose, pose + 3, jac, swork);
+                    out[0] = jac[0];
+                }
                 if (s != 0) { fprintf(stderr, "%s failed: %d\n", names[f], s); return 1; }
                 sink = out[0];
             }

@@ -479,6 +479,10 @@ class Robot:
         frame's axes: the third is the backbone's tangent. The tip frame is
         pose(q, rest_lengths().sum()).
         """
+        if self._fast is not None:   # one station, good input: C checks it; else full path
+            out = self._fast.pose(q, s)
+            if out is not None:
+                return out
         (q,) = self._states(_Q, q)
         index, x, scalar = stations.locate(s, self.rest_lengths())
         position, rotation = self._backend.stations(q, self.params, index, x)
@@ -492,6 +496,10 @@ class Robot:
         velocity, both world frame, for the base at rest (a moving base adds its own motion).
         Analytic in both charts (exact at straight in the bending chart).
         """
+        if self._fast is not None:   # one station, good input: C checks it; else full path
+            out = self._fast.jacobian(q, s)
+            if out is not None:
+                return out
         (q,) = self._states(_Q, q)
         index, x, scalar = stations.locate(s, self.rest_lengths())
         J = self._backend.stations(q, self.params, index, x, True)[2]

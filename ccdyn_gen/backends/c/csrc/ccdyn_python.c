@@ -15,6 +15,11 @@
  *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct",
  *                                              "paper", "aba" or "cholesky"
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
+ *     .pose(q, s)                          -> (position (..., 3), rotation (..., 3, 3)) or
+ *                                             None; s a float (numpy.float64 too) or an
+ *                                             int in [0, total rest length], the station
+ *                                             as core/stations.py locates it
+ *     .jacobian(q, s)                      -> ndarray (..., 6, n) or None
  */
 #define PY_SSIZE_T_CLEAN
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
@@ -148,6 +153,112 @@ static PyObject *mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t n
     return dispatch((Kernels *)self, MASS_MATRIX, args, nargs);
 }
 
+/* ---- stations (ccdyn_kinematics.c) for one rest arc length s ---------------------------- */
+
+/* segment index and slice x of the station s, exactly as core/stations.py's locate (ends by a
+   running sum, the first end >= s, x = (s - start) / L0 clipped to [0, 1]); 0 when s is not
+   a number in [0, total] (the caller's full path then decides) */
+static int locate(int N, const double *p, PyObject *obj, int *index, double *x)
+{
+    double s;
+    if (PyFloat_Check(obj)) s = PyFloat_AS_DOUBLE(obj);   /* numpy.float64 too */
+    else if (PyLong_CheckExact(obj)) {
+        s = PyLong_AsDouble(obj);
+        if (s == -1.0 && PyErr_Occurred()) {
+            PyErr_Clear();
+            return 0;
+        }
+    } else return 0;
+    if (!(s >= 0.0)) return 0;
+    double end = 0.0;
+    for (int i = 0; i < N; ++i) {
+        const double length = p[CCDYN_GLOBAL_PARAMS + CCDYN_SEGMENT_PARAMS * i + 1];
+        end += length;
+        if (end >= s || i == N - 1) {
+            if (s > end) return 0;   /* beyond the tip */
+            double xi = (s - (end - length)) / length;
+            *index = i;
+            *x = xi < 0.0 ? 0.0 : (xi > 1.0 ? 1.0 : xi);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *station(Kernels *self, int with_jacobian, PyObject *const *args,
+                         Py_ssize_t nargs)
+{
+    if (nargs != 2) Py_RETURN_NONE;
+    const int N = self->n_segments;
+    const npy_intp n = 3 * (npy_intp)N;
+    const double *pp = PyArray_DATA(self->p);
+    PyArrayObject *a = take(args[0]);
+    int index;
+    double x;
+    if (!a || PyArray_NDIM(a) < 1 || PyArray_DIMS(a)[PyArray_NDIM(a) - 1] != n
+        || !locate(N, pp, args[1], &index, &x))
+        Py_RETURN_NONE;
+    const npy_intp count = PyArray_SIZE(a), n_batch = count / n;
+    const int nd = PyArray_NDIM(a);
+    if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 1) Py_RETURN_NONE;
+    npy_intp dims[NPY_MAXDIMS];
+    for (int k = 0; k < nd - 1; ++k) dims[k] = PyArray_DIMS(a)[k];
+    PyObject *first = NULL, *second = NULL;
+    if (with_jacobian) {
+        dims[nd - 1] = 6;
+        dims[nd] = n;
+        first = PyArray_SimpleNew(nd + 1, dims, NPY_DOUBLE);
+    } else {
+        dims[nd - 1] = 3;
+        first = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);
+        dims[nd] = 3;
+        second = first ? PyArray_SimpleNew(nd + 1, dims, NPY_DOUBLE) : NULL;
+    }
+    if (!first || (!with_jacobian && !second)) {
+        Py_XDECREF(first);
+        return NULL;
+    }
+    const int size = ccdyn_stations_work_size(N), B = (int)n_batch;
+    /* the Jacobian's call needs position and rotation outputs too: scratch after the work */
+    const int extra = with_jacobian ? 12 * B : 0;
+    double stack[STACK_WORK], *work = size + extra <= STACK_WORK
+                                          ? stack : malloc(sizeof(double) * (size + extra));
+    if (!work) {
+        Py_DECREF(first);
+        Py_XDECREF(second);
+        return PyErr_NoMemory();
+    }
+    double *out1 = PyArray_DATA((PyArrayObject *)first);
+    PyThreadState *released = (npy_intp)N * B >= RELEASE_GIL_SEGMENTS ? PyEval_SaveThread() : NULL;
+    const int status = with_jacobian
+        ? ccdyn_stations(N, B, 1, PyArray_DATA(a), &index, &x, pp, work + size,
+                         work + size + 3 * B, out1, work)
+        : ccdyn_stations(N, B, 1, PyArray_DATA(a), &index, &x, pp, out1,
+                         PyArray_DATA((PyArrayObject *)second), NULL, work);
+    if (released) PyEval_RestoreThread(released);
+    if (work != stack) free(work);
+    if (status != CCDYN_OK) {
+        Py_DECREF(first);
+        Py_XDECREF(second);
+        Py_RETURN_NONE;
+    }
+    if (with_jacobian) return first;
+    PyObject *pair = PyTuple_Pack(2, first, second);
+    Py_DECREF(first);
+    Py_DECREF(second);
+    return pair;
+}
+
+static PyObject *pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    return station((Kernels *)self, 0, args, nargs);
+}
+
+static PyObject *jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    return station((Kernels *)self, 1, args, nargs);
+}
+
 static PyMethodDef kernels_methods[] = {
     {"generalized_forces", (PyCFunction)(void (*)(void))generalized_forces, METH_FASTCALL,
      "generalized_forces(q, qd, qdd) -> ndarray or None"},
@@ -157,6 +268,10 @@ static PyMethodDef kernels_methods[] = {
      "forward_dynamics(q, qd, tau, method) -> ndarray or None"},
     {"mass_matrix", (PyCFunction)(void (*)(void))mass_matrix, METH_FASTCALL,
      "mass_matrix(q) -> ndarray or None"},
+    {"pose", (PyCFunction)(void (*)(void))pose, METH_FASTCALL,
+     "pose(q, s) -> (position, rotation) or None"},
+    {"jacobian", (PyCFunction)(void (*)(void))jacobian, METH_FASTCALL,
+     "jacobian(q, s) -> ndarray or None"},
     {NULL, NULL, 0, NULL},
 };
 
