@@ -15,6 +15,7 @@ class IntegratorFallbackWarning(RuntimeWarning):
 #: run statuses of the compiled loop (CCDYN_RUN_* in ccdyn_cvode.h)
 RUN_OK, RUN_EVENT, RUN_DYNAMICS_FAILED, RUN_SOLVER_FAILED, RUN_ACTUATION_FAILED, \
     RUN_BAD_ARGUMENT, RUN_LOADS_FAILED, RUN_INTERRUPTED = 0, 1, -1, -2, -3, -4, -5, -6
+RUN_GENERALIZED_FORCE_FAILED = -7
 
 
 class CallableReturnError(ValueError):

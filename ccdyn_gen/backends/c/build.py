@@ -449,6 +449,8 @@ def fast_artefact():
 #: The loop's driver (whatever integrator runs) and its interface to the integrators.
 LOOP_SOURCE = CSRC / "ccdyn_loop.c"
 LOOP_HEADER = CSRC / "ccdyn_loop.h"
+#: The loop's generalized forces at stations and from a callback (beside the driver).
+LOOP_STATIONS_SOURCE = CSRC / "ccdyn_loop_stations.c"
 #: SUNDIALS CVODE as an integrator of the loop; the loop's public interface (cffi).
 CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
 CVODE_HEADER = CSRC / "ccdyn_cvode.h"
@@ -461,12 +463,14 @@ ESDIRK_LOOP_SOURCE = CSRC / "ccdyn_loop_esdirk.c"
 
 def cvode_sources():
     """The loop's C sources (read at call time, so that a test may replace one)."""
-    return [LOOP_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
+    return [LOOP_SOURCE, LOOP_STATIONS_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
 
 _CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
              'double *, void *);\n'
              'extern "Python" int _ccdyn_loads(double, const double *, const double *, '
-             'double *, double *, void *);')
+             'double *, double *, void *);\n'
+             'extern "Python" int _ccdyn_generalized_force(double, const double *, '
+             'const double *, double *, void *);')
 
 
 def _link_args(libraries):
@@ -489,7 +493,7 @@ def cvode_build_key(libraries=None):
 
 def cvode_artefact():
     """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
-    ccdyn_loop.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c),
+    ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c),
     linked with the library's object files and the wheel's SUNDIALS libraries. Raises
     IntegratorUnavailable when SUNDIALS is missing or of another kind."""
     libraries = sundials.sundials_libraries()

@@ -64,6 +64,16 @@ class _Loaded:
                 return -1
             return 0
 
+        @self.ffi.def_extern(name="_ccdyn_generalized_force", error=-1)
+        def _generalized_force(t, q, qd, gen, user_data):
+            ctx = self.ffi.from_handle(user_data)
+            try:
+                ctx.call(t, q, qd, gen)
+            except BaseException as exc:  # noqa: BLE001 - re-raised after the C call returns
+                ctx.error = exc
+                return -1
+            return 0
+
         @self.ffi.def_extern(name="_ccdyn_loads", error=-1)
         def _loads(t, q, qd, pose, ext, user_data):
             ctx = self.ffi.from_handle(user_data)

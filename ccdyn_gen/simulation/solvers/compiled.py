@@ -68,11 +68,14 @@ CHUNKS = 64
 COMPILED_OPTIONS = _cvode_methods.OPTIONS
 
 
-def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
+def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None,
+                    generalized_force=None):
     """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
-    exact (constant actuation, no loads or constant ones, Newton, a robot whose derivatives
-    exist: not slice_inertia="disk"), else "difference"; an explicit "analytic" elsewhere
-    raises ValueError. Returns None for the fixed-point solver (it uses none)."""
+    exact (constant actuation, no loads or constant ones, no generalized_force callable,
+    Newton, a robot whose derivatives exist: not slice_inertia="disk"; constant station loads
+    keep it, with their stiffness by differences: handle.py), else "difference"; an explicit
+    "analytic" elsewhere raises ValueError. Returns None for the fixed-point solver (it uses
+    none)."""
     if jacobian is not None and jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
                          f"{jacobian!r}")
@@ -92,6 +95,11 @@ def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
                          "no) tip_wrench and base_motion: the analytic derivatives are those of "
                          "the forward dynamics at constant tau_act and loads (use "
                          "jacobian='difference')")
+    if generalized_force is not None:
+        if jacobian == "analytic":
+            raise ValueError("jacobian='analytic' takes no generalized_force callable (its "
+                             "derivatives are unknown; use jacobian='difference')")
+        applies = False
     if jacobian is None:
         return DEFAULT_JACOBIAN if applies else "difference"
     return jacobian
@@ -109,7 +117,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               max_steps=None, first_step=0.0, max_step=0.0, max_order=0,
               dynamics_method="direct", events=None, chart=None, theta_min=1e-4, r_min=1e-6,
               on_chunk=None, chunks=CHUNKS, tip_wrench=None, base_motion=None, jacobian=None,
-              linear_solver=None, interrupt=None):
+              linear_solver=None, interrupt=None, station_loads=None, generalized_force=None):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -129,6 +137,12 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
       analytic one is exact, else "difference").
+    station_loads: None or (index, x, wrench, body), constant wrenches at stations along the
+      backbone (handle.py's docstring: shapes and frames); they keep the analytic Jacobian
+      (their stiffness added by differences in C).
+    generalized_force: None or gen(t, q, qd) -> n generalized forces added to the right-hand
+      side at every evaluation (through a cffi callback); the Jacobian is then "difference",
+      so method="esdirk3" is refused (use "bdf").
     interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
       thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
       once; elsewhere it runs on the calling thread.
@@ -147,7 +161,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
     options = dict(checked, max_steps=max_steps, first_step=first_step, max_step=max_step,
                    max_order=max_order, dynamics_method=dynamics_method, events=events,
-                   on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded)
+                   on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded,
+                   station_loads=station_loads, generalized_force=generalized_force)
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
         return interruptible(lambda: run_checked(robot, duration, actuation, loads,
@@ -209,7 +224,8 @@ def check_options(m, *, method, nonlinear, rtol, atol, dynamics_method, linear_s
 
 def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, nonlinear, rtol,
                 atol, max_steps, first_step, max_step, max_order, dynamics_method, events,
-                on_chunk, chunks, jacobian, linear_solver, interrupt, loaded=None):
+                on_chunk, chunks, jacobian, linear_solver, interrupt, loaded=None,
+                station_loads=None, generalized_force=None):
     """One run of the loop on the calling thread, from checked inputs (check_run, or
     simulate's plan): y0 (2n), t_eval, atol (2n) arrays, loads a Loads. Resolves the run's
     Jacobian (choose_jacobian: it depends on the actuation and loads of this run)."""
@@ -218,13 +234,14 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, nonlin
     n = robot.n_dof
     m = 2 * n
     duration = float(duration)
-    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
+    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot, generalized_force)
     _esdirk.check_jacobian(method, jacobian)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
                   nonlinear=nonlinear, rtol=rtol, atol=atol, max_steps=max_steps,
                   first_step=first_step, max_step=max_step, max_order=max_order, events=events,
-                  dynamics_method=dynamics_method, linear_solver=linear_solver)
+                  dynamics_method=dynamics_method, linear_solver=linear_solver,
+                  station_loads=station_loads, generalized_force=generalized_force)
     run, ptr = handle.run, ffi.from_buffer
     try:
         if interrupt is not None:
@@ -304,11 +321,13 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, nonlin
 
 
 def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=None,
-             jacobian="analytic", dynamics_method="direct"):
+             jacobian="analytic", dynamics_method="direct", station_loads=None,
+             generalized_force=None):
     """The compiled loop's right-hand side at (t, q, qd), ydot = [qd, qdd] (2n,), and the
     Jacobian Newton's method uses there, (2n, 2n), J[r, c] = d ydot_r / d y_c, computed by
     the same C functions CVODE calls (jacobian "analytic"; "difference": None, CVODE's
     difference quotients are internal). Returns (ydot, J); for checks and linearization.
+    station_loads, generalized_force: as for integrate.
     Raises ValueError when the dynamics fails there (with the C status)."""
     loaded = load_integrator()
     n = robot.n_dof
@@ -317,11 +336,13 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
         raise ValueError(f"q and qd must be finite vectors of length {n}")
     t = float(t)
     loads = Loads(robot, tip_wrench, base_motion)
-    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot)
+    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot,
+                               generalized_force=generalized_force)
     handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
                   nonlinear="newton", rtol=DEFAULT_RTOL, atol=_tolerance(DEFAULT_ATOL, 2 * n),
                   max_steps=0, first_step=0.0, max_step=0.0, max_order=0, events=[],
-                  dynamics_method=dynamics_method)
+                  dynamics_method=dynamics_method, station_loads=station_loads,
+                  generalized_force=generalized_force)
     ffi, ptr = handle.ffi, handle.ffi.from_buffer
     try:
         ydot = np.empty(2 * n)

@@ -1,5 +1,26 @@
 """One handle of the compiled loop (ccdyn_cvode_create, then its loads and Jacobian) and the
-Python side of its callbacks (actuation, loads), kept alive while the handle runs."""
+Python side of its callbacks (actuation, loads, generalized force), kept alive while the
+handle runs.
+
+Loads along the backbone reach the loop through two keywords of :class:`Run` (and of
+compiled.integrate / run_checked, which pass them on):
+
+- ``station_loads=(index, x, wrench, body)``: constant wrenches at m stations for the whole
+  run, ccdyn_cvode_set_station_loads. index (m,) ints, the segment of each station
+  (0 <= index < n_segments; core/stations.py's locate gives it from a rest arc length s); x
+  (m,) floats in [0, 1], the slice; wrench (m, 6) [force (N), moment (N m) about the
+  station]; body (m,) bools, True where the wrench is in the station's own frame (rotated to
+  world by the station's rotation at each evaluation), False for the world frame. None or
+  m = 0: none. The right-hand side adds sum_k J(s_k)^T [F_k; M_k]. They keep the analytic
+  Jacobian (and so method="esdirk3"): the loop takes the inverse dynamics' derivatives at the
+  qdd with the loads and adds the loads' stiffness d gen / dq by central differences in C.
+- ``generalized_force=None | callable``: gen(t, q, qd) -> n floats (the robot's chart), added
+  to the right-hand side at every evaluation (time- or state-dependent loads, e.g. drag:
+  J(q, s)^T [F(t, p, v); M]); its derivatives are unknown, so a run with it takes the
+  difference-quotient Jacobian (choose_jacobian picks "difference"; "analytic" and
+  method="esdirk3" are refused with a ValueError: use "bdf"). An exception it raises ends the
+  run like a failing actuation callable (the name "generalized_force" in the message).
+"""
 import warnings
 
 import numpy as np
@@ -65,6 +86,60 @@ class _Actuation:
         memmove(tau, value, 8 * n)
 
 
+class _GeneralizedForce(_Actuation):
+    """The Python side of the generalized-force callback (one per run): gen(t, q, qd) -> n."""
+    name = "generalized_force"
+
+    def call(self, t, q, qd, gen):
+        n, memmove = self.n, self.ffi.memmove
+        q_arr, qd_arr = np.empty(n), np.empty(n)
+        memmove(q_arr, q, 8 * n)
+        memmove(qd_arr, qd, 8 * n)
+        value = np.ascontiguousarray(self.fn(t, q_arr, qd_arr), dtype=float)
+        if value.shape != (n,):
+            raise CallableReturnError(f"generalized_force(t, q, qd) must return shape ({n},), "
+                                      f"got {value.shape}")
+        if not np.isfinite(value).all():
+            raise CallableReturnError("generalized_force(t, q, qd) returned a non-finite value")
+        memmove(gen, value, 8 * n)
+
+
+def check_station_loads(robot, station_loads):
+    """station_loads (see the module docstring) as C arrays (index intc, x, wrench (m, 6),
+    body intc), or None for none; ValueError/TypeError naming what is wrong."""
+    if station_loads is None:
+        return None
+    try:
+        index, x, wrench, body = station_loads
+    except (TypeError, ValueError):
+        raise TypeError("station_loads must be a tuple (index, x, wrench, body)") from None
+    index_arr = np.asarray(index)
+    if index_arr.ndim != 1 or (index_arr.size and index_arr.dtype.kind not in "iu"):
+        raise TypeError(f"station_loads: index must be a 1-D array of segment indices "
+                        f"(integers), got {index_arr.dtype} of shape {index_arr.shape}")
+    m = index_arr.size
+    x = np.ascontiguousarray(x, dtype=float)
+    wrench = np.ascontiguousarray(wrench, dtype=float)
+    body_arr = np.asarray(body)
+    if x.shape != (m,) or wrench.shape != (m, 6) or body_arr.shape != (m,):
+        raise ValueError(f"station_loads: x must have shape ({m},), wrench ({m}, 6) and body "
+                         f"({m},) for {m} station(s); got {x.shape}, {wrench.shape}, "
+                         f"{body_arr.shape}")
+    if m and body_arr.dtype.kind != "b":
+        raise TypeError(f"station_loads: body must be booleans, got {body_arr.dtype}")
+    if m and ((index_arr < 0).any() or (index_arr >= robot.n_segments).any()):
+        raise ValueError(f"station_loads: index must lie in [0, {robot.n_segments - 1}] (the "
+                         f"segments), got {index_arr.tolist()}")
+    if not (np.isfinite(x).all() and ((x >= 0) & (x <= 1)).all()):
+        raise ValueError(f"station_loads: x must lie in [0, 1] (the slice), got {x.tolist()}")
+    if not np.isfinite(wrench).all():
+        raise ValueError("station_loads: wrench must be finite")
+    if m == 0:
+        return None
+    return (np.ascontiguousarray(index_arr, dtype=np.intc), x, wrench,
+            np.ascontiguousarray(body_arr, dtype=np.intc))
+
+
 class _LoadsCallback:
     """The Python side of the loads callback (one per run): writes the callable tip wrench
     into ext[9:15] and a callable base motion's pose and rates into pose[0:12], ext[0:9]."""
@@ -96,10 +171,15 @@ class Run:
 
     def __init__(self, loaded, robot, y0, duration, actuation, loads, jacobian, *, method,
                  nonlinear, rtol, atol, max_steps, first_step, max_step, max_order, events,
-                 dynamics_method, linear_solver=DEFAULT_LINEAR_SOLVER):
+                 dynamics_method, linear_solver=DEFAULT_LINEAR_SOLVER, station_loads=None,
+                 generalized_force=None):
         ffi, lib = self.ffi, self.lib = loaded.ffi, loaded.lib
         n = robot.n_dof
-        self.actuation = self.loads = None
+        self.actuation = self.loads = self.generalized_force = None
+        stations = check_station_loads(robot, station_loads)
+        if generalized_force is not None and not callable(generalized_force):
+            raise TypeError(f"generalized_force must be None or a callable gen(t, q, qd) -> "
+                            f"{n} floats, got {type(generalized_force).__name__}")
         if callable(actuation):
             self.actuation = _Actuation(ffi, actuation, n)
             tau = np.zeros(n)
@@ -144,6 +224,19 @@ class Run:
                         self.run, ptr("double[]", ext),
                         lib._ccdyn_loads if self.loads is not None else ffi.NULL, handle) != 0:
                     raise ValueError("the CVODE loop rejected the loads: " + self.message())
+            if stations is not None and lib.ccdyn_cvode_set_station_loads(
+                    self.run, len(stations[0]), ptr("int[]", stations[0]),
+                    ptr("double[]", stations[1]), ptr("double[]", stations[2]),
+                    ptr("int[]", stations[3])) != 0:
+                raise ValueError("the CVODE loop rejected station_loads: " + self.message())
+            if generalized_force is not None:
+                self.generalized_force = _GeneralizedForce(ffi, generalized_force, n)
+                handle = ffi.new_handle(self.generalized_force)
+                self._handles.append(handle)
+                if lib.ccdyn_cvode_set_generalized_force(
+                        self.run, lib._ccdyn_generalized_force, handle) != 0:
+                    raise ValueError("the CVODE loop rejected generalized_force: "
+                                     + self.message())
             if lib.ccdyn_cvode_set_block_newton(self.run, linear_solver == "block") != 0:
                 raise ValueError("the CVODE loop rejected linear_solver: " + self.message())
             if jacobian is not None and lib.ccdyn_cvode_set_jacobian(
@@ -161,7 +254,7 @@ class Run:
         """(name, error) of what a Python callback raised during the last C call, or None;
         re-raises it when it is no Exception (KeyboardInterrupt, SystemExit) or a return
         value of the wrong shape (CallableReturnError: bad input)."""
-        for callback in (self.actuation, self.loads):
+        for callback in (self.actuation, self.loads, self.generalized_force):
             if callback is not None and callback.error is not None:
                 error, callback.error = callback.error, None
                 if not isinstance(error, Exception) or is_bad_return(error):

@@ -13,7 +13,9 @@
  * Options set after ccdyn_cvode_create and before the first ccdyn_cvode_advance:
  * ccdyn_cvode_set_loads (a tip wrench and a moving base: ccdyn_forward_dynamics_ext, the base
  * pose updated per evaluation) and ccdyn_cvode_set_jacobian (the analytic Jacobian of the
- * right-hand side from ccdyn_forward_dynamics_derivatives instead of difference quotients).
+ * right-hand side from ccdyn_forward_dynamics_derivatives instead of difference quotients),
+ * and, separately, ccdyn_cvode_set_station_loads (constant wrenches at stations along the
+ * backbone) and ccdyn_cvode_set_generalized_force (a callback adding n generalized forces).
  *
  * Flat ABI (ints, doubles, pointers to double arrays), friendly to cffi.
  */
@@ -40,6 +42,8 @@
 #define CCDYN_RUN_BAD_ARGUMENT (-4)    /* bad arguments, setup failure, out of memory */
 #define CCDYN_RUN_LOADS_FAILED (-5)    /* the loads callback returned nonzero */
 #define CCDYN_RUN_INTERRUPTED (-6)     /* the interrupt flag was set (ccdyn_cvode_set_interrupt) */
+#define CCDYN_RUN_GENERALIZED_FORCE_FAILED (-7) /* the generalized-force callback returned
+                                                   nonzero */
 
 /* the Jacobian of the right-hand side for Newton's method (ccdyn_cvode_set_jacobian) */
 #define CCDYN_JACOBIAN_DIFFERENCE 0  /* CVODE's dense difference quotients (2n rhs per Jacobian) */
@@ -80,6 +84,11 @@ typedef int (*ccdyn_actuation_fn)(double t, const double *q, const double *qd, d
  */
 typedef int (*ccdyn_loads_fn)(double t, const double *q, const double *qd, double *pose,
                               double *ext, void *user_data);
+
+/* gen(t, q, qd): write n generalized forces to gen (added to the right-hand side, H qdd =
+   J_act^T tau - ID(q, qd, 0) + gen); return 0, or nonzero to stop the run */
+typedef int (*ccdyn_generalized_force_fn)(double t, const double *q, const double *qd,
+                                          double *gen, void *user_data);
 
 /*
  * A new run, or NULL (then message, message_size > 0, says why).
@@ -123,12 +132,37 @@ int ccdyn_cvode_set_loads(ccdyn_cvode *run, const double *ext, ccdyn_loads_fn lo
                           void *user_data);
 
 /*
+ * Constant wrenches at stations along the backbone for this run (before its first
+ * ccdyn_cvode_advance; a second call replaces the first; n_loads = 0 removes them): load k
+ * acts at segment index[k] (0 <= index[k] < n_segments), slice x[k] in [0, 1], with the
+ * wrench[6 k .. 6 k + 5] = [force (N), moment (N m) about the station], world frame, or the
+ * station's own frame where body[k] is nonzero (body NULL: all world). At each evaluation
+ * the right-hand side adds sum_k J(s_k)^T [F_k; M_k] (ccdyn_station_forces, at the run's
+ * base pose). All copied. The analytic Jacobian takes them: the inverse dynamics'
+ * derivatives are taken at the qdd with the loads, and their stiffness d gen / dq is added
+ * by central differences of ccdyn_station_forces in C (ccdyn_loop_stations.c; exact to those
+ * differences, about 1e-10 relative). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see
+ * ccdyn_cvode_message).
+ */
+int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *index,
+                                  const double *x, const double *wrench, const int *body);
+
+/*
+ * A generalized force from a callback for this run (before its first ccdyn_cvode_advance;
+ * NULL removes it): gen(t, q, qd, gen, user_data) at each evaluation, added to the station
+ * loads'. Its derivatives are unknown, so it takes no analytic Jacobian (the run then uses
+ * difference quotients: CCDYN_JACOBIAN_DIFFERENCE). Returns 0, or CCDYN_RUN_BAD_ARGUMENT.
+ */
+int ccdyn_cvode_set_generalized_force(ccdyn_cvode *run, ccdyn_generalized_force_fn gen,
+                                      void *user_data);
+
+/*
  * The Jacobian Newton's method uses (before the first ccdyn_cvode_advance):
  * CCDYN_JACOBIAN_DIFFERENCE (the default) or CCDYN_JACOBIAN_ANALYTIC, J = [[0, I],
  * [dqdd/dq, dqdd/dqd]] from ccdyn_forward_dynamics_derivatives at the run's constant tau.
  * The analytic Jacobian needs the Newton solver, a constant actuation (no actuation
- * callback: dtau/dq is unknown) and no loads (the derivatives are of the fixed-base,
- * wrench-free dynamics). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
+ * callback: dtau/dq is unknown), no loads callback and no generalized-force callback
+ * (constant loads and station loads are taken). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
  */
 int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind);
 

@@ -35,6 +35,16 @@ static int interrupted(ccdyn_cvode *run, double t)
     return 1;
 }
 
+/* the first failing evaluation's ccdyn status (and time) is kept: -1 */
+static int dynamics_failed(ccdyn_cvode *run, double t, int status)
+{
+    if (run->dynamics_status == 0) {
+        run->dynamics_status = status;
+        run->t_failure = t;
+    }
+    return -1;
+}
+
 int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
 {
     ccdyn_cvode *run = (ccdyn_cvode *)user_data;
@@ -61,12 +71,16 @@ int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
             run->t_failure = t;
             return -1;
         }
-        status = ccdyn_forward_dynamics_ext(run->n_segments, 1, run->fd_method, y, y + n, tau,
-                                            run->ext_buf, run->p, run->work, ydot + n);
-    } else {
-        status = ccdyn_forward_dynamics(run->n_segments, 1, run->fd_method, y, y + n, tau,
-                                        run->p, run->work, ydot + n);
     }
+    const double *gen = NULL;
+    if (run->gen) {   /* after the base pose: the stations move with the base */
+        status = ccdyn_loop_generalized_force(run, t, y, run->gen);
+        if (status != CCDYN_OK) return status == 1 ? -1 : dynamics_failed(run, t, status);
+        gen = run->gen;
+    }
+    status = ccdyn_forward_dynamics_gen(run->n_segments, 1, run->fd_method, y, y + n, tau,
+                                        run->has_loads ? run->ext_buf : NULL, gen, run->p,
+                                        run->work, ydot + n);
     run->dynamics_calls++;
     if (status != CCDYN_OK) {
         /* unrecoverable: the first failing evaluation ends the run (the integrator returns
@@ -97,10 +111,13 @@ int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run)
     const double *dq = run->dfull, *dqd = run->dfull + (size_t)n * n;
     int status;
     if (interrupted(run, t)) return -1;
-    /* exact with constant loads (the Python side allows "analytic" only then): run->ext */
-    status = ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                    run->ext, run->p, run->dwork, run->dfull,
-                                                    NULL, NULL);
+    /* exact with constant loads (the Python side allows "analytic" only then): run->ext;
+       station loads add their stiffness (station_derivatives) */
+    status = run->n_station_loads > 0
+        ? ccdyn_loop_station_derivatives(run, y)
+        : ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
+                                                 run->ext, run->p, run->dwork, run->dfull,
+                                                 NULL, NULL);
     run->derivative_calls++;
     if (status != CCDYN_OK) return derivatives_failed(run, t, status);
     memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
@@ -121,8 +138,11 @@ int ccdyn_loop_terms(double t, const double *y, double *terms, void *user_data)
     const int n = run->n;
     int status;
     if (interrupted(run, t)) return -1;
-    status = ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau,
-                                              run->ext, run->p, run->dwork, run->dfull);
+    /* with station loads, the terms with them and their stiffness */
+    status = run->n_station_loads > 0
+        ? ccdyn_loop_station_terms(run, y, run->dfull)
+        : ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau, run->ext,
+                                           run->p, run->dwork, run->dfull);
     run->derivative_calls++;
     if (status != CCDYN_OK) return derivatives_failed(run, t, status);
     for (int k = 0; k < 3; ++k) {
@@ -141,6 +161,9 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
     free(run->p); free(run->work); free(run->tau); free(run->tau_buf);
     free(run->root_threshold); free(run->root_index); free(run->atol); free(run->y);
     free(run->y0); free(run->y_end); free(run->dwork); free(run->dout); free(run->dfull);
+    free(run->station_index); free(run->station_body); free(run->station_x);
+    free(run->station_wrench); free(run->station_work); free(run->gen); free(run->gen_buf);
+    free(run->gen_scratch);
     free(run);
 }
 
@@ -277,9 +300,9 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind)
                                "point uses none)");
             return CCDYN_RUN_BAD_ARGUMENT;
         }
-        if (run->actuation || run->loads) {
+        if (run->actuation || run->loads || run->generalized_force) {
             ccdyn_loop_message(run, "the analytic Jacobian needs a constant actuation and "
-                               "constant (or no) loads");
+                               "constant (or no) loads, and no generalized-force callback");
             return CCDYN_RUN_BAD_ARGUMENT;
         }
         if (!run->dwork) {
@@ -385,6 +408,10 @@ static int callback_failed(ccdyn_cvode *run)
     }
     if (run->status == CCDYN_RUN_LOADS_FAILED) {
         ccdyn_loop_message(run, "the loads callback failed");
+        return 1;
+    }
+    if (run->status == CCDYN_RUN_GENERALIZED_FORCE_FAILED) {
+        ccdyn_loop_message(run, "the generalized-force callback failed");
         return 1;
     }
     if (run->dynamics_status != 0) {

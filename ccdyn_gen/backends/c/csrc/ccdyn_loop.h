@@ -47,6 +47,12 @@ struct ccdyn_cvode {
     const ccdyn_integrator *integrator;
     void *state;            /* the integrator's own (its create makes it, its free frees it) */
     char message[512];
+    /* loads at stations (ccdyn_cvode_set_station_loads) and the generalized-force callback
+       (ccdyn_cvode_set_generalized_force): gen (n) is their sum at the last evaluation */
+    int n_station_loads, *station_index, *station_body;
+    double *station_x, *station_wrench, *station_work, *gen, *gen_buf, *gen_scratch;
+    ccdyn_generalized_force_fn generalized_force;
+    void *generalized_force_data;
 };
 
 /*
@@ -91,5 +97,17 @@ int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run);
 void ccdyn_loop_message(ccdyn_cvode *run, const char *text);
 /* a new array of count doubles, a copy of src when not NULL; NULL when out of memory */
 double *ccdyn_loop_doubles(const double *src, int count);
+
+/* ccdyn_loop_stations.c: gen (n) = the station loads' + the callback's generalized force at
+   (t, y): CCDYN_OK, a ccdyn status, or 1 when the callback failed (run->status says so) */
+int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, double *gen);
+/* the station loads' d gen / dq at q (n x n, row-major; *dgen points into the run's
+   scratch): CCDYN_OK or a ccdyn status */
+int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *q, double **dgen);
+/* K, C, H (3 n^2, row-major) of the forward dynamics with the station loads: their qdd and
+   their stiffness included */
+int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms);
+/* dqdd/dq, dqdd/dqd (n x n each) into run->dfull from ccdyn_loop_station_terms */
+int ccdyn_loop_station_derivatives(ccdyn_cvode *run, const double *y);
 
 #endif

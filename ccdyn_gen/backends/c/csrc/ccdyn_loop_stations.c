@@ -1,0 +1,258 @@
+/*
+ * ccdyn_loop_stations: the compiled loop's generalized forces beyond the actuation and the
+ * ext loads (ccdyn_cvode.h: ccdyn_cvode_set_station_loads, ccdyn_cvode_set_generalized_force):
+ * constant wrenches at stations along the backbone (ccdyn_station_forces, ccdyn_kinematics.c)
+ * and a callback, their sum added to the right-hand side (ccdyn_forward_dynamics_gen), and
+ * the station loads' stiffness for the analytic Jacobian. Hand-written, not generated.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ccdyn.h"
+#include "ccdyn_cvode.h"
+#include "ccdyn_derivatives.h"
+#include "ccdyn_loop.h"
+
+/* the station loads' generalized force at q (n, into out; run->gen_scratch's first n
+   doubles are free for the caller) */
+static int station_forces(ccdyn_cvode *run, const double *q, double *out)
+{
+    if (run->n_station_loads == 0) {
+        memset(out, 0, (size_t)run->n * sizeof(double));
+        return CCDYN_OK;
+    }
+    return ccdyn_station_forces(run->n_segments, 1, run->n_station_loads, q,
+                                run->station_index, run->station_x, run->station_wrench,
+                                run->station_body, run->p, out, run->station_work);
+}
+
+/* gen = the station loads' + the callback's at (t, y): CCDYN_OK, a ccdyn status, or 1 when
+   the callback failed (run->status says so) */
+int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, double *gen)
+{
+    const int n = run->n;
+    const int status = station_forces(run, y, gen);
+    if (status != CCDYN_OK) return status;
+    if (run->generalized_force) {
+        if (run->generalized_force(t, y, y + n, run->gen_buf, run->generalized_force_data)
+            != 0) {
+            run->status = CCDYN_RUN_GENERALIZED_FORCE_FAILED;
+            run->t_failure = t;
+            return 1;
+        }
+        for (int k = 0; k < n; ++k) gen[k] += run->gen_buf[k];
+    }
+    return CCDYN_OK;
+}
+
+/* the station loads' stiffness d gen / dq (n x n, row-major, into run->gen_scratch + 4 n) at
+   q, by central differences (one-sided where a step leaves the chart); only station loads
+   reach the analytic Jacobian: the callback refuses it */
+int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *q, double **out)
+{
+    const int n = run->n;
+    double *qs = run->gen_scratch, *plus = qs + n, *minus = plus + n, *base = minus + n;
+    double *dgen = base + n;
+    int status = station_forces(run, q, base);
+    if (status != CCDYN_OK) return status;
+    memcpy(qs, q, (size_t)n * sizeof(double));
+    for (int c = 0; c < n; ++c) {
+        const double h = 6.0554544523933395e-06 * (fabs(q[c]) > 1.0 ? fabs(q[c]) : 1.0);
+        double *hi = plus, *lo = minus, step = 2.0 * h;
+        qs[c] = q[c] + h;
+        if (station_forces(run, qs, plus) != CCDYN_OK) {
+            hi = base;
+            step = h;
+        }
+        qs[c] = q[c] - h;
+        if (station_forces(run, qs, minus) != CCDYN_OK) {
+            if (hi == base) return CCDYN_ERR_STATE;
+            lo = base;
+            step = h;
+        }
+        qs[c] = q[c];
+        for (int r = 0; r < n; ++r) dgen[(size_t)r * n + c] = (hi[r] - lo[r]) / step;
+    }
+    *out = dgen;
+    return CCDYN_OK;
+}
+
+/* X <- H^-1 X for H (n x n, row-major, overwritten by its Cholesky factor) and X (n x m,
+   row-major): CCDYN_OK, or CCDYN_ERR_NOT_PD */
+static int solve_spd(int n, double *H, int m, double *X)
+{
+    for (int j = 0; j < n; ++j) {
+        double d = H[j * n + j];
+        for (int k = 0; k < j; ++k) d -= H[j * n + k] * H[j * n + k];
+        if (!(d > 0.0)) return CCDYN_ERR_NOT_PD;
+        H[j * n + j] = d = sqrt(d);
+        for (int i = j + 1; i < n; ++i) {
+            double v = H[i * n + j];
+            for (int k = 0; k < j; ++k) v -= H[i * n + k] * H[j * n + k];
+            H[i * n + j] = v / d;
+        }
+    }
+    for (int c = 0; c < m; ++c) {
+        for (int i = 0; i < n; ++i) {
+            double v = X[(size_t)i * m + c];
+            for (int k = 0; k < i; ++k) v -= H[i * n + k] * X[(size_t)k * m + c];
+            X[(size_t)i * m + c] = v / H[i * n + i];
+        }
+        for (int i = n - 1; i >= 0; --i) {
+            double v = X[(size_t)i * m + c];
+            for (int k = i + 1; k < n; ++k) v -= H[k * n + i] * X[(size_t)k * m + c];
+            X[(size_t)i * m + c] = v / H[i * n + i];
+        }
+    }
+    return CCDYN_OK;
+}
+
+/* the scratch after the stiffness' (4 n + n^2): the terms (3 n^2), the solve's right-hand
+   sides (2 n^2), the inverse dynamics' derivatives at two accelerations (2 x 3 n^2), then
+   gen, qdd without and with the loads (3 n) */
+static double *terms_scratch(ccdyn_cvode *run) { return run->gen_scratch + 4 * run->n
+                                                        + (size_t)run->n * run->n; }
+
+/* K, C, H (row-major n x n each, into terms) of the forward dynamics with the station loads
+   (ccdyn_forward_dynamics_terms_ext's, and ccdyn_cvode.h's station loads): the terms without
+   them, whose inverse dynamics' derivatives are taken at qdd0 = FD(q, qd, tau), moved to the
+   true qdd1 = FD + H^-1 gen (ID is affine in qdd: K += dID/dq (qdd1) - dID/dq (qdd0)), and
+   the loads' stiffness: K -= d gen / dq */
+int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms)
+{
+    const int N = run->n_segments, n = run->n;
+    const size_t nn = (size_t)n * n;
+    double *D0 = terms_scratch(run) + 5 * nn, *D1 = D0 + 3 * nn, *gen = D1 + 3 * nn;
+    double *qdd0 = gen + n, *qdd1 = qdd0 + n, *dgen;
+    int status = ccdyn_forward_dynamics_terms_ext(N, 1, y, y + n, run->tau, run->ext, run->p,
+                                                  run->dwork, terms);
+    if (status == CCDYN_OK)
+        status = ccdyn_forward_dynamics_ext(N, 1, run->fd_method, y, y + n, run->tau,
+                                            run->ext, run->p, run->work, qdd0);
+    if (status == CCDYN_OK) status = station_forces(run, y, gen);
+    if (status == CCDYN_OK)
+        status = ccdyn_forward_dynamics_gen(N, 1, run->fd_method, y, y + n, run->tau,
+                                            run->ext, gen, run->p, run->work, qdd1);
+    if (status == CCDYN_OK)
+        status = ccdyn_inverse_dynamics_derivatives_ext(N, 1, y, y + n, qdd0, run->ext,
+                                                        run->p, run->dwork, D0, NULL);
+    if (status == CCDYN_OK)
+        status = ccdyn_inverse_dynamics_derivatives_ext(N, 1, y, y + n, qdd1, run->ext,
+                                                        run->p, run->dwork, D1, NULL);
+    if (status == CCDYN_OK) status = ccdyn_loop_station_stiffness(run, y, &dgen);
+    if (status != CCDYN_OK) return status;
+    for (size_t k = 0; k < nn; ++k) terms[k] += D1[k] - D0[k] - dgen[k];
+    return CCDYN_OK;
+}
+
+/* with station loads: dqdd/dq and dqdd/dqd into run->dfull, -H^-1 [K, C] from
+   ccdyn_loop_station_terms (scratch in run->gen_scratch, never run->dout, which the block
+   solve keeps) */
+int ccdyn_loop_station_derivatives(ccdyn_cvode *run, const double *y)
+{
+    const int n = run->n;
+    const size_t nn = (size_t)n * n;
+    double *terms = terms_scratch(run), *X = terms + 3 * nn;
+    int status = ccdyn_loop_station_terms(run, y, terms);
+    if (status != CCDYN_OK) return status;
+    for (int r = 0; r < n; ++r)     /* X = -[K, C], n x 2n */
+        for (int c = 0; c < n; ++c) {
+            X[(size_t)r * 2 * n + c] = -terms[(size_t)r * n + c];
+            X[(size_t)r * 2 * n + n + c] = -terms[nn + (size_t)r * n + c];
+        }
+    status = solve_spd(n, terms + 2 * nn, 2 * n, X);
+    if (status != CCDYN_OK) return status;
+    /* into the layout of the derivatives' output: dq (n x n), then dqd (n x n) */
+    for (int r = 0; r < n; ++r) {
+        memcpy(run->dfull + (size_t)r * n, X + (size_t)r * 2 * n, (size_t)n * sizeof(double));
+        memcpy(run->dfull + nn + (size_t)r * n, X + (size_t)r * 2 * n + n,
+               (size_t)n * sizeof(double));
+    }
+    return CCDYN_OK;
+}
+
+static int setter_refused(ccdyn_cvode *run, const char *text)
+{
+    ccdyn_loop_message(run, text);
+    return CCDYN_RUN_BAD_ARGUMENT;
+}
+
+/* run->gen and the buffers the generalized force needs (once): 0, or -1 out of memory */
+static int generalized_force_buffers(ccdyn_cvode *run)
+{
+    const int n = run->n;
+    if (!run->gen) run->gen = ccdyn_loop_doubles(NULL, n);
+    if (!run->gen_buf) run->gen_buf = ccdyn_loop_doubles(NULL, n);
+    /* the stiffness' q, plus, minus, base (4 n) and d gen/dq (n^2), then terms_scratch's
+       (11 n^2 + 3 n) */
+    if (!run->gen_scratch) run->gen_scratch = ccdyn_loop_doubles(NULL, 7 * n + 12 * n * n);
+    if (!run->station_work)
+        run->station_work = ccdyn_loop_doubles(NULL, ccdyn_stations_work_size(run->n_segments));
+    return run->gen && run->gen_buf && run->gen_scratch && run->station_work ? 0 : -1;
+}
+
+int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *index,
+                                  const double *x, const double *wrench, const int *body)
+{
+    if (run->started || run->status != CCDYN_RUN_OK)
+        return setter_refused(run, "ccdyn_cvode_set_station_loads: call it before the first "
+                              "ccdyn_cvode_advance");
+    if (n_loads < 0 || (n_loads > 0 && (!index || !x || !wrench)))
+        return setter_refused(run, "ccdyn_cvode_set_station_loads: bad arguments");
+    for (int k = 0; k < n_loads; ++k) {
+        if (index[k] < 0 || index[k] >= run->n_segments)
+            return setter_refused(run, "ccdyn_cvode_set_station_loads: a station's segment "
+                                  "index is out of range");
+        if (!(x[k] >= 0.0 && x[k] <= 1.0))
+            return setter_refused(run, "ccdyn_cvode_set_station_loads: a station's slice x "
+                                  "is outside [0, 1]");
+        for (int a = 0; a < 6; ++a)
+            if (!isfinite(wrench[6 * k + a]))
+                return setter_refused(run, "ccdyn_cvode_set_station_loads: a wrench is not "
+                                      "finite");
+    }
+    free(run->station_index); free(run->station_body); free(run->station_x);
+    free(run->station_wrench);
+    run->station_index = run->station_body = NULL;
+    run->station_x = run->station_wrench = NULL;
+    run->n_station_loads = 0;
+    if (n_loads == 0) {
+        if (!run->generalized_force) {
+            free(run->gen);
+            run->gen = NULL;
+        }
+        return 0;
+    }
+    run->station_index = (int *)malloc((size_t)n_loads * sizeof(int));
+    run->station_body = (int *)calloc((size_t)n_loads, sizeof(int));
+    run->station_x = ccdyn_loop_doubles(x, n_loads);
+    run->station_wrench = ccdyn_loop_doubles(wrench, 6 * n_loads);
+    if (!run->station_index || !run->station_body || !run->station_x || !run->station_wrench
+        || generalized_force_buffers(run) != 0)
+        return setter_refused(run, "out of memory");
+    memcpy(run->station_index, index, (size_t)n_loads * sizeof(int));
+    if (body)
+        for (int k = 0; k < n_loads; ++k) run->station_body[k] = body[k] != 0;
+    run->n_station_loads = n_loads;
+    return 0;
+}
+
+int ccdyn_cvode_set_generalized_force(ccdyn_cvode *run, ccdyn_generalized_force_fn gen,
+                                      void *user_data)
+{
+    if (run->started || run->status != CCDYN_RUN_OK)
+        return setter_refused(run, "ccdyn_cvode_set_generalized_force: call it before the "
+                              "first ccdyn_cvode_advance");
+    if (gen && run->jacobian == CCDYN_JACOBIAN_ANALYTIC)
+        return setter_refused(run, "ccdyn_cvode_set_generalized_force: the analytic Jacobian "
+                              "takes no generalized-force callback");
+    if (gen && generalized_force_buffers(run) != 0) return setter_refused(run, "out of memory");
+    run->generalized_force = gen;
+    run->generalized_force_data = user_data;
+    if (!gen && run->n_station_loads == 0) {
+        free(run->gen);
+        run->gen = NULL;
+    }
+    return 0;
+}
