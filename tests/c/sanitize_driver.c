@@ -63,6 +63,39 @@ int main(void)
             return 1;
         }
         s[6] = ccdyn_energy(N, B, q, qd, p, work, out);
+        {   /* the stations (ccdyn_kinematics.c): 3 per state, exact output sizes */
+            const int M = 3, idx[3] = {0, N - 1, (trial / 5) % N};
+            const double xs[3] = {0.0, 1.0, uniform(0, 1)};
+            const int body[3] = {0, 1, trial % 2};
+            double *pos = malloc(sizeof(double) * 3 * M * B), *rot = malloc(sizeof(double) * 9 * M * B);
+            double *jac = malloc(sizeof(double) * 6 * n * M * B), *gen = malloc(sizeof(double) * n * B);
+            double *wrench = malloc(sizeof(double) * 6 * M * B);
+            double *swork = malloc(sizeof(double) * ccdyn_stations_work_size(N));
+            for (int k = 0; k < 6 * M * B; ++k) wrench[k] = uniform(-1, 1);
+            const int st = ccdyn_stations(N, B, M, q, idx, xs, p, pos, rot, jac, swork);
+            const int sf = ccdyn_station_forces(N, B, M, q, idx, xs, wrench, body, p, gen, swork);
+            const int sg = ccdyn_forward_dynamics_gen(N, B, CCDYN_FD_ABA, q, qd, qdd, ext, gen,
+                                                      p, work, out);
+            const int bad_idx[1] = {N}, neg_idx[1] = {-1};
+            const double bad_x[1] = {1.5};
+            if ((trial % 10 == 3 || trial % 10 == 7) && (st != CCDYN_ERR_STATE || sf != CCDYN_ERR_STATE)) {
+                fprintf(stderr, "invalid state accepted by the stations\n");
+                return 1;
+            }
+            if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7) && sg != CCDYN_ERR_STATE) {
+                fprintf(stderr, "invalid input accepted by forward_dynamics_gen\n");
+                return 1;
+            }
+            if (ccdyn_stations(N, B, 1, q, bad_idx, xs, p, pos, rot, NULL, swork) != CCDYN_ERR_SIZE
+                || ccdyn_stations(N, B, 1, q, neg_idx, xs, p, pos, rot, NULL, swork) != CCDYN_ERR_SIZE
+                || ccdyn_stations(N, B, 1, q, idx, bad_x, p, pos, rot, jac, swork) != CCDYN_ERR_STATE) {
+                fprintf(stderr, "a bad station accepted\n");
+                return 1;
+            }
+            calls += 3;
+            errors += (st != 0) + (sf != 0) + (sg != 0);
+            free(pos); free(rot); free(jac); free(gen); free(wrench); free(swork);
+        }
         s[7] = ccdyn_generalized_forces(0, B, q, qd, qdd, p, work, out);  /* bad size */
         if (s[7] != CCDYN_ERR_SIZE) { fprintf(stderr, "n_segments = 0 accepted\n"); return 1; }
         p[CCDYN_P_CHART] = 2.0;                                            /* bad flag */
