@@ -1,8 +1,8 @@
 /*
  * ccdyn_loop: the compiled simulation loop's driver and the interface of its integrators.
  * Internal to the loop (ccdyn_loop.c, ccdyn_loop_stations.c, ccdyn_cvode.c,
- * ccdyn_loop_esdirk.c), not part of its
- * cffi interface (that is ccdyn_cvode.h). Hand-written, not generated.
+ * ccdyn_loop_esdirk.c), not part of its cffi interface (that is ccdyn_cvode.h). Hand-written,
+ * not generated.
  *
  * The driver (ccdyn_loop.c) owns the run: its parameters, actuation and loads, the
  * right-hand side and the derivative terms with the callbacks into Python, the output loop,
