@@ -67,8 +67,10 @@ int main(void)
             const int M = 3, idx[3] = {0, N - 1, (trial / 5) % N};
             const double xs[3] = {0.0, 1.0, uniform(0, 1)};
             const int body[3] = {0, 1, trial % 2};
-            double *pos = malloc(sizeof(double) * 3 * M * B), *rot = malloc(sizeof(double) * 9 * M * B);
-            double *jac = malloc(sizeof(double) * 6 * n * M * B), *gen = malloc(sizeof(double) * n * B);
+            double *pos = malloc(sizeof(double) * 3 * M * B);
+            double *rot = malloc(sizeof(double) * 9 * M * B);
+            double *jac = malloc(sizeof(double) * 6 * n * M * B);
+            double *gen = malloc(sizeof(double) * n * B);
             double *wrench = malloc(sizeof(double) * 6 * M * B);
             double *swork = malloc(sizeof(double) * ccdyn_stations_work_size(N));
             for (int k = 0; k < 6 * M * B; ++k) wrench[k] = uniform(-1, 1);
@@ -78,7 +80,8 @@ int main(void)
                                                       p, work, out);
             const int bad_idx[1] = {N}, neg_idx[1] = {-1};
             const double bad_x[1] = {1.5};
-            if ((trial % 10 == 3 || trial % 10 == 7) && (st != CCDYN_ERR_STATE || sf != CCDYN_ERR_STATE)) {
+            if ((trial % 10 == 3 || trial % 10 == 7)
+                && (st != CCDYN_ERR_STATE || sf != CCDYN_ERR_STATE)) {
                 fprintf(stderr, "invalid state accepted by the stations\n");
                 return 1;
             }
@@ -86,9 +89,12 @@ int main(void)
                 fprintf(stderr, "invalid input accepted by forward_dynamics_gen\n");
                 return 1;
             }
-            if (ccdyn_stations(N, B, 1, q, bad_idx, xs, p, pos, rot, NULL, swork) != CCDYN_ERR_SIZE
-                || ccdyn_stations(N, B, 1, q, neg_idx, xs, p, pos, rot, NULL, swork) != CCDYN_ERR_SIZE
-                || ccdyn_stations(N, B, 1, q, idx, bad_x, p, pos, rot, jac, swork) != CCDYN_ERR_STATE) {
+            if (ccdyn_stations(N, B, 1, q, bad_idx, xs, p, pos, rot, NULL, swork)
+                    != CCDYN_ERR_SIZE
+                || ccdyn_stations(N, B, 1, q, neg_idx, xs, p, pos, rot, NULL, swork)
+                    != CCDYN_ERR_SIZE
+                || ccdyn_stations(N, B, 1, q, idx, bad_x, p, pos, rot, jac, swork)
+                    != CCDYN_ERR_STATE) {
                 fprintf(stderr, "a bad station accepted\n");
                 return 1;
             }

@@ -64,8 +64,9 @@ def c_sources():
     """The C files that make up the ccdyn library: the hand-written ones in csrc/, by
     algorithm family with each algorithm's derivatives beside it (the chart table; the
     recursion of Algorithm 1, the mass matrix with Cholesky, the articulated bodies and the
-    forward dynamics; the stations along the backbone; the public entry points over batches: docs/architecture.md, "The C
-    library"), and the generated per-segment kernels."""
+    forward dynamics; the stations along the backbone; the public entry points over
+    batches: docs/architecture.md, "The C library"), and the generated per-segment
+    kernels."""
     names = ("ccdyn_charts.c", "ccdyn_recursion.c", "ccdyn_recursion_derivatives.c",
              "ccdyn_mass_matrix.c", "ccdyn_articulated.c", "ccdyn_forward_dynamics.c",
              "ccdyn_forward_dynamics_derivatives.c", "ccdyn_kinematics.c", "ccdyn_batch.c",
@@ -493,8 +494,8 @@ def cvode_build_key(libraries=None):
 
 def cvode_artefact():
     """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
-    ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c),
-    linked with the library's object files and the wheel's SUNDIALS libraries. Raises
+    ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the
+    ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c), linked with the library's object files and the wheel's SUNDIALS libraries. Raises
     IntegratorUnavailable when SUNDIALS is missing or of another kind."""
     libraries = sundials.sundials_libraries()
     sundials._check_wheel_config(sundials._wheel_config())

@@ -5,7 +5,8 @@
  * articulated bodies, the forward dynamics, the stations and these entry points live in
  * ccdyn_charts.c, ccdyn_recursion.c, ccdyn_mass_matrix.c, ccdyn_articulated.c,
  * ccdyn_forward_dynamics.c, ccdyn_kinematics.c and ccdyn_batch.c (hand-written); the
- * per-segment kernels they call are generated from the SymPy derivation into ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile them all:
+ * per-segment kernels they call are generated from the SymPy derivation into
+ * ccdyn_kernels.c / ccdyn_kernels.h (`make derive`). Compile them all:
  *
  *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c ccdyn_charts.c \
  *        ccdyn_recursion.c ccdyn_mass_matrix.c ccdyn_articulated.c ccdyn_forward_dynamics.c \

@@ -162,7 +162,8 @@ int ccdyn_cvode_set_generalized_force(ccdyn_cvode *run, ccdyn_generalized_force_
  * [dqdd/dq, dqdd/dqd]] from ccdyn_forward_dynamics_derivatives at the run's constant tau.
  * The analytic Jacobian needs the Newton solver, a constant actuation (no actuation
  * callback: dtau/dq is unknown), no loads callback and no generalized-force callback
- * (constant loads and station loads are taken). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
+ * (constant loads and station loads are taken). Returns 0, or CCDYN_RUN_BAD_ARGUMENT (then
+ * see ccdyn_cvode_message).
  */
 int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind);
 

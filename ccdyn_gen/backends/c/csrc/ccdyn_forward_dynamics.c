@@ -11,8 +11,8 @@
 #include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 
-/* qdd of one state from H qdd = J_act^T tau - ID(q, qd, 0) [+ gen] (Eq. 41) by `method` (CCDYN_FD_*:
-   CCDYN_FD_DIRECT is resolved here), into out (n); ext: NULL or [base motion (9), tip wrench
+/* qdd of one state from H qdd = J_act^T tau - ID(q, qd, 0) [+ gen] (Eq. 41) by `method`
+   (CCDYN_FD_*: CCDYN_FD_DIRECT is resolved here), into out (n); ext: NULL or [base motion (9), tip wrench
    (6)]; gen: NULL or n generalized forces added to the right-hand side (loads at stations,
    ccdyn_kinematics.c). zero: the n doubles after the records in work (work + SEG_WORK N),
    all 0 (the entry point clears them once per call); the scratch of H, the right-hand side and the
