@@ -495,8 +495,9 @@ def cvode_build_key(libraries=None):
 def cvode_artefact():
     """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
     ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the
-    ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c), linked with the library's object files and the wheel's SUNDIALS libraries. Raises
-    IntegratorUnavailable when SUNDIALS is missing or of another kind."""
+    ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c), linked with the library's object
+    files and the wheel's SUNDIALS libraries. Raises IntegratorUnavailable when SUNDIALS is
+    missing or of another kind."""
     libraries = sundials.sundials_libraries()
     sundials._check_wheel_config(sundials._wheel_config())
     objects, link_args = _link_args(libraries)
