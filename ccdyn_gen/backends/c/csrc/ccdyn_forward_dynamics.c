@@ -15,9 +15,9 @@
    (CCDYN_FD_*: CCDYN_FD_DIRECT is resolved here), into out (n); ext: NULL or [base motion (9),
    tip wrench (6)]; gen: NULL or n generalized forces added to the right-hand side (loads at
    stations, ccdyn_kinematics.c). zero: the n doubles after the records in work (work +
-   SEG_WORK N), all 0 (the entry point clears them once per call); the scratch of H, the right-
-   hand side and the articulated bodies follows them. CCDYN_ERR_NOT_PD if H (or an articulated
-   block) is not positive definite. */
+   SEG_WORK N), all 0 (the entry point clears them once per call); the scratch of H, the
+   right-hand side and the articulated bodies follows them. CCDYN_ERR_NOT_PD if H (or an
+   articulated block) is not positive definite. */
 int ccdyn_forward_dynamics_one(int N, int method, const double *q, const double *qd,
                                const double *tau, const double *ext, const double *gen,
                                const double *p, double *zero, double *work, double *out)
