@@ -195,3 +195,17 @@ def test_the_c_setter_refuses_bad_stations(robot):
                                                  ffi.NULL) == 0
     finally:
         run.close()
+
+
+def test_station_loads_add_to_a_constant_tip_wrench(robot):
+    s, index, x = mid(robot, 0.8)
+    q, qd = state(robot)
+    tip = np.array([0.0, 0.1, -0.2, 0.0, 0.01, 0.0])
+    loads = (index, x, WRENCH[None, :], np.array([False]))
+    ydot, J = compiled.evaluate(robot, 0.0, q, qd, station_loads=loads, tip_wrench=tip)
+    n = robot.n_dof
+    gen = robot.jacobian(q, s).T @ WRENCH
+    qdd = robot.forward_dynamics(q, qd, np.zeros(n), tip_wrench=tip) + np.linalg.solve(
+        robot.mass_matrix(q), gen)
+    np.testing.assert_allclose(ydot, np.concatenate([qd, qdd]), rtol=1e-11, atol=1e-11)
+    assert J is not None and np.isfinite(J).all()
