@@ -75,11 +75,14 @@ COMPILED_ONLY_OPTIONS = tuple(name for name in COMPILED_OPTIONS if not any(
     if name in family.OPTIONS))
 
 
-def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
+def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None,
+                    generalized_force=None):
     """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
-    exact (constant actuation, no loads or constant ones, Newton, a robot whose derivatives
-    exist: not slice_inertia="disk"), else "difference"; an explicit "analytic" elsewhere
-    raises ValueError. Returns None for the fixed-point solver (it uses none)."""
+    exact (constant actuation, no loads or constant ones, no generalized_force callable,
+    Newton, a robot whose derivatives exist: not slice_inertia="disk"; constant station loads
+    keep it, with their stiffness by differences: handle.py), else "difference"; an explicit
+    "analytic" elsewhere raises ValueError. Returns None for the fixed-point solver (it uses
+    none)."""
     if jacobian is not None and jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
                          f"{jacobian!r}")
@@ -99,6 +102,11 @@ def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None):
                          "no) tip_wrench and base_motion: the analytic derivatives are those of "
                          "the forward dynamics at constant tau_act and loads (use "
                          "jacobian='difference')")
+    if generalized_force is not None:
+        if jacobian == "analytic":
+            raise ValueError("jacobian='analytic' takes no generalized_force callable (its "
+                             "derivatives are unknown; use jacobian='difference')")
+        applies = False
     if jacobian is None:
         return DEFAULT_JACOBIAN if applies else "difference"
     return jacobian
@@ -114,7 +122,8 @@ def _tolerance(atol, m):
 def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=DEFAULT_METHOD,
               rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, dynamics_method="direct", events=None,
               chart=None, theta_min=1e-4, r_min=1e-6, on_chunk=None, chunks=CHUNKS,
-              tip_wrench=None, base_motion=None, jacobian=None, interrupt=None, **options):
+              tip_wrench=None, base_motion=None, jacobian=None, interrupt=None,
+              station_loads=None, generalized_force=None, **options):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -136,6 +145,12 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
       analytic one is exact, else "difference").
+    station_loads: None or (index, x, wrench, body), constant wrenches at stations along the
+      backbone (handle.py's docstring: shapes and frames); they keep the analytic Jacobian
+      (their stiffness added by differences in C).
+    generalized_force: None or gen(t, q, qd) -> n generalized forces added to the right-hand
+      side at every evaluation (through a cffi callback); the Jacobian is then "difference",
+      so method="esdirk3" is refused (use "bdf").
     interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
       thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
       once; elsewhere it runs on the calling thread.
@@ -152,7 +167,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     loads = Loads(robot, tip_wrench, base_motion)
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
     options = dict(checked, dynamics_method=dynamics_method, events=events,
-                   on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded)
+                   on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded,
+                   station_loads=station_loads, generalized_force=generalized_force)
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
         return interruptible(lambda: run_checked(robot, duration, actuation, loads,
@@ -216,7 +232,7 @@ def check_options(m, *, method, rtol, atol, dynamics_method, options):
 
 def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, atol, options,
                 entries, dynamics_method, events, on_chunk, chunks, jacobian, interrupt,
-                loaded=None):
+                loaded=None, station_loads=None, generalized_force=None):
     """One run of the loop on the calling thread, from checked inputs (check_run, or
     simulate's plan): y0 (2n), t_eval, atol (2n) arrays, loads a Loads, options and entries
     as check_options gives them. Resolves the run's Jacobian (choose_jacobian: it depends on
@@ -227,12 +243,13 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
     m = 2 * n
     duration = float(duration)
     nonlinear, linear_solver = options["nonlinear"], options["linear_solver"]
-    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot)
+    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot, generalized_force)
     _esdirk.check_jacobian(method, jacobian)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
                   rtol=rtol, atol=atol, entries=entries, events=events,
-                  dynamics_method=dynamics_method)
+                  dynamics_method=dynamics_method, station_loads=station_loads,
+                  generalized_force=generalized_force)
     run, ptr = handle.run, ffi.from_buffer
     try:
         if interrupt is not None:
@@ -312,11 +329,13 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
 
 
 def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=None,
-             jacobian="analytic", dynamics_method="direct"):
+             jacobian="analytic", dynamics_method="direct", station_loads=None,
+             generalized_force=None):
     """The compiled loop's right-hand side at (t, q, qd), ydot = [qd, qdd] (2n,), and the
     Jacobian Newton's method uses there, (2n, 2n), J[r, c] = d ydot_r / d y_c, computed by
     the same C functions CVODE calls (jacobian "analytic"; "difference": None, CVODE's
     difference quotients are internal). Returns (ydot, J); for checks and linearization.
+    station_loads, generalized_force: as for integrate.
     Raises ValueError when the dynamics fails there (with the C status)."""
     loaded = load_integrator()
     n = robot.n_dof
@@ -325,12 +344,14 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
         raise ValueError(f"q and qd must be finite vectors of length {n}")
     t = float(t)
     loads = Loads(robot, tip_wrench, base_motion)
-    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot)
+    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot,
+                               generalized_force=generalized_force)
     checked = check_options(2 * n, method="bdf", rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
                             dynamics_method=dynamics_method, options={})
     handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
                   rtol=checked["rtol"], atol=checked["atol"], entries=checked["entries"],
-                  events=[], dynamics_method=dynamics_method)
+                  events=[], dynamics_method=dynamics_method, station_loads=station_loads,
+                  generalized_force=generalized_force)
     ffi, ptr = handle.ffi, handle.ffi.from_buffer
     try:
         ydot = np.empty(2 * n)
