@@ -64,11 +64,13 @@ def c_sources():
     """The C files that make up the ccdyn library: the hand-written ones in csrc/, by
     algorithm family with each algorithm's derivatives beside it (the chart table; the
     recursion of Algorithm 1, the mass matrix with Cholesky, the articulated bodies and the
-    forward dynamics; the public entry points over batches: docs/architecture.md, "The C
-    library"), and the generated per-segment kernels."""
+    forward dynamics; the stations along the backbone; the public entry points over
+    batches: docs/architecture.md, "The C library"), and the generated per-segment
+    kernels."""
     names = ("ccdyn_charts.c", "ccdyn_recursion.c", "ccdyn_recursion_derivatives.c",
              "ccdyn_mass_matrix.c", "ccdyn_articulated.c", "ccdyn_forward_dynamics.c",
-             "ccdyn_forward_dynamics_derivatives.c", "ccdyn_batch.c", "ccdyn_batch_derivatives.c")
+             "ccdyn_forward_dynamics_derivatives.c", "ccdyn_kinematics.c", "ccdyn_batch.c",
+             "ccdyn_batch_derivatives.c")
     return [CSRC / name for name in names] + [ccdyn_kernels.C_SOURCE]
 
 
@@ -448,6 +450,8 @@ def fast_artefact():
 #: The loop's driver (whatever integrator runs) and its interface to the integrators.
 LOOP_SOURCE = CSRC / "ccdyn_loop.c"
 LOOP_HEADER = CSRC / "ccdyn_loop.h"
+#: The loop's generalized forces at stations and from a callback (beside the driver).
+LOOP_STATIONS_SOURCE = CSRC / "ccdyn_loop_stations.c"
 #: SUNDIALS CVODE as an integrator of the loop; the loop's public interface (cffi).
 CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
 CVODE_HEADER = CSRC / "ccdyn_cvode.h"
@@ -460,12 +464,14 @@ ESDIRK_LOOP_SOURCE = CSRC / "ccdyn_loop_esdirk.c"
 
 def cvode_sources():
     """The loop's C sources (read at call time, so that a test may replace one)."""
-    return [LOOP_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
+    return [LOOP_SOURCE, LOOP_STATIONS_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
 
 _CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
              'double *, void *);\n'
              'extern "Python" int _ccdyn_loads(double, const double *, const double *, '
-             'double *, double *, void *);')
+             'double *, double *, void *);\n'
+             'extern "Python" int _ccdyn_generalized_force(double, const double *, '
+             'const double *, double *, void *);')
 
 
 def _link_args(libraries):
@@ -488,9 +494,10 @@ def cvode_build_key(libraries=None):
 
 def cvode_artefact():
     """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
-    ccdyn_loop.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c),
-    linked with the library's object files and the wheel's SUNDIALS libraries. Raises
-    IntegratorUnavailable when SUNDIALS is missing or of another kind."""
+    ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the
+    ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c), linked with the library's object
+    files and the wheel's SUNDIALS libraries. Raises IntegratorUnavailable when SUNDIALS is
+    missing or of another kind."""
     libraries = sundials.sundials_libraries()
     sundials._check_wheel_config(sundials._wheel_config())
     objects, link_args = _link_args(libraries)

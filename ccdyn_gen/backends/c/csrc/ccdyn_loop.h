@@ -1,7 +1,8 @@
 /*
  * ccdyn_loop: the compiled simulation loop's driver and the interface of its integrators.
- * Internal to the loop (ccdyn_loop.c, ccdyn_cvode.c, ccdyn_loop_esdirk.c), not part of its
- * cffi interface (that is ccdyn_cvode.h). Hand-written, not generated.
+ * Internal to the loop (ccdyn_loop.c, ccdyn_loop_stations.c, ccdyn_cvode.c,
+ * ccdyn_loop_esdirk.c), not part of its cffi interface (that is ccdyn_cvode.h). Hand-written,
+ * not generated.
  *
  * The driver (ccdyn_loop.c) owns the run: its parameters, actuation and loads, the
  * right-hand side and the derivative terms with the callbacks into Python, the output loop,
@@ -48,6 +49,12 @@ struct ccdyn_cvode {
     const ccdyn_integrator *integrator;
     void *state;            /* the integrator's own (its create makes it, its free frees it) */
     char message[512];
+    /* loads at stations (ccdyn_cvode_set_station_loads) and the generalized-force callback
+       (ccdyn_cvode_set_generalized_force): gen (n) is their sum at the last evaluation */
+    int n_station_loads, *station_index, *station_body;
+    double *station_x, *station_wrench, *station_work, *gen, *gen_buf, *gen_scratch;
+    ccdyn_generalized_force_fn generalized_force;
+    void *generalized_force_data;
 };
 
 /*
@@ -101,5 +108,17 @@ int ccdyn_loop_option(ccdyn_cvode *run, int slot, double lo, double hi, int whol
                       double *value);
 /* a new array of count doubles, a copy of src when not NULL; NULL when out of memory */
 double *ccdyn_loop_doubles(const double *src, int count);
+
+/* ccdyn_loop_stations.c: gen (n) = the station loads' + the callback's generalized force at
+   (t, y): CCDYN_OK, a ccdyn status, or 1 when the callback failed (run->status says so) */
+int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, double *gen);
+/* the station loads' d gen / dq at q (n x n, row-major; *dgen points into the run's
+   scratch): CCDYN_OK or a ccdyn status */
+int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *q, double **dgen);
+/* K, C, H (3 n^2, row-major) of the forward dynamics with the station loads: their qdd and
+   their stiffness included */
+int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms);
+/* dqdd/dq, dqdd/dqd (n x n each) into run->dfull from ccdyn_loop_station_terms */
+int ccdyn_loop_station_derivatives(ccdyn_cvode *run, const double *y);
 
 #endif
