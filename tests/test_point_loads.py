@@ -206,8 +206,8 @@ def test_simulate_with_a_mid_length_load_follows_an_independent_right_hand_side(
     loads = [PointLoad(s, F), PointLoad(0.1, lambda t: (0.0, 2.0 * t, 0.0))]
     duration = 0.004
     options = dict(method="LSODA", rtol=1e-9, atol=1e-11)
-    traj = simulate(robot, q0, None, duration, loads=loads, t_eval=[duration], **options)
-    assert traj.solver["integrator"] == "solve_ivp"
+    traj = simulate(robot, q0, None, duration, loads=loads, t_eval=[duration],
+                    integrator="solve_ivp", **options)
 
     def rhs(t, y):   # the unloaded dynamics plus H^-1 J^T F, from robot.jacobian
         q, qd = y[:6], y[6:]
@@ -220,11 +220,31 @@ def test_simulate_with_a_mid_length_load_follows_an_independent_right_hand_side(
     moved = np.max(np.abs(traj.q[-1] - unloaded.q[-1]))
     assert moved > 1e-6   # the loads do move it
     assert np.max(np.abs(traj.q[-1] - ref.y[:6, -1])) < 1e-4 * moved
-    with pytest.raises(ValueError, match="compiled loop"):
-        simulate(robot, q0, None, duration, loads=loads, integrator="compiled")
 
 
-def test_simulate_with_loads_reports_a_raising_load_and_refuses_a_bad_value():
+@pytest.mark.parametrize("varying", [False, True], ids=["constant", "functions"])
+def test_the_compiled_loop_with_loads_equals_solve_ivp(varying):
+    """Constant loads (world and body frame) reach the loop as its station loads, functions
+    of t or of (t, position, velocity) as its generalized_force callback."""
+    robot = _robot("c", "bending")
+    q0 = robot.state_from_curvature([2.0, 3.0], [0.3, 1.2])
+    loads = [PointLoad(0.3, (0.5, 0.0, 0.2)),
+             PointLoad(0.4, (0.0, 0.3, 0.1), (0.0, 0.0, 0.01), frame="body")]
+    if varying:
+        loads.append(LineLoad(0.1, 0.4, lambda t, p, v: -0.3 * v + np.array([0.0, t, 0.0])))
+    options = dict(t_eval=[0.002, 0.004], rtol=1e-9, atol=1e-11)
+    compiled = simulate(robot, q0, None, 0.004, loads=loads, **options)
+    assert compiled.solver["integrator"] == "compiled"
+    assert compiled.solver["jacobian"] == ("difference" if varying else "analytic")
+    ivp = simulate(robot, q0, None, 0.004, loads=loads, integrator="solve_ivp", **options)
+    unloaded = simulate(robot, q0, None, 0.004, **options)
+    moved = np.max(np.abs(compiled.q - unloaded.q))
+    assert moved > 1e-5
+    assert np.max(np.abs(compiled.q - ivp.q)) < 1e-6 * moved
+
+
+@pytest.mark.parametrize("integrator", ["compiled", "solve_ivp"])
+def test_simulate_with_loads_reports_a_raising_load_and_refuses_a_bad_value(integrator):
     robot = _robot("c", "bending")
     q0 = robot.state_from_curvature([2.0, 3.0], [0.3, 1.2])
 
@@ -233,12 +253,15 @@ def test_simulate_with_loads_reports_a_raising_load_and_refuses_a_bad_value():
             raise RuntimeError("sensor lost")
         return (0.0, 0.0, 1.0)
     with pytest.warns(Warning, match="sensor lost"):
-        traj = simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, breaks)])
-    assert traj.status == -1 and "the loads callable raised RuntimeError" in traj.message
+        traj = simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, breaks)],
+                        integrator=integrator)
+    name = "generalized_force" if integrator == "compiled" else "loads"
+    assert traj.status == -1 and f"the {name} callable raised RuntimeError" in traj.message
     assert 0 < traj.t[-1] <= 2e-4 + 1e-12
     with pytest.raises(ValueError, match=r"PointLoad\.force\(t\) at t = .* must return a finite "
                                          r"3-vector, got shape \(2,\)"):
-        simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, lambda t: (0.0, 1.0))])
+        simulate(robot, q0, None, 1e-3, loads=[PointLoad(0.2, lambda t: (0.0, 1.0))],
+                 integrator=integrator)
 
 
 def test_a_batch_shares_its_loads():

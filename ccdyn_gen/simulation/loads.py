@@ -60,16 +60,29 @@ def along_backbone(robot, loads):
     return station.guarded(lambda exc: CallableError("loads", exc), bad_return)
 
 
-def integrator_with_loads(station, chosen, requested):
-    """The integrator of a run with these station loads: the compiled loop has no station
-    loads yet, so the default becomes solve_ivp and integrator="compiled" is refused."""
-    if station is None or chosen != "compiled":
-        return chosen
-    if requested is not None:
-        raise ValueError(f"loads: loads along the backbone (PointLoad / LineLoad) are not in "
-                         f"the compiled loop yet (its station loads, solvers/handle.py, are "
-                         f"missing); use integrator='solve_ivp' (got integrator={requested!r})")
-    return "solve_ivp"
+def compiled_station_loads(robot, station):
+    """The compiled loop's keywords for the loads along the backbone (solvers/handle.py):
+    station_loads=(index, x, wrench, body) of the constant loads (their weighted vectors in
+    their own frame; C rotates the body-frame ones), and generalized_force=gen(t, q, qd), the
+    generalized force of the loads given by functions (None without), both in the run
+    robot's chart."""
+    if station is None:
+        return {}
+    constant = [load for load, _ in station.groups if load.constant]
+    varying = [load for load, _ in station.groups if not load.constant]
+    out = {}
+    if constant:
+        fixed = point_loads.prepare(robot, constant)
+        vectors = np.concatenate(fixed._user_vectors(0.0, np.zeros((len(fixed), 3)),
+                                                     np.zeros((len(fixed), 3))), axis=-1)
+        out["station_loads"] = (fixed.index, fixed.x, vectors * fixed.weight[:, None],
+                                fixed.body)
+    if varying:
+        # an exception of a function: the loop names its generalized_force callback; a bad
+        # value: bad input
+        moving = point_loads.prepare(robot, varying).guarded(None, station._on_bad_return)
+        out["generalized_force"] = lambda t, q, qd: moving.generalized_force(robot, t, q, qd)
+    return out
 
 
 def constant_rates(value, name="base_motion"):

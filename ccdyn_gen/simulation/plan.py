@@ -13,7 +13,7 @@ from ..core import validation
 from ..core.conditioning import MASS_CONDITION_WARNING, near_straight_states
 from ..core.validation import MAX_SAMPLES
 from ..files.description import robot_description
-from .loads import Loads, along_backbone, integrator_with_loads
+from .loads import Loads, along_backbone, compiled_station_loads
 from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning,
                       callable_failure, edge_events)
 from .solvers import compiled as _compiled, ivp as _ivp, policy as _policy
@@ -128,8 +128,7 @@ class _Plan:
         if jacobian is not None and "jac" in solver_options:
             raise ValueError("give jacobian= or solve_ivp's own jac=, not both")
         self.jacobian = jacobian
-        self.integrator = integrator_with_loads(
-            self.station, _policy.choose_integrator(robot, integrator, method), integrator)
+        self.integrator = _policy.choose_integrator(robot, integrator, method)
         self.solver_options = dict(solver_options)
         self.cvode = None
         if self.integrator == "compiled":
@@ -234,11 +233,12 @@ class _Plan:
             checked = self.checked if method == self.method else self.checked_fallback
             y0 = np.ascontiguousarray(np.concatenate([y0[0], y0[1]]), dtype=float)
             run_actuation = self.actuation_in_run_chart(actuation)
+            along = compiled_station_loads(self.run_robot, loads.station)   # along the backbone
 
             def run(interrupt=interrupt):
                 return _compiled.run_checked(self.run_robot, self.duration, run_actuation,
                                              loads, y0=y0, on_chunk=on_chunk,
-                                             interrupt=interrupt, **checked)
+                                             interrupt=interrupt, **checked, **along)
             if _on_main_thread():
                 interrupt = _compiled.Interrupt() if interrupt is None else interrupt
                 return _compiled.interruptible(lambda: run(interrupt), interrupt)

@@ -130,9 +130,9 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       a (6,) / (9,) constant is shared, a (B, 6) / (B, 9) array gives one per state.
     loads: PointLoad / LineLoad along the backbone (ccdyn_gen/model/point_loads.py; None: the
       robot's own robot.loads, [] none), shared by a batch; their functions of t see the
-      run's time. They run on solve_ivp (the right-hand side adds H^-1 tau_ext): the default
-      integrator with loads is solve_ivp, and integrator="compiled" with loads is refused
-      (ValueError) until the compiled loop takes station loads.
+      run's time. The compiled loop takes the constant ones as its station loads (in C, the
+      analytic Jacobian kept) and the functions as one generalized_force callback (the
+      Jacobian then "difference"); solve_ivp's right-hand side adds H^-1 tau_ext.
     jacobian: the Jacobian of the right-hand side for Newton's method (compiled) and the
       implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
