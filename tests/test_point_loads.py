@@ -99,9 +99,10 @@ def test_a_mid_length_load_is_the_derivative_of_its_work(coordinates):
         q, qd, qdd, loads=[PointLoad(s, F, M)]), tau, 1e-12)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("coordinates", CHARTS)
-def test_a_body_frame_load_is_the_world_load_rotated(coordinates):
-    robot = _robot("numpy", coordinates)
+def test_a_body_frame_load_is_the_world_load_rotated(backend, coordinates):
+    robot = _robot(backend, coordinates)
     q, qd, qdd = _state(robot, 3)
     s = 0.61 * _tip(robot)
     Fb, Mb = np.array([0.1, 0.4, -0.9]), np.array([0.03, -0.01, 0.02])

@@ -354,6 +354,12 @@ class StationLoads:
         """Every load constant (no function of t, position or velocity)."""
         return all(load.constant for load, _ in self.groups)
 
+    def _fixed(self):
+        fixed = self.__dict__.get("_fixed_wrenches")
+        if fixed is None:
+            fixed = self.__dict__["_fixed_wrenches"] = self.constant_wrenches()
+        return fixed
+
     def guarded(self, on_call_error, on_bad_return):
         """A copy whose loads' functions' exceptions become on_call_error(exc) and their bad
         values on_bad_return(exc) (what a simulation run reports)."""
@@ -409,9 +415,26 @@ class StationLoads:
         q, qd, position, rotation, J = self._geometry(robot, q, qd)
         return self._wrenches(t, qd, position, rotation, J)[0]
 
+    def constant_wrenches(self):
+        """The weighted vectors [F; M] (m, 6) of constant loads, each in its own frame (world,
+        or the station's where body), as the compiled kernels take them (ccdyn_station_forces,
+        the loop's station loads); ValueError when a load is a function."""
+        if not self.constant:
+            raise ValueError("constant_wrenches: some loads are functions of t or of the state")
+        zeros = np.zeros((len(self), 3))
+        return np.concatenate(self._user_vectors(0.0, zeros, zeros), axis=-1) * \
+            self.weight[:, None]
+
     def generalized_force(self, robot, t, q, qd=None):
         """tau_ext = sum_k J(s_k)^T W_k (..., n): the generalized force of the loads acting on
-        the robot (it enters generalized_forces as -tau_ext)."""
+        the robot (it enters generalized_forces as -tau_ext). Constant loads on the C backend:
+        one ccdyn_station_forces call."""
+        forces = getattr(robot._backend, "station_forces", None)
+        if forces is not None and self.constant:
+            (q,) = robot._states(("q",), q)
+            out = forces(q, robot.params, self.index, self.x, self._fixed(), self.body)
+            return out if qd is None else np.broadcast_to(
+                out, np.broadcast_shapes(out.shape, np.shape(qd))).copy()
         q, qd, position, rotation, J = self._geometry(robot, q, qd)
         W = self._wrenches(t, qd, position, rotation, J)[0]
         return np.einsum("...kin,...ki->...n", J, W)

@@ -73,10 +73,7 @@ def compiled_station_loads(robot, station):
     out = {}
     if constant:
         fixed = point_loads.prepare(robot, constant)
-        vectors = np.concatenate(fixed._user_vectors(0.0, np.zeros((len(fixed), 3)),
-                                                     np.zeros((len(fixed), 3))), axis=-1)
-        out["station_loads"] = (fixed.index, fixed.x, vectors * fixed.weight[:, None],
-                                fixed.body)
+        out["station_loads"] = (fixed.index, fixed.x, fixed.constant_wrenches(), fixed.body)
     if varying:
         # an exception of a function: the loop names its generalized_force callback; a bad
         # value: bad input
