@@ -493,7 +493,10 @@ class Robot:
 
     @property
     def _total_rest_length(self):
-        return float(self.rest_lengths().sum())
+        total = self.__dict__.get("_total_rest_length_cache")
+        if total is None:   # segments are immutable (a tuple of frozen Segments)
+            total = self.__dict__["_total_rest_length_cache"] = float(self.rest_lengths().sum())
+        return total
 
     def pose(self, q, s):
         """World positions and rotations of backbone stations (docs/kinematics.md).
