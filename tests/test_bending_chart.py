@@ -24,6 +24,10 @@ MASS_MODELS = ("consistent", "paper")
 DAMPING_MODELS = ("paper", "isotropic")
 BACKENDS = ("c", "numpy")
 LOAD_KEYS = ("inertia", "gravity", "extension", "bending", "damping")
+# The reference's digits: 20 (its error ~1e-20, eleven orders below TOL; the float64-rounded
+# values are the same as at 30 digits for every case of the grid), and the scales' digits.
+REFERENCE_DPS = 20
+MAGNITUDE_DPS = 10
 
 
 def make_robot(model, backend):
@@ -36,10 +40,11 @@ def make_robot(model, backend):
                  damping_model=model.get("damping_model", "paper"))
 
 
-def _magnitudes(model, q, qd, qdd, dps=30):
+def _magnitudes(model, q, qd, qdd, dps=MAGNITUDE_DPS):
     """Per entry, the sum of the sizes of the integrand's terms, |J_k(x)| |a(x)| dm and the
     like (norms: the size of a dot product's terms in any frame), for inertia, gravity, H,
-    T and V_gvt."""
+    T and V_gvt. These are the tolerances' scales, not values compared: 10 digits are
+    plenty (they agree with 30-digit scales to 1e-6 relative or better)."""
     ctx = ref._Ctx(dps)
     n = len(q)
     with mp.workdps(ctx.wp):
@@ -96,7 +101,7 @@ def case_data(N, j):
     thetas = [THETAS[(j + i) % len(THETAS)] for i in range(N)]
     q, qd, qdd = ref.random_state(rng, model, thetas=thetas)
     tau = rng.uniform(-20, 20, 3 * N)
-    R = ref.reference_all(model, q, qd, qdd, tau_act=tau)
+    R = ref.reference_all(model, q, qd, qdd, tau_act=tau, dps=REFERENCE_DPS)
     mags = {**_magnitudes(model, q, qd, qdd), **_elastic_magnitudes(model, R)}
     return model, q, qd, qdd, tau, R, mags
 
@@ -111,8 +116,12 @@ def _check(name, got, want, terms):
         f"{terms[worst]!r}, error/terms {abs(got[worst] - want[worst]) / terms[worst]:.3g}")
 
 
+# both backends of a case on one worker, so that its reference is computed once per run
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("N,j", CASES, ids=[f"N{N}-theta{THETAS[j]:g}" for N, j in CASES])
+@pytest.mark.parametrize("N,j", [
+    pytest.param(N, j, marks=pytest.mark.xdist_group(f"bending-{N}-{j}"),
+                 id=f"N{N}-theta{THETAS[j]:g}")
+    for N, j in CASES])
 def test_every_kernel_against_the_reference(N, j, backend):
     model, q, qd, qdd, tau, R, mags = case_data(N, j)
     robot = make_robot(model, backend)
