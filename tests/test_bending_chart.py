@@ -1,7 +1,7 @@
 """The bending-vector chart (docs/model.md): exact at and around straight, against the reference.
 
 Every kernel (load terms, generalized forces, H, J_act, tau_act, energy, forward dynamics) is
-compared entry by entry with the independent 30-digit reference (tests/reference.py, built
+compared entry by entry with the independent 20-digit reference (tests/reference.py, built
 from slice positions only) at bending angles theta = 0 exactly, 1e-12, 1e-8, 1e-4, 0.1, 1, 3,
 N = 1..4, both mass models, both damping models, both backends:
 |x - x_ref| <= 1e-9 * (sum of |terms| that make up that entry), the terms of an integral

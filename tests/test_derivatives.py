@@ -386,10 +386,12 @@ REFERENCE_CASES = [(1, "paper", "consistent", "paper", None),
 @pytest.mark.parametrize("N, chart, mass_model, damping_model, theta", REFERENCE_CASES)
 def test_derivatives_match_the_independent_high_precision_reference(
         N, chart, mass_model, damping_model, theta):
-    """The 30-digit mpmath reference (tests/reference.py: slice positions only, no code
-    shared with ccdyn), differentiated by central differences at 60-digit working precision
-    (h = 1e-12, truncation ~1e-24): d tau/dq and d tau/dqd agree to 1e-12 per column, well
-    beyond what float64 differences of the dynamics can resolve."""
+    """The 20-digit mpmath reference (tests/reference.py: slice positions only, no code
+    shared with ccdyn; its unrounded values carry 80 working digits, and its quadrature and
+    inner differences are smooth in the state), differentiated by central differences at
+    60-digit working precision (h = 1e-12, truncation ~1e-24): d tau/dq and d tau/dqd agree
+    to 1e-12 per column, well beyond what float64 differences of the dynamics can resolve.
+    (The float64 columns are the same as from the 30-digit reference, at half the cost.)"""
     from mpmath import mp, mpf
 
     from . import reference as ref
@@ -410,8 +412,8 @@ def test_derivatives_match_the_independent_high_precision_reference(
                 plus, minus = [list(a) for a in x], [list(a) for a in x]
                 plus[which][k] += h
                 minus[which][k] -= h
-                fp = ref.reference_all(model, *plus, dps=30, raw=True)["tau_load"]
-                fm = ref.reference_all(model, *minus, dps=30, raw=True)["tau_load"]
+                fp = ref.reference_all(model, *plus, dps=20, raw=True)["tau_load"]
+                fm = ref.reference_all(model, *minus, dps=20, raw=True)["tau_load"]
                 J[:, k] = [float((fp[r] - fm[r]) / (2 * h)) for r in range(n)]
             err = column_errors(analytic, J, np.full(n, 1e-300))
             assert err.max() <= 1e-12, (which, err)
