@@ -13,6 +13,11 @@ from mpmath import mp, mpf
 
 from . import reference as ref
 
+# Modest precision for the checks whose tolerances are float64's (1e-12 to 1e-14; the
+# reference at 20 digits is ~1e-20 and better, see test_reference_agrees_with_itself...):
+# the checks of the precision itself run at the default 30 digits and at 45.
+BDPS = 20
+
 
 def _rel(got, want):
     """Norm-wise relative error (Frobenius / Euclidean norm of the difference over the
@@ -146,9 +151,9 @@ def test_total_mass_via_uniform_translation(mass_model):
     model = ref.random_model(rng, 3, mass_model=mass_model, random_base=True)
     q, qd, _ = ref.random_state(rng, model)
     d = np.array([0.3, -0.2, 0.5])
-    _, V0 = ref.reference_energy(model, q, qd)
+    _, V0 = ref.reference_energy(model, q, qd, dps=BDPS)
     m2 = ref.copy_model(model, base_position=model["base_position"] + d)
-    _, V1 = ref.reference_energy(m2, q, qd)
+    _, V1 = ref.reference_energy(m2, q, qd, dps=BDPS)
     if mass_model == "consistent":
         mtot = sum(s["mass"] for s in model["segments"])
     else:
@@ -199,15 +204,15 @@ def test_closed_form_loads_are_gradients_of_the_potentials():
     rng = np.random.default_rng(11)
     model = ref.random_model(rng, 2)
     q, qd, qdd = ref.random_state(rng, model)
-    out = ref.reference_all(model, q, qd, qdd)
+    out = ref.reference_all(model, q, qd, qdd, dps=BDPS)
     grad = np.zeros(6)
     for k in range(6):
         h = 1e-6 * max(1.0, abs(q[k]))
         qp, qm = q.copy(), q.copy()
         qp[k] += h
         qm[k] -= h
-        a = ref.reference_all(model, qp, qd, qdd)
-        b = ref.reference_all(model, qm, qd, qdd)
+        a = ref.reference_all(model, qp, qd, qdd, dps=BDPS)
+        b = ref.reference_all(model, qm, qd, qdd, dps=BDPS)
         Vp = a["potential_extension"] + a["potential_bending"] + a["potential_gravity"]
         Vm = b["potential_extension"] + b["potential_bending"] + b["potential_gravity"]
         grad[k] = (Vp - Vm) / (2 * h)
@@ -228,13 +233,13 @@ def test_lagrange_route_equals_virtual_work_inertia(n_segments):
     rng = np.random.default_rng(400 + n_segments)
     model = ref.random_model(rng, n_segments, random_base=True)
     q, qd, qdd = ref.random_state(rng, model)
-    vw = ref.reference_all(model, q, qd, qdd)["inertia"]
-    lg = ref.reference_lagrange_inertia(model, q, qd, qdd)
+    vw = ref.reference_all(model, q, qd, qdd, dps=BDPS)["inertia"]
+    lg = ref.reference_lagrange_inertia(model, q, qd, qdd, dps=BDPS)
     assert _rel(lg, vw) < 1e-14
     # and the paper mass model does NOT satisfy it (dm depends on q): the check can fail
     pm = ref.copy_model(model, mass_model="paper")
-    vw_p = ref.reference_all(pm, q, qd, qdd)["inertia"]
-    lg_p = ref.reference_lagrange_inertia(pm, q, qd, qdd)
+    vw_p = ref.reference_all(pm, q, qd, qdd, dps=BDPS)["inertia"]
+    lg_p = ref.reference_lagrange_inertia(pm, q, qd, qdd, dps=BDPS)
     assert _rel(lg_p, vw_p) > 1e-6
 
 
@@ -244,7 +249,7 @@ def test_mass_matrix_columns_kinetic_energy_and_forward_dynamics(mass_model):
     model = ref.random_model(rng, 2, mass_model=mass_model, random_base=True)
     q, qd, qdd = ref.random_state(rng, model)
     n = 6
-    base = ref.reference_all(model, q, qd, np.zeros(n))
+    base = ref.reference_all(model, q, qd, np.zeros(n), dps=BDPS)
     H = base["H"]
     assert np.allclose(H, H.T, rtol=0, atol=0)
     assert np.linalg.eigvalsh(H).min() > 0
@@ -252,16 +257,16 @@ def test_mass_matrix_columns_kinetic_energy_and_forward_dynamics(mass_model):
     for k in range(n):
         ek = np.zeros(n)
         ek[k] = 1
-        col = ref.reference_all(model, q, qd, ek)["tau_load"] - base["tau_load"]
+        col = ref.reference_all(model, q, qd, ek, dps=BDPS)["tau_load"] - base["tau_load"]
         # difference of two large numbers in float64: compare at the float level
         assert np.allclose(col, H[:, k], rtol=0,
                            atol=1e-12 * np.abs(base["tau_load"]).max() + 1e-13 * np.abs(H).max())
     # T = 1/2 qd^T H qd
     assert abs(base["kinetic"] - 0.5 * qd @ H @ qd) < 1e-14 * base["kinetic"]
-    assert abs(ref.reference_kinetic_energy(model, q, qd) - base["kinetic"]) < 1e-14 * base["kinetic"]
+    assert abs(ref.reference_kinetic_energy(model, q, qd, dps=BDPS) - base["kinetic"]) < 1e-14 * base["kinetic"]
     # forward dynamics inverts inverse dynamics
-    full = ref.reference_all(model, q, qd, qdd)
-    qdd_back = ref.reference_forward_dynamics(model, q, qd, full["tau_act"])
+    full = ref.reference_all(model, q, qd, qdd, dps=BDPS)
+    qdd_back = ref.reference_forward_dynamics(model, q, qd, full["tau_act"], dps=BDPS)
     # tau_act was rounded to float64; its rounding error (of the size of the large
     # extension forces) propagates through H^{-1} J_act^T: allow a few times that bound
     Ja = full["J_act"]
@@ -346,8 +351,6 @@ def test_one_segment_mass_matrix_near_straight(th):
 
 # ============================================================================ bending chart,
 # damping models, chart conversions (docs/model.md, "Generalized coordinates and charts")
-
-BDPS = 20        # modest precision for the new tests (still ~1e-28 relative, see below)
 
 
 def _mrel(a, b):
