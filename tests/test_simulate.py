@@ -88,10 +88,13 @@ def test_short_simulation_both_backends(backend):
 
 
 def test_backends_agree():
+    """The same explicit solver on both backends' kernels: the same trajectory. 10 ms (the
+    state moves by O(1) in that time; the explicit steps, limited by the axial mode, cost
+    in proportion to the span, and the agreement is ~1e-15 over 10 ms as over 30)."""
     runs = []
     for backend in BACKENDS:
         robot, q0, qd0, tau = paper_case("in-plane", backend=backend)
-        runs.append(simulate(robot, q0, qd0, 0.03, actuation=tau, method="RK45", rtol=1e-8,
+        runs.append(simulate(robot, q0, qd0, 0.01, actuation=tau, method="RK45", rtol=1e-8,
                              atol=1e-10))
     assert relative_error(runs[0].t, runs[0].q, runs[1].t, runs[1].q) < 1e-7
 
