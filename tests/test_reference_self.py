@@ -263,7 +263,8 @@ def test_mass_matrix_columns_kinetic_energy_and_forward_dynamics(mass_model):
                            atol=1e-12 * np.abs(base["tau_load"]).max() + 1e-13 * np.abs(H).max())
     # T = 1/2 qd^T H qd
     assert abs(base["kinetic"] - 0.5 * qd @ H @ qd) < 1e-14 * base["kinetic"]
-    assert abs(ref.reference_kinetic_energy(model, q, qd, dps=BDPS) - base["kinetic"]) < 1e-14 * base["kinetic"]
+    T = ref.reference_kinetic_energy(model, q, qd, dps=BDPS)
+    assert abs(T - base["kinetic"]) < 1e-14 * base["kinetic"]
     # forward dynamics inverts inverse dynamics
     full = ref.reference_all(model, q, qd, qdd, dps=BDPS)
     qdd_back = ref.reference_forward_dynamics(model, q, qd, full["tau_act"], dps=BDPS)
