@@ -12,6 +12,7 @@ legends then say "section s, arc a".
 
 ``python -m ccdyn_studies.figures DIR`` regenerates the figures that the docs show.
 """
+import math
 import textwrap
 from pathlib import Path
 
@@ -285,11 +286,241 @@ def _draw_frames(ax, pts, view, colors):
     ax.grid(alpha=0.3)
 
 
-def timelapse(traj, robot, path, interval=None, variant=None):
+# ---- obstacles and contact forces ------------------------------------------------------------
+#: How obstacles are drawn: the solid's colour and transparency, a tube's wall colour.
+OBSTACLE_COLOR = "0.55"
+OBSTACLE_ALPHA = 0.35
+#: The contact forces' arrows: their colour, and the longest arrow as a fraction of the
+#: larger side of the box the backbone spans.
+FORCE_COLOR = "tab:red"
+FORCE_ARROW_FRACTION = 0.2
+#: Points on each end circle of a capped peg (its outline is their projections' hull).
+_CIRCLE_POINTS = 72
+
+
+def _depth_axis(view):
+    """The world axis a view projects out (the one neither of its two axes)."""
+    h, v = VIEWS[view][:2]
+    return ({0, 1, 2} - {h, v}).pop()
+
+
+def _box(pts, margin):
+    """(h0, h1, v0, v1): the box of the 2-D points pts (..., 2) widened by margin."""
+    flat = pts.reshape(-1, 2)
+    (h0, v0), (h1, v1) = flat.min(axis=0), flat.max(axis=0)
+    return h0 - margin, h1 + margin, v0 - margin, v1 + margin
+
+
+def _clip(polygon, normal, offset):
+    """The part of a convex polygon (P, 2) where normal . x <= offset (Sutherland-Hodgman)."""
+    out = []
+    n = len(polygon)
+    for k in range(n):
+        a, b = polygon[k], polygon[(k + 1) % n]
+        fa, fb = a @ normal - offset, b @ normal - offset
+        if fa <= 0:
+            out.append(a)
+        if fa * fb < 0:
+            out.append(a + (b - a) * (fa / (fa - fb)))
+    return np.array(out).reshape(-1, 2)
+
+
+def _hull(points):
+    """The convex hull (P, 2) of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    pts = sorted(set(map(tuple, np.round(points, 15))))
+    if len(pts) < 3:
+        return np.array(pts)
+
+    def half(seq):
+        chain = []
+        for p in seq:
+            while len(chain) >= 2 and ((chain[-1][0] - chain[-2][0]) * (p[1] - chain[-2][1])
+                                       - (chain[-1][1] - chain[-2][1]) * (p[0] - chain[-2][0])
+                                       ) <= 0:
+                chain.pop()
+            chain.append(p)
+        return chain[:-1]
+    return np.array(half(pts) + half(pts[::-1]))
+
+
+def _box_polygon(box):
+    h0, h1, v0, v1 = box
+    return np.array([[h0, v0], [h1, v0], [h1, v1], [h0, v1]])
+
+
+def _circle_points(center, axis, radius, n=_CIRCLE_POINTS):
+    """n points (n, 3) on the circle of radius about center in the plane normal to axis."""
+    u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    w = np.cross(axis, u)
+    angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    return center + radius * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * w)
+
+
+def obstacle_outline(obstacle, view, box, depth=0.0):
+    """How an obstacle looks in a view (VIEWS) within the 2-D box (h0, h1, v0, v1), as a list
+    of (kind, points): ("solid", (P, 2)) a filled polygon, ("circle", (h, v, r)) a filled
+    circle, ("wall", (P, 2)) a line (a tube's wall, the robot inside). Orthographic
+    projections: a sphere is a circle; a peg the hull of its end circles (infinite: a band
+    of its radius about its projected axis); a tube two lines at its radius from its axis (a
+    circle when the axis points out of the view); a plane the trace of its solid side in the
+    view's plane at `depth` (the projected-out coordinate; nothing when the plane is parallel
+    to the view). Empty when the obstacle misses the box."""
+    h, v = VIEWS[view][:2]
+    d = _depth_axis(view)
+    kind = type(obstacle).__name__
+    polygon = _box_polygon(box)
+    if kind == "Plane":
+        n, p = obstacle.normal, obstacle.point
+        n2 = np.array([n[h], n[v]])
+        if np.linalg.norm(n2) < 1e-9:
+            return []
+        solid = _clip(polygon, n2, n @ p - n[d] * depth)   # the solid: n.x <= n.p
+        return [("solid", solid)] if len(solid) >= 3 else []
+    if kind == "Sphere":
+        c = obstacle.center
+        return [("circle", (c[h], c[v], obstacle.radius))]
+    a, p, r = obstacle.axis, obstacle.point, obstacle.radius
+    a2 = np.array([a[h], a[v]])
+    p2 = np.array([p[h], p[v]])
+    along = np.linalg.norm(a2)
+    capped = kind == "Cylinder" and obstacle.length is not None
+    if capped:
+        ends = np.concatenate([_circle_points(p, a, r),
+                               _circle_points(p + obstacle.length * a, a, r)])
+        return [("solid", _hull(ends[:, [h, v]]))]
+    if along < 1e-9:
+        return [("circle" if kind == "Cylinder" else "wall_circle", (p2[0], p2[1], r))]
+    e = a2 / along
+    side = np.array([-e[1], e[0]])
+    offset = side @ p2
+    if kind == "Cylinder":
+        band = _clip(_clip(polygon, side, offset + r), -side, -(offset - r))
+        return [("solid", band)] if len(band) >= 3 else []
+    walls = []
+    for sign in (1.0, -1.0):           # the lines side . x = offset +- r within the box
+        corners = polygon @ side - (offset + sign * r)
+        if corners.min() > 0 or corners.max() < 0:
+            continue
+        centre = p2 + sign * r * side
+        span = np.linalg.norm(polygon.max(axis=0) - polygon.min(axis=0))
+        t = (polygon - centre) @ e
+        line = centre + np.linspace(t.min() - span, t.max() + span, 2)[:, None] * e
+        walls.append(("wall", _clip_line(line, polygon)))
+    return walls
+
+
+def _clip_line(line, polygon):
+    """The segment line (2, 2) clipped to the convex polygon (counter-clockwise)."""
+    (a, b), lo, hi = line, 0.0, 1.0
+    n = len(polygon)
+    for k in range(n):
+        p, q = polygon[k], polygon[(k + 1) % n]
+        outward = np.array([q[1] - p[1], p[0] - q[0]])      # right of the edge: outside
+        fa, fb = (a - p) @ outward, (b - p) @ outward
+        if fa > 0 and fb > 0:
+            return np.empty((0, 2))
+        if fa > 0:
+            lo = max(lo, fa / (fa - fb))
+        elif fb > 0:
+            hi = min(hi, fa / (fa - fb))
+    return np.array([a + lo * (b - a), a + hi * (b - a)])
+
+
+def draw_obstacles(ax, obstacles, view, box, depth=0.0):
+    """Draw the obstacles in one view of an axes (obstacle_outline), below the backbone;
+    returns the artists. Each artist's gid is "obstacle"."""
+    artists = []
+    for obstacle in obstacles:
+        for kind, shape in obstacle_outline(obstacle, view, box, depth):
+            if kind == "solid":
+                artist = matplotlib.patches.Polygon(shape, closed=True, color=OBSTACLE_COLOR,
+                                                    alpha=OBSTACLE_ALPHA, lw=0, zorder=0.5)
+            elif kind in ("circle", "wall_circle"):
+                solid = kind == "circle"
+                artist = matplotlib.patches.Circle(
+                    shape[:2], shape[2], fill=solid, color=OBSTACLE_COLOR,
+                    alpha=OBSTACLE_ALPHA if solid else 1.0, lw=0 if solid else 2.0, zorder=0.5)
+            else:
+                if len(shape) < 2:
+                    continue
+                artist, = ax.plot(shape[:, 0], shape[:, 1], color=OBSTACLE_COLOR, lw=2.5,
+                                  zorder=0.5)
+            if not isinstance(artist, matplotlib.lines.Line2D):
+                ax.add_patch(artist)
+            artist.set_gid("obstacle")
+            artists.append(artist)
+    return artists
+
+
+def trajectory_contact(traj, robot, obstacles=None):
+    """What a trajectory shows of its contact: (obstacles, s, force, touching) with the
+    obstacles (a tuple; from the argument, else the robot's or the trajectory's
+    ``obstacles``), the stations' rest arc lengths s (m,) and, per sample, the station
+    forces (K, m, 3) and whether a station touches (K, m), from the trajectory's
+    contact_s / contact_forces / contact_touching (None when it has none). All empty or None
+    for a robot without obstacles and a trajectory without contact."""
+    if obstacles is None:
+        obstacles = getattr(robot, "obstacles", None)
+    if obstacles is None:
+        obstacles = getattr(traj, "obstacles", None)
+    obstacles = tuple(obstacles or ())
+    force = getattr(traj, "contact_forces", None)
+    s = getattr(traj, "contact_s", None)
+    if force is None or s is None:
+        return obstacles, None, None, None
+    force = np.asarray(force, dtype=float)
+    touching = getattr(traj, "contact_touching", None)
+    touching = (np.linalg.norm(force, axis=-1) > 0 if touching is None
+                else np.asarray(touching, dtype=bool))
+    if touching.ndim == 3:                         # per obstacle: touching any
+        touching = touching.any(axis=-2)
+    return obstacles, np.asarray(s, dtype=float), force, touching
+
+
+def _force_scale(force, touching, span):
+    """Metres of arrow per newton: the largest touching force drawn FORCE_ARROW_FRACTION of
+    span long (None when no station touches)."""
+    if force is None or not touching.any():
+        return None
+    largest = float(np.linalg.norm(force, axis=-1)[touching].max())
+    return FORCE_ARROW_FRACTION * span / largest if largest > 0 else None
+
+
+def _round_length(value):
+    """A round arrow length (m) near value, for the legend: 1, 2 or 5 times a power of ten."""
+    exponent = math.floor(math.log10(value))
+    for step in (5, 2, 1):
+        if step * 10.0 ** exponent <= value:
+            return step * 10.0 ** exponent
+    return 10.0 ** exponent  # pragma: no cover
+
+
+def force_legend_label(scale):
+    """The legend's entry for arrows of `scale` m/N: "contact force, 1 N = 12.3 mm"."""
+    return f"contact force, 1 N = {1e3 * scale:.3g} mm"
+
+
+def _draw_forces(ax, points, force, view, scale, color, animated=False):
+    """Arrows of the station forces (S, 3) at points (S, 3) in a view, scale m/N."""
+    h, v = VIEWS[view][:2]
+    quiver = ax.quiver(points[:, h], points[:, v], force[:, h] * scale, force[:, v] * scale,
+                       color=color, angles="xy", scale_units="xy", scale=1.0, width=0.004,
+                       minlength=0, zorder=4, animated=animated)
+    quiver.set_gid("contact force")
+    return quiver
+
+
+def timelapse(traj, robot, path, interval=None, variant=None, obstacles=None):
     """Backbone shapes every `interval` s (default: the case's: 0.05 s free fall, 0.067 s
     bending) coloured by time (the colour bar; paper Figs. 4 and 6), dots at the ends of the
     arcs; side view (y up, z along the base) and top view (x-z plane, shows out-of-plane
-    motion). variant: the title's list of what differs from the defaults."""
+    motion). variant: the title's list of what differs from the defaults.
+
+    With contact (trajectory_contact: the obstacles of the argument, the robot or the
+    trajectory, and the station forces the trajectory records) the obstacles are drawn in
+    grey (obstacle_outline) and each frame's contact forces as arrows at its touching
+    stations, in the frame's colour, on one scale that the legend states."""
     if interval is None:
         from .simulation.cases import PAPER_CASES
         interval = PAPER_CASES.get(traj.case, {}).get("frame_interval", 0.05)
@@ -303,12 +534,57 @@ def timelapse(traj, robot, path, interval=None, variant=None):
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), layout="constrained")
     for ax, view in zip(axes, ("side", "top")):
         _draw_frames(ax, pts, view, colors)
+    obstacles, s, force, touching = trajectory_contact(traj, robot, obstacles)
+    if obstacles or force is not None:
+        _draw_contact(fig, axes, robot, traj.q[idx], pts, obstacles, s,
+                      None if force is None else force[idx],
+                      None if touching is None else touching[idx], colors)
     bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=list(axes),
                        shrink=0.85, pad=0.02)
     bar.set_label("t (s)")
     set_suptitle(fig, _title(traj, f"time-lapse, {len(idx)} frames {interval:g} s apart "
                                    f"(t = 0 .. {traj.t[idx[-1]]:.2f} s)", variant))
     return _save(fig, path)
+
+
+def _contact_box(pts, view, radius):
+    """The box of a view that the obstacles are drawn in: the backbone's with a margin."""
+    h, v = VIEWS[view][:2]
+    flat = pts[..., [h, v]]
+    span = float(np.ptp(flat.reshape(-1, 2), axis=0).max())
+    return _box(flat, max(0.15 * span, 3 * radius, 0.02)), span
+
+
+def _draw_contact(fig, axes, robot, q, pts, obstacles, s, force, touching, colors,
+                  force_color="0.2", arrows=True):
+    """The obstacles and the contact forces of the frames q (F, n) in the two views (each
+    frame's arrows in its colour; none with arrows=False), and a legend naming them below
+    the axes (the arrows' entry in force_color); returns the arrows' scale (m/N) or None."""
+    radius = max(seg.radius for seg in robot.segments)
+    handles = []
+    scale = None
+    for ax, view in zip(axes, ("side", "top")):
+        box, span = _contact_box(pts, view, radius)
+        depth = float(pts[..., _depth_axis(view)].mean())
+        drawn = draw_obstacles(ax, obstacles, view, box, depth)
+        if force is not None:
+            scale = scale or _force_scale(force, touching, span)
+            if scale is not None and arrows:
+                points = robot.pose(q, s)[0]                     # (F, m, 3)
+                for f in range(len(q)):
+                    on = touching[f]
+                    if on.any():
+                        _draw_forces(ax, points[f, on], force[f, on], view, scale, colors[f])
+        if drawn and not handles:
+            handles.append(matplotlib.patches.Patch(color=OBSTACLE_COLOR, alpha=OBSTACLE_ALPHA,
+                                                    label="obstacles"))
+    if scale is not None:
+        handles.append(matplotlib.lines.Line2D([], [], color=force_color, lw=2, marker=">",
+                                               label=force_legend_label(scale)))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncol=len(handles),
+                   fontsize=9, frameon=False)
+    return scale
 
 
 def energy(traj, path, variant=None):
@@ -337,13 +613,15 @@ def energy(traj, path, variant=None):
 
 
 def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False,
-              variant=None):
+              variant=None, obstacles=None):
     """A GIF of the backbone (side and top view), written with pillow; `speed` is the playback
     rate relative to real time (0.25: four times slower), so a run of d s has about
     d fps / speed frames (200 for the 2 s free fall); progress: a progress line per frame on
     stderr; variant: the title's list of what differs from the defaults. The axes are drawn
     once and each frame redraws only the backbone lines and the time (blitting), a few
-    hundredths of a second per frame. Returns the path, or None if pillow is not installed."""
+    hundredths of a second per frame. With contact (trajectory_contact) the obstacles are
+    drawn in grey and the contact forces as red arrows at the touching stations, on the
+    scale the legend states. Returns the path, or None if pillow is not installed."""
     try:
         from PIL import Image
     except ImportError:
@@ -352,6 +630,7 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False,
     idx = frame_indices(traj.t, dt)
     pts = _views(robot, traj.q[idx], traj=traj, idx=idx)
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), dpi=ANIMATION_DPI, layout="constrained")
+    obstacles, s, force, touching = trajectory_contact(traj, robot, obstacles)
     lines = []
     for ax, view in zip(axes, ("side", "top")):
         h, v, xl, yl, title = VIEWS[view]
@@ -371,6 +650,19 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False,
             line, = ax.plot(pts[0, i, :, h], pts[0, i, :, v], color=color, lw=2.5,
                             animated=True)
             lines.append((line, i, h, v))
+    arrows = []
+    if obstacles or force is not None:
+        scale = _draw_contact(fig, axes, robot, traj.q[idx], pts, obstacles, s,
+                              None if force is None else force[idx],
+                              None if touching is None else touching[idx], None,
+                              force_color=FORCE_COLOR, arrows=False)
+        if scale is not None:
+            stations = robot.pose(traj.q[idx], s)[0]                 # (F, m, 3)
+            on = touching[idx]
+            for ax, view in zip(axes, ("side", "top")):
+                h, v = VIEWS[view][:2]
+                arrows.append((_draw_forces(ax, stations[0], force[idx[0]], view, scale,
+                                            FORCE_COLOR, animated=True), h, v))
     label = set_suptitle(fig, _title(traj, f"t = {traj.t[idx[-1]]:.3f} s", variant))
     label.set_animated(True)
     fig.canvas.draw()                    # the layout and everything that does not move, once
@@ -386,6 +678,12 @@ def animation(traj, robot, path, fps=25, speed=0.25, trail=True, progress=False,
         for line, i, h, v in lines:
             line.set_data(pts[f, i, :, h], pts[f, i, :, v])
             fig.draw_artist(line)
+        for quiver, h, v in arrows:
+            quiver.set_offsets(stations[f][:, [h, v]])
+            shown = force[idx[f]] * scale
+            quiver.set_UVC(np.ma.masked_where(~on[f], shown[:, h]),
+                           np.ma.masked_where(~on[f], shown[:, v]))
+            fig.draw_artist(quiver)
         label.set_text(_title(traj, f"t = {traj.t[idx[f]]:.3f} s", variant))
         fig.draw_artist(label)
         image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])

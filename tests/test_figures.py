@@ -259,3 +259,99 @@ def test_only_the_files_of_a_run_are_ever_removed(tmp_path):
         (tmp_path / name).write_text("x")
     assert simulate_case.remove_stale_files(tmp_path, {"trajectory.npz"}) == ["energy.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["energy.png.bak", "other.gif"]
+
+
+# ---- obstacles and contact forces -------------------------------------------------------------
+def contact_trajectory(obstacles, samples=5):
+    """The paper's robot (NumPy backend) bending down onto the obstacles over 1 s, with the
+    station forces ContactModel gives, recorded as simulate records them."""
+    from ccdyn_gen import Robot
+    from ccdyn_gen.model.contact import ContactModel
+    robot = Robot.paper(2, coordinates="bending", backend="numpy")
+    q = np.array([robot.state_from_curvature(-0.5 * k, np.pi / 2)
+                  for k in np.linspace(0.0, 1.0, samples)])
+    traj = synthetic("bending", q, case=None)
+    record = ContactModel(robot, obstacles).evaluate(q, np.zeros_like(q))
+    traj.contact_s, traj.contact_forces = record.s, record.force
+    traj.contact_touching = record.touching.any(axis=-2)
+    return robot, traj
+
+
+def gids(fig):
+    return [artist.get_gid() for ax in fig.axes for artist in ax.get_children()
+            if artist.get_gid() is not None]
+
+
+def test_timelapse_draws_the_obstacles_and_the_contact_forces(monkeypatch):
+    from ccdyn_gen.model.contact import Plane, Sphere
+    obstacles = [Plane([0.0, -0.05, 0.0], [0.0, 1.0, 0.0]), Sphere([0.0, -0.06, 0.45], 0.02)]
+    robot, traj = contact_trajectory(obstacles)
+    assert traj.contact_touching[-1].any() and not traj.contact_touching[0].any()
+    figures = captured_figures(monkeypatch)
+    plots.timelapse(traj, robot, "unused.png", interval=0.25, obstacles=obstacles)
+    side, top = figures[0].axes[:2]
+    # side view: the plane's solid side and the sphere; top view: the sphere only (the plane
+    # is parallel to it); the forces' arrows in both views, and one legend with the scale
+    assert [a.get_gid() for a in side.patches] == ["obstacle", "obstacle"]
+    assert [a.get_gid() for a in top.patches] == ["obstacle"]
+    for ax in (side, top):
+        assert sum(c.get_gid() == "contact force" for c in ax.collections) >= 1
+    texts = [t.get_text() for legend in figures[0].legends for t in legend.get_texts()]
+    assert texts[0] == "obstacles" and texts[1].startswith("contact force, 1 N = ")
+
+
+def test_a_robot_without_obstacles_draws_as_before(monkeypatch):
+    robot, traj = contact_trajectory([])
+    del traj.contact_s, traj.contact_forces, traj.contact_touching
+    figures = captured_figures(monkeypatch)
+    plots.timelapse(traj, robot, "unused.png", interval=0.25)
+    assert gids(figures[0]) == [] and figures[0].legends == []
+    assert [len(ax.patches) for ax in figures[0].axes[:2]] == [0, 0]
+
+
+def test_plane_outline_is_its_solid_side_in_the_views_it_crosses():
+    from ccdyn_gen.model.contact import Plane
+    box = (-1.0, 1.0, -1.0, 1.0)
+    plane = Plane([0.0, -0.25, 0.0], [0.0, 1.0, 0.0])          # solid below y = -0.25
+    (kind, polygon), = plots.obstacle_outline(plane, "side", box)
+    assert kind == "solid"
+    assert np.isclose(polygon[:, 1].max(), -0.25) and np.isclose(polygon[:, 1].min(), -1.0)
+    assert plots.obstacle_outline(plane, "top", box) == []      # parallel to the top view
+    # an oblique plane's trace moves with the depth (the projected-out coordinate)
+    oblique = Plane([0.0, 0.0, 0.0], [1.0, 1.0, 0.0])
+    (_, at0), = plots.obstacle_outline(oblique, "side", box, depth=0.0)
+    (_, at1), = plots.obstacle_outline(oblique, "side", box, depth=0.5)
+    assert np.isclose(at0[:, 1].max(), 0.0) and np.isclose(at1[:, 1].max(), -0.5)
+
+
+def test_tube_and_peg_outlines():
+    from ccdyn_gen.model.contact import Cylinder, Tube
+    box = (-1.0, 1.0, -1.0, 1.0)
+    walls = plots.obstacle_outline(Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.5), "side", box)
+    assert [kind for kind, _ in walls] == ["wall", "wall"]
+    assert sorted(line[0, 1] for _, line in walls) == pytest.approx([-0.5, 0.5])
+    assert all(np.allclose(np.sort(line[:, 0]), [-1.0, 1.0]) for _, line in walls)
+    end_on = plots.obstacle_outline(Tube([0.0, 0.1, 0.2], [1.0, 0.0, 0.0], 0.3), "side", box)
+    assert end_on == [("wall_circle", (0.2, 0.1, 0.3))]       # along x: seen end-on
+    peg = Cylinder([0.0, 0.0, 0.2], [0.0, 1.0, 0.0], 0.1, length=0.4)   # z 0.1..0.3, y 0..0.4
+    (kind, hull), = plots.obstacle_outline(peg, "side", box)
+    assert kind == "solid"
+    assert np.allclose([hull[:, 0].min(), hull[:, 0].max(), hull[:, 1].min(),
+                        hull[:, 1].max()], [0.1, 0.3, 0.0, 0.4])
+
+
+def test_animation_draws_the_obstacles_and_the_forces(tmp_path):
+    pytest.importorskip("PIL")
+    from ccdyn_gen.model.contact import Plane
+    plane = Plane([0.0, -0.05, 0.0], [0.0, 1.0, 0.0])
+    robot, traj = contact_trajectory([plane])
+    plain = plots.animation(traj, robot, tmp_path / "plain.gif", speed=2.0)
+    drawn = plots.animation(traj, robot, tmp_path / "contact.gif", speed=2.0, obstacles=[plane])
+    from PIL import Image
+    a, b = Image.open(plain), Image.open(drawn)
+    a.seek(a.n_frames - 1)
+    b.seek(b.n_frames - 1)
+    red = np.array(b.convert("RGB")).astype(int)
+    reddish = (red[..., 0] > 180) & (red[..., 1] < 90) & (red[..., 2] < 90)
+    assert reddish.sum() > 20                                  # the arrows (tab:red)
+    assert not np.array_equal(np.array(a.convert("RGB")), np.array(b.convert("RGB")))
