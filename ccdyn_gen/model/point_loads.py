@@ -513,12 +513,15 @@ def check_time(t):
 
 
 # ---- what the Robot methods run when loads act ------------------------------------------------
+# (loads: a StationLoads, or a contact.loads.ContactLoads with the contact: the same interface;
+# the unloaded calls pass loads=() and obstacles=())
 def inverse_dynamics(robot, loads, q, qd, qdd, tip_wrench, base_motion, t):
     """tau_act with the loads: J_act^-T (tau_load - tau_ext), or the least-squares fit."""
     if robot._arc_map is not None:
         return robot.actuator_fit(q, qd, qdd, tip_wrench, base_motion, loads=loads,
-                                  t=t)["tau_act"]
-    tau = robot.inverse_dynamics(q, qd, qdd, tip_wrench, base_motion, loads=())
+                                  t=t, obstacles=())["tau_act"]
+    tau = robot.inverse_dynamics(q, qd, qdd, tip_wrench, base_motion, loads=(),
+                                 obstacles=())
     ext = loads.generalized_force(robot, check_time(t), q, qd)
     J = robot.actuator_jacobian(q)
     shape = np.broadcast_shapes(J.shape[:-2], ext.shape[:-1])
@@ -529,7 +532,8 @@ def inverse_dynamics(robot, loads, q, qd, qdd, tip_wrench, base_motion, t):
 
 def forward_dynamics(robot, loads, q, qd, tau_act, method, tip_wrench, base_motion, t):
     """qdd with the loads: FD(q, qd, tau_act) + H^-1 tau_ext."""
-    qdd = robot.forward_dynamics(q, qd, tau_act, method, tip_wrench, base_motion, loads=())
+    qdd = robot.forward_dynamics(q, qd, tau_act, method, tip_wrench, base_motion, loads=(),
+                                 obstacles=())
     ext = loads.generalized_force(robot, check_time(t), q, qd)
     return qdd + _solve(robot.mass_matrix(q), ext)
 
@@ -544,7 +548,7 @@ def inverse_dynamics_derivatives(robot, loads, q, qd, qdd, tip_wrench, base_moti
                                  wrench_derivative, t):
     """The unloaded derivatives minus those of tau_ext (by q and qd)."""
     d = robot.inverse_dynamics_derivatives(q, qd, qdd, tip_wrench, base_motion,
-                                           wrench_derivative, loads=())
+                                           wrench_derivative, loads=(), obstacles=())
     dq, dqd = loads.derivatives(robot, check_time(t), q, qd)
     return (d[0] - dq, d[1] - dqd) + tuple(d[2:])
 
@@ -556,7 +560,8 @@ def forward_dynamics_derivatives(robot, loads, q, qd, tau_act, tip_wrench, base_
     = dID/dq(q, 0, delta) - dID/dq(q, 0, 0) (the inverse dynamics is affine in qdd)."""
     t = check_time(t)
     d = robot._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
-                                            wrench_derivative, stacklevel + 1, loads=())
+                                            wrench_derivative, stacklevel + 1, loads=(),
+                                            obstacles=())
     H = robot.mass_matrix(q)
     ext = loads.generalized_force(robot, t, q, qd)
     dq, dqd = loads.derivatives(robot, t, q, qd)
@@ -564,8 +569,8 @@ def forward_dynamics_derivatives(robot, loads, q, qd, tau_act, tip_wrench, base_
     (qb,) = robot._states(("q",), q)
     qb = np.broadcast_to(qb, delta.shape)
     zeros = np.zeros_like(delta)
-    dH = (robot.inverse_dynamics_derivatives(qb, zeros, delta, loads=())[0]
-          - robot.inverse_dynamics_derivatives(qb, zeros, zeros, loads=())[0])
+    dH = (robot.inverse_dynamics_derivatives(qb, zeros, delta, loads=(), obstacles=())[0]
+          - robot.inverse_dynamics_derivatives(qb, zeros, zeros, loads=(), obstacles=())[0])
     shape = np.broadcast_shapes(H.shape[:-2], dq.shape[:-2])
     Hb = np.broadcast_to(H, shape + H.shape[-2:])
     out = (d[0] + np.linalg.solve(Hb, np.broadcast_to(dq - dH, shape + dq.shape[-2:])),

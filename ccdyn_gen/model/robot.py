@@ -7,6 +7,7 @@ import numpy as np
 from .. import backends
 from ..core import stations, validation
 from . import point_loads
+from .contact import loads as contact_loads
 from ..core.conditioning import (ACTUATOR_CONDITION_WARNING, MASS_CONDITION_WARNING,
                            IllConditionedWarning, SingularityWarning, near_straight)
 from .segment import PAPER_SEGMENT, Segment  # noqa: F401
@@ -52,13 +53,20 @@ class Robot:
     about the backbone per unit mass; derive/rotation.py). Every method takes arrays with
     optional leading batch axes, shape (..., 3N), on both backends. ``loads``: standing
     PointLoad / LineLoad along the backbone (model/point_loads.py), what every method's
-    ``loads=None`` applies (a robot file's [[loads]]; robot.loads).
+    ``loads=None`` applies (a robot file's [[loads]]; robot.loads). ``obstacles``: a Plane,
+    Sphere, Cylinder, Tube or a list of them (model/contact/, docs/contact.md) that the robot
+    touches through penalty forces at ``contact_stations`` stations per arc (None: ceil(L0 /
+    rho) each; an integer, or one per arc) with spheres of ``contact_radius`` (None: each
+    arc's segment radius), under the law ``contact`` (a Contact; None: its defaults): what
+    every method's ``obstacles=None`` applies (robot.obstacles; a call's ``obstacles=[]``
+    none). The contact acts like a load along the backbone (model/contact/loads.py).
     """
 
     def __init__(self, segments, gravity=PAPER_GRAVITY, base_rotation=None, base_position=None,
                  mass_model="consistent", backend="c", coordinates="paper",
                  damping_model="paper", arcs=1, tip_mass=0.0, tip_offset=None,
-                 slice_inertia="none", tendons=None, loads=None):
+                 slice_inertia="none", tendons=None, loads=None, obstacles=None, contact=None,
+                 contact_stations=None, contact_radius=None):
         segments = list(segments) if not isinstance(segments, Segment) else [segments]
         if not segments:
             raise ValueError("segments must contain at least one Segment")
@@ -123,6 +131,9 @@ class Robot:
         # tendons replace the paper's actuators (model/tendons.py): tau_arc = -C T
         # standing loads along the backbone (model/point_loads.py): every method's loads=None
         self.loads = point_loads.prepare(self, () if loads is None else loads).loads
+        self.obstacles, self.contact, self.contact_stations, self.contact_radius = \
+            contact_loads.check_robot_contact(self, obstacles, contact, contact_stations,
+                                              contact_radius)
         self.tendons, self._tendon_map = None, None
         if tendons is not None:
             from .tendons import TendonMap
@@ -177,6 +188,7 @@ class Robot:
         disk = ", slice_inertia='disk'" if self.slice_inertia != "none" else ""
         disk += f", tendons={len(self.tendons)}" if self.tendons is not None else ""
         disk += f", loads={len(self.loads)}" if self.loads else ""
+        disk += f", obstacles={len(self.obstacles)}" if self.obstacles else ""
         return (f"Robot(n_segments={self.n_segments}{arcs}, coordinates={self.coordinates!r}, "
                 f"mass_model={self.mass_model!r}, damping_model={self.damping_model!r}{disk}, "
                 f"backend={self.backend!r})")
@@ -190,7 +202,9 @@ class Robot:
                     tip_mass=self.tip_mass, tip_offset=self.tip_offset,
                     slice_inertia=self.slice_inertia,
                     tendons=None if self.tendons is None else list(self.tendons),
-                    loads=list(self.loads))
+                    loads=list(self.loads), obstacles=list(self.obstacles),
+                    contact=self.contact, contact_stations=self.contact_stations,
+                    contact_radius=self.contact_radius)
 
     def with_options(self, **options):
         """A copy of this robot with some constructor options changed."""
@@ -245,7 +259,7 @@ class Robot:
 
     # ---- dynamics -------------------------------------------------------------------------
     def generalized_forces(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None,
-                           t=0.0):
+                           t=0.0, obstacles=None):
         """tau_load = ID(q, qd, qdd): the load side of Eq. 3, shape (..., 3N).
 
         tip_wrench (..., 6): [force (N), moment (N m)] in the world frame, acting on the robot
@@ -255,10 +269,13 @@ class Robot:
         acceleration, world frame, at the pose base_rotation / base_position (a moving base).
         loads: PointLoad / LineLoad along the backbone (model/point_loads.py; None: the robot's
         own robot.loads, () none), acting on the robot: they enter as -tau_ext, evaluated at
-        time t (s, default 0; for loads that are functions of time).
+        time t (s, default 0; for loads that are functions of time). obstacles: what the
+        robot touches (model/contact/; None: robot.obstacles, [] none): their contact force
+        Q_c(q, qd) enters like a load, as -Q_c.
         """
-        if (station := point_loads.resolve(self, loads)) is not None:
-            return (self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads=())
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+            return (self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads=(),
+                                            obstacles=())
                     - station.generalized_force(self, point_loads.check_time(t), q, qd))
         if tip_wrench is None and base_motion is None:
             if self._fast is not None:   # good input: C checks it; anything else: full path
@@ -272,17 +289,19 @@ class Robot:
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
         return self._backend.generalized_forces(q, qd, qdd, self.params)
 
-    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0):
+    def load_terms(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0,
+                   obstacles=None):
         """Each load term: dict inertia (with the base's motion), gravity, extension, bending,
         damping, external (-J_tip^T w - tau_ext of the loads; zero without either) -> (..., 3N).
-        They add up to generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t)."""
+        They add up to generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t,
+        obstacles) (the contact's -Q_c in external)."""
         states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
                                      base_motion)
         terms = self._backend.load_terms(*states, self.params, ext)
         names = ("inertia", "gravity", "extension", "bending", "damping", "external")
         out = {name: terms[..., k, :] for k, name in enumerate(names[:terms.shape[-2]])}
         out.setdefault("external", np.zeros_like(out["inertia"]))
-        if (station := point_loads.resolve(self, loads)) is not None:
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             out["external"] = out["external"] - station.generalized_force(
                 self, point_loads.check_time(t), q, qd)
         return out
@@ -355,7 +374,8 @@ class Robot:
         validation.check_finite("tau_act", tau)
         return np.ascontiguousarray(tau[..., self._arc_actuators])
 
-    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0):
+    def actuator_fit(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None, t=0.0,
+                     obstacles=None):
         """Actuator forces for a motion when a section has more arcs (3k coordinates) than
         actuators (3): the least-squares problem of inverse dynamics, in the metric of the
         motion. tau_act minimizes |qdd - FD(q, qd, tau_act)|_H, i.e. the accelerations the
@@ -365,11 +385,11 @@ class Robot:
         supply (0 when the motion is achievable); qdd, the achieved acceleration
         FD(q, qd, tau_act). With one arc per section this is tau_act = J^-T tau_load exactly.
         With tendons: the tensions T >= 0 minimizing the same norm of qdd - FD(q, qd, T)
-        (nonnegative least squares); residual = tau_load + J_t^T T. loads, t: as for
-        :meth:`generalized_forces`.
+        (nonnegative least squares); residual = tau_load + J_t^T T. loads, t, obstacles: as
+        for :meth:`generalized_forces`.
         """
         q, qd, qdd = self._states(_Q_QD_QDD, q, qd, qdd)
-        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t)
+        load = self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads, t, obstacles)
         J = self.actuator_jacobian(q)
         H = self.mass_matrix(q)
         if self._tendon_map is not None:
@@ -389,16 +409,16 @@ class Robot:
         return {"tau_act": tau, "residual": residual, "qdd": achieved}
 
     def inverse_dynamics(self, q, qd, qdd, tip_wrench=None, base_motion=None, loads=None,
-                         t=0.0):
+                         t=0.0, obstacles=None):
         """Actuator forces tau_act = J_act^{-T} tau_load, shape (..., 3S).
 
         J_act is singular at theta = 0 in the paper chart; when a segment's actuator Jacobian
         has a condition number above 1e10 a :class:`SingularityWarning` is issued (see
         actuator_condition). A section of k > 1 arcs has more coordinates than actuators:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
-        loads, t: as for :meth:`generalized_forces`.
+        loads, t, obstacles: as for :meth:`generalized_forces`.
         """
-        if (station := point_loads.resolve(self, loads)) is not None:
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.inverse_dynamics(self, station, q, qd, qdd, tip_wrench,
                                                 base_motion, t)
         if tip_wrench is None and base_motion is None and self._fast is not None and (
@@ -419,7 +439,7 @@ class Robot:
         return self._backend.inverse_dynamics(q, qd, qdd, self.params, ext)
 
     def forward_dynamics(self, q, qd, tau_act, method="direct", tip_wrench=None,
-                         base_motion=None, loads=None, t=0.0):
+                         base_motion=None, loads=None, t=0.0, obstacles=None):
         """qdd from H qdd = J_act^T tau_act - ID(q, qd, 0) (Eq. 41), shape (..., 3N).
 
         method "direct" (default): H from Q_vv and a Cholesky solve; "paper": H column by
@@ -430,9 +450,10 @@ class Robot:
         the methods differ only by rounding.
         tau_act: (..., 3S), three actuator forces per section; with tendons the tensions
         (..., n_t), T >= 0, entering as -J_t^T T. tip_wrench, base_motion, loads, t: as for
-        :meth:`generalized_forces` (the loads add H^-1 tau_ext).
+        :meth:`generalized_forces` (the loads add H^-1 tau_ext). obstacles: as for
+        :meth:`generalized_forces` (the contact adds H^-1 Q_c).
         """
-        if (station := point_loads.resolve(self, loads)) is not None:
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.forward_dynamics(self, station, q, qd, tau_act, method,
                                                 tip_wrench, base_motion, t)
         if self._arc_map is not None:
@@ -581,15 +602,17 @@ class Robot:
 
     # ---- statics and tendon drives (model/statics.py, model/tendons.py) --------------------
     def static_equilibrium(self, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                           tol=1e-12, max_iter=100, loads=None, t=0.0):
+                           tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None):
         """The static shape (3N,) under actuation (tensions, or the paper's actuator forces),
         gravity, payload and a constant tip wrench, by damped Newton on the analytic
         derivatives, from straight by default; see :func:`ccdyn_gen.model.statics.static_equilibrium`
         (StaticsError, a RuntimeError, when it does not converge). loads: along the backbone
-        (None: robot.loads), evaluated at time t and at rest."""
+        (None: robot.loads), evaluated at time t and at rest. obstacles: what the robot rests
+        on or is pushed against (None: robot.obstacles, [] none), their contact forces at
+        rest in the balance."""
         from .statics import static_equilibrium
         return static_equilibrium(self, actuation, tip_wrench, q0, displacement, tol, max_iter,
-                                  loads, t)
+                                  loads, t, obstacles)
 
     def tendon_tensions(self, q, displacement):
         """Tensions (..., n_t) of displacement-controlled tendons (Tendon(..., stiffness=k_t)):
@@ -615,7 +638,8 @@ class Robot:
 
     # ---- analytic derivatives (backends/numpy/derivatives.py, ccdyn_derivatives.h) ----
     def inverse_dynamics_derivatives(self, q, qd, qdd, tip_wrench=None, base_motion=None,
-                                     wrench_derivative=False, loads=None, t=0.0):
+                                     wrench_derivative=False, loads=None, t=0.0,
+                                     obstacles=None):
         """(d tau_load/dq, d tau_load/dqd, d tau_load/dqdd = H) of tau_load = ID(q, qd, qdd)
         (:meth:`generalized_forces`, with the same tip_wrench and base_motion, held fixed),
         each (..., 3N, 3N): entry [r, c] = d tau_r / d x_c. wrench_derivative=True appends
@@ -625,9 +649,10 @@ class Robot:
         exactly: that force's derivatives are returned as 0 (see ccdyn_gen/backends/numpy/derivatives.py).
         Not for slice_inertia="disk" (NotImplementedError). loads, t: as for
         :meth:`generalized_forces`, their derivatives by q and qd included
-        (point_loads.StationLoads.derivatives)."""
+        (point_loads.StationLoads.derivatives); obstacles: the contact's, exact on the active
+        set at the state (ContactModel.derivatives)."""
         self._no_disk_derivatives("inverse_dynamics_derivatives")
-        if (station := point_loads.resolve(self, loads)) is not None:
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.inverse_dynamics_derivatives(
                 self, station, q, qd, qdd, tip_wrench, base_motion, wrench_derivative, t)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
@@ -663,9 +688,10 @@ class Robot:
                 "differences of forward_dynamics / inverse_dynamics")
 
     def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
-                                      wrench_derivative, stacklevel, loads=None, t=0.0):
+                                      wrench_derivative, stacklevel, loads=None, t=0.0,
+                                      obstacles=None):
         self._no_disk_derivatives("forward_dynamics_derivatives")
-        if (station := point_loads.resolve(self, loads)) is not None:
+        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.forward_dynamics_derivatives(
                 self, station, q, qd, tau_act, tip_wrench, base_motion, wrench_derivative, t,
                 stacklevel)
@@ -698,7 +724,8 @@ class Robot:
         return out + (dw,) if wrench_derivative else out
 
     def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
-                                     wrench_derivative=False, loads=None, t=0.0):
+                                     wrench_derivative=False, loads=None, t=0.0,
+                                     obstacles=None):
         """(d qdd/dq, d qdd/dqd, d qdd/d tau_act) of qdd = :meth:`forward_dynamics` (with the
         same tip_wrench and base_motion, held fixed), shapes (..., 3N, 3N), (..., 3N, 3N),
         (..., 3N, 3S): analytic, H^-1 times the derivatives of the inverse dynamics at qdd (and
@@ -706,13 +733,13 @@ class Robot:
         H^-1 J_tip^T, (..., 3N, 6). Near straight in the paper chart it warns
         (IllConditionedWarning) exactly where forward_dynamics does; a mass matrix that is not
         positive definite raises numpy.linalg.LinAlgError. Not for slice_inertia="disk"
-        (NotImplementedError). loads, t: as for :meth:`forward_dynamics`, their derivatives
-        included."""
+        (NotImplementedError). loads, t, obstacles: as for :meth:`forward_dynamics`, their
+        derivatives included (the contact's on its active set at the state)."""
         return self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
-                                                  wrench_derivative, 2, loads, t)
+                                                  wrench_derivative, 2, loads, t, obstacles)
 
     def linearize(self, q, qd, tau_act, tip_wrench=None, base_motion=None,
-                  wrench_derivative=False, loads=None, t=0.0):
+                  wrench_derivative=False, loads=None, t=0.0, obstacles=None):
         """(A, B) of x' = f(x, u) at (q, qd, tau_act), x = [q, qd], u = tau_act:
         A = [[0, I], [dqdd/dq, dqdd/dqd]] (..., 6N, 6N), B = [[0], [dqdd/dtau_act]]
         (..., 6N, 3S; with tendons u = T and (..., 6N, n_t)), with the tip_wrench and
@@ -721,15 +748,19 @@ class Robot:
         the tip wrench as a further input (a disturbance, or a contact force to plan).
         Warns and raises as :meth:`forward_dynamics_derivatives`. See the LQR example in the
         README. loads, t: as for :meth:`forward_dynamics`, held as they are (their dependence on
-        the state in A)."""
+        the state in A). obstacles (None: robot.obstacles): with contact the linearization is
+        piecewise, valid while the active set stays: the result is then a
+        contact.loads.Linearization, the same tuple with .touching (..., m) (which stations
+        touch at the point), .s (their rest arc lengths) and .contact (the ContactForces)."""
         d = self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
-                                               wrench_derivative, 2, loads, t)
+                                               wrench_derivative, 2, loads, t, obstacles)
         A, B = self._backend.linearization(*d[:3])
-        if not wrench_derivative:
-            return A, B
-        E = np.zeros(B.shape[:-1] + (6,))
-        E[..., self.n_dof:, :] = d[3]
-        return A, B, E
+        out = (A, B)
+        if wrench_derivative:
+            E = np.zeros(B.shape[:-1] + (6,))
+            E[..., self.n_dof:, :] = d[3]
+            out = (A, B, E)
+        return contact_loads.linearization(self, out, q, qd, loads, obstacles)
 
 
 class _DisplacementDrive:

@@ -18,6 +18,7 @@ import numpy as np
 from ..core import validation
 from ..core.charts import to_bending, to_paper
 from . import point_loads
+from .contact import loads as contact_loads
 
 
 class StaticsError(RuntimeError):
@@ -46,7 +47,7 @@ def _statics_chain(robot):
 
 
 def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                       tol=1e-12, max_iter=100, loads=None, t=0.0):
+                       tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None):
     """The static state q (robot's chart, (3N,)) where the actuation, gravity, payload and a
     constant tip wrench (world frame) balance the elastic loads.
 
@@ -58,7 +59,11 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     converge, ValueError for bad input and for a paper-chart robot whose solution has a
     straight arc (the paper chart cannot represent it). loads: PointLoad / LineLoad along the
     backbone (model/point_loads.py; None: robot.loads), evaluated at time t (s) and at rest
-    (velocity 0), with their derivatives in Newton's matrix."""
+    (velocity 0), with their derivatives in Newton's matrix. obstacles: the robot's contact
+    (model/contact/; None: robot.obstacles, [] none) at rest, its forces k d^p in the balance
+    and their piecewise derivatives (on the active set of each iterate) in Newton's matrix;
+    the line search on |F| keeps the iterates where the residual falls, also across the
+    switches of the active set."""
     n = robot.n_dof
     if displacement is not None and actuation is not None:
         raise ValueError("static_equilibrium: give actuation or displacement, not both")
@@ -100,6 +105,9 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     station = point_loads.prepare(chain, robot.loads if loads is None else
                                   loads.loads if isinstance(loads, point_loads.StationLoads)
                                   else point_loads.check_loads(loads))
+    # the loads with the contact, if any (one object; the calls below then add nothing)
+    station = contact_loads.resolve(chain, station, obstacles)
+    station = () if station is None else station
     if q0 is None:
         u = np.zeros(n)
         u[2::3] = robot.rest_lengths()
@@ -114,7 +122,7 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
 
     def residual(u):
         F = chain.generalized_forces(u, zeros, zeros, tip_wrench=tip_wrench, loads=station,
-                                     t=t) - f_act
+                                     t=t, obstacles=()) - f_act
         if drive is not None:
             tmap, disp = drive
             F += tmap.G.T @ tmap.tensions(tmap.G @ u, disp)
@@ -122,7 +130,7 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
 
     def jacobian(u):
         dF = chain.inverse_dynamics_derivatives(u, zeros, zeros, tip_wrench=tip_wrench,
-                                                loads=station, t=t)[0]
+                                                loads=station, t=t, obstacles=())[0]
         if drive is not None:
             tmap, disp = drive
             taut = (tmap.G @ u - tmap.slack_length + disp) > 0
