@@ -137,8 +137,9 @@ class ContactModel:
     """
 
     def __init__(self, robot, obstacles, contact=None, stations_per_arc=None, radius=None):
-        from ..robot import Robot   # here: robot.py may come to import this package
-        if not isinstance(robot, Robot):
+        # a Robot by its interface (robot.py imports this package: no import of it here)
+        if not all(hasattr(robot, name) for name in ("_backend", "params", "segments",
+                                                     "rest_lengths", "coordinates")):
             raise TypeError(f"robot must be a Robot, got {type(robot).__name__}")
         if contact is None:
             contact = Contact()
