@@ -20,6 +20,14 @@ def robot_description(robot):
     for name in _OPTIONS[1:]:
         if hasattr(robot, name):
             desc[name] = getattr(robot, name)
+    if getattr(robot, "obstacles", ()):   # what the figures draw (docs/contact.md)
+        from ..model.contact.loads import obstacle_table
+        desc["obstacles"] = [obstacle_table(o) for o in robot.obstacles]
+        desc["contact"] = dataclasses.asdict(robot.contact)
+        desc["contact_stations"] = (list(robot.contact_stations)
+                                    if isinstance(robot.contact_stations, tuple)
+                                    else robot.contact_stations)
+        desc["contact_radius"] = robot.contact_radius
     return desc
 
 
@@ -31,5 +39,14 @@ def robot_from_description(desc, **overrides):
     for name in _OPTIONS[1:] + ("tip_mass", "tip_offset"):
         if name in desc:
             options[name] = desc[name]
+    if desc.get("obstacles"):
+        from ..model.contact import Contact
+        from ..model.contact.obstacles import OBSTACLES
+        options["obstacles"] = [OBSTACLES[table["type"]](**{k: v for k, v in table.items()
+                                                           if k != "type"})
+                                for table in desc["obstacles"]]
+        options["contact"] = Contact(**desc.get("contact", {}))
+        options["contact_stations"] = desc.get("contact_stations")
+        options["contact_radius"] = desc.get("contact_radius")
     options.update(overrides)
     return Robot([Segment(**s) for s in desc["segments"]], **options)

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..core import validation
 from ..model import point_loads
+from ..model.contact import loads as contact_loads
 from .results import CallableError, bad_return
 
 WRENCH_MEANING = "force (N) and moment (N m) at the tip, world frame"
@@ -50,11 +51,12 @@ def wrench_value(fn, t, q, qd):
         raise bad_return(exc) from None
 
 
-def along_backbone(robot, loads):
+def along_backbone(robot, loads, obstacles=None):
     """The StationLoads of a run's loads along the backbone on its run robot (None: the
-    robot's own), or None when none act; a load function's exception becomes the run's
+    robot's own), or None when none act; with obstacles (None: the robot's own) a
+    contact.loads.ContactLoads of both. A load function's exception becomes the run's
     status (CallableError "loads"), a bad value bad input."""
-    station = point_loads.resolve(robot, loads)
+    station = contact_loads.resolve(robot, loads, obstacles)
     if station is None:
         return None
     return station.guarded(lambda exc: CallableError("loads", exc), bad_return)
@@ -68,6 +70,7 @@ def compiled_station_loads(robot, station):
     robot's chart."""
     if station is None:
         return {}
+    contact = station.model if isinstance(station, contact_loads.ContactLoads) else None
     constant = [load for load, _ in station.groups if load.constant]
     varying = [load for load, _ in station.groups if not load.constant]
     out = {}
@@ -79,7 +82,22 @@ def compiled_station_loads(robot, station):
         # value: bad input
         moving = point_loads.prepare(robot, varying).guarded(None, station._on_bad_return)
         out["generalized_force"] = lambda t, q, qd: moving.generalized_force(robot, t, q, qd)
+    if contact is not None:   # the contact in Python, per evaluation (its C form: handle.py)
+        others = out.get("generalized_force")
+        if others is None:
+            out["generalized_force"] = lambda t, q, qd: contact.generalized_force(q, qd)
+        else:
+            out["generalized_force"] = lambda t, q, qd: (others(t, q, qd)
+                                                         + contact.generalized_force(q, qd))
     return out
+
+
+def without_contact(loads):
+    """loads (a Loads) as they are, or, when they carry contact, the same Loads without it
+    (what chooses a Jacobian: the contact's derivatives are analytic)."""
+    if loads is None or not isinstance(loads.station, contact_loads.ContactLoads):
+        return loads
+    return Loads(loads.robot, loads.tip_wrench, loads.base_motion, loads.station.station)
 
 
 def constant_rates(value, name="base_motion"):

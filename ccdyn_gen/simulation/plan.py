@@ -13,7 +13,7 @@ from ..core import validation
 from ..core.conditioning import MASS_CONDITION_WARNING, near_straight_states
 from ..core.validation import MAX_SAMPLES
 from ..files.description import robot_description
-from .loads import Loads, along_backbone, compiled_station_loads
+from .loads import Loads, along_backbone, compiled_station_loads, without_contact
 from .results import (CallableError, CallableReturnError, IntegratorFallbackWarning,
                       callable_failure, edge_events)
 from .solvers import compiled as _compiled, ivp as _ivp, policy as _policy
@@ -21,7 +21,7 @@ from .solvers.interrupts import on_main_thread as _on_main_thread
 from .solvers.policy import (COMPILED_OPTIONS, JACOBIAN_METHODS,  # noqa: F401
                              SOLVE_IVP_DEFAULT_JACOBIAN, STIFF_SOLVER)
 from .records import (PROGRESS_DELAY, _conditioning_notes, _loads_info,  # noqa: F401
-                      _progress_setting, _scalar, _to_paper_rows)
+                      _progress_setting, _scalar, _to_paper_rows, record_contact)
 from .trajectory import Trajectory
 
 #: The edge of the valid region: stop when theta_i or r_i falls to these values. theta_i ->
@@ -72,7 +72,8 @@ class _Plan:
 
     def __init__(self, robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
-                 tip_wrench=None, base_motion=None, jacobian=None, actuation=None, loads=None):
+                 tip_wrench=None, base_motion=None, jacobian=None, actuation=None, loads=None,
+                 obstacles=None):
         self.robot = robot
         self.case = case
         if isinstance(duration, (bool, np.bool_)) or not isinstance(duration, numbers.Real):
@@ -119,8 +120,9 @@ class _Plan:
         self.events = edge_events(self.run_robot, self.chart, theta_min, r_min,
                                          LENGTH_MARGIN)
         # loads, checked once (a batch's per-state loads: make_loads per state); the loads along
-        # the backbone (None: the robot's own) are shared by a batch
-        self.station = along_backbone(self.run_robot, loads)
+        # the backbone (None: the robot's own) and the obstacles (None: the robot's own) are
+        # shared by a batch (with obstacles: one contact.loads.ContactLoads)
+        self.station = along_backbone(self.run_robot, loads, obstacles)
         self.loads = self.make_loads(*_batch_free(tip_wrench, base_motion))
         if jacobian is not None and jacobian not in _compiled.JACOBIANS:
             raise ValueError(f"jacobian must be one of {sorted(_compiled.JACOBIANS)} or None "
@@ -269,7 +271,10 @@ class _Plan:
         option = self.jacobian
         if "jac" in self.solver_options:
             return "user", None
-        name = _compiled.choose_jacobian(option, actuation, loads, robot=self.run_robot)
+        # the contact's derivatives are analytic (exact on the active set): the Jacobian is
+        # chosen as for the run's other loads
+        name = _compiled.choose_jacobian(option, actuation, without_contact(loads),
+                                         robot=self.run_robot)
         if option is None:
             name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
         if name != "analytic":
@@ -380,6 +385,7 @@ class _Plan:
                           base_rotation=None if poses is None else poses[0],
                           base_position=None if poses is None else poses[1])
         traj.__dict__["_energy_source"] = energy
+        record_contact(traj, self.run_robot, loads.station, result.q, result.qd)
         return traj
 
 

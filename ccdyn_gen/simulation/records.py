@@ -80,6 +80,33 @@ def _loads_info(loads):
         info["tip_wrench"] = "callable" if loads.wrench_callable else loads.ext[9:].tolist()
     if loads.base_motion is not None:
         info["base_motion"] = "callable" if loads.base_callable else loads.ext[:9].tolist()
-    if loads.station is not None:
+    if loads.station is not None and loads.station.groups:
         info["along_backbone"] = [load.describe() for load, _ in loads.station.groups]
+    if hasattr(loads.station, "model"):   # contact.loads.ContactLoads
+        info["contact"] = loads.station.describe()
     return info
+
+
+def record_contact(traj, run_robot, station, q, qd):
+    """Put the contact at each output sample on the trajectory (q, qd (K, n) in the run
+    chart; nothing without contact): contact_s (m,), contact_forces (K, m, 3) (world, N),
+    contact_touching (K, m), contact_gap (K, m) (the nearest obstacle's), contact_penetration
+    (K, m) and contact_potential (K,) (J)."""
+    model = getattr(station, "model", None)
+    if model is None:
+        return
+    m = len(model.stations)
+    traj.contact_s = model.stations.s.copy()
+    if not len(q):
+        traj.contact_forces = np.zeros((0, m, 3))
+        traj.contact_touching = np.zeros((0, m), dtype=bool)
+        traj.contact_gap = np.zeros((0, m))
+        traj.contact_penetration = np.zeros((0, m))
+        traj.contact_potential = np.zeros(0)
+        return
+    record = model.evaluate(q, qd)
+    traj.contact_forces = record.force
+    traj.contact_touching = record.touching.any(axis=-2)
+    traj.contact_gap = record.gap.min(axis=-2)
+    traj.contact_penetration = record.penetration.max(axis=-2)
+    traj.contact_potential = model.contact.potential(record.gap).sum(axis=(-2, -1))

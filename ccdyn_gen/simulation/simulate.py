@@ -63,7 +63,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
              integrator=None, method=None, rtol=None, atol=None, dynamics_method="direct",
              theta_min=THETA_MIN, r_min=R_MIN, case=None, chart=None, threads=None,
              tip_wrench=None, base_motion=None, jacobian=None, executor=None, chunk_size=None,
-             loads=None, **solver_options):
+             loads=None, obstacles=None, **solver_options):
     """Integrate qdd = forward dynamics(q, qd, tau_act) from (q0, qd0) for `duration` s.
 
     q0, qd0: the initial state (3N,) or a batch (B, 3N) (qd0 None: at rest; (3N,) is shared
@@ -133,6 +133,16 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       run's time. The compiled loop takes the constant ones as its station loads (in C, the
       analytic Jacobian kept) and the functions as one generalized_force callback (the
       Jacobian then "difference"); solve_ivp's right-hand side adds H^-1 tau_ext.
+    obstacles: what the robot touches (a Plane, Sphere, Cylinder, Tube or a list; None: the
+      robot's own robot.obstacles, [] none; docs/contact.md), shared by a batch: the
+      contact's generalized force Q_c(q, qd) acts like a load along the backbone. solve_ivp's
+      right-hand side adds H^-1 Q_c (with the contact's derivatives in its analytic
+      Jacobian); the compiled loop takes it as its generalized_force callback, evaluated in
+      Python (the Jacobian then "difference"). The trajectory records the contact at each
+      sample: traj.contact_s (m,) the stations' rest arc lengths, traj.contact_forces
+      (K, m, 3) (world, N), traj.contact_touching (K, m), traj.contact_gap (K, m) (the
+      nearest obstacle's gap, m), traj.contact_penetration (K, m) and traj.contact_potential
+      (K,) (J; with traj.energy the energy of the robot and its contact).
     jacobian: the Jacobian of the right-hand side for Newton's method (compiled) and the
       implicit solve_ivp methods (Radau, BDF, LSODA): "analytic" (J = [[0, I], [dqdd/dq,
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
@@ -175,7 +185,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
         options = dict(t_eval=t_eval, integrator=integrator, method=method, rtol=rtol,
                        atol=atol, dynamics_method=dynamics_method, theta_min=theta_min,
                        r_min=r_min, case=case, chart=chart, threads=threads, jacobian=jacobian,
-                       loads=loads, **solver_options)
+                       loads=loads, obstacles=obstacles, **solver_options)
         return simulate_on(executor, robot, q0s, qd0, duration, actuation, tip_wrench,
                            base_motion, chunk_size, options)
     if chunk_size is not None:
@@ -190,11 +200,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
                         dynamics_method=dynamics_method, theta_min=theta_min, r_min=r_min,
                         case=case, chart=chart, threads=threads, tip_wrench=tip_wrench,
                         base_motion=base_motion, jacobian=jacobian, loads=loads,
-                        **solver_options)
+                        obstacles=obstacles, **solver_options)
     plan = _Plan(robot, duration, t_eval, progress, integrator, method, rtol, atol,
                  dynamics_method, theta_min, r_min, chart, case, solver_options,
                  tip_wrench=tip_wrench, base_motion=base_motion, jacobian=jacobian,
-                 actuation=actuation, loads=loads)
+                 actuation=actuation, loads=loads, obstacles=obstacles)
     if q0_arr.ndim == 2 and not q0_arr.shape[0]:
         if q0_arr.shape[1] != plan.n:
             raise ValueError(f"a batch of initial states must have shape (B, {plan.n}), got "

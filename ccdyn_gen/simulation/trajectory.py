@@ -49,6 +49,10 @@ def column_names(n_segments, coordinates="paper"):
     return ["t"] + coords + rates + taus + ["energy"]
 
 
+#: the contact records a trajectory with obstacles has (None without)
+CONTACT = ("contact_s", "contact_forces", "contact_touching", "contact_gap",
+           "contact_penetration", "contact_potential")
+
 _META_FIELDS = ("case", "robot", "n_rhs", "n_calls", "n_steps", "wall_time", "status", "message",
                 "solver", "duration", "notes", "stats")
 
@@ -98,6 +102,12 @@ class Trajectory:
     moved (simulate's base_motion returning a pose; ccdyn_gen/simulation/loads.py), else None (the pose
     is robot["base_rotation"], robot["base_position"]); robot.at_base_pose(R, p) is the robot
     at one sample (its backbone, energy). Saved in .npz, not in .csv.
+    With obstacles (docs/contact.md), else None: contact_s (m,) the contact stations' rest
+    arc lengths; per sample contact_forces (K, m, 3) each station's contact force (world, N),
+    contact_touching (K, m) which stations touch, contact_gap (K, m) the gap to the nearest
+    obstacle (m, negative inside), contact_penetration (K, m) (m) and contact_potential (K,)
+    the contact's elastic energy (J; energy + contact_potential is the energy of the robot
+    with its contact). Saved in .npz, not in .csv.
     """
     t: np.ndarray
     q: np.ndarray
@@ -120,6 +130,12 @@ class Trajectory:
     stats: dict = field(default_factory=dict)
     base_rotation: np.ndarray = None
     base_position: np.ndarray = None
+    contact_s: np.ndarray = None
+    contact_forces: np.ndarray = None
+    contact_touching: np.ndarray = None
+    contact_gap: np.ndarray = None
+    contact_penetration: np.ndarray = None
+    contact_potential: np.ndarray = None
 
     #: what each status means, for repr
     STATUS = {0: "reached the end", 1: "stopped at the edge of the valid region",
@@ -181,7 +197,7 @@ class Trajectory:
         if suffix == ".npz":
             meta = {name: getattr(self, name) for name in _META_FIELDS}
             arrays = dict(t=self.t, q=self.q, qd=self.qd, tau=self.tau, energy=self.energy)
-            for name in ("kinetic", "potential", "base_rotation", "base_position"):
+            for name in ("kinetic", "potential", "base_rotation", "base_position") + CONTACT:
                 if getattr(self, name) is not None:
                     arrays[name] = getattr(self, name)
             np.savez(path, metadata=np.array(json.dumps(meta, default=_json_default)), **arrays)
