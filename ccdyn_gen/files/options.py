@@ -83,6 +83,35 @@ def point_load(text):
     return values
 
 
+#: --obstacle KIND:V1,V2,...: the numbers of each kind (and the optional last one)
+OBSTACLE_FORMS = {"plane": ("PX,PY,PZ,NX,NY,NZ", (6,)), "sphere": ("CX,CY,CZ,R", (4,)),
+                  "cylinder": ("PX,PY,PZ,AX,AY,AZ,R[,LENGTH]", (7, 8)),
+                  "tube": ("PX,PY,PZ,AX,AY,AZ,R", (7,))}
+
+
+def obstacle(text):
+    """An argparse type: plane:PX,PY,PZ,NX,NY,NZ | sphere:CX,CY,CZ,R |
+    cylinder:PX,PY,PZ,AX,AY,AZ,R[,LENGTH] | tube:PX,PY,PZ,AX,AY,AZ,R (m, world frame): the
+    obstacle (model/contact/obstacles.py), its arguments checked there."""
+    from ..model.contact.obstacles import OBSTACLES
+    kind, _, rest = text.partition(":")
+    forms = " | ".join(f"{k}:{form}" for k, (form, _) in OBSTACLE_FORMS.items())
+    values = _finite_list(rest)
+    if kind not in OBSTACLE_FORMS or len(values) not in OBSTACLE_FORMS[kind][1]:
+        raise argparse.ArgumentTypeError(f"expected {forms} (finite numbers, m, world frame), "
+                                         f"got {text!r}")
+    v = values
+    try:
+        if kind == "plane":
+            return OBSTACLES[kind](point=v[:3], normal=v[3:6])
+        if kind == "sphere":
+            return OBSTACLES[kind](center=v[:3], radius=v[3])
+        extra = {"length": v[7]} if len(v) == 8 else {}
+        return OBSTACLES[kind](point=v[:3], axis=v[3:6], radius=v[6], **extra)
+    except (TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+
+
 def tensions(text):
     """An argparse type: T1,T2,..., one or more finite numbers."""
     values = _finite_list(text)
@@ -192,6 +221,14 @@ class RunOptions:
                                                   for load in v),
                                 "loads " + "; ".join(",".join(f"{x:g}" for x in load)
                                                      for load in v)))
+    obstacle: object = option(
+        flag="--obstacle", parse=obstacle, metavar="KIND:V1,V2,...", repeat=True,
+        help="an obstacle the robot touches (m, world frame): plane:PX,PY,PZ,NX,NY,NZ, "
+             "sphere:CX,CY,CZ,R, cylinder:PX,PY,PZ,AX,AY,AZ,R[,LENGTH] (a peg) or "
+             "tube:PX,PY,PZ,AX,AY,AZ,R (the robot inside it); repeatable, added to the robot "
+             "file's [[obstacles]], under its [contact] law (default: none; docs/contact.md)",
+        folder=lambda v, case: ("obstacles" + "-".join(o.kind for o in v),
+                                "obstacles " + ", ".join(o.kind for o in v)))
     tension: object = option(
         flag="--tension", parse=tensions, metavar="T1,T2,...",
         help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "
@@ -258,9 +295,9 @@ def flag_values(namespace):
 
 
 # ---- the robot file ------------------------------------------------------------------------
-#: The robot file's arrays of tables ([[sections]], [[tendons]], [[loads]]), after the other
-#: keys.
-ARRAYS_OF_TABLES = ("sections", "tendons", "loads")
+#: The robot file's arrays of tables ([[sections]], [[tendons]], [[loads]], [[obstacles]])
+#: and the [contact] table (its keys: files/robotfile.py, CONTACT_KEYS), after the other keys.
+ARRAYS_OF_TABLES = ("sections", "tendons", "loads", "obstacles", "contact")
 
 
 def robot_keys():
@@ -297,9 +334,11 @@ def read_robot_options(data):
 def key_of_error(message):
     """The robot-file key an error of the Robot constructor is about: the option (or
     "tendons", "loads") named first in its message; "robot" if it names none."""
-    keys = {**robot_keys(), "tendons": "tendons", "loads": "loads"}
-    found = [(message.find(name), name) for name in keys if name in message]
-    return keys[min(found)[1]] if found else "robot"
+    keys = {**robot_keys(), "tendons": "tendons", "loads": "loads", "obstacles": "obstacles",
+            "contact": "contact", "contact_stations": "contact.stations_per_arc",
+            "contact_radius": "contact.radius"}
+    found = [(message.find(name), -len(name), name) for name in keys if name in message]
+    return keys[min(found)[2]] if found else "robot"
 
 
 def robot_file_lines(robot, value_text):

@@ -32,6 +32,18 @@
     force = [0.0, 0.0, -1.0]       # N (line: force_per_length, N/m; optional)
     moment = [0.0, 0.0, 0.0]       # N m (line: moment_per_length, N m/m; optional)
     frame = "world"                # "world" | "body" (the station's frame; optional)
+    [[obstacles]]                  # optional: what the robot touches (docs/contact.md)
+    type = "plane"                 # "plane" | "sphere" | "cylinder" | "tube"
+    point = [0.0, -0.1, 0.0]       # m (sphere: center; cylinder, tube: point, axis, radius;
+    normal = [0.0, 1.0, 0.0]       #  cylinder: length, optional)
+    [contact]                      # optional: the contact law and stations
+    stiffness = 2e5                # k, N/m^p (Contact's fields, each optional)
+    exponent = 1.5                 # p
+    damping = 1.0                  # b, s/m
+    friction = 0.3                 # mu
+    slip_velocity = 0.01           # v_s, m/s
+    stations_per_arc = 8           # or one per arc (optional; default ceil(L0 / R))
+    radius = 0.0325                # m, the robot's radius for contact (optional; R)
 
 Every key is optional except the sections (defaults: the Robot constructor's). A section may
 give flexural_rigidity (EI, N m^2) instead of bending_stiffness: K = EI L0 (Segment.from_rod).
@@ -48,6 +60,9 @@ from pathlib import Path
 from ..model.segment import Segment
 from ..model.tendons import Tendon
 from ..model import point_loads
+from ..model.contact import Contact
+from ..model.contact.loads import obstacle_table
+from ..model.contact.obstacles import OBSTACLES
 from . import options as run_options
 
 PAPER_FILE = Path(__file__).with_name("robots") / "paper.toml"
@@ -59,6 +74,10 @@ SECTION_UNITS = dict(radius="R, m", rest_length="L0, m", youngs_modulus="E, Pa",
                      damping="c, N m^3 s", axial_damping="c_a, N s")
 #: The keys of a [[tendons]] table: Tendon's fields (those without a default required).
 _TENDON = tuple(f.name for f in dataclasses.fields(Tendon))
+#: The keys of the [contact] table: Contact's fields, then the stations and the radius
+#: (the Robot's contact_stations, contact_radius).
+CONTACT_KEYS = tuple(f.name for f in dataclasses.fields(Contact)) + ("stations_per_arc",
+                                                                     "radius")
 
 
 def _required(cls):
@@ -105,7 +124,47 @@ def robot_options_from_file(path):
         options["tendons"] = _tendons(path, data["tendons"])
     if "loads" in data:
         options["loads"] = _loads(path, data["loads"])
+    if "obstacles" in data:
+        options["obstacles"] = _obstacles(path, data["obstacles"])
+    if "contact" in data:
+        options.update(_contact(path, data["contact"]))
     return segs, options, path
+
+
+def _obstacles(path, tables):
+    """The Plane / Sphere / Cylinder / Tube of the [[obstacles]] tables (each with its type)."""
+    if not isinstance(tables, list) or not tables:
+        _fail(path, "obstacles", "must be one or more [[obstacles]] tables")
+    out = []
+    for k, table in enumerate(tables):
+        if not isinstance(table, dict):
+            _fail(path, f"obstacles[{k}]", "must be a table")
+        kind = table.get("type")
+        if kind not in OBSTACLES:
+            _fail(path, f"obstacles[{k}].type", f"must be one of "
+                  f"{', '.join(repr(t) for t in OBSTACLES)}, got {kind!r}")
+        cls = OBSTACLES[kind]
+        keys = tuple(f.name for f in dataclasses.fields(cls))
+        rest = {key: value for key, value in table.items() if key != "type"}
+        try:
+            out.append(_objects(path, "obstacles", [rest], cls, keys, _required(cls), "")[0])
+        except ValueError as exc:   # the table's number in the key
+            raise ValueError(str(exc).replace(": obstacles[0].", f": obstacles[{k}].", 1)
+                             ) from None
+    return out
+
+
+def _contact(path, table):
+    """The Robot's contact, contact_stations and contact_radius of the [contact] table."""
+    _check_keys(path, "contact.", table, CONTACT_KEYS)
+    law = {key: value for key, value in table.items() if key in CONTACT_KEYS[:-2]}
+    try:
+        contact = Contact(**law)
+    except (TypeError, ValueError) as exc:
+        key = next((key for key in law if f"Contact.{key}" in str(exc)), "")
+        _fail(path, f"contact.{key}", str(exc).replace(f"Contact.{key} ", ""))
+    return {"contact": contact, "contact_stations": table.get("stations_per_arc"),
+            "contact_radius": table.get("radius")}
 
 
 def _stiffness_from_rigidity(path, k, table):
@@ -226,5 +285,19 @@ def to_file(robot, path):
                   "robot file (constant values only)")
         lines += ["", "[[loads]]"] + [f"{key} = {_value(value)}"
                                       for key, value in load.describe().items()]
+    for obstacle in robot.obstacles:
+        lines += ["", "[[obstacles]]"] + [f"{key} = {_value(value)}"
+                                          for key, value in obstacle_table(obstacle).items()]
+    law = dataclasses.asdict(robot.contact)
+    if robot.obstacles or law != dataclasses.asdict(Contact()) or (
+            robot.contact_stations is not None or robot.contact_radius is not None):
+        lines += ["", "[contact]"] + [f"{key} = {_value(float(value))}"
+                                      for key, value in law.items()]
+        per_arc = robot.contact_stations
+        if per_arc is not None:
+            per_arc = list(per_arc) if isinstance(per_arc, tuple) else per_arc
+            lines.append(f"stations_per_arc = {_value(per_arc)}")
+        if robot.contact_radius is not None:
+            lines.append(f"radius = {_value(float(robot.contact_radius))}")
     Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)
