@@ -60,8 +60,8 @@ def run_case(case, quiet=False, **options):
     point_load: [S, FX, FY, FZ(, MX, MY, MZ)] per load: constant point loads (N, N m, world
     frame) at the stations S (m of rest arc length), added to the robot file's [[loads]].
     slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
-    obstacle: obstacles (model/contact/) the robot touches, added to the robot file's
-    [[obstacles]].
+    obstacle: (kind, numbers) per obstacle (files/options.py, obstacle: "plane", [PX, PY, PZ,
+    NX, NY, NZ], ...) the robot touches, added to the robot file's [[obstacles]].
     tension: constant tendon tensions (N, >= 0, one per tendon) for a robot file with
     [[tendons]] (the paper's cases' actuator forces do not apply to tendons).
     progress: simulate's progress option (None: on a terminal after a second; a number: after
@@ -88,7 +88,8 @@ def run_case(case, quiet=False, **options):
             PointLoad(v[0], v[1:4], v[4:7] if len(v) == 7 else (0.0, 0.0, 0.0))
             for v in run.point_load]
     if run.obstacle is not None:   # added to the robot file's [[obstacles]]
-        robot = robot.with_options(obstacles=list(robot.obstacles) + list(run.obstacle))
+        robot = robot.with_options(obstacles=list(robot.obstacles) + [
+            run_options_description.make_obstacle(kind, values) for kind, values in run.obstacle])
     if run.damping is not None:
         robot = robot.with_options(segments=[Segment(**{**dataclasses.asdict(s),
                                                         "damping": float(run.damping)})

@@ -89,27 +89,33 @@ OBSTACLE_FORMS = {"plane": ("PX,PY,PZ,NX,NY,NZ", (6,)), "sphere": ("CX,CY,CZ,R",
                   "tube": ("PX,PY,PZ,AX,AY,AZ,R", (7,))}
 
 
+def make_obstacle(kind, values):
+    """The obstacle of an --obstacle flag's kind and numbers (model/contact/obstacles.py)."""
+    from ..model.contact.obstacles import OBSTACLES
+    v = list(values)
+    if kind == "plane":
+        return OBSTACLES[kind](point=v[:3], normal=v[3:6])
+    if kind == "sphere":
+        return OBSTACLES[kind](center=v[:3], radius=v[3])
+    extra = {"length": v[7]} if len(v) == 8 else {}
+    return OBSTACLES[kind](point=v[:3], axis=v[3:6], radius=v[6], **extra)
+
+
 def obstacle(text):
     """An argparse type: plane:PX,PY,PZ,NX,NY,NZ | sphere:CX,CY,CZ,R |
-    cylinder:PX,PY,PZ,AX,AY,AZ,R[,LENGTH] | tube:PX,PY,PZ,AX,AY,AZ,R (m, world frame): the
-    obstacle (model/contact/obstacles.py), its arguments checked there."""
-    from ..model.contact.obstacles import OBSTACLES
+    cylinder:PX,PY,PZ,AX,AY,AZ,R[,LENGTH] | tube:PX,PY,PZ,AX,AY,AZ,R (m, world frame): (kind,
+    numbers), checked by making the obstacle (make_obstacle)."""
     kind, _, rest = text.partition(":")
     forms = " | ".join(f"{k}:{form}" for k, (form, _) in OBSTACLE_FORMS.items())
     values = _finite_list(rest)
     if kind not in OBSTACLE_FORMS or len(values) not in OBSTACLE_FORMS[kind][1]:
         raise argparse.ArgumentTypeError(f"expected {forms} (finite numbers, m, world frame), "
                                          f"got {text!r}")
-    v = values
     try:
-        if kind == "plane":
-            return OBSTACLES[kind](point=v[:3], normal=v[3:6])
-        if kind == "sphere":
-            return OBSTACLES[kind](center=v[:3], radius=v[3])
-        extra = {"length": v[7]} if len(v) == 8 else {}
-        return OBSTACLES[kind](point=v[:3], axis=v[3:6], radius=v[6], **extra)
+        make_obstacle(kind, values)
     except (TypeError, ValueError) as exc:
         raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+    return kind, tuple(values)
 
 
 def tensions(text):
@@ -227,8 +233,8 @@ class RunOptions:
              "sphere:CX,CY,CZ,R, cylinder:PX,PY,PZ,AX,AY,AZ,R[,LENGTH] (a peg) or "
              "tube:PX,PY,PZ,AX,AY,AZ,R (the robot inside it); repeatable, added to the robot "
              "file's [[obstacles]], under its [contact] law (default: none; docs/contact.md)",
-        folder=lambda v, case: ("obstacles" + "-".join(o.kind for o in v),
-                                "obstacles " + ", ".join(o.kind for o in v)))
+        folder=lambda v, case: ("obstacles" + "-".join(kind for kind, _ in v),
+                                "obstacles " + ", ".join(kind for kind, _ in v)))
     tension: object = option(
         flag="--tension", parse=tensions, metavar="T1,T2,...",
         help="constant tendon tensions in N (>= 0, one per [[tendons]] table of "

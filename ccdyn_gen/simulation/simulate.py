@@ -168,6 +168,11 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     checked).
     """
     q0_arr = validation.as_float_array("q0", q0)
+    if obstacles is not None:
+        # the run's obstacles become the robot's: the solver's choice (policy.py), the
+        # records and the trajectory's robot description all see them
+        robot = robot.with_options(obstacles=obstacles)
+        obstacles = None
     if threads is not None:
         rule = f"threads must be None (all CPUs) or an integer >= 1, got {threads!r}"
         if isinstance(threads, bool) or not isinstance(threads, numbers.Integral):
