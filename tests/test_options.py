@@ -28,6 +28,7 @@ NON_DEFAULT = dict(robot_file=("robots/mine.toml", "mine"), backend=("numpy", "n
                    slice_inertia=("disk", "disk-slices"), damping=(0.1, "damping0.1"),
                    tip_mass=(0.2, "tip0.2kg"), tip_force=([0.0, 0.0, -1.0], "force0,0,-1"),
                    point_load=([[0.2, 0.0, 0.0, -1.0]], "load0.2,0,0,-1"),
+                   obstacle=([("plane", (0.0, -0.1, 0.0, 0.0, 1.0, 0.0))], "obstaclesplane"),
                    tension=([1.0, 2.5], "tension1,2.5"), duration=(0.5, "0.5s"))
 
 
