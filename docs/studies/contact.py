@@ -10,11 +10,11 @@
 (c) a robot bent by a tendon inside a straight tube, whose wall stops it: the backbone inside
     the tube's outline and the wall's forces, along a slow actuated run.
 
-The dynamics here integrate ContactModel's generalized force beside the robot's forward
-dynamics with scipy's solve_ivp (qdd = FD(q, qd, tau) + H^-1 Q_c, exact since the forward
-dynamics is linear in a generalized force), and the statics solve
-generalized_forces(q, 0, 0) + J_act^T T = Q_c(q, 0) by Newton's method with both analytic
-Jacobians.
+The cases run on the public API: the robot carries its obstacles (Robot(...,
+obstacles=[...], contact=Contact(...))), robot.simulate integrates it with whatever integrator
+simulate chooses by default for it (recorded in the results with its real-time factor) and
+records the contact per sample (traj.contact_s, contact_forces, contact_touching, ...), and
+robot.static_equilibrium balances the statics with the contact forces.
 
     python -m ccdyn_studies.contact docs/figures [--quick]
 
@@ -29,12 +29,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import integrate, optimize
+from scipy import optimize
 
 from ccdyn_gen import Robot, Segment, Tendon, plots
 from ccdyn_gen.model.contact import Contact, ContactModel, Plane, Tube
 from ccdyn_gen.simulation.cases import paper_case
-from ccdyn_gen.simulation.trajectory import Trajectory
 
 G = 9.8067
 RHO = 0.0325                     # the paper's segment radius (m)
@@ -49,100 +48,48 @@ TUBE_RADIUS = 0.06
 TUBE_TENSION = 120.0
 
 
-def _forward_with_contact(robot, model, tau):
-    """The right-hand side x' = [qd, FD(q, qd, tau) + H^-1 Q_c] and its Jacobian (H^-1's
-    change with q times Q_c left out: a Newton matrix, not the exact derivative)."""
-    n = robot.n_dof
-    calls = [0]
-
-    def rhs(t, x, tau=tau):
-        calls[0] += 1
-        q, qd = x[:n], x[n:]
-        qdd = robot.forward_dynamics(q, qd, tau(t) if callable(tau) else tau)
-        qdd = qdd + np.linalg.solve(robot.mass_matrix(q), model.generalized_force(q, qd))
-        return np.concatenate([qd, qdd])
-
-    def jac(t, x, tau=tau):
-        q, qd = x[:n], x[n:]
-        a_q, a_qd, _ = robot.forward_dynamics_derivatives(q, qd, tau(t) if callable(tau)
-                                                          else tau)
-        _, dq, dqd, _ = model.derivatives(q, qd)
-        H = robot.mass_matrix(q)
-        out = np.zeros((2 * n, 2 * n))
-        out[:n, n:] = np.eye(n)
-        out[n:, :n] = a_q + np.linalg.solve(H, dq)
-        out[n:, n:] = a_qd + np.linalg.solve(H, dqd)
-        return out
-    return rhs, jac, calls
-
-
-def simulate_with_contact(robot, model, q0, qd0, duration, tau, samples_per_second=200,
-                          case=None):
-    """A Trajectory of the robot with the contact (solve_ivp, LSODA, rtol 1e-5, atol 1e-8:
-    faster here than Radau or BDF with the Newton matrix of _forward_with_contact, which the
-    axial modes' many small steps do not repay), with the
-    contact record per sample (contact_s, contact_forces, contact_touching, contact_gap) and
-    the run's wall time."""
-    rhs, jac, calls = _forward_with_contact(robot, model, tau)
+def simulate_with_contact(robot, q0, qd0, duration, actuation, samples_per_second=200):
+    """robot.simulate on the robot's own obstacles, sampled samples_per_second, on simulate's
+    default integrator; the trajectory and what ran it (integrator, method, wall time, real
+    time factor, right-hand sides)."""
     t_eval = np.linspace(0.0, duration, int(round(duration * samples_per_second)) + 1)
-    start = time.perf_counter()
-    sol = integrate.solve_ivp(rhs, (0.0, duration), np.concatenate([q0, qd0]), method="LSODA",
-                              t_eval=t_eval, rtol=1e-5, atol=1e-8)
-    wall = time.perf_counter() - start
-    if not sol.success:
-        raise RuntimeError(f"solve_ivp failed: {sol.message}")
-    n = robot.n_dof
-    q, qd = sol.y[:n].T, sol.y[n:].T
-    taus = np.array([tau(t) if callable(tau) else tau for t in sol.t], dtype=float)
-    traj = Trajectory(t=sol.t, q=q, qd=qd, tau=taus,
-                      energy=np.asarray(robot.energy(q, qd)), case=case,
-                      robot={"coordinates": robot.coordinates}, wall_time=wall,
-                      n_rhs=calls[0])
-    record = model.evaluate(q, qd)
-    traj.contact_s, traj.contact_forces = record.s, record.force
-    traj.contact_touching = record.touching.any(axis=-2)
-    traj.contact_gap = record.gap.min(axis=-2)
-    traj.contact_record = record
-    return traj
+    traj = robot.simulate(q0, qd0, duration, actuation=actuation, t_eval=t_eval,
+                          progress=False)
+    if traj.status != 0:
+        raise RuntimeError(f"simulate did not reach the end: {traj.message}")
+    run = dict(integrator=traj.solver.get("integrator"), method=traj.solver.get("method"),
+               wall_time=traj.wall_time, real_time_factor=duration / traj.wall_time,
+               rhs_calls=traj.n_rhs, steps=traj.n_steps)
+    return traj, run
 
 
-def static_with_contact(robot, model, q0, tensions=None, tol=1e-10, iterations=60):
-    """Newton on generalized_forces(q, 0, 0) + J_act^T T = Q_c(q, 0) (T: tendon tensions),
-    with the analytic Jacobians of both sides; raises RuntimeError without convergence."""
-    zero = np.zeros(robot.n_dof)
-    q = np.array(q0, dtype=float)
-    for _ in range(iterations):
-        pull = 0.0 if tensions is None else robot.actuator_jacobian(q).T @ tensions
-        Q, dQ_dq, _, _ = model.derivatives(q, zero)
-        residual = robot.generalized_forces(q, zero, zero) + pull - Q
-        if np.abs(residual).max() < tol:
-            return q
-        jac = robot.inverse_dynamics_derivatives(q, zero, zero)[0] - dQ_dq
-        step = np.linalg.solve(jac, residual)
-        q = q - step / max(1.0, np.abs(step).max() / 0.05)    # at most 0.05 per coordinate
-    raise RuntimeError(f"no static balance: residual {np.abs(residual).max():.3g}")
+def contact_at(robot, q):
+    """The ContactForces of the robot's obstacles at the static state q (at rest)."""
+    model = ContactModel(robot, robot.obstacles, robot.contact, robot.contact_stations,
+                         robot.contact_radius)
+    return model, model.evaluate(q, np.zeros(robot.n_dof))
 
 
 # ---- (a) falling onto a plane ----------------------------------------------------------------
 def falling_case(out, backend="c", quick=False):
     robot, q0, qd0, tau = paper_case("free-fall", backend=backend, coordinates="bending")
     plane = Plane([0.0, FALL_PLANE_Y, 0.0], [0.0, 1.0, 0.0])
-    model = ContactModel(robot, [plane], Contact())
+    robot = robot.with_options(obstacles=[plane], contact=Contact())
     duration = 0.3 if quick else 2.0
-    traj = simulate_with_contact(robot, model, q0, qd0, duration, np.asarray(tau, float),
-                                 case=None)
-    # the balance at rest, by Newton from the run's end: the plane's share of the weight
-    rest = static_with_contact(robot, model, traj.q[-1])
-    at_rest = model.evaluate(rest, np.zeros(robot.n_dof))
+    traj, run = simulate_with_contact(robot, q0, qd0, duration, np.asarray(tau, float))
+    # the balance at rest, static_equilibrium with the robot's plane from the run's end: the
+    # plane's share of the weight
+    rest = robot.static_equilibrium(np.asarray(tau, float), q0=traj.q[-1])
+    model, at_rest = contact_at(robot, rest)
     weight = sum(seg.mass for seg in robot.segments) * G
     plots.timelapse(traj, robot, Path(out) / "contact_fall.png", interval=0.1,
-                    obstacles=[plane], variant=["falling onto a plane, contact defaults"])
-    normal = traj.contact_record.normal_force.sum(axis=(-2, -1))
+                    variant=["falling onto a plane, contact defaults"])
+    normal = traj.contact_forces[..., 1].sum(axis=-1)   # the plane's normal is +y
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
-    ax.plot(traj.t, normal, "k", lw=1.2, label="plane's normal force (run)")
+    ax.plot(traj.t, normal, "k", lw=1.2, label="plane's normal force (simulate)")
     ax.axhline(at_rest.total[1], color="tab:red", ls="--", lw=1,
-               label=f"at rest (static balance): {at_rest.total[1]:.3f} N")
+               label=f"at rest (static_equilibrium): {at_rest.total[1]:.3f} N")
     ax.axhline(weight, color="0.5", ls=":", lw=1, label=f"weight {weight:.3f} N")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("total normal force (N)")
@@ -150,13 +97,11 @@ def falling_case(out, backend="c", quick=False):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     plots._save(fig, Path(out) / "contact_fall_force.png")
-    last = traj.contact_record
-    return dict(duration=duration, wall_time=traj.wall_time,
-                real_time_factor=duration / traj.wall_time, rhs_calls=traj.n_rhs,
-                stations=len(model.stations), weight=weight,
+    return dict(duration=duration, **run, stations=len(model.stations), weight=weight,
                 plane_force_end=float(normal[-1]), plane_force_at_rest=float(at_rest.total[1]),
-                max_penetration_run=float(last.penetration.max()),
+                max_penetration_run=float(traj.contact_penetration.max()),
                 max_penetration_at_rest=float(at_rest.penetration.max()),
+                touching_end=int(traj.contact_touching[-1].sum()),
                 touching_at_rest=int(at_rest.touching.sum()))
 
 
@@ -186,24 +131,22 @@ def wall_force_by_tip_force(robot, contact, tension, wall_y, q0, upper):
 
 
 def wall_case(out, backend="c", quick=False):
-    robot = tendon_robot(backend)
     contact = Contact(friction=0.0)
     wall = Plane([0.0, WALL_Y, 0.0], [0.0, -1.0, 0.0])
-    model = ContactModel(robot, [wall], contact)
+    robot = tendon_robot(backend).with_options(obstacles=[wall], contact=contact)
     tensions = WALL_TENSIONS[::4] if quick else WALL_TENSIONS
-    zero = np.zeros(robot.n_dof)
-    q = robot.static_equilibrium([tensions[0]])
+    q = robot.static_equilibrium([tensions[0]], obstacles=[])
     contact_force, independent, shapes, touching = [], [], [], []
     start = time.perf_counter()
-    for T in tensions:
-        q = static_with_contact(robot, model, q, tensions=[T])
-        record = model.evaluate(q, zero)
-        contact_force.append(-record.total[1])
-        touching.append(int(record.touching.sum()))
+    for T in tensions:   # each from the last shape
+        q = robot.static_equilibrium([T], q0=q)
+        contact_force.append(-contact_at(robot, q)[1].total[1])
         shapes.append(q)
     solve_time = time.perf_counter() - start
+    free = robot.with_options(obstacles=[])   # the independent balance: no contact in it
     for T, q, F in zip(tensions, shapes, contact_force):
-        independent.append(wall_force_by_tip_force(robot, contact, T, WALL_Y, q,
+        touching.append(int(contact_at(robot, q)[1].touching.sum()))
+        independent.append(wall_force_by_tip_force(free, contact, T, WALL_Y, q,
                                                    upper=2.0 * F + 1e-3))
     contact_force, independent = np.array(contact_force), np.array(independent)
     pressed = independent > 0
@@ -242,31 +185,27 @@ def tube_case(out, backend="c", quick=False):
     """The tendon robot with gravity inside a straight tube along its base axis; the tension
     ramps from 0 to TUBE_TENSION over the first half of the run and holds, bending it until
     the wall stops it."""
-    robot = Robot([Segment.paper()] * 2, coordinates="bending", backend=backend,
-                  tendons=[Tendon(end_section=1, angle=np.pi / 2, offset=0.02)])
     tube = Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], TUBE_RADIUS)
-    model = ContactModel(robot, [tube], Contact())
+    robot = Robot([Segment.paper()] * 2, coordinates="bending", backend=backend,
+                  tendons=[Tendon(end_section=1, angle=np.pi / 2, offset=0.02)],
+                  obstacles=[tube], contact=Contact())
     duration = 0.2 if quick else 2.0
 
-    def tension(t):
+    def tension(t, q, qd):
         return [TUBE_TENSION * min(1.0, 2.0 * t / duration)]
-    q0 = static_with_contact(robot, model, robot.state_from_curvature(0.0, 0.0))
-    traj = simulate_with_contact(robot, model, q0, np.zeros(robot.n_dof), duration, tension)
+    q0 = robot.static_equilibrium([0.0])   # at rest on the tube's floor
+    traj, run = simulate_with_contact(robot, q0, np.zeros(robot.n_dof), duration, tension)
     plots.timelapse(traj, robot, Path(out) / "contact_tube.png", interval=duration / 10,
-                    obstacles=[tube],
                     variant=[f"inside a tube of radius {1e3 * TUBE_RADIUS:g} mm, "
                              f"tension ramped to {TUBE_TENSION:g} N"])
-    record = traj.contact_record
-    free = robot.static_equilibrium([TUBE_TENSION])
+    free = robot.static_equilibrium([TUBE_TENSION], obstacles=[])
     radial = np.hypot(*robot.backbone(free, 31).reshape(-1, 3)[:, :2].T).max()
-    return dict(duration=duration, wall_time=traj.wall_time,
-                real_time_factor=duration / traj.wall_time, rhs_calls=traj.n_rhs,
-                tube_radius=TUBE_RADIUS, tension=TUBE_TENSION,
+    return dict(duration=duration, **run, tube_radius=TUBE_RADIUS, tension=TUBE_TENSION,
                 free_radial_excursion=float(radial),
-                max_penetration=float(record.penetration.max()),
-                max_penetration_fraction=float(record.penetration.max() / RHO),
-                touching_end=int(record.touching[-1].sum()),
-                wall_force_end=float(np.linalg.norm(record.force[-1], axis=-1).sum()))
+                max_penetration=float(traj.contact_penetration.max()),
+                max_penetration_fraction=float(traj.contact_penetration.max() / RHO),
+                touching_end=int(traj.contact_touching[-1].sum()),
+                wall_force_end=float(np.linalg.norm(traj.contact_forces[-1], axis=-1).sum()))
 
 
 def contact_study(out="docs/figures", backend="c", quick=False):
