@@ -300,6 +300,39 @@ def test_timelapse_draws_the_obstacles_and_the_contact_forces(monkeypatch):
     assert texts[0] == "obstacles" and texts[1].startswith("contact force, 1 N = ")
 
 
+def test_timelapse_draws_a_simulated_run_onto_a_plane(monkeypatch):
+    """A real simulate run with the robot's plane: the time-lapse draws the plane from the
+    robot and, from the trajectory's records, one arrow per touching station of each frame
+    that touches, at the station, pushing the robot up off the plane."""
+    from ccdyn_gen.model.contact import Plane
+    robot, q0, qd0, tau = paper_case("free-fall", coordinates="bending")
+    plane = Plane([0.0, -0.075, 0.0], [0.0, 1.0, 0.0])
+    robot = robot.with_options(obstacles=[plane])
+    traj = robot.simulate(q0, qd0, 0.3, actuation=tau, t_eval=np.linspace(0.0, 0.3, 31),
+                          progress=False)
+    assert traj.status == 0 and traj.contact_forces.shape == (31, len(traj.contact_s), 3)
+    assert traj.contact_touching[-1].any() and not traj.contact_touching[0].any()
+    figures = captured_figures(monkeypatch)
+    plots.timelapse(traj, robot, "unused.png", interval=0.1)    # frames 0, 0.1, 0.2, 0.3 s
+    frames = [0, 10, 20, 30]
+    side, top = figures[0].axes[:2]
+    assert [a.get_gid() for a in side.patches] == ["obstacle"]  # the plane, below the robot
+    assert len(top.patches) == 0                                # parallel to the top view
+    arrows = [c for c in side.collections if c.get_gid() == "contact force"]
+    touching = [k for k in frames if traj.contact_touching[k].any()]
+    assert touching and len(arrows) == len(touching)
+    for quiver, k in zip(arrows, touching):
+        on = traj.contact_touching[k]
+        station = robot.pose(traj.q[k], traj.contact_s[on])[0]          # (S, 3)
+        np.testing.assert_allclose(quiver.get_offsets(), station[:, [2, 1]], atol=1e-12)
+        # the arrow is the station's force (z, y) on one scale: up, off the plane
+        force = traj.contact_forces[k, on][:, [2, 1]]
+        ratio = np.column_stack([quiver.U, quiver.V]) / force
+        assert np.all(quiver.V > 0) and np.allclose(ratio, ratio.flat[-1], rtol=1e-9)
+    texts = [t.get_text() for legend in figures[0].legends for t in legend.get_texts()]
+    assert texts[0] == "obstacles" and texts[1].startswith("contact force, 1 N = ")
+
+
 def test_a_robot_without_obstacles_draws_as_before(monkeypatch):
     robot, traj = contact_trajectory([])
     del traj.contact_s, traj.contact_forces, traj.contact_touching

@@ -50,15 +50,16 @@ TUBE_TENSION = 120.0
 
 def simulate_with_contact(robot, q0, qd0, duration, actuation, samples_per_second=200):
     """robot.simulate on the robot's own obstacles, sampled samples_per_second, on simulate's
-    default integrator; the trajectory and what ran it (integrator, method, wall time, real
-    time factor, right-hand sides)."""
+    default integrator; the trajectory and what ran it (integrator, method, tolerances,
+    Jacobian, wall time, real time factor, right-hand sides, steps)."""
     t_eval = np.linspace(0.0, duration, int(round(duration * samples_per_second)) + 1)
     traj = robot.simulate(q0, qd0, duration, actuation=actuation, t_eval=t_eval,
                           progress=False)
     if traj.status != 0:
         raise RuntimeError(f"simulate did not reach the end: {traj.message}")
     run = dict(integrator=traj.solver.get("integrator"), method=traj.solver.get("method"),
-               wall_time=traj.wall_time, real_time_factor=duration / traj.wall_time,
+               rtol=traj.solver.get("rtol"), atol=traj.solver.get("atol"),
+               jacobian=traj.solver.get("jacobian"), wall_time=traj.wall_time, real_time_factor=duration / traj.wall_time,
                rhs_calls=traj.n_rhs, steps=traj.n_steps)
     return traj, run
 
