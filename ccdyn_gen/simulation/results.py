@@ -88,7 +88,9 @@ class IntegrationResult:
     failure. status: 0 reached the end, 1 stopped by an event, -1 failed (message says why).
     stats: CVODE's counters (STAT_NAMES) and wall_time (s). jacobian: the Jacobian Newton's
     method used ("analytic", "difference"; None: no Jacobian). error: the exception of a
-    user's callable (actuation, tip_wrench, base_motion) that ended the run (status -1)."""
+    user's callable (actuation, tip_wrench, base_motion) that ended the run (status -1).
+    contact: with contact (compiled.integrate's contact=), the contact at the states t (dict:
+    s, gen, force, normal_force, gap, touching; compiled.integrate's docstring), else None."""
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -103,3 +105,4 @@ class IntegrationResult:
     notes: list = field(default_factory=list)
     jacobian: str = None
     error: BaseException = None   # what a user's callable raised when it ended the run
+    contact: dict = None

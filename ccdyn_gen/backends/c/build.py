@@ -452,6 +452,8 @@ LOOP_SOURCE = CSRC / "ccdyn_loop.c"
 LOOP_HEADER = CSRC / "ccdyn_loop.h"
 #: The loop's generalized forces at stations and from a callback (beside the driver).
 LOOP_STATIONS_SOURCE = CSRC / "ccdyn_loop_stations.c"
+#: The contact with obstacles at stations (the loop's, and ccdyn_contact_forces).
+CONTACT_SOURCE = CSRC / "ccdyn_contact.c"
 #: SUNDIALS CVODE as an integrator of the loop; the loop's public interface (cffi).
 CVODE_SOURCE = CSRC / "ccdyn_cvode.c"
 CVODE_HEADER = CSRC / "ccdyn_cvode.h"
@@ -464,7 +466,8 @@ ESDIRK_LOOP_SOURCE = CSRC / "ccdyn_loop_esdirk.c"
 
 def cvode_sources():
     """The loop's C sources (read at call time, so that a test may replace one)."""
-    return [LOOP_SOURCE, LOOP_STATIONS_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE, ESDIRK_SOURCE]
+    return [LOOP_SOURCE, LOOP_STATIONS_SOURCE, CONTACT_SOURCE, CVODE_SOURCE, ESDIRK_LOOP_SOURCE,
+            ESDIRK_SOURCE]
 
 _CALLBACK = ('extern "Python" int _ccdyn_actuation(double, const double *, const double *, '
              'double *, void *);\n'
@@ -494,10 +497,10 @@ def cvode_build_key(libraries=None):
 
 def cvode_artefact():
     """The compiled loop as an Artefact: its cffi module and cvode_sources() (the driver
-    ccdyn_loop.c with its station loads ccdyn_loop_stations.c, CVODE's ccdyn_cvode.c, the
-    ESDIRK's ccdyn_loop_esdirk.c and ccdyn_esdirk.c), linked with the library's object
-    files and the wheel's SUNDIALS libraries. Raises IntegratorUnavailable when SUNDIALS is
-    missing or of another kind."""
+    ccdyn_loop.c with its station loads ccdyn_loop_stations.c and its contact
+    ccdyn_contact.c, CVODE's ccdyn_cvode.c, the ESDIRK's ccdyn_loop_esdirk.c and
+    ccdyn_esdirk.c), linked with the library's object files and the wheel's SUNDIALS
+    libraries. Raises IntegratorUnavailable when SUNDIALS is missing or of another kind."""
     libraries = sundials.sundials_libraries()
     sundials._check_wheel_config(sundials._wheel_config())
     objects, link_args = _link_args(libraries)

@@ -45,7 +45,7 @@ from ..results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAIL
 from . import cvode as _cvode_methods, esdirk as _esdirk
 from .cvode import (DEFAULT_ATOL, DEFAULT_LINEAR_SOLVER, DEFAULT_METHOD,  # noqa: F401
                     DEFAULT_NONLINEAR, DEFAULT_RTOL, LINEAR_SOLVERS, NONLINEAR)
-from . import handle as _handle, options as _options
+from . import contact as _contact, handle as _handle, options as _options
 from .handle import (BLOCK_FALLBACK, FAMILIES, JACOBIANS, METHODS, STAT_NAMES,  # noqa: F401
                      BlockSolverFallbackWarning,
                      Run as _Run, block_solver_fallback, describe as _describe,
@@ -123,7 +123,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
               rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, dynamics_method="direct", events=None,
               chart=None, theta_min=1e-4, r_min=1e-6, on_chunk=None, chunks=CHUNKS,
               tip_wrench=None, base_motion=None, jacobian=None, interrupt=None,
-              station_loads=None, generalized_force=None, **options):
+              station_loads=None, generalized_force=None, contact=None, **options):
     """Integrate y = [q, qd] with qdd = forward dynamics (in C) from t = 0 to duration.
 
     actuation: None (zero), a constant vector tau_act (3N,), or a callable f(t, q, qd) ->
@@ -151,6 +151,13 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     generalized_force: None or gen(t, q, qd) -> n generalized forces added to the right-hand
       side at every evaluation (through a cffi callback); the Jacobian is then "difference",
       so method="esdirk3" is refused (use "bdf").
+    contact: None, a ContactModel or (obstacles, law, stations): contact with obstacles at
+      stations, evaluated in C (handle.py's docstring); it keeps the analytic Jacobian. The
+      result's `contact` then holds the contact at the returned states (result.t), from C
+      (ccdyn_contact_forces): dict(s (m,) the stations' rest arc lengths, gen (K, n) Q_c,
+      force (K, m, 3) each station's total contact force (world frame, N), normal_force
+      (K, k, m) f_n of each obstacle on each station (N), gap (K, k, m) the signed gaps (m),
+      touching (K, k, m) where f_n > 0); None without contact.
     interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
       thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
       once; elsewhere it runs on the calling thread.
@@ -168,7 +175,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     events = edge_events(robot, chart, theta_min, r_min) if events is None else list(events)
     options = dict(checked, dynamics_method=dynamics_method, events=events,
                    on_chunk=on_chunk, chunks=chunks, jacobian=jacobian, loaded=loaded,
-                   station_loads=station_loads, generalized_force=generalized_force)
+                   station_loads=station_loads, generalized_force=generalized_force,
+                   contact=contact)
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
         return interruptible(lambda: run_checked(robot, duration, actuation, loads,
@@ -232,7 +240,7 @@ def check_options(m, *, method, rtol, atol, dynamics_method, options):
 
 def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, atol, options,
                 entries, dynamics_method, events, on_chunk, chunks, jacobian, interrupt,
-                loaded=None, station_loads=None, generalized_force=None):
+                loaded=None, station_loads=None, generalized_force=None, contact=None):
     """One run of the loop on the calling thread, from checked inputs (check_run, or
     simulate's plan): y0 (2n), t_eval, atol (2n) arrays, loads a Loads, options and entries
     as check_options gives them. Resolves the run's Jacobian (choose_jacobian: it depends on
@@ -249,7 +257,7 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
                   rtol=rtol, atol=atol, entries=entries, events=events,
                   dynamics_method=dynamics_method, station_loads=station_loads,
-                  generalized_force=generalized_force)
+                  generalized_force=generalized_force, contact=contact)
     run, ptr = handle.run, ffi.from_buffer
     try:
         if interrupt is not None:
@@ -319,23 +327,28 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
             else:
                 result_status = -1
                 text = f"solver failed at t = {t_end[0]:.6g} s: {detail}"
+        contact_record = None
+        if handle.contact is not None and len(t):
+            contact_record = _contact.contact_forces(loaded, robot, y[:, :n], y[:, n:],
+                                                     handle.contact)
         return IntegrationResult(t=np.array(t), q=np.array(y[:, :n]), qd=np.array(y[:, n:]),
                                  status=result_status, message=text, stats=stats, event=event,
                                  run_status=int(status), dynamics_status=dynamics_status,
                                  t_failure=t_failure, wall_time=wall, jacobian=jacobian,
-                                 error=None if callback_error is None else callback_error[1])
+                                 error=None if callback_error is None else callback_error[1],
+                                 contact=contact_record)
     finally:
         handle.close()
 
 
 def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=None,
              jacobian="analytic", dynamics_method="direct", station_loads=None,
-             generalized_force=None):
+             generalized_force=None, contact=None):
     """The compiled loop's right-hand side at (t, q, qd), ydot = [qd, qdd] (2n,), and the
     Jacobian Newton's method uses there, (2n, 2n), J[r, c] = d ydot_r / d y_c, computed by
     the same C functions CVODE calls (jacobian "analytic"; "difference": None, CVODE's
     difference quotients are internal). Returns (ydot, J); for checks and linearization.
-    station_loads, generalized_force: as for integrate.
+    station_loads, generalized_force, contact: as for integrate.
     Raises ValueError when the dynamics fails there (with the C status)."""
     loaded = load_integrator()
     n = robot.n_dof
@@ -351,7 +364,7 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
     handle = _Run(loaded, robot, y, t + 1.0, actuation, loads, jacobian, method="bdf",
                   rtol=checked["rtol"], atol=checked["atol"], entries=checked["entries"],
                   events=[], dynamics_method=dynamics_method, station_loads=station_loads,
-                  generalized_force=generalized_force)
+                  generalized_force=generalized_force, contact=contact)
     ffi, ptr = handle.ffi, handle.ffi.from_buffer
     try:
         ydot = np.empty(2 * n)

@@ -20,6 +20,14 @@ compiled.integrate / run_checked, which pass them on):
   difference-quotient Jacobian (choose_jacobian picks "difference"; "analytic" and
   method="esdirk3" are refused with a ValueError: use "bdf"). An exception it raises ends the
   run like a failing actuation callable (the name "generalized_force" in the message).
+- ``contact=None | ContactModel | (obstacles, law, stations)``: contact with obstacles at
+  stations (ccdyn_cvode_set_contact, evaluated in C by csrc/ccdyn_contact.c as
+  ccdyn_gen/model/contact/ does in NumPy). obstacles: a Plane, Sphere, Cylinder, Tube or a
+  sequence of them; law: a Contact (None: the defaults); stations: a Stations of
+  contact_stations(robot, ...) (None: the robot's default stations); a ContactModel gives all
+  three (contact.py's check_contact turns them into the C arrays). The right-hand side adds
+  Q_c(q, qd) = sum_k J_v(s_k)^T f_k. It keeps the analytic Jacobian (and method="esdirk3"):
+  dQ_c/dq by central differences in C, dQ_c/dqd analytic.
 """
 import warnings
 
@@ -29,6 +37,7 @@ from ...backends import errors
 
 from ...core.layout import FD_METHODS
 from ..results import CallableReturnError, is_bad_return
+from . import contact as _contact
 
 #: the loop's method codes (compiled.METHODS), the family of each (its module: OPTIONS, ...),
 #: the Jacobians
@@ -196,14 +205,15 @@ class Run:
 
     def __init__(self, loaded, robot, y0, duration, actuation, loads, jacobian, *, method,
                  rtol, atol, entries, events, dynamics_method, station_loads=None,
-                 generalized_force=None):
+                 generalized_force=None, contact=None):
         """entries: the method's options, name -> C value (options.resolve; the C
-        integrator checks them again); station_loads, generalized_force: see the module
-        docstring."""
+        integrator checks them again); station_loads, generalized_force, contact: see the
+        module docstring (self.contact: the contact's C arrays, or None)."""
         ffi, lib = self.ffi, self.lib = loaded.ffi, loaded.lib
         n = robot.n_dof
         self.actuation = self.loads = self.generalized_force = None
         stations = check_station_loads(robot, station_loads)
+        self.contact = _contact.check_contact(robot, contact)
         if generalized_force is not None and not callable(generalized_force):
             raise TypeError(f"generalized_force must be None or a callable gen(t, q, qd) -> "
                             f"{n} floats, got {type(generalized_force).__name__}")
@@ -256,6 +266,9 @@ class Run:
                     ptr("double[]", stations[1]), ptr("double[]", stations[2]),
                     ptr("int[]", stations[3])) != 0:
                 raise ValueError("the CVODE loop rejected station_loads: " + self.message())
+            if self.contact is not None and _contact.set_contact(lib, ffi, self.run,
+                                                                 self.contact) != 0:
+                raise ValueError("the CVODE loop rejected contact: " + self.message())
             if generalized_force is not None:
                 self.generalized_force = _GeneralizedForce(ffi, generalized_force, n)
                 handle = ffi.new_handle(self.generalized_force)

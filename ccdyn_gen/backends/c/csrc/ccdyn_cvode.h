@@ -17,7 +17,8 @@
  * pose updated per evaluation) and ccdyn_cvode_set_jacobian (the analytic Jacobian of the
  * right-hand side from ccdyn_forward_dynamics_derivatives instead of difference quotients),
  * and, separately, ccdyn_cvode_set_station_loads (constant wrenches at stations along the
- * backbone) and ccdyn_cvode_set_generalized_force (a callback adding n generalized forces).
+ * backbone), ccdyn_cvode_set_contact (contact with obstacles at stations, ccdyn_contact.c)
+ * and ccdyn_cvode_set_generalized_force (a callback adding n generalized forces).
  *
  * Flat ABI (ints, doubles, pointers to double arrays), friendly to cffi.
  */
@@ -159,6 +160,62 @@ int ccdyn_cvode_block_newton(const ccdyn_cvode *run);
  */
 int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *index,
                                   const double *x, const double *wrench, const int *body);
+
+/*
+ * Contact with obstacles (ccdyn_contact.c; the model of ccdyn_gen/model/contact/,
+ * docs/contact.md). An obstacle is CCDYN_OBSTACLE_STRIDE doubles [kind, c (3), a (3), R, h]:
+ * kind CCDYN_OBSTACLE_PLANE (the half-space below the plane through c with the unit outward
+ * normal a), _SPHERE (centre c, radius R), _CYLINDER (a solid peg about the line through c
+ * along the unit axis a, radius R: infinite when h = 0, else capped from c to c + h a), _TUBE
+ * (the wall of an infinite tube of inner radius R about that line; the robot inside); the
+ * entries a kind does not use are ignored (any finite value). The law is
+ * CCDYN_CONTACT_LAW_SIZE doubles [k, p, b, mu, v_s] (law.py's Contact: stiffness > 0,
+ * exponent >= 1, damping >= 0, friction >= 0, slip_velocity > 0). Station k (segment
+ * index[k], slice x[k]) carries a sphere of radius[k] (>= 0, m); each station and obstacle
+ * make one contact, f = f_n n + f_t (Hunt-Crossley normal force, regularized Coulomb
+ * friction), at the station's velocity J_v qd (the base at rest).
+ */
+#define CCDYN_OBSTACLE_PLANE 0
+#define CCDYN_OBSTACLE_SPHERE 1
+#define CCDYN_OBSTACLE_CYLINDER 2
+#define CCDYN_OBSTACLE_TUBE 3
+#define CCDYN_OBSTACLE_STRIDE 9
+#define CCDYN_CONTACT_LAW_SIZE 5
+
+/* the scratch ccdyn_contact_forces needs (doubles), or CCDYN_ERR_SIZE */
+int ccdyn_contact_work_size(int n_segments, int n_stations);
+
+/*
+ * The contact for n_batch states (q, qd: n_batch x n, n = 3 n_segments) of the robot of
+ * parameters p: the generalized force Q_c = sum_k J_v(s_k)^T f_k into gen (n_batch x n) and,
+ * each when not NULL, the stations' total contact forces (world frame, N) into force
+ * (n_batch x m x 3), the normal force f_n of each obstacle on each station into
+ * normal_force and the signed gaps (m; negative: penetration) into gap (n_batch x
+ * n_obstacles x m each). work: ccdyn_contact_work_size doubles. Returns CCDYN_OK,
+ * CCDYN_ERR_SIZE (bad sizes or pointers, a station's index out of range), CCDYN_ERR_PARAM
+ * (an obstacle, the law or a radius refused: ccdyn_cvode_set_contact says why),
+ * CCDYN_ERR_STATE (a station's x outside [0, 1], a non-finite or out-of-chart state) or
+ * CCDYN_ERR_RANGE.
+ */
+int ccdyn_contact_forces(int n_segments, int n_batch, const double *q, const double *qd,
+                         const double *p, int n_obstacles, const double *obstacles,
+                         const double *law, int n_stations, const int *index, const double *x,
+                         const double *radius, double *gen, double *force, double *normal_force,
+                         double *gap, double *work);
+
+/*
+ * Contact for this run (before its first ccdyn_cvode_advance; n_obstacles or n_stations 0
+ * removes it): the obstacles, law and stations as for ccdyn_contact_forces, all copied. At
+ * each evaluation the right-hand side adds Q_c(q, qd) beside the station loads. The analytic
+ * Jacobian takes it, so the stiff default (ESDIRK, block solver) keeps its fast path: the
+ * inverse dynamics' derivatives at the qdd with the contact, dQ_c/dq by central differences
+ * of Q_c in C (with the station loads' stiffness), and dQ_c/dqd analytic (the damping's and
+ * the friction's: sum_k J_v^T (df/dv) J_v, exact on the active set). Returns 0, or
+ * CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
+ */
+int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obstacles,
+                            const double *law, int n_stations, const int *index,
+                            const double *x, const double *radius);
 
 /*
  * A generalized force from a callback for this run (before its first ccdyn_cvode_advance;

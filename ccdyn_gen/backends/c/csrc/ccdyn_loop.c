@@ -143,8 +143,8 @@ int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run)
     int status;
     if (interrupted(run, t)) return -1;
     /* exact with constant loads (the Python side allows "analytic" only then): run->ext;
-       station loads add their stiffness (station_derivatives) */
-    status = run->n_station_loads > 0
+       station loads and contact add their derivatives (station_derivatives) */
+    status = ccdyn_loop_has_stations(run)
         ? ccdyn_loop_station_derivatives(run, y)
         : ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
                                                  run->ext, run->p, run->dwork, run->dfull,
@@ -169,8 +169,8 @@ int ccdyn_loop_terms(double t, const double *y, double *terms, void *user_data)
     const int n = run->n;
     int status;
     if (interrupted(run, t)) return -1;
-    /* with station loads, the terms with them and their stiffness */
-    status = run->n_station_loads > 0
+    /* with station loads or contact, the terms with them and their derivatives */
+    status = ccdyn_loop_has_stations(run)
         ? ccdyn_loop_station_terms(run, y, run->dfull)
         : ccdyn_forward_dynamics_terms_ext(run->n_segments, 1, y, y + n, run->tau, run->ext,
                                            run->p, run->dwork, run->dfull);
@@ -196,6 +196,7 @@ void ccdyn_cvode_free(ccdyn_cvode *run)
     free(run->station_index); free(run->station_body); free(run->station_x);
     free(run->station_wrench); free(run->station_work); free(run->gen); free(run->gen_buf);
     free(run->gen_scratch);
+    ccdyn_loop_free_contact(run);
     free(run);
 }
 

@@ -55,6 +55,12 @@ struct ccdyn_cvode {
     double *station_x, *station_wrench, *station_work, *gen, *gen_buf, *gen_scratch;
     ccdyn_generalized_force_fn generalized_force;
     void *generalized_force_data;
+    /* contact with obstacles (ccdyn_cvode_set_contact, ccdyn_contact.c): n_contact stations
+       (0: none), their segment index, slice x and radius, the obstacle table, the law, the
+       evaluation's scratch, Q_c (n) and dQ_c/dqd (n^2) */
+    int n_contact, n_obstacles, *contact_index;
+    double *contact_obstacles, contact_law[CCDYN_CONTACT_LAW_SIZE], *contact_x, *contact_radius;
+    double *contact_work, *contact_gen, *contact_dqd;
 };
 
 /*
@@ -109,16 +115,47 @@ int ccdyn_loop_option(ccdyn_cvode *run, int slot, double lo, double hi, int whol
 /* a new array of count doubles, a copy of src when not NULL; NULL when out of memory */
 double *ccdyn_loop_doubles(const double *src, int count);
 
+/* the generalized forces at stations beyond the actuation: station loads or contact (their
+   derivatives then take the station path of ccdyn_loop_stations.c) */
+static inline int ccdyn_loop_has_stations(const ccdyn_cvode *run)
+{
+    return run->n_station_loads > 0 || run->n_contact > 0;
+}
+
 /* ccdyn_loop_stations.c: gen (n) = the station loads' + the callback's generalized force at
    (t, y): CCDYN_OK, a ccdyn status, or 1 when the callback failed (run->status says so) */
 int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, double *gen);
-/* the station loads' d gen / dq at q (n x n, row-major; *dgen points into the run's
-   scratch): CCDYN_OK or a ccdyn status */
-int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *q, double **dgen);
+/* d gen / dq at y = [q, qd] of the station loads and the contact (n x n, row-major; *dgen
+   points into the run's scratch): CCDYN_OK or a ccdyn status */
+int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *y, double **dgen);
 /* K, C, H (3 n^2, row-major) of the forward dynamics with the station loads: their qdd and
    their stiffness included */
 int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms);
 /* dqdd/dq, dqdd/dqd (n x n each) into run->dfull from ccdyn_loop_station_terms */
 int ccdyn_loop_station_derivatives(ccdyn_cvode *run, const double *y);
+/* run->gen and the scratch the station path needs (once): 0, or -1 out of memory */
+int ccdyn_loop_gen_buffers(ccdyn_cvode *run);
+/* free run->gen when nothing adds to it any more (no station loads, contact or callback) */
+void ccdyn_loop_release_gen(ccdyn_cvode *run);
+
+/* ccdyn_contact.c: one state's contact (ccdyn_cvode.h's ccdyn_contact_forces) */
+typedef struct {
+    int n_obstacles, n_stations;
+    const double *obstacles, *law;   /* CCDYN_OBSTACLE_STRIDE per obstacle; the law */
+    const int *index;
+    const double *x, *radius;
+} ccdyn_contact_spec;
+/* NULL, or why the obstacle table, the law or the radii are refused */
+const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const double *law,
+                                int n_stations, const double *radius);
+/* Q_c (n) into gen and, when not NULL, dQ_c/dqd (n x n, row-major), the stations' forces
+   (m x 3), f_n and the gaps (n_obstacles x m); work: ccdyn_contact_work_size doubles */
+int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
+                      const double *p, double *gen, double *dgen_dqd, double *force,
+                      double *normal_force, double *gap, double *work);
+/* the run's contact: Q_c at (q, qd) into gen, and dQ_c/dqd into dgen_dqd unless NULL */
+int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd,
+                             double *gen, double *dgen_dqd);
+void ccdyn_loop_free_contact(ccdyn_cvode *run);
 
 #endif

@@ -1,9 +1,11 @@
 /*
  * ccdyn_loop_stations: the compiled loop's generalized forces beyond the actuation and the
- * ext loads (ccdyn_cvode.h: ccdyn_cvode_set_station_loads, ccdyn_cvode_set_generalized_force):
- * constant wrenches at stations along the backbone (ccdyn_station_forces, ccdyn_kinematics.c)
+ * ext loads (ccdyn_cvode.h: ccdyn_cvode_set_station_loads, ccdyn_cvode_set_contact,
+ * ccdyn_cvode_set_generalized_force): constant wrenches at stations along the backbone
+ * (ccdyn_station_forces, ccdyn_kinematics.c), the contact with obstacles (ccdyn_contact.c)
  * and a callback, their sum added to the right-hand side (ccdyn_forward_dynamics_gen), and
- * the station loads' stiffness for the analytic Jacobian. Hand-written, not generated.
+ * the station loads' and the contact's derivatives for the analytic Jacobian. Hand-written,
+ * not generated.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -14,17 +16,22 @@
 #include "ccdyn_derivatives.h"
 #include "ccdyn_loop.h"
 
-/* the station loads' generalized force at q (n, into out; run->gen_scratch's first n
-   doubles are free for the caller) */
-static int station_forces(ccdyn_cvode *run, const double *q, double *out)
+/* the station loads' and the contact's generalized force at (q, qd) (n, into out;
+   run->gen_scratch's first n doubles are free for the caller) */
+static int station_forces(ccdyn_cvode *run, const double *q, const double *qd, double *out)
 {
-    if (run->n_station_loads == 0) {
+    int status = CCDYN_OK;
+    if (run->n_station_loads == 0)
         memset(out, 0, (size_t)run->n * sizeof(double));
-        return CCDYN_OK;
-    }
-    return ccdyn_station_forces(run->n_segments, 1, run->n_station_loads, q,
-                                run->station_index, run->station_x, run->station_wrench,
-                                run->station_body, run->p, out, run->station_work);
+    else
+        status = ccdyn_station_forces(run->n_segments, 1, run->n_station_loads, q,
+                                      run->station_index, run->station_x, run->station_wrench,
+                                      run->station_body, run->p, out, run->station_work);
+    if (status != CCDYN_OK || run->n_contact == 0) return status;
+    status = ccdyn_loop_contact_force(run, q, qd, run->contact_gen, NULL);
+    if (status != CCDYN_OK) return status;
+    for (int k = 0; k < run->n; ++k) out[k] += run->contact_gen[k];
+    return CCDYN_OK;
 }
 
 /* gen = the station loads' + the callback's at (t, y): CCDYN_OK, a ccdyn status, or 1 when
@@ -32,7 +39,7 @@ static int station_forces(ccdyn_cvode *run, const double *q, double *out)
 int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, double *gen)
 {
     const int n = run->n;
-    const int status = station_forces(run, y, gen);
+    const int status = station_forces(run, y, y + n, gen);
     if (status != CCDYN_OK) return status;
     if (run->generalized_force) {
         if (run->generalized_force(t, y, y + n, run->gen_buf, run->generalized_force_data)
@@ -46,27 +53,28 @@ int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, do
     return CCDYN_OK;
 }
 
-/* the station loads' stiffness d gen / dq (n x n, row-major, into run->gen_scratch + 4 n) at
-   q, by central differences (one-sided where a step leaves the chart); only station loads
-   reach the analytic Jacobian: the callback refuses it */
-int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *q, double **out)
+/* the station loads' and the contact's stiffness d gen / dq (n x n, row-major, into
+   run->gen_scratch + 4 n) at y = [q, qd] (qd held), by central differences (one-sided where a
+   step leaves the chart); only these reach the analytic Jacobian: the callback refuses it */
+int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *y, double **out)
 {
     const int n = run->n;
+    const double *q = y, *qd = y + n;
     double *qs = run->gen_scratch, *plus = qs + n, *minus = plus + n, *base = minus + n;
     double *dgen = base + n;
-    int status = station_forces(run, q, base);
+    int status = station_forces(run, q, qd, base);
     if (status != CCDYN_OK) return status;
     memcpy(qs, q, (size_t)n * sizeof(double));
     for (int c = 0; c < n; ++c) {
         const double h = 6.0554544523933395e-06 * (fabs(q[c]) > 1.0 ? fabs(q[c]) : 1.0);
         double *hi = plus, *lo = minus, step = 2.0 * h;
         qs[c] = q[c] + h;
-        if (station_forces(run, qs, plus) != CCDYN_OK) {
+        if (station_forces(run, qs, qd, plus) != CCDYN_OK) {
             hi = base;
             step = h;
         }
         qs[c] = q[c] - h;
-        if (station_forces(run, qs, minus) != CCDYN_OK) {
+        if (station_forces(run, qs, qd, minus) != CCDYN_OK) {
             if (hi == base) return CCDYN_ERR_STATE;
             lo = base;
             step = h;
@@ -130,7 +138,7 @@ int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms)
     if (status == CCDYN_OK)
         status = ccdyn_forward_dynamics_ext(N, 1, run->fd_method, y, y + n, run->tau,
                                             run->ext, run->p, run->work, qdd0);
-    if (status == CCDYN_OK) status = station_forces(run, y, gen);
+    if (status == CCDYN_OK) status = station_forces(run, y, y + n, gen);
     if (status == CCDYN_OK)
         status = ccdyn_forward_dynamics_gen(N, 1, run->fd_method, y, y + n, run->tau,
                                             run->ext, gen, run->p, run->work, qdd1);
@@ -141,8 +149,12 @@ int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms)
         status = ccdyn_inverse_dynamics_derivatives_ext(N, 1, y, y + n, qdd1, run->ext,
                                                         run->p, run->dwork, D1, NULL);
     if (status == CCDYN_OK) status = ccdyn_loop_station_stiffness(run, y, &dgen);
+    if (status == CCDYN_OK && run->n_contact > 0)
+        status = ccdyn_loop_contact_force(run, y, y + n, run->contact_gen, run->contact_dqd);
     if (status != CCDYN_OK) return status;
     for (size_t k = 0; k < nn; ++k) terms[k] += D1[k] - D0[k] - dgen[k];
+    if (run->n_contact > 0)
+        for (size_t k = 0; k < nn; ++k) terms[nn + k] -= run->contact_dqd[k];
     return CCDYN_OK;
 }
 
@@ -172,14 +184,20 @@ int ccdyn_loop_station_derivatives(ccdyn_cvode *run, const double *y)
     return CCDYN_OK;
 }
 
+void ccdyn_loop_release_gen(ccdyn_cvode *run)
+{
+    if (run->generalized_force || run->n_station_loads > 0 || run->n_contact > 0) return;
+    free(run->gen);
+    run->gen = NULL;
+}
+
 static int setter_refused(ccdyn_cvode *run, const char *text)
 {
     ccdyn_loop_message(run, text);
     return CCDYN_RUN_BAD_ARGUMENT;
 }
 
-/* run->gen and the buffers the generalized force needs (once): 0, or -1 out of memory */
-static int generalized_force_buffers(ccdyn_cvode *run)
+int ccdyn_loop_gen_buffers(ccdyn_cvode *run)
 {
     const int n = run->n;
     if (!run->gen) run->gen = ccdyn_loop_doubles(NULL, n);
@@ -218,10 +236,7 @@ int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *inde
     run->station_x = run->station_wrench = NULL;
     run->n_station_loads = 0;
     if (n_loads == 0) {
-        if (!run->generalized_force) {
-            free(run->gen);
-            run->gen = NULL;
-        }
+        ccdyn_loop_release_gen(run);
         return 0;
     }
     run->station_index = (int *)malloc((size_t)n_loads * sizeof(int));
@@ -229,7 +244,7 @@ int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *inde
     run->station_x = ccdyn_loop_doubles(x, n_loads);
     run->station_wrench = ccdyn_loop_doubles(wrench, 6 * n_loads);
     if (!run->station_index || !run->station_body || !run->station_x || !run->station_wrench
-        || generalized_force_buffers(run) != 0)
+        || ccdyn_loop_gen_buffers(run) != 0)
         return setter_refused(run, "out of memory");
     memcpy(run->station_index, index, (size_t)n_loads * sizeof(int));
     if (body)
@@ -247,12 +262,9 @@ int ccdyn_cvode_set_generalized_force(ccdyn_cvode *run, ccdyn_generalized_force_
     if (gen && run->jacobian == CCDYN_JACOBIAN_ANALYTIC)
         return setter_refused(run, "ccdyn_cvode_set_generalized_force: the analytic Jacobian "
                               "takes no generalized-force callback");
-    if (gen && generalized_force_buffers(run) != 0) return setter_refused(run, "out of memory");
+    if (gen && ccdyn_loop_gen_buffers(run) != 0) return setter_refused(run, "out of memory");
     run->generalized_force = gen;
     run->generalized_force_data = user_data;
-    if (!gen && run->n_station_loads == 0) {
-        free(run->gen);
-        run->gen = NULL;
-    }
+    if (!gen) ccdyn_loop_release_gen(run);
     return 0;
 }

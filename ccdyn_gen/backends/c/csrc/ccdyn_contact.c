@@ -1,0 +1,359 @@
+/*
+ * ccdyn_contact: the robot's contact with obstacles in C (ccdyn_cvode.h: ccdyn_contact_forces,
+ * ccdyn_cvode_set_contact), the same model as ccdyn_gen/model/contact/ (docs/contact.md):
+ * the four obstacles' gaps and normals (obstacles.py, the same formulas and the same
+ * fallbacks where the closest point is not unique), the Hunt-Crossley normal force with the
+ * regularized Coulomb friction (law.py), evaluated at the contact stations from their world
+ * positions and velocities v_k = J_v(s_k) qd, and the generalized force
+ * Q_c = sum_k J_v(s_k)^T f_k (model.py) with its derivative by qd,
+ * dQ_c/dqd = sum_k J_v^T (df/dv) J_v, exact on the active set. The loop's derivative by q
+ * takes central differences of Q_c (ccdyn_loop_stations.c). Hand-written, not generated.
+ *
+ * The stations' poses and Jacobians come from one ccdyn_stations call per state (the chain
+ * of segment frames once, each station O(its segment)): the Jacobian rows J_v give both the
+ * velocity J_v qd and J_v^T f, so no second (backward) pass is needed.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ccdyn.h"
+#include "ccdyn_cvode.h"
+#include "ccdyn_loop.h"
+
+/* the normal where the closest point is not unique (obstacles.py's FALLBACK) */
+static const double FALLBACK[3] = {1.0, 0.0, 0.0};
+
+static double dot3(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static double norm3(const double *a) { return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+
+static int finite_qd(int n, const double *qd)
+{
+    for (int c = 0; c < n; ++c)
+        if (!isfinite(qd[c])) return 0;
+    return 1;
+}
+
+/* a fixed unit vector perpendicular to the unit axis (FALLBACK unless they are parallel) */
+static void fallback_perpendicular(const double *axis, double *e)
+{
+    static const double candidates[2][3] = {{1.0, 0.0, 0.0}, {0.0, 1.0, 0.0}};
+    for (int k = 0; k < 2; ++k) {
+        const double along = dot3(axis, candidates[k]);
+        double w[3];
+        for (int a = 0; a < 3; ++a) w[a] = candidates[k][a] - axis[a] * along;
+        const double r = norm3(w);
+        if (r > 0.5) {
+            for (int a = 0; a < 3; ++a) e[a] = w[a] / r;
+            return;
+        }
+    }
+}
+
+/* along-axis coordinate *t, radial distance (returned) and unit radial direction e of the
+   point about the line (point c, unit axis a); the fallback where the distance is zero */
+static double radial(const double *c, const double *axis, const double *x, double *t,
+                     double *e)
+{
+    double rel[3], w[3];
+    for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
+    *t = dot3(rel, axis);
+    for (int a = 0; a < 3; ++a) w[a] = rel[a] - *t * axis[a];
+    const double r = norm3(w);
+    if (r > 0.0)
+        for (int a = 0; a < 3; ++a) e[a] = w[a] / r;
+    else
+        fallback_perpendicular(axis, e);
+    return r;
+}
+
+/* a capped peg's signed distance and normal (obstacles.py's Cylinder._surface, length h) */
+static double capped(const double *c, const double *axis, double R, double h, const double *x,
+                     double *normal)
+{
+    double t, e[3];
+    const double r = radial(c, axis, x, &t, e);
+    const int below = t < 0.0, above = t > h, beyond = below || above;
+    if (r > R && beyond) {   /* the closest point is on a rim circle */
+        const double ct = t < 0.0 ? 0.0 : (t > h ? h : t);
+        double d[3];
+        for (int a = 0; a < 3; ++a) d[a] = (r - R) * e[a] + (t - ct) * axis[a];
+        const double dist = norm3(d), safe = dist > 0.0 ? dist : 1.0;
+        for (int a = 0; a < 3; ++a) normal[a] = d[a] / safe;
+        return dist;
+    }
+    const int inside = !beyond && r <= R;
+    const double to_bottom = t, to_top = h - t, to_side = R - r;
+    const double nearest = to_bottom < to_top ? to_bottom : to_top;
+    if (beyond || (inside && nearest < to_side)) {   /* an end face */
+        const double sign = (below || (inside && to_bottom < to_top)) ? -1.0 : 1.0;
+        for (int a = 0; a < 3; ++a) normal[a] = sign * axis[a];
+        return inside ? -nearest : (below ? -t : t - h);
+    }
+    memcpy(normal, e, sizeof e);
+    return r - R;
+}
+
+/* obstacle ob's (CCDYN_OBSTACLE_STRIDE doubles) signed distance of x to its surface
+   (negative inside the solid) and the unit normal from it into the robot */
+static double surface(const double *ob, const double *x, double *normal)
+{
+    const int kind = (int)ob[0];
+    const double *c = ob + 1, *axis = ob + 4, R = ob[7], h = ob[8];
+    double t, rel[3];
+    switch (kind) {
+    case CCDYN_OBSTACLE_PLANE:
+        for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
+        memcpy(normal, axis, 3 * sizeof(double));
+        return dot3(rel, axis);
+    case CCDYN_OBSTACLE_SPHERE: {
+        for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
+        const double r = norm3(rel);
+        if (r > 0.0)
+            for (int a = 0; a < 3; ++a) normal[a] = rel[a] / r;
+        else
+            memcpy(normal, FALLBACK, sizeof FALLBACK);
+        return r - R;
+    }
+    case CCDYN_OBSTACLE_CYLINDER:
+        if (h > 0.0) return capped(c, axis, R, h, x, normal);
+        return radial(c, axis, x, &t, normal) - R;
+    default: {   /* CCDYN_OBSTACLE_TUBE */
+        const double r = radial(c, axis, x, &t, normal);
+        for (int a = 0; a < 3; ++a) normal[a] = -normal[a];
+        return R - r;
+    }
+    }
+}
+
+/* the law (law.py's Contact.forces) at one station and obstacle: f (3) and f_n (returned),
+   and, when dfdv is not NULL, df/dv (3 x 3, row-major) added to it */
+static double law_force(const double *law, double gap, const double *nrm, const double *v,
+                        double *f, double *dfdv)
+{
+    const double k = law[0], p = law[1], b = law[2], mu = law[3], vs = law[4];
+    const double vn = dot3(nrm, v), factor = 1.0 - b * vn;
+    if (!(gap < 0.0 && factor > 0.0)) {
+        f[0] = f[1] = f[2] = 0.0;
+        return 0.0;
+    }
+    const double d = -gap, elastic = k * pow(d, p), fn = elastic * factor;
+    double vt[3], u[3];
+    for (int a = 0; a < 3; ++a) vt[a] = v[a] - vn * nrm[a];
+    const double slip = sqrt(dot3(vt, vt) + vs * vs);
+    for (int a = 0; a < 3; ++a) {
+        u[a] = vt[a] / slip;
+        f[a] = fn * nrm[a] - mu * fn * u[a];
+    }
+    if (dfdv) {
+        /* dfn/dv = -k b d^p n; du/dv = (I - u u^T)(I - n n^T) / slip */
+        const double visc = k * b * pow(d, p);
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                double grad = 0.0;
+                for (int s = 0; s < 3; ++s)
+                    grad += ((r == s) - u[r] * u[s]) * ((s == c) - nrm[s] * nrm[c]);
+                const double dfn = -visc * nrm[c];
+                dfdv[3 * r + c] += nrm[r] * dfn - mu * (u[r] * dfn + fn * grad / slip);
+            }
+    }
+    return fn;
+}
+
+int ccdyn_contact_work_size(int n_segments, int n_stations)
+{
+    if (n_segments < 1 || n_stations < 0) return CCDYN_ERR_SIZE;
+    const int n = 3 * n_segments, m = n_stations;
+    return 12 * m + 6 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
+}
+
+const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const double *law,
+                                int n_stations, const double *radius)
+{
+    if (n_obstacles < 0 || n_stations < 0 || (n_obstacles > 0 && !obstacles) || !law
+        || (n_stations > 0 && !radius))
+        return "bad arguments";
+    for (int j = 0; j < n_obstacles; ++j) {
+        const double *ob = obstacles + CCDYN_OBSTACLE_STRIDE * j;
+        for (int a = 0; a < CCDYN_OBSTACLE_STRIDE; ++a)
+            if (!isfinite(ob[a])) return "an obstacle's entry is not finite";
+        const int kind = (int)ob[0];
+        if (ob[0] != kind || kind < CCDYN_OBSTACLE_PLANE || kind > CCDYN_OBSTACLE_TUBE)
+            return "an obstacle's kind is not 0 (plane), 1 (sphere), 2 (cylinder) or 3 (tube)";
+        if (kind != CCDYN_OBSTACLE_SPHERE && fabs(norm3(ob + 4) - 1.0) > 1e-9)
+            return "an obstacle's normal or axis is not a unit vector";
+        if (kind != CCDYN_OBSTACLE_PLANE && !(ob[7] > 0.0))
+            return "an obstacle's radius is not > 0";
+        if (!(ob[8] >= 0.0)) return "a cylinder's length is negative (0: infinite)";
+    }
+    for (int a = 0; a < CCDYN_CONTACT_LAW_SIZE; ++a)
+        if (!isfinite(law[a])) return "a contact parameter is not finite";
+    if (!(law[0] > 0.0) || !(law[1] >= 1.0) || !(law[2] >= 0.0) || !(law[3] >= 0.0)
+        || !(law[4] > 0.0))
+        return "the contact parameters need stiffness > 0, exponent >= 1, damping >= 0, "
+               "friction >= 0 and slip_velocity > 0";
+    for (int k = 0; k < n_stations; ++k)
+        if (!(radius[k] >= 0.0) || !isfinite(radius[k])) return "a station's radius is not >= 0";
+    return NULL;
+}
+
+int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
+                      const double *p, double *gen, double *dgen_dqd, double *force,
+                      double *normal_force, double *gap, double *work)
+{
+    const int n = 3 * N, m = spec->n_stations, K = spec->n_obstacles;
+    double *position = work, *rotation = position + 3 * m, *J = rotation + 9 * m;
+    double *T = J + 6 * (size_t)n * m, *chain = T + 3 * n;
+    memset(gen, 0, (size_t)n * sizeof(double));
+    if (dgen_dqd) memset(dgen_dqd, 0, (size_t)n * n * sizeof(double));
+    if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
+    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, J,
+                                chain);
+    if (status != CCDYN_OK) return status;
+    for (int k = 0; k < m; ++k) {
+        const double *Jk = J + 6 * (size_t)n * k;   /* rows 0-2: J_v, row-major 3 x n */
+        double v[3] = {0.0, 0.0, 0.0}, total[3] = {0.0, 0.0, 0.0}, dfdv[9] = {0.0};
+        int touching = 0;
+        for (int a = 0; a < 3; ++a)
+            for (int c = 0; c < n; ++c) v[a] += Jk[(size_t)a * n + c] * qd[c];
+        for (int j = 0; j < K; ++j) {
+            const double *ob = spec->obstacles + CCDYN_OBSTACLE_STRIDE * j;
+            double nrm[3], f[3];
+            const double g = surface(ob, position + 3 * k, nrm) - spec->radius[k];
+            const double fn = law_force(spec->law, g, nrm, v, f, dgen_dqd ? dfdv : NULL);
+            if (gap) gap[(size_t)j * m + k] = g;
+            if (normal_force) normal_force[(size_t)j * m + k] = fn;
+            if (fn > 0.0) touching = 1;
+            for (int a = 0; a < 3; ++a) total[a] += f[a];
+        }
+        if (force) memcpy(force + 3 * k, total, sizeof total);
+        if (!touching) continue;
+        for (int c = 0; c < n; ++c)
+            gen[c] += Jk[c] * total[0] + Jk[n + c] * total[1] + Jk[2 * n + c] * total[2];
+        if (!dgen_dqd) continue;
+        for (int a = 0; a < 3; ++a)   /* T = (df/dv) J_v, then J_v^T T */
+            for (int c = 0; c < n; ++c)
+                T[(size_t)a * n + c] = dfdv[3 * a] * Jk[c] + dfdv[3 * a + 1] * Jk[n + c]
+                                       + dfdv[3 * a + 2] * Jk[2 * n + c];
+        for (int r = 0; r < n; ++r)
+            for (int c = 0; c < n; ++c)
+                dgen_dqd[(size_t)r * n + c] += Jk[r] * T[c] + Jk[n + r] * T[n + c]
+                                               + Jk[2 * n + r] * T[2 * n + c];
+    }
+    for (int c = 0; c < n; ++c)
+        if (!isfinite(gen[c])) return CCDYN_ERR_RANGE;
+    if (dgen_dqd)
+        for (size_t c = 0; c < (size_t)n * n; ++c)
+            if (!isfinite(dgen_dqd[c])) return CCDYN_ERR_RANGE;
+    return CCDYN_OK;
+}
+
+int ccdyn_contact_forces(int n_segments, int n_batch, const double *q, const double *qd,
+                         const double *p, int n_obstacles, const double *obstacles,
+                         const double *law, int n_stations, const int *index, const double *x,
+                         const double *radius, double *gen, double *force, double *normal_force,
+                         double *gap, double *work)
+{
+    const int N = n_segments, n = 3 * N, m = n_stations, K = n_obstacles;
+    if (N < 1 || n_batch < 0 || !q || !qd || !p || !gen || !work
+        || (m > 0 && (!index || !x))) return CCDYN_ERR_SIZE;
+    if (ccdyn_contact_check(K, obstacles, law, m, radius)) return CCDYN_ERR_PARAM;
+    const ccdyn_contact_spec spec = {K, m, obstacles, law, index, x, radius};
+    for (int b = 0; b < n_batch; ++b) {
+        const int status = ccdyn_contact_one(
+            &spec, N, q + (size_t)n * b, qd + (size_t)n * b, p, gen + (size_t)n * b, NULL,
+            force ? force + 3 * (size_t)m * b : NULL,
+            normal_force ? normal_force + (size_t)K * m * b : NULL,
+            gap ? gap + (size_t)K * m * b : NULL, work);
+        if (status != CCDYN_OK) return status;
+    }
+    return CCDYN_OK;
+}
+
+/* ---- the loop's contact (ccdyn_cvode_set_contact) ------------------------------------------ */
+
+static ccdyn_contact_spec spec_of(const ccdyn_cvode *run)
+{
+    const ccdyn_contact_spec spec = {run->n_obstacles, run->n_contact, run->contact_obstacles,
+                                     run->contact_law, run->contact_index, run->contact_x,
+                                     run->contact_radius};
+    return spec;
+}
+
+int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd,
+                             double *gen, double *dgen_dqd)
+{
+    const ccdyn_contact_spec spec = spec_of(run);
+    return ccdyn_contact_one(&spec, run->n_segments, q, qd, run->p, gen, dgen_dqd, NULL, NULL,
+                             NULL, run->contact_work);
+}
+
+static void clear_contact(ccdyn_cvode *run)
+{
+    free(run->contact_obstacles); free(run->contact_index); free(run->contact_x);
+    free(run->contact_radius); free(run->contact_work); free(run->contact_gen);
+    free(run->contact_dqd);
+    run->contact_obstacles = run->contact_x = run->contact_radius = NULL;
+    run->contact_work = run->contact_gen = run->contact_dqd = NULL;
+    run->contact_index = NULL;
+    run->n_contact = run->n_obstacles = 0;
+}
+
+void ccdyn_loop_free_contact(ccdyn_cvode *run) { clear_contact(run); }
+
+int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obstacles,
+                            const double *law, int n_stations, const int *index,
+                            const double *x, const double *radius)
+{
+    const int n = run->n;
+    const char *why;
+    char text[256];
+    if (run->started || run->status != CCDYN_RUN_OK) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_contact: call it before the first "
+                           "ccdyn_cvode_advance");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    why = ccdyn_contact_check(n_obstacles, obstacles, law, n_stations, radius);
+    if (!why && n_stations > 0 && (!index || !x)) why = "bad arguments";
+    for (int k = 0; !why && k < n_stations; ++k) {
+        if (index[k] < 0 || index[k] >= run->n_segments)
+            why = "a station's segment index is out of range";
+        else if (!(x[k] >= 0.0 && x[k] <= 1.0))
+            why = "a station's slice x is outside [0, 1]";
+    }
+    if (why) {
+        snprintf(text, sizeof text, "ccdyn_cvode_set_contact: %s", why);
+        ccdyn_loop_message(run, text);
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    clear_contact(run);
+    if (n_obstacles == 0 || n_stations == 0) {
+        ccdyn_loop_release_gen(run);
+        return 0;
+    }
+    run->contact_obstacles = ccdyn_loop_doubles(obstacles, CCDYN_OBSTACLE_STRIDE * n_obstacles);
+    run->contact_index = (int *)malloc((size_t)n_stations * sizeof(int));
+    run->contact_x = ccdyn_loop_doubles(x, n_stations);
+    run->contact_radius = ccdyn_loop_doubles(radius, n_stations);
+    run->contact_work = ccdyn_loop_doubles(NULL, ccdyn_contact_work_size(run->n_segments,
+                                                                         n_stations));
+    run->contact_gen = ccdyn_loop_doubles(NULL, n);
+    run->contact_dqd = ccdyn_loop_doubles(NULL, n * n);
+    if (!run->contact_obstacles || !run->contact_index || !run->contact_x
+        || !run->contact_radius || !run->contact_work || !run->contact_gen || !run->contact_dqd
+        || ccdyn_loop_gen_buffers(run) != 0) {
+        clear_contact(run);
+        ccdyn_loop_message(run, "out of memory");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    memcpy(run->contact_index, index, (size_t)n_stations * sizeof(int));
+    memcpy(run->contact_law, law, sizeof run->contact_law);
+    run->n_obstacles = n_obstacles;
+    run->n_contact = n_stations;
+    return 0;
+}
