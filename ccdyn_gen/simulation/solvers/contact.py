@@ -120,7 +120,7 @@ def contact_forces(loaded, robot, q, qd, arrays):
     k, m = arrays.n_obstacles, arrays.n_stations
     gen, force = np.empty((B, n)), np.empty((B, m, 3))
     normal_force, gap = np.empty((B, k, m)), np.empty((B, k, m))
-    work = np.empty(max(lib.ccdyn_contact_work_size(robot.n_segments, m), 1))
+    work = np.empty(max(lib.ccdyn_contact_work_size(robot.n_segments, k, m), 1))
     params = np.ascontiguousarray(robot.params, dtype=float)
     status = lib.ccdyn_contact_forces(
         robot.n_segments, B, ptr("double[]", q), ptr("double[]", qd), ptr("double[]", params),

@@ -9,9 +9,10 @@
  * dQ_c/dqd = sum_k J_v^T (df/dv) J_v, exact on the active set. The loop's derivative by q
  * takes central differences of Q_c (ccdyn_loop_stations.c). Hand-written, not generated.
  *
- * The stations' poses and Jacobians come from one ccdyn_stations call per state (the chain
- * of segment frames once, each station O(its segment)): the Jacobian rows J_v give both the
- * velocity J_v qd and J_v^T f, so no second (backward) pass is needed.
+ * Per state, one ccdyn_stations call gives every station's position (the chain of segment
+ * frames once, each station O(its segment)); a second gives the Jacobians of the near
+ * stations only, those of a negative gap: their rows J_v give both the velocity J_v qd and
+ * J_v^T f (so no backward pass), and a robot clear of every obstacle costs positions only.
  */
 #include <math.h>
 #include <stdio.h>
@@ -165,11 +166,15 @@ static double law_force(const double *law, double gap, const double *nrm, const 
     return fn;
 }
 
-int ccdyn_contact_work_size(int n_segments, int n_stations)
+/* the scratch of ccdyn_contact_one, in doubles: positions and rotations of every station
+   (3 m, 9 m) and of the near ones (again), the gaps (K m) and normals (3 K m), the near
+   stations' Jacobians (6 n m), T (3 n), the chain's scratch, the near stations' x (m), then
+   their station and segment numbers (2 m ints, in 2 m doubles' room) */
+int ccdyn_contact_work_size(int n_segments, int n_obstacles, int n_stations)
 {
-    if (n_segments < 1 || n_stations < 0) return CCDYN_ERR_SIZE;
-    const int n = 3 * n_segments, m = n_stations;
-    return 12 * m + 6 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
+    if (n_segments < 1 || n_stations < 0 || n_obstacles < 0) return CCDYN_ERR_SIZE;
+    const int n = 3 * n_segments, m = n_stations, K = n_obstacles;
+    return 27 * m + 4 * K * m + 6 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
 }
 
 const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const double *law,
@@ -202,51 +207,89 @@ const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const 
     return NULL;
 }
 
+/* gaps (K x m) and normals (K x m x 3) of every station and obstacle from the positions
+   (3 m); returns how many stations have a negative gap to some obstacle (near[], in order) */
+static int near_stations(const ccdyn_contact_spec *spec, const double *position, double *g,
+                         double *normal, int *near)
+{
+    const int m = spec->n_stations, K = spec->n_obstacles;
+    int count = 0;
+    for (int k = 0; k < m; ++k) {
+        int touching = 0;
+        for (int j = 0; j < K; ++j) {
+            const size_t at = (size_t)j * m + k;
+            g[at] = surface(spec->obstacles + CCDYN_OBSTACLE_STRIDE * j, position + 3 * k,
+                            normal + 3 * at) - spec->radius[k];
+            if (g[at] < 0.0) touching = 1;
+        }
+        if (touching) near[count++] = k;
+    }
+    return count;
+}
+
 int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
                       const double *p, double *gen, double *dgen_dqd, double *force,
                       double *normal_force, double *gap, double *work)
 {
+    /* every station's position first (no Jacobians); then the Jacobians and velocities of
+       the near stations only, those of a negative gap (elsewhere the force is zero) */
     const int n = 3 * N, m = spec->n_stations, K = spec->n_obstacles;
-    double *position = work, *rotation = position + 3 * m, *J = rotation + 9 * m;
-    double *T = J + 6 * (size_t)n * m, *chain = T + 3 * n;
+    double *position = work, *rotation = position + 3 * m;
+    double *near_position = rotation + 9 * m, *near_rotation = near_position + 3 * m;
+    double *g = near_rotation + 9 * m, *normal = g + (size_t)K * m;
+    double *J = normal + 3 * (size_t)K * m, *T = J + 6 * (size_t)n * m, *chain = T + 3 * n;
+    double *near_x = chain + ccdyn_stations_work_size(N);
+    int *near = (int *)(near_x + m), *segment = near + m;
     memset(gen, 0, (size_t)n * sizeof(double));
     if (dgen_dqd) memset(dgen_dqd, 0, (size_t)n * n * sizeof(double));
+    if (force) memset(force, 0, 3 * (size_t)m * sizeof(double));
+    if (normal_force) memset(normal_force, 0, (size_t)K * m * sizeof(double));
     if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
-    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, J,
+    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, NULL,
                                 chain);
     if (status != CCDYN_OK) return status;
-    for (int k = 0; k < m; ++k) {
-        const double *Jk = J + 6 * (size_t)n * k;   /* rows 0-2: J_v, row-major 3 x n */
+    const int count = near_stations(spec, position, g, normal, near);
+    if (gap) memcpy(gap, g, (size_t)K * m * sizeof(double));
+    if (count == 0) return CCDYN_OK;
+    for (int c = 0; c < count; ++c) {
+        near_x[c] = spec->x[near[c]];
+        segment[c] = spec->index[near[c]];
+    }
+    status = ccdyn_stations(N, 1, count, q, segment, near_x, p, near_position, near_rotation,
+                            J, chain);
+    if (status != CCDYN_OK) return status;
+    for (int c = 0; c < count; ++c) {
+        const int k = near[c];
+        const double *Jk = J + 6 * (size_t)n * c;   /* rows 0-2: J_v, row-major 3 x n */
         double v[3] = {0.0, 0.0, 0.0}, total[3] = {0.0, 0.0, 0.0}, dfdv[9] = {0.0};
         int touching = 0;
         for (int a = 0; a < 3; ++a)
-            for (int c = 0; c < n; ++c) v[a] += Jk[(size_t)a * n + c] * qd[c];
+            for (int col = 0; col < n; ++col) v[a] += Jk[(size_t)a * n + col] * qd[col];
         for (int j = 0; j < K; ++j) {
-            const double *ob = spec->obstacles + CCDYN_OBSTACLE_STRIDE * j;
-            double nrm[3], f[3];
-            const double g = surface(ob, position + 3 * k, nrm) - spec->radius[k];
-            const double fn = law_force(spec->law, g, nrm, v, f, dgen_dqd ? dfdv : NULL);
-            if (gap) gap[(size_t)j * m + k] = g;
-            if (normal_force) normal_force[(size_t)j * m + k] = fn;
+            const size_t at = (size_t)j * m + k;
+            double f[3];
+            const double fn = law_force(spec->law, g[at], normal + 3 * at, v, f,
+                                        dgen_dqd ? dfdv : NULL);
+            if (normal_force) normal_force[at] = fn;
             if (fn > 0.0) touching = 1;
             for (int a = 0; a < 3; ++a) total[a] += f[a];
         }
         if (force) memcpy(force + 3 * k, total, sizeof total);
         if (!touching) continue;
-        for (int c = 0; c < n; ++c)
-            gen[c] += Jk[c] * total[0] + Jk[n + c] * total[1] + Jk[2 * n + c] * total[2];
+        for (int col = 0; col < n; ++col)
+            gen[col] += Jk[col] * total[0] + Jk[n + col] * total[1] + Jk[2 * n + col] * total[2];
         if (!dgen_dqd) continue;
         for (int a = 0; a < 3; ++a)   /* T = (df/dv) J_v, then J_v^T T */
-            for (int c = 0; c < n; ++c)
-                T[(size_t)a * n + c] = dfdv[3 * a] * Jk[c] + dfdv[3 * a + 1] * Jk[n + c]
-                                       + dfdv[3 * a + 2] * Jk[2 * n + c];
+            for (int col = 0; col < n; ++col)
+                T[(size_t)a * n + col] = dfdv[3 * a] * Jk[col] + dfdv[3 * a + 1] * Jk[n + col]
+                                         + dfdv[3 * a + 2] * Jk[2 * n + col];
         for (int r = 0; r < n; ++r)
-            for (int c = 0; c < n; ++c)
-                dgen_dqd[(size_t)r * n + c] += Jk[r] * T[c] + Jk[n + r] * T[n + c]
-                                               + Jk[2 * n + r] * T[2 * n + c];
+            for (int col = 0; col < n; ++col)
+                dgen_dqd[(size_t)r * n + col] += Jk[r] * T[col] + Jk[n + r] * T[n + col]
+                                                 + Jk[2 * n + r] * T[2 * n + col];
     }
-    for (int c = 0; c < n; ++c)
-        if (!isfinite(gen[c])) return CCDYN_ERR_RANGE;
+    for (int col = 0; col < n; ++col)
+        if (!isfinite(gen[col])) return CCDYN_ERR_RANGE;
     if (dgen_dqd)
         for (size_t c = 0; c < (size_t)n * n; ++c)
             if (!isfinite(dgen_dqd[c])) return CCDYN_ERR_RANGE;
@@ -340,8 +383,8 @@ int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obs
     run->contact_index = (int *)malloc((size_t)n_stations * sizeof(int));
     run->contact_x = ccdyn_loop_doubles(x, n_stations);
     run->contact_radius = ccdyn_loop_doubles(radius, n_stations);
-    run->contact_work = ccdyn_loop_doubles(NULL, ccdyn_contact_work_size(run->n_segments,
-                                                                         n_stations));
+    run->contact_work = ccdyn_loop_doubles(
+        NULL, ccdyn_contact_work_size(run->n_segments, n_obstacles, n_stations));
     run->contact_gen = ccdyn_loop_doubles(NULL, n);
     run->contact_dqd = ccdyn_loop_doubles(NULL, n * n);
     if (!run->contact_obstacles || !run->contact_index || !run->contact_x

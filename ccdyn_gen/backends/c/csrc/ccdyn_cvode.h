@@ -183,7 +183,7 @@ int ccdyn_cvode_set_station_loads(ccdyn_cvode *run, int n_loads, const int *inde
 #define CCDYN_CONTACT_LAW_SIZE 5
 
 /* the scratch ccdyn_contact_forces needs (doubles), or CCDYN_ERR_SIZE */
-int ccdyn_contact_work_size(int n_segments, int n_stations);
+int ccdyn_contact_work_size(int n_segments, int n_obstacles, int n_stations);
 
 /*
  * The contact for n_batch states (q, qd: n_batch x n, n = 3 n_segments) of the robot of
@@ -191,7 +191,8 @@ int ccdyn_contact_work_size(int n_segments, int n_stations);
  * each when not NULL, the stations' total contact forces (world frame, N) into force
  * (n_batch x m x 3), the normal force f_n of each obstacle on each station into
  * normal_force and the signed gaps (m; negative: penetration) into gap (n_batch x
- * n_obstacles x m each). work: ccdyn_contact_work_size doubles. Returns CCDYN_OK,
+ * n_obstacles x m each). work: ccdyn_contact_work_size doubles. Only the stations of a
+ * negative gap take their Jacobian (J_v qd, J_v^T f). Returns CCDYN_OK,
  * CCDYN_ERR_SIZE (bad sizes or pointers, a station's index out of range), CCDYN_ERR_PARAM
  * (an obstacle, the law or a radius refused: ccdyn_cvode_set_contact says why),
  * CCDYN_ERR_STATE (a station's x outside [0, 1], a non-finite or out-of-chart state) or
