@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import ccdyn_kernels
-from ccdyn_gen.backends.c.build import c_include_dirs, c_sources
+from ccdyn_gen.backends.c.build import CONTACT_SOURCE, c_include_dirs, c_sources
 from ccdyn_gen import Robot, Segment
 
 BACKENDS = ["c", "numpy"]
@@ -193,7 +193,8 @@ def test_c_library_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     build = subprocess.run(
         ["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined",
          "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
-         *[f"-I{d}" for d in c_include_dirs()], str(driver), *map(str, c_sources()), "-lm",
+         *[f"-I{d}" for d in c_include_dirs()], str(driver), *map(str, c_sources()),
+         str(CONTACT_SOURCE), "-lm",
          "-o", str(exe)],
         capture_output=True, text=True)
     if build.returncode != 0 and "asan" in build.stderr.lower():

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "ccdyn.h"
+#include "ccdyn_cvode.h"   /* ccdyn_contact_forces (ccdyn_contact.c, linked beside) */
 
 static double uniform(double lo, double hi) { return lo + (hi - lo) * (rand() / (double)RAND_MAX); }
 
@@ -101,6 +102,51 @@ int main(void)
             calls += 3;
             errors += (st != 0) + (sf != 0) + (sg != 0);
             free(pos); free(rot); free(jac); free(gen); free(wrench); free(swork);
+        }
+        {   /* contact (ccdyn_contact.c): the four obstacles near the base, 5 stations per
+               state (some inside), exact output sizes; then a bad obstacle and a bad law */
+            const int M = 5, K = 5;
+            int idx[5];
+            double xs[5], radius[5];
+            for (int k = 0; k < M; ++k) {
+                idx[k] = (k + trial) % N;
+                xs[k] = k == 0 ? 0.0 : k == 1 ? 1.0 : uniform(0, 1);
+                radius[k] = uniform(0.0, 0.05);
+            }
+            double obstacles[5 * CCDYN_OBSTACLE_STRIDE] = {
+                CCDYN_OBSTACLE_PLANE, 0, 0, 0.1, 0, 0, 1, 0, 0,
+                CCDYN_OBSTACLE_SPHERE, 0.02, 0, 0.1, 0, 0, 0, 0.08, 0,
+                CCDYN_OBSTACLE_CYLINDER, 0, 0, 0, 0, 0, 1, 0.03, 0,
+                CCDYN_OBSTACLE_CYLINDER, 0.02, -0.1, 0.05, 0, 1, 0, 0.04, 0.2,
+                CCDYN_OBSTACLE_TUBE, 0, 0, 0, 0, 0, 1, 0.05, 0};
+            double law[CCDYN_CONTACT_LAW_SIZE] = {2e5, 1.5, 1.0, trial % 2 ? 0.3 : 0.0, 0.01};
+            double *gen = malloc(sizeof(double) * n * B);
+            double *force = malloc(sizeof(double) * 3 * M * B);
+            double *fn = malloc(sizeof(double) * K * M * B), *gap = malloc(sizeof(double) * K * M * B);
+            double *cwork = malloc(sizeof(double) * ccdyn_contact_work_size(N, K, M));
+            const int sc = ccdyn_contact_forces(N, B, q, qd, p, K, obstacles, law, M, idx, xs,
+                                                radius, gen, force, fn, gap, cwork);
+            const int sn = ccdyn_contact_forces(N, B, q, qd, p, K, obstacles, law, M, idx, xs,
+                                                radius, gen, NULL, NULL, NULL, cwork);
+            if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7)
+                && (sc != CCDYN_ERR_STATE || sn != CCDYN_ERR_STATE)) {
+                fprintf(stderr, "invalid state accepted by the contact\n");
+                return 1;
+            }
+            obstacles[0] = 9.0;
+            const int bad_kind = ccdyn_contact_forces(N, B, q, qd, p, K, obstacles, law, M, idx,
+                                                      xs, radius, gen, NULL, NULL, NULL, cwork);
+            obstacles[0] = CCDYN_OBSTACLE_PLANE;
+            law[1] = 0.5;
+            const int bad_law = ccdyn_contact_forces(N, B, q, qd, p, K, obstacles, law, M, idx,
+                                                     xs, radius, gen, NULL, NULL, NULL, cwork);
+            if (bad_kind != CCDYN_ERR_PARAM || bad_law != CCDYN_ERR_PARAM) {
+                fprintf(stderr, "a bad obstacle or contact law accepted\n");
+                return 1;
+            }
+            calls += 4;
+            errors += (sc != 0) + (sn != 0) + 2;
+            free(gen); free(force); free(fn); free(gap); free(cwork);
         }
         s[7] = ccdyn_generalized_forces(0, B, q, qd, qdd, p, work, out);  /* bad size */
         if (s[7] != CCDYN_ERR_SIZE) { fprintf(stderr, "n_segments = 0 accepted\n"); return 1; }

@@ -6,8 +6,10 @@
  * regularized Coulomb friction (law.py), evaluated at the contact stations from their world
  * positions and velocities v_k = J_v(s_k) qd, and the generalized force
  * Q_c = sum_k J_v(s_k)^T f_k (model.py) with its derivative by qd,
- * dQ_c/dqd = sum_k J_v^T (df/dv) J_v, exact on the active set. The loop's derivative by q
- * takes central differences of Q_c (ccdyn_loop_stations.c). Hand-written, not generated.
+ * dQ_c/dqd = sum_k J_v^T (df/dv) J_v, exact on the active set. The loop's setter
+ * ccdyn_cvode_set_contact and its derivative by q (central differences of Q_c) are in
+ * ccdyn_loop_stations.c; this file needs only the library (ccdyn_stations), so that the
+ * sanitizer driver links it without SUNDIALS. Hand-written, not generated.
  *
  * Per state, one ccdyn_stations call gives every station's position (the chain of segment
  * frames once, each station O(its segment)); a second gives the Jacobians of the near
@@ -15,7 +17,6 @@
  * J_v^T f (so no backward pass), and a robot clear of every obstacle costs positions only.
  */
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -316,87 +317,4 @@ int ccdyn_contact_forces(int n_segments, int n_batch, const double *q, const dou
         if (status != CCDYN_OK) return status;
     }
     return CCDYN_OK;
-}
-
-/* ---- the loop's contact (ccdyn_cvode_set_contact) ------------------------------------------ */
-
-static ccdyn_contact_spec spec_of(const ccdyn_cvode *run)
-{
-    const ccdyn_contact_spec spec = {run->n_obstacles, run->n_contact, run->contact_obstacles,
-                                     run->contact_law, run->contact_index, run->contact_x,
-                                     run->contact_radius};
-    return spec;
-}
-
-int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd,
-                             double *gen, double *dgen_dqd)
-{
-    const ccdyn_contact_spec spec = spec_of(run);
-    return ccdyn_contact_one(&spec, run->n_segments, q, qd, run->p, gen, dgen_dqd, NULL, NULL,
-                             NULL, run->contact_work);
-}
-
-static void clear_contact(ccdyn_cvode *run)
-{
-    free(run->contact_obstacles); free(run->contact_index); free(run->contact_x);
-    free(run->contact_radius); free(run->contact_work); free(run->contact_gen);
-    free(run->contact_dqd);
-    run->contact_obstacles = run->contact_x = run->contact_radius = NULL;
-    run->contact_work = run->contact_gen = run->contact_dqd = NULL;
-    run->contact_index = NULL;
-    run->n_contact = run->n_obstacles = 0;
-}
-
-void ccdyn_loop_free_contact(ccdyn_cvode *run) { clear_contact(run); }
-
-int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obstacles,
-                            const double *law, int n_stations, const int *index,
-                            const double *x, const double *radius)
-{
-    const int n = run->n;
-    const char *why;
-    char text[256];
-    if (run->started || run->status != CCDYN_RUN_OK) {
-        ccdyn_loop_message(run, "ccdyn_cvode_set_contact: call it before the first "
-                           "ccdyn_cvode_advance");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    why = ccdyn_contact_check(n_obstacles, obstacles, law, n_stations, radius);
-    if (!why && n_stations > 0 && (!index || !x)) why = "bad arguments";
-    for (int k = 0; !why && k < n_stations; ++k) {
-        if (index[k] < 0 || index[k] >= run->n_segments)
-            why = "a station's segment index is out of range";
-        else if (!(x[k] >= 0.0 && x[k] <= 1.0))
-            why = "a station's slice x is outside [0, 1]";
-    }
-    if (why) {
-        snprintf(text, sizeof text, "ccdyn_cvode_set_contact: %s", why);
-        ccdyn_loop_message(run, text);
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    clear_contact(run);
-    if (n_obstacles == 0 || n_stations == 0) {
-        ccdyn_loop_release_gen(run);
-        return 0;
-    }
-    run->contact_obstacles = ccdyn_loop_doubles(obstacles, CCDYN_OBSTACLE_STRIDE * n_obstacles);
-    run->contact_index = (int *)malloc((size_t)n_stations * sizeof(int));
-    run->contact_x = ccdyn_loop_doubles(x, n_stations);
-    run->contact_radius = ccdyn_loop_doubles(radius, n_stations);
-    run->contact_work = ccdyn_loop_doubles(
-        NULL, ccdyn_contact_work_size(run->n_segments, n_obstacles, n_stations));
-    run->contact_gen = ccdyn_loop_doubles(NULL, n);
-    run->contact_dqd = ccdyn_loop_doubles(NULL, n * n);
-    if (!run->contact_obstacles || !run->contact_index || !run->contact_x
-        || !run->contact_radius || !run->contact_work || !run->contact_gen || !run->contact_dqd
-        || ccdyn_loop_gen_buffers(run) != 0) {
-        clear_contact(run);
-        ccdyn_loop_message(run, "out of memory");
-        return CCDYN_RUN_BAD_ARGUMENT;
-    }
-    memcpy(run->contact_index, index, (size_t)n_stations * sizeof(int));
-    memcpy(run->contact_law, law, sizeof run->contact_law);
-    run->n_obstacles = n_obstacles;
-    run->n_contact = n_stations;
-    return 0;
 }

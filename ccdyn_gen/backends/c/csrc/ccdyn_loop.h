@@ -153,7 +153,8 @@ const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const 
 int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
                       const double *p, double *gen, double *dgen_dqd, double *force,
                       double *normal_force, double *gap, double *work);
-/* the run's contact: Q_c at (q, qd) into gen, and dQ_c/dqd into dgen_dqd unless NULL */
+/* ccdyn_loop_stations.c: the run's contact, Q_c at (q, qd) into gen and dQ_c/dqd into
+   dgen_dqd unless NULL; and its release */
 int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd,
                              double *gen, double *dgen_dqd);
 void ccdyn_loop_free_contact(ccdyn_cvode *run);
