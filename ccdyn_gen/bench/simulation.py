@@ -272,6 +272,57 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
     return rows
 
 
+def contact_table(arcs=4, drop=0.01, duration=2.0, repeat=5, file=sys.stdout):
+    """The paper's robot (Table 1, gravity -y, `arcs` per section, bending chart) released
+    straight and at rest `drop` above a plane under it, falling onto it and coming to rest,
+    on the stiff default (STIFF_SOLVER: ESDIRK, Newton by blocks, the analytic Jacobian with
+    the contact's derivatives in C) with the default Contact and stations, through
+    compiled.integrate(contact=...) with simulate's output step; beside it the same release
+    without the plane (the runs alternating, median of `repeat`). Wall time is the loop's
+    (IntegrationResult.wall_time), the contact record at the outputs after it."""
+    from ..model.contact import ContactModel, Plane
+    from ..model.robot import Robot
+    from ..simulation.solvers import compiled
+    from ..simulation.solvers.policy import STIFF_SOLVER, extension_rate_atol
+    robot = Robot.paper(2, arcs=arcs, coordinates="bending", backend="c")
+    n, radius = robot.n_dof, robot.segments[0].radius
+    q0 = robot.state_from_curvature(0.0, 0.0)
+    model = ContactModel(robot, Plane([0.0, -radius - drop, 0.0], [0.0, 1.0, 0.0]))
+    atol = np.repeat([STIFF_SOLVER["atol"], STIFF_SOLVER["rate_atol"]], n)
+    atol[n + 2::3] = extension_rate_atol(robot)
+    t_eval = np.linspace(0.0, duration, int(round(duration / DEFAULT_OUTPUT_STEP)) + 1)
+    options = dict(t_eval=t_eval, method=STIFF_SOLVER["method"], rtol=STIFF_SOLVER["rtol"],
+                   atol=atol, linear_solver=STIFF_SOLVER["linear_solver"])
+    print("| run | dof | stations | steps | dynamics | Jacobians | wall (ms, median) | "
+          "x real time | deepest penetration (% of R) | touching at the end |", file=file)
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|", file=file)
+    walls = {"plane": [], "free": []}
+    last = {}
+    for _ in range(max(int(repeat), 1)):
+        for name, contact in (("plane", model), ("free", None)):
+            result = compiled.integrate(robot, q0, None, duration, contact=contact, **options)
+            walls[name].append(result.wall_time)
+            last[name] = result
+    rows = []
+    for name in ("plane", "free"):
+        result, wall = last[name], float(np.median(walls[name]))
+        record = result.contact
+        depth = 100 * float(-record["gap"].min()) / radius if record else float("nan")
+        touching = int(record["touching"][-1].any(axis=0).sum()) if record else 0
+        row = dict(run=name, dof=n, stations=len(model.stations) if record else 0,
+                   status=result.status, steps=result.stats["steps"],
+                   dynamics=result.stats["dynamics_calls"],
+                   jacobians=result.stats["jacobian_evaluations"], wall=wall,
+                   real_time=duration / wall, penetration_percent=depth, touching=touching)
+        rows.append(row)
+        label = (f"falling {1e3 * drop:g} mm onto a plane" if name == "plane"
+                 else "the same release, no plane")
+        print(f"| {label} | {n} | {row['stations']} | {row['steps']} | {row['dynamics']} | "
+              f"{row['jacobians']} | {1e3 * wall:.1f} | {row['real_time']:.1f} | "
+              f"{depth:.2f} | {touching} |", file=file, flush=True)
+    return rows
+
+
 def block_solve_table(arcs=(4, 8), damping=0.002, duration=2.0, kappa=0.13, repeat=5,
                       calls=64, rounds=41, file=sys.stdout):
     """Newton's systems of the stiff default by blocks against SUNDIALS' dense LU of the whole
@@ -351,6 +402,10 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
         arcs = arcs_table(arcs=(1, 2) if quick else (1, 2, 4, 8),
                           dampings=(0.05,) if quick else (0.05, 0.002), duration=duration,
                           actuated_arcs=() if quick else (4,), file=file)
+        print(f"\nContact: the paper's robot with 4 arcs per section falling onto a plane, "
+              f"{duration:g} s on the stiff default (target: 50x real time or more):\n",
+              file=file)
+        contact = contact_table(duration=duration, repeat=repeat, file=file)
         block = None
         if not quick:
             print(f"\nNewton's systems by blocks against the dense LU, the same release with "
@@ -358,7 +413,8 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
                   f"state:\n", file=file)
             block = block_solve_table(duration=duration, file=file)
         rod = None if quick else rod_table(file)
-    return {"cases": rows, "batch": batch, "arcs": arcs, "block": block, "rod": rod}
+    return {"cases": rows, "batch": batch, "arcs": arcs, "contact": contact, "block": block,
+            "rod": rod}
 
 
 def rod_table(file=sys.stdout):
