@@ -65,9 +65,9 @@ def along_backbone(robot, loads, obstacles=None):
 def compiled_station_loads(robot, station):
     """The compiled loop's keywords for the loads along the backbone (solvers/handle.py):
     station_loads=(index, x, wrench, body) of the constant loads (their weighted vectors in
-    their own frame; C rotates the body-frame ones), and generalized_force=gen(t, q, qd), the
+    their own frame; C rotates the body-frame ones), generalized_force=gen(t, q, qd), the
     generalized force of the loads given by functions (None without), both in the run
-    robot's chart."""
+    robot's chart, and contact= the run's ContactModel (evaluated in C)."""
     if station is None:
         return {}
     contact = station.model if isinstance(station, contact_loads.ContactLoads) else None
@@ -82,13 +82,8 @@ def compiled_station_loads(robot, station):
         # value: bad input
         moving = point_loads.prepare(robot, varying).guarded(None, station._on_bad_return)
         out["generalized_force"] = lambda t, q, qd: moving.generalized_force(robot, t, q, qd)
-    if contact is not None:   # the contact in Python, per evaluation (its C form: handle.py)
-        others = out.get("generalized_force")
-        if others is None:
-            out["generalized_force"] = lambda t, q, qd: contact.generalized_force(q, qd)
-        else:
-            out["generalized_force"] = lambda t, q, qd: (others(t, q, qd)
-                                                         + contact.generalized_force(q, qd))
+    if contact is not None:   # the contact in C (csrc/ccdyn_contact.c, handle.py's contact=)
+        out["contact"] = contact
     return out
 
 
