@@ -175,7 +175,7 @@ class _Plan:
         """Whether the compiled loop's analytic Jacobian applies to a run with this actuation
         and these loads (the stiff default's ESDIRK needs it)."""
         try:
-            return _compiled.choose_jacobian(self.jacobian, actuation, loads,
+            return _compiled.choose_jacobian(self.jacobian, actuation, without_contact(loads),
                                           robot=self.run_robot) == "analytic"
         except ValueError:
             return False
@@ -239,7 +239,7 @@ class _Plan:
 
             def run(interrupt=interrupt):
                 return _compiled.run_checked(self.run_robot, self.duration, run_actuation,
-                                             loads, y0=y0, on_chunk=on_chunk,
+                                             without_contact(loads), y0=y0, on_chunk=on_chunk,
                                              interrupt=interrupt, **checked, **along)
             if _on_main_thread():
                 interrupt = _compiled.Interrupt() if interrupt is None else interrupt
