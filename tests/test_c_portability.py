@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ccdyn_gen.backends.c.build import c_include_dirs, c_sources
+from ccdyn_gen.backends.c.build import CONTACT_SOURCE, c_include_dirs, c_sources
 
 DRIVER = Path(__file__).with_name("c") / "sanitize_driver.c"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic-errors"]
@@ -44,7 +44,7 @@ def test_the_c_library_compiles_cleanly_and_runs(build, tmp_path):
             pytest.skip("needs gcc")
         pytest.skip(f"{cc} is not installed")
     objects = []
-    for source in [*c_sources(), DRIVER]:
+    for source in [*c_sources(), CONTACT_SOURCE, DRIVER]:   # the driver calls the contact's
         obj = tmp_path / (Path(source).stem + ".o")
         _run([cc, *flags, "-O0", *_includes(), "-c", source, "-o", obj])
         objects.append(obj)

@@ -26,7 +26,7 @@ def proof_results():
 def test_every_proof_has_zero_residual(proof_results):
     failing = {k: v for k, v in proof_results.items() if v}
     assert not failing, f"non-zero residuals: {failing}"
-    assert len(proof_results) == 20
+    assert len(proof_results) == 21
 
 
 def test_zero_test_detects_a_nonzero_trig_identity():

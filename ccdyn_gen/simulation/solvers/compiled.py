@@ -50,6 +50,7 @@ from .handle import (BLOCK_FALLBACK, FAMILIES, JACOBIANS, METHODS, STAT_NAMES,  
                      BlockSolverFallbackWarning,
                      Run as _Run, block_solver_fallback, describe as _describe,
                      dynamics_calls as _dynamics_calls, stats as _stats)
+from .jacobian import DEFAULT_JACOBIAN, choose_jacobian  # noqa: F401
 from .interrupts import (Interrupt, interruptible, map_interruptibly,  # noqa: F401
                          on_main_thread as _on_main_thread)
 
@@ -59,10 +60,6 @@ from .interrupts import (Interrupt, interruptible, map_interruptibly,  # noqa: F
 #: Newton's method (CCDYN_JACOBIAN_*). All in handle.
 
 
-#: The Jacobian Newton's method uses where the analytic one applies (constant actuation, no
-#: tip wrench or moving base; elsewhere always "difference"), chosen by measurement
-#: (docs/simulation.md; ccdyn bench measures it).
-DEFAULT_JACOBIAN = "analytic"
 #: Fixed chunk count: each run is integrated in this many equal spans of time (for progress
 #: and so that the GIL is free between calls); fixed, so the result never depends on it.
 CHUNKS = 64
@@ -73,43 +70,6 @@ COMPILED_OPTIONS = tuple(dict.fromkeys(name for family in (_cvode_methods, _esdi
 COMPILED_ONLY_OPTIONS = tuple(name for name in COMPILED_OPTIONS if not any(
     family.OPTIONS[name].solve_ivp for family in (_cvode_methods, _esdirk)
     if name in family.OPTIONS))
-
-
-def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None,
-                    generalized_force=None):
-    """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one is
-    exact (constant actuation, no loads or constant ones, no generalized_force callable,
-    Newton, a robot whose derivatives exist: not slice_inertia="disk"; constant station loads
-    keep it, with their stiffness by differences: handle.py), else "difference"; an explicit
-    "analytic" elsewhere raises ValueError. Returns None for the fixed-point solver (it uses
-    none)."""
-    if jacobian is not None and jacobian not in JACOBIANS:
-        raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
-                         f"{jacobian!r}")
-    if nonlinear == "fixed-point":
-        if jacobian == "analytic":
-            raise ValueError("jacobian='analytic' needs nonlinear='newton' (the fixed-point "
-                             "iteration uses no Jacobian)")
-        return None
-    if robot is not None and getattr(robot, "slice_inertia", "none") != "none":
-        if jacobian == "analytic":
-            raise ValueError("jacobian='analytic' needs the analytic derivatives, which "
-                             "slice_inertia='disk' does not have (use jacobian='difference')")
-        return "difference"
-    applies = not callable(actuation) and (loads is None or not loads.any or loads.constant)
-    if jacobian == "analytic" and not applies:
-        raise ValueError("jacobian='analytic' needs a constant actuation and a constant (or "
-                         "no) tip_wrench and base_motion: the analytic derivatives are those of "
-                         "the forward dynamics at constant tau_act and loads (use "
-                         "jacobian='difference')")
-    if generalized_force is not None:
-        if jacobian == "analytic":
-            raise ValueError("jacobian='analytic' takes no generalized_force callable (its "
-                             "derivatives are unknown; use jacobian='difference')")
-        applies = False
-    if jacobian is None:
-        return DEFAULT_JACOBIAN if applies else "difference"
-    return jacobian
 
 
 def _tolerance(atol, m):
