@@ -57,10 +57,11 @@ struct ccdyn_cvode {
     void *generalized_force_data;
     /* contact with obstacles (ccdyn_cvode_set_contact, ccdyn_contact.c): n_contact stations
        (0: none), their segment index, slice x and radius, the obstacle table, the law, the
-       evaluation's scratch, Q_c (n) and dQ_c/dqd (n^2) */
-    int n_contact, n_obstacles, *contact_index;
+       evaluation's scratch, Q_c (n) and dQ_c/dqd (n^2); for dQ_c/dq, the touching stations'
+       segment index (m) and their slice x, radius (m each) and every station's gaps (K m) */
+    int n_contact, n_obstacles, *contact_index, *contact_near_index;
     double *contact_obstacles, contact_law[CCDYN_CONTACT_LAW_SIZE], *contact_x, *contact_radius;
-    double *contact_work, *contact_gen, *contact_dqd;
+    double *contact_work, *contact_gen, *contact_dqd, *contact_near;
 };
 
 /*
