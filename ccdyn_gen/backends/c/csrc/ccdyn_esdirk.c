@@ -137,6 +137,7 @@ static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0
 
 struct ccdyn_esdirk {
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
+    int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
     double t_prev, h_prev, t_root;
@@ -185,6 +186,7 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->n_roots = n_roots;
     e->event = -1;
     e->need_terms = 1;
+    e->newton_iters = ESDIRK_NEWTON_ITERS;
     e->crate = 1.0;
     e->f = f;
     e->terms_fn = terms;
@@ -285,7 +287,7 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
     const int m = e->m;
     const double hg = h * GAMMA, g = e->h_factored * GAMMA;
     double previous = 0.0;
-    for (int it = 0; it < ESDIRK_NEWTON_ITERS; ++it) {
+    for (int it = 0; it < e->newton_iters; ++it) {
         double *kz = e->k + (size_t)i * m, norm;
         if (rhs(e, e->t + C[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
         e->stats.nonlinear_iterations++;
@@ -461,6 +463,11 @@ static int step(ccdyn_esdirk *e)
     if (++e->terms_age >= ESDIRK_JACOBIAN_AGE) e->need_terms = 1;
     find_events(e);
     return CCDYN_ESDIRK_SUCCESS;
+}
+
+void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters)
+{
+    e->newton_iters = iters >= 1 ? iters : ESDIRK_NEWTON_ITERS;
 }
 
 int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tret)

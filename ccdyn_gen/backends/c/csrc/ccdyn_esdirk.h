@@ -69,6 +69,9 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
  * value, the state of the last accepted step is ccdyn_esdirk_current's.
  */
 int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tret);
+/* Newton's iterations per stage at most (>= 1; the default ESDIRK_NEWTON_ITERS, 4, for
+ * anything else); call before the first advance */
+void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters);
 
 /* the last accepted step's time and state (2n); the number of steps taken */
 long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y);

@@ -98,6 +98,7 @@ static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
             s->flag = CCDYN_ESDIRK_STEP_TOO_SMALL;
             return CCDYN_STEP_FAILED;
         }
+        if (run->n_contact > 0) ccdyn_esdirk_set_newton_iters(s->e, 8);
     }
     flag = ccdyn_esdirk_advance(s->e, tout, run->y, tret);
     if (flag == CCDYN_ESDIRK_ROOT) return CCDYN_STEP_ROOT;
