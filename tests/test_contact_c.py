@@ -136,6 +136,35 @@ def test_the_analytic_jacobian_has_the_contact_derivatives(robot, kind):
     np.testing.assert_allclose(J, numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())
 
 
+def test_the_analytic_jacobian_with_contact_on_the_first_section_only(robot):
+    """The loop differences dQ_c/dq only at the touching stations and only in the columns of
+    the segments up to the last of them: a sphere touching the first section alone, whose
+    columns of the second section are then zero, against central differences of the
+    right-hand side (friction and damping on)."""
+    middle = robot.pose(Q, 0.5 * robot.rest_lengths()[0])[0]
+    model = ContactModel(robot, Sphere(middle + [0.04, 0.0, 0.0], 0.015),
+                         Contact(damping=5.0, friction=0.5))
+    force = model.evaluate(Q, QD)
+    touching = np.asarray(force.touching).any(axis=0)
+    segments = set(np.asarray(model.stations.index)[touching].tolist())
+    y = np.concatenate([Q, QD])
+    ydot, J = compiled.evaluate(robot, 0.0, Q, QD, contact=model)
+    h = 1e-7
+    numeric = np.empty_like(J)
+    for c in range(y.size):
+        e = np.zeros_like(y)
+        e[c] = h
+        plus = compiled.evaluate(robot, 0.0, (y + e)[:6], (y + e)[6:], contact=model,
+                                 jacobian="difference")[0]
+        minus = compiled.evaluate(robot, 0.0, (y - e)[:6], (y - e)[6:], contact=model,
+                                  jacobian="difference")[0]
+        numeric[:, c] = (plus - minus) / (2 * h)
+    without = compiled.evaluate(robot, 0.0, Q, QD)[1]
+    assert touching.any() and segments == {0}
+    assert np.abs(J - without)[6:, :3].max() > 1.0    # the contact's stiffness is there
+    np.testing.assert_allclose(J, numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())
+
+
 def test_the_c_setter_refuses_bad_contact(robot, loaded):
     from ccdyn_gen.simulation.loads import Loads
     from ccdyn_gen.simulation.solvers.handle import Run

@@ -352,3 +352,35 @@ def test_bad_obstacle_flags_are_refused_by_name():
         result = _ccdyn("simulate", "straight-sag", "--obstacle", text, "--no-figures")
         assert result.returncode != 0
         assert "--obstacle" in result.stderr, result.stderr
+
+
+# the final state's sha256 (q, then qd) of the paper's free fall, 2 s on simulate's defaults,
+# without obstacles: computed before the contact's speed work on the loop (its restricted
+# differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit.
+# A different compiler or libm may round differently: rerun and re-pin there, after checking
+# the run against the model's tests.
+PINNED_FREE_FALL = {
+    "adams, 1 arc per section": (
+        dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
+        "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
+    "esdirk3, 4 arcs per section": (
+        dict(coordinates="bending", arcs=4),
+        "39bbc1e40708b2fbaa286f76687983b132e4a91ab0087f8e75c1b4ce5063e7e8",
+        "2148befc6c919557c71eee277681eeb3ca463972c9f1ee97dd7a0a367306ead9"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PINNED_FREE_FALL))
+def test_the_paper_free_fall_without_obstacles_is_pinned_bit_for_bit(name):
+    import hashlib
+    from ccdyn_gen.simulation.cases import paper_case
+    options, q_digest, qd_digest = PINNED_FREE_FALL[name]
+    robot, q0, qd0, _ = paper_case("free-fall", **options)
+    traj = robot.simulate(q0, qd0, 2.0, progress=False)
+    empty = robot.simulate(q0, qd0, 2.0, progress=False, obstacles=[])
+    assert traj.solver["method"] == name.split(",")[0]
+
+    def digest(a):
+        return hashlib.sha256(np.ascontiguousarray(a, dtype=float).tobytes()).hexdigest()
+    assert (digest(traj.q[-1]), digest(traj.qd[-1])) == (q_digest, qd_digest)
+    assert np.array_equal(traj.q, empty.q) and np.array_equal(traj.qd, empty.qd)
