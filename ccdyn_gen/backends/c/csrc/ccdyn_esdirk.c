@@ -22,7 +22,8 @@
  *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate), is below
  *     ESDIRK_NEWTON_TOL in the error test's norm; it fails when it diverges or after
- *     ESDIRK_NEWTON_ITERS iterations;
+ *     ESDIRK_NEWTON_ITERS iterations (ccdyn_esdirk_set_newton_iters: the loop allows 8 with
+ *     contact, docs/contact.md's Speed);
  *   - the error estimate is filtered through M^-1 (as in Hairer and Wanner's RADAU5 and
  *     Shampine's ode23tb), which keeps it bounded on the stiff components;
  *   - the step size follows 0.9 (1 / err)^(1/3), between a fifth and five times (not above
