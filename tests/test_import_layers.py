@@ -21,7 +21,7 @@ FLOORS = [
 ]
 #: Imports inside functions that run up a floor, on purpose: (importer, imported package).
 LAZY = {
-    ("model.robot", "simulation"),      # Robot.simulate
+    ("model.robot", "simulation"),      # Robot.simulate, Robot.stepper
 }
 
 

@@ -603,6 +603,13 @@ class Robot:
         return simulate(self, q0, qd0, duration, actuation=actuation, t_eval=t_eval,
                         **solver_options)
 
+    def stepper(self, dt, method=None, batch=None, **integrator_options):
+        """A fixed-rate stepper of this robot (or of `batch` copies of it): reset(q, qd), then
+        step(actuation, loads=None) advances exactly dt with the integrator's state kept
+        between the steps; see :class:`ccdyn_gen.simulation.stepper.Stepper`."""
+        from ..simulation.stepper import Stepper
+        return Stepper(self, dt, method=method, batch=batch, **integrator_options)
+
     # ---- statics and tendon drives (model/statics.py, model/tendons.py) --------------------
     def static_equilibrium(self, actuation=None, tip_wrench=None, q0=None, displacement=None,
                            tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None):

@@ -607,9 +607,34 @@ static int cvode_failed(ccdyn_cvode *run)
     return CCDYN_RUN_SOLVER_FAILED;
 }
 
+/* the stepper's: CVODE never steps past its stop time (it is cleared once reached, so the
+   stepper sets it again before every step) */
+static int cvode_set_stop(ccdyn_cvode *run, double t_stop)
+{
+    cvode_state *cv = STATE(run);
+    if (cv->mem && CVodeSetStopTime(cv->mem, t_stop) != 0) {
+        ccdyn_loop_message(run, "CVodeSetStopTime refused the stop time");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    return 0;
+}
+
+/* At a jump of the input CVODE continues: no CVodeReInit. The state (q, qd) is continuous
+   there, only qdd jumps; the history of the multistep method (its Nordsieck array) still
+   holds the derivatives before the jump, so the next step's predictor is off by about
+   h^2 times the jump, which the local error test sees (the step and order are cut where it
+   matters). A restart would cost a cold start at every step (order 1, the initial step
+   estimate), what a simulate call costs; tests/test_stepper.py checks the result against
+   simulate with the equivalent actuation function. */
+static void cvode_input_changed(ccdyn_cvode *run)
+{
+    (void)run;
+}
+
 const ccdyn_integrator ccdyn_cvode_integrator = {
     "cvode", N_OPTIONS, option_names, cvode_create, cvode_set_jacobian, cvode_advance,
-    cvode_current, cvode_event, cvode_failed, cvode_stats, cvode_free};
+    cvode_current, cvode_event, cvode_failed, cvode_stats, cvode_free, cvode_set_stop,
+    cvode_input_changed};
 
 int ccdyn_cvode_sundials_version(char *buffer, int size)
 {

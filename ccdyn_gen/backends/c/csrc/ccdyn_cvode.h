@@ -277,6 +277,43 @@ int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const doub
 int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
                      int *dynamics_status, double *t_failure);
 
+/*
+ * The stepper (ccdyn_gen/simulation/stepper.py): one run advanced by fixed steps with its
+ * integrator's state kept between them, the input held constant over each step (zero-order
+ * hold). Per step: ccdyn_cvode_set_actuation (the new input), ccdyn_cvode_set_stop_time
+ * (t + dt: the integrator never steps past it, so no step straddles a jump of the input),
+ * then ccdyn_cvode_advance to t + dt; ccdyn_cvode_step_batch does all three for B runs in
+ * one call.
+ */
+
+/* From now on never step past t_stop (finite, after the time the run reached): a stepper
+ * sets it again before every step. Returns 0, the status of a stopped run, or
+ * CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message; the run goes on). */
+int ccdyn_cvode_set_stop_time(ccdyn_cvode *run, double t_stop);
+
+/*
+ * A new constant actuation tau (n; NULL: keep it) and constant ext (CCDYN_EXT_SIZE, as for
+ * ccdyn_cvode_set_loads; NULL: keep it) from the time the run reached on, for a run that
+ * takes them from no callback (the analytic Jacobian follows them). At a change the
+ * integrator is told: the ESDIRK evaluates f at the current state again for its next first
+ * stage (its step size carries over); CVODE's Adams and BDF continue without a restart
+ * (ccdyn_cvode.c says why). All copied, all finite. Returns 0, the status of a stopped run,
+ * or CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message; the run goes on).
+ */
+int ccdyn_cvode_set_actuation(ccdyn_cvode *run, const double *tau, const double *ext);
+
+/*
+ * One step of n_runs runs of the same robot (n coordinates each), run b to t_target[b]:
+ * ccdyn_cvode_set_actuation(tau + b n, ext + b CCDYN_EXT_SIZE) (tau or ext NULL: keep
+ * each run's), ccdyn_cvode_set_stop_time(t_target[b]) and ccdyn_cvode_advance to
+ * t_target[b], writing the state there to y_out[b 2n .. b 2n + 2n - 1] and the status to
+ * status[b] (CCDYN_RUN_OK, or why the run stopped: then y_out holds ccdyn_cvode_stop's state
+ * and later calls leave it there). Returns how many runs are not CCDYN_RUN_OK, or -1 for
+ * bad pointers.
+ */
+int ccdyn_cvode_step_batch(ccdyn_cvode *const *runs, int n_runs, const double *t_target,
+                           const double *tau, const double *ext, double *y_out, int *status);
+
 /* CCDYN_STAT_COUNT statistics (counters as doubles) */
 void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats);
 

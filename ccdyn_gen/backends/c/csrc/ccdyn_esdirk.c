@@ -435,11 +435,15 @@ static int step(ccdyn_esdirk *e)
 {
     int failures = 0, after_failure = 0;
     if (e->max_steps > 0 && e->stats.steps >= e->max_steps) return CCDYN_ESDIRK_TOO_MUCH_WORK;
+    double h_free = e->h;   /* the step before a cut to land on t_stop */
+    int cut = 0;
     for (;;) {
         const double left = e->t_stop - e->t;
         int status;
         e->h = fmin(e->h, e->max_step);
-        if (e->h >= 0.95 * left) e->h = left;   /* no sliver of a last step */
+        h_free = e->h;
+        cut = e->h >= 0.95 * left;
+        if (cut) e->h = left;   /* no sliver of a last step */
         if (e->h <= 16.0 * DBL_EPSILON * fmax(fabs(e->t), 1.0) || failures > ESDIRK_MAX_FAILURES)
             return CCDYN_ESDIRK_STEP_TOO_SMALL;
         status = attempt(e, &after_failure);
@@ -452,6 +456,9 @@ static int step(ccdyn_esdirk *e)
     memcpy(e->f_prev, e->fy, (size_t)e->m * sizeof(double));
     e->t_prev = e->t;
     e->t = e->h_prev >= e->t_stop - e->t ? e->t_stop : e->t + e->h_prev;
+    /* a step cut short to land on t_stop keeps the step the error control wanted (a stepper
+       moves t_stop on: the next step need not restart from the cut) */
+    if (cut && !after_failure && e->h < h_free) e->h = h_free;
     memcpy(e->y, e->z, (size_t)e->m * sizeof(double));
     memcpy(e->fy, e->k + (size_t)(STAGES - 1) * e->m, (size_t)e->m * sizeof(double));
     e->have_prev = 1;
@@ -488,6 +495,17 @@ int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tre
     else interpolate(e, tout, yout);
     *tret = e->have_prev ? tout : e->t;
     return CCDYN_ESDIRK_SUCCESS;
+}
+
+void ccdyn_esdirk_set_stop(ccdyn_esdirk *e, double t_stop)
+{
+    e->t_stop = t_stop;
+}
+
+void ccdyn_esdirk_input_changed(ccdyn_esdirk *e)
+{
+    if (!e->started || e->stopped) return;
+    if (rhs(e, e->t, e->y, e->fy) != 0) e->stopped = CCDYN_ESDIRK_RHS_FAILED;
 }
 
 long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y)

@@ -70,6 +70,16 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
  */
 int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tret);
 
+/* Never step past t_stop from now on (a stepper re-arms it at each of its steps); the step
+ * size carries over: a step cut short to land on t_stop does not shrink the next one. */
+void ccdyn_esdirk_set_stop(ccdyn_esdirk *e, double t_stop);
+
+/* The right-hand side changed at the current time (a new zero-order-hold input): f at the
+ * current state is evaluated again for the next step's first (explicit) stage, which the
+ * method otherwise takes from the last stage of the step before. A failure there ends the
+ * next ccdyn_esdirk_advance (CCDYN_ESDIRK_RHS_FAILED). Nothing before the first advance. */
+void ccdyn_esdirk_input_changed(ccdyn_esdirk *e);
+
 /* the last accepted step's time and state (2n); the number of steps taken */
 long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y);
 

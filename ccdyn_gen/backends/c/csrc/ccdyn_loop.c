@@ -490,6 +490,89 @@ int ccdyn_cvode_advance(ccdyn_cvode *run, double t_target, int n_out, const doub
     return CCDYN_RUN_OK;
 }
 
+/* ---- the stepper --------------------------------------------------------------------- */
+
+int ccdyn_cvode_set_stop_time(ccdyn_cvode *run, double t_stop)
+{
+    if (run->status != CCDYN_RUN_OK) return run->status;
+    if (!(t_stop > run->t_end) || !(t_stop < HUGE_VAL)) {
+        snprintf(run->message, sizeof run->message,
+                 "ccdyn_cvode_set_stop_time: t_stop = %.17g must be finite and after the time "
+                 "the run reached, %.17g", t_stop, run->t_end);
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (run->integrator->set_stop(run, t_stop) != 0) return CCDYN_RUN_BAD_ARGUMENT;
+    run->t_stop = t_stop;
+    return CCDYN_RUN_OK;
+}
+
+static int all_finite(const double *v, int count)
+{
+    for (int k = 0; k < count; ++k)
+        if (!(v[k] - v[k] == 0.0)) return 0;
+    return 1;
+}
+
+int ccdyn_cvode_set_actuation(ccdyn_cvode *run, const double *tau, const double *ext)
+{
+    const int n = run->n;
+    int changed = 0;
+    if (run->status != CCDYN_RUN_OK) return run->status;
+    if ((tau && run->actuation) || (ext && run->loads)) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_actuation: the run takes its actuation or "
+                           "loads from a callback");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if ((tau && !all_finite(tau, n)) || (ext && !all_finite(ext, CCDYN_EXT_SIZE))) {
+        ccdyn_loop_message(run, "ccdyn_cvode_set_actuation: tau and ext must be finite");
+        return CCDYN_RUN_BAD_ARGUMENT;
+    }
+    if (tau && memcmp(run->tau, tau, (size_t)n * sizeof(double)) != 0) {
+        memcpy(run->tau, tau, (size_t)n * sizeof(double));
+        changed = 1;
+    }
+    if (ext && (!run->has_loads || memcmp(run->ext, ext, sizeof run->ext) != 0)) {
+        memcpy(run->ext, ext, sizeof run->ext);
+        run->has_loads = 1;
+        changed = 1;
+    }
+    if (changed && run->started) run->integrator->input_changed(run);
+    return CCDYN_RUN_OK;
+}
+
+int ccdyn_cvode_step_batch(ccdyn_cvode *const *runs, int n_runs, const double *t_target,
+                           const double *tau, const double *ext, double *y_out, int *status)
+{
+    int failed = 0;
+    if (n_runs < 0 || (n_runs > 0 && (!runs || !t_target || !y_out || !status))) return -1;
+    for (int b = 0; b < n_runs; ++b) {
+        ccdyn_cvode *run = runs[b];
+        int s, written = 0;
+        if (!run || run->n != runs[0]->n) {
+            status[b] = CCDYN_RUN_BAD_ARGUMENT;
+            ++failed;
+            continue;
+        }
+        {
+            const int n = run->n, m = 2 * n;
+            double *y = y_out + (size_t)b * m;
+            s = ccdyn_cvode_set_actuation(run, tau ? tau + (size_t)b * n : NULL,
+                                          ext ? ext + (size_t)b * CCDYN_EXT_SIZE : NULL);
+            if (s == CCDYN_RUN_OK) s = ccdyn_cvode_set_stop_time(run, t_target[b]);
+            if (s == CCDYN_RUN_OK) s = ccdyn_cvode_advance(run, t_target[b], 1, t_target + b,
+                                                           y, &written);
+            if (s != CCDYN_RUN_OK) {   /* where it stopped (or its last state) */
+                double t_end, t_failure;
+                int event, dynamics_status;
+                ccdyn_cvode_stop(run, &t_end, y, &event, &dynamics_status, &t_failure);
+                ++failed;
+            }
+            status[b] = s;
+        }
+    }
+    return failed;
+}
+
 int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
                      int *dynamics_status, double *t_failure)
 {

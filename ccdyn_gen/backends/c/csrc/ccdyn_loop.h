@@ -93,6 +93,14 @@ struct ccdyn_integrator {
        CCDYN_STAT_DYNAMICS_CALLS and _DERIVATIVE_CALLS) */
     void (*stats)(const ccdyn_cvode *run, double *stats);
     void (*free)(ccdyn_cvode *run);
+    /* the stepper's (ccdyn_cvode_set_stop_time): never step past t_stop from now on (t_stop
+       after the time the run reached; before the first advance the create's t_stop is
+       run->t_stop): 0, or CCDYN_RUN_BAD_ARGUMENT with run->message */
+    int (*set_stop)(ccdyn_cvode *run, double t_stop);
+    /* the stepper's (ccdyn_cvode_set_actuation): the constant actuation or loads changed at
+       the time the run reached (after its first advance); what the integrator does at the
+       jump of its input. A failure of the dynamics there is kept and ends the next advance */
+    void (*input_changed)(ccdyn_cvode *run);
 };
 
 extern const ccdyn_integrator ccdyn_cvode_integrator;

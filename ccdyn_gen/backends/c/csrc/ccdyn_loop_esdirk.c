@@ -161,6 +161,22 @@ static void esdirk_free(ccdyn_cvode *run)
     run->state = NULL;
 }
 
+/* the stepper's: before the first advance the create's t_stop is run->t_stop (the driver
+   sets it) */
+static int esdirk_set_stop(ccdyn_cvode *run, double t_stop)
+{
+    if (STATE(run)->e) ccdyn_esdirk_set_stop(STATE(run)->e, t_stop);
+    return 0;
+}
+
+/* a one-step method: f at the current state again (the next step's explicit first stage);
+   the step size carries over */
+static void esdirk_input_changed(ccdyn_cvode *run)
+{
+    if (STATE(run)->e) ccdyn_esdirk_input_changed(STATE(run)->e);
+}
+
 const ccdyn_integrator ccdyn_esdirk_integrator = {
     "esdirk3", N_OPTIONS, option_names, esdirk_create, esdirk_set_jacobian, esdirk_advance,
-    esdirk_current, esdirk_event, esdirk_failed, esdirk_stats, esdirk_free};
+    esdirk_current, esdirk_event, esdirk_failed, esdirk_stats, esdirk_free, esdirk_set_stop,
+    esdirk_input_changed};
