@@ -35,10 +35,30 @@ from ..core.layout import EXT_SIZE
 from .arcs import arc_chain
 from .loads import compiled_station_loads, without_contact
 from .plan import THETA_MIN, R_MIN, _Plan
-from .records import _to_paper_rows
 from .results import RUN_EVENT, RUN_OK, edge_events  # noqa: F401
 from .solvers import compiled as _compiled, esdirk as _esdirk
 from .solvers.handle import Run as _Run, describe as _describe, stats as _stats
+
+
+def paper_rows(u, ud):
+    """(q, qd) in the paper chart (theta, r, phi) of bending-chart states u = (tx, ty, L), ud
+    ((B, n) each); rows with a straight segment (theta = 0) are NaN, as simulate's trajectory
+    has them. core/charts.to_paper without its checks (the loop's states are checked), for
+    a step's few microseconds."""
+    tx, ty, L = u[:, 0::3], u[:, 1::3], u[:, 2::3]
+    dtx, dty, dL = ud[:, 0::3], ud[:, 1::3], ud[:, 2::3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        theta = np.hypot(tx, ty)
+        dtheta = (tx * dtx + ty * dty) / theta
+        q, qd = np.empty_like(u), np.empty_like(ud)
+        q[:, 0::3], q[:, 1::3], q[:, 2::3] = theta, L / theta, np.arctan2(ty, tx)
+        qd[:, 0::3] = dtheta
+        qd[:, 1::3] = (dL * theta - L * dtheta) / theta ** 2
+        qd[:, 2::3] = (tx * dty - ty * dtx) / theta ** 2
+    straight = ~(theta > 0).all(axis=1)
+    q[straight] = np.nan
+    qd[straight] = np.nan
+    return q, qd
 
 
 class StepperStopped(RuntimeError):
@@ -116,6 +136,7 @@ class Stepper:
         self._cstatus = np.zeros(B, dtype=np.intc)   # the C runs' (CCDYN_RUN_*)
         self._messages = ["not reset"] * B
         self._y = np.full((B, 2 * n), np.nan)
+        self._update_state()
         self._tau = np.zeros((B, n))
         self._ext = np.zeros((B, EXT_SIZE))
         self._ext_set = False
@@ -156,6 +177,7 @@ class Stepper:
             self._tau[b] = 0.0
             self._ext[b] = 0.0
         self._reset_done = all(run is not None for run in self._runs)
+        self._update_state()
         return self.q, self.qd
 
     def _new_run(self, y0):
@@ -209,6 +231,7 @@ class Stepper:
         self._steps[running] += 1
         if not running.all():
             self._stopped(np.flatnonzero(~running & ~stopped))
+        self._update_state()
         return self.q, self.qd
 
     def _set_actuation(self, actuation):
@@ -284,26 +307,25 @@ class Stepper:
             return self._stop_time[b]
         return float(self._steps[b] * self.dt)
 
-    def _state(self):
-        y = self._y
+    def _update_state(self):
+        """self._q, self._qd (B, n) from the runs' states self._y, in the robot's chart."""
         n = self.n
-        u, ud = y[:, :n], y[:, n:]
+        u, ud = self._y[:, :n], self._y[:, n:]
         if self._convert:
-            q, qd, _ = _to_paper_rows(u, ud)
+            self._q, self._qd = paper_rows(u, ud)
         else:
-            q, qd = u.copy(), ud.copy()
-        return q, qd
+            self._q, self._qd = u, ud
 
     # ---- read-outs ---------------------------------------------------------------------------
     @property
     def q(self):
-        q = self._state()[0]
-        return q[0] if self.batch is None else q
+        """The current coordinates (a copy), (n,) or (B, n)."""
+        return (self._q[0] if self.batch is None else self._q).copy()
 
     @property
     def qd(self):
-        qd = self._state()[1]
-        return qd[0] if self.batch is None else qd
+        """The current rates (a copy), (n,) or (B, n)."""
+        return (self._qd[0] if self.batch is None else self._qd).copy()
 
     @property
     def t(self):

@@ -1,0 +1,310 @@
+"""The fixed-rate stepper (ccdyn_gen/simulation/stepper.py, Robot.stepper): stepping dt at a
+time reproduces simulate of the same duration and method to the integrator's tolerance, with
+a constant and with a piecewise-constant actuation (the zero-order hold, steps aligned with
+its jumps); a batch equals its single runs; reset starts again; events and bad input."""
+import numpy as np
+import pytest
+
+from ccdyn_gen import Robot
+from ccdyn_gen.simulation.simulate import SimulationStopped, simulate
+from ccdyn_gen.simulation.stepper import Stepper, StepperStopped, paper_rows
+
+DT = 1e-3
+STEPS = 200
+TAU = np.array([0.02, -0.01, 0.0, -0.015, 0.01, 0.0])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot.paper(2, coordinates="bending")
+
+
+def bent(robot, kappa=0.13):
+    """A state at rest bent in x by curvature kappa (bending chart)."""
+    q = np.zeros(robot.n_dof)
+    q[2::3] = robot.rest_lengths()
+    q[0::3] = kappa * q[2::3]
+    return q
+
+
+def stepped(robot, q0, actuation, steps=STEPS, dt=DT, **options):
+    """(q, qd) after `steps` steps of a stepper; actuation(k) the step's."""
+    stepper = robot.stepper(dt, **options)
+    stepper.reset(q0)
+    for k in range(steps):
+        q, qd = stepper.step(actuation(k))
+    assert stepper.status == 0 and stepper.t == pytest.approx(steps * dt, abs=1e-15)
+    return q, qd, stepper
+
+
+def close_within(a, b, scale):
+    """max |a - b| relative to scale (the tolerance's error budget of the run)."""
+    return float(np.max(np.abs(a - b)) / scale)
+
+
+@pytest.mark.parametrize("method", ["adams", "bdf", "esdirk3"])
+def test_constant_actuation_reproduces_simulate(robot, method):
+    q0 = bent(robot)
+    q, qd, stepper = stepped(robot, q0, lambda k: TAU, method=method)
+    traj = simulate(robot, q0, None, STEPS * DT, TAU, t_eval=[0.0, STEPS * DT], method=method)
+    rtol = stepper.rtol
+    # both runs err by about rtol per unit of the state; their difference likewise
+    assert close_within(q, traj.q[-1], rtol * np.max(np.abs(q0)) + 1e-8) < 20
+    assert close_within(qd, traj.qd[-1], rtol * np.max(np.abs(traj.qd)) + 1e-6) < 20
+    # the integrator's state is kept: about as many steps as one simulate call, not a cold
+    # start per step (a restart costs ~20 steps, docs/control.md)
+    assert stepper.stats["steps"] < 2 * traj.stats["steps"] + STEPS
+
+
+def _piecewise(k):
+    """The actuation of step k: a new value every 10 steps (the zero-order hold's jumps)."""
+    phase = (k // 10) % 4
+    return TAU * (1.0, -0.5, 1.5, 0.0)[phase]
+
+
+def _piecewise_reference(robot, q0, steps, method, rtol):
+    """The zero-order hold exactly: simulate of each 10-step hold, restarted from where the
+    one before ended, at a tight tolerance."""
+    q, qd = q0, np.zeros(robot.n_dof)
+    for k in range(0, steps, 10):
+        traj = simulate(robot, q, qd, 10 * DT, _piecewise(k), t_eval=[0.0, 10 * DT],
+                        method=method, rtol=rtol, atol=1e-12)
+        q, qd = traj.q[-1], traj.qd[-1]
+    return q, qd
+
+
+@pytest.mark.parametrize("method", ["adams", "esdirk3"])
+def test_piecewise_constant_actuation_matches_simulate(robot, method):
+    """The input jumps every 10 steps: the stepper (CVODE continues at a jump, the ESDIRK
+    evaluates its first stage again) agrees with simulate of the equivalent actuation
+    function to the tolerance, and with the exact zero-order hold."""
+    q0 = bent(robot)
+    q, qd, stepper = stepped(robot, q0, _piecewise, method=method)
+
+    def actuation(t, q, qd):
+        return _piecewise(int(np.floor(t / DT + 1e-9)))
+    # an actuation function rules out the ESDIRK's analytic Jacobian: simulate takes BDF
+    # there (policy.py), at the stepper's tolerance
+    traj = simulate(robot, q0, None, STEPS * DT, actuation, t_eval=[0.0, STEPS * DT],
+                    method="bdf" if method == "esdirk3" else method, rtol=stepper.rtol)
+    exact_q, exact_qd = _piecewise_reference(robot, q0, STEPS, "bdf", 1e-10)
+    scale_q = stepper.rtol * np.max(np.abs(q0)) + 1e-8
+    scale_qd = stepper.rtol * np.max(np.abs(exact_qd)) + 1e-6
+    assert close_within(q, traj.q[-1], scale_q) < 20
+    assert close_within(q, exact_q, scale_q) < 20
+    assert close_within(qd, exact_qd, scale_qd) < 20
+
+
+def test_esdirk_first_stage_follows_the_jump(robot):
+    """The ESDIRK takes its first stage from the step before; at a jump of the input it must
+    evaluate it again. With a jump at every step the stepper stays on the exact hold."""
+    q0 = bent(robot)
+
+    def flip(k):
+        return TAU * (1.0 if k % 2 else -1.0)
+    q, qd, _ = stepped(robot, q0, flip, steps=40, method="esdirk3")
+    exact_q, exact_qd = q0, np.zeros(robot.n_dof)
+    for k in range(40):
+        traj = simulate(robot, exact_q, exact_qd, DT, flip(k), t_eval=[0.0, DT],
+                        method="bdf", rtol=1e-10, atol=1e-12)
+        exact_q, exact_qd = traj.q[-1], traj.qd[-1]
+    assert close_within(qd, exact_qd, 3e-5 * np.max(np.abs(exact_qd)) + 1e-6) < 20
+
+
+def test_tip_wrench_per_step_matches_simulate(robot):
+    q0 = bent(robot)
+    wrench = np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.002])
+    stepper = robot.stepper(DT, method="adams")
+    stepper.reset(q0)
+    for _ in range(100):
+        q, qd = stepper.step(TAU, loads=wrench)
+    traj = simulate(robot, q0, None, 0.1, TAU, t_eval=[0.0, 0.1], method="adams",
+                    tip_wrench=wrench)
+    assert close_within(q, traj.q[-1], 1e-6 * np.max(np.abs(q0)) + 1e-8) < 20
+
+
+def test_batch_equals_single_runs(robot):
+    q0s = np.stack([bent(robot, kappa) for kappa in (0.05, 0.13, 0.2)])
+    taus = np.stack([TAU, -TAU, 0.5 * TAU])
+    batch = robot.stepper(DT, batch=3)
+    batch.reset(q0s)
+    singles = [robot.stepper(DT) for _ in range(3)]
+    for b, single in enumerate(singles):
+        single.reset(q0s[b])
+    for k in range(30):
+        qb, qdb = batch.step(taus * (1 + 0.1 * k))
+        for b, single in enumerate(singles):
+            q, qd = single.step(taus[b] * (1 + 0.1 * k))
+            np.testing.assert_array_equal(qb[b], q)
+            np.testing.assert_array_equal(qdb[b], qd)
+    assert batch.q.shape == (3, robot.n_dof) and batch.t.shape == (3,)
+    assert list(batch.status) == [0, 0, 0]
+    assert [s["steps"] for s in batch.stats] == [s.stats["steps"] for s in singles]
+
+
+def test_reset_starts_again(robot):
+    q0 = bent(robot)
+    stepper = robot.stepper(DT)
+    stepper.reset(q0)
+    first = [stepper.step(_piecewise(k)) for k in range(30)]
+    q_back, qd_back = stepper.reset(q0)
+    np.testing.assert_array_equal(q_back, q0)
+    assert stepper.t == 0.0 and not qd_back.any()
+    again = [stepper.step(_piecewise(k)) for k in range(30)]
+    for (a, ad), (b, bd) in zip(first, again):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(ad, bd)
+    # one robot of a batch on its own (index); the other goes on
+    batch = robot.stepper(DT, batch=2)
+    batch.reset(np.stack([q0, q0]))
+    for k in range(5):
+        batch.step(TAU)
+    batch.reset(q0, index=1)
+    assert list(batch.t) == pytest.approx([5 * DT, 0.0])
+    np.testing.assert_array_equal(batch.q[1], q0)
+    stepper.close()
+    with pytest.raises(StepperStopped, match="reset"):
+        stepper.step(TAU)
+
+
+def test_returns_copies(robot):
+    stepper = robot.stepper(DT)
+    q, qd = stepper.reset(bent(robot))
+    q[:] = 7.0
+    q2, _ = stepper.step(TAU)
+    q2[:] = 9.0
+    assert not (stepper.q == 9.0).any() and np.isfinite(stepper.q).all()
+
+
+def test_stiff_default_on_four_arcs():
+    """A robot of 4 arcs per section takes simulate's stiff default (the ESDIRK) and steps
+    like simulate; its actuation is per section."""
+    robot = Robot.paper(2, arcs=4, coordinates="bending")
+    stepper = robot.stepper(DT)
+    assert stepper.method == "esdirk3" and stepper.n == 24 and stepper.n_act == 6
+    q0 = bent(robot)
+    stepper.reset(q0)
+    for _ in range(50):
+        q, qd = stepper.step(TAU)
+    traj = simulate(robot, q0, None, 0.05, TAU, t_eval=[0.0, 0.05])
+    assert traj.solver["method"] == "esdirk3"
+    assert close_within(q, traj.q[-1], stepper.rtol * np.max(np.abs(q0)) + 1e-8) < 20
+
+
+def test_paper_chart_robot_in_its_own_chart():
+    """A paper-chart robot is integrated in the bending chart (simulate's default); its
+    states come back in the paper chart, like simulate's trajectory."""
+    from ccdyn_gen.core.charts import to_paper
+    robot = Robot.paper(2)
+    u0 = bent(robot.with_options(coordinates="bending"))
+    u0[1::3] = 0.5 * u0[0::3]   # bent out of the xz plane too: phi != 0
+    q0 = to_paper(u0)
+    stepper = robot.stepper(DT)
+    stepper.reset(q0)
+    for _ in range(50):
+        q, qd = stepper.step(TAU)
+    traj = simulate(robot, q0, None, 0.05, TAU, t_eval=[0.0, 0.05], method=stepper.method)
+    assert close_within(q, traj.q[-1], 1e-6 * np.max(np.abs(q0)) + 1e-8) < 20
+
+
+def test_paper_rows_match_to_paper():
+    from ccdyn_gen.core.charts import to_bending, to_paper
+    q = np.array([[0.3, 2.0, 0.4, 0.2, 3.0, -2.5]])
+    qd = np.array([[0.1, -0.3, 0.7, 1.0, 2.0, 3.0]])
+    u, ud = to_bending(q, qd)
+    got_q, got_qd = paper_rows(u, ud)
+    want_q, want_qd = to_paper(u, ud)
+    np.testing.assert_allclose(got_q, want_q, rtol=1e-13)
+    np.testing.assert_allclose(got_qd, want_qd, rtol=1e-13)
+    u[0, :2] = 0.0   # straight: NaN, as simulate's trajectory has it
+    assert np.isnan(paper_rows(u, ud)[0]).all()
+
+
+def test_event_stops_the_run_and_says_why():
+    """Integrated in the paper chart, theta falling through theta_min stops the run where
+    simulate's stops (status 1, the message names the edge); a further step raises until
+    reset."""
+    robot = Robot.paper(1)
+    q0, qd0 = np.array([0.02, 0.24 / 0.02, 0.0]), np.array([-10.0, 0.0, 0.0])
+    stepper = robot.stepper(DT, chart="paper", theta_min=0.01, method="adams")
+    stepper.reset(q0, qd0)
+    for _ in range(10):
+        q, _ = stepper.step(np.zeros(3))
+        if stepper.status:
+            break
+    assert stepper.status == 1
+    assert "edge of the valid region: theta_1 reached 0.01" in stepper.message
+    with pytest.warns(SimulationStopped):
+        traj = simulate(robot, q0, qd0, 10 * DT, chart="paper", theta_min=0.01, method="adams")
+    assert traj.status == 1
+    assert stepper.t == pytest.approx(traj.t[-1], rel=1e-5)
+    np.testing.assert_allclose(q, traj.q[-1], rtol=1e-4)
+    with pytest.raises(StepperStopped, match="reset it first"):
+        stepper.step(np.zeros(3))
+    stepper.reset(q0)
+    stepper.step(np.zeros(3))
+    assert stepper.status == 0
+
+
+@pytest.mark.parametrize("dt, error", [(0.0, ValueError), (-1e-3, ValueError),
+                                       (float("nan"), ValueError), ("1ms", TypeError),
+                                       (True, TypeError)])
+def test_bad_dt(robot, dt, error):
+    with pytest.raises(error, match="dt"):
+        Stepper(robot, dt)
+
+
+@pytest.mark.parametrize("batch, error", [(0, ValueError), (2.5, TypeError), (True, TypeError)])
+def test_bad_batch(robot, batch, error):
+    with pytest.raises(error, match="batch"):
+        robot.stepper(DT, batch=batch)
+
+
+def test_bad_input_by_name(robot):
+    with pytest.raises(ValueError, match="method"):
+        robot.stepper(DT, method="rk4")
+    with pytest.raises(TypeError, match="unknown option"):
+        robot.stepper(DT, tolerance=1e-3)
+    stepper = robot.stepper(DT)
+    with pytest.raises(StepperStopped, match="reset"):
+        stepper.step(TAU)
+    with pytest.raises(ValueError, match="q and qd must have shape"):
+        stepper.reset(np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        stepper.reset(np.full(robot.n_dof, np.nan))
+    stepper.reset(bent(robot))
+    with pytest.raises(ValueError, match=r"actuation must have shape \(6,\)"):
+        stepper.step(np.zeros(5))
+    with pytest.raises(ValueError, match="actuation must be finite"):
+        stepper.step(np.full(6, np.inf))
+    with pytest.raises(ValueError, match="loads"):
+        stepper.step(TAU, loads=np.zeros(3))
+    with pytest.raises(ValueError, match="loads.*finite"):
+        stepper.step(TAU, loads=np.full(6, np.nan))
+    with pytest.raises(ValueError, match="index"):
+        stepper.reset(bent(robot), index=0)
+    assert stepper.status == 0 and stepper.t == 0.0   # nothing stepped on bad input
+    batch = robot.stepper(DT, batch=2)
+    with pytest.raises(ValueError, match=r"\(2, 6\)"):
+        batch.reset(np.zeros((3, 6)))
+    batch.reset(np.stack([bent(robot)] * 2))
+    with pytest.raises(ValueError, match=r"actuation must have shape \(2, 6\)"):
+        batch.step(np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="index"):
+        batch.reset(bent(robot), index=5)
+
+
+def test_tendon_tensions_are_checked():
+    """A tendon robot takes tensions T >= 0 (n_act of them): a negative one is refused by
+    name, a good one steps."""
+    from ccdyn_gen.model.tendons import Tendon
+    robot = Robot.paper(2, coordinates="bending",
+                        tendons=[Tendon(end_section=1, angle=a, offset=0.02)
+                                 for a in (0.0, 2 * np.pi / 3, 4 * np.pi / 3)])
+    stepper = robot.stepper(DT)
+    assert stepper.n_act == 3
+    stepper.reset(bent(robot))
+    with pytest.raises(ValueError, match="tension"):
+        stepper.step(np.array([1.0, -1.0, 0.0]))
+    q, _ = stepper.step(np.array([1.0, 0.0, 0.0]))
+    assert stepper.status == 0 and np.isfinite(q).all()
