@@ -91,8 +91,12 @@ def test_piecewise_constant_actuation_matches_simulate(robot, method):
     scale_q = stepper.rtol * np.max(np.abs(q0)) + 1e-8
     scale_qd = stepper.rtol * np.max(np.abs(exact_qd)) + 1e-6
     assert close_within(q, traj.q[-1], scale_q) < 20
-    assert close_within(q, exact_q, scale_q) < 20
-    assert close_within(qd, exact_qd, scale_qd) < 20
+    # as close to the exact hold as simulate's own run (the global error of both is some
+    # times rtol here: measured 1.2x simulate's for the rates)
+    for mine, theirs, exact, floor in ((q, traj.q[-1], exact_q, scale_q),
+                                       (qd, traj.qd[-1], exact_qd, scale_qd)):
+        budget = max(float(np.max(np.abs(theirs - exact))), floor)
+        assert close_within(mine, exact, budget) < 5
 
 
 def test_esdirk_first_stage_follows_the_jump(robot):
@@ -108,7 +112,8 @@ def test_esdirk_first_stage_follows_the_jump(robot):
         traj = simulate(robot, exact_q, exact_qd, DT, flip(k), t_eval=[0.0, DT],
                         method="bdf", rtol=1e-10, atol=1e-12)
         exact_q, exact_qd = traj.q[-1], traj.qd[-1]
-    assert close_within(qd, exact_qd, 3e-5 * np.max(np.abs(exact_qd)) + 1e-6) < 20
+    # measured 0.04 (and 49 with the first stage left from the step before the jump)
+    assert close_within(qd, exact_qd, 3e-5 * np.max(np.abs(exact_qd)) + 1e-6) < 2
 
 
 def test_tip_wrench_per_step_matches_simulate(robot):
