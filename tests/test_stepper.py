@@ -7,7 +7,7 @@ import pytest
 
 from ccdyn_gen import Robot
 from ccdyn_gen.simulation.simulate import SimulationStopped, simulate
-from ccdyn_gen.simulation.stepper import Stepper, StepperStopped, paper_rows
+from ccdyn_gen.simulation.stepper import Stepper, StepperStopped, _paper_one, paper_rows
 
 DT = 1e-3
 STEPS = 200
@@ -221,8 +221,12 @@ def test_paper_rows_match_to_paper():
     want_q, want_qd = to_paper(u, ud)
     np.testing.assert_allclose(got_q, want_q, rtol=1e-13)
     np.testing.assert_allclose(got_qd, want_qd, rtol=1e-13)
+    one_q, one_qd = _paper_one(np.concatenate([u[0], ud[0]]).tolist(), 6)
+    np.testing.assert_allclose(one_q, want_q, rtol=1e-13)
+    np.testing.assert_allclose(one_qd, want_qd, rtol=1e-13)
     u[0, :2] = 0.0   # straight: NaN, as simulate's trajectory has it
     assert np.isnan(paper_rows(u, ud)[0]).all()
+    assert np.isnan(_paper_one(np.concatenate([u[0], ud[0]]).tolist(), 6)[1]).all()
 
 
 def test_event_stops_the_run_and_says_why():

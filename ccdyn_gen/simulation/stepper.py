@@ -61,6 +61,25 @@ def paper_rows(u, ud):
     return q, qd
 
 
+def _paper_one(y, n):
+    """paper_rows of one state y = [u, ud] (a list of 2n floats) in scalar arithmetic (a few
+    microseconds: NumPy's per-call cost dominates for one small state); (1, n) arrays."""
+    q, qd = [0.0] * n, [0.0] * n
+    for i in range(0, n, 3):
+        tx, ty, L = y[i], y[i + 1], y[i + 2]
+        dtx, dty, dL = y[n + i], y[n + i + 1], y[n + i + 2]
+        theta2 = tx * tx + ty * ty
+        if not theta2 > 0.0:
+            nan = np.full((1, n), np.nan)
+            return nan, nan.copy()
+        theta = math.sqrt(theta2)
+        dtheta = (tx * dtx + ty * dty) / theta
+        q[i], q[i + 1], q[i + 2] = theta, L / theta, math.atan2(ty, tx)
+        qd[i], qd[i + 1] = dtheta, (dL * theta - L * dtheta) / theta2
+        qd[i + 2] = (tx * dty - ty * dtx) / theta2
+    return np.array([q]), np.array([qd])
+
+
 class StepperStopped(RuntimeError):
     """step() on a robot whose run stopped (an edge of the valid region, a failure): reset it
     first. The message says why it stopped."""
@@ -141,6 +160,14 @@ class Stepper:
         self._ext = np.zeros((B, EXT_SIZE))
         self._ext_set = False
         self._reset_done = False
+        self._n_stopped = 0
+        self._next = np.zeros(B, dtype=np.int64)
+        self._t_target = np.zeros(B)
+        ptr = self._ffi.from_buffer   # the buffers stay: their pointers once
+        self._p_t_target, self._p_tau = ptr("double[]", self._t_target), ptr("double[]",
+                                                                            self._tau)
+        self._p_ext, self._p_y = ptr("double[]", self._ext), ptr("double[]", self._y)
+        self._p_cstatus = ptr("int[]", self._cstatus)
 
     # ---- state -------------------------------------------------------------------------------
     def reset(self, q, qd=None, index=None):
@@ -177,6 +204,7 @@ class Stepper:
             self._tau[b] = 0.0
             self._ext[b] = 0.0
         self._reset_done = all(run is not None for run in self._runs)
+        self._n_stopped = int(np.count_nonzero(self._status != RUN_OK))
         self._update_state()
         return self.q, self.qd
 
@@ -211,26 +239,27 @@ class Stepper:
         batch the other robots go on (their status stays 0)."""
         if not self._reset_done:
             raise StepperStopped("step: call reset(q, qd) first")
-        B, n = self._B, self.n
-        stopped = self._status != RUN_OK
-        if stopped.any():
-            b = int(np.argmax(stopped))
+        stopped = None
+        if self._n_stopped:
+            stopped = self._status != RUN_OK
             if self.batch is None or stopped.all():
+                b = int(np.argmax(stopped))
                 raise StepperStopped(f"step: the run stopped at t = {self._t_of(b):.6g} s "
                                      f"({self._messages[b]}); reset it first")
         self._set_actuation(actuation)
         ext = self._set_loads(loads)
-        ffi = self._ffi
-        t_target = (self._steps + 1) * self.dt
-        ptr = ffi.from_buffer
-        self._lib.ccdyn_cvode_step_batch(
-            self._run_ptrs, B, ptr("double[]", t_target), ptr("double[]", self._tau),
-            ptr("double[]", self._ext) if ext else ffi.NULL, ptr("double[]", self._y),
-            ptr("int[]", self._cstatus))
-        running = self._cstatus == RUN_OK
-        self._steps[running] += 1
-        if not running.all():
-            self._stopped(np.flatnonzero(~running & ~stopped))
+        np.add(self._steps, 1, out=self._next)
+        np.multiply(self._next, self.dt, out=self._t_target)
+        failed = self._lib.ccdyn_cvode_step_batch(
+            self._run_ptrs, self._B, self._p_t_target, self._p_tau,
+            self._p_ext if ext else self._ffi.NULL, self._p_y, self._p_cstatus)
+        if failed == 0:
+            self._steps += 1
+        else:
+            running = self._cstatus == RUN_OK
+            self._steps[running] += 1
+            new = ~running if stopped is None else ~running & ~stopped
+            self._stopped(np.flatnonzero(new))
         self._update_state()
         return self.q, self.qd
 
@@ -244,7 +273,8 @@ class Stepper:
             raise ValueError(f"step: actuation must have shape {expect}"
                              + (f" or ({self.n_act},)" if self.batch is not None else "")
                              + f", got {value.shape}")
-        if not np.isfinite(value).all():
+        if not math.isfinite(float(np.add.reduce(value, axis=None))) \
+                and not np.isfinite(value).all():   # the sum: one pass where all is well
             raise ValueError("step: actuation must be finite")
         if self._mapped:   # per section or tendon tensions -> per arc (checks T >= 0)
             value = self.robot._actuation(value)
@@ -301,6 +331,7 @@ class Stepper:
                 self._status[b] = -1
             self._stop_time = getattr(self, "_stop_time", {})
             self._stop_time[b] = float(t_end[0])
+        self._n_stopped = int(np.count_nonzero(self._status != RUN_OK))
 
     def _t_of(self, b):
         if self._status[b] != RUN_OK and b in getattr(self, "_stop_time", {}):
@@ -311,10 +342,12 @@ class Stepper:
         """self._q, self._qd (B, n) from the runs' states self._y, in the robot's chart."""
         n = self.n
         u, ud = self._y[:, :n], self._y[:, n:]
-        if self._convert:
-            self._q, self._qd = paper_rows(u, ud)
-        else:
+        if not self._convert:
             self._q, self._qd = u, ud
+        elif self._B == 1:
+            self._q, self._qd = _paper_one(self._y[0].tolist(), n)
+        else:
+            self._q, self._qd = paper_rows(u, ud)
 
     # ---- read-outs ---------------------------------------------------------------------------
     @property
