@@ -193,10 +193,13 @@ class LinearMPC:
     carried along the linear prediction). One OSQP problem, set up once; each control step
     updates only its linear term and solves warm-started from the previous solution."""
 
-    def __init__(self, robot, q0, T0, horizon=10, step=0.015, w_tip=1e6, w_state=1e-2,
-                 w_input=1e-4):
+    def __init__(self, robot, q0, T0, horizon=10, step=0.015, blocks=(1, 1, 2, 6), w_tip=1e6,
+                 w_state=1e-2, w_input=1e-4):
         osqp = _import_osqp()
         from scipy import sparse
+        if sum(blocks) != horizon:
+            raise ValueError(f"blocks: the input blocks must cover the horizon ({horizon} "
+                             f"steps); got {blocks}, {sum(blocks)} steps")
         n, m = 2 * robot.n_dof, robot.n_actuators
         self.n, self.m, self.N = n, m, horizon
         self.x0 = np.r_[q0, np.zeros(robot.n_dof)]
@@ -213,23 +216,29 @@ class LinearMPC:
             x_gamma = Ad @ x_gamma
             x_gamma[:, k * m:(k + 1) * m] += Bd
             Phi[k], Gamma[k] = x_phi, x_gamma
-        C = np.zeros((3, n))
-        C[:, :robot.n_dof] = robot.jacobian(q0, float(robot.rest_lengths().sum()))[:3]
-        Y_phi = np.einsum("in,knj->kij", C, Phi).reshape(horizon * 3, n)    # tip, stacked
-        Y_gamma = np.einsum("in,knj->kij", C, Gamma).reshape(horizon * 3, horizon * m)
-        X_phi, X_gamma = Phi.reshape(horizon * n, n), Gamma.reshape(horizon * n, horizon * m)
+        # move blocking: the input is one value over each block of prediction steps
+        hold = np.kron(np.repeat(np.eye(len(blocks)), blocks, axis=0), np.eye(m))
+        Gamma = Gamma @ hold
+        self.n_var = len(blocks) * m
+        C = np.zeros((2, n))                                   # the tip's (x, y)
+        C[:, :robot.n_dof] = robot.jacobian(q0, float(robot.rest_lengths().sum()))[:2]
+        Y_phi = np.einsum("in,knj->kij", C, Phi).reshape(horizon * 2, n)    # stacked
+        Y_gamma = np.einsum("in,knj->kij", C, Gamma).reshape(horizon * 2, self.n_var)
+        X_phi, X_gamma = Phi.reshape(horizon * n, n), Gamma.reshape(horizon * n, self.n_var)
         P = (w_tip * Y_gamma.T @ Y_gamma + w_state * X_gamma.T @ X_gamma
-             + w_input * np.eye(horizon * m))
-        # the QP's linear term at a control step: F_x dx + F_y (the predicted tip's offset)
-        self.F_x = w_state * X_gamma.T @ X_phi
-        self.F_y = w_tip * Y_gamma.T
-        self.Y_phi = Y_phi
-        self.C = C
-        lower = np.tile(-self.T0, horizon)
-        upper = np.tile(T_MAX - self.T0, horizon)
+             + w_input * hold.T @ hold)
+        # the QP's linear term at a control step, w_state X_gamma' X_phi dx + w_tip Y_gamma'
+        # (the predicted tip's offset from the reference: p_meas + (Y_phi - C) dx - r, stacked),
+        # as one matrix on z = [dx, p_meas (x, y), r (x, y) stacked]
+        F_y = w_tip * Y_gamma.T
+        self.linear_term = np.hstack([w_state * X_gamma.T @ X_phi
+                                      + F_y @ (Y_phi - np.tile(C, (horizon, 1))),
+                                      F_y @ np.tile(np.eye(2), (horizon, 1)), -F_y])
+        lower = np.tile(-self.T0, len(blocks))
+        upper = np.tile(T_MAX - self.T0, len(blocks))
         self.solver = osqp.OSQP()
-        self.solver.setup(sparse.csc_matrix(np.triu(P)), np.zeros(horizon * m),
-                          sparse.identity(horizon * m, format="csc"), lower, upper,
+        self.solver.setup(sparse.csc_matrix(np.triu(P)), np.zeros(self.n_var),
+                          sparse.identity(self.n_var, format="csc"), lower, upper,
                           warm_starting=True, verbose=False, polishing=False,
                           eps_abs=1e-4, eps_rel=1e-4, check_termination=5,
                           max_iter=400)
@@ -238,13 +247,12 @@ class LinearMPC:
     def __call__(self, x, p_meas, r):
         """The tensions at the measured state x = [q, qd], tip p_meas, for the reference r
         (horizon, 3) at self.times ahead."""
-        dx = x - self.x0
-        # the predicted tip minus the reference: p_meas + Y_phi dx - C dx ... stacked
-        offset = np.tile(p_meas - self.C @ dx, self.N) + self.Y_phi @ dx - r.ravel()
-        self.solver.update(q=self.F_x @ dx + self.F_y @ offset)
-        result = self.solver.solve()
+        z = np.concatenate([x - self.x0, p_meas[:2], r[:, :2].ravel()])
+        self.solver.update(q=self.linear_term @ z)
+        result = self.solver.solve(raise_error=False)
         self.status.append(result.info.status_val)
-        return self.T0 + result.x[:self.m]
+        # OSQP meets the bounds to its tolerance (1e-4): clipped onto them exactly
+        return np.clip(self.T0 + result.x[:self.m], 0.0, T_MAX)
 
 
 def run_mpc(robot, duration, size=0.02):
@@ -271,18 +279,19 @@ def run_mpc(robot, duration, size=0.02):
         tensions.append(T)
     tips, control_time = np.array(tips), np.array(control_time)
     p_ref = p_ref[:n + 1]
-    error = np.linalg.norm(tips - p_ref, axis=1)
+    error = np.linalg.norm(tips[:, :2] - p_ref[:, :2], axis=1)      # in the figure's plane
     solved = sum(1 for s in mpc.status if s == 1)
     return dict(t=t, tip=tips, reference=p_ref, error=error, tensions=np.array(tensions),
                 control_time=control_time,
                 rms_mm=float(np.sqrt(np.mean(error ** 2)) * 1e3),
                 max_mm=float(error.max() * 1e3),
+                z_range_mm=float(np.ptp(tips[:, 2]) * 1e3),
                 median_control_ms=float(np.median(control_time) * 1e3),
                 worst_control_ms=float(control_time.max() * 1e3),
                 p99_control_ms=float(np.percentile(control_time, 99) * 1e3),
                 solved_fraction=solved / len(mpc.status),
                 min_tension=float(np.min(tensions)), max_tension=float(np.max(tensions)),
-                size=size, duration=duration, horizon=mpc.N,
+                size=size, duration=duration, horizon=mpc.N, variables=mpc.n_var,
                 horizon_s=float(mpc.times[-1]))
 
 
