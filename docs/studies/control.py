@@ -6,9 +6,12 @@
     whose generalized force is turned into tensions >= 0 by nonnegative least squares through
     the tendons' map J_t^T, with the plant stepped at 1 ms;
 (b) a linear MPC on robot.linearize about the figure's centre (the same robot, tensions as the
-    inputs, bounded 0 <= T <= T_MAX), a condensed QP over a 0.15 s horizon solved by OSQP at
-    every 1 ms plant step, warm-started, with the tip's nonlinear offset fed back as a
-    disturbance; the control step (QP and bookkeeping, not the plant) is timed wall-clock.
+    inputs, bounded 0 <= T <= T_MAX), a condensed QP over a 0.136 s horizon solved by OSQP at
+    every 1 ms plant step, warm-started, with the measured tip carried along the linear
+    prediction; the control step (QP and bookkeeping, not the plant) is timed wall-clock.
+
+The plant is robot.stepper(dt) (the integrator's state kept between the steps), or where the
+runtime has no stepper a stand-in that calls robot.simulate for every step.
 
     python -m ccdyn_studies.control docs/figures [--quick]
 
@@ -17,6 +20,7 @@ quotes) into the directory, and prints the results. --quick: shorter runs (a smo
 numbers are not the page's). (b) needs OSQP (pip install "ccdyn[control]").
 """
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -34,15 +38,20 @@ TENDON_ANGLES = np.deg2rad([90.0, 210.0, 330.0])
 TENDON_OFFSET = 0.02               # m
 PERIOD = 4.0                       # s, one figure-8
 RAMP = 0.5                         # s, the reference's speed ramps up from rest over this
+MODEL_ERROR = 0.2                  # the mismatched controller's mass and stiffness: 1.2 x
 
 
-def tendon_robot(backend="c"):
+def tendon_robot(backend="c", error=0.0):
     """The paper's two sections (Table 1, horizontal, gravity down) with three tendons ending
-    at the tip of each section (six tendons for six coordinates), bending chart."""
+    at the tip of each section (six tendons for six coordinates), bending chart. error: a
+    model error, every section's mass and bending stiffness scaled by 1 + error (a
+    controller's model of the robot, not the robot)."""
     tendons = [Tendon(end_section=s, angle=a, offset=TENDON_OFFSET)
                for s in (0, 1) for a in TENDON_ANGLES]
-    return Robot([Segment.paper()] * 2, coordinates="bending", tendons=tendons,
-                 backend=backend)
+    paper = Segment.paper()
+    section = dataclasses.replace(paper, mass=paper.mass * (1 + error),
+                                  bending_stiffness=paper.bending_stiffness * (1 + error))
+    return Robot([section] * 2, coordinates="bending", tendons=tendons, backend=backend)
 
 
 class SimulateStepper:
@@ -103,19 +112,22 @@ def operating_point(robot):
 class OperationalSpaceController:
     """The tip's motion in the figure's plane (x, y, normal to the base tangent; the tip's z,
     along the nearly inextensible backbone, is left to the posture law): the acceleration
-    a = a_ref + Kd (v_ref - v) + Kp (p_ref - p) of (x, y), through those two rows J of the tip
-    Jacobian. The arcs' lengths L follow the posture law qdd_L = Kn (q_nom - q) - Dn qd (held
-    near the pretensioned lengths: changing them takes the backbone's axial stiffness); the
-    bending coordinates b = (tx, ty) get qdd_b = J_b^+ (a - Jdot qd - J_L qdd_L)
-    + N_b (Kn (q_nom - q) - Dn qd)_b (N_b = I - J_b^+ J_b, the bending posture), and
-    the tensions T >= 0 whose generalized force -J_t^T T is closest to what that qdd needs,
+    a = a_ref + Kd (v_ref - v) + Kp (p_ref - p) + Ki * integral of (p_ref - p) dt of (x, y)
+    (Kp = 3 w^2, Kd = 3 w, Ki = w^3: a triple pole at -w, w = 2 pi frequency; the integral
+    action takes up the model's errors), through those two rows J of the tip Jacobian. The
+    arcs' lengths L follow the posture law qdd_L = Kn (q_nom - q) - Dn qd (held near the
+    pretensioned lengths: changing them takes the backbone's axial stiffness); the bending
+    coordinates b = (tx, ty) get qdd_b = J_b^+ (a - Jdot qd - J_L qdd_L)
+    + N_b (Kn (q_nom - q) - Dn qd)_b (N_b = I - J_b^+ J_b, the bending posture), and the
+    tensions T >= 0 whose generalized force -J_t^T T is closest to what that qdd needs,
     ID(q, qd, qdd), by nonnegative least squares."""
 
-    def __init__(self, robot, q_nom, frequency=12.0, damping=1.0, posture_frequency=5.0):
+    def __init__(self, robot, q_nom, dt=DT, frequency=12.0, posture_frequency=5.0):
         self.robot, self.q_nom = robot, np.asarray(q_nom, float)
         self.tip = float(robot.rest_lengths().sum())
         w = 2 * np.pi * frequency
-        self.kp, self.kd = w * w, 2 * damping * w
+        self.kp, self.kd, self.ki = 3 * w * w, 3 * w, w ** 3   # a triple pole at -w
+        self.dt, self.integral = float(dt), np.zeros(2)
         wn = 2 * np.pi * posture_frequency
         self.kn, self.dn = wn * wn, 2 * wn
         self.lengths = np.arange(2, robot.n_dof, 3)            # L of every arc (bending chart)
@@ -127,7 +139,9 @@ class OperationalSpaceController:
         h = 1e-6
         Jdot_qd = (robot.jacobian(q + h * qd, self.tip)[:2] - J) @ qd / h
         p = robot.tip_position(q)[:2]
-        a = a_ref[:2] + self.kd * (v_ref[:2] - J @ qd) + self.kp * (p_ref[:2] - p)
+        error = p_ref[:2] - p
+        self.integral += error * self.dt
+        a = a_ref[:2] + self.kd * (v_ref[:2] - J @ qd) + self.kp * error + self.ki * self.integral
         posture = self.kn * (self.q_nom - q) - self.dn * qd
         qdd = np.empty(robot.n_dof)
         L, bend = self.lengths, self.bending
@@ -141,11 +155,12 @@ class OperationalSpaceController:
         return tensions
 
 
-def run_figure8(robot, duration, size=0.04):
+def run_figure8(robot, duration, size=0.04, model=None):
     """(a): the closed loop over `duration` s; returns the record and the error summary (the
-    error in the figure's plane; z_range_mm: how far the tip's z moves along the run)."""
+    error in the figure's plane; z_range_mm: how far the tip's z moves along the run).
+    model: the controller's robot (default the robot itself; the plant is always `robot`)."""
     q0, T0, centre = operating_point(robot)
-    controller = OperationalSpaceController(robot, q0)
+    controller = OperationalSpaceController(robot if model is None else model, q0)
     plant = make_stepper(robot, DT)
     plant.reset(q0, np.zeros(robot.n_dof))
     q, qd = q0, np.zeros(robot.n_dof)
@@ -187,14 +202,16 @@ def discretize(A, B, h):
 
 class LinearMPC:
     """A condensed linear MPC on x' = A dx + B du about (q0, 0, T0): prediction steps h_0 = DT
-    (the control period) then horizon - 1 steps of `step`; cost sum ||p_k - r_k||^2 w_tip
-    + w_state ||dx_k||^2 + w_input ||du_k||^2 over the horizon, 0 <= T <= T_MAX; the tip
-    p_k = p_meas + C (x_k - x_meas) (C the tip Jacobian at q0: the measured nonlinear tip
-    carried along the linear prediction). One OSQP problem, set up once; each control step
+    (the control period) then horizon - 1 steps of `step`, each the exact zero-order hold;
+    the input held over `blocks` of prediction steps (move blocking: len(blocks) x n_t
+    variables); cost sum w_tip ||p_k - r_k||^2 + w_state ||dx_k||^2 + w_input ||du_k||^2 over
+    the horizon, 0 <= T <= T_MAX; p_k the tip's (x, y), the figure's plane, predicted as
+    p_meas + C (x_k - x_meas) (C those rows of the tip Jacobian at q0: the measured nonlinear
+    tip carried along the linear prediction). One OSQP problem, set up once; each control step
     updates only its linear term and solves warm-started from the previous solution."""
 
     def __init__(self, robot, q0, T0, horizon=10, step=0.015, blocks=(1, 1, 2, 6), w_tip=1e6,
-                 w_state=1e-2, w_input=1e-4):
+                 w_state=10.0, w_input=1e-4):
         osqp = _import_osqp()
         from scipy import sparse
         if sum(blocks) != horizon:
@@ -255,11 +272,11 @@ class LinearMPC:
         return np.clip(self.T0 + result.x[:self.m], 0.0, T_MAX)
 
 
-def run_mpc(robot, duration, size=0.02):
+def run_mpc(robot, duration, size=0.02, **mpc_options):
     """(b): the MPC's closed loop over `duration` s; returns the record, the error summary and
-    the control step's wall-clock times."""
+    the control step's wall-clock times. mpc_options: LinearMPC's."""
     q0, T0, centre = operating_point(robot)
-    mpc = LinearMPC(robot, q0, T0)
+    mpc = LinearMPC(robot, q0, T0, **mpc_options)
     plant = make_stepper(robot, DT)
     plant.reset(q0, np.zeros(robot.n_dof))
     q, qd = q0, np.zeros(robot.n_dof)
@@ -357,12 +374,16 @@ def main(argv=None):
     tracking_figure(eight, out / "control_figure8.png",
                     "figure-8, operational-space control")
     start = time.perf_counter()
+    mismatched = run_figure8(robot, duration, model=tendon_robot(error=MODEL_ERROR))
+    mismatched["wall_s"] = time.perf_counter() - start
+    mismatched["model_error"] = MODEL_ERROR
+    start = time.perf_counter()
     mpc = run_mpc(robot, 1.0 if args.quick else RAMP + PERIOD)
     mpc["wall_s"] = time.perf_counter() - start
     tracking_figure(mpc, out / "control_mpc.png", "figure-8, linear MPC (OSQP)")
     mpc_timing_figure(mpc, out / "control_mpc_timing.png")
     results = dict(quick=args.quick, dt=DT, plant=plant, figure8=summary(eight),
-                   mpc=summary(mpc))
+                   figure8_model_error=summary(mismatched), mpc=summary(mpc))
     text = json.dumps(results, indent=1)
     (out / "control_results.json").write_text(text + "\n")
     print(text)
