@@ -10,8 +10,7 @@
     every 1 ms plant step, warm-started, with the measured tip carried along the linear
     prediction; the control step (QP and bookkeeping, not the plant) is timed wall-clock.
 
-The plant is robot.stepper(dt) (the integrator's state kept between the steps), or where the
-runtime has no stepper a stand-in that calls robot.simulate for every step.
+The plant is robot.stepper(DT) (the integrator's state kept between the steps).
 
     python -m ccdyn_studies.control docs/figures [--quick]
 
@@ -52,33 +51,6 @@ def tendon_robot(backend="c", error=0.0):
     section = dataclasses.replace(paper, mass=paper.mass * (1 + error),
                                   bending_stiffness=paper.bending_stiffness * (1 + error))
     return Robot([section] * 2, coordinates="bending", tendons=tendons, backend=backend)
-
-
-class SimulateStepper:
-    """A fixed-step plant on robot.simulate: step(actuation) holds the actuation over dt and
-    returns the state at its end (the integrator restarts every step)."""
-
-    def __init__(self, robot, dt):
-        self.robot, self.dt = robot, float(dt)
-        self.q = self.qd = None
-
-    def reset(self, q, qd):
-        self.q, self.qd = np.array(q, float), np.array(qd, float)
-
-    def step(self, actuation):
-        traj = self.robot.simulate(self.q, self.qd, self.dt, actuation=np.asarray(actuation),
-                                   t_eval=[self.dt])
-        if not traj.success:
-            raise RuntimeError(f"the plant's step failed: {traj.message}")
-        self.q, self.qd = traj.q[-1].copy(), traj.qd[-1].copy()
-        return self.q, self.qd
-
-
-def make_stepper(robot, dt):
-    """robot.stepper(dt) when the runtime has it, else the simulate-per-step stand-in."""
-    if hasattr(robot, "stepper"):
-        return robot.stepper(dt)
-    return SimulateStepper(robot, dt)
 
 
 def figure8(t, centre, size):
@@ -161,7 +133,7 @@ def run_figure8(robot, duration, size=0.04, model=None):
     model: the controller's robot (default the robot itself; the plant is always `robot`)."""
     q0, T0, centre = operating_point(robot)
     controller = OperationalSpaceController(robot if model is None else model, q0)
-    plant = make_stepper(robot, DT)
+    plant = robot.stepper(DT)
     plant.reset(q0, np.zeros(robot.n_dof))
     q, qd = q0, np.zeros(robot.n_dof)
     n = int(round(duration / DT))
@@ -277,7 +249,7 @@ def run_mpc(robot, duration, size=0.02, **mpc_options):
     the control step's wall-clock times. mpc_options: LinearMPC's."""
     q0, T0, centre = operating_point(robot)
     mpc = LinearMPC(robot, q0, T0, **mpc_options)
-    plant = make_stepper(robot, DT)
+    plant = robot.stepper(DT)
     plant.reset(q0, np.zeros(robot.n_dof))
     q, qd = q0, np.zeros(robot.n_dof)
     n = int(round(duration / DT))
@@ -366,7 +338,6 @@ def main(argv=None):
     args = parser.parse_args(argv)
     out = Path(args.out)
     robot = tendon_robot()
-    plant = "robot.stepper" if hasattr(robot, "stepper") else "robot.simulate per step"
     duration = 1.5 if args.quick else RAMP + PERIOD
     start = time.perf_counter()
     eight = run_figure8(robot, duration)
@@ -382,7 +353,7 @@ def main(argv=None):
     mpc["wall_s"] = time.perf_counter() - start
     tracking_figure(mpc, out / "control_mpc.png", "figure-8, linear MPC (OSQP)")
     mpc_timing_figure(mpc, out / "control_mpc_timing.png")
-    results = dict(quick=args.quick, dt=DT, plant=plant, figure8=summary(eight),
+    results = dict(quick=args.quick, dt=DT, figure8=summary(eight),
                    figure8_model_error=summary(mismatched), mpc=summary(mpc))
     text = json.dumps(results, indent=1)
     (out / "control_results.json").write_text(text + "\n")
