@@ -15,7 +15,7 @@ FLOORS = [
     ("backends",),
     ("model", "files"),
     ("simulation",),
-    ("identification", "plots"),
+    ("identification", "plots", "envs"),
     ("bench", "cli"),
     ("__init__", "__main__"),
 ]

@@ -33,7 +33,8 @@ def test_module_imports(name):
     importlib.import_module(name)
 
 
-_OPTIONAL = ("elastica", "numba", "dask", "distributed", "sympy", "mpmath", "jinja2")  # extras
+_OPTIONAL = ("elastica", "numba", "dask", "distributed", "sympy", "mpmath", "jinja2",
+             "gymnasium")  # extras
 
 
 @pytest.mark.parametrize("name", [m for m in MODULES if m.startswith(("ccdyn_gen", "ccdyn_derive",
