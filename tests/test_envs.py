@@ -175,3 +175,18 @@ def test_bad_actions_are_refused_by_name(action, words):
 def test_step_before_reset_is_refused():
     with pytest.raises(RuntimeError, match="call reset"):
         ReachEnv().step(np.zeros(6))
+
+
+def test_bench_row_of_the_vector_environment():
+    import io
+    from ccdyn_gen.bench import envs as bench_envs
+    out = io.StringIO()
+    bench_envs.main(quick=True, file=out, batches=(2,))
+    rows = [line for line in out.getvalue().splitlines() if line.startswith("| 2 |")]
+    assert len(rows) == 1 and float(rows[0].split("|")[2]) > 0, out.getvalue()
+
+
+def test_bench_takes_the_envs_section():
+    from ccdyn_gen.cli.bench import SECTIONS
+    from ccdyn_gen.bench.api import SECTIONS as RUNNERS
+    assert "envs" in SECTIONS and "envs" in RUNNERS

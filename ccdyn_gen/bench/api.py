@@ -352,7 +352,7 @@ def machine():
 
 
 def main(segments=None, repeat=2000, quick=False,
-         sections=("simulation", "derivatives"), markdown=None):
+         sections=("simulation", "derivatives", "envs"), markdown=None):
     """All benchmarks in one run: the dynamics tables, then each of `sections`. With
     markdown=PATH the same output, with headings, the command and the machine, is also
     written to PATH as a markdown page. segments: the robot sizes (default SEGMENTS, with
@@ -457,5 +457,11 @@ def _derivatives(quick, out):
         print(file=out)
 
 
-SECTIONS = {"simulation": _simulation, "derivatives": _derivatives}
-SECTION_TITLES = {"simulation": "Simulation", "derivatives": "Derivatives"}
+def _envs(quick, out):
+    from . import envs as bench_envs
+    bench_envs.main(quick=quick, file=out)
+
+
+SECTIONS = {"simulation": _simulation, "derivatives": _derivatives, "envs": _envs}
+SECTION_TITLES = {"simulation": "Simulation", "derivatives": "Derivatives",
+                  "envs": "Vector environment"}

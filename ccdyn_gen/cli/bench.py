@@ -3,7 +3,7 @@ from ..files.options import number
 from .common import add_debug
 
 #: The sections a run can leave out (--skip).
-SECTIONS = ("simulation", "derivatives")
+SECTIONS = ("simulation", "derivatives", "envs")
 
 
 def add_parser(sub):
