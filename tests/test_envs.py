@@ -190,3 +190,20 @@ def test_bench_takes_the_envs_section():
     from ccdyn_gen.cli.bench import SECTIONS
     from ccdyn_gen.bench.api import SECTIONS as RUNNERS
     assert "envs" in SECTIONS and "envs" in RUNNERS
+
+
+def test_scripted_policy_reaches_the_targets():
+    """The Jacobian-transpose policy of docs/control.md reaches five Reach targets, on a
+    single environment and on the vector environment's observations alike."""
+    from ccdyn_gen.envs.policies import JacobianTransposePolicy
+    env = ReachEnv()
+    policy = JacobianTransposePolicy(env.task)
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(env.max_episode_steps):
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            if terminated or truncated:
+                break
+        assert terminated and info["status"] == 0 and info["distance"] < 0.005, seed
+    batch = np.stack([env.reset(seed=s)[0] for s in range(3)])
+    np.testing.assert_array_equal(policy(batch)[1], policy(batch[1]))
