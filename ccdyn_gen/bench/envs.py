@@ -12,10 +12,9 @@ BATCHES = (16, 64)
 
 
 def throughput(num_envs, steps, task="reach", seed=0):
-    """(environment steps per second, CPU seconds per wall second, which stepper) of `steps`
-    vector steps of num_envs episodes (after one warm-up step)."""
+    """(environment steps per second, CPU seconds per wall second) of `steps` vector steps of
+    num_envs episodes (after one warm-up step)."""
     from ..envs import TendonVectorEnv
-    from ..envs.plant import SimulateStepper
     env = TendonVectorEnv(task, num_envs=num_envs)
     env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -25,9 +24,7 @@ def throughput(num_envs, steps, task="reach", seed=0):
     for a in actions[1:]:
         env.step(a)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    stepper = ("simulate stand-in" if isinstance(env._stepper, SimulateStepper)
-               else "robot.stepper")
-    return num_envs * steps / wall, cpu / wall, stepper
+    return num_envs * steps / wall, cpu / wall
 
 
 def main(quick=False, file=sys.stdout, batches=BATCHES):
@@ -41,11 +38,11 @@ def main(quick=False, file=sys.stdout, batches=BATCHES):
     print(f"vector environment ccdyn/Reach-v0 (TendonVectorEnv, dt = 10 ms, random actions, "
           f"autoreset), {steps} steps after one warm-up step:", file=file)
     print(file=file)
-    print("| B | env steps / s | CPU / wall | stepper |", file=file)
-    print("| --- | --- | --- | --- |", file=file)
+    print("| B | env steps / s | CPU / wall |", file=file)
+    print("| --- | --- | --- |", file=file)
     for B in batches:
-        rate, load, stepper = throughput(B, steps)
-        print(f"| {B} | {rate:.0f} | {load:.2f} | {stepper} |", file=file)
+        rate, load = throughput(B, steps)
+        print(f"| {B} | {rate:.0f} | {load:.2f} |", file=file)
         file.flush()
 
 

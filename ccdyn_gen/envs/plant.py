@@ -1,8 +1,5 @@
 """The plant the environments drive: the paper's robot with its actuators as tendons, and
-the fixed-rate stepper that advances it (``robot.stepper`` when the runtime has it, else a
-stand-in over ``robot.simulate`` with the same interface)."""
-import numpy as np
-
+the fixed-rate stepper that advances it (``robot.stepper``)."""
 from ..model.robot import Robot
 from ..model.segment import Segment
 from ..model.tendons import Tendon
@@ -23,41 +20,6 @@ def tendon_robot():
 
 
 def make_stepper(robot, dt, batch=None):
-    """``robot.stepper(dt, batch=batch)``, or the stand-in when the runtime has none."""
-    if hasattr(robot, "stepper"):
-        return robot.stepper(dt, batch=batch)
-    return SimulateStepper(robot, dt, batch)
-
-
-class SimulateStepper:
-    """A stand-in for ``robot.stepper(dt, batch=B)``: each step is a ``robot.simulate`` call
-    of duration dt with the actuation held (a batch of B states in one call), so the
-    integrator restarts every step. Same interface: reset(q, qd), step(actuation) -> (q, qd),
-    status (0 when the last step reached dt, per robot in a batch)."""
-
-    def __init__(self, robot, dt, batch=None):
-        self.robot, self.dt, self.batch = robot, float(dt), batch
-        self.q = self.qd = None
-        self.status = None
-
-    def reset(self, q, qd):
-        shape = (self.robot.n_dof,) if self.batch is None else (self.batch, self.robot.n_dof)
-        self.q = np.array(np.broadcast_to(np.asarray(q, float), shape))
-        self.qd = np.array(np.broadcast_to(np.asarray(qd, float), shape))
-        self.status = 0 if self.batch is None else np.zeros(self.batch, int)
-
-    def step(self, actuation):
-        if self.q is None:
-            raise RuntimeError("step: call reset(q, qd) first")
-        runs = self.robot.simulate(self.q, self.qd, self.dt, actuation=actuation,
-                                   t_eval=[0.0, self.dt], progress=False)
-        if self.batch is None:
-            runs = [runs]
-        status = np.array([r.status for r in runs])
-        q = np.stack([r.q[-1] for r in runs])
-        qd = np.stack([r.qd[-1] for r in runs])
-        if self.batch is None:
-            self.q, self.qd, self.status = q[0], qd[0], int(status[0])
-        else:
-            self.q, self.qd, self.status = q, qd, status
-        return self.q.copy(), self.qd.copy()
+    """The fixed-rate stepper of the environments: ``robot.stepper(dt, batch=batch)`` with
+    simulate's method and tolerances for this robot (ccdyn_gen/simulation/stepper.py)."""
+    return robot.stepper(dt, batch=batch)

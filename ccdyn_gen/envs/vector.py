@@ -1,5 +1,6 @@
 """A vector environment of B episodes of Reach or Track over one batched stepper: the B
-robots advance in one stepper call per step. Next-step autoreset (Gymnasium's default, as
+robots advance in one stepper call per step, and an episode that restarts resets its robot
+alone (``stepper.reset(q, qd, index=...)``), the others' integrators going on. Next-step autoreset (Gymnasium's default, as
 ``gymnasium.vector.SyncVectorEnv``): the step after an episode ends resets that episode and
 returns its first observation, reward 0, not terminated nor truncated. Seeding as
 SyncVectorEnv: reset(seed=s) seeds episode i with s + i, so the vector environment gives the
@@ -81,25 +82,28 @@ class TendonVectorEnv(VectorEnv):
             raise RuntimeError("step: call reset() first")
         B = self.num_envs
         tensions = self.task.tensions(actions, batch=B)
-        self.q, self.qd = self._stepper.step(tensions)
+        restart = np.flatnonzero(self._autoreset)
+        held = tensions.copy()
+        held[restart] = 0.0                   # these episodes restart after this step
+        self.q, self.qd = self._stepper.step(held)
         self._t += self.dt
         self._steps += 1
-        status = np.broadcast_to(np.asarray(self._stepper.status), (B,)).astype(int)
-        restart = np.flatnonzero(self._autoreset)
-        if restart.size:
+        status = np.array(self._stepper.status, dtype=int).reshape(B)
+        if restart.size:                      # next-step autoreset: the new episodes
             self._new_episodes(restart)
+            self._stepper.reset(self.q[restart], self.qd[restart], index=restart)
+            status[restart] = 0
         obs, (tip, target) = self._observe()
         reward, distance = self.task.reward(tip, target, tensions)
         terminated = self.task.reached(distance) | (status != 0)
         truncated = (self._steps >= self.max_episode_steps) & ~terminated
         reward[restart], terminated[restart], truncated[restart] = 0.0, False, False
-        distance[restart] = np.linalg.norm(tip[restart] - target[restart], axis=-1)
-        status[restart] = 0
-        if restart.size:
-            self._stepper.reset(self.q, self.qd)
+        stopped = np.flatnonzero(status != 0)
+        if stopped.size:   # a stopped run cannot step: hold it at rest until its autoreset
+            self._stepper.reset(np.broadcast_to(self.task.q_rest, (stopped.size, self.robot.n_dof)),
+                                np.zeros((stopped.size, self.robot.n_dof)), index=stopped)
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, {"distance": distance, "status": status}
-
 
 class ReachVectorEnv(TendonVectorEnv):
     """The vector environment of ``ccdyn/Reach-v0``."""
