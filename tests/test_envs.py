@@ -207,3 +207,40 @@ def test_scripted_policy_reaches_the_targets():
         assert terminated and info["status"] == 0 and info["distance"] < 0.005, seed
     batch = np.stack([env.reset(seed=s)[0] for s in range(3)])
     np.testing.assert_array_equal(policy(batch)[1], policy(batch[1]))
+
+
+class _StopsOnce:
+    """The vector env's stepper, with robot 0 reported stopped (status -1) after step 1."""
+
+    def __init__(self, stepper):
+        self.stepper, self.calls, self.resets = stepper, 0, []
+
+    def step(self, tensions):
+        self.calls += 1
+        return self.stepper.step(tensions)
+
+    @property
+    def status(self):
+        status = np.array(self.stepper.status)
+        if self.calls == 1:
+            status[0] = -1
+        return status
+
+    def reset(self, q, qd, index=None):
+        self.resets.append(None if index is None else list(np.atleast_1d(index)))
+        return self.stepper.reset(q, qd, index=index)
+
+
+def test_vector_env_terminates_a_stopped_robot_and_restarts_it_alone():
+    vec = TendonVectorEnv("reach", num_envs=3, tolerance=1e-9)
+    vec.reset(seed=0)
+    vec._stepper = fake = _StopsOnce(vec._stepper)
+    _, _, terminated, truncated, info = vec.step(np.zeros((3, 6), np.float32))
+    assert terminated.tolist() == [True, False, False] and not truncated.any()
+    assert info["status"].tolist() == [-1, 0, 0]
+    assert fake.resets == [[0]]                  # held at rest until its autoreset
+    obs, reward, terminated, _, info = vec.step(np.zeros((3, 6), np.float32))
+    assert fake.resets == [[0], [0]]             # the new episode, robot 0 alone
+    assert reward[0] == 0 and not terminated.any() and info["status"].tolist() == [0, 0, 0]
+    np.testing.assert_allclose(obs[0, :12], np.concatenate([vec.task.q_rest, np.zeros(6)]),
+                               atol=1e-6)
