@@ -22,6 +22,9 @@ PAPER = (pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper"
 EXPECTED_MISMATCHES = {(4, 2), (2, 6)}
 ALL_ENTRIES = [(r, c) for r in range(1, 6) for c in range(1, 10)]
 
+#: with the check-appendix command's test (tests/test_cli_latex.py): one comparison per run
+pytestmark = pytest.mark.xdist_group("appendix")
+
 
 @pytest.fixture(scope="module")
 def derived():

@@ -18,6 +18,8 @@ import pytest
 
 from ccdyn_gen.backends.c import build
 
+from .built_cache import built_folders, copy_cache
+
 
 
 def _have_compiler():
@@ -50,17 +52,7 @@ SIMULATE = ("from ccdyn_gen import paper_case, simulate\n"
 @pytest.fixture(scope="module")
 def built_cache():
     """{name: folder} of the suite's built cache: the object files and the three modules."""
-    paths = build.ensure(list(build.ARTEFACTS))
-    folders = {name: path.parent for name, path in paths.items()}
-    folders["objects"] = build.objects_artefact().find()
-    return folders
-
-
-def copy_cache(built_cache, destination, names=("objects", *build.ARTEFACTS)):
-    destination.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        shutil.copytree(built_cache[name], destination / built_cache[name].name)
-    return destination
+    return built_folders()
 
 
 def run_python(code, cache, **env):
@@ -175,9 +167,10 @@ def test_a_simulation_runs_on_an_unwritable_cache(tmp_path):
 
 # ---- processes starting together ----------------------------------------------------------------
 @pytest.mark.slow
-def test_four_processes_on_an_empty_cache_build_once_and_agree(tmp_path):
-    """Compiles from nothing once (tens of seconds); the other three wait for it."""
-    cache = tmp_path / "cache"
+def test_four_processes_on_an_empty_cache_build_once_and_agree(built_cache, tmp_path):
+    """One builds (from the object files: the compile from nothing is the unwritable cache's
+    test); the other three wait for it."""
+    cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])
     env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
     runs = [subprocess.Popen([sys.executable, "-c", SIMULATE], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=env) for _ in range(4)]

@@ -17,6 +17,8 @@ from ccdyn_gen.files import options
 from ccdyn_gen.simulation.progress import Progress
 from ccdyn_gen.simulation.trajectory import Trajectory
 
+from .built_cache import built_folders, copy_cache
+
 ROOT = Path(__file__).resolve().parent.parent
 cli_main = importlib.import_module("ccdyn_gen.cli.main")   # (ccdyn_gen.cli.main is also a function)
 
@@ -303,9 +305,12 @@ def test_the_animation_shows_progress_per_frame(tmp_path, capsys):
     assert f"{frames}/{frames} animation frames" in capsys.readouterr().err
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # relinks in a subprocess
 def test_the_first_run_says_it_compiles_and_reports_the_compile_time(tmp_path):
-    env = {**os.environ, "CCDYN_CACHE_DIR": str(tmp_path / "cache")}
+    # the object files copied: the modules are compiled and linked as on a first run, the
+    # library's objects are not (a compile from nothing: tests/test_cache_faults.py)
+    cache = copy_cache(built_folders(), tmp_path / "cache", names=["objects"])
+    env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
     run = ccdyn("simulate", "free-fall", "--duration", "0.01", "--no-figures", "--out",
                 str(tmp_path / "out"), env=env)
     assert run.returncode == 0, run.stderr

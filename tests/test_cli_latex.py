@@ -66,13 +66,15 @@ def test_latex_json_matches_the_derivation():
         assert terms[f"Q_v[{i},1]"]["latex"] in terms["G"]["latex"]
 
 
-def test_cli_check_appendix_json_and_strict_exit_status():
-    out = run("check-appendix", "--json")
-    assert out.returncode == 0
-    rows = json.loads(out.stdout)
+@pytest.mark.xdist_group("appendix")   # with tests/test_appendix.py: one comparison per run
+def test_cli_check_appendix_json_and_strict_exit_status(capsys):
+    """In-process (the comparison is SymPy's, about 12 s of CPU: once per process)."""
+    from ccdyn_gen.cli.main import main
+    assert main(["check-appendix", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 45
     assert {tuple(r["entry"]) for r in rows if r["status"] == "mismatch"} == {(4, 2), (2, 6)}
-    assert run("check-appendix", "--strict").returncode != 0
+    assert main(["check-appendix", "--strict"]) != 0
 
 
 def test_cli_simulate_undamped_prints_the_energy_error(tmp_path):

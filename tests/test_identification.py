@@ -290,13 +290,15 @@ def test_tendon_robots_are_identified_from_their_tensions():
     robot_true = Robot(true, coordinates="bending", damping_model="isotropic", tendons=tendons)
     guess = Robot([Segment.paper()] * 2, coordinates="bending", damping_model="isotropic",
                   tendons=tendons)
-    t = np.arange(0, 1.0 + 1e-12, 0.002)
+    # half a second: the output error's sensitivities over 1 s cost nine times as much (74 s
+    # of CPU against 8) for the same check of the sign
+    t = np.arange(0, 0.5 + 1e-12, 0.002)
 
     def tensions(tk, q, qd):
         return np.array([20 + 15 * np.sin(5 * tk), 10 + 8 * np.sin(3 * tk + 1)])
 
     q0 = robot_true.state_from_curvature(0.05, 0.0)
-    traj = robot_true.simulate(q0, None, 1.0, actuation=tensions, t_eval=t, progress=False)
+    traj = robot_true.simulate(q0, None, 0.5, actuation=tensions, t_eval=t, progress=False)
     equation = identify(guess, traj.t, traj.q, actuation=tensions, method="equation")
     fit = identify(guess, traj.t, traj.q, actuation=tensions)
     want = {"bending_stiffness[0]": 0.3, "bending_stiffness[1]": 0.2, "damping[0]": 0.04,

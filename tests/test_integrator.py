@@ -15,6 +15,8 @@ from ccdyn_gen.simulation.cvode import Event, IntegratorUnavailable, integrate, 
 from ccdyn_gen.simulation.simulate import (IntegratorFallbackWarning, SimulationStopped, paper_case,
                                 relative_error, simulate)
 
+from .built_cache import built_folders, copy_cache
+
 
 
 @pytest.fixture(autouse=True)
@@ -266,11 +268,12 @@ def test_integrator_options_are_checked():
     assert math.isclose(cvode.DEFAULT_RTOL, 1e-6)
 
 
-@pytest.mark.slow  # a cold compile
 def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     broken = tmp_path / "ccdyn_cvode.c"
     broken.write_text('#include "ccdyn_cvode.h"\nint ccdyn_cvode_broken(void) { return nope; }\n')
-    monkeypatch.setenv("CCDYN_CACHE_DIR", str(tmp_path / "cache"))
+    # a copy of the built cache: only the broken loop is compiled, not the library
+    cache = copy_cache(built_folders(), tmp_path / "cache")
+    monkeypatch.setenv("CCDYN_CACHE_DIR", str(cache))
     monkeypatch.setattr(cvode_build.build, "CVODE_SOURCE", broken)
     with pytest.raises(IntegratorUnavailable, match="(?s)compiling the CVODE loop failed.*nope"):
         cvode_build.build_integrator()

@@ -75,8 +75,11 @@ def _quiet(fn, *args, **kwargs):
 
 
 #: The span of the comparisons with solve_ivp (its right-hand side is Python: a tight LSODA
-#: run with a moving base costs about a second per 10 ms simulated)
+#: run costs about 0.3 s of CPU per 10 ms simulated, and with a moving base, which builds the
+#: robot at its pose in every evaluation, 3 to 7 s per 10 ms: that one runs 15 ms, where the
+#: load still changes the motion by 2e-3)
 SPAN = 0.04
+SPAN_MOVING_BASE = 0.015
 
 
 @pytest.mark.parametrize("chart", ["bending", "paper"])
@@ -84,15 +87,16 @@ SPAN = 0.04
 def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
     robot, q0, qd0, tau = _robot()
     kw = dict(actuation=tau, progress=False, chart=chart, **TIGHT, **LOADS[name])
-    a = simulate(robot, q0, qd0, SPAN, integrator="cvode", **kw)
-    b = simulate(robot, q0, qd0, SPAN, integrator="solve_ivp", method="LSODA", **kw)
+    span = SPAN_MOVING_BASE if name == "moving base" else SPAN
+    a = simulate(robot, q0, qd0, span, integrator="cvode", **kw)
+    b = simulate(robot, q0, qd0, span, integrator="solve_ivp", method="LSODA", **kw)
     assert a.status == 0 and b.status == 0
     assert a.solver["integrator"] == "compiled" and b.solver["integrator"] == "solve_ivp"
     # the analytic Jacobian covers constant loads, not callables
     assert a.solver["jacobian"] == ("difference" if "callable" in name or name == "moving base"
                                     else "analytic")
     assert relative_error(a.t, a.q, b.t, b.q) < 2e-6
-    free = simulate(robot, q0, qd0, SPAN, integrator="cvode", actuation=tau, progress=False,
+    free = simulate(robot, q0, qd0, span, integrator="cvode", actuation=tau, progress=False,
                     chart=chart, **TIGHT)
     assert relative_error(free.t, free.q, b.t, b.q) > 1e-3   # the load matters
     if name == "moving base":
@@ -132,7 +136,7 @@ def test_base_at_constant_velocity_moves_like_a_fixed_one(integrator):
     options = dict(actuation=tau, progress=False, integrator=integrator,
                    jacobian="difference", duration=0.1)
     if integrator == "solve_ivp":
-        options.update(method="LSODA", duration=0.03)
+        options.update(method="LSODA", duration=SPAN_MOVING_BASE)
     d = options.pop("duration")
     moving = simulate(robot, q0, qd0, d, base_motion=lambda t: (R0, P0 + v * t, np.zeros(9)),
                       **options)
@@ -157,9 +161,10 @@ def test_base_at_constant_velocity_moves_like_a_fixed_one(integrator):
 def test_base_turning_about_the_gravity_axis_is_stationary_in_the_base_frame(integrator):
     """A base whose pose turns at a constant rate about the vertical (gravity) axis sees the
     same gravity and rotation in its own frame at every instant: the same motion as the
-    constant rates at the fixed pose. About a horizontal axis the pose matters."""
+    constant rates at the fixed pose. About a horizontal axis the pose matters (shown in the
+    compiled loop; solve_ivp's moving base is the costly one, SPAN_MOVING_BASE)."""
     robot, q0, qd0, tau = _robot()
-    rate, d = 2.0, 0.1 if integrator == "cvode" else 0.03
+    rate, d = 2.0, 0.1 if integrator == "cvode" else SPAN_MOVING_BASE
     extra = dict(method="LSODA") if integrator == "solve_ivp" else {}
     kw = dict(actuation=tau, progress=False, integrator=integrator, **TIGHT, **extra)
     turning = simulate(robot, q0, qd0, d, base_motion=lambda t: (
@@ -168,6 +173,8 @@ def test_base_turning_about_the_gravity_axis_is_stationary_in_the_base_frame(int
                       **kw)
     assert turning.moving_base and not steady.moving_base
     assert relative_error(turning.t, turning.q, steady.t, steady.q) < 1e-7
+    if integrator == "solve_ivp":
+        return
     x = np.array([1.0, 0.0, 0.0])
     tilting = simulate(robot, q0, qd0, d, base_motion=lambda t: (
         _rot(x, rate * t) @ R0, P0, np.r_[rate * x, 0, 0, 0, 0, 0, 0]), **kw)

@@ -692,15 +692,23 @@ def build_c_extension(verbose=False):
 
 
 _LOADED = {}
+_CURRENT_LIBRARY = []   # the loaded (ffi, lib): later calls skip the cache's source hash
 
 
 def load_c_library():
-    """(ffi, lib) of the compiled kernels, compiling on first use; cached per process."""
-    module_name, path = build_c_extension()
-    if module_name not in _LOADED:
-        module = import_extension(module_name, path)
-        _LOADED[module_name] = (module.ffi, module.lib)
-    return _LOADED[module_name]
+    """(ffi, lib) of the compiled kernels, compiling on first use; cached per process (every
+    Robot on the C backend asks for it: the first call hashes the sources and checks the
+    cache, later calls return the loaded module, as the compiled loop's loader does)."""
+    if _CURRENT_LIBRARY:
+        return _CURRENT_LIBRARY[0]
+    with _BUILD_LOCK:
+        if not _CURRENT_LIBRARY:
+            module_name, path = build_c_extension()
+            if module_name not in _LOADED:
+                module = import_extension(module_name, path)
+                _LOADED[module_name] = (module.ffi, module.lib)
+            _CURRENT_LIBRARY.append(_LOADED[module_name])
+    return _CURRENT_LIBRARY[0]
 
 
 # ---- the thin CPython entry ------------------------------------------------------------------
