@@ -317,3 +317,33 @@ def test_tendon_tensions_are_checked():
         stepper.step(np.array([1.0, -1.0, 0.0]))
     q, _ = stepper.step(np.array([1.0, 0.0, 0.0]))
     assert stepper.status == 0 and np.isfinite(q).all()
+
+
+def _tendon_plant(axial_damping):
+    """The paper's robot with its actuators as tendons, Kelvin-Voigt (isotropic) bending
+    damping and an axial damper: the robot of a controller that pulls hard and often."""
+    from ccdyn_gen import Segment, Tendon
+    segment = Segment.paper(axial_damping=axial_damping)
+    tendons = [t for s in (0, 1) for t in Tendon.paper_actuators(s, segment.radius)]
+    return Robot([segment] * 2, coordinates="bending", tendons=tendons,
+                 damping_model="isotropic")
+
+
+def test_esdirk_steps_through_large_jumps_of_the_tensions():
+    """Tensions jumping by tens of newtons every 10 ms: after each jump the ESDIRK's step
+    must come down to the stiff transient's time scale (its error grows as the step shrinks
+    towards it) and its stages' predictor must not extrapolate the interpolant of the old
+    input. Measured on this run: 240 steps and 246 failed attempts (error test or Newton)
+    before both fixes, 172 and 71 after (a run of the same kind, other tensions, stopped at
+    t = 0.04 s before: "error test or Newton failures at the smallest step")."""
+    robot = _tendon_plant(100.0)
+    stepper = robot.stepper(0.01, method="esdirk3", rtol=1e-4, atol=np.repeat([1e-6, 1e-3], 6),
+                            linear_solver="block")
+    stepper.reset(robot.static_equilibrium(np.zeros(6)))
+    tensions = np.random.default_rng(0).uniform(0.0, 30.0, (3, 60, 6))[2]
+    for T in tensions:
+        stepper.step(T)
+        assert stepper.status == 0, stepper.message
+    stats = stepper.stats
+    assert stats["steps"] < 4 * len(tensions)
+    assert stats["error_test_failures"] + stats["nonlinear_failures"] < 2 * len(tensions)

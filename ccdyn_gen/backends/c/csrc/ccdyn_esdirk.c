@@ -138,6 +138,7 @@ static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0
 
 struct ccdyn_esdirk {
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
+    int jumped;   /* the input jumped at the current time (input_changed), no step since */
     int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
@@ -376,8 +377,12 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     en = wrms(e, e->err);
     if (!(en <= 1.0)) {   /* also NaN */
         e->stats.error_test_failures++;
-        e->h *= isfinite(en) ? fmax(ESDIRK_SHRINK, ESDIRK_SAFETY * pow(en, -1.0 / ORDER))
-                             : ESDIRK_SHRINK;
+        /* after a jump of the input (a stepper's) a repeated failure cuts the step to
+           ESDIRK_SHRINK (as CVODE's etamxf): the stiff transient the jump starts has an error
+           that grows as the step shrinks towards its time constant, and the error's own
+           factor would crawl there and give up at ESDIRK_MAX_FAILURES */
+        e->h *= !isfinite(en) || (*after_failure && e->jumped)
+                    ? ESDIRK_SHRINK : fmax(ESDIRK_SHRINK, ESDIRK_SAFETY * pow(en, -1.0 / ORDER));
         if (*after_failure && e->terms_age > 0) e->need_terms = 1;
         *after_failure = 1;
         return 1;
@@ -465,6 +470,7 @@ static int step(ccdyn_esdirk *e)
     memcpy(e->y, e->z, (size_t)e->m * sizeof(double));
     memcpy(e->fy, e->k + (size_t)(STAGES - 1) * e->m, (size_t)e->m * sizeof(double));
     e->have_prev = 1;
+    e->jumped = 0;
     e->stats.steps++;
     e->stats.last_step = e->h_prev;
     e->stats.t = e->t;
@@ -514,6 +520,10 @@ void ccdyn_esdirk_input_changed(ccdyn_esdirk *e)
 {
     if (!e->started || e->stopped) return;
     if (rhs(e, e->t, e->y, e->fy) != 0) e->stopped = CCDYN_ESDIRK_RHS_FAILED;
+    /* the last step's interpolant ends on the old input's slope: its extrapolation is no
+       predictor for the stages after the jump (Newton diverged on it at large jumps) */
+    e->have_prev = 0;
+    e->jumped = 1;
 }
 
 long ccdyn_esdirk_current(const ccdyn_esdirk *e, double *t, double *y)

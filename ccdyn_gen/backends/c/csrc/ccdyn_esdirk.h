@@ -79,8 +79,11 @@ void ccdyn_esdirk_set_stop(ccdyn_esdirk *e, double t_stop);
 
 /* The right-hand side changed at the current time (a new zero-order-hold input): f at the
  * current state is evaluated again for the next step's first (explicit) stage, which the
- * method otherwise takes from the last stage of the step before. A failure there ends the
- * next ccdyn_esdirk_advance (CCDYN_ESDIRK_RHS_FAILED). Nothing before the first advance. */
+ * method otherwise takes from the last stage of the step before; the next step's stages are
+ * predicted from that stage alone (not the last step's interpolant, which ends on the old
+ * input's slope), and a repeated error test failure before that step is accepted cuts the
+ * step to a fifth. A failure there ends the next ccdyn_esdirk_advance
+ * (CCDYN_ESDIRK_RHS_FAILED). Nothing before the first advance. */
 void ccdyn_esdirk_input_changed(ccdyn_esdirk *e);
 
 /* the last accepted step's time and state (2n); the number of steps taken */
