@@ -147,6 +147,30 @@ def test_batch_equals_single_runs(robot):
     assert [s["steps"] for s in batch.stats] == [s.stats["steps"] for s in singles]
 
 
+def test_threads_step_shares_of_the_batch(robot):
+    """threads=T steps the batch in T calls on T threads, each on its share of the robots:
+    the same numbers as one call."""
+    B = 5
+    q0s = np.stack([bent(robot, kappa) for kappa in np.linspace(0.05, 0.25, B)])
+    taus = TAU * np.linspace(-1.0, 1.0, B)[:, None]
+    one, three = robot.stepper(DT, batch=B, threads=1), robot.stepper(DT, batch=B, threads=3)
+    assert (one.threads, three.threads) == (1, 3)
+    assert robot.stepper(DT, batch=2, threads=8).threads == 2   # at most one per robot
+    one.reset(q0s)
+    three.reset(q0s)
+    for k in range(20):
+        q1, qd1 = one.step(taus * (1 + 0.1 * k))
+        q3, qd3 = three.step(taus * (1 + 0.1 * k))
+        np.testing.assert_array_equal(q1, q3)
+        np.testing.assert_array_equal(qd1, qd3)
+    assert [s["steps"] for s in one.stats] == [s["steps"] for s in three.stats]
+    three.close()
+    with pytest.raises(ValueError, match="threads"):
+        robot.stepper(DT, batch=2, threads=0)
+    with pytest.raises(TypeError, match="threads"):
+        robot.stepper(DT, batch=2, threads=1.5)
+
+
 def test_reset_starts_again(robot):
     q0 = bent(robot)
     stepper = robot.stepper(DT)

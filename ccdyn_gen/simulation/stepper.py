@@ -12,7 +12,8 @@ One run handle of the compiled loop per robot, made at reset and never remade by
 (ccdyn_cvode_set_actuation), moves the integrator's stop time to t + dt
 (ccdyn_cvode_set_stop_time: no step straddles a jump of the input, the zero-order hold is
 exact) and advances to it; a batch of B robots steps in one C call
-(ccdyn_cvode_step_batch). At a jump of the input the ESDIRK (a one-step method) evaluates
+(ccdyn_cvode_step_batch), or in one call per thread on contiguous shares of the batch
+(threads: each run owns its integrator, and cffi releases the GIL in the call). At a jump of the input the ESDIRK (a one-step method) evaluates
 the right-hand side again at the current state and keeps its step size; CVODE's Adams and
 BDF continue without a restart (their history still holds the derivative before the jump;
 the local error test cuts the step where that matters): tests/test_stepper.py checks both
@@ -28,6 +29,8 @@ default): its returned state is in the paper chart, NaN at a state with a straig
 """
 import math
 import numbers
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -53,6 +56,9 @@ class Stepper:
     "adams", "bdf" or "esdirk3", or None for simulate's choice (the stiff default for a stiff
     robot). batch: None for one robot (states (n,), actuation (n_act,)), or B >= 1 (states
     (B, n), actuation (B, n_act); each robot its own run, all stepped by one C call).
+    threads (a batch only): the threads that step it, each a contiguous share of the B robots
+    in one C call; None: as many as CPUs, at most one per robot (1: the calling thread only).
+    The results do not depend on it.
     rtol, atol, jacobian, dynamics_method, chart, theta_min, r_min and the integrator's own
     options (max_step, first_step, max_order, linear_solver, nonlinear, max_steps: the steps
     of a run from its reset on): as simulate takes them.
@@ -61,12 +67,12 @@ class Stepper:
     (float; (B,) with a batch), q and qd (copies of the current state), status (0 running, 1
     stopped at an edge of the valid region, -1 failed; (B,) ints with a batch), message (or
     a list), stats (the integrator's counters, a dict; a list of dicts with a batch), method,
-    rtol, jacobian.
+    rtol, jacobian, threads.
     """
 
     def __init__(self, robot, dt, method=None, batch=None, *, rtol=None, atol=None,
                  jacobian=None, dynamics_method="direct", chart=None, theta_min=THETA_MIN,
-                 r_min=R_MIN, **integrator_options):
+                 r_min=R_MIN, threads=None, **integrator_options):
         if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real):
             raise TypeError(f"dt must be a number of seconds, got {type(dt).__name__} {dt!r}")
         self.dt = float(dt)
@@ -79,6 +85,14 @@ class Stepper:
                 raise ValueError(f"batch must be None or an integer >= 1, got {batch}")
         self.batch = None if batch is None else int(batch)
         self._B = 1 if batch is None else int(batch)
+        if threads is not None and (isinstance(threads, (bool, np.bool_))
+                                    or not isinstance(threads, numbers.Integral)):
+            raise TypeError(f"threads must be None or an integer >= 1, got {threads!r}")
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be None or an integer >= 1, got {threads}")
+        self.threads = min(int(threads) if threads is not None else (os.cpu_count() or 1),
+                           self._B)
+        self._pool = None
         if getattr(robot, "backend", "c") != "c":
             raise ValueError(f"the stepper runs the compiled loop: it needs a robot on the C "
                              f"backend, got backend={robot.backend!r}")
@@ -129,6 +143,8 @@ class Stepper:
                                                                             self._tau)
         self._p_ext, self._p_y = ptr("double[]", self._ext), ptr("double[]", self._y)
         self._p_cstatus = ptr("int[]", self._cstatus)
+        bounds = np.linspace(0, B, self.threads + 1).astype(int)
+        self._shares = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
 
     # ---- state -------------------------------------------------------------------------------
     def reset(self, q, qd=None, index=None):
@@ -211,9 +227,7 @@ class Stepper:
         ext = self._set_loads(loads)
         np.add(self._steps, 1, out=self._next)
         np.multiply(self._next, self.dt, out=self._t_target)
-        failed = self._lib.ccdyn_cvode_step_batch(
-            self._run_ptrs, self._B, self._p_t_target, self._p_tau,
-            self._p_ext if ext else self._ffi.NULL, self._p_y, self._p_cstatus)
+        failed = self._step_batch(ext)
         if failed == 0:
             self._steps += 1
         else:
@@ -223,6 +237,23 @@ class Stepper:
             self._stopped(np.flatnonzero(new))
         self._update_state()
         return self.q, self.qd
+
+    def _step_batch(self, ext):
+        """ccdyn_cvode_step_batch over the B runs (one call, or one per thread on its share):
+        the number of runs that stopped."""
+        lib, NULL, n = self._lib, self._ffi.NULL, self.n
+
+        def share(bounds):
+            start, count = bounds
+            return lib.ccdyn_cvode_step_batch(
+                self._run_ptrs + start, count, self._p_t_target + start,
+                self._p_tau + start * n, self._p_ext + start * EXT_SIZE if ext else NULL,
+                self._p_y + start * 2 * n, self._p_cstatus + start)
+        if self.threads == 1:
+            return share((0, self._B))
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="ccdyn-stepper")
+        return sum(self._pool.map(share, self._shares))
 
     def _set_actuation(self, actuation):
         B, n = self._B, self.n
@@ -346,6 +377,9 @@ class Stepper:
         for b in range(self._B):
             self._close_one(b)
         self._reset_done = False
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def _close_one(self, b):
         run = self._runs[b]
