@@ -244,3 +244,43 @@ def test_vector_env_terminates_a_stopped_robot_and_restarts_it_alone():
     assert reward[0] == 0 and not terminated.any() and info["status"].tolist() == [0, 0, 0]
     np.testing.assert_allclose(obs[0, :12], np.concatenate([vec.task.q_rest, np.zeros(6)]),
                                atol=1e-6)
+
+
+def test_plant_takes_about_one_integrator_step_per_environment_step():
+    """Random actions (the tensions jumping by up to 30 N every 10 ms): the plant's damping
+    (in every direction of bending, and axial) and the ESDIRK at the environments'
+    tolerances take about one integrator step per environment step (measured 1.0; the
+    paper's damping on the default method took about 180, Adams resolving the undamped
+    axial ringing)."""
+    B, steps = 4, 30
+    env = TendonVectorEnv("reach", num_envs=B, max_episode_steps=1000)
+    env.reset(seed=3)
+    env.action_space.seed(3)
+    for _ in range(steps):
+        env.step(env.action_space.sample())
+    stats = env._stepper.stats
+    assert np.all(env._stepper.status == 0)
+    assert sum(s["steps"] for s in stats) < 2 * B * steps
+    assert sum(s["error_test_failures"] + s["nonlinear_failures"] for s in stats) < B * steps
+
+
+def test_plant_tolerances_keep_the_tip_within_a_millimetre():
+    """The environments' stepper (rtol 1e-3) against the same plant integrated tightly, over
+    2 s of random tensions: the tip within a fraction of a millimetre (measured 0.13 mm RMS,
+    0.35 mm at most), well inside the 5 mm of Reach's tolerance."""
+    from ccdyn_gen.envs.plant import DEFAULT_DT, make_stepper, tendon_robot
+    robot = tendon_robot()
+    q0 = robot.static_equilibrium(np.zeros(6))
+    tensions = np.random.default_rng(1).uniform(0.0, 30.0, (200, 6))
+    loose = make_stepper(robot, DEFAULT_DT)
+    tight = robot.stepper(DEFAULT_DT, method="esdirk3", rtol=1e-7, atol=1e-10,
+                          linear_solver="block")
+    loose.reset(q0)
+    tight.reset(q0)
+    errors = []
+    for T in tensions:
+        q, _ = loose.step(T)
+        q_ref, _ = tight.step(T)
+        errors.append(np.linalg.norm(robot.tip_position(q) - robot.tip_position(q_ref)))
+    errors = np.array(errors)
+    assert np.sqrt(np.mean(errors ** 2)) < 0.5e-3 and errors.max() < 1e-3
