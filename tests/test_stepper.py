@@ -236,6 +236,60 @@ def test_paper_chart_robot_in_its_own_chart():
     assert close_within(q, traj.q[-1], 1e-6 * np.max(np.abs(q0)) + 1e-8) < 20
 
 
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_one_robot_steps_as_a_batch_of_one(coordinates):
+    """One robot steps through ccdyn_cvode_step_one (its paper-chart rows written in C), a
+    batch through ccdyn_cvode_step_batch (the rows in NumPy): the same states, the paper
+    chart's to rounding (arctan2 and the divisions in another order of evaluation at most),
+    and the same integrator steps; bad input refused alike, nothing stepped."""
+    from ccdyn_gen.core.charts import to_paper
+    robot = Robot.paper(2, coordinates=coordinates)
+    u0 = bent(robot.with_options(coordinates="bending"))
+    u0[1::3] = 0.5 * u0[0::3]
+    q0 = to_paper(u0) if coordinates == "paper" else u0
+    one, batch = robot.stepper(DT), robot.stepper(DT, batch=1)
+    one.reset(q0)
+    batch.reset(q0[None])
+    for k in range(30):
+        q, qd = one.step(TAU * np.cos(0.3 * k))
+        qb, qdb = batch.step((TAU * np.cos(0.3 * k))[None])
+        np.testing.assert_allclose(q, qb[0], rtol=1e-15, atol=0)
+        np.testing.assert_allclose(qd, qdb[0], rtol=1e-14, atol=1e-300)
+    assert one.stats["steps"] == batch.stats[0]["steps"] and one.t == batch.t[0]
+    with pytest.raises(ValueError, match="actuation must be finite"):
+        one.step(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+    assert one.t == batch.t[0] and one.status == 0
+    np.testing.assert_array_equal(one.q, q)
+    q, _ = one.step(TAU)
+    qb, _ = batch.step(TAU[None])
+    np.testing.assert_allclose(q, qb[0], rtol=1e-15, atol=0)
+
+
+def test_step_one_entry_refuses_a_non_finite_input_untouched():
+    """ccdyn_cvode_step_one: a tau that is not finite returns CCDYN_RUN_BAD_ARGUMENT with
+    nothing stepped and y_out untouched; a good one steps to t_target and writes the state's
+    paper-chart rows (NaN for a straight segment)."""
+    from ccdyn_gen.core.charts import to_paper
+    from ccdyn_gen.simulation.results import RUN_BAD_ARGUMENT
+    robot = Robot.paper(2)
+    stepper = robot.stepper(DT)
+    stepper.reset(to_paper(bent(robot.with_options(coordinates="bending"))))
+    ffi, lib, run = stepper._ffi, stepper._lib, stepper._run_ptrs[0]
+    y, rows = np.full(12, 7.0), np.zeros(12)
+    bad = np.array([np.inf, 0.0, 0.0, 0.0, 0.0, 0.0])
+    status = lib.ccdyn_cvode_step_one(run, DT, ffi.from_buffer("double[]", bad),
+                                      ffi.from_buffer("double[]", y),
+                                      ffi.from_buffer("double[]", rows))
+    assert status == RUN_BAD_ARGUMENT and (y == 7.0).all() and (rows == 0.0).all()
+    status = lib.ccdyn_cvode_step_one(run, DT, ffi.from_buffer("double[]", TAU),
+                                      ffi.from_buffer("double[]", y),
+                                      ffi.from_buffer("double[]", rows))
+    assert status == 0
+    want_q, want_qd = to_paper(y[:6], y[6:])
+    np.testing.assert_allclose(rows[:6], want_q, rtol=1e-14)
+    np.testing.assert_allclose(rows[6:], want_qd, rtol=1e-13)
+
+
 def test_paper_rows_match_to_paper():
     from ccdyn_gen.core.charts import to_bending, to_paper
     q = np.array([[0.3, 2.0, 0.4, 0.2, 3.0, -2.5]])

@@ -38,7 +38,7 @@ from ..core.layout import EXT_SIZE
 from .arcs import arc_chain
 from .loads import compiled_station_loads, without_contact
 from .plan import THETA_MIN, R_MIN, _Plan
-from .results import RUN_EVENT, RUN_OK, edge_events  # noqa: F401
+from .results import RUN_BAD_ARGUMENT, RUN_EVENT, RUN_OK, edge_events  # noqa: F401
 from .solvers import compiled as _compiled, esdirk as _esdirk
 from .solvers.handle import Run as _Run, describe as _describe, stats as _stats
 from .stepper_rows import _paper_one, paper_rows  # noqa: F401  (the states a step returns)
@@ -143,6 +143,9 @@ class Stepper:
                                                                             self._tau)
         self._p_ext, self._p_y = ptr("double[]", self._ext), ptr("double[]", self._y)
         self._p_cstatus = ptr("int[]", self._cstatus)
+        self._count = 0   # self._steps[0] as an int (step_one's path)
+        self._paper = np.full((1, 2 * n), np.nan)   # step_one's paper-chart rows
+        self._p_rows = ptr("double[]", self._paper) if self._convert else self._ffi.NULL
         bounds = np.linspace(0, B, self.threads + 1).astype(int)
         self._shares = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
 
@@ -175,6 +178,7 @@ class Stepper:
             self._runs[b] = self._new_run(y0)
             self._run_ptrs[b] = self._runs[b].run
             self._steps[b] = 0
+            self._count = 0
             self._status[b] = RUN_OK
             self._messages[b] = "running"
             self._y[b] = y0
@@ -214,6 +218,9 @@ class Stepper:
         region: status 1; a failure: status -1, both with the message) returns its state
         where it stopped; stepping it again raises StepperStopped (reset it first). With a
         batch the other robots go on (their status stays 0)."""
+        if self.batch is None and loads is None and not self._ext_set and self._reset_done \
+                and not self._n_stopped:
+            return self._step_one(actuation)
         if not self._reset_done:
             raise StepperStopped("step: call reset(q, qd) first")
         stopped = None
@@ -235,6 +242,39 @@ class Stepper:
             self._steps[running] += 1
             new = ~running if stopped is None else ~running & ~stopped
             self._stopped(np.flatnonzero(new))
+        self._count = int(self._steps[0])
+        self._update_state()
+        return self.q, self.qd
+
+    def _step_one(self, actuation):
+        """step() of one running robot without a tip wrench, in one C call
+        (ccdyn_cvode_step_one, which also writes the paper-chart rows of a paper-chart
+        robot's state): the same checks and the same numbers as the batch's path, without
+        its NumPy calls (each a few microseconds, most of a step's Python side)."""
+        n_act = self.n_act
+        if not (type(actuation) is np.ndarray and actuation.dtype == np.float64
+                and actuation.shape == (n_act,)):
+            actuation = np.asarray(actuation, dtype=float)
+            if actuation.shape != (n_act,):
+                raise ValueError(f"step: actuation must have shape ({n_act},), got "
+                                 f"{actuation.shape}")
+        self._tau[0] = self.robot._actuation(actuation) if self._mapped else actuation
+        count = self._count + 1
+        status = self._lib.ccdyn_cvode_step_one(self._run_ptrs[0], count * self.dt,
+                                                self._p_tau, self._p_y, self._p_rows)
+        if status == RUN_OK:
+            self._count = count
+            self._steps[0] = count
+            if self._convert:
+                rows = self._paper
+                self._q, self._qd = rows[:, :self.n], rows[:, self.n:]
+                return rows[0, :self.n].copy(), rows[0, self.n:].copy()
+            y, n = self._y[0], self.n
+            return y[:n].copy(), y[n:].copy()
+        if status == RUN_BAD_ARGUMENT and not np.isfinite(self._tau[0]).all():
+            raise ValueError("step: actuation must be finite")   # refused, nothing stepped
+        self._cstatus[0] = status
+        self._stopped([0])
         self._update_state()
         return self.q, self.qd
 

@@ -283,7 +283,7 @@ int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
  * hold). Per step: ccdyn_cvode_set_actuation (the new input), ccdyn_cvode_set_stop_time
  * (t + dt: the integrator never steps past it, so no step straddles a jump of the input),
  * then ccdyn_cvode_advance to t + dt; ccdyn_cvode_step_batch does all three for B runs in
- * one call.
+ * one call, ccdyn_cvode_step_one for one run (with the paper-chart rows of its state).
  */
 
 /* From now on never step past t_stop (finite, after the time the run reached): a stepper
@@ -313,6 +313,19 @@ int ccdyn_cvode_set_actuation(ccdyn_cvode *run, const double *tau, const double 
  */
 int ccdyn_cvode_step_batch(ccdyn_cvode *const *runs, int n_runs, const double *t_target,
                            const double *tau, const double *ext, double *y_out, int *status);
+
+/*
+ * One step of one run of a robot in the bending chart (tx, ty, L per segment) with a
+ * constant tau (n) and no ext: ccdyn_cvode_step_batch's for n_runs = 1, except that a tau
+ * ccdyn_cvode_set_actuation refuses (not finite) returns CCDYN_RUN_BAD_ARGUMENT with nothing
+ * stepped and y_out untouched. When paper_out is not NULL it also gets the state's
+ * paper-chart rows (q, qd) = ((theta, r, phi), their rates) per segment, 2n, all NaN when a
+ * segment is straight (theta = 0), as ccdyn_gen/simulation/stepper_rows.py has them.
+ * Returns the status (CCDYN_RUN_OK, or why the run stopped: y_out then holds
+ * ccdyn_cvode_stop's state).
+ */
+int ccdyn_cvode_step_one(ccdyn_cvode *run, double t_target, const double *tau, double *y_out,
+                         double *paper_out);
 
 /* CCDYN_STAT_COUNT statistics (counters as doubles) */
 void ccdyn_cvode_stats(const ccdyn_cvode *run, double *stats);

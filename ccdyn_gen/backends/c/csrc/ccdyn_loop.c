@@ -573,6 +573,46 @@ int ccdyn_cvode_step_batch(ccdyn_cvode *const *runs, int n_runs, const double *t
     return failed;
 }
 
+/* (theta, r, phi) and their rates of bending-chart states (tx, ty, L per segment) */
+static void paper_rows(int n, const double *y, double *out)
+{
+    for (int i = 0; i < n; i += 3) {
+        const double tx = y[i], ty = y[i + 1], L = y[i + 2];
+        const double dtx = y[n + i], dty = y[n + i + 1], dL = y[n + i + 2];
+        const double theta2 = tx * tx + ty * ty;
+        double theta, dtheta;
+        if (!(theta2 > 0.0)) {   /* straight: no paper-chart state */
+            for (int k = 0; k < 2 * n; ++k) out[k] = NAN;
+            return;
+        }
+        theta = sqrt(theta2);
+        dtheta = (tx * dtx + ty * dty) / theta;
+        out[i] = theta;
+        out[i + 1] = L / theta;
+        out[i + 2] = atan2(ty, tx);
+        out[n + i] = dtheta;
+        out[n + i + 1] = (dL * theta - L * dtheta) / theta2;
+        out[n + i + 2] = (tx * dty - ty * dtx) / theta2;
+    }
+}
+
+int ccdyn_cvode_step_one(ccdyn_cvode *run, double t_target, const double *tau, double *y_out,
+                         double *paper_out)
+{
+    int s = ccdyn_cvode_set_actuation(run, tau, NULL), written = 0;
+    if (s != CCDYN_RUN_OK) return s;   /* refused (or stopped before): nothing stepped */
+    s = ccdyn_cvode_set_stop_time(run, t_target);
+    if (s == CCDYN_RUN_OK) s = ccdyn_cvode_advance(run, t_target, 1, &t_target, y_out, &written);
+    if (s != CCDYN_RUN_OK) {   /* where it stopped (or its last state) */
+        double t_end, t_failure;
+        int event, dynamics_status;
+        ccdyn_cvode_stop(run, &t_end, y_out, &event, &dynamics_status, &t_failure);
+        return s;
+    }
+    if (paper_out) paper_rows(run->n, y_out, paper_out);
+    return CCDYN_RUN_OK;
+}
+
 int ccdyn_cvode_stop(const ccdyn_cvode *run, double *t, double *y, int *event,
                      int *dynamics_status, double *t_failure)
 {
