@@ -1,14 +1,16 @@
 """The vector environment's throughput (``ccdyn bench``, section envs): environment steps per
 second of :class:`ccdyn_gen.envs.TendonVectorEnv` (Reach, the paper's robot with its actuators
 as tendons, dt = 10 ms) for B episodes in one batched stepper call per step, with uniform
-random actions, autoresets included, and the process CPU time over the same steps."""
+random actions, autoresets included, and the process CPU time over the same steps (all
+threads: the batched stepper steps on as many threads as CPUs), so that the figure per CPU
+second shows what a machine shared with other jobs hides."""
 import sys
 import time
 
 import numpy as np
 
 #: The batch sizes measured.
-BATCHES = (16, 64)
+BATCHES = (16, 64, 256)
 
 
 def throughput(num_envs, steps, task="reach", seed=0):
@@ -38,11 +40,11 @@ def main(quick=False, file=sys.stdout, batches=BATCHES):
     print(f"vector environment ccdyn/Reach-v0 (TendonVectorEnv, dt = 10 ms, random actions, "
           f"autoreset), {steps} steps after one warm-up step:", file=file)
     print(file=file)
-    print("| B | env steps / s | CPU / wall |", file=file)
-    print("| --- | --- | --- |", file=file)
+    print("| B | env steps / s | CPU / wall | env steps / CPU s |", file=file)
+    print("| --- | --- | --- | --- |", file=file)
     for B in batches:
         rate, load = throughput(B, steps)
-        print(f"| {B} | {rate:.0f} | {load:.2f} |", file=file)
+        print(f"| {B} | {rate:.0f} | {load:.2f} | {rate / load:.0f} |", file=file)
         file.flush()
 
 

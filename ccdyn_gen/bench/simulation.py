@@ -406,10 +406,11 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
               f"{duration:g} s on the stiff default (target: 50x real time or more):\n",
               file=file)
         contact = contact_table(duration=duration, repeat=repeat, file=file)
-        print("\nThe fixed-rate stepper (robot.stepper): one 1 ms step with a new input at "
-              "every step, beside one forward-dynamics call and one 1 ms simulate call (a cold "
-              "start); target: at most 10x one forward-dynamics call for the paper's robot. "
-              "Then the batched stepper at dt = 10 ms:\n", file=file)
+        print("\nThe fixed-rate stepper (robot.stepper): one 1 ms step with a constant input "
+              "and with a new input at every step, beside one forward-dynamics call and one "
+              "1 ms simulate call (a cold start); target: at most 10x one forward-dynamics "
+              "call for the paper's robot. Then the batched stepper at dt = 10 ms:\n",
+              file=file)
         stepper = stepper_table(steps=200 if quick else 2000, simulate_calls=5 if quick else 50,
                                 batch_sizes=(1, 4) if quick else (1, 16, 64),
                                 batch_seconds=0.2 if quick else 1.0, file=file)
@@ -438,25 +439,27 @@ def _median_call(fn, count):
 def stepper_table(steps=2000, simulate_calls=50, fd_calls=2000, batch_sizes=(1, 16, 64),
                   batch_seconds=1.0, file=sys.stdout):
     """The fixed-rate stepper (simulation/stepper.py): the cost of one 1 ms step (the median
-    of `steps` steps, the actuation changing at every step as a controller's does, from the
-    paper's in-plane case) of the paper's robot and of a robot of 4 arcs per section, beside
-    one forward-dynamics call (robot.forward_dynamics, median of fd_calls) and one 1 ms
-    simulate call from the same state (median of simulate_calls; a cold start each); the
-    target is at most 10x one forward-dynamics call per step for the paper's robot. Then the
-    batched stepper's environment steps per second at dt = 10 ms for each batch size B (B
-    robots stepped by one C call, for `batch_seconds` of wall time each). Returns
-    {"step": [...], "batch": [...]}."""
+    of `steps` steps from the paper's in-plane case) of the paper's robot, with a constant
+    actuation (stepping a simulate run) and with the actuation changing at every step (as a
+    controller's does), and of a robot of 4 arcs per section (changing), beside one
+    forward-dynamics call (robot.forward_dynamics, median of fd_calls) and one 1 ms simulate
+    call from the same state (median of simulate_calls; a cold start each); the target is at
+    most 10x one forward-dynamics call per step for the paper's robot. Then the batched
+    stepper's environment steps per second at dt = 10 ms for each batch size B (B robots
+    stepped by one C call per thread, as many threads as CPUs, for `batch_seconds` of wall
+    time each). Returns {"step": [...], "batch": [...]}."""
     from ..simulation.stepper import Stepper
-    print("| robot | dof | method | step 1 ms (us) | steps / step | forward dynamics (us) | "
-          "step / fd | simulate 1 ms (us) | simulate / step |", file=file)
-    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |", file=file)
+    print("| robot | input | dof | method | step 1 ms (us) | steps / step | forward dynamics "
+          "(us) | step / fd | simulate 1 ms (us) | simulate / step |", file=file)
+    print("| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |", file=file)
     step_rows = []
-    for label, options in (("paper", {}), ("4 arcs per section", dict(arcs=4,
-                                                                        coordinates="bending"))):
+    for label, options, changing in (("paper", {}, False), ("paper", {}, True),
+                                     ("4 arcs per section", dict(arcs=4, coordinates="bending"),
+                                      True)):
         robot, q0, qd0, tau = paper_case("in-plane", **options)
         stepper = Stepper(robot, 1e-3)
         stepper.reset(q0, qd0)
-        scale = 1.0 + 0.05 * np.sin(np.arange(steps) * 0.05)   # a new input at every step
+        scale = 1.0 + 0.05 * np.sin(np.arange(steps) * 0.05) * changing   # a new input each step
         for k in range(20):   # past the first steps
             stepper.step(tau * scale[k])
         before = stepper.stats["steps"]
@@ -466,10 +469,11 @@ def stepper_table(steps=2000, simulate_calls=50, fd_calls=2000, batch_sizes=(1, 
         fd = _median_call(lambda k: robot.forward_dynamics(q, qd, tau), fd_calls)
         sim = _median_call(lambda k: simulate(robot, q, qd, 1e-3, tau, t_eval=[0.0, 1e-3],
                                               method=stepper.method), simulate_calls)
-        row = dict(robot=label, dof=stepper.n, method=stepper.method, step=step,
-                   integrator_steps=per_step, fd=fd, simulate=sim)
+        row = dict(robot=label, input="changing" if changing else "constant", dof=stepper.n,
+                   method=stepper.method, step=step, integrator_steps=per_step, fd=fd,
+                   simulate=sim)
         step_rows.append(row)
-        print(f"| {label} | {stepper.n} | {stepper.method} | {step * 1e6:.1f} | "
+        print(f"| {label} | {row['input']} | {stepper.n} | {stepper.method} | {step * 1e6:.1f} | "
               f"{per_step:.2f} | {fd * 1e6:.2f} | {step / fd:.1f} | {sim * 1e6:.0f} | "
               f"{sim / step:.0f} |", file=file)
         stepper.close()
