@@ -13,7 +13,8 @@ One run handle of the compiled loop per robot, made at reset and never remade by
 (ccdyn_cvode_set_stop_time: no step straddles a jump of the input, the zero-order hold is
 exact) and advances to it; a batch of B robots steps in one C call
 (ccdyn_cvode_step_batch), or in one call per thread on contiguous shares of the batch
-(threads: each run owns its integrator, and cffi releases the GIL in the call). At a jump of the input the ESDIRK (a one-step method) evaluates
+(threads: each run owns its integrator, and cffi releases the GIL in the call); one robot
+steps through ccdyn_cvode_step_one (stepper_calls.py has the calls). At a jump of the input the ESDIRK (a one-step method) evaluates
 the right-hand side again at the current state and keeps its step size; CVODE's Adams and
 BDF continue without a restart (their history still holds the derivative before the jump;
 the local error test cuts the step where that matters): tests/test_stepper.py checks both
@@ -30,7 +31,6 @@ default): its returned state is in the paper chart, NaN at a state with a straig
 import math
 import numbers
 import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -38,9 +38,10 @@ from ..core.layout import EXT_SIZE
 from .arcs import arc_chain
 from .loads import compiled_station_loads, without_contact
 from .plan import THETA_MIN, R_MIN, _Plan
-from .results import RUN_BAD_ARGUMENT, RUN_EVENT, RUN_OK, edge_events  # noqa: F401
+from .results import RUN_EVENT, RUN_OK, edge_events  # noqa: F401
 from .solvers import compiled as _compiled, esdirk as _esdirk
-from .solvers.handle import Run as _Run, describe as _describe, stats as _stats
+from .solvers.handle import Run as _Run, stats as _stats
+from . import stepper_calls as _calls
 from .stepper_rows import _paper_one, paper_rows  # noqa: F401  (the states a step returns)
 
 
@@ -247,53 +248,10 @@ class Stepper:
         return self.q, self.qd
 
     def _step_one(self, actuation):
-        """step() of one running robot without a tip wrench, in one C call
-        (ccdyn_cvode_step_one, which also writes the paper-chart rows of a paper-chart
-        robot's state): the same checks and the same numbers as the batch's path, without
-        its NumPy calls (each a few microseconds, most of a step's Python side)."""
-        n_act = self.n_act
-        if not (type(actuation) is np.ndarray and actuation.dtype == np.float64
-                and actuation.shape == (n_act,)):
-            actuation = np.asarray(actuation, dtype=float)
-            if actuation.shape != (n_act,):
-                raise ValueError(f"step: actuation must have shape ({n_act},), got "
-                                 f"{actuation.shape}")
-        self._tau[0] = self.robot._actuation(actuation) if self._mapped else actuation
-        count = self._count + 1
-        status = self._lib.ccdyn_cvode_step_one(self._run_ptrs[0], count * self.dt,
-                                                self._p_tau, self._p_y, self._p_rows)
-        if status == RUN_OK:
-            self._count = count
-            self._steps[0] = count
-            if self._convert:
-                rows = self._paper
-                self._q, self._qd = rows[:, :self.n], rows[:, self.n:]
-                return rows[0, :self.n].copy(), rows[0, self.n:].copy()
-            y, n = self._y[0], self.n
-            return y[:n].copy(), y[n:].copy()
-        if status == RUN_BAD_ARGUMENT and not np.isfinite(self._tau[0]).all():
-            raise ValueError("step: actuation must be finite")   # refused, nothing stepped
-        self._cstatus[0] = status
-        self._stopped([0])
-        self._update_state()
-        return self.q, self.qd
+        return _calls.step_one(self, actuation)
 
     def _step_batch(self, ext):
-        """ccdyn_cvode_step_batch over the B runs (one call, or one per thread on its share):
-        the number of runs that stopped."""
-        lib, NULL, n = self._lib, self._ffi.NULL, self.n
-
-        def share(bounds):
-            start, count = bounds
-            return lib.ccdyn_cvode_step_batch(
-                self._run_ptrs + start, count, self._p_t_target + start,
-                self._p_tau + start * n, self._p_ext + start * EXT_SIZE if ext else NULL,
-                self._p_y + start * 2 * n, self._p_cstatus + start)
-        if self.threads == 1:
-            return share((0, self._B))
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="ccdyn-stepper")
-        return sum(self._pool.map(share, self._shares))
+        return _calls.step_batch(self, ext)
 
     def _set_actuation(self, actuation):
         B, n = self._B, self.n
@@ -331,39 +289,7 @@ class Stepper:
         return True
 
     def _stopped(self, rows):
-        ffi, lib = self._ffi, self._lib
-        for b in rows:
-            run = self._runs[b]
-            status = int(self._cstatus[b])
-            detail = run.message()
-            error = run.callback_error()
-            if status == RUN_EVENT:
-                t_end = ffi.new("double *")
-                ev, dyn, t_fail = ffi.new("int *"), ffi.new("int *"), ffi.new("double *")
-                y = np.empty(2 * self.n)
-                lib.ccdyn_cvode_stop(run.run, t_end, ffi.from_buffer("double[]", y), ev, dyn,
-                                     t_fail)
-                self._messages[b] = (f"stopped at t = {t_end[0]:.6g} s at the edge of the "
-                                     f"valid region: {self._checked['events'][ev[0]].name}")
-                self._status[b] = 1
-            else:
-                t_end = ffi.new("double *")
-                ev, dyn, t_fail = ffi.new("int *"), ffi.new("int *"), ffi.new("double *")
-                y = np.empty(2 * self.n)
-                lib.ccdyn_cvode_stop(run.run, t_end, ffi.from_buffer("double[]", y), ev, dyn,
-                                     t_fail)
-                if error is not None:
-                    why = f"{error[0]} raised {error[1]!r}"
-                elif status == _compiled.RUN_DYNAMICS_FAILED:
-                    why = f"the dynamics failed at t = {t_fail[0]:.6g} s ({_describe(dyn[0])})"
-                else:
-                    why = f"solver failed: {detail}"
-                self._messages[b] = (f"{why}; the state is the last accepted step's "
-                                     f"(t = {t_end[0]:.6g} s)")
-                self._status[b] = -1
-            self._stop_time = getattr(self, "_stop_time", {})
-            self._stop_time[b] = float(t_end[0])
-        self._n_stopped = int(np.count_nonzero(self._status != RUN_OK))
+        _calls.stopped(self, rows)
 
     def _t_of(self, b):
         if self._status[b] != RUN_OK and b in getattr(self, "_stop_time", {}):
