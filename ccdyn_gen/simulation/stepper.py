@@ -14,8 +14,9 @@ One run handle of the compiled loop per robot, made at reset and never remade by
 exact) and advances to it; a batch of B robots steps in one C call
 (ccdyn_cvode_step_batch), or in one call per thread on contiguous shares of the batch
 (threads: each run owns its integrator, and cffi releases the GIL in the call); one robot
-steps through ccdyn_cvode_step_one (stepper_calls.py has the calls). At a jump of the input the ESDIRK (a one-step method) evaluates
-the right-hand side again at the current state and keeps its step size; CVODE's Adams and
+steps through ccdyn_cvode_step_one (stepper_calls.py has the calls). At a jump of the
+input the ESDIRK (a one-step method) evaluates the right-hand side again at the current
+state, predicts its stages afresh and keeps its step size; CVODE's Adams and
 BDF continue without a restart (their history still holds the derivative before the jump;
 the local error test cuts the step where that matters): tests/test_stepper.py checks both
 against simulate with the equivalent actuation function.

@@ -43,6 +43,7 @@ def step_one(self, actuation):
     self._update_state()
     return self.q, self.qd
 
+
 def step_batch(self, ext):
     """ccdyn_cvode_step_batch over the B runs (one call, or one per thread on its share):
     the number of runs that stopped."""
@@ -54,13 +55,17 @@ def step_batch(self, ext):
             self._run_ptrs + start, count, self._p_t_target + start,
             self._p_tau + start * n, self._p_ext + start * EXT_SIZE if ext else NULL,
             self._p_y + start * 2 * n, self._p_cstatus + start)
+
     if self.threads == 1:
         return share((0, self._B))
     if self._pool is None:
         self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="ccdyn-stepper")
     return sum(self._pool.map(share, self._shares))
 
+
 def stopped(self, rows):
+    """The status (1: an edge of the valid region, -1: a failure) and message of the runs
+    `rows` that stopped in the last C call, and the time each stopped at."""
     ffi, lib = self._ffi, self._lib
     for b in rows:
         run = self._runs[b]
