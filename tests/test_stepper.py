@@ -147,6 +147,30 @@ def test_batch_equals_single_runs(robot):
     assert [s["steps"] for s in batch.stats] == [s.stats["steps"] for s in singles]
 
 
+def test_threads_step_shares_of_the_batch(robot):
+    """threads=T steps the batch in T calls on T threads, each on its share of the robots:
+    the same numbers as one call."""
+    B = 5
+    q0s = np.stack([bent(robot, kappa) for kappa in np.linspace(0.05, 0.25, B)])
+    taus = TAU * np.linspace(-1.0, 1.0, B)[:, None]
+    one, three = robot.stepper(DT, batch=B, threads=1), robot.stepper(DT, batch=B, threads=3)
+    assert (one.threads, three.threads) == (1, 3)
+    assert robot.stepper(DT, batch=2, threads=8).threads == 2   # at most one per robot
+    one.reset(q0s)
+    three.reset(q0s)
+    for k in range(20):
+        q1, qd1 = one.step(taus * (1 + 0.1 * k))
+        q3, qd3 = three.step(taus * (1 + 0.1 * k))
+        np.testing.assert_array_equal(q1, q3)
+        np.testing.assert_array_equal(qd1, qd3)
+    assert [s["steps"] for s in one.stats] == [s["steps"] for s in three.stats]
+    three.close()
+    with pytest.raises(ValueError, match="threads"):
+        robot.stepper(DT, batch=2, threads=0)
+    with pytest.raises(TypeError, match="threads"):
+        robot.stepper(DT, batch=2, threads=1.5)
+
+
 def test_reset_starts_again(robot):
     q0 = bent(robot)
     stepper = robot.stepper(DT)
@@ -210,6 +234,60 @@ def test_paper_chart_robot_in_its_own_chart():
         q, qd = stepper.step(TAU)
     traj = simulate(robot, q0, None, 0.05, TAU, t_eval=[0.0, 0.05], method=stepper.method)
     assert close_within(q, traj.q[-1], 1e-6 * np.max(np.abs(q0)) + 1e-8) < 20
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_one_robot_steps_as_a_batch_of_one(coordinates):
+    """One robot steps through ccdyn_cvode_step_one (its paper-chart rows written in C), a
+    batch through ccdyn_cvode_step_batch (the rows in NumPy): the same states, the paper
+    chart's to rounding (arctan2 and the divisions in another order of evaluation at most),
+    and the same integrator steps; bad input refused alike, nothing stepped."""
+    from ccdyn_gen.core.charts import to_paper
+    robot = Robot.paper(2, coordinates=coordinates)
+    u0 = bent(robot.with_options(coordinates="bending"))
+    u0[1::3] = 0.5 * u0[0::3]
+    q0 = to_paper(u0) if coordinates == "paper" else u0
+    one, batch = robot.stepper(DT), robot.stepper(DT, batch=1)
+    one.reset(q0)
+    batch.reset(q0[None])
+    for k in range(30):
+        q, qd = one.step(TAU * np.cos(0.3 * k))
+        qb, qdb = batch.step((TAU * np.cos(0.3 * k))[None])
+        np.testing.assert_allclose(q, qb[0], rtol=1e-15, atol=0)
+        np.testing.assert_allclose(qd, qdb[0], rtol=1e-14, atol=1e-300)
+    assert one.stats["steps"] == batch.stats[0]["steps"] and one.t == batch.t[0]
+    with pytest.raises(ValueError, match="actuation must be finite"):
+        one.step(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+    assert one.t == batch.t[0] and one.status == 0
+    np.testing.assert_array_equal(one.q, q)
+    q, _ = one.step(TAU)
+    qb, _ = batch.step(TAU[None])
+    np.testing.assert_allclose(q, qb[0], rtol=1e-15, atol=0)
+
+
+def test_step_one_entry_refuses_a_non_finite_input_untouched():
+    """ccdyn_cvode_step_one: a tau that is not finite returns CCDYN_RUN_BAD_ARGUMENT with
+    nothing stepped and y_out untouched; a good one steps to t_target and writes the state's
+    paper-chart rows (NaN for a straight segment)."""
+    from ccdyn_gen.core.charts import to_paper
+    from ccdyn_gen.simulation.results import RUN_BAD_ARGUMENT
+    robot = Robot.paper(2)
+    stepper = robot.stepper(DT)
+    stepper.reset(to_paper(bent(robot.with_options(coordinates="bending"))))
+    ffi, lib, run = stepper._ffi, stepper._lib, stepper._run_ptrs[0]
+    y, rows = np.full(12, 7.0), np.zeros(12)
+    bad = np.array([np.inf, 0.0, 0.0, 0.0, 0.0, 0.0])
+    status = lib.ccdyn_cvode_step_one(run, DT, ffi.from_buffer("double[]", bad),
+                                      ffi.from_buffer("double[]", y),
+                                      ffi.from_buffer("double[]", rows))
+    assert status == RUN_BAD_ARGUMENT and (y == 7.0).all() and (rows == 0.0).all()
+    status = lib.ccdyn_cvode_step_one(run, DT, ffi.from_buffer("double[]", TAU),
+                                      ffi.from_buffer("double[]", y),
+                                      ffi.from_buffer("double[]", rows))
+    assert status == 0
+    want_q, want_qd = to_paper(y[:6], y[6:])
+    np.testing.assert_allclose(rows[:6], want_q, rtol=1e-14)
+    np.testing.assert_allclose(rows[6:], want_qd, rtol=1e-13)
 
 
 def test_paper_rows_match_to_paper():
@@ -317,3 +395,33 @@ def test_tendon_tensions_are_checked():
         stepper.step(np.array([1.0, -1.0, 0.0]))
     q, _ = stepper.step(np.array([1.0, 0.0, 0.0]))
     assert stepper.status == 0 and np.isfinite(q).all()
+
+
+def _tendon_plant(axial_damping):
+    """The paper's robot with its actuators as tendons, Kelvin-Voigt (isotropic) bending
+    damping and an axial damper: the robot of a controller that pulls hard and often."""
+    from ccdyn_gen import Segment, Tendon
+    segment = Segment.paper(axial_damping=axial_damping)
+    tendons = [t for s in (0, 1) for t in Tendon.paper_actuators(s, segment.radius)]
+    return Robot([segment] * 2, coordinates="bending", tendons=tendons,
+                 damping_model="isotropic")
+
+
+def test_esdirk_steps_through_large_jumps_of_the_tensions():
+    """Tensions jumping by tens of newtons every 10 ms: after each jump the ESDIRK's step
+    must come down to the stiff transient's time scale (its error grows as the step shrinks
+    towards it) and its stages' predictor must not extrapolate the interpolant of the old
+    input. Measured on this run: 240 steps and 246 failed attempts (error test or Newton)
+    before both fixes, 172 and 71 after (a run of the same kind, other tensions, stopped at
+    t = 0.04 s before: "error test or Newton failures at the smallest step")."""
+    robot = _tendon_plant(100.0)
+    stepper = robot.stepper(0.01, method="esdirk3", rtol=1e-4, atol=np.repeat([1e-6, 1e-3], 6),
+                            linear_solver="block")
+    stepper.reset(robot.static_equilibrium(np.zeros(6)))
+    tensions = np.random.default_rng(0).uniform(0.0, 30.0, (3, 60, 6))[2]
+    for T in tensions:
+        stepper.step(T)
+        assert stepper.status == 0, stepper.message
+    stats = stepper.stats
+    assert stats["steps"] < 4 * len(tensions)
+    assert stats["error_test_failures"] + stats["nonlinear_failures"] < 2 * len(tensions)

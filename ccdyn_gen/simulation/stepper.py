@@ -12,8 +12,11 @@ One run handle of the compiled loop per robot, made at reset and never remade by
 (ccdyn_cvode_set_actuation), moves the integrator's stop time to t + dt
 (ccdyn_cvode_set_stop_time: no step straddles a jump of the input, the zero-order hold is
 exact) and advances to it; a batch of B robots steps in one C call
-(ccdyn_cvode_step_batch). At a jump of the input the ESDIRK (a one-step method) evaluates
-the right-hand side again at the current state and keeps its step size; CVODE's Adams and
+(ccdyn_cvode_step_batch), or in one call per thread on contiguous shares of the batch
+(threads: each run owns its integrator, and cffi releases the GIL in the call); one robot
+steps through ccdyn_cvode_step_one (stepper_calls.py has the calls). At a jump of the
+input the ESDIRK (a one-step method) evaluates the right-hand side again at the current
+state, predicts its stages afresh and keeps its step size; CVODE's Adams and
 BDF continue without a restart (their history still holds the derivative before the jump;
 the local error test cuts the step where that matters): tests/test_stepper.py checks both
 against simulate with the equivalent actuation function.
@@ -28,6 +31,7 @@ default): its returned state is in the paper chart, NaN at a state with a straig
 """
 import math
 import numbers
+import os
 
 import numpy as np
 
@@ -37,7 +41,8 @@ from .loads import compiled_station_loads, without_contact
 from .plan import THETA_MIN, R_MIN, _Plan
 from .results import RUN_EVENT, RUN_OK, edge_events  # noqa: F401
 from .solvers import compiled as _compiled, esdirk as _esdirk
-from .solvers.handle import Run as _Run, describe as _describe, stats as _stats
+from .solvers.handle import Run as _Run, stats as _stats
+from . import stepper_calls as _calls
 from .stepper_rows import _paper_one, paper_rows  # noqa: F401  (the states a step returns)
 
 
@@ -53,6 +58,9 @@ class Stepper:
     "adams", "bdf" or "esdirk3", or None for simulate's choice (the stiff default for a stiff
     robot). batch: None for one robot (states (n,), actuation (n_act,)), or B >= 1 (states
     (B, n), actuation (B, n_act); each robot its own run, all stepped by one C call).
+    threads (a batch only): the threads that step it, each a contiguous share of the B robots
+    in one C call; None: as many as CPUs, at most one per robot (1: the calling thread only).
+    The results do not depend on it.
     rtol, atol, jacobian, dynamics_method, chart, theta_min, r_min and the integrator's own
     options (max_step, first_step, max_order, linear_solver, nonlinear, max_steps: the steps
     of a run from its reset on): as simulate takes them.
@@ -61,12 +69,12 @@ class Stepper:
     (float; (B,) with a batch), q and qd (copies of the current state), status (0 running, 1
     stopped at an edge of the valid region, -1 failed; (B,) ints with a batch), message (or
     a list), stats (the integrator's counters, a dict; a list of dicts with a batch), method,
-    rtol, jacobian.
+    rtol, jacobian, threads.
     """
 
     def __init__(self, robot, dt, method=None, batch=None, *, rtol=None, atol=None,
                  jacobian=None, dynamics_method="direct", chart=None, theta_min=THETA_MIN,
-                 r_min=R_MIN, **integrator_options):
+                 r_min=R_MIN, threads=None, **integrator_options):
         if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real):
             raise TypeError(f"dt must be a number of seconds, got {type(dt).__name__} {dt!r}")
         self.dt = float(dt)
@@ -79,6 +87,14 @@ class Stepper:
                 raise ValueError(f"batch must be None or an integer >= 1, got {batch}")
         self.batch = None if batch is None else int(batch)
         self._B = 1 if batch is None else int(batch)
+        if threads is not None and (isinstance(threads, (bool, np.bool_))
+                                    or not isinstance(threads, numbers.Integral)):
+            raise TypeError(f"threads must be None or an integer >= 1, got {threads!r}")
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be None or an integer >= 1, got {threads}")
+        self.threads = min(int(threads) if threads is not None else (os.cpu_count() or 1),
+                           self._B)
+        self._pool = None
         if getattr(robot, "backend", "c") != "c":
             raise ValueError(f"the stepper runs the compiled loop: it needs a robot on the C "
                              f"backend, got backend={robot.backend!r}")
@@ -129,6 +145,11 @@ class Stepper:
                                                                             self._tau)
         self._p_ext, self._p_y = ptr("double[]", self._ext), ptr("double[]", self._y)
         self._p_cstatus = ptr("int[]", self._cstatus)
+        self._count = 0   # self._steps[0] as an int (step_one's path)
+        self._paper = np.full((1, 2 * n), np.nan)   # step_one's paper-chart rows
+        self._p_rows = ptr("double[]", self._paper) if self._convert else self._ffi.NULL
+        bounds = np.linspace(0, B, self.threads + 1).astype(int)
+        self._shares = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
 
     # ---- state -------------------------------------------------------------------------------
     def reset(self, q, qd=None, index=None):
@@ -159,6 +180,7 @@ class Stepper:
             self._runs[b] = self._new_run(y0)
             self._run_ptrs[b] = self._runs[b].run
             self._steps[b] = 0
+            self._count = 0
             self._status[b] = RUN_OK
             self._messages[b] = "running"
             self._y[b] = y0
@@ -198,6 +220,9 @@ class Stepper:
         region: status 1; a failure: status -1, both with the message) returns its state
         where it stopped; stepping it again raises StepperStopped (reset it first). With a
         batch the other robots go on (their status stays 0)."""
+        if self.batch is None and loads is None and not self._ext_set and self._reset_done \
+                and not self._n_stopped:
+            return self._step_one(actuation)
         if not self._reset_done:
             raise StepperStopped("step: call reset(q, qd) first")
         stopped = None
@@ -211,9 +236,7 @@ class Stepper:
         ext = self._set_loads(loads)
         np.add(self._steps, 1, out=self._next)
         np.multiply(self._next, self.dt, out=self._t_target)
-        failed = self._lib.ccdyn_cvode_step_batch(
-            self._run_ptrs, self._B, self._p_t_target, self._p_tau,
-            self._p_ext if ext else self._ffi.NULL, self._p_y, self._p_cstatus)
+        failed = self._step_batch(ext)
         if failed == 0:
             self._steps += 1
         else:
@@ -221,8 +244,15 @@ class Stepper:
             self._steps[running] += 1
             new = ~running if stopped is None else ~running & ~stopped
             self._stopped(np.flatnonzero(new))
+        self._count = int(self._steps[0])
         self._update_state()
         return self.q, self.qd
+
+    def _step_one(self, actuation):
+        return _calls.step_one(self, actuation)
+
+    def _step_batch(self, ext):
+        return _calls.step_batch(self, ext)
 
     def _set_actuation(self, actuation):
         B, n = self._B, self.n
@@ -260,39 +290,7 @@ class Stepper:
         return True
 
     def _stopped(self, rows):
-        ffi, lib = self._ffi, self._lib
-        for b in rows:
-            run = self._runs[b]
-            status = int(self._cstatus[b])
-            detail = run.message()
-            error = run.callback_error()
-            if status == RUN_EVENT:
-                t_end = ffi.new("double *")
-                ev, dyn, t_fail = ffi.new("int *"), ffi.new("int *"), ffi.new("double *")
-                y = np.empty(2 * self.n)
-                lib.ccdyn_cvode_stop(run.run, t_end, ffi.from_buffer("double[]", y), ev, dyn,
-                                     t_fail)
-                self._messages[b] = (f"stopped at t = {t_end[0]:.6g} s at the edge of the "
-                                     f"valid region: {self._checked['events'][ev[0]].name}")
-                self._status[b] = 1
-            else:
-                t_end = ffi.new("double *")
-                ev, dyn, t_fail = ffi.new("int *"), ffi.new("int *"), ffi.new("double *")
-                y = np.empty(2 * self.n)
-                lib.ccdyn_cvode_stop(run.run, t_end, ffi.from_buffer("double[]", y), ev, dyn,
-                                     t_fail)
-                if error is not None:
-                    why = f"{error[0]} raised {error[1]!r}"
-                elif status == _compiled.RUN_DYNAMICS_FAILED:
-                    why = f"the dynamics failed at t = {t_fail[0]:.6g} s ({_describe(dyn[0])})"
-                else:
-                    why = f"solver failed: {detail}"
-                self._messages[b] = (f"{why}; the state is the last accepted step's "
-                                     f"(t = {t_end[0]:.6g} s)")
-                self._status[b] = -1
-            self._stop_time = getattr(self, "_stop_time", {})
-            self._stop_time[b] = float(t_end[0])
-        self._n_stopped = int(np.count_nonzero(self._status != RUN_OK))
+        _calls.stopped(self, rows)
 
     def _t_of(self, b):
         if self._status[b] != RUN_OK and b in getattr(self, "_stop_time", {}):
@@ -346,6 +344,9 @@ class Stepper:
         for b in range(self._B):
             self._close_one(b)
         self._reset_done = False
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def _close_one(self, b):
         run = self._runs[b]
