@@ -92,6 +92,87 @@ def test_several_obstacles_and_stations_of_their_own(robot, loaded):
     np.testing.assert_allclose(out["gen"], expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
+@pytest.fixture(scope="module")
+def paper_chart():
+    return Robot.paper(2, backend="c", coordinates="paper")
+
+
+def _chart_case(request, chart):
+    """(robot, q, qd, obstacles) in the bending chart (about Q, QD) or the paper chart."""
+    if chart == "bending":
+        robot = request.getfixturevalue("robot")
+        q, qd = _states(robot)
+        return robot, q, qd, _obstacles(robot)
+    robot = request.getfixturevalue("paper_chart")
+    base = robot.state_from_curvature([0.8, 1.2], [0.4, -0.6])
+    rng = np.random.default_rng(5)
+    q = base + 0.02 * rng.normal(size=(6, 6)) * np.array([1, 1, 0.05] * 2)
+    qd = QD + 0.5 * rng.normal(size=(6, 6))
+    tip = robot.pose(base, robot.rest_lengths().sum())[0]
+    return robot, q, qd, {
+        "plane": Plane([0.0, 0.0, tip[2]], [0.1, 0.2, -1.0]),
+        "sphere": Sphere(tip + [0.03, 0.0, 0.0], 0.02),
+        "cylinder": Cylinder(tip, [0.0, 1.0, 0.0], 0.02),
+        "capped": Cylinder(tip - [0.0, 0.01, 0.0], [0.0, 1.0, 0.1], 0.02, length=0.05),
+        "tube": Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05)}
+
+
+@pytest.mark.parametrize("chart", ["bending", "paper"])
+@pytest.mark.parametrize("kind", ["plane", "sphere", "cylinder", "capped", "tube"])
+def test_the_c_derivatives_equal_the_numpy_model(request, loaded, chart, kind):
+    """ccdyn_contact_derivatives (what the loop's analytic Jacobian adds): Q_c, dQ_c/dq (the
+    law's derivatives analytic, dJ_v/dq by differences of the station Jacobians) and
+    dQ_c/dqd against the NumPy model's analytic derivatives (model.derivatives, dJ_v/dq from
+    the derived frame derivatives), with damping and friction, at touching and clear
+    stations; and dQ_c/dq against central differences of C's own Q_c."""
+    robot, q, qd, obstacles = _chart_case(request, chart)
+    model = ContactModel(robot, obstacles[kind], Contact(damping=5.0, friction=0.5))
+    arrays = c_contact.check_contact(robot, model)
+    out = c_contact.contact_derivatives(loaded, robot, q, qd, arrays)
+    gen, dq, dqd, record = model.derivatives(q, qd)
+    assert record.touching.any() and not record.touching.all()
+    for got, expected in ((out["gen"], gen), (out["dq"], dq), (out["dqd"], dqd)):
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+    h = 1e-7
+    numeric = np.empty_like(out["dq"])
+    for c in range(q.shape[-1]):
+        e = np.zeros(q.shape[-1])
+        e[c] = h
+        plus = c_contact.contact_forces(loaded, robot, q + e, qd, arrays)["gen"]
+        minus = c_contact.contact_forces(loaded, robot, q - e, qd, arrays)["gen"]
+        numeric[..., c] = (plus - minus) / (2 * h)
+    np.testing.assert_allclose(out["dq"], numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())
+
+
+def test_the_stiffness_is_exact_at_a_grazing_touch(robot, loaded):
+    """The tip penetrating a plane by 1e-8 m, far less than a difference step moves it: the
+    normal stiffness k p d^(p-1) there is the law's (NumPy's analytic derivative to 1e-10),
+    where central differences of Q_c over that step (the loop's former dQ_c/dq) straddle the
+    touch and miss it by more than half."""
+    law = Contact(friction=0.0, damping=0.0)
+    tip = robot.pose(Q, robot.rest_lengths().sum())[0]
+    normal = -tip / np.linalg.norm(tip)           # a plane across the tip's direction
+    qd = np.zeros(6)
+    gap = ContactModel(robot, Plane([0.0, 0.0, 0.0], normal), law).evaluate(Q, qd).gap[0]
+    model = ContactModel(robot, Plane((gap.min() + 1e-8) * normal, normal), law)
+    record = model.evaluate(Q, qd)
+    assert record.touching[0, -1] and record.touching.sum() == 1
+    assert abs(record.penetration.max() - 1e-8) < 1e-12
+    out = c_contact.contact_derivatives(loaded, robot, Q, qd,
+                                        c_contact.check_contact(robot, model))
+    expected = model.derivatives(Q, qd)[1]
+    np.testing.assert_allclose(out["dq"][0], expected, rtol=0,
+                               atol=1e-10 * np.abs(expected).max())
+    h = 6.0554544523933395e-06   # the loop's former difference step
+    differenced = np.empty((6, 6))
+    for c in range(6):
+        e = np.zeros(6)
+        e[c] = h
+        differenced[:, c] = (model.generalized_force(Q + e, qd)
+                             - model.generalized_force(Q - e, qd)) / (2 * h)
+    assert np.abs(differenced - expected).max() > 0.5 * np.abs(expected).max()
+
+
 def _python_rhs(robot, model):
     """ydot of the NumPy model: qdd = FD(q, qd, 0) + H^-1 Q_c(q, qd)."""
     n, tau = robot.n_dof, np.zeros(3 * len(robot.sections))

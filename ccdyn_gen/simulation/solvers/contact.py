@@ -134,3 +134,29 @@ def contact_forces(loaded, robot, q, qd, arrays):
                          f"{errors.ERRORS.get(status, status)}")
     return dict(s=arrays.s, gen=gen, force=force, normal_force=normal_force, gap=gap,
                 touching=normal_force > 0.0)
+
+
+def contact_derivatives(loaded, robot, q, qd, arrays):
+    """ccdyn_contact_derivatives at the states q, qd (B, n): dict(gen (B, n), dq (B, n, n),
+    dqd (B, n, n)), Q_c and its derivatives as the loop's analytic Jacobian takes them (the
+    law's analytic, the station Jacobians' derivative by differences). ValueError with the C
+    status when it fails."""
+    ffi, lib = loaded.ffi, loaded.lib
+    ptr = ffi.from_buffer
+    q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    qd = np.ascontiguousarray(np.atleast_2d(qd), dtype=float)
+    B, n = q.shape
+    k, m = arrays.n_obstacles, arrays.n_stations
+    gen, dq, dqd = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n))
+    work = np.empty(max(lib.ccdyn_contact_work_size(robot.n_segments, k, m), 1))
+    params = np.ascontiguousarray(robot.params, dtype=float)
+    status = lib.ccdyn_contact_derivatives(
+        robot.n_segments, B, ptr("double[]", q), ptr("double[]", qd), ptr("double[]", params),
+        k, ptr("double[]", arrays.obstacles), ptr("double[]", arrays.law), m,
+        ptr("int[]", arrays.index), ptr("double[]", arrays.x), ptr("double[]", arrays.radius),
+        ptr("double[]", gen), ptr("double[]", dq), ptr("double[]", dqd), ptr("double[]", work))
+    if status != 0:
+        from ...backends import errors
+        raise ValueError(f"the contact's derivatives failed (ccdyn_contact_derivatives): "
+                         f"{errors.ERRORS.get(status, status)}")
+    return dict(gen=gen, dq=dq, dqd=dqd)

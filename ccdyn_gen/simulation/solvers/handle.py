@@ -27,7 +27,9 @@ compiled.integrate / run_checked, which pass them on):
   contact_stations(robot, ...) (None: the robot's default stations); a ContactModel gives all
   three (contact.py's check_contact turns them into the C arrays). The right-hand side adds
   Q_c(q, qd) = sum_k J_v(s_k)^T f_k. It keeps the analytic Jacobian (and method="esdirk3"):
-  dQ_c/dq by central differences in C, dQ_c/dqd analytic.
+  dQ_c/dq and dQ_c/dqd in C with the law's derivatives analytic (the normal stiffness, the
+  damping, the friction; csrc/ccdyn_contact.c's ccdyn_contact_derivatives), the touching
+  stations' Jacobians' derivative dJ_v/dq by central differences.
 """
 import warnings
 

@@ -5,11 +5,14 @@
  * fallbacks where the closest point is not unique), the Hunt-Crossley normal force with the
  * regularized Coulomb friction (law.py), evaluated at the contact stations from their world
  * positions and velocities v_k = J_v(s_k) qd, and the generalized force
- * Q_c = sum_k J_v(s_k)^T f_k (model.py) with its derivative by qd,
- * dQ_c/dqd = sum_k J_v^T (df/dv) J_v, exact on the active set. The loop's setter
- * ccdyn_cvode_set_contact and its derivative by q (central differences of Q_c) are in
- * ccdyn_loop_stations.c; this file needs only the library (ccdyn_stations), so that the
- * sanitizer driver links it without SUNDIALS. Hand-written, not generated.
+ * Q_c = sum_k J_v(s_k)^T f_k (model.py) with its derivatives for the loop's analytic
+ * Jacobian (ccdyn_contact_derivatives): dQ_c/dqd = sum_k J_v^T (df/dv) J_v and
+ * dQ_c/dq = sum_k J_v^T (df/dx) J_v + J_v^T (df/dv) (dJ_v/dq qd) + (dJ_v/dq)^T f_k, the
+ * law's df/dx and df/dv analytic (law.py's, with the obstacles' dn/dx), exact on the active
+ * set, and dJ_v/dq by central differences of the touching stations' Jacobians. The loop's
+ * setter ccdyn_cvode_set_contact is in ccdyn_loop_stations.c; this file needs only the
+ * library (ccdyn_stations), so that the sanitizer driver links it without SUNDIALS.
+ * Hand-written, not generated.
  *
  * Per state, one ccdyn_stations call gives every station's position (the chain of segment
  * frames once, each station O(its segment)); a second gives the Jacobians of the near
@@ -58,9 +61,10 @@ static void fallback_perpendicular(const double *axis, double *e)
 }
 
 /* along-axis coordinate *t, radial distance (returned) and unit radial direction e of the
-   point about the line (point c, unit axis a); the fallback where the distance is zero */
+   point about the line (point c, unit axis a); the fallback where the distance is zero; and,
+   when de is not NULL, de/dx = (I - a a^T - e e^T) / r (3 x 3, row-major; zero at r = 0) */
 static double radial(const double *c, const double *axis, const double *x, double *t,
-                     double *e)
+                     double *e, double *de)
 {
     double rel[3], w[3];
     for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
@@ -71,15 +75,32 @@ static double radial(const double *c, const double *axis, const double *x, doubl
         for (int a = 0; a < 3; ++a) e[a] = w[a] / r;
     else
         fallback_perpendicular(axis, e);
+    if (de)
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b)
+                de[3 * a + b] = r > 0.0 ? ((a == b) - axis[a] * axis[b] - e[a] * e[b]) / r
+                                        : 0.0;
     return r;
 }
 
-/* a capped peg's signed distance and normal (obstacles.py's Cylinder._surface, length h) */
-static double capped(const double *c, const double *axis, double R, double h, const double *x,
-                     double *normal)
+/* out = (I - n n^T) M / s (3 x 3, row-major) */
+static void project_scaled(const double *n, const double *M, double s, double *out)
 {
-    double t, e[3];
-    const double r = radial(c, axis, x, &t, e);
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) {
+            double v = 0.0;
+            for (int c = 0; c < 3; ++c) v += ((a == c) - n[a] * n[c]) * M[3 * c + b];
+            out[3 * a + b] = v / s;
+        }
+}
+
+/* a capped peg's signed distance and normal (obstacles.py's Cylinder._surface, length h),
+   and dn/dx into dnormal when not NULL */
+static double capped(const double *c, const double *axis, double R, double h, const double *x,
+                     double *normal, double *dnormal)
+{
+    double t, e[3], de[9];
+    const double r = radial(c, axis, x, &t, e, de);
     const int below = t < 0.0, above = t > h, beyond = below || above;
     if (r > R && beyond) {   /* the closest point is on a rim circle */
         const double ct = t < 0.0 ? 0.0 : (t > h ? h : t);
@@ -87,6 +108,11 @@ static double capped(const double *c, const double *axis, double R, double h, co
         for (int a = 0; a < 3; ++a) d[a] = (r - R) * e[a] + (t - ct) * axis[a];
         const double dist = norm3(d), safe = dist > 0.0 ? dist : 1.0;
         for (int a = 0; a < 3; ++a) normal[a] = d[a] / safe;
+        if (dnormal) {   /* (I - n n^T)(I - R de) / |d|: the rim's closest point moves with e */
+            double M[9];
+            for (int a = 0; a < 9; ++a) M[a] = (a % 4 == 0) - R * de[a];
+            project_scaled(normal, M, safe, dnormal);
+        }
         return dist;
     }
     const int inside = !beyond && r <= R;
@@ -95,15 +121,19 @@ static double capped(const double *c, const double *axis, double R, double h, co
     if (beyond || (inside && nearest < to_side)) {   /* an end face */
         const double sign = (below || (inside && to_bottom < to_top)) ? -1.0 : 1.0;
         for (int a = 0; a < 3; ++a) normal[a] = sign * axis[a];
+        if (dnormal) memset(dnormal, 0, 9 * sizeof(double));
         return inside ? -nearest : (below ? -t : t - h);
     }
     memcpy(normal, e, sizeof e);
+    if (dnormal) memcpy(dnormal, de, sizeof de);
     return r - R;
 }
 
 /* obstacle ob's (CCDYN_OBSTACLE_STRIDE doubles) signed distance of x to its surface
-   (negative inside the solid) and the unit normal from it into the robot */
-static double surface(const double *ob, const double *x, double *normal)
+   (negative inside the solid), the unit normal from it into the robot (the distance's
+   gradient) and, when dnormal is not NULL, the normal's derivative dn/dx (3 x 3, row-major;
+   obstacles.py's dnormal) */
+static double surface(const double *ob, const double *x, double *normal, double *dnormal)
 {
     const int kind = (int)ob[0];
     const double *c = ob + 1, *axis = ob + 4, R = ob[7], h = ob[8];
@@ -112,6 +142,7 @@ static double surface(const double *ob, const double *x, double *normal)
     case CCDYN_OBSTACLE_PLANE:
         for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
         memcpy(normal, axis, 3 * sizeof(double));
+        if (dnormal) memset(dnormal, 0, 9 * sizeof(double));
         return dot3(rel, axis);
     case CCDYN_OBSTACLE_SPHERE: {
         for (int a = 0; a < 3; ++a) rel[a] = x[a] - c[a];
@@ -120,23 +151,29 @@ static double surface(const double *ob, const double *x, double *normal)
             for (int a = 0; a < 3; ++a) normal[a] = rel[a] / r;
         else
             memcpy(normal, FALLBACK, sizeof FALLBACK);
+        if (dnormal)   /* (I - n n^T) / r */
+            for (int a = 0; a < 9; ++a)
+                dnormal[a] = r > 0.0 ? ((a % 4 == 0) - normal[a / 3] * normal[a % 3]) / r : 0.0;
         return r - R;
     }
     case CCDYN_OBSTACLE_CYLINDER:
-        if (h > 0.0) return capped(c, axis, R, h, x, normal);
-        return radial(c, axis, x, &t, normal) - R;
-    default: {   /* CCDYN_OBSTACLE_TUBE */
-        const double r = radial(c, axis, x, &t, normal);
+        if (h > 0.0) return capped(c, axis, R, h, x, normal, dnormal);
+        return radial(c, axis, x, &t, normal, dnormal) - R;
+    default: {   /* CCDYN_OBSTACLE_TUBE: the normal -e, its derivative -de/dx */
+        const double r = radial(c, axis, x, &t, normal, dnormal);
         for (int a = 0; a < 3; ++a) normal[a] = -normal[a];
+        if (dnormal)
+            for (int a = 0; a < 9; ++a) dnormal[a] = -dnormal[a];
         return R - r;
     }
     }
 }
 
 /* the law (law.py's Contact.forces) at one station and obstacle: f (3) and f_n (returned),
-   and, when dfdv is not NULL, df/dv (3 x 3, row-major) added to it */
-static double law_force(const double *law, double gap, const double *nrm, const double *v,
-                        double *f, double *dfdv)
+   and, when dfdv is not NULL, df/dv (3 x 3, row-major) added to it; when dfdx is not NULL
+   (then dnrm = dn/dx, 3 x 3), df/dx added to it */
+static double law_force(const double *law, double gap, const double *nrm, const double *dnrm,
+                        const double *v, double *f, double *dfdv, double *dfdx)
 {
     const double k = law[0], p = law[1], b = law[2], mu = law[3], vs = law[4];
     const double vn = dot3(nrm, v), factor = 1.0 - b * vn;
@@ -164,18 +201,39 @@ static double law_force(const double *law, double gap, const double *nrm, const 
                 dfdv[3 * r + c] += nrm[r] * dfn - mu * (u[r] * dfn + fn * grad / slip);
             }
     }
+    if (dfdx) {
+        /* dd/dx = -n^T (the gap's gradient is n); dvn/dx = v^T N; dfn/dx = -k p d^(p-1)
+           (1 - b vn) n^T - k b d^p v^T N; dvt/dx = -n (v^T N) - vn N; du/dx = (I - u u^T)
+           dvt/dx / slip; df/dx = n dfn/dx + fn N - mu (u dfn/dx + fn du/dx) */
+        const double stiff = k * p * pow(d, p - 1.0) * factor, visc = k * b * pow(d, p);
+        double dvn[3], dfn[3], dvt[9];
+        for (int c = 0; c < 3; ++c)
+            dvn[c] = v[0] * dnrm[c] + v[1] * dnrm[3 + c] + v[2] * dnrm[6 + c];
+        for (int c = 0; c < 3; ++c) dfn[c] = -stiff * nrm[c] - visc * dvn[c];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) dvt[3 * r + c] = -nrm[r] * dvn[c] - vn * dnrm[3 * r + c];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                double du = 0.0;
+                for (int s = 0; s < 3; ++s) du += ((r == s) - u[r] * u[s]) * dvt[3 * s + c];
+                dfdx[3 * r + c] += nrm[r] * dfn[c] + fn * dnrm[3 * r + c]
+                                   - mu * (u[r] * dfn[c] + fn * du / slip);
+            }
+    }
     return fn;
 }
 
 /* the scratch of ccdyn_contact_one, in doubles: positions and rotations of every station
    (3 m, 9 m) and of the near ones (again), the gaps (K m) and normals (3 K m), the near
    stations' Jacobians (6 n m), T (3 n), the chain's scratch, the near stations' x (m), then
-   their station and segment numbers (2 m ints, in 2 m doubles' room) */
+   their station and segment numbers (2 m ints, in 2 m doubles' room); ccdyn_contact_stiffness
+   adds the near stations' Jacobians at q +- h (2 x 6 n m) and their F (3 m), df/dx and df/dv
+   (9 m each) */
 int ccdyn_contact_work_size(int n_segments, int n_obstacles, int n_stations)
 {
     if (n_segments < 1 || n_stations < 0 || n_obstacles < 0) return CCDYN_ERR_SIZE;
     const int n = 3 * n_segments, m = n_stations, K = n_obstacles;
-    return 27 * m + 4 * K * m + 6 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
+    return 48 * m + 4 * K * m + 18 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
 }
 
 const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const double *law,
@@ -220,7 +278,7 @@ static int near_stations(const ccdyn_contact_spec *spec, const double *position,
         for (int j = 0; j < K; ++j) {
             const size_t at = (size_t)j * m + k;
             g[at] = surface(spec->obstacles + CCDYN_OBSTACLE_STRIDE * j, position + 3 * k,
-                            normal + 3 * at) - spec->radius[k];
+                            normal + 3 * at, NULL) - spec->radius[k];
             if (g[at] < 0.0) touching = 1;
         }
         if (touching) near[count++] = k;
@@ -269,8 +327,8 @@ int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, co
         for (int j = 0; j < K; ++j) {
             const size_t at = (size_t)j * m + k;
             double f[3];
-            const double fn = law_force(spec->law, g[at], normal + 3 * at, v, f,
-                                        dgen_dqd ? dfdv : NULL);
+            const double fn = law_force(spec->law, g[at], normal + 3 * at, NULL, v, f,
+                                        dgen_dqd ? dfdv : NULL, NULL);
             if (normal_force) normal_force[at] = fn;
             if (fn > 0.0) touching = 1;
             for (int a = 0; a < 3; ++a) total[a] += f[a];
@@ -294,6 +352,140 @@ int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, co
     if (dgen_dqd)
         for (size_t c = 0; c < (size_t)n * n; ++c)
             if (!isfinite(dgen_dqd[c])) return CCDYN_ERR_RANGE;
+    return CCDYN_OK;
+}
+
+/* dQ_c/dq (n x n, row-major) added into dgen_dq at (q, qd), the stations of a negative gap
+   only (the others carry no force at q):
+       dQ_c/dq = sum_k J_v^T (df/dx) J_v + J_v^T (df/dv) ((dJ_v/dq) qd) + (dJ_v/dq)^T f_k,
+   the law's derivatives df/dx (the normal stiffness k p d^(p-1) (1 + b d_dot) n n^T, the
+   damping's and the friction's terms, the normal's turning dn/dx on curved obstacles) and
+   df/dv analytic, so the stiffness is exact at any penetration, however small; the station
+   Jacobians' derivative dJ_v/dq by central differences of ccdyn_stations (one-sided where a
+   step leaves the chart), in the columns of the segments up to the last touching one (a
+   station moves with the segments up to its own only). work: ccdyn_contact_work_size. */
+int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double *q,
+                            const double *qd, const double *p, double *dgen_dq, double *work)
+{
+    const int n = 3 * N, m = spec->n_stations, K = spec->n_obstacles;
+    double *position = work, *rotation = position + 3 * m;
+    double *near_position = rotation + 9 * m, *near_rotation = near_position + 3 * m;
+    double *g = near_rotation + 9 * m, *normal = g + (size_t)K * m;
+    double *J = normal + 3 * (size_t)K * m, *qs = J + 6 * (size_t)n * m, *chain = qs + 3 * n;
+    double *near_x = chain + ccdyn_stations_work_size(N);
+    int *near = (int *)(near_x + m), *segment = near + m;
+    double *Jp = near_x + 3 * m, *Jm = Jp + 6 * (size_t)n * m, *F = Jm + 6 * (size_t)n * m;
+    double *A = F + 3 * m, *B = A + 9 * m;
+    if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
+    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, NULL,
+                                chain);
+    if (status != CCDYN_OK) return status;
+    const int count = near_stations(spec, position, g, normal, near);
+    if (count == 0) return CCDYN_OK;
+    int last = 0;
+    for (int c = 0; c < count; ++c) {
+        near_x[c] = spec->x[near[c]];
+        segment[c] = spec->index[near[c]];
+        if (segment[c] > last) last = segment[c];
+    }
+    status = ccdyn_stations(N, 1, count, q, segment, near_x, p, near_position, near_rotation,
+                            J, chain);
+    if (status != CCDYN_OK) return status;
+    /* per near station: f, df/dx, df/dv summed over the obstacles; then J_v^T (df/dx) J_v */
+    for (int c = 0; c < count; ++c) {
+        const int k = near[c];
+        const double *Jk = J + 6 * (size_t)n * c;   /* rows 0-2: J_v, row-major 3 x n */
+        double v[3] = {0.0, 0.0, 0.0}, *Fc = F + 3 * c, *Ac = A + 9 * c, *Bc = B + 9 * c;
+        memset(Fc, 0, 3 * sizeof(double));
+        memset(Ac, 0, 9 * sizeof(double));
+        memset(Bc, 0, 9 * sizeof(double));
+        for (int a = 0; a < 3; ++a)
+            for (int col = 0; col < n; ++col) v[a] += Jk[(size_t)a * n + col] * qd[col];
+        for (int j = 0; j < K; ++j) {
+            const size_t at = (size_t)j * m + k;
+            double f[3], nrm[3], dn[9];
+            if (!(g[at] < 0.0)) continue;
+            surface(spec->obstacles + CCDYN_OBSTACLE_STRIDE * j, position + 3 * k, nrm, dn);
+            law_force(spec->law, g[at], nrm, dn, v, f, Bc, Ac);
+            for (int a = 0; a < 3; ++a) Fc[a] += f[a];
+        }
+        for (int r = 0; r < n; ++r) {
+            double w[3];   /* w = (df/dx)^T J_v[:, r]: row r of J_v^T (df/dx) */
+            for (int b = 0; b < 3; ++b)
+                w[b] = Jk[r] * Ac[b] + Jk[n + r] * Ac[3 + b] + Jk[2 * n + r] * Ac[6 + b];
+            for (int col = 0; col < n; ++col)
+                dgen_dq[(size_t)r * n + col] += w[0] * Jk[col] + w[1] * Jk[n + col]
+                                                + w[2] * Jk[2 * n + col];
+        }
+    }
+    /* the Jacobians' turning: (dJ_v/dq_col) by differences, column by column */
+    memcpy(qs, q, (size_t)n * sizeof(double));
+    for (int col = 0; col < 3 * (last + 1); ++col) {
+        const double h = 6.0554544523933395e-06 * (fabs(q[col]) > 1.0 ? fabs(q[col]) : 1.0);
+        const double *hi = Jp, *lo = Jm;
+        double step = 2.0 * h;
+        qs[col] = q[col] + h;
+        if (ccdyn_stations(N, 1, count, qs, segment, near_x, p, near_position, near_rotation,
+                           Jp, chain) != CCDYN_OK) {
+            hi = J;
+            step = h;
+        }
+        qs[col] = q[col] - h;
+        if (ccdyn_stations(N, 1, count, qs, segment, near_x, p, near_position, near_rotation,
+                           Jm, chain) != CCDYN_OK) {
+            if (hi == J) return CCDYN_ERR_STATE;
+            lo = J;
+            step = h;
+        }
+        qs[col] = q[col];
+        for (int c = 0; c < count; ++c) {
+            if (col >= 3 * (segment[c] + 1)) continue;   /* the station does not move with it */
+            const size_t off = 6 * (size_t)n * c;
+            const double *Jk = J + off, *Fc = F + 3 * c, *Bc = B + 9 * c;
+            double s[3] = {0.0, 0.0, 0.0}, w[3];
+            for (int a = 0; a < 3; ++a)   /* s = (dJ_v/dq_col) qd */
+                for (int i = 0; i < n; ++i)
+                    s[a] += (hi[off + (size_t)a * n + i] - lo[off + (size_t)a * n + i]) / step
+                            * qd[i];
+            for (int a = 0; a < 3; ++a) w[a] = Bc[3 * a] * s[0] + Bc[3 * a + 1] * s[1]
+                                               + Bc[3 * a + 2] * s[2];
+            for (int r = 0; r < n; ++r) {
+                double turn = 0.0;
+                for (int a = 0; a < 3; ++a)
+                    turn += (hi[off + (size_t)a * n + r] - lo[off + (size_t)a * n + r]) / step
+                            * Fc[a];
+                dgen_dq[(size_t)r * n + col] += Jk[r] * w[0] + Jk[n + r] * w[1]
+                                                + Jk[2 * n + r] * w[2] + turn;
+            }
+        }
+    }
+    for (size_t c = 0; c < (size_t)n * n; ++c)
+        if (!isfinite(dgen_dq[c])) return CCDYN_ERR_RANGE;
+    return CCDYN_OK;
+}
+
+int ccdyn_contact_derivatives(int n_segments, int n_batch, const double *q, const double *qd,
+                              const double *p, int n_obstacles, const double *obstacles,
+                              const double *law, int n_stations, const int *index,
+                              const double *x, const double *radius, double *gen,
+                              double *dgen_dq, double *dgen_dqd, double *work)
+{
+    const int N = n_segments, n = 3 * N, m = n_stations, K = n_obstacles;
+    const size_t nn = (size_t)n * n;
+    if (N < 1 || n_batch < 0 || !q || !qd || !p || !gen || !dgen_dq || !dgen_dqd || !work
+        || (m > 0 && (!index || !x))) return CCDYN_ERR_SIZE;
+    if (ccdyn_contact_check(K, obstacles, law, m, radius)) return CCDYN_ERR_PARAM;
+    const ccdyn_contact_spec spec = {K, m, obstacles, law, index, x, radius};
+    for (int b = 0; b < n_batch; ++b) {
+        int status = ccdyn_contact_one(&spec, N, q + (size_t)n * b, qd + (size_t)n * b, p,
+                                       gen + (size_t)n * b, dgen_dqd + nn * b, NULL, NULL, NULL,
+                                       work);
+        memset(dgen_dq + nn * b, 0, nn * sizeof(double));
+        if (status == CCDYN_OK)
+            status = ccdyn_contact_stiffness(&spec, N, q + (size_t)n * b, qd + (size_t)n * b, p,
+                                             dgen_dq + nn * b, work);
+        if (status != CCDYN_OK) return status;
+    }
     return CCDYN_OK;
 }
 

@@ -205,13 +205,28 @@ int ccdyn_contact_forces(int n_segments, int n_batch, const double *q, const dou
                          double *gap, double *work);
 
 /*
+ * The contact's generalized force and its derivatives for n_batch states, the arguments as
+ * for ccdyn_contact_forces: Q_c into gen (n_batch x n), dQ_c/dq into dgen_dq and dQ_c/dqd
+ * into dgen_dqd (n_batch x n x n each, row-major), the loop's analytic Jacobian's: dQ_c/dqd
+ * = sum_k J_v^T (df/dv) J_v and dQ_c/dq = sum_k J_v^T (df/dx) J_v + J_v^T (df/dv) (dJ_v/dq qd)
+ * + (dJ_v/dq)^T f_k over the touching stations, the law's derivatives analytic (exact on the
+ * active set at any penetration) and dJ_v/dq by central differences of the stations'
+ * Jacobians. work: ccdyn_contact_work_size doubles. Returns as ccdyn_contact_forces.
+ */
+int ccdyn_contact_derivatives(int n_segments, int n_batch, const double *q, const double *qd,
+                              const double *p, int n_obstacles, const double *obstacles,
+                              const double *law, int n_stations, const int *index,
+                              const double *x, const double *radius, double *gen,
+                              double *dgen_dq, double *dgen_dqd, double *work);
+
+/*
  * Contact for this run (before its first ccdyn_cvode_advance; n_obstacles or n_stations 0
  * removes it): the obstacles, law and stations as for ccdyn_contact_forces, all copied. At
  * each evaluation the right-hand side adds Q_c(q, qd) beside the station loads. The analytic
  * Jacobian takes it, so the stiff default (ESDIRK, block solver) keeps its fast path: the
- * inverse dynamics' derivatives at the qdd with the contact, dQ_c/dq by central differences
- * of Q_c in C (with the station loads' stiffness), and dQ_c/dqd analytic (the damping's and
- * the friction's: sum_k J_v^T (df/dv) J_v, exact on the active set). Returns 0, or
+ * inverse dynamics' derivatives at the qdd with the contact, and dQ_c/dq and dQ_c/dqd as
+ * ccdyn_contact_derivatives gives them (the law's derivatives analytic at the touching
+ * stations; beside the station loads' stiffness by central differences). Returns 0, or
  * CCDYN_RUN_BAD_ARGUMENT (then see ccdyn_cvode_message).
  */
 int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obstacles,

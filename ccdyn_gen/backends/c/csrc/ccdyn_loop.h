@@ -57,11 +57,11 @@ struct ccdyn_cvode {
     void *generalized_force_data;
     /* contact with obstacles (ccdyn_cvode_set_contact, ccdyn_contact.c): n_contact stations
        (0: none), their segment index, slice x and radius, the obstacle table, the law, the
-       evaluation's scratch, Q_c (n) and dQ_c/dqd (n^2); for dQ_c/dq, the touching stations'
-       segment index (m) and their slice x, radius (m each) and every station's gaps (K m) */
-    int n_contact, n_obstacles, *contact_index, *contact_near_index;
+       evaluation's scratch (also dQ_c/dq's: ccdyn_contact_stiffness), Q_c (n) and
+       dQ_c/dqd (n^2) */
+    int n_contact, n_obstacles, *contact_index;
     double *contact_obstacles, contact_law[CCDYN_CONTACT_LAW_SIZE], *contact_x, *contact_radius;
-    double *contact_work, *contact_gen, *contact_dqd, *contact_near;
+    double *contact_work, *contact_gen, *contact_dqd;
 };
 
 /*
@@ -162,6 +162,10 @@ const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const 
 int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
                       const double *p, double *gen, double *dgen_dqd, double *force,
                       double *normal_force, double *gap, double *work);
+/* dQ_c/dq (n x n, row-major) added into dgen_dq: the law's derivatives analytic, the station
+   Jacobians' by differences (ccdyn_contact.c); work: ccdyn_contact_work_size doubles */
+int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double *q,
+                            const double *qd, const double *p, double *dgen_dq, double *work);
 /* ccdyn_loop_stations.c: the run's contact, Q_c at (q, qd) into gen and dQ_c/dqd into
    dgen_dqd unless NULL; and its release */
 int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd,

@@ -56,40 +56,34 @@ int ccdyn_loop_generalized_force(ccdyn_cvode *run, double t, const double *y, do
 
 static ccdyn_contact_spec spec_of(const ccdyn_cvode *run);
 
-/* one part of gen at (q, qd) into out (n): the station loads alone (spec NULL), or the
-   contact of the stations of spec alone */
-static int part_forces(ccdyn_cvode *run, const ccdyn_contact_spec *spec, const double *q,
-                       const double *qd, double *out)
+/* the station loads' generalized force at q into out (n) */
+static int load_forces(ccdyn_cvode *run, const double *q, double *out)
 {
-    if (!spec)
-        return ccdyn_station_forces(run->n_segments, 1, run->n_station_loads, q,
-                                    run->station_index, run->station_x, run->station_wrench,
-                                    run->station_body, run->p, out, run->station_work);
-    return ccdyn_contact_one(spec, run->n_segments, q, qd, run->p, out, NULL, NULL, NULL, NULL,
-                             run->contact_work);
+    return ccdyn_station_forces(run->n_segments, 1, run->n_station_loads, q, run->station_index,
+                                run->station_x, run->station_wrench, run->station_body, run->p,
+                                out, run->station_work);
 }
 
-/* d part / dq (part_forces' part) added into the first `columns` columns of dgen (n x n,
-   row-major) at (q, qd), by central differences (one-sided where a step leaves the chart);
-   scratch: run->gen_scratch's first 4 n doubles */
-static int add_differences(ccdyn_cvode *run, const ccdyn_contact_spec *spec, const double *q,
-                           const double *qd, int columns, double *dgen)
+/* d (station loads' force) / dq added into dgen (n x n, row-major) at q, by central
+   differences (one-sided where a step leaves the chart); scratch: run->gen_scratch's first
+   4 n doubles */
+static int add_differences(ccdyn_cvode *run, const double *q, double *dgen)
 {
     const int n = run->n;
     double *qs = run->gen_scratch, *plus = qs + n, *minus = plus + n, *base = minus + n;
-    int status = part_forces(run, spec, q, qd, base);
+    int status = load_forces(run, q, base);
     if (status != CCDYN_OK) return status;
     memcpy(qs, q, (size_t)n * sizeof(double));
-    for (int c = 0; c < columns; ++c) {
+    for (int c = 0; c < n; ++c) {
         const double h = 6.0554544523933395e-06 * (fabs(q[c]) > 1.0 ? fabs(q[c]) : 1.0);
         double *hi = plus, *lo = minus, step = 2.0 * h;
         qs[c] = q[c] + h;
-        if (part_forces(run, spec, qs, qd, plus) != CCDYN_OK) {
+        if (load_forces(run, qs, plus) != CCDYN_OK) {
             hi = base;
             step = h;
         }
         qs[c] = q[c] - h;
-        if (part_forces(run, spec, qs, qd, minus) != CCDYN_OK) {
+        if (load_forces(run, qs, minus) != CCDYN_OK) {
             if (hi == base) return CCDYN_ERR_STATE;
             lo = base;
             step = h;
@@ -101,44 +95,23 @@ static int add_differences(ccdyn_cvode *run, const ccdyn_contact_spec *spec, con
 }
 
 /* the station loads' and the contact's stiffness d gen / dq (n x n, row-major, into
-   run->gen_scratch + 4 n) at y = [q, qd] (qd held), by central differences (one-sided where a
-   step leaves the chart); only these reach the analytic Jacobian: the callback refuses it.
-   The contact's part differences only the stations of a negative gap at q (the others carry
-   no force at q nor, but for one crossing the surface within the step, at q +- h) and only
-   the columns of the segments up to the last of them (a station moves with the segments up
-   to its own only): at rest on a plane a few stations of the 16 and, for stations on the
-   first section, half the columns */
+   run->gen_scratch + 4 n) at y = [q, qd] (qd held); only these reach the analytic Jacobian:
+   the callback refuses it. The station loads' by central differences of their generalized
+   force (one-sided where a step leaves the chart); the contact's from ccdyn_contact_stiffness
+   (the law's derivatives analytic at the touching stations, their Jacobians' derivative by
+   differences in the columns of the segments up to the last of them) */
 int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *y, double **out)
 {
-    const int n = run->n, m = run->n_contact, K = run->n_obstacles;
+    const int n = run->n;
     const double *q = y, *qd = y + n;
     double *dgen = run->gen_scratch + 4 * n;
     int status = CCDYN_OK;
     memset(dgen, 0, (size_t)n * n * sizeof(double));
-    if (run->n_station_loads > 0) status = add_differences(run, NULL, q, qd, n, dgen);
-    if (status == CCDYN_OK && m > 0) {
+    if (run->n_station_loads > 0) status = add_differences(run, q, dgen);
+    if (status == CCDYN_OK && run->n_contact > 0) {
         const ccdyn_contact_spec all = spec_of(run);
-        double *near_x = run->contact_near, *near_radius = near_x + m, *gap = near_radius + m;
-        int count = 0, last = -1;
-        status = ccdyn_contact_one(&all, run->n_segments, q, qd, run->p, run->contact_gen, NULL,
-                                   NULL, NULL, gap, run->contact_work);
-        if (status != CCDYN_OK) return status;
-        for (int k = 0; k < m; ++k) {
-            int touching = 0;
-            for (int j = 0; j < K; ++j)
-                if (gap[(size_t)j * m + k] < 0.0) touching = 1;
-            if (!touching) continue;
-            run->contact_near_index[count] = run->contact_index[k];
-            near_x[count] = run->contact_x[k];
-            near_radius[count] = run->contact_radius[k];
-            if (run->contact_index[k] > last) last = run->contact_index[k];
-            ++count;
-        }
-        if (count > 0) {
-            const ccdyn_contact_spec near = {K, count, run->contact_obstacles, run->contact_law,
-                                             run->contact_near_index, near_x, near_radius};
-            status = add_differences(run, &near, q, qd, 3 * (last + 1), dgen);
-        }
+        status = ccdyn_contact_stiffness(&all, run->n_segments, q, qd, run->p, dgen,
+                                         run->contact_work);
     }
     if (status != CCDYN_OK) return status;
     *out = dgen;
@@ -350,10 +323,10 @@ static void clear_contact(ccdyn_cvode *run)
 {
     free(run->contact_obstacles); free(run->contact_index); free(run->contact_x);
     free(run->contact_radius); free(run->contact_work); free(run->contact_gen);
-    free(run->contact_dqd); free(run->contact_near_index); free(run->contact_near);
+    free(run->contact_dqd);
     run->contact_obstacles = run->contact_x = run->contact_radius = NULL;
-    run->contact_work = run->contact_gen = run->contact_dqd = run->contact_near = NULL;
-    run->contact_index = run->contact_near_index = NULL;
+    run->contact_work = run->contact_gen = run->contact_dqd = NULL;
+    run->contact_index = NULL;
     run->n_contact = run->n_obstacles = 0;
 }
 
@@ -397,11 +370,8 @@ int ccdyn_cvode_set_contact(ccdyn_cvode *run, int n_obstacles, const double *obs
         NULL, ccdyn_contact_work_size(run->n_segments, n_obstacles, n_stations));
     run->contact_gen = ccdyn_loop_doubles(NULL, n);
     run->contact_dqd = ccdyn_loop_doubles(NULL, n * n);
-    run->contact_near_index = (int *)malloc((size_t)n_stations * sizeof(int));
-    run->contact_near = ccdyn_loop_doubles(NULL, (2 + n_obstacles) * n_stations);
     if (!run->contact_obstacles || !run->contact_index || !run->contact_x
         || !run->contact_radius || !run->contact_work || !run->contact_gen || !run->contact_dqd
-        || !run->contact_near_index || !run->contact_near
         || ccdyn_loop_gen_buffers(run) != 0) {
         clear_contact(run);
         ccdyn_loop_message(run, "out of memory");
