@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "ccdyn.h"
-#include "ccdyn_cvode.h"   /* ccdyn_contact_forces (ccdyn_contact.c, linked beside) */
+#include "ccdyn_cvode.h"   /* ccdyn_contact_forces, _derivatives (ccdyn_contact.c, linked beside) */
 
 static double uniform(double lo, double hi) { return lo + (hi - lo) * (rand() / (double)RAND_MAX); }
 
@@ -132,6 +132,20 @@ int main(void)
                 && (sc != CCDYN_ERR_STATE || sn != CCDYN_ERR_STATE)) {
                 fprintf(stderr, "invalid state accepted by the contact\n");
                 return 1;
+            }
+            {   /* the derivatives (ccdyn_contact_derivatives), the same states */
+                double *dq = malloc(sizeof(double) * n * n * B);
+                double *dqd = malloc(sizeof(double) * n * n * B);
+                const int sd = ccdyn_contact_derivatives(N, B, q, qd, p, K, obstacles, law, M,
+                                                         idx, xs, radius, gen, dq, dqd, cwork);
+                if ((trial % 10 == 3 || trial % 10 == 5 || trial % 10 == 7)
+                    && sd != CCDYN_ERR_STATE) {
+                    fprintf(stderr, "invalid state accepted by the contact's derivatives\n");
+                    return 1;
+                }
+                calls += 1;
+                errors += sd != 0;
+                free(dq); free(dqd);
             }
             obstacles[0] = 9.0;
             const int bad_kind = ccdyn_contact_forces(N, B, q, qd, p, K, obstacles, law, M, idx,

@@ -25,6 +25,7 @@
 
 #include "ccdyn.h"
 #include "ccdyn_cvode.h"
+#include "ccdyn_internal.h"
 #include "ccdyn_loop.h"
 
 /* the normal where the closest point is not unique (obstacles.py's FALLBACK) */
@@ -290,33 +291,28 @@ int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, co
                       const double *p, double *gen, double *dgen_dqd, double *force,
                       double *normal_force, double *gap, double *work)
 {
-    /* every station's position first (no Jacobians); then the Jacobians and velocities of
-       the near stations only, those of a negative gap (elsewhere the force is zero) */
+    /* every station's position and own Jacobian columns first, from one chain; then the
+       whole Jacobians and velocities of the near stations only, those of a negative gap
+       (elsewhere the force is zero), from the same chain */
     const int n = 3 * N, m = spec->n_stations, K = spec->n_obstacles;
-    double *position = work, *rotation = position + 3 * m;
-    double *near_position = rotation + 9 * m, *near_rotation = near_position + 3 * m;
-    double *g = near_rotation + 9 * m, *normal = g + (size_t)K * m;
+    double *position = work, *locals = position + 3 * m;   /* 18 m of the 21 m after it */
+    double *g = position + 24 * m, *normal = g + (size_t)K * m;
     double *J = normal + 3 * (size_t)K * m, *T = J + 6 * (size_t)n * m, *chain = T + 3 * n;
-    double *near_x = chain + ccdyn_stations_work_size(N);
-    int *near = (int *)(near_x + m), *segment = near + m;
+    int *near = (int *)(chain + ccdyn_stations_work_size(N) + m);
     memset(gen, 0, (size_t)n * sizeof(double));
     if (dgen_dqd) memset(dgen_dqd, 0, (size_t)n * n * sizeof(double));
     if (force) memset(force, 0, 3 * (size_t)m * sizeof(double));
     if (normal_force) memset(normal_force, 0, (size_t)K * m * sizeof(double));
     if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
-    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, NULL,
-                                chain);
+    const int status = ccdyn_stations_positions(N, q, m, spec->index, spec->x, p, position,
+                                                locals, chain);
     if (status != CCDYN_OK) return status;
     const int count = near_stations(spec, position, g, normal, near);
     if (gap) memcpy(gap, g, (size_t)K * m * sizeof(double));
     if (count == 0) return CCDYN_OK;
-    for (int c = 0; c < count; ++c) {
-        near_x[c] = spec->x[near[c]];
-        segment[c] = spec->index[near[c]];
-    }
-    status = ccdyn_stations(N, 1, count, q, segment, near_x, p, near_position, near_rotation,
-                            J, chain);
-    if (status != CCDYN_OK) return status;
+    for (int c = 0; c < count; ++c)
+        ccdyn_station_jacobian(N, spec->index[near[c]], position + 3 * near[c],
+                               locals + 18 * (size_t)near[c], chain, J + 6 * (size_t)n * c);
     for (int c = 0; c < count; ++c) {
         const int k = near[c];
         const double *Jk = J + 6 * (size_t)n * c;   /* rows 0-2: J_v, row-major 3 x n */
@@ -377,8 +373,9 @@ int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double 
     double *Jp = near_x + 3 * m, *Jm = Jp + 6 * (size_t)n * m, *F = Jm + 6 * (size_t)n * m;
     double *A = F + 3 * m, *B = A + 9 * m;
     if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
-    int status = ccdyn_stations(N, 1, m, q, spec->index, spec->x, p, position, rotation, NULL,
-                                chain);
+    double *locals = rotation;   /* 18 m of rotation, near_position, near_rotation (21 m) */
+    int status = ccdyn_stations_positions(N, q, m, spec->index, spec->x, p, position, locals,
+                                          chain);
     if (status != CCDYN_OK) return status;
     const int count = near_stations(spec, position, g, normal, near);
     if (count == 0) return CCDYN_OK;
@@ -387,10 +384,9 @@ int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double 
         near_x[c] = spec->x[near[c]];
         segment[c] = spec->index[near[c]];
         if (segment[c] > last) last = segment[c];
+        ccdyn_station_jacobian(N, segment[c], position + 3 * near[c],
+                               locals + 18 * (size_t)near[c], chain, J + 6 * (size_t)n * c);
     }
-    status = ccdyn_stations(N, 1, count, q, segment, near_x, p, near_position, near_rotation,
-                            J, chain);
-    if (status != CCDYN_OK) return status;
     /* per near station: f, df/dx, df/dv summed over the obstacles; then J_v^T (df/dx) J_v */
     for (int c = 0; c < count; ++c) {
         const int k = near[c];

@@ -466,6 +466,16 @@ void ccdyn_station_forces_one(int N, const double *q, int m, const int *index, c
                               const double *wrench, const int *body, const double *p,
                               double *work, double *out);
 
+/* ccdyn_kinematics.c, one state's stations in two phases (the contact's): every station's
+   position (m x 3) and its own Jacobian columns locals (m x 18, [R_i Jv(x); R_i Jw(x)]) from
+   one chain kept in work (ccdyn_stations_work_size doubles), the checks and status of
+   ccdyn_stations; then the geometric Jacobian J (6 x n) of station (segment i, position,
+   local) from that chain, as ccdyn_stations gives it */
+int ccdyn_stations_positions(int N, const double *q, int m, const int *index, const double *x,
+                             const double *p, double *positions, double *locals, double *work);
+void ccdyn_station_jacobian(int N, int i, const double *position, const double *local,
+                            const double *work, double *J);
+
 /* ccdyn_recursion_derivatives.c: the records of every segment (the q-dependent kernels), the
    tangent passes, and one state's d tau_load / d (q, qd, qdd) */
 void ccdyn_derivatives_prepare(int N, const double *q, const double *p, const double *ext,

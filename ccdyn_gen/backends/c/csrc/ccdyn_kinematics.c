@@ -10,6 +10,10 @@
  * The Jacobian (rows [v; w], world frame, base at rest): segment j < i moves the tip frame
  * j+1 with R_j J_tip,j and the rest rigidly, columns [R_j Jv_j + (R_j Jw_j) x (p - p_{j+1});
  * R_j Jw_j]; segment i's columns are R_i J(x); the segments after i do not move it.
+ *
+ * For the contact (ccdyn_contact.c), one state in two phases from one chain: every station's
+ * position with its own columns (ccdyn_stations_positions), then the whole Jacobian of the
+ * few that touch (ccdyn_station_jacobian), the chain not built again.
  */
 #include <math.h>
 #include <string.h>
@@ -100,6 +104,54 @@ static int chain_count(int m, const int *index)
     return count;
 }
 
+/* the station's geometric Jacobian J (6 x n, row-major) from its position, its own columns
+   local = [R_i Jv(x); R_i Jw(x)] (18) and the chain (with its Jacobians) */
+static void assemble_jacobian(int n, int i, const double *position, const double *local,
+                              const double *work, double *J)
+{
+    memset(J, 0, 6 * (size_t)n * sizeof(double));
+    for (int j = 0; j < i; ++j) {
+        const double *c = work + CHAIN_STRIDE * j;
+        const double *tip = c + CHAIN_STRIDE + CHAIN_P;
+        const double lever[3] = {position[0] - tip[0], position[1] - tip[1],
+                                 position[2] - tip[2]};
+        for (int col = 0; col < 3; ++col) {
+            const double w[3] = {c[CHAIN_W + col], c[CHAIN_W + 3 + col], c[CHAIN_W + 6 + col]};
+            double wxl[3];
+            cross(w, lever, wxl);
+            for (int a = 0; a < 3; ++a) {
+                J[a * n + 3 * j + col] = c[CHAIN_V + 3 * a + col] + wxl[a];
+                J[(3 + a) * n + 3 * j + col] = w[a];
+            }
+        }
+    }
+    for (int r = 0; r < 6; ++r)
+        for (int col = 0; col < 3; ++col) J[r * n + 3 * i + col] = local[3 * r + col];
+}
+
+int ccdyn_stations_positions(int N, const double *q, int m, const int *index, const double *x,
+                             const double *p, double *positions, double *locals, double *work)
+{
+    int status = stations_status(N, 1, m, index, x, p);
+    if (status != CCDYN_OK) return status;
+    if (!batch_ok(N, 1, q, NULL, NULL, NULL, p)) return CCDYN_ERR_STATE;
+    const int count = chain_count(m, index);
+    chain(count, q, p, 1, work);
+    for (int k = 0; k < m; ++k) {
+        double rotation[9];
+        station(q, index[k], x[k], p, work, count, positions + 3 * k, rotation,
+                locals + 18 * (size_t)k);
+    }
+    return finite_ok(3 * m, positions) && finite_ok(18 * m, locals) ? CCDYN_OK
+                                                                    : CCDYN_ERR_RANGE;
+}
+
+void ccdyn_station_jacobian(int N, int i, const double *position, const double *local,
+                            const double *work, double *J)
+{
+    assemble_jacobian(3 * N, i, position, local, work, J);
+}
+
 int ccdyn_stations(int n_segments, int n_batch, int n_stations, const double *q,
                    const int *index, const double *x, const double *p, double *positions,
                    double *rotations, double *jacobians, double *work)
@@ -119,26 +171,7 @@ int ccdyn_stations(int n_segments, int n_batch, int n_stations, const double *q,
             double local[18];
             station(qb, i, x[k], p, work, count, position, rotation, jacobians ? local : NULL);
             if (!jacobians) continue;
-            double *J = jacobians + 6 * (size_t)n * at;   /* 6 x n, row-major */
-            memset(J, 0, 6 * (size_t)n * sizeof(double));
-            for (int j = 0; j < i; ++j) {
-                const double *c = work + CHAIN_STRIDE * j;
-                const double *tip = c + CHAIN_STRIDE + CHAIN_P;
-                const double lever[3] = {position[0] - tip[0], position[1] - tip[1],
-                                         position[2] - tip[2]};
-                for (int col = 0; col < 3; ++col) {
-                    const double w[3] = {c[CHAIN_W + col], c[CHAIN_W + 3 + col],
-                                         c[CHAIN_W + 6 + col]};
-                    double wxl[3];
-                    cross(w, lever, wxl);
-                    for (int a = 0; a < 3; ++a) {
-                        J[a * n + 3 * j + col] = c[CHAIN_V + 3 * a + col] + wxl[a];
-                        J[(3 + a) * n + 3 * j + col] = w[a];
-                    }
-                }
-            }
-            for (int r = 0; r < 6; ++r)
-                for (int col = 0; col < 3; ++col) J[r * n + 3 * i + col] = local[3 * r + col];
+            assemble_jacobian(n, i, position, local, work, jacobians + 6 * (size_t)n * at);
         }
     }
     const size_t count_out = (size_t)n_batch * m;
