@@ -265,6 +265,46 @@ def test_a_robot_inside_a_tube_stays_inside_over_an_actuated_run():
         assert radial.max() < 1.5 * RHO
 
 
+#: docs/contact.md's bound for a robot pressed into an obstacle by its actuation (the defaults'
+#: 1% is for the paper's robot at rest under its own weight): 5% of its radius
+ACTUATED_PENETRATION_BOUND = 0.05
+
+
+def test_a_tendon_robot_bent_inside_a_tube_stays_inside_for_two_seconds():
+    """docs/contact.md's case (c) for the whole 2 s: the paper's two sections with gravity and
+    a tendon to section 2's tip, inside a tube of inner radius 60 mm about the base axis,
+    from rest on the tube's floor; the tension ramps to 120 N over 1 s and holds (free, it
+    would swing the backbone 195 mm off the axis). The robot stays inside: the deepest
+    penetration over the run is below docs/contact.md's bound (5% of the radius), every
+    station's centre stays within the tube's radius less the robot's, to that bound, and at
+    the end the tip rests on the wall, pressed there by the tendon."""
+    tube_radius, duration = 0.06, 2.0
+    tube = Tube([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], tube_radius)
+    robot = Robot([Segment.paper()] * 2, coordinates="bending",
+                  tendons=[Tendon(end_section=1, angle=np.pi / 2, offset=0.02)],
+                  obstacles=[tube], contact=Contact())
+
+    def tension(t, q, qd):
+        return [120.0 * min(1.0, 2.0 * t / duration)]
+    q0 = robot.static_equilibrium([0.0])                      # at rest on the tube's floor
+    t_eval = np.linspace(0.0, duration, 401)
+    traj = robot.simulate(q0, np.zeros(robot.n_dof), duration, actuation=tension,
+                          t_eval=t_eval, progress=False)
+    assert traj.status == 0, traj.message
+    assert traj.t[-1] == duration
+    bound = ACTUATED_PENETRATION_BOUND * RHO
+    assert traj.contact_touching[0].any()                     # on the floor at the start
+    assert traj.contact_touching[-1, -1]                      # the tip on the wall at the end
+    assert 0.0 < traj.contact_penetration.max() < bound
+    s = traj.contact_s
+    for q in traj.q:
+        radial = np.hypot(*robot.pose(q, s)[0][:, :2].T)
+        assert radial.max() < tube_radius - RHO + bound
+    # the tendon drives it into the wall: free, the backbone would leave the tube
+    free = robot.static_equilibrium([120.0], obstacles=[])
+    assert np.hypot(*robot.backbone(free, 31).reshape(-1, 3)[:, :2].T).max() > 3 * tube_radius
+
+
 def test_the_records_are_the_contact_at_the_samples_and_save():
     plane = Plane([0.0, -RHO - 1e-3, 0.0], [0.0, 1.0, 0.0])
     robot = Robot.paper(2, coordinates="bending")
