@@ -272,22 +272,37 @@ def arcs_table(arcs=(1, 2, 4, 8), dampings=(0.05, 0.002), duration=2.0, kappa=0.
     return rows
 
 
+#: contact_table's paper free fall: the plane y = FALL_PLANE_Y (m) under the base, normal +y
+#: (docs/contact.md's case (a))
+FALL_PLANE_Y = -0.075
+
+
 def contact_table(arcs=4, drop=0.01, duration=2.0, repeat=5, file=sys.stdout):
-    """The paper's robot (Table 1, gravity -y, `arcs` per section, bending chart) released
-    straight and at rest `drop` above a plane under it, falling onto it and coming to rest,
-    on the stiff default (STIFF_SOLVER: ESDIRK, Newton by blocks, the analytic Jacobian with
-    the contact's derivatives in C) with the default Contact and stations, through
-    compiled.integrate(contact=...) with simulate's output step; beside it the same release
-    without the plane (the runs alternating, median of `repeat`). Wall time is the loop's
-    (IntegrationResult.wall_time), the contact record at the outputs after it."""
+    """The paper's robot (Table 1, gravity -y, `arcs` per section, bending chart) on the stiff
+    default (STIFF_SOLVER: ESDIRK, Newton by blocks, the analytic Jacobian with the contact's
+    derivatives in C) with the default Contact and stations, through
+    compiled.integrate(contact=...) with simulate's output step, in two releases, each onto a
+    plane and without it (the four runs alternating, median of `repeat`): released straight
+    and at rest `drop` above a plane under it; and the paper's free fall (released at rest bent
+    at kappa = 0.13 1/m, paper_case("free-fall")) over the plane y = FALL_PLANE_Y, which its
+    tip sags through (docs/contact.md's case (a), the issue's target of 50x real time). Wall
+    time is the loop's (IntegrationResult.wall_time), the contact record at the outputs after
+    it."""
     from ..model.contact import ContactModel, Plane
-    from ..model.robot import Robot
     from ..simulation.solvers import compiled
     from ..simulation.solvers.policy import STIFF_SOLVER, extension_rate_atol
-    robot = Robot.paper(2, arcs=arcs, coordinates="bending", backend="c")
+    robot, fall_q0, _, _ = paper_case("free-fall", backend="c", coordinates="bending", arcs=arcs)
     n, radius = robot.n_dof, robot.segments[0].radius
-    q0 = robot.state_from_curvature(0.0, 0.0)
-    model = ContactModel(robot, Plane([0.0, -radius - drop, 0.0], [0.0, 1.0, 0.0]))
+    releases = {
+        "drop": (robot.state_from_curvature(0.0, 0.0),
+                 ContactModel(robot, Plane([0.0, -radius - drop, 0.0], [0.0, 1.0, 0.0]))),
+        "fall": (fall_q0, ContactModel(robot, Plane([0.0, FALL_PLANE_Y, 0.0], [0.0, 1.0, 0.0]))),
+    }
+    labels = {("drop", "plane"): f"falling {1e3 * drop:g} mm onto a plane",
+              ("drop", "free"): "the same release, no plane",
+              ("fall", "plane"): f"the paper's free fall onto a plane {-1e3 * FALL_PLANE_Y:g} mm "
+                                 f"below the base",
+              ("fall", "free"): "the paper's free fall, no plane"}
     atol = np.repeat([STIFF_SOLVER["atol"], STIFF_SOLVER["rate_atol"]], n)
     atol[n + 2::3] = extension_rate_atol(robot)
     t_eval = np.linspace(0.0, duration, int(round(duration / DEFAULT_OUTPUT_STEP)) + 1)
@@ -296,28 +311,28 @@ def contact_table(arcs=4, drop=0.01, duration=2.0, repeat=5, file=sys.stdout):
     print("| run | dof | stations | steps | dynamics | Jacobians | wall (ms, median) | "
           "x real time | deepest penetration (% of R) | touching at the end |", file=file)
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|", file=file)
-    walls = {"plane": [], "free": []}
+    walls = {key: [] for key in labels}
     last = {}
     for _ in range(max(int(repeat), 1)):
-        for name, contact in (("plane", model), ("free", None)):
-            result = compiled.integrate(robot, q0, None, duration, contact=contact, **options)
-            walls[name].append(result.wall_time)
-            last[name] = result
+        for release, name in labels:
+            q0, model = releases[release]
+            result = compiled.integrate(robot, q0, None, duration,
+                                        contact=model if name == "plane" else None, **options)
+            walls[release, name].append(result.wall_time)
+            last[release, name] = result
     rows = []
-    for name in ("plane", "free"):
-        result, wall = last[name], float(np.median(walls[name]))
+    for (release, name), label in labels.items():
+        result, wall = last[release, name], float(np.median(walls[release, name]))
         record = result.contact
+        stations = len(releases[release][1].stations) if record else 0
         depth = 100 * float(-record["gap"].min()) / radius if record else float("nan")
         touching = int(record["touching"][-1].any(axis=0).sum()) if record else 0
-        row = dict(run=name, dof=n, stations=len(model.stations) if record else 0,
-                   status=result.status, steps=result.stats["steps"],
-                   dynamics=result.stats["dynamics_calls"],
+        row = dict(run=name, release=release, dof=n, stations=stations, status=result.status,
+                   steps=result.stats["steps"], dynamics=result.stats["dynamics_calls"],
                    jacobians=result.stats["jacobian_evaluations"], wall=wall,
                    real_time=duration / wall, penetration_percent=depth, touching=touching)
         rows.append(row)
-        label = (f"falling {1e3 * drop:g} mm onto a plane" if name == "plane"
-                 else "the same release, no plane")
-        print(f"| {label} | {n} | {row['stations']} | {row['steps']} | {row['dynamics']} | "
+        print(f"| {label} | {n} | {stations} | {row['steps']} | {row['dynamics']} | "
               f"{row['jacobians']} | {1e3 * wall:.1f} | {row['real_time']:.1f} | "
               f"{depth:.2f} | {touching} |", file=file, flush=True)
     return rows
@@ -403,8 +418,8 @@ def main(cases=tuple(PAPER_CASES), duration=2.0, repeat=5, repeat_ivp=3, referen
                           dampings=(0.05,) if quick else (0.05, 0.002), duration=duration,
                           actuated_arcs=() if quick else (4,), file=file)
         print(f"\nContact: the paper's robot with 4 arcs per section falling onto a plane, "
-              f"{duration:g} s on the stiff default (target: 50x real time or more):\n",
-              file=file)
+              f"{duration:g} s on the stiff default (target: 50x real time or more for the "
+              f"paper's free fall):\n", file=file)
         contact = contact_table(duration=duration, repeat=repeat, file=file)
         print("\nThe fixed-rate stepper (robot.stepper): one 1 ms step with a new input at "
               "every step, beside one forward-dynamics call and one 1 ms simulate call (a cold "
