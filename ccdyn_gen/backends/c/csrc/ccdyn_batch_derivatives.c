@@ -94,6 +94,26 @@ int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *
     return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
+int ccdyn_forward_dynamics_terms_gen(int n_segments, int n_batch, const double *q,
+                                     const double *qd, const double *tau, const double *ext,
+                                     const double *gen, const double *p, double *work,
+                                     double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(N, n_batch, q, qd, tau, ext, p) || !gen || !finite_ok(n * n_batch, gen))
+        return CCDYN_ERR_STATE;
+    double *scratch = work + derivatives_scratch_offset(N);
+    for (int b = 0; b < n_batch; ++b) {
+        double *o = out + 3 * n * n * b;
+        int status = ccdyn_forward_terms_gen(N, q + n * b, qd + n * b, tau + n * b,
+                                             ext ? ext + CCDYN_EXT_SIZE * b : NULL, gen + n * b,
+                                             p, work, scratch, o, o + n * n, NULL, NULL,
+                                             o + 2 * n * n);
+        if (status != CCDYN_OK) return status;
+    }
+    return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
 int ccdyn_forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
                                        const double *qd, const double *tau, const double *p,
                                        double *work, double *out, double *qdd_out)

@@ -89,5 +89,12 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
 int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *q,
                                      const double *qd, const double *tau, const double *ext,
                                      const double *p, double *work, double *out);
+/* the same terms with n more generalized forces gen (n_batch x n) on the right-hand side,
+   qdd = FD(q, qd, tau) + H^-1 gen, held constant (their derivatives are not included: the
+   compiled loop subtracts its station loads' and contact's, ccdyn_loop_stations.c) */
+int ccdyn_forward_dynamics_terms_gen(int n_segments, int n_batch, const double *q,
+                                     const double *qd, const double *tau, const double *ext,
+                                     const double *gen, const double *p, double *work,
+                                     double *out);
 
 #endif

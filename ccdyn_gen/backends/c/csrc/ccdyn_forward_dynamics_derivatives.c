@@ -54,7 +54,8 @@ static fd_scratch fd_scratch_at(double *scratch, int n)
 }
 
 /* One state's forward-dynamics derivatives before H^-1 is applied: with
-   qdd = H^-1 (J_act^T tau - ID(q, qd, 0)), K = d(ID(q, qd, qdd) - J_act^T tau)/dq and
+   qdd = H^-1 (J_act^T tau - ID(q, qd, 0)) (ccdyn_forward_terms_gen: + gen, n more generalized
+   forces held constant, their own derivatives not included), K = d(ID(q, qd, qdd) - J_act^T tau)/dq and
    C = dID/dqd at that qdd (dqdd/dq = -H^-1 K, dqdd/dqd = -H^-1 C), into dq and dqd; dtau
    (NULL: skipped) <- J_act^T; dw (NULL: skipped) <- J_tip^T (d tau / d w = -J_tip^T);
    H_out (NULL: skipped) <- H. Leaves qdd in qdd and H's Cholesky factor in H (inverse
@@ -62,6 +63,15 @@ static fd_scratch fd_scratch_at(double *scratch, int n)
 int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double *taub,
                         const double *eb, const double *p, double *work, double *scratch,
                         double *dq, double *dqd, double *dtau, double *dw, double *H_out)
+{
+    return ccdyn_forward_terms_gen(N, qb, qdb, taub, eb, NULL, p, work, scratch, dq, dqd, dtau,
+                                   dw, H_out);
+}
+
+int ccdyn_forward_terms_gen(int N, const double *qb, const double *qdb, const double *taub,
+                            const double *eb, const double *gen, const double *p, double *work,
+                            double *scratch, double *dq, double *dqd, double *dtau, double *dw,
+                            double *H_out)
 {
     const int n = 3 * N;
     const fd_scratch f = fd_scratch_at(scratch, n);
@@ -85,6 +95,8 @@ int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double
                 for (int a = 0; a < 3; ++a) dtau[(3 * i + c) * n + 3 * i + a] = Jact[3 * a + c];
         }
     }
+    if (gen)   /* n more generalized forces, held: the qdd of the derivative pass only */
+        for (int k = 0; k < n; ++k) rhs[k] += gen[k];
     int status = ccdyn_cholesky(n, H, col);
     if (status != CCDYN_OK) return status;
     memcpy(qdd, rhs, sizeof(double) * n);

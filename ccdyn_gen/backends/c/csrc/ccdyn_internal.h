@@ -492,6 +492,10 @@ void ccdyn_inverse_dynamics_derivatives_one(int N, const double *q, const double
 int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double *taub,
                         const double *eb, const double *p, double *work, double *scratch,
                         double *dq, double *dqd, double *dtau, double *dw, double *H_out);
+int ccdyn_forward_terms_gen(int N, const double *qb, const double *qdb, const double *taub,
+                            const double *eb, const double *gen, const double *p, double *work,
+                            double *scratch, double *dq, double *dqd, double *dtau, double *dw,
+                            double *H_out);
 int ccdyn_forward_dynamics_derivatives_one(int N, const double *q, const double *qd,
                                            const double *tau, const double *ext,
                                            const double *p, double *work, double *scratch,

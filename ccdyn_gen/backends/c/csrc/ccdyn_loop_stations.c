@@ -149,42 +149,35 @@ static int solve_spd(int n, double *H, int m, double *X)
 }
 
 /* the scratch after the stiffness' (4 n + n^2): the terms (3 n^2), the solve's right-hand
-   sides (2 n^2), the inverse dynamics' derivatives at two accelerations (2 x 3 n^2), then
-   gen, qdd without and with the loads (3 n) */
+   sides (2 n^2), then gen (n) */
 static double *terms_scratch(ccdyn_cvode *run) { return run->gen_scratch + 4 * run->n
                                                         + (size_t)run->n * run->n; }
 
 /* K, C, H (row-major n x n each, into terms) of the forward dynamics with the station loads
-   (ccdyn_forward_dynamics_terms_ext's, and ccdyn_cvode.h's station loads): the terms without
-   them, whose inverse dynamics' derivatives are taken at qdd0 = FD(q, qd, tau), moved to the
-   true qdd1 = FD + H^-1 gen (ID is affine in qdd: K += dID/dq (qdd1) - dID/dq (qdd0)), and
-   the loads' stiffness: K -= d gen / dq */
+   and the contact (ccdyn_cvode.h's): the terms at the true qdd = FD + H^-1 gen with gen held
+   (ccdyn_forward_dynamics_terms_gen), then the loads' derivatives: K -= d gen / dq (the
+   station loads' and the contact's, ccdyn_loop_station_stiffness), C -= dQ_c/dqd */
 int ccdyn_loop_station_terms(ccdyn_cvode *run, const double *y, double *terms)
 {
     const int N = run->n_segments, n = run->n;
     const size_t nn = (size_t)n * n;
-    double *D0 = terms_scratch(run) + 5 * nn, *D1 = D0 + 3 * nn, *gen = D1 + 3 * nn;
-    double *qdd0 = gen + n, *qdd1 = qdd0 + n, *dgen;
-    int status = ccdyn_forward_dynamics_terms_ext(N, 1, y, y + n, run->tau, run->ext, run->p,
-                                                  run->dwork, terms);
-    if (status == CCDYN_OK)
-        status = ccdyn_forward_dynamics_ext(N, 1, run->fd_method, y, y + n, run->tau,
-                                            run->ext, run->p, run->work, qdd0);
-    if (status == CCDYN_OK) status = station_forces(run, y, y + n, gen);
-    if (status == CCDYN_OK)
-        status = ccdyn_forward_dynamics_gen(N, 1, run->fd_method, y, y + n, run->tau,
-                                            run->ext, gen, run->p, run->work, qdd1);
-    if (status == CCDYN_OK)
-        status = ccdyn_inverse_dynamics_derivatives_ext(N, 1, y, y + n, qdd0, run->ext,
-                                                        run->p, run->dwork, D0, NULL);
-    if (status == CCDYN_OK)
-        status = ccdyn_inverse_dynamics_derivatives_ext(N, 1, y, y + n, qdd1, run->ext,
-                                                        run->p, run->dwork, D1, NULL);
-    if (status == CCDYN_OK) status = ccdyn_loop_station_stiffness(run, y, &dgen);
-    if (status == CCDYN_OK && run->n_contact > 0)
+    double *gen = terms_scratch(run) + 5 * nn, *dgen;
+    int status = CCDYN_OK;
+    if (run->n_station_loads == 0)
+        memset(gen, 0, (size_t)n * sizeof(double));
+    else
+        status = load_forces(run, y, gen);
+    if (status == CCDYN_OK && run->n_contact > 0) {
         status = ccdyn_loop_contact_force(run, y, y + n, run->contact_gen, run->contact_dqd);
+        if (status == CCDYN_OK)
+            for (int k = 0; k < n; ++k) gen[k] += run->contact_gen[k];
+    }
+    if (status == CCDYN_OK)
+        status = ccdyn_forward_dynamics_terms_gen(N, 1, y, y + n, run->tau, run->ext, gen,
+                                                  run->p, run->dwork, terms);
+    if (status == CCDYN_OK) status = ccdyn_loop_station_stiffness(run, y, &dgen);
     if (status != CCDYN_OK) return status;
-    for (size_t k = 0; k < nn; ++k) terms[k] += D1[k] - D0[k] - dgen[k];
+    for (size_t k = 0; k < nn; ++k) terms[k] -= dgen[k];
     if (run->n_contact > 0)
         for (size_t k = 0; k < nn; ++k) terms[nn + k] -= run->contact_dqd[k];
     return CCDYN_OK;
@@ -235,8 +228,8 @@ int ccdyn_loop_gen_buffers(ccdyn_cvode *run)
     if (!run->gen) run->gen = ccdyn_loop_doubles(NULL, n);
     if (!run->gen_buf) run->gen_buf = ccdyn_loop_doubles(NULL, n);
     /* the stiffness' q, plus, minus, base (4 n) and d gen/dq (n^2), then terms_scratch's
-       (11 n^2 + 3 n) */
-    if (!run->gen_scratch) run->gen_scratch = ccdyn_loop_doubles(NULL, 7 * n + 12 * n * n);
+       (5 n^2 + n) */
+    if (!run->gen_scratch) run->gen_scratch = ccdyn_loop_doubles(NULL, 5 * n + 6 * n * n);
     if (!run->station_work)
         run->station_work = ccdyn_loop_doubles(NULL, ccdyn_stations_work_size(run->n_segments));
     return run->gen && run->gen_buf && run->gen_scratch && run->station_work ? 0 : -1;
