@@ -12,8 +12,9 @@
  * R_j Jw_j]; segment i's columns are R_i J(x); the segments after i do not move it.
  *
  * For the contact (ccdyn_contact.c), one state in two phases from one chain: every station's
- * position with its own columns (ccdyn_stations_positions), then the whole Jacobian of the
- * few that touch (ccdyn_station_jacobian), the chain not built again.
+ * position with its own columns (ccdyn_stations_positions; a station at a segment's tip,
+ * x = 1, is the chain's tip frame and tip Jacobian, no station kernel), then the whole
+ * Jacobian of the few that touch (ccdyn_station_jacobian), the chain not built again.
  */
 #include <math.h>
 #include <string.h>
@@ -138,9 +139,15 @@ int ccdyn_stations_positions(int N, const double *q, int m, const int *index, co
     const int count = chain_count(m, index);
     chain(count, q, p, 1, work);
     for (int k = 0; k < m; ++k) {
-        double rotation[9];
-        station(q, index[k], x[k], p, work, count, positions + 3 * k, rotation,
-                locals + 18 * (size_t)k);
+        double rotation[9], *local = locals + 18 * (size_t)k;
+        if (x[k] == 1.0) {   /* the segment's tip: the chain's next frame and tip Jacobian */
+            const double *c = work + CHAIN_STRIDE * index[k];
+            memcpy(positions + 3 * k, c + CHAIN_STRIDE + CHAIN_P, 3 * sizeof(double));
+            memcpy(local, c + CHAIN_V, 9 * sizeof(double));
+            memcpy(local + 9, c + CHAIN_W, 9 * sizeof(double));
+            continue;
+        }
+        station(q, index[k], x[k], p, work, count, positions + 3 * k, rotation, local);
     }
     return finite_ok(3 * m, positions) && finite_ok(18 * m, locals) ? CCDYN_OK
                                                                     : CCDYN_ERR_RANGE;
