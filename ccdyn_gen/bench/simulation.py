@@ -281,42 +281,53 @@ def contact_table(arcs=4, drop=0.01, duration=2.0, repeat=5, file=sys.stdout):
     """The paper's robot (Table 1, gravity -y, `arcs` per section, bending chart) on the stiff
     default (STIFF_SOLVER: ESDIRK, Newton by blocks, the analytic Jacobian with the contact's
     derivatives in C) with the default Contact and stations, through
-    compiled.integrate(contact=...) with simulate's output step, in two releases, each onto a
-    plane and without it (the four runs alternating, median of `repeat`): released straight
-    and at rest `drop` above a plane under it; and the paper's free fall (released at rest bent
-    at kappa = 0.13 1/m, paper_case("free-fall")) over the plane y = FALL_PLANE_Y, which its
-    tip sags through (docs/contact.md's case (a), the issue's target of 50x real time). Wall
-    time is the loop's (IntegrationResult.wall_time), the contact record at the outputs after
-    it."""
+    compiled.integrate(contact=...) with simulate's output step, in three releases, each onto
+    a plane and without it (the runs alternating, median of `repeat`): released straight and
+    at rest `drop` above a plane under it; and the paper's free fall (released at rest bent at
+    kappa = 0.13 1/m, paper_case("free-fall")) over the plane y = FALL_PLANE_Y, which its tip
+    sags through (docs/contact.md's case (a), the issue's target of 50x real time), with the
+    paper's damping (Robot.paper's default) and with isotropic damping (`ccdyn simulate`'s
+    default with --arcs > 1). Wall time is the loop's (IntegrationResult.wall_time), the
+    contact record at the outputs after it."""
     from ..model.contact import ContactModel, Plane
     from ..simulation.solvers import compiled
     from ..simulation.solvers.policy import STIFF_SOLVER, extension_rate_atol
     robot, fall_q0, _, _ = paper_case("free-fall", backend="c", coordinates="bending", arcs=arcs)
+    isotropic = paper_case("free-fall", backend="c", coordinates="bending", arcs=arcs,
+                           damping_model="isotropic")[0]
     n, radius = robot.n_dof, robot.segments[0].radius
-    releases = {
-        "drop": (robot.state_from_curvature(0.0, 0.0),
-                 ContactModel(robot, Plane([0.0, -radius - drop, 0.0], [0.0, 1.0, 0.0]))),
-        "fall": (fall_q0, ContactModel(robot, Plane([0.0, FALL_PLANE_Y, 0.0], [0.0, 1.0, 0.0]))),
+    fall = Plane([0.0, FALL_PLANE_Y, 0.0], [0.0, 1.0, 0.0])
+    releases = {   # robot, q0, its plane
+        "drop": (robot, robot.state_from_curvature(0.0, 0.0),
+                 Plane([0.0, -radius - drop, 0.0], [0.0, 1.0, 0.0])),
+        "fall": (robot, fall_q0, fall),
+        "fall, isotropic": (isotropic, fall_q0, fall),
     }
+    below = f"{-1e3 * FALL_PLANE_Y:g} mm below the base"
     labels = {("drop", "plane"): f"falling {1e3 * drop:g} mm onto a plane",
               ("drop", "free"): "the same release, no plane",
-              ("fall", "plane"): f"the paper's free fall onto a plane {-1e3 * FALL_PLANE_Y:g} mm "
-                                 f"below the base",
-              ("fall", "free"): "the paper's free fall, no plane"}
+              ("fall", "plane"): f"the paper's free fall onto a plane {below}",
+              ("fall", "free"): "the paper's free fall, no plane",
+              ("fall, isotropic", "plane"): f"the paper's free fall onto a plane {below}, "
+                                            f"isotropic damping (`ccdyn simulate --arcs {arcs}`)",
+              ("fall, isotropic", "free"): "the same, no plane"}
     atol = np.repeat([STIFF_SOLVER["atol"], STIFF_SOLVER["rate_atol"]], n)
     atol[n + 2::3] = extension_rate_atol(robot)
     t_eval = np.linspace(0.0, duration, int(round(duration / DEFAULT_OUTPUT_STEP)) + 1)
     options = dict(t_eval=t_eval, method=STIFF_SOLVER["method"], rtol=STIFF_SOLVER["rtol"],
-                   atol=atol, linear_solver=STIFF_SOLVER["linear_solver"])
+                   linear_solver=STIFF_SOLVER["linear_solver"])
     print("| run | dof | stations | steps | dynamics | Jacobians | wall (ms, median) | "
           "x real time | deepest penetration (% of R) | touching at the end |", file=file)
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|", file=file)
     walls = {key: [] for key in labels}
-    last = {}
+    last, models = {}, {}
     for _ in range(max(int(repeat), 1)):
         for release, name in labels:
-            q0, model = releases[release]
-            result = compiled.integrate(robot, q0, None, duration,
+            run_robot, q0, plane = releases[release]
+            model = models.setdefault(release, ContactModel(run_robot, plane))
+            run_atol = atol.copy()
+            run_atol[n + 2::3] = extension_rate_atol(run_robot)
+            result = compiled.integrate(run_robot, q0, None, duration, atol=run_atol,
                                         contact=model if name == "plane" else None, **options)
             walls[release, name].append(result.wall_time)
             last[release, name] = result
@@ -324,7 +335,7 @@ def contact_table(arcs=4, drop=0.01, duration=2.0, repeat=5, file=sys.stdout):
     for (release, name), label in labels.items():
         result, wall = last[release, name], float(np.median(walls[release, name]))
         record = result.contact
-        stations = len(releases[release][1].stations) if record else 0
+        stations = len(models[release].stations) if record else 0
         depth = 100 * float(-record["gap"].min()) / radius if record else float("nan")
         touching = int(record["touching"][-1].any(axis=0).sum()) if record else 0
         row = dict(run=name, release=release, dof=n, stations=stations, status=result.status,
