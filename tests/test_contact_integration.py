@@ -317,15 +317,51 @@ def test_the_records_are_the_contact_at_the_samples_and_save():
     m = len(record.s)
     assert own.contact_forces.shape == (21, m, 3) and own.contact_touching.shape == (21, m)
     assert own.contact_gap.shape == own.contact_penetration.shape == (21, m)
-    assert np.array_equal(own.contact_forces, record.force)
+    # a compiled run records C's evaluation (the next test), the NumPy model's to 1e-12
+    np.testing.assert_allclose(own.contact_forces, record.force, rtol=0,
+                               atol=1e-12 * np.abs(record.force).max())
     assert np.array_equal(own.contact_touching, record.touching[:, 0])
-    assert np.array_equal(own.contact_gap, record.gap[:, 0])
+    np.testing.assert_allclose(own.contact_gap, record.gap[:, 0], rtol=0, atol=1e-15)
     assert own.contact_touching[-1].any() and np.array_equal(own.contact_s, record.s)
     assert own.solver["loads"]["contact"]["obstacles"][0]["type"] == "plane"
     back = Trajectory.load(own.save(Path(os.environ.get("TMPDIR", "/tmp")) /
                                     f"contact-{os.getpid()}.npz"))
     assert np.array_equal(back.contact_forces, own.contact_forces)
     assert np.array_equal(back.contact_touching, own.contact_touching)
+
+
+def test_a_compiled_run_records_the_contact_from_c_and_solve_ivp_from_numpy(monkeypatch):
+    """The compiled loop's record at the samples (ccdyn_contact_forces, IntegrationResult's
+    contact) goes onto the trajectory as it is, not evaluated again in NumPy (which took
+    longer than the loop itself for a fast run); a solve_ivp run records the NumPy model's
+    evaluation."""
+    from ccdyn_gen.backends.c.integrator import load_integrator
+    from ccdyn_gen.simulation.solvers import contact as c_contact
+    plane = Plane([0.0, -RHO - 1e-3, 0.0], [0.0, 1.0, 0.0])
+    robot = Robot.paper(2, coordinates="bending", obstacles=[plane])
+    q0 = robot.state_from_curvature(0.0, 0.0)
+    t_eval = np.linspace(0, 0.1, 21)
+    evaluations = []
+    evaluate = ContactModel.evaluate
+    monkeypatch.setattr(ContactModel, "evaluate",
+                        lambda self, q, qd: evaluations.append(len(q)) or evaluate(self, q, qd))
+    traj = robot.simulate(q0, None, 0.1, t_eval=t_eval)
+    assert evaluations == []                       # nothing evaluated in NumPy
+    assert traj.solver["integrator"] == "compiled" and traj.contact_touching.any()
+    model = ContactModel(robot, plane)
+    c = c_contact.contact_forces(load_integrator(), robot, traj.q, traj.qd,
+                                 c_contact.check_contact(robot, model))
+    assert np.array_equal(traj.contact_forces, c["force"])
+    assert np.array_equal(traj.contact_gap, c["gap"][:, 0])
+    assert np.array_equal(traj.contact_touching, c["touching"][:, 0])
+    assert np.array_equal(traj.contact_potential, model.contact.potential(c["gap"]).sum(
+        axis=(-2, -1)))
+    ivp = robot.simulate(q0, None, 0.1, t_eval=t_eval, integrator="solve_ivp")
+    assert evaluations[-1] == len(t_eval)          # the samples, in NumPy
+    record = model.evaluate(ivp.q, ivp.qd)
+    assert ivp.contact_touching.any()
+    assert np.array_equal(ivp.contact_forces, record.force)
+    assert np.array_equal(ivp.contact_gap, record.gap[:, 0])
 
 
 def test_a_batch_shares_the_obstacles():

@@ -385,7 +385,8 @@ class _Plan:
                           base_rotation=None if poses is None else poses[0],
                           base_position=None if poses is None else poses[1])
         traj.__dict__["_energy_source"] = energy
-        record_contact(traj, self.run_robot, loads.station, result.q, result.qd)
+        record_contact(traj, self.run_robot, loads.station, result.q, result.qd,
+                       getattr(result, "contact", None))
         return traj
 
 

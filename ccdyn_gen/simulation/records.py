@@ -87,11 +87,14 @@ def _loads_info(loads):
     return info
 
 
-def record_contact(traj, run_robot, station, q, qd):
+def record_contact(traj, run_robot, station, q, qd, computed=None):
     """Put the contact at each output sample on the trajectory (q, qd (K, n) in the run
     chart; nothing without contact): contact_s (m,), contact_forces (K, m, 3) (world, N),
     contact_touching (K, m), contact_gap (K, m) (the nearest obstacle's), contact_penetration
-    (K, m) and contact_potential (K,) (J)."""
+    (K, m) and contact_potential (K,) (J). computed: the compiled loop's record at those
+    samples (IntegrationResult.contact, from C: solvers/contact.py's contact_forces), taken
+    as it is; None: the NumPy model evaluates them (ContactModel.evaluate, equal to C's to
+    1e-12)."""
     model = getattr(station, "model", None)
     if model is None:
         return
@@ -104,9 +107,14 @@ def record_contact(traj, run_robot, station, q, qd):
         traj.contact_penetration = np.zeros((0, m))
         traj.contact_potential = np.zeros(0)
         return
-    record = model.evaluate(q, qd)
-    traj.contact_forces = record.force
-    traj.contact_touching = record.touching.any(axis=-2)
-    traj.contact_gap = record.gap.min(axis=-2)
-    traj.contact_penetration = record.penetration.max(axis=-2)
-    traj.contact_potential = model.contact.potential(record.gap).sum(axis=(-2, -1))
+    if (computed is not None and computed["gap"].shape[0] == len(q)
+            and np.array_equal(computed["s"], model.stations.s)):
+        force, touching, gap = computed["force"], computed["touching"], computed["gap"]
+    else:
+        record = model.evaluate(q, qd)
+        force, touching, gap = record.force, record.touching, record.gap
+    traj.contact_forces = force
+    traj.contact_touching = touching.any(axis=-2)
+    traj.contact_gap = gap.min(axis=-2)
+    traj.contact_penetration = np.maximum(-gap, 0.0).max(axis=-2)
+    traj.contact_potential = model.contact.potential(gap).sum(axis=(-2, -1))
