@@ -121,7 +121,7 @@ def _chart_case(request, chart):
 @pytest.mark.parametrize("kind", ["plane", "sphere", "cylinder", "capped", "tube"])
 def test_the_c_derivatives_equal_the_numpy_model(request, loaded, chart, kind):
     """ccdyn_contact_derivatives (what the loop's analytic Jacobian adds): Q_c, dQ_c/dq (the
-    law's derivatives analytic, dJ_v/dq by differences of the station Jacobians) and
+    law's derivatives analytic, dJ_v/dq from the frames' derivative kernels) and
     dQ_c/dqd against the NumPy model's analytic derivatives (model.derivatives, dJ_v/dq from
     the derived frame derivatives), with damping and friction, at touching and clear
     stations; and dQ_c/dq against central differences of C's own Q_c."""

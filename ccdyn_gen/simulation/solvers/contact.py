@@ -139,7 +139,7 @@ def contact_forces(loaded, robot, q, qd, arrays):
 def contact_derivatives(loaded, robot, q, qd, arrays):
     """ccdyn_contact_derivatives at the states q, qd (B, n): dict(gen (B, n), dq (B, n, n),
     dqd (B, n, n)), Q_c and its derivatives as the loop's analytic Jacobian takes them (the
-    law's analytic, the station Jacobians' derivative by differences). ValueError with the C
+    law's and the station Jacobians' derivatives analytic). ValueError with the C
     status when it fails."""
     ffi, lib = loaded.ffi, loaded.lib
     ptr = ffi.from_buffer

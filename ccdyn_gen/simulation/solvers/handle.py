@@ -28,8 +28,8 @@ compiled.integrate / run_checked, which pass them on):
   three (contact.py's check_contact turns them into the C arrays). The right-hand side adds
   Q_c(q, qd) = sum_k J_v(s_k)^T f_k. It keeps the analytic Jacobian (and method="esdirk3"):
   dQ_c/dq and dQ_c/dqd in C with the law's derivatives analytic (the normal stiffness, the
-  damping, the friction; csrc/ccdyn_contact.c's ccdyn_contact_derivatives), the touching
-  stations' Jacobians' derivative dJ_v/dq by central differences.
+  damping, the friction; csrc/ccdyn_contact.c's ccdyn_contact_derivatives), and the touching
+  stations' Jacobians' derivative dJ_v/dq analytic too.
 """
 import warnings
 

@@ -9,7 +9,7 @@
  * Jacobian (ccdyn_contact_derivatives): dQ_c/dqd = sum_k J_v^T (df/dv) J_v and
  * dQ_c/dq = sum_k J_v^T (df/dx) J_v + J_v^T (df/dv) (dJ_v/dq qd) + (dJ_v/dq)^T f_k, the
  * law's df/dx and df/dv analytic (law.py's, with the obstacles' dn/dx), exact on the active
- * set, and dJ_v/dq by central differences of the touching stations' Jacobians. The loop's
+ * set, and dJ_v/dq from the frames' derivative kernels (ccdyn_kinematics.c). The loop's
  * setter ccdyn_cvode_set_contact is in ccdyn_loop_stations.c; this file needs only the
  * library (ccdyn_stations), so that the sanitizer driver links it without SUNDIALS.
  * Hand-written, not generated.
@@ -228,13 +228,14 @@ static double law_force(const double *law, double gap, const double *nrm, const 
    (3 m, 9 m) and of the near ones (again), the gaps (K m) and normals (3 K m), the near
    stations' Jacobians (6 n m), T (3 n), the chain's scratch, the near stations' x (m), then
    their station and segment numbers (2 m ints, in 2 m doubles' room); ccdyn_contact_stiffness
-   adds the near stations' Jacobians at q +- h (2 x 6 n m) and their F (3 m), df/dx and df/dv
-   (9 m each) */
+   adds the near stations' F (3 m), df/dx and df/dv (9 m each), the tip frames' Jacobian
+   derivatives (54 N), the near stations' own (54 m) and one dJ_v/dq column (3 n) */
 int ccdyn_contact_work_size(int n_segments, int n_obstacles, int n_stations)
 {
     if (n_segments < 1 || n_stations < 0 || n_obstacles < 0) return CCDYN_ERR_SIZE;
     const int n = 3 * n_segments, m = n_stations, K = n_obstacles;
-    return 48 * m + 4 * K * m + 18 * n * m + 3 * n + ccdyn_stations_work_size(n_segments);
+    return 102 * m + 4 * K * m + 6 * n * m + 6 * n + 54 * n_segments
+           + ccdyn_stations_work_size(n_segments);
 }
 
 const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const double *law,
@@ -357,23 +358,22 @@ int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, co
    the law's derivatives df/dx (the normal stiffness k p d^(p-1) (1 + b d_dot) n n^T, the
    damping's and the friction's terms, the normal's turning dn/dx on curved obstacles) and
    df/dv analytic, so the stiffness is exact at any penetration, however small; the station
-   Jacobians' derivative dJ_v/dq by central differences of ccdyn_stations (one-sided where a
-   step leaves the chart), in the columns of the segments up to the last touching one (a
-   station moves with the segments up to its own only). work: ccdyn_contact_work_size. */
+   Jacobians' derivative dJ_v/dq analytic too, from the frames' derivative kernels
+   (ccdyn_station_jv_derivative, ccdyn_kinematics.c), in the columns of the segments up to
+   the station's own (a station moves with them only). work: ccdyn_contact_work_size. */
 int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double *q,
                             const double *qd, const double *p, double *dgen_dq, double *work)
 {
     const int n = 3 * N, m = spec->n_stations, K = spec->n_obstacles;
-    double *position = work, *rotation = position + 3 * m;
-    double *near_position = rotation + 9 * m, *near_rotation = near_position + 3 * m;
-    double *g = near_rotation + 9 * m, *normal = g + (size_t)K * m;
-    double *J = normal + 3 * (size_t)K * m, *qs = J + 6 * (size_t)n * m, *chain = qs + 3 * n;
+    /* ccdyn_contact_one's layout, then F, df/dx, df/dv, the derivative kernels, a column */
+    double *position = work, *locals = position + 3 * m;   /* 18 m of the 21 m after it */
+    double *g = position + 24 * m, *normal = g + (size_t)K * m;
+    double *J = normal + 3 * (size_t)K * m, *chain = J + 6 * (size_t)n * m + 3 * n;
     double *near_x = chain + ccdyn_stations_work_size(N);
     int *near = (int *)(near_x + m), *segment = near + m;
-    double *Jp = near_x + 3 * m, *Jm = Jp + 6 * (size_t)n * m, *F = Jm + 6 * (size_t)n * m;
-    double *A = F + 3 * m, *B = A + 9 * m;
+    double *F = near_x + 3 * m, *A = F + 3 * m, *B = A + 9 * m, *dtip = B + 9 * m;
+    double *down = dtip + 54 * N, *M = down + 54 * m;
     if (!finite_qd(n, qd)) return CCDYN_ERR_STATE;
-    double *locals = rotation;   /* 18 m of rotation, near_position, near_rotation (21 m) */
     int status = ccdyn_stations_positions(N, q, m, spec->index, spec->x, p, position, locals,
                                           chain);
     if (status != CCDYN_OK) return status;
@@ -414,45 +414,26 @@ int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double 
                                                 + w[2] * Jk[2 * n + col];
         }
     }
-    /* the Jacobians' turning: (dJ_v/dq_col) by differences, column by column */
-    memcpy(qs, q, (size_t)n * sizeof(double));
-    for (int col = 0; col < 3 * (last + 1); ++col) {
-        const double h = 6.0554544523933395e-06 * (fabs(q[col]) > 1.0 ? fabs(q[col]) : 1.0);
-        const double *hi = Jp, *lo = Jm;
-        double step = 2.0 * h;
-        qs[col] = q[col] + h;
-        if (ccdyn_stations(N, 1, count, qs, segment, near_x, p, near_position, near_rotation,
-                           Jp, chain) != CCDYN_OK) {
-            hi = J;
-            step = h;
-        }
-        qs[col] = q[col] - h;
-        if (ccdyn_stations(N, 1, count, qs, segment, near_x, p, near_position, near_rotation,
-                           Jm, chain) != CCDYN_OK) {
-            if (hi == J) return CCDYN_ERR_STATE;
-            lo = J;
-            step = h;
-        }
-        qs[col] = q[col];
-        for (int c = 0; c < count; ++c) {
-            if (col >= 3 * (segment[c] + 1)) continue;   /* the station does not move with it */
-            const size_t off = 6 * (size_t)n * c;
-            const double *Jk = J + off, *Fc = F + 3 * c, *Bc = B + 9 * c;
+    /* the Jacobians' turning: dJ_v/dq_col from the frames' derivative kernels (the tip
+       frames' of the segments up to the last touching one, each touching station's own),
+       column by column: J_v^T (df/dv) ((dJ_v/dq_col) qd) + (dJ_v/dq_col)^T f */
+    ccdyn_tip_jacobian_derivatives(last + 1, q, p, dtip);
+    for (int c = 0; c < count; ++c)
+        ccdyn_station_own_derivative(q, segment[c], near_x[c], p, down + 54 * c);
+    for (int c = 0; c < count; ++c) {
+        const double *Jk = J + 6 * (size_t)n * c, *Fc = F + 3 * c, *Bc = B + 9 * c;
+        for (int col = 0; col < 3 * (segment[c] + 1); ++col) {
             double s[3] = {0.0, 0.0, 0.0}, w[3];
+            ccdyn_station_jv_derivative(N, segment[c], position + 3 * near[c], Jk, chain, dtip,
+                                        down + 54 * c, col, M);
             for (int a = 0; a < 3; ++a)   /* s = (dJ_v/dq_col) qd */
-                for (int i = 0; i < n; ++i)
-                    s[a] += (hi[off + (size_t)a * n + i] - lo[off + (size_t)a * n + i]) / step
-                            * qd[i];
+                for (int r = 0; r < n; ++r) s[a] += M[(size_t)a * n + r] * qd[r];
             for (int a = 0; a < 3; ++a) w[a] = Bc[3 * a] * s[0] + Bc[3 * a + 1] * s[1]
                                                + Bc[3 * a + 2] * s[2];
-            for (int r = 0; r < n; ++r) {
-                double turn = 0.0;
-                for (int a = 0; a < 3; ++a)
-                    turn += (hi[off + (size_t)a * n + r] - lo[off + (size_t)a * n + r]) / step
-                            * Fc[a];
+            for (int r = 0; r < n; ++r)
                 dgen_dq[(size_t)r * n + col] += Jk[r] * w[0] + Jk[n + r] * w[1]
-                                                + Jk[2 * n + r] * w[2] + turn;
-            }
+                                                + Jk[2 * n + r] * w[2] + M[r] * Fc[0]
+                                                + M[n + r] * Fc[1] + M[2 * n + r] * Fc[2];
         }
     }
     for (size_t c = 0; c < (size_t)n * n; ++c)

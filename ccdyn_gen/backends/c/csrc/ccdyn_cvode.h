@@ -210,8 +210,9 @@ int ccdyn_contact_forces(int n_segments, int n_batch, const double *q, const dou
  * into dgen_dqd (n_batch x n x n each, row-major), the loop's analytic Jacobian's: dQ_c/dqd
  * = sum_k J_v^T (df/dv) J_v and dQ_c/dq = sum_k J_v^T (df/dx) J_v + J_v^T (df/dv) (dJ_v/dq qd)
  * + (dJ_v/dq)^T f_k over the touching stations, the law's derivatives analytic (exact on the
- * active set at any penetration) and dJ_v/dq by central differences of the stations'
- * Jacobians. work: ccdyn_contact_work_size doubles. Returns as ccdyn_contact_forces.
+ * active set at any penetration) and dJ_v/dq analytic (from the frames' derivative kernels,
+ * as the NumPy backend's jacobian_derivative). work: ccdyn_contact_work_size doubles.
+ * Returns as ccdyn_contact_forces.
  */
 int ccdyn_contact_derivatives(int n_segments, int n_batch, const double *q, const double *qd,
                               const double *p, int n_obstacles, const double *obstacles,

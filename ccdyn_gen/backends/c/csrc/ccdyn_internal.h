@@ -475,6 +475,17 @@ int ccdyn_stations_positions(int N, const double *q, int m, const int *index, co
                              const double *p, double *positions, double *locals, double *work);
 void ccdyn_station_jacobian(int N, int i, const double *position, const double *local,
                             const double *work, double *J);
+/* ... and dJ_v/dq: the tip frames' Jacobian derivatives of segments 0..count-1 (54 each,
+   dJ_tip[r][k] / dq[c] at (3 r + k) 3 + c), a station's own (segment i, slice x: its
+   kernel's, times dq'/dq twice; 54), and from them and the chain the column col of dJ_v/dq
+   of station (i, position, J: its 6 x n Jacobian) into M (3 x n, row-major): the
+   derivative of its velocity Jacobian by q[col] (zero beyond segment i) */
+void ccdyn_tip_jacobian_derivatives(int count, const double *q, const double *p, double *dtip);
+void ccdyn_station_own_derivative(const double *q, int i, double x, const double *p,
+                                  double *down);
+void ccdyn_station_jv_derivative(int N, int i, const double *position, const double *J,
+                                 const double *work, const double *dtip, const double *down,
+                                 int col, double *M);
 
 /* ccdyn_recursion_derivatives.c: the records of every segment (the q-dependent kernels), the
    tangent passes, and one state's d tau_load / d (q, qd, qdd) */

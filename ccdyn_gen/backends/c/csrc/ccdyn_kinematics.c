@@ -159,6 +159,96 @@ void ccdyn_station_jacobian(int N, int i, const double *position, const double *
     assemble_jacobian(3 * N, i, position, local, work, J);
 }
 
+/* the frame kernel's Jacobian derivative at the segment state qs: djac[(3 r + k) 3 + c] =
+   d J[r][k] / d qs[c] (6 x 3 x 3, the kernel's order) */
+static void frame_jacobian_derivative(const chart_t *chart, const double *qs, double *djac)
+{
+    double Qv[MAX_INTEGRALS], dQv[MAX_INTEGRALS], drotation[27], doffset[9];
+    chart->integrals(qs, Qv);
+    chart->integrals_derivative(qs, dQv);
+    chart->frame_d(qs, Qv, dQv, drotation, doffset, djac);
+}
+
+void ccdyn_tip_jacobian_derivatives(int count, const double *q, const double *p, double *dtip)
+{
+    const chart_t *chart = chart_of(p);
+    for (int a = 0; a < count; ++a) frame_jacobian_derivative(chart, q + 3 * a, dtip + 54 * a);
+}
+
+void ccdyn_station_own_derivative(const double *q, int i, double x, const double *p,
+                                  double *down)
+{
+    const chart_t *chart = chart_of(p);
+    const double ones[3] = {1.0, 1.0, 1.0};
+    double sub[3], D[3];
+    chart->sub_arc(q + 3 * i, x, sub);
+    chart->sub_arc(ones, x, D);   /* the diagonal of dq'/dq */
+    frame_jacobian_derivative(chart, sub, down);
+    for (int r = 0; r < 6; ++r)
+        for (int k = 0; k < 3; ++k)
+            for (int c = 0; c < 3; ++c) down[(3 * r + k) * 3 + c] *= D[k] * D[c];
+}
+
+/* a (3) x the column k of the row-major 3 x 3 matrix M */
+static void cross_column(const double *M, int k, const double *b, double *out)
+{
+    const double col[3] = {M[k], M[3 + k], M[6 + k]};
+    cross(col, b, out);
+}
+
+void ccdyn_station_jv_derivative(int N, int i, const double *position, const double *J,
+                                 const double *work, const double *dtip, const double *down,
+                                 int col, double *M)
+{
+    const int n = 3 * N, a = col / 3, c = col % 3;
+    double vp[3], t[3];
+    memset(M, 0, 3 * (size_t)n * sizeof(double));
+    if (a > i) return;   /* the station does not move with the segments beyond its own */
+    for (int r = 0; r < 3; ++r) vp[r] = J[r * n + col];
+    for (int j = 0; j < a; ++j) {   /* segments before a: their columns turn, W_j x v_p */
+        const double *cj = work + CHAIN_STRIDE * j;
+        for (int k = 0; k < 3; ++k) {
+            cross_column(cj + CHAIN_W, k, vp, t);
+            for (int r = 0; r < 3; ++r) M[r * n + 3 * j + k] = t[r];
+        }
+    }
+    const double *ca = work + CHAIN_STRIDE * a;
+    if (a == i) {   /* the station's own segment: its kernel's derivative, R_i dJown */
+        for (int k = 0; k < 3; ++k) {
+            const double d[3] = {down[(3 * 0 + k) * 3 + c], down[(3 * 1 + k) * 3 + c],
+                                 down[(3 * 2 + k) * 3 + c]};
+            rotate(ca + CHAIN_R, d, 0, t);
+            for (int r = 0; r < 3; ++r) M[r * n + 3 * i + k] = t[r];
+        }
+        return;
+    }
+    /* segment a before the station's: its columns change with its tip Jacobian and lever,
+       dV + dW x (p - p_{a+1}) + W x (v_p - V_a[:, c]); the columns after it turn, w x col */
+    const double *tip = ca + CHAIN_STRIDE + CHAIN_P;
+    const double *dj = dtip + 54 * a;
+    const double lever[3] = {position[0] - tip[0], position[1] - tip[1], position[2] - tip[2]};
+    const double dlever[3] = {vp[0] - ca[CHAIN_V + c], vp[1] - ca[CHAIN_V + 3 + c],
+                              vp[2] - ca[CHAIN_V + 6 + c]};
+    for (int k = 0; k < 3; ++k) {
+        const double dv_local[3] = {dj[(3 * 0 + k) * 3 + c], dj[(3 * 1 + k) * 3 + c],
+                                    dj[(3 * 2 + k) * 3 + c]};
+        const double dw_local[3] = {dj[(3 * 3 + k) * 3 + c], dj[(3 * 4 + k) * 3 + c],
+                                    dj[(3 * 5 + k) * 3 + c]};
+        double dV[3], dW[3], u[3];
+        rotate(ca + CHAIN_R, dv_local, 0, dV);
+        rotate(ca + CHAIN_R, dw_local, 0, dW);
+        cross(dW, lever, t);
+        cross_column(ca + CHAIN_W, k, dlever, u);
+        for (int r = 0; r < 3; ++r) M[r * n + 3 * a + k] = dV[r] + t[r] + u[r];
+    }
+    const double w[3] = {ca[CHAIN_W + c], ca[CHAIN_W + 3 + c], ca[CHAIN_W + 6 + c]};
+    for (int j3 = 3 * a + 3; j3 < 3 * (i + 1); ++j3) {
+        const double v[3] = {J[j3], J[n + j3], J[2 * n + j3]};
+        cross(w, v, t);
+        for (int r = 0; r < 3; ++r) M[r * n + j3] = t[r];
+    }
+}
+
 int ccdyn_stations(int n_segments, int n_batch, int n_stations, const double *q,
                    const int *index, const double *x, const double *p, double *positions,
                    double *rotations, double *jacobians, double *work)

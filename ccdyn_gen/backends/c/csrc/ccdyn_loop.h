@@ -162,8 +162,8 @@ const char *ccdyn_contact_check(int n_obstacles, const double *obstacles, const 
 int ccdyn_contact_one(const ccdyn_contact_spec *spec, int N, const double *q, const double *qd,
                       const double *p, double *gen, double *dgen_dqd, double *force,
                       double *normal_force, double *gap, double *work);
-/* dQ_c/dq (n x n, row-major) added into dgen_dq: the law's derivatives analytic, the station
-   Jacobians' by differences (ccdyn_contact.c); work: ccdyn_contact_work_size doubles */
+/* dQ_c/dq (n x n, row-major) added into dgen_dq: the law's derivatives and the station
+   Jacobians' analytic (ccdyn_contact.c); work: ccdyn_contact_work_size doubles */
 int ccdyn_contact_stiffness(const ccdyn_contact_spec *spec, int N, const double *q,
                             const double *qd, const double *p, double *dgen_dq, double *work);
 /* ccdyn_loop_stations.c: the run's contact, Q_c at (q, qd) into gen and dQ_c/dqd into
