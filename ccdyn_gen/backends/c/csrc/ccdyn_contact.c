@@ -11,13 +11,14 @@
  * law's df/dx and df/dv analytic (law.py's, with the obstacles' dn/dx), exact on the active
  * set, and dJ_v/dq from the frames' derivative kernels (ccdyn_kinematics.c). The loop's
  * setter ccdyn_cvode_set_contact is in ccdyn_loop_stations.c; this file needs only the
- * library (ccdyn_stations), so that the sanitizer driver links it without SUNDIALS.
- * Hand-written, not generated.
+ * library (ccdyn_kinematics.c's stations), so that the sanitizer driver links it without
+ * SUNDIALS. Hand-written, not generated.
  *
- * Per state, one ccdyn_stations call gives every station's position (the chain of segment
- * frames once, each station O(its segment)); a second gives the Jacobians of the near
- * stations only, those of a negative gap: their rows J_v give both the velocity J_v qd and
- * J_v^T f (so no backward pass), and a robot clear of every obstacle costs positions only.
+ * Per state, one chain of segment frames (ccdyn_stations_positions) gives every station's
+ * position and its own Jacobian columns (each station O(its segment)); the whole Jacobians
+ * of the near stations only, those of a negative gap, are assembled from the same chain
+ * (ccdyn_station_jacobian): their rows J_v give both the velocity J_v qd and J_v^T f (so no
+ * backward pass), and a robot clear of every obstacle costs positions only.
  */
 #include <math.h>
 #include <stdlib.h>

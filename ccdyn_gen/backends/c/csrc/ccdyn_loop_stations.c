@@ -98,8 +98,7 @@ static int add_differences(ccdyn_cvode *run, const double *q, double *dgen)
    run->gen_scratch + 4 n) at y = [q, qd] (qd held); only these reach the analytic Jacobian:
    the callback refuses it. The station loads' by central differences of their generalized
    force (one-sided where a step leaves the chart); the contact's from ccdyn_contact_stiffness
-   (the law's derivatives analytic at the touching stations, their Jacobians' derivative by
-   differences in the columns of the segments up to the last of them) */
+   (the law's derivatives and the touching stations' Jacobians' derivative analytic) */
 int ccdyn_loop_station_stiffness(ccdyn_cvode *run, const double *y, double **out)
 {
     const int n = run->n;
