@@ -466,6 +466,27 @@ void ccdyn_station_forces_one(int N, const double *q, int m, const int *index, c
                               const double *wrench, const int *body, const double *p,
                               double *work, double *out);
 
+/* ccdyn_kinematics.c, one state's stations in two phases (the contact's): every station's
+   position (m x 3) and its own Jacobian columns locals (m x 18, [R_i Jv(x); R_i Jw(x)]) from
+   one chain kept in work (ccdyn_stations_work_size doubles), the checks and status of
+   ccdyn_stations; then the geometric Jacobian J (6 x n) of station (segment i, position,
+   local) from that chain, as ccdyn_stations gives it */
+int ccdyn_stations_positions(int N, const double *q, int m, const int *index, const double *x,
+                             const double *p, double *positions, double *locals, double *work);
+void ccdyn_station_jacobian(int N, int i, const double *position, const double *local,
+                            const double *work, double *J);
+/* ... and dJ_v/dq: the tip frames' Jacobian derivatives of segments 0..count-1 (54 each,
+   dJ_tip[r][k] / dq[c] at (3 r + k) 3 + c), a station's own (segment i, slice x: its
+   kernel's, times dq'/dq twice; 54), and from them and the chain the column col of dJ_v/dq
+   of station (i, position, J: its 6 x n Jacobian) into M (3 x n, row-major): the
+   derivative of its velocity Jacobian by q[col] (zero beyond segment i) */
+void ccdyn_tip_jacobian_derivatives(int count, const double *q, const double *p, double *dtip);
+void ccdyn_station_own_derivative(const double *q, int i, double x, const double *p,
+                                  double *down);
+void ccdyn_station_jv_derivative(int N, int i, const double *position, const double *J,
+                                 const double *work, const double *dtip, const double *down,
+                                 int col, double *M);
+
 /* ccdyn_recursion_derivatives.c: the records of every segment (the q-dependent kernels), the
    tangent passes, and one state's d tau_load / d (q, qd, qdd) */
 void ccdyn_derivatives_prepare(int N, const double *q, const double *p, const double *ext,
@@ -482,6 +503,10 @@ void ccdyn_inverse_dynamics_derivatives_one(int N, const double *q, const double
 int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double *taub,
                         const double *eb, const double *p, double *work, double *scratch,
                         double *dq, double *dqd, double *dtau, double *dw, double *H_out);
+int ccdyn_forward_terms_gen(int N, const double *qb, const double *qdb, const double *taub,
+                            const double *eb, const double *gen, const double *p, double *work,
+                            double *scratch, double *dq, double *dqd, double *dtau, double *dw,
+                            double *H_out);
 int ccdyn_forward_dynamics_derivatives_one(int N, const double *q, const double *qd,
                                            const double *tau, const double *ext,
                                            const double *p, double *work, double *scratch,
