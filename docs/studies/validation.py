@@ -1,0 +1,685 @@
+"""ccdyn against references no one here wrote (docs/validation.md): SoRoSim's Cosserat rods
+(statics and tip releases) and a real three-section tendon-driven robot with motion capture.
+
+    python -m ccdyn_studies.validation docs/figures             # the full run (the page's numbers)
+    python -m ccdyn_studies.validation docs/figures --quick     # CI's: a subset of everything
+
+The data are not in the repository: they are read at run time from ``../shared/ref`` beside
+the repository's root (``sorosim/`` and ``tdcr/opencr-mujoco-ftdcr_v6/``, whose READMEs give
+the source, commit and license), or from ``--ref DIR``. Without them the study prints why it
+skips and exits with status 0. It writes validation_results.json (every number the page
+quotes) and the figures into the output directory and prints the results as JSON.
+
+1. SoRoSim statics: each rod (spring steel, TPU) is one section of k constant-curvature arcs
+   (k = 1, 2, 4, 8, 16), clamped at the origin with its tangent along the file's x axis,
+   under the shape's gravity vector and its mid-length and tip wrenches as point loads
+   (world frame, [moment; force] as the file stores them), solved by
+   robot.static_equilibrium; the position error at the file's 14 stations.
+2. SoRoSim releases: the rod held by its mid and tip wrenches under gravity (the static shape
+   above) is released at t = 0 and swings under gravity; the tip error over time.
+3. The real robot (FTDCR v6): three sections with three tendons each, driven by displacement
+   (stiff tendons that go slack), gravity-free as the source models it; the unknowns
+   (per-section tendon stiffness, per-tendon slack offset, the motion-capture frame's
+   rotation, the marker's offset beyond the tip) fitted by quasi-static replay of train.csv
+   (which contains tendon_pull.csv) and val.csv predicted.
+"""
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ccdyn_gen import PointLoad, Robot, Segment, Tendon
+from ccdyn_gen.model.statics import StaticsError
+
+ROOT = Path(__file__).resolve().parents[2]
+ARCS = (1, 2, 4, 8, 16)
+#: the SoRoSim files' frame -> ccdyn's rod: the base frame's columns in the file's frame; the
+#: third (the backbone's tangent at the clamp) is the file's x axis, along which the rods lie
+BASE_ROTATION = np.array([[0.0, 0.0, 1.0],
+                          [1.0, 0.0, 0.0],
+                          [0.0, 1.0, 0.0]])
+#: the rods of configs/*_statics.json (solid circular cross-sections)
+MATERIALS = {
+    "spring steel": dict(file="SpringSteelRodMuJoCo", config="spring_steel_statics.json",
+                         dynamics="sorosim_dynamics_steel.json"),
+    "TPU": dict(file="TPURodMuJoCo", config="tpu_statics.json",
+                dynamics="sorosim_dynamics_tpu.json"),
+}
+
+
+# ---- where the data are -------------------------------------------------------------------
+def reference_dir(explicit=None):
+    """The folder of the reference data: explicit, else ``../shared/ref`` beside the
+    repository's root (for a git worktree, also beside the main checkout's root); None when
+    absent."""
+    if explicit is not None:
+        path = Path(explicit)
+        return path if path.is_dir() else None
+    candidates = [ROOT.parent / "shared" / "ref"]
+    git = ROOT / ".git"
+    if git.is_file():            # a worktree: "gitdir: <main>/.git/worktrees/<name>"
+        text = git.read_text().strip()
+        if text.startswith("gitdir:"):
+            main_git = Path(text.split(":", 1)[1].strip()).resolve().parents[1]
+            candidates.append(main_git.parent.parent / "shared" / "ref")
+    return next((c for c in candidates if c.is_dir()), None)
+
+
+# ---- SoRoSim: the rods and their data -------------------------------------------------------
+def rod_properties(ref, material):
+    """Radius, length, Young's modulus, density, Poisson ratio of the statics config."""
+    config = json.loads((ref / "sorosim" / "configs" / MATERIALS[material]["config"])
+                        .read_text())
+    gen = config["generator_config"]
+    props = gen["material_properties"]
+    return dict(radius=float(props["outer_radius"]), length=float(gen["total_length"]),
+                youngs_modulus=float(props["youngs_modulus"]), density=float(props["density"]),
+                poisson_ratio=float(props["poisson_ratio"]))
+
+
+def load_statics(ref, material):
+    """The statics file: stations s (14, m of arc length), gravity (n, 3), the mid and tip
+    wrenches (n, 6: moment, force, as stored) and the station positions (n, 14, 3), file frame.
+
+    The file: a row of labels, a row of normalized arc lengths (7 stations on each half of
+    the rod: SoRoSim's two divisions, the mid-length wrench at the end of the first), then
+    6 rows per shape (EulX, EulY, EulZ, Px, Py, Pz); the columns gravity, mid_wrench and
+    tip_wrench hold the shape's gravity vector (rows Px..Pz) and wrenches (6 rows)."""
+    rows = list(csv.reader(open(ref / "sorosim" / "statics"
+                                / f"{MATERIALS[material]['file']}_dataStatics.csv")))
+    length = rod_properties(ref, material)["length"]
+    x = np.array(rows[1][4:], float)
+    s = length * np.concatenate([0.5 * x[:7], 0.5 + 0.5 * x[7:]])
+    data = np.array([[float(v) for v in r[1:]] for r in rows[2:]]).reshape(-1, 6, 3 + 14)
+    return dict(s=s, gravity=data[:, 3:, 0], mid=data[:, :, 1], tip=data[:, :, 2],
+                positions=np.swapaxes(data[:, 3:, 3:], 1, 2))
+
+
+def rod_robot(props, k, gravity):
+    """The rod as one section of k arcs: EI = E pi r^4 / 4 (K = EI L), EA = E pi r^2, the
+    mass rho pi r^2 L, clamped at the origin along the file's x axis."""
+    r, L = props["radius"], props["length"]
+    section = Segment.from_rod(radius=r, rest_length=L, youngs_modulus=props["youngs_modulus"],
+                               mass=props["density"] * math.pi * r * r * L)
+    return Robot([section], gravity=gravity, base_rotation=BASE_ROTATION,
+                 coordinates="bending", damping_model="isotropic", arcs=k)
+
+
+def wrench_loads(mid, tip, length, convention="moment-force", frame="world"):
+    """The two wrenches as point loads at L/2 and L. convention: how the file's 6 numbers are
+    read ([moment; force] is SoRoSim's); frame: world or body (for the convention check)."""
+    loads = []
+    for w, s in ((mid, 0.5 * length), (tip, length)):
+        moment, force = (w[:3], w[3:]) if convention == "moment-force" else (w[3:], w[:3])
+        if frame == "body":          # the file's body axes (tangent x) as ccdyn's (tangent z)
+            moment, force = BASE_ROTATION.T @ moment, BASE_ROTATION.T @ force
+        loads.append(PointLoad(s, force=force, moment=moment, frame=frame))
+    return loads
+
+
+def refine(q, factor):
+    """A chain of k arcs (tx, ty, L each) as k * factor arcs of the same shape: every arc split
+    into `factor` equal arcs (a constant-curvature arc's pieces share its bending plane)."""
+    arcs = q.reshape(-1, 3) / factor
+    return np.repeat(arcs, factor, axis=0).ravel()
+
+
+def rod_statics(props, gravity, loads, k, q0=None):
+    robot = rod_robot(props, k, gravity)
+    # the steel rod's axial stiffness (EA ~ 4e5 N) puts the rounding floor near 1e-11 of the loads
+    return robot, robot.static_equilibrium(loads=loads, q0=q0, tol=1e-9)
+
+
+def statics_errors(ref, material, shapes, progress=None):
+    """Per k: the position errors (n_shapes, 14) in m, and the solution states (refined from
+    the previous k as the next start)."""
+    data = load_statics(ref, material)
+    props = rod_properties(ref, material)
+    errors = {k: [] for k in ARCS}
+    tip_twist = []
+    for n, i in enumerate(shapes):
+        loads = wrench_loads(data["mid"][i], data["tip"][i], props["length"])
+        q = None
+        for k_prev, k in zip((None,) + ARCS[:-1], ARCS):
+            start = None if q is None else refine(q, k // k_prev)
+            robot, q = rod_statics(props, data["gravity"][i], loads, k, start)
+            p = robot.pose(q, data["s"])[0]
+            errors[k].append(np.linalg.norm(p - data["positions"][i], axis=1))
+        tip_twist.append(twist_angle(robot, q, props, data["gravity"][i],
+                                     data["mid"][i], data["tip"][i]))
+        if progress:
+            progress(f"{material}: shape {n + 1}/{len(shapes)}")
+    return {k: np.array(v) for k, v in errors.items()}, np.array(tip_twist)
+
+
+def twist_angle(robot, q, props, gravity, mid, tip, n=400):
+    """The twist a rod of torsional rigidity GJ (G = E / (2 (1 + nu)), J = pi r^4 / 2) takes
+    in the shape q under these loads: the integral of m(s) . t(s) / GJ over the rod, m the
+    internal moment (of the loads and the weight beyond s) and t the tangent. What the arcs,
+    which have no twist, leave out (rad)."""
+    r, L = props["radius"], props["length"]
+    E, nu = props["youngs_modulus"], props["poisson_ratio"]
+    GJ = E / (2 * (1 + nu)) * math.pi * r ** 4 / 2
+    s = np.linspace(0.0, L, n + 1)
+    p, R = robot.pose(q, s)
+    t = R[:, :, 2]
+    weight = props["density"] * math.pi * r * r * np.asarray(gravity)   # N/m
+    ds = L / n
+    mids = 0.5 * (p[:-1] + p[1:])                    # the n pieces' centres, each weight w ds
+    at = np.array([0.5 * L, L])
+    p_at = robot.pose(q, at)[0]
+    twist = 0.0
+    for j in range(n):                               # the moment at s_j of what lies beyond
+        m = np.cross(mids[j:] - p[j], weight * ds).sum(axis=0)
+        for w, s_at, pa in zip((mid, tip), at, p_at):
+            if s_at > s[j]:
+                m += w[:3] + np.cross(pa - p[j], w[3:])
+        twist += float(m @ t[j]) / GJ * ds
+    return twist
+
+
+def statics_summary(errors, twist, length):
+    """Per k: the max and RMS over all shapes and stations (mm, % of L), the median of the
+    shapes' max, the tip's max; and how the k = 16 error goes with the twist."""
+    rows = []
+    for k, e in errors.items():
+        rows.append(dict(arcs=k, max_mm=1e3 * float(e.max()),
+                         rms_mm=1e3 * float(np.sqrt(np.mean(e ** 2))),
+                         median_shape_max_mm=1e3 * float(np.median(e.max(axis=1))),
+                         tip_max_mm=1e3 * float(e[:, -1].max()),
+                         max_pct=100 * float(e.max()) / length,
+                         rms_pct=100 * float(np.sqrt(np.mean(e ** 2))) / length))
+    finest = errors[max(errors)].max(axis=1)
+    order = np.argsort(np.abs(twist))
+    low, high = order[:len(order) // 2], order[len(order) // 2:]
+    twist_rows = dict(
+        max_abs_twist_deg=float(np.degrees(np.abs(twist).max())),
+        median_abs_twist_deg=float(np.degrees(np.median(np.abs(twist)))),
+        correlation=(float(np.corrcoef(np.abs(twist), finest)[0, 1])
+                     if len(twist) > 2 else float("nan")),
+        rms_of_max_mm_less_twisted_half=1e3 * float(np.sqrt(np.mean(finest[low] ** 2))),
+        rms_of_max_mm_more_twisted_half=1e3 * float(np.sqrt(np.mean(finest[high] ** 2))))
+    return rows, twist_rows
+
+
+def convention_check(ref, material, shapes, k=8):
+    """The max station error (mm) of the first shapes under the four readings of the file's
+    wrenches ([moment; force] or [force; moment], world or body frame): the frame check."""
+    data, props = load_statics(ref, material), rod_properties(ref, material)
+    out = {}
+    for convention in ("moment-force", "force-moment"):
+        for frame in ("world", "body"):
+            worst = 0.0
+            for i in shapes:
+                loads = wrench_loads(data["mid"][i], data["tip"][i], props["length"],
+                                     convention, frame)
+                try:
+                    robot, q = rod_statics(props, data["gravity"][i], loads, k)
+                    e = np.linalg.norm(robot.pose(q, data["s"])[0] - data["positions"][i], axis=1)
+                    worst = max(worst, 1e3 * float(e.max()))
+                except StaticsError:
+                    worst = float("inf")
+            out[f"{convention}, {frame}"] = worst
+    return out
+
+
+# ---- SoRoSim: tip releases -----------------------------------------------------------------
+def load_release(ref, material, n):
+    """Release test n (1-based): the damping (the Kelvin-Voigt retardation time, s: the
+    material's viscosity over E), gravity (3,), the mid and tip holding wrenches (6 each,
+    [moment; force], world), and the samples t (m,), mid (m, 3) and tip (m, 3) positions."""
+    path = ref / "sorosim" / "dynamics" / f"{MATERIALS[material]['file']}_{n}.txt"
+    data = np.loadtxt(path)
+    return dict(damping=float(data[0, 0]), gravity=data[0, 10:13], mid_wrench=data[1, 1:7],
+                tip_wrench=data[1, 7:13], t=data[2:, 0], mid=data[2:, 4:7], tip=data[2:, 10:13])
+
+
+def release_robot(props, k, gravity, retardation):
+    """The rod of k arcs with Kelvin-Voigt damping of retardation time tau = eta / E: bending
+    c = tau K (K = EI L), axial c_a = tau E A; the isotropic damping model."""
+    r, L, E = props["radius"], props["length"], props["youngs_modulus"]
+    section = Segment.from_rod(radius=r, rest_length=L, youngs_modulus=E,
+                               mass=props["density"] * math.pi * r * r * L)
+    section = Segment(radius=r, rest_length=L, youngs_modulus=E,
+                      bending_stiffness=section.bending_stiffness, mass=section.mass,
+                      damping=retardation * section.bending_stiffness,
+                      axial_damping=retardation * E * math.pi * r * r)
+    return Robot([section], gravity=gravity, base_rotation=BASE_ROTATION,
+                 coordinates="bending", damping_model="isotropic", arcs=k)
+
+
+def release_errors(ref, material, n, k, duration):
+    """The tip error (m) over the release's samples up to `duration` s, and its positions."""
+    test = load_release(ref, material, n)
+    props = rod_properties(ref, material)
+    robot = release_robot(props, k, test["gravity"], test["damping"])
+    loads = wrench_loads(test["mid_wrench"], test["tip_wrench"], props["length"])
+    q0 = robot.static_equilibrium(loads=loads, tol=1e-9)
+    keep = test["t"] <= duration + 1e-9
+    t = test["t"][keep]
+    traj = robot.simulate(q0, np.zeros(robot.n_dof), float(t[-1]), t_eval=t)
+    tip = robot.tip_position(traj.q)
+    return dict(t=t, error=np.linalg.norm(tip - test["tip"][keep], axis=1), tip=tip,
+                reference=test["tip"][keep])
+
+
+# ---- the real robot: FTDCR v6 --------------------------------------------------------------
+TDCR = "tdcr/opencr-mujoco-ftdcr_v6"
+#: the servo columns in the files' order: three tendons per section, base section first
+SERVOS = ("1", "20", "23", "9", "6", "11", "24", "2", "3")
+
+
+def load_tdcr_config(ref):
+    """Geometry of ftdcr_v6_sysid.json: section lengths (m), the tendons' distance to the
+    backbone (m), the sections' tendon angle offsets (rad), the backbone's E (Pa) and radius
+    (m), the robot's mass (kg), and the marker translation of ftdcr_v6_pipeline.json (m)."""
+    base = ref / TDCR
+    gen = json.loads((base / "ftdcr_v6_sysid.json").read_text())
+    pipe = json.loads((base / "ftdcr_v6_pipeline.json").read_text())
+    n = int(gen["num_segments"])
+    props = gen["material_properties"]
+    return dict(lengths=[float(gen["segment_lengths"][str(i + 1)]) for i in range(n)],
+                offset=[float(s["distance_to_backbone"])
+                        for s in gen["actuation_details"]["segments"]],
+                angle_offsets=[float(a) for a in gen["seg_offsets"]],
+                tendons_per_section=[int(s["number_of_tendons"])
+                                     for s in gen["actuation_details"]["segments"]],
+                youngs_modulus=float(props["youngs_modulus"]),
+                backbone_radius=float(props["outer_radius"]), mass=float(gen["mass"]),
+                marker=[float(v) for v in pipe["data"]["marker_transform"]["translation"]])
+
+
+def load_tdcr(ref, split):
+    """split: tendon_pull, train or val. Returns labels, the motor displacements u (m, n x 9,
+    > 0 hauls the tendon in: the tip moves towards a tendon as its servo value grows) and
+    the tip marker positions (m, n x 3, motion-capture frame), in the files' (time) order."""
+    path = next((ref / TDCR).glob(f"*_{split}.csv"))
+    rows = list(csv.DictReader(open(path)))
+    u = np.array([[float(r[f"servo_{s}_mm"]) for s in SERVOS] for r in rows]) * 1e-3
+    tip = np.array([[float(r[f"tip_{a}"]) for a in "xyz"] for r in rows]) * 1e-3
+    return [r["pattern_label"] for r in rows], u, tip
+
+
+def rotation(rotvec):
+    """The rotation matrix of a rotation vector (rad)."""
+    rotvec = np.asarray(rotvec, float)
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-15:
+        return np.eye(3)
+    a = rotvec / angle
+    A = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * A + (1 - math.cos(angle)) * A @ A
+
+
+class TDCRModel:
+    """The robot built from its configs, with the unknowns as one parameter vector x:
+
+    - log(k_s / 1000 N/m), s = 1..3: the tendons' stiffness per section;
+    - delta_j (mm), j = 1..9: each tendon's slack offset (a straight robot's tendon j is just
+      taut at the servo reading -delta_j: its pretension and the servo's zero);
+    - psi_j (rad), j = 1..9: each tendon's angle around the backbone turned from the config's
+      (pi + the section's offset + 120 deg j: the files' servo order, measured from the
+      motion-capture frame's x axis);
+    - the tilt (rad, rotation vector in x, y) of the motion-capture frame against the
+      robot's base (a turn about the base's axis is the same as turning every tendon);
+    - the marker's distance beyond the tip along the tip tangent (mm);
+    - b_s (mm), s = 1..3: the backlash of the section's drives (model.backlash, applied to
+      the servo readings in time order: friction in the guides and play in the drive).
+
+    Gravity is left out as in the source's model (its configs set gravity 0), so only the
+    ratio of the tendons' stiffness to the backbone's EI is identifiable: EI stays the config's
+    E pi r^4 / 4 and k_s carries the ratio. Each section is one constant-curvature arc (exact
+    for a gravity-free section bent by parallel tendons: its bending moment is constant)."""
+
+    N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3
+
+    def __init__(self, config):
+        self.config = config
+        self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
+        self.length = float(sum(config["lengths"]))
+        self._robots = {}
+        self.states = {}
+
+    def initial(self):
+        x = np.zeros(self.N_PARAMETERS)
+        x[:3] = math.log(3.0)                       # the config's tendon_kp, 3000 N/m
+        x[23] = 1e3 * self.config["marker"][2]      # the pipeline's marker translation
+        return x
+
+    @staticmethod
+    def unpack(x):
+        return dict(stiffness=1e3 * np.exp(x[0:3]), delta=1e-3 * x[3:12], psi=x[12:21],
+                    rotvec=np.array([x[21], x[22], 0.0]), marker=1e-3 * x[23],
+                    backlash=1e-3 * x[24:27])
+
+    def robot(self, x):
+        p = self.unpack(x)
+        key = (tuple(p["stiffness"]), tuple(p["psi"]))
+        if key not in self._robots:
+            c = self.config
+            sections = [Segment.from_rod(radius=c["offset"][s], rest_length=L,
+                                         youngs_modulus=c["youngs_modulus"],
+                                         mass=c["mass"] * L / self.length,
+                                         flexural_rigidity=self.EI)
+                        for s, L in enumerate(c["lengths"])]
+            tendons, j = [], 0
+            for s in range(len(sections)):
+                n = c["tendons_per_section"][s]
+                for i in range(n):
+                    tendons.append(Tendon(end_section=s, offset=c["offset"][s],
+                                          stiffness=p["stiffness"][s],
+                                          angle=math.pi + c["angle_offsets"][s]
+                                          + 2 * math.pi * i / n + p["psi"][j]))
+                    j += 1
+            self._robots = {key: Robot(sections, gravity=[0.0, 0.0, 0.0],
+                                       coordinates="bending", tendons=tendons)}
+        return self._robots[key]
+
+    def drive(self, x, u):
+        """The tendons' displacements (n, 9, m) for the servo readings u (time order)."""
+        p = self.unpack(x)
+        width = np.repeat(np.abs(p["backlash"]), self.config["tendons_per_section"])
+        return backlash(u, width) + p["delta"]
+
+    def _solve(self, robot, u, q0):
+        starts = [] if q0 is None else [q0]
+        straight = np.zeros(robot.n_dof)
+        straight[2::3] = robot.rest_lengths()
+        rng = np.random.default_rng(0)
+        # from straight every tendon's stretch is exactly its offset: a start on the kink of
+        # max(0, .) can stall the line search, so the fallbacks start just off it
+        starts += [straight * np.tile([1.0, 1.0, 1 - 1e-6], robot.n_dof // 3)]
+        starts += [straight + 1e-3 * np.tile([1.0, 1.0, 0.0], robot.n_dof // 3)
+                   * rng.standard_normal(robot.n_dof) for _ in range(4)]
+        error = None
+        for start in starts:
+            try:
+                return robot.static_equilibrium(displacement=u, q0=start, tol=1e-9)
+            except StaticsError as exc:
+                error = exc
+        raise error
+
+    def predict(self, x, u, key=None):
+        """The marker positions (n, 3), motion-capture frame up to a constant offset, for the
+        tendons' displacements u (n, 9, from drive); key: where the solutions are kept as the
+        next call's starts."""
+        robot = self.robot(x)
+        p = self.unpack(x)
+        previous = self.states.get(key)
+        states, out = [], np.empty((len(u), 3))
+        for i, ui in enumerate(u):
+            q = self._solve(robot, ui, None if previous is None else previous[i])
+            states.append(q)
+            position, R = robot.pose(q, self.length)
+            out[i] = position + R[:, 2] * p["marker"]
+        if key is not None and key not in self.states:
+            self.states[key] = states
+        return out @ rotation(p["rotvec"]).T
+
+    def keep(self, x, u, key, every=1):
+        """Store the solutions at x as the starts of later calls with this key."""
+        self.states.pop(key, None)
+        self.predict(x, self.drive(x, u)[::every], key)
+
+    def residual(self, x, u, tip, key=None, every=1):
+        """Predicted minus measured, the mean offset subtracted (the source's convention), at
+        every `every`-th sample of the servo readings u (time order, n x 9)."""
+        e = self.predict(x, self.drive(x, u)[::every], key) - tip[::every]
+        return (e - e.mean(axis=0)).ravel()
+
+
+def tip_rmse(e):
+    """RMS of the Euclidean tip error (m), e (n, 3) or flat."""
+    e = np.asarray(e).reshape(-1, 3)
+    return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
+
+
+def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None):
+    """Least squares (scipy, trust region reflective, forward differences) of the residual at
+    every `every`-th sample."""
+    from scipy.optimize import least_squares
+    x0 = model.initial()
+    lower = np.full(x0.size, -np.inf)
+    upper = np.full(x0.size, np.inf)
+    lower[:3], upper[:3] = math.log(0.02), math.log(50.0)      # 20 N/m .. 50 kN/m
+    lower[12:21], upper[12:21] = -0.5, 0.5                       # rad
+    lower[23], upper[23] = 0.0, 50.0                             # mm
+    lower[24:27], upper[24:27] = 0.0, 3.0                        # mm
+    x0[24:27] = 0.1
+    calls = [0]
+
+    def fun(x):
+        calls[0] += 1
+        r = model.residual(x, u, tip, key="fit", every=every)
+        if progress and calls[0] % 25 == 0:
+            progress(f"robot fit: evaluation {calls[0]}, RMSE {1e3 * tip_rmse(r):.2f} mm")
+        return r
+
+    model.keep(x0, u, "fit", every)
+    return least_squares(fun, x0, bounds=(lower, upper), diff_step=1e-4, x_scale="jac",
+                         max_nfev=max_nfev)
+
+
+def backlash(u, width):
+    """The play operator, per column: the output follows u only once u has moved `width`
+    (m, >= 0, per column) beyond it in either direction; the samples in time order."""
+    out = np.empty_like(u)
+    state = u[0].copy()
+    for i, ui in enumerate(u):
+        state = np.clip(state, ui - width, ui + width)
+        out[i] = state
+    return out
+
+
+# ---- the study -----------------------------------------------------------------------------
+PARTS = ("statics", "releases", "robot")
+QUICK_SHAPES = 3                    # static shapes per material in --quick
+QUICK_RELEASE_SECONDS = 0.5         # the one release per material in --quick
+
+
+def run_statics(ref, quick, progress):
+    out = {}
+    for material in MATERIALS:
+        props = rod_properties(ref, material)
+        n_shapes = len(load_statics(ref, material)["gravity"])
+        shapes = range(QUICK_SHAPES) if quick else range(n_shapes)
+        start = time.perf_counter()
+        errors, twist = statics_errors(ref, material, shapes, progress)
+        rows, twist_rows = statics_summary(errors, twist, props["length"])
+        out[material] = dict(
+            shapes=len(shapes), of=n_shapes, length_m=props["length"], table=rows,
+            twist=twist_rows, seconds=time.perf_counter() - start,
+            conventions=convention_check(ref, material, range(1 if quick else 3)),
+            shape_max_mm={str(k): (1e3 * e.max(axis=1)).tolist() for k, e in errors.items()},
+            twist_rad=twist.tolist())
+    return out
+
+
+def run_releases(ref, quick, progress):
+    arcs = (8,) if quick else (4, 8, 16)
+    tests = (1,) if quick else range(1, 11)
+    duration = QUICK_RELEASE_SECONDS if quick else 10.0
+    out = {}
+    for material in MATERIALS:
+        rows = []
+        for n in tests:
+            for k in arcs:
+                start = time.perf_counter()
+                r = release_errors(ref, material, n, k, duration)
+                e = r["error"]
+                rows.append(dict(test=n, arcs=k, initial_mm=1e3 * float(e[0]),
+                                 max_mm=1e3 * float(e.max()),
+                                 rms_mm=1e3 * float(np.sqrt(np.mean(e ** 2))),
+                                 first_second_max_mm=1e3 * float(e[r["t"] <= 1.0].max()),
+                                 final_mm=1e3 * float(e[-1]),
+                                 seconds=time.perf_counter() - start,
+                                 t=r["t"][::4].tolist(), error_mm=(1e3 * e[::4]).tolist()))
+                if progress:
+                    progress(f"{material} release {n}, {k} arcs: max {rows[-1]['max_mm']:.2f} mm")
+        out[material] = dict(duration_s=duration, arcs=list(arcs), tests=rows)
+    return out
+
+
+def run_robot(ref, quick, progress):
+    config = load_tdcr_config(ref)
+    model = TDCRModel(config)
+    data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
+    _, u, tip = data["train"]
+    every, max_nfev = (20, 6) if quick else (2, 80)
+    start = time.perf_counter()
+    fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
+    seconds = time.perf_counter() - start
+    x = fit.x
+    out = dict(fit_every=every, fit_samples=int(len(u[::every])), evaluations=int(fit.nfev),
+               fit_seconds=seconds, parameters={
+                   k: (v.tolist() if isinstance(v, np.ndarray) else float(v))
+                   for k, v in model.unpack(x).items()}, x=x.tolist(), splits={})
+    for split, (labels, u_s, tip_s) in data.items():
+        # the tendon pulls are the first rows of train.csv: replayed in their own order
+        pred = model.predict(x, model.drive(x, u_s))
+        e = pred - tip_s
+        offset = e.mean(axis=0)
+        e = e - offset
+        out["splits"][split] = dict(
+            samples=len(u_s), rmse_mm=1e3 * tip_rmse(e),
+            max_mm=1e3 * float(np.linalg.norm(e, axis=1).max()),
+            offset_mm=(1e3 * offset).tolist(),
+            predicted_mm=(1e3 * (pred - offset)).tolist(), measured_mm=(1e3 * tip_s).tolist(),
+            labels=labels)
+    # without the backlash: the same fit's other parameters, b = 0
+    x0 = x.copy()
+    x0[24:27] = 0.0
+    out["without_backlash_rmse_mm"] = {
+        split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s))
+        for split, (_, u_s, tip_s) in data.items()}
+    return out
+
+
+def figures(results, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    written = []
+    if "statics" in results:
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for material, r in results["statics"].items():
+            k = [row["arcs"] for row in r["table"]]
+            ax.loglog(k, [row["max_mm"] for row in r["table"]], "o-", label=f"{material}: max")
+            ax.loglog(k, [row["rms_mm"] for row in r["table"]], "s--", label=f"{material}: RMS")
+        ax.set_xlabel("arcs k (one section)")
+        ax.set_ylabel("position error at the 14 stations (mm)")
+        ax.set_title("ccdyn against SoRoSim's static shapes")
+        ax.set_xticks(ARCS, [str(a) for a in ARCS])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "validation_statics.png", dpi=120)
+        plt.close(fig)
+        written.append("validation_statics.png")
+    if "releases" in results:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+        for ax, (material, r) in zip(axes, results["releases"].items()):
+            k = max(r["arcs"])
+            for row in r["tests"]:
+                if row["arcs"] == k:
+                    ax.plot(row["t"], row["error_mm"], lw=0.8, label=f"test {row['test']}")
+            ax.set_title(f"{material}: tip error, {k} arcs")
+            ax.set_xlabel("t (s)")
+            ax.grid(True, alpha=0.3)
+        axes[0].set_ylabel("tip error (mm)")
+        axes[0].legend(fontsize=6, ncol=2)
+        fig.tight_layout()
+        fig.savefig(out / "validation_releases.png", dpi=120)
+        plt.close(fig)
+        written.append("validation_releases.png")
+    if "robot" in results:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
+        for ax, split in zip(axes, ("train", "val")):
+            r = results["robot"]["splits"][split]
+            meas = np.array(r["measured_mm"])
+            meas = meas - meas.mean(axis=0)
+            pred = np.array(r["predicted_mm"]) - np.array(r["measured_mm"]).mean(axis=0)
+            ax.plot(meas[:, 0], meas[:, 1], ".", ms=2.5, color="k", label="measured")
+            ax.plot(pred[:, 0], pred[:, 1], ".", ms=2.5, color="tab:red", label="ccdyn")
+            for a, b in zip(meas[::3], pred[::3]):
+                ax.plot([a[0], b[0]], [a[1], b[1]], lw=0.4, color="tab:gray")
+            ax.set_title(f"{split}: tip RMSE {r['rmse_mm']:.2f} mm ({r['samples']} samples)")
+            ax.set_xlabel("x (mm, mean removed)")
+            ax.set_ylabel("y (mm)")
+            ax.set_aspect("equal")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "validation_robot.png", dpi=120)
+        plt.close(fig)
+        written.append("validation_robot.png")
+    return written
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m ccdyn_studies.validation",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("out", nargs="?", default="docs/figures",
+                        help="where the figures and validation_results.json go")
+    parser.add_argument("--quick", action="store_true",
+                        help="a subset: 3 shapes per material, one 0.5 s release per material, "
+                             "a short robot fit (CI's smoke test; not the page's numbers)")
+    parser.add_argument("--ref", default=None,
+                        help="the reference data's folder (default ../shared/ref beside the "
+                             "repository)")
+    parser.add_argument("--parts", default=",".join(PARTS),
+                        help="comma-separated parts to run (statics, releases, robot; default "
+                             "all); the others' results in an existing results file are kept")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    parts = [p.strip() for p in args.parts.split(",") if p.strip()]
+    bad = [p for p in parts if p not in PARTS]
+    if bad or not parts:
+        parser.error(f"--parts: each must be one of {', '.join(PARTS)}; got {args.parts!r}")
+    ref = reference_dir(args.ref)
+    if ref is None:
+        print("validation study skipped: the reference data (../shared/ref beside the "
+              "repository, or --ref DIR) are absent", file=sys.stderr)
+        return 0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = None if args.no_progress else (
+        lambda text: print(f"validation: {text}", file=sys.stderr, flush=True))
+    path = out / "validation_results.json"
+    results = {}
+    if path.exists() and set(parts) != set(PARTS):
+        results = json.loads(path.read_text())
+        if results.get("quick") != args.quick:
+            results = {}
+    results["quick"] = args.quick
+    runners = dict(statics=run_statics, releases=run_releases, robot=run_robot)
+    for part in parts:
+        start = time.perf_counter()
+        results[part] = runners[part](ref, args.quick, progress)
+        results.setdefault("wall_seconds", {})[part] = time.perf_counter() - start
+    results["figures"] = figures(results, out)
+    path.write_text(json.dumps(results, indent=1))
+    print(json.dumps(summary(results), indent=1))
+    return 0
+
+
+def summary(results):
+    """The results without the long per-sample lists."""
+    def strip(value):
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items()
+                    if k not in ("predicted_mm", "measured_mm", "labels", "t", "error_mm",
+                                 "shape_max_mm", "twist_rad", "x")}
+        if isinstance(value, list):
+            return [strip(v) for v in value]
+        return value
+    return strip(results)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
