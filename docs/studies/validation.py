@@ -129,10 +129,70 @@ def refine(q, factor):
     return np.repeat(arcs, factor, axis=0).ravel()
 
 
+class RodStaticsError(RuntimeError):
+    """rod_equilibrium did not converge."""
+
+
+def rod_equilibrium(robot, loads, q0=None, tol=1e-10, max_iter=60):
+    """The static state (bending chart) of a rod under gravity and point loads: damped Newton
+    on the exact load balance robot.generalized_forces(q, 0, 0, loads) = 0 (what
+    static_equilibrium solves), with the Jacobian the analytic derivatives without the loads
+    (C) plus the loads' stiffness d(J^T W)/dq by forward differences. static_equilibrium takes
+    the loads' stiffness from their analytic derivatives, which run in NumPy: 0.9 s per
+    Jacobian at 16 arcs against 4 ms without the loads, too slow for 5000 solves. The
+    tolerance is on the residual itself (relative to the loads in play), so the differences
+    change the path, not the solution."""
+    from ccdyn_gen.model import point_loads
+    n = robot.n_dof
+    zeros = np.zeros(n)
+    station = point_loads.prepare(robot, loads)
+    if q0 is None:
+        q = zeros.copy()
+        q[2::3] = robot.rest_lengths()
+    else:
+        q = np.array(q0, float)
+
+    def residual(q):
+        return robot.generalized_forces(q, zeros, zeros, loads=station)
+
+    def external(q):
+        return (robot.generalized_forces(q, zeros, zeros, loads=station)
+                - robot.generalized_forces(q, zeros, zeros, loads=[]))
+
+    F = residual(q)
+    scale = max(float(np.max(np.abs(F))), float(np.max(np.abs(external(q)))), 1e-300)
+    for _ in range(max_iter):
+        size = float(np.max(np.abs(F)))
+        if size <= tol * scale:
+            return q
+        A = robot.inverse_dynamics_derivatives(q, zeros, zeros, loads=[])[0]
+        base = external(q)
+        h = 1e-7 * (1.0 + np.abs(q))
+        for j in range(n):
+            dq = zeros.copy()
+            dq[j] = h[j]
+            A[:, j] += (external(q + dq) - base) / h[j]
+        step = -np.linalg.solve(A, F)
+        alpha = 1.0
+        while alpha > 1e-6:
+            trial = q + alpha * step
+            if np.all(trial[2::3] > 0):
+                F_trial = residual(trial)
+                if float(np.max(np.abs(F_trial))) < (1 - 1e-4 * alpha) * size:
+                    break
+            alpha *= 0.5
+        else:
+            break
+        q, F = trial, F_trial
+    if float(np.max(np.abs(F))) <= 1e-7 * scale:      # at the rounding floor
+        return q
+    raise RodStaticsError(f"rod_equilibrium did not converge (residual "
+                          f"{float(np.max(np.abs(F))):.3g} of {scale:.3g})")
+
+
 def rod_statics(props, gravity, loads, k, q0=None):
     robot = rod_robot(props, k, gravity)
-    # the steel rod's axial stiffness (EA ~ 4e5 N) puts the rounding floor near 1e-11 of the loads
-    return robot, robot.static_equilibrium(loads=loads, q0=q0, tol=1e-9)
+    return robot, rod_equilibrium(robot, loads, q0)
 
 
 def statics_errors(ref, material, shapes, progress=None):
@@ -222,7 +282,7 @@ def convention_check(ref, material, shapes, k=8):
                     robot, q = rod_statics(props, data["gravity"][i], loads, k)
                     e = np.linalg.norm(robot.pose(q, data["s"])[0] - data["positions"][i], axis=1)
                     worst = max(worst, 1e3 * float(e.max()))
-                except StaticsError:
+                except RodStaticsError:
                     worst = float("inf")
             out[f"{convention}, {frame}"] = worst
     return out
@@ -259,7 +319,7 @@ def release_errors(ref, material, n, k, duration):
     props = rod_properties(ref, material)
     robot = release_robot(props, k, test["gravity"], test["damping"])
     loads = wrench_loads(test["mid_wrench"], test["tip_wrench"], props["length"])
-    q0 = robot.static_equilibrium(loads=loads, tol=1e-9)
+    q0 = rod_equilibrium(robot, loads)
     keep = test["t"] <= duration + 1e-9
     t = test["t"][keep]
     traj = robot.simulate(q0, np.zeros(robot.n_dof), float(t[-1]), t_eval=t)
@@ -478,6 +538,8 @@ def backlash(u, width):
 
 # ---- the study -----------------------------------------------------------------------------
 PARTS = ("statics", "releases", "robot")
+FIGURES = dict(statics="validation_statics.png", releases="validation_releases.png",
+               robot="validation_robot.png")
 QUICK_SHAPES = 3                    # static shapes per material in --quick
 QUICK_RELEASE_SECONDS = 0.5         # the one release per material in --quick
 
@@ -564,7 +626,6 @@ def figures(results, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    written = []
     if "statics" in results:
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
         for material, r in results["statics"].items():
@@ -578,9 +639,8 @@ def figures(results, out):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / "validation_statics.png", dpi=120)
+        fig.savefig(out / FIGURES["statics"], dpi=120)
         plt.close(fig)
-        written.append("validation_statics.png")
     if "releases" in results:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
         for ax, (material, r) in zip(axes, results["releases"].items()):
@@ -594,9 +654,8 @@ def figures(results, out):
         axes[0].set_ylabel("tip error (mm)")
         axes[0].legend(fontsize=6, ncol=2)
         fig.tight_layout()
-        fig.savefig(out / "validation_releases.png", dpi=120)
+        fig.savefig(out / FIGURES["releases"], dpi=120)
         plt.close(fig)
-        written.append("validation_releases.png")
     if "robot" in results:
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
         for ax, split in zip(axes, ("train", "val")):
@@ -615,10 +674,8 @@ def figures(results, out):
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / "validation_robot.png", dpi=120)
+        fig.savefig(out / FIGURES["robot"], dpi=120)
         plt.close(fig)
-        written.append("validation_robot.png")
-    return written
 
 
 def main(argv=None):
@@ -658,13 +715,16 @@ def main(argv=None):
             results = {}
     results["quick"] = args.quick
     runners = dict(statics=run_statics, releases=run_releases, robot=run_robot)
+    ran = {}
     for part in parts:
         start = time.perf_counter()
-        results[part] = runners[part](ref, args.quick, progress)
+        ran[part] = runners[part](ref, args.quick, progress)
         results.setdefault("wall_seconds", {})[part] = time.perf_counter() - start
-    results["figures"] = figures(results, out)
-    path.write_text(json.dumps(results, indent=1))
-    print(json.dumps(summary(results), indent=1))
+    figures(ran, out)                       # the figures of the parts run now
+    results.update(summary(ran))            # the file keeps no per-sample lists
+    results["figures"] = sorted(FIGURES[p] for p in PARTS if p in results)
+    path.write_text(json.dumps(results, indent=1) + "\n")
+    print(json.dumps(results, indent=1))
     return 0
 
 

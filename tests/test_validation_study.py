@@ -1,0 +1,124 @@
+"""The validation study of docs/validation.md (docs/studies/validation.py) against SoRoSim's
+Cosserat rods and the real tendon-driven robot: its --quick form runs and what it reports
+holds; without the reference data it skips with a message. The data are read from
+../shared/ref beside the repository at run time (never copied into it): the tests that need
+them skip when they are absent."""
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "studies" / "validation.py"
+
+
+def _load_study():
+    spec = importlib.util.spec_from_file_location("validation_study", STUDY)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+study = _load_study()
+REF = study.reference_dir()
+needs_data = pytest.mark.skipif(REF is None, reason="the reference data (../shared/ref beside "
+                                "the repository) are absent")
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, str(STUDY), *args], capture_output=True, text=True,
+                          timeout=900, env={**os.environ, "MPLBACKEND": "Agg"})
+
+
+def test_without_the_data_the_study_skips_with_a_message(tmp_path):
+    run = _run(str(tmp_path / "out"), "--quick", "--ref", str(tmp_path / "absent"))
+    assert run.returncode == 0, run.stderr
+    assert "validation study skipped" in run.stderr and "absent" in run.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_bad_part_is_refused_by_name(tmp_path):
+    run = _run(str(tmp_path), "--parts", "statics,twist")
+    assert run.returncode == 2 and "--parts" in run.stderr and "twist" in run.stderr
+
+
+def test_refining_a_chain_of_arcs_keeps_its_shape():
+    """refine (the start of k arcs from the solution of k/2) splits every arc into equal arcs
+    of the same bending plane: the backbone is the same curve."""
+    props = dict(radius=0.005, length=0.4, youngs_modulus=70e6, density=1200.0,
+                 poisson_ratio=0.4)
+    coarse = study.rod_robot(props, 2, [0.0, 0.0, -9.81])
+    fine = study.rod_robot(props, 8, [0.0, 0.0, -9.81])
+    q = np.array([0.4, -0.2, 0.21, -0.3, 0.5, 0.19])
+    s = np.linspace(0.0, 0.4, 17)
+    assert np.allclose(fine.pose(study.refine(q, 4), s)[0], coarse.pose(q, s)[0], atol=1e-12)
+
+
+def test_backlash_follows_only_beyond_its_width():
+    u = np.array([[0.0], [1.0], [0.5], [-1.0], [0.0]])
+    assert study.backlash(u, np.array([0.25]))[:, 0].tolist() == [0.0, 0.75, 0.75, -0.75, -0.25]
+    assert np.array_equal(study.backlash(u, np.array([0.0])), u)
+
+
+@needs_data
+def test_sixteen_arcs_reproduce_a_sorosim_shape_within_half_a_millimetre():
+    """The first TPU shape (gravity, mid and tip wrenches as world-frame point loads, the
+    file's [moment; force]) at the 14 stations."""
+    data = study.load_statics(REF, "TPU")
+    props = study.rod_properties(REF, "TPU")
+    loads = study.wrench_loads(data["mid"][0], data["tip"][0], props["length"])
+    robot, q = study.rod_statics(props, data["gravity"][0], loads, 16)
+    error = np.linalg.norm(robot.pose(q, data["s"])[0] - data["positions"][0], axis=1)
+    assert error.max() < 0.5e-3
+    assert error[0] == 0.0 and error[-1] > 0.0
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    if REF is None:
+        pytest.skip("the reference data (../shared/ref beside the repository) are absent")
+    out = tmp_path_factory.mktemp("validation")
+    run = _run(str(out), "--quick", "--no-progress")
+    assert run.returncode == 0, run.stderr
+    return out, json.loads(run.stdout)
+
+
+@pytest.mark.slow
+def test_the_quick_run_writes_its_figures_and_results(quick_run):
+    out, results = quick_run
+    assert results["quick"] is True
+    assert json.loads((out / "validation_results.json").read_text()) == results
+    for name in results["figures"]:
+        assert (out / name).stat().st_size > 10_000, name
+    assert len(results["figures"]) == 3
+
+
+@pytest.mark.slow
+def test_the_quick_statics_converge_with_the_arcs_under_the_files_conventions(quick_run):
+    statics = quick_run[1]["statics"]
+    assert set(statics) == {"spring steel", "TPU"}
+    for material, r in statics.items():
+        table = {row["arcs"]: row for row in r["table"]}
+        assert sorted(table) == [1, 2, 4, 8, 16]
+        maxima = [table[k]["max_mm"] for k in sorted(table)]
+        assert all(a > b for a, b in zip(maxima, maxima[1:])), (material, maxima)
+        assert table[16]["max_mm"] < 1.0 and table[1]["max_mm"] > 10.0
+        best = min(r["conventions"], key=r["conventions"].get)
+        assert best == "moment-force, world"
+        assert r["conventions"][best] < 0.05 * min(
+            v for k, v in r["conventions"].items() if k != best)
+
+
+@pytest.mark.slow
+def test_the_quick_releases_and_robot_report_their_errors(quick_run):
+    results = quick_run[1]
+    for material, r in results["releases"].items():
+        (test,) = r["tests"]
+        assert test["initial_mm"] < 2.0 and 0.0 < test["max_mm"] < 20.0, material
+    robot = results["robot"]["splits"]
+    for split in ("tendon_pull", "train", "val"):
+        assert np.isfinite(robot[split]["rmse_mm"]) and robot[split]["rmse_mm"] < 30.0
