@@ -396,47 +396,67 @@ class TDCRModel:
     E pi r^4 / 4 and k_s carries the ratio. Each section is one constant-curvature arc (exact
     for a gravity-free section bent by parallel tendons: its bending moment is constant)."""
 
-    N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3
+    N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3
+    GRAVITY_PARAMETERS = 3
 
-    def __init__(self, config):
+    def __init__(self, config, gravity=False):
         self.config = config
+        self.gravity = gravity
+        self.n_parameters = self.N_PARAMETERS + (self.GRAVITY_PARAMETERS if gravity else 0)
+        self._g = self.N_PARAMETERS
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
         self.states = {}
 
     def initial(self):
-        x = np.zeros(self.N_PARAMETERS)
+        x = np.zeros(self.n_parameters)
         x[:3] = math.log(3.0)                       # the config's tendon_kp, 3000 N/m
         x[23] = 1e3 * self.config["marker"][2]      # the pipeline's marker translation
         return x
 
-    @staticmethod
-    def unpack(x):
-        return dict(stiffness=1e3 * np.exp(x[0:3]), delta=1e-3 * x[3:12], psi=x[12:21],
-                    rotvec=np.array([x[21], x[22], 0.0]), marker=1e-3 * x[23],
-                    backlash=1e-3 * x[24:27])
+    def unpack(self, x):
+        out = dict(stiffness=1e3 * np.exp(x[0:3]), delta=1e-3 * x[3:12], psi=x[12:21],
+                   rotvec=np.array([x[21], x[22], 0.0]), marker=1e-3 * x[23],
+                   backlash=1e-3 * x[24:27],
+                   lengths=np.asarray(self.config["lengths"]) * np.exp(x[27:30]),
+                   passing=np.exp(x[30:33]),
+                   gravity=np.zeros(3), stiffness_scale=1.0)
+        if self.gravity:
+            # gravity in the base frame: 9.81 m/s^2 at the polar angle x[27] from the base's
+            # -z axis (0: the robot points up), azimuth x[28]; the backbone's EI times e^x[29]
+            a, b = x[self._g], x[self._g + 1]
+            out["gravity"] = 9.81 * np.array([math.sin(a) * math.cos(b),
+                                              math.sin(a) * math.sin(b), -math.cos(a)])
+            out["stiffness_scale"] = math.exp(x[self._g + 2])
+        return out
 
     def robot(self, x):
         p = self.unpack(x)
-        key = (tuple(p["stiffness"]), tuple(p["psi"]))
+        key = (tuple(p["stiffness"]), tuple(p["psi"]), tuple(p["gravity"]),
+               p["stiffness_scale"], tuple(p["lengths"]), tuple(p["passing"]))
         if key not in self._robots:
             c = self.config
             sections = [Segment.from_rod(radius=c["offset"][s], rest_length=L,
                                          youngs_modulus=c["youngs_modulus"],
                                          mass=c["mass"] * L / self.length,
-                                         flexural_rigidity=self.EI)
-                        for s, L in enumerate(c["lengths"])]
+                                         flexural_rigidity=self.EI * p["stiffness_scale"])
+                        for s, L in enumerate(p["lengths"])]
             tendons, j = [], 0
             for s in range(len(sections)):
                 n = c["tendons_per_section"][s]
+                # the offset in the sections the tendon passes on its way (1 -> 0, 2 -> 0,
+                # 2 -> 1: passing[0], [1], [2]) scaled: how much of its moment they carry
+                scale = {1: [p["passing"][0], 1.0],
+                         2: [p["passing"][1], p["passing"][2], 1.0]}.get(s, [1.0])
                 for i in range(n):
-                    tendons.append(Tendon(end_section=s, offset=c["offset"][s],
+                    tendons.append(Tendon(end_section=s,
+                                          offset=[c["offset"][s] * f for f in scale],
                                           stiffness=p["stiffness"][s],
                                           angle=math.pi + c["angle_offsets"][s]
                                           + 2 * math.pi * i / n + p["psi"][j]))
                     j += 1
-            self._robots = {key: Robot(sections, gravity=[0.0, 0.0, 0.0],
+            self._robots = {key: Robot(sections, gravity=p["gravity"],
                                        coordinates="bending", tendons=tendons)}
         return self._robots[key]
 
@@ -472,10 +492,11 @@ class TDCRModel:
         p = self.unpack(x)
         previous = self.states.get(key)
         states, out = [], np.empty((len(u), 3))
+        tip_s = float(robot.rest_lengths().sum())
         for i, ui in enumerate(u):
             q = self._solve(robot, ui, None if previous is None else previous[i])
             states.append(q)
-            position, R = robot.pose(q, self.length)
+            position, R = robot.pose(q, tip_s)
             out[i] = position + R[:, 2] * p["marker"]
         if key is not None and key not in self.states:
             self.states[key] = states
@@ -499,18 +520,20 @@ def tip_rmse(e):
     return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
 
 
-def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None):
+def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
     """Least squares (scipy, trust region reflective, forward differences) of the residual at
     every `every`-th sample."""
     from scipy.optimize import least_squares
-    x0 = model.initial()
+    x0 = model.initial() if x0 is None else np.array(x0, float)
     lower = np.full(x0.size, -np.inf)
     upper = np.full(x0.size, np.inf)
     lower[:3], upper[:3] = math.log(0.02), math.log(50.0)      # 20 N/m .. 50 kN/m
     lower[12:21], upper[12:21] = -0.5, 0.5                       # rad
     lower[23], upper[23] = 0.0, 50.0                             # mm
     lower[24:27], upper[24:27] = 0.0, 3.0                        # mm
-    x0[24:27] = 0.1
+    lower[27:30], upper[27:30] = -0.3, 0.3                       # log of the lengths' scale
+    lower[30:33], upper[30:33] = -3.0, 0.7                       # log of the passing scale
+    x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
     def fun(x):
@@ -563,7 +586,7 @@ def run_statics(ref, quick, progress):
 
 
 def run_releases(ref, quick, progress):
-    arcs = (8,) if quick else (4, 8, 16)
+    arcs = (8,) if quick else (4, 8)
     tests = (1,) if quick else range(1, 11)
     duration = QUICK_RELEASE_SECONDS if quick else 10.0
     out = {}
@@ -678,6 +701,66 @@ def figures(results, out):
         plt.close(fig)
 
 
+def tables(results):
+    """The page's tables (markdown) from a results file's contents."""
+    lines = []
+    if "statics" in results:
+        for material, r in results["statics"].items():
+            lines += [f"**{material}** (L = {r['length_m']} m, {r['shapes']} of {r['of']} "
+                      f"shapes, {14 * r['shapes']} station positions)", "",
+                      "| arcs k | max (mm) | RMS (mm) | median of the shapes' max (mm) | "
+                      "tip max (mm) | max (% of L) | RMS (% of L) |",
+                      "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+            for row in r["table"]:
+                lines.append(f"| {row['arcs']} | {row['max_mm']:.3g} | {row['rms_mm']:.3g} | "
+                             f"{row['median_shape_max_mm']:.3g} | {row['tip_max_mm']:.3g} | "
+                             f"{row['max_pct']:.3g} | {row['rms_pct']:.3g} |")
+            lines.append("")
+        lines += ["| material | the rod's twist, max (deg) | median (deg) | correlation of "
+                  "the twist with the 16-arc error | RMS of the max error, less twisted half "
+                  "(mm) | more twisted half (mm) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for material, r in results["statics"].items():
+            t = r["twist"]
+            lines.append(f"| {material} | {t['max_abs_twist_deg']:.3g} | "
+                         f"{t['median_abs_twist_deg']:.3g} | {t['correlation']:.2f} | "
+                         f"{t['rms_of_max_mm_less_twisted_half']:.3g} | "
+                         f"{t['rms_of_max_mm_more_twisted_half']:.3g} |")
+        lines += ["", "| reading of the wrenches (8 arcs) | "
+                  + " | ".join(results["statics"]) + " |",
+                  "| --- |" + " ---: |" * len(results["statics"])]
+        first = next(iter(results["statics"].values()))
+        for reading in first["conventions"]:
+            lines.append(f"| {reading} | " + " | ".join(
+                f"{r['conventions'][reading]:.3g} mm" for r in results["statics"].values())
+                + " |")
+        lines.append("")
+    if "releases" in results:
+        lines += ["| material | arcs k | tests | initial tip error, max (mm) | first second, "
+                  "max (mm) | whole run, max (mm) | whole run, RMS (mm) | at the end, max (mm) "
+                  "| s per run |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for material, r in results["releases"].items():
+            for k in r["arcs"]:
+                rows = [row for row in r["tests"] if row["arcs"] == k]
+                rms = math.sqrt(np.mean([row["rms_mm"] ** 2 for row in rows]))
+                lines.append(
+                    f"| {material} | {k} | {len(rows)} | "
+                    f"{max(row['initial_mm'] for row in rows):.3g} | "
+                    f"{max(row['first_second_max_mm'] for row in rows):.3g} | "
+                    f"{max(row['max_mm'] for row in rows):.3g} | {rms:.3g} | "
+                    f"{max(row['final_mm'] for row in rows):.3g} | "
+                    f"{np.mean([row['seconds'] for row in rows]):.2g} |")
+        lines.append("")
+    if "robot" in results:
+        r = results["robot"]
+        lines += ["| split | samples | tip RMSE (mm) | max (mm) | RMSE without the backlash "
+                  "(mm) |", "| --- | ---: | ---: | ---: | ---: |"]
+        for split, row in r["splits"].items():
+            lines.append(f"| {split} | {row['samples']} | {row['rmse_mm']:.2f} | "
+                         f"{row['max_mm']:.2f} | {r['without_backlash_rmse_mm'][split]:.2f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m ccdyn_studies.validation",
                                      description=__doc__.split("\n\n")[0])
@@ -693,7 +776,12 @@ def main(argv=None):
                         help="comma-separated parts to run (statics, releases, robot; default "
                              "all); the others' results in an existing results file are kept")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--tables", metavar="RESULTS",
+                        help="print the page's tables from a results file and exit")
     args = parser.parse_args(argv)
+    if args.tables:
+        print(tables(json.loads(Path(args.tables).read_text())))
+        return 0
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
     bad = [p for p in parts if p not in PARTS]
     if bad or not parts:
