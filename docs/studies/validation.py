@@ -586,7 +586,7 @@ def run_statics(ref, quick, progress):
 
 
 def run_releases(ref, quick, progress):
-    arcs = (8,) if quick else (4, 8)
+    arcs = (8,) if quick else (4, 8, 16)
     tests = (1,) if quick else range(1, 11)
     duration = QUICK_RELEASE_SECONDS if quick else 10.0
     out = {}
