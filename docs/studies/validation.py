@@ -18,10 +18,12 @@ quotes) and the figures into the output directory and prints the results as JSON
 2. SoRoSim releases: the rod held by its mid and tip wrenches under gravity (the static shape
    above) is released at t = 0 and swings under gravity; the tip error over time.
 3. The real robot (FTDCR v6): three sections with three tendons each, driven by displacement
-   (stiff tendons that go slack), gravity-free as the source models it; the unknowns
-   (per-section tendon stiffness, per-tendon slack offset, the motion-capture frame's
-   rotation, the marker's offset beyond the tip) fitted by quasi-static replay of train.csv
-   (which contains tendon_pull.csv) and val.csv predicted.
+   (tendons of a stiffness that go slack), gravity-free as the source models it; the
+   unknowns (TDCRModel: per-section tendon stiffness, per-tendon slack offset and angle, the
+   motion-capture frame's tilt, the marker's offset beyond the tip, the drives' backlash,
+   the sections' lengths, the passing tendons' share) fitted by quasi-static replay
+   (static_equilibrium with displacement drives) of every 4th sample of train.csv (whose
+   first 225 rows are tendon_pull.csv), and val.csv predicted.
 """
 import argparse
 import csv
@@ -388,13 +390,19 @@ class TDCRModel:
     - the tilt (rad, rotation vector in x, y) of the motion-capture frame against the
       robot's base (a turn about the base's axis is the same as turning every tendon);
     - the marker's distance beyond the tip along the tip tangent (mm);
-    - b_s (mm), s = 1..3: the backlash of the section's drives (model.backlash, applied to
-      the servo readings in time order: friction in the guides and play in the drive).
+    - b_s (mm), s = 1..3: the backlash of the section's drives (backlash(), applied to the
+      servo readings in time order: play in the drive);
+    - log(L_s / L_s,config), s = 1..3: the sections' lengths;
+    - log(c), three: the offset of a tendon in the sections it passes before its own (section
+      2's in section 1, section 3's in sections 1 and 2) times c, how much of its moment those
+      sections carry.
 
     Gravity is left out as in the source's model (its configs set gravity 0), so only the
     ratio of the tendons' stiffness to the backbone's EI is identifiable: EI stays the config's
     E pi r^4 / 4 and k_s carries the ratio. Each section is one constant-curvature arc (exact
-    for a gravity-free section bent by parallel tendons: its bending moment is constant)."""
+    for a gravity-free section bent by parallel tendons: its bending moment is constant).
+    gravity=True adds three parameters: gravity's direction in the base frame (two angles)
+    and a factor on EI (then identifiable apart from k_s)."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
@@ -615,7 +623,7 @@ def run_robot(ref, quick, progress):
     model = TDCRModel(config)
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
     _, u, tip = data["train"]
-    every, max_nfev = (20, 6) if quick else (2, 80)
+    every, max_nfev = (40, 4) if quick else (4, 40)
     start = time.perf_counter()
     fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
     seconds = time.perf_counter() - start
