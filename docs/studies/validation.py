@@ -22,7 +22,7 @@ quotes) and the figures into the output directory and prints the results as JSON
    unknowns (TDCRModel: per-section tendon stiffness, per-tendon slack offset and angle, the
    motion-capture frame's tilt, the marker's offset beyond the tip, the drives' backlash,
    the sections' lengths, the passing tendons' share) fitted by quasi-static replay
-   (static_equilibrium with displacement drives) of every 4th sample of train.csv (whose
+   (static_equilibrium with displacement drives) of every 8th sample of train.csv (whose
    first 225 rows are tendon_pull.csv), and val.csv predicted.
 """
 import argparse
@@ -539,7 +539,7 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
     lower[12:21], upper[12:21] = -0.5, 0.5                       # rad
     lower[23], upper[23] = 0.0, 50.0                             # mm
     lower[24:27], upper[24:27] = 0.0, 3.0                        # mm
-    lower[27:30], upper[27:30] = -0.3, 0.3                       # log of the lengths' scale
+    lower[27:30], upper[27:30] = -0.7, 0.7                       # log of the lengths' scale
     lower[30:33], upper[30:33] = -3.0, 0.7                       # log of the passing scale
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
@@ -623,7 +623,7 @@ def run_robot(ref, quick, progress):
     model = TDCRModel(config)
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
     _, u, tip = data["train"]
-    every, max_nfev = (40, 4) if quick else (4, 40)
+    every, max_nfev = (40, 4) if quick else (8, 15)
     start = time.perf_counter()
     fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
     seconds = time.perf_counter() - start
