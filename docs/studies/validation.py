@@ -21,7 +21,7 @@ quotes) and the figures into the output directory and prints the results as JSON
    (tendons of a stiffness that go slack), gravity-free as the source models it; the
    unknowns (TDCRModel: per-section tendon stiffness, per-tendon slack offset and angle, the
    motion-capture frame's tilt, the marker's offset beyond the tip, the drives' backlash,
-   the sections' lengths, the passing tendons' share) fitted by quasi-static replay
+   the sections' lengths, the passing tendons' share, friction) fitted by quasi-static replay
    (static_equilibrium with displacement drives) of every 8th sample of train.csv (whose
    first 225 rows are tendon_pull.csv), and val.csv predicted.
 """
@@ -395,7 +395,10 @@ class TDCRModel:
     - log(L_s / L_s,config), s = 1..3: the sections' lengths;
     - log(c), three: the offset of a tendon in the sections it passes before its own (section
       2's in section 1, section 3's in sections 1 and 2) times c, how much of its moment those
-      sections carry.
+      sections carry;
+    - mu_s, s = 1..3: friction in the guides, as a tension scaled by 1 - mu_s while the
+      tendon is hauled in and 1 + mu_s while it is let out (directions(): the sign of the
+      servo reading's last change), so loading and unloading follow different branches.
 
     Gravity is left out as in the source's model (its configs set gravity 0), so only the
     ratio of the tendons' stiffness to the backbone's EI is identifiable: EI stays the config's
@@ -404,7 +407,7 @@ class TDCRModel:
     gravity=True adds three parameters: gravity's direction in the base frame (two angles)
     and a factor on EI (then identifiable apart from k_s)."""
 
-    N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3
+    N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
 
     def __init__(self, config, gravity=False):
@@ -428,7 +431,7 @@ class TDCRModel:
                    rotvec=np.array([x[21], x[22], 0.0]), marker=1e-3 * x[23],
                    backlash=1e-3 * x[24:27],
                    lengths=np.asarray(self.config["lengths"]) * np.exp(x[27:30]),
-                   passing=np.exp(x[30:33]),
+                   passing=np.exp(x[30:33]), friction=x[33:36],
                    gravity=np.zeros(3), stiffness_scale=1.0)
         if self.gravity:
             # gravity in the base frame: 9.81 m/s^2 at the polar angle x[27] from the base's
@@ -439,10 +442,17 @@ class TDCRModel:
             out["stiffness_scale"] = math.exp(x[self._g + 2])
         return out
 
-    def robot(self, x):
+    def robot(self, x, direction=None):
+        """The robot at x; direction (9 signs, +1 hauling in, -1 letting out, 0 neither):
+        the tendons' friction state."""
         p = self.unpack(x)
-        key = (tuple(p["stiffness"]), tuple(p["psi"]), tuple(p["gravity"]),
-               p["stiffness_scale"], tuple(p["lengths"]), tuple(p["passing"]))
+        direction = (0,) * 9 if direction is None else tuple(int(d) for d in direction)
+        params = (tuple(p["stiffness"]), tuple(p["psi"]), tuple(p["gravity"]),
+                  p["stiffness_scale"], tuple(p["lengths"]), tuple(p["passing"]),
+                  tuple(p["friction"]))
+        if self._robots.get("params") != params:
+            self._robots = {"params": params}
+        key = direction
         if key not in self._robots:
             c = self.config
             sections = [Segment.from_rod(radius=c["offset"][s], rest_length=L,
@@ -458,14 +468,15 @@ class TDCRModel:
                 scale = {1: [p["passing"][0], 1.0],
                          2: [p["passing"][1], p["passing"][2], 1.0]}.get(s, [1.0])
                 for i in range(n):
+                    gain = 1.0 - p["friction"][s] * direction[j]
                     tendons.append(Tendon(end_section=s,
                                           offset=[c["offset"][s] * f for f in scale],
-                                          stiffness=p["stiffness"][s],
+                                          stiffness=p["stiffness"][s] * gain,
                                           angle=math.pi + c["angle_offsets"][s]
                                           + 2 * math.pi * i / n + p["psi"][j]))
                     j += 1
-            self._robots = {key: Robot(sections, gravity=p["gravity"],
-                                       coordinates="bending", tendons=tendons)}
+            self._robots[key] = Robot(sections, gravity=p["gravity"], coordinates="bending",
+                                      tendons=tendons)
         return self._robots[key]
 
     def drive(self, x, u):
@@ -473,6 +484,19 @@ class TDCRModel:
         p = self.unpack(x)
         width = np.repeat(np.abs(p["backlash"]), self.config["tendons_per_section"])
         return backlash(u, width) + p["delta"]
+
+    @staticmethod
+    def directions(u):
+        """Per sample and tendon, the sign of the servo reading's last change (time order;
+        +1 hauling in, -1 letting out, 0 before any change); changes below 0.05 mm keep
+        the previous sign (the readings' noise)."""
+        out = np.zeros(u.shape, dtype=int)
+        state = np.zeros(u.shape[1], dtype=int)
+        for i in range(1, len(u)):
+            change = u[i] - u[i - 1]
+            state = np.where(np.abs(change) > 5e-5, np.sign(change).astype(int), state)
+            out[i] = state
+        return out
 
     def _solve(self, robot, u, q0):
         starts = [] if q0 is None else [q0]
@@ -492,16 +516,16 @@ class TDCRModel:
                 error = exc
         raise error
 
-    def predict(self, x, u, key=None):
+    def predict(self, x, u, key=None, directions=None):
         """The marker positions (n, 3), motion-capture frame up to a constant offset, for the
         tendons' displacements u (n, 9, from drive); key: where the solutions are kept as the
         next call's starts."""
-        robot = self.robot(x)
         p = self.unpack(x)
         previous = self.states.get(key)
         states, out = [], np.empty((len(u), 3))
-        tip_s = float(robot.rest_lengths().sum())
+        tip_s = float(self.robot(x).rest_lengths().sum())
         for i, ui in enumerate(u):
+            robot = self.robot(x, None if directions is None else directions[i])
             q = self._solve(robot, ui, None if previous is None else previous[i])
             states.append(q)
             position, R = robot.pose(q, tip_s)
@@ -513,12 +537,13 @@ class TDCRModel:
     def keep(self, x, u, key, every=1):
         """Store the solutions at x as the starts of later calls with this key."""
         self.states.pop(key, None)
-        self.predict(x, self.drive(x, u)[::every], key)
+        self.predict(x, self.drive(x, u)[::every], key, self.directions(u)[::every])
 
     def residual(self, x, u, tip, key=None, every=1):
         """Predicted minus measured, the mean offset subtracted (the source's convention), at
         every `every`-th sample of the servo readings u (time order, n x 9)."""
-        e = self.predict(x, self.drive(x, u)[::every], key) - tip[::every]
+        e = self.predict(x, self.drive(x, u)[::every], key,
+                         self.directions(u)[::every]) - tip[::every]
         return (e - e.mean(axis=0)).ravel()
 
 
@@ -541,6 +566,7 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
     lower[24:27], upper[24:27] = 0.0, 3.0                        # mm
     lower[27:30], upper[27:30] = -0.7, 0.7                       # log of the lengths' scale
     lower[30:33], upper[30:33] = -3.0, 0.7                       # log of the passing scale
+    lower[33:36], upper[33:36] = -0.8, 0.8                       # friction
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
@@ -634,7 +660,7 @@ def run_robot(ref, quick, progress):
                    for k, v in model.unpack(x).items()}, x=x.tolist(), splits={})
     for split, (labels, u_s, tip_s) in data.items():
         # the tendon pulls are the first rows of train.csv: replayed in their own order
-        pred = model.predict(x, model.drive(x, u_s))
+        pred = model.predict(x, model.drive(x, u_s), directions=model.directions(u_s))
         e = pred - tip_s
         offset = e.mean(axis=0)
         e = e - offset
@@ -644,10 +670,10 @@ def run_robot(ref, quick, progress):
             offset_mm=(1e3 * offset).tolist(),
             predicted_mm=(1e3 * (pred - offset)).tolist(), measured_mm=(1e3 * tip_s).tolist(),
             labels=labels)
-    # without the backlash: the same fit's other parameters, b = 0
+    # without the friction: the same fit's other parameters, mu = 0
     x0 = x.copy()
-    x0[24:27] = 0.0
-    out["without_backlash_rmse_mm"] = {
+    x0[33:36] = 0.0
+    out["without_friction_rmse_mm"] = {
         split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s))
         for split, (_, u_s, tip_s) in data.items()}
     return out
@@ -760,11 +786,11 @@ def tables(results):
         lines.append("")
     if "robot" in results:
         r = results["robot"]
-        lines += ["| split | samples | tip RMSE (mm) | max (mm) | RMSE without the backlash "
-                  "(mm) |", "| --- | ---: | ---: | ---: | ---: |"]
+        lines += ["| split | samples | tip RMSE (mm) | max (mm) | RMSE with the fitted friction "
+                  "set to 0 (mm) |", "| --- | ---: | ---: | ---: | ---: |"]
         for split, row in r["splits"].items():
             lines.append(f"| {split} | {row['samples']} | {row['rmse_mm']:.2f} | "
-                         f"{row['max_mm']:.2f} | {r['without_backlash_rmse_mm'][split]:.2f} |")
+                         f"{row['max_mm']:.2f} | {r['without_friction_rmse_mm'][split]:.2f} |")
         lines.append("")
     return "\n".join(lines)
 
