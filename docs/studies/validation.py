@@ -597,7 +597,7 @@ def backlash(u, width):
 PARTS = ("statics", "releases", "robot")
 FIGURES = dict(statics="validation_statics.png", releases="validation_releases.png",
                robot="validation_robot.png")
-QUICK_SHAPES = 3                    # static shapes per material in --quick
+QUICK_SHAPES = 2                    # static shapes per material in --quick
 QUICK_RELEASE_SECONDS = 0.5         # the one release per material in --quick
 
 
@@ -649,7 +649,7 @@ def run_robot(ref, quick, progress):
     model = TDCRModel(config)
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
     _, u, tip = data["train"]
-    every, max_nfev = (40, 4) if quick else (8, 15)
+    every, max_nfev = (60, 2) if quick else (8, 15)
     start = time.perf_counter()
     fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
     seconds = time.perf_counter() - start
@@ -658,9 +658,13 @@ def run_robot(ref, quick, progress):
                fit_seconds=seconds, parameters={
                    k: (v.tolist() if isinstance(v, np.ndarray) else float(v))
                    for k, v in model.unpack(x).items()}, x=x.tolist(), splits={})
+    stride = 5 if quick else 1          # --quick: every 5th sample of each split
+    out["evaluated_every"] = stride
     for split, (labels, u_s, tip_s) in data.items():
         # the tendon pulls are the first rows of train.csv: replayed in their own order
-        pred = model.predict(x, model.drive(x, u_s), directions=model.directions(u_s))
+        drive, directions = model.drive(x, u_s)[::stride], model.directions(u_s)[::stride]
+        labels, u_s, tip_s = labels[::stride], u_s[::stride], tip_s[::stride]
+        pred = model.predict(x, drive, directions=directions)
         e = pred - tip_s
         offset = e.mean(axis=0)
         e = e - offset
@@ -674,7 +678,7 @@ def run_robot(ref, quick, progress):
     x0 = x.copy()
     x0[33:36] = 0.0
     out["without_friction_rmse_mm"] = {
-        split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s))
+        split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s, every=stride))
         for split, (_, u_s, tip_s) in data.items()}
     return out
 
@@ -801,7 +805,7 @@ def main(argv=None):
     parser.add_argument("out", nargs="?", default="docs/figures",
                         help="where the figures and validation_results.json go")
     parser.add_argument("--quick", action="store_true",
-                        help="a subset: 3 shapes per material, one 0.5 s release per material, "
+                        help="a subset: 2 shapes per material, one 0.5 s release per material, "
                              "a short robot fit (CI's smoke test; not the page's numbers)")
     parser.add_argument("--ref", default=None,
                         help="the reference data's folder (default ../shared/ref beside the "
