@@ -92,8 +92,9 @@ def load_statics(ref, material):
     the rod: SoRoSim's two divisions, the mid-length wrench at the end of the first), then
     6 rows per shape (EulX, EulY, EulZ, Px, Py, Pz); the columns gravity, mid_wrench and
     tip_wrench hold the shape's gravity vector (rows Px..Pz) and wrenches (6 rows)."""
-    rows = list(csv.reader(open(ref / "sorosim" / "statics"
-                                / f"{MATERIALS[material]['file']}_dataStatics.csv")))
+    with open(ref / "sorosim" / "statics"
+              / f"{MATERIALS[material]['file']}_dataStatics.csv", newline="") as f:
+        rows = list(csv.reader(f))
     length = rod_properties(ref, material)["length"]
     x = np.array(rows[1][4:], float)
     s = length * np.concatenate([0.5 * x[:7], 0.5 + 0.5 * x[7:]])
@@ -361,7 +362,8 @@ def load_tdcr(ref, split):
     > 0 hauls the tendon in: the tip moves towards a tendon as its servo value grows) and
     the tip marker positions (m, n x 3, motion-capture frame), in the files' (time) order."""
     path = next((ref / TDCR).glob(f"*_{split}.csv"))
-    rows = list(csv.DictReader(open(path)))
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
     u = np.array([[float(r[f"servo_{s}_mm"]) for s in SERVOS] for r in rows]) * 1e-3
     tip = np.array([[float(r[f"tip_{a}"]) for a in "xyz"] for r in rows]) * 1e-3
     return [r["pattern_label"] for r in rows], u, tip
