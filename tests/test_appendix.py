@@ -61,6 +61,7 @@ def test_printed_lines_are_verbatim_from_the_paper():
     assert {s.line for s in A.STATEMENTS} == set(A.PRINTED_LINES)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_all_45_entries_covered_or_flagged(rows):
     values, prov, conflicts = A.printed_q_v()
     flagged = set(A.not_printed())

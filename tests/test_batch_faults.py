@@ -83,6 +83,7 @@ def _same(a, b):
     np.testing.assert_array_equal(a.tau, b.tau)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("options", [dict(threads=2), dict(threads=1),
                                      dict(integrator="solve_ivp")],
                          ids=["cvode-threads", "cvode-one-thread", "solve_ivp"])
@@ -101,6 +102,7 @@ def test_a_raising_callable_costs_only_its_state(options):
     assert stopped and "1 of 8 runs stopped early" in stopped[0]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_a_raising_wrench_callable_is_named_in_its_state():
     trajectories, _ = _batch(good_actuation, tip_wrench=raising_wrench, threads=2)
     assert [tr.status for tr in trajectories].count(0) == B - 1
@@ -126,6 +128,7 @@ def test_keyboard_interrupt_from_a_callable_propagates(threads):
     assert [tr.status for tr in again] == [0, 0]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_a_raising_callable_on_a_process_pool_costs_only_its_state():
     good = _good()
     with ProcessPoolExecutor(2) as pool:
@@ -137,6 +140,7 @@ def test_a_raising_callable_on_a_process_pool_costs_only_its_state():
     assert "actuation callable raised ValueError" in trajectories[BAD].message
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_a_killed_worker_costs_only_its_chunk():
     good = _good()
     with ProcessPoolExecutor(2) as pool:

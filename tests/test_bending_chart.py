@@ -119,7 +119,8 @@ def _check(name, got, want, terms):
 # both backends of a case on one worker, so that its reference is computed once per run
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("N,j", [
-    pytest.param(N, j, marks=pytest.mark.xdist_group(f"bending-{N}-{j}"),
+    pytest.param(N, j, marks=[pytest.mark.xdist_group(f"bending-{N}-{j}")]
+                 + ([pytest.mark.slow] if N > 2 else []),   # N = 3, 4: 1 to 3 s each
                  id=f"N{N}-theta{THETAS[j]:g}")
     for N, j in CASES])
 def test_every_kernel_against_the_reference(N, j, backend):

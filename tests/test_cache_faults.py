@@ -186,6 +186,7 @@ def test_four_processes_on_an_empty_cache_build_once_and_agree(built_cache, tmp_
 
 
 # ---- stale staging folders ----------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_stale_staging_folders_are_removed_by_the_next_build(built_cache, tmp_path):
     cache = copy_cache(built_cache, tmp_path / "cache")
     hour_ago = time.time() - 3600
@@ -245,4 +246,11 @@ def test_the_first_simulate_says_once_what_it_compiles(built_cache, tmp_path):
     assert len(compiling) == 1, run.stderr
     assert ("the C library, the thin Python entry and the CVODE loop" in compiling[0]
             and f"usually about {build.TYPICAL_BUILD_SECONDS} s" in compiling[0])
-    assert "compiled" in run.stdout and "compile (once)" in run.stdout
+    assert ("ccdyn: compiled the C library, the thin Python entry and the CVODE loop in "
+            in run.stderr)
+    wall = next(ln for ln in run.stdout.splitlines() if ln.startswith("wall time:"))
+    assert "compile (once): " in wall and "; run: " in wall
+    again = subprocess.run(run.args, capture_output=True, text=True,
+                           env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
+    assert again.returncode == 0, again.stderr
+    assert "compiling" not in again.stderr and "compile (once)" not in again.stdout

@@ -1,7 +1,6 @@
 """`ccdyn simulate` as a new user meets it: its options and errors, its summary, its output
 folders, its progress lines and its figures."""
 import importlib
-import os
 import subprocess
 import sys
 import tomllib
@@ -16,8 +15,6 @@ from ccdyn_gen.core.charts import to_paper
 from ccdyn_gen.files import options
 from ccdyn_gen.simulation.progress import Progress
 from ccdyn_gen.simulation.trajectory import Trajectory
-
-from .built_cache import built_folders, copy_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 cli_main = importlib.import_module("ccdyn_gen.cli.main")   # (ccdyn_gen.cli.main is also a function)
@@ -127,6 +124,7 @@ def four_arcs(tmp_path_factory):
     return run, out
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
     run, out = four_arcs
     assert run.returncode == 0, run.stderr
@@ -140,6 +138,7 @@ def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
     assert float(line.rsplit("=", 1)[1].split()[0]) == pytest.approx(work, rel=1e-5)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_several_arcs_use_the_bending_chart_and_say_so(four_arcs):
     run, out = four_arcs
     out_text = run.stdout
@@ -192,6 +191,7 @@ def test_arc_labels_and_colours():
         assert len(set(colors)) == n
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_figures_of_several_arcs_name_section_and_arc(four_arcs, monkeypatch):
     _, out = four_arcs
     traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic_0.01s" / "trajectory.npz")
@@ -213,6 +213,7 @@ BAD_OPTIONS = [(["--duration", "-1"], "--duration"), (["--arcs", "0"], "--arcs")
                (["--durration", "1"], "--durration")]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("options, named", BAD_OPTIONS, ids=[o[0] for o, _ in BAD_OPTIONS])
 def test_a_bad_option_is_one_line_naming_it(options, named, tmp_path):
     run = ccdyn("simulate", "free-fall", *options, "--no-figures", "--out", str(tmp_path))
@@ -251,6 +252,7 @@ def test_an_unwritable_out_fails_before_the_run(tmp_path, capsys):
     assert not captured.out
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_debug_shows_the_traceback(tmp_path):
     run = ccdyn("simulate", "--robot", str(tmp_path / "missing.toml"), "--debug")
     assert run.returncode != 0 and "Traceback" in run.stderr
@@ -269,6 +271,7 @@ def test_every_option_of_simulate_is_documented():
 
 
 # ---- 4. long waits -----------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("backend", ["c", "numpy"])
 def test_the_command_shows_progress_for_long_runs(backend, tmp_path, capsys, monkeypatch):
     args = ["simulate", "free-fall", "--backend", backend, "--duration", "0.002",
@@ -305,27 +308,8 @@ def test_the_animation_shows_progress_per_frame(tmp_path, capsys):
     assert f"{frames}/{frames} animation frames" in capsys.readouterr().err
 
 
-@pytest.mark.slow  # relinks in a subprocess
-def test_the_first_run_says_it_compiles_and_reports_the_compile_time(tmp_path):
-    # the object files copied: the modules are compiled and linked as on a first run, the
-    # library's objects are not (a compile from nothing: tests/test_cache_faults.py)
-    cache = copy_cache(built_folders(), tmp_path / "cache", names=["objects"])
-    env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
-    run = ccdyn("simulate", "free-fall", "--duration", "0.01", "--no-figures", "--out",
-                str(tmp_path / "out"), env=env)
-    assert run.returncode == 0, run.stderr
-    compiling = [ln for ln in run.stderr.splitlines() if ln.startswith("ccdyn: compiling")]
-    assert len(compiling) == 1, run.stderr   # one step, said once
-    for what in ("the C library", "the thin Python entry and the CVODE loop"):
-        assert what in compiling[0]
-    assert "(once; usually about " in compiling[0]
-    assert "ccdyn: compiled the C library, the thin Python entry and the CVODE loop in " \
-        in run.stderr
-    wall = next(ln for ln in run.stdout.splitlines() if ln.startswith("wall time:"))
-    assert "compile (once): " in wall and "; run: " in wall
-    again = ccdyn("simulate", "free-fall", "--duration", "0.01", "--no-figures", "--out",
-                  str(tmp_path / "out"), env=env)
-    assert "compiling" not in again.stderr and "compile (once)" not in again.stdout
+# the first run's compile line, its wall-time line and a rerun without compiling:
+# tests/test_cache_faults.py::test_the_first_simulate_says_once_what_it_compiles
 
 
 # ---- 6. the figures' smaller things, Python version ---------------------------------------
@@ -341,6 +325,7 @@ def test_the_timelapse_has_a_time_colour_bar(monkeypatch):
                                                                                  0.067)[-1]]))
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_titles_stay_inside_the_figures(monkeypatch):
     robot, q0, qd0, tau = paper_case("straight-sag")
     traj = robot.simulate(q0, qd0, 0.05, actuation=tau, progress=False)

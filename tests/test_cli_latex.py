@@ -47,6 +47,7 @@ def test_an_unknown_term_is_a_value_error_naming_the_valid_range():
         ccdyn_gen.latex("Q_w")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_latex_and_list():
     out = run("latex", "Q_v[2,1]")
     assert out.returncode == 0 and "\\cos" in out.stdout
@@ -77,6 +78,7 @@ def test_cli_check_appendix_json_and_strict_exit_status(capsys):
     assert main(["check-appendix", "--strict"]) != 0
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_simulate_undamped_prints_the_energy_error(tmp_path):
     out = run("simulate", "free-fall", "--damping", "0", "--duration", "0.005", "--no-figures",
               "--out", str(tmp_path))

@@ -131,6 +131,7 @@ def _cases():
 CASES = list(_cases())
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_gap_and_normal_against_the_sampled_surface(case):
     _, obstacle, points, samples_of, inside_of, on_surface = case

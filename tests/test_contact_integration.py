@@ -224,6 +224,7 @@ def _undamped(**options):
     return Robot([seg, seg], coordinates="bending", **options)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_an_undamped_unactuated_run_with_frictionless_contact_never_gains_energy():
     """The robot (no damping, gravity -y) falls onto a plane just below it; with friction 0
     and the contact's damping 0 the energy robot.energy + ContactModel.potential stays
@@ -423,6 +424,7 @@ def test_the_obstacle_flag_adds_obstacles_to_the_run(tmp_path):
     del out
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_bad_obstacle_flags_are_refused_by_name():
     for text in ("plane:0,0,0,0,0", "cone:1,2,3", "sphere:0,0,0,-1", "plane:0,0,0,0,0,0"):
         result = _ccdyn("simulate", "straight-sag", "--obstacle", text, "--no-figures")

@@ -51,6 +51,7 @@ def test_the_mpc_step_runs_at_1_khz_and_tracks(quick_run):
     assert 0.0 <= mpc["min_tension"] and mpc["max_tension"] <= 100.0 + 1e-3
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_the_mpc_says_how_to_install_osqp_when_it_is_absent(tmp_path):
     # a stand-in module named osqp that fails to import, first on the path of a subprocess
     (tmp_path / "osqp.py").write_text("raise ImportError('absent')\n")

@@ -383,6 +383,7 @@ REFERENCE_CASES = [(1, "paper", "consistent", "paper", None),
                    (2, "paper", "consistent", "isotropic", None)]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("N, chart, mass_model, damping_model, theta", REFERENCE_CASES)
 def test_derivatives_match_the_independent_high_precision_reference(
         N, chart, mass_model, damping_model, theta):

@@ -49,6 +49,7 @@ def test_bending_chart_is_covariant_with_the_paper_chart():
     assert proofs.check_bending_covariance() < 1e-25
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_bending_series_matches_closed_form_in_float64():
     """The generated bending-chart integrals: series below theta = 2, closed form above,
     against a 40-digit evaluation of the closed forms, relative to the entry's size."""

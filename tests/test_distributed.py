@@ -48,6 +48,7 @@ def test_a_robot_round_trips_through_pickle(backend):
         assert np.array_equal(back.forward_dynamics(q, qd, tau), r.forward_dynamics(q, qd, tau))
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_process_pool_equals_the_local_batch():
     robot, Q0, taus = _batch()
     local = simulate(robot, Q0, None, 0.1, actuation=taus, progress=False)
@@ -80,6 +81,7 @@ def test_bad_executor_input_is_refused_by_name():
         simulate(robot, Q0, None, 0.01, chunk_size=2)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_dask_local_cluster_equals_the_local_batch():
     distributed = pytest.importorskip("distributed")
     robot, Q0, taus = _batch(B=5, seed=1)

@@ -19,6 +19,7 @@ PYTHON_PAGES = [p for p in PAGES if blocks(p, "python")]
 C_PAGES = [p for p in PAGES if blocks(p, "c")]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("page", PYTHON_PAGES, ids=name)
 def test_python_blocks_run(page, tmp_path):
     out = run_python(page, tmp_path)
@@ -58,6 +59,7 @@ def test_toml_blocks_are_robot_files(tmp_path):
     assert found
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("page", C_PAGES, ids=name)
 def test_c_blocks_compile_and_run(page, tmp_path):
     if shutil.which("gcc") is None:

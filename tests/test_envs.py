@@ -264,6 +264,7 @@ def test_plant_takes_about_one_integrator_step_per_environment_step():
     assert sum(s["error_test_failures"] + s["nonlinear_failures"] for s in stats) < B * steps
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_plant_tolerances_keep_the_tip_within_a_millimetre():
     """The environments' stepper (rtol 1e-3) against the same plant integrated tightly, over
     2 s of random tensions: the tip within a fraction of a millimetre (measured 0.13 mm RMS,

@@ -105,6 +105,7 @@ def test_events_stop_at_the_edge(loaded):
     assert stop.status == 1 and stop.q[-1, 2] == pytest.approx(0.2390, rel=1e-9)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_a_failure_keeps_the_valid_part(loaded):
     """No edge events: the undamped free fall goes on towards straight, where the mass matrix
     of the paper chart becomes singular. The ESDIRK's steps shrink there until it gives up
@@ -129,6 +130,7 @@ def test_max_steps(loaded):
     assert 0 < res.t[-1] < 1.0
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_energy_is_conserved_without_damping(loaded):
     """Undamped sections of two arcs swinging under gravity: the total energy stays put to the
     tolerance (the method's numerical damping acts on the unresolved fast modes only)."""

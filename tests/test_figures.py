@@ -118,6 +118,7 @@ def boxes_overlap(a, b):
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("n", [2, 8])
 def test_the_legends_lie_outside_every_axes(monkeypatch, n):
     traj = free_fall_like(n)
@@ -184,6 +185,7 @@ def run(tmp_path, **options):
                     progress=False, **options)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_the_run_titles_and_folder_name_its_options(tmp_path, monkeypatch):
     figures = captured_figures(monkeypatch)
     run(tmp_path, damping=0.0)
@@ -194,6 +196,7 @@ def test_the_run_titles_and_folder_name_its_options(tmp_path, monkeypatch):
             assert title.endswith("free-fall - numpy backend, c = 0 N m^3 s, 0.01 s"), title
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_a_rerun_removes_the_files_it_does_not_rewrite_and_no_others(tmp_path, capsys):
     run(tmp_path)
     folder = tmp_path / "free-fall_numpy_0.01s"
@@ -209,6 +212,7 @@ def test_a_rerun_removes_the_files_it_does_not_rewrite_and_no_others(tmp_path, c
             "energy.png, animation.gif (this run does not write them)") in out
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_the_summary_is_printed_before_the_animation_starts(tmp_path, monkeypatch, capsys):
     seen = {}
 
@@ -228,6 +232,7 @@ def test_the_summary_is_printed_before_the_animation_starts(tmp_path, monkeypatc
     assert "animation.gif" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_the_animation_redraws_only_what_moves(tmp_path, monkeypatch):
     """The animation blits: the whole figure is drawn once, and each frame redraws only its
     moving artists (the backbone lines and the time), which is what keeps the 2 s free fall's
@@ -373,6 +378,7 @@ def test_tube_and_peg_outlines():
                         hull[:, 1].max()], [0.1, 0.3, 0.0, 0.4])
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_animation_draws_the_obstacles_and_the_forces(tmp_path):
     pytest.importorskip("PIL")
     from ccdyn_gen.model.contact import Plane

@@ -92,6 +92,7 @@ def test_parameter_lists_per_section_shared_and_tip():
 
 
 # ---- the done-when ------------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_recovers_K_and_c_within_0_1_percent_without_noise(done_when_motion):
     paper, t, q = done_when_motion
     fit = identify(paper, t, q, actuation=actuation)   # started from the paper's values
@@ -132,6 +133,7 @@ def test_equation_error_alone_is_close_without_noise(done_when_motion):
 
 
 # ---- refusals -------------------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_damping_from_a_motion_at_rest_is_refused_by_name():
     """Held still by a constant actuation: the damping never acts."""
     robot = Robot.paper(coordinates="bending", damping_model="isotropic")
@@ -196,6 +198,7 @@ def _short_motion(robot, seconds=1.0, rate=250):
     return t, traj.q
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_paper_chart_and_paper_damping_with_a_shared_value():
     """The paper chart (theta, r, phi), the paper's damping model: a motion about a bent
     state held by the paper's robot's actuation, away from straight."""
@@ -216,6 +219,7 @@ def test_paper_chart_and_paper_damping_with_a_shared_value():
     assert fit.robot.coordinates == "paper"
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sections_of_two_arcs_with_sampled_actuation_on_the_equation_error():
     """Sampled actuator forces (K, 3S), two arcs per section: each section's parameters."""
     truth = Robot([Segment.paper(bending_stiffness=0.3, damping=0.04),
@@ -231,6 +235,7 @@ def test_sections_of_two_arcs_with_sampled_actuation_on_the_equation_error():
     assert fit.robot.arcs == (2, 2)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sections_of_two_arcs_on_the_output_error_with_the_rod_data():
     """The worked example's rod data read as sections of two arcs: the fit stays close to
     the rod's own K = EI L0 and c, and predicts the tilted release no worse than they do."""
@@ -248,6 +253,7 @@ def test_sections_of_two_arcs_on_the_output_error_with_the_rod_data():
 
 
 # ---- the CLI --------------------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_writes_the_fitted_robot_and_the_report(tmp_path, capsys):
     truth = Robot([Segment.paper(bending_stiffness=0.3, damping=0.04),
                    Segment.paper(bending_stiffness=0.2, damping=0.065)],
@@ -334,6 +340,7 @@ def test_identify_shows_its_progress_and_warns_at_the_iteration_limit(short_fit_
     assert "note: the output error stopped at its iteration limit" in fit.report()
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_identify_is_quiet_when_told_and_does_not_warn_when_converged(short_fit_data, capsys):
     import warnings
     start, t, q, tau = short_fit_data

@@ -268,6 +268,7 @@ def test_integrator_options_are_checked():
     assert math.isclose(cvode.DEFAULT_RTOL, 1e-6)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_compile_failure_reports_the_compiler_output(monkeypatch, tmp_path):
     broken = tmp_path / "ccdyn_cvode.c"
     broken.write_text('#include "ccdyn_cvode.h"\nint ccdyn_cvode_broken(void) { return nope; }\n')
@@ -284,6 +285,7 @@ def sim_cases():
     return PAPER_CASES
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_bench_simulate_smoke(monkeypatch):
     import io
     from ccdyn_gen.bench import simulation as bench_simulate

@@ -71,27 +71,33 @@ def _interrupt(case):
     return latency
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_a_long_compiled_run():
     _interrupt("long")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_an_extremely_stiff_run():
     # Young's modulus 1e30: steps of ~1e-12 s, a run of 1 ms never ends
     _interrupt("stiff")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_the_esdirk_loop():
     # sections of 4 arcs: the stiff default, the loop's own ESDIRK
     _interrupt("esdirk")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_a_batch_on_threads():
     _interrupt("batch")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_solve_ivp():
     _interrupt("solve_ivp")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_identify():
     _interrupt("identify")

@@ -142,6 +142,7 @@ def test_batched_call_equals_single_calls(backend):
                        rtol=1e-14, atol=0)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_single_segment_against_direct_sympy_evaluation():
     """N = 1: the whole tau_load from the SymPy expressions, evaluated at 30 digits."""
     rng = np.random.default_rng(5)

@@ -296,6 +296,7 @@ def test_simulate_with_a_tip_wrench():
     assert ramp.status == 0 and ramp.solver["loads"] == {"tip_wrench": "callable"}
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_simulate_with_a_robot_file_and_a_tip_load(tmp_path):
     import subprocess
     import sys

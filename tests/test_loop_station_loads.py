@@ -84,6 +84,7 @@ def test_the_analytic_jacobian_has_the_station_loads_stiffness(robot):
     np.testing.assert_allclose(J, numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("method", ["esdirk3", "bdf"])
 def test_a_run_with_a_mid_length_station_load_equals_solve_ivp_of_the_same_loads(robot, method):
     s, index, x = mid(robot)

@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-ccdyn_gen = pytest.importorskip("ccdyn_gen")
-if not hasattr(ccdyn_gen, "Robot"):
-    pytest.skip("ccdyn_gen.Robot not available yet", allow_module_level=True)
-from ccdyn_gen import Robot, Segment  # noqa: E402
+from ccdyn_gen import Robot, Segment
 
 TABLE1 = dict(radius=0.0325, rest_length=0.24, youngs_modulus=15e6, bending_stiffness=0.25,
               mass=0.255, damping=0.05)
@@ -166,6 +163,7 @@ def settled_free_fall_state():
     return y
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("backend,t_end", [("c", 0.3)])
 def test_energy_conserved_without_damping_and_actuation(settled_free_fall_state, backend, t_end):
     """Consistent mass, c = 0, tau_act = 0, started near the settled free-fall equilibrium

@@ -138,6 +138,7 @@ def test_a_line_load_on_the_whole_backbone_is_gravity_on_its_mass():
 
 
 # ---- statics: the cantilever ------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_static_equilibrium_under_a_mid_length_force_is_the_cantilever_formula():
     """A straight cantilever of 8 arcs (flexural rigidity EI, length L, gravity off) under a
     small force F across it at a = L/2: the tip deflects F a^2 (3 L - a) / (6 EI). The arcs'
@@ -178,6 +179,7 @@ def _diff(f, x, h=1e-6):
     return np.stack([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)], axis=-1)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("coordinates", CHARTS)
 def test_the_derivatives_with_loads_are_the_differences(coordinates):
     robot = _robot("numpy", coordinates)

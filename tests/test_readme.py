@@ -3,6 +3,8 @@ its two commands for a fresh machine are the ones CI relies on. (tests/test_docs
 code of every page, the README included, and checks what the pages name.)"""
 import argparse
 
+import pytest
+
 from .docs_blocks import README, blocks, run_python
 
 
@@ -17,6 +19,7 @@ def test_readme_fresh_machine_commands():
     assert "MODEL" + ".md" not in text   # the model document is docs/model.md
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_readme_python_example_runs(tmp_path):
     assert blocks(README, "python"), "README has no Python example"
     out = run_python(README, tmp_path)

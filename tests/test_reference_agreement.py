@@ -25,10 +25,7 @@ import pytest
 
 from . import reference as ref
 
-ccdyn_gen = pytest.importorskip("ccdyn_gen")
-if not hasattr(ccdyn_gen, "Robot"):  # package skeleton present but runtime not written yet
-    pytest.skip("ccdyn_gen.Robot not available yet", allow_module_level=True)
-from ccdyn_gen import Robot, Segment  # noqa: E402
+from ccdyn_gen import Robot, Segment
 
 pytestmark = pytest.mark.slow
 

@@ -99,6 +99,7 @@ def test_frames_are_orthonormal_continuous_and_arcs_are_circles(seed):
                 assert abs(np.linalg.norm(d) - th * r) < 1e-13 * th * r   # |dp/dx| = L
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_central_difference_jacobian_matches_mpmath_diff():
     rng = np.random.default_rng(7)
     model = ref.random_model(rng, 3, random_base=True)
@@ -142,6 +143,7 @@ def test_one_segment_mass_matrix_closed_form(mass_model, seed):
         assert abs(H[1, 1] - float(f * mp.quad(g, [0, 1]))) < 1e-14 * H[1, 1]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("mass_model", ["consistent", "paper"])
 def test_total_mass_via_uniform_translation(mass_model):
     """Gravity load along r when the whole robot ... simpler: a pure translation of the base
@@ -200,6 +202,7 @@ def test_one_segment_gravity_closed_form(seed):
     assert abs(out["potential_gravity"] - V_want) < 1e-14 * abs(V_want)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_closed_form_loads_are_gradients_of_the_potentials():
     rng = np.random.default_rng(11)
     model = ref.random_model(rng, 2)
@@ -228,6 +231,7 @@ def test_closed_form_loads_are_gradients_of_the_potentials():
 
 # ---------------------------------------------------------------------------- dynamics
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("n_segments", [1, 2, 3])
 def test_lagrange_route_equals_virtual_work_inertia(n_segments):
     rng = np.random.default_rng(400 + n_segments)
@@ -243,6 +247,7 @@ def test_lagrange_route_equals_virtual_work_inertia(n_segments):
     assert _rel(lg_p, vw_p) > 1e-6
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("mass_model", ["consistent", "paper"])
 def test_mass_matrix_columns_kinetic_energy_and_forward_dynamics(mass_model):
     rng = np.random.default_rng(500)
@@ -294,6 +299,7 @@ def test_actuator_jacobian_closed_form():
     assert _rel(J, want) < 1e-14
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_reference_converges_in_precision_and_nodes():
     """dps 30 / default nodes against dps 45 / more nodes: the float64-rounded results agree
     to rounding, i.e. the reference is accurate far beyond the 1e-9 of the comparisons."""
@@ -480,6 +486,7 @@ def test_random_state_options():
         ref.paper_model(1, damping_model="viscous")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("damping_model,mass_model,seed", [
     ("paper", "consistent", 0), ("isotropic", "paper", 1)])
 def test_covariance_between_the_charts(damping_model, mass_model, seed):
@@ -535,6 +542,7 @@ def test_straight_one_segment_mass_matrix(mass_model, random_base):
         assert np.allclose(Js, want_J, rtol=0, atol=1e-16)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_bending_chart_lagrange_route_equals_virtual_work_inertia_through_straight():
     rng = np.random.default_rng(640)
     model = ref.random_model(rng, 2, random_base=True, coordinates="bending")

@@ -63,6 +63,7 @@ def test_paper_case_options_and_errors():
 
 
 # ---- integration ---------------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_short_simulation_both_backends(backend):
     robot, q0, qd0, tau = paper_case("out-of-plane", backend=backend)
@@ -87,6 +88,7 @@ def test_short_simulation_both_backends(backend):
     assert traj.solver["method"] == sim.DEFAULT_SOLVERS[backend]["method"]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_backends_agree():
     """The same explicit solver on both backends' kernels: the same trajectory. 10 ms (the
     state moves by O(1) in that time; the explicit steps, limited by the axial mode, cost
@@ -99,6 +101,7 @@ def test_backends_agree():
     assert relative_error(runs[0].t, runs[0].q, runs[1].t, runs[1].q) < 1e-7
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_default_solver_accuracy_against_tight_run():
     robot, q0, qd0, tau = paper_case("out-of-plane")
     traj = simulate(robot, q0, qd0, 0.3, actuation=tau)
@@ -183,6 +186,7 @@ def test_energy_conserved_without_damping():
 
 
 # ---- the edge of the valid region -------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("backend,method", [("c", None), ("c", "DOP853"), ("c", "Radau"),
                                             ("numpy", "RK45")])
 def test_stops_at_edge_of_valid_region(backend, method):
@@ -281,6 +285,7 @@ def test_csv_round_trip(short_traj, tmp_path):
 
 
 # ---- the command -------------------------------------------------------------------------
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_run_case_writes_files_and_summary(tmp_path, capsys):
     assert run_case("out-of-plane", duration=0.05, out=tmp_path) == 0
     out = capsys.readouterr().out
@@ -306,6 +311,7 @@ def test_run_case_undamped_reports_energy_error(tmp_path, capsys):
     assert not list((tmp_path / "free-fall_damping0_0.005s").glob("*.png"))
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_simulate_numpy_paper_mass(tmp_path, capsys):
     from ccdyn_gen.cli.main import main
     assert main(["simulate", "in-plane", "--backend", "numpy", "--duration", "0.01",

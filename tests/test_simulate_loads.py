@@ -82,6 +82,7 @@ SPAN = 0.04
 SPAN_MOVING_BASE = 0.015
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("chart", ["bending", "paper"])
 @pytest.mark.parametrize("name", list(LOADS))
 def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
@@ -114,6 +115,7 @@ def test_compiled_loop_equals_solve_ivp_with_loads(name, chart):
         assert a.base_rotation is None and b.base_rotation is None
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_moving_base_on_the_numpy_backend():
     """The solve_ivp path of the NumPy backend (robot.at_base_pose per evaluation) against
     the compiled loop."""
@@ -157,6 +159,7 @@ def test_base_at_constant_velocity_moves_like_a_fixed_one(integrator):
                                atol=1e-12)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("integrator", ["cvode", "solve_ivp"])
 def test_base_turning_about_the_gravity_axis_is_stationary_in_the_base_frame(integrator):
     """A base whose pose turns at a constant rate about the vertical (gravity) axis sees the
@@ -182,6 +185,7 @@ def test_base_turning_about_the_gravity_axis_is_stationary_in_the_base_frame(int
     assert relative_error(tilting.t, tilting.q, steady_x.t, steady_x.q) > 1e-4
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_power_balance_with_a_tip_wrench_along_the_trajectory():
     """E(t) - E(0) = integral of qd . (J_act^T tau + J_tip^T w - tau_dmp) dt along a run of
     the compiled loop with a state-dependent tip wrench, a payload and damping."""
@@ -207,6 +211,7 @@ def test_power_balance_with_a_tip_wrench_along_the_trajectory():
     assert np.abs(traj.energy - traj.energy[0] - work).max() < 1e-5 * flows
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_loads_in_a_batch_and_in_files(tmp_path):
     robot, q0, qd0, tau = _robot()
     q0s = np.stack([q0, robot.state_from_curvature([0.12, 0.14], [-1.5, -1.6])])
@@ -353,6 +358,7 @@ def test_compiled_loop_with_and_without_the_analytic_jacobian(case, method):
     assert np.abs(a.q - d.q).max() < 1e-6 * np.abs(d.q).max()
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("method", ["Radau", "BDF", "LSODA"])
 def test_solve_ivp_with_and_without_the_analytic_jacobian(method):
     robot, q0, qd0, tau = paper_case("in-plane")
@@ -425,6 +431,7 @@ def test_at_base_pose_is_the_robot_built_at_that_pose(backend):
         robot.at_base_pose(R, p[:2])
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("integrator", ["cvode", "solve_ivp"])
 def test_per_state_loads_in_a_batch(integrator):
     """tip_wrench (B, 6) and base_motion (B, 9): each state its own, equal to its single run."""

@@ -41,6 +41,7 @@ def _close(got, want, scale, tol=1e-9):
 CASES = [(c, m, b) for c in CHARTS for m in MASS_MODELS for b in BACKENDS]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("chart, mass_model, backend", CASES)
 def test_disk_terms_against_the_reference(chart, mass_model, backend):
     """Each new term (disk minus none: inertia load, H, kinetic energy) within 1e-9 of the
@@ -66,6 +67,7 @@ def test_disk_terms_against_the_reference(chart, mass_model, backend):
     assert np.abs(new_inertia).max() > 1e-4 * np.abs(r1["inertia"]).max()
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("theta", [0.0, 1e-4, 0.05])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_disk_terms_near_straight_bending_chart(backend, theta):
@@ -85,6 +87,7 @@ def test_disk_terms_near_straight_bending_chart(backend, theta):
     assert np.isfinite(disk.forward_dynamics(u, ud, np.zeros(disk.n_actuators))).all()
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_reference_disk_virtual_work_equals_its_lagrangian():
     """The reference's own two routes agree with disks (consistent mass, fixed base): its
     virtual-work inertia (J_w^T (I alpha + w x I w)) and the nested numerical
@@ -210,6 +213,7 @@ def test_robot_file_and_description_keep_slice_inertia(tmp_path):
         Robot.from_file(tmp_path / "bad.toml")
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_simulate_with_disks(tmp_path):
     import subprocess
     import sys
@@ -269,6 +273,7 @@ def _rotating_base_disk_reference(model, q, qd, qdd, omega, alpha, dps=20):
         return np.array([float(v) for v in out])
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @pytest.mark.parametrize("chart", CHARTS)
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_disks_on_a_rotating_base_against_the_reference(backend, chart):

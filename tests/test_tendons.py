@@ -265,6 +265,7 @@ def test_a_tendon_robot_pickles_and_copies():
     assert "tendons=5" in repr(robot)
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_simulate_with_tensions_matches_forward_dynamics():
     """The compiled loop (c) and solve_ivp (numpy) integrate -J_t^T T; a callable works too."""
     rng = np.random.default_rng(10)

@@ -167,6 +167,7 @@ def _state_strategy():
         st.text(max_size=3), st.none())
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
 @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
 @given(q=_state_strategy(), qd=_state_strategy(), x=_state_strategy(),
        backend=st.sampled_from(BACKENDS), which=st.sampled_from(sorted(calls(None).keys())))
