@@ -93,8 +93,10 @@ def test_a_truncated_cached_module_is_rebuilt_not_loaded(name, built_cache, tmp_
 @pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("damage", ["garbage", "no manifest", "bad manifest"])
 def test_garbage_bytes_or_a_missing_manifest_are_rebuilt(damage, built_cache, tmp_path):
+    """On the thin entry's module (a relink of 2 s; the C library's takes 10 s, and its
+    truncation is the test above), then a simulation that uses it."""
     cache = copy_cache(built_cache, tmp_path / "cache")
-    module = module_file(cache, built_cache, "library")
+    module = module_file(cache, built_cache, "fast")
     if damage == "garbage":   # the right size, other bytes
         module.write_bytes(b"\x7fELF" + os.urandom(module.stat().st_size - 4))
         reason = "differs from the sha256"
@@ -104,11 +106,13 @@ def test_garbage_bytes_or_a_missing_manifest_are_rebuilt(damage, built_cache, tm
     else:
         (module.parent / build.MANIFEST).write_text("{not json")
         reason = "manifest is unreadable"
-    out = run_python(LOADERS["library"] + SIMULATE, cache)
+    loader = ("from ccdyn_gen.backends.c.build import load_fast_extension\n"
+              "print('fast', load_fast_extension() is not None)\n")
+    out = run_python(loader + SIMULATE, cache)
     assert out.returncode == 0, (out.returncode, out.stderr)
     lines = damaged_lines(out.stderr)
     assert len(lines) == 1 and reason in lines[0], out.stderr
-    assert out.stdout.startswith("dof 6\ncompiled ")
+    assert out.stdout.startswith("fast True\ncompiled ")
 
 
 def test_check_folder_says_what_is_wrong(tmp_path):

@@ -125,6 +125,7 @@ def four_arcs(tmp_path_factory):
 
 
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
+@pytest.mark.xdist_group("cli-four-arcs")   # one run of the four_arcs fixture
 def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
     run, out = four_arcs
     assert run.returncode == 0, run.stderr
@@ -139,6 +140,7 @@ def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
 
 
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
+@pytest.mark.xdist_group("cli-four-arcs")   # one run of the four_arcs fixture
 def test_several_arcs_use_the_bending_chart_and_say_so(four_arcs):
     run, out = four_arcs
     out_text = run.stdout
@@ -192,6 +194,7 @@ def test_arc_labels_and_colours():
 
 
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
+@pytest.mark.xdist_group("cli-four-arcs")   # one run of the four_arcs fixture
 def test_figures_of_several_arcs_name_section_and_arc(four_arcs, monkeypatch):
     _, out = four_arcs
     traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic_0.01s" / "trajectory.npz")

@@ -12,6 +12,9 @@ from pathlib import Path
 
 import pytest
 
+#: one worker runs the module: its module fixtures (the expensive runs) once per run
+pytestmark = pytest.mark.xdist_group("control-examples")
+
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "studies" / "control.py"
 
 

@@ -16,7 +16,8 @@ import pytest
 from ccdyn_gen.backends.c.build import CSRC
 
 DRIVER = Path(__file__).with_name("c") / "esdirk_driver.c"
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+pytestmark = [pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc"),
+              pytest.mark.xdist_group("esdirk-method")]   # its module fixtures once per run
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,9 @@ from ccdyn_gen import Robot, Segment, identify
 from ccdyn_gen.identification.parameters import Parameter, parameter_list, with_values
 from ccdyn_gen.identification.regressor import Regressor
 
+#: one worker runs the module: its module fixtures (the expensive runs) once per run
+pytestmark = pytest.mark.xdist_group("identification")
+
 cli_main = importlib.import_module("ccdyn_gen.cli.main")
 TRUTH = ((0.30, 0.040), (0.20, 0.065))   # (K, c) per section, the paper's are (0.25, 0.05)
 

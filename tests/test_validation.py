@@ -192,7 +192,7 @@ def test_c_library_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     exe = tmp_path / "sanitize_driver"
     driver = Path(__file__).with_name("c") / "sanitize_driver.c"
     build = subprocess.run(
-        ["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined",
+        ["gcc", "-std=c99", "-O0", "-g", "-fsanitize=address,undefined",
          "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
          *[f"-I{d}" for d in c_include_dirs()], str(driver), *map(str, c_sources()),
          str(CONTACT_SOURCE), "-lm",

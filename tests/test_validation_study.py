@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+#: one worker runs the module: its module fixtures (the expensive runs) once per run
+pytestmark = pytest.mark.xdist_group("validation-study")
+
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "studies" / "validation.py"
 
 
