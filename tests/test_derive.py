@@ -16,6 +16,10 @@ from .derivation import derived_specs, hash_seed_is_pinned
 
 ROOT = Path(__file__).resolve().parent.parent
 
+#: the whole module on the derivation's worker: the proofs and checks reuse the integrals
+#: the specs derived there (the proofs take 86 s of CPU after the specs, 111 s alone)
+pytestmark = pytest.mark.xdist_group("derivation")
+
 
 @pytest.fixture(scope="module")
 def proof_results():
@@ -119,7 +123,6 @@ def _diff(path_a, path_b):
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("derivation")
 def test_committed_generated_is_what_a_fresh_derivation_writes(fresh_derivation):
     """Fails with a diff when generated/ differs from a fresh derivation: run `make derive`.
     The committed files were written by an earlier run of `make derive` (another process,

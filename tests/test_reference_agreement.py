@@ -30,7 +30,7 @@ from ccdyn_gen import Robot, Segment
 pytestmark = pytest.mark.slow
 
 RTOL = 1e-9
-N_CASES = 4          # states per (N, mass model)
+N_CASES = 6          # states per (N, mass model)
 BACKENDS = ["c", "numpy"]
 MASS_MODELS = ["consistent", "paper"]
 SEGMENT_COUNTS = [1, 2, 3, 4]
