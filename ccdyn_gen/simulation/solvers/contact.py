@@ -108,25 +108,34 @@ def set_contact(lib, ffi, run, arrays):
         ptr("double[]", arrays.radius))
 
 
-def contact_forces(loaded, robot, q, qd, arrays):
-    """ccdyn_contact_forces at the states q, qd (B, n): dict(s (m,), gen (B, n), force
-    (B, m, 3), normal_force (B, k, m), gap (B, k, m), touching (B, k, m) bool (f_n > 0):
-    ContactForces' fields, from C). ValueError with the C status when it fails."""
+def _call_head(loaded, robot, q, qd, arrays):
+    """What ccdyn_contact_forces and ccdyn_contact_derivatives take first (the robot, the
+    states, the obstacles and the stations): (lib, ptr, (B, n, k, m), arguments; each
+    from_buffer pointer keeps its array alive)."""
     ffi, lib = loaded.ffi, loaded.lib
     ptr = ffi.from_buffer
     q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
     qd = np.ascontiguousarray(np.atleast_2d(qd), dtype=float)
+    params = np.ascontiguousarray(robot.params, dtype=float)
     B, n = q.shape
     k, m = arrays.n_obstacles, arrays.n_stations
+    head = (robot.n_segments, B, ptr("double[]", q), ptr("double[]", qd),
+            ptr("double[]", params), k, ptr("double[]", arrays.obstacles),
+            ptr("double[]", arrays.law), m, ptr("int[]", arrays.index),
+            ptr("double[]", arrays.x), ptr("double[]", arrays.radius))
+    return lib, ptr, (B, n, k, m), head
+
+
+def contact_forces(loaded, robot, q, qd, arrays):
+    """ccdyn_contact_forces at the states q, qd (B, n): dict(s (m,), gen (B, n), force
+    (B, m, 3), normal_force (B, k, m), gap (B, k, m), touching (B, k, m) bool (f_n > 0):
+    ContactForces' fields, from C). ValueError with the C status when it fails."""
+    lib, ptr, (B, n, k, m), head = _call_head(loaded, robot, q, qd, arrays)
     gen, force = np.empty((B, n)), np.empty((B, m, 3))
     normal_force, gap = np.empty((B, k, m)), np.empty((B, k, m))
     work = np.empty(max(lib.ccdyn_contact_work_size(robot.n_segments, k, m), 1))
-    params = np.ascontiguousarray(robot.params, dtype=float)
     status = lib.ccdyn_contact_forces(
-        robot.n_segments, B, ptr("double[]", q), ptr("double[]", qd), ptr("double[]", params),
-        k, ptr("double[]", arrays.obstacles), ptr("double[]", arrays.law), m,
-        ptr("int[]", arrays.index), ptr("double[]", arrays.x), ptr("double[]", arrays.radius),
-        ptr("double[]", gen), ptr("double[]", force), ptr("double[]", normal_force),
+        *head, ptr("double[]", gen), ptr("double[]", force), ptr("double[]", normal_force),
         ptr("double[]", gap), ptr("double[]", work))
     if status != 0:
         from ...backends import errors
@@ -141,20 +150,11 @@ def contact_derivatives(loaded, robot, q, qd, arrays):
     dqd (B, n, n)), Q_c and its derivatives as the loop's analytic Jacobian takes them (the
     law's and the station Jacobians' derivatives analytic). ValueError with the C
     status when it fails."""
-    ffi, lib = loaded.ffi, loaded.lib
-    ptr = ffi.from_buffer
-    q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
-    qd = np.ascontiguousarray(np.atleast_2d(qd), dtype=float)
-    B, n = q.shape
-    k, m = arrays.n_obstacles, arrays.n_stations
+    lib, ptr, (B, n, k, m), head = _call_head(loaded, robot, q, qd, arrays)
     gen, dq, dqd = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n))
     work = np.empty(max(lib.ccdyn_contact_work_size(robot.n_segments, k, m), 1))
-    params = np.ascontiguousarray(robot.params, dtype=float)
     status = lib.ccdyn_contact_derivatives(
-        robot.n_segments, B, ptr("double[]", q), ptr("double[]", qd), ptr("double[]", params),
-        k, ptr("double[]", arrays.obstacles), ptr("double[]", arrays.law), m,
-        ptr("int[]", arrays.index), ptr("double[]", arrays.x), ptr("double[]", arrays.radius),
-        ptr("double[]", gen), ptr("double[]", dq), ptr("double[]", dqd), ptr("double[]", work))
+        *head, ptr("double[]", gen), ptr("double[]", dq), ptr("double[]", dqd), ptr("double[]", work))
     if status != 0:
         from ...backends import errors
         raise ValueError(f"the contact's derivatives failed (ccdyn_contact_derivatives): "
