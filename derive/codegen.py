@@ -56,6 +56,52 @@ def split_added_terms(exprs):
     return base, added
 
 
+#: {(id(spec), printed form): (spec, CommonSubexpressions)}; the spec is kept so its id
+#: stays its own
+_CSE_CACHE = {}
+
+
+@dataclass
+class CommonSubexpressions:
+    """One kernel's expressions after the common-subexpression pass, as a target prints
+    them: the entries without the added parameters' terms (``reduced``, temporaries
+    ``temporaries`` named t0, t1, ...) and those terms (``reduced_added`` with temporaries
+    ``temporaries_added`` named u0, u1, ...; None where an entry has none)."""
+    base: list
+    temporaries: list
+    reduced: list
+    temporaries_added: list
+    reduced_added: list
+
+    def entries(self):
+        """(temporaries, entries): every entry as one expression in both sets of temporaries,
+        what the kernel computes (for evaluating it elsewhere, e.g. lambdify's ``cse=``)."""
+        entries = [r if a is None else r + a for r, a in zip(self.reduced, self.reduced_added)]
+        return self.temporaries + self.temporaries_added, entries
+
+
+def common_subexpressions(spec, printer):
+    """The common-subexpression pass over the spec's outputs in the form ``printer``
+    prepares them (see :func:`print_kernel`). Computed once per spec and prepared form in a
+    process: the C and NumPy kernels of the integrals print the same expressions, and the
+    tests that evaluate a kernel's expressions reuse the pass of the rendering."""
+    key = (id(spec), printer.prepared_form(spec.tags))
+    if key in _CSE_CACHE:
+        return _CSE_CACHE[key][1]
+    exprs = [e for out in spec.outputs for e in out.entries]
+    base, added = split_added_terms(exprs)
+    temps, reduced = sp.cse(printer.prepare(base, spec.tags),
+                            symbols=sp.numbered_symbols("t"), order="canonical")
+    temps_a, extra = [], [None] * len(exprs)
+    if any(a != 0 for a in added):
+        temps_a, reduced_a = sp.cse(printer.prepare(added, spec.tags),
+                                    symbols=sp.numbered_symbols("u"), order="canonical")
+        extra = [None if a == 0 else r for a, r in zip(added, reduced_a)]
+    result = CommonSubexpressions(base, list(temps), list(reduced), list(temps_a), extra)
+    _CSE_CACHE[key] = (spec, result)
+    return result
+
+
 def print_kernel(spec, target):
     """Common subexpressions, then each output printed. The terms of the parameters that were
     added to the model later and default to 0 (symbols.ADDED_PARAMETERS) get their own
@@ -63,17 +109,10 @@ def print_kernel(spec, target):
     rest, ``old + (added)``: with the parameters 0 the added sum is an exact zero, so the
     kernel computes bit for bit what it computed before they existed."""
     printer = printing.printer_for(spec, target)
-    exprs = [e for out in spec.outputs for e in out.entries]
-    base, added = split_added_terms(exprs)
-    temps, reduced = sp.cse(printer.prepare(base, spec.tags),
-                            symbols=sp.numbered_symbols("t"), order="canonical")
-    temporaries = [(str(sym), printer.doprint(expr)) for sym, expr in temps]
-    extra = [None] * len(exprs)
-    if any(a != 0 for a in added):
-        temps_a, reduced_a = sp.cse(printer.prepare(added, spec.tags),
-                                    symbols=sp.numbered_symbols("u"), order="canonical")
-        temporaries += [(str(sym), printer.doprint(expr)) for sym, expr in temps_a]
-        extra = [None if a == 0 else r for a, r in zip(added, reduced_a)]
+    cse = common_subexpressions(spec, printer)
+    base, reduced, extra = cse.base, cse.reduced, cse.reduced_added
+    temporaries = [(str(sym), printer.doprint(expr))
+                   for sym, expr in cse.temporaries + cse.temporaries_added]
     assignments, k = [], 0
     for out in spec.outputs:
         for index, meaning in enumerate(out.meanings):

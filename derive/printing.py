@@ -53,6 +53,11 @@ def _half_angles(exprs):
 class _SlotMixin:
     """Prints input symbols as array slots; small integer powers as products."""
 
+    def prepared_form(self, tags):
+        """A name for the form :meth:`prepare` gives the expressions of a kernel with these
+        tags: targets that give the same form share one common-subexpression pass."""
+        return "as derived"
+
     def prepare(self, exprs, tags):
         """The expressions as this target prints them best (before common subexpressions)."""
         return list(exprs)
@@ -84,10 +89,15 @@ class KernelCPrinter(_SlotMixin, C99CodePrinter):
     _one = "1.0"
     _product_powers = 16
 
+    def prepared_form(self, tags):
+        if "integrals" in tags:
+            return "as derived"
+        return "fewer libm calls"
+
     def prepare(self, exprs, tags):
         """Fewer libm calls in the kinematic kernels: shifted angles by angle addition, whole
         angles from half angles. The integrals (closed forms that cancel) stay as derived."""
-        if "integrals" in tags:
+        if self.prepared_form(tags) == "as derived":
             return list(exprs)
         return _half_angles([_expand_shifted_trig(e) for e in exprs])
 

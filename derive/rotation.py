@@ -176,8 +176,8 @@ def rotational_kinetic_density(chart_name):
 def _closed(chart_name, expr):
     if chart_name == "paper":
         return expr
-    theta = sp.sqrt(S.tx ** 2 + S.ty ** 2)
-    return expr.subs(charts.entire_closed_forms()).subs(S.theta, theta)
+    theta = sp.sqrt(S.tx ** 2 + S.ty ** 2)   # symbols replaced: xreplace (subs is far slower)
+    return expr.xreplace(charts.entire_closed_forms()).xreplace({S.theta: theta})
 
 
 def _random_point(chart_name, rng, digits=40):
@@ -239,7 +239,13 @@ def check_rotation_lagrange_pointwise(chart_name, samples=3, seed=12, digits=30)
         separated.append((ck, [J[:, 6:].T for J in Jp], [h.subs(fixed) for h in hp]))
     T = _closed(chart_name, rotational_kinetic_density(chart_name).subs(fixed))
     args = list(chart.q) + list(chart.qd) + [S.x, S.radius]
-    T_fn = sp.lambdify(args, T, modules="mpmath")
+    T_fn = sp.lambdify(args, T, modules="mpmath", cse=True)
+    total = sp.zeros(3, 1)
+    for ck, Jt, hp in separated:
+        for a, Ja in enumerate(Jt):
+            for b, hb in enumerate(hp):
+                total += ck * fv[a] * fa[b] * Ja * hb
+    total = [_closed(chart_name, e) for e in total]
     rng = random.Random(seed)
     out = []
     with mpmath.workdps(50):
@@ -265,13 +271,7 @@ def check_rotation_lagrange_pointwise(chart_name, samples=3, seed=12, digits=30)
                 dTdq = mpmath.diff(lambda s: T_at([q0[k] + (s if k == j else 0)
                                                    for k in range(3)], v0), 0)
                 lagrange.append(dpdt - dTdq)
-            total = sp.zeros(3, 1)
-            for ck, Jt, hp in separated:
-                for a, Ja in enumerate(Jt):
-                    for b, hb in enumerate(hp):
-                        total += ck * fv[a] * fa[b] * Ja * hb
-            sep_values = [mpmath.mpf(str(sp.N(_closed(chart_name, e).xreplace(pt), digits)))
-                          for e in total]
+            sep_values = [mpmath.mpf(str(sp.N(e.xreplace(pt), digits))) for e in total]
             scale = max(abs(v) for v in lagrange) + mpmath.mpf(10) ** -30
             out += [float(abs(u - v) / scale) for u, v in zip(sep_values, lagrange)
                     if abs(u - v) / scale > 1e-20]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ccdyn_derive import integrals, loads
+from ccdyn_derive import codegen, integrals, loads, printing
 from ccdyn_derive.symbols import accel, omega, alpha
 from ccdyn_gen import Robot, Segment
 
@@ -60,11 +60,16 @@ def _random_inputs(spec, rng):
 @pytest.mark.xdist_group("derivation")
 @pytest.mark.parametrize("name", KERNEL_NAMES)
 def test_numpy_kernel_matches_sympy_evaluation(name):
+    """The generated NumPy kernel against the derived expressions evaluated in mpmath at 30
+    digits. The evaluation goes through the rendering's own common-subexpression pass (an
+    exact rewrite; codegen.common_subexpressions, computed once per run for both), so what
+    is checked is the printing: the slots, the operators, the functions and the order."""
     spec = derived_specs()[name]
     symbols = [s for arg in spec.inputs for s in arg.entries]
     exprs = [e for out in spec.outputs for e in out.entries]
     unit = {"UnitDirection": lambda t, s: t / mpmath.sqrt(s) if s > 0 else mpmath.mpf(0)}
-    f = sp.lambdify(symbols, exprs, modules=[unit, "mpmath"], cse=True)
+    shared = codegen.common_subexpressions(spec, printing.printer_for(spec, "numpy"))
+    f = sp.lambdify(symbols, exprs, modules=[unit, "mpmath"], cse=lambda _: shared.entries())
     kernel = getattr(nk, name)
     mpmath.mp.dps = 30
     for trial in range(3):
