@@ -39,6 +39,10 @@ FUNCTIONS = ("generalized_forces", "mass_matrix", "forward_dynamics")
 SEGMENTS, QUICK_SEGMENTS = (1, 2, 4, 8), (1, 2)
 #: calls per measurement of `ccdyn bench --quick`
 QUICK_REPEAT = 50
+#: the sections of `ccdyn bench`, in the order they run: the per-call tables, the
+#: simulation loop, the derivatives, the vector environment, the comparison with MuJoCo and
+#: PyElastica (comparison.py)
+ALL_SECTIONS = ("dynamics", "simulation", "derivatives", "envs", "comparison")
 
 
 def _median_us(fn, calls, repeats=15):
@@ -316,7 +320,7 @@ class _Tee:
             s.flush()
 
 
-def _command(segments, repeat, quick, sections, markdown):
+def _command(segments, repeat, quick, sections, markdown, full=False):
     parts = ["ccdyn bench"]
     if tuple(segments) != (QUICK_SEGMENTS if quick else SEGMENTS):
         parts.append("--segments " + " ".join(map(str, segments)))
@@ -324,8 +328,12 @@ def _command(segments, repeat, quick, sections, markdown):
         parts.append(f"--repeat {repeat}")
     if quick:
         parts.append("--quick")
-    skipped = [s for s in SECTIONS if s not in sections]
-    if skipped:
+    if full:
+        parts.append("--full")
+    skipped = [s for s in ALL_SECTIONS if s not in sections]
+    if len(sections) == 1:
+        parts.append("--only " + sections[0])
+    elif skipped:
         parts.append("--skip " + " ".join(skipped))
     parts.append(f"--markdown {markdown}")
     return " ".join(parts)
@@ -351,36 +359,41 @@ def machine():
             f"Python {platform.python_version()} ({platform.python_implementation()}){load}")
 
 
-def main(segments=None, repeat=2000, quick=False,
-         sections=("simulation", "derivatives", "envs"), markdown=None):
-    """All benchmarks in one run: the dynamics tables, then each of `sections`. With
-    markdown=PATH the same output, with headings, the command and the machine, is also
-    written to PATH as a markdown page. segments: the robot sizes (default SEGMENTS, with
-    quick QUICK_SEGMENTS). quick: a smoke test (QUICK_REPEAT calls per measurement, the
-    harnesses compiled without optimization, short simulations, fewer sizes)."""
+def main(segments=None, repeat=2000, quick=False, sections=ALL_SECTIONS, markdown=None,
+         full=False):
+    """All benchmarks in one run: each of `sections` (ALL_SECTIONS: the dynamics tables,
+    the simulation, the derivatives, the vector environment and the comparison with MuJoCo
+    and PyElastica), in that order. With markdown=PATH the same output, with headings, the
+    command and the machine, is also written to PATH as a markdown page. segments: the robot
+    sizes (default SEGMENTS, with quick QUICK_SEGMENTS). quick: a smoke test (QUICK_REPEAT
+    calls per measurement, the harnesses compiled without optimization, short simulations,
+    fewer sizes). full: the comparison's finer PyElastica rods too (comparison.FULL_RODS)."""
     if segments is None:
         segments = QUICK_SEGMENTS if quick else SEGMENTS
+    sections = [name for name in ALL_SECTIONS if name in sections]
     if markdown is None:
-        return _main(segments, repeat, quick, sections, sys.stdout, md=False)
+        return _main(segments, repeat, quick, sections, sys.stdout, md=False, full=full)
     with open(markdown, "w", encoding="utf-8") as page:
         out = _Tee(sys.stdout, page)
         print("# Speed\n", file=out)
-        print(f"Written by `{_command(segments, repeat, quick, sections, markdown)}` in one "
+        print(f"Written by `{_command(segments, repeat, quick, sections, markdown, full)}` in one "
               f"run on {machine()}."
               + (" Quick mode: few calls per measurement and short simulations, so the "
                  "figures are rough." if quick else "")
               + " Timings depend on the machine and its load; rerun the command to get "
               "yours.\n", file=out)
-        print(COLUMN_LEGEND + "\n", file=out)
-        return _main(segments, repeat, quick, sections, out, md=True)
+        if "dynamics" in sections:
+            print(COLUMN_LEGEND + "\n", file=out)
+        return _main(segments, repeat, quick, sections, out, md=True, full=full)
 
 
-def _main(segments, repeat, quick, sections, out, md):
+def _main(segments, repeat, quick, sections, out, md, full=False):
     with quick_compile(quick):
-        return _tables(segments, QUICK_REPEAT if quick else repeat, quick, sections, out, md)
+        return _tables(segments, QUICK_REPEAT if quick else repeat, quick, sections, out, md,
+                       full=full)
 
 
-def _tables(segments, repeat, quick, sections, out, md):
+def _tables(segments, repeat, quick, sections, out, md, full=False):
 
     def heading(text):
         if md:
@@ -390,6 +403,22 @@ def _tables(segments, repeat, quick, sections, out, md):
         if md:
             print(file=out)
 
+    if "dynamics" in sections:
+        _dynamics(segments, repeat, quick, out, md, heading, gap)
+    for k, name in enumerate(n for n in sections if n in SECTIONS):
+        if not md and (k or "dynamics" in sections):
+            print(file=out)
+        heading(SECTION_TITLES[name])
+        if name == "comparison":
+            _comparison(quick, out, full)
+        else:
+            SECTIONS[name](quick, out)
+    out.flush()
+    return 0
+
+
+def _dynamics(segments, repeat, quick, out, md, heading, gap):
+    """The per-call tables (the section "dynamics")."""
     heading("Dynamics, paper chart")
     print("microseconds per call (median of 15 rounds); numpy_batch is per state of a batch "
           "of 1000; speedup = median of per-round quadrature / c_python", file=out)
@@ -431,13 +460,6 @@ def _tables(segments, repeat, quick, sections, out, md):
                 ("N", "function", "c_from_c", "c_python", "overhead", "quadrature", "speedup")),
           file=out)
     gap()
-    for name in sections:
-        if not md:
-            print(file=out)
-        heading(SECTION_TITLES[name])
-        SECTIONS[name](quick, out)
-    out.flush()
-    return 0
 
 
 def _simulation(quick, out):
@@ -462,6 +484,13 @@ def _envs(quick, out):
     bench_envs.main(quick=quick, file=out)
 
 
-SECTIONS = {"simulation": _simulation, "derivatives": _derivatives, "envs": _envs}
+def _comparison(quick, out, full=False):
+    from . import comparison
+    comparison.main(quick=quick, full=full, file=out)
+
+
+SECTIONS = {"simulation": _simulation, "derivatives": _derivatives, "envs": _envs,
+            "comparison": _comparison}
 SECTION_TITLES = {"simulation": "Simulation", "derivatives": "Derivatives",
-                  "envs": "Vector environment"}
+                  "envs": "Vector environment",
+                  "comparison": "Side by side with MuJoCo and PyElastica, at equal accuracy"}
