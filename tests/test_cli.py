@@ -494,7 +494,7 @@ def test_bench_quick_takes_the_small_sizes_and_unoptimized_harnesses(monkeypatch
     from ccdyn_gen.bench import api, harness
     seen = {}
 
-    def tables(segments, repeat, quick, sections, out, md):
+    def tables(segments, repeat, quick, sections, out, md, full=False):
         seen.update(segments=tuple(segments), repeat=repeat, args=list(harness._compile_args))
         return 0
     monkeypatch.setattr(api, "_tables", tables)

@@ -11,7 +11,9 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
   on simulate's defaults and on a tighter documented setting (TIGHT: the ESDIRK at rtol
   1e-5, atol 1e-8 on every state);
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
-  extra; skipped with a note when it is absent);
+  extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
+  of the release: the cheapest chain for this case, so the strictest comparison) and with
+  two hinges per joint (bending in any plane, as ccdyn's arcs);
 - PyElastica rods of n elements (the study's rod, docs/studies/cosserat.py; the
   ``cosserat`` extra and the studies of an editable install; skipped with a note otherwise).
 
@@ -42,13 +44,14 @@ SPEEDUP = 3.0
 TIGHT = dict(method="esdirk3", rtol=1e-5)
 SETTINGS = {"defaults": {}, "esdirk3, rtol 1e-5": TIGHT}
 FULL = dict(arcs=(4, 8, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
-            chains=((10, 2.5e-3), (10, 1e-3), (20, 2.5e-3), (20, 1e-3), (40, 1e-3),
-                    (40, 5e-4), (80, 5e-4)),
+            chains=((10, 2.5e-3, "x"), (10, 1e-3, "x"), (20, 2.5e-3, "x"), (20, 1e-3, "x"),
+                    (40, 1e-3, "x"), (40, 5e-4, "x"), (40, 2.5e-4, "x"), (80, 2.5e-4, "x"),
+                    (20, 1e-3, "xy"), (40, 1e-3, "xy"), (40, 5e-4, "xy")),
             rods=(50,), duration=1.0, repeat=3)
 #: --full: also the finer rods (a minute or more each)
 FULL_RODS = (50, 100, 200)
 QUICK = dict(arcs=(2,), slice_inertia=("none", "disk"), settings=("defaults",),
-             chains=((10, 2.5e-3),), rods=(), duration=0.1, repeat=1)
+             chains=((10, 2.5e-3, "x"),), rods=(), duration=0.1, repeat=1)
 #: the runs of one row stop early once they have taken this long (s; at least one run)
 TIME_BUDGET = 15.0
 
@@ -114,16 +117,16 @@ def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
 
 
 # ---- MuJoCo ----------------------------------------------------------------------------------
-def chain_row(n, dt, damping, t_ref, repeat):
+def chain_row(n, dt, hinges, damping, t_ref, repeat):
     from . import mujoco_chain
     duration = float(t_ref[-1])
     sample = float(t_ref[1] - t_ref[0])
 
     def run():
-        t, tip, wall = mujoco_chain.release(n, dt, damping, duration, sample)
+        t, tip, wall = mujoco_chain.release(n, dt, damping, duration, sample, hinges=hinges)
         return wall, tip
 
-    mujoco_chain.release(n, dt, damping, sample, sample)   # warm-up
+    mujoco_chain.release(n, dt, damping, sample, sample, hinges=hinges)   # warm-up
 
     wall, tip, runs = _timed(run, repeat)
     return dict(wall=wall, runs=runs, steps=int(round(duration / dt)), tip=tip, note=None)
@@ -172,12 +175,13 @@ def configurations(config, full=False):
     for k in config["arcs"]:
         for si in config["slice_inertia"]:
             for setting in config["settings"]:
-                label = f"ccdyn, {k} arcs per section" + (
+                label = f"ccdyn, {k} arc{'s' if k != 1 else ''} per section" + (
                     ', slice_inertia="disk"' if si == "disk" else "") + f", {setting}"
                 rows.append(("ccdyn", label, dict(arcs=k, slice_inertia=si, setting=setting)))
-    for n, dt in config["chains"]:
-        rows.append(("mujoco", f"MuJoCo hinge chain, N = {n}, dt {dt * 1e3:g} ms",
-                     dict(n=n, dt=dt)))
+    for n, dt, hinges in config["chains"]:
+        kind = "planar" if hinges == "x" else "2 hinges per joint"
+        rows.append(("mujoco", f"MuJoCo hinge chain ({kind}), N = {n}, dt {dt * 1e3:g} ms",
+                     dict(n=n, dt=dt, hinges=hinges)))
     for n in (FULL_RODS if full and config["rods"] else config["rods"]):
         rows.append(("rod", f"PyElastica rod, {n} elements", dict(n=n)))
     return rows
@@ -205,7 +209,8 @@ def measure(config, full=False, path=REFERENCE, log=None):
                     out = ccdyn_row(params["arcs"], params["slice_inertia"], params["setting"],
                                     c, t_ref, config["repeat"])
                 elif kind == "mujoco":
-                    out = chain_row(params["n"], params["dt"], c, t_ref, config["repeat"])
+                    out = chain_row(params["n"], params["dt"], params["hinges"], c, t_ref,
+                                    config["repeat"])
                 else:
                     out = rod_row(params["n"], c, t_ref)
             except (ValueError, FloatingPointError) as exc:   # a setting that does not apply
@@ -233,11 +238,10 @@ def table(rows):
     lines = ["| model | light: x real time | light: tip error (mm) | table1: x real time | "
              "table1: tip error (mm) | steps, light / table1 |",
              "|---|---:|---:|---:|---:|---:|"]
-    notes = []
+    notes = {}   # a note: the rows it applies to
     for row in rows:
         if "skipped" in row:
-            if row["skipped"] not in notes:
-                notes.append(row["skipped"])
+            notes.setdefault(row["skipped"], [])
             continue
         cells = [c for name in DAMPINGS for c in _cell(row.get(name))]
         steps = " / ".join(str(row[name].get("steps", "-")) if name in row else "-"
@@ -245,8 +249,10 @@ def table(rows):
         lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {steps} |")
         for name in DAMPINGS:
             if "failed" in row.get(name, {}):
-                notes.append(f"{row['label']}, {name}: {row[name]['failed']}")
-    return "\n".join(lines), notes
+                notes.setdefault(f"n/a: {row[name]['failed']}", []).append(
+                    f"{row['label']} ({name})")
+    return "\n".join(lines), [note + (": " + "; ".join(labels) if labels else "")
+                               for note, labels in notes.items()]
 
 
 def verdict(rows):
@@ -279,14 +285,14 @@ def verdict(rows):
     return lines, met
 
 
-def chain_check(ns=(10, 20, 40), path=REFERENCE):
+def chain_check(ns=(10, 20, 40), path=REFERENCE, hinges="x"):
     """The MuJoCo chain's static sag and first two bending frequencies beside the converged
     rod's: (lines, results); lines empty when mujoco is absent."""
     if have_mujoco():
         return [], []
     from . import mujoco_chain
     _, statics = reference(path)
-    results = [mujoco_chain.statics_and_modes(n) for n in ns]
+    results = [mujoco_chain.statics_and_modes(n, hinges) for n in ns]
     lines = []
     if statics:
         lines.append(f"converged rod: tip sag {statics['tip_y'] * 1e3:.2f} mm, f1 "
@@ -297,21 +303,28 @@ def chain_check(ns=(10, 20, 40), path=REFERENCE):
             rel = (f" ({r['tip_y'] / statics['tip_y'] - 1:+.2%}, "
                    f"{r['f_bend'][0] / statics['f_bend'][0] - 1:+.2%}, "
                    f"{r['f_bend'][1] / statics['f_bend'][1] - 1:+.2%})")
-        lines.append(f"MuJoCo chain, N = {r['n']}: tip sag {r['tip_y'] * 1e3:.2f} mm, f1 "
+        lines.append(f"MuJoCo chain ({'planar' if hinges == 'x' else '2 hinges per joint'}), "
+                     f"N = {r['n']}: tip sag {r['tip_y'] * 1e3:.2f} mm, f1 "
                      f"{r['f_bend'][0]:.4f} Hz, f2 {r['f_bend'][1]:.3f} Hz{rel}")
     return lines, results
 
 
-def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE):
+def _progress(line):
+    print(f"ccdyn bench: {line}", file=sys.stderr, flush=True)
+
+
+def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE,
+         progress=_progress):
     """Print the comparison: the table, its notes, the MuJoCo chain's check and the
-    verdict. Returns {"rows", "verdict", "met", "check"}."""
+    verdict; each row's result also as a line to `progress` (default: stderr) as it comes.
+    Returns {"rows", "verdict", "met", "check"}."""
     config = dict(QUICK if quick else FULL) if config is None else config
     print(f"The release of docs/cosserat.md ({config['duration']:g} s, straight and "
           "horizontal, at rest, under gravity); x real time = simulated over wall seconds "
           f"(median of up to {config['repeat']} runs); tip error = the largest distance of "
           "the tip from the converged Cosserat rod's, every 5 ms "
           "(ccdyn_gen/bench/rod_reference.json):\n", file=file)
-    rows = measure(config, full, path)
+    rows = measure(config, full, path, log=progress)
     text, notes = table(rows)
     print(text, file=file)
     for note in notes:

@@ -5,17 +5,23 @@ imported inside the functions that run it, never by the runtime.
 The rod (two sections of L0 = 0.24 m, clamped at the base with its tangent along +z, gravity
 along -y: the release of docs/cosserat.md) is cut into N elements of length l = 2 L0 / N.
 Each element's bending is lumped into joints at its midpoint (s = (j - 1/2) l, j = 1..N): a
-pair of hinges about the element's x and y axes (bending in any plane; no twist, no
-extension, like ccdyn's arcs, which are nearly inextensible) with stiffness EI / l and
-damping c' / l each, where EI = K / L0 and c' = c / L0 are the section's bending stiffness
+pair of hinges about the element's x and y axes (hinges="xy": bending in any plane, as
+ccdyn's arcs bend) or one hinge about x (hinges="x": the plane of the release only, half the
+joints), with stiffness EI / l and damping c' / l each (no twist and no extension: ccdyn's
+arcs have no twist either, and their extension is stiff, f_axial 113 Hz), where EI = K / L0 and c' = c / L0 are the section's bending stiffness
 and Kelvin-Voigt damping per unit length (docs/cosserat.md, "Setting K"): a moment EI kappa
 + c' kappa_dot with kappa = angle / l. The rigid pieces between the joints are the bodies:
 body j spans [s_j, s_j+1] (the last one [s_N, 2 L0], half an element; the first half element
 is clamped), with the rod's mass per length times its length and the inertia of a solid
 cylinder of the rod's radius R and that length (m (R^2/4 + h^2/12) about the diameters,
 m R^2/2 about the axis: the rod's rotary inertia and the distribution of its mass along the
-piece). Integrator implicitfast (the joint damping implicit), time step dt; no geoms, so no
-collisions. The tip is a site at the end of the last body.
+piece). Integrator implicitfast (the joint damping implicit; the springs explicit, so the error in
+time is first order in dt: at N = 40 with Table 1's damping 0.27, 0.15, 0.09, 0.06 mm from
+the converged rod at dt = 1, 0.5, 0.25, 0.1 ms; "implicit" gives the same at a quarter of the
+speed, RK4 and Euler are no better or unstable at 1 ms), time step dt; no geoms, so no
+collisions. The tip is a site at the end of the last body. The chain's statics and
+frequencies converge to the rod's at second order in l (statics_and_modes: at N = 20 the sag
+is 0.13% short, f1 and f2 0.06% and 0.20% high).
 """
 import math
 
@@ -40,11 +46,15 @@ def joint_positions(n):
 
 
 def joint_angles(n, curvature=None, phi=0.0):
-    """The chain's joint angles (N, 2) (the hinges about x and y of each joint) for a
-    backbone of curvature kappa(s) (1/m; a number, or a function of the arc length; None:
-    straight) bending towards the direction (cos phi, sin phi, 0) (rad): each element turns
-    by its kappa(midpoint) l, about the axis (-sin phi, cos phi, 0) (exact in the plane of
-    either hinge, to first order between them)."""
+    """The chain's joint angles (N, 2) (the hinges about x and y of each joint, in that
+    order) for a planar backbone of curvature kappa(s) (1/m; a number, or a function of the
+    arc length; None: straight) bending towards the direction (cos phi, sin phi, 0): each
+    element turns by its kappa(midpoint) l in that plane, so that the piece after joint j
+    has the backbone's tangent at the turn theta_j = sum of the angles up to j. The hinges
+    of each joint are solved for that tangent in the frame the joints before it leave (a
+    turn about x by a, then about y by b, takes z to (sin b, -sin a cos b, cos a cos b)), so
+    that the pair's twist about the tangent between the hinges' planes does not bend the
+    shape."""
     ell = ROD_LENGTH / n
     s = joint_positions(n)
     if curvature is None:
@@ -53,14 +63,32 @@ def joint_angles(n, curvature=None, phi=0.0):
         kappa = np.array([float(curvature(x)) for x in s])
     else:
         kappa = np.full(n, float(curvature))
-    angle = kappa * ell
-    # a turn by a about x tilts +z towards -y; by b about y, towards +x
-    return np.stack([-angle * math.sin(phi), angle * math.cos(phi)], axis=1)
+    theta = np.cumsum(kappa * ell)
+    out = np.empty((n, 2))
+    frame = np.eye(3)
+    for j in range(n):
+        tangent = np.array([math.sin(theta[j]) * math.cos(phi),
+                            math.sin(theta[j]) * math.sin(phi), math.cos(theta[j])])
+        v = frame.T @ tangent
+        b = math.asin(max(-1.0, min(1.0, v[0])))
+        a = math.atan2(-v[1], v[2])
+        out[j] = a, b
+        ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+        frame = frame @ np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]]) @ np.array(
+            [[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    return out
 
 
-def chain_xml(n, dt, damping, gravity=GRAVITY):
+HINGES = ("xy", "x")
+
+
+def chain_xml(n, dt, damping, gravity=GRAVITY, hinges="xy"):
     """The MJCF model of the chain: n elements (integer >= 1), time step dt (s), Kelvin-Voigt
-    damping c (N m^3 s per section, as Segment.damping)."""
+    damping c (N m^3 s per section, as Segment.damping); hinges "xy" (a pair per joint,
+    about x then y: bending in any plane) or "x" (one per joint, about x: bending in the
+    plane of the release, y-z, only; half the joints, the cheaper chain)."""
+    if hinges not in HINGES:
+        raise ValueError(f"hinges must be one of {HINGES}, got {hinges!r}")
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
         raise ValueError(f"n (the chain's elements) must be an integer >= 1, got {n!r}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -81,7 +109,8 @@ def chain_xml(n, dt, damping, gravity=GRAVITY):
                  else f'<site name="tip" pos="0 0 {length!r}"/>')
         return (f'<body name="b{j}" pos="0 0 {pos!r}">'
                 f'<joint name="x{j}" type="hinge" axis="1 0 0"/>'
-                f'<joint name="y{j}" type="hinge" axis="0 1 0"/>'
+                + (f'<joint name="y{j}" type="hinge" axis="0 1 0"/>' if hinges == "xy"
+                   else "") +
                 f'<inertial pos="0 0 {length / 2!r}" mass="{mass!r}" '
                 f'diaginertia="{across!r} {across!r} {along!r}"/>'
                 f'{inner}</body>')
@@ -99,20 +128,21 @@ def _mujoco():
     return mujoco
 
 
-def build(n, dt, damping, gravity=GRAVITY):
+def build(n, dt, damping, gravity=GRAVITY, hinges="xy"):
     """(model, data) of the chain (chain_xml)."""
     mujoco = _mujoco()
-    model = mujoco.MjModel.from_xml_string(chain_xml(n, dt, damping, gravity))
+    model = mujoco.MjModel.from_xml_string(chain_xml(n, dt, damping, gravity, hinges))
     return model, mujoco.MjData(model)
 
 
-def release(n, dt, damping, duration=1.0, sample=5e-3, q0=None):
-    """The release from rest at joint angles q0 ((N, 2) or (2N,); None: straight, as in
-    docs/cosserat.md): the tip (x, y, z) every `sample` s (a multiple of dt), and the wall
-    time (s) of the stepping (mj_step, sample / dt steps per call)."""
+def release(n, dt, damping, duration=1.0, sample=5e-3, q0=None, hinges="xy"):
+    """The release from rest at joint angles q0 (as joint_angles gives them, (N, 2), for
+    hinges "xy"; (N,), the first column, for "x"; None: straight, as in docs/cosserat.md):
+    the times, the tip (x, y, z) every `sample` s (a multiple of dt), and the wall time (s)
+    of the stepping (mj_step, sample / dt steps per call)."""
     import time
     mujoco = _mujoco()
-    model, data = build(n, dt, damping)
+    model, data = build(n, dt, damping, hinges=hinges)
     per_sample = int(round(sample / dt))
     if per_sample < 1 or abs(per_sample * dt - sample) > 1e-9 * sample:
         raise ValueError(f"sample ({sample!r} s) must be a whole multiple of dt ({dt!r} s)")
@@ -141,14 +171,14 @@ def _static_residual(model, data, q):
     return data.qfrc_passive - data.qfrc_bias   # the spring against gravity at rest
 
 
-def statics_and_modes(n):
+def statics_and_modes(n, hinges="xy"):
     """The chain's static sag under gravity (tip y, m; Newton on the joint torques with a
     central-difference Jacobian) and its first two in-plane bending frequencies there (Hz;
     the eigenvalues of M^-1 K, K the Jacobian of the static torques, M mj_fullM), to check
     the chain against the converged rod's (docs/cosserat_results.json)."""
     from scipy.linalg import eigh
     mujoco = _mujoco()
-    model, data = build(n, 1e-3, 0.0)
+    model, data = build(n, 1e-3, 0.0, hinges=hinges)
     nv = model.nv
     q = np.zeros(nv)
     h = 1e-7
@@ -178,9 +208,10 @@ def statics_and_modes(n):
         mujoco.mj_fullM(model, data, M)
     except TypeError:
         mujoco.mj_fullM(model, M, data.qM)
-    inplane = np.arange(0, nv, 2)   # the hinges about x: bending in the plane of the sag
+    # the hinges about x: bending in the plane of the sag
+    inplane = np.arange(0, nv, 2 if hinges == "xy" else 1)
     w2 = eigh(0.5 * (K + K.T)[np.ix_(inplane, inplane)], M[np.ix_(inplane, inplane)],
               eigvals_only=True)
     freq = np.sqrt(np.abs(w2)) / (2 * math.pi)
-    return dict(n=n, tip_y=float(tip[1]), tip_z=float(tip[2]), f_bend=[float(f) for f in
+    return dict(n=n, hinges=hinges, tip_y=float(tip[1]), tip_z=float(tip[2]), f_bend=[float(f) for f in
                                                                        freq[:2]])
