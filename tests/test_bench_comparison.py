@@ -70,11 +70,11 @@ def test_the_verdict_takes_the_fastest_ccdyn_row_at_an_equal_or_smaller_error():
     lines, met = comparison.verdict(rows)
     assert len(lines) == 2 and met is False
     assert lines[0].startswith("light: chain A (0.50 mm, 20x real time)")
-    assert "slow, fine (0.40 mm, 60x): 3.00x faster (met" in lines[0]
-    assert "slow, fine (0.05 mm, 50x): 2.50x faster (not met" in lines[1]
+    assert "slow, fine (0.40 mm, 60x): 3 times as fast (met" in lines[0]
+    assert "slow, fine (0.05 mm, 50x): 2.5 times as fast (not met" in lines[1]
     rows[1]["table1"]["real_time"] = 61.0
     lines, met = comparison.verdict(rows)
-    assert met is True and "3.05x faster (met" in lines[1]
+    assert met is True and "3.05 times as fast (met" in lines[1]
     rows[2]["light"]["error"] = 0.3e-3                         # no ccdyn row is as accurate
     lines, met = comparison.verdict(rows)
     assert met is False and lines[0].endswith("no ccdyn row is as accurate: not met")

@@ -25,7 +25,7 @@ MuJoCo row with an error under 1 mm (light) or 0.2 mm (table1), ccdyn's fastest 
 equal or smaller error, and how many times faster it is (the aim: 3x).
 """
 import json
-import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -220,7 +220,7 @@ def measure(config, full=False, path=REFERENCE, log=None):
             row[name] = dict(real_time=duration / out["wall"], error=tip_error(tip, ref),
                              **out)
             if log:
-                log(f"{label}, {name}: {row[name]['real_time']:.1f}x real time, "
+                log(f"{label}, {name}: {row[name]['real_time']:.3g}x real time, "
                     f"{row[name]['error'] * 1e3:.3f} mm")
     return rows
 
@@ -280,8 +280,8 @@ def verdict(rows):
             met = ok if met is None else (met and ok)
             lines.append(f"{head}: fastest ccdyn at an equal or smaller error is "
                          f"{best['label']} ({best[name]['error'] * 1e3:.2f} mm, "
-                         f"{best[name]['real_time']:.3g}x): {ratio:.2f}x faster "
-                         f"({'met' if ok else 'not met'}: {SPEEDUP:g}x asked)")
+                         f"{best[name]['real_time']:.3g}x): {ratio:.3g} times as fast "
+                         f"({'met' if ok else 'not met'}: {SPEEDUP:g} asked)")
     return lines, met
 
 
@@ -309,6 +309,13 @@ def chain_check(ns=(10, 20, 40), path=REFERENCE, hinges="x"):
     return lines, results
 
 
+def _load():
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
 def _progress(line):
     print(f"ccdyn bench: {line}", file=sys.stderr, flush=True)
 
@@ -319,6 +326,7 @@ def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE,
     verdict; each row's result also as a line to `progress` (default: stderr) as it comes.
     Returns {"rows", "verdict", "met", "check"}."""
     config = dict(QUICK if quick else FULL) if config is None else config
+    load_before = _load()
     print(f"The release of docs/cosserat.md ({config['duration']:g} s, straight and "
           "horizontal, at rest, under gravity); x real time = simulated over wall seconds "
           f"(median of up to {config['repeat']} runs); tip error = the largest distance of "
@@ -342,8 +350,12 @@ def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE,
     for line in lines or ["(no MuJoCo row under these errors)"]:
         print(f"- {line}", file=file)
     if met is not None:
-        print(f"\ncriterion ({SPEEDUP:g}x faster at equal accuracy): "
+        print(f"\ncriterion ({SPEEDUP:g} times as fast at equal accuracy): "
               f"{'met' if met else 'not met'}", file=file)
+    if load_before is not None:
+        print(f"\n(load average {load_before:.1f} at the start of the comparison, "
+              f"{_load():.1f} at its end, on {os.cpu_count()} CPUs: the speeds are wall "
+              "time and scale with the machine's load)", file=file)
     file.flush()
     return dict(rows=rows, verdict=lines, met=met, check=check)
 

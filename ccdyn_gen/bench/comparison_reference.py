@@ -16,8 +16,6 @@ import json
 import sys
 import time
 
-import numpy as np
-
 ELEMENTS = (100, 200)
 EVERY = 5   # keep every 5th 1 ms sample
 

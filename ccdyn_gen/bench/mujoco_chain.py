@@ -7,21 +7,23 @@ along -y: the release of docs/cosserat.md) is cut into N elements of length l = 
 Each element's bending is lumped into joints at its midpoint (s = (j - 1/2) l, j = 1..N): a
 pair of hinges about the element's x and y axes (hinges="xy": bending in any plane, as
 ccdyn's arcs bend) or one hinge about x (hinges="x": the plane of the release only, half the
-joints), with stiffness EI / l and damping c' / l each (no twist and no extension: ccdyn's
-arcs have no twist either, and their extension is stiff, f_axial 113 Hz), where EI = K / L0 and c' = c / L0 are the section's bending stiffness
-and Kelvin-Voigt damping per unit length (docs/cosserat.md, "Setting K"): a moment EI kappa
-+ c' kappa_dot with kappa = angle / l. The rigid pieces between the joints are the bodies:
-body j spans [s_j, s_j+1] (the last one [s_N, 2 L0], half an element; the first half element
-is clamped), with the rod's mass per length times its length and the inertia of a solid
-cylinder of the rod's radius R and that length (m (R^2/4 + h^2/12) about the diameters,
-m R^2/2 about the axis: the rod's rotary inertia and the distribution of its mass along the
-piece). Integrator implicitfast (the joint damping implicit; the springs explicit, so the error in
-time is first order in dt: at N = 40 with Table 1's damping 0.27, 0.15, 0.09, 0.06 mm from
-the converged rod at dt = 1, 0.5, 0.25, 0.1 ms; "implicit" gives the same at a quarter of the
-speed, RK4 and Euler are no better or unstable at 1 ms), time step dt; no geoms, so no
-collisions. The tip is a site at the end of the last body. The chain's statics and
-frequencies converge to the rod's at second order in l (statics_and_modes: at N = 20 the sag
-is 0.13% short, f1 and f2 0.06% and 0.20% high).
+joints), with stiffness EI / l and damping c' / l each, where EI = K / L0 and c' = c / L0
+are the section's bending stiffness and Kelvin-Voigt damping per unit length
+(docs/cosserat.md, "Setting K"): a moment EI kappa + c' kappa_dot with kappa = angle / l.
+No twist and no extension (ccdyn's arcs have no twist either; their extension is stiff,
+f_axial 113 Hz). The rigid pieces between the joints are the bodies: body j spans
+[s_j, s_j+1] (the last one [s_N, 2 L0], half an element; the first half element is clamped),
+with the rod's mass per length times its length and the inertia of a solid cylinder of the
+rod's radius R and that length (m (R^2/4 + h^2/12) about the diameters, m R^2/2 about the
+axis: the rod's rotary inertia and the distribution of its mass along the piece).
+
+Integrator implicitfast (the joint damping implicit, the springs explicit), time step dt; no
+geoms, so no collisions. The tip is a site at the end of the last body. The chain's statics
+and frequencies converge to the rod's at second order in l (statics_and_modes: at N = 20 the
+sag is 0.13% short, f1 and f2 0.06% and 0.20% high); in time the error is first order in dt
+(at N = 40 with Table 1's damping, 0.27, 0.15, 0.09, 0.06 mm from the converged rod at dt =
+1, 0.5, 0.25, 0.1 ms; at N = 20, dt = 1 ms, the integrator "implicit" gives the same error at
+a quarter of the speed, "Euler" the same, RK4 diverges).
 """
 import math
 
@@ -213,5 +215,5 @@ def statics_and_modes(n, hinges="xy"):
     w2 = eigh(0.5 * (K + K.T)[np.ix_(inplane, inplane)], M[np.ix_(inplane, inplane)],
               eigvals_only=True)
     freq = np.sqrt(np.abs(w2)) / (2 * math.pi)
-    return dict(n=n, hinges=hinges, tip_y=float(tip[1]), tip_z=float(tip[2]), f_bend=[float(f) for f in
-                                                                       freq[:2]])
+    return dict(n=n, hinges=hinges, tip_y=float(tip[1]), tip_z=float(tip[2]),
+                f_bend=[float(f) for f in freq[:2]])
