@@ -87,7 +87,8 @@ def test_a_setting_that_does_not_apply_is_a_note_not_a_crash(monkeypatch):
     _no_mujoco(monkeypatch)
     out = io.StringIO()
     comparison.main(config=dict(TINY, chains=()), file=out)
-    assert "| ccdyn, 1 arc per section, defaults | n/a | n/a | n/a | n/a |" in out.getvalue()
+    assert ("| ccdyn, 1 arc per section, defaults | n/a | n/a | n/a | n/a | - / - | - |"
+            in out.getvalue())
     assert ("(n/a: method='esdirk3' needs the analytic Jacobian: ccdyn, 1 arc per section, "
             "defaults (light); ccdyn, 1 arc per section, defaults (table1))") in out.getvalue()
 

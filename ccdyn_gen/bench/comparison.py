@@ -129,7 +129,8 @@ def chain_row(n, dt, hinges, damping, t_ref, repeat):
     mujoco_chain.release(n, dt, damping, sample, sample, hinges=hinges)   # warm-up
 
     wall, tip, runs = _timed(run, repeat)
-    return dict(wall=wall, runs=runs, steps=int(round(duration / dt)), tip=tip, note=None)
+    return dict(wall=wall, runs=runs, steps=int(round(duration / dt)), tip=tip,
+                note="implicitfast")
 
 
 def have_mujoco():
@@ -165,7 +166,7 @@ def rod_row(n, damping, t_ref):
     t, tip, wall = study.run_rod(sim, rod, duration, dt)
     every = int(round((t_ref[1] - t_ref[0]) / study.SAMPLE))
     return dict(wall=wall, runs=1, steps=int(round(duration / dt)), tip=tip[::every],
-                note=f"dt {dt:.3g} s")
+                note=f"PositionVerlet, dt {dt:.3g} s")
 
 
 # ---- the table -------------------------------------------------------------------------------
@@ -236,8 +237,8 @@ def _cell(entry):
 def table(rows):
     """The markdown table of measure()'s rows and the notes of the skipped or failed ones."""
     lines = ["| model | light: x real time | light: tip error (mm) | table1: x real time | "
-             "table1: tip error (mm) | steps, light / table1 |",
-             "|---|---:|---:|---:|---:|---:|"]
+             "table1: tip error (mm) | steps, light / table1 | method |",
+             "|---|---:|---:|---:|---:|---:|---|"]
     notes = {}   # a note: the rows it applies to
     for row in rows:
         if "skipped" in row:
@@ -246,7 +247,10 @@ def table(rows):
         cells = [c for name in DAMPINGS for c in _cell(row.get(name))]
         steps = " / ".join(str(row[name].get("steps", "-")) if name in row else "-"
                            for name in DAMPINGS)
-        lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {steps} |")
+        methods = list(dict.fromkeys(str(row[name].get("note")) for name in DAMPINGS
+                                     if "note" in row.get(name, {})))
+        lines.append(f"| {row['label']} | " + " | ".join(cells) + f" | {steps} | "
+                     + (" / ".join(methods) or "-") + " |")
         for name in DAMPINGS:
             if "failed" in row.get(name, {}):
                 notes.setdefault(f"n/a: {row[name]['failed']}", []).append(
