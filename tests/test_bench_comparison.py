@@ -176,3 +176,23 @@ def test_bench_only_and_skip_do_not_go_together(capsys):
     assert run_cli(["bench", "--only", "comparison", "--skip", "envs"]) == 2
     assert capsys.readouterr().err.strip() == ("ccdyn bench: error: argument --skip: not "
                                                "allowed with argument --only")
+
+
+def test_a_ccdyn_run_that_stops_early_is_a_note(monkeypatch):
+    from types import SimpleNamespace
+
+    class Stops:
+        n_dof = 6
+
+        def rest_lengths(self):
+            return np.full(2, 0.24)
+
+        def simulate(self, q0, qd0, duration, t_eval=None, **options):
+            return SimpleNamespace(status=-1, message="the arc went straight", solver={},
+                                   t=np.array([0.0, 0.005]), n_steps=3)
+    monkeypatch.setattr(comparison, "ccdyn_robot", lambda *args: Stops())
+    _no_mujoco(monkeypatch)
+    out = io.StringIO()
+    comparison.main(config=dict(TINY, chains=()), file=out)
+    assert ("(n/a: the run stopped at t = 0.005 s (status -1: the arc went straight): "
+            "ccdyn, 1 arc per section, defaults (light);") in out.getvalue()

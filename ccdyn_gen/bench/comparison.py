@@ -111,6 +111,9 @@ def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
         return time.perf_counter() - start, traj
 
     wall, traj, runs = _timed(run, repeat)
+    if traj.status != 0 or traj.t.size != t_ref.size:
+        raise FloatingPointError(f"the run stopped at t = {traj.t[-1]:.4g} s (status "
+                                 f"{traj.status}: {traj.message})")
     method = traj.solver.get("method") if isinstance(traj.solver, dict) else None
     return dict(wall=wall, runs=runs, steps=traj.n_steps, tip=robot.tip_position(traj.q),
                 note=method)
