@@ -196,3 +196,12 @@ def test_a_ccdyn_run_that_stops_early_is_a_note(monkeypatch):
     comparison.main(config=dict(TINY, chains=()), file=out)
     assert ("(n/a: the run stopped at t = 0.005 s (status -1: the arc went straight): "
             "ccdyn, 1 arc per section, defaults (light);") in out.getvalue()
+
+
+def test_mujoco_is_imported_only_when_a_chain_runs():
+    """The runtime never imports mujoco, and the bench's modules only inside functions."""
+    import subprocess
+    code = ("import sys, ccdyn_gen, ccdyn_gen.bench.comparison, ccdyn_gen.bench.mujoco_chain\n"
+            "assert 'mujoco' not in sys.modules, 'mujoco imported'\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
