@@ -406,8 +406,8 @@ def _tables(segments, repeat, quick, sections, out, md, full=False):
     if "dynamics" in sections:
         _dynamics(segments, repeat, quick, out, md, heading, gap)
     for k, name in enumerate(n for n in sections if n in SECTIONS):
-        if not md and (k or "dynamics" in sections):
-            print(file=out)
+        if k or "dynamics" in sections:
+            print(file=out)   # (a markdown heading needs a blank line after a table)
         heading(SECTION_TITLES[name])
         if name == "comparison":
             _comparison(quick, out, full)
