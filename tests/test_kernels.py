@@ -242,10 +242,10 @@ def test_concurrent_calls_from_threads_agree_with_serial_calls():
 @pytest.mark.slow  # the bench's own compiles / the SymPy derivation
 def test_bench_smoke_prints_every_column():
     """`ccdyn bench --quick` runs end to end and its per-call table has every column (the
-    simulation section has its own smoke test, test_integrator.py)."""
+    other sections have their own smoke tests: test_cli.py, test_bench_comparison.py)."""
     out = subprocess.run([sys.executable, "-m", "ccdyn_gen", "bench", "--quick", "--segments",
-                          "1", "2", "--skip", "simulation"], capture_output=True, text=True,
-                         timeout=600)
+                          "1", "2", "--skip", "simulation", "comparison"], capture_output=True,
+                         text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     header = out.stdout.splitlines()[1]
     for column in ("c_from_c", "c_python", "numpy", "numpy_batch", "quadrature", "speedup"):
