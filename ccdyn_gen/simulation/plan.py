@@ -274,7 +274,7 @@ class _Plan:
         # the contact's derivatives are analytic (exact on the active set): the Jacobian is
         # chosen as for the run's other loads
         name = _compiled.choose_jacobian(option, actuation, without_contact(loads),
-                                         robot=self.run_robot)
+                                         robot=self.run_robot, compiled=False)
         if option is None:
             name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
         if name != "analytic":

@@ -34,5 +34,5 @@ def check_jacobian(method, jacobian):
     """ValueError unless the run's Jacobian is the analytic one the ESDIRK needs."""
     if method in METHODS and jacobian != "analytic":
         raise ValueError("method='esdirk3' needs the analytic Jacobian, which applies only with "
-                         "a constant actuation, constant (or no) loads and no slice_inertia="
-                         "'disk' (use method='bdf' there)")
+                         "a constant actuation, constant (or no) loads and no generalized_force "
+                         "callable (use method='bdf' there)")

@@ -72,13 +72,20 @@ def stiffness(robot):
     q[2::3] = bent.rest_lengths()
     try:
         zero = np.zeros(bent.n_dof)
-        K, D, H = bent.inverse_dynamics_derivatives(q, zero, zero)
+        # rotating slices: at rest (qd = qdd = 0, a fixed base) the disks' load and its
+        # derivatives by q and qd vanish (it is quadratic in the rates and does not feel
+        # gravity), so K and D are the plain slices'; H takes the disks' mass
+        plain = bent if getattr(bent, "slice_inertia", "none") == "none" else \
+            bent.with_options(slice_inertia="none")
+        K, D, H = plain.inverse_dynamics_derivatives(q, zero, zero)
+        if plain is not bent:
+            H = bent.mass_matrix(q)
         L_inv = np.linalg.inv(np.linalg.cholesky(H))
         decay, oscillation = (float(np.linalg.eigvalsh(_symmetric(L_inv @ M @ L_inv.T))[-1])
                               for M in (D, K))
         oscillation = np.sqrt(max(oscillation, 0.0))
     except (ValueError, NotImplementedError, np.linalg.LinAlgError):
-        # no analytic derivatives (rotating slices): keep the non-stiff default
+        # no linearization for this robot: keep the non-stiff default
         result = (False, "the default method (no linearization for this robot)")
         oscillation = None
     else:

@@ -1,8 +1,9 @@
 /*
  * ccdyn derivatives: the public entry points of ccdyn_derivatives.h: the work size, the
- * checks (as ccdyn_batch.c's, and the slices' rotation refused), the loops over the batch and
- * the status codes. The algorithms, one state per call, are in
- * ccdyn_recursion_derivatives.c and ccdyn_forward_dynamics_derivatives.c. Hand-written.
+ * checks (as ccdyn_batch.c's; the slices' rotation refused by the derivatives, taken by the
+ * terms before H^-1 and the compiled loop's Jacobian), the loops over the batch and the
+ * status codes. The algorithms, one state per call, are in ccdyn_recursion_derivatives.c and
+ * ccdyn_forward_dynamics_derivatives.c. Hand-written.
  */
 #include <math.h>
 #include <string.h>
@@ -21,15 +22,20 @@ int ccdyn_derivatives_work_size(int n_segments)
     return S_SIZE * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n;
 }
 
-/* params_status (ccdyn_internal.h), and the slices' rotation (slice inertia model "disk")
-   has no derivative kernels: refused */
-#define CHECK_SIZES()                                                           \
+/* params_status (ccdyn_internal.h); the slices' rotation (slice inertia model "disk") has no
+   derivative kernels: the derivatives refuse it (CHECK_SIZES), the terms before H^-1, an
+   iteration matrix, take it with the disks' own derivatives by central differences
+   (CHECK_SIZES_DISKS; ccdyn_recursion_derivatives.c, add_disk_terms) */
+#define CHECK_SIZES_DISKS()                                                     \
     {                                                                           \
         const int params_ = params_status(n_segments, n_batch, p);             \
         if (params_ != CCDYN_OK) return params_;                                \
     }                                                                           \
-    if (p[CCDYN_P_SLICE_INERTIA] != 0.0) return CCDYN_ERR_PARAM;                \
     const int N = n_segments, n = 3 * n_segments;
+#define CHECK_SIZES()                                                           \
+    if (params_status(n_segments, n_batch, p) == CCDYN_OK                       \
+        && p[CCDYN_P_SLICE_INERTIA] != 0.0) return CCDYN_ERR_PARAM;             \
+    CHECK_SIZES_DISKS()
 
 
 int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
@@ -57,12 +63,13 @@ int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double
                                                   work, out, NULL);
 }
 
-int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
-                                           const double *qd, const double *tau,
-                                           const double *ext, const double *p, double *work,
-                                           double *out, double *qdd_out, double *out_wrench)
+/* the forward dynamics' derivatives of a batch, disks taken (the loop's iteration matrix) */
+static int forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
+                                        const double *qd, const double *tau, const double *ext,
+                                        const double *p, double *work, double *out,
+                                        double *qdd_out, double *out_wrench)
 {
-    CHECK_SIZES();
+    CHECK_SIZES_DISKS();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
@@ -77,11 +84,31 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
     return finite_ok(3 * n * n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
 }
 
+int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
+                                           const double *qd, const double *tau,
+                                           const double *ext, const double *p, double *work,
+                                           double *out, double *qdd_out, double *out_wrench)
+{
+    CHECK_SIZES();
+    (void)N;
+    (void)n;
+    return forward_dynamics_derivatives(n_segments, n_batch, q, qd, tau, ext, p, work, out,
+                                        qdd_out, out_wrench);
+}
+
+int ccdyn_loop_forward_dynamics_derivatives(int n_segments, const double *q, const double *qd,
+                                            const double *tau, const double *ext,
+                                            const double *p, double *work, double *out)
+{
+    return forward_dynamics_derivatives(n_segments, 1, q, qd, tau, ext, p, work, out, NULL,
+                                        NULL);
+}
+
 int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *q,
                                      const double *qd, const double *tau, const double *ext,
                                      const double *p, double *work, double *out)
 {
-    CHECK_SIZES();
+    CHECK_SIZES_DISKS();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
@@ -99,7 +126,7 @@ int ccdyn_forward_dynamics_terms_gen(int n_segments, int n_batch, const double *
                                      const double *gen, const double *p, double *work,
                                      double *out)
 {
-    CHECK_SIZES();
+    CHECK_SIZES_DISKS();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p) || !gen || !finite_ok(n * n_batch, gen))
         return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);

@@ -40,7 +40,7 @@
  *                         and the tip frame's angular velocity, world frame, 6 x n)
  *       forward dynamics: d qdd / d w = H^-1 J_tip^T
  * (both linear in w, so independent of w itself). The tip payload p[19 + 7 N ..] is included. Slice
- * inertia model "disk" (p[18] = 1): not differentiated, CCDYN_ERR_PARAM.
+ * inertia model "disk" (p[18] = 1): not differentiated, CCDYN_ERR_PARAM (but see below).
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
  * except for the "paper" damping model (p[17] = 0), whose force contains the unit bending
@@ -50,7 +50,11 @@
  * tx, ty (the force jumps, it has no derivative by them there).
  *
  * The slices' rotation (slice inertia model p[18] = 1, "disk") has no derivative kernels:
- * those parameters are refused with CCDYN_ERR_PARAM.
+ * the derivatives refuse those parameters with CCDYN_ERR_PARAM. The terms before H^-1
+ * (ccdyn_forward_dynamics_terms_ext, _gen), an iteration matrix for Newton's method, take
+ * them: H with the disks' mass (exact), K and C with the disks' derivatives by their own
+ * coordinates, rates and the base's angular velocity from central differences of the disk
+ * kernel (exact up to rounding by the rates, about 1e-9 relative by the coordinates).
  *
  * Status: CCDYN_OK, CCDYN_ERR_SIZE, CCDYN_ERR_STATE (nothing written), CCDYN_ERR_PARAM,
  * CCDYN_ERR_RANGE (non-finite result), and for the forward dynamics CCDYN_ERR_NOT_PD.

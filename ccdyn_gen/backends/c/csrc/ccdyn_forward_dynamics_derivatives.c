@@ -24,6 +24,12 @@ static void generalized_forces_from_records(int N, const double *q, const double
         double *s = derivative_record(work, i);
         const double *qi = q + 3 * i;
         chart->inertia(qi, qd + 3 * i, qdd + 3 * i, base, s + S_QV, s + S_M, s + S_F);
+        if (rotating_slices(p)) {   /* the disks' load (before base moves on) */
+            double rot[9];
+            chart->disk_inertia(qi, qd + 3 * i, qdd + 3 * i, base, s + S_QV, s + S_M,
+                                segment_params(p, i), rot);
+            for (int k = 0; k < 9; ++k) s[S_F + k] += rot[k];
+        }
         if (i < N - 1 || tip_params(N, p)[0] != 0.0) {
             chart->tip_motion(qi, qd + 3 * i, qdd + 3 * i, base, s + S_QV, motion);
             memcpy(base, motion, sizeof motion);

@@ -499,6 +499,13 @@ void ccdyn_inverse_dynamics_derivatives_one(int N, const double *q, const double
                                             const double *p, double *work, double *scratch,
                                             double *out, double *dw);
 
+/* ccdyn_batch_derivatives.c: the forward dynamics' derivatives of one state (out: 3 x n x n)
+   for the compiled loop's Jacobian: checked as ccdyn_forward_dynamics_derivatives_ext, but
+   the slices' rotation taken (its own derivatives by central differences: an iteration
+   matrix, not the exact derivatives) */
+int ccdyn_loop_forward_dynamics_derivatives(int n_segments, const double *q, const double *qd,
+                                            const double *tau, const double *ext,
+                                            const double *p, double *work, double *out);
 /* ccdyn_forward_dynamics_derivatives.c: one state's terms before H^-1, and its derivatives */
 int ccdyn_forward_terms(int N, const double *qb, const double *qdb, const double *taub,
                         const double *eb, const double *p, double *work, double *scratch,

@@ -146,9 +146,8 @@ int ccdyn_loop_jacobian(double t, const double *y, double *a, ccdyn_cvode *run)
        station loads and contact add their derivatives (station_derivatives) */
     status = ccdyn_loop_has_stations(run)
         ? ccdyn_loop_station_derivatives(run, y)
-        : ccdyn_forward_dynamics_derivatives_ext(run->n_segments, 1, y, y + n, run->tau,
-                                                 run->ext, run->p, run->dwork, run->dfull,
-                                                 NULL, NULL);
+        : ccdyn_loop_forward_dynamics_derivatives(run->n_segments, y, y + n, run->tau,
+                                                  run->ext, run->p, run->dwork, run->dfull);
     run->derivative_calls++;
     if (status != CCDYN_OK) return derivatives_failed(run, t, status);
     memset(a, 0, (size_t)m * (size_t)m * sizeof(double));
