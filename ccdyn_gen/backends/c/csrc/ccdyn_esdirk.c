@@ -20,8 +20,9 @@
  *     recomputed every ESDIRK_JACOBIAN_AGE steps, after a Newton failure with older terms, or
  *     after repeated error test failures;
  *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
- *     when the correction, times the convergence rate seen so far (CVODE's crate), is below
- *     ESDIRK_NEWTON_TOL in the error test's norm; it fails when it diverges or after
+ *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
+ *     at every new factorization, as CVODE does after a setup), is below ESDIRK_NEWTON_TOL in
+ *     the error test's norm; it fails when it diverges or after
  *     ESDIRK_NEWTON_ITERS iterations (ccdyn_esdirk_set_newton_iters: the loop allows 8 with
  *     contact, docs/contact.md's Speed);
  *   - the error estimate is filtered through M^-1 (as in Hairer and Wanner's RADAU5 and
@@ -336,6 +337,11 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
         }
         e->factored = 1;
         e->h_factored = h;
+        /* a new matrix: its convergence rate is not the old one's (CVODE resets crate after
+           every setup). A rate carried over shrinks by 0.3 per iteration and let one Newton
+           iteration from a poor predictor pass, whose leftover error then failed the error
+           test at every smaller step (sections of 4 arcs, Table 1's damping) */
+        e->crate = 1.0;
     }
     weights(e, e->y, NULL);
     memcpy(k, e->fy, (size_t)m * sizeof(double));
