@@ -23,8 +23,11 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: (csrc/ccdyn_esdirk.h), L-stable, so that the fast decays of short arcs are damped at steps
 #: far longer than their time constants, and of third order with a small phase error on the
 #: lightly damped oscillatory modes (axial, bending), where BDF is limited to order 2; with
-#: the analytic Jacobian and Newton by blocks. rtol 3e-5 keeps the tip within a small
-#: fraction of the model's own error (docs/simulation.md). Where the analytic Jacobian does
+#: the analytic Jacobian and Newton by blocks. rtol 1.5e-5 keeps the tip within 0.1 mm
+#: (Euclidean) of a tight run for a release in any bending plane, sections of 2 to 16 arcs,
+#: with rotating slices or without, a small fraction of the model's own error
+#: (docs/simulation.md; 3e-5 broke 0.1 mm at 8 and 16 arcs with light damping). Where the
+#: analytic Jacobian does
 #: not apply (an actuation or loads given as functions of time), or with an option only
 #: CVODE's methods take (max_order, linear_solver="dense", nonlinear="fixed-point"),
 #: STIFF_SOLVER_BDF instead: CVODE's BDF limited to order 2, the highest A-stable order,
@@ -37,8 +40,8 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: default) take the coordinates' atol times the robot's fastest oscillation omega (see
 #: stiffness), when that is looser: the extension is that oscillation, and a rate error
 #: delta there moves L by about delta / omega, the coordinates' atol (extension_rate_atol).
-STIFF_SOLVER = dict(integrator="compiled", method="esdirk3", rtol=3e-5, atol=1e-8, rate_atol=1e-6,
-                    linear_solver="block")
+STIFF_SOLVER = dict(integrator="compiled", method="esdirk3", rtol=1.5e-5, atol=1e-8,
+                    rate_atol=1e-6, linear_solver="block")
 STIFF_SOLVER_BDF = dict(integrator="compiled", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
                         max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest

@@ -1,0 +1,170 @@
+"""Rotating slices (slice_inertia="disk") on the compiled loop's stiff path: the loop's
+iteration matrix H + gamma C + gamma^2 K takes the disks (H exact, their share of K and C by
+central differences of the disk kernel in C), so sections of several arcs with disks take the
+ESDIRK (or BDF) with Newton on it, and agree with Adams on the difference Jacobian; what has
+no exact derivatives (the public derivatives, solve_ivp's analytic Jacobian) still refuses
+them by name."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ccdyn_gen import Robot, Segment, simulate
+from ccdyn_gen.simulation import simulate as simulate_module
+
+CCDYN_ERR_PARAM = -6   # ccdyn.h
+
+
+def _arcs_robot(arcs=2, damping=0.05, **options):
+    options = {"coordinates": "bending", **options}
+    return Robot([Segment.paper(damping=damping)] * 2, arcs=arcs, damping_model="isotropic",
+                 slice_inertia="disk", **options)
+
+
+def _state(robot, seed=7):
+    rng = np.random.default_rng(seed)
+    n = robot.n_dof
+    q = robot.state_from_curvature(0.13, 0.4) + 1e-3 * rng.standard_normal(n)
+    return q, 0.3 * rng.standard_normal(n), 5.0 * rng.standard_normal(robot.n_actuators)
+
+
+def _c_call(name, robot, q, qd, tau):
+    from ccdyn_gen.backends.c.build import load_c_library
+    ffi, lib = load_c_library()
+    n, N = robot.n_dof, robot.n_segments
+    p = np.ascontiguousarray(robot.params, dtype=float)
+    out = np.full(3 * n * n, np.nan)
+    work = np.empty(lib.ccdyn_derivatives_work_size(N))
+    ptr = ffi.from_buffer
+    args = [N, 1, ptr("double[]", np.ascontiguousarray(q)),
+            ptr("double[]", np.ascontiguousarray(qd)), ptr("double[]", tau), ffi.NULL,
+            ptr("double[]", p), ptr("double[]", work), ptr("double[]", out)]
+    if name == "ccdyn_forward_dynamics_derivatives_ext":
+        args += [ffi.NULL, ffi.NULL]
+    return getattr(lib, name)(*args), out.reshape(3, n, n)
+
+
+@pytest.mark.parametrize("coordinates,mass_model", [("bending", "consistent"),
+                                                    ("bending", "paper"),
+                                                    ("paper", "consistent")])
+def test_the_loop_terms_take_the_disks_with_their_derivatives(coordinates, mass_model):
+    """ccdyn_forward_dynamics_terms_ext (the loop's block Newton solve reads it) with disks:
+    H is the disks' mass matrix, and -H^-1 K, -H^-1 C are the disk robot's forward-dynamics
+    derivatives (against central differences of its forward dynamics: by the rates with a
+    large step, exact for its quadratic dependence; by the coordinates to the differences'
+    accuracy, coarser in the paper chart near straight), not the plain slices'."""
+    robot = _arcs_robot(coordinates=coordinates, mass_model=mass_model, tip_mass=0.05)
+    chain = robot.with_options(segments=robot.segments, arcs=1)   # the per-arc forces
+    q, qd, tau_act = _state(robot)
+    tau = robot._actuation(tau_act)
+    status, (K, C, H) = _c_call("ccdyn_forward_dynamics_terms_ext", robot, q, qd, tau)
+    assert status == 0
+    np.testing.assert_allclose(H, chain.mass_matrix(q), rtol=1e-12, atol=1e-15)
+    n = robot.n_dof
+    A, B = np.empty((n, n)), np.empty((n, n))
+    for c in range(n):
+        e = np.zeros(n)
+        e[c] = 1e-5
+        A[:, c] = (chain.forward_dynamics(q + e, qd, tau)
+                   - chain.forward_dynamics(q - e, qd, tau)) / 2e-5
+        e[c] = 0.1
+        B[:, c] = (chain.forward_dynamics(q, qd + e, tau)
+                   - chain.forward_dynamics(q, qd - e, tau)) / 0.2
+    by_q, by_qd = (1e-8, 1e-10) if coordinates == "bending" else (1e-6, 1e-7)
+    assert np.abs(-np.linalg.solve(H, K) - A).max() < by_q * np.abs(A).max()
+    assert np.abs(-np.linalg.solve(H, C) - B).max() < by_qd * np.abs(B).max()
+    # the plain slices' derivatives are far off: the disks' own terms are in
+    dq, dqd, _ = chain.with_options(slice_inertia="none").forward_dynamics_derivatives(
+        q, qd, tau)
+    assert np.abs(dqd - B).max() > 1e-2 * np.abs(B).max()
+
+
+def test_the_public_derivatives_still_refuse_the_disks_in_c():
+    robot = _arcs_robot()
+    q, qd, tau_act = _state(robot)
+    status, _ = _c_call("ccdyn_forward_dynamics_derivatives_ext", robot, q, qd,
+                        robot._actuation(tau_act))
+    assert status == CCDYN_ERR_PARAM
+
+
+def test_the_policy_takes_the_stiff_path_for_disks():
+    """Sections of several arcs with disks are stiff (at rest the disks add to H only) and
+    take the ESDIRK on the analytic iteration matrix, with the rest of the stiff default."""
+    robot = _arcs_robot(arcs=4)
+    stiff, reason = simulate_module.stiffness(robot._arc_chain if hasattr(robot, "_arc_chain")
+                                              else robot)
+    assert stiff and reason.startswith("stiff: the fastest decay")
+    plain = simulate_module.stiffness(robot.with_options(slice_inertia="none"))[1]
+    assert reason != plain   # the disks' H moves the fastest oscillation
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    traj = simulate(robot, q0, None, 0.01, progress=False)
+    assert traj.status == 0
+    assert traj.solver["method"] == "esdirk3" and traj.solver["jacobian"] == "analytic"
+    assert traj.solver["rtol"] == simulate_module.STIFF_SOLVER["rtol"]
+    assert traj.stats["derivative_calls"] >= 1 and traj.stats["nonlinear_failures"] == 0
+
+
+def test_disks_on_the_esdirk_and_bdf_agree_with_adams_on_differences():
+    """A bent, actuated robot with disks, 0.1 s: the ESDIRK and BDF with Newton on the
+    analytic iteration matrix and Adams on the difference Jacobian (what disks ran on before)
+    agree to 1e-7 of the tip's motion at tight tolerances, and the defaults (the ESDIRK) to
+    half the stiff default's 0.1 mm."""
+    robot = _arcs_robot(arcs=2, damping=0.01)
+    q0 = robot.state_from_curvature(0.13, 0.4)
+    tau = np.array([2.0, -1.0, 0.5, 0.0, 1.0, -0.5])
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name, solver in {
+                "esdirk": dict(method="esdirk3", rtol=1e-7, atol=1e-9),
+                "bdf": dict(method="bdf", rtol=1e-9, atol=1e-11, jacobian="analytic"),
+                "bdf-dense": dict(method="bdf", rtol=1e-9, atol=1e-11, jacobian="analytic",
+                                  linear_solver="dense"),
+                "adams": dict(method="adams", rtol=1e-10, atol=1e-12,
+                              jacobian="difference"),
+                "default": {}}.items():
+            runs[name] = simulate(robot, q0, None, 0.1, actuation=tau, progress=False,
+                                  **solver)
+    assert runs["default"].solver["method"] == "esdirk3"
+    for name in ("esdirk", "bdf", "bdf-dense"):
+        assert runs[name].solver["jacobian"] == "analytic" and runs[name].status == 0
+    assert runs["adams"].solver["jacobian"] == "difference"
+    tips = {k: robot.tip_position(v.q) for k, v in runs.items()}
+    scale = np.abs(tips["adams"] - tips["adams"][0]).max()
+    for name in ("esdirk", "bdf", "bdf-dense"):
+        assert np.abs(tips[name] - tips["adams"]).max() < 1e-7 * scale + 1e-9, name
+    assert np.abs(tips["default"] - tips["adams"]).max() < 5e-5   # 0.05 mm
+
+
+def test_what_has_no_exact_disk_derivatives_still_says_so():
+    robot = _arcs_robot()
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    with pytest.raises(ValueError, match="solve_ivp.*slice_inertia='disk'"):
+        simulate(robot, q0, None, 0.01, integrator="solve_ivp", method="Radau",
+                 jacobian="analytic", progress=False)
+    traj = simulate(robot, q0, None, 0.002, integrator="solve_ivp", method="Radau",
+                    progress=False)
+    assert traj.status == 0
+    with pytest.raises(NotImplementedError, match="slice_inertia='disk'"):
+        robot.forward_dynamics_derivatives(q0, np.zeros(robot.n_dof),
+                                           np.zeros(robot.n_actuators))
+
+
+@pytest.mark.parametrize("slice_inertia", ["none", "disk"])
+def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(slice_inertia):
+    """The Cosserat comparison's light-damping release (ccdyn_studies.cosserat: two sections
+    of 8 arcs, c = 0.002, straight and horizontal at rest, gravity along -y), 1 s on the
+    defaults: the stiff default (the ESDIRK, also with rotating slices) keeps the tip's
+    Euclidean distance from a tight run under 0.1 mm at every output (rtol 3e-5 ended 0.108 mm
+    away without the disks, 0.104 mm with them)."""
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=8, coordinates="bending",
+                  damping_model="isotropic", slice_inertia=slice_inertia)
+    q0 = np.zeros(robot.n_dof)
+    q0[2::3] = robot.rest_lengths()
+    t_eval = np.linspace(0.0, 1.0, 101)
+    traj = simulate(robot, q0, None, 1.0, t_eval=t_eval, progress=False)
+    tight = simulate(robot, q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,
+                     atol=1e-12, progress=False)
+    assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
+    distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
+    assert distance.max() < 1e-4
