@@ -19,8 +19,9 @@ rotating slices, on:
 
 each against a tight run (the ESDIRK at rtol 1e-9, atol 1e-12; checked against CVODE's BDF
 at the same tolerances): the tip's Euclidean distance from it, the largest over the run and
-at its end (mm). Wall times are the median of --repeat runs after a warm-up; x real time is
-the simulated time over that. Steps, Newton iterations and Newton failures (convergence
+at its end (mm). Wall and CPU times (the process's) are the median of --repeat runs after a
+warm-up; x real time is the simulated time over the wall time (cpu_real_time: over the CPU
+time, steadier on a shared machine). Steps, Newton iterations and Newton failures (convergence
 failures) are the integrator's own counters.
 
 --planes releases the robot in several bending planes (gravity along +x, -y and the
@@ -59,17 +60,21 @@ def robot(arcs, damping, slice_inertia="disk", plane="-y"):
     return base if slice_inertia == "none" else base.with_options(slice_inertia=slice_inertia)
 
 
-def release(robot_, duration, repeat=1, **solver):
-    """(traj, median wall time) of the release from straight at rest, tip every 1 ms."""
+def release(robot_, duration, repeat=1, cpu=None, **solver):
+    """(traj, median wall time) of the release from straight at rest, tip every 1 ms; cpu (a
+    list, if given) gets the median CPU time of the process over the same runs."""
     u0 = np.zeros(robot_.n_dof)
     u0[2::3] = robot_.rest_lengths()
     t_eval = np.linspace(0.0, duration, int(round(duration / SAMPLE)) + 1)
     robot_.simulate(u0, None, 2 * SAMPLE, progress=False, **solver)   # warm-up (build, load)
-    walls, traj = [], None
+    walls, cpus, traj = [], [], None
     for _ in range(max(1, repeat)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         traj = robot_.simulate(u0, None, duration, t_eval=t_eval, progress=False, **solver)
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(statistics.median(cpus))
     return traj, statistics.median(walls)
 
 
@@ -79,7 +84,7 @@ def tip_distance(robot_, traj, reference):
     return float(d.max()), float(d[-1])
 
 
-def _row(name, robot_, traj, wall, reference, duration):
+def _row(name, robot_, traj, wall, cpu, reference, duration):
     s = traj.stats
     worst, final = tip_distance(robot_, traj, reference)
     return dict(solver=name, method=traj.solver.get("method"),
@@ -87,8 +92,8 @@ def _row(name, robot_, traj, wall, reference, duration):
                 newton=int(s.get("nonlinear_iterations", 0)),
                 newton_failures=int(s.get("nonlinear_failures", 0)),
                 error_failures=int(s.get("error_test_failures", 0)),
-                jacobians=int(s.get("jacobian_evaluations", 0)), wall=wall,
-                real_time=duration / wall, tip_max_mm=1e3 * worst, tip_end_mm=1e3 * final,
+                jacobians=int(s.get("jacobian_evaluations", 0)), wall=wall, cpu=cpu,
+                real_time=duration / wall, cpu_real_time=duration / cpu, tip_max_mm=1e3 * worst, tip_end_mm=1e3 * final,
                 status=int(traj.status))
 
 
@@ -99,8 +104,9 @@ def solvers_table(arcs, damping, duration=1.0, repeat=3, solvers=SOLVERS,
     reference, _ = release(r, duration, **TIGHT)
     rows = []
     for name, solver in solvers.items():
-        traj, wall = release(r, duration, repeat=repeat, **solver)
-        rows.append(_row(name, r, traj, wall, reference, duration))
+        cpu = []
+        traj, wall = release(r, duration, repeat=repeat, cpu=cpu, **solver)
+        rows.append(_row(name, r, traj, wall, cpu[0], reference, duration))
     return reference, rows
 
 
@@ -166,10 +172,10 @@ def main(argv=None):
                 print(f"  tight BDF ({TIGHT_BDF}) against it: {1e3 * worst:.2e} mm max, "
                       f"{1e3 * final:.2e} mm at the end")
             _print(rows, ("solver", "method", "steps", "newton", "newton_failures",
-                          "error_failures", "jacobians", "wall", "real_time", "tip_max_mm",
-                          "tip_end_mm"),
+                          "error_failures", "jacobians", "wall", "real_time", "cpu",
+                          "cpu_real_time", "tip_max_mm", "tip_end_mm"),
                    ("{!s}", "{!s}", "{:6d}", "{:6d}", "{:15d}", "{:14d}", "{:9d}", "{:7.3f}",
-                    "{:9.1f}", "{:10.4f}", "{:10.4f}"))
+                    "{:9.1f}", "{:7.3f}", "{:13.1f}", "{:10.4f}", "{:10.4f}"))
             print()
 
 
