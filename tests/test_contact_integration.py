@@ -434,17 +434,18 @@ def test_bad_obstacle_flags_are_refused_by_name():
 
 # the final state's sha256 (q, then qd) of the paper's free fall, 2 s on simulate's defaults,
 # without obstacles: computed before the contact's speed work on the loop (its restricted
-# differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit.
-# A different compiler or libm may round differently: rerun and re-pin there, after checking
-# the run against the model's tests.
+# differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit
+# (the ESDIRK's row re-pinned after the stiff default's rtol 1.5e-5 and the ESDIRK's
+# convergence-rate reset, both deliberate). A different compiler or libm may round
+# differently: rerun and re-pin there, after checking the run against the model's tests.
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "39bbc1e40708b2fbaa286f76687983b132e4a91ab0087f8e75c1b4ce5063e7e8",
-        "2148befc6c919557c71eee277681eeb3ca463972c9f1ee97dd7a0a367306ead9"),
+        "284be734fad0645d887ee0e58abf8eb15d46f051ef40dcc9766f37870c7722a2",
+        "6b155d57d0fe180f49e372b5a06a680c2741fe63fbe9a682bc7b19a462a7ee70"),
 }
 
 
