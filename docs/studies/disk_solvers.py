@@ -19,8 +19,9 @@ rotating slices, on:
 
 each against a tight run (the ESDIRK at rtol 1e-9, atol 1e-12; checked against CVODE's BDF
 at the same tolerances): the tip's Euclidean distance from it, the largest over the run and
-at its end (mm). Wall and CPU times (the process's) are the median of --repeat runs after a
-warm-up; x real time is the simulated time over the wall time (cpu_real_time: over the CPU
+at its end (mm), and the largest distance of the tip's y from the converged Cosserat rod's
+(rod_mm, docs/cosserat_results.json, as in ccdyn_studies.cosserat's speed table). Wall and
+CPU times (the process's) are the median of --repeat runs after a warm-up; x real time is the simulated time over the wall time (cpu_real_time: over the CPU
 time, steadier on a shared machine). Steps, Newton iterations and Newton failures (convergence
 failures) are the integrator's own counters.
 
@@ -84,17 +85,34 @@ def tip_distance(robot_, traj, reference):
     return float(d.max()), float(d[-1])
 
 
-def _row(name, robot_, traj, wall, cpu, reference, duration):
+def rod_error(robot_, traj, damping):
+    """The largest distance (m) of the tip's y from the converged Cosserat rod's
+    (docs/cosserat_results.json, as cosserat.speed_table), or None where it is not stored."""
+    import json
+    try:
+        limit = json.loads(cosserat.RESULTS.read_text())["variants"]["paper"]["rod_limit"]
+        rod = limit["transients"][damping]
+    except (OSError, KeyError, ValueError):
+        return None
+    t_rod, y_rod = np.asarray(rod["t"], dtype=float), np.asarray(rod["tip_y"], dtype=float)
+    inside = traj.t <= t_rod[-1] + 1e-12
+    y = robot_.tip_position(traj.q[inside])[:, 1]
+    return float(np.abs(y - np.interp(traj.t[inside], t_rod, y_rod)).max())
+
+
+def _row(name, robot_, traj, wall, cpu, reference, duration, damping=None):
     s = traj.stats
     worst, final = tip_distance(robot_, traj, reference)
+    rod = rod_error(robot_, traj, damping) if damping else None
     return dict(solver=name, method=traj.solver.get("method"),
                 jacobian=traj.solver.get("jacobian"), steps=int(s.get("steps", traj.n_steps)),
                 newton=int(s.get("nonlinear_iterations", 0)),
                 newton_failures=int(s.get("nonlinear_failures", 0)),
                 error_failures=int(s.get("error_test_failures", 0)),
                 jacobians=int(s.get("jacobian_evaluations", 0)), wall=wall, cpu=cpu,
-                real_time=duration / wall, cpu_real_time=duration / cpu, tip_max_mm=1e3 * worst, tip_end_mm=1e3 * final,
-                status=int(traj.status))
+                real_time=duration / wall, cpu_real_time=duration / cpu,
+                tip_max_mm=1e3 * worst, tip_end_mm=1e3 * final,
+                rod_mm=float("nan") if rod is None else 1e3 * rod, status=int(traj.status))
 
 
 def solvers_table(arcs, damping, duration=1.0, repeat=3, solvers=SOLVERS,
@@ -106,7 +124,8 @@ def solvers_table(arcs, damping, duration=1.0, repeat=3, solvers=SOLVERS,
     for name, solver in solvers.items():
         cpu = []
         traj, wall = release(r, duration, repeat=repeat, cpu=cpu, **solver)
-        rows.append(_row(name, r, traj, wall, cpu[0], reference, duration))
+        rows.append(_row(name, r, traj, wall, cpu[0], reference, duration,
+                         damping if plane == "-y" else None))
     return reference, rows
 
 
@@ -173,9 +192,9 @@ def main(argv=None):
                       f"{1e3 * final:.2e} mm at the end")
             _print(rows, ("solver", "method", "steps", "newton", "newton_failures",
                           "error_failures", "jacobians", "wall", "real_time", "cpu",
-                          "cpu_real_time", "tip_max_mm", "tip_end_mm"),
+                          "cpu_real_time", "tip_max_mm", "tip_end_mm", "rod_mm"),
                    ("{!s}", "{!s}", "{:6d}", "{:6d}", "{:15d}", "{:14d}", "{:9d}", "{:7.3f}",
-                    "{:9.1f}", "{:7.3f}", "{:13.1f}", "{:10.4f}", "{:10.4f}"))
+                    "{:9.1f}", "{:7.3f}", "{:13.1f}", "{:10.4f}", "{:10.4f}", "{:6.3f}"))
             print()
 
 
