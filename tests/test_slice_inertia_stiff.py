@@ -168,3 +168,25 @@ def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(
     assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
     distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
     assert distance.max() < 1e-4
+
+
+@pytest.mark.parametrize("arcs,slice_inertia,rtol", [(2, "none", 2e-5), (4, "disk", 3e-5),
+                                                     (4, "disk", None)])
+def test_the_esdirk_runs_through_the_table1_release(monkeypatch, arcs, slice_inertia, rtol):
+    """The Cosserat comparison's release with Table 1's damping (two sections of k arcs,
+    c = 0.05, straight at rest, 1 s) on the stiff default. Newton's convergence rate carried
+    over from an older factorization let one iteration from a poor predictor pass after a
+    rejection, and the run gave up (flag -3: 2 arcs at rtol 2e-5 at t = 0.58 s, 4 arcs with
+    disks at the earlier default rtol 3e-5 at t = 0.39 s, 17 error test failures in about 40
+    steps); the rate starts from 1 at every new factorization now, as CVODE's does."""
+    if rtol is not None:
+        monkeypatch.setitem(simulate_module.STIFF_SOLVER, "rtol", rtol)
+    robot = Robot([Segment.paper()] * 2, arcs=arcs, coordinates="bending",
+                  damping_model="isotropic", slice_inertia=slice_inertia)
+    q0 = np.zeros(robot.n_dof)
+    q0[2::3] = robot.rest_lengths()
+    traj = simulate(robot, q0, None, 1.0, progress=False)
+    assert traj.solver["method"] == "esdirk3"
+    assert traj.solver["rtol"] == (rtol or simulate_module.STIFF_SOLVER["rtol"])
+    assert traj.status == 0 and traj.t[-1] == 1.0
+    assert traj.stats["error_test_failures"] < 10
