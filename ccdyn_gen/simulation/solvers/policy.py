@@ -56,7 +56,8 @@ def stiffness(robot):
 
     Decided from the robot, at rest and straight in the bending chart (gravity included):
     the mass matrix H, the stiffness K = d tau/dq and the damping D = d tau/dqd, all three
-    symmetric there (qd = 0). The fastest decay is the largest eigenvalue of H^-1 D (the
+    symmetric there (qd = 0); with rotating slices, K and D of the plain slices (the disks'
+    load and its derivatives vanish at rest) and H with the disks. The fastest decay is the largest eigenvalue of H^-1 D (the
     overdamped limit of the modes of H x'' + D x' + K x = 0), the fastest oscillation the
     square root of the largest eigenvalue of H^-1 K; both from symmetric eigenproblems after
     a Cholesky factor of H, which agree with the eigenvalues of the linearization
