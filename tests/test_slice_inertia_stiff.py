@@ -190,3 +190,26 @@ def test_the_esdirk_runs_through_the_table1_release(monkeypatch, arcs, slice_ine
     assert traj.solver["rtol"] == (rtol or simulate_module.STIFF_SOLVER["rtol"])
     assert traj.status == 0 and traj.t[-1] == 1.0
     assert traj.stats["error_test_failures"] < 10
+
+
+def test_the_loop_jacobian_with_disks_against_differences_of_its_rhs():
+    """compiled.evaluate: the dense Jacobian the compiled loop hands CVODE for a disk robot
+    (an actuated, moving state) against central differences of the loop's own right-hand
+    side."""
+    from ccdyn_gen.simulation.solvers import compiled
+    robot = _arcs_robot(damping=0.01)
+    q, qd, tau_act = _state(robot, seed=11)
+    chain, tau = robot.with_options(segments=robot.segments, arcs=1), robot._actuation(tau_act)
+    n = robot.n_dof
+    ydot, J = compiled.evaluate(chain, 0.0, q, qd, tau)
+    assert np.allclose(ydot[n:], robot.forward_dynamics(q, qd, tau_act), rtol=1e-12,
+                       atol=1e-12 * np.abs(ydot).max())
+    D = np.empty((2 * n, 2 * n))
+    y = np.concatenate([q, qd])
+    for c in range(2 * n):
+        h = 1e-5 if c < n else 0.1   # the rates: quadratic, a large step is exact
+        e = np.zeros(2 * n)
+        e[c] = h
+        D[:, c] = (compiled.evaluate(chain, 0.0, *np.split(y + e, 2), tau)[0]
+                   - compiled.evaluate(chain, 0.0, *np.split(y - e, 2), tau)[0]) / (2 * h)
+    assert np.abs(J - D).max() < 1e-7 * np.abs(D).max()
