@@ -3,6 +3,7 @@
     python -m ccdyn_studies.disk_solvers                  # 4 and 8 arcs, both dampings, 1 s
     python -m ccdyn_studies.disk_solvers --arcs 8 --damping light --repeat 3
     python -m ccdyn_studies.disk_solvers --planes         # the tip against a tight run, by plane
+    python -m ccdyn_studies.disk_solvers --rtols 3e-5 1.5e-5   # the default's rtol, scanned
 
 The Cosserat comparison's release (ccdyn_studies.cosserat: the paper's robot as two sections
 of k arcs, bending chart, isotropic damping, released straight and horizontal at rest under
@@ -21,13 +22,18 @@ each against a tight run (the ESDIRK at rtol 1e-9, atol 1e-12; checked against C
 at the same tolerances): the tip's Euclidean distance from it, the largest over the run and
 at its end (mm), and the largest distance of the tip's y from the converged Cosserat rod's
 (rod_mm, docs/cosserat_results.json, as in ccdyn_studies.cosserat's speed table). Wall and
-CPU times (the process's) are the median of --repeat runs after a warm-up; x real time is the simulated time over the wall time (cpu_real_time: over the CPU
-time, steadier on a shared machine). Steps, Newton iterations and Newton failures (convergence
+CPU times (the process's) are the median of --repeat runs after a warm-up; x real time is
+the simulated time over the wall time (cpu_real_time: over the CPU time, steadier on a shared
+machine). Steps, Newton iterations and Newton failures (convergence
 failures) are the integrator's own counters.
 
 --planes releases the robot in several bending planes (gravity along +x, -y and the
 diagonal (+x, -y) / sqrt 2, the base tangent along z as before) and prints the tip's
-distance from the tight run on the defaults.
+distance from the tight run on the defaults. --rtols R ... scans the ESDIRK's rtol at the
+defaults' absolute tolerances (with --planes, in every plane):
+
+    python -m ccdyn_studies.disk_solvers --arcs 2 4 8 16 --slice-inertia none \
+        --rtols 3e-5 2e-5 1.5e-5 1e-5
 """
 import argparse
 import statistics
@@ -143,6 +149,34 @@ def planes_table(arcs, damping, duration=1.0, planes=tuple(PLANES), slice_inerti
     return rows
 
 
+def default_atol(robot_, traj):
+    """The stiff default's absolute tolerances of a run on the defaults (traj.solver["atol"]:
+    coordinates, rates, extension rates) as the 2n vector simulate takes."""
+    coordinates, rates, extension = traj.solver["atol"]
+    n = robot_.n_dof
+    atol = np.repeat([coordinates, rates], n)
+    atol[n + 2::3] = extension
+    return atol
+
+
+def rtol_table(arcs, damping, rtols, duration=1.0, planes=("-y",), slice_inertia="disk"):
+    """The ESDIRK at the stiff default's absolute tolerances and each rtol of `rtols`: steps
+    and the tip's largest distance from the tight run (mm), per bending plane (the scan behind
+    the stiff default's rtol, docs/simulation.md)."""
+    rows = []
+    for plane in planes:
+        r = robot(arcs, cosserat.TRANSIENT_DAMPING[damping], slice_inertia, plane)
+        reference, _ = release(r, duration, **TIGHT)
+        default, _ = release(r, duration)
+        atol = default_atol(r, default)
+        for rtol in rtols:
+            traj, _ = release(r, duration, method="esdirk3", rtol=rtol, atol=atol)
+            worst, _ = tip_distance(r, traj, reference)
+            rows.append(dict(plane=plane, rtol=rtol, steps=int(traj.n_steps),
+                             tip_max_mm=1e3 * worst))
+    return rows
+
+
 def _print(rows, keys, formats):
     print("  ".join(f"{k:>{len(f.format(0)) if not f.endswith('s}') else 14}}"
                     for k, f in zip(keys, formats)))
@@ -163,6 +197,8 @@ def main(argv=None):
     parser.add_argument("--slice-inertia", choices=("none", "disk"), default="disk")
     parser.add_argument("--planes", action="store_true",
                         help="the defaults' tip against a tight run per bending plane")
+    parser.add_argument("--rtols", type=float, nargs="+",
+                        help="the scan of the ESDIRK's rtol at the defaults' atol instead")
     parser.add_argument("--check-reference", action="store_true",
                         help="also the tight ESDIRK run against a tight BDF run")
     args = parser.parse_args(argv)
@@ -170,6 +206,15 @@ def main(argv=None):
         for damping in args.damping:
             head = (f"{arcs} arcs per section, {damping} damping, slice_inertia="
                     f"{args.slice_inertia}, {args.duration:g} s")
+            if args.rtols:
+                print(head + ": the ESDIRK's tip against the tight run by rtol")
+                planes = tuple(PLANES) if args.planes else ("-y",)
+                rows = rtol_table(arcs, damping, args.rtols, args.duration, planes,
+                                  args.slice_inertia)
+                _print(rows, ("plane", "rtol", "steps", "tip_max_mm"),
+                       ("{!s}", "{:8.2g}", "{:6d}", "{:10.4f}"))
+                print()
+                continue
             if args.planes:
                 print(head + ": the defaults' tip against the tight run, by bending plane")
                 rows = planes_table(arcs, damping, args.duration,
