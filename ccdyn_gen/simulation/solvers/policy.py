@@ -23,8 +23,11 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: (csrc/ccdyn_esdirk.h), L-stable, so that the fast decays of short arcs are damped at steps
 #: far longer than their time constants, and of third order with a small phase error on the
 #: lightly damped oscillatory modes (axial, bending), where BDF is limited to order 2; with
-#: the analytic Jacobian and Newton by blocks. rtol 3e-5 keeps the tip within a small
-#: fraction of the model's own error (docs/simulation.md). Where the analytic Jacobian does
+#: the analytic Jacobian and Newton by blocks. rtol 1.5e-5 keeps the tip within 0.1 mm
+#: (Euclidean) of a tight run for a release in any bending plane, sections of 2 to 16 arcs,
+#: with rotating slices or without, a small fraction of the model's own error
+#: (docs/simulation.md; 3e-5 broke 0.1 mm at 8 and 16 arcs with light damping). Where the
+#: analytic Jacobian does
 #: not apply (an actuation or loads given as functions of time), or with an option only
 #: CVODE's methods take (max_order, linear_solver="dense", nonlinear="fixed-point"),
 #: STIFF_SOLVER_BDF instead: CVODE's BDF limited to order 2, the highest A-stable order,
@@ -37,8 +40,8 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: default) take the coordinates' atol times the robot's fastest oscillation omega (see
 #: stiffness), when that is looser: the extension is that oscillation, and a rate error
 #: delta there moves L by about delta / omega, the coordinates' atol (extension_rate_atol).
-STIFF_SOLVER = dict(integrator="compiled", method="esdirk3", rtol=3e-5, atol=1e-8, rate_atol=1e-6,
-                    linear_solver="block")
+STIFF_SOLVER = dict(integrator="compiled", method="esdirk3", rtol=1.5e-5, atol=1e-8,
+                    rate_atol=1e-6, linear_solver="block")
 STIFF_SOLVER_BDF = dict(integrator="compiled", method="bdf", rtol=1e-5, atol=1e-8, rate_atol=1e-6,
                         max_order=2, linear_solver="block")
 #: A robot is stiff when its fastest decay rate exceeds STIFFNESS_RATIO times its fastest
@@ -53,7 +56,8 @@ def stiffness(robot):
 
     Decided from the robot, at rest and straight in the bending chart (gravity included):
     the mass matrix H, the stiffness K = d tau/dq and the damping D = d tau/dqd, all three
-    symmetric there (qd = 0). The fastest decay is the largest eigenvalue of H^-1 D (the
+    symmetric there (qd = 0); with rotating slices, K and D of the plain slices (the disks'
+    load and its derivatives vanish at rest) and H with the disks. The fastest decay is the largest eigenvalue of H^-1 D (the
     overdamped limit of the modes of H x'' + D x' + K x = 0), the fastest oscillation the
     square root of the largest eigenvalue of H^-1 K; both from symmetric eigenproblems after
     a Cholesky factor of H, which agree with the eigenvalues of the linearization
@@ -72,13 +76,20 @@ def stiffness(robot):
     q[2::3] = bent.rest_lengths()
     try:
         zero = np.zeros(bent.n_dof)
-        K, D, H = bent.inverse_dynamics_derivatives(q, zero, zero)
+        # rotating slices: at rest (qd = qdd = 0, a fixed base) the disks' load and its
+        # derivatives by q and qd vanish (it is quadratic in the rates and does not feel
+        # gravity), so K and D are the plain slices'; H takes the disks' mass
+        plain = bent if getattr(bent, "slice_inertia", "none") == "none" else \
+            bent.with_options(slice_inertia="none")
+        K, D, H = plain.inverse_dynamics_derivatives(q, zero, zero)
+        if plain is not bent:
+            H = bent.mass_matrix(q)
         L_inv = np.linalg.inv(np.linalg.cholesky(H))
         decay, oscillation = (float(np.linalg.eigvalsh(_symmetric(L_inv @ M @ L_inv.T))[-1])
                               for M in (D, K))
         oscillation = np.sqrt(max(oscillation, 0.0))
     except (ValueError, NotImplementedError, np.linalg.LinAlgError):
-        # no analytic derivatives (rotating slices): keep the non-stiff default
+        # no linearization for this robot: keep the non-stiff default
         result = (False, "the default method (no linearization for this robot)")
         oscillation = None
     else:
