@@ -115,3 +115,104 @@ def test_thin_entry_object_checks_its_robot_and_declines_bad_calls():
     assert k.generalized_forces(np.r_[-0.5, q[1:]], qd, qd) is None   # outside the chart
     with pytest.raises(ValueError, match="method must be"):
         robot.forward_dynamics(q, qd, qd, method="exact")
+
+
+def _mapped_robots(coordinates):
+    """A robot of two sections of 4 and 3 arcs, and the same with three tendons (one through
+    both sections): both have an actuation map (_arc_map)."""
+    from ccdyn_gen import Segment, Tendon
+    sections = [Segment.paper()] * 2
+    arcs = Robot(sections, backend="c", coordinates=coordinates, arcs=(4, 3))
+    tendons = arcs.with_options(tendons=[Tendon(1, 0.3, 0.02), Tendon(0, 2.4, 0.015),
+                                         Tendon(1, [4.5, 1.0], [0.02, 0.01])])
+    return arcs, tendons
+
+
+def _mapped_states(robot, batch, rng):
+    kappa = rng.uniform(0.5, 3.0, batch + (2,))
+    q = np.stack([robot.state_from_curvature(k, p) for k, p in zip(
+        kappa.reshape(-1, 2), rng.uniform(-3, 3, (kappa.size // 2, 2)))])
+    q = q.reshape(batch + (robot.n_dof,))
+    return q, rng.normal(size=q.shape)
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_the_thin_entry_maps_the_actuation_of_arcs_and_tendons_as_python_does(coordinates):
+    """Sections of several arcs and tendons: the thin entry takes the robot's own actuation
+    (three forces per section, or the tensions) and maps it onto the arcs in C, with the
+    result of the validated path (Python's map, then the arcs' forward dynamics)."""
+    rng = np.random.default_rng(7)
+    for robot in _mapped_robots(coordinates):
+        m = robot.n_actuators
+        for batch in ((), (3,), (2, 2)):
+            q, qd = _mapped_states(robot, batch, rng)
+            tau = rng.uniform(0.0, 2.0, batch + (m,))
+            direct = robot._fast.forward_dynamics(q, qd, tau, "direct")
+            assert direct is not None and direct.shape == q.shape
+            mapped = robot._fast.actuation(tau)
+            assert mapped is not None and mapped.shape == q.shape
+            fast, robot._fast = robot._fast, None
+            try:
+                want_tau = robot._actuation(tau)
+                want = robot.forward_dynamics(q, qd, tau)
+                want_aba = robot.forward_dynamics(q, qd, tau, method="aba")
+            finally:
+                robot._fast = fast
+            np.testing.assert_allclose(mapped, want_tau, rtol=1e-15, atol=0)
+            np.testing.assert_allclose(direct, want, rtol=1e-15, atol=1e-15 * np.abs(want).max())
+            np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau, method="aba"),
+                                       want_aba, rtol=1e-15,
+                                       atol=1e-15 * np.abs(want_aba).max())
+            if robot.tendons is None:   # a section's forces copied to its arcs: bit for bit
+                assert np.array_equal(mapped, want_tau) and np.array_equal(direct, want)
+
+
+def test_a_call_on_arcs_or_tendons_runs_no_python_map(monkeypatch):
+    """The per-call path of a robot with an actuation map does not go through Robot._actuation
+    (the Python map and its checks) on good input, only on input the thin entry declines."""
+    arcs, tendons = _mapped_robots("bending")
+    calls = []
+    original = Robot._actuation
+    monkeypatch.setattr(Robot, "_actuation",
+                        lambda self, tau: calls.append(1) or original(self, tau))
+    for robot in (arcs, tendons):
+        q, qd = _mapped_states(robot, (), np.random.default_rng(3))
+        tau = np.full(robot.n_actuators, 0.5)
+        robot.forward_dynamics(q, qd, tau)
+        assert calls == []
+        robot.forward_dynamics(q, qd, tau.tolist())   # a list: the validated path
+        assert calls == [1]
+        calls.clear()
+
+
+def test_bad_actuation_of_arcs_and_tendons_still_raises_by_name():
+    """What the thin entry declines (not finite, negative tensions, wrong shape) reaches the
+    validated path and its errors."""
+    arcs, tendons = _mapped_robots("bending")
+    q, qd = _mapped_states(arcs, (), np.random.default_rng(4))
+    bad = np.array([0.1, np.nan, 0.2, 0.1, 0.1, 0.1])
+    with pytest.raises(ValueError, match="tau_act must be finite"):
+        arcs.forward_dynamics(q, qd, bad)
+    with pytest.raises(ValueError, match=r"tau_act must have shape \(\.\.\., 6\)"):
+        arcs.forward_dynamics(q, qd, np.zeros(5))
+    with pytest.raises(ValueError, match=r"tension of tendon 1 \(tendons\[1\]\) must be >= 0"):
+        tendons.forward_dynamics(q, qd, np.array([1.0, -0.5, 2.0]))
+    with pytest.raises(ValueError, match="tensions must be finite"):
+        tendons.forward_dynamics(q, qd, np.array([1.0, np.inf, 2.0]))
+    with pytest.raises(ValueError, match=r"tensions must have shape \(\.\.\., 3\)"):
+        tendons.forward_dynamics(q, qd, np.zeros(4))
+    assert tendons._fast.actuation(np.array([1.0, -0.5, 2.0])) is None
+    assert tendons._fast.actuation(np.zeros((2, 4))) is None
+    with pytest.raises(ValueError, match="tensions must be finite"):
+        tendons._actuation(np.array([1.0, np.nan, 2.0]))
+
+
+def test_the_thin_entry_refuses_a_bad_actuation_map():
+    fast = backends.load_fast_extension()
+    robot = Robot.paper(2, backend="c")
+    for bad in (np.ones((5, 2)), np.ones(6), np.ones((6, 2), dtype=np.float32),
+                np.full((6, 2), np.nan), np.ones((6, 0))):
+        with pytest.raises(ValueError, match="actuation_map"):
+            fast.Kernels(2, robot.params, bad)
+    plain = fast.Kernels(2, robot.params)
+    assert plain.actuation(np.ones(6)) is None   # no map

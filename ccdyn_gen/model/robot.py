@@ -117,9 +117,9 @@ class Robot:
         self._params = params
         self._backend = backends.make_backend(backend, self.n_segments)
         self.backend = self._backend.name
-        # the thin C entry for calls on good input (None: every call is validated)
-        fast = backends.thin_entry() if self.backend == "c" else None
-        self._fast = fast.Kernels(self.n_segments, params) if fast is not None else None
+        # the thin C entry for calls on good input (None: every call is validated); made
+        # below, once the actuation map is known
+        self._fast = None
         # sections of several arcs: row sums of the per-arc actuator Jacobian (None: 1 arc each)
         per_arc = np.repeat(np.arange(len(self.sections)), self.arcs)
         self._arc_actuators = (3 * per_arc[:, None] + np.arange(3)).ravel()
@@ -141,12 +141,28 @@ class Robot:
             self.tendons = self._tendon_map.tendons
         # tau_arc = _arc_map @ tau_act (None: the arcs take tau_act itself)
         self._arc_map = (-self._tendon_map.C if self._tendon_map is not None
-                         else None if self._section_rows is None else self._section_rows.T)
+                         else None if self._section_rows is None
+                         else np.ascontiguousarray(self._section_rows.T))
+        if self._arc_map is not None:
+            self._arc_map.flags.writeable = False
+        self._fast = self._thin_entry(params)
         expected = getattr(self._backend, "param_size", self.params.size)
         if expected != self.params.size:
             raise RuntimeError(f"the compiled kernels expect {expected} parameters for "
                                f"{self.n_segments} segment(s), the runtime built "
                                f"{self.params.size}: rebuild them (`ccdyn build`)")
+
+    def _thin_entry(self, params):
+        """The thin C entry's calls of this robot with the parameter vector params, the
+        actuation map (_arc_map: a section's forces to its arcs, or tensions to the arcs'
+        forces) applied in C, or None (the NumPy backend, or no thin entry)."""
+        fast = backends.thin_entry() if self.backend == "c" else None
+        if fast is None:
+            return None
+        if self._arc_map is None:
+            return fast.Kernels(self.n_segments, params)
+        return fast.Kernels(self.n_segments, params, self._arc_map,
+                            self._tendon_map is not None)
 
     @property
     def n_segments(self):
@@ -231,7 +247,7 @@ class Robot:
         params.flags.writeable = False
         moved._params = params
         if self._fast is not None:   # the thin entry holds the parameter vector it was made with
-            moved._fast = type(self._fast)(self.n_segments, params)
+            moved._fast = self._thin_entry(params)
         return moved
 
     # ---- checked inputs -------------------------------------------------------------------
@@ -363,6 +379,10 @@ class Robot:
         """Per-arc actuation (..., 3N) from per-section tau_act (..., 3S): every arc of a
         section sees its section's three actuator forces, so J_act^T tau_act is exactly the
         per-arc J_arc^T tau_section."""
+        if self._fast is not None:   # good input: mapped in C (the same sums); else checked
+            out = self._fast.actuation(tau_act)
+            if out is not None:
+                return out
         tau = validation.as_float_array("tau_act", tau_act)
         if self._tendon_map is not None:   # tensions T >= 0 -> tau_arc = -C T
             validation.check_finite("tensions", tau)
@@ -456,12 +476,14 @@ class Robot:
         if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.forward_dynamics(self, station, q, qd, tau_act, method,
                                                 tip_wrench, base_motion, t)
-        if self._arc_map is not None:
-            tau_act = self._actuation(tau_act)
         if tip_wrench is None and base_motion is None and self._fast is not None:
+            # good input: C checks it and maps the sections' actuation (or the tensions) onto
+            # the arcs; anything else: the full path
             out = self._fast.forward_dynamics(q, qd, tau_act, method)
             if out is not None:
                 return out
+        if self._arc_map is not None:
+            tau_act = self._actuation(tau_act)
         if method not in FD_METHODS:
             raise ValueError(f"method must be 'direct', 'paper', 'aba' or 'cholesky', got {method!r}")
         q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)

@@ -9,11 +9,22 @@
  * then takes its full path, which validates, explains and warns. On the good path the call
  * costs a few hundred nanoseconds on top of the C time.
  *
- *   Kernels(n_segments, p): the calls of one robot (p: its parameter array, kept alive)
+ *   Kernels(n_segments, p[, actuation_map[, tensions]]): the calls of one robot (p: its
+ *   parameter array, kept alive). actuation_map (optional): the robot's map from its
+ *   actuation (m values: a section's three actuator forces, or tendon tensions) to the
+ *   arcs' actuator forces, a float64 C-contiguous (3 n_segments, m) matrix, tau_arc =
+ *   actuation_map @ tau, summed over its nonzero entries in column order (an entry 1 copies
+ *   the value exactly: 1 x v = v); tensions true: the actuation must be >= 0 (tendons only
+ *   pull). Robot's per-call path of sections of several arcs and of tendons.
  *     .generalized_forces(q, qd, qdd)      -> ndarray (shape of q) or None
  *     .inverse_dynamics(q, qd, qdd)        -> ndarray (shape of q) or None
  *     .forward_dynamics(q, qd, tau, method) -> ndarray (shape of q) or None; method "direct",
- *                                              "paper", "aba" or "cholesky"
+ *                                              "paper", "aba" or "cholesky"; with an
+ *                                              actuation_map tau is (..., m), mapped in C
+ *     .actuation(tau)                      -> the arcs' forces (..., 3 n_segments) of tau
+ *                                             (..., m) through actuation_map, or None (no
+ *                                             map, or tau not finite or, with tensions,
+ *                                             below 0)
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
  *     .pose(q, s)                          -> (position (..., 3), rotation (..., 3, 3)) or
  *                                             None; s a float (numpy.float64 too) or an
@@ -25,6 +36,7 @@
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
 #include <Python.h>
 #include <numpy/arrayobject.h>
+#include <math.h>
 #include <stdlib.h>
 #include "ccdyn.h"
 
@@ -67,7 +79,53 @@ typedef struct {
     PyObject_HEAD
     int n_segments;
     PyArrayObject *p;   /* owned reference; float64, C-contiguous, ccdyn_param_size doubles */
+    /* the actuation map, by rows, its nonzero entries only (n_inputs 0: none): row i of
+       tau_arc is the sum over k in [start[i], start[i + 1]) of weight[k] tau[column[k]] */
+    int n_inputs, tensions;
+    int *start, *column;   /* PyMem; start has 3 n_segments + 1 entries */
+    double *weight;
 } Kernels;
+
+#define STACK_ACTUATION 1024
+
+/* tau_arc (n_batch x n) of tau (n_batch x n_inputs) through the map; 0 when an input is not
+   finite, or below 0 with tensions (the caller's full path then explains it) */
+static int map_actuation(const Kernels *self, npy_intp n_batch, const double *tau,
+                         double *tau_arc)
+{
+    const int m = self->n_inputs, n = 3 * self->n_segments;
+    for (npy_intp k = 0; k < n_batch * m; ++k)
+        if (!isfinite(tau[k]) || (self->tensions && !(tau[k] >= 0.0))) return 0;
+    for (npy_intp b = 0; b < n_batch; ++b) {
+        const double *in = tau + b * m;
+        double *out = tau_arc + b * n;
+        for (int i = 0; i < n; ++i) {
+            double sum = 0.0;
+            int k = self->start[i];
+            if (k < self->start[i + 1]) {   /* from the first term (keeps a -0 of 1 x -0) */
+                sum = self->weight[k] * in[self->column[k]];
+                for (++k; k < self->start[i + 1]; ++k) sum += self->weight[k] * in[self->column[k]];
+            }
+            out[i] = sum;
+        }
+    }
+    return 1;
+}
+
+/* the actuation argument: (..., n_inputs) with q's batch shape, or NULL */
+static PyArrayObject *take_actuation(const Kernels *self, PyObject *obj, PyArrayObject *q)
+{
+    PyArrayObject *a = take(obj);
+    if (!a) return NULL;
+    const int nd = PyArray_NDIM(a);
+    if (nd < 1 || PyArray_DIMS(a)[nd - 1] != self->n_inputs) return NULL;
+    if (q) {
+        if (nd != PyArray_NDIM(q)) return NULL;
+        for (int k = 0; k < nd - 1; ++k)
+            if (PyArray_DIMS(a)[k] != PyArray_DIMS(q)[k]) return NULL;
+    }
+    return a;
+}
 
 static int method_code(PyObject *method)
 {
@@ -87,13 +145,16 @@ static PyObject *dispatch(Kernels *self, int which, PyObject *const *args, Py_ss
     int method = 0;
     if (which == FORWARD_DYNAMICS && (method = method_code(args[3])) < 0) Py_RETURN_NONE;
     const npy_intp n = 3 * (npy_intp)self->n_segments;
+    /* with an actuation map, forward dynamics' tau is the robot's actuation (..., m) */
+    const int mapped = which == FORWARD_DYNAMICS && self->n_inputs > 0;
     PyArrayObject *a[3] = {NULL, NULL, NULL};
-    for (int k = 0; k < n_arrays; ++k) {
+    for (int k = 0; k < n_arrays - mapped; ++k) {
         a[k] = take(args[k]);
         if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
             || !same_shape(a[0], a[k]))
             Py_RETURN_NONE;
     }
+    if (mapped && !(a[2] = take_actuation(self, args[2], a[0]))) Py_RETURN_NONE;
     const npy_intp count = PyArray_SIZE(a[0]), n_batch = count / n;
     const int nd = PyArray_NDIM(a[0]);
     if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 1) Py_RETURN_NONE;
@@ -108,9 +169,22 @@ static PyObject *dispatch(Kernels *self, int which, PyObject *const *args, Py_ss
     const int N = self->n_segments, B = (int)n_batch;
     int status, size = ccdyn_work_size(N);
     double stack[STACK_WORK], *work = size <= STACK_WORK ? stack : malloc(sizeof(double) * size);
-    if (!work) {
+    double tau_stack[STACK_ACTUATION], *tau_arc = NULL;
+    if (work && mapped)
+        tau_arc = count <= STACK_ACTUATION ? tau_stack : malloc(sizeof(double) * count);
+    if (!work || (mapped && !tau_arc)) {
+        if (work != stack) free(work);
         Py_DECREF(out);
         return PyErr_NoMemory();
+    }
+    if (mapped) {
+        if (!map_actuation(self, n_batch, x2, tau_arc)) {
+            if (work != stack) free(work);
+            if (tau_arc != tau_stack) free(tau_arc);
+            Py_DECREF(out);
+            Py_RETURN_NONE;
+        }
+        x2 = tau_arc;
     }
     /* the GIL is released only when the call is long enough for another thread to use it
        (releasing and taking it back costs about as much as one state's dynamics) */
@@ -125,6 +199,7 @@ static PyObject *dispatch(Kernels *self, int which, PyObject *const *args, Py_ss
     }
     if (released) PyEval_RestoreThread(released);
     if (work != stack) free(work);
+    if (tau_arc && tau_arc != tau_stack) free(tau_arc);
     if (status != CCDYN_OK
         || ((which == INVERSE_DYNAMICS || which == FORWARD_DYNAMICS) && near_straight(pp, q, count))) {
         Py_DECREF(out);
@@ -151,6 +226,26 @@ static PyObject *forward_dynamics(PyObject *self, PyObject *const *args, Py_ssiz
 static PyObject *mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     return dispatch((Kernels *)self, MASS_MATRIX, args, nargs);
+}
+
+static PyObject *actuation(PyObject *obj, PyObject *const *args, Py_ssize_t nargs)
+{
+    Kernels *self = (Kernels *)obj;
+    PyArrayObject *a;
+    if (nargs != 1 || self->n_inputs == 0 || !(a = take_actuation(self, args[0], NULL)))
+        Py_RETURN_NONE;
+    const int nd = PyArray_NDIM(a);
+    npy_intp dims[NPY_MAXDIMS];
+    for (int k = 0; k < nd - 1; ++k) dims[k] = PyArray_DIMS(a)[k];
+    dims[nd - 1] = 3 * (npy_intp)self->n_segments;
+    PyObject *out = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);
+    if (!out) return NULL;
+    if (!map_actuation(self, PyArray_SIZE(a) / self->n_inputs, PyArray_DATA(a),
+                       PyArray_DATA((PyArrayObject *)out))) {
+        Py_DECREF(out);
+        Py_RETURN_NONE;
+    }
+    return out;
 }
 
 /* ---- stations (ccdyn_kinematics.c) for one rest arc length s ---------------------------- */
@@ -268,6 +363,8 @@ static PyMethodDef kernels_methods[] = {
      "forward_dynamics(q, qd, tau, method) -> ndarray or None"},
     {"mass_matrix", (PyCFunction)(void (*)(void))mass_matrix, METH_FASTCALL,
      "mass_matrix(q) -> ndarray or None"},
+    {"actuation", (PyCFunction)(void (*)(void))actuation, METH_FASTCALL,
+     "actuation(tau) -> the arcs' actuator forces or None"},
     {"pose", (PyCFunction)(void (*)(void))pose, METH_FASTCALL,
      "pose(q, s) -> (position, rotation) or None"},
     {"jacobian", (PyCFunction)(void (*)(void))jacobian, METH_FASTCALL,
@@ -275,16 +372,65 @@ static PyMethodDef kernels_methods[] = {
     {NULL, NULL, 0, NULL},
 };
 
-/* Kernels(n_segments, p): raises (TypeError/ValueError) only here, at construction */
+/* the actuation map's nonzero entries by rows into self (n_inputs > 0), or -1 with an
+   exception (a matrix of the wrong type or shape, entries not finite, out of memory) */
+static int set_actuation_map(Kernels *self, PyObject *map_obj, int tensions)
+{
+    PyArrayObject *map = take(map_obj);
+    const npy_intp n = 3 * (npy_intp)self->n_segments;
+    if (!map || PyArray_NDIM(map) != 2 || PyArray_DIMS(map)[0] != n
+        || PyArray_DIMS(map)[1] < 1 || PyArray_DIMS(map)[1] > 100000) {
+        PyErr_SetString(PyExc_ValueError, "Kernels: actuation_map must be a float64 "
+                        "C-contiguous matrix of 3 n_segments rows and 1 to 100000 columns");
+        return -1;
+    }
+    const int m = (int)PyArray_DIMS(map)[1];
+    const double *M = PyArray_DATA(map);
+    npy_intp nonzero = 0;
+    for (npy_intp k = 0; k < n * m; ++k) {
+        if (!isfinite(M[k])) {
+            PyErr_SetString(PyExc_ValueError, "Kernels: actuation_map must be finite");
+            return -1;
+        }
+        nonzero += M[k] != 0.0;
+    }
+    self->start = PyMem_Malloc(sizeof(int) * (n + 1));
+    self->column = PyMem_Malloc(sizeof(int) * (nonzero ? nonzero : 1));
+    self->weight = PyMem_Malloc(sizeof(double) * (nonzero ? nonzero : 1));
+    if (!self->start || !self->column || !self->weight) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    int k = 0;
+    for (npy_intp i = 0; i < n; ++i) {
+        self->start[i] = k;
+        for (int j = 0; j < m; ++j)
+            if (M[i * m + j] != 0.0) {
+                self->column[k] = j;
+                self->weight[k++] = M[i * m + j];
+            }
+    }
+    self->start[n] = k;
+    self->n_inputs = m;
+    self->tensions = tensions != 0;
+    return 0;
+}
+
+static void kernels_dealloc(PyObject *obj);
+
+/* Kernels(n_segments, p[, actuation_map[, tensions]]): raises (TypeError/ValueError) only
+   here, at construction */
 static PyObject *kernels_new(PyTypeObject *type, PyObject *args, PyObject *kwargs)
 {
-    int n_segments;
-    PyObject *p_obj;
+    int n_segments, tensions = 0;
+    PyObject *p_obj, *map_obj = Py_None;
     if (kwargs && PyDict_Size(kwargs) != 0) {
-        PyErr_SetString(PyExc_TypeError, "Kernels(n_segments, p) takes no keyword arguments");
+        PyErr_SetString(PyExc_TypeError, "Kernels(n_segments, p[, actuation_map[, tensions]]) "
+                        "takes no keyword arguments");
         return NULL;
     }
-    if (!PyArg_ParseTuple(args, "iO:Kernels", &n_segments, &p_obj)) return NULL;
+    if (!PyArg_ParseTuple(args, "iO|Op:Kernels", &n_segments, &p_obj, &map_obj, &tensions))
+        return NULL;
     PyArrayObject *p = take(p_obj);
     if (n_segments < 1 || n_segments > 100000 || !p || PyArray_NDIM(p) != 1
         || PyArray_SIZE(p) != ccdyn_param_size(n_segments)) {
@@ -292,11 +438,15 @@ static PyObject *kernels_new(PyTypeObject *type, PyObject *args, PyObject *kwarg
                         "C-contiguous vector of ccdyn_param_size(n_segments) doubles");
         return NULL;
     }
-    Kernels *self = (Kernels *)type->tp_alloc(type, 0);
+    Kernels *self = (Kernels *)type->tp_alloc(type, 0);   /* zeroed: no map */
     if (!self) return NULL;
     self->n_segments = n_segments;
     Py_INCREF(p);
     self->p = p;
+    if (map_obj != Py_None && set_actuation_map(self, map_obj, tensions) < 0) {
+        kernels_dealloc((PyObject *)self);
+        return NULL;
+    }
     return (PyObject *)self;
 }
 
@@ -304,6 +454,9 @@ static void kernels_dealloc(PyObject *obj)
 {
     Kernels *self = (Kernels *)obj;
     Py_XDECREF(self->p);
+    PyMem_Free(self->start);
+    PyMem_Free(self->column);
+    PyMem_Free(self->weight);
     Py_TYPE(obj)->tp_free(obj);
 }
 
@@ -312,7 +465,8 @@ static PyTypeObject KernelsType = {
     .tp_name = "_ccdyn_fast.Kernels",
     .tp_basicsize = sizeof(Kernels),
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "Kernels(n_segments, p): the thin C calls of one robot",
+    .tp_doc = "Kernels(n_segments, p[, actuation_map[, tensions]]): the thin C calls "
+              "of one robot",
     .tp_methods = kernels_methods,
     .tp_new = kernels_new,
     .tp_dealloc = kernels_dealloc,
