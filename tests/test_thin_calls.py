@@ -140,7 +140,8 @@ def _mapped_states(robot, batch, rng):
 def test_the_thin_entry_maps_the_actuation_of_arcs_and_tendons_as_python_does(coordinates):
     """Sections of several arcs and tendons: the thin entry takes the robot's own actuation
     (three forces per section, or the tensions) and maps it onto the arcs in C, with the
-    result of the validated path (Python's map, then the arcs' forward dynamics)."""
+    result of the validated path (Python's map, then the arcs' forward dynamics), bit for
+    bit."""
     rng = np.random.default_rng(7)
     for robot in _mapped_robots(coordinates):
         m = robot.n_actuators
@@ -158,13 +159,9 @@ def test_the_thin_entry_maps_the_actuation_of_arcs_and_tendons_as_python_does(co
                 want_aba = robot.forward_dynamics(q, qd, tau, method="aba")
             finally:
                 robot._fast = fast
-            np.testing.assert_allclose(mapped, want_tau, rtol=1e-15, atol=0)
-            np.testing.assert_allclose(direct, want, rtol=1e-15, atol=1e-15 * np.abs(want).max())
-            np.testing.assert_allclose(robot.forward_dynamics(q, qd, tau, method="aba"),
-                                       want_aba, rtol=1e-15,
-                                       atol=1e-15 * np.abs(want_aba).max())
-            if robot.tendons is None:   # a section's forces copied to its arcs: bit for bit
-                assert np.array_equal(mapped, want_tau) and np.array_equal(direct, want)
+            # the same sums in the same order (TendonMap.per_arc): bit for bit
+            assert np.array_equal(mapped, want_tau) and np.array_equal(direct, want)
+            assert np.array_equal(robot.forward_dynamics(q, qd, tau, method="aba"), want_aba)
 
 
 def test_a_call_on_arcs_or_tendons_runs_no_python_map(monkeypatch):
@@ -216,3 +213,14 @@ def test_the_thin_entry_refuses_a_bad_actuation_map():
             fast.Kernels(2, robot.params, bad)
     plain = fast.Kernels(2, robot.params)
     assert plain.actuation(np.ones(6)) is None   # no map
+
+
+def test_bench_table_of_the_actuation_maps():
+    """`ccdyn bench` times forward dynamics of arcs and tendons beside plain segments."""
+    from ccdyn_gen.bench import api
+    rows = api.actuation_maps(((1, 2),), repeat=3)
+    assert [r["robot"] for r in rows] == ["plain segments", "arcs", "tendons"]
+    assert all(r["n"] == 6 and r["c_python"] > 0 for r in rows)
+    assert rows[0]["vs_plain"] == 1.0
+    table = api.actuation_maps_table(rows)
+    assert "| 1 | 2 | 6 | tendons |" in table and table.count("\n") == 4

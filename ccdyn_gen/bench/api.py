@@ -19,8 +19,10 @@ matrix and forward dynamics, at each N:
   speedup     quadrature / c_python, the median of per-round ratios (the columns are timed
               in alternating rounds, so a drift of the machine's speed cancels)
 The bending-chart table gives c_from_c and c_python of the same functions in the
-bending-vector chart (tx, ty, L) at a nearly straight state. The kinematics table gives the
-tip frame's pose and geometric Jacobian beside forward dynamics (vs_fd: their ratio).
+bending-vector chart (tx, ty, L) at a nearly straight state. The actuation-map table gives
+forward dynamics of sections of several arcs and of tendons beside the same arcs as plain
+segments (vs_plain: their ratio). The kinematics table gives the tip frame's pose and
+geometric Jacobian beside forward dynamics (vs_fd: their ratio).
 """
 import sys
 import time
@@ -159,6 +161,57 @@ def forward_dynamics_methods(segments=FD_SEGMENTS, repeat=2000):
         row["fd/id_c"] = row["fd_direct_c"] / row["id_c"]
         rows.append(row)
     return rows
+
+
+#: sections x arcs per section of the actuation-map table, and of `ccdyn bench --quick`
+MAPPED_SIZES, QUICK_MAPPED_SIZES = ((1, 4), (2, 4), (2, 8)), ((1, 4),)
+
+
+def mapped_robots(sections, arcs):
+    """The paper's segment as `sections` sections of `arcs` arcs each (bending chart), the
+    same with three tendons per section, and the same arcs as plain segments: the three
+    robots of the actuation-map table."""
+    from ..model.segment import Segment
+    from ..model.tendons import Tendon
+    arc_robot = Robot([Segment.paper()] * sections, backend="c", coordinates="bending",
+                      arcs=arcs)
+    tendon_robot = arc_robot.with_options(tendons=[
+        Tendon(s, angle, 0.02) for s in range(sections) for angle in (0.3, 2.4, 4.5)])
+    plain = Robot(arc_robot.segments, backend="c", coordinates="bending")
+    return plain, arc_robot, tendon_robot
+
+
+def actuation_maps(sizes=MAPPED_SIZES, repeat=2000):
+    """Forward dynamics through the Python API of sections of several arcs (three actuator
+    forces per section) and of tendons (the tensions) beside the same arcs as plain segments
+    (the arcs' own forces), microseconds per call (alternating rounds), and vs_plain: the
+    call's time over the plain robot's (median of per-round ratios). The thin entry maps the
+    actuation onto the arcs in C, so vs_plain is about 1."""
+    rows = []
+    for sections, arcs in sizes:
+        plain, arc_robot, tendon_robot = mapped_robots(sections, arcs)
+        q = arc_robot.state_from_curvature(2.0, 0.4)
+        qd = np.full(arc_robot.n_dof, 0.1)
+        tau = np.tile([0.3, -0.2, 0.1], sections)
+        tensions = np.tile([1.0, 2.0, 0.5], sections)
+        tau_arc = arc_robot._actuation(tau)
+        fns = {"plain segments": lambda: plain.forward_dynamics(q, qd, tau_arc),
+               "arcs": lambda: arc_robot.forward_dynamics(q, qd, tau),
+               "tendons": lambda: tendon_robot.forward_dynamics(q, qd, tensions)}
+        t = dict(zip(fns, _interleaved(list(fns.values()), [repeat] * len(fns))))
+        for name in fns:
+            rows.append({"sections": sections, "arcs": arcs, "n": arc_robot.n_dof,
+                         "robot": name, "c_python": float(np.median(t[name])),
+                         "vs_plain": float(np.median(t[name] / t["plain segments"]))})
+    return rows
+
+
+def actuation_maps_table(rows):
+    lines = ["| sections | arcs | n | robot | c_python | vs_plain |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['sections']} | {r['arcs']} | {r['n']} | {r['robot']} | "
+                     f"{r['c_python']:.3g} | {r['vs_plain']:.2f}x |")
+    return "\n".join(lines)
 
 
 def forward_dynamics_table(rows):
@@ -412,6 +465,15 @@ def _tables(segments, repeat, quick, sections, out, md):
     gap()
     print(forward_dynamics_table(forward_dynamics_methods(
         QUICK_FD_SEGMENTS if quick else FD_SEGMENTS, repeat=repeat)), file=out)
+    gap()
+    heading("Sections of several arcs and tendons")
+    print(("" if md else "\n") + "forward dynamics of sections of several arcs (three actuator "
+          "forces per section) and of tendons (the tensions) beside the same arcs as plain "
+          "segments, bending chart, microseconds per call through the Python API; vs_plain = "
+          "over the plain segments' (median of per-round ratios):", file=out)
+    gap()
+    print(actuation_maps_table(actuation_maps(QUICK_MAPPED_SIZES if quick else MAPPED_SIZES,
+                                              repeat)), file=out)
     gap()
     heading("Kinematics: the tip frame")
     print(("" if md else "\n") + "the tip frame's pose and geometric Jacobian (robot.pose, "

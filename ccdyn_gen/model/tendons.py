@@ -157,8 +157,14 @@ class TendonMap:
         return T
 
     def per_arc(self, T):
-        """Per-arc paper-actuator forces tau_arc = -C T (..., 3N) from tensions T (..., n_t)."""
-        return np.ascontiguousarray(-np.einsum("ak,...k->...a", self.C, T))
+        """Per-arc paper-actuator forces tau_arc = -C T (..., 3N) from tensions T (..., n_t),
+        summed tendon by tendon in their order, as the thin C entry sums them (bit for bit;
+        csrc/ccdyn_python.c)."""
+        T = np.asarray(T)
+        total = T[..., 0, None] * self.C[:, 0]
+        for k in range(1, self.n_tendons):
+            total = total + T[..., k, None] * self.C[:, k]
+        return np.ascontiguousarray(-total)
 
     def tensions(self, lengths, displacement):
         """T = k_t max(0, l - slack_length + u) of a displacement-controlled drive."""
