@@ -23,3 +23,24 @@ def test_repr_of_a_stopped_run_and_of_no_samples():
     empty = repr(trajectory(samples=0, case=None))
     assert empty.startswith("Trajectory(2 segment(s)") and "0 samples, no times" in empty
     assert "\n" not in repr(trajectory(samples=100000)) and len(repr(trajectory())) < 120
+
+
+def test_robot_description_lists_the_segments_fields_without_asdict(monkeypatch):
+    """A trajectory's robot description holds each segment's fields as dataclasses.asdict
+    gives them, built without asdict's recursion and deep copies (a per-run cost of the
+    simulations of many arcs)."""
+    import dataclasses
+    from ccdyn_gen import Robot, Segment
+    from ccdyn_gen.files import description
+    robot = Robot([Segment.paper(damping=0.01, axial_damping=0.002), Segment.paper()], arcs=3,
+                  backend="numpy")
+    want = [dataclasses.asdict(seg) for seg in robot.segments]
+
+    def refused(*args, **kwargs):
+        raise AssertionError("dataclasses.asdict called")
+    monkeypatch.setattr(dataclasses, "asdict", refused)
+    got = description.robot_description(robot)["segments"]
+    assert got == want and all(type(v) is float for d in got for v in d.values())
+    assert [list(d) for d in got] == [list(d) for d in want]
+    assert description.robot_from_description(
+        description.robot_description(robot)).segments == robot.segments

@@ -6,6 +6,15 @@ from ..model.segment import Segment
 
 #: Constructor options a description records beyond the segments (when the Robot has them).
 _OPTIONS = ("mass_model", "coordinates", "damping_model", "slice_inertia")
+#: A Segment's fields, in order: its description is {name: value}, what dataclasses.asdict
+#: returns for its float fields without asdict's recursion and deep copies (a quarter of a
+#: 1 s simulation's Python time at 16 arcs).
+_SEGMENT_FIELDS = tuple(f.name for f in dataclasses.fields(Segment))
+
+
+def segment_description(seg):
+    """The dict of a Segment's fields (float values), equal to dataclasses.asdict(seg)."""
+    return {name: getattr(seg, name) for name in _SEGMENT_FIELDS}
 
 
 def robot_description(robot):
@@ -14,7 +23,7 @@ def robot_description(robot):
                 mass_model=robot.mass_model, gravity=[float(g) for g in robot.gravity],
                 base_rotation=robot.base_rotation.tolist(),
                 base_position=[float(p) for p in robot.base_position],
-                segments=[dataclasses.asdict(seg) for seg in robot.segments],
+                segments=[segment_description(seg) for seg in robot.segments],
                 tip_mass=float(getattr(robot, "tip_mass", 0.0)),
                 tip_offset=[float(o) for o in getattr(robot, "tip_offset", (0.0, 0.0, 0.0))])
     for name in _OPTIONS[1:]:
