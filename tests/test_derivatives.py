@@ -670,3 +670,36 @@ def test_the_terms_before_the_solves_give_the_forward_dynamics_derivatives(coord
                                atol=1e-9 * np.abs(dq).max())
     np.testing.assert_allclose(-np.linalg.solve(H, C), dqd, rtol=1e-9,
                                atol=1e-9 * np.abs(dqd).max())
+
+
+@pytest.mark.parametrize("n, m", [(15, 8), (20, 13), (48, 48), (48, 6), (9, 9), (30, 50)])
+def test_the_solve_of_many_right_hand_sides_is_the_solve_of_each_bit_for_bit(n, m):
+    """ccdyn_cholesky_solve on m right-hand sides at once (the derivatives' H^-1 K, H^-1 C,
+    H^-1 J_act^T: tiles of columns held in registers from m = 8 on) gives each column exactly
+    what the solve of that column alone gives, and H^-1 M to rounding."""
+    import ctypes
+    from ccdyn_gen.backends.c import build
+    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
+    pointer = ctypes.POINTER(ctypes.c_double)
+    lib.ccdyn_cholesky.argtypes = [ctypes.c_int, pointer, pointer]
+    lib.ccdyn_cholesky_solve.argtypes = [ctypes.c_int, pointer, pointer, ctypes.c_double,
+                                         ctypes.c_int, pointer]
+    lib.ccdyn_cholesky_solve.restype = None
+
+    def ptr(a):
+        return a.ctypes.data_as(pointer)
+    rng = np.random.default_rng(n + m)
+    A = rng.normal(size=(n, n))
+    H = A @ A.T + n * np.eye(n)
+    L, inv_diag = H.copy(), np.empty(n)
+    assert lib.ccdyn_cholesky(n, ptr(L), ptr(inv_diag)) == 0
+    rhs = rng.normal(size=(n, m))
+    for scale in (1.0, -1.0, 0.5):
+        many = rhs.copy()
+        lib.ccdyn_cholesky_solve(n, ptr(L), ptr(inv_diag), scale, m, ptr(many))
+        for c in range(m):
+            one = np.ascontiguousarray(rhs[:, c])
+            lib.ccdyn_cholesky_solve(n, ptr(L), ptr(inv_diag), scale, 1, ptr(one))
+            assert np.array_equal(many[:, c], one), (scale, c)
+        np.testing.assert_allclose(many, scale * np.linalg.solve(H, rhs), rtol=1e-12,
+                                   atol=1e-14)

@@ -122,6 +122,9 @@ void ccdyn_mass_matrix_one(int N, const double *q, const double *p, double *work
     ccdyn_assemble_mass_matrix(N, p, work, VALUE_LAYOUT, work + SEG_WORK * N + 3 * N, H);
 }
 
+/* the columns of M a tiled solve holds in local variables (8: four SSE2 registers) */
+#define SOLVE_TILE 8
+
 int ccdyn_cholesky(int n, double *H, double *inv_diag)
 {
     switch (n) {
@@ -131,6 +134,95 @@ int ccdyn_cholesky(int n, double *H, double *inv_diag)
     case 12: return cholesky(12, H, inv_diag);
     default: return cholesky(n, H, inv_diag);
     }
+}
+
+/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w <= SOLVE_TILE),
+   the tile of the row being solved held in local variables across the substitution's sum:
+   each entry goes through the same operations in the same order as in cholesky_solve (bit
+   for bit), but the row is loaded and stored once per row, not once per term of the sum */
+static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
+                          int c0, int w)
+{
+    double acc[SOLVE_TILE];
+    for (int i = 0; i < n; ++i) {
+        double *Mi = M + (size_t)i * m + c0;
+        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
+        for (int k = 0; k < i; ++k) {
+            const double l = L[i * n + k], *Mk = M + (size_t)k * m + c0;
+            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double *Mi = M + (size_t)i * m + c0;
+        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
+        for (int k = i + 1; k < n; ++k) {
+            const double l = L[k * n + i], *Mk = M + (size_t)k * m + c0;
+            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
+        }
+        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
+    }
+}
+
+/* the same on a whole tile of SOLVE_TILE = 8 columns in four pairs: with the GNU
+   extensions as two-double vectors (SSE2 registers: the compiler left the scalar form
+   scalar in the backward pass), otherwise as eight scalars */
+#if defined(__GNUC__) && !defined(CCDYN_PORTABLE)
+typedef double pair_t __attribute__((vector_size(16)));
+static inline pair_t pair_load(const double *x)
+{
+    pair_t v;
+    memcpy(&v, x, sizeof v);
+    return v;
+}
+#define TILE_LOAD(row) pair_t a0 = pair_load(row), a1 = pair_load((row) + 2), \
+                              a2 = pair_load((row) + 4), a3 = pair_load((row) + 6)
+#define TILE_SUB(l, row) do { const pair_t l_ = {(l), (l)}; \
+        a0 -= l_ * pair_load(row); a1 -= l_ * pair_load((row) + 2); \
+        a2 -= l_ * pair_load((row) + 4); a3 -= l_ * pair_load((row) + 6); } while (0)
+#define TILE_STORE(row, d) do { const pair_t d_ = {(d), (d)}; \
+        a0 *= d_; a1 *= d_; a2 *= d_; a3 *= d_; \
+        memcpy(row, &a0, sizeof a0); memcpy((row) + 2, &a1, sizeof a1); \
+        memcpy((row) + 4, &a2, sizeof a2); memcpy((row) + 6, &a3, sizeof a3); } while (0)
+#else
+#define TILE_LOAD(row) double a0 = (row)[0], a1 = (row)[1], a2 = (row)[2], a3 = (row)[3], \
+                              a4 = (row)[4], a5 = (row)[5], a6 = (row)[6], a7 = (row)[7]
+#define TILE_SUB(l, row) do { a0 -= (l) * (row)[0]; a1 -= (l) * (row)[1]; \
+        a2 -= (l) * (row)[2]; a3 -= (l) * (row)[3]; a4 -= (l) * (row)[4]; \
+        a5 -= (l) * (row)[5]; a6 -= (l) * (row)[6]; a7 -= (l) * (row)[7]; } while (0)
+#define TILE_STORE(row, d) do { (row)[0] = a0 * (d); (row)[1] = a1 * (d); \
+        (row)[2] = a2 * (d); (row)[3] = a3 * (d); (row)[4] = a4 * (d); (row)[5] = a5 * (d); \
+        (row)[6] = a6 * (d); (row)[7] = a7 * (d); } while (0)
+#endif
+
+static void solve_tile(int n, const double *L, const double *inv_diag, int m, double *M,
+                       int c0)
+{
+    for (int i = 0; i < n; ++i) {
+        double *Mi = M + (size_t)i * m + c0;
+        TILE_LOAD(Mi);
+        for (int k = 0; k < i; ++k) TILE_SUB(L[i * n + k], M + (size_t)k * m + c0);
+        TILE_STORE(Mi, inv_diag[i]);
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double *Mi = M + (size_t)i * m + c0;
+        TILE_LOAD(Mi);
+        for (int k = i + 1; k < n; ++k) TILE_SUB(L[k * n + i], M + (size_t)k * m + c0);
+        TILE_STORE(Mi, inv_diag[i]);
+    }
+}
+
+/* M <- scale H^-1 M for many right-hand sides (m >= SOLVE_TILE: the derivatives' n x n),
+   tile by tile of SOLVE_TILE columns (each column's system is independent of the others),
+   bit for bit cholesky_solve's result */
+static void cholesky_solve_tiled(int n, const double *L, const double *inv_diag,
+                                 double scale, int m, double *M)
+{
+    int c0 = 0;
+    for (; c0 + SOLVE_TILE <= m; c0 += SOLVE_TILE) solve_tile(n, L, inv_diag, m, M, c0);
+    if (c0 < m) solve_columns(n, L, inv_diag, m, M, c0, m - c0);
+    if (scale != 1.0)
+        for (size_t k = 0; k < (size_t)n * m; ++k) M[k] *= scale;
 }
 
 void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
@@ -151,5 +243,6 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
         case 12: cholesky_solve(12, L, inv_diag, scale, 12, M); return;
         }
     }
-    cholesky_solve(n, L, inv_diag, scale, m, M);
+    if (m >= SOLVE_TILE) cholesky_solve_tiled(n, L, inv_diag, scale, m, M);
+    else cholesky_solve(n, L, inv_diag, scale, m, M);
 }
