@@ -436,15 +436,18 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # without obstacles: computed before the contact's speed work on the loop (its restricted
 # differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit.
 # A different compiler or libm may round differently: rerun and re-pin there, after checking
-# the run against the model's tests.
+# the run against the model's tests. The ESDIRK's digests re-pinned when its Newton iteration
+# moved to the residual of the equations of motion (ccdyn_esdirk_set_residual): the same 62
+# steps, the tip within 0.009 mm of the old run's and 0.004 mm of an rtol = 1e-10 run's
+# (the old run's: 0.013 mm).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "39bbc1e40708b2fbaa286f76687983b132e4a91ab0087f8e75c1b4ce5063e7e8",
-        "2148befc6c919557c71eee277681eeb3ca463972c9f1ee97dd7a0a367306ead9"),
+        "ccac8942e3b2278d056e8516ebdf58c2c95838db5f53d3e83eff914e9f528645",
+        "e19cd7fb4972a6fb3de9e9cd17d4a67543426e0ba8eb16458340efc97147981b"),
 }
 
 

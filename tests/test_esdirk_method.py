@@ -32,6 +32,11 @@ def esdirk(tmp_path_factory):
     handle.esdirk_run_fixed.argtypes = [ctypes.c_double] * 3 + [
         ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double,
         ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long)]
+    handle.esdirk_run_fixed_calls.restype = ctypes.c_int
+    handle.esdirk_run_fixed_calls.argtypes = [ctypes.c_double] * 3 + [
+        ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double, ctypes.c_int,
+        ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long),
+        ctypes.POINTER(ctypes.c_long)]
     return handle
 
 
@@ -132,3 +137,34 @@ def test_a_mode_with_lambda_h_of_minus_1e6_is_gone_after_one_step(esdirk, tablea
     assert np.linalg.norm(y) / np.linalg.norm(y0) < 1e-5, y
     status, y, _ = run_fixed(esdirk, k, c, h, (1.0, -1.0), step, step)  # the slow mode
     assert status == 0 and abs(y[0] - math.exp(-step)) < 1e-8, y
+
+
+def run_fixed_calls(esdirk, k, c, h, y0, t_end, step, residual):
+    y0 = (ctypes.c_double * 2)(*y0)
+    out = (ctypes.c_double * 2)()
+    steps, calls = ctypes.c_long(), (ctypes.c_long * 2)()
+    status = esdirk.esdirk_run_fixed_calls(k, c, h, y0, t_end, step, residual, out,
+                                           ctypes.byref(steps), calls)
+    return status, np.array(out[:]), steps.value, tuple(calls)
+
+
+def test_newton_on_the_residual_of_the_equations_of_motion(esdirk):
+    """ccdyn_esdirk_set_residual (the compiled loop's: inverse dynamics in place of forward
+    dynamics in Newton's iteration): on h q'' + c q' + k q = 0 the steps are those of Newton
+    on f to rounding, still of order 3, and f is evaluated only once, for the first stage of
+    the first step; the residual once per iteration."""
+    k, c, h, y0 = 40.0, 0.4, 2.0, (1.0, 0.3)
+    exact = _exact(k, c, h, y0, 1.0)
+    errors = []
+    for steps in (80, 160, 320):
+        status, on_f, taken, (f_calls, r_calls) = run_fixed_calls(esdirk, k, c, h, y0, 1.0,
+                                                                  1.0 / steps, 0)
+        assert status == 0 and r_calls == 0 and f_calls >= 3 * taken
+        status, on_r, taken_r, (f_calls, r_calls) = run_fixed_calls(esdirk, k, c, h, y0, 1.0,
+                                                                    1.0 / steps, 1)
+        assert status == 0 and taken_r == taken
+        assert f_calls == 1 and r_calls >= 3 * taken, (f_calls, r_calls, taken)
+        np.testing.assert_allclose(on_r, on_f, rtol=1e-12, atol=1e-14)
+        errors.append(np.abs(on_r - exact).max())
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(orders - 3) < 0.2), (errors, orders)

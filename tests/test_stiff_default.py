@@ -211,3 +211,35 @@ def test_the_esdirk_needs_the_analytic_jacobian_and_says_so():
     with pytest.raises(ValueError, match="linear_solver='block'"):
         simulate(robot, q0, None, 0.01, method="esdirk3", linear_solver="dense",
                  progress=False)
+
+
+def test_the_residual_the_esdirk_iterates_on_is_h_times_the_acceleration_error():
+    """ccdyn_dynamics_residual_gen (the ESDIRK's Newton iteration in the compiled loop, in
+    place of forward dynamics): ID(q, qd, qdd) - J_act^T tau - gen = H (qdd - FD(q, qd,
+    tau)), with a moving base, a tip wrench and generalized forces gen as in
+    ccdyn_forward_dynamics_gen; a state outside the chart is refused."""
+    robot = Robot([Segment.paper(damping=0.01)] * 2, arcs=3, coordinates="bending",
+                  damping_model="isotropic", tip_mass=0.02, slice_inertia="disk")
+    lib, ffi = robot._backend.lib, robot._backend.ffi
+    N, n = robot.n_segments, robot.n_dof
+    rng = np.random.default_rng(11)
+    q = robot.state_from_curvature([2.0, 3.0], [0.4, -1.0]) + 0.01 * rng.normal(size=n)
+    qd, tau, gen = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    ext = np.concatenate([rng.normal(size=9), rng.normal(size=6)])
+    ptr = lambda a: ffi.from_buffer("double[]", a)  # noqa: E731
+    work = np.empty(lib.ccdyn_work_size(N))
+    fd, H = np.empty(n), robot.mass_matrix(q)
+    assert lib.ccdyn_forward_dynamics_gen(N, 1, 0, ptr(q), ptr(qd), ptr(tau), ptr(ext),
+                                          ptr(gen), ptr(robot.params), ptr(work), ptr(fd)) == 0
+    for qdd in (fd, fd + rng.normal(size=n)):
+        res = np.empty(n)
+        assert lib.ccdyn_dynamics_residual_gen(N, 1, ptr(q), ptr(qd), ptr(qdd), ptr(tau),
+                                               ptr(ext), ptr(gen), ptr(robot.params),
+                                               ptr(work), ptr(res)) == 0
+        np.testing.assert_allclose(res, H @ (qdd - fd), rtol=0,
+                                   atol=1e-11 * np.abs(H @ np.abs(qdd)).max())
+    bad = q.copy()
+    bad[2] = -0.1   # L < 0: outside the bending chart
+    assert lib.ccdyn_dynamics_residual_gen(N, 1, ptr(bad), ptr(qd), ptr(fd), ptr(tau),
+                                           ffi.NULL, ffi.NULL, ptr(robot.params), ptr(work),
+                                           ptr(res)) != 0

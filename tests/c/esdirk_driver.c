@@ -2,7 +2,8 @@
  * A test driver for the loop's ESDIRK (tests/test_esdirk_method.py): it includes
  * ccdyn_esdirk.c itself, so that the method's tableau (static in that file) can be read out
  * and checked, and runs the integrator at a fixed step on a linear mechanical system
- * H q'' + C q' + K q = 0 (one coordinate), where the exact solution is known.
+ * H q'' + C q' + K q = 0 (one coordinate), where the exact solution is known, with Newton on
+ * f or on the residual of the equation of motion (ccdyn_esdirk_set_residual).
  */
 #include "ccdyn_esdirk.c"
 
@@ -18,14 +19,26 @@ void esdirk_tableau(double *a, double *b, double *bhat, double *c, double *gamma
     *gamma = GAMMA;
 }
 
-typedef struct { double k, c, h; } oscillator;
+typedef struct { double k, c, h; long f_calls, residual_calls; } oscillator;
 
 static int oscillator_rhs(double t, const double *y, double *ydot, void *data)
 {
-    const oscillator *o = data;
+    oscillator *o = data;
     (void)t;
+    o->f_calls++;
     ydot[0] = y[1];
     ydot[1] = -(o->k * y[0] + o->c * y[1]) / o->h;
+    return 0;
+}
+
+/* the residual of the equation of motion at the acceleration qdd: H qdd + C qd + K q */
+static int oscillator_residual(double t, const double *y, const double *qdd, double *res,
+                               void *data)
+{
+    oscillator *o = data;
+    (void)t;
+    o->residual_calls++;
+    res[0] = o->h * qdd[0] + o->c * y[1] + o->k * y[0];
     return 0;
 }
 
@@ -42,18 +55,30 @@ static int oscillator_terms(double t, const double *y, double *terms, void *data
 /* y(t_end) from y0 at the fixed step `step` (the error test switched off by tolerances it
  * always passes; the step may not grow past max_step = step): the advance's status, the
  * steps taken in *steps */
-int esdirk_run_fixed(double k, double c, double h, const double *y0, double t_end,
-                     double step, double *y_out, long *steps)
+int esdirk_run_fixed_calls(double k, double c, double h, const double *y0, double t_end,
+                           double step, int residual, double *y_out, long *steps,
+                           long *calls)
 {
-    oscillator o = {k, c, h};
+    oscillator o = {k, c, h, 0, 0};
     const double atol[2] = {1e300, 1e300};
     double tret = 0.0;
     int status;
     ccdyn_esdirk *e = ccdyn_esdirk_create(1, 0.0, y0, t_end, 1e100, atol, step, step, 0,
                                           0, NULL, NULL, oscillator_rhs, oscillator_terms, &o);
     if (e == NULL) return -100;
+    if (residual) ccdyn_esdirk_set_residual(e, oscillator_residual);
     status = ccdyn_esdirk_advance(e, t_end, y_out, &tret);
     *steps = ccdyn_esdirk_current(e, &tret, y_out);
+    calls[0] = o.f_calls;
+    calls[1] = o.residual_calls;
     ccdyn_esdirk_free(e);
     return status;
+}
+
+/* the same, Newton on f, without the counts */
+int esdirk_run_fixed(double k, double c, double h, const double *y0, double t_end,
+                     double step, double *y_out, long *steps)
+{
+    long calls[2];
+    return esdirk_run_fixed_calls(k, c, h, y0, t_end, step, 0, y_out, steps, calls);
 }

@@ -116,6 +116,13 @@ int ccdyn_forward_dynamics_ext(int n_segments, int n_batch, int method, const do
 int ccdyn_forward_dynamics_gen(int n_segments, int n_batch, int method, const double *q,
                                const double *qd, const double *tau, const double *ext,
                                const double *gen, const double *p, double *work, double *out);
+/* the residual of the equations of motion at an acceleration, with the inputs of
+   ccdyn_forward_dynamics_gen: out = ID(q, qd, qdd) - J_act^T tau - gen (n_batch x n), which
+   is H (qdd - FD(q, qd, tau)) and vanishes at qdd = FD; no mass matrix and no solve (the
+   compiled loop's ESDIRK iterates on it in place of FD) */
+int ccdyn_dynamics_residual_gen(int n_segments, int n_batch, const double *q, const double *qd,
+                                const double *qdd, const double *tau, const double *ext,
+                                const double *gen, const double *p, double *work, double *out);
 /* out: n_batch x 2, [kinetic, potential] (fixed base; payload included) */
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
                  const double *p, double *work, double *out);

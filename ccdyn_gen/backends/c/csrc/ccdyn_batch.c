@@ -166,6 +166,33 @@ int ccdyn_forward_dynamics(int n_segments, int n_batch, int method, const double
                                       out);
 }
 
+int ccdyn_dynamics_residual_gen(int n_segments, int n_batch, const double *q, const double *qd,
+                                const double *qdd, const double *tau, const double *ext,
+                                const double *gen, const double *p, double *work, double *out)
+{
+    CHECK_SIZES();
+    if (!batch_ok(n_segments, n_batch, q, qd, qdd, ext, p) || !finite_ok(n * n_batch, tau)
+        || (gen && !finite_ok(n * n_batch, gen)))
+        return CCDYN_ERR_STATE;
+    const chart_t *chart = chart_of(p);
+    double block[9];
+    for (int b = 0; b < n_batch; ++b) {
+        const double *qb = q + n * b, *tb = tau + n * b;
+        double *ob = out + n * b;
+        ccdyn_generalized_forces_one(n_segments, qb, qd + n * b, qdd + n * b, p,
+                                     ext ? ext + EXT_SIZE * b : NULL, 0, work, ob);
+        for (int i = 0; i < n_segments; ++i) {   /* - J_act^T tau, as the forward dynamics */
+            chart->actuation(qb + 3 * i, segment_params(p, i), block);
+            for (int c = 0; c < 3; ++c)
+                ob[3 * i + c] -= block[c] * tb[3 * i] + block[3 + c] * tb[3 * i + 1]
+                                 + block[6 + c] * tb[3 * i + 2];
+        }
+        if (gen)
+            for (int k = 0; k < n; ++k) ob[k] -= gen[n * b + k];
+    }
+    return finite_ok(n * n_batch, out) ? CCDYN_OK : CCDYN_ERR_RANGE;
+}
+
 int ccdyn_energy(int n_segments, int n_batch, const double *q, const double *qd,
                  const double *p, double *work, double *out)
 {

@@ -90,6 +90,27 @@ int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *p
     return lu_factor(lu, n, pivot);
 }
 
+/* x (2n) = M^-1 [r1; r2] given r1 (n) and hr2 = H r2 (n), the residual form's right-hand
+   side (ccdyn_esdirk_set_residual): G x2 = hr2 - g K r1, x1 = r1 + g x2; x may be r1 (the
+   2n vector [r1; hr2]) */
+static void newton_solve_forces(int n, const double *terms, double g, const double *lu,
+                                const int *pivot, const double *r1, const double *hr2,
+                                double *x, double *scratch)
+{
+    const double *K = terms;
+    double *t = scratch;
+    memcpy(t, hr2, (size_t)n * sizeof(double));
+    for (int j = 0; j < n; ++j) {   /* t = hr2 - g K r1, by columns */
+        const double *Kj = K + (size_t)j * n, k = -g * r1[j];
+        for (int i = 0; i < n; ++i) t[i] += Kj[i] * k;
+    }
+    lu_solve(lu, n, pivot, t);
+    for (int i = 0; i < n; ++i) {
+        x[i] = r1[i] + g * t[i];
+        x[n + i] = t[i];
+    }
+}
+
 void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
                         const int *pivot, const double *r, double *x, double *scratch)
 {
@@ -144,10 +165,11 @@ struct ccdyn_esdirk {
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
     double t_prev, h_prev, t_root;
     double *atol, *y, *fy, *y_prev, *f_prev, *k, *z, *base, *dz, *err, *ewt, *y_root;
-    double *terms, *lu, *scratch, *root_threshold;
+    double *terms, *lu, *scratch, *root_threshold, *accel;
     int *pivot, *root_index;
     ccdyn_esdirk_rhs_fn f;
     ccdyn_esdirk_terms_fn terms_fn;
+    ccdyn_esdirk_residual_fn residual;   /* NULL: Newton iterates on f */
     void *data;
     ccdyn_esdirk_stats stats;
 };
@@ -162,7 +184,7 @@ void ccdyn_esdirk_free(ccdyn_esdirk *e)
     if (!e) return;
     free(e->atol); free(e->y); free(e->fy); free(e->y_prev); free(e->f_prev); free(e->k);
     free(e->z); free(e->base); free(e->dz); free(e->err); free(e->ewt); free(e->y_root);
-    free(e->terms); free(e->lu); free(e->scratch); free(e->root_threshold);
+    free(e->terms); free(e->lu); free(e->scratch); free(e->root_threshold); free(e->accel);
     free(e->pivot); free(e->root_index);
     free(e);
 }
@@ -198,12 +220,12 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->f_prev = doubles(m); e->k = doubles(STAGES * m); e->z = doubles(m);
     e->base = doubles(m); e->dz = doubles(m); e->err = doubles(m); e->ewt = doubles(m);
     e->y_root = doubles(m); e->terms = doubles(3 * n * n); e->lu = doubles(n * n);
-    e->scratch = doubles(n); e->root_threshold = doubles(n_roots);
+    e->scratch = doubles(n); e->root_threshold = doubles(n_roots); e->accel = doubles(n);
     e->pivot = (int *)calloc((size_t)n, sizeof(int));
     e->root_index = (int *)calloc((size_t)(n_roots > 0 ? n_roots : 1), sizeof(int));
     if (!e->atol || !e->y || !e->fy || !e->y_prev || !e->f_prev || !e->k || !e->z || !e->base
         || !e->dz || !e->err || !e->ewt || !e->y_root || !e->terms || !e->lu || !e->scratch
-        || !e->root_threshold || !e->pivot || !e->root_index) {
+        || !e->root_threshold || !e->accel || !e->pivot || !e->root_index) {
         ccdyn_esdirk_free(e);
         return NULL;
     }
@@ -289,12 +311,26 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
     const int m = e->m;
     const double hg = h * GAMMA, g = e->h_factored * GAMMA;
     double previous = 0.0;
+    const int n = e->n;
     for (int it = 0; it < e->newton_iters; ++it) {
         double *kz = e->k + (size_t)i * m, norm;
-        if (rhs(e, e->t + C[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
+        if (e->residual) {   /* r1, and H r2 = -hg R(q, qd, (qd - base_qd) / hg) */
+            for (int r = 0; r < n; ++r) {
+                e->dz[r] = e->base[r] + hg * e->z[n + r] - e->z[r];
+                e->accel[r] = (e->z[n + r] - e->base[n + r]) / hg;
+            }
+            e->stats.rhs++;
+            if (e->residual(e->t + C[i] * h, e->z, e->accel, e->dz + n, e->data) != 0)
+                return CCDYN_ESDIRK_RHS_FAILED;
+            for (int r = 0; r < n; ++r) e->dz[n + r] *= -hg;
+            newton_solve_forces(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz + n, e->dz,
+                                e->scratch);
+        } else {
+            if (rhs(e, e->t + C[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
+            for (int r = 0; r < m; ++r) e->dz[r] = e->base[r] + hg * kz[r] - e->z[r];
+            ccdyn_newton_solve(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz, e->scratch);
+        }
         e->stats.nonlinear_iterations++;
-        for (int r = 0; r < m; ++r) e->dz[r] = e->base[r] + hg * kz[r] - e->z[r];
-        ccdyn_newton_solve(e->n, e->terms, g, e->lu, e->pivot, e->dz, e->dz, e->scratch);
         for (int r = 0; r < m; ++r) e->z[r] += e->dz[r];
         norm = wrms(e, e->dz);
         if (it > 0) {
@@ -477,6 +513,11 @@ static int step(ccdyn_esdirk *e)
     if (++e->terms_age >= ESDIRK_JACOBIAN_AGE) e->need_terms = 1;
     find_events(e);
     return CCDYN_ESDIRK_SUCCESS;
+}
+
+void ccdyn_esdirk_set_residual(ccdyn_esdirk *e, ccdyn_esdirk_residual_fn residual)
+{
+    e->residual = residual;
 }
 
 void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters)

@@ -30,6 +30,11 @@ void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
 typedef int (*ccdyn_esdirk_rhs_fn)(double t, const double *y, double *ydot, void *data);
 /* K, C, H at (t, y) into terms (3 n^2, column-major): 0, or nonzero (the run stops) */
 typedef int (*ccdyn_esdirk_terms_fn)(double t, const double *y, double *terms, void *data);
+/* the residual of the equations of motion at (t, y = [q; qd]) and the acceleration qdd (n):
+   res (n) = ID(q, qd, qdd) - the applied forces, i.e. H (qdd - f_qd(t, y)) with f_qd the
+   second half of f; 0, or nonzero (unrecoverable, as f's) */
+typedef int (*ccdyn_esdirk_residual_fn)(double t, const double *y, const double *qdd,
+                                        double *res, void *data);
 
 /* return values of ccdyn_esdirk_advance (CVODE's meaning where CVODE has one) */
 #define CCDYN_ESDIRK_SUCCESS 0
@@ -73,6 +78,16 @@ int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tre
  * anything else); call before the first advance */
 void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters);
 
+/* Newton's iteration on the residual of the equations of motion (ccdyn_esdirk_residual_fn)
+ * instead of f: for a stage z = [q; qd] with the base b = [b_q; b_qd], the correction solves
+ *     G x2 = -h gamma R(q, qd, (qd - b_qd) / (h gamma)) - g K r1,   x1 = r1 + g x2,
+ * r1 = b_q + h gamma qd - q, R = residual: the same system as with f, where H r2 =
+ * -h gamma R exactly, without f's mass matrix and solve (inverse dynamics costs about half
+ * of forward dynamics, and H r2 is not formed). The stages, the error estimate and the
+ * output are those of the iteration on f; f itself is still evaluated at the start, after
+ * ccdyn_esdirk_input_changed and for the first step's estimate. Call before the first
+ * advance; rhs in the statistics counts both. */
+void ccdyn_esdirk_set_residual(ccdyn_esdirk *e, ccdyn_esdirk_residual_fn residual);
 /* Never step past t_stop from now on (a stepper re-arms it at each of its steps); the step
  * size carries over: a step cut short to land on t_stop does not shrink the next one. */
 void ccdyn_esdirk_set_stop(ccdyn_esdirk *e, double t_stop);

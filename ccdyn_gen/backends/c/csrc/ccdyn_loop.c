@@ -76,22 +76,24 @@ static int dynamics_failed(ccdyn_cvode *run, double t, int status)
     return -1;
 }
 
-int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
+/* the inputs of the dynamics at (t, y): the actuation (*tau), the loads (run->ext_buf and
+   the base pose in run->p when run->has_loads) and the generalized forces at stations and
+   from the callback (*gen, NULL: none); 0, or -1 with the run's status set */
+static int loop_inputs(ccdyn_cvode *run, double t, const double *y, const double **tau,
+                       const double **gen)
 {
-    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
     const int n = run->n;
-    const double *tau = run->tau;
     int status;
     if (interrupted(run, t)) return -1;
+    *tau = run->tau;
     if (run->actuation) {
         if (run->actuation(t, y, y + n, run->tau_buf, run->user_data) != 0) {
             run->status = CCDYN_RUN_ACTUATION_FAILED;
             run->t_failure = t;
             return -1;
         }
-        tau = run->tau_buf;
+        *tau = run->tau_buf;
     }
-    memcpy(ydot, y + n, (size_t)n * sizeof(double));
     if (run->has_loads) {
         /* constant values first; the callback overwrites what it changes */
         memcpy(run->ext_buf, run->ext, sizeof run->ext);
@@ -103,26 +105,53 @@ int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
             return -1;
         }
     }
-    const double *gen = NULL;
+    *gen = NULL;
     if (run->gen) {   /* after the base pose: the stations move with the base */
         status = ccdyn_loop_generalized_force(run, t, y, run->gen);
         if (status != CCDYN_OK) return status == 1 ? -1 : dynamics_failed(run, t, status);
-        gen = run->gen;
-    }
-    status = ccdyn_forward_dynamics_gen(run->n_segments, 1, run->fd_method, y, y + n, tau,
-                                        run->has_loads ? run->ext_buf : NULL, gen, run->p,
-                                        run->work, ydot + n);
-    run->dynamics_calls++;
-    if (status != CCDYN_OK) {
-        /* unrecoverable: the first failing evaluation ends the run (the integrator returns
-           at once and keeps the last accepted step), as simulate's solve_ivp path does */
-        if (run->dynamics_status == 0) {
-            run->dynamics_status = status;
-            run->t_failure = t;
-        }
-        return -1;
+        *gen = run->gen;
     }
     return 0;
+}
+
+/* an evaluation's status: 0, or -1 after the first failing one, which ends the run
+   (unrecoverable: the integrator returns at once and keeps the last accepted step), as
+   simulate's solve_ivp path does */
+static int evaluated(ccdyn_cvode *run, double t, int status)
+{
+    run->dynamics_calls++;
+    if (status == CCDYN_OK) return 0;
+    if (run->dynamics_status == 0) {
+        run->dynamics_status = status;
+        run->t_failure = t;
+    }
+    return -1;
+}
+
+int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const int n = run->n;
+    const double *tau, *gen;
+    if (loop_inputs(run, t, y, &tau, &gen) != 0) return -1;
+    memcpy(ydot, y + n, (size_t)n * sizeof(double));
+    return evaluated(run, t, ccdyn_forward_dynamics_gen(
+        run->n_segments, 1, run->fd_method, y, y + n, tau,
+        run->has_loads ? run->ext_buf : NULL, gen, run->p, run->work, ydot + n));
+}
+
+/* the ESDIRK's Newton iteration (ccdyn_esdirk_set_residual): the residual of the equations
+   of motion at the acceleration qdd, ID(q, qd, qdd) - J_act^T tau - gen, with the inputs of
+   ccdyn_loop_rhs; a failure ends the run as there */
+int ccdyn_loop_residual(double t, const double *y, const double *qdd, double *res,
+                        void *user_data)
+{
+    ccdyn_cvode *run = (ccdyn_cvode *)user_data;
+    const double *tau, *gen;
+    if (loop_inputs(run, t, y, &tau, &gen) != 0) return -1;
+    return evaluated(run, t, ccdyn_dynamics_residual_gen(
+        run->n_segments, 1, y, y + run->n, qdd, tau, run->has_loads ? run->ext_buf : NULL,
+        gen, run->p, run->work, res));
 }
 
 static int derivatives_failed(ccdyn_cvode *run, double t, int status)

@@ -111,6 +111,9 @@ extern const ccdyn_integrator ccdyn_esdirk_integrator;
 
 /* ydot = [qd, qdd] at (t, y): 0, or -1 (the run's status or dynamics_status says why) */
 int ccdyn_loop_rhs(double t, const double *y, double *ydot, void *run);
+/* the residual ID(q, qd, qdd) - J_act^T tau - gen at (t, y) and qdd, with ccdyn_loop_rhs's
+   inputs (the ESDIRK's Newton iteration: ccdyn_esdirk_set_residual) */
+int ccdyn_loop_residual(double t, const double *y, const double *qdd, double *res, void *run);
 /* K, C, H of the derivatives at (t, y) into terms (3 n^2, column-major): 0 or -1 */
 int ccdyn_loop_terms(double t, const double *y, double *terms, void *run);
 /* J = [[0, I], [dqdd/dq, dqdd/dqd]] at (t, y) into a (2n x 2n, column-major): 0 or -1 */

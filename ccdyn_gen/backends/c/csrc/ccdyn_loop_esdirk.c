@@ -99,6 +99,9 @@ static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
             return CCDYN_STEP_FAILED;
         }
         if (run->n_contact > 0) ccdyn_esdirk_set_newton_iters(s->e, 8);
+        /* Newton on the residual of the equations of motion: inverse dynamics in place of
+           forward dynamics at every iteration (ccdyn_esdirk.h) */
+        ccdyn_esdirk_set_residual(s->e, ccdyn_loop_residual);
     }
     flag = ccdyn_esdirk_advance(s->e, tout, run->y, tret);
     if (flag == CCDYN_ESDIRK_ROOT) return CCDYN_STEP_ROOT;
