@@ -100,8 +100,12 @@ static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
         }
         if (run->n_contact > 0) ccdyn_esdirk_set_newton_iters(s->e, 8);
         /* Newton on the residual of the equations of motion: inverse dynamics in place of
-           forward dynamics at every iteration (ccdyn_esdirk.h) */
-        ccdyn_esdirk_set_residual(s->e, ccdyn_loop_residual);
+           forward dynamics at every iteration (ccdyn_esdirk.h). Not in the paper chart,
+           whose H is singular at straight: there the forward dynamics' failure (H not
+           positive definite) is what stops a run that goes there, which the residual, without
+           H, would not see */
+        if (run->p[CCDYN_P_CHART] != CCDYN_CHART_PAPER)
+            ccdyn_esdirk_set_residual(s->e, ccdyn_loop_residual);
     }
     flag = ccdyn_esdirk_advance(s->e, tout, run->y, tret);
     if (flag == CCDYN_ESDIRK_ROOT) return CCDYN_STEP_ROOT;
