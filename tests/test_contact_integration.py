@@ -434,10 +434,13 @@ def test_bad_obstacle_flags_are_refused_by_name():
 
 # the final state's sha256 (q, then qd) of the paper's free fall, 2 s on simulate's defaults,
 # without obstacles: computed before the contact's speed work on the loop (its restricted
-# differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit
-# (the ESDIRK's row re-pinned after the stiff default's rtol 1.5e-5 and the ESDIRK's
-# convergence-rate reset, both deliberate). A different compiler or libm may round
-# differently: rerun and re-pin there, after checking the run against the model's tests.
+# differences, the ESDIRK's Newton iterations with contact), which must not move it by a bit.
+# A different compiler or libm may round differently: rerun and re-pin there, after checking
+# the run against the model's tests. The ESDIRK's digests re-pinned after deliberate changes:
+# the stiff default's rtol 1.5e-5 and the ESDIRK's convergence-rate reset at a new
+# factorization, and its Newton iteration on the residual of the equations of motion
+# (ccdyn_esdirk_set_residual; on its own: the same 62 steps, the tip within 0.009 mm of the
+# old run's and 0.004 mm of an rtol = 1e-10 run's, the old run's 0.013 mm).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
