@@ -440,15 +440,16 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # the stiff default's rtol 1.5e-5 and the ESDIRK's convergence-rate reset at a new
 # factorization, and its Newton iteration on the residual of the equations of motion
 # (ccdyn_esdirk_set_residual; on its own: the same 62 steps, the tip within 0.009 mm of the
-# old run's and 0.004 mm of an rtol = 1e-10 run's, the old run's 0.013 mm).
+# old run's and 0.004 mm of an rtol = 1e-10 run's, the old run's 0.013 mm; all three
+# together: 67 steps, the tip within 0.003 mm of a BDF run at rtol = 1e-10).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "284be734fad0645d887ee0e58abf8eb15d46f051ef40dcc9766f37870c7722a2",
-        "6b155d57d0fe180f49e372b5a06a680c2741fe63fbe9a682bc7b19a462a7ee70"),
+        "7798861f389027a58daeea39db23af08bb5db7792741b43a7e0ae31aecaf2c54",
+        "9b0a04388f4e2980ca4fe979ca54990918e1dc9c7f1665dfe8e652d6dc806bca"),
 }
 
 
