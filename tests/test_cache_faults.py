@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from ccdyn_gen.backends.c import build
@@ -171,22 +172,43 @@ def test_a_simulation_runs_on_an_unwritable_cache(tmp_path):
 
 # ---- processes starting together ----------------------------------------------------------------
 @pytest.mark.slow
-def test_four_processes_on_an_empty_cache_build_once_and_agree(built_cache, tmp_path):
-    """One builds (from the object files: the compile from nothing is the unwritable cache's
-    test); the other three wait for it."""
+def test_four_first_simulates_on_an_empty_cache_build_once_say_so_once_and_agree(built_cache,
+                                                                                 tmp_path):
+    """Four `ccdyn simulate` runs start together on a cache without the modules: one builds
+    (from the object files: the compile from nothing is the unwritable cache's test) and
+    says once what it compiles and how long it took; the other three wait for it; all four
+    write the same trajectory; a rerun compiles nothing."""
     cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])
     env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
-    runs = [subprocess.Popen([sys.executable, "-c", SIMULATE], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, env=env) for _ in range(4)]
-    results = [(run.communicate(timeout=900), run.returncode) for run in runs]
-    for (stdout, stderr), status in results:
+
+    def simulate_into(out):
+        return [sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures", "--duration",
+                "0.05", "--out", str(out)]
+    runs = [subprocess.Popen(simulate_into(tmp_path / f"out{k}"), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env) for k in range(4)]
+    results = [(*run.communicate(timeout=900), run.returncode) for run in runs]
+    for _, stderr, status in results:
         assert status == 0, stderr
-    outputs = {stdout for (stdout, _), _ in results}
-    assert len(outputs) == 1 and next(iter(outputs)).startswith("compiled ")
-    compiling = [line for (_, stderr), _ in results for line in stderr.splitlines()
-                 if line.startswith("ccdyn: compiling")]
-    assert len(compiling) == 1, compiling
+    builders = [(stdout, stderr) for stdout, stderr, _ in results
+                if any(line.startswith("ccdyn: compiling") for line in stderr.splitlines())]
+    assert len(builders) == 1, [stderr for _, stderr, _ in results]
+    stdout, stderr = builders[0]
+    compiling = [line for line in stderr.splitlines() if "compiling" in line]
+    assert len(compiling) == 1, stderr
+    assert ("the C library, the thin Python entry and the CVODE loop" in compiling[0]
+            and f"usually about {build.TYPICAL_BUILD_SECONDS} s" in compiling[0])
+    assert "ccdyn: compiled the C library, the thin Python entry and the CVODE loop in " in stderr
+    wall = next(ln for ln in stdout.splitlines() if ln.startswith("wall time:"))
+    assert "compile (once): " in wall and "; run: " in wall
+    trajectories = [np.load(tmp_path / f"out{k}" / "free-fall_0.05s" / "trajectory.npz")
+                    for k in range(4)]
+    for other in trajectories[1:]:
+        assert np.array_equal(other["q"], trajectories[0]["q"])
     assert not [p for p in cache.iterdir() if p.name.startswith(build.STAGING_PREFIX)]
+    again = subprocess.run(simulate_into(tmp_path / "again"), capture_output=True, text=True,
+                           env=env)
+    assert again.returncode == 0, again.stderr
+    assert "compiling" not in again.stderr and "compile (once)" not in again.stdout
 
 
 # ---- stale staging folders ----------------------------------------------------------------------
@@ -236,25 +258,3 @@ def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
                          capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert "compiling" not in run.stderr and "compile (once)" not in run.stdout
-
-
-@pytest.mark.slow  # rebuilds or relinks in a subprocess
-def test_the_first_simulate_says_once_what_it_compiles(built_cache, tmp_path):
-    cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])
-    run = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures",
-                          "--duration", "0.05", "--out", str(tmp_path / "out")],
-                         capture_output=True, text=True,
-                         env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
-    assert run.returncode == 0, run.stderr
-    compiling = [line for line in run.stderr.splitlines() if "compiling" in line]
-    assert len(compiling) == 1, run.stderr
-    assert ("the C library, the thin Python entry and the CVODE loop" in compiling[0]
-            and f"usually about {build.TYPICAL_BUILD_SECONDS} s" in compiling[0])
-    assert ("ccdyn: compiled the C library, the thin Python entry and the CVODE loop in "
-            in run.stderr)
-    wall = next(ln for ln in run.stdout.splitlines() if ln.startswith("wall time:"))
-    assert "compile (once): " in wall and "; run: " in wall
-    again = subprocess.run(run.args, capture_output=True, text=True,
-                           env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
-    assert again.returncode == 0, again.stderr
-    assert "compiling" not in again.stderr and "compile (once)" not in again.stdout

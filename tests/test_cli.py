@@ -312,7 +312,7 @@ def test_the_animation_shows_progress_per_frame(tmp_path, capsys):
 
 
 # the first run's compile line, its wall-time line and a rerun without compiling:
-# tests/test_cache_faults.py::test_the_first_simulate_says_once_what_it_compiles
+# tests/test_cache_faults.py::test_four_first_simulates_on_an_empty_cache_build_once_say_so_once_and_agree
 
 
 # ---- 6. the figures' smaller things, Python version ---------------------------------------
