@@ -150,3 +150,58 @@ def test_hanging_robot_stretches_by_its_weight(backend):
         L = sec.rest_length * (1 + g * (sec.mass / 2 + beyond[s]) / EA)
         assert abs(u[3 * s]) < 1e-14 and abs(u[3 * s + 1]) < 1e-14
         assert np.isclose(u[3 * s + 2], L, rtol=1e-12)
+
+
+@pytest.mark.parametrize("drive", ["tension", "displacement"])
+def test_capstan_friction_along_the_routing(drive):
+    """friction, motion: the tension on each arc is the base tension times
+    exp(-m mu Theta), Theta the bend angle wrapped up to the arc's middle. Without gravity each
+    arc then carries the moment of its own tensions (K tx / L^2 = sum T f d cos b): the
+    curvature falls along a tendon being hauled in and rises along one being let out; mu = 0
+    or motion 0 is the frictionless equilibrium; Newton converges in a few iterations (the
+    factors' derivatives in its matrix)."""
+    tendons = [Tendon(1, 0.3, 0.02, stiffness=3000.0), Tendon(0, 2.0, 0.025, stiffness=3000.0)]
+    robot = Robot(SECTIONS, gravity=(0, 0, 0), coordinates="bending", backend="c", arcs=[3, 2],
+                  tendons=tendons)
+    mu = np.array([0.3, 0.2])
+    disp = np.array([0.006, 0.003])
+
+    def solve(**kw):
+        if drive == "tension":
+            return robot.static_equilibrium([9.0, 6.0], max_iter=15, **kw)
+        return robot.static_equilibrium(displacement=disp, max_iter=15, **kw)
+
+    plain = solve()
+    assert np.allclose(solve(friction=0.0, motion=[1, -1]), plain, rtol=0, atol=1e-14)
+    assert np.allclose(solve(friction=mu, motion=[0, 0]), plain, rtol=0, atol=1e-14)
+    for sign in (1, -1):
+        u = solve(friction=mu, motion=[sign, sign])
+        T = [9.0, 6.0] if drive == "tension" else robot.tendon_tensions(u, disp)
+        arcs = u.reshape(-1, 3)
+        theta = np.hypot(arcs[:, 0], arcs[:, 1])
+        section_of = [0, 0, 0, 1, 1]
+        moment = np.zeros((5, 2))
+        for Tk, t, m in zip(T, tendons, mu):
+            wrapped = 0.0
+            for a in range(5):
+                if section_of[a] not in t.sections:
+                    continue
+                f = np.exp(-sign * m * (wrapped + theta[a] / 2))
+                wrapped += theta[a]
+                moment[a] += Tk * f * t.offset[0] * np.array([np.cos(t.angle[0]),
+                                                              np.sin(t.angle[0])])
+        K = np.array([SECTIONS[s].bending_stiffness / robot.arcs[s] for s in section_of])
+        assert np.allclose(K[:, None] * arcs[:, :2] / arcs[:, 2:] ** 2, moment, rtol=1e-8)
+        steps = np.diff(theta[:3])         # section 1's arcs, passed by both tendons
+        assert np.all(sign * steps < 0)
+    with pytest.raises(ValueError, match="friction and motion go together"):
+        robot.static_equilibrium(displacement=disp, friction=0.1)
+    with pytest.raises(ValueError, match=r"friction: every capstan coefficient must be finite "
+                                         r"and >= 0"):
+        robot.static_equilibrium(displacement=disp, friction=[0.1, -0.1], motion=[1, 1])
+    with pytest.raises(ValueError, match=r"motion: each tendon's sign must be \+1"):
+        robot.static_equilibrium(displacement=disp, friction=0.1, motion=[1, 0.5])
+    with pytest.raises(ValueError, match=r"motion must have shape \(2,\)"):
+        robot.static_equilibrium(displacement=disp, friction=0.1, motion=[1])
+    with pytest.raises(ValueError, match="friction: only for a robot with tendons"):
+        Robot(SECTIONS, coordinates="bending").static_equilibrium(friction=0.1, motion=[1])

@@ -612,17 +612,20 @@ class Robot:
 
     # ---- statics and tendon drives (model/statics.py, model/tendons.py) --------------------
     def static_equilibrium(self, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                           tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None):
+                           tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None,
+                           friction=None, motion=None):
         """The static shape (3N,) under actuation (tensions, or the paper's actuator forces),
         gravity, payload and a constant tip wrench, by damped Newton on the analytic
         derivatives, from straight by default; see :func:`ccdyn_gen.model.statics.static_equilibrium`
         (StaticsError, a RuntimeError, when it does not converge). loads: along the backbone
         (None: robot.loads), evaluated at time t and at rest. obstacles: what the robot rests
         on or is pushed against (None: robot.obstacles, [] none), their contact forces at
-        rest in the balance."""
+        rest in the balance. friction, motion: capstan friction along the tendons' routing
+        (per-tendon coefficients mu >= 0 and signs, +1 hauled in, -1 let out, 0 none;
+        docs/tendons.md, Friction along the routing)."""
         from .statics import static_equilibrium
         return static_equilibrium(self, actuation, tip_wrench, q0, displacement, tol, max_iter,
-                                  loads, t, obstacles)
+                                  loads, t, obstacles, friction, motion)
 
     def tendon_tensions(self, q, displacement):
         """Tensions (..., n_t) of displacement-controlled tendons (Tendon(..., stiffness=k_t)):

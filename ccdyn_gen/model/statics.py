@@ -9,6 +9,9 @@ arcs (regular at straight, the actuator Jacobian constant there):
 with tau_arc the per-arc actuator forces (paper actuators, or -C T of tendons) and
 d ID / du from the analytic derivatives. A displacement-controlled drive has tensions
 T(u) = k_t max(0, G u - l_slack + u_cmd), which adds G^T diag(k_t [taut]) G to dF/du.
+Capstan friction along the routing (friction, motion) scales tendon k's tension on arc a by
+f_ka(u) (model/tendons.py, capstan_factors): the term becomes G_f^T T with G_f = G scaled
+arc by arc, and dF/du gains sum_k T_k sum_a G_ka^T df_ka/du.
 Damped Newton (backtracking on |F|) from straight by default. Equilibrium is chart invariant
 (F_q = (du/dq)^T F_u with du/dq invertible where the paper chart exists), so a paper-chart
 robot gets the bending-chart solution converted.
@@ -19,6 +22,7 @@ from ..core import validation
 from ..core.charts import to_bending, to_paper
 from . import point_loads
 from .contact import loads as contact_loads
+from .tendons import capstan_factors
 
 
 class StaticsError(RuntimeError):
@@ -47,7 +51,8 @@ def _statics_chain(robot):
 
 
 def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displacement=None,
-                       tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None):
+                       tol=1e-12, max_iter=100, loads=None, t=0.0, obstacles=None,
+                       friction=None, motion=None):
     """The static state q (robot's chart, (3N,)) where the actuation, gravity, payload and a
     constant tip wrench (world frame) balance the elastic loads.
 
@@ -63,7 +68,13 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     (model/contact/; None: robot.obstacles, [] none) at rest, its forces k d^p in the balance
     and their piecewise derivatives (on the active set of each iterate) in Newton's matrix;
     the line search on |F| keeps the iterates where the residual falls, also across the
-    switches of the active set."""
+    switches of the active set. friction (tendons only, with motion): the capstan
+    coefficients mu >= 0, one per tendon (or one for all), of friction along the routing:
+    the tension the drive gives (actuation, or the displacement drive's) is the tension at
+    the base, and on every arc it passes it is that times exp(-m mu Theta), Theta the bend
+    angle wrapped up to the arc's middle (docs/tendons.md, Friction along the routing);
+    motion: one sign per tendon, +1 hauled in (the tension falls towards the tendon's end),
+    -1 let out (it rises), 0 no friction."""
     n = robot.n_dof
     if displacement is not None and actuation is not None:
         raise ValueError("static_equilibrium: give actuation or displacement, not both")
@@ -100,6 +111,12 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be > 0, got {value!r}")
 
+    capstan = _check_friction(robot, friction, motion)
+    fixed_tensions = None
+    if capstan is not None and drive is None and actuation is not None:
+        # the tensions act through the friction's state-dependent factors, not as tau_arc
+        fixed_tensions, tau_arc = robot._tendon_map.check_tensions("actuation", tau), np.zeros(n)
+
     chain = _statics_chain(robot)
     t = point_loads.check_time(t)
     station = point_loads.prepare(chain, robot.loads if loads is None else
@@ -120,10 +137,20 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     J_arc = chain.actuator_jacobian(u)            # constant in the bending chart
     f_act = J_arc.T @ tau_arc
 
+    tmap_all = robot._tendon_map
+
+    def tendon_tensions(u):
+        if drive is not None:
+            return drive[0].tensions(drive[0].G @ u, drive[1])
+        return fixed_tensions
+
     def residual(u):
         F = chain.generalized_forces(u, zeros, zeros, tip_wrench=tip_wrench, loads=station,
                                      t=t, obstacles=()) - f_act
-        if drive is not None:
+        if capstan is not None:
+            f = capstan_factors(tmap_all, u, *capstan)[0]
+            F += (tmap_all.G * np.repeat(f, 3, axis=1)).T @ tendon_tensions(u)
+        elif drive is not None:
             tmap, disp = drive
             F += tmap.G.T @ tmap.tensions(tmap.G @ u, disp)
         return F
@@ -131,10 +158,19 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     def jacobian(u):
         dF = chain.inverse_dynamics_derivatives(u, zeros, zeros, tip_wrench=tip_wrench,
                                                 loads=station, t=t, obstacles=())[0]
+        G = tmap_all.G if tmap_all is not None else None
+        if capstan is not None:
+            f, df = capstan_factors(tmap_all, u, *capstan)
+            Gf = G * np.repeat(f, 3, axis=1)
+            T = tendon_tensions(u)
+            G3 = G.reshape(G.shape[0], -1, 3)
+            dF = dF + np.einsum("k,kac,kaj->acj", T, G3, df).reshape(n, n)
+        else:
+            Gf = G
         if drive is not None:
             tmap, disp = drive
             taut = (tmap.G @ u - tmap.slack_length + disp) > 0
-            dF = dF + tmap.G.T @ ((tmap.stiffness * taut)[:, None] * tmap.G)
+            dF = dF + Gf.T @ ((tmap.stiffness * taut)[:, None] * tmap.G)
         return dF
 
     def size(F):
@@ -146,6 +182,8 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
     if drive is not None:
         tmap, disp = drive
         scale = max(scale, size(tmap.G.T @ tmap.tensions(tmap.G @ u, disp)))
+    if fixed_tensions is not None:
+        scale = max(scale, size(tmap_all.G.T @ fixed_tensions))
     it = 0
     for it in range(1, int(max_iter) + 1):
         if size(F) <= tol * scale:
@@ -186,6 +224,37 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
         raise ValueError(f"static_equilibrium: the equilibrium has a straight arc, which the "
                          f"paper chart cannot represent ({exc}); use coordinates='bending'"
                          ) from None
+
+
+def _check_friction(robot, friction, motion):
+    """(mu (n_t,), motion (n_t,)) of the capstan friction, or None without it."""
+    if friction is None and motion is None:
+        return None
+    tmap = robot._tendon_map
+    if tmap is None:
+        raise ValueError("friction: only for a robot with tendons (friction along a tendon's "
+                         "routing)")
+    if friction is None or motion is None:
+        raise ValueError("friction and motion go together: friction the capstan coefficients "
+                         "(one per tendon), motion the tendons' signs (+1 hauled in, -1 let "
+                         "out, 0 none)")
+    mu = validation.as_float_array("friction", friction)
+    if mu.ndim == 0:
+        mu = np.full(tmap.n_tendons, float(mu))
+    if mu.shape != (tmap.n_tendons,):
+        raise ValueError(f"friction must be one number or have shape ({tmap.n_tendons},) (one "
+                         f"capstan coefficient per tendon); got shape {mu.shape}")
+    if not np.all(np.isfinite(mu) & (mu >= 0)):
+        raise ValueError(f"friction: every capstan coefficient must be finite and >= 0; got "
+                         f"{mu.tolist()}")
+    m = validation.as_float_array("motion", motion)
+    if m.shape != (tmap.n_tendons,):
+        raise ValueError(f"motion must have shape ({tmap.n_tendons},) (one sign per tendon); "
+                         f"got shape {m.shape}")
+    if not np.all(np.isin(m, (-1.0, 0.0, 1.0))):
+        raise ValueError(f"motion: each tendon's sign must be +1 (hauled in), -1 (let out) or 0 "
+                         f"(no friction); got {m.tolist()}")
+    return mu, m
 
 
 __all__ = ["StaticsError", "static_equilibrium"]

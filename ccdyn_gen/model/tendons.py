@@ -119,6 +119,11 @@ class TendonMap:
         G = np.zeros((len(tendons), 3 * n_arcs))
         C = np.zeros((3 * n_arcs, len(tendons)))
         slack = np.zeros(len(tendons))
+        #: per tendon, the arcs it passes in order from the base (the capstan friction's path)
+        self.path_arcs = tuple(
+            tuple(a for s in t.sections for a in range(first_arc[s], first_arc[s + 1]))
+            for t in tendons)
+        self.n_arcs = n_arcs
         for k, t in enumerate(tendons):
             for s, b, d in zip(t.sections, t.angle, t.offset):
                 R = sections[s].radius
@@ -170,6 +175,47 @@ class TendonMap:
         return self.stiffness * np.maximum(stretch, 0.0)
 
 
+#: the smoothing of an arc's bend angle theta = |(tx, ty)| at straight in the capstan friction
+#: (rad): theta^2 / sqrt(theta^2 + eps^2), differentiable through straight, within
+#: eps^2 / (2 theta) of theta (1e-13 rad at 0.005 rad)
+CAPSTAN_EPS = 1e-6
+
+
+def capstan_factors(tmap, u, friction, motion):
+    """The capstan friction along the tendons' routing (docs/tendons.md, Friction along the
+    routing): per tendon k and arc a, the tension on arc a over the tension at the base,
+
+        f_ka = exp(-m_k mu_k Theta_ka),   Theta_ka = sum of the bend angles theta_b of the
+        arcs b before a on the tendon's path + theta_a / 2 (the angle wrapped up to the
+        arc's middle; theta_b = |(tx_b, ty_b)|, smoothed by CAPSTAN_EPS),
+
+    m_k = +1 for a tendon being hauled in (the tension falls from the base towards its end),
+    -1 for one being let out (it rises), 0 for none. u: the bending-chart state (3N,).
+    Returns f (n_t, n_arcs; 0 on the arcs a tendon does not pass) and its derivative
+    df/du (n_t, n_arcs, 3N)."""
+    tx, ty = u[0::3], u[1::3]
+    squared = tx * tx + ty * ty
+    r = np.sqrt(squared + CAPSTAN_EPS ** 2)
+    theta = squared / r
+    dtheta = np.zeros((tmap.n_arcs, u.size))            # d theta_a / du
+    slope = (squared + 2 * CAPSTAN_EPS ** 2) / r ** 3     # d theta / d(tx, ty) = slope (tx, ty)
+    idx = np.arange(tmap.n_arcs)
+    dtheta[idx, 3 * idx] = slope * tx
+    dtheta[idx, 3 * idx + 1] = slope * ty
+    f = np.zeros((tmap.n_tendons, tmap.n_arcs))
+    df = np.zeros((tmap.n_tendons, tmap.n_arcs, u.size))
+    for k, path in enumerate(tmap.path_arcs):
+        c = float(motion[k]) * float(friction[k])
+        wrapped, dwrapped = 0.0, np.zeros(u.size)
+        for a in path:
+            Theta = wrapped + 0.5 * theta[a]
+            f[k, a] = np.exp(-c * Theta)
+            df[k, a] = -c * f[k, a] * (dwrapped + 0.5 * dtheta[a])
+            wrapped += theta[a]
+            dwrapped = dwrapped + dtheta[a]
+    return f, df
+
+
 def nonnegative_fit(load, J, H):
     """Tensions T >= 0 minimizing |load + J^T T|_{H^-1} per state (the kinetic-energy metric of
     Robot.actuator_fit): scipy.optimize.nnls on the Cholesky-weighted problem.
@@ -190,4 +236,5 @@ def nonnegative_fit(load, J, H):
     return out.reshape(shape + (J.shape[-2],))
 
 
-__all__ = ["Tendon", "TendonMap", "PAPER_ANGLES", "nonnegative_fit"]
+__all__ = ["Tendon", "TendonMap", "PAPER_ANGLES", "CAPSTAN_EPS", "capstan_factors",
+           "nonnegative_fit"]
