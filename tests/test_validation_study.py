@@ -125,3 +125,46 @@ def test_the_quick_releases_and_robot_report_their_errors(quick_run):
     robot = results["robot"]["splits"]
     for split in ("tendon_pull", "train", "val"):
         assert np.isfinite(robot[split]["rmse_mm"]) and robot[split]["rmse_mm"] < 30.0
+
+
+#: the real robot's geometry as load_tdcr_config reads it (no data needed)
+TDCR_CONFIG = dict(lengths=[0.1, 0.1, 0.022], offset=[0.0045] * 3,
+                   angle_offsets=[0.0, 0.5236, 1.0472], tendons_per_section=[3, 3, 3],
+                   youngs_modulus=10e9, backbone_radius=0.0005, mass=0.05,
+                   marker=[0.0, 0.0, 0.008])
+
+
+def test_the_robots_axial_compliance_shortens_it_under_the_pretension():
+    """TDCRModel(axial=True): the sections' axial stiffness EA is identified. Every tendon
+    taut by 1 mm at u = 0 keeps the robot straight and compresses each section by the
+    tensions that pass it: EA (L_s - L0_s) / L0_s = -sum T, T_j = k_j (stretch), a linear
+    system solved here; the marker lies that much closer to the base."""
+    model = study.TDCRModel(TDCR_CONFIG, axial=True)
+    x = model.initial()
+    x[3:12] = 1.0                                   # slack offsets: 1 mm of stretch each
+    EA = np.array([300.0, 500.0, 800.0])
+    x[model._a:model._a + 3] = np.log(EA / 1e3)
+    k = 1e3 * np.exp(x[:3])
+    L0 = np.array(TDCR_CONFIG["lengths"])
+    # unknowns: the sections' changes of length dL (3); tendon j of section s stretches by
+    # 1 mm + dL_1 + ... + dL_s, and section s carries the tendons of sections s..3
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for s in range(3):
+        A[s, s] += EA[s] / L0[s]
+        for t in range(s, 3):                       # the 3 tendons of section t pass s
+            A[s, :t + 1] += 3 * k[t]
+            b[s] -= 3 * k[t] * 1e-3
+    dL = np.linalg.solve(A, b)
+    tip = model.predict(x, model.drive(x, np.zeros((1, 9))))[0]
+    assert np.allclose(tip[:2], 0.0, atol=1e-9)
+    assert np.isclose(tip[2], L0.sum() + dL.sum() + 0.008, rtol=0, atol=1e-8)
+    assert dL.sum() < -1e-4                         # a tenth of a millimetre and more
+    # a stiff axis: the rigid model's EA (E pi R^2 of the config) within a micrometre
+    rigid = study.TDCRModel(TDCR_CONFIG)
+    x_rigid = x[:rigid.n_parameters]
+    x[model._a:model._a + 3] = np.log(10e9 * np.pi * 0.0045 ** 2 / 1e3)
+    u = np.zeros((2, 9))
+    u[1, 0] = 2e-3
+    assert np.allclose(model.predict(x, model.drive(x, u)),
+                       rigid.predict(x_rigid, rigid.drive(x_rigid, u)), rtol=0, atol=1e-9)

@@ -21,7 +21,8 @@ quotes) and the figures into the output directory and prints the results as JSON
    (tendons of a stiffness that go slack), gravity-free as the source models it; the
    unknowns (TDCRModel: per-section tendon stiffness, per-tendon slack offset and angle, the
    motion-capture frame's tilt, the marker's offset beyond the tip, the drives' backlash,
-   the sections' lengths, the passing tendons' share, friction) fitted by quasi-static replay
+   the sections' lengths, the passing tendons' share, friction, the sections' axial
+   stiffness and the turn of each section's tendon holes) fitted by quasi-static replay
    (static_equilibrium with displacement drives) of every 8th sample of train.csv (whose
    first 225 rows are tendon_pull.csv), and val.csv predicted.
 """
@@ -369,6 +370,13 @@ def load_tdcr(ref, split):
     return [r["pattern_label"] for r in rows], u, tip
 
 
+def load_tdcr_times(ref, split):
+    """The samples' timestamps (s, n) of split, in the files' (time) order."""
+    path = next((ref / TDCR).glob(f"*_{split}.csv"))
+    with open(path, newline="") as f:
+        return np.array([float(r["timestamp"]) for r in csv.DictReader(f)])
+
+
 def rotation(rotvec):
     """The rotation matrix of a rotation vector (rad)."""
     rotvec = np.asarray(rotvec, float)
@@ -407,25 +415,73 @@ class TDCRModel:
     E pi r^4 / 4 and k_s carries the ratio. Each section is one constant-curvature arc (exact
     for a gravity-free section bent by parallel tendons: its bending moment is constant).
     gravity=True adds three parameters: gravity's direction in the base frame (two angles)
-    and a factor on EI (then identifiable apart from k_s)."""
+    and a factor on EI (then identifiable apart from k_s).
+
+    The options below append their parameters in this order (gravity, viscous, axial,
+    hardening, twist; the indices _g, _v, _a, _h, _t); the page's run uses ROBOT_MODEL
+    (axial and twist), the others are the alternatives docs/validation.md measured:
+
+    - axial=True: log(EA_s / 1000 N), s = 1..3, the sections' axial stiffness (the
+      structure's, backbone, spacers and mount, against the tendons' pull; default the
+      config's E pi R^2 at the tendons' radius R, 6.4e5 N): the tendons' sum compresses a
+      section, which slackens every tendon through it, so the tendons' tensions are coupled;
+      axial_stiffness=[EA_1, EA_2, EA_3] fixes it instead;
+    - twist=True: the turn (rad) of section 2's and of section 3's tendon holes about the
+      backbone against the section below (a tendon's angle in section s is its own psi_j
+      plus the turns of sections 2..s): the sections' sets are not turned by exactly their
+      nominal 30 and 60 deg where the tendons of the sections above pass;
+    - capstan=True (with arcs=k arcs per section): mu_s is instead the capstan coefficient
+      of friction along the routing (static_equilibrium's friction and motion: the tension
+      falls or rises along the tendon with the wrapped angle; directions() the signs);
+    - viscous=True: per section the share r_s of the tendons' stiffness that relaxes and one
+      relaxation time (log s): T = k (s - r z), z the relaxing part's stretch, which follows
+      the stretch with that time constant; the replay runs every sample in time order
+      (predict's times);
+    - hardening=True: per section log(k'_s / k_s) and a stretch s'_s (mm): each tendon has a
+      twin on its route, taut beyond that stretch with the stiffness k'_s (a tendon that
+      stiffens once its slack is taken up)."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
 
-    def __init__(self, config, gravity=False):
+    VISCOUS_PARAMETERS = 4
+
+    AXIAL_PARAMETERS = 3
+    HARDENING_PARAMETERS = 6
+    TWIST_PARAMETERS = 2
+
+    def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
+                 axial_stiffness=None, axial=False, hardening=False, twist=False):
         self.config = config
         self.gravity = gravity
-        self.n_parameters = self.N_PARAMETERS + (self.GRAVITY_PARAMETERS if gravity else 0)
+        self.arcs = arcs
+        self.capstan = capstan
+        self.viscous = viscous
+        self.axial_stiffness = axial_stiffness
+        self.axial = axial
         self._g = self.N_PARAMETERS
+        self._v = self._g + (self.GRAVITY_PARAMETERS if gravity else 0)
+        self._a = self._v + (self.VISCOUS_PARAMETERS if viscous else 0)
+        self.hardening = hardening
+        self._h = self._a + (self.AXIAL_PARAMETERS if axial else 0)
+        self.twist = twist
+        self._t = self._h + (self.HARDENING_PARAMETERS if hardening else 0)
+        self.n_parameters = self._t + (self.TWIST_PARAMETERS if twist else 0)
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
         self.states = {}
+        self.tolerate_unconverged = False
+        self.unconverged = []
 
     def initial(self):
         x = np.zeros(self.n_parameters)
         x[:3] = math.log(3.0)                       # the config's tendon_kp, 3000 N/m
         x[23] = 1e3 * self.config["marker"][2]      # the pipeline's marker translation
+        if self.viscous:
+            x[self._v + 3] = 0.0                    # 1 s
+        if self.hardening:
+            x[self._h + 3:self._h + 6] = 1.0        # mm
         return x
 
     def unpack(self, x):
@@ -442,6 +498,22 @@ class TDCRModel:
             out["gravity"] = 9.81 * np.array([math.sin(a) * math.cos(b),
                                               math.sin(a) * math.sin(b), -math.cos(a)])
             out["stiffness_scale"] = math.exp(x[self._g + 2])
+        if self.viscous:
+            # per section the share of the tendons' stiffness that relaxes, and its time (s)
+            out["relaxing"] = np.asarray(x[self._v:self._v + 3], float)
+            out["relaxation_time"] = math.exp(x[self._v + 3])
+        out["axial_stiffness"] = (None if not self.axial else
+                                  1e3 * np.exp(np.asarray(x[self._a:self._a + 3], float)))
+        if self.axial_stiffness is not None:
+            out["axial_stiffness"] = np.asarray(self.axial_stiffness, float)
+        if self.hardening:
+            # per section: a second stiffness (N/m) that takes hold beyond a stretch (m)
+            out["hardening_stiffness"] = out["stiffness"] * np.exp(x[self._h:self._h + 3])
+            out["hardening_stretch"] = 1e-3 * np.asarray(x[self._h + 3:self._h + 6], float)
+        # the turn (rad) of each section's tendon holes about the backbone against the section
+        # below: a tendon's angle in section s is its own plus the turns of sections 2..s
+        out["section_turn"] = (np.concatenate([[0.0], np.asarray(x[self._t:self._t + 2], float)])
+                               if self.twist else np.zeros(3))
         return out
 
     def robot(self, x, direction=None):
@@ -451,14 +523,19 @@ class TDCRModel:
         direction = (0,) * 9 if direction is None else tuple(int(d) for d in direction)
         params = (tuple(p["stiffness"]), tuple(p["psi"]), tuple(p["gravity"]),
                   p["stiffness_scale"], tuple(p["lengths"]), tuple(p["passing"]),
-                  tuple(p["friction"]))
+                  () if self.capstan else tuple(p["friction"]),
+                  None if p["axial_stiffness"] is None else tuple(p["axial_stiffness"]),
+                  tuple(p.get("hardening_stiffness", ())), tuple(p.get("hardening_stretch", ())),
+                  tuple(p["section_turn"]))
         if self._robots.get("params") != params:
             self._robots = {"params": params}
-        key = direction
+        key = (0,) * 9 if self.capstan else direction
         if key not in self._robots:
             c = self.config
+            E = [c["youngs_modulus"]] * 3 if p["axial_stiffness"] is None else [
+                EA / (math.pi * c["offset"][s] ** 2) for s, EA in enumerate(p["axial_stiffness"])]
             sections = [Segment.from_rod(radius=c["offset"][s], rest_length=L,
-                                         youngs_modulus=c["youngs_modulus"],
+                                         youngs_modulus=E[s],
                                          mass=c["mass"] * L / self.length,
                                          flexural_rigidity=self.EI * p["stiffness_scale"])
                         for s, L in enumerate(p["lengths"])]
@@ -470,15 +547,25 @@ class TDCRModel:
                 scale = {1: [p["passing"][0], 1.0],
                          2: [p["passing"][1], p["passing"][2], 1.0]}.get(s, [1.0])
                 for i in range(n):
-                    gain = 1.0 - p["friction"][s] * direction[j]
+                    gain = 1.0 if self.capstan else 1.0 - p["friction"][s] * direction[j]
+                    turns = np.cumsum(p["section_turn"])[:s + 1]
                     tendons.append(Tendon(end_section=s,
                                           offset=[c["offset"][s] * f for f in scale],
                                           stiffness=p["stiffness"][s] * gain,
-                                          angle=math.pi + c["angle_offsets"][s]
-                                          + 2 * math.pi * i / n + p["psi"][j]))
+                                          angle=[math.pi + c["angle_offsets"][s]
+                                                 + 2 * math.pi * i / n + p["psi"][j]
+                                                 + float(t) for t in turns]))
                     j += 1
+            if self.hardening:
+                # each tendon's twin on its route: taut beyond the stretch, the second stiffness
+                tendons += [Tendon(end_section=t.end_section, offset=list(t.offset),
+                                   angle=list(t.angle),
+                                   stiffness=p["hardening_stiffness"][t.end_section],
+                                   slack_length=sum(p["lengths"][:t.end_section + 1])
+                                   + max(p["hardening_stretch"][t.end_section], 0.0))
+                            for t in list(tendons)]
             self._robots[key] = Robot(sections, gravity=p["gravity"], coordinates="bending",
-                                      tendons=tendons)
+                                      tendons=tendons, arcs=self.arcs)
         return self._robots[key]
 
     def drive(self, x, u):
@@ -500,7 +587,7 @@ class TDCRModel:
             out[i] = state
         return out
 
-    def _solve(self, robot, u, q0):
+    def _solve(self, robot, u, q0, friction=None):
         starts = [] if q0 is None else [q0]
         straight = np.zeros(robot.n_dof)
         straight[2::3] = robot.rest_lengths()
@@ -513,22 +600,63 @@ class TDCRModel:
         error = None
         for start in starts:
             try:
-                return robot.static_equilibrium(displacement=u, q0=start, tol=1e-9)
+                return robot.static_equilibrium(displacement=u, q0=start, tol=1e-9,
+                                                **(friction or {}))
             except StaticsError as exc:
-                error = exc
+                if error is None or exc.residual < error.residual:
+                    error = exc
+        if error.residual <= 1e-6:
+            # at the rounding floor of a soft axis (|F| in N and N m): balanced to a micronewton
+            return error.state
+        if self.tolerate_unconverged:
+            # on the kinks of max(0, .) Newton can stall next to the solution: the best
+            # iterate, counted (the study reports how many)
+            self.unconverged.append(float(error.residual))
+            return error.state
         raise error
 
-    def predict(self, x, u, key=None, directions=None):
+    def predict(self, x, u, key=None, directions=None, times=None):
         """The marker positions (n, 3), motion-capture frame up to a constant offset, for the
         tendons' displacements u (n, 9, from drive); key: where the solutions are kept as the
-        next call's starts."""
+        next call's starts. times (s, n; the viscous model only): the samples' times, every
+        sample of the sequence in order."""
         p = self.unpack(x)
         previous = self.states.get(key)
         states, out = [], np.empty((len(u), 3))
         tip_s = float(self.robot(x).rest_lengths().sum())
+        mu = np.repeat(np.abs(p["friction"]), self.config["tendons_per_section"])
+        if self.viscous:
+            if times is None:
+                raise ValueError("times: the viscous model replays the samples in time order")
+            share = np.repeat(p["relaxing"], self.config["tendons_per_section"])
+            creep = None                 # the relaxing part's stretch z (m), per tendon
+        if self.hardening:
+            u = np.concatenate([u, u], axis=1)
+            mu = np.concatenate([mu, mu])
+            if directions is not None:
+                directions = np.concatenate([directions, directions], axis=1)
         for i, ui in enumerate(u):
-            robot = self.robot(x, None if directions is None else directions[i])
-            q = self._solve(robot, ui, None if previous is None else previous[i])
+            robot = self.robot(x, None if directions is None else directions[i][:9])
+            friction = None
+            if self.capstan and directions is not None:
+                friction = dict(friction=mu, motion=directions[i])
+            start = None if previous is None else previous[i]
+            if self.viscous:
+                # T = k (s - share z): the relaxed part's stretch z shifts the drive
+                if creep is None:
+                    creep = np.zeros(9)
+                    q = self._solve(robot, ui, start, friction)
+                    creep = np.maximum(robot.actuator_lengths(q) - robot._tendon_map.slack_length
+                                       + ui, 0.0)
+                q = self._solve(robot, ui - share * creep, start, friction)
+                stretch = robot.actuator_lengths(q) - robot._tendon_map.slack_length + ui
+                # slack (T = 0): the tendon's own stretch is share z, which relaxes
+                stretch = np.maximum(stretch, share * creep)
+                if i + 1 < len(u):
+                    decay = math.exp(-max(times[i + 1] - times[i], 0.0) / p["relaxation_time"])
+                    creep = stretch + (creep - stretch) * decay
+            else:
+                q = self._solve(robot, ui, start, friction)
             states.append(q)
             position, R = robot.pose(q, tip_s)
             out[i] = position + R[:, 2] * p["marker"]
@@ -541,11 +669,16 @@ class TDCRModel:
         self.states.pop(key, None)
         self.predict(x, self.drive(x, u)[::every], key, self.directions(u)[::every])
 
-    def residual(self, x, u, tip, key=None, every=1):
+    def residual(self, x, u, tip, key=None, every=1, times=None):
         """Predicted minus measured, the mean offset subtracted (the source's convention), at
-        every `every`-th sample of the servo readings u (time order, n x 9)."""
-        e = self.predict(x, self.drive(x, u)[::every], key,
-                         self.directions(u)[::every]) - tip[::every]
+        every `every`-th sample of the servo readings u (time order, n x 9). The viscous
+        model replays every sample (times, s) and compares every `every`-th."""
+        if self.viscous:
+            e = self.predict(x, self.drive(x, u), key, self.directions(u),
+                             times=times)[::every] - tip[::every]
+        else:
+            e = self.predict(x, self.drive(x, u)[::every], key,
+                             self.directions(u)[::every]) - tip[::every]
         return (e - e.mean(axis=0)).ravel()
 
 
@@ -569,6 +702,15 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
     lower[27:30], upper[27:30] = -0.7, 0.7                       # log of the lengths' scale
     lower[30:33], upper[30:33] = -3.0, 0.7                       # log of the passing scale
     lower[33:36], upper[33:36] = -0.8, 0.8                       # friction
+    if model.capstan:
+        lower[33:36] = 0.0                                       # capstan coefficients
+    if model.viscous:
+        lower[model._v:model._v + 3], upper[model._v:model._v + 3] = 0.0, 0.95
+        lower[model._v + 3], upper[model._v + 3] = math.log(0.01), math.log(500.0)
+    if model.axial:                                              # EA: 30 N .. 1 MN
+        lower[model._a:model._a + 3], upper[model._a:model._a + 3] = math.log(0.03), math.log(1e3)
+    if model.twist:                                              # rad
+        lower[model._t:model._t + 2], upper[model._t:model._t + 2] = -0.6, 0.6
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
@@ -646,20 +788,25 @@ def run_releases(ref, quick, progress):
     return out
 
 
+#: the robot model of the page's run: TDCRModel's options beyond the base model
+ROBOT_MODEL = dict(axial=True, twist=True)
+
+
 def run_robot(ref, quick, progress):
     config = load_tdcr_config(ref)
-    model = TDCRModel(config)
+    model = TDCRModel(config, **ROBOT_MODEL)
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
     _, u, tip = data["train"]
-    every, max_nfev = (60, 2) if quick else (8, 15)
+    every, max_nfev = (60, 2) if quick else (8, 20)
     start = time.perf_counter()
     fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
     seconds = time.perf_counter() - start
     x = fit.x
-    out = dict(fit_every=every, fit_samples=int(len(u[::every])), evaluations=int(fit.nfev),
-               fit_seconds=seconds, parameters={
+    out = dict(model=ROBOT_MODEL, fit_every=every, fit_samples=int(len(u[::every])),
+               evaluations=int(fit.nfev), fit_seconds=seconds, parameters={
                    k: (v.tolist() if isinstance(v, np.ndarray) else float(v))
-                   for k, v in model.unpack(x).items()}, x=x.tolist(), splits={})
+                   for k, v in model.unpack(x).items() if v is not None}, x=x.tolist(),
+               splits={})
     stride = 5 if quick else 1          # --quick: every 5th sample of each split
     out["evaluated_every"] = stride
     for split, (labels, u_s, tip_s) in data.items():
