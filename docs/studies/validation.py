@@ -418,7 +418,7 @@ class TDCRModel:
     and a factor on EI (then identifiable apart from k_s).
 
     The options below append their parameters in this order (gravity, viscous, axial,
-    hardening, twist; the indices _g, _v, _a, _h, _t); the page's run uses ROBOT_MODEL
+    hardening, twist, precurvature; the indices _g, _v, _a, _h, _t, _c); the page's run uses ROBOT_MODEL
     (axial and twist), the others are the alternatives docs/validation.md measured:
 
     - axial=True: log(EA_s / 1000 N), s = 1..3, the sections' axial stiffness (the
@@ -439,7 +439,11 @@ class TDCRModel:
       (predict's times);
     - hardening=True: per section log(k'_s / k_s) and a stretch s'_s (mm): each tendon has a
       twin on its route, taut beyond that stretch with the stiffness k'_s (a tendon that
-      stiffens once its slack is taken up)."""
+      stiffens once its slack is taken up);
+    - precurvature=True: per section the moment (N mm, x and y of its base frame) that a rest
+      curvature kappa_0 holds, EI kappa_0: a constant moment in the section, applied as a
+      tendon within it at 1 m from the backbone under a constant tension (a stiffness of
+      1e-8 N/m stretched far beyond its slack)."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
@@ -449,9 +453,13 @@ class TDCRModel:
     AXIAL_PARAMETERS = 3
     HARDENING_PARAMETERS = 6
     TWIST_PARAMETERS = 2
+    PRECURVATURE_PARAMETERS = 6
+    #: the precurvature's virtual tendons: radius (m), stiffness (N/m) and pre-stretch scale
+    _REST_OFFSET, _REST_STIFFNESS = 1.0, 1e-8
 
     def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
-                 axial_stiffness=None, axial=False, hardening=False, twist=False):
+                 axial_stiffness=None, axial=False, hardening=False, twist=False,
+                 precurvature=False):
         self.config = config
         self.gravity = gravity
         self.arcs = arcs
@@ -466,7 +474,9 @@ class TDCRModel:
         self._h = self._a + (self.AXIAL_PARAMETERS if axial else 0)
         self.twist = twist
         self._t = self._h + (self.HARDENING_PARAMETERS if hardening else 0)
-        self.n_parameters = self._t + (self.TWIST_PARAMETERS if twist else 0)
+        self.precurvature = precurvature
+        self._c = self._t + (self.TWIST_PARAMETERS if twist else 0)
+        self.n_parameters = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
@@ -514,6 +524,10 @@ class TDCRModel:
         # below: a tendon's angle in section s is its own plus the turns of sections 2..s
         out["section_turn"] = (np.concatenate([[0.0], np.asarray(x[self._t:self._t + 2], float)])
                                if self.twist else np.zeros(3))
+        # per section the moment (N m, x and y of the section's base frame) a rest curvature
+        # EI kappa_0 holds without load
+        out["rest_moment"] = (1e-3 * np.asarray(x[self._c:self._c + 6], float).reshape(3, 2)
+                              if self.precurvature else np.zeros((3, 2)))
         return out
 
     def robot(self, x, direction=None):
@@ -526,7 +540,7 @@ class TDCRModel:
                   () if self.capstan else tuple(p["friction"]),
                   None if p["axial_stiffness"] is None else tuple(p["axial_stiffness"]),
                   tuple(p.get("hardening_stiffness", ())), tuple(p.get("hardening_stretch", ())),
-                  tuple(p["section_turn"]))
+                  tuple(p["section_turn"]), tuple(p["rest_moment"].ravel()))
         if self._robots.get("params") != params:
             self._robots = {"params": params}
         key = (0,) * 9 if self.capstan else direction
@@ -564,6 +578,15 @@ class TDCRModel:
                                    slack_length=sum(p["lengths"][:t.end_section + 1])
                                    + max(p["hardening_stretch"][t.end_section], 0.0))
                             for t in list(tendons)]
+            if self.precurvature:
+                # a rest curvature kappa_0 of section s is a constant moment EI kappa_0 in it:
+                # a tendon within the section at a large radius under a constant tension
+                # (a tiny stiffness far beyond its slack; predict drives it)
+                for s_, (mx, my) in enumerate(p["rest_moment"]):
+                    tendons.append(Tendon(end_section=s_, start_section=s_,
+                                          offset=self._REST_OFFSET,
+                                          angle=math.atan2(my, mx) if mx or my else 0.0,
+                                          stiffness=self._REST_STIFFNESS))
             self._robots[key] = Robot(sections, gravity=p["gravity"], coordinates="bending",
                                       tendons=tendons, arcs=self.arcs)
         return self._robots[key]
@@ -635,6 +658,13 @@ class TDCRModel:
             mu = np.concatenate([mu, mu])
             if directions is not None:
                 directions = np.concatenate([directions, directions], axis=1)
+        if self.precurvature:
+            # T = |M| / offset: the displacement that stretches the virtual tendon so far
+            T = np.linalg.norm(p["rest_moment"], axis=1) / self._REST_OFFSET
+            u = np.concatenate([u, np.tile(T / self._REST_STIFFNESS, (len(u), 1))], axis=1)
+            mu = np.concatenate([mu, np.zeros(3)])
+            if directions is not None:
+                directions = np.concatenate([directions, np.zeros((len(u), 3), int)], axis=1)
         for i, ui in enumerate(u):
             robot = self.robot(x, None if directions is None else directions[i][:9])
             friction = None
