@@ -168,3 +168,23 @@ def test_the_robots_axial_compliance_shortens_it_under_the_pretension():
     u[1, 0] = 2e-3
     assert np.allclose(model.predict(x, model.drive(x, u)),
                        rigid.predict(x_rigid, rigid.drive(x_rigid, u)), rtol=0, atol=1e-9)
+
+
+def test_a_passing_angle_turns_a_tendon_only_where_it_passes():
+    """TDCRModel(passing_angles=True): a turn of section 2's first tendon in section 1 turns
+    the bending plane that tendon gives section 1 by as much, and leaves section 2's."""
+    model = study.TDCRModel(TDCR_CONFIG, passing_angles=True)
+    x = model.initial()
+    u = np.full(9, -5e-3)
+    u[3] = 2e-3                                      # only section 2's first tendon is taut
+
+    def planes(turn):
+        x[model._p] = turn
+        robot = model.robot(x)
+        q = model._solve(robot, model.drive(x, u[None])[0], None)
+        arcs = q.reshape(-1, 3)
+        return np.arctan2(arcs[:, 1], arcs[:, 0])
+
+    straight, turned = planes(0.0), planes(0.3)
+    assert np.isclose(turned[0] - straight[0], 0.3, atol=1e-9)
+    assert np.isclose(turned[1], straight[1], atol=1e-9)

@@ -418,8 +418,9 @@ class TDCRModel:
     and a factor on EI (then identifiable apart from k_s).
 
     The options below append their parameters in this order (gravity, viscous, axial,
-    hardening, twist, precurvature; the indices _g, _v, _a, _h, _t, _c); the page's run uses ROBOT_MODEL
-    (axial and twist), the others are the alternatives docs/validation.md measured:
+    hardening, twist, precurvature, passing_angles; the indices _g, _v, _a, _h, _t, _c,
+    _p); the page's run uses ROBOT_MODEL (axial, twist and passing_angles), the others are
+    the alternatives docs/validation.md measured:
 
     - axial=True: log(EA_s / 1000 N), s = 1..3, the sections' axial stiffness (the
       structure's, backbone, spacers and mount, against the tendons' pull; default the
@@ -443,7 +444,10 @@ class TDCRModel:
     - precurvature=True: per section the moment (N mm, x and y of its base frame) that a rest
       curvature kappa_0 holds, EI kappa_0: a constant moment in the section, applied as a
       tendon within it at 1 m from the backbone under a constant tension (a stiffness of
-      1e-8 N/m stretched far beyond its slack)."""
+      1e-8 N/m stretched far beyond its slack);
+    - passing_angles=True: per tendon and section it passes below its own (section 2's three
+      in section 1, section 3's three in sections 1 and 2: nine) a further turn of its angle
+      there (rad): the holes a tendon passes are not where the sections' turns put them."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
@@ -454,12 +458,13 @@ class TDCRModel:
     HARDENING_PARAMETERS = 6
     TWIST_PARAMETERS = 2
     PRECURVATURE_PARAMETERS = 6
+    PASSING_ANGLE_PARAMETERS = 9
     #: the precurvature's virtual tendons: radius (m), stiffness (N/m) and pre-stretch scale
     _REST_OFFSET, _REST_STIFFNESS = 1.0, 1e-8
 
     def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
                  axial_stiffness=None, axial=False, hardening=False, twist=False,
-                 precurvature=False):
+                 precurvature=False, passing_angles=False):
         self.config = config
         self.gravity = gravity
         self.arcs = arcs
@@ -476,7 +481,9 @@ class TDCRModel:
         self._t = self._h + (self.HARDENING_PARAMETERS if hardening else 0)
         self.precurvature = precurvature
         self._c = self._t + (self.TWIST_PARAMETERS if twist else 0)
-        self.n_parameters = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
+        self.passing_angles = passing_angles
+        self._p = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
+        self.n_parameters = self._p + (self.PASSING_ANGLE_PARAMETERS if passing_angles else 0)
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
@@ -528,6 +535,10 @@ class TDCRModel:
         # EI kappa_0 holds without load
         out["rest_moment"] = (1e-3 * np.asarray(x[self._c:self._c + 6], float).reshape(3, 2)
                               if self.precurvature else np.zeros((3, 2)))
+        # per tendon and section it passes below its own (3 tendons of section 2 in section
+        # 1, 3 of section 3 in sections 1 and 2): its angle there turned by this (rad)
+        out["passing_angle"] = (np.asarray(x[self._p:self._p + 9], float)
+                                if self.passing_angles else np.zeros(9))
         return out
 
     def robot(self, x, direction=None):
@@ -540,7 +551,8 @@ class TDCRModel:
                   () if self.capstan else tuple(p["friction"]),
                   None if p["axial_stiffness"] is None else tuple(p["axial_stiffness"]),
                   tuple(p.get("hardening_stiffness", ())), tuple(p.get("hardening_stretch", ())),
-                  tuple(p["section_turn"]), tuple(p["rest_moment"].ravel()))
+                  tuple(p["section_turn"]), tuple(p["rest_moment"].ravel()),
+                  tuple(p["passing_angle"]))
         if self._robots.get("params") != params:
             self._robots = {"params": params}
         key = (0,) * 9 if self.capstan else direction
@@ -562,7 +574,11 @@ class TDCRModel:
                          2: [p["passing"][1], p["passing"][2], 1.0]}.get(s, [1.0])
                 for i in range(n):
                     gain = 1.0 if self.capstan else 1.0 - p["friction"][s] * direction[j]
-                    turns = np.cumsum(p["section_turn"])[:s + 1]
+                    turns = np.cumsum(p["section_turn"])[:s + 1].copy()
+                    if s == 1:
+                        turns[0] += p["passing_angle"][i]
+                    elif s == 2:
+                        turns[:2] += p["passing_angle"][3 + 2 * i:5 + 2 * i]
                     tendons.append(Tendon(end_section=s,
                                           offset=[c["offset"][s] * f for f in scale],
                                           stiffness=p["stiffness"][s] * gain,
@@ -741,6 +757,8 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
         lower[model._a:model._a + 3], upper[model._a:model._a + 3] = math.log(0.03), math.log(1e3)
     if model.twist:                                              # rad
         lower[model._t:model._t + 2], upper[model._t:model._t + 2] = -0.6, 0.6
+    if model.passing_angles:                                     # rad
+        lower[model._p:model._p + 9], upper[model._p:model._p + 9] = -0.6, 0.6
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
@@ -819,7 +837,7 @@ def run_releases(ref, quick, progress):
 
 
 #: the robot model of the page's run: TDCRModel's options beyond the base model
-ROBOT_MODEL = dict(axial=True, twist=True)
+ROBOT_MODEL = dict(axial=True, twist=True, passing_angles=True)
 
 
 def run_robot(ref, quick, progress):
