@@ -194,6 +194,9 @@ def test_capstan_friction_along_the_routing(drive):
         assert np.allclose(K[:, None] * arcs[:, :2] / arcs[:, 2:] ** 2, moment, rtol=1e-8)
         steps = np.diff(theta[:3])         # section 1's arcs, passed by both tendons
         assert np.all(sign * steps < 0)
+    # no drive: nothing pulls, the friction changes nothing
+    assert np.allclose(robot.static_equilibrium(friction=mu, motion=[1, 1]),
+                       robot.static_equilibrium(), rtol=0, atol=1e-14)
     with pytest.raises(ValueError, match="friction and motion go together"):
         robot.static_equilibrium(displacement=disp, friction=0.1)
     with pytest.raises(ValueError, match=r"friction: every capstan coefficient must be finite "

@@ -113,9 +113,11 @@ def static_equilibrium(robot, actuation=None, tip_wrench=None, q0=None, displace
 
     capstan = _check_friction(robot, friction, motion)
     fixed_tensions = None
-    if capstan is not None and drive is None and actuation is not None:
+    if capstan is not None and drive is None:
         # the tensions act through the friction's state-dependent factors, not as tau_arc
-        fixed_tensions, tau_arc = robot._tendon_map.check_tensions("actuation", tau), np.zeros(n)
+        fixed_tensions = (np.zeros(robot._tendon_map.n_tendons) if actuation is None else
+                          robot._tendon_map.check_tensions("actuation", tau))
+        tau_arc = np.zeros(n)
 
     chain = _statics_chain(robot)
     t = point_loads.check_time(t)
