@@ -188,3 +188,50 @@ def test_a_passing_angle_turns_a_tendon_only_where_it_passes():
     straight, turned = planes(0.0), planes(0.3)
     assert np.isclose(turned[0] - straight[0], 0.3, atol=1e-9)
     assert np.isclose(turned[1], straight[1], atol=1e-9)
+
+
+def test_servo_at_interpolates_in_time_within_each_pattern_and_clamps_at_its_ends():
+    """servo_at (the time_shift model's readings at t + shift): linear in time between a
+    pattern's samples, held at its first and last sample beyond them, never reading the
+    neighbouring pattern's samples."""
+    times = np.array([0.0, 0.5, 1.5, 2.0, 2.5])
+    labels = ["a", "a", "a", "b", "b"]
+    u = np.array([[0.0, 1.0], [1.0, 1.0], [3.0, 0.0], [10.0, 5.0], [20.0, 6.0]])
+    assert np.array_equal(study.servo_at(u, times, labels, 0.0), u)
+    late = study.servo_at(u, times, labels, 0.25)
+    # a: 0.25 -> 0.5, 0.75 -> 1.5, 1.75 -> past its end (held at 3.0, not b's 10.0)
+    assert np.allclose(late[:3, 0], [0.5, 1.5, 3.0])
+    assert np.allclose(late[:3, 1], [1.0, 0.75, 0.0])
+    assert np.allclose(late[3:], [[15.0, 5.5], [20.0, 6.0]])
+    early = study.servo_at(u, times, labels, -0.25)
+    # a's first sample and b's first are held (not read from before the pattern's start)
+    assert np.allclose(early[:, 0], [0.0, 0.5, 2.5, 10.0, 15.0])
+    assert np.allclose(study.servo_at(u, times, labels, 10.0)[:, 0], [3.0, 3.0, 3.0, 20.0, 20.0])
+    with pytest.raises(ValueError, match="times: must increase within pattern 'b'"):
+        study.servo_at(u, np.array([0.0, 0.5, 1.5, 2.0, 2.0]), labels, 0.1)
+    with pytest.raises(ValueError, match="shift"):
+        study.servo_at(u, times, labels, float("nan"))
+    with pytest.raises(ValueError, match="u, times, labels"):
+        study.servo_at(u, times[:4], labels, 0.1)
+
+
+def test_the_time_shift_model_predicts_the_tip_at_the_shifted_servo_readings():
+    """TDCRModel(time_shift=True): its last parameter is the shift (s); the residual at
+    shift s is the plain model's at the readings servo_at(..., s); without the samples'
+    times it refuses by name."""
+    plain = study.TDCRModel(TDCR_CONFIG)
+    model = study.TDCRModel(TDCR_CONFIG, time_shift=True)
+    assert model.n_parameters == plain.n_parameters + 1 and model._d == plain.n_parameters
+    times = np.array([0.0, 0.5, 1.0, 1.5])
+    labels = ["pull"] * 4
+    u = np.zeros((4, 9))
+    u[:, 0] = [0.0, 1e-3, 2e-3, 1e-3]
+    tip = np.zeros((4, 3))
+    x = model.initial()
+    x[model._d] = 0.2
+    shifted = study.servo_at(u, times, labels, 0.2)
+    assert np.allclose(model.residual(x, u, tip, times=times, labels=labels),
+                       plain.residual(x[:-1], shifted, tip), rtol=0, atol=1e-12)
+    assert not np.allclose(shifted, u)
+    with pytest.raises(ValueError, match="times, labels"):
+        model.residual(x, u, tip)

@@ -447,7 +447,13 @@ class TDCRModel:
       1e-8 N/m stretched far beyond its slack);
     - passing_angles=True: per tendon and section it passes below its own (section 2's three
       in section 1, section 3's three in sections 1 and 2: nine) a further turn of its angle
-      there (rad): the holes a tendon passes are not where the sections' turns put them."""
+      there (rad): the holes a tendon passes are not where the sections' turns put them;
+    - time_shift=True: one time offset (s) between the files' servo columns and their tip
+      columns, the last parameter (index _d): the tip of the sample at time t is predicted
+      at the servo values of t + shift (servo_at(): interpolated in time within the
+      sample's pattern, clamped at the pattern's ends), so a shift > 0 is servo values
+      recorded late against the tip; residual(), keep() and fit_tdcr() then need the
+      samples' times and pattern labels."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
@@ -459,12 +465,13 @@ class TDCRModel:
     TWIST_PARAMETERS = 2
     PRECURVATURE_PARAMETERS = 6
     PASSING_ANGLE_PARAMETERS = 9
+    TIME_SHIFT_PARAMETERS = 1
     #: the precurvature's virtual tendons: radius (m), stiffness (N/m) and pre-stretch scale
     _REST_OFFSET, _REST_STIFFNESS = 1.0, 1e-8
 
     def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
                  axial_stiffness=None, axial=False, hardening=False, twist=False,
-                 precurvature=False, passing_angles=False):
+                 precurvature=False, passing_angles=False, time_shift=False):
         self.config = config
         self.gravity = gravity
         self.arcs = arcs
@@ -483,7 +490,9 @@ class TDCRModel:
         self._c = self._t + (self.TWIST_PARAMETERS if twist else 0)
         self.passing_angles = passing_angles
         self._p = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
-        self.n_parameters = self._p + (self.PASSING_ANGLE_PARAMETERS if passing_angles else 0)
+        self._d = self._p + (self.PASSING_ANGLE_PARAMETERS if passing_angles else 0)
+        self.time_shift = time_shift
+        self.n_parameters = self._d + (self.TIME_SHIFT_PARAMETERS if time_shift else 0)
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
@@ -539,6 +548,8 @@ class TDCRModel:
         # 1, 3 of section 3 in sections 1 and 2): its angle there turned by this (rad)
         out["passing_angle"] = (np.asarray(x[self._p:self._p + 9], float)
                                 if self.passing_angles else np.zeros(9))
+        # the time (s) by which the servo columns lag the tip columns
+        out["time_shift"] = float(x[self._d]) if self.time_shift else 0.0
         return out
 
     def robot(self, x, direction=None):
@@ -612,6 +623,16 @@ class TDCRModel:
         p = self.unpack(x)
         width = np.repeat(np.abs(p["backlash"]), self.config["tendons_per_section"])
         return backlash(u, width) + p["delta"]
+
+    def servo(self, x, u, times=None, labels=None):
+        """The servo readings u (n x 9, time order) at the tips' times: u itself, or with
+        time_shift the readings at t + shift (servo_at; times in s and labels, n each)."""
+        if not self.time_shift:
+            return u
+        if times is None or labels is None:
+            raise ValueError("times, labels: the time_shift model interpolates the servo "
+                             "readings in time within each pattern")
+        return servo_at(u, times, labels, self.unpack(x)["time_shift"])
 
     @staticmethod
     def directions(u):
@@ -710,15 +731,18 @@ class TDCRModel:
             self.states[key] = states
         return out @ rotation(p["rotvec"]).T
 
-    def keep(self, x, u, key, every=1):
+    def keep(self, x, u, key, every=1, times=None, labels=None):
         """Store the solutions at x as the starts of later calls with this key."""
         self.states.pop(key, None)
+        u = self.servo(x, u, times, labels)
         self.predict(x, self.drive(x, u)[::every], key, self.directions(u)[::every])
 
-    def residual(self, x, u, tip, key=None, every=1, times=None):
+    def residual(self, x, u, tip, key=None, every=1, times=None, labels=None):
         """Predicted minus measured, the mean offset subtracted (the source's convention), at
         every `every`-th sample of the servo readings u (time order, n x 9). The viscous
-        model replays every sample (times, s) and compares every `every`-th."""
+        model replays every sample (times, s) and compares every `every`-th; the
+        time_shift model needs the samples' times and pattern labels (servo())."""
+        u = self.servo(x, u, times, labels)
         if self.viscous:
             e = self.predict(x, self.drive(x, u), key, self.directions(u),
                              times=times)[::every] - tip[::every]
@@ -734,9 +758,10 @@ def tip_rmse(e):
     return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
 
 
-def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
+def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None, times=None,
+             labels=None):
     """Least squares (scipy, trust region reflective, forward differences) of the residual at
-    every `every`-th sample."""
+    every `every`-th sample (times and labels: the samples', for the time_shift model)."""
     from scipy.optimize import least_squares
     x0 = model.initial() if x0 is None else np.array(x0, float)
     lower = np.full(x0.size, -np.inf)
@@ -759,19 +784,44 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None):
         lower[model._t:model._t + 2], upper[model._t:model._t + 2] = -0.6, 0.6
     if model.passing_angles:                                     # rad
         lower[model._p:model._p + 9], upper[model._p:model._p + 9] = -0.6, 0.6
+    if model.time_shift:                                         # s: within two samples
+        lower[model._d], upper[model._d] = -1.0, 1.0
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
     def fun(x):
         calls[0] += 1
-        r = model.residual(x, u, tip, key="fit", every=every)
+        r = model.residual(x, u, tip, key="fit", every=every, times=times, labels=labels)
         if progress and calls[0] % 25 == 0:
             progress(f"robot fit: evaluation {calls[0]}, RMSE {1e3 * tip_rmse(r):.2f} mm")
         return r
 
-    model.keep(x0, u, "fit", every)
+    model.keep(x0, u, "fit", every, times, labels)
     return least_squares(fun, x0, bounds=(lower, upper), diff_step=1e-4, x_scale="jac",
                          max_nfev=max_nfev)
+
+
+def servo_at(u, times, labels, shift):
+    """The readings u (n x k, time order) at the times t + shift (s), per pattern: linear in
+    time between the samples of the same label, held at the pattern's first and last sample
+    beyond its ends (a pattern's samples only, never its neighbours')."""
+    u = np.asarray(u, float)
+    times = np.asarray(times, float)
+    labels = np.asarray(labels)
+    if u.ndim != 2 or times.shape != (len(u),) or labels.shape != (len(u),):
+        raise ValueError(f"u, times, labels: need n x k, n and n (got {u.shape}, "
+                         f"{times.shape}, {labels.shape})")
+    if not math.isfinite(shift):
+        raise ValueError(f"shift: must be finite (got {shift})")
+    out = u.copy()
+    for label in dict.fromkeys(labels.tolist()):
+        rows = np.flatnonzero(labels == label)
+        t = times[rows]
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"times: must increase within pattern {label!r}")
+        for j in range(u.shape[1]):
+            out[rows, j] = np.interp(t + shift, t, u[rows, j])
+    return out
 
 
 def backlash(u, width):
@@ -844,10 +894,12 @@ def run_robot(ref, quick, progress):
     config = load_tdcr_config(ref)
     model = TDCRModel(config, **ROBOT_MODEL)
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
-    _, u, tip = data["train"]
+    times = {split: load_tdcr_times(ref, split) for split in data}
+    labels, u, tip = data["train"]
     every, max_nfev = (60, 2) if quick else (8, 20)
     start = time.perf_counter()
-    fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress)
+    fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress,
+                   times=times["train"], labels=labels)
     seconds = time.perf_counter() - start
     x = fit.x
     out = dict(model=ROBOT_MODEL, fit_every=every, fit_samples=int(len(u[::every])),
@@ -859,7 +911,8 @@ def run_robot(ref, quick, progress):
     out["evaluated_every"] = stride
     for split, (labels, u_s, tip_s) in data.items():
         # the tendon pulls are the first rows of train.csv: replayed in their own order
-        drive, directions = model.drive(x, u_s)[::stride], model.directions(u_s)[::stride]
+        servo = model.servo(x, u_s, times[split], labels)
+        drive, directions = model.drive(x, servo)[::stride], model.directions(servo)[::stride]
         labels, u_s, tip_s = labels[::stride], u_s[::stride], tip_s[::stride]
         pred = model.predict(x, drive, directions=directions)
         e = pred - tip_s
@@ -875,8 +928,9 @@ def run_robot(ref, quick, progress):
     x0 = x.copy()
     x0[33:36] = 0.0
     out["without_friction_rmse_mm"] = {
-        split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s, every=stride))
-        for split, (_, u_s, tip_s) in data.items()}
+        split: 1e3 * tip_rmse(model.residual(x0, u_s, tip_s, every=stride, times=times[split],
+                                             labels=labels))
+        for split, (labels, u_s, tip_s) in data.items()}
     return out
 
 
