@@ -441,15 +441,17 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # factorization, and its Newton iteration on the residual of the equations of motion
 # (ccdyn_esdirk_set_residual; on its own: the same 62 steps, the tip within 0.009 mm of the
 # old run's and 0.004 mm of an rtol = 1e-10 run's, the old run's 0.013 mm; all three
-# together: 67 steps, the tip within 0.003 mm of a BDF run at rtol = 1e-10).
+# together: 67 steps, the tip within 0.003 mm of a BDF run at rtol = 1e-10), and the
+# convergence rate kept over a refactorization for the drift of h (67 steps, 375 Newton
+# iterations instead of 443, the tip still within 0.003 mm of that BDF run).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "7798861f389027a58daeea39db23af08bb5db7792741b43a7e0ae31aecaf2c54",
-        "9b0a04388f4e2980ca4fe979ca54990918e1dc9c7f1665dfe8e652d6dc806bca"),
+        "5e4286c3da04af1db97061aee71a6cbea1f92b11f03520db234c6f0bd3ace443",
+        "67b1eff431568ba5addd89185fc2ef299738a03a9eb0dbd26c6b3524afbb5313"),
 }
 
 

@@ -168,6 +168,10 @@ def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(
     assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
     distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
     assert distance.max() < 1e-4
+    # Newton keeps its convergence rate over a refactorization for the drift of h: one
+    # iteration per stage where the rate allows (3.8 per step with disks; 4.5 when the rate
+    # started from 1 at every factorization)
+    assert traj.stats["nonlinear_iterations"] <= 4 * traj.stats["steps"]
 
 
 @pytest.mark.parametrize("arcs,slice_inertia,rtol", [(2, "none", 2e-5), (4, "disk", 3e-5),

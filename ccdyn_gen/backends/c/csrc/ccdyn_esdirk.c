@@ -21,7 +21,8 @@
  *     after repeated error test failures;
  *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
- *     at every new factorization, as CVODE does after a setup), is below ESDIRK_NEWTON_TOL in
+ *     at a new factorization after a failure or a jump of h, kept over one for the drift of
+ *     h), is below ESDIRK_NEWTON_TOL in
  *     the error test's norm; it fails when it diverges or after
  *     ESDIRK_NEWTON_ITERS iterations (ccdyn_esdirk_set_newton_iters: the loop allows 8 with
  *     contact, docs/contact.md's Speed);
@@ -161,6 +162,7 @@ static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0
 struct ccdyn_esdirk {
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
     int jumped;   /* the input jumped at the current time (input_changed), no step since */
+    int factored_once;   /* h_factored holds a factorization's step */
     int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
@@ -371,13 +373,21 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
             else e->h *= ESDIRK_NEWTON_SHRINK;
             return 2;
         }
+        const double h_old = e->factored_once ? e->h_factored : 0.0;
         e->factored = 1;
+        e->factored_once = 1;
         e->h_factored = h;
-        /* a new matrix: its convergence rate is not the old one's (CVODE resets crate after
-           every setup). A rate carried over shrinks by 0.3 per iteration and let one Newton
-           iteration from a poor predictor pass, whose leftover error then failed the error
-           test at every smaller step (sections of 4 arcs, Table 1's damping) */
-        e->crate = 1.0;
+        /* a new matrix after a rejection, a Newton failure or a jump of h by more than
+           twice: its convergence rate is not the old one's (CVODE resets crate after every
+           setup). A rate carried over there shrinks by 0.3 per iteration and let one Newton
+           iteration from a poor predictor pass after a rejection, whose leftover error then
+           failed the error test at every smaller step (sections of 4 arcs, Table 1's
+           damping). A refactorization for the drift of h on accepted steps keeps the rate
+           (Newton's rate there was below 0.03 at a fresh matrix, and a reset cost two
+           iterations instead of one at each of the step's three stages: 576 instead of 482
+           iterations on the 8-arc light-damping release with disks, the tip as close to a
+           tight run) */
+        if (*after_failure || h > 2.0 * h_old || h < 0.5 * h_old) e->crate = 1.0;
     }
     weights(e, e->y, NULL);
     memcpy(k, e->fy, (size_t)m * sizeof(double));
