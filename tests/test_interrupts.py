@@ -101,3 +101,49 @@ def test_sigint_stops_solve_ivp():
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_identify():
     _interrupt("identify")
+
+
+def _started_threads(monkeypatch):
+    """The names of the threads started from now on (threading.Thread.start recorded)."""
+    import threading
+    started, start = [], threading.Thread.start
+
+    def recorded(thread):
+        started.append(thread.name)
+        return start(thread)
+    monkeypatch.setattr(threading.Thread, "start", recorded)
+    return started
+
+
+def test_a_compiled_run_on_the_main_thread_starts_no_helper_thread(monkeypatch):
+    """With Python's default SIGINT handler, C holds SIGINT for a compiled run on the main
+    thread (ccdyn_cvode_catch_sigint) and the run stays on it: no thread to start and wake
+    (1 to 2.5 ms a run on a loaded machine); Python's handler is back afterwards (the SIGINT
+    tests above check that Ctrl-C still stops such runs)."""
+    from ccdyn_gen import paper_case
+    robot, q0, qd0, _ = paper_case("free-fall")
+    robot.simulate(q0, qd0, 0.01, progress=False)   # load the compiled loop first
+    started = _started_threads(monkeypatch)
+    traj = robot.simulate(q0, qd0, 0.05, progress=False)
+    assert traj.status == 0 and traj.solver["integrator"] == "compiled"
+    assert started == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_sigint_handler_of_the_programs_own_keeps_the_helper_thread(monkeypatch):
+    """A program's own SIGINT handler is left in place: the run goes to the helper thread and
+    the handler is still the program's afterwards."""
+    from ccdyn_gen import paper_case
+    robot, q0, qd0, _ = paper_case("free-fall")
+    robot.simulate(q0, qd0, 0.01, progress=False)
+
+    def own(signum, frame):
+        pass
+    previous = signal.signal(signal.SIGINT, own)
+    try:
+        started = _started_threads(monkeypatch)
+        traj = robot.simulate(q0, qd0, 0.05, progress=False)
+        assert traj.status == 0 and started == ["ccdyn-run"]
+        assert signal.getsignal(signal.SIGINT) is own
+    finally:
+        signal.signal(signal.SIGINT, previous)

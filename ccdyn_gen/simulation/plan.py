@@ -243,7 +243,8 @@ class _Plan:
                                              interrupt=interrupt, **checked, **along)
             if _on_main_thread():
                 interrupt = _compiled.Interrupt() if interrupt is None else interrupt
-                return _compiled.interruptible(lambda: run(interrupt), interrupt)
+                return _compiled.interruptible(lambda: run(interrupt), interrupt,
+                                               _compiled.sigint_catcher())
             return run()
         tau_fn, constant = _actuation_function(self.actuation_in_run_chart(actuation), self.n)
         jacobian, jac = self.ivp_jacobian(actuation, tau_fn, loads)

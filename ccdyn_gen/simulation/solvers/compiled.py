@@ -119,7 +119,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       (K, k, m) f_n of each obstacle on each station (N), gap (K, k, m) the signed gaps (m),
       touching (K, k, m) where f_n > 0); None without contact.
     interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
-      thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
+      thread SIGINT sets it from C during the run, or the run goes to a helper thread
+      (interruptible), so that Ctrl-C stops it at
       once; elsewhere it runs on the calling thread.
     Returns an IntegrationResult. Raises IntegratorUnavailable when the loop cannot be
     built, ValueError on bad arguments, KeyboardInterrupt when interrupted. An Exception
@@ -140,8 +141,26 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
         return interruptible(lambda: run_checked(robot, duration, actuation, loads,
-                                                 interrupt=interrupt, **options), interrupt)
+                                                 interrupt=interrupt, **options), interrupt,
+                             sigint_catcher(loaded))
     return run_checked(robot, duration, actuation, loads, interrupt=interrupt, **options)
+
+
+def sigint_catcher(loaded=None):
+    """interruptible's catch_sigint for the loaded compiled loop (ccdyn_cvode_catch_sigint):
+    catch(flag) makes SIGINT set the Interrupt's flag array from C (True when it did),
+    catch(None) puts the process's handler back."""
+    loaded = load_integrator() if loaded is None else loaded
+    ffi, lib = loaded.ffi, loaded.lib
+    held = []   # the flag's buffer, alive while C holds a pointer into it
+
+    def catch(flag):
+        if flag is None:
+            held.clear()
+            return bool(lib.ccdyn_cvode_catch_sigint(ffi.NULL))
+        held.append(ffi.from_buffer("int[]", flag))
+        return bool(lib.ccdyn_cvode_catch_sigint(held[-1]))
+    return catch
 
 
 def check_run(robot, q0, qd0, duration, t_eval, *, method, rtol, atol, dynamics_method,

@@ -1,14 +1,18 @@
 """Ctrl-C and threads for the compiled loop.
 
 Python runs its SIGINT handler on the main thread only, and only between bytecodes, never
-inside a long C call. So a run started on the main thread goes to a helper thread while the
-main thread waits (:func:`interruptible`); KeyboardInterrupt there sets the run's
-:class:`Interrupt` flag, which the C loop reads at every evaluation of the right-hand side and
-of its derivatives (ccdyn_cvode_set_interrupt): the run stops at once, and the main thread
-re-raises KeyboardInterrupt. A batch shares one flag among its threads
-(:func:`map_interruptibly`).
+inside a long C call. So while a run started on the main thread is in C, SIGINT sets the run's
+:class:`Interrupt` flag from C (ccdyn_cvode_catch_sigint, in place of Python's handler for
+the run), which the C loop reads at every evaluation of the right-hand side and of its
+derivatives (ccdyn_cvode_set_interrupt): the run stops at once and raises KeyboardInterrupt.
+Where C cannot hold SIGINT (no sigaction, a handler of the program's own in place of
+Python's default, a run inside a callback of a run), the run goes to a helper thread while the
+main thread waits (:func:`interruptible`); KeyboardInterrupt there sets the flag. Starting
+that thread and waking the two threads again cost 1 to 2.5 ms a run on a loaded machine. A
+batch shares one flag among its threads (:func:`map_interruptibly`).
 """
 import contextvars
+import signal
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -30,11 +34,26 @@ class Interrupt:
         return bool(self.flag[0])
 
 
-def interruptible(fn, interrupt):
-    """fn() on a helper thread while this thread waits, so that a KeyboardInterrupt (Ctrl-C)
-    reaches this thread at once although fn spends its time in C: it then sets `interrupt`
-    (which stops the compiled runs given it), waits for fn to return and re-raises. fn runs in
-    a copy of this thread's context (contextvars: numpy.errstate, decimal, ...)."""
+def interruptible(fn, interrupt, catch_sigint=None):
+    """fn() so that Ctrl-C on the main thread stops the compiled runs given `interrupt` at
+    once although fn spends its time in C, and raises KeyboardInterrupt.
+
+    catch_sigint (the compiled loop's, compiled.sigint_catcher; None: none): catch_sigint(flag)
+    makes SIGINT set the flag array from C, True when it did, and catch_sigint(None) puts the
+    handler back. With it, and Python's default SIGINT handler in place, fn runs on this
+    thread. Otherwise fn runs on a helper thread while this thread waits: a KeyboardInterrupt
+    here sets `interrupt`, waits for fn to return and re-raises; fn runs in a copy of this
+    thread's context (contextvars: numpy.errstate, decimal, ...)."""
+    if (catch_sigint is not None
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+            and catch_sigint(interrupt.flag)):
+        try:
+            value = fn()
+        finally:
+            catch_sigint(None)
+        if interrupt.is_set():   # SIGINT after the runs' last look at the flag
+            raise KeyboardInterrupt("the simulation was interrupted")
+        return value
     outcome = {}
     context = contextvars.copy_context()
 

@@ -264,6 +264,15 @@ int ccdyn_cvode_set_jacobian(ccdyn_cvode *run, int kind);
 int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag);
 
 /*
+ * Ctrl-C for runs on the calling thread without a helper thread: with flag not NULL, SIGINT
+ * sets *flag (give it to the runs with ccdyn_cvode_set_interrupt) in place of the process's
+ * handler, until a call with NULL puts that handler back. Returns 1 when it did so, 0 when
+ * it did nothing (no sigaction on this platform, the handler could not be set, a flag held
+ * already, or NULL with none held). The flag must outlive the hold; one flag at a time.
+ */
+int ccdyn_cvode_catch_sigint(volatile int *flag);
+
+/*
  * The run's right-hand side at (t, y): ydot (2n) = [qd, qdd] (with its actuation and loads),
  * and, when jac is not NULL, the Jacobian Newton's method would use there, row-major
  * 2n x 2n (jac[r * 2n + c] = d ydot_r / d y_c), computed by the very functions CVODE calls;

@@ -4,6 +4,11 @@
  * The run, the right-hand side and derivative terms with the callbacks into Python, the
  * output loop, the events, the statistics, the interrupt flag. Hand-written, not generated.
  */
+#if defined(__unix__) || defined(__APPLE__)
+#define _POSIX_C_SOURCE 200809L   /* sigaction (ccdyn_cvode_catch_sigint) */
+#include <signal.h>
+#define CCDYN_HAVE_SIGACTION 1
+#endif
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -377,6 +382,42 @@ int ccdyn_cvode_set_interrupt(ccdyn_cvode *run, const volatile int *flag)
     run->interrupt = flag;
     return 0;
 }
+
+#ifdef CCDYN_HAVE_SIGACTION
+/* the flag SIGINT sets while ccdyn_cvode_catch_sigint holds it, and the handler it replaced */
+static volatile int *volatile sigint_flag = NULL;
+static struct sigaction sigint_previous;
+
+static void sigint_caught(int signal_number)
+{
+    (void)signal_number;
+    if (sigint_flag) *sigint_flag = 1;
+}
+
+int ccdyn_cvode_catch_sigint(volatile int *flag)
+{
+    if (flag) {
+        struct sigaction action;
+        if (sigint_flag) return 0;   /* held already (a run inside a callback of a run) */
+        memset(&action, 0, sizeof action);
+        action.sa_handler = sigint_caught;
+        sigemptyset(&action.sa_mask);
+        action.sa_flags = SA_RESTART;
+        sigint_flag = flag;
+        if (sigaction(SIGINT, &action, &sigint_previous) != 0) {
+            sigint_flag = NULL;
+            return 0;
+        }
+        return 1;
+    }
+    if (!sigint_flag) return 0;
+    sigaction(SIGINT, &sigint_previous, NULL);
+    sigint_flag = NULL;
+    return 1;
+}
+#else   /* no sigaction: the caller keeps its helper thread */
+int ccdyn_cvode_catch_sigint(volatile int *flag) { (void)flag; return 0; }
+#endif
 
 int ccdyn_cvode_block_newton(const ccdyn_cvode *run)
 {
