@@ -118,10 +118,43 @@ def test_t_eval_honoured_and_does_not_change_the_steps(loaded):
     np.testing.assert_array_equal(traj.t, t_sparse)
     np.testing.assert_array_equal(traj.q, sparse.q)
     seen = []
-    integrate(robot, q0, qd0, 0.05, tau, t_sparse, chunks=8,
-              on_chunk=lambda t, calls: seen.append((t, calls)))
+    chunked = integrate(robot, q0, qd0, 0.05, tau, t_sparse, chunks=8,
+                        on_chunk=lambda t, calls: seen.append((t, calls)))
     assert len(seen) == 8 and seen[-1][0] == pytest.approx(0.05)
     assert all(b[1] >= a[1] for a, b in zip(seen, seen[1:]))
+    np.testing.assert_array_equal(chunked.q, sparse.q)   # chunks change no step
+    np.testing.assert_array_equal(chunked.qd, sparse.qd)
+
+
+class _CountingLib:
+    """The loaded loop's lib, counting its ccdyn_cvode_advance calls."""
+
+    def __init__(self, lib):
+        self._lib, self.advances = lib, 0
+
+    def __getattr__(self, name):
+        return getattr(self._lib, name)
+
+    def ccdyn_cvode_advance(self, *args):
+        self.advances += 1
+        return self._lib.ccdyn_cvode_advance(*args)
+
+
+def test_a_run_without_on_chunk_is_one_c_call(loaded, monkeypatch):
+    """The chunks are for on_chunk (the progress bar) only: without it the run goes to its
+    end in one ccdyn_cvode_advance (each chunk cost a C call and its Python, 0.4 ms a run
+    at 64), with it in `chunks`; the same steps either way (above)."""
+    import types
+    counting = _CountingLib(loaded.lib)
+    proxy = types.SimpleNamespace(ffi=loaded.ffi, lib=counting,
+                                  sundials_version=loaded.sundials_version)
+    monkeypatch.setattr(compiled, "load_integrator", lambda: proxy)
+    robot, q0, qd0, tau = paper_case("in-plane")
+    t_eval = np.linspace(0, 0.05, 51)
+    integrate(robot, q0, qd0, 0.05, tau, t_eval)
+    assert counting.advances == 1
+    integrate(robot, q0, qd0, 0.05, tau, t_eval, on_chunk=lambda t, calls: None)
+    assert counting.advances == 1 + compiled.CHUNKS
 
 
 # ---- the edge of the valid region, failures ------------------------------------------------

@@ -100,7 +100,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       (LINEAR_SOLVERS; default DEFAULT_LINEAR_SOLVER, and "block" for "esdirk3", which has
       no dense solve). An unknown name raises TypeError.
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
-    on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
+    on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time
+      (without on_chunk the run is one span: one C call, the same steps).
     tip_wrench, base_motion: constant or callable (ccdyn_gen.simulation.loads; a callable through a cffi
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
@@ -247,7 +248,10 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
         done = 0
         status = RUN_OK
         callback_error = None
-        targets = np.linspace(0.0, duration, max(int(chunks), 1) + 1)[1:]
+        # the spans are for on_chunk only: the steps depend on neither the spans nor the
+        # output times, and each span costs a C call and its Python (64 of them: 0.4 ms)
+        spans = max(int(chunks), 1) if on_chunk is not None else 1
+        targets = np.linspace(0.0, duration, spans + 1)[1:]
         targets[-1] = duration
         for target in targets:
             stop = int(np.searchsorted(t_eval, target, side="right"))
