@@ -43,7 +43,10 @@
 /* ---- Newton's systems by blocks ------------------------------------------------------- */
 
 /* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps in
- * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero */
+ * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero.
+ * The swaps take whole rows (LAPACK's order: the multipliers move with their rows), so that
+ * lu_solve applies them all before the substitutions; the arithmetic is LINPACK's, swap for
+ * swap the same operations on the same values */
 static int lu_factor(double *a, int m, int *pivot)
 {
     for (int k = 0; k < m; ++k) {
@@ -53,9 +56,8 @@ static int lu_factor(double *a, int m, int *pivot)
             if (fabs(a[(size_t)k * m + i]) > big) { big = fabs(a[(size_t)k * m + i]); p = i; }
         pivot[k] = p;
         if (big == 0.0) return k + 1;
-        if (p != k)   /* the rows of the columns still to eliminate (LINPACK's order: the
-                         multipliers stay where they were computed, as lu_solve expects) */
-            for (int j = k; j < m; ++j) {
+        if (p != k)
+            for (int j = 0; j < m; ++j) {
                 double t = a[(size_t)j * m + k];
                 a[(size_t)j * m + k] = a[(size_t)j * m + p];
                 a[(size_t)j * m + p] = t;
@@ -71,17 +73,29 @@ static int lu_factor(double *a, int m, int *pivot)
     return 0;
 }
 
-static void lu_solve(const double *a, int m, const int *pivot, double *b)
+/* b = A^-1 b from lu_factor's factors. The substitutions take two columns per sweep over b,
+ * each element's updates in the same order as one column at a time (the same result to the
+ * bit, half the loads and stores of b) */
+static void lu_solve(const double *restrict a, int m, const int *restrict pivot,
+                     double *restrict b)
 {
-    for (int k = 0; k < m; ++k) {
+    int k;
+    for (k = 0; k < m; ++k) {
         const int p = pivot[k];
         if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-        for (int i = k + 1; i < m; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
     }
-    for (int k = m - 1; k >= 0; --k) {
-        b[k] /= a[(size_t)k * m + k];
-        for (int i = 0; i < k; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    for (k = 0; k + 1 < m; k += 2) {   /* L y = P b, unit diagonal */
+        const double *l0 = a + (size_t)k * m, *l1 = l0 + m;
+        const double b0 = b[k], b1 = (b[k + 1] -= l0[k + 1] * b0);
+        for (int i = k + 2; i < m; ++i) b[i] = (b[i] - l0[i] * b0) - l1[i] * b1;
     }
+    for (k = m - 1; k >= 1; k -= 2) {   /* U x = y */
+        const double *u0 = a + (size_t)k * m, *u1 = u0 - m;
+        const double x0 = (b[k] /= u0[k]);
+        const double x1 = (b[k - 1] = (b[k - 1] - u0[k - 1] * x0) / u1[k - 1]);
+        for (int i = 0; i < k - 1; ++i) b[i] = (b[i] - u0[i] * x0) - u1[i] * x1;
+    }
+    if (k == 0) b[0] /= a[0];
 }
 
 int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot)
@@ -101,8 +115,14 @@ static void newton_solve_forces(int n, const double *terms, double g, const doub
 {
     const double *K = terms;
     double *t = scratch;
+    int j = 0;
     memcpy(t, hr2, (size_t)n * sizeof(double));
-    for (int j = 0; j < n; ++j) {   /* t = hr2 - g K r1, by columns */
+    for (; j + 1 < n; j += 2) {   /* t = hr2 - g K r1, by columns, two per sweep over t */
+        const double *K0 = K + (size_t)j * n, *K1 = K0 + n;
+        const double k0 = -g * r1[j], k1 = -g * r1[j + 1];
+        for (int i = 0; i < n; ++i) t[i] = (t[i] + K0[i] * k0) + K1[i] * k1;
+    }
+    for (; j < n; ++j) {
         const double *Kj = K + (size_t)j * n, k = -g * r1[j];
         for (int i = 0; i < n; ++i) t[i] += Kj[i] * k;
     }
@@ -119,8 +139,16 @@ void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
     const double *r1 = r, *r2 = r + n;
     const double *K = terms, *H = K + 2 * (size_t)n * n;
     double *t = scratch;
+    int j = 0;
     memset(t, 0, (size_t)n * sizeof(double));
-    for (int j = 0; j < n; ++j) {   /* t = H r2 - g K r1, by columns */
+    for (; j + 1 < n; j += 2) {   /* t = H r2 - g K r1, by columns, two per sweep over t */
+        const double *H0 = H + (size_t)j * n, *K0 = K + (size_t)j * n, *H1 = H0 + n,
+                     *K1 = K0 + n;
+        const double h0 = r2[j], k0 = -g * r1[j], h1 = r2[j + 1], k1 = -g * r1[j + 1];
+        for (int i = 0; i < n; ++i)
+            t[i] = (t[i] + (H0[i] * h0 + K0[i] * k0)) + (H1[i] * h1 + K1[i] * k1);
+    }
+    for (; j < n; ++j) {
         const double *Hj = H + (size_t)j * n, *Kj = K + (size_t)j * n;
         const double h = r2[j], k = -g * r1[j];
         for (int i = 0; i < n; ++i) t[i] += Hj[i] * h + Kj[i] * k;
