@@ -33,13 +33,17 @@ def _scalar(value):
     if arr.ndim == 0:
         return float(arr)
     half = arr.size // 2
-    if arr.ndim == 1 and arr.size % 2 == 0 and (arr[:half] == arr[0]).all():
-        rates = arr[half:]
-        if (rates == rates[0]).all():
-            return [float(arr[0]), float(rates[0])]
-        bending = np.delete(rates, np.s_[2::3])
-        if half % 3 == 0 and (bending == rates[0]).all() and (rates[2::3] == rates[2]).all():
-            return [float(arr[0]), float(rates[0]), float(rates[2])]
+    if arr.ndim == 1 and arr.size % 2 == 0:
+        # on Python lists: a few element comparisons of a 2n-vector cost less than NumPy's
+        # calls (np.delete and four reductions were a tenth of a millisecond a run)
+        values = arr.tolist()
+        coordinates, rates = values[:half], values[half:]
+        if coordinates.count(values[0]) == half:
+            if rates.count(rates[0]) == half:
+                return [values[0], rates[0]]
+            if (half % 3 == 0 and all(r == rates[0] for k, r in enumerate(rates) if k % 3 != 2)
+                    and rates[2::3].count(rates[2]) == half // 3):
+                return [values[0], rates[0], rates[2]]
     return arr.tolist()
 
 
