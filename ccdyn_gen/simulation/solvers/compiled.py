@@ -100,7 +100,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       (LINEAR_SOLVERS; default DEFAULT_LINEAR_SOLVER, and "block" for "esdirk3", which has
       no dense solve). An unknown name raises TypeError.
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
-    on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time.
+    on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time
+      (without on_chunk the run is one span: one C call, the same steps).
     tip_wrench, base_motion: constant or callable (ccdyn_gen.simulation.loads; a callable through a cffi
       callback at every rhs evaluation, the callable wrench seeing the robot's chart).
     jacobian: "analytic", "difference" or None (choose_jacobian: DEFAULT_JACOBIAN where the
@@ -119,7 +120,8 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       (K, k, m) f_n of each obstacle on each station (N), gap (K, k, m) the signed gaps (m),
       touching (K, k, m) where f_n > 0); None without contact.
     interrupt: an Interrupt that stops the run (KeyboardInterrupt) once set. On the main
-      thread the run goes to a helper thread (interruptible), so that Ctrl-C stops it at
+      thread SIGINT sets it from C during the run, or the run goes to a helper thread
+      (interruptible), so that Ctrl-C stops it at
       once; elsewhere it runs on the calling thread.
     Returns an IntegrationResult. Raises IntegratorUnavailable when the loop cannot be
     built, ValueError on bad arguments, KeyboardInterrupt when interrupted. An Exception
@@ -140,8 +142,26 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
     if _on_main_thread():
         interrupt = Interrupt() if interrupt is None else interrupt
         return interruptible(lambda: run_checked(robot, duration, actuation, loads,
-                                                 interrupt=interrupt, **options), interrupt)
+                                                 interrupt=interrupt, **options), interrupt,
+                             sigint_catcher(loaded))
     return run_checked(robot, duration, actuation, loads, interrupt=interrupt, **options)
+
+
+def sigint_catcher(loaded=None):
+    """interruptible's catch_sigint for the loaded compiled loop (ccdyn_cvode_catch_sigint):
+    catch(flag) makes SIGINT set the Interrupt's flag array from C (True when it did),
+    catch(None) puts the process's handler back."""
+    loaded = load_integrator() if loaded is None else loaded
+    ffi, lib = loaded.ffi, loaded.lib
+    held = []   # the flag's buffer, alive while C holds a pointer into it
+
+    def catch(flag):
+        if flag is None:
+            held.clear()
+            return bool(lib.ccdyn_cvode_catch_sigint(ffi.NULL))
+        held.append(ffi.from_buffer("int[]", flag))
+        return bool(lib.ccdyn_cvode_catch_sigint(held[-1]))
+    return catch
 
 
 def check_run(robot, q0, qd0, duration, t_eval, *, method, rtol, atol, dynamics_method,
@@ -228,7 +248,10 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
         done = 0
         status = RUN_OK
         callback_error = None
-        targets = np.linspace(0.0, duration, max(int(chunks), 1) + 1)[1:]
+        # the spans are for on_chunk only: the steps depend on neither the spans nor the
+        # output times, and each span costs a C call and its Python (64 of them: 0.4 ms)
+        spans = max(int(chunks), 1) if on_chunk is not None else 1
+        targets = np.linspace(0.0, duration, spans + 1)[1:]
         targets[-1] = duration
         for target in targets:
             stop = int(np.searchsorted(t_eval, target, side="right"))

@@ -21,7 +21,8 @@
  *     after repeated error test failures;
  *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
- *     at every new factorization, as CVODE does after a setup), is below ESDIRK_NEWTON_TOL in
+ *     at a new factorization after a failure or a jump of h, kept over one for the drift of
+ *     h), is below ESDIRK_NEWTON_TOL in
  *     the error test's norm; it fails when it diverges or after
  *     ESDIRK_NEWTON_ITERS iterations (ccdyn_esdirk_set_newton_iters: the loop allows 8 with
  *     contact, docs/contact.md's Speed);
@@ -41,46 +42,100 @@
 
 /* ---- Newton's systems by blocks ------------------------------------------------------- */
 
+/* the index of the largest |c[i]| for i in [k, m) */
+static int pivot_row(const double *c, int k, int m)
+{
+    int p = k;
+    double big = fabs(c[k]);
+    for (int i = k + 1; i < m; ++i)
+        if (fabs(c[i]) > big) { big = fabs(c[i]); p = i; }
+    return p;
+}
+
+static void swap_rows(double *a, int m, int k, int p)
+{
+    for (int j = 0; j < m; ++j) {
+        double t = a[(size_t)j * m + k];
+        a[(size_t)j * m + k] = a[(size_t)j * m + p];
+        a[(size_t)j * m + p] = t;
+    }
+}
+
 /* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps in
- * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero */
+ * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero.
+ * The swaps take whole rows (LAPACK's order: the multipliers move with their rows), so that
+ * lu_solve applies them all before the substitutions; the arithmetic is LINPACK's, swap for
+ * swap the same operations on the same values.
+ * Two elimination steps per sweep over the columns to their right: step k's update of a
+ * column j, then step k + 1's, element by element in the same order as one step at a time
+ * (a swap of two rows below k commutes with step k's update), each skipped where its
+ * multiplier is zero as there */
 static int lu_factor(double *a, int m, int *pivot)
 {
-    for (int k = 0; k < m; ++k) {
-        int p = k;
-        double big = fabs(a[(size_t)k * m + k]);
-        for (int i = k + 1; i < m; ++i)
-            if (fabs(a[(size_t)k * m + i]) > big) { big = fabs(a[(size_t)k * m + i]); p = i; }
+    int k = 0;
+    for (; k + 1 < m; k += 2) {
+        double *c0 = a + (size_t)k * m, *c1 = c0 + m;
+        int p = pivot_row(c0, k, m);
         pivot[k] = p;
-        if (big == 0.0) return k + 1;
-        if (p != k)   /* the rows of the columns still to eliminate (LINPACK's order: the
-                         multipliers stay where they were computed, as lu_solve expects) */
-            for (int j = k; j < m; ++j) {
-                double t = a[(size_t)j * m + k];
-                a[(size_t)j * m + k] = a[(size_t)j * m + p];
-                a[(size_t)j * m + p] = t;
-            }
-        const double inv = 1.0 / a[(size_t)k * m + k];
-        for (int i = k + 1; i < m; ++i) a[(size_t)k * m + i] *= inv;
-        for (int j = k + 1; j < m; ++j) {
-            const double f = a[(size_t)j * m + k];
-            if (f != 0.0)
-                for (int i = k + 1; i < m; ++i) a[(size_t)j * m + i] -= f * a[(size_t)k * m + i];
+        if (c0[p] == 0.0) return k + 1;
+        if (p != k) swap_rows(a, m, k, p);
+        {
+            const double inv = 1.0 / c0[k], f = c1[k];
+            for (int i = k + 1; i < m; ++i) c0[i] *= inv;
+            if (f != 0.0)   /* column k + 1 by step k, for its pivot */
+                for (int i = k + 1; i < m; ++i) c1[i] -= f * c0[i];
         }
+        p = pivot_row(c1, k + 1, m);
+        pivot[k + 1] = p;
+        if (c1[p] == 0.0) return k + 2;
+        if (p != k + 1) swap_rows(a, m, k + 1, p);
+        {
+            const double inv = 1.0 / c1[k + 1];
+            for (int i = k + 2; i < m; ++i) c1[i] *= inv;
+        }
+        for (int j = k + 2; j < m; ++j) {
+            double *cj = a + (size_t)j * m;
+            const double f0 = cj[k];
+            if (f0 != 0.0) cj[k + 1] -= f0 * c0[k + 1];
+            const double f1 = cj[k + 1];
+            if (f0 != 0.0 && f1 != 0.0)
+                for (int i = k + 2; i < m; ++i) cj[i] = (cj[i] - f0 * c0[i]) - f1 * c1[i];
+            else if (f0 != 0.0)
+                for (int i = k + 2; i < m; ++i) cj[i] -= f0 * c0[i];
+            else if (f1 != 0.0)
+                for (int i = k + 2; i < m; ++i) cj[i] -= f1 * c1[i];
+        }
+    }
+    if (k < m) {   /* the last column of an odd m: its pivot only */
+        pivot[k] = k;
+        if (a[(size_t)k * m + k] == 0.0) return k + 1;
     }
     return 0;
 }
 
-static void lu_solve(const double *a, int m, const int *pivot, double *b)
+/* b = A^-1 b from lu_factor's factors. The substitutions take two columns per sweep over b,
+ * each element's updates in the same order as one column at a time (the same result to the
+ * bit, half the loads and stores of b) */
+static void lu_solve(const double *restrict a, int m, const int *restrict pivot,
+                     double *restrict b)
 {
-    for (int k = 0; k < m; ++k) {
+    int k;
+    for (k = 0; k < m; ++k) {
         const int p = pivot[k];
         if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-        for (int i = k + 1; i < m; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
     }
-    for (int k = m - 1; k >= 0; --k) {
-        b[k] /= a[(size_t)k * m + k];
-        for (int i = 0; i < k; ++i) b[i] -= a[(size_t)k * m + i] * b[k];
+    for (k = 0; k + 1 < m; k += 2) {   /* L y = P b, unit diagonal */
+        const double *l0 = a + (size_t)k * m, *l1 = l0 + m;
+        const double b0 = b[k], b1 = (b[k + 1] -= l0[k + 1] * b0);
+        for (int i = k + 2; i < m; ++i) b[i] = (b[i] - l0[i] * b0) - l1[i] * b1;
     }
+    for (k = m - 1; k >= 1; k -= 2) {   /* U x = y */
+        const double *u0 = a + (size_t)k * m, *u1 = u0 - m;
+        const double x0 = (b[k] /= u0[k]);
+        const double x1 = (b[k - 1] = (b[k - 1] - u0[k - 1] * x0) / u1[k - 1]);
+        for (int i = 0; i < k - 1; ++i) b[i] = (b[i] - u0[i] * x0) - u1[i] * x1;
+    }
+    if (k == 0) b[0] /= a[0];
 }
 
 int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot)
@@ -100,8 +155,14 @@ static void newton_solve_forces(int n, const double *terms, double g, const doub
 {
     const double *K = terms;
     double *t = scratch;
+    int j = 0;
     memcpy(t, hr2, (size_t)n * sizeof(double));
-    for (int j = 0; j < n; ++j) {   /* t = hr2 - g K r1, by columns */
+    for (; j + 1 < n; j += 2) {   /* t = hr2 - g K r1, by columns, two per sweep over t */
+        const double *K0 = K + (size_t)j * n, *K1 = K0 + n;
+        const double k0 = -g * r1[j], k1 = -g * r1[j + 1];
+        for (int i = 0; i < n; ++i) t[i] = (t[i] + K0[i] * k0) + K1[i] * k1;
+    }
+    for (; j < n; ++j) {
         const double *Kj = K + (size_t)j * n, k = -g * r1[j];
         for (int i = 0; i < n; ++i) t[i] += Kj[i] * k;
     }
@@ -118,8 +179,16 @@ void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
     const double *r1 = r, *r2 = r + n;
     const double *K = terms, *H = K + 2 * (size_t)n * n;
     double *t = scratch;
+    int j = 0;
     memset(t, 0, (size_t)n * sizeof(double));
-    for (int j = 0; j < n; ++j) {   /* t = H r2 - g K r1, by columns */
+    for (; j + 1 < n; j += 2) {   /* t = H r2 - g K r1, by columns, two per sweep over t */
+        const double *H0 = H + (size_t)j * n, *K0 = K + (size_t)j * n, *H1 = H0 + n,
+                     *K1 = K0 + n;
+        const double h0 = r2[j], k0 = -g * r1[j], h1 = r2[j + 1], k1 = -g * r1[j + 1];
+        for (int i = 0; i < n; ++i)
+            t[i] = (t[i] + (H0[i] * h0 + K0[i] * k0)) + (H1[i] * h1 + K1[i] * k1);
+    }
+    for (; j < n; ++j) {
         const double *Hj = H + (size_t)j * n, *Kj = K + (size_t)j * n;
         const double h = r2[j], k = -g * r1[j];
         for (int i = 0; i < n; ++i) t[i] += Hj[i] * h + Kj[i] * k;
@@ -161,6 +230,7 @@ static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0
 struct ccdyn_esdirk {
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
     int jumped;   /* the input jumped at the current time (input_changed), no step since */
+    int factored_once;   /* h_factored holds a factorization's step */
     int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
@@ -371,13 +441,21 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
             else e->h *= ESDIRK_NEWTON_SHRINK;
             return 2;
         }
+        const double h_old = e->factored_once ? e->h_factored : 0.0;
         e->factored = 1;
+        e->factored_once = 1;
         e->h_factored = h;
-        /* a new matrix: its convergence rate is not the old one's (CVODE resets crate after
-           every setup). A rate carried over shrinks by 0.3 per iteration and let one Newton
-           iteration from a poor predictor pass, whose leftover error then failed the error
-           test at every smaller step (sections of 4 arcs, Table 1's damping) */
-        e->crate = 1.0;
+        /* a new matrix after a rejection, a Newton failure or a jump of h by more than
+           twice: its convergence rate is not the old one's (CVODE resets crate after every
+           setup). A rate carried over there shrinks by 0.3 per iteration and let one Newton
+           iteration from a poor predictor pass after a rejection, whose leftover error then
+           failed the error test at every smaller step (sections of 4 arcs, Table 1's
+           damping). A refactorization for the drift of h on accepted steps keeps the rate
+           (Newton's rate there was below 0.03 at a fresh matrix, and a reset cost two
+           iterations instead of one at each of the step's three stages: 576 instead of 482
+           iterations on the 8-arc light-damping release with disks, the tip as close to a
+           tight run) */
+        if (*after_failure || h > 2.0 * h_old || h < 0.5 * h_old) e->crate = 1.0;
     }
     weights(e, e->y, NULL);
     memcpy(k, e->fy, (size_t)m * sizeof(double));
