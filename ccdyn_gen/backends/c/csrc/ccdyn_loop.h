@@ -175,4 +175,11 @@ int ccdyn_loop_contact_force(ccdyn_cvode *run, const double *q, const double *qd
                              double *gen, double *dgen_dqd);
 void ccdyn_loop_free_contact(ccdyn_cvode *run);
 
+/* ccdyn_batch_derivatives.c (the library's declaration is in ccdyn_internal.h, which the
+   loop does not include): the forward dynamics' derivatives of one state for the loop's dense
+   Jacobian, the slices' rotation taken (an iteration matrix, not the exact derivatives) */
+int ccdyn_loop_forward_dynamics_derivatives(int n_segments, const double *q, const double *qd,
+                                            const double *tau, const double *ext,
+                                            const double *p, double *work, double *out);
+
 #endif
