@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ccdyn_gen.backends.c.build import CONTACT_SOURCE, c_include_dirs, c_sources
+from ccdyn_gen.backends.c.build import CONTACT_SOURCE, c_include_dirs, c_sources, cvode_sources
 
 DRIVER = Path(__file__).with_name("c") / "sanitize_driver.c"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic-errors"]
@@ -53,6 +53,19 @@ def test_the_c_library_compiles_cleanly_and_runs(build, tmp_path):
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout.startswith("calls ")
+
+
+@pytest.mark.slow  # a strict compile of each of the loop's files
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+@pytest.mark.parametrize("build", ["gcc-portable", "gcc"])
+def test_the_loops_sources_compile_cleanly(build):
+    """The compiled loop's own files (the driver, its stations, the contact, CVODE, the
+    ESDIRK) under the same strict flags: a function called without its declaration in view
+    (an implicit declaration, which C99 does not allow) is an error here, where the loop's
+    cffi build only warns."""
+    cc, flags = BUILDS[build]
+    for source in cvode_sources():
+        _run([cc, *flags, "-fsyntax-only", *_includes(), source])
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
