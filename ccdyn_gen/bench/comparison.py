@@ -89,11 +89,8 @@ def _timed(run, repeat):
 # ---- ccdyn -----------------------------------------------------------------------------------
 def ccdyn_robot(arcs, damping, slice_inertia="none"):
     """The study's robot (docs/studies/cosserat.py, ccdyn_robot) with k arcs per section."""
-    s = Segment.paper()
-    section = Segment(radius=s.radius, rest_length=s.rest_length,
-                      youngs_modulus=s.youngs_modulus, bending_stiffness=s.bending_stiffness,
-                      mass=s.mass, damping=damping)
-    return Robot([section] * 2, arcs=arcs, coordinates="bending", damping_model="isotropic",
+    return Robot([Segment.paper(damping=damping)] * 2, arcs=arcs, coordinates="bending",
+                 damping_model="isotropic",
                  slice_inertia=slice_inertia, backend="c")
 
 

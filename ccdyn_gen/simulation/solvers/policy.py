@@ -27,10 +27,9 @@ DEFAULT_SOLVER = DEFAULT_SOLVERS["c"]
 #: (Euclidean) of a tight run for a release in any bending plane, sections of 2 to 16 arcs,
 #: with rotating slices or without, a small fraction of the model's own error
 #: (docs/simulation.md; 3e-5 broke 0.1 mm at 8 and 16 arcs with light damping). Where the
-#: analytic Jacobian does
-#: not apply (an actuation or loads given as functions of time), or with an option only
-#: CVODE's methods take (max_order, linear_solver="dense", nonlinear="fixed-point"),
-#: STIFF_SOLVER_BDF instead: CVODE's BDF limited to order 2, the highest A-stable order,
+#: analytic Jacobian does not apply (an actuation or loads given as functions of time), or
+#: with an option only CVODE's methods take (max_order, linear_solver="dense",
+#: nonlinear="fixed-point"), STIFF_SOLVER_BDF instead: CVODE's BDF limited to order 2, the highest A-stable order,
 #: rtol 1e-5.
 #: atol is the coordinates' absolute tolerance (rad, m) and rate_atol the rates' (rad/s,
 #: m/s): rate errors far below the coordinates' scale times the slowest bending frequency

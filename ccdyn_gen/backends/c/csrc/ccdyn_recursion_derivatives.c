@@ -109,23 +109,23 @@ static void add_disk_terms(const chart_t *chart, const double *qi, const double 
         chart->disk_inertia(x, qdi, qddi, base, Qx, mass, ps, minus);
         for (int r = 0; r < 9; ++r) Fq[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
     }
-    for (int c = 0; c < 3; ++c) {   /* by qd_i[c]: quadratic, a unit-scale step */
-        const double h = fmax(fabs(qdi[c]), 1.0);
-        memcpy(x, qdi, 3 * sizeof(double));
-        x[c] = qdi[c] + h;
-        chart->disk_inertia(qi, x, qddi, base, Qv, mass, ps, plus);
-        x[c] = qdi[c] - h;
-        chart->disk_inertia(qi, x, qddi, base, Qv, mass, ps, minus);
-        for (int r = 0; r < 9; ++r) Fqd[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
-    }
-    for (int c = 0; c < 3; ++c) {   /* by omega[c] (base[0..2]): quadratic as well */
-        const double h = fmax(fabs(base[c]), 1.0);
-        memcpy(x, base, 9 * sizeof(double));
-        x[c] = base[c] + h;
-        chart->disk_inertia(qi, qdi, qddi, x, Qv, mass, ps, plus);
-        x[c] = base[c] - h;
-        chart->disk_inertia(qi, qdi, qddi, x, Qv, mass, ps, minus);
-        for (int r = 0; r < 9; ++r) Fw[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
+    /* by qd_i[c] (rate 0) and by omega[c] = base[c] (rate 1): quadratic in both, a
+       unit-scale step; x is the argument varied, the other one is passed as it is */
+    for (int rate = 0; rate < 2; ++rate) {
+        const double *v = rate == 0 ? qdi : base;
+        double *D = rate == 0 ? Fqd : Fw;
+        memcpy(x, v, (rate == 0 ? 3 : 9) * sizeof(double));
+        for (int c = 0; c < 3; ++c) {
+            const double h = fmax(fabs(v[c]), 1.0);
+            x[c] = v[c] + h;
+            chart->disk_inertia(qi, rate == 0 ? x : qdi, qddi, rate == 0 ? base : x, Qv, mass,
+                                ps, plus);
+            x[c] = v[c] - h;
+            chart->disk_inertia(qi, rate == 0 ? x : qdi, qddi, rate == 0 ? base : x, Qv, mass,
+                                ps, minus);
+            x[c] = v[c];
+            for (int r = 0; r < 9; ++r) D[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
+        }
     }
 }
 
