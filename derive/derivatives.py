@@ -57,6 +57,9 @@ DIFFERENTIATE = {
     "segment_frame": (("q", None),),
     "segment_elastic": (("q", None), ("qd", None)),
     "segment_actuation": (("q", None),),
+    # the slices' rotation (slice inertia model "disk"): like segment_inertia (its
+    # derivatives by alpha, a and qdd are the columns of K_rot, the disk mass kernel's)
+    "segment_disk_inertia": (("q", None), ("qd", None), ("base", (0, 1, 2))),
 }
 # value kernels whose derivative kernel leaves the values out (the recursion calls the value
 # kernel itself, so that e.g. H from these frames is bit for bit the mass matrix's)

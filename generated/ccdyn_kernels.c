@@ -9030,6 +9030,758 @@ void ccdyn_segment_actuation_derivatives(const double *q, const double *p, doubl
 }
 
 /*
+ * Derivatives of segment_disk_inertia by q, qd, base[0:3], with the values (total
+ * derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d
+ * theta). d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Inertia load of
+ * the slices' rotation (thin disks of radius R: R^2/4 about the diameters, R^2/2 about
+ * the backbone, per unit mass): extended force (zero), moment about the base point (base
+ * frame) and own generalized force, m sum_k c_k J_k^T o Q_v o h_k over the frame vectors
+ * e_1, e_2.
+ * (rotating slices (lifts A5), differentiated)
+ * inputs:
+ *   q[0]: theta (bending angle, rad)
+ *   q[1]: r (curvature radius, m)
+ *   q[2]: phi (bending-plane angle, rad)
+ *   qd[0]: theta rate
+ *   qd[1]: r rate
+ *   qd[2]: phi rate
+ *   qdd[0]: theta acceleration
+ *   qdd[1]: r acceleration
+ *   qdd[2]: phi acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v (regularized basis)[0][0]
+ *   Qv[1]: Q_v (regularized basis)[0][1]
+ *   Qv[2]: Q_v (regularized basis)[0][2]
+ *   Qv[3]: Q_v (regularized basis)[0][3]
+ *   Qv[4]: Q_v (regularized basis)[0][4]
+ *   Qv[5]: Q_v (regularized basis)[0][5]
+ *   Qv[6]: Q_v (regularized basis)[0][6]
+ *   Qv[7]: Q_v (regularized basis)[0][7]
+ *   Qv[8]: Q_v (regularized basis)[0][8]
+ *   Qv[9]: Q_v (regularized basis)[1][0]
+ *   Qv[10]: Q_v (regularized basis)[1][1]
+ *   Qv[11]: Q_v (regularized basis)[1][2]
+ *   Qv[12]: Q_v (regularized basis)[1][3]
+ *   Qv[13]: Q_v (regularized basis)[1][4]
+ *   Qv[14]: Q_v (regularized basis)[1][5]
+ *   Qv[15]: Q_v (regularized basis)[1][6]
+ *   Qv[16]: Q_v (regularized basis)[1][7]
+ *   Qv[17]: Q_v (regularized basis)[1][8]
+ *   Qv[18]: Q_v (regularized basis)[2][0]
+ *   Qv[19]: Q_v (regularized basis)[2][1]
+ *   Qv[20]: Q_v (regularized basis)[2][2]
+ *   Qv[21]: Q_v (regularized basis)[2][3]
+ *   Qv[22]: Q_v (regularized basis)[2][4]
+ *   Qv[23]: Q_v (regularized basis)[2][5]
+ *   Qv[24]: Q_v (regularized basis)[2][6]
+ *   Qv[25]: Q_v (regularized basis)[2][7]
+ *   Qv[26]: Q_v (regularized basis)[2][8]
+ *   Qv[27]: Q_v (regularized basis)[3][0]
+ *   Qv[28]: Q_v (regularized basis)[3][1]
+ *   Qv[29]: Q_v (regularized basis)[3][2]
+ *   Qv[30]: Q_v (regularized basis)[3][3]
+ *   Qv[31]: Q_v (regularized basis)[3][4]
+ *   Qv[32]: Q_v (regularized basis)[3][5]
+ *   Qv[33]: Q_v (regularized basis)[3][6]
+ *   Qv[34]: Q_v (regularized basis)[3][7]
+ *   Qv[35]: Q_v (regularized basis)[3][8]
+ *   Qv[36]: Q_v (regularized basis)[4][0]
+ *   Qv[37]: Q_v (regularized basis)[4][1]
+ *   Qv[38]: Q_v (regularized basis)[4][2]
+ *   Qv[39]: Q_v (regularized basis)[4][3]
+ *   Qv[40]: Q_v (regularized basis)[4][4]
+ *   Qv[41]: Q_v (regularized basis)[4][5]
+ *   Qv[42]: Q_v (regularized basis)[4][6]
+ *   Qv[43]: Q_v (regularized basis)[4][7]
+ *   Qv[44]: Q_v (regularized basis)[4][8]
+ *   dQv[0]: d/dtheta of Qv[0]
+ *   dQv[1]: d/dtheta of Qv[1]
+ *   dQv[2]: d/dtheta of Qv[2]
+ *   dQv[3]: d/dtheta of Qv[3]
+ *   dQv[4]: d/dtheta of Qv[4]
+ *   dQv[5]: d/dtheta of Qv[5]
+ *   dQv[6]: d/dtheta of Qv[6]
+ *   dQv[7]: d/dtheta of Qv[7]
+ *   dQv[8]: d/dtheta of Qv[8]
+ *   dQv[9]: d/dtheta of Qv[9]
+ *   dQv[10]: d/dtheta of Qv[10]
+ *   dQv[11]: d/dtheta of Qv[11]
+ *   dQv[12]: d/dtheta of Qv[12]
+ *   dQv[13]: d/dtheta of Qv[13]
+ *   dQv[14]: d/dtheta of Qv[14]
+ *   dQv[15]: d/dtheta of Qv[15]
+ *   dQv[16]: d/dtheta of Qv[16]
+ *   dQv[17]: d/dtheta of Qv[17]
+ *   dQv[18]: d/dtheta of Qv[18]
+ *   dQv[19]: d/dtheta of Qv[19]
+ *   dQv[20]: d/dtheta of Qv[20]
+ *   dQv[21]: d/dtheta of Qv[21]
+ *   dQv[22]: d/dtheta of Qv[22]
+ *   dQv[23]: d/dtheta of Qv[23]
+ *   dQv[24]: d/dtheta of Qv[24]
+ *   dQv[25]: d/dtheta of Qv[25]
+ *   dQv[26]: d/dtheta of Qv[26]
+ *   dQv[27]: d/dtheta of Qv[27]
+ *   dQv[28]: d/dtheta of Qv[28]
+ *   dQv[29]: d/dtheta of Qv[29]
+ *   dQv[30]: d/dtheta of Qv[30]
+ *   dQv[31]: d/dtheta of Qv[31]
+ *   dQv[32]: d/dtheta of Qv[32]
+ *   dQv[33]: d/dtheta of Qv[33]
+ *   dQv[34]: d/dtheta of Qv[34]
+ *   dQv[35]: d/dtheta of Qv[35]
+ *   dQv[36]: d/dtheta of Qv[36]
+ *   dQv[37]: d/dtheta of Qv[37]
+ *   dQv[38]: d/dtheta of Qv[38]
+ *   dQv[39]: d/dtheta of Qv[39]
+ *   dQv[40]: d/dtheta of Qv[40]
+ *   dQv[41]: d/dtheta of Qv[41]
+ *   dQv[42]: d/dtheta of Qv[42]
+ *   dQv[43]: d/dtheta of Qv[43]
+ *   dQv[44]: d/dtheta of Qv[44]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force theta
+ *   force[7]: own generalized force r
+ *   force[8]: own generalized force phi
+ *   dforce_dq[0]: d force[0] / d q[0]
+ *   dforce_dq[1]: d force[0] / d q[1]
+ *   dforce_dq[2]: d force[0] / d q[2]
+ *   dforce_dq[3]: d force[1] / d q[0]
+ *   dforce_dq[4]: d force[1] / d q[1]
+ *   dforce_dq[5]: d force[1] / d q[2]
+ *   dforce_dq[6]: d force[2] / d q[0]
+ *   dforce_dq[7]: d force[2] / d q[1]
+ *   dforce_dq[8]: d force[2] / d q[2]
+ *   dforce_dq[9]: d force[3] / d q[0]
+ *   dforce_dq[10]: d force[3] / d q[1]
+ *   dforce_dq[11]: d force[3] / d q[2]
+ *   dforce_dq[12]: d force[4] / d q[0]
+ *   dforce_dq[13]: d force[4] / d q[1]
+ *   dforce_dq[14]: d force[4] / d q[2]
+ *   dforce_dq[15]: d force[5] / d q[0]
+ *   dforce_dq[16]: d force[5] / d q[1]
+ *   dforce_dq[17]: d force[5] / d q[2]
+ *   dforce_dq[18]: d force[6] / d q[0]
+ *   dforce_dq[19]: d force[6] / d q[1]
+ *   dforce_dq[20]: d force[6] / d q[2]
+ *   dforce_dq[21]: d force[7] / d q[0]
+ *   dforce_dq[22]: d force[7] / d q[1]
+ *   dforce_dq[23]: d force[7] / d q[2]
+ *   dforce_dq[24]: d force[8] / d q[0]
+ *   dforce_dq[25]: d force[8] / d q[1]
+ *   dforce_dq[26]: d force[8] / d q[2]
+ *   dforce_dqd[0]: d force[0] / d qd[0]
+ *   dforce_dqd[1]: d force[0] / d qd[1]
+ *   dforce_dqd[2]: d force[0] / d qd[2]
+ *   dforce_dqd[3]: d force[1] / d qd[0]
+ *   dforce_dqd[4]: d force[1] / d qd[1]
+ *   dforce_dqd[5]: d force[1] / d qd[2]
+ *   dforce_dqd[6]: d force[2] / d qd[0]
+ *   dforce_dqd[7]: d force[2] / d qd[1]
+ *   dforce_dqd[8]: d force[2] / d qd[2]
+ *   dforce_dqd[9]: d force[3] / d qd[0]
+ *   dforce_dqd[10]: d force[3] / d qd[1]
+ *   dforce_dqd[11]: d force[3] / d qd[2]
+ *   dforce_dqd[12]: d force[4] / d qd[0]
+ *   dforce_dqd[13]: d force[4] / d qd[1]
+ *   dforce_dqd[14]: d force[4] / d qd[2]
+ *   dforce_dqd[15]: d force[5] / d qd[0]
+ *   dforce_dqd[16]: d force[5] / d qd[1]
+ *   dforce_dqd[17]: d force[5] / d qd[2]
+ *   dforce_dqd[18]: d force[6] / d qd[0]
+ *   dforce_dqd[19]: d force[6] / d qd[1]
+ *   dforce_dqd[20]: d force[6] / d qd[2]
+ *   dforce_dqd[21]: d force[7] / d qd[0]
+ *   dforce_dqd[22]: d force[7] / d qd[1]
+ *   dforce_dqd[23]: d force[7] / d qd[2]
+ *   dforce_dqd[24]: d force[8] / d qd[0]
+ *   dforce_dqd[25]: d force[8] / d qd[1]
+ *   dforce_dqd[26]: d force[8] / d qd[2]
+ *   dforce_dbase[0]: d force[0] / d base[0]
+ *   dforce_dbase[1]: d force[0] / d base[1]
+ *   dforce_dbase[2]: d force[0] / d base[2]
+ *   dforce_dbase[3]: d force[1] / d base[0]
+ *   dforce_dbase[4]: d force[1] / d base[1]
+ *   dforce_dbase[5]: d force[1] / d base[2]
+ *   dforce_dbase[6]: d force[2] / d base[0]
+ *   dforce_dbase[7]: d force[2] / d base[1]
+ *   dforce_dbase[8]: d force[2] / d base[2]
+ *   dforce_dbase[9]: d force[3] / d base[0]
+ *   dforce_dbase[10]: d force[3] / d base[1]
+ *   dforce_dbase[11]: d force[3] / d base[2]
+ *   dforce_dbase[12]: d force[4] / d base[0]
+ *   dforce_dbase[13]: d force[4] / d base[1]
+ *   dforce_dbase[14]: d force[4] / d base[2]
+ *   dforce_dbase[15]: d force[5] / d base[0]
+ *   dforce_dbase[16]: d force[5] / d base[1]
+ *   dforce_dbase[17]: d force[5] / d base[2]
+ *   dforce_dbase[18]: d force[6] / d base[0]
+ *   dforce_dbase[19]: d force[6] / d base[1]
+ *   dforce_dbase[20]: d force[6] / d base[2]
+ *   dforce_dbase[21]: d force[7] / d base[0]
+ *   dforce_dbase[22]: d force[7] / d base[1]
+ *   dforce_dbase[23]: d force[7] / d base[2]
+ *   dforce_dbase[24]: d force[8] / d base[0]
+ *   dforce_dbase[25]: d force[8] / d base[1]
+ *   dforce_dbase[26]: d force[8] / d base[2]
+ */
+void ccdyn_segment_disk_inertia_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, const double *m, const double *p, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)dQv;
+    (void)m;
+    (void)p;
+    const double t0 = base[1]*base[2];
+    const double t1 = base[3] + t0;
+    const double t2 = sin(q[2]);
+    const double t3 = (qd[0]*qd[0]);
+    const double t4 = t2*t3;
+    const double t5 = Qv[4]*t4;
+    const double t6 = t2*qdd[0];
+    const double t7 = cos(q[2]);
+    const double t8 = 2*qd[2];
+    const double t9 = t8*qd[0];
+    const double t10 = t6 + t7*t9;
+    const double t11 = -t10;
+    const double t12 = (t2*t2);
+    const double t13 = base[0]*t12;
+    const double t14 = 2*t13;
+    const double t15 = t14*qd[0];
+    const double t16 = 2*base[1]*t2*t7*qd[0] - t15;
+    const double t17 = qdd[2]*t7;
+    const double t18 = (base[0]*base[0]);
+    const double t19 = t18*t2;
+    const double t20 = (base[1]*base[1]);
+    const double t21 = t2*t20;
+    const double t22 = (qd[2]*qd[2]);
+    const double t23 = t2*t22;
+    const double t24 = -t17 + t19 + t21 + t23;
+    const double t25 = (t7*t7);
+    const double t26 = base[1]*t12;
+    const double t27 = base[0]*base[2];
+    const double t28 = t2*t7;
+    const double t29 = t27*t28;
+    const double t30 = 4*qd[2];
+    const double t31 = base[0]*t28;
+    const double t32 = base[3]*t12 + t0*t12;
+    const double t33 = base[4]*t2*t7 + 2*base[1]*qd[2]*t25 - t26*t8 - t29 - t30*t31 - t32;
+    const double t34 = (p[0]*p[0]);
+    const double t35 = (1.0/4.0)*t34;
+    const double t36 = Qv[31]*t4;
+    const double t37 = Qv[27]*t1 + Qv[28]*t24 + Qv[30]*t11 + Qv[32]*t33 + Qv[34]*t16 - t36;
+    const double t38 = t12*t35;
+    const double t39 = t37*t38;
+    const double t40 = -base[4] + base[0]*base[2];
+    const double t41 = base[3]*t2*t7;
+    const double t42 = base[0]*t25;
+    const double t43 = t0*t7;
+    const double t44 = t2*t43;
+    const double t45 = base[1]*t28;
+    const double t46 = -base[4]*t25 + t25*t27;
+    const double t47 = 2*base[0]*qd[2]*t12 - t30*t45 - t41 - t42*t8 - t44 - t46;
+    const double t48 = -2*base[1]*t25*qd[0];
+    const double t49 = 2*qd[0];
+    const double t50 = -t31*t49 - t48;
+    const double t51 = qdd[2]*t2 + t18*t7 + t20*t7 + t22*t7;
+    const double t52 = t2*t9 - t7*qdd[0];
+    const double t53 = t3*t7;
+    const double t54 = Qv[28]*t51 + Qv[30]*t52 - Qv[31]*t53;
+    const double t55 = Qv[27]*t40 + Qv[32]*t47 + Qv[34]*t50 + t54;
+    const double t56 = t28*t35;
+    const double t57 = base[0]*base[1];
+    const double t58 = base[5] + t57;
+    const double t59 = t19*t7;
+    const double t60 = -base[5]*t25;
+    const double t61 = t25*t57;
+    const double t62 = t60 - t61;
+    const double t63 = qdd[2]*t12;
+    const double t64 = qdd[2]*t25;
+    const double t65 = (base[2]*base[2]);
+    const double t66 = t28*t65;
+    const double t67 = t23*t7;
+    const double t68 = base[2]*t28;
+    const double t69 = t30*t68 + t63 - t64 + t66 + 4*t67;
+    const double t70 = t59 + t62 + t69;
+    const double t71 = t6*t7;
+    const double t72 = base[2]*t25;
+    const double t73 = 2*t72;
+    const double t74 = t73*qd[0];
+    const double t75 = t25*t8;
+    const double t76 = t75*qd[0];
+    const double t77 = 2*qd[2]*t12*qd[0] - t71 - t74 - t76;
+    const double t78 = t4*t7;
+    const double t79 = Qv[17]*t78;
+    const double t80 = -t79;
+    const double t81 = base[0]*t2;
+    const double t82 = base[3]*t7 - t43 - t8*t81;
+    const double t83 = base[0]*t7;
+    const double t84 = Qv[12]*t49;
+    const double t85 = Qv[10]*t82 + t83*t84;
+    const double t86 = Qv[9]*t58 + Qv[14]*t70 + Qv[16]*t77 + t80 + t85;
+    const double t87 = t35*t7;
+    const double t88 = t81*t84;
+    const double t89 = Qv[17]*t3;
+    const double t90 = t12*t89;
+    const double t91 = -t18 - t65;
+    const double t92 = base[3]*t2 - t0*t2 + t8*t83;
+    const double t93 = t12*qdd[0];
+    const double t94 = t28*t30;
+    const double t95 = t49*t68 + t94*qd[0];
+    const double t96 = -t93 - t95;
+    const double t97 = t28*t57;
+    const double t98 = -t12*t65;
+    const double t99 = -t12*t18 + t98;
+    const double t100 = 2*t22;
+    const double t101 = base[5]*t28;
+    const double t102 = base[2]*t12;
+    const double t103 = t17*t2;
+    const double t104 = qd[2]*t73 - t100*t12 + t100*t25 + t101 - t102*t8 + 2*t103;
+    const double t105 = -t104 - t97 - t99;
+    const double t106 = Qv[9]*t91 + Qv[10]*t92 + Qv[14]*t105 + Qv[16]*t96 + t88 - t90;
+    const double t107 = t2*t35;
+    const double t108 = Qv[1]*t51 + Qv[3]*t52 - Qv[4]*t53;
+    const double t109 = t25*t35;
+    const double t110 = -t109*t55;
+    const double t111 = base[1]*t2;
+    const double t112 = t111*t84;
+    const double t113 = -base[5] + base[0]*base[1];
+    const double t114 = base[4]*t2;
+    const double t115 = base[1]*t7;
+    const double t116 = t114 + t115*t8 + t2*t27;
+    const double t117 = -t116;
+    const double t118 = t12*t8;
+    const double t119 = t102*t49 + t118*qd[0] - t71 - t76;
+    const double t120 = t21*t7;
+    const double t121 = base[5]*t12;
+    const double t122 = t12*t57;
+    const double t123 = t121 - t122;
+    const double t124 = t120 + t123 + t69;
+    const double t125 = Qv[9]*t113 + Qv[10]*t117 + Qv[14]*t124 + Qv[16]*t119 - t112 + t80;
+    const double t126 = -t20 - t65;
+    const double t127 = t25*t65;
+    const double t128 = t127 + t20*t25;
+    const double t129 = t104 + t128 - t97;
+    const double t130 = -t25*qdd[0];
+    const double t131 = t130 + t95;
+    const double t132 = -base[4]*t7 + 2*base[1]*qd[2]*t2 - t27*t7;
+    const double t133 = -t25*t89;
+    const double t134 = Qv[10]*t132 - t115*t84 + t133;
+    const double t135 = Qv[9]*t126 + Qv[14]*t129 + Qv[16]*t131 + t134;
+    const double t136 = Qv[3]*t49;
+    const double t137 = -Qv[8]*t78;
+    const double t138 = Qv[35]*t78;
+    const double t139 = -t138;
+    const double t140 = Qv[30]*t49;
+    const double t141 = Qv[28]*t82 + t140*t83;
+    const double t142 = Qv[27]*t58 + Qv[32]*t70 + Qv[34]*t77 + t139 + t141;
+    const double t143 = t111*t140;
+    const double t144 = Qv[27]*t113 + Qv[28]*t117 + Qv[32]*t124 + Qv[34]*t119 + t139 - t143;
+    const double t145 = t140*t81;
+    const double t146 = Qv[35]*t3;
+    const double t147 = t12*t146;
+    const double t148 = Qv[27]*t91 + Qv[28]*t92 + Qv[32]*t105 + Qv[34]*t96 + t145 - t147;
+    const double t149 = -t146*t25;
+    const double t150 = Qv[28]*t132 - t115*t140 + t149;
+    const double t151 = Qv[27]*t126 + Qv[32]*t129 + Qv[34]*t131 + t150;
+    const double t152 = Qv[22]*t4;
+    const double t153 = Qv[18]*t1 + Qv[19]*t24 + Qv[21]*t11 + Qv[23]*t33 + Qv[25]*t16 - t152;
+    const double t154 = Qv[19]*t51 + Qv[21]*t52 - Qv[22]*t53;
+    const double t155 = Qv[18]*t40 + Qv[23]*t47 + Qv[25]*t50 + t154;
+    const double t156 = Qv[44]*t78;
+    const double t157 = -t156;
+    const double t158 = Qv[39]*t49;
+    const double t159 = Qv[37]*t82 + t158*t83;
+    const double t160 = Qv[36]*t58 + Qv[41]*t70 + Qv[43]*t77 + t157 + t159;
+    const double t161 = t111*t158;
+    const double t162 = Qv[36]*t113 + Qv[37]*t117 + Qv[41]*t124 + Qv[43]*t119 + t157 - t161;
+    const double t163 = t158*t81;
+    const double t164 = Qv[44]*t3;
+    const double t165 = t12*t164;
+    const double t166 = Qv[36]*t91 + Qv[37]*t92 + Qv[41]*t105 + Qv[43]*t96 + t163 - t165;
+    const double t167 = -t164*t25;
+    const double t168 = Qv[37]*t132 - t115*t158 + t167;
+    const double t169 = Qv[36]*t126 + Qv[41]*t129 + Qv[43]*t131 + t168;
+    const double t170 = Qv[13]*t4;
+    const double t171 = Qv[9]*t1 + Qv[10]*t24 + Qv[12]*t11 + Qv[14]*t33 + Qv[16]*t16 - t170;
+    const double t172 = Qv[10]*t51 + Qv[12]*t52 - Qv[13]*t53;
+    const double t173 = Qv[9]*t40 + Qv[14]*t47 + Qv[16]*t50 + t172;
+    const double t174 = t12 - t25;
+    const double t175 = t174*t35;
+    const double t176 = (1.0/2.0)*t34;
+    const double t177 = t176*t28;
+    const double t178 = dQv[0]*m[0];
+    const double t179 = t178*t35;
+    const double t180 = dQv[4]*m[0]*t35;
+    const double t181 = dQv[3]*m[0];
+    const double t182 = t181*t35;
+    const double t183 = dQv[7]*m[0];
+    const double t184 = t183*t35;
+    const double t185 = t176*qd[0];
+    const double t186 = t13*t185;
+    const double t187 = t185*t42;
+    const double t188 = dQv[12]*m[0];
+    const double t189 = (t2*t2*t2);
+    const double t190 = t3*t35;
+    const double t191 = t109*t4 + t189*t190;
+    const double t192 = dQv[17]*m[0];
+    const double t193 = dQv[31]*m[0];
+    const double t194 = dQv[1]*m[0];
+    const double t195 = t194*t35;
+    const double t196 = t35*t58;
+    const double t197 = dQv[9]*m[0];
+    const double t198 = dQv[27]*m[0];
+    const double t199 = dQv[30]*m[0];
+    const double t200 = t35*t82;
+    const double t201 = dQv[10]*m[0];
+    const double t202 = dQv[34]*m[0];
+    const double t203 = dQv[5]*m[0];
+    const double t204 = t203*t35;
+    const double t205 = dQv[28]*m[0];
+    const double t206 = t35*t77;
+    const double t207 = dQv[16]*m[0];
+    const double t208 = dQv[32]*m[0];
+    const double t209 = t35*t70;
+    const double t210 = dQv[14]*m[0];
+    const double t211 = 8*qd[2];
+    const double t212 = -base[4]*t12 + base[0]*base[2]*t12 + 4*base[0]*qd[2]*t12 - t211*t45 - t30*t42 - 2*t41 - 2*t44 - t46;
+    const double t213 = 2*t26;
+    const double t214 = 4*t31;
+    const double t215 = -t213*qd[0] - t214*qd[0] - t48;
+    const double t216 = Qv[32]*t212 + Qv[34]*t215 + t54;
+    const double t217 = 4*t45;
+    const double t218 = t15 - t217*qd[0] - t42*t49;
+    const double t219 = -t24;
+    const double t220 = base[1]*t25;
+    const double t221 = -base[3]*t25 - t0*t25 - 2*t114*t7 + t211*t31 - t220*t30 + t26*t30 + 2*t29 + t32;
+    const double t222 = Qv[28]*t219 + Qv[30]*t10 + Qv[32]*t221 + Qv[34]*t218 + t36;
+    const double t223 = t211*t68 + 2*t63 - 2*t64 + 2*t66 + 8*t67;
+    const double t224 = t121 + t122 + t223 + 2*t59 + t62;
+    const double t225 = t25*t30;
+    const double t226 = -2*base[2]*t12*qd[0] - 4*qd[2]*t12*qd[0] + t225*qd[0] + 2*t71 + t74;
+    const double t227 = -t226;
+    const double t228 = 2*t79;
+    const double t229 = -t92;
+    const double t230 = 2*t97;
+    const double t231 = 4*t22;
+    const double t232 = 2*t101 - t102*t30 + 4*t103 - t12*t231 + t231*t25 + t30*t72;
+    const double t233 = t127 + t18*t25 + t230 + t232 + t99;
+    const double t234 = 4*t68;
+    const double t235 = t211*t28;
+    const double t236 = t130 + t234*qd[0] + t235*qd[0] + t93;
+    const double t237 = Qv[16]*t236 + t90;
+    const double t238 = t185*t220;
+    const double t239 = (t7*t7*t7);
+    const double t240 = t190*t239 + t38*t53;
+    const double t241 = t113*t35;
+    const double t242 = t117*t35;
+    const double t243 = t119*t35;
+    const double t244 = t124*t35;
+    const double t245 = -2*t120 - t123 - t223 - t60 - t61;
+    const double t246 = -t12*t20 + t128 - t230 + t232 + t98;
+    const double t247 = t111*t185;
+    const double t248 = t185*t189;
+    const double t249 = 2*t138;
+    const double t250 = Qv[28]*t116 + Qv[32]*t245 + Qv[34]*t226 + t143 + t249;
+    const double t251 = Qv[32]*t224 + Qv[34]*t227 + t141 - t249;
+    const double t252 = Qv[8]*t3;
+    const double t253 = Qv[7]*t236 + t12*t252 - t25*t252;
+    const double t254 = Qv[34]*t236 + t147;
+    const double t255 = Qv[28]*t229 + Qv[32]*t233 - t145 + t149 + t254;
+    const double t256 = Qv[32]*t246 + t150 + t254;
+    const double t257 = t176*t25;
+    const double t258 = 2*t156;
+    const double t259 = Qv[43]*t236 + t165;
+    const double t260 = t34*qd[0];
+    const double t261 = t28*t34;
+    const double t262 = t12*t176;
+    const double t263 = t7*t8;
+    const double t264 = t2*t49;
+    const double t265 = -2*base[1]*t2*t7;
+    const double t266 = -t14 - t265;
+    const double t267 = 2*Qv[12];
+    const double t268 = t12*t49;
+    const double t269 = 2*t68 + t94;
+    const double t270 = -t269;
+    const double t271 = -Qv[30]*t263 - Qv[31]*t264 + Qv[34]*t266;
+    const double t272 = t2*t8;
+    const double t273 = t49*t7;
+    const double t274 = -2*base[1]*t25;
+    const double t275 = 2*t31;
+    const double t276 = -t274 - t275;
+    const double t277 = Qv[30]*t272 - Qv[31]*t273 + Qv[34]*t276;
+    const double t278 = t28*t49;
+    const double t279 = Qv[17]*t278;
+    const double t280 = -t118 + t75;
+    const double t281 = t280 + t73;
+    const double t282 = -t281;
+    const double t283 = Qv[1]*t272;
+    const double t284 = Qv[3]*t273;
+    const double t285 = -t213 - t214 - t274;
+    const double t286 = Qv[28]*t272;
+    const double t287 = Qv[30]*t273;
+    const double t288 = Qv[32]*t285 + t286 - t287;
+    const double t289 = t14 - t217 - 2*t42;
+    const double t290 = Qv[28]*t263;
+    const double t291 = Qv[30]*t264;
+    const double t292 = t290 + t291;
+    const double t293 = Qv[32]*t289 + t292;
+    const double t294 = Qv[10]*base[0];
+    const double t295 = t2*t294;
+    const double t296 = 2*t295;
+    const double t297 = t234 + t235;
+    const double t298 = t25*t49;
+    const double t299 = t268 - t298;
+    const double t300 = Qv[14]*t297 + Qv[16]*t299;
+    const double t301 = t294*t7;
+    const double t302 = 2*t301;
+    const double t303 = 4*t28*qd[0];
+    const double t304 = Qv[16]*t303;
+    const double t305 = 2*t102;
+    const double t306 = t12*t30 - t225 + t305 - t73;
+    const double t307 = t118 - t75;
+    const double t308 = t305 + t307;
+    const double t309 = Qv[1]*t263;
+    const double t310 = Qv[3]*t264;
+    const double t311 = Qv[10]*base[1];
+    const double t312 = t311*t7;
+    const double t313 = 2*t312;
+    const double t314 = t2*t311;
+    const double t315 = 2*t314;
+    const double t316 = -t306;
+    const double t317 = 2*Qv[30];
+    const double t318 = Qv[34]*t270 - Qv[35]*t268 + t317*t81;
+    const double t319 = Qv[34]*t269 - Qv[35]*t298 - t115*t317;
+    const double t320 = 2*Qv[3];
+    const double t321 = Qv[8]*t278;
+    const double t322 = Qv[35]*t278;
+    const double t323 = Qv[34]*t282 + t317*t83 - t322;
+    const double t324 = Qv[34]*t308 - t111*t317 - t322;
+    const double t325 = Qv[1]*t81;
+    const double t326 = 2*t325;
+    const double t327 = Qv[5]*t297 + Qv[7]*t299;
+    const double t328 = Qv[1]*t115;
+    const double t329 = 2*t328;
+    const double t330 = Qv[28]*t81;
+    const double t331 = 2*t330;
+    const double t332 = Qv[32]*t297 + Qv[34]*t299;
+    const double t333 = -t331 + t332;
+    const double t334 = Qv[28]*t115;
+    const double t335 = 2*t334;
+    const double t336 = t332 - t335;
+    const double t337 = Qv[28]*t83;
+    const double t338 = 2*t337;
+    const double t339 = Qv[34]*t303;
+    const double t340 = Qv[32]*t306 + t338 - t339;
+    const double t341 = Qv[28]*t111;
+    const double t342 = 2*t341;
+    const double t343 = Qv[32]*t316 + t339 + t342;
+    const double t344 = 2*Qv[39];
+    const double t345 = Qv[44]*t278;
+    const double t346 = Qv[37]*t81;
+    const double t347 = Qv[41]*t297 + Qv[43]*t299;
+    const double t348 = Qv[37]*t115;
+    const double t349 = Qv[37]*t83;
+    const double t350 = Qv[43]*t303;
+    const double t351 = Qv[37]*t111;
+    const double t352 = Qv[10]*t272;
+    const double t353 = Qv[12]*t273;
+    const double t354 = Qv[10]*t263;
+    const double t355 = Qv[12]*t264;
+    const double t356 = t354 + t355;
+    const double t357 = Qv[7]*t268;
+    const double t358 = -t68 - t94;
+    const double t359 = Qv[5]*t358;
+    const double t360 = Qv[9]*base[1];
+    const double t361 = -t220 + t275;
+    const double t362 = -t352 + t353;
+    const double t363 = Qv[34]*t268;
+    const double t364 = Qv[32]*t358;
+    const double t365 = t331 - t363 + t364;
+    const double t366 = t14 - t45;
+    const double t367 = Qv[9]*base[0];
+    const double t368 = Qv[27]*base[2];
+    const double t369 = Qv[34]*t278;
+    const double t370 = -t369;
+    const double t371 = -t280 - t72;
+    const double t372 = Qv[32]*t371 + t338 + t368 + t370;
+    const double t373 = Qv[10]*base[2];
+    const double t374 = t2*t373;
+    const double t375 = t373*t7;
+    const double t376 = Qv[34]*t298;
+    const double t377 = t335 + t364 + t376;
+    const double t378 = Qv[0]*base[2];
+    const double t379 = 2*Qv[1];
+    const double t380 = Qv[7]*t278;
+    const double t381 = -t102 - t307;
+    const double t382 = Qv[32]*t381 + t342 + t368 + t369;
+    const double t383 = Qv[0]*base[1];
+    const double t384 = -t26 - t31;
+    const double t385 = Qv[27]*base[1];
+    const double t386 = Qv[32]*t384 + t385;
+    const double t387 = Qv[27]*base[0];
+    const double t388 = -t42 - t45;
+    const double t389 = Qv[32]*t388 + t387;
+    const double t390 = Qv[16]*t298;
+    const double t391 = Qv[9]*base[2];
+    const double t392 = 2*t391;
+    const double t393 = Qv[16]*t278;
+    const double t394 = Qv[7]*t298;
+    const double t395 = -t13 - t265;
+    const double t396 = -t274 - t31;
+    const double t397 = Qv[0]*base[0];
+    const double t398 = Qv[16]*t268;
+    const double t399 = -t393;
+    const double t400 = base[2]*t2;
+    const double t401 = base[2]*t7;
+    const double t402 = Qv[28]*t401;
+    const double t403 = -Qv[32]*t45 - t402;
+    const double t404 = Qv[28]*t400;
+    const double t405 = Qv[27]*base[1] - Qv[32]*t26 - t404;
+    const double t406 = -t286 + t287;
+    const double t407 = Qv[32]*t361 + t385 + t406;
+    const double t408 = Qv[32]*t366 + t292 - 2*t387;
+    const double t409 = -Qv[32]*t31 - t404;
+    const double t410 = Qv[27]*base[0] - Qv[32]*t42 - t402;
+    const double t411 = Qv[32]*t395 - t290 - t291 + t387;
+    const double t412 = Qv[32]*t396 - 2*t385 - t406;
+    const double t413 = Qv[32]*t269 - t330 + t363;
+    const double t414 = Qv[32]*t269 - t334 - t376;
+    const double t415 = 2*t368;
+    const double t416 = Qv[32]*t281 - t337 - t370 - t415;
+    const double t417 = Qv[32]*t308 - t341 - t369 - t415;
+    const double t418 = Qv[37]*t401;
+    const double t419 = Qv[37]*t400;
+    const double t420 = 2*Qv[19];
+    const double t421 = Qv[23]*t358;
+    const double t422 = Qv[36]*base[1];
+    const double t423 = -Qv[37]*t272 + Qv[39]*t273;
+    const double t424 = Qv[36]*base[0];
+    const double t425 = Qv[37]*t263;
+    const double t426 = Qv[39]*t264;
+    const double t427 = Qv[18]*base[2];
+    const double t428 = Qv[25]*t278;
+    const double t429 = 2*Qv[36]*base[2];
+    const double t430 = Qv[43]*t278;
+    const double t431 = Qv[14]*t358;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = m[0]*(t106*t107 + t35*(Qv[0]*t1 + Qv[1]*t24 + Qv[3]*t11 + Qv[5]*t33 + Qv[7]*t16 - t5) - t39 - t55*t56 + t86*t87);
+    force[4] = m[0]*(-t107*t125 - t110 - t135*t87 + (1.0/4.0)*t2*t34*t37*t7 - t35*(Qv[0]*t40 + Qv[5]*t47 + Qv[7]*t50 + t108));
+    force[5] = m[0]*(-t109*t142 + (1.0/4.0)*t12*t144*t34 - t148*t56 + (1.0/4.0)*t151*t2*t34*t7 + (1.0/4.0)*t34*(Qv[0]*t58 + Qv[1]*t82 + Qv[5]*t70 + Qv[7]*t77 + t136*t83 + t137) - t35*(Qv[0]*t113 + Qv[1]*t117 + Qv[5]*t124 + Qv[7]*t119 - t111*t136 + t137));
+    force[6] = m[0]*(-t107*t153 - t109*t169 - t155*t87 - t160*t56 - t162*t56 - t166*t38);
+    force[7] = 0;
+    force[8] = m[0]*(t107*t173 + t142*t175 + t144*t175 - t148*t177 + t151*t177 - t171*t87);
+    dforce_dq[0] = 0;
+    dforce_dq[1] = 0;
+    dforce_dq[2] = 0;
+    dforce_dq[3] = 0;
+    dforce_dq[4] = 0;
+    dforce_dq[5] = 0;
+    dforce_dq[6] = 0;
+    dforce_dq[7] = 0;
+    dforce_dq[8] = 0;
+    dforce_dq[9] = t1*t179 + t11*t182 + t16*t184 - t180*t4 + t188*(t186 + t187) - t191*t192 + t191*t193 + t195*t24 + t197*(t107*t91 + t196*t7) + t198*(-t1*t38 - t40*t56) + t199*(-t11*t38 - t52*t56) + t201*(t107*t92 + t200*t7) + t202*(-t16*t38 - t50*t56) + t204*t33 + t205*(-t24*t38 - t51*t56) + t207*(t107*t96 + t206*t7) + t208*(-t33*t38 - t47*t56) + t210*(t105*t107 + t209*t7);
+    dforce_dq[10] = 0;
+    dforce_dq[11] = m[0]*(t106*t87 - t107*t86 + t107*(Qv[14]*t224 + Qv[16]*t227 - t228 + t85) + t110 - t177*t37 - t216*t38 - t222*t56 + t35*(Qv[5]*t212 + Qv[7]*t215 + t108) + t38*t55 + t87*(Qv[10]*t229 + Qv[14]*t233 + t133 + t237 - t88));
+    dforce_dq[12] = -t179*t40 + t180*t53 - t182*t52 - t184*t50 + t188*(t185*t26 + t238) + t192*t240 - t193*t240 - t195*t51 + t197*(-t126*t87 - t2*t241) + t198*(t1*t56 + t109*t40) + t199*(t109*t52 + t11*t56) + t201*(-t132*t87 - t2*t242) + t202*(t109*t50 + t16*t56) - t204*t47 + t205*(t109*t51 + t24*t56) + t207*(-t131*t87 - t2*t243) + t208*(t109*t47 + t33*t56) + t210*(-t129*t87 - t2*t244);
+    dforce_dq[13] = 0;
+    dforce_dq[14] = m[0]*(-t107*(Qv[14]*t246 + t134 + t237) - t125*t87 + (1.0/4.0)*t135*t2*t34 - t177*t55 + (1.0/4.0)*t2*t216*t34*t7 + (1.0/4.0)*t222*t25*t34 + (1.0/4.0)*t25*t34*t37 - t35*(Qv[1]*t219 + Qv[3]*t10 + Qv[5]*t221 + Qv[7]*t218 + t5) - t39 - t87*(Qv[10]*t116 + Qv[14]*t245 + Qv[16]*t226 + t112 + t228));
+    dforce_dq[15] = t178*(-t241 + (1.0/4.0)*t34*t58) + t181*(t185*t83 + t247) + t183*(-t243 + (1.0/4.0)*t34*t77) + t194*(t200 - t242) + t198*(t12*t241 + t126*t56 - t196*t25 - t56*t91) + t199*(-base[0]*t185*t239 - base[1]*t248 - t186*t7 - t2*t238) + t202*((1.0/4.0)*t119*t12*t34 + (1.0/4.0)*t131*t2*t34*t7 - t206*t25 - t56*t96) + t203*(-t244 + (1.0/4.0)*t34*t70) + t205*((1.0/4.0)*t117*t12*t34 + (1.0/4.0)*t132*t2*t34*t7 - t200*t25 - t56*t92) + t208*(-t105*t56 + t12*t244 + t129*t56 - t209*t25);
+    dforce_dq[16] = 0;
+    dforce_dq[17] = m[0]*(-t109*t148 + t109*t151 - t109*t255 + t142*t177 + t144*t177 + t148*t38 - t151*t38 + t250*t56 - t251*t56 + t256*t38 - t35*(Qv[1]*t132 + Qv[5]*t246 - t115*t136 + t253) + t35*(Qv[1]*t229 + Qv[5]*t233 - t136*t81 + t253));
+    dforce_dq[18] = dQv[18]*m[0]*(-t1*t107 - t40*t87) + dQv[19]*m[0]*(-t107*t24 - t51*t87) + dQv[21]*m[0]*(-t107*t11 - t52*t87) + dQv[22]*m[0]*(t109*t3 + t3*t38) + dQv[23]*m[0]*(-t107*t33 - t47*t87) + dQv[25]*m[0]*(-t107*t16 - t50*t87) + dQv[36]*m[0]*(-t109*t126 - t196*t28 - t241*t28 - t38*t91) + dQv[37]*m[0]*(-t109*t132 - t200*t28 - t242*t28 - t38*t92) + dQv[39]*m[0]*(-base[0]*t248 + (1.0/2.0)*base[1]*t12*t34*t7*qd[0] + (1.0/2.0)*base[1]*t239*t34*qd[0] - t187*t2) + dQv[41]*m[0]*(-t105*t38 - t109*t129 - t209*t28 - t244*t28) + dQv[43]*m[0]*(-t109*t131 - t206*t28 - t243*t28 - t38*t96) + dQv[44]*m[0]*(t12*t257*t3 + t190*(t2*t2*t2*t2) + t190*(t7*t7*t7*t7));
+    dforce_dq[19] = 0;
+    dforce_dq[20] = m[0]*(-t107*(Qv[23]*t212 + Qv[25]*t215 + t154) - t109*t160 - t109*t162 - t109*(Qv[37]*t116 + Qv[41]*t245 + Qv[43]*t226 + t161 + t258) + (1.0/4.0)*t12*t160*t34 + (1.0/4.0)*t12*t162*t34 - t153*t87 + (1.0/4.0)*t155*t2*t34 - t166*t177 + (1.0/2.0)*t169*t2*t34*t7 - t38*(Qv[41]*t224 + Qv[43]*t227 + t159 - t258) - t56*(Qv[41]*t246 + t168 + t259) - t56*(Qv[37]*t229 + Qv[41]*t233 - t163 + t167 + t259) - t87*(Qv[19]*t219 + Qv[21]*t10 + Qv[23]*t221 + Qv[25]*t218 + t152));
+    dforce_dq[21] = 0;
+    dforce_dq[22] = 0;
+    dforce_dq[23] = 0;
+    dforce_dq[24] = dQv[35]*m[0]*(-t174*t176*t78 - t176*t239*t4 + (1.0/2.0)*t189*t3*t34*t7) + t188*(t107*t52 - t11*t87) + t197*(-t1*t87 + (1.0/4.0)*t2*t34*t40) + t198*(t126*t177 + t174*t196 + t174*t241 - t177*t91) + t199*((1.0/2.0)*base[0]*t174*t34*t7*qd[0] - t13*t260*t7 - t174*t247 - t2*t220*t260) + t201*((1.0/4.0)*t2*t34*t51 - t24*t87) + t202*(t131*t177 + t174*t206 + t174*t243 - t177*t96) + t205*(t132*t177 + t174*t200 + t174*t242 - t177*t92) + t207*(-t16*t87 + (1.0/4.0)*t2*t34*t50) + t208*(-t105*t177 + t129*t177 + t174*t209 + t174*t244) + t210*((1.0/4.0)*t2*t34*t47 - t33*t87);
+    dforce_dq[25] = 0;
+    dforce_dq[26] = m[0]*(t107*t171 + t107*(Qv[10]*t219 + Qv[12]*t10 + Qv[14]*t221 + Qv[16]*t218 + t170) + t142*t261 + t144*t261 - t148*t257 + t148*t262 + t151*t257 - t151*t262 + t173*t87 + t175*t255 + t175*t256 + t177*t250 - t177*t251 - t87*(Qv[14]*t212 + Qv[16]*t215 + t172));
+    dforce_dqd[0] = 0;
+    dforce_dqd[1] = 0;
+    dforce_dqd[2] = 0;
+    dforce_dqd[3] = 0;
+    dforce_dqd[4] = 0;
+    dforce_dqd[5] = 0;
+    dforce_dqd[6] = 0;
+    dforce_dqd[7] = 0;
+    dforce_dqd[8] = 0;
+    dforce_dqd[9] = m[0]*(t107*(Qv[16]*t270 - Qv[17]*t268 + t267*t81) - t271*t38 - t277*t56 + t35*(-Qv[3]*t263 - Qv[4]*t264 + Qv[7]*t266) + t87*(Qv[16]*t282 + t267*t83 - t279));
+    dforce_dqd[10] = 0;
+    dforce_dqd[11] = m[0]*(t107*(Qv[14]*t306 + t302 - t304) - t288*t38 - t293*t56 + t35*(Qv[5]*t285 + t283 - t284) + t87*(-t296 + t300));
+    dforce_dqd[12] = m[0]*(-t107*(Qv[16]*t308 - t111*t267 - t279) + (1.0/4.0)*t2*t271*t34*t7 + (1.0/4.0)*t25*t277*t34 - t35*(Qv[3]*t272 - Qv[4]*t273 + Qv[7]*t276) - t87*(Qv[16]*t269 - Qv[17]*t298 - t115*t267));
+    dforce_dqd[13] = 0;
+    dforce_dqd[14] = m[0]*(-t107*(t300 - t313) + (1.0/4.0)*t2*t288*t34*t7 + (1.0/4.0)*t25*t293*t34 - t35*(Qv[5]*t289 + t309 + t310) - t87*(Qv[14]*t316 + t304 + t315));
+    dforce_dqd[15] = m[0]*(-t109*t323 - t318*t56 + t319*t56 + t324*t38 + t35*(Qv[7]*t282 + t320*t83 - t321) - t35*(Qv[7]*t308 - t111*t320 - t321));
+    dforce_dqd[16] = 0;
+    dforce_dqd[17] = m[0]*(-t109*t333 + t336*t38 - t340*t56 + t343*t56 + t35*(-t326 + t327) - t35*(t327 - t329));
+    dforce_dqd[18] = m[0]*(-t107*(-Qv[21]*t263 - Qv[22]*t264 + Qv[25]*t266) - t109*(Qv[43]*t269 - Qv[44]*t298 - t115*t344) - t38*(Qv[43]*t270 - Qv[44]*t268 + t344*t81) - t56*(Qv[43]*t282 + t344*t83 - t345) - t56*(Qv[43]*t308 - t111*t344 - t345) - t87*(Qv[21]*t272 - Qv[22]*t273 + Qv[25]*t276));
+    dforce_dqd[19] = 0;
+    dforce_dqd[20] = m[0]*(-t107*(Qv[19]*t272 - Qv[21]*t273 + Qv[23]*t285) - t109*(Qv[41]*t316 + t350 + 2*t351) - t38*(Qv[41]*t306 + 2*t349 - t350) - t56*(-2*t346 + t347) - t56*(t347 - 2*t348) - t87*(Qv[19]*t263 + Qv[21]*t264 + Qv[23]*t289));
+    dforce_dqd[21] = 0;
+    dforce_dqd[22] = 0;
+    dforce_dqd[23] = 0;
+    dforce_dqd[24] = m[0]*(t107*(Qv[12]*t272 - Qv[13]*t273 + Qv[16]*t276) + t175*t323 + t175*t324 - t177*t318 + t177*t319 - t87*(-Qv[12]*t263 - Qv[13]*t264 + Qv[16]*t266));
+    dforce_dqd[25] = 0;
+    dforce_dqd[26] = m[0]*(t107*(Qv[14]*t289 + t356) + t175*t333 + t175*t336 - t177*t340 + t177*t343 - t87*(Qv[14]*t285 + t352 - t353));
+    dforce_dbase[0] = 0;
+    dforce_dbase[1] = 0;
+    dforce_dbase[2] = 0;
+    dforce_dbase[3] = 0;
+    dforce_dbase[4] = 0;
+    dforce_dbase[5] = 0;
+    dforce_dbase[6] = 0;
+    dforce_dbase[7] = 0;
+    dforce_dbase[8] = 0;
+    dforce_dbase[9] = m[0]*(t107*(Qv[14]*t366 + t356 - 2*t367) + t35*(t326 - t357 + t359) - t365*t38 - t372*t56 + t87*(Qv[14]*t361 + t360 + t362));
+    dforce_dbase[10] = m[0]*(t107*(-Qv[14]*t31 - t374) + t35*(Qv[5]*t381 + t111*t379 + t378 + t380) - t377*t56 - t38*t382 + t87*(Qv[9]*base[0] - Qv[14]*t42 - t375));
+    dforce_dbase[11] = m[0]*(t107*(Qv[14]*t308 - t314 - t392 - t393) + t35*(Qv[5]*t384 + t383) - t38*t386 - t389*t56 + t87*(Qv[14]*t269 - t312 - t390));
+    dforce_dbase[12] = m[0]*(-t107*(Qv[9]*base[1] - Qv[14]*t26 - t374) + (1.0/4.0)*t2*t34*t365*t7 + (1.0/4.0)*t25*t34*t372 - t35*(Qv[5]*t371 + t378 + t379*t83 - t380) - t87*(-Qv[14]*t45 - t375));
+    dforce_dbase[13] = m[0]*(-t107*(Qv[14]*t395 - t354 - t355 + t367) + (1.0/4.0)*t2*t34*t382*t7 + (1.0/4.0)*t25*t34*t377 - t35*(t329 + t359 + t394) - t87*(Qv[14]*t396 - 2*t360 - t362));
+    dforce_dbase[14] = m[0]*(-t107*(Qv[14]*t269 - t295 + t398) + (1.0/4.0)*t2*t34*t386*t7 + (1.0/4.0)*t25*t34*t389 - t35*(Qv[5]*t388 + t397) - t87*(Qv[14]*t281 - t301 - t392 - t399));
+    dforce_dbase[15] = m[0]*(-t109*t407 - t35*(Qv[0]*base[1] - Qv[1]*t400 - Qv[5]*t26) + t35*(Qv[5]*t361 - t283 + t284 + t383) + t38*t405 + t403*t56 - t408*t56);
+    dforce_dbase[16] = m[0]*(-t109*t410 + (1.0/4.0)*t12*t34*t411 + (1.0/4.0)*t2*t34*t412*t7 + (1.0/4.0)*t34*(Qv[0]*base[0] - Qv[1]*t401 - Qv[5]*t42) - t35*(Qv[5]*t395 - t309 - t310 + t397) - t409*t56);
+    dforce_dbase[17] = m[0]*(-t109*t414 + (1.0/4.0)*t12*t34*t413 + (1.0/4.0)*t2*t34*t416*t7 + (1.0/4.0)*t34*(Qv[5]*t269 - t328 - t394) - t35*(Qv[5]*t269 - t325 + t357) - t417*t56);
+    dforce_dbase[18] = m[0]*(-t107*(-Qv[25]*t268 + t420*t81 + t421) - t109*(-Qv[41]*t45 - t418) - t38*(Qv[41]*t366 - 2*t424 + t425 + t426) - t56*(Qv[36]*base[1] - Qv[41]*t26 - t419) - t56*(Qv[41]*t361 + t422 + t423) - t87*(Qv[23]*t371 + t420*t83 + t427 - t428));
+    dforce_dbase[19] = m[0]*(-t107*(Qv[23]*t381 + t111*t420 + t427 + t428) - t109*(Qv[41]*t396 - 2*t422 - t423) - t38*(-Qv[41]*t31 - t419) - t56*(Qv[36]*base[0] - Qv[41]*t42 - t418) - t56*(Qv[41]*t395 + t424 - t425 - t426) - t87*(Qv[25]*t298 + t115*t420 + t421));
+    dforce_dbase[20] = m[0]*(-t107*(Qv[18]*base[1] + Qv[23]*t384) - t109*(Qv[41]*t281 - t349 - t429 + t430) - t38*(Qv[41]*t308 - t351 - t429 - t430) - t56*(Qv[41]*t269 + Qv[43]*t268 - t346) - t56*(Qv[41]*t269 - Qv[43]*t298 - t348) - t87*(Qv[18]*base[0] + Qv[23]*t388));
+    dforce_dbase[21] = 0;
+    dforce_dbase[22] = 0;
+    dforce_dbase[23] = 0;
+    dforce_dbase[24] = m[0]*(t107*(Qv[14]*t371 + t302 + t391 + t399) + t175*t405 + t175*t407 + t177*t403 - t177*t408 - t87*(t296 - t398 + t431));
+    dforce_dbase[25] = m[0]*(t107*(t313 + t390 + t431) + t175*t410 + t175*t411 - t177*t409 + t177*t412 - t87*(Qv[14]*t381 + t315 + t391 + t393));
+    dforce_dbase[26] = m[0]*(t107*(Qv[14]*t388 + t367) + t175*t413 + t175*t414 + t177*t416 - t177*t417 - t87*(Qv[14]*t384 + t360));
+}
+
+/*
  * Forward pass of the derivative recursion for one segment: the inertia force and the
  * tip motion with their derivatives. Fuses segment_inertia_derivatives,
  * segment_tip_motion_derivatives.
@@ -13203,6 +13955,923 @@ void ccdyn_bending_segment_actuation_derivatives(const double *q, const double *
     djacobian_dq[24] = 0;
     djacobian_dq[25] = 0;
     djacobian_dq[26] = 0;
+}
+
+/*
+ * Derivatives of bending_segment_disk_inertia by q, qd, base[0:3], with the values
+ * (total derivatives: d/dq includes the chain rule through the integrals, dQv = d Qv / d
+ * sigma). d<out>_d<in>[a * n_in + b] = d out[a] / d in[b]. Value kernel: Inertia load of
+ * the slices' rotation (thin disks of radius R: R^2/4 about the diameters, R^2/2 about
+ * the backbone, per unit mass): extended force (zero), moment about the base point (base
+ * frame) and own generalized force, m sum_k c_k J_k^T o Q_v o h_k over the frame vectors
+ * e_1, e_2.
+ * (rotating slices (lifts A5), differentiated)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   dQv[0]: d/dsigma of Qv[0]
+ *   dQv[1]: d/dsigma of Qv[1]
+ *   dQv[2]: d/dsigma of Qv[2]
+ *   dQv[3]: d/dsigma of Qv[3]
+ *   dQv[4]: d/dsigma of Qv[4]
+ *   dQv[5]: d/dsigma of Qv[5]
+ *   dQv[6]: d/dsigma of Qv[6]
+ *   dQv[7]: d/dsigma of Qv[7]
+ *   dQv[8]: d/dsigma of Qv[8]
+ *   dQv[9]: d/dsigma of Qv[9]
+ *   dQv[10]: d/dsigma of Qv[10]
+ *   dQv[11]: d/dsigma of Qv[11]
+ *   dQv[12]: d/dsigma of Qv[12]
+ *   dQv[13]: d/dsigma of Qv[13]
+ *   dQv[14]: d/dsigma of Qv[14]
+ *   dQv[15]: d/dsigma of Qv[15]
+ *   dQv[16]: d/dsigma of Qv[16]
+ *   dQv[17]: d/dsigma of Qv[17]
+ *   dQv[18]: d/dsigma of Qv[18]
+ *   dQv[19]: d/dsigma of Qv[19]
+ *   dQv[20]: d/dsigma of Qv[20]
+ *   dQv[21]: d/dsigma of Qv[21]
+ *   dQv[22]: d/dsigma of Qv[22]
+ *   dQv[23]: d/dsigma of Qv[23]
+ *   dQv[24]: d/dsigma of Qv[24]
+ *   dQv[25]: d/dsigma of Qv[25]
+ *   dQv[26]: d/dsigma of Qv[26]
+ *   dQv[27]: d/dsigma of Qv[27]
+ *   dQv[28]: d/dsigma of Qv[28]
+ *   dQv[29]: d/dsigma of Qv[29]
+ *   dQv[30]: d/dsigma of Qv[30]
+ *   dQv[31]: d/dsigma of Qv[31]
+ *   dQv[32]: d/dsigma of Qv[32]
+ *   dQv[33]: d/dsigma of Qv[33]
+ *   dQv[34]: d/dsigma of Qv[34]
+ *   dQv[35]: d/dsigma of Qv[35]
+ *   dQv[36]: d/dsigma of Qv[36]
+ *   dQv[37]: d/dsigma of Qv[37]
+ *   dQv[38]: d/dsigma of Qv[38]
+ *   dQv[39]: d/dsigma of Qv[39]
+ *   dQv[40]: d/dsigma of Qv[40]
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   dforce_dq[0]: d force[0] / d q[0]
+ *   dforce_dq[1]: d force[0] / d q[1]
+ *   dforce_dq[2]: d force[0] / d q[2]
+ *   dforce_dq[3]: d force[1] / d q[0]
+ *   dforce_dq[4]: d force[1] / d q[1]
+ *   dforce_dq[5]: d force[1] / d q[2]
+ *   dforce_dq[6]: d force[2] / d q[0]
+ *   dforce_dq[7]: d force[2] / d q[1]
+ *   dforce_dq[8]: d force[2] / d q[2]
+ *   dforce_dq[9]: d force[3] / d q[0]
+ *   dforce_dq[10]: d force[3] / d q[1]
+ *   dforce_dq[11]: d force[3] / d q[2]
+ *   dforce_dq[12]: d force[4] / d q[0]
+ *   dforce_dq[13]: d force[4] / d q[1]
+ *   dforce_dq[14]: d force[4] / d q[2]
+ *   dforce_dq[15]: d force[5] / d q[0]
+ *   dforce_dq[16]: d force[5] / d q[1]
+ *   dforce_dq[17]: d force[5] / d q[2]
+ *   dforce_dq[18]: d force[6] / d q[0]
+ *   dforce_dq[19]: d force[6] / d q[1]
+ *   dforce_dq[20]: d force[6] / d q[2]
+ *   dforce_dq[21]: d force[7] / d q[0]
+ *   dforce_dq[22]: d force[7] / d q[1]
+ *   dforce_dq[23]: d force[7] / d q[2]
+ *   dforce_dq[24]: d force[8] / d q[0]
+ *   dforce_dq[25]: d force[8] / d q[1]
+ *   dforce_dq[26]: d force[8] / d q[2]
+ *   dforce_dqd[0]: d force[0] / d qd[0]
+ *   dforce_dqd[1]: d force[0] / d qd[1]
+ *   dforce_dqd[2]: d force[0] / d qd[2]
+ *   dforce_dqd[3]: d force[1] / d qd[0]
+ *   dforce_dqd[4]: d force[1] / d qd[1]
+ *   dforce_dqd[5]: d force[1] / d qd[2]
+ *   dforce_dqd[6]: d force[2] / d qd[0]
+ *   dforce_dqd[7]: d force[2] / d qd[1]
+ *   dforce_dqd[8]: d force[2] / d qd[2]
+ *   dforce_dqd[9]: d force[3] / d qd[0]
+ *   dforce_dqd[10]: d force[3] / d qd[1]
+ *   dforce_dqd[11]: d force[3] / d qd[2]
+ *   dforce_dqd[12]: d force[4] / d qd[0]
+ *   dforce_dqd[13]: d force[4] / d qd[1]
+ *   dforce_dqd[14]: d force[4] / d qd[2]
+ *   dforce_dqd[15]: d force[5] / d qd[0]
+ *   dforce_dqd[16]: d force[5] / d qd[1]
+ *   dforce_dqd[17]: d force[5] / d qd[2]
+ *   dforce_dqd[18]: d force[6] / d qd[0]
+ *   dforce_dqd[19]: d force[6] / d qd[1]
+ *   dforce_dqd[20]: d force[6] / d qd[2]
+ *   dforce_dqd[21]: d force[7] / d qd[0]
+ *   dforce_dqd[22]: d force[7] / d qd[1]
+ *   dforce_dqd[23]: d force[7] / d qd[2]
+ *   dforce_dqd[24]: d force[8] / d qd[0]
+ *   dforce_dqd[25]: d force[8] / d qd[1]
+ *   dforce_dqd[26]: d force[8] / d qd[2]
+ *   dforce_dbase[0]: d force[0] / d base[0]
+ *   dforce_dbase[1]: d force[0] / d base[1]
+ *   dforce_dbase[2]: d force[0] / d base[2]
+ *   dforce_dbase[3]: d force[1] / d base[0]
+ *   dforce_dbase[4]: d force[1] / d base[1]
+ *   dforce_dbase[5]: d force[1] / d base[2]
+ *   dforce_dbase[6]: d force[2] / d base[0]
+ *   dforce_dbase[7]: d force[2] / d base[1]
+ *   dforce_dbase[8]: d force[2] / d base[2]
+ *   dforce_dbase[9]: d force[3] / d base[0]
+ *   dforce_dbase[10]: d force[3] / d base[1]
+ *   dforce_dbase[11]: d force[3] / d base[2]
+ *   dforce_dbase[12]: d force[4] / d base[0]
+ *   dforce_dbase[13]: d force[4] / d base[1]
+ *   dforce_dbase[14]: d force[4] / d base[2]
+ *   dforce_dbase[15]: d force[5] / d base[0]
+ *   dforce_dbase[16]: d force[5] / d base[1]
+ *   dforce_dbase[17]: d force[5] / d base[2]
+ *   dforce_dbase[18]: d force[6] / d base[0]
+ *   dforce_dbase[19]: d force[6] / d base[1]
+ *   dforce_dbase[20]: d force[6] / d base[2]
+ *   dforce_dbase[21]: d force[7] / d base[0]
+ *   dforce_dbase[22]: d force[7] / d base[1]
+ *   dforce_dbase[23]: d force[7] / d base[2]
+ *   dforce_dbase[24]: d force[8] / d base[0]
+ *   dforce_dbase[25]: d force[8] / d base[1]
+ *   dforce_dbase[26]: d force[8] / d base[2]
+ */
+void ccdyn_bending_segment_disk_inertia_derivatives(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *dQv, const double *m, const double *p, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)dQv;
+    (void)m;
+    (void)p;
+    const double t0 = base[1]*base[2];
+    const double t1 = base[3] + t0;
+    const double t2 = 2*qd[0];
+    const double t3 = t2*q[0];
+    const double t4 = 2*qd[1];
+    const double t5 = t4*q[1];
+    const double t6 = t3 + t5;
+    const double t7 = (t6*t6);
+    const double t8 = Qv[3]*t7;
+    const double t9 = (base[0]*base[0]);
+    const double t10 = (base[1]*base[1]);
+    const double t11 = t10*q[1] - qdd[1];
+    const double t12 = t11 + t9*q[1];
+    const double t13 = 4*qd[1];
+    const double t14 = t13*q[1];
+    const double t15 = (qd[0]*qd[0]);
+    const double t16 = 2*t15;
+    const double t17 = q[1]*qdd[0];
+    const double t18 = 2*t17;
+    const double t19 = t6*qd[1];
+    const double t20 = (q[1]*q[1]);
+    const double t21 = 2*qdd[1];
+    const double t22 = t20*t21;
+    const double t23 = t19 + t22;
+    const double t24 = -t16*q[1] - t18*q[0] - t23 + qd[1]*(-t14 - t3);
+    const double t25 = base[1]*q[0];
+    const double t26 = t6*q[1];
+    const double t27 = base[0]*t20;
+    const double t28 = t27*t6;
+    const double t29 = t25*q[1];
+    const double t30 = -t29;
+    const double t31 = -t27 - t30;
+    const double t32 = t25*t26 - t28 + t31*t6;
+    const double t33 = base[4]*q[0];
+    const double t34 = q[1]*qd[0];
+    const double t35 = base[1]*t34;
+    const double t36 = base[0]*q[1];
+    const double t37 = 2*t36;
+    const double t38 = base[1]*q[0] - t37;
+    const double t39 = base[2]*q[0];
+    const double t40 = t39*q[1];
+    const double t41 = -t40 - t5;
+    const double t42 = base[2]*t20;
+    const double t43 = -t42;
+    const double t44 = q[0]*qd[1];
+    const double t45 = t34 + t44;
+    const double t46 = -t43 - t45;
+    const double t47 = -base[3]*t20 + base[0]*t41 - base[1]*t46 + t33*q[1] + t35 + t38*qd[1];
+    const double t48 = (p[0]*p[0]);
+    const double t49 = (1.0/4.0)*t48;
+    const double t50 = Qv[24]*t7;
+    const double t51 = Qv[21]*t1 + Qv[22]*t12 + Qv[23]*t24 + Qv[25]*t47 + Qv[26]*t32 - t50*q[1];
+    const double t52 = t20*t49;
+    const double t53 = base[0]*base[2];
+    const double t54 = -base[4] + t53;
+    const double t55 = -qdd[0];
+    const double t56 = t55 + t9*q[0];
+    const double t57 = t10*q[0] + t56;
+    const double t58 = 4*qd[0];
+    const double t59 = t58*q[0];
+    const double t60 = (qd[1]*qd[1]);
+    const double t61 = 2*t60;
+    const double t62 = q[0]*qdd[1];
+    const double t63 = 2*t62;
+    const double t64 = t6*qd[0];
+    const double t65 = (q[0]*q[0]);
+    const double t66 = 2*qdd[0];
+    const double t67 = t65*t66;
+    const double t68 = t64 + t67;
+    const double t69 = -t61*q[0] - t63*q[1] - t68 + qd[0]*(-t5 - t59);
+    const double t70 = base[1]*t65;
+    const double t71 = t6*t70;
+    const double t72 = base[0]*t26;
+    const double t73 = t72*q[0];
+    const double t74 = t36*q[0];
+    const double t75 = -t70;
+    const double t76 = -t74 - t75;
+    const double t77 = t6*t76 + t71 - t73;
+    const double t78 = base[3]*q[0];
+    const double t79 = base[0]*t44;
+    const double t80 = -t3 + t40;
+    const double t81 = -2*base[1]*q[0];
+    const double t82 = -t36 - t81;
+    const double t83 = base[2]*t65;
+    const double t84 = -t45 - t83;
+    const double t85 = base[4]*t65 + base[0]*t84 - base[1]*t80 - t78*q[1] - t79 + t82*qd[0];
+    const double t86 = Qv[21]*t54 + Qv[22]*t57 + Qv[23]*t69 + Qv[25]*t85 + Qv[26]*t77 - t50*q[0];
+    const double t87 = t49*t86;
+    const double t88 = t87*q[1];
+    const double t89 = (base[2]*base[2]);
+    const double t90 = -t89 - t9;
+    const double t91 = 2*t26;
+    const double t92 = base[0]*t91;
+    const double t93 = base[3]*q[1];
+    const double t94 = base[0]*t4;
+    const double t95 = -t0*q[1] + t93 + t94;
+    const double t96 = Qv[13]*t7;
+    const double t97 = t21*q[1];
+    const double t98 = base[5]*q[1];
+    const double t99 = t98*q[0];
+    const double t100 = -t39 - t4;
+    const double t101 = -base[0]*t31 - base[2]*t34 + base[2]*t46 + t100*qd[1] - t97 - t99;
+    const double t102 = (q[1]*q[1]*q[1]);
+    const double t103 = t66*q[0];
+    const double t104 = t26*t39;
+    const double t105 = -t102*t21 - t103*t20 - t104 - t16*t20 + t41*t6 + qd[1]*(-t20*t4 - t91);
+    const double t106 = Qv[7]*t90 + Qv[8]*t95 + Qv[9]*t92 + Qv[11]*t101 + Qv[12]*t105 - t20*t96;
+    const double t107 = base[0]*base[1];
+    const double t108 = base[5] + t107;
+    const double t109 = t6*q[0];
+    const double t110 = 2*t109;
+    const double t111 = base[0]*t110;
+    const double t112 = t0*q[0];
+    const double t113 = base[0]*t2 + t78;
+    const double t114 = -t112 + t113;
+    const double t115 = t96*q[1];
+    const double t116 = -t115*q[0];
+    const double t117 = 2*t39;
+    const double t118 = -t117 - qd[1];
+    const double t119 = qd[0]*qd[1];
+    const double t120 = t119 + t17 + t62;
+    const double t121 = -base[5]*t65 - base[0]*t76 + base[2]*t80 + t118*qd[0] - t120;
+    const double t122 = t20*t63;
+    const double t123 = t18*t65;
+    const double t124 = 2*q[0];
+    const double t125 = t124*t34;
+    const double t126 = -t125 - t26;
+    const double t127 = 2*q[1];
+    const double t128 = -t109 - t127*t44;
+    const double t129 = -t122 - t123 + t126*qd[0] + t128*qd[1] - t6*t83 + t6*t84;
+    const double t130 = t49*(Qv[7]*t108 + Qv[8]*t114 + Qv[9]*t111 + Qv[11]*t121 + Qv[12]*t129 + t116);
+    const double t131 = -t10 - t89;
+    const double t132 = 2*t25;
+    const double t133 = Qv[9]*t6;
+    const double t134 = base[1]*t2;
+    const double t135 = -base[0]*t39 - t134 - t33;
+    const double t136 = -t2;
+    const double t137 = base[2]*q[1];
+    const double t138 = t136 + t137;
+    const double t139 = base[1]*t76 + base[2]*t44 - base[2]*t84 - t103 + t138*qd[0] + t99;
+    const double t140 = (q[0]*q[0]*q[0]);
+    const double t141 = t104 - t140*t66 + t6*t80 - t61*t65 - t65*t97 + qd[0]*(-t110 - t2*t65);
+    const double t142 = t49*(Qv[7]*t131 + Qv[8]*t135 + Qv[11]*t139 + Qv[12]*t141 - t132*t133 - t65*t96);
+    const double t143 = -base[5] + base[0]*base[1];
+    const double t144 = base[1]*t91;
+    const double t145 = t53*q[1];
+    const double t146 = base[4]*q[1] + base[1]*t4;
+    const double t147 = -t145 - t146;
+    const double t148 = 2*t137;
+    const double t149 = t148 - qd[0];
+    const double t150 = base[5]*t20 + base[1]*t31 - base[2]*t41 - t120 + t149*qd[1];
+    const double t151 = -t122 - t123 + t126*qd[0] + t128*qd[1] + t42*t6 + t46*t6;
+    const double t152 = t49*(Qv[7]*t143 + Qv[8]*t147 - Qv[9]*t144 + Qv[11]*t150 + Qv[12]*t151 + t116);
+    const double t153 = t132*t6;
+    const double t154 = Qv[27]*t7;
+    const double t155 = Qv[21]*t131 + Qv[22]*t135 - Qv[23]*t153 + Qv[25]*t139 + Qv[26]*t141 - t154*t65;
+    const double t156 = Qv[21]*t90 + Qv[22]*t95 + Qv[23]*t92 + Qv[25]*t101 + Qv[26]*t105 - t154*t20;
+    const double t157 = t49*q[0];
+    const double t158 = t156*t157;
+    const double t159 = Qv[6]*t7;
+    const double t160 = t159*q[1];
+    const double t161 = -t160*q[0];
+    const double t162 = t154*q[1];
+    const double t163 = -t162*q[0];
+    const double t164 = Qv[21]*t108 + Qv[22]*t114 + Qv[23]*t111 + Qv[25]*t121 + Qv[26]*t129 + t163;
+    const double t165 = t164*t49;
+    const double t166 = Qv[21]*t143 + Qv[22]*t147 - Qv[23]*t144 + Qv[25]*t150 + Qv[26]*t151 + t163;
+    const double t167 = Qv[17]*t7;
+    const double t168 = Qv[14]*t1 + Qv[15]*t12 + Qv[16]*t24 + Qv[18]*t47 + Qv[19]*t32 - t167*q[1];
+    const double t169 = t168*q[1];
+    const double t170 = (1.0/2.0)*t48;
+    const double t171 = t170*q[0];
+    const double t172 = Qv[10]*t7;
+    const double t173 = t155*t170;
+    const double t174 = Qv[34]*t7;
+    const double t175 = Qv[28]*t131 + Qv[29]*t135 - Qv[30]*t153 + Qv[32]*t139 + Qv[33]*t141 - t174*t65;
+    const double t176 = t140*t170;
+    const double t177 = Qv[14]*t54 + Qv[15]*t57 + Qv[16]*t69 + Qv[18]*t85 + Qv[19]*t77 - t167*q[0];
+    const double t178 = t170*t65;
+    const double t179 = Qv[28]*t90 + Qv[29]*t95 + Qv[30]*t92 + Qv[32]*t101 + Qv[33]*t105 - t174*t20;
+    const double t180 = t170*t20;
+    const double t181 = t179*t180;
+    const double t182 = t166*t49;
+    const double t183 = t174*q[1];
+    const double t184 = -t183*q[0];
+    const double t185 = Qv[28]*t108 + Qv[29]*t114 + Qv[30]*t111 + Qv[32]*t121 + Qv[33]*t129 + t184;
+    const double t186 = t178*t185;
+    const double t187 = Qv[28]*t143 + Qv[29]*t147 - Qv[30]*t144 + Qv[32]*t150 + Qv[33]*t151 + t184;
+    const double t188 = t178*t187;
+    const double t189 = t170*q[1];
+    const double t190 = t177*t189;
+    const double t191 = t156*t170;
+    const double t192 = t175*t178;
+    const double t193 = t102*t170;
+    const double t194 = t180*t185;
+    const double t195 = t180*t187;
+    const double t196 = 4*t119;
+    const double t197 = -t18 - t196;
+    const double t198 = 4*t34;
+    const double t199 = t198*t6;
+    const double t200 = -t145 + t146;
+    const double t201 = t132*t34 + t144 - t2*t27 + t2*t31;
+    const double t202 = Qv[9]*base[0];
+    const double t203 = base[2]*t4;
+    const double t204 = -t107*q[1] - t203 - t98;
+    const double t205 = 4*Qv[13];
+    const double t206 = t20*t205;
+    const double t207 = t117*t34;
+    const double t208 = base[2]*t91;
+    const double t209 = -t13*t34 - t20*t66 - t207 - t208 + 2*t41*qd[0];
+    const double t210 = t49*q[1];
+    const double t211 = Qv[23]*t197 - Qv[24]*t199 + Qv[25]*t200 + Qv[26]*t201;
+    const double t212 = 4*q[0];
+    const double t213 = -6*t15 - t212*qdd[0] - t61 - t97;
+    const double t214 = 2*base[4]*q[0] + base[0]*t118 - base[0]*qd[1] - base[1]*t138 + t134 - t93;
+    const double t215 = -base[0]*t125 + t153 + t2*t70 + t2*t76 + t6*t82 - t72;
+    const double t216 = t109*t58;
+    const double t217 = t10 + t9;
+    const double t218 = Qv[22]*t217 - t50;
+    const double t219 = Qv[23]*t213 - Qv[24]*t216 + Qv[25]*t214 + Qv[26]*t215 + t218;
+    const double t220 = t157*q[1];
+    const double t221 = base[5]*q[0];
+    const double t222 = base[2]*t2;
+    const double t223 = -base[0]*t82 + base[2]*t138 - 2*t221 - t222 - qdd[1];
+    const double t224 = base[2]*t110;
+    const double t225 = -t14 - t59;
+    const double t226 = 4*q[1];
+    const double t227 = t15*t226 + t17*t212;
+    const double t228 = -t225*qd[1] + t227;
+    const double t229 = t118*t6 - t2*t83 - t22 - t224 - t228 + 2*t84*qd[0];
+    const double t230 = t109*t198;
+    const double t231 = Qv[13]*t230;
+    const double t232 = base[3] - t0;
+    const double t233 = 2*base[0];
+    const double t234 = Qv[8]*t232 + t133*t233;
+    const double t235 = dQv[0]*m[0];
+    const double t236 = t235*t49;
+    const double t237 = t210*t7;
+    const double t238 = dQv[3]*m[0];
+    const double t239 = dQv[1]*m[0];
+    const double t240 = t239*t49;
+    const double t241 = dQv[21]*m[0];
+    const double t242 = t108*t49;
+    const double t243 = t242*q[0];
+    const double t244 = dQv[7]*m[0];
+    const double t245 = base[0]*t65;
+    const double t246 = t170*t6;
+    const double t247 = t245*t246;
+    const double t248 = dQv[9]*m[0];
+    const double t249 = t114*t49;
+    const double t250 = t249*q[0];
+    const double t251 = dQv[8]*m[0];
+    const double t252 = t49*t7;
+    const double t253 = t102*t252 + t237*t65;
+    const double t254 = dQv[13]*m[0];
+    const double t255 = dQv[24]*m[0];
+    const double t256 = dQv[22]*m[0];
+    const double t257 = dQv[2]*m[0];
+    const double t258 = t257*t49;
+    const double t259 = dQv[5]*m[0];
+    const double t260 = t259*t49;
+    const double t261 = dQv[4]*m[0];
+    const double t262 = t261*t49;
+    const double t263 = dQv[23]*m[0];
+    const double t264 = dQv[26]*m[0];
+    const double t265 = t121*t49;
+    const double t266 = t265*q[0];
+    const double t267 = dQv[11]*m[0];
+    const double t268 = dQv[25]*m[0];
+    const double t269 = t129*t49;
+    const double t270 = t269*q[0];
+    const double t271 = dQv[12]*m[0];
+    const double t272 = 2*t1*t236 + 2*t12*t240 - 2*t237*t238 + 2*t24*t258 + 2*t241*(-t1*t52 - t220*t54) + 2*t244*(t210*t90 + t243) + 2*t248*(t170*t28 + t247) + 2*t251*(t210*t95 + t250) - 2*t253*t254 + 2*t253*t255 + 2*t256*(-t12*t52 - t220*t57) + 2*t260*t32 + 2*t262*t47 + 2*t263*(-t220*t69 - t24*t52) + 2*t264*(-t220*t77 - t32*t52) + 2*t267*(t101*t210 + t266) + 2*t268*(-t220*t85 - t47*t52) + 2*t271*(t105*t210 + t270);
+    const double t273 = -t196 - t63;
+    const double t274 = t19*t212;
+    const double t275 = -t112 - t113;
+    const double t276 = 2*base[1]*t65*qd[1] - t111 - t37*t44 + 2*t76*qd[1];
+    const double t277 = Qv[23]*t273 - Qv[24]*t274 + Qv[25]*t275 + Qv[26]*t276;
+    const double t278 = 4*Qv[9];
+    const double t279 = t96*q[0];
+    const double t280 = t19*t226;
+    const double t281 = t280*q[0];
+    const double t282 = Qv[13]*t281;
+    const double t283 = t56 + t89*q[0];
+    const double t284 = t212*t60;
+    const double t285 = t226*t62;
+    const double t286 = t225*qd[0] - t284 - t285 - t4*t83 - t68 + 2*t84*qd[1];
+    const double t287 = -t103 - t16 - t226*qdd[1] - 6*t60;
+    const double t288 = base[0]*t100 - base[1]*t149 + base[1]*qd[0] + t33 - 2*t93 - t94;
+    const double t289 = t25*t5 + t25*t6 - t27*t4 + t31*t4 + t38*t6 - t92;
+    const double t290 = Qv[1]*t217 - t8;
+    const double t291 = Qv[23]*t287 - Qv[24]*t280 + Qv[25]*t288 + Qv[26]*t289 + t218;
+    const double t292 = -base[0]*t38 + base[2]*t149 - base[2]*qd[0] - t21 - t221;
+    const double t293 = t148*t44;
+    const double t294 = -t59 - 12*q[1]*qd[1];
+    const double t295 = -base[2]*t109 + t100*t6 - 6*t20*qdd[1] - t227 - t293 + t294*qd[1] + 2*t41*qd[1];
+    const double t296 = Qv[9]*t13;
+    const double t297 = t157*t7;
+    const double t298 = t49*t65;
+    const double t299 = t143*t49;
+    const double t300 = t299*q[1];
+    const double t301 = base[1]*t20;
+    const double t302 = t246*t301;
+    const double t303 = t7*q[0];
+    const double t304 = t140*t252 + t303*t52;
+    const double t305 = t147*t49;
+    const double t306 = t305*q[1];
+    const double t307 = t150*t49;
+    const double t308 = t307*q[1];
+    const double t309 = t151*t49;
+    const double t310 = t309*q[1];
+    const double t311 = -2*t236*t54 + 2*t238*t297 - 2*t240*t57 + 2*t241*(t1*t220 + t298*t54) + 2*t244*(-t131*t157 - t300) + 2*t248*(t170*t71 + t302) + 2*t251*(-t135*t157 - t306) + 2*t254*t304 - 2*t255*t304 + 2*t256*(t12*t220 + t298*t57) - 2*t258*t69 - 2*t260*t77 - 2*t262*t85 + 2*t263*(t220*t24 + t298*t69) + 2*t264*(t220*t32 + t298*t77) + 2*t267*(-t139*t157 - t308) + 2*t268*(t220*t47 + t298*t85) + 2*t271*(-t141*t157 - t310);
+    const double t312 = t11 + t89*q[1];
+    const double t313 = 2*base[2]*t20*qd[0] - t228 - t23 + 2*t46*qd[0];
+    const double t314 = base[1]*t82 - base[2]*t118 + base[2]*qd[1] - t66 + t98;
+    const double t315 = -t14 - 12*q[0]*qd[0];
+    const double t316 = -t284 - t285;
+    const double t317 = base[2]*t26 + t138*t6 + t2*t80 + t207 + t315*qd[0] + t316 - 6*t65*qdd[0];
+    const double t318 = t25*t58;
+    const double t319 = t205*t65;
+    const double t320 = -base[4] - t53;
+    const double t321 = 2*base[1];
+    const double t322 = -Qv[8]*t320 + t133*t321;
+    const double t323 = -base[0]*t25 + t221 + t222;
+    const double t324 = -t21*t65 + t224 + t293 + t4*t80 - t44*t58;
+    const double t325 = base[1]*t38 - base[2]*t100 + t203 + t55 + 2*t98;
+    const double t326 = t149*t6 + t208 + t225*qd[0] + t316 + t4*t42 + t4*t46 - t67;
+    const double t327 = base[1]*t14;
+    const double t328 = base[0]*t109;
+    const double t329 = 2*t235*((1.0/4.0)*t108*t48 - t299) + 2*t239*(t249 - t305) + 2*t241*((1.0/4.0)*t131*t48*q[0]*q[1] + (1.0/4.0)*t143*t20*t48 - t220*t90 - t242*t65) + 2*t256*((1.0/4.0)*t135*t48*q[0]*q[1] + (1.0/4.0)*t147*t20*t48 - t220*t95 - t249*t65) + 2*t257*(base[1]*t170*t26 + t170*t328) + 2*t259*(t269 - t309) + 2*t261*(t265 - t307) + 2*t263*(-base[0]*t176*t6 - base[1]*t193*t6 - t109*t170*t27 - t170*t26*t70) + 2*t264*(-t105*t220 + (1.0/4.0)*t141*t48*q[0]*q[1] + (1.0/4.0)*t151*t20*t48 - t269*t65) + 2*t268*(-t101*t220 + (1.0/4.0)*t139*t48*q[0]*q[1] + (1.0/4.0)*t150*t20*t48 - t265*t65);
+    const double t330 = base[0]*t198;
+    const double t331 = 4*Qv[27];
+    const double t332 = t331*t64;
+    const double t333 = Qv[23]*t330 + Qv[25]*t204 + Qv[26]*t209 - t20*t332;
+    const double t334 = 4*Qv[2];
+    const double t335 = Qv[6]*t230;
+    const double t336 = 4*Qv[23];
+    const double t337 = Qv[27]*t230;
+    const double t338 = Qv[25]*t312 + Qv[26]*t313 - t162 - t336*t35 - t337;
+    const double t339 = t154*q[0];
+    const double t340 = t321*t6;
+    const double t341 = -Qv[22]*t320 + Qv[23]*t340;
+    const double t342 = -Qv[23]*t318 + Qv[25]*t314 + Qv[26]*t317 - t332*t65 - 2*t339 - t341;
+    const double t343 = base[0]*t59;
+    const double t344 = t233*t6;
+    const double t345 = Qv[22]*t232 + Qv[23]*t344;
+    const double t346 = Qv[23]*t343 + Qv[25]*t223 + Qv[26]*t229 - t162 - t337 + t345;
+    const double t347 = Qv[23]*t13;
+    const double t348 = t19*t331;
+    const double t349 = Qv[25]*t323 + Qv[26]*t324 - t25*t347 - t348*t65;
+    const double t350 = t159*q[0];
+    const double t351 = Qv[6]*t281;
+    const double t352 = Qv[27]*t281;
+    const double t353 = Qv[25]*t283 + Qv[26]*t286 + t336*t79 - t339 - t352;
+    const double t354 = Qv[25]*t292 + Qv[26]*t295 - 2*t162 - t20*t348 + t345 + t347*t36;
+    const double t355 = -Qv[23]*t327 + Qv[25]*t325 + Qv[26]*t326 - t339 - t341 - t352;
+    const double t356 = t244*t49;
+    const double t357 = dQv[10]*m[0];
+    const double t358 = t251*t49;
+    const double t359 = t189*q[0];
+    const double t360 = dQv[14]*m[0];
+    const double t361 = m[0]*(t176*t7 + t180*t303);
+    const double t362 = dQv[15]*m[0];
+    const double t363 = t248*t49;
+    const double t364 = t271*t49;
+    const double t365 = t267*t49;
+    const double t366 = t170*t7;
+    const double t367 = (q[1]*q[1]*q[1]*q[1]);
+    const double t368 = t20*t48;
+    const double t369 = dQv[34]*m[0];
+    const double t370 = t178*q[1];
+    const double t371 = t180*q[0];
+    const double t372 = dQv[28]*m[0];
+    const double t373 = (q[0]*q[0]*q[0]*q[0]);
+    const double t374 = dQv[30]*m[0];
+    const double t375 = dQv[29]*m[0];
+    const double t376 = dQv[16]*m[0];
+    const double t377 = dQv[19]*m[0];
+    const double t378 = dQv[18]*m[0];
+    const double t379 = dQv[32]*m[0];
+    const double t380 = dQv[33]*m[0];
+    const double t381 = 2*dQv[17]*t361 + 2*dQv[27]*t361 + 2*t241*(-t131*t171 - t242*q[1] - t300) + 2*t256*(-t135*t171 - t249*q[1] - t306) + 2*t263*(-t170*t73 + t302 + t48*t71) + 2*t264*(-t141*t171 - t269*q[1] - t310) + 2*t268*(-t139*t171 - t265*q[1] - t308) + 2*t297*t357 - 2*t356*t54 - 2*t358*t57 + 2*t360*(-t1*t359 - t178*t54) + 2*t362*(-t12*t359 - t178*t57) - 2*t363*t69 - 2*t364*t77 - 2*t365*t85 + 2*t369*(t140*t368*t7 + t171*t367*t7 + t366*(q[0]*q[0]*q[0]*q[0]*q[0])) + 2*t372*(-t108*t370 - t131*t176 - t143*t370 - t371*t90) + 2*t374*(base[1]*t20*t48*t6*t65 + base[1]*t373*t48*t6 - t102*t328*t48 - t140*t48*t72) + 2*t375*(-t114*t370 - t135*t176 - t147*t370 - t371*t95) + 2*t376*(-t178*t69 - t24*t359) + 2*t377*(-t178*t77 - t32*t359) + 2*t378*(-t178*t85 - t359*t47) + 2*t379*(-t101*t371 - t121*t370 - t139*t176 - t150*t370) + 2*t380*(-t105*t371 - t129*t370 - t141*t176 - t151*t370);
+    const double t382 = Qv[8]*t217 - t172;
+    const double t383 = t48*q[0];
+    const double t384 = Qv[15]*t217 - t167;
+    const double t385 = Qv[16]*t213 - Qv[17]*t216 + Qv[18]*t214 + Qv[19]*t215 + t384;
+    const double t386 = t174*q[0];
+    const double t387 = 4*Qv[34];
+    const double t388 = t387*t64;
+    const double t389 = -Qv[29]*t320 + Qv[30]*t340;
+    const double t390 = -Qv[30]*t318 + Qv[32]*t314 + Qv[33]*t317 - 2*t386 - t388*t65 - t389;
+    const double t391 = t48*t65;
+    const double t392 = Qv[16]*t197 - Qv[17]*t199 + Qv[18]*t200 + Qv[19]*t201;
+    const double t393 = Qv[30]*t330 + Qv[32]*t204 + Qv[33]*t209 - t20*t388;
+    const double t394 = 4*Qv[30];
+    const double t395 = Qv[34]*t230;
+    const double t396 = Qv[32]*t312 + Qv[33]*t313 - t183 - t35*t394 - t395;
+    const double t397 = Qv[29]*t232 + Qv[30]*t344;
+    const double t398 = Qv[30]*t343 + Qv[32]*t223 + Qv[33]*t229 - t183 - t395 + t397;
+    const double t399 = t383*q[1];
+    const double t400 = t185*t399 + t187*t399;
+    const double t401 = Qv[16]*t273 - Qv[17]*t274 + Qv[18]*t275 + Qv[19]*t276;
+    const double t402 = Qv[30]*t13;
+    const double t403 = t19*t387;
+    const double t404 = Qv[32]*t323 + Qv[33]*t324 - t25*t402 - t403*t65;
+    const double t405 = Qv[16]*t287 - Qv[17]*t280 + Qv[18]*t288 + Qv[19]*t289 + t384;
+    const double t406 = Qv[32]*t292 + Qv[33]*t295 - 2*t183 - t20*t403 + t36*t402 + t397;
+    const double t407 = Qv[34]*t281;
+    const double t408 = Qv[32]*t283 + Qv[33]*t286 - t386 + t394*t79 - t407;
+    const double t409 = -Qv[30]*t327 + Qv[32]*t325 + Qv[33]*t326 - t386 - t389 - t407;
+    const double t410 = t165 + t182;
+    const double t411 = m[0]*(t193*t7 + t370*t7);
+    const double t412 = 2*dQv[17]*t411 + 2*dQv[27]*t411 - 2*t1*t356 - 2*t12*t358 + 2*t237*t357 - 2*t24*t363 + 2*t241*(-t189*t90 - t243 - t299*q[0]) + 2*t256*(-t189*t95 - t250 - t305*q[0]) + 2*t263*((1.0/2.0)*base[1]*t48*t6*q[0]*q[1] - t247 - t28*t48) + 2*t264*(-t105*t189 - t270 - t309*q[0]) + 2*t268*(-t101*t189 - t266 - t307*q[0]) - 2*t32*t364 + 2*t360*(-t1*t180 - t359*t54) + 2*t362*(-t12*t180 - t359*t57) - 2*t365*t47 + 2*t369*(t102*t391*t7 + t189*t373*t7 + t366*(q[1]*q[1]*q[1]*q[1]*q[1])) + 2*t372*(-t108*t371 - t131*t370 - t143*t371 - t193*t90) + 2*t374*(-base[0]*t367*t48*t6 + base[1]*t102*t48*t6*q[0] + base[1]*t140*t48*t6*q[1] - t28*t391) + 2*t375*(-t114*t371 - t135*t370 - t147*t371 - t193*t95) + 2*t376*(-t180*t24 - t359*t69) + 2*t377*(-t180*t32 - t359*t77) + 2*t378*(-t180*t47 - t359*t85) + 2*t379*(-t101*t193 - t121*t371 - t139*t370 - t150*t371) + 2*t380*(-t105*t193 - t129*t371 - t141*t370 - t151*t371);
+    const double t413 = -t124*t27 + t127*t70;
+    const double t414 = t124*t31 + t413;
+    const double t415 = base[1]*t127;
+    const double t416 = -t198 - 4*t44;
+    const double t417 = t212*t26;
+    const double t418 = Qv[2]*t416 - Qv[3]*t417;
+    const double t419 = t127*t83;
+    const double t420 = -t20*t58 - t226*t44 + 2*t41*q[0] - t419;
+    const double t421 = 4*t109;
+    const double t422 = t20*t421;
+    const double t423 = Qv[13]*t422;
+    const double t424 = t278*t74 - t423;
+    const double t425 = Qv[23]*t416 - Qv[24]*t417;
+    const double t426 = Qv[25]*t415 + Qv[26]*t414 + t425;
+    const double t427 = 4*base[1]*q[0] - t37;
+    const double t428 = 4*t6;
+    const double t429 = Qv[24]*t428;
+    const double t430 = 2*t140;
+    const double t431 = base[1]*t430 + t124*t76 - t37*t65;
+    const double t432 = Qv[23]*t315 + Qv[25]*t427 + Qv[26]*t431 - t429*t65;
+    const double t433 = Qv[8]*t233;
+    const double t434 = -4*t39 - t4;
+    const double t435 = 4*t26;
+    const double t436 = t435*t65;
+    const double t437 = Qv[13]*t436;
+    const double t438 = 6*t34*q[0] + t4*t65 + t91;
+    const double t439 = -base[2]*t430 - t438 + 2*t84*q[0];
+    const double t440 = t127*t76 + t413;
+    const double t441 = base[0]*t124;
+    const double t442 = -Qv[25]*t441 + Qv[26]*t440 + t425;
+    const double t443 = -4*t36 - t81;
+    const double t444 = Qv[3]*t428;
+    const double t445 = -t102*t233 + t127*t31 + t132*t20;
+    const double t446 = Qv[23]*t294 + Qv[25]*t443 + Qv[26]*t445 - t20*t429;
+    const double t447 = t110 + t2*t20 + 6*t44*q[1];
+    const double t448 = -t419 - t447 + 2*t84*q[1];
+    const double t449 = -t117 - t13;
+    const double t450 = Qv[13]*t428;
+    const double t451 = t124*t42;
+    const double t452 = -8*t20*qd[1] + 2*t41*q[1] - t435 - t451;
+    const double t453 = Qv[8]*t321;
+    const double t454 = t148 - t58;
+    const double t455 = t124*t80 + t419 - t421 - 8*t65*qd[0];
+    const double t456 = -t438 + t451 + 2*t46*q[0];
+    const double t457 = t278*t29 + t437;
+    const double t458 = t127*t80 - t13*t65 - t212*t34 + t451;
+    const double t459 = t136 + 4*t137;
+    const double t460 = 2*base[2]*t102 - t447 + 2*t46*q[1];
+    const double t461 = Qv[27]*t422;
+    const double t462 = t336*t74 - t461;
+    const double t463 = -Qv[25]*t148 + Qv[26]*t420 + t462;
+    const double t464 = Qv[6]*t436;
+    const double t465 = Qv[22]*t321;
+    const double t466 = Qv[27]*t428;
+    const double t467 = Qv[25]*t454 + Qv[26]*t455 - t140*t466 - t336*t70 - t465;
+    const double t468 = Qv[27]*t436;
+    const double t469 = t29*t336 + t468;
+    const double t470 = -Qv[25]*t4 + Qv[26]*t456 - t469;
+    const double t471 = 4*t245;
+    const double t472 = Qv[22]*t233;
+    const double t473 = Qv[23]*t471 + Qv[25]*t434 + Qv[26]*t439 - t468 + t472;
+    const double t474 = 2*Qv[25]*base[2]*q[0] + Qv[26]*t458 - t469;
+    const double t475 = Qv[6]*t422;
+    const double t476 = Qv[25]*t449 + Qv[26]*t452 - t102*t466 + t27*t336 + t472;
+    const double t477 = -Qv[25]*t2 + Qv[26]*t448 + t462;
+    const double t478 = 4*t301;
+    const double t479 = Qv[25]*t459 + Qv[26]*t460 - t301*t336 - t461 - t465;
+    const double t480 = Qv[16]*t416 - Qv[17]*t417;
+    const double t481 = Qv[18]*t415 + Qv[19]*t414 + t480;
+    const double t482 = Qv[34]*t422;
+    const double t483 = t394*t74 - t482;
+    const double t484 = -Qv[32]*t148 + Qv[33]*t420 + t483;
+    const double t485 = t428*t65;
+    const double t486 = Qv[16]*t315 - Qv[17]*t485 + Qv[18]*t427 + Qv[19]*t431;
+    const double t487 = Qv[29]*t321;
+    const double t488 = Qv[34]*t428;
+    const double t489 = Qv[32]*t454 + Qv[33]*t455 - t140*t488 - t394*t70 - t487;
+    const double t490 = Qv[34]*t436;
+    const double t491 = t29*t394 + t490;
+    const double t492 = -Qv[32]*t4 + Qv[33]*t456 - t491;
+    const double t493 = Qv[29]*t233;
+    const double t494 = Qv[30]*t471 + Qv[32]*t434 + Qv[33]*t439 - t490 + t493;
+    const double t495 = Qv[9]*t416 - Qv[10]*t417;
+    const double t496 = 2*Qv[32]*base[2]*q[0] + Qv[33]*t458 - t491;
+    const double t497 = -Qv[18]*t441 + Qv[19]*t440 + t480;
+    const double t498 = t20*t428;
+    const double t499 = Qv[16]*t294 - Qv[17]*t498 + Qv[18]*t443 + Qv[19]*t445;
+    const double t500 = Qv[32]*t449 + Qv[33]*t452 - t102*t488 + t27*t394 + t493;
+    const double t501 = -Qv[32]*t2 + Qv[33]*t448 + t483;
+    const double t502 = -Qv[30]*t478 + Qv[32]*t459 + Qv[33]*t460 - t482 - t487;
+    const double t503 = -t14 - t40;
+    const double t504 = 2*t6;
+    const double t505 = t20*t504;
+    const double t506 = Qv[5]*t505;
+    const double t507 = Qv[7]*base[1];
+    const double t508 = t37*q[0] + t75;
+    const double t509 = Qv[8]*t2 + Qv[9]*t110;
+    const double t510 = Qv[26]*t505;
+    const double t511 = Qv[22]*t37 + Qv[25]*t503 - t510;
+    const double t512 = Qv[7]*base[0];
+    const double t513 = Qv[8]*t4;
+    const double t514 = Qv[9]*t91;
+    const double t515 = 2*t27 + t30;
+    const double t516 = Qv[21]*base[2];
+    const double t517 = t91*q[0];
+    const double t518 = Qv[26]*t517;
+    const double t519 = -t518;
+    const double t520 = 2*t34 + 2*t44;
+    const double t521 = -t520 - t83;
+    const double t522 = Qv[22]*t441 + Qv[25]*t521 + t516 + t519;
+    const double t523 = Qv[8]*t137;
+    const double t524 = Qv[8]*t39;
+    const double t525 = -t59;
+    const double t526 = -t40 - t525;
+    const double t527 = t504*t65;
+    const double t528 = Qv[26]*t527;
+    const double t529 = Qv[22]*t132 + Qv[25]*t526 + t528;
+    const double t530 = Qv[0]*base[2];
+    const double t531 = Qv[5]*t517;
+    const double t532 = t43 + t520;
+    const double t533 = Qv[22]*t415 + Qv[25]*t532 + t516 + t518;
+    const double t534 = Qv[0]*base[1];
+    const double t535 = -t301 - t74;
+    const double t536 = Qv[21]*base[0];
+    const double t537 = -t245 - t29;
+    const double t538 = Qv[25]*t537 + t536;
+    const double t539 = Qv[21]*base[1];
+    const double t540 = Qv[25]*t535 + t539;
+    const double t541 = 2*t40;
+    const double t542 = t525 + t541;
+    const double t543 = Qv[12]*t527;
+    const double t544 = Qv[7]*base[2];
+    const double t545 = 2*t544;
+    const double t546 = base[1]*q[1];
+    const double t547 = Qv[12]*t517;
+    const double t548 = 2*base[2]*t20 - t520;
+    const double t549 = Qv[5]*t527;
+    const double t550 = 2*base[1]*q[0]*q[1] - t27;
+    const double t551 = 2*base[1]*t65 - t74;
+    const double t552 = Qv[0]*base[0];
+    const double t553 = t14 + t541;
+    const double t554 = Qv[12]*t505;
+    const double t555 = base[0]*q[0];
+    const double t556 = -t547;
+    const double t557 = t520 + 2*t83;
+    const double t558 = Qv[22]*t39;
+    const double t559 = -Qv[25]*t29 - t558;
+    const double t560 = Qv[22]*t137;
+    const double t561 = Qv[21]*base[1] - Qv[25]*t301 - t560;
+    const double t562 = Qv[22]*t2 + Qv[23]*t110;
+    const double t563 = Qv[25]*t508 + t539 + t562;
+    const double t564 = Qv[22]*t4;
+    const double t565 = Qv[23]*t91;
+    const double t566 = Qv[25]*t515 - 2*t536 + t564 + t565;
+    const double t567 = -Qv[25]*t74 - t560;
+    const double t568 = Qv[21]*base[0] - Qv[25]*t245 - t558;
+    const double t569 = Qv[25]*t550 + t536 - t564 - t565;
+    const double t570 = Qv[25]*t551 - 2*t539 - t562;
+    const double t571 = -Qv[22]*t25 + Qv[25]*t542 - t528;
+    const double t572 = -Qv[22]*t36 + Qv[25]*t553 + t510;
+    const double t573 = 2*t516;
+    const double t574 = -Qv[22]*t555 + Qv[25]*t557 - t519 - t573;
+    const double t575 = -Qv[22]*t546 + Qv[25]*t548 - t518 - t573;
+    const double t576 = Qv[29]*t39;
+    const double t577 = -Qv[32]*t29 - t576;
+    const double t578 = Qv[29]*t137;
+    const double t579 = Qv[28]*base[1] - Qv[32]*t301 - t578;
+    const double t580 = Qv[15]*t37 + Qv[18]*t503 - Qv[19]*t505;
+    const double t581 = Qv[28]*base[1];
+    const double t582 = Qv[29]*t2 + Qv[30]*t110;
+    const double t583 = Qv[32]*t508 + t581 + t582;
+    const double t584 = Qv[28]*base[0];
+    const double t585 = Qv[29]*t4;
+    const double t586 = Qv[30]*t91;
+    const double t587 = Qv[32]*t515 - 2*t584 + t585 + t586;
+    const double t588 = Qv[14]*base[2];
+    const double t589 = Qv[19]*t517;
+    const double t590 = Qv[15]*t441 + Qv[18]*t521 + t588 - t589;
+    const double t591 = -Qv[32]*t74 - t578;
+    const double t592 = Qv[28]*base[0] - Qv[32]*t245 - t576;
+    const double t593 = Qv[15]*t132 + Qv[18]*t526 + Qv[19]*t527;
+    const double t594 = Qv[32]*t551 - 2*t581 - t582;
+    const double t595 = Qv[32]*t550 + t584 - t585 - t586;
+    const double t596 = Qv[15]*t415 + Qv[18]*t532 + t588 + t589;
+    const double t597 = Qv[14]*base[1] + Qv[18]*t535;
+    const double t598 = Qv[14]*base[0] + Qv[18]*t537;
+    const double t599 = -Qv[29]*t36 + Qv[32]*t553 + Qv[33]*t505;
+    const double t600 = -Qv[29]*t25 + Qv[32]*t542 - Qv[33]*t527;
+    const double t601 = 2*Qv[28]*base[2];
+    const double t602 = Qv[33]*t517;
+    const double t603 = -Qv[29]*t555 + Qv[32]*t557 - t601 + t602;
+    const double t604 = -Qv[29]*t546 + Qv[32]*t548 - t601 - t602;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = m[0]*(t106*t49*q[1] + t130*q[0] + t49*(Qv[0]*t1 + Qv[1]*t12 + Qv[2]*t24 + Qv[4]*t47 + Qv[5]*t32 - t8*q[1]) - t51*t52 - t88*q[0]);
+    force[4] = m[0]*(-t142*q[0] - t152*q[1] + (1.0/4.0)*t48*t51*q[0]*q[1] + (1.0/4.0)*t48*t65*t86 - t49*(Qv[0]*t54 + Qv[1]*t57 + Qv[2]*t69 + Qv[4]*t85 + Qv[5]*t77 - t8*q[0]));
+    force[5] = m[0]*((1.0/4.0)*t155*t48*q[0]*q[1] - t158*q[1] - t165*t65 + (1.0/4.0)*t166*t20*t48 + (1.0/4.0)*t48*(Qv[0]*t108 + Qv[1]*t114 + Qv[2]*t111 + Qv[4]*t121 + Qv[5]*t129 + t161) - t49*(Qv[0]*t143 + Qv[1]*t147 - Qv[2]*t144 + Qv[4]*t150 + Qv[5]*t151 + t161));
+    force[6] = m[0]*(-t165*q[1] - t169*t171 - t173*q[0] - t175*t176 - t177*t178 - t181*q[0] - t182*q[1] - t186*q[1] - t188*q[1] - t49*(Qv[7]*t54 + Qv[8]*t57 + Qv[9]*t69 + Qv[11]*t85 + Qv[12]*t77 - t172*q[0]));
+    force[7] = m[0]*(-t165*q[0] - t168*t180 - t179*t193 - t182*q[0] - t190*q[0] - t191*q[1] - t192*q[1] - t194*q[0] - t195*q[0] - t49*(Qv[7]*t1 + Qv[8]*t12 + Qv[9]*t24 + Qv[11]*t47 + Qv[12]*t32 - t172*q[1]));
+    force[8] = 0;
+    dforce_dq[0] = 0;
+    dforce_dq[1] = 0;
+    dforce_dq[2] = 0;
+    dforce_dq[3] = 0;
+    dforce_dq[4] = 0;
+    dforce_dq[5] = 0;
+    dforce_dq[6] = 0;
+    dforce_dq[7] = 0;
+    dforce_dq[8] = 0;
+    dforce_dq[9] = m[0]*(t130 + t157*(Qv[11]*t223 + Qv[12]*t229 - t115 + t202*t59 - t231 + t234) + t210*(Qv[11]*t204 + Qv[12]*t209 + t198*t202 - t206*t64) - t211*t52 - t219*t220 + t49*(Qv[2]*t197 - Qv[3]*t199 + Qv[4]*t200 + Qv[5]*t201) - t88) + t272*q[0];
+    dforce_dq[10] = m[0]*((1.0/4.0)*t106*t48 - t189*t51 - t220*t277 - t291*t52 + (1.0/4.0)*t48*q[0]*(Qv[11]*t283 + Qv[12]*t286 + t278*t79 - t279 - t282) + (1.0/4.0)*t48*q[1]*(Qv[11]*t292 + Qv[12]*t295 - 2*t115 - t19*t206 + t234 + t296*t36) + (1.0/4.0)*t48*(Qv[2]*t287 - Qv[3]*t280 + Qv[4]*t288 + Qv[5]*t289 + t290) - t87*q[0]) + t272*q[1];
+    dforce_dq[11] = 0;
+    dforce_dq[12] = m[0]*(-t142 - t157*(-Qv[9]*t318 + Qv[11]*t314 + Qv[12]*t317 - 2*t279 - t319*t64 - t322) + t171*t86 + t210*t51 - t210*(Qv[11]*t312 + Qv[12]*t313 - t115 - t231 - t278*t35) + t211*t220 + t219*t298 - t49*(Qv[2]*t213 - Qv[3]*t216 + Qv[4]*t214 + Qv[5]*t215 + t290)) + t311*q[0];
+    dforce_dq[13] = m[0]*(-t152 - t157*(Qv[11]*t323 + Qv[12]*t324 - t19*t319 - t25*t296) - t210*(-Qv[9]*t327 + Qv[11]*t325 + Qv[12]*t326 - t279 - t282 - t322) + (1.0/4.0)*t277*t48*t65 + (1.0/4.0)*t291*t48*q[0]*q[1] + (1.0/4.0)*t48*t51*q[0] - t49*(Qv[2]*t273 - Qv[3]*t274 + Qv[4]*t275 + Qv[5]*t276)) + t311*q[1];
+    dforce_dq[14] = 0;
+    dforce_dq[15] = m[0]*((1.0/4.0)*t155*t48*q[1] - t156*t210 - t164*t171 + (1.0/4.0)*t20*t338*t48 - t220*t333 - t298*t346 + (1.0/4.0)*t342*t48*q[0]*q[1] + (1.0/4.0)*t48*(Qv[1]*t232 + Qv[2]*t343 + Qv[2]*t344 + Qv[4]*t223 + Qv[5]*t229 - t160 - t335) - t49*(Qv[4]*t312 + Qv[5]*t313 - t160 - t334*t35 - t335)) + t329*q[0];
+    dforce_dq[16] = m[0]*(t155*t157 - t158 + t166*t189 + t220*t349 - t220*t354 - t298*t353 + t355*t52 + t49*(Qv[4]*t283 + Qv[5]*t286 + t334*t79 - t350 - t351) - t49*(Qv[1]*t320 - Qv[2]*t327 - Qv[2]*t340 + Qv[4]*t325 + Qv[5]*t326 - t350 - t351)) + t329*q[1];
+    dforce_dq[17] = 0;
+    dforce_dq[18] = m[0]*(-t169*t170 - t171*t342 - t173 - 3.0/2.0*t175*t391 - t176*t390 - t177*t383 - t178*t385 - t181 - t210*t338 - t210*t346 - t359*t392 - t370*t396 - t370*t398 - t371*t393 - t400 - t49*(Qv[9]*t213 - Qv[10]*t216 + Qv[11]*t214 + Qv[12]*t215 + t382)) + t381*q[0];
+    dforce_dq[19] = m[0]*(-t168*t171 - t171*t349 - t176*t404 - t178*t401 - t179*t399 - t186 - t188 - t210*t353 - t210*t355 - t359*t405 - t370*t408 - t370*t409 - t371*t406 - t410 - t49*(Qv[9]*t273 - Qv[10]*t274 + Qv[11]*t275 + Qv[12]*t276)) + t381*q[1];
+    dforce_dq[20] = 0;
+    dforce_dq[21] = m[0]*(-t157*t338 - t157*t346 - t175*t399 - t180*t392 - t189*t333 - t190 - t193*t393 - t194 - t195 - t359*t385 - t370*t390 - t371*t396 - t371*t398 - t410 - t49*(Qv[9]*t197 - Qv[10]*t199 + Qv[11]*t200 + Qv[12]*t201)) + t412*q[0];
+    dforce_dq[22] = m[0]*(-t157*t353 - t157*t355 - t169*t48 - t171*t177 - 3.0/2.0*t179*t368 - t180*t405 - t189*t354 - t191 - t192 - t193*t406 - t359*t401 - t370*t404 - t371*t408 - t371*t409 - t400 - t49*(Qv[9]*t287 - Qv[10]*t280 + Qv[11]*t288 + Qv[12]*t289 + t382)) + t412*q[1];
+    dforce_dq[23] = 0;
+    dforce_dq[24] = 0;
+    dforce_dq[25] = 0;
+    dforce_dq[26] = 0;
+    dforce_dqd[0] = 0;
+    dforce_dqd[1] = 0;
+    dforce_dqd[2] = 0;
+    dforce_dqd[3] = 0;
+    dforce_dqd[4] = 0;
+    dforce_dqd[5] = 0;
+    dforce_dqd[6] = 0;
+    dforce_dqd[7] = 0;
+    dforce_dqd[8] = 0;
+    dforce_dqd[9] = m[0]*(t157*(Qv[11]*t434 + Qv[12]*t439 + t245*t278 + t433 - t437) + t210*(-Qv[11]*t148 + Qv[12]*t420 + t424) - t220*t432 - t426*t52 + t49*(Qv[4]*t415 + Qv[5]*t414 + t418));
+    dforce_dqd[10] = m[0]*(t157*(-Qv[11]*t2 + Qv[12]*t448 + t424) + t210*(Qv[11]*t449 + Qv[12]*t452 - t102*t450 + t27*t278 + t433) - t220*t442 - t446*t52 + t49*(Qv[2]*t294 + Qv[4]*t443 + Qv[5]*t445 - t20*t444));
+    dforce_dqd[11] = 0;
+    dforce_dqd[12] = m[0]*(-t157*(Qv[11]*t454 + Qv[12]*t455 - t140*t450 - t278*t70 - t453) - t210*(-Qv[11]*t4 + Qv[12]*t456 - t457) + (1.0/4.0)*t426*t48*q[0]*q[1] + (1.0/4.0)*t432*t48*t65 - t49*(Qv[2]*t315 + Qv[4]*t427 + Qv[5]*t431 - t444*t65));
+    dforce_dqd[13] = m[0]*(-t157*(2*Qv[11]*base[2]*q[0] + Qv[12]*t458 - t457) - t210*(Qv[11]*t459 + Qv[12]*t460 - t278*t301 - t423 - t453) + (1.0/4.0)*t442*t48*t65 + (1.0/4.0)*t446*t48*q[0]*q[1] - t49*(-Qv[4]*t441 + Qv[5]*t440 + t418));
+    dforce_dqd[14] = 0;
+    dforce_dqd[15] = m[0]*((1.0/4.0)*t20*t470*t48 - t220*t463 - t298*t473 + (1.0/4.0)*t467*t48*q[0]*q[1] + (1.0/4.0)*t48*(Qv[1]*t233 + Qv[2]*t471 + Qv[4]*t434 + Qv[5]*t439 - t464) - t49*(-Qv[4]*t4 + Qv[5]*t456 - t29*t334 - t464));
+    dforce_dqd[16] = m[0]*((1.0/4.0)*t20*t479*t48 - t220*t476 - t298*t477 + (1.0/4.0)*t474*t48*q[0]*q[1] + (1.0/4.0)*t48*(-Qv[4]*t2 + Qv[5]*t448 + t334*t74 - t475) - t49*(-Qv[1]*t321 - Qv[2]*t478 + Qv[4]*t459 + Qv[5]*t460 - t475));
+    dforce_dqd[17] = 0;
+    dforce_dqd[18] = m[0]*(-t171*t467 - t176*t489 - t178*t486 - t210*t470 - t210*t473 - t359*t481 - t370*t492 - t370*t494 - t371*t484 - t49*(Qv[9]*t315 - Qv[10]*t485 + Qv[11]*t427 + Qv[12]*t431));
+    dforce_dqd[19] = m[0]*(-t171*t474 - t176*t496 - t178*t497 - t210*t477 - t210*t479 - t359*t499 - t370*t501 - t370*t502 - t371*t500 - t49*(-Qv[11]*t441 + Qv[12]*t440 + t495));
+    dforce_dqd[20] = 0;
+    dforce_dqd[21] = m[0]*(-t157*t470 - t157*t473 - t180*t481 - t189*t463 - t193*t484 - t359*t486 - t370*t489 - t371*t492 - t371*t494 - t49*(Qv[11]*t415 + Qv[12]*t414 + t495));
+    dforce_dqd[22] = m[0]*(-t157*t477 - t157*t479 - t180*t499 - t189*t476 - t193*t500 - t359*t497 - t370*t496 - t371*t501 - t371*t502 - t49*(Qv[9]*t294 - Qv[10]*t498 + Qv[11]*t443 + Qv[12]*t445));
+    dforce_dqd[23] = 0;
+    dforce_dqd[24] = 0;
+    dforce_dqd[25] = 0;
+    dforce_dqd[26] = 0;
+    dforce_dbase[0] = 0;
+    dforce_dbase[1] = 0;
+    dforce_dbase[2] = 0;
+    dforce_dbase[3] = 0;
+    dforce_dbase[4] = 0;
+    dforce_dbase[5] = 0;
+    dforce_dbase[6] = 0;
+    dforce_dbase[7] = 0;
+    dforce_dbase[8] = 0;
+    dforce_dbase[9] = m[0]*(t157*(Qv[11]*t508 + t507 + t509) + t210*(Qv[11]*t515 - 2*t512 + t513 + t514) - t220*t522 + t49*(Qv[1]*t37 + Qv[4]*t503 - t506) - t511*t52);
+    dforce_dbase[10] = m[0]*(t157*(Qv[7]*base[0] - Qv[11]*t245 - t524) + t210*(-Qv[11]*t74 - t523) - t220*t529 + t49*(Qv[1]*t415 + Qv[4]*t532 + t530 + t531) - t52*t533);
+    dforce_dbase[11] = m[0]*(t157*(-Qv[8]*t25 + Qv[11]*t542 - t543) + t210*(-Qv[8]*t546 + Qv[11]*t548 - t545 - t547) - t220*t538 + t49*(Qv[4]*t535 + t534) - t52*t540);
+    dforce_dbase[12] = m[0]*(-t157*(-Qv[11]*t29 - t524) - t210*(Qv[7]*base[1] - Qv[11]*t301 - t523) + (1.0/4.0)*t48*t511*q[0]*q[1] + (1.0/4.0)*t48*t522*t65 - t49*(Qv[1]*t441 + Qv[4]*t521 + t530 - t531));
+    dforce_dbase[13] = m[0]*(-t157*(Qv[11]*t551 - 2*t507 - t509) - t210*(Qv[11]*t550 + t512 - t513 - t514) + (1.0/4.0)*t48*t529*t65 + (1.0/4.0)*t48*t533*q[0]*q[1] - t49*(Qv[1]*t132 + Qv[4]*t526 + t549));
+    dforce_dbase[14] = m[0]*(-t157*(-Qv[8]*t555 + Qv[11]*t557 - t545 - t556) - t210*(-Qv[8]*t36 + Qv[11]*t553 + t554) + (1.0/4.0)*t48*t538*t65 + (1.0/4.0)*t48*t540*q[0]*q[1] - t49*(Qv[4]*t537 + t552));
+    dforce_dbase[15] = m[0]*((1.0/4.0)*t20*t48*t561 - t220*t566 - t298*t563 + (1.0/4.0)*t48*t559*q[0]*q[1] + (1.0/4.0)*t48*(Qv[1]*t2 + Qv[2]*t110 + Qv[4]*t508 + t534) - t49*(Qv[0]*base[1] - Qv[1]*t137 - Qv[4]*t301));
+    dforce_dbase[16] = m[0]*((1.0/4.0)*t20*t48*t569 - t220*t567 - t298*t568 + (1.0/4.0)*t48*t570*q[0]*q[1] + (1.0/4.0)*t48*(Qv[0]*base[0] - Qv[1]*t39 - Qv[4]*t245) - t49*(-Qv[1]*t4 - Qv[2]*t91 + Qv[4]*t550 + t552));
+    dforce_dbase[17] = m[0]*((1.0/4.0)*t20*t48*t572 - t220*t575 - t298*t571 + (1.0/4.0)*t48*t574*q[0]*q[1] + (1.0/4.0)*t48*(-Qv[1]*t25 + Qv[4]*t542 - t549) - t49*(-Qv[1]*t36 + Qv[4]*t553 + t506));
+    dforce_dbase[18] = m[0]*(-t171*t559 - t176*t577 - t178*t590 - t210*t561 - t210*t563 - t359*t580 - t370*t579 - t370*t583 - t371*t587 - t49*(Qv[8]*t441 + Qv[11]*t521 + t544 + t556));
+    dforce_dbase[19] = m[0]*(-t171*t570 - t176*t594 - t178*t593 - t210*t568 - t210*t569 - t359*t596 - t370*t592 - t370*t595 - t371*t591 - t49*(Qv[8]*t132 + Qv[11]*t526 + t543));
+    dforce_dbase[20] = m[0]*(-t171*t574 - t176*t603 - t178*t598 - t210*t571 - t210*t572 - t359*t597 - t370*t599 - t370*t600 - t371*t604 - t49*(Qv[11]*t537 + t512));
+    dforce_dbase[21] = m[0]*(-t157*t561 - t157*t563 - t180*t580 - t189*t566 - t193*t587 - t359*t590 - t370*t577 - t371*t579 - t371*t583 - t49*(Qv[8]*t37 + Qv[11]*t503 - t554));
+    dforce_dbase[22] = m[0]*(-t157*t568 - t157*t569 - t180*t596 - t189*t567 - t193*t591 - t359*t593 - t370*t594 - t371*t592 - t371*t595 - t49*(Qv[8]*t415 + Qv[11]*t532 + t544 + t547));
+    dforce_dbase[23] = m[0]*(-t157*t571 - t157*t572 - t180*t597 - t189*t575 - t193*t604 - t359*t598 - t370*t603 - t371*t599 - t371*t600 - t49*(Qv[11]*t535 + t507));
+    dforce_dbase[24] = 0;
+    dforce_dbase[25] = 0;
+    dforce_dbase[26] = 0;
 }
 
 /*

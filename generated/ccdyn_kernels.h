@@ -114,6 +114,9 @@ void ccdyn_segment_elastic_derivatives(const double *q, const double *qd, const 
     double *load, double *dload_dq, double *dload_dqd);
 void ccdyn_segment_actuation_derivatives(const double *q, const double *p, double *jacobian,
     double *djacobian_dq);
+void ccdyn_segment_disk_inertia_derivatives(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *dQv, const double *m, const double
+    *p, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
 void ccdyn_segment_forward_derivatives(const double *q, const double *qd, const double *qdd,
     const double *base, const double *Qv, const double *dQv, const double *m, double *force, double
     *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double *dmotion_dq,
@@ -136,6 +139,9 @@ void ccdyn_bending_segment_elastic_derivatives(const double *q, const double *qd
     *p, double *load, double *dload_dq, double *dload_dqd);
 void ccdyn_bending_segment_actuation_derivatives(const double *q, const double *p, double
     *jacobian, double *djacobian_dq);
+void ccdyn_bending_segment_disk_inertia_derivatives(const double *q, const double *qd, const
+    double *qdd, const double *base, const double *Qv, const double *dQv, const double *m, const
+    double *p, double *force, double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
 void ccdyn_bending_segment_forward_derivatives(const double *q, const double *qd, const double
     *qdd, const double *base, const double *Qv, const double *dQv, const double *m, double *force,
     double *dforce_dq, double *dforce_dqd, double *dforce_dbase, double *motion, double

@@ -703,3 +703,51 @@ def test_the_solve_of_many_right_hand_sides_is_the_solve_of_each_bit_for_bit(n, 
             assert np.array_equal(many[:, c], one), (scale, c)
         np.testing.assert_allclose(many, scale * np.linalg.solve(H, rhs), rtol=1e-12,
                                    atol=1e-14)
+
+
+DISK_CASES = [(N, chart, mm) for chart in CHARTS for mm in MASS_MODELS for N in (1, 3)]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("N, chart, mass_model", DISK_CASES)
+def test_derivatives_with_rotating_slices(N, chart, mass_model, backend):
+    """slice_inertia="disk": the disks' own derivative kernels (derive/derivatives.py), with a
+    tip wrench, a moving base and a payload, against differences of the verified dynamics
+    (tests/test_slice_inertia.py holds those against the reference); and the disks' share is
+    not small: the derivatives without it miss by far more than the tolerance."""
+    rng = np.random.default_rng([N, len(chart), len(mass_model), 31])
+    robot = make_robot(N, chart, mass_model, "isotropic", backend, slice_inertia="disk",
+                       tip_mass=0.05, tip_offset=(0.01, -0.02, 0.03))
+    q, qd, tau = random_state(robot, rng)
+    w, b = random_loads(rng)
+    check_with_loads(robot, q, qd, tau, w, b)
+    check_inverse_dynamics(robot, q, qd, robot.forward_dynamics(q, qd, tau))
+    check_forward_dynamics(robot, q, qd, tau)
+    plain = robot.with_options(slice_inertia="none")
+    hq, _ = steps(robot, q)
+    fd = fd_jacobian(lambda X: robot.forward_dynamics(X, qd, tau), q, hq)
+    assert column_errors(plain.forward_dynamics_derivatives(q, qd, tau)[0], *fd).max() > 1e3 * TOL
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("theta", [0.0, 1e-4])
+def test_derivatives_with_rotating_slices_at_and_near_straight(theta, backend):
+    rng = np.random.default_rng(37)
+    robot = make_robot(2, "bending", "consistent", "isotropic", backend, slice_inertia="disk",
+                       tip_mass=0.03)
+    q, qd, tau = random_state(robot, rng, theta)
+    check_with_loads(robot, q, qd, tau, *random_loads(rng))
+
+
+def test_c_and_numpy_agree_with_rotating_slices():
+    rng = np.random.default_rng(41)
+    for chart in CHARTS:
+        rc = make_robot(3, chart, "paper", "isotropic", "c", slice_inertia="disk",
+                        tip_mass=0.02, tip_offset=(0.01, 0, 0))
+        rn = rc.with_options(backend="numpy")
+        states = [random_state(rc, rng) for _ in range(4)]
+        q, qd, x = (np.array([s[k] for s in states]) for k in range(3))
+        for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
+            for a, b in zip(getattr(rc, name)(q, qd, x), getattr(rn, name)(q, qd, x)):
+                scale = np.abs(a).max(axis=-2, keepdims=True)
+                assert (np.abs(a - b) / scale).max() <= 1e-10, (chart, name)

@@ -185,21 +185,6 @@ def test_default_is_none_and_bad_values_raise():
             Robot.paper(slice_inertia=bad)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_derivatives_refuse_disks(backend):
-    robot = Robot.paper(coordinates="bending", backend=backend, slice_inertia="disk")
-    u = robot.state_from_curvature(0.13, -np.pi / 2)
-    z = np.zeros(robot.n_dof)
-    for call in (lambda: robot.inverse_dynamics_derivatives(u, z, z),
-                 lambda: robot.forward_dynamics_derivatives(u, z, z),
-                 lambda: robot.linearize(u, z, z)):
-        with pytest.raises(NotImplementedError, match="slice_inertia='disk'"):
-            call()
-    from ccdyn_gen.backends.numpy import derivatives
-    with pytest.raises(NotImplementedError, match="disk"):
-        derivatives.inverse_dynamics_derivatives(u, z, z, robot.params)
-
-
 def test_robot_file_and_description_keep_slice_inertia(tmp_path):
     from ccdyn_gen.files.description import robot_description, robot_from_description
     robot = Robot.paper(coordinates="bending", slice_inertia="disk")

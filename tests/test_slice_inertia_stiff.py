@@ -1,9 +1,8 @@
 """Rotating slices (slice_inertia="disk") on the compiled loop's stiff path: the loop's
-iteration matrix H + gamma C + gamma^2 K takes the disks (H exact, their share of K and C by
-central differences of the disk kernel in C), so sections of several arcs with disks take the
-ESDIRK (or BDF) with Newton on it, and agree with Adams on the difference Jacobian; what has
-no exact derivatives (the public derivatives, solve_ivp's analytic Jacobian) still refuses
-them by name."""
+iteration matrix H + gamma C + gamma^2 K takes the disks (H, and their share of K and C from
+the disks' own derivative kernels), so sections of several arcs with disks take the ESDIRK
+(or BDF) with Newton on it, and agree with Adams on the difference Jacobian; the public
+derivatives and solve_ivp's analytic Jacobian take them too."""
 import warnings
 
 import numpy as np
@@ -11,8 +10,6 @@ import pytest
 
 from ccdyn_gen import Robot, Segment, simulate
 from ccdyn_gen.simulation import simulate as simulate_module
-
-CCDYN_ERR_PARAM = -6   # ccdyn.h
 
 
 def _arcs_robot(arcs=2, damping=0.05, **options):
@@ -79,12 +76,19 @@ def test_the_loop_terms_take_the_disks_with_their_derivatives(coordinates, mass_
     assert np.abs(dqd - B).max() > 1e-2 * np.abs(B).max()
 
 
-def test_the_public_derivatives_still_refuse_the_disks_in_c():
+def test_the_public_derivatives_are_the_loop_terms_solved_in_c():
+    """ccdyn_forward_dynamics_derivatives_ext with disks (it refused them before their
+    derivative kernels): -H^-1 K and -H^-1 C of the loop's terms, the same numbers."""
     robot = _arcs_robot()
     q, qd, tau_act = _state(robot)
-    status, _ = _c_call("ccdyn_forward_dynamics_derivatives_ext", robot, q, qd,
-                        robot._actuation(tau_act))
-    assert status == CCDYN_ERR_PARAM
+    tau = robot._actuation(tau_act)
+    status, (dq, dqd, dtau) = _c_call("ccdyn_forward_dynamics_derivatives_ext", robot, q, qd,
+                                      tau)
+    assert status == 0
+    status, (K, C, H) = _c_call("ccdyn_forward_dynamics_terms_ext", robot, q, qd, tau)
+    assert status == 0
+    for got, want in ((dq, -np.linalg.solve(H, K)), (dqd, -np.linalg.solve(H, C))):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max())
 
 
 def test_the_policy_takes_the_stiff_path_for_disks():
@@ -136,18 +140,19 @@ def test_disks_on_the_esdirk_and_bdf_agree_with_adams_on_differences():
     assert np.abs(tips["default"] - tips["adams"]).max() < 5e-5   # 0.05 mm
 
 
-def test_what_has_no_exact_disk_derivatives_still_says_so():
+def test_solve_ivp_takes_the_analytic_jacobian_with_disks():
+    """Radau on robot.linearize (exact with the disks' derivative kernels; refused before)
+    agrees with Radau on its own differences."""
     robot = _arcs_robot()
     q0 = robot.state_from_curvature(0.13, 0.0)
-    with pytest.raises(ValueError, match="solve_ivp.*slice_inertia='disk'"):
-        simulate(robot, q0, None, 0.01, integrator="solve_ivp", method="Radau",
-                 jacobian="analytic", progress=False)
-    traj = simulate(robot, q0, None, 0.002, integrator="solve_ivp", method="Radau",
-                    progress=False)
-    assert traj.status == 0
-    with pytest.raises(NotImplementedError, match="slice_inertia='disk'"):
-        robot.forward_dynamics_derivatives(q0, np.zeros(robot.n_dof),
-                                           np.zeros(robot.n_actuators))
+    runs = {jac: simulate(robot, q0, None, 0.01, integrator="solve_ivp", method="Radau",
+                          jacobian=jac, rtol=1e-9, atol=1e-11, progress=False)
+            for jac in ("analytic", "difference")}
+    assert runs["analytic"].status == 0 and runs["analytic"].solver["jacobian"] == "analytic"
+    tips = {k: robot.tip_position(v.q) for k, v in runs.items()}
+    scale = np.abs(tips["difference"] - tips["difference"][0]).max()
+    assert scale > 1e-4
+    assert np.abs(tips["analytic"] - tips["difference"]).max() < 1e-6 * scale
 
 
 @pytest.mark.parametrize("slice_inertia", ["none", "disk"])

@@ -117,10 +117,6 @@ def identify(robot, t, q, actuation=None, parameters=("bending_stiffness", "damp
                              f"({n}) (the std of q's measurement noise), got {noise!r}")
     smoothing = equation_error.DEFAULT_SMOOTHING if smoothing is None else smoothing
     smoothing = validation.positive_parameter("identify", "smoothing", smoothing)
-    if method == "output" and robot.slice_inertia != "none":
-        raise NotImplementedError("identify: the output error needs the analytic derivatives, "
-                                  "which rotating slices (slice_inertia='disk') do not have; "
-                                  "use method='equation'")
     act = Signal("actuation", actuation, robot.n_actuators, t,
                  "three actuator forces per section", zero=True)
     wrench = Signal("tip_wrench", tip_wrench, 6, t, "force and moment at the tip, world frame")

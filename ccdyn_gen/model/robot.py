@@ -682,11 +682,10 @@ class Robot:
         velocity and the tip frame's angular velocity, world frame; tau_load is linear in the
         wrench). The payload is included. Bending chart, "paper" damping, theta_i = 0
         exactly: that force's derivatives are returned as 0 (see ccdyn_gen/backends/numpy/derivatives.py).
-        Not for slice_inertia="disk" (NotImplementedError). loads, t: as for
+        With slice_inertia="disk" the slices' rotation is included. loads, t: as for
         :meth:`generalized_forces`, their derivatives by q and qd included
         (point_loads.StationLoads.derivatives); obstacles: the contact's, exact on the active
         set at the state (ContactModel.derivatives)."""
-        self._no_disk_derivatives("inverse_dynamics_derivatives")
         if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.inverse_dynamics_derivatives(
                 self, station, q, qd, qdd, tip_wrench, base_motion, wrench_derivative, t)
@@ -715,17 +714,9 @@ class Robot:
                           f"only to about {cond * 2.2e-16:.1g} relative", IllConditionedWarning,
                           stacklevel=stacklevel + 1)
 
-    def _no_disk_derivatives(self, name):
-        if self.slice_inertia != "none":
-            raise NotImplementedError(
-                f"{name}: the analytic derivatives have no kernels for the slices' rotation "
-                f"(slice_inertia={self.slice_inertia!r}); use slice_inertia='none' or finite "
-                "differences of forward_dynamics / inverse_dynamics")
-
     def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
                                       wrench_derivative, stacklevel, loads=None, t=0.0,
                                       obstacles=None):
-        self._no_disk_derivatives("forward_dynamics_derivatives")
         if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
             return point_loads.forward_dynamics_derivatives(
                 self, station, q, qd, tau_act, tip_wrench, base_motion, wrench_derivative, t,
@@ -767,8 +758,8 @@ class Robot:
         of J_act^T tau_act). wrench_derivative=True appends d qdd / d tip_wrench =
         H^-1 J_tip^T, (..., 3N, 6). Near straight in the paper chart it warns
         (IllConditionedWarning) exactly where forward_dynamics does; a mass matrix that is not
-        positive definite raises numpy.linalg.LinAlgError. Not for slice_inertia="disk"
-        (NotImplementedError). loads, t, obstacles: as for :meth:`forward_dynamics`, their
+        positive definite raises numpy.linalg.LinAlgError. With slice_inertia="disk" the
+        slices' rotation is included. loads, t, obstacles: as for :meth:`forward_dynamics`, their
         derivatives included (the contact's on its active set at the state)."""
         return self._forward_dynamics_derivatives(q, qd, tau_act, tip_wrench, base_motion,
                                                   wrench_derivative, 2, loads, t, obstacles)

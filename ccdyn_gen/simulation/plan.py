@@ -175,8 +175,8 @@ class _Plan:
         """Whether the compiled loop's analytic Jacobian applies to a run with this actuation
         and these loads (the stiff default's ESDIRK needs it)."""
         try:
-            return _compiled.choose_jacobian(self.jacobian, actuation, without_contact(loads),
-                                          robot=self.run_robot) == "analytic"
+            return _compiled.choose_jacobian(self.jacobian, actuation,
+                                             without_contact(loads)) == "analytic"
         except ValueError:
             return False
 
@@ -274,8 +274,7 @@ class _Plan:
             return "user", None
         # the contact's derivatives are analytic (exact on the active set): the Jacobian is
         # chosen as for the run's other loads
-        name = _compiled.choose_jacobian(option, actuation, without_contact(loads),
-                                         robot=self.run_robot, compiled=False)
+        name = _compiled.choose_jacobian(option, actuation, without_contact(loads))
         if option is None:
             name = SOLVE_IVP_DEFAULT_JACOBIAN if name == "analytic" else "difference"
         if name != "analytic":

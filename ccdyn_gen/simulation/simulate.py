@@ -148,8 +148,7 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       dqdd/dqd]] from the analytic forward-dynamics derivatives), "difference" (the solver's
       own finite differences) or None: DEFAULT_JACOBIAN / SOLVE_IVP_DEFAULT_JACOBIAN where the
       analytic Jacobian is exact (a constant actuation, no tip_wrench or base_motion), else
-      "difference". With slice_inertia="disk" the compiled loop's "analytic" one takes the
-      disks' share by central differences in C (solvers/jacobian.py), solve_ivp's is refused.
+      "difference" (rotating slices, slice_inertia="disk", included).
       Trajectory.solver["jacobian"] says which was used.
     executor: for a batch, any concurrent.futures.Executor (ProcessPoolExecutor, Dask's
       client.get_executor(), mpi4py's MPIPoolExecutor): the batch is cut into chunks of

@@ -118,7 +118,7 @@ class Stepper:
         self._along = compiled_station_loads(plan.run_robot, loads.station)
         self.jacobian = _compiled.choose_jacobian(
             checked["jacobian"], zero, without_contact(loads), checked["options"]["nonlinear"],
-            plan.run_robot, self._along.get("generalized_force"))
+            self._along.get("generalized_force"))
         _esdirk.check_jacobian(self.method, self.jacobian)
         self._loads = without_contact(loads)
         self._loaded = checked["loaded"]

@@ -19,7 +19,8 @@ each column costs O(N) (every function takes leading batch axes, (..., n), n = 3
 
 Loads: ``ext`` (..., 15) as in ``recursion`` (base motion, tip wrench w, world frame) is held
 fixed; ``wrench=True`` adds the derivative by w (d tau/d w = -J_tip^T, d qdd/d w =
-H^-1 J_tip^T, (..., n, 6)). The tip payload is included. The "paper" damping model in
+H^-1 J_tip^T, (..., n, 6)). The tip payload and the slices' rotation (slice inertia model
+"disk") are included. The "paper" damping model in
 the bending chart has no derivative by tx, ty at theta = 0 exactly; there the kernels return 0
 for every derivative of its force (exact for the rates and L, see ccdyn_derivatives.h).
 """
@@ -63,7 +64,7 @@ def _bending_length_gradient(qi):
 
 
 def _chart_derivatives(prefix, dintegrals, length_gradient):
-    names = ("inertia", "tip_motion", "frame", "elastic", "actuation")
+    names = ("inertia", "tip_motion", "frame", "elastic", "actuation", "disk_inertia")
     return SimpleNamespace(dintegrals=dintegrals, length_gradient=length_gradient,
                            **{n: getattr(k, f"{prefix}segment_{n}_derivatives") for n in names})
 
@@ -73,9 +74,6 @@ CHARTS = (_chart_derivatives("", _paper_dintegrals, _paper_length_gradient),
 
 
 def _charts(p):
-    if p[rec.P_SLICE_INERTIA] != 0.0:
-        raise NotImplementedError("the analytic derivatives have no kernels for the slices' "
-                                  "rotation (slice inertia model 'disk', p[18] = 1)")
     index = int(p[rec.P_CHART] != 0.0)
     return rec.CHARTS[index], CHARTS[index]
 
@@ -102,7 +100,7 @@ def _prepare(q, p):
         rotation, offset, jac = chart.frame(qi, Qv)
         drot, doff, djac = deriv.frame(qi, Qv, dQv)
         m = rec._slice_mass(p, i, qi)
-        (K,) = chart.mass(qi, Qv, m)
+        K = rec._segment_mass_matrix(chart, p, i, qi, Qv, m)
         dlogm = (-deriv.length_gradient(qi) if p[rec.P_MASS_MODEL] != 0.0
                  else numpy.zeros(qi.shape))
         segments.append(SimpleNamespace(
@@ -170,6 +168,9 @@ def _derivative_pass(q, qd, qdd, p, segments, base_motion=None, tip_wrench=None,
         qi, qdi, qddi = q[..., sl], qd[..., sl], qdd[..., sl]
         inh = 6 * i
         F, Fq, Fqd, Fw = deriv.inertia(qi, qdi, qddi, base, s.Qv, s.dQv, s.m)
+        if rec._rotating_slices(p):   # the slices' rotation, from its own derivative kernel
+            rot = deriv.disk_inertia(qi, qdi, qddi, base, s.Qv, s.dQv, s.m, rec._segment(p, i))
+            F, Fq, Fqd, Fw = (a + b for a, b in zip((F, Fq, Fqd, Fw), rot))
         DF = numpy.zeros(shape + (9, ne))
         DF[..., :, inh:inh + 3] = _mat(Fq, 9, 3) + F[..., :, None] * s.dlogm[..., None, :]
         DF[..., :, inh + 3:inh + 6] = _mat(Fqd, 9, 3)

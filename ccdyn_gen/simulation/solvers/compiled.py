@@ -231,7 +231,7 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
     m = 2 * n
     duration = float(duration)
     nonlinear, linear_solver = options["nonlinear"], options["linear_solver"]
-    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, robot, generalized_force)
+    jacobian = choose_jacobian(jacobian, actuation, loads, nonlinear, generalized_force)
     _esdirk.check_jacobian(method, jacobian)
     wall0 = time.perf_counter()
     handle = _Run(loaded, robot, y0, duration, actuation, loads, jacobian, method=method,
@@ -340,7 +340,7 @@ def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=No
         raise ValueError(f"q and qd must be finite vectors of length {n}")
     t = float(t)
     loads = Loads(robot, tip_wrench, base_motion)
-    jacobian = choose_jacobian(jacobian, actuation, loads, robot=robot,
+    jacobian = choose_jacobian(jacobian, actuation, loads,
                                generalized_force=generalized_force)
     checked = check_options(2 * n, method="bdf", rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
                             dynamics_method=dynamics_method, options={})

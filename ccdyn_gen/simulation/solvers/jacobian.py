@@ -8,20 +8,14 @@ from .handle import JACOBIANS
 DEFAULT_JACOBIAN = "analytic"
 
 
-def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None,
-                    generalized_force=None, compiled=True):
+def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", generalized_force=None):
     """The Jacobian a run uses: jacobian None picks DEFAULT_JACOBIAN where the analytic one
     applies (constant actuation, no loads or constant ones, no generalized_force callable,
     Newton; constant station loads keep it, with their stiffness by differences: handle.py),
     else "difference"; an explicit "analytic" elsewhere raises ValueError. Returns None for
-    the fixed-point solver (it uses none).
-
-    compiled: True for the compiled loop, False for solve_ivp. The compiled loop's analytic
-    Jacobian takes rotating slices (slice_inertia="disk"): H with the disks' mass, exact, and
-    the disks' share of K and C from central differences of their kernel in C (exact up to
-    rounding by the rates, about 1e-9 relative by the coordinates: csrc's add_disk_terms), a
-    Newton iteration matrix rather than the exact derivatives. solve_ivp's analytic Jacobian
-    is robot.linearize, exact, which slice_inertia="disk" does not have: "difference" there."""
+    the fixed-point solver (it uses none). The same for the compiled loop and solve_ivp
+    (robot.linearize), rotating slices (slice_inertia="disk") included: their derivatives
+    have kernels of their own."""
     if jacobian is not None and jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be one of {sorted(JACOBIANS)} or None (default), got "
                          f"{jacobian!r}")
@@ -30,13 +24,6 @@ def choose_jacobian(jacobian, actuation, loads, nonlinear="newton", robot=None,
             raise ValueError("jacobian='analytic' needs nonlinear='newton' (the fixed-point "
                              "iteration uses no Jacobian)")
         return None
-    if not compiled and robot is not None \
-            and getattr(robot, "slice_inertia", "none") != "none":
-        if jacobian == "analytic":
-            raise ValueError("jacobian='analytic' with integrator='solve_ivp' needs the exact "
-                             "derivatives (robot.linearize), which slice_inertia='disk' does "
-                             "not have (use jacobian='difference', or the compiled loop)")
-        return "difference"
     applies = not callable(actuation) and (loads is None or not loads.any or loads.constant)
     if jacobian == "analytic" and not applies:
         raise ValueError("jacobian='analytic' needs a constant actuation and a constant (or "

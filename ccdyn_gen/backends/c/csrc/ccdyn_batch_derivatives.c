@@ -1,8 +1,6 @@
 /*
  * ccdyn derivatives: the public entry points of ccdyn_derivatives.h: the work size, the
- * checks (as ccdyn_batch.c's; the slices' rotation refused by the derivatives, taken by the
- * terms before H^-1 and the compiled loop's Jacobian), the loops over the batch and the
- * status codes. The algorithms, one state per call, are in ccdyn_recursion_derivatives.c and
+ * checks (as ccdyn_batch.c's), the loops over the batch and the status codes. The algorithms, one state per call, are in ccdyn_recursion_derivatives.c and
  * ccdyn_forward_dynamics_derivatives.c. Hand-written.
  */
 #include <math.h>
@@ -22,20 +20,15 @@ int ccdyn_derivatives_work_size(int n_segments)
     return S_SIZE * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n;
 }
 
-/* params_status (ccdyn_internal.h); the slices' rotation (slice inertia model "disk") has no
-   derivative kernels: the derivatives refuse it (CHECK_SIZES), the terms before H^-1, an
-   iteration matrix, take it with the disks' own derivatives by central differences
-   (CHECK_SIZES_DISKS; ccdyn_recursion_derivatives.c, add_disk_terms) */
-#define CHECK_SIZES_DISKS()                                                     \
+/* params_status (ccdyn_internal.h); the slices' rotation (slice inertia model "disk") is
+   taken everywhere, with its derivative kernels (ccdyn_recursion_derivatives.c,
+   add_disk_terms) */
+#define CHECK_SIZES()                                                           \
     {                                                                           \
         const int params_ = params_status(n_segments, n_batch, p);             \
         if (params_ != CCDYN_OK) return params_;                                \
     }                                                                           \
     const int N = n_segments, n = 3 * n_segments;
-#define CHECK_SIZES()                                                           \
-    if (params_status(n_segments, n_batch, p) == CCDYN_OK                       \
-        && p[CCDYN_P_SLICE_INERTIA] != 0.0) return CCDYN_ERR_PARAM;             \
-    CHECK_SIZES_DISKS()
 
 
 int ccdyn_inverse_dynamics_derivatives_ext(int n_segments, int n_batch, const double *q,
@@ -63,13 +56,13 @@ int ccdyn_inverse_dynamics_derivatives(int n_segments, int n_batch, const double
                                                   work, out, NULL);
 }
 
-/* the forward dynamics' derivatives of a batch, disks taken (the loop's iteration matrix) */
+/* the forward dynamics' derivatives of a batch (also the loop's iteration matrix) */
 static int forward_dynamics_derivatives(int n_segments, int n_batch, const double *q,
                                         const double *qd, const double *tau, const double *ext,
                                         const double *p, double *work, double *out,
                                         double *qdd_out, double *out_wrench)
 {
-    CHECK_SIZES_DISKS();
+    CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
@@ -89,9 +82,6 @@ int ccdyn_forward_dynamics_derivatives_ext(int n_segments, int n_batch, const do
                                            const double *ext, const double *p, double *work,
                                            double *out, double *qdd_out, double *out_wrench)
 {
-    CHECK_SIZES();
-    (void)N;
-    (void)n;
     return forward_dynamics_derivatives(n_segments, n_batch, q, qd, tau, ext, p, work, out,
                                         qdd_out, out_wrench);
 }
@@ -108,7 +98,7 @@ int ccdyn_forward_dynamics_terms_ext(int n_segments, int n_batch, const double *
                                      const double *qd, const double *tau, const double *ext,
                                      const double *p, double *work, double *out)
 {
-    CHECK_SIZES_DISKS();
+    CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p)) return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);
     for (int b = 0; b < n_batch; ++b) {
@@ -126,7 +116,7 @@ int ccdyn_forward_dynamics_terms_gen(int n_segments, int n_batch, const double *
                                      const double *gen, const double *p, double *work,
                                      double *out)
 {
-    CHECK_SIZES_DISKS();
+    CHECK_SIZES();
     if (!batch_ok(N, n_batch, q, qd, tau, ext, p) || !gen || !finite_ok(n * n_batch, gen))
         return CCDYN_ERR_STATE;
     double *scratch = work + derivatives_scratch_offset(N);

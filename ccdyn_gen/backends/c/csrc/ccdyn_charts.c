@@ -146,6 +146,7 @@ const chart_t ccdyn_charts[2] = {
      .elastic_d = ccdyn_segment_elastic_derivatives, .actuation = ccdyn_segment_actuation,
      .actuation_d = ccdyn_segment_actuation_derivatives, .potential = ccdyn_segment_potential,
      .disk_inertia = ccdyn_segment_disk_inertia, .disk_mass = ccdyn_segment_disk_mass,
+     .disk_inertia_d = ccdyn_segment_disk_inertia_derivatives,
      .sub_arc = paper_sub_arc, .station = ccdyn_segment_station},
     {.state_ok = bending_state_ok, .arc_length = bending_arc_length,
      .arc_length_gradient = bending_arc_length_gradient, .integrals = bending_integrals,
@@ -162,6 +163,8 @@ const chart_t ccdyn_charts[2] = {
      .actuation_d = ccdyn_bending_segment_actuation_derivatives,
      .potential = ccdyn_bending_segment_potential,
      .disk_inertia = ccdyn_bending_segment_disk_inertia,
-     .disk_mass = ccdyn_bending_segment_disk_mass, .sub_arc = bending_sub_arc,
+     .disk_mass = ccdyn_bending_segment_disk_mass,
+     .disk_inertia_d = ccdyn_bending_segment_disk_inertia_derivatives,
+     .sub_arc = bending_sub_arc,
      .station = ccdyn_bending_segment_station},
 };

@@ -39,8 +39,8 @@
  *       inverse dynamics: d tau_load / d w = -J_tip^T   (J_tip: qd -> the tip point's velocity
  *                         and the tip frame's angular velocity, world frame, 6 x n)
  *       forward dynamics: d qdd / d w = H^-1 J_tip^T
- * (both linear in w, so independent of w itself). The tip payload p[19 + 7 N ..] is included. Slice
- * inertia model "disk" (p[18] = 1): not differentiated, CCDYN_ERR_PARAM (but see below).
+ * (both linear in w, so independent of w itself). The tip payload p[19 + 7 N ..] is included, and
+ * so is the slices' rotation (slice inertia model "disk", p[18] = 1: its own derivative kernels).
  *
  * Straight segments (bending chart, tx = ty = 0). Every derivative is exact and finite there,
  * except for the "paper" damping model (p[17] = 0), whose force contains the unit bending
@@ -48,13 +48,6 @@
  * 1/theta near straight); at theta = 0 exactly the force is 0 for every rate and every L, and
  * the kernels return 0 for all its derivatives: exact for the rates and L, a convention for
  * tx, ty (the force jumps, it has no derivative by them there).
- *
- * The slices' rotation (slice inertia model p[18] = 1, "disk") has no derivative kernels:
- * the derivatives refuse those parameters with CCDYN_ERR_PARAM. The terms before H^-1
- * (ccdyn_forward_dynamics_terms_ext, _gen), an iteration matrix for Newton's method, take
- * them: H with the disks' mass (exact), K and C with the disks' derivatives by their own
- * coordinates, rates and the base's angular velocity from central differences of the disk
- * kernel (exact up to rounding by the rates, about 1e-9 relative by the coordinates).
  *
  * Status: CCDYN_OK, CCDYN_ERR_SIZE, CCDYN_ERR_STATE (nothing written), CCDYN_ERR_PARAM,
  * CCDYN_ERR_RANGE (non-finite result), and for the forward dynamics CCDYN_ERR_NOT_PD.

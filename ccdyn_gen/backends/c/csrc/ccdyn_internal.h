@@ -95,6 +95,11 @@ typedef struct {
                          const double *p, double *force);
     void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
                       double *K);
+    /* the same force and its derivatives by q, qd and the base's angular velocity (9 x 3) */
+    void (*disk_inertia_d)(const double *q, const double *qd, const double *qdd,
+                           const double *base, const double *Qv, const double *dQv,
+                           const double *m, const double *p, double *force,
+                           double *dforce_dq, double *dforce_dqd, double *dforce_dbase);
     /* stations (ccdyn_kinematics.c): the sub-arc q'(q_i, x) from the base to slice x, and the
        frame of slice x (rotation 9, offset 3, Jacobian 6 x 3, base frame) from the integrals
        at q' */

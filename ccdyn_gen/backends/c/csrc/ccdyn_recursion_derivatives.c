@@ -82,50 +82,22 @@ void ccdyn_derivatives_prepare(int N, const double *q, const double *p, const do
 
 /* The slices' rotation (slice inertia model "disk") of segment i: its extended force F_rot
    added to F, and its derivatives by q_i, qd_i and the base's angular velocity omega added
-   to Fq, Fqd, Fw (9 x 3 each, [3 r + c]). No derivative kernels exist for it, so these are
-   central differences of its kernel: F_rot is quadratic in (qd_i, omega) (the frame vectors'
-   accelerations: Coriolis and centripetal terms), where a central difference is exact up to
-   rounding, whatever the step; by q_i (the integrals recomputed, the slice mass held: its
-   q-dependence is F * dlog(m)/dq, added by the caller) the error is about 1e-9 relative. Its
-   derivatives by alpha, a and qdd are the columns of K_rot, which ccdyn_derivatives_prepare
-   adds to the record's K. So these are the derivatives to the differences' accuracy: good
-   for a Newton iteration matrix, not exact (the public derivatives refuse "disk"). */
+   to Fq, Fqd, Fw (9 x 3 each, [3 r + c]), from the generated derivative kernel (exact; by q_i
+   the total derivative through the integrals, the slice mass held: its q-dependence is
+   F * dlog(m)/dq, added by the caller). Its derivatives by alpha, a and qdd are the columns
+   of K_rot, which ccdyn_derivatives_prepare adds to the record's K. */
 static void add_disk_terms(const chart_t *chart, const double *qi, const double *qdi,
                            const double *qddi, const double *base, const double *Qv,
-                           const double *mass, const double *ps, double *F, double *Fq,
-                           double *Fqd, double *Fw)
+                           const double *dQv, const double *mass, const double *ps, double *F,
+                           double *Fq, double *Fqd, double *Fw)
 {
-    double rot[9], plus[9], minus[9], x[9], Qx[MAX_INTEGRALS];
-    chart->disk_inertia(qi, qdi, qddi, base, Qv, mass, ps, rot);
+    double rot[9], rq[27], rqd[27], rw[27];
+    chart->disk_inertia_d(qi, qdi, qddi, base, Qv, dQv, mass, ps, rot, rq, rqd, rw);
     for (int r = 0; r < 9; ++r) F[r] += rot[r];
-    for (int c = 0; c < 3; ++c) {   /* by q_i[c]: relative steps, 0.1 the smallest scale */
-        const double h = 1e-5 * fmax(fabs(qi[c]), 0.1);
-        memcpy(x, qi, 3 * sizeof(double));
-        x[c] = qi[c] + h;
-        chart->integrals(x, Qx);
-        chart->disk_inertia(x, qdi, qddi, base, Qx, mass, ps, plus);
-        x[c] = qi[c] - h;
-        chart->integrals(x, Qx);
-        chart->disk_inertia(x, qdi, qddi, base, Qx, mass, ps, minus);
-        for (int r = 0; r < 9; ++r) Fq[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
-    }
-    /* by qd_i[c] (rate 0) and by omega[c] = base[c] (rate 1): quadratic in both, a
-       unit-scale step; x is the argument varied, the other one is passed as it is */
-    for (int rate = 0; rate < 2; ++rate) {
-        const double *v = rate == 0 ? qdi : base;
-        double *D = rate == 0 ? Fqd : Fw;
-        memcpy(x, v, (rate == 0 ? 3 : 9) * sizeof(double));
-        for (int c = 0; c < 3; ++c) {
-            const double h = fmax(fabs(v[c]), 1.0);
-            x[c] = v[c] + h;
-            chart->disk_inertia(qi, rate == 0 ? x : qdi, qddi, rate == 0 ? base : x, Qv, mass,
-                                ps, plus);
-            x[c] = v[c] - h;
-            chart->disk_inertia(qi, rate == 0 ? x : qdi, qddi, rate == 0 ? base : x, Qv, mass,
-                                ps, minus);
-            x[c] = v[c];
-            for (int r = 0; r < 9; ++r) D[3 * r + c] += (plus[r] - minus[r]) / (2.0 * h);
-        }
+    for (int k = 0; k < 27; ++k) {
+        Fq[k] += rq[k];
+        Fqd[k] += rqd[k];
+        Fw[k] += rw[k];
     }
 }
 
@@ -273,8 +245,8 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
             chart->forward_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw,
                              motion, Tq, Tqd, Tw);
         if (rotating_slices(p))
-            add_disk_terms(chart, qi, qdi, qddi, base, s + S_QV, s + S_M, segment_params(p, i),
-                           F, Fq, Fqd, Fw);
+            add_disk_terms(chart, qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M,
+                           segment_params(p, i), F, Fq, Fqd, Fw);
         for (int c = 0; c < 3; ++c)
             for (int r = 0; r < 9; ++r) {
                 DFi[9 * (inherited + c) + r] = Fq[3 * r + c] + F[r] * s[S_LOGM + c];
