@@ -130,10 +130,10 @@ def test_an_actuated_run_of_several_arcs_reports_the_actuator_work(four_arcs):
     run, out = four_arcs
     assert run.returncode == 0, run.stderr
     assert "Traceback" not in run.stderr
-    folder = out / "out-of-plane_arcs4_bending_isotropic_0.01s"
+    folder = out / "out-of-plane_arcs4_bending_isotropic_disk-slices_0.01s"
     traj = Trajectory.load(folder / "trajectory.npz")
     robot, _, _, tau = paper_case("out-of-plane", arcs=4, coordinates="bending",
-                                  damping_model="isotropic")
+                                  damping_model="isotropic", slice_inertia="disk")
     work = (robot.actuator_lengths(traj.q[-1]) - robot.actuator_lengths(traj.q[0])) @ tau
     line = next(ln for ln in run.stdout.splitlines() if ln.startswith("actuator work:"))
     assert float(line.rsplit("=", 1)[1].split()[0]) == pytest.approx(work, rel=1e-5)
@@ -145,8 +145,10 @@ def test_several_arcs_use_the_bending_chart_and_say_so(four_arcs):
     run, out = four_arcs
     out_text = run.stdout
     assert "coordinates:   bending chart, damping model isotropic" in out_text
-    assert ("note:          several arcs per section: the bending chart and isotropic damping "
-            "(--coordinates, --damping-model choose others)") in out_text
+    assert "mass model:    consistent, slice inertia disk" in out_text
+    assert ("note:          several arcs per section: the bending chart, isotropic damping and "
+            "rotating slices (--coordinates, --damping-model, --slice-inertia choose others)"
+            ) in out_text
     assert "final section 2, arc 4:" in out_text and "final seg" not in out_text
     assert "|qdot|" not in out_text
     speed = next(ln for ln in out_text.splitlines() if ln.startswith("tip speed:"))
@@ -156,11 +158,20 @@ def test_several_arcs_use_the_bending_chart_and_say_so(four_arcs):
 
 def test_named_options_win_over_the_defaults_of_several_arcs(tmp_path, capsys):
     assert run_case("free-fall", duration=0.005, out=tmp_path, figures=False, arcs=2,
-                    coordinates="paper", damping_model="paper", damping=0.0) == 0
+                    coordinates="paper", damping_model="paper", slice_inertia="none",
+                    damping=0.0) == 0
     out = capsys.readouterr().out
     assert "paper chart, damping model paper, [2, 2] arcs" in out
+    assert "slice inertia" not in out
     assert "several arcs" not in out and "energy error:" in out
     assert (tmp_path / "free-fall_arcs2_damping0_0.005s").is_dir()
+    # one named, the others the defaults of several arcs (and the note names only those)
+    assert run_case("free-fall", duration=0.005, out=tmp_path, figures=False, arcs=2,
+                    slice_inertia="none") == 0
+    out = capsys.readouterr().out
+    assert "slice inertia" not in out
+    assert ("several arcs per section: the bending chart and isotropic damping "
+            "(--coordinates, --damping-model choose others)") in out
 
 
 def test_an_undamped_actuated_run_of_several_arcs(tmp_path, capsys):
@@ -197,9 +208,10 @@ def test_arc_labels_and_colours():
 @pytest.mark.xdist_group("cli-four-arcs")   # one run of the four_arcs fixture
 def test_figures_of_several_arcs_name_section_and_arc(four_arcs, monkeypatch):
     _, out = four_arcs
-    traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic_0.01s" / "trajectory.npz")
+    traj = Trajectory.load(out / "out-of-plane_arcs4_bending_isotropic_disk-slices_0.01s"
+                           / "trajectory.npz")
     robot = paper_case("out-of-plane", arcs=4, coordinates="bending",
-                       damping_model="isotropic")[0]
+                       damping_model="isotropic", slice_inertia="disk")[0]
     figures = captured_figures(monkeypatch)
     plots.curvatures(traj, "unused.png", robot=robot)
     legend = [t.get_text() for t in figures[0].legends[0].get_texts()]
@@ -372,7 +384,7 @@ def test_a_robot_file_takes_the_arcs_option(tmp_path, capsys):
                     robot_file=PAPER_FILE, arcs=2) == 0
     out = capsys.readouterr().out
     assert "bending chart, damping model isotropic, [2, 2] arcs per section" in out
-    assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic_0.002s").is_dir()
+    assert (tmp_path / "free-fall_paper_arcs2_bending_isotropic_disk-slices_0.002s").is_dir()
 
 
 # ---- every command's errors: one line, exit 2, --debug for the traceback --------------------

@@ -22,11 +22,16 @@ RUN_FILES = ("trajectory.npz", "trajectory.csv", "curvature.png", "curvature_phi
              "timelapse.png", "energy.png", "animation.gif")
 #: The robot options of a run when the command line names none (paper_case's robot).
 ROBOT_DEFAULTS = dict(coordinates="paper", damping_model="paper", mass_model="consistent",
-                      arcs=1)
+                      arcs=1, slice_inertia="none")
 #: With several arcs per section the paper chart is ill-conditioned (arcs near straight),
-#: so those runs default to the bending chart and isotropic damping.
-SEVERAL_ARCS_DEFAULTS = dict(coordinates="bending", damping_model="isotropic")
-SEVERAL_ARCS_NOTES = dict(coordinates="the bending chart", damping_model="isotropic damping")
+#: so those runs default to the bending chart and isotropic damping; and sections of several
+#: arcs stand for a rod, whose slices' rotary inertia halves the tip error of a lightly
+#: damped release against a Cosserat rod at 8 arcs (docs/simulation.md, Rotating slices):
+#: rotating slices.
+SEVERAL_ARCS_DEFAULTS = dict(coordinates="bending", damping_model="isotropic",
+                             slice_inertia="disk")
+SEVERAL_ARCS_NOTES = dict(coordinates="the bending chart", damping_model="isotropic damping",
+                          slice_inertia="rotating slices")
 
 
 class OptionError(ValueError):
@@ -48,9 +53,10 @@ def run_case(case, quiet=False, **options):
     options: the flags of `ccdyn simulate` by their RunOptions field names (files/options.py;
     a flag not given takes the field's default: backend "c", duration DEFAULT_DURATION, out
     "out", figures True, the others off or the robot's), and simulate's own options.
-    mass_model, coordinates, damping_model, arcs: the robot's options (None: the defaults,
-    ROBOT_DEFAULTS; with several arcs per section the bending chart and isotropic damping,
-    SEVERAL_ARCS_DEFAULTS, which the summary notes; straight-sag needs the bending chart).
+    mass_model, coordinates, damping_model, arcs, slice_inertia: the robot's options (None:
+    the defaults, ROBOT_DEFAULTS; with several arcs per section the bending chart, isotropic
+    damping and rotating slices, SEVERAL_ARCS_DEFAULTS, which the summary notes; straight-sag
+    needs the bending chart; slice_inertia "none" or "disk", the slices' rotation).
     damping: override c of every segment (0 turns damping off; the summary then reports the
     energy drift). simulate_options go to simulate (integrator, method, rtol, ...).
     robot_file: a TOML robot file (Robot.from_file) instead of the paper's robot: the case's
@@ -59,7 +65,6 @@ def run_case(case, quiet=False, **options):
     tip_mass: a payload (kg) at the tip; tip_force: a constant force (N, world frame) at the tip.
     point_load: [S, FX, FY, FZ(, MX, MY, MZ)] per load: constant point loads (N, N m, world
     frame) at the stations S (m of rest arc length), added to the robot file's [[loads]].
-    slice_inertia: "none" or "disk" (the slices' rotation), overriding the robot's.
     obstacle: (kind, numbers) per obstacle (files/options.py, obstacle: "plane", [PX, PY, PZ,
     NX, NY, NZ], ...) the robot touches, added to the robot file's [[obstacles]].
     tension: constant tendon tensions (N, >= 0, one per tendon) for a robot file with
@@ -78,8 +83,6 @@ def run_case(case, quiet=False, **options):
     robot, q0, qd0, tau = _case_robot(case, run.backend, options, run.robot_file, run.tension)
     if run.tip_mass is not None:
         robot = robot.with_options(tip_mass=run.tip_mass)
-    if run.slice_inertia is not None:
-        robot = robot.with_options(slice_inertia=run.slice_inertia)
     if run.tip_force is not None:
         simulate_options["tip_wrench"] = np.concatenate([np.asarray(run.tip_force, float),
                                                          np.zeros(3)])
@@ -185,8 +188,9 @@ def robot_options(case, named, robot_file=None):
         chosen = [key for key in SEVERAL_ARCS_DEFAULTS if key not in kept]
         options.update({key: SEVERAL_ARCS_DEFAULTS[key] for key in chosen})
         if chosen:
+            said = [SEVERAL_ARCS_NOTES[key] for key in chosen]
             notes.append("several arcs per section: "
-                         + " and ".join(SEVERAL_ARCS_NOTES[key] for key in chosen)
+                         + (", ".join(said[:-1]) + " and " if len(said) > 1 else "") + said[-1]
                          + " (" + ", ".join(f"--{key.replace('_', '-')}" for key in chosen)
                          + " choose others)")
     if robot_file is None:
@@ -200,7 +204,7 @@ def run_options(case, backend="c", options=None, simulate_options=None, **named)
     (folder part, title phrase): ("arcs4", "4 arcs per section"), ("0.7s", "0.7 s"), ...
     run_name joins the folder parts; the figures' titles list the phrases. options: the
     robot options (robot_options' result); named: the other options by field name
-    (robot_file, damping, tip_mass, tip_force, slice_inertia, tension, duration, ...);
+    (robot_file, damping, tip_mass, tip_force, tension, duration, ...);
     simulate_options: simulate's own options (integrator, rtol, ...; tip_wrench is
     tip_force's)."""
     values = {**named, "backend": backend, **(options or {})}

@@ -194,7 +194,7 @@ class RunOptions:
     slice_inertia: str = option(
         flag="--slice-inertia", choices=("none", "disk"), key="slice_inertia",
         help="slices' rotational inertia: none (the paper's A5; the default) or "
-             "disk (thin disks of the segment radius)",
+             "disk (thin disks of the segment radius; the default with --arcs > 1)",
         folder=lambda v, case: None if v == "none" else (f"{v}-slices", f"{v} slices"))
     gravity: object = option(key="gravity", write=lambda robot: _floats(robot.gravity))
     base_position: object = option(key="base_position",
