@@ -5,6 +5,7 @@ holds; without the reference data it skips with a message. The data are read fro
 them skip when they are absent."""
 import importlib.util
 import json
+import math
 import os
 import subprocess
 import sys
@@ -235,3 +236,94 @@ def test_the_time_shift_model_predicts_the_tip_at_the_shifted_servo_readings():
     assert not np.allclose(shifted, u)
     with pytest.raises(ValueError, match="times, labels"):
         model.residual(x, u, tip)
+
+
+def _robot_model_state(model):
+    """ROBOT_MODEL's parameters away from their start (the tendons taut by 1 mm, turned,
+    softer and the axial stiffness finite) at the new options' neutral values, and three
+    drives that bend all three sections."""
+    x = model.initial()
+    x[3:12] = 1.0
+    x[12:21] = np.linspace(-0.2, 0.2, 9)
+    x[21:23] = [0.01, -0.02]
+    x[27:30] = [-0.2, -0.1, 0.5]
+    x[model._a:model._a + 3] = np.log([0.8, 0.5, 1e3])
+    x[model._t:model._t + 2] = [0.2, 0.25]
+    x[model._p:model._p + 9] = np.linspace(0.3, -0.3, 9)
+    u = np.zeros((3, 9))
+    u[0, [0, 3, 6]] = [3e-3, 2e-3, 1e-3]
+    u[1, [1, 5, 7]] = [1e-3, 4e-3, 2e-3]
+    u[2, [2, 4, 8]] = [2e-3, 1e-3, 3e-3]
+    return x, u
+
+
+@pytest.mark.parametrize("option, size", [("section_stiffness", 2), ("marker_lateral", 2),
+                                          ("tendon_stiffness", 9)])
+def test_a_new_option_at_its_neutral_start_is_the_page_model(option, size):
+    """section_stiffness, marker_lateral, tendon_stiffness: appended parameters whose start
+    (0) reproduces ROBOT_MODEL's prediction to 1e-12 m, and which change it when moved."""
+    page = study.TDCRModel(TDCR_CONFIG, **study.ROBOT_MODEL)
+    model = study.TDCRModel(TDCR_CONFIG, **study.ROBOT_MODEL, **{option: True})
+    assert model.n_parameters == page.n_parameters + size
+    x_page, u = _robot_model_state(page)
+    x = np.concatenate([x_page, model.initial()[page.n_parameters:]])
+    assert np.array_equal(x[page.n_parameters:], np.zeros(size))
+    expected = page.predict(x_page, page.drive(x_page, u))
+    assert np.allclose(model.predict(x, model.drive(x, u)), expected, rtol=0, atol=1e-12)
+    x[page.n_parameters:] = 0.5
+    assert np.abs(model.predict(x, model.drive(x, u)) - expected).max() > 1e-4
+
+
+def test_a_section_stiffness_divides_the_curvature_a_passing_tendon_gives_each_section():
+    """TDCRModel(section_stiffness=True): a tendon of section 2 alone puts the same moment
+    T r on sections 1 and 2 (it passes section 1 at its own offset), so EI_1 kappa_1 =
+    EI_2 kappa_2: with EI_2 = 3 EI_1 section 2 bends a third as much; section 1's tendons
+    never reach section 2."""
+    model = study.TDCRModel(TDCR_CONFIG, section_stiffness=True)
+    x = model.initial()
+    x[model._e:model._e + 2] = [math.log(3.0), math.log(0.5)]
+    robot = model.robot(x)
+
+    def curvatures(u):
+        q = model._solve(robot, model.drive(x, u[None])[0], None)
+        arcs = q.reshape(-1, 3)
+        return np.hypot(arcs[:, 0], arcs[:, 1]) / arcs[:, 2]
+
+    u = np.full(9, -5e-3)
+    u[3] = 2e-3                                      # section 2's first tendon only
+    kappa = curvatures(u)
+    assert kappa[0] > 1.0 and np.isclose(kappa[0] / kappa[1], 3.0, rtol=1e-5)
+    u = np.full(9, -5e-3)
+    u[0] = 2e-3                                      # section 1's first tendon only
+    kappa = curvatures(u)
+    assert kappa[0] > 1.0 and kappa[1] < 1e-6 and kappa[2] < 1e-6
+
+
+def test_a_lateral_marker_sits_off_the_straight_robots_axis():
+    """TDCRModel(marker_lateral=True): the marker at (a, b, c) in the tip frame; on the
+    straight robot (every tendon slack) that is (a, b, L + c) in the base frame."""
+    model = study.TDCRModel(TDCR_CONFIG, marker_lateral=True)
+    x = model.initial()
+    x[model._m:model._m + 2] = [3.0, -4.0]           # mm
+    tip = model.predict(x, model.drive(x, np.full((1, 9), -5e-3)))[0]
+    length = sum(TDCR_CONFIG["lengths"])
+    assert np.allclose(tip, [3e-3, -4e-3, length + TDCR_CONFIG["marker"][2]], rtol=0,
+                       atol=1e-12)
+
+
+def test_a_tendons_own_stiffness_factor_is_its_sections_stiffness_for_that_tendon():
+    """TDCRModel(tendon_stiffness=True): with tendon 1 the only taut one, its factor e^f is
+    the same as its section's stiffness k_1 times e^f."""
+    model = study.TDCRModel(TDCR_CONFIG, tendon_stiffness=True)
+    plain = study.TDCRModel(TDCR_CONFIG)
+    x = model.initial()
+    x[model._k] = 0.7
+    x_plain = x[:plain.n_parameters].copy()
+    x_plain[0] += 0.7
+    u = np.full((1, 9), -5e-3)
+    u[0, 0] = 3e-3
+    assert np.allclose(model.predict(x, model.drive(x, u)),
+                       plain.predict(x_plain, plain.drive(x_plain, u)), rtol=0, atol=1e-12)
+    x[model._k] = 0.0
+    assert not np.allclose(model.predict(x, model.drive(x, u)),
+                           plain.predict(x_plain, plain.drive(x_plain, u)), rtol=0, atol=1e-6)

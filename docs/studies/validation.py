@@ -418,8 +418,9 @@ class TDCRModel:
     and a factor on EI (then identifiable apart from k_s).
 
     The options below append their parameters in this order (gravity, viscous, axial,
-    hardening, twist, precurvature, passing_angles; the indices _g, _v, _a, _h, _t, _c,
-    _p); the page's run uses ROBOT_MODEL (axial, twist and passing_angles), the others are
+    hardening, twist, precurvature, passing_angles, time_shift, section_stiffness,
+    marker_lateral, tendon_stiffness; the indices _g, _v, _a, _h, _t, _c, _p, _d, _e, _m,
+    _k); the page's run uses ROBOT_MODEL (axial, twist and passing_angles), the others are
     the alternatives docs/validation.md measured:
 
     - axial=True: log(EA_s / 1000 N), s = 1..3, the sections' axial stiffness (the
@@ -449,11 +450,23 @@ class TDCRModel:
       in section 1, section 3's three in sections 1 and 2: nine) a further turn of its angle
       there (rad): the holes a tendon passes are not where the sections' turns put them;
     - time_shift=True: one time offset (s) between the files' servo columns and their tip
-      columns, the last parameter (index _d): the tip of the sample at time t is predicted
+      columns (index _d): the tip of the sample at time t is predicted
       at the servo values of t + shift (servo_at(): interpolated in time within the
       sample's pattern, clamped at the pattern's ends), so a shift > 0 is servo values
       recorded late against the tip; residual(), keep() and fit_tdcr() then need the
-      samples' times and pattern labels."""
+      samples' times and pattern labels;
+    - section_stiffness=True (index _e): log(EI_2 / EI_1) and log(EI_3 / EI_1), a bending
+      stiffness per section (spacers, a different backbone or a glued joint); not the same
+      as k_s, since the tendons of sections 2 and 3 also bend section 1 (only one global
+      scale of EI against the k_s is not identifiable without gravity);
+    - marker_lateral=True (index _m): the marker's offset (mm) along the tip frame's x and y
+      axes, beside its distance along the tangent: a marker body off the backbone's axis,
+      so the error depends on the tip's orientation about the backbone;
+    - tendon_stiffness=True (index _k): per tendon a log-factor on its section's k_s (nine
+      stiffnesses instead of three).
+
+    Every option's parameters at 0 (their neutral values; initial()) give the model without
+    that option."""
 
     N_PARAMETERS = 3 + 9 + 9 + 2 + 1 + 3 + 3 + 3 + 3
     GRAVITY_PARAMETERS = 3
@@ -466,12 +479,16 @@ class TDCRModel:
     PRECURVATURE_PARAMETERS = 6
     PASSING_ANGLE_PARAMETERS = 9
     TIME_SHIFT_PARAMETERS = 1
+    SECTION_STIFFNESS_PARAMETERS = 2
+    MARKER_LATERAL_PARAMETERS = 2
+    TENDON_STIFFNESS_PARAMETERS = 9
     #: the precurvature's virtual tendons: radius (m), stiffness (N/m) and pre-stretch scale
     _REST_OFFSET, _REST_STIFFNESS = 1.0, 1e-8
 
     def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
                  axial_stiffness=None, axial=False, hardening=False, twist=False,
-                 precurvature=False, passing_angles=False, time_shift=False):
+                 precurvature=False, passing_angles=False, time_shift=False,
+                 section_stiffness=False, marker_lateral=False, tendon_stiffness=False):
         self.config = config
         self.gravity = gravity
         self.arcs = arcs
@@ -492,7 +509,14 @@ class TDCRModel:
         self._p = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
         self._d = self._p + (self.PASSING_ANGLE_PARAMETERS if passing_angles else 0)
         self.time_shift = time_shift
-        self.n_parameters = self._d + (self.TIME_SHIFT_PARAMETERS if time_shift else 0)
+        self._e = self._d + (self.TIME_SHIFT_PARAMETERS if time_shift else 0)
+        self.section_stiffness = section_stiffness
+        self._m = self._e + (self.SECTION_STIFFNESS_PARAMETERS if section_stiffness else 0)
+        self.marker_lateral = marker_lateral
+        self._k = self._m + (self.MARKER_LATERAL_PARAMETERS if marker_lateral else 0)
+        self.tendon_stiffness = tendon_stiffness
+        self.n_parameters = self._k + (self.TENDON_STIFFNESS_PARAMETERS if tendon_stiffness
+                                       else 0)
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
@@ -550,6 +574,16 @@ class TDCRModel:
                                 if self.passing_angles else np.zeros(9))
         # the time (s) by which the servo columns lag the tip columns
         out["time_shift"] = float(x[self._d]) if self.time_shift else 0.0
+        # the sections' EI against section 1's
+        out["section_stiffness_ratio"] = (
+            np.concatenate([[1.0], np.exp(np.asarray(x[self._e:self._e + 2], float))])
+            if self.section_stiffness else np.ones(3))
+        # the marker's offset (m) along the tip frame's x and y axes
+        out["marker_lateral"] = (1e-3 * np.asarray(x[self._m:self._m + 2], float)
+                                 if self.marker_lateral else np.zeros(2))
+        # per tendon (the files' servo order) a factor on its section's stiffness
+        out["tendon_stiffness_factor"] = (np.exp(np.asarray(x[self._k:self._k + 9], float))
+                                          if self.tendon_stiffness else np.ones(9))
         return out
 
     def robot(self, x, direction=None):
@@ -563,7 +597,8 @@ class TDCRModel:
                   None if p["axial_stiffness"] is None else tuple(p["axial_stiffness"]),
                   tuple(p.get("hardening_stiffness", ())), tuple(p.get("hardening_stretch", ())),
                   tuple(p["section_turn"]), tuple(p["rest_moment"].ravel()),
-                  tuple(p["passing_angle"]))
+                  tuple(p["passing_angle"]), tuple(p["section_stiffness_ratio"]),
+                  tuple(p["tendon_stiffness_factor"]))
         if self._robots.get("params") != params:
             self._robots = {"params": params}
         key = (0,) * 9 if self.capstan else direction
@@ -574,7 +609,8 @@ class TDCRModel:
             sections = [Segment.from_rod(radius=c["offset"][s], rest_length=L,
                                          youngs_modulus=E[s],
                                          mass=c["mass"] * L / self.length,
-                                         flexural_rigidity=self.EI * p["stiffness_scale"])
+                                         flexural_rigidity=self.EI * p["stiffness_scale"]
+                                         * p["section_stiffness_ratio"][s])
                         for s, L in enumerate(p["lengths"])]
             tendons, j = [], 0
             for s in range(len(sections)):
@@ -592,7 +628,8 @@ class TDCRModel:
                         turns[:2] += p["passing_angle"][3 + 2 * i:5 + 2 * i]
                     tendons.append(Tendon(end_section=s,
                                           offset=[c["offset"][s] * f for f in scale],
-                                          stiffness=p["stiffness"][s] * gain,
+                                          stiffness=p["stiffness"][s] * gain
+                                          * p["tendon_stiffness_factor"][j],
                                           angle=[math.pi + c["angle_offsets"][s]
                                                  + 2 * math.pi * i / n + p["psi"][j]
                                                  + float(t) for t in turns]))
@@ -726,7 +763,10 @@ class TDCRModel:
                 q = self._solve(robot, ui, start, friction)
             states.append(q)
             position, R = robot.pose(q, tip_s)
-            out[i] = position + R[:, 2] * p["marker"]
+            if self.marker_lateral:
+                out[i] = position + R @ np.array([*p["marker_lateral"], p["marker"]])
+            else:
+                out[i] = position + R[:, 2] * p["marker"]
         if key is not None and key not in self.states:
             self.states[key] = states
         return out @ rotation(p["rotvec"]).T
@@ -786,6 +826,12 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None, times=
         lower[model._p:model._p + 9], upper[model._p:model._p + 9] = -0.6, 0.6
     if model.time_shift:                                         # s: within two samples
         lower[model._d], upper[model._d] = -1.0, 1.0
+    if model.section_stiffness:                                  # EI_s / EI_1: 1/20 .. 20
+        lower[model._e:model._e + 2], upper[model._e:model._e + 2] = -3.0, 3.0
+    if model.marker_lateral:                                     # mm
+        lower[model._m:model._m + 2], upper[model._m:model._m + 2] = -50.0, 50.0
+    if model.tendon_stiffness:                                   # k_j / k_s: 1/7 .. 7
+        lower[model._k:model._k + 9], upper[model._k:model._k + 9] = -2.0, 2.0
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
