@@ -22,9 +22,11 @@ quotes) and the figures into the output directory and prints the results as JSON
    unknowns (TDCRModel: per-section tendon stiffness, per-tendon slack offset and angle, the
    motion-capture frame's tilt, the marker's offset beyond the tip, the drives' backlash,
    the sections' lengths, the passing tendons' share, friction, the sections' axial
-   stiffness and the turn of each section's tendon holes) fitted by quasi-static replay
-   (static_equilibrium with displacement drives) of every 8th sample of train.csv (whose
-   first 225 rows are tendon_pull.csv), and val.csv predicted.
+   stiffness, the turn of each section's tendon holes and of the passing tendons, the
+   sections' bending stiffness against section 1's and a stiffness factor per tendon)
+   fitted by quasi-static replay (static_equilibrium with displacement drives) of every
+   8th sample of train.csv (whose first 225 rows are tendon_pull.csv), and val.csv
+   predicted.
 """
 import argparse
 import csv
@@ -933,7 +935,8 @@ def run_releases(ref, quick, progress):
 
 
 #: the robot model of the page's run: TDCRModel's options beyond the base model
-ROBOT_MODEL = dict(axial=True, twist=True, passing_angles=True)
+ROBOT_MODEL = dict(axial=True, twist=True, passing_angles=True, section_stiffness=True,
+                   tendon_stiffness=True)
 
 
 def run_robot(ref, quick, progress):
@@ -1157,7 +1160,7 @@ def summary(results):
         if isinstance(value, dict):
             return {k: strip(v) for k, v in value.items()
                     if k not in ("predicted_mm", "measured_mm", "labels", "t", "error_mm",
-                                 "shape_max_mm", "twist_rad", "x")}
+                                 "shape_max_mm", "twist_rad")}
         if isinstance(value, list):
             return [strip(v) for v in value]
         return value
