@@ -238,8 +238,12 @@ def test_the_time_shift_model_predicts_the_tip_at_the_shifted_servo_readings():
         model.residual(x, u, tip)
 
 
+#: the page's robot model before section_stiffness and tendon_stiffness were added to it
+EARLIER_ROBOT_MODEL = dict(axial=True, twist=True, passing_angles=True)
+
+
 def _robot_model_state(model):
-    """ROBOT_MODEL's parameters away from their start (the tendons taut by 1 mm, turned,
+    """EARLIER_ROBOT_MODEL's parameters away from their start (the tendons taut by 1 mm, turned,
     softer and the axial stiffness finite) at the new options' neutral values, and three
     drives that bend all three sections."""
     x = model.initial()
@@ -259,11 +263,12 @@ def _robot_model_state(model):
 
 @pytest.mark.parametrize("option, size", [("section_stiffness", 2), ("marker_lateral", 2),
                                           ("tendon_stiffness", 9)])
-def test_a_new_option_at_its_neutral_start_is_the_page_model(option, size):
+def test_a_new_option_at_its_neutral_start_is_the_earlier_model(option, size):
     """section_stiffness, marker_lateral, tendon_stiffness: appended parameters whose start
-    (0) reproduces ROBOT_MODEL's prediction to 1e-12 m, and which change it when moved."""
-    page = study.TDCRModel(TDCR_CONFIG, **study.ROBOT_MODEL)
-    model = study.TDCRModel(TDCR_CONFIG, **study.ROBOT_MODEL, **{option: True})
+    (0) reproduces the earlier page model's prediction to 1e-12 m, and which change it when
+    moved."""
+    page = study.TDCRModel(TDCR_CONFIG, **EARLIER_ROBOT_MODEL)
+    model = study.TDCRModel(TDCR_CONFIG, **EARLIER_ROBOT_MODEL, **{option: True})
     assert model.n_parameters == page.n_parameters + size
     x_page, u = _robot_model_state(page)
     x = np.concatenate([x_page, model.initial()[page.n_parameters:]])

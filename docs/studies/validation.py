@@ -945,7 +945,9 @@ def run_robot(ref, quick, progress):
     data = {split: load_tdcr(ref, split) for split in ("tendon_pull", "train", "val")}
     times = {split: load_tdcr_times(ref, split) for split in data}
     labels, u, tip = data["train"]
-    every, max_nfev = (60, 2) if quick else (8, 20)
+    # --quick: every 40th sample (26, 78 residuals: more than ROBOT_MODEL's 61 numbers; with
+    # every 60th, fewer, its two steps left a state at which a val sample did not converge)
+    every, max_nfev = (40, 2) if quick else (8, 20)
     start = time.perf_counter()
     fit = fit_tdcr(model, u, tip, every=every, max_nfev=max_nfev, progress=progress,
                    times=times["train"], labels=labels)
