@@ -44,6 +44,8 @@ n and of theta is returned as 0: there the force is 0 for every rate and every L
 so its derivatives by qd and L (= 0) are exact, while the derivatives by tx, ty do not exist
 (the force jumps) and are returned as 0 too. The isotropic model is smooth everywhere.
 """
+import random
+
 import sympy as sp
 
 from . import charts, symbols as S
@@ -61,6 +63,9 @@ DIFFERENTIATE = {
     # derivatives by alpha, a and qdd are the columns of K_rot, the disk mass kernel's)
     "segment_disk_inertia": (("q", None), ("qd", None), ("base", (0, 1, 2))),
 }
+# value kernels linear in the integrals array (no term free of it): d/dQv_j is the coefficient
+# of Qv_j, read off by setting Qv to the j-th unit vector (checked: _linear_in)
+LINEAR_IN_INTEGRALS = {"segment_disk_inertia"}
 # value kernels whose derivative kernel leaves the values out (the recursion calls the value
 # kernel itself, so that e.g. H from these frames is bit for bit the mass matrix's)
 WITHOUT_VALUES = {"segment_frame"}
@@ -105,13 +110,39 @@ def _remove_unit_direction(expr, chart):
     return out, grads
 
 
-def _gradient(expr, arg, slots, chart, qv_entries, dqv_entries):
+def _linear_in(expr, symbols, coefficients, seed=0):
+    """Whether expr = sum_j coefficients[j] symbols[j] at two random points, to rounding (a
+    term free of the symbols, or one of higher degree, fails at almost every point)."""
+    rng = random.Random(seed)
+    for _ in range(2):
+        point = {s: sp.Float(rng.uniform(0.5, 1.5)) for s in expr.free_symbols}
+        value = complex(expr.xreplace(point))
+        terms = [complex((c * s).xreplace(point)) for s, c in zip(symbols, coefficients)]
+        if abs(value - sum(terms)) > 1e-12 * (1.0 + sum(abs(t) for t in terms)):
+            return False
+    return True
+
+
+def _integrals_partials(body, qv_entries, linear):
+    """[(d body / d Qv_j, j)] for the Qv_j that body has; linear: body is linear in Qv
+    (LINEAR_IN_INTEGRALS), so each partial is body at Qv = e_j (checked)."""
+    present = [j for j, s in enumerate(qv_entries) if body.has(s)]
+    if not linear:
+        return [(sp.diff(body, qv_entries[j]), j) for j in present]
+    zero = {s: sp.S.Zero for s in qv_entries}
+    out = [(body.xreplace({**zero, qv_entries[j]: sp.S.One}), j) for j in present]
+    if not _linear_in(body, [qv_entries[j] for j in present], [c for c, _ in out]):
+        raise ValueError("a kernel of LINEAR_IN_INTEGRALS is not linear in Qv")
+    return out
+
+
+def _gradient(expr, arg, slots, chart, qv_entries, dqv_entries, linear=False):
     """d expr / d arg[b] for b in slots; for arg q the total derivative (chain rules)."""
     if arg.name != "q":
         return [sp.diff(expr, arg.entries[b]) for b in slots]
     body, hidden = _remove_unit_direction(expr, chart)
-    through_qv = sum((sp.diff(body, s) * ds for s, ds in zip(qv_entries, dqv_entries)
-                      if body.has(s)), sp.S.Zero)
+    through_qv = sum((d * dqv_entries[j] for d, j in _integrals_partials(body, qv_entries,
+                                                                         linear)), sp.S.Zero)
     dv = chart.series.gradient(chart.q)
     back = {sym: value for sym, (value, _) in hidden.items()}
     out = []
@@ -147,7 +178,8 @@ def derivative_spec(spec, chart, wrt=None):
             slots = tuple(range(arg.size)) if slots is None else slots
             entries, meanings = [], []
             for a, e in enumerate(out.entries):
-                grads = _gradient(e, arg, slots, chart, qv_entries, dqv_entries)
+                grads = _gradient(e, arg, slots, chart, qv_entries, dqv_entries,
+                                  role in LINEAR_IN_INTEGRALS)
                 for b, g in zip(slots, grads):
                     entries.append(g)
                     meanings.append(f"d {out.name}[{a}] / d {arg.name}[{b}]")

@@ -182,3 +182,16 @@ def test_disk_lagrange_integrated_forms_agree_and_the_check_can_fail():
     corrupted = integrals.q_v("regularized").copy()
     corrupted[1, 1] = corrupted[1, 1] * (1 + sp.Rational(1, 1000))
     assert rotation.check_rotation_lagrange_integrated(q_v=corrupted) > 1e-9
+
+
+def test_the_integrals_partials_of_a_linear_kernel_are_checked():
+    """LINEAR_IN_INTEGRALS reads d/dQv_j off as the coefficient of Qv_j: right for a linear
+    form, refused for a term of higher degree or one free of Qv."""
+    from ccdyn_derive import derivatives
+    a, b, x = sp.symbols("a b x", real=True)
+    linear = a * sp.sin(x) + 3 * b * x
+    got = derivatives._integrals_partials(linear, [a, b], True)
+    assert [sp.simplify(d - sp.diff(linear, s)) for (d, _), s in zip(got, (a, b))] == [0, 0]
+    for bad in (a ** 2 + b, a * b, a + sp.cos(x)):
+        with pytest.raises(ValueError, match="not linear in Qv"):
+            derivatives._integrals_partials(bad, [a, b], True)
