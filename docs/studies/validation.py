@@ -422,8 +422,8 @@ class TDCRModel:
     The options below append their parameters in this order (gravity, viscous, axial,
     hardening, twist, precurvature, passing_angles, time_shift, section_stiffness,
     marker_lateral, tendon_stiffness; the indices _g, _v, _a, _h, _t, _c, _p, _d, _e, _m,
-    _k); the page's run uses ROBOT_MODEL (axial, twist and passing_angles), the others are
-    the alternatives docs/validation.md measured:
+    _k); the page's run uses ROBOT_MODEL (axial, twist, passing_angles, section_stiffness
+    and tendon_stiffness), the others are the alternatives docs/validation.md measured:
 
     - axial=True: log(EA_s / 1000 N), s = 1..3, the sections' axial stiffness (the
       structure's, backbone, spacers and mount, against the tendons' pull; default the
