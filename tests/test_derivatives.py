@@ -210,19 +210,24 @@ def test_rate_derivative_is_consistent_with_the_kinetic_energy(chart, backend):
     np.testing.assert_array_equal(H, robot.mass_matrix(q))
 
 
+def assert_backends_agree(rc, rng, what):
+    """The C robot rc's derivatives and its NumPy copy's at 4 random states, to 1e-10."""
+    rn = rc.with_options(backend="numpy")
+    states = [random_state(rc, rng) for _ in range(4)]
+    q, qd, x = (np.array([s[k] for s in states]) for k in range(3))
+    for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
+        for a, b in zip(getattr(rc, name)(q, qd, x), getattr(rn, name)(q, qd, x)):
+            scale = np.abs(a).max(axis=-2, keepdims=True)
+            assert (np.abs(a - b) / scale).max() <= 1e-10, (what, name)
+
+
 @pytest.mark.parametrize("chart", CHARTS)
 def test_c_and_numpy_agree(chart):
     rng = np.random.default_rng(9)
     for mm in MASS_MODELS:
         for dm in DAMPING_MODELS:
             rc = make_robot(3, chart, mm, dm, "c", tip_mass=0.02, tip_offset=(0.01, 0, 0))
-            rn = rc.with_options(backend="numpy")
-            states = [random_state(rc, rng) for _ in range(4)]
-            q, qd, x = (np.array([s[k] for s in states]) for k in range(3))
-            for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
-                for a, b in zip(getattr(rc, name)(q, qd, x), getattr(rn, name)(q, qd, x)):
-                    scale = np.abs(a).max(axis=-2, keepdims=True)
-                    assert (np.abs(a - b) / scale).max() <= 1e-10, (mm, dm, name)
+            assert_backends_agree(rc, rng, (mm, dm))
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -744,10 +749,4 @@ def test_c_and_numpy_agree_with_rotating_slices():
     for chart in CHARTS:
         rc = make_robot(3, chart, "paper", "isotropic", "c", slice_inertia="disk",
                         tip_mass=0.02, tip_offset=(0.01, 0, 0))
-        rn = rc.with_options(backend="numpy")
-        states = [random_state(rc, rng) for _ in range(4)]
-        q, qd, x = (np.array([s[k] for s in states]) for k in range(3))
-        for name in ("inverse_dynamics_derivatives", "forward_dynamics_derivatives"):
-            for a, b in zip(getattr(rc, name)(q, qd, x), getattr(rn, name)(q, qd, x)):
-                scale = np.abs(a).max(axis=-2, keepdims=True)
-                assert (np.abs(a - b) / scale).max() <= 1e-10, (chart, name)
+        assert_backends_agree(rc, rng, chart)
