@@ -255,6 +255,26 @@ def test_sections_of_two_arcs_on_the_output_error_with_the_rod_data():
     assert after["tip_rms"] <= before["tip_rms"]
 
 
+@pytest.mark.slow  # over a second of CPU (docs/testing.md)
+def test_the_output_error_takes_rotating_slices():
+    """slice_inertia="disk" on the output error (it needs robot.linearize, which took no disks
+    before their derivative kernels): a noise-free motion gives back K and c per section."""
+    truth = Robot([Segment.paper(bending_stiffness=0.3, damping=0.04),
+                   Segment.paper(bending_stiffness=0.2, damping=0.065)],
+                  coordinates="bending", damping_model="isotropic", slice_inertia="disk")
+    t = np.arange(301) / 300.0
+    tau = np.array([0.5, -0.2, 0.1, 0.3, 0.0, -0.1])
+    traj = truth.simulate(truth.state_from_curvature([2.0, 1.0], [0.3, -0.5]), None, 1.0,
+                          actuation=tau, t_eval=t, rtol=1e-10, atol=1e-12, progress=False)
+    start = truth.with_options(segments=[Segment.paper()] * 2)
+    fit = identify(start, t, traj.q, actuation=tau, method="output", qd0=np.zeros(6),
+                   noise=1e-6)
+    assert fit.robot.slice_inertia == "disk"
+    for name, value in (("bending_stiffness[0]", 0.3), ("bending_stiffness[1]", 0.2),
+                        ("damping[0]", 0.04), ("damping[1]", 0.065)):
+        assert fit.values[name] == pytest.approx(value, rel=1e-4)
+
+
 # ---- the CLI --------------------------------------------------------------------------------
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_cli_writes_the_fitted_robot_and_the_report(tmp_path, capsys):
