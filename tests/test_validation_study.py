@@ -332,3 +332,30 @@ def test_a_tendons_own_stiffness_factor_is_its_sections_stiffness_for_that_tendo
     x[model._k] = 0.0
     assert not np.allclose(model.predict(x, model.drive(x, u)),
                            plain.predict(x_plain, plain.drive(x_plain, u)), rtol=0, atol=1e-6)
+
+
+def test_the_gravity_start_keeps_the_gravity_free_prediction_at_a_negligible_mass():
+    """TDCRModel(gravity=True, arcs=2).gravity_start(x, ...): gravity's three numbers inserted
+    into a gravity-free model's x, the tendons' stiffness and EA scaled with EI. At a
+    negligible mass its prediction is the one-arc gravity-free model's, whatever the
+    direction and the factor on EI; at the config's mass, gravity along the base's +x
+    moves the straight-ish robot's tip towards +x, more for a softer backbone."""
+    free = study.TDCRModel(TDCR_CONFIG, **study.ROBOT_MODEL)
+    x_free, u = _robot_model_state(free)
+    expected = free.predict(x_free, free.drive(x_free, u))
+    light = study.TDCRModel(dict(TDCR_CONFIG, mass=1e-12), gravity=True, arcs=2,
+                            **study.ROBOT_MODEL)
+    for polar, azimuth, log_scale in [(0.0, 0.0, 0.0), (math.pi / 2, 1.0, 3.0),
+                                      (math.pi, 0.0, 6.0)]:
+        x = light.gravity_start(x_free, polar, azimuth, log_scale)
+        assert x.shape == (light.n_parameters,)
+        assert np.allclose(light.predict(x, light.drive(x, u)), expected, rtol=0, atol=1e-9)
+    heavy = study.TDCRModel(TDCR_CONFIG, gravity=True, arcs=2, **study.ROBOT_MODEL)
+    sag = [heavy.predict(x, heavy.drive(x, u))[:, 0] - expected[:, 0]
+           for x in (heavy.gravity_start(x_free, math.pi / 2, 0.0, math.log(f))
+                     for f in (1e3, 1e2))]
+    assert np.all(sag[0] > 1e-5) and np.all(sag[1] > 5 * sag[0])
+    with pytest.raises(ValueError, match="x_free"):
+        heavy.gravity_start(x_free[:-1], 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="gravity=True"):
+        free.gravity_start(x_free, 0.0, 0.0, 0.0)

@@ -536,6 +536,32 @@ class TDCRModel:
             x[self._h + 3:self._h + 6] = 1.0        # mm
         return x
 
+    def gravity_start(self, x_free, polar, azimuth, log_scale):
+        """This gravity model's parameters from x_free, those of the same model without
+        gravity: gravity's polar angle from the base's -z axis and azimuth (rad) and the
+        log-factor on EI inserted, and the tendons' stiffness k_s (with axial=True also the
+        sections' EA, with precurvature=True the rest moments) scaled by the same factor,
+        so that every force of the gravity-free model scales with EI and only the weight is
+        new: at a negligible mass the prediction is x_free's (with any number of arcs: a
+        gravity-free section bent by parallel tendons is one arc)."""
+        if not self.gravity:
+            raise ValueError("gravity_start: needs a TDCRModel(gravity=True)")
+        x_free = np.asarray(x_free, float)
+        size = self.n_parameters - self.GRAVITY_PARAMETERS
+        if x_free.shape != (size,):
+            raise ValueError(f"x_free: needs the gravity-free model's {size} parameters "
+                             f"(got shape {x_free.shape})")
+        if not all(math.isfinite(v) for v in (polar, azimuth, log_scale)):
+            raise ValueError(f"polar, azimuth, log_scale: must be finite (got {polar}, "
+                             f"{azimuth}, {log_scale})")
+        x = np.insert(x_free, self._g, [polar, azimuth, log_scale])
+        x[0:3] += log_scale
+        if self.axial:
+            x[self._a:self._a + 3] += log_scale
+        if self.precurvature:
+            x[self._c:self._c + 6] *= math.exp(log_scale)
+        return x
+
     def unpack(self, x):
         out = dict(stiffness=1e3 * np.exp(x[0:3]), delta=1e-3 * x[3:12], psi=x[12:21],
                    rotvec=np.array([x[21], x[22], 0.0]), marker=1e-3 * x[23],
@@ -544,8 +570,9 @@ class TDCRModel:
                    passing=np.exp(x[30:33]), friction=x[33:36],
                    gravity=np.zeros(3), stiffness_scale=1.0)
         if self.gravity:
-            # gravity in the base frame: 9.81 m/s^2 at the polar angle x[27] from the base's
-            # -z axis (0: the robot points up), azimuth x[28]; the backbone's EI times e^x[29]
+            # gravity in the base frame: 9.81 m/s^2 at the polar angle x[_g] from the base's
+            # -z axis (0: the robot points up, pi: it hangs), azimuth x[_g + 1] from the
+            # base's x axis; the backbone's EI times e^x[_g + 2]
             a, b = x[self._g], x[self._g + 1]
             out["gravity"] = 9.81 * np.array([math.sin(a) * math.cos(b),
                                               math.sin(a) * math.sin(b), -math.cos(a)])
@@ -817,6 +844,11 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None, times=
     lower[33:36], upper[33:36] = -0.8, 0.8                       # friction
     if model.capstan:
         lower[33:36] = 0.0                                       # capstan coefficients
+    if model.gravity:
+        # the factor on EI: e^-3 .. e^9; the tendons' stiffness scales with it (20 N/m ..
+        # 10 MN/m), since only their ratio to EI is what the gravity-free part sees
+        lower[model._g + 2], upper[model._g + 2] = -3.0, 9.0
+        upper[:3] = math.log(1e4)
     if model.viscous:
         lower[model._v:model._v + 3], upper[model._v:model._v + 3] = 0.0, 0.95
         lower[model._v + 3], upper[model._v + 3] = math.log(0.01), math.log(500.0)
@@ -834,6 +866,8 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None, times=
         lower[model._m:model._m + 2], upper[model._m:model._m + 2] = -50.0, 50.0
     if model.tendon_stiffness:                                   # k_j / k_s: 1/7 .. 7
         lower[model._k:model._k + 9], upper[model._k:model._k + 9] = -2.0, 2.0
+    if model.gravity and model.axial:                            # EA scales with EI too
+        upper[model._a:model._a + 3] = math.log(1e5)
     x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
