@@ -417,7 +417,10 @@ class TDCRModel:
     E pi r^4 / 4 and k_s carries the ratio. Each section is one constant-curvature arc (exact
     for a gravity-free section bent by parallel tendons: its bending moment is constant).
     gravity=True adds three parameters: gravity's direction in the base frame (two angles)
-    and a factor on EI (then identifiable apart from k_s).
+    and a factor on EI (then identifiable apart from k_s); gravity_start() builds them onto
+    a gravity-free fit. Under gravity a section's curvature is not constant, so use arcs=2
+    or more (at docs/validation.md's gravity fit the RMSE on train's every 8th sample is
+    within 0.002 mm of 6 arcs' with 2, 0.025 mm off with 1).
 
     The options below append their parameters in this order (gravity, viscous, axial,
     hardening, twist, precurvature, passing_angles, time_shift, section_stiffness,
