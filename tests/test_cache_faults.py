@@ -70,6 +70,20 @@ def damaged_lines(stderr):
     return [line for line in stderr.splitlines() if "is damaged" in line]
 
 
+@pytest.mark.slow  # relinks in a subprocess
+def test_a_module_built_in_another_cache_folder_is_the_same_bytes(built_cache, tmp_path):
+    """The library module relinked from the same object files in a cache at a longer path
+    has the bytes of the suite's (its C file names itself, not the staging folder's path, in
+    __FILE__): a build does not depend on where the cache is."""
+    cache = copy_cache(built_cache, tmp_path / ("a-longer-folder-name-" * 4) / "cache",
+                       names=("objects",))
+    out = run_python(LOADERS["library"], cache)
+    assert out.returncode == 0, out.stderr
+    mine = module_file(cache, built_cache, "library")
+    theirs = next(p for p in built_cache["library"].iterdir() if p.name != build.MANIFEST)
+    assert mine.read_bytes() == theirs.read_bytes()
+
+
 # ---- a damaged cached module is rebuilt, never loaded --------------------------------------------
 @pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("name", build.ARTEFACTS)

@@ -410,8 +410,12 @@ def cffi_artefact(name, what, module_name, cdef, source, own_sources=(), error=B
         ffi = cffi.FFI()
         ffi.cdef(cdef)
         ffi.set_source(module_name, source)
+        c_file = staging / (module_name + ".c")
         with contextlib.redirect_stdout(open(os.devnull, "w")):   # "generating ..."
-            ffi.emit_c_code(str(staging / (module_name + ".c")))
+            ffi.emit_c_code(str(c_file))
+        # the module's own name for __FILE__, not the staging folder's path: a build is then
+        # the same bytes wherever the cache is (its manifest, a rebuild, another machine's)
+        c_file.write_text(f'#line 1 "{c_file.name}"\n' + c_file.read_text())
 
     def compiles(staging):
         return [_compile(s, staging / (s.stem + ".o"), [python_include(), *c_include_dirs()])
