@@ -25,9 +25,9 @@ ROBOT_DEFAULTS = dict(coordinates="paper", damping_model="paper", mass_model="co
                       arcs=1, slice_inertia="none")
 #: With several arcs per section the paper chart is ill-conditioned (arcs near straight),
 #: so those runs default to the bending chart and isotropic damping; and sections of several
-#: arcs stand for a rod, whose slices' rotary inertia halves the tip error of a lightly
-#: damped release against a Cosserat rod at 8 arcs (docs/simulation.md, Rotating slices):
-#: rotating slices.
+#: arcs stand for a rod, whose slices' rotary inertia cuts the tip error of a lightly damped
+#: release against a Cosserat rod from 1.41 to 0.45 mm at 8 arcs (docs/loads.md, Rotating
+#: slices; ccdyn bench --only comparison): rotating slices.
 SEVERAL_ARCS_DEFAULTS = dict(coordinates="bending", damping_model="isotropic",
                              slice_inertia="disk")
 SEVERAL_ARCS_NOTES = dict(coordinates="the bending chart", damping_model="isotropic damping",

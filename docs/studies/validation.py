@@ -487,6 +487,18 @@ class TDCRModel:
     SECTION_STIFFNESS_PARAMETERS = 2
     MARKER_LATERAL_PARAMETERS = 2
     TENDON_STIFFNESS_PARAMETERS = 9
+    #: (option, the attribute holding its first index, its parameter count) in x's order
+    OPTION_BLOCKS = (("gravity", "_g", "GRAVITY_PARAMETERS"),
+                     ("viscous", "_v", "VISCOUS_PARAMETERS"),
+                     ("axial", "_a", "AXIAL_PARAMETERS"),
+                     ("hardening", "_h", "HARDENING_PARAMETERS"),
+                     ("twist", "_t", "TWIST_PARAMETERS"),
+                     ("precurvature", "_c", "PRECURVATURE_PARAMETERS"),
+                     ("passing_angles", "_p", "PASSING_ANGLE_PARAMETERS"),
+                     ("time_shift", "_d", "TIME_SHIFT_PARAMETERS"),
+                     ("section_stiffness", "_e", "SECTION_STIFFNESS_PARAMETERS"),
+                     ("marker_lateral", "_m", "MARKER_LATERAL_PARAMETERS"),
+                     ("tendon_stiffness", "_k", "TENDON_STIFFNESS_PARAMETERS"))
     #: the precurvature's virtual tendons: radius (m), stiffness (N/m) and pre-stretch scale
     _REST_OFFSET, _REST_STIFFNESS = 1.0, 1e-8
 
@@ -495,33 +507,20 @@ class TDCRModel:
                  precurvature=False, passing_angles=False, time_shift=False,
                  section_stiffness=False, marker_lateral=False, tendon_stiffness=False):
         self.config = config
-        self.gravity = gravity
         self.arcs = arcs
         self.capstan = capstan
-        self.viscous = viscous
         self.axial_stiffness = axial_stiffness
-        self.axial = axial
-        self._g = self.N_PARAMETERS
-        self._v = self._g + (self.GRAVITY_PARAMETERS if gravity else 0)
-        self._a = self._v + (self.VISCOUS_PARAMETERS if viscous else 0)
-        self.hardening = hardening
-        self._h = self._a + (self.AXIAL_PARAMETERS if axial else 0)
-        self.twist = twist
-        self._t = self._h + (self.HARDENING_PARAMETERS if hardening else 0)
-        self.precurvature = precurvature
-        self._c = self._t + (self.TWIST_PARAMETERS if twist else 0)
-        self.passing_angles = passing_angles
-        self._p = self._c + (self.PRECURVATURE_PARAMETERS if precurvature else 0)
-        self._d = self._p + (self.PASSING_ANGLE_PARAMETERS if passing_angles else 0)
-        self.time_shift = time_shift
-        self._e = self._d + (self.TIME_SHIFT_PARAMETERS if time_shift else 0)
-        self.section_stiffness = section_stiffness
-        self._m = self._e + (self.SECTION_STIFFNESS_PARAMETERS if section_stiffness else 0)
-        self.marker_lateral = marker_lateral
-        self._k = self._m + (self.MARKER_LATERAL_PARAMETERS if marker_lateral else 0)
-        self.tendon_stiffness = tendon_stiffness
-        self.n_parameters = self._k + (self.TENDON_STIFFNESS_PARAMETERS if tendon_stiffness
-                                       else 0)
+        flags = dict(gravity=gravity, viscous=viscous, axial=axial, hardening=hardening,
+                     twist=twist, precurvature=precurvature, passing_angles=passing_angles,
+                     time_shift=time_shift, section_stiffness=section_stiffness,
+                     marker_lateral=marker_lateral, tendon_stiffness=tendon_stiffness)
+        # each option's first index (self._g, ...), appended in OPTION_BLOCKS' order
+        start = self.N_PARAMETERS
+        for option, index, count in self.OPTION_BLOCKS:
+            setattr(self, option, flags[option])
+            setattr(self, index, start)
+            start += getattr(self, count) if flags[option] else 0
+        self.n_parameters = start
         self.EI = config["youngs_modulus"] * math.pi * config["backbone_radius"] ** 4 / 4
         self.length = float(sum(config["lengths"]))
         self._robots = {}
