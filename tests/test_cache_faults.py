@@ -84,6 +84,20 @@ def test_a_module_built_in_another_cache_folder_is_the_same_bytes(built_cache, t
     assert mine.read_bytes() == theirs.read_bytes()
 
 
+def test_a_change_to_the_build_recipe_gives_new_cache_folders(tmp_path, monkeypatch):
+    """A cache that outlives a checkout (a CI runner's home) held a module that the current
+    recipe would build differently (before its C file named itself in __FILE__) under the
+    same key: the recipe is now part of every key."""
+    keys = {name: build._artefact(name).folder for name in build.ARTEFACTS}
+    keys["objects"] = build.objects_artefact().folder
+    changed = tmp_path / "build.py"
+    changed.write_bytes(build.BUILD_RECIPE.read_bytes() + b"\n# one more line\n")
+    monkeypatch.setattr(build, "BUILD_RECIPE", changed)
+    for name, key in keys.items():
+        artefact = build.objects_artefact() if name == "objects" else build._artefact(name)
+        assert artefact.folder != key, name
+
+
 # ---- a damaged cached module is rebuilt, never loaded --------------------------------------------
 @pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("name", build.ARTEFACTS)

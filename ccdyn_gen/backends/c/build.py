@@ -3,8 +3,8 @@ entry (csrc/ccdyn_python.c) and the compiled simulation loop (integrator.py, SUN
 
 Each is compiled on first use (or ahead of time with ``ccdyn build``) into a cache directory
 (``CCDYN_CACHE_DIR``, else ``~/.cache/ccdyn``), in a folder named by a hash of everything that
-goes into it (sources, headers, compiler flags, the Python and cffi versions); later imports
-load the cached file without compiling.
+goes into it (sources, headers, compiler flags, this file's build recipe, the Python and cffi
+versions); later imports load the cached file without compiling.
 
 How a build goes. The library's C files (the recursion, the derivatives, the generated
 kernels) are compiled once into object files (a cache folder of their own) and linked into
@@ -55,6 +55,10 @@ COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
 #: Part of every cache key: how the cache folders are laid out and built (object files linked
 #: into the three modules, manifests). A change here gives new folders, never mixed ones.
 BUILD_FORMAT = "objects+manifest-1"
+#: The build recipe (this file), also part of every key: a change to how a module is built (its
+#: emitted C, its flags, its link) gives new folders, so a cache that outlives a checkout (a
+#: CI runner's home) never serves a module the current recipe would not build.
+BUILD_RECIPE = Path(__file__).resolve()
 CSRC = Path(__file__).resolve().parent / "csrc"
 FAST_SOURCE = CSRC / "ccdyn_python.c"
 
@@ -106,12 +110,14 @@ def cdef_from_header(text):
 
 
 def source_key(paths, extra=(), distributions=("cffi",)):
-    """A 16-hex-digit hash of the files' bytes, the compiler flags, the Python version, the
-    versions of `distributions` and any `extra` strings: the name of a cache folder."""
+    """A 16-hex-digit hash of the files' bytes, the compiler flags, the build recipe, the
+    Python version, the versions of `distributions` and any `extra` strings: the name of a
+    cache folder."""
     from importlib import metadata
     h = hashlib.sha256()
     for path in paths:
         h.update(Path(path).read_bytes())
+    h.update(BUILD_RECIPE.read_bytes())
     h.update(" ".join(COMPILE_ARGS).encode())
     h.update(BUILD_FORMAT.encode())
     h.update(sys.version.encode())
