@@ -6,6 +6,14 @@ would take far longer than the test, the parent sends SIGINT a moment later, and
 reports when the KeyboardInterrupt reached it (time.monotonic, one clock for both processes)
 and then runs a short simulate. The issue asks for half a second; the assert allows
 INTERRUPT_BOUND for a loaded machine, and every test prints the measured figure.
+
+The child must exit with status 0. CPython (3.11) exits by SIGINT at the end of a process in
+which a KeyboardInterrupt passed through an exec() or eval() of a string, even when the
+program caught it (exec's PyRun_String sets _Py_UnhandledKeyboardInterrupt), and imports run
+such strings (dataclasses, namedtuples, scipy.stats): a SIGINT that lands during an import
+gave the identify case an exit status of -2 after its correct report, about one run in ten
+on a loaded machine. So the child imports what a run imports before it says "ready"
+(test_a_keyboard_interrupt_through_exec_of_a_string_exits_by_sigint shows the behaviour).
 """
 import os
 import select
@@ -96,6 +104,22 @@ def test_sigint_stops_a_batch_on_threads():
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
 def test_sigint_stops_solve_ivp():
     _interrupt("solve_ivp")
+
+
+def test_a_keyboard_interrupt_through_exec_of_a_string_exits_by_sigint():
+    """The interpreter's behaviour the child guards against (module docstring): caught, the
+    KeyboardInterrupt of an exec() of a string still makes the process exit by SIGINT; of a
+    compiled code object it does not. If a Python release changes this, the guard is moot."""
+    caught = "try:\n    exec({!r})\nexcept KeyboardInterrupt:\n    print('caught')\n"
+    string = subprocess.run([sys.executable, "-c", caught.format("raise KeyboardInterrupt")],
+                            capture_output=True, text=True, timeout=60)
+    code = subprocess.run([sys.executable, "-c", caught.format(
+        "raise KeyboardInterrupt").replace("exec(", "exec(compile(").replace(
+        ")\nexcept", ", '<s>', 'exec'))\nexcept")], capture_output=True, text=True, timeout=60)
+    assert string.stdout == code.stdout == "caught\n"
+    assert code.returncode == 0
+    if sys.version_info[:2] == (3, 11):   # measured on this release
+        assert string.returncode == -signal.SIGINT, string.returncode
 
 
 @pytest.mark.slow  # over a second of CPU (docs/testing.md)
