@@ -359,3 +359,50 @@ def test_the_gravity_start_keeps_the_gravity_free_prediction_at_a_negligible_mas
         heavy.gravity_start(x_free[:-1], 0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="gravity=True"):
         free.gravity_start(x_free, 0.0, 0.0, 0.0)
+
+
+# ---- where val's error comes from (docs/studies/validation_residuals.py) ----------------------
+def test_a_correction_on_the_servo_values_recovers_a_polynomial_error():
+    """The diagnostic's ridge fit: an error exactly linear (quadratic) in the nine servo values
+    is removed to rounding by the correction of that degree, not by the lower one; the
+    features are 1 + 9 (+ 45) columns."""
+    from ccdyn_studies import validation_residuals as vr
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-10.0, 10.0, (400, 9))
+    assert vr.servo_features(u, 1).shape == (400, 10)
+    assert vr.servo_features(u, 2).shape == (400, 55)
+    for degree in (1, 2):
+        error = vr.servo_features(u, degree) @ rng.normal(size=(vr.servo_features(u, degree)
+                                                                .shape[1], 3))
+        w = vr.ridge_correction(u, error, degree, 0.0)
+        assert vr.rmse(error - vr.servo_features(u, degree) @ w) < 1e-9 * vr.rmse(error)
+    w = vr.ridge_correction(u, error, 1, 0.0)
+    assert vr.rmse(error - vr.servo_features(u, 1) @ w) > 0.1 * vr.rmse(error)
+
+
+def test_the_diagnostic_groups_with_the_splits_offset():
+    """by_group's RMS is over the split's mean offset, so a group that is all offset keeps it."""
+    from ccdyn_studies import validation_residuals as vr
+    labels = ["rep1_a_x"] * 2 + ["rep1_b_y"] * 2
+    error = np.array([[1.0, 0, 0], [1.0, 0, 0], [-1.0, 0, 0], [-1.0, 0, 0]])
+    groups = vr.by_group(labels, error)
+    assert groups == {"a_x": (2, 1.0), "b_y": (2, 1.0)}
+
+
+def test_the_diagnostic_skips_without_the_data(monkeypatch, capsys):
+    from ccdyn_studies import validation, validation_residuals as vr
+    monkeypatch.setattr(validation, "reference_dir", lambda explicit=None: None)
+    assert vr.main([]) == 0 and "skipped" in capsys.readouterr().out
+
+
+@needs_data
+@pytest.mark.slow  # 1293 static solves, about 4 s
+def test_the_diagnostic_replays_the_pages_fit_to_its_figures():
+    """The replay the diagnostic starts from gives the page's train and val RMSE (the stored
+    fit in docs/figures/validation_results.json) to 0.01 mm."""
+    from ccdyn_studies import validation_residuals as vr
+    results = json.loads(vr.RESULTS.read_text())["robot"]
+    data = vr.replay(REF, results)
+    for split in ("train", "val"):
+        assert math.isclose(vr.rmse(data[split][2]), results["splits"][split]["rmse_mm"],
+                            abs_tol=0.01), split

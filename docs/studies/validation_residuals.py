@@ -1,0 +1,109 @@
+"""Where the real robot's held-out error comes from (docs/validation.md, "What train does not
+tell about val"): the page's fit (docs/figures/validation_results.json) replayed on train and
+val, then
+
+- a correction learned from train's residuals as a function of the nine servo values (ridge
+  least squares on polynomial features: linear, 10 numbers per coordinate, or quadratic,
+  55), applied to val: whether val's error is a smooth function of the drives that train
+  shows;
+- val's error by whether its servo values stay within train's range, per section;
+- the RMSE by pattern group (the files' pattern labels) on both splits.
+
+    python -m ccdyn_studies.validation_residuals [results.json]
+
+Reads ../shared/ref at run time (validation.reference_dir); skips with a message without it.
+"""
+import collections
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import validation
+
+RESULTS = Path(__file__).resolve().parents[1] / "figures" / "validation_results.json"
+#: the ridge weights tried (on servo values in mm)
+RIDGE = (0.0, 1.0, 100.0)
+
+
+def servo_features(u, degree):
+    """[1, u_i, (u_i u_j for i <= j if degree 2)] per sample; u (n, 9) in mm."""
+    cols = [np.ones(len(u))]
+    if degree >= 1:
+        cols += [u[:, i] for i in range(u.shape[1])]
+    if degree >= 2:
+        cols += [u[:, i] * u[:, j] for i in range(u.shape[1]) for j in range(i, u.shape[1])]
+    return np.array(cols).T
+
+
+def ridge_correction(u, error, degree, ridge):
+    """The weights W (features x 3) of error ~ servo_features(u, degree) W, ridge-regularized
+    (the constant too: the offset is subtracted afterwards anyway)."""
+    a = servo_features(u, degree)
+    return np.linalg.solve(a.T @ a + ridge * np.eye(a.shape[1]), a.T @ error)
+
+
+def rmse(e):
+    """The tip RMSE with the mean offset subtracted (the source's convention), e (n, 3)."""
+    e = np.asarray(e) - np.mean(e, axis=0)
+    return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
+
+
+def replay(ref, results):
+    """{split: (labels, u in mm (n, 9), predicted - measured in mm (n, 3))} at the fit."""
+    model = validation.TDCRModel(validation.load_tdcr_config(ref), **results["model"])
+    x = np.asarray(results["x"], float)
+    out = {}
+    for split in ("train", "val"):
+        labels, u, tip = validation.load_tdcr(ref, split)
+        servo = model.servo(x, u, validation.load_tdcr_times(ref, split), labels)
+        pred = model.predict(x, model.drive(x, servo), directions=model.directions(servo))
+        out[split] = (labels, 1e3 * u, 1e3 * (pred - tip))
+    return out
+
+
+def by_group(labels, error):
+    """{pattern group: (samples, RMS of the tip error)}, the split's mean offset subtracted
+    (not each group's own)."""
+    centred = np.asarray(error) - np.mean(error, axis=0)
+    groups = collections.defaultdict(list)
+    for label, e in zip(labels, centred):
+        groups["_".join(label.split("_")[1:3])].append(float(e @ e))
+    return {k: (len(v), float(np.sqrt(np.mean(v)))) for k, v in sorted(groups.items())}
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    ref = validation.reference_dir()
+    if ref is None:
+        print("skipped: ../shared/ref (the reference data) is not here")
+        return 0
+    results = json.loads(Path(argv[0] if argv else RESULTS).read_text())["robot"]
+    data = replay(ref, results)
+    (_, u_tr, e_tr), (labels_va, u_va, e_va) = data["train"], data["val"]
+    print(f"the page's fit: train {rmse(e_tr):.2f} mm, val {rmse(e_va):.2f} mm\n")
+    print("| correction learned on train | ridge | train (mm) | val (mm) |")
+    print("| --- | ---: | ---: | ---: |")
+    for degree, name in ((1, "linear in the servo values"), (2, "quadratic")):
+        for ridge in RIDGE:
+            w = ridge_correction(u_tr, e_tr, degree, ridge)
+            print(f"| {name} | {ridge:g} | {rmse(e_tr - servo_features(u_tr, degree) @ w):.2f} | "
+                  f"{rmse(e_va - servo_features(u_va, degree) @ w):.2f} |")
+    top = np.array([u_tr[:, 3 * k:3 * k + 3].max() for k in range(3)])
+    print("\nthe largest servo value per section (mm), train:", np.round(top, 2).tolist(),
+          "val:", np.round([u_va[:, 3 * k:3 * k + 3].max() for k in range(3)], 2).tolist())
+    inside = np.all([u_va[:, 3 * k:3 * k + 3].max(axis=1) <= top[k] for k in range(3)], axis=0)
+    centred = e_va - e_va.mean(axis=0)
+    norms = np.linalg.norm(centred, axis=1)
+    for name, keep in (("within train's range", inside), ("beyond it", ~inside)):
+        print(f"val samples {name}: {int(keep.sum())}, RMSE "
+              f"{float(np.sqrt(np.mean(norms[keep] ** 2))):.2f} mm")
+    for split, (labels, _, e) in data.items():
+        print(f"\n{split} by pattern group (samples, RMSE mm, the split's offset):",
+              {k: (n, round(r, 2)) for k, (n, r) in by_group(labels, e).items()})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
