@@ -70,20 +70,6 @@ def damaged_lines(stderr):
     return [line for line in stderr.splitlines() if "is damaged" in line]
 
 
-@pytest.mark.slow  # relinks in a subprocess
-def test_a_module_built_in_another_cache_folder_is_the_same_bytes(built_cache, tmp_path):
-    """The library module relinked from the same object files in a cache at a longer path
-    has the bytes of the suite's (its C file names itself, not the staging folder's path, in
-    __FILE__): a build does not depend on where the cache is."""
-    cache = copy_cache(built_cache, tmp_path / ("a-longer-folder-name-" * 4) / "cache",
-                       names=("objects",))
-    out = run_python(LOADERS["library"], cache)
-    assert out.returncode == 0, out.stderr
-    mine = module_file(cache, built_cache, "library")
-    theirs = next(p for p in built_cache["library"].iterdir() if p.name != build.MANIFEST)
-    assert mine.read_bytes() == theirs.read_bytes()
-
-
 def test_a_change_to_the_build_recipe_gives_new_cache_folders(tmp_path, monkeypatch):
     """A cache that outlives a checkout (a CI runner's home) held a module that the current
     recipe would build differently (before its C file named itself in __FILE__) under the
@@ -274,13 +260,22 @@ def test_without_the_lock_only_old_staging_folders_are_removed(tmp_path):
 # ---- the first run ------------------------------------------------------------------------------
 @pytest.mark.slow  # rebuilds or relinks in a subprocess
 def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
-    cache = copy_cache(built_cache, tmp_path / "cache", names=["objects"])  # links only
+    """`ccdyn build` links the three modules from the object files into a cache at a longer
+    path than the suite's, and each is the suite's module byte for byte (the cffi modules' C
+    files name themselves, not the staging folder's path, in __FILE__: a build does not
+    depend on where the cache is; a rebuilt module of another size once failed the
+    truncation test's size check); then simulate compiles nothing."""
+    cache = copy_cache(built_cache, tmp_path / ("a-longer-folder-name-" * 4) / "cache",
+                       names=["objects"])  # links only
     env = {**os.environ, "CCDYN_CACHE_DIR": str(cache)}
     made = subprocess.run([sys.executable, "-m", "ccdyn_gen", "build"], capture_output=True,
                           text=True, env=env)
     assert made.returncode == 0, made.stderr
     for label in ("C kernels: ", "thin Python entry: ", "CVODE loop: "):
         assert label + str(cache) in made.stdout, made.stdout
+    for name in build.ARTEFACTS:
+        theirs = next(p for p in built_cache[name].iterdir() if p.name != build.MANIFEST)
+        assert module_file(cache, built_cache, name).read_bytes() == theirs.read_bytes(), name
     run = subprocess.run([sys.executable, "-m", "ccdyn_gen", "simulate", "--no-figures",
                           "--duration", "0.05", "--out", str(tmp_path / "out")],
                          capture_output=True, text=True, env=env)
