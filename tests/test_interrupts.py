@@ -110,14 +110,14 @@ def test_a_keyboard_interrupt_through_exec_of_a_string_exits_by_sigint():
     """The interpreter's behaviour the child guards against (module docstring): caught, the
     KeyboardInterrupt of an exec() of a string still makes the process exit by SIGINT; of a
     compiled code object it does not. If a Python release changes this, the guard is moot."""
-    caught = "try:\n    exec({!r})\nexcept KeyboardInterrupt:\n    print('caught')\n"
-    string = subprocess.run([sys.executable, "-c", caught.format("raise KeyboardInterrupt")],
-                            capture_output=True, text=True, timeout=60)
-    code = subprocess.run([sys.executable, "-c", caught.format(
-        "raise KeyboardInterrupt").replace("exec(", "exec(compile(").replace(
-        ")\nexcept", ", '<s>', 'exec'))\nexcept")], capture_output=True, text=True, timeout=60)
-    assert string.stdout == code.stdout == "caught\n"
-    assert code.returncode == 0
+    def caught(statement):
+        code = f"try:\n    {statement}\nexcept KeyboardInterrupt:\n    print('caught')\n"
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60)
+    string = caught("exec('raise KeyboardInterrupt')")
+    compiled = caught("exec(compile('raise KeyboardInterrupt', '<s>', 'exec'))")
+    assert string.stdout == compiled.stdout == "caught\n"
+    assert compiled.returncode == 0
     if sys.version_info[:2] == (3, 11):   # measured on this release
         assert string.returncode == -signal.SIGINT, string.returncode
 
