@@ -6,7 +6,8 @@ val, then
   least squares on polynomial features: linear, 10 numbers per coordinate, or quadratic,
   55), applied to val: whether val's error is a smooth function of the drives that train
   shows;
-- val's error by whether its servo values stay within train's range, per section;
+- how far val's servo values are from train's, and val's error by whether they stay within
+  train's range, per section;
 - the RMSE by pattern group (the files' pattern labels) on both splits.
 
     python -m ccdyn_studies.validation_residuals [results.json]
@@ -90,8 +91,13 @@ def main(argv=None):
             w = ridge_correction(u_tr, e_tr, degree, ridge)
             print(f"| {name} | {ridge:g} | {rmse(e_tr - servo_features(u_tr, degree) @ w):.2f} | "
                   f"{rmse(e_va - servo_features(u_va, degree) @ w):.2f} |")
+    nearest = np.array([np.linalg.norm(u_tr - u, axis=1).min() for u in u_va])
+    neighbour = np.array([np.partition(np.linalg.norm(u_tr - u, axis=1), 1)[1] for u in u_tr])
+    print(f"\nthe median distance in servo space (mm) from a val sample to the nearest train "
+          f"sample: {np.median(nearest):.2f}; from a train sample to its nearest other: "
+          f"{np.median(neighbour):.2f}")
     top = np.array([u_tr[:, 3 * k:3 * k + 3].max() for k in range(3)])
-    print("\nthe largest servo value per section (mm), train:", np.round(top, 2).tolist(),
+    print("the largest servo value per section (mm), train:", np.round(top, 2).tolist(),
           "val:", np.round([u_va[:, 3 * k:3 * k + 3].max() for k in range(3)], 2).tolist())
     inside = np.all([u_va[:, 3 * k:3 * k + 3].max(axis=1) <= top[k] for k in range(3)], axis=0)
     centred = e_va - e_va.mean(axis=0)
