@@ -281,3 +281,43 @@ def test_ccdyn_build_builds_everything_simulate_needs(built_cache, tmp_path):
                          capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert "compiling" not in run.stderr and "compile (once)" not in run.stdout
+
+
+# ---- pruning earlier builds -------------------------------------------------------------------
+@pytest.mark.slow  # the command line in a subprocess
+def test_prune_removes_only_the_builds_these_sources_do_not_use(built_cache, tmp_path):
+    """`ccdyn build --prune` on a cache holding the current builds, two earlier ones (another
+    key) and things of other kinds: the earlier two go (said with their size), the rest
+    stays, and the current modules still load without a compile."""
+    cache = copy_cache(built_cache, tmp_path / "cache")
+    old = [cache / "_ccdyn_c_0123456789abcdef", cache / "_ccdyn_objects_fedcba9876543210"]
+    for folder in old:
+        folder.mkdir()
+        (folder / "stale.so").write_bytes(b"x" * 1000)
+    others = [cache / "mine", cache / "_ccdyn_c_not-a-key", cache / "_ccdyn_fast_0123456789abcdef"]
+    others[0].mkdir()
+    others[1].mkdir()
+    others[2].write_text("a file, not a build folder")
+    current = sorted(p.name for p in cache.iterdir() if p.name.startswith("_ccdyn_")
+                     and p not in old and p not in others)
+    made = subprocess.run([sys.executable, "-m", "ccdyn_gen", "build", "--prune"],
+                          capture_output=True, text=True,
+                          env={**os.environ, "CCDYN_CACHE_DIR": str(cache)})
+    assert made.returncode == 0, made.stderr
+    assert f"pruned 2 earlier build folders from {cache} (0.0 MB)" in made.stdout, made.stdout
+    assert "compiling" not in made.stderr
+    assert not any(folder.exists() for folder in old)
+    assert all(p.exists() for p in others)
+    assert sorted(p.name for p in cache.iterdir() if p.name.startswith("_ccdyn_")
+                  and p not in others) == current
+    out = run_python(LOADERS["library"], cache)
+    assert out.returncode == 0 and out.stderr == "" and out.stdout.startswith("dof")
+    assert build.prune(cache) == [] and build.prune(tmp_path / "absent") == []
+
+
+def test_prune_reports_what_it_removed(built_cache, tmp_path):
+    cache = copy_cache(built_cache, tmp_path / "cache", names=())
+    folder = cache / "_ccdyn_cvode_0123456789abcdef"
+    folder.mkdir()
+    (folder / "a.so").write_bytes(b"x" * 1234)
+    assert build.prune(cache) == [(folder.name, 1234)]

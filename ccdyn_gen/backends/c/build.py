@@ -316,6 +316,53 @@ def clean_stale_staging(directory, locked):
     return removed
 
 
+#: The cache folders of the builds (the object files and the three modules), each named by
+#: its key: what prune() may remove.
+_BUILD_FOLDER = re.compile(r"_ccdyn_(c|fast|cvode|objects)_[0-9a-f]{16}")
+
+
+def _folder_bytes(folder):
+    total = 0
+    for path in folder.rglob("*"):
+        with contextlib.suppress(OSError):
+            total += path.stat().st_size if path.is_file() else 0
+    return total
+
+
+def prune(directory=None):
+    """Remove the build folders in `directory` (default: the cache directory) that the current
+    sources, flags and recipe do not name: earlier versions' and other checkouts' builds (one
+    of those rebuilds on its next use, with one line saying so). Under the build lock, so no
+    build runs meanwhile; a module another process has loaded stays mapped (POSIX). Folders
+    of another kind, and the CVODE loop's when its key cannot be computed here (no SUNDIALS),
+    are kept. Returns [(folder name, bytes)] removed, in name order."""
+    directory = Path(cache_dir() if directory is None else directory)
+    if not directory.is_dir():
+        return []
+    keep = {objects_artefact().folder}
+    kinds = {"objects"}
+    for name, kind in (("library", "c"), ("fast", "fast"), ("cvode", "cvode")):
+        try:
+            keep.add(_artefact(name).folder)
+        except Exception:  # noqa: BLE001 - its key needs what is missing here: keep its kind
+            continue
+        kinds.add(kind)
+    removed = []
+    with build_lock(directory):
+        for entry in sorted(directory.iterdir()):
+            match = _BUILD_FOLDER.fullmatch(entry.name)
+            if not match or match.group(1) not in kinds or entry.name in keep:
+                continue
+            if not entry.is_dir():
+                continue
+            size = _folder_bytes(entry)
+            shutil.rmtree(entry, ignore_errors=True)
+            if not entry.exists():
+                removed.append((entry.name, size))
+                _VERIFIED.discard(str(entry))
+    return removed
+
+
 # ---- the three compiled artefacts and the object files they share ------------------------------
 class Artefact:
     """One cache folder and how to build it.
