@@ -62,6 +62,25 @@ def test_refining_a_chain_of_arcs_keeps_its_shape():
     assert np.allclose(fine.pose(study.refine(q, 4), s)[0], coarse.pose(q, s)[0], atol=1e-12)
 
 
+def test_a_lead_is_the_play_mirrored_about_the_reading():
+    """TDCRModel(lead=True): a negative b_s drives the tendon ahead of its reading by |b_s|
+    in the direction of its last motion (2 u - play), the opposite loop of a play's; b_s >= 0
+    is the play as without the option, and b_s = 0 the reading itself."""
+    lead, play = study.TDCRModel(TDCR_CONFIG, lead=True), study.TDCRModel(TDCR_CONFIG)
+    u = np.zeros((5, 9))
+    u[:, 0] = [0.0, 1.0, 0.5, -1.0, -0.5]
+    u *= 1e-3
+    x = lead.initial()
+    delta = lead.unpack(x)["delta"]
+    assert np.array_equal(lead.drive(x, u), play.drive(x, u))
+    x[24:27] = [-0.25, 0.0, 0.0]
+    ahead = lead.drive(x, u) - delta
+    assert np.allclose(1e3 * ahead[:, 0], [0.0, 1.25, 0.25, -1.25, -0.25])
+    assert np.array_equal(ahead[:, 3:], u[:, 3:])
+    x[24:27] = [0.25, 0.0, 0.0]
+    assert np.array_equal(lead.drive(x, u), play.drive(x, u))
+
+
 def test_backlash_follows_only_beyond_its_width():
     u = np.array([[0.0], [1.0], [0.5], [-1.0], [0.0]])
     assert study.backlash(u, np.array([0.25]))[:, 0].tolist() == [0.0, 0.75, 0.75, -0.75, -0.25]
@@ -406,3 +425,12 @@ def test_the_diagnostic_replays_the_pages_fit_to_its_figures():
     for split in ("train", "val"):
         assert math.isclose(vr.rmse(data[split][2]), results["splits"][split]["rmse_mm"],
                             abs_tol=0.01), split
+
+
+def test_same_drive_pairs_finds_the_samples_at_one_drive():
+    from ccdyn_studies import validation_residuals as vr
+    u = np.array([[0.0] * 9, [0.01] + [0.0] * 8, [1.0] * 9, [0.0] * 8 + [0.04]])
+    tip = np.array([[0.0, 0, 0], [3.0, 4.0, 0], [9.0, 9, 9], [0.0, 0, 1.0]])
+    pairs = vr.same_drive_pairs(u, tip, delta=0.05)
+    assert [(i, j) for i, j, _ in pairs] == [(0, 1), (0, 3), (1, 3)]
+    assert pairs[0][2] == 5.0 and pairs[1][2] == 1.0

@@ -468,7 +468,11 @@ class TDCRModel:
       axes, beside its distance along the tangent: a marker body off the backbone's axis,
       so the error depends on the tip's orientation about the backbone;
     - tendon_stiffness=True (index _k): per tendon a log-factor on its section's k_s (nine
-      stiffnesses instead of three).
+      stiffnesses instead of three);
+    - lead=True (no parameters of its own): b_s may be negative, a lead instead of a play
+      (drive(): the tendon ahead of its servo reading by |b_s| in the direction of the last
+      motion; at the same reading, less bent on the way back than on the way out, the loop
+      of the data's single pulls, the opposite of a play's and of friction's).
 
     Every option's parameters at 0 (their neutral values; initial()) give the model without
     that option."""
@@ -505,8 +509,10 @@ class TDCRModel:
     def __init__(self, config, gravity=False, arcs=1, capstan=False, viscous=False,
                  axial_stiffness=None, axial=False, hardening=False, twist=False,
                  precurvature=False, passing_angles=False, time_shift=False,
-                 section_stiffness=False, marker_lateral=False, tendon_stiffness=False):
+                 section_stiffness=False, marker_lateral=False, tendon_stiffness=False,
+                 lead=False):
         self.config = config
+        self.lead = lead
         self.arcs = arcs
         self.capstan = capstan
         self.axial_stiffness = axial_stiffness
@@ -687,10 +693,14 @@ class TDCRModel:
         return self._robots[key]
 
     def drive(self, x, u):
-        """The tendons' displacements (n, 9, m) for the servo readings u (time order)."""
+        """The tendons' displacements (n, 9, m) for the servo readings u (time order): the
+        play of width |b_s| (lead=True and b_s < 0: the lead, 2 u - play, the tendon ahead of
+        its reading by |b_s| in the direction of its last motion)."""
         p = self.unpack(x)
-        width = np.repeat(np.abs(p["backlash"]), self.config["tendons_per_section"])
-        return backlash(u, width) + p["delta"]
+        width = np.repeat(p["backlash"] if self.lead else np.abs(p["backlash"]),
+                          self.config["tendons_per_section"])
+        played = backlash(u, np.abs(width))
+        return np.where(width < 0, 2 * u - played, played) + p["delta"]
 
     def servo(self, x, u, times=None, labels=None):
         """The servo readings u (n x 9, time order) at the tips' times: u itself, or with
@@ -870,7 +880,10 @@ def fit_tdcr(model, u, tip, every=1, max_nfev=60, progress=None, x0=None, times=
         lower[model._k:model._k + 9], upper[model._k:model._k + 9] = -2.0, 2.0
     if model.gravity and model.axial:                            # EA scales with EI too
         upper[model._a:model._a + 3] = math.log(1e5)
-    x0[24:27] = np.maximum(x0[24:27], 0.1)
+    if model.lead:                                               # mm: < 0 a lead
+        lower[24:27] = -3.0
+    else:
+        x0[24:27] = np.maximum(x0[24:27], 0.1)
     calls = [0]
 
     def fun(x):

@@ -8,7 +8,10 @@ val, then
   shows;
 - how far val's servo values are from train's, and val's error by whether they stay within
   train's range, per section;
-- the RMSE by pattern group (the files' pattern labels) on both splits.
+- the RMSE by pattern group (the files' pattern labels) on both splits;
+- the measured tips of samples (train and val together) whose nine servo readings agree
+  within SAME_DRIVE mm (Euclidean): how far apart the robot is at the same drive, which
+  bounds what any model of the tip as a function of the drive alone can reach.
 
     python -m ccdyn_studies.validation_residuals [results.json]
 
@@ -26,6 +29,9 @@ from . import validation
 RESULTS = Path(__file__).resolve().parents[1] / "figures" / "validation_results.json"
 #: the ridge weights tried (on servo values in mm)
 RIDGE = (0.0, 1.0, 100.0)
+#: servo readings this close (mm, Euclidean over the nine) count as the same drive: three
+#: steps of the readings' resolution (0.0153 mm)
+SAME_DRIVE = 0.05
 
 
 def servo_features(u, degree):
@@ -74,6 +80,17 @@ def by_group(labels, error):
     return {k: (len(v), float(np.sqrt(np.mean(v)))) for k, v in sorted(groups.items())}
 
 
+def same_drive_pairs(u, tip, delta=SAME_DRIVE):
+    """[(i, j, distance of the tips)] for the pairs i < j whose servo readings u (n, 9, mm)
+    are within delta (Euclidean); tip (n, 3) in mm."""
+    out = []
+    for i in range(len(u) - 1):
+        close = np.linalg.norm(u[i + 1:] - u[i], axis=1) < delta
+        for j in np.nonzero(close)[0] + i + 1:
+            out.append((i, int(j), float(np.linalg.norm(tip[j] - tip[i]))))
+    return out
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     ref = validation.reference_dir()
@@ -108,6 +125,27 @@ def main(argv=None):
     for split, (labels, _, e) in data.items():
         print(f"\n{split} by pattern group (samples, RMSE mm, the split's offset):",
               {k: (n, round(r, 2)) for k, (n, r) in by_group(labels, e).items()})
+    labels, u, tip = [], [], []
+    for split in ("train", "val"):
+        l_s, u_s, tip_s = validation.load_tdcr(ref, split)
+        labels += l_s
+        u.append(1e3 * u_s)
+        tip.append(1e3 * tip_s)
+    u, tip = np.vstack(u), np.vstack(tip)
+    pairs = same_drive_pairs(u, tip)
+    pattern = ["_".join(label.split("_")[1:]).replace("_hold", "") for label in labels]
+    print(f"\nsamples of train and val whose servo readings agree within {SAME_DRIVE} mm: "
+          f"{len(pairs)} pairs")
+    for name, keep in (("all", lambda i, j, d: True),
+                       ("in one pattern, not next to each other", lambda i, j, d:
+                        pattern[i] == pattern[j] and j - i > 1),
+                       ("next to each other in one pattern", lambda i, j, d:
+                        pattern[i] == pattern[j] and j - i == 1),
+                       ("in different patterns", lambda i, j, d: pattern[i] != pattern[j])):
+        d = np.array([d for i, j, d in pairs if keep(i, j, d)])
+        if d.size:
+            print(f"  {name}: {d.size} pairs, their tips {np.sqrt(np.mean(d ** 2)):.2f} mm "
+                  f"apart (RMS; median {np.median(d):.2f}, largest {d.max():.2f})")
     return 0
 
 
