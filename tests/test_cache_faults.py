@@ -84,6 +84,24 @@ def test_a_change_to_the_build_recipe_gives_new_cache_folders(tmp_path, monkeypa
         assert artefact.folder != key, name
 
 
+def test_a_native_build_is_keyed_by_the_cpu_and_can_be_turned_off(monkeypatch):
+    """On x86-64 the build targets this CPU (-march=native, without fused multiply-adds);
+    its keys hold the CPU's identity, so a cache shared with a machine of another CPU never
+    loads a module built for this one; CCDYN_NATIVE=0 builds for the baseline."""
+    baseline = subprocess.run(
+        [sys.executable, "-c", "from ccdyn_gen.backends.c import build; "
+         "print(' '.join(build.COMPILE_ARGS))"], capture_output=True, text=True,
+        env={**os.environ, "CCDYN_NATIVE": "0"})
+    assert baseline.returncode == 0, baseline.stderr
+    assert "-march=native" not in baseline.stdout and "-O3" in baseline.stdout
+    if "-march=native" not in build.COMPILE_ARGS:
+        pytest.skip("not an x86-64 machine: the baseline build")
+    assert "-ffp-contract=off" in build.COMPILE_ARGS
+    key = build.objects_artefact().folder
+    monkeypatch.setattr(build, "_CPU", ["another CPU"])
+    assert build.objects_artefact().folder != key
+
+
 # ---- a damaged cached module is rebuilt, never loaded --------------------------------------------
 @pytest.mark.slow  # rebuilds or relinks in a subprocess
 @pytest.mark.parametrize("name", build.ARTEFACTS)
@@ -321,3 +339,18 @@ def test_prune_reports_what_it_removed(built_cache, tmp_path):
     folder.mkdir()
     (folder / "a.so").write_bytes(b"x" * 1234)
     assert build.prune(cache) == [(folder.name, 1234)]
+
+
+def test_the_native_bench_reports_medians_and_whether_the_builds_agree(monkeypatch):
+    """python -m ccdyn_gen.bench.native's table from stubbed rounds (the real ones take
+    minutes): medians per build, their ratio, and "no" when a digest differs."""
+    import io
+    from ccdyn_gen.bench import native
+    rounds = iter([dict(release_ms=10.0, fd_4=4.0, fd_16=16.0, fdd_4=20.0, fdd_16=250.0,
+                        digest=d) for d in ("a", "a", "a", "b")])
+    monkeypatch.setattr(native, "run", lambda is_native: next(rounds))
+    out = io.StringIO()
+    assert native.main(rounds=2, file=out) == 0
+    text = out.getvalue()
+    assert "| forward dynamics, N = 16 (us) | 16 | 16 | 1.00 |" in text
+    assert text.rstrip().endswith("bit for bit (trajectory, dynamics, derivatives): no")

@@ -4,7 +4,8 @@ entry (csrc/ccdyn_python.c) and the compiled simulation loop (integrator.py, SUN
 Each is compiled on first use (or ahead of time with ``ccdyn build``) into a cache directory
 (``CCDYN_CACHE_DIR``, else ``~/.cache/ccdyn``), in a folder named by a hash of everything that
 goes into it (sources, headers, compiler flags, this file's build recipe, the Python and cffi
-versions); later imports load the cached file without compiling.
+versions, and on x86-64 the CPU, which it is built for: -march=native, CCDYN_NATIVE=0 for the
+baseline); later imports load the cached file without compiling.
 
 How a build goes. The library's C files (the recursion, the derivatives, the generated
 kernels) are compiled once into object files (a cache folder of their own) and linked into
@@ -31,6 +32,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import platform
 import re
 import shlex
 import shutil
@@ -51,7 +53,18 @@ import ccdyn_kernels
 from ..errors import BackendUnavailable
 from . import sundials
 
-COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno"]
+def _native():
+    """Whether the build targets this machine's CPU (-march=native): on x86-64, unless
+    CCDYN_NATIVE=0. The compiled code is built where it runs and its cache key holds the CPU
+    (cpu_identity()), so a cache shared by machines of other CPUs never loads another's."""
+    return (platform.machine().lower() in ("x86_64", "amd64")
+            and os.environ.get("CCDYN_NATIVE", "1") != "0")
+
+
+#: -ffp-contract=off with -march=native: no fused multiply-adds, so the wider instructions
+#: round as the baseline x86-64 build does (the same results, measured: docs/speed.md)
+NATIVE_ARGS = ["-march=native", "-ffp-contract=off"]
+COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno", *(NATIVE_ARGS if _native() else [])]
 #: Part of every cache key: how the cache folders are laid out and built (object files linked
 #: into the three modules, manifests). A change here gives new folders, never mixed ones.
 BUILD_FORMAT = "objects+manifest-1"
@@ -126,9 +139,29 @@ def source_key(paths, extra=(), distributions=("cffi",)):
             h.update(metadata.version(dist).encode())
         except metadata.PackageNotFoundError:  # missing: the build will say so
             pass
+    if NATIVE_ARGS[0] in COMPILE_ARGS:
+        h.update(cpu_identity().encode())
     for item in extra:
         h.update(str(item).encode())
     return h.hexdigest()[:16]
+
+
+_CPU = []
+
+
+def cpu_identity():
+    """The CPU that -march=native builds for, as text: its model and feature flags
+    (/proc/cpuinfo's first processor on Linux, else platform.processor())."""
+    if not _CPU:
+        text = ""
+        with contextlib.suppress(OSError):
+            with open("/proc/cpuinfo") as f:
+                first = f.read().split("\n\n")[0]
+            text = "\n".join(line for line in first.splitlines()
+                             if line.split(":")[0].strip() in ("vendor_id", "model name",
+                                                               "flags"))
+        _CPU.append(text or f"{platform.machine()} {platform.processor()}")
+    return _CPU[0]
 
 
 def source_hash():
