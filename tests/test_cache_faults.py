@@ -9,6 +9,7 @@ Most tests start from a copy of one built cache (the suite's own) and so only re
 that must compile from nothing are marked slow."""
 import json
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -84,19 +85,24 @@ def test_a_change_to_the_build_recipe_gives_new_cache_folders(tmp_path, monkeypa
         assert artefact.folder != key, name
 
 
-def test_a_native_build_is_keyed_by_the_cpu_and_can_be_turned_off(monkeypatch):
-    """On x86-64 the build targets this CPU (-march=native, without fused multiply-adds);
-    its keys hold the CPU's identity, so a cache shared with a machine of another CPU never
-    loads a module built for this one; CCDYN_NATIVE=0 builds for the baseline."""
-    baseline = subprocess.run(
-        [sys.executable, "-c", "from ccdyn_gen.backends.c import build; "
-         "print(' '.join(build.COMPILE_ARGS))"], capture_output=True, text=True,
-        env={**os.environ, "CCDYN_NATIVE": "0"})
-    assert baseline.returncode == 0, baseline.stderr
-    assert "-march=native" not in baseline.stdout and "-O3" in baseline.stdout
-    if "-march=native" not in build.COMPILE_ARGS:
-        pytest.skip("not an x86-64 machine: the baseline build")
-    assert "-ffp-contract=off" in build.COMPILE_ARGS
+def test_a_native_build_is_opt_in_and_keyed_by_the_cpu(monkeypatch):
+    """CCDYN_NATIVE=1 on x86-64 builds for this CPU (-march=native, without fused
+    multiply-adds), and its keys hold the CPU's identity, so a cache shared with a machine of
+    another CPU never loads a module built for this one; by default the baseline build."""
+    def flags(value):
+        out = subprocess.run(
+            [sys.executable, "-c", "from ccdyn_gen.backends.c import build; "
+             "print(' '.join(build.COMPILE_ARGS))"], capture_output=True, text=True,
+            env={**os.environ, "CCDYN_NATIVE": value})
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+    assert "-march=native" not in flags("0") and "-O3" in flags("0")
+    native = flags("1")
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        assert "-march=native" not in native
+        pytest.skip("not an x86-64 machine: always the baseline build")
+    assert native[-2:] == build.NATIVE_ARGS
+    monkeypatch.setattr(build, "COMPILE_ARGS", native)
     key = build.objects_artefact().folder
     monkeypatch.setattr(build, "_CPU", ["another CPU"])
     assert build.objects_artefact().folder != key

@@ -1,5 +1,5 @@
-"""The build for this machine's CPU (-march=native without fused multiply-adds, x86-64's
-default) against the baseline x86-64 build (CCDYN_NATIVE=0), side by side:
+"""The build for this machine's CPU (CCDYN_NATIVE=1: -march=native without fused
+multiply-adds, x86-64) against the default baseline build (CCDYN_NATIVE=0), side by side:
 
     python -m ccdyn_gen.bench.native [--rounds R]
 
@@ -9,7 +9,7 @@ slices of `ccdyn bench --only comparison` (light damping, 1 s, wall time, median
 and the forward dynamics and their derivatives at N = 4 and 16 from C (the derivatives'
 harness, thread CPU time). Prints the medians over the rounds, and whether the two builds
 give the same numbers bit for bit (the release's trajectory, the dynamics and their
-derivatives at a bent state). The first round compiles each build once if it is missing.
+derivatives at a bent state; elsewhere they may differ in the last bit, README). The first round compiles each build once if it is missing.
 """
 import json
 import os

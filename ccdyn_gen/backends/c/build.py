@@ -4,8 +4,8 @@ entry (csrc/ccdyn_python.c) and the compiled simulation loop (integrator.py, SUN
 Each is compiled on first use (or ahead of time with ``ccdyn build``) into a cache directory
 (``CCDYN_CACHE_DIR``, else ``~/.cache/ccdyn``), in a folder named by a hash of everything that
 goes into it (sources, headers, compiler flags, this file's build recipe, the Python and cffi
-versions, and on x86-64 the CPU, which it is built for: -march=native, CCDYN_NATIVE=0 for the
-baseline); later imports load the cached file without compiling.
+versions, and with CCDYN_NATIVE=1 on x86-64 the CPU, which it is then built for:
+-march=native); later imports load the cached file without compiling.
 
 How a build goes. The library's C files (the recursion, the derivatives, the generated
 kernels) are compiled once into object files (a cache folder of their own) and linked into
@@ -54,15 +54,17 @@ from ..errors import BackendUnavailable
 from . import sundials
 
 def _native():
-    """Whether the build targets this machine's CPU (-march=native): on x86-64, unless
-    CCDYN_NATIVE=0. The compiled code is built where it runs and its cache key holds the CPU
-    (cpu_identity()), so a cache shared by machines of other CPUs never loads another's."""
+    """Whether the build targets this machine's CPU (-march=native): on x86-64 with
+    CCDYN_NATIVE=1 (opt-in: 4 to 12 % faster, and not always the same last bit as the
+    baseline build, README). Its cache key holds the CPU (cpu_identity()), so a cache shared
+    by machines of other CPUs never loads another's."""
     return (platform.machine().lower() in ("x86_64", "amd64")
-            and os.environ.get("CCDYN_NATIVE", "1") != "0")
+            and os.environ.get("CCDYN_NATIVE", "0") == "1")
 
 
-#: -ffp-contract=off with -march=native: no fused multiply-adds, so the wider instructions
-#: round as the baseline x86-64 build does (the same results, measured: docs/speed.md)
+#: -ffp-contract=off with -march=native: no fused multiply-adds, so most results round as
+#: the baseline x86-64 build's (the 8-arc release and its derivatives bit for bit; a
+#: generalized force of the paper chart with rotating slices differed by 2.8e-17)
 NATIVE_ARGS = ["-march=native", "-ffp-contract=off"]
 COMPILE_ARGS = ["-O3", "-std=c99", "-fno-math-errno", *(NATIVE_ARGS if _native() else [])]
 #: Part of every cache key: how the cache folders are laid out and built (object files linked
