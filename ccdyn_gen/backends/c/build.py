@@ -53,6 +53,7 @@ import ccdyn_kernels
 from ..errors import BackendUnavailable
 from . import sundials
 
+
 def _native():
     """Whether the build targets this machine's CPU (-march=native): on x86-64 with
     CCDYN_NATIVE=1 (opt-in: 4 to 12 % faster, and not always the same last bit as the
