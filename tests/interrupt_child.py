@@ -41,8 +41,8 @@ def main(case):
             robot.simulate(q0, qd0, 1e6, t_eval=[0.0, 1e6], integrator="solve_ivp",
                            progress=False)
     elif case == "identify":
-        # identify's first call imports SciPy's signal and optimize (179 modules, over a
-        # second on a loaded machine); a SIGINT that lands in an import raises KeyboardInterrupt
+        # identify's first call imports SciPy's signal and optimize (179 modules: 1.3 s
+        # here, 2.2 s beside two CPU-bound processes); a SIGINT that lands in an import raises KeyboardInterrupt
         # inside an exec() of a string (dataclasses, scipy.stats), and CPython (3.11) then
         # exits by SIGINT at the end although the exception was caught (its
         # _Py_UnhandledKeyboardInterrupt; tests/test_interrupts.py): import them first, so the

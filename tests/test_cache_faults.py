@@ -104,7 +104,7 @@ def test_a_native_build_is_opt_in_and_keyed_by_the_cpu(monkeypatch):
     assert native[-2:] == build.NATIVE_ARGS
     monkeypatch.setattr(build, "COMPILE_ARGS", native)
     key = build.objects_artefact().folder
-    monkeypatch.setattr(build, "_CPU", ["another CPU"])
+    monkeypatch.setattr(build, "cpu_identity", lambda: "another CPU")
     assert build.objects_artefact().folder != key
 
 

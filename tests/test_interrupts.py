@@ -11,8 +11,8 @@ The child must exit with status 0. CPython (3.11) exits by SIGINT at the end of 
 which a KeyboardInterrupt passed through an exec() or eval() of a string, even when the
 program caught it (exec's PyRun_String sets _Py_UnhandledKeyboardInterrupt), and imports run
 such strings (dataclasses, namedtuples, scipy.stats): a SIGINT that lands during an import
-gave the identify case an exit status of -2 after its correct report, about one run in ten
-on a loaded machine. So the child imports what a run imports before it says "ready"
+gave the identify case an exit status of -2 after its correct report (6 of 79 runs beside
+two CPU-bound processes; 0 of 40 with the imports first). So the child imports what a run imports before it says "ready"
 (test_a_keyboard_interrupt_through_exec_of_a_string_exits_by_sigint shows the behaviour).
 """
 import os

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 CHILD = r"""
-import json, time, numpy as np
+import hashlib, json, time, numpy as np
 from ccdyn_gen.bench import comparison as C, derivatives as D
 tips, _ = C.reference()
 t_ref, ref = tips["light"]
@@ -41,8 +41,8 @@ values = [traj.q, robot.forward_dynamics(q, qd, np.zeros(6)),
           *robot.forward_dynamics_derivatives(q, qd, np.zeros(6))]
 harness = D.c_from_c((4, 16), 300, rounds=9, chart=1)
 out = dict(release_ms=1e3 * float(np.median(walls)),
-           digest=__import__("hashlib").sha256(b"".join(np.ascontiguousarray(v).tobytes()
-                                                        for v in values)).hexdigest())
+           digest=hashlib.sha256(b"".join(np.ascontiguousarray(v).tobytes()
+                                          for v in values)).hexdigest())
 for N, r in harness.items():
     out[f"fd_{N}"] = r["forward_dynamics"]
     out[f"fdd_{N}"] = r["forward_dynamics_derivatives"]

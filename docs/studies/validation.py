@@ -833,6 +833,15 @@ class TDCRModel:
         return (e - e.mean(axis=0)).ravel()
 
 
+def predict_samples(model, x, u, times=None, labels=None, every=1):
+    """The predicted marker positions (n / every, 3) of the servo readings u (n, 9, time
+    order) at x: the readings at the tips' times (servo()), their drive and directions
+    replayed in order, then every `every`-th sample predicted (predict())."""
+    servo = model.servo(x, u, times, labels)
+    return model.predict(x, model.drive(x, servo)[::every],
+                         directions=model.directions(servo)[::every])
+
+
 def tip_rmse(e):
     """RMS of the Euclidean tip error (m), e (n, 3) or flat."""
     e = np.asarray(e).reshape(-1, 3)
@@ -1011,10 +1020,8 @@ def run_robot(ref, quick, progress):
     out["evaluated_every"] = stride
     for split, (labels, u_s, tip_s) in data.items():
         # the tendon pulls are the first rows of train.csv: replayed in their own order
-        servo = model.servo(x, u_s, times[split], labels)
-        drive, directions = model.drive(x, servo)[::stride], model.directions(servo)[::stride]
+        pred = predict_samples(model, x, u_s, times[split], labels, every=stride)
         labels, u_s, tip_s = labels[::stride], u_s[::stride], tip_s[::stride]
-        pred = model.predict(x, drive, directions=directions)
         e = pred - tip_s
         offset = e.mean(axis=0)
         e = e - offset

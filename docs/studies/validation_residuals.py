@@ -53,8 +53,7 @@ def ridge_correction(u, error, degree, ridge):
 
 def rmse(e):
     """The tip RMSE with the mean offset subtracted (the source's convention), e (n, 3)."""
-    e = np.asarray(e) - np.mean(e, axis=0)
-    return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
+    return validation.tip_rmse(np.asarray(e) - np.mean(e, axis=0))
 
 
 def replay(ref, results):
@@ -64,8 +63,8 @@ def replay(ref, results):
     out = {}
     for split in ("train", "val"):
         labels, u, tip = validation.load_tdcr(ref, split)
-        servo = model.servo(x, u, validation.load_tdcr_times(ref, split), labels)
-        pred = model.predict(x, model.drive(x, servo), directions=model.directions(servo))
+        pred = validation.predict_samples(model, x, u, validation.load_tdcr_times(ref, split),
+                                          labels)
         out[split] = (labels, 1e3 * u, 1e3 * (pred - tip))
     return out
 
@@ -146,6 +145,9 @@ def main(argv=None):
         if d.size:
             print(f"  {name}: {d.size} pairs, their tips {np.sqrt(np.mean(d ** 2)):.2f} mm "
                   f"apart (RMS; median {np.median(d):.2f}, largest {d.max():.2f})")
+    for i, j, d in pairs:
+        if pattern[i] != pattern[j]:
+            print(f"    {labels[i]} and {labels[j]}: {d:.2f} mm")
     return 0
 
 

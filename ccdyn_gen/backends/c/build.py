@@ -28,6 +28,7 @@ the callers fall back (NumPy backend, cffi calls, solve_ivp), never crash.
 """
 import atexit
 import contextlib
+import functools
 import hashlib
 import importlib.util
 import json
@@ -149,22 +150,17 @@ def source_key(paths, extra=(), distributions=("cffi",)):
     return h.hexdigest()[:16]
 
 
-_CPU = []
-
-
+@functools.lru_cache(maxsize=None)
 def cpu_identity():
     """The CPU that -march=native builds for, as text: its model and feature flags
     (/proc/cpuinfo's first processor on Linux, else platform.processor())."""
-    if not _CPU:
-        text = ""
-        with contextlib.suppress(OSError):
-            with open("/proc/cpuinfo") as f:
-                first = f.read().split("\n\n")[0]
-            text = "\n".join(line for line in first.splitlines()
-                             if line.split(":")[0].strip() in ("vendor_id", "model name",
-                                                               "flags"))
-        _CPU.append(text or f"{platform.machine()} {platform.processor()}")
-    return _CPU[0]
+    text = ""
+    with contextlib.suppress(OSError):
+        with open("/proc/cpuinfo") as f:
+            first = f.read().split("\n\n")[0]
+        text = "\n".join(line for line in first.splitlines()
+                         if line.split(":")[0].strip() in ("vendor_id", "model name", "flags"))
+    return text or f"{platform.machine()} {platform.processor()}"
 
 
 def source_hash():
@@ -387,9 +383,8 @@ def prune(directory=None):
     with build_lock(directory):
         for entry in sorted(directory.iterdir()):
             match = _BUILD_FOLDER.fullmatch(entry.name)
-            if not match or match.group(1) not in kinds or entry.name in keep:
-                continue
-            if not entry.is_dir():
+            if (not match or match.group(1) not in kinds or entry.name in keep
+                    or not entry.is_dir()):
                 continue
             size = _folder_bytes(entry)
             shutil.rmtree(entry, ignore_errors=True)
