@@ -750,3 +750,29 @@ def test_c_and_numpy_agree_with_rotating_slices():
         rc = make_robot(3, chart, "paper", "isotropic", "c", slice_inertia="disk",
                         tip_mass=0.02, tip_offset=(0.01, 0, 0))
         assert_backends_agree(rc, rng, chart)
+
+
+@pytest.mark.parametrize("N", [6, 8, 16])
+def test_the_forward_dynamics_derivatives_solve_with_the_mass_matrix_at_larger_N(N):
+    """The solves of many right-hand sides (tiles of 16 and 8 columns and the rest) and the
+    Cholesky factor's four-row blocks (n >= 5) at sizes the finite-difference checks above
+    (N <= 4) do not reach: H dqdd/dqd = -dtau/dqd and H dqdd/dq = -(dtau/dq - d(J^T tau)/dq)
+    at qdd = FD, and H dqdd/dtau = J_act^T, with H, dtau/dq, dtau/dqd from the inverse
+    dynamics' derivatives, to rounding."""
+    rng = np.random.default_rng(100 + N)
+    for chart in CHARTS:
+        robot = make_robot(N, chart, "consistent", "paper", "c")
+        q, qd, tau = random_state(robot, rng)
+        dq, dqd, dtau = robot.forward_dynamics_derivatives(q, qd, tau)
+        qdd = robot.forward_dynamics(q, qd, tau, method="cholesky")
+        idq, idqd, H = robot.inverse_dynamics_derivatives(q, qd, qdd)
+        J = robot.actuator_jacobian(q)
+        h = 1e-6 * np.maximum(np.abs(q), 1.0)   # d(J^T tau)/dq by central differences
+        dact = np.stack([(robot.actuator_jacobian(q + h[k] * e).T @ tau
+                          - robot.actuator_jacobian(q - h[k] * e).T @ tau) / (2 * h[k])
+                         for k, e in enumerate(np.eye(q.size))], axis=-1)
+        scale = np.abs(H).max()
+        np.testing.assert_allclose(H @ dtau, J.T, atol=1e-10 * np.abs(J).max())
+        np.testing.assert_allclose(H @ dqd, -idqd, atol=1e-10 * scale * np.abs(dqd).max())
+        np.testing.assert_allclose(H @ dq, dact - idq,
+                                   atol=1e-6 * np.abs(idq).max() + 1e-10 * scale * np.abs(dq).max())

@@ -22,7 +22,8 @@ columns alternate, so a drift of the shared machine's speed hits every column al
                   matrices (step eps^(1/3) times each coordinate's scale), which the tests verify
                   against 6th-order differences to 1e-7 (they agree much better, see the tests)
 
-``main()`` prints the table (docs/speed.md has one run of it).
+``main()`` prints the table (docs/speed.md has one run of it);
+``python -m ccdyn_gen.bench.derivatives [--bending] [--segments 8,16]`` at other N.
 """
 import sys
 from pathlib import Path
@@ -197,6 +198,20 @@ def main(segments=(1, 2, 4), repeat=2000, quick=False, coordinates="paper", file
     return 0
 
 
+def segments_option(argv, default=(1, 2, 4)):
+    """The N of `--segments 8,16` in argv (default: the bench's), each a positive integer."""
+    if "--segments" not in argv:
+        return default
+    k = argv.index("--segments")
+    try:
+        values = tuple(int(v) for v in argv[k + 1].split(","))
+    except (IndexError, ValueError):
+        raise SystemExit("--segments: give the numbers of segments as N[,N...], e.g. 8,16")
+    if not values or min(values) < 1:
+        raise SystemExit("--segments: every N must be a positive integer")
+    return values
+
+
 if __name__ == "__main__":
-    sys.exit(main(quick="--quick" in sys.argv,
+    sys.exit(main(segments=segments_option(sys.argv), quick="--quick" in sys.argv,
                   coordinates="bending" if "--bending" in sys.argv else "paper"))

@@ -375,7 +375,26 @@ ALWAYS_INLINE int cholesky(int n, double *H, double *inv_diag)
         d = sqrt(d);
         H[j * n + j] = d;
         inv_diag[j] = 1.0 / d;
-        for (int i = j + 1; i < n; ++i) {
+        int i = j + 1;
+        /* four rows at a time: four independent sums (each row's terms in the same order as
+           alone, so bit for bit the one-row loop's L), not one chain of dependent subtractions */
+        for (; i + 4 <= n; i += 4) {
+            const double *Hj = H + j * n, *H0 = H + i * n, *H1 = H0 + n, *H2 = H1 + n,
+                         *H3 = H2 + n;
+            double s0 = H0[j], s1 = H1[j], s2 = H2[j], s3 = H3[j];
+            for (int k = 0; k < j; ++k) {
+                const double h = Hj[k];
+                s0 -= H0[k] * h;
+                s1 -= H1[k] * h;
+                s2 -= H2[k] * h;
+                s3 -= H3[k] * h;
+            }
+            H[i * n + j] = s0 * inv_diag[j];
+            H[(i + 1) * n + j] = s1 * inv_diag[j];
+            H[(i + 2) * n + j] = s2 * inv_diag[j];
+            H[(i + 3) * n + j] = s3 * inv_diag[j];
+        }
+        for (; i < n; ++i) {
             double s = H[i * n + j];
             for (int k = 0; k < j; ++k) s -= H[i * n + k] * H[j * n + k];
             H[i * n + j] = s * inv_diag[j];

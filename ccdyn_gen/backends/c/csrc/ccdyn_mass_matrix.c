@@ -29,18 +29,28 @@ ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *se
         for (int a = 0; a < 3; ++a)            /* K_qq */
             for (int c = 0; c <= a; ++c) H[(own + a) * n + own + c] += K[9 * (6 + a) + 6 + c];
         if (own > 0) {
-            for (int r = 0; r < 9; ++r)        /* T = K[:, :6] B */
-                for (int c = 0; c < own; ++c) {
-                    double v = 0.0;
-                    for (int k = 0; k < 6; ++k) v += K[9 * r + k] * B[k * n + c];
-                    T[r * n + c] = v;
-                }
-            for (int a = 0; a < own; ++a)      /* B^T K_bb B */
-                for (int c = 0; c <= a; ++c) {
-                    double v = 0.0;
-                    for (int k = 0; k < 6; ++k) v += B[k * n + a] * T[k * n + c];
-                    H[a * n + c] += v;
-                }
+            /* T = K[:, :6] B, then B^T K_bb B: each entry's six products summed from 0 in
+               the order k = 0..5, the loops over the contiguous index c innermost so that
+               the compiler vectorizes them (the rows of B and T as separate pointers) */
+            const double *B0 = B, *B1 = B + n, *B2 = B + 2 * n, *B3 = B + 3 * n,
+                         *B4 = B + 4 * n, *B5 = B + 5 * n;
+            for (int r = 0; r < 9; ++r) {
+                const double *Kr = K + 9 * r;
+                double *restrict Tr = T + r * n;
+                for (int c = 0; c < own; ++c)
+                    Tr[c] = 0.0 + Kr[0] * B0[c] + Kr[1] * B1[c] + Kr[2] * B2[c]
+                            + Kr[3] * B3[c] + Kr[4] * B4[c] + Kr[5] * B5[c];
+            }
+            const double *T0 = T, *T1 = T + n, *T2 = T + 2 * n, *T3 = T + 3 * n,
+                         *T4 = T + 4 * n, *T5 = T + 5 * n;
+            for (int a = 0; a < own; ++a) {
+                const double b0 = B0[a], b1 = B1[a], b2 = B2[a], b3 = B3[a], b4 = B4[a],
+                             b5 = B5[a];
+                double *restrict Ha = H + a * n;
+                for (int c = 0; c <= a; ++c)
+                    Ha[c] += 0.0 + b0 * T0[c] + b1 * T1[c] + b2 * T2[c] + b3 * T3[c]
+                             + b4 * T4[c] + b5 * T5[c];
+            }
             for (int a = 0; a < 3; ++a)        /* K_qb B */
                 for (int c = 0; c < own; ++c) H[(own + a) * n + c] += T[(6 + a) * n + c];
         }
@@ -122,7 +132,8 @@ void ccdyn_mass_matrix_one(int N, const double *q, const double *p, double *work
     ccdyn_assemble_mass_matrix(N, p, work, VALUE_LAYOUT, work + SEG_WORK * N + 3 * N, H);
 }
 
-/* the columns of M a tiled solve holds in local variables (8: four SSE2 registers) */
+/* the columns of M a tiled solve holds in local variables (8: four SSE2 registers; the wide
+   tile holds twice as many) */
 #define SOLVE_TILE 8
 
 int ccdyn_cholesky(int n, double *H, double *inv_diag)
@@ -164,9 +175,12 @@ static void solve_columns(int n, const double *L, const double *inv_diag, int m,
     }
 }
 
-/* the same on a whole tile of SOLVE_TILE = 8 columns in four pairs: with the GNU
-   extensions as two-double vectors (SSE2 registers: the compiler left the scalar form
-   scalar in the backward pass), otherwise as eight scalars */
+/* the same on a whole tile of W columns (W = SOLVE_TILE or 2 SOLVE_TILE, even) held in W / 2
+   two-double vectors with the GNU extensions (SSE2 registers: the compiler left the scalar
+   form scalar in the backward pass), otherwise in W scalars. The W / 2 sums are independent
+   chains, so the wider tile keeps more subtractions in flight (the solve is bound by their
+   latency, not by the arithmetic) while each entry still sees cholesky_solve's operations in
+   its order. */
 #if defined(__GNUC__) && !defined(CCDYN_PORTABLE)
 typedef double pair_t __attribute__((vector_size(16)));
 static inline pair_t pair_load(const double *x)
@@ -175,40 +189,50 @@ static inline pair_t pair_load(const double *x)
     memcpy(&v, x, sizeof v);
     return v;
 }
-#define TILE_LOAD(row) pair_t a0 = pair_load(row), a1 = pair_load((row) + 2), \
-                              a2 = pair_load((row) + 4), a3 = pair_load((row) + 6)
-#define TILE_SUB(l, row) do { const pair_t l_ = {(l), (l)}; \
-        a0 -= l_ * pair_load(row); a1 -= l_ * pair_load((row) + 2); \
-        a2 -= l_ * pair_load((row) + 4); a3 -= l_ * pair_load((row) + 6); } while (0)
-#define TILE_STORE(row, d) do { const pair_t d_ = {(d), (d)}; \
-        a0 *= d_; a1 *= d_; a2 *= d_; a3 *= d_; \
-        memcpy(row, &a0, sizeof a0); memcpy((row) + 2, &a1, sizeof a1); \
-        memcpy((row) + 4, &a2, sizeof a2); memcpy((row) + 6, &a3, sizeof a3); } while (0)
+#define LANES 2
+typedef pair_t lane_t;
+#define LANE_LOAD(x) pair_load(x)
+#define LANE_SPLAT(x) ((pair_t){(x), (x)})
+#define LANE_STORE(x, v) memcpy((x), &(v), sizeof(pair_t))
 #else
-#define TILE_LOAD(row) double a0 = (row)[0], a1 = (row)[1], a2 = (row)[2], a3 = (row)[3], \
-                              a4 = (row)[4], a5 = (row)[5], a6 = (row)[6], a7 = (row)[7]
-#define TILE_SUB(l, row) do { a0 -= (l) * (row)[0]; a1 -= (l) * (row)[1]; \
-        a2 -= (l) * (row)[2]; a3 -= (l) * (row)[3]; a4 -= (l) * (row)[4]; \
-        a5 -= (l) * (row)[5]; a6 -= (l) * (row)[6]; a7 -= (l) * (row)[7]; } while (0)
-#define TILE_STORE(row, d) do { (row)[0] = a0 * (d); (row)[1] = a1 * (d); \
-        (row)[2] = a2 * (d); (row)[3] = a3 * (d); (row)[4] = a4 * (d); (row)[5] = a5 * (d); \
-        (row)[6] = a6 * (d); (row)[7] = a7 * (d); } while (0)
+#define LANES 1
+typedef double lane_t;
+#define LANE_LOAD(x) (*(x))
+#define LANE_SPLAT(x) (x)
+#define LANE_STORE(x, v) (*(x) = (v))
 #endif
 
-static void solve_tile(int n, const double *L, const double *inv_diag, int m, double *M,
-                       int c0)
+ALWAYS_INLINE void solve_tile(int n, const double *L, const double *inv_diag, int m, double *M,
+                              int c0, const int W)
 {
+    lane_t a[2 * SOLVE_TILE / LANES];
     for (int i = 0; i < n; ++i) {
         double *Mi = M + (size_t)i * m + c0;
-        TILE_LOAD(Mi);
-        for (int k = 0; k < i; ++k) TILE_SUB(L[i * n + k], M + (size_t)k * m + c0);
-        TILE_STORE(Mi, inv_diag[i]);
+        for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
+        for (int k = 0; k < i; ++k) {
+            const lane_t l = LANE_SPLAT(L[i * n + k]);
+            const double *Mk = M + (size_t)k * m + c0;
+            for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
+        }
+        const lane_t d = LANE_SPLAT(inv_diag[i]);
+        for (int v = 0; v < W / LANES; ++v) {
+            a[v] *= d;
+            LANE_STORE(Mi + LANES * v, a[v]);
+        }
     }
     for (int i = n - 1; i >= 0; --i) {
         double *Mi = M + (size_t)i * m + c0;
-        TILE_LOAD(Mi);
-        for (int k = i + 1; k < n; ++k) TILE_SUB(L[k * n + i], M + (size_t)k * m + c0);
-        TILE_STORE(Mi, inv_diag[i]);
+        for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
+        for (int k = i + 1; k < n; ++k) {
+            const lane_t l = LANE_SPLAT(L[k * n + i]);
+            const double *Mk = M + (size_t)k * m + c0;
+            for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
+        }
+        const lane_t d = LANE_SPLAT(inv_diag[i]);
+        for (int v = 0; v < W / LANES; ++v) {
+            a[v] *= d;
+            LANE_STORE(Mi + LANES * v, a[v]);
+        }
     }
 }
 
@@ -219,7 +243,9 @@ static void cholesky_solve_tiled(int n, const double *L, const double *inv_diag,
                                  double scale, int m, double *M)
 {
     int c0 = 0;
-    for (; c0 + SOLVE_TILE <= m; c0 += SOLVE_TILE) solve_tile(n, L, inv_diag, m, M, c0);
+    for (; c0 + 2 * SOLVE_TILE <= m; c0 += 2 * SOLVE_TILE)
+        solve_tile(n, L, inv_diag, m, M, c0, 2 * SOLVE_TILE);
+    for (; c0 + SOLVE_TILE <= m; c0 += SOLVE_TILE) solve_tile(n, L, inv_diag, m, M, c0, SOLVE_TILE);
     if (c0 < m) solve_columns(n, L, inv_diag, m, M, c0, m - c0);
     if (scale != 1.0)
         for (size_t k = 0; k < (size_t)n * m; ++k) M[k] *= scale;

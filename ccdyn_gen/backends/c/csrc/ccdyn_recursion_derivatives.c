@@ -40,6 +40,20 @@
 
 /* ---- the passes --------------------------------------------------------------------------- */
 
+/* out = A v for A (9 x m) stored by columns (A[9 k + r]): out[r] = A[r] v[0] + A[9 + r] v[1]
+   + ..., the terms in the order k = 0..m-1 (bit for bit the row-by-row sum), the nine rows
+   side by side */
+static inline void matvec9(const double *A, int m, const double *v, double *out)
+{
+    double acc[9];
+    for (int r = 0; r < 9; ++r) acc[r] = A[r] * v[0];
+    for (int k = 1; k < m; ++k) {
+        const double vk = v[k], *Ak = A + 9 * k;
+        for (int r = 0; r < 9; ++r) acc[r] += Ak[r] * vk;
+    }
+    memcpy(out, acc, sizeof acc);
+}
+
 static int all_zero(int n, const double *v)
 {
     for (int k = 0; k < n; ++k)
@@ -252,20 +266,28 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
                 DFi[9 * (inherited + c) + r] = Fq[3 * r + c] + F[r] * s[S_LOGM + c];
                 DFi[9 * (inherited + 3 + c) + r] = Fqd[3 * r + c];
             }
-        for (int e = 0; e < inherited; ++e) {
-            const double *v = Db + 9 * e;
-            double *out = DFi + 9 * e;
-            for (int r = 0; r < 9; ++r) {
-                const double *Kr = K + 9 * r, *Fr = Fw + 3 * r;
-                out[r] = Fr[0] * v[0] + Fr[1] * v[1] + Fr[2] * v[2]
-                         + Kr[3] * v[3] + Kr[4] * v[4] + Kr[5] * v[5]
-                         + Kr[0] * v[6] + Kr[1] * v[7] + Kr[2] * v[8];
-            }
+        if (inherited > 0) {
+            /* DF_i = A Db for the inherited directions, A = [F_omega, K[:, 3:6], K[:, 0:3]]
+               (9 x 9) stored by columns, so that the nine rows of a direction are summed side
+               by side (the compiler vectorizes over r); each entry's terms in the order
+               k = 0..8, as the row-by-row sum had them */
+            double A[81];
+            for (int r = 0; r < 9; ++r)
+                for (int k = 0; k < 3; ++k) {
+                    A[9 * k + r] = Fw[3 * r + k];
+                    A[9 * (3 + k) + r] = K[9 * r + 3 + k];
+                    A[9 * (6 + k) + r] = K[9 * r + k];
+                }
+            for (int e = 0; e < inherited; ++e)
+                matvec9(A, 9, Db + 9 * e, DFi + 9 * e);
         }
         if (last) break;
         /* the tip motion (omega', alpha', a') by the base motion (omega, alpha, a): the kernel
            gives d/d omega (Tw, 9 x 3); it is linear in alpha and a, d alpha' = R^T d alpha,
            d a' = R^T (d a + d alpha x d) (derive/derivatives.py) */
+        double Tcol[27];   /* T_omega by columns, for matvec9 */
+        for (int r = 0; r < 9; ++r)
+            for (int k = 0; k < 3; ++k) Tcol[9 * k + r] = Tw[3 * r + k];
         for (int e = 0; e < inherited; ++e) {
             const double *v = Db + 9 * e;
             double *out = Dbn + 9 * e, lin[3], axd[3], ra[3], rl[3];
@@ -273,10 +295,7 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
             for (int a = 0; a < 3; ++a) lin[a] = v[6 + a] + axd[a];
             rotate(R, v + 3, 1, ra);
             rotate(R, lin, 1, rl);
-            for (int r = 0; r < 9; ++r) {
-                const double *Tr = Tw + 3 * r;
-                out[r] = Tr[0] * v[0] + Tr[1] * v[1] + Tr[2] * v[2];
-            }
+            matvec9(Tcol, 3, v, out);
             for (int a = 0; a < 3; ++a) {
                 out[3 + a] += ra[a];
                 out[6 + a] += rl[a];
