@@ -776,3 +776,26 @@ def test_the_forward_dynamics_derivatives_solve_with_the_mass_matrix_at_larger_N
         np.testing.assert_allclose(H @ dqd, -idqd, atol=1e-10 * scale * np.abs(dqd).max())
         np.testing.assert_allclose(H @ dq, dact - idq,
                                    atol=1e-6 * np.abs(idq).max() + 1e-10 * scale * np.abs(dq).max())
+
+
+@pytest.mark.slow  # compiles the C harness (at -O0)
+def test_derivatives_harness_times_every_function_or_only_the_one_named():
+    """bench_derivatives_harness (python -m ccdyn_gen.bench.derivatives' C columns): every
+    function and the three ratios, or with a fifth argument only that function (for a
+    profiler), and a clear refusal of a name it does not know."""
+    import subprocess
+    from ccdyn_gen.bench import derivatives as bench, harness
+    names = {"inverse_dynamics", "generalized_forces", "inverse_dynamics_derivatives",
+             "forward_dynamics", "forward_dynamics_derivatives"}
+    with harness.quick_compile():
+        every = bench.c_from_c([2], calls=3, rounds=3, chart=1)[2]
+        only = harness.run_harness(bench.HARNESS, [[2, 3, 3, 1, "forward_dynamics"]], "x")[0]
+        exe = harness._executable("cc", bench.HARNESS)   # the one just built (cached)
+    assert set(every) == names | {"ratio:inverse_dynamics_derivatives/inverse_dynamics",
+                                  "ratio:inverse_dynamics_derivatives/generalized_forces",
+                                  "ratio:forward_dynamics_derivatives/forward_dynamics"}
+    assert all(np.isfinite(v) and v > 0 for v in every.values())
+    assert list(only) == ["forward_dynamics"] and only["forward_dynamics"] > 0
+    refused = subprocess.run([str(exe), "2", "3", "3", "1", "mass_matrix"],
+                             capture_output=True, text=True)
+    assert refused.returncode == 2 and "no function mass_matrix" in refused.stderr

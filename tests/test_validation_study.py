@@ -434,3 +434,51 @@ def test_same_drive_pairs_finds_the_samples_at_one_drive():
     pairs = vr.same_drive_pairs(u, tip, delta=0.05)
     assert [(i, j) for i, j, _ in pairs] == [(0, 1), (0, 3), (1, 3)]
     assert pairs[0][2] == 5.0 and pairs[1][2] == 1.0
+
+
+# ---- what the model can do on val (docs/studies/validation_capacity.py) ----------------------
+def test_the_capacity_diagnostic_skips_without_the_data(monkeypatch, capsys):
+    from ccdyn_studies import validation, validation_capacity as vc
+    monkeypatch.setattr(validation, "reference_dir", lambda explicit=None: None)
+    assert vc.main([]) == 0 and "skipped" in capsys.readouterr().out
+
+
+@needs_data
+def test_the_splits_model_fits_the_residuals_of_its_splits_side_by_side():
+    """SplitsModel's residual is each split's own residual (its own mean offset, every k-th
+    sample), concatenated, whatever u and tip fit_tdcr hands it."""
+    from ccdyn_studies import validation_capacity as vc
+    results = json.loads(vc.RESULTS.read_text())["robot"]
+    config = study.load_tdcr_config(REF)
+    data = {s: (*study.load_tdcr(REF, s), study.load_tdcr_times(REF, s))
+            for s in ("tendon_pull", "val")}
+    splits = {"tendon_pull": tuple(a[:12] for a in data["tendon_pull"]),
+              "val": tuple(a[:8] for a in data["val"])}
+    every = {"tendon_pull": 3, "val": 2}
+    model = vc.SplitsModel(config, splits, every, **results["model"])
+    plain = study.TDCRModel(config, **results["model"])
+    x = np.asarray(results["x"], float)
+    r = model.residual(x, None, None)
+    parts = [plain.residual(x, u, tip, every=every[s], times=t, labels=labels)
+             for s, (labels, u, tip, t) in splits.items()]
+    assert r.shape == (3 * (4 + 4),)
+    np.testing.assert_allclose(r, np.concatenate(parts), atol=1e-12)
+    for part in parts:   # each split's offset subtracted on its own
+        np.testing.assert_allclose(part.reshape(-1, 3).mean(axis=0), 0.0, atol=1e-15)
+
+
+def test_last_motion_keeps_each_tendons_direction_within_its_pattern():
+    from ccdyn_studies import validation_residuals as vr
+    labels = ["rep1_a_x"] * 4 + ["rep1_b_y"] * 2
+    u = np.array([[0.0, 0.0], [1.0, 0.0], [1.01, -1.0], [0.5, -1.0], [0.0, 0.0], [0.0, 1.0]])
+    s = vr.last_motion(labels, u)
+    np.testing.assert_array_equal(s, [[0, 0], [1, 0], [1, -1], [-1, -1], [0, 0], [0, 1]])
+    a = vr.history_features(labels, u)
+    assert a.shape == (6, 1 + 2 + 2 + 2)
+    np.testing.assert_array_equal(a[3], [1.0, 0.5, -1.0, -1.0, -1.0, -0.5, 1.0])
+
+
+def test_the_capacity_diagnostic_refuses_an_unknown_part():
+    from ccdyn_studies import validation_capacity as vc
+    with pytest.raises(SystemExit, match="--parts: choose from val,joint,train"):
+        vc.main(["--parts", "val,everything"])

@@ -2,7 +2,8 @@
  * loop (used by ccdyn_gen/bench/derivatives.py). The functions are timed in alternating
  * rounds (so a drift of the machine's speed hits every column alike), on the thread's CPU
  * clock (CLOCK_THREAD_CPUTIME_ID: time spent descheduled on a shared machine is not counted).
- * usage: bench_derivatives_harness N_SEGMENTS CALLS ROUNDS [CHART]  (CHART 0 paper, 1 bending)
+ * usage: bench_derivatives_harness N_SEGMENTS CALLS ROUNDS [CHART [ONLY]]  (CHART 0 paper,
+ *        1 bending; ONLY: time just the function of that name, e.g. under perf record)
  * prints: <function> <median microseconds per call>  for each timed function, then
  *         ratio:<derivatives>/<dynamics> <median over the rounds of the per-round ratio> */
 #include "harness.h"
@@ -12,9 +13,10 @@ enum { F_ID, F_GF, F_ID_D, F_FD, F_FD_D, N_FUNCTIONS };
 
 int main(int argc, char **argv)
 {
-    if (argc != 4 && argc != 5) return 2;
+    if (argc < 4 || argc > 6) return 2;
     int N = atoi(argv[1]), calls = atoi(argv[2]), rounds = atoi(argv[3]);
-    int chart = argc == 5 ? atoi(argv[4]) : CCDYN_CHART_PAPER;
+    int chart = argc >= 5 ? atoi(argv[4]) : CCDYN_CHART_PAPER;
+    const char *only = argc == 6 ? argv[5] : NULL;
     int n = ccdyn_n_dof(N), np_ = ccdyn_param_size(N), nw = ccdyn_work_size(N);
     int nwd = ccdyn_derivatives_work_size(N);
     if (n < 0 || calls < 1 || rounds < 1) return 2;
@@ -38,8 +40,12 @@ int main(int argc, char **argv)
     const char *names[N_FUNCTIONS] = {"inverse_dynamics", "generalized_forces",
                                       "inverse_dynamics_derivatives", "forward_dynamics",
                                       "forward_dynamics_derivatives"};
+    int timed = only == NULL;
+    for (int f = 0; f < N_FUNCTIONS; ++f) timed |= only && strcmp(only, names[f]) == 0;
+    if (!timed) { fprintf(stderr, "no function %s\n", only); return 2; }
     for (int r = 0; r < rounds; ++r)
         for (int f = 0; f < N_FUNCTIONS; ++f) {
+            if (only && strcmp(only, names[f]) != 0) continue;
             double t0 = now();
             for (int c = 0; c < calls; ++c) {
                 int s = 0;
@@ -59,11 +65,13 @@ int main(int argc, char **argv)
     double *ratio = malloc(sizeof(double) * rounds);
     for (int k = 0; k < 3; ++k) {
         const int a = pairs[k][0], b = pairs[k][1];
+        if (only) continue;   /* one function: no ratios */
         for (int r = 0; r < rounds; ++r) ratio[r] = t[a * rounds + r] / t[b * rounds + r];
         qsort(ratio, rounds, sizeof(double), cmp);
         printf("ratio:%s/%s %.6f\n", names[a], names[b], ratio[rounds / 2]);
     }
     for (int f = 0; f < N_FUNCTIONS; ++f) {
+        if (only && strcmp(only, names[f]) != 0) continue;
         qsort(t + f * rounds, rounds, sizeof(double), cmp);
         printf("%s %.6f\n", names[f], t[f * rounds + rounds / 2]);
     }

@@ -5,7 +5,8 @@ val, then
 - a correction learned from train's residuals as a function of the nine servo values (ridge
   least squares on polynomial features: linear, 10 numbers per coordinate, or quadratic,
   55), applied to val: whether val's error is a smooth function of the drives that train
-  shows;
+  shows; and the linear one with each tendon's last direction of motion (history_features):
+  whether it is one of the drives and the way they last moved;
 - how far val's servo values are from train's, and val's error by whether they stay within
   train's range, per section;
 - the RMSE by pattern group (the files' pattern labels) on both splits;
@@ -44,11 +45,39 @@ def servo_features(u, degree):
     return np.array(cols).T
 
 
+def last_motion(labels, u, threshold=0.02):
+    """Per sample and tendon, the sign of its last motion (+1 hauled in, -1 let out, 0 none
+    yet) within the sample's pattern: steps under threshold (mm) leave it as it was."""
+    u = np.asarray(u, float)
+    out = np.zeros_like(u)
+    pattern = ["_".join(label.split("_")[1:]).replace("_hold", "") for label in labels]
+    last = np.zeros(u.shape[1])
+    for t in range(len(u)):
+        if t == 0 or pattern[t] != pattern[t - 1]:
+            last = np.zeros(u.shape[1])
+        else:
+            step = u[t] - u[t - 1]
+            last = np.where(np.abs(step) > threshold, np.sign(step), last)
+        out[t] = last
+    return out
+
+
+def history_features(labels, u):
+    """[1, u_i, s_i, u_i s_i] per sample, s the sign of each tendon's last motion
+    (last_motion): a correction that may differ on a pull's way out and way back."""
+    s = last_motion(labels, u)
+    return np.hstack([servo_features(u, 1), s, u * s])
+
+
+def ridge_fit(a, error, ridge):
+    """The weights W of error ~ a W, ridge-regularized (the constant column too)."""
+    return np.linalg.solve(a.T @ a + ridge * np.eye(a.shape[1]), a.T @ error)
+
+
 def ridge_correction(u, error, degree, ridge):
     """The weights W (features x 3) of error ~ servo_features(u, degree) W, ridge-regularized
     (the constant too: the offset is subtracted afterwards anyway)."""
-    a = servo_features(u, degree)
-    return np.linalg.solve(a.T @ a + ridge * np.eye(a.shape[1]), a.T @ error)
+    return ridge_fit(servo_features(u, degree), error, ridge)
 
 
 def rmse(e):
@@ -98,7 +127,7 @@ def main(argv=None):
         return 0
     results = json.loads(Path(argv[0] if argv else RESULTS).read_text())["robot"]
     data = replay(ref, results)
-    (_, u_tr, e_tr), (labels_va, u_va, e_va) = data["train"], data["val"]
+    (labels_tr, u_tr, e_tr), (labels_va, u_va, e_va) = data["train"], data["val"]
     print(f"the page's fit: train {rmse(e_tr):.2f} mm, val {rmse(e_va):.2f} mm\n")
     print("| correction learned on train | ridge | train (mm) | val (mm) |")
     print("| --- | ---: | ---: | ---: |")
@@ -107,6 +136,11 @@ def main(argv=None):
             w = ridge_correction(u_tr, e_tr, degree, ridge)
             print(f"| {name} | {ridge:g} | {rmse(e_tr - servo_features(u_tr, degree) @ w):.2f} | "
                   f"{rmse(e_va - servo_features(u_va, degree) @ w):.2f} |")
+    h_tr, h_va = history_features(labels_tr, u_tr), history_features(labels_va, u_va)
+    for ridge in RIDGE:
+        w = ridge_fit(h_tr, e_tr, ridge)
+        print(f"| linear, with each tendon's last direction of motion | {ridge:g} | "
+              f"{rmse(e_tr - h_tr @ w):.2f} | {rmse(e_va - h_va @ w):.2f} |")
     nearest = np.array([np.linalg.norm(u_tr - u, axis=1).min() for u in u_va])
     neighbour = np.array([np.partition(np.linalg.norm(u_tr - u, axis=1), 1)[1] for u in u_tr])
     print(f"\nthe median distance in servo space (mm) from a val sample to the nearest train "

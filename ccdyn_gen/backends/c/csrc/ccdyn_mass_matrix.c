@@ -260,6 +260,7 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
         case 6: cholesky_solve(6, L, inv_diag, scale, 1, M); return;
         case 9: cholesky_solve(9, L, inv_diag, scale, 1, M); return;
         case 12: cholesky_solve(12, L, inv_diag, scale, 1, M); return;
+        default: cholesky_solve(n, L, inv_diag, scale, 1, M); return;   /* m known: one column */
         }
     } else if (m == n) {   /* the derivatives' n x n right-hand sides */
         switch (n) {
