@@ -42,7 +42,10 @@ def test_sections_of_four_arcs_take_the_esdirk(damping):
     assert np.abs(tip - tip_tight).max() < 1e-4     # 0.1 mm at every 0.01 s
 
 
-def test_a_named_method_or_tolerance_is_kept():
+def test_a_named_method_is_kept_and_a_tolerance_keeps_the_chosen_method():
+    """A named method is the user's; a tolerance alone replaces only that tolerance of the
+    method stiffness() chooses (a looser rtol on a stiff robot must not fall back to Adams,
+    which takes thousands of steps there), and the stiff default's other tolerances stay."""
     robot = Robot([Segment.paper()] * 2, arcs=4, coordinates="bending",
                   damping_model="isotropic")
     q0 = robot.state_from_curvature(0.13, 0.0)
@@ -50,8 +53,16 @@ def test_a_named_method_or_tolerance_is_kept():
         warnings.simplefilter("ignore")
         named = simulate(robot, q0, None, 0.002, method="adams", progress=False)
         tol = simulate(robot, q0, None, 0.002, rtol=1e-7, progress=False)
+        default = simulate(robot, q0, None, 0.002, progress=False)
+        given_atol = simulate(robot, q0, None, 0.002, atol=1e-9, progress=False)
+        plain = simulate(Robot.paper(), Robot.paper().state_from_curvature(0.13, 0.0), None,
+                         0.002, rtol=1e-7, progress=False)
     assert named.solver["method"] == "adams" and "choice" not in named.solver
-    assert tol.solver["method"] == "adams" and tol.solver["rtol"] == 1e-7
+    assert tol.solver["method"] == "esdirk3" and tol.solver["rtol"] == 1e-7
+    assert tol.solver["atol"] == default.solver["atol"] and "choice" in tol.solver
+    assert given_atol.solver["method"] == "esdirk3" and given_atol.solver["atol"] == 1e-9
+    assert given_atol.solver["rtol"] == simulate_module.STIFF_SOLVER["rtol"]
+    assert plain.solver["method"] == "adams" and plain.solver["rtol"] == 1e-7   # not stiff
 
 
 def test_the_stiff_default_tolerates_rates_more_loosely_than_coordinates():

@@ -8,8 +8,9 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
 
 - ccdyn, k arcs per section (the study's robot: bending chart, isotropic damping, c/k per
   arc), with slice_inertia "none" (the paper's assumption A5) and "disk" (rotating slices),
-  on simulate's defaults and on a tighter documented setting (TIGHT: the ESDIRK at rtol
-  1e-5, atol 1e-8 on every state);
+  on simulate's defaults and with the defaults' rtol (1.5e-5) loosened to 1e-4 or
+  tightened to 2e-6 (SETTINGS: simulate(..., rtol=...) keeps the method and the absolute
+  tolerances that the defaults choose);
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
   extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
   of the release: the cheapest chain for this case, so the strictest comparison) and with
@@ -40,10 +41,10 @@ DAMPINGS = {"light": 0.002, "table1": 0.05}   # N m^3 s per section
 #: MuJoCo rows under these tip errors (m) are the ones ccdyn must beat by SPEEDUP
 ERROR_LIMITS = {"light": 1e-3, "table1": 0.2e-3}
 SPEEDUP = 3.0
-#: the tighter documented setting of the ccdyn rows: simulate(..., **TIGHT)
-TIGHT = dict(method="esdirk3", rtol=1e-5)
-SETTINGS = {"defaults": {}, "esdirk3, rtol 1e-5": TIGHT}
-FULL = dict(arcs=(4, 8, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
+#: the ccdyn rows' settings: simulate(..., **SETTINGS[name]); a looser rtol is faster where
+#: the arcs' own error dominates, a tighter one reaches the model's error at 16 arcs
+SETTINGS = {"defaults": {}, "rtol 1e-4": dict(rtol=1e-4), "rtol 2e-6": dict(rtol=2e-6)}
+FULL = dict(arcs=(4, 6, 8, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
             chains=((10, 2.5e-3, "x"), (10, 1e-3, "x"), (20, 2.5e-3, "x"), (20, 1e-3, "x"),
                     (40, 1e-3, "x"), (40, 5e-4, "x"), (40, 2.5e-4, "x"), (80, 2.5e-4, "x"),
                     (20, 1e-3, "xy"), (40, 1e-3, "xy"), (40, 5e-4, "xy")),

@@ -89,7 +89,8 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
       "Radau", "BDF", "LSODA" or an OdeSolver subclass. Defaults: DEFAULT_SOLVERS (cvode
       Adams rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4 atol 1e-6) and
       SOLVE_IVP_DEFAULTS (C backend LSODA rtol 1e-6 atol 1e-8), chosen by measurement
-      (docs/simulation.md). Other keywords: for the compiled loop nonlinear ("newton" | "fixed-point"),
+      (docs/simulation.md). Without a method, a given rtol or atol replaces only that
+      tolerance of the method chosen (a stiff robot stays on STIFF_SOLVER). Other keywords: for the compiled loop nonlinear ("newton" | "fixed-point"),
       max_steps (whole run), first_step, max_step, max_order, linear_solver ("block" |
       "dense"; BlockSolverFallbackWarning once when this SUNDIALS build cannot take the block
       solver, recorded in traj.solver["block_fallback"]); for solve_ivp, its options

@@ -183,7 +183,7 @@ def choose_solver(plan, method, rtol, atol, actuation):
     plan.stiff_fallback = None
     if plan.integrator == "compiled":
         defaults = DEFAULT_SOLVERS["c"]
-        if method is None and rtol is None and atol is None:
+        if method is None:   # a given rtol or atol replaces only the chosen method's own
             stiff, plan.choice = stiffness(plan.run_robot)
             if stiff:
                 defaults = STIFF_SOLVER
@@ -193,7 +193,8 @@ def choose_solver(plan, method, rtol, atol, actuation):
                          ("max_order", None))):
                     defaults = STIFF_SOLVER_BDF   # what only CVODE's methods take
                 else:
-                    plan.stiff_fallback = STIFF_SOLVER_BDF   # for a run that needs it
+                    plan.stiff_fallback = (   # for a run that needs it (a given rtol kept)
+                        STIFF_SOLVER_BDF if rtol is None else dict(STIFF_SOLVER_BDF, rtol=rtol))
                 for name in ("max_order", "linear_solver"):
                     if name in defaults:
                         plan.solver_options.setdefault(name, defaults[name])
