@@ -57,9 +57,9 @@ from . import sundials
 
 def _native():
     """Whether the build targets this machine's CPU (-march=native): on x86-64 with
-    CCDYN_NATIVE=1 (opt-in: 4 to 12 % faster, and not always the same last bit as the
-    baseline build, README). Its cache key holds the CPU (cpu_identity()), so a cache shared
-    by machines of other CPUs never loads another's."""
+    CCDYN_NATIVE=1 (opt-in: about 11 % faster at N = 16, 5 % slower at N = 4, and not always
+    the same last bit as the baseline build, README). Its cache key holds the CPU
+    (cpu_identity()), so a cache shared by machines of other CPUs never loads another's."""
     return (platform.machine().lower() in ("x86_64", "amd64")
             and os.environ.get("CCDYN_NATIVE", "0") == "1")
 

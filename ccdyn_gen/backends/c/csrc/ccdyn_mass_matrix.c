@@ -202,38 +202,34 @@ typedef double lane_t;
 #define LANE_STORE(x, v) (*(x) = (v))
 #endif
 
+/* Row i of a tile of W columns from c0: M_i <- (M_i - sum_k l_k M_k) / d_i over k in [k0, k1),
+   l_k = coef[k * stride] (a row of L in the forward sweep, a column in the backward one). */
+ALWAYS_INLINE void solve_tile_row(int m, double *M, int c0, const int W, int i,
+                                  const double *coef, int stride, int k0, int k1,
+                                  double inv_diag_i)
+{
+    lane_t a[2 * SOLVE_TILE / LANES];
+    double *Mi = M + (size_t)i * m + c0;
+    for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
+    for (int k = k0; k < k1; ++k) {
+        const lane_t l = LANE_SPLAT(coef[k * stride]);
+        const double *Mk = M + (size_t)k * m + c0;
+        for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
+    }
+    const lane_t d = LANE_SPLAT(inv_diag_i);
+    for (int v = 0; v < W / LANES; ++v) {
+        a[v] *= d;
+        LANE_STORE(Mi + LANES * v, a[v]);
+    }
+}
+
 ALWAYS_INLINE void solve_tile(int n, const double *L, const double *inv_diag, int m, double *M,
                               int c0, const int W)
 {
-    lane_t a[2 * SOLVE_TILE / LANES];
-    for (int i = 0; i < n; ++i) {
-        double *Mi = M + (size_t)i * m + c0;
-        for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
-        for (int k = 0; k < i; ++k) {
-            const lane_t l = LANE_SPLAT(L[i * n + k]);
-            const double *Mk = M + (size_t)k * m + c0;
-            for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
-        }
-        const lane_t d = LANE_SPLAT(inv_diag[i]);
-        for (int v = 0; v < W / LANES; ++v) {
-            a[v] *= d;
-            LANE_STORE(Mi + LANES * v, a[v]);
-        }
-    }
-    for (int i = n - 1; i >= 0; --i) {
-        double *Mi = M + (size_t)i * m + c0;
-        for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
-        for (int k = i + 1; k < n; ++k) {
-            const lane_t l = LANE_SPLAT(L[k * n + i]);
-            const double *Mk = M + (size_t)k * m + c0;
-            for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
-        }
-        const lane_t d = LANE_SPLAT(inv_diag[i]);
-        for (int v = 0; v < W / LANES; ++v) {
-            a[v] *= d;
-            LANE_STORE(Mi + LANES * v, a[v]);
-        }
-    }
+    for (int i = 0; i < n; ++i)   /* L y = b: row i of L */
+        solve_tile_row(m, M, c0, W, i, L + i * n, 1, 0, i, inv_diag[i]);
+    for (int i = n - 1; i >= 0; --i)   /* L^T x = y: column i of L */
+        solve_tile_row(m, M, c0, W, i, L + i, n, i + 1, n, inv_diag[i]);
 }
 
 /* M <- scale H^-1 M for many right-hand sides (m >= SOLVE_TILE: the derivatives' n x n),
