@@ -82,6 +82,19 @@ def main(rounds=4, file=sys.stdout):
     return 0
 
 
+def rounds_option(argv, default=4):
+    """R of `--rounds R` in argv (default 4), a positive integer."""
+    if "--rounds" not in argv:
+        return default
+    k = argv.index("--rounds")
+    try:
+        rounds = int(argv[k + 1])
+    except (IndexError, ValueError):
+        raise SystemExit("--rounds: give the number of alternating rounds, e.g. --rounds 4")
+    if rounds < 1:
+        raise SystemExit(f"--rounds: must be a positive integer (got {rounds})")
+    return rounds
+
+
 if __name__ == "__main__":
-    rounds = int(sys.argv[sys.argv.index("--rounds") + 1]) if "--rounds" in sys.argv else 4
-    sys.exit(main(rounds))
+    sys.exit(main(rounds_option(sys.argv)))

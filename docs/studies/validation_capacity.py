@@ -71,7 +71,7 @@ def refit(config, results, data, splits, evaluations, every=EVERY):
     (x, seconds)."""
     model = SplitsModel(config, {s: data[s] for s in splits}, every, **results["model"])
     start = time.perf_counter()
-    labels, u, tip, times = data[splits[0]]
+    _, u, tip, _ = data[splits[0]]   # fit_tdcr's own arguments; SplitsModel reads its splits
     fit = validation.fit_tdcr(model, u, tip, max_nfev=evaluations,
                               x0=np.asarray(results["x"], float))
     return fit.x, time.perf_counter() - start
