@@ -75,6 +75,9 @@ def test_the_verdict_takes_the_fastest_ccdyn_row_at_an_equal_or_smaller_error():
     rows[1]["table1"]["real_time"] = 61.0
     lines, met = comparison.verdict(rows)
     assert met is True and "3.05 times as fast (met" in lines[1]
+    rows[1]["table1"]["real_time"] = 20 * 2.9994                # shown as under 3, not "3"
+    lines, met = comparison.verdict(rows)
+    assert met is False and "2.9994 times as fast (not met" in lines[1]
     rows[2]["light"]["error"] = 0.3e-3                         # no ccdyn row is as accurate
     lines, met = comparison.verdict(rows)
     assert met is False and lines[0].endswith("no ccdyn row is as accurate: not met")

@@ -8,9 +8,10 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
 
 - ccdyn, k arcs per section (the study's robot: bending chart, isotropic damping, c/k per
   arc), with slice_inertia "none" (the paper's assumption A5) and "disk" (rotating slices),
-  on simulate's defaults and with the defaults' rtol (1.5e-5) loosened to 1e-4 or
-  tightened to 2e-6 (SETTINGS: simulate(..., rtol=...) keeps the method and the absolute
-  tolerances that the defaults choose);
+  on simulate's defaults and with the defaults' rtol (1.5e-5) loosened to 4e-5 and 1e-4 or
+  tightened to 5e-6, 5e-7 and 1e-8 (SETTINGS: simulate(..., rtol=...) keeps the method and
+  the absolute tolerances that the defaults choose; at 1e-8 the absolute tolerances set the
+  steps): a factor of about 3 between neighbours, as the chains' time steps below;
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
   extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
   of the release: the cheapest chain for this case, so the strictest comparison) and with
@@ -42,9 +43,12 @@ DAMPINGS = {"light": 0.002, "table1": 0.05}   # N m^3 s per section
 ERROR_LIMITS = {"light": 1e-3, "table1": 0.2e-3}
 SPEEDUP = 3.0
 #: the ccdyn rows' settings: simulate(..., **SETTINGS[name]); a looser rtol is faster where
-#: the arcs' own error dominates, a tighter one reaches the model's error at 16 arcs
-SETTINGS = {"defaults": {}, "rtol 1e-4": dict(rtol=1e-4), "rtol 2e-6": dict(rtol=2e-6)}
-FULL = dict(arcs=(4, 6, 8, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
+#: the arcs' own error dominates, a tighter one reaches the model's error at 12 and 16 arcs
+#: (at 1e-8 the defaults' absolute tolerances, 1e-8 m or rad and 1e-6 per s, set the steps)
+SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "defaults": {},
+            "rtol 5e-6": dict(rtol=5e-6), "rtol 5e-7": dict(rtol=5e-7),
+            "rtol 1e-8": dict(rtol=1e-8)}
+FULL = dict(arcs=(4, 6, 8, 12, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
             chains=((10, 2.5e-3, "x"), (10, 1e-3, "x"), (20, 2.5e-3, "x"), (20, 1e-3, "x"),
                     (40, 1e-3, "x"), (40, 5e-4, "x"), (40, 2.5e-4, "x"), (80, 2.5e-4, "x"),
                     (20, 1e-3, "xy"), (40, 1e-3, "xy"), (40, 5e-4, "xy")),
@@ -283,9 +287,12 @@ def verdict(rows):
             ratio = best[name]["real_time"] / chain[name]["real_time"]
             ok = ratio >= SPEEDUP
             met = ok if met is None else (met and ok)
+            shown = f"{ratio:.3g}"
+            if not ok and float(shown) >= SPEEDUP:   # 2.997 is not "3 times" when unmet
+                shown = f"{ratio:.4f}".rstrip("0")
             lines.append(f"{head}: fastest ccdyn at an equal or smaller error is "
                          f"{best['label']} ({best[name]['error'] * 1e3:.2f} mm, "
-                         f"{best[name]['real_time']:.3g}x): {ratio:.3g} times as fast "
+                         f"{best[name]['real_time']:.3g}x): {shown} times as fast "
                          f"({'met' if ok else 'not met'}: {SPEEDUP:g} asked)")
     return lines, met
 
