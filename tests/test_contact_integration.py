@@ -443,15 +443,18 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # old run's and 0.004 mm of an rtol = 1e-10 run's, the old run's 0.013 mm; all three
 # together: 67 steps, the tip within 0.003 mm of a BDF run at rtol = 1e-10), and the
 # convergence rate kept over a refactorization for the drift of h (67 steps, 375 Newton
-# iterations instead of 443, the tip still within 0.003 mm of that BDF run).
+# iterations instead of 443, the tip still within 0.003 mm of that BDF run), and the first
+# step taken as after a jump of the input (a repeated error test failure there cuts it to a
+# fifth: 69 steps, 382 Newton iterations, 3 error test failures instead of 4, the final tip
+# 0.00016 mm from a BDF run at rtol = 1e-10, the old run's 0.00024 mm).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "5e4286c3da04af1db97061aee71a6cbea1f92b11f03520db234c6f0bd3ace443",
-        "67b1eff431568ba5addd89185fc2ef299738a03a9eb0dbd26c6b3524afbb5313"),
+        "66ba262eebbd304c386a92064eed1aba8827e0f6601c022bafe45e06a1d8bad1",
+        "87e18010831fb8c5760e8e0d69c2c9d0e24823d7714bdff4754ae0b0e43dfe7b"),
 }
 
 

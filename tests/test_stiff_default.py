@@ -254,3 +254,23 @@ def test_the_residual_the_esdirk_iterates_on_is_h_times_the_acceleration_error()
     assert lib.ccdyn_dynamics_residual_gen(N, 1, ptr(bad), ptr(qd), ptr(fd), ptr(tau),
                                            ffi.NULL, ffi.NULL, ptr(robot.params), ptr(work),
                                            ptr(res)) != 0
+
+
+@pytest.mark.parametrize("slice_inertia", ["none", "disk"])
+def test_a_bent_robot_released_at_rest_starts_as_after_a_jump(slice_inertia):
+    """A state off the slow manifold: 16 arcs per section with Table 1's damping, bent out of
+    plane by 1.25e-3 rad per arc, at rest. Its short arcs' fast damped modes start a stiff
+    transient whose error estimate barely shrinks with the step, so the first step used to
+    fail 11 error tests from h = 5e-8 s and the run stopped at t = 0; the first step now
+    cuts a repeated failure to a fifth, as after a jump of the input."""
+    robot = Robot([Segment.paper(damping=0.05)] * 2, arcs=16, coordinates="bending",
+                  damping_model="isotropic", slice_inertia=slice_inertia)
+    q0 = np.zeros(robot.n_dof)
+    q0[1::3], q0[2::3] = 1.25e-3, robot.rest_lengths()
+    t = np.linspace(0.0, 0.2, 41)
+    traj = simulate(robot, q0, None, 0.2, t_eval=t, progress=False)
+    assert traj.status == 0 and traj.solver["method"] == "esdirk3"
+    assert traj.stats["t_reached"] == 0.2
+    tight = simulate(robot, q0, None, 0.2, t_eval=t, rtol=1e-10, progress=False)
+    gap = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
+    assert gap.max() < 1e-5   # m

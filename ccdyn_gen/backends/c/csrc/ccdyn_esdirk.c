@@ -229,7 +229,8 @@ static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0
 
 struct ccdyn_esdirk {
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
-    int jumped;   /* the input jumped at the current time (input_changed), no step since */
+    int jumped;   /* the input jumped at the current time (input_changed), or the run has
+                     just started: no step since */
     int factored_once;   /* h_factored holds a factorization's step */
     int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
     long max_steps, terms_age;
@@ -283,6 +284,13 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->need_terms = 1;
     e->newton_iters = ESDIRK_NEWTON_ITERS;
     e->crate = 1.0;
+    /* the initial state is treated as a jump of the input: a state off the slow manifold (a
+       bent robot released at rest, its short arcs' fast damped modes) starts a stiff
+       transient whose error estimate stays near its value at every step far above the
+       transient's time constant, so the error's own factor would crawl down to it and give
+       up at ESDIRK_MAX_FAILURES (16 arcs per section, Table 1's damping, an out-of-plane
+       bend of 1.25e-3 rad per arc at rest: 11 failures at t = 0 from h = 5e-8 s) */
+    e->jumped = 1;
     e->f = f;
     e->terms_fn = terms;
     e->data = data;

@@ -56,7 +56,9 @@ typedef struct ccdyn_esdirk ccdyn_esdirk;
  * A new integration of y' = f(t, y), y(t0) = y0 (2n), that never steps past t_stop, or NULL
  * (out of memory). rtol and atol (2n): the local error test, as CVODE's (weighted RMS norm
  * of the error with weights 1 / (rtol |y_i| + atol_i) at most 1). first_step, max_step: 0 for
- * the defaults; max_steps <= 0: no limit. Terminal events: the run stops where
+ * the defaults; max_steps <= 0: no limit. The first step is taken as after a jump of the
+ * input (ccdyn_esdirk_input_changed: a repeated error test failure cuts it to a fifth), as
+ * the initial state may be off the slow manifold. Terminal events: the run stops where
  * y[root_index[k]] falls through root_threshold[k] (k < n_roots; arrays copied).
  */
 ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_stop,
