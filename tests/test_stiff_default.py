@@ -274,3 +274,22 @@ def test_a_bent_robot_released_at_rest_starts_as_after_a_jump(slice_inertia):
     tight = simulate(robot, q0, None, 0.2, t_eval=t, rtol=1e-10, progress=False)
     gap = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
     assert gap.max() < 1e-5   # m
+
+
+def test_a_failure_at_a_straight_arc_with_the_paper_damping_says_why():
+    """The "paper" damping force has no limit at a straight arc (docs/model.md, "Damping
+    models"): arcs leaving straight in alternating directions, heavily damped, stop the
+    ESDIRK at t = 0, and the message names the arc and the smooth alternative, which runs."""
+    robot = Robot([Segment.paper(damping=0.2)] * 2, arcs=12, coordinates="bending",
+                  damping_model="paper")
+    q0, qd0 = np.zeros(robot.n_dof), np.zeros(robot.n_dof)
+    q0[2::3] = robot.rest_lengths()
+    qd0[0::3] = np.resize([1.0, -1.0], robot.n_segments)
+    with pytest.warns(simulate_module.SimulationStopped):
+        traj = simulate(robot, q0, qd0, 0.05, progress=False)
+    assert traj.status == -1
+    assert "arc 0 of 24 is 0 rad from straight" in traj.message
+    assert 'damping_model="isotropic"' in traj.message
+    smooth = simulate(robot.with_options(damping_model="isotropic"), q0, qd0, 0.05,
+                      progress=False)
+    assert smooth.status == 0 and "straight" not in smooth.message
