@@ -106,3 +106,27 @@ class IntegrationResult:
     jacobian: str = None
     error: BaseException = None   # what a user's callable raised when it ended the run
     contact: dict = None
+
+
+#: an arc this close to straight (rad) is where the "paper" damping force has no limit
+STRAIGHT_ARC = 1e-3
+
+
+def paper_damping_hint(robot, q):
+    """Why a failed run may have failed, for the message: a damped arc of a bending-chart
+    robot with the "paper" damping model within STRAIGHT_ARC of straight at the last accepted
+    state q (n,); else "". That force's direction is the bending direction, which jumps as an
+    arc passes straight (docs/model.md, "Damping models"), and the implicit methods' Newton
+    iteration and error test do not get across the jump."""
+    if getattr(robot, "damping_model", None) != "paper" or robot.coordinates != "bending":
+        return ""
+    theta = np.hypot(np.asarray(q[0::3], float), np.asarray(q[1::3], float))
+    damped = np.array([seg.damping > 0 for seg in robot.segments])
+    near = np.flatnonzero(damped & (theta < STRAIGHT_ARC))
+    if not near.size:
+        return ""
+    return (f"; arc {int(near[0])} of {robot.n_segments} is {theta[near[0]]:.3g} rad from "
+            "straight there, where the \"paper\" damping force has no limit (its direction "
+            "jumps as an arc passes straight: docs/model.md, \"Damping models\"): "
+            "damping_model=\"isotropic\" damps bending in every direction and is smooth "
+            "there, or method=\"bdf\" steps across the jump with many small steps")

@@ -38,6 +38,7 @@ from ...backends.c.integrator import (IntegratorUnavailable, available,  # noqa:
                                       load_integrator)
 from ...core.layout import FD_METHODS
 from ..loads import Loads
+from .. import results as _results
 from ..results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILED,  # noqa: F401
                       RUN_EVENT, RUN_INTERRUPTED, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED,
                       CallableReturnError, Event, IntegrationResult, callable_failure,
@@ -310,7 +311,7 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
             else:
                 result_status = -1
                 text = (f"solver failed at t = {t_end[0]:.6g} s: {detail}"
-                        + paper_damping_hint(robot, y_end[:n]))
+                        + _results.paper_damping_hint(robot, y_end[:n]))
         contact_record = None
         if handle.contact is not None and len(t):
             contact_record = _contact.contact_forces(loaded, robot, y[:, :n], y[:, n:],
@@ -323,30 +324,6 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
                                  contact=contact_record)
     finally:
         handle.close()
-
-
-#: an arc this close to straight (rad) is where the "paper" damping force has no limit
-STRAIGHT_ARC = 1e-3
-
-
-def paper_damping_hint(robot, q):
-    """Why a failed run may have failed, for the message: a damped arc of a bending-chart
-    robot with the "paper" damping model within STRAIGHT_ARC of straight at the last accepted
-    state q (n,); else "". That force's direction is the bending direction, which jumps as an
-    arc passes straight (docs/model.md, "Damping models"), and the implicit methods' Newton
-    iteration and error test do not get across the jump."""
-    if getattr(robot, "damping_model", None) != "paper" or robot.coordinates != "bending":
-        return ""
-    theta = np.hypot(np.asarray(q[0::3], float), np.asarray(q[1::3], float))
-    damped = np.array([seg.damping > 0 for seg in robot.segments])
-    near = np.flatnonzero(damped & (theta < STRAIGHT_ARC))
-    if not near.size:
-        return ""
-    return (f"; arc {int(near[0])} of {robot.n_segments} is {theta[near[0]]:.3g} rad from "
-            "straight there, where the \"paper\" damping force has no limit (its direction "
-            "jumps as an arc passes straight: docs/model.md, \"Damping models\"): "
-            "damping_model=\"isotropic\" damps bending in every direction and is smooth "
-            "there, or method=\"bdf\" steps across the jump with many small steps")
 
 
 def evaluate(robot, t, q, qd, actuation=None, *, tip_wrench=None, base_motion=None,

@@ -17,7 +17,7 @@ from scipy import integrate
 
 from ...core.conditioning import IllConditionedWarning, SingularityWarning
 from ..results import (CallableError, IntegrationResult, callable_failure, edge_events,
-                       is_bad_return)
+                       is_bad_return, paper_damping_hint)
 
 _FAILURES = (ValueError, np.linalg.LinAlgError, FloatingPointError)
 
@@ -249,7 +249,8 @@ def solve(robot, q0, qd0, duration, tau_fn, tau_constant, t_eval, *, method, rto
                    f"{edges[event].name}")
     elif sol.status != 0:
         status = -1
-        message = f"solver failed at t = {(t[-1] if len(t) else 0.0):.6g} s: {sol.message}"
+        message = (f"solver failed at t = {(t[-1] if len(t) else 0.0):.6g} s: {sol.message}"
+                   + (paper_damping_hint(robot, y[-1, :robot.n_dof]) if len(t) else ""))
 
     # keep only valid, finite states (interpolants may not be trusted past a failure)
     good = valid_states(robot, y)

@@ -19,7 +19,10 @@
  *     than ESDIRK_REFACTOR from the step it was factored for, and the Jacobian's terms are
  *     recomputed every ESDIRK_JACOBIAN_AGE steps, after a Newton failure with older terms, or
  *     after repeated error test failures;
- *   - Newton's iteration starts from the Hermite extrapolation of the previous step, and stops
+ *   - Newton's iteration starts stage 1 from the Hermite extrapolation of the previous step
+ *     (Euler from y_n after a jump of the input) and each later stage from the cubic Hermite
+ *     through the two stages before it in the step (stage 2 between y_n and stage 1, stage 3
+ *     beyond stages 2 and 1), and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
  *     at a new factorization after a failure or a jump of h, kept over one for the drift of
  *     h), is below ESDIRK_NEWTON_TOL in
@@ -289,8 +292,7 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
        transient whose error estimate stays near its value at every step far above the
        transient's time constant, so the error's own factor would crawl down to it and give
        up at ESDIRK_MAX_FAILURES (16 arcs per section, Table 1's damping, an out-of-plane
-       bend of 1.25e-3 rad per arc at rest: 11 failures at t = 0, the estimate near 2
-       from h = 1.7e-7 s to 6e-9 s) */
+       bend of 1.25e-3 rad per arc at rest: 11 failures at t = 0 from h = 5e-8 s) */
     e->jumped = 1;
     e->f = f;
     e->terms_fn = terms;
@@ -356,6 +358,14 @@ static void interpolate(const ccdyn_esdirk *e, double t, double *out)
     const double s = (t - e->t_prev) / e->h_prev;
     for (int i = 0; i < e->m; ++i)
         out[i] = hermite(s, e->h_prev, e->y_prev[i], e->f_prev[i], e->y[i], e->fy[i]);
+}
+
+/* component r of stage j's value, y_n + h sum_{l <= j} a_jl k_l (stage 0: y_n) */
+static double stage_value(const ccdyn_esdirk *e, int j, double h, int r)
+{
+    double s = 0.0;
+    for (int l = 0; l <= j; ++l) s += A[j][l] * e->k[(size_t)l * e->m + r];
+    return e->y[r] + h * s;
 }
 
 /* the first step: Hairer and Wanner's estimate from f at y0 and after an Euler step */
@@ -475,14 +485,18 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
             for (int j = 0; j < i; ++j) s += A[i][j] * k[(size_t)j * m + r];
             e->base[r] = e->y[r] + h * s;
         }
-        if (e->have_prev) {   /* the previous step's interpolant, extrapolated */
+        if (i >= 2) {   /* the cubic Hermite through this step's two stages before it */
+            const int a = i - 2, b = i - 1;
+            const double ta = C[a] * h, span = (C[b] - C[a]) * h, s = (C[i] * h - ta) / span;
+            for (int r = 0; r < m; ++r)
+                e->z[r] = hermite(s, span, stage_value(e, a, h, r), k[(size_t)a * m + r],
+                                  stage_value(e, b, h, r), k[(size_t)b * m + r]);
+        } else if (e->have_prev) {   /* the previous step's interpolant, extrapolated */
             const double s = (e->t + C[i] * h - e->t_prev) / e->h_prev;
             for (int r = 0; r < m; ++r)
                 e->z[r] = hermite(s, e->h_prev, e->y_prev[r], e->f_prev[r], e->y[r], e->fy[r]);
-        } else if (i == 1) {
+        } else {   /* stage 1 after a jump of the input or at the start: Euler from y_n */
             for (int r = 0; r < m; ++r) e->z[r] = e->y[r] + C[1] * h * k[r];
-        } else {
-            for (int r = 0; r < m; ++r) e->z[r] += (C[i] - C[i - 1]) * h * k[(size_t)(i - 1) * m + r];
         }
         status = solve_stage(e, i, h);
         if (status < 0) return status;
