@@ -446,17 +446,17 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # iterations instead of 443, the tip still within 0.003 mm of that BDF run), and the first
 # step taken as after a jump of the input (a repeated error test failure there cuts it to a
 # fifth: 69 steps, 382 Newton iterations, 3 error test failures instead of 4, the final tip
-# 0.00016 mm from a BDF run at rtol = 1e-10, the old run's 0.00024 mm), and stages 2 and 3
-# predicted from the cubic Hermite through the step's two stages before them (the same 69
-# steps, 317 Newton iterations instead of 382, the tip 0.00015 mm from that BDF run).
+# 0.00016 mm from a BDF run at rtol = 1e-10, the old run's 0.00024 mm), and the last stage
+# predicted from the cubic Hermite through stages 2 and 1 (the same 69 steps, 329 Newton
+# iterations instead of 382, the tip 0.00014 mm from that BDF run).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
         "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "c43ff917d18a706c78b76c1a639684a2e1bd521f0f298c731bdb2d3a2d8d982d",
-        "81d4ce6297122f386527f5aa25ea3f51fe8e51973dba0fa0780e8907bebf021a"),
+        "eb28701a4dec2b34d931c16c8ced4a5679ff26a64b5eb8aff8de9dca682760a7",
+        "ddc45ca10cb36ded190133f59cd77a797be06338c965a175c26c1e6eb66f876b"),
 }
 
 

@@ -19,10 +19,9 @@
  *     than ESDIRK_REFACTOR from the step it was factored for, and the Jacobian's terms are
  *     recomputed every ESDIRK_JACOBIAN_AGE steps, after a Newton failure with older terms, or
  *     after repeated error test failures;
- *   - Newton's iteration starts stage 1 from the Hermite extrapolation of the previous step
- *     (Euler from y_n after a jump of the input) and each later stage from the cubic Hermite
- *     through the two stages before it in the step (stage 2 between y_n and stage 1, stage 3
- *     beyond stages 2 and 1), and stops
+ *   - Newton's iteration starts stages 1 and 2 from the Hermite extrapolation of the previous
+ *     step and the last stage from the cubic Hermite through stages 2 and 1 (after a jump of
+ *     the input: stage 1 by Euler from y_n, stage 2 between y_n and stage 1), and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
  *     at a new factorization after a failure or a jump of h, kept over one for the drift of
  *     h), is below ESDIRK_NEWTON_TOL in
@@ -485,7 +484,9 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
             for (int j = 0; j < i; ++j) s += A[i][j] * k[(size_t)j * m + r];
             e->base[r] = e->y[r] + h * s;
         }
-        if (i >= 2) {   /* the cubic Hermite through this step's two stages before it */
+        /* the last stage (the solution, at h) and, without the last step's interpolant,
+           stage 2: the cubic Hermite through this step's two stages before it */
+        if (i == STAGES - 1 || (i >= 2 && !e->have_prev)) {
             const int a = i - 2, b = i - 1;
             const double ta = C[a] * h, span = (C[b] - C[a]) * h, s = (C[i] * h - ta) / span;
             for (int r = 0; r < m; ++r)
