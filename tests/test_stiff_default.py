@@ -261,8 +261,8 @@ def test_a_bent_robot_released_at_rest_starts_as_after_a_jump(slice_inertia):
     """A state off the slow manifold: 16 arcs per section with Table 1's damping, bent out of
     plane by 1.25e-3 rad per arc, at rest. Its short arcs' fast damped modes start a stiff
     transient whose error estimate barely shrinks with the step, so the first step used to
-    fail 11 error tests from h = 1.7e-7 s down to 6e-9 s and the run stopped at t = 0; the first step now
-    cuts a repeated failure to a fifth, as after a jump of the input."""
+    fail 11 error tests from h = 1.7e-7 s down to 6e-9 s and the run stopped at t = 0; the
+    first step now cuts a repeated failure to a fifth, as after a jump of the input."""
     robot = Robot([Segment.paper(damping=0.05)] * 2, arcs=16, coordinates="bending",
                   damping_model="isotropic", slice_inertia=slice_inertia)
     q0 = np.zeros(robot.n_dof)

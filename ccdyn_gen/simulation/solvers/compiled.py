@@ -38,11 +38,10 @@ from ...backends.c.integrator import (IntegratorUnavailable, available,  # noqa:
                                       load_integrator)
 from ...core.layout import FD_METHODS
 from ..loads import Loads
-from .. import results as _results
 from ..results import (RUN_ACTUATION_FAILED, RUN_BAD_ARGUMENT, RUN_DYNAMICS_FAILED,  # noqa: F401
                       RUN_EVENT, RUN_INTERRUPTED, RUN_LOADS_FAILED, RUN_OK, RUN_SOLVER_FAILED,
                       CallableReturnError, Event, IntegrationResult, callable_failure,
-                      edge_events, is_bad_return)
+                      edge_events, is_bad_return, paper_damping_hint)
 from . import cvode as _cvode_methods, esdirk as _esdirk
 from .cvode import (DEFAULT_ATOL, DEFAULT_LINEAR_SOLVER, DEFAULT_METHOD,  # noqa: F401
                     DEFAULT_NONLINEAR, DEFAULT_RTOL, LINEAR_SOLVERS, NONLINEAR)
@@ -311,7 +310,7 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
             else:
                 result_status = -1
                 text = (f"solver failed at t = {t_end[0]:.6g} s: {detail}"
-                        + _results.paper_damping_hint(robot, y_end[:n]))
+                        + paper_damping_hint(robot, y_end[:n]))
         contact_record = None
         if handle.contact is not None and len(t):
             contact_record = _contact.contact_forces(loaded, robot, y[:, :n], y[:, n:],

@@ -291,7 +291,8 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
        transient whose error estimate stays near its value at every step far above the
        transient's time constant, so the error's own factor would crawl down to it and give
        up at ESDIRK_MAX_FAILURES (16 arcs per section, Table 1's damping, an out-of-plane
-       bend of 1.25e-3 rad per arc at rest: 11 failures at t = 0 from h = 5e-8 s) */
+       bend of 1.25e-3 rad per arc at rest: 11 failures at t = 0, the estimate near 2
+       from h = 1.7e-7 s to 6e-9 s) */
     e->jumped = 1;
     e->f = f;
     e->terms_fn = terms;
