@@ -222,3 +222,26 @@ def test_the_loop_jacobian_with_disks_against_differences_of_its_rhs():
         D[:, c] = (compiled.evaluate(chain, 0.0, *np.split(y + e, 2), tau)[0]
                    - compiled.evaluate(chain, 0.0, *np.split(y - e, 2), tau)[0]) / (2 * h)
     assert np.abs(J - D).max() < 1e-7 * np.abs(D).max()
+
+
+@pytest.mark.parametrize("arcs", [8, 16])
+@pytest.mark.parametrize("gravity", [(9.81, 0.0, 0.0), (6.9367, -6.9367, 0.0)],
+                         ids=["towards +x", "diagonal"])
+def test_releases_in_other_bending_planes_keep_the_tip_within_a_tenth_of_a_millimetre(
+        arcs, gravity):
+    """The same light-damping release with rotating slices, gravity towards +x and along the
+    diagonal (the bending plane turned by 90 and 45 degrees from the -y release above), 1 s
+    on the defaults: the tip within 0.1 mm (Euclidean) of a tight run at every output, as
+    README says for +x, -y and the diagonal (0.055 and 0.044 mm at 8 arcs, 0.070 and
+    0.056 mm at 16 when this test was written)."""
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
+                  damping_model="isotropic", slice_inertia="disk", gravity=np.array(gravity))
+    q0 = np.zeros(robot.n_dof)
+    q0[2::3] = robot.rest_lengths()
+    t_eval = np.linspace(0.0, 1.0, 101)
+    traj = simulate(robot, q0, None, 1.0, t_eval=t_eval, progress=False)
+    tight = simulate(robot, q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,
+                     atol=1e-12, progress=False)
+    assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
+    distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
+    assert 1e-6 < distance.max() < 1e-4
