@@ -155,15 +155,14 @@ def test_solve_ivp_takes_the_analytic_jacobian_with_disks():
     assert np.abs(tips["analytic"] - tips["difference"]).max() < 1e-6 * scale
 
 
-@pytest.mark.parametrize("slice_inertia", ["none", "disk"])
-def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(slice_inertia):
-    """The Cosserat comparison's light-damping release (ccdyn_studies.cosserat: two sections
-    of 8 arcs, c = 0.002, straight and horizontal at rest, gravity along -y), 1 s on the
-    defaults: the stiff default (the ESDIRK, also with rotating slices) keeps the tip's
-    Euclidean distance from a tight run under 0.1 mm at every output (rtol 3e-5 ended 0.108 mm
-    away without the disks, 0.104 mm with them)."""
-    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=8, coordinates="bending",
-                  damping_model="isotropic", slice_inertia=slice_inertia)
+def _release_against_a_tight_run(arcs, slice_inertia, gravity=None):
+    """The Cosserat comparison's light-damping release (two sections of `arcs` arcs,
+    c = 0.002, straight and horizontal at rest; gravity: the paper's, along -y, unless
+    given), 1 s on the defaults and on the ESDIRK at rtol 1e-9: (the defaults' trajectory,
+    the tip's Euclidean distance between the two at every 0.01 s)."""
+    options = {} if gravity is None else dict(gravity=np.array(gravity, float))
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
+                  damping_model="isotropic", slice_inertia=slice_inertia, **options)
     q0 = np.zeros(robot.n_dof)
     q0[2::3] = robot.rest_lengths()
     t_eval = np.linspace(0.0, 1.0, 101)
@@ -172,6 +171,17 @@ def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(
                      atol=1e-12, progress=False)
     assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
     distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
+    return traj, distance
+
+
+@pytest.mark.parametrize("slice_inertia", ["none", "disk"])
+def test_a_release_towards_minus_y_keeps_the_tip_within_a_tenth_of_a_millimetre(slice_inertia):
+    """The Cosserat comparison's light-damping release (ccdyn_studies.cosserat: two sections
+    of 8 arcs, c = 0.002, straight and horizontal at rest, gravity along -y), 1 s on the
+    defaults: the stiff default (the ESDIRK, also with rotating slices) keeps the tip's
+    Euclidean distance from a tight run under 0.1 mm at every output (rtol 3e-5 ended 0.108 mm
+    away without the disks, 0.104 mm with them)."""
+    traj, distance = _release_against_a_tight_run(8, slice_inertia)
     assert distance.max() < 1e-4
     # Newton keeps its convergence rate over a refactorization for the drift of h: one
     # iteration per stage where the rate allows (3.8 per step with disks; 4.5 when the rate
@@ -234,14 +244,5 @@ def test_releases_in_other_bending_planes_keep_the_tip_within_a_tenth_of_a_milli
     on the defaults: the tip within 0.1 mm (Euclidean) of a tight run at every output, as
     README says for +x, -y and the diagonal (0.055 and 0.044 mm at 8 arcs, 0.070 and
     0.056 mm at 16 when this test was written)."""
-    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
-                  damping_model="isotropic", slice_inertia="disk", gravity=np.array(gravity))
-    q0 = np.zeros(robot.n_dof)
-    q0[2::3] = robot.rest_lengths()
-    t_eval = np.linspace(0.0, 1.0, 101)
-    traj = simulate(robot, q0, None, 1.0, t_eval=t_eval, progress=False)
-    tight = simulate(robot, q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,
-                     atol=1e-12, progress=False)
-    assert traj.solver["method"] == "esdirk3" and traj.status == 0 and tight.status == 0
-    distance = np.linalg.norm(robot.tip_position(traj.q) - robot.tip_position(tight.q), axis=1)
+    _, distance = _release_against_a_tight_run(arcs, "disk", gravity)
     assert 1e-6 < distance.max() < 1e-4
