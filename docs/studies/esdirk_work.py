@@ -1,0 +1,122 @@
+"""The ESDIRK's work and its first steps, measured (docs/simulation.md, "The loop's own
+ESDIRK").
+
+    python -m ccdyn_studies.esdirk_work            # both parts
+    python -m ccdyn_studies.esdirk_work --work     # evaluations on the comparison's releases
+    python -m ccdyn_studies.esdirk_work --starts   # releases from bent states at rest
+
+--work: the release of `ccdyn bench --only comparison` (ccdyn_gen.bench.comparison: two
+sections of k arcs with rotating slices, bending chart, isotropic damping, straight and
+horizontal at rest under gravity, 1 s, the tip every 5 ms) for k = 4, 8, 16, light
+(c = 0.002) and Table 1's damping (c = 0.05), at rtol 1e-4, 4e-5, the defaults (1.5e-5) and
+5e-6 (24 runs): the integrator's counters (steps, right-hand-side and residual evaluations,
+error test failures, factorizations of the Newton matrix) and the tip's error against the
+converged Cosserat rod, then the evaluations summed per damping.
+
+--starts: 120 releases at rest from a bent state (every arc bent out of plane by ty, some
+also in plane by tx; 4, 8 and 16 arcs, both dampings, with and without rotating slices,
+0.2 s on the defaults), each run's status; the failures are listed.
+"""
+import argparse
+import itertools
+import sys
+import warnings
+
+import numpy as np
+
+from ccdyn_gen.bench import comparison
+
+WORK_ARCS = (4, 8, 16)
+WORK_SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5),
+                 "defaults": {}, "rtol 5e-6": dict(rtol=5e-6)}
+START_ARCS = (4, 8, 16)
+START_BENDS = (1e-4, 1.25e-3, 5e-3, 2e-2, 0.1)   # rad out of plane per arc
+START_IN_PLANE = (0.0, 0.01)                      # rad in plane per arc
+
+
+def _release_state(robot):
+    q0 = np.zeros(robot.n_dof)
+    q0[2::3] = robot.rest_lengths()
+    return q0
+
+
+def work(arcs=WORK_ARCS, settings=WORK_SETTINGS, dampings=tuple(comparison.DAMPINGS)):
+    """One dict per run (damping, arcs, setting, steps, evaluations, error_test_failures,
+    setups, error_mm) of the comparison's release with rotating slices."""
+    tips, _ = comparison.reference()
+    rows = []
+    for name in dampings:
+        t_ref, ref = tips[name]
+        for k in arcs:
+            robot = comparison.ccdyn_robot(k, comparison.DAMPINGS[name], "disk")
+            q0 = _release_state(robot)
+            for setting, options in settings.items():
+                traj = robot.simulate(q0, None, 1.0, t_eval=t_ref, progress=False, **options)
+                s = traj.stats
+                rows.append(dict(damping=name, arcs=k, setting=setting, status=traj.status,
+                                 steps=s["steps"], evaluations=s["rhs"],
+                                 error_test_failures=s["error_test_failures"],
+                                 setups=s["linear_setups"],
+                                 error_mm=1e3 * comparison.tip_error(
+                                     robot.tip_position(traj.q), ref)))
+    return rows
+
+
+def starts(arcs=START_ARCS, bends=START_BENDS, in_plane=START_IN_PLANE, duration=0.2,
+           dampings=tuple(comparison.DAMPINGS), slice_inertias=("none", "disk")):
+    """One dict per release from a bent state at rest (damping, arcs, slice_inertia, ty, tx,
+    status, steps, error_test_failures, message)."""
+    rows = []
+    for name, k, si in itertools.product(dampings, arcs, slice_inertias):
+        robot = comparison.ccdyn_robot(k, comparison.DAMPINGS[name], si)
+        for ty, tx in itertools.product(bends, in_plane):
+            q0 = _release_state(robot)
+            q0[1::3], q0[0::3] = ty, tx
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")   # a stopped run is a row, not a warning
+                traj = robot.simulate(q0, None, duration, progress=False)
+            rows.append(dict(damping=name, arcs=k, slice_inertia=si, ty=ty, tx=tx,
+                             status=traj.status, steps=traj.stats["steps"],
+                             error_test_failures=traj.stats["error_test_failures"],
+                             message=traj.message))
+    return rows
+
+
+def print_work(rows, file=sys.stdout):
+    print("| damping | arcs | setting | steps | evaluations | error test failures | "
+          "factorizations | tip error (mm) |", file=file)
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |", file=file)
+    for r in rows:
+        print(f"| {r['damping']} | {r['arcs']} | {r['setting']} | {r['steps']} | "
+              f"{r['evaluations']} | {r['error_test_failures']} | {r['setups']} | "
+              f"{r['error_mm']:.4f} |", file=file)
+    for name in dict.fromkeys(r["damping"] for r in rows):
+        total = sum(r["evaluations"] for r in rows if r["damping"] == name)
+        print(f"\n{name}: {total} evaluations in all", file=file)
+
+
+def print_starts(rows, file=sys.stdout):
+    failed = [r for r in rows if r["status"] < 0]
+    for r in failed:
+        print(f"failed: {r['damping']}, {r['arcs']} arcs, slice_inertia={r['slice_inertia']}, "
+              f"ty {r['ty']:g}, tx {r['tx']:g}: {r['message']}", file=file)
+    print(f"{len(failed)} of {len(rows)} releases from a bent state stopped early", file=file)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m ccdyn_studies.esdirk_work",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--work", action="store_true", help="only the evaluations")
+    parser.add_argument("--starts", action="store_true", help="only the bent starts")
+    args = parser.parse_args(argv)
+    both = not (args.work or args.starts)
+    if args.work or both:
+        print_work(work())
+    if args.starts or both:
+        if both:
+            print()
+        print_starts(starts())
+
+
+if __name__ == "__main__":
+    main()
