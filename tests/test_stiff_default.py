@@ -293,3 +293,33 @@ def test_a_failure_at_a_straight_arc_with_the_paper_damping_says_why():
     smooth = simulate(robot.with_options(damping_model="isotropic"), q0, qd0, 0.05,
                       progress=False)
     assert smooth.status == 0 and "straight" not in smooth.message
+
+
+def test_the_stiff_default_runs_from_random_states_of_smooth_robots():
+    """Robustness: 40 robots of 1 to 3 sections of 2 to 16 arcs (isotropic damping, the
+    model that is smooth at straight; light to heavy damping; with and without rotating
+    slices), half of them bent alike out of plane at rest, half from a random bent, moving
+    state, with and without constant actuator forces, 0.1 s on the defaults: every run
+    reaches the end (a sweep like this found the first-step failure of
+    test_a_bent_robot_released_at_rest_starts_as_after_a_jump)."""
+    rng = np.random.default_rng(20261224)
+    stopped = []
+    for trial in range(40):
+        sections, arcs = int(rng.integers(1, 4)), int(rng.choice([2, 4, 8, 16]))
+        damping = float(rng.choice([0.0005, 0.002, 0.05, 0.2]))
+        slices = str(rng.choice(["none", "disk"]))
+        robot = Robot([Segment.paper(damping=damping)] * sections, arcs=arcs,
+                      coordinates="bending", damping_model="isotropic", slice_inertia=slices)
+        n = robot.n_dof
+        bend = min(1.0, 8 * float(rng.choice([1e-4, 1e-3, 1e-2, 0.1, 0.5])) / arcs)   # rad
+        q0, qd0 = np.zeros(n), rng.normal(0.0, float(rng.choice([0.0, 0.01, 1.0])), n)
+        if trial % 4 < 2:   # bent alike at rest (off the slow manifold, as a release)
+            q0[1::3], qd0[:] = bend, 0.0
+        else:
+            q0[0::3], q0[1::3] = rng.normal(0.0, bend, n // 3), rng.normal(0.0, bend, n // 3)
+        q0[2::3], qd0[2::3] = robot.rest_lengths(), 0.01 * qd0[2::3]
+        tau = rng.normal(0.0, 0.05, 3 * sections) if trial % 2 else None
+        traj = simulate(robot, q0, qd0, 0.1, actuation=tau, progress=False)
+        if traj.status != 0:
+            stopped.append((sections, arcs, damping, slices, bend, traj.message))
+    assert stopped == []
