@@ -163,8 +163,7 @@ def _release_against_a_tight_run(arcs, slice_inertia, gravity=None):
     options = {} if gravity is None else dict(gravity=np.array(gravity, float))
     robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=arcs, coordinates="bending",
                   damping_model="isotropic", slice_inertia=slice_inertia, **options)
-    q0 = np.zeros(robot.n_dof)
-    q0[2::3] = robot.rest_lengths()
+    q0 = robot.state_from_curvature(0.0, 0.0)
     t_eval = np.linspace(0.0, 1.0, 101)
     traj = simulate(robot, q0, None, 1.0, t_eval=t_eval, progress=False)
     tight = simulate(robot, q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,

@@ -265,8 +265,8 @@ def test_a_bent_robot_released_at_rest_starts_as_after_a_jump(slice_inertia):
     first step now cuts a repeated failure to a fifth, as after a jump of the input."""
     robot = Robot([Segment.paper(damping=0.05)] * 2, arcs=16, coordinates="bending",
                   damping_model="isotropic", slice_inertia=slice_inertia)
-    q0 = np.zeros(robot.n_dof)
-    q0[1::3], q0[2::3] = 1.25e-3, robot.rest_lengths()
+    q0 = robot.state_from_curvature(0.0, 0.0)
+    q0[1::3] = 1.25e-3
     t = np.linspace(0.0, 0.2, 41)
     traj = simulate(robot, q0, None, 0.2, t_eval=t, progress=False)
     assert traj.status == 0 and traj.solver["method"] == "esdirk3"
@@ -282,8 +282,7 @@ def test_a_failure_at_a_straight_arc_with_the_paper_damping_says_why():
     ESDIRK at t = 0, and the message names the arc and the smooth alternative, which runs."""
     robot = Robot([Segment.paper(damping=0.2)] * 2, arcs=12, coordinates="bending",
                   damping_model="paper")
-    q0, qd0 = np.zeros(robot.n_dof), np.zeros(robot.n_dof)
-    q0[2::3] = robot.rest_lengths()
+    q0, qd0 = robot.state_from_curvature(0.0, 0.0), np.zeros(robot.n_dof)
     qd0[0::3] = np.resize([1.0, -1.0], robot.n_segments)
     with pytest.warns(simulate_module.SimulationStopped):
         traj = simulate(robot, q0, qd0, 0.05, progress=False)
@@ -312,12 +311,13 @@ def test_the_stiff_default_runs_from_random_states_of_smooth_robots():
                       coordinates="bending", damping_model="isotropic", slice_inertia=slices)
         n = robot.n_dof
         bend = min(1.0, 8 * float(rng.choice([1e-4, 1e-3, 1e-2, 0.1, 0.5])) / arcs)   # rad
-        q0, qd0 = np.zeros(n), rng.normal(0.0, float(rng.choice([0.0, 0.01, 1.0])), n)
+        q0 = robot.state_from_curvature(0.0, 0.0)
+        qd0 = rng.normal(0.0, float(rng.choice([0.0, 0.01, 1.0])), n)
         if trial % 4 < 2:   # bent alike at rest (off the slow manifold, as a release)
             q0[1::3], qd0[:] = bend, 0.0
         else:
             q0[0::3], q0[1::3] = rng.normal(0.0, bend, n // 3), rng.normal(0.0, bend, n // 3)
-        q0[2::3], qd0[2::3] = robot.rest_lengths(), 0.01 * qd0[2::3]
+        qd0[2::3] *= 0.01
         tau = rng.normal(0.0, 0.05, 3 * sections) if trial % 2 else None
         traj = simulate(robot, q0, qd0, 0.1, actuation=tau, progress=False)
         if traj.status != 0:

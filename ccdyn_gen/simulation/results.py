@@ -118,7 +118,7 @@ def paper_damping_hint(robot, q):
     state q (n,); else "". That force's direction is the bending direction, which jumps as an
     arc passes straight (docs/model.md, "Damping models"), and the implicit methods' Newton
     iteration and error test do not get across the jump."""
-    if getattr(robot, "damping_model", None) != "paper" or robot.coordinates != "bending":
+    if robot.damping_model != "paper" or robot.coordinates != "bending":
         return ""
     theta = np.hypot(np.asarray(q[0::3], float), np.asarray(q[1::3], float))
     damped = np.array([seg.damping > 0 for seg in robot.segments])

@@ -34,12 +34,6 @@ START_BENDS = (1e-4, 1.25e-3, 5e-3, 2e-2, 0.1)   # rad out of plane per arc
 START_IN_PLANE = (0.0, 0.01)                      # rad in plane per arc
 
 
-def _release_state(robot):
-    q0 = np.zeros(robot.n_dof)
-    q0[2::3] = robot.rest_lengths()
-    return q0
-
-
 def work(arcs=WORK_ARCS, settings=WORK_SETTINGS, dampings=tuple(comparison.DAMPINGS)):
     """One dict per run (damping, arcs, setting, steps, evaluations, error_test_failures,
     setups, error_mm) of the comparison's release with rotating slices."""
@@ -49,7 +43,7 @@ def work(arcs=WORK_ARCS, settings=WORK_SETTINGS, dampings=tuple(comparison.DAMPI
         t_ref, ref = tips[name]
         for k in arcs:
             robot = comparison.ccdyn_robot(k, comparison.DAMPINGS[name], "disk")
-            q0 = _release_state(robot)
+            q0 = robot.state_from_curvature(0.0, 0.0)   # straight, rest lengths
             for setting, options in settings.items():
                 traj = robot.simulate(q0, None, 1.0, t_eval=t_ref, progress=False, **options)
                 s = traj.stats
@@ -70,7 +64,7 @@ def starts(arcs=START_ARCS, bends=START_BENDS, in_plane=START_IN_PLANE, duration
     for name, k, si in itertools.product(dampings, arcs, slice_inertias):
         robot = comparison.ccdyn_robot(k, comparison.DAMPINGS[name], si)
         for ty, tx in itertools.product(bends, in_plane):
-            q0 = _release_state(robot)
+            q0 = robot.state_from_curvature(0.0, 0.0)
             q0[1::3], q0[0::3] = ty, tx
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")   # a stopped run is a row, not a warning
