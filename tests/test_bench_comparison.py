@@ -83,6 +83,46 @@ def test_the_verdict_takes_the_fastest_ccdyn_row_at_an_equal_or_smaller_error():
     assert met is False and lines[0].endswith("no ccdyn row is as accurate: not met")
 
 
+def test_the_paired_verdict_takes_the_best_paired_ratio_of_the_fastest_candidates():
+    """With paired timing the ratio is the pairing's, not the table's: of the table's
+    CANDIDATES fastest rows as accurate as the chain, the one whose paired ratio is largest
+    (here the table's second fastest); a row slower than those is not re-timed."""
+    rows = [_row("ccdyn", f"row {k}", (300 - 10 * k, 0.4), (300, 0.05)) for k in range(5)]
+    rows.append(_row("mujoco", "chain A", (20, 0.5), (20, 0.1)))
+    paired_ratios = {"row 0": 2.5, "row 1": 3.2, "row 2": 1.0, "row 3": 9.0, "row 4": 9.0}
+    asked = []
+
+    def paired(chain, ccdyn, name):
+        assert chain["label"] == "chain A"
+        asked.append((ccdyn["label"], name))
+        return paired_ratios[ccdyn["label"]]
+    lines, met = comparison.verdict(rows, paired=paired)
+    assert met is True and len(lines) == 2
+    assert sorted(label for label, name in asked if name == "light") == [
+        "row 0", "row 1", "row 2"][:comparison.CANDIDATES]
+    assert "row 1 (0.40 mm, 290x): 3.2 times as fast, paired (the median of 7 rounds" in lines[0]
+    assert "(met: 3 asked)" in lines[0]
+
+
+def test_paired_ratio_is_the_median_of_rounds_of_blocks():
+    """Each round: a block of the chain's runs, then one of ccdyn's; a block's time is the
+    median of its runs after the first (cold) one."""
+    order = []
+    walls = iter([9.0, 2.0, 2.0, 9.0, 1.0, 1.0,      # round 1: chain 2, ccdyn 1 -> 2
+                  9.0, 4.0, 4.0, 9.0, 1.0, 1.0,      # round 2: 4
+                  9.0, 3.0, 3.0, 9.0, 2.0, 2.0])     # round 3: 1.5
+
+    def chain():
+        order.append("chain")
+        return next(walls), None
+
+    def ccdyn():
+        order.append("ccdyn")
+        return next(walls), None
+    assert comparison.paired_ratio(chain, ccdyn, rounds=3, block=3) == 2.0
+    assert order == (["chain"] * 3 + ["ccdyn"] * 3) * 3
+
+
 def test_a_setting_that_does_not_apply_is_a_note_not_a_crash(monkeypatch):
     def refuses(*args, **kwargs):
         raise ValueError("method='esdirk3' needs the analytic Jacobian\nmore")
@@ -187,8 +227,8 @@ def test_a_ccdyn_run_that_stops_early_is_a_note(monkeypatch):
     class Stops:
         n_dof = 6
 
-        def rest_lengths(self):
-            return np.full(2, 0.24)
+        def state_from_curvature(self, *kappas):
+            return np.array([0.0, 0.0, 0.24] * 2)
 
         def simulate(self, q0, qd0, duration, t_eval=None, **options):
             return SimpleNamespace(status=-1, message="the arc went straight", solver={},

@@ -25,3 +25,24 @@ def test_a_bent_start_at_rest_runs_and_the_summary_counts_the_failures():
     text = out.getvalue()
     assert "failed: table1, 16 arcs, slice_inertia=none, ty 0.00125, tx 0: stopped" in text
     assert text.rstrip().endswith("1 of 2 releases from a bent state stopped early")
+
+
+def test_the_orders_part_times_both_esdirks_on_the_same_tolerances():
+    rows = esdirk_work.orders(arcs=(2,), rtols={"defaults": None}, dampings=("table1",),
+                              repeat=1)
+    assert [r["method"] for r in rows] == ["esdirk3", "esdirk4"]
+    assert all(r["status"] == 0 and r["wall_ms"] > 0 for r in rows)
+    third, fourth = rows
+    assert fourth["steps"] < third["steps"]                  # the fourth order's longer steps
+    assert abs(fourth["error_mm"] - third["error_mm"]) < 0.05   # the arcs' error dominates
+    out = io.StringIO()
+    esdirk_work.print_orders(rows, file=out)
+    text = out.getvalue()
+    assert text.count("| table1 | 2 | defaults |") == 1
+    assert "table1: esdirk3 " in text and " in all (" in text
+
+
+def test_a_bent_start_runs_on_the_fourth_order_esdirk():
+    rows = esdirk_work.starts(arcs=(16,), bends=(1.25e-3,), in_plane=(0.0,), duration=0.05,
+                              dampings=("table1",), slice_inertias=("none",), method="esdirk4")
+    assert [r["status"] for r in rows] == [0]

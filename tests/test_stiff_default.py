@@ -323,3 +323,26 @@ def test_the_stiff_default_runs_from_random_states_of_smooth_robots():
         if traj.status != 0:
             stopped.append((sections, arcs, damping, slices, bend, traj.message))
     assert stopped == []
+
+
+def test_stiff_tolerances_are_the_stiff_defaults_own():
+    """simulate.stiff_tolerances(robot): the stiff default's rtol and per-state atol, so that
+    naming its method with them is the default run bit for bit (and method="esdirk4" with them
+    is the fourth-order ESDIRK under the same error test)."""
+    from ccdyn_gen.simulation.simulate import STIFF_SOLVER, stiff_tolerances
+    robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic", slice_inertia="disk")
+    q0 = robot.state_from_curvature(0.13, 0.0)
+    default = robot.simulate(q0, None, 0.05, progress=False)
+    tolerances = stiff_tolerances(robot)
+    named = robot.simulate(q0, None, 0.05, progress=False, method=STIFF_SOLVER["method"],
+                           **tolerances)
+    assert default.solver["method"] == named.solver["method"] == "esdirk3"
+    np.testing.assert_array_equal(named.q, default.q)
+    assert named.n_steps == default.n_steps
+    assert tolerances["rtol"] == STIFF_SOLVER["rtol"] and tolerances["atol"].shape == (48,)
+    assert stiff_tolerances(robot, 1e-4)["rtol"] == 1e-4
+    fourth = robot.simulate(q0, None, 0.05, progress=False, method="esdirk4", **tolerances)
+    assert fourth.status == 0 and fourth.solver["method"] == "esdirk4"
+    assert fourth.n_steps < default.n_steps
+    assert np.abs(robot.tip_position(fourth.q) - robot.tip_position(default.q)).max() < 1e-4

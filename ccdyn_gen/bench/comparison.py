@@ -11,7 +11,9 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
   on simulate's defaults and with the defaults' rtol (1.5e-5) loosened to 4e-5 and 1e-4 or
   tightened to 5e-6, 5e-7 and 1e-8 (SETTINGS: simulate(..., rtol=...) keeps the method and
   the absolute tolerances that the defaults choose; at 1e-8 the absolute tolerances set the
-  steps): a factor of about 3 between neighbours, as the chains' time steps below;
+  steps): a factor of about 3 between neighbours, as the chains' time steps below; and the
+  fourth-order ESDIRK (method="esdirk4", the defaults' tolerances at rtol 1e-4, 1.5e-5, 5e-6
+  and 5e-7);
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
   extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
   of the release: the cheapest chain for this case, so the strictest comparison) and with
@@ -36,6 +38,7 @@ import numpy as np
 
 from ..model.robot import Robot
 from ..model.segment import Segment
+from ..simulation.solvers.policy import stiff_tolerances
 
 REFERENCE = Path(__file__).with_name("rod_reference.json")
 DAMPINGS = {"light": 0.002, "table1": 0.05}   # N m^3 s per section
@@ -45,9 +48,24 @@ SPEEDUP = 3.0
 #: the ccdyn rows' settings: simulate(..., **SETTINGS[name]); a looser rtol is faster where
 #: the arcs' own error dominates, a tighter one reaches the model's error at 12 and 16 arcs
 #: (at 1e-8 the defaults' absolute tolerances, 1e-8 m or rad and 1e-6 per s, set the steps)
+#: The "esdirk4" rows run the fourth-order ESDIRK (method="esdirk4") under the stiff default's
+#: tolerances at that rtol (simulate.stiff_tolerances; "esdirk4": its rtol, 1.5e-5).
 SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "defaults": {},
             "rtol 5e-6": dict(rtol=5e-6), "rtol 5e-7": dict(rtol=5e-7),
-            "rtol 1e-8": dict(rtol=1e-8)}
+            "rtol 1e-8": dict(rtol=1e-8),
+            "esdirk4, rtol 1e-4": dict(method="esdirk4", rtol=1e-4),
+            "esdirk4": dict(method="esdirk4"),
+            "esdirk4, rtol 5e-6": dict(method="esdirk4", rtol=5e-6),
+            "esdirk4, rtol 5e-7": dict(method="esdirk4", rtol=5e-7)}
+
+
+def setting_options(robot, setting):
+    """simulate's keywords of a setting for this robot: SETTINGS[setting], with the stiff
+    default's tolerances where it names the fourth-order ESDIRK."""
+    options = dict(SETTINGS[setting])
+    if options.get("method") == "esdirk4":
+        options.update(stiff_tolerances(robot, options.get("rtol")))
+    return options
 FULL = dict(arcs=(4, 6, 8, 12, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
             chains=((10, 2.5e-3, "x"), (10, 1e-3, "x"), (20, 2.5e-3, "x"), (20, 1e-3, "x"),
                     (40, 1e-3, "x"), (40, 5e-4, "x"), (40, 2.5e-4, "x"), (80, 2.5e-4, "x"),
@@ -99,11 +117,11 @@ def ccdyn_robot(arcs, damping, slice_inertia="none"):
                  slice_inertia=slice_inertia, backend="c")
 
 
-def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
+def ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref):
+    """run() -> (wall s, Trajectory) of one ccdyn row's release, warmed up (built, loaded)."""
     robot = ccdyn_robot(arcs, damping, slice_inertia)
-    u0 = np.zeros(robot.n_dof)
-    u0[2::3] = robot.rest_lengths()
-    options = SETTINGS[setting]
+    u0 = robot.state_from_curvature(0.0, 0.0)   # straight, rest lengths
+    options = setting_options(robot, setting)
     robot.simulate(u0, None, 2e-3, progress=False, **options)   # warm-up (build, load)
 
     def run():
@@ -111,7 +129,13 @@ def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
         traj = robot.simulate(u0, None, float(t_ref[-1]), t_eval=t_ref, progress=False,
                               **options)
         return time.perf_counter() - start, traj
+    run.robot = robot
+    return run
 
+
+def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
+    run = ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref)
+    robot = run.robot
     wall, traj, runs = _timed(run, repeat)
     if traj.status != 0 or traj.t.size != t_ref.size:
         raise FloatingPointError(f"the run stopped at t = {traj.t[-1]:.4g} s (status "
@@ -122,7 +146,8 @@ def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
 
 
 # ---- MuJoCo ----------------------------------------------------------------------------------
-def chain_row(n, dt, hinges, damping, t_ref, repeat):
+def chain_runner(n, dt, hinges, damping, t_ref):
+    """run() -> (wall s of the stepping, tip (K, 3)) of one chain row's release, warmed up."""
     from . import mujoco_chain
     duration = float(t_ref[-1])
     sample = float(t_ref[1] - t_ref[0])
@@ -132,7 +157,12 @@ def chain_row(n, dt, hinges, damping, t_ref, repeat):
         return wall, tip
 
     mujoco_chain.release(n, dt, damping, sample, sample, hinges=hinges)   # warm-up
+    return run
 
+
+def chain_row(n, dt, hinges, damping, t_ref, repeat):
+    duration = float(t_ref[-1])
+    run = chain_runner(n, dt, hinges, damping, t_ref)
     wall, tip, runs = _timed(run, repeat)
     return dict(wall=wall, runs=runs, steps=int(round(duration / dt)), tip=tip,
                 note="implicitfast")
@@ -264,10 +294,39 @@ def table(rows):
                                for note, labels in notes.items()]
 
 
-def verdict(rows):
+#: the verdict's paired timing: the table's CANDIDATES fastest ccdyn rows as accurate as a
+#: chain, each timed against the chain in PAIRED_ROUNDS rounds of a block of BLOCK runs of
+#: the chain then a block of BLOCK runs of the ccdyn row; a block's time is the median of its
+#: runs after the first (which refills the caches the other's block emptied), a round's ratio
+#: chain block / ccdyn block, and the pair's ratio the median of its rounds. The table's rows
+#: run one after another, minutes apart on a whole `ccdyn bench`, so a change of the
+#: machine's load between them moves their ratio (by up to 2x on this 2-CPU machine);
+#: the rounds see the same load. Single runs alternating instead cost ccdyn 8 to 20 % (cold
+#: caches after each chain run: its generated kernels are the larger code).
+CANDIDATES = 3
+PAIRED_ROUNDS = 7
+BLOCK = 3
+
+
+def paired_ratio(chain_run, ccdyn_run, rounds=PAIRED_ROUNDS, block=BLOCK):
+    """The median over `rounds` of (chain block time / ccdyn block time), each block `block`
+    runs in a row and its time the median of all but its first run."""
+    def block_time(run):
+        walls = [run()[0] for _ in range(block)]
+        return float(np.median(walls[1:] if block > 1 else walls))
+    ratios = []
+    for _ in range(rounds):
+        chain_wall = block_time(chain_run)
+        ratios.append(chain_wall / block_time(ccdyn_run))
+    return float(np.median(ratios))
+
+
+def verdict(rows, paired=None):
     """For every MuJoCo row under ERROR_LIMITS: ccdyn's fastest row with an equal or smaller
-    error and the speed ratio. Returns (lines, met: whether every ratio >= SPEEDUP, or None
-    when there was no MuJoCo row to compare with)."""
+    error and the speed ratio: the table's, or with paired(chain_row, ccdyn_row, damping) ->
+    ratio (paired_ratio of their runs) the largest paired ratio of the CANDIDATES fastest such
+    rows. Returns (lines, met: whether every ratio >= SPEEDUP, or None when there was no
+    MuJoCo row to compare with)."""
     lines = []
     met = None
     for name, limit in ERROR_LIMITS.items():
@@ -283,8 +342,17 @@ def verdict(rows):
                 lines.append(f"{head}: no ccdyn row is as accurate: not met")
                 met = False
                 continue
-            best = max(better, key=lambda r: r[name]["real_time"])
-            ratio = best[name]["real_time"] / chain[name]["real_time"]
+            how = ""
+            if paired is None:
+                best = max(better, key=lambda r: r[name]["real_time"])
+                ratio = best[name]["real_time"] / chain[name]["real_time"]
+            else:
+                fastest = sorted(better, key=lambda r: -r[name]["real_time"])[:CANDIDATES]
+                ratio, best = max(((paired(chain, r, name), r) for r in fastest),
+                                  key=lambda pair: pair[0])
+                how = (f", paired (the median of {PAIRED_ROUNDS} rounds of {BLOCK} runs of "
+                       f"each in turn, the best of the table's {len(fastest)} fastest as "
+                       "accurate)")
             ok = ratio >= SPEEDUP
             met = ok if met is None else (met and ok)
             shown = f"{ratio:.3g}"
@@ -292,7 +360,7 @@ def verdict(rows):
                 shown = f"{ratio:.4f}".rstrip("0")
             lines.append(f"{head}: fastest ccdyn at an equal or smaller error is "
                          f"{best['label']} ({best[name]['error'] * 1e3:.2f} mm, "
-                         f"{best[name]['real_time']:.3g}x): {shown} times as fast "
+                         f"{best[name]['real_time']:.3g}x): {shown} times as fast{how} "
                          f"({'met' if ok else 'not met'}: {SPEEDUP:g} asked)")
     return lines, met
 
@@ -332,6 +400,30 @@ def _progress(line):
     print(f"ccdyn bench: {line}", file=sys.stderr, flush=True)
 
 
+def _pairing(config, path):
+    """paired(chain_row, ccdyn_row, damping) for verdict: paired_ratio of the two rows' runs
+    (each row's runner made once)."""
+    tips, _ = reference(path)
+    runners = {}
+
+    def runner(row, name):
+        key = (row["label"], name)
+        if key not in runners:
+            t_all, _ = tips[name]
+            t_ref = t_all[t_all <= config["duration"] + 1e-9]
+            if row["kind"] == "ccdyn":
+                runners[key] = ccdyn_runner(row["arcs"], row["slice_inertia"], row["setting"],
+                                            DAMPINGS[name], t_ref)
+            else:
+                runners[key] = chain_runner(row["n"], row["dt"], row["hinges"],
+                                            DAMPINGS[name], t_ref)
+        return runners[key]
+
+    def paired(chain, ccdyn, name):
+        return paired_ratio(runner(chain, name), runner(ccdyn, name))
+    return paired
+
+
 def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE,
          progress=_progress):
     """Print the comparison: the table, its notes, the MuJoCo chain's check and the
@@ -355,7 +447,7 @@ def main(quick=False, full=False, file=sys.stdout, config=None, path=REFERENCE,
               "the sag) against the converged rod's:\n", file=file)
         for line in check_lines:
             print(f"- {line}", file=file)
-    lines, met = verdict(rows)
+    lines, met = verdict(rows, paired=_pairing(config, path))
     print(f"\nFor every MuJoCo row under {ERROR_LIMITS['light'] * 1e3:g} mm (light) or "
           f"{ERROR_LIMITS['table1'] * 1e3:g} mm (table1), ccdyn's fastest row with an equal "
           "or smaller error:\n", file=file)

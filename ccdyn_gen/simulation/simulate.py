@@ -13,7 +13,8 @@ two integrators:
 - ``integrator="compiled"`` (default on the C backend; ``"cvode"`` is its old name, still
   taken): the compiled loop (:mod:`ccdyn_gen.simulation.solvers.compiled`), one C driver
   running the C forward dynamics with no Python in the loop, by SUNDIALS CVODE's Adams or BDF
-  or the loop's own ESDIRK ("esdirk3", the stiff default); root finding stops the run at the
+  or the loop's own ESDIRKs ("esdirk3", the stiff default, and "esdirk4"); root finding stops
+  the run at the
   edge of the valid region; batches run on all cores. A callable actuation is called from C
   through a cffi callback.
 - ``integrator="solve_ivp"`` (default on the NumPy backend, or when ``method`` names a SciPy
@@ -52,7 +53,8 @@ from .solvers.policy import (CVODE_METHODS, CVODE_OPTIONS, COMPILED_METHODS,  # 
                              COMPILED_OPTIONS, DEFAULT_SOLVER, DEFAULT_SOLVERS,
                              INTEGRATOR_ALIASES, INTEGRATORS, JACOBIAN_METHODS,
                              SOLVE_IVP_DEFAULT_JACOBIAN, SOLVE_IVP_DEFAULTS, STIFF_SOLVER,
-                             STIFF_SOLVER_BDF, STIFFNESS_RATIO, extension_rate_atol, stiffness)
+                             STIFF_SOLVER_BDF, STIFFNESS_RATIO, extension_rate_atol, stiffness,
+                             stiff_tolerances)
 from ..core import validation
 from ..core.conditioning import IllConditionedWarning
 from .trajectory import (Trajectory, actuator_lengths, column_names,  # noqa: F401
@@ -84,8 +86,10 @@ def simulate(robot, q0, qd0, duration, actuation=None, t_eval=None, progress=Non
     integrator: "compiled" (default on the C backend: the compiled loop, whatever its
       method; "cvode" is its old name, still taken) or "solve_ivp" (default on the NumPy
       backend, and when `method` is a SciPy solver name). Trajectories record "compiled".
-    method, rtol, atol: compiled: "adams" (default), "bdf" or "esdirk3" (the loop's own
-      L-stable ESDIRK; the stiff default, STIFF_SOLVER, chosen by stiffness()); solve_ivp: "RK45", "DOP853",
+    method, rtol, atol: compiled: "adams" (default), "bdf", "esdirk3" (the loop's own
+      L-stable ESDIRK; the stiff default, STIFF_SOLVER, chosen by stiffness()) or "esdirk4"
+      (its fourth-order sibling: fewer steps for lightly damped sections of several arcs;
+      with the stiff default's tolerances: **stiff_tolerances(robot)); solve_ivp: "RK45", "DOP853",
       "Radau", "BDF", "LSODA" or an OdeSolver subclass. Defaults: DEFAULT_SOLVERS (cvode
       Adams rtol 1e-6 atol 1e-8; NumPy backend Radau rtol 1e-4 atol 1e-6) and
       SOLVE_IVP_DEFAULTS (C backend LSODA rtol 1e-6 atol 1e-8), chosen by measurement

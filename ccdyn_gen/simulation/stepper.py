@@ -55,8 +55,8 @@ class Stepper:
     """A fixed-rate stepper of one robot (batch=None) or of B copies of it (batch=B).
 
     robot: a Robot (C backend). dt: the step (s), finite and > 0. method: the compiled loop's
-    "adams", "bdf" or "esdirk3", or None for simulate's choice (the stiff default for a stiff
-    robot). batch: None for one robot (states (n,), actuation (n_act,)), or B >= 1 (states
+    "adams", "bdf", "esdirk3" or "esdirk4", or None for simulate's choice (the stiff default
+    for a stiff robot). batch: None for one robot (states (n,), actuation (n_act,)), or B >= 1 (states
     (B, n), actuation (B, n_act); each robot its own run, all stepped by one C call).
     threads (a batch only): the threads that step it, each a contiguous share of the B robots
     in one C call; None: as many as CPUs, at most one per robot (1: the calling thread only).

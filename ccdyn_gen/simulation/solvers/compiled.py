@@ -1,7 +1,7 @@
 """The compiled simulation loop (``integrator="compiled"``; "cvode" is its old name): one C
 driver (csrc/ccdyn_loop.c) running the C forward dynamics with no Python in the loop, whatever
 its method: SUNDIALS CVODE's Adams and BDF (:mod:`.cvode`, csrc/ccdyn_cvode.c) or the loop's
-own ESDIRK3(2)4L[2]SA (:mod:`.esdirk`, csrc/ccdyn_esdirk.c).
+own ESDIRK3(2)4L[2]SA and ESDIRK4(3)6L[2]SA (:mod:`.esdirk`, csrc/ccdyn_esdirk.c).
 
     from ccdyn_gen.simulation.cvode import integrate, integrate_batch   # or .solvers.compiled
     res = integrate(robot, q0, qd0, 2.0, actuation=tau)        # res.t, res.q, res.qd, ...
@@ -55,7 +55,8 @@ from .interrupts import (Interrupt, interruptible, map_interruptibly,  # noqa: F
                          on_main_thread as _on_main_thread)
 
 #: METHODS: the loop's methods, CVODE's Adams and BDF (cvode.METHODS) and its own L-stable
-#: third-order ESDIRK (esdirk.METHODS); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK. FAMILIES: each
+#: ESDIRKs of third and fourth order (esdirk.METHODS); CCDYN_CVODE_ADAMS, _BDF, _ESDIRK,
+#: _ESDIRK4. FAMILIES: each
 #: method's module (its OPTIONS). JACOBIANS: the Jacobian of the right-hand side for
 #: Newton's method (CCDYN_JACOBIAN_*). All in handle.
 
@@ -91,14 +92,15 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       GIL and a Python call per evaluation; in a batch the threads then take turns in
       Python).
     t_eval: increasing output times in [0, duration] (default: 0 and duration).
-    method "adams" | "bdf" (CVODE) | "esdirk3" (the loop's own ESDIRK3(2)4L[2]SA: Newton by
-      blocks, the analytic Jacobian), rtol, atol (scalar or 2n).
+    method "adams" | "bdf" (CVODE) | "esdirk3" | "esdirk4" (the loop's own ESDIRK3(2)4L[2]SA
+      and ESDIRK4(3)6L[2]SA: Newton by blocks, the analytic Jacobian), rtol, atol (scalar or
+      2n).
     options: the method's own, by name (its family's OPTIONS, cvode.OPTIONS or
       esdirk.OPTIONS; None or left out: the default): nonlinear "newton" | "fixed-point",
       max_steps (whole run; None: no limit), first_step, max_step (None: the integrator's),
       max_order (None: CVODE's; Adams and BDF only), linear_solver "block" | "dense"
-      (LINEAR_SOLVERS; default DEFAULT_LINEAR_SOLVER, and "block" for "esdirk3", which has
-      no dense solve). An unknown name raises TypeError.
+      (LINEAR_SOLVERS; default DEFAULT_LINEAR_SOLVER, and "block" for the ESDIRKs, which
+      have no dense solve). An unknown name raises TypeError.
     events: a list of Event (default: edge_events(robot, chart, theta_min, r_min)).
     on_chunk(t, dynamics_calls): called after each of the `chunks` equal spans of time
       (without on_chunk the run is one span: one C call, the same steps).
@@ -111,7 +113,7 @@ def integrate(robot, q0, qd0, duration, actuation=None, t_eval=None, *, method=D
       (their stiffness added by differences in C).
     generalized_force: None or gen(t, q, qd) -> n generalized forces added to the right-hand
       side at every evaluation (through a cffi callback); the Jacobian is then "difference",
-      so method="esdirk3" is refused (use "bdf").
+      so the ESDIRKs are refused (use "bdf").
     contact: None, a ContactModel or (obstacles, law, stations): contact with obstacles at
       stations, evaluated in C (handle.py's docstring); it keeps the analytic Jacobian. The
       result's `contact` then holds the contact at the returned states (result.t), from C

@@ -12,13 +12,13 @@ compiled.integrate / run_checked, which pass them on):
   station]; body (m,) bools, True where the wrench is in the station's own frame (rotated to
   world by the station's rotation at each evaluation), False for the world frame. None or
   m = 0: none. The right-hand side adds sum_k J(s_k)^T [F_k; M_k]. They keep the analytic
-  Jacobian (and so method="esdirk3"): the loop takes the inverse dynamics' derivatives at the
+  Jacobian (and so the ESDIRKs): the loop takes the inverse dynamics' derivatives at the
   qdd with the loads and adds the loads' stiffness d gen / dq by central differences in C.
 - ``generalized_force=None | callable``: gen(t, q, qd) -> n floats (the robot's chart), added
   to the right-hand side at every evaluation (time- or state-dependent loads, e.g. drag:
   J(q, s)^T [F(t, p, v); M]); its derivatives are unknown, so a run with it takes the
   difference-quotient Jacobian (choose_jacobian picks "difference"; "analytic" and
-  method="esdirk3" are refused with a ValueError: use "bdf"). An exception it raises ends the
+  the ESDIRKs are refused with a ValueError: use "bdf"). An exception it raises ends the
   run like a failing actuation callable (the name "generalized_force" in the message).
 - ``contact=None | ContactModel | (obstacles, law, stations)``: contact with obstacles at
   stations (ccdyn_cvode_set_contact, evaluated in C by csrc/ccdyn_contact.c as
@@ -26,7 +26,7 @@ compiled.integrate / run_checked, which pass them on):
   sequence of them; law: a Contact (None: the defaults); stations: a Stations of
   contact_stations(robot, ...) (None: the robot's default stations); a ContactModel gives all
   three (contact.py's check_contact turns them into the C arrays). The right-hand side adds
-  Q_c(q, qd) = sum_k J_v(s_k)^T f_k. It keeps the analytic Jacobian (and method="esdirk3"):
+  Q_c(q, qd) = sum_k J_v(s_k)^T f_k. It keeps the analytic Jacobian (and the ESDIRKs):
   dQ_c/dq and dQ_c/dqd in C with the law's derivatives analytic (the normal stiffness, the
   damping, the friction; csrc/ccdyn_contact.c's ccdyn_contact_derivatives), and the touching
   stations' Jacobians' derivative dJ_v/dq analytic too.

@@ -123,6 +123,22 @@ def extension_rate_atol(robot, atol=STIFF_SOLVER["atol"], rate_atol=STIFF_SOLVER
     return float(max(rate_atol, omega * atol))
 
 
+def stiff_tolerances(robot, rtol=None):
+    """The stiff default's tolerances for a robot, as simulate's keywords: dict(rtol=
+    STIFF_SOLVER's rtol (or the given one), atol=(2n,) the coordinates' atol, the rates'
+    rate_atol and the extension rates' extension_rate_atol), for the state of the bending
+    chart that simulate integrates in by default (a robot with several arcs per section: its
+    chain of arcs). With another method of the loop, e.g. simulate(robot, q0, None, T,
+    method="esdirk4", **stiff_tolerances(robot)): the stiff default's error test on a method
+    named explicitly, whose own defaults are rtol 1e-6 and atol 1e-8."""
+    from ..arcs import arc_chain
+    chain = arc_chain(robot) if getattr(robot, "_arc_map", None) is not None else robot
+    n = chain.n_dof
+    atol = np.repeat([STIFF_SOLVER["atol"], STIFF_SOLVER["rate_atol"]], n)
+    atol[n + 2::3] = extension_rate_atol(chain)
+    return dict(rtol=STIFF_SOLVER["rtol"] if rtol is None else rtol, atol=atol)
+
+
 def _symmetric(M):
     return 0.5 * (M + M.T)
 
@@ -137,7 +153,8 @@ SOLVE_IVP_DEFAULTS = {"c": dict(method="LSODA", rtol=1e-6, atol=1e-8),
 #: taken (INTEGRATOR_ALIASES); trajectories record "compiled".
 INTEGRATORS = ("compiled", "solve_ivp")
 INTEGRATOR_ALIASES = {"cvode": "compiled"}
-#: The compiled loop's methods (CVODE's "adams", "bdf" and the ESDIRK's "esdirk3").
+#: The compiled loop's methods (CVODE's "adams", "bdf" and its own ESDIRKs "esdirk3" and
+#: "esdirk4").
 CVODE_METHODS = COMPILED_METHODS = tuple(_compiled.METHODS)
 #: Options of simulate that only the compiled loop takes (others go to solve_ivp).
 CVODE_OPTIONS = COMPILED_OPTIONS = _compiled.COMPILED_OPTIONS

@@ -26,11 +26,13 @@
 #define CCDYN_CVODE_H
 
 /* the method: CVODE's linear multistep methods (values as CVODE's), or the loop's own
- * L-stable third-order ESDIRK (ccdyn_esdirk.h), which needs the Newton solver and the
- * analytic Jacobian (ccdyn_cvode_set_jacobian) and always solves by blocks */
+ * L-stable ESDIRKs (ccdyn_esdirk.h), of third (ESDIRK) and fourth order (ESDIRK4), which need
+ * the Newton solver and the analytic Jacobian (ccdyn_cvode_set_jacobian) and always solve by
+ * blocks */
 #define CCDYN_CVODE_ADAMS 1
 #define CCDYN_CVODE_BDF 2
 #define CCDYN_CVODE_ESDIRK 3
+#define CCDYN_CVODE_ESDIRK4 4
 
 /* the values of the option nonlinear, the solver of the implicit corrector */
 #define CCDYN_CVODE_NEWTON 0       /* Newton, dense linear solver, difference-quotient Jacobian */
@@ -101,7 +103,7 @@ typedef int (*ccdyn_generalized_force_fn)(double t, const double *q, const doubl
  *   n_segments, fd_method : as for ccdyn_forward_dynamics (CCDYN_FD_DIRECT, CCDYN_FD_PAPER)
  *   p, p_size             : the parameter vector (copied); p_size must equal
  *                           ccdyn_param_size(n_segments)
- *   method                : CCDYN_CVODE_ADAMS / _BDF / _ESDIRK (the integrator that runs)
+ *   method                : CCDYN_CVODE_ADAMS / _BDF / _ESDIRK / _ESDIRK4 (the integrator that runs)
  *   rtol, atol            : relative tolerance (> 0), 2n absolute tolerances (>= 0; > 0 for
  *                           the ESDIRK)
  *   n_options, options    : the method's own options, one double each, in the order of the

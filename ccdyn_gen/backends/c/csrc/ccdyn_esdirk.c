@@ -1,17 +1,19 @@
 /*
- * ccdyn_esdirk.c: the ESDIRK3(2)4L[2]SA integrator of ccdyn_esdirk.h and the block Newton
- * solve it shares with the CVODE loop. Hand-written (not generated).
+ * ccdyn_esdirk.c: the ESDIRK integrators of ccdyn_esdirk.h and the block Newton solve they
+ * share with the CVODE loop. Hand-written (not generated).
  *
- * The method (Kennedy and Carpenter, "Additive Runge-Kutta schemes for convection-diffusion-
- * reaction equations", Appl. Numer. Math. 44 (2003), the implicit tableau of ARK3(2)4L[2]SA):
- * stage 1 is y_n, stages 2 to 4 solve
+ * The methods (Kennedy and Carpenter, "Additive Runge-Kutta schemes for convection-diffusion-
+ * reaction equations", Appl. Numer. Math. 44 (2003), the implicit tableaux of ARK3(2)4L[2]SA
+ * and ARK4(3)6L[2]SA): stage 1 is y_n, stages 2 to s solve
  *     z_i = y_n + h sum_{j<i} a_ij k_j + h gamma f(t_n + c_i h, z_i),   k_i = f(z_i),
- * y_{n+1} = z_4 (stiffly accurate: b = the last row of a), and the embedded solution's
- * difference e = h sum_i (b_i - bh_i) k_i estimates the local error. It is L-stable, so the
- * fast decays of short arcs are damped at steps far longer than their time constants, and
- * third order with a small error in the phase of an oscillation: on the lightly damped bending
- * oscillations it needs several times fewer steps than BDF of order 2 for the same accuracy
- * (docs/simulation.md has the measurement).
+ * y_{n+1} = z_s (stiffly accurate: b = the last row of a), and the embedded solution's
+ * difference e = h sum_i (b_i - bh_i) k_i estimates the local error. Both are L-stable, so the
+ * fast decays of short arcs are damped at steps far longer than their time constants.
+ * ESDIRK3(2)4L[2]SA (s = 4, the default) is third order with a small error in the phase of an
+ * oscillation: on the lightly damped bending oscillations it needs several times fewer steps
+ * than BDF of order 2 for the same accuracy (docs/simulation.md has the measurement).
+ * ESDIRK4(3)6L[2]SA (s = 6, ccdyn_esdirk_set_order) is fourth order: about 2.5 to 3 times
+ * fewer steps again, each of five implicit stages instead of three.
  *
  * Around it, as CVODE does:
  *   - every implicit stage has the same diagonal gamma, so one factorization of G (block
@@ -19,21 +21,27 @@
  *     than ESDIRK_REFACTOR from the step it was factored for, and the Jacobian's terms are
  *     recomputed every ESDIRK_JACOBIAN_AGE steps, after a Newton failure with older terms, or
  *     after repeated error test failures;
- *   - Newton's iteration starts stages 1 and 2 from the Hermite extrapolation of the previous
- *     step and the last stage from the cubic Hermite through stages 2 and 1 (after a jump of
- *     the input: stage 1 by Euler from y_n, stage 2 between y_n and stage 1), and stops
+ *   - Newton's iteration starts ESDIRK3's stages 1 and 2 from the Hermite extrapolation of
+ *     the previous step and its last stage from the cubic Hermite through stages 2 and 1
+ *     (after a jump of the input: stage 1 by Euler from y_n, stage 2 between y_n and stage
+ *     1); ESDIRK4's stage 1 the same way and its stages 2 to 5 from the polynomial through
+ *     the step's stages before them (stage_weights), and stops
  *     when the correction, times the convergence rate seen so far (CVODE's crate, reset to 1
  *     at a new factorization after a failure or a jump of h, kept over one for the drift of
- *     h), is below ESDIRK_NEWTON_TOL in
+ *     h), is below the method's newton_tol (0.1 for ESDIRK3, 0.3 for ESDIRK4) in
  *     the error test's norm; it fails when it diverges or after
  *     ESDIRK_NEWTON_ITERS iterations (ccdyn_esdirk_set_newton_iters: the loop allows 8 with
  *     contact, docs/contact.md's Speed);
  *   - the error estimate is filtered through M^-1 (as in Hairer and Wanner's RADAU5 and
  *     Shampine's ode23tb), which keeps it bounded on the stiff components;
- *   - the step size follows 0.9 (1 / err)^(1/3), between a fifth and five times (not above
- *     after a rejection);
+ *   - the step size follows 0.9 (1 / err)^(1/p), p = 3 (ESDIRK3) or 4 (ESDIRK4), between a
+ *     fifth and five times (not above after a rejection);
  *   - output times and events are read from the cubic Hermite interpolant of the step
- *     (third order, as the method), the events located on it by the Illinois method.
+ *     (third order, as ESDIRK3; for ESDIRK4 a quintic through the last two steps was
+ *     measured and left out: on the 2-arc release, 3001 outputs over 0.3 s, the largest
+ *     error against a tight run was the cubic's to 3 digits at 1 to 1/1000 of the stiff
+ *     default's tolerances, the steps' own error dominating), the events located on it by
+ *     the Illinois method.
  */
 #include "ccdyn_esdirk.h"
 
@@ -44,101 +52,7 @@
 
 /* ---- Newton's systems by blocks ------------------------------------------------------- */
 
-/* the index of the largest |c[i]| for i in [k, m) */
-static int pivot_row(const double *c, int k, int m)
-{
-    int p = k;
-    double big = fabs(c[k]);
-    for (int i = k + 1; i < m; ++i)
-        if (fabs(c[i]) > big) { big = fabs(c[i]); p = i; }
-    return p;
-}
-
-static void swap_rows(double *a, int m, int k, int p)
-{
-    for (int j = 0; j < m; ++j) {
-        double t = a[(size_t)j * m + k];
-        a[(size_t)j * m + k] = a[(size_t)j * m + p];
-        a[(size_t)j * m + p] = t;
-    }
-}
-
-/* LU with partial pivoting of the column-major m x m matrix a in place, the row swaps in
- * pivot (swap k with pivot[k] at step k): 0, or k + 1 when the pivot of column k is zero.
- * The swaps take whole rows (LAPACK's order: the multipliers move with their rows), so that
- * lu_solve applies them all before the substitutions; the arithmetic is LINPACK's, swap for
- * swap the same operations on the same values.
- * Two elimination steps per sweep over the columns to their right: step k's update of a
- * column j, then step k + 1's, element by element in the same order as one step at a time
- * (a swap of two rows below k commutes with step k's update), each skipped where its
- * multiplier is zero as there */
-static int lu_factor(double *a, int m, int *pivot)
-{
-    int k = 0;
-    for (; k + 1 < m; k += 2) {
-        double *c0 = a + (size_t)k * m, *c1 = c0 + m;
-        int p = pivot_row(c0, k, m);
-        pivot[k] = p;
-        if (c0[p] == 0.0) return k + 1;
-        if (p != k) swap_rows(a, m, k, p);
-        {
-            const double inv = 1.0 / c0[k], f = c1[k];
-            for (int i = k + 1; i < m; ++i) c0[i] *= inv;
-            if (f != 0.0)   /* column k + 1 by step k, for its pivot */
-                for (int i = k + 1; i < m; ++i) c1[i] -= f * c0[i];
-        }
-        p = pivot_row(c1, k + 1, m);
-        pivot[k + 1] = p;
-        if (c1[p] == 0.0) return k + 2;
-        if (p != k + 1) swap_rows(a, m, k + 1, p);
-        {
-            const double inv = 1.0 / c1[k + 1];
-            for (int i = k + 2; i < m; ++i) c1[i] *= inv;
-        }
-        for (int j = k + 2; j < m; ++j) {
-            double *cj = a + (size_t)j * m;
-            const double f0 = cj[k];
-            if (f0 != 0.0) cj[k + 1] -= f0 * c0[k + 1];
-            const double f1 = cj[k + 1];
-            if (f0 != 0.0 && f1 != 0.0)
-                for (int i = k + 2; i < m; ++i) cj[i] = (cj[i] - f0 * c0[i]) - f1 * c1[i];
-            else if (f0 != 0.0)
-                for (int i = k + 2; i < m; ++i) cj[i] -= f0 * c0[i];
-            else if (f1 != 0.0)
-                for (int i = k + 2; i < m; ++i) cj[i] -= f1 * c1[i];
-        }
-    }
-    if (k < m) {   /* the last column of an odd m: its pivot only */
-        pivot[k] = k;
-        if (a[(size_t)k * m + k] == 0.0) return k + 1;
-    }
-    return 0;
-}
-
-/* b = A^-1 b from lu_factor's factors. The substitutions take two columns per sweep over b,
- * each element's updates in the same order as one column at a time (the same result to the
- * bit, half the loads and stores of b) */
-static void lu_solve(const double *restrict a, int m, const int *restrict pivot,
-                     double *restrict b)
-{
-    int k;
-    for (k = 0; k < m; ++k) {
-        const int p = pivot[k];
-        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-    }
-    for (k = 0; k + 1 < m; k += 2) {   /* L y = P b, unit diagonal */
-        const double *l0 = a + (size_t)k * m, *l1 = l0 + m;
-        const double b0 = b[k], b1 = (b[k + 1] -= l0[k + 1] * b0);
-        for (int i = k + 2; i < m; ++i) b[i] = (b[i] - l0[i] * b0) - l1[i] * b1;
-    }
-    for (k = m - 1; k >= 1; k -= 2) {   /* U x = y */
-        const double *u0 = a + (size_t)k * m, *u1 = u0 - m;
-        const double x0 = (b[k] /= u0[k]);
-        const double x1 = (b[k - 1] = (b[k - 1] - u0[k - 1] * x0) / u1[k - 1]);
-        for (int i = 0; i < k - 1; ++i) b[i] = (b[i] - u0[i] * x0) - u1[i] * x1;
-    }
-    if (k == 0) b[0] /= a[0];
-}
+#include "ccdyn_dense_lu.h"
 
 int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot)
 {
@@ -204,11 +118,8 @@ void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
 
 /* ---- the method ------------------------------------------------------------------------- */
 
-#define STAGES 4
-#define ORDER 3
 #define ESDIRK_REFACTOR 0.2       /* refactor G when |h / h_factored - 1| exceeds this */
 #define ESDIRK_JACOBIAN_AGE 50    /* steps between two evaluations of the terms (CVODE's msbj) */
-#define ESDIRK_NEWTON_TOL 0.1     /* Newton's stopping test, in the error test's norm */
 #define ESDIRK_NEWTON_ITERS 4
 #define ESDIRK_SAFETY 0.9
 #define ESDIRK_GROW 5.0
@@ -216,20 +127,11 @@ void ccdyn_newton_solve(int n, const double *terms, double g, const double *lu,
 #define ESDIRK_NEWTON_SHRINK 0.25 /* the step after a Newton failure with fresh terms */
 #define ESDIRK_MAX_FAILURES 10    /* failures in a row at one step before giving up */
 
-static const double GAMMA = 1767732205903.0 / 4055673282236.0;
-static const double A[STAGES][STAGES] = {
-    {0.0, 0.0, 0.0, 0.0},
-    {1767732205903.0 / 4055673282236.0, 1767732205903.0 / 4055673282236.0, 0.0, 0.0},
-    {2746238789719.0 / 10658868560708.0, -640167445237.0 / 6845629431997.0,
-     1767732205903.0 / 4055673282236.0, 0.0},
-    {1471266399579.0 / 7840856788654.0, -4482444167858.0 / 7529755066697.0,
-     11266239266428.0 / 11593286722821.0, 1767732205903.0 / 4055673282236.0}};
-static const double BHAT[STAGES] = {
-    2756255671327.0 / 12835298489170.0, -10771552573575.0 / 22201958757719.0,
-    9247589265047.0 / 10645013368117.0, 2193209047091.0 / 5459859503100.0};
-static const double C[STAGES] = {0.0, 2.0 * 1767732205903.0 / 4055673282236.0, 0.6, 1.0};
+#include "ccdyn_esdirk_methods.h"
 
 struct ccdyn_esdirk {
+    const tableau *tab;   /* ESDIRK3 or ESDIRK4 (ccdyn_esdirk_set_order) */
+    double predict[MAX_STAGES][MAX_STAGES];   /* stage_weights of tab's stages 2 on */
     int n, m, n_roots, event, have_prev, need_terms, factored, started, stopped;
     int jumped;   /* the input jumped at the current time (input_changed), or the run has
                      just started: no step since */
@@ -285,6 +187,7 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->event = -1;
     e->need_terms = 1;
     e->newton_iters = ESDIRK_NEWTON_ITERS;
+    e->tab = &ESDIRK3;
     e->crate = 1.0;
     /* the initial state is treated as a jump of the input: a state off the slow manifold (a
        bent robot released at rest, its short arcs' fast damped modes) starts a stiff
@@ -299,7 +202,7 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->data = data;
     e->stats.t = t0;
     e->atol = doubles(m); e->y = doubles(m); e->fy = doubles(m); e->y_prev = doubles(m);
-    e->f_prev = doubles(m); e->k = doubles(STAGES * m); e->z = doubles(m);
+    e->f_prev = doubles(m); e->k = doubles(MAX_STAGES * m); e->z = doubles(m);
     e->base = doubles(m); e->dz = doubles(m); e->err = doubles(m); e->ewt = doubles(m);
     e->y_root = doubles(m); e->terms = doubles(3 * n * n); e->lu = doubles(n * n);
     e->scratch = doubles(n); e->root_threshold = doubles(n_roots); e->accel = doubles(n);
@@ -364,7 +267,7 @@ static void interpolate(const ccdyn_esdirk *e, double t, double *out)
 static double stage_value(const ccdyn_esdirk *e, int j, double h, int r)
 {
     double s = 0.0;
-    for (int l = 0; l <= j; ++l) s += A[j][l] * e->k[(size_t)l * e->m + r];
+    for (int l = 0; l <= j; ++l) s += e->tab->a[j][l] * e->k[(size_t)l * e->m + r];
     return e->y[r] + h * s;
 }
 
@@ -387,7 +290,7 @@ static int initial_step(ccdyn_esdirk *e)
         for (int i = 0; i < e->m; ++i) e->err[i] = e->dz[i] - e->fy[i];
         d2 = wrms(e, e->err) / h0;
         h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, 1e-3 * h0)
-                                   : pow(0.01 / fmax(d1, d2), 1.0 / (ORDER + 1));
+                                   : pow(0.01 / fmax(d1, d2), 1.0 / (e->tab->order + 1));
         h = fmin(100 * h0, h1);
     }
     e->h = fmin(fmin(h, e->max_step), span);
@@ -399,7 +302,8 @@ static int initial_step(ccdyn_esdirk *e)
 static int solve_stage(ccdyn_esdirk *e, int i, double h)
 {
     const int m = e->m;
-    const double hg = h * GAMMA, g = e->h_factored * GAMMA;
+    const tableau *T = e->tab;
+    const double hg = h * T->gamma, g = e->h_factored * T->gamma;
     double previous = 0.0;
     const int n = e->n;
     for (int it = 0; it < e->newton_iters; ++it) {
@@ -410,13 +314,13 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
                 e->accel[r] = (e->z[n + r] - e->base[n + r]) / hg;
             }
             e->stats.rhs++;
-            if (e->residual(e->t + C[i] * h, e->z, e->accel, e->dz + n, e->data) != 0)
+            if (e->residual(e->t + T->c[i] * h, e->z, e->accel, e->dz + n, e->data) != 0)
                 return CCDYN_ESDIRK_RHS_FAILED;
             for (int r = 0; r < n; ++r) e->dz[n + r] *= -hg;
             newton_solve_forces(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz + n, e->dz,
                                 e->scratch);
         } else {
-            if (rhs(e, e->t + C[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
+            if (rhs(e, e->t + T->c[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
             for (int r = 0; r < m; ++r) e->dz[r] = e->base[r] + hg * kz[r] - e->z[r];
             ccdyn_newton_solve(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz, e->scratch);
         }
@@ -427,7 +331,7 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
             if (norm > 2.0 * previous) return 1;   /* diverging */
             e->crate = fmax(0.3 * e->crate, norm / previous);
         }
-        if (norm * fmin(1.0, e->crate) <= ESDIRK_NEWTON_TOL || norm == 0.0) {
+        if (norm * fmin(1.0, e->crate) <= T->newton_tol || norm == 0.0) {
             for (int r = 0; r < m; ++r) kz[r] = (e->z[r] - e->base[r]) / hg;
             return 0;
         }
@@ -442,6 +346,7 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
 static int attempt(ccdyn_esdirk *e, int *after_failure)
 {
     const int m = e->m, n = e->n;
+    const tableau *T = e->tab;
     const double h = e->h;
     double *k = e->k, en;
     if (e->need_terms) {
@@ -454,7 +359,7 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     }
     if (!e->factored || fabs(h / e->h_factored - 1.0) > ESDIRK_REFACTOR) {
         e->stats.linear_setups++;
-        if (ccdyn_newton_factor(n, e->terms, h * GAMMA, e->lu, e->pivot) != 0) {
+        if (ccdyn_newton_factor(n, e->terms, h * T->gamma, e->lu, e->pivot) != 0) {
             e->factored = 0;   /* singular: a smaller step (or fresher terms) */
             if (e->terms_age > 0) e->need_terms = 1;
             else e->h *= ESDIRK_NEWTON_SHRINK;
@@ -478,27 +383,35 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     }
     weights(e, e->y, NULL);
     memcpy(k, e->fy, (size_t)m * sizeof(double));
-    for (int i = 1; i < STAGES; ++i) {
+    for (int i = 1; i < T->stages; ++i) {
         int status;
         for (int r = 0; r < m; ++r) {
             double s = 0.0;
-            for (int j = 0; j < i; ++j) s += A[i][j] * k[(size_t)j * m + r];
+            for (int j = 0; j < i; ++j) s += T->a[i][j] * k[(size_t)j * m + r];
             e->base[r] = e->y[r] + h * s;
         }
         /* the last stage (the solution, at h) and, without the last step's interpolant,
            stage 2: the cubic Hermite through this step's two stages before it */
-        if (i == STAGES - 1 || (i >= 2 && !e->have_prev)) {
+        if (T->from_stages && i >= 2) {   /* ESDIRK4: the polynomial through its stages */
+            const double *w = e->predict[i];
+            for (int r = 0; r < m; ++r) {
+                double acc = 0.0;
+                for (int j = 0; j < i; ++j) acc += w[j] * k[(size_t)j * m + r];
+                e->z[r] = e->y[r] + h * acc;
+            }
+        } else if (i == T->stages - 1 || (i >= 2 && !e->have_prev)) {
             const int a = i - 2, b = i - 1;
-            const double ta = C[a] * h, span = (C[b] - C[a]) * h, s = (C[i] * h - ta) / span;
+            const double ta = T->c[a] * h, span = (T->c[b] - T->c[a]) * h,
+                         s = (T->c[i] * h - ta) / span;
             for (int r = 0; r < m; ++r)
                 e->z[r] = hermite(s, span, stage_value(e, a, h, r), k[(size_t)a * m + r],
                                   stage_value(e, b, h, r), k[(size_t)b * m + r]);
         } else if (e->have_prev) {   /* the previous step's interpolant, extrapolated */
-            const double s = (e->t + C[i] * h - e->t_prev) / e->h_prev;
+            const double s = (e->t + T->c[i] * h - e->t_prev) / e->h_prev;
             for (int r = 0; r < m; ++r)
                 e->z[r] = hermite(s, e->h_prev, e->y_prev[r], e->f_prev[r], e->y[r], e->fy[r]);
         } else {   /* stage 1 after a jump of the input or at the start: Euler from y_n */
-            for (int r = 0; r < m; ++r) e->z[r] = e->y[r] + C[1] * h * k[r];
+            for (int r = 0; r < m; ++r) e->z[r] = e->y[r] + T->c[1] * h * k[r];
         }
         status = solve_stage(e, i, h);
         if (status < 0) return status;
@@ -513,10 +426,11 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     /* y_new = z (the last stage); the filtered error estimate M^-1 h sum (b - bh) k */
     for (int r = 0; r < m; ++r) {
         double s = 0.0;
-        for (int j = 0; j < STAGES; ++j) s += (A[STAGES - 1][j] - BHAT[j]) * k[(size_t)j * m + r];
+        for (int j = 0; j < T->stages; ++j)
+            s += (T->a[T->stages - 1][j] - T->bhat[j]) * k[(size_t)j * m + r];
         e->err[r] = h * s;
     }
-    ccdyn_newton_solve(n, e->terms, e->h_factored * GAMMA, e->lu, e->pivot, e->err, e->err,
+    ccdyn_newton_solve(n, e->terms, e->h_factored * T->gamma, e->lu, e->pivot, e->err, e->err,
                        e->scratch);
     weights(e, e->y, e->z);
     en = wrms(e, e->err);
@@ -527,13 +441,13 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
            that grows as the step shrinks towards its time constant, and the error's own
            factor would crawl there and give up at ESDIRK_MAX_FAILURES */
         e->h *= !isfinite(en) || (*after_failure && e->jumped)
-                    ? ESDIRK_SHRINK : fmax(ESDIRK_SHRINK, ESDIRK_SAFETY * pow(en, -1.0 / ORDER));
+                    ? ESDIRK_SHRINK : fmax(ESDIRK_SHRINK, ESDIRK_SAFETY * pow(en, -1.0 / T->order));
         if (*after_failure && e->terms_age > 0) e->need_terms = 1;
         *after_failure = 1;
         return 1;
     }
     {
-        double factor = en > 0.0 ? ESDIRK_SAFETY * pow(en, -1.0 / ORDER) : ESDIRK_GROW;
+        double factor = en > 0.0 ? ESDIRK_SAFETY * pow(en, -1.0 / T->order) : ESDIRK_GROW;
         factor = fmin(fmax(factor, ESDIRK_SHRINK), *after_failure ? 1.0 : ESDIRK_GROW);
         e->h_prev = h;
         e->h = h * factor;
@@ -613,7 +527,7 @@ static int step(ccdyn_esdirk *e)
        moves t_stop on: the next step need not restart from the cut) */
     if (cut && !after_failure && e->h < h_free) e->h = h_free;
     memcpy(e->y, e->z, (size_t)e->m * sizeof(double));
-    memcpy(e->fy, e->k + (size_t)(STAGES - 1) * e->m, (size_t)e->m * sizeof(double));
+    memcpy(e->fy, e->k + (size_t)(e->tab->stages - 1) * e->m, (size_t)e->m * sizeof(double));
     e->have_prev = 1;
     e->jumped = 0;
     e->stats.steps++;
@@ -627,6 +541,19 @@ static int step(ccdyn_esdirk *e)
 void ccdyn_esdirk_set_residual(ccdyn_esdirk *e, ccdyn_esdirk_residual_fn residual)
 {
     e->residual = residual;
+}
+
+int ccdyn_esdirk_set_order(ccdyn_esdirk *e, int order)
+{
+    if (e->started || (order != 3 && order != 4)) return -1;
+    e->tab = order == 4 ? &ESDIRK4 : &ESDIRK3;
+    for (int i = 2; i < e->tab->stages; ++i) stage_weights(e->tab, i, e->predict[i]);
+    return 0;
+}
+
+int ccdyn_esdirk_order(const ccdyn_esdirk *e)
+{
+    return e->tab->order;
 }
 
 void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters)

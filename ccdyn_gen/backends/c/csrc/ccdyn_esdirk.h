@@ -80,6 +80,12 @@ int ccdyn_esdirk_advance(ccdyn_esdirk *e, double tout, double *yout, double *tre
  * anything else); call before the first advance */
 void ccdyn_esdirk_set_newton_iters(ccdyn_esdirk *e, int iters);
 
+/* The method: order 3, ESDIRK3(2)4L[2]SA (the default), or 4, ESDIRK4(3)6L[2]SA (six stages,
+ * five implicit, gamma = 1/4; fewer steps at tight tolerances). Call before the first
+ * ccdyn_esdirk_advance; -1 (and no change) after it or for another order. */
+int ccdyn_esdirk_set_order(ccdyn_esdirk *e, int order);
+int ccdyn_esdirk_order(const ccdyn_esdirk *e);
+
 /* Newton's iteration on the residual of the equations of motion (ccdyn_esdirk_residual_fn)
  * instead of f: for a stage z = [q; qd] with the base b = [b_q; b_qd], the correction solves
  *     G x2 = -h gamma R(q, qd, (qd - b_qd) / (h gamma)) - g K r1,   x1 = r1 + g x2,

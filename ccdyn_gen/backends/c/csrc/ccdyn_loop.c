@@ -42,7 +42,8 @@ int ccdyn_loop_option(ccdyn_cvode *run, int slot, double lo, double hi, int whol
 static const ccdyn_integrator *integrator_of(int method)
 {
     if (method == CCDYN_CVODE_ADAMS || method == CCDYN_CVODE_BDF) return &ccdyn_cvode_integrator;
-    if (method == CCDYN_CVODE_ESDIRK) return &ccdyn_esdirk_integrator;
+    if (method == CCDYN_CVODE_ESDIRK || method == CCDYN_CVODE_ESDIRK4)
+        return &ccdyn_esdirk_integrator;
     return NULL;
 }
 
@@ -263,8 +264,8 @@ ccdyn_cvode *ccdyn_cvode_create(int n_segments, int fd_method, const double *p, 
                            message, message_size);
     integrator = integrator_of(method);
     if (!integrator)
-        return fail_create(NULL, "method must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF or "
-                           "CCDYN_CVODE_ESDIRK", message, message_size);
+        return fail_create(NULL, "method must be CCDYN_CVODE_ADAMS, CCDYN_CVODE_BDF, "
+                           "CCDYN_CVODE_ESDIRK or CCDYN_CVODE_ESDIRK4", message, message_size);
     if (!(rtol > 0) || !(rtol < HUGE_VAL))
         return fail_create(NULL, "rtol must be positive and finite", message, message_size);
     if (n_options != integrator->n_options || (n_options > 0 && !options)) {

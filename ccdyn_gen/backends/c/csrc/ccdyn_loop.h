@@ -29,7 +29,7 @@ typedef struct ccdyn_integrator ccdyn_integrator;
 struct ccdyn_cvode {
     int n_segments, n, fd_method, status, dynamics_status, event, started, n_roots;
     int has_loads, jacobian, block_solver;
-    int method;             /* CCDYN_CVODE_ADAMS, _BDF or _ESDIRK */
+    int method;             /* CCDYN_CVODE_ADAMS, _BDF, _ESDIRK or _ESDIRK4 */
     int n_options;          /* the integrator's options (ccdyn_cvode_create, copied): */
     double *options;        /* its own file names and reads them (ccdyn_loop_option) */
     long dynamics_calls, derivative_calls;

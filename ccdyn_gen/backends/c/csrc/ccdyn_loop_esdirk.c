@@ -1,5 +1,6 @@
 /*
- * ccdyn_loop_esdirk: the loop's own ESDIRK3(2)4L[2]SA (ccdyn_esdirk.c) as an integrator of
+ * ccdyn_loop_esdirk: the loop's own ESDIRK3(2)4L[2]SA, or ESDIRK4(3)6L[2]SA for
+ * CCDYN_CVODE_ESDIRK4 (ccdyn_esdirk.c), as an integrator of
  * the compiled simulation loop (ccdyn_esdirk_integrator, the interface in ccdyn_loop.h; the
  * driver is ccdyn_loop.c). It needs the Newton solver and the analytic Jacobian, and always
  * solves Newton's systems by blocks from the driver's derivative terms (ccdyn_loop_terms).
@@ -98,6 +99,7 @@ static int esdirk_advance(ccdyn_cvode *run, double tout, double *tret)
             s->flag = CCDYN_ESDIRK_STEP_TOO_SMALL;
             return CCDYN_STEP_FAILED;
         }
+        if (run->method == CCDYN_CVODE_ESDIRK4) ccdyn_esdirk_set_order(s->e, 4);
         if (run->n_contact > 0) ccdyn_esdirk_set_newton_iters(s->e, 8);
         /* Newton on the residual of the equations of motion: inverse dynamics in place of
            forward dynamics at every iteration (ccdyn_esdirk.h). Not in the paper chart,
@@ -156,7 +158,8 @@ static void esdirk_stats(const ccdyn_cvode *run, double *stats)
     stats[CCDYN_STAT_JAC_EVALS] = (double)e.jacobian_evaluations;
     stats[CCDYN_STAT_LIN_SETUPS] = (double)e.linear_setups;
     stats[CCDYN_STAT_ROOT_EVALS] = (double)e.root_evaluations;
-    stats[CCDYN_STAT_LAST_ORDER] = e.steps > 0 ? 3 : 0;
+    stats[CCDYN_STAT_LAST_ORDER] =
+        e.steps > 0 ? (run->method == CCDYN_CVODE_ESDIRK4 ? 4 : 3) : 0;
     stats[CCDYN_STAT_LAST_STEP] = e.last_step;
     stats[CCDYN_STAT_T_CURRENT] = e.t;
 }
