@@ -294,13 +294,15 @@ def test_a_failure_at_a_straight_arc_with_the_paper_damping_says_why():
     assert smooth.status == 0 and "straight" not in smooth.message
 
 
-def test_the_stiff_default_runs_from_random_states_of_smooth_robots():
+@pytest.mark.parametrize("method", [None, "esdirk4"])
+def test_the_stiff_default_runs_from_random_states_of_smooth_robots(method):
     """Robustness: 40 robots of 1 to 3 sections of 2 to 16 arcs (isotropic damping, the
     model that is smooth at straight; light to heavy damping; with and without rotating
     slices), half of them bent alike out of plane at rest, half from a random bent, moving
-    state, with and without constant actuator forces, 0.1 s on the defaults: every run
-    reaches the end (a sweep like this found the first-step failure of
-    test_a_bent_robot_released_at_rest_starts_as_after_a_jump)."""
+    state, with and without constant actuator forces, 0.1 s on the defaults (and on ESDIRK4
+    under the defaults' tolerances): every run reaches the end (a sweep like this found the
+    first-step failure of test_a_bent_robot_released_at_rest_starts_as_after_a_jump)."""
+    from ccdyn_gen.simulation.simulate import stiff_tolerances
     rng = np.random.default_rng(20261224)
     stopped = []
     for trial in range(40):
@@ -319,7 +321,8 @@ def test_the_stiff_default_runs_from_random_states_of_smooth_robots():
             q0[0::3], q0[1::3] = rng.normal(0.0, bend, n // 3), rng.normal(0.0, bend, n // 3)
         qd0[2::3] *= 0.01
         tau = rng.normal(0.0, 0.05, 3 * sections) if trial % 2 else None
-        traj = simulate(robot, q0, qd0, 0.1, actuation=tau, progress=False)
+        options = {} if method is None else dict(stiff_tolerances(robot), method=method)
+        traj = simulate(robot, q0, qd0, 0.1, actuation=tau, progress=False, **options)
         if traj.status != 0:
             stopped.append((sections, arcs, damping, slices, bend, traj.message))
     assert stopped == []
