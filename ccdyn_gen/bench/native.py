@@ -24,8 +24,7 @@ from ccdyn_gen.bench import comparison as C, derivatives as D
 tips, _ = C.reference()
 t_ref, ref = tips["light"]
 robot = C.ccdyn_robot(8, C.DAMPINGS["light"], "disk")
-u0 = np.zeros(robot.n_dof)
-u0[2::3] = robot.rest_lengths()
+u0 = robot.state_from_curvature(0.0, 0.0)   # straight, rest lengths
 robot.simulate(u0, None, 2e-3, progress=False)
 walls = []
 for _ in range(5):
