@@ -57,10 +57,10 @@ static const tableau ESDIRK4 = {
 /* The weights w_j = int_0^{c_i} l_j(s) ds (j < i) of the Lagrange basis l_j over the
  * abscissae c_0 .. c_{i-1} (distinct): z_i ~ y_n + h sum_j w_j k_j integrates the polynomial
  * through the step's known stage derivatives up to stage i's time. ESDIRK4's predictor for
- * stages 2 to 5: on the releases of docs/cosserat.md it took 5 to 25 % fewer Newton
- * iterations than the last step's interpolant extrapolated (its steps are about 2.5 times
- * ESDIRK3's, so the extrapolation reaches far), e.g. 395 instead of 435 residuals on the
- * 8-arc light release with disks at rtol 1.5e-5 (docs/simulation.md) */
+ * stages 2 to 5, in place of the last step's interpolant extrapolated (its steps are about
+ * 2.5 times ESDIRK3's, so the extrapolation reaches far): 395 instead of 435 residuals on
+ * the 8-arc light release with disks at rtol 1.5e-5, measured with Newton's test at 0.1
+ * (docs/simulation.md) */
 static void stage_weights(const tableau *T, int i, double *w)
 {
     for (int j = 0; j < i; ++j) {
