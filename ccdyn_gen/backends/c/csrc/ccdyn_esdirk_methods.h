@@ -38,8 +38,8 @@ static const tableau ESDIRK3 = {
    steps are long, and a stage value differs from the solution by O(h^3)), at a convergence
    rate near 0.005, so a test at 0.1 takes a second iteration on about half its stages. At 0.3
    the comparison's releases (4, 8 and 16 arcs with disks, rtol 1e-4 to 1e-6) took 9 % fewer
-   evaluations with light damping and 3 % fewer with Table 1's, at the same steps and tips
-   as close to a tight run, and 120 bent starts all ran through (docs/simulation.md) */
+   evaluations with light damping and 3 % fewer with Table 1's, at nearly the same steps
+   and tips as close to a tight run, and 120 bent starts all ran through (docs/simulation.md) */
 static const tableau ESDIRK4 = {
     6, 4, 0.25,
     {{0.0},
