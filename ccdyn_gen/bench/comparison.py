@@ -66,6 +66,8 @@ def setting_options(robot, setting):
     if options.get("method") == "esdirk4":
         options.update(stiff_tolerances(robot, options.get("rtol")))
     return options
+
+
 FULL = dict(arcs=(4, 6, 8, 12, 16), slice_inertia=("none", "disk"), settings=tuple(SETTINGS),
             chains=((10, 2.5e-3, "x"), (10, 1e-3, "x"), (20, 2.5e-3, "x"), (20, 1e-3, "x"),
                     (40, 1e-3, "x"), (40, 5e-4, "x"), (40, 2.5e-4, "x"), (80, 2.5e-4, "x"),
