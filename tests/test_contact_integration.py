@@ -448,7 +448,9 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # fifth: 69 steps, 382 Newton iterations, 3 error test failures instead of 4, the final tip
 # 0.00016 mm from a BDF run at rtol = 1e-10, the old run's 0.00024 mm), and the last stage
 # predicted from the cubic Hermite through stages 2 and 1 (the same 69 steps, 329 Newton
-# iterations instead of 382, the tip 0.00014 mm from that BDF run).
+# iterations instead of 382, the tip 0.00014 mm from that BDF run). ESDIRK4 (method="esdirk4"
+# under the stiff default's tolerances) pinned when it came: 38 steps, 308 Newton iterations,
+# the tip 0.00009 mm from that BDF run.
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
@@ -457,6 +459,10 @@ PINNED_FREE_FALL = {
         dict(coordinates="bending", arcs=4),
         "eb28701a4dec2b34d931c16c8ced4a5679ff26a64b5eb8aff8de9dca682760a7",
         "ddc45ca10cb36ded190133f59cd77a797be06338c965a175c26c1e6eb66f876b"),
+    "esdirk4, 4 arcs per section": (
+        dict(coordinates="bending", arcs=4),
+        "55176276bff43e4cdc22f81c5b3b747b109f2f2d2306ba562ee86449ef485a8a",
+        "f156ad7cdd0dec33e84f2d55430f08f5e746979f452003f0395f8bb5eb8040fa"),
 }
 
 
@@ -464,11 +470,14 @@ PINNED_FREE_FALL = {
 def test_the_paper_free_fall_without_obstacles_is_pinned_bit_for_bit(name):
     import hashlib
     from ccdyn_gen.simulation.cases import paper_case
+    from ccdyn_gen.simulation.simulate import stiff_tolerances
     options, q_digest, qd_digest = PINNED_FREE_FALL[name]
     robot, q0, qd0, _ = paper_case("free-fall", **options)
-    traj = robot.simulate(q0, qd0, 2.0, progress=False)
-    empty = robot.simulate(q0, qd0, 2.0, progress=False, obstacles=[])
-    assert traj.solver["method"] == name.split(",")[0]
+    method = name.split(",")[0]
+    run = dict(stiff_tolerances(robot), method=method) if method == "esdirk4" else {}
+    traj = robot.simulate(q0, qd0, 2.0, progress=False, **run)
+    empty = robot.simulate(q0, qd0, 2.0, progress=False, obstacles=[], **run)
+    assert traj.solver["method"] == method
 
     def digest(a):
         return hashlib.sha256(np.ascontiguousarray(a, dtype=float).tobytes()).hexdigest()
