@@ -12,7 +12,7 @@
  * ESDIRK3(2)4L[2]SA (s = 4, the default) is third order with a small error in the phase of an
  * oscillation: on the lightly damped bending oscillations it needs several times fewer steps
  * than BDF of order 2 for the same accuracy (docs/simulation.md has the measurement).
- * ESDIRK4(3)6L[2]SA (s = 6, ccdyn_esdirk_set_order) is fourth order: about 2.5 to 3 times
+ * ESDIRK4(3)6L[2]SA (s = 6, ccdyn_esdirk_set_order) is fourth order: about 2.4 to 3.3 times
  * fewer steps again, each of five implicit stages instead of three.
  *
  * Around it, as CVODE does:
