@@ -7,7 +7,6 @@ tests/c/esdirk_driver.c includes ccdyn_esdirk.c, so the tableaux are read from t
 runs."""
 import ctypes
 import math
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -16,6 +15,8 @@ import numpy as np
 import pytest
 
 from ccdyn_gen.backends.c.build import CSRC
+
+from . import sanitized
 
 DRIVER = Path(__file__).with_name("c") / "esdirk_driver.c"
 pytestmark = [pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc"),
@@ -205,18 +206,7 @@ def test_newton_on_the_residual_of_the_equations_of_motion(esdirk, order):
 def test_both_methods_under_address_and_undefined_behaviour_sanitizers(tmp_path):
     """The driver's runs (both orders, Newton on f and on the residual, the order's
     refusals) built with -fsanitize=address,undefined: no error, no leak."""
-    exe = tmp_path / "esdirk_sanitize"
     main = Path(__file__).with_name("c") / "esdirk_sanitize_main.c"
-    build = subprocess.run(
-        ["gcc", "-std=c99", "-O0", "-g", "-fsanitize=address,undefined",
-         "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", f"-I{CSRC}",
-         f"-I{DRIVER.parent}", str(main), "-lm", "-o", str(exe)],
-        capture_output=True, text=True)
-    if build.returncode != 0 and "asan" in build.stderr.lower():
-        pytest.skip(f"sanitizer runtime not available: {build.stderr[-300:]}")
-    assert build.returncode == 0, build.stderr
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=1",
-               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-    run = subprocess.run([str(exe)], capture_output=True, text=True, env=env, timeout=300)
-    assert run.returncode == 0 and run.stdout == "ok\n", run.stdout + run.stderr
-    assert "runtime error" not in run.stderr and "AddressSanitizer" not in run.stderr
+    run = sanitized.build_and_run(tmp_path / "esdirk_sanitize", [main], [CSRC, DRIVER.parent],
+                                  300)
+    assert run.stdout == "ok\n", run.stdout

@@ -1,8 +1,6 @@
 """Bad input gets a clear exception naming the argument and the rule, before any C code runs;
 nothing segfaults, reads out of bounds or returns silent NaN."""
-import os
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,8 @@ from hypothesis.extra import numpy as hnp
 import ccdyn_kernels
 from ccdyn_gen.backends.c.build import CONTACT_SOURCE, c_include_dirs, c_sources
 from ccdyn_gen import Robot, Segment
+
+from . import sanitized
 
 BACKENDS = ["c", "numpy"]
 GOOD_Q = np.array([0.5, 0.5, 0.1, 0.6, 0.4, -0.2])
@@ -189,23 +189,9 @@ _ROBOTS = {b: Robot.paper(backend=b) for b in BACKENDS}
 @pytest.mark.slow  # a sanitizer build
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_library_under_address_and_undefined_behaviour_sanitizers(tmp_path):
-    exe = tmp_path / "sanitize_driver"
     driver = Path(__file__).with_name("c") / "sanitize_driver.c"
-    build = subprocess.run(
-        ["gcc", "-std=c99", "-O0", "-g", "-fsanitize=address,undefined",
-         "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
-         *[f"-I{d}" for d in c_include_dirs()], str(driver), *map(str, c_sources()),
-         str(CONTACT_SOURCE), "-lm",
-         "-o", str(exe)],
-        capture_output=True, text=True)
-    if build.returncode != 0 and "asan" in build.stderr.lower():
-        pytest.skip(f"sanitizer runtime not available: {build.stderr[-300:]}")
-    assert build.returncode == 0, build.stderr
-    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=1",
-               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
-    run = subprocess.run([str(exe)], capture_output=True, text=True, env=env, timeout=600)
-    assert run.returncode == 0, run.stdout + run.stderr
-    assert "runtime error" not in run.stderr and "AddressSanitizer" not in run.stderr
+    run = sanitized.build_and_run(tmp_path / "sanitize_driver",
+                                  [driver, *c_sources(), CONTACT_SOURCE], c_include_dirs(), 600)
     assert run.stdout.startswith("calls ")
 
 
