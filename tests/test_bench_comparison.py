@@ -100,7 +100,8 @@ def test_the_paired_verdict_takes_the_best_paired_ratio_of_the_fastest_candidate
     assert met is True and len(lines) == 2
     assert sorted(label for label, name in asked if name == "light") == [
         "row 0", "row 1", "row 2"][:comparison.CANDIDATES]
-    assert "row 1 (0.40 mm, 290x): 3.2 times as fast, paired (the median of 7 rounds" in lines[0]
+    assert ("row 1 (0.40 mm, 290x in the table): 3.2 times as fast, paired (the median of 7 "
+            "rounds") in lines[0]
     assert "(met: 3 asked)" in lines[0]
 
 

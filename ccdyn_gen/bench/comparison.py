@@ -360,9 +360,10 @@ def verdict(rows, paired=None):
             shown = f"{ratio:.3g}"
             if not ok and float(shown) >= SPEEDUP:   # 2.997 is not "3 times" when unmet
                 shown = f"{ratio:.4f}".rstrip("0")
+            table_speed = f"{best[name]['real_time']:.3g}x" + (" in the table" if how else "")
             lines.append(f"{head}: fastest ccdyn at an equal or smaller error is "
                          f"{best['label']} ({best[name]['error'] * 1e3:.2f} mm, "
-                         f"{best[name]['real_time']:.3g}x): {shown} times as fast{how} "
+                         f"{table_speed}): {shown} times as fast{how} "
                          f"({'met' if ok else 'not met'}: {SPEEDUP:g} asked)")
     return lines, met
 
