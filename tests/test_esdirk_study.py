@@ -46,3 +46,14 @@ def test_a_bent_start_runs_on_the_fourth_order_esdirk():
     rows = esdirk_work.starts(arcs=(16,), bends=(1.25e-3,), in_plane=(0.0,), duration=0.05,
                               dampings=("table1",), slice_inertias=("none",), method="esdirk4")
     assert [r["status"] for r in rows] == [0]
+
+
+def test_the_planes_part_measures_both_esdirks_against_a_tight_run():
+    rows = esdirk_work.planes(arcs=(2,), gravities={"-y": None}, rtols=(1.5e-5,),
+                              slice_inertias=("none",))
+    assert [r["method"] for r in rows] == ["esdirk3", "esdirk4"]
+    assert all(0 < r["worst_mm"] < 0.1 and r["wall_s"] > 0 for r in rows)   # the criterion
+    assert all(r["where"] == (2, "none", "-y") for r in rows)
+    out = io.StringIO()
+    esdirk_work.print_planes(rows, file=out)
+    assert "| esdirk4 | 1.5e-05 |" in out.getvalue() and "| 2, none, -y |" in out.getvalue()

@@ -5,6 +5,7 @@ ESDIRK").
     python -m ccdyn_studies.esdirk_work --work     # evaluations on the comparison's releases
     python -m ccdyn_studies.esdirk_work --starts   # releases from bent states at rest
     python -m ccdyn_studies.esdirk_work --orders   # ESDIRK3 beside ESDIRK4, timed
+    python -m ccdyn_studies.esdirk_work --planes   # both against a tight run, three planes
 
 --work: the release of `ccdyn bench --only comparison` (ccdyn_gen.bench.comparison: two
 sections of k arcs with rotating slices, bending chart, isotropic damping, straight and
@@ -24,6 +25,13 @@ defaults' 1.5e-5, 5e-6 and 5e-7, each with the stiff default's tolerances on ESD
 default) and on ESDIRK4 (method="esdirk4"): the median wall time of 5 runs, steps,
 evaluations and the tip's error against the rod, side by side, then the wall times summed
 per damping and method.
+
+--planes: the stiff default's own criterion (README, tests/test_slice_inertia_stiff.py) for
+both ESDIRKs at rtol 1.5e-5, 3e-5, 5e-5 and 1e-4 under the stiff default's tolerances: the
+light-damping release (c = 0.002, 1 s, straight at rest) towards -y, +x and the diagonal,
+2, 4, 8 and 16 arcs, with and without rotating slices (24 releases), every 0.01 s against
+the ESDIRK3 run at rtol 1e-9 (atol 1e-12): the largest Euclidean distance of the tip over all
+releases, where it is, and the summed wall time.
 """
 import argparse
 import itertools
@@ -71,6 +79,51 @@ def work(arcs=WORK_ARCS, settings=WORK_SETTINGS, dampings=tuple(comparison.DAMPI
                              error_mm=1e3 * comparison.tip_error(
                                  robot.tip_position(traj.q), ref)))
     return rows
+
+
+PLANE_GRAVITIES = {"-y": None, "+x": (9.81, 0.0, 0.0),
+                   "diagonal": (9.81 / np.sqrt(2), -9.81 / np.sqrt(2), 0.0)}
+PLANE_ARCS = (2, 4, 8, 16)
+PLANE_RTOLS = (1.5e-5, 3e-5, 5e-5, 1e-4)
+
+
+def planes(arcs=PLANE_ARCS, gravities=PLANE_GRAVITIES, rtols=PLANE_RTOLS,
+           slice_inertias=("none", "disk")):
+    """One dict per (method, rtol): worst_mm (the largest tip distance from the tight run
+    over every release and output), where (arcs, slice_inertia, plane), wall_s (summed)."""
+    from ccdyn_gen import Robot, Segment
+    t_eval = np.linspace(0.0, 1.0, 101)
+    out = {(m, r): dict(method=m, rtol=r, worst_mm=0.0, where=None, wall_s=0.0)
+           for m in ORDER_METHODS for r in rtols}
+    for k, si, (plane, g) in itertools.product(arcs, slice_inertias, gravities.items()):
+        options = {} if g is None else dict(gravity=np.array(g, float))
+        robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=k, coordinates="bending",
+                      damping_model="isotropic", slice_inertia=si, **options)
+        q0 = robot.state_from_curvature(0.0, 0.0)
+        tight = robot.simulate(q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,
+                               atol=1e-12, progress=False)
+        tip = robot.tip_position(tight.q)
+        for (method, rtol), row in out.items():
+            start = time.perf_counter()
+            traj = robot.simulate(q0, None, 1.0, t_eval=t_eval, progress=False,
+                                  method=method, **stiff_tolerances(robot, rtol))
+            row["wall_s"] += time.perf_counter() - start
+            if traj.status != 0:
+                raise RuntimeError(f"{method} at rtol {rtol:g} stopped: {traj.message}")
+            worst = 1e3 * float(np.linalg.norm(robot.tip_position(traj.q) - tip, axis=1).max())
+            if worst > row["worst_mm"]:
+                row["worst_mm"], row["where"] = worst, (k, si, plane)
+    return list(out.values())
+
+
+def print_planes(rows, file=sys.stdout):
+    print("| method | rtol | worst tip distance from the tight run (mm) | where (arcs, slices, "
+          "towards) | wall, all releases (s) |", file=file)
+    print("| --- | --- | ---: | --- | ---: |", file=file)
+    for r in rows:
+        k, si, plane = r["where"]
+        print(f"| {r['method']} | {r['rtol']:g} | {r['worst_mm']:.4f} | {k}, {si}, {plane} | "
+              f"{r['wall_s']:.3f} |", file=file)
 
 
 ORDER_RTOLS = {"rtol 1e-4": 1e-4, "rtol 4e-5": 4e-5, "defaults": None, "rtol 5e-6": 5e-6,
@@ -173,10 +226,12 @@ def main(argv=None):
     parser.add_argument("--starts", action="store_true", help="only the bent starts")
     parser.add_argument("--orders", action="store_true",
                         help="only ESDIRK3 beside ESDIRK4, timed")
+    parser.add_argument("--planes", action="store_true",
+                        help="only both ESDIRKs against a tight run in three planes")
     parser.add_argument("--method", choices=("esdirk4",), default=None,
                         help="the bent starts on this method (default: the defaults')")
     args = parser.parse_args(argv)
-    both = not (args.work or args.starts or args.orders)
+    both = not (args.work or args.starts or args.orders or args.planes)
     if args.work or both:
         print_work(work())
     if args.starts or both:
@@ -185,6 +240,8 @@ def main(argv=None):
         print_starts(starts(method=args.method))
     if args.orders:
         print_orders(orders())
+    if args.planes:
+        print_planes(planes())
 
 
 if __name__ == "__main__":
