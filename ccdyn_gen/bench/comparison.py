@@ -48,8 +48,8 @@ SPEEDUP = 3.0
 #: the ccdyn rows' settings: simulate(..., **SETTINGS[name]); a looser rtol is faster where
 #: the arcs' own error dominates, a tighter one reaches the model's error at 12 and 16 arcs
 #: (at 1e-8 the defaults' absolute tolerances, 1e-8 m or rad and 1e-6 per s, set the steps)
-#: The "esdirk4" rows run the fourth-order ESDIRK (method="esdirk4") under the stiff default's
-#: tolerances at that rtol (simulate.stiff_tolerances; "esdirk4": its rtol, 1.5e-5).
+#: A setting that names a method runs it under the stiff default's tolerances at its rtol
+#: (simulate.stiff_tolerances; "esdirk4": the fourth-order ESDIRK at the default's 1.5e-5).
 SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "defaults": {},
             "rtol 5e-6": dict(rtol=5e-6), "rtol 5e-7": dict(rtol=5e-7),
             "rtol 1e-8": dict(rtol=1e-8),
@@ -61,9 +61,9 @@ SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "default
 
 def setting_options(robot, setting):
     """simulate's keywords of a setting for this robot: SETTINGS[setting], with the stiff
-    default's tolerances where it names the fourth-order ESDIRK."""
+    default's tolerances where it names a method."""
     options = dict(SETTINGS[setting])
-    if options.get("method") == "esdirk4":
+    if "method" in options:
         options.update(stiff_tolerances(robot, options.get("rtol")))
     return options
 
@@ -120,7 +120,8 @@ def ccdyn_robot(arcs, damping, slice_inertia="none"):
 
 
 def ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref):
-    """run() -> (wall s, Trajectory) of one ccdyn row's release, warmed up (built, loaded)."""
+    """(run, robot): run() -> (wall s, Trajectory) of one ccdyn row's release on that robot,
+    warmed up (built, loaded)."""
     robot = ccdyn_robot(arcs, damping, slice_inertia)
     u0 = robot.state_from_curvature(0.0, 0.0)   # straight, rest lengths
     options = setting_options(robot, setting)
@@ -131,13 +132,11 @@ def ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref):
         traj = robot.simulate(u0, None, float(t_ref[-1]), t_eval=t_ref, progress=False,
                               **options)
         return time.perf_counter() - start, traj
-    run.robot = robot
-    return run
+    return run, robot
 
 
 def ccdyn_row(arcs, slice_inertia, setting, damping, t_ref, repeat):
-    run = ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref)
-    robot = run.robot
+    run, robot = ccdyn_runner(arcs, slice_inertia, setting, damping, t_ref)
     wall, traj, runs = _timed(run, repeat)
     if traj.status != 0 or traj.t.size != t_ref.size:
         raise FloatingPointError(f"the run stopped at t = {traj.t[-1]:.4g} s (status "
@@ -302,8 +301,9 @@ def table(rows):
 #: runs after the first (which refills the caches the other's block emptied), a round's ratio
 #: chain block / ccdyn block, and the pair's ratio the median of its rounds. The table's rows
 #: run one after another, minutes apart on a whole `ccdyn bench`, so a change of the
-#: machine's load between them moves their ratio (by up to 2x on this 2-CPU machine);
-#: the rounds see the same load. Single runs alternating instead cost ccdyn 8 to 20 % (cold
+#: machine's load between them moves their ratio (a row by 1.6 times between two runs of the
+#: bench on this 2-CPU machine); the rounds see the same load. Single runs alternating
+#: instead cost ccdyn 8 to 23 % (cold
 #: caches after each chain run: its generated kernels are the larger code).
 CANDIDATES = 3
 PAIRED_ROUNDS = 7
@@ -416,7 +416,7 @@ def _pairing(config, path):
             t_ref = t_all[t_all <= config["duration"] + 1e-9]
             if row["kind"] == "ccdyn":
                 runners[key] = ccdyn_runner(row["arcs"], row["slice_inertia"], row["setting"],
-                                            DAMPINGS[name], t_ref)
+                                            DAMPINGS[name], t_ref)[0]
             else:
                 runners[key] = chain_runner(row["n"], row["dt"], row["hinges"],
                                             DAMPINGS[name], t_ref)

@@ -43,6 +43,7 @@ import time
 import numpy as np
 
 from ccdyn_gen.bench import comparison
+from ccdyn_gen.model.robot import PAPER_GRAVITY
 from ccdyn_gen.simulation.simulate import stiff_tolerances
 
 WORK_ARCS = (4, 8, 16)
@@ -81,8 +82,10 @@ def work(arcs=WORK_ARCS, settings=WORK_SETTINGS, dampings=tuple(comparison.DAMPI
     return rows
 
 
-PLANE_GRAVITIES = {"-y": None, "+x": (9.81, 0.0, 0.0),
-                   "diagonal": (9.81 / np.sqrt(2), -9.81 / np.sqrt(2), 0.0)}
+_G = float(np.linalg.norm(PAPER_GRAVITY))
+#: the release's gravity per plane: None the paper's (along -y), else (3,) in the base frame
+PLANE_GRAVITIES = {"-y": None, "+x": (_G, 0.0, 0.0),
+                   "diagonal": (_G / np.sqrt(2), -_G / np.sqrt(2), 0.0)}
 PLANE_ARCS = (2, 4, 8, 16)
 PLANE_RTOLS = (1.5e-5, 3e-5, 5e-5, 1e-4)
 
@@ -91,14 +94,13 @@ def planes(arcs=PLANE_ARCS, gravities=PLANE_GRAVITIES, rtols=PLANE_RTOLS,
            slice_inertias=("none", "disk")):
     """One dict per (method, rtol): worst_mm (the largest tip distance from the tight run
     over every release and output), where (arcs, slice_inertia, plane), wall_s (summed)."""
-    from ccdyn_gen import Robot, Segment
     t_eval = np.linspace(0.0, 1.0, 101)
     out = {(m, r): dict(method=m, rtol=r, worst_mm=0.0, where=None, wall_s=0.0)
            for m in ORDER_METHODS for r in rtols}
     for k, si, (plane, g) in itertools.product(arcs, slice_inertias, gravities.items()):
-        options = {} if g is None else dict(gravity=np.array(g, float))
-        robot = Robot([Segment.paper(damping=0.002)] * 2, arcs=k, coordinates="bending",
-                      damping_model="isotropic", slice_inertia=si, **options)
+        robot = comparison.ccdyn_robot(k, comparison.DAMPINGS["light"], si)
+        if g is not None:
+            robot = robot.with_options(gravity=np.array(g, float))
         q0 = robot.state_from_curvature(0.0, 0.0)
         tight = robot.simulate(q0, None, 1.0, t_eval=t_eval, method="esdirk3", rtol=1e-9,
                                atol=1e-12, progress=False)

@@ -123,6 +123,16 @@ def extension_rate_atol(robot, atol=STIFF_SOLVER["atol"], rate_atol=STIFF_SOLVER
     return float(max(rate_atol, omega * atol))
 
 
+def _state_atol(robot, defaults, n, bending):
+    """Per-state absolute tolerances (2n,) of a stiff default (STIFF_SOLVER or
+    STIFF_SOLVER_BDF): its atol on the coordinates, rate_atol on the rates, and in the bending
+    chart extension_rate_atol on the extension rates dL_i/dt."""
+    atol = np.repeat([defaults["atol"], defaults["rate_atol"]], n)
+    if bending:
+        atol[n + 2::3] = extension_rate_atol(robot, defaults["atol"], defaults["rate_atol"])
+    return atol
+
+
 def stiff_tolerances(robot, rtol=None):
     """The stiff default's tolerances for a robot, as simulate's keywords: dict(rtol=
     STIFF_SOLVER's rtol (or the given one), atol=(2n,) the coordinates' atol, the rates'
@@ -133,10 +143,8 @@ def stiff_tolerances(robot, rtol=None):
     named explicitly, whose own defaults are rtol 1e-6 and atol 1e-8."""
     from ..arcs import arc_chain
     chain = arc_chain(robot) if getattr(robot, "_arc_map", None) is not None else robot
-    n = chain.n_dof
-    atol = np.repeat([STIFF_SOLVER["atol"], STIFF_SOLVER["rate_atol"]], n)
-    atol[n + 2::3] = extension_rate_atol(chain)
-    return dict(rtol=STIFF_SOLVER["rtol"] if rtol is None else rtol, atol=atol)
+    return dict(rtol=STIFF_SOLVER["rtol"] if rtol is None else rtol,
+                atol=_state_atol(chain, STIFF_SOLVER, chain.n_dof, bending=True))
 
 
 def _symmetric(M):
@@ -223,7 +231,4 @@ def choose_solver(plan, method, rtol, atol, actuation):
     plan.rtol = (defaults["rtol"] if same else 1e-6) if rtol is None else rtol
     plan.atol = (defaults["atol"] if same else 1e-8) if atol is None else atol
     if atol is None and same and "rate_atol" in defaults:
-        plan.atol = np.repeat([defaults["atol"], defaults["rate_atol"]], plan.n)
-        if plan.chart == "bending":   # the extension rates (L_i): extension_rate_atol
-            plan.atol[plan.n + 2::3] = extension_rate_atol(
-                plan.run_robot, defaults["atol"], defaults["rate_atol"])
+        plan.atol = _state_atol(plan.run_robot, defaults, plan.n, plan.chart == "bending")
