@@ -4,11 +4,12 @@ docstring.
 Templates read only these objects (the types are in :mod:`.spec_types`). The kernels of a
 chart are built the same way for every chart (:func:`chart_specs`), from what its
 :class:`~.charts.Chart` says: its prefix, coordinates, series settings and separated form.
-:func:`all_specs` appends the derivative kernels of :mod:`.derivatives` to the value kernels.
+:func:`all_specs` appends the derivative kernels of :mod:`.derivatives` to the value kernels,
+and the in-plane kernels of :mod:`.planes` after them.
 """
 import sympy as sp
 
-from . import bodies, charts, derivatives, integrals, loads, rotation
+from . import bodies, charts, derivatives, integrals, loads, planes, rotation
 from .series import truncate
 from .spec_types import ArrayArg, KernelSpec, flat, fused_spec, matrix_meanings
 from .symbols import (accel, alpha, gvec, m, omega, q, qd, qdd, segment_parameters,
@@ -353,6 +354,7 @@ def value_specs():
 
 
 def all_specs():
-    """The value kernels followed by their derivative kernels."""
+    """The value kernels followed by their derivative kernels and the in-plane twins of the
+    forward pass (:mod:`.planes`)."""
     values = value_specs()
-    return values + derivatives.derivative_specs(values)
+    return values + derivatives.derivative_specs(values) + planes.plane_specs(values)

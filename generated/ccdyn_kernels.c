@@ -16543,3 +16543,1716 @@ void ccdyn_payload_inertia_derivatives(const double *tip, const double *payload,
     dwrench_dtip[53] = 0;
 }
 
+/*
+ * Forward pass of Algorithm 1 for one segment: its extended inertia force, its tip frame
+ * and the tip frame's motion. Fuses bending_segment_inertia, bending_segment_frame,
+ * bending_segment_tip_motion. In the y-z plane: bending_segment_forward where t_x,
+ * tdot_x, tddot_x, omega_y, omega_z, alpha_y, alpha_z, a_x are zero (not read); the
+ * entries out of the plane are zero.
+ * (Eq. 18 (with Eq. 16 corrected); Eqs. 36-37; Eqs. 36-38 differentiated; motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   rotation[0]: R_rel[0][0]
+ *   rotation[1]: R_rel[0][1]
+ *   rotation[2]: R_rel[0][2]
+ *   rotation[3]: R_rel[1][0]
+ *   rotation[4]: R_rel[1][1]
+ *   rotation[5]: R_rel[1][2]
+ *   rotation[6]: R_rel[2][0]
+ *   rotation[7]: R_rel[2][1]
+ *   rotation[8]: R_rel[2][2]
+ *   offset[0]: p_tip - p_base x
+ *   offset[1]: p_tip - p_base y
+ *   offset[2]: p_tip - p_base z
+ *   jacobian[0]: J_tip[0][0]
+ *   jacobian[1]: J_tip[0][1]
+ *   jacobian[2]: J_tip[0][2]
+ *   jacobian[3]: J_tip[1][0]
+ *   jacobian[4]: J_tip[1][1]
+ *   jacobian[5]: J_tip[1][2]
+ *   jacobian[6]: J_tip[2][0]
+ *   jacobian[7]: J_tip[2][1]
+ *   jacobian[8]: J_tip[2][2]
+ *   jacobian[9]: J_tip[3][0]
+ *   jacobian[10]: J_tip[3][1]
+ *   jacobian[11]: J_tip[3][2]
+ *   jacobian[12]: J_tip[4][0]
+ *   jacobian[13]: J_tip[4][1]
+ *   jacobian[14]: J_tip[4][2]
+ *   jacobian[15]: J_tip[5][0]
+ *   jacobian[16]: J_tip[5][1]
+ *   jacobian[17]: J_tip[5][2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ */
+void ccdyn_bending_segment_forward_in_yz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation, double *offset, double *jacobian, double *motion)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    const double t0 = q[2]*qd[1];
+    const double t1 = base[0]*t0;
+    const double t2 = 4*q[1];
+    const double t3 = t1*t2;
+    const double t4 = (q[1]*q[1]*q[1]);
+    const double t5 = (qd[1]*qd[1]);
+    const double t6 = q[2]*t5;
+    const double t7 = 4*t6;
+    const double t8 = t4*t7;
+    const double t9 = q[2]*base[3];
+    const double t10 = 2*qd[2];
+    const double t11 = -base[0]*t10 - t9;
+    const double t12 = q[2]*qdd[1];
+    const double t13 = qdd[2]*q[1];
+    const double t14 = t10*qd[1];
+    const double t15 = q[2]*(base[0]*base[0]);
+    const double t16 = t12 + t13 + t14 - t15*q[1];
+    const double t17 = (q[1]*q[1]);
+    const double t18 = 2*t17;
+    const double t19 = qd[2]*q[1];
+    const double t20 = t0 + t19;
+    const double t21 = 2*q[1];
+    const double t22 = t21*qd[1];
+    const double t23 = t12*t18 + t14*t17 + t20*t22 + t7*q[1];
+    const double t24 = 4*t1*t17;
+    const double t25 = qdd[2] - t15;
+    const double t26 = t17*t7;
+    const double t27 = t12*t21;
+    const double t28 = t19*qd[1];
+    const double t29 = t27 + 4*t28 + 2*t6;
+    const double t30 = base[0]*t19 + base[0]*t20 + t1 + t9*q[1];
+    const double t31 = q[2]*q[1];
+    const double t32 = 2*t31;
+    const double t33 = Qv[21]*base[7] + Qv[22]*t11 - Qv[23]*t3 + Qv[25]*t16 + Qv[26]*t23 + Qv[27]*t8;
+    const double t34 = q[2]*t18;
+    const double t35 = Qv[38]*t17;
+    const double t36 = 1 - t35;
+    const double t37 = Qv[35]*q[1];
+    const double t38 = Qv[38]*q[2];
+    const double t39 = t38*q[1];
+    const double t40 = q[2]*Qv[35];
+    const double t41 = Qv[39]*t34 + t38;
+    const double t42 = Qv[38]*q[1];
+    const double t43 = 2*t42;
+    const double t44 = 2*Qv[39];
+    const double t45 = t4*t44;
+    const double t46 = Qv[36]*t18;
+    const double t47 = Qv[35] + t46;
+    const double t48 = (1.0/2.0)*t36;
+    const double t49 = t37*(-t43 - t45) - 2*t47*t48;
+    const double t50 = (1.0/2.0)*Qv[35];
+    const double t51 = -t43*qd[1] - t45*qd[1];
+    const double t52 = Qv[35]*qd[1];
+    const double t53 = t46*qd[1] + t52;
+    const double t54 = -t53;
+    const double t55 = 4*t5;
+    const double t56 = t36*qd[1];
+    const double t57 = Qv[36]*t22;
+    const double t58 = t44*q[1]*qd[1];
+    const double t59 = Qv[38]*qd[1];
+    const double t60 = Qv[39]*qd[1];
+    const double t61 = Qv[36]*t0;
+    const double t62 = Qv[39]*t0;
+    const double t63 = Qv[39]*t1*t18 + qdd[2]*Qv[35] + qd[2]*(base[0]*t42 + t57) + Qv[36]*t27 + 2*Qv[36]*t28 + Qv[37]*t26 + base[8] + base[0]*(Qv[38]*t0 + Qv[38]*t19 - base[0]*t40 + t18*t62) + t42*t9 + qd[1]*(base[0]*t38 + 2*t61);
+    const double t64 = Qv[38]*t13 + Qv[40]*t8 + qd[2]*(-Qv[35]*base[0] + t18*t60 + t59) - Qv[35]*t9 - Qv[36]*t1*t21 + base[7] - base[0]*(qd[2]*Qv[35] + base[0]*t39 + t21*t61) + t20*t58 + t41*qdd[1] + qd[1]*(Qv[38]*qd[2] + t2*t62);
+    force[0] = 0;
+    force[1] = m[0]*(Qv[0]*base[7] + Qv[1]*t11 - Qv[2]*t3 + Qv[4]*t16 + Qv[5]*t23 + Qv[6]*t8);
+    force[2] = m[0]*(Qv[0]*base[8] + Qv[1]*t25 + Qv[2]*t29 + Qv[3]*t26 + Qv[4]*t30 + Qv[5]*t24);
+    force[3] = m[0]*(-q[2]*(Qv[7]*base[7] + Qv[8]*t11 - Qv[9]*t3 + Qv[11]*t16 + Qv[12]*t23 + Qv[13]*t8) + t31*(Qv[21]*base[8] + Qv[22]*t25 + Qv[23]*t29 + Qv[24]*t26 + Qv[25]*t30 + Qv[26]*t24));
+    force[4] = 0;
+    force[5] = 0;
+    force[6] = 0;
+    force[7] = m[0]*(q[2]*t33 + t32*(Qv[14]*base[8] + Qv[15]*t25 + Qv[16]*t29 + Qv[17]*t26 + Qv[18]*t30 + Qv[19]*t24) + t34*(Qv[28]*base[7] + Qv[29]*t11 - Qv[30]*t3 + Qv[32]*t16 + Qv[33]*t23 + Qv[34]*t8));
+    force[8] = m[0]*(Qv[7]*base[8] + Qv[8]*t25 + Qv[9]*t29 + Qv[10]*t26 + Qv[11]*t30 + Qv[12]*t24 + t33*q[1]);
+    rotation[0] = 1;
+    rotation[1] = 0;
+    rotation[2] = 0;
+    rotation[3] = 0;
+    rotation[4] = t36;
+    rotation[5] = t37;
+    rotation[6] = 0;
+    rotation[7] = -t37;
+    rotation[8] = t36;
+    offset[0] = 0;
+    offset[1] = t39;
+    offset[2] = t40;
+    jacobian[0] = t38;
+    jacobian[1] = 0;
+    jacobian[2] = 0;
+    jacobian[3] = 0;
+    jacobian[4] = t41;
+    jacobian[5] = t42;
+    jacobian[6] = 0;
+    jacobian[7] = Qv[36]*t32;
+    jacobian[8] = Qv[35];
+    jacobian[9] = 0;
+    jacobian[10] = t49;
+    jacobian[11] = 0;
+    jacobian[12] = t35*t50 + t36*t50 + t50;
+    jacobian[13] = 0;
+    jacobian[14] = 0;
+    jacobian[15] = (1.0/2.0)*Qv[38]*t36*q[1] - 1.0/2.0*(Qv[35]*Qv[35])*q[1] - 1.0/2.0*t42;
+    jacobian[16] = 0;
+    jacobian[17] = 0;
+    motion[0] = base[0] + t37*t51 - t48*t53 + t48*t54;
+    motion[1] = 0;
+    motion[2] = 0;
+    motion[3] = -Qv[40]*Qv[35]*t55*(q[1]*q[1]*q[1]*q[1]*q[1]) - Qv[37]*t36*t4*t55 + base[3] + t49*qdd[1] + t57*(t51*q[1] - t56) + t58*((1.0/2.0)*t17*t53 - 1.0/2.0*t17*t54 - t18*t52) + qd[1]*(Qv[35]*t51 - Qv[36]*t2*t56 + t37*(-6*t17*t60 - 2*t59) + t42*t53 - t42*t54);
+    motion[4] = 0;
+    motion[5] = 0;
+    motion[6] = 0;
+    motion[7] = t36*t64 - t37*t63;
+    motion[8] = t36*t63 + t37*t64;
+}
+
+/*
+ * Forward pass of Algorithm 1 for one segment: its extended inertia force, its tip frame
+ * and the tip frame's motion. Fuses bending_segment_inertia, bending_segment_frame,
+ * bending_segment_tip_motion. In the x-z plane: bending_segment_forward where t_y,
+ * tdot_y, tddot_y, omega_x, omega_z, alpha_x, alpha_z, a_y are zero (not read); the
+ * entries out of the plane are zero.
+ * (Eq. 18 (with Eq. 16 corrected); Eqs. 36-37; Eqs. 36-38 differentiated; motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   rotation[0]: R_rel[0][0]
+ *   rotation[1]: R_rel[0][1]
+ *   rotation[2]: R_rel[0][2]
+ *   rotation[3]: R_rel[1][0]
+ *   rotation[4]: R_rel[1][1]
+ *   rotation[5]: R_rel[1][2]
+ *   rotation[6]: R_rel[2][0]
+ *   rotation[7]: R_rel[2][1]
+ *   rotation[8]: R_rel[2][2]
+ *   offset[0]: p_tip - p_base x
+ *   offset[1]: p_tip - p_base y
+ *   offset[2]: p_tip - p_base z
+ *   jacobian[0]: J_tip[0][0]
+ *   jacobian[1]: J_tip[0][1]
+ *   jacobian[2]: J_tip[0][2]
+ *   jacobian[3]: J_tip[1][0]
+ *   jacobian[4]: J_tip[1][1]
+ *   jacobian[5]: J_tip[1][2]
+ *   jacobian[6]: J_tip[2][0]
+ *   jacobian[7]: J_tip[2][1]
+ *   jacobian[8]: J_tip[2][2]
+ *   jacobian[9]: J_tip[3][0]
+ *   jacobian[10]: J_tip[3][1]
+ *   jacobian[11]: J_tip[3][2]
+ *   jacobian[12]: J_tip[4][0]
+ *   jacobian[13]: J_tip[4][1]
+ *   jacobian[14]: J_tip[4][2]
+ *   jacobian[15]: J_tip[5][0]
+ *   jacobian[16]: J_tip[5][1]
+ *   jacobian[17]: J_tip[5][2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ */
+void ccdyn_bending_segment_forward_in_xz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation, double *offset, double *jacobian, double *motion)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    const double t0 = q[2]*qd[0];
+    const double t1 = base[1]*t0;
+    const double t2 = 4*q[0];
+    const double t3 = t1*t2;
+    const double t4 = q[2]*base[4];
+    const double t5 = 2*qd[2];
+    const double t6 = base[1]*t5 + t4;
+    const double t7 = (q[0]*q[0]*q[0]);
+    const double t8 = (qd[0]*qd[0]);
+    const double t9 = q[2]*t8;
+    const double t10 = 4*t9;
+    const double t11 = t10*t7;
+    const double t12 = q[2]*qdd[0];
+    const double t13 = qdd[2]*q[0];
+    const double t14 = t5*qd[0];
+    const double t15 = q[2]*(base[1]*base[1]);
+    const double t16 = t12 + t13 + t14 - t15*q[0];
+    const double t17 = (q[0]*q[0]);
+    const double t18 = 2*t17;
+    const double t19 = qd[2]*q[0];
+    const double t20 = t0 + t19;
+    const double t21 = 2*q[0];
+    const double t22 = t21*qd[0];
+    const double t23 = t10*q[0] + t12*t18 + t14*t17 + t20*t22;
+    const double t24 = 4*t1*t17;
+    const double t25 = qdd[2] - t15;
+    const double t26 = t10*t17;
+    const double t27 = t12*t21;
+    const double t28 = t19*qd[0];
+    const double t29 = t27 + 4*t28 + 2*t9;
+    const double t30 = -base[1]*t19 - base[1]*t20 - t1 - t4*q[0];
+    const double t31 = q[2]*q[0];
+    const double t32 = 2*t31;
+    const double t33 = Qv[21]*base[6] + Qv[22]*t6 + Qv[23]*t3 + Qv[25]*t16 + Qv[26]*t23 + Qv[27]*t11;
+    const double t34 = q[2]*t18;
+    const double t35 = Qv[38]*t17;
+    const double t36 = 1 - t35;
+    const double t37 = Qv[35]*q[0];
+    const double t38 = Qv[38]*q[2];
+    const double t39 = t38*q[0];
+    const double t40 = q[2]*Qv[35];
+    const double t41 = Qv[39]*t34 + t38;
+    const double t42 = Qv[38]*q[0];
+    const double t43 = (1.0/2.0)*Qv[35];
+    const double t44 = 2*t42;
+    const double t45 = 2*Qv[39];
+    const double t46 = t45*t7;
+    const double t47 = Qv[36]*t18;
+    const double t48 = Qv[35] + t47;
+    const double t49 = (1.0/2.0)*t36;
+    const double t50 = (1.0/2.0)*t36*t48 - t37*(-t44 - t46) + t48*t49;
+    const double t51 = -t44*qd[0] - t46*qd[0];
+    const double t52 = Qv[35]*qd[0];
+    const double t53 = t47*qd[0] + t52;
+    const double t54 = -t53;
+    const double t55 = 4*t8;
+    const double t56 = (1.0/2.0)*t17;
+    const double t57 = t45*q[0]*qd[0];
+    const double t58 = Qv[38]*qd[0];
+    const double t59 = Qv[39]*qd[0];
+    const double t60 = Qv[39]*t0;
+    const double t61 = -Qv[39]*t1*t18 + qdd[2]*Qv[35] + qd[2]*(2*Qv[36]*q[0]*qd[0] - base[1]*t42) + Qv[36]*t27 + 2*Qv[36]*t28 + Qv[37]*t26 + base[8] - base[1]*(Qv[38]*t0 + Qv[38]*t19 + base[1]*t40 + t18*t60) - t4*t42 + qd[0]*(2*q[2]*Qv[36]*qd[0] - base[1]*t38);
+    const double t62 = Qv[38]*t13 + Qv[40]*t11 + qd[2]*(Qv[35]*base[1] + t18*t59 + t58) + Qv[35]*t4 + Qv[36]*t1*t21 + base[6] + base[1]*(qd[2]*Qv[35] + Qv[36]*t0*t21 - base[1]*t39) + t20*t57 + t41*qdd[0] + qd[0]*(Qv[38]*qd[2] + t2*t60);
+    force[0] = m[0]*(Qv[0]*base[6] + Qv[1]*t6 + Qv[2]*t3 + Qv[4]*t16 + Qv[5]*t23 + Qv[6]*t11);
+    force[1] = 0;
+    force[2] = m[0]*(Qv[0]*base[8] + Qv[1]*t25 + Qv[2]*t29 + Qv[3]*t26 + Qv[4]*t30 - Qv[5]*t24);
+    force[3] = 0;
+    force[4] = m[0]*(q[2]*(Qv[7]*base[6] + Qv[8]*t6 + Qv[9]*t3 + Qv[11]*t16 + Qv[12]*t23 + Qv[13]*t11) - t31*(Qv[21]*base[8] + Qv[22]*t25 + Qv[23]*t29 + Qv[24]*t26 + Qv[25]*t30 - Qv[26]*t24));
+    force[5] = 0;
+    force[6] = m[0]*(q[2]*t33 + t32*(Qv[14]*base[8] + Qv[15]*t25 + Qv[16]*t29 + Qv[17]*t26 + Qv[18]*t30 - Qv[19]*t24) + t34*(Qv[28]*base[6] + Qv[29]*t6 + Qv[30]*t3 + Qv[32]*t16 + Qv[33]*t23 + Qv[34]*t11));
+    force[7] = 0;
+    force[8] = m[0]*(Qv[7]*base[8] + Qv[8]*t25 + Qv[9]*t29 + Qv[10]*t26 + Qv[11]*t30 - Qv[12]*t24 + t33*q[0]);
+    rotation[0] = t36;
+    rotation[1] = 0;
+    rotation[2] = t37;
+    rotation[3] = 0;
+    rotation[4] = 1;
+    rotation[5] = 0;
+    rotation[6] = -t37;
+    rotation[7] = 0;
+    rotation[8] = t36;
+    offset[0] = t39;
+    offset[1] = 0;
+    offset[2] = t40;
+    jacobian[0] = t41;
+    jacobian[1] = 0;
+    jacobian[2] = t42;
+    jacobian[3] = 0;
+    jacobian[4] = t38;
+    jacobian[5] = 0;
+    jacobian[6] = Qv[36]*t32;
+    jacobian[7] = 0;
+    jacobian[8] = Qv[35];
+    jacobian[9] = 0;
+    jacobian[10] = -t35*t43 - t36*t43 - t43;
+    jacobian[11] = 0;
+    jacobian[12] = t50;
+    jacobian[13] = 0;
+    jacobian[14] = 0;
+    jacobian[15] = 0;
+    jacobian[16] = (1.0/2.0)*(Qv[35]*Qv[35])*q[0] - t42*t49 + (1.0/2.0)*t42;
+    jacobian[17] = 0;
+    motion[0] = 0;
+    motion[1] = base[1] + (1.0/2.0)*t36*t53 - t37*t51 - t49*t54;
+    motion[2] = 0;
+    motion[3] = 0;
+    motion[4] = Qv[40]*Qv[35]*t55*(q[0]*q[0]*q[0]*q[0]*q[0]) + Qv[36]*t22*(t36*qd[0] - t51*q[0]) + Qv[37]*t36*t55*t7 + base[4] + t50*qdd[0] + t57*(t18*t52 - t53*t56 + t54*t56) + qd[0]*(Qv[38]*t54*q[0] - Qv[35]*t51 + 4*Qv[36]*t36*q[0]*qd[0] - t37*(-6*t17*t59 - 2*t58) - t42*t53);
+    motion[5] = 0;
+    motion[6] = t36*t62 - t37*t61;
+    motion[7] = 0;
+    motion[8] = t36*t61 + t37*t62;
+}
+
+/*
+ * Forward pass of Algorithm 1 for one segment and its extended mass matrix (what forward
+ * dynamics needs). Fuses bending_segment_inertia, bending_segment_frame,
+ * bending_segment_tip_motion, bending_segment_mass. In the y-z plane:
+ * bending_segment_forward_mass where t_x, tdot_x, tddot_x, omega_y, omega_z, alpha_y,
+ * alpha_z, a_x are zero (not read); the entries out of the plane are zero.
+ * (Eq. 18 (with Eq. 16 corrected); Eqs. 36-37; Eqs. 36-38 differentiated; J_v^T o Q_vv o J_v; motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   rotation[0]: R_rel[0][0]
+ *   rotation[1]: R_rel[0][1]
+ *   rotation[2]: R_rel[0][2]
+ *   rotation[3]: R_rel[1][0]
+ *   rotation[4]: R_rel[1][1]
+ *   rotation[5]: R_rel[1][2]
+ *   rotation[6]: R_rel[2][0]
+ *   rotation[7]: R_rel[2][1]
+ *   rotation[8]: R_rel[2][2]
+ *   offset[0]: p_tip - p_base x
+ *   offset[1]: p_tip - p_base y
+ *   offset[2]: p_tip - p_base z
+ *   jacobian[0]: J_tip[0][0]
+ *   jacobian[1]: J_tip[0][1]
+ *   jacobian[2]: J_tip[0][2]
+ *   jacobian[3]: J_tip[1][0]
+ *   jacobian[4]: J_tip[1][1]
+ *   jacobian[5]: J_tip[1][2]
+ *   jacobian[6]: J_tip[2][0]
+ *   jacobian[7]: J_tip[2][1]
+ *   jacobian[8]: J_tip[2][2]
+ *   jacobian[9]: J_tip[3][0]
+ *   jacobian[10]: J_tip[3][1]
+ *   jacobian[11]: J_tip[3][2]
+ *   jacobian[12]: J_tip[4][0]
+ *   jacobian[13]: J_tip[4][1]
+ *   jacobian[14]: J_tip[4][2]
+ *   jacobian[15]: J_tip[5][0]
+ *   jacobian[16]: J_tip[5][1]
+ *   jacobian[17]: J_tip[5][2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ *   mass[0]: K[base velocity x][base velocity x]
+ *   mass[1]: K[base velocity x][base velocity y]
+ *   mass[2]: K[base velocity x][base velocity z]
+ *   mass[3]: K[base velocity x][base angular velocity x]
+ *   mass[4]: K[base velocity x][base angular velocity y]
+ *   mass[5]: K[base velocity x][base angular velocity z]
+ *   mass[6]: K[base velocity x][tx rate]
+ *   mass[7]: K[base velocity x][ty rate]
+ *   mass[8]: K[base velocity x][L rate]
+ *   mass[9]: K[base velocity y][base velocity x]
+ *   mass[10]: K[base velocity y][base velocity y]
+ *   mass[11]: K[base velocity y][base velocity z]
+ *   mass[12]: K[base velocity y][base angular velocity x]
+ *   mass[13]: K[base velocity y][base angular velocity y]
+ *   mass[14]: K[base velocity y][base angular velocity z]
+ *   mass[15]: K[base velocity y][tx rate]
+ *   mass[16]: K[base velocity y][ty rate]
+ *   mass[17]: K[base velocity y][L rate]
+ *   mass[18]: K[base velocity z][base velocity x]
+ *   mass[19]: K[base velocity z][base velocity y]
+ *   mass[20]: K[base velocity z][base velocity z]
+ *   mass[21]: K[base velocity z][base angular velocity x]
+ *   mass[22]: K[base velocity z][base angular velocity y]
+ *   mass[23]: K[base velocity z][base angular velocity z]
+ *   mass[24]: K[base velocity z][tx rate]
+ *   mass[25]: K[base velocity z][ty rate]
+ *   mass[26]: K[base velocity z][L rate]
+ *   mass[27]: K[base angular velocity x][base velocity x]
+ *   mass[28]: K[base angular velocity x][base velocity y]
+ *   mass[29]: K[base angular velocity x][base velocity z]
+ *   mass[30]: K[base angular velocity x][base angular velocity x]
+ *   mass[31]: K[base angular velocity x][base angular velocity y]
+ *   mass[32]: K[base angular velocity x][base angular velocity z]
+ *   mass[33]: K[base angular velocity x][tx rate]
+ *   mass[34]: K[base angular velocity x][ty rate]
+ *   mass[35]: K[base angular velocity x][L rate]
+ *   mass[36]: K[base angular velocity y][base velocity x]
+ *   mass[37]: K[base angular velocity y][base velocity y]
+ *   mass[38]: K[base angular velocity y][base velocity z]
+ *   mass[39]: K[base angular velocity y][base angular velocity x]
+ *   mass[40]: K[base angular velocity y][base angular velocity y]
+ *   mass[41]: K[base angular velocity y][base angular velocity z]
+ *   mass[42]: K[base angular velocity y][tx rate]
+ *   mass[43]: K[base angular velocity y][ty rate]
+ *   mass[44]: K[base angular velocity y][L rate]
+ *   mass[45]: K[base angular velocity z][base velocity x]
+ *   mass[46]: K[base angular velocity z][base velocity y]
+ *   mass[47]: K[base angular velocity z][base velocity z]
+ *   mass[48]: K[base angular velocity z][base angular velocity x]
+ *   mass[49]: K[base angular velocity z][base angular velocity y]
+ *   mass[50]: K[base angular velocity z][base angular velocity z]
+ *   mass[51]: K[base angular velocity z][tx rate]
+ *   mass[52]: K[base angular velocity z][ty rate]
+ *   mass[53]: K[base angular velocity z][L rate]
+ *   mass[54]: K[tx rate][base velocity x]
+ *   mass[55]: K[tx rate][base velocity y]
+ *   mass[56]: K[tx rate][base velocity z]
+ *   mass[57]: K[tx rate][base angular velocity x]
+ *   mass[58]: K[tx rate][base angular velocity y]
+ *   mass[59]: K[tx rate][base angular velocity z]
+ *   mass[60]: K[tx rate][tx rate]
+ *   mass[61]: K[tx rate][ty rate]
+ *   mass[62]: K[tx rate][L rate]
+ *   mass[63]: K[ty rate][base velocity x]
+ *   mass[64]: K[ty rate][base velocity y]
+ *   mass[65]: K[ty rate][base velocity z]
+ *   mass[66]: K[ty rate][base angular velocity x]
+ *   mass[67]: K[ty rate][base angular velocity y]
+ *   mass[68]: K[ty rate][base angular velocity z]
+ *   mass[69]: K[ty rate][tx rate]
+ *   mass[70]: K[ty rate][ty rate]
+ *   mass[71]: K[ty rate][L rate]
+ *   mass[72]: K[L rate][base velocity x]
+ *   mass[73]: K[L rate][base velocity y]
+ *   mass[74]: K[L rate][base velocity z]
+ *   mass[75]: K[L rate][base angular velocity x]
+ *   mass[76]: K[L rate][base angular velocity y]
+ *   mass[77]: K[L rate][base angular velocity z]
+ *   mass[78]: K[L rate][tx rate]
+ *   mass[79]: K[L rate][ty rate]
+ *   mass[80]: K[L rate][L rate]
+ */
+void ccdyn_bending_segment_forward_mass_in_yz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation, double *offset, double *jacobian, double *motion, double *mass)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    const double t0 = q[2]*qd[1];
+    const double t1 = base[0]*t0;
+    const double t2 = 4*q[1];
+    const double t3 = t1*t2;
+    const double t4 = (q[1]*q[1]*q[1]);
+    const double t5 = (qd[1]*qd[1]);
+    const double t6 = q[2]*t5;
+    const double t7 = 4*t6;
+    const double t8 = t4*t7;
+    const double t9 = q[2]*base[3];
+    const double t10 = 2*qd[2];
+    const double t11 = -base[0]*t10 - t9;
+    const double t12 = q[2]*qdd[1];
+    const double t13 = qdd[2]*q[1];
+    const double t14 = t10*qd[1];
+    const double t15 = q[2]*(base[0]*base[0]);
+    const double t16 = t12 + t13 + t14 - t15*q[1];
+    const double t17 = (q[1]*q[1]);
+    const double t18 = 2*t17;
+    const double t19 = qd[2]*q[1];
+    const double t20 = t0 + t19;
+    const double t21 = 2*q[1];
+    const double t22 = t21*qd[1];
+    const double t23 = t20*t22;
+    const double t24 = t12*t18 + t14*t17 + t23 + t7*q[1];
+    const double t25 = 4*t1*t17;
+    const double t26 = qdd[2] - t15;
+    const double t27 = t17*t7;
+    const double t28 = t12*t21;
+    const double t29 = t19*qd[1];
+    const double t30 = t28 + 4*t29 + 2*t6;
+    const double t31 = base[0]*t19 + base[0]*t20 + t1 + t9*q[1];
+    const double t32 = q[2]*q[1];
+    const double t33 = 2*t32;
+    const double t34 = Qv[21]*base[7] + Qv[22]*t11 - Qv[23]*t3 + Qv[25]*t16 + Qv[26]*t24 + Qv[27]*t8;
+    const double t35 = q[2]*t18;
+    const double t36 = Qv[38]*t17;
+    const double t37 = 1 - t36;
+    const double t38 = Qv[35]*q[1];
+    const double t39 = Qv[38]*q[2];
+    const double t40 = t39*q[1];
+    const double t41 = q[2]*Qv[35];
+    const double t42 = Qv[39]*t35 + t39;
+    const double t43 = Qv[38]*q[1];
+    const double t44 = 2*t43;
+    const double t45 = 2*t4;
+    const double t46 = Qv[39]*t45;
+    const double t47 = Qv[36]*t18;
+    const double t48 = Qv[35] + t47;
+    const double t49 = (1.0/2.0)*t37;
+    const double t50 = t38*(-t44 - t46) - 2*t48*t49;
+    const double t51 = (1.0/2.0)*Qv[35];
+    const double t52 = -t44*qd[1] - t46*qd[1];
+    const double t53 = Qv[35]*qd[1];
+    const double t54 = t47*qd[1] + t53;
+    const double t55 = -t54;
+    const double t56 = 4*t5;
+    const double t57 = t37*qd[1];
+    const double t58 = Qv[36]*t22;
+    const double t59 = Qv[38]*qd[1];
+    const double t60 = Qv[39]*qd[1];
+    const double t61 = Qv[36]*t0;
+    const double t62 = Qv[39]*t0;
+    const double t63 = Qv[39]*t1*t18 + qdd[2]*Qv[35] + qd[2]*(base[0]*t43 + t58) + Qv[36]*t28 + 2*Qv[36]*t29 + Qv[37]*t27 + base[8] + base[0]*(Qv[38]*t0 + Qv[38]*t19 - base[0]*t41 + t18*t62) + t43*t9 + qd[1]*(base[0]*t39 + 2*t61);
+    const double t64 = Qv[38]*t13 + Qv[39]*t23 + Qv[40]*t8 + qd[2]*(-Qv[35]*base[0] + t18*t60 + t59) - Qv[35]*t9 - Qv[36]*t1*t21 + base[7] - base[0]*(qd[2]*Qv[35] + base[0]*t40 + t21*t61) + t42*qdd[1] + qd[1]*(Qv[38]*qd[2] + t2*t62);
+    const double t65 = Qv[0]*m[0];
+    const double t66 = Qv[1]*m[0];
+    const double t67 = q[2]*t66;
+    const double t68 = q[2]*Qv[4];
+    const double t69 = m[0]*t68;
+    const double t70 = t69*q[1];
+    const double t71 = m[0]*q[1];
+    const double t72 = m[0]*t33;
+    const double t73 = Qv[7]*m[0];
+    const double t74 = q[2]*t73;
+    const double t75 = q[2]*Qv[21];
+    const double t76 = t71*t75;
+    const double t77 = (q[2]*q[2]);
+    const double t78 = Qv[8]*t77;
+    const double t79 = Qv[25]*t77;
+    const double t80 = t17*t79;
+    const double t81 = Qv[11]*t77;
+    const double t82 = t18*t77;
+    const double t83 = -q[2]*Qv[22]*q[1] + Qv[11]*t32;
+    const double t84 = Qv[22]*t77;
+    const double t85 = -t71*t79;
+    const double t86 = 4*t77;
+    const double t87 = Qv[25]*t32;
+    const double t88 = q[2]*t45;
+    force[0] = 0;
+    force[1] = m[0]*(Qv[0]*base[7] + Qv[1]*t11 - Qv[2]*t3 + Qv[4]*t16 + Qv[5]*t24 + Qv[6]*t8);
+    force[2] = m[0]*(Qv[0]*base[8] + Qv[1]*t26 + Qv[2]*t30 + Qv[3]*t27 + Qv[4]*t31 + Qv[5]*t25);
+    force[3] = m[0]*(-q[2]*(Qv[7]*base[7] + Qv[8]*t11 - Qv[9]*t3 + Qv[11]*t16 + Qv[12]*t24 + Qv[13]*t8) + t32*(Qv[21]*base[8] + Qv[22]*t26 + Qv[23]*t30 + Qv[24]*t27 + Qv[25]*t31 + Qv[26]*t25));
+    force[4] = 0;
+    force[5] = 0;
+    force[6] = 0;
+    force[7] = m[0]*(q[2]*t34 + t33*(Qv[14]*base[8] + Qv[15]*t26 + Qv[16]*t30 + Qv[17]*t27 + Qv[18]*t31 + Qv[19]*t25) + t35*(Qv[28]*base[7] + Qv[29]*t11 - Qv[30]*t3 + Qv[32]*t16 + Qv[33]*t24 + Qv[34]*t8));
+    force[8] = m[0]*(Qv[7]*base[8] + Qv[8]*t26 + Qv[9]*t30 + Qv[10]*t27 + Qv[11]*t31 + Qv[12]*t25 + t34*q[1]);
+    rotation[0] = 1;
+    rotation[1] = 0;
+    rotation[2] = 0;
+    rotation[3] = 0;
+    rotation[4] = t37;
+    rotation[5] = t38;
+    rotation[6] = 0;
+    rotation[7] = -t38;
+    rotation[8] = t37;
+    offset[0] = 0;
+    offset[1] = t40;
+    offset[2] = t41;
+    jacobian[0] = t39;
+    jacobian[1] = 0;
+    jacobian[2] = 0;
+    jacobian[3] = 0;
+    jacobian[4] = t42;
+    jacobian[5] = t43;
+    jacobian[6] = 0;
+    jacobian[7] = Qv[36]*t33;
+    jacobian[8] = Qv[35];
+    jacobian[9] = 0;
+    jacobian[10] = t50;
+    jacobian[11] = 0;
+    jacobian[12] = t36*t51 + t37*t51 + t51;
+    jacobian[13] = 0;
+    jacobian[14] = 0;
+    jacobian[15] = (1.0/2.0)*Qv[38]*t37*q[1] - 1.0/2.0*(Qv[35]*Qv[35])*q[1] - 1.0/2.0*t43;
+    jacobian[16] = 0;
+    jacobian[17] = 0;
+    motion[0] = base[0] + t38*t52 - t49*t54 + t49*t55;
+    motion[1] = 0;
+    motion[2] = 0;
+    motion[3] = Qv[39]*t22*((1.0/2.0)*t17*t54 - 1.0/2.0*t17*t55 - t18*t53) - Qv[40]*Qv[35]*t56*(q[1]*q[1]*q[1]*q[1]*q[1]) - Qv[37]*t37*t4*t56 + base[3] + t50*qdd[1] + t58*(t52*q[1] - t57) + qd[1]*(Qv[35]*t52 - Qv[36]*t2*t57 + t38*(-6*t17*t60 - 2*t59) + t43*t54 - t43*t55);
+    motion[4] = 0;
+    motion[5] = 0;
+    motion[6] = 0;
+    motion[7] = t37*t64 - t38*t63;
+    motion[8] = t37*t63 + t38*t64;
+    mass[0] = t65;
+    mass[1] = 0;
+    mass[2] = 0;
+    mass[3] = 0;
+    mass[4] = t67;
+    mass[5] = -t70;
+    mass[6] = t69;
+    mass[7] = 0;
+    mass[8] = 0;
+    mass[9] = 0;
+    mass[10] = t65;
+    mass[11] = 0;
+    mass[12] = -t67;
+    mass[13] = 0;
+    mass[14] = 0;
+    mass[15] = 0;
+    mass[16] = m[0]*(Qv[5]*t35 + t68);
+    mass[17] = Qv[4]*t71;
+    mass[18] = 0;
+    mass[19] = 0;
+    mass[20] = t65;
+    mass[21] = t70;
+    mass[22] = 0;
+    mass[23] = 0;
+    mass[24] = 0;
+    mass[25] = Qv[2]*t72;
+    mass[26] = t66;
+    mass[27] = 0;
+    mass[28] = -t74;
+    mass[29] = t76;
+    mass[30] = m[0]*(t78 + t80);
+    mass[31] = 0;
+    mass[32] = 0;
+    mass[33] = 0;
+    mass[34] = m[0]*(-Qv[12]*t82 + 2*Qv[23]*t17*t77 - t81);
+    mass[35] = -m[0]*t83;
+    mass[36] = t74;
+    mass[37] = 0;
+    mass[38] = 0;
+    mass[39] = 0;
+    mass[40] = m[0]*t78;
+    mass[41] = -t71*t81;
+    mass[42] = m[0]*t81;
+    mass[43] = 0;
+    mass[44] = 0;
+    mass[45] = -t76;
+    mass[46] = 0;
+    mass[47] = 0;
+    mass[48] = 0;
+    mass[49] = -t71*t84;
+    mass[50] = m[0]*t80;
+    mass[51] = t85;
+    mass[52] = 0;
+    mass[53] = 0;
+    mass[54] = m[0]*t75;
+    mass[55] = 0;
+    mass[56] = 0;
+    mass[57] = 0;
+    mass[58] = m[0]*t84;
+    mass[59] = t85;
+    mass[60] = m[0]*t79;
+    mass[61] = 0;
+    mass[62] = 0;
+    mass[63] = 0;
+    mass[64] = m[0]*(Qv[28]*t35 + t75);
+    mass[65] = Qv[14]*t72;
+    mass[66] = m[0]*(2*Qv[18]*t17*t77 - Qv[29]*t82 - t84);
+    mass[67] = 0;
+    mass[68] = 0;
+    mass[69] = 0;
+    mass[70] = m[0]*(Qv[16]*t17*t86 + Qv[26]*t82 + Qv[32]*t82 + Qv[33]*t86*(q[1]*q[1]*q[1]*q[1]) + t79);
+    mass[71] = m[0]*(Qv[15]*t33 + Qv[32]*t88 + t87);
+    mass[72] = 0;
+    mass[73] = Qv[21]*t71;
+    mass[74] = t73;
+    mass[75] = m[0]*t83;
+    mass[76] = 0;
+    mass[77] = 0;
+    mass[78] = 0;
+    mass[79] = m[0]*(Qv[9]*t33 + Qv[26]*t88 + t87);
+    mass[80] = m[0]*(Qv[8] + Qv[25]*t17);
+}
+
+/*
+ * Forward pass of Algorithm 1 for one segment and its extended mass matrix (what forward
+ * dynamics needs). Fuses bending_segment_inertia, bending_segment_frame,
+ * bending_segment_tip_motion, bending_segment_mass. In the x-z plane:
+ * bending_segment_forward_mass where t_y, tdot_y, tddot_y, omega_x, omega_z, alpha_x,
+ * alpha_z, a_y are zero (not read); the entries out of the plane are zero.
+ * (Eq. 18 (with Eq. 16 corrected); Eqs. 36-37; Eqs. 36-38 differentiated; J_v^T o Q_vv o J_v; motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ *   rotation[0]: R_rel[0][0]
+ *   rotation[1]: R_rel[0][1]
+ *   rotation[2]: R_rel[0][2]
+ *   rotation[3]: R_rel[1][0]
+ *   rotation[4]: R_rel[1][1]
+ *   rotation[5]: R_rel[1][2]
+ *   rotation[6]: R_rel[2][0]
+ *   rotation[7]: R_rel[2][1]
+ *   rotation[8]: R_rel[2][2]
+ *   offset[0]: p_tip - p_base x
+ *   offset[1]: p_tip - p_base y
+ *   offset[2]: p_tip - p_base z
+ *   jacobian[0]: J_tip[0][0]
+ *   jacobian[1]: J_tip[0][1]
+ *   jacobian[2]: J_tip[0][2]
+ *   jacobian[3]: J_tip[1][0]
+ *   jacobian[4]: J_tip[1][1]
+ *   jacobian[5]: J_tip[1][2]
+ *   jacobian[6]: J_tip[2][0]
+ *   jacobian[7]: J_tip[2][1]
+ *   jacobian[8]: J_tip[2][2]
+ *   jacobian[9]: J_tip[3][0]
+ *   jacobian[10]: J_tip[3][1]
+ *   jacobian[11]: J_tip[3][2]
+ *   jacobian[12]: J_tip[4][0]
+ *   jacobian[13]: J_tip[4][1]
+ *   jacobian[14]: J_tip[4][2]
+ *   jacobian[15]: J_tip[5][0]
+ *   jacobian[16]: J_tip[5][1]
+ *   jacobian[17]: J_tip[5][2]
+ *   motion[0]: tip base angular velocity x
+ *   motion[1]: tip base angular velocity y
+ *   motion[2]: tip base angular velocity z
+ *   motion[3]: tip base angular acceleration x
+ *   motion[4]: tip base angular acceleration y
+ *   motion[5]: tip base angular acceleration z
+ *   motion[6]: tip base-point linear acceleration x (gravity enters as -g)
+ *   motion[7]: tip base-point linear acceleration y (gravity enters as -g)
+ *   motion[8]: tip base-point linear acceleration z (gravity enters as -g)
+ *   mass[0]: K[base velocity x][base velocity x]
+ *   mass[1]: K[base velocity x][base velocity y]
+ *   mass[2]: K[base velocity x][base velocity z]
+ *   mass[3]: K[base velocity x][base angular velocity x]
+ *   mass[4]: K[base velocity x][base angular velocity y]
+ *   mass[5]: K[base velocity x][base angular velocity z]
+ *   mass[6]: K[base velocity x][tx rate]
+ *   mass[7]: K[base velocity x][ty rate]
+ *   mass[8]: K[base velocity x][L rate]
+ *   mass[9]: K[base velocity y][base velocity x]
+ *   mass[10]: K[base velocity y][base velocity y]
+ *   mass[11]: K[base velocity y][base velocity z]
+ *   mass[12]: K[base velocity y][base angular velocity x]
+ *   mass[13]: K[base velocity y][base angular velocity y]
+ *   mass[14]: K[base velocity y][base angular velocity z]
+ *   mass[15]: K[base velocity y][tx rate]
+ *   mass[16]: K[base velocity y][ty rate]
+ *   mass[17]: K[base velocity y][L rate]
+ *   mass[18]: K[base velocity z][base velocity x]
+ *   mass[19]: K[base velocity z][base velocity y]
+ *   mass[20]: K[base velocity z][base velocity z]
+ *   mass[21]: K[base velocity z][base angular velocity x]
+ *   mass[22]: K[base velocity z][base angular velocity y]
+ *   mass[23]: K[base velocity z][base angular velocity z]
+ *   mass[24]: K[base velocity z][tx rate]
+ *   mass[25]: K[base velocity z][ty rate]
+ *   mass[26]: K[base velocity z][L rate]
+ *   mass[27]: K[base angular velocity x][base velocity x]
+ *   mass[28]: K[base angular velocity x][base velocity y]
+ *   mass[29]: K[base angular velocity x][base velocity z]
+ *   mass[30]: K[base angular velocity x][base angular velocity x]
+ *   mass[31]: K[base angular velocity x][base angular velocity y]
+ *   mass[32]: K[base angular velocity x][base angular velocity z]
+ *   mass[33]: K[base angular velocity x][tx rate]
+ *   mass[34]: K[base angular velocity x][ty rate]
+ *   mass[35]: K[base angular velocity x][L rate]
+ *   mass[36]: K[base angular velocity y][base velocity x]
+ *   mass[37]: K[base angular velocity y][base velocity y]
+ *   mass[38]: K[base angular velocity y][base velocity z]
+ *   mass[39]: K[base angular velocity y][base angular velocity x]
+ *   mass[40]: K[base angular velocity y][base angular velocity y]
+ *   mass[41]: K[base angular velocity y][base angular velocity z]
+ *   mass[42]: K[base angular velocity y][tx rate]
+ *   mass[43]: K[base angular velocity y][ty rate]
+ *   mass[44]: K[base angular velocity y][L rate]
+ *   mass[45]: K[base angular velocity z][base velocity x]
+ *   mass[46]: K[base angular velocity z][base velocity y]
+ *   mass[47]: K[base angular velocity z][base velocity z]
+ *   mass[48]: K[base angular velocity z][base angular velocity x]
+ *   mass[49]: K[base angular velocity z][base angular velocity y]
+ *   mass[50]: K[base angular velocity z][base angular velocity z]
+ *   mass[51]: K[base angular velocity z][tx rate]
+ *   mass[52]: K[base angular velocity z][ty rate]
+ *   mass[53]: K[base angular velocity z][L rate]
+ *   mass[54]: K[tx rate][base velocity x]
+ *   mass[55]: K[tx rate][base velocity y]
+ *   mass[56]: K[tx rate][base velocity z]
+ *   mass[57]: K[tx rate][base angular velocity x]
+ *   mass[58]: K[tx rate][base angular velocity y]
+ *   mass[59]: K[tx rate][base angular velocity z]
+ *   mass[60]: K[tx rate][tx rate]
+ *   mass[61]: K[tx rate][ty rate]
+ *   mass[62]: K[tx rate][L rate]
+ *   mass[63]: K[ty rate][base velocity x]
+ *   mass[64]: K[ty rate][base velocity y]
+ *   mass[65]: K[ty rate][base velocity z]
+ *   mass[66]: K[ty rate][base angular velocity x]
+ *   mass[67]: K[ty rate][base angular velocity y]
+ *   mass[68]: K[ty rate][base angular velocity z]
+ *   mass[69]: K[ty rate][tx rate]
+ *   mass[70]: K[ty rate][ty rate]
+ *   mass[71]: K[ty rate][L rate]
+ *   mass[72]: K[L rate][base velocity x]
+ *   mass[73]: K[L rate][base velocity y]
+ *   mass[74]: K[L rate][base velocity z]
+ *   mass[75]: K[L rate][base angular velocity x]
+ *   mass[76]: K[L rate][base angular velocity y]
+ *   mass[77]: K[L rate][base angular velocity z]
+ *   mass[78]: K[L rate][tx rate]
+ *   mass[79]: K[L rate][ty rate]
+ *   mass[80]: K[L rate][L rate]
+ */
+void ccdyn_bending_segment_forward_mass_in_xz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation, double *offset, double *jacobian, double *motion, double *mass)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    const double t0 = q[2]*qd[0];
+    const double t1 = base[1]*t0;
+    const double t2 = 4*q[0];
+    const double t3 = t1*t2;
+    const double t4 = q[2]*base[4];
+    const double t5 = 2*qd[2];
+    const double t6 = base[1]*t5 + t4;
+    const double t7 = (q[0]*q[0]*q[0]);
+    const double t8 = (qd[0]*qd[0]);
+    const double t9 = q[2]*t8;
+    const double t10 = 4*t9;
+    const double t11 = t10*t7;
+    const double t12 = q[2]*qdd[0];
+    const double t13 = qdd[2]*q[0];
+    const double t14 = t5*qd[0];
+    const double t15 = q[2]*(base[1]*base[1]);
+    const double t16 = t12 + t13 + t14 - t15*q[0];
+    const double t17 = (q[0]*q[0]);
+    const double t18 = 2*t17;
+    const double t19 = qd[2]*q[0];
+    const double t20 = t0 + t19;
+    const double t21 = 2*q[0];
+    const double t22 = t21*qd[0];
+    const double t23 = t20*t22;
+    const double t24 = t10*q[0] + t12*t18 + t14*t17 + t23;
+    const double t25 = 4*t1*t17;
+    const double t26 = qdd[2] - t15;
+    const double t27 = t10*t17;
+    const double t28 = t12*t21;
+    const double t29 = t19*qd[0];
+    const double t30 = t28 + 4*t29 + 2*t9;
+    const double t31 = -base[1]*t19 - base[1]*t20 - t1 - t4*q[0];
+    const double t32 = q[2]*q[0];
+    const double t33 = 2*t32;
+    const double t34 = Qv[21]*base[6] + Qv[22]*t6 + Qv[23]*t3 + Qv[25]*t16 + Qv[26]*t24 + Qv[27]*t11;
+    const double t35 = q[2]*t18;
+    const double t36 = Qv[38]*t17;
+    const double t37 = 1 - t36;
+    const double t38 = Qv[35]*q[0];
+    const double t39 = Qv[38]*q[2];
+    const double t40 = t39*q[0];
+    const double t41 = q[2]*Qv[35];
+    const double t42 = Qv[39]*t35 + t39;
+    const double t43 = Qv[38]*q[0];
+    const double t44 = (1.0/2.0)*Qv[35];
+    const double t45 = 2*t43;
+    const double t46 = 2*t7;
+    const double t47 = Qv[39]*t46;
+    const double t48 = Qv[36]*t18;
+    const double t49 = Qv[35] + t48;
+    const double t50 = (1.0/2.0)*t37;
+    const double t51 = (1.0/2.0)*t37*t49 - t38*(-t45 - t47) + t49*t50;
+    const double t52 = -t45*qd[0] - t47*qd[0];
+    const double t53 = Qv[35]*qd[0];
+    const double t54 = t48*qd[0] + t53;
+    const double t55 = -t54;
+    const double t56 = 4*t8;
+    const double t57 = (1.0/2.0)*t17;
+    const double t58 = Qv[38]*qd[0];
+    const double t59 = Qv[39]*qd[0];
+    const double t60 = Qv[39]*t0;
+    const double t61 = -Qv[39]*t1*t18 + qdd[2]*Qv[35] + qd[2]*(2*Qv[36]*q[0]*qd[0] - base[1]*t43) + Qv[36]*t28 + 2*Qv[36]*t29 + Qv[37]*t27 + base[8] - base[1]*(Qv[38]*t0 + Qv[38]*t19 + base[1]*t41 + t18*t60) - t4*t43 + qd[0]*(2*q[2]*Qv[36]*qd[0] - base[1]*t39);
+    const double t62 = Qv[38]*t13 + Qv[39]*t23 + Qv[40]*t11 + qd[2]*(Qv[35]*base[1] + t18*t59 + t58) + Qv[35]*t4 + Qv[36]*t1*t21 + base[6] + base[1]*(qd[2]*Qv[35] + Qv[36]*t0*t21 - base[1]*t40) + t42*qdd[0] + qd[0]*(Qv[38]*qd[2] + t2*t60);
+    const double t63 = Qv[0]*m[0];
+    const double t64 = Qv[1]*m[0];
+    const double t65 = q[2]*t64;
+    const double t66 = q[2]*Qv[4];
+    const double t67 = m[0]*q[0];
+    const double t68 = t66*t67;
+    const double t69 = m[0]*t33;
+    const double t70 = Qv[7]*m[0];
+    const double t71 = q[2]*t70;
+    const double t72 = (q[2]*q[2]);
+    const double t73 = Qv[8]*t72;
+    const double t74 = Qv[11]*t72;
+    const double t75 = q[2]*Qv[21];
+    const double t76 = t67*t75;
+    const double t77 = Qv[25]*t72;
+    const double t78 = t17*t77;
+    const double t79 = t18*t72;
+    const double t80 = Qv[11]*t32 - Qv[22]*t32;
+    const double t81 = Qv[22]*t72;
+    const double t82 = t67*t77;
+    const double t83 = 4*t72;
+    const double t84 = Qv[25]*t32;
+    const double t85 = q[2]*t46;
+    force[0] = m[0]*(Qv[0]*base[6] + Qv[1]*t6 + Qv[2]*t3 + Qv[4]*t16 + Qv[5]*t24 + Qv[6]*t11);
+    force[1] = 0;
+    force[2] = m[0]*(Qv[0]*base[8] + Qv[1]*t26 + Qv[2]*t30 + Qv[3]*t27 + Qv[4]*t31 - Qv[5]*t25);
+    force[3] = 0;
+    force[4] = m[0]*(q[2]*(Qv[7]*base[6] + Qv[8]*t6 + Qv[9]*t3 + Qv[11]*t16 + Qv[12]*t24 + Qv[13]*t11) - t32*(Qv[21]*base[8] + Qv[22]*t26 + Qv[23]*t30 + Qv[24]*t27 + Qv[25]*t31 - Qv[26]*t25));
+    force[5] = 0;
+    force[6] = m[0]*(q[2]*t34 + t33*(Qv[14]*base[8] + Qv[15]*t26 + Qv[16]*t30 + Qv[17]*t27 + Qv[18]*t31 - Qv[19]*t25) + t35*(Qv[28]*base[6] + Qv[29]*t6 + Qv[30]*t3 + Qv[32]*t16 + Qv[33]*t24 + Qv[34]*t11));
+    force[7] = 0;
+    force[8] = m[0]*(Qv[7]*base[8] + Qv[8]*t26 + Qv[9]*t30 + Qv[10]*t27 + Qv[11]*t31 - Qv[12]*t25 + t34*q[0]);
+    rotation[0] = t37;
+    rotation[1] = 0;
+    rotation[2] = t38;
+    rotation[3] = 0;
+    rotation[4] = 1;
+    rotation[5] = 0;
+    rotation[6] = -t38;
+    rotation[7] = 0;
+    rotation[8] = t37;
+    offset[0] = t40;
+    offset[1] = 0;
+    offset[2] = t41;
+    jacobian[0] = t42;
+    jacobian[1] = 0;
+    jacobian[2] = t43;
+    jacobian[3] = 0;
+    jacobian[4] = t39;
+    jacobian[5] = 0;
+    jacobian[6] = Qv[36]*t33;
+    jacobian[7] = 0;
+    jacobian[8] = Qv[35];
+    jacobian[9] = 0;
+    jacobian[10] = -t36*t44 - t37*t44 - t44;
+    jacobian[11] = 0;
+    jacobian[12] = t51;
+    jacobian[13] = 0;
+    jacobian[14] = 0;
+    jacobian[15] = 0;
+    jacobian[16] = (1.0/2.0)*(Qv[35]*Qv[35])*q[0] - t43*t50 + (1.0/2.0)*t43;
+    jacobian[17] = 0;
+    motion[0] = 0;
+    motion[1] = base[1] + (1.0/2.0)*t37*t54 - t38*t52 - t50*t55;
+    motion[2] = 0;
+    motion[3] = 0;
+    motion[4] = Qv[39]*t22*(t18*t53 - t54*t57 + t55*t57) + Qv[40]*Qv[35]*t56*(q[0]*q[0]*q[0]*q[0]*q[0]) + Qv[36]*t22*(t37*qd[0] - t52*q[0]) + Qv[37]*t37*t56*t7 + base[4] + t51*qdd[0] + qd[0]*(Qv[38]*t55*q[0] - Qv[35]*t52 + 4*Qv[36]*t37*q[0]*qd[0] - t38*(-6*t17*t59 - 2*t58) - t43*t54);
+    motion[5] = 0;
+    motion[6] = t37*t62 - t38*t61;
+    motion[7] = 0;
+    motion[8] = t37*t61 + t38*t62;
+    mass[0] = t63;
+    mass[1] = 0;
+    mass[2] = 0;
+    mass[3] = 0;
+    mass[4] = t65;
+    mass[5] = 0;
+    mass[6] = m[0]*(Qv[5]*t35 + t66);
+    mass[7] = 0;
+    mass[8] = Qv[4]*t67;
+    mass[9] = 0;
+    mass[10] = t63;
+    mass[11] = 0;
+    mass[12] = -t65;
+    mass[13] = 0;
+    mass[14] = t68;
+    mass[15] = 0;
+    mass[16] = m[0]*t66;
+    mass[17] = 0;
+    mass[18] = 0;
+    mass[19] = 0;
+    mass[20] = t63;
+    mass[21] = 0;
+    mass[22] = -t68;
+    mass[23] = 0;
+    mass[24] = Qv[2]*t69;
+    mass[25] = 0;
+    mass[26] = t64;
+    mass[27] = 0;
+    mass[28] = -t71;
+    mass[29] = 0;
+    mass[30] = m[0]*t73;
+    mass[31] = 0;
+    mass[32] = -t67*t74;
+    mass[33] = 0;
+    mass[34] = -m[0]*t74;
+    mass[35] = 0;
+    mass[36] = t71;
+    mass[37] = 0;
+    mass[38] = -t76;
+    mass[39] = 0;
+    mass[40] = m[0]*(t73 + t78);
+    mass[41] = 0;
+    mass[42] = m[0]*(Qv[12]*t79 - Qv[23]*t79 + t74);
+    mass[43] = 0;
+    mass[44] = m[0]*t80;
+    mass[45] = 0;
+    mass[46] = t76;
+    mass[47] = 0;
+    mass[48] = -t67*t81;
+    mass[49] = 0;
+    mass[50] = m[0]*t78;
+    mass[51] = 0;
+    mass[52] = t82;
+    mass[53] = 0;
+    mass[54] = m[0]*(Qv[28]*t35 + t75);
+    mass[55] = 0;
+    mass[56] = Qv[14]*t69;
+    mass[57] = 0;
+    mass[58] = m[0]*(-Qv[18]*t79 + Qv[29]*t79 + t81);
+    mass[59] = 0;
+    mass[60] = m[0]*(Qv[16]*t17*t83 + Qv[26]*t79 + Qv[32]*t79 + Qv[33]*t83*(q[0]*q[0]*q[0]*q[0]) + t77);
+    mass[61] = 0;
+    mass[62] = m[0]*(Qv[15]*t33 + Qv[32]*t85 + t84);
+    mass[63] = 0;
+    mass[64] = m[0]*t75;
+    mass[65] = 0;
+    mass[66] = -m[0]*t81;
+    mass[67] = 0;
+    mass[68] = t82;
+    mass[69] = 0;
+    mass[70] = m[0]*t77;
+    mass[71] = 0;
+    mass[72] = Qv[21]*t67;
+    mass[73] = 0;
+    mass[74] = t70;
+    mass[75] = 0;
+    mass[76] = -m[0]*t80;
+    mass[77] = 0;
+    mass[78] = m[0]*(Qv[9]*t33 + Qv[26]*t85 + t84);
+    mass[79] = 0;
+    mass[80] = m[0]*(Qv[8] + Qv[25]*t17);
+}
+
+/*
+ * Inertia load of the slices' rotation (thin disks of radius R: R^2/4 about the
+ * diameters, R^2/2 about the backbone, per unit mass): extended force (zero), moment
+ * about the base point (base frame) and own generalized force, m sum_k c_k J_k^T o Q_v o
+ * h_k over the frame vectors e_1, e_2. In the y-z plane: bending_segment_disk_inertia
+ * where t_x, tdot_x, tddot_x, omega_y, omega_z, alpha_y, alpha_z, a_x are zero (not
+ * read); the entries out of the plane are zero.
+ * (rotating slices (lifts A5); motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ */
+void ccdyn_bending_segment_disk_inertia_in_yz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = (q[1]*q[1]*q[1]);
+    const double t1 = base[0]*qd[1];
+    const double t2 = 4*t1;
+    const double t3 = t0*t2;
+    const double t4 = (qd[1]*qd[1]);
+    const double t5 = 4*t4;
+    const double t6 = t0*t5;
+    const double t7 = (base[0]*base[0]);
+    const double t8 = t7*q[1] - qdd[1];
+    const double t9 = (q[1]*q[1]);
+    const double t10 = -base[3]*t9 - t2*q[1];
+    const double t11 = 2*qdd[1];
+    const double t12 = -t11*t9 - 6*t4*q[1];
+    const double t13 = (p[0]*p[0]);
+    const double t14 = (1.0/4.0)*t13;
+    const double t15 = t2*t9;
+    const double t16 = t5*(q[1]*q[1]*q[1]*q[1]);
+    const double t17 = base[3]*q[1] + 2*t1;
+    const double t18 = -t0*t11 - 10*t4*t9;
+    const double t19 = -t11*q[1] - 2*t4 + t7*t9;
+    const double t20 = (1.0/2.0)*t13;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = m[0]*(-t14*t9*(Qv[21]*base[3] + Qv[22]*t8 + Qv[23]*t12 - Qv[24]*t6 + Qv[25]*t10 - Qv[26]*t3) + t14*q[1]*(-Qv[7]*t7 + Qv[8]*t17 + Qv[9]*t15 + Qv[11]*t19 + Qv[12]*t18 - Qv[13]*t16) + t14*(Qv[0]*base[3] + Qv[1]*t8 + Qv[2]*t12 - Qv[3]*t6 + Qv[4]*t10 - Qv[5]*t3));
+    force[4] = 0;
+    force[5] = 0;
+    force[6] = 0;
+    force[7] = m[0]*(-t0*t20*(-Qv[28]*t7 + Qv[29]*t17 + Qv[30]*t15 + Qv[32]*t19 + Qv[33]*t18 - Qv[34]*t16) - t14*(Qv[7]*base[3] + Qv[8]*t8 + Qv[9]*t12 - Qv[10]*t6 + Qv[11]*t10 - Qv[12]*t3) - t20*t9*(Qv[14]*base[3] + Qv[15]*t8 + Qv[16]*t12 - Qv[17]*t6 + Qv[18]*t10 - Qv[19]*t3) - t20*q[1]*(-Qv[21]*t7 + Qv[22]*t17 + Qv[23]*t15 + Qv[25]*t19 + Qv[26]*t18 - Qv[27]*t16));
+    force[8] = 0;
+}
+
+/*
+ * Inertia load of the slices' rotation (thin disks of radius R: R^2/4 about the
+ * diameters, R^2/2 about the backbone, per unit mass): extended force (zero), moment
+ * about the base point (base frame) and own generalized force, m sum_k c_k J_k^T o Q_v o
+ * h_k over the frame vectors e_1, e_2. In the x-z plane: bending_segment_disk_inertia
+ * where t_y, tdot_y, tddot_y, omega_x, omega_z, alpha_x, alpha_z, a_y are zero (not
+ * read); the entries out of the plane are zero.
+ * (rotating slices (lifts A5); motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   qdd[0]: tx acceleration
+ *   qdd[1]: ty acceleration
+ *   qdd[2]: L acceleration
+ *   base[0]: base angular velocity x
+ *   base[1]: base angular velocity y
+ *   base[2]: base angular velocity z
+ *   base[3]: base angular acceleration x
+ *   base[4]: base angular acceleration y
+ *   base[5]: base angular acceleration z
+ *   base[6]: base-point linear acceleration x (gravity enters as -g)
+ *   base[7]: base-point linear acceleration y (gravity enters as -g)
+ *   base[8]: base-point linear acceleration z (gravity enters as -g)
+ *   Qv[0]: Q_v[0][0] = int 1 * 1 dx
+ *   Qv[1]: Q_v[0][1] = int 1 * A_0 dx
+ *   Qv[2]: Q_v[0][2] = int 1 * A_1 dx
+ *   Qv[3]: Q_v[0][3] = int 1 * A_2 dx
+ *   Qv[4]: Q_v[0][4] = int 1 * B_0 dx
+ *   Qv[5]: Q_v[0][5] = int 1 * B_1 dx
+ *   Qv[6]: Q_v[0][6] = int 1 * B_2 dx
+ *   Qv[7]: Q_v[1][0] = int A_0 * 1 dx
+ *   Qv[8]: Q_v[1][1] = int A_0 * A_0 dx
+ *   Qv[9]: Q_v[1][2] = int A_0 * A_1 dx
+ *   Qv[10]: Q_v[1][3] = int A_0 * A_2 dx
+ *   Qv[11]: Q_v[1][4] = int A_0 * B_0 dx
+ *   Qv[12]: Q_v[1][5] = int A_0 * B_1 dx
+ *   Qv[13]: Q_v[1][6] = int A_0 * B_2 dx
+ *   Qv[14]: Q_v[2][0] = int A_1 * 1 dx
+ *   Qv[15]: Q_v[2][1] = int A_1 * A_0 dx
+ *   Qv[16]: Q_v[2][2] = int A_1 * A_1 dx
+ *   Qv[17]: Q_v[2][3] = int A_1 * A_2 dx
+ *   Qv[18]: Q_v[2][4] = int A_1 * B_0 dx
+ *   Qv[19]: Q_v[2][5] = int A_1 * B_1 dx
+ *   Qv[20]: Q_v[2][6] = int A_1 * B_2 dx
+ *   Qv[21]: Q_v[3][0] = int B_0 * 1 dx
+ *   Qv[22]: Q_v[3][1] = int B_0 * A_0 dx
+ *   Qv[23]: Q_v[3][2] = int B_0 * A_1 dx
+ *   Qv[24]: Q_v[3][3] = int B_0 * A_2 dx
+ *   Qv[25]: Q_v[3][4] = int B_0 * B_0 dx
+ *   Qv[26]: Q_v[3][5] = int B_0 * B_1 dx
+ *   Qv[27]: Q_v[3][6] = int B_0 * B_2 dx
+ *   Qv[28]: Q_v[4][0] = int B_1 * 1 dx
+ *   Qv[29]: Q_v[4][1] = int B_1 * A_0 dx
+ *   Qv[30]: Q_v[4][2] = int B_1 * A_1 dx
+ *   Qv[31]: Q_v[4][3] = int B_1 * A_2 dx
+ *   Qv[32]: Q_v[4][4] = int B_1 * B_0 dx
+ *   Qv[33]: Q_v[4][5] = int B_1 * B_1 dx
+ *   Qv[34]: Q_v[4][6] = int B_1 * B_2 dx
+ *   Qv[35]: S_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[36]: S_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[37]: S_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[38]: C_0 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[39]: C_1 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   Qv[40]: C_2 (d^k/dsigma^k of S1 or C1 at sigma = theta^2)
+ *   m[0]: slice mass per unit x: M (consistent) or M/(theta r) (paper)
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   force[0]: force on the base point x
+ *   force[1]: force on the base point y
+ *   force[2]: force on the base point z
+ *   force[3]: moment about the base point x
+ *   force[4]: moment about the base point y
+ *   force[5]: moment about the base point z
+ *   force[6]: own generalized force tx
+ *   force[7]: own generalized force ty
+ *   force[8]: own generalized force L
+ */
+void ccdyn_bending_segment_disk_inertia_in_xz(const double *q, const double *qd, const double *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force)
+{
+    (void)q;
+    (void)qd;
+    (void)qdd;
+    (void)base;
+    (void)Qv;
+    (void)m;
+    (void)p;
+    const double t0 = (q[0]*q[0]*q[0]);
+    const double t1 = base[1]*qd[0];
+    const double t2 = 4*t1;
+    const double t3 = t0*t2;
+    const double t4 = (qd[0]*qd[0]);
+    const double t5 = 4*t4;
+    const double t6 = t0*t5;
+    const double t7 = (base[1]*base[1]);
+    const double t8 = t7*q[0] - qdd[0];
+    const double t9 = (q[0]*q[0]);
+    const double t10 = base[4]*t9 + t2*q[0];
+    const double t11 = 2*qdd[0];
+    const double t12 = -t11*t9 - 6*t4*q[0];
+    const double t13 = (p[0]*p[0]);
+    const double t14 = (1.0/4.0)*t13;
+    const double t15 = t2*t9;
+    const double t16 = t5*(q[0]*q[0]*q[0]*q[0]);
+    const double t17 = -base[4]*q[0] - 2*t1;
+    const double t18 = -t0*t11 - 10*t4*t9;
+    const double t19 = -t11*q[0] - 2*t4 + t7*t9;
+    const double t20 = (1.0/2.0)*t13;
+    force[0] = 0;
+    force[1] = 0;
+    force[2] = 0;
+    force[3] = 0;
+    force[4] = m[0]*((1.0/4.0)*t13*t9*(-Qv[21]*base[4] + Qv[22]*t8 + Qv[23]*t12 - Qv[24]*t6 + Qv[25]*t10 + Qv[26]*t3) - t14*q[0]*(-Qv[7]*t7 + Qv[8]*t17 - Qv[9]*t15 + Qv[11]*t19 + Qv[12]*t18 - Qv[13]*t16) - t14*(-Qv[0]*base[4] + Qv[1]*t8 + Qv[2]*t12 - Qv[3]*t6 + Qv[4]*t10 + Qv[5]*t3));
+    force[5] = 0;
+    force[6] = m[0]*(-t0*t20*(-Qv[28]*t7 + Qv[29]*t17 - Qv[30]*t15 + Qv[32]*t19 + Qv[33]*t18 - Qv[34]*t16) - t14*(-Qv[7]*base[4] + Qv[8]*t8 + Qv[9]*t12 - Qv[10]*t6 + Qv[11]*t10 + Qv[12]*t3) - t20*t9*(-Qv[14]*base[4] + Qv[15]*t8 + Qv[16]*t12 - Qv[17]*t6 + Qv[18]*t10 + Qv[19]*t3) - t20*q[0]*(-Qv[21]*t7 + Qv[22]*t17 - Qv[23]*t15 + Qv[25]*t19 + Qv[26]*t18 - Qv[27]*t16));
+    force[7] = 0;
+    force[8] = 0;
+}
+
+/*
+ * Extension, bending and damping loads of one segment (own coordinates): gradients of
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)). In the y-z plane: bending_segment_elastic where
+ * t_x, tdot_x, tddot_x, omega_y, omega_z, alpha_y, alpha_z, a_x are zero (not read); the
+ * entries out of the plane are zero.
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models); motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   load[0]: extension tx
+ *   load[1]: extension ty
+ *   load[2]: extension L
+ *   load[3]: bending tx
+ *   load[4]: bending ty
+ *   load[5]: bending L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
+ */
+void ccdyn_bending_segment_elastic_in_yz(const double *q, const double *qd, const double *p, double *load)
+{
+    (void)q;
+    (void)qd;
+    (void)p;
+    const double t0 = (1.0/(q[2]*q[2]));
+    const double t1 = (1.0/(q[2]*q[2]*q[2]));
+    const double t2 = (q[1]*q[1]);
+    const double t3 = (1.0/q[2]);
+    const double t4 = t0*fabs(q[1]);
+    const double t5 = t3*((t2) > 0.0 ? (q[1])/sqrt(t2) : 0.0);
+    const double t6 = p[5]*(-qd[2]*t4 + t5*qd[1]);
+    const double t7 = qd[2]*t3*q[1];
+    const double u0 = qd[2]*p[6]/p[1];
+    load[0] = 0;
+    load[1] = 0;
+    load[2] = (1.0/2.0)*3.14159265358979323846*p[2]*(p[0]*p[0])*(2*q[2] - 2*p[1])/p[1];
+    load[3] = 0;
+    load[4] = p[3]*t0*q[1];
+    load[5] = -p[3]*t1*t2;
+    load[6] = t3*t6*((t2) > 0.0 ? (0)/sqrt(t2) : 0.0);
+    load[7] = t5*t6;
+    load[8] = -t4*t6 + (u0);
+    load[9] = 0;
+    load[10] = (1.0/2.0)*p[5]*t0*(-2*t7 + 2*qd[1]);
+    load[11] = -p[5]*t1*q[1]*(-t7 + qd[1]) + (u0);
+}
+
+/*
+ * Extension, bending and damping loads of one segment (own coordinates): gradients of
+ * V_ext, V_bnd and of the dissipation D of each damping model (each D includes the axial
+ * damping D_ax = c_a Ldot^2 / (2 L0)). In the x-z plane: bending_segment_elastic where
+ * t_y, tdot_y, tddot_y, omega_x, omega_z, alpha_x, alpha_z, a_y are zero (not read); the
+ * entries out of the plane are zero.
+ * (Eqs. 24, 28, 30 (docs/model.md, Damping models); motion in a plane)
+ * inputs:
+ *   q[0]: tx = theta cos(phi) (rad)
+ *   q[1]: ty = theta sin(phi) (rad)
+ *   q[2]: L = theta r (arc length, m)
+ *   qd[0]: tx rate
+ *   qd[1]: ty rate
+ *   qd[2]: L rate
+ *   p[0]: radius
+ *   p[1]: rest_length
+ *   p[2]: youngs_modulus
+ *   p[3]: bending_stiffness
+ *   p[4]: mass
+ *   p[5]: damping
+ *   p[6]: axial_damping
+ * outputs:
+ *   load[0]: extension tx
+ *   load[1]: extension ty
+ *   load[2]: extension L
+ *   load[3]: bending tx
+ *   load[4]: bending ty
+ *   load[5]: bending L
+ *   load[6]: damping (paper model + axial) tx
+ *   load[7]: damping (paper model + axial) ty
+ *   load[8]: damping (paper model + axial) L
+ *   load[9]: damping (isotropic model + axial) tx
+ *   load[10]: damping (isotropic model + axial) ty
+ *   load[11]: damping (isotropic model + axial) L
+ */
+void ccdyn_bending_segment_elastic_in_xz(const double *q, const double *qd, const double *p, double *load)
+{
+    (void)q;
+    (void)qd;
+    (void)p;
+    const double t0 = (1.0/(q[2]*q[2]));
+    const double t1 = (1.0/(q[2]*q[2]*q[2]));
+    const double t2 = (q[0]*q[0]);
+    const double t3 = (1.0/q[2]);
+    const double t4 = t3*((t2) > 0.0 ? (q[0])/sqrt(t2) : 0.0);
+    const double t5 = t0*fabs(q[0]);
+    const double t6 = p[5]*(-qd[2]*t5 + t4*qd[0]);
+    const double t7 = qd[2]*t3*q[0];
+    const double u0 = qd[2]*p[6]/p[1];
+    load[0] = 0;
+    load[1] = 0;
+    load[2] = (1.0/2.0)*3.14159265358979323846*p[2]*(p[0]*p[0])*(2*q[2] - 2*p[1])/p[1];
+    load[3] = p[3]*t0*q[0];
+    load[4] = 0;
+    load[5] = -p[3]*t1*t2;
+    load[6] = t4*t6;
+    load[7] = t3*t6*((t2) > 0.0 ? (0)/sqrt(t2) : 0.0);
+    load[8] = -t5*t6 + (u0);
+    load[9] = (1.0/2.0)*p[5]*t0*(-2*t7 + 2*qd[0]);
+    load[10] = 0;
+    load[11] = -p[5]*t1*q[0]*(-t7 + qd[0]) + (u0);
+}
+

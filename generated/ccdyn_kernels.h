@@ -148,5 +148,25 @@ void ccdyn_bending_segment_forward_derivatives(const double *q, const double *qd
     *dmotion_dq, double *dmotion_dqd, double *dmotion_dbase);
 void ccdyn_payload_inertia_derivatives(const double *tip, const double *payload, double
     *wrench, double *dwrench_dtip);
+void ccdyn_bending_segment_forward_in_yz(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *m, double *force, double *rotation, double
+    *offset, double *jacobian, double *motion);
+void ccdyn_bending_segment_forward_in_xz(const double *q, const double *qd, const double *qdd,
+    const double *base, const double *Qv, const double *m, double *force, double *rotation, double
+    *offset, double *jacobian, double *motion);
+void ccdyn_bending_segment_forward_mass_in_yz(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation,
+    double *offset, double *jacobian, double *motion, double *mass);
+void ccdyn_bending_segment_forward_mass_in_xz(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *m, double *force, double *rotation,
+    double *offset, double *jacobian, double *motion, double *mass);
+void ccdyn_bending_segment_disk_inertia_in_yz(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force);
+void ccdyn_bending_segment_disk_inertia_in_xz(const double *q, const double *qd, const double
+    *qdd, const double *base, const double *Qv, const double *m, const double *p, double *force);
+void ccdyn_bending_segment_elastic_in_yz(const double *q, const double *qd, const double *p,
+    double *load);
+void ccdyn_bending_segment_elastic_in_xz(const double *q, const double *qd, const double *p,
+    double *load);
 
 #endif

@@ -12,8 +12,8 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
   tightened to 5e-6, 5e-7 and 1e-8 (SETTINGS: simulate(..., rtol=...) keeps the method and
   the absolute tolerances that the defaults choose; at 1e-8 the absolute tolerances set the
   steps): a factor of about 3 between neighbours, as the chains' time steps below; and the
-  fourth-order ESDIRK (method="esdirk4", the defaults' tolerances at rtol 1e-4, 1.5e-5, 5e-6
-  and 5e-7);
+  fourth-order ESDIRK (method="esdirk4", the defaults' tolerances at rtol 3e-4, 1e-4, 1.5e-5,
+  5e-6 and 5e-7);
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
   extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
   of the release: the cheapest chain for this case, so the strictest comparison) and with
@@ -53,6 +53,7 @@ SPEEDUP = 3.0
 SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "defaults": {},
             "rtol 5e-6": dict(rtol=5e-6), "rtol 5e-7": dict(rtol=5e-7),
             "rtol 1e-8": dict(rtol=1e-8),
+            "esdirk4, rtol 3e-4": dict(method="esdirk4", rtol=3e-4),
             "esdirk4, rtol 1e-4": dict(method="esdirk4", rtol=1e-4),
             "esdirk4": dict(method="esdirk4"),
             "esdirk4, rtol 5e-6": dict(method="esdirk4", rtol=5e-6),

@@ -1,7 +1,7 @@
 /*
  * ccdyn: the coordinate charts, one table of kernels per chart (ccdyn_internal.h's chart_t):
  * the valid states, the arc length and the integrals Q_v by range of the bending angle, the
- * stations' sub-arcs.
+ * stations' sub-arcs, the in-plane twins of the hot kernels.
  * Hand-written; every recursion reaches the generated per-segment kernels (ccdyn_kernels.h)
  * through this table, so a new chart is new kernels and one table row.
  */
@@ -134,6 +134,18 @@ static void bending_integrals_derivative(const double *qi, double *dQv)
     by_range(BENDING_DERIVATIVES, 1, qi, dQv);
 }
 
+/* the bending chart's in-plane twins (derive/planes.py): [0] the y-z plane, [1] the x-z */
+static const plane_kernels BENDING_PLANES[2] = {
+    {.forward = ccdyn_bending_segment_forward_in_yz,
+     .forward_mass = ccdyn_bending_segment_forward_mass_in_yz,
+     .disk_inertia = ccdyn_bending_segment_disk_inertia_in_yz,
+     .elastic = ccdyn_bending_segment_elastic_in_yz},
+    {.forward = ccdyn_bending_segment_forward_in_xz,
+     .forward_mass = ccdyn_bending_segment_forward_mass_in_xz,
+     .disk_inertia = ccdyn_bending_segment_disk_inertia_in_xz,
+     .elastic = ccdyn_bending_segment_elastic_in_xz},
+};
+
 const chart_t ccdyn_charts[2] = {
     {.state_ok = paper_state_ok, .arc_length = paper_arc_length,
      .arc_length_gradient = paper_arc_length_gradient, .integrals = paper_integrals,
@@ -166,5 +178,6 @@ const chart_t ccdyn_charts[2] = {
      .disk_mass = ccdyn_bending_segment_disk_mass,
      .disk_inertia_d = ccdyn_bending_segment_disk_inertia_derivatives,
      .sub_arc = bending_sub_arc,
-     .station = ccdyn_bending_segment_station},
+     .station = ccdyn_bending_segment_station,
+     .planes = BENDING_PLANES},
 };

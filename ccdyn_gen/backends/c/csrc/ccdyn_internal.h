@@ -40,6 +40,23 @@
 
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
+/* the in-plane twins of a chart's hot kernels (generated, derive/planes.py): the same
+   functions at states whose motion stays in one plane of the segment's base frame, with the
+   general kernels' arguments (docs/model.md, "Motion in a plane") */
+typedef struct {
+    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
+                    const double *Qv, const double *m, double *force, double *rotation,
+                    double *offset, double *jacobian, double *motion);
+    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m, double *force,
+                         double *rotation, double *offset, double *jacobian, double *motion,
+                         double *mass);
+    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
+                         const double *base, const double *Qv, const double *m,
+                         const double *p, double *force);
+    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
+} plane_kernels;
+
 /* the per-segment kernels of one coordinate chart (generated, ccdyn_kernels.h), for the value
    recursion (ccdyn_recursion.c) and the derivative recursion (ccdyn_recursion_derivatives.c);
    every chart shares
@@ -106,6 +123,10 @@ typedef struct {
     void (*sub_arc)(const double *qi, double x, double *sub);
     void (*station)(const double *q, const double *x, const double *Qv, double *rotation,
                     double *offset, double *jacobian);
+    /* the in-plane twins, [0] the y-z plane (tx = 0), [1] the x-z plane (ty = 0), of forward,
+       forward_mass, disk_inertia and elastic; NULL: none (the paper chart). plane_of says
+       which one a segment may take */
+    const plane_kernels *planes;
 } chart_t;
 
 /* [CCDYN_CHART_PAPER], [CCDYN_CHART_BENDING] (defined in ccdyn_charts.c) */
@@ -114,6 +135,28 @@ extern const chart_t ccdyn_charts[2];
 static inline const chart_t *chart_of(const double *p)
 {
     return &ccdyn_charts[p[CCDYN_P_CHART] != 0.0];
+}
+
+/* which in-plane kernels serve a segment (chart->planes[k]), or -1 for the general ones:
+   plane k (0: y-z, 1: x-z) when the bending vector's component k (tx or ty) is zero in
+   q_i, qd_i and qdd_i (NULL: not read, the elastic load) and the base frame's motion
+   [omega, alpha, a] (base; NULL: not read) is in that plane: omega and alpha along axis k
+   only (the plane's normal), a without a component along it. Exact tests: there the twin is the same function, and its
+   entries out of the plane are exact zeros, so a motion that starts in the plane under
+   loads in the plane stays there on the twins */
+static inline int plane_of(const chart_t *chart, const double *qi, const double *qdi,
+                           const double *qddi, const double *base)
+{
+    if (!chart->planes) return -1;
+    for (int k = 0; k < 2; ++k) {
+        const int o = 1 - k;   /* the in-plane axis other than z */
+        if (qi[k] != 0.0 || qdi[k] != 0.0 || (qddi && qddi[k] != 0.0)) continue;
+        if (base && (base[o] != 0.0 || base[2] != 0.0 || base[3 + o] != 0.0
+                     || base[5] != 0.0 || base[6 + k] != 0.0))
+            continue;
+        return k;
+    }
+    return -1;
 }
 
 /* ---- parameters and checks -------------------------------------------------------------- */

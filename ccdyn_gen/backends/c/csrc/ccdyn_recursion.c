@@ -29,16 +29,22 @@ void ccdyn_inertial_forces(int N, const double *q, const double *qd, const doubl
         double *seg = work + SEG_WORK * i;
         const double *qi = q + 3 * i, *ps = segment_params(p, i);
         double mass = slice_mass(chart, p, ps, qi), *Qv = seg + SEG_QV;
+        /* a segment moving in a plane of its base frame takes the in-plane kernels */
+        const int plane = plane_of(chart, qi, qd + 3 * i, qdd + 3 * i, base);
+        const plane_kernels *in_plane = plane >= 0 ? &chart->planes[plane] : NULL;
         chart->integrals(qi, Qv);
         if (flags & WITH_MASS)
-            chart->forward_mass(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F,
-                                seg + SEG_R, seg + SEG_D, seg + SEG_J, motion, seg + SEG_K);
+            (in_plane ? in_plane->forward_mass : chart->forward_mass)(
+                qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F, seg + SEG_R,
+                seg + SEG_D, seg + SEG_J, motion, seg + SEG_K);
         else
-            chart->forward(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F,
-                           seg + SEG_R, seg + SEG_D, seg + SEG_J, motion);
+            (in_plane ? in_plane->forward : chart->forward)(
+                qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, seg + SEG_F, seg + SEG_R,
+                seg + SEG_D, seg + SEG_J, motion);
         if (rotating_slices(p)) {   /* the disks' load, and K (before base moves on) */
             double rot[9];
-            chart->disk_inertia(qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, ps, rot);
+            (in_plane ? in_plane->disk_inertia : chart->disk_inertia)(
+                qi, qd + 3 * i, qdd + 3 * i, base, Qv, &mass, ps, rot);
             for (int k = 0; k < 9; ++k) seg[SEG_F + k] += rot[k];
             if (flags & WITH_MASS) add_disk_mass(chart, qi, Qv, &mass, ps, seg + SEG_K);
         }
@@ -52,7 +58,10 @@ void ccdyn_inertial_forces(int N, const double *q, const double *qd, const doubl
 static void segment_elastic(const double *q, const double *qd, const double *p, int i,
                             double *load)
 {
-    chart_of(p)->elastic(q + 3 * i, qd + 3 * i, segment_params(p, i), load);
+    const chart_t *chart = chart_of(p);
+    const int plane = plane_of(chart, q + 3 * i, qd + 3 * i, NULL, NULL);
+    (plane >= 0 ? chart->planes[plane].elastic : chart->elastic)(q + 3 * i, qd + 3 * i,
+                                                                  segment_params(p, i), load);
 }
 
 static void elastic_loads(int N, const double *q, const double *qd, const double *p,
