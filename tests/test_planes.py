@@ -155,3 +155,57 @@ def test_release_in_the_plane_stays_in_it_and_matches_the_numpy_backend():
                                                          progress=False, rtol=1e-9)
     tip_fast, tip_slow = robot.tip_position(fast.q), robot.tip_position(slow.q)
     assert np.abs(tip_fast - tip_slow).max() < 1e-6
+
+
+@pytest.mark.parametrize("method", ["esdirk3", "esdirk4"])
+def test_esdirk_solves_newton_on_the_coordinates_in_the_plane(method):
+    """A release in the y-z plane: the ESDIRK's Newton systems leave out the 4 arcs' tx (8 of
+    24 coordinates, ccdyn_newton_subspace.h) and the run matches the same release a denormal
+    off the plane, whose Newton systems keep all 24 (to the tolerances: the steps are chosen
+    from the same estimates, the solves' rounding differs)."""
+    from ccdyn_gen.simulation.solvers.policy import stiff_tolerances
+    robot = Robot([Segment.paper(damping=0.01)] * 2, arcs=4, coordinates="bending",
+                  damping_model="isotropic", slice_inertia="disk", backend="c")
+    u0 = robot.state_from_curvature(0.0, 0.0)
+    off = u0.copy()
+    off[0] = 5e-324
+    t = np.linspace(0.0, 0.5, 51)
+    options = dict(method=method, **stiff_tolerances(robot))
+    planar = robot.simulate(u0, None, 0.5, t_eval=t, progress=False, **options)
+    general = robot.simulate(off, None, 0.5, t_eval=t, progress=False, **options)
+    assert planar.status == general.status == 0
+    assert planar.stats["newton_coordinates"] == 16
+    assert general.stats["newton_coordinates"] == 24
+    assert np.all(planar.q[:, 0::3] == 0.0)
+    tips = robot.tip_position(planar.q), robot.tip_position(general.q)
+    assert np.abs(tips[0] - tips[1]).max() < 1e-7
+
+
+def test_esdirk_goes_back_to_all_coordinates_when_the_motion_leaves_the_plane():
+    """A stepper in the y-z plane whose input jumps out of it after 50 steps: the right-hand
+    sides are no longer zero outside the kept coordinates, and the ESDIRK solves on all of
+    them from then on (refactored at once, ccdyn_esdirk.c's newton_solve); the run matches
+    the same steps from a state a denormal off the plane (all coordinates throughout)."""
+    robot = Robot([Segment.paper(damping=0.05)] * 2, arcs=2, coordinates="bending",
+                  damping_model="isotropic", backend="c")
+    u0 = robot.state_from_curvature(0.0, 0.0)
+    off = u0.copy()
+    off[0] = 5e-324
+    tau = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])   # the second chamber: out of the plane
+    tips, sizes = [], []
+    for start in (u0, off):
+        stepper = robot.stepper(0.002, method="esdirk4", rtol=1e-7)
+        stepper.reset(start)
+        track = []
+        for k in range(100):
+            q, _ = stepper.step(np.zeros(6) if k < 50 else tau)
+            track.append(q)
+            if k == 49:
+                sizes.append(stepper.stats["newton_coordinates"])
+        assert stepper.status == 0
+        sizes.append(stepper.stats["newton_coordinates"])
+        tips.append(robot.tip_position(np.array(track)))
+        stepper.close()
+    assert sizes == [8, 12, 12, 12]   # in the plane: the 4 arcs' ty and L; then all 12
+    assert np.abs(tips[0] - tips[1]).max() < 1e-8
+    assert np.abs(np.array(track)[:, 0::3]).max() > 1e-4   # it did leave the plane

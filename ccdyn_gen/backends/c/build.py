@@ -549,6 +549,10 @@ CVODE_HEADER = CSRC / "ccdyn_cvode.h"
 #: the ESDIRK as an integrator of the loop.
 ESDIRK_SOURCE = CSRC / "ccdyn_esdirk.c"
 ESDIRK_HEADER = CSRC / "ccdyn_esdirk.h"
+#: the headers ccdyn_esdirk.c alone includes (its tableaux, the dense LU, Newton's subspace):
+#: hashed into the loop's key like the other sources, so that a change to one rebuilds it
+ESDIRK_PRIVATE_HEADERS = [CSRC / "ccdyn_esdirk_methods.h", CSRC / "ccdyn_dense_lu.h",
+                          CSRC / "ccdyn_newton_subspace.h"]
 ESDIRK_LOOP_SOURCE = CSRC / "ccdyn_loop_esdirk.c"
 
 
@@ -577,7 +581,7 @@ def cvode_build_key(libraries=None):
     libraries = sundials.sundials_libraries() if libraries is None else libraries
     return source_key(
         c_headers() + c_private_headers() + c_sources()
-        + [CVODE_HEADER, LOOP_HEADER, ESDIRK_HEADER] + cvode_sources(),
+        + [CVODE_HEADER, LOOP_HEADER, ESDIRK_HEADER, *ESDIRK_PRIVATE_HEADERS] + cvode_sources(),
         extra=[f"{name}={libraries[name]}:{libraries[name].stat().st_size}"
                for name in sundials.SUNDIALS_LIBRARIES],
         distributions=("cffi", sundials.SUNDIALS_DISTRIBUTION))

@@ -51,7 +51,8 @@ JACOBIANS = {"difference": 0, "analytic": 1}
 #: Names of the entries of ccdyn_cvode_stats, in order (CCDYN_STAT_* in ccdyn_cvode.h).
 STAT_NAMES = ("steps", "rhs", "rhs_jacobian", "error_test_failures", "nonlinear_iterations",
               "nonlinear_failures", "jacobian_evaluations", "linear_setups", "root_evaluations",
-              "last_order", "last_step", "t_reached", "dynamics_calls", "derivative_calls")
+              "last_order", "last_step", "t_reached", "dynamics_calls", "derivative_calls",
+              "newton_coordinates")
 
 
 class BlockSolverFallbackWarning(RuntimeWarning):

@@ -182,6 +182,8 @@ int ccdyn_dynamics_residual_gen(int n_segments, int n_batch, const double *q, co
         ccdyn_generalized_forces_one(n_segments, qb, qd + n * b, qdd + n * b, p,
                                      ext ? ext + EXT_SIZE * b : NULL, 0, work, ob);
         for (int i = 0; i < n_segments; ++i) {   /* - J_act^T tau, as the forward dynamics */
+            if (tb[3 * i] == 0.0 && tb[3 * i + 1] == 0.0 && tb[3 * i + 2] == 0.0)
+                continue;   /* unactuated: nothing to subtract (J_act is finite) */
             chart->actuation(qb + 3 * i, segment_params(p, i), block);
             for (int c = 0; c < 3; ++c)
                 ob[3 * i + c] -= block[c] * tb[3 * i] + block[3 + c] * tb[3 * i + 1]

@@ -75,7 +75,9 @@
 #define CCDYN_STAT_T_CURRENT 11      /* time the integrator reached (s) */
 #define CCDYN_STAT_DYNAMICS_CALLS 12 /* ccdyn_forward_dynamics calls (all of the above) */
 #define CCDYN_STAT_DERIVATIVE_CALLS 13 /* ccdyn_forward_dynamics_derivatives calls (analytic) */
-#define CCDYN_STAT_COUNT 14
+#define CCDYN_STAT_NEWTON_COORDINATES 14 /* ESDIRK: the coordinates of its Newton systems at
+                                            the end (n, fewer for a motion in a plane); 0 */
+#define CCDYN_STAT_COUNT 15
 
 typedef struct ccdyn_cvode ccdyn_cvode;
 

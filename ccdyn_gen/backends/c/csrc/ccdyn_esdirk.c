@@ -53,6 +53,7 @@
 /* ---- Newton's systems by blocks ------------------------------------------------------- */
 
 #include "ccdyn_dense_lu.h"
+#include "ccdyn_newton_subspace.h"
 
 int ccdyn_newton_factor(int n, const double *terms, double g, double *lu, int *pivot)
 {
@@ -137,6 +138,9 @@ struct ccdyn_esdirk {
                      just started: no step since */
     int factored_once;   /* h_factored holds a factorization's step */
     int newton_iters;   /* Newton's iterations per stage at most (ccdyn_esdirk_set_newton_iters) */
+    int n_active;       /* Newton's systems on these coordinates (ccdyn_newton_subspace.h) */
+    int *active;
+    char *outside;
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
     double t_prev, h_prev, t_root;
@@ -161,7 +165,7 @@ void ccdyn_esdirk_free(ccdyn_esdirk *e)
     free(e->atol); free(e->y); free(e->fy); free(e->y_prev); free(e->f_prev); free(e->k);
     free(e->z); free(e->base); free(e->dz); free(e->err); free(e->ewt); free(e->y_root);
     free(e->terms); free(e->lu); free(e->scratch); free(e->root_threshold); free(e->accel);
-    free(e->pivot); free(e->root_index);
+    free(e->pivot); free(e->root_index); free(e->active); free(e->outside);
     free(e);
 }
 
@@ -207,10 +211,14 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->y_root = doubles(m); e->terms = doubles(3 * n * n); e->lu = doubles(n * n);
     e->scratch = doubles(n); e->root_threshold = doubles(n_roots); e->accel = doubles(n);
     e->pivot = (int *)calloc((size_t)n, sizeof(int));
+    e->active = (int *)calloc((size_t)n, sizeof(int));
+    e->outside = (char *)calloc((size_t)n, 1);
+    e->n_active = n;
     e->root_index = (int *)calloc((size_t)(n_roots > 0 ? n_roots : 1), sizeof(int));
     if (!e->atol || !e->y || !e->fy || !e->y_prev || !e->f_prev || !e->k || !e->z || !e->base
         || !e->dz || !e->err || !e->ewt || !e->y_root || !e->terms || !e->lu || !e->scratch
-        || !e->root_threshold || !e->accel || !e->pivot || !e->root_index) {
+        || !e->root_threshold || !e->accel || !e->pivot || !e->root_index || !e->active
+        || !e->outside) {
         ccdyn_esdirk_free(e);
         return NULL;
     }
@@ -297,13 +305,39 @@ static int initial_step(ccdyn_esdirk *e)
     return CCDYN_ESDIRK_SUCCESS;
 }
 
+/* r = M^-1 r (2n: the residual form's [r1; H r2], else [r1; r2]) with the factors of
+ * h_factored, on the kept coordinates while r is zero outside them (ccdyn_newton_subspace.h),
+ * else on all of them for the rest of the terms' life, refactored at once: 0, or 1 when that
+ * factorization is singular */
+static int newton_solve(ccdyn_esdirk *e, int residual_form, double *r)
+{
+    const int n = e->n;
+    const double g = e->h_factored * e->tab->gamma;
+    if (e->n_active < n && !subspace_holds(n, e->outside, r)) {
+        e->n_active = n;
+        e->stats.linear_setups++;
+        if (ccdyn_newton_factor(n, e->terms, g, e->lu, e->pivot) != 0) {
+            e->factored = 0;
+            return 1;
+        }
+    }
+    if (e->n_active < n)
+        subspace_solve(n, e->n_active, e->active, e->outside, e->terms, g, e->lu, e->pivot,
+                       residual_form, r, r, e->scratch);
+    else if (residual_form)
+        newton_solve_forces(n, e->terms, g, e->lu, e->pivot, r, r + n, r, e->scratch);
+    else
+        ccdyn_newton_solve(n, e->terms, g, e->lu, e->pivot, r, r, e->scratch);
+    return 0;
+}
+
 /* Newton's iteration for stage i (the base in e->base, the predictor in e->z): 0, 1 when it
  * did not converge, or a callback's failure */
 static int solve_stage(ccdyn_esdirk *e, int i, double h)
 {
     const int m = e->m;
     const tableau *T = e->tab;
-    const double hg = h * T->gamma, g = e->h_factored * T->gamma;
+    const double hg = h * T->gamma;
     double previous = 0.0;
     const int n = e->n;
     for (int it = 0; it < e->newton_iters; ++it) {
@@ -317,12 +351,11 @@ static int solve_stage(ccdyn_esdirk *e, int i, double h)
             if (e->residual(e->t + T->c[i] * h, e->z, e->accel, e->dz + n, e->data) != 0)
                 return CCDYN_ESDIRK_RHS_FAILED;
             for (int r = 0; r < n; ++r) e->dz[n + r] *= -hg;
-            newton_solve_forces(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz + n, e->dz,
-                                e->scratch);
+            if (newton_solve(e, 1, e->dz) != 0) return 1;
         } else {
             if (rhs(e, e->t + T->c[i] * h, e->z, kz) != 0) return CCDYN_ESDIRK_RHS_FAILED;
             for (int r = 0; r < m; ++r) e->dz[r] = e->base[r] + hg * kz[r] - e->z[r];
-            ccdyn_newton_solve(n, e->terms, g, e->lu, e->pivot, e->dz, e->dz, e->scratch);
+            if (newton_solve(e, 0, e->dz) != 0) return 1;
         }
         e->stats.nonlinear_iterations++;
         for (int r = 0; r < m; ++r) e->z[r] += e->dz[r];
@@ -352,6 +385,7 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     if (e->need_terms) {
         if (e->terms_fn(e->t, e->y, e->terms, e->data) != 0) return CCDYN_ESDIRK_TERMS_FAILED;
         e->stats.jacobian_evaluations++;
+        e->n_active = subspace_active(n, e->y, e->fy, e->terms, e->active, e->outside);
         e->need_terms = 0;
         e->terms_age = 0;
         e->factored = 0;
@@ -359,7 +393,10 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     }
     if (!e->factored || fabs(h / e->h_factored - 1.0) > ESDIRK_REFACTOR) {
         e->stats.linear_setups++;
-        if (ccdyn_newton_factor(n, e->terms, h * T->gamma, e->lu, e->pivot) != 0) {
+        if ((e->n_active < n ? subspace_factor(n, e->n_active, e->active, e->terms,
+                                               h * T->gamma, e->lu, e->pivot)
+                             : ccdyn_newton_factor(n, e->terms, h * T->gamma, e->lu, e->pivot))
+            != 0) {
             e->factored = 0;   /* singular: a smaller step (or fresher terms) */
             if (e->terms_age > 0) e->need_terms = 1;
             else e->h *= ESDIRK_NEWTON_SHRINK;
@@ -430,8 +467,11 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
             s += (T->a[T->stages - 1][j] - T->bhat[j]) * k[(size_t)j * m + r];
         e->err[r] = h * s;
     }
-    ccdyn_newton_solve(n, e->terms, e->h_factored * T->gamma, e->lu, e->pivot, e->err, e->err,
-                       e->scratch);
+    if (newton_solve(e, 0, e->err) != 0) {   /* a singular matrix on all coordinates */
+        e->h *= ESDIRK_NEWTON_SHRINK;
+        *after_failure = 1;
+        return 2;
+    }
     weights(e, e->y, e->z);
     en = wrms(e, e->err);
     if (!(en <= 1.0)) {   /* also NaN */
@@ -618,4 +658,5 @@ int ccdyn_esdirk_event(const ccdyn_esdirk *e)
 void ccdyn_esdirk_get_stats(const ccdyn_esdirk *e, ccdyn_esdirk_stats *stats)
 {
     *stats = e->stats;
+    stats->newton_coordinates = e->n_active;
 }

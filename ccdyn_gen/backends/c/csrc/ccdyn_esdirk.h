@@ -48,6 +48,8 @@ typedef struct {
     long steps, rhs, error_test_failures, nonlinear_iterations, nonlinear_failures,
          jacobian_evaluations, linear_setups, root_evaluations;
     double last_step, t;
+    int newton_coordinates;   /* the coordinates Newton's systems are solved on now: n, or
+                                 fewer for a motion in a plane (ccdyn_newton_subspace.h) */
 } ccdyn_esdirk_stats;
 
 typedef struct ccdyn_esdirk ccdyn_esdirk;

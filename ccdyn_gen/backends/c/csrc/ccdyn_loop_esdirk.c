@@ -162,6 +162,7 @@ static void esdirk_stats(const ccdyn_cvode *run, double *stats)
         e.steps > 0 ? (run->method == CCDYN_CVODE_ESDIRK4 ? 4 : 3) : 0;
     stats[CCDYN_STAT_LAST_STEP] = e.last_step;
     stats[CCDYN_STAT_T_CURRENT] = e.t;
+    stats[CCDYN_STAT_NEWTON_COORDINATES] = e.newton_coordinates;
 }
 
 static void esdirk_free(ccdyn_cvode *run)
