@@ -141,6 +141,7 @@ struct ccdyn_esdirk {
     int n_active;       /* Newton's systems on these coordinates (ccdyn_newton_subspace.h) */
     int *active;
     char *outside;
+    double *sub_terms, *sub_r;   /* the kept block of the terms, a right-hand side there */
     long max_steps, terms_age;
     double t, h, t_stop, rtol, max_step, first_step, crate, h_factored;
     double t_prev, h_prev, t_root;
@@ -166,6 +167,7 @@ void ccdyn_esdirk_free(ccdyn_esdirk *e)
     free(e->z); free(e->base); free(e->dz); free(e->err); free(e->ewt); free(e->y_root);
     free(e->terms); free(e->lu); free(e->scratch); free(e->root_threshold); free(e->accel);
     free(e->pivot); free(e->root_index); free(e->active); free(e->outside);
+    free(e->sub_terms); free(e->sub_r);
     free(e);
 }
 
@@ -213,12 +215,14 @@ ccdyn_esdirk *ccdyn_esdirk_create(int n, double t0, const double *y0, double t_s
     e->pivot = (int *)calloc((size_t)n, sizeof(int));
     e->active = (int *)calloc((size_t)n, sizeof(int));
     e->outside = (char *)calloc((size_t)n, 1);
+    e->sub_terms = doubles(3 * n * n);
+    e->sub_r = doubles(m);
     e->n_active = n;
     e->root_index = (int *)calloc((size_t)(n_roots > 0 ? n_roots : 1), sizeof(int));
     if (!e->atol || !e->y || !e->fy || !e->y_prev || !e->f_prev || !e->k || !e->z || !e->base
         || !e->dz || !e->err || !e->ewt || !e->y_root || !e->terms || !e->lu || !e->scratch
         || !e->root_threshold || !e->accel || !e->pivot || !e->root_index || !e->active
-        || !e->outside) {
+        || !e->outside || !e->sub_terms || !e->sub_r) {
         ccdyn_esdirk_free(e);
         return NULL;
     }
@@ -321,10 +325,16 @@ static int newton_solve(ccdyn_esdirk *e, int residual_form, double *r)
             return 1;
         }
     }
-    if (e->n_active < n)
-        subspace_solve(n, e->n_active, e->active, e->outside, e->terms, g, e->lu, e->pivot,
-                       residual_form, r, r, e->scratch);
-    else if (residual_form)
+    if (e->n_active < n) {
+        const int na = e->n_active;
+        double *x = e->sub_r;
+        subspace_gather(n, na, e->active, r, x);
+        if (residual_form)
+            newton_solve_forces(na, e->sub_terms, g, e->lu, e->pivot, x, x + na, x, e->scratch);
+        else
+            ccdyn_newton_solve(na, e->sub_terms, g, e->lu, e->pivot, x, x, e->scratch);
+        subspace_scatter(n, na, e->active, e->outside, x, r);
+    } else if (residual_form)
         newton_solve_forces(n, e->terms, g, e->lu, e->pivot, r, r + n, r, e->scratch);
     else
         ccdyn_newton_solve(n, e->terms, g, e->lu, e->pivot, r, r, e->scratch);
@@ -386,6 +396,7 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
         if (e->terms_fn(e->t, e->y, e->terms, e->data) != 0) return CCDYN_ESDIRK_TERMS_FAILED;
         e->stats.jacobian_evaluations++;
         e->n_active = subspace_active(n, e->y, e->fy, e->terms, e->active, e->outside);
+        if (e->n_active < n) subspace_terms(n, e->n_active, e->active, e->terms, e->sub_terms);
         e->need_terms = 0;
         e->terms_age = 0;
         e->factored = 0;
@@ -393,10 +404,8 @@ static int attempt(ccdyn_esdirk *e, int *after_failure)
     }
     if (!e->factored || fabs(h / e->h_factored - 1.0) > ESDIRK_REFACTOR) {
         e->stats.linear_setups++;
-        if ((e->n_active < n ? subspace_factor(n, e->n_active, e->active, e->terms,
-                                               h * T->gamma, e->lu, e->pivot)
-                             : ccdyn_newton_factor(n, e->terms, h * T->gamma, e->lu, e->pivot))
-            != 0) {
+        if (ccdyn_newton_factor(e->n_active, e->n_active < n ? e->sub_terms : e->terms,
+                                h * T->gamma, e->lu, e->pivot) != 0) {
             e->factored = 0;   /* singular: a smaller step (or fresher terms) */
             if (e->terms_age > 0) e->need_terms = 1;
             else e->h *= ESDIRK_NEWTON_SHRINK;

@@ -141,9 +141,9 @@ static inline const chart_t *chart_of(const double *p)
    plane k (0: y-z, 1: x-z) when the bending vector's component k (tx or ty) is zero in
    q_i, qd_i and qdd_i (NULL: not read, the elastic load) and the base frame's motion
    [omega, alpha, a] (base; NULL: not read) is in that plane: omega and alpha along axis k
-   only (the plane's normal), a without a component along it. Exact tests: there the twin is the same function, and its
-   entries out of the plane are exact zeros, so a motion that starts in the plane under
-   loads in the plane stays there on the twins */
+   only (the plane's normal), a without a component along it. Exact tests: there the twin
+   is the same function, and its entries out of the plane are exact zeros, so a motion that
+   starts in the plane under loads in the plane stays there on the twins */
 static inline int plane_of(const chart_t *chart, const double *qi, const double *qdi,
                            const double *qddi, const double *base)
 {

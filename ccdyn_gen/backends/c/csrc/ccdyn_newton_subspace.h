@@ -8,12 +8,14 @@
  * and acceleration. The Jacobian's terms (K, C, H) do not couple them to the others there
  * (the reflection in the plane maps the motion onto itself), so Newton's matrix is
  * block-diagonal, and while their residuals are zero their corrections are zero too: G is
- * factored and solved on the other coordinates only (a third of the size: 0.3 of the
- * factorization's operations, 0.44 of a solve's). The tests are exact: a coordinate leaves
- * the systems only when it, its rate and its acceleration are zero and every coupling of it
- * to the kept ones is an exact zero, and every solve first checks that the right-hand side
- * is zero outside (ccdyn_esdirk.c goes back to the whole system, for the rest of the terms'
- * life, when it is not).
+ * factored and solved on the other coordinates only (two thirds of the size: 0.3 of the
+ * factorization's operations, 0.44 of a solve's). The kept blocks of the terms are copied
+ * once per evaluation of the terms; each solve gathers its right-hand side, solves at the
+ * smaller size with the whole-system routines and scatters. The tests are exact: a
+ * coordinate leaves the systems only when it, its rate and its acceleration are zero and
+ * every coupling of it to the kept ones is an exact zero, and every solve first checks that
+ * the right-hand side is zero outside (ccdyn_esdirk.c goes back to the whole system, for
+ * the rest of the terms' life, when it is not).
  */
 #ifndef CCDYN_NEWTON_SUBSPACE_H
 #define CCDYN_NEWTON_SUBSPACE_H
@@ -53,19 +55,16 @@ static int subspace_active(int n, const double *y, const double *f, const double
     return count;
 }
 
-/* LU of G_aa = H_aa + g C_aa + g^2 K_aa (na x na, column-major), the kept block of G */
-static int subspace_factor(int n, int na, const int *active, const double *terms, double g,
-                           double *lu, int *pivot)
+/* the kept block of K, C and H (terms, n x n each) into sub (na x na each, the same layout):
+ * Newton's systems on the kept coordinates are then the whole-system routines at size na */
+static void subspace_terms(int n, int na, const int *active, const double *terms, double *sub)
 {
-    const double g2 = g * g;
-    const size_t nn = (size_t)n * n;
-    const double *K = terms, *C = K + nn, *H = C + nn;
-    for (int c = 0; c < na; ++c)
-        for (int r = 0; r < na; ++r) {
-            const size_t k = (size_t)active[c] * n + active[r];
-            lu[(size_t)c * na + r] = H[k] + g * C[k] + g2 * K[k];
-        }
-    return lu_factor(lu, na, pivot);
+    const size_t nn = (size_t)n * n, mm = (size_t)na * na;
+    for (int w = 0; w < 3; ++w)
+        for (int c = 0; c < na; ++c)
+            for (int r = 0; r < na; ++r)
+                sub[w * mm + (size_t)c * na + r] =
+                    terms[w * nn + (size_t)active[c] * n + active[r]];
 }
 
 /* whether v (2n) is zero at the left-out coordinates, in both halves */
@@ -76,32 +75,24 @@ static int subspace_holds(int n, const char *outside, const double *v)
     return 1;
 }
 
-/* x (2n) = M^-1 [r1; r2] on the kept coordinates, zero at the others (which subspace_holds
- * has checked in r); residual form (hr2 = H r2 given): G_aa x2 = hr2_a - g K_aa r1_a, else
- * G_aa x2 = H_aa r2_a - g K_aa r1_a; x1 = r1 + g x2. x may be r (each entry is read
- * before it is written); t: scratch of na */
-static void subspace_solve(int n, int na, const int *active, const char *outside,
-                           const double *terms, double g, const double *lu, const int *pivot,
-                           int residual_form, const double *r, double *x, double *t)
+/* v (2n) at the kept coordinates into sub (2 na), both halves */
+static void subspace_gather(int n, int na, const int *active, const double *v, double *sub)
 {
-    const size_t nn = (size_t)n * n;
-    const double *K = terms, *H = K + 2 * nn;
-    for (int i = 0; i < na; ++i) t[i] = residual_form ? r[n + active[i]] : 0.0;
-    for (int c = 0; c < na; ++c) {
-        const size_t col = (size_t)active[c] * n;
-        const double k = -g * r[active[c]], h = residual_form ? 0.0 : r[n + active[c]];
-        for (int i = 0; i < na; ++i) {
-            const size_t at = col + active[i];
-            t[i] += (residual_form ? 0.0 : H[at] * h) + K[at] * k;
-        }
-    }
-    lu_solve(lu, na, pivot, t);
-    for (int j = 0; j < n; ++j)   /* the left-out coordinates' corrections: zero */
-        if (outside[j]) x[j] = x[n + j] = 0.0;
     for (int i = 0; i < na; ++i) {
-        const int j = active[i];
-        x[j] = r[j] + g * t[i];
-        x[n + j] = t[i];
+        sub[i] = v[active[i]];
+        sub[na + i] = v[n + active[i]];
+    }
+}
+
+/* v (2n) from sub (2 na) at the kept coordinates, zero at the others */
+static void subspace_scatter(int n, int na, const int *active, const char *outside,
+                             const double *sub, double *v)
+{
+    for (int j = 0; j < n; ++j)
+        if (outside[j]) v[j] = v[n + j] = 0.0;
+    for (int i = 0; i < na; ++i) {
+        v[active[i]] = sub[i];
+        v[n + active[i]] = sub[na + i];
     }
 }
 
