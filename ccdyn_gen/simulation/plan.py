@@ -100,7 +100,7 @@ class _Plan:
             if len(t_eval) > MAX_SAMPLES:
                 raise ValueError(f"t_eval: at most {MAX_SAMPLES} samples, got {len(t_eval)}")
             validation.check_finite("t_eval", t_eval)
-            if np.any(np.diff(t_eval) <= 0) \
+            if not (t_eval[1:] > t_eval[:-1]).all() \
                     or t_eval[0] < 0 or t_eval[-1] > self.duration * (1 + 1e-12):
                 raise ValueError("t_eval must be increasing times within [0, duration]")
             t_eval = np.minimum(t_eval, self.duration)
@@ -350,7 +350,8 @@ class _Plan:
         tau_fn, constant = _actuation_function(actuation, n)
         status, message = result.status, result.message
         if constant:
-            tau = np.tile(tau_fn(0.0, None, None), (len(t), 1))
+            tau = np.empty((len(t), n))
+            tau[:] = tau_fn(0.0, None, None)
         else:
             tau = np.full((len(t), n), np.nan)
             for k, (tk, qk, qdk) in enumerate(zip(t, q, qd)):

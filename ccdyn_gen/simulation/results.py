@@ -1,5 +1,6 @@
 """What a simulation run returns before it becomes a Trajectory, and the terminal events at the
 edge of a chart's valid region; shared by the compiled loop (cvode.py) and solve_ivp (ivp.py)."""
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,7 +53,7 @@ def callable_failure(name, error, t):
     return (f"the {name} callable raised {type(error).__name__} at t = {t:.6g} s: {error}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class Event:
     """A terminal event: the run stops where y[index] falls through threshold."""
     index: int
@@ -66,16 +67,23 @@ def edge_events(robot, chart=None, theta_min=1e-4, r_min=1e-6, length_margin=1e-
     chart "paper" (theta, r, phi): theta_i falls to theta_min or r_i to r_min;
     chart "bending" (tx, ty, L): L_i falls to length_margin * L0_i."""
     chart = chart or getattr(robot, "coordinates", "paper")
-    N = robot.n_segments
+    lengths = tuple(seg.rest_length for seg in robot.segments) if chart == "bending" else ()
+    return list(_edge_events(chart, robot.n_segments, theta_min, r_min, length_margin, lengths))
+
+
+@functools.lru_cache(maxsize=256)
+def _edge_events(chart, N, theta_min, r_min, length_margin, rest_lengths):
+    """edge_events' (frozen) events as a tuple, made once per chart, sizes and thresholds
+    (formatting their names was a tenth of a run's Python at 12 arcs)."""
     if chart == "paper":
-        return ([Event(3 * i, float(theta_min), f"theta_{i + 1} reached {theta_min:g}")
-                 for i in range(N)]
-                + [Event(3 * i + 1, float(r_min), f"r_{i + 1} reached {r_min:g}")
-                   for i in range(N)])
+        return tuple([Event(3 * i, float(theta_min), f"theta_{i + 1} reached {theta_min:g}")
+                      for i in range(N)]
+                     + [Event(3 * i + 1, float(r_min), f"r_{i + 1} reached {r_min:g}")
+                        for i in range(N)])
     if chart == "bending":
-        return [Event(3 * i + 2, float(length_margin * seg.rest_length),
-                      f"L_{i + 1} reached {length_margin * seg.rest_length:g} m")
-                for i, seg in enumerate(robot.segments)]
+        return tuple(Event(3 * i + 2, float(length_margin * L0),
+                           f"L_{i + 1} reached {length_margin * L0:g} m")
+                     for i, L0 in enumerate(rest_lengths))
     raise ValueError(f"chart must be 'paper' or 'bending', got {chart!r}")
 
 

@@ -74,8 +74,10 @@ COMPILED_ONLY_OPTIONS = tuple(name for name in COMPILED_OPTIONS if not any(
 
 
 def _tolerance(atol, m):
-    atol = np.broadcast_to(np.asarray(atol, dtype=float), (m,)).copy()
-    if not (np.isfinite(atol).all() and (atol > 0).all()):
+    atol = np.array(atol, dtype=float)   # a copy
+    if atol.shape != (m,):
+        atol = np.broadcast_to(atol, (m,)).copy()
+    if not ((atol > 0) & (atol < np.inf)).all():   # NaN fails both
         raise ValueError("atol must be positive and finite")
     return atol
 
@@ -253,7 +255,8 @@ def run_checked(robot, duration, actuation, loads, *, y0, t_eval, method, rtol, 
         # the spans are for on_chunk only: the steps depend on neither the spans nor the
         # output times, and each span costs a C call and its Python (64 of them: 0.4 ms)
         spans = max(int(chunks), 1) if on_chunk is not None else 1
-        targets = np.linspace(0.0, duration, spans + 1)[1:]
+        targets = (np.linspace(0.0, duration, spans + 1)[1:] if spans > 1
+                   else np.empty(1))
         targets[-1] = duration
         for target in targets:
             stop = int(np.searchsorted(t_eval, target, side="right"))

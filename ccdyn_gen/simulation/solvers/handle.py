@@ -81,9 +81,20 @@ def block_installed(lib, run):
 
 
 
+#: c_option_names by (the loaded library, method): a library's names never change
+_OPTION_NAMES = {}
+
+
 def c_option_names(loaded, method):
     """The names of a method's options as its C integrator declares them
     (ccdyn_cvode_options), in the order of the entries of ccdyn_cvode_create's options."""
+    key = (id(loaded.lib), method)
+    if key not in _OPTION_NAMES:
+        _OPTION_NAMES[key] = (loaded.lib, _declared_option_names(loaded, method))
+    return _OPTION_NAMES[key][1]
+
+
+def _declared_option_names(loaded, method):
     ffi, lib = loaded.ffi, loaded.lib
     count = lib.ccdyn_cvode_options(METHODS[method], ffi.NULL, 0)
     names = ffi.new("const char *[]", max(count, 1))
@@ -327,8 +338,8 @@ def describe(code):
 def stats(lib, ffi, run):
     buf = np.zeros(len(STAT_NAMES))
     lib.ccdyn_cvode_stats(run, ffi.from_buffer("double[]", buf))
-    stats = {name: (float(v) if name in ("last_step", "t_reached") else int(v))
-             for name, v in zip(STAT_NAMES, buf)}
+    stats = {name: (v if name in ("last_step", "t_reached") else int(v))
+             for name, v in zip(STAT_NAMES, buf.tolist())}
     return stats
 
 
