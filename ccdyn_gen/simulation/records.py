@@ -41,7 +41,8 @@ def _scalar(value):
         if coordinates.count(values[0]) == half:
             if rates.count(rates[0]) == half:
                 return [values[0], rates[0]]
-            if (half % 3 == 0 and all(r == rates[0] for k, r in enumerate(rates) if k % 3 != 2)
+            if (half % 3 == 0 and rates[0::3].count(rates[0]) == half // 3
+                    and rates[1::3].count(rates[0]) == half // 3
                     and rates[2::3].count(rates[2]) == half // 3):
                 return [values[0], rates[0], rates[2]]
     return arr.tolist()
