@@ -8,9 +8,9 @@ isotropic damping, straight and horizontal at rest, 1 s, the tip every 5 ms) mov
 y-z plane under the paper's gravity (-y), and the x-z plane under gravity along -x: there the
 C recursion takes the in-plane twins of its kernels and the ESDIRK solves Newton's systems on
 the coordinates in the plane (docs/model.md, "Motion in a plane"). The same release with the
-first arc's out-of-plane bending component a denormal (5e-324) off the plane takes the
+first arc's out-of-plane bending component 1e-60 rad off the plane (OFF) takes the
 general kernels and all coordinates throughout, in the same build and process, and lands
-on the same trajectory to the tolerances. Each row: both runs alternating (the median wall
+on the same trajectory to rounding. Each row: both runs alternating (the median wall
 time of `repeat` runs each), their ratio, the largest distance between their tips (mm) and
 the size of the ESDIRK's Newton systems in each (stats["newton_coordinates"], of 6k
 coordinates).
@@ -31,6 +31,11 @@ ROWS = [(k, si, d, s, "yz") for d in ("light", "table1") for k in (4, 6, 8, 16)
 ROWS += [(8, "disk", "light", "esdirk4, rtol 3e-4", "xz"), (8, "disk", "light", "defaults", "xz")]
 QUICK = [(2, "disk", "light", "defaults", "yz")]
 GRAVITY = {"yz": tuple(PAPER_GRAVITY), "xz": (PAPER_GRAVITY[1], 0.0, 0.0)}
+#: the first arc's bending off the plane (rad): small enough to leave the trajectory the same
+#: to rounding, large enough that the kernels' products of it (up to its fifth power) stay
+#: normal numbers. A denormal such as 5e-324 would also take the general kernels, but x86
+#: computes on denormals in microcode: its runs took twice as long again
+OFF = 1e-60
 
 
 def _run(robot, u0, options, t):
@@ -50,7 +55,7 @@ def measure(rows=ROWS, repeat=7, duration=1.0):
         options = comparison.setting_options(robot, setting)
         u0 = robot.state_from_curvature(0.0, 0.0)
         off = u0.copy()
-        off[0 if plane == "yz" else 1] = 5e-324   # the first arc's out-of-plane component
+        off[0 if plane == "yz" else 1] = OFF   # the first arc's out-of-plane component
         _run(robot, u0, options, t[:2])   # warm-up: built and loaded
         walls = {"in": [], "off": []}
         runs = {}
