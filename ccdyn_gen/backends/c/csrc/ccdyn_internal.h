@@ -40,21 +40,29 @@
 
 /* ---- coordinate charts ------------------------------------------------------------------ */
 
+/* the signatures of the kernels that have in-plane twins (ccdyn_kernels.h) */
+typedef void (*forward_kernel)(const double *q, const double *qd, const double *qdd,
+                               const double *base, const double *Qv, const double *m,
+                               double *force, double *rotation, double *offset,
+                               double *jacobian, double *motion);
+typedef void (*forward_mass_kernel)(const double *q, const double *qd, const double *qdd,
+                                    const double *base, const double *Qv, const double *m,
+                                    double *force, double *rotation, double *offset,
+                                    double *jacobian, double *motion, double *mass);
+typedef void (*disk_inertia_kernel)(const double *q, const double *qd, const double *qdd,
+                                    const double *base, const double *Qv, const double *m,
+                                    const double *p, double *force);
+typedef void (*elastic_kernel)(const double *q, const double *qd, const double *p,
+                               double *load);
+
 /* the in-plane twins of a chart's hot kernels (generated, derive/planes.py): the same
    functions at states whose motion stays in one plane of the segment's base frame, with the
    general kernels' arguments (docs/model.md, "Motion in a plane") */
 typedef struct {
-    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
-                    const double *Qv, const double *m, double *force, double *rotation,
-                    double *offset, double *jacobian, double *motion);
-    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m, double *force,
-                         double *rotation, double *offset, double *jacobian, double *motion,
-                         double *mass);
-    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m,
-                         const double *p, double *force);
-    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
+    forward_kernel forward;
+    forward_mass_kernel forward_mass;
+    disk_inertia_kernel disk_inertia;
+    elastic_kernel elastic;
 } plane_kernels;
 
 /* the per-segment kernels of one coordinate chart (generated, ccdyn_kernels.h), for the value
@@ -77,13 +85,8 @@ typedef struct {
                     double *doffset, double *djacobian);
     void (*mass)(const double *q, const double *Qv, const double *m, double *K);
     /* the extended inertia force with the tip frame, the tip motion (and K) */
-    void (*forward)(const double *q, const double *qd, const double *qdd, const double *base,
-                    const double *Qv, const double *m, double *force, double *rotation,
-                    double *offset, double *jacobian, double *motion);
-    void (*forward_mass)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m, double *force,
-                         double *rotation, double *offset, double *jacobian, double *motion,
-                         double *mass);
+    forward_kernel forward;
+    forward_mass_kernel forward_mass;
     void (*inertia)(const double *q, const double *qd, const double *qdd, const double *base,
                     const double *Qv, const double *m, double *force);
     void (*tip_motion)(const double *q, const double *qd, const double *qdd, const double *base,
@@ -98,7 +101,7 @@ typedef struct {
                       double *motion, double *dmotion_dq, double *dmotion_dqd,
                       double *dmotion_dbase);
     /* load: [extension, bending, damping (paper), damping (isotropic)], 3 each */
-    void (*elastic)(const double *q, const double *qd, const double *p, double *load);
+    elastic_kernel elastic;
     void (*elastic_d)(const double *q, const double *qd, const double *p, double *load,
                       double *dload_dq, double *dload_dqd);
     void (*actuation)(const double *q, const double *p, double *jacobian);
@@ -107,9 +110,7 @@ typedef struct {
     void (*potential)(const double *q, const double *Qv, const double *m, const double *g,
                       const double *p, double *energy);
     /* the slices' rotation (slice inertia model "disk"): extended force and mass matrix */
-    void (*disk_inertia)(const double *q, const double *qd, const double *qdd,
-                         const double *base, const double *Qv, const double *m,
-                         const double *p, double *force);
+    disk_inertia_kernel disk_inertia;
     void (*disk_mass)(const double *q, const double *Qv, const double *m, const double *p,
                       double *K);
     /* the same force and its derivatives by q, qd and the base's angular velocity (9 x 3) */
