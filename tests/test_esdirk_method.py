@@ -41,6 +41,10 @@ def esdirk(tmp_path_factory):
         ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long),
         ctypes.POINTER(ctypes.c_long)]
     handle.esdirk_tableau.restype = ctypes.c_int
+    handle.esdirk_run_pair.restype = ctypes.c_int
+    handle.esdirk_run_pair.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double,
+                                       ctypes.POINTER(ctypes.c_double),
+                                       ctypes.POINTER(ctypes.c_int)]
     return handle
 
 
@@ -200,6 +204,48 @@ def test_newton_on_the_residual_of_the_equations_of_motion(esdirk, order):
         errors.append(np.abs(on_r - exact).max())
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(np.abs(orders - order) < 0.2), (errors, orders)
+
+
+def _pair_exact(t, kick):
+    """The two oscillators of the driver's esdirk_run_pair at t (k = 40, c = 0.4, F = 5 on
+    the second from t = kick; kick < 0: never): (q1, q2, qd1, qd2)."""
+    k, c, force = 40.0, 0.4, 5.0
+    wd = math.sqrt(k - c * c / 4)
+
+    def free(t, q0, v0):   # q'' + c q' + k q = 0
+        a = q0
+        b = (v0 + c / 2 * q0) / wd
+        e = math.exp(-c / 2 * t)
+        q = e * (a * math.cos(wd * t) + b * math.sin(wd * t))
+        v = e * (-c / 2 * (a * math.cos(wd * t) + b * math.sin(wd * t))
+                 + wd * (-a * math.sin(wd * t) + b * math.cos(wd * t)))
+        return q, v
+    q1, v1 = free(t, 1.0, 0.3)
+    q2 = v2 = 0.0
+    if kick >= 0 and t > kick:   # q2 = F/k + the free motion from (-F/k, 0)
+        q2, v2 = free(t - kick, -force / k, 0.0)
+        q2 += force / k
+    return np.array([q1, q2, v1, v2])
+
+
+@pytest.mark.parametrize("residual", [0, 1])
+@pytest.mark.parametrize("kick", [-1.0, 0.5])
+def test_newton_leaves_out_a_coordinate_at_rest_and_takes_it_back(esdirk, order, residual,
+                                                                  kick):
+    """Two uncoupled oscillators, the second at rest at zero: Newton's systems solve on the
+    first alone (ccdyn_newton_subspace.h) and the second stays exactly zero; with a force on
+    the second from t = 0.5, the right-hand sides are no longer zero there and the run goes
+    back to both coordinates. Both end at the exact solution to the tolerances."""
+    y = np.zeros(4)
+    size = ctypes.c_int()
+    status = esdirk.esdirk_run_pair(order, residual, kick,
+                                    y.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                                    ctypes.byref(size))
+    assert status == 0
+    assert size.value == (1 if kick < 0 else 2)
+    if kick < 0:
+        assert y[1] == 0.0 and y[3] == 0.0
+    np.testing.assert_allclose(y, _pair_exact(2.0, kick), atol=2e-6)
 
 
 @pytest.mark.slow  # a sanitizer build

@@ -108,3 +108,69 @@ int esdirk_set_order_refusals(void)
     ccdyn_esdirk_free(e);
     return bad;
 }
+
+/* Two uncoupled oscillators (n = 2), H = I, C = c I, K = k I: the second starts at rest at
+ * zero, so Newton's systems leave it out (ccdyn_newton_subspace.h), until a force F on it
+ * switches on at t >= kick (kick < 0: never); then the right-hand sides are not zero there
+ * and the integrator goes back to both coordinates */
+typedef struct { double k, c, force, kick; } pair;
+
+static double pair_force(const pair *p, double t)
+{
+    return p->kick >= 0 && t >= p->kick ? p->force : 0.0;
+}
+
+static int pair_rhs(double t, const double *y, double *ydot, void *data)
+{
+    const pair *p = data;
+    ydot[0] = y[2];
+    ydot[1] = y[3];
+    ydot[2] = -(p->k * y[0] + p->c * y[2]);
+    ydot[3] = -(p->k * y[1] + p->c * y[3]) + pair_force(p, t);
+    return 0;
+}
+
+static int pair_residual(double t, const double *y, const double *qdd, double *res,
+                         void *data)
+{
+    const pair *p = data;
+    res[0] = qdd[0] + p->c * y[2] + p->k * y[0];
+    res[1] = qdd[1] + p->c * y[3] + p->k * y[1] - pair_force(p, t);
+    return 0;
+}
+
+static int pair_terms(double t, const double *y, double *terms, void *data)
+{
+    const pair *p = data;
+    (void)t; (void)y;
+    for (int w = 0; w < 12; ++w) terms[w] = 0.0;
+    terms[0] = terms[3] = p->k;        /* K */
+    terms[4] = terms[7] = p->c;        /* C */
+    terms[8] = terms[11] = 1.0;        /* H */
+    return 0;
+}
+
+/* the pair from y0 = (1, 0, 0.3, 0) to t_end = 2 with the error test at rtol 1e-8: the
+ * advance's status, y (4) at the end and the size of Newton's systems then */
+int esdirk_run_pair(int order, int residual, double kick, double *y_out,
+                    int *newton_coordinates)
+{
+    pair p = {40.0, 0.4, 5.0, kick};
+    const double y0[4] = {1.0, 0.0, 0.3, 0.0}, atol[4] = {1e-10, 1e-10, 1e-10, 1e-10};
+    double tret = 0.0;
+    ccdyn_esdirk_stats stats;
+    int status;
+    ccdyn_esdirk *e = ccdyn_esdirk_create(2, 0.0, y0, 2.0, 1e-8, atol, 0.0, 0.0, 0, 0, NULL,
+                                          NULL, pair_rhs, pair_terms, &p);
+    if (e == NULL) return -100;
+    if (ccdyn_esdirk_set_order(e, order) != 0) {
+        ccdyn_esdirk_free(e);
+        return -101;
+    }
+    if (residual) ccdyn_esdirk_set_residual(e, pair_residual);
+    status = ccdyn_esdirk_advance(e, 2.0, y_out, &tret);
+    ccdyn_esdirk_get_stats(e, &stats);
+    *newton_coordinates = stats.newton_coordinates;
+    ccdyn_esdirk_free(e);
+    return status;
+}
