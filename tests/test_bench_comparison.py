@@ -249,3 +249,18 @@ def test_mujoco_is_imported_only_when_a_chain_runs():
             "assert 'mujoco' not in sys.modules, 'mujoco imported'\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
+
+
+def test_a_setting_with_an_atol_factor_scales_the_stiff_defaults_absolute_tolerances():
+    """"esdirk4, rtol 3e-4, atol x10": the fourth-order ESDIRK at rtol 3e-4 under the stiff
+    default's absolute tolerances times 10 (stiff_tolerances), the settings' dict untouched."""
+    from ccdyn_gen.simulation.solvers.policy import stiff_tolerances
+    robot = comparison.ccdyn_robot(2, comparison.DAMPINGS["light"], "disk")
+    options = comparison.setting_options(robot, "esdirk4, rtol 3e-4, atol x10")
+    base = stiff_tolerances(robot, 3e-4)
+    assert options["method"] == "esdirk4" and options["rtol"] == 3e-4
+    np.testing.assert_array_equal(options["atol"], 10.0 * np.asarray(base["atol"]))
+    assert "atol_factor" not in options
+    assert comparison.SETTINGS["esdirk4, rtol 3e-4, atol x10"]["atol_factor"] == 10.0
+    plain = comparison.setting_options(robot, "esdirk4, rtol 3e-4")
+    np.testing.assert_array_equal(plain["atol"], np.asarray(base["atol"]))

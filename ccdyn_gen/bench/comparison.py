@@ -13,7 +13,7 @@ damping c = 0.002 ("light") and Table 1's c = 0.05 N m^3 s per section ("table1"
   the absolute tolerances that the defaults choose; at 1e-8 the absolute tolerances set the
   steps): a factor of about 3 between neighbours, as the chains' time steps below; and the
   fourth-order ESDIRK (method="esdirk4", the defaults' tolerances at rtol 3e-4, 1e-4, 1.5e-5,
-  5e-6 and 5e-7);
+  5e-6 and 5e-7, and at rtol 3e-4 with the absolute tolerances times 10);
 - a MuJoCo hinge chain of N elements at time step dt (bench/mujoco_chain.py; the ``mujoco``
   extra; skipped with a note when it is absent), planar (one hinge per joint, in the plane
   of the release: the cheapest chain for this case, so the strictest comparison) and with
@@ -49,11 +49,15 @@ SPEEDUP = 3.0
 #: the arcs' own error dominates, a tighter one reaches the model's error at 12 and 16 arcs
 #: (at 1e-8 the defaults' absolute tolerances, 1e-8 m or rad and 1e-6 per s, set the steps)
 #: A setting that names a method runs it under the stiff default's tolerances at its rtol
-#: (simulate.stiff_tolerances; "esdirk4": the fourth-order ESDIRK at the default's 1.5e-5).
+#: (simulate.stiff_tolerances; "esdirk4": the fourth-order ESDIRK at the default's 1.5e-5),
+#: their absolute tolerances times atol_factor where it has one ("atol x10": 1e-7 on the
+#: coordinates, 1e-5 on the rates; at rtol 3e-4 the rates' atol sets the steps of the
+#: release's first 0.03 s, a bending wave running from the clamp to the tip).
 SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "defaults": {},
             "rtol 5e-6": dict(rtol=5e-6), "rtol 5e-7": dict(rtol=5e-7),
             "rtol 1e-8": dict(rtol=1e-8),
             "esdirk4, rtol 3e-4": dict(method="esdirk4", rtol=3e-4),
+            "esdirk4, rtol 3e-4, atol x10": dict(method="esdirk4", rtol=3e-4, atol_factor=10.0),
             "esdirk4, rtol 1e-4": dict(method="esdirk4", rtol=1e-4),
             "esdirk4": dict(method="esdirk4"),
             "esdirk4, rtol 5e-6": dict(method="esdirk4", rtol=5e-6),
@@ -62,10 +66,13 @@ SETTINGS = {"rtol 1e-4": dict(rtol=1e-4), "rtol 4e-5": dict(rtol=4e-5), "default
 
 def setting_options(robot, setting):
     """simulate's keywords of a setting for this robot: SETTINGS[setting], with the stiff
-    default's tolerances where it names a method."""
+    default's tolerances where it names a method (times its atol_factor, if any)."""
     options = dict(SETTINGS[setting])
+    factor = options.pop("atol_factor", None)
     if "method" in options:
         options.update(stiff_tolerances(robot, options.get("rtol")))
+    if factor is not None:
+        options["atol"] = factor * np.asarray(options["atol"], dtype=float)
     return options
 
 
