@@ -1,6 +1,5 @@
 """Robot descriptions: the JSON-able dict a Trajectory keeps of the robot it was computed with."""
 import dataclasses
-import functools
 
 from ..model.robot import Robot
 from ..model.segment import Segment
@@ -14,13 +13,7 @@ _SEGMENT_FIELDS = tuple(f.name for f in dataclasses.fields(Segment))
 
 
 def segment_description(seg):
-    """The dict of a Segment's fields (float values), equal to dataclasses.asdict(seg): a
-    new dict each call, from one made once per (frozen, hashable) Segment."""
-    return dict(_segment_fields(seg))
-
-
-@functools.lru_cache(maxsize=1024)
-def _segment_fields(seg):
+    """The dict of a Segment's fields (float values), equal to dataclasses.asdict(seg)."""
     return {name: getattr(seg, name) for name in _SEGMENT_FIELDS}
 
 

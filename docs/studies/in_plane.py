@@ -34,7 +34,7 @@ GRAVITY = {"yz": tuple(PAPER_GRAVITY), "xz": (PAPER_GRAVITY[1], 0.0, 0.0)}
 #: the first arc's bending off the plane (rad): small enough to leave the trajectory the same
 #: to rounding, large enough that the kernels' products of it (up to its fifth power) stay
 #: normal numbers. A denormal such as 5e-324 would also take the general kernels, but x86
-#: computes on denormals in microcode: its runs took twice as long again
+#: computes on denormals in microcode: its runs took a third longer again (182 against 136 ms)
 OFF = 1e-60
 
 

@@ -81,7 +81,9 @@ def block_installed(lib, run):
 
 
 
-#: c_option_names by (the loaded library, method): a library's names never change
+#: c_option_names by (the loaded library's id, method), the library kept beside its names so
+#: that its id is not reused: a library's names never change (keyed by id: a test's stand-in
+#: for the loaded library need not be hashable)
 _OPTION_NAMES = {}
 
 
