@@ -710,6 +710,55 @@ def test_the_solve_of_many_right_hand_sides_is_the_solve_of_each_bit_for_bit(n, 
                                    atol=1e-14)
 
 
+def _left_looking_cholesky(H):
+    """The factor of ccdyn_internal.h's cholesky, in its operations and their order (Python
+    floats are IEEE doubles): each entry's products subtracted in the order k = 0, 1, ...,
+    then scaled by 1 / L[j][j]."""
+    import math
+    n = H.shape[0]
+    L = [[float(v) for v in row] for row in H]
+    inv = [0.0] * n
+    for j in range(n):
+        d = L[j][j]
+        for k in range(j):
+            d -= L[j][k] * L[j][k]
+        d = math.sqrt(d)
+        L[j][j] = d
+        inv[j] = 1.0 / d
+        for i in range(j + 1, n):
+            s = L[i][j]
+            for k in range(j):
+                s -= L[i][k] * L[j][k]
+            L[i][j] = s * inv[j]
+    return np.tril(np.array(L)), np.array(inv)
+
+
+@pytest.mark.parametrize("n", [12, 13, 16, 48, 51])
+def test_the_cholesky_factor_is_the_left_looking_sums_bit_for_bit(n):
+    """ccdyn_cholesky (unrolled for n = 3, 6, 9, 12; four rows at a time) gives the lower factor
+    and 1 / diag bit for bit as the plain left-looking sums, and says CCDYN_ERR_NOT_PD for an
+    indefinite matrix."""
+    import ctypes
+    from ccdyn_gen.backends.c import build
+    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
+    pointer = ctypes.POINTER(ctypes.c_double)
+    lib.ccdyn_cholesky.argtypes = [ctypes.c_int, pointer, pointer]
+
+    def ptr(a):
+        return a.ctypes.data_as(pointer)
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    H = A @ A.T + n * np.eye(n)
+    L, inv_diag = H.copy(), np.empty(n)
+    assert lib.ccdyn_cholesky(n, ptr(L), ptr(inv_diag)) == 0
+    want, want_inv = _left_looking_cholesky(H)
+    assert np.array_equal(np.tril(L), want)
+    assert np.array_equal(inv_diag, want_inv)
+    np.testing.assert_allclose(want @ want.T, H, rtol=1e-13, atol=1e-12)
+    indefinite = H - (np.linalg.eigvalsh(H)[n // 2]) * np.eye(n)   # half its eigenvalues < 0
+    assert lib.ccdyn_cholesky(n, ptr(indefinite), ptr(inv_diag)) == -3   # CCDYN_ERR_NOT_PD
+
+
 DISK_CASES = [(N, chart, mm) for chart in CHARTS for mm in MASS_MODELS for N in (1, 3)]
 
 

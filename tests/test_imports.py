@@ -34,7 +34,7 @@ def test_module_imports(name):
 
 
 _OPTIONAL = ("elastica", "numba", "dask", "distributed", "sympy", "mpmath", "jinja2",
-             "gymnasium", "mujoco")  # extras
+             "gymnasium", "mujoco", "pinocchio")  # extras
 
 
 @pytest.mark.parametrize("name", [m for m in MODULES if m.startswith(("ccdyn_gen", "ccdyn_derive",

@@ -22,7 +22,12 @@ columns alternate, so a drift of the shared machine's speed hits every column al
                   matrices (step eps^(1/3) times each coordinate's scale), which the tests verify
                   against 6th-order differences to 1e-7 (they agree much better, see the tests)
 
-``main()`` prints the table (docs/speed.md has one run of it);
+Baseline (a second table): Pinocchio's analytical derivatives (computeABADerivatives,
+computeRNEADerivatives; bench/pinocchio_chain.py) on rigid chains of the robot's 3 N
+coordinates, timed through Python in the same alternating rounds as ccdyn's own calls through
+Python; skipped with a note when pinocchio is not installed (optional extra ``pinocchio``).
+
+``main()`` prints the tables (docs/speed.md has one run of them);
 ``python -m ccdyn_gen.bench.derivatives [--bending] [--segments 8,16]`` at other N.
 """
 import sys
@@ -30,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import pinocchio_chain
 from .harness import run_harness, state   # state: the benchmark state of bench.py
 from ..model.robot import Robot
 
@@ -152,6 +158,43 @@ def measure(segments=(1, 2, 4), repeat=2000, coordinates="paper", rounds=15):
     return rows
 
 
+def measure_baseline(segments=(1, 2, 4), repeat=2000, coordinates="paper", rounds=15):
+    """Rows of ccdyn (through Python) beside Pinocchio's chains (pinocchio_chain.KINDS) of the
+    same number of coordinates, each function's six callables timed in alternating rounds;
+    None without pinocchio."""
+    if pinocchio_chain.have_pinocchio() is not None:
+        return None
+    rows = []
+    for N in segments:
+        robot = Robot.paper(N, backend="c", coordinates=coordinates)
+        q, qd, x = state(robot)
+        ours = {"inverse_dynamics": (lambda: robot.generalized_forces(q, qd, x),
+                                     lambda: robot.inverse_dynamics_derivatives(q, qd, x)),
+                "forward_dynamics": (lambda: robot.forward_dynamics(q, qd, x),
+                                     lambda: robot.forward_dynamics_derivatives(q, qd, x))}
+        theirs = {kind: pinocchio_chain.cases(N, kind) for kind in pinocchio_chain.KINDS}
+        for name in FUNCTIONS:
+            models = [(f"ccdyn, {coordinates} chart", ours[name])]
+            for kind, (fns, nv) in theirs.items():
+                assert nv == robot.n_dof
+                models.append((f"Pinocchio, rigid {kind} chain", fns[name]))
+            fns = [f for _, pair in models for f in pair]
+            t = _interleaved(fns, [repeat] * len(fns), rounds)
+            for k, (model, _) in enumerate(models):
+                dyn, der = t[2 * k], t[2 * k + 1]
+                rows.append({"N": N, "n_dof": robot.n_dof, "function": name, "model": model,
+                             "dynamics": float(np.median(dyn)),
+                             "derivatives": float(np.median(der)),
+                             "ratio": float(np.median(der / dyn)),
+                             "to_ccdyn": float(np.median(der / t[1]))})
+    return rows
+
+
+BASELINE_COLUMNS = [("N", "N"), ("n_dof", "coordinates"), ("function", "function"),
+                    ("model", "model"), ("dynamics", "dynamics (us)"),
+                    ("derivatives", "derivatives (us)"), ("ratio", "ratio"),
+                    ("to_ccdyn", "derivatives / ccdyn's")]
+
 COLUMNS = [("N", "N"), ("function", "function"), ("c_dynamics", "C: dynamics"),
            ("c_derivatives", "C: derivatives"), ("c_ratio", "ratio"),
            ("c_ratio_gf", "ratio to tau_load"),
@@ -161,18 +204,19 @@ COLUMNS = [("N", "N"), ("function", "function"), ("c_dynamics", "C: dynamics"),
            ("fd_error", "FD error")]
 
 
-def table(rows):
-    lines = ["| " + " | ".join(label for _, label in COLUMNS) + " |",
-             "|" + "---|" * len(COLUMNS)]
+def table(rows, columns=COLUMNS):
+    lines = ["| " + " | ".join(label for _, label in columns) + " |",
+             "|" + "---|" * len(columns)]
     for r in rows:
         cells = []
-        for key, _ in COLUMNS:
+        for key, _ in columns:
             v = r[key]
-            if isinstance(v, str) or key == "N":
+            if isinstance(v, str) or key in ("N", "n_dof"):
                 cells.append(str(v))
             elif np.isnan(v):
                 cells.append("-")
-            elif key in ("c_ratio", "c_ratio_gf", "py_ratio", "speedup", "speedup_batched"):
+            elif key in ("c_ratio", "c_ratio_gf", "py_ratio", "speedup", "speedup_batched",
+                         "ratio", "to_ccdyn"):
                 cells.append(f"{v:.1f}x")
             elif key == "fd_error":
                 cells.append(f"{v:.1e}")
@@ -195,6 +239,20 @@ def main(segments=(1, 2, 4), repeat=2000, quick=False, coordinates="paper", file
     rows = measure(segments, repeat, coordinates, rounds)
     print(file=file)
     print(table(rows), file=file)
+    print(file=file)
+    missing = pinocchio_chain.have_pinocchio()
+    if missing:
+        print(f"Baseline skipped: {missing}", file=file)
+        return 0
+    print("Baseline: Pinocchio's analytical derivatives (computeRNEADerivatives, "
+          "computeABADerivatives) on rigid chains of the same number of coordinates "
+          "(bench/pinocchio_chain.py), beside ccdyn's, all through Python, in alternating "
+          f"rounds (medians of {rounds}); ratio = derivatives / dynamics (rnea, aba; ccdyn's "
+          "generalized_forces, forward_dynamics); the last column: the derivatives' time / "
+          "ccdyn's", file=file)
+    print(file=file)
+    print(table(measure_baseline(segments, repeat, coordinates, rounds), BASELINE_COLUMNS),
+          file=file)
     return 0
 
 

@@ -21,6 +21,7 @@
 #define CCDYN_INTERNAL_H
 
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 #include "ccdyn.h"
 #include "ccdyn_kernels.h"
@@ -34,6 +35,18 @@
 #define ALWAYS_INLINE static inline __attribute__((always_inline))
 #else
 #define ALWAYS_INLINE static inline
+#endif
+
+/* AVX2 builds of a few hand-written loops (the derivatives' tangents and dense solves) beside
+   the baseline x86-64 ones, the CPU picking at run time: TARGET_AVX2 marks the AVX2 build of
+   a function, cpu_has_avx2() chooses. Both do the same multiplications and additions in the
+   same order (no fused multiply-add, no reassociation), so the results are the same bits on
+   every CPU; only the width of the vectors differs. Not with CCDYN_PORTABLE, nor where the
+   whole build already targets AVX2 (-march=native, CCDYN_NATIVE=1). */
+#if defined(__GNUC__) && !defined(CCDYN_PORTABLE) && defined(__x86_64__) && !defined(__AVX2__)
+#define CCDYN_AVX2_DISPATCH 1
+#define TARGET_AVX2 __attribute__((target("avx2")))
+static inline int cpu_has_avx2(void) { return __builtin_cpu_supports("avx2"); }
 #endif
 
 #define MAX_INTEGRALS 64   /* room for any chart's integrals array */
@@ -170,11 +183,19 @@ static inline const double *segment_params(const double *p, int i)
 
 static inline const double *tip_params(int N, const double *p) { return segment_params(p, N); }
 
+/* every v[k] finite: an exponent field of all ones (inf, NaN) carries into the sign bit when
+   one is added to it; the bits of all entries are ORed without a branch, so the loop
+   vectorizes (it checks whole output matrices) */
 static inline int finite_ok(int n, const double *v)
 {
-    for (int k = 0; k < n; ++k)
-        if (!isfinite(v[k])) return 0;
-    return 1;
+    const uint64_t exponent = 0x7ff0000000000000u, one = 0x0010000000000000u;
+    uint64_t carried = 0;
+    for (int k = 0; k < n; ++k) {
+        uint64_t bits;
+        memcpy(&bits, v + k, sizeof bits);
+        carried |= (bits & exponent) + one;
+    }
+    return (carried >> 63) == 0;
 }
 
 static inline int is_flag(double v) { return v == 0.0 || v == 1.0; }

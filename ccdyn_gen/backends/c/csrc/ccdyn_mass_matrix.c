@@ -102,10 +102,27 @@ ALWAYS_INLINE void assemble_mass_matrix(int N, const double *p, const double *se
         for (int c = 0; c < a; ++c) H[c * n + a] = H[a * n + c];
 }
 
+#ifdef CCDYN_AVX2_DISPATCH
+/* the general N's assembly built for AVX2 (ccdyn_internal.h): its loops over c vectorize four
+   wide, the same sums in the same order */
+TARGET_AVX2 static void assemble_mass_matrix_avx2(int N, const double *p, const double *seg,
+                                                  const int *layout, double *scratch,
+                                                  double *H)
+{
+    assemble_mass_matrix(N, p, seg, layout, scratch, H);
+}
+#endif
+
 /* the common sizes compiled with N known, so that the small loops unroll */
 void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const int *layout,
                                 double *scratch, double *H)
 {
+#ifdef CCDYN_AVX2_DISPATCH
+    if (N > 4 && cpu_has_avx2()) {
+        assemble_mass_matrix_avx2(N, p, seg, layout, scratch, H);
+        return;
+    }
+#endif
     switch (N) {
     case 1: assemble_mass_matrix(1, p, seg, layout, scratch, H); break;
     case 2: assemble_mass_matrix(2, p, seg, layout, scratch, H); break;
@@ -132,10 +149,6 @@ void ccdyn_mass_matrix_one(int N, const double *q, const double *p, double *work
     ccdyn_assemble_mass_matrix(N, p, work, VALUE_LAYOUT, work + SEG_WORK * N + 3 * N, H);
 }
 
-/* the columns of M a tiled solve holds in local variables (8: four SSE2 registers; the wide
-   tile holds twice as many) */
-#define SOLVE_TILE 8
-
 int ccdyn_cholesky(int n, double *H, double *inv_diag)
 {
     switch (n) {
@@ -147,53 +160,24 @@ int ccdyn_cholesky(int n, double *H, double *inv_diag)
     }
 }
 
-/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w <= SOLVE_TILE),
-   the tile of the row being solved held in local variables across the substitution's sum:
-   each entry goes through the same operations in the same order as in cholesky_solve (bit
-   for bit), but the row is loaded and stored once per row, not once per term of the sum */
-static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
-                          int c0, int w)
-{
-    double acc[SOLVE_TILE];
-    for (int i = 0; i < n; ++i) {
-        double *Mi = M + (size_t)i * m + c0;
-        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
-        for (int k = 0; k < i; ++k) {
-            const double l = L[i * n + k], *Mk = M + (size_t)k * m + c0;
-            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
-        }
-        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
-    }
-    for (int i = n - 1; i >= 0; --i) {
-        double *Mi = M + (size_t)i * m + c0;
-        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
-        for (int k = i + 1; k < n; ++k) {
-            const double l = L[k * n + i], *Mk = M + (size_t)k * m + c0;
-            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
-        }
-        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
-    }
-}
-
-/* the same on a whole tile of W columns (W = SOLVE_TILE or 2 SOLVE_TILE, even) held in W / 2
-   two-double vectors with the GNU extensions (SSE2 registers: the compiler left the scalar
-   form scalar in the backward pass), otherwise in W scalars. The W / 2 sums are independent
-   chains, so the wider tile keeps more subtractions in flight (the solve is bound by their
-   latency, not by the arithmetic) while each entry still sees cholesky_solve's operations in
-   its order. */
+/* The tiled solve: a tile of the columns of M is held in vectors of LANES doubles (the GNU
+   vector extension) across the substitution's sum. Every entry goes through cholesky_solve's
+   operations in its order (bit for bit), but a row of the tile is loaded and stored once per
+   row, not once per term, and the tile's vectors are independent chains of subtractions, so
+   a wide tile keeps several in flight (the solve is bound by their latency and by the loads,
+   not by the arithmetic). The vectors are four doubles: on x86-64 the tiled solve is built
+   twice (CCDYN_AVX2_DISPATCH, ccdyn_internal.h), for the baseline (SSE2: each vector two
+   registers) and with AVX2 (one register). */
 #if defined(__GNUC__) && !defined(CCDYN_PORTABLE)
-typedef double pair_t __attribute__((vector_size(16)));
-static inline pair_t pair_load(const double *x)
-{
-    pair_t v;
-    memcpy(&v, x, sizeof v);
-    return v;
-}
-#define LANES 2
-typedef pair_t lane_t;
-#define LANE_LOAD(x) pair_load(x)
-#define LANE_SPLAT(x) ((pair_t){(x), (x)})
-#define LANE_STORE(x, v) memcpy((x), &(v), sizeof(pair_t))
+#define LANES 4
+typedef double lane_t __attribute__((vector_size(8 * LANES)));
+/* the same vector at any double's address (aligned as a double, aliasing doubles): loads and
+   stores of a row's LANES entries, no function returning a vector (whose ABI differs between
+   the two builds) */
+typedef double lane_at __attribute__((vector_size(8 * LANES), aligned(8), may_alias));
+#define LANE_LOAD(x) (*(const lane_at *)(x))
+#define LANE_SPLAT(x) ((lane_t){0} + (x))
+#define LANE_STORE(x, v) (*(lane_at *)(x) = (v))
 #else
 #define LANES 1
 typedef double lane_t;
@@ -202,50 +186,105 @@ typedef double lane_t;
 #define LANE_STORE(x, v) (*(x) = (v))
 #endif
 
-/* Row i of a tile of W columns from c0: M_i <- (M_i - sum_k l_k M_k) / d_i over k in [k0, k1),
-   l_k = coef[k * stride] (a row of L in the forward sweep, a column in the backward one). */
-ALWAYS_INLINE void solve_tile_row(int m, double *M, int c0, const int W, int i,
+/* the widest tile, in vectors (the array's size): twelve chains of subtractions, 48 columns,
+   n at N = 16. The AVX2 build takes it (twelve of its sixteen registers); the baseline takes
+   8 (its vectors are two registers each, and there are sixteen) */
+#define MAX_TILE_VECTORS 12
+
+/* Row i of a tile of V vectors from column c0: M_i <- (M_i - sum_k l_k M_k) / d_i over k in
+   [k0, k1), l_k = coef[k * stride] (a row of L in the forward sweep, a column in the backward
+   one). */
+ALWAYS_INLINE void solve_tile_row(int m, double *M, int c0, const int V, int i,
                                   const double *coef, int stride, int k0, int k1,
                                   double inv_diag_i)
 {
-    lane_t a[2 * SOLVE_TILE / LANES];
+    lane_t a[MAX_TILE_VECTORS];
     double *Mi = M + (size_t)i * m + c0;
-    for (int v = 0; v < W / LANES; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
+    for (int v = 0; v < V; ++v) a[v] = LANE_LOAD(Mi + LANES * v);
     for (int k = k0; k < k1; ++k) {
         const lane_t l = LANE_SPLAT(coef[k * stride]);
         const double *Mk = M + (size_t)k * m + c0;
-        for (int v = 0; v < W / LANES; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
+        for (int v = 0; v < V; ++v) a[v] -= l * LANE_LOAD(Mk + LANES * v);
     }
     const lane_t d = LANE_SPLAT(inv_diag_i);
-    for (int v = 0; v < W / LANES; ++v) {
+    for (int v = 0; v < V; ++v) {
         a[v] *= d;
         LANE_STORE(Mi + LANES * v, a[v]);
     }
 }
 
 ALWAYS_INLINE void solve_tile(int n, const double *L, const double *inv_diag, int m, double *M,
-                              int c0, const int W)
+                              int c0, const int V)
 {
     for (int i = 0; i < n; ++i)   /* L y = b: row i of L */
-        solve_tile_row(m, M, c0, W, i, L + i * n, 1, 0, i, inv_diag[i]);
+        solve_tile_row(m, M, c0, V, i, L + i * n, 1, 0, i, inv_diag[i]);
     for (int i = n - 1; i >= 0; --i)   /* L^T x = y: column i of L */
-        solve_tile_row(m, M, c0, W, i, L + i, n, i + 1, n, inv_diag[i]);
+        solve_tile_row(m, M, c0, V, i, L + i, n, i + 1, n, inv_diag[i]);
 }
 
-/* M <- scale H^-1 M for many right-hand sides (m >= SOLVE_TILE: the derivatives' n x n),
-   tile by tile of SOLVE_TILE columns (each column's system is independent of the others),
-   bit for bit cholesky_solve's result */
-static void cholesky_solve_tiled(int n, const double *L, const double *inv_diag,
-                                 double scale, int m, double *M)
+/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w < LANES), each
+   column alone (the same operations in the same order) */
+static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
+                          int c0, int w)
+{
+    for (int c = c0; c < c0 + w; ++c) {
+        for (int i = 0; i < n; ++i) {
+            double acc = M[(size_t)i * m + c];
+            for (int k = 0; k < i; ++k) acc -= L[i * n + k] * M[(size_t)k * m + c];
+            M[(size_t)i * m + c] = acc * inv_diag[i];
+        }
+        for (int i = n - 1; i >= 0; --i) {
+            double acc = M[(size_t)i * m + c];
+            for (int k = i + 1; k < n; ++k) acc -= L[k * n + i] * M[(size_t)k * m + c];
+            M[(size_t)i * m + c] = acc * inv_diag[i];
+        }
+    }
+}
+
+/* M <- scale H^-1 M for many right-hand sides (m >= LANES: the derivatives' n x n), tile by
+   tile of up to max_vectors vectors (each column's system is independent of the
+   others), bit for bit cholesky_solve's result */
+ALWAYS_INLINE void tiled_solve(int n, const double *L, const double *inv_diag, double scale,
+                               int m, double *M, const int max_vectors)
 {
     int c0 = 0;
-    for (; c0 + 2 * SOLVE_TILE <= m; c0 += 2 * SOLVE_TILE)
-        solve_tile(n, L, inv_diag, m, M, c0, 2 * SOLVE_TILE);
-    for (; c0 + SOLVE_TILE <= m; c0 += SOLVE_TILE) solve_tile(n, L, inv_diag, m, M, c0, SOLVE_TILE);
+    while (m - c0 >= LANES) {
+        int V = (m - c0) / LANES;
+        if (V > max_vectors) V = max_vectors;
+        switch (V) {   /* V known to the compiler: the tile's vectors stay in registers */
+        case 1: solve_tile(n, L, inv_diag, m, M, c0, 1); break;
+        case 2: solve_tile(n, L, inv_diag, m, M, c0, 2); break;
+        case 3: solve_tile(n, L, inv_diag, m, M, c0, 3); break;
+        case 4: solve_tile(n, L, inv_diag, m, M, c0, 4); break;
+        case 5: solve_tile(n, L, inv_diag, m, M, c0, 5); break;
+        case 6: solve_tile(n, L, inv_diag, m, M, c0, 6); break;
+        case 7: solve_tile(n, L, inv_diag, m, M, c0, 7); break;
+        case 8: solve_tile(n, L, inv_diag, m, M, c0, 8); break;
+        case 9: solve_tile(n, L, inv_diag, m, M, c0, 9); break;
+        case 10: solve_tile(n, L, inv_diag, m, M, c0, 10); break;
+        case 11: solve_tile(n, L, inv_diag, m, M, c0, 11); break;
+        default: solve_tile(n, L, inv_diag, m, M, c0, MAX_TILE_VECTORS); break;
+        }
+        c0 += V * LANES;
+    }
     if (c0 < m) solve_columns(n, L, inv_diag, m, M, c0, m - c0);
     if (scale != 1.0)
         for (size_t k = 0; k < (size_t)n * m; ++k) M[k] *= scale;
 }
+
+static void cholesky_solve_tiled(int n, const double *L, const double *inv_diag, double scale,
+                                 int m, double *M)
+{
+    tiled_solve(n, L, inv_diag, scale, m, M, 8);
+}
+
+#ifdef CCDYN_AVX2_DISPATCH
+TARGET_AVX2 static void cholesky_solve_tiled_avx2(
+    int n, const double *L, const double *inv_diag, double scale, int m, double *M)
+{
+    tiled_solve(n, L, inv_diag, scale, m, M, MAX_TILE_VECTORS);
+}
+#endif
 
 void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double scale, int m,
                           double *M)
@@ -266,6 +305,14 @@ void ccdyn_cholesky_solve(int n, const double *L, const double *inv_diag, double
         case 12: cholesky_solve(12, L, inv_diag, scale, 12, M); return;
         }
     }
-    if (m >= SOLVE_TILE) cholesky_solve_tiled(n, L, inv_diag, scale, m, M);
+    if (m >= LANES) {
+#ifdef CCDYN_AVX2_DISPATCH
+        if (cpu_has_avx2()) {
+            cholesky_solve_tiled_avx2(n, L, inv_diag, scale, m, M);
+            return;
+        }
+#endif
+        cholesky_solve_tiled(n, L, inv_diag, scale, m, M);
+    }
     else cholesky_solve(n, L, inv_diag, scale, m, M);
 }

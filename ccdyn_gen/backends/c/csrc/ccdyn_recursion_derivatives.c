@@ -40,18 +40,39 @@
 
 /* ---- the passes --------------------------------------------------------------------------- */
 
-/* out = A v for A (9 x m) stored by columns (A[9 k + r]): out[r] = A[r] v[0] + A[9 + r] v[1]
-   + ..., the terms in the order k = 0..m-1 (bit for bit the row-by-row sum), the nine rows
-   side by side */
-static inline void matvec9(const double *A, int m, const double *v, double *out)
+#if defined(__GNUC__) && !defined(__clang__) && !defined(CCDYN_PORTABLE)
+#define UNROLL9 _Pragma("GCC unroll 9")
+#define IVDEP _Pragma("GCC ivdep")   /* the rows of one array: no entry is read after a write */
+#else
+#define UNROLL9
+#define IVDEP
+#endif
+
+/* Y = A X for A (rows x cols, row-major), X (cols x m) and Y (rows x m) stored by rows with
+   the stride ld (the tangents' layout: a row holds one component for every direction): each
+   entry's terms in the order k = 0..cols-1. rows and cols are constants where it is inlined,
+   so the sums unroll and the loop over the m directions vectorizes, a direction's column of
+   X loaded once. */
+ALWAYS_INLINE void rows_product(const int rows, const int cols, const double *restrict A,
+                                const double *restrict X, int ld, int m, double *restrict Y)
 {
-    double acc[9];
-    for (int r = 0; r < 9; ++r) acc[r] = A[r] * v[0];
-    for (int k = 1; k < m; ++k) {
-        const double vk = v[k], *Ak = A + 9 * k;
-        for (int r = 0; r < 9; ++r) acc[r] += Ak[r] * vk;
+    const double *restrict xr[9];
+    double *restrict yr[9];
+    for (int k = 0; k < cols; ++k) xr[k] = X + (size_t)k * ld;
+    for (int r = 0; r < rows; ++r) yr[r] = Y + (size_t)r * ld;
+    IVDEP
+    for (int e = 0; e < m; ++e) {
+        double x[9];
+        UNROLL9
+        for (int k = 0; k < cols; ++k) x[k] = xr[k][e];
+        UNROLL9
+        for (int r = 0; r < rows; ++r) {
+            double acc = A[r * cols] * x[0];
+            UNROLL9
+            for (int k = 1; k < cols; ++k) acc += A[r * cols + k] * x[k];
+            yr[r][e] = acc;
+        }
     }
-    memcpy(out, acc, sizeof acc);
 }
 
 static int all_zero(int n, const double *v)
@@ -151,12 +172,12 @@ static void backward_step(const double *R, const double *d, const double *J, con
         }
 }
 
-/* G[6 e + k] = d (R_w^T w)[k] / d q_j[c], e = 6 j + c: the tangents of the tip wrench w
+/* G[k ne + e] = d (R_w^T w)[k] / d q_j[c], e = 6 j + c: the tangents of the tip wrench w
    (world frame, force and moment) seen in the tip frame, carried forward along the chain
    (g_{i+1} = R_i^T g_i: rotated for the directions of the segments before, (dR_i/dq_i)^T g_i
    for segment i's own); the qd directions stay 0. tip (6): R_w^T w itself. */
-static void tip_wrench_tangents(int N, const double *p, double *work, const double *w,
-                                double *G, double *tip)
+ALWAYS_INLINE void tip_wrench_tangents(int N, const double *p, double *work, const double *w,
+                                double *restrict G, double *tip)
 {
     const int ne = n_directions(N);
     double g[6], next[6];
@@ -165,15 +186,19 @@ static void tip_wrench_tangents(int N, const double *p, double *work, const doub
     rotate(p + 3, w + 3, 1, g + 3);
     for (int i = 0; i < N; ++i) {
         const double *s = derivative_record(work, i), *R = s + S_R, *Rq = s + S_RQ;
-        for (int e = 0; e < 6 * i; ++e) {
-            if (e % 6 >= 3) continue;   /* qd directions: 0 */
-            double *x = G + 6 * e;
-            rotate(R, x, 1, next);
-            rotate(R, x + 3, 1, next + 3);
-            memcpy(x, next, sizeof next);
+        for (int h = 0; h < 6; h += 3) {   /* force, then moment: rows h..h+2, R^T x */
+            double *restrict x0 = G + (size_t)h * ne, *restrict x1 = x0 + ne,
+                   *restrict x2 = x1 + ne;
+            IVDEP
+            for (int e = 0; e < 6 * i; ++e) {   /* the qd directions are 0 and stay 0 */
+                const double v0 = x0[e], v1 = x1[e], v2 = x2[e];
+                x0[e] = R[0] * v0 + R[3] * v1 + R[6] * v2;
+                x1[e] = R[1] * v0 + R[4] * v1 + R[7] * v2;
+                x2[e] = R[2] * v0 + R[5] * v1 + R[8] * v2;
+            }
         }
         for (int c = 0; c < 3; ++c) {
-            double *x = G + 6 * (6 * i + c);
+            const int e = 6 * i + c;
             for (int b = 0; b < 3; ++b) {
                 double sf = 0.0, sn = 0.0;
                 for (int a = 0; a < 3; ++a) {
@@ -181,8 +206,8 @@ static void tip_wrench_tangents(int N, const double *p, double *work, const doub
                     sf += r * g[a];
                     sn += r * g[3 + a];
                 }
-                x[b] = sf;
-                x[3 + b] = sn;
+                G[(size_t)b * ne + e] = sf;
+                G[(size_t)(3 + b) * ne + e] = sn;
             }
         }
         rotate(R, g, 1, next);
@@ -192,19 +217,44 @@ static void tip_wrench_tangents(int N, const double *p, double *work, const doub
     memcpy(tip, g, sizeof g);
 }
 
-
-/* the backward step of segment i for every direction: W (6 x ne, [Df; Dn] beyond segment i)
-   in, the same at its base out, the rows 3 i .. 3 i + 2 of dq and dqd (without the elastic
-   loads); f, nm: the wrench beyond (frame i+1), fi, ni: the same rotated into frame i */
-static void backward_directions(int N, const double *s, const double *DFi, int i,
-                                const double *f, const double *nm, const double *fi,
-                                const double *ni, double *W, double *dq, double *dqd)
+/* the tangents' columns into the rows 3 i .. 3 i + 2 of dq and dqd: direction e = 6 j + 3 kind
+   + c -> column 3 j + c of dq (kind 0) or dqd (kind 1); DT (3 x ne, stride ne) */
+ALWAYS_INLINE void store_rows(int N, int i, const double *DT, double *dq, double *dqd)
 {
-    const int n = 3 * N, ne = n_directions(N), own = 6 * i;
+    const int n = 3 * N, ne = n_directions(N);
+    for (int a = 0; a < 3; ++a) {
+        const double *t = DT + (size_t)a * ne;
+        double *rq = dq + (size_t)(3 * i + a) * n, *rqd = dqd + (size_t)(3 * i + a) * n;
+        for (int j = 0; j < N; ++j)
+            for (int c = 0; c < 3; ++c) {
+                rq[3 * j + c] = t[6 * j + c];
+                rqd[3 * j + c] = t[6 * j + 3 + c];
+            }
+    }
+}
+
+/* the backward step of segment i for every direction: W (6 x ne, [Df; Dn] beyond segment i,
+   by rows) in, the same at its base out, and DT (3 x ne) <- d tau_i (without the elastic
+   loads); f, nm: the wrench beyond (frame i+1), fi, ni: the same rotated into frame i. Every
+   direction: Df' = R Df, Dn' = R Dn, d tau_i = J_v^T Df' + J_w^T Dn', Dn <- Dn' + d x Df',
+   Df <- Df', vectorized across the directions, then the tangent of F_i added for the
+   directions it has (those of segments up to i). The three q_i directions have terms of
+   their own inside these sums (backward_step); they are redone one by one from their inputs,
+   so every entry rounds as backward_step's. */
+ALWAYS_INLINE void backward_directions(int N, const double *s, const double *restrict DFi, int i,
+                                       const double *f, const double *nm, const double *fi,
+                                       const double *ni, double *restrict W,
+                                       double *restrict DT)
+{
+    const int ne = n_directions(N), own = 6 * i;
     const double *R = s + S_R, *d = s + S_D, *J = s + S_J;
     const double *Rq = s + S_RQ, *dQ = s + S_DQ, *Jq = s + S_JQ;
-    double extra[3][12], dt[3];
-    for (int c = 0; c < 3; ++c) {   /* the terms of the q_i[c] direction */
+    double *restrict W0 = W, *restrict W1 = W + ne, *restrict W2 = W + 2 * ne;
+    double *restrict W3 = W + 3 * ne, *restrict W4 = W + 4 * ne, *restrict W5 = W + 5 * ne;
+    double *restrict T0 = DT, *restrict T1 = DT + ne, *restrict T2 = DT + 2 * ne;
+    double *const Wk[6] = {W0, W1, W2, W3, W4, W5}, *const Tk[3] = {T0, T1, T2};
+    double extra[3][12], w_own[3][6];
+    for (int c = 0; c < 3; ++c) {   /* the terms of the q_i[c] direction, and its input */
         double *x = extra[c], dd[3] = {dQ[c], dQ[3 + c], dQ[6 + c]};
         for (int a = 0; a < 3; ++a) {
             double sf = 0.0, sn = 0.0, st = 0.0;
@@ -219,26 +269,57 @@ static void backward_directions(int N, const double *s, const double *DFi, int i
             x[6 + a] = st;
         }
         cross(dd, fi, x + 9);
+        for (int k = 0; k < 6; ++k) w_own[c][k] = Wk[k][own + c];
     }
+    IVDEP
     for (int e = 0; e < ne; ++e) {
-        const int c = e - own;
-        const double *x = c >= 0 && c < 3 ? extra[c] : NULL;
-        backward_step(R, d, J, e < own + 6 ? DFi + 9 * e : NULL, x, W + 6 * e, dt);
-        /* direction e = 6 j + 3 kind + c -> column 3 j + c of dq (kind 0) or dqd (kind 1) */
-        const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
-        double *M = kind ? dqd : dq;
-        for (int a = 0; a < 3; ++a) M[(3 * i + a) * n + col] = dt[a];
+        const double df0 = R[0] * W0[e] + R[1] * W1[e] + R[2] * W2[e];
+        const double df1 = R[3] * W0[e] + R[4] * W1[e] + R[5] * W2[e];
+        const double df2 = R[6] * W0[e] + R[7] * W1[e] + R[8] * W2[e];
+        const double dn0 = R[0] * W3[e] + R[1] * W4[e] + R[2] * W5[e];
+        const double dn1 = R[3] * W3[e] + R[4] * W4[e] + R[5] * W5[e];
+        const double dn2 = R[6] * W3[e] + R[7] * W4[e] + R[8] * W5[e];
+        T0[e] = J[0] * df0 + J[3] * df1 + J[6] * df2 + J[9] * dn0 + J[12] * dn1 + J[15] * dn2;
+        T1[e] = J[1] * df0 + J[4] * df1 + J[7] * df2 + J[10] * dn0 + J[13] * dn1 + J[16] * dn2;
+        T2[e] = J[2] * df0 + J[5] * df1 + J[8] * df2 + J[11] * dn0 + J[14] * dn1 + J[17] * dn2;
+        W0[e] = df0;
+        W1[e] = df1;
+        W2[e] = df2;
+        W3[e] = dn0 + (d[1] * df2 - d[2] * df1);
+        W4[e] = dn1 + (d[2] * df0 - d[0] * df2);
+        W5[e] = dn2 + (d[0] * df1 - d[1] * df0);
+    }
+    IVDEP
+    for (int e = 0; e < own + 6; ++e) {   /* the tangent of F_i */
+        T0[e] += DFi[6 * ne + e];
+        T1[e] += DFi[7 * ne + e];
+        T2[e] += DFi[8 * ne + e];
+        W0[e] += DFi[e];
+        W1[e] += DFi[ne + e];
+        W2[e] += DFi[2 * ne + e];
+        W3[e] += DFi[3 * ne + e];
+        W4[e] += DFi[4 * ne + e];
+        W5[e] += DFi[5 * ne + e];
+    }
+    for (int c = 0; c < 3; ++c) {   /* the q_i directions again, with their own terms */
+        const int e = own + c;
+        double DFe[9], dt[3];
+        for (int r = 0; r < 9; ++r) DFe[r] = DFi[(size_t)r * ne + e];
+        backward_step(R, d, J, DFe, extra[c], w_own[c], dt);
+        for (int k = 0; k < 6; ++k) Wk[k][e] = w_own[c][k];
+        for (int a = 0; a < 3; ++a) Tk[a][e] = dt[a];
     }
 }
 
 /* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd) with ext
    (NULL, or the base motion (9) and the tip wrench (6), world frame, as in ccdyn.h); dw (NULL,
    or n x 6): d tau_load / d w = -J_tip^T, w the tip wrench. The records must hold ccdyn_derivatives_prepare()'s
-   results. Tangents are stored direction by direction: DF_i[9 e + r], Db[9 e + k],
-   W[6 e + k] = [Df; Dn], G[6 e + k] (the tip wrench's). */
-void ccdyn_derivative_pass(int N, const double *q, const double *qd, const double *qdd,
-                           const double *p, const double *ext, double *work, double *dq,
-                           double *dqd, double *dw)
+   results. Tangents are stored by rows, a row holding one component for every direction
+   (the loops over directions contiguous): DF_i[r ne + e], Db[k ne + e], W[k ne + e] = [Df; Dn],
+   G[k ne + e] (the tip wrench's; afterwards the backward pass's d tau_i, 3 x ne). */
+ALWAYS_INLINE void derivative_pass(int N, const double *q, const double *qd,
+                                   const double *qdd, const double *p, const double *ext,
+                                   double *work, double *dq, double *dqd, double *dw)
 {
     const chart_t *chart = chart_of(p);
     const int n = 3 * N, ne = n_directions(N);
@@ -263,48 +344,50 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
                            segment_params(p, i), F, Fq, Fqd, Fw);
         for (int c = 0; c < 3; ++c)
             for (int r = 0; r < 9; ++r) {
-                DFi[9 * (inherited + c) + r] = Fq[3 * r + c] + F[r] * s[S_LOGM + c];
-                DFi[9 * (inherited + 3 + c) + r] = Fqd[3 * r + c];
+                DFi[r * ne + inherited + c] = Fq[3 * r + c] + F[r] * s[S_LOGM + c];
+                DFi[r * ne + inherited + 3 + c] = Fqd[3 * r + c];
             }
         if (inherited > 0) {
             /* DF_i = A Db for the inherited directions, A = [F_omega, K[:, 3:6], K[:, 0:3]]
-               (9 x 9) stored by columns, so that the nine rows of a direction are summed side
-               by side (the compiler vectorizes over r); each entry's terms in the order
-               k = 0..8, as the row-by-row sum had them */
+               (9 x 9, row-major) */
             double A[81];
             for (int r = 0; r < 9; ++r)
                 for (int k = 0; k < 3; ++k) {
-                    A[9 * k + r] = Fw[3 * r + k];
-                    A[9 * (3 + k) + r] = K[9 * r + 3 + k];
-                    A[9 * (6 + k) + r] = K[9 * r + k];
+                    A[9 * r + k] = Fw[3 * r + k];
+                    A[9 * r + 3 + k] = K[9 * r + 3 + k];
+                    A[9 * r + 6 + k] = K[9 * r + k];
                 }
-            for (int e = 0; e < inherited; ++e)
-                matvec9(A, 9, Db + 9 * e, DFi + 9 * e);
+            rows_product(9, 9, A, Db, ne, inherited, DFi);
         }
         if (last) break;
         /* the tip motion (omega', alpha', a') by the base motion (omega, alpha, a): the kernel
            gives d/d omega (Tw, 9 x 3); it is linear in alpha and a, d alpha' = R^T d alpha,
            d a' = R^T (d a + d alpha x d) (derive/derivatives.py) */
-        double Tcol[27];   /* T_omega by columns, for matvec9 */
-        for (int r = 0; r < 9; ++r)
-            for (int k = 0; k < 3; ++k) Tcol[9 * k + r] = Tw[3 * r + k];
-        for (int e = 0; e < inherited; ++e) {
-            const double *v = Db + 9 * e;
-            double *out = Dbn + 9 * e, lin[3], axd[3], ra[3], rl[3];
-            cross(v + 3, d, axd);
-            for (int a = 0; a < 3; ++a) lin[a] = v[6 + a] + axd[a];
-            rotate(R, v + 3, 1, ra);
-            rotate(R, lin, 1, rl);
-            matvec9(Tcol, 3, v, out);
-            for (int a = 0; a < 3; ++a) {
-                out[3 + a] += ra[a];
-                out[6 + a] += rl[a];
+        rows_product(9, 3, Tw, Db, ne, inherited, Dbn);
+        {
+            const double *restrict v3 = Db + 3 * ne, *restrict v4 = Db + 4 * ne,
+                                   *restrict v5 = Db + 5 * ne, *restrict v6 = Db + 6 * ne,
+                                   *restrict v7 = Db + 7 * ne, *restrict v8 = Db + 8 * ne;
+            double *restrict o3 = Dbn + 3 * ne, *restrict o4 = Dbn + 4 * ne,
+                   *restrict o5 = Dbn + 5 * ne, *restrict o6 = Dbn + 6 * ne,
+                   *restrict o7 = Dbn + 7 * ne, *restrict o8 = Dbn + 8 * ne;
+            IVDEP
+            for (int e = 0; e < inherited; ++e) {
+                const double l0 = v6[e] + (v4[e] * d[2] - v5[e] * d[1]);
+                const double l1 = v7[e] + (v5[e] * d[0] - v3[e] * d[2]);
+                const double l2 = v8[e] + (v3[e] * d[1] - v4[e] * d[0]);
+                o3[e] += R[0] * v3[e] + R[3] * v4[e] + R[6] * v5[e];
+                o4[e] += R[1] * v3[e] + R[4] * v4[e] + R[7] * v5[e];
+                o5[e] += R[2] * v3[e] + R[5] * v4[e] + R[8] * v5[e];
+                o6[e] += R[0] * l0 + R[3] * l1 + R[6] * l2;
+                o7[e] += R[1] * l0 + R[4] * l1 + R[7] * l2;
+                o8[e] += R[2] * l0 + R[5] * l1 + R[8] * l2;
             }
         }
         for (int c = 0; c < 3; ++c)
             for (int r = 0; r < 9; ++r) {
-                Dbn[9 * (inherited + c) + r] = Tq[3 * r + c];
-                Dbn[9 * (inherited + 3 + c) + r] = Tqd[3 * r + c];
+                Dbn[r * ne + inherited + c] = Tq[3 * r + c];
+                Dbn[r * ne + inherited + 3 + c] = Tqd[3 * r + c];
             }
         double *t = Db;
         Db = Dbn;
@@ -318,12 +401,7 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
         ccdyn_payload_inertia_derivatives(base, payload, Wp, dW);
         memcpy(f, Wp, sizeof f);
         memcpy(nm, Wp + 3, sizeof nm);
-        for (int e = 0; e < ne; ++e)
-            for (int r = 0; r < 6; ++r) {
-                double acc = 0.0;
-                for (int k = 0; k < 9; ++k) acc += dW[9 * r + k] * Db[9 * e + k];
-                W[6 * e + r] = acc;
-            }
+        rows_product(6, 9, dW, Db, ne, ne, W);
     } else {
         memset(W, 0, sizeof(double) * 6 * ne);
     }
@@ -336,6 +414,7 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
         }
         for (int k = 0; k < 6 * ne; ++k) W[k] -= G[k];
     }
+    double *DT = G;   /* free from here: the backward pass's d tau_i (3 x ne) */
     double unit[36];   /* the backward pass of the 6 unit tip wrenches: d tau / d w */
     if (dw) {
         double Rw[9];
@@ -357,20 +436,13 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
         double fi[3], ni[3], load[12], dlq[36], dlqd[36], dt[3];
         wrench_into_frame(R, f, nm, fi, ni);
         if (start_empty) {   /* every direction: just the segment's own inertia tangent */
-            for (int e = 0; e < ne; ++e) {
-                const double *DFe = DFi + 9 * e;
-                const int j = e / 6, kind = (e % 6) / 3, col = 3 * j + e % 3;
-                double *M = kind ? dqd : dq;
-                for (int a = 0; a < 3; ++a) {
-                    M[(3 * i + a) * n + col] = DFe[6 + a];
-                    W[6 * e + a] = DFe[a];
-                    W[6 * e + 3 + a] = DFe[3 + a];
-                }
-            }
+            memcpy(DT, DFi + 6 * ne, sizeof(double) * 3 * ne);
+            memcpy(W, DFi, sizeof(double) * 6 * ne);
             start_empty = 0;
         } else {
-            backward_directions(N, s, DFi, i, f, nm, fi, ni, W, dq, dqd);
+            backward_directions(N, s, DFi, i, f, nm, fi, ni, W, DT);
         }
+        store_rows(N, i, DT, dq, dqd);
         if (dw)
             for (int k = 0; k < 6; ++k) {
                 backward_step(R, d, J, NULL, NULL, unit + 6 * k, dt);
@@ -386,6 +458,36 @@ void ccdyn_derivative_pass(int N, const double *q, const double *qd, const doubl
             }
         wrench_to_base(d, F, fi, ni, f, nm);
     }
+}
+
+static void derivative_pass_baseline(int N, const double *q, const double *qd,
+                                     const double *qdd, const double *p, const double *ext,
+                                     double *work, double *dq, double *dqd, double *dw)
+{
+    derivative_pass(N, q, qd, qdd, p, ext, work, dq, dqd, dw);
+}
+
+#ifdef CCDYN_AVX2_DISPATCH
+TARGET_AVX2 static void derivative_pass_avx2(int N, const double *q, const double *qd,
+                                             const double *qdd, const double *p,
+                                             const double *ext, double *work, double *dq,
+                                             double *dqd, double *dw)
+{
+    derivative_pass(N, q, qd, qdd, p, ext, work, dq, dqd, dw);
+}
+#endif
+
+void ccdyn_derivative_pass(int N, const double *q, const double *qd, const double *qdd,
+                           const double *p, const double *ext, double *work, double *dq,
+                           double *dqd, double *dw)
+{
+#ifdef CCDYN_AVX2_DISPATCH
+    if (cpu_has_avx2()) {
+        derivative_pass_avx2(N, q, qd, qdd, p, ext, work, dq, dqd, dw);
+        return;
+    }
+#endif
+    derivative_pass_baseline(N, q, qd, qdd, p, ext, work, dq, dqd, dw);
 }
 
 /* d tau_load / d (q, qd, qdd) of one state into out (3 x n x n: dq, dqd, H) and, unless NULL,
