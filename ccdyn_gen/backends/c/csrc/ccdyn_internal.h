@@ -46,8 +46,15 @@
 #if defined(__GNUC__) && !defined(CCDYN_PORTABLE) && defined(__x86_64__) && !defined(__AVX2__)
 #define CCDYN_AVX2_DISPATCH 1
 #define TARGET_AVX2 __attribute__((target("avx2")))
-static inline int cpu_has_avx2(void) { return __builtin_cpu_supports("avx2"); }
+extern int ccdyn_baseline_builds_only;   /* ccdyn_use_baseline_builds() */
+static inline int cpu_has_avx2(void)
+{
+    return !ccdyn_baseline_builds_only && __builtin_cpu_supports("avx2");
+}
 #endif
+/* 1: the dispatch takes the baseline builds on any CPU, 0: the CPU chooses (the default), for
+   the tests that compare the two builds' bits; per loaded module (ccdyn_mass_matrix.c) */
+void ccdyn_use_baseline_builds(int on);
 
 #define MAX_INTEGRALS 64   /* room for any chart's integrals array */
 

@@ -113,6 +113,19 @@ TARGET_AVX2 static void assemble_mass_matrix_avx2(int N, const double *p, const 
 }
 #endif
 
+#ifdef CCDYN_AVX2_DISPATCH
+int ccdyn_baseline_builds_only = 0;
+#endif
+
+void ccdyn_use_baseline_builds(int on)
+{
+#ifdef CCDYN_AVX2_DISPATCH
+    ccdyn_baseline_builds_only = on != 0;
+#else
+    (void)on;
+#endif
+}
+
 /* the common sizes compiled with N known, so that the small loops unroll */
 void ccdyn_assemble_mass_matrix(int N, const double *p, const double *seg, const int *layout,
                                 double *scratch, double *H)
