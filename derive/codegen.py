@@ -27,9 +27,14 @@ ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
 GENERATED = ROOT / "generated"
 
+#: the kernels that also get a copy on vectors of instances (ccdyn_kernels_lanes.h): the
+#: derivative recursion evaluates them for several segments at once
+LANES_KERNELS = ("segment_forward_derivatives", "bending_segment_forward_derivatives")
+
 OUTPUT_FILES = {  # generated file -> template
     "ccdyn_kernels.h": "c/kernels.h.jinja",
     "ccdyn_kernels.c": "c/kernels.c.jinja",
+    "ccdyn_kernels_lanes.h": "c/kernels_lanes.h.jinja",
     "kernels.py": "numpy/kernels.py.jinja",
     "__init__.py": "python/init.py.jinja",
 }
@@ -111,7 +116,9 @@ def print_kernel(spec, target):
     printer = printing.printer_for(spec, target)
     cse = common_subexpressions(spec, printer)
     base, reduced, extra = cse.base, cse.reduced, cse.reduced_added
-    temporaries = [(str(sym), printer.doprint(expr))
+    def constant(expr, code):   # a vector target's constants are the value in every lane
+        return f"CCDYN_LANES_SPLAT({code})" if target == "lanes" and expr.is_Number else code
+    temporaries = [(str(sym), constant(expr, printer.doprint(expr)))
                    for sym, expr in cse.temporaries + cse.temporaries_added]
     assignments, k = [], 0
     for out in spec.outputs:
@@ -120,6 +127,8 @@ def print_kernel(spec, target):
             if extra[k] is not None:
                 code = (f"({printer.doprint(extra[k])})" if base[k] == 0
                         else f"{code} + ({printer.doprint(extra[k])})")
+            elif reduced[k].is_Number:
+                code = constant(reduced[k], code)
             assignments.append((out.name, index, code, meaning))
             k += 1
     return PrintedKernel(spec, temporaries, assignments)
@@ -139,6 +148,7 @@ def render_all(kernel_specs, latex_terms):
         "c_kernels": [print_kernel(s, "c") for s in kernel_specs
                       if not C_EXCLUDED_TAGS & set(s.tags)],
         "numpy_kernels": [print_kernel(s, "numpy") for s in kernel_specs],
+        "lanes_kernels": [print_kernel(by_name[name], "lanes") for name in LANES_KERNELS],
         "charts": [   # every chart's switches are values of theta, whatever its series variable
             {"name": chart.name, "prefix": chart.prefix, "switch_variable": "theta",
              "series_switch": repr(float(chart.series.switch)),

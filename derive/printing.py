@@ -112,6 +112,18 @@ class KernelCPrinter(_SlotMixin, C99CodePrinter):
         return "2.71828182845904523536"
 
 
+class KernelLanesPrinter(KernelCPrinter):
+    """The C kernels on vectors of CCDYN_LANES instances (ccdyn_lanes.h): the same prepared
+    expressions and common subexpressions as KernelCPrinter (so each lane computes bit for
+    bit what the scalar kernel does), libm's functions lane by lane (ccdyn_lanes_sin, ...:
+    the math namespace prefix), and the unit direction's test lane by lane."""
+    _ns = "ccdyn_lanes_"
+
+    def _print_UnitDirection(self, expr):
+        t, s = (self._print(a) for a in expr.args)
+        return f"ccdyn_lanes_unit_direction({t}, {s})"
+
+
 class KernelNumPyPrinter(_SlotMixin, NumPyPrinter):
     """NumPy with ``arr[..., k]`` slots so every kernel takes leading batch axes."""
     _one = "1.0"
@@ -133,5 +145,7 @@ def printer_for(spec, target):
         return KernelCPrinter(slot_map(spec, "c"))
     if target == "numpy":
         return KernelNumPyPrinter(slot_map(spec, "numpy"))
+    if target == "lanes":
+        return KernelLanesPrinter(slot_map(spec, "c"))
     raise ValueError(f"unknown target {target!r}")
 

@@ -6,6 +6,8 @@
   NumPy); ``ccdyn_gen.recursion`` combines them over N segments.
 * ``ccdyn_kernels.c`` / ``ccdyn_kernels.h``: the same kernels in C99 (libm only), next to this
   file; ``ccdyn_gen/csrc/ccdyn.c`` combines them into the public C API ``ccdyn.h``.
+  ``ccdyn_kernels_lanes.h``: some of them on vectors of instances (the GNU vector extension),
+  included by the library's ``ccdyn_kernels_lanes.c``.
 * ``latex.json``: the LaTeX of every derived term; ``manifest.json``: hashes.
 """
 from pathlib import Path
@@ -13,5 +15,6 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 C_SOURCE = HERE / "ccdyn_kernels.c"
 C_HEADER = HERE / "ccdyn_kernels.h"
+C_LANES_HEADER = HERE / "ccdyn_kernels_lanes.h"
 LATEX = HERE / "latex.json"
 MANIFEST = HERE / "manifest.json"

@@ -450,19 +450,25 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # predicted from the cubic Hermite through stages 2 and 1 (the same 69 steps, 329 Newton
 # iterations instead of 382, the tip 0.00014 mm from that BDF run). ESDIRK4 (method="esdirk4"
 # under the stiff default's tolerances) pinned when it came: 38 steps, 308 Newton iterations,
-# the tip 0.00009 mm from that BDF run.
+# the tip 0.00009 mm from that BDF run. All three re-pinned when the derivative pass took its
+# per-segment kernel on vectors of segments, with the base motions from the value kernel (the
+# Jacobians' last bits): the ESDIRKs the same 69 and 38 steps, their tips within 1e-15 m of
+# before; Adams 8975 steps instead of 8080, its tip 4e-9 m from before (its step history
+# follows the last bits either way: at 0.7, 1.0 and 1.5 s the vectors' run took 3252, 4958
+# and 6609 steps, the scalar kernels' 3688, 4694 and 6942). With ccdyn_use_baseline_builds(2)
+# (the scalar kernels) the old digests come back.
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
-        dict(), "b4dc6d986bf3c96bb808f6b501c343240d7cff2f2f0d61e8ff94f9b190b766f0",
-        "ac2f20dd618116783e0978d0d413a9245d09c853952d02efe1ebde72ca3331e9"),
+        dict(), "859025addf209cdb274c28deae5fdb5bffdf2451e527b19a3a84746c8c751025",
+        "b7797f709e37c5dc692b632116ca1916b2a2d5d399e0905bbf9563d5ead50ddc"),
     "esdirk3, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "eb28701a4dec2b34d931c16c8ced4a5679ff26a64b5eb8aff8de9dca682760a7",
-        "ddc45ca10cb36ded190133f59cd77a797be06338c965a175c26c1e6eb66f876b"),
+        "2959d849263175b516eace3e7c907dce88f1971fe1843d7147fa30181770aa38",
+        "57b5b038057df974a7ef128b2efb72887ffd8f6f7f956d212f10c522fd5f77cd"),
     "esdirk4, 4 arcs per section": (
         dict(coordinates="bending", arcs=4),
-        "55176276bff43e4cdc22f81c5b3b747b109f2f2d2306ba562ee86449ef485a8a",
-        "f156ad7cdd0dec33e84f2d55430f08f5e746979f452003f0395f8bb5eb8040fa"),
+        "73e9561708f1b3a0d2d11b6ad5b7c4cd11076d1752671dd9de33cf4ec8bdf339",
+        "0cf64a76610346af4260e843d16c8cc27f9b5ede1c81cd8cd6afd5e2bd2ab495"),
 }
 
 

@@ -790,6 +790,83 @@ def test_the_baseline_and_avx2_builds_give_the_same_bits(chart):
         assert np.all(np.isfinite(a)) and np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("chart", CHARTS)
+def test_the_kernels_on_vectors_of_segments_are_the_scalar_kernels_bit_for_bit(chart):
+    """ccdyn_forward_d_lanes (the derivative pass's forward_d for up to 4 segments at once, on
+    the generated copies of ccdyn_kernels_lanes.h) gives every instance exactly the scalar
+    kernel's 180 outputs, for 1 to 4 instances at random inputs."""
+    import ctypes
+    from ccdyn_gen.backends.c import build
+    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
+    pointer = ctypes.POINTER(ctypes.c_double)
+    scalar = getattr(lib, {"paper": "ccdyn_segment_forward_derivatives",
+                           "bending": "ccdyn_bending_segment_forward_derivatives"}[chart])
+    integrals = {"paper": 45, "bending": 41}[chart]
+    sizes = [3, 3, 3, 9, integrals, integrals, 1]
+    rng = np.random.default_rng(11)
+    for count in (1, 2, 3, 4):
+        inputs = [[rng.uniform(-1, 1, size) for size in sizes] for _ in range(count)]
+        for inp in inputs:
+            inp[0][1] = abs(inp[0][1]) + 0.5   # the paper chart's r > 0
+            inp[6][0] = 0.3
+        want = []
+        for inp in inputs:
+            o = np.zeros(180)
+            outs = [o[a:b] for a, b in ((0, 9), (9, 36), (36, 63), (63, 90), (90, 99),
+                                        (99, 126), (126, 153), (153, 180))]
+            scalar(*[x.ctypes.data_as(pointer) for x in inp],
+                   *[x.ctypes.data_as(pointer) for x in outs])
+            want.append(o)
+        args = (pointer * (7 * 4))(*[x.ctypes.data_as(pointer) for inp in inputs for x in inp])
+        got = [np.full(180, np.nan) for _ in range(count)]
+        out = (pointer * 4)(*[g.ctypes.data_as(pointer) for g in got])
+        lib.ccdyn_forward_d_lanes.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
+                                              ctypes.c_void_p]
+        assert lib.ccdyn_forward_d_lanes(CHARTS.index(chart), count, args, out) == 1
+        for g, w in zip(got, want):
+            assert np.all(np.isfinite(w)) and np.array_equal(g, w), count
+    lib.ccdyn_use_baseline_builds(2)   # the scalar kernels' pass: none on vectors
+    try:
+        assert lib.ccdyn_forward_d_lanes(CHARTS.index(chart), 1, args, out) == 0
+    finally:
+        lib.ccdyn_use_baseline_builds(0)
+
+
+@pytest.mark.parametrize("N, chart, slices", [(5, "bending", "none"), (6, "paper", "disk"),
+                                              (3, "bending", "disk"), (9, "paper", "none")])
+def test_the_pass_on_vectors_of_segments_agrees_with_the_scalar_pass(N, chart, slices):
+    """The derivative pass with its kernels on vectors of segments (the default) against the
+    same pass one segment at a time (ccdyn_use_baseline_builds(2)), at N not a multiple of
+    the 4 lanes, with a payload, a tip wrench and a moving base: the two differ only in
+    rounding (the base motions come from the value kernel, not from the derivative kernel's
+    own), to 1e-12 of each matrix's largest entry."""
+    import ctypes
+    from ccdyn_gen.backends.c import build
+    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
+    robot = Robot.paper(N, backend="c", coordinates=chart, tip_mass=0.05, slice_inertia=slices)
+    rng = np.random.default_rng(N)
+    q = robot.state_from_curvature(kappa=rng.uniform(0.5, 3.0, N), phi=rng.uniform(-3, 3, N))
+    qd, tau = 0.3 * rng.normal(size=robot.n_dof), 0.05 * rng.normal(size=robot.n_actuators)
+    loads = dict(tip_wrench=[0.1, -0.2, 0.05, 0.01, 0.0, -0.02],
+                 base_motion=[0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.2, -0.1, 0.4])
+
+    def everything():
+        fd = robot.forward_dynamics_derivatives(q, qd, tau, wrench_derivative=True, **loads)
+        idd = robot.inverse_dynamics_derivatives(q, qd, 0.1 * qd, **loads)
+        return [np.array(m) for m in (*fd, *idd)]
+    vectors = everything()
+    try:
+        lib.ccdyn_use_baseline_builds(2)
+        scalar = everything()
+    finally:
+        lib.ccdyn_use_baseline_builds(0)
+    differ = 0
+    for a, b in zip(vectors, scalar):
+        assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+        differ += not np.array_equal(a, b)
+    assert differ > 0   # the two passes did run (their last bits differ)
+
+
 DISK_CASES = [(N, chart, mm) for chart in CHARTS for mm in MASS_MODELS for N in (1, 3)]
 
 

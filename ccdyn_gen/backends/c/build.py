@@ -91,7 +91,7 @@ def c_sources():
     names = ("ccdyn_charts.c", "ccdyn_recursion.c", "ccdyn_recursion_derivatives.c",
              "ccdyn_mass_matrix.c", "ccdyn_articulated.c", "ccdyn_forward_dynamics.c",
              "ccdyn_forward_dynamics_derivatives.c", "ccdyn_kinematics.c", "ccdyn_batch.c",
-             "ccdyn_batch_derivatives.c")
+             "ccdyn_batch_derivatives.c", "ccdyn_kernels_lanes.c")
     return [CSRC / name for name in names] + [ccdyn_kernels.C_SOURCE]
 
 
@@ -108,7 +108,7 @@ def c_headers():
 
 def c_private_headers():
     """Headers the library's C files share among themselves (hashed, not declared to cffi)."""
-    return [CSRC / "ccdyn_internal.h"]
+    return [CSRC / "ccdyn_internal.h", CSRC / "ccdyn_lanes.h", ccdyn_kernels.C_LANES_HEADER]
 
 
 def cache_dir():

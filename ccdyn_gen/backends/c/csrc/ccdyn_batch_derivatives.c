@@ -16,8 +16,10 @@ int ccdyn_derivatives_work_size(int n_segments)
     const int N = n_segments, n = 3 * N, ne = n_directions(N);
     /* records, DF per segment (9 x ne), Db twice (9 x ne), Df and Dn (3 x ne each), the tip
        wrench's tangents (6 x ne), H assembly (B, Bn: 6 x n; KE: 9 x n), forward dynamics
-       (H, 3 vectors, a column) */
-    return S_SIZE * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n;
+       (H, 3 vectors, a column), then (at derivative_lanes_offset(N)) the base motions and
+       forward_d's outputs of every segment */
+    return S_SIZE * N + 9 * ne * N + 18 * ne + 6 * ne + 6 * ne + 21 * n + n * n + 4 * n
+           + 9 * (N + 1) + FORWARD_D_OUTPUTS * N;
 }
 
 /* params_status (ccdyn_internal.h); the slices' rotation (slice inertia model "disk") is

@@ -46,15 +46,18 @@
 #if defined(__GNUC__) && !defined(CCDYN_PORTABLE) && defined(__x86_64__) && !defined(__AVX2__)
 #define CCDYN_AVX2_DISPATCH 1
 #define TARGET_AVX2 __attribute__((target("avx2")))
-extern int ccdyn_baseline_builds_only;   /* ccdyn_use_baseline_builds() */
+#endif
+/* for the tests that compare builds: 0 (the default) the CPU chooses; 1 the dispatch takes the
+   baseline builds on any CPU; 2 also no kernels on vectors of segments (ccdyn_lanes.h): the
+   scalar kernels one segment at a time. Per loaded module (ccdyn_mass_matrix.c) */
+extern int ccdyn_baseline_builds_only;
+void ccdyn_use_baseline_builds(int level);
+#ifdef CCDYN_AVX2_DISPATCH
 static inline int cpu_has_avx2(void)
 {
     return !ccdyn_baseline_builds_only && __builtin_cpu_supports("avx2");
 }
 #endif
-/* 1: the dispatch takes the baseline builds on any CPU, 0: the CPU chooses (the default), for
-   the tests that compare the two builds' bits; per loaded module (ccdyn_mass_matrix.c) */
-void ccdyn_use_baseline_builds(int on);
 
 #define MAX_INTEGRALS 64   /* room for any chart's integrals array */
 
@@ -343,6 +346,24 @@ static inline int derivatives_scratch_offset(int N)
 }
 
 static inline double *derivative_record(double *work, int i) { return work + S_SIZE * i; }
+
+/* ccdyn_kernels_lanes.c: a chart's forward_d for up to FORWARD_D_GROUP segments at once on
+   the generated kernels' copies on vectors; args[7 j + a]: instance j's a-th input (q, qd,
+   qdd, base, Qv, dQv, m), out[j]: its FORWARD_D_OUTPUTS doubles (force 9, dforce_dq 27,
+   dforce_dqd 27, dforce_dbase 27, motion 9, dmotion_dq 27, dmotion_dqd 27, dmotion_dbase 27).
+   0 where there are none (no GNU vector extension, CCDYN_PORTABLE, or
+   ccdyn_use_baseline_builds(2)): then the caller takes the scalar kernel. */
+#define FORWARD_D_GROUP 4
+#define FORWARD_D_OUTPUTS 180
+int ccdyn_forward_d_lanes(int chart, int count, const double *const *args, double *const *out);
+
+/* where the derivative pass keeps the segments' base motions (9 (N + 1)) and forward_d's
+   outputs (FORWARD_D_OUTPUTS N): after the H assembly's scratch */
+static inline int derivative_lanes_offset(int N)
+{
+    const int n = 3 * N;
+    return derivatives_scratch_offset(N) + 21 * n + n * n + 4 * n;
+}
 
 /* the base motion of segment 1 in its own frame (omega, alpha, a: 9) from base_motion (NULL:
    fixed; else world-frame [omega, alpha, a]); with_gravity: -g joins a (gravity as an

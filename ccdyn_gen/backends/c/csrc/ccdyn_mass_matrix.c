@@ -113,17 +113,11 @@ TARGET_AVX2 static void assemble_mass_matrix_avx2(int N, const double *p, const 
 }
 #endif
 
-#ifdef CCDYN_AVX2_DISPATCH
 int ccdyn_baseline_builds_only = 0;
-#endif
 
-void ccdyn_use_baseline_builds(int on)
+void ccdyn_use_baseline_builds(int level)
 {
-#ifdef CCDYN_AVX2_DISPATCH
-    ccdyn_baseline_builds_only = on != 0;
-#else
-    (void)on;
-#endif
+    ccdyn_baseline_builds_only = level;
 }
 
 /* the common sizes compiled with N known, so that the small loops unroll */
@@ -235,22 +229,31 @@ ALWAYS_INLINE void solve_tile(int n, const double *L, const double *inv_diag, in
         solve_tile_row(m, M, c0, V, i, L + i, n, i + 1, n, inv_diag[i]);
 }
 
-/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w < LANES), each
-   column alone (the same operations in the same order) */
+/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w < LANES), the row
+   being solved held in local variables across the substitution's sum: each entry goes
+   through the same operations in the same order as in cholesky_solve (bit for bit), but the
+   row is loaded and stored once per row, not once per term of the sum */
 static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
                           int c0, int w)
 {
-    for (int c = c0; c < c0 + w; ++c) {
-        for (int i = 0; i < n; ++i) {
-            double acc = M[(size_t)i * m + c];
-            for (int k = 0; k < i; ++k) acc -= L[i * n + k] * M[(size_t)k * m + c];
-            M[(size_t)i * m + c] = acc * inv_diag[i];
+    double acc[LANES];
+    for (int i = 0; i < n; ++i) {
+        double *Mi = M + (size_t)i * m + c0;
+        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
+        for (int k = 0; k < i; ++k) {
+            const double l = L[i * n + k], *Mk = M + (size_t)k * m + c0;
+            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
         }
-        for (int i = n - 1; i >= 0; --i) {
-            double acc = M[(size_t)i * m + c];
-            for (int k = i + 1; k < n; ++k) acc -= L[k * n + i] * M[(size_t)k * m + c];
-            M[(size_t)i * m + c] = acc * inv_diag[i];
+        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double *Mi = M + (size_t)i * m + c0;
+        for (int c = 0; c < w; ++c) acc[c] = Mi[c];
+        for (int k = i + 1; k < n; ++k) {
+            const double l = L[k * n + i], *Mk = M + (size_t)k * m + c0;
+            for (int c = 0; c < w; ++c) acc[c] -= l * Mk[c];
         }
+        for (int c = 0; c < w; ++c) Mi[c] = acc[c] * inv_diag[i];
     }
 }
 
