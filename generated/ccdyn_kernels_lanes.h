@@ -6,8 +6,7 @@
  * Copies of some per-segment kernels of ccdyn_kernels.c on vectors of CCDYN_LANES instances
  * (ccdyn_lanes.h): every array holds, at each index, one vector of the instances' values,
  * and each lane goes through the scalar kernel's operations in its order. Included by
- * ccdyn_kernels_lanes.c once per instruction set, with CCDYN_LANES_NAME(name) naming that
- * build's copies (so there is no include guard).
+ * ccdyn_kernels_lanes.c, with CCDYN_LANES_NAME(name) naming the copies of its build.
  */
 
 /* segment_forward_derivatives (ccdyn_kernels.c) on CCDYN_LANES instances */

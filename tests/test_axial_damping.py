@@ -342,23 +342,14 @@ def _recorded_robot(name):
                  arcs=int(arcs), tip_mass=0.05, tip_offset=[0.01, 0, 0.02])
 
 
-def _scalar_kernels(level):
-    """ccdyn_use_baseline_builds(level) in the C library module the robots load (2: the
-    derivative pass calls the per-segment kernels one segment at a time, as when the record
-    was made; 0: the default, their copies on vectors of segments)."""
-    import ctypes
-    from ccdyn_gen.backends.c import build
-    ctypes.CDLL(str(build.build_c_extension()[1])).ccdyn_use_baseline_builds(level)
-
-
 def test_zero_axial_damping_is_bit_for_bit_the_model_without_it():
     """With the default c_a = 0 every output is what the commit before axial damping computed
     (recorded on the machine that made the change: bit for bit there, np.array_equal; on
     another platform libm and the compiler may round differently, so 1e-12 there). The
-    forward dynamics' derivatives are that record's bit for bit through the scalar kernels
-    (ccdyn_use_baseline_builds(2)); the default pass, on the kernels' copies on vectors of
-    segments with their base motions from the value kernel, rounds differently and is held
-    to 1e-12 of each matrix's largest entry."""
+    forward dynamics' derivatives of the C backend are held to 1e-12 of each matrix's largest
+    entry: their pass has since taken the segments' base motions from the value kernel
+    rather than from the derivative kernel's own output (to run that kernel on vectors of
+    segments), which rounds differently."""
     data = np.load(RECORDED)
     same_platform = platform.machine() == "x86_64" and platform.system() == "Linux"
     names = sorted({k.split("/")[0] for k in data.files})
@@ -374,18 +365,13 @@ def test_zero_axial_damping_is_bit_for_bit_the_model_without_it():
                "energy": np.array(robot.energy(q, qd)),
                "terms_damping": robot.load_terms(q, qd, qdd)["damping"]}
         if f"{name}/fdd0" in data.files:
+            fdd = robot.forward_dynamics_derivatives(q, qd, tau)[:2]
             if robot.backend == "c":
-                for key, got in zip(("fdd0", "fdd1"),
-                                    robot.forward_dynamics_derivatives(q, qd, tau)[:2]):
+                for key, got in zip(("fdd0", "fdd1"), fdd):
                     want = get(key)
                     assert np.allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
-                try:
-                    _scalar_kernels(2)
-                    out["fdd0"], out["fdd1"] = robot.forward_dynamics_derivatives(q, qd, tau)[:2]
-                finally:
-                    _scalar_kernels(0)
             else:
-                out["fdd0"], out["fdd1"] = robot.forward_dynamics_derivatives(q, qd, tau)[:2]
+                out["fdd0"], out["fdd1"] = fdd
         for key, got in out.items():
             want = get(key)
             if same_platform:

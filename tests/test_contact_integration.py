@@ -450,13 +450,13 @@ def test_bad_obstacle_flags_are_refused_by_name():
 # predicted from the cubic Hermite through stages 2 and 1 (the same 69 steps, 329 Newton
 # iterations instead of 382, the tip 0.00014 mm from that BDF run). ESDIRK4 (method="esdirk4"
 # under the stiff default's tolerances) pinned when it came: 38 steps, 308 Newton iterations,
-# the tip 0.00009 mm from that BDF run. All three re-pinned when the derivative pass took its
-# per-segment kernel on vectors of segments, with the base motions from the value kernel (the
-# Jacobians' last bits): the ESDIRKs the same 69 and 38 steps, their tips within 1e-15 m of
-# before; Adams 8975 steps instead of 8080, its tip 4e-9 m from before (its step history
-# follows the last bits either way: at 0.7, 1.0 and 1.5 s the vectors' run took 3252, 4958
-# and 6609 steps, the scalar kernels' 3688, 4694 and 6942). With ccdyn_use_baseline_builds(2)
-# (the scalar kernels) the old digests come back.
+# the tip 0.00009 mm from that BDF run. All three re-pinned when the derivative pass took the
+# segments' base motions from the value kernel (tip_motion) rather than from the derivative
+# kernel's own output, to run that kernel on vectors of segments (the Jacobians' last bits):
+# the ESDIRKs the same 69 and 38 steps, their tips within 1e-15 m of before; Adams 8975 steps
+# instead of 8080, its tip 4e-9 m from before (its step history follows the last bits either
+# way: at 0.7, 1.0 and 1.5 s the new pass's run took 3252, 4958
+# and 6609 steps, the old pass's 3688, 4694 and 6942).
 PINNED_FREE_FALL = {
     "adams, 1 arc per section": (
         dict(), "859025addf209cdb274c28deae5fdb5bffdf2451e527b19a3a84746c8c751025",

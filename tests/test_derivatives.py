@@ -793,8 +793,9 @@ def test_the_baseline_and_avx2_builds_give_the_same_bits(chart):
 @pytest.mark.parametrize("chart", CHARTS)
 def test_the_kernels_on_vectors_of_segments_are_the_scalar_kernels_bit_for_bit(chart):
     """ccdyn_forward_d_lanes (the derivative pass's forward_d for up to 4 segments at once, on
-    the generated copies of ccdyn_kernels_lanes.h) gives every instance exactly the scalar
-    kernel's 180 outputs, for 1 to 4 instances at random inputs."""
+    the generated copies of ccdyn_kernels_lanes.h, where the CPU has AVX2) gives every
+    instance exactly the scalar kernel's 180 outputs, for 1 to 4 instances at random
+    inputs."""
     import ctypes
     from ccdyn_gen.backends.c import build
     lib = ctypes.CDLL(str(build.build_c_extension()[1]))
@@ -822,7 +823,8 @@ def test_the_kernels_on_vectors_of_segments_are_the_scalar_kernels_bit_for_bit(c
         out = (pointer * 4)(*[g.ctypes.data_as(pointer) for g in got])
         lib.ccdyn_forward_d_lanes.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p,
                                               ctypes.c_void_p]
-        assert lib.ccdyn_forward_d_lanes(CHARTS.index(chart), count, args, out) == 1
+        if lib.ccdyn_forward_d_lanes(CHARTS.index(chart), count, args, out) == 0:
+            pytest.skip("no kernels on vectors in this build (they need AVX2)")
         for g, w in zip(got, want):
             assert np.all(np.isfinite(w)) and np.array_equal(g, w), count
     lib.ccdyn_use_baseline_builds(2)   # the scalar kernels' pass: none on vectors
@@ -834,12 +836,11 @@ def test_the_kernels_on_vectors_of_segments_are_the_scalar_kernels_bit_for_bit(c
 
 @pytest.mark.parametrize("N, chart, slices", [(5, "bending", "none"), (6, "paper", "disk"),
                                               (3, "bending", "disk"), (9, "paper", "none")])
-def test_the_pass_on_vectors_of_segments_agrees_with_the_scalar_pass(N, chart, slices):
-    """The derivative pass with its kernels on vectors of segments (the default) against the
-    same pass one segment at a time (ccdyn_use_baseline_builds(2)), at N not a multiple of
-    the 4 lanes, with a payload, a tip wrench and a moving base: the two differ only in
-    rounding (the base motions come from the value kernel, not from the derivative kernel's
-    own), to 1e-12 of each matrix's largest entry."""
+def test_the_pass_on_vectors_of_segments_is_the_scalar_pass_bit_for_bit(N, chart, slices):
+    """The derivative pass with its per-segment kernel on vectors of segments (where the CPU
+    has AVX2) against the same pass one segment at a time (ccdyn_use_baseline_builds(2), as on
+    a CPU without), at N not a multiple of the 4 lanes, with a payload, a tip wrench and a
+    moving base: every matrix bit for bit (so the derivatives do not depend on the CPU)."""
     import ctypes
     from ccdyn_gen.backends.c import build
     lib = ctypes.CDLL(str(build.build_c_extension()[1]))
@@ -860,11 +861,8 @@ def test_the_pass_on_vectors_of_segments_agrees_with_the_scalar_pass(N, chart, s
         scalar = everything()
     finally:
         lib.ccdyn_use_baseline_builds(0)
-    differ = 0
     for a, b in zip(vectors, scalar):
-        assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
-        differ += not np.array_equal(a, b)
-    assert differ > 0   # the two passes did run (their last bits differ)
+        assert np.all(np.isfinite(a)) and np.array_equal(a, b)
 
 
 DISK_CASES = [(N, chart, mm) for chart in CHARTS for mm in MASS_MODELS for N in (1, 3)]

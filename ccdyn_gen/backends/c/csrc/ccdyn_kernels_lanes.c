@@ -2,21 +2,22 @@
  * ccdyn: the derivative recursion's per-segment kernel (forward_d: the extended inertia
  * force, the tip motion and their derivatives) for several segments at once, on the
  * generated copies of ccdyn_kernels_lanes.h (vectors of CCDYN_LANES instances, ccdyn_lanes.h).
- * Each lane computes bit for bit what the scalar kernel computes. On x86-64 the copies are
- * built twice, for the baseline and with AVX2 (ccdyn_internal.h's CCDYN_AVX2_DISPATCH), and
- * the CPU picks. Hand-written; the kernels are derived (derive/codegen.py, LANES_KERNELS).
+ * Each lane computes bit for bit what the scalar kernel computes, so the derivatives are the
+ * same bits with or without them. Hand-written; the kernels are derived (derive/codegen.py,
+ * LANES_KERNELS).
  */
 #include <string.h>
 #include "ccdyn_internal.h"
 #include "ccdyn_kernels.h"
 #include "ccdyn_lanes.h"
 
-#ifdef CCDYN_HAVE_LANES
-
-#define CCDYN_LANES_NAME(name) name##_baseline
-#include "ccdyn_kernels_lanes.h"
-#undef CCDYN_LANES_NAME
-
+/* Built where the vectors are AVX2 registers: in an AVX2 copy beside the baseline build on
+   x86-64 (CCDYN_AVX2_DISPATCH, taken when the CPU has AVX2), or in a build that targets AVX2
+   anyway. Elsewhere the derivative pass calls the scalar kernels (on SSE2 the four-wide
+   vectors gained 1.6 times on the kernel, and their build took longer than all the scalar
+   kernels' together). */
+#if defined(CCDYN_HAVE_LANES) && (defined(CCDYN_AVX2_DISPATCH) || defined(__AVX2__))
+#define LANES_BUILT 1
 #ifdef CCDYN_AVX2_DISPATCH
 #if defined(__clang__)
 #pragma clang attribute push(__attribute__((target("avx2"))), apply_to = function)
@@ -24,15 +25,10 @@
 #pragma GCC push_options
 #pragma GCC target("avx2")
 #endif
+#endif
 #define CCDYN_LANES_NAME(name) name##_avx2
 #include "ccdyn_kernels_lanes.h"
 #undef CCDYN_LANES_NAME
-#if defined(__clang__)
-#pragma clang attribute pop
-#else
-#pragma GCC pop_options
-#endif
-#endif
 
 typedef void (*lanes_kernel)(const ccdyn_lanes *q, const ccdyn_lanes *qd,
                              const ccdyn_lanes *qdd, const ccdyn_lanes *base,
@@ -72,21 +68,7 @@ ALWAYS_INLINE void call_lanes(lanes_kernel kernel, int integrals, int count,
     }
 }
 
-static int forward_d_baseline(int chart, int count, const double *const *args,
-                              double *const *out)
-{
-    if (chart == CCDYN_CHART_BENDING)
-        call_lanes(ccdyn_bending_segment_forward_derivatives_lanes_baseline,
-                   CCDYN_BENDING_INTEGRALS, count, args, out);
-    else
-        call_lanes(ccdyn_segment_forward_derivatives_lanes_baseline, CCDYN_PAPER_INTEGRALS,
-                   count, args, out);
-    return 1;
-}
-
-#ifdef CCDYN_AVX2_DISPATCH
-TARGET_AVX2 static int forward_d_avx2(int chart, int count, const double *const *args,
-                                      double *const *out)
+static int forward_d_avx2(int chart, int count, const double *const *args, double *const *out)
 {
     if (chart == CCDYN_CHART_BENDING)
         call_lanes(ccdyn_bending_segment_forward_derivatives_lanes_avx2,
@@ -96,17 +78,24 @@ TARGET_AVX2 static int forward_d_avx2(int chart, int count, const double *const 
                    args, out);
     return 1;
 }
+
+#ifdef CCDYN_AVX2_DISPATCH
+#if defined(__clang__)
+#pragma clang attribute pop
+#else
+#pragma GCC pop_options
+#endif
 #endif
 #endif
 
 int ccdyn_forward_d_lanes(int chart, int count, const double *const *args, double *const *out)
 {
-#ifdef CCDYN_HAVE_LANES
+#ifdef LANES_BUILT
     if (ccdyn_baseline_builds_only >= 2 || count < 1 || count > CCDYN_LANES) return 0;
 #ifdef CCDYN_AVX2_DISPATCH
-    if (cpu_has_avx2()) return forward_d_avx2(chart, count, args, out);
+    if (!cpu_has_avx2()) return 0;
 #endif
-    return forward_d_baseline(chart, count, args, out);
+    return forward_d_avx2(chart, count, args, out);
 #else
     (void)chart;
     (void)count;

@@ -311,14 +311,15 @@ ALWAYS_INLINE void backward_directions(int N, const double *s, const double *res
     }
 }
 
-/* forward_d of every segment on the kernels' copies on vectors, FORWARD_D_GROUP segments per
-   call, into Outs (FORWARD_D_OUTPUTS each), with the base motions they take into Bases
-   (9 (N + 1): each segment's, then the tip's), from base (the first segment's) by the value
-   kernel tip_motion. 0 (nothing written) where there are no copies: the caller then takes
-   the scalar kernels in its pass, each base from the kernel before. */
-static int lanes_forward_pass(int N, const double *q, const double *qd, const double *qdd,
-                              const double *p, double *work, const double *base, double *Bases,
-                              double *Outs)
+/* forward_d of every segment into Outs (FORWARD_D_OUTPUTS each, in the kernel's output
+   order), with the base motions it takes into Bases (9 (N + 1): each segment's, then the
+   tip's), from base (the first segment's) by the value kernel tip_motion. The kernels run
+   FORWARD_D_GROUP segments per call on their copies on vectors where there are copies
+   (ccdyn_kernels_lanes.c), else one segment at a time; each lane is bit for bit the scalar
+   kernel, so either way every output is the same. */
+static void segment_kernels(int N, const double *q, const double *qd, const double *qdd,
+                            const double *p, double *work, const double *base, double *Bases,
+                            double *Outs)
 {
     const chart_t *chart = chart_of(p);
     const int id = p[CCDYN_P_CHART] != 0.0 ? CCDYN_CHART_BENDING : CCDYN_CHART_PAPER;
@@ -334,15 +335,20 @@ static int lanes_forward_pass(int N, const double *q, const double *qd, const do
         double *out[FORWARD_D_GROUP];
         for (int j = 0; j < count; ++j) {
             const int i = i0 + j;
-            double *s = derivative_record(work, i);
+            const double *s = derivative_record(work, i);
             const double *a[7] = {q + 3 * i, qd + 3 * i, qdd + 3 * i, Bases + 9 * i, s + S_QV,
                                   s + S_DQV, s + S_M};
             memcpy(args + 7 * j, a, sizeof a);
             out[j] = Outs + FORWARD_D_OUTPUTS * i;
         }
-        if (!ccdyn_forward_d_lanes(id, count, args, out)) return 0;
+        if (ccdyn_forward_d_lanes(id, count, args, out)) continue;
+        for (int j = 0; j < count; ++j) {
+            const double *const *x = args + 7 * j;
+            double *o = out[j];
+            chart->forward_d(x[0], x[1], x[2], x[3], x[4], x[5], x[6], o, o + 9, o + 36, o + 63,
+                             o + 90, o + 99, o + 126, o + 153);
+        }
     }
-    return 1;
 }
 
 /* d tau_load / d q -> dq (n x n), d tau_load / d qd -> dqd (n x n), at (q, qd, qdd) with ext
@@ -362,34 +368,24 @@ ALWAYS_INLINE void derivative_pass(int N, const double *q, const double *qd,
     double *W = Dbn + 9 * ne, *G = W + 6 * ne;
     double base[9], motion[9], Tq[27], Tqd[27], Tw[27], Fq[27], Fqd[27], Fw[27];
     base_start(p, ext, 1, base);
-    /* the segments' kernels FORWARD_D_GROUP at a time on vectors where there are copies
-       (ccdyn_kernels_lanes.c), their base motions first from the value kernel (Bases[9 i]:
-       segment i's, Bases[9 N]: the tip's) */
+    /* every segment's kernel first (segment_kernels), then the tangents segment by segment */
     double *Bases = work + derivative_lanes_offset(N), *Outs = Bases + 9 * (N + 1);
-    const int lanes = lanes_forward_pass(N, q, qd, qdd, p, work, base, Bases, Outs);
+    segment_kernels(N, q, qd, qdd, p, work, base, Bases, Outs);
     /* forward pass */
     for (int i = 0; i < N; ++i) {
         double *s = derivative_record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
         const double *qi = q + 3 * i, *qdi = qd + 3 * i, *qddi = qdd + 3 * i, *K = s + S_K;
-        const double *R = s + S_R, *d = s + S_D;
+        const double *R = s + S_R, *d = s + S_D, *o = Outs + FORWARD_D_OUTPUTS * i;
         const int inherited = 6 * i, last = i == N - 1 && payload[0] == 0.0;
-        if (lanes) {   /* the outputs in forward_d's order */
-            const double *o = Outs + FORWARD_D_OUTPUTS * i;
-            memcpy(base, Bases + 9 * i, sizeof base);
-            memcpy(F, o, 9 * sizeof(double));
-            memcpy(Fq, o + 9, sizeof Fq);
-            memcpy(Fqd, o + 36, sizeof Fqd);
-            memcpy(Fw, o + 63, sizeof Fw);
-            memcpy(motion, Bases + 9 * (i + 1), sizeof motion);
-            memcpy(Tq, o + 99, sizeof Tq);
-            memcpy(Tqd, o + 126, sizeof Tqd);
-            memcpy(Tw, o + 153, sizeof Tw);
-        } else if (last) {
-            chart->inertia_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw);
-        } else {   /* and the tip motion, used below */
-            chart->forward_d(qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M, F, Fq, Fqd, Fw,
-                             motion, Tq, Tqd, Tw);
-        }
+        memcpy(base, Bases + 9 * i, sizeof base);
+        memcpy(F, o, 9 * sizeof(double));
+        memcpy(Fq, o + 9, sizeof Fq);
+        memcpy(Fqd, o + 36, sizeof Fqd);
+        memcpy(Fw, o + 63, sizeof Fw);
+        memcpy(motion, Bases + 9 * (i + 1), sizeof motion);
+        memcpy(Tq, o + 99, sizeof Tq);
+        memcpy(Tqd, o + 126, sizeof Tqd);
+        memcpy(Tw, o + 153, sizeof Tw);
         if (rotating_slices(p))
             add_disk_terms(chart, qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M,
                            segment_params(p, i), F, Fq, Fqd, Fw);
