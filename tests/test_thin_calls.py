@@ -224,3 +224,55 @@ def test_bench_table_of_the_actuation_maps():
     assert rows[0]["vs_plain"] == 1.0
     table = api.actuation_maps_table(rows)
     assert "| 1 | 2 | 6 | tendons |" in table and table.count("\n") == 4
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_the_derivatives_through_the_thin_entry_equal_the_validated_path(coordinates):
+    """inverse_dynamics_derivatives and forward_dynamics_derivatives (and linearize) of good
+    arrays go through the thin entry, single states and batches, plain segments, sections of
+    several arcs and tendons (the actuation mapped in C): bit for bit the validated path's;
+    what it declines (a list, a paper-chart state near straight, a negative tension) takes
+    that path, with its warnings and errors."""
+    rng = np.random.default_rng(17)
+    plain = Robot.paper(3, backend="c", coordinates=coordinates)
+    for robot in (plain, *_mapped_robots(coordinates)):
+        for batch in ((), (3,), (2, 2)):
+            if robot is plain:
+                count = int(np.prod(batch, dtype=int))
+                q = np.stack([plain.state_from_curvature(rng.uniform(0.5, 3.0, 3),
+                                                         rng.uniform(-3, 3, 3))
+                              for _ in range(count)]).reshape(batch + (9,))
+                qd = rng.normal(size=q.shape)
+            else:
+                q, qd = _mapped_states(robot, batch, rng)
+            tau = rng.uniform(0.0, 2.0, batch + (robot.n_actuators,))
+            qdd = rng.normal(size=q.shape)
+            assert robot._fast.forward_dynamics_derivatives(q, qd, tau) is not None
+            got = (robot.forward_dynamics_derivatives(q, qd, tau),
+                   robot.inverse_dynamics_derivatives(q, qd, qdd), robot.linearize(q, qd, tau))
+            fast, robot._fast = robot._fast, None
+            try:
+                want = (robot.forward_dynamics_derivatives(q, qd, tau),
+                        robot.inverse_dynamics_derivatives(q, qd, qdd),
+                        robot.linearize(q, qd, tau))
+            finally:
+                robot._fast = fast
+            for g, w in zip(got, want):
+                assert all(np.array_equal(a, b) for a, b in zip(g, w))
+    q, qd = plain.state_from_curvature([2.0, 3.0, 1.0], [0.5, 1.0, 2.0]), np.zeros(9)
+    tau = np.zeros(9)
+    assert np.array_equal(plain.forward_dynamics_derivatives(q.tolist(), qd, tau)[0],
+                          plain.forward_dynamics_derivatives(q, qd, tau)[0])
+    with pytest.raises(ValueError, match="qd must be finite"):
+        plain.forward_dynamics_derivatives(q, np.full(9, np.nan), tau)
+    if coordinates == "paper":
+        straight = plain.state_from_curvature([1e-5 / 0.24] * 3, [0.3] * 3)
+        assert plain._fast.forward_dynamics_derivatives(straight, qd, tau) is None
+        with pytest.warns(IllConditionedWarning):
+            plain.forward_dynamics_derivatives(straight, qd, tau)
+    tendons = _mapped_robots(coordinates)[1]
+    q, qd = _mapped_states(tendons, (), rng)
+    negative = -np.ones(tendons.n_actuators)
+    assert tendons._fast.forward_dynamics_derivatives(q, qd, negative) is None
+    with pytest.raises(ValueError):
+        tendons.forward_dynamics_derivatives(q, qd, negative)

@@ -164,6 +164,13 @@ class Robot:
         return fast.Kernels(self.n_segments, params, self._arc_map,
                             self._tendon_map is not None)
 
+    def _acting(self, loads, obstacles):
+        """What a call's loads and obstacles apply (contact_loads.resolve), None at once when
+        neither the call nor the robot has any (the common case, on the per-call path)."""
+        if loads is None and obstacles is None and not self.loads and not self.obstacles:
+            return None
+        return contact_loads.resolve(self, loads, obstacles)
+
     @property
     def n_segments(self):
         return self._n_segments
@@ -289,7 +296,7 @@ class Robot:
         robot touches (model/contact/; None: robot.obstacles, [] none): their contact force
         Q_c(q, qd) enters like a load, as -Q_c.
         """
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             return (self.generalized_forces(q, qd, qdd, tip_wrench, base_motion, loads=(),
                                             obstacles=())
                     - station.generalized_force(self, point_loads.check_time(t), q, qd))
@@ -317,7 +324,7 @@ class Robot:
         names = ("inertia", "gravity", "extension", "bending", "damping", "external")
         out = {name: terms[..., k, :] for k, name in enumerate(names[:terms.shape[-2]])}
         out.setdefault("external", np.zeros_like(out["inertia"]))
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             out["external"] = out["external"] - station.generalized_force(
                 self, point_loads.check_time(t), q, qd)
         return out
@@ -438,7 +445,7 @@ class Robot:
         then this is the least-squares solution of :meth:`actuator_fit` (see its residual).
         loads, t, obstacles: as for :meth:`generalized_forces`.
         """
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             return point_loads.inverse_dynamics(self, station, q, qd, qdd, tip_wrench,
                                                 base_motion, t)
         if tip_wrench is None and base_motion is None and self._fast is not None and (
@@ -473,7 +480,7 @@ class Robot:
         :meth:`generalized_forces` (the loads add H^-1 tau_ext). obstacles: as for
         :meth:`generalized_forces` (the contact adds H^-1 Q_c).
         """
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             return point_loads.forward_dynamics(self, station, q, qd, tau_act, method,
                                                 tip_wrench, base_motion, t)
         if tip_wrench is None and base_motion is None and self._fast is not None:
@@ -686,14 +693,19 @@ class Robot:
         :meth:`generalized_forces`, their derivatives by q and qd included
         (point_loads.StationLoads.derivatives); obstacles: the contact's, exact on the active
         set at the state (ContactModel.derivatives)."""
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             return point_loads.inverse_dynamics_derivatives(
                 self, station, q, qd, qdd, tip_wrench, base_motion, wrench_derivative, t)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
-        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
-        d = fast(0, q, qd, qdd, self._params) if fast is not None else None
-        if d is not None:   # one good state: the C code checks it
-            return d[0], d[1], d[2]
+        d = None
+        if plain and self._fast is not None:   # good arrays: the thin entry, checked in C
+            d = self._fast.inverse_dynamics_derivatives(q, qd, qdd)
+        if d is None and plain:
+            fast = getattr(self._backend, "derivatives_if_good", None)
+            d = fast(0, q, qd, qdd, self._params) if fast is not None else None
+        if d is not None:   # good arrays: the C code checks them
+            return (d[0], d[1], d[2]) if d.ndim == 3 else (d[..., 0, :, :], d[..., 1, :, :],
+                                                            d[..., 2, :, :])
         states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
                                      base_motion)
         d = self._backend.inverse_dynamics_derivatives(*states, self.params, ext,
@@ -717,16 +729,19 @@ class Robot:
     def _forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench, base_motion,
                                       wrench_derivative, stacklevel, loads=None, t=0.0,
                                       obstacles=None):
-        if (station := contact_loads.resolve(self, loads, obstacles)) is not None:
+        if (station := self._acting(loads, obstacles)) is not None:
             return point_loads.forward_dynamics_derivatives(
                 self, station, q, qd, tau_act, tip_wrench, base_motion, wrench_derivative, t,
                 stacklevel)
         rows = self._arc_map   # sections of k arcs, tendons: tau_arc = _arc_map tau_act
-        tau_act = tau_act if rows is None else self._actuation(tau_act)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
-        fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
-        d = fast(1, q, qd, tau_act, self._params) if fast is not None else None
-        dw = None
+        d = dw = None
+        if plain and self._fast is not None:   # good arrays: the thin entry (maps tau in C)
+            d = self._fast.forward_dynamics_derivatives(q, qd, tau_act)
+        if d is None:
+            tau_act = tau_act if rows is None else self._actuation(tau_act)
+            fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
+            d = fast(1, q, qd, tau_act, self._params) if fast is not None else None
         if d is None:
             q, qd, tau = self._states(_Q_QD_TAU, q, qd, tau_act)
             self._warn_if_ill_conditioned(q, stacklevel + 1)
@@ -745,8 +760,10 @@ class Robot:
                 ) from None
             if wrench_derivative:
                 d, dw = d
-        dtau = d[..., 2, :, :]
-        out = (d[..., 0, :, :], d[..., 1, :, :], dtau if rows is None else dtau @ rows)
+        dq, dqd, dtau = (d[0], d[1], d[2]) if d.ndim == 3 else (d[..., 0, :, :],
+                                                                 d[..., 1, :, :],
+                                                                 d[..., 2, :, :])
+        out = (dq, dqd, dtau if rows is None else dtau @ rows)
         return out + (dw,) if wrench_derivative else out
 
     def forward_dynamics_derivatives(self, q, qd, tau_act, tip_wrench=None, base_motion=None,

@@ -306,7 +306,8 @@ def linearization(dqdd_dq, dqdd_dqd, dqdd_dtau):
     n, m = dqdd_dq.shape[-1], dqdd_dtau.shape[-1]
     shape = dqdd_dq.shape[:-2]
     A = numpy.zeros(shape + (2 * n, 2 * n))
-    A[..., :n, n:] = numpy.eye(n)
+    # the identity block: entries (i, n + i), at n + i (2n + 1) of each state's flat A
+    A.reshape(shape + (4 * n * n,))[..., n:n + n * (2 * n + 1):2 * n + 1] = 1.0
     A[..., n:, :n] = dqdd_dq
     A[..., n:, n:] = dqdd_dqd
     B = numpy.zeros(shape + (2 * n, m))

@@ -26,6 +26,14 @@
  *                                             map, or tau not finite or, with tensions,
  *                                             below 0)
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
+ *     .inverse_dynamics_derivatives(q, qd, qdd)
+ *                                          -> (..., 3, n, n): d tau_load / d(q, qd, qdd), or
+ *                                             None
+ *     .forward_dynamics_derivatives(q, qd, tau)
+ *                                          -> (..., 3, n, n): d qdd / d(q, qd, tau_arc), or
+ *                                             None; with an actuation map tau is (..., m),
+ *                                             mapped in C, and the last block is by the
+ *                                             arcs' forces (the caller maps it back)
  *     .pose(q, s)                          -> (position (..., 3), rotation (..., 3, 3)) or
  *                                             None; s a float (numpy.float64 too) or an
  *                                             int in [0, total rest length], the station
@@ -39,6 +47,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include "ccdyn.h"
+#include "ccdyn_derivatives.h"
 
 #define STACK_WORK 4096
 #define NEAR_STRAIGHT 1e-3
@@ -248,6 +257,80 @@ static PyObject *actuation(PyObject *obj, PyObject *const *args, Py_ssize_t narg
     return out;
 }
 
+/* ---- the analytic derivatives (ccdyn_derivatives.h) ------------------------------------ */
+
+/* (..., 3, n, n) of inverse (forward = 0: d tau_load / d(q, qd, qdd) at (q, qd, qdd)) or
+   forward dynamics derivatives (forward = 1: d qdd / d(q, qd, tau_arc) at (q, qd, tau), tau
+   the robot's actuation through the map where there is one; the last block is then by the
+   arcs' forces, which the caller maps back), or None as dispatch declines (and for the
+   forward ones near straight in the paper chart, where the caller checks H's conditioning).
+   The GIL is held: the work buffer is this call's own. */
+static PyObject *derivatives(Kernels *self, int forward, PyObject *const *args,
+                             Py_ssize_t nargs)
+{
+    if (nargs != 3) Py_RETURN_NONE;
+    const npy_intp n = 3 * (npy_intp)self->n_segments;
+    const int mapped = forward && self->n_inputs > 0;
+    PyArrayObject *a[3] = {NULL, NULL, NULL};
+    for (int k = 0; k < 3 - mapped; ++k) {
+        a[k] = take(args[k]);
+        if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
+            || !same_shape(a[0], a[k]))
+            Py_RETURN_NONE;
+    }
+    if (mapped && !(a[2] = take_actuation(self, args[2], a[0]))) Py_RETURN_NONE;
+    const npy_intp count = PyArray_SIZE(a[0]), n_batch = count / n;
+    const int nd = PyArray_NDIM(a[0]);
+    if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 2) Py_RETURN_NONE;
+    const double *pp = PyArray_DATA(self->p), *q = PyArray_DATA(a[0]);
+    if (forward && near_straight(pp, q, count)) Py_RETURN_NONE;
+    npy_intp dims[NPY_MAXDIMS];
+    for (int k = 0; k < nd - 1; ++k) dims[k] = PyArray_DIMS(a[0])[k];
+    dims[nd - 1] = 3;
+    dims[nd] = dims[nd + 1] = n;
+    PyObject *out = PyArray_SimpleNew(nd + 2, dims, NPY_DOUBLE);
+    if (!out) return NULL;
+    const int N = self->n_segments, B = (int)n_batch;
+    const int size = ccdyn_derivatives_work_size(N);
+    double *work = malloc(sizeof(double) * (size + (mapped ? count : 0)));
+    if (!work) {
+        Py_DECREF(out);
+        return PyErr_NoMemory();
+    }
+    const double *x1 = PyArray_DATA(a[1]), *x2 = PyArray_DATA(a[2]);
+    if (mapped) {
+        double *tau_arc = work + size;
+        if (!map_actuation(self, n_batch, x2, tau_arc)) {
+            free(work);
+            Py_DECREF(out);
+            Py_RETURN_NONE;
+        }
+        x2 = tau_arc;
+    }
+    double *dst = PyArray_DATA((PyArrayObject *)out);
+    const int status = forward
+        ? ccdyn_forward_dynamics_derivatives(N, B, q, x1, x2, pp, work, dst, NULL)
+        : ccdyn_inverse_dynamics_derivatives(N, B, q, x1, x2, pp, work, dst);
+    free(work);
+    if (status != CCDYN_OK) {
+        Py_DECREF(out);
+        Py_RETURN_NONE;
+    }
+    return out;
+}
+
+static PyObject *inverse_dynamics_derivatives(PyObject *self, PyObject *const *args,
+                                              Py_ssize_t nargs)
+{
+    return derivatives((Kernels *)self, 0, args, nargs);
+}
+
+static PyObject *forward_dynamics_derivatives(PyObject *self, PyObject *const *args,
+                                              Py_ssize_t nargs)
+{
+    return derivatives((Kernels *)self, 1, args, nargs);
+}
+
 /* ---- stations (ccdyn_kinematics.c) for one rest arc length s ---------------------------- */
 
 /* segment index and slice x of the station s, exactly as core/stations.py's locate (ends by a
@@ -365,6 +448,10 @@ static PyMethodDef kernels_methods[] = {
      "mass_matrix(q) -> ndarray or None"},
     {"actuation", (PyCFunction)(void (*)(void))actuation, METH_FASTCALL,
      "actuation(tau) -> the arcs' actuator forces or None"},
+    {"inverse_dynamics_derivatives", (PyCFunction)(void (*)(void))inverse_dynamics_derivatives,
+     METH_FASTCALL, "inverse_dynamics_derivatives(q, qd, qdd) -> (..., 3, n, n) or None"},
+    {"forward_dynamics_derivatives", (PyCFunction)(void (*)(void))forward_dynamics_derivatives,
+     METH_FASTCALL, "forward_dynamics_derivatives(q, qd, tau) -> (..., 3, n, n) or None"},
     {"pose", (PyCFunction)(void (*)(void))pose, METH_FASTCALL,
      "pose(q, s) -> (position, rotation) or None"},
     {"jacobian", (PyCFunction)(void (*)(void))jacobian, METH_FASTCALL,
