@@ -759,19 +759,17 @@ def test_the_cholesky_factor_is_the_left_looking_sums_bit_for_bit(n):
     assert lib.ccdyn_cholesky(n, ptr(indefinite), ptr(inv_diag)) == -3   # CCDYN_ERR_NOT_PD
 
 
-@pytest.mark.parametrize("chart", CHARTS)
-def test_the_baseline_and_avx2_builds_give_the_same_bits(chart):
-    """The derivatives' tangent pass, tiled solves and H assembly are built twice on x86-64
-    (baseline and AVX2, ccdyn_internal.h's CCDYN_AVX2_DISPATCH); the CPU picks. Forced to the
-    baseline builds, every matrix is bit for bit what this CPU's choice gives (with a payload,
-    a tip wrench and a moving base, which every part of the pass reads), so a result does not
-    depend on the CPU it ran on."""
+def _derivatives_at_build_level(robot, level, seed):
+    """Every derivative matrix (forward with the wrench derivative, inverse) of robot at a
+    random state with a tip wrench and a moving base, first with
+    ccdyn_use_baseline_builds(level) in the C library module the robot loaded, then with the
+    default (0): (those matrices, these)."""
     import ctypes
     from ccdyn_gen.backends.c import build
-    lib = ctypes.CDLL(str(build.build_c_extension()[1]))   # the module the robot loaded
-    robot = Robot.paper(8, backend="c", coordinates=chart, tip_mass=0.05)
-    rng = np.random.default_rng(3)
-    q = robot.state_from_curvature(kappa=rng.uniform(0.5, 3.0, 8), phi=rng.uniform(-3, 3, 8))
+    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
+    N = robot.n_segments
+    rng = np.random.default_rng(seed)
+    q = robot.state_from_curvature(kappa=rng.uniform(0.5, 3.0, N), phi=rng.uniform(-3, 3, N))
     qd, tau = 0.3 * rng.normal(size=robot.n_dof), 0.05 * rng.normal(size=robot.n_actuators)
     loads = dict(tip_wrench=[0.1, -0.2, 0.05, 0.01, 0.0, -0.02],
                  base_motion=[0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.2, -0.1, 0.4])
@@ -781,11 +779,22 @@ def test_the_baseline_and_avx2_builds_give_the_same_bits(chart):
         idd = robot.inverse_dynamics_derivatives(q, qd, 0.1 * qd, **loads)
         return [np.array(m) for m in (*fd, *idd)]
     try:
-        lib.ccdyn_use_baseline_builds(1)
-        baseline = everything()
+        lib.ccdyn_use_baseline_builds(level)
+        forced = everything()
     finally:
         lib.ccdyn_use_baseline_builds(0)
-    chosen = everything()
+    return forced, everything()
+
+
+@pytest.mark.parametrize("chart", CHARTS)
+def test_the_baseline_and_avx2_builds_give_the_same_bits(chart):
+    """The derivatives' tangent pass, tiled solves and H assembly are built twice on x86-64
+    (baseline and AVX2, ccdyn_internal.h's CCDYN_AVX2_DISPATCH); the CPU picks. Forced to the
+    baseline builds, every matrix is bit for bit what this CPU's choice gives (with a payload,
+    a tip wrench and a moving base, which every part of the pass reads), so a result does not
+    depend on the CPU it ran on."""
+    robot = Robot.paper(8, backend="c", coordinates=chart, tip_mass=0.05)
+    baseline, chosen = _derivatives_at_build_level(robot, 1, 3)
     for a, b in zip(baseline, chosen):
         assert np.all(np.isfinite(a)) and np.array_equal(a, b)
 
@@ -841,26 +850,8 @@ def test_the_pass_on_vectors_of_segments_is_the_scalar_pass_bit_for_bit(N, chart
     has AVX2) against the same pass one segment at a time (ccdyn_use_baseline_builds(2), as on
     a CPU without), at N not a multiple of the 4 lanes, with a payload, a tip wrench and a
     moving base: every matrix bit for bit (so the derivatives do not depend on the CPU)."""
-    import ctypes
-    from ccdyn_gen.backends.c import build
-    lib = ctypes.CDLL(str(build.build_c_extension()[1]))
     robot = Robot.paper(N, backend="c", coordinates=chart, tip_mass=0.05, slice_inertia=slices)
-    rng = np.random.default_rng(N)
-    q = robot.state_from_curvature(kappa=rng.uniform(0.5, 3.0, N), phi=rng.uniform(-3, 3, N))
-    qd, tau = 0.3 * rng.normal(size=robot.n_dof), 0.05 * rng.normal(size=robot.n_actuators)
-    loads = dict(tip_wrench=[0.1, -0.2, 0.05, 0.01, 0.0, -0.02],
-                 base_motion=[0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.2, -0.1, 0.4])
-
-    def everything():
-        fd = robot.forward_dynamics_derivatives(q, qd, tau, wrench_derivative=True, **loads)
-        idd = robot.inverse_dynamics_derivatives(q, qd, 0.1 * qd, **loads)
-        return [np.array(m) for m in (*fd, *idd)]
-    vectors = everything()
-    try:
-        lib.ccdyn_use_baseline_builds(2)
-        scalar = everything()
-    finally:
-        lib.ccdyn_use_baseline_builds(0)
+    scalar, vectors = _derivatives_at_build_level(robot, 2, N)
     for a, b in zip(vectors, scalar):
         assert np.all(np.isfinite(a)) and np.array_equal(a, b)
 

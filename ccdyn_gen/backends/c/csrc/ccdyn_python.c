@@ -136,6 +136,22 @@ static PyArrayObject *take_actuation(const Kernels *self, PyObject *obj, PyArray
     return a;
 }
 
+/* the n_arrays state arrays of a call into a (each (..., n), one shape), the last one the
+   robot's actuation (..., m) through the map instead where mapped; 0 when they cannot be
+   taken as they are */
+static int take_states(const Kernels *self, PyObject *const *args, int n_arrays, int mapped,
+                       PyArrayObject **a)
+{
+    const npy_intp n = 3 * (npy_intp)self->n_segments;
+    for (int k = 0; k < n_arrays - mapped; ++k) {
+        a[k] = take(args[k]);
+        if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
+            || !same_shape(a[0], a[k]))
+            return 0;
+    }
+    return !mapped || (a[n_arrays - 1] = take_actuation(self, args[n_arrays - 1], a[0]));
+}
+
 static int method_code(PyObject *method)
 {
     if (!PyUnicode_Check(method)) return -1;
@@ -157,13 +173,7 @@ static PyObject *dispatch(Kernels *self, int which, PyObject *const *args, Py_ss
     /* with an actuation map, forward dynamics' tau is the robot's actuation (..., m) */
     const int mapped = which == FORWARD_DYNAMICS && self->n_inputs > 0;
     PyArrayObject *a[3] = {NULL, NULL, NULL};
-    for (int k = 0; k < n_arrays - mapped; ++k) {
-        a[k] = take(args[k]);
-        if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
-            || !same_shape(a[0], a[k]))
-            Py_RETURN_NONE;
-    }
-    if (mapped && !(a[2] = take_actuation(self, args[2], a[0]))) Py_RETURN_NONE;
+    if (!take_states(self, args, n_arrays, mapped, a)) Py_RETURN_NONE;
     const npy_intp count = PyArray_SIZE(a[0]), n_batch = count / n;
     const int nd = PyArray_NDIM(a[0]);
     if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 1) Py_RETURN_NONE;
@@ -272,13 +282,7 @@ static PyObject *derivatives(Kernels *self, int forward, PyObject *const *args,
     const npy_intp n = 3 * (npy_intp)self->n_segments;
     const int mapped = forward && self->n_inputs > 0;
     PyArrayObject *a[3] = {NULL, NULL, NULL};
-    for (int k = 0; k < 3 - mapped; ++k) {
-        a[k] = take(args[k]);
-        if (!a[k] || PyArray_NDIM(a[k]) < 1 || PyArray_DIMS(a[k])[PyArray_NDIM(a[k]) - 1] != n
-            || !same_shape(a[0], a[k]))
-            Py_RETURN_NONE;
-    }
-    if (mapped && !(a[2] = take_actuation(self, args[2], a[0]))) Py_RETURN_NONE;
+    if (!take_states(self, args, 3, mapped, a)) Py_RETURN_NONE;
     const npy_intp count = PyArray_SIZE(a[0]), n_batch = count / n;
     const int nd = PyArray_NDIM(a[0]);
     if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 2) Py_RETURN_NONE;
