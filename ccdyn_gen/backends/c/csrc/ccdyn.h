@@ -12,7 +12,8 @@
  *        ccdyn_recursion.c ccdyn_mass_matrix.c ccdyn_articulated.c ccdyn_forward_dynamics.c \
  *        ccdyn_kinematics.c ccdyn_batch.c ccdyn_kernels.c -lm
  *
- * No allocation, no global state: thread-safe and re-entrant. Every function works on
+ * No allocation, no global state but a switch only the tests set (ccdyn_internal.h's
+ * ccdyn_use_baseline_builds): thread-safe and re-entrant. Every function works on
  * n_batch states stored one after another and returns CCDYN_OK (0) or a negative error;
  * all states are checked first, so on CCDYN_ERR_STATE nothing has been written to out.
  *

@@ -13,7 +13,8 @@
  *
  *     cc -std=c99 -O2 -I<ccdyn_gen/backends/c/csrc> -I<generated> app.c \
  *        <the .c files of ccdyn.h's line> ccdyn_recursion_derivatives.c \
- *        ccdyn_forward_dynamics_derivatives.c ccdyn_batch_derivatives.c -lm
+ *        ccdyn_forward_dynamics_derivatives.c ccdyn_batch_derivatives.c \
+ *        ccdyn_kernels_lanes.c -lm
  *
  * Layouts (n = 3 * n_segments, all matrices row-major n x n, M[r * n + c] = d y_r / d x_c):
  *   q, qd, qdd, tau : n_batch x n, as in ccdyn.h (the chart p[16] names the coordinates)

@@ -16,6 +16,7 @@
  *   ccdyn_kinematics.c          stations: poses, Jacobians, the generalized force of wrenches
  *   ccdyn_batch.c, ccdyn_batch_derivatives.c   the public entry points of ccdyn.h and
  *                               ccdyn_derivatives.h: sizes, checks, batches, status codes
+ *   ccdyn_kernels_lanes.c       the derivative kernel on four segments at once (AVX2)
  */
 #ifndef CCDYN_INTERNAL_H
 #define CCDYN_INTERNAL_H
