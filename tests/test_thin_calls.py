@@ -276,3 +276,50 @@ def test_the_derivatives_through_the_thin_entry_equal_the_validated_path(coordin
     assert tendons._fast.forward_dynamics_derivatives(q, qd, negative) is None
     with pytest.raises(ValueError):
         tendons.forward_dynamics_derivatives(q, qd, negative)
+
+
+@pytest.mark.parametrize("coordinates", ["paper", "bending"])
+def test_the_derivatives_with_loads_through_the_thin_entry_equal_the_validated_path(
+        coordinates):
+    """With a tip wrench, a moving base and the derivative by the tip wrench, one state goes
+    through the thin entry too (the loads of ccdyn.h built in Robot): every matrix, and
+    linearize's E, bit for bit the validated path's; a wrench that is not finite or of the
+    wrong size takes that path and its error."""
+    rng = np.random.default_rng(23)
+    arcs = _mapped_robots(coordinates)[0]
+    for robot in (Robot.paper(3, backend="c", coordinates=coordinates), arcs):
+        q = robot.state_from_curvature(rng.uniform(0.5, 3.0, len(robot.sections)),
+                                       rng.uniform(-3, 3, len(robot.sections)))
+        qd, qdd = rng.normal(size=q.shape), rng.normal(size=q.shape)
+        tau = rng.uniform(0.0, 2.0, robot.n_actuators)
+        w = [0.1, -0.2, 0.05, 0.01, 0.0, -0.02]
+        base = [0.1, 0.0, -0.2, 0.3, 0.1, 0.0, 0.2, -0.1, 0.4]
+        for loads in (dict(tip_wrench=w), dict(base_motion=base),
+                      dict(tip_wrench=np.array(w), base_motion=base), {}):
+            for wd in (False, True):
+                assert robot._thin_derivatives("forward_dynamics_derivatives", q, qd, tau,
+                                               loads.get("tip_wrench"),
+                                               loads.get("base_motion"), wd) is not None
+
+                def calls():
+                    return (robot.forward_dynamics_derivatives(q, qd, tau, wrench_derivative=wd,
+                                                               **loads),
+                            robot.inverse_dynamics_derivatives(q, qd, qdd, wrench_derivative=wd,
+                                                               **loads),
+                            robot.linearize(q, qd, tau, wrench_derivative=wd, **loads))
+                got = calls()
+                fast, robot._fast = robot._fast, None
+                try:
+                    want = calls()
+                finally:
+                    robot._fast = fast
+                for g, v in zip(got, want):
+                    assert len(g) == len(v) and all(np.array_equal(a, b) for a, b in zip(g, v))
+    plain = Robot.paper(3, backend="c", coordinates=coordinates)
+    q = plain.state_from_curvature([2.0, 3.0, 1.0], [0.5, 1.0, 2.0])
+    zeros = np.zeros(9)
+    for bad in ([np.nan] + [0.0] * 5, [0.0] * 5):
+        assert plain._thin_derivatives("forward_dynamics_derivatives", q, zeros, zeros, bad,
+                                       None, False) is None
+        with pytest.raises(ValueError, match="tip_wrench"):
+            plain.forward_dynamics_derivatives(q, zeros, zeros, tip_wrench=bad)

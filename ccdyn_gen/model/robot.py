@@ -164,6 +164,39 @@ class Robot:
         return fast.Kernels(self.n_segments, params, self._arc_map,
                             self._tendon_map is not None)
 
+    def _thin_derivatives(self, name, q, a, b, tip_wrench, base_motion, wrench_derivative):
+        """The thin entry's derivatives `name` of good arrays, with the loads of ccdyn.h built
+        here for one state (a tip wrench and a base motion of finite floats, of sizes 6 and
+        9); None for anything else (the validated path then converts and explains).
+        wrench_derivative: a pair, the second the derivatives by the tip wrench."""
+        if self._fast is None:
+            return None
+        call = getattr(self._fast, name)
+        if tip_wrench is None and base_motion is None and not wrench_derivative:
+            return call(q, a, b)
+        ext = None
+        if tip_wrench is not None or base_motion is not None:
+            if type(q) is not np.ndarray or q.ndim != 1:
+                return None
+            ext = np.zeros(15)
+            for value, start, size in ((base_motion, 0, 9), (tip_wrench, 9, 6)):
+                if value is None:
+                    continue
+                try:
+                    v = np.asarray(value, dtype=float)
+                except (TypeError, ValueError):
+                    return None
+                if v.shape != (size,) or not np.isfinite(v).all():
+                    return None
+                ext[start:start + size] = v
+        return call(q, a, b, ext, wrench_derivative)
+
+    @staticmethod
+    def _blocks(d):
+        """The three n x n blocks of a (..., 3, n, n) result."""
+        return (d[0], d[1], d[2]) if d.ndim == 3 else (d[..., 0, :, :], d[..., 1, :, :],
+                                                        d[..., 2, :, :])
+
     def _acting(self, loads, obstacles):
         """What a call's loads and obstacles apply (contact_loads.resolve), None at once when
         neither the call nor the robot has any (the common case, on the per-call path)."""
@@ -697,15 +730,16 @@ class Robot:
             return point_loads.inverse_dynamics_derivatives(
                 self, station, q, qd, qdd, tip_wrench, base_motion, wrench_derivative, t)
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
-        d = None
-        if plain and self._fast is not None:   # good arrays: the thin entry, checked in C
-            d = self._fast.inverse_dynamics_derivatives(q, qd, qdd)
-        if d is None and plain:
+        # good arrays: the thin entry, checked in C
+        d = self._thin_derivatives("inverse_dynamics_derivatives", q, qd, qdd, tip_wrench,
+                                   base_motion, wrench_derivative)
+        if d is not None:
+            return (*self._blocks(d[0]), d[1]) if wrench_derivative else self._blocks(d)
+        if plain:
             fast = getattr(self._backend, "derivatives_if_good", None)
             d = fast(0, q, qd, qdd, self._params) if fast is not None else None
-        if d is not None:   # good arrays: the C code checks them
-            return (d[0], d[1], d[2]) if d.ndim == 3 else (d[..., 0, :, :], d[..., 1, :, :],
-                                                            d[..., 2, :, :])
+            if d is not None:   # one good state: the C code checks it
+                return self._blocks(d)
         states, ext = self._with_ext(self._states(_Q_QD_QDD, q, qd, qdd), tip_wrench,
                                      base_motion)
         d = self._backend.inverse_dynamics_derivatives(*states, self.params, ext,
@@ -735,9 +769,12 @@ class Robot:
                 stacklevel)
         rows = self._arc_map   # sections of k arcs, tendons: tau_arc = _arc_map tau_act
         plain = tip_wrench is None and base_motion is None and not wrench_derivative
-        d = dw = None
-        if plain and self._fast is not None:   # good arrays: the thin entry (maps tau in C)
-            d = self._fast.forward_dynamics_derivatives(q, qd, tau_act)
+        dw = None
+        # good arrays: the thin entry (it maps tau in C)
+        d = self._thin_derivatives("forward_dynamics_derivatives", q, qd, tau_act, tip_wrench,
+                                   base_motion, wrench_derivative)
+        if d is not None and wrench_derivative:
+            d, dw = d
         if d is None:
             tau_act = tau_act if rows is None else self._actuation(tau_act)
             fast = getattr(self._backend, "derivatives_if_good", None) if plain else None
@@ -760,9 +797,7 @@ class Robot:
                 ) from None
             if wrench_derivative:
                 d, dw = d
-        dq, dqd, dtau = (d[0], d[1], d[2]) if d.ndim == 3 else (d[..., 0, :, :],
-                                                                 d[..., 1, :, :],
-                                                                 d[..., 2, :, :])
+        dq, dqd, dtau = self._blocks(d)
         out = (dq, dqd, dtau if rows is None else dtau @ rows)
         return out + (dw,) if wrench_derivative else out
 

@@ -229,14 +229,16 @@ ALWAYS_INLINE void solve_tile(int n, const double *L, const double *inv_diag, in
         solve_tile_row(m, M, c0, V, i, L + i, n, i + 1, n, inv_diag[i]);
 }
 
-/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w < LANES), the row
-   being solved held in local variables across the substitution's sum: each entry goes
-   through the same operations in the same order as in cholesky_solve (bit for bit), but the
-   row is loaded and stored once per row, not once per term of the sum */
-static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
-                          int c0, int w)
+/* cholesky_solve on the columns c0 .. c0 + w - 1 of M (row-major n x m, w <= FEW_COLUMNS),
+   the row being solved held in local variables across the substitution's sum: each entry
+   goes through the same operations in the same order as in cholesky_solve (bit for bit), but
+   the row is loaded and stored once per row, not once per term of the sum, and the w sums
+   are independent chains side by side */
+#define FEW_COLUMNS 8
+ALWAYS_INLINE void solve_few(int n, const double *L, const double *inv_diag, int m, double *M,
+                             int c0, const int w)
 {
-    double acc[LANES];
+    double acc[FEW_COLUMNS];
     for (int i = 0; i < n; ++i) {
         double *Mi = M + (size_t)i * m + c0;
         for (int c = 0; c < w; ++c) acc[c] = Mi[c];
@@ -257,6 +259,22 @@ static void solve_columns(int n, const double *L, const double *inv_diag, int m,
     }
 }
 
+/* solve_few with w known to the compiler, so that the w sums stay in registers */
+static void solve_columns(int n, const double *L, const double *inv_diag, int m, double *M,
+                          int c0, int w)
+{
+    switch (w) {
+    case 1: solve_few(n, L, inv_diag, m, M, c0, 1); break;
+    case 2: solve_few(n, L, inv_diag, m, M, c0, 2); break;
+    case 3: solve_few(n, L, inv_diag, m, M, c0, 3); break;
+    case 4: solve_few(n, L, inv_diag, m, M, c0, 4); break;
+    case 5: solve_few(n, L, inv_diag, m, M, c0, 5); break;
+    case 6: solve_few(n, L, inv_diag, m, M, c0, 6); break;
+    case 7: solve_few(n, L, inv_diag, m, M, c0, 7); break;
+    default: solve_few(n, L, inv_diag, m, M, c0, FEW_COLUMNS); break;
+    }
+}
+
 /* M <- scale H^-1 M for many right-hand sides (m >= LANES: the derivatives' n x n), tile by
    tile of up to max_vectors vectors (each column's system is independent of the
    others), bit for bit cholesky_solve's result */
@@ -264,6 +282,10 @@ ALWAYS_INLINE void tiled_solve(int n, const double *L, const double *inv_diag, d
                                int m, double *M, const int max_vectors)
 {
     int c0 = 0;
+    if (m <= FEW_COLUMNS) {   /* a few columns (the tip wrench's 6): all side by side */
+        solve_columns(n, L, inv_diag, m, M, 0, m);
+        c0 = m;
+    }
     while (m - c0 >= LANES) {
         int V = (m - c0) / LANES;
         if (V > max_vectors) V = max_vectors;

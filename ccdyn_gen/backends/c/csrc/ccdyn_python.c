@@ -26,10 +26,12 @@
  *                                             map, or tau not finite or, with tensions,
  *                                             below 0)
  *     .mass_matrix(q)                      -> ndarray (shape of q + (n,)) or None
- *     .inverse_dynamics_derivatives(q, qd, qdd)
+ *     .inverse_dynamics_derivatives(q, qd, qdd[, ext, want_wrench])
  *                                          -> (..., 3, n, n): d tau_load / d(q, qd, qdd), or
- *                                             None
- *     .forward_dynamics_derivatives(q, qd, tau)
+ *                                             None; ext None or the loads (..., 15) of
+ *                                             ccdyn.h; want_wrench: a pair, with
+ *                                             d tau_load / d w (..., n, 6)
+ *     .forward_dynamics_derivatives(q, qd, tau[, ext, want_wrench])
  *                                          -> (..., 3, n, n): d qdd / d(q, qd, tau_arc), or
  *                                             None; with an actuation map tau is (..., m),
  *                                             mapped in C, and the last block is by the
@@ -274,31 +276,54 @@ static PyObject *actuation(PyObject *obj, PyObject *const *args, Py_ssize_t narg
    the robot's actuation through the map where there is one; the last block is then by the
    arcs' forces, which the caller maps back), or None as dispatch declines (and for the
    forward ones near straight in the paper chart, where the caller checks H's conditioning).
-   The GIL is held: the work buffer is this call's own. */
+   Two more arguments, ext and want_wrench: ext None or the loads (..., 15) of ccdyn.h (the
+   base motion, the tip wrench) with q's batch shape; want_wrench true: the result is
+   ((..., 3, n, n), (..., n, 6)), the second the derivatives by the tip wrench. The GIL is
+   held: the work buffer is this call's own. */
 static PyObject *derivatives(Kernels *self, int forward, PyObject *const *args,
                              Py_ssize_t nargs)
 {
-    if (nargs != 3) Py_RETURN_NONE;
+    if (nargs != 3 && nargs != 5) Py_RETURN_NONE;
     const npy_intp n = 3 * (npy_intp)self->n_segments;
     const int mapped = forward && self->n_inputs > 0;
-    PyArrayObject *a[3] = {NULL, NULL, NULL};
+    PyArrayObject *a[3] = {NULL, NULL, NULL}, *ext = NULL;
     if (!take_states(self, args, 3, mapped, a)) Py_RETURN_NONE;
     const npy_intp count = PyArray_SIZE(a[0]), n_batch = count / n;
     const int nd = PyArray_NDIM(a[0]);
     if (n_batch > 2147483647 || nd > NPY_MAXDIMS - 2) Py_RETURN_NONE;
+    int want_wrench = 0;
+    if (nargs == 5) {
+        if (args[3] != Py_None) {   /* (..., 15) with q's batch shape */
+            ext = take(args[3]);
+            if (!ext || PyArray_NDIM(ext) != nd || PyArray_DIMS(ext)[nd - 1] != CCDYN_EXT_SIZE)
+                Py_RETURN_NONE;
+            for (int k = 0; k < nd - 1; ++k)
+                if (PyArray_DIMS(ext)[k] != PyArray_DIMS(a[0])[k]) Py_RETURN_NONE;
+        }
+        if ((want_wrench = PyObject_IsTrue(args[4])) < 0) return NULL;
+    }
     const double *pp = PyArray_DATA(self->p), *q = PyArray_DATA(a[0]);
     if (forward && near_straight(pp, q, count)) Py_RETURN_NONE;
     npy_intp dims[NPY_MAXDIMS];
     for (int k = 0; k < nd - 1; ++k) dims[k] = PyArray_DIMS(a[0])[k];
     dims[nd - 1] = 3;
     dims[nd] = dims[nd + 1] = n;
-    PyObject *out = PyArray_SimpleNew(nd + 2, dims, NPY_DOUBLE);
+    PyObject *out = PyArray_SimpleNew(nd + 2, dims, NPY_DOUBLE), *dw = NULL;
     if (!out) return NULL;
+    if (want_wrench) {
+        dims[nd - 1] = n;
+        dims[nd] = 6;
+        if (!(dw = PyArray_SimpleNew(nd + 1, dims, NPY_DOUBLE))) {
+            Py_DECREF(out);
+            return NULL;
+        }
+    }
     const int N = self->n_segments, B = (int)n_batch;
     const int size = ccdyn_derivatives_work_size(N);
     double *work = malloc(sizeof(double) * (size + (mapped ? count : 0)));
     if (!work) {
         Py_DECREF(out);
+        Py_XDECREF(dw);
         return PyErr_NoMemory();
     }
     const double *x1 = PyArray_DATA(a[1]), *x2 = PyArray_DATA(a[2]);
@@ -307,20 +332,28 @@ static PyObject *derivatives(Kernels *self, int forward, PyObject *const *args,
         if (!map_actuation(self, n_batch, x2, tau_arc)) {
             free(work);
             Py_DECREF(out);
+            Py_XDECREF(dw);
             Py_RETURN_NONE;
         }
         x2 = tau_arc;
     }
     double *dst = PyArray_DATA((PyArrayObject *)out);
+    const double *e = ext ? PyArray_DATA(ext) : NULL;
+    double *dwp = dw ? PyArray_DATA((PyArrayObject *)dw) : NULL;
     const int status = forward
-        ? ccdyn_forward_dynamics_derivatives(N, B, q, x1, x2, pp, work, dst, NULL)
-        : ccdyn_inverse_dynamics_derivatives(N, B, q, x1, x2, pp, work, dst);
+        ? ccdyn_forward_dynamics_derivatives_ext(N, B, q, x1, x2, e, pp, work, dst, NULL, dwp)
+        : ccdyn_inverse_dynamics_derivatives_ext(N, B, q, x1, x2, e, pp, work, dst, dwp);
     free(work);
     if (status != CCDYN_OK) {
         Py_DECREF(out);
+        Py_XDECREF(dw);
         Py_RETURN_NONE;
     }
-    return out;
+    if (!dw) return out;
+    PyObject *both = PyTuple_Pack(2, out, dw);
+    Py_DECREF(out);
+    Py_DECREF(dw);
+    return both;
 }
 
 static PyObject *inverse_dynamics_derivatives(PyObject *self, PyObject *const *args,
@@ -453,9 +486,9 @@ static PyMethodDef kernels_methods[] = {
     {"actuation", (PyCFunction)(void (*)(void))actuation, METH_FASTCALL,
      "actuation(tau) -> the arcs' actuator forces or None"},
     {"inverse_dynamics_derivatives", (PyCFunction)(void (*)(void))inverse_dynamics_derivatives,
-     METH_FASTCALL, "inverse_dynamics_derivatives(q, qd, qdd) -> (..., 3, n, n) or None"},
+     METH_FASTCALL, "inverse_dynamics_derivatives(q, qd, qdd[, ext, want_wrench]) -> (..., 3, n, n) or None"},
     {"forward_dynamics_derivatives", (PyCFunction)(void (*)(void))forward_dynamics_derivatives,
-     METH_FASTCALL, "forward_dynamics_derivatives(q, qd, tau) -> (..., 3, n, n) or None"},
+     METH_FASTCALL, "forward_dynamics_derivatives(q, qd, tau[, ext, want_wrench]) -> (..., 3, n, n) or None"},
     {"pose", (PyCFunction)(void (*)(void))pose, METH_FASTCALL,
      "pose(q, s) -> (position, rotation) or None"},
     {"jacobian", (PyCFunction)(void (*)(void))jacobian, METH_FASTCALL,
