@@ -55,9 +55,10 @@ def chain(n_segments, kind, length=0.24, mass=0.5):
 
 
 def cases(n_segments, kind, seed=0):
-    """{name: (dynamics, derivatives)}, zero-argument callables of Pinocchio on the chain at a
-    random state: "forward_dynamics": (aba, computeABADerivatives), "inverse_dynamics":
-    (rnea, computeRNEADerivatives), at qdd = aba's."""
+    """({name: (dynamics, derivatives)}, nv): zero-argument callables of Pinocchio on the
+    chain at a random state, "forward_dynamics": (aba, computeABADerivatives) and
+    "inverse_dynamics": (rnea, computeRNEADerivatives) at qdd = aba's, and the chain's number
+    of velocity coordinates."""
     import pinocchio as pin
     model = chain(n_segments, kind)
     data = model.createData()

@@ -366,27 +366,23 @@ ALWAYS_INLINE void derivative_pass(int N, const double *q, const double *qd,
     const double *payload = tip_params(N, p);
     double *DF = work + S_SIZE * N, *Db = DF + 9 * ne * N, *Dbn = Db + 9 * ne;
     double *W = Dbn + 9 * ne, *G = W + 6 * ne;
-    double base[9], motion[9], Tq[27], Tqd[27], Tw[27], Fq[27], Fqd[27], Fw[27];
-    base_start(p, ext, 1, base);
-    /* every segment's kernel first (segment_kernels), then the tangents segment by segment */
+    double start[9];
+    base_start(p, ext, 1, start);
+    /* every segment's kernel first (segment_kernels), then the tangents segment by segment;
+       segment i's base motion is Bases[9 i], the tip's Bases[9 N], and its kernel's outputs
+       (force, its derivatives by q, qd, omega, the tip motion and its) start at o */
     double *Bases = work + derivative_lanes_offset(N), *Outs = Bases + 9 * (N + 1);
-    segment_kernels(N, q, qd, qdd, p, work, base, Bases, Outs);
+    segment_kernels(N, q, qd, qdd, p, work, start, Bases, Outs);
     /* forward pass */
     for (int i = 0; i < N; ++i) {
         double *s = derivative_record(work, i), *DFi = DF + 9 * ne * i, *F = s + S_F;
         const double *qi = q + 3 * i, *qdi = qd + 3 * i, *qddi = qdd + 3 * i, *K = s + S_K;
-        const double *R = s + S_R, *d = s + S_D, *o = Outs + FORWARD_D_OUTPUTS * i;
+        const double *R = s + S_R, *d = s + S_D, *base = Bases + 9 * i;
+        double *o = Outs + FORWARD_D_OUTPUTS * i, *Fq = o + 9, *Fqd = o + 36, *Fw = o + 63;
+        const double *Tq = o + 99, *Tqd = o + 126, *Tw = o + 153;
         const int inherited = 6 * i, last = i == N - 1 && payload[0] == 0.0;
-        memcpy(base, Bases + 9 * i, sizeof base);
-        memcpy(F, o, 9 * sizeof(double));
-        memcpy(Fq, o + 9, sizeof Fq);
-        memcpy(Fqd, o + 36, sizeof Fqd);
-        memcpy(Fw, o + 63, sizeof Fw);
-        memcpy(motion, Bases + 9 * (i + 1), sizeof motion);
-        memcpy(Tq, o + 99, sizeof Tq);
-        memcpy(Tqd, o + 126, sizeof Tqd);
-        memcpy(Tw, o + 153, sizeof Tw);
-        if (rotating_slices(p))
+        memcpy(F, o, 9 * sizeof(double));   /* the record's, for the backward pass */
+        if (rotating_slices(p))   /* the disks' terms added in place */
             add_disk_terms(chart, qi, qdi, qddi, base, s + S_QV, s + S_DQV, s + S_M,
                            segment_params(p, i), F, Fq, Fqd, Fw);
         for (int c = 0; c < 3; ++c)
@@ -439,13 +435,12 @@ ALWAYS_INLINE void derivative_pass(int N, const double *q, const double *qd,
         double *t = Db;
         Db = Dbn;
         Dbn = t;
-        memcpy(base, motion, sizeof motion);
     }
     /* backward pass, started at the tip by the payload and the tip wrench */
     double f[3] = {0.0}, nm[3] = {0.0};
     if (payload[0] != 0.0) {   /* Db now holds the tip motion's tangents (all directions) */
         double Wp[6], dW[54];
-        ccdyn_payload_inertia_derivatives(base, payload, Wp, dW);
+        ccdyn_payload_inertia_derivatives(Bases + 9 * N, payload, Wp, dW);
         memcpy(f, Wp, sizeof f);
         memcpy(nm, Wp + 3, sizeof nm);
         rows_product(6, 9, dW, Db, ne, ne, W);
